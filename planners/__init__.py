@@ -1,0 +1,48 @@
+"""gridplan's planners: a pure library (numpy/scipy/numba; no web, no database).
+
+>>> from planners import Problem, plan
+>>> problem = Problem.create([[0, 0], [0, 0]], start=(0, 0), goal=(1, 1))
+>>> plan(problem, "astar").length
+1.4142135623730951
+"""
+
+from .api import new_seed, plan
+from .errors import (
+    GoalBlocked,
+    GoalOutOfBounds,
+    InvalidMap,
+    InvalidParameter,
+    MapTooLarge,
+    PlanningError,
+    StartBlocked,
+    StartOutOfBounds,
+    UnknownAlgorithm,
+)
+from .geometry import TOL, Geometry, path_length
+from .problem import Problem
+from .registry import ALGORITHMS, get_algorithm
+from .result import Result, Status
+from .termination import Termination
+
+__all__ = [
+    "ALGORITHMS",
+    "Geometry",
+    "GoalBlocked",
+    "GoalOutOfBounds",
+    "InvalidMap",
+    "InvalidParameter",
+    "MapTooLarge",
+    "PlanningError",
+    "Problem",
+    "Result",
+    "StartBlocked",
+    "StartOutOfBounds",
+    "Status",
+    "TOL",
+    "Termination",
+    "UnknownAlgorithm",
+    "get_algorithm",
+    "new_seed",
+    "path_length",
+    "plan",
+]

@@ -1,0 +1,123 @@
+"""``plan()``: the one entry point, the same for every algorithm.
+
+It validates parameters, seeds the generator, runs the closed-environment pre-check,
+calls the solver, and re-checks the solver's path with the geometry code: the result's
+``feasible`` is never the planner's own claim, and an infeasible path is withheld.
+"""
+
+from __future__ import annotations
+
+import secrets
+import time
+from typing import Any, Mapping
+
+import numpy as np
+
+from .context import SearchContext
+from .errors import InvalidParameter
+from .geometry import TOL, path_length
+from .params import build_params
+from .problem import Problem
+from .registry import get_algorithm
+from .result import Result, Status
+from .termination import StopReason, Termination
+
+__all__ = ["plan", "new_seed"]
+
+SEED_MAX = 2**32 - 1
+
+
+def new_seed() -> int:
+    """A fresh seed that survives JSON round trips (fits in 32 bits)."""
+    return secrets.randbits(32)
+
+
+def _check_seed(seed: Any) -> int:
+    if seed is None:
+        return new_seed()
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= SEED_MAX:
+        raise InvalidParameter(f"seed must be an integer in [0, {SEED_MAX}], got {seed!r}")
+    return int(seed)
+
+
+def plan(
+    problem: Problem,
+    algorithm: str = "mpso",
+    *,
+    variant: str | None = None,
+    params: Mapping[str, Any] | None = None,
+    seed: int | None = None,
+    termination: Termination | None = None,
+    precheck: bool = True,
+) -> Result:
+    """Plan a path on ``problem`` with ``algorithm``; the same seed gives the same result.
+
+    Parameters
+    ----------
+    problem : a validated :class:`Problem`.
+    algorithm : ``mga``, ``mpso``, ``astar``, ``thetastar`` or ``exact``.
+    variant : ``enhanced`` (default) or ``paper`` for ``mga``/``mpso``; None for baselines.
+    params : algorithm parameters; unknown names and out-of-bound values raise
+        ``InvalidParameter``.
+    seed : integer in ``[0, 2**32)``; generated (and reported) when None.
+    termination : deadline, iteration cap, cancel check.
+    precheck : report a closed environment at once (False reproduces the paper's
+        give-up times, Tables 3 and 6).
+
+    Examples
+    --------
+    >>> from planners import Problem, plan
+    >>> p = Problem.create([[0, 0, 0], [0, 1, 0], [0, 0, 0]], (0, 0), (2, 2))
+    >>> round(plan(p, "exact").length, 4)
+    2.8284
+    """
+    spec = get_algorithm(algorithm)
+    variant = spec.check_variant(variant)
+    p = build_params(spec.params, params)
+    seed = _check_seed(seed)
+    termination = termination or Termination()
+    t0 = time.perf_counter()
+    ctx = SearchContext(rng=np.random.default_rng(seed), variant=variant, termination=termination, started=t0)
+    result = Result(status=Status.SOLVED, algorithm=algorithm, variant=variant, seed=seed)
+    geo = problem.geometry
+    start, goal = np.array(problem.start), np.array(problem.goal)
+
+    if np.abs(start - goal).max() <= TOL:
+        out_path: np.ndarray | None = np.array([start, goal])
+        stopped = None
+        message = None
+    elif precheck and not geo.connected(start, goal):
+        result.status = Status.CLOSED_ENVIRONMENT
+        result.elapsed_s = time.perf_counter() - t0
+        return result
+    else:
+        out = spec.solve(problem, p, ctx)
+        out_path, stopped, message = out.path, out.stopped, out.message
+
+    result.iterations = ctx.iterations
+    result.evaluations = ctx.evaluations
+    result.population_sizes = ctx.population_sizes
+    result.best_length_history = ctx.best_length_history
+    result.message = message
+    if out_path is not None:
+        path = np.asarray(out_path, dtype=float).reshape(-1, 2)
+        ends_ok = len(path) >= 2 and np.abs(path[0] - start).max() <= TOL and np.abs(path[-1] - goal).max() <= TOL
+        if ends_ok and geo.path_free(path):
+            path[0], path[-1] = start, goal
+            result.path, result.feasible, result.length = path, True, path_length(path)
+            if stopped == StopReason.CANCELLED:
+                result.status = Status.CANCELLED
+            elif stopped == StopReason.DEADLINE:
+                result.status = Status.DEADLINE_REACHED
+            else:
+                result.status = Status.SOLVED
+        else:
+            result.status = Status.INFEASIBLE_PATH
+    elif stopped == StopReason.DEADLINE:
+        result.status = Status.DEADLINE_EXCEEDED
+    elif stopped == StopReason.CANCELLED:
+        result.status = Status.CANCELLED
+    else:
+        result.status = Status.NO_PATH_FOUND
+    result.elapsed_s = time.perf_counter() - t0
+    return result

@@ -1,0 +1,72 @@
+"""What a solver receives besides the problem and its parameters, and what it returns.
+
+Solvers are stateless functions ``solve(problem, params, ctx) -> SolverOutput``. The
+context owns the random generator (seeded by the caller, never global), the
+termination test, and the statistics every result reports.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .termination import StopReason, Termination
+
+__all__ = ["SearchContext", "SolverOutput"]
+
+
+@dataclass
+class SolverOutput:
+    """A solver's answer: its best path (or None) and, if it was stopped, why."""
+
+    path: NDArray[np.float64] | None
+    stopped: str | None = None
+    """A :class:`StopReason` value if a termination condition ended the search."""
+    message: str | None = None
+
+
+@dataclass
+class SearchContext:
+    """Random generator, termination and statistics for one planning call."""
+
+    rng: np.random.Generator
+    variant: str | None
+    termination: Termination = field(default_factory=Termination)
+    started: float = field(default_factory=time.perf_counter)
+    iterations: int = 0
+    evaluations: int = 0
+    population_sizes: list[int] = field(default_factory=list)
+    best_length_history: list[float | None] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.deadline = self.termination.deadline_from(self.started)
+
+    def stop_reason(self) -> str | None:
+        """Deadline, cancel or iteration cap, whichever applies now (None: go on)."""
+        if time.perf_counter() >= self.deadline:
+            return StopReason.DEADLINE
+        cancel = self.termination.cancel
+        if cancel is not None and cancel():
+            return StopReason.CANCELLED
+        cap = self.termination.max_iterations
+        if cap is not None and self.iterations >= cap:
+            return StopReason.ITERATIONS
+        return None
+
+    def time_left(self) -> float:
+        return self.deadline - time.perf_counter()
+
+    def count(self, evaluations: int) -> None:
+        """Add path or segment evaluations to the tally."""
+        self.evaluations += int(evaluations)
+
+    def end_iteration(self, best_length: float | None, population: int | None = None) -> None:
+        """Record one iteration: best feasible length so far and the population size."""
+        self.iterations += 1
+        self.best_length_history.append(None if best_length is None or not math.isfinite(best_length) else float(best_length))
+        if population is not None:
+            self.population_sizes.append(int(population))

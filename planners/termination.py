@@ -1,0 +1,53 @@
+"""Termination conditions that compose (OMPL's PlannerTerminationCondition, simplified).
+
+A planner never sees a wall clock directly: it asks its :class:`SearchContext` whether
+to stop, so a deadline, an iteration cap and a cancel flag all work the same way for
+every algorithm.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+from .errors import InvalidParameter
+
+__all__ = ["Termination", "StopReason"]
+
+
+class StopReason:
+    """Why a search was told to stop (plain strings, so they serialise as they are)."""
+
+    DEADLINE = "deadline"
+    CANCELLED = "cancelled"
+    ITERATIONS = "iterations"
+
+
+@dataclass(frozen=True)
+class Termination:
+    """When to stop, whatever the algorithm.
+
+    Attributes
+    ----------
+    timeout_s : wall-clock budget in seconds from the start of planning, or None.
+    max_iterations : cap on the planner's iterations (generations, swarm steps), or None.
+    cancel : a callable polled between iterations; True means stop now.
+    """
+
+    timeout_s: float | None = None
+    max_iterations: int | None = None
+    cancel: Callable[[], bool] | None = None
+
+    def __post_init__(self) -> None:
+        if self.timeout_s is not None and (not math.isfinite(self.timeout_s) or self.timeout_s <= 0):
+            raise InvalidParameter(f"timeout_s must be a finite number > 0, got {self.timeout_s!r}")
+        if self.max_iterations is not None and self.max_iterations < 1:
+            raise InvalidParameter(f"max_iterations must be >= 1, got {self.max_iterations!r}")
+
+    def deadline_from(self, start: float | None = None) -> float:
+        """Absolute ``time.perf_counter()`` deadline (``inf`` when there is none)."""
+        if self.timeout_s is None:
+            return math.inf
+        return (time.perf_counter() if start is None else start) + self.timeout_s
