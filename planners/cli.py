@@ -1,0 +1,130 @@
+"""``gridplan plan``: plan once from the command line and print one JSON object.
+
+MAP is a JSON file (``{"grid": [[0, 1, ...], ...], "start": [x, y], "goal": [x, y]}``),
+a MovingAI ``.map`` file, or a preset name (``paper-env1``, ...). Exit status: 0 with a
+path, 1 when planning ends without one (closed environment, deadline, ...), 2 for bad
+input; either way ``error.code`` carries the DESIGN.md §4 code.
+
+Usable on its own as ``python -m planners plan ...``; the ``gridplan`` console script
+mounts the same sub-command beside the service's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from .api import plan
+from .errors import InvalidMap, InvalidParameter, PlanningError
+from .presets import PRESET_NAMES, preset_info
+from .problem import Problem
+from .registry import ALGORITHMS
+from .termination import Termination
+
+__all__ = ["register", "main", "load_problem"]
+
+
+def _point(text: str) -> list[float]:
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected X,Y, got {text!r}")
+    try:
+        return [float(parts[0]), float(parts[1])]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected X,Y numbers, got {text!r}") from exc
+
+
+def _param(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def load_problem(source: str, start: Sequence[float] | None, goal: Sequence[float] | None, clearance: float) -> Problem:
+    """Build the problem from a preset name, a JSON file or a MovingAI ``.map`` file."""
+    if source in PRESET_NAMES:
+        info = preset_info(source)
+        return Problem.create(info.grid, start or info.start, goal or info.goal, clearance, name=source)
+    path = Path(source)
+    if not path.is_file():
+        raise InvalidParameter(f"MAP {source!r} is neither a preset ({', '.join(PRESET_NAMES)}) nor a readable file")
+    text = path.read_text(encoding="utf-8", errors="replace")
+    if path.suffix == ".map" or text.startswith("type "):
+        from .movingai import parse_map
+
+        grid: Any = parse_map(text)
+        file_start = file_goal = None
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InvalidMap(f"{source}: not valid JSON ({exc.msg} at line {exc.lineno})") from exc
+        if not isinstance(data, dict) or "grid" not in data:
+            raise InvalidMap(f"{source}: expected an object with a 'grid' member")
+        grid, file_start, file_goal = data["grid"], data.get("start"), data.get("goal")
+    start = start or file_start
+    goal = goal or file_goal
+    if start is None or goal is None:
+        raise InvalidParameter("start and goal are needed: give --start X,Y and --goal X,Y")
+    return Problem.create(grid, start, goal, clearance, name=path.name)
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        problem = load_problem(args.map, args.start, args.goal, args.clearance)
+        termination = Termination(timeout_s=args.timeout)
+        result = plan(
+            problem,
+            args.algorithm,
+            variant=args.variant,
+            params=dict(args.param or []),
+            seed=args.seed,
+            termination=termination,
+            precheck=not args.no_precheck,
+        )
+    except PlanningError as exc:
+        print(json.dumps({"status": "invalid_input", "feasible": False, "length": None, "path": None, "seed": args.seed, "error": exc.to_dict()}))
+        return 2
+    out = result.to_dict()
+    if args.no_path:
+        out.pop("path")
+    print(json.dumps(out))
+    return 0 if result.ok else 1
+
+
+def register(subparsers: "argparse._SubParsersAction[argparse.ArgumentParser]") -> argparse.ArgumentParser:
+    """Add the ``plan`` sub-command to a parser (used by ``gridplan`` and ``python -m planners``)."""
+    p = subparsers.add_parser("plan", help="plan one path and print it as JSON", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("map", metavar="MAP", help="JSON file, MovingAI .map file, or preset name")
+    p.add_argument("--start", type=_point, metavar="X,Y")
+    p.add_argument("--goal", type=_point, metavar="X,Y")
+    p.add_argument("--algorithm", "-a", choices=ALGORITHMS, default="mpso")
+    p.add_argument("--variant", choices=("paper", "enhanced"), default=None, help="for mga and mpso (default enhanced)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--clearance", type=float, default=0.0, metavar="D")
+    p.add_argument("--timeout", type=float, default=None, metavar="S", help="planning deadline in seconds")
+    p.add_argument("--param", "-p", type=_param, action="append", metavar="NAME=VALUE", help="algorithm parameter (repeatable)")
+    p.add_argument("--no-precheck", action="store_true", help="skip the closed-environment pre-check (paper behaviour)")
+    p.add_argument("--no-path", action="store_true", help="omit the path from the output")
+    p.set_defaults(func=_run)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m planners")
+    sub = parser.add_subparsers(dest="command", required=True)
+    register(sub)
+    args = parser.parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
