@@ -1,0 +1,877 @@
+"""The 8-connected grid graph of the grid baselines (A*, Theta*) and their numba kernels.
+
+Graph (the MovingAI convention, DESIGN.md §1). Nodes are cell centres; node ``i`` is
+cell ``(i % W, i // W)``. Moves go to the 8 neighbours, straight ones cost 1 and
+diagonal ones sqrt(2). With clearance ``d = 0`` a node is a free cell and a diagonal
+needs both orthogonal neighbours free (no corner cutting). With ``d > 0`` a node is a
+centre that :meth:`Geometry.points_free` accepts, a straight move one whose segment
+:meth:`Geometry.segments_free` accepts, and a diagonal additionally needs the four
+straight moves around its unit square (both L-shaped detours exist, which keeps the
+graph symmetric and reduces to the MovingAI rule at ``d = 0``). The edges are stored as
+one byte per node, bit ``k`` for direction ``k`` of :data:`DX`/:data:`DY`.
+
+Endpoints. An endpoint that is exactly a cell centre *is* that node (a free integer
+point is always a valid node). Any other endpoint becomes a virtual node (index ``N``
+for the start, ``N + 1`` for the goal, ``N = W * H``) joined by straight segments to
+every valid centre within :func:`link_radius` (Chebyshev) whose segment is feasible;
+the segment's Euclidean length is the edge cost. The links are exact, so every path
+is feasible; a point with no such link is reported, never approximated.
+
+Every numba kernel lives in this one module: numba's on-disk cache does not track
+calls across files, so keeping them together keeps the cache consistent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from .context import SearchContext, SolverOutput
+from .geometry import TOL, Geometry
+from .problem import Problem
+
+__all__ = [
+    "COST",
+    "DX",
+    "DY",
+    "EXHAUSTED",
+    "FOUND",
+    "RUNNING",
+    "SQRT2",
+    "Endpoints",
+    "GridGraph",
+    "LineOfSight",
+    "SearchState",
+    "build_graph",
+    "drive",
+    "endpoints",
+    "link_endpoint",
+    "link_radius",
+    "mask_clearance",
+    "mask_d0",
+    "merge_collinear",
+    "unlinked_output",
+]
+
+SQRT2 = math.sqrt(2.0)
+# Direction k: E, W, S, N, SE, SW, NE, NW (y grows downward, row 0 first).
+DX = np.array([1, -1, 0, 0, 1, -1, 1, -1], dtype=np.int64)
+DY = np.array([0, 0, 1, -1, 1, 1, -1, -1], dtype=np.int64)
+COST = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2])
+_INF = np.inf
+
+RUNNING, FOUND, EXHAUSTED = 0, 1, 2
+"""Kernel return codes: budget used up (call again), goal reached, open list empty."""
+
+EPS_IMPROVE = 1e-9
+"""Theta* re-opens a node only for a gain above this (float noise must not loop)."""
+
+
+# --------------------------------------------------------------------------- graph
+
+
+@dataclass(frozen=True)
+class GridGraph:
+    """Nodes and edges of the grid graph for one problem (see the module docstring)."""
+
+    width: int
+    height: int
+    valid: NDArray[np.bool_]  # (H*W,) node exists
+    mask: NDArray[np.uint8]  # (H*W,) edge bits
+    blocked: NDArray[np.uint8]  # (H, W) 1 where the cell is blocked (d = 0 line of sight)
+
+    @property
+    def n(self) -> int:
+        return self.width * self.height
+
+
+@numba.njit(cache=True)
+def _mask_d0_kernel(blocked: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    h, w = blocked.shape
+    mask = np.zeros(h * w, dtype=np.uint8)
+    for y in range(h):
+        for x in range(w):
+            if blocked[y, x]:
+                continue
+            e = x + 1 < w and blocked[y, x + 1] == 0
+            wst = x > 0 and blocked[y, x - 1] == 0
+            s = y + 1 < h and blocked[y + 1, x] == 0
+            n = y > 0 and blocked[y - 1, x] == 0
+            m = 0
+            if e:
+                m |= 1
+            if wst:
+                m |= 2
+            if s:
+                m |= 4
+            if n:
+                m |= 8
+            if e and s and blocked[y + 1, x + 1] == 0:
+                m |= 16
+            if wst and s and blocked[y + 1, x - 1] == 0:
+                m |= 32
+            if e and n and blocked[y - 1, x + 1] == 0:
+                m |= 64
+            if wst and n and blocked[y - 1, x - 1] == 0:
+                m |= 128
+            mask[y * w + x] = m
+    return mask
+
+
+def mask_d0(grid: NDArray[np.bool_]) -> NDArray[np.uint8]:
+    """Edge bits of the MovingAI graph (``d = 0``): free neighbours, no corner cutting."""
+    return _mask_d0_kernel(np.ascontiguousarray(grid, dtype=np.uint8))
+
+
+def _bits(e: NDArray[np.bool_], s: NDArray[np.bool_], se: NDArray[np.bool_], sw: NDArray[np.bool_]) -> NDArray[np.uint8]:
+    """Edge bits from the four forward move arrays (E, S, SE, SW); the others mirror them."""
+    h, w = e.shape
+    west = np.zeros_like(e)
+    west[:, 1:] = e[:, :-1]
+    north = np.zeros_like(s)
+    north[1:, :] = s[:-1, :]
+    ne = np.zeros_like(sw)
+    ne[1:, :-1] = sw[:-1, 1:]
+    nw = np.zeros_like(se)
+    nw[1:, 1:] = se[:-1, :-1]
+    out = np.zeros((h, w), dtype=np.uint8)
+    for k, arr in enumerate((e, west, s, north, se, sw, ne, nw)):
+        out |= arr.astype(np.uint8) << k
+    return out.ravel()
+
+
+def mask_clearance(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
+    """Nodes and edge bits for any clearance, decided by the exact feasibility test.
+
+    Only centres near an obstacle or the map border are tested: a centre whose
+    Chebyshev distance to every blocked cell (and to the outside) exceeds
+    ``R = ceil(1.5 + d)`` has all its moves at least ``R - ½ - d >= 1`` away from every
+    dilated square, so they are free without asking. The others are decided by the
+    numba port of :meth:`Geometry.points_free` / :meth:`Geometry.segments_free`
+    (:func:`point_free`, :func:`segment_free`: the same checkpoints and arithmetic),
+    about five times faster than the vectorised calls on a 512 x 512 map; the tests
+    check the result move by move against a graph built with the geometry's own calls.
+    """
+    grid = np.asarray(geo.grid, dtype=bool)
+    h, w = grid.shape
+    d = geo.clearance
+    r = math.ceil(1.5 + d)
+    padded = np.pad(grid, r, constant_values=True)
+    near = ndimage.maximum_filter(padded, size=2 * r + 1, mode="constant", cval=True)[r:-r, r:-r]
+    los = LineOfSight.of(geo, np.ascontiguousarray(grid, dtype=np.uint8))
+    args = (los.xs, los.ys, los.covered, los.bx, los.by, TOL)
+    valid = ~grid
+    ys, xs = np.nonzero(near & valid)
+    valid[ys, xs] = _points_free_many(np.column_stack([xs, ys]).astype(float), *args)
+
+    def move(dx: int, dy: int) -> NDArray[np.bool_]:
+        ok = np.zeros((h, w), dtype=bool)
+        y0, y1 = max(0, -dy), h - max(0, dy)
+        x0, x1 = max(0, -dx), w - max(0, dx)
+        both = valid[y0:y1, x0:x1] & valid[y0 + dy : y1 + dy, x0 + dx : x1 + dx]
+        ok[y0:y1, x0:x1] = both
+        yy, xx = np.nonzero(both & near[y0:y1, x0:x1])
+        p = np.column_stack([xx + x0, yy + y0]).astype(float)
+        ok[yy + y0, xx + x0] = _segments_free_many(p, p + np.array([dx, dy], dtype=float), *args)
+        return ok
+
+    e, s = move(1, 0), move(0, 1)
+    se, sw = move(1, 1), move(-1, 1)
+    # diagonals: the four straight moves around the unit square must exist too
+    se[:-1, :-1] &= e[:-1, :-1] & s[:-1, :-1] & s[:-1, 1:] & e[1:, :-1]
+    sw[:-1, 1:] &= e[:-1, :-1] & s[:-1, 1:] & s[:-1, :-1] & e[1:, :-1]
+    return valid.ravel(), _bits(e, s, se, sw)
+
+
+def build_graph(problem: Problem) -> GridGraph:
+    """The grid graph of ``problem`` (fast path for ``d = 0``)."""
+    grid = np.asarray(problem.grid, dtype=bool)
+    h, w = grid.shape
+    blocked = np.ascontiguousarray(grid, dtype=np.uint8)
+    if problem.clearance == 0.0:
+        valid, mask = ~grid.ravel(), _mask_d0_kernel(blocked)
+    else:
+        valid, mask = mask_clearance(problem.geometry)
+    return GridGraph(w, h, valid, mask, blocked)
+
+
+# ----------------------------------------------------------------------- endpoints
+
+
+@dataclass(frozen=True)
+class Endpoints:
+    """Where start and goal enter the graph.
+
+    ``start_node`` is a cell index or ``N`` (virtual, linked to ``start_links``);
+    ``goal_node`` is a cell index or ``N + 1`` (virtual, linked to ``goal_links``).
+    Links are ``(nodes int64, costs float64)``, sorted by node, empty for a real node.
+    """
+
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    start_node: int
+    goal_node: int
+    start_links: tuple[NDArray[np.int64], NDArray[np.float64]]
+    goal_links: tuple[NDArray[np.int64], NDArray[np.float64]]
+
+    def unlinked(self, n: int) -> str | None:
+        """Which virtual endpoint has no link into the graph (None: both enter it)."""
+        if self.start_node == n and len(self.start_links[0]) == 0:
+            return "start"
+        if self.goal_node == n + 1 and len(self.goal_links[0]) == 0:
+            return "goal"
+        return None
+
+    def goal_extra(self, n: int) -> NDArray[np.float64]:
+        """Dense cost from each node to a virtual goal (inf: no link); empty for a cell goal."""
+        if self.goal_node < n:
+            return np.zeros(0)
+        extra = np.full(n + 2, _INF)
+        extra[self.goal_links[0]] = self.goal_links[1]
+        return extra
+
+    def node_xy(self, v: int, w: int, n: int) -> tuple[float, float]:
+        """Coordinates of node ``v`` (a cell centre, or the virtual start / goal point)."""
+        if v < n:
+            return float(v % w), float(v // w)
+        return self.start if v == n else self.goal
+
+
+def link_radius(clearance: float) -> int:
+    """Chebyshev radius, in cells, searched for centres to link a non-centre endpoint to."""
+    return 2 + math.ceil(clearance)
+
+
+def link_endpoint(
+    graph: GridGraph, geo: Geometry, point: tuple[float, float]
+) -> tuple[int, NDArray[np.int64], NDArray[np.float64]]:
+    """Node of a cell-centre endpoint, else ``(-1, linked nodes, segment lengths)``."""
+    px, py = float(point[0]), float(point[1])
+    w, h = graph.width, graph.height
+    if px == round(px) and py == round(py) and 0 <= px < w and 0 <= py < h:
+        node = int(py) * w + int(px)
+        if graph.valid[node]:
+            return node, np.zeros(0, np.int64), np.zeros(0)
+    r = link_radius(geo.clearance)
+    xs = np.arange(max(0, math.ceil(px - r)), min(w - 1, math.floor(px + r)) + 1)
+    ys = np.arange(max(0, math.ceil(py - r)), min(h - 1, math.floor(py + r)) + 1)
+    cx, cy = np.meshgrid(xs, ys)
+    nodes = (cy * w + cx).ravel()
+    keep = graph.valid[nodes]
+    nodes = nodes[keep]
+    centres = np.column_stack([nodes % w, nodes // w]).astype(float)
+    ok = geo.segments_free(np.repeat([[px, py]], len(nodes), axis=0), centres)
+    nodes, centres = nodes[ok], centres[ok]
+    order = np.argsort(nodes, kind="stable")
+    costs = np.hypot(centres[:, 0] - px, centres[:, 1] - py)
+    return -1, nodes[order].astype(np.int64), costs[order]
+
+
+def endpoints(graph: GridGraph, problem: Problem) -> Endpoints:
+    """Enter ``problem.start`` and ``problem.goal`` into the graph (see module docstring)."""
+    geo = problem.geometry
+    s_node, s_nodes, s_costs = link_endpoint(graph, geo, problem.start)
+    g_node, g_nodes, g_costs = link_endpoint(graph, geo, problem.goal)
+    n = graph.n
+    return Endpoints(
+        problem.start,
+        problem.goal,
+        s_node if s_node >= 0 else n,
+        g_node if g_node >= 0 else n + 1,
+        (s_nodes, s_costs),
+        (g_nodes, g_costs),
+    )
+
+
+# ------------------------------------------------------------------- binary heap
+# An indexed binary min-heap over node ids: keys (f, h, node) compared in that order,
+# so ties go to the node nearer the goal, then to the lower id (deterministic). pos[v]
+# is v's slot or -1; a key decrease sifts up in place, so a node is in the heap once.
+
+
+@numba.njit(cache=True)
+def _before(f1: float, h1: float, n1: int, f2: float, h2: float, n2: int) -> bool:
+    if f1 != f2:
+        return f1 < f2
+    if h1 != h2:
+        return h1 < h2
+    return n1 < n2
+
+
+@numba.njit(cache=True)
+def _sift_up(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
+    while i > 0:
+        p = (i - 1) >> 1
+        if _before(f, h, node, hf[p], hh[p], hn[p]):
+            hf[i] = hf[p]
+            hh[i] = hh[p]
+            hn[i] = hn[p]
+            pos[hn[i]] = i
+            i = p
+        else:
+            break
+    hf[i] = f
+    hh[i] = h
+    hn[i] = node
+    pos[node] = i
+
+
+@numba.njit(cache=True)
+def heap_push(hf, hh, hn, pos, size, node, f, h):  # type: ignore[no-untyped-def]
+    """Insert ``node`` or lower its key; returns the new heap size."""
+    i = pos[node]
+    if i >= 0:
+        _sift_up(hf, hh, hn, pos, i, f, h, node)
+        return size
+    _sift_up(hf, hh, hn, pos, size, f, h, node)
+    return size + 1
+
+
+@numba.njit(cache=True)
+def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
+    """Remove the minimum; returns ``(node, new size)``."""
+    top = hn[0]
+    pos[top] = -1
+    size -= 1
+    if size == 0:
+        return top, size
+    f, h, node = hf[size], hh[size], hn[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and _before(hf[c + 1], hh[c + 1], hn[c + 1], hf[c], hh[c], hn[c]):
+            c += 1
+        if _before(hf[c], hh[c], hn[c], f, h, node):
+            hf[i] = hf[c]
+            hh[i] = hh[c]
+            hn[i] = hn[c]
+            pos[hn[i]] = i
+            i = c
+        else:
+            break
+    hf[i] = f
+    hh[i] = h
+    hn[i] = node
+    pos[node] = i
+    return top, size
+
+
+@dataclass
+class SearchState:
+    """Arrays of one search over ``N + 2`` nodes (cells, virtual start, virtual goal).
+
+    Kept outside the kernels so a search can run in budgeted slices, with the caller
+    asking the termination test in between.
+    """
+
+    g: NDArray[np.float64]
+    parent: NDArray[np.int32]
+    closed: NDArray[np.uint8]
+    pos: NDArray[np.int32]
+    hf: NDArray[np.float64]
+    hh: NDArray[np.float64]
+    hn: NDArray[np.int32]
+    counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks]
+
+    @classmethod
+    def start(cls, n_nodes: int, node: int, h0: float) -> SearchState:
+        st = cls(
+            g=np.full(n_nodes, _INF),
+            parent=np.full(n_nodes, -1, dtype=np.int32),
+            closed=np.zeros(n_nodes, dtype=np.uint8),
+            pos=np.full(n_nodes, -1, dtype=np.int32),
+            hf=np.empty(n_nodes),
+            hh=np.empty(n_nodes),
+            hn=np.empty(n_nodes, dtype=np.int32),
+            counters=np.zeros(3, dtype=np.int64),
+        )
+        st.g[node] = 0.0
+        st.parent[node] = node
+        st.hf[0], st.hh[0], st.hn[0], st.pos[node] = h0, h0, node, 0
+        st.counters[0] = 1
+        return st
+
+    def path_nodes(self, goal: int) -> list[int]:
+        """Node ids from the start to ``goal`` along the parent pointers."""
+        out = [goal]
+        v = goal
+        while self.parent[v] != v:
+            v = int(self.parent[v])
+            out.append(v)
+        out.reverse()
+        return out
+
+
+# --------------------------------------------------------------------------- A*
+
+
+@numba.njit(cache=True)
+def _octile(dx: float, dy: float) -> float:
+    dx = abs(dx)
+    dy = abs(dy)
+    if dx < dy:
+        return dy + (SQRT2 - 1.0) * dx
+    return dx + (SQRT2 - 1.0) * dy
+
+
+@numba.njit(cache=True)
+def astar_kernel(  # type: ignore[no-untyped-def]
+    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, counters, budget
+):
+    """Run A* for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.
+
+    ``h(v) = max(0, octile(v, goal) - hk)``: with ``hk = max_c(octile(c, goal) - e(c))``
+    over the goal links ``c`` (0 for a cell goal) it is consistent, so closed nodes
+    are final and the first goal pop is optimal.
+    """
+    n = mask.shape[0]
+    size = counters[0]
+    done = 0
+    virtual_goal = goal_extra.shape[0] > 0
+    status = EXHAUSTED
+    while size > 0:
+        if done >= budget:
+            status = RUNNING
+            break
+        u, size = heap_pop(hf, hh, hn, pos, size)
+        closed[u] = 1
+        done += 1
+        if u == goal:
+            status = FOUND
+            break
+        gu = g[u]
+        if u == n:  # virtual start: its links
+            for k in range(s_nodes.shape[0]):
+                v = s_nodes[k]
+                ng = gu + s_costs[k]
+                if ng < g[v]:
+                    g[v] = ng
+                    parent[v] = u
+                    h = max(0.0, _octile((v % w) - gx, (v // w) - gy) - hk)
+                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+            continue
+        m = mask[u]
+        ux = u % w
+        uy = u // w
+        for k in range(8):
+            if (m >> k) & 1:
+                v = u + DX[k] + DY[k] * w
+                if closed[v]:
+                    continue
+                ng = gu + COST[k]
+                if ng < g[v]:
+                    g[v] = ng
+                    parent[v] = u
+                    h = max(0.0, _octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
+                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+        if virtual_goal and goal_extra[u] < _INF:
+            v = n + 1
+            ng = gu + goal_extra[u]
+            if closed[v] == 0 and ng < g[v]:
+                g[v] = ng
+                parent[v] = u
+                size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
+    counters[0] = size
+    counters[1] += done
+    return status
+
+
+# ------------------------------------------------------------------ line of sight
+
+
+@numba.njit(cache=True)
+def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bool:
+    """Exact line of sight at ``d = 0`` between two free cell centres (integers).
+
+    Walks the cells the segment passes through, ordering the crossings of vertical
+    lines ``x = k ± ½`` and horizontal lines by exact integer comparison. Every
+    entered cell must be free; where the segment passes exactly through a grid
+    corner, the two cells beside it must not both be blocked (a pinch point; one
+    blocked cell is only touched at its corner, which DESIGN.md §1 allows). With
+    integer endpoints the segment never runs along a grid line, and a corner it
+    misses is at least ``1/(2L)`` away from it, far beyond ``TOL``, so this agrees
+    with :meth:`Geometry.segments_free` (tested on random segments).
+    """
+    dx = x1 - x0
+    dy = y1 - y0
+    sx = 1 if dx > 0 else -1
+    sy = 1 if dy > 0 else -1
+    adx = abs(dx)
+    ady = abs(dy)
+    x = x0
+    y = y0
+    i = 0
+    j = 0
+    while i < adx or j < ady:
+        if i < adx and j < ady:
+            a = (2 * i + 1) * ady  # next x crossing at t = a / (2 adx ady)
+            b = (2 * j + 1) * adx  # next y crossing
+        elif i < adx:
+            a, b = 0, 1
+        else:
+            a, b = 1, 0
+        if a < b:
+            x += sx
+            i += 1
+        elif b < a:
+            y += sy
+            j += 1
+        else:
+            if blocked[y, x + sx] and blocked[y + sy, x]:
+                return False
+            x += sx
+            y += sy
+            i += 1
+            j += 1
+        if blocked[y, x]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _bisect_left(a: NDArray[np.float64], v: float) -> int:
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True)
+def _bisect_right(a: NDArray[np.float64], v: float) -> int:
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if v < a[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@numba.njit(cache=True)
+def _locate(c: float, lines: NDArray[np.float64], tol: float) -> tuple[int, int, bool]:
+    """Port of ``Geometry._locate`` for one coordinate."""
+    n = lines.shape[0]
+    k = _bisect_left(lines, c)
+    kl = min(max(k - 1, 0), n - 1)
+    kr = min(max(k, 0), n - 1)
+    dl = abs(c - lines[kl])
+    dr = abs(c - lines[kr])
+    near = kl if dl <= dr else kr
+    if min(dl, dr) <= tol:
+        return near, near + 1, True
+    return k, k, False
+
+
+@numba.njit(cache=True)
+def point_free(x: float, y: float, xs, ys, cov, tol: float) -> bool:  # type: ignore[no-untyped-def]
+    """Port of ``Geometry.points_free`` for one point."""
+    if not (np.isfinite(x) and np.isfinite(y)):
+        return False
+    xl, xh, on_x = _locate(x, xs, tol)
+    yl, yh, on_y = _locate(y, ys, tol)
+    a = cov[yl, xl]
+    b = cov[yl, xh]
+    c = cov[yh, xl]
+    e = cov[yh, xh]
+    if a and b and c and e:
+        return False
+    pinch = on_x and on_y and ((a and e and not b and not c) or (b and c and not a and not e))
+    return not pinch
+
+
+@numba.njit(cache=True)
+def segment_free(px, py, qx, qy, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
+    """Port of ``Geometry.segments_free`` for one segment, for any clearance.
+
+    Same checkpoints with the same arithmetic: both ends, ``t = 0`` and ``1``, every
+    band edge ``line ± TOL`` crossed (``t = (edge - p) / (q - p)``), and the midpoint of
+    each pair of consecutive parameters. The geometry sorts the parameters; here the
+    two monotone sequences are merged on the fly and the walk stops at the first
+    blocked point.
+    """
+    if not point_free(px, py, xs, ys, cov, tol) or not point_free(qx, qy, xs, ys, cov, tol):
+        return False
+    dxq = qx - px
+    dyq = qy - py
+    ix0 = 0
+    nx = 0
+    if px != qx:
+        ix0 = _bisect_right(bx, min(px, qx))
+        nx = max(_bisect_left(bx, max(px, qx)) - ix0, 0)
+    iy0 = 0
+    ny = 0
+    if py != qy:
+        iy0 = _bisect_right(by, min(py, qy))
+        ny = max(_bisect_left(by, max(py, qy)) - iy0, 0)
+    i = 0
+    j = 0
+    tprev = 0.0
+    while True:
+        tx = 2.0
+        ty = 2.0
+        if i < nx:
+            ex = bx[ix0 + i] if dxq > 0 else bx[ix0 + nx - 1 - i]
+            tx = (ex - px) / dxq
+        if j < ny:
+            ey = by[iy0 + j] if dyq > 0 else by[iy0 + ny - 1 - j]
+            ty = (ey - py) / dyq
+        last = i >= nx and j >= ny
+        if last:
+            t = 1.0
+        elif tx <= ty:
+            t = tx
+            i += 1
+        else:
+            t = ty
+            j += 1
+        tm = (t + tprev) / 2
+        if not point_free(px + tm * dxq, py + tm * dyq, xs, ys, cov, tol):
+            return False
+        if not point_free(px + t * dxq, py + t * dyq, xs, ys, cov, tol):
+            return False
+        tprev = t
+        if last:
+            return True
+
+
+@numba.njit(cache=True)
+def _points_free_many(pts, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
+    out = np.empty(pts.shape[0], dtype=np.bool_)
+    for i in range(pts.shape[0]):
+        out[i] = point_free(pts[i, 0], pts[i, 1], xs, ys, cov, tol)
+    return out
+
+
+@numba.njit(cache=True)
+def _segments_free_many(p, q, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
+    out = np.empty(p.shape[0], dtype=np.bool_)
+    for i in range(p.shape[0]):
+        out[i] = segment_free(p[i, 0], p[i, 1], q[i, 0], q[i, 1], xs, ys, cov, bx, by, tol)
+    return out
+
+
+@dataclass(frozen=True)
+class LineOfSight:
+    """The arrays the line-of-sight kernels need for one problem."""
+
+    fast: bool  # d = 0: cell-centre pairs use :func:`los_d0`
+    blocked: NDArray[np.uint8]
+    xs: NDArray[np.float64]
+    ys: NDArray[np.float64]
+    covered: NDArray[np.bool_]
+    bx: NDArray[np.float64]
+    by: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, geo: Geometry, blocked: NDArray[np.uint8]) -> LineOfSight:
+        # the same band edges as Geometry._bands, rebuilt from the public lines
+        bx = np.sort(np.concatenate([geo.xs - TOL, geo.xs + TOL]))
+        by = np.sort(np.concatenate([geo.ys - TOL, geo.ys + TOL]))
+        cov = np.ascontiguousarray(geo.covered, dtype=np.bool_)
+        return cls(geo.clearance == 0.0, blocked, np.ascontiguousarray(geo.xs), np.ascontiguousarray(geo.ys), cov, bx, by)
+
+    def segment(self, p: tuple[float, float], q: tuple[float, float]) -> bool:
+        """Line of sight between two points (numba; for tests and small jobs)."""
+        return bool(
+            los_points(p[0], p[1], q[0], q[1], self.fast, self.blocked, self.xs, self.ys, self.covered, self.bx, self.by, TOL)
+        )
+
+
+@numba.njit(cache=True)
+def los_points(px, py, qx, qy, fast, blocked, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
+    """Line of sight between two points: the integer walk where it is exact, else the port."""
+    if fast and px == np.floor(px) and py == np.floor(py) and qx == np.floor(qx) and qy == np.floor(qy):
+        h, w = blocked.shape
+        if 0 <= px < w and 0 <= py < h and 0 <= qx < w and 0 <= qy < h:
+            if blocked[int(py), int(px)] or blocked[int(qy), int(qx)]:
+                return False
+            return los_d0(int(px), int(py), int(qx), int(qy), blocked)
+    return segment_free(px, py, qx, qy, xs, ys, cov, bx, by, tol)
+
+
+# ------------------------------------------------------------------------ Theta*
+
+
+@numba.njit(cache=True)
+def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float) -> tuple[float, float]:
+    if v < n:
+        return float(v % w), float(v // w)
+    if v == n:
+        return sx, sy
+    return gx, gy
+
+
+@numba.njit(cache=True)
+def _theta_relax(  # type: ignore[no-untyped-def]
+    u, pu, pux, puy, v, cost, w, n, sx, sy, gx, gy, fast, blocked, xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size
+):
+    """Theta*'s two candidates for ``v``: from ``u``'s parent in line of sight, else via ``u``.
+
+    The grid candidate is always kept (Nash et al. 2007 path 1), so no node ends up
+    worse than its grid distance; the parent candidate is no longer than it
+    (triangle inequality), so when that cannot improve ``g[v]`` neither can the grid one
+    and no line of sight is computed.
+    """
+    vx, vy = _node_xy(v, w, n, sx, sy, gx, gy)
+    gv = g[v]
+    if pu != u:
+        cand = g[pu] + math.hypot(vx - pux, vy - puy)
+        if not cand < gv - EPS_IMPROVE:
+            return size
+        counters[2] += 1
+        if fast and pu < n and v < n:
+            vis = los_d0(int(pux), int(puy), int(vx), int(vy), blocked)
+        else:
+            vis = segment_free(pux, puy, vx, vy, xs, ys, cov, bx, by, tol)
+        if vis:
+            g[v] = cand
+            parent[v] = pu
+            h = math.hypot(vx - gx, vy - gy)
+            return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
+    cand = g[u] + cost
+    if cand < gv - EPS_IMPROVE:
+        g[v] = cand
+        parent[v] = u
+        h = math.hypot(vx - gx, vy - gy)
+        return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
+    return size
+
+
+@numba.njit(cache=True)
+def theta_kernel(  # type: ignore[no-untyped-def]
+    mask, w, goal, sx, sy, gx, gy, goal_extra, s_nodes, s_costs,
+    fast, blocked, xs, ys, cov, bx, by, tol,
+    g, parent, pos, hf, hh, hn, counters, budget,
+):
+    """Run Theta* with re-opening for at most ``budget`` expansions.
+
+    Any node whose ``g`` drops is pushed again, closed or not. With the Euclidean
+    heuristic (never above the grid distance) the goal is then popped with ``g`` no
+    greater than its grid distance: the first node of an optimal grid path not yet
+    expanded at its grid distance is always open with ``f`` at most that distance.
+    Parent pointers only ever lead to nodes whose ``g`` has since not grown, so the
+    extracted path is no longer than ``g[goal]``.
+    """
+    n = mask.shape[0]
+    size = counters[0]
+    done = 0
+    virtual_goal = goal_extra.shape[0] > 0
+    status = EXHAUSTED
+    while size > 0:
+        if done >= budget:
+            status = RUNNING
+            break
+        u, size = heap_pop(hf, hh, hn, pos, size)
+        done += 1
+        if u == goal:
+            status = FOUND
+            break
+        pu = parent[u]
+        pux, puy = _node_xy(pu, w, n, sx, sy, gx, gy)
+        if u == n:
+            for k in range(s_nodes.shape[0]):
+                size = _theta_relax(
+                    u, pu, pux, puy, s_nodes[k], s_costs[k], w, n, sx, sy, gx, gy, fast, blocked,
+                    xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
+                )
+            continue
+        m = mask[u]
+        for k in range(8):
+            if (m >> k) & 1:
+                v = u + DX[k] + DY[k] * w
+                size = _theta_relax(
+                    u, pu, pux, puy, v, COST[k], w, n, sx, sy, gx, gy, fast, blocked,
+                    xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
+                )
+        if virtual_goal and goal_extra[u] < _INF:
+            size = _theta_relax(
+                u, pu, pux, puy, n + 1, goal_extra[u], w, n, sx, sy, gx, gy, fast, blocked,
+                xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
+            )
+    counters[0] = size
+    counters[1] += done
+    return status
+
+
+@numba.njit(cache=True)
+def shortcut_kernel(pts, fast, blocked, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
+    """Greedy line-of-sight shortcut: from each kept vertex jump to the farthest visible one.
+
+    Consecutive vertices already see each other, so the walk always advances; each
+    jump replaces a sub-polyline by its chord, so the length never grows.
+    """
+    n = pts.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    i = 0
+    while i < n - 1:
+        j = n - 1
+        while j > i + 1 and not los_points(pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], fast, blocked, xs, ys, cov, bx, by, tol):
+            j -= 1
+        keep[j] = True
+        i = j
+    return keep
+
+
+# -------------------------------------------------------------------------- paths
+
+
+def merge_collinear(path: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Drop interior vertices that continue straight on (same direction, exact test)."""
+    pts = np.asarray(path, dtype=float)
+    if len(pts) <= 2:
+        return pts
+    a = pts[1:-1] - pts[:-2]
+    b = pts[2:] - pts[1:-1]
+    straight = (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] == 0) & ((a * b).sum(axis=1) > 0)
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:-1] = ~straight
+    return pts[keep]
+
+
+# ------------------------------------------------------------------------- driving
+
+SLICE = 1 << 18
+"""Expansions per kernel call: a few milliseconds, so deadlines and cancels are honoured."""
+
+
+def drive(step: Callable[[int], int], ctx: SearchContext, budget: int | None = None) -> int | str:
+    """Run ``step(budget)`` until FOUND or EXHAUSTED, asking ``ctx`` before each slice.
+
+    ``budget`` defaults to :data:`SLICE`. Returns the kernel status, or the
+    :class:`StopReason` that interrupted it.
+    """
+    budget = max(1, SLICE if budget is None else budget)
+    while True:
+        stop = ctx.stop_reason()
+        if stop is not None:
+            return stop
+        status = step(budget)
+        if status != RUNNING:
+            return status
+
+
+def unlinked_output(problem: Problem, which: str) -> SolverOutput:
+    """A virtual endpoint sees no centre: the straight segment if it is free, else no path."""
+    geo = problem.geometry
+    if geo.segments_free([problem.start], [problem.goal])[0]:
+        return SolverOutput(np.array([problem.start, problem.goal], dtype=float))
+    r = link_radius(problem.clearance)
+    return SolverOutput(
+        None, message=f"the {which} sees no usable cell centre within {r} cells, so it cannot enter the grid graph"
+    )
