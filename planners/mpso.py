@@ -1,0 +1,487 @@
+"""MPSO*: the paper's modified particle swarm optimisation (section 4), as written and enhanced.
+
+A swarm of particles leaves the start point. Each iteration every particle updates its
+velocity (eqs. 9-10) and its position (eqs. 11-12) with an *error term* that steers it
+toward the target (eqs. 13-14); a move that would cross an obstacle is relocated
+outside it (section 4.5); particles are scored by eq. 6; pbest and gbest are kept as in
+PSO, and the path is the sequence of gbest points from the start to the target.
+
+How the paper's gaps are read (both variants; ``docs/algorithms-mpso.md`` has the
+measured effect of each choice):
+
+* **Error sign.** Eq. 13 writes ``Error = x_p - x_t``; added in eq. 11 it pushes a
+  particle *away* from the target, while the text says the errors "change the
+  particle's direction to head toward the target". We follow the text:
+  ``Error = x_t - x_p``. ``r`` is uniform in ``[0, r_max]``.
+* **Random numbers.** Eqs. 9/10 and 11/12 are one equation per axis; the paper
+  variant draws ``r1``, ``r2`` and ``r`` per particle *and per axis*, as PSO codes do.
+* **Initialisation** (section 4.2). All particles stand on the start point; their first
+  velocity is uniform over the box that keeps ``start + v`` inside the map, and the
+  first iteration moves them there.
+* **Fitness** (eqs. 6-8). Read literally, ``d(p_i, p_{i+1})`` is the step just taken,
+  which would make standing still the best move. We read ``d`` as the distance still
+  to cover from the particle to the target, and ``t = d / v`` as the time to cover it:
+  ``cost = wd * d + wt * t`` and ``p_fitness = 1 / cost``. By default ``v`` is the
+  robot's constant speed (one cell per time unit), so ``t = d``; ``speed="particle"``
+  takes the length of the particle's last move (floored at ``V_FLOOR``) instead,
+  which makes gbest sticky: after one long move no short step beats it, and the
+  swarm stalls in doorways.
+* **Relocation.** A move ``x -> x'`` that meets an obstacle stops just before the first
+  contact and then *slides* along the face it met: it goes on by the remainder of the
+  move along x only or y only (whichever goes farther), cut at the next contact
+  (:meth:`FastGeometry.feasible_prefix`, exact). Stopping without the slide leaves
+  the paper variant stuck against the first obstacle on its straight line.
+* **The path.** A particle becomes the new gbest, and is appended to the path, only if
+  the straight segment from the previous gbest to it is feasible (otherwise the best
+  particle that is linked feasibly does), so the gbest sequence is a feasible
+  polyline; it must also move by more than ``MIN_STEP``. The target is *reached* when
+  a gbest sees it; the target closes the path.
+* **Termination.** The target reached; the iteration limit; or ``patience``
+  iterations without a new gbest ("the program could not find the path"): the
+  search gives up without a path (status ``no_path_found``), which is how a closed
+  environment ends when the pre-check is off (Table 6).
+
+The paper's own lengths (39.4558 on env1, 19 on env2) are sums of unit and diagonal
+steps, and its iteration counts close to the numbers of cells on its paths: its gbest
+points were evidently grid cells. Eqs. 9-14 do not say so; we keep real positions.
+
+The enhanced variant (the default) keeps the swarm, the equations, the relocation and
+the gbest path, and fixes what stops the paper variant from being useful:
+
+* **Geodesic error term.** The target in eqs. 13-14 is replaced by a *carrot* on the
+  geodesic distance field (:mod:`planners.fields`): of the points 0, 1, 2, 4, ...,
+  ``lookahead`` cells down the field from the particle's cell and from gbest's cell,
+  and the target itself, the one the particle sees that minimises
+  ``|x - c| + dist(c)`` (ties: the farthest down). That minimum is also the fitness distance ``d``: the length
+  of a real route, not a straight line through walls. The straight line leads into
+  dead ends; the field knows the way around, in mazes and on large maps alike.
+* **No detours.** A new gbest ``x`` must not lengthen the route: ``|g - x| + d(x) <=
+  d(g)`` (plus ``DETOUR_SLACK`` of the step). Greedy progress alone lets a far jump
+  into the wrong homotopy class win, which no smoothing can repair.
+* **Local start, regrouping.** The first move is the error-term move from the start
+  plus a velocity within one cell (not a jump anywhere on the map); after every
+  ``REGROUP_EVERY`` iterations without a new gbest the swarm regroups on gbest.
+* **Rectangle field.** Where no free cell centre lies in a passage (a large clearance),
+  the field is computed on the free elementary rectangles instead
+  (:func:`planners.fields.rect_graph`), whose connectivity is the free space's.
+* **Final refine pass** (:func:`planners.smoothing.refine`) pulls the gbest polyline
+  taut toward the any-angle optimum.
+
+Both variants check ``ctx.stop_reason()`` every iteration. A swarm has a path only once
+a gbest sees the target, so a deadline before that ends the search without one; a
+deadline reached before the final pass returns the unrefined path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from .context import SearchContext, SolverOutput
+from .fields import (
+    DistanceField,
+    FastGeometry,
+    as_fast,
+    distance_field,
+    rect_graph,
+    relocate_one,
+    scratch,
+    segment_free_one,
+)
+from .geometry import path_length
+from .params import bounded
+from .problem import Problem
+from .smoothing import refine
+from .termination import StopReason
+
+__all__ = ["DETOUR_SLACK", "REGROUP_EVERY", "VARIANTS", "V_FLOOR", "Params", "solve"]
+
+VARIANTS: tuple[str, ...] = ("enhanced", "paper")
+
+V_FLOOR = 0.1
+"""Slowest particle speed (cells per iteration) in ``t = d / v`` with ``speed="particle"``."""
+DETOUR_SLACK = 0.02
+"""Enhanced: a new gbest may lengthen the estimated route by this fraction of its step."""
+REGROUP_EVERY = 5
+"""Enhanced: stalled iterations after which the swarm regroups on gbest."""
+MIN_STEP = 1e-6
+"""A new gbest must lie farther than this (max norm) from the old one: creeping into a corner is no progress,
+and it keeps path points clear of the geometry's tolerance."""
+
+
+@dataclass(frozen=True)
+class Params:
+    """MPSO* parameters (defaults from the paper's section 5.2 where it gives them)."""
+
+    particles: int = bounded(5, 1, 1000, "swarm size (the paper tries 5, 10, 50, 100; 5 suffices there)")
+    iterations: int = bounded(1000, 1, 100_000, "iteration limit (the paper's runs end within ~35; its Table 6 uses 10, 50, 100)")
+    w: float = bounded(0.02, 0.0, 1.0, "inertia weight w of eqs. 9-10")
+    c1: float = bounded(2.0, 0.0, 4.0, "cognitive (self-confidence) factor c1 of eqs. 9-10")
+    c2: float = bounded(2.0, 0.0, 4.0, "social (swarm-confidence) factor c2 of eqs. 9-10")
+    wd: float = bounded(100.0, 1e-6, 1e6, "distance weight wd of eq. 6")
+    wt: float = bounded(1.0, 0.0, 1e6, "travel-time weight wt of eq. 6")
+    r_max: float = bounded(1.0, 0.0, 2.0, "the error term's random factor r is uniform in [0, r_max] (eqs. 11-12)")
+    patience: int = bounded(25, 1, 100_000, "give up after this many iterations without a new gbest")
+    lookahead: int = bounded(16, 1, 4096, "enhanced: farthest carrot, in cells down the distance field")
+    refine: bool = bounded(True, doc="enhanced: final shortcut/taut pass toward the any-angle optimum")
+    speed: str = bounded(
+        "robot",
+        choices=("robot", "particle"),
+        doc="v in eq. 8: the robot's constant speed (1 cell per time unit) or the particle's last move length",
+    )
+
+
+# --------------------------------------------------------------------------- guidance
+
+
+class _Guide:
+    """What the error term (eqs. 13-14) heads for and what the fitness distance measures.
+
+    ``geodesic=False`` is the paper's: straight toward the target. ``geodesic=True`` is the
+    enhanced one, on a distance field: of the nodes 0, 1, 2, 4, ... ``lookahead`` steps
+    down the field from the particle's node and from gbest's node, and the target, the one
+    the particle sees that minimises ``|x - c| + dist(c)`` (the length of a real route);
+    that minimum is the distance, and the farthest-down of its (near-)ties the carrot.
+    Sharing gbest's nodes keeps estimates consistent: a particle on the segment from gbest
+    to its carrot sees that carrot too, so its route estimate is no longer than gbest's.
+    """
+
+    def __init__(self, geo: FastGeometry, goal: NDArray[np.float64], field: DistanceField | None = None, lookahead: int = 1) -> None:
+        self.geo = geo
+        self.goal = goal
+        self.geodesic = field is not None
+        if field is None:
+            self.dist = np.zeros(0)
+            self.tables = np.zeros((0, 0), dtype=np.int64)
+            self.cx = self.cy = np.zeros(0)
+        else:
+            self.cx, self.cy = field.graph.cx, field.graph.cy
+            self.dist = np.ascontiguousarray(field.dist.ravel())
+            tables = [field.successor]  # tables[k][c]: the node 2**k steps down the field from c
+            while 2 ** len(tables) <= lookahead:
+                tables.append(tables[-1][tables[-1]])
+            self.tables = np.ascontiguousarray(np.stack(tables), dtype=np.int64)
+
+    @property
+    def args(self) -> tuple[Any, ...]:
+        """The guide's part of the kernels' arguments."""
+        return (self.geodesic, self.dist, self.tables, self.cx, self.cy, float(self.goal[0]), float(self.goal[1]), *self.geo.kernel_args)
+
+    def reaches(self, point: NDArray[np.float64]) -> bool:
+        """Whether the field has a finite value at a node that ``point`` sees."""
+        args = self.geo.kernel_args
+        return bool(np.isfinite(_own_node(float(point[0]), float(point[1]), self.dist, self.cx, self.cy, *args, *scratch(args[3], args[4]))[1]))
+
+    def evaluate(self, x: NDArray[np.float64], anchor: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Distance to cover, carrot, and whether the target is seen (geodesic only), per point."""
+        return _evaluate(np.ascontiguousarray(x, dtype=np.float64), float(anchor[0]), float(anchor[1]), *self.args)
+
+
+def _guide(geo: FastGeometry, start: NDArray[np.float64], goal: NDArray[np.float64], lookahead: int) -> _Guide | None:
+    """The geodesic guide on the cell-centre field, or on the elementary-rectangle field where
+    cell centres miss a gap (large clearance); None if neither reaches the start."""
+    g = (float(goal[0]), float(goal[1]))
+    for graph in (None, rect_graph(geo.geo)):
+        guide = _Guide(geo, goal, distance_field(geo.geo, g, graph), lookahead)
+        if guide.reaches(start):
+            return guide
+    return None
+
+
+@nb.njit(cache=True, nogil=True)
+def _own_node(
+    px: float, py: float, dist: Any, cx: Any, cy: Any, xs: Any, ys: Any, cov: Any, bx: Any, by: Any, tx: Any, ty: Any, ts: Any
+) -> tuple[int, float]:
+    """Of the four nodes around a point, the visible one with least ``dist + |x - node|``.
+
+    (The least one regardless of visibility if none is visible: a node behind a corner
+    or a pinch point must not be taken for the particle's own.)
+    """
+    w, h = cx.shape[0], cy.shape[0]
+    i0 = np.searchsorted(cx, px, side="right") - 1
+    j0 = np.searchsorted(cy, py, side="right") - 1
+    nodes = np.empty(4, dtype=np.int64)
+    vals = np.empty(4)
+    for m, (di, dj) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
+        i = min(max(i0 + di, 0), w - 1)
+        j = min(max(j0 + dj, 0), h - 1)
+        nodes[m] = j * w + i
+        vals[m] = dist[j * w + i] + np.hypot(px - cx[i], py - cy[j])
+    order = np.argsort(vals, kind="mergesort")
+    for k in order:
+        if not np.isfinite(vals[k]):
+            break
+        c = nodes[k]
+        if segment_free_one(px, py, cx[c % w], cy[c // w], xs, ys, cov, bx, by, tx, ty, ts):
+            return c, vals[k]
+    return nodes[order[0]], np.inf
+
+
+@nb.njit(cache=True, nogil=True)
+def _anchor_nodes(
+    ax: float, ay: float, geodesic: bool, dist: Any, tables: Any, cx: Any, cy: Any,
+    xs: Any, ys: Any, cov: Any, bx: Any, by: Any, tx: Any, ty: Any, ts: Any,
+) -> Any:
+    """gbest's node and the nodes 1, 2, 4, ... steps down from it (empty for the straight guide)."""
+    if not geodesic or np.isnan(ax):
+        return np.empty(0, dtype=np.int64)
+    nk = tables.shape[0]
+    out = np.empty(1 + nk, dtype=np.int64)
+    out[0] = _own_node(ax, ay, dist, cx, cy, xs, ys, cov, bx, by, tx, ty, ts)[0]
+    for k in range(nk):
+        out[1 + k] = tables[k, out[0]]
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _evaluate_one(
+    px: float, py: float, shared: Any, geodesic: bool, dist: Any, tables: Any, cx: Any, cy: Any, gx: float, gy: float,
+    xs: Any, ys: Any, cov: Any, bx: Any, by: Any, tx: Any, ty: Any, ts: Any,
+) -> tuple[float, float, float, bool]:
+    """One particle's distance to cover, carrot (x, y), and whether it sees the target (see :class:`_Guide`)."""
+    if not geodesic:
+        return np.hypot(px - gx, py - gy), gx, gy, False  # eqs. 13-14: straight for the target
+    if segment_free_one(px, py, gx, gy, xs, ys, cov, bx, by, tx, ty, ts):
+        return np.hypot(px - gx, py - gy), gx, gy, True  # the field is never shorter than the line
+    w = cx.shape[0]
+    nk = tables.shape[0]
+    own = _own_node(px, py, dist, cx, cy, xs, ys, cov, bx, by, tx, ty, ts)[0]
+    nc = 1 + nk + shared.shape[0]
+    cand = np.empty(nc, dtype=np.int64)
+    val = np.empty(nc)
+    cand[0] = own
+    for k in range(nk):
+        cand[1 + k] = tables[k, own]
+    for k in range(shared.shape[0]):
+        cand[1 + nk + k] = shared[k]
+    for k in range(nc):
+        c = cand[k]
+        val[k] = np.hypot(px - cx[c % w], py - cy[c // w]) + dist[c]
+    d = np.inf
+    far = -1
+    last = -1
+    for k in np.argsort(val, kind="mergesort"):
+        if not np.isfinite(val[k]) or (far >= 0 and val[k] > d + 1e-9 * (1.0 + d)):
+            break
+        c = cand[k]
+        if c == last:
+            continue
+        last = c
+        if segment_free_one(px, py, cx[c % w], cy[c // w], xs, ys, cov, bx, by, tx, ty, ts):
+            if far < 0:
+                d = val[k]
+            if far < 0 or dist[c] < dist[far]:
+                far = c
+    if far < 0:
+        return np.inf, cx[own % w], cy[own // w], False  # sees nothing: head for its own node
+    return d, cx[far % w], cy[far // w], False
+
+
+@nb.njit(cache=True, nogil=True)
+def _evaluate(
+    x: Any, ax: float, ay: float, geodesic: bool, dist: Any, tables: Any, cx: Any, cy: Any, gx: float, gy: float,
+    xs: Any, ys: Any, cov: Any, bx: Any, by: Any,
+) -> tuple[Any, Any, Any]:
+    """:func:`_evaluate_one` for each point, with the anchor (gbest) at ``(ax, ay)``."""
+    tx, ty, ts = scratch(bx, by)
+    shared = _anchor_nodes(ax, ay, geodesic, dist, tables, cx, cy, xs, ys, cov, bx, by, tx, ty, ts)
+    n = x.shape[0]
+    d = np.empty(n)
+    carrot = np.empty((n, 2))
+    sees = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        d[i], carrot[i, 0], carrot[i, 1], sees[i] = _evaluate_one(
+            x[i, 0], x[i, 1], shared, geodesic, dist, tables, cx, cy, gx, gy, xs, ys, cov, bx, by, tx, ty, ts
+        )
+    return d, carrot, sees
+
+
+# --------------------------------------------------------------------------- one iteration
+
+MOVE_EQS, MOVE_FIRST_PAPER, MOVE_FIRST_ENHANCED = 0, 1, 2
+
+
+@nb.njit(cache=True, nogil=True)
+def _iteration(
+    x: Any, v: Any, pbest: Any, pbest_cost: Any, carrot: Any, gbest: Any, gbest_cost: float, gbest_togo: float,
+    mode: int, r1: Any, r2: Any, r: Any, w: float, c1: float, c2: float, wd: float, wt: float, particle_speed: bool,
+    vmax: Any, no_detour: bool,
+    geodesic: bool, dist: Any, tables: Any, cx: Any, cy: Any, gx: float, gy: float,
+    xs: Any, ys: Any, cov: Any, bx: Any, by: Any,
+) -> tuple[int, float, bool, float]:
+    """Move, relocate, score every particle and update pbest (in place); pick the new gbest.
+
+    Returns the new gbest's index (-1 if none), its distance to cover, whether it sees the
+    target, and its speed. ``r1``, ``r2``, ``r`` have one column (one draw per particle)
+    or two (per particle and axis).
+    """
+    tx, ty, ts = scratch(bx, by)
+    shared = _anchor_nodes(gbest[0], gbest[1], geodesic, dist, tables, cx, cy, xs, ys, cov, bx, by, tx, ty, ts)
+    n = x.shape[0]
+    per_axis = r1.shape[1] == 2
+    cost = np.empty(n)
+    d = np.empty(n)
+    sees = np.zeros(n, dtype=np.bool_)
+    speed = np.ones(n)
+    target = np.empty(2)
+    for i in range(n):
+        for a in range(2):
+            ra = a if per_axis else 0
+            if mode == MOVE_EQS:
+                va = w * v[i, a] + c1 * r1[i, ra] * (pbest[i, a] - x[i, a]) + c2 * r2[i, ra] * (gbest[a] - x[i, a])  # eqs. 9-10
+                v[i, a] = min(max(va, -vmax[a]), vmax[a])
+                target[a] = x[i, a] + v[i, a] + r[i, ra] * (carrot[i, a] - x[i, a])  # eqs. 11-12, Error = target - x
+            elif mode == MOVE_FIRST_PAPER:
+                target[a] = x[i, a] + v[i, a]  # section 4.2: the first positions, random within the bounds
+            else:
+                target[a] = x[i, a] + v[i, a] + r[i, ra] * (carrot[i, a] - x[i, a])
+        # section 4.5: an infeasible move is relocated outside the obstacle
+        nx, ny = relocate_one(x[i, 0], x[i, 1], target[0], target[1], True, xs, ys, cov, bx, by, tx, ty, ts)
+        if particle_speed:
+            speed[i] = max(np.hypot(nx - x[i, 0], ny - x[i, 1]), V_FLOOR)
+        x[i, 0], x[i, 1] = nx, ny
+        d[i], carrot[i, 0], carrot[i, 1], sees[i] = _evaluate_one(
+            nx, ny, shared, geodesic, dist, tables, cx, cy, gx, gy, xs, ys, cov, bx, by, tx, ty, ts
+        )
+        cost[i] = wd * d[i] + wt * d[i] / speed[i]  # eq. 6 as a cost (p_fitness = 1 / cost); t = d / v, eq. 8
+        if cost[i] < pbest_cost[i]:
+            pbest[i, 0], pbest[i, 1] = nx, ny
+            pbest_cost[i] = cost[i]
+    # gbest: the best particle that improves on it, moved, (enhanced) is no detour, and is linked to it
+    for i in np.argsort(cost, kind="mergesort"):
+        if not cost[i] < gbest_cost:
+            break
+        if max(abs(x[i, 0] - gbest[0]), abs(x[i, 1] - gbest[1])) <= MIN_STEP:
+            continue
+        if no_detour:
+            step = np.hypot(x[i, 0] - gbest[0], x[i, 1] - gbest[1])
+            if step + d[i] > gbest_togo * (1 + 1e-12) + DETOUR_SLACK * step:
+                continue
+        if segment_free_one(gbest[0], gbest[1], x[i, 0], x[i, 1], xs, ys, cov, bx, by, tx, ty, ts):
+            seen = sees[i] if geodesic else segment_free_one(x[i, 0], x[i, 1], gx, gy, xs, ys, cov, bx, by, tx, ty, ts)
+            return i, d[i], seen, speed[i]
+    return -1, np.inf, False, 1.0
+
+
+# --------------------------------------------------------------------------- solver
+
+
+def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
+    """Run MPSO* (``ctx.variant`` ``"paper"`` or ``"enhanced"``): the gbest path, or None."""
+    geo = as_fast(problem.geometry)
+    rng = ctx.rng
+    start = np.array(problem.start, dtype=float)
+    goal = np.array(problem.goal, dtype=float)
+    enhanced = ctx.variant != "paper"
+    n = params.particles
+    per_axis = 1 if enhanced else 2  # columns of r1, r2, r: per particle, or per particle and axis
+
+    if geo.segments_free(start[None], goal[None])[0]:  # gbest = start already sees the target
+        path = np.array([start, goal])
+        ctx.end_iteration(path_length(path), n)
+        return SolverOutput(path)
+
+    guide = _Guide(geo, goal)
+    message = None
+    if enhanced:
+        geodesic = _guide(geo, start, goal, params.lookahead)
+        if geodesic is not None:
+            guide = geodesic
+        else:  # no route at all (only without the closed-environment pre-check)
+            message = "no distance field reaches the start; straight-line guidance used"
+
+    lo = np.array([geo.bounds[0], geo.bounds[2]])
+    hi = np.array([geo.bounds[1], geo.bounds[3]])
+    vmax = hi - lo
+    x = np.repeat(start[None], n, axis=0)
+    pbest = x.copy()
+    pbest_cost = np.full(n, np.inf)
+    gbest = start.copy()
+    gbest_cost = np.inf
+    d0, carrot0, _ = guide.evaluate(start[None], start)
+    gbest_togo = float(d0[0])  # route estimate from gbest (the no-detour reference)
+    carrot = np.repeat(carrot0, n, axis=0)
+    path = [start]
+    stall = 0
+    no_detour = enhanced and guide.geodesic
+
+    for it in range(params.iterations):
+        reason = ctx.stop_reason()
+        if reason is not None:
+            return SolverOutput(None, stopped=reason, message=message)
+        if it == 0 and not enhanced:
+            mode = MOVE_FIRST_PAPER
+            v = rng.uniform(lo - start, hi - start, size=(n, 2))  # section 4.2: random within the bounds
+            r1 = r2 = r = np.zeros((n, per_axis))
+        elif it == 0:
+            mode = MOVE_FIRST_ENHANCED  # enhanced: a local first move, with the error term
+            v = rng.uniform(-1.0, 1.0, size=(n, 2))
+            r1 = r2 = np.zeros((n, 1))
+            r = params.r_max * rng.random((n, 1))
+        else:
+            mode = MOVE_EQS
+            r1 = rng.random((n, per_axis))
+            r2 = rng.random((n, per_axis))
+            r = params.r_max * rng.random((n, per_axis))
+        j, d_j, seen, speed_j = _iteration(
+            x, v, pbest, pbest_cost, carrot, gbest, gbest_cost, gbest_togo,
+            mode, r1, r2, r, params.w, params.c1, params.c2, params.wd, params.wt, params.speed == "particle",
+            vmax, no_detour, *guide.args,
+        )
+        ctx.count(n)
+        if j >= 0:
+            gbest = x[j].copy()
+            gbest_togo = d_j
+            gbest_cost = params.wd * d_j + params.wt * d_j / speed_j
+            path.append(gbest)
+            stall = 0
+            if seen:
+                path.append(goal)
+                return _finish(geo, np.array(path), params, ctx, enhanced, message)
+            if guide.geodesic:
+                # Re-estimate gbest as the next candidates will be estimated (its own node's
+                # points shared), so the no-detour test compares like with like.
+                gbest_togo = float(guide.evaluate(gbest[None], gbest)[0][0])
+                gbest_cost = params.wd * gbest_togo + params.wt * gbest_togo / speed_j
+        else:
+            stall += 1
+            if stall >= params.patience:
+                ctx.end_iteration(None, n)
+                return SolverOutput(None, message=f"no new gbest in {params.patience} iterations: the swarm cannot progress")
+            if enhanced and stall % REGROUP_EVERY == 0:  # regroup the swarm on gbest
+                x = np.repeat(gbest[None], n, axis=0)
+                v = np.zeros((n, 2))
+                pbest = x.copy()
+                pbest_cost = np.full(n, gbest_cost)
+                carrot = np.repeat(guide.evaluate(gbest[None], gbest)[1], n, axis=0)
+        ctx.end_iteration(None, n)
+    return SolverOutput(None, message=f"iteration limit {params.iterations} reached before the target")
+
+
+def _finish(
+    geo: FastGeometry, path: NDArray[np.float64], params: Params, ctx: SearchContext, enhanced: bool, message: str | None
+) -> SolverOutput:
+    """Close the iteration that reached the target; the enhanced variant refines the path."""
+    if len(path) > 2 and np.abs(path[-1] - path[-2]).max() <= MIN_STEP and geo.segments_free(path[-3:-2], path[-1:])[0]:
+        path = np.delete(path, -2, axis=0)  # the last gbest sat on the target
+    if enhanced and params.refine:
+        reason = ctx.stop_reason()
+        if reason in (StopReason.DEADLINE, StopReason.CANCELLED):
+            ctx.end_iteration(path_length(path), params.particles)
+            return SolverOutput(path, stopped=reason, message=message)
+        refined = refine(geo, path)  # type: ignore[arg-type]  # FastGeometry answers exactly like Geometry
+        # keep the gbest path unless the refined one is a no longer, feasible path between the same ends
+        if (
+            len(refined) >= 2
+            and np.array_equal(refined[0], path[0])
+            and np.array_equal(refined[-1], path[-1])
+            and path_length(refined) <= path_length(path)
+            and geo.path_free(refined)
+        ):
+            path = refined
+    ctx.end_iteration(path_length(path), params.particles)
+    return SolverOutput(path, message=message)
