@@ -100,6 +100,9 @@ class Geometry:
         covered = np.ones((len(self.ys) + 1, len(self.xs) + 1), dtype=bool)
         if len(self.xs) < 2 or len(self.ys) < 2:
             return covered
+        if d == 0.0:
+            covered[1:-1, 1:-1] = grid  # the lines are the cell edges: rectangles are the cells
+            return covered
         mx = (self.xs[:-1] + self.xs[1:]) / 2
         my = (self.ys[:-1] + self.ys[1:]) / 2
         ilo, ihi = _covering_range(mx, d, w)
