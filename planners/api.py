@@ -69,7 +69,7 @@ def plan(
     >>> from planners import Problem, plan
     >>> p = Problem.create([[0, 0, 0], [0, 1, 0], [0, 0, 0]], (0, 0), (2, 2))
     >>> round(plan(p, "exact").length, 4)
-    2.8284
+    3.1623
     """
     spec = get_algorithm(algorithm)
     variant = spec.check_variant(variant)

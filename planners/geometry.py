@@ -177,7 +177,6 @@ class Geometry:
         """
         p = np.asarray(p, dtype=float).reshape(-1, 2)
         q = np.asarray(q, dtype=float).reshape(-1, 2)
-        n = len(p)
         ok = self.points_free(p) & self.points_free(q)
         todo = np.nonzero(ok)[0]
         if len(todo) == 0:
