@@ -1,0 +1,126 @@
+"""The FastAPI app factory: settings in, a running service out (lifespan does the wiring)."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from alembic.runtime.migration import MigrationContext
+from alembic.script import ScriptDirectory
+from fastapi import FastAPI
+
+from planners import ALGORITHMS, get_algorithm
+
+from .bodylimit import BodyLimit
+from .catalog import Catalog
+from .db import make_engine
+from .docs import install_docs
+from .errors import install_error_handlers
+from .migrate import alembic_config
+from .openapi import install_openapi
+from .queue import create_queue
+from .routes import algorithms, health, jobs, maps, plan
+from .settings import Settings, get_settings
+from .state import AppState
+from .store import Store
+
+__all__ = ["create_app"]
+
+log = logging.getLogger("gridplan.app")
+
+DESCRIPTION = """\
+Path planning for mobile robots on occupancy grids: the paper's **MGA\\*** and **MPSO\\***
+and exact baselines (A\\*, Theta\\*, visibility graph).
+
+`POST /plan` with a map (inline grid, stored id, or preset), a start and a goal. Every job
+is stored before it is planned and survives a restart. Errors are RFC 9457
+`application/problem+json` with a stable `code`.
+"""
+
+TAGS = [
+    {
+        "name": "plan",
+        "description": "Submit a planning job and (by default) wait for its result.",
+    },
+    {"name": "jobs", "description": "Planning jobs: read, list, cancel."},
+    {
+        "name": "maps",
+        "description": "Grids stored by content hash, and the paper's presets.",
+    },
+    {
+        "name": "algorithms",
+        "description": "Available planners, variants and parameter bounds.",
+    },
+    {"name": "health", "description": "Liveness and readiness probes."},
+]
+
+
+def _check_schema(engine: object, url: str) -> None:
+    """Refuse to start on a database that is not at the migrations' head."""
+    head = ScriptDirectory.from_config(alembic_config(url)).get_current_head()
+    with engine.connect() as conn:  # type: ignore[attr-defined]
+        current = MigrationContext.configure(conn).get_current_revision()
+    if current != head:
+        raise RuntimeError(f"database schema is at {current!r}, the code needs {head!r}: run `gridplan db upgrade`")
+
+
+def _import_algorithms() -> None:
+    """Import every planner module now, not on the first request that names it."""
+    for name in ALGORITHMS:
+        try:
+            get_algorithm(name)
+        except Exception:  # a broken module disables its algorithm, not the service
+            log.exception("algorithm %s is not available", name)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the app; nothing starts until the ASGI lifespan runs."""
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        engine = make_engine(settings.database_url, sqlite_synchronous=settings.sqlite_synchronous)
+        await asyncio.to_thread(_check_schema, engine, settings.database_url)
+        await asyncio.to_thread(_import_algorithms)
+        store = Store(
+            engine,
+            threaded_writes=not settings.is_sqlite or settings.sqlite_synchronous == "FULL",
+        )
+        store.writer.start(asyncio.get_running_loop())
+        catalog = Catalog(
+            store.find_map,
+            max_cells=settings.max_cells,
+            capacity=settings.map_cache_size,
+        )
+        for packed in await asyncio.to_thread(catalog.load_presets):
+            await store.insert_map(packed)
+            catalog.mark_persisted(packed.id)
+        queue = create_queue(settings, store, catalog.find)
+        app.state.gridplan = AppState(settings, store, catalog, queue)
+        await queue.start()
+        try:
+            await queue.recover()
+            yield
+        finally:
+            await queue.stop()
+            store.writer.stop()
+            engine.dispose()
+
+    app = FastAPI(
+        title="gridplan",
+        version="0.1.0",
+        description=DESCRIPTION,
+        openapi_tags=TAGS,
+        docs_url=None,
+        redoc_url=None,
+        lifespan=lifespan,
+    )
+    install_error_handlers(app)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    for r in (plan.router, jobs.router, maps.router, algorithms.router, health.router):
+        app.include_router(r)
+    install_docs(app)
+    install_openapi(app)
+    return app

@@ -1,0 +1,100 @@
+"""``gridplan``: serve the API, migrate the database, plan from the command line.
+
+* ``gridplan serve [--host H] [--port P]`` applies the migrations, then runs uvicorn;
+* ``gridplan db upgrade [REV]`` / ``db downgrade REV`` / ``db current``;
+* ``gridplan plan …`` is the planners' own CLI (``planners/cli.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+from collections.abc import Sequence
+
+__all__ = ["build_parser", "main"]
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from . import migrate
+    from .settings import get_settings
+
+    settings = get_settings()
+    host = args.host or settings.host
+    port = settings.port if args.port is None else args.port
+    migrate.upgrade(settings.database_url)
+    uvicorn.run(
+        "service.app:create_app",
+        factory=True,
+        host=host,
+        port=port,
+        log_level=settings.log_level,
+        access_log=settings.access_log,
+        timeout_graceful_shutdown=5,
+    )
+    return 0
+
+
+def _db(args: argparse.Namespace) -> int:
+    from . import migrate
+    from .settings import get_settings
+
+    url = args.url or get_settings().database_url
+    if args.db_command == "upgrade":
+        migrate.upgrade(url, args.revision)
+    elif args.db_command == "downgrade":
+        migrate.downgrade(url, args.revision)
+    else:
+        migrate.current(url)
+    return 0
+
+
+def _plan_unavailable(args: argparse.Namespace) -> int:
+    print(
+        "gridplan plan: the planners' command line (planners/cli.py) is not installed in this build",
+        file=sys.stderr,
+    )
+    return 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="gridplan",
+        description="Path planning for mobile robots: the gridplan service and planners.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    serve = sub.add_parser("serve", help="apply the database migrations and serve the HTTP API")
+    serve.add_argument("--host", help="bind address (default: GRIDPLAN_HOST or 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="bind port (default: GRIDPLAN_PORT or 8000)")
+    serve.set_defaults(func=_serve)
+
+    db = sub.add_parser("db", help="database migrations (Alembic)")
+    db.add_argument("--url", help="database URL (default: GRIDPLAN_DATABASE_URL)")
+    dbsub = db.add_subparsers(dest="db_command", required=True, metavar="ACTION")
+    up = dbsub.add_parser("upgrade", help="migrate up (to head by default)")
+    up.add_argument("revision", nargs="?", default="head")
+    down = dbsub.add_parser("downgrade", help="migrate down to REV (e.g. base, -1)")
+    down.add_argument("revision")
+    dbsub.add_parser("current", help="show the database's revision")
+    db.set_defaults(func=_db)
+
+    if importlib.util.find_spec("planners.cli") is not None:
+        importlib.import_module("planners.cli").register(sub)
+    else:
+        p = sub.add_parser("plan", help="plan a path (needs planners/cli.py)")
+        p.add_argument("rest", nargs=argparse.REMAINDER)
+        p.set_defaults(func=_plan_unavailable)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,22 @@
+"""Job queue backends, chosen by ``GRIDPLAN_QUEUE``: ``local`` (a process pool in the
+API process) now; a distributed backend plugs in beside it through :class:`JobQueue`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from ..maps import PackedMap
+from ..settings import Settings
+from ..store import Store
+from .base import JobQueue, Reservation
+
+__all__ = ["JobQueue", "Reservation", "create_queue"]
+
+
+def create_queue(settings: Settings, store: Store, find_map: Callable[[str], PackedMap | None]) -> JobQueue:
+    """The backend named by ``settings.queue``."""
+    if settings.queue == "local":
+        from .local import LocalQueue
+
+        return LocalQueue(settings, store, find_map)
+    raise RuntimeError(f"GRIDPLAN_QUEUE={settings.queue!r} is not available in this version; use 'local'")

@@ -1,0 +1,313 @@
+"""The ``local`` backend: a pool of worker processes driven from the event loop.
+
+Why not ``concurrent.futures.ProcessPoolExecutor``: when one of its workers dies the
+whole pool breaks and every pending job fails with it. Here each worker has its own
+pipe and runs one job at a time, so the parent always knows which job a dead worker
+held (that job fails with ``worker_lost``; the others go on) and can replace the worker.
+
+The loop watches each worker's pipe and process sentinel (``add_reader``): no threads,
+no polling. Cancel and deadline overrun use a shared integer per worker, polled by the
+planner through ``Termination.cancel``; a worker that does not stop within
+``kill_grace_s`` is killed and replaced.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing as mp
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from typing import Any
+
+from ..jobspec import JobSpec, Outcome
+from ..maps import PackedMap
+from ..models import utcnow
+from ..worker import MapLRU, worker_main
+from .base import JobQueue
+
+__all__ = ["LocalQueue"]
+
+log = logging.getLogger("gridplan.pool")
+
+
+@dataclass
+class _Running:
+    seq: int
+    spec: JobSpec
+    timers: list[asyncio.TimerHandle] = field(default_factory=list)
+    killed_for: str | None = None
+    """Why the parent killed the worker: ``deadline_exceeded`` or ``cancelled``."""
+
+
+@dataclass(eq=False)
+class _Worker:
+    proc: Any
+    conn: Connection
+    cancel_seq: Any
+    lru: MapLRU
+    ready: bool = False
+    dead: bool = False
+    running: _Running | None = None
+    algorithms: list[str] = field(default_factory=list)
+
+
+class LocalQueue(JobQueue):
+    name = "local"
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._ctx = mp.get_context(self.settings.pool_context)
+        self._workers: list[_Worker] = []
+        self._pending: OrderedDict[str, tuple[JobSpec, PackedMap]] = OrderedDict()
+        self._seq = 0
+        self._stopping = False
+        self._early_deaths = 0
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._tasks: set[asyncio.Task[Any]] = set()
+        self.algorithms: list[str] = []
+
+    # -- lifecycle -----------------------------------------------------------------------
+
+    async def start(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        if self.settings.pool_context == "forkserver":
+            self._ctx.set_forkserver_preload(["service.preload" if self.settings.warmup else "service.worker"])
+        for _ in range(self.settings.workers):
+            self._spawn()
+
+    async def stop(self) -> None:
+        """Stop the workers; a job still running stays ``running`` in the database and
+        is recovered by the next start (it is not cancelled)."""
+        self._stopping = True
+        for w in self._workers:
+            try:
+                w.conn.send(None)
+            except OSError:
+                pass
+        for _ in range(30):
+            if all(not w.proc.is_alive() for w in self._workers):
+                break
+            await asyncio.sleep(0.1)
+        for w in list(self._workers):
+            if w.proc.is_alive():
+                w.proc.kill()
+            self._detach(w)
+            w.proc.join(timeout=1)
+        self._workers.clear()
+
+    def _spawn(self) -> None:
+        assert self._loop is not None
+        parent, child = self._ctx.Pipe(duplex=True)
+        cancel_seq = self._ctx.RawValue("q", 0)
+        options = {
+            "warmup": self.settings.warmup,
+            "map_cache_size": self.settings.map_cache_size,
+            "log_level": self.settings.log_level,
+        }
+        proc = self._ctx.Process(
+            target=worker_main,
+            args=(child, cancel_seq, options),
+            name="gridplan-worker",
+            daemon=True,
+        )
+        proc.start()
+        child.close()
+        w = _Worker(proc, parent, cancel_seq, MapLRU(self.settings.map_cache_size))
+        self._workers.append(w)
+        self._loop.add_reader(parent.fileno(), self._on_message, w)
+        self._loop.add_reader(proc.sentinel, self._on_exit, w)
+
+    def _detach(self, w: _Worker) -> None:
+        if self._loop is not None and not w.dead:
+            for fd in (w.conn.fileno(), w.proc.sentinel):
+                try:
+                    self._loop.remove_reader(fd)
+                except (ValueError, OSError):
+                    pass
+        w.dead = True
+        try:
+            w.conn.close()
+        except OSError:
+            pass
+
+    # -- queue ---------------------------------------------------------------------------
+
+    def depth(self) -> int:
+        return len(self._pending)
+
+    def _enqueue(self, spec: JobSpec, packed: PackedMap) -> None:
+        self._pending[spec.job_id] = (spec, packed)
+        self._dispatch()
+
+    def _dispatch(self) -> None:
+        if self._stopping:
+            return
+        for w in list(self._workers):  # _send may drop a worker that just died
+            if not self._pending:
+                return
+            if w.ready and not w.dead and w.running is None:
+                _, (spec, packed) = self._pending.popitem(last=False)
+                self._send(w, spec, packed)
+
+    def _send(self, w: _Worker, spec: JobSpec, packed: PackedMap) -> None:
+        assert self._loop is not None
+        self._seq += 1
+        seq = self._seq
+        missing, _ = w.lru.touch(spec.map_id)
+        cells = (packed.width, packed.height, packed.cells) if missing else None
+        started = utcnow()  # before the send: the woken worker may run before this process does
+        try:
+            w.conn.send(("job", seq, spec.to_dict(), cells))
+        except OSError:
+            # the worker just died: keep the job, first in line
+            self._pending[spec.job_id] = (spec, packed)
+            self._pending.move_to_end(spec.job_id, last=False)
+            self._on_exit(w)
+            return
+        run = _Running(seq, spec)
+        run.timers.append(
+            self._loop.call_later(
+                spec.timeout_s + self.settings.kill_grace_s,
+                self._kill,
+                w,
+                seq,
+                "deadline_exceeded",
+            )
+        )
+        w.running = run
+        self._watch(self.store.mark_running(spec.job_id, started))
+        self._started(spec.job_id, started)
+
+    def _stop_job(self, job_id: str) -> None:
+        if self._pending.pop(job_id, None) is not None:
+            return
+        for w in self._workers:
+            run = w.running
+            if run is not None and run.spec.job_id == job_id:
+                w.cancel_seq.value = run.seq
+                assert self._loop is not None
+                run.timers.append(
+                    self._loop.call_later(self.settings.kill_grace_s, self._kill, w, run.seq, "cancelled")
+                )
+
+    def _kill(self, w: _Worker, seq: int, why: str) -> None:
+        run = w.running
+        if run is None or run.seq != seq or w.dead:
+            return
+        log.warning(
+            "worker %s did not stop job %s (%s) in time: killing it",
+            w.proc.pid,
+            run.spec.job_id,
+            why,
+        )
+        run.killed_for = why
+        w.proc.kill()
+
+    # -- events from workers -------------------------------------------------------------
+
+    def _on_message(self, w: _Worker) -> None:
+        try:
+            msg = w.conn.recv()
+        except (EOFError, OSError):
+            self._on_exit(w)
+            return
+        kind = msg[0]
+        if kind == "done":
+            _, seq, outcome = msg
+            run = w.running
+            if run is None or run.seq != seq:
+                return
+            for t in run.timers:
+                t.cancel()
+            w.running = None
+            self._dispatch()
+            if not self._stopping:
+                self._spawn_task(self._finish(run.spec.job_id, Outcome(**outcome)))
+        elif kind == "ready":
+            w.ready, w.algorithms = True, list(msg[2])
+            self.algorithms = w.algorithms
+            self._early_deaths = 0
+            self._dispatch()
+
+    def _on_exit(self, w: _Worker) -> None:
+        if w.dead:
+            return
+        was_ready = w.ready
+        self._detach(w)
+        w.proc.join(timeout=0.1)
+        self._workers.remove(w)
+        run = w.running
+        if run is not None and not self._stopping:
+            for t in run.timers:
+                t.cancel()
+            if run.killed_for == "deadline_exceeded":
+                self._spawn_task(
+                    self._fail(
+                        run.spec.job_id,
+                        "deadline_exceeded",
+                        f"the planner did not stop within {self.settings.kill_grace_s} s of its {run.spec.timeout_s} s deadline; its worker was replaced",
+                    )
+                )
+            elif run.killed_for != "cancelled":  # a cancelled job is already final
+                log.error(
+                    "worker %s running job %s died (exit code %s)",
+                    w.proc.pid,
+                    run.spec.job_id,
+                    w.proc.exitcode,
+                )
+                self._spawn_task(
+                    self._fail(
+                        run.spec.job_id,
+                        "worker_lost",
+                        f"the worker process running this job exited unexpectedly (exit code {w.proc.exitcode})",
+                    )
+                )
+        if self._stopping:
+            return
+        if not was_ready:
+            self._early_deaths += 1
+        delay = 0.0 if was_ready else min(30.0, 0.5 * 2 ** min(self._early_deaths, 6))
+        assert self._loop is not None
+        self._loop.call_later(delay, self._respawn)
+
+    def _respawn(self) -> None:
+        if not self._stopping and len(self._workers) < self.settings.workers:
+            self._spawn()
+
+    # -- helpers -------------------------------------------------------------------------
+
+    def _spawn_task(self, coro: Any) -> None:
+        task = asyncio.ensure_future(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
+    @staticmethod
+    def _watch(fut: asyncio.Future[Any]) -> None:
+        def done(f: asyncio.Future[Any]) -> None:
+            if not f.cancelled() and f.exception() is not None:
+                log.error("database write failed: %r", f.exception())
+
+        fut.add_done_callback(done)
+
+    def health(self) -> dict[str, Any]:
+        ready = [w for w in self._workers if w.ready and not w.dead]
+        return {
+            "backend": self.name,
+            "ready": bool(ready) and not self._stopping,
+            "size": self.settings.workers,
+            "alive": sum(1 for w in self._workers if not w.dead),
+            "ready_workers": len(ready),
+            "busy": sum(1 for w in self._workers if w.running is not None),
+            "queued": len(self._pending),
+            "algorithms": self.algorithms,
+            "workers": [
+                {
+                    "pid": w.proc.pid,
+                    "ready": w.ready,
+                    "job_id": w.running.spec.job_id if w.running else None,
+                }
+                for w in self._workers
+            ],
+        }

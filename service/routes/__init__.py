@@ -1,0 +1,1 @@
+"""Thin routers, one per domain; the work happens in intake, store and queue."""

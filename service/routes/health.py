@@ -1,0 +1,41 @@
+"""Liveness and readiness probes."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from fastapi.concurrency import run_in_threadpool
+
+from ..deps import StateDep
+from ..errors import NotReady
+from ..openapi import problem_responses
+from ..schemas import Health, Readiness
+
+router = APIRouter(tags=["health"])
+
+
+@router.get(
+    "/healthz",
+    response_model=Health,
+    summary="Liveness",
+    description="The process answers.",
+)
+async def healthz() -> Health:
+    return Health(status="ok")
+
+
+@router.get(
+    "/readyz",
+    response_model=Readiness,
+    summary="Readiness",
+    description="The database answers and the worker pool has a ready worker; 503 `not_ready` otherwise.",
+    responses=problem_responses(503),
+)
+async def readyz(state: StateDep) -> Readiness:
+    try:
+        db_ok = await run_in_threadpool(state.store.ping)
+    except Exception:  # noqa: BLE001 - any database failure means "not ready"
+        db_ok = False
+    pool = state.queue.health()
+    if not (db_ok and pool["ready"]):
+        raise NotReady("the service is not ready", database=db_ok, pool=pool)
+    return Readiness(status="ready", database=db_ok, pool=pool)

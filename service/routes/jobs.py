@@ -1,0 +1,91 @@
+"""The job resource: read one, list (filtered, paginated), cancel."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, Response
+from fastapi.concurrency import run_in_threadpool
+
+from ..deps import QueueDep, StoreDep
+from ..errors import JobFinished, NotFound
+from ..openapi import problem_responses
+from ..schemas import AlgorithmName, Job, JobPage, JobStatusName
+from .responses import json_response
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+JobId = Annotated[str, Path(max_length=64, description="The job's id (from POST /plan).")]
+
+
+@router.get(
+    "",
+    response_model=JobPage,
+    summary="List jobs",
+    description="Newest first. Filter by status (repeatable), algorithm, map id or preset; page with `limit` and `offset`.",
+    responses=problem_responses(422),
+)
+async def list_jobs(
+    store: StoreDep,
+    status: Annotated[list[JobStatusName] | None, Query(description="Keep jobs in these states.")] = None,
+    algorithm: Annotated[AlgorithmName | None, Query()] = None,
+    map_id: Annotated[str | None, Query(max_length=64)] = None,
+    preset: Annotated[str | None, Query(max_length=64)] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
+) -> Response:
+    rows, total = await run_in_threadpool(
+        store.list_jobs,
+        status=status or (),
+        algorithm=algorithm,
+        map_id=map_id,
+        preset=preset,
+        limit=limit,
+        offset=offset,
+    )
+    return json_response(
+        JobPage(
+            items=[Job.from_row(r) for r in rows],
+            total=total,
+            limit=limit,
+            offset=offset,
+        )
+    )
+
+
+@router.get(
+    "/{job_id}",
+    response_model=Job,
+    summary="Get a job",
+    description="The job's state, result, error and timings.",
+    responses=problem_responses(404, 422),
+)
+async def get_job(job_id: JobId, store: StoreDep) -> Response:
+    row = await run_in_threadpool(store.get_job, job_id)
+    if row is None:
+        raise NotFound(f"no job with id {job_id!r}")
+    return json_response(Job.from_row(row))
+
+
+@router.delete(
+    "/{job_id}",
+    response_model=Job,
+    summary="Cancel a job",
+    description=(
+        "Cancels a queued or running job: the stored job says `cancelled` at once and a running planner "
+        "is stopped (its worker is replaced if it does not stop within the grace period). "
+        "A job that already finished answers 409 `job_finished`."
+    ),
+    responses=problem_responses(404, 409, 422),
+)
+async def cancel_job(job_id: JobId, queue: QueueDep) -> Response:
+    changed, row = await queue.cancel(job_id)
+    if row is None:
+        raise NotFound(f"no job with id {job_id!r}")
+    if not changed:
+        raise JobFinished(
+            f"job {job_id} already finished as {row['status']}",
+            job_id=job_id,
+            job_status=row["status"],
+        )
+    return json_response(Job.from_row(row))

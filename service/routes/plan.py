@@ -1,0 +1,134 @@
+"""POST /plan: validate, write the job as ``queued``, hand it to the pool, wait (bounded)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Body, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+
+from planners import InvalidParameter
+
+from ..deps import StateDep
+from ..errors import ClosedEnvironment
+from ..intake import is_cheap, take_in
+from ..jobs import new_job_row
+from ..models import utcnow
+from ..openapi import problem_responses
+from ..schemas import Job, PlanRequest
+from .responses import json_response
+
+router = APIRouter(tags=["plan"])
+
+EXAMPLES: dict[str, dict[str, Any]] = {
+    "paper-env1": {
+        "summary": "MPSO* on paper-env1 (the preset's own start and goal)",
+        "value": {"map": {"preset": "paper-env1"}, "algorithm": "mpso", "seed": 1},
+    },
+    "paper-env2": {
+        "summary": "MGA* on paper-env2, paper variant, 5 s deadline",
+        "value": {
+            "map": {"preset": "paper-env2"},
+            "algorithm": "mga",
+            "variant": "paper",
+            "timeout_s": 5,
+            "seed": 1,
+        },
+    },
+    "paper-env1-closed": {
+        "summary": "A closed environment: answers 422 closed_environment with the job id",
+        "value": {"map": {"preset": "paper-env1-closed"}, "algorithm": "mpso"},
+    },
+    "paper-env2-closed": {
+        "summary": "The second closed environment, with the exact planner",
+        "value": {"map": {"preset": "paper-env2-closed"}, "algorithm": "exact"},
+    },
+    "inline": {
+        "summary": "An inline grid with A* and a safety distance",
+        "value": {
+            "map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]},
+            "start": [0, 0],
+            "goal": [3, 2],
+            "algorithm": "astar",
+            "clearance": 0.1,
+        },
+    },
+    "stored": {
+        "summary": "A map stored with POST /maps, by id",
+        "value": {
+            "map": {"id": "<id from POST /maps>"},
+            "start": [0, 0],
+            "goal": [3, 2],
+            "algorithm": "thetastar",
+        },
+    },
+}
+
+
+@router.post(
+    "/plan",
+    response_model=Job,
+    summary="Plan a path",
+    description=(
+        "Validates the request, stores the job as `queued` in the same transaction that accepts it, "
+        "and hands it to the worker pool. Waits up to `wait` seconds: **200** with the finished job "
+        "(`succeeded` with a path, or `failed`/`cancelled` with an error), or **202** with the job so far "
+        "and a `Location` header to poll. A closed environment answers **422** `closed_environment` "
+        "with the stored job's id. Bad input stores nothing."
+    ),
+    responses={
+        202: {
+            "model": Job,
+            "description": "Accepted; still queued or running. Poll `Location`.",
+            "headers": {
+                "Location": {
+                    "schema": {"type": "string"},
+                    "description": "The job's URL.",
+                }
+            },
+        },
+        **problem_responses(400, 404, 413, 422, 503),
+    },
+)
+async def post_plan(
+    body: Annotated[PlanRequest, Body(openapi_examples=EXAMPLES)],
+    request: Request,
+    state: StateDep,
+    wait: Annotated[
+        float | None,
+        Query(
+            ge=0,
+            allow_inf_nan=False,
+            description="Seconds to wait for the job (default 10, at most the `max_wait_s` setting); 0 answers 202 at once.",
+        ),
+    ] = None,
+) -> Response:
+    settings = state.settings
+    wait_s = settings.default_wait_s if wait is None else wait
+    if wait_s > settings.max_wait_s:
+        raise InvalidParameter(
+            f"wait must be at most {settings.max_wait_s} s, got {wait_s}",
+            details={"parameter": "wait"},
+        )
+    if is_cheap(body, state.catalog):
+        intake = take_in(body, settings, state.catalog)
+    else:
+        intake = await run_in_threadpool(take_in, body, settings, state.catalog)
+    spec = intake.spec
+    with state.queue.reserve() as slot:
+        row = new_job_row(spec, intake.preset, utcnow())
+        new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
+        await state.store.insert_job(row, new_map)
+        state.catalog.mark_persisted(spec.map_id)
+        state.queue.submit(spec, intake.packed, slot, row=row)
+    location = f"{request.scope.get('root_path', '')}/jobs/{spec.job_id}"
+    done = await state.queue.wait(spec.job_id, wait_s) if wait_s > 0 else None
+    if done is None:
+        return json_response(Job.from_row(row), 202, {"Location": location})
+    if done["error_code"] == "closed_environment":
+        raise ClosedEnvironment(
+            done["error_message"] or "no feasible path exists",
+            headers={"Location": location},
+            job_id=spec.job_id,
+        )
+    return json_response(Job.from_row(done), 200, {"Location": location})

@@ -1,0 +1,306 @@
+"""The API's pydantic schemas (request and response families), apart from the tables.
+
+Numbers are strict (``"1"`` and ``true`` are not numbers here) and finite (NaN and
+infinities are refused); unknown fields are refused, so a typo is an error, not a
+silently ignored option.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, StrictBool, Tag
+
+from planners import ALGORITHMS
+from planners.presets import PRESET_NAMES
+
+__all__ = [
+    "AlgorithmInfo",
+    "Grid",
+    "Health",
+    "InlineMap",
+    "Job",
+    "JobError",
+    "JobPage",
+    "JobResult",
+    "JobTimings",
+    "MapCreate",
+    "MapDetail",
+    "MapInfo",
+    "MapRef",
+    "PlanRequest",
+    "Point",
+    "PresetInfo",
+    "PresetMap",
+    "Problem",
+    "Readiness",
+    "StoredMap",
+]
+
+SEED_MAX = 2**32 - 1
+
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Point = Annotated[
+    tuple[Number, Number],
+    Field(description="`[x, y]` in cell units; x is the column, y the row."),
+]
+# 0 or 1 (JSON's 0.0 and 1.0 are the same numbers), or a boolean.
+Cell = StrictBool | Annotated[float, Field(strict=True, ge=0, le=1, multiple_of=1)]
+Grid = Annotated[
+    list[Annotated[list[Cell], Field(min_length=1)]],
+    Field(
+        min_length=1,
+        description="Rows of cells, row 0 first: `grid[y][x]`; 1 (or true) is blocked, 0 free. All rows the same length.",
+    ),
+]
+AlgorithmName = Literal[ALGORITHMS]  # type: ignore[valid-type]
+PresetName = Literal[PRESET_NAMES]  # type: ignore[valid-type]
+JobStatusName = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class InlineMap(_Strict):
+    """A grid sent with the request (stored under its content hash)."""
+
+    grid: Grid
+
+
+class StoredMap(_Strict):
+    """A map stored earlier with `POST /maps`."""
+
+    id: Annotated[
+        str,
+        Field(
+            min_length=1,
+            max_length=64,
+            description="The map id returned by `POST /maps`.",
+        ),
+    ]
+
+
+class PresetMap(_Strict):
+    """One of the paper's environments (`GET /presets`)."""
+
+    preset: PresetName
+
+
+def _map_kind(value: Any) -> str | None:
+    """Which map form a request uses, by the key it has (``grid``, ``id`` or ``preset``)."""
+    keys = (
+        value.keys()
+        if isinstance(value, Mapping)
+        else (set(type(value).model_fields) if isinstance(value, BaseModel) else ())
+    )
+    for kind in ("grid", "id", "preset"):
+        if kind in keys:
+            return kind
+    return None
+
+
+MapRef = Annotated[
+    Annotated[InlineMap, Tag("grid")] | Annotated[StoredMap, Tag("id")] | Annotated[PresetMap, Tag("preset")],
+    Discriminator(
+        _map_kind,
+        custom_error_type="invalid_map",
+        custom_error_message="map must have one of the keys grid, id or preset",
+    ),
+]
+
+
+class PlanRequest(_Strict):
+    """A planning request: a map, two points, an algorithm and its settings."""
+
+    map: MapRef
+    start: Point | None = Field(None, description="Start point; optional for a preset (its own is used).")
+    goal: Point | None = Field(None, description="Goal point; optional for a preset (its own is used).")
+    algorithm: AlgorithmName = Field(
+        "mpso",
+        description="`mga`, `mpso` (the paper's MGA* and MPSO*), or the baselines `astar`, `thetastar`, `exact`.",
+    )
+    variant: Annotated[str, Field(max_length=32)] | None = Field(
+        None,
+        description="`enhanced` (default) or `paper` for mga/mpso; baselines have none (`GET /algorithms`).",
+    )
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="Algorithm parameters; names and bounds in `GET /algorithms`.",
+    )
+    clearance: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] = Field(
+        0.0, description="Safety distance d >= 0 in cell units."
+    )
+    seed: Annotated[int, Field(strict=True, ge=0, le=SEED_MAX)] | None = Field(
+        None, description="Random seed; generated and stored when absent."
+    )
+    timeout_s: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] | None = Field(
+        None,
+        description="Planning deadline in seconds (anytime planners return their best path at the deadline).",
+    )
+
+
+class JobResult(BaseModel):
+    """What the planner produced."""
+
+    planner_status: str = Field(description="The planner's own status: solved, deadline_reached, closed_environment, …")
+    path: list[tuple[float, float]] | None
+    length: float | None
+    feasible: bool
+    iterations: int
+    evaluations: int
+    best_length_history: list[float | None]
+    population_sizes: list[int]
+
+
+class JobError(BaseModel):
+    code: str
+    message: str
+
+
+class JobTimings(BaseModel):
+    created_at: dt.datetime
+    started_at: dt.datetime | None
+    finished_at: dt.datetime | None
+    queue_s: float | None = Field(description="From accepted to handed to a worker.")
+    planning_s: float | None = Field(description="Inside the planner.")
+    total_s: float | None = Field(description="From accepted to finished.")
+
+
+class Job(BaseModel):
+    """A planning job, from `queued` to a terminal state."""
+
+    id: str
+    status: JobStatusName
+    algorithm: str
+    variant: str | None
+    seed: int
+    params: dict[str, Any]
+    map_id: str
+    preset: str | None
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    clearance: float
+    timeout_s: float
+    attempts: int
+    result: JobResult | None
+    error: JobError | None
+    timings: JobTimings
+
+    @classmethod
+    def from_row(cls, row: Mapping[str, Any]) -> Job:
+        created, started, finished = (
+            row["created_at"],
+            row["started_at"],
+            row["finished_at"],
+        )
+        res = row["result"]
+        return cls(
+            id=row["id"],
+            status=row["status"],
+            algorithm=row["algorithm"],
+            variant=row["variant"],
+            seed=row["seed"],
+            params=row["params"] or {},
+            map_id=row["map_id"],
+            preset=row["preset"],
+            start=(row["start_x"], row["start_y"]),
+            goal=(row["goal_x"], row["goal_y"]),
+            clearance=row["clearance"],
+            timeout_s=row["timeout_s"],
+            attempts=row["attempts"],
+            result=None
+            if res is None
+            else JobResult(
+                planner_status=res["status"],
+                path=res.get("path"),
+                length=res.get("length"),
+                feasible=bool(res.get("feasible")),
+                iterations=res.get("iterations", 0),
+                evaluations=res.get("evaluations", 0),
+                best_length_history=res.get("best_length_history", []),
+                population_sizes=res.get("population_sizes", []),
+            ),
+            error=None
+            if row["error_code"] is None
+            else JobError(
+                code=row["error_code"],
+                message=row["error_message"] or row["error_code"],
+            ),
+            timings=JobTimings(
+                created_at=created,
+                started_at=started,
+                finished_at=finished,
+                queue_s=None if started is None else (started - created).total_seconds(),
+                planning_s=row["planning_s"],
+                total_s=None if finished is None else (finished - created).total_seconds(),
+            ),
+        )
+
+
+class JobPage(BaseModel):
+    items: list[Job]
+    total: int = Field(description="Jobs matching the filters.")
+    limit: int
+    offset: int
+
+
+class MapCreate(_Strict):
+    grid: Grid
+
+
+class MapInfo(BaseModel):
+    id: str = Field(description="SHA-256 of the grid's canonical encoding: the same grid always has the same id.")
+    width: int
+    height: int
+    blocked_cells: int
+    created_at: dt.datetime | None
+
+
+class MapDetail(MapInfo):
+    grid: list[list[int]]
+
+
+class PresetInfo(BaseModel):
+    name: str
+    description: str
+    map_id: str
+    width: int
+    height: int
+    blocked_cells: int
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    exact_length: float | None = Field(description="The exact optimum at clearance 0 (null for a closed environment).")
+
+
+class AlgorithmInfo(BaseModel):
+    name: str
+    available: bool
+    variants: list[str | None]
+    default_variant: str | None
+    params: dict[str, Any] = Field(description="JSON Schema of the algorithm's `params`.")
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class Readiness(BaseModel):
+    status: Literal["ready", "not_ready"]
+    database: bool
+    pool: dict[str, Any]
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details; `code` is the stable, machine-readable reason."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str
+    code: str
+    instance: str | None = None

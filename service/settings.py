@@ -1,0 +1,94 @@
+"""Service settings, read from ``GRIDPLAN_*`` environment variables (pydantic-settings).
+
+Every knob has an embedded default so that ``gridplan serve`` works on a fresh machine;
+unsafe combinations are refused at start-up rather than discovered under load.
+"""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from typing import Literal
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings", "get_settings"]
+
+
+def _default_workers() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+class Settings(BaseSettings):
+    """All service settings; the environment variable is ``GRIDPLAN_`` + the upper-case name."""
+
+    model_config = SettingsConfigDict(env_prefix="GRIDPLAN_", extra="ignore")
+
+    database_url: str = Field("sqlite:///./var/gridplan.db", description="SQLAlchemy URL of the job database.")
+    sqlite_synchronous: Literal["OFF", "NORMAL", "FULL"] = Field(
+        "NORMAL",
+        description="SQLite `synchronous` pragma (WAL mode): NORMAL survives process crashes, FULL also power loss.",
+    )
+    queue: Literal["local", "celery"] = Field(
+        "local",
+        description="Job queue backend: `local` (a process pool inside the server); `celery` is reserved for the distributed backend.",
+    )
+    workers: int = Field(
+        default_factory=_default_workers,
+        ge=1,
+        le=256,
+        description="Worker processes of the local pool.",
+    )
+    queue_limit: int = Field(
+        1000,
+        ge=1,
+        description="Jobs waiting for a worker before POST /plan answers 503 queue_full.",
+    )
+    retry_after_s: int = Field(1, ge=1, description="Retry-After seconds sent with 503 queue_full.")
+    max_cells: int = Field(1_000_000, ge=4, description="Largest map accepted, in cells (W x H).")
+    max_body_bytes: int = Field(8 * 1024 * 1024, ge=1024, description="Largest request body accepted, in bytes.")
+    default_timeout_s: float = Field(10.0, gt=0, description="Planning timeout when a request gives none.")
+    max_timeout_s: float = Field(120.0, gt=0, description="Largest planning timeout a request may ask for.")
+    default_wait_s: float = Field(10.0, ge=0, description="How long POST /plan waits for the job by default.")
+    max_wait_s: float = Field(60.0, ge=0, description="Largest `?wait=` accepted.")
+    kill_grace_s: float = Field(
+        5.0,
+        gt=0,
+        description="A worker still busy this long after its job's deadline or cancel is killed.",
+    )
+    max_attempts: int = Field(
+        3,
+        ge=1,
+        description="Runs of one job (restarts included) before it fails as `interrupted`.",
+    )
+    map_cache_size: int = Field(64, ge=1, description="Maps (and their geometry) each process keeps in memory.")
+    pool_context: Literal["forkserver", "spawn"] = Field(
+        "forkserver", description="multiprocessing start method of the pool."
+    )
+    warmup: bool = Field(
+        True,
+        description="Workers plan a tiny problem with every algorithm before taking jobs.",
+    )
+    host: str = Field("127.0.0.1", description="Bind address of `gridplan serve`.")
+    port: int = Field(8000, ge=1, le=65535, description="Bind port of `gridplan serve`.")
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = Field("info", description="Log level.")
+    access_log: bool = Field(False, description="Log every request (costs CPU at high request rates).")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Settings:
+        if self.default_timeout_s > self.max_timeout_s:
+            raise ValueError("GRIDPLAN_DEFAULT_TIMEOUT_S must not exceed GRIDPLAN_MAX_TIMEOUT_S")
+        if self.default_wait_s > self.max_wait_s:
+            raise ValueError("GRIDPLAN_DEFAULT_WAIT_S must not exceed GRIDPLAN_MAX_WAIT_S")
+        return self
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.database_url.startswith("sqlite")
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The process-wide settings (read once from the environment)."""
+    return Settings()

@@ -1,0 +1,20 @@
+"""What the app holds while it runs: settings, store, catalog, queue (one object)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .catalog import Catalog
+from .queue import JobQueue
+from .settings import Settings
+from .store import Store
+
+__all__ = ["AppState"]
+
+
+@dataclass
+class AppState:
+    settings: Settings
+    store: Store
+    catalog: Catalog
+    queue: JobQueue

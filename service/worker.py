@@ -1,0 +1,206 @@
+"""Inside a pool worker process: run jobs with ``planners.plan``, keep maps warm.
+
+Planning is CPU-bound, so it runs here and never on the API's event loop. A worker
+takes one job at a time over its pipe; the parent sends a map's cells only the first
+time this worker needs it (both sides keep the same LRU, :class:`MapLRU`), so a busy
+map is never pickled twice to the same worker.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from multiprocessing.connection import Connection
+from typing import Any
+
+from planners import (
+    ALGORITHMS,
+    PlanningError,
+    Problem,
+    Result,
+    Status,
+    Termination,
+    plan,
+)
+
+from .jobspec import JobSpec, Outcome
+from .maps import unpack
+
+__all__ = ["MapLRU", "ProblemCache", "outcome_of", "run_spec", "warm_up", "worker_main"]
+
+log = logging.getLogger("gridplan.worker")
+
+
+class MapLRU:
+    """Which map ids a worker holds. The parent and the worker apply the same calls in
+    the same order, so the parent knows, without asking, when to send a map's cells."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self._ids: OrderedDict[str, None] = OrderedDict()
+
+    def touch(self, map_id: str) -> tuple[bool, str | None]:
+        """Use ``map_id``: returns (was it missing, the id evicted to make room or None)."""
+        if map_id in self._ids:
+            self._ids.move_to_end(map_id)
+            return False, None
+        self._ids[map_id] = None
+        evicted = None
+        if len(self._ids) > self.capacity:
+            evicted, _ = self._ids.popitem(last=False)
+        return True, evicted
+
+
+class ProblemCache:
+    """Grids by map id, and validated problems (with their geometry) by (map id, clearance)."""
+
+    def __init__(self, capacity: int) -> None:
+        self.lru = MapLRU(capacity)
+        self._grids: dict[str, Any] = {}
+        self._problems: OrderedDict[tuple[str, float], Problem] = OrderedDict()
+        self._capacity = capacity
+
+    def add_or_touch(self, map_id: str, packed: tuple[int, int, bytes] | None) -> None:
+        missing, evicted = self.lru.touch(map_id)
+        if evicted is not None:
+            self._grids.pop(evicted, None)
+        if missing:
+            if packed is None:
+                raise RuntimeError(f"map {map_id} was not sent to this worker")  # a bug: the LRUs diverged
+            width, height, cells = packed
+            self._grids[map_id] = unpack(width, height, cells)
+
+    def problem(self, spec: JobSpec) -> Problem:
+        key = (spec.map_id, float(spec.clearance))
+        base = self._problems.get(key)
+        if base is None:
+            base = Problem.create(
+                self._grids[spec.map_id],
+                spec.start,
+                spec.goal,
+                spec.clearance,
+                max_cells=None,
+            )
+            self._problems[key] = base
+            if len(self._problems) > self._capacity:
+                self._problems.popitem(last=False)
+            return base
+        self._problems.move_to_end(key)
+        return base.with_endpoints(spec.start, spec.goal)
+
+
+def outcome_of(result: Result) -> Outcome:
+    """Job status from planner status: a path (solved or best-at-deadline) is success."""
+    data = result.to_dict()
+    error = data.pop("error")
+    if result.status.has_path:
+        return Outcome("succeeded", data, planning_s=result.elapsed_s)
+    status = "cancelled" if result.status == Status.CANCELLED else "failed"
+    return Outcome(status, data, error["code"], error["message"], planning_s=result.elapsed_s)
+
+
+def run_spec(spec: JobSpec, problems: ProblemCache, cancel: Callable[[], bool] | None = None) -> Outcome:
+    """Run one job; every failure becomes an :class:`Outcome`, never an exception."""
+    t0 = time.perf_counter()
+    try:
+        problem = problems.problem(spec)
+        result = plan(
+            problem,
+            spec.algorithm,
+            variant=spec.variant,
+            params=spec.params,
+            seed=spec.seed,
+            termination=Termination(timeout_s=spec.timeout_s, cancel=cancel),
+        )
+    except PlanningError as exc:
+        return Outcome("failed", None, exc.code, exc.message, planning_s=time.perf_counter() - t0)
+    except Exception as exc:  # a planner bug must not take the worker down
+        log.exception("job %s failed", spec.job_id)
+        return Outcome(
+            "failed",
+            None,
+            "internal_error",
+            f"{type(exc).__name__}: {exc}",
+            planning_s=time.perf_counter() - t0,
+        )
+    return outcome_of(result)
+
+
+def warm_up() -> list[str]:
+    """Plan a tiny problem with every algorithm (imports modules, compiles JIT code);
+    returns the algorithms that are available."""
+    problem = Problem.create([[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0], [0, 0, 0, 0]], (0, 0), (3, 3))
+    available = []
+    for name in ALGORITHMS:
+        try:
+            plan(
+                problem,
+                name,
+                seed=0,
+                termination=Termination(timeout_s=10.0, max_iterations=3),
+            )
+        except ImportError:
+            continue
+        except Exception:
+            log.exception("warm-up of %s failed", name)
+            continue
+        available.append(name)
+    return available
+
+
+def _cancel_check(cancel_seq: Any, seq: int, conn: Connection, every_s: float = 0.05) -> Callable[[], bool]:
+    """True once the parent asks this job to stop, or the parent is gone (its pipe has
+    EOF or a message: the parent never writes while a job runs, except to stop)."""
+    next_poll = time.perf_counter() + every_s
+
+    def cancelled() -> bool:
+        nonlocal next_poll
+        if cancel_seq.value == seq:
+            return True
+        now = time.perf_counter()
+        if now < next_poll:
+            return False
+        next_poll = now + every_s
+        return conn.poll()
+
+    return cancelled
+
+
+def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> None:
+    """Entry point of a worker process: ``("job", seq, spec, packed)`` in, ``("done", seq, outcome)`` out.
+
+    ``cancel_seq`` is a shared integer: when the parent writes the running job's ``seq``
+    into it, the planner's cancel check turns true and the search stops.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the parent decides
+    logging.basicConfig(level=options.get("log_level", "INFO").upper())
+    preloaded = sys.modules.get("service.preload")
+    if preloaded is not None:  # forked from a warm forkserver
+        available = list(preloaded.AVAILABLE)
+    else:
+        available = warm_up() if options.get("warmup", True) else []
+    problems = ProblemCache(int(options.get("map_cache_size", 64)))
+    conn.send(("ready", os.getpid(), available))
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return  # the parent is gone
+        if msg is None:
+            return
+        _, seq, spec_dict, packed = msg
+        spec = JobSpec(**spec_dict)
+        try:
+            problems.add_or_touch(spec.map_id, packed)
+            outcome = run_spec(spec, problems, cancel=_cancel_check(cancel_seq, seq, conn))
+        except Exception as exc:  # noqa: BLE001 - any failure becomes the job's outcome
+            outcome = Outcome("failed", None, "internal_error", f"{type(exc).__name__}: {exc}")
+        try:
+            conn.send(("done", seq, outcome.to_dict()))
+        except (BrokenPipeError, OSError):
+            return

@@ -1,0 +1,204 @@
+"""Shared fixtures for the service tests: a real ``gridplan serve`` on a free loopback port.
+
+Each server runs as a subprocess (the same command users run) against its own database:
+a temporary SQLite file by default, or ``GRIDPLAN_TEST_DATABASE_URL`` (e.g. PostgreSQL),
+which is reset to an empty schema first.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DB_ENV = "GRIDPLAN_TEST_DATABASE_URL"
+
+# Defaults every test server gets: small and quick, overridable per server.
+SERVER_ENV = {
+    "GRIDPLAN_WORKERS": "2",
+    "GRIDPLAN_KILL_GRACE_S": "2",
+    "GRIDPLAN_MAX_TIMEOUT_S": "120",
+    "GRIDPLAN_LOG_LEVEL": "warning",
+}
+
+
+# Limits of the shared server; tests/service/test_bad_input.py sizes its inputs from them.
+SHARED_SERVER_LIMITS = {
+    "GRIDPLAN_MAX_CELLS": "40000",
+    "GRIDPLAN_MAX_BODY_BYTES": "1000000",
+    "GRIDPLAN_MAX_WAIT_S": "60",
+}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def fresh_database_url(directory: Path) -> str:
+    """An empty database for one server: a new SQLite file in ``directory`` by default;
+    with ``GRIDPLAN_TEST_DATABASE_URL`` set (PostgreSQL), a new database on that server."""
+    base = os.environ.get(DB_ENV)
+    if not base:
+        return f"sqlite:///{directory / 'gridplan.db'}"
+    import uuid
+
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    name = f"gridplan_test_{uuid.uuid4().hex[:12]}"
+    engine = create_engine(base, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    engine.dispose()
+    return make_url(base).set(database=name).render_as_string(hide_password=False)
+
+
+class ServerProcess:
+    """``python -m service serve`` in its own session (process group), logs to a file."""
+
+    def __init__(self, database_url: str, log_path: Path, **env: str) -> None:
+        self.database_url = database_url
+        self.log_path = log_path
+        self.env = {**SERVER_ENV, **env}
+        self.port = free_port()
+        self.base_url = f"http://127.0.0.1:{self.port}"
+        self.proc: subprocess.Popen[bytes] | None = None
+        self._groups: list[int] = []
+
+    def start(self, timeout: float = 180.0) -> ServerProcess:
+        env = {
+            **os.environ,
+            **self.env,
+            "GRIDPLAN_DATABASE_URL": self.database_url,
+            "GRIDPLAN_PORT": str(self.port),
+        }
+        with open(self.log_path, "ab") as log:
+            self.proc = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "service",
+                    "serve",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    str(self.port),
+                ],
+                cwd=ROOT,
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        self._groups.append(self.proc.pid)
+        self.wait_ready(timeout)
+        return self
+
+    def wait_ready(self, timeout: float) -> dict[str, Any]:
+        """Wait for /readyz with every pool worker ready (so tests do not race warm-up)."""
+        deadline = time.monotonic() + timeout
+        last: Any = None
+        while time.monotonic() < deadline:
+            assert self.proc is not None
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited with {self.proc.returncode}; log:\n{self.log()}")
+            try:
+                r = httpx.get(f"{self.base_url}/readyz", timeout=2)
+                last = r.json()
+                if r.status_code == 200 and last["pool"]["ready_workers"] == last["pool"]["size"]:
+                    return last  # type: ignore[no-any-return]
+            except httpx.HTTPError as exc:
+                last = exc
+            time.sleep(0.1)
+        raise RuntimeError(f"server not ready after {timeout} s ({last!r}); log:\n{self.log()}")
+
+    def kill(self) -> None:
+        """SIGKILL the server process only (its pool is orphaned, as in a real crash)."""
+        assert self.proc is not None
+        self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait(10)
+
+    def stop(self) -> None:
+        """End every process this server started (its process groups), gently then hard."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                pass
+        for pgid in self._groups:
+            try:
+                os.killpg(pgid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if self.proc is not None:
+            self.proc.wait(10)
+
+    def client(self, **kw: Any) -> httpx.Client:
+        return httpx.Client(base_url=self.base_url, timeout=kw.pop("timeout", 60), **kw)
+
+    def log(self) -> str:
+        try:
+            return self.log_path.read_text(errors="replace")[-5000:]
+        except OSError:
+            return ""
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
+    """One shared server for the API tests (small size limits, so the bad-input tests stay small)."""
+    d = tmp_path_factory.mktemp("server")
+    srv = ServerProcess(fresh_database_url(d), d / "server.log", **SHARED_SERVER_LIMITS).start()
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="session")
+def client(server: ServerProcess) -> Iterator[httpx.Client]:
+    with server.client() as c:
+        yield c
+
+
+def _factory(directory: Path) -> tuple[Any, list[ServerProcess]]:
+    started: list[ServerProcess] = []
+
+    def make(database_url: str | None = None, **env: str) -> ServerProcess:
+        srv = ServerProcess(
+            database_url or fresh_database_url(directory),
+            directory / f"server{len(started)}.log",
+            **env,
+        )
+        started.append(srv)
+        return srv
+
+    return make, started
+
+
+@pytest.fixture
+def make_server(tmp_path: Path) -> Iterator[Any]:
+    """Factory for a dedicated server (tests that kill or reconfigure it); all stopped after the test."""
+    make, started = _factory(tmp_path)
+    yield make
+    for srv in started:
+        srv.stop()
+
+
+@pytest.fixture(scope="module")
+def make_module_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """The same factory for servers shared by one test module; stopped after the module."""
+    make, started = _factory(tmp_path_factory.mktemp("module-server"))
+    yield make
+    for srv in started:
+        srv.stop()

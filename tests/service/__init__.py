@@ -1,0 +1,1 @@
+"""HTTP-level tests of the gridplan service (each against a real server subprocess)."""

@@ -1,0 +1,143 @@
+"""The database is the source of truth: crashes of the server or of a worker lose no job."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from typing import Any
+
+from sqlalchemy import create_engine, text
+
+from tests.service.service_helpers import (
+    LONG_JOB,
+    TERMINAL,
+    assert_problem,
+    job_count,
+    wait_running,
+    wait_terminal,
+)
+
+QUICK = [
+    {"map": {"preset": "paper-env1"}, "algorithm": "mpso"},
+    {"map": {"preset": "paper-env2"}, "algorithm": "astar"},
+    {"map": {"preset": "paper-env1"}, "algorithm": "thetastar"},
+    {"map": {"preset": "paper-env2"}, "algorithm": "exact"},
+    {"map": {"preset": "paper-env2"}, "algorithm": "mga", "params": {"population": 20}},
+]
+
+
+def statuses(database_url: str) -> dict[str, str]:
+    """Job statuses read straight from the database (the server may be dead)."""
+    engine = create_engine(database_url)
+    with engine.connect() as conn:
+        rows = conn.execute(text("SELECT id, status FROM jobs")).all()
+    engine.dispose()
+    return {r[0]: r[1] for r in rows}
+
+
+def test_sigkill_with_jobs_in_flight_loses_none(make_server: Any) -> None:
+    srv = make_server(GRIDPLAN_WORKERS="1").start()
+    with srv.client() as c:
+        ids = []
+        for i in range(50):
+            r = c.post("/plan", params={"wait": 0}, json={**QUICK[i % len(QUICK)], "seed": i})
+            assert r.status_code == 202, r.text
+            ids.append(r.json()["id"])
+    srv.kill()
+    before = statuses(srv.database_url)
+    assert set(before) == set(ids)  # every accepted job was stored before its 202
+    in_flight = [i for i in ids if before[i] in ("queued", "running")]
+    assert in_flight, "the kill came too late to test recovery"
+
+    again = make_server(database_url=srv.database_url).start()
+    with again.client() as c:
+        done = {i: wait_terminal(c, i, timeout=120) for i in ids}
+    assert all(j["status"] == "succeeded" for j in done.values()), {
+        i: j["error"] for i, j in done.items() if j["status"] != "succeeded"
+    }
+    assert all(done[i]["attempts"] >= 1 for i in in_flight)
+    assert set(statuses(srv.database_url)) == set(ids)  # nothing lost, nothing duplicated
+
+
+def test_killed_worker_fails_its_job_and_the_pool_recovers(make_server: Any) -> None:
+    srv = make_server().start()
+    with srv.client() as c:
+        victim = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
+        bystander = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "seed": 8}).json()["id"]
+        pid = wait_running(c, victim)["pid"]
+        wait_running(c, bystander)
+        os.kill(pid, signal.SIGKILL)
+        job = wait_terminal(c, victim, timeout=30)
+        assert job["status"] == "failed" and job["error"]["code"] == "worker_lost", job
+        assert c.get(f"/jobs/{bystander}").json()["status"] == "running"  # the other job goes on
+        srv.wait_ready(30)  # a replacement worker is up
+        assert pid not in {w["pid"] for w in c.get("/readyz").json()["pool"]["workers"]}
+        assert c.delete(f"/jobs/{bystander}").json()["status"] == "cancelled"
+        quick = c.post("/plan", params={"wait": 30}, json=QUICK[0])
+        assert quick.status_code == 200 and quick.json()["status"] == "succeeded"
+
+
+def test_queue_full_is_503_with_retry_after(make_server: Any) -> None:
+    srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_QUEUE_LIMIT="2", GRIDPLAN_RETRY_AFTER_S="3").start()
+    with srv.client() as c:
+        first = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
+        wait_running(c, first)
+        waiting = [c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"] for _ in range(2)]
+        before = job_count(c)
+        r = c.post("/plan", params={"wait": 0}, json=LONG_JOB)
+        assert_problem(r, 503, "queue_full")
+        assert r.headers["retry-after"] == "3"
+        assert job_count(c) == before
+        for job_id in [first, *waiting]:
+            c.delete(f"/jobs/{job_id}")
+        assert c.post("/plan", json=QUICK[2]).json()["status"] == "succeeded"  # room again
+
+
+def test_recovery_gives_up_after_max_attempts(make_server: Any) -> None:
+    srv = make_server(GRIDPLAN_MAX_ATTEMPTS="1").start()
+    with srv.client() as c:
+        job_id = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
+        wait_running(c, job_id)
+        time.sleep(0.2)  # let the running state reach the database
+    srv.kill()
+    assert statuses(srv.database_url)[job_id] == "running"
+    again = make_server(database_url=srv.database_url, GRIDPLAN_MAX_ATTEMPTS="1").start()
+    with again.client() as c:
+        job = wait_terminal(c, job_id, timeout=10)
+    assert job["status"] == "failed" and job["error"]["code"] == "interrupted", job
+    assert job["status"] in TERMINAL
+
+
+def test_graceful_stop_leaves_running_jobs_to_the_next_start(make_server: Any) -> None:
+    srv = make_server().start()
+    with srv.client() as c:
+        job_id = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 2}).json()["id"]
+        wait_running(c, job_id)
+        time.sleep(0.2)
+    assert srv.proc is not None
+    srv.proc.send_signal(signal.SIGTERM)  # an orderly shutdown must not cancel or fail the job
+    srv.proc.wait(30)
+    assert statuses(srv.database_url)[job_id] == "running"
+    again = make_server(database_url=srv.database_url).start()
+    with again.client() as c:
+        job = wait_terminal(c, job_id, timeout=30)
+    assert job["status"] == "succeeded" and job["attempts"] == 2, job
+
+
+def test_hung_planner_is_killed_after_its_deadline_or_cancel(make_server: Any) -> None:
+    # SIGSTOP stands in for a planner that never checks its termination.
+    srv = make_server(GRIDPLAN_KILL_GRACE_S="1").start()
+    with srv.client() as c:
+        late = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 1}).json()["id"]
+        stuck = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "seed": 9}).json()["id"]
+        pids = [wait_running(c, late)["pid"], wait_running(c, stuck)["pid"]]
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
+        assert c.delete(f"/jobs/{stuck}").json()["status"] == "cancelled"
+        job = wait_terminal(c, late, timeout=30)
+        assert job["status"] == "failed" and job["error"]["code"] == "deadline_exceeded", job
+        srv.wait_ready(30)  # both hung workers were killed and replaced
+        assert not set(pids) & {w["pid"] for w in c.get("/readyz").json()["pool"]["workers"]}
+        assert c.get(f"/jobs/{stuck}").json()["status"] == "cancelled"
+        assert c.post("/plan", json=QUICK[2]).json()["status"] == "succeeded"

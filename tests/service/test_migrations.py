@@ -1,0 +1,56 @@
+"""The Alembic chain: an empty database goes up to head and back down, and head matches the models."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from alembic.autogenerate import compare_metadata
+from alembic.migration import MigrationContext
+from alembic.script import ScriptDirectory
+from sqlalchemy import create_engine, inspect
+
+from service import migrate
+from service.models import Base
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _tables(url: str) -> set[str]:
+    engine = create_engine(url)
+    try:
+        return set(inspect(engine).get_table_names()) - {"alembic_version"}
+    finally:
+        engine.dispose()
+
+
+def test_upgrade_to_head_then_downgrade_to_base(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'sub' / 'm.db'}"  # the directory is created on demand
+    migrate.upgrade(url)
+    assert _tables(url) == {"maps", "jobs"}
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        ctx = MigrationContext.configure(conn, opts={"compare_type": True})
+        assert ctx.get_current_revision() == ScriptDirectory.from_config(migrate.alembic_config(url)).get_current_head()
+        assert compare_metadata(ctx, Base.metadata) == []  # the models and the migrations agree
+    engine.dispose()
+    migrate.downgrade(url, "base")
+    assert _tables(url) == set()
+    migrate.upgrade(url)  # and up again
+    assert _tables(url) == {"maps", "jobs"}
+
+
+def test_every_revision_steps_down_and_up(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'steps.db'}"
+    script = ScriptDirectory.from_config(migrate.alembic_config(url))
+    revisions = [r.revision for r in script.walk_revisions("base", "head")][::-1]
+    assert revisions, "no migrations"
+    for rev in revisions:
+        migrate.upgrade(url, rev)
+    for _ in revisions:
+        migrate.downgrade(url, "-1")
+    assert _tables(url) == set()
+
+
+def test_migration_files_are_named_by_date_and_slug() -> None:
+    names = [p.name for p in (ROOT / "migrations" / "versions").glob("*.py")]
+    assert names and all(n[:4].isdigit() and n[4] == "-" and n[7] == "-" and n[10] == "_" for n in names), names

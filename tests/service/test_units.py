@@ -1,0 +1,137 @@
+"""In-process unit tests of the service's small parts (no server)."""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+import inspect
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+from sqlalchemy import func, select
+
+import planners
+from planners import errors as perr
+from service import migrate
+from service.db import make_engine
+from service.errors import planning_status, validation_code
+from service.jobs import new_job_row
+from service.jobspec import JobSpec
+from service.maps import pack, unpack
+from service.models import JobRow, utcnow
+from service.settings import Settings
+from service.store import Store
+from service.worker import MapLRU
+
+
+def test_every_planning_error_maps_to_its_own_4xx_code() -> None:
+    classes = [
+        c
+        for _, c in inspect.getmembers(perr, inspect.isclass)
+        if issubclass(c, perr.PlanningError) and c is not perr.PlanningError
+    ]
+    assert len(classes) >= 8
+    for cls in classes:
+        status = planning_status(cls("x"))
+        assert status == (413 if cls.code == "map_too_large" else 422), cls
+        assert cls.code != "planning_error"
+
+
+@pytest.mark.parametrize(
+    ("loc", "kind", "expected"),
+    [
+        (("body",), "json_invalid", (400, "malformed_json")),
+        (("body",), "model_attributes_type", (422, "invalid_request")),
+        (("body", "map", "grid", "grid", 0, 1), "bool_type", (422, "invalid_map")),
+        (("body", "map"), "missing", (422, "invalid_map")),
+        (
+            ("body", "map", "preset", "preset"),
+            "literal_error",
+            (422, "invalid_parameter"),
+        ),
+        (("body", "grid", 0), "list_type", (422, "invalid_map")),
+        (("body", "start", 0), "float_type", (422, "invalid_parameter")),
+        (("query", "wait"), "greater_than_equal", (422, "invalid_parameter")),
+    ],
+)
+def test_validation_error_codes(loc: tuple[object, ...], kind: str, expected: tuple[int, str]) -> None:
+    assert validation_code([{"loc": loc, "type": kind, "msg": "m"}]) == expected
+
+
+def test_map_encoding_is_canonical() -> None:
+    grid = np.array([[0, 1, 0], [1, 1, 0]], dtype=bool)
+    pm = pack(grid)
+    assert (pm.width, pm.height, pm.blocked_cells) == (3, 2, 3)
+    assert np.array_equal(unpack(pm.width, pm.height, pm.cells), grid)
+    # the id hashes shape and cells: an independent recomputation agrees
+    bits = bytes([0b01011000])  # row-major bits 0,1,0,1,1,0 padded with zeros
+    assert pm.id == hashlib.sha256(b"gridplan-map-v1:2:3:" + bits).hexdigest()
+    # same cells, other shape: another id
+    assert pack(grid.reshape(3, 2)).id != pm.id
+
+
+def test_map_lru_evicts_oldest_and_reports_misses() -> None:
+    lru = MapLRU(2)
+    assert lru.touch("a") == (True, None)
+    assert lru.touch("b") == (True, None)
+    assert lru.touch("a") == (False, None)  # a is now the newest
+    assert lru.touch("c") == (True, "b")
+    assert lru.touch("b") == (True, "a")
+
+
+def test_settings_refuse_inconsistent_limits(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("GRIDPLAN_DEFAULT_TIMEOUT_S", "100")
+    monkeypatch.setenv("GRIDPLAN_MAX_TIMEOUT_S", "10")
+    with pytest.raises(ValidationError):
+        Settings()
+    monkeypatch.setenv("GRIDPLAN_MAX_TIMEOUT_S", "200")
+    monkeypatch.setenv("GRIDPLAN_WORKERS", "3")
+    s = Settings()
+    assert s.workers == 3 and s.default_timeout_s == 100 and s.database_url.startswith("sqlite")
+
+
+def _spec(map_id: str) -> JobSpec:
+    return JobSpec(
+        planners.new_seed().__str__() + "-job",
+        map_id,
+        (1.0, 2.0),
+        (3.0, 4.0),
+        0.5,
+        "mpso",
+        "paper",
+        {"particles": 5},
+        9,
+        2.0,
+    )
+
+
+def test_spec_round_trips_through_its_row() -> None:
+    spec = _spec("m")
+    assert JobSpec.from_row(new_job_row(spec, None, utcnow())) == spec
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_writer_group_commits_and_isolates_a_failing_operation(tmp_path: Path, threaded: bool) -> None:
+    url = f"sqlite:///{tmp_path / 'w.db'}"
+    migrate.upgrade(url)
+    engine = make_engine(url)
+    pm = pack(np.zeros((2, 2), dtype=bool))
+
+    async def main() -> list[object]:
+        store = Store(engine, threaded_writes=threaded)
+        store.writer.start(asyncio.get_running_loop())
+        await store.insert_map(pm)
+        specs = [_spec(pm.id) for _ in range(20)]
+        futs = [store.insert_job(new_job_row(s, None, utcnow())) for s in specs]
+        futs.insert(5, store.insert_job(new_job_row(specs[0], None, utcnow())))  # duplicate id: fails alone
+        results = await asyncio.gather(*futs, return_exceptions=True)
+        store.writer.stop()
+        return results
+
+    results = asyncio.run(main())
+    assert sum(isinstance(r, Exception) for r in results) == 1
+    with engine.connect() as conn:
+        assert conn.execute(select(func.count()).select_from(JobRow)).scalar_one() == 20
+    engine.dispose()
