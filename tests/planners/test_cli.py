@@ -1,0 +1,74 @@
+"""``python -m planners plan`` prints one JSON object and exits by outcome."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
+
+
+def run(*args: str) -> tuple[int, dict]:
+    proc = subprocess.run([sys.executable, "-m", "planners", "plan", *args], capture_output=True, text=True, timeout=120)
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1, proc.stdout + proc.stderr
+    return proc.returncode, json.loads(lines[0])
+
+
+def test_preset_with_astar():
+    code, out = run("paper-env1", "--algorithm", "astar", "--seed", "3")
+    assert code == 0
+    assert out["status"] == "solved" and out["feasible"] is True and out["seed"] == 3
+    assert out["path"][0] == [1.0, 1.0] and out["path"][-1] == [22.0, 30.0]
+    assert out["length"] > 35.8
+
+
+def test_json_map_file(tmp_path):
+    f = tmp_path / "m.json"
+    f.write_text(json.dumps({"grid": [[0, 0, 0], [1, 1, 0], [0, 0, 0]], "start": [0, 0], "goal": [0, 2]}))
+    code, out = run(str(f), "-a", "exact")
+    assert code == 0
+    # around the wall's end: (0,0) -> (1.5,0.5) -> (1.5,1.5) -> (0,2)
+    want = 2 * (1.5**2 + 0.5**2) ** 0.5 + 1.0
+    assert out["length"] == pytest.approx(want, abs=1e-6)
+
+
+@pytest.mark.skipif(not MOVINGAI.is_dir(), reason="shared MovingAI data not present")
+def test_movingai_map_needs_endpoints_and_plans_with_them():
+    m = str(MOVINGAI / "maze-32-32-2.map")
+    code, out = run(m, "-a", "astar")
+    assert code == 2 and out["error"]["code"] == "invalid_parameter"
+    # first scen line: 15,2 -> 1,27, optimum 64.31370850
+    code, out = run(m, "-a", "astar", "--start", "15,2", "--goal", "1,27", "--no-path")
+    assert code == 0 and out["length"] == pytest.approx(64.3137085, abs=1e-3) and "path" not in out
+
+
+def test_closed_environment_exits_nonzero_with_its_code():
+    code, out = run("paper-env2-closed", "-a", "mpso")
+    assert code == 1 and out["status"] == "closed_environment" and out["error"]["code"] == "closed_environment"
+
+
+@pytest.mark.parametrize(
+    ("args", "code_name"),
+    [
+        (("paper-env1", "--start", "5,0"), "start_blocked"),
+        (("paper-env1", "--goal", "99,1"), "goal_out_of_bounds"),
+        (("no-such-map",), "invalid_parameter"),
+        (("paper-env1", "-p", "particles=0"), "invalid_parameter"),
+        (("paper-env1", "--clearance", "-1"), "invalid_parameter"),
+    ],
+)
+def test_bad_input_exits_2_with_a_code(args, code_name, tmp_path):
+    code, out = run(*args)
+    assert code == 2 and out["error"]["code"] == code_name
+
+
+def test_malformed_json_file(tmp_path):
+    f = tmp_path / "bad.json"
+    f.write_text("{not json")
+    code, out = run(str(f))
+    assert code == 2 and out["error"]["code"] == "invalid_map"
