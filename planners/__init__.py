@@ -6,6 +6,14 @@
 1.4142135623730951
 """
 
+# Before any module with numba kernels is imported: point numba's disk cache at a folder
+# named by the hash of the kernels' sources, so that a kernel calling into another file
+# never runs a stale cached copy (numba only checks the defining file's timestamp), and
+# read-only installs still cache. A NUMBA_CACHE_DIR set by the user wins. See jitcache.py.
+from . import jitcache
+
+jitcache.configure()
+
 from .api import new_seed, plan
 from .errors import (
     GoalBlocked,

@@ -1,4 +1,4 @@
-"""Grid fields for the enhanced variants: geodesic distance to the goal, and a fast segment test.
+"""Grid fields for the enhanced variants: geodesic distance to the goal, and the swarm's view of the geometry.
 
 The paper's MPSO* pulls particles toward the target along the straight line (eqs. 13-14),
 which walks them into dead ends; the enhanced variants follow the descent of this field
@@ -9,11 +9,10 @@ clearance leaves a passage without a free cell centre, :func:`rect_graph` gives 
 same kind of field on the free elementary rectangles of the geometry, whose
 connectivity is exactly the free space's.
 
-A swarm checks a few dozen short segments per iteration. ``Geometry.segments_free`` is
-exact but costs ~0.3 ms per call in numpy overhead whatever the batch size, which alone
-would exceed a 5 ms budget; :class:`FastGeometry` runs the *same* test (same check
-points, same floating-point operations, hence bit-identical answers, see
-``tests/planners/test_mpso.py``) in a numba kernel, at about a microsecond per segment.
+The move graph is :func:`planners.gridgraph.graph_moves` (the grid baselines' graph) and
+the feasibility test is the compiled one of :mod:`planners.kernels`, which
+``Geometry.segments_free`` itself calls. :class:`FastGeometry` is kept as the view the
+swarm's kernels take: the kernel argument tuple and MPSO*'s relocation of blocked moves.
 """
 
 from __future__ import annotations
@@ -26,7 +25,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import csr_matrix
 
+from . import kernels
 from .geometry import TOL, Geometry
+from .gridgraph import DX, DY, graph_moves
 
 __all__ = [
     "MOVES",
@@ -45,242 +46,49 @@ MOVES: tuple[tuple[int, int, float], ...] = (
 )
 _DX = np.array([m[0] for m in MOVES], dtype=np.int64)
 _DY = np.array([m[1] for m in MOVES], dtype=np.int64)
-
-_BACKOFF = 0.9
-"""Relocation stops this far into the last free stretch of a blocked move (DESIGN: strictly inside it)."""
-
-
-# --------------------------------------------------------------------------- exact segment kernel
-# These mirror Geometry.points_free / Geometry.segments_free operation for operation: a
-# segment is feasible iff its endpoints and every check point are free, the check points
-# being the parameters where a coordinate crosses a band ``line ± TOL`` and the midpoints
-# between consecutive ones (see the geometry module docstring for why that is exact).
+_BIT = [next(j for j in range(len(DX)) if (DX[j], DY[j]) == (dx, dy)) for dx, dy, _ in MOVES]
+"""Edge bit of :mod:`planners.gridgraph` for each move of MOVES (whose order the field's tie-breaks keep)."""
 
 
-@nb.njit(cache=True, nogil=True)
-def _bisect_left(a: Any, v: float) -> int:
-    lo, hi = 0, a.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if a[mid] < v:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@nb.njit(cache=True, nogil=True)
-def _bisect_right(a: Any, v: float) -> int:
-    lo, hi = 0, a.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if v < a[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
-
-
-@nb.njit(cache=True, nogil=True)
-def _locate(c: float, lines: Any) -> tuple[int, int, bool]:
-    n = lines.shape[0]
-    k = _bisect_left(lines, c)
-    kl = min(max(k - 1, 0), n - 1)
-    kr = min(max(k, 0), n - 1)
-    dl = abs(c - lines[kl])
-    dr = abs(c - lines[kr])
-    near = kl if dl <= dr else kr
-    if min(dl, dr) <= TOL:
-        return near, near + 1, True
-    return k, k, False
-
-
-@nb.njit(cache=True, nogil=True)
-def _point_free(x: float, y: float, xs: Any, ys: Any, cov: Any) -> bool:
-    if not (np.isfinite(x) and np.isfinite(y)):
-        return False
-    xl, xh, onx = _locate(x, xs)
-    yl, yh, ony = _locate(y, ys)
-    a = cov[yl, xl]
-    b = cov[yl, xh]
-    c = cov[yh, xl]
-    e = cov[yh, xh]
-    if a and b and c and e:
-        return False
-    # a pinch point: only two diagonally opposite rectangles covered
-    return not (onx and ony and ((a and e and not b and not c) or (b and c and not a and not e)))
-
-
-@nb.njit(cache=True, nogil=True)
-def _crossings(a: float, b: float, edges: Any, out: Any) -> int:
-    """Parameters t in increasing order where a + t (b - a) crosses a band edge strictly inside."""
-    if a == b:
-        return 0
-    lo, hi = min(a, b), max(a, b)
-    i0 = _bisect_right(edges, lo)
-    i1 = _bisect_left(edges, hi)
-    n = max(i1 - i0, 0)
-    d = b - a
-    for j in range(n):
-        i = i0 + j if d > 0 else i1 - 1 - j
-        out[j] = (edges[i] - a) / d
-    return n
-
-
-@nb.njit(cache=True, nogil=True)
-def _segment_ts(px: float, py: float, qx: float, qy: float, bx: Any, by: Any, tx: Any, ty: Any, ts: Any) -> int:
-    """Sorted check parameters 0, crossings..., 1 of one segment into ``ts``; returns their count."""
-    nxc = _crossings(px, qx, bx, tx)
-    nyc = _crossings(py, qy, by, ty)
-    ts[0] = 0.0
-    m = 1
-    i = 0
-    j = 0
-    while i < nxc or j < nyc:  # merge of two increasing sequences == sorting them
-        if j >= nyc or (i < nxc and tx[i] <= ty[j]):
-            ts[m] = tx[i]
-            i += 1
-        else:
-            ts[m] = ty[j]
-            j += 1
-        m += 1
-    ts[m] = 1.0
-    return m + 1
+# --------------------------------------------------------------------------- the swarm's view
+# MPSO*'s compiled loops call these two with the arrays of FastGeometry.kernel_args and
+# three scratch buffers (a former implementation needed them); both are the shared kernels.
 
 
 @nb.njit(cache=True, nogil=True)
 def segment_free_one(px: float, py: float, qx: float, qy: float, xs: Any, ys: Any, cov: Any, bx: Any, by: Any, tx: Any, ty: Any, ts: Any) -> bool:
-    """One segment of :meth:`FastGeometry.segments_free` (``tx``, ``ty``, ``ts`` are scratch buffers)."""
-    if not (_point_free(px, py, xs, ys, cov) and _point_free(qx, qy, xs, ys, cov)):
-        return False
-    m = _segment_ts(px, py, qx, qy, bx, by, tx, ty, ts)
-    for k in range(m):
-        if k > 0:
-            t = (ts[k] + ts[k - 1]) / 2
-            if not _point_free(px + t * (qx - px), py + t * (qy - py), xs, ys, cov):
-                return False
-        t = ts[k]
-        if not _point_free(px + t * (qx - px), py + t * (qy - py), xs, ys, cov):
-            return False
-    return True
-
-
-@nb.njit(cache=True, nogil=True)
-def scratch(bx: Any, by: Any) -> tuple[Any, Any, Any]:
-    """Scratch buffers for :func:`segment_free_one` on a geometry with band edges ``bx``, ``by``."""
-    return np.empty(bx.shape[0] + 1), np.empty(by.shape[0] + 1), np.empty(bx.shape[0] + by.shape[0] + 3)
-
-
-@nb.njit(cache=True, nogil=True)
-def _segments_free_kernel(p: Any, q: Any, xs: Any, ys: Any, cov: Any, bx: Any, by: Any) -> Any:
-    n = p.shape[0]
-    out = np.zeros(n, dtype=np.bool_)
-    tx, ty, ts = scratch(bx, by)
-    for s in range(n):
-        out[s] = segment_free_one(p[s, 0], p[s, 1], q[s, 0], q[s, 1], xs, ys, cov, bx, by, tx, ty, ts)
-    return out
-
-
-@nb.njit(cache=True, nogil=True)
-def _prefix_one(px: float, py: float, qx: float, qy: float, xs: Any, ys: Any, cov: Any, bx: Any, by: Any, tx: Any, ty: Any, ts: Any) -> tuple[float, float, bool]:
-    """Where the move p -> q (p free) must stop to stay feasible, and whether it was cut short."""
-    m = _segment_ts(px, py, qx, qy, bx, by, tx, ty, ts)
-    k_block = -1  # the first check parameter at or after which the move is blocked
-    for k in range(m):
-        if k > 0:
-            t = (ts[k] + ts[k - 1]) / 2
-            if not _point_free(px + t * (qx - px), py + t * (qy - py), xs, ys, cov):
-                k_block = k - 1  # the open interval after ts[k-1] is blocked; ts[k-1] was free
-                break
-        t = ts[k]
-        if not _point_free(px + t * (qx - px), py + t * (qy - py), xs, ys, cov):
-            k_block = k  # ts[k] is blocked; the open interval before it was free
-            break
-    if k_block == -1:
-        if _point_free(qx, qy, xs, ys, cov):
-            return qx, qy, False
-        k_block = m - 1
-    # Classification is constant on open intervals between check parameters: stop inside
-    # the last non-empty free one, near its far end, and verify that point.
-    k = k_block
-    while k > 0 and not ts[k] > ts[k - 1]:
-        k -= 1
-    if k > 0:
-        for frac in (_BACKOFF, 0.5):
-            t = ts[k - 1] + frac * (ts[k] - ts[k - 1])
-            rx, ry = px + t * (qx - px), py + t * (qy - py)
-            if _point_free(rx, ry, xs, ys, cov):
-                # A stop within TOL of a grid line is put exactly on it (when that stays
-                # feasible): "touching" then holds for any tolerance, not just ours.
-                sx, sy = _snap(rx, xs), _snap(ry, ys)
-                if (sx != rx or sy != ry) and segment_free_one(px, py, sx, sy, xs, ys, cov, bx, by, tx, ty, ts):
-                    return sx, sy, True
-                return rx, ry, True
-    return px, py, True
-
-
-@nb.njit(cache=True, nogil=True)
-def _snap(c: float, lines: Any) -> float:
-    """``c`` moved onto the nearest line if it lies within TOL of it."""
-    k = _bisect_left(lines, c)
-    for i in (k - 1, k):
-        if 0 <= i < lines.shape[0] and abs(c - lines[i]) <= TOL:
-            return lines[i]
-    return c
+    """:func:`planners.kernels.segment_free` (``tx``, ``ty``, ``ts`` are unused)."""
+    return kernels.segment_free(px, py, qx, qy, xs, ys, bx, by, cov, TOL)
 
 
 @nb.njit(cache=True, nogil=True)
 def relocate_one(
     px: float, py: float, qx: float, qy: float, slide: bool, xs: Any, ys: Any, cov: Any, bx: Any, by: Any, tx: Any, ty: Any, ts: Any
 ) -> tuple[float, float]:
-    """One move of :meth:`FastGeometry.feasible_prefix` (``tx``, ``ty``, ``ts`` are scratch buffers)."""
-    if not _point_free(px, py, xs, ys, cov):
-        return px, py  # stays where it is
-    rx, ry, cut = _prefix_one(px, py, qx, qy, xs, ys, cov, bx, by, tx, ty, ts)
-    if cut and slide:
-        # the rest of the move along the obstacle face: keep one component of it, the farther-going
-        ax, ay, _ = _prefix_one(rx, ry, qx, ry, xs, ys, cov, bx, by, tx, ty, ts)
-        bx_, by_, _ = _prefix_one(rx, ry, rx, qy, xs, ys, cov, bx, by, tx, ty, ts)
-        if abs(ax - rx) >= abs(by_ - ry):
-            return ax, ay
-        return bx_, by_
-    return rx, ry
+    """:func:`planners.kernels.relocate`, one move of :meth:`FastGeometry.feasible_prefix` (``tx``, ``ty``, ``ts`` unused)."""
+    return kernels.relocate(px, py, qx, qy, slide, xs, ys, bx, by, cov, TOL)
 
 
 @nb.njit(cache=True, nogil=True)
-def _prefix_kernel(p: Any, q: Any, xs: Any, ys: Any, cov: Any, bx: Any, by: Any, slide: bool) -> Any:
-    """Feasible end of each move p -> q (p free); with ``slide``, a cut move goes on along one axis."""
-    n = p.shape[0]
-    out = np.empty_like(p)
-    tx, ty, ts = scratch(bx, by)
-    for s in range(n):
-        out[s, 0], out[s, 1] = relocate_one(p[s, 0], p[s, 1], q[s, 0], q[s, 1], slide, xs, ys, cov, bx, by, tx, ty, ts)
-    return out
-
-
-@nb.njit(cache=True, nogil=True)
-def _points_free_kernel(pts: Any, xs: Any, ys: Any, cov: Any) -> Any:
-    out = np.empty(pts.shape[0], dtype=np.bool_)
-    for i in range(pts.shape[0]):
-        out[i] = _point_free(pts[i, 0], pts[i, 1], xs, ys, cov)
-    return out
+def scratch(bx: Any, by: Any) -> tuple[Any, Any, Any]:
+    """The (empty) scratch buffers :func:`segment_free_one` and :func:`relocate_one` take."""
+    return np.empty(0), np.empty(0), np.empty(0)
 
 
 class FastGeometry:
-    """A :class:`Geometry` whose point and segment tests run in a compiled kernel.
+    """A :class:`Geometry` plus what MPSO*'s compiled loops need.
 
-    Answers are identical to the wrapped geometry's (the kernel repeats its arithmetic);
-    every other attribute is the wrapped geometry's, so it can be passed wherever a
-    ``Geometry`` is read (e.g. to :mod:`planners.smoothing`).
+    Every attribute is the wrapped geometry's (its ``points_free`` / ``segments_free``
+    are the compiled kernels already), so it can be passed wherever a ``Geometry`` is
+    read (e.g. to :mod:`planners.smoothing`).
     """
 
     def __init__(self, geo: Geometry) -> None:
         self.geo = geo
-        self._xs = np.ascontiguousarray(geo.xs, dtype=np.float64)
-        self._ys = np.ascontiguousarray(geo.ys, dtype=np.float64)
-        self._cov = np.ascontiguousarray(geo.covered, dtype=np.bool_)
-        self._bx = np.sort(np.concatenate([self._xs - TOL, self._xs + TOL]))
-        self._by = np.sort(np.concatenate([self._ys - TOL, self._ys + TOL]))
+        # the hot calls bound once, not looked up through __getattr__ on every call
+        self.points_free = geo.points_free
+        self.segments_free = geo.segments_free
+        self.path_free = geo.path_free
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.geo, name)
@@ -288,25 +96,7 @@ class FastGeometry:
     @property
     def kernel_args(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
         """``(xs, ys, covered, x band edges, y band edges)``, the arguments of :func:`segment_free_one`."""
-        return self._xs, self._ys, self._cov, self._bx, self._by
-
-    @staticmethod
-    def _pts(a: ArrayLike) -> NDArray[np.float64]:
-        return np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1, 2))
-
-    def points_free(self, points: ArrayLike) -> NDArray[np.bool_]:
-        return _points_free_kernel(self._pts(points), self._xs, self._ys, self._cov)
-
-    def segments_free(self, p: ArrayLike, q: ArrayLike) -> NDArray[np.bool_]:
-        return _segments_free_kernel(self._pts(p), self._pts(q), self._xs, self._ys, self._cov, self._bx, self._by)
-
-    def path_free(self, path: ArrayLike) -> bool:
-        pts = self._pts(path)
-        if len(pts) == 0:
-            return False
-        if len(pts) == 1:
-            return bool(self.points_free(pts)[0])
-        return bool(self.segments_free(pts[:-1], pts[1:]).all())
+        return self.geo.xs, self.geo.ys, self.geo.covered, self.geo.bands[0], self.geo.bands[1]
 
     def feasible_prefix(self, p: ArrayLike, q: ArrayLike, slide: bool = False) -> NDArray[np.float64]:
         """For each move ``p[i] -> q[i]`` from a free point, where it must stop to stay feasible.
@@ -320,7 +110,9 @@ class FastGeometry:
         next contact: it slides along the face it met. The result is then a free point
         reachable by two feasible segments, not necessarily one.
         """
-        return _prefix_kernel(self._pts(p), self._pts(q), self._xs, self._ys, self._cov, self._bx, self._by, slide)
+        geo = self.geo
+        p, q = kernels.as_segments(p, q)
+        return kernels.relocate_many(p, q, slide, geo.xs, geo.ys, geo.bands[0], geo.bands[1], geo.covered, TOL)
 
 
 def as_fast(geo: Geometry | FastGeometry) -> FastGeometry:
@@ -342,30 +134,6 @@ def _orth_and_diag(valid: NDArray[np.bool_]) -> NDArray[np.bool_]:
     for k, (dx, dy, _) in enumerate(MOVES[4:], start=4):
         ok[k] = ok[index[(dx, 0)]] & ok[index[(0, dy)]] & _shift_valid(valid, dx, dy)
     return ok
-
-
-def _move_masks(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """Usable cell centres (H, W) and, per move of MOVES, which cells may take it (8, H, W).
-
-    MovingAI convention: a diagonal move needs both orthogonal moves (no corner cutting).
-    With clearance 0, a move between free centres is always feasible; with clearance each
-    move is also checked by the exact segment test.
-    """
-    h, w = geo.grid.shape
-    fast = as_fast(geo)
-    if geo.clearance == 0.0:
-        valid = ~np.asarray(geo.grid, dtype=bool)
-    else:
-        ys, xs = np.mgrid[0:h, 0:w]
-        valid = fast.points_free(np.column_stack([xs.ravel(), ys.ravel()]).astype(float)).reshape(h, w)
-    ok = _orth_and_diag(valid)
-    if geo.clearance != 0.0:
-        for k, (dx, dy, _) in enumerate(MOVES):
-            yy, xx = np.nonzero(ok[k])
-            if len(yy):
-                p = np.column_stack([xx, yy]).astype(float)
-                ok[k, yy, xx] = fast.segments_free(p, p + (dx, dy))
-    return valid, ok
 
 
 def _shift_valid(valid: NDArray[np.bool_], dx: int, dy: int) -> NDArray[np.bool_]:
@@ -417,8 +185,16 @@ class GridGraph:
 
 
 def grid_graph(geo: Geometry) -> GridGraph:
-    """The MovingAI-convention graph: diagonals need both orthogonal steps (no corner cutting)."""
-    return GridGraph(*_move_masks(geo))
+    """The grid baselines' graph (:func:`planners.gridgraph.graph_moves`) as move arrays.
+
+    MovingAI convention: diagonals need the orthogonal steps (no corner cutting); with
+    clearance, nodes and moves are decided by the exact test.
+    """
+    valid, mask = graph_moves(geo)
+    h, w = geo.grid.shape
+    bits = mask.reshape(h, w)
+    ok = np.stack([((bits >> _BIT[k]) & 1).astype(bool) for k in range(len(MOVES))])
+    return GridGraph(valid.reshape(h, w), ok)
 
 
 def rect_graph(geo: Geometry) -> GridGraph:
@@ -440,85 +216,41 @@ def rect_graph(geo: Geometry) -> GridGraph:
 
 
 @nb.njit(cache=True, nogil=True)
-def _heap_up(hk: Any, hn: Any, pos: Any, i: int) -> None:
-    key, node = hk[i], hn[i]
-    while i > 0:
-        parent = (i - 1) >> 1
-        if hk[parent] <= key:
-            break
-        hk[i], hn[i] = hk[parent], hn[parent]
-        pos[hn[i]] = i
-        i = parent
-    hk[i], hn[i] = key, node
-    pos[node] = i
-
-
-@nb.njit(cache=True, nogil=True)
-def _heap_down(hk: Any, hn: Any, pos: Any, i: int, size: int) -> None:
-    key, node = hk[i], hn[i]
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and hk[c + 1] < hk[c]:
-            c += 1
-        if hk[c] >= key:
-            break
-        hk[i], hn[i] = hk[c], hn[c]
-        pos[hn[i]] = i
-        i = c
-    hk[i], hn[i] = key, node
-    pos[node] = i
-
-
-@nb.njit(cache=True, nogil=True)
 def _dijkstra(ok: Any, dxs: Any, dys: Any, cx: Any, cy: Any, src: Any, src_d: Any) -> Any:
-    """Distances to the sources over the moves in ``ok`` (moves are symmetric, lengths from node coordinates)."""
+    """Distances to the sources over the moves in ``ok`` (moves are symmetric, lengths from node coordinates).
+
+    The distances do not depend on the heap's order among equal keys: a node settled
+    with distance ``d`` can only offer ``d + step > d`` to a neighbour with the same key.
+    """
     nm, h, w = ok.shape
     n = h * w
     dist = np.full(n, np.inf)
-    hk = np.empty(n)
-    hn = np.empty(n, dtype=np.int64)
-    pos = np.full(n, -1, dtype=np.int64)  # -1 never queued, -2 settled, else heap index
+    hf = np.empty(n)
+    hh = np.zeros(n)
+    hn = np.empty(n, dtype=np.int32)
+    pos = np.full(n, -1, dtype=np.int32)
+    done = np.zeros(n, dtype=np.uint8)
     size = 0
     for s in range(src.shape[0]):
         u = src[s]
-        d = src_d[s]
-        if d < dist[u]:
-            dist[u] = d
-            if pos[u] == -1:
-                hk[size], hn[size] = d, u
-                size += 1
-                _heap_up(hk, hn, pos, size - 1)
-            else:
-                hk[pos[u]] = d
-                _heap_up(hk, hn, pos, pos[u])
+        if src_d[s] < dist[u]:
+            dist[u] = src_d[s]
+            size = kernels.heap_push(hf, hh, hn, pos, size, u, dist[u], 0.0)
     while size > 0:
-        u = hn[0]
-        du = hk[0]
-        pos[u] = -2
-        size -= 1
-        if size > 0:
-            hk[0], hn[0] = hk[size], hn[size]
-            pos[hn[0]] = 0
-            _heap_down(hk, hn, pos, 0, size)
+        u, size = kernels.heap_pop(hf, hh, hn, pos, size)
+        done[u] = 1
+        du = dist[u]
         uy, ux = u // w, u % w
         for k in range(nm):
             if not ok[k, uy, ux]:
                 continue
             v = (uy + dys[k]) * w + ux + dxs[k]
-            if pos[v] == -2:
+            if done[v]:
                 continue
             nd = du + np.hypot(cx[ux + dxs[k]] - cx[ux], cy[uy + dys[k]] - cy[uy])
             if nd < dist[v]:
                 dist[v] = nd
-                if pos[v] == -1:
-                    hk[size], hn[size] = nd, v
-                    size += 1
-                    _heap_up(hk, hn, pos, size - 1)
-                else:
-                    hk[pos[v]] = nd
-                    _heap_up(hk, hn, pos, pos[v])
+                size = kernels.heap_push(hf, hh, hn, pos, size, v, nd, 0.0)
     return dist
 
 
@@ -617,7 +349,7 @@ def distance_field(geo: Geometry, goal: tuple[float, float], graph: GridGraph | 
         keep = graph.valid[yy, xx]
         xx, yy = xx[keep], yy[keep]
         centres = np.column_stack([graph.cx[xx], graph.cy[yy]])
-        sees = as_fast(geo).segments_free(np.repeat([[gx, gy]], len(centres), axis=0), centres) if len(centres) else np.zeros(0, bool)
+        sees = geo.segments_free(np.repeat([[gx, gy]], len(centres), axis=0), centres) if len(centres) else np.zeros(0, bool)
         xx, yy, centres = xx[sees], yy[sees], centres[sees]
         src = (yy * w + xx).astype(np.int64)
         src_d = np.hypot(centres[:, 0] - gx, centres[:, 1] - gy)

@@ -20,7 +20,8 @@ one. Outside the bounds counts as covered. On that grid the three rules are loca
 Tolerance. A coordinate within ``TOL`` of a line counts as on it. Classification is
 then constant along a segment between the parameters where it enters or leaves a
 band ``line ± TOL``; checking those parameters and the midpoints between them decides
-the whole segment exactly. That is vectorised over any number of segments at once.
+the whole segment exactly. The test itself is compiled, once, in :mod:`planners.kernels`;
+this class builds the arrays it reads (``xs``, ``ys``, ``bands``, ``covered``) and calls it.
 """
 
 from __future__ import annotations
@@ -31,12 +32,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
+from . import kernels
+
 __all__ = ["TOL", "Geometry", "path_length"]
 
 TOL = 1e-7
 """Coordinates closer than this are equal (DESIGN.md §1)."""
-
-_MAX_POINTS_PER_BATCH = 1_500_000
 
 
 def path_length(path: ArrayLike) -> float:
@@ -88,8 +89,9 @@ class Geometry:
         self.xs = _lines(w, d)
         self.ys = _lines(h, d)
         self.covered = self._cover(grid, d)
-        # Band edges: classification can change only where a coordinate crosses these.
-        self._bands = (
+        # Band edges (x, y): classification can change only where a coordinate crosses
+        # these. Public, like xs, ys and covered: the kernels read them.
+        self.bands = (
             np.sort(np.concatenate([self.xs - TOL, self.xs + TOL])),
             np.sort(np.concatenate([self.ys - TOL, self.ys + TOL])),
         )
@@ -120,35 +122,9 @@ class Geometry:
 
     # ------------------------------------------------------------------ points
 
-    @staticmethod
-    def _locate(coords: NDArray[np.float64], lines: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
-        """Elementary interval(s) holding each coordinate: (low cell, high cell, on a line)."""
-        n = len(lines)
-        k = np.searchsorted(lines, coords)
-        kl = np.clip(k - 1, 0, n - 1)
-        kr = np.clip(k, 0, n - 1)
-        dl = np.abs(coords - lines[kl])
-        dr = np.abs(coords - lines[kr])
-        near = np.where(dl <= dr, kl, kr)
-        on = np.minimum(dl, dr) <= TOL
-        # Interval c lies between lines[c-1] and lines[c]; a line k touches intervals k and k+1.
-        low = np.where(on, near, k)
-        high = np.where(on, near + 1, k)
-        return low, high, on
-
     def points_free(self, points: ArrayLike) -> NDArray[np.bool_]:
         """True for each ``(x, y)`` point that a path may visit (NaN is never free)."""
-        pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        bad = ~np.isfinite(pts).all(axis=1)
-        pts = np.where(bad[:, None], 0.0, pts)
-        xl, xh, on_x = self._locate(pts[:, 0], self.xs)
-        yl, yh, on_y = self._locate(pts[:, 1], self.ys)
-        cov = self.covered
-        a, b = cov[yl, xl], cov[yl, xh]
-        c, e = cov[yh, xl], cov[yh, xh]
-        pinch = on_x & on_y & ((a & e & ~b & ~c) | (b & c & ~a & ~e))
-        blocked = (a & b & c & e) | pinch
-        return ~(blocked | bad)
+        return kernels.points_free_many(kernels.as_points(points), self.xs, self.ys, self.covered, TOL)
 
     def in_bounds(self, points: ArrayLike) -> NDArray[np.bool_]:
         """True for each point inside the (shrunk) map bounds."""
@@ -161,79 +137,16 @@ class Geometry:
 
     # ---------------------------------------------------------------- segments
 
-    def _crossings(self, a: NDArray[np.float64], b: NDArray[np.float64], axis: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-        """Index range of band edges strictly between a and b, per segment."""
-        edges = self._bands[axis]
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        i0 = np.searchsorted(edges, lo, side="right")
-        i1 = np.searchsorted(edges, hi, side="left")
-        return i0, np.maximum(i1 - i0, 0)
-
     def segments_free(self, p: ArrayLike, q: ArrayLike) -> NDArray[np.bool_]:
         """True for each segment ``p[i] → q[i]`` that is feasible as a whole.
 
-        Exact under DESIGN.md §1 (with ``TOL``); cost is proportional to the number of
-        grid lines the segments cross, with no Python loop per segment.
+        Exact under DESIGN.md §1 (with ``TOL``); one point broadcasts against many.
+        Compiled: a segment costs in proportion to the grid lines it crosses before its
+        first blocked point, and a call has only a few microseconds of overhead.
         """
-        p = np.asarray(p, dtype=float).reshape(-1, 2)
-        q = np.asarray(q, dtype=float).reshape(-1, 2)
-        ok = self.points_free(p) & self.points_free(q)
-        todo = np.nonzero(ok)[0]
-        if len(todo) == 0:
-            return ok
-        pp, qq = p[todo], q[todo]
-        ix0, nx = self._crossings(pp[:, 0], qq[:, 0], 0)
-        iy0, ny = self._crossings(pp[:, 1], qq[:, 1], 1)
-        nx[pp[:, 0] == qq[:, 0]] = 0
-        ny[pp[:, 1] == qq[:, 1]] = 0
-        work = 2 * (nx + ny) + 3  # points checked per segment
-        cum = np.cumsum(work)
-        bad = np.zeros(len(todo), dtype=bool)
-        start = 0
-        while start < len(todo):
-            base = cum[start - 1] if start else 0
-            stop = int(np.searchsorted(cum, base + _MAX_POINTS_PER_BATCH, side="right"))
-            stop = max(stop, start + 1)
-            sl = slice(start, stop)
-            bad[sl] = self._segments_blocked(pp[sl], qq[sl], ix0[sl], nx[sl], iy0[sl], ny[sl])
-            start = stop
-        ok[todo] = ~bad
-        return ok
-
-    def _segments_blocked(
-        self,
-        p: NDArray[np.float64],
-        q: NDArray[np.float64],
-        ix0: NDArray[np.intp],
-        nx: NDArray[np.intp],
-        iy0: NDArray[np.intp],
-        ny: NDArray[np.intp],
-    ) -> NDArray[np.bool_]:
-        m = len(p)
-        seg_parts = [np.arange(m), np.arange(m)]
-        t_parts = [np.zeros(m), np.ones(m)]
-        for axis, i0, cnt in ((0, ix0, nx), (1, iy0, ny)):
-            total = int(cnt.sum())
-            if total == 0:
-                continue
-            seg = np.repeat(np.arange(m), cnt)
-            offs = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            edge = self._bands[axis][np.repeat(i0, cnt) + offs]
-            a = p[seg, axis]
-            t = (edge - a) / (q[seg, axis] - a)
-            seg_parts.append(seg)
-            t_parts.append(t)
-        seg_all = np.concatenate(seg_parts)
-        t_all = np.concatenate(t_parts)
-        order = np.lexsort((t_all, seg_all))
-        seg_s, t_s = seg_all[order], t_all[order]
-        same = seg_s[1:] == seg_s[:-1]
-        t_mid = (t_s[1:][same] + t_s[:-1][same]) / 2
-        seg_chk = np.concatenate([seg_s, seg_s[1:][same]])
-        t_chk = np.concatenate([t_s, t_mid])
-        pts = p[seg_chk] + t_chk[:, None] * (q[seg_chk] - p[seg_chk])
-        blocked = ~self.points_free(pts)
-        return np.bincount(seg_chk, weights=blocked, minlength=m) > 0
+        p, q = kernels.as_segments(p, q)
+        bx, by = self.bands
+        return kernels.segments_free_many(p, q, self.xs, self.ys, bx, by, self.covered, TOL)
 
     def path_free(self, path: ArrayLike) -> bool:
         """True iff the polyline is feasible: every point, every segment."""
@@ -262,11 +175,11 @@ class Geometry:
         pt = np.asarray(point, dtype=float).reshape(1, 2)
         if not self.points_free(pt)[0]:
             return 0
-        xl, xh, _ = self._locate(pt[:, 0], self.xs)
-        yl, yh, _ = self._locate(pt[:, 1], self.ys)
+        xl, xh, _ = kernels.locate(float(pt[0, 0]), self.xs, TOL)
+        yl, yh, _ = kernels.locate(float(pt[0, 1]), self.ys, TOL)
         lab = self._labels
-        for yy in (int(yl[0]), int(yh[0])):
-            for xx in (int(xl[0]), int(xh[0])):
+        for yy in (yl, yh):
+            for xx in (xl, xh):
                 if lab[yy, xx]:
                     return int(lab[yy, xx])
         return 0  # pragma: no cover - a free point always touches a free rectangle

@@ -17,8 +17,9 @@ every valid centre within :func:`link_radius` (Chebyshev) whose segment is feasi
 the segment's Euclidean length is the edge cost. The links are exact, so every path
 is feasible; a point with no such link is reported, never approximated.
 
-Every numba kernel lives in this one module: numba's on-disk cache does not track
-calls across files, so keeping them together keeps the cache consistent.
+The feasibility test and the heap are the shared ones of :mod:`planners.kernels`; this
+module adds the graph, the exact ``d = 0`` cell walk :func:`los_d0` and the searches.
+(``planners/__init__.py`` keeps numba's disk cache consistent across files.)
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from scipy import ndimage
 
 from .context import SearchContext, SolverOutput
 from .geometry import TOL, Geometry
+from .kernels import heap_pop, heap_push, segment_free
 from .problem import Problem
 
 __all__ = [
@@ -51,6 +53,7 @@ __all__ = [
     "build_graph",
     "drive",
     "endpoints",
+    "graph_moves",
     "link_endpoint",
     "link_radius",
     "mask_clearance",
@@ -153,10 +156,8 @@ def mask_clearance(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]
     Chebyshev distance to every blocked cell (and to the outside) exceeds
     ``R = ceil(1.5 + d)`` has all its moves at least ``R - ½ - d >= 1`` away from every
     dilated square, so they are free without asking. The others are decided by the
-    numba port of :meth:`Geometry.points_free` / :meth:`Geometry.segments_free`
-    (:func:`point_free`, :func:`segment_free`: the same checkpoints and arithmetic),
-    about five times faster than the vectorised calls on a 512 x 512 map; the tests
-    check the result move by move against a graph built with the geometry's own calls.
+    geometry's exact test; the tests check the result move by move against a graph
+    that tests every move.
     """
     grid = np.asarray(geo.grid, dtype=bool)
     h, w = grid.shape
@@ -164,11 +165,9 @@ def mask_clearance(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]
     r = math.ceil(1.5 + d)
     padded = np.pad(grid, r, constant_values=True)
     near = ndimage.maximum_filter(padded, size=2 * r + 1, mode="constant", cval=True)[r:-r, r:-r]
-    los = LineOfSight.of(geo, np.ascontiguousarray(grid, dtype=np.uint8))
-    args = (los.xs, los.ys, los.covered, los.bx, los.by, TOL)
     valid = ~grid
     ys, xs = np.nonzero(near & valid)
-    valid[ys, xs] = _points_free_many(np.column_stack([xs, ys]).astype(float), *args)
+    valid[ys, xs] = geo.points_free(np.column_stack([xs, ys]).astype(float))
 
     def move(dx: int, dy: int) -> NDArray[np.bool_]:
         ok = np.zeros((h, w), dtype=bool)
@@ -178,7 +177,7 @@ def mask_clearance(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]
         ok[y0:y1, x0:x1] = both
         yy, xx = np.nonzero(both & near[y0:y1, x0:x1])
         p = np.column_stack([xx + x0, yy + y0]).astype(float)
-        ok[yy + y0, xx + x0] = _segments_free_many(p, p + np.array([dx, dy], dtype=float), *args)
+        ok[yy + y0, xx + x0] = geo.segments_free(p, p + np.array([dx, dy], dtype=float))
         return ok
 
     e, s = move(1, 0), move(0, 1)
@@ -189,16 +188,24 @@ def mask_clearance(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]
     return valid.ravel(), _bits(e, s, se, sw)
 
 
+def graph_moves(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
+    """Nodes ``(H*W,)`` and edge bits ``(H*W,)`` of the grid graph of ``geo`` (fast path for ``d = 0``).
+
+    The one definition of the 8-connected move graph (MovingAI rule, clearance
+    respected); :func:`planners.fields.grid_graph` reads it too.
+    """
+    if geo.clearance == 0.0:
+        grid = np.asarray(geo.grid, dtype=bool)
+        return ~grid.ravel(), _mask_d0_kernel(np.ascontiguousarray(grid, dtype=np.uint8))
+    return mask_clearance(geo)
+
+
 def build_graph(problem: Problem) -> GridGraph:
-    """The grid graph of ``problem`` (fast path for ``d = 0``)."""
+    """The grid graph of ``problem`` (see :func:`graph_moves`)."""
     grid = np.asarray(problem.grid, dtype=bool)
     h, w = grid.shape
-    blocked = np.ascontiguousarray(grid, dtype=np.uint8)
-    if problem.clearance == 0.0:
-        valid, mask = ~grid.ravel(), _mask_d0_kernel(blocked)
-    else:
-        valid, mask = mask_clearance(problem.geometry)
-    return GridGraph(w, h, valid, mask, blocked)
+    valid, mask = graph_moves(problem.geometry)
+    return GridGraph(w, h, valid, mask, np.ascontiguousarray(grid, dtype=np.uint8))
 
 
 # ----------------------------------------------------------------------- endpoints
@@ -289,79 +296,8 @@ def endpoints(graph: GridGraph, problem: Problem) -> Endpoints:
     )
 
 
-# ------------------------------------------------------------------- binary heap
-# An indexed binary min-heap over node ids: keys (f, h, node) compared in that order,
-# so ties go to the node nearer the goal, then to the lower id (deterministic). pos[v]
-# is v's slot or -1; a key decrease sifts up in place, so a node is in the heap once.
-
-
-@numba.njit(cache=True)
-def _before(f1: float, h1: float, n1: int, f2: float, h2: float, n2: int) -> bool:
-    if f1 != f2:
-        return f1 < f2
-    if h1 != h2:
-        return h1 < h2
-    return n1 < n2
-
-
-@numba.njit(cache=True)
-def _sift_up(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
-    while i > 0:
-        p = (i - 1) >> 1
-        if _before(f, h, node, hf[p], hh[p], hn[p]):
-            hf[i] = hf[p]
-            hh[i] = hh[p]
-            hn[i] = hn[p]
-            pos[hn[i]] = i
-            i = p
-        else:
-            break
-    hf[i] = f
-    hh[i] = h
-    hn[i] = node
-    pos[node] = i
-
-
-@numba.njit(cache=True)
-def heap_push(hf, hh, hn, pos, size, node, f, h):  # type: ignore[no-untyped-def]
-    """Insert ``node`` or lower its key; returns the new heap size."""
-    i = pos[node]
-    if i >= 0:
-        _sift_up(hf, hh, hn, pos, i, f, h, node)
-        return size
-    _sift_up(hf, hh, hn, pos, size, f, h, node)
-    return size + 1
-
-
-@numba.njit(cache=True)
-def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
-    """Remove the minimum; returns ``(node, new size)``."""
-    top = hn[0]
-    pos[top] = -1
-    size -= 1
-    if size == 0:
-        return top, size
-    f, h, node = hf[size], hh[size], hn[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and _before(hf[c + 1], hh[c + 1], hn[c + 1], hf[c], hh[c], hn[c]):
-            c += 1
-        if _before(hf[c], hh[c], hn[c], f, h, node):
-            hf[i] = hf[c]
-            hh[i] = hh[c]
-            hn[i] = hn[c]
-            pos[hn[i]] = i
-            i = c
-        else:
-            break
-    hf[i] = f
-    hh[i] = h
-    hn[i] = node
-    pos[node] = i
-    return top, size
+# ------------------------------------------------------------------ search state
+# The open list is the indexed heap of :mod:`planners.kernels` (keys f, then h, then node).
 
 
 @dataclass
@@ -536,135 +472,6 @@ def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bo
     return True
 
 
-@numba.njit(cache=True)
-def _bisect_left(a: NDArray[np.float64], v: float) -> int:
-    lo = 0
-    hi = a.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if a[mid] < v:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@numba.njit(cache=True)
-def _bisect_right(a: NDArray[np.float64], v: float) -> int:
-    lo = 0
-    hi = a.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if v < a[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
-
-
-@numba.njit(cache=True)
-def _locate(c: float, lines: NDArray[np.float64], tol: float) -> tuple[int, int, bool]:
-    """Port of ``Geometry._locate`` for one coordinate."""
-    n = lines.shape[0]
-    k = _bisect_left(lines, c)
-    kl = min(max(k - 1, 0), n - 1)
-    kr = min(max(k, 0), n - 1)
-    dl = abs(c - lines[kl])
-    dr = abs(c - lines[kr])
-    near = kl if dl <= dr else kr
-    if min(dl, dr) <= tol:
-        return near, near + 1, True
-    return k, k, False
-
-
-@numba.njit(cache=True)
-def point_free(x: float, y: float, xs, ys, cov, tol: float) -> bool:  # type: ignore[no-untyped-def]
-    """Port of ``Geometry.points_free`` for one point."""
-    if not (np.isfinite(x) and np.isfinite(y)):
-        return False
-    xl, xh, on_x = _locate(x, xs, tol)
-    yl, yh, on_y = _locate(y, ys, tol)
-    a = cov[yl, xl]
-    b = cov[yl, xh]
-    c = cov[yh, xl]
-    e = cov[yh, xh]
-    if a and b and c and e:
-        return False
-    pinch = on_x and on_y and ((a and e and not b and not c) or (b and c and not a and not e))
-    return not pinch
-
-
-@numba.njit(cache=True)
-def segment_free(px, py, qx, qy, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
-    """Port of ``Geometry.segments_free`` for one segment, for any clearance.
-
-    Same checkpoints with the same arithmetic: both ends, ``t = 0`` and ``1``, every
-    band edge ``line ± TOL`` crossed (``t = (edge - p) / (q - p)``), and the midpoint of
-    each pair of consecutive parameters. The geometry sorts the parameters; here the
-    two monotone sequences are merged on the fly and the walk stops at the first
-    blocked point.
-    """
-    if not point_free(px, py, xs, ys, cov, tol) or not point_free(qx, qy, xs, ys, cov, tol):
-        return False
-    dxq = qx - px
-    dyq = qy - py
-    ix0 = 0
-    nx = 0
-    if px != qx:
-        ix0 = _bisect_right(bx, min(px, qx))
-        nx = max(_bisect_left(bx, max(px, qx)) - ix0, 0)
-    iy0 = 0
-    ny = 0
-    if py != qy:
-        iy0 = _bisect_right(by, min(py, qy))
-        ny = max(_bisect_left(by, max(py, qy)) - iy0, 0)
-    i = 0
-    j = 0
-    tprev = 0.0
-    while True:
-        tx = 2.0
-        ty = 2.0
-        if i < nx:
-            ex = bx[ix0 + i] if dxq > 0 else bx[ix0 + nx - 1 - i]
-            tx = (ex - px) / dxq
-        if j < ny:
-            ey = by[iy0 + j] if dyq > 0 else by[iy0 + ny - 1 - j]
-            ty = (ey - py) / dyq
-        last = i >= nx and j >= ny
-        if last:
-            t = 1.0
-        elif tx <= ty:
-            t = tx
-            i += 1
-        else:
-            t = ty
-            j += 1
-        tm = (t + tprev) / 2
-        if not point_free(px + tm * dxq, py + tm * dyq, xs, ys, cov, tol):
-            return False
-        if not point_free(px + t * dxq, py + t * dyq, xs, ys, cov, tol):
-            return False
-        tprev = t
-        if last:
-            return True
-
-
-@numba.njit(cache=True)
-def _points_free_many(pts, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
-    out = np.empty(pts.shape[0], dtype=np.bool_)
-    for i in range(pts.shape[0]):
-        out[i] = point_free(pts[i, 0], pts[i, 1], xs, ys, cov, tol)
-    return out
-
-
-@numba.njit(cache=True)
-def _segments_free_many(p, q, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
-    out = np.empty(p.shape[0], dtype=np.bool_)
-    for i in range(p.shape[0]):
-        out[i] = segment_free(p[i, 0], p[i, 1], q[i, 0], q[i, 1], xs, ys, cov, bx, by, tol)
-    return out
-
-
 @dataclass(frozen=True)
 class LineOfSight:
     """The arrays the line-of-sight kernels need for one problem."""
@@ -679,11 +486,8 @@ class LineOfSight:
 
     @classmethod
     def of(cls, geo: Geometry, blocked: NDArray[np.uint8]) -> LineOfSight:
-        # the same band edges as Geometry._bands, rebuilt from the public lines
-        bx = np.sort(np.concatenate([geo.xs - TOL, geo.xs + TOL]))
-        by = np.sort(np.concatenate([geo.ys - TOL, geo.ys + TOL]))
-        cov = np.ascontiguousarray(geo.covered, dtype=np.bool_)
-        return cls(geo.clearance == 0.0, blocked, np.ascontiguousarray(geo.xs), np.ascontiguousarray(geo.ys), cov, bx, by)
+        bx, by = geo.bands
+        return cls(geo.clearance == 0.0, blocked, geo.xs, geo.ys, geo.covered, bx, by)
 
     def segment(self, p: tuple[float, float], q: tuple[float, float]) -> bool:
         """Line of sight between two points (numba; for tests and small jobs)."""
@@ -694,14 +498,14 @@ class LineOfSight:
 
 @numba.njit(cache=True)
 def los_points(px, py, qx, qy, fast, blocked, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
-    """Line of sight between two points: the integer walk where it is exact, else the port."""
+    """Line of sight between two points: the integer walk where it is exact, else :func:`segment_free`."""
     if fast and px == np.floor(px) and py == np.floor(py) and qx == np.floor(qx) and qy == np.floor(qy):
         h, w = blocked.shape
         if 0 <= px < w and 0 <= py < h and 0 <= qx < w and 0 <= qy < h:
             if blocked[int(py), int(px)] or blocked[int(qy), int(qx)]:
                 return False
             return los_d0(int(px), int(py), int(qx), int(qy), blocked)
-    return segment_free(px, py, qx, qy, xs, ys, cov, bx, by, tol)
+    return segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol)
 
 
 # ------------------------------------------------------------------------ Theta*
@@ -737,7 +541,7 @@ def _theta_relax(  # type: ignore[no-untyped-def]
         if fast and pu < n and v < n:
             vis = los_d0(int(pux), int(puy), int(vx), int(vy), blocked)
         else:
-            vis = segment_free(pux, puy, vx, vy, xs, ys, cov, bx, by, tol)
+            vis = segment_free(pux, puy, vx, vy, xs, ys, bx, by, cov, tol)
         if vis:
             g[v] = cand
             parent[v] = pu

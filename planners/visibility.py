@@ -1,19 +1,16 @@
-"""Numba kernels of the exact planner: line of sight, a visibility sweep, A*, a bound.
+"""Numba kernels of the exact planner: a visibility sweep, A* over corners, a bound.
 
-All compiled code of :mod:`planners.exact` lives in this one file on purpose: numba's
-on-disk cache is invalidated per source file, so a kernel calling into another file
-could keep running a stale copy. ``tol`` is passed in rather than read as a global for
-the same reason.
+Line of sight is the shared exact test of :mod:`planners.kernels` (re-exported here as
+:func:`segment_free` and :func:`point_free`; ``planners/__init__.py`` keeps numba's disk
+cache consistent across files). ``tol`` is passed in rather than read as a global.
 
 Everything works on the elementary-rectangle grid of :mod:`planners.geometry`
 (``xs``, ``ys``, ``covered``; rectangle ``(j, i)`` spans ``[xs[i-1], xs[i]] x
 [ys[j-1], ys[j]]``; index 0 and the last index are the outside, always covered):
 
-* :func:`segment_free` decides one segment exactly as ``Geometry.segments_free`` does:
-  the same band edges, the same parameters ``t = (e - p) / (q - p)`` in the same order,
-  the same sample points ``p + t (q - p)`` and midpoints, the same point rule. It only
-  stops at the first blocked sample, so a segment that runs into a wall near its start
-  costs a few steps instead of a walk across the map.
+* :func:`segment_free` decides one segment exactly as ``Geometry.segments_free`` does
+  (it is the same kernel). It stops at the first blocked check point, so a segment
+  that runs into a wall near its start costs a few steps instead of a walk across the map.
 * :func:`sweep` lists the convex corners that *may* be visible from a convex corner
   ``u`` inside an arc of directions. It visits the rectangles in rings of growing
   index distance around ``u`` (along any ray from ``u`` the ring index never
@@ -29,7 +26,9 @@ Everything works on the elementary-rectangle grid of :mod:`planners.geometry`
   of the visible corners; each candidate is confirmed with :func:`segment_free`. Cost
   grows with the visible area, not with the map.
 * :func:`search` runs chunks of A* over start, goal and the corners (see
-  :mod:`planners.exact` for why it is exact), with an indexed binary heap.
+  :mod:`planners.exact` for why it is exact), with an indexed binary heap of its own:
+  its keys are the node arrays ``fk`` and ``g`` that :mod:`planners.exact` keeps
+  (smaller f first, then larger g), not the slot keys of :mod:`planners.kernels`.
 * :func:`upper_bound_path` gives a feasible path (A* over free rectangles, then
   string-pulled), whose length prunes the search.
 """
@@ -43,6 +42,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from .geometry import TOL, Geometry
+from .kernels import as_segments, bisect_left, locate, point_free, segment_free, segments_free_many
 
 __all__ = [
     "CONTINUE",
@@ -79,19 +79,17 @@ class GridArrays:
     Attributes
     ----------
     xs, ys : line coordinates; bx, by : band edges (lines +- TOL, sorted).
-    cov : covered elementary rectangles, uint8 ``(len(ys)+1, len(xs)+1)``.
+    cov : covered elementary rectangles, bool ``(len(ys)+1, len(xs)+1)`` (``Geometry.covered``).
     cx, cy : convex corner coordinates; ci, cj : their line indices.
     q0 : pseudo-angle where each corner's covered quadrant starts (0, 1, 2 or 3).
     cid : ``(len(ys), len(xs))`` int32, corner number at each line crossing or -1.
     """
 
     def __init__(self, geo: Geometry) -> None:
-        self.xs = np.ascontiguousarray(geo.xs, dtype=np.float64)
-        self.ys = np.ascontiguousarray(geo.ys, dtype=np.float64)
-        # The very band edges segments_free uses, so that segment_free agrees bit for bit.
-        self.bx = np.ascontiguousarray(geo._bands[0], dtype=np.float64)
-        self.by = np.ascontiguousarray(geo._bands[1], dtype=np.float64)
-        self.cov = np.ascontiguousarray(geo.covered, dtype=np.uint8)
+        self.xs = geo.xs
+        self.ys = geo.ys
+        self.bx, self.by = geo.bands
+        self.cov = geo.covered
         corners = np.asarray(geo.convex_corners, dtype=np.float64).reshape(-1, 2)
         signs = np.asarray(geo.corner_blocked_direction, dtype=np.int64).reshape(-1, 2)
         self.cx = np.ascontiguousarray(corners[:, 0])
@@ -114,123 +112,11 @@ class GridArrays:
 
 # ----------------------------------------------------------------- points & segments
 
-@njit(cache=True)
-def _ss_left(a, v):
-    lo, hi = 0, a.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if a[mid] < v:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@njit(cache=True)
-def _ss_right(a, v):
-    lo, hi = 0, a.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if a[mid] <= v:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@njit(cache=True)
-def _locate(c, lines, tol):
-    """Geometry._locate for one coordinate: (low interval, high interval, on a line)."""
-    n = lines.shape[0]
-    k = _ss_left(lines, c)
-    kl = k - 1 if k > 0 else 0
-    kr = k if k < n else n - 1
-    dl = abs(c - lines[kl])
-    dr = abs(c - lines[kr])
-    near = kl if dl <= dr else kr
-    if min(dl, dr) <= tol:
-        return near, near + 1, True
-    return k, k, False
-
-
-@njit(cache=True)
-def point_free(x, y, xs, ys, cov, tol):
-    """Geometry.points_free for one point."""
-    xl, xh, onx = _locate(x, xs, tol)
-    yl, yh, ony = _locate(y, ys, tol)
-    a = cov[yl, xl] != 0
-    b = cov[yl, xh] != 0
-    c = cov[yh, xl] != 0
-    e = cov[yh, xh] != 0
-    if a and b and c and e:
-        return False
-    pinch = onx and ony and ((a and e and not b and not c) or (b and c and not a and not e))
-    return not pinch
-
-
-@njit(cache=True)
-def segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol):
-    """Geometry.segments_free for one segment, stopping at the first blocked sample."""
-    if not point_free(px, py, xs, ys, cov, tol) or not point_free(qx, qy, xs, ys, cov, tol):
-        return False
-    dx = qx - px
-    dy = qy - py
-    nx = 0
-    ix0 = 0
-    if px != qx:
-        ix0 = _ss_right(bx, min(px, qx))
-        nx = max(_ss_left(bx, max(px, qx)) - ix0, 0)
-    ny = 0
-    iy0 = 0
-    if py != qy:
-        iy0 = _ss_right(by, min(py, qy))
-        ny = max(_ss_left(by, max(py, qy)) - iy0, 0)
-    # Crossing parameters are monotone in the edge index, so merging the two sorted
-    # runs gives the order in which Geometry sorts them (ties give equal points).
-    a = 0
-    b = 0
-    prev = 0.0
-    tx = 0.0
-    ty = 0.0
-    while a < nx or b < ny:
-        if a < nx:
-            ex = bx[ix0 + a] if dx > 0 else bx[ix0 + nx - 1 - a]
-            tx = (ex - px) / dx
-        if b < ny:
-            ey = by[iy0 + b] if dy > 0 else by[iy0 + ny - 1 - b]
-            ty = (ey - py) / dy
-        if b >= ny or (a < nx and tx <= ty):
-            t = tx
-            a += 1
-        else:
-            t = ty
-            b += 1
-        tm = (prev + t) / 2
-        if not point_free(px + tm * dx, py + tm * dy, xs, ys, cov, tol):
-            return False
-        if not point_free(px + t * dx, py + t * dy, xs, ys, cov, tol):
-            return False
-        prev = t
-    tm = (prev + 1.0) / 2
-    if not point_free(px + tm * dx, py + tm * dy, xs, ys, cov, tol):
-        return False
-    return point_free(px + 1.0 * dx, py + 1.0 * dy, xs, ys, cov, tol)
-
-
-@njit(cache=True)
-def _segments_free_many(p, q, xs, ys, bx, by, cov, tol):
-    out = np.empty(p.shape[0], dtype=np.bool_)
-    for k in range(p.shape[0]):
-        out[k] = segment_free(p[k, 0], p[k, 1], q[k, 0], q[k, 1], xs, ys, bx, by, cov, tol)
-    return out
-
-
 def segments_free(arrays: GridArrays, p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]:
     """:func:`segment_free` over ``(N, 2)`` arrays (for tests and batch callers)."""
-    p = np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 2)
-    q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 2)
+    p, q = as_segments(p, q)
     a = arrays
-    return _segments_free_many(p, q, a.xs, a.ys, a.bx, a.by, a.cov, a.tol)
+    return segments_free_many(p, q, a.xs, a.ys, a.bx, a.by, a.cov, a.tol)
 
 
 # ------------------------------------------------------------------ taut directions
@@ -367,7 +253,7 @@ def _index_of(c, lines):
         return -math.floor(lines[0] - c)
     if c >= lines[n - 1]:
         return n + math.floor(c - lines[n - 1])
-    return _ss_left(lines, c)
+    return bisect_left(lines, c)
 
 
 @njit(cache=True)
@@ -851,8 +737,8 @@ def search(max_exp, vx, vy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, g, parent
 @njit(cache=True)
 def _endpoint_rect(px, py, xs, ys, cov, bx, by, tol):
     """A free rectangle touching point p whose centre p sees, as j * (nx + 1) + i, or -1."""
-    xl, xh, _ = _locate(px, xs, tol)
-    yl, yh, _ = _locate(py, ys, tol)
+    xl, xh, _ = locate(px, xs, tol)
+    yl, yh, _ = locate(py, ys, tol)
     w = cov.shape[1]
     for j in (yl, yh):
         for i in (xl, xh):
@@ -977,5 +863,5 @@ def upper_bound_path(arrays: GridArrays, start: NDArray[np.float64], goal: NDArr
     centres = np.column_stack([(a.xs[ii - 1] + a.xs[ii]) / 2, (a.ys[jj - 1] + a.ys[jj]) / 2])
     pts = np.vstack([start[None, :], centres, goal[None, :]])
     path = pull_string(np.ascontiguousarray(pts), a.xs, a.ys, a.bx, a.by, a.cov, a.tol)
-    ok = _segments_free_many(np.ascontiguousarray(path[:-1]), np.ascontiguousarray(path[1:]), a.xs, a.ys, a.bx, a.by, a.cov, a.tol)
+    ok = segments_free_many(np.ascontiguousarray(path[:-1]), np.ascontiguousarray(path[1:]), a.xs, a.ys, a.bx, a.by, a.cov, a.tol)
     return path if bool(ok.all()) else None

@@ -1,0 +1,364 @@
+"""The compiled feasibility kernels: the one implementation of DESIGN.md §1's test.
+
+:class:`planners.geometry.Geometry` defines the model (its docstring says why the test
+is exact) and calls these kernels for ``points_free`` / ``segments_free``; the planners
+call them directly from their own compiled loops. Nothing else decides feasibility,
+apart from :func:`planners.gridgraph.los_d0`, Theta*'s integer cell walk between cell
+centres at ``d = 0`` (exact there, and tested against this test).
+
+Arguments. A geometry enters a kernel as its arrays, always in this order:
+
+* ``xs``, ``ys``: the line coordinates (``Geometry.xs``, ``Geometry.ys``), sorted;
+* ``bx``, ``by``: the band edges ``line ± tol``, sorted (``Geometry.bands``);
+* ``cov``: ``Geometry.covered`` (bool, or any integer type: nonzero is covered);
+* ``tol``: ``geometry.TOL``, passed in rather than read as a global so that a kernel
+  never holds a stale constant.
+
+Check points. A segment ``p -> q`` is feasible iff ``p``, ``q`` and the points
+``p + t (q - p)`` are free for ``t`` = 0, every parameter ``(e - p) / (q - p)`` where a
+coordinate crosses a band edge ``e`` strictly between the ends, 1, and the midpoint of
+each pair of consecutive parameters. The parameters of one axis are monotone in the
+edge index, so merging the two axes' runs gives the sorted order without a sort (ties
+give equal points). Same parameters, same operations: the answers do not depend on
+how they are batched. The walk stops at the first blocked check point.
+
+The indexed binary heap at the end serves the compiled grid searches (A*, Theta*, the
+distance field's Dijkstra); the exact planner's corner search keeps its own, keyed by
+the node arrays :mod:`planners.exact` holds (see :mod:`planners.visibility`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "BACKOFF",
+    "as_points",
+    "as_segments",
+    "bisect_left",
+    "bisect_right",
+    "feasible_prefix",
+    "heap_pop",
+    "heap_push",
+    "locate",
+    "point_free",
+    "points_free_many",
+    "relocate",
+    "relocate_many",
+    "segment_free",
+    "segments_free_many",
+    "snap",
+]
+
+BACKOFF = 0.9
+"""A cut move stops this far into the last free stretch before the obstacle (strictly inside it)."""
+
+
+# ------------------------------------------------------------------------ inputs
+
+
+def as_points(a: ArrayLike) -> NDArray[np.float64]:
+    """``a`` as the C-contiguous float64 ``(N, 2)`` array the kernels are compiled for."""
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape(-1, 2))
+
+
+def as_segments(p: ArrayLike, q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Start and end points as two equal ``(N, 2)`` arrays; one point broadcasts against many.
+
+    The kernels index ``q`` by ``p``'s rows without bounds checks, so the shapes must agree.
+    """
+    p, q = as_points(p), as_points(q)
+    if p.shape != q.shape:
+        p, q = (np.ascontiguousarray(a) for a in np.broadcast_arrays(p, q))
+    return p, q
+
+
+# ------------------------------------------------------------------------ search
+
+
+@njit(cache=True, nogil=True)
+def bisect_left(a: NDArray[np.float64], v: float) -> int:
+    """``np.searchsorted(a, v, side="left")`` for one value."""
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, nogil=True)
+def bisect_right(a: NDArray[np.float64], v: float) -> int:
+    """``np.searchsorted(a, v, side="right")`` for one value (NaN goes last, as in numpy)."""
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if v < a[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@njit(cache=True, nogil=True)
+def locate(c: float, lines: NDArray[np.float64], tol: float) -> tuple[int, int, bool]:
+    """Elementary interval(s) holding coordinate ``c``: ``(low, high, on a line)``.
+
+    Interval ``k`` lies between ``lines[k-1]`` and ``lines[k]``; a coordinate within
+    ``tol`` of line ``k`` touches intervals ``k`` and ``k + 1``.
+    """
+    n = lines.shape[0]
+    k = bisect_left(lines, c)
+    kl = min(max(k - 1, 0), n - 1)
+    kr = min(max(k, 0), n - 1)
+    dl = abs(c - lines[kl])
+    dr = abs(c - lines[kr])
+    near = kl if dl <= dr else kr
+    if min(dl, dr) <= tol:
+        return near, near + 1, True
+    return k, k, False
+
+
+@njit(cache=True, nogil=True)
+def snap(c: float, lines: NDArray[np.float64], tol: float) -> float:
+    """``c`` moved onto the nearest line if it lies within ``tol`` of it."""
+    k = bisect_left(lines, c)
+    for i in (k - 1, k):
+        if 0 <= i < lines.shape[0] and abs(c - lines[i]) <= tol:
+            return lines[i]
+    return c
+
+
+# ------------------------------------------------------------------------ points
+
+
+@njit(cache=True, nogil=True)
+def point_free(x: float, y: float, xs, ys, cov, tol: float) -> bool:  # type: ignore[no-untyped-def]
+    """The point rule of the geometry module docstring (NaN and inf are never free)."""
+    if not (np.isfinite(x) and np.isfinite(y)):
+        return False
+    xl, xh, on_x = locate(x, xs, tol)
+    yl, yh, on_y = locate(y, ys, tol)
+    a = cov[yl, xl] != 0
+    b = cov[yl, xh] != 0
+    c = cov[yh, xl] != 0
+    e = cov[yh, xh] != 0
+    if a and b and c and e:
+        return False
+    # a pinch point: only two diagonally opposite rectangles covered
+    return not (on_x and on_y and ((a and e and not b and not c) or (b and c and not a and not e)))
+
+
+@njit(cache=True, nogil=True)
+def points_free_many(pts, xs, ys, cov, tol):  # type: ignore[no-untyped-def]
+    """:func:`point_free` for each row of ``pts`` ``(N, 2)``."""
+    out = np.empty(pts.shape[0], dtype=np.bool_)
+    for i in range(pts.shape[0]):
+        out[i] = point_free(pts[i, 0], pts[i, 1], xs, ys, cov, tol)
+    return out
+
+
+# ---------------------------------------------------------------------- segments
+
+
+@njit(cache=True, nogil=True)
+def _band_run(a: float, b: float, edges) -> tuple[int, int]:  # type: ignore[no-untyped-def]
+    """First index and number of the band edges strictly between ``a`` and ``b`` (none if equal)."""
+    if a == b:
+        return 0, 0
+    i0 = bisect_right(edges, min(a, b))
+    return i0, max(bisect_left(edges, max(a, b)) - i0, 0)
+
+
+@njit(cache=True, nogil=True, inline="always")  # inlined: as a call it costs ~5 % on short segments
+def _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+    """Visit the check points of ``p -> q`` after ``t = 0`` in order, up to the first blocked one.
+
+    ``p`` must be free (so ``t = 0``, the same point, is). Returns ``(clear, a, b)``:
+    ``clear`` when every check point through ``t = 1`` is free; ``a < b`` the last two
+    distinct parameters reached, so the open stretch between them is free (classification
+    is constant there); ``a = -1`` when no parameter above 0 was reached.
+    """
+    dx = qx - px
+    dy = qy - py
+    ix0, nx = _band_run(px, qx, bx)
+    iy0, ny = _band_run(py, qy, by)
+    i = 0
+    j = 0
+    a = -1.0
+    b = 0.0
+    tx = 0.0
+    ty = 0.0
+    while True:
+        if i < nx:
+            tx = ((bx[ix0 + i] if dx > 0 else bx[ix0 + nx - 1 - i]) - px) / dx
+        if j < ny:
+            ty = ((by[iy0 + j] if dy > 0 else by[iy0 + ny - 1 - j]) - py) / dy
+        last = i >= nx and j >= ny
+        if last:
+            t = 1.0
+        elif j >= ny or (i < nx and tx <= ty):
+            t = tx
+            i += 1
+        else:
+            t = ty
+            j += 1
+        tm = (b + t) / 2
+        if not point_free(px + tm * dx, py + tm * dy, xs, ys, cov, tol):
+            return False, a, b
+        if t > b:
+            a = b
+            b = t
+        if not point_free(px + t * dx, py + t * dy, xs, ys, cov, tol):
+            return False, a, b
+        if last:
+            return True, a, b
+
+
+@njit(cache=True, nogil=True)
+def segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+    """True iff the segment ``p -> q`` is feasible as a whole (see the module docstring)."""
+    if not (point_free(px, py, xs, ys, cov, tol) and point_free(qx, qy, xs, ys, cov, tol)):
+        return False
+    return _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol)[0]
+
+
+@njit(cache=True, nogil=True)
+def segments_free_many(p, q, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+    """:func:`segment_free` for each pair of rows of ``p``, ``q`` ``(N, 2)``."""
+    out = np.empty(p.shape[0], dtype=np.bool_)
+    for k in range(p.shape[0]):
+        out[k] = segment_free(p[k, 0], p[k, 1], q[k, 0], q[k, 1], xs, ys, bx, by, cov, tol)
+    return out
+
+
+# ------------------------------------------------------------ feasible prefixes
+
+
+@njit(cache=True, nogil=True)
+def feasible_prefix(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+    """Where the move ``p -> q`` from a free ``p`` must stop to stay feasible: ``(x, y, cut)``.
+
+    ``q`` itself (``cut`` False) when the move is feasible. Otherwise a point inside the
+    last free stretch of check parameters before the first blocked check point, at
+    :data:`BACKOFF` of it (or its middle), so ``p -> result`` is feasible; a stop within
+    ``tol`` of a grid line is put exactly on it when that stays feasible, so "touching"
+    holds for any tolerance. ``p`` itself if no stretch qualifies.
+    """
+    clear, a, b = _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol)
+    if clear and point_free(qx, qy, xs, ys, cov, tol):
+        return qx, qy, False
+    if a >= 0.0:
+        for frac in (BACKOFF, 0.5):
+            t = a + frac * (b - a)
+            rx = px + t * (qx - px)
+            ry = py + t * (qy - py)
+            if point_free(rx, ry, xs, ys, cov, tol):
+                sx = snap(rx, xs, tol)
+                sy = snap(ry, ys, tol)
+                if (sx != rx or sy != ry) and segment_free(px, py, sx, sy, xs, ys, bx, by, cov, tol):
+                    return sx, sy, True
+                return rx, ry, True
+    return px, py, True
+
+
+@njit(cache=True, nogil=True)
+def relocate(px, py, qx, qy, slide, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+    """MPSO*'s move ``p -> q`` relocated outside the obstacle (paper section 4.5).
+
+    A blocked ``p`` stays where it is. A cut move stops at :func:`feasible_prefix`; with
+    ``slide`` it then goes on by the rest of the move along x only or along y only
+    (whichever goes farther), itself cut at the next contact: it slides along the face it
+    met, so the result is reachable by two feasible segments.
+    """
+    if not point_free(px, py, xs, ys, cov, tol):
+        return px, py
+    rx, ry, cut = feasible_prefix(px, py, qx, qy, xs, ys, bx, by, cov, tol)
+    if cut and slide:
+        ax, ay, _ = feasible_prefix(rx, ry, qx, ry, xs, ys, bx, by, cov, tol)
+        cx, cy, _ = feasible_prefix(rx, ry, rx, qy, xs, ys, bx, by, cov, tol)
+        if abs(ax - rx) >= abs(cy - ry):
+            return ax, ay
+        return cx, cy
+    return rx, ry
+
+
+@njit(cache=True, nogil=True)
+def relocate_many(p, q, slide, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+    """:func:`relocate` for each pair of rows of ``p``, ``q`` ``(N, 2)``."""
+    out = np.empty_like(p)
+    for k in range(p.shape[0]):
+        out[k, 0], out[k, 1] = relocate(p[k, 0], p[k, 1], q[k, 0], q[k, 1], slide, xs, ys, bx, by, cov, tol)
+    return out
+
+
+# ------------------------------------------------------------------ binary heap
+# An indexed binary min-heap over node ids: keys (f, h, node) compared in that order, so
+# ties go to the smaller h (A*: the node nearer the goal), then to the lower id: the pop
+# order is fully determined. pos[v] is v's slot or -1; a key decrease sifts up in place,
+# so a node is in the heap at most once.
+
+
+@njit(cache=True, nogil=True)
+def _before(f1: float, h1: float, n1: int, f2: float, h2: float, n2: int) -> bool:
+    return f1 < f2 or (f1 == f2 and (h1 < h2 or (h1 == h2 and n1 < n2)))
+
+
+@njit(cache=True, nogil=True)
+def _put(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
+    hf[i] = f
+    hh[i] = h
+    hn[i] = node
+    pos[node] = i
+
+
+@njit(cache=True, nogil=True)
+def _sift_up(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
+    while i > 0:
+        p = (i - 1) >> 1
+        if not _before(f, h, node, hf[p], hh[p], hn[p]):
+            break
+        _put(hf, hh, hn, pos, i, hf[p], hh[p], hn[p])
+        i = p
+    _put(hf, hh, hn, pos, i, f, h, node)
+
+
+@njit(cache=True, nogil=True)
+def heap_push(hf, hh, hn, pos, size, node, f, h):  # type: ignore[no-untyped-def]
+    """Insert ``node`` with key ``(f, h)`` or lower its key; returns the new heap size."""
+    i = pos[node]
+    if i >= 0:
+        _sift_up(hf, hh, hn, pos, i, f, h, node)
+        return size
+    _sift_up(hf, hh, hn, pos, size, f, h, node)
+    return size + 1
+
+
+@njit(cache=True, nogil=True)
+def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
+    """Remove the minimum; returns ``(node, new size)``."""
+    top = hn[0]
+    pos[top] = -1
+    size -= 1
+    if size == 0:
+        return top, size
+    f, h, node = hf[size], hh[size], hn[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and _before(hf[c + 1], hh[c + 1], hn[c + 1], hf[c], hh[c], hn[c]):
+            c += 1
+        if not _before(hf[c], hh[c], hn[c], f, h, node):
+            break
+        _put(hf, hh, hn, pos, i, hf[c], hh[c], hn[c])
+        i = c
+    _put(hf, hh, hn, pos, i, f, h, node)
+    return top, size
