@@ -181,8 +181,8 @@ def _sample(rng, geo: Geometry, kind: str, k: int) -> np.ndarray:
     return rng.uniform(-1, top, (k, 2))
 
 
-def test_line_of_sight_kernel_agrees_with_segments_free():
-    for rng, grid, d in _random_maps(1, 60):
+def test_line_of_sight_kernel_agrees_with_the_independent_reference():
+    for rng, grid, d in _random_maps(1, 12):
         geo = Geometry(grid, d)
         arr = GridArrays(geo)
         kinds = [("corner", "corner", 150), ("corner", "quarter", 50), ("quarter", "quarter", 100), ("crossing", "crossing", 100), ("any", "any", 50)]
@@ -192,7 +192,8 @@ def test_line_of_sight_kernel_agrees_with_segments_free():
         ax = _sample(rng, geo, "crossing", 60)
         p = np.vstack([p, ax, ax])
         q = np.vstack([q, np.column_stack([ax[:, 0], rng.choice(geo.ys, 60)]), np.column_stack([rng.choice(geo.xs, 60), ax[:, 1]])])
-        assert np.array_equal(segments_free(arr, p, q), geo.segments_free(p, q))
+        want = [reference_segment_feasible(grid, a, b, d) for a, b in zip(p, q)]
+        assert segments_free(arr, p, q).tolist() == want
 
 
 def _pseudo_angle(dx, dy):

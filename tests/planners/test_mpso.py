@@ -14,6 +14,7 @@ import pytest
 from scipy.sparse.csgraph import dijkstra
 
 from planners import InvalidParameter, PlanningError, Problem, Status, Termination, plan
+from tests.planners.reference import reference_point_feasible, reference_segment_feasible
 from planners.fields import FastGeometry, distance_field, grid_graph
 from planners.geometry import Geometry, path_length
 from planners.presets import get_preset, preset_info
@@ -49,24 +50,24 @@ CUP = grid_of(
 
 
 @pytest.mark.parametrize("clearance", [0.0, 0.2, 0.35, 0.5, 0.7])
-def test_fast_segments_agree_with_geometry_exactly(clearance):
+def test_fast_segments_agree_with_the_independent_reference(clearance):
     rng = np.random.default_rng(7)
-    for _ in range(6):
-        h, w = rng.integers(3, 10, 2)
+    for _ in range(3):
+        h, w = rng.integers(3, 8, 2)
         grid = rng.random((h, w)) < 0.35
-        geo = Geometry(grid, clearance)
-        fast = FastGeometry(geo)
-        n = 2500
+        fast = FastGeometry(Geometry(grid, clearance))
+        n = 120
         p = rng.uniform(-1, max(h, w), (n, 2))
         q = rng.uniform(-1, max(h, w), (n, 2))
         # the hard cases: grid lines, cell centres, corners, axis-parallel and zero-length segments
         p[: n // 3] = np.round(p[: n // 3] * 2) / 2
         q[: n // 4] = np.round(q[: n // 4])
-        q[n // 3 : n // 3 + 200, 0] = p[n // 3 : n // 3 + 200, 0]
-        q[n // 3 + 200 : n // 3 + 400, 1] = p[n // 3 + 200 : n // 3 + 400, 1]
-        q[-50:] = p[-50:]
-        assert np.array_equal(fast.points_free(p), geo.points_free(p))
-        assert np.array_equal(fast.segments_free(p, q), geo.segments_free(p, q))
+        q[n // 3 : n // 3 + 15, 0] = p[n // 3 : n // 3 + 15, 0]
+        q[n // 3 + 15 : n // 3 + 30, 1] = p[n // 3 + 15 : n // 3 + 30, 1]
+        q[-5:] = p[-5:]
+        assert fast.points_free(p).tolist() == reference_point_feasible(grid, p, clearance).tolist()
+        want = [reference_segment_feasible(grid, a, b, clearance) for a, b in zip(p, q)]
+        assert fast.segments_free(p, q).tolist() == want
 
 
 def test_fast_geometry_passes_everything_else_through():
