@@ -7,7 +7,7 @@ algorithm", §3.7), elitism (§3.5), no selection, single-point crossover with
 probability ``Pc`` (§3.6), no mutation, and fitness ``1 / length`` (eqs. 3–5).
 
 ``variant="paper"`` follows the text; where it is silent the reading is written down in
-``docs/algorithms-mga.md`` and next to the code. ``variant="enhanced"`` (the default)
+``docs/algorithms.md`` and next to the code. ``variant="enhanced"`` (the default)
 keeps that identity but draws its random paths from geodesic distance fields (so they
 are feasible in mazes and on large maps, and the first one is the grid optimum), crosses
 parents over where they meet (so offspring stay feasible), and ends with the

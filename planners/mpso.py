@@ -6,7 +6,7 @@ toward the target (eqs. 13-14); a move that would cross an obstacle is relocated
 outside it (section 4.5); particles are scored by eq. 6; pbest and gbest are kept as in
 PSO, and the path is the sequence of gbest points from the start to the target.
 
-How the paper's gaps are read (both variants; ``docs/algorithms-mpso.md`` has the
+How the paper's gaps are read (both variants; ``docs/algorithms.md`` has the
 measured effect of each choice):
 
 * **Error sign.** Eq. 13 writes ``Error = x_p - x_t``; added in eq. 11 it pushes a
