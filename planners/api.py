@@ -26,6 +26,10 @@ __all__ = ["plan", "new_seed"]
 
 SEED_MAX = 2**32 - 1
 
+# How a stop reason reads with and without a feasible path (an iteration cap is a normal end).
+_STATUS_WITH_PATH = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_REACHED}
+_STATUS_WITHOUT_PATH = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_EXCEEDED}
+
 
 def new_seed() -> int:
     """A fresh seed that survives JSON round trips (fits in 32 bits)."""
@@ -105,19 +109,10 @@ def plan(
         if ends_ok and geo.path_free(path):
             path[0], path[-1] = start, goal
             result.path, result.feasible, result.length = path, True, path_length(path)
-            if stopped == StopReason.CANCELLED:
-                result.status = Status.CANCELLED
-            elif stopped == StopReason.DEADLINE:
-                result.status = Status.DEADLINE_REACHED
-            else:
-                result.status = Status.SOLVED
+            result.status = _STATUS_WITH_PATH.get(stopped, Status.SOLVED)
         else:
             result.status = Status.INFEASIBLE_PATH
-    elif stopped == StopReason.DEADLINE:
-        result.status = Status.DEADLINE_EXCEEDED
-    elif stopped == StopReason.CANCELLED:
-        result.status = Status.CANCELLED
     else:
-        result.status = Status.NO_PATH_FOUND
+        result.status = _STATUS_WITHOUT_PATH.get(stopped, Status.NO_PATH_FOUND)
     result.elapsed_s = time.perf_counter() - t0
     return result
