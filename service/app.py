@@ -21,7 +21,8 @@ from .errors import install_error_handlers
 from .migrate import alembic_config
 from .openapi import install_openapi
 from .queue import create_queue
-from .routes import algorithms, health, jobs, maps, plan
+from .routes import algorithms, health, jobs, maps, pictures, plan, scen
+from .routes.viewer import install_viewer
 from .settings import Settings, get_settings
 from .state import AppState
 from .store import Store
@@ -119,8 +120,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     install_error_handlers(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
-    for r in (plan.router, jobs.router, maps.router, algorithms.router, health.router):
+    for r in (plan.router, jobs.router, pictures.router, maps.router, scen.router, algorithms.router, health.router):
         app.include_router(r)
     install_docs(app)
+    install_viewer(app)
     install_openapi(app)
     return app

@@ -10,14 +10,16 @@ from __future__ import annotations
 import dataclasses
 import uuid
 from dataclasses import dataclass
+from typing import Any
 
 from planners import InvalidParameter, UnknownAlgorithm, get_algorithm, new_seed
 from planners.params import build_params
 
 from .catalog import Catalog
 from .jobspec import JobSpec
+from .mapformats import axes_of, decode
 from .maps import PackedMap
-from .schemas import InlineMap, PlanRequest, PresetMap, StoredMap
+from .schemas import FormatMap, InlineMap, PlanRequest, PresetMap, StoredMap
 from .settings import Settings
 
 __all__ = ["Intake", "is_cheap", "take_in"]
@@ -28,6 +30,8 @@ class Intake:
     spec: JobSpec
     packed: PackedMap
     preset: str | None
+    frame: dict[str, Any] | None = None
+    """``{"resolution", "origin", "axes"}`` for a map sent in a ROS format, else None."""
 
 
 def is_cheap(req: PlanRequest, catalog: Catalog) -> bool:
@@ -56,6 +60,7 @@ def take_in(req: PlanRequest, settings: Settings, catalog: Catalog) -> Intake:
         )
 
     preset: str | None = None
+    frame: dict[str, Any] | None = None
     grid = None
     start, goal = req.start, req.goal
     if isinstance(req.map, PresetMap):
@@ -65,6 +70,11 @@ def take_in(req: PlanRequest, settings: Settings, catalog: Catalog) -> Intake:
         goal = entry.preset.goal if goal is None else goal
     elif isinstance(req.map, StoredMap):
         packed = catalog.stored(req.map.id)
+    elif isinstance(req.map, FormatMap):
+        data = decode(req.map, settings.max_cells)
+        packed, grid = catalog.inline(data.grid)
+        if data.has_frame:
+            frame = {"resolution": data.resolution, "origin": list(data.origin or ()), "axes": axes_of(data)}
     else:
         assert isinstance(req.map, InlineMap)
         packed, grid = catalog.inline(req.map.grid)
@@ -88,4 +98,4 @@ def take_in(req: PlanRequest, settings: Settings, catalog: Catalog) -> Intake:
         seed=new_seed() if req.seed is None else req.seed,
         timeout_s=float(timeout),
     )
-    return Intake(job, packed, preset)
+    return Intake(job, packed, preset, frame)

@@ -11,7 +11,9 @@ from .models import JobStatus
 __all__ = ["failure_fields", "new_job_row", "outcome_fields"]
 
 
-def new_job_row(spec: JobSpec, preset: str | None, now: dt.datetime) -> dict[str, Any]:
+def new_job_row(
+    spec: JobSpec, preset: str | None, now: dt.datetime, frame: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The ``queued`` row written in the transaction that accepts the job."""
     return {
         "id": spec.job_id,
@@ -36,6 +38,7 @@ def new_job_row(spec: JobSpec, preset: str | None, now: dt.datetime) -> dict[str
         "started_at": None,
         "finished_at": None,
         "planning_s": None,
+        "frame": frame,
     }
 
 

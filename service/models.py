@@ -136,3 +136,4 @@ class JobRow(Base):
     started_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     planning_s: Mapped[float | None] = mapped_column(Float)
+    frame: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # ROS maps: resolution, origin, axes

@@ -14,6 +14,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, StrictBool, Tag
 
 from planners import ALGORITHMS
+from planners.formats import grid_to_world
 from planners.presets import PRESET_NAMES
 
 __all__ = [
@@ -89,25 +90,53 @@ class PresetMap(_Strict):
     preset: PresetName
 
 
+MapFormatName = Literal["ros_occupancy_grid", "movingai"]
+
+
+class FormatMap(_Strict):
+    """A map in a format robots already have, sent as JSON.
+
+    `ros_occupancy_grid`: `occupancy_grid` is a `nav_msgs/OccupancyGrid` as JSON
+    (`info.width`, `info.height`, `info.resolution`, `info.origin` as a Pose or `[x, y, yaw]`,
+    row-major `data`, -1 unknown, 0..100). Grid row 0 is the row at the origin (lowest world y).
+    `movingai`: `text` is a MovingAI `.map` file; row 0 is its first map line.
+    """
+
+    format: MapFormatName = Field(description="Which format the map is in.")
+    occupancy_grid: dict[str, Any] | None = Field(
+        None, description="The OccupancyGrid message (format ros_occupancy_grid)."
+    )
+    text: Annotated[str, Field(max_length=50_000_000)] | None = Field(
+        None, description="The .map text (format movingai)."
+    )
+    threshold: Annotated[int, Field(strict=True, ge=1, le=100)] = Field(
+        50, description="Occupancy at or above which a known cell is blocked."
+    )
+    unknown_blocked: StrictBool = Field(True, description="Whether unknown cells (-1) are blocked.")
+
+
 def _map_kind(value: Any) -> str | None:
-    """Which map form a request uses, by the key it has (``grid``, ``id`` or ``preset``)."""
+    """Which map form a request uses, by the key it has (``grid``, ``id``, ``preset`` or ``format``)."""
     keys = (
         value.keys()
         if isinstance(value, Mapping)
         else (set(type(value).model_fields) if isinstance(value, BaseModel) else ())
     )
-    for kind in ("grid", "id", "preset"):
+    for kind in ("grid", "id", "preset", "format"):
         if kind in keys:
             return kind
     return None
 
 
 MapRef = Annotated[
-    Annotated[InlineMap, Tag("grid")] | Annotated[StoredMap, Tag("id")] | Annotated[PresetMap, Tag("preset")],
+    Annotated[InlineMap, Tag("grid")]
+    | Annotated[StoredMap, Tag("id")]
+    | Annotated[PresetMap, Tag("preset")]
+    | Annotated[FormatMap, Tag("format")],
     Discriminator(
         _map_kind,
         custom_error_type="invalid_map",
-        custom_error_message="map must have one of the keys grid, id or preset",
+        custom_error_message="map must have one of the keys grid, id, preset or format",
     ),
 ]
 
@@ -153,6 +182,11 @@ class JobResult(BaseModel):
     evaluations: int
     best_length_history: list[float | None]
     population_sizes: list[int]
+    world_path: list[tuple[float, float]] | None = Field(
+        None,
+        description="The path in world metres (x east, y north, the map frame), for a map sent in a ROS format; "
+        "`path` stays in grid units (x = column, y = row, row 0 at the origin).",
+    )
 
 
 class JobError(BaseModel):
@@ -167,6 +201,21 @@ class JobTimings(BaseModel):
     queue_s: float | None = Field(description="From accepted to handed to a worker.")
     planning_s: float | None = Field(description="Inside the planner.")
     total_s: float | None = Field(description="From accepted to finished.")
+
+
+class MapFrame(BaseModel):
+    resolution: float = Field(description="Metres per cell.")
+    origin: Annotated[list[float], Field(min_length=3, max_length=3)] = Field(
+        description="`[x, y, yaw]` of the outer corner of cell (0, 0)."
+    )
+    axes: str = Field(description="The axis conventions of `path` and `world_path`.")
+
+
+def _world_path(path: Any, frame: Mapping[str, Any] | None) -> list[tuple[float, float]] | None:
+    if not path or not frame:
+        return None
+    pts = grid_to_world(path, frame["resolution"], frame["origin"])
+    return [(float(x), float(y)) for x, y in pts]
 
 
 class Job(BaseModel):
@@ -188,6 +237,7 @@ class Job(BaseModel):
     result: JobResult | None
     error: JobError | None
     timings: JobTimings
+    frame: MapFrame | None = Field(None, description="The world frame of a map sent in a ROS format.")
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> Job:
@@ -197,7 +247,9 @@ class Job(BaseModel):
             row["finished_at"],
         )
         res = row["result"]
+        frame = row.get("frame")
         return cls(
+            frame=None if frame is None else MapFrame(**frame),
             id=row["id"],
             status=row["status"],
             algorithm=row["algorithm"],
@@ -222,6 +274,7 @@ class Job(BaseModel):
                 evaluations=res.get("evaluations", 0),
                 best_length_history=res.get("best_length_history", []),
                 population_sizes=res.get("population_sizes", []),
+                world_path=_world_path(res.get("path"), frame),
             ),
             error=None
             if row["error_code"] is None
@@ -251,12 +304,34 @@ class MapCreate(_Strict):
     grid: Grid
 
 
+def _create_kind(value: Any) -> str | None:
+    kind = _map_kind(value)
+    return kind if kind in ("grid", "format") else None
+
+
+MapCreateBody = Annotated[
+    Annotated[MapCreate, Tag("grid")] | Annotated[FormatMap, Tag("format")],
+    Discriminator(
+        _create_kind,
+        custom_error_type="invalid_map",
+        custom_error_message="the body must have a grid or a format",
+    ),
+]
+
+
 class MapInfo(BaseModel):
     id: str = Field(description="SHA-256 of the grid's canonical encoding: the same grid always has the same id.")
     width: int
     height: int
     blocked_cells: int
     created_at: dt.datetime | None
+    resolution: float | None = Field(
+        None, description="Metres per cell, for a map sent in a ROS format (not stored: the id hashes the grid only)."
+    )
+    origin: Annotated[list[float], Field(min_length=3, max_length=3)] | None = Field(
+        None, description="`[x, y, yaw]` of the outer corner of cell (0, 0), for a map sent in a ROS format."
+    )
+    axes: str | None = Field(None, description="The axis convention of the grid's rows.")
 
 
 class MapDetail(MapInfo):

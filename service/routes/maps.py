@@ -4,14 +4,17 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Response
+from fastapi import APIRouter, File, Form, Path, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 
-from ..deps import CatalogDep, StoreDep
+from planners.formats import MapData
+
+from ..deps import CatalogDep, StateDep, StoreDep
 from ..errors import NotFound
+from ..mapformats import AXES_FRAMELESS, axes_of, decode, decode_upload
 from ..maps import unpack
 from ..openapi import problem_responses
-from ..schemas import MapCreate, MapDetail, MapInfo, PresetInfo
+from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, PresetInfo
 from .responses import json_response
 
 router = APIRouter(tags=["maps"])
@@ -24,14 +27,31 @@ MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-25
     response_model=MapInfo,
     status_code=201,
     summary="Store a map",
-    description="Stores a grid under its content hash: 201 when new, 200 with the same id when the grid is already stored.",
+    description=(
+        "Stores a grid under its content hash: 201 when new, 200 with the same id when the grid is already stored. "
+        'The body is either `{"grid": [[0, 1], ...]}` or a map in a robot format: '
+        '`{"format": "ros_occupancy_grid", "occupancy_grid": {...}}` (a `nav_msgs/OccupancyGrid` as JSON) or '
+        '`{"format": "movingai", "text": "type octile..."}`. For ROS maps the response echoes '
+        "`resolution` and `origin` (the id hashes the grid only, so they are not stored: send the map inline in "
+        "POST /plan to get world coordinates)."
+    ),
     responses={
         200: {"model": MapInfo, "description": "Already stored."},
         **problem_responses(400, 413, 422),
     },
 )
-async def post_map(body: MapCreate, store: StoreDep, catalog: CatalogDep) -> Response:
-    packed, _ = await run_in_threadpool(catalog.inline, body.grid)
+async def post_map(body: MapCreateBody, state: StateDep) -> Response:
+    if isinstance(body, FormatMap):
+        data = await run_in_threadpool(decode, body, state.settings.max_cells)
+    else:
+        assert isinstance(body, MapCreate)
+        data = None
+    return await _store(body.grid if data is None else data.grid, data, state)
+
+
+async def _store(grid: object, data: MapData | None, state: StateDep) -> Response:
+    catalog, store = state.catalog, state.store
+    packed, _ = await run_in_threadpool(catalog.inline, grid)
     created, created_at = await store.insert_map(packed)
     catalog.mark_persisted(packed.id)
     info = MapInfo(
@@ -40,8 +60,54 @@ async def post_map(body: MapCreate, store: StoreDep, catalog: CatalogDep) -> Res
         height=packed.height,
         blocked_cells=packed.blocked_cells,
         created_at=created_at,
+        resolution=None if data is None else data.resolution,
+        origin=None if data is None or data.origin is None else list(data.origin),
+        axes=AXES_FRAMELESS if data is None else axes_of(data),
     )
     return json_response(info, 201 if created else 200, {"Location": f"/maps/{packed.id}"})
+
+
+@router.post(
+    "/maps/upload",
+    response_model=MapInfo,
+    status_code=201,
+    summary="Upload a ROS map_server map or an image",
+    description=(
+        "Multipart upload. With `yaml` (a ROS map_server YAML: `resolution`, `origin`, `occupied_thresh`, "
+        "`free_thresh`, `negate`, `mode` trinary/scale/raw) and `image` (the PGM/PNG it names): the image's "
+        "top row is the highest y, so rows are flipped and grid row 0 is at `origin`. With `image` alone: a "
+        "plain PNG/PGM, dark (grey below `image_threshold`) is blocked, row 0 is the top row."
+    ),
+    responses={
+        200: {"model": MapInfo, "description": "Already stored."},
+        **problem_responses(400, 413, 422),
+    },
+)
+async def upload_map(
+    state: StateDep,
+    image: Annotated[UploadFile, File(description="The PGM or PNG image.")],
+    yaml: Annotated[UploadFile | None, File(description="The map_server YAML (optional).")] = None,
+    threshold: Annotated[
+        int, Form(ge=1, le=100, description="Occupancy (0..100) at or above which a cell is blocked.")
+    ] = 50,
+    unknown_blocked: Annotated[bool, Form(description="Whether unknown cells are blocked.")] = True,
+    image_threshold: Annotated[
+        float, Form(gt=0, le=1, allow_inf_nan=False, description="Plain images: grey/255 below this is blocked.")
+    ] = 0.5,
+) -> Response:
+    image_bytes = await image.read()
+    yaml_bytes = None if yaml is None else await yaml.read()
+    data = await run_in_threadpool(
+        lambda: decode_upload(
+            image_bytes,
+            yaml_bytes,
+            threshold=threshold,
+            unknown_blocked=unknown_blocked,
+            image_threshold=image_threshold,
+            max_cells=state.settings.max_cells,
+        )
+    )
+    return await _store(data.grid, data, state)
 
 
 @router.get(

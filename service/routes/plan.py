@@ -11,7 +11,7 @@ from planners import InvalidParameter
 
 from ..deps import StateDep
 from ..errors import ClosedEnvironment
-from ..intake import is_cheap, take_in
+from ..intake import Intake, is_cheap, take_in
 from ..jobs import new_job_row
 from ..models import utcnow
 from ..openapi import problem_responses
@@ -65,6 +65,18 @@ EXAMPLES: dict[str, dict[str, Any]] = {
 }
 
 
+async def enqueue(state: Any, intake: Intake) -> dict[str, Any]:
+    """Write the job as ``queued`` and hand it to the pool (``queue_full`` past the limit)."""
+    spec = intake.spec
+    with state.queue.reserve() as slot:
+        row = new_job_row(spec, intake.preset, utcnow(), intake.frame)
+        new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
+        await state.store.insert_job(row, new_map)
+        state.catalog.mark_persisted(spec.map_id)
+        state.queue.submit(spec, intake.packed, slot, row=row)
+    return row
+
+
 @router.post(
     "/plan",
     response_model=Job,
@@ -115,12 +127,7 @@ async def post_plan(
     else:
         intake = await run_in_threadpool(take_in, body, settings, state.catalog)
     spec = intake.spec
-    with state.queue.reserve() as slot:
-        row = new_job_row(spec, intake.preset, utcnow())
-        new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
-        await state.store.insert_job(row, new_map)
-        state.catalog.mark_persisted(spec.map_id)
-        state.queue.submit(spec, intake.packed, slot, row=row)
+    row = await enqueue(state, intake)
     location = f"{request.scope.get('root_path', '')}/jobs/{spec.job_id}"
     done = await state.queue.wait(spec.job_id, wait_s) if wait_s > 0 else None
     if done is None:

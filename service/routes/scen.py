@@ -1,0 +1,150 @@
+"""A MovingAI ``.scen`` file run as one batch: one job per line, a report beside the file's optima."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from typing import Annotated, Any
+
+from fastapi import APIRouter, File, Form, UploadFile
+from fastapi.concurrency import run_in_threadpool
+from pydantic import BaseModel, Field
+
+from planners import InvalidMap, InvalidParameter
+from planners.movingai import parse_map, parse_scen
+
+from ..deps import StateDep
+from ..errors import QueueFull
+from ..intake import take_in
+from ..openapi import problem_responses
+from ..schemas import AlgorithmName, PlanRequest, StoredMap
+from .plan import enqueue
+
+router = APIRouter(tags=["maps"])
+
+TOLERANCE = 5e-4
+"""Length agreement with the file's optimum (the sets round to 6 significant digits)."""
+
+
+class ScenLine(BaseModel):
+    line: int = Field(description="0-based index among the file's problems.")
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    optimal_length: float = Field(description="The file's 8-connected optimum.")
+    job_id: str
+    status: str
+    length: float | None
+    difference: float | None = Field(description="`length - optimal_length`.")
+    matches: bool | None = Field(description=f"`|difference| < {TOLERANCE}`; null while the job runs.")
+
+
+class ScenReport(BaseModel):
+    map_id: str
+    algorithm: str
+    lines: list[ScenLine]
+    finished: int
+    matched: int
+
+
+def _decode(map_text: str, scen_text: str, max_lines: int, max_cells: int) -> tuple[Any, list[Any]]:
+    grid = parse_map(map_text, max_cells=max_cells)
+    lines = parse_scen(scen_text)
+    if not lines:
+        raise InvalidMap("the .scen file has no problems")
+    h, w = grid.shape
+    for i, ln in enumerate(lines):
+        if (ln.width, ln.height) != (w, h):
+            raise InvalidMap(f".scen line {i} is for a {ln.width} x {ln.height} map, the .map is {w} x {h}")
+    if len(lines) > max_lines:
+        lines = lines[:max_lines]
+    return grid, lines
+
+
+TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
+
+
+async def _stored_if_finished(state: Any, job_id: str) -> dict[str, Any] | None:
+    """A job that finished before anyone waited on it: its stored row (else None)."""
+    row = await run_in_threadpool(state.store.get_job, job_id)
+    return row if row is not None and row["status"] in TERMINAL else None
+
+
+@router.post(
+    "/scen",
+    response_model=ScenReport,
+    summary="Run a MovingAI .scen file as one batch",
+    description=(
+        "Multipart: `map` (the `.map` file) and `scen` (its `.scen`). Each of the first `max_lines` problems "
+        "becomes a job (by its id, under `GET /jobs/{id}`); the report gives each planner length beside the "
+        f"file's optimum (match within {TOLERANCE}). Waits up to `wait` seconds in all; unfinished lines say so."
+    ),
+    responses=problem_responses(400, 413, 422, 503),
+)
+async def post_scen(
+    state: StateDep,
+    map: Annotated[UploadFile, File(description="The MovingAI .map file.")],
+    scen: Annotated[UploadFile, File(description="The MovingAI .scen file.")],
+    algorithm: Annotated[AlgorithmName, Form()] = "astar",
+    max_lines: Annotated[int, Form(ge=1, le=1000, description="Problems to run, from the top of the file.")] = 100,
+    wait: Annotated[float, Form(ge=0, allow_inf_nan=False, description="Seconds to wait for the whole batch.")] = 30,
+) -> ScenReport:
+    settings = state.settings
+    if wait > settings.max_wait_s:
+        raise InvalidParameter(
+            f"wait must be at most {settings.max_wait_s} s, got {wait}", details={"parameter": "wait"}
+        )
+    try:
+        map_text = (await map.read()).decode("utf-8")
+        scen_text = (await scen.read()).decode("utf-8")
+    except UnicodeDecodeError:
+        raise InvalidMap("the .map and .scen files must be UTF-8 text") from None
+    grid, lines = await run_in_threadpool(_decode, map_text, scen_text, max_lines, settings.max_cells)
+    packed, _ = await run_in_threadpool(state.catalog.inline, grid)
+    await state.store.insert_map(packed)
+    state.catalog.mark_persisted(packed.id)
+
+    def intakes() -> list[Any]:  # validate every line before any job is stored
+        return [
+            take_in(
+                PlanRequest(map=StoredMap(id=packed.id), start=ln.start, goal=ln.goal, algorithm=algorithm, seed=0),
+                settings,
+                state.catalog,
+            )
+            for ln in lines
+        ]
+
+    accepted = await run_in_threadpool(intakes)
+    if state.queue.depth() + len(accepted) > settings.queue_limit:  # all lines or none
+        raise QueueFull(f"a batch of {len(accepted)} jobs does not fit in the queue now", retry_after_s=5)
+    rows = [await enqueue(state, intake) for intake in accepted]
+    deadline = time.monotonic() + wait
+    done = await asyncio.gather(*(state.queue.wait(r["id"], max(0.0, deadline - time.monotonic())) for r in rows))
+    done = [
+        fin if fin is not None else await _stored_if_finished(state, r["id"]) for fin, r in zip(done, rows, strict=True)
+    ]
+    report = []
+    for i, (ln, row, fin) in enumerate(zip(lines, rows, done, strict=True)):
+        final = fin or row
+        res = final.get("result") or {}
+        length = res.get("length")
+        diff = None if length is None else float(length) - ln.optimal_length
+        report.append(
+            ScenLine(
+                line=i,
+                start=ln.start,
+                goal=ln.goal,
+                optimal_length=ln.optimal_length,
+                job_id=row["id"],
+                status=final["status"],
+                length=length,
+                difference=diff,
+                matches=None if fin is None else (diff is not None and abs(diff) < TOLERANCE),
+            )
+        )
+    return ScenReport(
+        map_id=packed.id,
+        algorithm=algorithm,
+        lines=report,
+        finished=sum(f is not None for f in done),
+        matched=sum(bool(r.matches) for r in report),
+    )
