@@ -1,6 +1,7 @@
 """``gridplan``: serve the API, migrate the database, plan from the command line.
 
 * ``gridplan serve [--host H] [--port P]`` applies the migrations, then runs uvicorn;
+* ``gridplan worker [--concurrency N]`` runs a Celery worker (``GRIDPLAN_QUEUE=celery``);
 * ``gridplan db upgrade [REV]`` / ``db downgrade REV`` / ``db current``;
 * ``gridplan plan …`` is the planners' own CLI (``planners/cli.py``).
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import logging
 import sys
 from collections.abc import Sequence
 
@@ -35,6 +37,17 @@ def _serve(args: argparse.Namespace) -> int:
         access_log=settings.access_log,
         timeout_graceful_shutdown=5,
     )
+    return 0
+
+
+def _worker(args: argparse.Namespace) -> int:
+    from .queue.celery import worker_app, worker_argv
+    from .settings import get_settings
+
+    settings = get_settings()
+    logging.basicConfig(level=settings.log_level.upper())
+    app = worker_app(settings)
+    app.worker_main(worker_argv(settings, args.concurrency))
     return 0
 
 
@@ -71,6 +84,13 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", help="bind address (default: GRIDPLAN_HOST or 127.0.0.1)")
     serve.add_argument("--port", type=int, help="bind port (default: GRIDPLAN_PORT or 8000)")
     serve.set_defaults(func=_serve)
+
+    worker = sub.add_parser(
+        "worker",
+        help="run a Celery worker for GRIDPLAN_QUEUE=celery (GRIDPLAN_BROKER_URL, GRIDPLAN_DATABASE_URL)",
+    )
+    worker.add_argument("--concurrency", type=int, help="planning processes (default: GRIDPLAN_WORKERS)")
+    worker.set_defaults(func=_worker)
 
     db = sub.add_parser("db", help="database migrations (Alembic)")
     db.add_argument("--url", help="database URL (default: GRIDPLAN_DATABASE_URL)")

@@ -32,13 +32,27 @@ class Settings(BaseSettings):
     )
     queue: Literal["local", "celery"] = Field(
         "local",
-        description="Job queue backend: `local` (a process pool inside the server); `celery` is reserved for the distributed backend.",
+        description="Job queue backend: `local` (a process pool inside the server) or `celery` (`gridplan worker` processes through `GRIDPLAN_BROKER_URL`).",
+    )
+    broker_url: str = Field(
+        "redis://127.0.0.1:6379/0",
+        description="Celery broker URL (queue `celery`): the API and every `gridplan worker` must use the same one.",
+    )
+    visibility_timeout_s: float = Field(
+        300.0,
+        gt=0,
+        description="Queue `celery`: a job whose worker vanished is redelivered after this many seconds (keep it above GRIDPLAN_MAX_TIMEOUT_S).",
+    )
+    cancel_poll_s: float = Field(
+        0.5,
+        gt=0,
+        description="Queue `celery`: how often a running job checks the database for its cancel.",
     )
     workers: int = Field(
         default_factory=_default_workers,
         ge=1,
         le=256,
-        description="Worker processes of the local pool.",
+        description="Worker processes of the local pool (queue `celery`: the default concurrency of `gridplan worker`).",
     )
     queue_limit: int = Field(
         1000,

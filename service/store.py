@@ -186,7 +186,10 @@ def _insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
             from sqlalchemy.dialects.sqlite import insert as dialect_insert
         else:
             from sqlalchemy.dialects.postgresql import insert as dialect_insert
-        res = conn.execute(dialect_insert(MAPS).values(**values).on_conflict_do_nothing(index_elements=["id"]))
+        stmt = dialect_insert(MAPS).values(**values).on_conflict_do_nothing(index_elements=["id"])
+        if name == "postgresql":  # psycopg reports rowcount -1 here: ask for the inserted row instead
+            return conn.execute(stmt.returning(MAPS.c.id)).first() is not None
+        res = conn.execute(stmt)
         return bool(res.rowcount)
     if conn.execute(select(MAPS.c.id).where(MAPS.c.id == pm.id)).first() is not None:
         return False

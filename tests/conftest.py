@@ -46,11 +46,36 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def fresh_database_url(directory: Path) -> str:
+PG_DEFAULT = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+
+
+def postgres_base_url() -> str:
+    """The PostgreSQL server the tests use: ``GRIDPLAN_TEST_DATABASE_URL`` or the local one.
+    Skips the test when it is unreachable, except under ``GRIDPLAN_REQUIRE_SERVICES=1`` (CI)."""
+    base = os.environ.get(DB_ENV) or PG_DEFAULT
+    from sqlalchemy import create_engine, text
+
+    try:
+        engine = create_engine(base)
+        with engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+        engine.dispose()
+    except Exception as exc:  # noqa: BLE001 - any failure means "absent"
+        reason = f"PostgreSQL at {base} is not reachable ({type(exc).__name__})"
+        if os.environ.get("GRIDPLAN_REQUIRE_SERVICES") == "1":
+            pytest.fail(f"GRIDPLAN_REQUIRE_SERVICES=1 but {reason}")
+        pytest.skip(reason)
+    return base
+
+
+def fresh_database_url(directory: Path, backend: str | None = None) -> str:
     """An empty database for one server: a new SQLite file in ``directory`` by default;
-    with ``GRIDPLAN_TEST_DATABASE_URL`` set (PostgreSQL), a new database on that server."""
+    with ``GRIDPLAN_TEST_DATABASE_URL`` set or ``backend="postgresql"``, a new database
+    on that PostgreSQL server."""
     base = os.environ.get(DB_ENV)
-    if not base:
+    if backend == "postgresql":
+        base = postgres_base_url()
+    elif backend == "sqlite" or not base:
         return f"sqlite:///{directory / 'gridplan.db'}"
     import uuid
 
@@ -156,11 +181,12 @@ class ServerProcess:
             return ""
 
 
-@pytest.fixture(scope="session")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
-    """One shared server for the API tests (small size limits, so the bad-input tests stay small)."""
-    d = tmp_path_factory.mktemp("server")
-    srv = ServerProcess(fresh_database_url(d), d / "server.log", **SHARED_SERVER_LIMITS).start()
+@pytest.fixture(scope="session", params=["sqlite", "postgresql"])
+def server(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
+    """One shared server per database backend for the API tests (small size limits, so
+    the bad-input tests stay small): every test using it runs on SQLite and PostgreSQL."""
+    d = tmp_path_factory.mktemp(f"server-{request.param}")
+    srv = ServerProcess(fresh_database_url(d, request.param), d / "server.log", **SHARED_SERVER_LIMITS).start()
     yield srv
     srv.stop()
 

@@ -1,5 +1,5 @@
 """Job queue backends, chosen by ``GRIDPLAN_QUEUE``: ``local`` (a process pool in the
-API process) now; a distributed backend plugs in beside it through :class:`JobQueue`."""
+API process) or ``celery`` (``gridplan worker`` processes on any machine, via a broker)."""
 
 from __future__ import annotations
 
@@ -19,4 +19,8 @@ def create_queue(settings: Settings, store: Store, find_map: Callable[[str], Pac
         from .local import LocalQueue
 
         return LocalQueue(settings, store, find_map)
+    if settings.queue == "celery":
+        from .celery import CeleryQueue
+
+        return CeleryQueue(settings, store, find_map)
     raise RuntimeError(f"GRIDPLAN_QUEUE={settings.queue!r} is not available in this version; use 'local'")

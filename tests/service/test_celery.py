@@ -1,0 +1,442 @@
+"""The ``celery`` backend end to end: the API and two ``gridplan worker`` processes on
+loopback, Redis as broker, PostgreSQL as database, run with the commands and settings of
+``docker-compose.yml`` (the services become processes; hosts become 127.0.0.1).
+
+Needs Redis at 127.0.0.1:6379 and PostgreSQL at 127.0.0.1:5432; skipped when they are
+absent, except with ``GRIDPLAN_REQUIRE_SERVICES=1`` (CI), where that is a failure.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from planners import plan
+from planners.presets import get_preset
+from tests.conftest import ROOT, ServerProcess
+from tests.service.service_helpers import TERMINAL
+
+REDIS = ("127.0.0.1", 6379)
+PG_BASE = os.environ.get("GRIDPLAN_TEST_DATABASE_URL") or "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+REQUIRE = os.environ.get("GRIDPLAN_REQUIRE_SERVICES") == "1"
+VISIBILITY_S = 8  # short, so that the SIGKILL test sees a redelivery within seconds
+MAX_TIMEOUT_S = 6  # below the visibility timeout, as in docker-compose.yml
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def compose() -> dict[str, Any]:
+    return yaml.safe_load((ROOT / "docker-compose.yml").read_text())  # type: ignore[no-any-return]
+
+
+def _missing_services() -> str | None:
+    try:
+        with socket.create_connection(REDIS, timeout=2) as s:
+            s.sendall(b"PING\r\n")
+            if not s.recv(16).startswith(b"+PONG"):
+                return "Redis at 127.0.0.1:6379 does not answer PING"
+    except OSError as exc:
+        return f"Redis at 127.0.0.1:6379 is not reachable ({exc})"
+    try:
+        from sqlalchemy import create_engine, text
+
+        engine = create_engine(PG_BASE)
+        with engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+        engine.dispose()
+    except Exception as exc:  # noqa: BLE001 - any failure means "absent"
+        return f"PostgreSQL at {PG_BASE} is not reachable ({type(exc).__name__})"
+    return None
+
+
+def _fresh_pg_database() -> str:
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    name = f"gridplan_celery_{uuid.uuid4().hex[:12]}"
+    engine = create_engine(PG_BASE, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    engine.dispose()
+    return make_url(PG_BASE).set(database=name).render_as_string(hide_password=False)
+
+
+def _drop_pg_database(url: str) -> None:
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    name = make_url(url).database
+    engine = create_engine(PG_BASE, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    engine.dispose()
+
+
+def _redis_flushdb(db: int, port: int = REDIS[1]) -> None:
+    with socket.create_connection((REDIS[0], port), timeout=2) as s:
+        s.sendall(f"SELECT {db}\r\nFLUSHDB\r\n".encode())
+        s.recv(64)
+
+
+def _redis_llen(db: int, port: int, key: str) -> int:
+    with socket.create_connection((REDIS[0], port), timeout=2) as s:
+        s.sendall(f"SELECT {db}\r\nLLEN {key}\r\n".encode())
+        data = b""
+        while data.count(b"\r\n") < 2:
+            data += s.recv(64)
+    return int(data.split(b"\r\n")[1].lstrip(b":"))
+
+
+class Stack:
+    """The compose services as processes: migrate once, one API, named workers."""
+
+    def __init__(self, tmp: Path, redis_port: int = REDIS[1]) -> None:
+        self.tmp = tmp
+        self.services = compose()["services"]
+        self.db_url = _fresh_pg_database()
+        self.redis_port = redis_port
+        self.redis_db = random.randint(1, 15)
+        _redis_flushdb(self.redis_db, redis_port)
+        self.api: ServerProcess | None = None
+        self.workers: dict[str, subprocess.Popen[bytes]] = {}
+
+    def env(self, service: str, **extra: str) -> dict[str, str]:
+        """The service's compose environment, pointed at this machine's PostgreSQL and Redis."""
+        env = {k: str(v) for k, v in self.services[service].get("environment", {}).items()}
+        env.update(
+            GRIDPLAN_DATABASE_URL=self.db_url,
+            GRIDPLAN_BROKER_URL=f"redis://127.0.0.1:{self.redis_port}/{self.redis_db}",
+            GRIDPLAN_VISIBILITY_TIMEOUT_S=str(VISIBILITY_S),
+            GRIDPLAN_MAX_TIMEOUT_S=str(MAX_TIMEOUT_S),
+            GRIDPLAN_DEFAULT_TIMEOUT_S=str(MAX_TIMEOUT_S),
+            GRIDPLAN_LOG_LEVEL="warning",
+            **extra,
+        )
+        return env
+
+    def command(self, service: str) -> list[str]:
+        cmd = self.services[service]["command"]
+        assert cmd[0] == "gridplan"
+        return [sys.executable, "-m", "service", *cmd[1:]]
+
+    def migrate(self) -> None:
+        subprocess.run(self.command("migrate"), cwd=ROOT, env={**os.environ, **self.env("migrate")}, check=True)
+
+    def start_api(self) -> ServerProcess:
+        # ServerProcess runs `gridplan serve --host 127.0.0.1 --port P` (compose: 0.0.0.0:8000)
+        assert self.command("api")[3] == "serve"
+        env = self.env("api")
+        env.pop("GRIDPLAN_DATABASE_URL")
+        self.api = ServerProcess(self.db_url, self.tmp / "api.log", **env).start()
+        return self.api
+
+    def start_worker(self, name: str) -> subprocess.Popen[bytes]:
+        env = {**os.environ, **self.env("worker", GRIDPLAN_WORKERS="1")}
+        with open(self.tmp / f"worker-{name}.log", "ab") as log:
+            proc = subprocess.Popen(
+                self.command("worker"),
+                cwd=ROOT,
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        self.workers[name] = proc
+        return proc
+
+    def kill_worker(self, name: str) -> None:
+        """SIGKILL the whole worker: its parent and its pool processes (one process group)."""
+        proc = self.workers.pop(name)
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}" for p in self.tmp.glob("*.log"))
+
+    def close(self) -> None:
+        for name in list(self.workers):
+            proc = self.workers.pop(name)
+            try:
+                os.killpg(proc.pid, signal.SIGTERM)
+                proc.wait(10)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                pass
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait(10)
+        if self.api is not None:
+            self.api.stop()
+        try:
+            _redis_flushdb(self.redis_db, self.redis_port)
+        except OSError:
+            pass
+        _drop_pg_database(self.db_url)
+
+
+def _require_services() -> None:
+    missing = _missing_services()
+    if missing:
+        if REQUIRE:
+            pytest.fail(f"GRIDPLAN_REQUIRE_SERVICES=1 but {missing}")
+        pytest.skip(f"{missing}: the Celery tests need Redis and PostgreSQL")
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
+    _require_services()
+    s = Stack(tmp_path_factory.mktemp("celery"))
+    try:
+        s.migrate()
+        s.start_api()
+        s.start_worker("a")
+        s.start_worker("b")
+        yield s
+    finally:
+        s.close()
+
+
+def wait_all(client: Any, ids: list[str], timeout: float) -> dict[str, dict[str, Any]]:
+    """Poll the job list until every id is terminal."""
+    deadline = time.monotonic() + timeout
+    done: dict[str, dict[str, Any]] = {}
+    while True:
+        for jid in ids:
+            if jid not in done:
+                job = client.get(f"/jobs/{jid}").json()
+                if job["status"] in TERMINAL:
+                    done[jid] = job
+        if len(done) == len(ids):
+            return done
+        if time.monotonic() > deadline:
+            pending = {j: client.get(f"/jobs/{j}").json()["status"] for j in ids if j not in done}
+            raise AssertionError(f"{len(pending)} job(s) not terminal after {timeout} s: {pending}")
+        time.sleep(0.2)
+
+
+# Algorithm, variant, params: each reaches its answer well inside the timeout, so the
+# result depends only on the seed (and can be compared with an in-process run).
+MIX: list[tuple[str, str | None, dict[str, Any]]] = [
+    ("astar", None, {}),
+    ("thetastar", None, {}),
+    ("exact", None, {}),
+    ("mpso", "enhanced", {}),
+    ("mpso", "enhanced", {"particles": 10}),
+    ("mga", "enhanced", {"iterations": 20}),
+    ("mga", "paper", {"iterations": 20}),
+]
+
+
+def test_mixed_jobs_succeed_and_equal_local_results(stack: Stack) -> None:
+    assert stack.api is not None
+    problem = get_preset("paper-env1")
+    jobs = []
+    with stack.api.client() as c:
+        for i in range(200):
+            algorithm, variant, params = MIX[i % len(MIX)]
+            body = {
+                "map": {"preset": "paper-env1"},
+                "algorithm": algorithm,
+                "variant": variant,
+                "params": params,
+                "seed": 1000 + i,
+                "timeout_s": MAX_TIMEOUT_S,
+            }
+            r = c.post("/plan", params={"wait": 0}, json=body)
+            assert r.status_code == 202, r.text
+            jobs.append((r.json()["id"], algorithm, variant, params, 1000 + i))
+        try:
+            done = wait_all(c, [j[0] for j in jobs], timeout=150)
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\n{stack.logs()}") from None
+        assert c.get("/jobs", params={"limit": 1}).json()["total"] == 200
+    for job_id, algorithm, variant, params, seed in jobs:
+        job = done[job_id]
+        assert job["status"] == "succeeded", (job, algorithm, variant, seed)
+        assert job["attempts"] == 1, job
+        assert job["timings"]["planning_s"] is not None and job["timings"]["started_at"] is not None
+        local = plan(problem, algorithm, variant=variant, params=params, seed=seed)
+        assert local.status.has_path
+        np.testing.assert_allclose(np.asarray(job["result"]["path"]), np.asarray(local.path), atol=1e-9)
+        assert job["result"]["length"] == pytest.approx(local.length, abs=1e-9)
+
+
+def test_cancel_reaches_running_and_queued_jobs(stack: Stack) -> None:
+    """DELETE writes the cancel to the database: a running job on a worker stops (its
+    search sees the row through ``Termination.cancel``), a queued job never starts."""
+    assert stack.api is not None
+    long = {
+        "map": {"preset": "paper-env1"},
+        "algorithm": "mga",
+        "params": {"iterations": 1000, "population": 2000, "max_population": 20000},
+        "timeout_s": MAX_TIMEOUT_S,
+    }
+    with stack.api.client() as c:
+        ids = [c.post("/plan", params={"wait": 0}, json={**long, "seed": 50 + i}).json()["id"] for i in range(3)]
+        deadline = time.monotonic() + 60
+        while True:  # both workers busy, the third job waits in the queue
+            running = {j["id"] for j in c.get("/jobs", params={"status": "running"}).json()["items"]}
+            if len(running & set(ids)) >= 2:
+                break
+            assert time.monotonic() < deadline, f"two jobs never ran at once\n{stack.logs()}"
+            time.sleep(0.05)
+        queued = next(j for j in ids if j not in running)
+        victim = next(j for j in ids if j in running)
+        for jid in (victim, queued):
+            r = c.delete(f"/jobs/{jid}")
+            assert r.status_code in (200, 202), r.text
+        done = wait_all(c, ids, timeout=60)
+        t_end = time.monotonic() + 20
+        while time.monotonic() < t_end and f"job {victim} ended cancelled" not in stack.logs():
+            time.sleep(0.2)
+        done = {j: c.get(f"/jobs/{j}").json() for j in ids}
+    assert done[victim]["status"] == "cancelled" and done[victim]["error"]["code"] == "cancelled"
+    assert done[queued]["status"] == "cancelled" and done[queued]["attempts"] == 0, done[queued]
+    # the worker's search stopped on the cancel (not at its deadline), and its late
+    # result did not overwrite the cancelled row
+    assert f"job {victim} ended cancelled" in stack.logs(), stack.logs()
+
+
+def test_sigkill_whole_worker_redelivers_its_jobs(stack: Stack) -> None:
+    """Both workers busy; SIGKILL worker a (parent and pool): its job is redelivered after
+    the visibility timeout and finishes on worker b; nothing is lost or run to two results."""
+    assert stack.api is not None
+    body = {
+        "map": {"preset": "paper-env1"},
+        "algorithm": "mga",
+        "params": {"iterations": 1000, "population": 2000, "max_population": 20000},
+        "timeout_s": 3,  # each job runs ~3 s, then returns its best path (succeeded)
+        "seed": 7,
+    }
+    with stack.api.client() as c:
+        before = c.get("/jobs", params={"limit": 1}).json()["total"]
+        ids = [c.post("/plan", params={"wait": 0}, json={**body, "seed": 7 + i}).json()["id"] for i in range(6)]
+        deadline = time.monotonic() + 60
+        while True:  # both workers hold a job
+            running = c.get("/jobs", params={"status": "running"}).json()["items"]
+            if len([j for j in running if j["id"] in ids]) >= 2:
+                break
+            assert time.monotonic() < deadline, f"two jobs never ran at once\n{stack.logs()}"
+            time.sleep(0.05)
+        stack.kill_worker("a")
+        t_kill = time.monotonic()
+        try:
+            done = wait_all(c, ids, timeout=90)
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\n{stack.logs()}") from None
+        elapsed = time.monotonic() - t_kill
+        assert c.get("/jobs", params={"limit": 1}).json()["total"] == before + len(ids)
+    statuses = {j["status"] for j in done.values()}
+    assert statuses == {"succeeded"}, done
+    # the job worker a held was claimed a second time (by b), and only one result stands
+    assert max(j["attempts"] for j in done.values()) == 2, [j["attempts"] for j in done.values()]
+    assert all(j["attempts"] <= 2 for j in done.values())
+    assert elapsed < 60, elapsed  # minutes at most, never Redis' default hour
+    stack.start_worker("a")  # back to two workers for any later test
+
+
+class OwnRedis:
+    """A private ``redis-server`` (append-only file, as in docker-compose.yml) that a
+    test may stop and start again without disturbing anyone else's Redis."""
+
+    def __init__(self, directory: Path) -> None:
+        self.dir = directory
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = int(s.getsockname()[1])
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> None:
+        redis_cmd = compose()["services"]["redis"]["command"]
+        self.proc = subprocess.Popen(
+            [
+                shutil.which("redis-server") or "redis-server",
+                *redis_cmd[1:],
+                "--port",
+                str(self.port),
+                "--bind",
+                "127.0.0.1",
+                "--dir",
+                str(self.dir),
+                "--save",
+                "",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                with socket.create_connection(("127.0.0.1", self.port), timeout=1) as s:
+                    s.sendall(b"PING\r\n")
+                    if s.recv(16).startswith(b"+PONG"):
+                        return
+            except OSError:
+                pass
+            assert time.monotonic() < deadline, "redis-server did not start"
+            time.sleep(0.1)
+
+    def stop(self) -> None:
+        """A clean shutdown (SIGTERM): Redis flushes its append-only file and exits."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            self.proc.wait(20)
+
+
+def test_redis_and_api_restart_with_jobs_queued_lose_none(tmp_path: Path) -> None:
+    """Jobs queued with no worker running; Redis restarts, then the API is SIGKILLed and
+    started again; a worker started afterwards runs every job, each to one result."""
+    _require_services()
+    if shutil.which("redis-server") is None:
+        if REQUIRE:
+            pytest.fail("GRIDPLAN_REQUIRE_SERVICES=1 but redis-server is not installed")
+        pytest.skip("redis-server is not installed (needed to restart a private Redis)")
+    redis = OwnRedis(tmp_path)
+    redis.start()
+    s = Stack(tmp_path, redis_port=redis.port)
+    body = {"map": {"preset": "paper-env1"}, "algorithm": "thetastar"}
+    try:
+        s.migrate()
+        api = s.start_api()
+        with api.client() as c:
+            ids = [c.post("/plan", params={"wait": 0}, json={**body, "seed": i}).json()["id"] for i in range(10)]
+        assert _redis_llen(s.redis_db, redis.port, "gridplan") == 10
+        redis.stop()
+        redis.start()
+        assert _redis_llen(s.redis_db, redis.port, "gridplan") == 10  # the restart kept them
+        time.sleep(2.5)  # the API notices the broker is back (its health check)
+        with api.client() as c:
+            for i in range(10, 20):
+                r = c.post("/plan", params={"wait": 0}, json={**body, "seed": i})
+                assert r.status_code == 202, r.text
+                ids.append(r.json()["id"])
+        api.kill()
+        api.start()  # start-up recovery enqueues the queued jobs again
+        s.start_worker("a")
+        with api.client() as c:
+            try:
+                done = wait_all(c, ids, timeout=90)
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\n{s.logs()}") from None
+            assert c.get("/jobs", params={"limit": 1}).json()["total"] == 20
+        assert {j["status"] for j in done.values()} == {"succeeded"}
+        assert all(j["attempts"] == 1 for j in done.values()), [j["attempts"] for j in done.values()]
+    finally:
+        s.close()
+        redis.stop()
