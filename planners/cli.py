@@ -1,7 +1,9 @@
 """``gridplan plan``: plan once from the command line and print one JSON object.
 
-MAP is a JSON file (``{"grid": [[0, 1, ...], ...], "start": [x, y], "goal": [x, y]}``),
-a MovingAI ``.map`` file, or a preset name (``paper-env1``, ...). Exit status: 0 with a
+MAP is a JSON file (``{"grid": [[0, 1, ...], ...], "start": [x, y], "goal": [x, y]}``,
+or a ROS ``nav_msgs/OccupancyGrid`` as JSON, bare or as ``"occupancy_grid"``), a ROS
+map_server ``.yaml`` (with the image it names), a PNG/PGM image (dark = blocked), a
+MovingAI ``.map`` file, or a preset name (``paper-env1``, ...). Points are grid cells. Exit status: 0 with a
 path, 1 when planning ends without one (closed environment, deadline, ...), 2 for bad
 input; either way ``error.code`` carries the DESIGN.md §4 code.
 
@@ -17,6 +19,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
+from . import formats
 from .api import plan
 from .errors import InvalidMap, InvalidParameter, PlanningError
 from .presets import PRESET_NAMES, preset_info
@@ -55,25 +58,45 @@ def load_problem(source: str, start: Sequence[float] | None, goal: Sequence[floa
     path = Path(source)
     if not path.is_file():
         raise InvalidParameter(f"MAP {source!r} is neither a preset ({', '.join(PRESET_NAMES)}) nor a readable file")
+    suffix = path.suffix.lower()
+    file_start = file_goal = None
+    if suffix in (".png", ".pgm"):
+        grid: Any = formats.parse_image(path.read_bytes()).grid
+        return _with_endpoints(grid, start, goal, clearance, path.name)
+    if suffix in (".yaml", ".yml"):
+        return _with_endpoints(_ros_yaml(path), start, goal, clearance, path.name)
     text = path.read_text(encoding="utf-8", errors="replace")
-    if path.suffix == ".map" or text.startswith("type "):
-        from .movingai import parse_map
-
-        grid: Any = parse_map(text)
-        file_start = file_goal = None
+    if suffix == ".map" or text.startswith("type "):
+        grid = formats.parse_movingai(text).grid
     else:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise InvalidMap(f"{source}: not valid JSON ({exc.msg} at line {exc.lineno})") from exc
+        if isinstance(data, dict) and "info" in data and "data" in data:  # a bare nav_msgs/OccupancyGrid
+            data = {"occupancy_grid": data}
+        if isinstance(data, dict) and "occupancy_grid" in data:
+            data = {**data, "grid": formats.parse_occupancy_grid(data["occupancy_grid"]).grid}
         if not isinstance(data, dict) or "grid" not in data:
-            raise InvalidMap(f"{source}: expected an object with a 'grid' member")
+            raise InvalidMap(f"{source}: expected an object with a 'grid' member or a ROS OccupancyGrid")
         grid, file_start, file_goal = data["grid"], data.get("start"), data.get("goal")
-    start = start or file_start
-    goal = goal or file_goal
+    return _with_endpoints(grid, start or file_start, goal or file_goal, clearance, path.name)
+
+
+def _with_endpoints(grid: Any, start: Sequence[float] | None, goal: Sequence[float] | None, clearance: float, name: str) -> Problem:
     if start is None or goal is None:
         raise InvalidParameter("start and goal are needed: give --start X,Y and --goal X,Y")
-    return Problem.create(grid, start, goal, clearance, name=path.name)
+    return Problem.create(grid, start, goal, clearance, name=name)
+
+
+def _ros_yaml(path: Path) -> Any:
+    """A ROS map_server YAML and the image it names (relative to the YAML's folder)."""
+    text = path.read_text(encoding="utf-8", errors="replace")
+    meta = formats._load_yaml(text)
+    image = meta.get("image")
+    if not isinstance(image, str) or not (path.parent / image).is_file():
+        raise InvalidMap(f"{path.name}: its 'image' ({image!r}) is not a readable file next to it")
+    return formats.parse_ros_map(text, (path.parent / image).read_bytes()).grid
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -72,3 +72,27 @@ def test_malformed_json_file(tmp_path):
     f.write_text("{not json")
     code, out = run(str(f))
     assert code == 2 and out["error"]["code"] == "invalid_map"
+
+
+def test_ros_occupancy_grid_json(tmp_path):
+    # 3 x 2, row 0 is the lowest y: the blocked cell (1, 0) sits between start and goal on row 0
+    msg = {"info": {"width": 3, "height": 2, "resolution": 0.05, "origin": [0, 0, 0]}, "data": [0, 100, 0, 0, 0, 0]}
+    f = tmp_path / "og.json"
+    f.write_text(json.dumps(msg))
+    code, out = run(str(f), "-a", "exact", "--start", "0,0", "--goal", "2,0")
+    assert code == 0
+    assert out["length"] == pytest.approx(1 + 2 * 0.5**0.5, abs=1e-6)  # over the block; a wrong flip gives 2
+
+
+def test_ros_yaml_with_its_image(tmp_path):
+    from PIL import Image
+
+    img = Image.new("L", (3, 2), 255)
+    img.putpixel((1, 1), 0)  # bottom image row is the lowest y: cell (1, 0) blocked
+    img.save(tmp_path / "m.pgm")
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    code, out = run(str(tmp_path / "m.yaml"), "-a", "exact", "--start", "0,0", "--goal", "2,0")
+    assert code == 0 and out["length"] == pytest.approx(1 + 2 * 0.5**0.5, abs=1e-6)  # over the block; a wrong flip gives 2
+    (tmp_path / "bad.yaml").write_text("image: nowhere.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    code, out = run(str(tmp_path / "bad.yaml"), "--start", "0,0", "--goal", "2,0")
+    assert code == 2 and out["error"]["code"] == "invalid_map"
