@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import safeyaml
 from .errors import InvalidMap, MapTooLarge
 from .movingai import parse_map
 from .problem import MAX_CELLS_DEFAULT
@@ -285,7 +286,7 @@ def _load_yaml(text: str | bytes) -> Mapping[str, Any]:
     except ImportError as e:  # pragma: no cover - PyYAML is a service dependency
         raise InvalidMap("ROS map YAML needs PyYAML installed") from e
     try:
-        meta = yaml.safe_load(text)
+        meta = safeyaml.load(text)  # safe_load with limits on size, depth and aliases
     except yaml.YAMLError as e:
         raise InvalidMap(f"map YAML is not valid YAML: {e}") from None
     if not isinstance(meta, Mapping):
