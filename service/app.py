@@ -20,6 +20,7 @@ from .docs import install_docs
 from .errors import install_error_handlers
 from .migrate import alembic_config
 from .openapi import install_openapi
+from .origins import install_origin_policy
 from .queue import create_queue
 from .routes import algorithms, health, jobs, maps, pictures, plan, scen
 from .routes.viewer import install_viewer
@@ -119,7 +120,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     install_error_handlers(app)
-    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
+    install_origin_policy(app, settings.cors_origin_list)
     for r in (plan.router, jobs.router, pictures.router, maps.router, scen.router, algorithms.router, health.router):
         app.include_router(r)
     install_docs(app)

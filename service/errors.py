@@ -2,13 +2,16 @@
 
 This is the one place that decides status codes: typed planner errors, the service's
 own errors, request-validation errors, unknown routes and unexpected exceptions all end
-here, so a client can always branch on ``code``.
+here, so a client can always branch on ``code``. It is also the one place that bounds
+what a refusal echoes: ``detail`` is cut at ``MAX_DETAIL_CHARS`` and every other member is
+shrunk by :func:`bounded`, so a hostile input never comes back as a huge reply.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from http import HTTPStatus
 from typing import Any
 
@@ -20,6 +23,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from planners import MapTooLarge, PlanningError
 
 __all__ = [
+    "MAX_DETAIL_CHARS",
     "PROBLEM_JSON",
     "ApiError",
     "BodyTooLarge",
@@ -28,6 +32,7 @@ __all__ = [
     "NotFound",
     "NotReady",
     "QueueFull",
+    "bounded",
     "install_error_handlers",
     "planning_status",
     "problem_response",
@@ -85,17 +90,74 @@ class BodyTooLarge(ApiError):
     status, code = 413, "body_too_large"
 
 
+MAX_DETAIL_CHARS = 1024
+"""Longest ``detail`` sent: messages may quote input, and input may be megabytes."""
+MAX_EXTRA_BUDGET = 2048
+"""What the other members (``details``, ``errors``) may spend: one per value plus string lengths."""
+
+
+def _cut(text: str, limit: int) -> str:
+    return text if len(text) <= limit else f"{text[:limit]}… ({len(text) - limit} more characters)"
+
+
+def bounded(value: Any, budget: int = MAX_EXTRA_BUDGET) -> Any:
+    """A JSON value shrunk to about ``budget`` characters: long strings cut, the rest of long
+    lists and objects replaced by a count, whatever is past the budget by ``"…"``.
+
+    Walks only what it keeps, so a huge or deeply nested value costs no more than a small one.
+    """
+    left = budget
+
+    def walk(v: Any, depth: int) -> Any:
+        nonlocal left
+        if left <= 0 or depth > 8:
+            return "…"
+        left -= 1
+        if isinstance(v, float) and not math.isfinite(v):
+            return str(v)  # JSON has no NaN or infinity
+        if v is None or isinstance(v, (bool, int, float)):
+            if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 10**18:
+                return _cut(str(v), 24) if v.bit_length() < 10_000 else "a very large integer"
+            return v
+        if isinstance(v, str):
+            out = _cut(v, max(16, min(left, 256)))
+            left -= min(len(v), 256)
+            return out
+        if isinstance(v, Mapping):
+            obj: dict[str, Any] = {}
+            for i, (k, item) in enumerate(v.items()):
+                if left <= 0 or i >= 50:
+                    obj["…"] = f"{len(v) - i} more members"
+                    break
+                key = _cut(str(k), 64)
+                left -= len(key)
+                obj[key] = walk(item, depth + 1)
+            return obj
+        if isinstance(v, (list, tuple)):
+            seq: list[Any] = []
+            for i, item in enumerate(v):
+                if left <= 0 or i >= 50:
+                    seq.append(f"… {len(v) - i} more items")
+                    break
+                seq.append(walk(item, depth + 1))
+            return seq
+        return _cut(type(v).__name__, 64)
+
+    return walk(value, 0)
+
+
 def problem_body(status: int, code: str, detail: str, instance: str | None = None, **extra: Any) -> dict[str, Any]:
+    """The RFC 9457 members, every one bounded in size (see :func:`bounded`)."""
     body: dict[str, Any] = {
         "type": "about:blank",
         "title": HTTPStatus(status).phrase,
         "status": status,
-        "detail": detail,
+        "detail": _cut(str(detail), MAX_DETAIL_CHARS),
         "code": code,
     }
     if instance is not None:
-        body["instance"] = instance
-    body.update(extra)
+        body["instance"] = _cut(instance, 256)
+    body.update(bounded(extra))
     return body
 
 
@@ -205,6 +267,9 @@ def install_error_handlers(app: FastAPI) -> None:
             HTTPStatus(exc.status_code).phrase.lower().replace(" ", "_"),
         )
         detail = exc.detail if isinstance(exc.detail, str) else HTTPStatus(exc.status_code).phrase
+        if isinstance(exc.__cause__, RecursionError):  # FastAPI's body parsing: json.loads ran out of stack
+            code = "json_too_deep"
+            detail = "the JSON body is nested too deeply to parse (the limit is near 1000 levels)"
         return problem_response(
             exc.status_code,
             code,

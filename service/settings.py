@@ -89,6 +89,24 @@ class Settings(BaseSettings):
     log_level: Literal["critical", "error", "warning", "info", "debug"] = Field("info", description="Log level.")
     access_log: bool = Field(False, description="Log every request (costs CPU at high request rates).")
 
+    # Hostile input and browsers (issue 10): stalled bodies, pictures, cross-origin requests.
+    body_timeout_s: float = Field(
+        30.0,
+        gt=0,
+        description="A request body that brings no data for this many seconds gets 408 request_timeout.",
+    )
+    picture_cache_mb: float = Field(
+        64.0, ge=0, description="Rendered job pictures kept in memory, in megabytes (0: no cache)."
+    )
+    render_threads: int = Field(2, ge=1, le=64, description="Pictures rendered at the same time (the rest wait).")
+    cors_origins: str = Field(
+        "",
+        description=(
+            "Comma-separated origins (`https://app.example`) allowed to call the API from a browser "
+            "(CORS) and to send state-changing requests; empty: CORS off, same-origin only."
+        ),
+    )
+
     @model_validator(mode="after")
     def _consistent(self) -> Settings:
         if self.default_timeout_s > self.max_timeout_s:
@@ -96,6 +114,11 @@ class Settings(BaseSettings):
         if self.default_wait_s > self.max_wait_s:
             raise ValueError("GRIDPLAN_DEFAULT_WAIT_S must not exceed GRIDPLAN_MAX_WAIT_S")
         return self
+
+    @property
+    def cors_origin_list(self) -> list[str]:
+        """``cors_origins`` split at commas, without blanks or a trailing slash."""
+        return [o.strip().rstrip("/") for o in self.cors_origins.split(",") if o.strip()]
 
     @property
     def is_sqlite(self) -> bool:
