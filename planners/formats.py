@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import io
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -44,6 +45,7 @@ __all__ = [
     "parse_ros_map",
 ]
 
+_FLOAT_MAX = sys.float_info.max
 MODES = ("trinary", "scale", "raw")
 """map_server image modes."""
 
@@ -95,7 +97,8 @@ def _check_size(width: int, height: int, max_cells: int | None) -> None:
 
 
 def _finite(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    # a range test, not math.isfinite: that overflows on an integer beyond float range
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not -_FLOAT_MAX <= value <= _FLOAT_MAX:
         raise InvalidMap(f"{name} must be a finite number, got {value!r}")
     return float(value)
 

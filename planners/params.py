@@ -9,7 +9,7 @@ bounds as a JSON-Schema fragment, so the service documents exactly what is check
 from __future__ import annotations
 
 import dataclasses
-import math
+import sys
 from typing import Any, Mapping, TypeVar
 
 from .errors import InvalidParameter
@@ -49,7 +49,8 @@ def build_params(cls: type[T], values: Mapping[str, Any] | None) -> T:
                 raise InvalidParameter(f"parameter {name} must be an integer, got {raw!r}", details={"parameter": name})
             val: Any = int(raw)
         elif typ is float:
-            if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(float(raw)):
+            top = sys.float_info.max  # a range test: math.isfinite(float(raw)) overflows on a huge int
+            if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not -top <= raw <= top:
                 raise InvalidParameter(f"parameter {name} must be a finite number, got {raw!r}", details={"parameter": name})
             val = float(raw)
         elif typ is bool:

@@ -270,6 +270,10 @@ def install_error_handlers(app: FastAPI) -> None:
         if isinstance(exc.__cause__, RecursionError):  # FastAPI's body parsing: json.loads ran out of stack
             code = "json_too_deep"
             detail = "the JSON body is nested too deeply to parse (the limit is near 1000 levels)"
+        elif isinstance(exc.__cause__, ValueError) and "json" in request.headers.get("content-type", ""):
+            # json.loads failing otherwise than with JSONDecodeError: e.g. a 5000-digit number
+            code = "malformed_json"
+            detail = f"the request body is not JSON this service can read: {exc.__cause__}"
         return problem_response(
             exc.status_code,
             code,

@@ -160,6 +160,43 @@ def test_refusals_echo_little(client: httpx.Client, unchanged: None, url: str, p
     assert len(body["detail"]) <= 1100
 
 
+BIG = "9" * 400  # an integer beyond float range: math.isfinite() overflows on it
+HUGE_NUMBERS = [
+    (
+        "/maps",
+        '{"format": "ros_occupancy_grid", "occupancy_grid": {"info": {"width": 1, "height": 1, "resolution": %s},'
+        ' "data": [0]}}' % BIG,
+        422,
+        "invalid_map",
+    ),
+    ("/plan", '{"map": {"preset": "paper-env1"}, "clearance": %s}' % BIG, 422, "invalid_parameter"),
+    (
+        "/plan",
+        '{"map": {"preset": "paper-env1"}, "algorithm": "mga", "params": {"crossover_probability": %s}}' % BIG,
+        422,
+        "invalid_parameter",
+    ),
+    ("/plan", '{"map": {"preset": "paper-env1"}, "start": [%s, 1]}' % ("9" * 5000), 400, "malformed_json"),
+]
+
+
+@pytest.mark.parametrize(
+    ("url", "raw", "status", "code"), HUGE_NUMBERS, ids=["resolution", "clearance", "param", "digits"]
+)
+def test_huge_numbers_are_4xx(
+    client: httpx.Client, unchanged: None, url: str, raw: str, status: int, code: str
+) -> None:
+    resp = client.post(url, content=raw, headers={"content-type": "application/json"})
+    assert_problem(resp, status, code)
+    assert client.get("/healthz").status_code == 200  # a 500 would also have dropped this connection
+
+
+@pytest.mark.parametrize("line", [f"resolution: {BIG}", f"origin: [{BIG}, 0, 0]", f"free_thresh: {BIG}"])
+def test_huge_numbers_in_yaml_are_invalid_map(client: httpx.Client, line: str) -> None:
+    yaml = b"resolution: 0.05\norigin: [0, 0, 0]\n" + line.encode() + b"\n"
+    assert_problem(upload(client, png(fresh_grid()), yaml), 422, "invalid_map")
+
+
 # ---- images -----------------------------------------------------------------------------------
 
 
