@@ -66,9 +66,12 @@ class PictureCache:
         return await asyncio.shield(task), shared
 
     async def _render(self, key: Hashable, render: Callable[[], bytes | str]) -> Picture:
+        def draw() -> Picture:  # encoding and hashing too stay off the event loop
+            out = render()
+            return Picture.of(out.encode("utf-8") if isinstance(out, str) else out)
+
         self.renders += 1
-        out = await asyncio.get_running_loop().run_in_executor(self._pool, render)
-        picture = Picture.of(out.encode("utf-8") if isinstance(out, str) else out)
+        picture = await asyncio.get_running_loop().run_in_executor(self._pool, draw)
         self._keep(key, picture)
         return picture
 
