@@ -129,6 +129,8 @@ BAD_RAW = [
         "invalid_parameter",
     ),
     ("malformed-json", '{"map": {"preset": "paper-env1"', 400, "malformed_json"),
+    ("json-too-deep", '{"map": {"grid": ' + "[" * 10_000 + "]" * 10_000 + "}}", 400, "json_too_deep"),
+    ("number-too-long", '{"map": {"preset": "paper-env1"}, "seed": ' + "9" * 5000 + "}", 400, "malformed_json"),
     ("not-json-at-all", "map=paper-env1", 400, "malformed_json"),
 ]
 
