@@ -92,7 +92,7 @@ class BodyTooLarge(ApiError):
 
 MAX_DETAIL_CHARS = 1024
 """Longest ``detail`` sent: messages may quote input, and input may be megabytes."""
-MAX_EXTRA_BUDGET = 2048
+MAX_EXTRA_BUDGET = 1024
 """What the other members (``details``, ``errors``) may spend: one per value plus string lengths."""
 
 
