@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import io
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import safeyaml
 from .errors import InvalidMap, MapTooLarge
 from .movingai import parse_map
 from .problem import MAX_CELLS_DEFAULT
@@ -43,6 +45,7 @@ __all__ = [
     "parse_ros_map",
 ]
 
+_FLOAT_MAX = sys.float_info.max
 MODES = ("trinary", "scale", "raw")
 """map_server image modes."""
 
@@ -94,7 +97,8 @@ def _check_size(width: int, height: int, max_cells: int | None) -> None:
 
 
 def _finite(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    # a range test, not math.isfinite: that overflows on an integer beyond float range
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not -_FLOAT_MAX <= value <= _FLOAT_MAX:
         raise InvalidMap(f"{name} must be a finite number, got {value!r}")
     return float(value)
 
@@ -285,7 +289,7 @@ def _load_yaml(text: str | bytes) -> Mapping[str, Any]:
     except ImportError as e:  # pragma: no cover - PyYAML is a service dependency
         raise InvalidMap("ROS map YAML needs PyYAML installed") from e
     try:
-        meta = yaml.safe_load(text)
+        meta = safeyaml.load(text)  # safe_load with limits on size, depth and aliases
     except yaml.YAMLError as e:
         raise InvalidMap(f"map YAML is not valid YAML: {e}") from None
     if not isinstance(meta, Mapping):
