@@ -17,7 +17,8 @@ from .bodylimit import BodyLimit
 from .catalog import Catalog
 from .db import make_engine
 from .docs import install_docs
-from .errors import install_error_handlers
+from .errors import StorageUnavailable, install_error_handlers
+from .jobs import JobService
 from .migrate import alembic_config
 from .openapi import install_openapi
 from .queue import create_queue
@@ -82,27 +83,35 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        engine = make_engine(settings.database_url, sqlite_synchronous=settings.sqlite_synchronous)
+        engine = make_engine(
+            settings.database_url,
+            sqlite_synchronous=settings.sqlite_synchronous,
+            busy_timeout_s=settings.db_busy_timeout_s,
+        )
         await asyncio.to_thread(_check_schema, engine, settings.database_url)
         await asyncio.to_thread(_import_algorithms)
-        store = Store(
-            engine,
-            threaded_writes=not settings.is_sqlite or settings.sqlite_synchronous == "FULL",
-        )
+        store = Store(engine, retry_after_s=settings.retry_after_s)
         store.writer.start(asyncio.get_running_loop())
+        jobs = JobService(settings, store)
         catalog = Catalog(
             store.find_map,
             max_cells=settings.max_cells,
             capacity=settings.map_cache_size,
         )
         for packed in await asyncio.to_thread(catalog.load_presets):
-            await store.insert_map(packed)
+            try:
+                await store.insert_map(packed)
+            except StorageUnavailable:  # unwritable database: serve reads, answer writes 503
+                continue
             catalog.mark_persisted(packed.id)
-        queue = create_queue(settings, store, catalog.find)
-        app.state.gridplan = AppState(settings, store, catalog, queue)
+        queue = create_queue(settings, jobs, catalog.find)
+        app.state.gridplan = AppState(settings, store, jobs, catalog, queue)
         await queue.start()
         try:
-            await queue.recover()
+            try:
+                await queue.recover()
+            except StorageUnavailable:
+                log.error("start-up recovery skipped: the database cannot take writes (the sweeper retries)")
             yield
         finally:
             await queue.stop()

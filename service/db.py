@@ -23,26 +23,45 @@ def ensure_sqlite_dir(url: str) -> None:
         Path(u.database).expanduser().resolve().parent.mkdir(parents=True, exist_ok=True)
 
 
-def make_engine(url: str, *, sqlite_synchronous: str = "NORMAL", **kwargs: Any) -> Engine:
-    """An engine for ``url``; SQLite connections get WAL, a busy timeout and foreign keys.
+def make_engine(
+    url: str, *, sqlite_synchronous: str = "FULL", busy_timeout_s: float = 30.0, **kwargs: Any
+) -> Engine:
+    """An engine for ``url``, durable by default: a commit is on disk when it returns.
 
-    WAL lets readers run beside the one writer; ``synchronous=NORMAL`` in WAL mode
-    keeps every commit across a process crash (the durability the service promises),
-    FULL also across power loss at the price of an fsync per commit.
+    SQLite: WAL (readers run beside the one writer), ``synchronous=FULL`` (the WAL is
+    fsync'd at every commit; the writer's group commit shares that fsync among many
+    jobs), a bounded busy timeout and foreign keys. PostgreSQL: ``synchronous_commit``
+    forced on, whatever the server's default.
     """
     u = make_url(url)
     if u.get_backend_name() != "sqlite":
-        return create_engine(url, pool_pre_ping=True, **kwargs)
+        engine = create_engine(url, pool_pre_ping=True, **kwargs)
+        if u.get_backend_name() == "postgresql":
+
+            @event.listens_for(engine, "connect")
+            def _durable(dbapi_conn: Any, _record: Any) -> None:
+                autocommit = getattr(dbapi_conn, "autocommit", None)
+                cur = dbapi_conn.cursor()
+                cur.execute("SET synchronous_commit TO on")
+                cur.close()
+                if autocommit is False:
+                    dbapi_conn.commit()
+
+        return engine
     ensure_sqlite_dir(url)
-    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30}, **kwargs)
+    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": busy_timeout_s}, **kwargs)
+    busy_ms = int(busy_timeout_s * 1000)
 
     @event.listens_for(engine, "connect")
     def _pragmas(dbapi_conn: Any, _record: Any) -> None:
         cur = dbapi_conn.cursor()
-        cur.execute("PRAGMA journal_mode=WAL")
+        try:
+            cur.execute("PRAGMA journal_mode=WAL")
+        except Exception:  # noqa: BLE001 - a read-only file: reads go on, writes answer 503
+            pass
         cur.execute(f"PRAGMA synchronous={sqlite_synchronous}")
         cur.execute("PRAGMA foreign_keys=ON")
-        cur.execute("PRAGMA busy_timeout=30000")
+        cur.execute(f"PRAGMA busy_timeout={busy_ms}")
         cur.close()
 
     return engine

@@ -11,12 +11,13 @@ from typing import Annotated
 from fastapi import Depends, Request
 
 from .catalog import Catalog
+from .jobs import JobService
 from .queue import JobQueue
 from .settings import Settings
 from .state import AppState
 from .store import Store
 
-__all__ = ["CatalogDep", "QueueDep", "SettingsDep", "StateDep", "StoreDep"]
+__all__ = ["CatalogDep", "JobsDep", "QueueDep", "SettingsDep", "StateDep", "StoreDep"]
 
 
 async def _state(request: Request) -> AppState:
@@ -35,6 +36,10 @@ async def _catalog(request: Request) -> Catalog:
     return request.app.state.gridplan.catalog  # type: ignore[no-any-return]
 
 
+async def _jobs(request: Request) -> JobService:
+    return request.app.state.gridplan.jobs  # type: ignore[no-any-return]
+
+
 async def _queue(request: Request) -> JobQueue:
     return request.app.state.gridplan.queue  # type: ignore[no-any-return]
 
@@ -44,3 +49,4 @@ SettingsDep = Annotated[Settings, Depends(_settings)]
 StoreDep = Annotated[Store, Depends(_store)]
 CatalogDep = Annotated[Catalog, Depends(_catalog)]
 QueueDep = Annotated[JobQueue, Depends(_queue)]
+JobsDep = Annotated[JobService, Depends(_jobs)]

@@ -28,6 +28,7 @@ __all__ = [
     "NotFound",
     "NotReady",
     "QueueFull",
+    "StorageUnavailable",
     "install_error_handlers",
     "planning_status",
     "problem_response",
@@ -65,6 +66,15 @@ class QueueFull(ApiError):
             headers={"Retry-After": str(retry_after_s)},
             retry_after_s=retry_after_s,
         )
+
+
+class StorageUnavailable(ApiError):
+    """The job database cannot take a write now (locked, read-only, full, unreachable)."""
+
+    status, code = 503, "storage_unavailable"
+
+    def __init__(self, detail: str, *, retry_after_s: int) -> None:
+        super().__init__(detail, headers={"Retry-After": str(retry_after_s)}, retry_after_s=retry_after_s)
 
 
 class JobFinished(ApiError):

@@ -137,3 +137,9 @@ class JobRow(Base):
     finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     planning_s: Mapped[float | None] = mapped_column(Float)
     frame: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # ROS maps: resolution, origin, axes
+    worker_id: Mapped[str | None] = mapped_column(String(128))
+    """Who holds the running job (a worker process id), NULL when nobody does."""
+    lease_expires_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    """The holder's lease: renewed while it runs; past it, a sweeper requeues the job."""
+    dispatched_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    """When a backend took the queued job; NULL: nobody holds it, a sweeper hands it over."""

@@ -27,8 +27,8 @@ class Settings(BaseSettings):
 
     database_url: str = Field("sqlite:///./var/gridplan.db", description="SQLAlchemy URL of the job database.")
     sqlite_synchronous: Literal["OFF", "NORMAL", "FULL"] = Field(
-        "NORMAL",
-        description="SQLite `synchronous` pragma (WAL mode): NORMAL survives process crashes, FULL also power loss.",
+        "FULL",
+        description="SQLite `synchronous` pragma (WAL mode): FULL fsyncs every (group) commit, so an answered job survives power loss; NORMAL only process crashes.",
     )
     queue: Literal["local", "celery"] = Field(
         "local",
@@ -76,6 +76,27 @@ class Settings(BaseSettings):
         ge=1,
         description="Runs of one job (restarts included) before it fails as `interrupted`.",
     )
+    # -- job durability: leases, sweeper, storage bounds (issue 9) --
+    lease_s: float = Field(
+        15.0,
+        gt=0,
+        description="A running job's lease: its worker renews it every third of this; a job whose lease ran out is run again elsewhere.",
+    )
+    sweep_s: float | None = Field(
+        None,
+        gt=0,
+        description="How often the API and every worker sweep for expired leases and unhanded jobs (default: a third of GRIDPLAN_LEASE_S).",
+    )
+    db_write_timeout_s: float = Field(
+        3.0,
+        gt=0,
+        description="A job write not started within this (database locked or failing) answers 503 storage_unavailable.",
+    )
+    db_busy_timeout_s: float = Field(
+        2.0,
+        gt=0,
+        description="How long one SQLite transaction waits for another process's lock before failing.",
+    )
     map_cache_size: int = Field(64, ge=1, description="Maps (and their geometry) each process keeps in memory.")
     pool_context: Literal["forkserver", "spawn"] = Field(
         "forkserver", description="multiprocessing start method of the pool."
@@ -96,6 +117,10 @@ class Settings(BaseSettings):
         if self.default_wait_s > self.max_wait_s:
             raise ValueError("GRIDPLAN_DEFAULT_WAIT_S must not exceed GRIDPLAN_MAX_WAIT_S")
         return self
+
+    @property
+    def sweep_interval_s(self) -> float:
+        return self.sweep_s if self.sweep_s is not None else self.lease_s / 3
 
     @property
     def is_sqlite(self) -> bool:

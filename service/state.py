@@ -1,10 +1,11 @@
-"""What the app holds while it runs: settings, store, catalog, queue (one object)."""
+"""What the app holds while it runs: settings, store, job service, catalog, queue (one object)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from .catalog import Catalog
+from .jobs import JobService
 from .queue import JobQueue
 from .settings import Settings
 from .store import Store
@@ -16,5 +17,6 @@ __all__ = ["AppState"]
 class AppState:
     settings: Settings
     store: Store
+    jobs: JobService
     catalog: Catalog
     queue: JobQueue

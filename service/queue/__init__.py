@@ -7,20 +7,20 @@ from collections.abc import Callable
 
 from ..maps import PackedMap
 from ..settings import Settings
-from ..store import Store
+from ..jobs import JobService
 from .base import JobQueue, Reservation
 
 __all__ = ["JobQueue", "Reservation", "create_queue"]
 
 
-def create_queue(settings: Settings, store: Store, find_map: Callable[[str], PackedMap | None]) -> JobQueue:
+def create_queue(settings: Settings, jobs: JobService, find_map: Callable[[str], PackedMap | None]) -> JobQueue:
     """The backend named by ``settings.queue``."""
     if settings.queue == "local":
         from .local import LocalQueue
 
-        return LocalQueue(settings, store, find_map)
+        return LocalQueue(settings, jobs, find_map)
     if settings.queue == "celery":
         from .celery import CeleryQueue
 
-        return CeleryQueue(settings, store, find_map)
+        return CeleryQueue(settings, jobs, find_map)
     raise RuntimeError(f"GRIDPLAN_QUEUE={settings.queue!r} is not available in this version; use 'local'")

@@ -1,8 +1,8 @@
-"""What every queue backend does the same way: waiting, cancelling, recovery.
+"""What every queue backend does the same way: reserving, waiting, cancelling, sweeping.
 
-The database is the source of truth. A backend only moves job ids (and, locally, map
-cells) to workers and reports outcomes; the rules for when a job is finished, cancelled
-or given up live here, so a second backend keeps the same guarantees.
+The database is the source of truth and :class:`~service.jobs.JobService` owns every
+state change; a backend only moves job ids (and, locally, map cells) to workers and
+reports what its workers did through the service.
 """
 
 from __future__ import annotations
@@ -14,12 +14,10 @@ from collections.abc import Callable
 from typing import Any, Self
 
 from ..errors import QueueFull
-from ..jobs import failure_fields, outcome_fields
-from ..jobspec import JobSpec, Outcome
+from ..jobs import JobRecord, JobService
+from ..jobspec import Outcome
 from ..maps import PackedMap
-from ..models import ACTIVE, utcnow
 from ..settings import Settings
-from ..store import Store
 
 __all__ = ["JobQueue", "Reservation"]
 
@@ -46,23 +44,27 @@ class Reservation:
 
 
 class JobQueue(abc.ABC):
-    """A backend: ``submit`` accepted jobs, report outcomes through :meth:`_finish`."""
+    """A backend: ``submit`` accepted jobs, report outcomes through the job service."""
 
     name = "abstract"
+    takes_unhanded = True
+    """Whether this backend's sweeper takes over queued jobs no backend holds."""
 
     def __init__(
         self,
         settings: Settings,
-        store: Store,
+        jobs: JobService,
         find_map: Callable[[str], PackedMap | None],
     ) -> None:
         self.settings = settings
-        self.store = store
+        self.jobs = jobs
         self.find_map = find_map
         self._reserved = 0
-        self._waiters: dict[str, asyncio.Future[dict[str, Any]]] = {}
-        self._rows: dict[str, dict[str, Any]] = {}
-        """The last known row of each active job submitted here (spares a read at finish)."""
+        self._waiters: dict[str, asyncio.Future[JobRecord]] = {}
+        self._known: dict[str, JobRecord] = {}
+        """The last known state of each active job submitted here (spares a read at finish)."""
+        self._sweeper: asyncio.Task[None] | None = None
+        self._stopping = False
 
     # -- backend-specific ----------------------------------------------------------------
 
@@ -77,7 +79,7 @@ class JobQueue(abc.ABC):
         """Jobs accepted but not yet handed to a worker."""
 
     @abc.abstractmethod
-    def _enqueue(self, spec: JobSpec, packed: PackedMap) -> None:
+    def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
         """Hand an accepted (already stored) job to the workers."""
 
     @abc.abstractmethod
@@ -87,6 +89,14 @@ class JobQueue(abc.ABC):
     @abc.abstractmethod
     def health(self) -> dict[str, Any]:
         """``{"ready": bool, ...}`` for /readyz."""
+
+    @abc.abstractmethod
+    async def recover(self) -> int:
+        """At start-up: take back the jobs this deployment left active."""
+
+    def can_take(self) -> bool:
+        """Whether the sweeper should take over unhanded jobs now."""
+        return self.takes_unhanded
 
     # -- shared behaviour ----------------------------------------------------------------
 
@@ -99,27 +109,19 @@ class JobQueue(abc.ABC):
             )
         return Reservation(self)
 
-    def submit(
-        self,
-        spec: JobSpec,
-        packed: PackedMap,
-        reservation: Reservation | None = None,
-        row: dict[str, Any] | None = None,
-    ) -> None:
-        """Queue a stored job (``row`` is its stored row, if at hand); waiters are
-        registered before any outcome can arrive."""
+    def submit(self, rec: JobRecord, packed: PackedMap | None, reservation: Reservation | None = None) -> None:
+        """Queue a stored job; waiters are registered before any outcome can arrive."""
         loop = asyncio.get_running_loop()
-        self._waiters.setdefault(spec.job_id, loop.create_future())
-        if row is not None:
-            self._rows[spec.job_id] = row
+        self._waiters.setdefault(rec.id, loop.create_future())
+        self._known[rec.id] = rec
         try:
-            self._enqueue(spec, packed)
+            self._enqueue(rec, packed)
         finally:
             if reservation is not None:
                 reservation.release()
 
-    async def wait(self, job_id: str, timeout: float) -> dict[str, Any] | None:
-        """The finished row within ``timeout`` seconds, else None (the job goes on)."""
+    async def wait(self, job_id: str, timeout: float) -> JobRecord | None:
+        """The finished job within ``timeout`` seconds, else None (the job goes on)."""
         fut = self._waiters.get(job_id)
         if fut is None:
             return None
@@ -128,79 +130,71 @@ class JobQueue(abc.ABC):
         except TimeoutError:
             return None
 
-    async def cancel(self, job_id: str) -> tuple[bool, dict[str, Any] | None]:
-        """Cancel a queued or running job: the row says ``cancelled`` at once (durable),
-        then the backend stops the work. Returns (cancelled now, row or None)."""
-        changed, row = await self.store.cancel(job_id, utcnow())
+    async def cancel(self, job_id: str) -> tuple[bool, JobRecord | None]:
+        """Cancel a queued or running job: the job says ``cancelled`` at once (durable),
+        then the backend stops the work. Returns (cancelled now, job or None)."""
+        changed, rec = await self.jobs.cancel(job_id)
         if changed:
             self._stop_job(job_id)
-            self._completed(job_id, row)
-        return changed, row
+            self._completed(job_id, rec)
+        return changed, rec
 
-    async def recover(self) -> int:
-        """Run again the jobs a previous process left queued or running (oldest first).
+    def start_sweeper(self) -> None:
+        self._sweeper = asyncio.create_task(self._sweep_loop(), name="gridplan-sweeper")
 
-        A job already tried ``max_attempts`` times fails as ``interrupted`` instead, so
-        a job that kills its server cannot do so forever.
-        """
-        rows = await asyncio.to_thread(self.store.active_jobs)
-        n = 0
-        for row in rows:
-            if row["attempts"] >= self.settings.max_attempts:
-                await self._fail(
-                    row["id"],
-                    "interrupted",
-                    f"the job was interrupted {row['attempts']} times (server restarts); giving up",
-                )
-                continue
-            packed = await asyncio.to_thread(self.find_map, row["map_id"])
-            if packed is None:
-                await self._fail(
-                    row["id"],
-                    "internal_error",
-                    f"the job's map {row['map_id']} is missing from the database",
-                )
-                continue
-            self.submit(JobSpec.from_row(row), packed, row=row)
-            n += 1
-        if rows:
-            log.info("recovery: %d job(s) queued again, %d given up", n, len(rows) - n)
-        return n
+    async def stop_sweeper(self) -> None:
+        self._stopping = True
+        if self._sweeper is not None:
+            self._sweeper.cancel()
+            try:
+                await self._sweeper
+            except asyncio.CancelledError:
+                pass
+
+    async def _sweep_loop(self) -> None:
+        """Renew this process's leases, requeue expired ones, take over unhanded jobs."""
+        while not self._stopping:
+            await asyncio.sleep(self.settings.sweep_interval_s)
+            try:
+                await self.sweep_once()
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - logged once by the writer; try again later
+                log.debug("sweep failed: %r", exc)
+
+    async def sweep_once(self) -> None:
+        s = await self.jobs.sweep(take=self.can_take())
+        if s.requeued or s.given_up:
+            log.warning("sweeper: %d expired lease(s) requeued, %d given up", len(s.requeued), len(s.given_up))
+        for rec in s.dispatch:
+            packed = None
+            if self.name == "local":
+                packed = await asyncio.to_thread(self.find_map, rec.map_id)
+                if packed is None:
+                    await self._fail(rec.id, "internal_error", f"the job's map {rec.map_id} is missing", held=False)
+                    continue
+            self.submit(rec, packed)
 
     async def _finish(self, job_id: str, outcome: Outcome) -> None:
         try:
-            row = await self.store.finish(job_id, outcome_fields(outcome, utcnow()), self._rows.get(job_id))
+            rec = await self.jobs.finish(job_id, outcome, self._known.get(job_id))
         except Exception:
-            log.exception(
-                "could not store the outcome of job %s (it stays active and is recovered at restart)",
-                job_id,
-            )
+            log.exception("could not store the outcome of job %s (its lease runs out and it runs again)", job_id)
             return
-        self._completed(job_id, row)
+        self._completed(job_id, rec)
 
-    async def _fail(self, job_id: str, code: str, message: str) -> None:
+    async def _fail(self, job_id: str, code: str, message: str, *, held: bool = True) -> None:
         try:
-            row = await self.store.finish(job_id, failure_fields(code, message, utcnow()), self._rows.get(job_id))
+            rec = await self.jobs.fail(job_id, code, message, self._known.get(job_id), held=held)
         except Exception:
             log.exception("could not mark job %s failed", job_id)
             return
-        self._completed(job_id, row)
+        self._completed(job_id, rec)
 
-    def _started(self, job_id: str, started_at: Any) -> None:
-        """Keep the known row in step with ``Store.mark_running``."""
-        row = self._rows.get(job_id)
-        if row is not None:
-            self._rows[job_id] = {
-                **row,
-                "status": "running",
-                "started_at": started_at,
-                "attempts": row["attempts"] + 1,
-            }
-
-    def _completed(self, job_id: str, row: dict[str, Any] | None) -> None:
-        if row is None or row["status"] in ACTIVE:
+    def _completed(self, job_id: str, rec: JobRecord | None) -> None:
+        if rec is None or rec.active:
             return
-        self._rows.pop(job_id, None)
+        self._known.pop(job_id, None)
         fut = self._waiters.pop(job_id, None)
         if fut is not None and not fut.done():
-            fut.set_result(row)
+            fut.set_result(rec)

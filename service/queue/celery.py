@@ -1,34 +1,41 @@
 """The ``celery`` backend: the API stores a job and enqueues its id; ``gridplan worker``
-processes on any machine load it from the database, plan, and write the outcome back.
+processes on any machine claim it in the database, plan, and write the outcome back.
+
+Recovery does not rest on the broker: a claimed job holds a lease in its row that the
+worker renews every ``lease_s / 3``; the sweeper in the API and in every worker
+requeues a job whose lease ran out and re-sends it, and re-sends queued jobs that never
+reached the broker (accepted during an outage). A message may therefore arrive twice:
+the claim is a conditional ``UPDATE … WHERE status = 'queued'`` and the result write
+one ``… WHERE worker_id = me``, so a job runs to at most one stored result.
 
 Why these Celery settings: JSON only (a message is a job id, never a pickle); late
-acknowledgement with ``task_reject_on_worker_lost`` and a prefetch of one, so a job
-held by a worker that dies (even SIGKILL of the whole worker) goes back to the broker;
-a visibility timeout of minutes, not Redis' default hour, so that redelivery is prompt.
-Redelivery may run a job twice: the claim refuses a finished job and every result write
-is conditional on the job still being active (:func:`finish_fields` through
-``status IN (queued, running)``), so a redelivered job never writes twice or regresses.
-
-Cancel is a database write (the base class); a running job sees it through its
-``Termination.cancel`` check, which polls its row every ``cancel_poll_s``.
+acknowledgement and a prefetch of one (a message held by a dead worker also comes back
+through the broker, harmlessly); a time limit per task of the job's timeout plus the
+kill grace; a node name unique per process.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import queue
+import threading
 import time
-from collections.abc import Callable, Mapping
+import uuid
+from collections.abc import Callable
 from typing import Any
 
 from celery import Celery
-from celery.signals import worker_process_init
-from sqlalchemy import Engine, or_, select, update
+from celery.exceptions import SoftTimeLimitExceeded
+from celery.signals import worker_process_init, worker_ready, worker_shutdown
+from sqlalchemy import Engine
 
-from ..jobs import failure_fields, outcome_fields
-from ..jobspec import JobSpec, Outcome
+from ..jobs import JobRecord, Transitions, worker_identity
+from ..jobs import repository as repo
+from ..jobspec import Outcome
 from ..maps import PackedMap
-from ..models import ACTIVE, TERMINAL, JobRow, JobStatus, MapRow, utcnow
+from ..models import TERMINAL, JobStatus
 from ..settings import Settings
 from .base import JobQueue
 
@@ -38,9 +45,6 @@ log = logging.getLogger("gridplan.celery")
 
 TASK_NAME = "gridplan.run_job"
 QUEUE_NAME = "gridplan"
-JOBS = JobRow.__table__
-MAPS = MapRow.__table__
-_ACTIVE = or_(JOBS.c.status == JobStatus.QUEUED, JOBS.c.status == JobStatus.RUNNING)
 
 
 def make_celery(settings: Settings) -> Celery:
@@ -57,11 +61,13 @@ def make_celery(settings: Settings) -> Celery:
         task_default_queue=QUEUE_NAME,
         broker_transport_options={
             "visibility_timeout": settings.visibility_timeout_s,
-            # sweep for abandoned messages every few seconds (the default is ~100 s)
             "unacked_restore_interval": max(1, min(10, int(settings.visibility_timeout_s / 5))),
             "unacked_restore_throttle": 1,
+            "socket_connect_timeout": 2,
+            "socket_timeout": 5,
         },
         broker_connection_retry_on_startup=True,
+        broker_connection_timeout=2,
         worker_hijack_root_logger=False,
         worker_send_task_events=False,
         task_send_sent_event=False,
@@ -69,14 +75,30 @@ def make_celery(settings: Settings) -> Celery:
     return app
 
 
+def send_job(app: Celery, settings: Settings, job_id: str, timeout_s: float) -> None:
+    """One message: the job id, with a time limit of its timeout plus the kill grace
+    (soft: the task fails the job ``deadline_exceeded``; hard, a grace later: killed)."""
+    soft = timeout_s + settings.kill_grace_s
+    app.send_task(
+        TASK_NAME,
+        args=[job_id],
+        queue=QUEUE_NAME,
+        soft_time_limit=soft,
+        time_limit=soft + settings.kill_grace_s,
+        retry=True,
+        retry_policy={"max_retries": 1, "interval_start": 0.2, "interval_step": 0.2},
+    )
+
+
 def worker_argv(settings: Settings, concurrency: int | None = None) -> list[str]:
-    """The ``celery worker`` arguments ``gridplan worker`` runs."""
+    """The ``celery worker`` arguments ``gridplan worker`` runs (node name unique per process)."""
     return [
         "worker",
         f"--loglevel={settings.log_level.upper()}",
         f"--concurrency={concurrency or settings.workers}",
         "--pool=prefork",
         f"--queues={QUEUE_NAME}",
+        f"--hostname=gridplan-{os.getpid()}-{uuid.uuid4().hex[:6]}@%h",
         "--without-gossip",
         "--without-mingle",
         "--without-heartbeat",
@@ -87,20 +109,35 @@ def worker_argv(settings: Settings, concurrency: int | None = None) -> list[str]
 
 
 class WorkerRuntime:
-    """What one worker process keeps: an engine (made after the fork) and warm problems."""
+    """What one worker process keeps: an engine and its holder id (made after the
+    fork), warm problems, and a thread renewing the lease of the job it runs."""
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self._engine: Engine | None = None
         self._problems: Any = None
+        self._rules: Transitions | None = None
+        self._beat: threading.Thread | None = None
+        self._lost = threading.Event()
+        self._running: str | None = None
 
     @property
     def engine(self) -> Engine:
         if self._engine is None:
             from ..db import make_engine
 
-            self._engine = make_engine(self.settings.database_url, sqlite_synchronous=self.settings.sqlite_synchronous)
+            self._engine = make_engine(
+                self.settings.database_url,
+                sqlite_synchronous=self.settings.sqlite_synchronous,
+                busy_timeout_s=self.settings.db_busy_timeout_s,
+            )
         return self._engine
+
+    @property
+    def rules(self) -> Transitions:
+        if self._rules is None:
+            self._rules = Transitions(self.settings, worker_identity("celery"))
+        return self._rules
 
     @property
     def problems(self) -> Any:
@@ -110,65 +147,57 @@ class WorkerRuntime:
             self._problems = ProblemCache(self.settings.map_cache_size)
         return self._problems
 
-    def claim(self, job_id: str) -> dict[str, Any] | None:
-        """Mark the job running and return its row, or None when it must not run
-        (unknown, finished, cancelled, or given up after ``max_attempts``)."""
+    def tx(self, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+        """``fn(conn, …)`` in one committed transaction."""
         with self.engine.begin() as conn:
-            row = conn.execute(select(JOBS).where(JOBS.c.id == job_id).with_for_update()).mappings().first()
-            if row is None or row["status"] not in ACTIVE:
-                return None
-            if row["attempts"] >= self.settings.max_attempts:
-                conn.execute(
-                    update(JOBS)
-                    .where(JOBS.c.id == job_id, _ACTIVE)
-                    .values(
-                        **failure_fields(
-                            "interrupted",
-                            f"the job was interrupted {row['attempts']} times (workers lost); giving up",
-                            utcnow(),
-                        )
-                    )
-                )
-                return None
-            started = utcnow()
-            conn.execute(
-                update(JOBS)
-                .where(JOBS.c.id == job_id)
-                .values(status=JobStatus.RUNNING, started_at=started, attempts=JOBS.c.attempts + 1)
-            )
-            return {**row, "status": JobStatus.RUNNING, "started_at": started}
+            return fn(conn, *args, **kw)
 
-    def finish(self, job_id: str, fields: Mapping[str, Any]) -> bool:
-        """Write a terminal state unless the job already has one (idempotent)."""
-        with self.engine.begin() as conn:
-            res = conn.execute(update(JOBS).where(JOBS.c.id == job_id, _ACTIVE).values(**fields))
-            return bool(res.rowcount)
+    def _heartbeat(self) -> None:
+        every = self.settings.lease_s / 3
+        while True:
+            time.sleep(every)
+            job_id = self._running
+            if job_id is None:
+                continue
+            try:
+                if self.tx(self.rules.heartbeat, job_id) == 0 and self._running == job_id:
+                    log.warning("lost the lease on job %s (requeued or cancelled elsewhere): stopping it", job_id)
+                    self._lost.set()
+            except Exception as exc:  # noqa: BLE001 - the database is down: keep trying, the lease may lapse
+                log.warning("lease renewal of job %s failed: %r", job_id, exc)
+
+    def _start_heartbeat(self) -> None:
+        if self._beat is None or not self._beat.is_alive():
+            self._beat = threading.Thread(target=self._heartbeat, name="gridplan-lease", daemon=True)
+            self._beat.start()
 
     def packed_map(self, map_id: str) -> tuple[int, int, bytes] | None:
-        with self.engine.connect() as conn:
-            row = conn.execute(select(MAPS.c.width, MAPS.c.height, MAPS.c.cells).where(MAPS.c.id == map_id)).first()
-        return None if row is None else (row[0], row[1], bytes(row[2]))
+        found = self.tx(repo.packed_map, map_id)
+        if found is None:
+            return None
+        pm = found[0]
+        return pm.width, pm.height, pm.cells
 
     def cancel_check(self, job_id: str) -> Callable[[], bool]:
-        """True once the job's row is no longer active (cancelled, or finished elsewhere)."""
+        """True once this worker lost the job: cancelled, finished or taken elsewhere."""
         every = self.settings.cancel_poll_s
         next_poll = time.monotonic() + every
         stopped = False
 
         def cancelled() -> bool:
             nonlocal next_poll, stopped
-            if stopped:
+            if stopped or self._lost.is_set():
+                stopped = True
                 return True
             now = time.monotonic()
             if now < next_poll:
                 return False
             next_poll = now + every
             try:
-                with self.engine.connect() as conn:
-                    status = conn.execute(select(JOBS.c.status).where(JOBS.c.id == job_id)).scalar()
+                found = self.tx(repo.status_of, job_id)
             except Exception:  # noqa: BLE001 - a database hiccup must not stop the search
                 return False
-            stopped = status in TERMINAL
+            stopped = found is None or found[0] in TERMINAL or found[1] != self.rules.worker_id
             return stopped
 
         return cancelled
@@ -177,31 +206,74 @@ class WorkerRuntime:
         """Claim, plan, write back; returns what happened (for the worker's log)."""
         from ..worker import run_spec
 
-        row = self.claim(job_id)
-        if row is None:
+        self._start_heartbeat()
+        rec: JobRecord | None = self.tx(self.rules.claim, job_id)
+        if rec is None:
             return "skipped"
-        spec = JobSpec.from_row(row)
+        self._lost.clear()
+        self._running = job_id
+        spec = rec.spec
         try:
             packed = self.packed_map(spec.map_id)  # a few kB; the grid itself stays cached
             if packed is None:
-                self.finish(job_id, failure_fields("internal_error", f"map {spec.map_id} is missing", utcnow()))
+                self.tx(self.rules.fail, job_id, "internal_error", f"map {spec.map_id} is missing")
                 return "failed"
             self.problems.add_or_touch(spec.map_id, packed)
             outcome = run_spec(spec, self.problems, cancel=self.cancel_check(job_id))
+        except SoftTimeLimitExceeded:
+            msg = f"the planner did not stop within {self.settings.kill_grace_s} s of its {spec.timeout_s} s deadline"
+            self.tx(self.rules.fail, job_id, "deadline_exceeded", msg)
+            return "failed"
         except Exception as exc:
             log.exception("job %s failed", job_id)
             outcome = Outcome("failed", None, "internal_error", f"{type(exc).__name__}: {exc}")
-        if not self.finish(job_id, outcome_fields(outcome, utcnow())):
-            log.warning(
-                "job %s ended %s, but its row was already final (cancelled or redelivered)", job_id, outcome.status
-            )
+        finally:
+            self._running = None
+        if not self.tx(self.rules.finish, job_id, outcome):
+            log.warning("job %s ended %s, but this worker no longer held it (cancelled or requeued)", job_id, outcome.status)
         return outcome.status
+
+
+class WorkerSweeper:
+    """The sweeper of one ``gridplan worker`` (its main process): requeues expired
+    leases and re-sends queued jobs that never reached the broker."""
+
+    def __init__(self, app: Celery, settings: Settings) -> None:
+        self.app, self.settings = app, settings
+        self.runtime = WorkerRuntime(settings)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="gridplan-sweeper", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.settings.sweep_interval_s):
+            try:
+                s = self.runtime.tx(self.runtime.rules.sweep)
+            except Exception as exc:  # noqa: BLE001 - try again next round
+                log.warning("sweep failed: %r", exc)
+                continue
+            if s.requeued or s.given_up:
+                log.warning("sweeper: %d expired lease(s) requeued, %d given up", len(s.requeued), len(s.given_up))
+            failed = []
+            for rec in s.dispatch:
+                try:
+                    send_job(self.app, self.settings, rec.id, rec.timeout_s)
+                except Exception:  # noqa: BLE001 - the broker is down: hand it over later
+                    failed.append(rec.id)
+            if failed:
+                self.runtime.tx(repo.undispatch, failed)
 
 
 def worker_app(settings: Settings) -> Celery:
     """The Celery app with the planning task registered (what ``gridplan worker`` runs)."""
     app = make_celery(settings)
     runtime = WorkerRuntime(settings)
+    sweeper = WorkerSweeper(app, settings)
 
     @app.task(name=TASK_NAME, bind=True, acks_late=True, reject_on_worker_lost=True)
     def run_job(self: Any, job_id: str) -> str:
@@ -214,6 +286,14 @@ def worker_app(settings: Settings) -> Celery:
 
             warm_up()
 
+    @worker_ready.connect(weak=False)
+    def _sweep(**_: Any) -> None:
+        sweeper.start()
+
+    @worker_shutdown.connect(weak=False)
+    def _unsweep(**_: Any) -> None:
+        sweeper.stop()
+
     return app
 
 
@@ -221,7 +301,8 @@ def worker_app(settings: Settings) -> Celery:
 
 
 class CeleryQueue(JobQueue):
-    """Producer side: enqueue ids, learn outcomes by polling the rows that are waited on."""
+    """Producer side: ids go to the broker from a sender thread (an unreachable broker
+    never blocks the event loop); outcomes are learnt by polling the waited-on rows."""
 
     name = "celery"
     poll_s = 0.05
@@ -231,49 +312,76 @@ class CeleryQueue(JobQueue):
         self.app = make_celery(self.settings)
         self._queued = 0
         self._broker_ok = False
-        self._stopping = False
         self._task: asyncio.Task[None] | None = None
+        self._outbox: queue.SimpleQueue[tuple[str, float] | None] = queue.SimpleQueue()
+        self._sender = threading.Thread(target=self._send_loop, name="gridplan-broker-sender", daemon=True)
+        self._loop: asyncio.AbstractEventLoop | None = None
 
     async def start(self) -> None:
+        self._loop = asyncio.get_running_loop()
         self._broker_ok = await asyncio.to_thread(self._ping_broker)
-        self._queued = await asyncio.to_thread(self._count_queued)
+        self._queued = await self.jobs.count_queued()
+        self._sender.start()
         self._task = asyncio.create_task(self._watch())
+        self.start_sweeper()
 
     async def stop(self) -> None:
-        self._stopping = True
+        await self.stop_sweeper()
         if self._task is not None:
             self._task.cancel()
             try:
                 await self._task
             except asyncio.CancelledError:
                 pass
+        self._outbox.put(None)
+        await asyncio.to_thread(self._sender.join, 5)
         self.app.close()
 
     def depth(self) -> int:
         return self._queued
 
-    def _enqueue(self, spec: JobSpec, packed: PackedMap) -> None:
+    def can_take(self) -> bool:
+        return self._broker_ok
+
+    def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
         self._queued += 1
-        try:
-            self.app.send_task(TASK_NAME, args=[spec.job_id], queue=QUEUE_NAME)
-        except Exception:
-            log.exception("could not enqueue job %s (it stays queued in the database)", spec.job_id)
+        self._outbox.put((rec.id, rec.timeout_s))
+
+    def _send_loop(self) -> None:
+        while True:
+            item = self._outbox.get()
+            if item is None:
+                return
+            job_id, timeout_s = item
+            try:
+                send_job(self.app, self.settings, job_id, timeout_s)
+                continue
+            except Exception as exc:  # noqa: BLE001 - the broker is down: the sweeper re-sends it
+                if self._broker_ok:
+                    log.error("could not enqueue job %s (%r): it is re-sent once the broker is back", job_id, exc)
+                self._broker_ok = False
+            assert self._loop is not None
+            try:
+                self._loop.call_soon_threadsafe(self._undispatch, job_id)
+            except RuntimeError:  # loop closed
+                return
+
+    def _undispatch(self, job_id: str) -> None:
+        fut = asyncio.ensure_future(self.jobs.undispatch([job_id]))
+        fut.add_done_callback(lambda f: f.cancelled() or f.exception())
 
     def _stop_job(self, job_id: str) -> None:
         """Nothing to do here: the row says cancelled; a worker skips or stops it."""
 
     async def recover(self) -> int:
-        """Enqueue again the jobs stuck ``queued`` (a ``running`` job is redelivered by
-        the broker when its worker is lost; the claim gives up after ``max_attempts``)."""
-        rows = await asyncio.to_thread(self.store.active_jobs)
-        n = 0
-        for row in rows:
-            if row["status"] == JobStatus.QUEUED:
-                self.submit(JobSpec.from_row(row), None, row=row)  # type: ignore[arg-type]
-                n += 1
-        if n:
-            log.info("recovery: %d queued job(s) enqueued again", n)
-        return n
+        """Send again the jobs left ``queued`` (a message lost with the broker, or never
+        sent); a duplicate is harmless: only one claim succeeds."""
+        recs = [r for r in await self.jobs.read_active() if r.status == JobStatus.QUEUED]
+        for rec in recs:
+            self.submit(rec, None)
+        if recs:
+            log.info("recovery: %d queued job(s) sent again", len(recs))
+        return len(recs)
 
     def health(self) -> dict[str, Any]:
         return {
@@ -298,34 +406,18 @@ class CeleryQueue(JobQueue):
         except Exception:  # noqa: BLE001 - any failure means "not ready"
             return False
 
-    def _count_queued(self) -> int:
-        from sqlalchemy import func
-
-        with self.store.engine.connect() as conn:
-            return int(
-                conn.execute(
-                    select(func.count()).select_from(JOBS).where(JOBS.c.status == JobStatus.QUEUED)
-                ).scalar_one()
-            )
-
-    def _finished_rows(self, ids: list[str]) -> list[dict[str, Any]]:
-        with self.store.engine.connect() as conn:
-            rows = conn.execute(select(JOBS).where(JOBS.c.id.in_(ids), ~_ACTIVE)).mappings().all()
-        return [dict(r) for r in rows]
-
     async def _watch(self) -> None:
         """Resolve waiters from the database; refresh the queue depth and broker health."""
         last_health = time.monotonic()
         while not self._stopping:
             try:
                 ids = list(self._waiters)
-                if ids:
-                    for i in range(0, len(ids), 500):
-                        for row in await asyncio.to_thread(self._finished_rows, ids[i : i + 500]):
-                            self._completed(row["id"], row)
+                for i in range(0, len(ids), 500):
+                    for rec in await self.jobs.finished(ids[i : i + 500]):
+                        self._completed(rec.id, rec)
                 if time.monotonic() - last_health > 2.0:
                     last_health = time.monotonic()
-                    self._queued = await asyncio.to_thread(self._count_queued)
+                    self._queued = await self.jobs.count_queued()
                     self._broker_ok = await asyncio.to_thread(self._ping_broker)
             except asyncio.CancelledError:
                 raise

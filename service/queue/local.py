@@ -3,7 +3,7 @@
 Why not ``concurrent.futures.ProcessPoolExecutor``: when one of its workers dies the
 whole pool breaks and every pending job fails with it. Here each worker has its own
 pipe and runs one job at a time, so the parent always knows which job a dead worker
-held (that job fails with ``worker_lost``; the others go on) and can replace the worker.
+held (that job runs again, up to ``max_attempts``; the others go on) and replaces the worker.
 
 The loop watches each worker's pipe and process sentinel (``add_reader``): no threads,
 no polling. Cancel and deadline overrun use a shared integer per worker, polled by the
@@ -21,9 +21,10 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
 
-from ..jobspec import JobSpec, Outcome
+from ..jobs import JobRecord
+from ..jobspec import Outcome
 from ..maps import PackedMap
-from ..models import utcnow
+from ..models import JobStatus, utcnow
 from ..worker import MapLRU, worker_main
 from .base import JobQueue
 
@@ -35,7 +36,7 @@ log = logging.getLogger("gridplan.pool")
 @dataclass
 class _Running:
     seq: int
-    spec: JobSpec
+    rec: JobRecord
     timers: list[asyncio.TimerHandle] = field(default_factory=list)
     killed_for: str | None = None
     """Why the parent killed the worker: ``deadline_exceeded`` or ``cancelled``."""
@@ -60,7 +61,7 @@ class LocalQueue(JobQueue):
         super().__init__(*args, **kwargs)
         self._ctx = mp.get_context(self.settings.pool_context)
         self._workers: list[_Worker] = []
-        self._pending: OrderedDict[str, tuple[JobSpec, PackedMap]] = OrderedDict()
+        self._pending: OrderedDict[str, tuple[JobRecord, PackedMap]] = OrderedDict()
         self._seq = 0
         self._stopping = False
         self._early_deaths = 0
@@ -76,10 +77,26 @@ class LocalQueue(JobQueue):
             self._ctx.set_forkserver_preload(["service.preload" if self.settings.warmup else "service.worker"])
         for _ in range(self.settings.workers):
             self._spawn()
+        self.start_sweeper()
+
+    async def recover(self) -> int:
+        """Run again the jobs a previous process of this server left queued or running
+        (oldest first); one given ``max_attempts`` runs already fails ``interrupted``."""
+        recs = await self.jobs.take_all_active()
+        for rec in recs:
+            packed = await asyncio.to_thread(self.find_map, rec.map_id)
+            if packed is None:
+                await self._fail(rec.id, "internal_error", f"the job's map {rec.map_id} is missing", held=False)
+                continue
+            self.submit(rec, packed)
+        if recs:
+            log.info("recovery: %d job(s) queued again", len(recs))
+        return len(recs)
 
     async def stop(self) -> None:
         """Stop the workers; a job still running stays ``running`` in the database and
         is recovered by the next start (it is not cancelled)."""
+        await self.stop_sweeper()
         self._stopping = True
         for w in self._workers:
             try:
@@ -137,8 +154,9 @@ class LocalQueue(JobQueue):
     def depth(self) -> int:
         return len(self._pending)
 
-    def _enqueue(self, spec: JobSpec, packed: PackedMap) -> None:
-        self._pending[spec.job_id] = (spec, packed)
+    def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
+        assert packed is not None, "the local pool sends map cells with the job"
+        self._pending[rec.id] = (rec, packed)
         self._dispatch()
 
     def _dispatch(self) -> None:
@@ -148,13 +166,14 @@ class LocalQueue(JobQueue):
             if not self._pending:
                 return
             if w.ready and not w.dead and w.running is None:
-                _, (spec, packed) = self._pending.popitem(last=False)
-                self._send(w, spec, packed)
+                _, (rec, packed) = self._pending.popitem(last=False)
+                self._send(w, rec, packed)
 
-    def _send(self, w: _Worker, spec: JobSpec, packed: PackedMap) -> None:
+    def _send(self, w: _Worker, rec: JobRecord, packed: PackedMap) -> None:
         assert self._loop is not None
         self._seq += 1
         seq = self._seq
+        spec = rec.spec
         missing, _ = w.lru.touch(spec.map_id)
         cells = (packed.width, packed.height, packed.cells) if missing else None
         started = utcnow()  # before the send: the woken worker may run before this process does
@@ -162,11 +181,15 @@ class LocalQueue(JobQueue):
             w.conn.send(("job", seq, spec.to_dict(), cells))
         except OSError:
             # the worker just died: keep the job, first in line
-            self._pending[spec.job_id] = (spec, packed)
+            self._pending[spec.job_id] = (rec, packed)
             self._pending.move_to_end(spec.job_id, last=False)
             self._on_exit(w)
             return
-        run = _Running(seq, spec)
+        running = rec.replace(
+            status=JobStatus.RUNNING, started_at=started, attempts=rec.attempts + 1, worker_id=self.jobs.worker_id
+        )
+        self._known[rec.id] = running
+        run = _Running(seq, running)
         run.timers.append(
             self._loop.call_later(
                 spec.timeout_s + self.settings.kill_grace_s,
@@ -177,15 +200,14 @@ class LocalQueue(JobQueue):
             )
         )
         w.running = run
-        self._watch(self.store.mark_running(spec.job_id, started))
-        self._started(spec.job_id, started)
+        self._watch(self.jobs.claim_known(rec, started))
 
     def _stop_job(self, job_id: str) -> None:
         if self._pending.pop(job_id, None) is not None:
             return
         for w in self._workers:
             run = w.running
-            if run is not None and run.spec.job_id == job_id:
+            if run is not None and run.rec.id == job_id:
                 w.cancel_seq.value = run.seq
                 assert self._loop is not None
                 run.timers.append(
@@ -199,7 +221,7 @@ class LocalQueue(JobQueue):
         log.warning(
             "worker %s did not stop job %s (%s) in time: killing it",
             w.proc.pid,
-            run.spec.job_id,
+            run.rec.id,
             why,
         )
         run.killed_for = why
@@ -224,7 +246,7 @@ class LocalQueue(JobQueue):
             w.running = None
             self._dispatch()
             if not self._stopping:
-                self._spawn_task(self._finish(run.spec.job_id, Outcome(**outcome)))
+                self._spawn_task(self._finish(run.rec.id, Outcome(**outcome)))
         elif kind == "ready":
             w.ready, w.algorithms = True, list(msg[2])
             self.algorithms = w.algorithms
@@ -245,25 +267,21 @@ class LocalQueue(JobQueue):
             if run.killed_for == "deadline_exceeded":
                 self._spawn_task(
                     self._fail(
-                        run.spec.job_id,
+                        run.rec.id,
                         "deadline_exceeded",
-                        f"the planner did not stop within {self.settings.kill_grace_s} s of its {run.spec.timeout_s} s deadline; its worker was replaced",
+                        f"the planner did not stop within {self.settings.kill_grace_s} s of its {run.rec.timeout_s} s deadline; its worker was replaced",
                     )
                 )
             elif run.killed_for != "cancelled":  # a cancelled job is already final
                 log.error(
-                    "worker %s running job %s died (exit code %s)",
+                    "worker %s running job %s (attempt %d) died (exit code %s)",
                     w.proc.pid,
-                    run.spec.job_id,
+                    run.rec.id,
+                    run.rec.attempts,
                     w.proc.exitcode,
                 )
-                self._spawn_task(
-                    self._fail(
-                        run.spec.job_id,
-                        "worker_lost",
-                        f"the worker process running this job exited unexpectedly (exit code {w.proc.exitcode})",
-                    )
-                )
+                why = f"the worker process running this job exited unexpectedly (exit code {w.proc.exitcode})"
+                self._spawn_task(self._retry(run.rec, why))
         if self._stopping:
             return
         if not was_ready:
@@ -271,6 +289,25 @@ class LocalQueue(JobQueue):
         delay = 0.0 if was_ready else min(30.0, 0.5 * 2 ** min(self._early_deaths, 6))
         assert self._loop is not None
         self._loop.call_later(delay, self._respawn)
+
+    async def _retry(self, rec: JobRecord, why: str) -> None:
+        """Its worker died: run the job again (first in line), or give up."""
+        try:
+            again, stored = await self.jobs.retry(rec, why)
+        except Exception:
+            log.exception("could not requeue job %s (it runs again at the next start)", rec.id)
+            return
+        if not again or stored is None or stored.status != JobStatus.QUEUED:
+            self._completed(rec.id, stored)
+            return
+        packed = await asyncio.to_thread(self.find_map, rec.map_id)
+        if packed is None:
+            await self._fail(rec.id, "internal_error", f"the job's map {rec.map_id} is missing", held=False)
+            return
+        self._known[rec.id] = stored
+        self._pending[rec.id] = (stored, packed)
+        self._pending.move_to_end(rec.id, last=False)
+        self._dispatch()
 
     def _respawn(self) -> None:
         if not self._stopping and len(self._workers) < self.settings.workers:
@@ -306,7 +343,7 @@ class LocalQueue(JobQueue):
                 {
                     "pid": w.proc.pid,
                     "ready": w.ready,
-                    "job_id": w.running.spec.job_id if w.running else None,
+                    "job_id": w.running.rec.id if w.running else None,
                 }
                 for w in self._workers
             ],

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+
 from fastapi import APIRouter
 from fastapi.concurrency import run_in_threadpool
 
@@ -27,14 +29,15 @@ async def healthz() -> Health:
     "/readyz",
     response_model=Readiness,
     summary="Readiness",
-    description="The database answers and the worker pool has a ready worker; 503 `not_ready` otherwise.",
+    description="The database answers and takes writes, and the worker pool has a ready worker; 503 `not_ready` otherwise.",
     responses=problem_responses(503),
 )
 async def readyz(state: StateDep) -> Readiness:
     try:
-        db_ok = await run_in_threadpool(state.store.ping)
-    except Exception:  # noqa: BLE001 - any database failure means "not ready"
+        db_ok = await asyncio.wait_for(run_in_threadpool(state.store.ping), timeout=2.0)
+    except Exception:  # noqa: BLE001 - any database failure (or a hung one) means "not ready"
         db_ok = False
+    db_ok = db_ok and state.store.writer.healthy  # reads alone are not enough: jobs are writes
     pool = state.queue.health()
     if not (db_ok and pool["ready"]):
         raise NotReady("the service is not ready", database=db_ok, pool=pool)

@@ -5,9 +5,8 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response
-from fastapi.concurrency import run_in_threadpool
 
-from ..deps import QueueDep, StoreDep
+from ..deps import JobsDep, QueueDep
 from ..errors import JobFinished, NotFound
 from ..openapi import problem_responses
 from ..schemas import AlgorithmName, Job, JobPage, JobStatusName
@@ -26,7 +25,7 @@ JobId = Annotated[str, Path(max_length=64, description="The job's id (from POST 
     responses=problem_responses(422),
 )
 async def list_jobs(
-    store: StoreDep,
+    jobs: JobsDep,
     status: Annotated[list[JobStatusName] | None, Query(description="Keep jobs in these states.")] = None,
     algorithm: Annotated[AlgorithmName | None, Query()] = None,
     map_id: Annotated[str | None, Query(max_length=64)] = None,
@@ -34,8 +33,7 @@ async def list_jobs(
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
 ) -> Response:
-    rows, total = await run_in_threadpool(
-        store.list_jobs,
+    recs, total = await jobs.list(
         status=status or (),
         algorithm=algorithm,
         map_id=map_id,
@@ -45,7 +43,7 @@ async def list_jobs(
     )
     return json_response(
         JobPage(
-            items=[Job.from_row(r) for r in rows],
+            items=[Job.from_row(r.as_row()) for r in recs],
             total=total,
             limit=limit,
             offset=offset,
@@ -60,11 +58,11 @@ async def list_jobs(
     description="The job's state, result, error and timings.",
     responses=problem_responses(404, 422),
 )
-async def get_job(job_id: JobId, store: StoreDep) -> Response:
-    row = await run_in_threadpool(store.get_job, job_id)
-    if row is None:
+async def get_job(job_id: JobId, jobs: JobsDep) -> Response:
+    rec = await jobs.get(job_id)
+    if rec is None:
         raise NotFound(f"no job with id {job_id!r}")
-    return json_response(Job.from_row(row))
+    return json_response(Job.from_row(rec.as_row()))
 
 
 @router.delete(
@@ -79,13 +77,13 @@ async def get_job(job_id: JobId, store: StoreDep) -> Response:
     responses=problem_responses(404, 409, 422),
 )
 async def cancel_job(job_id: JobId, queue: QueueDep) -> Response:
-    changed, row = await queue.cancel(job_id)
-    if row is None:
+    changed, rec = await queue.cancel(job_id)
+    if rec is None:
         raise NotFound(f"no job with id {job_id!r}")
     if not changed:
         raise JobFinished(
-            f"job {job_id} already finished as {row['status']}",
+            f"job {job_id} already finished as {rec.status}",
             job_id=job_id,
-            job_status=row["status"],
+            job_status=rec.status,
         )
-    return json_response(Job.from_row(row))
+    return json_response(Job.from_row(rec.as_row()))

@@ -12,7 +12,7 @@ from planners import InvalidParameter
 from ..deps import StateDep
 from ..errors import ClosedEnvironment
 from ..intake import Intake, is_cheap, take_in
-from ..jobs import new_job_row
+from ..jobs import JobRecord, new_job_record
 from ..models import utcnow
 from ..openapi import problem_responses
 from ..schemas import Job, PlanRequest
@@ -65,16 +65,17 @@ EXAMPLES: dict[str, dict[str, Any]] = {
 }
 
 
-async def enqueue(state: Any, intake: Intake) -> dict[str, Any]:
-    """Write the job as ``queued`` and hand it to the pool (``queue_full`` past the limit)."""
+async def enqueue(state: Any, intake: Intake) -> JobRecord:
+    """Store the job as ``queued`` (on disk before this returns) and hand it to the
+    pool; ``queue_full`` past the limit, ``storage_unavailable`` if it cannot be stored."""
     spec = intake.spec
     with state.queue.reserve() as slot:
-        row = new_job_row(spec, intake.preset, utcnow(), intake.frame)
+        rec = new_job_record(spec, intake.preset, utcnow(), intake.frame)
         new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
-        await state.store.insert_job(row, new_map)
+        await state.jobs.accept(rec, new_map)
         state.catalog.mark_persisted(spec.map_id)
-        state.queue.submit(spec, intake.packed, slot, row=row)
-    return row
+        state.queue.submit(rec, intake.packed, slot)
+    return rec
 
 
 @router.post(
@@ -127,15 +128,15 @@ async def post_plan(
     else:
         intake = await run_in_threadpool(take_in, body, settings, state.catalog)
     spec = intake.spec
-    row = await enqueue(state, intake)
+    rec = await enqueue(state, intake)
     location = f"{request.scope.get('root_path', '')}/jobs/{spec.job_id}"
     done = await state.queue.wait(spec.job_id, wait_s) if wait_s > 0 else None
     if done is None:
-        return json_response(Job.from_row(row), 202, {"Location": location})
-    if done["error_code"] == "closed_environment":
+        return json_response(Job.from_row(rec.as_row()), 202, {"Location": location})
+    if done.error_code == "closed_environment":
         raise ClosedEnvironment(
-            done["error_message"] or "no feasible path exists",
+            done.error_message or "no feasible path exists",
             headers={"Location": location},
             job_id=spec.job_id,
         )
-    return json_response(Job.from_row(done), 200, {"Location": location})
+    return json_response(Job.from_row(done.as_row()), 200, {"Location": location})

@@ -63,10 +63,10 @@ def _decode(map_text: str, scen_text: str, max_lines: int, max_cells: int) -> tu
 TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
 
 
-async def _stored_if_finished(state: Any, job_id: str) -> dict[str, Any] | None:
-    """A job that finished before anyone waited on it: its stored row (else None)."""
-    row = await run_in_threadpool(state.store.get_job, job_id)
-    return row if row is not None and row["status"] in TERMINAL else None
+async def _stored_if_finished(state: Any, job_id: str) -> Any:
+    """A job that finished before anyone waited on it: its stored record (else None)."""
+    rec = await state.jobs.get(job_id)
+    return rec if rec is not None and rec.status in TERMINAL else None
 
 
 @router.post(
@@ -118,14 +118,12 @@ async def post_scen(
         raise QueueFull(f"a batch of {len(accepted)} jobs does not fit in the queue now", retry_after_s=5)
     rows = [await enqueue(state, intake) for intake in accepted]
     deadline = time.monotonic() + wait
-    done = await asyncio.gather(*(state.queue.wait(r["id"], max(0.0, deadline - time.monotonic())) for r in rows))
-    done = [
-        fin if fin is not None else await _stored_if_finished(state, r["id"]) for fin, r in zip(done, rows, strict=True)
-    ]
+    done = await asyncio.gather(*(state.queue.wait(r.id, max(0.0, deadline - time.monotonic())) for r in rows))
+    done = [fin if fin is not None else await _stored_if_finished(state, r.id) for fin, r in zip(done, rows, strict=True)]
     report = []
     for i, (ln, row, fin) in enumerate(zip(lines, rows, done, strict=True)):
         final = fin or row
-        res = final.get("result") or {}
+        res = final.result or {}
         length = res.get("length")
         diff = None if length is None else float(length) - ln.optimal_length
         report.append(
@@ -134,8 +132,8 @@ async def post_scen(
                 start=ln.start,
                 goal=ln.goal,
                 optimal_length=ln.optimal_length,
-                job_id=row["id"],
-                status=final["status"],
+                job_id=row.id,
+                status=final.status,
                 length=length,
                 difference=diff,
                 matches=None if fin is None else (diff is not None and abs(diff) < TOLERANCE),

@@ -17,7 +17,7 @@ from planners import errors as perr
 from service import migrate
 from service.db import make_engine
 from service.errors import planning_status, validation_code
-from service.jobs import new_job_row
+from service.jobs import JobService, new_job_record
 from service.jobspec import JobSpec
 from service.maps import pack, unpack
 from service.models import JobRow, utcnow
@@ -107,25 +107,29 @@ def _spec(map_id: str) -> JobSpec:
     )
 
 
-def test_spec_round_trips_through_its_row() -> None:
+def test_spec_round_trips_through_its_record() -> None:
     spec = _spec("m")
-    assert JobSpec.from_row(new_job_row(spec, None, utcnow())) == spec
+    rec = new_job_record(spec, None, utcnow())
+    assert rec.spec == spec
+    assert JobSpec.from_row(rec.as_row()) == spec
 
 
-@pytest.mark.parametrize("threaded", [False, True])
-def test_writer_group_commits_and_isolates_a_failing_operation(tmp_path: Path, threaded: bool) -> None:
+def test_writer_group_commits_and_isolates_a_failing_operation(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'w.db'}"
     migrate.upgrade(url)
     engine = make_engine(url)
     pm = pack(np.zeros((2, 2), dtype=bool))
+    batches: list[int] = []
 
     async def main() -> list[object]:
-        store = Store(engine, threaded_writes=threaded)
+        store = Store(engine)
+        store.writer.on_commit = lambda n, _s: batches.append(n)
         store.writer.start(asyncio.get_running_loop())
+        jobs = JobService(Settings(), store)
         await store.insert_map(pm)
         specs = [_spec(pm.id) for _ in range(20)]
-        futs = [store.insert_job(new_job_row(s, None, utcnow())) for s in specs]
-        futs.insert(5, store.insert_job(new_job_row(specs[0], None, utcnow())))  # duplicate id: fails alone
+        futs = [jobs.accept(new_job_record(s, None, utcnow())) for s in specs]
+        futs.insert(5, jobs.accept(new_job_record(specs[0], None, utcnow())))  # duplicate id: fails alone
         results = await asyncio.gather(*futs, return_exceptions=True)
         store.writer.stop()
         return results

@@ -1,0 +1,289 @@
+"""Every SQL statement on ``jobs``: functions of a connection, run inside the caller's
+transaction (the API's group-committing writer, or a worker's own ``engine.begin()``).
+
+Every state change is a conditional ``UPDATE … WHERE status = …`` (and, for a held job,
+``AND worker_id = …``), so any number of processes may race on one job: exactly one
+wins, the others see ``rowcount == 0``. No rule lives here; :mod:`.service` decides.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from sqlalchemy import Connection, and_, bindparam, func, insert, or_, select, update
+
+from ..maps import PackedMap
+from ..models import ACTIVE, JobRow, JobStatus, MapRow, utcnow
+from .records import JobRecord
+
+__all__ = [
+    "cancel",
+    "claim",
+    "count_queued",
+    "expired",
+    "finish",
+    "get",
+    "get_many_finished",
+    "insert_job",
+    "insert_map_ignore",
+    "list_jobs",
+    "active_jobs",
+    "packed_map",
+    "release",
+    "renew",
+    "requeue",
+    "status_of",
+    "take_undispatched",
+    "undispatched",
+    "undispatch",
+]
+
+JOBS = JobRow.__table__
+MAPS = MapRow.__table__
+
+# Built once: executing them with parameters hits SQLAlchemy's compiled cache.
+_IS_ACTIVE = or_(JOBS.c.status == JobStatus.QUEUED, JOBS.c.status == JobStatus.RUNNING)  # not IN: no expansion
+_INSERT_JOB = insert(JOBS)
+_SELECT_JOB = select(JOBS).where(JOBS.c.id == bindparam("_id"))
+_CLAIM = (
+    update(JOBS)
+    .where(JOBS.c.id == bindparam("_id"), JOBS.c.status == JobStatus.QUEUED)
+    .values(
+        status=JobStatus.RUNNING,
+        started_at=bindparam("_now"),
+        attempts=JOBS.c.attempts + 1,
+        worker_id=bindparam("_worker"),
+        lease_expires_at=bindparam("_until"),
+    )
+)
+_UPDATE_ACTIVE = update(JOBS).where(JOBS.c.id == bindparam("_id"), _IS_ACTIVE)
+_UPDATE_HELD = update(JOBS).where(
+    JOBS.c.id == bindparam("_id"),
+    JOBS.c.status == JobStatus.RUNNING,
+    JOBS.c.worker_id == bindparam("_worker"),
+)
+_RENEW_ALL = (
+    update(JOBS)
+    .where(JOBS.c.worker_id == bindparam("_worker"), JOBS.c.status == JobStatus.RUNNING)
+    .values(lease_expires_at=bindparam("_until"))
+)
+_RELEASE_EXPIRED = update(JOBS).where(
+    JOBS.c.id == bindparam("_id"),
+    JOBS.c.status == JobStatus.RUNNING,
+    JOBS.c.lease_expires_at < bindparam("_now"),
+)
+_TAKE = (
+    update(JOBS)
+    .where(JOBS.c.id == bindparam("_id"), JOBS.c.status == JobStatus.QUEUED, JOBS.c.dispatched_at.is_(None))
+    .values(dispatched_at=bindparam("_now"))
+)
+
+
+def _record(row: Mapping[str, Any] | None) -> JobRecord | None:
+    return None if row is None else JobRecord.from_mapping(row)
+
+
+def insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
+    """Insert a map unless its id exists; True if this call created it."""
+    values = {
+        "id": pm.id,
+        "width": pm.width,
+        "height": pm.height,
+        "blocked_cells": pm.blocked_cells,
+        "cells": pm.cells,
+        "created_at": utcnow(),
+    }
+    name = conn.dialect.name
+    if name in ("sqlite", "postgresql"):
+        if name == "sqlite":
+            from sqlalchemy.dialects.sqlite import insert as dialect_insert
+        else:
+            from sqlalchemy.dialects.postgresql import insert as dialect_insert
+        stmt = dialect_insert(MAPS).values(**values).on_conflict_do_nothing(index_elements=["id"])
+        if name == "postgresql":  # psycopg reports rowcount -1 here: ask for the inserted row instead
+            return conn.execute(stmt.returning(MAPS.c.id)).first() is not None
+        return bool(conn.execute(stmt).rowcount)
+    if conn.execute(select(MAPS.c.id).where(MAPS.c.id == pm.id)).first() is not None:
+        return False
+    conn.execute(insert(MAPS).values(**values))
+    return True
+
+
+def map_created_at(conn: Connection, map_id: str) -> dt.datetime:
+    return conn.execute(select(MAPS.c.created_at).where(MAPS.c.id == map_id)).scalar_one()  # type: ignore[no-any-return]
+
+
+def packed_map(conn: Connection, map_id: str) -> tuple[PackedMap, dt.datetime] | None:
+    row = conn.execute(select(MAPS).where(MAPS.c.id == map_id)).mappings().first()
+    if row is None:
+        return None
+    pm = PackedMap(row["id"], row["width"], row["height"], bytes(row["cells"]), row["blocked_cells"])
+    return pm, row["created_at"]
+
+
+# -- jobs: writes -------------------------------------------------------------------------
+
+
+def insert_job(conn: Connection, rec: JobRecord) -> None:
+    conn.execute(_INSERT_JOB, rec.as_row())
+
+
+def claim(conn: Connection, job_id: str, worker: str, now: dt.datetime, until: dt.datetime) -> bool:
+    """queued -> running, held by ``worker`` until ``until``; False if not queued."""
+    res = conn.execute(_CLAIM, {"_id": job_id, "_now": now, "_worker": worker, "_until": until})
+    return res.rowcount == 1
+
+
+def finish(conn: Connection, job_id: str, fields: Mapping[str, Any], worker: str | None = None) -> bool:
+    """Write final fields if the job is still active (and, with ``worker``, held by it)."""
+    if worker is None:
+        res = conn.execute(_UPDATE_ACTIVE, {"_id": job_id, **fields})
+    else:
+        res = conn.execute(_UPDATE_HELD, {"_id": job_id, "_worker": worker, **fields})
+    return res.rowcount == 1
+
+
+def requeue(conn: Connection, job_id: str, worker: str, dispatched_at: dt.datetime | None) -> bool:
+    """running (held by ``worker``) -> queued, handed to nobody unless ``dispatched_at``."""
+    res = conn.execute(
+        _UPDATE_HELD,
+        {
+            "_id": job_id,
+            "_worker": worker,
+            "status": JobStatus.QUEUED,
+            "worker_id": None,
+            "lease_expires_at": None,
+            "dispatched_at": dispatched_at,
+        },
+    )
+    return res.rowcount == 1
+
+
+def renew(conn: Connection, worker: str, until: dt.datetime, job_id: str | None = None) -> int:
+    """Extend the leases ``worker`` holds (one job, or all of them); how many rows."""
+    if job_id is None:
+        return int(conn.execute(_RENEW_ALL, {"_worker": worker, "_until": until}).rowcount)
+    res = conn.execute(_UPDATE_HELD, {"_id": job_id, "_worker": worker, "lease_expires_at": until})
+    return int(res.rowcount)
+
+
+def release(conn: Connection, job_id: str, now: dt.datetime, fields: Mapping[str, Any]) -> bool:
+    """Apply ``fields`` to a running job whose lease expired before ``now`` (sweeper)."""
+    return conn.execute(_RELEASE_EXPIRED, {"_id": job_id, "_now": now, **fields}).rowcount == 1
+
+
+def take_undispatched(conn: Connection, job_id: str, now: dt.datetime) -> bool:
+    """Mark a queued job nobody holds as handed over; False if another process took it."""
+    return conn.execute(_TAKE, {"_id": job_id, "_now": now}).rowcount == 1
+
+
+def undispatch(conn: Connection, job_ids: Sequence[str]) -> None:
+    """Queued jobs that never reached their backend (broker down): hand them over later."""
+    conn.execute(
+        update(JOBS)
+        .where(JOBS.c.id.in_(list(job_ids)), JOBS.c.status == JobStatus.QUEUED)
+        .values(dispatched_at=None)
+    )
+
+
+def cancel(conn: Connection, job_id: str, now: dt.datetime) -> bool:
+    fields = {
+        "status": JobStatus.CANCELLED,
+        "finished_at": now,
+        "error_code": "cancelled",
+        "error_message": "cancelled by request",
+        "lease_expires_at": None,
+    }
+    return finish(conn, job_id, fields)
+
+
+# -- jobs: reads --------------------------------------------------------------------------
+
+
+def get(conn: Connection, job_id: str) -> JobRecord | None:
+    return _record(conn.execute(_SELECT_JOB, {"_id": job_id}).mappings().first())
+
+
+def status_of(conn: Connection, job_id: str) -> tuple[str, str | None] | None:
+    row = conn.execute(select(JOBS.c.status, JOBS.c.worker_id).where(JOBS.c.id == job_id)).first()
+    return None if row is None else (row[0], row[1])
+
+
+def get_many_finished(conn: Connection, ids: Sequence[str]) -> list[JobRecord]:
+    rows = conn.execute(select(JOBS).where(JOBS.c.id.in_(list(ids)), ~_IS_ACTIVE)).mappings().all()
+    return [JobRecord.from_mapping(r) for r in rows]
+
+
+def expired(conn: Connection, now: dt.datetime, limit: int = 200) -> list[JobRecord]:
+    """Running jobs whose holder stopped renewing (oldest lease first)."""
+    rows = (
+        conn.execute(
+            select(JOBS)
+            .where(JOBS.c.status == JobStatus.RUNNING, JOBS.c.lease_expires_at < now)
+            .order_by(JOBS.c.lease_expires_at)
+            .limit(limit)
+        )
+        .mappings()
+        .all()
+    )
+    return [JobRecord.from_mapping(r) for r in rows]
+
+
+def undispatched(conn: Connection, limit: int = 500) -> list[JobRecord]:
+    rows = (
+        conn.execute(
+            select(JOBS)
+            .where(JOBS.c.status == JobStatus.QUEUED, JOBS.c.dispatched_at.is_(None))
+            .order_by(JOBS.c.created_at, JOBS.c.id)
+            .limit(limit)
+        )
+        .mappings()
+        .all()
+    )
+    return [JobRecord.from_mapping(r) for r in rows]
+
+
+def active_jobs(conn: Connection) -> list[JobRecord]:
+    rows = (
+        conn.execute(select(JOBS).where(JOBS.c.status.in_(ACTIVE)).order_by(JOBS.c.created_at, JOBS.c.id))
+        .mappings()
+        .all()
+    )
+    return [JobRecord.from_mapping(r) for r in rows]
+
+
+def count_queued(conn: Connection) -> int:
+    q = select(func.count()).select_from(JOBS).where(JOBS.c.status == JobStatus.QUEUED)
+    return int(conn.execute(q).scalar_one())
+
+
+def list_jobs(
+    conn: Connection,
+    *,
+    status: Sequence[str] = (),
+    algorithm: str | None = None,
+    map_id: str | None = None,
+    preset: str | None = None,
+    limit: int = 50,
+    offset: int = 0,
+) -> tuple[list[JobRecord], int]:
+    """Newest first; ``(page, total matching)``."""
+    conds = []
+    if status:
+        conds.append(JOBS.c.status.in_(list(status)))
+    if algorithm:
+        conds.append(JOBS.c.algorithm == algorithm)
+    if map_id:
+        conds.append(JOBS.c.map_id == map_id)
+    if preset:
+        conds.append(JOBS.c.preset == preset)
+    where = and_(*conds) if conds else None
+    count = select(func.count()).select_from(JOBS)
+    page = select(JOBS).order_by(JOBS.c.created_at.desc(), JOBS.c.id.desc()).limit(limit).offset(offset)
+    if where is not None:
+        count, page = count.where(where), page.where(where)
+    total = conn.execute(count).scalar_one()
+    rows = conn.execute(page).mappings().all()
+    return [JobRecord.from_mapping(r) for r in rows], int(total)

@@ -1,0 +1,298 @@
+"""The job service: every transition of a job, and the one place its rules live.
+
+A job goes ``queued -> running -> succeeded | failed | cancelled``; a running job whose
+holder dies goes back to ``queued`` (retry) until ``max_attempts``, then fails
+(give up). :class:`Transitions` holds the rules as functions of a transaction, so the
+API (through its group-committing writer) and a Celery worker (through its own
+``engine.begin()``) apply the same ones; :class:`JobService` is the API's async face.
+
+Leases: a running job is held by ``worker_id`` until ``lease_expires_at``; the holder
+renews it every ``lease_s / 3``; :meth:`Transitions.sweep` (run by the API and by every
+worker, concurrently safe because each change is a conditional UPDATE) requeues jobs
+whose lease ran out and hands over queued jobs that no backend holds.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import logging
+import os
+import socket
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, TypeVar
+
+from sqlalchemy import Connection
+
+from ..jobspec import Outcome
+from ..maps import PackedMap
+from ..models import JobStatus, utcnow
+from ..settings import Settings
+from . import repository as repo
+from .records import JobRecord, failure_fields, outcome_fields
+
+__all__ = ["JobService", "Priority", "Sweep", "Transitions", "worker_identity"]
+
+log = logging.getLogger("gridplan.jobs")
+
+T = TypeVar("T")
+Priority = Literal["interactive", "batch"]
+
+
+def worker_identity(role: str) -> str:
+    """A holder id unique per process (host, pid and a random suffix: pids are reused)."""
+    return f"{role}:{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+
+
+@dataclass
+class Sweep:
+    """What one sweep did: requeued and given-up job ids, and the jobs to hand over now."""
+
+    requeued: list[str] = field(default_factory=list)
+    given_up: list[str] = field(default_factory=list)
+    dispatch: list[JobRecord] = field(default_factory=list)
+    renewed: int = 0
+
+
+class Transitions:
+    """The rules, each applied inside the caller's transaction ``conn``."""
+
+    def __init__(self, settings: Settings, worker_id: str) -> None:
+        self.worker_id = worker_id
+        self.lease = dt.timedelta(seconds=settings.lease_s)
+        self.max_attempts = settings.max_attempts
+
+    # accept --------------------------------------------------------------------------
+
+    def accept(
+        self,
+        conn: Connection,
+        rec: JobRecord,
+        new_map: PackedMap | None = None,
+        *,
+        owner: str | None = None,
+        priority: Priority = "interactive",
+    ) -> JobRecord:
+        """Store a new ``queued`` job (and its map if new) in this transaction.
+
+        ``owner`` and ``priority`` are the seam for per-key fairness and batch priority:
+        accepted and carried to the backend, not yet stored or scheduled on.
+        """
+        del owner, priority  # reserved: round robin per key, interactive before batch
+        if new_map is not None:
+            repo.insert_map_ignore(conn, new_map)
+        repo.insert_job(conn, rec)
+        return rec
+
+    # claim / heartbeat ---------------------------------------------------------------
+
+    def claim(self, conn: Connection, job_id: str, now: dt.datetime | None = None) -> JobRecord | None:
+        """queued -> running held by this worker; None when it must not run (unknown,
+        running elsewhere, finished, or just given up after ``max_attempts`` runs)."""
+        now = now or utcnow()
+        rec = repo.get(conn, job_id)
+        if rec is None or rec.status != JobStatus.QUEUED:
+            return None
+        if rec.attempts >= self.max_attempts:
+            self._give_up(conn, rec, now, held=False)
+            return None
+        until = now + self.lease
+        if not repo.claim(conn, job_id, self.worker_id, now, until):
+            return None
+        return rec.replace(
+            status=JobStatus.RUNNING,
+            started_at=now,
+            attempts=rec.attempts + 1,
+            worker_id=self.worker_id,
+            lease_expires_at=until,
+        )
+
+    def claim_known(self, conn: Connection, rec: JobRecord, now: dt.datetime) -> bool:
+        """Claim a job this process already holds in memory (local pool): no read first."""
+        return repo.claim(conn, rec.id, self.worker_id, now, now + self.lease)
+
+    def heartbeat(self, conn: Connection, job_id: str | None = None, now: dt.datetime | None = None) -> int:
+        """Renew this worker's lease on one job (or all it holds); 0: the lease was lost."""
+        return repo.renew(conn, self.worker_id, (now or utcnow()) + self.lease, job_id)
+
+    # finish / fail / retry / cancel --------------------------------------------------
+
+    def finish(self, conn: Connection, job_id: str, outcome: Outcome, now: dt.datetime | None = None) -> bool:
+        """Write the outcome if this worker still holds the job (else someone else does,
+        or it was cancelled: the late result is dropped, never written twice)."""
+        return repo.finish(conn, job_id, outcome_fields(outcome, now or utcnow()), self.worker_id)
+
+    def fail(
+        self, conn: Connection, job_id: str, code: str, message: str, now: dt.datetime | None = None, *, held: bool = True
+    ) -> bool:
+        """Fail a job outside the planner (missing map, deadline overrun, …)."""
+        fields = failure_fields(code, message, now or utcnow())
+        return repo.finish(conn, job_id, fields, self.worker_id if held else None)
+
+    def retry(self, conn: Connection, rec: JobRecord, why: str, now: dt.datetime | None = None) -> bool:
+        """This worker lost the job (its process died): back to ``queued`` and kept by
+        this process (True), or failed ``worker_lost`` after ``max_attempts`` runs (False)."""
+        now = now or utcnow()
+        if rec.attempts >= self.max_attempts:
+            msg = f"{why}; the job ran {rec.attempts} times (GRIDPLAN_MAX_ATTEMPTS), giving up"
+            repo.finish(conn, rec.id, failure_fields("worker_lost", msg, now), self.worker_id)
+            return False
+        return repo.requeue(conn, rec.id, self.worker_id, dispatched_at=now)
+
+    def cancel(self, conn: Connection, job_id: str, now: dt.datetime | None = None) -> tuple[bool, JobRecord | None]:
+        """Cancel a queued or running job: (did this call cancel it, the job or None)."""
+        changed = repo.cancel(conn, job_id, now or utcnow())
+        return changed, repo.get(conn, job_id)
+
+    def _give_up(self, conn: Connection, rec: JobRecord, now: dt.datetime, *, held: bool) -> None:
+        msg = f"the job was interrupted {rec.attempts} times (workers or servers lost); giving up"
+        if held:
+            repo.release(conn, rec.id, now, failure_fields("interrupted", msg, now))
+        else:
+            repo.finish(conn, rec.id, failure_fields("interrupted", msg, now))
+
+    # sweep ---------------------------------------------------------------------------
+
+    def sweep(self, conn: Connection, now: dt.datetime | None = None, *, take: bool = True) -> Sweep:
+        """Renew this process's leases, requeue (or give up) jobs whose lease expired,
+        and, with ``take``, take over queued jobs nobody holds (returned to dispatch)."""
+        now = now or utcnow()
+        out = Sweep(renewed=self.heartbeat(conn, now=now))
+        for rec in repo.expired(conn, now):
+            if rec.attempts >= self.max_attempts:
+                self._give_up(conn, rec, now, held=True)
+                out.given_up.append(rec.id)
+                continue
+            back = {"status": JobStatus.QUEUED, "worker_id": None, "lease_expires_at": None, "dispatched_at": None}
+            if repo.release(conn, rec.id, now, back):
+                out.requeued.append(rec.id)
+        if take:
+            for rec in repo.undispatched(conn):
+                if repo.take_undispatched(conn, rec.id, now):
+                    out.dispatch.append(rec.replace(dispatched_at=now))
+        return out
+
+
+class JobService:
+    """The API process's job service: transitions through the group-committing writer
+    (the event loop never waits on the database), reads on worker threads."""
+
+    def __init__(self, settings: Settings, store: Any, worker_id: str | None = None) -> None:
+        self.settings = settings
+        self.store = store
+        self.rules = Transitions(settings, worker_id or worker_identity("api"))
+
+    @property
+    def worker_id(self) -> str:
+        return self.rules.worker_id
+
+    def _write(self, op: Callable[[Connection], T], *, deadline_s: float | None = None) -> asyncio.Future[T]:
+        return self.store.writer.submit(op, deadline_s=deadline_s)  # type: ignore[no-any-return]
+
+    async def _read(self, fn: Callable[..., T], *args: Any, **kw: Any) -> T:
+        return await asyncio.to_thread(self.store.read, fn, *args, **kw)
+
+    # writes ----------------------------------------------------------------------------
+
+    async def accept(
+        self,
+        rec: JobRecord,
+        new_map: PackedMap | None = None,
+        *,
+        owner: str | None = None,
+        priority: Priority = "interactive",
+    ) -> JobRecord:
+        """Store a new job durably (the returned job is on disk); raises
+        :class:`~service.errors.StorageUnavailable` if the database cannot take it now."""
+        fut = self._write(
+            lambda conn: self.rules.accept(conn, rec, new_map, owner=owner, priority=priority),
+            deadline_s=self.settings.db_write_timeout_s,
+        )
+        return await fut
+
+    def claim_known(self, rec: JobRecord, now: dt.datetime) -> asyncio.Future[bool]:
+        return self._write(lambda conn: self.rules.claim_known(conn, rec, now))
+
+    async def finish(self, job_id: str, outcome: Outcome, known: JobRecord | None = None) -> JobRecord | None:
+        """Store the outcome; the job as stored afterwards (``known`` spares a read)."""
+        now = utcnow()
+        fields = outcome_fields(outcome, now)
+
+        def op(conn: Connection) -> JobRecord | None:
+            if self.rules.finish(conn, job_id, outcome, now) and known is not None:
+                return known.replace(**fields, worker_id=self.worker_id)
+            return repo.get(conn, job_id)
+
+        return await self._write(op)
+
+    async def fail(
+        self, job_id: str, code: str, message: str, known: JobRecord | None = None, *, held: bool = True
+    ) -> JobRecord | None:
+        now = utcnow()
+
+        def op(conn: Connection) -> JobRecord | None:
+            if self.rules.fail(conn, job_id, code, message, now, held=held) and known is not None:
+                return known.replace(**failure_fields(code, message, now))
+            return repo.get(conn, job_id)
+
+        return await self._write(op)
+
+    async def retry(self, rec: JobRecord, why: str) -> tuple[bool, JobRecord | None]:
+        """(queued again for this process, the job as stored)."""
+
+        def op(conn: Connection) -> tuple[bool, JobRecord | None]:
+            return self.rules.retry(conn, rec, why), repo.get(conn, rec.id)
+
+        return await self._write(op)
+
+    async def cancel(self, job_id: str) -> tuple[bool, JobRecord | None]:
+        return await self._write(lambda conn: self.rules.cancel(conn, job_id), deadline_s=self.settings.db_write_timeout_s)
+
+    async def sweep(self, *, take: bool = True) -> Sweep:
+        return await self._write(lambda conn: self.rules.sweep(conn, take=take))
+
+    async def undispatch(self, job_ids: Sequence[str]) -> None:
+        await self._write(lambda conn: repo.undispatch(conn, job_ids))
+
+    async def take_all_active(self) -> list[JobRecord]:
+        """Start-up recovery of a local pool (one server owns a local-mode database):
+        every active job becomes queued and held by this process."""
+        now = utcnow()
+
+        def op(conn: Connection) -> list[JobRecord]:
+            out = []
+            for rec in repo.active_jobs(conn):
+                if rec.status == JobStatus.RUNNING:
+                    # a previous process of this server held it: take it back
+                    if rec.attempts >= self.rules.max_attempts:
+                        self.rules._give_up(conn, rec, now, held=False)
+                        continue
+                    back = {"status": JobStatus.QUEUED, "worker_id": None, "lease_expires_at": None, "dispatched_at": now}
+                    repo.finish(conn, rec.id, back)
+                    rec = rec.replace(status=JobStatus.QUEUED, worker_id=None, lease_expires_at=None)
+                elif rec.attempts >= self.rules.max_attempts:
+                    self.rules._give_up(conn, rec, now, held=False)
+                    continue
+                out.append(rec)
+            return out
+
+        return await self._write(op)
+
+    # reads -----------------------------------------------------------------------------
+
+    async def get(self, job_id: str) -> JobRecord | None:
+        return await self._read(repo.get, job_id)
+
+    async def list(self, **filters: Any) -> tuple[list[JobRecord], int]:
+        return await self._read(repo.list_jobs, **filters)
+
+    async def finished(self, ids: Sequence[str]) -> list[JobRecord]:
+        return await self._read(repo.get_many_finished, ids)
+
+    async def count_queued(self) -> int:
+        return await self._read(repo.count_queued)
+
+    async def read_active(self) -> list[JobRecord]:
+        return await self._read(repo.active_jobs)
