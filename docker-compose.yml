@@ -7,6 +7,8 @@ x-gridplan-env: &gridplan-env
   GRIDPLAN_QUEUE: celery
   GRIDPLAN_DATABASE_URL: postgresql+psycopg://gridplan:gridplan@postgres:5432/gridplan
   GRIDPLAN_BROKER_URL: redis://redis:6379/0
+  # recovery of a lost worker's job rests on leases (GRIDPLAN_LEASE_S, default 15 s);
+  # the broker's visibility timeout is only a backstop
   GRIDPLAN_VISIBILITY_TIMEOUT_S: "300"
   GRIDPLAN_MAX_TIMEOUT_S: "120"
   GRIDPLAN_LOG_LEVEL: info
@@ -73,7 +75,7 @@ services:
       <<: *gridplan-env
       GRIDPLAN_WORKERS: "2"
     restart: unless-stopped
-    # SIGTERM lets a worker finish its job; a job cut off anyway is redelivered
+    # SIGTERM lets a worker finish its job; a job cut off anyway runs again once its lease runs out
     stop_grace_period: 130s
     depends_on:
       migrate:
@@ -81,7 +83,8 @@ services:
       redis:
         condition: service_healthy
     healthcheck:
-      test: ["CMD-SHELL", "celery --broker \"$$GRIDPLAN_BROKER_URL\" inspect ping --destination \"celery@$$HOSTNAME\" --timeout 5"]
+      # node names are unique per process (gridplan-<pid>-<random>@<host>): ask for any on this host
+      test: ["CMD-SHELL", "celery --broker \"$$GRIDPLAN_BROKER_URL\" inspect ping --timeout 5 | grep -q \"@$$HOSTNAME\""]
       interval: 30s
       timeout: 15s
       retries: 3

@@ -19,10 +19,12 @@ from .db import make_engine
 from .docs import install_docs
 from .errors import StorageUnavailable, install_error_handlers
 from .jobs import JobService
+from .logs import RequestId
+from .metrics import Metrics
 from .migrate import alembic_config
 from .openapi import install_openapi
 from .queue import create_queue
-from .routes import algorithms, health, jobs, maps, pictures, plan, scen
+from .routes import algorithms, health, jobs, maps, metrics, pictures, plan, scen
 from .routes.viewer import install_viewer
 from .settings import Settings, get_settings
 from .state import AppState
@@ -90,7 +92,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         await asyncio.to_thread(_check_schema, engine, settings.database_url)
         await asyncio.to_thread(_import_algorithms)
-        store = Store(engine, retry_after_s=settings.retry_after_s)
+        store = Store(engine, retry_after_s=settings.retry_after_s, health_window_s=2 * settings.sweep_interval_s + 1)
+        metrics = Metrics()
+        store.writer.on_commit = metrics.on_commit
         store.writer.start(asyncio.get_running_loop())
         jobs = JobService(settings, store)
         catalog = Catalog(
@@ -105,7 +109,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 continue
             catalog.mark_persisted(packed.id)
         queue = create_queue(settings, jobs, catalog.find)
-        app.state.gridplan = AppState(settings, store, jobs, catalog, queue)
+        queue.metrics = metrics
+        app.state.gridplan = AppState(settings, store, jobs, catalog, queue, metrics)
         await queue.start()
         try:
             try:
@@ -129,7 +134,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     install_error_handlers(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
-    for r in (plan.router, jobs.router, pictures.router, maps.router, scen.router, algorithms.router, health.router):
+    app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
+    routers = (plan, jobs, pictures, maps, scen, algorithms, health, metrics)
+    for r in (m.router for m in routers):
         app.include_router(r)
     install_docs(app)
     install_viewer(app)

@@ -12,6 +12,7 @@ import argparse
 import importlib
 import importlib.util
 import logging
+import logging.config
 import sys
 from collections.abc import Sequence
 
@@ -22,6 +23,7 @@ def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from . import migrate
+    from .logs import log_config
     from .settings import get_settings
 
     settings = get_settings()
@@ -34,18 +36,20 @@ def _serve(args: argparse.Namespace) -> int:
         host=host,
         port=port,
         log_level=settings.log_level,
+        log_config=log_config(settings.log_level, settings.log_format),
         access_log=settings.access_log,
-        timeout_graceful_shutdown=5,
+        timeout_graceful_shutdown=settings.stop_grace_s,
     )
     return 0
 
 
 def _worker(args: argparse.Namespace) -> int:
+    from .logs import log_config
     from .queue.celery import worker_app, worker_argv
     from .settings import get_settings
 
     settings = get_settings()
-    logging.basicConfig(level=settings.log_level.upper())
+    logging.config.dictConfig(log_config(settings.log_level, settings.log_format))
     app = worker_app(settings)
     app.worker_main(worker_argv(settings, args.concurrency))
     return 0

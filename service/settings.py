@@ -97,6 +97,11 @@ class Settings(BaseSettings):
         gt=0,
         description="How long one SQLite transaction waits for another process's lock before failing.",
     )
+    stop_grace_s: float = Field(
+        10.0,
+        gt=0,
+        description="On SIGTERM: how long in-flight requests and running jobs get to finish; what is left runs again elsewhere (leases).",
+    )
     map_cache_size: int = Field(64, ge=1, description="Maps (and their geometry) each process keeps in memory.")
     pool_context: Literal["forkserver", "spawn"] = Field(
         "forkserver", description="multiprocessing start method of the pool."
@@ -109,6 +114,9 @@ class Settings(BaseSettings):
     port: int = Field(8000, ge=1, le=65535, description="Bind port of `gridplan serve`.")
     log_level: Literal["critical", "error", "warning", "info", "debug"] = Field("info", description="Log level.")
     access_log: bool = Field(False, description="Log every request (costs CPU at high request rates).")
+    log_format: Literal["json", "text"] = Field(
+        "json", description="`json`: one object per line with the request id (echoed in `X-Request-ID`); `text`: plain lines."
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> Settings:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from .catalog import Catalog
 from .jobs import JobService
+from .metrics import Metrics
 from .queue import JobQueue
 from .settings import Settings
 from .store import Store
@@ -20,3 +21,4 @@ class AppState:
     jobs: JobService
     catalog: Catalog
     queue: JobQueue
+    metrics: Metrics

@@ -53,9 +53,10 @@ class Writer:
     with the batch size and the seconds the transaction took.
     """
 
-    def __init__(self, engine: Engine, *, retry_after_s: int = 1) -> None:
+    def __init__(self, engine: Engine, *, retry_after_s: int = 1, health_window_s: float = 10.0) -> None:
         self._engine = engine
         self.retry_after_s = retry_after_s
+        self.health_window_s = health_window_s
         self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._run, name="gridplan-db-writer", daemon=True)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -67,8 +68,12 @@ class Writer:
 
     @property
     def healthy(self) -> bool:
-        """False from a failed storage write until the next successful commit."""
-        return self.last_error is None or self.last_ok > self.last_error
+        """False from a failed storage write until a commit succeeded and no write failed
+        for ``health_window_s`` (a read-only transaction may commit on an unwritable
+        database; the sweeper's writes, every few seconds, keep this fresh)."""
+        if self.last_error is None:
+            return True
+        return self.last_ok > self.last_error and time.monotonic() - self.last_error > self.health_window_s
 
     def start(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
@@ -190,9 +195,9 @@ def _resolve(results: list[tuple[asyncio.Future[Any], Any, BaseException | None]
 class Store:
     """The engine, its writer, and blocking reads (call those from a thread)."""
 
-    def __init__(self, engine: Engine, *, retry_after_s: int = 1) -> None:
+    def __init__(self, engine: Engine, *, retry_after_s: int = 1, health_window_s: float = 10.0) -> None:
         self.engine = engine
-        self.writer = Writer(engine, retry_after_s=retry_after_s)
+        self.writer = Writer(engine, retry_after_s=retry_after_s, health_window_s=health_window_s)
 
     def read(self, fn: Callable[..., T], *args: Any, **kw: Any) -> T:
         """``fn(conn, *args)`` on a fresh read connection."""

@@ -64,6 +64,11 @@ _UPDATE_HELD = update(JOBS).where(
     JOBS.c.status == JobStatus.RUNNING,
     JOBS.c.worker_id == bindparam("_worker"),
 )
+_UPDATE_HELD_OR_FREE = update(JOBS).where(
+    JOBS.c.id == bindparam("_id"),
+    _IS_ACTIVE,
+    or_(JOBS.c.worker_id == bindparam("_worker"), JOBS.c.worker_id.is_(None)),
+)
 _RENEW_ALL = (
     update(JOBS)
     .where(JOBS.c.worker_id == bindparam("_worker"), JOBS.c.status == JobStatus.RUNNING)
@@ -136,10 +141,15 @@ def claim(conn: Connection, job_id: str, worker: str, now: dt.datetime, until: d
     return res.rowcount == 1
 
 
-def finish(conn: Connection, job_id: str, fields: Mapping[str, Any], worker: str | None = None) -> bool:
-    """Write final fields if the job is still active (and, with ``worker``, held by it)."""
+def finish(
+    conn: Connection, job_id: str, fields: Mapping[str, Any], worker: str | None = None, *, or_free: bool = False
+) -> bool:
+    """Write final fields if the job is still active (and, with ``worker``, held by it,
+    or with ``or_free`` also held by nobody: a local job whose claim was not stored)."""
     if worker is None:
         res = conn.execute(_UPDATE_ACTIVE, {"_id": job_id, **fields})
+    elif or_free:
+        res = conn.execute(_UPDATE_HELD_OR_FREE, {"_id": job_id, "_worker": worker, **fields})
     else:
         res = conn.execute(_UPDATE_HELD, {"_id": job_id, "_worker": worker, **fields})
     return res.rowcount == 1
@@ -287,3 +297,9 @@ def list_jobs(
     total = conn.execute(count).scalar_one()
     rows = conn.execute(page).mappings().all()
     return [JobRecord.from_mapping(r) for r in rows], int(total)
+
+
+def counts_by_status(conn: Connection) -> list[tuple[str, str, int]]:
+    """(status, algorithm, jobs) over the whole table (for /metrics)."""
+    q = select(JOBS.c.status, JOBS.c.algorithm, func.count()).group_by(JOBS.c.status, JOBS.c.algorithm)
+    return [(r[0], r[1], int(r[2])) for r in conn.execute(q).all()]

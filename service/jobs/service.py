@@ -59,8 +59,11 @@ class Sweep:
 class Transitions:
     """The rules, each applied inside the caller's transaction ``conn``."""
 
-    def __init__(self, settings: Settings, worker_id: str) -> None:
+    def __init__(self, settings: Settings, worker_id: str, *, in_process: bool = False) -> None:
         self.worker_id = worker_id
+        self.in_process = in_process
+        """The local pool: this process dispatched the job itself, so it may finish a job
+        whose claim never reached the database (nobody else can hold it)."""
         self.lease = dt.timedelta(seconds=settings.lease_s)
         self.max_attempts = settings.max_attempts
 
@@ -122,14 +125,15 @@ class Transitions:
     def finish(self, conn: Connection, job_id: str, outcome: Outcome, now: dt.datetime | None = None) -> bool:
         """Write the outcome if this worker still holds the job (else someone else does,
         or it was cancelled: the late result is dropped, never written twice)."""
-        return repo.finish(conn, job_id, outcome_fields(outcome, now or utcnow()), self.worker_id)
+        fields = outcome_fields(outcome, now or utcnow())
+        return repo.finish(conn, job_id, fields, self.worker_id, or_free=self.in_process)
 
     def fail(
         self, conn: Connection, job_id: str, code: str, message: str, now: dt.datetime | None = None, *, held: bool = True
     ) -> bool:
         """Fail a job outside the planner (missing map, deadline overrun, …)."""
         fields = failure_fields(code, message, now or utcnow())
-        return repo.finish(conn, job_id, fields, self.worker_id if held else None)
+        return repo.finish(conn, job_id, fields, self.worker_id if held else None, or_free=self.in_process)
 
     def retry(self, conn: Connection, rec: JobRecord, why: str, now: dt.datetime | None = None) -> bool:
         """This worker lost the job (its process died): back to ``queued`` and kept by
@@ -182,7 +186,7 @@ class JobService:
     def __init__(self, settings: Settings, store: Any, worker_id: str | None = None) -> None:
         self.settings = settings
         self.store = store
-        self.rules = Transitions(settings, worker_id or worker_identity("api"))
+        self.rules = Transitions(settings, worker_id or worker_identity("api"), in_process=settings.queue == "local")
 
     @property
     def worker_id(self) -> str:

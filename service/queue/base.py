@@ -13,7 +13,7 @@ import logging
 from collections.abc import Callable
 from typing import Any, Self
 
-from ..errors import QueueFull
+from ..errors import QueueFull, StorageUnavailable
 from ..jobs import JobRecord, JobService
 from ..jobspec import Outcome
 from ..maps import PackedMap
@@ -64,6 +64,8 @@ class JobQueue(abc.ABC):
         self._known: dict[str, JobRecord] = {}
         """The last known state of each active job submitted here (spares a read at finish)."""
         self._sweeper: asyncio.Task[None] | None = None
+        self.metrics: Any = None
+        """:class:`~service.metrics.Metrics`, set by the app (None in tests that build a queue alone)."""
         self._stopping = False
 
     # -- backend-specific ----------------------------------------------------------------
@@ -166,6 +168,10 @@ class JobQueue(abc.ABC):
         s = await self.jobs.sweep(take=self.can_take())
         if s.requeued or s.given_up:
             log.warning("sweeper: %d expired lease(s) requeued, %d given up", len(s.requeued), len(s.given_up))
+            if self.metrics is not None:
+                self.metrics.lease_expiries.inc(len(s.requeued) + len(s.given_up))
+                self.metrics.retries.inc(len(s.requeued))
+                self.metrics.given_up.inc(len(s.given_up))
         for rec in s.dispatch:
             packed = None
             if self.name == "local":
@@ -176,25 +182,38 @@ class JobQueue(abc.ABC):
             self.submit(rec, packed)
 
     async def _finish(self, job_id: str, outcome: Outcome) -> None:
-        try:
-            rec = await self.jobs.finish(job_id, outcome, self._known.get(job_id))
-        except Exception:
-            log.exception("could not store the outcome of job %s (its lease runs out and it runs again)", job_id)
-            return
+        rec = await self._until_stored(lambda: self.jobs.finish(job_id, outcome, self._known.get(job_id)), job_id)
         self._completed(job_id, rec)
 
     async def _fail(self, job_id: str, code: str, message: str, *, held: bool = True) -> None:
-        try:
-            rec = await self.jobs.fail(job_id, code, message, self._known.get(job_id), held=held)
-        except Exception:
-            log.exception("could not mark job %s failed", job_id)
-            return
+        rec = await self._until_stored(
+            lambda: self.jobs.fail(job_id, code, message, self._known.get(job_id), held=held), job_id
+        )
         self._completed(job_id, rec)
+
+    async def _until_stored(self, write: Callable[[], Any], job_id: str) -> JobRecord | None:
+        """A final write, retried while the database cannot take it (a lock, a full
+        disk): the result exists only here until then. Gives up only at shutdown (the
+        job is still active in the database and runs again at the next start)."""
+        delay = 0.5
+        while True:
+            try:
+                return await write()  # type: ignore[no-any-return]
+            except StorageUnavailable:
+                if self._stopping:
+                    return None
+            except Exception:
+                log.exception("could not store the end of job %s", job_id)
+                return None
+            await asyncio.sleep(delay)
+            delay = min(5.0, delay * 2)
 
     def _completed(self, job_id: str, rec: JobRecord | None) -> None:
         if rec is None or rec.active:
             return
         self._known.pop(job_id, None)
+        if self.metrics is not None:
+            self.metrics.job_finished(rec)
         fut = self._waiters.pop(job_id, None)
         if fut is not None and not fut.done():
             fut.set_result(rec)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import multiprocessing as mp
+import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
@@ -94,10 +95,17 @@ class LocalQueue(JobQueue):
         return len(recs)
 
     async def stop(self) -> None:
-        """Stop the workers; a job still running stays ``running`` in the database and
-        is recovered by the next start (it is not cancelled)."""
+        """Graceful stop: hand out no more jobs, let running ones end within
+        ``stop_grace_s`` (their outcomes are stored), then stop the workers. A job still
+        running stays ``running`` in the database and runs again at the next start;
+        queued ones stay queued."""
         await self.stop_sweeper()
         self._stopping = True
+        deadline = time.monotonic() + self.settings.stop_grace_s
+        while any(w.running is not None and not w.dead for w in self._workers) and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        if self._tasks:  # outcomes being stored
+            await asyncio.wait(list(self._tasks), timeout=max(1.0, deadline - time.monotonic()))
         for w in self._workers:
             try:
                 w.conn.send(None)
@@ -245,8 +253,7 @@ class LocalQueue(JobQueue):
                 t.cancel()
             w.running = None
             self._dispatch()
-            if not self._stopping:
-                self._spawn_task(self._finish(run.rec.id, Outcome(**outcome)))
+            self._spawn_task(self._finish(run.rec.id, Outcome(**outcome)))
         elif kind == "ready":
             w.ready, w.algorithms = True, list(msg[2])
             self.algorithms = w.algorithms
@@ -300,6 +307,8 @@ class LocalQueue(JobQueue):
         if not again or stored is None or stored.status != JobStatus.QUEUED:
             self._completed(rec.id, stored)
             return
+        if self.metrics is not None:
+            self.metrics.retries.inc()
         packed = await asyncio.to_thread(self.find_map, rec.map_id)
         if packed is None:
             await self._fail(rec.id, "internal_error", f"the job's map {rec.map_id} is missing", held=False)

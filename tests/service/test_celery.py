@@ -15,6 +15,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Iterator
@@ -33,8 +34,7 @@ from tests.service.service_helpers import TERMINAL
 REDIS = ("127.0.0.1", 6379)
 PG_BASE = os.environ.get("GRIDPLAN_TEST_DATABASE_URL") or "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 REQUIRE = os.environ.get("GRIDPLAN_REQUIRE_SERVICES") == "1"
-VISIBILITY_S = 8  # short, so that the SIGKILL test sees a redelivery within seconds
-MAX_TIMEOUT_S = 6  # below the visibility timeout, as in docker-compose.yml
+MAX_TIMEOUT_S = 6  # jobs stay short; recovery rests on leases at their defaults (GRIDPLAN_LEASE_S=15)
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -120,7 +120,6 @@ class Stack:
         env.update(
             GRIDPLAN_DATABASE_URL=self.db_url,
             GRIDPLAN_BROKER_URL=f"redis://127.0.0.1:{self.redis_port}/{self.redis_db}",
-            GRIDPLAN_VISIBILITY_TIMEOUT_S=str(VISIBILITY_S),
             GRIDPLAN_MAX_TIMEOUT_S=str(MAX_TIMEOUT_S),
             GRIDPLAN_DEFAULT_TIMEOUT_S=str(MAX_TIMEOUT_S),
             GRIDPLAN_LOG_LEVEL="warning",
@@ -312,9 +311,11 @@ def test_cancel_reaches_running_and_queued_jobs(stack: Stack) -> None:
     assert f"job {victim} ended cancelled" in stack.logs(), stack.logs()
 
 
-def test_sigkill_whole_worker_redelivers_its_jobs(stack: Stack) -> None:
-    """Both workers busy; SIGKILL worker a (parent and pool): its job is redelivered after
-    the visibility timeout and finishes on worker b; nothing is lost or run to two results."""
+def test_sigkill_whole_worker_reruns_its_jobs_within_a_minute(stack: Stack) -> None:
+    """Both workers busy; SIGKILL worker a (parent and pool): its lease runs out, a sweeper
+    requeues and re-sends its job, which finishes on worker b, all within 60 s at the
+    default lease (the broker's visibility timeout stays at 300 s and plays no part);
+    nothing is lost or run to two results."""
     assert stack.api is not None
     body = {
         "map": {"preset": "paper-env1"},
@@ -346,7 +347,7 @@ def test_sigkill_whole_worker_redelivers_its_jobs(stack: Stack) -> None:
     # the job worker a held was claimed a second time (by b), and only one result stands
     assert max(j["attempts"] for j in done.values()) == 2, [j["attempts"] for j in done.values()]
     assert all(j["attempts"] <= 2 for j in done.values())
-    assert elapsed < 60, elapsed  # minutes at most, never Redis' default hour
+    assert elapsed < 60, elapsed  # the lease, not the broker's 300 s visibility timeout
     stack.start_worker("a")  # back to two workers for any later test
 
 
@@ -440,3 +441,108 @@ def test_redis_and_api_restart_with_jobs_queued_lose_none(tmp_path: Path) -> Non
     finally:
         s.close()
         redis.stop()
+
+
+class TcpProxy:
+    """A TCP forwarder the test can cut (``down``: refuse and drop every connection) and
+    restore (``up``), standing in for a broker outage without touching the shared Redis."""
+
+    def __init__(self, upstream: tuple[str, int]) -> None:
+        self.upstream = upstream
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = int(s.getsockname()[1])
+        self._listener: socket.socket | None = None
+        self._conns: list[socket.socket] = []
+        self._lock = threading.Lock()
+
+    def up(self) -> None:
+        lst = socket.socket()
+        lst.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        lst.bind(("127.0.0.1", self.port))
+        lst.listen(64)
+        self._listener = lst
+        threading.Thread(target=self._accept, args=(lst,), daemon=True).start()
+
+    def down(self) -> None:
+        lst, self._listener = self._listener, None
+        if lst is not None:
+            lst.close()
+        with self._lock:
+            conns, self._conns = self._conns, []
+        for c in conns:
+            try:
+                c.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            c.close()
+
+    def _accept(self, lst: socket.socket) -> None:
+        while True:
+            try:
+                client, _ = lst.accept()
+            except OSError:
+                return
+            try:
+                server = socket.create_connection(self.upstream, timeout=5)
+                server.settimeout(None)
+            except OSError:
+                client.close()
+                continue
+            with self._lock:
+                self._conns += [client, server]
+            for a, b in ((client, server), (server, client)):
+                threading.Thread(target=self._pump, args=(a, b), daemon=True).start()
+
+    @staticmethod
+    def _pump(src: socket.socket, dst: socket.socket) -> None:
+        try:
+            while data := src.recv(65536):
+                dst.sendall(data)
+        except OSError:
+            pass
+        for s in (src, dst):
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+
+
+def test_job_accepted_during_a_broker_outage_runs_once_the_broker_is_back(tmp_path: Path) -> None:
+    """API and worker reach Redis through a proxy; the proxy goes down; a job accepted
+    meanwhile is answered 202 at once and runs after the proxy is back, with no restart."""
+    _require_services()
+    proxy = TcpProxy(REDIS)
+    proxy.up()
+    s = Stack(tmp_path, redis_port=proxy.port)
+    body = {"map": {"preset": "paper-env1"}, "algorithm": "thetastar", "timeout_s": MAX_TIMEOUT_S}
+    try:
+        s.migrate()
+        api = s.start_api()
+        s.start_worker("a")
+        with api.client() as c:
+            first = c.post("/plan", params={"wait": 60}, json={**body, "seed": 1})
+            assert first.status_code == 200 and first.json()["status"] == "succeeded", first.text
+            proxy.down()
+            t0 = time.monotonic()
+            during = [c.post("/plan", params={"wait": 0}, json={**body, "seed": 2 + i}) for i in range(3)]
+            post_s = (time.monotonic() - t0) / len(during)
+            assert all(r.status_code == 202 for r in during), [r.text for r in during]
+            ids = [r.json()["id"] for r in during]
+            time.sleep(8)  # the outage lasts; nothing can run
+            assert {c.get(f"/jobs/{j}").json()["status"] for j in ids} == {"queued"}
+            assert c.get("/healthz").status_code == 200
+            proxy.up()
+            t_back = time.monotonic()
+            try:
+                done = wait_all(c, ids, timeout=90)
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\n{s.logs()}") from None
+            recovered_s = time.monotonic() - t_back
+        assert {j["status"] for j in done.values()} == {"succeeded"}, done
+        assert all(j["attempts"] == 1 for j in done.values()), [j["attempts"] for j in done.values()]
+        assert post_s < 1.0, post_s  # generous: the event loop does not wait on the broker
+        print(f"broker outage: POST {post_s * 1000:.0f} ms each during it; all done {recovered_s:.1f} s after it ended")
+    finally:
+        s.close()
+        proxy.down()

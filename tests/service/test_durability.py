@@ -60,16 +60,16 @@ def test_sigkill_with_jobs_in_flight_loses_none(make_server: Any) -> None:
     assert set(statuses(srv.database_url)) == set(ids)  # nothing lost, nothing duplicated
 
 
-def test_killed_worker_fails_its_job_and_the_pool_recovers(make_server: Any) -> None:
+def test_killed_worker_runs_its_job_again_and_the_pool_recovers(make_server: Any) -> None:
     srv = make_server().start()
     with srv.client() as c:
-        victim = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
+        victim = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 3}).json()["id"]
         bystander = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "seed": 8}).json()["id"]
         pid = wait_running(c, victim)["pid"]
         wait_running(c, bystander)
         os.kill(pid, signal.SIGKILL)
-        job = wait_terminal(c, victim, timeout=30)
-        assert job["status"] == "failed" and job["error"]["code"] == "worker_lost", job
+        job = wait_terminal(c, victim, timeout=60)  # planning is deterministic per seed: run it again
+        assert job["status"] == "succeeded" and job["attempts"] == 2, job
         assert c.get(f"/jobs/{bystander}").json()["status"] == "running"  # the other job goes on
         srv.wait_ready(30)  # a replacement worker is up
         assert pid not in {w["pid"] for w in c.get("/readyz").json()["pool"]["workers"]}
@@ -109,20 +109,27 @@ def test_recovery_gives_up_after_max_attempts(make_server: Any) -> None:
     assert job["status"] in TERMINAL
 
 
-def test_graceful_stop_leaves_running_jobs_to_the_next_start(make_server: Any) -> None:
-    srv = make_server().start()
+def test_graceful_stop_finishes_short_jobs_and_leaves_long_ones_to_the_next_start(make_server: Any) -> None:
+    srv = make_server(GRIDPLAN_STOP_GRACE_S="6").start()
     with srv.client() as c:
-        job_id = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 2}).json()["id"]
-        wait_running(c, job_id)
-        time.sleep(0.2)
+        short = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 2}).json()["id"]
+        long = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "seed": 8, "timeout_s": 60}).json()["id"]
+        wait_running(c, short)
+        wait_running(c, long)
     assert srv.proc is not None
-    srv.proc.send_signal(signal.SIGTERM)  # an orderly shutdown must not cancel or fail the job
-    srv.proc.wait(30)
-    assert statuses(srv.database_url)[job_id] == "running"
+    t0 = time.monotonic()
+    srv.proc.send_signal(signal.SIGTERM)  # an orderly shutdown must not cancel or fail a job
+    srv.proc.wait(60)
+    stopped_s = time.monotonic() - t0
+    after = statuses(srv.database_url)
+    assert after[short] == "succeeded", after  # ended within the grace, its outcome stored
+    assert after[long] == "running", after  # cut off: left to the next start
+    assert stopped_s < 30, stopped_s
     again = make_server(database_url=srv.database_url).start()
     with again.client() as c:
-        job = wait_terminal(c, job_id, timeout=30)
-    assert job["status"] == "succeeded" and job["attempts"] == 2, job
+        c.delete(f"/jobs/{long}")
+        job = wait_terminal(c, long, timeout=30)
+    assert job["status"] == "cancelled" and job["attempts"] == 2, job
 
 
 def test_hung_planner_is_killed_after_its_deadline_or_cancel(make_server: Any) -> None:
