@@ -2,11 +2,14 @@
 
 Where a request becomes a job, a job a planner call, and a path a database row:
 
-* ``routes/plan.py`` validates the request (``planning.py``) and accepts it
-  (``jobs.py``: one transaction writes the ``queued`` row),
-* ``queue/`` hands the job to a backend (``local``: a pool of worker processes),
+* ``routes/plan.py`` validates the request (``intake.py``) and accepts it through
+  ``jobs/service.py`` (``JobService.accept``: the ``queued`` row, fsync'd, via the
+  group-committing writer in ``store.py``),
+* ``queue/`` moves the job id to a backend (``local``: a pool of worker processes;
+  ``celery``: ``gridplan worker`` processes through a broker),
 * ``worker.py`` runs ``planners.plan`` inside a worker process,
-* ``store.py`` writes the outcome back (one transaction), and the route answers.
+* every state change (claim, lease renewal, finish, retry, cancel, give up, sweep) is a
+  rule of ``jobs/service.py`` over the SQL of ``jobs/repository.py``.
 
 Worker processes import ``service.worker`` alone, so this package imports nothing on
 its own: the web stack stays out of the pool. Entry points: ``service.app.create_app``

@@ -133,6 +133,12 @@ class WorkerRuntime:
             )
         return self._engine
 
+    def forget_engine(self) -> None:
+        """In a forked child: drop (without closing) connections inherited from the parent."""
+        if self._engine is not None:
+            self._engine.dispose(close=False)
+            self._engine = None
+
     @property
     def rules(self) -> Transitions:
         if self._rules is None:
@@ -281,6 +287,7 @@ def worker_app(settings: Settings) -> Celery:
 
     @worker_process_init.connect(weak=False)
     def _warm(**_: Any) -> None:
+        sweeper.runtime.forget_engine()  # the parent's connections are not this child's
         if settings.warmup:
             from ..worker import warm_up
 

@@ -65,6 +65,7 @@ class LocalQueue(JobQueue):
         self._pending: OrderedDict[str, tuple[JobRecord, PackedMap]] = OrderedDict()
         self._seq = 0
         self._stopping = False
+        self._cut_off = False
         self._early_deaths = 0
         self._loop: asyncio.AbstractEventLoop | None = None
         self._tasks: set[asyncio.Task[Any]] = set()
@@ -106,6 +107,7 @@ class LocalQueue(JobQueue):
             await asyncio.sleep(0.05)
         if self._tasks:  # outcomes being stored
             await asyncio.wait(list(self._tasks), timeout=max(1.0, deadline - time.monotonic()))
+        self._cut_off = True  # a job stopped from here on is not finished: it runs again
         for w in self._workers:
             try:
                 w.conn.send(None)
@@ -253,7 +255,8 @@ class LocalQueue(JobQueue):
                 t.cancel()
             w.running = None
             self._dispatch()
-            self._spawn_task(self._finish(run.rec.id, Outcome(**outcome)))
+            if not self._cut_off:
+                self._spawn_task(self._finish(run.rec.id, Outcome(**outcome)))
         elif kind == "ready":
             w.ready, w.algorithms = True, list(msg[2])
             self.algorithms = w.algorithms

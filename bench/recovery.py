@@ -1,0 +1,263 @@
+"""Section 9 (issue 9): how long the service takes to recover from each fault.
+
+Each fault is injected into processes this section starts (never the shared Redis or
+PostgreSQL servers): a local pool worker SIGKILLed mid-job, the SQLite file locked by
+another process (``BEGIN EXCLUSIVE``), and, when Redis and PostgreSQL answer, a whole
+Celery worker SIGKILLed while it holds a job (default lease, ``GRIDPLAN_LEASE_S=15``).
+
+Why these figures: *recovery* is the wall time from the fault (or its end) until the
+affected job is stored as done, minus nothing: it includes the job's own re-run, whose
+planning time is shown beside it, so the service's share is the difference.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from .record import Config, Recorder, SectionSpec, Table
+from .service import ROOT, _descendants, _free_port, _uptime
+from .stats import fmt_s
+
+__all__ = ["SECTIONS", "run_recovery"]
+
+LONG = {
+    "map": {"preset": "paper-env1"},
+    "algorithm": "mga",
+    "params": {"iterations": 1000, "population": 2000, "max_population": 20000},
+}
+QUICK = {"map": {"preset": "paper-env1"}, "algorithm": "astar"}
+
+
+class _Server:
+    """``python -m service serve`` (and optionally ``worker``), in this process group."""
+
+    def __init__(self, tmp: Path, **env: str) -> None:
+        self.tmp = tmp
+        self.port = _free_port()
+        self.base = f"http://127.0.0.1:{self.port}"
+        self.env = {k: v for k, v in os.environ.items() if not k.startswith("GRIDPLAN_")}
+        self.env.update(GRIDPLAN_LOG_LEVEL="warning", GRIDPLAN_WORKERS="2", **env)
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def spawn(self, name: str, *args: str) -> subprocess.Popen[bytes]:
+        with open(self.tmp / f"{name}.log", "ab") as log:
+            p = subprocess.Popen([sys.executable, "-m", "service", *args], cwd=ROOT, env=self.env, stdout=log, stderr=subprocess.STDOUT)
+        self.procs.append(p)
+        return p
+
+    def start(self) -> None:
+        self.spawn("api", "serve", "--host", "127.0.0.1", "--port", str(self.port))
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:
+            try:
+                r = httpx.get(f"{self.base}/readyz", timeout=2)
+                pool = r.json().get("pool", {}) if r.status_code == 200 else {}
+                if pool and pool.get("ready_workers") == pool.get("size"):
+                    return
+            except (httpx.HTTPError, ValueError):
+                pass
+            time.sleep(0.2)
+        raise RuntimeError("the server did not become ready")
+
+    def kill_tree(self, p: subprocess.Popen[bytes]) -> None:
+        for pid in [*_descendants(p.pid)]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        p.wait(10)
+
+    def stop(self) -> None:
+        for p in reversed(self.procs):
+            tree = list(_descendants(p.pid))
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+                try:
+                    p.wait(30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+            for pid in tree:
+                try:
+                    if os.getpgid(pid) == os.getpgrp():
+                        os.kill(pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
+        self.procs.clear()
+
+
+def _wait_done(c: httpx.Client, job_id: str, timeout: float) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while True:
+        job = c.get(f"/jobs/{job_id}").json()
+        if job["status"] in ("succeeded", "failed", "cancelled"):
+            return job  # type: ignore[no-any-return]
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"job {job_id} still {job['status']} after {timeout} s")
+        time.sleep(0.05)
+
+
+def _wait_running_pid(c: httpx.Client, job_id: str) -> int:
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        for w in c.get("/readyz").json()["pool"]["workers"]:
+            if w["job_id"] == job_id:
+                return int(w["pid"])
+        time.sleep(0.05)
+    raise RuntimeError("the job never ran")
+
+
+def _pool_worker_kill(tmp: Path, table: Table) -> None:
+    srv = _Server(tmp, GRIDPLAN_DATABASE_URL=f"sqlite:///{tmp / 'pool.db'}")
+    srv.start()
+    try:
+        with httpx.Client(base_url=srv.base, timeout=30) as c:
+            job_id = c.post("/plan", params={"wait": 0}, json={**LONG, "timeout_s": 2, "seed": 1}).json()["id"]
+            pid = _wait_running_pid(c, job_id)
+            time.sleep(0.5)
+            t0 = time.monotonic()
+            os.kill(pid, signal.SIGKILL)
+            job = _wait_done(c, job_id, 60)
+            took = time.monotonic() - t0
+        table.add(
+            "local pool worker SIGKILL mid-job", f"{job['status']}, attempt {job['attempts']}", fmt_s(took),
+            fmt_s(job["timings"]["planning_s"]), "the pool sees the death at once and runs the job again",
+        )
+    finally:
+        srv.stop()
+
+
+def _sqlite_lock(tmp: Path, table: Table, hold_s: float) -> None:
+    db = tmp / "lock.db"
+    srv = _Server(tmp, GRIDPLAN_DATABASE_URL=f"sqlite:///{db}")
+    srv.start()
+    probes: list[float] = []
+    codes: list[int] = []
+    stop = threading.Event()
+
+    def probe() -> None:
+        with httpx.Client(base_url=srv.base, timeout=30) as c:
+            while not stop.is_set():
+                t0 = time.monotonic()
+                c.get("/healthz")
+                probes.append(time.monotonic() - t0)
+                time.sleep(0.05)
+
+    try:
+        with httpx.Client(base_url=srv.base, timeout=60) as c:
+            c.post("/plan", json=QUICK)
+            th = threading.Thread(target=probe)
+            th.start()
+            lock = sqlite3.connect(db, timeout=10, isolation_level=None)
+            lock.execute("BEGIN EXCLUSIVE")
+            t_end = time.monotonic() + hold_s
+            while time.monotonic() < t_end:
+                codes.append(c.post("/plan", params={"wait": 0}, json=QUICK).status_code)
+            lock.execute("ROLLBACK")
+            lock.close()
+            t0 = time.monotonic()
+            while c.post("/plan", params={"wait": 0}, json=QUICK).status_code != 202:
+                time.sleep(0.05)
+            first = time.monotonic() - t0
+            while c.get("/readyz").status_code != 200:
+                time.sleep(0.1)
+            ready = time.monotonic() - t0
+            stop.set()
+            th.join(30)
+        summary = ", ".join(f"{k}×{codes.count(k)}" for k in sorted(set(codes)))
+        table.add(
+            f"SQLite held by BEGIN EXCLUSIVE for {hold_s:.0f} s", f"POST answers during it: {summary}",
+            f"{fmt_s(first)} to the first 202, {fmt_s(ready)} to /readyz 200", "—",
+            f"/healthz max {fmt_s(max(probes))} over {len(probes)} probes during and after",
+        )
+    finally:
+        srv.stop()
+
+
+def _celery_worker_kill(tmp: Path, table: Table) -> None:
+    from .celery import _missing_services, _pg, _redis_cmd, _spare_redis_db
+
+    why = _missing_services()
+    if why:
+        table.add("Celery worker SIGKILL (whole worker)", "not run", "—", "—", why)
+        return
+    redis_db = _spare_redis_db()
+    name = f"gridplan_bench_{uuid.uuid4().hex[:10]}"
+    _pg(f'CREATE DATABASE "{name}"')
+    _redis_cmd(f"SELECT {redis_db}", "FLUSHDB")
+    srv = _Server(
+        tmp,
+        GRIDPLAN_DATABASE_URL=f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}",
+        GRIDPLAN_QUEUE="celery",
+        GRIDPLAN_BROKER_URL=f"redis://127.0.0.1:6379/{redis_db}",
+        GRIDPLAN_WORKERS="1",
+    )
+    try:
+        srv.start()
+        a = srv.spawn("worker-a", "worker")
+        srv.spawn("worker-b", "worker")
+        with httpx.Client(base_url=srv.base, timeout=60) as c:
+            for _ in range(60):  # both workers warm
+                if c.post("/plan", params={"wait": 30}, json=QUICK).status_code == 200:
+                    break
+            ids = [c.post("/plan", params={"wait": 0}, json={**LONG, "timeout_s": 3, "seed": i}).json()["id"] for i in range(2)]
+            deadline = time.monotonic() + 60
+            while len({j["id"] for j in c.get("/jobs", params={"status": "running"}).json()["items"]} & set(ids)) < 2:
+                if time.monotonic() > deadline:
+                    raise RuntimeError("two jobs never ran at once")
+                time.sleep(0.05)
+            t0 = time.monotonic()
+            srv.kill_tree(a)
+            srv.procs.remove(a)
+            jobs = [_wait_done(c, j, 120) for j in ids]
+            took = time.monotonic() - t0
+        again = [j for j in jobs if j["attempts"] == 2]
+        table.add(
+            "Celery worker SIGKILL (parent and pool) holding a job",
+            ", ".join(f"{j['status']} (attempt {j['attempts']})" for j in jobs), fmt_s(took),
+            fmt_s(again[0]["timings"]["planning_s"]) if again else "—",
+            "lease 15 s (default) + sweep every 5 s + the re-run; broker visibility timeout 300 s unused",
+        )
+    finally:
+        srv.stop()
+        try:
+            _redis_cmd(f"SELECT {redis_db}", "FLUSHDB")
+        except OSError:
+            pass
+        _pg(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def run_recovery(cfg: Config, rec: Recorder) -> None:
+    rec.text(
+        "Each fault hits processes this section starts: `gridplan serve` on a free port with a temporary SQLite file "
+        "(local pool of 2), and for Celery one API and two `gridplan worker --concurrency 1` on a fresh PostgreSQL "
+        "database and a spare Redis database. *Recovery* is the wall time from the fault (for the lock: from its end) "
+        f"until the affected jobs are stored as done; it includes their re-run. Load at start: `{_uptime()}`."
+    )
+    table = rec.table("Recovery after faults", ["Fault", "Outcome", "Recovery", "Re-run planning", "Note"])
+    with tempfile.TemporaryDirectory(prefix="gridplan-bench-recovery-") as d:
+        tmp = Path(d)
+        for fn in (lambda: _pool_worker_kill(tmp, table), lambda: _sqlite_lock(tmp, table, 5.0 if cfg.quick else 20.0),
+                   lambda: _celery_worker_kill(tmp, table)):
+            if rec.budget.expired():
+                table.note("budget spent: later faults not run")
+                break
+            try:
+                fn()
+            except Exception as exc:  # noqa: BLE001 - one fault's failure must not hide the others
+                table.note(f"a fault run failed: {type(exc).__name__}: {exc}")
+    rec.text(f"Load at end: `{_uptime()}`.")
+
+
+SECTIONS = [SectionSpec("recovery", "9. Recovery after faults (issue 9)", run_recovery, (300, 180))]
