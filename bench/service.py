@@ -217,9 +217,10 @@ def _descendants(root: int) -> dict[int, float]:
 class Server:
     """``python -m service serve`` on loopback with a temporary SQLite file; ours to stop."""
 
-    def __init__(self, tmp: Path) -> None:
-        self.db_path = tmp / "bench.db"
-        self.log_path = tmp / "server.log"
+    def __init__(self, tmp: Path, env: dict[str, str] | None = None, name: str = "bench") -> None:
+        self.db_path = tmp / f"{name}.db"
+        self.log_path = tmp / f"{name}.log"
+        self.extra_env = dict(env or {})
         self.port = _free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         self.proc: subprocess.Popen | None = None
@@ -228,7 +229,7 @@ class Server:
 
     def start(self) -> None:
         env = {k: v for k, v in os.environ.items() if not k.startswith("GRIDPLAN_")}  # the defaults, not a caller's
-        env.update(GRIDPLAN_DATABASE_URL=f"sqlite:///{self.db_path}", GRIDPLAN_LOG_LEVEL="warning")
+        env.update(GRIDPLAN_DATABASE_URL=f"sqlite:///{self.db_path}", GRIDPLAN_LOG_LEVEL="warning", **self.extra_env)
         t0 = time.perf_counter()
         with open(self.log_path, "wb") as log:
             self.proc = subprocess.Popen(
@@ -280,8 +281,8 @@ class Server:
 
 
 @contextmanager
-def _serving(tmp: Path) -> Iterator[Server]:
-    server = Server(tmp)
+def _serving(tmp: Path, env: dict[str, str] | None = None, name: str = "bench") -> Iterator[Server]:
+    server = Server(tmp, env, name)
     server.start()
     try:
         yield server
@@ -482,10 +483,37 @@ def run_service(cfg: Config, rec: Recorder) -> None:
         # The server is stopped (gracefully): read every accepted job's final state from its database.
         if accepted:
             states, missing, rows_total = _final_states(server.db_path, accepted)
+        if not rec.budget.expired():
+            _durability_cost(rec, Path(tmp), [r for r in runs if r.step.clients == LOAD_CLIENTS])
     up_end = _uptime()
     _lost_table(rec, accepted, states, missing, rows_total, active)
     _targets(rec, q, runs, states, missing, len(accepted))
     _closing(rec, runs, states, missing, len(accepted), pool_size, up_start, up_end)
+
+
+def _durability_cost(rec: Recorder, tmp: Path, durable: list[LoadRun]) -> None:
+    """The 16-client runs again on a server with ``GRIDPLAN_SQLITE_SYNCHRONOUS=NORMAL``
+    (no fsync per commit): what the default's fsync per group commit costs."""
+    table = rec.table(
+        "Durability cost: the default (SQLite synchronous=FULL, an fsync per group commit) against NORMAL",
+        ["Run", "FULL plans/s", "NORMAL plans/s", "FULL ÷ NORMAL", "FULL p99", "NORMAL p99"],
+    )
+    if not durable:
+        return
+    try:
+        with _serving(tmp, {"GRIDPLAN_SQLITE_SYNCHRONOUS": "NORMAL"}, name="normal") as server:
+            for k, full in enumerate(durable):
+                if rec.budget.expired():
+                    table.note("budget spent: later runs not made")
+                    break
+                lax = _measure(server, full.step, 50_000_000 + 1_000_000 * k, full.baseline)
+                ratio = full.rate / lax.rate if full.rate and lax.rate else None
+                table.add(
+                    full.step.label, f"{full.rate:.0f}" if full.rate else "—", f"{lax.rate:.0f}" if lax.rate else "—",
+                    fmt_x(ratio) if ratio else "—", _ms(_pct(full.latency, 99)), _ms(_pct(lax.latency, 99)),
+                )
+    except Exception as exc:  # noqa: BLE001 - the comparison must not hide the main figures
+        table.note(f"comparison failed: {type(exc).__name__}: {exc}")
 
 
 def _report_step(throughput: Table, overhead: Table, run: LoadRun) -> None:
@@ -620,7 +648,7 @@ TARGETS = {
 
 SECTIONS = [
     SectionSpec(
-        "service", "7. Service: POST /plan throughput, latency and overhead (issue 3)", run_service, (120, 60),
+        "service", "7. Service: POST /plan throughput, latency and overhead (issue 3)", run_service, (200, 110),
         tuple(TARGETS.values()),
     ),
 ]

@@ -348,6 +348,7 @@ def test_sigkill_whole_worker_reruns_its_jobs_within_a_minute(stack: Stack) -> N
     assert max(j["attempts"] for j in done.values()) == 2, [j["attempts"] for j in done.values()]
     assert all(j["attempts"] <= 2 for j in done.values())
     assert elapsed < 60, elapsed  # the lease, not the broker's 300 s visibility timeout
+    print(f"celery worker SIGKILL: all {len(ids)} jobs done {elapsed:.1f} s after the kill")
     stack.start_worker("a")  # back to two workers for any later test
 
 
@@ -417,6 +418,9 @@ def test_redis_and_api_restart_with_jobs_queued_lose_none(tmp_path: Path) -> Non
         api = s.start_api()
         with api.client() as c:
             ids = [c.post("/plan", params={"wait": 0}, json={**body, "seed": i}).json()["id"] for i in range(10)]
+        deadline = time.monotonic() + 10  # 202 means stored; the message follows from the API's sender thread
+        while _redis_llen(s.redis_db, redis.port, "gridplan") < 10 and time.monotonic() < deadline:
+            time.sleep(0.05)
         assert _redis_llen(s.redis_db, redis.port, "gridplan") == 10
         redis.stop()
         redis.start()
