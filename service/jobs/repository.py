@@ -155,10 +155,13 @@ def finish(
     return res.rowcount == 1
 
 
-def requeue(conn: Connection, job_id: str, worker: str, dispatched_at: dt.datetime | None) -> bool:
-    """running (held by ``worker``) -> queued, handed to nobody unless ``dispatched_at``."""
+def requeue(
+    conn: Connection, job_id: str, worker: str, dispatched_at: dt.datetime | None, *, or_free: bool = False
+) -> bool:
+    """running (held by ``worker``; with ``or_free`` also by nobody) -> queued, handed
+    to nobody unless ``dispatched_at``."""
     res = conn.execute(
-        _UPDATE_HELD,
+        _UPDATE_HELD_OR_FREE if or_free else _UPDATE_HELD,
         {
             "_id": job_id,
             "_worker": worker,

@@ -99,7 +99,7 @@ class Transitions:
         if rec is None or rec.status != JobStatus.QUEUED:
             return None
         if rec.attempts >= self.max_attempts:
-            self._give_up(conn, rec, now, held=False)
+            self.give_up(conn, rec, now, held=False)
             return None
         until = now + self.lease
         if not repo.claim(conn, job_id, self.worker_id, now, until):
@@ -143,14 +143,15 @@ class Transitions:
             msg = f"{why}; the job ran {rec.attempts} times (GRIDPLAN_MAX_ATTEMPTS), giving up"
             repo.finish(conn, rec.id, failure_fields("worker_lost", msg, now), self.worker_id)
             return False
-        return repo.requeue(conn, rec.id, self.worker_id, dispatched_at=now)
+        return repo.requeue(conn, rec.id, self.worker_id, dispatched_at=now, or_free=self.in_process)
 
     def cancel(self, conn: Connection, job_id: str, now: dt.datetime | None = None) -> tuple[bool, JobRecord | None]:
         """Cancel a queued or running job: (did this call cancel it, the job or None)."""
         changed = repo.cancel(conn, job_id, now or utcnow())
         return changed, repo.get(conn, job_id)
 
-    def _give_up(self, conn: Connection, rec: JobRecord, now: dt.datetime, *, held: bool) -> None:
+    def give_up(self, conn: Connection, rec: JobRecord, now: dt.datetime, *, held: bool) -> None:
+        """Fail a job that ran ``max_attempts`` times already as ``interrupted``."""
         msg = f"the job was interrupted {rec.attempts} times (workers or servers lost); giving up"
         if held:
             repo.release(conn, rec.id, now, failure_fields("interrupted", msg, now))
@@ -166,7 +167,7 @@ class Transitions:
         out = Sweep(renewed=self.heartbeat(conn, now=now))
         for rec in repo.expired(conn, now):
             if rec.attempts >= self.max_attempts:
-                self._give_up(conn, rec, now, held=True)
+                self.give_up(conn, rec, now, held=True)
                 out.given_up.append(rec.id)
                 continue
             back = {"status": JobStatus.QUEUED, "worker_id": None, "lease_expires_at": None, "dispatched_at": None}
@@ -271,13 +272,13 @@ class JobService:
                 if rec.status == JobStatus.RUNNING:
                     # a previous process of this server held it: take it back
                     if rec.attempts >= self.rules.max_attempts:
-                        self.rules._give_up(conn, rec, now, held=False)
+                        self.rules.give_up(conn, rec, now, held=False)
                         continue
                     back = {"status": JobStatus.QUEUED, "worker_id": None, "lease_expires_at": None, "dispatched_at": now}
                     repo.finish(conn, rec.id, back)
                     rec = rec.replace(status=JobStatus.QUEUED, worker_id=None, lease_expires_at=None)
                 elif rec.attempts >= self.rules.max_attempts:
-                    self.rules._give_up(conn, rec, now, held=False)
+                    self.rules.give_up(conn, rec, now, held=False)
                     continue
                 out.append(rec)
             return out

@@ -49,6 +49,8 @@ class JobQueue(abc.ABC):
     name = "abstract"
     takes_unhanded = True
     """Whether this backend's sweeper takes over queued jobs no backend holds."""
+    sends_cells = False
+    """Whether the backend ships map cells with the job (the local pool) or only its id."""
 
     def __init__(
         self,
@@ -174,7 +176,7 @@ class JobQueue(abc.ABC):
                 self.metrics.given_up.inc(len(s.given_up))
         for rec in s.dispatch:
             packed = None
-            if self.name == "local":
+            if self.sends_cells:
                 packed = await asyncio.to_thread(self.find_map, rec.map_id)
                 if packed is None:
                     await self._fail(rec.id, "internal_error", f"the job's map {rec.map_id} is missing", held=False)

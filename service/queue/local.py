@@ -57,6 +57,7 @@ class _Worker:
 
 class LocalQueue(JobQueue):
     name = "local"
+    sends_cells = True
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)

@@ -1,0 +1,131 @@
+"""The job rules (service/jobs) against a real SQLite file: two holders racing on one
+job, lease expiry, retries and giving up. Times are passed in, so no test sleeps."""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sqlalchemy import Engine
+
+from service import migrate
+from service.db import make_engine
+from service.jobs import Transitions, new_job_record
+from service.jobs import repository as repo
+from service.jobspec import JobSpec, Outcome
+from service.maps import pack
+from service.models import utcnow
+from service.settings import Settings
+
+LEASE = 15.0
+
+
+@pytest.fixture
+def engine(tmp_path: Path) -> Engine:
+    url = f"sqlite:///{tmp_path / 'jobs.db'}"
+    migrate.upgrade(url)
+    eng = make_engine(url)
+    yield eng
+    eng.dispose()
+
+
+def tx(engine: Engine, fn, *args, **kw):  # type: ignore[no-untyped-def]
+    with engine.begin() as conn:
+        return fn(conn, *args, **kw)
+
+
+def _job(engine: Engine, job_id: str, *, dispatched: bool = True) -> str:
+    pm = pack(np.zeros((3, 3), dtype=bool))
+    spec = JobSpec(job_id, pm.id, (0.0, 0.0), (2.0, 2.0), 0.0, "astar", None, {}, 1, 5.0)
+    rec = new_job_record(spec, None, utcnow())
+    if not dispatched:
+        rec = rec.replace(dispatched_at=None)
+    rules = Transitions(Settings(lease_s=LEASE), "api")
+    tx(engine, rules.accept, rec, pm)
+    return job_id
+
+
+def _rules(name: str, attempts: int = 3) -> Transitions:
+    return Transitions(Settings(lease_s=LEASE, max_attempts=attempts), name)
+
+
+def test_only_one_of_two_workers_claims_a_job(engine: Engine) -> None:
+    _job(engine, "j1")
+    a, b = _rules("a"), _rules("b")
+    got_a = tx(engine, a.claim, "j1")
+    got_b = tx(engine, b.claim, "j1")
+    assert got_a is not None and got_b is None
+    stored = tx(engine, repo.get, "j1")
+    assert (stored.status, stored.worker_id, stored.attempts) == ("running", "a", 1)
+
+
+def test_an_expired_lease_is_requeued_and_the_old_holder_cannot_finish(engine: Engine) -> None:
+    _job(engine, "j2")
+    a, b, sweeper = _rules("a"), _rules("b"), _rules("sweeper")
+    t0 = utcnow()
+    assert tx(engine, a.claim, "j2", t0) is not None
+    # before the lease runs out nothing happens, even for many sweepers
+    early = tx(engine, sweeper.sweep, t0 + dt.timedelta(seconds=LEASE - 1))
+    assert early.requeued == [] and tx(engine, repo.get, "j2").status == "running"
+    # a renewal moves the lease on; past the old expiry the job is still held
+    assert tx(engine, a.heartbeat, "j2", t0 + dt.timedelta(seconds=5)) == 1
+    assert tx(engine, sweeper.sweep, t0 + dt.timedelta(seconds=LEASE + 1)).requeued == []
+    # a stops renewing: the sweeper requeues and hands it over exactly once
+    late = t0 + dt.timedelta(seconds=5 + LEASE + 1)
+    s1 = tx(engine, sweeper.sweep, late)
+    s2 = tx(engine, _rules("other").sweep, late)
+    assert s1.requeued == ["j2"] and [r.id for r in s1.dispatch] == ["j2"]
+    assert s2.requeued == [] and s2.dispatch == []
+    assert tx(engine, b.claim, "j2", late) is not None
+    # a wakes up: its lease and its result are refused, b's result stands
+    assert tx(engine, a.heartbeat, "j2", late) == 0
+    assert tx(engine, a.finish, "j2", Outcome("succeeded", {"a": 1}, planning_s=1.0)) is False
+    assert tx(engine, b.finish, "j2", Outcome("succeeded", {"b": 1}, planning_s=1.0)) is True
+    final = tx(engine, repo.get, "j2")
+    assert (final.status, final.result, final.attempts, final.lease_expires_at) == ("succeeded", {"b": 1}, 2, None)
+
+
+def test_a_job_that_keeps_losing_its_worker_is_given_up(engine: Engine) -> None:
+    _job(engine, "j3")
+    now = utcnow()
+    for attempt in range(1, 3):
+        w = _rules(f"w{attempt}", attempts=2)
+        assert tx(engine, w.claim, "j3", now) is not None
+        now += dt.timedelta(seconds=LEASE + 1)
+        s = tx(engine, _rules("sweeper", attempts=2).sweep, now)
+        if attempt < 2:
+            assert s.requeued == ["j3"]
+        else:
+            assert s.given_up == ["j3"]
+    final = tx(engine, repo.get, "j3")
+    assert (final.status, final.error_code, final.attempts) == ("failed", "interrupted", 2)
+
+
+def test_a_dead_local_worker_is_retried_then_given_up(engine: Engine) -> None:
+    _job(engine, "j4")
+    pool = _rules("pool", attempts=2)
+    rec = tx(engine, pool.claim, "j4")
+    assert tx(engine, pool.retry, rec, "worker died") is True
+    assert tx(engine, repo.get, "j4").status == "queued"
+    rec = tx(engine, pool.claim, "j4")
+    assert rec is not None and rec.attempts == 2
+    assert tx(engine, pool.retry, rec, "worker died") is False
+    final = tx(engine, repo.get, "j4")
+    assert (final.status, final.error_code) == ("failed", "worker_lost")
+
+
+def test_unhanded_queued_jobs_are_taken_once_and_cancel_wins_over_a_late_result(engine: Engine) -> None:
+    _job(engine, "j5", dispatched=False)
+    _job(engine, "j6")
+    s1 = tx(engine, _rules("s1").sweep)
+    s2 = tx(engine, _rules("s2").sweep)
+    assert [r.id for r in s1.dispatch] == ["j5"] and s2.dispatch == []  # j6 is held by a backend already
+    w = _rules("w")
+    assert tx(engine, w.claim, "j5") is not None
+    changed, rec = tx(engine, w.cancel, "j5")
+    assert changed and rec.status == "cancelled"
+    assert tx(engine, w.finish, "j5", Outcome("succeeded", {}, planning_s=0.1)) is False
+    assert tx(engine, w.cancel, "j5")[0] is False
+    assert tx(engine, repo.get, "j5").status == "cancelled"
