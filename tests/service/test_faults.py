@@ -91,6 +91,7 @@ def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
     assert probes and all(code == 200 for code, _ in probes)
     slowest = max(s for _, s in probes)
     assert slowest < 1.0, f"/healthz took {slowest:.3f} s while the database was locked"  # generous: a slow machine
+    print(f"lock 20 s: {len(probes)} /healthz probes, slowest {slowest * 1000:.0f} ms; POST answers {sorted(set(codes := [r.status_code for r in posts]))}")
     codes = [r.status_code for r in posts]
     assert 503 in codes, codes  # the lock was felt, and answered
     assert set(codes) <= {202, 503}, [(r.status_code, r.text[:200]) for r in posts if r.status_code not in (202, 503)]
