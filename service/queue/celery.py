@@ -360,13 +360,13 @@ class CeleryQueue(JobQueue):
             if item is None:
                 return
             job_id, timeout_s = item
-            try:
-                send_job(self.app, self.settings, job_id, timeout_s)
-                continue
-            except Exception as exc:  # noqa: BLE001 - the broker is down: the sweeper re-sends it
-                if self._broker_ok:
+            if self._broker_ok:  # known down: do not wait on connect timeouts, leave it to the sweeper
+                try:
+                    send_job(self.app, self.settings, job_id, timeout_s)
+                    continue
+                except Exception as exc:  # noqa: BLE001 - the broker is down: the sweeper re-sends it
                     log.error("could not enqueue job %s (%r): it is re-sent once the broker is back", job_id, exc)
-                self._broker_ok = False
+                    self._broker_ok = False
             assert self._loop is not None
             try:
                 self._loop.call_soon_threadsafe(self._undispatch, job_id)
