@@ -48,7 +48,7 @@ class _Server:
         self.port = _free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         self.env = {k: v for k, v in os.environ.items() if not k.startswith("GRIDPLAN_")}
-        self.env.update(GRIDPLAN_LOG_LEVEL="warning", GRIDPLAN_WORKERS="2", **env)
+        self.env.update({"GRIDPLAN_LOG_LEVEL": "warning", "GRIDPLAN_WORKERS": "2", **env})
         self.procs: list[subprocess.Popen[bytes]] = []
 
     def spawn(self, name: str, *args: str) -> subprocess.Popen[bytes]:

@@ -271,7 +271,13 @@ def test_mixed_jobs_succeed_and_equal_local_results(stack: Stack) -> None:
         assert job["timings"]["planning_s"] is not None and job["timings"]["started_at"] is not None
         local = plan(problem, algorithm, variant=variant, params=params, seed=seed)
         assert local.status.has_path
-        np.testing.assert_allclose(np.asarray(job["result"]["path"]), np.asarray(local.path), atol=1e-9)
+        np.testing.assert_allclose(
+            np.asarray(job["result"]["path"]),
+            np.asarray(local.path),
+            atol=1e-9,
+            err_msg=f"{algorithm}/{variant} seed {seed}: worker {job['result']['planner_status']} in "
+            f"{job['timings']['planning_s']:.2f} s, in-process {local.status.value} in {local.elapsed_s:.2f} s",
+        )
         assert job["result"]["length"] == pytest.approx(local.length, abs=1e-9)
 
 
