@@ -17,12 +17,15 @@ from .bodylimit import BodyLimit
 from .catalog import Catalog
 from .db import make_engine
 from .docs import install_docs
-from .errors import install_error_handlers
+from .errors import StorageUnavailable, install_error_handlers
+from .jobs import JobService
+from .logs import RequestId
+from .metrics import Metrics
 from .migrate import alembic_config
 from .openapi import install_openapi
 from .origins import install_origin_policy
 from .queue import create_queue
-from .routes import algorithms, health, jobs, maps, pictures, plan, scen
+from .routes import algorithms, health, jobs, maps, metrics, pictures, plan, scen
 from .routes.viewer import install_viewer
 from .settings import Settings, get_settings
 from .state import AppState
@@ -83,27 +86,38 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        engine = make_engine(settings.database_url, sqlite_synchronous=settings.sqlite_synchronous)
+        engine = make_engine(
+            settings.database_url,
+            sqlite_synchronous=settings.sqlite_synchronous,
+            busy_timeout_s=settings.db_busy_timeout_s,
+        )
         await asyncio.to_thread(_check_schema, engine, settings.database_url)
         await asyncio.to_thread(_import_algorithms)
-        store = Store(
-            engine,
-            threaded_writes=not settings.is_sqlite or settings.sqlite_synchronous == "FULL",
-        )
+        store = Store(engine, retry_after_s=settings.retry_after_s, health_window_s=2 * settings.sweep_interval_s + 1)
+        metrics = Metrics()
+        store.writer.on_commit = metrics.on_commit
         store.writer.start(asyncio.get_running_loop())
+        jobs = JobService(settings, store)
         catalog = Catalog(
             store.find_map,
             max_cells=settings.max_cells,
             capacity=settings.map_cache_size,
         )
         for packed in await asyncio.to_thread(catalog.load_presets):
-            await store.insert_map(packed)
+            try:
+                await store.insert_map(packed)
+            except StorageUnavailable:  # unwritable database: serve reads, answer writes 503
+                continue
             catalog.mark_persisted(packed.id)
-        queue = create_queue(settings, store, catalog.find)
-        app.state.gridplan = AppState(settings, store, catalog, queue)
+        queue = create_queue(settings, jobs, catalog.find)
+        queue.metrics = metrics
+        app.state.gridplan = AppState(settings, store, jobs, catalog, queue, metrics)
         await queue.start()
         try:
-            await queue.recover()
+            try:
+                await queue.recover()
+            except StorageUnavailable:
+                log.error("start-up recovery skipped: the database cannot take writes (the sweeper retries)")
             yield
         finally:
             await queue.stop()
@@ -122,7 +136,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_origin_policy(app, settings.cors_origin_list)
-    for r in (plan.router, jobs.router, pictures.router, maps.router, scen.router, algorithms.router, health.router):
+    app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
+    routers = (plan, jobs, pictures, maps, scen, algorithms, health, metrics)
+    for r in (m.router for m in routers):
         app.include_router(r)
     install_docs(app)
     install_viewer(app)
