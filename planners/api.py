@@ -44,6 +44,23 @@ def _check_seed(seed: Any) -> int:
     return int(seed)
 
 
+def _close_history(history: list[float | None], length: float) -> None:
+    """Make the history end at the reported length (issue 12: honest convergence).
+
+    A last entry equal to ``length`` up to rounding is set to it exactly; one that differs
+    (the final refinement shortened the path) gets ``length`` appended as its own step, so
+    ``len(history) == iterations + 1`` exactly when a refinement changed the length.
+    Planners that did not record any iteration are left alone.
+    """
+    if not history:
+        return
+    last = history[-1]
+    if last is not None and abs(last - length) <= 1e-9 * max(1.0, length):
+        history[-1] = length
+    else:
+        history.append(length)
+
+
 def plan(
     problem: Problem,
     algorithm: str = "mpso",
@@ -110,6 +127,7 @@ def plan(
             path[0], path[-1] = start, goal
             result.path, result.feasible, result.length = path, True, path_length(path)
             result.status = _STATUS_WITH_PATH.get(stopped, Status.SOLVED)
+            _close_history(result.best_length_history, result.length)
         else:
             result.status = Status.INFEASIBLE_PATH
     else:

@@ -468,10 +468,12 @@ def _finish(
     """Close the iteration that reached the target; the enhanced variant refines the path."""
     if len(path) > 2 and np.abs(path[-1] - path[-2]).max() <= MIN_STEP and geo.segments_free(path[-3:-2], path[-1:])[0]:
         path = np.delete(path, -2, axis=0)  # the last gbest sat on the target
+    # The arriving iteration records the swarm's own path; a refinement that shortens it
+    # becomes its own, last step of the history (planners.api closes the history).
+    ctx.end_iteration(path_length(path), params.particles)
     if enhanced and params.refine:
         reason = ctx.stop_reason()
         if reason in (StopReason.DEADLINE, StopReason.CANCELLED):
-            ctx.end_iteration(path_length(path), params.particles)
             return SolverOutput(path, stopped=reason, message=message)
         refined = refine(geo, path)  # type: ignore[arg-type]  # FastGeometry answers exactly like Geometry
         # keep the gbest path unless the refined one is a no longer, feasible path between the same ends
@@ -483,5 +485,4 @@ def _finish(
             and geo.path_free(refined)
         ):
             path = refined
-    ctx.end_iteration(path_length(path), params.particles)
     return SolverOutput(path, message=message)

@@ -11,7 +11,7 @@ from ..deps import StateDep
 from ..errors import NotFound
 from ..maps import unpack
 from ..openapi import problem_responses
-from ..render import convergence_svg, map_png, map_svg
+from ..render import convergence_caption, convergence_svg, job_caption, map_png, map_svg
 from .jobs import JobId
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -38,6 +38,7 @@ def _map_kwargs(row: dict[str, Any], grid: Any) -> dict[str, Any]:
         "path": res.get("path"),
         "clearance": row["clearance"],
         "flip_y": row.get("frame") is not None,
+        **job_caption(row),
     }
 
 
@@ -87,6 +88,8 @@ async def job_convergence(job_id: JobId, state: StateDep) -> Response:
         if row is None:
             raise NotFound(f"no job with id {job_id!r}")
         history = (row["result"] or {}).get("best_length_history", [])
-        return convergence_svg(history, title=f"job {job_id} ({row['algorithm']}): best length per iteration")
+        return convergence_svg(
+            history, title=f"job {job_id} ({row['algorithm']}): best length per iteration", **convergence_caption(row)
+        )
 
     return Response(await run_in_threadpool(build), media_type=SVG)

@@ -111,10 +111,11 @@ def test_enhanced_best_length_never_gets_worse_and_history_is_recorded():
     problem = get_preset("paper-env1")
     r = plan(problem, "mga", seed=7, params={"iterations": 8})
     assert r.iterations == 8
-    assert len(r.best_length_history) == 8 and len(r.population_sizes) == 8
+    assert len(r.population_sizes) == 8
     hist = np.array(r.best_length_history, dtype=float)
-    assert np.all(np.diff(hist) <= 1e-12)  # elitism
-    assert r.length <= hist[-1] + 1e-12  # the final pass never lengthens
+    assert np.all(np.diff(hist) <= 1e-12)  # elitism, and the final pass never lengthens
+    # the final pass is its own step exactly when it shortened the path (tests/planners/test_history.py)
+    assert len(hist) == 8 + (r.length < hist[7]) and hist[-1] == r.length
     assert r.evaluations >= r.population_sizes[0]
 
 

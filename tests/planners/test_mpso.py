@@ -314,11 +314,15 @@ def test_same_seed_same_result(variant):
 
 def test_statistics_are_recorded():
     r = plan(get_preset("paper-env1"), "mpso", seed=3, params={"particles": 7})
-    assert r.iterations == len(r.best_length_history) == len(r.population_sizes)
+    hist = r.best_length_history
+    assert r.iterations == len(r.population_sizes)
     assert set(r.population_sizes) == {7}
     assert r.evaluations == 7 * r.iterations
-    assert r.best_length_history[-1] == pytest.approx(r.length)
-    assert all(v is None for v in r.best_length_history[:-1])  # a swarm has a path only once it arrives
+    assert hist[-1] == r.length
+    # a swarm has a path only once it arrives; a refinement that shortens it is one more step
+    refined = len(hist) == r.iterations + 1
+    assert len(hist) == r.iterations or (refined and hist[-2] > r.length)
+    assert all(v is None for v in hist[: r.iterations - 1])
 
 
 # ------------------------------------------------------------ stopping and closed maps
