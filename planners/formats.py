@@ -197,7 +197,9 @@ def _decode_image(data: bytes, max_cells: int | None) -> tuple[NDArray[np.float6
         img = Image.open(io.BytesIO(data))
         _check_size(img.width, img.height, max_cells)
         img.load()
-    except (UnidentifiedImageError, Image.DecompressionBombError, OSError, SyntaxError, ValueError) as e:
+    except UnidentifiedImageError:  # its message carries a BytesIO repr: say it plainly
+        raise InvalidMap("not a readable PNG/PGM image: the file is not in a known image format") from None
+    except (Image.DecompressionBombError, OSError, SyntaxError, ValueError) as e:
         raise InvalidMap(f"not a readable PNG/PGM image: {e}") from None
     alpha = None
     if img.mode in ("I", "I;16", "I;16B", "F"):
