@@ -183,7 +183,9 @@ def job_caption(row: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _legend(clearance: float, has_path: bool) -> list[tuple[str, str]]:
-    items = [("start", "start"), ("goal", "goal")] + ([("path", "path")] if has_path else []) + [("obstacle", "obstacle")]
+    items = [("start", "start"), ("goal", "goal")]
+    items += [("path", "path")] if has_path else []
+    items.append(("obstacle", "obstacle"))
     if clearance > 0:
         items.append(("dilated", "clearance margin"))
     return items
@@ -228,7 +230,9 @@ def map_svg(
         parts.append(f"<title>{escape(title)}</title>")
     parts.append(f'<rect id="canvas" width="{lay.width}" height="{lay.height}" fill="#ffffff"/>')
     if heading:
-        parts.append(f'<text id="heading" x="{lay.left}" y="20" font-size="14" font-weight="bold">{escape(heading)}</text>')
+        parts.append(
+            f'<text id="heading" x="{lay.left}" y="20" font-size="14" font-weight="bold">{escape(heading)}</text>'
+        )
     parts.append(
         f'<rect id="background" x="{lay.left}" y="{lay.top}" width="{w * s}" height="{h * s}" fill="{_FREE}" '
         f'stroke="{_GRID}" stroke-width="1"/>'
@@ -274,7 +278,8 @@ def map_svg(
     gr = 1.25 * r
     parts.append(
         f'<polygon id="goal" points="{_points(_diamond(goal[0], goal[1], gr))}" fill="{GOAL}" '
-        f'stroke="#000000" stroke-width="1.5" {nss} data-x="{_fmt(goal[0])}" data-y="{_fmt(goal[1])}"><title>goal</title></polygon>'
+        f'stroke="#000000" stroke-width="1.5" {nss} data-x="{_fmt(goal[0])}" data-y="{_fmt(goal[1])}">'
+        "<title>goal</title></polygon>"
     )
     parts.append("</g>")
     parts.extend(_svg_axes(lay))
@@ -320,7 +325,8 @@ def _svg_footer(lay: Layout, clearance: float, resolution: float | None, has_pat
         if key == "start":
             out.append(f'<circle cx="{x + 7}" cy="{y - 4}" r="6" fill="{START}" stroke="#ffffff" stroke-width="2"/>')
         elif key == "goal":
-            out.append(f'<polygon points="{_points(_diamond(x + 7, y - 4, 7))}" fill="{GOAL}" stroke="#000000" stroke-width="1.5"/>')
+            corners = _points(_diamond(x + 7, y - 4, 7))
+            out.append(f'<polygon points="{corners}" fill="{GOAL}" stroke="#000000" stroke-width="1.5"/>')
         elif key == "path":
             out.append(f'<line x1="{x}" y1="{y - 4}" x2="{x + 16}" y2="{y - 4}" stroke="{_PATH}" stroke-width="3"/>')
         else:
@@ -365,7 +371,8 @@ def map_png(
     box = (lay.left, lay.top, lay.left + w * s, lay.map_bottom)
     if clearance > 0:
         for y, x0, x1 in runs(grid):
-            (ax, ay), (bx, by) = lay.px(x0 - 0.5 - clearance, y - 0.5 - clearance), lay.px(x1 + 0.5 + clearance, y + 0.5 + clearance)
+            c = clearance
+            (ax, ay), (bx, by) = lay.px(x0 - 0.5 - c, y - 0.5 - c), lay.px(x1 + 0.5 + c, y + 0.5 + c)
             draw.rectangle((min(ax, bx), min(ay, by), max(ax, bx) - 1, max(ay, by) - 1), fill=_DILATED)
         draw.rectangle((0, 0, lay.width, lay.top - 1), fill="#ffffff")  # the margin never bleeds out of the box
         draw.rectangle((0, lay.map_bottom, lay.width, lay.height), fill="#ffffff")
@@ -409,7 +416,8 @@ def map_png(
         elif key == "path":
             draw.line((x, fy - 4, x + 16, fy - 4), fill=_PATH, width=3)
         else:
-            draw.rectangle((x + 1, fy - 10, x + 13, fy + 2), fill=_BLOCKED if key == "obstacle" else _DILATED, outline=_GRID)
+            fill = _BLOCKED if key == "obstacle" else _DILATED
+            draw.rectangle((x + 1, fy - 10, x + 13, fy + 2), fill=fill, outline=_GRID)
         draw.text((x + 20, fy), label, fill=_INK, font=font, anchor="ls")
         x += 32 + draw.textlength(label, font=font)
     n, label = _scale(lay, resolution)
@@ -419,7 +427,8 @@ def map_png(
     if note:
         cx, cy = lay.left + w * s / 2, lay.top + h * s / 2
         tw = draw.textlength(note, font=font) + 24
-        draw.rounded_rectangle((cx - tw / 2, cy - 16, cx + tw / 2, cy + 16), radius=4, fill="#ffffff", outline="#b00020", width=2)
+        frame = (cx - tw / 2, cy - 16, cx + tw / 2, cy + 16)
+        draw.rounded_rectangle(frame, radius=4, fill="#ffffff", outline="#b00020", width=2)
         draw.text((cx, cy + 5), note, fill="#b00020", font=font, anchor="ms")
     buf = io.BytesIO()
     img.save(buf, format="PNG")
@@ -460,7 +469,7 @@ def convergence_svg(
 ) -> str:
     """Best length per iteration; iterations without a feasible path yet are left out.
 
-    Plot frame: x = iteration (0 at the left), y = length (the smallest at the bottom).
+    Plot frame: x = history entry ``i`` (the best after iteration ``i + 1``), y = length.
     The ``polyline#convergence`` points are in pixels: ``x = L + i / max(n-1, 1) W`` and
     ``y = T + (hi - v) / (hi - lo) H``, with the padded range ``lo``/``hi`` in its ``data-``
     attributes; every point is also a ``circle.point`` (a single point stays visible).
@@ -504,7 +513,9 @@ def convergence_svg(
     def Y(v: float) -> float:
         return T + (hi - v) / span * H
 
-    parts.append(f'<rect x="{_fmt(L)}" y="{_fmt(T)}" width="{_fmt(W)}" height="{_fmt(H)}" fill="none" stroke="#999999"/>')
+    parts.append(
+        f'<rect x="{_fmt(L)}" y="{_fmt(T)}" width="{_fmt(W)}" height="{_fmt(H)}" fill="none" stroke="#999999"/>'
+    )
     step = nice_step(hi - lo, 5)
     for k in np.arange(math.ceil(lo / step) * step, hi, step):
         y = Y(float(k))
@@ -512,11 +523,14 @@ def convergence_svg(
             f'<line class="tick-y" x1="{_fmt(L - 5)}" y1="{_fmt(y)}" x2="{_fmt(L)}" y2="{_fmt(y)}" stroke="#222222"/>'
             f'<text x="{_fmt(L - 8)}" y="{_fmt(y + 4)}" text-anchor="end">{_num(float(k))}</text>'
         )
+    refined = iterations is not None and n == iterations + 1 and pts[-1][0] == n - 1
     xstep = max(1, int(nice_step(max(n - 1, 1), 6)))
-    for i in range(0, n, xstep):
+    ticks = sorted(set(range(0, n, xstep)) | ({n - 1} if refined else set()))
+    for i in ticks:  # entry i is the best after iteration i + 1; the refinement step says so
+        label = "refined" if refined and i == n - 1 else str(i + 1)
         parts.append(
             f'<line class="tick-x" x1="{_fmt(X(i))}" y1="{_fmt(T + H)}" x2="{_fmt(X(i))}" y2="{_fmt(T + H + 5)}" '
-            f'stroke="#222222"/><text x="{_fmt(X(i))}" y="{_fmt(T + H + 18)}" text-anchor="middle">{i}</text>'
+            f'stroke="#222222"/><text x="{_fmt(X(i))}" y="{_fmt(T + H + 18)}" text-anchor="middle">{label}</text>'
         )
     if optimum is not None:
         parts.append(
@@ -531,11 +545,11 @@ def convergence_svg(
         f'data-lo="{lo!r}" data-hi="{hi!r}" data-iterations="{n}" data-last="{pts[-1][1]!r}"/>'
     )
     parts.extend(f'<circle class="point" cx="{_fmt(x)}" cy="{_fmt(y)}" r="3" fill="{_PATH}"/>' for x, y in coords)
-    last_i, last_v = pts[-1]
-    refined = iterations is not None and n == iterations + 1 and last_i == n - 1
+    last_v = pts[-1][1]
     note = f"{'after refinement' if refined else 'final'}: {_num(last_v)}"
     lx, ly = coords[-1]
-    parts.append(f'<text id="last" x="{_fmt(min(lx, L + W - 4))}" y="{_fmt(max(ly - 8, T + 12))}" text-anchor="end">{note}</text>')
+    tx, ty = min(lx, L + W - 4), max(ly - 8, T + 12)
+    parts.append(f'<text id="last" x="{_fmt(tx)}" y="{_fmt(ty)}" text-anchor="end">{note}</text>')
     xlabel = "iteration (best length so far, cells)" + ("; last step: final refinement" if refined else "")
     parts.append(f'<text x="{_fmt(L + W / 2)}" y="{_fmt(T + H + 38)}" text-anchor="middle">{xlabel}</text>')
     parts.append("</svg>")

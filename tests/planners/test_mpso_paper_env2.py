@@ -40,7 +40,8 @@ def _live_set(name: str, step: float = 0.5):
     live[order[0]] = True  # the target itself
     for k in order[1:]:
         closer = np.flatnonzero(live & (d < d[k]))
-        live[k] = bool(closer.size) and bool(geo.segments_free(np.repeat(pts[k][None], closer.size, 0), pts[closer]).any())
+        sees = geo.segments_free(np.repeat(pts[k][None], closer.size, 0), pts[closer])
+        live[k] = bool(closer.size) and bool(sees.any())
     return p, geo, pts, d, live
 
 

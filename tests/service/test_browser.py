@@ -135,7 +135,8 @@ def _pixel(d: Any, canvas: Any, cell: tuple[float, float], map_h: int) -> tuple[
     left, top, s = (float(canvas.get_attribute(f"data-{k}")) for k in ("left", "top", "scale"))
     yy = (map_h - 1 - cell[1]) if canvas.get_attribute("data-y-up") == "1" else cell[1]
     px, py = int(left + (cell[0] + 0.5) * s), int(top + (yy + 0.5) * s)
-    script = "return [...arguments[0].getContext('2d').getImageData(arguments[1], arguments[2], 1, 1).data].slice(0, 3);"
+    script = "return [...arguments[0].getContext('2d').getImageData(arguments[1], arguments[2], 1, 1).data]"
+    script += ".slice(0, 3);"
     return tuple(d.execute_script(script, canvas, px, py))
 
 
@@ -180,7 +181,8 @@ def test_viewer_plans_paper_env1_by_clicks(browser, viewer_server) -> None:
         assert float(m.group(1)) >= preset["exact_length"] - 1e-4  # never shorter than the optimum
         assert _text(d, f"{panel} .optimum") == f"{preset['exact_length']:.4f} cells"
         ratio = _text(d, f"{panel} .ratio")
-        assert ratio.endswith(" ×") and math.isclose(float(ratio[:-2]), float(m.group(1)) / preset["exact_length"], abs_tol=2e-4)
+        assert ratio.endswith(" ×")
+        assert math.isclose(float(ratio[:-2]), float(m.group(1)) / preset["exact_length"], abs_tol=2e-4)
         assert re.fullmatch(r"\d+\.\d{3} s", _text(d, f"{panel} .planning"))
         assert int(d.find_element(By.CSS_SELECTOR, f"{panel} canvas").get_attribute("data-path-points")) >= 2
     wait.until(
@@ -237,7 +239,7 @@ def test_markers_drag_type_and_blocked_clicks(browser, viewer_server) -> None:
     h = len(grid)
     _open(d, viewer_server.base_url)
     canvas = _canvas(d)
-    start = (int(d.find_element(By.ID, "start-x").get_attribute("value")), int(d.find_element(By.ID, "start-y").get_attribute("value")))
+    start = tuple(int(d.find_element(By.ID, f"start-{a}").get_attribute("value")) for a in "xy")
     assert _pixel(d, canvas, start, h) == START_FILL
     free = next((x, y) for y in range(h - 3, 0, -1) for x in range(3, 20) if not grid[y][x] and (x, y) != start)
     a = _offset(d, canvas, _cell_px(d, canvas, start, h))

@@ -185,11 +185,13 @@ def test_job_pictures_over_http(client: httpx.Client) -> None:
     conv = client.get(f"/jobs/{job['id']}/convergence.svg")
     assert conv.status_code == 200
     croot = ET.fromstring(conv.text)
-    assert croot.find(".//s:polyline", NS) is None and "does not iterate" in croot.find(".//s:text[@id='empty']", NS).text
+    assert croot.find(".//s:polyline", NS) is None
+    assert "does not iterate" in croot.find(".//s:text[@id='empty']", NS).text
 
 
 def test_closed_environment_picture_says_so(client: httpx.Client) -> None:
-    problem = client.post("/plan", json={"map": {"preset": "paper-env1-closed"}, "algorithm": "mga"}, params={"wait": 30})
+    body = {"map": {"preset": "paper-env1-closed"}, "algorithm": "mga"}
+    problem = client.post("/plan", json=body, params={"wait": 30})
     assert_problem(problem, 422, "closed_environment")
     job = {"id": problem.json()["job_id"]}
     root = ET.fromstring(client.get(f"/jobs/{job['id']}/image.svg").text)
