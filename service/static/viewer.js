@@ -470,7 +470,11 @@ async function planOne(panel, exactJob) {
     const job = out.job, res = job.result || {};
     panel.path = res.path || null;
     panel.length = res.length;
-    $(".length", panel).textContent = res.length === null || res.length === undefined ? "–" : `${fmt(res.length)} cells${metres(res.length)}`;
+    if (!state.frame && job.frame && job.frame.resolution) {
+      state.frame = { resolution: job.frame.resolution, origin: job.frame.origin || [0, 0, 0] };
+    }
+    const inMetres = Number.isFinite(res.length_m) ? ` (${res.length_m.toFixed(3)} m)` : metres(res.length);
+    $(".length", panel).textContent = res.length === null || res.length === undefined ? "–" : `${fmt(res.length)} cells${inMetres}`;
     $(".job-status", panel).textContent = job.status + (res.planner_status && res.planner_status !== "solved" ? ` (${res.planner_status})` : "");
     $(".iterations", panel).textContent = res.iterations ? String(res.iterations) : "–";
     $(".planning", panel).textContent = job.timings.planning_s === null ? "–" : `${fmt(job.timings.planning_s, 3)} s`;
