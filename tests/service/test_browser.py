@@ -33,9 +33,9 @@ from selenium.webdriver.support.select import Select
 from selenium.webdriver.support.ui import WebDriverWait
 
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "var" / "screenshots"
-ROS = Path(__file__).resolve().parents[3] / "shared" / "data" / "ros"
-if not ROS.is_dir():
-    ROS = Path("/work/shared/data/ros")
+ROS = Path(__file__).resolve().parents[3] / "shared" / "data" / "ros"  # as tests/planners/conftest.py finds data
+if not ROS.is_dir():  # a worktree one level deeper than the main checkout
+    ROS = Path(__file__).resolve().parents[4] / "shared" / "data" / "ros"
 TB3 = ROS / "turtlebot3_world"
 START_FILL, GOAL_FILL = (0x1B, 0x5E, 0x20), (0xFF, 0xB3, 0x00)
 
@@ -322,6 +322,8 @@ def test_any_number_of_panels_and_the_exact_optimum_for_any_points(browser, view
 
 
 def test_upload_ros_yaml_and_image_shows_world_coordinates(browser, viewer_server) -> None:
+    if not TB3.is_dir():
+        pytest.skip("shared ROS map data not present")
     d = browser
     wait = _open(d, viewer_server.base_url, None)
     d.find_element(By.ID, "upload").send_keys(str(TB3 / "map.pgm"))
