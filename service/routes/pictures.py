@@ -19,7 +19,7 @@ from ..errors import NotFound
 from ..maps import unpack
 from ..openapi import problem_responses
 from ..picturecache import PictureCache, etag_matches
-from ..render import convergence_svg, map_png, map_svg
+from ..render import convergence_caption, convergence_svg, job_caption, map_png, map_svg
 from .jobs import JobId
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -58,6 +58,7 @@ def _map_kwargs(row: dict[str, Any], grid: Any) -> dict[str, Any]:
         "path": res.get("path"),
         "clearance": row["clearance"],
         "flip_y": row.get("frame") is not None,
+        **job_caption(row),
     }
 
 
@@ -71,7 +72,9 @@ def _png(state: Any, row: dict[str, Any], job_id: str) -> bytes:
 
 def _convergence(state: Any, row: dict[str, Any], job_id: str) -> str:
     history = (row["result"] or {}).get("best_length_history", [])
-    return convergence_svg(history, title=f"job {job_id} ({row['algorithm']}): best length per iteration")
+    return convergence_svg(
+        history, title=f"job {job_id} ({row['algorithm']}): best length per iteration", **convergence_caption(row)
+    )
 
 
 Renderer = Callable[[Any, dict[str, Any], str], bytes | str]
