@@ -211,8 +211,9 @@ def _celery_worker_kill(tmp: Path, table: Table) -> None:
             for _ in range(60):  # both workers warm
                 if c.post("/plan", params={"wait": 30}, json=QUICK).status_code == 200:
                     break
-            ids = [c.post("/plan", params={"wait": 0}, json={**LONG, "timeout_s": 3, "seed": i}).json()["id"] for i in range(2)]
-            deadline = time.monotonic() + 60
+            # long enough to be caught running on both workers, even when the second one is still warming up
+            ids = [c.post("/plan", params={"wait": 0}, json={**LONG, "timeout_s": 20, "seed": i}).json()["id"] for i in range(2)]
+            deadline = time.monotonic() + 240  # the second worker may still be warming up on a loaded machine
             while len({j["id"] for j in c.get("/jobs", params={"status": "running"}).json()["items"]} & set(ids)) < 2:
                 if time.monotonic() > deadline:
                     raise RuntimeError("two jobs never ran at once")
@@ -260,4 +261,4 @@ def run_recovery(cfg: Config, rec: Recorder) -> None:
     rec.text(f"Load at end: `{_uptime()}`.")
 
 
-SECTIONS = [SectionSpec("recovery", "9. Recovery after faults (issue 9)", run_recovery, (300, 180))]
+SECTIONS = [SectionSpec("recovery", "9. Recovery after faults (issue 9)", run_recovery, (420, 300))]
