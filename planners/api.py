@@ -90,13 +90,14 @@ def plan(
         out_path: np.ndarray | None = np.array([start, goal])
         stopped = None
         message = None
+        proven = True
     elif precheck and not geo.connected(start, goal):
         result.status = Status.CLOSED_ENVIRONMENT
         result.elapsed_s = time.perf_counter() - t0
         return result
     else:
         out = spec.solve(problem, p, ctx)
-        out_path, stopped, message = out.path, out.stopped, out.message
+        out_path, stopped, message, proven = out.path, out.stopped, out.message, out.proven_optimal
 
     result.iterations = ctx.iterations
     result.evaluations = ctx.evaluations
@@ -110,6 +111,7 @@ def plan(
             path[0], path[-1] = start, goal
             result.path, result.feasible, result.length = path, True, path_length(path)
             result.status = _STATUS_WITH_PATH.get(stopped, Status.SOLVED)
+            result.proven_optimal = bool(proven)
         else:
             result.status = Status.INFEASIBLE_PATH
     else:

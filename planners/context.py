@@ -27,6 +27,8 @@ class SolverOutput:
     stopped: str | None = None
     """A :class:`StopReason` value if a termination condition ended the search."""
     message: str | None = None
+    proven_optimal: bool = False
+    """True only when the solver proved ``path`` is a shortest feasible path (DESIGN.md §1)."""
 
 
 @dataclass

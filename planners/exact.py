@@ -66,6 +66,7 @@ from numpy.typing import NDArray
 
 from .context import SearchContext, SolverOutput
 from .geometry import TOL, Geometry, path_length
+from . import visgraph
 from .problem import Problem
 from .visibility import (
     CONTINUE,
@@ -106,9 +107,19 @@ class ShortestPath:
     rings: int = 0
     """Sweep rings visited (with ``rects``, rectangles visited: the work done)."""
     rects: int = 0
+    prepared: bool = False
+    """True when the answer came from the prepared visibility graph."""
 
 
-def shortest_path(geo: Geometry, start: NDArray[np.float64], goal: NDArray[np.float64], ctx: SearchContext | None = None, *, use_upper_bound: bool = True) -> ShortestPath:
+def shortest_path(
+    geo: Geometry,
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    ctx: SearchContext | None = None,
+    *,
+    use_upper_bound: bool = True,
+    prepare: bool = True,
+) -> ShortestPath:
     """The visibility-graph shortest path from ``start`` to ``goal`` (both free points).
 
     Parameters
@@ -116,7 +127,11 @@ def shortest_path(geo: Geometry, start: NDArray[np.float64], goal: NDArray[np.fl
     geo : the map's :class:`Geometry` (any clearance).
     start, goal : ``(2,)`` points, both free.
     ctx : polled every few hundred expansions for a deadline or a cancel (optional).
-    use_upper_bound : False skips the grid-path bound (for measurements; slower).
+    use_upper_bound : False skips the grid-path bound of the lazy search (for measurements; slower).
+    prepare : True (default) answers from the map's prepared visibility graph
+        (:mod:`planners.visgraph`, built on first use and cached per process); False runs
+        the lazy search, which needs no preparation (also the fallback when the graph
+        would not fit the cache bound).
 
     Returns
     -------
@@ -139,9 +154,34 @@ def shortest_path(geo: Geometry, start: NDArray[np.float64], goal: NDArray[np.fl
         return ShortestPath(np.array([start, goal]), True)
     if not geo.connected(start, goal):
         return ShortestPath(None, True)
-    arr = GridArrays(geo)
-    if segment_free(start[0], start[1], goal[0], goal[1], arr.xs, arr.ys, arr.bx, arr.by, arr.cov, arr.tol):
+    bx, by = geo.bands
+    if segment_free(start[0], start[1], goal[0], goal[1], geo.xs, geo.ys, bx, by, geo.covered, TOL):
         return ShortestPath(np.array([start, goal]), True, los_tests=1)
+    if prepare:
+        stop_box: list[str | None] = [None]
+        # With a deadline, the build may use half the time left; the lazy search gets
+        # the rest, and the next query resumes the build where this one left it.
+        reserve = ctx.time_left() / 2 if ctx is not None else math.inf
+        reserve = reserve if math.isfinite(reserve) else -math.inf
+
+        def stop() -> bool:
+            stop_box[0] = ctx.stop_reason() if ctx is not None else None
+            return stop_box[0] is not None or (ctx is not None and ctx.time_left() < reserve)
+
+        graph = None
+        try:
+            graph = visgraph.prepared(geo, stop)
+        except visgraph.BuildStopped:
+            if stop_box[0] is not None:
+                return ShortestPath(upper_bound_path(GridArrays(geo), start, goal), False, stopped=stop_box[0], los_tests=1)
+        except visgraph.TooLarge:
+            pass
+        if graph is not None:
+            path, expansions = graph.shortest(start, goal)
+            if path is not None:
+                return ShortestPath(path, True, expansions=expansions, los_tests=1, prepared=True)
+            # Connected but not found: cannot happen while the graph holds every tangent edge.
+    arr = GridArrays(geo)
     ub_path = upper_bound_path(arr, start, goal) if use_upper_bound else None
     ub = path_length(ub_path) if ub_path is not None else math.inf
     ubs = ub * (1.0 + 1e-9) + 1e-9 if math.isfinite(ub) else math.inf
@@ -202,4 +242,4 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     length = path_length(res.path)
     ctx.end_iteration(length)
     message = None if res.proven else "stopped before optimality was proven; this is the best feasible path found"
-    return SolverOutput(res.path, stopped=res.stopped, message=message)
+    return SolverOutput(res.path, stopped=res.stopped, message=message, proven_optimal=res.proven)

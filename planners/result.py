@@ -62,6 +62,8 @@ class Result:
     best_length_history: list[float | None] = field(default_factory=list)
     elapsed_s: float = 0.0
     message: str | None = None
+    proven_optimal: bool = False
+    """The path is proven to be a shortest feasible path (DESIGN.md §1), not just a good one."""
 
     @property
     def ok(self) -> bool:
@@ -86,6 +88,7 @@ class Result:
             "variant": self.variant,
             "seed": self.seed,
             "feasible": self.feasible,
+            "proven_optimal": self.proven_optimal,
             "length": num(self.length),
             "path": None if self.path is None else [[float(x), float(y)] for x, y in self.path],
             "iterations": self.iterations,

@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from planners import Problem, Status, Termination, plan
+from planners import visgraph
 from planners.exact import VARIANTS, Params, shortest_path
 from planners.geometry import Geometry, path_length
 from planners.movingai import load_map, load_scen
@@ -31,6 +32,8 @@ from tests.planners.reference import (
 )
 
 MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
+if not MOVINGAI.exists():  # a git worktree one level deeper than the checkout
+    MOVINGAI = Path("/work/shared/data/movingai")
 SCEN_TOL = 1e-3  # the .scen files print 6 significant digits (SOURCE.md)
 
 
@@ -42,12 +45,13 @@ def grid_of(rows: list[str]) -> np.ndarray:
 def exact_length(grid, start, goal, d=0.0, precheck=True) -> float:
     """Length returned by plan(..., 'exact'); inf when it reports no path.
 
-    Also runs the search without its upper bound (on small maps the bound's grid path
-    is often optimal already and would hide a search that misses the optimum) and
-    checks both agree and are proven.
+    ``plan`` answers from the prepared visibility graph; this also runs the lazy search
+    without its upper bound (on small maps the bound's grid path is often optimal
+    already and would hide a search that misses the optimum) and checks both agree and
+    are proven.
     """
     res = plan(Problem.create(grid, start, goal, d), "exact", seed=0, precheck=precheck)
-    bare = shortest_path(Geometry(grid, d), np.asarray(start, float), np.asarray(goal, float), use_upper_bound=False)
+    bare = shortest_path(Geometry(grid, d), np.asarray(start, float), np.asarray(goal, float), use_upper_bound=False, prepare=False)
     assert bare.proven
     if res.path is None:
         assert res.status in (Status.CLOSED_ENVIRONMENT, Status.NO_PATH_FOUND), res.status
@@ -287,6 +291,7 @@ def test_8room_sample_never_longer_than_the_8_connected_optimum():
 
 def test_cancel_and_deadline_stop_a_long_search():
     grid, lines = _scenarios("8room_000.map.scen")
+    visgraph.clear_cache()  # a prepared graph would answer before any deadline
     p = Problem.create(grid, lines[-1].start, lines[-1].goal)
     res = plan(p, "exact", termination=Termination(cancel=lambda: True))
     assert res.status is Status.CANCELLED
@@ -340,8 +345,8 @@ def test_exact_equals_the_plain_visibility_graph_on_medium_maps():
         for _ in range(3):
             s, g = free[rng.integers(len(free))], free[rng.integers(len(free))]
             want = _all_pairs_visibility_length(geo, s, g)
-            for ub in (True, False):
-                res = shortest_path(geo, s, g, use_upper_bound=ub)
+            for ub, prep in ((True, False), (False, False), (True, True)):
+                res = shortest_path(geo, s, g, use_upper_bound=ub, prepare=prep)
                 got = path_length(res.path) if res.path is not None else math.inf
                 assert res.proven
-                assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got), (d, s, g, ub)
+                assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got), (d, s, g, ub, prep)
