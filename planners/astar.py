@@ -48,11 +48,18 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     they are not centres), ``SolverOutput(None)`` when the graph holds no path, or
     the stop reason when the termination test fired first.
     """
+    return search(problem, ctx)
+
+
+def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = None, ends: gg.Endpoints | None = None) -> SolverOutput:
+    """:func:`solve` on a graph (and endpoints) the caller may have built already (Theta*'s fallback)."""
     stop = ctx.stop_reason()
     if stop is not None:
         return SolverOutput(None, stopped=stop)
-    graph = gg.build_graph(problem)
-    ends = gg.endpoints(graph, problem)
+    if graph is None:
+        graph = gg.build_graph(problem)
+    if ends is None:
+        ends = gg.endpoints(graph, problem)
     n, w = graph.n, graph.width
     missing = ends.unlinked(n)
     if missing is not None:

@@ -44,6 +44,7 @@ __all__ = [
     "DY",
     "EXHAUSTED",
     "FOUND",
+    "OVER_BUDGET",
     "RUNNING",
     "SQRT2",
     "Endpoints",
@@ -69,7 +70,7 @@ DY = np.array([0, 0, 1, -1, 1, 1, -1, -1], dtype=np.int64)
 COST = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2])
 _INF = np.inf
 
-RUNNING, FOUND, EXHAUSTED = 0, 1, 2
+RUNNING, FOUND, EXHAUSTED, OVER_BUDGET = 0, 1, 2, 3
 """Kernel return codes: budget used up (call again), goal reached, open list empty."""
 
 EPS_IMPROVE = 1e-9
@@ -315,7 +316,7 @@ class SearchState:
     hf: NDArray[np.float64]
     hh: NDArray[np.float64]
     hn: NDArray[np.int32]
-    counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks]
+    counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks, cells walked by generic checks]
 
     @classmethod
     def start(cls, n_nodes: int, node: int, h0: float) -> SearchState:
@@ -327,7 +328,7 @@ class SearchState:
             hf=np.empty(n_nodes),
             hh=np.empty(n_nodes),
             hn=np.empty(n_nodes, dtype=np.int32),
-            counters=np.zeros(3, dtype=np.int64),
+            counters=np.zeros(4, dtype=np.int64),
         )
         st.g[node] = 0.0
         st.parent[node] = node
@@ -539,8 +540,10 @@ def _theta_relax(  # type: ignore[no-untyped-def]
             return size
         counters[2] += 1
         if fast and pu < n and v < n:
+            counters[3] += (1 + int(math.hypot(vx - pux, vy - puy))) >> 2  # the integer walk is cheaper
             vis = los_d0(int(pux), int(puy), int(vx), int(vy), blocked)
         else:
+            counters[3] += 1 + int(math.hypot(vx - pux, vy - puy))
             vis = segment_free(pux, puy, vx, vy, xs, ys, bx, by, cov, tol)
         if vis:
             g[v] = cand
@@ -560,9 +563,13 @@ def _theta_relax(  # type: ignore[no-untyped-def]
 def theta_kernel(  # type: ignore[no-untyped-def]
     mask, w, goal, sx, sy, gx, gy, goal_extra, s_nodes, s_costs,
     fast, blocked, xs, ys, cov, bx, by, tol,
-    g, parent, pos, hf, hh, hn, counters, budget,
+    g, parent, pos, hf, hh, hn, counters, budget, walk_budget,
 ):
     """Run Theta* with re-opening for at most ``budget`` expansions.
+
+    Returns OVER_BUDGET once the generic line-of-sight checks have walked more than
+    ``walk_budget`` cells in all (``counters[3]``): the caller then falls back to a
+    cheaper answer, so a search whose checks are long and many cannot run away.
 
     Any node whose ``g`` drops is pushed again, closed or not. With the Euclidean
     heuristic (never above the grid distance) the goal is then popped with ``g`` no
@@ -579,6 +586,9 @@ def theta_kernel(  # type: ignore[no-untyped-def]
     while size > 0:
         if done >= budget:
             status = RUNNING
+            break
+        if counters[3] > walk_budget:
+            status = OVER_BUDGET
             break
         u, size = heap_pop(hf, hh, hn, pos, size)
         done += 1

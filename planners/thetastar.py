@@ -31,6 +31,7 @@ from . import gridgraph as gg
 from .context import SearchContext, SolverOutput
 from .geometry import TOL, path_length
 from .problem import Problem
+from .visibility import pull_string
 
 __all__ = ["VARIANTS", "Params", "solve"]
 
@@ -40,6 +41,35 @@ VARIANTS: tuple[None] = (None,)
 @dataclass(frozen=True)
 class Params:
     """Theta* has no parameters."""
+
+
+WALK_BUDGET_PER_CELL = 0.25
+"""Cells the generic line-of-sight checks may walk, per map cell, before the fallback.
+
+With a clearance the checks run the exact segment test, whose cost grows with the
+segment's length; on open maps Theta*'s checks from far parents made it 10-100 times
+slower than A* (the Nav2 warehouse at 6.7 cells missed 30 s deadlines). Building the
+clearance graph costs A* about one map-cell visit per cell, and a generic check costs
+some 4 us per cell walked against A*'s 0.7 us per map cell (measured on the warehouse),
+so this budget keeps Theta* and its fallback within a small multiple of A*. Counted in cells, not seconds: the answer is the same on
+every machine.
+"""
+
+
+def _grid_path_pulled(problem: Problem, ctx: SearchContext, los: gg.LineOfSight, graph: gg.GridGraph, ends: gg.Endpoints) -> SolverOutput:
+    """The fallback: A*'s path, then the greedy line-of-sight shortcut (never longer than A*)."""
+    from . import astar
+
+    sub = SearchContext(rng=ctx.rng, variant=None, termination=ctx.termination, started=ctx.started)
+    out = astar.search(problem, sub, graph, ends)
+    ctx.count(sub.evaluations)
+    if out.path is None:
+        return out
+    # the forward pass (one check per vertex), not shortcut_kernel's farthest-first search:
+    # A*'s path has many vertices and long checks are what the budget is for
+    path = pull_string(np.ascontiguousarray(out.path, dtype=float), los.xs, los.ys, los.bx, los.by, los.covered, TOL)
+    ctx.end_iteration(path_length(path), None)
+    return SolverOutput(path, message="Theta*'s line-of-sight budget ran out; A*'s path, shortcut")
 
 
 def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
@@ -64,12 +94,14 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     s_nodes, s_costs = ends.start_links
     st = gg.SearchState.start(n + 2, ends.start_node, math.hypot(sx - gx, sy - gy))
 
+    walk_budget = int(WALK_BUDGET_PER_CELL * problem.width * problem.height)
+
     def step(budget: int) -> int:
         return int(
             gg.theta_kernel(
                 graph.mask, w, ends.goal_node, float(sx), float(sy), float(gx), float(gy), extra, s_nodes, s_costs,
                 los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL,
-                st.g, st.parent, st.pos, st.hf, st.hh, st.hn, st.counters, budget,
+                st.g, st.parent, st.pos, st.hf, st.hh, st.hn, st.counters, budget, walk_budget,
             )
         )
 
@@ -78,6 +110,8 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     ctx.count(int(st.counters[1] + st.counters[2]))
     if isinstance(status, str):
         return SolverOutput(None, stopped=status)
+    if status == gg.OVER_BUDGET:
+        return _grid_path_pulled(problem, ctx, los, graph, ends)
     if status == gg.EXHAUSTED:
         return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
     path = np.array([ends.node_xy(v, w, n) for v in st.path_nodes(ends.goal_node)], dtype=float)

@@ -37,7 +37,7 @@ import time
 import weakref
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -258,6 +258,9 @@ class VisGraph:
     off: NDArray[np.int64]
     nbr: NDArray[np.int32]
     build_s: float = 0.0
+    _buffers: dict = field(default_factory=dict, repr=False)
+    """Scratch arrays of the endpoint sweep, kept between queries (guarded by ``_lock``)."""
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     @property
     def n(self) -> int:
@@ -272,7 +275,8 @@ class VisGraph:
         """Memory held by the graph and the arrays it reads (the geometry's own excluded)."""
         a = self.arrays
         own = self.off.nbytes + self.nbr.nbytes
-        return int(own + a.cx.nbytes + a.cy.nbytes + a.ci.nbytes + a.cj.nbytes + a.q0.nbytes + a.cid.nbytes)
+        scratch = a.cov.nbytes + a.cid.nbytes  # the endpoint sweep's buffers (usually one pair)
+        return int(own + a.cx.nbytes + a.cy.nbytes + a.ci.nbytes + a.cj.nbytes + a.q0.nbytes + a.cid.nbytes + scratch)
 
     # -------------------------------------------------------------- endpoints
     def endpoint_corners(self, p: NDArray[np.float64], sweep: bool | None = None) -> NDArray[np.int64]:
@@ -287,9 +291,10 @@ class VisGraph:
             sweep = a.n > BRUTE_MAX_CORNERS
         if not sweep:
             return _brute_point(px, py, a.cx, a.cy, a.q0, a.xs, a.ys, a.bx, a.by, a.cov, a.tol)
-        xs2, ys2, cov2, cid2, ip, jp = _with_point_lines(a, px, py)
-        # The sweep runs around the crossing itself (within TOL of p); the filter uses p.
-        cand, nc = _sweep_point(float(xs2[ip]), float(ys2[jp]), ip, jp, xs2, ys2, cov2, cid2, a.tol, a.n)
+        with self._lock:
+            xs2, ys2, cov2, cid2, ip, jp = _with_point_lines(a, px, py, self._buffers)
+            # The sweep runs around the crossing itself (within TOL of p); the filter uses p.
+            cand, nc = _sweep_point(float(xs2[ip]), float(ys2[jp]), ip, jp, xs2, ys2, cov2, cid2, a.tol, a.n)
         return _filter_tangent(cand, nc, px, py, a.cx, a.cy, a.q0, a.xs, a.ys, a.bx, a.by, a.cov, a.tol)
 
     def shortest(self, start: NDArray[np.float64], goal: NDArray[np.float64], sweep: bool | None = None) -> tuple[NDArray[np.float64] | None, int]:
@@ -325,34 +330,65 @@ class VisGraph:
         return path, int(state[1])
 
 
-def _with_point_lines(a: GridArrays, px: float, py: float) -> tuple:
-    """Copies of xs, ys, cov, cid with a vertical and a horizontal line through p.
+@njit(cache=True)
+def _augment(cov, cid, ip, jp, addx, addy, cov2, cid2):
+    """cov/cid with rectangle column ip and row jp doubled (a line through them), into cov2/cid2."""
+    h, w = cov.shape
+    for j2 in range(cov2.shape[0]):
+        j = j2 - 1 if (addy and j2 > jp) else j2
+        for i2 in range(cov2.shape[1]):
+            i = i2 - 1 if (addx and i2 > ip) else i2
+            cov2[j2, i2] = cov[j, i]
+    hh, ww = cid.shape
+    for j2 in range(cid2.shape[0]):
+        j = j2 - 1 if (addy and j2 > jp) else j2
+        new_row = addy and j2 == jp
+        for i2 in range(cid2.shape[1]):
+            if new_row or (addx and i2 == ip):
+                cid2[j2, i2] = -1
+            else:
+                i = i2 - 1 if (addx and i2 > ip) else i2
+                cid2[j2, i2] = cid[j, i]
+
+
+def _with_point_lines(a: GridArrays, px: float, py: float, buffers: dict | None = None) -> tuple:
+    """Arrays xs, ys, cov, cid with a vertical and a horizontal line through p.
 
     Returns the arrays and p's line indices. A line that already runs through p (within
-    TOL) is not added. The new lines split rectangles into equal halves and their
-    crossings are never corners (one covered rectangle out of four cannot happen).
+    TOL) is not added. A new line splits a column (row) of rectangles into two equal
+    ones, and its crossings are never corners (one covered rectangle out of four cannot
+    happen), so every classification stays as it was. ``buffers`` holds the two large
+    arrays between calls (a query needs two, for start and goal, one after the other).
     """
-    xs, ys, cov, cid = a.xs, a.ys, a.cov, a.cid
+    xs, ys = a.xs, a.ys
     ip = int(np.searchsorted(xs, px))
+    addx = True
     if ip < len(xs) and abs(xs[ip] - px) <= a.tol:
-        pass
+        addx = False
     elif ip > 0 and abs(xs[ip - 1] - px) <= a.tol:
         ip -= 1
+        addx = False
     else:
         xs = np.insert(xs, ip, px)
-        cov = np.insert(cov, ip, cov[:, ip], axis=1)  # rectangle column ip splits in two
-        cid = np.insert(cid, ip, -1, axis=1)
     jp = int(np.searchsorted(ys, py))
+    addy = True
     if jp < len(ys) and abs(ys[jp] - py) <= a.tol:
-        pass
+        addy = False
     elif jp > 0 and abs(ys[jp - 1] - py) <= a.tol:
         jp -= 1
+        addy = False
     else:
         ys = np.insert(ys, jp, py)
-        cov = np.insert(cov, jp, cov[jp, :], axis=0)
-        cid = np.insert(cid, jp, -1, axis=0)
-    # The sweep reads the point's exact coordinates from the lines it was given.
-    return xs, ys, cov, cid, ip, jp
+    bufs = buffers if buffers is not None else {}
+    if (addx, addy) not in bufs:
+        bufs[(addx, addy)] = (
+            np.empty((a.cov.shape[0] + addy, a.cov.shape[1] + addx), dtype=a.cov.dtype),
+            np.empty((a.cid.shape[0] + addy, a.cid.shape[1] + addx), dtype=a.cid.dtype),
+        )
+    cov2, cid2 = bufs[(addx, addy)]
+    # Column ip of rectangles lies between lines ip - 1 and ip; the new line is line ip.
+    _augment(a.cov, a.cid, ip, jp, addx, addy, cov2, cid2)
+    return xs, ys, cov2, cid2, ip, jp
 
 
 class BuildStopped(Exception):
