@@ -16,5 +16,8 @@ COPY migrations ./migrations
 RUN pip install -e . "celery[redis]>=5.3" "psycopg[binary]>=3.1" \
     && useradd --create-home --uid 1000 gridplan
 USER gridplan
+# compile the numba kernels into the image's cache (NUMBA_CACHE_DIR), so a container
+# answers at once instead of compiling on its first jobs
+RUN python -m planners.warmup
 EXPOSE 8000
 CMD ["gridplan", "serve", "--host", "0.0.0.0", "--port", "8000"]

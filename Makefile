@@ -12,6 +12,8 @@ $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev,bench,scale]'
+	@echo "compiling the planner kernels (numba, cached on disk; a minute or two the first time)"
+	$(BIN)/python -m planners.warmup
 	@touch $(STAMP)
 
 install: $(STAMP)

@@ -170,7 +170,7 @@ def shortest_path(
 
         graph = None
         try:
-            graph = visgraph.prepared(geo, stop)
+            graph = visgraph.ready(geo) if visgraph.background() else visgraph.prepared(geo, stop)
         except visgraph.BuildStopped:
             if stop_box[0] is not None:
                 return ShortestPath(upper_bound_path(GridArrays(geo), start, goal), False, stopped=stop_box[0], los_tests=1)

@@ -90,7 +90,7 @@ def _grow32(a, need):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def tangent_edges(c0, c1, cx, cy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, stamp, max_edges):
     """Edges (u, v), c0 <= u < c1, u < v, visible and tangent at both ends.
 
@@ -519,6 +519,48 @@ def _key(geo: Geometry) -> tuple[str, float]:
         key = (digest.hexdigest(), float(geo.clearance))
         _keys[geo] = key
     return key
+
+
+_building: set[tuple[str, float]] = set()
+_background = [False]
+
+
+def set_background(on: bool) -> None:
+    """True: :func:`ready` builds missing graphs in a background thread (a server's workers).
+
+    A query then never waits for a build: it runs the lazy search until the graph is
+    there. The build kernel releases the GIL, so the thread runs beside the queries.
+    """
+    _background[0] = bool(on)
+
+
+def background() -> bool:
+    return _background[0]
+
+
+def ready(geo: Geometry) -> VisGraph | None:
+    """The cached graph if it is built; else start building it in the background, None."""
+    key = _key(geo)
+    with _lock:
+        hit = _cache.get(key)
+        if hit is not None:
+            _cache.move_to_end(key)
+            return hit
+        if key in _too_large or key in _building:
+            return None
+        _building.add(key)
+
+    def work() -> None:
+        try:
+            prepared(geo)
+        except (TooLarge, BuildStopped):
+            pass
+        finally:
+            with _lock:
+                _building.discard(key)
+
+    threading.Thread(target=work, name="visgraph-build", daemon=True).start()
+    return None
 
 
 def prepared(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:

@@ -19,7 +19,6 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from planners import (
-    ALGORITHMS,
     PlanningError,
     Problem,
     Result,
@@ -132,24 +131,17 @@ def run_spec(spec: JobSpec, problems: ProblemCache, cancel: Callable[[], bool] |
 
 
 def warm_up() -> list[str]:
-    """Plan a tiny problem with every algorithm (imports modules, compiles JIT code);
-    returns the algorithms that are available."""
-    problem = Problem.create([[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0], [0, 0, 0, 0]], (0, 0), (3, 3))
-    available = []
-    for name in ALGORITHMS:
-        try:
-            plan(
-                problem,
-                name,
-                seed=0,
-                termination=Termination(timeout_s=10.0, max_iterations=3),
-            )
-        except ImportError:
-            continue
-        except Exception:
-            log.exception("warm-up of %s failed", name)
-            continue
-        available.append(name)
+    """Plan small problems with every algorithm, at clearance 0 and above (imports modules,
+    loads or compiles JIT code; logs each step); returns the algorithms that are available."""
+    from planners.warmup import compile_stats
+    from planners.warmup import warm_up as warm_planners
+
+    from planners import visgraph
+
+    visgraph.set_background(True)  # exact builds a map's graph beside the jobs, never inside one
+    t0 = time.perf_counter()
+    available = warm_planners(log.info)
+    log.info("planners warm in %.1f s: %s (numba kernels %s)", time.perf_counter() - t0, ", ".join(available), compile_stats())
     return available
 
 

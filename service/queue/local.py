@@ -72,6 +72,12 @@ class LocalQueue(JobQueue):
 
     async def start(self) -> None:
         self._loop = asyncio.get_running_loop()
+        if not logging.getLogger().handlers and not log.handlers:  # uvicorn configures only its own loggers
+            handler = logging.StreamHandler()
+            handler.setFormatter(logging.Formatter("%(levelname)s:     %(name)s: %(message)s"))
+            log.addHandler(handler)
+            log.setLevel(self.settings.log_level.upper())
+        log.info("starting %d pool workers (warm-up: %s)", self.settings.workers, "on" if self.settings.warmup else "off")
         if self.settings.pool_context == "forkserver":
             self._ctx.set_forkserver_preload(["service.preload" if self.settings.warmup else "service.worker"])
         for _ in range(self.settings.workers):
@@ -227,6 +233,7 @@ class LocalQueue(JobQueue):
                 self._spawn_task(self._finish(run.spec.job_id, Outcome(**outcome)))
         elif kind == "ready":
             w.ready, w.algorithms = True, list(msg[2])
+            log.info("pool worker %s ready: %s", msg[1], ", ".join(w.algorithms))
             self.algorithms = w.algorithms
             self._early_deaths = 0
             self._dispatch()

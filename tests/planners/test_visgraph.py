@@ -221,3 +221,29 @@ def test_an_interrupted_build_resumes_and_the_query_still_answers():
         assert res.status is Status.CANCELLED and not res.proven_optimal
         assert res.path is None or reference_path_feasible(grid, res.path)
     visgraph.clear_cache()
+
+
+def test_background_mode_answers_lazily_until_the_graph_is_built():
+    import time
+
+    visgraph.clear_cache()
+    rng = np.random.default_rng(9)
+    grid = rng.random((60, 60)) < 0.2
+    geo = Geometry(grid, 0.25)
+    free = np.argwhere(~grid)[:, ::-1].astype(float)
+    s = free[0]
+    g = next(p for p in free[::-1] if geo.connected(s, p) and not geo.segments_free(s[None], p[None])[0])
+    visgraph.set_background(True)
+    try:
+        first = shortest_path(geo, s, g)
+        assert first.proven and not first.prepared  # answered by the lazy search, no waiting
+        deadline = time.monotonic() + 300
+        while visgraph.ready(geo) is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        later = shortest_path(geo, s, g)
+        assert later.prepared and later.proven
+        assert path_length(later.path) == pytest.approx(path_length(first.path), abs=1e-6)
+        assert path_length(later.path) == pytest.approx(_all_pairs_length(geo, s, g), abs=1e-6)
+    finally:
+        visgraph.set_background(False)
+        visgraph.clear_cache()

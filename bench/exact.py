@@ -1,0 +1,141 @@
+"""Section 7: issue 11's targets: prepared ``exact``, Theta* with clearance, astar vs pyastar2d.
+
+Maps: seeded 1024² stand-ins for MovingAI's street and game maps (:mod:`bench.bigmaps`;
+the real ones are not shared here) and the shared 512² ``8room_000``. Per map, in one
+process and one run:
+
+* the baseline: ``scipy.sparse.csgraph.dijkstra`` from the start over the 8-connected
+  graph (graph build excluded), median of 3;
+* ``exact`` *prep + first*: the per-process cache cleared, one ``plan()`` that builds the
+  map's visibility graph and answers; *warm*: the median over the queries afterwards;
+* the graph's corners, edges, build time and bytes (the preparation memory);
+* ``thetastar`` and ``astar`` on the same query at clearance 0 and 4 cells;
+* ``astar`` against ``pyastar2d`` (when installed) at clearance 0, median of 3.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from planners import Problem, Termination, plan, visgraph
+
+from .bigmaps import endpoints, game_map, street_map
+from .cases import MOVINGAI_DIR
+from .peers import grid_graph_8
+from .record import Config, Recorder
+from .stats import fmt_s, fmt_x, median
+
+__all__ = ["run_exact"]
+
+QUERIES = 6
+
+
+def _maps(quick: bool) -> list[tuple[str, np.ndarray]]:
+    out = [("street-1024 (seed 0)", street_map(1024, 0)), ("game-1024 (seed 0)", game_map(1024, 0))]
+    if not quick:
+        try:
+            from planners.movingai import load_map
+
+            out.append(("8room_000 (512²)", np.asarray(load_map(MOVINGAI_DIR / "8room_000.map"), dtype=bool)))
+        except Exception:  # noqa: BLE001
+            pass
+    return out
+
+
+def _queries(grid: np.ndarray, n: int, seed: int) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """The corner-to-corner query, then random pairs of the largest component's cells (seeded)."""
+    from scipy import ndimage
+
+    s, g = endpoints(grid)
+    labels, _ = ndimage.label(~grid)
+    ys, xs = np.nonzero(labels == labels[s[1], s[0]])
+    rng = np.random.default_rng(seed)
+    out = [(s, g)]
+    while len(out) < n:
+        i, j = rng.integers(len(xs), size=2)
+        a, b = (int(xs[i]), int(ys[i])), (int(xs[j]), int(ys[j]))
+        if math.dist(a, b) > grid.shape[0] / 3:
+            out.append((a, b))
+    return out
+
+
+def _timed(fn, reps: int = 3) -> float:
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def run_exact(cfg: Config, rec: Recorder) -> None:
+    try:
+        import pyastar2d
+    except ImportError:  # pragma: no cover - optional peer
+        pyastar2d = None
+    rec.text(
+        "Measured on the shared 2-core machine while other work ran (ratios are within one run). "
+        "The 1024² maps are generated (`bench/bigmaps.py`: street blocks; cellular-automaton caves), "
+        "not MovingAI's own street/game maps, which are not available here. 4096² maps are not run: "
+        "building the visibility graph of a 1024² map already takes tens of seconds (see the build column)."
+    )
+    t_exact = rec.table(
+        "exact with the prepared visibility graph vs scipy's Dijkstra (same run)",
+        ["Map", "Corners", "Edges", "Build", "Graph MB", "scipy dijkstra", "prep + first", "(prep + first) / scipy",
+         "warm median", "warm / scipy", "warm max", "proven optimal"],
+    )
+    t_theta = rec.table(
+        "thetastar vs astar (corner-to-corner query)",
+        ["Map", "Clearance", "astar", "thetastar", "thetastar / astar", "len theta / astar", "Note"],
+    )
+    t_pya = rec.table("astar vs pyastar2d (corner-to-corner query, clearance 0)", ["Map", "astar", "pyastar2d", "astar / pyastar2d"])
+    for name, grid in _maps(cfg.quick):
+        if rec.budget.expired():
+            break
+        qs = _queries(grid, 2 if cfg.quick else QUERIES, 11)
+        s, g = qs[0]
+        graph8 = grid_graph_8(grid)
+        idx = s[1] * grid.shape[1] + s[0]
+        base = _timed(lambda: dijkstra(graph8, indices=idx))
+        visgraph.clear_cache()
+        t0 = time.perf_counter()
+        p0 = Problem.create(grid, s, g)
+        first = plan(p0, "exact", termination=Termination(timeout_s=600))
+        prep_first = time.perf_counter() - t0
+        vg = visgraph.prepared(p0.geometry)
+        warm, proven = [], [first.proven_optimal]
+        for a, b in qs:
+            p = p0.with_endpoints(a, b)
+            t0 = time.perf_counter()
+            r = plan(p, "exact")
+            warm.append(time.perf_counter() - t0)
+            proven.append(r.proven_optimal)
+        t_exact.add(
+            name, vg.n, vg.edges, fmt_s(vg.build_s), f"{vg.nbytes / 2**20:.1f}", fmt_s(base), fmt_s(prep_first),
+            fmt_x(prep_first / base), fmt_s(median(warm)), fmt_x(median(warm) / base), fmt_s(max(warm)),
+            f"{sum(proven)}/{len(proven)}",
+        )
+        visgraph.clear_cache()
+        for d in (0.0, 4.0):
+            try:
+                a, b = endpoints(grid, d)
+                p = Problem.create(grid, a, b, d)
+            except Exception as exc:  # noqa: BLE001
+                t_theta.add(name, d, "—", "—", "—", "—", f"no query: {exc}")
+                continue
+            ra = plan(p, "astar", termination=Termination(timeout_s=120))
+            ta = _timed(lambda: plan(p, "astar", termination=Termination(timeout_s=120)), 2)
+            rt = plan(p, "thetastar", termination=Termination(timeout_s=120))
+            tt = _timed(lambda: plan(p, "thetastar", termination=Termination(timeout_s=120)), 2)
+            ratio = (rt.length / ra.length) if (rt.length and ra.length) else None
+            t_theta.add(name, d, fmt_s(ta), fmt_s(tt), fmt_x(tt / ta), fmt_x(ratio, 4), rt.message or rt.status.value)
+        if pyastar2d is not None:
+            weights = np.where(grid, np.inf, 1.0).astype(np.float32)
+            p = Problem.create(grid, s, g)
+            ta = _timed(lambda: plan(p, "astar"))
+            tp = _timed(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True))
+            t_pya.add(name, fmt_s(ta), fmt_s(tp), fmt_x(ta / tp))

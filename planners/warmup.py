@@ -1,0 +1,133 @@
+"""Compile (or load from numba's disk cache) every planner kernel: ``python -m planners.warmup``.
+
+``make install`` and the Docker build run this, so a fresh server answers at once
+instead of compiling for tens of seconds on its first jobs; the service's pool calls
+:func:`warm_up` before it takes jobs (then it only loads the cached machine code).
+
+Every algorithm plans a small map at clearance 0 and at a clearance, with integer and
+non-integer endpoints, and ``exact`` also answers with both ways of linking endpoints to
+its prepared graph: each of those takes other compiled paths (the clearance graph, the
+generic line of sight, the endpoint sweep). The report counts the kernels loaded from
+the cache and those compiled now; a second run right after must compile none (the
+tests check that).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from .api import plan
+from .problem import Problem
+from .registry import ALGORITHMS
+from .termination import Termination
+
+__all__ = ["compile_stats", "main", "warm_up"]
+
+log = logging.getLogger("gridplan.warmup")
+
+_GRID = np.array(
+    [
+        [0, 0, 0, 0, 0, 0, 0, 0],
+        [0, 1, 1, 0, 0, 1, 0, 0],
+        [0, 0, 0, 0, 0, 1, 0, 0],
+        [0, 0, 0, 1, 0, 0, 0, 0],
+        [0, 0, 0, 0, 0, 0, 1, 0],
+        [0, 1, 0, 0, 0, 0, 0, 0],
+        [0, 0, 0, 0, 1, 0, 0, 0],
+        [0, 0, 0, 0, 0, 0, 0, 0],
+    ],
+    dtype=bool,
+)
+_CASES: tuple[tuple[float, tuple[float, float], tuple[float, float]], ...] = (
+    (0.0, (0, 0), (7, 7)),
+    (0.0, (0.25, 0.5), (6.5, 7.0)),
+    (0.3, (0, 0), (7, 7)),
+    (0.3, (0.1, 0.0), (6.6, 6.7)),
+)
+"""(clearance, start, goal): the compiled paths a real job may take."""
+
+
+def _dispatchers() -> list:
+    """Every numba dispatcher defined in the planners modules."""
+    from .kernels import bisect_left
+
+    dispatcher = type(bisect_left)  # numba's CPUDispatcher, without importing numba here
+    out = []
+    for name, mod in list(sys.modules.items()):
+        if not name.startswith("planners.") or mod is None:
+            continue
+        for obj in vars(mod).values():
+            if isinstance(obj, dispatcher) and obj.__module__ == name:
+                out.append(obj)
+    return out
+
+
+def compile_stats() -> dict[str, int]:
+    """Signatures loaded from numba's disk cache and signatures compiled in this process."""
+    hits = misses = 0
+    for d in _dispatchers():
+        st = d.stats
+        hits += sum(st.cache_hits.values())
+        misses += sum(st.cache_misses.values())
+    return {"loaded": hits, "compiled": misses}
+
+
+def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
+    """Plan the warm-up cases with every algorithm; returns the algorithms that work."""
+    say = say or log.info
+    from . import visgraph
+
+    was = visgraph.background()
+    visgraph.set_background(False)  # no build threads here: the forkserver forks right after
+    try:
+        return _warm(say, visgraph)
+    finally:
+        visgraph.set_background(was)
+
+
+def _warm(say: Callable[[str], None], visgraph) -> list[str]:  # type: ignore[no-untyped-def]
+    available = []
+    for name in ALGORITHMS:
+        t0 = time.perf_counter()
+        ok = True
+        for d, s, g in _CASES:
+            say(f"warming {name} at clearance {d:g} from {list(s)} to {list(g)}")
+            try:
+                plan(Problem.create(_GRID, s, g, d), name, seed=0, termination=Termination(timeout_s=60.0, max_iterations=3))
+            except ImportError:
+                ok = False
+                break
+            except Exception:  # noqa: BLE001 - reported, the service runs without this planner
+                log.exception("warm-up of %s failed", name)
+                ok = False
+                break
+        if ok:
+            available.append(name)
+            say(f"warmed {name} in {time.perf_counter() - t0:.2f} s")
+    for d, s, g in _CASES:  # the endpoint sweep, which small maps skip
+        problem = Problem.create(_GRID, s, g, d)
+        graph = visgraph.prepared(problem.geometry)
+        graph.shortest(np.array(s, float), np.array(g, float), sweep=True)
+    return available
+
+
+def main() -> int:
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    from .jitcache import configure
+
+    folder = configure()
+    t0 = time.perf_counter()
+    available = warm_up(lambda msg: print(msg, flush=True))
+    stats = compile_stats()
+    print(json.dumps({"available": available, "seconds": round(time.perf_counter() - t0, 2), "numba_cache_dir": folder, **stats}), flush=True)
+    return 0 if available else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
