@@ -13,15 +13,43 @@ from typing import Any, Callable
 
 from .errors import UnknownAlgorithm
 
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "get_algorithm"]
+__all__ = ["ALGORITHMS", "CAPABILITIES", "AlgorithmSpec", "Capabilities", "get_algorithm"]
 
 ALGORITHMS: tuple[str, ...] = ("mga", "mpso", "astar", "thetastar", "exact")
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a planner promises (OMPL's ``PlannerSpecs``), so callers need not know its code."""
+
+    anytime: bool
+    """At a deadline it returns the best feasible path found so far (status ``deadline_reached``)."""
+    optimal: bool
+    """A normal end returns a shortest feasible path of DESIGN.md §1 (``Result.proven_optimal``)."""
+    proves_infeasibility: bool
+    """Without the pre-check it can still tell that no path exists (not merely give up)."""
+
+
+CAPABILITIES: dict[str, Capabilities] = {
+    "mga": Capabilities(anytime=True, optimal=False, proves_infeasibility=False),
+    "mpso": Capabilities(anytime=True, optimal=False, proves_infeasibility=False),
+    # optimal on the 8-connected graph only; an empty graph does not prove that no path exists
+    # (with a clearance a passage may hold no cell centre)
+    "astar": Capabilities(anytime=False, optimal=False, proves_infeasibility=False),
+    "thetastar": Capabilities(anytime=False, optimal=False, proves_infeasibility=False),
+    # free-space components decide reachability; at a deadline it returns its feasible bound path
+    "exact": Capabilities(anytime=True, optimal=True, proves_infeasibility=True),
+}
 
 
 @dataclass(frozen=True)
 class AlgorithmSpec:
     name: str
     module: ModuleType
+
+    @property
+    def capabilities(self) -> Capabilities:
+        return CAPABILITIES[self.name]
 
     @property
     def params(self) -> type:

@@ -46,6 +46,18 @@ class Termination:
         if self.max_iterations is not None and self.max_iterations < 1:
             raise InvalidParameter(f"max_iterations must be >= 1, got {self.max_iterations!r}")
 
+    def __or__(self, other: "Termination") -> "Termination":
+        """Stop when either condition says so (OMPL's ``plannerOrTerminationCondition``)."""
+        if not isinstance(other, Termination):
+            return NotImplemented
+
+        def first(a, b):  # type: ignore[no-untyped-def]
+            return b if a is None else a if b is None else min(a, b)
+
+        ca, cb = self.cancel, other.cancel
+        cancel = ca if cb is None else cb if ca is None else (lambda: bool(ca()) or bool(cb()))
+        return Termination(first(self.timeout_s, other.timeout_s), first(self.max_iterations, other.max_iterations), cancel)
+
     def deadline_from(self, start: float | None = None) -> float:
         """Absolute ``time.perf_counter()`` deadline (``inf`` when there is none)."""
         if self.timeout_s is None:

@@ -178,6 +178,7 @@ class JobResult(BaseModel):
     path: list[tuple[float, float]] | None
     length: float | None
     feasible: bool
+    proven_optimal: bool = Field(False, description="True when the path is proven to be a shortest feasible path (`exact`).")
     iterations: int
     evaluations: int
     best_length_history: list[float | None]
@@ -270,6 +271,7 @@ class Job(BaseModel):
                 path=res.get("path"),
                 length=res.get("length"),
                 feasible=bool(res.get("feasible")),
+                proven_optimal=bool(res.get("proven_optimal", False)),
                 iterations=res.get("iterations", 0),
                 evaluations=res.get("evaluations", 0),
                 best_length_history=res.get("best_length_history", []),
