@@ -9,8 +9,13 @@ the domain, i.e. at convex corners of the obstacle union (a corner with exactly 
 its four elementary rectangles covered). Concave corners, pinch points and points on
 edges are never bends: the free angle there is at most 180 degrees. So the optimum is
 the shortest path in the visibility graph on ``{start, goal} + convex_corners`` whose
-edges are the segments that ``Geometry.segments_free`` accepts. This module finds that
-path without building the graph:
+edges are the segments that ``Geometry.segments_free`` accepts.
+
+By default the answer comes from the map's prepared sparse visibility graph
+(:mod:`planners.visgraph`: the tangent edges between corners, built once per map and
+clearance and cached per process). Without it (``prepare=False``, a graph over the
+cache bound, or while a server builds it in the background) this module finds the path
+without building the graph:
 
 1. **A\\*** over the visibility graph with the Euclidean heuristic ``h(v) = |v - goal|``
    (admissible and consistent, so a vertex is final when it is expanded), with
@@ -40,11 +45,6 @@ path without building the graph:
    reaches UB (then the UB path is optimal). Measured on 512 x 512 maps it saves only
    5-15 % (the bound is some 5 % above the optimum and the sweep, not the line-of-sight
    tests, dominates), but it also gives a feasible answer if a deadline stops the search.
-
-Measured (2 shared cores): 0.3-0.4 s for the longest ``8room_000`` queries and 1-2.3 s
-on a 512 x 512 random map with 20 % blocked cells, where an all-pairs visibility graph
-takes about a minute. The first call in a fresh checkout compiles the kernels (about
-20 s of CPU); numba caches them on disk.
 
 Pruning never drops a vertex of an optimal path, and the search stops when the goal is
 expanded (or f reaches UB), so the length returned is the visibility-graph optimum; the

@@ -56,6 +56,11 @@ every machine.
 """
 
 
+WALK_BUDGET_MIN = 50_000
+"""The budget on small maps, where a fraction of the map would stop Theta* almost at once
+(at most some 0.2 s of generic checks)."""
+
+
 def _grid_path_pulled(problem: Problem, ctx: SearchContext, los: gg.LineOfSight, graph: gg.GridGraph, ends: gg.Endpoints) -> SolverOutput:
     """The fallback: A*'s path, then the greedy line-of-sight shortcut (never longer than A*)."""
     from . import astar
@@ -94,7 +99,7 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     s_nodes, s_costs = ends.start_links
     st = gg.SearchState.start(n + 2, ends.start_node, math.hypot(sx - gx, sy - gy))
 
-    walk_budget = int(WALK_BUDGET_PER_CELL * problem.width * problem.height)
+    walk_budget = max(WALK_BUDGET_MIN, int(WALK_BUDGET_PER_CELL * problem.width * problem.height))
 
     def step(budget: int) -> int:
         return int(
