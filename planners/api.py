@@ -107,13 +107,14 @@ def plan(
         out_path: np.ndarray | None = np.array([start, goal])
         stopped = None
         message = None
+        proven = True
     elif precheck and not geo.connected(start, goal):
         result.status = Status.CLOSED_ENVIRONMENT
         result.elapsed_s = time.perf_counter() - t0
         return result
     else:
         out = spec.solve(problem, p, ctx)
-        out_path, stopped, message = out.path, out.stopped, out.message
+        out_path, stopped, message, proven = out.path, out.stopped, out.message, out.proven_optimal
 
     result.iterations = ctx.iterations
     result.evaluations = ctx.evaluations
@@ -128,6 +129,7 @@ def plan(
             result.path, result.feasible, result.length = path, True, path_length(path)
             result.status = _STATUS_WITH_PATH.get(stopped, Status.SOLVED)
             _close_history(result.best_length_history, result.length)
+            result.proven_optimal = bool(proven)
         else:
             result.status = Status.INFEASIBLE_PATH
     else:
