@@ -34,7 +34,7 @@ __all__ = [
     "tiny_problems",
 ]
 
-MOVINGAI_DIR = Path("/work/shared/data/movingai")
+MOVINGAI_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "movingai"
 MOVINGAI: tuple[tuple[str, str], ...] = (
     ("random-32-32-20", "random-32-32-20-random-1.scen"),
     ("maze-32-32-2", "maze-32-32-2-random-1.scen"),

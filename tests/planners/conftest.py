@@ -12,8 +12,6 @@ import pytest
 # ----------------------------------------------------------- MovingAI answer keys
 
 MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
-if not MOVINGAI.exists():  # a git worktree one level deeper than the checkout
-    MOVINGAI = Path("/work/shared/data/movingai")
 SMALL_SCENS = ("random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen")
 ROOMS_SCEN = "8room_000.map.scen"
 

@@ -32,8 +32,6 @@ from tests.planners.reference import (
 )
 
 MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
-if not MOVINGAI.exists():  # a git worktree one level deeper than the checkout
-    MOVINGAI = Path("/work/shared/data/movingai")
 SCEN_TOL = 1e-3  # the .scen files print 6 significant digits (SOURCE.md)
 
 

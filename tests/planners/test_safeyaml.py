@@ -10,7 +10,7 @@ import yaml
 from planners import safeyaml
 from planners.errors import InvalidMap
 
-ROS = Path("/work/shared/data/ros")
+ROS = Path(__file__).resolve().parents[3] / "shared" / "data" / "ros"
 REAL = sorted(ROS.glob("*/*.yaml")) if ROS.is_dir() else []
 
 PLAIN = [

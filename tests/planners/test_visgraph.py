@@ -23,8 +23,6 @@ from planners.visibility import GridArrays, corner_tangent
 from tests.planners.reference import reference_path_feasible, reference_point_feasible, reference_shortest_length
 
 MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
-if not MOVINGAI.exists():  # a git worktree one level deeper than the checkout
-    MOVINGAI = Path("/work/shared/data/movingai")
 CLEARANCES = [0.0, 0.0, 0.1, 0.25, 0.3, 0.45, 0.5, 0.7]
 
 

@@ -34,8 +34,6 @@ from selenium.webdriver.support.ui import WebDriverWait
 
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "var" / "screenshots"
 ROS = Path(__file__).resolve().parents[3] / "shared" / "data" / "ros"  # as tests/planners/conftest.py finds data
-if not ROS.is_dir():  # a worktree one level deeper than the main checkout
-    ROS = Path(__file__).resolve().parents[4] / "shared" / "data" / "ros"
 TB3 = ROS / "turtlebot3_world"
 START_FILL, GOAL_FILL = (0x1B, 0x5E, 0x20), (0xFF, 0xB3, 0x00)
 
