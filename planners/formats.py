@@ -36,6 +36,7 @@ __all__ = [
     "MODES",
     "MapData",
     "grid_to_world",
+    "world_to_grid",
     "occupancy_to_grid",
     "parse_image",
     "parse_movingai",
@@ -58,6 +59,10 @@ class MapData:
     grid: NDArray[np.bool_]
     resolution: float | None = None
     origin: tuple[float, float, float] | None = None
+    unknown: NDArray[np.bool_] | None = None
+    """Cells whose occupancy the source does not know (None when there are none)."""
+    source: str | None = None
+    """Which reader made it: ``ros_occupancy_grid``, ``ros_map_server``, ``image``, ``movingai``."""
 
     @property
     def has_frame(self) -> bool:
@@ -81,6 +86,20 @@ def grid_to_world(points: Any, resolution: float, origin: Sequence[float]) -> ND
     ox, oy, yaw = (list(origin) + [0.0])[:3]
     c, s = math.cos(yaw), math.sin(yaw)
     return np.column_stack((ox + c * p[:, 0] - s * p[:, 1], oy + s * p[:, 0] + c * p[:, 1]))
+
+
+def world_to_grid(points: Any, resolution: float, origin: Sequence[float]) -> NDArray[np.float64]:
+    """World metres to grid points: the inverse of :func:`grid_to_world`."""
+    w = np.asarray(points, dtype=float).reshape(-1, 2)
+    ox, oy, yaw = (list(origin) + [0.0])[:3]
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = w[:, 0] - ox, w[:, 1] - oy
+    return np.column_stack((c * dx + s * dy, -s * dx + c * dy)) / resolution - 0.5
+
+
+def _unknown_mask(values: NDArray[np.integer]) -> NDArray[np.bool_] | None:
+    unknown = values < 0
+    return _frozen(unknown) if unknown.any() else None
 
 
 def _check_size(width: int, height: int, max_cells: int | None) -> None:
@@ -156,8 +175,9 @@ def parse_occupancy_grid(
     if bad.any():
         i = int(np.argmax(bad))
         raise InvalidMap(f"OccupancyGrid data[{i}] = {int(values[i])} is outside -1..100")
-    grid = occupancy_to_grid(values.reshape(height, width), threshold=threshold, unknown_blocked=unknown_blocked)
-    return MapData(_frozen(grid), res, origin)
+    values = values.reshape(height, width)
+    grid = occupancy_to_grid(values, threshold=threshold, unknown_blocked=unknown_blocked)
+    return MapData(_frozen(grid), res, origin, _unknown_mask(values), "ros_occupancy_grid")
 
 
 def _pose(value: Any) -> tuple[float, float, float]:
@@ -220,12 +240,12 @@ def parse_image(data: bytes, *, threshold: float = 0.5, max_cells: int | None = 
     if not 0.0 < threshold <= 1.0:
         raise InvalidMap(f"threshold must be in (0, 1], got {threshold}")
     grey, _ = _decode_image(data, max_cells)
-    return MapData(_frozen(grey / 255.0 < threshold))
+    return MapData(_frozen(grey / 255.0 < threshold), source="image")
 
 
 def parse_movingai(text: str, *, max_cells: int | None = MAX_CELLS_DEFAULT) -> MapData:
     """A MovingAI ``.map`` text (see :mod:`planners.movingai`); no world frame."""
-    return MapData(_frozen(parse_map(text, max_cells=max_cells)))
+    return MapData(_frozen(parse_map(text, max_cells=max_cells)), source="movingai")
 
 
 def parse_ros_map(
@@ -275,8 +295,9 @@ def parse_ros_map(
             values[mid] = np.rint(99.0 * (p[mid] - free) / (occ - free)).astype(np.int64)
             if alpha is not None:
                 values[alpha < 1.0] = -1
-    grid = occupancy_to_grid(values[::-1], threshold=threshold, unknown_blocked=unknown_blocked)
-    return MapData(_frozen(grid), res, origin)
+    values = values[::-1]
+    grid = occupancy_to_grid(values, threshold=threshold, unknown_blocked=unknown_blocked)
+    return MapData(_frozen(grid), res, origin, _unknown_mask(values), "ros_map_server")
 
 
 def _load_yaml(text: str | bytes) -> Mapping[str, Any]:

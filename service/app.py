@@ -18,6 +18,7 @@ from .catalog import Catalog
 from .db import make_engine
 from .docs import install_docs
 from .errors import install_error_handlers
+from .gzipbody import GzipRequest
 from .migrate import alembic_config
 from .openapi import install_openapi
 from .queue import create_queue
@@ -119,6 +120,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     install_error_handlers(app)
+    app.add_middleware(GzipRequest, max_bytes=settings.max_inflated_bytes)  # inside BodyLimit: wire size first
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     for r in (plan.router, jobs.router, pictures.router, maps.router, scen.router, algorithms.router, health.router):
         app.include_router(r)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from planners import Problem
+from planners.geometry import Geometry
 from planners.presets import PRESET_NAMES, Preset, UnknownPreset, preset_info
 from planners.problem import parse_grid
 
@@ -45,6 +46,7 @@ class Catalog:
         self._maps: OrderedDict[str, PackedMap] = OrderedDict()
         self._problems: OrderedDict[tuple[str, float], Problem] = OrderedDict()
         self._persisted: OrderedDict[str, None] = OrderedDict()
+        self._geometries: OrderedDict[tuple[str, float], Geometry] = OrderedDict()
         self._lock = threading.Lock()
         self.presets: dict[str, PresetEntry] = {}
 
@@ -79,6 +81,24 @@ class Catalog:
         packed = pack(arr)
         self._remember_map(packed)
         return packed, arr
+
+    def remember(self, packed: PackedMap) -> None:
+        """Keep a map packed elsewhere (a format map with its frame) for later requests."""
+        self._remember_map(packed)
+
+    def geometry(self, packed: PackedMap, clearance: float, grid: Any = None) -> Geometry:
+        """The map's geometry at ``clearance`` (shared with its cached problem, if any)."""
+        key = (packed.id, float(clearance))
+        with self._lock:
+            base = self._problems.get(key)
+            geo = self._geometries.get(key) if base is None else base.geometry
+        if geo is None:
+            geo = Geometry(unpack(packed.width, packed.height, packed.cells) if grid is None else grid, clearance)
+            with self._lock:
+                self._geometries[key] = geo
+                while len(self._geometries) > 4:
+                    self._geometries.popitem(last=False)
+        return geo
 
     def stored(self, map_id: str) -> PackedMap:
         """A stored map by id, from memory or the database; ``not_found`` otherwise."""
@@ -141,9 +161,16 @@ class Catalog:
             if tuple(start) == base.start and tuple(goal) == base.goal:
                 return base  # the same endpoints: already validated
             return base.with_endpoints(start, goal)
-        if grid is None:
-            grid = unpack(packed.width, packed.height, packed.cells)
-        problem = Problem.create(grid, start, goal, clearance, max_cells=None)
+        with self._lock:
+            geo = self._geometries.pop(key, None)
+        if geo is not None:  # built for a tolerance search: share it
+            problem = Problem(geo.grid, tuple(start), tuple(goal), float(clearance))  # type: ignore[arg-type]
+            object.__setattr__(problem, "geometry", geo)
+            problem = problem.with_endpoints(start, goal)
+        else:
+            if grid is None:
+                grid = unpack(packed.width, packed.height, packed.cells)
+            problem = Problem.create(grid, start, goal, clearance, max_cells=None)
         with self._lock:
             self._problems[key] = problem
             while len(self._problems) > self._capacity:

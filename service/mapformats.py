@@ -5,19 +5,22 @@ from __future__ import annotations
 from planners.errors import InvalidMap
 from planners.formats import MapData, parse_image, parse_movingai, parse_occupancy_grid, parse_ros_map
 
+from .maps import AXES_FRAMELESS, AXES_Y_UP, Frame, PackedMap, pack
 from .schemas import FormatMap
 
-__all__ = ["AXES_FRAMELESS", "AXES_Y_UP", "axes_of", "decode", "decode_upload"]
-
-AXES_Y_UP = (
-    "grid: x = column, y = row, row 0 at the map origin (lowest world y), y up; "
-    "world = origin + R(yaw) ((x + 0.5) r, (y + 0.5) r) in metres"
-)
-AXES_FRAMELESS = "grid: x = column, y = row, row 0 is the first (top) row; no world frame"
+__all__ = ["AXES_FRAMELESS", "AXES_Y_UP", "axes_of", "decode", "decode_upload", "pack_data"]
 
 
 def axes_of(data: MapData) -> str:
     return AXES_Y_UP if data.has_frame else AXES_FRAMELESS
+
+
+def pack_data(data: MapData) -> PackedMap:
+    """A decoded map, frame and unknown cells included, as the value stored under its id."""
+    frame = None
+    if data.resolution is not None and data.origin is not None:
+        frame = Frame.of(data.resolution, data.origin)
+    return pack(data.grid, frame=frame, unknown=data.unknown, source=data.source)
 
 
 def decode(body: FormatMap, max_cells: int) -> MapData:

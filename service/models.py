@@ -103,6 +103,14 @@ class MapRow(Base):
     cells: Mapped[bytes] = mapped_column(LargeBinary)
     """Row-major ``numpy.packbits`` of the bool grid (see ``maps.py``)."""
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    # The world frame and origin of the map (issue 8); all null for maps without a frame.
+    resolution: Mapped[float | None] = mapped_column(Float)
+    origin_x: Mapped[float | None] = mapped_column(Float)
+    origin_y: Mapped[float | None] = mapped_column(Float)
+    origin_yaw: Mapped[float | None] = mapped_column(Float)
+    unknown_cells: Mapped[bytes | None] = mapped_column(LargeBinary)
+    """``numpy.packbits`` of the cells the source did not know, or null."""
+    source: Mapped[str | None] = mapped_column(String(32))
 
 
 class JobRow(Base):
@@ -137,3 +145,4 @@ class JobRow(Base):
     finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     planning_s: Mapped[float | None] = mapped_column(Float)
     frame: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # ROS maps: resolution, origin, axes
+    request: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # units, endpoints and tolerances as asked

@@ -24,6 +24,7 @@ __all__ = [
     "InlineMap",
     "Job",
     "JobError",
+    "JobRequest",
     "JobPage",
     "JobResult",
     "JobTimings",
@@ -45,8 +46,13 @@ SEED_MAX = 2**32 - 1
 Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Point = Annotated[
     tuple[Number, Number],
-    Field(description="`[x, y]` in cell units; x is the column, y the row."),
+    Field(
+        description="`[x, y]`: in cells (x the column, y the row), or with `units: metres` in metres in the map frame."
+    ),
 ]
+NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
+UnitsName = Literal["cells", "metres"]
+UnknownMode = Literal["blocked", "free"]
 # 0 or 1 (JSON's 0.0 and 1.0 are the same numbers), or a boolean.
 Cell = StrictBool | Annotated[float, Field(strict=True, ge=0, le=1, multiple_of=1)]
 Grid = Annotated[
@@ -159,8 +165,25 @@ class PlanRequest(_Strict):
         default_factory=dict,
         description="Algorithm parameters; names and bounds in `GET /algorithms`.",
     )
-    clearance: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] = Field(
-        0.0, description="Safety distance d >= 0 in cell units."
+    clearance: NonNegative = Field(0.0, description="Safety distance d >= 0 (the robot's radius), in `units`.")
+    units: UnitsName = Field(
+        "cells",
+        description="`cells` (grid units), or `metres`: `start`, `goal`, `clearance` and the tolerances are in "
+        "the map frame (the map needs a frame: a ROS map, else 422 `no_map_frame`).",
+    )
+    goal_tolerance: NonNegative = Field(
+        0.0,
+        description="When the goal is blocked (in an obstacle or closer than `clearance` to one), plan to the "
+        "nearest feasible point at most this far from it (in `units`; Nav2's `tolerance`). Reported as "
+        "`result.goal_used`.",
+    )
+    start_tolerance: NonNegative = Field(
+        0.0, description="The same for a start inside an obstacle's clearance; reported as `result.start_used`."
+    )
+    unknown: UnknownMode | None = Field(
+        None,
+        description="How to treat the map's unknown cells (ROS -1) for this request: `blocked` or `free`; "
+        "default: as the map was stored.",
     )
     seed: Annotated[int, Field(strict=True, ge=0, le=SEED_MAX)] | None = Field(
         None, description="Random seed; generated and stored when absent."
@@ -184,9 +207,18 @@ class JobResult(BaseModel):
     population_sizes: list[int]
     world_path: list[tuple[float, float]] | None = Field(
         None,
-        description="The path in world metres (x east, y north, the map frame), for a map sent in a ROS format; "
+        description="The path in world metres (the map frame), for a map with a frame (ROS maps, stored or sent); "
         "`path` stays in grid units (x = column, y = row, row 0 at the origin).",
     )
+    length_m: float | None = Field(None, description="`length` in metres, for a map with a frame.")
+    start_used: tuple[float, float] | None = Field(
+        None, description="The start the path begins at (cells): the nearest feasible point under `start_tolerance`."
+    )
+    goal_used: tuple[float, float] | None = Field(
+        None, description="The goal the path ends at (cells): the nearest feasible point under `goal_tolerance`."
+    )
+    start_used_world: tuple[float, float] | None = Field(None, description="`start_used` in metres (map frame).")
+    goal_used_world: tuple[float, float] | None = Field(None, description="`goal_used` in metres (map frame).")
 
 
 class JobError(BaseModel):
@@ -218,6 +250,23 @@ def _world_path(path: Any, frame: Mapping[str, Any] | None) -> list[tuple[float,
     return [(float(x), float(y)) for x, y in pts]
 
 
+def _world_point(point: tuple[float, float] | None, frame: Mapping[str, Any] | None) -> tuple[float, float] | None:
+    found = _world_path([point], frame) if point is not None else None
+    return None if found is None else found[0]
+
+
+class JobRequest(BaseModel):
+    """The request's units, endpoints and tolerances as sent (the job's other fields are in cells)."""
+
+    units: UnitsName = "cells"
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    clearance: float
+    goal_tolerance: float = 0.0
+    start_tolerance: float = 0.0
+    unknown: UnknownMode | None = None
+
+
 class Job(BaseModel):
     """A planning job, from `queued` to a terminal state."""
 
@@ -237,7 +286,10 @@ class Job(BaseModel):
     result: JobResult | None
     error: JobError | None
     timings: JobTimings
-    frame: MapFrame | None = Field(None, description="The world frame of a map sent in a ROS format.")
+    frame: MapFrame | None = Field(None, description="The world frame of the map (ROS maps, stored or sent).")
+    request: JobRequest | None = Field(
+        None, description="Units, endpoints and tolerances as sent; `start` and `goal` above are in cells."
+    )
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> Job:
@@ -248,8 +300,12 @@ class Job(BaseModel):
         )
         res = row["result"]
         frame = row.get("frame")
+        request = row.get("request")
+        used_start, used_goal = (row["start_x"], row["start_y"]), (row["goal_x"], row["goal_y"])
+        length = None if res is None else res.get("length")
         return cls(
             frame=None if frame is None else MapFrame(**frame),
+            request=None if request is None else JobRequest(**{k: v for k, v in request.items() if k in _REQUEST_KEYS}),
             id=row["id"],
             status=row["status"],
             algorithm=row["algorithm"],
@@ -258,8 +314,8 @@ class Job(BaseModel):
             params=row["params"] or {},
             map_id=row["map_id"],
             preset=row["preset"],
-            start=(row["start_x"], row["start_y"]),
-            goal=(row["goal_x"], row["goal_y"]),
+            start=tuple(request["start_cells"]) if request else used_start,
+            goal=tuple(request["goal_cells"]) if request else used_goal,
             clearance=row["clearance"],
             timeout_s=row["timeout_s"],
             attempts=row["attempts"],
@@ -275,6 +331,11 @@ class Job(BaseModel):
                 best_length_history=res.get("best_length_history", []),
                 population_sizes=res.get("population_sizes", []),
                 world_path=_world_path(res.get("path"), frame),
+                length_m=None if frame is None or length is None else length * frame["resolution"],
+                start_used=used_start,
+                goal_used=used_goal,
+                start_used_world=_world_point(used_start, frame),
+                goal_used_world=_world_point(used_goal, frame),
             ),
             error=None
             if row["error_code"] is None
@@ -291,6 +352,9 @@ class Job(BaseModel):
                 total_s=None if finished is None else (finished - created).total_seconds(),
             ),
         )
+
+
+_REQUEST_KEYS = frozenset(JobRequest.model_fields)
 
 
 class JobPage(BaseModel):
@@ -326,12 +390,16 @@ class MapInfo(BaseModel):
     blocked_cells: int
     created_at: dt.datetime | None
     resolution: float | None = Field(
-        None, description="Metres per cell, for a map sent in a ROS format (not stored: the id hashes the grid only)."
+        None, description="Metres per cell (null for a map without a world frame). The id hashes it."
     )
     origin: Annotated[list[float], Field(min_length=3, max_length=3)] | None = Field(
-        None, description="`[x, y, yaw]` of the outer corner of cell (0, 0), for a map sent in a ROS format."
+        None, description="`[x, y, yaw]` of the outer corner of cell (0, 0) in the map frame, or null. The id hashes it."
     )
     axes: str | None = Field(None, description="The axis convention of the grid's rows.")
+    unknown_cells: int = Field(0, description="Cells the source did not know (ROS -1); the id hashes which.")
+    source: str | None = Field(
+        None, description="Where the map came from: grid, ros_occupancy_grid, ros_map_server, image, movingai."
+    )
 
 
 class MapDetail(MapInfo):

@@ -60,8 +60,21 @@ class Settings(BaseSettings):
         description="Jobs waiting for a worker before POST /plan answers 503 queue_full.",
     )
     retry_after_s: int = Field(1, ge=1, description="Retry-After seconds sent with 503 queue_full.")
-    max_cells: int = Field(1_000_000, ge=4, description="Largest map accepted, in cells (W x H).")
-    max_body_bytes: int = Field(8 * 1024 * 1024, ge=1024, description="Largest request body accepted, in bytes.")
+    max_cells: int = Field(4096 * 4096, ge=4, description="Largest map accepted, in cells (W x H).")
+    max_body_bytes: int = Field(
+        32 * 1024 * 1024, ge=1024, description="Largest request body accepted, in bytes (as sent, compressed or not)."
+    )
+    # Large maps (issue 8): compressed bodies and the per-worker map cache.
+    max_inflated_bytes: int = Field(
+        256 * 1024 * 1024,
+        ge=1024,
+        description="Largest request body after inflating `Content-Encoding: gzip`, in bytes (past it: 413).",
+    )
+    map_cache_mb: float = Field(
+        1024.0,
+        gt=0,
+        description="Memory each worker process may spend on cached maps and their geometry, in megabytes.",
+    )
     default_timeout_s: float = Field(10.0, gt=0, description="Planning timeout when a request gives none.")
     max_timeout_s: float = Field(120.0, gt=0, description="Largest planning timeout a request may ask for.")
     default_wait_s: float = Field(10.0, ge=0, description="How long POST /plan waits for the job by default.")

@@ -16,6 +16,7 @@ import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
 
+import numpy as np
 from sqlalchemy import (
     Connection,
     Engine,
@@ -28,7 +29,7 @@ from sqlalchemy import (
     update,
 )
 
-from .maps import PackedMap
+from .maps import Frame, PackedMap
 from .models import ACTIVE, JobRow, JobStatus, MapRow, utcnow
 
 __all__ = ["Store", "Writer"]
@@ -179,6 +180,7 @@ def _insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
         "blocked_cells": pm.blocked_cells,
         "cells": pm.cells,
         "created_at": utcnow(),
+        **_frame_columns(pm),
     }
     name = conn.dialect.name
     if name in ("sqlite", "postgresql"):
@@ -195,6 +197,41 @@ def _insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
         return False
     conn.execute(insert(MAPS).values(**values))
     return True
+
+
+def _frame_columns(pm: PackedMap) -> dict[str, Any]:
+    """The map row's frame, unknown-cell and source columns (issue 8)."""
+    f = pm.frame
+    return {
+        "resolution": None if f is None else f.resolution,
+        "origin_x": None if f is None else f.origin[0],
+        "origin_y": None if f is None else f.origin[1],
+        "origin_yaw": None if f is None else f.origin[2],
+        "unknown_cells": pm.unknown,
+        "source": pm.source,
+    }
+
+
+def packed_of_row(row: Mapping[str, Any]) -> PackedMap:
+    """A map row back to its :class:`PackedMap` (old rows: no frame, every cell known)."""
+    res = row.get("resolution")
+    frame = None if res is None else Frame(res, (row["origin_x"], row["origin_y"], row["origin_yaw"]))
+    unknown = row.get("unknown_cells")
+    n_unknown = 0
+    if unknown is not None:
+        unknown = bytes(unknown)
+        n_unknown = int(np.unpackbits(np.frombuffer(unknown, dtype=np.uint8), count=row["width"] * row["height"]).sum())
+    return PackedMap(
+        row["id"],
+        row["width"],
+        row["height"],
+        bytes(row["cells"]),
+        row["blocked_cells"],
+        frame,
+        unknown,
+        n_unknown,
+        row.get("source"),
+    )
 
 
 def _job_row(conn: Connection, job_id: str) -> dict[str, Any] | None:
@@ -335,13 +372,7 @@ class Store:
             row = conn.execute(select(MAPS).where(MAPS.c.id == map_id)).mappings().first()
         if row is None:
             return None
-        return PackedMap(
-            row["id"],
-            row["width"],
-            row["height"],
-            bytes(row["cells"]),
-            row["blocked_cells"],
-        ), row["created_at"]
+        return packed_of_row(row), row["created_at"]
 
     def find_map(self, map_id: str) -> PackedMap | None:
         found = self.get_map(map_id)

@@ -13,8 +13,7 @@ import os
 import signal
 import sys
 import time
-from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -29,6 +28,7 @@ from planners import (
 )
 
 from .jobspec import JobSpec, Outcome
+from .mapcache import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from .maps import unpack
 
 __all__ = ["MapLRU", "ProblemCache", "outcome_of", "run_spec", "warm_up", "worker_main"]
@@ -36,61 +36,51 @@ __all__ = ["MapLRU", "ProblemCache", "outcome_of", "run_spec", "warm_up", "worke
 log = logging.getLogger("gridplan.worker")
 
 
-class MapLRU:
+class MapLRU(BudgetLRU):
     """Which map ids a worker holds. The parent and the worker apply the same calls in
-    the same order, so the parent knows, without asking, when to send a map's cells."""
+    the same order, so the parent knows, without asking, when to send a map's cells.
+    Bounded in entries and in megabytes (the grids' share of ``GRIDPLAN_MAP_CACHE_MB``)."""
 
-    def __init__(self, capacity: int) -> None:
-        self.capacity = capacity
-        self._ids: OrderedDict[str, None] = OrderedDict()
+    def __init__(self, capacity: int, budget_mb: float | None = None) -> None:
+        super().__init__(capacity, None if budget_mb is None else budget_mb * 2**20 * GRID_SHARE)
 
-    def touch(self, map_id: str) -> tuple[bool, str | None]:
-        """Use ``map_id``: returns (was it missing, the id evicted to make room or None)."""
-        if map_id in self._ids:
-            self._ids.move_to_end(map_id)
-            return False, None
-        self._ids[map_id] = None
-        evicted = None
-        if len(self._ids) > self.capacity:
-            evicted, _ = self._ids.popitem(last=False)
-        return True, evicted
+    def touch(self, map_id: Hashable, cells: int = 0) -> tuple[bool, list[Hashable]]:  # type: ignore[override]
+        """Use ``map_id`` (a map of ``cells`` cells): (was it missing, the ids evicted to make room)."""
+        return super().touch(map_id, grid_bytes(cells, 1))
 
 
 class ProblemCache:
     """Grids by map id, and validated problems (with their geometry) by (map id, clearance)."""
 
-    def __init__(self, capacity: int) -> None:
-        self.lru = MapLRU(capacity)
+    def __init__(self, capacity: int, budget_mb: float | None = None) -> None:
+        self.lru = MapLRU(capacity, budget_mb)
         self._grids: dict[str, Any] = {}
-        self._problems: OrderedDict[tuple[str, float], Problem] = OrderedDict()
-        self._capacity = capacity
+        self._problems: dict[tuple[str, float], Problem] = {}
+        self._problem_lru = BudgetLRU(capacity, None if budget_mb is None else budget_mb * 2**20 * (1 - GRID_SHARE))
 
     def add_or_touch(self, map_id: str, packed: tuple[int, int, bytes] | None) -> None:
-        missing, evicted = self.lru.touch(map_id)
-        if evicted is not None:
-            self._grids.pop(evicted, None)
+        grid = self._grids.get(map_id)
+        cells = packed[0] * packed[1] if packed is not None else (0 if grid is None else grid.size)
+        missing, evicted = self.lru.touch(map_id, cells)
+        for old in evicted:
+            self._grids.pop(str(old), None)
         if missing:
             if packed is None:
                 raise RuntimeError(f"map {map_id} was not sent to this worker")  # a bug: the LRUs diverged
-            width, height, cells = packed
-            self._grids[map_id] = unpack(width, height, cells)
+            width, height, cells_bytes = packed
+            self._grids[map_id] = unpack(width, height, cells_bytes)
 
     def problem(self, spec: JobSpec) -> Problem:
         key = (spec.map_id, float(spec.clearance))
         base = self._problems.get(key)
         if base is None:
-            base = Problem.create(
-                self._grids[spec.map_id],
-                spec.start,
-                spec.goal,
-                spec.clearance,
-                max_cells=None,
-            )
+            grid = self._grids[spec.map_id]
+            base = Problem.create(grid, spec.start, spec.goal, spec.clearance, max_cells=None)
             self._problems[key] = base
-            if len(self._problems) > self._capacity:
-                self._problems.popitem(last=False)
+            for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
+                self._problems.pop(old, None)  # type: ignore[call-overload]
             return base
-        self._problems.move_to_end(key)
+        self._problem_lru.touch(key)
         return base.with_endpoints(spec.start, spec.goal)
 
 
@@ -184,7 +174,7 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
         available = list(preloaded.AVAILABLE)
     else:
         available = warm_up() if options.get("warmup", True) else []
-    problems = ProblemCache(int(options.get("map_cache_size", 64)))
+    problems = ProblemCache(int(options.get("map_cache_size", 64)), options.get("map_cache_mb"))
     conn.send(("ready", os.getpid(), available))
     while True:
         try:

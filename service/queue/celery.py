@@ -107,7 +107,7 @@ class WorkerRuntime:
         if self._problems is None:
             from ..worker import ProblemCache
 
-            self._problems = ProblemCache(self.settings.map_cache_size)
+            self._problems = ProblemCache(self.settings.map_cache_size, self.settings.map_cache_mb)
         return self._problems
 
     def claim(self, job_id: str) -> dict[str, Any] | None:

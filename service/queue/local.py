@@ -104,6 +104,7 @@ class LocalQueue(JobQueue):
         options = {
             "warmup": self.settings.warmup,
             "map_cache_size": self.settings.map_cache_size,
+            "map_cache_mb": self.settings.map_cache_mb,
             "log_level": self.settings.log_level,
         }
         proc = self._ctx.Process(
@@ -114,7 +115,7 @@ class LocalQueue(JobQueue):
         )
         proc.start()
         child.close()
-        w = _Worker(proc, parent, cancel_seq, MapLRU(self.settings.map_cache_size))
+        w = _Worker(proc, parent, cancel_seq, MapLRU(self.settings.map_cache_size, self.settings.map_cache_mb))
         self._workers.append(w)
         self._loop.add_reader(parent.fileno(), self._on_message, w)
         self._loop.add_reader(proc.sentinel, self._on_exit, w)
@@ -155,7 +156,7 @@ class LocalQueue(JobQueue):
         assert self._loop is not None
         self._seq += 1
         seq = self._seq
-        missing, _ = w.lru.touch(spec.map_id)
+        missing, _ = w.lru.touch(spec.map_id, packed.width * packed.height)
         cells = (packed.width, packed.height, packed.cells) if missing else None
         started = utcnow()  # before the send: the woken worker may run before this process does
         try:

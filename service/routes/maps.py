@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+import dataclasses
+from typing import Annotated, Any
 
 from fastapi import APIRouter, File, Form, Path, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
@@ -11,15 +12,32 @@ from planners.formats import MapData
 
 from ..deps import CatalogDep, StateDep, StoreDep
 from ..errors import NotFound
-from ..mapformats import AXES_FRAMELESS, axes_of, decode, decode_upload
-from ..maps import unpack
+from ..mapformats import decode, decode_upload, pack_data
+from ..maps import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
 from ..openapi import problem_responses
 from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, PresetInfo
 from .responses import json_response
 
 router = APIRouter(tags=["maps"])
 
-MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-256 of its grid.")]
+MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-256 of its grid, unknown cells and frame.")]
+
+
+def map_info(packed: PackedMap, created_at: Any) -> MapInfo:
+    """What GET /maps/{id} and POST /maps say about a map (its frame included)."""
+    f = packed.frame
+    return MapInfo(
+        id=packed.id,
+        width=packed.width,
+        height=packed.height,
+        blocked_cells=packed.blocked_cells,
+        created_at=created_at,
+        resolution=None if f is None else f.resolution,
+        origin=None if f is None else list(f.origin),
+        axes=AXES_FRAMELESS if f is None else AXES_Y_UP,
+        unknown_cells=packed.unknown_cells,
+        source=packed.source,
+    )
 
 
 @router.post(
@@ -43,27 +61,22 @@ MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-25
 async def post_map(body: MapCreateBody, state: StateDep) -> Response:
     if isinstance(body, FormatMap):
         data = await run_in_threadpool(decode, body, state.settings.max_cells)
-    else:
-        assert isinstance(body, MapCreate)
-        data = None
-    return await _store(body.grid if data is None else data.grid, data, state)
+        return await _store(data, state)
+    assert isinstance(body, MapCreate)
+    packed, _ = await run_in_threadpool(state.catalog.inline, body.grid)
+    return await _store_packed(dataclasses.replace(packed, source="grid"), state)
 
 
-async def _store(grid: object, data: MapData | None, state: StateDep) -> Response:
-    catalog, store = state.catalog, state.store
-    packed, _ = await run_in_threadpool(catalog.inline, grid)
-    created, created_at = await store.insert_map(packed)
-    catalog.mark_persisted(packed.id)
-    info = MapInfo(
-        id=packed.id,
-        width=packed.width,
-        height=packed.height,
-        blocked_cells=packed.blocked_cells,
-        created_at=created_at,
-        resolution=None if data is None else data.resolution,
-        origin=None if data is None or data.origin is None else list(data.origin),
-        axes=AXES_FRAMELESS if data is None else axes_of(data),
-    )
+async def _store(data: MapData, state: StateDep) -> Response:
+    packed = await run_in_threadpool(pack_data, data)
+    state.catalog.remember(packed)
+    return await _store_packed(packed, state)
+
+
+async def _store_packed(packed: PackedMap, state: StateDep) -> Response:
+    created, created_at = await state.store.insert_map(packed)
+    state.catalog.mark_persisted(packed.id)
+    info = map_info(packed, created_at)
     return json_response(info, 201 if created else 200, {"Location": f"/maps/{packed.id}"})
 
 
@@ -107,14 +120,15 @@ async def upload_map(
             max_cells=state.settings.max_cells,
         )
     )
-    return await _store(data.grid, data, state)
+    return await _store(data, state)
 
 
 @router.get(
     "/maps/{map_id}",
     response_model=MapDetail,
     summary="Get a map",
-    description="The stored grid and its size.",
+    description="The stored grid, its size, and its world frame: `resolution` and `origin` `[x, y, yaw]` (both "
+    "null for a map without a frame).",
     responses=problem_responses(404, 422),
 )
 async def get_map(map_id: MapId, store: StoreDep) -> Response:
@@ -123,16 +137,7 @@ async def get_map(map_id: MapId, store: StoreDep) -> Response:
         raise NotFound(f"no map with id {map_id!r}")
     packed, created_at = found
     grid = unpack(packed.width, packed.height, packed.cells).astype(int).tolist()
-    return json_response(
-        MapDetail(
-            id=packed.id,
-            width=packed.width,
-            height=packed.height,
-            blocked_cells=packed.blocked_cells,
-            created_at=created_at,
-            grid=grid,
-        )
-    )
+    return json_response(MapDetail(**map_info(packed, created_at).model_dump(), grid=grid))
 
 
 def _preset_info(name: str, catalog: CatalogDep) -> PresetInfo:

@@ -70,6 +70,7 @@ async def enqueue(state: Any, intake: Intake) -> dict[str, Any]:
     spec = intake.spec
     with state.queue.reserve() as slot:
         row = new_job_row(spec, intake.preset, utcnow(), intake.frame)
+        row["request"] = intake.request  # issue 8: units, endpoints and tolerances as sent
         new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
         await state.store.insert_job(row, new_map)
         state.catalog.mark_persisted(spec.map_id)

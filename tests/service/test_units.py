@@ -74,11 +74,24 @@ def test_map_encoding_is_canonical() -> None:
 
 def test_map_lru_evicts_oldest_and_reports_misses() -> None:
     lru = MapLRU(2)
-    assert lru.touch("a") == (True, None)
-    assert lru.touch("b") == (True, None)
-    assert lru.touch("a") == (False, None)  # a is now the newest
-    assert lru.touch("c") == (True, "b")
-    assert lru.touch("b") == (True, "a")
+    assert lru.touch("a") == (True, [])
+    assert lru.touch("b") == (True, [])
+    assert lru.touch("a") == (False, [])  # a is now the newest
+    assert lru.touch("c") == (True, ["b"])
+    assert lru.touch("b") == (True, ["a"])
+
+
+def test_map_cache_is_bounded_in_megabytes() -> None:
+    # 1 MB budget, grids get GRID_SHARE = 1/8 of it: 131072 bytes; a 100x100 map costs
+    # 10000 + 1250 bytes (bool grid + packed bits), so 11 fit and the 12th evicts the oldest.
+    lru = MapLRU(1000, budget_mb=1.0)
+    for i in range(11):
+        assert lru.touch(f"m{i}", 100 * 100) == (True, [])
+    assert lru.total_bytes == 11 * 11250
+    assert lru.touch("m11", 100 * 100) == (True, ["m0"])
+    # a map over the whole budget evicts everything else but stays (its job needs it)
+    missing, evicted = lru.touch("huge", 4096 * 4096)
+    assert missing and len(evicted) == 11 and "huge" in lru and len(lru) == 1
 
 
 def test_settings_refuse_inconsistent_limits(monkeypatch: pytest.MonkeyPatch) -> None:

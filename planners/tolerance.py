@@ -1,0 +1,145 @@
+"""Nearest feasible point to a blocked start or goal (Nav2's ``tolerance``), exactly.
+
+Under DESIGN.md §1 the free space is the union of the *closed* free elementary
+rectangles of :class:`~planners.geometry.Geometry` (the cells of the non-uniform grid
+cut by the dilated obstacles' edges), minus the pinch points where two free rectangles
+meet only at a corner. So the nearest feasible point to ``p`` is the projection of ``p``
+onto the nearest free rectangle (a clip per axis); only when that projection is a pinch
+point is the infimum not attained, and the point is nudged ``NUDGE`` into the rectangle.
+No cell search: distances are exact Euclidean distances in cell units.
+
+The search runs in square windows around ``p`` that double until the nearest free
+rectangle found lies inside the window (every rectangle outside is farther), so a goal
+next to free space costs a few rectangles even on a 16 M-cell map.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .geometry import TOL, Geometry
+
+__all__ = ["NUDGE", "Nearest", "blocking_cells", "nearest_feasible"]
+
+NUDGE = 1e-6
+"""How far into a free rectangle a pinch-point projection is moved (10 x the tolerance)."""
+
+
+@dataclass(frozen=True)
+class Nearest:
+    """The nearest feasible point and its Euclidean distance from the query point (cell units)."""
+
+    point: tuple[float, float]
+    distance: float
+
+
+def _window(lines: NDArray[np.float64], lo: float, hi: float) -> tuple[int, int]:
+    """Indices ``a..b`` (inclusive) of the elementary intervals ``[lines[i-1], lines[i]]`` meeting ``[lo, hi]``."""
+    a = max(1, int(np.searchsorted(lines, lo, side="left")))
+    b = min(len(lines) - 1, int(np.searchsorted(lines, hi, side="right")))
+    return a, b
+
+
+def nearest_feasible(
+    geo: Geometry,
+    point: tuple[float, float],
+    *,
+    component: int | None = None,
+) -> Nearest | None:
+    """The feasible point nearest to ``point``, or None when the map has none.
+
+    ``component`` (a label of ``geo.component``) restricts the answer to the free space
+    connected to it, e.g. the goal nearest to what the start can reach.
+    """
+    px, py = float(point[0]), float(point[1])
+    xs, ys, cov = geo.xs, geo.ys, geo.covered
+    if len(xs) < 2 or len(ys) < 2:
+        return None
+    labels = geo._labels if component is not None else None  # noqa: SLF001 - same package
+    x_span = max(px - xs[0], xs[-1] - px, 0.0)
+    y_span = max(py - ys[0], ys[-1] - py, 0.0)
+    whole = max(x_span, y_span)
+    r = 2.0
+    while True:
+        i0, i1 = _window(xs, px - r, px + r)
+        j0, j1 = _window(ys, py - r, py + r)
+        found = _nearest_in(geo, px, py, i0, i1, j0, j1, cov, labels, component)
+        if found is not None and found.distance <= r:
+            return found
+        if r >= whole:
+            return found  # the window holds the whole map
+        r *= 2.0
+
+
+def _nearest_in(
+    geo: Geometry,
+    px: float,
+    py: float,
+    i0: int,
+    i1: int,
+    j0: int,
+    j1: int,
+    cov: NDArray[np.bool_],
+    labels: NDArray[np.int32] | None,
+    component: int | None,
+) -> Nearest | None:
+    if i0 > i1 or j0 > j1:
+        return None
+    xs, ys = geo.xs, geo.ys
+    free = ~cov[j0 : j1 + 1, i0 : i1 + 1]
+    if labels is not None:
+        free &= labels[j0 : j1 + 1, i0 : i1 + 1] == component
+    if not free.any():
+        return None
+    x0, x1 = xs[i0 - 1 : i1], xs[i0 : i1 + 1]
+    y0, y1 = ys[j0 - 1 : j1], ys[j0 : j1 + 1]
+    dx = np.maximum(np.maximum(x0 - px, px - x1), 0.0)
+    dy = np.maximum(np.maximum(y0 - py, py - y1), 0.0)
+    d2 = np.where(free, dy[:, None] ** 2 + dx[None, :] ** 2, np.inf)
+    flat = d2.ravel()
+    k = min(8, flat.size)
+    order = np.argpartition(flat, k - 1)[:k]
+    order = order[np.argsort(flat[order], kind="stable")]
+    for idx in order:
+        if not math.isfinite(flat[idx]):
+            break
+        jj, ii = divmod(int(idx), free.shape[1])
+        rect = (x0[ii], x1[ii], y0[jj], y1[jj])
+        q = _project(geo, px, py, rect)
+        if q is not None:
+            return Nearest(q, math.hypot(q[0] - px, q[1] - py))
+    return None  # pragma: no cover - eight pinched rectangles in a row
+
+
+def _project(
+    geo: Geometry, px: float, py: float, rect: tuple[float, float, float, float]
+) -> tuple[float, float] | None:
+    """``p`` clipped into the closed rectangle; nudged off a pinch point; None if still blocked."""
+    ax, bx, ay, by = rect
+    q = (float(min(max(px, ax), bx)), float(min(max(py, ay), by)))
+    if geo.points_free(np.array([q]))[0]:
+        return q
+    cx, cy = (ax + bx) / 2, (ay + by) / 2
+    q = (q[0] + math.copysign(NUDGE, cx - q[0]), q[1] + math.copysign(NUDGE, cy - q[1]))
+    return q if geo.points_free(np.array([q]))[0] else None
+
+
+def blocking_cells(grid: NDArray[np.bool_], clearance: float, point: tuple[float, float]) -> NDArray[np.intp]:
+    """The blocked cells ``(x, y)`` whose squares dilated by ``clearance`` hold ``point`` (boundary included).
+
+    What a message names as the reason a point is blocked (empty when only the map's
+    shrunk bounds or a pinch point refuse it).
+    """
+    h, w = grid.shape
+    reach = 0.5 + clearance + TOL
+    px, py = float(point[0]), float(point[1])
+    xa, xb = max(0, math.ceil(px - reach)), min(w - 1, math.floor(px + reach))
+    ya, yb = max(0, math.ceil(py - reach)), min(h - 1, math.floor(py + reach))
+    if xa > xb or ya > yb:
+        return np.zeros((0, 2), dtype=np.intp)
+    jj, ii = np.nonzero(grid[ya : yb + 1, xa : xb + 1])
+    return np.column_stack((ii + xa, jj + ya)).astype(np.intp)

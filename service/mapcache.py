@@ -1,0 +1,71 @@
+"""A least-recently-used set of keys bounded in bytes (and in entries), for worker map caches.
+
+A worker keeps grids (and problems with their geometry) warm by map id. Counting
+entries says nothing about memory: 64 paper maps are kilobytes, two 4096 x 4096 maps
+with their geometry are most of a gigabyte. So each key has a cost in bytes and the
+oldest keys are dropped until the total fits ``budget_bytes``; the newest key always
+stays, even alone over budget (a job needs its own map).
+
+The cost is computed from the map's size alone (:func:`grid_bytes`,
+:func:`problem_bytes`), so the pool's parent process and the worker reach the same
+evictions without talking: the parent knows, without asking, when to send a map again.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Hashable
+
+__all__ = ["GEOMETRY_BYTES_PER_CELL", "GRID_SHARE", "BudgetLRU", "grid_bytes", "problem_bytes"]
+
+GEOMETRY_BYTES_PER_CELL = 24
+"""A problem's geometry per grid cell, upper estimate: with a clearance the elementary-rectangle
+grid has about 4 rectangles per cell (1 byte covered + 4 bytes component label each)."""
+
+GRID_SHARE = 0.125
+"""The share of a worker's budget spent on grids (1 byte a cell); the rest holds problems."""
+
+
+def grid_bytes(width: int, height: int) -> int:
+    """Memory of a cached bool grid (plus its packed copy in flight)."""
+    return width * height + (width * height + 7) // 8
+
+
+def problem_bytes(width: int, height: int) -> int:
+    """Memory of a cached problem with its geometry (see :data:`GEOMETRY_BYTES_PER_CELL`)."""
+    return width * height * GEOMETRY_BYTES_PER_CELL
+
+
+class BudgetLRU:
+    """Which keys a cache holds, oldest first out, within ``capacity`` entries and ``budget_bytes``."""
+
+    def __init__(self, capacity: int, budget_bytes: float | None = None) -> None:
+        self.capacity = capacity
+        self.budget_bytes = float("inf") if budget_bytes is None else float(budget_bytes)
+        self._cost: OrderedDict[Hashable, int] = OrderedDict()
+        self.total_bytes = 0
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._cost
+
+    def __len__(self) -> int:
+        return len(self._cost)
+
+    def touch(self, key: Hashable, nbytes: int = 0) -> tuple[bool, list[Hashable]]:
+        """Use ``key`` (costing ``nbytes`` when new): (was it missing, the keys evicted to make room)."""
+        if key in self._cost:
+            self._cost.move_to_end(key)
+            return False, []
+        self._cost[key] = nbytes
+        self.total_bytes += nbytes
+        evicted: list[Hashable] = []
+        while len(self._cost) > 1 and (len(self._cost) > self.capacity or self.total_bytes > self.budget_bytes):
+            old, cost = self._cost.popitem(last=False)
+            self.total_bytes -= cost
+            evicted.append(old)
+        return True, evicted
+
+    def discard(self, key: Hashable) -> None:
+        cost = self._cost.pop(key, None)
+        if cost is not None:
+            self.total_bytes -= cost
