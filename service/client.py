@@ -1,0 +1,305 @@
+"""A Python client for gridplan, sync (:class:`Client`) and async (:class:`AsyncClient`), on httpx.
+
+Requests and answers are the service's own pydantic schemas (:mod:`service.schemas`),
+so a client and a server of one version cannot disagree about a field. Every refusal
+is raised as a :class:`GridplanError` subclass carrying the problem+json ``code``::
+
+    from service.client import Client
+
+    with Client("http://127.0.0.1:8000") as gp:
+        info = gp.upload_ros_map("maps/warehouse.yaml")
+        job = gp.plan({"map": {"id": info.id}, "units": "metres", "start": [0, 0], "goal": [5, 2],
+                       "clearance": 0.2, "goal_tolerance": 0.3, "algorithm": "thetastar"})
+        job.result.world_path, job.result.length_m
+
+Large JSON bodies are sent gzip-compressed (``Content-Encoding: gzip``). The transport
+is passed in (``transport=httpx.ASGITransport(app)`` or ``httpx.MockTransport``), so
+tests can swap it instead of patching.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import gzip
+import json
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import httpx
+import yaml
+
+from .schemas import Job, MapDetail, MapInfo, PlanRequest
+
+__all__ = [
+    "AsyncClient",
+    "BadRequest",
+    "Client",
+    "ClosedEnvironment",
+    "GridplanError",
+    "JobFailed",
+    "NotFound",
+    "QueueFull",
+    "TooLarge",
+    "WaitTimeout",
+]
+
+TERMINAL = frozenset({"succeeded", "failed", "cancelled"})
+GZIP_MIN_BYTES = 64 * 1024
+
+
+class GridplanError(Exception):
+    """A refusal by the service: ``status``, the stable ``code``, ``detail`` and the whole ``problem`` body."""
+
+    def __init__(self, status: int, code: str, detail: str, problem: Mapping[str, Any] | None = None) -> None:
+        super().__init__(f"{status} {code}: {detail}")
+        self.status, self.code, self.detail = status, code, detail
+        self.problem: dict[str, Any] = dict(problem or {})
+
+    @property
+    def details(self) -> dict[str, Any]:
+        """The problem's ``details`` member (e.g. ``nearest_feasible_distance``, ``world_bounds``)."""
+        return dict(self.problem.get("details") or {})
+
+
+class BadRequest(GridplanError):
+    """400/422: the input was refused (``invalid_map``, ``goal_blocked``, ``no_map_frame``, ...)."""
+
+
+class ClosedEnvironment(BadRequest):
+    """422 ``closed_environment``: no feasible path; ``job_id`` names the stored job."""
+
+    @property
+    def job_id(self) -> str | None:
+        return self.problem.get("job_id")
+
+
+class NotFound(GridplanError):
+    """404: no such job, map or preset."""
+
+
+class TooLarge(GridplanError):
+    """413: ``map_too_large`` or ``body_too_large``."""
+
+
+class QueueFull(GridplanError):
+    """503 ``queue_full`` (retry after ``retry_after_s``) or ``not_ready``."""
+
+    @property
+    def retry_after_s(self) -> float | None:
+        value = self.problem.get("retry_after_s")
+        return None if value is None else float(value)
+
+
+class JobFailed(GridplanError):
+    """:meth:`Client.wait` on a job that ended ``failed`` or ``cancelled``; ``job`` holds it."""
+
+    def __init__(self, job: Job) -> None:
+        code = job.error.code if job.error else job.status
+        super().__init__(200, code, job.error.message if job.error else job.status)
+        self.job = job
+
+
+class WaitTimeout(TimeoutError):
+    """:meth:`Client.wait` gave up before the job finished."""
+
+
+def _error(resp: httpx.Response) -> GridplanError:
+    try:
+        body = resp.json()
+    except ValueError:
+        body = {}
+    if not isinstance(body, dict):
+        body = {}
+    code = str(body.get("code") or f"http_{resp.status_code}")
+    detail = str(body.get("detail") or resp.reason_phrase)
+    status = resp.status_code
+    if code == "closed_environment":
+        cls: type[GridplanError] = ClosedEnvironment
+    elif status == 404:
+        cls = NotFound
+    elif status == 413:
+        cls = TooLarge
+    elif status == 503:
+        cls = QueueFull
+    elif 400 <= status < 500:
+        cls = BadRequest
+    else:
+        cls = GridplanError
+    return cls(status, code, detail, body)
+
+
+def _checked(resp: httpx.Response) -> httpx.Response:
+    if resp.status_code >= 400:
+        raise _error(resp)
+    return resp
+
+
+def _plan_body(request: PlanRequest | Mapping[str, Any]) -> dict[str, Any]:
+    """A typed request as JSON; a plain mapping goes as it is (the server validates it, and
+    its refusal comes back as a typed error with its code)."""
+    if isinstance(request, PlanRequest):
+        return request.model_dump(mode="json", exclude_defaults=True)
+    return dict(request)
+
+
+def _encoded(body: Any, gzip_min_bytes: int) -> tuple[bytes, dict[str, str]]:
+    raw = json.dumps(body, separators=(",", ":")).encode()
+    headers = {"Content-Type": "application/json"}
+    if len(raw) >= gzip_min_bytes:
+        raw = gzip.compress(raw, compresslevel=6)
+        headers["Content-Encoding"] = "gzip"
+    return raw, headers
+
+
+def _ros_files(yaml_path: str | Path) -> dict[str, tuple[str, bytes]]:
+    """The YAML and the image it names (relative to the YAML's folder), as multipart parts."""
+    path = Path(yaml_path)
+    text = path.read_bytes()
+    meta = yaml.safe_load(text)
+    image = meta.get("image") if isinstance(meta, dict) else None
+    if not isinstance(image, str):
+        raise ValueError(f"{path}: the YAML names no 'image'")
+    img = Path(image) if Path(image).is_absolute() else path.parent / image
+    return {"yaml": (path.name, text), "image": (img.name, img.read_bytes())}
+
+
+def _job_id(job: Job | str) -> str:
+    return job.id if isinstance(job, Job) else job
+
+
+class Client:
+    """Blocking client; use as a context manager (or call :meth:`close`)."""
+
+    def __init__(
+        self,
+        base_url: str = "http://127.0.0.1:8000",
+        *,
+        timeout: float = 60.0,
+        gzip_min_bytes: int = GZIP_MIN_BYTES,
+        transport: httpx.BaseTransport | None = None,
+        headers: Mapping[str, str] | None = None,
+    ) -> None:
+        self._http = httpx.Client(base_url=base_url, timeout=timeout, transport=transport, headers=headers)
+        self.gzip_min_bytes = gzip_min_bytes
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._http.close()
+
+    def plan(self, request: PlanRequest | Mapping[str, Any], *, wait: float | None = None) -> Job:
+        """POST /plan and wait up to ``wait`` s (server default 10): the job, finished or not yet."""
+        content, headers = _encoded(_plan_body(request), self.gzip_min_bytes)
+        params = {} if wait is None else {"wait": wait}
+        resp = _checked(self._http.post("/plan", content=content, headers=headers, params=params))
+        return Job.model_validate(resp.json())
+
+    def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
+        """POST /plan?wait=0: the job as accepted (``queued``); follow it with :meth:`wait`."""
+        return self.plan(request, wait=0)
+
+    def job(self, job: Job | str) -> Job:
+        return Job.model_validate(_checked(self._http.get(f"/jobs/{_job_id(job)}")).json())
+
+    def wait(self, job: Job | str, *, timeout: float = 60.0, poll_s: float = 0.05, check: bool = True) -> Job:
+        """Poll until the job is terminal; ``check`` raises :class:`JobFailed` unless it succeeded."""
+        deadline = time.monotonic() + timeout
+        while True:
+            found = self.job(job)
+            if found.status in TERMINAL:
+                if check and found.status != "succeeded":
+                    raise JobFailed(found)
+                return found
+            if time.monotonic() > deadline:
+                raise WaitTimeout(f"job {found.id} still {found.status} after {timeout} s")
+            time.sleep(poll_s)
+
+    def cancel(self, job: Job | str) -> Job:
+        """DELETE /jobs/{id}: the cancelled job (``job_finished`` if it had already ended)."""
+        return Job.model_validate(_checked(self._http.delete(f"/jobs/{_job_id(job)}")).json())
+
+    def upload_map(self, body: Mapping[str, Any]) -> MapInfo:
+        """POST /maps with a ``grid`` or ``format`` body (gzip-compressed when large)."""
+        content, headers = _encoded(dict(body), self.gzip_min_bytes)
+        return MapInfo.model_validate(_checked(self._http.post("/maps", content=content, headers=headers)).json())
+
+    def upload_ros_map(self, yaml_path: str | Path, **form: Any) -> MapInfo:
+        """A ROS map_server YAML and its image: POST /maps/upload; the map keeps its frame."""
+        data = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in form.items()}
+        resp = self._http.post("/maps/upload", files=_ros_files(yaml_path), data=data)
+        return MapInfo.model_validate(_checked(resp).json())
+
+    def map(self, map_id: str) -> MapDetail:
+        return MapDetail.model_validate(_checked(self._http.get(f"/maps/{map_id}")).json())
+
+
+class AsyncClient:
+    """The same as :class:`Client`, for asyncio."""
+
+    def __init__(
+        self,
+        base_url: str = "http://127.0.0.1:8000",
+        *,
+        timeout: float = 60.0,
+        gzip_min_bytes: int = GZIP_MIN_BYTES,
+        transport: httpx.AsyncBaseTransport | None = None,
+        headers: Mapping[str, str] | None = None,
+    ) -> None:
+        self._http = httpx.AsyncClient(base_url=base_url, timeout=timeout, transport=transport, headers=headers)
+        self.gzip_min_bytes = gzip_min_bytes
+
+    async def __aenter__(self) -> AsyncClient:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.aclose()
+
+    async def aclose(self) -> None:
+        await self._http.aclose()
+
+    async def plan(self, request: PlanRequest | Mapping[str, Any], *, wait: float | None = None) -> Job:
+        content, headers = _encoded(_plan_body(request), self.gzip_min_bytes)
+        params = {} if wait is None else {"wait": wait}
+        resp = _checked(await self._http.post("/plan", content=content, headers=headers, params=params))
+        return Job.model_validate(resp.json())
+
+    async def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
+        return await self.plan(request, wait=0)
+
+    async def job(self, job: Job | str) -> Job:
+        return Job.model_validate(_checked(await self._http.get(f"/jobs/{_job_id(job)}")).json())
+
+    async def wait(self, job: Job | str, *, timeout: float = 60.0, poll_s: float = 0.05, check: bool = True) -> Job:
+        deadline = time.monotonic() + timeout
+        while True:
+            found = await self.job(job)
+            if found.status in TERMINAL:
+                if check and found.status != "succeeded":
+                    raise JobFailed(found)
+                return found
+            if time.monotonic() > deadline:
+                raise WaitTimeout(f"job {found.id} still {found.status} after {timeout} s")
+            await asyncio.sleep(poll_s)
+
+    async def cancel(self, job: Job | str) -> Job:
+        return Job.model_validate(_checked(await self._http.delete(f"/jobs/{_job_id(job)}")).json())
+
+    async def upload_map(self, body: Mapping[str, Any]) -> MapInfo:
+        content, headers = _encoded(dict(body), self.gzip_min_bytes)
+        resp = await self._http.post("/maps", content=content, headers=headers)
+        return MapInfo.model_validate(_checked(resp).json())
+
+    async def upload_ros_map(self, yaml_path: str | Path, **form: Any) -> MapInfo:
+        data = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in form.items()}
+        files = await asyncio.to_thread(_ros_files, yaml_path)
+        resp = await self._http.post("/maps/upload", files=files, data=data)
+        return MapInfo.model_validate(_checked(resp).json())
+
+    async def map(self, map_id: str) -> MapDetail:
+        return MapDetail.model_validate(_checked(await self._http.get(f"/maps/{map_id}")).json())
