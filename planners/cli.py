@@ -3,7 +3,9 @@
 MAP is a JSON file (``{"grid": [[0, 1, ...], ...], "start": [x, y], "goal": [x, y]}``,
 or a ROS ``nav_msgs/OccupancyGrid`` as JSON, bare or as ``"occupancy_grid"``), a ROS
 map_server ``.yaml`` (with the image it names), a PNG/PGM image (dark = blocked), a
-MovingAI ``.map`` file, or a preset name (``paper-env1``, ...). Points are grid cells. Exit status: 0 with a
+MovingAI ``.map`` file, or a preset name (``paper-env1``, ...). Points are grid cells, or with
+``--units metres`` metres in the map frame of a ROS map; maps with a frame also print
+``world_path`` and ``length_m``. Exit status: 0 with a
 path, 1 when planning ends without one (closed environment, deadline, ...), 2 for bad
 input; either way ``error.code`` carries the DESIGN.md §4 code.
 
@@ -27,7 +29,7 @@ from .problem import Problem
 from .registry import ALGORITHMS
 from .termination import Termination
 
-__all__ = ["register", "main", "load_problem"]
+__all__ = ["register", "main", "load_map", "load_problem"]
 
 
 def _point(text: str) -> list[float]:
@@ -50,58 +52,82 @@ def _param(text: str) -> tuple[str, Any]:
         return key, value
 
 
-def load_problem(source: str, start: Sequence[float] | None, goal: Sequence[float] | None, clearance: float) -> Problem:
-    """Build the problem from a preset name, a JSON file or a MovingAI ``.map`` file."""
-    if source in PRESET_NAMES:
-        info = preset_info(source)
-        return Problem.create(info.grid, start or info.start, goal or info.goal, clearance, name=source)
+def load_map(source: str) -> tuple[Any, formats.MapData | None, Any, Any]:
+    """(grid, the map's data when it came in a robot format, file start, file goal) of MAP."""
     path = Path(source)
     if not path.is_file():
         raise InvalidParameter(f"MAP {source!r} is neither a preset ({', '.join(PRESET_NAMES)}) nor a readable file")
     suffix = path.suffix.lower()
-    file_start = file_goal = None
     if suffix in (".png", ".pgm"):
-        grid: Any = formats.parse_image(path.read_bytes()).grid
-        return _with_endpoints(grid, start, goal, clearance, path.name)
+        data = formats.parse_image(path.read_bytes())
+        return data.grid, data, None, None
     if suffix in (".yaml", ".yml"):
-        return _with_endpoints(_ros_yaml(path), start, goal, clearance, path.name)
+        data = _ros_yaml(path)
+        return data.grid, data, None, None
     text = path.read_text(encoding="utf-8", errors="replace")
     if suffix == ".map" or text.startswith("type "):
-        grid = formats.parse_movingai(text).grid
-    else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InvalidMap(f"{source}: not valid JSON ({exc.msg} at line {exc.lineno})") from exc
-        if isinstance(data, dict) and "info" in data and "data" in data:  # a bare nav_msgs/OccupancyGrid
-            data = {"occupancy_grid": data}
-        if isinstance(data, dict) and "occupancy_grid" in data:
-            data = {**data, "grid": formats.parse_occupancy_grid(data["occupancy_grid"]).grid}
-        if not isinstance(data, dict) or "grid" not in data:
-            raise InvalidMap(f"{source}: expected an object with a 'grid' member or a ROS OccupancyGrid")
-        grid, file_start, file_goal = data["grid"], data.get("start"), data.get("goal")
-    return _with_endpoints(grid, start or file_start, goal or file_goal, clearance, path.name)
+        data = formats.parse_movingai(text)
+        return data.grid, data, None, None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidMap(f"{source}: not valid JSON ({exc.msg} at line {exc.lineno})") from exc
+    if isinstance(obj, dict) and "info" in obj and "data" in obj:  # a bare nav_msgs/OccupancyGrid
+        obj = {"occupancy_grid": obj}
+    if isinstance(obj, dict) and "occupancy_grid" in obj:
+        data = formats.parse_occupancy_grid(obj["occupancy_grid"])
+        return data.grid, data, obj.get("start"), obj.get("goal")
+    if not isinstance(obj, dict) or "grid" not in obj:
+        raise InvalidMap(f"{source}: expected an object with a 'grid' member or a ROS OccupancyGrid")
+    return obj["grid"], None, obj.get("start"), obj.get("goal")
 
 
-def _with_endpoints(grid: Any, start: Sequence[float] | None, goal: Sequence[float] | None, clearance: float, name: str) -> Problem:
+def load_problem(
+    source: str,
+    start: Sequence[float] | None,
+    goal: Sequence[float] | None,
+    clearance: float,
+    *,
+    units: str = "cells",
+) -> Problem:
+    """Build the problem from a preset name or a map file; ``units="metres"`` reads start,
+    goal and clearance in the map frame (maps with a frame only)."""
+    return _load(source, start, goal, clearance, units)[0]
+
+
+def _load(
+    source: str, start: Sequence[float] | None, goal: Sequence[float] | None, clearance: float, units: str
+) -> tuple[Problem, formats.MapData | None]:
+    if source in PRESET_NAMES:
+        if units == "metres":
+            raise InvalidParameter(f"--units metres needs a map with a world frame; the preset {source} has none")
+        info = preset_info(source)
+        return Problem.create(info.grid, start or info.start, goal or info.goal, clearance, name=source), None
+    grid, data, file_start, file_goal = load_map(source)
+    start, goal = start or file_start, goal or file_goal
     if start is None or goal is None:
         raise InvalidParameter("start and goal are needed: give --start X,Y and --goal X,Y")
-    return Problem.create(grid, start, goal, clearance, name=name)
+    if units == "metres":
+        if data is None or data.resolution is None or data.origin is None:
+            raise InvalidParameter(f"--units metres needs a map with a world frame (ROS YAML or OccupancyGrid): {source}")
+        start, goal = (tuple(p) for p in formats.world_to_grid([start, goal], data.resolution, data.origin))
+        clearance = clearance / data.resolution
+    return Problem.create(grid, start, goal, clearance, name=Path(source).name), data
 
 
-def _ros_yaml(path: Path) -> Any:
+def _ros_yaml(path: Path) -> formats.MapData:
     """A ROS map_server YAML and the image it names (relative to the YAML's folder)."""
     text = path.read_text(encoding="utf-8", errors="replace")
     meta = formats._load_yaml(text)
     image = meta.get("image")
     if not isinstance(image, str) or not (path.parent / image).is_file():
         raise InvalidMap(f"{path.name}: its 'image' ({image!r}) is not a readable file next to it")
-    return formats.parse_ros_map(text, (path.parent / image).read_bytes()).grid
+    return formats.parse_ros_map(text, (path.parent / image).read_bytes())
 
 
 def _run(args: argparse.Namespace) -> int:
     try:
-        problem = load_problem(args.map, args.start, args.goal, args.clearance)
+        problem, data = _load(args.map, args.start, args.goal, args.clearance, args.units)
         termination = Termination(timeout_s=args.timeout)
         result = plan(
             problem,
@@ -116,8 +142,14 @@ def _run(args: argparse.Namespace) -> int:
         print(json.dumps({"status": "invalid_input", "feasible": False, "length": None, "path": None, "seed": args.seed, "error": exc.to_dict()}))
         return 2
     out = result.to_dict()
+    if data is not None and data.has_frame and result.path is not None:
+        assert data.resolution is not None
+        out["world_path"] = data.to_world(result.path).tolist()
+        out["length_m"] = None if result.length is None else result.length * data.resolution
+        out["frame"] = {"resolution": data.resolution, "origin": list(data.origin or ())}
     if args.no_path:
         out.pop("path")
+        out.pop("world_path", None)
     print(json.dumps(out))
     return 0 if result.ok else 1
 
@@ -132,7 +164,9 @@ def register(subparsers: "argparse._SubParsersAction[argparse.ArgumentParser]") 
     p.add_argument("--algorithm", "-a", choices=ALGORITHMS, default="mpso")
     p.add_argument("--variant", choices=("paper", "enhanced"), default=None, help="for mga and mpso (default enhanced)")
     p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--clearance", type=float, default=0.0, metavar="D")
+    p.add_argument("--clearance", type=float, default=0.0, metavar="D", help="safety distance (robot radius), in --units")
+    p.add_argument("--units", choices=("cells", "metres"), default="cells",
+                   help="metres: --start, --goal and --clearance in the map frame (ROS YAML / OccupancyGrid maps)")
     p.add_argument("--timeout", type=float, default=None, metavar="S", help="planning deadline in seconds")
     p.add_argument("--param", "-p", type=_param, action="append", metavar="NAME=VALUE", help="algorithm parameter (repeatable)")
     p.add_argument("--no-precheck", action="store_true", help="skip the closed-environment pre-check (paper behaviour)")

@@ -96,3 +96,25 @@ def test_ros_yaml_with_its_image(tmp_path):
     (tmp_path / "bad.yaml").write_text("image: nowhere.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n")
     code, out = run(str(tmp_path / "bad.yaml"), "--start", "0,0", "--goal", "2,0")
     assert code == 2 and out["error"]["code"] == "invalid_map"
+
+
+def test_units_metres_on_a_ros_yaml_prints_world_path(tmp_path):
+    from PIL import Image
+
+    img = Image.new("L", (3, 2), 255)
+    img.putpixel((1, 1), 0)  # cell (1, 0) blocked, as above
+    img.save(tmp_path / "m.pgm")
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.1\norigin: [1.0, 2.0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    # cell (0, 0) centre is (1.05, 2.05) m, cell (2, 0) centre (1.25, 2.05) m
+    code, out = run(str(tmp_path / "m.yaml"), "-a", "exact", "--units", "metres", "--start", "1.05,2.05", "--goal", "1.25,2.05")
+    assert code == 0, out
+    assert out["path"][0] == pytest.approx([0, 0]) and out["path"][-1] == pytest.approx([2, 0])
+    assert out["world_path"][0] == pytest.approx([1.05, 2.05]) and out["world_path"][-1] == pytest.approx([1.25, 2.05])
+    assert out["length_m"] == pytest.approx(0.1 * (1 + 2 * 0.5**0.5), abs=1e-7)
+    # a clearance of 0.02 m is 0.2 cells
+    code, out = run(str(tmp_path / "m.yaml"), "-a", "exact", "--units", "metres", "--start", "1.05,2.05",
+                    "--goal", "1.25,2.05", "--clearance", "0.02")
+    assert code == 0, out
+    # metres on a map without a frame is refused
+    code, out = run("paper-env1", "--units", "metres")
+    assert code == 2 and out["error"]["code"] == "invalid_parameter"
