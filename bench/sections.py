@@ -27,6 +27,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.planners", "Planner benchmarks (issue 2)"),
     Provider("bench.service", "Service benchmark: POST /plan throughput and latency (issue 3)"),
     Provider("bench.celery", "Scale-out benchmark: Celery workers vs the local pool (issue 5)"),
+    Provider("bench.rosmaps", "ROS maps and 4096² maps through the service (issue 8)"),
 )
 
 

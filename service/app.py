@@ -95,6 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             store.find_map,
             max_cells=settings.max_cells,
             capacity=settings.map_cache_size,
+            budget_mb=settings.map_cache_mb,
         )
         for packed in await asyncio.to_thread(catalog.load_presets):
             await store.insert_map(packed)

@@ -19,6 +19,7 @@ from planners.presets import PRESET_NAMES, Preset, UnknownPreset, preset_info
 from planners.problem import parse_grid
 
 from .errors import NotFound
+from .mapcache import GEOMETRY_BYTES_PER_CELL
 from .maps import PackedMap, pack, unpack
 
 __all__ = ["Catalog", "PresetEntry"]
@@ -39,10 +40,12 @@ class Catalog:
         *,
         max_cells: int,
         capacity: int = 64,
+        budget_mb: float | None = None,
     ) -> None:
         self._load_map = load_map
         self.max_cells = max_cells
         self._capacity = capacity
+        self._budget_bytes = float("inf") if budget_mb is None else budget_mb * 2**20  # problems' geometry
         self._maps: OrderedDict[str, PackedMap] = OrderedDict()
         self._problems: OrderedDict[tuple[str, float], Problem] = OrderedDict()
         self._persisted: OrderedDict[str, None] = OrderedDict()
@@ -173,6 +176,9 @@ class Catalog:
             problem = Problem.create(grid, start, goal, clearance, max_cells=None)
         with self._lock:
             self._problems[key] = problem
-            while len(self._problems) > self._capacity:
+            while len(self._problems) > 1 and (
+                len(self._problems) > self._capacity
+                or sum(p.grid.size for p in self._problems.values()) * GEOMETRY_BYTES_PER_CELL > self._budget_bytes
+            ):
                 self._problems.popitem(last=False)
         return problem
