@@ -49,8 +49,9 @@ def nearest_feasible(
     point: tuple[float, float],
     *,
     component: int | None = None,
+    max_distance: float = math.inf,
 ) -> Nearest | None:
-    """The feasible point nearest to ``point``, or None when the map has none.
+    """The feasible point nearest to ``point``, or None when none lies within ``max_distance``.
 
     ``component`` (a label of ``geo.component``) restricts the answer to the free space
     connected to it, e.g. the goal nearest to what the start can reach.
@@ -69,9 +70,9 @@ def nearest_feasible(
         j0, j1 = _window(ys, py - r, py + r)
         found = _nearest_in(geo, px, py, i0, i1, j0, j1, cov, labels, component)
         if found is not None and found.distance <= r:
-            return found
-        if r >= whole:
-            return found  # the window holds the whole map
+            return found if found.distance <= max_distance else None
+        if r >= whole or r >= max_distance:
+            return found if found is not None and found.distance <= max_distance else None
         r *= 2.0
 
 
@@ -89,6 +90,31 @@ def _nearest_in(
 ) -> Nearest | None:
     if i0 > i1 or j0 > j1:
         return None
+    best: Nearest | None = None
+    rows = max(1, _BLOCK_RECTS // (i1 - i0 + 1))
+    for a in range(j0, j1 + 1, rows):  # bounded memory on a 4096² map at clearance > 0
+        found = _nearest_block(geo, px, py, i0, i1, a, min(j1, a + rows - 1), cov, labels, component)
+        if found is not None and (best is None or found.distance < best.distance):
+            best = found
+    return best
+
+
+_BLOCK_RECTS = 1 << 21
+"""Rectangles scored at once (a few tens of MB of temporaries)."""
+
+
+def _nearest_block(
+    geo: Geometry,
+    px: float,
+    py: float,
+    i0: int,
+    i1: int,
+    j0: int,
+    j1: int,
+    cov: NDArray[np.bool_],
+    labels: NDArray[np.int32] | None,
+    component: int | None,
+) -> Nearest | None:
     xs, ys = geo.xs, geo.ys
     free = ~cov[j0 : j1 + 1, i0 : i1 + 1]
     if labels is not None:

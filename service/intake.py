@@ -43,6 +43,8 @@ from .settings import Settings
 __all__ = ["Intake", "NoMapFrame", "is_cheap", "take_in"]
 
 Point = tuple[float, float]
+SEARCH_CELLS = 512.0
+"""How far (cells) a refused start or goal looks for its nearest feasible point, at least."""
 
 
 class NoMapFrame(ApiError):
@@ -272,21 +274,31 @@ def _settle(
     if not in_bounds and tolerance == 0:  # as the planner library says it: out of the shrunk bounds
         cls = StartOutOfBounds if name == "start" else GoalOutOfBounds
         raise cls(f"{name} {list(point)} is outside the map bounds {list(geo.bounds)} (clearance {geo.clearance:g})")
-    near = nearest_feasible(geo, point, component=component) if component else None
-    if near is None or near.distance > tolerance + TOL:
-        near = nearest_feasible(geo, point)
-    if near is not None and near.distance <= tolerance + TOL:
-        return near.point
+    if tolerance > 0:
+        near = nearest_feasible(geo, point, component=component, max_distance=tolerance + TOL) if component else None
+        if near is None:
+            near = nearest_feasible(geo, point, max_distance=tolerance + TOL)
+        if near is not None:
+            return near.point
+    # refused: say how far the nearest feasible point is (searched up to a bound, so a point
+    # deep inside a large obstacle of a 16 M-cell map costs a bounded search)
+    reach = max(4 * tolerance, SEARCH_CELLS)
+    near = nearest_feasible(geo, point, max_distance=reach)
     cls = StartBlocked if name == "start" else GoalBlocked
     distance = None if near is None else units.shown(near.distance)
     within = f"nothing feasible within its {name}_tolerance {units.shown(tolerance):g} {units.name}; "
-    nearest = "no feasible point on the map" if distance is None else f"the nearest feasible point is {distance:.6g} {units.name} away"
+    nearest = (
+        f"no feasible point within {units.shown(reach):.6g} {units.name}"
+        if distance is None
+        else f"the nearest feasible point is {distance:.6g} {units.name} away"
+    )
     raise cls(
         f"{name} {list(point)} (cells) {_why(geo, packed, point)}; {within if tolerance > 0 else ''}{nearest}",
         details={
             "nearest_feasible_distance": distance,
             "nearest_feasible_point": None if near is None else list(near.point),
-            "units": units.name if units.metres else "cells",
+            "searched_up_to": units.shown(reach),
+            "units": units.name,
         },
     )
 

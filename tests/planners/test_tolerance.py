@@ -110,3 +110,23 @@ def test_blocking_cells_names_the_dilated_squares_holding_a_point() -> None:
     assert blocking_cells(g, 0.0, (2.0, 2.0)).tolist() == [[2, 2]]
     assert sorted(blocking_cells(g, 0.6, (2.5, 1.0)).tolist()) == [[2, 2], [3, 2]]
     assert blocking_cells(g, 0.0, (0.0, 0.0)).tolist() == []
+
+
+def test_max_distance_bounds_the_search() -> None:
+    geo = Geometry(_grid(5, 5, [(2, 2)]), 0.5)
+    assert nearest_feasible(geo, (2.0, 2.0), max_distance=0.99) is None  # the nearest side is 1.0 away
+    near = nearest_feasible(geo, (2.0, 2.0), max_distance=1.0)
+    assert near is not None and near.distance == pytest.approx(1.0)
+
+
+def test_blocks_of_rectangles_give_the_same_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    from planners import tolerance
+
+    rng = np.random.default_rng(3)
+    geo = Geometry(rng.random((40, 40)) < 0.5, 0.3)
+    points = [tuple(p) for p in rng.uniform(0, 39, size=(20, 2))]
+    whole = [nearest_feasible(geo, p) for p in points]
+    monkeypatch.setattr(tolerance, "_BLOCK_RECTS", 7)
+    for p, ref in zip(points, whole, strict=True):
+        got = nearest_feasible(geo, p)
+        assert got is not None and ref is not None and got.distance == pytest.approx(ref.distance)
