@@ -133,6 +133,7 @@ def run_rosmaps(cfg: Config, rec: Recorder) -> None:
                     info = gp.upload_ros_map(yaml_path)
                     upload_s = time.perf_counter() - t0
                     cells = info.width * info.height
+                    peak = 0.0
                     for algorithm in algs:
                         for clearance in (0.0, RADIUS_M):
                             if rec.budget.expired():
@@ -144,14 +145,16 @@ def run_rosmaps(cfg: Config, rec: Recorder) -> None:
                             }
                             try:
                                 first, status, length = _plan(gp, body)
+                                peak = max(peak, _peak_rss_mb(server) or 0.0)  # before a kill can replace it
                                 warm = statistics.median(_plan(gp, {**body, "seed": s})[0] for s in (2, 3))
+                                peak = max(peak, _peak_rss_mb(server) or 0.0)
                             except GridplanError as exc:
                                 first, warm, status, length = float("nan"), float("nan"), exc.code, None
                             table.add(
                                 name, f"{cells:,}", f"{upload_s:.2f}", algorithm, f"{clearance:g}", f"{first:.2f}",
                                 f"{warm:.2f}", status, "" if length is None else f"{length:.2f}",
                             )
-                    rss = _peak_rss_mb(server)
+                    rss = max(peak, _peak_rss_mb(server) or 0.0) or None
                     rss_table.add(name, f"{cells:,}", "?" if rss is None else f"{rss:.0f}")
                     if cells >= 4096 * 4096:
                         big_rss = rss
@@ -178,7 +181,7 @@ class _OneWorkerServer(Server):
         env = {k: v for k, v in os.environ.items() if not k.startswith("GRIDPLAN_")}
         env.update(
             GRIDPLAN_DATABASE_URL=f"sqlite:///{self.db_path}",
-            GRIDPLAN_LOG_LEVEL="warning",
+            GRIDPLAN_LOG_LEVEL="info",
             GRIDPLAN_WORKERS="1",
             GRIDPLAN_KILL_GRACE_S="5",
         )

@@ -38,12 +38,17 @@ class Frame:
         """Canonical values: yaw in (-pi, pi], no negative zeros (so equal frames hash equal)."""
         x, y, yaw = (float(v) for v in (list(origin) + [0.0])[:3])
         yaw = math.remainder(yaw, 2 * math.pi)
+        if yaw <= -math.pi + 1e-12:
+            yaw += 2 * math.pi
         return cls(float(resolution), (x + 0.0, y + 0.0, yaw + 0.0))
 
     def key(self) -> bytes:
-        """What the map id hashes: 12 significant digits, enough to tell real frames apart
-        and few enough that a pose read from a quaternion and one from a YAML agree."""
-        return ("%.12g,%.12g,%.12g,%.12g" % (self.resolution, *self.origin)).encode()
+        """What the map id hashes: the resolution to 12 significant digits, the origin to a
+        nanometre and the yaw to 1e-12 rad: enough to tell real frames apart, coarse enough
+        that a pose read from a quaternion and the same pose from a YAML agree."""
+        x, y, yaw = self.origin
+        parts = (round(x, 9) + 0.0, round(y, 9) + 0.0, round(yaw, 12) + 0.0)
+        return ("%.12g," % self.resolution + ",".join(repr(v) for v in parts)).encode()
 
     def to_dict(self) -> dict[str, Any]:
         """The job's ``frame`` (the API's ``MapFrame``)."""

@@ -14,9 +14,12 @@ planner through ``Termination.cancel``; a worker that does not stop within
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
+import os
 import multiprocessing as mp
 from collections import OrderedDict
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
@@ -30,6 +33,20 @@ from .base import JobQueue
 __all__ = ["LocalQueue"]
 
 log = logging.getLogger("gridplan.pool")
+
+
+@contextlib.contextmanager
+def _blocking(conn: Any) -> Iterator[None]:
+    """The pipe in blocking mode for one message: uvloop's add_reader makes the fd
+    non-blocking, and a message over the socket buffer (a 4096² map's cells, ~2 MB) would
+    fail half-sent with EAGAIN, which reads as a dead worker."""
+    fd = conn.fileno()
+    was = os.get_blocking(fd)
+    os.set_blocking(fd, True)
+    try:
+        yield
+    finally:
+        os.set_blocking(fd, was)
 
 
 @dataclass
@@ -160,7 +177,10 @@ class LocalQueue(JobQueue):
         cells = (packed.width, packed.height, packed.cells) if missing else None
         started = utcnow()  # before the send: the woken worker may run before this process does
         try:
-            w.conn.send(("job", seq, spec.to_dict(), cells))
+            # uvloop's add_reader leaves the fd non-blocking: a map over the socket buffer
+            # (~200 kB packed, 1.6 M cells) would fail with EAGAIN; the idle worker reads at once
+            with _blocking(w.conn):
+                w.conn.send(("job", seq, spec.to_dict(), cells))
         except OSError:
             # the worker just died: keep the job, first in line
             self._pending[spec.job_id] = (spec, packed)
@@ -210,7 +230,8 @@ class LocalQueue(JobQueue):
 
     def _on_message(self, w: _Worker) -> None:
         try:
-            msg = w.conn.recv()
+            with _blocking(w.conn):  # a long path's "done" message can exceed the socket buffer too
+                msg = w.conn.recv()
         except (EOFError, OSError):
             self._on_exit(w)
             return

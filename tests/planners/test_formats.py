@@ -193,3 +193,19 @@ def test_movingai():
     assert m.grid.astype(int).tolist() == [[0, 1, 0], [0, 0, 1]]
     with pytest.raises(InvalidMap):
         parse_movingai("type octile\nheight 2\nwidth 3\nmap\n.@.\n")
+
+
+def test_world_to_grid_inverts_grid_to_world_with_yaw() -> None:
+    import math
+
+    from planners.formats import grid_to_world, world_to_grid
+
+    # origin (1, 2) turned a quarter left, 0.5 m cells: grid (0, 0)'s centre is (0.25, 0.25) m
+    # along the map's axes, i.e. (-0.25, 0.25) in the world after the turn
+    origin = (1.0, 2.0, math.pi / 2)
+    assert grid_to_world([(0, 0)], 0.5, origin)[0] == pytest.approx((0.75, 2.25))
+    assert grid_to_world([(2, 0)], 0.5, origin)[0] == pytest.approx((0.75, 3.25))  # +x of the map is +y of the world
+    assert world_to_grid([(0.75, 2.25), (0.75, 3.25)], 0.5, origin) == pytest.approx(np.array([[0, 0], [2, 0]]))
+    pts = np.random.default_rng(0).uniform(-5, 5, size=(20, 2))
+    back = world_to_grid(grid_to_world(pts, 0.05, (-3.0, 4.0, 0.7)), 0.05, (-3.0, 4.0, 0.7))
+    assert back == pytest.approx(pts)

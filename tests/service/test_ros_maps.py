@@ -253,3 +253,72 @@ def test_new_bad_inputs_have_codes_and_store_nothing(server: Any, gp: Client, sm
     assert too_large.value.code in ("map_too_large", "body_too_large")
     assert job_count(c) == before
     c.close()
+
+
+def test_metres_honour_the_origin_yaw(gp: Client) -> None:
+    # 3 x 1 cells of 0.5 m, origin (1, 2) turned a quarter left: the map's +x is the world's +y,
+    # so cell (0, 0)'s centre is (0.75, 2.25) m and cell (2, 0)'s (0.75, 3.25) m
+    occ = {"info": {"width": 3, "height": 1, "resolution": 0.5, "origin": [1.0, 2.0, math.pi / 2]}, "data": [0, 0, 0]}
+    info = gp.upload_map({"format": "ros_occupancy_grid", "occupancy_grid": occ})
+    job = gp.plan({"map": {"id": info.id}, "units": "metres", "start": [0.75, 2.25], "goal": [0.75, 3.25],
+                   "algorithm": "astar"})
+    assert job.status == "succeeded"
+    assert job.start == pytest.approx((0.0, 0.0)) and job.goal == pytest.approx((2.0, 0.0))
+    assert job.result.world_path[-1] == pytest.approx((0.75, 3.25)) and job.result.length_m == pytest.approx(1.0)
+    with pytest.raises(BadRequest) as err:  # (1.5, 2.25) would be inside without the turn
+        gp.plan({"map": {"id": info.id}, "units": "metres", "start": [0.75, 2.25], "goal": [1.5, 2.25]})
+    assert err.value.code == "goal_out_of_bounds"
+    wb = err.value.details["world_bounds"]
+    assert (wb["x_min"], wb["x_max"], wb["y_min"], wb["y_max"]) == pytest.approx((0.5, 1.0, 2.0, 3.5))
+
+
+def test_async_client_submit_wait_cancel(server: Any, stored: dict[str, Any]) -> None:
+    import asyncio
+
+    from service.client import AsyncClient, JobFailed
+    from tests.service.service_helpers import LONG_JOB
+
+    m = rosmaps.load("nav2_depot")
+    start, goal = m.endpoints(RADIUS)
+
+    async def main() -> None:
+        async with AsyncClient(server.base_url, timeout=60) as gp:
+            info = await gp.upload_ros_map(m.yaml_path)
+            assert info.id == stored[m.name].id  # the same upload, the same id
+            job = await gp.submit({"map": {"id": info.id}, "units": "metres", "start": list(start),
+                                   "goal": list(goal), "clearance": RADIUS, "algorithm": "exact"})
+            assert job.status in ("queued", "running", "succeeded")
+            done = await gp.wait(job, timeout=60)
+            assert done.result is not None and done.result.world_path[0] == pytest.approx(start)
+            long = await gp.submit(LONG_JOB)
+            cancelled = await gp.cancel(long)
+            assert cancelled.status == "cancelled"
+            with pytest.raises(JobFailed) as err:
+                await gp.wait(long, timeout=30)
+            assert err.value.code == "cancelled" and err.value.job.status == "cancelled"
+            with pytest.raises(BadRequest) as bad:
+                await gp.plan({"map": {"id": info.id}, "start": [0, 0], "goal": [1, 1], "units": "yards"})
+            assert bad.value.code == "invalid_parameter"
+
+    asyncio.run(main())
+
+
+def test_a_4096_squared_image_uploads_and_plans_by_id(gp: Client) -> None:
+    """16 M cells: within the default cell limit, and its 2 MB of cells reach the worker
+    (a message over the pipe's buffer once read as a dead worker)."""
+    n = 4096
+    img = np.full((n, n), 255, dtype=np.uint8)
+    img[1000:1010, 200:3900] = 0  # a long wall, drawn 1000 rows from the top
+    buf = io.BytesIO()
+    Image.fromarray(img, mode="L").save(buf, format="PNG")
+    info = gp._http.post("/maps/upload", files={"image": ("big.png", buf.getvalue(), "image/png")}, timeout=120)
+    assert info.status_code in (200, 201), info.text
+    body = info.json()
+    assert (body["width"], body["height"], body["blocked_cells"]) == (n, n, 10 * 3700)
+    # plain images keep row 0 at the top: the wall spans rows 1000..1009; go around its left end
+    job = gp.plan({"map": {"id": body["id"]}, "start": [1000, 900], "goal": [1000, 1100], "algorithm": "exact"},
+                  wait=60)
+    assert job.status == "succeeded", job.error
+    # hand-computed: via the corners (199.5, 999.5) and (199.5, 1009.5)
+    expected = 2 * math.hypot(800.5, 99.5) + 10
+    assert job.result.length == pytest.approx(expected, abs=1e-6)

@@ -148,3 +148,45 @@ def test_writer_group_commits_and_isolates_a_failing_operation(tmp_path: Path, t
     with engine.connect() as conn:
         assert conn.execute(select(func.count()).select_from(JobRow)).scalar_one() == 20
     engine.dispose()
+
+
+def test_a_map_stored_before_frames_keeps_working(tmp_path: Path) -> None:
+    """A 0002 row (no frame columns) reads back after 0003_frames with no frame, same id."""
+    from sqlalchemy import text
+
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    migrate.upgrade(url, "0002")
+    grid = np.array([[0, 1], [0, 0]], dtype=bool)
+    pm = pack(grid)
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text("INSERT INTO maps (id, width, height, blocked_cells, cells, created_at) VALUES (:i, 2, 2, 1, :c, :t)"),
+            {"i": pm.id, "c": pm.cells, "t": "2026-12-15 10:00:00"},
+        )
+    engine.dispose()
+    migrate.upgrade(url)
+    engine = make_engine(url)
+    found = Store(engine).get_map(pm.id)
+    engine.dispose()
+    assert found is not None
+    packed, _ = found
+    assert packed.frame is None and packed.unknown is None and packed.id == pm.id
+    assert np.array_equal(unpack(packed.width, packed.height, packed.cells), grid)
+
+
+def test_map_id_hashes_the_frame_and_unknown_cells() -> None:
+    from service.maps import Frame
+
+    grid = np.array([[0, 1, 0]], dtype=bool)
+    bare = pack(grid)
+    framed = pack(grid, frame=Frame.of(0.05, (1.0, 2.0, 0.0)))
+    moved = pack(grid, frame=Frame.of(0.05, (1.0, 2.5, 0.0)))
+    finer = pack(grid, frame=Frame.of(0.025, (1.0, 2.0, 0.0)))
+    unknown = pack(grid, frame=Frame.of(0.05, (1.0, 2.0, 0.0)), unknown=np.array([[0, 0, 1]], dtype=bool))
+    assert len({bare.id, framed.id, moved.id, finer.id, unknown.id}) == 5
+    # the same frame from a quaternion (yaw 2 pi - tiny) and a YAML (yaw 0) is one map
+    assert pack(grid, frame=Frame.of(0.05, (1.0, 2.0, 2 * np.pi - 1e-15))).id == framed.id
+    assert pack(grid, frame=Frame.of(0.05, (1.0, 2.0, -0.0))).id == framed.id
+    # no unknown cell at all is the same as no unknown mask
+    assert pack(grid, frame=Frame.of(0.05, (1.0, 2.0, 0.0)), unknown=np.zeros((1, 3), dtype=bool)).id == framed.id
