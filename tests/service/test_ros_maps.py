@@ -320,5 +320,5 @@ def test_a_4096_squared_image_uploads_and_plans_by_id(gp: Client) -> None:
                   wait=60)
     assert job.status == "succeeded", job.error
     # hand-computed: via the corners (199.5, 999.5) and (199.5, 1009.5)
-    expected = 2 * math.hypot(800.5, 99.5) + 10
+    expected = math.hypot(800.5, 99.5) + 10 + math.hypot(800.5, 90.5)
     assert job.result.length == pytest.approx(expected, abs=1e-6)
