@@ -117,6 +117,7 @@ def run_rosmaps(cfg: Config, rec: Recorder) -> None:
     )
     rss_table = rec.table("Peak resident set of the pool worker", ["map", "cells", "peak RSS MB"])
     big_rss: float | None = None
+    big_killed = False
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
         for name, yaml_path, start, goal, algs in _cases(tmp):
@@ -158,10 +159,14 @@ def run_rosmaps(cfg: Config, rec: Recorder) -> None:
                     rss_table.add(name, f"{cells:,}", "?" if rss is None else f"{rss:.0f}")
                     if cells >= 4096 * 4096:
                         big_rss = rss
+                        big_killed = any(r[0] == name and r[7] == "deadline_exceeded" for r in table.rows)
             finally:
                 server.stop()
     if big_rss is None:
         rec.target("rosmaps-rss", "not measured", None)
+    elif big_killed:  # a worker killed at its deadline is replaced: its peak is a lower bound only
+        rec.target("rosmaps-rss", f"≥ {big_rss:.0f} MB (lower bound)", None,
+                   partial="plans on the 4096² map hit their deadline and their worker was replaced")
     else:
         rec.target("rosmaps-rss", f"{big_rss:.0f} MB", big_rss <= RSS_MAX_MB)
 
