@@ -18,6 +18,7 @@ from .catalog import Catalog
 from .db import make_engine
 from .docs import install_docs
 from .errors import StorageUnavailable, install_error_handlers
+from .gzipbody import GzipRequest
 from .jobs import JobService
 from .logs import RequestId
 from .metrics import Metrics
@@ -102,6 +103,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             store.find_map,
             max_cells=settings.max_cells,
             capacity=settings.map_cache_size,
+            budget_mb=settings.map_cache_mb,
         )
         for packed in await asyncio.to_thread(catalog.load_presets):
             try:
@@ -134,6 +136,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     install_error_handlers(app)
+    app.add_middleware(GzipRequest, max_bytes=settings.max_inflated_bytes)  # inside BodyLimit: wire size first
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_origin_policy(app, settings.cors_origin_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID

@@ -45,6 +45,7 @@ class JobRecord:
     finished_at: dt.datetime | None
     planning_s: float | None
     frame: dict[str, Any] | None
+    request: dict[str, Any] | None = None  # units, endpoints and tolerances as sent; the fields above are cells
     worker_id: str | None = None
     lease_expires_at: dt.datetime | None = None
     dispatched_at: dt.datetime | None = None
@@ -89,6 +90,7 @@ def new_job_record(
     preset: str | None,
     now: dt.datetime,
     frame: dict[str, Any] | None = None,
+    request: dict[str, Any] | None = None,
 ) -> JobRecord:
     """The ``queued`` job written in the transaction that accepts it (handed to a backend now)."""
     return JobRecord(
@@ -115,6 +117,7 @@ def new_job_record(
         finished_at=None,
         planning_s=None,
         frame=frame,
+        request=request,
         dispatched_at=now,
     )
 

@@ -12,9 +12,10 @@ import datetime as dt
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
 from sqlalchemy import Connection, and_, bindparam, func, insert, or_, select, update
 
-from ..maps import PackedMap
+from ..maps import Frame, PackedMap
 from ..models import ACTIVE, JobRow, JobStatus, MapRow, utcnow
 from .records import JobRecord
 
@@ -99,6 +100,7 @@ def insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
         "blocked_cells": pm.blocked_cells,
         "cells": pm.cells,
         "created_at": utcnow(),
+        **_frame_columns(pm),
     }
     name = conn.dialect.name
     if name in ("sqlite", "postgresql"):
@@ -116,6 +118,41 @@ def insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
     return True
 
 
+def _frame_columns(pm: PackedMap) -> dict[str, Any]:
+    """The map row's frame, unknown-cell and source columns (issue 8)."""
+    f = pm.frame
+    return {
+        "resolution": None if f is None else f.resolution,
+        "origin_x": None if f is None else f.origin[0],
+        "origin_y": None if f is None else f.origin[1],
+        "origin_yaw": None if f is None else f.origin[2],
+        "unknown_cells": pm.unknown,
+        "source": pm.source,
+    }
+
+
+def packed_of_row(row: Mapping[str, Any]) -> PackedMap:
+    """A map row back to its :class:`PackedMap` (old rows: no frame, every cell known)."""
+    res = row.get("resolution")
+    frame = None if res is None else Frame(res, (row["origin_x"], row["origin_y"], row["origin_yaw"]))
+    unknown = row.get("unknown_cells")
+    n_unknown = 0
+    if unknown is not None:
+        unknown = bytes(unknown)
+        n_unknown = int(np.unpackbits(np.frombuffer(unknown, dtype=np.uint8), count=row["width"] * row["height"]).sum())
+    return PackedMap(
+        row["id"],
+        row["width"],
+        row["height"],
+        bytes(row["cells"]),
+        row["blocked_cells"],
+        frame,
+        unknown,
+        n_unknown,
+        row.get("source"),
+    )
+
+
 def map_created_at(conn: Connection, map_id: str) -> dt.datetime:
     return conn.execute(select(MAPS.c.created_at).where(MAPS.c.id == map_id)).scalar_one()  # type: ignore[no-any-return]
 
@@ -124,8 +161,7 @@ def packed_map(conn: Connection, map_id: str) -> tuple[PackedMap, dt.datetime] |
     row = conn.execute(select(MAPS).where(MAPS.c.id == map_id)).mappings().first()
     if row is None:
         return None
-    pm = PackedMap(row["id"], row["width"], row["height"], bytes(row["cells"]), row["blocked_cells"])
-    return pm, row["created_at"]
+    return packed_of_row(row), row["created_at"]
 
 
 # -- jobs: writes -------------------------------------------------------------------------

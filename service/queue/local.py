@@ -14,10 +14,13 @@ planner through ``Termination.cancel``; a worker that does not stop within
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
+import os
 import multiprocessing as mp
 import time
 from collections import OrderedDict
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
@@ -32,6 +35,20 @@ from .base import JobQueue
 __all__ = ["LocalQueue"]
 
 log = logging.getLogger("gridplan.pool")
+
+
+@contextlib.contextmanager
+def _blocking(conn: Any) -> Iterator[None]:
+    """The pipe in blocking mode for one message: uvloop's add_reader makes the fd
+    non-blocking, and a message over the socket buffer (a 4096² map's cells, ~2 MB) would
+    fail half-sent with EAGAIN, which reads as a dead worker."""
+    fd = conn.fileno()
+    was = os.get_blocking(fd)
+    os.set_blocking(fd, True)
+    try:
+        yield
+    finally:
+        os.set_blocking(fd, was)
 
 
 @dataclass
@@ -138,6 +155,7 @@ class LocalQueue(JobQueue):
         options = {
             "warmup": self.settings.warmup,
             "map_cache_size": self.settings.map_cache_size,
+            "map_cache_mb": self.settings.map_cache_mb,
             "log_level": self.settings.log_level,
         }
         proc = self._ctx.Process(
@@ -148,7 +166,7 @@ class LocalQueue(JobQueue):
         )
         proc.start()
         child.close()
-        w = _Worker(proc, parent, cancel_seq, MapLRU(self.settings.map_cache_size))
+        w = _Worker(proc, parent, cancel_seq, MapLRU(self.settings.map_cache_size, self.settings.map_cache_mb))
         self._workers.append(w)
         self._loop.add_reader(parent.fileno(), self._on_message, w)
         self._loop.add_reader(proc.sentinel, self._on_exit, w)
@@ -191,11 +209,14 @@ class LocalQueue(JobQueue):
         self._seq += 1
         seq = self._seq
         spec = rec.spec
-        missing, _ = w.lru.touch(spec.map_id)
+        missing, _ = w.lru.touch(spec.map_id, packed.width * packed.height)
         cells = (packed.width, packed.height, packed.cells) if missing else None
         started = utcnow()  # before the send: the woken worker may run before this process does
         try:
-            w.conn.send(("job", seq, spec.to_dict(), cells))
+            # uvloop's add_reader leaves the fd non-blocking: a map over the socket buffer
+            # (~200 kB packed, 1.6 M cells) would fail with EAGAIN; the idle worker reads at once
+            with _blocking(w.conn):
+                w.conn.send(("job", seq, spec.to_dict(), cells))
         except OSError:
             # the worker just died: keep the job, first in line
             self._pending[spec.job_id] = (rec, packed)
@@ -248,7 +269,8 @@ class LocalQueue(JobQueue):
 
     def _on_message(self, w: _Worker) -> None:
         try:
-            msg = w.conn.recv()
+            with _blocking(w.conn):  # a long path's "done" message can exceed the socket buffer too
+                msg = w.conn.recv()
         except (EOFError, OSError):
             self._on_exit(w)
             return

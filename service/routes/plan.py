@@ -70,7 +70,7 @@ async def enqueue(state: Any, intake: Intake) -> JobRecord:
     pool; ``queue_full`` past the limit, ``storage_unavailable`` if it cannot be stored."""
     spec = intake.spec
     with state.queue.reserve() as slot:
-        rec = new_job_record(spec, intake.preset, utcnow(), intake.frame)
+        rec = new_job_record(spec, intake.preset, utcnow(), intake.frame, request=intake.request)
         new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
         await state.jobs.accept(rec, new_map)
         state.catalog.mark_persisted(spec.map_id)

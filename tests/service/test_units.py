@@ -74,11 +74,24 @@ def test_map_encoding_is_canonical() -> None:
 
 def test_map_lru_evicts_oldest_and_reports_misses() -> None:
     lru = MapLRU(2)
-    assert lru.touch("a") == (True, None)
-    assert lru.touch("b") == (True, None)
-    assert lru.touch("a") == (False, None)  # a is now the newest
-    assert lru.touch("c") == (True, "b")
-    assert lru.touch("b") == (True, "a")
+    assert lru.touch("a") == (True, [])
+    assert lru.touch("b") == (True, [])
+    assert lru.touch("a") == (False, [])  # a is now the newest
+    assert lru.touch("c") == (True, ["b"])
+    assert lru.touch("b") == (True, ["a"])
+
+
+def test_map_cache_is_bounded_in_megabytes() -> None:
+    # 1 MB budget, grids get GRID_SHARE = 1/8 of it: 131072 bytes; a 100x100 map costs
+    # 10000 + 1250 bytes (bool grid + packed bits), so 11 fit and the 12th evicts the oldest.
+    lru = MapLRU(1000, budget_mb=1.0)
+    for i in range(11):
+        assert lru.touch(f"m{i}", 100 * 100) == (True, [])
+    assert lru.total_bytes == 11 * 11250
+    assert lru.touch("m11", 100 * 100) == (True, ["m0"])
+    # a map over the whole budget evicts everything else but stays (its job needs it)
+    missing, evicted = lru.touch("huge", 4096 * 4096)
+    assert missing and len(evicted) == 11 and "huge" in lru and len(lru) == 1
 
 
 def test_settings_refuse_inconsistent_limits(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -139,3 +152,45 @@ def test_writer_group_commits_and_isolates_a_failing_operation(tmp_path: Path) -
     with engine.connect() as conn:
         assert conn.execute(select(func.count()).select_from(JobRow)).scalar_one() == 20
     engine.dispose()
+
+
+def test_a_map_stored_before_frames_keeps_working(tmp_path: Path) -> None:
+    """A 0002 row (no frame columns) reads back after the frame migration with no frame, same id."""
+    from sqlalchemy import text
+
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    migrate.upgrade(url, "0002")
+    grid = np.array([[0, 1], [0, 0]], dtype=bool)
+    pm = pack(grid)
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text("INSERT INTO maps (id, width, height, blocked_cells, cells, created_at) VALUES (:i, 2, 2, 1, :c, :t)"),
+            {"i": pm.id, "c": pm.cells, "t": "2026-12-15 10:00:00"},
+        )
+    engine.dispose()
+    migrate.upgrade(url)
+    engine = make_engine(url)
+    found = Store(engine).get_map(pm.id)
+    engine.dispose()
+    assert found is not None
+    packed, _ = found
+    assert packed.frame is None and packed.unknown is None and packed.id == pm.id
+    assert np.array_equal(unpack(packed.width, packed.height, packed.cells), grid)
+
+
+def test_map_id_hashes_the_frame_and_unknown_cells() -> None:
+    from service.maps import Frame
+
+    grid = np.array([[0, 1, 0]], dtype=bool)
+    bare = pack(grid)
+    framed = pack(grid, frame=Frame.of(0.05, (1.0, 2.0, 0.0)))
+    moved = pack(grid, frame=Frame.of(0.05, (1.0, 2.5, 0.0)))
+    finer = pack(grid, frame=Frame.of(0.025, (1.0, 2.0, 0.0)))
+    unknown = pack(grid, frame=Frame.of(0.05, (1.0, 2.0, 0.0)), unknown=np.array([[0, 0, 1]], dtype=bool))
+    assert len({bare.id, framed.id, moved.id, finer.id, unknown.id}) == 5
+    # the same frame from a quaternion (yaw 2 pi - tiny) and a YAML (yaw 0) is one map
+    assert pack(grid, frame=Frame.of(0.05, (1.0, 2.0, 2 * np.pi - 1e-15))).id == framed.id
+    assert pack(grid, frame=Frame.of(0.05, (1.0, 2.0, -0.0))).id == framed.id
+    # no unknown cell at all is the same as no unknown mask
+    assert pack(grid, frame=Frame.of(0.05, (1.0, 2.0, 0.0)), unknown=np.zeros((1, 3), dtype=bool)).id == framed.id
