@@ -135,9 +135,12 @@ def test_picture_of_a_plan_by_id_is_oriented_like_the_image(gp: Client, server: 
     png = httpx.get(f"{server.base_url}/jobs/{job.id}/image.png", timeout=60)
     assert png.status_code == 200
     img = np.asarray(Image.open(io.BytesIO(png.content)).convert("L"), dtype=np.int64)
+    from service.render import layout
+
     h, w = m.shape
-    s = img.shape[1] // w
-    assert img.shape[0] // s == h
+    lay = layout(w, h)  # where the map sits in the picture (title above, axes left): offsets only
+    s = lay.s
+    assert img.shape == (lay.height, lay.width)
     # the known walls: occupied pixels whose 3 x 3 neighbourhood is occupied too
     occ = m.occupied
     inner = occ[1:-1, 1:-1] & occ[:-2, 1:-1] & occ[2:, 1:-1] & occ[1:-1, :-2] & occ[1:-1, 2:]
@@ -146,7 +149,8 @@ def test_picture_of_a_plan_by_id_is_oriented_like_the_image(gp: Client, server: 
     assert len(rows) > 20
 
     def dark(r: np.ndarray, c: np.ndarray) -> float:
-        return float(np.mean(img[r * s + s // 2, c * s + s // 2] < 128))
+        # image row r (row 0 = the image's top) drawn at the picture's row r: y up, like the image
+        return float(np.mean(img[lay.top + r * s + s // 2, lay.left + c * s + s // 2] < 128))
 
     assert dark(rows, cols) > 0.95  # the wall is where the image has it
     assert dark(h - 1 - rows, cols) < 0.5  # not mirrored top to bottom
