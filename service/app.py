@@ -26,6 +26,7 @@ from .openapi import install_openapi
 from .origins import install_origin_policy
 from .queue import create_queue
 from .routes import algorithms, health, jobs, maps, metrics, pictures, plan, scen
+from .routes import experiments
 from .routes.viewer import install_viewer
 from .settings import Settings, get_settings
 from .state import AppState
@@ -137,7 +138,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_origin_policy(app, settings.cors_origin_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
-    routers = (plan, jobs, pictures, maps, scen, algorithms, health, metrics)
+    routers = (plan, jobs, experiments, pictures, maps, scen, algorithms, health, metrics)
     for r in (m.router for m in routers):
         app.include_router(r)
     install_docs(app)

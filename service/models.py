@@ -29,6 +29,7 @@ __all__ = [
     "ACTIVE",
     "TERMINAL",
     "Base",
+    "ExperimentRow",
     "JobRow",
     "JobStatus",
     "MapRow",
@@ -143,3 +144,19 @@ class JobRow(Base):
     """The holder's lease: renewed while it runs; past it, a sweeper requeues the job."""
     dispatched_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     """When a backend took the queued job; NULL: nobody holds it, a sweeper hands it over."""
+    experiment_id: Mapped[str | None] = mapped_column(String(36), ForeignKey("experiments.id"), index=True)
+    """The experiment this job is one run of (NULL for a plain POST /plan job)."""
+
+
+class ExperimentRow(Base):
+    """A batch of runs over configurations and seeds; its state is its jobs' states."""
+
+    __tablename__ = "experiments"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True)
+    definition: Mapped[dict[str, Any]] = mapped_column(JSON)
+    """The validated request (map reference, points, clearance, configurations, runs, timeout)."""
+    map_id: Mapped[str] = mapped_column(String(64), ForeignKey("maps.id"))
+    total_jobs: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    cancelled_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
