@@ -1,0 +1,65 @@
+"""The viewer's experiments panel in headless Chromium: run a small experiment from the
+page and find its box plots drawn (medians where the API puts them), with no outside request."""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.service.test_browser import SCREENSHOTS, _chrome, _requested_urls  # skips without chromium
+
+from selenium.webdriver.common.by import By
+from selenium.webdriver.support.ui import WebDriverWait
+
+
+@pytest.fixture(scope="module")
+def exp_server(make_module_server: Any) -> Any:
+    return make_module_server().start()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    driver = _chrome((1400, 900))
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+def test_experiment_box_plots(browser: Any, exp_server: Any) -> None:
+    d = browser
+    d.get(exp_server.base_url + "/")
+    wait = WebDriverWait(d, 240)
+    wait.until(lambda drv: drv.find_element(By.TAG_NAME, "body").get_attribute("data-ready") == "1")
+    definition = {
+        "map": {"preset": "paper-env1"},
+        "runs": 3,
+        "timeout_s": 60,
+        "configurations": [{"algorithm": "astar"}, {"algorithm": "thetastar"}],
+    }
+    box = d.find_element(By.ID, "exp-definition")
+    box.clear()
+    d.execute_script("arguments[0].value = arguments[1];", box, json.dumps(definition))
+    d.find_element(By.ID, "exp-start").click()
+    wait.until(lambda drv: re.search(r": done, 7/7 runs done", drv.find_element(By.ID, "exp-status").text))
+    exp_id = d.find_element(By.ID, "exp-id").get_attribute("value")
+    plots = d.find_elements(By.CSS_SELECTOR, "#exp-plots svg.boxplot")
+    assert len(plots) == 2
+    boxes = plots[0].find_elements(By.CSS_SELECTOR, "g.box")
+    assert len(boxes) == 2, "one box per configuration"
+    api = httpx.get(f"{exp_server.base_url}/experiments/{exp_id}").json()
+    for g, conf in zip(boxes, api["configurations"], strict=True):
+        assert float(g.get_attribute("data-median")) == pytest.approx(conf["length"]["median"])
+        assert g.find_elements(By.CSS_SELECTOR, "rect") and g.find_elements(By.CSS_SELECTOR, "line.median")
+    assert plots[0].find_elements(By.CSS_SELECTOR, "line.optimum"), "the exact optimum is drawn dashed"
+    rows = d.find_elements(By.CSS_SELECTOR, "#exp-table tr")
+    assert len(rows) == 3 and "3/3" in rows[1].text
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    d.save_screenshot(str(SCREENSHOTS / "experiments.png"))
+    outside = [u for u in _requested_urls(d) if not u.startswith((exp_server.base_url, "data:", "blob:"))]
+    assert outside == []
