@@ -59,6 +59,7 @@ def test_experiment_box_plots(browser: Any, exp_server: Any) -> None:
     assert plots[0].find_elements(By.CSS_SELECTOR, "line.optimum"), "the exact optimum is drawn dashed"
     rows = d.find_elements(By.CSS_SELECTOR, "#exp-table tr")
     assert len(rows) == 3 and "3/3" in rows[1].text
+    d.execute_script("document.getElementById('exp-plots').scrollIntoView();")
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     d.save_screenshot(str(SCREENSHOTS / "experiments.png"))
     outside = [u for u in _requested_urls(d) if not u.startswith((exp_server.base_url, "data:", "blob:"))]
