@@ -4,6 +4,9 @@ Each table is one definition per environment (the closed tables cover two maps: 
 experiment each), with the paper's figures beside ours. The paper reports its best run
 (MATLAB R2012a, 2.5 GHz Core i5); we report min and median over seeds 1..runs, so the
 *Distance* columns compare paper-best with our min, and times compare in shape only.
+Tables 3 and 6 (closed environments): the service always runs the connectivity
+pre-check, so "no path" is answered at once (sub-millisecond) where the paper searched
+until it gave up; ``bench/paper.py`` runs those tables with the pre-check off.
 
     python -m bench.paper_experiments --url http://127.0.0.1:8000 --runs 5 [--tables 1,4]
     python -m bench.paper_experiments --print        # the definitions as JSON

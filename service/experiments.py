@@ -83,6 +83,13 @@ def validate(req: ExperimentRequest, settings: Any, catalog: Any) -> Planned:
     """Every check :func:`~service.intake.take_in` makes, per configuration, before
     anything is stored (a blocking call: run it on a thread)."""
     exp_id = str(uuid.uuid4())
+    total = len(req.configurations) * req.runs + 1
+    if total > settings.max_experiment_jobs:
+        raise InvalidParameter(
+            f"the experiment would hold {total} jobs (configurations x runs + 1); at most "
+            f"{settings.max_experiment_jobs} (GRIDPLAN_MAX_EXPERIMENT_JOBS)",
+            details={"parameter": "runs"},
+        )
     intakes = []
     seen: dict[str, int] = {}
     for i, c in enumerate(req.configurations):
@@ -127,8 +134,9 @@ def validate(req: ExperimentRequest, settings: Any, catalog: Any) -> Planned:
 
 async def create(state: Any, planned: Planned) -> None:
     """Store the experiment and all its jobs in one transaction (batch priority), then
-    hand the jobs to the queue. The queue limit is not applied: an experiment is bounded
-    by its own limits (configurations x runs)."""
+    hand the jobs to the queue. Admitted only while the queue is not full (else
+    ``queue_full``); its own runs may then take the queue past the limit (an experiment
+    is bounded by ``max_experiment_jobs``)."""
     packed = planned.intake.packed
     jobs = state.jobs
     now = utcnow()
@@ -151,7 +159,8 @@ async def create(state: Any, planned: Planned) -> None:
             jobs.rules.accept(conn, rec, None, priority="batch")
         conn.execute(update(JOBS).where(JOBS.c.id.in_([r.id for r in planned.records])).values(experiment_id=planned.id))
 
-    await state.store.writer.submit(op, deadline_s=state.settings.db_write_timeout_s)
+    with state.queue.reserve():
+        await state.store.writer.submit(op, deadline_s=state.settings.db_write_timeout_s)
     state.catalog.mark_persisted(packed.id)
     for rec in planned.records:
         state.queue.submit(rec, packed)

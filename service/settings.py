@@ -60,6 +60,9 @@ class Settings(BaseSettings):
         description="Jobs waiting for a worker before POST /plan answers 503 queue_full.",
     )
     retry_after_s: int = Field(1, ge=1, description="Retry-After seconds sent with 503 queue_full.")
+    max_experiment_jobs: int = Field(
+        10_000, ge=2, description="Most jobs one experiment may hold (configurations x runs + 1 exact plan)."
+    )
     max_cells: int = Field(1_000_000, ge=4, description="Largest map accepted, in cells (W x H).")
     max_body_bytes: int = Field(8 * 1024 * 1024, ge=1024, description="Largest request body accepted, in bytes.")
     default_timeout_s: float = Field(10.0, gt=0, description="Planning timeout when a request gives none.")

@@ -327,3 +327,22 @@ def test_experiment_survives_a_server_kill(make_server: Any) -> None:
         assert all(s in TERMINAL for s in statuses)
         assert conf["succeeded"] == sum(1 for r, s in zip(rows, statuses) if r["configuration"] == "0" and s == "succeeded")
         assert conf["succeeded"] == 6
+
+
+def test_an_experiment_too_large_is_refused(client: httpx.Client) -> None:
+    body = {"map": {"preset": "paper-env1"}, "configurations": [{"algorithm": "astar"}] * 11, "runs": 1000}
+    before = job_count(client)
+    problem = assert_problem(client.post("/experiments", json=body), 422, "invalid_parameter")
+    assert "GRIDPLAN_MAX_EXPERIMENT_JOBS" in problem["detail"]
+    assert job_count(client) == before
+
+
+def test_a_full_queue_refuses_new_experiments(make_server: Any) -> None:
+    srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_QUEUE_LIMIT="2").start()
+    with srv.client() as c:
+        first = c.post("/experiments", json=_long_experiment(3))
+        assert first.status_code == 202, first.text  # admitted while the queue had room
+        r = c.post("/experiments", json={"map": {"preset": "paper-env1"}, "configurations": [{"algorithm": "astar"}], "runs": 1})
+        assert_problem(r, 503, "queue_full")
+        assert "retry-after" in r.headers
+        assert c.delete(f"/experiments/{first.json()['id']}").status_code == 200

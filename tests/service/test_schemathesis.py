@@ -26,6 +26,7 @@ LIMITS = {
     "GRIDPLAN_DEFAULT_WAIT_S": "1",
     "GRIDPLAN_MAX_WAIT_S": "2",
     "GRIDPLAN_QUEUE_LIMIT": "50",
+    "GRIDPLAN_MAX_EXPERIMENT_JOBS": "20",
 }
 
 # The operations, known at collection time from the app factory (no server needed).
