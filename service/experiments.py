@@ -310,8 +310,8 @@ def summary(data: ExperimentData) -> dict[str, Any]:
 
 
 async def cancel(state: Any, data: ExperimentData) -> bool:
-    """Mark the experiment cancelled and cancel its active jobs (running ones are
-    stopped by the queue). False if it had already ended."""
+    """Cancel the experiment's active jobs (running ones are stopped by the queue),
+    then mark it cancelled. False if it was marked already."""
     now = utcnow()
 
     def op(conn: Connection) -> bool:
@@ -322,10 +322,12 @@ async def cancel(state: Any, data: ExperimentData) -> bool:
         )
         return res.rowcount == 1
 
-    changed = await state.store.writer.submit(op, deadline_s=state.settings.db_write_timeout_s)
+    # the jobs first: a crash half-way leaves an experiment still running, which a
+    # second DELETE finishes (marked first, it would say cancelled while runs went on)
     for j in data.jobs:
         if j.status not in TERMINAL:
             await state.queue.cancel(j.id)
+    changed = await state.store.writer.submit(op, deadline_s=state.settings.db_write_timeout_s)
     return bool(changed)
 
 
