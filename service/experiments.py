@@ -15,7 +15,6 @@ import io
 import json
 import socket
 import uuid
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -447,7 +446,3 @@ def ompl_log(data: ExperimentData, version: str) -> str:
             lines.append("".join(f"{v}; " for v in values))
         lines.append(".")
     return "\n".join(lines) + "\n"
-
-
-def job_ids(data: ExperimentData) -> Sequence[str]:
-    return [j.id for j in data.jobs]
