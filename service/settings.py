@@ -75,6 +75,9 @@ class Settings(BaseSettings):
         gt=0,
         description="Memory each worker process may spend on cached maps and their geometry, in megabytes.",
     )
+    max_experiment_jobs: int = Field(
+        10_000, ge=2, description="Most jobs one experiment may hold (configurations x runs + 1 exact plan)."
+    )
     default_timeout_s: float = Field(10.0, gt=0, description="Planning timeout when a request gives none.")
     max_timeout_s: float = Field(120.0, gt=0, description="Largest planning timeout a request may ask for.")
     default_wait_s: float = Field(10.0, ge=0, description="How long POST /plan waits for the job by default.")
