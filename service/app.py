@@ -9,13 +9,14 @@ from contextlib import asynccontextmanager
 
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 
 from planners import ALGORITHMS, get_algorithm
 
 from .bodylimit import BodyLimit
 from .catalog import Catalog
 from .db import make_engine
+from .deps import CallerDep
 from .docs import install_docs
 from .errors import StorageUnavailable, install_error_handlers
 from .jobs import JobService
@@ -80,6 +81,10 @@ def _import_algorithms() -> None:
             log.exception("algorithm %s is not available", name)
 
 
+async def _authenticated(caller: CallerDep) -> None:
+    """Router-level: refuse (401) before the route runs; routes needing the caller get it cached."""
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app; nothing starts until the ASGI lifespan runs."""
     settings = settings or get_settings()
@@ -137,9 +142,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_origin_policy(app, settings.cors_origin_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
-    routers = (plan, jobs, pictures, maps, scen, algorithms, health, metrics)
-    for r in (m.router for m in routers):
-        app.include_router(r)
+    for m in (plan, jobs, pictures, maps, scen, algorithms):  # need a key when auth is on
+        app.include_router(m.router, dependencies=[Depends(_authenticated)])
+    for m in (health, metrics):
+        app.include_router(m.router)
     install_docs(app)
     install_viewer(app)
     install_openapi(app)

@@ -3,6 +3,8 @@
 * ``gridplan serve [--host H] [--port P]`` applies the migrations, then runs uvicorn;
 * ``gridplan worker [--concurrency N]`` runs a Celery worker (``GRIDPLAN_QUEUE=celery``);
 * ``gridplan db upgrade [REV]`` / ``db downgrade REV`` / ``db current``;
+* ``gridplan keys create NAME [--admin] [--rate R] [--max-queued N]`` / ``keys list`` /
+  ``keys revoke NAME``: API keys (the new key is printed alone on standard output);
 * ``gridplan plan …`` is the planners' own CLI (``planners/cli.py``).
 """
 
@@ -13,6 +15,7 @@ import importlib
 import importlib.util
 import logging
 import logging.config
+import os
 import sys
 from collections.abc import Sequence
 
@@ -23,13 +26,25 @@ def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from . import migrate
+    from .auth import is_loopback
     from .logs import log_config
     from .settings import get_settings
 
     settings = get_settings()
     host = args.host or settings.host
     port = settings.port if args.port is None else args.port
+    if host != settings.host:  # the app (made by uvicorn's factory) reads the bind host from settings
+        os.environ["GRIDPLAN_HOST"] = host
+        get_settings.cache_clear()
+        settings = get_settings()
     migrate.upgrade(settings.database_url)
+    if settings.auth == "auto" and not is_loopback(host) and not _has_keys(settings.database_url):
+        print(
+            f"gridplan serve: refusing to serve on {host} (not loopback) with no API key: "
+            "create one with `gridplan keys create NAME`, or set GRIDPLAN_AUTH=off to serve without keys",
+            file=sys.stderr,
+        )
+        return 2
     uvicorn.run(
         "service.app:create_app",
         factory=True,
@@ -69,6 +84,54 @@ def _db(args: argparse.Namespace) -> int:
     return 0
 
 
+def _has_keys(url: str) -> bool:
+    from .db import make_engine
+    from .keys import any_keys
+
+    engine = make_engine(url)
+    try:
+        with engine.connect() as conn:
+            return any_keys(conn)
+    finally:
+        engine.dispose()
+
+
+def _keys(args: argparse.Namespace) -> int:
+    from . import keys, migrate
+    from .db import make_engine
+    from .settings import get_settings
+
+    url = args.url or get_settings().database_url
+    migrate.upgrade(url)
+    engine = make_engine(url)
+    try:
+        with engine.begin() as conn:
+            if args.keys_command == "create":
+                try:
+                    key = keys.create_key(
+                        conn, args.name, admin=args.admin, rate=args.rate, max_queued=args.max_queued
+                    )
+                except ValueError as exc:
+                    print(f"gridplan keys create: {exc}", file=sys.stderr)
+                    return 2
+                print(key)
+            elif args.keys_command == "revoke":
+                if not keys.revoke_key(conn, args.name):
+                    print(f"gridplan keys revoke: no live key named {args.name!r}", file=sys.stderr)
+                    return 1
+                print(f"revoked {args.name}", file=sys.stderr)
+            else:
+                for k in keys.list_keys(conn):
+                    state = f"revoked {k.revoked_at:%Y-%m-%dT%H:%M:%SZ}" if k.revoked_at else "live"
+                    print(
+                        f"{k.name}\t{'admin' if k.admin else 'user'}\trate={k.rate or '-'}"
+                        f"\tmax_queued={k.max_queued or '-'}\t{state}"
+                    )
+    finally:
+        engine.dispose()
+    return 0
+
+
 def _plan_unavailable(args: argparse.Namespace) -> int:
     print(
         "gridplan plan: the planners' command line (planners/cli.py) is not installed in this build",
@@ -105,6 +168,19 @@ def build_parser() -> argparse.ArgumentParser:
     down.add_argument("revision")
     dbsub.add_parser("current", help="show the database's revision")
     db.set_defaults(func=_db)
+
+    keys = sub.add_parser("keys", help="API keys (Authorization: Bearer KEY)")
+    keys.add_argument("--url", help="database URL (default: GRIDPLAN_DATABASE_URL)")
+    ksub = keys.add_subparsers(dest="keys_command", required=True, metavar="ACTION")
+    create = ksub.add_parser("create", help="make a key and print it (only its hash is stored)")
+    create.add_argument("name", help="the key's name (its jobs' owner)")
+    create.add_argument("--admin", action="store_true", help="sees and cancels every key's jobs")
+    create.add_argument("--rate", type=float, help="jobs per second it may submit (token bucket)")
+    create.add_argument("--max-queued", type=int, help="jobs it may have waiting at once")
+    ksub.add_parser("list", help="names, roles and limits (never the keys)")
+    revoke = ksub.add_parser("revoke", help="revoke a key (honoured within a second)")
+    revoke.add_argument("name")
+    keys.set_defaults(func=_keys)
 
     if importlib.util.find_spec("planners.cli") is not None:
         importlib.import_module("planners.cli").register(sub)

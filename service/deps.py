@@ -8,8 +8,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Request, Security
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from .auth import Authenticator, Caller
 from .catalog import Catalog
 from .jobs import JobService
 from .queue import JobQueue
@@ -17,7 +19,7 @@ from .settings import Settings
 from .state import AppState
 from .store import Store
 
-__all__ = ["CatalogDep", "JobsDep", "QueueDep", "SettingsDep", "StateDep", "StoreDep"]
+__all__ = ["CallerDep", "CatalogDep", "JobsDep", "QueueDep", "SettingsDep", "StateDep", "StoreDep"]
 
 
 async def _state(request: Request) -> AppState:
@@ -50,3 +52,27 @@ StoreDep = Annotated[Store, Depends(_store)]
 CatalogDep = Annotated[Catalog, Depends(_catalog)]
 QueueDep = Annotated[JobQueue, Depends(_queue)]
 JobsDep = Annotated[JobService, Depends(_jobs)]
+
+
+_bearer = HTTPBearer(auto_error=False, description="An API key from `gridplan keys create`.")
+
+
+def authenticator(app: object) -> Authenticator:
+    """The app's authenticator, made on first use (it caches key lookups)."""
+    st = app.state  # type: ignore[attr-defined]
+    auth: Authenticator | None = getattr(st, "authenticator", None)
+    if auth is None:
+        auth = Authenticator(st.gridplan.settings, st.gridplan.store)
+        st.authenticator = auth
+    return auth
+
+
+async def _caller(
+    request: Request, _: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)] = None
+) -> Caller:
+    # the raw header, not the parsed credentials: a wrong scheme must be a 401, not "no key"
+    return await authenticator(request.app).caller(request.headers.get("authorization"))
+
+
+CallerDep = Annotated[Caller, Depends(_caller)]
+"""The authenticated caller (401 ``unauthorized`` when a key is needed and missing or bad)."""

@@ -11,6 +11,7 @@ from typing import Any, ClassVar
 from sqlalchemy import (
     JSON,
     BigInteger,
+    Boolean,
     DateTime,
     Float,
     ForeignKey,
@@ -27,6 +28,7 @@ from sqlalchemy.types import TypeDecorator
 
 __all__ = [
     "ACTIVE",
+    "ApiKeyRow",
     "TERMINAL",
     "Base",
     "JobRow",
@@ -112,6 +114,7 @@ class JobRow(Base):
     __table_args__ = (
         Index("ix_jobs_status_created_at", "status", "created_at"),
         Index("ix_jobs_created_at", "created_at"),
+        Index("ix_jobs_owner_created_at", "owner", "created_at"),
     )
 
     id: Mapped[str] = mapped_column(String(36), primary_key=True)
@@ -143,3 +146,21 @@ class JobRow(Base):
     """The holder's lease: renewed while it runs; past it, a sweeper requeues the job."""
     dispatched_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     """When a backend took the queued job; NULL: nobody holds it, a sweeper hands it over."""
+    owner: Mapped[str | None] = mapped_column(String(64))
+    """The API key name that submitted the job (NULL: submitted with authentication off)."""
+
+
+class ApiKeyRow(Base):
+    """An API key: only the SHA-256 of its text is kept (``gridplan keys create``)."""
+
+    __tablename__ = "api_keys"
+
+    name: Mapped[str] = mapped_column(String(64), primary_key=True)
+    key_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    admin: Mapped[bool] = mapped_column(Boolean)
+    rate: Mapped[float | None] = mapped_column(Float)
+    """Requests per second that create jobs (token bucket); NULL: unlimited."""
+    max_queued: Mapped[int | None] = mapped_column(Integer)
+    """Jobs this key may have waiting at once; NULL: only the global queue limit."""
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    revoked_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)

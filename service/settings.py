@@ -136,6 +136,15 @@ class Settings(BaseSettings):
         ),
     )
 
+    # API keys and fair shares (issue 10).
+    auth: Literal["auto", "required", "off"] = Field(
+        "auto",
+        description=(
+            "API keys (`Authorization: Bearer KEY`, made with `gridplan keys create`): `required`, `off`, or "
+            "`auto` (required once any key exists or when the server binds a non-loopback address)."
+        ),
+    )
+
     @model_validator(mode="after")
     def _consistent(self) -> Settings:
         if self.default_timeout_s > self.max_timeout_s:

@@ -48,6 +48,7 @@ class JobRecord:
     worker_id: str | None = None
     lease_expires_at: dt.datetime | None = None
     dispatched_at: dt.datetime | None = None
+    owner: str | None = None
 
     @classmethod
     def from_mapping(cls, row: Mapping[str, Any]) -> JobRecord:

@@ -22,6 +22,7 @@ __all__ = [
     "cancel",
     "claim",
     "count_queued",
+    "count_queued_by",
     "expired",
     "finish",
     "get",
@@ -272,6 +273,12 @@ def count_queued(conn: Connection) -> int:
     return int(conn.execute(q).scalar_one())
 
 
+def count_queued_by(conn: Connection, owner: str) -> int:
+    """Queued jobs of one key (per-key quota)."""
+    q = select(func.count()).select_from(JOBS).where(JOBS.c.owner == owner, JOBS.c.status == JobStatus.QUEUED)
+    return int(conn.execute(q).scalar_one())
+
+
 def list_jobs(
     conn: Connection,
     *,
@@ -279,11 +286,14 @@ def list_jobs(
     algorithm: str | None = None,
     map_id: str | None = None,
     preset: str | None = None,
+    owner: str | None = None,
     limit: int = 50,
     offset: int = 0,
 ) -> tuple[list[JobRecord], int]:
-    """Newest first; ``(page, total matching)``."""
+    """Newest first; ``(page, total matching)``; ``owner``: only that key's jobs."""
     conds = []
+    if owner is not None:
+        conds.append(JOBS.c.owner == owner)
     if status:
         conds.append(JOBS.c.status.in_(list(status)))
     if algorithm:

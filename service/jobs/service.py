@@ -80,10 +80,12 @@ class Transitions:
     ) -> JobRecord:
         """Store a new ``queued`` job (and its map if new) in this transaction.
 
-        ``owner`` and ``priority`` are the seam for per-key fairness and batch priority:
-        accepted and carried to the backend, not yet stored or scheduled on.
+        ``owner`` (the API key name) is stored; ``priority`` is carried to the backend,
+        not yet scheduled on.
         """
-        del owner, priority  # reserved: round robin per key, interactive before batch
+        del priority  # reserved: interactive before batch
+        if owner is not None:
+            rec = rec.replace(owner=owner)
         if new_map is not None:
             repo.insert_map_ignore(conn, new_map)
         repo.insert_job(conn, rec)
@@ -298,6 +300,9 @@ class JobService:
 
     async def count_queued(self) -> int:
         return await self._read(repo.count_queued)
+
+    async def count_queued_by(self, owner: str) -> int:
+        return await self._read(repo.count_queued_by, owner)
 
     async def read_active(self) -> list[JobRecord]:
         return await self._read(repo.active_jobs)

@@ -1,4 +1,8 @@
-"""The job resource: read one, list (filtered, paginated), cancel."""
+"""The job resource: read one, list (filtered, paginated), cancel.
+
+A key sees only its own jobs (another key's job is 404, as if it did not exist); an
+admin key, or anyone when authentication is off, sees every job.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response
 
-from ..deps import JobsDep, QueueDep
+from ..deps import CallerDep, JobsDep, QueueDep
 from ..errors import JobFinished, NotFound
 from ..openapi import problem_responses
 from ..schemas import AlgorithmName, Job, JobPage, JobStatusName
@@ -26,6 +30,7 @@ JobId = Annotated[str, Path(max_length=64, description="The job's id (from POST 
 )
 async def list_jobs(
     jobs: JobsDep,
+    caller: CallerDep,
     status: Annotated[list[JobStatusName] | None, Query(description="Keep jobs in these states.")] = None,
     algorithm: Annotated[AlgorithmName | None, Query()] = None,
     map_id: Annotated[str | None, Query(max_length=64)] = None,
@@ -38,6 +43,7 @@ async def list_jobs(
         algorithm=algorithm,
         map_id=map_id,
         preset=preset,
+        owner=caller.owner_filter,
         limit=limit,
         offset=offset,
     )
@@ -58,9 +64,9 @@ async def list_jobs(
     description="The job's state, result, error and timings.",
     responses=problem_responses(404, 422),
 )
-async def get_job(job_id: JobId, jobs: JobsDep) -> Response:
+async def get_job(job_id: JobId, jobs: JobsDep, caller: CallerDep) -> Response:
     rec = await jobs.get(job_id)
-    if rec is None:
+    if rec is None or not caller.may_see(rec.owner):
         raise NotFound(f"no job with id {job_id!r}")
     return json_response(Job.from_row(rec.as_row()))
 
@@ -76,7 +82,11 @@ async def get_job(job_id: JobId, jobs: JobsDep) -> Response:
     ),
     responses=problem_responses(404, 409, 422),
 )
-async def cancel_job(job_id: JobId, queue: QueueDep) -> Response:
+async def cancel_job(job_id: JobId, queue: QueueDep, jobs: JobsDep, caller: CallerDep) -> Response:
+    if not caller.admin:  # the owner never changes: checking first leaves no race
+        mine = await jobs.get(job_id)
+        if mine is None or not caller.may_see(mine.owner):
+            raise NotFound(f"no job with id {job_id!r}")
     changed, rec = await queue.cancel(job_id)
     if rec is None:
         raise NotFound(f"no job with id {job_id!r}")

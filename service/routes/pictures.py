@@ -14,7 +14,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from ..deps import StateDep
+from ..deps import CallerDep, StateDep
 from ..errors import NotFound
 from ..maps import unpack
 from ..openapi import problem_responses
@@ -81,10 +81,10 @@ Renderer = Callable[[Any, dict[str, Any], str], bytes | str]
 
 
 async def _picture(
-    request: Request, state: Any, cache: PictureCache, job_id: str, render: Renderer, media_type: str
+    request: Request, state: Any, cache: PictureCache, job_id: str, render: Renderer, media_type: str, caller: Any
 ) -> Response:
     row = await run_in_threadpool(state.store.get_job, job_id)
-    if row is None:
+    if row is None or not caller.may_see(row.get("owner")):
         raise NotFound(f"no job with id {job_id!r}")
     key = (render.__name__, job_id, row["status"], row.get("attempts"), str(row.get("finished_at")))
     picture, hit = await cache.get(key, lambda: render(state, row, job_id))
@@ -118,8 +118,8 @@ def _ok(media_type: str, what: str) -> dict[int | str, dict[str, Any]]:
     response_class=Response,
     responses=_ok(SVG, "An SVG image."),
 )
-async def job_svg(job_id: JobId, state: StateDep, cache: CacheDep, request: Request) -> Response:
-    return await _picture(request, state, cache, job_id, _svg, SVG)
+async def job_svg(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
+    return await _picture(request, state, cache, job_id, _svg, SVG, caller)
 
 
 @router.get(
@@ -129,8 +129,8 @@ async def job_svg(job_id: JobId, state: StateDep, cache: CacheDep, request: Requ
     response_class=Response,
     responses=_ok(PNG, "A PNG image."),
 )
-async def job_png(job_id: JobId, state: StateDep, cache: CacheDep, request: Request) -> Response:
-    return await _picture(request, state, cache, job_id, _png, PNG)
+async def job_png(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
+    return await _picture(request, state, cache, job_id, _png, PNG, caller)
 
 
 @router.get(
@@ -140,5 +140,5 @@ async def job_png(job_id: JobId, state: StateDep, cache: CacheDep, request: Requ
     response_class=Response,
     responses=_ok(SVG, "An SVG image."),
 )
-async def job_convergence(job_id: JobId, state: StateDep, cache: CacheDep, request: Request) -> Response:
-    return await _picture(request, state, cache, job_id, _convergence, SVG)
+async def job_convergence(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
+    return await _picture(request, state, cache, job_id, _convergence, SVG, caller)

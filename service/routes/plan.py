@@ -9,10 +9,11 @@ from fastapi.concurrency import run_in_threadpool
 
 from planners import InvalidParameter
 
-from ..deps import StateDep
+from ..deps import CallerDep, StateDep
 from ..errors import ClosedEnvironment
+from ..fairness import admit
 from ..intake import Intake, is_cheap, take_in
-from ..jobs import JobRecord, new_job_record
+from ..jobs import JobRecord, Priority, new_job_record
 from ..models import utcnow
 from ..openapi import problem_responses
 from ..schemas import Job, PlanRequest
@@ -65,14 +66,14 @@ EXAMPLES: dict[str, dict[str, Any]] = {
 }
 
 
-async def enqueue(state: Any, intake: Intake) -> JobRecord:
+async def enqueue(state: Any, intake: Intake, owner: str | None = None, priority: Priority = "interactive") -> JobRecord:
     """Store the job as ``queued`` (on disk before this returns) and hand it to the
     pool; ``queue_full`` past the limit, ``storage_unavailable`` if it cannot be stored."""
     spec = intake.spec
     with state.queue.reserve() as slot:
         rec = new_job_record(spec, intake.preset, utcnow(), intake.frame)
         new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
-        await state.jobs.accept(rec, new_map)
+        await state.jobs.accept(rec, new_map, owner=owner, priority=priority)
         state.catalog.mark_persisted(spec.map_id)
         state.queue.submit(rec, intake.packed, slot)
     return rec
@@ -107,6 +108,7 @@ async def post_plan(
     body: Annotated[PlanRequest, Body(openapi_examples=EXAMPLES)],
     request: Request,
     state: StateDep,
+    caller: CallerDep,
     wait: Annotated[
         float | None,
         Query(
@@ -123,12 +125,13 @@ async def post_plan(
             f"wait must be at most {settings.max_wait_s} s, got {wait_s}",
             details={"parameter": "wait"},
         )
+    await admit(state, caller)  # rate and per-key cap before any validation
     if is_cheap(body, state.catalog):
         intake = take_in(body, settings, state.catalog)
     else:
         intake = await run_in_threadpool(take_in, body, settings, state.catalog)
     spec = intake.spec
-    rec = await enqueue(state, intake)
+    rec = await enqueue(state, intake, caller.name)
     location = f"{request.scope.get('root_path', '')}/jobs/{spec.job_id}"
     done = await state.queue.wait(spec.job_id, wait_s) if wait_s > 0 else None
     if done is None:

@@ -13,7 +13,8 @@ from pydantic import BaseModel, Field
 from planners import InvalidMap, InvalidParameter
 from planners.movingai import parse_map, parse_scen
 
-from ..deps import StateDep
+from ..deps import CallerDep, StateDep
+from ..fairness import quota, rate_limit
 from ..errors import QueueFull
 from ..intake import take_in
 from ..openapi import problem_responses
@@ -82,6 +83,7 @@ async def _stored_if_finished(state: Any, job_id: str) -> Any:
 )
 async def post_scen(
     state: StateDep,
+    caller: CallerDep,
     map: Annotated[UploadFile, File(description="The MovingAI .map file.")],
     scen: Annotated[UploadFile, File(description="The MovingAI .scen file.")],
     algorithm: Annotated[AlgorithmName, Form()] = "astar",
@@ -93,12 +95,14 @@ async def post_scen(
         raise InvalidParameter(
             f"wait must be at most {settings.max_wait_s} s, got {wait}", details={"parameter": "wait"}
         )
+    rate_limit(state, caller)  # before reading anything
     try:
         map_text = (await map.read()).decode("utf-8")
         scen_text = (await scen.read()).decode("utf-8")
     except UnicodeDecodeError:
         raise InvalidMap("the .map and .scen files must be UTF-8 text") from None
     grid, lines = await run_in_threadpool(_decode, map_text, scen_text, max_lines, settings.max_cells)
+    await quota(state, caller, len(lines))
     packed, _ = await run_in_threadpool(state.catalog.inline, grid)
     await state.store.insert_map(packed)
     state.catalog.mark_persisted(packed.id)
@@ -116,7 +120,7 @@ async def post_scen(
     accepted = await run_in_threadpool(intakes)
     if state.queue.depth() + len(accepted) > settings.queue_limit:  # all lines or none
         raise QueueFull(f"a batch of {len(accepted)} jobs does not fit in the queue now", retry_after_s=5)
-    rows = [await enqueue(state, intake) for intake in accepted]
+    rows = [await enqueue(state, intake, caller.name, "batch") for intake in accepted]
     deadline = time.monotonic() + wait
     done = await asyncio.gather(*(state.queue.wait(r.id, max(0.0, deadline - time.monotonic())) for r in rows))
     done = [fin if fin is not None else await _stored_if_finished(state, r.id) for fin, r in zip(done, rows, strict=True)]

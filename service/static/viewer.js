@@ -47,8 +47,41 @@ class ApiError extends Error {
   }
 }
 
+// The API key (GRIDPLAN_AUTH): kept in this browser's localStorage, sent as a Bearer header.
+const KEY_STORE = "gridplan.apiKey";
+
+function apiKey() {
+  try { return localStorage.getItem(KEY_STORE) || ""; } catch { return ""; }
+}
+
+function withKey(options) {
+  const key = apiKey();
+  if (!key) return options;
+  return { ...options, headers: { ...(options.headers || {}), Authorization: `Bearer ${key}` } };
+}
+
+/** A small "API key" field in the header; a new key reloads the page with it. */
+function installKeyField() {
+  const label = document.createElement("label");
+  label.id = "api-key-label";
+  label.title = "Only needed when the service asks for one (401 unauthorized); kept in this browser";
+  label.textContent = "API key ";
+  const input = document.createElement("input");
+  input.id = "api-key";
+  input.type = "password";
+  input.autocomplete = "off";
+  input.size = 24;
+  input.value = apiKey();
+  input.addEventListener("change", () => {
+    try { localStorage.setItem(KEY_STORE, input.value.trim()); } catch { /* private mode: this page only */ }
+    location.reload();
+  });
+  label.append(input);
+  $("header").append(label);
+}
+
 async function api(path, options = {}) {
-  const resp = await fetch(path, options);
+  const resp = await fetch(path, withKey(options));
   const type = resp.headers.get("content-type") || "";
   const body = type.includes("json") ? await resp.json() : await resp.text();
   if (!resp.ok) throw new ApiError(resp.status, body);
@@ -482,8 +515,11 @@ async function planOne(panel, exactJob) {
     if (job.error) showError(panel, `${job.error.message} (${job.error.code})`);
     if (ITERATIVE.has(algorithm) && res.best_length_history && res.best_length_history.some((v) => v !== null)) {
       const img = $(".convergence", panel);
-      img.src = `/jobs/${job.id}/convergence.svg`;
-      img.hidden = false;
+      // fetched (not img.src) so that the API key goes with it
+      fetch(`/jobs/${job.id}/convergence.svg`, withKey({}))
+        .then((r) => (r.ok ? r.blob() : Promise.reject(new Error(`HTTP ${r.status}`))))
+        .then((b) => { img.src = URL.createObjectURL(b); img.hidden = false; })
+        .catch(() => { img.hidden = true; });
     } else {
       const p = $(".no-plot", panel);
       p.textContent = ITERATIVE.has(algorithm) ? "No convergence plot: no feasible path was found."
@@ -598,6 +634,7 @@ async function upload(event) {
 }
 
 async function init() {
+  installKeyField();
   const [presets, algorithms] = await Promise.all([api("/presets"), api("/algorithms")]);
   state.algorithms = algorithms;
   const sel = $("#preset");
@@ -625,4 +662,4 @@ async function init() {
   document.body.dataset.ready = "1";
 }
 
-init().catch((e) => setStatus(e.message, true));
+init().catch((e) => setStatus(e.status === 401 ? `${e.message}: enter an API key at the top` : e.message, true));

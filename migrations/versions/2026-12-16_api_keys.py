@@ -1,0 +1,47 @@
+"""api_keys table and jobs.owner: API keys (only their hash) and whose job is whose
+
+A key is stored as the SHA-256 of its text (keys are 256 random bits, so a fast hash is
+enough and lets every request look one up by an indexed equality). ``jobs.owner`` is
+the key name that submitted the job (NULL: submitted with authentication off).
+
+Revision ID: 0004_api_keys
+Revises: 0003_leases
+Create Date: 2026-12-16
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import sqlalchemy as sa
+from alembic import op
+
+revision: str = "0004_api_keys"
+down_revision: str | None = "0003_leases"
+branch_labels: str | Sequence[str] | None = None
+depends_on: str | Sequence[str] | None = None
+
+
+def upgrade() -> None:
+    op.create_table(
+        "api_keys",
+        sa.Column("name", sa.String(length=64), nullable=False),
+        sa.Column("key_hash", sa.String(length=64), nullable=False),
+        sa.Column("admin", sa.Boolean(), nullable=False),
+        sa.Column("rate", sa.Float(), nullable=True),
+        sa.Column("max_queued", sa.Integer(), nullable=True),
+        sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
+        sa.Column("revoked_at", sa.DateTime(timezone=True), nullable=True),
+        sa.PrimaryKeyConstraint("name", name=op.f("pk_api_keys")),
+        sa.UniqueConstraint("key_hash", name=op.f("uq_api_keys_key_hash")),
+    )
+    with op.batch_alter_table("jobs") as batch:
+        batch.add_column(sa.Column("owner", sa.String(length=64), nullable=True))
+        batch.create_index(batch.f("ix_jobs_owner_created_at"), ["owner", "created_at"], unique=False)
+
+
+def downgrade() -> None:
+    with op.batch_alter_table("jobs") as batch:
+        batch.drop_index(batch.f("ix_jobs_owner_created_at"))
+        batch.drop_column("owner")
+    op.drop_table("api_keys")

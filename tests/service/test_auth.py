@@ -1,0 +1,164 @@
+"""API keys over real HTTP: `gridplan keys`, 401s, GRIDPLAN_AUTH modes, per-key isolation.
+
+Keys are made with the real CLI against the server's database; the server runs in the
+default ``auto`` mode, which requires a key once one exists.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.conftest import ROOT, ServerProcess, fresh_database_url, free_port
+
+from .service_helpers import LONG_JOB, assert_problem, wait_terminal
+
+# A* on a 3x4 grid: (0,0) to (3,2) around the wall; no corner cutting, so 3 + 2 = 5 cells.
+PLAN = {"map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]}, "start": [0, 0], "goal": [3, 2], "algorithm": "astar"}
+
+
+def gridplan(url: str, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "GRIDPLAN_DATABASE_URL": url}
+    return subprocess.run(
+        [sys.executable, "-m", "service", *args], cwd=ROOT, env=env, capture_output=True, text=True, check=check, timeout=120
+    )
+
+
+def bearer(key: str) -> dict[str, str]:
+    return {"Authorization": f"Bearer {key}"}
+
+
+@pytest.fixture(scope="module")
+def keyed(make_module_server: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """A server whose database holds the keys alice, bob and root (admin)."""
+    url = fresh_database_url(tmp_path_factory.mktemp("keyed"))
+    keys = {name: gridplan(url, "keys", "create", name, *extra).stdout for name, extra in
+            (("alice", ()), ("bob", ()), ("root", ("--admin",)))}
+    srv = make_module_server(database_url=url).start()
+    return {"srv": srv, "url": url, "keys": keys}
+
+
+def test_keys_create_prints_the_key_alone_and_stores_only_its_hash(keyed: dict[str, Any]) -> None:
+    for raw in keyed["keys"].values():
+        assert raw.endswith("\n") and raw.count("\n") == 1, raw
+        assert raw.startswith("gp_") and len(raw.strip()) >= 40
+    listing = gridplan(keyed["url"], "keys", "list").stdout
+    assert [ln.split("\t")[0] for ln in listing.splitlines()] == ["alice", "bob", "root"]
+    assert "admin" in listing.splitlines()[2]
+    if keyed["url"].startswith("sqlite"):
+        path = Path(keyed["url"].removeprefix("sqlite:///"))
+        data = b"".join(p.read_bytes() for p in path.parent.glob(path.name + "*"))
+        for raw in keyed["keys"].values():
+            key = raw.strip()
+            assert key.encode() not in data
+            assert hashlib.sha256(key.encode()).hexdigest().encode() in data
+
+
+def test_missing_bad_or_misspelt_key_is_401(keyed: dict[str, Any]) -> None:
+    alice = keyed["keys"]["alice"].strip()
+    with keyed["srv"].client() as c:
+        for headers in ({}, bearer("gp_not-a-key"), {"Authorization": f"Basic {alice}"}, {"Authorization": "Bearer"}):
+            for method, path in (("GET", "/jobs"), ("POST", "/plan"), ("GET", "/algorithms"), ("GET", "/maps/presets")):
+                r = c.request(method, path, headers=headers, json=PLAN if method == "POST" else None)
+                assert_problem(r, 401, "unauthorized")
+                assert r.headers["www-authenticate"].lower().startswith("bearer")
+        assert c.get("/jobs", params={"limit": 1}, headers=bearer(alice)).status_code == 200
+
+
+def test_probes_docs_viewer_and_metrics_need_no_key(keyed: dict[str, Any]) -> None:
+    with keyed["srv"].client() as c:
+        for path in ("/healthz", "/readyz", "/docs", "/redoc", "/openapi.json", "/", "/metrics"):
+            assert c.get(path).status_code == 200, path
+        spec = c.get("/openapi.json").json()
+        schemes = spec["components"]["securitySchemes"]
+        assert any(s.get("type") == "http" and s.get("scheme") == "bearer" for s in schemes.values())
+
+
+def test_two_keys_cannot_see_picture_list_or_cancel_each_others_jobs(keyed: dict[str, Any]) -> None:
+    k = {n: bearer(v.strip()) for n, v in keyed["keys"].items()}
+    with keyed["srv"].client() as c:
+        mine = c.post("/plan", json=PLAN, headers=k["alice"])
+        assert mine.status_code == 200, mine.text
+        job = mine.json()
+        assert job["status"] == "succeeded" and job["result"]["length"] == pytest.approx(5.0)
+        long = c.post("/plan", params={"wait": 0}, json=LONG_JOB, headers=k["alice"]).json()
+        for jid in (job["id"], long["id"]):
+            for path in (f"/jobs/{jid}", f"/jobs/{jid}/image.svg", f"/jobs/{jid}/image.png", f"/jobs/{jid}/convergence.svg"):
+                assert_problem(c.get(path, headers=k["bob"]), 404, "not_found")
+                assert c.get(path, headers=k["alice"]).status_code == 200, path
+                assert c.get(path, headers=k["root"]).status_code == 200, path
+            assert_problem(c.delete(f"/jobs/{jid}", headers=k["bob"]), 404, "not_found")
+        # bob's DELETE did nothing: alice's long job is still active, and only alice (or admin) stops it
+        assert c.get(f"/jobs/{long['id']}", headers=k["alice"]).json()["status"] in ("queued", "running")
+        ids = {n: {j["id"] for j in c.get("/jobs", params={"limit": 500}, headers=h).json()["items"]} for n, h in k.items()}
+        assert {job["id"], long["id"]} <= ids["alice"] and {job["id"], long["id"]} <= ids["root"]
+        assert not ids["bob"] & ids["alice"]
+        assert c.get("/jobs", params={"limit": 1}, headers=k["bob"]).json()["total"] == len(ids["bob"])
+        r = c.delete(f"/jobs/{long['id']}", headers=k["alice"])
+        assert r.status_code == 200 and r.json()["status"] == "cancelled"
+        bobs = c.post("/plan", json=PLAN, headers=k["bob"]).json()
+        assert_problem(c.get(f"/jobs/{bobs['id']}", headers=k["alice"]), 404, "not_found")
+        assert c.get(f"/jobs/{bobs['id']}", headers=k["root"]).json()["status"] == "succeeded"
+        # maps are shared: bob may plan on the map alice's job stored
+        assert c.post("/plan", json={**PLAN, "map": {"id": job["map_id"]}}, headers=k["bob"]).status_code == 200
+
+
+def test_a_revoked_key_is_refused_within_a_second_or_so(keyed: dict[str, Any]) -> None:
+    extra = gridplan(keyed["url"], "keys", "create", "temp").stdout.strip()
+    with keyed["srv"].client() as c:
+        assert c.get("/jobs", params={"limit": 1}, headers=bearer(extra)).status_code == 200
+        gridplan(keyed["url"], "keys", "revoke", "temp")
+        deadline = time.monotonic() + 30  # the contract is ~1 s; the bound only catches "never"
+        while c.get("/jobs", params={"limit": 1}, headers=bearer(extra)).status_code != 401:
+            assert time.monotonic() < deadline, "a revoked key still works"
+            time.sleep(0.1)
+    assert gridplan(keyed["url"], "keys", "revoke", "temp", check=False).returncode == 1
+    assert gridplan(keyed["url"], "keys", "create", "temp", check=False).returncode == 2  # names stay taken
+
+
+def test_auth_required_without_keys_refuses_and_off_with_keys_serves(make_server: Any, keyed: dict[str, Any]) -> None:
+    strict = make_server(GRIDPLAN_AUTH="required").start()
+    with strict.client() as c:
+        assert_problem(c.get("/jobs"), 401, "unauthorized")
+        assert c.get("/healthz").status_code == 200
+    open_ = make_server(GRIDPLAN_AUTH="off", GRIDPLAN_WORKERS="1").start()
+    gridplan(open_.database_url, "keys", "create", "someone")
+    with open_.client() as c:
+        assert c.get("/jobs").status_code == 200
+        assert c.post("/plan", json=PLAN).json()["status"] == "succeeded"
+
+
+def test_serve_on_a_public_address_without_a_key_refuses_to_start(tmp_path: Path) -> None:
+    url = fresh_database_url(tmp_path, "sqlite")
+    env = {**os.environ, "GRIDPLAN_DATABASE_URL": url}
+    env.pop("GRIDPLAN_AUTH", None)
+    r = subprocess.run(
+        [sys.executable, "-m", "service", "serve", "--host", "0.0.0.0", "--port", str(free_port())],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert r.returncode == 2 and "GRIDPLAN_AUTH=off" in r.stderr, r.stderr[-2000:]
+
+
+def test_serve_on_a_public_address_with_auth_off_starts(tmp_path: Path) -> None:
+    srv = ServerProcess(fresh_database_url(tmp_path, "sqlite"), tmp_path / "public.log", GRIDPLAN_AUTH="off", GRIDPLAN_WORKERS="1")
+    port = srv.port
+    env = {**os.environ, **srv.env, "GRIDPLAN_DATABASE_URL": srv.database_url}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service", "serve", "--host", "0.0.0.0", "--port", str(port)],
+        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+    srv.proc = proc
+    srv._groups.append(proc.pid)
+    try:
+        srv.wait_ready(180)
+        assert httpx.get(f"http://127.0.0.1:{port}/jobs", timeout=10).status_code == 200
+    finally:
+        srv.stop()
