@@ -29,6 +29,7 @@ from sqlalchemy.types import TypeDecorator
 __all__ = [
     "ACTIVE",
     "ApiKeyRow",
+    "IdempotencyRow",
     "TERMINAL",
     "Base",
     "JobRow",
@@ -148,6 +149,8 @@ class JobRow(Base):
     """When a backend took the queued job; NULL: nobody holds it, a sweeper hands it over."""
     owner: Mapped[str | None] = mapped_column(String(64))
     """The API key name that submitted the job (NULL: submitted with authentication off)."""
+    priority: Mapped[str] = mapped_column(String(16), server_default="interactive")
+    """`interactive` (taken first) or `batch` (POST /scen, experiments)."""
 
 
 class ApiKeyRow(Base):
@@ -164,3 +167,18 @@ class ApiKeyRow(Base):
     """Jobs this key may have waiting at once; NULL: only the global queue limit."""
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
     revoked_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+
+
+class IdempotencyRow(Base):
+    """An ``Idempotency-Key`` seen in the last 24 h: the request it came with and its job."""
+
+    __tablename__ = "idempotency_keys"
+    __table_args__ = (Index("ix_idempotency_keys_created_at", "created_at"),)
+
+    owner: Mapped[str] = mapped_column(String(64), primary_key=True)
+    """The API key name that sent it ("" with authentication off): keys are per caller."""
+    key: Mapped[str] = mapped_column(String(255), primary_key=True)
+    request_hash: Mapped[str] = mapped_column(String(64))
+    ref: Mapped[str] = mapped_column(String(64))
+    """What the first request made (a job id)."""
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)

@@ -169,6 +169,10 @@ class PlanRequest(_Strict):
         None,
         description="Planning deadline in seconds (anytime planners return their best path at the deadline).",
     )
+    priority: Literal["interactive", "batch"] = Field(
+        "interactive",
+        description="`interactive` jobs are taken before `batch` ones; among keys, waiting work is served in turn.",
+    )
 
 
 class JobResult(BaseModel):

@@ -49,6 +49,7 @@ class JobRecord:
     lease_expires_at: dt.datetime | None = None
     dispatched_at: dt.datetime | None = None
     owner: str | None = None
+    priority: str = "interactive"
 
     @classmethod
     def from_mapping(cls, row: Mapping[str, Any]) -> JobRecord:

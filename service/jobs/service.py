@@ -26,6 +26,8 @@ from typing import Any, Literal, TypeVar
 
 from sqlalchemy import Connection
 
+from .. import idempotency
+from ..idempotency import IdemKey
 from ..jobspec import Outcome
 from ..maps import PackedMap
 from ..models import JobStatus, utcnow
@@ -77,15 +79,22 @@ class Transitions:
         *,
         owner: str | None = None,
         priority: Priority = "interactive",
+        idem: IdemKey | None = None,
     ) -> JobRecord:
         """Store a new ``queued`` job (and its map if new) in this transaction.
 
-        ``owner`` (the API key name) is stored; ``priority`` is carried to the backend,
-        not yet scheduled on.
+        ``owner`` (the API key name) and ``priority`` are stored: backends schedule on
+        them (interactive first, keys in turn). With ``idem`` already taken by an earlier request, nothing is
+        stored and that request's job is returned (its id differs from ``rec.id``).
         """
-        del priority  # reserved: interactive before batch
-        if owner is not None:
-            rec = rec.replace(owner=owner)
+        if idem is not None:
+            first = idempotency.claim(conn, idem, rec.id, rec.created_at)
+            if first is not None:
+                earlier = repo.get(conn, first)
+                if earlier is not None:
+                    return earlier
+        if owner != rec.owner or priority != rec.priority:
+            rec = rec.replace(owner=owner, priority=priority)
         if new_map is not None:
             repo.insert_map_ignore(conn, new_map)
         repo.insert_job(conn, rec)
@@ -210,14 +219,30 @@ class JobService:
         *,
         owner: str | None = None,
         priority: Priority = "interactive",
+        idem: IdemKey | None = None,
     ) -> JobRecord:
         """Store a new job durably (the returned job is on disk); raises
-        :class:`~service.errors.StorageUnavailable` if the database cannot take it now."""
+        :class:`~service.errors.StorageUnavailable` if the database cannot take it now.
+        A replayed ``idem`` returns the earlier job instead (compare the ids)."""
         fut = self._write(
-            lambda conn: self.rules.accept(conn, rec, new_map, owner=owner, priority=priority),
+            lambda conn: self.rules.accept(conn, rec, new_map, owner=owner, priority=priority, idem=idem),
             deadline_s=self.settings.db_write_timeout_s,
         )
         return await fut
+
+    async def accept_many(
+        self, recs: Sequence[JobRecord], new_map: PackedMap | None = None, *, owner: str | None = None,
+        priority: Priority = "batch",
+    ) -> list[JobRecord]:
+        """Store a batch of jobs (and their map if new) in ONE transaction: every job is
+        stored or none is (``/scen``)."""
+
+        def op(conn: Connection) -> list[JobRecord]:
+            if new_map is not None:
+                repo.insert_map_ignore(conn, new_map)
+            return [self.rules.accept(conn, rec, None, owner=owner, priority=priority) for rec in recs]
+
+        return await self._write(op, deadline_s=self.settings.db_write_timeout_s)
 
     def claim_known(self, rec: JobRecord, now: dt.datetime) -> asyncio.Future[bool]:
         return self._write(lambda conn: self.rules.claim_known(conn, rec, now))

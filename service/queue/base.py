@@ -25,15 +25,16 @@ log = logging.getLogger("gridplan.queue")
 
 
 class Reservation:
-    """One place in the bounded queue, held while the job row is being written."""
+    """Places in the bounded queue, held while the job rows are being written."""
 
-    def __init__(self, owner: JobQueue) -> None:
+    def __init__(self, owner: JobQueue, n: int = 1) -> None:
         self._owner: JobQueue | None = owner
-        owner._reserved += 1
+        self._n = n
+        owner._reserved += n
 
     def release(self) -> None:
         if self._owner is not None:
-            self._owner._reserved -= 1
+            self._owner._reserved -= self._n
             self._owner = None
 
     def __enter__(self) -> Self:
@@ -104,14 +105,21 @@ class JobQueue(abc.ABC):
 
     # -- shared behaviour ----------------------------------------------------------------
 
-    def reserve(self) -> Reservation:
-        """A place in the queue, or ``queue_full`` (503 with Retry-After)."""
-        if self.depth() + self._reserved >= self.settings.queue_limit:
+    def reserve(self, n: int = 1) -> Reservation:
+        """``n`` places in the queue at once (all or none), or ``queue_full`` (503 with
+        Retry-After). No await between the check and the count: racing batches cannot
+        both pass it."""
+        if not self.fits(n):
+            what = "the job queue is full" if n == 1 else f"a batch of {n} jobs does not fit in the queue"
             raise QueueFull(
-                f"the job queue is full ({self.settings.queue_limit} jobs waiting); retry later",
+                f"{what} ({self.settings.queue_limit} jobs may wait); retry later",
                 retry_after_s=self.settings.retry_after_s,
             )
-        return Reservation(self)
+        return Reservation(self, n)
+
+    def fits(self, n: int = 1) -> bool:
+        """Would ``n`` more jobs fit now (a cheap check before validating a request)?"""
+        return self.depth() + self._reserved + n <= self.settings.queue_limit
 
     def submit(self, rec: JobRecord, packed: PackedMap | None, reservation: Reservation | None = None) -> None:
         """Queue a stored job; waiters are registered before any outcome can arrive."""

@@ -45,6 +45,8 @@ log = logging.getLogger("gridplan.celery")
 
 TASK_NAME = "gridplan.run_job"
 QUEUE_NAME = "gridplan"
+BATCH_QUEUE_NAME = "gridplan.batch"
+"""Batch jobs wait here; workers read QUEUE_NAME first (``queue_order_strategy=priority``)."""
 
 
 def make_celery(settings: Settings) -> Celery:
@@ -65,6 +67,7 @@ def make_celery(settings: Settings) -> Celery:
             "unacked_restore_throttle": 1,
             "socket_connect_timeout": 2,
             "socket_timeout": 5,
+            "queue_order_strategy": "priority",  # interactive (listed first in --queues) before batch
         },
         broker_connection_retry_on_startup=True,
         broker_connection_timeout=2,
@@ -75,14 +78,15 @@ def make_celery(settings: Settings) -> Celery:
     return app
 
 
-def send_job(app: Celery, settings: Settings, job_id: str, timeout_s: float) -> None:
+def send_job(app: Celery, settings: Settings, job_id: str, timeout_s: float, priority: str = "interactive") -> None:
     """One message: the job id, with a time limit of its timeout plus the kill grace
-    (soft: the task fails the job ``deadline_exceeded``; hard, a grace later: killed)."""
+    (soft: the task fails the job ``deadline_exceeded``; hard, a grace later: killed).
+    Batch jobs go to their own queue, which workers read only when the first is empty."""
     soft = timeout_s + settings.kill_grace_s
     app.send_task(
         TASK_NAME,
         args=[job_id],
-        queue=QUEUE_NAME,
+        queue=BATCH_QUEUE_NAME if priority == "batch" else QUEUE_NAME,
         soft_time_limit=soft,
         time_limit=soft + settings.kill_grace_s,
         retry=True,
@@ -97,7 +101,7 @@ def worker_argv(settings: Settings, concurrency: int | None = None) -> list[str]
         f"--loglevel={settings.log_level.upper()}",
         f"--concurrency={concurrency or settings.workers}",
         "--pool=prefork",
-        f"--queues={QUEUE_NAME}",
+        f"--queues={QUEUE_NAME},{BATCH_QUEUE_NAME}",
         f"--hostname=gridplan-{os.getpid()}-{uuid.uuid4().hex[:6]}@%h",
         "--without-gossip",
         "--without-mingle",
@@ -268,7 +272,7 @@ class WorkerSweeper:
             failed = []
             for rec in s.dispatch:
                 try:
-                    send_job(self.app, self.settings, rec.id, rec.timeout_s)
+                    send_job(self.app, self.settings, rec.id, rec.timeout_s, rec.priority)
                 except Exception:  # noqa: BLE001 - the broker is down: hand it over later
                     failed.append(rec.id)
             if failed:
@@ -352,17 +356,17 @@ class CeleryQueue(JobQueue):
 
     def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
         self._queued += 1
-        self._outbox.put((rec.id, rec.timeout_s))
+        self._outbox.put((rec.id, rec.timeout_s, rec.priority))
 
     def _send_loop(self) -> None:
         while True:
             item = self._outbox.get()
             if item is None:
                 return
-            job_id, timeout_s = item
+            job_id, timeout_s, priority = item
             if self._broker_ok:  # known down: do not wait on connect timeouts, leave it to the sweeper
                 try:
-                    send_job(self.app, self.settings, job_id, timeout_s)
+                    send_job(self.app, self.settings, job_id, timeout_s, priority)
                     continue
                 except Exception as exc:  # noqa: BLE001 - the broker is down: the sweeper re-sends it
                     log.error("could not enqueue job %s (%r): it is re-sent once the broker is back", job_id, exc)

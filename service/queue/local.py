@@ -17,7 +17,6 @@ import asyncio
 import logging
 import multiprocessing as mp
 import time
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
@@ -28,6 +27,7 @@ from ..maps import PackedMap
 from ..models import JobStatus, utcnow
 from ..worker import MapLRU, worker_main
 from .base import JobQueue
+from .fair import FairQueue
 
 __all__ = ["LocalQueue"]
 
@@ -63,7 +63,7 @@ class LocalQueue(JobQueue):
         super().__init__(*args, **kwargs)
         self._ctx = mp.get_context(self.settings.pool_context)
         self._workers: list[_Worker] = []
-        self._pending: OrderedDict[str, tuple[JobRecord, PackedMap]] = OrderedDict()
+        self._pending: FairQueue[tuple[JobRecord, PackedMap]] = FairQueue()
         self._seq = 0
         self._stopping = False
         self._cut_off = False
@@ -167,7 +167,7 @@ class LocalQueue(JobQueue):
 
     def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
         assert packed is not None, "the local pool sends map cells with the job"
-        self._pending[rec.id] = (rec, packed)
+        self._pending.push(rec.id, (rec, packed), owner=rec.owner, priority=rec.priority)
         self._dispatch()
 
     def _dispatch(self) -> None:
@@ -177,7 +177,7 @@ class LocalQueue(JobQueue):
             if not self._pending:
                 return
             if w.ready and not w.dead and w.running is None:
-                _, (rec, packed) = self._pending.popitem(last=False)
+                _, (rec, packed) = self._pending.pop()  # type: ignore[misc]
                 self._send(w, rec, packed)
 
     def _send(self, w: _Worker, rec: JobRecord, packed: PackedMap) -> None:
@@ -192,8 +192,7 @@ class LocalQueue(JobQueue):
             w.conn.send(("job", seq, spec.to_dict(), cells))
         except OSError:
             # the worker just died: keep the job, first in line
-            self._pending[spec.job_id] = (rec, packed)
-            self._pending.move_to_end(spec.job_id, last=False)
+            self._pending.push(spec.job_id, (rec, packed), owner=rec.owner, priority=rec.priority, front=True)
             self._on_exit(w)
             return
         running = rec.replace(
@@ -214,7 +213,7 @@ class LocalQueue(JobQueue):
         self._watch(self.jobs.claim_known(rec, started))
 
     def _stop_job(self, job_id: str) -> None:
-        if self._pending.pop(job_id, None) is not None:
+        if self._pending.remove(job_id) is not None:
             return
         for w in self._workers:
             run = w.running
@@ -318,8 +317,7 @@ class LocalQueue(JobQueue):
             await self._fail(rec.id, "internal_error", f"the job's map {rec.map_id} is missing", held=False)
             return
         self._known[rec.id] = stored
-        self._pending[rec.id] = (stored, packed)
-        self._pending.move_to_end(rec.id, last=False)
+        self._pending.push(rec.id, (stored, packed), owner=stored.owner, priority=stored.priority, front=True)
         self._dispatch()
 
     def _respawn(self) -> None:

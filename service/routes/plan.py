@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import asyncio
+import time
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Query, Request, Response
+from fastapi import APIRouter, Body, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from planners import InvalidParameter
@@ -12,6 +14,7 @@ from planners import InvalidParameter
 from ..deps import CallerDep, StateDep
 from ..errors import ClosedEnvironment
 from ..fairness import admit
+from ..idempotency import IdemKey, from_header
 from ..intake import Intake, is_cheap, take_in
 from ..jobs import JobRecord, Priority, new_job_record
 from ..models import utcnow
@@ -66,17 +69,35 @@ EXAMPLES: dict[str, dict[str, Any]] = {
 }
 
 
-async def enqueue(state: Any, intake: Intake, owner: str | None = None, priority: Priority = "interactive") -> JobRecord:
+async def enqueue(
+    state: Any, intake: Intake, owner: str | None = None, priority: Priority = "interactive", idem: IdemKey | None = None
+) -> JobRecord:
     """Store the job as ``queued`` (on disk before this returns) and hand it to the
-    pool; ``queue_full`` past the limit, ``storage_unavailable`` if it cannot be stored."""
+    pool; ``queue_full`` past the limit, ``storage_unavailable`` if it cannot be stored.
+    A retry of an earlier ``idem`` stores nothing and returns the earlier job."""
     spec = intake.spec
     with state.queue.reserve() as slot:
         rec = new_job_record(spec, intake.preset, utcnow(), intake.frame)
         new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
-        await state.jobs.accept(rec, new_map, owner=owner, priority=priority)
+        stored = await state.jobs.accept(rec, new_map, owner=owner, priority=priority, idem=idem)
+        if stored.id != rec.id:
+            return stored
         state.catalog.mark_persisted(spec.map_id)
-        state.queue.submit(rec, intake.packed, slot)
-    return rec
+        state.queue.submit(stored, intake.packed, slot)
+    return stored
+
+
+async def wait_stored(state: Any, job_id: str, wait_s: float) -> JobRecord | None:
+    """Poll the stored job until it finishes or ``wait_s`` passes (a retry whose job this
+    process does not wait on, e.g. accepted by another request already answered)."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        rec = await state.jobs.get(job_id)
+        if rec is not None and not rec.active:
+            return rec
+        if time.monotonic() >= deadline:
+            return None
+        await asyncio.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
 
 
 @router.post(
@@ -109,6 +130,10 @@ async def post_plan(
     request: Request,
     state: StateDep,
     caller: CallerDep,
+    idempotency_key: Annotated[
+        str | None,
+        Header(description="Retries with the same key and body get the first request's job (kept 24 h)."),
+    ] = None,
     wait: Annotated[
         float | None,
         Query(
@@ -130,16 +155,21 @@ async def post_plan(
         intake = take_in(body, settings, state.catalog)
     else:
         intake = await run_in_threadpool(take_in, body, settings, state.catalog)
-    spec = intake.spec
-    rec = await enqueue(state, intake, caller.name)
-    location = f"{request.scope.get('root_path', '')}/jobs/{spec.job_id}"
-    done = await state.queue.wait(spec.job_id, wait_s) if wait_s > 0 else None
+    idem = from_header(idempotency_key, caller.name, "/plan", body.model_dump(mode="json"))
+    rec = await enqueue(state, intake, caller.name, body.priority, idem=idem)
+    location = f"{request.scope.get('root_path', '')}/jobs/{rec.id}"
+    if not rec.active:  # a retry of a finished job
+        done: JobRecord | None = rec
+    else:
+        done = await state.queue.wait(rec.id, wait_s) if wait_s > 0 else None
+        if done is None and rec.id != intake.spec.job_id and wait_s > 0:  # a retry: its waiter may be elsewhere
+            done = await wait_stored(state, rec.id, wait_s)
     if done is None:
         return json_response(Job.from_row(rec.as_row()), 202, {"Location": location})
     if done.error_code == "closed_environment":
         raise ClosedEnvironment(
             done.error_message or "no feasible path exists",
             headers={"Location": location},
-            job_id=spec.job_id,
+            job_id=rec.id,
         )
     return json_response(Job.from_row(done.as_row()), 200, {"Location": location})

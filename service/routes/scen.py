@@ -14,12 +14,13 @@ from planners import InvalidMap, InvalidParameter
 from planners.movingai import parse_map, parse_scen
 
 from ..deps import CallerDep, StateDep
-from ..fairness import quota, rate_limit
 from ..errors import QueueFull
+from ..fairness import quota, rate_limit
 from ..intake import take_in
+from ..jobs import JobRecord, new_job_record
+from ..models import utcnow
 from ..openapi import problem_responses
 from ..schemas import AlgorithmName, PlanRequest, StoredMap
-from .plan import enqueue
 
 router = APIRouter(tags=["maps"])
 
@@ -70,6 +71,20 @@ async def _stored_if_finished(state: Any, job_id: str) -> Any:
     return rec if rec is not None and rec.status in TERMINAL else None
 
 
+async def _enqueue_all(state: Any, packed: Any, accepted: list[Any], owner: str | None) -> list[JobRecord]:
+    """All of the batch or nothing: its places in the queue are reserved at once, its map
+    and jobs stored in one transaction, and only then handed to the backend."""
+    with state.queue.reserve(len(accepted)):
+        now = utcnow()
+        recs = [new_job_record(i.spec, i.preset, now, i.frame) for i in accepted]
+        new_map = None if state.catalog.is_persisted(packed.id) else packed
+        stored = await state.jobs.accept_many(recs, new_map, owner=owner, priority="batch")
+        state.catalog.mark_persisted(packed.id)
+        for rec in stored:
+            state.queue.submit(rec, packed)
+    return stored  # type: ignore[no-any-return]
+
+
 @router.post(
     "/scen",
     response_model=ScenReport,
@@ -103,9 +118,9 @@ async def post_scen(
         raise InvalidMap("the .map and .scen files must be UTF-8 text") from None
     grid, lines = await run_in_threadpool(_decode, map_text, scen_text, max_lines, settings.max_cells)
     await quota(state, caller, len(lines))
-    packed, _ = await run_in_threadpool(state.catalog.inline, grid)
-    await state.store.insert_map(packed)
-    state.catalog.mark_persisted(packed.id)
+    if not state.queue.fits(len(lines)):  # before validating every line
+        raise QueueFull(f"a batch of {len(lines)} jobs does not fit in the queue now", retry_after_s=5)
+    packed, _ = await run_in_threadpool(state.catalog.inline, grid)  # in memory only until the batch is stored
 
     def intakes() -> list[Any]:  # validate every line before any job is stored
         return [
@@ -118,9 +133,7 @@ async def post_scen(
         ]
 
     accepted = await run_in_threadpool(intakes)
-    if state.queue.depth() + len(accepted) > settings.queue_limit:  # all lines or none
-        raise QueueFull(f"a batch of {len(accepted)} jobs does not fit in the queue now", retry_after_s=5)
-    rows = [await enqueue(state, intake, caller.name, "batch") for intake in accepted]
+    rows = await _enqueue_all(state, packed, accepted, caller.name)
     deadline = time.monotonic() + wait
     done = await asyncio.gather(*(state.queue.wait(r.id, max(0.0, deadline - time.monotonic())) for r in rows))
     done = [fin if fin is not None else await _stored_if_finished(state, r.id) for fin, r in zip(done, rows, strict=True)]

@@ -35,7 +35,7 @@ def test_cli_db_commands(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'cli.db'}"
 
     assert gridplan("db", "--url", url, "upgrade").returncode == 0
-    assert _tables(url) == {"maps", "jobs"}
+    assert _tables(url) == {"maps", "jobs", "api_keys", "idempotency_keys"}
     current = gridplan("db", "--url", url, "current")
     assert current.returncode == 0 and "(head)" in current.stdout
     assert gridplan("db", "--url", url, "downgrade", "base").returncode == 0

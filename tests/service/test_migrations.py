@@ -26,7 +26,7 @@ def _tables(url: str) -> set[str]:
 def test_upgrade_to_head_then_downgrade_to_base(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'sub' / 'm.db'}"  # the directory is created on demand
     migrate.upgrade(url)
-    assert _tables(url) == {"maps", "jobs", "api_keys"}
+    assert _tables(url) == {"maps", "jobs", "api_keys", "idempotency_keys"}
     engine = create_engine(url)
     with engine.connect() as conn:
         ctx = MigrationContext.configure(conn, opts={"compare_type": True})
@@ -36,7 +36,7 @@ def test_upgrade_to_head_then_downgrade_to_base(tmp_path: Path) -> None:
     migrate.downgrade(url, "base")
     assert _tables(url) == set()
     migrate.upgrade(url)  # and up again
-    assert _tables(url) == {"maps", "jobs", "api_keys"}
+    assert _tables(url) == {"maps", "jobs", "api_keys", "idempotency_keys"}
 
 
 def test_every_revision_steps_down_and_up(tmp_path: Path) -> None:

@@ -1,0 +1,99 @@
+"""Idempotent retries (Stripe semantics): ``Idempotency-Key`` on job-creating POSTs.
+
+The first request with a key stores ``(caller, key) -> (hash of the request, job id)`` in
+the transaction that stores its job; a retry with the same key and body gets that job
+back, the same key with another body is 422 ``idempotency_conflict``. Keys are scoped to
+the API key that sent them and kept ``TTL`` (24 h). Concurrent duplicates race on the
+table's primary key: the insert is ON CONFLICT DO NOTHING, so exactly one of them
+stores a job and the others read its id, in every backend.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import Connection, delete, insert, select
+
+from .errors import ApiError
+from .models import IdempotencyRow
+
+__all__ = ["TTL", "IdemKey", "IdempotencyConflict", "claim", "from_header", "request_hash"]
+
+TABLE = IdempotencyRow.__table__
+TTL = dt.timedelta(hours=24)
+MAX_KEY_CHARS = 255
+
+
+class IdempotencyConflict(ApiError):
+    status, code = 422, "idempotency_conflict"
+
+
+class InvalidIdempotencyKey(ApiError):
+    status, code = 400, "invalid_parameter"
+
+
+@dataclass(frozen=True, slots=True)
+class IdemKey:
+    """One request's idempotency key, its caller (``""``: no API key) and request hash."""
+
+    owner: str
+    key: str
+    request_hash: str
+
+
+def request_hash(route: str, payload: Any) -> str:
+    """SHA-256 of the route and its canonical JSON payload (key order does not matter)."""
+    text = json.dumps([route, payload], sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def from_header(value: str | None, owner: str | None, route: str, payload: Any) -> IdemKey | None:
+    if value is None:
+        return None
+    if not value or len(value) > MAX_KEY_CHARS or not value.isprintable():
+        raise InvalidIdempotencyKey(
+            f"Idempotency-Key must be 1-{MAX_KEY_CHARS} printable characters", details={"parameter": "Idempotency-Key"}
+        )
+    return IdemKey(owner or "", value, request_hash(route, payload))
+
+
+def _insert_ignore(conn: Connection, values: dict[str, Any]) -> bool:
+    name = conn.dialect.name
+    if name == "sqlite":
+        from sqlalchemy.dialects.sqlite import insert as dialect_insert
+    elif name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as dialect_insert
+    else:  # pragma: no cover - the two supported backends
+        conn.execute(insert(TABLE).values(**values))
+        return True
+    stmt = dialect_insert(TABLE).values(**values).on_conflict_do_nothing(index_elements=["owner", "key"])
+    if name == "postgresql":  # psycopg may report rowcount -1: ask for the inserted row instead
+        return conn.execute(stmt.returning(TABLE.c.key)).first() is not None
+    return bool(conn.execute(stmt).rowcount)
+
+
+def claim(conn: Connection, idem: IdemKey, ref: str, now: dt.datetime) -> str | None:
+    """Take the key for ``ref`` (a new job id) in this transaction: None if taken now (go
+    on), else the ``ref`` stored by the first request (a retry); 422 if its body differs."""
+    where = (TABLE.c.owner == idem.owner, TABLE.c.key == idem.key)
+    conn.execute(delete(TABLE).where(*where, TABLE.c.created_at < now - TTL))
+    values = {"owner": idem.owner, "key": idem.key, "request_hash": idem.request_hash, "ref": ref, "created_at": now}
+    if _insert_ignore(conn, values):
+        return None
+    row = conn.execute(select(TABLE.c.request_hash, TABLE.c.ref).where(*where)).first()
+    if row is None:  # pragma: no cover - expired and deleted between the two statements
+        return None
+    if row[0] != idem.request_hash:
+        raise IdempotencyConflict(
+            "this Idempotency-Key was used with another request body; use a new key for a new request"
+        )
+    return str(row[1])
+
+
+def purge(conn: Connection, now: dt.datetime) -> int:
+    """Drop keys older than ``TTL`` (the sweeper's housekeeping)."""
+    return int(conn.execute(delete(TABLE).where(TABLE.c.created_at < now - TTL)).rowcount or 0)
