@@ -28,6 +28,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.service", "Service benchmark: POST /plan throughput and latency (issue 3)"),
     Provider("bench.celery", "Scale-out benchmark: Celery workers vs the local pool (issue 5)"),
     Provider("bench.recovery", "Recovery after faults (issue 9)"),
+    Provider("bench.auth", "API keys and fair shares (issue 10)"),
 )
 
 

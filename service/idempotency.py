@@ -14,18 +14,25 @@ import datetime as dt
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
+from fastapi import Header
 from sqlalchemy import Connection, delete, insert, select
 
 from .errors import ApiError
 from .models import IdempotencyRow
 
-__all__ = ["TTL", "IdemKey", "IdempotencyConflict", "claim", "from_header", "request_hash"]
+__all__ = ["TTL", "IdemHeader", "IdemKey", "IdempotencyConflict", "claim", "from_header", "request_hash"]
 
 TABLE = IdempotencyRow.__table__
 TTL = dt.timedelta(hours=24)
 MAX_KEY_CHARS = 255
+
+
+IdemHeader = Annotated[
+    str | None,
+    Header(description="Retries with the same key and body get the first request's result (kept 24 h)."),
+]
 
 
 class IdempotencyConflict(ApiError):

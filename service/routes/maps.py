@@ -9,7 +9,9 @@ from fastapi.concurrency import run_in_threadpool
 
 from planners.formats import MapData
 
-from ..deps import CatalogDep, StateDep, StoreDep
+from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
+from ..idempotency import IdemHeader, claim, from_header
+from ..models import utcnow
 from ..errors import NotFound
 from ..mapformats import AXES_FRAMELESS, axes_of, decode, decode_upload
 from ..maps import unpack
@@ -40,18 +42,24 @@ MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-25
         **problem_responses(400, 413, 422),
     },
 )
-async def post_map(body: MapCreateBody, state: StateDep) -> Response:
+async def post_map(body: MapCreateBody, state: StateDep, caller: CallerDep, idempotency_key: IdemHeader = None) -> Response:
     if isinstance(body, FormatMap):
         data = await run_in_threadpool(decode, body, state.settings.max_cells)
     else:
         assert isinstance(body, MapCreate)
         data = None
-    return await _store(body.grid if data is None else data.grid, data, state)
+    return await _store(body.grid if data is None else data.grid, data, state, idempotency_key, caller.name)
 
 
-async def _store(grid: object, data: MapData | None, state: StateDep) -> Response:
+async def _store(
+    grid: object, data: MapData | None, state: StateDep, idem_key: str | None = None, owner: str | None = None
+) -> Response:
     catalog, store = state.catalog, state.store
     packed, _ = await run_in_threadpool(catalog.inline, grid)
+    if idem_key is not None:  # maps are content-addressed: a retry stores the same map; another body is 422
+        frame = None if data is None else [data.resolution, None if data.origin is None else list(data.origin)]
+        idem = from_header(idem_key, owner, "/maps", [packed.id, frame])
+        await store.writer.submit(lambda conn: claim(conn, idem, packed.id, utcnow()))
     created, created_at = await store.insert_map(packed)
     catalog.mark_persisted(packed.id)
     info = MapInfo(
@@ -85,6 +93,7 @@ async def _store(grid: object, data: MapData | None, state: StateDep) -> Respons
 )
 async def upload_map(
     state: StateDep,
+    caller: CallerDep,
     image: Annotated[UploadFile, File(description="The PGM or PNG image.")],
     yaml: Annotated[UploadFile | None, File(description="The map_server YAML (optional).")] = None,
     threshold: Annotated[
@@ -94,6 +103,7 @@ async def upload_map(
     image_threshold: Annotated[
         float, Form(gt=0, le=1, allow_inf_nan=False, description="Plain images: grey/255 below this is blocked.")
     ] = 0.5,
+    idempotency_key: IdemHeader = None,
 ) -> Response:
     image_bytes = await image.read()
     yaml_bytes = None if yaml is None else await yaml.read()
@@ -107,7 +117,7 @@ async def upload_map(
             max_cells=state.settings.max_cells,
         )
     )
-    return await _store(data.grid, data, state)
+    return await _store(data.grid, data, state, idempotency_key, caller.name)
 
 
 @router.get(

@@ -6,7 +6,7 @@ import asyncio
 import time
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Header, Query, Request, Response
+from fastapi import APIRouter, Body, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from planners import InvalidParameter
@@ -14,7 +14,7 @@ from planners import InvalidParameter
 from ..deps import CallerDep, StateDep
 from ..errors import ClosedEnvironment
 from ..fairness import admit
-from ..idempotency import IdemKey, from_header
+from ..idempotency import IdemHeader, IdemKey, from_header
 from ..intake import Intake, is_cheap, take_in
 from ..jobs import JobRecord, Priority, new_job_record
 from ..models import utcnow
@@ -130,10 +130,7 @@ async def post_plan(
     request: Request,
     state: StateDep,
     caller: CallerDep,
-    idempotency_key: Annotated[
-        str | None,
-        Header(description="Retries with the same key and body get the first request's job (kept 24 h)."),
-    ] = None,
+    idempotency_key: IdemHeader = None,
     wait: Annotated[
         float | None,
         Query(

@@ -78,3 +78,14 @@ def test_keys_survive_a_restart(make_server: Any) -> None:
         again = c.post("/plan", json=PLAN, headers=key)
         assert again.status_code == 200 and again.json()["id"] == first["id"]
         assert total(c) == 1
+
+
+def test_maps_with_an_idempotency_key(srv: Any) -> None:
+    key = {"Idempotency-Key": str(uuid.uuid4())}
+    grid = [[0, 1, 0], [0, 0, 0]]
+    with srv.client() as c:
+        first = c.post("/maps", json={"grid": grid}, headers=key)
+        assert first.status_code in (200, 201), first.text
+        again = c.post("/maps", json={"grid": grid}, headers=key)
+        assert again.status_code == 200 and again.json()["id"] == first.json()["id"]
+        assert_problem(c.post("/maps", json={"grid": [[0, 0, 0], [0, 0, 0]]}, headers=key), 422, "idempotency_conflict")
