@@ -23,7 +23,7 @@ from .jobs import JobService
 from .logs import RequestId
 from .metrics import Metrics
 from .migrate import alembic_config
-from .openapi import install_openapi
+from .openapi import install_openapi, problem_responses
 from .origins import install_origin_policy
 from .queue import create_queue
 from .routes import algorithms, health, jobs, maps, metrics, pictures, plan, scen
@@ -143,7 +143,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_origin_policy(app, settings.cors_origin_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
     for m in (plan, jobs, pictures, maps, scen, algorithms):  # need a key when auth is on
-        app.include_router(m.router, dependencies=[Depends(_authenticated)])
+        app.include_router(m.router, dependencies=[Depends(_authenticated)], responses=problem_responses(401))
     for m in (health, metrics):
         app.include_router(m.router)
     install_docs(app)

@@ -14,10 +14,12 @@ __all__ = ["install_openapi", "problem_responses"]
 
 _DESCRIPTIONS = {
     400: "Malformed JSON (`malformed_json`).",
+    401: "A key is needed and missing, malformed, unknown or revoked (`unauthorized`, with WWW-Authenticate).",
     404: "Unknown id (`not_found`).",
     409: "The job already finished (`job_finished`).",
     413: "Body over the size limit (`body_too_large`) or map over the cell limit (`map_too_large`).",
     422: "Invalid input; `code` says which (`invalid_map`, `start_blocked`, `invalid_parameter`, `closed_environment`, …).",
+    429: "Over the key's rate (`rate_limited`) or queued-jobs cap (`quota_exceeded`), with Retry-After.",
     503: "Queue full (`queue_full`, with Retry-After) or not ready (`not_ready`).",
 }
 

@@ -122,7 +122,7 @@ async def wait_stored(state: Any, job_id: str, wait_s: float) -> JobRecord | Non
                 }
             },
         },
-        **problem_responses(400, 404, 413, 422, 503),
+        **problem_responses(400, 404, 413, 422, 429, 503),
     },
 )
 async def post_plan(

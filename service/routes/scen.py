@@ -94,7 +94,7 @@ async def _enqueue_all(state: Any, packed: Any, accepted: list[Any], owner: str 
         "becomes a job (by its id, under `GET /jobs/{id}`); the report gives each planner length beside the "
         f"file's optimum (match within {TOLERANCE}). Waits up to `wait` seconds in all; unfinished lines say so."
     ),
-    responses=problem_responses(400, 413, 422, 503),
+    responses=problem_responses(400, 413, 422, 429, 503),
 )
 async def post_scen(
     state: StateDep,

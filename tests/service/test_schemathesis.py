@@ -33,9 +33,21 @@ OPERATIONS = sorted((method.upper(), path) for path, ops in create_app().openapi
 
 
 @pytest.fixture(scope="module")
-def live(make_module_server: Any) -> tuple[str, Any]:
-    srv = make_module_server(**LIMITS).start()
+def live(make_module_server: Any, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Any]:
+    """A server that requires an API key (one exists), and its schema; cases send the key,
+    and schemathesis' own probe with a wrong key must get 401."""
+    from tests.conftest import fresh_database_url
+
+    from .test_auth import gridplan
+
+    url = fresh_database_url(tmp_path_factory.mktemp("schemathesis"))
+    global KEY
+    KEY = gridplan(url, "keys", "create", "schemathesis").stdout.strip()
+    srv = make_module_server(database_url=url, **LIMITS).start()
     return srv.base_url, schemathesis.openapi.from_url(f"{srv.base_url}/openapi.json")
+
+
+KEY = ""
 
 
 def test_live_schema_has_every_operation(live: tuple[str, Any]) -> None:
@@ -60,6 +72,11 @@ def test_operation_conforms_to_its_schema(live: tuple[str, Any], method: str, pa
         # Schema-valid is not always acceptable here (a start outside the grid, an
         # unknown parameter name): such requests get a documented 4xx, which the
         # other checks still validate. Every check but "positive data accepted" runs.
-        case.call_and_validate(base_url=base_url, timeout=30, excluded_checks=[positive_data_acceptance])
+        case.call_and_validate(
+            base_url=base_url,
+            timeout=30,
+            headers={"Authorization": f"Bearer {KEY}"},
+            excluded_checks=[positive_data_acceptance],
+        )
 
     run()
