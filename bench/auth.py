@@ -27,6 +27,13 @@ from .stats import fmt_s
 __all__ = ["SECTIONS", "run_auth"]
 
 PLAN = {"map": {"preset": "paper-env1"}, "algorithm": "astar"}
+BATCH = {
+    "map": {"preset": "paper-env1"},
+    "algorithm": "mga",
+    "params": {"iterations": 1000, "population": 2000, "max_population": 20000},
+    "timeout_s": 0.5,  # each batch job runs to its 0.5 s deadline: 500 of them keep the pool busy for minutes
+    "priority": "batch",
+}
 
 
 def _ms(s: float) -> str:
@@ -145,21 +152,22 @@ def run_auth(cfg: Config, rec: Recorder) -> None:
                     r = c.post("/plan", params={"wait": 60}, json={**PLAN, "seed": i}, headers=h["alice"])
                     idle.append(time.perf_counter() - t0)
                     assert r.status_code == 200, r.text
-                plan_s = r.json()["timings"]["planning_s"]
-                ids = [c.post("/plan", params={"wait": 0}, json={**PLAN, "seed": 100 + i, "priority": "batch"},
+                ids = [c.post("/plan", params={"wait": 0}, json={**BATCH, "seed": 100 + i},
                               headers=h["bulk"]).json()["id"] for i in range(n_batch)]
                 t0 = time.perf_counter()
                 r = c.post("/plan", params={"wait": 60}, json={**PLAN, "seed": 99}, headers=h["alice"])
                 loaded = time.perf_counter() - t0
                 assert r.status_code == 200, r.text
                 waiting = c.get("/jobs", params={"status": "queued", "limit": 1}, headers=h["bulk"]).json()["total"]
+                done = c.get("/jobs", params={"status": "succeeded", "limit": 1}, headers=h["bulk"]).json()["items"]
+                plan_s = done[0]["timings"]["planning_s"] if done else BATCH["timeout_s"]
                 for j in ids:
                     c.delete(f"/jobs/{j}", headers=h["bulk"])
         finally:
             busy.stop()
         t2 = rec.table("One interactive A* plan (paper-env1) while another key's batch waits",
                        ["Idle latency (median of 5)", "With 500 batch jobs queued", "Batch jobs still queued after it",
-                        "One job's planning", "Target"])
+                        "One batch job's planning", "Target"])
         target = median(idle) + plan_s
         t2.add(fmt_s(median(idle)), fmt_s(loaded), str(waiting), fmt_s(plan_s), f"≤ {fmt_s(target)}")
         rec.target("interactive_under_batch", fmt_s(loaded), loaded <= target)
