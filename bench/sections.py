@@ -29,6 +29,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.celery", "Scale-out benchmark: Celery workers vs the local pool (issue 5)"),
     Provider("bench.recovery", "Recovery after faults (issue 9)"),
     Provider("bench.rosmaps", "ROS maps and 4096² maps through the service (issue 8)"),
+    Provider("bench.auth", "API keys and fair shares (issue 10)"),
 )
 
 

@@ -109,11 +109,12 @@ def validate(req: ExperimentRequest, settings: Any, catalog: Any) -> Planned:
     # one plan, the reference of every ratio: it gets the longest deadline allowed
     exact_spec = dataclasses.replace(exact.spec, seed=OPTIMUM_SEED, timeout_s=float(settings.max_timeout_s))
     now = utcnow()
-    records = [new_job_record(exact_spec, exact.preset, now)]
+    # batch work: the record itself carries the priority, so the queue backends schedule on it too
+    records = [new_job_record(exact_spec, exact.preset, now).replace(priority="batch")]
     for intake in intakes:
         for seed in range(1, req.runs + 1):
             spec = dataclasses.replace(intake.spec, job_id=str(uuid.uuid4()), seed=seed)
-            records.append(new_job_record(spec, intake.preset, now))
+            records.append(new_job_record(spec, intake.preset, now).replace(priority="batch"))
     first = intakes[0].spec
     definition = {
         "map": req.map.model_dump(),
@@ -155,7 +156,7 @@ async def create(state: Any, planned: Planned) -> None:
             )
         )
         for rec in planned.records:
-            jobs.rules.accept(conn, rec, None, priority="batch")
+            jobs.rules.accept(conn, rec, None, priority=rec.priority)
         conn.execute(update(JOBS).where(JOBS.c.id.in_([r.id for r in planned.records])).values(experiment_id=planned.id))
 
     with state.queue.reserve():

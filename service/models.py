@@ -11,6 +11,7 @@ from typing import Any, ClassVar
 from sqlalchemy import (
     JSON,
     BigInteger,
+    Boolean,
     DateTime,
     Float,
     ForeignKey,
@@ -27,6 +28,8 @@ from sqlalchemy.types import TypeDecorator
 
 __all__ = [
     "ACTIVE",
+    "ApiKeyRow",
+    "IdempotencyRow",
     "TERMINAL",
     "Base",
     "ExperimentRow",
@@ -121,6 +124,7 @@ class JobRow(Base):
     __table_args__ = (
         Index("ix_jobs_status_created_at", "status", "created_at"),
         Index("ix_jobs_created_at", "created_at"),
+        Index("ix_jobs_owner_created_at", "owner", "created_at"),
     )
 
     id: Mapped[str] = mapped_column(String(36), primary_key=True)
@@ -155,6 +159,10 @@ class JobRow(Base):
     request: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # units, endpoints and tolerances as asked
     experiment_id: Mapped[str | None] = mapped_column(String(36), ForeignKey("experiments.id"), index=True)
     """The experiment this job is one run of (NULL for a plain POST /plan job)."""
+    owner: Mapped[str | None] = mapped_column(String(64))
+    """The API key name that submitted the job (NULL: submitted with authentication off)."""
+    priority: Mapped[str] = mapped_column(String(16), server_default="interactive")
+    """`interactive` (taken first) or `batch` (POST /scen, experiments)."""
 
 
 class ExperimentRow(Base):
@@ -169,3 +177,34 @@ class ExperimentRow(Base):
     total_jobs: Mapped[int] = mapped_column(Integer)
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
     cancelled_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+
+
+class ApiKeyRow(Base):
+    """An API key: only the SHA-256 of its text is kept (``gridplan keys create``)."""
+
+    __tablename__ = "api_keys"
+
+    name: Mapped[str] = mapped_column(String(64), primary_key=True)
+    key_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    admin: Mapped[bool] = mapped_column(Boolean)
+    rate: Mapped[float | None] = mapped_column(Float)
+    """Requests per second that create jobs (token bucket); NULL: unlimited."""
+    max_queued: Mapped[int | None] = mapped_column(Integer)
+    """Jobs this key may have waiting at once; NULL: only the global queue limit."""
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    revoked_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+
+
+class IdempotencyRow(Base):
+    """An ``Idempotency-Key`` seen in the last 24 h: the request it came with and its job."""
+
+    __tablename__ = "idempotency_keys"
+    __table_args__ = (Index("ix_idempotency_keys_created_at", "created_at"),)
+
+    owner: Mapped[str] = mapped_column(String(64), primary_key=True)
+    """The API key name that sent it ("" with authentication off): keys are per caller."""
+    key: Mapped[str] = mapped_column(String(255), primary_key=True)
+    request_hash: Mapped[str] = mapped_column(String(64))
+    ref: Mapped[str] = mapped_column(String(64))
+    """What the first request made (a job id)."""
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)

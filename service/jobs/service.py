@@ -26,6 +26,8 @@ from typing import Any, Literal, TypeVar
 
 from sqlalchemy import Connection
 
+from .. import idempotency
+from ..idempotency import IdemKey
 from ..jobspec import Outcome
 from ..maps import PackedMap
 from ..models import JobStatus, utcnow
@@ -77,13 +79,22 @@ class Transitions:
         *,
         owner: str | None = None,
         priority: Priority = "interactive",
+        idem: IdemKey | None = None,
     ) -> JobRecord:
         """Store a new ``queued`` job (and its map if new) in this transaction.
 
-        ``owner`` and ``priority`` are the seam for per-key fairness and batch priority:
-        accepted and carried to the backend, not yet stored or scheduled on.
+        ``owner`` (the API key name) and ``priority`` are stored: backends schedule on
+        them (interactive first, keys in turn). With ``idem`` already taken by an earlier request, nothing is
+        stored and that request's job is returned (its id differs from ``rec.id``).
         """
-        del owner, priority  # reserved: round robin per key, interactive before batch
+        if idem is not None:
+            first = idempotency.claim(conn, idem, rec.id, rec.created_at)
+            if first is not None:
+                earlier = repo.get(conn, first)
+                if earlier is not None:
+                    return earlier
+        if owner != rec.owner or priority != rec.priority:
+            rec = rec.replace(owner=owner, priority=priority)
         if new_map is not None:
             repo.insert_map_ignore(conn, new_map)
         repo.insert_job(conn, rec)
@@ -208,14 +219,30 @@ class JobService:
         *,
         owner: str | None = None,
         priority: Priority = "interactive",
+        idem: IdemKey | None = None,
     ) -> JobRecord:
         """Store a new job durably (the returned job is on disk); raises
-        :class:`~service.errors.StorageUnavailable` if the database cannot take it now."""
+        :class:`~service.errors.StorageUnavailable` if the database cannot take it now.
+        A replayed ``idem`` returns the earlier job instead (compare the ids)."""
         fut = self._write(
-            lambda conn: self.rules.accept(conn, rec, new_map, owner=owner, priority=priority),
+            lambda conn: self.rules.accept(conn, rec, new_map, owner=owner, priority=priority, idem=idem),
             deadline_s=self.settings.db_write_timeout_s,
         )
         return await fut
+
+    async def accept_many(
+        self, recs: Sequence[JobRecord], new_map: PackedMap | None = None, *, owner: str | None = None,
+        priority: Priority = "batch",
+    ) -> list[JobRecord]:
+        """Store a batch of jobs (and their map if new) in ONE transaction: every job is
+        stored or none is (``/scen``)."""
+
+        def op(conn: Connection) -> list[JobRecord]:
+            if new_map is not None:
+                repo.insert_map_ignore(conn, new_map)
+            return [self.rules.accept(conn, rec, None, owner=owner, priority=priority) for rec in recs]
+
+        return await self._write(op, deadline_s=self.settings.db_write_timeout_s)
 
     def claim_known(self, rec: JobRecord, now: dt.datetime) -> asyncio.Future[bool]:
         return self._write(lambda conn: self.rules.claim_known(conn, rec, now))
@@ -298,6 +325,9 @@ class JobService:
 
     async def count_queued(self) -> int:
         return await self._read(repo.count_queued)
+
+    async def count_queued_by(self, owner: str) -> int:
+        return await self._read(repo.count_queued_by, owner)
 
     async def read_active(self) -> list[JobRecord]:
         return await self._read(repo.active_jobs)

@@ -10,7 +10,9 @@ from fastapi.concurrency import run_in_threadpool
 
 from planners.formats import MapData
 
-from ..deps import CatalogDep, StateDep, StoreDep
+from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
+from ..idempotency import IdemHeader, claim, from_header
+from ..models import utcnow
 from ..errors import NotFound
 from ..mapformats import decode, decode_upload, pack_data
 from ..maps import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
@@ -58,22 +60,27 @@ def map_info(packed: PackedMap, created_at: Any) -> MapInfo:
         **problem_responses(400, 413, 422),
     },
 )
-async def post_map(body: MapCreateBody, state: StateDep) -> Response:
+async def post_map(body: MapCreateBody, state: StateDep, caller: CallerDep, idempotency_key: IdemHeader = None) -> Response:
     if isinstance(body, FormatMap):
         data = await run_in_threadpool(decode, body, state.settings.max_cells)
-        return await _store(data, state)
+        return await _store(data, state, idempotency_key, caller.name)
     assert isinstance(body, MapCreate)
     packed, _ = await run_in_threadpool(state.catalog.inline, body.grid)
-    return await _store_packed(dataclasses.replace(packed, source="grid"), state)
+    return await _store_packed(dataclasses.replace(packed, source="grid"), state, idempotency_key, caller.name)
 
 
-async def _store(data: MapData, state: StateDep) -> Response:
+async def _store(data: MapData, state: StateDep, idem_key: str | None = None, owner: str | None = None) -> Response:
     packed = await run_in_threadpool(pack_data, data)
     state.catalog.remember(packed)
-    return await _store_packed(packed, state)
+    return await _store_packed(packed, state, idem_key, owner)
 
 
-async def _store_packed(packed: PackedMap, state: StateDep) -> Response:
+async def _store_packed(
+    packed: PackedMap, state: StateDep, idem_key: str | None = None, owner: str | None = None
+) -> Response:
+    if idem_key is not None:  # the id hashes grid and frame: a retry stores the same map; another body is 422
+        idem = from_header(idem_key, owner, "/maps", [packed.id])
+        await state.store.writer.submit(lambda conn: claim(conn, idem, packed.id, utcnow()))
     created, created_at = await state.store.insert_map(packed)
     state.catalog.mark_persisted(packed.id)
     info = map_info(packed, created_at)
@@ -98,6 +105,7 @@ async def _store_packed(packed: PackedMap, state: StateDep) -> Response:
 )
 async def upload_map(
     state: StateDep,
+    caller: CallerDep,
     image: Annotated[UploadFile, File(description="The PGM or PNG image.")],
     yaml: Annotated[UploadFile | None, File(description="The map_server YAML (optional).")] = None,
     threshold: Annotated[
@@ -107,6 +115,7 @@ async def upload_map(
     image_threshold: Annotated[
         float, Form(gt=0, le=1, allow_inf_nan=False, description="Plain images: grey/255 below this is blocked.")
     ] = 0.5,
+    idempotency_key: IdemHeader = None,
 ) -> Response:
     image_bytes = await image.read()
     yaml_bytes = None if yaml is None else await yaml.read()
@@ -120,7 +129,7 @@ async def upload_map(
             max_cells=state.settings.max_cells,
         )
     )
-    return await _store(data, state)
+    return await _store(data, state, idempotency_key, caller.name)
 
 
 @router.get(

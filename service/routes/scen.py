@@ -13,12 +13,14 @@ from pydantic import BaseModel, Field
 from planners import InvalidMap, InvalidParameter
 from planners.movingai import parse_map, parse_scen
 
-from ..deps import StateDep
+from ..deps import CallerDep, StateDep
 from ..errors import QueueFull
+from ..fairness import quota, rate_limit
 from ..intake import take_in
+from ..jobs import JobRecord, new_job_record
+from ..models import utcnow
 from ..openapi import problem_responses
 from ..schemas import AlgorithmName, PlanRequest, StoredMap
-from .plan import enqueue
 
 router = APIRouter(tags=["maps"])
 
@@ -69,6 +71,20 @@ async def _stored_if_finished(state: Any, job_id: str) -> Any:
     return rec if rec is not None and rec.status in TERMINAL else None
 
 
+async def _enqueue_all(state: Any, packed: Any, accepted: list[Any], owner: str | None) -> list[JobRecord]:
+    """All of the batch or nothing: its places in the queue are reserved at once, its map
+    and jobs stored in one transaction, and only then handed to the backend."""
+    with state.queue.reserve(len(accepted)):
+        now = utcnow()
+        recs = [new_job_record(i.spec, i.preset, now, i.frame) for i in accepted]
+        new_map = None if state.catalog.is_persisted(packed.id) else packed
+        stored = await state.jobs.accept_many(recs, new_map, owner=owner, priority="batch")
+        state.catalog.mark_persisted(packed.id)
+        for rec in stored:
+            state.queue.submit(rec, packed)
+    return stored  # type: ignore[no-any-return]
+
+
 @router.post(
     "/scen",
     response_model=ScenReport,
@@ -78,10 +94,11 @@ async def _stored_if_finished(state: Any, job_id: str) -> Any:
         "becomes a job (by its id, under `GET /jobs/{id}`); the report gives each planner length beside the "
         f"file's optimum (match within {TOLERANCE}). Waits up to `wait` seconds in all; unfinished lines say so."
     ),
-    responses=problem_responses(400, 413, 422, 503),
+    responses=problem_responses(400, 413, 422, 429, 503),
 )
 async def post_scen(
     state: StateDep,
+    caller: CallerDep,
     map: Annotated[UploadFile, File(description="The MovingAI .map file.")],
     scen: Annotated[UploadFile, File(description="The MovingAI .scen file.")],
     algorithm: Annotated[AlgorithmName, Form()] = "astar",
@@ -93,15 +110,17 @@ async def post_scen(
         raise InvalidParameter(
             f"wait must be at most {settings.max_wait_s} s, got {wait}", details={"parameter": "wait"}
         )
+    rate_limit(state, caller)  # before reading anything
     try:
         map_text = (await map.read()).decode("utf-8")
         scen_text = (await scen.read()).decode("utf-8")
     except UnicodeDecodeError:
         raise InvalidMap("the .map and .scen files must be UTF-8 text") from None
     grid, lines = await run_in_threadpool(_decode, map_text, scen_text, max_lines, settings.max_cells)
-    packed, _ = await run_in_threadpool(state.catalog.inline, grid)
-    await state.store.insert_map(packed)
-    state.catalog.mark_persisted(packed.id)
+    await quota(state, caller, len(lines))
+    if not state.queue.fits(len(lines)):  # before validating every line
+        raise QueueFull(f"a batch of {len(lines)} jobs does not fit in the queue now", retry_after_s=5)
+    packed, _ = await run_in_threadpool(state.catalog.inline, grid)  # in memory only until the batch is stored
 
     def intakes() -> list[Any]:  # validate every line before any job is stored
         return [
@@ -114,9 +133,7 @@ async def post_scen(
         ]
 
     accepted = await run_in_threadpool(intakes)
-    if state.queue.depth() + len(accepted) > settings.queue_limit:  # all lines or none
-        raise QueueFull(f"a batch of {len(accepted)} jobs does not fit in the queue now", retry_after_s=5)
-    rows = [await enqueue(state, intake) for intake in accepted]
+    rows = await _enqueue_all(state, packed, accepted, caller.name)
     deadline = time.monotonic() + wait
     done = await asyncio.gather(*(state.queue.wait(r.id, max(0.0, deadline - time.monotonic())) for r in rows))
     done = [fin if fin is not None else await _stored_if_finished(state, r.id) for fin, r in zip(done, rows, strict=True)]
