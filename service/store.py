@@ -37,6 +37,10 @@ log = logging.getLogger("gridplan.store")
 T = TypeVar("T")
 Op = Callable[[Connection], Any]
 _STOP = object()
+LINGER_S = 0.0005
+"""How long the writer waits for more ops once it sees load (like PostgreSQL's
+``commit_delay``, taken only when the previous commit was shared)."""
+MAX_BATCH = 256
 
 
 class _Item:
@@ -53,8 +57,13 @@ class Writer:
     with the batch size and the seconds the transaction took.
     """
 
-    def __init__(self, engine: Engine, *, retry_after_s: int = 1, health_window_s: float = 10.0) -> None:
+    def __init__(
+        self, engine: Engine, *, retry_after_s: int = 1, health_window_s: float = 10.0, linger_s: float = LINGER_S
+    ) -> None:
         self._engine = engine
+        self._conn: Connection | None = None
+        self.linger_s = linger_s
+        self._last_batch = 0
         self.retry_after_s = retry_after_s
         self.health_window_s = health_window_s
         self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
@@ -100,21 +109,61 @@ class Writer:
             if item is _STOP:
                 break
             batch = [item]
-            while True:
-                try:
-                    nxt = self._q.get_nowait()
-                except queue.Empty:
-                    break
-                if nxt is _STOP:
-                    stopping = True
-                    break
-                batch.append(nxt)
+            stopping = self._drain(batch)
+            if not stopping and self._last_batch > 1 and len(batch) < MAX_BATCH and self.linger_s > 0:
+                # under load (the last commit was shared): wait a moment for the ops that
+                # are on their way, so one commit (and one thread hand-off) serves more of them
+                time.sleep(self.linger_s)
+                stopping = self._drain(batch)
+            self._last_batch = len(batch)
             results = self._execute(batch)
             assert self._loop is not None
             try:
                 self._loop.call_soon_threadsafe(_resolve, results)
             except RuntimeError:  # the loop is closed (shutdown)
                 pass
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+    def _drain(self, batch: list[Any]) -> bool:
+        """Move what is queued into ``batch`` (up to MAX_BATCH); True if a stop was queued."""
+        while len(batch) < MAX_BATCH:
+            try:
+                nxt = self._q.get_nowait()
+            except queue.Empty:
+                return False
+            if nxt is _STOP:
+                return True
+            batch.append(nxt)
+        return False
+
+    def _connection(self) -> Connection:
+        """The writer's own connection, held across batches (a pool checkout and its
+        reset cost about 0.1 ms a transaction); reopened after a storage failure."""
+        if self._conn is None or self._conn.closed or self._conn.invalidated:
+            self._conn = self._engine.connect()
+        return self._conn
+
+    def _drop_connection(self) -> None:
+        conn, self._conn = self._conn, None
+        if conn is not None:
+            try:
+                conn.invalidate()
+                conn.close()
+            except Exception:  # noqa: BLE001 - it is being thrown away
+                pass
+
+    def _transaction(self, ops: list[Op]) -> list[Any]:
+        """Run ``ops`` in one transaction on the writer's connection; commit or roll back."""
+        conn = self._connection()
+        try:
+            with conn.begin():
+                return [op(conn) for op in ops]
+        except (OperationalError, DBAPIError) as exc:
+            if _is_storage_error(exc):
+                self._drop_connection()
+            raise
 
     def _unavailable(self, why: str) -> StorageUnavailable:
         return StorageUnavailable(f"the job database cannot take writes now ({why}); retry later", retry_after_s=self.retry_after_s)
@@ -134,8 +183,7 @@ class Writer:
             return results
         try:
             t0 = time.perf_counter()
-            with self._engine.begin() as conn:
-                values = [it.op(conn) for it in live]
+            values = self._transaction([it.op for it in live])
             self._committed(len(live), time.perf_counter() - t0)
             return results + [(it.fut, v, None) for it, v in zip(live, values, strict=True)]
         except (OperationalError, DBAPIError) as exc:
@@ -149,8 +197,7 @@ class Writer:
         for it in live:  # a bad op (e.g. a duplicate id) fails alone
             try:
                 t0 = time.perf_counter()
-                with self._engine.begin() as conn:
-                    value = it.op(conn)
+                (value,) = self._transaction([it.op])
                 self._committed(1, time.perf_counter() - t0)
                 results.append((it.fut, value, None))
             except Exception as exc:  # noqa: BLE001

@@ -193,21 +193,28 @@ def finish(
 
 
 def requeue(
-    conn: Connection, job_id: str, worker: str, dispatched_at: dt.datetime | None, *, or_free: bool = False
+    conn: Connection,
+    job_id: str,
+    worker: str,
+    dispatched_at: dt.datetime | None,
+    *,
+    or_free: bool = False,
+    attempts: int | None = None,
 ) -> bool:
     """running (held by ``worker``; with ``or_free`` also by nobody) -> queued, handed
-    to nobody unless ``dispatched_at``."""
-    res = conn.execute(
-        _UPDATE_HELD_OR_FREE if or_free else _UPDATE_HELD,
-        {
-            "_id": job_id,
-            "_worker": worker,
-            "status": JobStatus.QUEUED,
-            "worker_id": None,
-            "lease_expires_at": None,
-            "dispatched_at": dispatched_at,
-        },
-    )
+    to nobody unless ``dispatched_at``; ``attempts`` records the runs so far (a local
+    job whose claim was never written)."""
+    values: dict[str, Any] = {
+        "_id": job_id,
+        "_worker": worker,
+        "status": JobStatus.QUEUED,
+        "worker_id": None,
+        "lease_expires_at": None,
+        "dispatched_at": dispatched_at,
+    }
+    if attempts is not None:
+        values["attempts"] = attempts
+    res = conn.execute(_UPDATE_HELD_OR_FREE if or_free else _UPDATE_HELD, values)
     return res.rowcount == 1
 
 

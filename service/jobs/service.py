@@ -58,6 +58,11 @@ class Sweep:
     renewed: int = 0
 
 
+def _run_fields(run: JobRecord, worker_id: str) -> dict[str, Any]:
+    """What a claim would have written: when the job started, its attempt, its holder."""
+    return {"started_at": run.started_at, "attempts": run.attempts, "worker_id": worker_id}
+
+
 class Transitions:
     """The rules, each applied inside the caller's transaction ``conn``."""
 
@@ -133,17 +138,29 @@ class Transitions:
 
     # finish / fail / retry / cancel --------------------------------------------------
 
-    def finish(self, conn: Connection, job_id: str, outcome: Outcome, now: dt.datetime | None = None) -> bool:
+    def finish(
+        self, conn: Connection, job_id: str, outcome: Outcome, now: dt.datetime | None = None,
+        run: JobRecord | None = None,
+    ) -> bool:
         """Write the outcome if this worker still holds the job (else someone else does,
-        or it was cancelled: the late result is dropped, never written twice)."""
+        or it was cancelled: the late result is dropped, never written twice).
+
+        ``run`` (the local pool) is the job as this process ran it: its start, attempt
+        and holder are written with the outcome, since a short job's claim is never
+        written on its own (see :mod:`service.queue.local`)."""
         fields = outcome_fields(outcome, now or utcnow())
+        if run is not None:
+            fields.update(_run_fields(run, self.worker_id))
         return repo.finish(conn, job_id, fields, self.worker_id, or_free=self.in_process)
 
     def fail(
-        self, conn: Connection, job_id: str, code: str, message: str, now: dt.datetime | None = None, *, held: bool = True
+        self, conn: Connection, job_id: str, code: str, message: str, now: dt.datetime | None = None, *, held: bool = True,
+        run: JobRecord | None = None,
     ) -> bool:
-        """Fail a job outside the planner (missing map, deadline overrun, …)."""
+        """Fail a job outside the planner (missing map, deadline overrun, …); ``run`` as in :meth:`finish`."""
         fields = failure_fields(code, message, now or utcnow())
+        if run is not None:
+            fields.update(_run_fields(run, self.worker_id))
         return repo.finish(conn, job_id, fields, self.worker_id if held else None, or_free=self.in_process)
 
     def retry(self, conn: Connection, rec: JobRecord, why: str, now: dt.datetime | None = None) -> bool:
@@ -152,9 +169,15 @@ class Transitions:
         now = now or utcnow()
         if rec.attempts >= self.max_attempts:
             msg = f"{why}; the job ran {rec.attempts} times (GRIDPLAN_MAX_ATTEMPTS), giving up"
-            repo.finish(conn, rec.id, failure_fields("worker_lost", msg, now), self.worker_id)
+            fields = failure_fields("worker_lost", msg, now)
+            if self.in_process:  # its claim may not have been written (see finish)
+                fields.update(_run_fields(rec, self.worker_id))
+            repo.finish(conn, rec.id, fields, self.worker_id, or_free=self.in_process)
             return False
-        return repo.requeue(conn, rec.id, self.worker_id, dispatched_at=now, or_free=self.in_process)
+        return repo.requeue(
+            conn, rec.id, self.worker_id, dispatched_at=now, or_free=self.in_process,
+            attempts=rec.attempts if self.in_process else None,
+        )
 
     def cancel(self, conn: Connection, job_id: str, now: dt.datetime | None = None) -> tuple[bool, JobRecord | None]:
         """Cancel a queued or running job: (did this call cancel it, the job or None)."""
@@ -252,8 +275,10 @@ class JobService:
         now = utcnow()
         fields = outcome_fields(outcome, now)
 
+        run = known if self.rules.in_process and known is not None and known.started_at is not None else None
+
         def op(conn: Connection) -> JobRecord | None:
-            if self.rules.finish(conn, job_id, outcome, now) and known is not None:
+            if self.rules.finish(conn, job_id, outcome, now, run) and known is not None:
                 return known.replace(**fields, worker_id=self.worker_id)
             return repo.get(conn, job_id)
 
@@ -263,9 +288,10 @@ class JobService:
         self, job_id: str, code: str, message: str, known: JobRecord | None = None, *, held: bool = True
     ) -> JobRecord | None:
         now = utcnow()
+        run = known if self.rules.in_process and known is not None and known.started_at is not None else None
 
         def op(conn: Connection) -> JobRecord | None:
-            if self.rules.fail(conn, job_id, code, message, now, held=held) and known is not None:
+            if self.rules.fail(conn, job_id, code, message, now, held=held, run=run) and known is not None:
                 return known.replace(**failure_fields(code, message, now))
             return repo.get(conn, job_id)
 

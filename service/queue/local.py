@@ -9,12 +9,20 @@ The loop watches each worker's pipe and process sentinel (``add_reader``): no th
 no polling. Cancel and deadline overrun use a shared integer per worker, polled by the
 planner through ``Termination.cancel``; a worker that does not stop within
 ``kill_grace_s`` is killed and replaced.
+
+A job's claim (``running``, its attempt and holder) is written only once it has run
+``CLAIM_AFTER_S``; a shorter job's start and attempt are written with its outcome. A
+planning request of a few milliseconds thus costs two writes (accept, finish), not
+three, while ``GET /jobs/{id}`` of a longer job says ``running`` within that moment.
+Nothing depends on the claim in local mode: this process holds every job it
+dispatched, and one that a crash interrupts is queued again at the next start.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import datetime as dt
 import logging
 import os
 import multiprocessing as mp
@@ -33,6 +41,9 @@ from .base import JobQueue
 from .fair import FairQueue
 
 __all__ = ["LocalQueue"]
+
+CLAIM_AFTER_S = 0.2
+"""A job still running after this long has its claim written (see the module docstring)."""
 
 log = logging.getLogger("gridplan.pool")
 
@@ -237,7 +248,14 @@ class LocalQueue(JobQueue):
             )
         )
         w.running = run
-        self._watch(self.jobs.claim_known(rec, started))
+        # The claim is written only if the job is still running a moment later: a short
+        # job's start, attempt and holder go with its outcome, one write instead of two.
+        run.timers.append(self._loop.call_later(CLAIM_AFTER_S, self._claim, w, seq, rec, started))
+
+    def _claim(self, w: _Worker, seq: int, rec: JobRecord, started: dt.datetime) -> None:
+        run = w.running
+        if run is not None and run.seq == seq and not w.dead:
+            self._watch(self.jobs.claim_known(rec, started))
 
     def _stop_job(self, job_id: str) -> None:
         if self._pending.remove(job_id) is not None:

@@ -152,7 +152,7 @@ async def post_plan(
         intake = take_in(body, settings, state.catalog)
     else:
         intake = await run_in_threadpool(take_in, body, settings, state.catalog)
-    idem = from_header(idempotency_key, caller.name, "/plan", body.model_dump(mode="json"))
+    idem = None if idempotency_key is None else from_header(idempotency_key, caller.name, "/plan", body.model_dump(mode="json"))
     rec = await enqueue(state, intake, caller.name, body.priority, idem=idem)
     location = f"{request.scope.get('root_path', '')}/jobs/{rec.id}"
     if not rec.active:  # a retry of a finished job

@@ -148,3 +148,39 @@ def test_hung_planner_is_killed_after_its_deadline_or_cancel(make_server: Any) -
         assert not set(pids) & {w["pid"] for w in c.get("/readyz").json()["pool"]["workers"]}
         assert c.get(f"/jobs/{stuck}").json()["status"] == "cancelled"
         assert c.post("/plan", json=QUICK[2]).json()["status"] == "succeeded"
+
+
+def _ops_committed(client: Any) -> float:
+    """Writes committed so far (the writer's batch-size histogram counts every op)."""
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith("gridplan_db_commit_batch_size_sum"):
+            return float(line.split()[-1])
+    raise AssertionError("no gridplan_db_commit_batch_size_sum in /metrics")
+
+
+def test_a_short_local_job_costs_two_writes_and_keeps_its_start(make_server: Any) -> None:
+    """The local pool writes a short job's claim with its outcome (accept + finish), yet
+    the stored job says when it started, on which attempt, held by whom; a long job is
+    ``running`` in the database while it runs."""
+    srv = make_server(GRIDPLAN_SWEEP_S="3600").start()  # no sweeper writes inside the count
+    with srv.client() as c:
+        c.post("/plan", json={"map": {"preset": "paper-env2"}, "algorithm": "astar"})  # the map is stored
+        time.sleep(0.5)
+        before = _ops_committed(c)
+        jobs = [c.post("/plan", json={"map": {"preset": "paper-env2"}, "algorithm": "astar", "seed": i}).json() for i in range(10)]
+        time.sleep(0.3)  # a late claim would have been written by now
+        assert _ops_committed(c) - before == 20
+        for job in jobs:
+            assert job["status"] == "succeeded" and job["attempts"] == 1, job
+            t = job["timings"]
+            assert t["created_at"] <= t["started_at"] <= t["finished_at"], t
+        stored = statuses(srv.database_url)
+        assert all(stored[j["id"]] == "succeeded" for j in jobs)
+
+        long_id = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
+        wait_running(c, long_id)
+        deadline = time.monotonic() + 5
+        while statuses(srv.database_url)[long_id] != "running":
+            assert time.monotonic() < deadline, "a long job was never claimed in the database"
+            time.sleep(0.05)
+        c.delete(f"/jobs/{long_id}")
