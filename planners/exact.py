@@ -24,15 +24,15 @@ without building the graph:
    The bend p -> u -> w is locally shortest iff the shorter arc between the directions
    u->p and u->w contains Q (otherwise a chord near u shortens it). So the successors of
    u lie in one arc of directions (at most 180 degrees, see
-   :func:`planners.visibility.corner_allowed_arc`), and a corner v is worth reaching
+   :func:`planners.visibility.angles.corner_allowed_arc`), and a corner v is worth reaching
    from u only if u lies in one of the two quadrants at v adjacent to v's covered
    quadrant, off the lines that extend its edges
-   (:func:`planners.visibility.corner_tangent`). Keeping one parent per vertex stays
+   (:func:`planners.visibility.angles.corner_tangent`). Keeping one parent per vertex stays
    exact: if u is reached optimally by two parents and the continuation to w is taut
    for one only, the other path to w is not taut, so it can be shortened strictly, so
    w's optimal path does not run through u that way at all (collinear ties are
    covered because the straight segment through u is itself an edge).
-3. **A visibility sweep** (:func:`planners.visibility.sweep`) lists the corners that
+3. **A visibility sweep** (:func:`planners.visibility.sweep.sweep`) lists the corners that
    may be visible from u inside that arc, ring by ring around u, closing directions
    as covered rectangles are met; its list is a superset of the visible corners, and
    each candidate is confirmed by an exact line-of-sight kernel that reproduces
@@ -64,16 +64,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from . import visgraph
 from .context import SearchContext, SolverOutput
 from .geometry import TOL, Geometry, path_length
-from . import visgraph
+from .heap import node_heap_push
 from .problem import Problem
 from .visibility import (
     CONTINUE,
     FOUND,
     UB_OPTIMAL,
     GridArrays,
-    heap_push,
     search,
     segment_free,
     upper_bound_path,
@@ -206,7 +206,7 @@ def shortest_path(
     s, t = n, n + 1
     g[s] = 0.0
     fk[s] = math.hypot(*(goal - start))
-    heap_push(s, heap, hpos, state, fk, g)
+    node_heap_push(s, heap, hpos, state, fk, g)
 
     stopped = ctx.stop_reason() if ctx is not None else None
     status = CONTINUE

@@ -4,8 +4,8 @@ Numba's disk cache (``@njit(cache=True)``) checks only the timestamp of the file
 defines a function. A kernel compiled together with a callee from another file (every
 planner calls :mod:`planners.kernels`) would keep running a stale copy of that callee
 after the other file changes. :func:`configure` points ``NUMBA_CACHE_DIR`` at a folder
-named by a hash of every planners module that compiles kernels (those importing numba)
-and of ``geometry.py`` (its ``TOL`` is compiled in as a constant): any change to them
+named by a hash of every planners module that compiles kernels (those importing numba,
+in subpackages too) and of ``geometry.py`` (its ``TOL`` is compiled in as a constant): any change to them
 starts a fresh cache, nothing stale is ever loaded, and kernels may call across files.
 The folder lives outside the package, so read-only installs cache too.
 
@@ -32,10 +32,11 @@ def source_hash(package_dir: Path | None = None) -> str:
     """Hash of the sources the compiled kernels are built from (16 hex digits)."""
     here = Path(__file__).parent if package_dir is None else package_dir
     digest = hashlib.sha256()
-    for path in sorted(here.glob("*.py")):
+    for path in sorted(here.rglob("*.py")):  # subpackages too (planners/visibility/)
+        name = path.relative_to(here).as_posix()
         src = path.read_bytes()
-        if path.name in _ALWAYS or _IMPORTS_NUMBA.search(src):
-            digest.update(path.name.encode() + b"\0" + src + b"\0")
+        if name in _ALWAYS or _IMPORTS_NUMBA.search(src):
+            digest.update(name.encode() + b"\0" + src + b"\0")
     return digest.hexdigest()[:16]
 
 

@@ -22,9 +22,8 @@ edge index, so merging the two axes' runs gives the sorted order without a sort 
 give equal points). Same parameters, same operations: the answers do not depend on
 how they are batched. The walk stops at the first blocked check point.
 
-The indexed binary heap at the end serves the compiled grid searches (A*, Theta*, the
-distance field's Dijkstra); the exact planner's corner search keeps its own, keyed by
-the node arrays :mod:`planners.exact` holds (see :mod:`planners.visibility`).
+The searches' open list is :mod:`planners.heap` (``heap_push`` / ``heap_pop`` are
+re-exported here for the callers that still import them from this module).
 """
 
 from __future__ import annotations
@@ -32,6 +31,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
+
+from .heap import heap_pop, heap_push  # re-exported: planners.fields imports them from here
 
 __all__ = [
     "BACKOFF",
@@ -296,69 +297,3 @@ def relocate_many(p, q, slide, xs, ys, bx, by, cov, tol):  # type: ignore[no-unt
     for k in range(p.shape[0]):
         out[k, 0], out[k, 1] = relocate(p[k, 0], p[k, 1], q[k, 0], q[k, 1], slide, xs, ys, bx, by, cov, tol)
     return out
-
-
-# ------------------------------------------------------------------ binary heap
-# An indexed binary min-heap over node ids: keys (f, h, node) compared in that order, so
-# ties go to the smaller h (A*: the node nearer the goal), then to the lower id: the pop
-# order is fully determined. pos[v] is v's slot or -1; a key decrease sifts up in place,
-# so a node is in the heap at most once.
-
-
-@njit(cache=True, nogil=True)
-def _before(f1: float, h1: float, n1: int, f2: float, h2: float, n2: int) -> bool:
-    return f1 < f2 or (f1 == f2 and (h1 < h2 or (h1 == h2 and n1 < n2)))
-
-
-@njit(cache=True, nogil=True)
-def _put(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
-    hf[i] = f
-    hh[i] = h
-    hn[i] = node
-    pos[node] = i
-
-
-@njit(cache=True, nogil=True)
-def _sift_up(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
-    while i > 0:
-        p = (i - 1) >> 1
-        if not _before(f, h, node, hf[p], hh[p], hn[p]):
-            break
-        _put(hf, hh, hn, pos, i, hf[p], hh[p], hn[p])
-        i = p
-    _put(hf, hh, hn, pos, i, f, h, node)
-
-
-@njit(cache=True, nogil=True)
-def heap_push(hf, hh, hn, pos, size, node, f, h):  # type: ignore[no-untyped-def]
-    """Insert ``node`` with key ``(f, h)`` or lower its key; returns the new heap size."""
-    i = pos[node]
-    if i >= 0:
-        _sift_up(hf, hh, hn, pos, i, f, h, node)
-        return size
-    _sift_up(hf, hh, hn, pos, size, f, h, node)
-    return size + 1
-
-
-@njit(cache=True, nogil=True)
-def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
-    """Remove the minimum; returns ``(node, new size)``."""
-    top = hn[0]
-    pos[top] = -1
-    size -= 1
-    if size == 0:
-        return top, size
-    f, h, node = hf[size], hh[size], hn[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and _before(hf[c + 1], hh[c + 1], hn[c + 1], hf[c], hh[c], hn[c]):
-            c += 1
-        if not _before(hf[c], hh[c], hn[c], f, h, node):
-            break
-        _put(hf, hh, hn, pos, i, hf[c], hh[c], hn[c])
-        i = c
-    _put(hf, hh, hn, pos, i, f, h, node)
-    return top, size

@@ -7,17 +7,17 @@ use, so a query is an A* over a small graph plus the start's and the goal's edge
 
 Which edges. A shortest path bends only at convex corners, and at a bend the path is
 tangent to the obstacle: the neighbour on either side lies in one of the two quadrants
-next to the corner's covered quadrant (:func:`planners.visibility.corner_tangent`).
+next to the corner's covered quadrant (:func:`planners.visibility.angles.corner_tangent`).
 So an edge between corners u and v can lie on a shortest path only if it is tangent
 at *both* ends: the sparse (tangent) visibility graph of Oh and Leong (ENLSVG, AAAI
 2017, before its layering). It is built with the exact planner's ring sweep
-(:func:`planners.visibility.sweep`) over the two tangent quadrants of each corner, and
+(:func:`planners.visibility.sweep.sweep`) over the two tangent quadrants of each corner, and
 every candidate is confirmed by the exact segment test, so the graph holds exactly the
 tangent visible pairs (up to ``ANG_EPS`` slack, which only keeps more).
 
 A query links start and goal to the corners they see (tangent at the corner), then
 runs A* with the Euclidean heuristic, expanding a corner only in the directions where
-the bend is taut (:func:`planners.visibility.corner_allowed_arc`; why that stays exact
+the bend is taut (:func:`planners.visibility.angles.corner_allowed_arc`; why that stays exact
 is in :mod:`planners.exact`). Start and goal are not corners, so for them the sweep
 runs on a copy of the arrays with one vertical and one horizontal line added through
 the point (splitting rectangles does not change any classification); on large maps
@@ -44,15 +44,14 @@ from numba import njit
 from numpy.typing import NDArray
 
 from .geometry import Geometry
+from .heap import node_heap_pop, node_heap_push
 from .visibility import (
     ANG_EPS,
     FULL,
     GridArrays,
-    _angle,
-    _pop,
     corner_allowed_arc,
     corner_tangent,
-    heap_push,
+    pseudo_angle,
     segment_free,
     sweep,
 )
@@ -196,9 +195,9 @@ def graph_search(off, nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, fk, heap
     gy = vy[t]
     g[s] = 0.0
     fk[s] = math.hypot(gx - vx[s], gy - vy[s])
-    heap_push(s, heap, hpos, state, fk, g)
+    node_heap_push(s, heap, hpos, state, fk, g)
     while state[0] > 0:
-        u = _pop(heap, hpos, state, fk, g)
+        u = node_heap_pop(heap, hpos, state, fk, g)
         if u == t:
             return True
         closed[u] = 1
@@ -235,7 +234,7 @@ def graph_search(off, nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, fk, heap
             dx = vx[v] - ux
             dy = vy[v] - uy
             if u != s:
-                th = _angle(dx, dy)
+                th = pseudo_angle(dx, dy)
                 if not ((lo <= th <= hi) or (lo <= th + FULL <= hi)):
                     continue
             gn = gu + math.hypot(dx, dy)
@@ -244,7 +243,7 @@ def graph_search(off, nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, fk, heap
             g[v] = gn
             parent[v] = u
             fk[v] = gn + math.hypot(gx - vx[v], gy - vy[v])
-            heap_push(v, heap, hpos, state, fk, g)
+            node_heap_push(v, heap, hpos, state, fk, g)
     return False
 
 

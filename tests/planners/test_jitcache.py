@@ -20,8 +20,10 @@ def tree(tmp_path: Path) -> Path:
     """A copy of the package's modules to edit."""
     out = tmp_path / "pkg"
     out.mkdir()
-    for path in PACKAGE.glob("*.py"):
-        shutil.copy(path, out / path.name)
+    for path in PACKAGE.rglob("*.py"):
+        dest = out / path.relative_to(PACKAGE)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, dest)
     return out
 
 
@@ -31,10 +33,10 @@ def _append(path: Path, text: str) -> None:
 
 def test_hash_changes_with_any_kernel_module_and_with_geometry(tree: Path) -> None:
     seen = {jitcache.source_hash(tree)}
-    for name in ("kernels.py", "gridgraph.py", "visibility.py", "fields.py", "mpso.py", "geometry.py"):
+    for name in ("kernels.py", "heap.py", "gridgraph.py", "visibility/sweep.py", "fields.py", "mpso.py", "geometry.py"):
         _append(tree / name, "\n# edited\n")
         seen.add(jitcache.source_hash(tree))
-    assert len(seen) == 7  # every edit gave a new folder name
+    assert len(seen) == 8  # every edit gave a new folder name
 
 
 def test_hash_ignores_modules_without_kernels(tree: Path) -> None:
