@@ -12,7 +12,8 @@ valid centres within :func:`~planners.gridgraph.link_radius` cells, so the path 
 start and end with one any-angle segment; the octile heuristic is lowered by a
 constant so that it stays consistent across those links.
 
-The search runs in a numba kernel (binary heap with deterministic ties), in slices
+The search runs in the numba kernel :func:`astar_kernel` (the slot-keyed heap of
+:mod:`planners.heap`, ties to the node nearer the goal, then the lower id), in slices
 of :data:`~planners.gridgraph.SLICE` expansions with the termination test in between.
 """
 
@@ -20,13 +21,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from . import gridgraph as gg
 from .context import SearchContext, SolverOutput
+from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, SQRT2
+from .heap import heap_pop, heap_push
 from .problem import Problem
 
-__all__ = ["VARIANTS", "Params", "solve"]
+__all__ = ["VARIANTS", "Params", "astar_kernel", "search", "solve"]
 
 VARIANTS: tuple[None] = (None,)
 
@@ -36,9 +40,84 @@ class Params:
     """A* has no parameters: it stays optimal on its graph."""
 
 
-def _octile(dx: float, dy: float) -> float:
+_INF = np.inf
+
+
+def _octile_py(dx: float, dy: float) -> float:
+    """:func:`_octile` in Python, for the few goal links (the kernel would compile int signatures)."""
     dx, dy = abs(dx), abs(dy)
     return max(dx, dy) + (gg.SQRT2 - 1.0) * min(dx, dy)
+
+
+@numba.njit(cache=True)
+def _octile(dx: float, dy: float) -> float:
+    dx = abs(dx)
+    dy = abs(dy)
+    if dx < dy:
+        return dy + (SQRT2 - 1.0) * dx
+    return dx + (SQRT2 - 1.0) * dy
+
+
+@numba.njit(cache=True)
+def astar_kernel(  # type: ignore[no-untyped-def]
+    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, counters, budget
+):
+    """Run A* for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.
+
+    ``h(v) = max(0, octile(v, goal) - hk)``: with ``hk = max_c(octile(c, goal) - e(c))``
+    over the goal links ``c`` (0 for a cell goal) it is consistent, so closed nodes
+    are final and the first goal pop is optimal.
+    """
+    n = mask.shape[0]
+    size = counters[0]
+    done = 0
+    virtual_goal = goal_extra.shape[0] > 0
+    status = EXHAUSTED
+    while size > 0:
+        if done >= budget:
+            status = RUNNING
+            break
+        u, size = heap_pop(hf, hh, hn, pos, size)
+        closed[u] = 1
+        done += 1
+        if u == goal:
+            status = FOUND
+            break
+        gu = g[u]
+        if u == n:  # virtual start: its links
+            for k in range(s_nodes.shape[0]):
+                v = s_nodes[k]
+                ng = gu + s_costs[k]
+                if ng < g[v]:
+                    g[v] = ng
+                    parent[v] = u
+                    h = max(0.0, _octile((v % w) - gx, (v // w) - gy) - hk)
+                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+            continue
+        m = mask[u]
+        ux = u % w
+        uy = u // w
+        for k in range(8):
+            if (m >> k) & 1:
+                v = u + DX[k] + DY[k] * w
+                if closed[v]:
+                    continue
+                ng = gu + COST[k]
+                if ng < g[v]:
+                    g[v] = ng
+                    parent[v] = u
+                    h = max(0.0, _octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
+                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+        if virtual_goal and goal_extra[u] < _INF:
+            v = n + 1
+            ng = gu + goal_extra[u]
+            if closed[v] == 0 and ng < g[v]:
+                g[v] = ng
+                parent[v] = u
+                size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
+    counters[0] = size
+    counters[1] += done
+    return status
 
 
 def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
@@ -69,15 +148,15 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
     hk = 0.0
     if len(extra):  # lower the octile bound so that it never exceeds a goal link's length
         nodes, costs = ends.goal_links
-        hk = max(0.0, max(_octile(v % w - gx, v // w - gy) - c for v, c in zip(nodes.tolist(), costs.tolist())))
+        hk = max(0.0, max(_octile_py(v % w - gx, v // w - gy) - c for v, c in zip(nodes.tolist(), costs.tolist())))
     sx, sy = ends.start
-    h0 = max(0.0, _octile(sx - gx, sy - gy) - hk)
+    h0 = max(0.0, _octile_py(sx - gx, sy - gy) - hk)
     st = gg.SearchState.start(n + 2, ends.start_node, h0)
     s_nodes, s_costs = ends.start_links
 
     def step(budget: int) -> int:
         return int(
-            gg.astar_kernel(
+            astar_kernel(
                 graph.mask, w, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
                 st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.counters, budget,
             )

@@ -1,4 +1,4 @@
-"""The 8-connected grid graph of the grid baselines (A*, Theta*) and their numba kernels.
+"""The 8-connected grid graph the grid baselines search (A*, Theta*), and what their searches share.
 
 Graph (the MovingAI convention, DESIGN.md §1). Nodes are cell centres; node ``i`` is
 cell ``(i % W, i // W)``. Moves go to the 8 neighbours, straight ones cost 1 and
@@ -17,9 +17,12 @@ every valid centre within :func:`link_radius` (Chebyshev) whose segment is feasi
 the segment's Euclidean length is the edge cost. The links are exact, so every path
 is feasible; a point with no such link is reported, never approximated.
 
-The feasibility test and the heap are the shared ones of :mod:`planners.kernels`; this
-module adds the graph, the exact ``d = 0`` cell walk :func:`los_d0` and the searches.
-(``planners/__init__.py`` keeps numba's disk cache consistent across files.)
+Shared by both searches: the graph and its endpoints, the :class:`SearchState` they run
+in (its open list is the slot-keyed heap of :mod:`planners.heap`), the kernels' return
+codes, :func:`drive` (budgeted slices between termination checks) and
+:func:`merge_collinear`. The search kernels live with their algorithms:
+:mod:`planners.astar` and :mod:`planners.thetastar` (with Theta*'s line of sight).
+(``planners/jitcache.py`` keeps numba's disk cache consistent across files.)
 """
 
 from __future__ import annotations
@@ -34,8 +37,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from .context import SearchContext, SolverOutput
-from .geometry import TOL, Geometry
-from .kernels import heap_pop, heap_push, segment_free
+from .geometry import Geometry
 from .problem import Problem
 
 __all__ = [
@@ -49,7 +51,6 @@ __all__ = [
     "SQRT2",
     "Endpoints",
     "GridGraph",
-    "LineOfSight",
     "SearchState",
     "build_graph",
     "drive",
@@ -71,10 +72,8 @@ COST = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2])
 _INF = np.inf
 
 RUNNING, FOUND, EXHAUSTED, OVER_BUDGET = 0, 1, 2, 3
-"""Kernel return codes: budget used up (call again), goal reached, open list empty."""
-
-EPS_IMPROVE = 1e-9
-"""Theta* re-opens a node only for a gain above this (float noise must not loop)."""
+"""Kernel return codes: budget used up (call again), goal reached, open list empty,
+Theta*'s line-of-sight budget used up."""
 
 
 # --------------------------------------------------------------------------- graph
@@ -298,7 +297,7 @@ def endpoints(graph: GridGraph, problem: Problem) -> Endpoints:
 
 
 # ------------------------------------------------------------------ search state
-# The open list is the indexed heap of :mod:`planners.kernels` (keys f, then h, then node).
+# The open list is the slot-keyed heap of :mod:`planners.heap` (keys f, then h, then node).
 
 
 @dataclass
@@ -345,301 +344,6 @@ class SearchState:
             out.append(v)
         out.reverse()
         return out
-
-
-# --------------------------------------------------------------------------- A*
-
-
-@numba.njit(cache=True)
-def _octile(dx: float, dy: float) -> float:
-    dx = abs(dx)
-    dy = abs(dy)
-    if dx < dy:
-        return dy + (SQRT2 - 1.0) * dx
-    return dx + (SQRT2 - 1.0) * dy
-
-
-@numba.njit(cache=True)
-def astar_kernel(  # type: ignore[no-untyped-def]
-    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, counters, budget
-):
-    """Run A* for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.
-
-    ``h(v) = max(0, octile(v, goal) - hk)``: with ``hk = max_c(octile(c, goal) - e(c))``
-    over the goal links ``c`` (0 for a cell goal) it is consistent, so closed nodes
-    are final and the first goal pop is optimal.
-    """
-    n = mask.shape[0]
-    size = counters[0]
-    done = 0
-    virtual_goal = goal_extra.shape[0] > 0
-    status = EXHAUSTED
-    while size > 0:
-        if done >= budget:
-            status = RUNNING
-            break
-        u, size = heap_pop(hf, hh, hn, pos, size)
-        closed[u] = 1
-        done += 1
-        if u == goal:
-            status = FOUND
-            break
-        gu = g[u]
-        if u == n:  # virtual start: its links
-            for k in range(s_nodes.shape[0]):
-                v = s_nodes[k]
-                ng = gu + s_costs[k]
-                if ng < g[v]:
-                    g[v] = ng
-                    parent[v] = u
-                    h = max(0.0, _octile((v % w) - gx, (v // w) - gy) - hk)
-                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
-            continue
-        m = mask[u]
-        ux = u % w
-        uy = u // w
-        for k in range(8):
-            if (m >> k) & 1:
-                v = u + DX[k] + DY[k] * w
-                if closed[v]:
-                    continue
-                ng = gu + COST[k]
-                if ng < g[v]:
-                    g[v] = ng
-                    parent[v] = u
-                    h = max(0.0, _octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
-                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
-        if virtual_goal and goal_extra[u] < _INF:
-            v = n + 1
-            ng = gu + goal_extra[u]
-            if closed[v] == 0 and ng < g[v]:
-                g[v] = ng
-                parent[v] = u
-                size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
-    counters[0] = size
-    counters[1] += done
-    return status
-
-
-# ------------------------------------------------------------------ line of sight
-
-
-@numba.njit(cache=True)
-def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bool:
-    """Exact line of sight at ``d = 0`` between two free cell centres (integers).
-
-    Walks the cells the segment passes through, ordering the crossings of vertical
-    lines ``x = k ± ½`` and horizontal lines by exact integer comparison. Every
-    entered cell must be free; where the segment passes exactly through a grid
-    corner, the two cells beside it must not both be blocked (a pinch point; one
-    blocked cell is only touched at its corner, which DESIGN.md §1 allows). With
-    integer endpoints the segment never runs along a grid line, and a corner it
-    misses is at least ``1/(2L)`` away from it, far beyond ``TOL``, so this agrees
-    with :meth:`Geometry.segments_free` (tested on random segments).
-    """
-    dx = x1 - x0
-    dy = y1 - y0
-    sx = 1 if dx > 0 else -1
-    sy = 1 if dy > 0 else -1
-    adx = abs(dx)
-    ady = abs(dy)
-    x = x0
-    y = y0
-    i = 0
-    j = 0
-    while i < adx or j < ady:
-        if i < adx and j < ady:
-            a = (2 * i + 1) * ady  # next x crossing at t = a / (2 adx ady)
-            b = (2 * j + 1) * adx  # next y crossing
-        elif i < adx:
-            a, b = 0, 1
-        else:
-            a, b = 1, 0
-        if a < b:
-            x += sx
-            i += 1
-        elif b < a:
-            y += sy
-            j += 1
-        else:
-            if blocked[y, x + sx] and blocked[y + sy, x]:
-                return False
-            x += sx
-            y += sy
-            i += 1
-            j += 1
-        if blocked[y, x]:
-            return False
-    return True
-
-
-@dataclass(frozen=True)
-class LineOfSight:
-    """The arrays the line-of-sight kernels need for one problem."""
-
-    fast: bool  # d = 0: cell-centre pairs use :func:`los_d0`
-    blocked: NDArray[np.uint8]
-    xs: NDArray[np.float64]
-    ys: NDArray[np.float64]
-    covered: NDArray[np.bool_]
-    bx: NDArray[np.float64]
-    by: NDArray[np.float64]
-
-    @classmethod
-    def of(cls, geo: Geometry, blocked: NDArray[np.uint8]) -> LineOfSight:
-        bx, by = geo.bands
-        return cls(geo.clearance == 0.0, blocked, geo.xs, geo.ys, geo.covered, bx, by)
-
-    def segment(self, p: tuple[float, float], q: tuple[float, float]) -> bool:
-        """Line of sight between two points (numba; for tests and small jobs)."""
-        return bool(
-            los_points(p[0], p[1], q[0], q[1], self.fast, self.blocked, self.xs, self.ys, self.covered, self.bx, self.by, TOL)
-        )
-
-
-@numba.njit(cache=True)
-def los_points(px, py, qx, qy, fast, blocked, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
-    """Line of sight between two points: the integer walk where it is exact, else :func:`segment_free`."""
-    if fast and px == np.floor(px) and py == np.floor(py) and qx == np.floor(qx) and qy == np.floor(qy):
-        h, w = blocked.shape
-        if 0 <= px < w and 0 <= py < h and 0 <= qx < w and 0 <= qy < h:
-            if blocked[int(py), int(px)] or blocked[int(qy), int(qx)]:
-                return False
-            return los_d0(int(px), int(py), int(qx), int(qy), blocked)
-    return segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol)
-
-
-# ------------------------------------------------------------------------ Theta*
-
-
-@numba.njit(cache=True)
-def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float) -> tuple[float, float]:
-    if v < n:
-        return float(v % w), float(v // w)
-    if v == n:
-        return sx, sy
-    return gx, gy
-
-
-@numba.njit(cache=True)
-def _theta_relax(  # type: ignore[no-untyped-def]
-    u, pu, pux, puy, v, cost, w, n, sx, sy, gx, gy, fast, blocked, xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size
-):
-    """Theta*'s two candidates for ``v``: from ``u``'s parent in line of sight, else via ``u``.
-
-    The grid candidate is always kept (Nash et al. 2007 path 1), so no node ends up
-    worse than its grid distance; the parent candidate is no longer than it
-    (triangle inequality), so when that cannot improve ``g[v]`` neither can the grid one
-    and no line of sight is computed.
-    """
-    vx, vy = _node_xy(v, w, n, sx, sy, gx, gy)
-    gv = g[v]
-    if pu != u:
-        cand = g[pu] + math.hypot(vx - pux, vy - puy)
-        if not cand < gv - EPS_IMPROVE:
-            return size
-        counters[2] += 1
-        if fast and pu < n and v < n:
-            counters[3] += (1 + int(math.hypot(vx - pux, vy - puy))) >> 2  # the integer walk is cheaper
-            vis = los_d0(int(pux), int(puy), int(vx), int(vy), blocked)
-        else:
-            counters[3] += 1 + int(math.hypot(vx - pux, vy - puy))
-            vis = segment_free(pux, puy, vx, vy, xs, ys, bx, by, cov, tol)
-        if vis:
-            g[v] = cand
-            parent[v] = pu
-            h = math.hypot(vx - gx, vy - gy)
-            return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
-    cand = g[u] + cost
-    if cand < gv - EPS_IMPROVE:
-        g[v] = cand
-        parent[v] = u
-        h = math.hypot(vx - gx, vy - gy)
-        return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
-    return size
-
-
-@numba.njit(cache=True)
-def theta_kernel(  # type: ignore[no-untyped-def]
-    mask, w, goal, sx, sy, gx, gy, goal_extra, s_nodes, s_costs,
-    fast, blocked, xs, ys, cov, bx, by, tol,
-    g, parent, pos, hf, hh, hn, counters, budget, walk_budget,
-):
-    """Run Theta* with re-opening for at most ``budget`` expansions.
-
-    Returns OVER_BUDGET once the generic line-of-sight checks have walked more than
-    ``walk_budget`` cells in all (``counters[3]``): the caller then falls back to a
-    cheaper answer, so a search whose checks are long and many cannot run away.
-
-    Any node whose ``g`` drops is pushed again, closed or not. With the Euclidean
-    heuristic (never above the grid distance) the goal is then popped with ``g`` no
-    greater than its grid distance: the first node of an optimal grid path not yet
-    expanded at its grid distance is always open with ``f`` at most that distance.
-    Parent pointers only ever lead to nodes whose ``g`` has since not grown, so the
-    extracted path is no longer than ``g[goal]``.
-    """
-    n = mask.shape[0]
-    size = counters[0]
-    done = 0
-    virtual_goal = goal_extra.shape[0] > 0
-    status = EXHAUSTED
-    while size > 0:
-        if done >= budget:
-            status = RUNNING
-            break
-        if counters[3] > walk_budget:
-            status = OVER_BUDGET
-            break
-        u, size = heap_pop(hf, hh, hn, pos, size)
-        done += 1
-        if u == goal:
-            status = FOUND
-            break
-        pu = parent[u]
-        pux, puy = _node_xy(pu, w, n, sx, sy, gx, gy)
-        if u == n:
-            for k in range(s_nodes.shape[0]):
-                size = _theta_relax(
-                    u, pu, pux, puy, s_nodes[k], s_costs[k], w, n, sx, sy, gx, gy, fast, blocked,
-                    xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
-                )
-            continue
-        m = mask[u]
-        for k in range(8):
-            if (m >> k) & 1:
-                v = u + DX[k] + DY[k] * w
-                size = _theta_relax(
-                    u, pu, pux, puy, v, COST[k], w, n, sx, sy, gx, gy, fast, blocked,
-                    xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
-                )
-        if virtual_goal and goal_extra[u] < _INF:
-            size = _theta_relax(
-                u, pu, pux, puy, n + 1, goal_extra[u], w, n, sx, sy, gx, gy, fast, blocked,
-                xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
-            )
-    counters[0] = size
-    counters[1] += done
-    return status
-
-
-@numba.njit(cache=True)
-def shortcut_kernel(pts, fast, blocked, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
-    """Greedy line-of-sight shortcut: from each kept vertex jump to the farthest visible one.
-
-    Consecutive vertices already see each other, so the walk always advances; each
-    jump replaces a sub-polyline by its chord, so the length never grows.
-    """
-    n = pts.shape[0]
-    keep = np.zeros(n, dtype=np.bool_)
-    keep[0] = True
-    i = 0
-    while i < n - 1:
-        j = n - 1
-        while j > i + 1 and not los_points(pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1], fast, blocked, xs, ys, cov, bx, by, tol):
-            j -= 1
-        keep[j] = True
-        i = j
-    return keep
 
 
 # -------------------------------------------------------------------------- paths

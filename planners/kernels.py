@@ -3,7 +3,7 @@
 :class:`planners.geometry.Geometry` defines the model (its docstring says why the test
 is exact) and calls these kernels for ``points_free`` / ``segments_free``; the planners
 call them directly from their own compiled loops. Nothing else decides feasibility,
-apart from :func:`planners.gridgraph.los_d0`, Theta*'s integer cell walk between cell
+apart from :func:`planners.thetastar.los_d0`, Theta*'s integer cell walk between cell
 centres at ``d = 0`` (exact there, and tested against this test).
 
 Arguments. A geometry enters a kernel as its arrays, always in this order:

@@ -9,7 +9,7 @@ import pytest
 
 from planners import Problem, Status, plan
 from planners.geometry import TOL, Geometry
-from planners.gridgraph import LineOfSight, los_d0
+from planners.thetastar import LineOfSight, los_d0
 
 SMALL_SCENS = ("random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen")
 SQ2 = math.sqrt(2)
