@@ -12,7 +12,7 @@ valid centres within :func:`~planners.gridgraph.link_radius` cells, so the path 
 start and end with one any-angle segment; the octile heuristic is lowered by a
 constant so that it stays consistent across those links.
 
-The search runs in the numba kernel :func:`astar_kernel` (the slot-keyed heap of
+The search runs in the numba kernel :func:`astar_kernel` (the indexed heap of
 :mod:`planners.heap`, ties to the node nearer the goal, then the lower id), in slices
 of :data:`~planners.gridgraph.SLICE` expansions with the termination test in between.
 """

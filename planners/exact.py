@@ -67,7 +67,7 @@ from numpy.typing import NDArray
 from . import visgraph
 from .context import SearchContext, SolverOutput
 from .geometry import TOL, Geometry, path_length
-from .heap import node_heap_push
+from .heap import heap_arrays, heap_push
 from .problem import Problem
 from .visibility import (
     CONTINUE,
@@ -197,8 +197,7 @@ def shortest_path(
     parent = np.full(m, -1, dtype=np.int64)
     closed = np.zeros(m, dtype=np.uint8)
     fk = np.full(m, np.inf)
-    heap = np.empty(m, dtype=np.int64)
-    hpos = np.full(m, -1, dtype=np.int64)
+    hf, hh, hn, hpos = heap_arrays(m)
     stamp = np.zeros(m, dtype=np.int64)
     cand = np.empty(m, dtype=np.int64)
     state = np.zeros(4, dtype=np.int64)
@@ -206,12 +205,12 @@ def shortest_path(
     s, t = n, n + 1
     g[s] = 0.0
     fk[s] = math.hypot(*(goal - start))
-    node_heap_push(s, heap, hpos, state, fk, g)
+    state[0] = heap_push(hf, hh, hn, hpos, state[0], s, fk[s], -g[s])
 
     stopped = ctx.stop_reason() if ctx is not None else None
     status = CONTINUE
     while stopped is None:
-        status = search(_CHUNK, vx, vy, q0, ci, cj, arr.xs, arr.ys, arr.bx, arr.by, arr.cov, arr.cid, arr.tol, g, parent, closed, fk, heap, hpos, stamp, cand, state, stats, ubs)
+        status = search(_CHUNK, vx, vy, q0, ci, cj, arr.xs, arr.ys, arr.bx, arr.by, arr.cov, arr.cid, arr.tol, g, parent, closed, fk, hf, hh, hn, hpos, stamp, cand, state, stats, ubs)
         if status != CONTINUE:
             break
         stopped = ctx.stop_reason() if ctx is not None else None

@@ -18,7 +18,7 @@ the segment's Euclidean length is the edge cost. The links are exact, so every p
 is feasible; a point with no such link is reported, never approximated.
 
 Shared by both searches: the graph and its endpoints, the :class:`SearchState` they run
-in (its open list is the slot-keyed heap of :mod:`planners.heap`), the kernels' return
+in (its open list is the indexed heap of :mod:`planners.heap`), the kernels' return
 codes, :func:`drive` (budgeted slices between termination checks) and
 :func:`merge_collinear`. The search kernels live with their algorithms:
 :mod:`planners.astar` and :mod:`planners.thetastar` (with Theta*'s line of sight).
@@ -38,6 +38,7 @@ from scipy import ndimage
 
 from .context import SearchContext, SolverOutput
 from .geometry import Geometry
+from .heap import heap_arrays
 from .problem import Problem
 
 __all__ = [
@@ -297,7 +298,7 @@ def endpoints(graph: GridGraph, problem: Problem) -> Endpoints:
 
 
 # ------------------------------------------------------------------ search state
-# The open list is the slot-keyed heap of :mod:`planners.heap` (keys f, then h, then node).
+# The open list is the indexed heap of :mod:`planners.heap` (keys f, then h, then node).
 
 
 @dataclass
@@ -319,14 +320,15 @@ class SearchState:
 
     @classmethod
     def start(cls, n_nodes: int, node: int, h0: float) -> SearchState:
+        hf, hh, hn, pos = heap_arrays(n_nodes, np.int32)
         st = cls(
             g=np.full(n_nodes, _INF),
             parent=np.full(n_nodes, -1, dtype=np.int32),
             closed=np.zeros(n_nodes, dtype=np.uint8),
-            pos=np.full(n_nodes, -1, dtype=np.int32),
-            hf=np.empty(n_nodes),
-            hh=np.empty(n_nodes),
-            hn=np.empty(n_nodes, dtype=np.int32),
+            pos=pos,
+            hf=hf,
+            hh=hh,
+            hn=hn,
             counters=np.zeros(4, dtype=np.int64),
         )
         st.g[node] = 0.0

@@ -1,23 +1,35 @@
-"""The indexed binary min-heaps of the compiled searches.
+"""The one open list of every compiled search: an indexed binary min-heap over node ids.
 
-Two flavours for now: the slot-keyed heap of the grid searches (A*, Theta*, the
-distance field's Dijkstra), whose keys live in the heap's own slot arrays, and the
-node-keyed heap of the exact planner (its corner search, the prepared graph's search
-and the upper bound's rectangle A*), whose keys are node arrays the caller holds.
+Keys are ``(f, h, node)``, compared in that order, and live in the heap's own slot
+arrays (``hf``, ``hh``, ``hn``; ``pos[v]`` is v's slot or -1), so comparisons read
+contiguous memory instead of chasing node arrays. A key decrease sifts up in place, so
+a node is in the heap at most once, and the pop order is fully determined. The
+secondary key ``h`` is the caller's tie-break at equal f, smaller first:
+
+* A* and Theta* pass the heuristic, so ties go to the node nearer the goal; the
+  distance field's Dijkstra passes 0 (ties to the lower id);
+* the exact planner (:mod:`planners.visibility.search`, :mod:`planners.visgraph`, the
+  bound's rectangle A*) passes ``-g``, so ties go to the deeper node (larger g), then
+  to the lower id: the order its determinism rests on. Negation is exact, so this is
+  the order ``g[a] > g[b]`` gives.
+
+:func:`heap_arrays` allocates the four arrays for callers outside numba.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
+from numpy.typing import DTypeLike, NDArray
 
-__all__ = ["heap_pop", "heap_push", "node_heap_pop", "node_heap_push"]
+__all__ = ["heap_arrays", "heap_pop", "heap_push"]
 
 
-# ------------------------------------------------------------ slot-keyed heap
-# An indexed binary min-heap over node ids: keys (f, h, node) compared in that order, so
-# ties go to the smaller h (A*: the node nearer the goal), then to the lower id: the pop
-# order is fully determined. pos[v] is v's slot or -1; a key decrease sifts up in place,
-# so a node is in the heap at most once.
+def heap_arrays(
+    n: int, index: DTypeLike = np.int64
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.integer], NDArray[np.integer]]:
+    """Arrays ``(hf, hh, hn, pos)`` of an empty heap over node ids ``0 .. n - 1`` (``index``: their dtype)."""
+    return np.empty(n), np.empty(n), np.empty(n, dtype=index), np.full(n, -1, dtype=index)
 
 
 @njit(cache=True, nogil=True)
@@ -78,76 +90,3 @@ def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
     _put(hf, hh, hn, pos, i, f, h, node)
     return top, size
 
-
-# ------------------------------------------------------------ node-keyed heap
-# Keys are the node arrays fk and g: smaller f first, then larger g, then smaller id.
-
-@njit(cache=True)
-def _node_before(a, b, fk, g):
-    """Heap order: smaller f first, then larger g (deeper first), then smaller id."""
-    if fk[a] != fk[b]:
-        return fk[a] < fk[b]
-    if g[a] != g[b]:
-        return g[a] > g[b]
-    return a < b
-
-
-@njit(cache=True)
-def _node_sift_up(heap, hpos, i, fk, g):
-    v = heap[i]
-    while i > 0:
-        p = (i - 1) >> 1
-        w = heap[p]
-        if not _node_before(v, w, fk, g):
-            break
-        heap[i] = w
-        hpos[w] = i
-        i = p
-    heap[i] = v
-    hpos[v] = i
-
-
-@njit(cache=True)
-def _node_sift_down(heap, hpos, i, size, fk, g):
-    v = heap[i]
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and _node_before(heap[c + 1], heap[c], fk, g):
-            c += 1
-        w = heap[c]
-        if not _node_before(w, v, fk, g):
-            break
-        heap[i] = w
-        hpos[w] = i
-        i = c
-    heap[i] = v
-    hpos[v] = i
-
-
-@njit(cache=True)
-def node_heap_push(v, heap, hpos, state, fk, g):
-    """Insert v, or restore order after its key decreased."""
-    if hpos[v] < 0:
-        size = state[0]
-        heap[size] = v
-        hpos[v] = size
-        state[0] = size + 1
-        _node_sift_up(heap, hpos, size, fk, g)
-    else:
-        _node_sift_up(heap, hpos, hpos[v], fk, g)
-
-
-@njit(cache=True)
-def node_heap_pop(heap, hpos, state, fk, g):
-    v = heap[0]
-    hpos[v] = -1
-    size = state[0] - 1
-    state[0] = size
-    if size > 0:
-        w = heap[size]
-        heap[0] = w
-        hpos[w] = 0
-        _node_sift_down(heap, hpos, 0, size, fk, g)
-    return v

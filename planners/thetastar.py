@@ -19,7 +19,7 @@ closed early is never improved. Three choices make this one never longer:
 
 The MovingAI tests check this on every ``.scen`` line of the small maps. Endpoints
 that are not cell centres enter the graph as in A* (:mod:`planners.gridgraph`). The
-search runs in the numba kernel :func:`theta_kernel` (the slot-keyed heap of
+search runs in the numba kernel :func:`theta_kernel` (the indexed heap of
 :mod:`planners.heap`, as A*'s).
 """
 

@@ -44,7 +44,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from .geometry import Geometry
-from .heap import node_heap_pop, node_heap_push
+from .heap import heap_arrays, heap_pop, heap_push
 from .visibility import (
     ANG_EPS,
     FULL,
@@ -179,11 +179,13 @@ def _brute_point(px, py, cx, cy, q0, xs, ys, bx, by, cov, tol):
 # -------------------------------------------------------------------------- search
 
 @njit(cache=True)
-def graph_search(off, nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, fk, heap, hpos, state):
+def graph_search(off, nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, hf, hh, hn, hpos, state):
     """A* from s = n to t = n + 1 over the corners; True when t was reached.
 
     ``s_adj`` / ``t_adj``: corners linked to the start / the goal. A corner reached
-    from p is expanded only in the taut arc at it (:func:`corner_allowed_arc`).
+    from p is expanded only in the taut arc at it (:func:`corner_allowed_arc`). The open
+    list is :mod:`planners.heap` with keys ``(f, -g)`` (ties to the deeper node), as in
+    the lazy search; ``state`` = [heap size, expansions].
     """
     n = vx.shape[0] - 2
     s = n
@@ -194,10 +196,10 @@ def graph_search(off, nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, fk, heap
     gx = vx[t]
     gy = vy[t]
     g[s] = 0.0
-    fk[s] = math.hypot(gx - vx[s], gy - vy[s])
-    node_heap_push(s, heap, hpos, state, fk, g)
+    state[0] = heap_push(hf, hh, hn, hpos, state[0], s, math.hypot(gx - vx[s], gy - vy[s]), -g[s])
     while state[0] > 0:
-        u = node_heap_pop(heap, hpos, state, fk, g)
+        u, size = heap_pop(hf, hh, hn, hpos, state[0])
+        state[0] = size
         if u == t:
             return True
         closed[u] = 1
@@ -242,8 +244,7 @@ def graph_search(off, nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, fk, heap
                 continue
             g[v] = gn
             parent[v] = u
-            fk[v] = gn + math.hypot(gx - vx[v], gy - vy[v])
-            node_heap_push(v, heap, hpos, state, fk, g)
+            state[0] = heap_push(hf, hh, hn, hpos, state[0], v, gn + math.hypot(gx - vx[v], gy - vy[v]), -gn)
     return False
 
 
@@ -312,11 +313,9 @@ class VisGraph:
         g = np.full(m, np.inf)
         parent = np.full(m, -1, dtype=np.int64)
         closed = np.zeros(m, dtype=np.uint8)
-        fk = np.full(m, np.inf)
-        heap = np.empty(m, dtype=np.int64)
-        hpos = np.full(m, -1, dtype=np.int64)
+        hf, hh, hn, hpos = heap_arrays(m)
         state = np.zeros(2, dtype=np.int64)
-        found = graph_search(self.off, self.nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, fk, heap, hpos, state)
+        found = graph_search(self.off, self.nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, hf, hh, hn, hpos, state)
         if not found:
             return None, int(state[1])
         s, t = n, n + 1

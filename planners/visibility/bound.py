@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from ..heap import node_heap_pop, node_heap_push
+from ..heap import heap_pop, heap_push
 from ..kernels import locate, segment_free, segments_free_many
 from .arrays import GridArrays, is_covered
 
@@ -43,17 +43,19 @@ def rect_path(start_rect, goal_rect, xs, ys, cov):
     A diagonal step needs all four rectangles around the shared crossing free, so every
     step's segment lies in free rectangles, away from their outer edges: the polyline of
     centres is feasible by construction. Returns the rectangle ids, start first (empty
-    if the goal rectangle is unreachable).
+    if the goal rectangle is unreachable). The open list is :mod:`planners.heap` with
+    keys ``(f, -g)`` as in the corner search, int32 slots (the rectangles fit) so the
+    memory per rectangle stays that of ``g`` + ``parent`` + two float keys.
     """
     h, w = cov.shape
     m = h * w
     g = np.full(m, np.inf)
-    fk = np.full(m, np.inf)
     parent = np.full(m, -1, dtype=np.int64)
     closed = np.zeros(m, dtype=np.uint8)
-    heap = np.empty(m, dtype=np.int64)
-    hpos = np.full(m, -1, dtype=np.int64)
-    state = np.zeros(1, dtype=np.int64)
+    hf = np.empty(m)
+    hh = np.empty(m)
+    hn = np.empty(m, dtype=np.int32)
+    hpos = np.full(m, -1, dtype=np.int32)
     cxs = np.empty(w)
     cys = np.empty(h)
     for i in range(1, w - 1):
@@ -63,11 +65,11 @@ def rect_path(start_rect, goal_rect, xs, ys, cov):
     tj = goal_rect // w
     ti = goal_rect % w
     g[start_rect] = 0.0
-    fk[start_rect] = math.hypot(cxs[start_rect % w] - cxs[ti], cys[start_rect // w] - cys[tj])
-    node_heap_push(start_rect, heap, hpos, state, fk, g)
+    f0 = math.hypot(cxs[start_rect % w] - cxs[ti], cys[start_rect // w] - cys[tj])
+    size = heap_push(hf, hh, hn, hpos, 0, start_rect, f0, -g[start_rect])
     found = False
-    while state[0] > 0:
-        r = node_heap_pop(heap, hpos, state, fk, g)
+    while size > 0:
+        r, size = heap_pop(hf, hh, hn, hpos, size)
         if r == goal_rect:
             found = True
             break
@@ -91,8 +93,8 @@ def rect_path(start_rect, goal_rect, xs, ys, cov):
                 if gn < g[q]:
                     g[q] = gn
                     parent[q] = r
-                    fk[q] = gn + math.hypot(cxs[ii] - cxs[ti], cys[jj] - cys[tj])
-                    node_heap_push(q, heap, hpos, state, fk, g)
+                    f = gn + math.hypot(cxs[ii] - cxs[ti], cys[jj] - cys[tj])
+                    size = heap_push(hf, hh, hn, hpos, size, q, f, -gn)
     if not found:
         return np.empty(0, dtype=np.int64)
     n = 1

@@ -4,8 +4,8 @@ See :mod:`planners.exact` for why it is exact. An expanded corner's successors a
 candidates of :func:`planners.visibility.sweep.sweep` in its taut arc
 (:func:`planners.visibility.angles.corner_allowed_arc`), kept when the bend at them can
 be taut, they lie inside the upper bound's ellipse and the exact segment test accepts
-the edge. The open list is the indexed heap of :mod:`planners.heap`, keyed on the node
-arrays ``fk`` and ``g`` that :mod:`planners.exact` keeps (smaller f first, then larger g).
+the edge. The open list is :mod:`planners.heap` with keys ``(f, -g)``: smaller f first,
+then larger g (deeper first), then the lower id.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..heap import node_heap_pop, node_heap_push
+from ..heap import heap_pop, heap_push
 from ..kernels import segment_free
 from .angles import FULL, corner_allowed_arc, corner_tangent
 from .sweep import sweep
@@ -27,7 +27,7 @@ CONTINUE, FOUND, EXHAUSTED, UB_OPTIMAL = 0, 1, 2, 3
 
 
 @njit(cache=True)
-def _relax(u, v, vx, vy, q0, xs, ys, bx, by, cov, tol, g, parent, closed, fk, heap, hpos, state, ubs):
+def _relax(u, v, vx, vy, q0, xs, ys, bx, by, cov, tol, g, parent, closed, fk, hf, hh, hn, hpos, state, ubs):
     """Offer corner v as a successor of u (taut test, UB ellipse, then line of sight)."""
     if closed[v]:
         return
@@ -51,12 +51,15 @@ def _relax(u, v, vx, vy, q0, xs, ys, bx, by, cov, tol, g, parent, closed, fk, he
     g[v] = gn
     parent[v] = u
     fk[v] = f
-    node_heap_push(v, heap, hpos, state, fk, g)
+    state[0] = heap_push(hf, hh, hn, hpos, state[0], v, f, -gn)
 
 
 @njit(cache=True)
-def search(max_exp, vx, vy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, g, parent, closed, fk, heap, hpos, stamp, cand, state, stats, ubs):
-    """Run up to ``max_exp`` A* expansions; state = [heap size, expansions, LOS tests, stamp]."""
+def search(max_exp, vx, vy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, g, parent, closed, fk, hf, hh, hn, hpos, stamp, cand, state, stats, ubs):
+    """Run up to ``max_exp`` A* expansions; state = [heap size, expansions, LOS tests, stamp].
+
+    ``hf, hh, hn, hpos``: the open list (:func:`planners.heap.heap_arrays`), keys ``(fk, -g)``.
+    """
     n = vx.shape[0] - 2
     s = n
     t = n + 1
@@ -67,7 +70,8 @@ def search(max_exp, vx, vy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, g, parent
     for _ in range(max_exp):
         if state[0] == 0:
             return EXHAUSTED
-        u = node_heap_pop(heap, hpos, state, fk, g)
+        u, size = heap_pop(hf, hh, hn, hpos, state[0])
+        state[0] = size
         if u == t:
             return FOUND
         if fk[u] > ubs:
@@ -84,10 +88,10 @@ def search(max_exp, vx, vy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, g, parent
                 g[t] = gu + hu
                 parent[t] = u
                 fk[t] = g[t]
-                node_heap_push(t, heap, hpos, state, fk, g)
+                state[0] = heap_push(hf, hh, hn, hpos, state[0], t, fk[t], -g[t])
         if u == s:
             for v in range(n):
-                _relax(u, v, vx, vy, q0, xs, ys, bx, by, cov, tol, g, parent, closed, fk, heap, hpos, state, ubs)
+                _relax(u, v, vx, vy, q0, xs, ys, bx, by, cov, tol, g, parent, closed, fk, hf, hh, hn, hpos, state, ubs)
             continue
         p = parent[u]
         ok, lo, hi = corner_allowed_arc(ux, uy, q0[u], vx[p], vy[p])
@@ -100,5 +104,5 @@ def search(max_exp, vx, vy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, g, parent
         state[3] += 1
         nc = sweep(u, ci[u], cj[u], ux, uy, lo, hi, rmax, xs, ys, cov, cid, tol, stamp, state[3], cand, stats, fwork, iwork)
         for c in range(nc):
-            _relax(u, cand[c], vx, vy, q0, xs, ys, bx, by, cov, tol, g, parent, closed, fk, heap, hpos, state, ubs)
+            _relax(u, cand[c], vx, vy, q0, xs, ys, bx, by, cov, tol, g, parent, closed, fk, hf, hh, hn, hpos, state, ubs)
     return CONTINUE
