@@ -89,4 +89,3 @@ def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
         i = c
     _put(hf, hh, hn, pos, i, f, h, node)
     return top, size
-

@@ -56,7 +56,6 @@ class GridArrays:
         return len(self.cx)
 
 
-
 def segments_free(arrays: GridArrays, p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]:
     """:func:`planners.kernels.segment_free` over ``(N, 2)`` arrays (for tests and batch callers)."""
     p, q = as_segments(p, q)

@@ -19,6 +19,7 @@ from .arrays import GridArrays, is_covered
 
 __all__ = ["UB_MAX_RECTS", "pull_string", "rect_path", "upper_bound_path"]
 
+
 @njit(cache=True)
 def _endpoint_rect(px, py, xs, ys, cov, bx, by, tol):
     """A free rectangle touching point p whose centre p sees, as j * (nx + 1) + i, or -1."""
