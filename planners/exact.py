@@ -24,15 +24,15 @@ without building the graph:
    The bend p -> u -> w is locally shortest iff the shorter arc between the directions
    u->p and u->w contains Q (otherwise a chord near u shortens it). So the successors of
    u lie in one arc of directions (at most 180 degrees, see
-   :func:`planners.visibility.corner_allowed_arc`), and a corner v is worth reaching
+   :func:`planners.visibility.angles.corner_allowed_arc`), and a corner v is worth reaching
    from u only if u lies in one of the two quadrants at v adjacent to v's covered
    quadrant, off the lines that extend its edges
-   (:func:`planners.visibility.corner_tangent`). Keeping one parent per vertex stays
+   (:func:`planners.visibility.angles.corner_tangent`). Keeping one parent per vertex stays
    exact: if u is reached optimally by two parents and the continuation to w is taut
    for one only, the other path to w is not taut, so it can be shortened strictly, so
    w's optimal path does not run through u that way at all (collinear ties are
    covered because the straight segment through u is itself an edge).
-3. **A visibility sweep** (:func:`planners.visibility.sweep`) lists the corners that
+3. **A visibility sweep** (:func:`planners.visibility.sweep.sweep`) lists the corners that
    may be visible from u inside that arc, ring by ring around u, closing directions
    as covered rectangles are met; its list is a superset of the visible corners, and
    each candidate is confirmed by an exact line-of-sight kernel that reproduces
@@ -64,16 +64,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from . import visgraph
 from .context import SearchContext, SolverOutput
 from .geometry import TOL, Geometry, path_length
-from . import visgraph
+from .heap import heap_arrays, heap_push
 from .problem import Problem
 from .visibility import (
     CONTINUE,
     FOUND,
     UB_OPTIMAL,
     GridArrays,
-    heap_push,
     search,
     segment_free,
     upper_bound_path,
@@ -197,8 +197,7 @@ def shortest_path(
     parent = np.full(m, -1, dtype=np.int64)
     closed = np.zeros(m, dtype=np.uint8)
     fk = np.full(m, np.inf)
-    heap = np.empty(m, dtype=np.int64)
-    hpos = np.full(m, -1, dtype=np.int64)
+    hf, hh, hn, hpos = heap_arrays(m)
     stamp = np.zeros(m, dtype=np.int64)
     cand = np.empty(m, dtype=np.int64)
     state = np.zeros(4, dtype=np.int64)
@@ -206,12 +205,12 @@ def shortest_path(
     s, t = n, n + 1
     g[s] = 0.0
     fk[s] = math.hypot(*(goal - start))
-    heap_push(s, heap, hpos, state, fk, g)
+    state[0] = heap_push(hf, hh, hn, hpos, state[0], s, fk[s], -g[s])
 
     stopped = ctx.stop_reason() if ctx is not None else None
     status = CONTINUE
     while stopped is None:
-        status = search(_CHUNK, vx, vy, q0, ci, cj, arr.xs, arr.ys, arr.bx, arr.by, arr.cov, arr.cid, arr.tol, g, parent, closed, fk, heap, hpos, stamp, cand, state, stats, ubs)
+        status = search(_CHUNK, vx, vy, q0, ci, cj, arr.xs, arr.ys, arr.bx, arr.by, arr.cov, arr.cid, arr.tol, g, parent, closed, fk, hf, hh, hn, hpos, stamp, cand, state, stats, ubs)
         if status != CONTINUE:
             break
         stopped = ctx.stop_reason() if ctx is not None else None
