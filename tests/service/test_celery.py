@@ -358,6 +358,45 @@ def test_sigkill_whole_worker_reruns_its_jobs_within_a_minute(stack: Stack) -> N
     stack.start_worker("a")  # back to two workers for any later test
 
 
+def test_sigterm_lets_a_workers_running_job_finish_and_leaves_the_rest(stack: Stack) -> None:
+    """``docker stop`` of a worker (SIGTERM to its main process): it takes no new job,
+    lets the one it runs end (stored once, attempt 1, not run again elsewhere) and
+    exits; the jobs still queued run on the other worker."""
+    assert stack.api is not None
+    body = {
+        "map": {"preset": "paper-env1"},
+        "algorithm": "mga",
+        "params": {"iterations": 1000, "population": 2000, "max_population": 20000},
+        "timeout_s": 3,
+    }
+    with stack.api.client() as c:
+        ids = [c.post("/plan", params={"wait": 0}, json={**body, "seed": 40 + i}).json()["id"] for i in range(5)]
+        deadline = time.monotonic() + 60
+        while True:
+            running = [j for j in c.get("/jobs", params={"status": "running"}).json()["items"] if j["id"] in ids]
+            if len(running) >= 2:
+                break
+            assert time.monotonic() < deadline, f"two jobs never ran at once\n{stack.logs()}"
+            time.sleep(0.05)
+        proc = stack.workers.pop("a")
+        proc.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        try:
+            proc.wait(MAX_TIMEOUT_S + 20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+            raise AssertionError(f"worker a did not stop on SIGTERM\n{stack.logs()}") from None
+        stopped_s = time.monotonic() - t0
+        done = wait_all(c, ids, timeout=90)
+    assert {j["status"] for j in done.values()} == {"succeeded"}, done
+    # the two running at the SIGTERM finished where they ran: nobody ran a job twice
+    assert all(j["attempts"] == 1 for j in done.values()), [j["attempts"] for j in done.values()]
+    assert stopped_s < MAX_TIMEOUT_S + 15, stopped_s
+    print(f"celery worker SIGTERM: stopped in {stopped_s:.1f} s, its job finished, {len(ids)} jobs done once each")
+    stack.start_worker("a")
+
+
 class OwnRedis:
     """A private ``redis-server`` (append-only file, as in docker-compose.yml) that a
     test may stop and start again without disturbing anyone else's Redis."""
