@@ -22,7 +22,17 @@ from sqlalchemy import Connection, delete, insert, select
 from .errors import ApiError
 from .models import IdempotencyRow
 
-__all__ = ["TTL", "IdemHeader", "IdemKey", "IdempotencyConflict", "claim", "from_header", "request_hash"]
+__all__ = [
+    "TTL",
+    "IdemHeader",
+    "IdemKey",
+    "IdempotencyConflict",
+    "claim",
+    "from_header",
+    "lookup",
+    "purge",
+    "request_hash",
+]
 
 TABLE = IdempotencyRow.__table__
 TTL = dt.timedelta(hours=24)
@@ -94,11 +104,25 @@ def claim(conn: Connection, idem: IdemKey, ref: str, now: dt.datetime) -> str | 
     row = conn.execute(select(TABLE.c.request_hash, TABLE.c.ref).where(*where)).first()
     if row is None:  # pragma: no cover - expired and deleted between the two statements
         return None
+    return _earlier(row, idem)
+
+
+def _earlier(row: Any, idem: IdemKey) -> str:
+    """The earlier request's ``ref`` if it had this body, else 422 ``idempotency_conflict``."""
     if row[0] != idem.request_hash:
         raise IdempotencyConflict(
             "this Idempotency-Key was used with another request body; use a new key for a new request"
         )
     return str(row[1])
+
+
+def lookup(conn: Connection, idem: IdemKey, now: dt.datetime) -> str | None:
+    """The ``ref`` of an unexpired earlier request with this key (422 if its body
+    differs), else None. A read only: a cheap early answer for retries (``/scen`` skips
+    its quota for them); :func:`claim` in the storing transaction still decides races."""
+    where = (TABLE.c.owner == idem.owner, TABLE.c.key == idem.key, TABLE.c.created_at >= now - TTL)
+    row = conn.execute(select(TABLE.c.request_hash, TABLE.c.ref).where(*where)).first()
+    return None if row is None else _earlier(row, idem)
 
 
 def purge(conn: Connection, now: dt.datetime) -> int:

@@ -4,14 +4,21 @@ from __future__ import annotations
 
 import uuid
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
 
-from .service_helpers import assert_problem, wait_terminal
+from .service_helpers import LONG_JOB, assert_problem, wait_terminal
+from .test_auth import bearer, gridplan
 
-PLAN = {"map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]}, "start": [0, 0], "goal": [3, 2], "algorithm": "astar"}
+PLAN = {
+    "map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]},
+    "start": [0, 0],
+    "goal": [3, 2],
+    "algorithm": "astar",
+}
 
 
 @pytest.fixture(scope="module")
@@ -89,3 +96,91 @@ def test_maps_with_an_idempotency_key(srv: Any) -> None:
         again = c.post("/maps", json={"grid": grid}, headers=key)
         assert again.status_code == 200 and again.json()["id"] == first.json()["id"]
         assert_problem(c.post("/maps", json={"grid": [[0, 0, 0], [0, 0, 0]]}, headers=key), 422, "idempotency_conflict")
+
+
+MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
+needs_movingai = pytest.mark.skipif(not (MOVINGAI / "arena.map").is_file(), reason="shared MovingAI data not present")
+
+
+def scen_files(lines: int = 8) -> dict[str, tuple[str, str]]:
+    scen = (MOVINGAI / "arena.map.scen").read_text().splitlines()
+    return {
+        "map": ("arena.map", (MOVINGAI / "arena.map").read_text()),
+        "scen": ("arena.map.scen", "\n".join(scen[: lines + 1]) + "\n"),
+    }
+
+
+def scen_optima(lines: int) -> list[float]:
+    """The file's own optima (9th column), independent of the service's parser."""
+    return [float(r.split("\t")[8]) for r in (MOVINGAI / "arena.map.scen").read_text().splitlines()[1 : lines + 1]]
+
+
+@needs_movingai
+def test_scen_retry_gets_the_same_jobs_and_other_files_are_422(srv: Any) -> None:
+    key = {"Idempotency-Key": str(uuid.uuid4())}
+    with srv.client() as c:
+        first = c.post("/scen", files=scen_files(), data={"wait": "30"}, headers=key)
+        assert first.status_code == 200, first.text
+        ids = [ln["job_id"] for ln in first.json()["lines"]]
+        assert len(set(ids)) == 8
+        before = total(c)
+        # a retry waiting less still gets the same finished jobs, and stores nothing
+        again = c.post("/scen", files=scen_files(), data={"wait": "5"}, headers=key)
+        assert again.status_code == 200, again.text
+        assert [ln["job_id"] for ln in again.json()["lines"]] == ids
+        lengths = [ln["length"] for ln in again.json()["lines"]]
+        assert all(abs(a - b) < 5e-4 for a, b in zip(lengths, scen_optima(8), strict=True)), lengths
+        assert again.json()["finished"] == 8 and total(c) == before
+        # other lines, another algorithm or another count under the same key: 422, nothing stored
+        assert_problem(c.post("/scen", files=scen_files(7), headers=key), 422, "idempotency_conflict")
+        assert_problem(
+            c.post("/scen", files=scen_files(), data={"algorithm": "thetastar"}, headers=key),
+            422,
+            "idempotency_conflict",
+        )
+        assert_problem(
+            c.post("/scen", files=scen_files(), data={"max_lines": "3"}, headers=key), 422, "idempotency_conflict"
+        )
+        assert total(c) == before
+        # the same files without a key, or under another key, are a new batch
+        fresh = c.post("/scen", files=scen_files(), data={"wait": "0"}).json()
+        assert not set(ids) & {ln["job_id"] for ln in fresh["lines"]}
+        assert total(c) == before + 8
+
+
+@needs_movingai
+def test_ten_concurrent_identical_scen_requests_make_one_batch(srv: Any) -> None:
+    key = {"Idempotency-Key": str(uuid.uuid4())}
+    with srv.client() as c:
+        before = total(c)
+
+        def post(_: int) -> httpx.Response:
+            with srv.client() as own:
+                return own.post("/scen", files=scen_files(), data={"wait": "0", "max_lines": "8"}, headers=key)
+
+        with ThreadPoolExecutor(10) as pool:
+            answers = list(pool.map(post, range(10)))
+        assert all(a.status_code == 200 for a in answers), [a.text[:300] for a in answers]
+        batches = {tuple(ln["job_id"] for ln in a.json()["lines"]) for a in answers}
+        assert len(batches) == 1, batches
+        assert total(c) == before + 8
+        jobs = [wait_terminal(c, j) for j in batches.pop()]
+        assert [round(j["result"]["length"], 3) for j in jobs] == [round(x, 3) for x in scen_optima(8)]
+
+
+@needs_movingai
+def test_a_scen_retry_skips_the_queued_jobs_cap(make_server: Any) -> None:
+    """A retry is not new work: a key at its cap (its own batch still queued) gets its batch back, not 429."""
+    srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_AUTH="required")
+    auth = bearer(gridplan(srv.database_url, "keys", "create", "robot", "--max-queued", "8").stdout.strip())
+    srv.start()
+    key = {**auth, "Idempotency-Key": "batch-1"}
+    with srv.client() as c:
+        blocker = c.post("/plan", params={"wait": 0}, json=LONG_JOB, headers=auth)  # holds the only worker
+        first = c.post("/scen", files=scen_files(7), data={"wait": "0"}, headers=key)
+        assert first.status_code == 200, first.text
+        assert_problem(c.post("/scen", files=scen_files(7), data={"wait": "0"}, headers=auth), 429, "quota_exceeded")
+        again = c.post("/scen", files=scen_files(7), data={"wait": "0"}, headers=key)
+        assert again.status_code == 200, again.text
+        assert [ln["job_id"] for ln in again.json()["lines"]] == [ln["job_id"] for ln in first.json()["lines"]]
+        c.delete(f"/jobs/{blocker.json()['id']}", headers=auth)
