@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import json
+import time
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -20,13 +21,14 @@ from fastapi import Header
 from sqlalchemy import Connection, delete, insert, select
 
 from .errors import ApiError
-from .models import IdempotencyRow
+from .models import IdempotencyRow, utcnow
 
 __all__ = [
     "TTL",
     "IdemHeader",
     "IdemKey",
     "IdempotencyConflict",
+    "PurgeClock",
     "claim",
     "from_header",
     "lookup",
@@ -125,6 +127,25 @@ def lookup(conn: Connection, idem: IdemKey, now: dt.datetime) -> str | None:
     return None if row is None else _earlier(row, idem)
 
 
-def purge(conn: Connection, now: dt.datetime) -> int:
-    """Drop keys older than ``TTL`` (the sweeper's housekeeping)."""
-    return int(conn.execute(delete(TABLE).where(TABLE.c.created_at < now - TTL)).rowcount or 0)
+def purge(conn: Connection, now: dt.datetime | None = None) -> int:
+    """Drop keys older than ``TTL`` (the sweepers' housekeeping; a late retry of an
+    expired key is a new request either way, :func:`claim` deletes it first)."""
+    cutoff = (now or utcnow()) - TTL
+    return int(conn.execute(delete(TABLE).where(TABLE.c.created_at < cutoff)).rowcount or 0)
+
+
+class PurgeClock:
+    """Whether a sweep should also purge: at most once every ``interval_s`` (the first
+    sweep does). Every API process and worker purges on its own clock; purges are plain
+    DELETEs of expired rows, so running them concurrently is harmless."""
+
+    def __init__(self, interval_s: float) -> None:
+        self.interval_s = interval_s
+        self._next = 0.0
+
+    def due(self, now: float | None = None) -> bool:
+        now = time.monotonic() if now is None else now
+        if now < self._next:
+            return False
+        self._next = now + self.interval_s
+        return True

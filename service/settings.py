@@ -103,6 +103,11 @@ class Settings(BaseSettings):
         gt=0,
         description="How often the API and every worker sweep for expired leases and unhanded jobs (default: a third of GRIDPLAN_LEASE_S).",
     )
+    idempotency_purge_s: float = Field(
+        600.0,
+        gt=0,
+        description="How often the sweepers drop Idempotency-Key records older than 24 h (at most; each sweep checks).",
+    )
     db_write_timeout_s: float = Field(
         3.0,
         gt=0,

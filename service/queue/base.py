@@ -13,6 +13,7 @@ import logging
 from collections.abc import Callable
 from typing import Any, Self
 
+from .. import idempotency
 from ..errors import QueueFull, StorageUnavailable
 from ..jobs import JobRecord, JobService
 from ..jobspec import Outcome
@@ -70,6 +71,7 @@ class JobQueue(abc.ABC):
         self.metrics: Any = None
         """:class:`~service.metrics.Metrics`, set by the app (None in tests that build a queue alone)."""
         self._stopping = False
+        self._purge = idempotency.PurgeClock(settings.idempotency_purge_s)
 
     # -- backend-specific ----------------------------------------------------------------
 
@@ -190,6 +192,18 @@ class JobQueue(abc.ABC):
                     await self._fail(rec.id, "internal_error", f"the job's map {rec.map_id} is missing", held=False)
                     continue
             self.submit(rec, packed)
+        if self._purge.due():
+            await self._purge_idempotency()
+
+    async def _purge_idempotency(self) -> None:
+        """Housekeeping after the sweep proper (a failure here never delays a job)."""
+        try:
+            dropped = await self.jobs.store.writer.submit(idempotency.purge)
+        except Exception as exc:  # noqa: BLE001 - next time
+            log.warning("idempotency purge failed: %r", exc)
+            return
+        if dropped:
+            log.info("sweeper: %d expired Idempotency-Key record(s) dropped", dropped)
 
     async def _finish(self, job_id: str, outcome: Outcome) -> None:
         rec = await self._until_stored(lambda: self.jobs.finish(job_id, outcome, self._known.get(job_id)), job_id)

@@ -31,6 +31,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from celery.signals import worker_process_init, worker_ready, worker_shutdown
 from sqlalchemy import Engine
 
+from .. import idempotency
 from ..jobs import JobRecord, Transitions, worker_identity
 from ..jobs import repository as repo
 from ..jobspec import Outcome
@@ -253,6 +254,7 @@ class WorkerSweeper:
         self.runtime = WorkerRuntime(settings)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="gridplan-sweeper", daemon=True)
+        self._purge = idempotency.PurgeClock(settings.idempotency_purge_s)
 
     def start(self) -> None:
         self._thread.start()
@@ -277,6 +279,11 @@ class WorkerSweeper:
                     failed.append(rec.id)
             if failed:
                 self.runtime.tx(repo.undispatch, failed)
+            if self._purge.due():
+                try:
+                    self.runtime.tx(idempotency.purge)
+                except Exception as exc:  # noqa: BLE001 - housekeeping: next time
+                    log.warning("idempotency purge failed: %r", exc)
 
 
 def worker_app(settings: Settings) -> Celery:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 import uuid
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -184,3 +185,41 @@ def test_a_scen_retry_skips_the_queued_jobs_cap(make_server: Any) -> None:
         assert again.status_code == 200, again.text
         assert [ln["job_id"] for ln in again.json()["lines"]] == [ln["job_id"] for ln in first.json()["lines"]]
         c.delete(f"/jobs/{blocker.json()['id']}", headers=auth)
+
+
+def test_the_sweeper_purges_expired_keys_and_the_key_is_free_again(make_server: Any) -> None:
+    import datetime as dt
+
+    from sqlalchemy import create_engine, func, select, update
+
+    from service.models import IdempotencyRow
+
+    table = IdempotencyRow.__table__
+    srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_SWEEP_S="0.2", GRIDPLAN_IDEMPOTENCY_PURGE_S="0.3").start()
+    engine = create_engine(srv.database_url)
+
+    def stored(key: str) -> int:
+        with engine.connect() as conn:
+            return int(conn.execute(select(func.count()).where(table.c.key == key)).scalar_one())
+
+    old, recent = "old-" + uuid.uuid4().hex, "recent-" + uuid.uuid4().hex
+    with srv.client() as c:
+        first = c.post("/plan", json=PLAN, headers={"Idempotency-Key": old}).json()
+        c.post("/plan", json=PLAN, headers={"Idempotency-Key": recent})
+        assert stored(old) == 1 and stored(recent) == 1
+        with engine.begin() as conn:  # as if sent 25 h ago
+            conn.execute(
+                update(table)
+                .where(table.c.key == old)
+                .values(created_at=dt.datetime.now(dt.UTC) - dt.timedelta(hours=25))
+            )
+        deadline = time.monotonic() + 15
+        while stored(old) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert stored(old) == 0, "the sweeper never purged the expired key"
+        assert stored(recent) == 1  # a key inside its 24 h stays
+        # the expired key is free again: another body under it is a new job, not 422
+        again = c.post("/plan", json={**PLAN, "goal": [3, 0]}, headers={"Idempotency-Key": old})
+        assert again.status_code == 200, again.text
+        assert again.json()["id"] != first["id"] and again.json()["result"]["length"] == pytest.approx(3.0)
+    engine.dispose()
