@@ -4,7 +4,9 @@ An experiment is its definition (one ``experiments`` row) and its jobs (rows of
 ``jobs`` with ``experiment_id``), all written in one transaction. Nothing else holds
 state: status, progress and statistics are computed from the stored jobs on every read,
 so an experiment survives a restart exactly as its jobs do (the job service recovers
-them). Runs are batch work for the job service; cancelling cancels the jobs.
+them). Runs are batch work for the job service; cancelling cancels the jobs. The API key
+that starts an experiment owns it and its jobs (``owner``; NULL with authentication off):
+the routes hide it from other keys as they hide jobs.
 """
 
 from __future__ import annotations
@@ -132,16 +134,16 @@ def validate(req: ExperimentRequest, settings: Any, catalog: Any) -> Planned:
     return Planned(exp_id, definition, intakes[0], records)
 
 
-async def create(state: Any, planned: Planned) -> None:
-    """Store the experiment and all its jobs in one transaction (batch priority), then
-    hand the jobs to the queue. Admitted only while the queue is not full (else
+async def create(state: Any, planned: Planned, owner: str | None = None) -> None:
+    """Store the experiment and all its jobs in one transaction (batch priority, owned
+    by ``owner``), then hand the jobs to the queue. Admitted only while the queue is not full (else
     ``queue_full``); its own runs may then take the queue past the limit (an experiment
     is bounded by ``max_experiment_jobs``)."""
     packed = planned.intake.packed
     jobs = state.jobs
     now = utcnow()
 
-    def op(conn: Connection) -> None:
+    def op(conn: Connection) -> list[JobRecord]:
         from .jobs import repository as repo
 
         repo.insert_map_ignore(conn, packed)
@@ -153,16 +155,17 @@ async def create(state: Any, planned: Planned) -> None:
                 total_jobs=len(planned.records),
                 created_at=now,
                 cancelled_at=None,
+                owner=owner,
             )
         )
-        for rec in planned.records:
-            jobs.rules.accept(conn, rec, None, priority=rec.priority)
+        stored = [jobs.rules.accept(conn, rec, None, owner=owner, priority=rec.priority) for rec in planned.records]
         conn.execute(update(JOBS).where(JOBS.c.id.in_([r.id for r in planned.records])).values(experiment_id=planned.id))
+        return stored  # with their owner: the queue's fair shares go by it
 
     with state.queue.reserve():
-        await state.store.writer.submit(op, deadline_s=state.settings.db_write_timeout_s)
+        stored = await state.store.writer.submit(op, deadline_s=state.settings.db_write_timeout_s)
     state.catalog.mark_persisted(packed.id)
-    for rec in planned.records:
+    for rec in stored:
         state.queue.submit(rec, packed)
 
 
@@ -189,6 +192,7 @@ class ExperimentData:
     created_at: Any
     cancelled_at: Any
     jobs: list[JobLine]
+    owner: str | None = None
 
     @property
     def optimum(self) -> JobLine | None:
@@ -258,6 +262,7 @@ def _load(conn: Connection, exp_id: str) -> ExperimentData | None:
         created_at=row["created_at"],
         cancelled_at=row["cancelled_at"],
         jobs=lines,
+        owner=row["owner"],
     )
 
 

@@ -177,6 +177,8 @@ class ExperimentRow(Base):
     total_jobs: Mapped[int] = mapped_column(Integer)
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
     cancelled_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    owner: Mapped[str | None] = mapped_column(String(64))
+    """The API key name that started it (NULL: authentication off); isolated like jobs."""
 
 
 class ApiKeyRow(Base):

@@ -1,4 +1,8 @@
-"""Experiments: create, read (status, progress, statistics), cancel, export."""
+"""Experiments: create, read (status, progress, statistics), cancel, export.
+
+Isolated like jobs: an experiment belongs to the API key that started it; another
+(non-admin) key gets 404 for it, exactly as for an id that does not exist. An admin key,
+or anyone when authentication is off, sees every experiment."""
 
 from __future__ import annotations
 
@@ -8,9 +12,11 @@ from fastapi import APIRouter, Path, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from .. import experiments as ex
-from ..deps import StateDep
+from ..auth import Caller
+from ..deps import CallerDep, StateDep
 from ..errors import ApiError, NotFound
 from ..experiment_schemas import Experiment, ExperimentRequest
+from ..fairness import quota, rate_limit
 from ..openapi import problem_responses
 from .responses import json_response
 
@@ -25,9 +31,10 @@ class ExperimentFinished(ApiError):
     status, code = 409, "experiment_finished"
 
 
-async def _load(state: StateDep, exp_id: str) -> ex.ExperimentData:
+async def _load(state: StateDep, exp_id: str, caller: Caller) -> ex.ExperimentData:
+    """The experiment if ``caller`` may see it; 404 alike for another key's and a missing one."""
     data = await run_in_threadpool(ex.load, state.store, exp_id)
-    if data is None:
+    if data is None or not caller.may_see(data.owner):
         raise NotFound(f"no experiment with id {exp_id!r}")
     return data
 
@@ -42,12 +49,14 @@ async def _load(state: StateDep, exp_id: str) -> ex.ExperimentData:
         "for the optimum, as batch work. Everything is validated first (bad input stores nothing); "
         "answers **202** with the experiment and a `Location` to poll."
     ),
-    responses=problem_responses(400, 404, 413, 422, 503),
+    responses=problem_responses(400, 404, 413, 422, 429, 503),
 )
-async def post_experiment(body: ExperimentRequest, request: Request, state: StateDep) -> Response:
+async def post_experiment(body: ExperimentRequest, request: Request, state: StateDep, caller: CallerDep) -> Response:
+    rate_limit(state, caller)  # before any validation
     planned = await run_in_threadpool(ex.validate, body, state.settings, state.catalog)
-    await ex.create(state, planned)
-    data = await _load(state, planned.id)
+    await quota(state, caller, len(planned.records))
+    await ex.create(state, planned, caller.name)
+    data = await _load(state, planned.id, caller)
     location = f"{request.scope.get('root_path', '')}/experiments/{planned.id}"
     return json_response(Experiment.model_validate(ex.summary(data)), 202, {"Location": location})
 
@@ -58,8 +67,8 @@ async def post_experiment(body: ExperimentRequest, request: Request, state: Stat
     description="One row per run (the optimum's exact plan is configuration -1); empty cells where there is no value.",
     responses={200: {"content": {"text/csv": {}}}, **problem_responses(404)},
 )
-async def experiment_csv(exp_id: ExperimentId, state: StateDep) -> Response:
-    data = await _load(state, exp_id)
+async def experiment_csv(exp_id: ExperimentId, state: StateDep, caller: CallerDep) -> Response:
+    data = await _load(state, exp_id, caller)
     return Response(ex.runs_csv(data), media_type="text/csv; charset=utf-8")
 
 
@@ -72,8 +81,8 @@ async def experiment_csv(exp_id: ExperimentId, state: StateDep) -> Response:
     ),
     responses={200: {"content": {"text/plain": {}}}, **problem_responses(404)},
 )
-async def experiment_ompl_log(exp_id: ExperimentId, request: Request, state: StateDep) -> Response:
-    data = await _load(state, exp_id)
+async def experiment_ompl_log(exp_id: ExperimentId, request: Request, state: StateDep, caller: CallerDep) -> Response:
+    data = await _load(state, exp_id, caller)
     return Response(ex.ompl_log(data, request.app.version), media_type="text/plain; charset=utf-8")
 
 
@@ -84,8 +93,8 @@ async def experiment_ompl_log(exp_id: ExperimentId, request: Request, state: Sta
     description="Status, progress and per-configuration statistics, computed from its stored jobs.",
     responses=problem_responses(404, 422),
 )
-async def get_experiment(exp_id: ExperimentId, state: StateDep) -> Response:
-    data = await _load(state, exp_id)
+async def get_experiment(exp_id: ExperimentId, state: StateDep, caller: CallerDep) -> Response:
+    data = await _load(state, exp_id, caller)
     return json_response(Experiment.model_validate(ex.summary(data)))
 
 
@@ -96,10 +105,10 @@ async def get_experiment(exp_id: ExperimentId, state: StateDep) -> Response:
     description="Queued runs are cancelled, running ones stopped. An experiment already done or cancelled answers 409 `experiment_finished`.",
     responses=problem_responses(404, 409, 422),
 )
-async def cancel_experiment(exp_id: ExperimentId, state: StateDep) -> Response:
-    data = await _load(state, exp_id)
+async def cancel_experiment(exp_id: ExperimentId, state: StateDep, caller: CallerDep) -> Response:
+    data = await _load(state, exp_id, caller)  # the owner never changes: checking first leaves no race
     if ex.status_of(data)[0] in ("done", "cancelled"):
         raise ExperimentFinished(f"experiment {exp_id} is already {ex.status_of(data)[0]}")
     await ex.cancel(state, data)
-    data = await _load(state, exp_id)
+    data = await _load(state, exp_id, caller)
     return json_response(Experiment.model_validate(ex.summary(data)))

@@ -17,9 +17,9 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.conftest import ROOT, ServerProcess, fresh_database_url, free_port
+from tests.conftest import ROOT, ServerProcess, free_port, fresh_database_url
 
-from .service_helpers import LONG_JOB, assert_problem, wait_terminal
+from .service_helpers import LONG_JOB, assert_problem
 
 # A* on a 3x4 grid: (0,0) to (3,2) around the wall; no corner cutting, so 3 + 2 = 5 cells.
 PLAN = {"map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]}, "start": [0, 0], "goal": [3, 2], "algorithm": "astar"}
@@ -142,7 +142,7 @@ def test_serve_on_a_public_address_without_a_key_refuses_to_start(tmp_path: Path
     env.pop("GRIDPLAN_AUTH", None)
     r = subprocess.run(
         [sys.executable, "-m", "service", "serve", "--host", "0.0.0.0", "--port", str(free_port())],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+        check=False, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
     )
     assert r.returncode == 2 and "GRIDPLAN_AUTH=off" in r.stderr, r.stderr[-2000:]
 
@@ -162,3 +162,59 @@ def test_serve_on_a_public_address_with_auth_off_starts(tmp_path: Path) -> None:
         assert httpx.get(f"http://127.0.0.1:{port}/jobs", timeout=10).status_code == 200
     finally:
         srv.stop()
+
+
+QUICK_EXPERIMENT = {"map": {"preset": "paper-env1"}, "configurations": [{"algorithm": "astar"}], "runs": 2}
+LONG_EXPERIMENT = {
+    "map": {"preset": "paper-env1"},
+    "configurations": [{"algorithm": "mga", "params": LONG_JOB["params"]}],
+    "runs": 2,
+    "timeout_s": 90,
+}
+
+
+def test_two_keys_cannot_see_export_or_cancel_each_others_experiments(keyed: dict[str, Any]) -> None:
+    from sqlalchemy import create_engine, text
+
+    k = {n: bearer(v.strip()) for n, v in keyed["keys"].items()}
+    with keyed["srv"].client() as c:
+        quick = c.post("/experiments", json=QUICK_EXPERIMENT, headers=k["alice"])
+        assert quick.status_code == 202, quick.text
+        long = c.post("/experiments", json=LONG_EXPERIMENT, headers=k["alice"]).json()
+        for e in (quick.json(), long):
+            for path in (f"/experiments/{e['id']}", f"/experiments/{e['id']}.csv", f"/experiments/{e['id']}/ompl.log"):
+                assert_problem(c.get(path, headers=k["bob"]), 404, "not_found")
+                assert c.get(path, headers=k["alice"]).status_code == 200, path
+                assert c.get(path, headers=k["root"]).status_code == 200, path
+            # its jobs are alice's too
+            assert c.get(f"/jobs/{e['optimum']['job_id']}", headers=k["alice"]).status_code == 200
+            assert_problem(c.get(f"/jobs/{e['optimum']['job_id']}", headers=k["bob"]), 404, "not_found")
+        # bob's DELETE is 404 and does nothing; alice's own cancels
+        assert_problem(c.delete(f"/experiments/{long['id']}", headers=k["bob"]), 404, "not_found")
+        assert c.get(f"/experiments/{long['id']}", headers=k["alice"]).json()["status"] in ("queued", "running")
+        r = c.delete(f"/experiments/{long['id']}", headers=k["alice"])
+        assert r.status_code == 200 and r.json()["status"] == "cancelled"
+        # and the other way round: bob's experiment is hidden from alice, not from root
+        bobs = c.post("/experiments", json=QUICK_EXPERIMENT, headers=k["bob"]).json()
+        assert_problem(c.get(f"/experiments/{bobs['id']}", headers=k["alice"]), 404, "not_found")
+        assert_problem(c.delete(f"/experiments/{bobs['id']}", headers=k["alice"]), 404, "not_found")
+        assert c.get(f"/experiments/{bobs['id']}", headers=k["root"]).status_code == 200
+    engine = create_engine(keyed["url"])
+    with engine.connect() as conn:
+        owners = dict(conn.execute(text("SELECT id, owner FROM experiments")).all())
+    engine.dispose()
+    assert owners[quick.json()["id"]] == "alice" and owners[bobs["id"]] == "bob"
+
+
+def test_with_auth_off_an_experiment_has_no_owner(make_server: Any) -> None:
+    from sqlalchemy import create_engine, text
+
+    srv = make_server(GRIDPLAN_AUTH="off", GRIDPLAN_WORKERS="1").start()
+    with srv.client() as c:
+        e = c.post("/experiments", json=QUICK_EXPERIMENT)
+        assert e.status_code == 202, e.text
+        assert c.get(f"/experiments/{e.json()['id']}").status_code == 200
+    engine = create_engine(srv.database_url)
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT owner FROM experiments")).all() == [(None,)]
+    engine.dispose()

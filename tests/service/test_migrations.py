@@ -54,3 +54,39 @@ def test_every_revision_steps_down_and_up(tmp_path: Path) -> None:
 def test_migration_files_are_named_by_date_and_slug() -> None:
     names = [p.name for p in (ROOT / "migrations" / "versions").glob("*.py")]
     assert names and all(n[:4].isdigit() and n[4] == "-" and n[7] == "-" and n[10] == "_" for n in names), names
+
+
+def test_experiments_stored_before_owners_upgrade_with_no_owner(tmp_path: Path) -> None:
+    """A database at 0006 (experiments without owners) upgrades in place: its rows stay,
+    with a NULL owner (admins only, as for jobs stored before keys); down again drops it."""
+    from sqlalchemy import text
+
+    url = f"sqlite:///{tmp_path / 'prev.db'}"
+    migrate.upgrade(url, "0006_api_keys")
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO maps (id, width, height, blocked_cells, cells, created_at) "
+                "VALUES ('m1', 1, 1, 0, x'00', '2026-12-16 00:00:00')"
+            )
+        )
+        conn.execute(
+            text(
+                "INSERT INTO experiments (id, definition, map_id, total_jobs, created_at) "
+                "VALUES ('e1', '{}', 'm1', 3, '2026-12-16 00:00:00')"
+            )
+        )
+    engine.dispose()
+    migrate.upgrade(url)
+    engine = create_engine(url)
+    assert "owner" in {c["name"] for c in inspect(engine).get_columns("experiments")}
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT id, total_jobs, owner FROM experiments")).all() == [("e1", 3, None)]
+    engine.dispose()
+    migrate.downgrade(url, "0006_api_keys")
+    engine = create_engine(url)
+    assert "owner" not in {c["name"] for c in inspect(engine).get_columns("experiments")}
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT id FROM experiments")).all() == [("e1",)]
+    engine.dispose()
