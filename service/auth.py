@@ -3,7 +3,10 @@
 ``GRIDPLAN_AUTH``: ``off`` (everyone is an anonymous admin), ``required``, or ``auto``
 (required once any key exists, or when the server binds a non-loopback address). Keys
 are looked up by hash and cached in memory for ``TTL_S``, so a revoked key stops working
-within a second while a request with a known key costs one SHA-256 and a dict lookup.
+within a second while a request with a known key costs one SHA-256 and a dict lookup
+(``bench/auth.py``: about 5 µs against about 1 ms for the indexed SELECT on a thread).
+Misses (unknown or revoked keys) are cached apart from hits, each bounded: a flood of
+random keys can fill and clear only the miss cache, never evict the live keys.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import asyncio
 import ipaddress
 import time
 from dataclasses import dataclass
+from typing import TypeVar
 
 from .errors import ApiError
 from .keys import KeyInfo, any_keys, hash_key, lookup
@@ -19,10 +23,13 @@ from .settings import Settings
 
 __all__ = ["ANONYMOUS", "Authenticator", "Caller", "Unauthorized", "is_loopback"]
 
+T = TypeVar("T")
+
 TTL_S = 1.0
-"""How long a key lookup (hit or miss) and "do any keys exist" are trusted."""
+"""How long a key lookup (hit or miss) and "do any keys exist" are trusted: a revoked
+key is refused at most this long after ``gridplan keys revoke`` (in every process)."""
 MAX_CACHED = 10_000
-"""Cached lookups at most (misses too: random keys must not grow memory)."""
+"""Cached hits at most, and cached misses at most (random keys must not grow memory)."""
 
 
 class Unauthorized(ApiError):
@@ -70,7 +77,8 @@ class Authenticator:
         self.mode = settings.auth
         self.public_bind = not is_loopback(settings.host)
         self.store = store
-        self._cache: dict[str, tuple[float, KeyInfo | None]] = {}
+        self._cache: dict[str, tuple[float, KeyInfo]] = {}
+        self._misses: dict[str, tuple[float, None]] = {}
         self._any: tuple[float, bool] = (-1.0, False)
 
     async def _read(self, fn: object, *args: object) -> object:
@@ -89,16 +97,28 @@ class Authenticator:
         return exists
 
     async def key(self, key: str) -> KeyInfo | None:
+        """The live key with this text, read from the database at most once per ``TTL_S``."""
         h = hash_key(key)
         now = time.monotonic()
         hit = self._cache.get(h)
         if hit is not None and now - hit[0] <= TTL_S:
             return hit[1]
-        info = await self._read(lookup, h)
-        if len(self._cache) >= MAX_CACHED:
-            self._cache.clear()
-        self._cache[h] = (now, info)  # type: ignore[assignment]
-        return info  # type: ignore[return-value]
+        missed = self._misses.get(h)
+        if missed is not None and now - missed[0] <= TTL_S:
+            return None
+        info: KeyInfo | None = await self._read(lookup, h)  # type: ignore[assignment]
+        if info is None:
+            self._cache.pop(h, None)  # revoked since it was cached
+            _put(self._misses, h, (now, None))
+        else:
+            self._misses.pop(h, None)
+            _put(self._cache, h, (now, info))
+        return info
+
+    def forget(self) -> None:
+        """Drop every cached lookup (the next request of each key reads the database)."""
+        self._cache.clear()
+        self._misses.clear()
 
     async def caller(self, authorization: str | None) -> Caller:
         """The caller for an ``Authorization`` header value; raises :class:`Unauthorized`."""
@@ -116,3 +136,15 @@ class Authenticator:
         if info is None:
             raise Unauthorized("unknown or revoked API key")
         return Caller(name=info.name, admin=info.admin, rate=info.rate, max_queued=info.max_queued)
+
+
+def _put(cache: dict[str, tuple[float, T]], h: str, value: tuple[float, T]) -> None:
+    """Store in a bounded cache of ``(cached at, value)``: when full, drop its expired
+    entries first, and all of it only if none had expired."""
+    if h not in cache and len(cache) >= MAX_CACHED:
+        now = time.monotonic()
+        for k in [k for k, (at, _) in cache.items() if now - at > TTL_S]:
+            del cache[k]
+        if len(cache) >= MAX_CACHED:
+            cache.clear()
+    cache[h] = value
