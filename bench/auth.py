@@ -1,8 +1,13 @@
 """Issue 10: what API keys cost per request, and one interactive plan behind another key's batch.
 
-* Auth overhead: the authenticator alone (in process, on a real SQLite file: a cached key,
-  and a lookup that misses the cache), and over HTTP the median of ``GET /jobs/{unknown}``
-  (a 404 that reads one row) with a key against the same server with ``GRIDPLAN_AUTH=off``.
+* Auth overhead, measured so the figure means something:
+  - in process, the authenticator alone on a real SQLite file: a cached key (what nearly
+    every request pays) against a cache miss (the indexed SELECT on a thread, what every
+    request would pay without the cache: each key pays it once per ``TTL_S``);
+  - over HTTP, in ONE server run: the real app plus two probe routes that differ only in
+    the key check (:mod:`bench.auth_ab`), requested in interleaved pairs in random order.
+    The figure is the median of the per-pair differences, with a bootstrap 95% interval;
+    the two medians and a real route (``GET /jobs/{unknown}`` with a key) give the scale.
 * Fair shares: the latency of one interactive A* plan by one key while another key's 500
   batch jobs wait, against its idle latency and one batch job's planning time.
 """
@@ -11,17 +16,18 @@ from __future__ import annotations
 
 import asyncio
 import os
+import random
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
-from statistics import median
+from statistics import median, quantiles
 
 import httpx
 
 from .record import Config, Recorder, SectionSpec, TargetSpec
-from .service import ROOT, Server, _uptime
+from .service import ROOT, START_TIMEOUT_S, Server, _uptime
 from .stats import fmt_s
 
 __all__ = ["SECTIONS", "run_auth"]
@@ -79,17 +85,59 @@ def _in_process(tmp: Path, n: int) -> tuple[float, float]:
         engine.dispose()
 
 
-def _http_median(base: str, headers: dict[str, str], n: int) -> float:
-    with httpx.Client(base_url=base, headers=headers, timeout=30) as c:
-        for _ in range(50):
-            c.get("/jobs/none")
-        times = []
-        for _ in range(n):
-            t0 = time.perf_counter()
-            r = c.get("/jobs/none")
-            times.append(time.perf_counter() - t0)
-            assert r.status_code == 404, r.text
-    return median(times)
+class ABServer(Server):
+    """:mod:`bench.auth_ab` (the service plus the two probe routes) instead of ``serve``."""
+
+    def start(self) -> None:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("GRIDPLAN_")}
+        env.update(GRIDPLAN_DATABASE_URL=f"sqlite:///{self.db_path}", GRIDPLAN_LOG_LEVEL="warning", **self.extra_env)
+        with open(self.log_path, "wb") as log:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "bench.auth_ab", "--port", str(self.port)],
+                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+            )
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while True:
+            try:
+                r = httpx.get(f"{self.base}/readyz", timeout=2)
+                pool = r.json().get("pool", {}) if r.status_code == 200 else {}
+                if pool and pool.get("ready_workers") == pool.get("size"):
+                    return
+            except (httpx.HTTPError, ValueError):
+                pass
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                raise RuntimeError(f"the A/B server did not become ready: {self.log_path.read_text()[-500:]}")
+            time.sleep(0.2)
+
+
+def _ab(base: str, key: str, n: int) -> dict[str, list[float]]:
+    """Seconds per request of plain / keyed / a real keyed route, in interleaved rounds
+    (each round's order shuffled, so drift and ordering hit all three alike)."""
+    auth = {"Authorization": f"Bearer {key}"}
+    reqs = {"plain": ("/_bench/plain", {}, 200), "keyed": ("/_bench/keyed", auth, 200), "jobs": ("/jobs/none", auth, 404)}
+    out: dict[str, list[float]] = {k: [] for k in reqs}
+    rng = random.Random(10)
+    with httpx.Client(base_url=base, timeout=30) as c:
+        for i in range(n + 100):  # the first 100 rounds warm up
+            order = list(reqs)
+            rng.shuffle(order)
+            for name in order:
+                path, headers, status = reqs[name]
+                t0 = time.perf_counter()
+                r = c.get(path, headers=headers)
+                dt = time.perf_counter() - t0
+                assert r.status_code == status, (name, r.status_code, r.text)
+                if i >= 100:
+                    out[name].append(dt)
+    return out
+
+
+def _median_ci(diffs: list[float], rounds: int = 2000) -> tuple[float, float, float]:
+    """The median of paired differences and a bootstrap 95% interval for it."""
+    rng = random.Random(0)
+    boots = sorted(median(rng.choices(diffs, k=len(diffs))) for _ in range(rounds))
+    return median(diffs), boots[int(0.025 * rounds)], boots[int(0.975 * rounds) - 1]
 
 
 def _make_key(db: Path, name: str) -> str:
@@ -110,7 +158,7 @@ def _wait_done(c: httpx.Client, job_id: str, timeout: float) -> dict:
 
 
 def run_auth(cfg: Config, rec: Recorder) -> None:
-    n_http = 300 if cfg.quick else 1000
+    n_http = 1000 if cfg.quick else 3000
     n_batch = 500
     rec.text(f"Load at start: `{_uptime()}` (2 cores shared with other work: figures are from a loaded machine).")
     with tempfile.TemporaryDirectory(prefix="gridplan-bench-auth-") as d:
@@ -119,7 +167,8 @@ def run_auth(cfg: Config, rec: Recorder) -> None:
         t = rec.table("Authentication cost per request", ["What", "Median", "Note"])
         t.add("Authenticator, cached key", _ms(hit), "SHA-256 of the key + a dict lookup")
         t.add("Authenticator, cache miss", _ms(miss), "indexed SELECT on a thread (every key, once a second)")
-        srv = Server(tmp, {"GRIDPLAN_WORKERS": "1"}, name="keyed")
+        t.add("cache miss / cached", f"{miss / hit:.0f}x", "what the cache saves per request (same process)")
+        srv = ABServer(tmp, {"GRIDPLAN_WORKERS": "1"}, name="keyed")
         srv.db_path.parent.mkdir(parents=True, exist_ok=True)
         from service import migrate
 
@@ -127,19 +176,25 @@ def run_auth(cfg: Config, rec: Recorder) -> None:
         keys = {n: _make_key(srv.db_path, n) for n in ("bulk", "alice")}
         srv.start()
         try:
-            with_key = _http_median(srv.base, {"Authorization": f"Bearer {keys['alice']}"}, n_http)
+            ab = _ab(srv.base, keys["alice"], n_http)
         finally:
             srv.stop()
-        off = Server(tmp, {"GRIDPLAN_WORKERS": "1", "GRIDPLAN_AUTH": "off"}, name="keyed")  # same database
-        off.start()
-        try:
-            without = _http_median(off.base, {}, n_http)
-        finally:
-            off.stop()
-        t.add("GET /jobs/{unknown} with a key", _ms(with_key), f"median of {n_http}")
-        t.add("the same, GRIDPLAN_AUTH=off", _ms(without), f"median of {n_http}")
-        t.add("difference over HTTP", _ms(with_key - without), "noise of a loaded machine included")
-        rec.target("auth_overhead", f"{_ms(hit)} in process, {_ms(with_key - without)} over HTTP", hit <= 0.0002)
+        diff, lo, hi = _median_ci([k - p for k, p in zip(ab["keyed"], ab["plain"], strict=True)])
+        spread = quantiles([k - p for k, p in zip(ab["keyed"], ab["plain"], strict=True)], n=4)
+        t.add("GET /_bench/plain (no key check)", _ms(median(ab["plain"])), f"median of {n_http}, one server run")
+        t.add("GET /_bench/keyed (the same + the key check)", _ms(median(ab["keyed"])), "interleaved with the above")
+        t.add(
+            "key check over HTTP: median paired difference",
+            _ms(diff),
+            f"bootstrap 95% interval {_ms(lo)} to {_ms(hi)}; pairs' IQR {_ms(spread[0])} to {_ms(spread[2])}",
+        )
+        t.add("GET /jobs/{unknown} with a key (a real route)", _ms(median(ab["jobs"])), "interleaved: the scale")
+        t.add(
+            "key check / real route",
+            f"{diff / median(ab['jobs']) * 100:.1f} %",
+            "share of a cheap real request's latency",
+        )
+        rec.target("auth_overhead", f"{_ms(hit)} in process, {_ms(diff)} over HTTP (95% ≤ {_ms(hi)})", hi <= 0.0002)
 
         busy = Server(tmp, {}, name="keyed")
         busy.start()
