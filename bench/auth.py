@@ -112,10 +112,15 @@ class ABServer(Server):
 
 
 def _ab(base: str, key: str, n: int) -> dict[str, list[float]]:
-    """Seconds per request of plain / keyed / a real keyed route, in interleaved rounds
-    (each round's order shuffled, so drift and ordering hit all three alike)."""
+    """Seconds per request of each probe and a real keyed route, in interleaved rounds
+    (each round's order shuffled, so drift and ordering hit all of them alike)."""
     auth = {"Authorization": f"Bearer {key}"}
-    reqs = {"plain": ("/_bench/plain", {}, 200), "keyed": ("/_bench/keyed", auth, 200), "jobs": ("/jobs/none", auth, 404)}
+    reqs = {
+        "plain": ("/_bench/plain", {}, 200),
+        "keyed": ("/_bench/keyed", auth, 200),
+        "direct": ("/_bench/direct", auth, 200),
+        "jobs": ("/jobs/none", auth, 404),
+    }
     out: dict[str, list[float]] = {k: [] for k in reqs}
     rng = random.Random(10)
     with httpx.Client(base_url=base, timeout=30) as c:
@@ -187,6 +192,12 @@ def run_auth(cfg: Config, rec: Recorder) -> None:
             "key check over HTTP: median paired difference",
             _ms(diff),
             f"bootstrap 95% interval {_ms(lo)} to {_ms(hi)}; pairs' IQR {_ms(spread[0])} to {_ms(spread[2])}",
+        )
+        d_direct, lo_d, hi_d = _median_ci([k - p for k, p in zip(ab["direct"], ab["plain"], strict=True)])
+        t.add(
+            "the same check from one plain dependency (no HTTPBearer)",
+            _ms(d_direct),
+            f"median paired difference to plain; 95% {_ms(lo_d)} to {_ms(hi_d)}",
         )
         t.add("GET /jobs/{unknown} with a key (a real route)", _ms(median(ab["jobs"])), "interleaved: the scale")
         t.add(

@@ -3,21 +3,32 @@ A/B of the auth overhead inside ONE server run (``python -m bench.auth_ab --port
 
 ``GET /_bench/plain`` and ``GET /_bench/keyed`` run the same handler through the same
 middleware; ``keyed`` also depends on :data:`~service.deps.CallerDep` (the bearer parse,
-the key's SHA-256, the cached lookup) exactly as every job route does. Interleaving
+the key's SHA-256, the cached lookup) exactly as every job route does; ``direct`` calls
+the authenticator from one plain dependency (what the ``HTTPBearer`` layer costs). Interleaving
 requests to the two measures what the check adds, free of the drift between two runs.
 """
 
 from __future__ import annotations
 
 import argparse
+from typing import Annotated
 
-from fastapi import FastAPI, Response
+from fastapi import Depends, FastAPI, Request, Response
 
-from service.deps import CallerDep
+from service.auth import Caller
+from service.deps import CallerDep, authenticator
 
 __all__ = ["create_ab_app", "main"]
 
 BODY = b'{"ok":true}'
+
+
+async def _direct_caller(request: Request) -> Caller:
+    """CallerDep without its HTTPBearer sub-dependency (which is there for the OpenAPI document)."""
+    return await authenticator(request.app).caller(request.headers.get("authorization"))
+
+
+DirectCallerDep = Annotated[Caller, Depends(_direct_caller)]
 
 
 def create_ab_app() -> FastAPI:
@@ -31,6 +42,10 @@ def create_ab_app() -> FastAPI:
 
     @app.get("/_bench/keyed", include_in_schema=False)
     async def keyed(caller: CallerDep) -> Response:
+        return Response(BODY, media_type="application/json")
+
+    @app.get("/_bench/direct", include_in_schema=False)
+    async def direct(caller: DirectCallerDep) -> Response:
         return Response(BODY, media_type="application/json")
 
     return app

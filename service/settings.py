@@ -43,6 +43,15 @@ class Settings(BaseSettings):
         gt=0,
         description="Queue `celery`: a job whose worker vanished is redelivered after this many seconds (keep it above GRIDPLAN_MAX_TIMEOUT_S).",
     )
+    celery_in_flight: int | None = Field(
+        None,
+        ge=1,
+        description=(
+            "Queue `celery`: jobs of each priority this API process keeps sent to the broker and not finished "
+            "(default: twice GRIDPLAN_WORKERS); the rest wait in the API in fair order (keys in turn), "
+            "so one key's thousand jobs delay another key's next one by at most about this many."
+        ),
+    )
     cancel_poll_s: float = Field(
         0.5,
         gt=0,
@@ -182,6 +191,10 @@ class Settings(BaseSettings):
     @property
     def sweep_interval_s(self) -> float:
         return self.sweep_s if self.sweep_s is not None else self.lease_s / 3
+
+    @property
+    def celery_in_flight_limit(self) -> int:
+        return self.celery_in_flight if self.celery_in_flight is not None else 2 * self.workers
 
     @property
     def is_sqlite(self) -> bool:

@@ -8,6 +8,15 @@ reached the broker (accepted during an outage). A message may therefore arrive t
 the claim is a conditional ``UPDATE … WHERE status = 'queued'`` and the result write
 one ``… WHERE worker_id = me``, so a job runs to at most one stored result.
 
+Fair shares: the API does not hand every accepted job to the broker at once (a FIFO
+there would run one key's thousand batch jobs before another key's first). Per priority
+it keeps at most ``celery_in_flight_limit`` jobs sent and not finished; the rest wait
+in a :class:`~service.queue.fair.FairQueue` (keys in turn, FIFO per key), the same
+order as the local pool, and are sent as jobs finish. A held job is ``queued`` and
+dispatched (to this process) in the database, so no worker's sweeper sends it behind
+the API's back, and ``recover()`` at the next start sends every queued job again (an
+API process that stops for good leaves its held jobs to the next start of any API).
+
 Why these Celery settings: JSON only (a message is a job id, never a pickle); late
 acknowledgement and a prefetch of one (a message held by a dead worker also comes back
 through the broker, harmlessly); a time limit per task of the job's timeout plus the
@@ -39,6 +48,7 @@ from ..maps import PackedMap
 from ..models import TERMINAL, JobStatus
 from ..settings import Settings
 from .base import JobQueue
+from .fair import LANES, FairQueue
 
 __all__ = ["TASK_NAME", "CeleryQueue", "WorkerRuntime", "make_celery", "worker_app", "worker_argv"]
 
@@ -331,7 +341,12 @@ class CeleryQueue(JobQueue):
         self._queued = 0
         self._broker_ok = False
         self._task: asyncio.Task[None] | None = None
-        self._outbox: queue.SimpleQueue[tuple[str, float] | None] = queue.SimpleQueue()
+        self._outbox: queue.SimpleQueue[tuple[str, float, str] | None] = queue.SimpleQueue()
+        self._held: FairQueue[float] = FairQueue()
+        """Accepted jobs not sent yet (their timeouts), in fair order."""
+        self._flying: dict[str, set[str]] = {lane: set() for lane in LANES}
+        """Per priority: jobs sent to the broker and not seen finished."""
+        self.in_flight_limit = self.settings.celery_in_flight_limit
         self._sender = threading.Thread(target=self._send_loop, name="gridplan-broker-sender", daemon=True)
         self._loop: asyncio.AbstractEventLoop | None = None
 
@@ -363,7 +378,38 @@ class CeleryQueue(JobQueue):
 
     def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
         self._queued += 1
-        self._outbox.put((rec.id, rec.timeout_s, rec.priority))
+        lane = "batch" if rec.priority == "batch" else "interactive"
+        if rec.id in self._flying[lane]:  # sent before and handed over again (requeued): send it now
+            self._outbox.put((rec.id, rec.timeout_s, lane))
+            return
+        self._held.push(rec.id, rec.timeout_s, owner=rec.owner, priority=lane)
+        self._refill()
+
+    def _refill(self) -> None:
+        """Send held jobs while a priority has room in flight (and the broker answers:
+        while it does not, they stay held here rather than fail one by one)."""
+        if not self._broker_ok:
+            return
+        for lane in LANES:
+            flying = self._flying[lane]
+            while len(flying) < self.in_flight_limit:
+                got = self._held.pop(lane)
+                if got is None:
+                    break
+                job_id, timeout_s = got
+                flying.add(job_id)
+                self._outbox.put((job_id, timeout_s, lane))
+
+    def _landed(self, job_id: str) -> None:
+        for flying in self._flying.values():
+            flying.discard(job_id)
+
+    def _completed(self, job_id: str, rec: JobRecord | None) -> None:
+        super()._completed(job_id, rec)
+        if rec is not None and not rec.active:
+            self._held.remove(job_id)
+            self._landed(job_id)
+            self._refill()
 
     def _send_loop(self) -> None:
         while True:
@@ -385,11 +431,14 @@ class CeleryQueue(JobQueue):
                 return
 
     def _undispatch(self, job_id: str) -> None:
+        self._landed(job_id)  # not in the broker: a sweeper sends it again
         fut = asyncio.ensure_future(self.jobs.undispatch([job_id]))
         fut.add_done_callback(lambda f: f.cancelled() or f.exception())
 
     def _stop_job(self, job_id: str) -> None:
-        """Nothing to do here: the row says cancelled; a worker skips or stops it."""
+        """A held job is dropped; a sent one is left to its worker (the row says
+        cancelled: it skips or stops it)."""
+        self._held.remove(job_id)
 
     async def recover(self) -> int:
         """Send again the jobs left ``queued`` (a message lost with the broker, or never
@@ -407,6 +456,9 @@ class CeleryQueue(JobQueue):
             "ready": self._broker_ok and not self._stopping,
             "broker": self._broker_ok,
             "queued": self._queued,
+            "held": len(self._held),
+            "in_flight": {lane: len(f) for lane, f in self._flying.items()},
+            "in_flight_limit": self.in_flight_limit,
             # workers run elsewhere; the API cannot count them
             "size": 0,
             "ready_workers": 0,
@@ -437,6 +489,7 @@ class CeleryQueue(JobQueue):
                     last_health = time.monotonic()
                     self._queued = await self.jobs.count_queued()
                     self._broker_ok = await asyncio.to_thread(self._ping_broker)
+                    self._refill()  # the broker may be back
             except asyncio.CancelledError:
                 raise
             except Exception:

@@ -1,4 +1,5 @@
-"""The local pool's waiting line: interactive before batch, keys in turn, FIFO per key.
+"""The waiting line of the local pool and of the Celery dispatcher: interactive before
+batch, keys in turn, FIFO per key.
 
 Two lanes (``interactive``, ``batch``); in each, a ring of owners (API key names, None
 for jobs sent without a key) with a FIFO of jobs each. The next job is the first job of
@@ -32,6 +33,10 @@ class FairQueue(Generic[T]):
     def __contains__(self, job_id: object) -> bool:
         return job_id in self._where
 
+    def count(self, lane: str) -> int:
+        """Jobs waiting in one lane (O(owners in it))."""
+        return sum(len(line) for line in self._lanes[lane].values())
+
     def push(self, job_id: str, item: T, *, owner: str | None, priority: str, front: bool = False) -> None:
         """Append a job to its owner's line (``front``: a job that must run next, e.g. one
         whose worker died: it goes first in its owner's line, and the owner first in the ring)."""
@@ -47,9 +52,11 @@ class FairQueue(Generic[T]):
             ring.move_to_end(owner, last=False)
         self._where[job_id] = (lane, owner)
 
-    def pop(self) -> tuple[str, T] | None:
-        """The next job (and its owner moves to the back of its ring), or None."""
-        for lane in LANES:
+    def pop(self, only: str | None = None) -> tuple[str, T] | None:
+        """The next job (and its owner moves to the back of its ring), or None; with
+        ``only`` a lane, the next job of that lane (the Celery dispatcher fills each of
+        its broker queues on its own)."""
+        for lane in LANES if only is None else (only,):
             ring = self._lanes[lane]
             if not ring:
                 continue

@@ -135,10 +135,10 @@ class Stack:
     def migrate(self) -> None:
         subprocess.run(self.command("migrate"), cwd=ROOT, env={**os.environ, **self.env("migrate")}, check=True)
 
-    def start_api(self) -> ServerProcess:
+    def start_api(self, **extra: str) -> ServerProcess:
         # ServerProcess runs `gridplan serve --host 127.0.0.1 --port P` (compose: 0.0.0.0:8000)
         assert self.command("api")[3] == "serve"
-        env = self.env("api")
+        env = self.env("api", **extra)
         env.pop("GRIDPLAN_DATABASE_URL")
         self.api = ServerProcess(self.db_url, self.tmp / "api.log", **env).start()
         return self.api
@@ -408,8 +408,9 @@ class OwnRedis:
 
 
 def test_redis_and_api_restart_with_jobs_queued_lose_none(tmp_path: Path) -> None:
-    """Jobs queued with no worker running; Redis restarts, then the API is SIGKILLed and
-    started again; a worker started afterwards runs every job, each to one result."""
+    """Jobs queued with no worker running (4 in the broker, the rest held by the API for
+    fair shares); Redis restarts, then the API is SIGKILLed (its held jobs are only rows
+    now) and started again; a worker started afterwards runs every job, each to one result."""
     _require_services()
     if shutil.which("redis-server") is None:
         if REQUIRE:
@@ -421,16 +422,17 @@ def test_redis_and_api_restart_with_jobs_queued_lose_none(tmp_path: Path) -> Non
     body = {"map": {"preset": "paper-env1"}, "algorithm": "thetastar"}
     try:
         s.migrate()
-        api = s.start_api()
+        api = s.start_api(GRIDPLAN_CELERY_IN_FLIGHT="4")
         with api.client() as c:
             ids = [c.post("/plan", params={"wait": 0}, json={**body, "seed": i}).json()["id"] for i in range(10)]
+            assert c.get("/readyz").json()["pool"]["held"] == 6
         deadline = time.monotonic() + 10  # 202 means stored; the message follows from the API's sender thread
-        while _redis_llen(s.redis_db, redis.port, "gridplan") < 10 and time.monotonic() < deadline:
+        while _redis_llen(s.redis_db, redis.port, "gridplan") < 4 and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert _redis_llen(s.redis_db, redis.port, "gridplan") == 10
+        assert _redis_llen(s.redis_db, redis.port, "gridplan") == 4
         redis.stop()
         redis.start()
-        assert _redis_llen(s.redis_db, redis.port, "gridplan") == 10  # the restart kept them
+        assert _redis_llen(s.redis_db, redis.port, "gridplan") == 4  # the restart kept them
         time.sleep(2.5)  # the API notices the broker is back (its health check)
         with api.client() as c:
             for i in range(10, 20):

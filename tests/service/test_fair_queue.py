@@ -39,3 +39,13 @@ def test_unknown_priority_counts_as_interactive_and_none_is_an_owner() -> None:
     q.push("x", "x", owner=None, priority="batch")
     q.push("y", "x", owner=None, priority="weird")
     assert drain(q) == ["y", "x"]
+
+
+def test_pop_one_lane_and_count() -> None:
+    q: FairQueue[str] = FairQueue()
+    for jid, owner in (("a0", "a"), ("a1", "a"), ("b0", "b")):
+        q.push(jid, "x", owner=owner, priority="batch")
+    q.push("i0", "x", owner="a", priority="interactive")
+    assert q.count("batch") == 3 and q.count("interactive") == 1
+    assert [q.pop("batch")[0] for _ in range(3)] == ["a0", "b0", "a1"]  # type: ignore[index]
+    assert q.pop("batch") is None and q.pop("interactive") == ("i0", "x")
