@@ -118,7 +118,8 @@ def _ab(base: str, key: str, n: int) -> dict[str, list[float]]:
     reqs = {
         "plain": ("/_bench/plain", {}, 200),
         "keyed": ("/_bench/keyed", auth, 200),
-        "direct": ("/_bench/direct", auth, 200),
+        "two_step": ("/_bench/two_step", auth, 200),
+        "function": ("/_bench/function", auth, 200),
         "jobs": ("/jobs/none", auth, 404),
     }
     out: dict[str, list[float]] = {k: [] for k in reqs}
@@ -193,11 +194,17 @@ def run_auth(cfg: Config, rec: Recorder) -> None:
             _ms(diff),
             f"bootstrap 95% interval {_ms(lo)} to {_ms(hi)}; pairs' IQR {_ms(spread[0])} to {_ms(spread[2])}",
         )
-        d_direct, lo_d, hi_d = _median_ci([k - p for k, p in zip(ab["direct"], ab["plain"], strict=True)])
+        d_old, lo_o, hi_o = _median_ci([k - p for k, p in zip(ab["two_step"], ab["plain"], strict=True)])
         t.add(
-            "the same check from one plain dependency (no HTTPBearer)",
-            _ms(d_direct),
-            f"median paired difference to plain; 95% {_ms(lo_d)} to {_ms(hi_d)}",
+            "before: the check as two dependencies (caller on HTTPBearer)",
+            _ms(d_old),
+            f"median paired difference to plain; 95% {_ms(lo_o)} to {_ms(hi_o)}",
+        )
+        d_fn, lo_f, hi_f = _median_ci([k - p for k, p in zip(ab["function"], ab["plain"], strict=True)])
+        t.add(
+            "the check as a plain function dependency (undocumented)",
+            _ms(d_fn),
+            f"median paired difference to plain; 95% {_ms(lo_f)} to {_ms(hi_f)}",
         )
         t.add("GET /jobs/{unknown} with a key (a real route)", _ms(median(ab["jobs"])), "interleaved: the scale")
         t.add(

@@ -3,8 +3,10 @@ A/B of the auth overhead inside ONE server run (``python -m bench.auth_ab --port
 
 ``GET /_bench/plain`` and ``GET /_bench/keyed`` run the same handler through the same
 middleware; ``keyed`` also depends on :data:`~service.deps.CallerDep` (the bearer parse,
-the key's SHA-256, the cached lookup) exactly as every job route does; ``direct`` calls
-the authenticator from one plain dependency (what the ``HTTPBearer`` layer costs). Interleaving
+the key's SHA-256, the cached lookup) exactly as every job route does; ``two_step`` is
+the same check written as before (a caller dependency on top of an ``HTTPBearer`` one),
+the "before" of the change to one security dependency; ``function`` is the check as a
+plain function dependency (cheapest, but FastAPI would not document the scheme). Interleaving
 requests to the two measures what the check adds, free of the drift between two runs.
 """
 
@@ -13,7 +15,8 @@ from __future__ import annotations
 import argparse
 from typing import Annotated
 
-from fastapi import Depends, FastAPI, Request, Response
+from fastapi import Depends, FastAPI, Request, Response, Security
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from service.auth import Caller
 from service.deps import CallerDep, authenticator
@@ -23,12 +26,25 @@ __all__ = ["create_ab_app", "main"]
 BODY = b'{"ok":true}'
 
 
-async def _direct_caller(request: Request) -> Caller:
-    """CallerDep without its HTTPBearer sub-dependency (which is there for the OpenAPI document)."""
+_bearer = HTTPBearer(auto_error=False)
+
+
+async def _two_step_caller(
+    request: Request, _: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)] = None
+) -> Caller:
+    """How CallerDep was written before: a caller dependency on top of an HTTPBearer one."""
     return await authenticator(request.app).caller(request.headers.get("authorization"))
 
 
-DirectCallerDep = Annotated[Caller, Depends(_direct_caller)]
+TwoStepCallerDep = Annotated[Caller, Depends(_two_step_caller)]
+
+
+async def _plain_caller(request: Request) -> Caller:
+    """The same check as a plain function dependency (FastAPI would not document it)."""
+    return await authenticator(request.app).caller(request.headers.get("authorization"))
+
+
+PlainCallerDep = Annotated[Caller, Depends(_plain_caller)]
 
 
 def create_ab_app() -> FastAPI:
@@ -44,8 +60,12 @@ def create_ab_app() -> FastAPI:
     async def keyed(caller: CallerDep) -> Response:
         return Response(BODY, media_type="application/json")
 
-    @app.get("/_bench/direct", include_in_schema=False)
-    async def direct(caller: DirectCallerDep) -> Response:
+    @app.get("/_bench/function", include_in_schema=False)
+    async def function(caller: PlainCallerDep) -> Response:
+        return Response(BODY, media_type="application/json")
+
+    @app.get("/_bench/two_step", include_in_schema=False)
+    async def two_step(caller: TwoStepCallerDep) -> Response:
         return Response(BODY, media_type="application/json")
 
     return app

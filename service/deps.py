@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import Depends, Request, Security
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi.security import HTTPBearer
 
 from .auth import Authenticator, Caller
 from .catalog import Catalog
@@ -54,9 +54,6 @@ QueueDep = Annotated[JobQueue, Depends(_queue)]
 JobsDep = Annotated[JobService, Depends(_jobs)]
 
 
-_bearer = HTTPBearer(auto_error=False, description="An API key from `gridplan keys create`.")
-
-
 def authenticator(app: object) -> Authenticator:
     """The app's authenticator, made on first use (it caches key lookups)."""
     st = app.state  # type: ignore[attr-defined]
@@ -67,12 +64,20 @@ def authenticator(app: object) -> Authenticator:
     return auth
 
 
-async def _caller(
-    request: Request, _: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)] = None
-) -> Caller:
-    # the raw header, not the parsed credentials: a wrong scheme must be a 401, not "no key"
-    return await authenticator(request.app).caller(request.headers.get("authorization"))
+class KeyCheck(HTTPBearer):
+    """The API-key check as ONE security dependency: FastAPI documents it as the bearer
+    scheme (Swagger UI's "Authorize"), and a request resolves a single dependency instead
+    of a bearer parse plus a caller on top (half the check's cost: ``bench/auth.py``)."""
+
+    async def __call__(self, request: Request) -> Caller:  # type: ignore[override]
+        # the raw header, not parsed credentials: a wrong scheme must be a 401, not "no key"
+        return await authenticator(request.app).caller(request.headers.get("authorization"))
 
 
-CallerDep = Annotated[Caller, Depends(_caller)]
+CallerDep = Annotated[
+    Caller,
+    Security(
+        KeyCheck(auto_error=False, scheme_name="HTTPBearer", description="An API key from `gridplan keys create`.")
+    ),
+]
 """The authenticated caller (401 ``unauthorized`` when a key is needed and missing or bad)."""
