@@ -143,8 +143,8 @@ class Stack:
         self.api = ServerProcess(self.db_url, self.tmp / "api.log", **env).start()
         return self.api
 
-    def start_worker(self, name: str) -> subprocess.Popen[bytes]:
-        env = {**os.environ, **self.env("worker", GRIDPLAN_WORKERS="1")}
+    def start_worker(self, name: str, **extra: str) -> subprocess.Popen[bytes]:
+        env = {**os.environ, **self.env("worker", GRIDPLAN_WORKERS="1", **extra)}
         with open(self.tmp / f"worker-{name}.log", "ab") as log:
             proc = subprocess.Popen(
                 self.command("worker"),

@@ -9,6 +9,7 @@ under ``GRIDPLAN_REQUIRE_SERVICES=1``); each test takes its own Redis DB and dat
 from __future__ import annotations
 
 import datetime as dt
+import time
 from pathlib import Path
 
 import pytest
@@ -60,7 +61,11 @@ def test_another_keys_batch_job_starts_before_one_keys_backlog_is_done(tmp_path:
         after_b = sorted(started(j) for j in done_a.values() if started(j) > b_start)
         # FIFO in the broker would start all 12 of a's jobs first; in turns b waits for
         # the jobs in flight and one more of a's, so most of a's backlog starts after it
-        assert len(after_b) >= 12 - (IN_FLIGHT + 4), (len(after_b), b_start, sorted(started(j) for j in done_a.values()))
+        assert len(after_b) >= 12 - (IN_FLIGHT + 4), (
+            len(after_b),
+            b_start,
+            sorted(started(j) for j in done_a.values()),
+        )
     except BaseException:
         print(stack.logs())
         raise
@@ -76,3 +81,34 @@ class _Keyed:
 
     def get(self, url: str, **kw: object) -> object:
         return self.client.get(url, headers=self.headers, **kw)  # type: ignore[attr-defined]
+
+
+def test_a_worker_alone_purges_expired_idempotency_keys(tmp_path: Path) -> None:
+    """Every worker's sweeper purges too (no API running here): an expired key goes, a live one stays."""
+    from sqlalchemy import create_engine, insert, select
+
+    from service.models import IdempotencyRow
+
+    _require_services()
+    table = IdempotencyRow.__table__
+    stack = Stack(tmp_path)
+    try:
+        stack.migrate()
+        engine = create_engine(stack.db_url)
+        now = dt.datetime.now(dt.UTC)
+        with engine.begin() as conn:
+            for key, age in (("old", dt.timedelta(hours=25)), ("live", dt.timedelta(hours=1))):
+                conn.execute(insert(table).values(owner="", key=key, request_hash="h", ref="r", created_at=now - age))
+        stack.start_worker("only", GRIDPLAN_SWEEP_S="0.2", GRIDPLAN_IDEMPOTENCY_PURGE_S="0.3")
+
+        def keys() -> set[str]:
+            with engine.connect() as conn:
+                return {r[0] for r in conn.execute(select(table.c.key))}
+
+        deadline = time.monotonic() + 60  # the worker's start-up included
+        while "old" in keys() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert keys() == {"live"}, stack.logs()
+        engine.dispose()
+    finally:
+        stack.close()
