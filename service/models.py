@@ -28,11 +28,11 @@ from sqlalchemy.types import TypeDecorator
 
 __all__ = [
     "ACTIVE",
-    "ApiKeyRow",
-    "IdempotencyRow",
     "TERMINAL",
+    "ApiKeyRow",
     "Base",
     "ExperimentRow",
+    "IdempotencyRow",
     "JobRow",
     "JobStatus",
     "MapRow",
