@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import json
+import time
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -20,9 +21,20 @@ from fastapi import Header
 from sqlalchemy import Connection, delete, insert, select
 
 from .errors import ApiError
-from .models import IdempotencyRow
+from .models import IdempotencyRow, utcnow
 
-__all__ = ["TTL", "IdemHeader", "IdemKey", "IdempotencyConflict", "claim", "from_header", "request_hash"]
+__all__ = [
+    "TTL",
+    "IdemHeader",
+    "IdemKey",
+    "IdempotencyConflict",
+    "PurgeClock",
+    "claim",
+    "from_header",
+    "lookup",
+    "purge",
+    "request_hash",
+]
 
 TABLE = IdempotencyRow.__table__
 TTL = dt.timedelta(hours=24)
@@ -94,6 +106,11 @@ def claim(conn: Connection, idem: IdemKey, ref: str, now: dt.datetime) -> str | 
     row = conn.execute(select(TABLE.c.request_hash, TABLE.c.ref).where(*where)).first()
     if row is None:  # pragma: no cover - expired and deleted between the two statements
         return None
+    return _earlier(row, idem)
+
+
+def _earlier(row: Any, idem: IdemKey) -> str:
+    """The earlier request's ``ref`` if it had this body, else 422 ``idempotency_conflict``."""
     if row[0] != idem.request_hash:
         raise IdempotencyConflict(
             "this Idempotency-Key was used with another request body; use a new key for a new request"
@@ -101,6 +118,34 @@ def claim(conn: Connection, idem: IdemKey, ref: str, now: dt.datetime) -> str | 
     return str(row[1])
 
 
-def purge(conn: Connection, now: dt.datetime) -> int:
-    """Drop keys older than ``TTL`` (the sweeper's housekeeping)."""
-    return int(conn.execute(delete(TABLE).where(TABLE.c.created_at < now - TTL)).rowcount or 0)
+def lookup(conn: Connection, idem: IdemKey, now: dt.datetime) -> str | None:
+    """The ``ref`` of an unexpired earlier request with this key (422 if its body
+    differs), else None. A read only: a cheap early answer for retries (``/scen`` skips
+    its quota for them); :func:`claim` in the storing transaction still decides races."""
+    where = (TABLE.c.owner == idem.owner, TABLE.c.key == idem.key, TABLE.c.created_at >= now - TTL)
+    row = conn.execute(select(TABLE.c.request_hash, TABLE.c.ref).where(*where)).first()
+    return None if row is None else _earlier(row, idem)
+
+
+def purge(conn: Connection, now: dt.datetime | None = None) -> int:
+    """Drop keys older than ``TTL`` (the sweepers' housekeeping; a late retry of an
+    expired key is a new request either way, :func:`claim` deletes it first)."""
+    cutoff = (now or utcnow()) - TTL
+    return int(conn.execute(delete(TABLE).where(TABLE.c.created_at < cutoff)).rowcount or 0)
+
+
+class PurgeClock:
+    """Whether a sweep should also purge: at most once every ``interval_s`` (the first
+    sweep does). Every API process and worker purges on its own clock; purges are plain
+    DELETEs of expired rows, so running them concurrently is harmless."""
+
+    def __init__(self, interval_s: float) -> None:
+        self.interval_s = interval_s
+        self._next = 0.0
+
+    def due(self, now: float | None = None) -> bool:
+        now = time.monotonic() if now is None else now
+        if now < self._next:
+            return False
+        self._next = now + self.interval_s
+        return True
