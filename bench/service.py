@@ -2,7 +2,8 @@
 
 The section starts its own ``python -m service serve`` on a free loopback port with a
 temporary SQLite database and the default local pool, drives it with a bounded load
-(a fixed number of requests from C concurrent httpx clients, each run capped in time),
+(a fixed number of requests from C concurrent keep-alive clients, each run capped in time;
+:mod:`bench.rawhttp`, because an httpx client costs more CPU per request than the server),
 then stops it and reads every accepted job's final state back from the database.
 
 Why it measures what it does:
@@ -43,6 +44,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from .rawhttp import RawClient, RawResponse, TransportError
 from .record import Config, Recorder, SectionSpec, Table, TargetSpec
 from .stats import fmt_s, fmt_x, median
 
@@ -52,6 +54,8 @@ ROOT = Path(__file__).resolve().parent.parent
 PRESET = "paper-env1"
 LOAD_CLIENTS = 16
 RATE_MIN = 200.0
+DURABLE_MPSO_MIN = 300.0  # issue 9: throughput with an fsync per group commit
+DURABLE_ASTAR_MIN = 600.0
 P99_MAX_S = 100e-3
 OVERHEAD_MAX_S = 3e-3
 WARMUP_REQUESTS = 20
@@ -293,7 +297,7 @@ def _serving(tmp: Path, env: dict[str, str] | None = None, name: str = "bench") 
 # -- the load generator ------------------------------------------------------------------------
 
 
-def _accepted_id(resp: httpx.Response) -> tuple[str | None, dict[str, Any]]:
+def _accepted_id(resp: httpx.Response | RawResponse) -> tuple[str | None, dict[str, Any]]:
     """The job id of an accepted request (200 finished, 202 pending, 422 closed environment) and the body."""
     try:
         job = resp.json()
@@ -303,7 +307,7 @@ def _accepted_id(resp: httpx.Response) -> tuple[str | None, dict[str, Any]]:
     return (job_id if resp.status_code in (200, 202, 422) else None), (job if isinstance(job, dict) else {})
 
 
-def _record(run: LoadRun, resp: httpx.Response, latency: float) -> None:
+def _record(run: LoadRun, resp: httpx.Response | RawResponse, latency: float) -> None:
     run.http[resp.status_code] += 1
     job_id, job = _accepted_id(resp)
     if job_id:
@@ -326,28 +330,25 @@ async def _drive(server: Server, step: Step, seed0: int, run: LoadRun) -> None:
     Wall time and CPU are measured around the timed requests only (not the warm-up).
     """
     body = {"map": {"preset": PRESET}, "algorithm": step.algorithm}
-    clients = [
-        httpx.AsyncClient(base_url=server.base, timeout=HTTP_TIMEOUT_S, limits=httpx.Limits(max_connections=1))
-        for _ in range(step.clients)
-    ]
+    clients = [RawClient(server.base, HTTP_TIMEOUT_S) for _ in range(step.clients)]
     try:
         for k in range(WARMUP_REQUESTS):  # connections, caches (the jobs still count in the lost check)
-            resp = await clients[k % len(clients)].post("/plan", json={**body, "seed": seed0 - 1 - k})
+            resp = await clients[k % len(clients)].post_json("/plan", {**body, "seed": seed0 - 1 - k})
             job_id, _ = _accepted_id(resp)
             if job_id:
                 run.accepted.append(job_id)
         todo = iter(range(step.requests))
         stop_at = time.monotonic() + step.cap_s
 
-        async def client(c: httpx.AsyncClient) -> None:
+        async def client(c: RawClient) -> None:
             for i in todo:
                 if time.monotonic() > stop_at:
                     run.capped = True
                     return
                 t0 = time.perf_counter()
                 try:
-                    resp = await c.post("/plan", json={**body, "seed": seed0 + i})
-                except httpx.HTTPError:
+                    resp = await c.post_json("/plan", {**body, "seed": seed0 + i})
+                except TransportError:
                     run.transport_errors += 1
                     continue
                 _record(run, resp, time.perf_counter() - t0)
@@ -430,7 +431,8 @@ def run_service(cfg: Config, rec: Recorder) -> None:
     rec.text(
         f"`python -m service serve` on 127.0.0.1 (a free port), a temporary SQLite file, the default local pool "
         f"(`GRIDPLAN_WORKERS` = number of CPUs); the load generator runs in the bench worker: C concurrent "
-        f"`httpx.AsyncClient`s (one connection each) share a fixed number of `POST /plan` requests "
+        f"keep-alive clients (`bench/rawhttp.py`, one connection each, about 0.2 ms of CPU a request where an "
+        f"`httpx.AsyncClient` takes about 3 ms, more than the server's own cost) share a fixed number of `POST /plan` requests "
         f"(`{{\"map\": {{\"preset\": \"{PRESET}\"}}, \"algorithm\": …, \"seed\": i}}`, a new seed each, default `wait`), "
         f"each run capped in time, after {WARMUP_REQUESTS} warm-up requests that are not timed. *In-process* is the "
         f"same plans called with `planners.plan` sequentially in this process (one core), timed right before each "
@@ -584,11 +586,23 @@ def _targets(rec: Recorder, quick: bool, runs: list[LoadRun], states: Counter | 
             + (f"; astar p99 {fmt_s(_pct(load_astar.latency, 99))}" if load_astar and load_astar.latency else ""),
             p99 is not None and p99 <= P99_MAX_S, p,
         )
+    if load_mpso is None or load_astar is None or not load_mpso.rate or not load_astar.rate:
+        rec.target("service-durable-rate", "not measured (no 16-client MPSO* and A* runs)", None)
+    else:
+        rec.target(
+            "service-durable-rate",
+            f"durability on (SQLite synchronous=FULL): mpso {load_mpso.rate:.0f} plans/s (target ≥ {DURABLE_MPSO_MIN:.0f}), "
+            f"astar {load_astar.rate:.0f} plans/s (target ≥ {DURABLE_ASTAR_MIN:.0f}); the in-process one-core rates "
+            f"in the same run were {load_mpso.baseline.rate:.0f} and {load_astar.baseline.rate:.0f}/s"
+            if load_mpso.baseline and load_astar.baseline and load_mpso.baseline.rate and load_astar.baseline.rate
+            else f"mpso {load_mpso.rate:.0f}, astar {load_astar.rate:.0f} plans/s",
+            load_mpso.rate >= DURABLE_MPSO_MIN and load_astar.rate >= DURABLE_ASTAR_MIN, partial,
+        )
     if one is None or not one.overhead:
         rec.target("service-overhead", "not measured (no 1-client MPSO* run)", None)
     else:
         o1 = _pct(one.overhead, 50)
-        extra = f"; client-seen latency − planning p50 {fmt_s(_pct(one.client_minus_planning, 50))} (adds HTTP, JSON, the client's own httpx)"
+        extra = f"; client-seen latency − planning p50 {fmt_s(_pct(one.client_minus_planning, 50))} (adds HTTP and JSON)"
         extra += f"; 2 clients {fmt_s(_pct(two.overhead, 50))}" if two and two.overhead else ""
         extra += f"; {LOAD_CLIENTS} clients {fmt_s(_pct(load_mpso.overhead, 50))} (mostly queueing for a worker)" if load_mpso and load_mpso.overhead else ""
         rec.target(
@@ -643,6 +657,7 @@ TARGETS = {
     "service-rate": T("service-rate", f"service: ≥ {RATE_MIN:.0f} plans/s for MPSO* on `{PRESET}` (POST /plan, {LOAD_CLIENTS} clients, this 2-core machine)"),
     "service-p99": T("service-p99", f"service: p99 latency ≤ {P99_MAX_S * 1e3:.0f} ms (MPSO*, {LOAD_CLIENTS} clients)"),
     "service-overhead": T("service-overhead", f"service: overhead ≤ {OVERHEAD_MAX_S * 1e3:.0f} ms per job (total − planning seconds, median, MPSO* at 1 client)"),
+    "service-durable-rate": T("service-durable-rate", f"service (issue 9): with durability on, ≥ {DURABLE_MPSO_MIN:.0f} plans/s MPSO* and ≥ {DURABLE_ASTAR_MIN:.0f} plans/s A* on `{PRESET}`, {LOAD_CLIENTS} clients"),
     "service-lost": T("service-lost", "service: zero jobs lost (every accepted job in the DB in a terminal state)"),
 }
 

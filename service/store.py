@@ -14,6 +14,7 @@ it so ``/readyz`` says not ready until a write succeeds again.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import datetime as dt
 import logging
 import queue
@@ -148,11 +149,9 @@ class Writer:
     def _drop_connection(self) -> None:
         conn, self._conn = self._conn, None
         if conn is not None:
-            try:
+            with contextlib.suppress(Exception):  # it is being thrown away
                 conn.invalidate()
                 conn.close()
-            except Exception:  # noqa: BLE001 - it is being thrown away
-                pass
 
     def _transaction(self, ops: list[Op]) -> list[Any]:
         """Run ``ops`` in one transaction on the writer's connection; commit or roll back."""

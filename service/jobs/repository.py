@@ -20,6 +20,7 @@ from ..models import ACTIVE, JobRow, JobStatus, MapRow, utcnow
 from .records import JobRecord
 
 __all__ = [
+    "active_jobs",
     "cancel",
     "claim",
     "count_queued",
@@ -31,15 +32,14 @@ __all__ = [
     "insert_job",
     "insert_map_ignore",
     "list_jobs",
-    "active_jobs",
     "packed_map",
     "release",
     "renew",
     "requeue",
     "status_of",
     "take_undispatched",
-    "undispatched",
     "undispatch",
+    "undispatched",
 ]
 
 JOBS = JobRow.__table__

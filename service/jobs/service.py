@@ -247,11 +247,23 @@ class JobService:
         """Store a new job durably (the returned job is on disk); raises
         :class:`~service.errors.StorageUnavailable` if the database cannot take it now.
         A replayed ``idem`` returns the earlier job instead (compare the ids)."""
-        fut = self._write(
+        return await self.accept_future(rec, new_map, owner=owner, priority=priority, idem=idem)
+
+    def accept_future(
+        self,
+        rec: JobRecord,
+        new_map: PackedMap | None = None,
+        *,
+        owner: str | None = None,
+        priority: Priority = "interactive",
+        idem: IdemKey | None = None,
+    ) -> asyncio.Future[JobRecord]:
+        """:meth:`accept`, queued now and awaited later: ops commit in the order they
+        were queued, so a write queued after this one (the job's outcome) lands after it."""
+        return self._write(
             lambda conn: self.rules.accept(conn, rec, new_map, owner=owner, priority=priority, idem=idem),
             deadline_s=self.settings.db_write_timeout_s,
         )
-        return await fut
 
     async def accept_many(
         self, recs: Sequence[JobRecord], new_map: PackedMap | None = None, *, owner: str | None = None,

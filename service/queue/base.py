@@ -10,6 +10,7 @@ from __future__ import annotations
 import abc
 import asyncio
 import logging
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any, Self
 
@@ -23,6 +24,10 @@ from ..settings import Settings
 __all__ = ["JobQueue", "Reservation"]
 
 log = logging.getLogger("gridplan.queue")
+
+
+RECENT_FINISHED = 4096
+"""Finished jobs remembered for late waiters (a few hundred bytes each)."""
 
 
 class Reservation:
@@ -53,6 +58,10 @@ class JobQueue(abc.ABC):
     """Whether this backend's sweeper takes over queued jobs no backend holds."""
     sends_cells = False
     """Whether the backend ships map cells with the job (the local pool) or only its id."""
+    dispatches_before_commit = False
+    """Whether a job may be handed over while its accept commits (the local pool: its
+    workers get the job from memory and report to this process; a Celery worker reads
+    the job from the database, so it must be there first)."""
 
     def __init__(
         self,
@@ -66,6 +75,8 @@ class JobQueue(abc.ABC):
         self._reserved = 0
         self._waiters: dict[str, asyncio.Future[JobRecord]] = {}
         self._known: dict[str, JobRecord] = {}
+        self._finished: OrderedDict[str, JobRecord] = OrderedDict()
+        """The last jobs this process finished, for a waiter that comes after the end."""
         """The last known state of each active job submitted here (spares a read at finish)."""
         self._sweeper: asyncio.Task[None] | None = None
         self.metrics: Any = None
@@ -134,11 +145,20 @@ class JobQueue(abc.ABC):
             if reservation is not None:
                 reservation.release()
 
+    def withdraw(self, job_id: str) -> None:
+        """Forget a job handed over before its accept committed, when that commit failed
+        (only backends with ``dispatches_before_commit``): stop it, wake no one."""
+        self._stop_job(job_id)
+        self._known.pop(job_id, None)
+        fut = self._waiters.pop(job_id, None)
+        if fut is not None and not fut.done():
+            fut.cancel()
+
     async def wait(self, job_id: str, timeout: float) -> JobRecord | None:
         """The finished job within ``timeout`` seconds, else None (the job goes on)."""
         fut = self._waiters.get(job_id)
-        if fut is None:
-            return None
+        if fut is None:  # finished before anyone waited (a fast job, planned while it was accepted)
+            return self._finished.get(job_id)
         try:
             return await asyncio.wait_for(asyncio.shield(fut), timeout)
         except TimeoutError:
@@ -238,6 +258,9 @@ class JobQueue(abc.ABC):
         self._known.pop(job_id, None)
         if self.metrics is not None:
             self.metrics.job_finished(rec)
+        self._finished[job_id] = rec
+        while len(self._finished) > RECENT_FINISHED:
+            self._finished.popitem(last=False)
         fut = self._waiters.pop(job_id, None)
         if fut is not None and not fut.done():
             fut.set_result(rec)

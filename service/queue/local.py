@@ -86,6 +86,7 @@ class _Worker:
 class LocalQueue(JobQueue):
     name = "local"
     sends_cells = True
+    dispatches_before_commit = True
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)

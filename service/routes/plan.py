@@ -78,7 +78,20 @@ async def enqueue(
     spec = intake.spec
     with state.queue.reserve() as slot:
         rec = new_job_record(spec, intake.preset, utcnow(), intake.frame, request=intake.request)
+        rec = rec.replace(owner=owner, priority=priority)
         new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
+        if idem is None and state.queue.dispatches_before_commit:
+            # Plan while the accept commits (the answer still waits for it): the writer
+            # commits in order, so the outcome is written after the job it belongs to.
+            accepted = state.jobs.accept_future(rec, new_map, owner=owner, priority=priority)
+            state.queue.submit(rec, intake.packed, slot)
+            try:
+                stored = await asyncio.shield(accepted)  # a cancelled request leaves the job running
+            except Exception:  # not stored (503 storage_unavailable): the job must not run
+                state.queue.withdraw(rec.id)
+                raise
+            state.catalog.mark_persisted(spec.map_id)
+            return stored
         stored = await state.jobs.accept(rec, new_map, owner=owner, priority=priority, idem=idem)
         if stored.id != rec.id:
             return stored

@@ -115,7 +115,10 @@ def test_graceful_stop_finishes_short_jobs_and_leaves_long_ones_to_the_next_star
         short = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 2}).json()["id"]
         long = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "seed": 8, "timeout_s": 60}).json()["id"]
         wait_running(c, short)
-        wait_running(c, long)
+        # LONG_JOB ends in ~3 s on an idle machine, inside the grace: stop its worker so it
+        # stands for a job that cannot end in time (SIGKILL at the end still takes it)
+        os.kill(wait_running(c, long)["pid"], signal.SIGSTOP)
+        time.sleep(0.5)  # its claim is written (a local job's claim waits 0.2 s)
     assert srv.proc is not None
     t0 = time.monotonic()
     srv.proc.send_signal(signal.SIGTERM)  # an orderly shutdown must not cancel or fail a job
