@@ -28,7 +28,7 @@ class Metrics:
         r = self.registry
         self.jobs = Gauge("gridplan_jobs", "Jobs in the database by status and algorithm.", ["status", "algorithm"], registry=r)
         self.queue_depth = Gauge(
-            "gridplan_queue_depth", "Jobs accepted here and not yet handed to a worker.", ["priority"], registry=r
+            "gridplan_queue_depth", "Jobs waiting for a worker, by priority (the local pool's own queue; with Celery, queued jobs in the database).", ["priority"], registry=r
         )
         self.queue_s = Histogram(
             "gridplan_job_queue_seconds", "From accepted to started, finished jobs.", ["algorithm"], buckets=_TIME_BUCKETS, registry=r

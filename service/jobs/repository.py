@@ -33,6 +33,7 @@ __all__ = [
     "insert_map_ignore",
     "list_jobs",
     "packed_map",
+    "queued_by_priority",
     "release",
     "renew",
     "requeue",
@@ -353,6 +354,12 @@ def list_jobs(
     total = conn.execute(count).scalar_one()
     rows = conn.execute(page).mappings().all()
     return [JobRecord.from_mapping(r) for r in rows], int(total)
+
+
+def queued_by_priority(conn: Connection) -> dict[str, int]:
+    """Queued jobs per priority over the whole table (for /metrics with a shared queue)."""
+    q = select(JOBS.c.priority, func.count()).where(JOBS.c.status == JobStatus.QUEUED).group_by(JOBS.c.priority)
+    return {str(r[0]): int(r[1]) for r in conn.execute(q).all()}
 
 
 def counts_by_status(conn: Connection) -> list[tuple[str, str, int]]:

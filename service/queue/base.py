@@ -96,6 +96,11 @@ class JobQueue(abc.ABC):
     def depth(self) -> int:
         """Jobs accepted but not yet handed to a worker."""
 
+    def depths(self) -> dict[str, int] | None:
+        """Waiting jobs per priority, if this process knows them all (the local pool);
+        None: the queue is shared (Celery), /metrics counts queued jobs in the database."""
+        return None
+
     @abc.abstractmethod
     def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
         """Hand an accepted (already stored) job to the workers."""

@@ -24,8 +24,8 @@ import asyncio
 import contextlib
 import datetime as dt
 import logging
-import os
 import multiprocessing as mp
+import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -38,6 +38,7 @@ from ..maps import PackedMap
 from ..models import JobStatus, utcnow
 from ..worker import MapLRU, worker_main
 from .base import JobQueue
+from .fair import LANES as PRIORITIES
 from .fair import FairQueue
 
 __all__ = ["LocalQueue"]
@@ -200,6 +201,9 @@ class LocalQueue(JobQueue):
 
     def depth(self) -> int:
         return len(self._pending)
+
+    def depths(self) -> dict[str, int]:
+        return {lane: self._pending.count(lane) for lane in PRIORITIES}
 
     def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
         assert packed is not None, "the local pool sends map cells with the job"

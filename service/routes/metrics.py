@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import asyncio
+import logging
 
 from fastapi import APIRouter, Response
 
 from ..deps import StateDep
 from ..jobs import repository as repo
 from ..metrics import CONTENT_TYPE_LATEST
+from ..queue.fair import LANES as PRIORITIES
 
 router = APIRouter(tags=["health"])
+log = logging.getLogger("gridplan.metrics")
 
 
 @router.get(
@@ -23,10 +26,14 @@ router = APIRouter(tags=["health"])
 )
 async def metrics(state: StateDep) -> Response:
     m = state.metrics
+    depths = state.queue.depths()
     try:
         counts = await asyncio.wait_for(asyncio.to_thread(state.store.read, repo.counts_by_status), timeout=2.0)
         m.set_job_counts(counts)
-    except Exception:  # noqa: BLE001 - a slow or failing database must not hide the other metrics
-        pass
-    m.queue_depth.labels("interactive").set(state.queue.depth())
+        if depths is None:
+            depths = await asyncio.wait_for(asyncio.to_thread(state.store.read, repo.queued_by_priority), timeout=2.0)
+    except Exception as exc:  # noqa: BLE001 - a slow or failing database must not hide the other metrics
+        log.debug("metrics: database counts skipped: %r", exc)
+    for priority in PRIORITIES:
+        m.queue_depth.labels(priority).set((depths or {}).get(priority, 0))
     return Response(m.render(), media_type=CONTENT_TYPE_LATEST)

@@ -1,9 +1,13 @@
-"""/metrics in Prometheus text format and request ids, on the shared server."""
+"""/metrics in Prometheus text format and request ids (on the shared server, and on an own one for queue depth)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import httpx
 from prometheus_client.parser import text_string_to_metric_families
+
+from tests.service.service_helpers import LONG_JOB, wait_running
 
 
 def _samples(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
@@ -43,3 +47,24 @@ def test_request_id_is_echoed_or_made(client: httpx.Client) -> None:
     assert bad.headers["x-request-id"] != "no spaces\tor tabs" * 20
     err = client.get("/jobs/nope", headers={"X-Request-ID": "err-1"})
     assert err.status_code == 404 and err.headers["x-request-id"] == "err-1"  # errors carry it too
+
+
+def test_queue_depth_is_counted_per_priority(make_server: Any) -> None:
+    """One worker held by a long job: the jobs behind it show in the gauge of their
+    priority, and leave it when cancelled."""
+    srv = make_server(GRIDPLAN_WORKERS="1").start()
+    with srv.client() as c:
+        blocker = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
+        wait_running(c, blocker)
+        waiting = [
+            c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "seed": 100 + i, "priority": p}).json()["id"]
+            for i, p in enumerate(["interactive", "interactive", "batch", "batch", "batch"])
+        ]
+        depth = _samples(c.get("/metrics").text)
+        assert depth[("gridplan_queue_depth", (("priority", "interactive"),))] == 2
+        assert depth[("gridplan_queue_depth", (("priority", "batch"),))] == 3
+        for job_id in [blocker, *waiting]:
+            c.delete(f"/jobs/{job_id}")
+        depth = _samples(c.get("/metrics").text)
+        assert depth[("gridplan_queue_depth", (("priority", "interactive"),))] == 0
+        assert depth[("gridplan_queue_depth", (("priority", "batch"),))] == 0
