@@ -246,13 +246,15 @@ def undispatch(conn: Connection, job_ids: Sequence[str]) -> None:
     )
 
 
-def cancel(conn: Connection, job_id: str, now: dt.datetime) -> bool:
+def cancel(conn: Connection, job_id: str, now: dt.datetime, extra: Mapping[str, Any] | None = None) -> bool:
+    """Cancel an active job; ``extra``: more fields to write with it (a local run's start)."""
     fields = {
         "status": JobStatus.CANCELLED,
         "finished_at": now,
         "error_code": "cancelled",
         "error_message": "cancelled by request",
         "lease_expires_at": None,
+        **(extra or {}),
     }
     return finish(conn, job_id, fields)
 

@@ -179,9 +179,13 @@ class Transitions:
             attempts=rec.attempts if self.in_process else None,
         )
 
-    def cancel(self, conn: Connection, job_id: str, now: dt.datetime | None = None) -> tuple[bool, JobRecord | None]:
-        """Cancel a queued or running job: (did this call cancel it, the job or None)."""
-        changed = repo.cancel(conn, job_id, now or utcnow())
+    def cancel(
+        self, conn: Connection, job_id: str, now: dt.datetime | None = None, run: JobRecord | None = None
+    ) -> tuple[bool, JobRecord | None]:
+        """Cancel a queued or running job: (did this call cancel it, the job or None);
+        ``run`` as in :meth:`finish` (a local run whose claim may not be written)."""
+        extra = _run_fields(run, self.worker_id) if run is not None else None
+        changed = repo.cancel(conn, job_id, now or utcnow(), extra)
         return changed, repo.get(conn, job_id)
 
     def give_up(self, conn: Connection, rec: JobRecord, now: dt.datetime, *, held: bool) -> None:
@@ -317,8 +321,12 @@ class JobService:
 
         return await self._write(op)
 
-    async def cancel(self, job_id: str) -> tuple[bool, JobRecord | None]:
-        return await self._write(lambda conn: self.rules.cancel(conn, job_id), deadline_s=self.settings.db_write_timeout_s)
+    async def cancel(self, job_id: str, run: JobRecord | None = None) -> tuple[bool, JobRecord | None]:
+        if not (self.rules.in_process and run is not None and run.started_at is not None and run.status == JobStatus.RUNNING):
+            run = None
+        return await self._write(
+            lambda conn: self.rules.cancel(conn, job_id, run=run), deadline_s=self.settings.db_write_timeout_s
+        )
 
     async def sweep(self, *, take: bool = True) -> Sweep:
         return await self._write(lambda conn: self.rules.sweep(conn, take=take))

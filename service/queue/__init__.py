@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from ..jobs import JobService
 from ..maps import PackedMap
 from ..settings import Settings
-from ..jobs import JobService
 from .base import JobQueue, Reservation
 
 __all__ = ["JobQueue", "Reservation", "create_queue"]

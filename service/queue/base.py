@@ -75,6 +75,8 @@ class JobQueue(abc.ABC):
         self._reserved = 0
         self._waiters: dict[str, asyncio.Future[JobRecord]] = {}
         self._known: dict[str, JobRecord] = {}
+        self._uncommitted: set[str] = set()
+        """Jobs handed over while their accept commits (not counted as this process's own yet)."""
         self._finished: OrderedDict[str, JobRecord] = OrderedDict()
         """The last jobs this process finished, for a waiter that comes after the end."""
         """The last known state of each active job submitted here (spares a read at finish)."""
@@ -95,6 +97,11 @@ class JobQueue(abc.ABC):
     @abc.abstractmethod
     def depth(self) -> int:
         """Jobs accepted but not yet handed to a worker."""
+
+    def unclaimed_running(self, owner: str) -> int:
+        """``owner``'s jobs running here whose claim is not written yet (the database
+        still says ``queued``); only the local pool has such jobs."""
+        return 0
 
     def depths(self) -> dict[str, int] | None:
         """Waiting jobs per priority, if this process knows them all (the local pool);
@@ -139,8 +146,14 @@ class JobQueue(abc.ABC):
         """Would ``n`` more jobs fit now (a cheap check before validating a request)?"""
         return self.depth() + self._reserved + n <= self.settings.queue_limit
 
-    def submit(self, rec: JobRecord, packed: PackedMap | None, reservation: Reservation | None = None) -> None:
-        """Queue a stored job; waiters are registered before any outcome can arrive."""
+    def submit(
+        self, rec: JobRecord, packed: PackedMap | None, reservation: Reservation | None = None, *, stored: bool = True
+    ) -> None:
+        """Queue a job (``stored=False``: its accept is still committing; call
+        :meth:`stored` or :meth:`withdraw` after); waiters are registered before any
+        outcome can arrive."""
+        if not stored:
+            self._uncommitted.add(rec.id)
         loop = asyncio.get_running_loop()
         self._waiters.setdefault(rec.id, loop.create_future())
         self._known[rec.id] = rec
@@ -150,9 +163,14 @@ class JobQueue(abc.ABC):
             if reservation is not None:
                 reservation.release()
 
+    def stored(self, job_id: str) -> None:
+        """A job submitted with ``stored=False`` is now in the database."""
+        self._uncommitted.discard(job_id)
+
     def withdraw(self, job_id: str) -> None:
         """Forget a job handed over before its accept committed, when that commit failed
         (only backends with ``dispatches_before_commit``): stop it, wake no one."""
+        self._uncommitted.discard(job_id)
         self._stop_job(job_id)
         self._known.pop(job_id, None)
         fut = self._waiters.pop(job_id, None)
@@ -172,7 +190,7 @@ class JobQueue(abc.ABC):
     async def cancel(self, job_id: str) -> tuple[bool, JobRecord | None]:
         """Cancel a queued or running job: the job says ``cancelled`` at once (durable),
         then the backend stops the work. Returns (cancelled now, job or None)."""
-        changed, rec = await self.jobs.cancel(job_id)
+        changed, rec = await self.jobs.cancel(job_id, self._known.get(job_id))
         if changed:
             self._stop_job(job_id)
             self._completed(job_id, rec)

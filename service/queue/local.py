@@ -70,6 +70,8 @@ class _Running:
     timers: list[asyncio.TimerHandle] = field(default_factory=list)
     killed_for: str | None = None
     """Why the parent killed the worker: ``deadline_exceeded`` or ``cancelled``."""
+    claimed: bool = False
+    """Whether its claim was sent to the database (see CLAIM_AFTER_S)."""
 
 
 @dataclass(eq=False)
@@ -202,6 +204,13 @@ class LocalQueue(JobQueue):
     def depth(self) -> int:
         return len(self._pending)
 
+    def unclaimed_running(self, owner: str) -> int:
+        return sum(
+            1 for w in self._workers
+            if w.running is not None and not w.running.claimed and w.running.rec.owner == owner
+            and w.running.rec.id not in self._uncommitted  # not in the database yet: not counted there either
+        )
+
     def depths(self) -> dict[str, int]:
         return {lane: self._pending.count(lane) for lane in PRIORITIES}
 
@@ -260,6 +269,7 @@ class LocalQueue(JobQueue):
     def _claim(self, w: _Worker, seq: int, rec: JobRecord, started: dt.datetime) -> None:
         run = w.running
         if run is not None and run.seq == seq and not w.dead:
+            run.claimed = True
             self._watch(self.jobs.claim_known(rec, started))
 
     def _stop_job(self, job_id: str) -> None:

@@ -84,7 +84,8 @@ async def enqueue(
             # Plan while the accept commits (the answer still waits for it): the writer
             # commits in order, so the outcome is written after the job it belongs to.
             accepted = state.jobs.accept_future(rec, new_map, owner=owner, priority=priority)
-            state.queue.submit(rec, intake.packed, slot)
+            state.queue.submit(rec, intake.packed, slot, stored=False)
+            accepted.add_done_callback(lambda f: None if f.cancelled() or f.exception() else state.queue.stored(rec.id))
             try:
                 stored = await asyncio.shield(accepted)  # a cancelled request leaves the job running
             except Exception:  # not stored (503 storage_unavailable): the job must not run
