@@ -1,0 +1,266 @@
+"""Geodesic distances over the map's prepared visibility graph, for the enhanced MGA* and MPSO*.
+
+Why. The enhanced variants steer by geodesic distance. A whole-map distance field
+(:mod:`planners.fields`) costs a Dijkstra over every free cell centre per query, which on
+a 1024² map is most of a plan. The prepared tangent visibility graph
+(:mod:`planners.visgraph`) has a few thousand corners instead of a million cells, and its
+distances are exact any-angle ones, not octile.
+
+What. :func:`corner_field` runs a Dijkstra from one point (start or goal) over the
+graph: the sources are the corners the point sees and is tangent at
+(:meth:`VisGraph.endpoint_corners`), each at its straight distance. ``dist[c]`` is then
+the length of the shortest route from ``c`` to the point whose first edge is tangent at
+``c``; that is at least the geodesic distance, and equal to it at every corner of a
+shortest path from anywhere (a shortest path bends at corners, tangent on both sides).
+So for a free point ``x`` the minimum of ``|x - c| + dist[c]`` over the corners ``c``
+that ``x`` sees is its exact geodesic distance (or ``|x - p|`` when it sees the point).
+``succ[c]`` is the next corner toward the point (``c`` itself at a source).
+
+The Dijkstra stops once the popped distance exceeds ``factor`` times the distance of the
+other endpoint (``targets``): corners farther out are left at ``inf``; no guide or via
+node ever needs them.
+
+:func:`corner_graph` decides whether a query uses the graph: see its docstring.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from . import visgraph
+from .context import SearchContext
+from .geometry import Geometry
+from .visibility import GridArrays
+
+__all__ = ["CARROT_OFFSET", "LARGE_CELLS", "MODES", "CornerField", "build_stop", "corner_field", "corner_graph", "offset_points"]
+
+MODES: tuple[str, ...] = ("auto", "cells", "corners")
+"""``roadmap`` parameter of the enhanced variants: who decides, the cell field, or the visibility graph."""
+
+LARGE_CELLS = 256 * 256
+"""``auto`` uses the visibility graph on maps with at least this many cells (below: the cell field)."""
+
+
+def corner_graph(geo: Geometry, mode: str, stop: Callable[[], bool] | None = None) -> visgraph.VisGraph | None:
+    """The prepared visibility graph to guide this query with, or None (use the cell field).
+
+    ``cells``: never. ``corners``: always (built now if missing, like ``exact`` does).
+    ``auto``: on maps of at least :data:`LARGE_CELLS` cells only, so that a small map's
+    answer never depends on whether some earlier query built its graph. In a server that
+    builds graphs in the background (:func:`visgraph.background`) a query never waits:
+    it takes the graph if it is ready and the cell field otherwise. A graph over the
+    cache bound, or a build cut short by ``stop``, falls back to the cell field.
+    """
+    if mode == "cells" or (mode == "auto" and geo.grid.size < LARGE_CELLS):
+        return None
+    try:
+        if visgraph.background() and mode == "auto":
+            return visgraph.ready(geo)
+        return visgraph.prepared(geo, stop)
+    except (visgraph.TooLarge, visgraph.BuildStopped):
+        return None
+
+
+CARROT_OFFSET = 0.5
+"""How far (per axis, at most half the elementary rectangle) a carrot sits off its corner.
+
+A point exactly on a corner sees only a half-plane past the corner's tangent lines: a
+swarm aiming at the corner itself piles up on the obstacle boundary, where rounding
+decides what it sees. Just off the corner, into the free quadrant opposite the covered
+one, a point sees both ways around it."""
+
+
+def offset_points(a: GridArrays, reach: float = CARROT_OFFSET) -> NDArray[np.float64]:
+    """Each corner moved by up to ``reach`` per axis into the free quadrant opposite its covered one.
+
+    The move stays inside that quadrant's elementary rectangle (at most half its side), so
+    the point is free.
+    """
+    q = a.q0.astype(np.int64)
+    sx = np.where((q == 0) | (q == 3), 1.0, -1.0)  # covered quadrant (+,+) 0, (-,+) 1, (-,-) 2, (+,-) 3
+    sy = np.where(q <= 1, 1.0, -1.0)
+    nx, ny = len(a.xs), len(a.ys)
+    # the free opposite rectangle spans from the corner's line to the next line in direction -s
+    ix = np.clip(a.ci - sx.astype(np.int64), 0, nx - 1)
+    jy = np.clip(a.cj - sy.astype(np.int64), 0, ny - 1)
+    gx = np.abs(a.xs[ix] - a.cx)
+    gy = np.abs(a.ys[jy] - a.cy)
+    gx = np.where(gx > 0, gx, 2 * reach)
+    gy = np.where(gy > 0, gy, 2 * reach)
+    return np.column_stack([a.cx - sx * np.minimum(reach, gx / 2), a.cy - sy * np.minimum(reach, gy / 2)])
+
+
+def build_stop(ctx: SearchContext) -> Callable[[], bool]:
+    """A build may use half of the time left (the rest is for the search), as ``exact`` does."""
+    left = ctx.time_left()
+    reserve = left / 2 if math.isfinite(left) else -math.inf
+    return lambda: ctx.stop_reason() is not None or ctx.time_left() < reserve
+
+
+@dataclass
+class CornerField:
+    """Distances from every corner of ``graph`` to ``point`` (see the module docstring)."""
+
+    graph: visgraph.VisGraph
+    point: NDArray[np.float64]
+    dist: NDArray[np.float64]
+    """(n,) route length from each corner to the point (inf: not reached or cut off)."""
+    succ: NDArray[np.int64]
+    """(n,) next corner toward the point (itself at a corner that is linked to the point)."""
+
+    @property
+    def xy(self) -> NDArray[np.float64]:
+        """(n, 2) corner coordinates."""
+        a = self.graph.arrays
+        return np.column_stack([a.cx, a.cy])
+
+    def offset_points(self, reach: float = CARROT_OFFSET) -> NDArray[np.float64]:
+        """(n, 2) points just off each corner into its free opposite quadrant (see :data:`CARROT_OFFSET`)."""
+        return offset_points(self.graph.arrays, reach)
+
+    def at(self, corners: NDArray[np.int64], p: NDArray[np.float64]) -> tuple[float, int]:
+        """Least ``|p - c| + dist[c]`` over ``corners`` (all seen from ``p``) and its corner (-1 if none)."""
+        if len(corners) == 0:
+            return math.inf, -1
+        a = self.graph.arrays
+        val = np.hypot(a.cx[corners] - p[0], a.cy[corners] - p[1]) + self.dist[corners]
+        k = int(np.argmin(val))
+        return float(val[k]), int(corners[k]) if np.isfinite(val[k]) else -1
+
+
+def corner_field(
+    graph: visgraph.VisGraph,
+    point: NDArray[np.float64],
+    targets: NDArray[np.float64] | None = None,
+    factor: float = math.inf,
+    sources: NDArray[np.int64] | None = None,
+) -> tuple[CornerField, NDArray[np.int64] | None]:
+    """Dijkstra from ``point`` over ``graph``, stopped past ``factor`` x the distance of ``targets``.
+
+    ``targets`` is another free point (the other endpoint): its tangent corners are found
+    and returned too, and once they are all settled the search goes on only to
+    ``factor`` times the target's distance. ``sources``: ``point``'s own tangent corners
+    if the caller has them already.
+    """
+    a = graph.arrays
+    p = np.asarray(point, dtype=np.float64).reshape(2)
+    src = graph.endpoint_corners(p) if sources is None else sources
+    src_d = np.hypot(a.cx[src] - p[0], a.cy[src] - p[1])
+    t_adj = None
+    if targets is not None:
+        t = np.asarray(targets, dtype=np.float64).reshape(2)
+        t_adj = graph.endpoint_corners(t)
+        t_off = np.hypot(a.cx[t_adj] - t[0], a.cy[t_adj] - t[1])
+    else:
+        t_adj = None
+        t_off = np.zeros(0)
+    dist, succ = _dijkstra(
+        graph.off, graph.nbr, a.cx, a.cy, np.asarray(src, dtype=np.int64), src_d,
+        np.zeros(0, dtype=np.int64) if t_adj is None else np.asarray(t_adj, dtype=np.int64), t_off, float(factor),
+    )
+    return CornerField(graph, p, dist, succ), t_adj
+
+
+@nb.njit(cache=True, nogil=True)
+def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor):  # type: ignore[no-untyped-def]
+    """Multi-source Dijkstra over the CSR graph (edge length = corner distance), lazy binary heap.
+
+    Returns (dist, succ). Stops when the popped key exceeds ``factor * min(dist[t] + tgt_off)``
+    once every target is settled (no targets: runs to the end).
+    """
+    n = cx.shape[0]
+    dist = np.full(n, np.inf)
+    succ = np.arange(n)
+    done = np.zeros(n, dtype=np.uint8)
+    cap = nbr.shape[0] + src.shape[0] + 1
+    hk = np.empty(cap)
+    hv = np.empty(cap, dtype=np.int64)
+    size = 0
+    for s in range(src.shape[0]):
+        u = src[s]
+        if src_d[s] < dist[u]:
+            dist[u] = src_d[s]
+            size = _push(hk, hv, size, src_d[s], u)
+    tmark = np.zeros(n, dtype=np.uint8)
+    left = 0
+    for k in range(tgt.shape[0]):
+        if tmark[tgt[k]] == 0:
+            tmark[tgt[k]] = 1
+            left += 1
+    bound = np.inf
+    if tgt.shape[0] == 0:
+        left = -1
+    while size > 0:
+        d, u, size = _pop(hk, hv, size)
+        if done[u]:
+            continue
+        if d > bound:
+            break
+        done[u] = 1
+        if left > 0 and tmark[u]:
+            left -= 1
+            if left == 0:
+                best = np.inf
+                for k in range(tgt.shape[0]):
+                    best = min(best, dist[tgt[k]] + tgt_off[k])
+                bound = best * factor
+        ux, uy = cx[u], cy[u]
+        for k in range(off[u], off[u + 1]):
+            v = nbr[k]
+            if done[v]:
+                continue
+            nd = d + math.hypot(cx[v] - ux, cy[v] - uy)
+            if nd < dist[v]:
+                dist[v] = nd
+                succ[v] = u
+                size = _push(hk, hv, size, nd, v)
+    # corners cut off past the bound keep inf (and themselves as successor)
+    for u in range(n):
+        if not done[u]:
+            dist[u] = np.inf
+            succ[u] = u
+    return dist, succ
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _push(hk, hv, size, key, val):  # type: ignore[no-untyped-def]
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        if hk[parent] <= key:
+            break
+        hk[i] = hk[parent]
+        hv[i] = hv[parent]
+        i = parent
+    hk[i] = key
+    hv[i] = val
+    return size + 1
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _pop(hk, hv, size):  # type: ignore[no-untyped-def]
+    key, val = hk[0], hv[0]
+    size -= 1
+    lk, lv = hk[size], hv[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and hk[c + 1] < hk[c]:
+            c += 1
+        if hk[c] >= lk:
+            break
+        hk[i] = hk[c]
+        hv[i] = hv[c]
+        i = c
+    if size > 0:
+        hk[i] = lk
+        hv[i] = lv
+    return key, val, size
