@@ -17,7 +17,8 @@ when the class is the right one.
   shortest in its class);
 * :func:`tighten` — the older bisection toward the chord (kept for callers; slower);
 * :func:`refine` — the final pass: shortcut, taut, shortcut (:func:`refine_many` for a
-  batch).
+  batch), compiled one call per path (:mod:`planners.refine_kernels`; the batched NumPy
+  form is :func:`refine_many_numpy`).
 
 ``geo`` may be a :class:`~planners.geometry.Geometry` or anything answering
 ``segments_free`` the same way (``planners.fields.FastGeometry`` does, compiled).
@@ -32,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .geometry import TOL, Geometry, path_length
+from .refine_kernels import refine_path
 
 __all__ = [
     "CornerIndex",
@@ -39,6 +41,7 @@ __all__ = [
     "drop_redundant",
     "refine",
     "refine_many",
+    "refine_many_numpy",
     "shortcut",
     "shortcut_many",
     "simplify_many",
@@ -316,6 +319,14 @@ class CornerIndex:
         # a probe this far into the covered quadrant stays inside its elementary rectangle
         self.probe = 0.25 * float(gaps.min()) if len(gaps) else 1e-3
 
+    @property
+    def arrays(self) -> tuple:
+        """What :func:`planners.refine_kernels.refine_path` reads: points, dirs, bucket starts, grid and probe."""
+        return (
+            np.ascontiguousarray(self.points), np.ascontiguousarray(self.dirs), np.ascontiguousarray(self.starts, dtype=np.int64),
+            int(self.nbx), int(self.nby), float(self.x0), float(self.y0), float(self.BUCKET), float(self.probe),
+        )
+
     def _bucket_x(self, x: NDArray[np.float64]) -> NDArray[np.intp]:
         return np.clip(np.floor((x - self.x0) / self.BUCKET).astype(np.intp), 0, self.nbx - 1)
 
@@ -546,7 +557,31 @@ def refine_many(
     corners: CornerIndex | None = None,
     stop: Callable[[], bool] | None = None,
 ) -> list[NDArray[np.float64]]:
-    """:func:`refine` for many paths, their feasibility calls shared; ``stop`` cuts it short."""
+    """:func:`refine` for many paths, each one compiled call (:mod:`planners.refine_kernels`).
+
+    ``stop`` is polled between paths; paths not reached are returned as they came.
+    """
+    corners = corners if corners is not None else CornerIndex(geo)
+    bx, by = geo.bands
+    g = (geo.xs, geo.ys, bx, by, geo.covered, float(TOL))
+    c = corners.arrays
+    out = []
+    for p in paths:
+        pts = np.ascontiguousarray(np.asarray(p, dtype=np.float64).reshape(-1, 2))
+        if len(out) and stop is not None and stop():
+            out.append(dedupe(pts))
+            continue
+        out.append(refine_path(pts, g, c) if len(pts) > 2 else dedupe(pts))
+    return out
+
+
+def refine_many_numpy(
+    geo: Geometry,
+    paths: list[NDArray[np.float64]],
+    corners: CornerIndex | None = None,
+    stop: Callable[[], bool] | None = None,
+) -> list[NDArray[np.float64]]:
+    """The batched NumPy form of :func:`refine_many` (kept as the reference the tests compare with)."""
     original = [dedupe(p) for p in paths]
     corners = corners if corners is not None else CornerIndex(geo)
     cur = shortcut_many(geo, original)
