@@ -14,6 +14,19 @@ parents over where they meet (so offspring stay feasible), and ends with the
 :func:`~planners.smoothing.refine_many` pass toward the any-angle optimum. Places where
 it departs from the paper are marked "enhanced" in the comments.
 
+**Corner roadmap.** On large maps (``roadmap="auto"``, see :func:`planners.roadmap.corner_graph`)
+or when asked (``roadmap="corners"``) the enhanced variant's roadmap is the corners of the
+map's prepared visibility graph instead of the cell centres: the two fields are A*
+searches over the graph from the start and from the goal (:mod:`planners.roadmap`),
+cut off where no via node within ``spread`` can lie, and a via-node route is a chain of
+graph edges. That roadmap's shortest route is the any-angle optimum itself (the graph
+holds every edge a shortest path can use), so the initial population's elite is already
+optimal and the final refinement pass is skipped; the generation algorithm, elitism and
+crossover run as before on the other via-node routes (their simplification is one
+round of dropping bends whose neighbours see each other: the routes are long and
+already bend at corners). Without a prepared graph (small maps, a graph over the cache
+bound, or a build stopped by the deadline) the cell-centre fields are used as before.
+
 Both variants run the exact feasibility test compiled (:func:`planners.fields.as_fast`,
 bit-identical to ``Geometry.segments_free``); ``plan()`` re-checks the final path with
 the geometry itself.
@@ -35,8 +48,10 @@ from .fields import as_fast, distance_field
 from .geometry import TOL, Geometry
 from .params import bounded
 from .problem import Problem
-from .smoothing import CornerIndex, dedupe, refine_many, simplify_many
+from .roadmap import MODES, build_stop, corner_field, corner_graph
+from .smoothing import CornerIndex, dedupe, drop_redundant, refine_many, simplify_many
 from .termination import StopReason
+from .visgraph import VisGraph
 
 __all__ = ["VARIANTS", "Params", "solve"]
 
@@ -68,6 +83,12 @@ class Params:
         0.15, 0.0, 2.0, "enhanced variant: random paths may be up to this fraction longer than the grid optimum"
     )
     refine: bool = bounded(True, doc="enhanced variant: finish with the taut/shortcut pass toward the any-angle optimum")
+    roadmap: str = bounded(
+        "auto",
+        choices=MODES,
+        doc="enhanced variant: via nodes and fields on the cell centres ('cells'), on the prepared visibility graph's "
+        "corners ('corners'), or on the corners on large maps only ('auto')",
+    )
     finalists: int = bounded(
         12, 1, 200, "enhanced variant: best paths of the last generation that the final pass pulls taut (the shortest wins)"
     )
@@ -233,6 +254,8 @@ class _Fields:
     succ_s: list[int]
     succ_g: list[int]
     best: float
+    corners: bool = False
+    """True for the corners of the prepared visibility graph (:func:`_corner_fields`)."""
 
     @classmethod
     def make(cls, points: NDArray[np.float64], ds: NDArray[np.float64], dg: NDArray[np.float64], succ_s: NDArray[np.intp], succ_g: NDArray[np.intp]) -> _Fields | None:
@@ -265,6 +288,21 @@ def _cell_fields(geo: Geometry, start: Path, goal: Path) -> _Fields | None:
     ys, xs = np.mgrid[0:h, 0:w]
     points = np.column_stack([xs.ravel(), ys.ravel()]).astype(float)
     return _Fields.make(points, fs.dist.ravel(), fg.dist.ravel(), fs.successor, fg.successor)
+
+
+def _corner_fields(graph: VisGraph, start: Path, goal: Path, spread: float) -> _Fields | None:
+    """Exact any-angle fields over the corners of the prepared visibility graph (:mod:`planners.roadmap`).
+
+    Each is an A* toward the other endpoint cut off past ``1 + spread`` times the optimum,
+    so every via node the generator may draw (detour at most ``spread``) is kept.
+    """
+    factor = (1.0 + spread) * (1.0 + 1e-9)
+    fs, g_adj = corner_field(graph, start, targets=goal, factor=factor)
+    fg, _ = corner_field(graph, goal, targets=start, factor=factor, sources=g_adj)
+    fields = _Fields.make(fs.xy, fs.dist, fg.dist, fs.succ, fg.succ)
+    if fields is not None:
+        fields.corners = True
+    return fields
 
 
 def _rect_fields(geo: Geometry, start: Path, goal: Path) -> _Fields | None:
@@ -376,7 +414,14 @@ class _EnhancedGenerator:
         return out
 
     def polish(self, paths: list[Path], stop: Callable[[], bool] | None = None) -> list[Path]:
-        """Simplify (visibility Douglas–Peucker) and drop repeated shapes."""
+        """Simplify (visibility Douglas–Peucker) and drop repeated shapes.
+
+        Routes over the corner roadmap are already chains of visibility-graph edges, long
+        and bending at corners: only bends whose neighbours see each other are dropped
+        (one batched round), not the long chords of Douglas–Peucker.
+        """
+        if self.fields.corners:
+            return _distinct(drop_redundant(self.geo, paths, rounds=1))
         return _distinct(simplify_many(self.geo, paths, stop=stop))
 
     def smooth(self, kids: list[Kid]) -> list[Path]:
@@ -538,7 +583,15 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
     geo = as_fast(problem.geometry)  # the same exact test, compiled: many small checks are cheap
     start, goal = np.array(problem.start), np.array(problem.goal)
 
-    fields = _cell_fields(geo, start, goal)
+    fields = None
+    graph = corner_graph(geo.geo, params.roadmap, build_stop(ctx))
+    if graph is not None:  # enhanced: the prepared visibility graph's corners as the roadmap
+        if geo.segments_free(start[None], goal[None])[0]:
+            ctx.end_iteration(_length(np.array([start, goal])), 1)
+            return SolverOutput(np.array([start, goal]))  # no corner between them: the straight line
+        fields = _corner_fields(graph, start, goal, params.spread)
+    if fields is None:
+        fields = _cell_fields(geo, start, goal)
     if fields is None:  # no cell-centre route (a gap too narrow for centres, or closed)
         fields = _rect_fields(geo, start, goal)
     if fields is None:
@@ -595,7 +648,9 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
         ctx.end_iteration(float(lengths.min()), len(pop))
 
     order = np.argsort(lengths, kind="stable")
-    if stop in (StopReason.DEADLINE, StopReason.CANCELLED) or not params.refine:
+    if stop in (StopReason.DEADLINE, StopReason.CANCELLED) or not params.refine or fields.corners:
+        # On the corner roadmap the elite is the graph's shortest route, which is the
+        # any-angle optimum (see the module docstring): no refinement can shorten it.
         return SolverOutput(pop[int(order[0])], stopped=stop)
     # Final pass: the best few of the last generation pulled taut (a longer path may lie
     # in a shorter homotopy class), then the shortest of them; a deadline meanwhile

@@ -11,7 +11,9 @@ same pass as one numba function per path:
   go through windows of 24 vertices, as before;
 * **taut** — each bend ``a -> v -> b`` replaced by the convex chain around the obstacle
   corners inside the triangle ``(a, v, b)`` (every other bend per step, so a bend's
-  neighbours stay fixed; only bends next to a change are looked at again);
+  neighbours stay fixed; only bends next to a change are looked at again); a bend that
+  already wraps a convex corner's covered quadrant is left alone without looking up the
+  corners in its triangle (its chain is the corner itself);
 * **snap** — a bend next to (not on) a convex corner moved onto it;
 
 every replacement checked with the exact segment test of :mod:`planners.kernels` (the
@@ -120,7 +122,7 @@ def _cross(ox: float, oy: float, px: float, py: float, qx: float, qy: float) -> 
 @nb.njit(cache=True, nogil=True)
 def _in_box(xlo: float, xhi: float, ylo: float, yhi: float, c: Any, tol: float) -> Any:
     """Corner indices in the closed box (:meth:`planners.smoothing.CornerIndex.in_box`)."""
-    pts, dirs, starts, nbx, nby, x0, y0, bucket, probe = c
+    pts, starts, nbx, nby, x0, y0, bucket = c[0], c[2], c[3], c[4], c[5], c[6], c[7]
     bx0 = min(max(math.floor((xlo - tol - x0) / bucket), 0), nbx - 1)
     bx1 = min(max(math.floor((xhi + tol - x0) / bucket), 0), nbx - 1)
     by0 = min(max(math.floor((ylo - tol - y0) / bucket), 0), nby - 1)
@@ -250,6 +252,30 @@ def _hull_chain(ax: float, ay: float, bx_: float, by_: float, vx: float, vy: flo
 
 
 @nb.njit(cache=True, nogil=True)
+def _taut_at_corner(ax: float, ay: float, vx: float, vy: float, bx_: float, by_: float, c: Any, tol: float) -> bool:
+    """Whether ``v`` is a convex corner and the bend ``a -> v -> b`` wraps its covered quadrant (is locally shortest).
+
+    Then the hull chain of the bend's triangle is ``v`` itself, so the bend can be skipped
+    without the (large, for long edges) corner query. The quadrant must lie in the shorter
+    arc between the directions to ``a`` and to ``b`` (boundaries included).
+    """
+    near = _in_box(vx, vx, vy, vy, c, tol)
+    if near.shape[0] == 0:
+        return False
+    k = near[0]
+    sx, sy = c[1][k, 0], c[1][k, 1]
+    d1x, d1y, d2x, d2y = ax - vx, ay - vy, bx_ - vx, by_ - vy
+    turn = d1x * d2y - d1y * d2x
+    if abs(turn) <= 1e-12 * (1.0 + abs(d1x) + abs(d1y)) * (1.0 + abs(d2x) + abs(d2y)):
+        return False
+    sgn = 1.0 if turn > 0 else -1.0
+    for rx, ry in ((sx, 0.0), (0.0, sy)):
+        if sgn * (d1x * ry - d1y * rx) < -1e-12 or sgn * (rx * d2y - ry * d2x) < -1e-12:
+            return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True)
 def _taut(p: Any, g: Any, c: Any, rounds: int) -> Any:
     """:func:`planners.smoothing.taut_many` for one path."""
     tol = g[5]
@@ -273,6 +299,8 @@ def _taut(p: Any, g: Any, c: Any, rounds: int) -> Any:
                 continue
             dirty[i] = False
             ax, ay, vx, vy, bx_, by_ = p[i - 1, 0], p[i - 1, 1], p[i, 0], p[i, 1], p[i + 1, 0], p[i + 1, 1]
+            if _taut_at_corner(ax, ay, vx, vy, bx_, by_, c, tol):
+                continue
             chain = _hull_chain(ax, ay, bx_, by_, vx, vy, _material(ax, ay, vx, vy, bx_, by_, c, tol))
             if chain.shape[0] == 1 and abs(chain[0, 0] - vx) <= tol and abs(chain[0, 1] - vy) <= tol:
                 continue

@@ -16,9 +16,10 @@ So for a free point ``x`` the minimum of ``|x - c| + dist[c]`` over the corners 
 that ``x`` sees is its exact geodesic distance (or ``|x - p|`` when it sees the point).
 ``succ[c]`` is the next corner toward the point (``c`` itself at a source).
 
-The Dijkstra stops once the popped distance exceeds ``factor`` times the distance of the
-other endpoint (``targets``): corners farther out are left at ``inf``; no guide or via
-node ever needs them.
+With the other endpoint given (``targets``) the search is an A* toward it, and it stops
+once ``dist[c] + |c - target|`` exceeds ``factor`` times the target's distance: corners
+outside that ellipse are left at ``inf`` (their distances are exact where finite: the
+heuristic is consistent); no guide or via node needs them.
 
 :func:`corner_graph` decides whether a query uses the graph: see its docstring.
 """
@@ -140,13 +141,15 @@ def corner_field(
     targets: NDArray[np.float64] | None = None,
     factor: float = math.inf,
     sources: NDArray[np.int64] | None = None,
+    target_sources: NDArray[np.int64] | None = None,
 ) -> tuple[CornerField, NDArray[np.int64] | None]:
-    """Dijkstra from ``point`` over ``graph``, stopped past ``factor`` x the distance of ``targets``.
+    """A* from ``point`` toward ``targets`` over ``graph``, stopped past ``factor`` x the target's distance.
 
     ``targets`` is another free point (the other endpoint): its tangent corners are found
-    and returned too, and once they are all settled the search goes on only to
-    ``factor`` times the target's distance. ``sources``: ``point``'s own tangent corners
-    if the caller has them already.
+    and returned too, and once they are all settled the search goes on only while
+    ``dist[c] + |c - targets|`` is within ``factor`` times the target's distance (an
+    ellipse around the route; corners outside it keep ``inf``). ``sources`` /
+    ``target_sources``: the two points' tangent corners if the caller has them already.
     """
     a = graph.arrays
     p = np.asarray(point, dtype=np.float64).reshape(2)
@@ -155,7 +158,7 @@ def corner_field(
     t_adj = None
     if targets is not None:
         t = np.asarray(targets, dtype=np.float64).reshape(2)
-        t_adj = graph.endpoint_corners(t)
+        t_adj = graph.endpoint_corners(t) if target_sources is None else target_sources
         t_off = np.hypot(a.cx[t_adj] - t[0], a.cy[t_adj] - t[1])
     else:
         t_adj = None
@@ -163,17 +166,22 @@ def corner_field(
     dist, succ = _dijkstra(
         graph.off, graph.nbr, a.cx, a.cy, np.asarray(src, dtype=np.int64), src_d,
         np.zeros(0, dtype=np.int64) if t_adj is None else np.asarray(t_adj, dtype=np.int64), t_off, float(factor),
+        np.nan if targets is None else float(t[0]), np.nan if targets is None else float(t[1]),
     )
     return CornerField(graph, p, dist, succ), t_adj
 
 
 @nb.njit(cache=True, nogil=True)
-def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor):  # type: ignore[no-untyped-def]
-    """Multi-source Dijkstra over the CSR graph (edge length = corner distance), lazy binary heap.
+def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor, hx, hy):  # type: ignore[no-untyped-def]
+    """Multi-source A* over the CSR graph (edge length = corner distance), lazy binary heap.
 
-    Returns (dist, succ). Stops when the popped key exceeds ``factor * min(dist[t] + tgt_off)``
-    once every target is settled (no targets: runs to the end).
+    The key is ``dist + |v - (hx, hy)|`` (consistent, so settled distances are exact;
+    ``hx = nan``: plain Dijkstra). Returns (dist, succ). Stops when the popped key exceeds
+    ``factor * min(dist[t] + tgt_off)`` once every target is settled (no targets: runs to
+    the end): what is left is the corners ``c`` with ``dist[c] + |c - h|`` within the bound,
+    an ellipse around the route when ``h`` is the target point.
     """
+    use_h = not np.isnan(hx)
     n = cx.shape[0]
     dist = np.full(n, np.inf)
     succ = np.arange(n)
@@ -186,7 +194,7 @@ def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor):  # type: igno
         u = src[s]
         if src_d[s] < dist[u]:
             dist[u] = src_d[s]
-            size = _push(hk, hv, size, src_d[s], u)
+            size = _push(hk, hv, size, src_d[s] + (math.hypot(cx[u] - hx, cy[u] - hy) if use_h else 0.0), u)
     tmark = np.zeros(n, dtype=np.uint8)
     left = 0
     for k in range(tgt.shape[0]):
@@ -197,11 +205,12 @@ def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor):  # type: igno
     if tgt.shape[0] == 0:
         left = -1
     while size > 0:
-        d, u, size = _pop(hk, hv, size)
+        key, u, size = _pop(hk, hv, size)
         if done[u]:
             continue
-        if d > bound:
+        if key > bound:
             break
+        d = dist[u]
         done[u] = 1
         if left > 0 and tmark[u]:
             left -= 1
@@ -219,7 +228,7 @@ def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor):  # type: igno
             if nd < dist[v]:
                 dist[v] = nd
                 succ[v] = u
-                size = _push(hk, hv, size, nd, v)
+                size = _push(hk, hv, size, nd + (math.hypot(cx[v] - hx, cy[v] - hy) if use_h else 0.0), v)
     # corners cut off past the bound keep inf (and themselves as successor)
     for u in range(n):
         if not done[u]:
