@@ -22,9 +22,8 @@ cut off where no via node within ``spread`` can lie, and a via-node route is a c
 graph edges. That roadmap's shortest route is the any-angle optimum itself (the graph
 holds every edge a shortest path can use), so the initial population's elite is already
 optimal and the final refinement pass is skipped; the generation algorithm, elitism and
-crossover run as before on the other via-node routes (their simplification is one
-round of dropping bends whose neighbours see each other: the routes are long and
-already bend at corners). Without a prepared graph (small maps, a graph over the cache
+crossover run as before on the other via-node routes (which are not simplified: they
+are chains of graph edges already). Without a prepared graph (small maps, a graph over the cache
 bound, or a build stopped by the deadline) the cell-centre fields are used as before.
 
 Both variants run the exact feasibility test compiled (:func:`planners.fields.as_fast`,
@@ -49,7 +48,7 @@ from .geometry import TOL, Geometry
 from .params import bounded
 from .problem import Problem
 from .roadmap import MODES, build_stop, corner_field, corner_graph
-from .smoothing import CornerIndex, dedupe, drop_redundant, refine_many, simplify_many
+from .smoothing import CornerIndex, dedupe, refine_many, simplify_many
 from .termination import StopReason
 from .visgraph import VisGraph
 
@@ -298,7 +297,7 @@ def _corner_fields(graph: VisGraph, start: Path, goal: Path, spread: float) -> _
     """
     factor = (1.0 + spread) * (1.0 + 1e-9)
     fs, g_adj = corner_field(graph, start, targets=goal, factor=factor)
-    fg, _ = corner_field(graph, goal, targets=start, factor=factor, sources=g_adj)
+    fg, _ = corner_field(graph, goal, targets=start, factor=factor, sources=g_adj, target_sources=fs.sources)
     fields = _Fields.make(fs.xy, fs.dist, fg.dist, fs.succ, fg.succ)
     if fields is not None:
         fields.corners = True
@@ -416,12 +415,12 @@ class _EnhancedGenerator:
     def polish(self, paths: list[Path], stop: Callable[[], bool] | None = None) -> list[Path]:
         """Simplify (visibility Douglas–Peucker) and drop repeated shapes.
 
-        Routes over the corner roadmap are already chains of visibility-graph edges, long
-        and bending at corners: only bends whose neighbours see each other are dropped
-        (one batched round), not the long chords of Douglas–Peucker.
+        Routes over the corner roadmap are already chains of visibility-graph edges that
+        bend at corners: they are kept as they are (the long chords of Douglas–Peucker
+        would cost more than the whole search).
         """
         if self.fields.corners:
-            return _distinct(drop_redundant(self.geo, paths, rounds=1))
+            return _distinct(paths)
         return _distinct(simplify_many(self.geo, paths, stop=stop))
 
     def smooth(self, kids: list[Kid]) -> list[Path]:

@@ -110,7 +110,7 @@ DETOUR_SLACK = 0.02
 """Enhanced: a new gbest may lengthen the estimated route by this fraction of its step."""
 REGROUP_EVERY = 5
 """Enhanced: stalled iterations after which the swarm regroups on gbest."""
-CORNER_REACH = 1.25
+CORNER_REACH = 1.1
 """Enhanced, corner roadmap: the goal's Dijkstra stops at this multiple of the start's distance."""
 MIN_STEP = 1e-6
 """A new gbest must lie farther than this (max norm) from the old one: creeping into a corner is no progress,

@@ -114,6 +114,8 @@ class CornerField:
     """(n,) route length from each corner to the point (inf: not reached or cut off)."""
     succ: NDArray[np.int64]
     """(n,) next corner toward the point (itself at a corner that is linked to the point)."""
+    sources: NDArray[np.int64]
+    """The corners linked to the point (tangent there and seen from it)."""
 
     @property
     def xy(self) -> NDArray[np.float64]:
@@ -168,7 +170,7 @@ def corner_field(
         np.zeros(0, dtype=np.int64) if t_adj is None else np.asarray(t_adj, dtype=np.int64), t_off, float(factor),
         np.nan if targets is None else float(t[0]), np.nan if targets is None else float(t[1]),
     )
-    return CornerField(graph, p, dist, succ), t_adj
+    return CornerField(graph, p, dist, succ, np.asarray(src, dtype=np.int64)), t_adj
 
 
 @nb.njit(cache=True, nogil=True)
