@@ -112,6 +112,10 @@ REGROUP_EVERY = 5
 """Enhanced: stalled iterations after which the swarm regroups on gbest."""
 CORNER_REACH = 1.1
 """Enhanced, corner roadmap: the goal's Dijkstra stops at this multiple of the start's distance."""
+CORNER_LOOKAHEAD = 4
+"""Enhanced, corner roadmap: farthest carrot in corners down the roadmap (corners farther down are rarely seen)."""
+CORNER_WINDOW = 8
+"""Enhanced, corner roadmap: the final pass's shortcuts jump over at most this many vertices."""
 MIN_STEP = 1e-6
 """A new gbest must lie farther than this (max norm) from the old one: creeping into a corner is no progress,
 and it keeps path points clear of the geometry's tolerance."""
@@ -237,7 +241,7 @@ def _guide(
     graph = corner_graph(geo.geo, roadmap, stop)
     if graph is not None:
         field, s_adj = corner_field(graph, goal, targets=start, factor=CORNER_REACH)
-        guide = _Guide(geo, goal, lookahead=lookahead, corners=field)
+        guide = _Guide(geo, goal, lookahead=min(lookahead, CORNER_LOOKAHEAD), corners=field)
         # the start's node: the best of its tangent corners whose carrot point it sees
         best = np.inf
         for c in s_adj[np.argsort(field.dist[s_adj] + np.hypot(*(field.xy[s_adj] - start).T))][:8].tolist():
@@ -605,7 +609,7 @@ def _solve(problem: Problem, params: Params, ctx: SearchContext) -> tuple[Solver
             stall = 0
             if seen:
                 path.append(goal)
-                return _finish(geo, np.array(path), params, ctx, enhanced, message), corners
+                return _finish(geo, np.array(path), params, ctx, enhanced, message, corners), corners
             if guide.geodesic:
                 # Re-estimate gbest as the next candidates will be estimated (its own node's
                 # points shared), so the no-detour test compares like with like.
@@ -630,7 +634,8 @@ def _solve(problem: Problem, params: Params, ctx: SearchContext) -> tuple[Solver
 
 
 def _finish(
-    geo: FastGeometry, path: NDArray[np.float64], params: Params, ctx: SearchContext, enhanced: bool, message: str | None
+    geo: FastGeometry, path: NDArray[np.float64], params: Params, ctx: SearchContext, enhanced: bool, message: str | None,
+    corners: bool = False,
 ) -> SolverOutput:
     """Close the iteration that reached the target; the enhanced variant refines the path."""
     if len(path) > 2 and np.abs(path[-1] - path[-2]).max() <= MIN_STEP and geo.segments_free(path[-3:-2], path[-1:])[0]:
@@ -642,7 +647,9 @@ def _finish(
         reason = ctx.stop_reason()
         if reason in (StopReason.DEADLINE, StopReason.CANCELLED):
             return SolverOutput(path, stopped=reason, message=message)
-        refined = refine(geo, path)  # type: ignore[arg-type]  # FastGeometry answers exactly like Geometry
+        # FastGeometry answers exactly like Geometry. A corner-guided path already follows
+        # the optimum's corners: taut first, then short jumps only (long chords cost much there).
+        refined = refine(geo, path, taut_first=corners, window=CORNER_WINDOW if corners else 0)  # type: ignore[arg-type]
         # keep the gbest path unless the refined one is a no longer, feasible path between the same ends
         if (
             len(refined) >= 2

@@ -102,10 +102,19 @@ def _best_subsequence(p: Any, window: int, g: Any) -> Any:
 
 
 @nb.njit(cache=True, nogil=True)
-def _shortcut(p: Any, g: Any) -> Any:
-    """:func:`planners.smoothing.shortcut`: all pairs for short paths, windows of 24 first for long ones."""
+def _shortcut(p: Any, g: Any, window: int = 0) -> Any:
+    """:func:`planners.smoothing.shortcut`: all pairs for short paths, windows of 24 first for long ones.
+
+    ``window > 0``: jumps over at most that many vertices only, repeated while it shrinks the path.
+    """
     if p.shape[0] <= 2:
         return p
+    if window > 0:
+        while True:
+            q = _best_subsequence(p, window, g)
+            if q.shape[0] == p.shape[0]:
+                return q
+            p = q
     while p.shape[0] * (p.shape[0] - 1) // 2 > _MAX_PAIRS:
         q = _best_subsequence(p, _WINDOW, g)
         if q.shape[0] == p.shape[0]:
@@ -395,18 +404,22 @@ def _snap(p: Any, g: Any, c: Any, radius: float) -> Any:
 
 
 @nb.njit(cache=True, nogil=True)
-def refine_path(path: Any, g: Any, c: Any) -> Any:
+def refine_path(path: Any, g: Any, c: Any, taut_first: bool = False, window: int = 0) -> Any:
     """Shortcut, then (taut, shortcut) until no gain (at most 4 times), then snap; the input if that is longer.
 
     ``g = (xs, ys, bx, by, covered, tol)`` are the exact segment test's arrays;
-    ``c`` is :attr:`planners.smoothing.CornerIndex.arrays`.
+    ``c`` is :attr:`planners.smoothing.CornerIndex.arrays`. ``taut_first`` pulls the path
+    taut before the first shortcut, and ``window > 0`` bounds the shortcuts' jumps: for a
+    long path that already follows the right corners (guided by exact distances), where
+    long chords cost much and almost never help.
     """
     tol = g[5]
     orig = _dedupe(np.ascontiguousarray(path), tol)
-    cur = _shortcut(orig, g)
+    cur = _taut(orig, g, c, 50) if taut_first else orig
+    cur = _shortcut(cur, g, window)
     for _ in range(4):
         before = _length(cur)
-        cur = _shortcut(_taut(cur, g, c, 50), g)
+        cur = _shortcut(_taut(cur, g, c, 50), g, window)
         if before - _length(cur) <= 1e-9:
             break
     cur = _snap(cur, g, c, 1e-3)

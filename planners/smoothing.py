@@ -541,14 +541,14 @@ def _chain_length(a: NDArray[np.float64], chain: NDArray[np.float64], b: NDArray
     return float(np.hypot(*np.diff(pts, axis=0).T).sum())
 
 
-def refine(geo: Geometry, path: NDArray[np.float64]) -> NDArray[np.float64]:
+def refine(geo: Geometry, path: NDArray[np.float64], *, taut_first: bool = False, window: int = 0) -> NDArray[np.float64]:
     """Shortcut, pull taut around corners, shortcut again: the final pass of the enhanced variants.
 
     Never longer than ``path`` and feasible whenever ``path`` is (every step is checked
     by the geometry); the result bends only at convex obstacle corners unless a bend
     could not be resolved exactly.
     """
-    return refine_many(geo, [path])[0]
+    return refine_many(geo, [path], taut_first=taut_first, window=window)[0]
 
 
 def refine_many(
@@ -556,10 +556,14 @@ def refine_many(
     paths: list[NDArray[np.float64]],
     corners: CornerIndex | None = None,
     stop: Callable[[], bool] | None = None,
+    *,
+    taut_first: bool = False,
+    window: int = 0,
 ) -> list[NDArray[np.float64]]:
     """:func:`refine` for many paths, each one compiled call (:mod:`planners.refine_kernels`).
 
     ``stop`` is polled between paths; paths not reached are returned as they came.
+    ``taut_first`` / ``window``: see :func:`planners.refine_kernels.refine_path`.
     """
     corners = corners if corners is not None else CornerIndex(geo)
     bx, by = geo.bands
@@ -571,7 +575,7 @@ def refine_many(
         if len(out) and stop is not None and stop():
             out.append(dedupe(pts))
             continue
-        out.append(refine_path(pts, g, c) if len(pts) > 2 else dedupe(pts))
+        out.append(refine_path(pts, g, c, taut_first, int(window)) if len(pts) > 2 else dedupe(pts))
     return out
 
 
