@@ -30,6 +30,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.recovery", "Recovery after faults (issue 9)"),
     Provider("bench.rosmaps", "ROS maps and 4096² maps through the service (issue 8)"),
     Provider("bench.auth", "API keys and fair shares (issue 10)"),
+    Provider("bench.metaheuristics", "Enhanced MPSO* / MGA* against prepared exact (issue 11)"),
 )
 
 

@@ -1,0 +1,113 @@
+"""Section: enhanced MPSO* and MGA* against prepared ``exact`` (issue 11, item 2).
+
+Before/after in one process: *before* is the whole-map cell distance field per query
+(``roadmap="cells"``) with the batched NumPy refine pass (``smoothing.refine_many_numpy``);
+*after* is the default (``roadmap="auto"``: the prepared visibility graph's corners on
+maps of at least ``roadmap.LARGE_CELLS`` cells, the compiled refine pass everywhere).
+Per query: ``exact`` warm (graph prepared; median of 3), then each planner's median over
+seeds; the table gives time ÷ exact and length ÷ exact's optimum (medians over queries).
+Maps: the preset ``paper-env1`` (small-map case: MPSO*'s per-plan time) and the seeded
+1024² stand-ins of :mod:`bench.bigmaps` (MovingAI's own 1024² maps are not shared here).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from planners import Problem, Termination, mga, mpso, plan, smoothing, visgraph
+from planners.presets import get_preset
+
+from .bigmaps import game_map, street_map
+from .exact import _queries
+from .record import Config, Recorder, SectionSpec
+from .stats import fmt_s, fmt_x, median
+
+__all__ = ["SECTIONS", "compare", "run_meta"]
+
+
+@contextmanager
+def _before() -> Iterator[None]:
+    """The pre-issue refine pass (batched NumPy) in MPSO* and MGA*, for the *before* runs."""
+    old_refine, old_many = mpso.refine, mga.refine_many
+    mpso.refine = lambda geo, path, **_: smoothing.refine_many_numpy(geo, [path])[0]
+    mga.refine_many = lambda geo, paths, corners=None, stop=None, **_: smoothing.refine_many_numpy(geo, paths, corners, stop)
+    try:
+        yield
+    finally:
+        mpso.refine, mga.refine_many = old_refine, old_many
+
+
+def _time(fn: Callable[[], Any]) -> tuple[float, Any]:
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+def compare(p0: Problem, queries: list[tuple[Any, Any]], seeds: int) -> dict[str, dict[str, list[float]]]:
+    """Per (planner, mode): time ÷ exact warm and length ÷ optimum for each query (seed medians)."""
+    out: dict[str, dict[str, list[float]]] = {}
+    for a, b in queries:
+        p = p0.with_endpoints(a, b)
+        ref = plan(p, "exact")
+        t_ex = median([_time(lambda: plan(p, "exact"))[0] for _ in range(3)])
+        out.setdefault("exact", {"t": [], "len": []})["t"].append(t_ex)
+        for alg in ("mpso", "mga"):
+            for mode in ("before", "after"):
+                params = {"roadmap": "cells"} if mode == "before" else None
+                ts, ls = [], []
+                for seed in range(seeds):
+                    if mode == "before":
+                        with _before():
+                            t, r = _time(lambda: plan(p, alg, seed=seed, params=params, termination=Termination(timeout_s=120)))
+                    else:
+                        t, r = _time(lambda: plan(p, alg, seed=seed, termination=Termination(timeout_s=120)))
+                    if r.path is None or not p.geometry.path_free(np.asarray(r.path)):
+                        ls.append(float("inf"))
+                    else:
+                        ls.append(r.length / ref.length)
+                    ts.append(t / t_ex)
+                d = out.setdefault(f"{alg} {mode}", {"t": [], "len": []})
+                d["t"].append(median(ts))
+                d["len"].append(median(ls))
+    return out
+
+
+def _rows(rec_table: Any, name: str, res: dict[str, dict[str, list[float]]]) -> None:
+    t_ex = median(res["exact"]["t"])
+    for key in ("mpso before", "mpso after", "mga before", "mga after"):
+        d = res[key]
+        rec_table.add(name, key, fmt_s(t_ex), fmt_s(median(d["t"]) * t_ex), fmt_x(median(d["t"])), fmt_x(median(d["len"]), 4), fmt_x(max(d["len"]), 4))
+
+
+def run_meta(cfg: Config, rec: Recorder) -> None:
+    rec.text(
+        "Before = cell distance field per query + NumPy refine; after = the default (visibility-graph corners on "
+        "large maps, compiled refine). Targets (issue 11): on 1024², MPSO* ≤ 2× and MGA* ≤ 5× exact's warm time, "
+        "median length ≤ 1.01× the optimum. Time ratios are per query, within one process."
+    )
+    t = rec.table(
+        "enhanced MPSO* / MGA* vs exact (warm), before and after",
+        ["Map", "Planner", "exact warm", "planner (≈)", "time / exact (median)", "len / optimum (median)", "len / optimum (max)"],
+    )
+    env1 = get_preset("paper-env1")
+    for alg in ("mpso", "mga", "exact"):
+        plan(env1, alg, seed=0)
+    _rows(t, "paper-env1", compare(env1, [(env1.start, env1.goal)], 5 if cfg.quick else 20))
+    maps = [("street-1024 (seed 0)", street_map(1024, 0)), ("game-1024 (seed 0)", game_map(1024, 0))]
+    for name, grid in maps[: 1 if cfg.quick else 2]:
+        if rec.budget.expired():
+            break
+        qs = _queries(grid, 2 if cfg.quick else 4, 11)
+        p0 = Problem.create(grid, *qs[0])
+        t0 = time.perf_counter()
+        visgraph.prepared(p0.geometry)
+        t.note(f"{name}: visibility graph prepared in {fmt_s(time.perf_counter() - t0)} (not in the ratios)")
+        _rows(t, name, compare(p0, qs, 1 if cfg.quick else 2))
+
+
+SECTIONS = [SectionSpec("meta", "8. Enhanced MPSO* / MGA* against prepared exact (issue 11)", run_meta, (300, 120), ())]

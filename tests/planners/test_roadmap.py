@@ -1,0 +1,124 @@
+"""Guidance on the prepared visibility graph (planners.roadmap) and the compiled refine pass.
+
+Answer keys: the any-angle optimum of ``exact``'s lazy search (``prepare=False``: it sweeps
+per query and never reads the prepared graph; ``reference.py``'s all-pairs optimum on the
+tiny map), the MovingAI ``.scen`` 8-connected optima (an any-angle path is never longer),
+the independent dense feasibility checker, and the batched NumPy refine pass for the
+compiled one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planners import Problem, plan, visgraph
+from planners.exact import shortest_path
+from planners.geometry import path_length
+from planners.roadmap import corner_field, offset_points
+from planners.smoothing import refine_many, refine_many_numpy
+from planners.visibility import GridArrays
+from tests.planners.conftest import SMALL_SCENS
+from tests.planners.reference import reference_path_feasible, reference_shortest_length
+
+SCEN_TOL = 1e-3  # the .scen files print 6 significant digits
+LINES = 8
+
+
+def _lines(lines, k: int = LINES):  # type: ignore[no-untyped-def]
+    """``k`` lines spread over the file (long ones included: the files are sorted by bucket)."""
+    idx = np.linspace(0, len(lines) - 1, k).round().astype(int)
+    return [lines[i] for i in idx]
+
+
+def test_corner_field_gives_exact_geodesic_distances(movingai):
+    grid, base, lines = movingai("random-32-32-20-random-1.scen")
+    geo = base.geometry
+    graph = visgraph.prepared(geo)
+    rng = np.random.default_rng(3)
+    free = np.argwhere(~grid)
+    for line in _lines(lines, 4):
+        goal = np.array(line.goal, dtype=float)
+        field, _ = corner_field(graph, goal)
+        for y, x in free[rng.choice(len(free), 6, replace=False)]:
+            p = np.array([x, y], dtype=float)
+            want = path_length(shortest_path(geo, p, goal, prepare=False).path)
+            if geo.segments_free(p[None], goal[None])[0]:
+                got = float(np.hypot(*(p - goal)))
+            else:
+                got, _ = field.at(graph.endpoint_corners(p), p)
+            assert got == pytest.approx(want, rel=1e-9, abs=1e-9)
+
+
+def test_offset_points_are_free_and_next_to_their_corners(movingai):
+    for scen in SMALL_SCENS:
+        _, base, _ = movingai(scen)
+        geo = base.geometry
+        a = GridArrays(geo)
+        pts = offset_points(a)
+        assert geo.points_free(pts).all()
+        d = np.abs(pts - np.column_stack([a.cx, a.cy]))
+        assert (d > 0).all() and (d <= 0.5 + 1e-12).all()
+        assert geo.segments_free(pts, np.column_stack([a.cx, a.cy])).all()
+
+
+@pytest.mark.parametrize("algorithm", ["mpso", "mga"])
+@pytest.mark.parametrize("scen", SMALL_SCENS)
+def test_corner_guided_variants_are_feasible_and_near_optimal(algorithm, scen, movingai):
+    grid, base, lines = movingai(scen)
+    ratios = []
+    for line in _lines(lines):
+        p = base.with_endpoints(line.start, line.goal)
+        r = plan(p, algorithm, seed=5, params={"roadmap": "corners"})
+        assert r.path is not None, r.message
+        path = np.asarray(r.path)
+        assert reference_path_feasible(grid, path)
+        assert tuple(path[0]) == tuple(map(float, line.start)) and tuple(path[-1]) == tuple(map(float, line.goal))
+        assert r.length <= line.optimal_length + SCEN_TOL  # any-angle is never longer than the octile optimum
+        opt = path_length(shortest_path(p.geometry, np.array(line.start, float), np.array(line.goal, float), prepare=False).path)
+        assert r.length >= opt - 1e-9
+        ratios.append(r.length / opt)
+    assert float(np.median(ratios)) <= 1.01
+
+
+def test_auto_uses_the_corners_on_a_large_map_and_stays_near_optimal(movingai):
+    grid, base, lines = movingai("8room_000.map.scen")
+    assert grid.size >= 256 * 256  # "auto" picks the visibility graph here
+    for line in _lines(lines, 3):
+        p = base.with_endpoints(line.start, line.goal)
+        ex = plan(p, "exact")
+        for algorithm in ("mpso", "mga"):
+            r = plan(p, algorithm, seed=2)
+            assert r.path is not None, r.message
+            assert reference_path_feasible(grid, np.asarray(r.path))
+            assert r.length <= line.optimal_length + SCEN_TOL
+            assert r.length <= ex.length * 1.01 + 1e-9
+
+
+def test_compiled_refine_is_feasible_and_no_longer_than_the_numpy_pass(movingai):
+    for scen in SMALL_SCENS:
+        grid, base, lines = movingai(scen)
+        geo = base.geometry
+        paths = []
+        for line in _lines(lines, 6):
+            r = plan(base.with_endpoints(line.start, line.goal), "astar")  # grid paths: many bends to pull taut
+            paths.append(np.asarray(r.path))
+        fast = refine_many(geo, paths)
+        slow = refine_many_numpy(geo, paths)
+        for src, a, b in zip(paths, fast, slow):
+            assert reference_path_feasible(grid, a)
+            assert np.array_equal(a[0], src[0]) and np.array_equal(a[-1], src[-1])
+            assert path_length(a) <= path_length(src) + 1e-9
+            assert path_length(a) <= path_length(b) + 1e-9
+
+
+def test_corner_mode_on_a_tiny_map_matches_the_optimum():
+    # a wall with a gap: the route must pass the gap's corners
+    grid = np.zeros((9, 12), dtype=bool)
+    grid[1:9, 5] = True
+    p = Problem.create(grid, (1, 7), (10, 7))
+    want = reference_shortest_length(grid, (1, 7), (10, 7))
+    for algorithm in ("mpso", "mga"):
+        r = plan(p, algorithm, seed=0, params={"roadmap": "corners"})
+        assert reference_path_feasible(grid, np.asarray(r.path))
+        assert r.length == pytest.approx(want, rel=1e-9)
