@@ -42,9 +42,9 @@ def _before() -> Iterator[None]:
         mpso.refine, mga.refine_many = old_refine, old_many
 
 
-def _time(fn: Callable[[], Any]) -> tuple[float, Any]:
+def _time(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> tuple[float, Any]:
     t0 = time.perf_counter()
-    out = fn()
+    out = fn(*args, **kwargs)
     return time.perf_counter() - t0, out
 
 
@@ -54,7 +54,7 @@ def compare(p0: Problem, queries: list[tuple[Any, Any]], seeds: int) -> dict[str
     for a, b in queries:
         p = p0.with_endpoints(a, b)
         ref = plan(p, "exact")
-        t_ex = median([_time(lambda: plan(p, "exact"))[0] for _ in range(3)])
+        t_ex = median([_time(plan, p, "exact")[0] for _ in range(3)])
         out.setdefault("exact", {"t": [], "len": []})["t"].append(t_ex)
         for alg in ("mpso", "mga"):
             for mode in ("before", "after"):
@@ -63,9 +63,9 @@ def compare(p0: Problem, queries: list[tuple[Any, Any]], seeds: int) -> dict[str
                 for seed in range(seeds):
                     if mode == "before":
                         with _before():
-                            t, r = _time(lambda: plan(p, alg, seed=seed, params=params, termination=Termination(timeout_s=120)))
+                            t, r = _time(plan, p, alg, seed=seed, params=params, termination=Termination(timeout_s=120))
                     else:
-                        t, r = _time(lambda: plan(p, alg, seed=seed, termination=Termination(timeout_s=120)))
+                        t, r = _time(plan, p, alg, seed=seed, termination=Termination(timeout_s=120))
                     if r.path is None or not p.geometry.path_free(np.asarray(r.path)):
                         ls.append(float("inf"))
                     else:

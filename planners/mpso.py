@@ -66,6 +66,23 @@ the gbest path, and fixes what stops the paper variant from being useful:
   (:func:`planners.fields.rect_graph`), whose connectivity is the free space's.
 * **Final refine pass** (:func:`planners.smoothing.refine`) pulls the gbest polyline
   taut toward the any-angle optimum.
+* **Corner roadmap** (``roadmap="auto"`` on maps of at least
+  :data:`planners.roadmap.LARGE_CELLS` cells, or ``roadmap="corners"``). The distance
+  field is not computed over the whole map's cells but over the corners of the map's
+  prepared visibility graph (:mod:`planners.roadmap`): an A* from the goal toward the
+  start, cut off at ``CORNER_REACH`` times the start's distance, whose distances are
+  exact any-angle ones. A particle's own node is its last carrot corner (gbest's is
+  gbest's), the lookahead counts corners (at most ``CORNER_LOOKAHEAD``), and the carrot
+  is a point just off the corner into its free opposite quadrant
+  (:data:`planners.roadmap.CARROT_OFFSET`): a swarm aimed at a corner itself piles up
+  on the obstacle boundary, where it sees only a half-plane. The distance of a carrot
+  point is that of a feasible route through the next carrot points (computed on
+  demand), so fitness and the no-detour test still measure real routes. A swarm that
+  stalls on the corner roadmap gets a second run on the cell field, and without a
+  prepared graph (small maps, a graph over the cache bound, a build the deadline cut
+  short) the cell field is used as before. The final pass then pulls taut first and
+  shortcuts over at most ``CORNER_WINDOW`` vertices (the path already follows the
+  optimum's corners; long chords on a large map cost more than they find).
 
 Both variants check ``ctx.stop_reason()`` every iteration. A swarm has a path only once
 a gbest sees the target, so a deadline before that ends the search without one; a
