@@ -107,6 +107,10 @@ def run_meta(cfg: Config, rec: Recorder) -> None:
         t0 = time.perf_counter()
         visgraph.prepared(p0.geometry)
         t.note(f"{name}: visibility graph prepared in {fmt_s(time.perf_counter() - t0)} (not in the ratios)")
+        for alg in ("mpso", "mga"):  # first calls on the map (kernel loading, caches) are not timed
+            plan(p0, alg, seed=0)
+            with _before():
+                plan(p0, alg, seed=0, params={"roadmap": "cells"})
         _rows(t, name, compare(p0, qs, 1 if cfg.quick else 2))
 
 
