@@ -41,8 +41,8 @@ def _maps(quick: bool) -> list[tuple[str, np.ndarray]]:
             from planners.movingai import load_map
 
             out.append(("8room_000 (512²)", np.asarray(load_map(MOVINGAI_DIR / "8room_000.map"), dtype=bool)))
-        except Exception:  # noqa: BLE001
-            pass
+        except Exception as exc:  # noqa: BLE001 - the map is optional
+            print(f"bench/exact: 8room_000 not loaded: {exc!r}")
     return out
 
 
@@ -100,7 +100,7 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
         s, g = qs[0]
         graph8 = grid_graph_8(grid)
         idx = s[1] * grid.shape[1] + s[0]
-        base = _timed(lambda: dijkstra(graph8, indices=idx))
+        base = _timed(lambda: dijkstra(graph8, indices=idx))  # noqa: B023 - called at once
         visgraph.clear_cache()
         t0 = time.perf_counter()
         p0 = Problem.create(grid, s, g)
@@ -128,14 +128,14 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
                 t_theta.add(name, d, "—", "—", "—", "—", f"no query: {exc}")
                 continue
             ra = plan(p, "astar", termination=Termination(timeout_s=120))
-            ta = _timed(lambda: plan(p, "astar", termination=Termination(timeout_s=120)), 2)
+            ta = _timed(lambda: plan(p, "astar", termination=Termination(timeout_s=120)), 2)  # noqa: B023
             rt = plan(p, "thetastar", termination=Termination(timeout_s=120))
-            tt = _timed(lambda: plan(p, "thetastar", termination=Termination(timeout_s=120)), 2)
+            tt = _timed(lambda: plan(p, "thetastar", termination=Termination(timeout_s=120)), 2)  # noqa: B023
             ratio = (rt.length / ra.length) if (rt.length and ra.length) else None
             t_theta.add(name, d, fmt_s(ta), fmt_s(tt), fmt_x(tt / ta), fmt_x(ratio, 4), rt.message or rt.status.value)
         if pyastar2d is not None:
             weights = np.where(grid, np.inf, 1.0).astype(np.float32)
             p = Problem.create(grid, s, g)
-            ta = _timed(lambda: plan(p, "astar"))
-            tp = _timed(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True))
+            ta = _timed(lambda: plan(p, "astar"))  # noqa: B023 - called at once
+            tp = _timed(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True))  # noqa: B023
             t_pya.add(name, fmt_s(ta), fmt_s(tp), fmt_x(ta / tp))

@@ -34,6 +34,7 @@ from .termination import Termination
 
 __all__ = [
     "ALGORITHMS",
+    "TOL",
     "Geometry",
     "GoalBlocked",
     "GoalOutOfBounds",
@@ -46,7 +47,6 @@ __all__ = [
     "StartBlocked",
     "StartOutOfBounds",
     "Status",
-    "TOL",
     "Termination",
     "UnknownAlgorithm",
     "get_algorithm",

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import secrets
 import time
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from .registry import get_algorithm
 from .result import Result, Status
 from .termination import StopReason, Termination
 
-__all__ = ["plan", "new_seed"]
+__all__ = ["new_seed", "plan"]
 
 SEED_MAX = 2**32 - 1
 

@@ -18,8 +18,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from . import formats
 from .api import plan
@@ -29,7 +30,7 @@ from .problem import Problem
 from .registry import ALGORITHMS
 from .termination import Termination
 
-__all__ = ["register", "main", "load_map", "load_problem"]
+__all__ = ["load_map", "load_problem", "main", "register"]
 
 
 def _point(text: str) -> list[float]:
@@ -154,7 +155,7 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
-def register(subparsers: "argparse._SubParsersAction[argparse.ArgumentParser]") -> argparse.ArgumentParser:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> argparse.ArgumentParser:
     """Add the ``plan`` sub-command to a parser (used by ``gridplan`` and ``python -m planners``)."""
     p = subparsers.add_parser("plan", help="plan one path and print it as JSON", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)

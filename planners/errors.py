@@ -9,14 +9,14 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = [
-    "PlanningError",
-    "InvalidMap",
-    "MapTooLarge",
-    "StartOutOfBounds",
-    "GoalOutOfBounds",
-    "StartBlocked",
     "GoalBlocked",
+    "GoalOutOfBounds",
+    "InvalidMap",
     "InvalidParameter",
+    "MapTooLarge",
+    "PlanningError",
+    "StartBlocked",
+    "StartOutOfBounds",
     "UnknownAlgorithm",
 ]
 

@@ -38,12 +38,12 @@ __all__ = [
     "MODES",
     "MapData",
     "grid_to_world",
-    "world_to_grid",
     "occupancy_to_grid",
     "parse_image",
     "parse_movingai",
     "parse_occupancy_grid",
     "parse_ros_map",
+    "world_to_grid",
 ]
 
 _FLOAT_MAX = sys.float_info.max

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 from typing import Any
 
 from .errors import InvalidParameter
 from .problem import Problem
 
-__all__ = ["PRESET_NAMES", "UnknownPreset", "Preset", "get_preset", "preset_info"]
+__all__ = ["PRESET_NAMES", "Preset", "UnknownPreset", "get_preset", "preset_info"]
 
 PRESET_NAMES: tuple[str, ...] = ("paper-env1", "paper-env2", "paper-env1-closed", "paper-env2-closed")
 
@@ -42,7 +42,7 @@ class Preset:
         return Problem.create(self.grid, self.start, self.goal, clearance, name=self.name)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load(name: str) -> Preset:
     raw = json.loads(resources.files("planners.data").joinpath(f"{name}.json").read_text())
     return Preset(

@@ -7,9 +7,10 @@ refused with a stable code instead of becoming a fruitless search (Nav2 style).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +26,7 @@ from .errors import (
 )
 from .geometry import Geometry
 
-__all__ = ["Problem", "parse_grid", "parse_point", "MAX_CELLS_DEFAULT"]
+__all__ = ["MAX_CELLS_DEFAULT", "Problem", "parse_grid", "parse_point"]
 
 MAX_CELLS_DEFAULT = 4096 * 4096
 """Library-wide ceiling on ``W × H``; the service sets its own, lower limit."""
@@ -120,7 +121,7 @@ class Problem:
         *,
         name: str | None = None,
         max_cells: int | None = MAX_CELLS_DEFAULT,
-    ) -> "Problem":
+    ) -> Problem:
         """Validate every input and return the problem, or raise a typed error."""
         arr = parse_grid(grid, max_cells=max_cells)
         s = parse_point(start, "start")
@@ -164,7 +165,7 @@ class Problem:
         """The exact feasibility model, built once per problem."""
         return Geometry(self.grid, self.clearance)
 
-    def with_endpoints(self, start: Sequence[float], goal: Sequence[float]) -> "Problem":
+    def with_endpoints(self, start: Sequence[float], goal: Sequence[float]) -> Problem:
         """Same map and clearance, other endpoints (re-validated, geometry shared)."""
         p = Problem(self.grid, parse_point(start, "start"), parse_point(goal, "goal"), self.clearance, self.name)
         object.__setattr__(p, "geometry", self.geometry)  # share the cached model

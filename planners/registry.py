@@ -7,9 +7,10 @@ default) and ``(None,)`` for the baselines, which have no variants.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any, Callable
+from typing import Any
 
 from .errors import UnknownAlgorithm
 

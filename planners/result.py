@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Status", "Result"]
+__all__ = ["Result", "Status"]
 
 
 class Status(str, Enum):

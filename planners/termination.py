@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from .errors import InvalidParameter
 
-__all__ = ["Termination", "StopReason"]
+__all__ = ["StopReason", "Termination"]
 
 
 class StopReason:
@@ -46,7 +46,7 @@ class Termination:
         if self.max_iterations is not None and self.max_iterations < 1:
             raise InvalidParameter(f"max_iterations must be >= 1, got {self.max_iterations!r}")
 
-    def __or__(self, other: "Termination") -> "Termination":
+    def __or__(self, other: Termination) -> Termination:
         """Stop when either condition says so (OMPL's ``plannerOrTerminationCondition``)."""
         if not isinstance(other, Termination):
             return NotImplemented

@@ -60,7 +60,7 @@ def nearest_feasible(
     xs, ys, cov = geo.xs, geo.ys, geo.covered
     if len(xs) < 2 or len(ys) < 2:
         return None
-    labels = geo._labels if component is not None else None  # noqa: SLF001 - same package
+    labels = geo._labels if component is not None else None
     x_span = max(px - xs[0], xs[-1] - px, 0.0)
     y_span = max(py - ys[0], ys[-1] - py, 0.0)
     whole = max(x_span, y_span)

@@ -331,13 +331,11 @@ class VisGraph:
 @njit(cache=True)
 def _augment(cov, cid, ip, jp, addx, addy, cov2, cid2):
     """cov/cid with rectangle column ip and row jp doubled (a line through them), into cov2/cid2."""
-    h, w = cov.shape
     for j2 in range(cov2.shape[0]):
         j = j2 - 1 if (addy and j2 > jp) else j2
         for i2 in range(cov2.shape[1]):
             i = i2 - 1 if (addx and i2 > ip) else i2
             cov2[j2, i2] = cov[j, i]
-    hh, ww = cid.shape
     for j2 in range(cid2.shape[0]):
         j = j2 - 1 if (addy and j2 > jp) else j2
         new_row = addy and j2 == jp
@@ -471,7 +469,7 @@ _pending: OrderedDict[tuple[str, float], _Build] = OrderedDict()
 _too_large: set[tuple[str, float]] = set()
 MAX_PENDING = 2
 """Interrupted builds kept for resuming (each holds its arrays and the edges so far)."""
-_keys: "weakref.WeakKeyDictionary[Geometry, tuple[str, float]]" = weakref.WeakKeyDictionary()
+_keys: weakref.WeakKeyDictionary[Geometry, tuple[str, float]] = weakref.WeakKeyDictionary()
 
 
 def _limit_bytes() -> float:

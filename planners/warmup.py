@@ -103,7 +103,7 @@ def _warm(say: Callable[[str], None], visgraph) -> list[str]:  # type: ignore[no
             except ImportError:
                 ok = False
                 break
-            except Exception:  # noqa: BLE001 - reported, the service runs without this planner
+            except Exception:
                 log.exception("warm-up of %s failed", name)
                 ok = False
                 break

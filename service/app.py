@@ -27,8 +27,7 @@ from .migrate import alembic_config
 from .openapi import install_openapi, problem_responses
 from .origins import install_origin_policy
 from .queue import create_queue
-from .routes import algorithms, health, jobs, maps, metrics, pictures, plan, scen
-from .routes import experiments
+from .routes import algorithms, experiments, health, jobs, maps, metrics, pictures, plan, scen
 from .routes.viewer import install_viewer
 from .settings import Settings, get_settings
 from .state import AppState

@@ -25,7 +25,7 @@ import json
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import httpx
 import yaml
@@ -160,7 +160,7 @@ def _ros_files(yaml_path: str | Path) -> dict[str, tuple[str, bytes]]:
     meta = yaml.safe_load(text)
     image = meta.get("image") if isinstance(meta, dict) else None
     if not isinstance(image, str):
-        raise ValueError(f"{path}: the YAML names no 'image'")
+        raise ValueError(f"{path}: the YAML names no 'image'")  # noqa: TRY004 - bad file content, not a bad argument
     img = Path(image) if Path(image).is_absolute() else path.parent / image
     return {"yaml": (path.name, text), "image": (img.name, img.read_bytes())}
 
@@ -184,7 +184,7 @@ class Client:
         self._http = httpx.Client(base_url=base_url, timeout=timeout, transport=transport, headers=headers)
         self.gzip_min_bytes = gzip_min_bytes
 
-    def __enter__(self) -> Client:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -254,7 +254,7 @@ class AsyncClient:
         self._http = httpx.AsyncClient(base_url=base_url, timeout=timeout, transport=transport, headers=headers)
         self.gzip_min_bytes = gzip_min_bytes
 
-    async def __aenter__(self) -> AsyncClient:
+    async def __aenter__(self) -> Self:
         return self
 
     async def __aexit__(self, *exc: object) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -10,6 +11,8 @@ from sqlalchemy.engine import make_url
 
 __all__ = ["ensure_sqlite_dir", "make_engine"]
 
+
+log = logging.getLogger("gridplan.db")
 
 def ensure_sqlite_dir(url: str) -> None:
     """Create the directory of a file-backed SQLite database (``./var`` by default)."""
@@ -57,8 +60,8 @@ def make_engine(
         cur = dbapi_conn.cursor()
         try:
             cur.execute("PRAGMA journal_mode=WAL")
-        except Exception:  # noqa: BLE001 - a read-only file: reads go on, writes answer 503
-            pass
+        except Exception as exc:  # noqa: BLE001 - a read-only file: reads go on, writes answer 503
+            log.warning("SQLite WAL mode not set (%r): the file may be read-only", exc)
         cur.execute(f"PRAGMA synchronous={sqlite_synchronous}")
         cur.execute("PRAGMA foreign_keys=ON")
         cur.execute(f"PRAGMA busy_timeout={busy_ms}")

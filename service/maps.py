@@ -48,7 +48,7 @@ class Frame:
         that a pose read from a quaternion and the same pose from a YAML agree."""
         x, y, yaw = self.origin
         parts = (round(x, 9) + 0.0, round(y, 9) + 0.0, round(yaw, 12) + 0.0)
-        return ("%.12g," % self.resolution + ",".join(repr(v) for v in parts)).encode()
+        return (f"{self.resolution:.12g}," + ",".join(repr(v) for v in parts)).encode()
 
     def to_dict(self) -> dict[str, Any]:
         """The job's ``frame`` (the API's ``MapFrame``)."""

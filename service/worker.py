@@ -123,10 +123,9 @@ def run_spec(spec: JobSpec, problems: ProblemCache, cancel: Callable[[], bool] |
 def warm_up() -> list[str]:
     """Plan small problems with every algorithm, at clearance 0 and above (imports modules,
     loads or compiles JIT code; logs each step); returns the algorithms that are available."""
+    from planners import visgraph
     from planners.warmup import compile_stats
     from planners.warmup import warm_up as warm_planners
-
-    from planners import visgraph
 
     visgraph.set_background(True)  # exact builds a map's graph beside the jobs, never inside one
     t0 = time.perf_counter()

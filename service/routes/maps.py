@@ -11,11 +11,11 @@ from fastapi.concurrency import run_in_threadpool
 from planners.formats import MapData
 
 from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
-from ..idempotency import IdemHeader, claim, from_header
-from ..models import utcnow
 from ..errors import NotFound
+from ..idempotency import IdemHeader, claim, from_header
 from ..mapformats import decode, decode_upload, pack_data
 from ..maps import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
+from ..models import utcnow
 from ..openapi import problem_responses
 from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, PresetInfo
 from .responses import json_response

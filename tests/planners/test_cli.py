@@ -13,7 +13,7 @@ MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
 
 
 def run(*args: str) -> tuple[int, dict]:
-    proc = subprocess.run([sys.executable, "-m", "planners", "plan", *args], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-m", "planners", "plan", *args], capture_output=True, text=True, timeout=120, check=False)
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 1, proc.stdout + proc.stderr
     return proc.returncode, json.loads(lines[0])

@@ -16,8 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planners import Problem, Status, Termination, plan
-from planners import visgraph
+from planners import Problem, Status, Termination, plan, visgraph
 from planners.exact import VARIANTS, Params, shortest_path
 from planners.geometry import Geometry, path_length
 from planners.movingai import load_map, load_scen

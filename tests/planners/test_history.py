@@ -6,6 +6,8 @@ last step of ``best_length_history`` when it shortens the path; nothing else is 
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -36,7 +38,7 @@ def _check(r, iterations_cap: int | None = None) -> None:
     if len(hist) == r.iterations + 1:  # a refinement step: it shortened the path
         assert hist[-2] is not None and hist[-2] > r.length
     finite = [v for v in hist if v is not None]
-    assert all(b <= a + 1e-12 for a, b in zip(finite, finite[1:]))  # the best so far never grows
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(finite))  # the best so far never grows
 
 
 CASES = [(a, v, "paper-env1") for a, v in ITERATIVE] + [

@@ -14,11 +14,15 @@ import pytest
 from scipy.sparse.csgraph import dijkstra
 
 from planners import InvalidParameter, PlanningError, Problem, Status, Termination, plan
-from tests.planners.reference import reference_point_feasible, reference_segment_feasible
 from planners.fields import FastGeometry, distance_field, grid_graph
 from planners.geometry import Geometry, path_length
 from planners.presets import get_preset, preset_info
-from tests.planners.reference import reference_path_feasible, reference_shortest_length
+from tests.planners.reference import (
+    reference_path_feasible,
+    reference_point_feasible,
+    reference_segment_feasible,
+    reference_shortest_length,
+)
 
 SEEDS = range(20)
 

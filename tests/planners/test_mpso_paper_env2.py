@@ -16,7 +16,7 @@ draw, on paper-env1 it is live in most (where the paper variant does solve).
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -25,7 +25,7 @@ from planners.fields import as_fast
 from planners.presets import get_preset
 
 
-@lru_cache(maxsize=None)
+@cache
 def _live_set(name: str, step: float = 0.5):
     """Lattice points, their distances to the target, and whether a descending visible chain reaches it."""
     p = get_preset(name)

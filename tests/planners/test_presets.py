@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planners.presets import PRESET_NAMES, get_preset, preset_info
 from planners.errors import PlanningError
+from planners.presets import PRESET_NAMES, get_preset, preset_info
 
 
 @pytest.mark.parametrize(

@@ -116,7 +116,7 @@ def segment_clearance(m: RosMap, a: tuple[float, float], b: tuple[float, float],
     return float(_seg_box_distance(np.array(a), np.array(b), bx0, bx0 + r, by0, by0 + r).min())
 
 
-def _seg_box_distance(p, q, x0, x1, y0, y1):  # noqa: ANN001, ANN202 - numpy arrays
+def _seg_box_distance(p, q, x0, x1, y0, y1):
     """Euclidean distance from segment pq to each axis-aligned box (0 when they meet)."""
     d = q - p
     t0 = np.zeros_like(x0)
@@ -131,12 +131,12 @@ def _seg_box_distance(p, q, x0, x1, y0, y1):  # noqa: ANN001, ANN202 - numpy arr
             t1 = np.minimum(t1, np.maximum(ta, tb))
     meets = ~outside & (t0 <= t1)
 
-    def point_box(pt):  # noqa: ANN001, ANN202
+    def point_box(pt):
         dx = np.maximum(np.maximum(x0 - pt[0], pt[0] - x1), 0.0)
         dy = np.maximum(np.maximum(y0 - pt[1], pt[1] - y1), 0.0)
         return np.hypot(dx, dy)
 
-    def corner_seg(cx, cy):  # noqa: ANN001, ANN202
+    def corner_seg(cx, cy):
         L2 = float(d @ d)
         t = np.zeros_like(cx) if L2 == 0 else np.clip(((cx - p[0]) * d[0] + (cy - p[1]) * d[1]) / L2, 0, 1)
         return np.hypot(p[0] + t * d[0] - cx, p[1] + t * d[1] - cy)

@@ -10,11 +10,10 @@ from typing import Any
 
 import httpx
 import pytest
-
-from tests.service.test_browser import SCREENSHOTS, _chrome, _requested_urls  # skips without chromium
-
 from selenium.webdriver.common.by import By
 from selenium.webdriver.support.ui import WebDriverWait
+
+from tests.service.test_browser import SCREENSHOTS, _chrome, _requested_urls  # skips without chromium
 
 
 @pytest.fixture(scope="module")

@@ -140,7 +140,7 @@ def parse_ompl_log(text: str) -> dict[str, Any]:
     line = nxt()
     if line.split()[-2:] == ["experiment", "properties"]:
         for _ in range(int(line.split()[0])):
-            name_type, value = nxt().split("=")
+            name_type, _value = nxt().split("=")
             assert name_type.split()[1] in ("REAL", "INTEGER", "BOOLEAN", "STRING")
         line = nxt()
     assert line.split()[0] == "Running", line

@@ -122,10 +122,10 @@ def test_read_only_database_gives_503_and_an_unready_readyz(make_server: Any, tm
         job = c.post("/plan", json=QUICK).json()
     first.stop()
     db = tmp_path / "ro.db"
-    if subprocess.run(["chattr", "+i", str(db)], capture_output=True).returncode != 0:
+    if subprocess.run(["chattr", "+i", str(db)], capture_output=True, check=False).returncode != 0:
         pytest.skip("this filesystem does not support chattr +i (immutable files)")
     try:
-        ro = LiveServer(url, tmp_path / "ro.log", **{"GRIDPLAN_WORKERS": "1"})
+        ro = LiveServer(url, tmp_path / "ro.log", GRIDPLAN_WORKERS="1")
         try:
             ro.start()
             with ro.client() as c:

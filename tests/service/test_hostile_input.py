@@ -53,9 +53,10 @@ def fresh_grid(h: int = 40, w: int = 50) -> np.ndarray:
 
 
 def rss_kib(pid: int) -> int:
-    for line in open(f"/proc/{pid}/status"):
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
     raise AssertionError("no VmRSS")
 
 
@@ -164,15 +165,15 @@ BIG = "9" * 400  # an integer beyond float range: math.isfinite() overflows on i
 HUGE_NUMBERS = [
     (
         "/maps",
-        '{"format": "ros_occupancy_grid", "occupancy_grid": {"info": {"width": 1, "height": 1, "resolution": %s},'
-        ' "data": [0]}}' % BIG,
+        '{"format": "ros_occupancy_grid", "occupancy_grid": {"info": {"width": 1, "height": 1, "resolution": '
+        + BIG + '}, "data": [0]}}',
         422,
         "invalid_map",
     ),
-    ("/plan", '{"map": {"preset": "paper-env1"}, "clearance": %s}' % BIG, 422, "invalid_parameter"),
+    ("/plan", '{"map": {"preset": "paper-env1"}, "clearance": ' + BIG + "}", 422, "invalid_parameter"),
     (
         "/plan",
-        '{"map": {"preset": "paper-env1"}, "algorithm": "mga", "params": {"crossover_probability": %s}}' % BIG,
+        '{"map": {"preset": "paper-env1"}, "algorithm": "mga", "params": {"crossover_probability": ' + BIG + "}}",
         422,
         "invalid_parameter",
     ),

@@ -127,7 +127,7 @@ def test_png_pixels_show_wall_markers_and_path():
     img = Image.open(io.BytesIO(png)).convert("RGB")
     lay = layout(30, 20)
     assert img.size == (lay.width, lay.height)
-    px = lambda x, y: img.getpixel(tuple(int(v) for v in lay.px(x, y)))  # noqa: E731
+    px = lambda x, y: img.getpixel(tuple(int(v) for v in lay.px(x, y)))
     assert px(15, 3) == (0x33, 0x33, 0x33)  # a wall cell
     assert px(8, 15) == (0x15, 0x65, 0xC0)  # on the path
     assert px(2, 15) == (0x1B, 0x5E, 0x20)  # start's fill

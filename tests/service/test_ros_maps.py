@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
 import json
 import math
 from typing import Any
@@ -65,7 +66,7 @@ def test_uploads_keep_their_frame(gp: Client, stored: dict[str, Any]) -> None:
 
 
 def _check_world_path(m: rosmaps.RosMap, world: list[tuple[float, float]], radius: float) -> None:
-    for a, b in zip(world, world[1:], strict=False):
+    for a, b in itertools.pairwise(world):
         gap = rosmaps.segment_clearance(m, a, b, radius)
         assert gap >= radius - 1e-6, (m.name, a, b, gap)
     assert rosmaps.segment_clearance(m, world[0], world[0], radius) >= radius - 1e-6
