@@ -28,6 +28,8 @@ codes, :func:`drive` (budgeted slices between termination checks) and
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -189,16 +191,31 @@ def mask_clearance(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]
     return valid.ravel(), _bits(e, s, se, sw)
 
 
+_MOVES: weakref.WeakKeyDictionary[Geometry, tuple[NDArray[np.bool_], NDArray[np.uint8]]] = weakref.WeakKeyDictionary()
+_MOVES_LOCK = threading.Lock()
+
+
 def graph_moves(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
     """Nodes ``(H*W,)`` and edge bits ``(H*W,)`` of the grid graph of ``geo`` (fast path for ``d = 0``).
 
     The one definition of the 8-connected move graph (MovingAI rule, clearance
-    respected); :func:`planners.fields.grid_graph` reads it too.
+    respected); :func:`planners.fields.grid_graph` reads it too. Kept beside the
+    geometry (2 bytes a cell, freed with it): a fleet replans on one map and
+    clearance many times, and building the masks is a seventh of a 1024² A* query at
+    clearance 0 and most of it at clearance > 0. Callers must not write to the arrays.
     """
+    with _MOVES_LOCK:
+        hit = _MOVES.get(geo)
+    if hit is not None:
+        return hit
     if geo.clearance == 0.0:
         grid = np.asarray(geo.grid, dtype=bool)
-        return ~grid.ravel(), _mask_d0_kernel(np.ascontiguousarray(grid, dtype=np.uint8))
-    return mask_clearance(geo)
+        moves = ~grid.ravel(), _mask_d0_kernel(np.ascontiguousarray(grid, dtype=np.uint8))
+    else:
+        moves = mask_clearance(geo)
+    with _MOVES_LOCK:
+        _MOVES[geo] = moves
+    return moves
 
 
 def build_graph(problem: Problem) -> GridGraph:
