@@ -66,7 +66,9 @@ def test_killed_worker_runs_its_job_again_and_the_pool_recovers(make_server: Any
         victim = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 3}).json()["id"]
         bystander = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "seed": 8}).json()["id"]
         pid = wait_running(c, victim)["pid"]
-        wait_running(c, bystander)
+        # LONG_JOB ends in ~3 s on an idle machine: hold the bystander's worker so that it
+        # is surely still running when the victim's second run ends
+        os.kill(wait_running(c, bystander)["pid"], signal.SIGSTOP)
         os.kill(pid, signal.SIGKILL)
         job = wait_terminal(c, victim, timeout=60)  # planning is deterministic per seed: run it again
         assert job["status"] == "succeeded" and job["attempts"] == 2, job
