@@ -27,7 +27,7 @@ from statistics import median, quantiles
 import httpx
 
 from .record import Config, Recorder, SectionSpec, TargetSpec
-from .service import ROOT, START_TIMEOUT_S, Server, _uptime
+from .service import ROOT, Server, _uptime
 from .stats import fmt_s
 
 __all__ = ["SECTIONS", "run_auth"]
@@ -88,27 +88,8 @@ def _in_process(tmp: Path, n: int) -> tuple[float, float]:
 class ABServer(Server):
     """:mod:`bench.auth_ab` (the service plus the two probe routes) instead of ``serve``."""
 
-    def start(self) -> None:
-        env = {k: v for k, v in os.environ.items() if not k.startswith("GRIDPLAN_")}
-        env.update(GRIDPLAN_DATABASE_URL=f"sqlite:///{self.db_path}", GRIDPLAN_LOG_LEVEL="warning", **self.extra_env)
-        with open(self.log_path, "wb") as log:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "bench.auth_ab", "--port", str(self.port)],
-                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
-            )
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while True:
-            try:
-                r = httpx.get(f"{self.base}/readyz", timeout=2)
-                pool = r.json().get("pool", {}) if r.status_code == 200 else {}
-                if pool and pool.get("ready_workers") == pool.get("size"):
-                    return
-            except (httpx.HTTPError, ValueError):
-                pass
-            if self.proc.poll() is not None or time.monotonic() > deadline:
-                self.stop()
-                raise RuntimeError(f"the A/B server did not become ready: {self.log_path.read_text()[-500:]}")
-            time.sleep(0.2)
+    def command(self) -> list[str]:
+        return ["-m", "bench.auth_ab", "--port", str(self.port)]
 
 
 def _ab(base: str, key: str, n: int) -> dict[str, list[float]]:

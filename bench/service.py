@@ -237,7 +237,7 @@ class Server:
         t0 = time.perf_counter()
         with open(self.log_path, "wb") as log:
             self.proc = subprocess.Popen(
-                [sys.executable, "-m", "service", "serve", "--host", "127.0.0.1", "--port", str(self.port)],
+                [sys.executable, *self.command()],
                 cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
             )
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -256,6 +256,10 @@ class Server:
                 raise RuntimeError(f"the service did not become ready ({' / '.join(tail) or 'no output'})")
             time.sleep(0.2)
         self.start_s = time.perf_counter() - t0
+
+    def command(self) -> list[str]:
+        """What runs after ``python``: the service itself (a subclass may run a variant)."""
+        return ["-m", "service", "serve", "--host", "127.0.0.1", "--port", str(self.port)]
 
     def cpu_s(self) -> float | None:
         """CPU seconds used so far by the server and its pool (live processes only)."""

@@ -28,6 +28,7 @@ from scipy.sparse import csr_matrix
 from . import kernels
 from .geometry import TOL, Geometry
 from .gridgraph import DX, DY, graph_moves
+from .heap import heap_pop, heap_push
 
 __all__ = [
     "MOVES",
@@ -235,9 +236,9 @@ def _dijkstra(ok: Any, dxs: Any, dys: Any, cx: Any, cy: Any, src: Any, src_d: An
         u = src[s]
         if src_d[s] < dist[u]:
             dist[u] = src_d[s]
-            size = kernels.heap_push(hf, hh, hn, pos, size, u, dist[u], 0.0)
+            size = heap_push(hf, hh, hn, pos, size, u, dist[u], 0.0)
     while size > 0:
-        u, size = kernels.heap_pop(hf, hh, hn, pos, size)
+        u, size = heap_pop(hf, hh, hn, pos, size)
         done[u] = 1
         du = dist[u]
         uy, ux = u // w, u % w
@@ -250,7 +251,7 @@ def _dijkstra(ok: Any, dxs: Any, dys: Any, cx: Any, cy: Any, src: Any, src_d: An
             nd = du + np.hypot(cx[ux + dxs[k]] - cx[ux], cy[uy + dys[k]] - cy[uy])
             if nd < dist[v]:
                 dist[v] = nd
-                size = kernels.heap_push(hf, hh, hn, pos, size, v, nd, 0.0)
+                size = heap_push(hf, hh, hn, pos, size, v, nd, 0.0)
     return dist
 
 

@@ -21,9 +21,6 @@ each pair of consecutive parameters. The parameters of one axis are monotone in 
 edge index, so merging the two axes' runs gives the sorted order without a sort (ties
 give equal points). Same parameters, same operations: the answers do not depend on
 how they are batched. The walk stops at the first blocked check point.
-
-The searches' open list is :mod:`planners.heap` (``heap_push`` / ``heap_pop`` are
-re-exported here for the callers that still import them from this module).
 """
 
 from __future__ import annotations
@@ -32,8 +29,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from .heap import heap_pop, heap_push  # re-exported: planners.fields imports them from here
-
 __all__ = [
     "BACKOFF",
     "as_points",
@@ -41,8 +36,6 @@ __all__ = [
     "bisect_left",
     "bisect_right",
     "feasible_prefix",
-    "heap_pop",
-    "heap_push",
     "locate",
     "point_free",
     "points_free_many",

@@ -286,12 +286,19 @@ class JobService:
     def claim_known(self, rec: JobRecord, now: dt.datetime) -> asyncio.Future[bool]:
         return self._write(lambda conn: self.rules.claim_known(conn, rec, now))
 
+    def _local_run(self, known: JobRecord | None) -> JobRecord | None:
+        """``known`` if it is a run of this process's own pool (its claim may be unwritten:
+        the transitions then write its start and attempt with the end), else None."""
+        if self.rules.in_process and known is not None and known.status == JobStatus.RUNNING and known.started_at:
+            return known
+        return None
+
     async def finish(self, job_id: str, outcome: Outcome, known: JobRecord | None = None) -> JobRecord | None:
         """Store the outcome; the job as stored afterwards (``known`` spares a read)."""
         now = utcnow()
         fields = outcome_fields(outcome, now)
 
-        run = known if self.rules.in_process and known is not None and known.started_at is not None else None
+        run = self._local_run(known)
 
         def op(conn: Connection) -> JobRecord | None:
             if self.rules.finish(conn, job_id, outcome, now, run) and known is not None:
@@ -304,7 +311,7 @@ class JobService:
         self, job_id: str, code: str, message: str, known: JobRecord | None = None, *, held: bool = True
     ) -> JobRecord | None:
         now = utcnow()
-        run = known if self.rules.in_process and known is not None and known.started_at is not None else None
+        run = self._local_run(known)
 
         def op(conn: Connection) -> JobRecord | None:
             if self.rules.fail(conn, job_id, code, message, now, held=held, run=run) and known is not None:
@@ -321,9 +328,8 @@ class JobService:
 
         return await self._write(op)
 
-    async def cancel(self, job_id: str, run: JobRecord | None = None) -> tuple[bool, JobRecord | None]:
-        if not (self.rules.in_process and run is not None and run.started_at is not None and run.status == JobStatus.RUNNING):
-            run = None
+    async def cancel(self, job_id: str, known: JobRecord | None = None) -> tuple[bool, JobRecord | None]:
+        run = self._local_run(known)
         return await self._write(
             lambda conn: self.rules.cancel(conn, job_id, run=run), deadline_s=self.settings.db_write_timeout_s
         )

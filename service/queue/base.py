@@ -75,11 +75,11 @@ class JobQueue(abc.ABC):
         self._reserved = 0
         self._waiters: dict[str, asyncio.Future[JobRecord]] = {}
         self._known: dict[str, JobRecord] = {}
+        """The last known state of each active job submitted here (spares a read at finish)."""
         self._uncommitted: set[str] = set()
         """Jobs handed over while their accept commits (not counted as this process's own yet)."""
         self._finished: OrderedDict[str, JobRecord] = OrderedDict()
         """The last jobs this process finished, for a waiter that comes after the end."""
-        """The last known state of each active job submitted here (spares a read at finish)."""
         self._sweeper: asyncio.Task[None] | None = None
         self.metrics: Any = None
         """:class:`~service.metrics.Metrics`, set by the app (None in tests that build a queue alone)."""

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import datetime as dt
 import logging
 import multiprocessing as mp
 import os
@@ -264,13 +263,13 @@ class LocalQueue(JobQueue):
         w.running = run
         # The claim is written only if the job is still running a moment later: a short
         # job's start, attempt and holder go with its outcome, one write instead of two.
-        run.timers.append(self._loop.call_later(CLAIM_AFTER_S, self._claim, w, seq, rec, started))
+        run.timers.append(self._loop.call_later(CLAIM_AFTER_S, self._claim, w, seq))
 
-    def _claim(self, w: _Worker, seq: int, rec: JobRecord, started: dt.datetime) -> None:
+    def _claim(self, w: _Worker, seq: int) -> None:
         run = w.running
-        if run is not None and run.seq == seq and not w.dead:
+        if run is not None and run.seq == seq and not w.dead and run.rec.started_at is not None:
             run.claimed = True
-            self._watch(self.jobs.claim_known(rec, started))
+            self._watch(self.jobs.claim_known(run.rec, run.rec.started_at))
 
     def _stop_job(self, job_id: str) -> None:
         if self._pending.remove(job_id) is not None:

@@ -17,8 +17,10 @@ from ..fairness import admit
 from ..idempotency import IdemHeader, IdemKey, from_header
 from ..intake import Intake, is_cheap, take_in
 from ..jobs import JobRecord, Priority, new_job_record
+from ..maps import PackedMap
 from ..models import utcnow
 from ..openapi import problem_responses
+from ..queue import Reservation
 from ..schemas import Job, PlanRequest
 from .responses import json_response
 
@@ -81,24 +83,35 @@ async def enqueue(
         rec = rec.replace(owner=owner, priority=priority)
         new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
         if idem is None and state.queue.dispatches_before_commit:
-            # Plan while the accept commits (the answer still waits for it): the writer
-            # commits in order, so the outcome is written after the job it belongs to.
-            accepted = state.jobs.accept_future(rec, new_map, owner=owner, priority=priority)
-            state.queue.submit(rec, intake.packed, slot, stored=False)
-            accepted.add_done_callback(lambda f: None if f.cancelled() or f.exception() else state.queue.stored(rec.id))
-            try:
-                stored = await asyncio.shield(accepted)  # a cancelled request leaves the job running
-            except Exception:  # not stored (503 storage_unavailable): the job must not run
-                state.queue.withdraw(rec.id)
-                raise
-            state.catalog.mark_persisted(spec.map_id)
-            return stored
-        stored = await state.jobs.accept(rec, new_map, owner=owner, priority=priority, idem=idem)
-        if stored.id != rec.id:
-            return stored
+            stored = await _accept_while_planning(state, rec, new_map, intake.packed, slot)
+        else:
+            stored = await state.jobs.accept(rec, new_map, owner=owner, priority=priority, idem=idem)
+            if stored.id != rec.id:  # a retry: the earlier job, already handed over
+                return stored
+            state.queue.submit(stored, intake.packed, slot)
         state.catalog.mark_persisted(spec.map_id)
-        state.queue.submit(stored, intake.packed, slot)
     return stored
+
+
+async def _accept_while_planning(
+    state: Any, rec: JobRecord, new_map: PackedMap | None, packed: PackedMap, slot: Reservation
+) -> JobRecord:
+    """Hand the job to the pool while its accept commits, and wait for the commit. The
+    writer commits in order, so the outcome is written after the job it belongs to; a
+    job whose accept fails (503) is withdrawn, and a cancelled request leaves it running."""
+    accepted = state.jobs.accept_future(rec, new_map, owner=rec.owner, priority=rec.priority)
+    state.queue.submit(rec, packed, slot, stored=False)
+
+    def on_commit(f: asyncio.Future[JobRecord]) -> None:
+        if not f.cancelled() and f.exception() is None:
+            state.queue.stored(rec.id)
+
+    accepted.add_done_callback(on_commit)
+    try:
+        return await asyncio.shield(accepted)  # type: ignore[no-any-return]
+    except Exception:
+        state.queue.withdraw(rec.id)
+        raise
 
 
 async def wait_stored(state: Any, job_id: str, wait_s: float) -> JobRecord | None:
