@@ -101,7 +101,9 @@ def test_recovery_gives_up_after_max_attempts(make_server: Any) -> None:
     with srv.client() as c:
         job_id = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
         wait_running(c, job_id)
-        time.sleep(0.2)  # let the running state reach the database
+        deadline = time.monotonic() + 10  # the local pool writes a claim 0.2 s into the run
+        while statuses(srv.database_url)[job_id] != "running" and time.monotonic() < deadline:
+            time.sleep(0.05)
     srv.kill()
     assert statuses(srv.database_url)[job_id] == "running"
     again = make_server(database_url=srv.database_url, GRIDPLAN_MAX_ATTEMPTS="1").start()
