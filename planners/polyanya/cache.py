@@ -1,0 +1,77 @@
+"""Prepared meshes, cached per process: one per map content and clearance, LRU bounded in MB.
+
+Same pattern as :mod:`planners.visgraph`'s cache (content key computed once per
+Geometry object), without its resumable builds: a mesh builds in about the time of a
+single Dijkstra on the grid, so a query can always afford to wait for it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+import weakref
+from collections import OrderedDict
+
+import numpy as np
+
+from ..geometry import Geometry
+from .mesh import Mesh, build_mesh
+
+__all__ = ["cache_info", "clear_cache", "prepare", "set_cache_limit_mb"]
+
+DEFAULT_CACHE_MB = 512.0
+
+_lock = threading.Lock()
+_cache: OrderedDict[tuple[str, float], Mesh] = OrderedDict()
+_limit = [DEFAULT_CACHE_MB * 2**20]
+_keys: weakref.WeakKeyDictionary[Geometry, tuple[str, float]] = weakref.WeakKeyDictionary()
+
+
+def _key(geo: Geometry) -> tuple[str, float]:
+    key = _keys.get(geo)
+    if key is None:
+        grid = np.ascontiguousarray(geo.grid)
+        digest = hashlib.blake2b(grid.view(np.uint8).tobytes(), digest_size=16)
+        digest.update(repr(grid.shape).encode())
+        key = (digest.hexdigest(), float(geo.clearance))
+        _keys[geo] = key
+    return key
+
+
+def _evict() -> None:
+    used = sum(m.nbytes for m in _cache.values())
+    while _cache and used > _limit[0]:
+        _, old = _cache.popitem(last=False)
+        used -= old.nbytes
+
+
+def set_cache_limit_mb(mb: float) -> None:
+    """Bound the cache (megabytes); 0 keeps nothing (every call builds)."""
+    with _lock:
+        _limit[0] = float(mb) * 2**20
+        _evict()
+
+
+def clear_cache() -> None:
+    with _lock:
+        _cache.clear()
+
+
+def cache_info() -> dict[str, float]:
+    with _lock:
+        return {"entries": len(_cache), "mb": sum(m.nbytes for m in _cache.values()) / 2**20, "limit_mb": _limit[0] / 2**20}
+
+
+def prepare(geo: Geometry) -> Mesh:
+    """The mesh of ``geo``'s map and clearance, built on first use and cached."""
+    key = _key(geo)
+    with _lock:
+        hit = _cache.get(key)
+        if hit is not None:
+            _cache.move_to_end(key)
+            return hit
+    mesh = build_mesh(geo)
+    with _lock:
+        _cache[key] = mesh
+        _evict()
+    return mesh

@@ -1,0 +1,126 @@
+"""One Polyanya query on a prepared mesh: locate the endpoints, run the kernel, rebuild the path.
+
+The kernel (:mod:`planners.polyanya.search`) keeps all its state in arrays handed in
+here, so a query can run in chunks: between two chunks this driver looks at the
+deadline and grows the node arrays when they fill up.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..geometry import TOL
+from ..kernels import locate, point_free, snap
+from . import search
+from .mesh import Mesh
+
+__all__ = ["Route", "shortest_path"]
+
+_CHUNK = 4096
+"""Expansions between two looks at the deadline."""
+
+
+@dataclass
+class Route:
+    """What :func:`shortest_path` found: ``path`` ``(k, 2)`` or None (no path, or stopped)."""
+
+    path: NDArray[np.float64] | None
+    length: float
+    expansions: int = 0
+    pushes: int = 0
+    stopped: str | None = None
+
+
+def polygons_at(mesh: Mesh, x: float, y: float) -> NDArray[np.int32]:
+    """Ids of the (closed) polygons holding a point: 1, 2 or up to 4 on lines and crossings."""
+    xl, xh, _ = locate(x, mesh.xs, TOL)
+    yl, yh, _ = locate(y, mesh.ys, TOL)
+    rp = mesh.rect_poly
+    ids = {int(rp[j, i]) for j in (yl, yh) for i in (xl, xh) if 0 <= j < rp.shape[0] and 0 <= i < rp.shape[1]}
+    ids.discard(-1)
+    return np.array(sorted(ids), dtype=np.int32)
+
+
+def _free(mesh: Mesh, x: float, y: float) -> bool:
+    return bool(point_free(x, y, mesh.xs, mesh.ys, mesh.covered, TOL))
+
+
+def shortest_path(mesh: Mesh, start: ArrayLike, goal: ArrayLike, deadline: float | None = None) -> Route:
+    """Shortest feasible path from start to goal (DESIGN.md §1) on ``mesh``.
+
+    ``deadline``: a ``time.perf_counter()`` value; past it the search stops with
+    ``stopped="deadline_exceeded"`` and no path. A blocked endpoint or endpoints in
+    different free components give ``Route(None, inf)``.
+    """
+    s = np.asarray(start, dtype=float).reshape(2)
+    t = np.asarray(goal, dtype=float).reshape(2)
+    if not (_free(mesh, s[0], s[1]) and _free(mesh, t[0], t[1])):
+        return Route(None, math.inf)
+    if np.abs(s - t).max() <= TOL:
+        return Route(np.array([s, t]), float(math.hypot(*(t - s))))
+    # Endpoints within TOL of a line count as on it (DESIGN.md §1): put them there exactly.
+    sx, sy = snap(float(s[0]), mesh.xs, TOL), snap(float(s[1]), mesh.ys, TOL)
+    gx, gy = snap(float(t[0]), mesh.xs, TOL), snap(float(t[1]), mesh.ys, TOL)
+    sp, gp = polygons_at(mesh, sx, sy), polygons_at(mesh, gx, gy)
+    if len(sp) == 0 or len(gp) == 0 or mesh.pcomp[sp[0]] != mesh.pcomp[gp[0]]:
+        return Route(None, math.inf)
+    if np.intersect1d(sp, gp).size:  # one convex polygon holds both: the straight segment
+        return Route(np.array([s, t]), float(math.hypot(*(t - s))))
+
+    nc = mesh.n_corners
+    cap = 4096
+    margin = 2 * mesh.max_degree + 8
+    ni = np.empty((cap, 5), dtype=np.int64)
+    nf = np.empty((cap, 5), dtype=np.float64)
+    hf, hg, hn = np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64)
+    best_g = np.full(nc + 1, np.inf)
+    best_par = np.full(nc + 1, -1, dtype=np.int64)
+    root_par = np.full(nc + 1, -1, dtype=np.int64)
+    state = np.zeros(6, dtype=np.int64)
+    state[4] = nc  # the start's root id
+    goal_arr = np.array([gx, gy])
+    m = mesh
+    search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy,
+                 ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par)
+    while True:
+        status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
+                            m.cpoly, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par, root_par)
+        if status == search.FULL:
+            cap *= 2
+            ni = np.concatenate([ni, np.empty_like(ni)])
+            nf = np.concatenate([nf, np.empty_like(nf)])
+            hf, hg, hn = (np.concatenate([a, np.empty_like(a)]) for a in (hf, hg, hn))
+            continue
+        if status != search.CONTINUE:
+            break
+        if deadline is not None and time.perf_counter() > deadline:
+            return Route(None, math.inf, int(state[2]), int(state[5]), stopped="deadline_exceeded")
+    if status == search.EXHAUSTED:  # pragma: no cover - connected endpoints always have a path
+        return Route(None, math.inf, int(state[2]), int(state[5]))
+    node = int(state[3])
+    kind, root = int(ni[node, 0]), int(ni[node, 1])
+    pts: list[tuple[float, float]] = [(float(t[0]), float(t[1]))]
+    if kind == 0:
+        rx, ry = (sx, sy) if root == nc else (m.cx[root], m.cy[root])
+        lx, ly, qx, qy = nf[node, 1:5]
+        _, side = search.interval_h(rx, ry, lx, ly, qx, qy, gx, gy)
+        if side == 1:
+            pts.append((float(lx), float(ly)))
+        elif side == 2:
+            pts.append((float(qx), float(qy)))
+    r = root
+    while r != nc:
+        pts.append((float(m.cx[r]), float(m.cy[r])))
+        r = int(root_par[r])
+    pts.append((float(s[0]), float(s[1])))
+    path = np.array(pts[::-1])
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.abs(np.diff(path, axis=0)).max(axis=1) > 0  # a bend at the goal itself
+    path = path[keep]
+    length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    return Route(path, length, int(state[2]), int(state[5]))

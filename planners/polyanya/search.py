@@ -1,0 +1,317 @@
+"""The compiled Polyanya search over a :class:`~planners.polyanya.mesh.Mesh`.
+
+Search nodes (Cui, Harabor, Grastien, IJCAI 2017), two kinds:
+
+* an **interval node** ``(root r, interval [L, R] on an edge, next polygon P)``: r sees
+  every point of the interval; expanding it projects the cone ``r -> [L, R]`` through P
+  onto P's other edges (*observable* successors, root r);
+* a **corner node** ``(convex corner X, parent root r)``: the path turns at X. The
+  paper's *non-observable* successors. Here they are computed from the geometry of the
+  turn instead of from the polygon being entered: the bend ``r -> X -> w`` is taut only
+  if the shorter arc between the directions ``X->r`` and ``X->w`` holds X's covered
+  quadrant, so w lies in the wedge between the extension of ``r -> X`` and the far wall
+  of that quadrant; the wedge is at most 90 degrees and lies in one free quadrant of X,
+  whose polygon is known. This also covers the cases where the ray ``r -> X`` runs
+  along a mesh edge, which the per-polygon rule misses.
+
+A corner node is created for every convex corner that lies on a boundary ray of the
+region being expanded (the interval's ends, vertices the cone's rays graze, and the
+ends of edges collinear with the root); corners strictly inside a cone are reached as
+interval ends one step later. Edges collinear with the root are never intervals (they
+see nothing beyond themselves).
+
+f = g(root) + h, h = the shortest distance from the root through the interval to the
+goal, with the goal mirrored across the interval's line when it lies on the root's
+side (admissible). A node whose polygon holds the goal (for a corner: any polygon at
+the corner) has the exact length of a feasible path as its f, so the search ends when
+one is popped. Root-level pruning: a node whose root was since reached with a smaller
+g (by more than ``EPS``) is dropped when popped (such a path is never shortest).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "run"]
+
+EPS = 1e-9
+"""Geometric slack (absolute distance): coordinates here are line values, exact or nearly."""
+
+CONTINUE, FOUND, EXHAUSTED, FULL = 0, 1, 2, 3
+
+# node int fields: kind, root, poly, prev, parent; float fields: g, lx, ly, rx, ry
+_INTERVAL, _CORNER = 0, 1
+# state: heap size, node count, expansions, final node, start root id, pushes
+_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _before(f1, g1, n1, f2, g2, n2):  # type: ignore[no-untyped-def]
+    return f1 < f2 or (f1 == f2 and (g1 > g2 or (g1 == g2 and n1 < n2)))
+
+
+@njit(cache=True, nogil=True)
+def _heap_push(hf, hg, hn, size, node, f, g):  # type: ignore[no-untyped-def]
+    i = size
+    while i > 0:
+        p = (i - 1) >> 1
+        if not _before(f, g, node, hf[p], hg[p], hn[p]):
+            break
+        hf[i], hg[i], hn[i] = hf[p], hg[p], hn[p]
+        i = p
+    hf[i], hg[i], hn[i] = f, g, node
+    return size + 1
+
+
+@njit(cache=True, nogil=True)
+def _heap_pop(hf, hg, hn, size):  # type: ignore[no-untyped-def]
+    top = hn[0]
+    size -= 1
+    if size == 0:
+        return top, size
+    f, g, node = hf[size], hg[size], hn[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and _before(hf[c + 1], hg[c + 1], hn[c + 1], hf[c], hg[c], hn[c]):
+            c += 1
+        if not _before(hf[c], hg[c], hn[c], f, g, node):
+            break
+        hf[i], hg[i], hn[i] = hf[c], hg[c], hn[c]
+        i = c
+    hf[i], hg[i], hn[i] = f, g, node
+    return top, size
+
+
+@njit(cache=True, nogil=True)
+def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):  # type: ignore[no-untyped-def]
+    """Shortest ``r -> [L, Q] -> goal`` ignoring obstacles, and the side taken: 0 straight, 1 via L, 2 via Q."""
+    ex, ey = qx - lx, qy - ly
+    sr = ex * (ry - ly) - ey * (rx - lx)
+    sg = ex * (gy - ly) - ey * (gx - lx)
+    if sr * sg > 0.0:  # the goal is on the root's side: mirror it across the interval's line
+        t = ((gx - lx) * ex + (gy - ly) * ey) / (ex * ex + ey * ey)
+        fx, fy = lx + t * ex, ly + t * ey
+        gx, gy = 2.0 * fx - gx, 2.0 * fy - gy
+    ax, ay = gx - rx, gy - ry
+    cl = ax * (ly - ry) - ay * (lx - rx)
+    cq = ax * (qy - ry) - ay * (qx - rx)
+    if cl * cq <= 0.0:
+        return math.hypot(ax, ay), 0
+    dl = math.hypot(lx - rx, ly - ry) + math.hypot(gx - lx, gy - ly)
+    dq = math.hypot(qx - rx, qy - ry) + math.hypot(gx - qx, gy - qy)
+    if dl <= dq:
+        return dl, 1
+    return dq, 2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _in_goal(p, goal_polys):  # type: ignore[no-untyped-def]
+    for k in range(goal_polys.shape[0]):
+        if goal_polys[k] == p:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal, goal_polys):  # type: ignore[no-untyped-def]
+    h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
+    n = state[_S_NODES]
+    ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _INTERVAL, root, poly, prev, -1
+    nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, ax, ay, bx, by
+    state[_S_NODES] = n + 1
+    state[_S_HEAP] = _heap_push(hf, hg, hn, state[_S_HEAP], n, g + h, g)
+    state[_S_PUSH] += 1
+
+
+@njit(cache=True, nogil=True)
+def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, cx, cy, goal, best_g, best_par):  # type: ignore[no-untyped-def]
+    """Queue a turn at corner c reached from root ``parent`` with length g (unless dominated)."""
+    if g >= best_g[c] - EPS:
+        return  # ties keep the first parent: a bend taut for the other one only is never shortest
+    best_g[c] = g
+    best_par[c] = parent
+    n = state[_S_NODES]
+    ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _CORNER, c, -1, -1, parent
+    nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, 0.0, 0.0, 0.0, 0.0
+    state[_S_NODES] = n + 1
+    h = math.hypot(goal[0] - cx[c], goal[1] - cy[c])
+    state[_S_HEAP] = _heap_push(hf, hg, hn, state[_S_HEAP], n, g + h, g)
+    state[_S_PUSH] += 1
+
+
+@njit(cache=True, nogil=True)
+def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, vy, vcorner, enbr, cx, cy,
+          ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par):  # type: ignore[no-untyped-def]
+    """Successors of a region of polygon ``poly`` seen from ``root``: the cone
+    ``{w : s1 * cross(d1, w - r) >= 0 and s2 * cross(d2, w - r) >= 0}`` (d1, d2 unit)."""
+    k0, k1 = pstart[poly], pstart[poly + 1]
+    for k in range(k0, k1):  # turns at corners on the region's boundary rays
+        c = vcorner[k]
+        if c < 0:
+            continue
+        wx, wy = vx[k] - rx, vy[k] - ry
+        c1 = s1 * (d1x * wy - d1y * wx)
+        c2 = s2 * (d2x * wy - d2y * wx)
+        if c1 >= -EPS and c2 >= -EPS and (abs(c1) <= EPS or abs(c2) <= EPS):
+            dist = math.hypot(wx, wy)
+            if dist > EPS:
+                _push_corner(ni, nf, hf, hg, hn, state, c, root, g + dist, cx, cy, goal, best_g, best_par)
+    for k in range(k0, k1):
+        nb = enbr[k]
+        if nb < 0 or nb == skip:
+            continue
+        kn = k + 1 if k + 1 < k1 else k0
+        px, py, qx, qy = vx[k], vy[k], vx[kn], vy[kn]
+        ex, ey = qx - px, qy - py
+        length = math.hypot(ex, ey)
+        if abs(ex * (ry - py) - ey * (rx - px)) <= EPS * length:
+            continue  # collinear with the root: its corners were handled above
+        t0, t1 = 0.0, 1.0
+        a = s1 * (d1x * (py - ry) - d1y * (px - rx))
+        b = s1 * (d1x * (qy - ry) - d1y * (qx - rx))
+        if a < -EPS and b < -EPS:
+            continue
+        if a < -EPS:
+            t0 = max(t0, a / (a - b))
+        elif b < -EPS:
+            t1 = min(t1, a / (a - b))
+        a = s2 * (d2x * (py - ry) - d2y * (px - rx))
+        b = s2 * (d2x * (qy - ry) - d2y * (qx - rx))
+        if a < -EPS and b < -EPS:
+            continue
+        if a < -EPS:
+            t0 = max(t0, a / (a - b))
+        elif b < -EPS:
+            t1 = min(t1, a / (a - b))
+        if (t1 - t0) * length <= EPS:
+            continue
+        if t0 * length <= EPS:
+            ax, ay = px, py
+        else:
+            ax, ay = px + t0 * ex, py + t0 * ey
+        if (1.0 - t1) * length <= EPS:
+            bx, by = qx, qy
+        else:
+            bx, by = px + t1 * ex, py + t1 * ey
+        _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, nb, poly, goal, goal_polys)
+
+
+@njit(cache=True, nogil=True)
+def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly,
+                   ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par):  # type: ignore[no-untyped-def]
+    """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
+    xx, xy = cx[c], cy[c]
+    ux, uy = rx - xx, ry - xy
+    q = cquad[c]
+    for _ in range(q):  # rotate so the covered quadrant is NE (quadrant 0)
+        ux, uy = uy, -ux
+    if ux <= 0.0 and uy >= 0.0:  # came from NW: turn into SE, far wall E
+        if uy <= EPS:
+            return
+        f_local, axx, axy = 3, 1.0, 0.0
+    elif ux >= 0.0 and uy <= 0.0:  # came from SE: turn into NW, far wall N
+        if ux <= EPS:
+            return
+        f_local, axx, axy = 1, 0.0, 1.0
+    else:
+        return  # from the opposite quadrant no bend round this corner is taut
+    for _ in range(q):  # rotate the far wall back (counter-clockwise)
+        axx, axy = -axy, axx
+    pf = cpoly[c, (f_local + q) % 4]
+    dx, dy = xx - rx, xy - ry
+    dn = math.hypot(dx, dy)
+    dx, dy = dx / dn, dy / dn
+    cr = dx * axy - dy * axx
+    s1 = 1.0 if cr > 0 else -1.0
+    _emit(pf, -1, c, xx, xy, g, dx, dy, s1, axx, axy, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
+          ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par)
+
+
+@njit(cache=True, nogil=True)
+def _corner_in_goal(c, cpoly, goal_polys):  # type: ignore[no-untyped-def]
+    for k in range(4):
+        p = cpoly[c, k]
+        if p >= 0 and _in_goal(p, goal_polys):
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy,
+          ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par):  # type: ignore[no-untyped-def]
+    """Initial nodes: every edge of every polygon holding the start (a full interval)."""
+    root = state[_S_START]
+    best_g[root] = 0.0
+    for t in range(start_polys.shape[0]):
+        p0 = start_polys[t]
+        k0, k1 = pstart[p0], pstart[p0 + 1]
+        for k in range(k0, k1):
+            kn = k + 1 if k + 1 < k1 else k0
+            px, py, qx, qy = vx[k], vy[k], vx[kn], vy[kn]
+            ex, ey = qx - px, qy - py
+            length = math.hypot(ex, ey)
+            if abs(ex * (sy - py) - ey * (sx - px)) <= EPS * length:
+                for kk in (k, kn):  # the start lies on this edge's line: turns at its corner ends
+                    c = vcorner[kk]
+                    dist = math.hypot(vx[kk] - sx, vy[kk] - sy)
+                    if c >= 0 and dist > EPS:
+                        _push_corner(ni, nf, hf, hg, hn, state, c, root, dist, cx, cy, goal, best_g, best_par)
+                continue
+            if enbr[k] >= 0:
+                _push_interval(ni, nf, hf, hg, hn, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal, goal_polys)
+
+
+@njit(cache=True, nogil=True)
+def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly,
+        ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par, root_par):  # type: ignore[no-untyped-def]
+    """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED or FULL.
+
+    FULL: fewer than ``margin`` free node slots; the caller grows the arrays and calls again.
+    """
+    start_root = state[_S_START]
+    for _ in range(budget):
+        if state[_S_HEAP] == 0:
+            return EXHAUSTED
+        if state[_S_NODES] + margin > ni.shape[0]:
+            return FULL
+        node, state[_S_HEAP] = _heap_pop(hf, hg, hn, state[_S_HEAP])
+        kind, root = ni[node, 0], ni[node, 1]
+        g = nf[node, 0]
+        if g > best_g[root] + EPS:
+            continue  # the root was reached more cheaply since
+        state[_S_EXP] += 1
+        if kind == _CORNER:
+            parent = ni[node, 4]
+            root_par[root] = parent
+            if _corner_in_goal(root, cpoly, goal_polys):
+                state[_S_FINAL] = node
+                return FOUND
+            px = sx if parent == start_root else cx[parent]
+            py = sy if parent == start_root else cy[parent]
+            _expand_corner(root, parent, g, px, py, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly,
+                           ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par)
+            continue
+        poly = ni[node, 2]
+        if _in_goal(poly, goal_polys):
+            state[_S_FINAL] = node
+            return FOUND
+        rx = sx if root == start_root else cx[root]
+        ry = sy if root == start_root else cy[root]
+        lx, ly, qx, qy = nf[node, 1], nf[node, 2], nf[node, 3], nf[node, 4]
+        d1x, d1y = lx - rx, ly - ry
+        d2x, d2y = qx - rx, qy - ry
+        n1, n2 = math.hypot(d1x, d1y), math.hypot(d2x, d2y)
+        d1x, d1y, d2x, d2y = d1x / n1, d1y / n1, d2x / n2, d2y / n2
+        cr = d1x * d2y - d1y * d2x
+        if cr == 0.0:
+            continue
+        s1 = 1.0 if cr > 0 else -1.0
+        _emit(poly, ni[node, 3], root, rx, ry, g, d1x, d1y, s1, d2x, d2y, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
+              ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par)
+    return CONTINUE
