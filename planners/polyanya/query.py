@@ -88,6 +88,8 @@ def shortest_path(mesh: Mesh, start: ArrayLike, goal: ArrayLike, deadline: float
     search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy,
                  ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par)
     while True:
+        if deadline is not None and time.perf_counter() > deadline:
+            return Route(None, math.inf, int(state[2]), int(state[5]), stopped="deadline_exceeded")
         status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
                             m.cpoly, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par, root_par)
         if status == search.FULL:
@@ -98,8 +100,6 @@ def shortest_path(mesh: Mesh, start: ArrayLike, goal: ArrayLike, deadline: float
             continue
         if status != search.CONTINUE:
             break
-        if deadline is not None and time.perf_counter() > deadline:
-            return Route(None, math.inf, int(state[2]), int(state[5]), stopped="deadline_exceeded")
     if status == search.EXHAUSTED:  # pragma: no cover - connected endpoints always have a path
         return Route(None, math.inf, int(state[2]), int(state[5]))
     node = int(state[3])

@@ -1,0 +1,227 @@
+"""The Polyanya backend against the exact planner, hand-computed optima and MovingAI.
+
+Answer keys, never Polyanya's own output: ``planners.exact`` (the lazy visibility
+search, itself checked against a brute-force reference in test_exact.py), the hand
+cases of test_exact.py, the brute-force reference on tiny maps and the 8-connected
+optima of the MovingAI ``.scen`` files (an any-angle optimum is never longer). Every
+path is checked with ``Geometry.path_free`` and with the independent reference judge.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from planners import polyanya
+from planners.exact import shortest_path as exact_path
+from planners.geometry import Geometry, path_length
+from planners.movingai import load_map, load_scen
+from tests.planners.reference import reference_path_feasible, reference_point_feasible, reference_shortest_length
+from tests.planners.test_exact import HAND_CASES
+
+MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
+SCEN_TOL = 1e-3  # the .scen files print 6 significant digits
+
+
+def _maze() -> np.ndarray | None:
+    path = MOVINGAI / "maze-32-32-2.map"
+    return load_map(path) if path.exists() else None
+
+
+MAZE = _maze()
+
+
+def exact_length(geo: Geometry, s, g) -> float:
+    res = exact_path(geo, np.asarray(s, float), np.asarray(g, float), prepare=False)
+    assert res.proven
+    return math.inf if res.path is None else path_length(res.path)
+
+
+def polyanya_length(geo: Geometry, s, g, mesh=None) -> float:
+    """Polyanya's length (inf: no path), after checking its path is feasible and well formed."""
+    route = polyanya.shortest_path(mesh if mesh is not None else polyanya.build_mesh(geo), s, g)
+    if route.path is None:
+        assert math.isinf(route.length)
+        return math.inf
+    path = route.path
+    assert np.array_equal(path[0], np.asarray(s, float)) and np.array_equal(path[-1], np.asarray(g, float))
+    assert geo.path_free(path), path
+    assert reference_path_feasible(geo.grid, path, geo.clearance), path
+    assert route.length == pytest.approx(path_length(path), abs=1e-9)
+    return route.length
+
+
+# ------------------------------------------------------------------- hand cases
+
+@pytest.mark.parametrize("name", sorted(HAND_CASES))
+def test_hand_computed_optima(name):
+    rows, s, g, d, want = HAND_CASES[name]
+    grid = np.array([[c == "#" for c in r] for r in rows])
+    got = polyanya_length(Geometry(grid, d), s, g)
+    assert got == pytest.approx(want, abs=1e-9) if math.isfinite(want) else math.isinf(got)
+
+
+def test_start_equals_goal_and_blocked_endpoints():
+    grid = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0]], dtype=bool)
+    geo = Geometry(grid)
+    route = polyanya.shortest_path(polyanya.build_mesh(geo), (2.0, 0.0), (2.0, 0.0))
+    assert route.length == 0.0 and route.path.shape == (2, 2)
+    mesh = polyanya.build_mesh(geo)
+    assert polyanya.shortest_path(mesh, (1.0, 1.0), (0.0, 0.0)).path is None  # start inside an obstacle
+    assert polyanya.shortest_path(mesh, (0.0, 0.0), (1.0, 1.0)).path is None
+    assert polyanya.shortest_path(mesh, (1.0, 1.0), (1.0, 1.0)).path is None
+    assert polyanya.shortest_path(mesh, (-1.0, 0.0), (0.0, 0.0)).path is None  # out of bounds
+
+
+def test_endpoints_on_lines_corners_and_next_to_a_pinch_point():
+    # (1, 1) and (2, 2) blocked: the crossing (1.5, 1.5) is a pinch point.
+    grid = np.array([[0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 0]], dtype=bool)
+    geo = Geometry(grid)
+    mesh = polyanya.build_mesh(geo)
+    assert polyanya.shortest_path(mesh, (1.5, 1.5), (0.0, 0.0)).path is None  # on the pinch point itself
+    cases = [
+        ((1.5, 1.4), (1.4, 1.5)),  # on either side of the pinch, next to it: round an obstacle
+        ((1.6, 1.5), (1.5, 1.6)),
+        ((1.5, 0.5), (2.5, 1.5)),  # on obstacle corners (convex corners of the union)
+        ((0.5, 0.5), (3.0, 3.0)),  # a corner of a cell, a corner of the union
+        ((1.5, 0.0), (1.5, 3.0)),  # on a grid line, through the pinch line
+        ((2.0, 1.5), (1.0, 1.5)),
+        ((-0.5, -0.5), (3.5, 3.5)),  # corners of the map
+        ((3.5, 0.0), (0.0, 3.5)),  # on the map's edges
+    ]
+    for s, g in cases:
+        want = reference_shortest_length(grid, s, g)
+        assert polyanya_length(geo, s, g, mesh) == pytest.approx(want, abs=1e-9), (s, g)
+        assert polyanya_length(geo, g, s, mesh) == pytest.approx(want, abs=1e-9), (g, s)
+    # a pinch point never joins two polygons
+    jj, ii = np.nonzero(geo.covered[:-1, :-1] & geo.covered[1:, 1:] & ~geo.covered[:-1, 1:] & ~geo.covered[1:, :-1])
+    assert len(jj) == 1
+
+
+# ------------------------------------------------------------------ mesh shape
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(3, 30), d=st.sampled_from([0.0, 0.3, 1.0]))
+def test_mesh_tiles_the_free_space_and_edges_pair_up(seed, n, d):
+    grid = np.random.default_rng(seed).random((n, n)) < 0.35
+    geo = Geometry(grid, d)
+    m = polyanya.build_mesh(geo)
+    assert np.array_equal(m.rect_poly >= 0, ~geo.covered)  # every free rectangle in exactly one polygon
+    x0, x1, y0, y1 = m.pbox.T
+    area = np.diff(geo.xs)[None, :] * np.diff(geo.ys)[:, None]
+    free_area = area[~geo.covered[1:-1, 1:-1]].sum()
+    assert ((x1 - x0) * (y1 - y0)).sum() == pytest.approx(free_area)  # rectangles, disjoint, covering
+    edges = {}
+    for p in range(m.n_polygons):
+        k0, k1 = m.pstart[p], m.pstart[p + 1]
+        for k in range(k0, k1):
+            kn = k + 1 if k + 1 < k1 else k0
+            a, b = (m.vx[k], m.vy[k]), (m.vx[kn], m.vy[kn])
+            assert a != b
+            if m.enbr[k] >= 0:
+                edges[(p, a, b)] = int(m.enbr[k])
+    for (p, a, b), q in edges.items():  # each shared edge appears reversed in the neighbour
+        assert edges.get((q, b, a)) == p
+
+
+# ------------------------------------------------------- against exact (random)
+
+@st.composite
+def maps(draw):
+    """Random cells (8 to 40, density 0.2 to 0.4) or a crop of the MovingAI maze, with a clearance."""
+    if MAZE is not None and draw(st.booleans(), label="maze"):
+        w = draw(st.integers(8, 32), label="width")
+        h = draw(st.integers(8, 32), label="height")
+        x = draw(st.integers(0, MAZE.shape[1] - w), label="x")
+        y = draw(st.integers(0, MAZE.shape[0] - h), label="y")
+        grid = MAZE[y : y + h, x : x + w].copy()
+    else:
+        n = draw(st.integers(8, 40), label="size")
+        density = draw(st.floats(0.2, 0.4), label="density")
+        grid = np.random.default_rng(draw(st.integers(0, 2**31), label="seed")).random((n, n)) < density
+    d = draw(st.sampled_from([0.0, 0.3, 1.0]), label="clearance")
+    return grid, d
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(m=maps(), data=st.data())
+def test_equals_the_exact_planner(m, data):
+    grid, d = m
+    geo = Geometry(grid, d)
+    mesh = polyanya.build_mesh(geo)
+    h, w = grid.shape
+    xs, ys = np.meshgrid(np.arange(-2, 2 * w - 1) / 2, np.arange(-2, 2 * h - 1) / 2)  # centres, edges, corners
+    pts = np.column_stack([xs.ravel(), ys.ravel()])
+    pts = pts[reference_point_feasible(grid, pts, d)]
+    if len(pts) < 2:
+        return
+    for _ in range(4):
+        s = pts[data.draw(st.integers(0, len(pts) - 1), label="start")]
+        g = pts[data.draw(st.integers(0, len(pts) - 1), label="goal")]
+        want = exact_length(geo, s, g)
+        got = polyanya_length(geo, s, g, mesh)
+        assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got), (s, g)
+
+
+# ------------------------------------------------------------------ MovingAI
+
+def _scenarios(scen: str):
+    path = MOVINGAI / scen
+    if not path.exists():
+        pytest.skip(f"{path} not available")
+    lines = load_scen(path)
+    return load_map(path.parent / lines[0].map_basename), lines
+
+
+@pytest.mark.parametrize("scen", ["random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen"])
+def test_movingai_never_longer_than_the_8_connected_optimum_and_equal_to_exact(scen):
+    grid, lines = _scenarios(scen)
+    geo = Geometry(grid)
+    mesh = polyanya.prepare(geo)
+    buckets = sorted({line.bucket for line in lines})
+    for line in lines:
+        got = polyanya_length(geo, line.start, line.goal, mesh)
+        assert math.dist(line.start, line.goal) - 1e-9 <= got <= line.optimal_length + SCEN_TOL, line
+        if line.bucket in buckets[::4] or line is lines[-1]:
+            assert got == pytest.approx(exact_length(geo, line.start, line.goal), abs=1e-6), line
+
+
+def test_8room_buckets_equal_exact():
+    grid, lines = _scenarios("8room_000.map.scen")
+    geo = Geometry(grid)
+    mesh = polyanya.prepare(geo)
+    for line in lines[:: len(lines) // 12] + lines[-2:]:
+        got = polyanya_length(geo, line.start, line.goal, mesh)
+        assert got <= line.optimal_length + SCEN_TOL, line
+        assert got == pytest.approx(exact_length(geo, line.start, line.goal), abs=1e-6), line
+
+
+# ---------------------------------------------------------------------- cache
+
+def test_cache_shares_equal_maps_and_is_bounded():
+    polyanya.clear_cache()
+    grid = np.random.default_rng(3).random((20, 20)) < 0.3
+    a = polyanya.prepare(Geometry(grid))
+    assert polyanya.prepare(Geometry(grid.copy())) is a
+    assert polyanya.prepare(Geometry(grid, 0.3)) is not a
+    assert polyanya.cache_info()["entries"] == 2
+    polyanya.set_cache_limit_mb(0)
+    try:
+        assert polyanya.cache_info()["entries"] == 0
+        assert polyanya.prepare(Geometry(grid)) is not a
+    finally:
+        polyanya.set_cache_limit_mb(polyanya.cache.DEFAULT_CACHE_MB)
+        polyanya.clear_cache()
+
+
+def test_deadline_in_the_past_stops_a_long_search():
+    grid, lines = _scenarios("8room_000.map.scen")
+    mesh = polyanya.prepare(Geometry(grid))
+    line = max(lines, key=lambda x: x.optimal_length)
+    route = polyanya.shortest_path(mesh, line.start, line.goal, deadline=0.0)
+    assert route.stopped == "deadline_exceeded" and route.path is None
