@@ -28,7 +28,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from ..geometry import Geometry
 
@@ -61,6 +60,10 @@ class Mesh:
     covered: NDArray[np.bool_]
     pcomp: NDArray[np.int32]
     """Free-space component of each polygon (start and goal in different ones: no path)."""
+    pdead: NDArray[np.bool_]
+    """Polygons outside the 2-core of the adjacency graph: pendant trees (dead ends)."""
+    pparent: NDArray[np.int32]
+    """For a dead polygon, its neighbour toward the core (-1 at the root of a tree component)."""
     max_degree: int
     """Most vertices of one polygon (bounds the successors of one expansion)."""
     build_s: float = 0.0
@@ -77,30 +80,31 @@ class Mesh:
     def nbytes(self) -> int:
         return int(sum(getattr(self, f).nbytes for f in (
             "xs", "ys", "rect_poly", "pbox", "pstart", "vx", "vy", "vcorner", "enbr", "cx", "cy", "cquad", "cpoly",
-            "covered", "pcomp")))
+            "covered", "pcomp", "pdead", "pparent")))
 
 
 @njit(cache=True, nogil=True)
-def _polygons(free):  # type: ignore[no-untyped-def]
+def _polygons(cov):  # type: ignore[no-untyped-def]
     """Rectangle -> polygon ids and each polygon's column / row range ``(a, b, jb, jt)``."""
-    ny, nx = free.shape
-    rect_poly = np.full((ny, nx), -1, dtype=np.int32)
-    run_end = np.zeros((ny, nx), dtype=np.int32)  # for a run's first rectangle: its last column
-    box = np.empty((16, 4), dtype=np.int64)
+    ny, nx = cov.shape
+    rect_poly = np.empty((ny, nx), dtype=np.int32)
+    end_below = np.full(nx, -1, dtype=np.int32)  # previous row: last column of the run starting at i, else -1
+    end_here = np.full(nx, -1, dtype=np.int32)
+    box = np.empty((1024, 4), dtype=np.int64)
     n = 0
     for j in range(ny):
         i = 0
         while i < nx:
-            if not free[j, i]:
+            if cov[j, i]:
+                rect_poly[j, i] = -1
                 i += 1
                 continue
             a = i
-            while i + 1 < nx and free[j, i + 1]:
+            while i + 1 < nx and not cov[j, i + 1]:
                 i += 1
             b = i
-            run_end[j, a] = b
-            p = -1
-            if j > 0 and free[j - 1, a] and (a == 0 or not free[j - 1, a - 1]) and run_end[j - 1, a] == b:
+            end_here[a] = b
+            if end_below[a] == b:
                 p = rect_poly[j - 1, a]  # the strip below spans the same columns: extend its polygon
                 box[p, 3] = j
             else:
@@ -114,7 +118,71 @@ def _polygons(free):  # type: ignore[no-untyped-def]
             for k in range(a, b + 1):
                 rect_poly[j, k] = p
             i += 1
+        for k in range(nx):  # the row becomes the one below; forget runs that do not start here
+            end_below[k] = end_here[k]
+            end_here[k] = -1
     return rect_poly, box[:n].copy()
+
+
+@njit(cache=True, nogil=True)
+def _corners(cov, rect_poly):  # type: ignore[no-untyped-def]
+    """Convex corners: crossings with exactly one of their four rectangles covered.
+
+    Returns their line indices, covered quadrant (0 NE, 1 NW, 2 SW, 3 SE), the polygon of
+    each quadrant, and the crossing -> corner id map.
+    """
+    ny, nx = cov.shape[0] - 1, cov.shape[1] - 1  # crossings: (len(ys), len(xs))
+    cid = np.full((ny, nx), -1, dtype=np.int32)
+    n = 0
+    for j in range(ny):
+        for i in range(nx):
+            k = np.int64(cov[j + 1, i + 1]) + cov[j + 1, i] + cov[j, i] + cov[j, i + 1]
+            if k == 1:
+                cid[j, i] = n
+                n += 1
+    ci = np.empty(n, dtype=np.int64)
+    cj = np.empty(n, dtype=np.int64)
+    quad = np.empty(n, dtype=np.int8)
+    cpoly = np.empty((n, 4), dtype=np.int32)
+    for j in range(ny):
+        for i in range(nx):
+            c = cid[j, i]
+            if c < 0:
+                continue
+            ci[c], cj[c] = i, j
+            rects = ((j + 1, i + 1), (j + 1, i), (j, i), (j, i + 1))  # NE, NW, SW, SE
+            for q in range(4):
+                rj, ri = rects[q]
+                cpoly[c, q] = rect_poly[rj, ri]
+                if cov[rj, ri]:
+                    quad[c] = q
+    return ci, cj, quad, cpoly, cid
+
+
+@njit(cache=True, nogil=True)
+def _components(pstart, enbr):  # type: ignore[no-untyped-def]
+    """Connected components of the polygon adjacency graph (= free-space components)."""
+    n = pstart.shape[0] - 1
+    comp = np.full(n, -1, dtype=np.int32)
+    stack = np.empty(n, dtype=np.int64)
+    label = 0
+    for s in range(n):
+        if comp[s] >= 0:
+            continue
+        comp[s] = label
+        top = 1
+        stack[0] = s
+        while top > 0:
+            top -= 1
+            p = stack[top]
+            for k in range(pstart[p], pstart[p + 1]):
+                q = enbr[k]
+                if q >= 0 and comp[q] < 0:
+                    comp[q] = label
+                    stack[top] = q
+                    top += 1
+        label += 1
+    return comp
 
 
 @njit(cache=True, nogil=True)
@@ -185,30 +253,73 @@ def _vertices(rect_poly, box):  # type: ignore[no-untyped-def]
     return pstart, vi[:cnt].copy(), vj[:cnt].copy(), nb[:cnt].copy()
 
 
-def build_mesh(geo: Geometry) -> Mesh:
-    """The mesh of ``geo``'s free space (see the module docstring)."""
+@njit(cache=True, nogil=True)
+def _dead_ends(pstart, enbr):  # type: ignore[no-untyped-def]
+    """Peel polygons of degree <= 1 until none is left: what is peeled hangs off in trees.
+
+    A shortest path between two points outside such a tree never enters it (the tree
+    is simply connected and attached by one edge: the part inside could be replaced by
+    the segment along that edge), so the search skips dead polygons unless the start
+    or the goal lies in their tree.
+    """
+    n = pstart.shape[0] - 1
+    deg = np.zeros(n, dtype=np.int64)
+    for p in range(n):
+        for k in range(pstart[p], pstart[p + 1]):
+            if enbr[k] >= 0:
+                deg[p] += 1
+    dead = np.zeros(n, dtype=np.bool_)
+    parent = np.full(n, -1, dtype=np.int32)
+    stack = np.empty(n, dtype=np.int64)
+    top = 0
+    for p in range(n):
+        if deg[p] <= 1:
+            stack[top] = p
+            top += 1
+    while top > 0:
+        top -= 1
+        p = stack[top]
+        if dead[p]:
+            continue
+        dead[p] = True
+        for k in range(pstart[p], pstart[p + 1]):
+            q = enbr[k]
+            if q >= 0 and not dead[q]:
+                parent[p] = q
+                deg[q] -= 1
+                if deg[q] == 1:
+                    stack[top] = q
+                    top += 1
+    return dead, parent
+
+
+def build_mesh(geo: Geometry, orientation: str = "rows") -> Mesh:
+    """The mesh of ``geo``'s free space (see the module docstring).
+
+    ``orientation``: "rows" joins runs along rows first, "columns" along columns,
+    "best" builds both and keeps the one with fewer polygons. On the bench maps the
+    two differ by a few per cent in polygons and search effort, so the default skips
+    the second build.
+    """
     import time
 
     t0 = time.perf_counter()
     cov = np.ascontiguousarray(geo.covered)
-    rect_poly, box = _polygons(~cov)
+    rect_poly, box = _polygons(cov)
+    if orientation != "rows":
+        rp_t, box_t = _polygons(np.ascontiguousarray(cov.T))
+        if orientation == "columns" or len(box_t) < len(box):
+            rect_poly, box = np.ascontiguousarray(rp_t.T), np.ascontiguousarray(box_t[:, [2, 3, 0, 1]])
     pstart, vi, vj, enbr = _vertices(rect_poly, box)
     xs, ys = geo.xs, geo.ys
-    # Convex corners: line crossings (jy, ix) with exactly one of the four rectangles covered.
-    quads = np.stack([cov[1:, 1:], cov[1:, :-1], cov[:-1, :-1], cov[:-1, 1:]])  # NE, NW, SW, SE of crossing (j, i)
-    count = quads.sum(axis=0)
-    cj, ci = np.nonzero(count == 1)
-    cquad = np.argmax(quads[:, cj, ci], axis=0).astype(np.int8)
-    corner_id = np.full(count.shape, -1, dtype=np.int32)
-    corner_id[cj, ci] = np.arange(len(cj), dtype=np.int32)
-    cpoly = np.stack([rect_poly[cj + 1, ci + 1], rect_poly[cj + 1, ci], rect_poly[cj, ci], rect_poly[cj, ci + 1]], axis=1)
-    labels, _ = ndimage.label(~cov)
-    pcomp = labels[box[:, 2], box[:, 0]].astype(np.int32) if len(box) else np.zeros(0, dtype=np.int32)
+    ci, cj, cquad, cpoly, corner_id = _corners(cov, rect_poly)
+    pcomp = _components(pstart, enbr)
+    pdead, pparent = _dead_ends(pstart, enbr)
     pbox = np.column_stack([xs[box[:, 0] - 1], xs[box[:, 1]], ys[box[:, 2] - 1], ys[box[:, 3]]]) if len(box) else np.zeros((0, 4))
     return Mesh(
         xs=xs, ys=ys, rect_poly=rect_poly, pbox=np.ascontiguousarray(pbox), pstart=pstart,
         vx=np.ascontiguousarray(xs[vi]), vy=np.ascontiguousarray(ys[vj]), vcorner=corner_id[vj, vi].copy(),
         enbr=enbr, cx=np.ascontiguousarray(xs[ci]), cy=np.ascontiguousarray(ys[cj]), cquad=cquad,
-        cpoly=np.ascontiguousarray(cpoly.astype(np.int32)), covered=cov, pcomp=pcomp,
+        cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,
         max_degree=int(np.diff(pstart).max()) if len(box) else 0, build_s=time.perf_counter() - t0,
     )

@@ -72,6 +72,12 @@ def shortest_path(mesh: Mesh, start: ArrayLike, goal: ArrayLike, deadline: float
     if np.intersect1d(sp, gp).size:  # one convex polygon holds both: the straight segment
         return Route(np.array([s, t]), float(math.hypot(*(t - s))))
 
+    blocked = mesh.pdead.copy()
+    for p in np.concatenate([sp, gp]):  # the trees holding start and goal stay open, up to the core
+        p = int(p)
+        while p >= 0 and blocked[p]:
+            blocked[p] = False
+            p = int(mesh.pparent[p])
     nc = mesh.n_corners
     cap = 4096
     margin = 2 * mesh.max_degree + 8
@@ -85,13 +91,16 @@ def shortest_path(mesh: Mesh, start: ArrayLike, goal: ArrayLike, deadline: float
     state[4] = nc  # the start's root id
     goal_arr = np.array([gx, gy])
     m = mesh
-    search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy,
-                 ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par)
+    bufi = np.empty(mesh.max_degree + 1, dtype=np.int64)
+    buff = np.empty((mesh.max_degree + 1, 4))
+    search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, blocked,
+                 ni, nf, hf, hg, hn, state, goal_arr, best_g, best_par)
     while True:
         if deadline is not None and time.perf_counter() > deadline:
             return Route(None, math.inf, int(state[2]), int(state[5]), stopped="deadline_exceeded")
         status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
-                            m.cpoly, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par, root_par)
+                            m.cpoly, blocked, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par, root_par,
+                            bufi, buff)
         if status == search.FULL:
             cap *= 2
             ni = np.concatenate([ni, np.empty_like(ni)])

@@ -119,7 +119,7 @@ def _in_goal(p, goal_polys):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal, goal_polys):  # type: ignore[no-untyped-def]
+def _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal):  # type: ignore[no-untyped-def]
     h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
     n = state[_S_NODES]
     ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _INTERVAL, root, poly, prev, -1
@@ -146,11 +146,16 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, cx, cy, goal, best_g, 
 
 
 @njit(cache=True, nogil=True)
-def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, vy, vcorner, enbr, cx, cy,
-          ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par):  # type: ignore[no-untyped-def]
+def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, vy, vcorner, enbr, cx, cy, blocked,
+          ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff):  # type: ignore[no-untyped-def]
     """Successors of a region of polygon ``poly`` seen from ``root``: the cone
-    ``{w : s1 * cross(d1, w - r) >= 0 and s2 * cross(d2, w - r) >= 0}`` (d1, d2 unit)."""
+    ``{w : s1 * cross(d1, w - r) >= 0 and s2 * cross(d2, w - r) >= 0}`` (d1, d2 unit).
+
+    Corner nodes go to the heap at once; intervals are written to ``bufi`` / ``buff``
+    (polygon, interval) and their number returned, for the caller to push or follow.
+    """
     k0, k1 = pstart[poly], pstart[poly + 1]
+    nbuf = 0
     for k in range(k0, k1):  # turns at corners on the region's boundary rays
         c = vcorner[k]
         if c < 0:
@@ -164,7 +169,7 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, v
                 _push_corner(ni, nf, hf, hg, hn, state, c, root, g + dist, cx, cy, goal, best_g, best_par)
     for k in range(k0, k1):
         nb = enbr[k]
-        if nb < 0 or nb == skip:
+        if nb < 0 or nb == skip or blocked[nb]:
             continue
         kn = k + 1 if k + 1 < k1 else k0
         px, py, qx, qy = vx[k], vy[k], vx[kn], vy[kn]
@@ -199,12 +204,22 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, v
             bx, by = qx, qy
         else:
             bx, by = px + t1 * ex, py + t1 * ey
-        _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, nb, poly, goal, goal_polys)
+        bufi[nbuf] = nb
+        buff[nbuf, 0], buff[nbuf, 1], buff[nbuf, 2], buff[nbuf, 3] = ax, ay, bx, by
+        nbuf += 1
+    return nbuf
 
 
 @njit(cache=True, nogil=True)
-def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly,
-                   ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par):  # type: ignore[no-untyped-def]
+def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, state, goal):  # type: ignore[no-untyped-def]
+    for b in range(nbuf):
+        _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, buff[b, 0], buff[b, 1], buff[b, 2], buff[b, 3],
+                       bufi[b], prev, goal)
+
+
+@njit(cache=True, nogil=True)
+def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+                   ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff):  # type: ignore[no-untyped-def]
     """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
     xx, xy = cx[c], cy[c]
     ux, uy = rx - xx, ry - xy
@@ -224,13 +239,16 @@ def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, 
     for _ in range(q):  # rotate the far wall back (counter-clockwise)
         axx, axy = -axy, axx
     pf = cpoly[c, (f_local + q) % 4]
+    if blocked[pf]:
+        return  # a dead end: a shortest path never enters it
     dx, dy = xx - rx, xy - ry
     dn = math.hypot(dx, dy)
     dx, dy = dx / dn, dy / dn
     cr = dx * axy - dy * axx
     s1 = 1.0 if cr > 0 else -1.0
-    _emit(pf, -1, c, xx, xy, g, dx, dy, s1, axx, axy, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
-          ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par)
+    nbuf = _emit(pf, -1, c, xx, xy, g, dx, dy, s1, axx, axy, -s1, pstart, vx, vy, vcorner, enbr, cx, cy, blocked,
+                 ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
+    _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, state, goal)
 
 
 @njit(cache=True, nogil=True)
@@ -243,8 +261,8 @@ def _corner_in_goal(c, cpoly, goal_polys):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy,
-          ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par):  # type: ignore[no-untyped-def]
+def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, blocked,
+          ni, nf, hf, hg, hn, state, goal, best_g, best_par):  # type: ignore[no-untyped-def]
     """Initial nodes: every edge of every polygon holding the start (a full interval)."""
     root = state[_S_START]
     best_g[root] = 0.0
@@ -263,13 +281,13 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy,
                     if c >= 0 and dist > EPS:
                         _push_corner(ni, nf, hf, hg, hn, state, c, root, dist, cx, cy, goal, best_g, best_par)
                 continue
-            if enbr[k] >= 0:
-                _push_interval(ni, nf, hf, hg, hn, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal, goal_polys)
+            if enbr[k] >= 0 and not blocked[enbr[k]]:
+                _push_interval(ni, nf, hf, hg, hn, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal)
 
 
 @njit(cache=True, nogil=True)
-def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly,
-        ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par, root_par):  # type: ignore[no-untyped-def]
+def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+        ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par, root_par, bufi, buff):  # type: ignore[no-untyped-def]
     """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED or FULL.
 
     FULL: fewer than ``margin`` free node slots; the caller grows the arrays and calls again.
@@ -294,24 +312,34 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
                 return FOUND
             px = sx if parent == start_root else cx[parent]
             py = sy if parent == start_root else cy[parent]
-            _expand_corner(root, parent, g, px, py, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly,
-                           ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par)
+            _expand_corner(root, parent, g, px, py, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+                           ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
             continue
-        poly = ni[node, 2]
+        poly, prev = ni[node, 2], ni[node, 3]
         if _in_goal(poly, goal_polys):
             state[_S_FINAL] = node
             return FOUND
         rx = sx if root == start_root else cx[root]
         ry = sy if root == start_root else cy[root]
         lx, ly, qx, qy = nf[node, 1], nf[node, 2], nf[node, 3], nf[node, 4]
-        d1x, d1y = lx - rx, ly - ry
-        d2x, d2y = qx - rx, qy - ry
-        n1, n2 = math.hypot(d1x, d1y), math.hypot(d2x, d2y)
-        d1x, d1y, d2x, d2y = d1x / n1, d1y / n1, d2x / n2, d2y / n2
-        cr = d1x * d2y - d1y * d2x
-        if cr == 0.0:
-            continue
-        s1 = 1.0 if cr > 0 else -1.0
-        _emit(poly, ni[node, 3], root, rx, ry, g, d1x, d1y, s1, d2x, d2y, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
-              ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par)
+        while True:
+            d1x, d1y = lx - rx, ly - ry
+            d2x, d2y = qx - rx, qy - ry
+            n1, n2 = math.hypot(d1x, d1y), math.hypot(d2x, d2y)
+            d1x, d1y, d2x, d2y = d1x / n1, d1y / n1, d2x / n2, d2y / n2
+            cr = d1x * d2y - d1y * d2x
+            if cr == 0.0:
+                break
+            s1 = 1.0 if cr > 0 else -1.0
+            pushes = state[_S_PUSH]
+            nbuf = _emit(poly, prev, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
+                         blocked, ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
+            if nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(bufi[0], goal_polys):
+                # one successor only (an intermediate polygon): follow it without the heap
+                prev, poly = poly, bufi[0]
+                lx, ly, qx, qy = buff[0, 0], buff[0, 1], buff[0, 2], buff[0, 3]
+                state[_S_EXP] += 1
+                continue
+            _flush(nbuf, bufi, buff, root, g, rx, ry, poly, ni, nf, hf, hg, hn, state, goal)
+            break
     return CONTINUE
