@@ -93,7 +93,7 @@ def shortest_path(mesh: Mesh, start: ArrayLike, goal: ArrayLike, deadline: float
     m = mesh
     bufi = np.empty(mesh.max_degree + 1, dtype=np.int64)
     buff = np.empty((mesh.max_degree + 1, 4))
-    search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, blocked,
+    search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad, m.cpoly, blocked,
                  ni, nf, hf, hg, hn, state, goal_arr, best_g, best_par)
     while True:
         if deadline is not None and time.perf_counter() > deadline:

@@ -130,12 +130,22 @@ def _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, p
 
 
 @njit(cache=True, nogil=True)
-def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, cx, cy, goal, best_g, best_par):  # type: ignore[no-untyped-def]
-    """Queue a turn at corner c reached from root ``parent`` with length g (unless dominated)."""
+def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
+                 best_g, best_par):  # type: ignore[no-untyped-def]
+    """Queue a turn at corner c reached from root ``parent`` at (rx, ry) with length g.
+
+    Dominated arrivals are dropped (ties keep the first parent: a bend taut for the
+    other one only is never shortest). An arrival with no taut turn, or one into a dead
+    end, still records its g (any path reaching c later and longer is not shortest
+    either) but queues nothing.
+    """
     if g >= best_g[c] - EPS:
-        return  # ties keep the first parent: a bend taut for the other one only is never shortest
+        return
     best_g[c] = g
     best_par[c] = parent
+    pf, _, _ = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
+    if pf < 0 or blocked[pf]:
+        return
     n = state[_S_NODES]
     ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _CORNER, c, -1, -1, parent
     nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, 0.0, 0.0, 0.0, 0.0
@@ -146,7 +156,7 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, cx, cy, goal, best_g, 
 
 
 @njit(cache=True, nogil=True)
-def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, vy, vcorner, enbr, cx, cy, blocked,
+def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
           ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff):  # type: ignore[no-untyped-def]
     """Successors of a region of polygon ``poly`` seen from ``root``: the cone
     ``{w : s1 * cross(d1, w - r) >= 0 and s2 * cross(d2, w - r) >= 0}`` (d1, d2 unit).
@@ -166,7 +176,8 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, v
         if c1 >= -EPS and c2 >= -EPS and (abs(c1) <= EPS or abs(c2) <= EPS):
             dist = math.hypot(wx, wy)
             if dist > EPS:
-                _push_corner(ni, nf, hf, hg, hn, state, c, root, g + dist, cx, cy, goal, best_g, best_par)
+                _push_corner(ni, nf, hf, hg, hn, state, c, root, g + dist, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
+                             best_g, best_par)
     for k in range(k0, k1):
         nb = enbr[k]
         if nb < 0 or nb == skip or blocked[nb]:
@@ -218,27 +229,39 @@ def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, state, g
 
 
 @njit(cache=True, nogil=True)
-def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                   ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff):  # type: ignore[no-untyped-def]
-    """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
-    xx, xy = cx[c], cy[c]
-    ux, uy = rx - xx, ry - xy
+def _wedge(c, rx, ry, cx, cy, cquad, cpoly):  # type: ignore[no-untyped-def]
+    """Where the taut turns at corner c after arriving from (rx, ry) go: ``(polygon, far wall)``.
+
+    The polygon is -1 when no bend round c is taut (arriving from the quadrant opposite
+    the covered one, or along the line of the far wall: the wedge is empty).
+    """
+    ux, uy = rx - cx[c], ry - cy[c]
     q = cquad[c]
     for _ in range(q):  # rotate so the covered quadrant is NE (quadrant 0)
         ux, uy = uy, -ux
     if ux <= 0.0 and uy >= 0.0:  # came from NW: turn into SE, far wall E
         if uy <= EPS:
-            return
+            return -1, 0.0, 0.0
         f_local, axx, axy = 3, 1.0, 0.0
     elif ux >= 0.0 and uy <= 0.0:  # came from SE: turn into NW, far wall N
         if ux <= EPS:
-            return
+            return -1, 0.0, 0.0
         f_local, axx, axy = 1, 0.0, 1.0
     else:
-        return  # from the opposite quadrant no bend round this corner is taut
+        return -1, 0.0, 0.0  # from the opposite quadrant no bend round this corner is taut
     for _ in range(q):  # rotate the far wall back (counter-clockwise)
         axx, axy = -axy, axx
-    pf = cpoly[c, (f_local + q) % 4]
+    return cpoly[c, (f_local + q) % 4], axx, axy
+
+
+@njit(cache=True, nogil=True)
+def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+                   ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff):  # type: ignore[no-untyped-def]
+    """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
+    xx, xy = cx[c], cy[c]
+    pf, axx, axy = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
+    if pf < 0:
+        return
     if blocked[pf]:
         return  # a dead end: a shortest path never enters it
     dx, dy = xx - rx, xy - ry
@@ -246,7 +269,7 @@ def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, 
     dx, dy = dx / dn, dy / dn
     cr = dx * axy - dy * axx
     s1 = 1.0 if cr > 0 else -1.0
-    nbuf = _emit(pf, -1, c, xx, xy, g, dx, dy, s1, axx, axy, -s1, pstart, vx, vy, vcorner, enbr, cx, cy, blocked,
+    nbuf = _emit(pf, -1, c, xx, xy, g, dx, dy, s1, axx, axy, -s1, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
                  ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
     _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, state, goal)
 
@@ -261,7 +284,7 @@ def _corner_in_goal(c, cpoly, goal_polys):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, blocked,
+def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
           ni, nf, hf, hg, hn, state, goal, best_g, best_par):  # type: ignore[no-untyped-def]
     """Initial nodes: every edge of every polygon holding the start (a full interval)."""
     root = state[_S_START]
@@ -279,7 +302,8 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, blocked,
                     c = vcorner[kk]
                     dist = math.hypot(vx[kk] - sx, vy[kk] - sy)
                     if c >= 0 and dist > EPS:
-                        _push_corner(ni, nf, hf, hg, hn, state, c, root, dist, cx, cy, goal, best_g, best_par)
+                        _push_corner(ni, nf, hf, hg, hn, state, c, root, dist, sx, sy, cx, cy, cquad, cpoly, blocked, goal,
+                                     best_g, best_par)
                 continue
             if enbr[k] >= 0 and not blocked[enbr[k]]:
                 _push_interval(ni, nf, hf, hg, hn, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal)
@@ -333,7 +357,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             s1 = 1.0 if cr > 0 else -1.0
             pushes = state[_S_PUSH]
             nbuf = _emit(poly, prev, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
-                         blocked, ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
+                         cquad, cpoly, blocked, ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
             if nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(bufi[0], goal_polys):
                 # one successor only (an intermediate polygon): follow it without the heap
                 prev, poly = poly, bufi[0]

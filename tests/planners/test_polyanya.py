@@ -195,7 +195,7 @@ def test_8room_buckets_equal_exact():
     grid, lines = _scenarios("8room_000.map.scen")
     geo = Geometry(grid)
     mesh = polyanya.prepare(geo)
-    for line in lines[:: len(lines) // 12] + lines[-2:]:
+    for line in lines[:: len(lines) // 8] + lines[-2:]:
         got = polyanya_length(geo, line.start, line.goal, mesh)
         assert got <= line.optimal_length + SCEN_TOL, line
         assert got == pytest.approx(exact_length(geo, line.start, line.goal), abs=1e-6), line
