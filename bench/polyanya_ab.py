@@ -8,7 +8,8 @@ Per map (bench/bigmaps.py street and game, seed 0), in one process:
 * Polyanya *prep + first*: Geometry + mesh build + the first query, caches cleared;
   the mesh's build time, polygons, convex corners and bytes;
 * Polyanya *warm*: the median over the queries of :func:`bench.exact._queries`;
-* with the visibility graph: its build, its warm median over the same queries, and the
+* with the visibility graph: its build, the warm median of ``exact.shortest_path`` (which
+  answers from it) over the same queries, and the
   largest length difference between the two (both claim the exact optimum).
 """
 
@@ -22,6 +23,7 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from planners import polyanya, visgraph
+from planners.exact import shortest_path as exact_path
 from planners.geometry import Geometry, path_length
 
 from .bigmaps import game_map, street_map
@@ -38,6 +40,11 @@ def _median_time(fn, reps: int = 3) -> float:
     return float(np.median(times))
 
 
+def _dijkstra_time(grid: np.ndarray, s: tuple[int, int]) -> float:
+    graph = grid_graph_8(grid)
+    return _median_time(lambda: dijkstra(graph, indices=s[1] * grid.shape[1] + s[0]))
+
+
 def run(size: int, with_visgraph: bool, n_queries: int) -> None:
     # compile / load the kernels outside the timings
     warm_geo = Geometry(np.zeros((8, 8), dtype=bool))
@@ -45,9 +52,7 @@ def run(size: int, with_visgraph: bool, n_queries: int) -> None:
     for name, grid in (("street", street_map(size, 0)), ("game", game_map(size, 0))):
         qs = _queries(grid, n_queries, 11)
         s, _ = qs[0]
-        g8 = grid_graph_8(grid)
-        base = _median_time(lambda: dijkstra(g8, indices=s[1] * grid.shape[1] + s[0]))  # noqa: B023
-        del g8
+        base = _dijkstra_time(grid, s)
         gc.collect()
         polyanya.clear_cache()
         t0 = time.perf_counter()
@@ -75,7 +80,7 @@ def run(size: int, with_visgraph: bool, n_queries: int) -> None:
             vwarm, diff = [], 0.0
             for (a, b), length in zip(qs, lengths, strict=True):
                 t0 = time.perf_counter()
-                path, _ = vg.shortest(np.array(a, float), np.array(b, float))
+                path = exact_path(geo, np.array(a, float), np.array(b, float)).path  # answers from vg, as plan() does
                 vwarm.append(time.perf_counter() - t0)
                 diff = max(diff, abs(path_length(path) - length))
             vmed = float(np.median(vwarm))

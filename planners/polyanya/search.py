@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 __all__ = ["CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "run"]

@@ -98,9 +98,11 @@ def test_endpoints_on_lines_corners_and_next_to_a_pinch_point():
         want = reference_shortest_length(grid, s, g)
         assert polyanya_length(geo, s, g, mesh) == pytest.approx(want, abs=1e-9), (s, g)
         assert polyanya_length(geo, g, s, mesh) == pytest.approx(want, abs=1e-9), (g, s)
-    # a pinch point never joins two polygons
+    # the two free rectangles at the pinch belong to polygons that share no edge
     jj, ii = np.nonzero(geo.covered[:-1, :-1] & geo.covered[1:, 1:] & ~geo.covered[:-1, 1:] & ~geo.covered[1:, :-1])
     assert len(jj) == 1
+    a, b = mesh.rect_poly[jj[0], ii[0] + 1], mesh.rect_poly[jj[0] + 1, ii[0]]
+    assert a != b and b not in mesh.enbr[mesh.pstart[a] : mesh.pstart[a + 1]]
 
 
 # ------------------------------------------------------------------ mesh shape
@@ -225,3 +227,21 @@ def test_deadline_in_the_past_stops_a_long_search():
     line = max(lines, key=lambda x: x.optimal_length)
     route = polyanya.shortest_path(mesh, line.start, line.goal, deadline=0.0)
     assert route.stopped == "deadline_exceeded" and route.path is None
+
+
+def test_equals_the_exact_planner_between_arbitrary_points():
+    rng = np.random.default_rng(20)
+    for _ in range(12):
+        n = int(rng.integers(8, 24))
+        grid = rng.random((n, n)) < rng.uniform(0.2, 0.4)
+        geo = Geometry(grid, float(rng.choice([0.0, 0.25, 1.0])))
+        mesh = polyanya.build_mesh(geo)
+        pts = rng.uniform(-0.5, n - 0.5, size=(200, 2))
+        pts = pts[geo.points_free(pts)]
+        for _ in range(3):
+            if len(pts) < 2:
+                break
+            s, g = pts[rng.integers(len(pts))], pts[rng.integers(len(pts))]
+            want = exact_length(geo, s, g)
+            got = polyanya_length(geo, s, g, mesh)
+            assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got), (s, g)
