@@ -154,6 +154,39 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad,
     state[_S_PUSH] += 1
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff):  # type: ignore[no-untyped-def]
+    """Buffer the part of edge p -> q inside the region (tests a, b at both ends) as an interval."""
+    ex, ey = qx - px, qy - py
+    length = abs(ex) + abs(ey)  # mesh edges are axis-parallel
+    if abs(ex * (ry - py) - ey * (rx - px)) <= EPS * length:
+        return nbuf  # collinear with the root: it sees nothing beyond (its corners are handled)
+    if (pa < -EPS and qa < -EPS) or (pb < -EPS and qb < -EPS):
+        return nbuf
+    t0, t1 = 0.0, 1.0
+    if pa < -EPS:
+        t0 = pa / (pa - qa)
+    elif qa < -EPS:
+        t1 = pa / (pa - qa)
+    if pb < -EPS:
+        t0 = max(t0, pb / (pb - qb))
+    elif qb < -EPS:
+        t1 = min(t1, pb / (pb - qb))
+    if (t1 - t0) * length <= EPS:
+        return nbuf
+    if t0 * length <= EPS:
+        ax, ay = px, py
+    else:
+        ax, ay = px + t0 * ex, py + t0 * ey
+    if (1.0 - t1) * length <= EPS:
+        bx, by = qx, qy
+    else:
+        bx, by = px + t1 * ex, py + t1 * ey
+    bufi[nbuf] = nb
+    buff[nbuf, 0], buff[nbuf, 1], buff[nbuf, 2], buff[nbuf, 3] = ax, ay, bx, by
+    return nbuf + 1
+
+
 @njit(cache=True, nogil=True)
 def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
           ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff):  # type: ignore[no-untyped-def]
@@ -165,58 +198,30 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, v
     """
     k0, k1 = pstart[poly], pstart[poly + 1]
     nbuf = 0
-    for k in range(k0, k1):  # turns at corners on the region's boundary rays
-        c = vcorner[k]
-        if c < 0:
-            continue
-        wx, wy = vx[k] - rx, vy[k] - ry
-        c1 = s1 * (d1x * wy - d1y * wx)
-        c2 = s2 * (d2x * wy - d2y * wx)
-        if c1 >= -EPS and c2 >= -EPS and (abs(c1) <= EPS or abs(c2) <= EPS):
-            dist = math.hypot(wx, wy)
+    # One pass over the edges p -> q, carrying the region tests of p from the previous edge.
+    px, py = vx[k0], vy[k0]
+    pa = s1 * (d1x * (py - ry) - d1y * (px - rx))
+    pb = s2 * (d2x * (py - ry) - d2y * (px - rx))
+    a0, b0 = pa, pb
+    for k in range(k0, k1):
+        if k + 1 < k1:
+            kn = k + 1
+            qx, qy = vx[kn], vy[kn]
+            qa = s1 * (d1x * (qy - ry) - d1y * (qx - rx))
+            qb = s2 * (d2x * (qy - ry) - d2y * (qx - rx))
+        else:
+            kn = k0
+            qx, qy, qa, qb = vx[k0], vy[k0], a0, b0
+        c = vcorner[kn]  # a turn at q if it is a corner on one of the region's boundary rays
+        if c >= 0 and qa >= -EPS and qb >= -EPS and (abs(qa) <= EPS or abs(qb) <= EPS):
+            dist = math.hypot(qx - rx, qy - ry)
             if dist > EPS:
                 _push_corner(ni, nf, hf, hg, hn, state, c, root, g + dist, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
                              best_g, best_par)
-    for k in range(k0, k1):
         nb = enbr[k]
-        if nb < 0 or nb == skip or blocked[nb]:
-            continue
-        kn = k + 1 if k + 1 < k1 else k0
-        px, py, qx, qy = vx[k], vy[k], vx[kn], vy[kn]
-        ex, ey = qx - px, qy - py
-        length = math.hypot(ex, ey)
-        if abs(ex * (ry - py) - ey * (rx - px)) <= EPS * length:
-            continue  # collinear with the root: its corners were handled above
-        t0, t1 = 0.0, 1.0
-        a = s1 * (d1x * (py - ry) - d1y * (px - rx))
-        b = s1 * (d1x * (qy - ry) - d1y * (qx - rx))
-        if a < -EPS and b < -EPS:
-            continue
-        if a < -EPS:
-            t0 = max(t0, a / (a - b))
-        elif b < -EPS:
-            t1 = min(t1, a / (a - b))
-        a = s2 * (d2x * (py - ry) - d2y * (px - rx))
-        b = s2 * (d2x * (qy - ry) - d2y * (qx - rx))
-        if a < -EPS and b < -EPS:
-            continue
-        if a < -EPS:
-            t0 = max(t0, a / (a - b))
-        elif b < -EPS:
-            t1 = min(t1, a / (a - b))
-        if (t1 - t0) * length <= EPS:
-            continue
-        if t0 * length <= EPS:
-            ax, ay = px, py
-        else:
-            ax, ay = px + t0 * ex, py + t0 * ey
-        if (1.0 - t1) * length <= EPS:
-            bx, by = qx, qy
-        else:
-            bx, by = px + t1 * ex, py + t1 * ey
-        bufi[nbuf] = nb
-        buff[nbuf, 0], buff[nbuf, 1], buff[nbuf, 2], buff[nbuf, 3] = ax, ay, bx, by
-        nbuf += 1
+        if nb >= 0 and nb != skip and not blocked[nb]:
+            nbuf = _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff)
+        px, py, pa, pb = qx, qy, qa, qb
     return nbuf
 
 
@@ -354,11 +359,11 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             if cr == 0.0:
                 break
             s1 = 1.0 if cr > 0 else -1.0
-            pushes = state[_S_PUSH]
             nbuf = _emit(poly, prev, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
                          cquad, cpoly, blocked, ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
-            if nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(bufi[0], goal_polys):
-                # one successor only (an intermediate polygon): follow it without the heap
+            if nbuf == 1 and not _in_goal(bufi[0], goal_polys) and state[_S_NODES] + margin <= ni.shape[0]:
+                # one interval successor only (an intermediate polygon): follow it without the heap
+                # (turns found on the way are queued as usual)
                 prev, poly = poly, bufi[0]
                 lx, ly, qx, qy = buff[0, 0], buff[0, 1], buff[0, 2], buff[0, 3]
                 state[_S_EXP] += 1
