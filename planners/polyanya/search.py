@@ -359,11 +359,13 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             if cr == 0.0:
                 break
             s1 = 1.0 if cr > 0 else -1.0
+            pushes = state[_S_PUSH]
             nbuf = _emit(poly, prev, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
                          cquad, cpoly, blocked, ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
-            if nbuf == 1 and not _in_goal(bufi[0], goal_polys) and state[_S_NODES] + margin <= ni.shape[0]:
-                # one interval successor only (an intermediate polygon): follow it without the heap
-                # (turns found on the way are queued as usual)
+            if nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(bufi[0], goal_polys):
+                # one successor only (an intermediate polygon): follow it without the heap. Only
+                # then: following eagerly also expands nodes A* would never pop (f above the
+                # optimum): on the game map, following past queued turns too cost 9 % more expansions.
                 prev, poly = poly, bufi[0]
                 lx, ly, qx, qy = buff[0, 0], buff[0, 1], buff[0, 2], buff[0, 3]
                 state[_S_EXP] += 1
