@@ -76,6 +76,10 @@ def test_start_equals_goal_and_blocked_endpoints():
     assert polyanya.shortest_path(mesh, (0.0, 0.0), (1.0, 1.0)).path is None
     assert polyanya.shortest_path(mesh, (1.0, 1.0), (1.0, 1.0)).path is None
     assert polyanya.shortest_path(mesh, (-1.0, 0.0), (0.0, 0.0)).path is None  # out of bounds
+    empty = polyanya.build_mesh(Geometry(np.ones((3, 3), dtype=bool)))  # no free space: no polygon
+    assert empty.n_polygons == 0 and polyanya.shortest_path(empty, (0.0, 0.0), (2.0, 2.0)).path is None
+    closed = polyanya.build_mesh(Geometry(np.zeros((2, 2), dtype=bool), 1.0))  # clearance closes the map
+    assert polyanya.shortest_path(closed, (0.5, 0.5), (0.5, 0.5)).path is None
 
 
 def test_endpoints_on_lines_corners_and_next_to_a_pinch_point():
