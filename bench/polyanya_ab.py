@@ -4,7 +4,8 @@ Run from the repo root: ``python -m bench.polyanya_ab [--size 1024] [--no-visgra
 Per map (bench/bigmaps.py street and game, seed 0), in one process:
 
 * scipy ``dijkstra`` from the corner-to-corner start over the 8-connected grid (graph
-  build excluded), median of 3: the baseline of the targets;
+  build excluded), 3 runs and one more before each warm query (the shared machine's
+  load drifts during a run), median: the baseline of the targets;
 * Polyanya *prep + first*: Geometry + mesh build + the first query, caches cleared;
   the mesh's build time, polygons, convex corners and bytes;
 * Polyanya *warm*: the median over the queries of :func:`bench.exact._queries`;
@@ -40,9 +41,10 @@ def _median_time(fn, reps: int = 3) -> float:
     return float(np.median(times))
 
 
-def _dijkstra_time(grid: np.ndarray, s: tuple[int, int]) -> float:
+def _dijkstra_timer(grid: np.ndarray, s: tuple[int, int]):  # type: ignore[no-untyped-def]
+    """A function timing one Dijkstra from s (graph built once)."""
     graph = grid_graph_8(grid)
-    return _median_time(lambda: dijkstra(graph, indices=s[1] * grid.shape[1] + s[0]))
+    return lambda: _median_time(lambda: dijkstra(graph, indices=s[1] * grid.shape[1] + s[0]), 1)
 
 
 def run(size: int, with_visgraph: bool, n_queries: int) -> None:
@@ -52,7 +54,8 @@ def run(size: int, with_visgraph: bool, n_queries: int) -> None:
     for name, grid in (("street", street_map(size, 0)), ("game", game_map(size, 0))):
         qs = _queries(grid, n_queries, 11)
         s, _ = qs[0]
-        base = _dijkstra_time(grid, s)
+        dijkstra_once = _dijkstra_timer(grid, s)
+        bases = [dijkstra_once() for _ in range(3)]
         gc.collect()
         polyanya.clear_cache()
         t0 = time.perf_counter()
@@ -62,6 +65,7 @@ def run(size: int, with_visgraph: bool, n_queries: int) -> None:
         prep_first = time.perf_counter() - t0
         warm, lengths, exps = [], [], []
         for a, b in qs:
+            bases.append(dijkstra_once())  # interleaved: the machine's load changes during a run
             t0 = time.perf_counter()
             r = polyanya.shortest_path(mesh, a, b)
             warm.append(time.perf_counter() - t0)
@@ -69,6 +73,7 @@ def run(size: int, with_visgraph: bool, n_queries: int) -> None:
             exps.append(r.expansions)
             assert r.path is not None and geo.path_free(r.path), (name, a, b)
         med = float(np.median(warm))
+        base = float(np.median(bases))
         print(f"{name}-{size}: dijkstra {base * 1e3:.1f} ms | mesh {mesh.build_s * 1e3:.0f} ms, "
               f"{mesh.n_polygons} polygons, {mesh.n_corners} corners, {mesh.nbytes / 2**20:.1f} MB | "
               f"prep+first {prep_first * 1e3:.0f} ms = {prep_first / base:.2f}x | warm median {med * 1e3:.2f} ms "
