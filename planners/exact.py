@@ -11,11 +11,12 @@ edges are never bends: the free angle there is at most 180 degrees. So the optim
 the shortest path in the visibility graph on ``{start, goal} + convex_corners`` whose
 edges are the segments that ``Geometry.segments_free`` accepts.
 
-By default the answer comes from the map's prepared sparse visibility graph
-(:mod:`planners.visgraph`: the tangent edges between corners, built once per map and
-clearance and cached per process). Without it (``prepare=False``, a graph over the
-cache bound, or while a server builds it in the background) this module finds the path
-without building the graph:
+By default the answer comes from a Polyanya search over the map's navigation mesh
+(:mod:`planners.polyanya`: free rectangles merged into convex polygons, built once per
+map and clearance in about the time of one grid Dijkstra, and cached per process). It
+returns the same optimum: a shortest path in the domain is one in that visibility
+graph. With ``prepare=False`` this module finds the path on the grid geometry alone,
+the independent check the tests hold Polyanya to:
 
 1. **A\\*** over the visibility graph with the Euclidean heuristic ``h(v) = |v - goal|``
    (admissible and consistent, so a vertex is final when it is expanded), with
@@ -64,7 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from . import visgraph
+from . import polyanya
 from .context import SearchContext, SolverOutput
 from .geometry import TOL, Geometry, path_length
 from .heap import heap_arrays, heap_push
@@ -108,7 +109,7 @@ class ShortestPath:
     """Sweep rings visited (with ``rects``, rectangles visited: the work done)."""
     rects: int = 0
     prepared: bool = False
-    """True when the answer came from the prepared visibility graph."""
+    """True when the answer came from the prepared mesh (Polyanya)."""
 
 
 def shortest_path(
@@ -128,10 +129,9 @@ def shortest_path(
     start, goal : ``(2,)`` points, both free.
     ctx : polled every few hundred expansions for a deadline or a cancel (optional).
     use_upper_bound : False skips the grid-path bound of the lazy search (for measurements; slower).
-    prepare : True (default) answers from the map's prepared visibility graph
-        (:mod:`planners.visgraph`, built on first use and cached per process); False runs
-        the lazy search, which needs no preparation (also the fallback when the graph
-        would not fit the cache bound).
+    prepare : True (default) answers with Polyanya on the map's mesh
+        (:mod:`planners.polyanya`, built on first use and cached per process); False runs
+        the lazy visibility-graph search, which needs no preparation.
 
     Returns
     -------
@@ -158,29 +158,13 @@ def shortest_path(
     if segment_free(start[0], start[1], goal[0], goal[1], geo.xs, geo.ys, bx, by, geo.covered, TOL):
         return ShortestPath(np.array([start, goal]), True, los_tests=1)
     if prepare:
-        stop_box: list[str | None] = [None]
-        # With a deadline, the build may use half the time left; the lazy search gets
-        # the rest, and the next query resumes the build where this one left it.
-        reserve = ctx.time_left() / 2 if ctx is not None else math.inf
-        reserve = reserve if math.isfinite(reserve) else -math.inf
-
-        def stop() -> bool:
-            stop_box[0] = ctx.stop_reason() if ctx is not None else None
-            return stop_box[0] is not None or (ctx is not None and ctx.time_left() < reserve)
-
-        graph = None
-        try:
-            graph = visgraph.ready(geo) if visgraph.background() else visgraph.prepared(geo, stop)
-        except visgraph.BuildStopped:
-            if stop_box[0] is not None:
-                return ShortestPath(upper_bound_path(GridArrays(geo), start, goal), False, stopped=stop_box[0], los_tests=1)
-        except visgraph.TooLarge:
-            pass
-        if graph is not None:
-            path, expansions = graph.shortest(start, goal)
-            if path is not None:
-                return ShortestPath(path, True, expansions=expansions, los_tests=1, prepared=True)
-            # Connected but not found: cannot happen while the graph holds every tangent edge.
+        stop = ctx.stop_reason if ctx is not None else None
+        route = polyanya.shortest_path(polyanya.prepare(geo), start, goal, stop=stop)
+        if route.path is not None:
+            return ShortestPath(route.path, True, expansions=route.expansions, los_tests=1, prepared=True)
+        if route.stopped is not None:
+            return ShortestPath(upper_bound_path(GridArrays(geo), start, goal), False, stopped=route.stopped, los_tests=1)
+        # Connected but not found: cannot happen (the mesh tiles the free space).
     arr = GridArrays(geo)
     ub_path = upper_bound_path(arr, start, goal) if use_upper_bound else None
     ub = path_length(ub_path) if ub_path is not None else math.inf

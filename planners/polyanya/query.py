@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,12 +51,20 @@ def _free(mesh: Mesh, x: float, y: float) -> bool:
     return bool(point_free(x, y, mesh.xs, mesh.ys, mesh.covered, TOL))
 
 
-def shortest_path(mesh: Mesh, start: ArrayLike, goal: ArrayLike, deadline: float | None = None) -> Route:
+def shortest_path(
+    mesh: Mesh,
+    start: ArrayLike,
+    goal: ArrayLike,
+    deadline: float | None = None,
+    stop: Callable[[], str | None] | None = None,
+) -> Route:
     """Shortest feasible path from start to goal (DESIGN.md §1) on ``mesh``.
 
     ``deadline``: a ``time.perf_counter()`` value; past it the search stops with
-    ``stopped="deadline_exceeded"`` and no path. A blocked endpoint or endpoints in
-    different free components give ``Route(None, inf)``.
+    ``stopped="deadline_exceeded"`` and no path. ``stop`` (e.g. a planner's
+    ``SearchContext.stop_reason``) is asked between chunks too; a reason it returns
+    stops the search the same way. A blocked endpoint or endpoints in different free
+    components give ``Route(None, inf)``.
     """
     s = np.asarray(start, dtype=float).reshape(2)
     t = np.asarray(goal, dtype=float).reshape(2)
@@ -96,8 +105,11 @@ def shortest_path(mesh: Mesh, start: ArrayLike, goal: ArrayLike, deadline: float
     search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad, m.cpoly, blocked,
                  ni, nf, hf, hg, hn, state, goal_arr, best_g, best_par)
     while True:
-        if deadline is not None and time.perf_counter() > deadline:
-            return Route(None, math.inf, int(state[2]), int(state[5]), stopped="deadline_exceeded")
+        why = "deadline_exceeded" if deadline is not None and time.perf_counter() > deadline else None
+        if why is None and stop is not None:
+            why = stop()
+        if why is not None:
+            return Route(None, math.inf, int(state[2]), int(state[5]), stopped=why)
         status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
                             m.cpoly, blocked, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par, root_par,
                             bufi, buff)

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planners import Problem, Status, Termination, plan, visgraph
+from planners import Problem, Status, Termination, plan
 from planners.exact import VARIANTS, Params, shortest_path
 from planners.geometry import Geometry, path_length
 from planners.movingai import load_map, load_scen
@@ -42,7 +42,7 @@ def grid_of(rows: list[str]) -> np.ndarray:
 def exact_length(grid, start, goal, d=0.0, precheck=True) -> float:
     """Length returned by plan(..., 'exact'); inf when it reports no path.
 
-    ``plan`` answers from the prepared visibility graph; this also runs the lazy search
+    ``plan`` answers with Polyanya on the prepared mesh; this also runs the lazy search
     without its upper bound (on small maps the bound's grid path is often optimal
     already and would hide a search that misses the optimum) and checks both agree and
     are proven.
@@ -288,7 +288,6 @@ def test_8room_sample_never_longer_than_the_8_connected_optimum():
 
 def test_cancel_and_deadline_stop_a_long_search():
     grid, lines = _scenarios("8room_000.map.scen")
-    visgraph.clear_cache()  # a prepared graph would answer before any deadline
     p = Problem.create(grid, lines[-1].start, lines[-1].goal)
     res = plan(p, "exact", termination=Termination(cancel=lambda: True))
     assert res.status is Status.CANCELLED

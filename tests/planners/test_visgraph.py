@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planners import Problem, Status, Termination, plan, visgraph
+from planners import Problem, Status, plan, visgraph
 from planners.exact import shortest_path
 from planners.geometry import Geometry, path_length
 from planners.movingai import load_map
@@ -180,22 +180,12 @@ def test_cache_is_shared_by_equal_maps_and_bounded_in_megabytes():
         visgraph.set_cache_limit_mb(0)
         with pytest.raises(visgraph.TooLarge):
             visgraph.prepared(Geometry(grid, 0.45))
-        # exact still answers (lazy search) and agrees with the prepared answer
-        geo = Geometry(grid, 0.2)
-        free = np.argwhere(~grid)[:, ::-1].astype(float)
-        s = free[0]
-        g = next(p for p in free[::-1] if geo.connected(s, p) and not geo.segments_free(s[None], p[None])[0])
-        res = shortest_path(geo, s, g)
-        assert not res.prepared and res.proven
-        visgraph.set_cache_limit_mb(visgraph.DEFAULT_CACHE_MB)
-        res2 = shortest_path(geo, s, g)
-        assert res2.prepared and path_length(res2.path) == pytest.approx(path_length(res.path), abs=1e-6)
     finally:
         visgraph.set_cache_limit_mb(visgraph.DEFAULT_CACHE_MB)
         visgraph.clear_cache()
 
 
-def test_an_interrupted_build_resumes_and_the_query_still_answers():
+def test_an_interrupted_build_resumes():
     visgraph.clear_cache()
     rng = np.random.default_rng(5)
     grid = rng.random((120, 120)) < 0.2
@@ -211,17 +201,10 @@ def test_an_interrupted_build_resumes_and_the_query_still_answers():
     resumed = visgraph.prepared(geo)
     fresh = visgraph.build(geo)
     assert np.array_equal(resumed.off, fresh.off) and np.array_equal(np.sort(resumed.nbr), np.sort(fresh.nbr))
-    # a cancel during the build gives a cancelled result with a feasible path or none
-    visgraph.clear_cache()
-    p = Problem.create(grid, (0, 0), (119, 119)) if geo.points_free([[0, 0], [119, 119]]).all() else None
-    if p is not None:
-        res = plan(p, "exact", termination=Termination(cancel=lambda: True))
-        assert res.status is Status.CANCELLED and not res.proven_optimal
-        assert res.path is None or reference_path_feasible(grid, res.path)
     visgraph.clear_cache()
 
 
-def test_background_mode_answers_lazily_until_the_graph_is_built():
+def test_background_mode_builds_the_graph_beside_the_caller():
     import time
 
     visgraph.clear_cache()
@@ -233,15 +216,13 @@ def test_background_mode_answers_lazily_until_the_graph_is_built():
     g = next(p for p in free[::-1] if geo.connected(s, p) and not geo.segments_free(s[None], p[None])[0])
     visgraph.set_background(True)
     try:
-        first = shortest_path(geo, s, g)
-        assert first.proven and not first.prepared  # answered by the lazy search, no waiting
+        assert visgraph.ready(geo) is None  # not built yet: the caller does not wait, a thread builds it
         deadline = time.monotonic() + 300
-        while visgraph.ready(geo) is None and time.monotonic() < deadline:
+        while (graph := visgraph.ready(geo)) is None and time.monotonic() < deadline:
             time.sleep(0.05)
-        later = shortest_path(geo, s, g)
-        assert later.prepared and later.proven
-        assert path_length(later.path) == pytest.approx(path_length(first.path), abs=1e-6)
-        assert path_length(later.path) == pytest.approx(_all_pairs_length(geo, s, g), abs=1e-6)
+        assert graph is not None
+        path, _ = graph.shortest(s, g)
+        assert path_length(path) == pytest.approx(_all_pairs_length(geo, s, g), abs=1e-6)
     finally:
         visgraph.set_background(False)
         visgraph.clear_cache()
