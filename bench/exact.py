@@ -7,8 +7,11 @@ process and one run:
 * the baseline: ``scipy.sparse.csgraph.dijkstra`` from the start over the 8-connected
   graph (graph build excluded), median of 3;
 * ``exact`` *prep + first*: the per-process cache cleared, one ``plan()`` that builds the
-  map's visibility graph and answers; *warm*: the median over the queries afterwards;
-* the graph's corners, edges, build time and bytes (the preparation memory);
+  map's navigation mesh (:mod:`planners.polyanya`) and answers; *warm*: the median over
+  the queries afterwards;
+* the mesh's polygons, convex corners, build time and bytes (the preparation memory);
+* the same on seeded 4096² street and game maps (full runs only), without the scipy
+  baseline (its 8-connected graph alone would take gigabytes): the target there is absolute;
 * ``thetastar`` and ``astar`` on the same query at clearance 0 and 4 cells;
 * ``astar`` against ``pyastar2d`` (when installed) at clearance 0, median of 3.
 """
@@ -21,7 +24,7 @@ import time
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
-from planners import Problem, Termination, plan, visgraph
+from planners import Problem, Termination, plan, polyanya
 
 from .bigmaps import endpoints, game_map, street_map
 from .cases import MOVINGAI_DIR
@@ -32,6 +35,8 @@ from .stats import fmt_s, fmt_x, median
 __all__ = ["run_exact"]
 
 QUERIES = 6
+BASELINE_MAX_CELLS = 1024 * 1024
+"""Larger maps get no scipy baseline (nor Theta*/A* rows): only exact's absolute times."""
 
 
 def _maps(quick: bool) -> list[tuple[str, np.ndarray]]:
@@ -43,6 +48,7 @@ def _maps(quick: bool) -> list[tuple[str, np.ndarray]]:
             out.append(("8room_000 (512²)", np.asarray(load_map(MOVINGAI_DIR / "8room_000.map"), dtype=bool)))
         except Exception as exc:  # noqa: BLE001 - the map is optional
             print(f"bench/exact: 8room_000 not loaded: {exc!r}")
+        out += [("street-4096 (seed 0)", street_map(4096, 0)), ("game-4096 (seed 0)", game_map(4096, 0))]
     return out
 
 
@@ -80,12 +86,11 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
     rec.text(
         "Measured on the shared 2-core machine while other work ran (ratios are within one run). "
         "The 1024² maps are generated (`bench/bigmaps.py`: street blocks; cellular-automaton caves), "
-        "not MovingAI's own street/game maps, which are not available here. 4096² maps are not run: "
-        "building the visibility graph of a 1024² map already takes tens of seconds (see the build column)."
+        "not MovingAI's own street/game maps, which are not available here."
     )
     t_exact = rec.table(
-        "exact with the prepared visibility graph vs scipy's Dijkstra (same run)",
-        ["Map", "Corners", "Edges", "Build", "Graph MB", "scipy dijkstra", "prep + first", "(prep + first) / scipy",
+        "exact (Polyanya on the prepared mesh) vs scipy's Dijkstra (same run)",
+        ["Map", "Polygons", "Corners", "Mesh build", "Mesh MB", "scipy dijkstra", "prep + first", "(prep + first) / scipy",
          "warm median", "warm / scipy", "warm max", "proven optimal"],
     )
     t_theta = rec.table(
@@ -98,15 +103,18 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
             break
         qs = _queries(grid, 2 if cfg.quick else QUERIES, 11)
         s, g = qs[0]
-        graph8 = grid_graph_8(grid)
-        idx = s[1] * grid.shape[1] + s[0]
-        base = _timed(lambda: dijkstra(graph8, indices=idx))  # noqa: B023 - called at once
-        visgraph.clear_cache()
+        base = math.nan
+        if grid.size <= BASELINE_MAX_CELLS:
+            graph8 = grid_graph_8(grid)
+            idx = s[1] * grid.shape[1] + s[0]
+            base = _timed(lambda: dijkstra(graph8, indices=idx))  # noqa: B023 - called at once
+            del graph8
+        polyanya.clear_cache()
         t0 = time.perf_counter()
         p0 = Problem.create(grid, s, g)
         first = plan(p0, "exact", termination=Termination(timeout_s=600))
         prep_first = time.perf_counter() - t0
-        vg = visgraph.prepared(p0.geometry)
+        mesh = polyanya.prepare(p0.geometry)
         warm, proven = [], [first.proven_optimal]
         for a, b in qs:
             p = p0.with_endpoints(a, b)
@@ -115,11 +123,15 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
             warm.append(time.perf_counter() - t0)
             proven.append(r.proven_optimal)
         t_exact.add(
-            name, vg.n, vg.edges, fmt_s(vg.build_s), f"{vg.nbytes / 2**20:.1f}", fmt_s(base), fmt_s(prep_first),
-            fmt_x(prep_first / base), fmt_s(median(warm)), fmt_x(median(warm) / base), fmt_s(max(warm)),
-            f"{sum(proven)}/{len(proven)}",
+            name, mesh.n_polygons, mesh.n_corners, fmt_s(mesh.build_s), f"{mesh.nbytes / 2**20:.1f}",
+            fmt_s(base) if math.isfinite(base) else "—", fmt_s(prep_first),
+            fmt_x(prep_first / base) if math.isfinite(base) else "—", fmt_s(median(warm)),
+            fmt_x(median(warm) / base) if math.isfinite(base) else "—", fmt_s(max(warm)), f"{sum(proven)}/{len(proven)}",
         )
-        visgraph.clear_cache()
+        polyanya.clear_cache()
+        del p0, mesh
+        if grid.size > BASELINE_MAX_CELLS:
+            continue  # Theta*, A* and pyastar2d rows: the 1024² and 512² maps
         for d in (0.0, 4.0):
             try:
                 a, b = endpoints(grid, d)
