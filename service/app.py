@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -125,8 +126,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 await queue.recover()
             except StorageUnavailable:
                 log.error("start-up recovery skipped: the database cannot take writes (the sweeper retries)")
+            gc.collect()
+            gc.freeze()  # start-up's objects (planners, numba, schemas) are kept for good: no collection walks them again
             yield
         finally:
+            gc.unfreeze()
             await queue.stop()
             store.writer.stop()
             engine.dispose()

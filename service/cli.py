@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import importlib.util
 import logging
@@ -20,6 +21,10 @@ import sys
 from collections.abc import Sequence
 
 __all__ = ["build_parser", "main"]
+
+
+GC_YOUNG_THRESHOLD = 20_000
+"""Allocations between collections of the youngest generation in the server process."""
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -45,6 +50,9 @@ def _serve(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    # A request allocates thousands of short-lived objects: collecting the young
+    # generation every 700 allocations (the default) cost about 5 % of a request's CPU.
+    gc.set_threshold(GC_YOUNG_THRESHOLD, 50, 100)
     uvicorn.run(
         "service.app:create_app",
         factory=True,

@@ -112,11 +112,11 @@ def validate(req: ExperimentRequest, settings: Any, catalog: Any) -> Planned:
     exact_spec = dataclasses.replace(exact.spec, seed=OPTIMUM_SEED, timeout_s=float(settings.max_timeout_s))
     now = utcnow()
     # batch work: the record itself carries the priority, so the queue backends schedule on it too
-    records = [new_job_record(exact_spec, exact.preset, now).replace(priority="batch")]
+    records = [new_job_record(exact_spec, exact.preset, now, priority="batch")]
     for intake in intakes:
         for seed in range(1, req.runs + 1):
             spec = dataclasses.replace(intake.spec, job_id=str(uuid.uuid4()), seed=seed)
-            records.append(new_job_record(spec, intake.preset, now).replace(priority="batch"))
+            records.append(new_job_record(spec, intake.preset, now, priority="batch"))
     first = intakes[0].spec
     definition = {
         "map": req.map.model_dump(),

@@ -93,6 +93,9 @@ def new_job_record(
     now: dt.datetime,
     frame: dict[str, Any] | None = None,
     request: dict[str, Any] | None = None,
+    *,
+    owner: str | None = None,
+    priority: str = "interactive",
 ) -> JobRecord:
     """The ``queued`` job written in the transaction that accepts it (handed to a backend now)."""
     return JobRecord(
@@ -121,6 +124,8 @@ def new_job_record(
         frame=frame,
         request=request,
         dispatched_at=now,
+        owner=owner,
+        priority=priority,
     )
 
 

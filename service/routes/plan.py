@@ -79,8 +79,7 @@ async def enqueue(
     A retry of an earlier ``idem`` stores nothing and returns the earlier job."""
     spec = intake.spec
     with state.queue.reserve() as slot:
-        rec = new_job_record(spec, intake.preset, utcnow(), intake.frame, request=intake.request)
-        rec = rec.replace(owner=owner, priority=priority)
+        rec = new_job_record(spec, intake.preset, utcnow(), intake.frame, request=intake.request, owner=owner, priority=priority)
         new_map = None if state.catalog.is_persisted(spec.map_id) else intake.packed
         if idem is None and state.queue.dispatches_before_commit:
             stored = await _accept_while_planning(state, rec, new_map, intake.packed, slot)
