@@ -7,7 +7,7 @@ light and a distributed backend can serialise them as JSON.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 __all__ = ["JobSpec", "Outcome"]
@@ -45,7 +45,7 @@ class JobSpec:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return _shallow(self, _SPEC_FIELDS)
 
 
 @dataclass
@@ -61,4 +61,15 @@ class Outcome:
     planning_s: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return _shallow(self, _OUTCOME_FIELDS)
+
+
+def _shallow(obj: object, names: tuple[str, ...]) -> dict[str, Any]:
+    """Field name to value, values shared, not copied: the dict is pickled or sent at
+    once. (``dataclasses.asdict`` deep-copies every coordinate of a path, which was
+    half of a pool worker's own cost per A* job.)"""
+    return {n: getattr(obj, n) for n in names}
+
+
+_SPEC_FIELDS = tuple(f.name for f in fields(JobSpec))
+_OUTCOME_FIELDS = tuple(f.name for f in fields(Outcome))
