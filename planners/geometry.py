@@ -26,6 +26,7 @@ this class builds the arrays it reads (``xs``, ``ys``, ``bands``, ``covered``) a
 
 from __future__ import annotations
 
+import hashlib
 from functools import cached_property
 
 import numpy as np
@@ -156,6 +157,17 @@ class Geometry:
         if len(pts) == 1:
             return bool(self.points_free(pts)[0])
         return bool(self.segments_free(pts[:-1], pts[1:]).all())
+
+    @cached_property
+    def content_key(self) -> tuple[str, float]:
+        """(digest of the grid, clearance): equal for equal maps, whatever the objects.
+
+        What per-map caches of prepared structures (:mod:`planners.polyanya`,
+        :mod:`planners.visgraph`) are keyed by; computed once per geometry."""
+        grid = np.ascontiguousarray(self.grid)
+        digest = hashlib.blake2b(grid.view(np.uint8).tobytes(), digest_size=16)
+        digest.update(repr(grid.shape).encode())
+        return digest.hexdigest(), self.clearance
 
     # ------------------------------------------------------------ connectivity
 

@@ -30,11 +30,9 @@ LRU bounded in megabytes (:func:`set_cache_limit_mb`).
 
 from __future__ import annotations
 
-import hashlib
 import math
 import threading
 import time
-import weakref
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -469,7 +467,6 @@ _pending: OrderedDict[tuple[str, float], _Build] = OrderedDict()
 _too_large: set[tuple[str, float]] = set()
 MAX_PENDING = 2
 """Interrupted builds kept for resuming (each holds its arrays and the edges so far)."""
-_keys: weakref.WeakKeyDictionary[Geometry, tuple[str, float]] = weakref.WeakKeyDictionary()
 
 
 def _limit_bytes() -> float:
@@ -505,18 +502,6 @@ def _evict() -> None:
         used -= old.nbytes
 
 
-def _key(geo: Geometry) -> tuple[str, float]:
-    """Content key of a geometry (grid bytes and clearance), computed once per object."""
-    key = _keys.get(geo)
-    if key is None:
-        grid = np.ascontiguousarray(geo.grid)
-        digest = hashlib.blake2b(grid.view(np.uint8).tobytes(), digest_size=16)
-        digest.update(repr(grid.shape).encode())
-        key = (digest.hexdigest(), float(geo.clearance))
-        _keys[geo] = key
-    return key
-
-
 _building: set[tuple[str, float]] = set()
 _background = [False]
 
@@ -536,7 +521,7 @@ def background() -> bool:
 
 def ready(geo: Geometry) -> VisGraph | None:
     """The cached graph if it is built; else start building it in the background, None."""
-    key = _key(geo)
+    key = geo.content_key
     with _lock:
         hit = _cache.get(key)
         if hit is not None:
@@ -566,7 +551,7 @@ def prepared(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
     the next call resumes it), TooLarge when the graph would not fit the cache bound
     (remembered, so later calls fail at once).
     """
-    key = _key(geo)
+    key = geo.content_key
     with _lock:
         hit = _cache.get(key)
         if hit is not None:

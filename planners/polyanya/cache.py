@@ -1,18 +1,14 @@
 """Prepared meshes, cached per process: one per map content and clearance, LRU bounded in MB.
 
-Same pattern as :mod:`planners.visgraph`'s cache (content key computed once per
-Geometry object), without its resumable builds: a mesh builds in about the time of a
+Keyed by :attr:`Geometry.content_key`, like :mod:`planners.visgraph`'s cache, without
+its resumable builds: a mesh builds in about the time of a
 single Dijkstra on the grid, so a query can always afford to wait for it.
 """
 
 from __future__ import annotations
 
-import hashlib
 import threading
-import weakref
 from collections import OrderedDict
-
-import numpy as np
 
 from ..geometry import Geometry
 from .mesh import Mesh, build_mesh
@@ -24,18 +20,6 @@ DEFAULT_CACHE_MB = 512.0
 _lock = threading.Lock()
 _cache: OrderedDict[tuple[str, float], Mesh] = OrderedDict()
 _limit = [DEFAULT_CACHE_MB * 2**20]
-_keys: weakref.WeakKeyDictionary[Geometry, tuple[str, float]] = weakref.WeakKeyDictionary()
-
-
-def _key(geo: Geometry) -> tuple[str, float]:
-    key = _keys.get(geo)
-    if key is None:
-        grid = np.ascontiguousarray(geo.grid)
-        digest = hashlib.blake2b(grid.view(np.uint8).tobytes(), digest_size=16)
-        digest.update(repr(grid.shape).encode())
-        key = (digest.hexdigest(), float(geo.clearance))
-        _keys[geo] = key
-    return key
 
 
 def _evict() -> None:
@@ -64,7 +48,7 @@ def cache_info() -> dict[str, float]:
 
 def prepare(geo: Geometry) -> Mesh:
     """The mesh of ``geo``'s map and clearance, built on first use and cached."""
-    key = _key(geo)
+    key = geo.content_key
     with _lock:
         hit = _cache.get(key)
         if hit is not None:
