@@ -168,8 +168,7 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
         return SolverOutput(None, stopped=status)
     if status == gg.EXHAUSTED:
         return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
-    path = np.array([ends.node_xy(v, w, n) for v in st.path_nodes(ends.goal_node)], dtype=float)
-    path = gg.merge_collinear(path)
+    path = gg.merge_collinear(ends.coords(st.path_nodes(ends.goal_node), w, n))
     if len(path) == 1:  # start and goal are one node
         path = np.vstack([path, path])
     ctx.end_iteration(float(st.g[ends.goal_node]), None)

@@ -76,7 +76,7 @@ _INF = np.inf
 
 RUNNING, FOUND, EXHAUSTED, OVER_BUDGET = 0, 1, 2, 3
 """Kernel return codes: budget used up (call again), goal reached, open list empty,
-Theta*'s line-of-sight budget used up."""
+Theta*'s work budget used up."""
 
 
 # --------------------------------------------------------------------------- graph
@@ -90,7 +90,6 @@ class GridGraph:
     height: int
     valid: NDArray[np.bool_]  # (H*W,) node exists
     mask: NDArray[np.uint8]  # (H*W,) edge bits
-    blocked: NDArray[np.uint8]  # (H, W) 1 where the cell is blocked (d = 0 line of sight)
 
     @property
     def n(self) -> int:
@@ -220,10 +219,9 @@ def graph_moves(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
 
 def build_graph(problem: Problem) -> GridGraph:
     """The grid graph of ``problem`` (see :func:`graph_moves`)."""
-    grid = np.asarray(problem.grid, dtype=bool)
-    h, w = grid.shape
+    h, w = problem.grid.shape
     valid, mask = graph_moves(problem.geometry)
-    return GridGraph(w, h, valid, mask, np.ascontiguousarray(grid, dtype=np.uint8))
+    return GridGraph(w, h, valid, mask)
 
 
 # ----------------------------------------------------------------------- endpoints
@@ -266,6 +264,13 @@ class Endpoints:
         if v < n:
             return float(v % w), float(v // w)
         return self.start if v == n else self.goal
+
+    def coords(self, nodes: NDArray[np.int64], w: int, n: int) -> NDArray[np.float64]:
+        """:meth:`node_xy` of each node, as an ``(len(nodes), 2)`` array."""
+        out = np.column_stack([nodes % w, nodes // w]).astype(float)
+        out[nodes == n] = self.start
+        out[nodes == n + 1] = self.goal
+        return out
 
 
 def link_radius(clearance: float) -> int:
@@ -333,14 +338,15 @@ class SearchState:
     hf: NDArray[np.float64]
     hh: NDArray[np.float64]
     hn: NDArray[np.int32]
-    counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks, cells walked by generic checks]
+    counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks, Theta*'s work units]
 
     @classmethod
     def start(cls, n_nodes: int, node: int, h0: float) -> SearchState:
+        """The state before the first expansion; ``parent`` is only ever read where ``g`` is finite (set together)."""
         hf, hh, hn, pos = heap_arrays(n_nodes, np.int32)
         st = cls(
             g=np.full(n_nodes, _INF),
-            parent=np.full(n_nodes, -1, dtype=np.int32),
+            parent=np.empty(n_nodes, dtype=np.int32),
             closed=np.zeros(n_nodes, dtype=np.uint8),
             pos=pos,
             hf=hf,
@@ -354,15 +360,24 @@ class SearchState:
         st.counters[0] = 1
         return st
 
-    def path_nodes(self, goal: int) -> list[int]:
-        """Node ids from the start to ``goal`` along the parent pointers."""
-        out = [goal]
-        v = goal
-        while self.parent[v] != v:
-            v = int(self.parent[v])
-            out.append(v)
-        out.reverse()
-        return out
+    def path_nodes(self, goal: int) -> NDArray[np.int64]:
+        """Node ids from the start to ``goal`` along the parent pointers (compiled: A*'s paths have thousands)."""
+        return _chain(self.parent, goal)
+
+
+@numba.njit(cache=True)
+def _chain(parent: NDArray[np.int32], goal: int) -> NDArray[np.int64]:
+    count = 1
+    v = goal
+    while parent[v] != v:
+        v = parent[v]
+        count += 1
+    out = np.empty(count, dtype=np.int64)
+    v = goal
+    for i in range(count - 1, -1, -1):
+        out[i] = v
+        v = parent[v]
+    return out
 
 
 # -------------------------------------------------------------------------- paths

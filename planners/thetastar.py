@@ -52,22 +52,26 @@ class Params:
     """Theta* has no parameters."""
 
 
-WALK_BUDGET_PER_CELL = 0.25
-"""Cells the generic line-of-sight checks may walk, per map cell, before the fallback.
+WORK_BUDGET_PER_CELL = 0.04
+"""Work units Theta* may spend, per map cell, before it falls back to A*'s path, shortcut.
 
-With a clearance the checks run the exact segment test, whose cost grows with the
-segment's length; on open maps Theta*'s checks from far parents made it 10-100 times
-slower than A* (the Nav2 warehouse at 6.7 cells missed 30 s deadlines). Building the
-clearance graph costs A* about one map-cell visit per cell, and a generic check costs
-some 4 us per cell walked against A*'s 0.7 us per map cell (measured on the warehouse),
-so this budget keeps Theta* and its fallback within a small multiple of A*. Counted in cells, not seconds: the answer is the same on
-every machine.
+A unit is one pop, or one cell walked by a generic (exact, clearance) line-of-sight
+check: each costs a Theta* search some 1-4 us, against 0.05-0.1 us per map cell for a
+whole A* query on the 1024² street/game maps (A* expands a tenth of the cells, at
+about 0.5 us each; its move masks are cached with the geometry). So this budget costs
+at most about one A* query before the fallback (which costs one more), keeping Theta*
+within a small multiple of A* on any map and at any clearance: on open maps the
+exact checks from far parents once made it 10-100 times slower (the Nav2 warehouse at
+6.7 cells missed 30 s deadlines). Counted in work, not seconds: the answer is the same
+on every machine.
 """
 
-
-WALK_BUDGET_MIN = 50_000
+WORK_BUDGET_MIN = 20_000
 """The budget on small maps, where a fraction of the map would stop Theta* almost at once
-(at most some 0.2 s of generic checks)."""
+(some 50 ms of search)."""
+
+FAST_WALK_SHIFT = 4
+"""The integer walk's cells are charged at ``2**-FAST_WALK_SHIFT`` of a unit (each costs a few ns)."""
 
 EPS_IMPROVE = 1e-9
 """Theta* re-opens a node only for a gain above this (float noise must not loop)."""
@@ -127,11 +131,38 @@ def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bo
     return True
 
 
+def walk_grid(geo: Geometry) -> NDArray[np.uint8] | None:
+    """Blocked cells for :func:`los_d0` when it is exact for ``geo``, else None.
+
+    At an integer clearance ``d`` every line of the geometry is a cell edge (``i ± ½ ± d``
+    are half-integers), so the elementary rectangles are the unit cells inside the shrunk
+    bounds and :func:`los_d0`'s argument holds as at ``d = 0``: a cell is blocked when its
+    rectangle is covered or it lies outside the bounds (within ``d`` of the map edge).
+    Checked on the geometry's own lines, not assumed from ``d``; tested against
+    :meth:`Geometry.segments_free` on random segments. The walk is some hundred times
+    cheaper than the generic test, which decides Theta*'s cost with a clearance.
+    """
+    h, w = geo.grid.shape
+    d = geo.clearance
+    if d != math.floor(d):
+        return None
+    k = int(d)
+    if not (
+        np.array_equal(geo.xs, np.arange(k, w - k + 1) - 0.5)
+        and np.array_equal(geo.ys, np.arange(k, h - k + 1) - 0.5)
+        and geo.covered.shape == (h - 2 * k + 2, w - 2 * k + 2)
+    ):
+        return None
+    blocked = np.ones((h, w), dtype=np.uint8)
+    blocked[k : h - k, k : w - k] = geo.covered[1:-1, 1:-1]
+    return blocked
+
+
 @dataclass(frozen=True)
 class LineOfSight:
     """The arrays the line-of-sight kernels need for one problem."""
 
-    fast: bool  # d = 0: cell-centre pairs use :func:`los_d0`
+    fast: bool  # cell-centre pairs use :func:`los_d0` on ``blocked`` (see :func:`walk_grid`)
     blocked: NDArray[np.uint8]
     xs: NDArray[np.float64]
     ys: NDArray[np.float64]
@@ -140,9 +171,13 @@ class LineOfSight:
     by: NDArray[np.float64]
 
     @classmethod
-    def of(cls, geo: Geometry, blocked: NDArray[np.uint8]) -> LineOfSight:
+    def of(cls, geo: Geometry) -> LineOfSight:
         bx, by = geo.bands
-        return cls(geo.clearance == 0.0, blocked, geo.xs, geo.ys, geo.covered, bx, by)
+        blocked = walk_grid(geo)
+        fast = blocked is not None
+        if blocked is None:
+            blocked = np.ones((1, 1), dtype=np.uint8)  # never read
+        return cls(fast, blocked, geo.xs, geo.ys, geo.covered, bx, by)
 
     def segment(self, p: tuple[float, float], q: tuple[float, float]) -> bool:
         """Line of sight between two points (numba; for tests and small jobs)."""
@@ -166,7 +201,7 @@ def los_points(px, py, qx, qy, fast, blocked, xs, ys, cov, bx, by, tol):  # type
 # ------------------------------------------------------------------------ search
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float) -> tuple[float, float]:
     if v < n:
         return float(v % w), float(v // w)
@@ -175,62 +210,107 @@ def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float)
     return gx, gy
 
 
-@numba.njit(cache=True)
-def _theta_relax(  # type: ignore[no-untyped-def]
-    u, pu, pux, puy, v, cost, w, n, sx, sy, gx, gy, fast, blocked, xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size
-):
-    """Theta*'s two candidates for ``v``: from ``u``'s parent in line of sight, else via ``u``.
+@numba.njit(cache=True, inline="always")
+def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):  # type: ignore[no-untyped-def]
+    """Line of sight between nodes ``a`` and ``b``, charged to the work budget (``counters[3]``)."""
+    counters[2] += 1
+    length = math.sqrt((bx_ - ax) * (bx_ - ax) + (by_ - ay) * (by_ - ay))
+    if fast and a < n and b < n:
+        counters[3] += (1 + int(length)) >> FAST_WALK_SHIFT
+        return los_d0(int(ax), int(ay), int(bx_), int(by_), blocked)
+    counters[3] += 1 + int(length)
+    return segment_free(ax, ay, bx_, by_, xs, ys, bx, by, cov, tol)
 
-    The grid candidate is always kept (Nash et al. 2007 path 1), so no node ends up
-    worse than its grid distance; the parent candidate is no longer than it
-    (triangle inequality), so when that cannot improve ``g[v]`` neither can the grid one
-    and no line of sight is computed.
+
+@numba.njit(cache=True)
+def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g, closed):  # type: ignore[no-untyped-def]
+    """The best grid link of ``v`` from an expanded node: ``(cost, parent)`` (``inf, -1``: none)."""
+    best = _INF
+    bp = -1
+    if v < n:
+        m = mask[v]
+        for k in range(8):
+            if (m >> k) & 1:
+                u = v + DX[k] + DY[k] * w  # the graph is symmetric: u -> v is a move too
+                if closed[u] and g[u] + COST[k] < best:
+                    best = g[u] + COST[k]
+                    bp = u
+        if start == n and closed[n]:
+            for k in range(s_nodes.shape[0]):
+                if s_nodes[k] == v and g[n] + s_costs[k] < best:
+                    best = g[n] + s_costs[k]
+                    bp = n
+    elif v == n + 1:
+        for k in range(g_nodes.shape[0]):
+            u = g_nodes[k]
+            if closed[u] and g[u] + goal_extra[u] < best:
+                best = g[u] + goal_extra[u]
+                bp = u
+    return best, bp
+
+
+@numba.njit(cache=True, inline="always")
+def _theta_relax(  # type: ignore[no-untyped-def]
+    u, pu, pux, puy, v, cost, w, n, sx, sy, gx, gy, fast, blocked, xs, ys, cov, bx, by, tol,
+    g, parent, closed, checked, pos, hf, hh, hn, counters, size,
+):
+    """Theta*'s two candidates for ``v``: from ``u``'s parent, else via ``u``.
+
+    The parent candidate is no longer than the grid one (triangle inequality), so when
+    it cannot improve ``g[v]`` neither can the grid one. For a node never expanded it is
+    taken on trust (Lazy Theta*) and checked when the node is popped; a node already
+    expanded may be some path's parent, so its links are checked at once (Theta*).
     """
     vx, vy = _node_xy(v, w, n, sx, sy, gx, gy)
     gv = g[v]
     if pu != u:
-        cand = g[pu] + math.hypot(vx - pux, vy - puy)
+        cand = g[pu] + math.sqrt((vx - pux) * (vx - pux) + (vy - puy) * (vy - puy))
         if not cand < gv - EPS_IMPROVE:
             return size
-        counters[2] += 1
-        if fast and pu < n and v < n:
-            counters[3] += (1 + int(math.hypot(vx - pux, vy - puy))) >> 2  # the integer walk is cheaper
-            vis = los_d0(int(pux), int(puy), int(vx), int(vy), blocked)
-        else:
-            counters[3] += 1 + int(math.hypot(vx - pux, vy - puy))
-            vis = segment_free(pux, puy, vx, vy, xs, ys, bx, by, cov, tol)
-        if vis:
+        trust = closed[v] == 0
+        if trust or _sees(pu, v, pux, puy, vx, vy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
             g[v] = cand
             parent[v] = pu
-            h = math.hypot(vx - gx, vy - gy)
+            checked[v] = 0 if trust else 1
+            h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
             return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
     cand = g[u] + cost
     if cand < gv - EPS_IMPROVE:
         g[v] = cand
         parent[v] = u
-        h = math.hypot(vx - gx, vy - gy)
+        checked[v] = 1
+        h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
         return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
     return size
 
 
 @numba.njit(cache=True)
 def theta_kernel(  # type: ignore[no-untyped-def]
-    mask, w, goal, sx, sy, gx, gy, goal_extra, s_nodes, s_costs,
+    mask, w, start, goal, sx, sy, gx, gy, goal_extra, s_nodes, s_costs, g_nodes,
     fast, blocked, xs, ys, cov, bx, by, tol,
-    g, parent, pos, hf, hh, hn, counters, budget, walk_budget,
+    g, parent, closed, checked, pos, hf, hh, hn, counters, budget, work_budget,
 ):
-    """Run Theta* with re-opening for at most ``budget`` expansions.
+    """Run Lazy Theta* with re-opening for at most ``budget`` pops.
 
-    Returns OVER_BUDGET once the generic line-of-sight checks have walked more than
-    ``walk_budget`` cells in all (``counters[3]``): the caller then falls back to a
-    cheaper answer, so a search whose checks are long and many cannot run away.
+    Returns OVER_BUDGET once the pops and the cells walked by line-of-sight checks
+    (``counters[3]``, see :data:`WORK_BUDGET_PER_CELL`) pass ``work_budget``: the caller
+    then falls back to a cheaper answer, so a search cannot run away.
 
-    Any node whose ``g`` drops is pushed again, closed or not. With the Euclidean
-    heuristic (never above the grid distance) the goal is then popped with ``g`` no
-    greater than its grid distance: the first node of an optimal grid path not yet
-    expanded at its grid distance is always open with ``f`` at most that distance.
-    Parent pointers only ever lead to nodes whose ``g`` has since not grown, so the
-    extracted path is no longer than ``g[goal]``.
+    Lazy Theta* (A. Nash, S. Koenig, C. Tovey 2010): a node's link to its parent's
+    parent is taken on trust when generated (``checked[v] = 0``) and checked once, when
+    the node is popped; a failed check gives it its best grid link from an expanded
+    neighbour, and if that costs more it goes back into the open list instead of being
+    expanded. So every expanded node's link is checked, and links are only ever set to
+    expanded nodes: every parent chain from an expanded node (or the goal, checked when
+    popped) is feasible.
+
+    Never longer than the grid distance ``D``: any node whose ``g`` drops is pushed
+    again, closed or not, and its key stays at most its grid candidate from an
+    expanded neighbour. Take an optimal grid path and its first node ``v`` not expanded
+    at ``g <= D(v)``: its predecessor was, so ``v`` is open with ``g[v] <= D(v)`` and, the
+    Euclidean heuristic never exceeding the grid distance, ``f <= D(goal)``; the goal,
+    accepted only with a checked link, is then popped with ``g <= D(goal)``. Expanded
+    nodes' ``g`` never grows, so the extracted path is no longer than ``g[goal]``.
     """
     n = mask.shape[0]
     size = counters[0]
@@ -241,21 +321,40 @@ def theta_kernel(  # type: ignore[no-untyped-def]
         if done >= budget:
             status = RUNNING
             break
-        if counters[3] > walk_budget:
+        if counters[3] > work_budget:
             status = OVER_BUDGET
             break
         u, size = heap_pop(hf, hh, hn, pos, size)
         done += 1
+        counters[3] += 1
+        pu = parent[u]
+        pux, puy = _node_xy(pu, w, n, sx, sy, gx, gy)
+        if checked[u] == 0:
+            ux, uy = _node_xy(u, w, n, sx, sy, gx, gy)
+            if _sees(pu, u, pux, puy, ux, uy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
+                checked[u] = 1
+            else:
+                cost, pu = _grid_parent(u, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g, closed)
+                if pu < 0:  # cannot happen: the node that generated u is expanded
+                    continue
+                pux, puy = _node_xy(pu, w, n, sx, sy, gx, gy)
+                parent[u] = pu
+                checked[u] = 1
+                if cost > g[u]:
+                    g[u] = cost
+                    h = math.sqrt((ux - gx) * (ux - gx) + (uy - gy) * (uy - gy))
+                    size = heap_push(hf, hh, hn, pos, size, u, cost + h, h)
+                    continue
+                g[u] = cost
         if u == goal:
             status = FOUND
             break
-        pu = parent[u]
-        pux, puy = _node_xy(pu, w, n, sx, sy, gx, gy)
+        closed[u] = 1
         if u == n:
             for k in range(s_nodes.shape[0]):
                 size = _theta_relax(
                     u, pu, pux, puy, s_nodes[k], s_costs[k], w, n, sx, sy, gx, gy, fast, blocked,
-                    xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
+                    xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
                 )
             continue
         m = mask[u]
@@ -264,12 +363,12 @@ def theta_kernel(  # type: ignore[no-untyped-def]
                 v = u + DX[k] + DY[k] * w
                 size = _theta_relax(
                     u, pu, pux, puy, v, COST[k], w, n, sx, sy, gx, gy, fast, blocked,
-                    xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
+                    xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
                 )
         if virtual_goal and goal_extra[u] < _INF:
             size = _theta_relax(
                 u, pu, pux, puy, n + 1, goal_extra[u], w, n, sx, sy, gx, gy, fast, blocked,
-                xs, ys, cov, bx, by, tol, g, parent, pos, hf, hh, hn, counters, size,
+                xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
             )
     counters[0] = size
     counters[1] += done
@@ -310,7 +409,7 @@ def _grid_path_pulled(problem: Problem, ctx: SearchContext, los: LineOfSight, gr
     # A*'s path has many vertices and long checks are what the budget is for
     path = pull_string(np.ascontiguousarray(out.path, dtype=float), los.xs, los.ys, los.bx, los.by, los.covered, TOL)
     ctx.end_iteration(path_length(path), None)
-    return SolverOutput(path, message="Theta*'s line-of-sight budget ran out; A*'s path, shortcut")
+    return SolverOutput(path, message="Theta*'s work budget ran out; A*'s path, shortcut")
 
 
 def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
@@ -328,21 +427,24 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     missing = ends.unlinked(n)
     if missing is not None:
         return gg.unlinked_output(problem, missing)
-    los = LineOfSight.of(problem.geometry, graph.blocked)
+    los = LineOfSight.of(problem.geometry)
     sx, sy = ends.start
     gx, gy = ends.goal
     extra = ends.goal_extra(n)
     s_nodes, s_costs = ends.start_links
+    g_nodes = ends.goal_links[0]
     st = gg.SearchState.start(n + 2, ends.start_node, math.hypot(sx - gx, sy - gy))
+    checked = np.zeros(n + 2, dtype=np.uint8)
+    checked[ends.start_node] = 1
 
-    walk_budget = max(WALK_BUDGET_MIN, int(WALK_BUDGET_PER_CELL * problem.width * problem.height))
+    work_budget = max(WORK_BUDGET_MIN, int(WORK_BUDGET_PER_CELL * problem.width * problem.height))
 
     def step(budget: int) -> int:
         return int(
             theta_kernel(
-                graph.mask, w, ends.goal_node, float(sx), float(sy), float(gx), float(gy), extra, s_nodes, s_costs,
-                los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL,
-                st.g, st.parent, st.pos, st.hf, st.hh, st.hn, st.counters, budget, walk_budget,
+                graph.mask, w, ends.start_node, ends.goal_node, float(sx), float(sy), float(gx), float(gy),
+                extra, s_nodes, s_costs, g_nodes, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL,
+                st.g, st.parent, st.closed, checked, st.pos, st.hf, st.hh, st.hn, st.counters, budget, work_budget,
             )
         )
 
@@ -355,7 +457,7 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
         return _grid_path_pulled(problem, ctx, los, graph, ends)
     if status == gg.EXHAUSTED:
         return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
-    path = np.array([ends.node_xy(v, w, n) for v in st.path_nodes(ends.goal_node)], dtype=float)
+    path = ends.coords(st.path_nodes(ends.goal_node), w, n)
     if len(path) == 1:  # start and goal are one node
         return SolverOutput(np.vstack([path, path]))
     keep = shortcut_kernel(path, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL)

@@ -98,7 +98,7 @@ def test_numba_port_agrees_with_the_geometry_on_random_segments(d):
         if 2 * d >= min(h, w):
             continue
         geo = Geometry(grid, d)
-        los = LineOfSight.of(geo, grid.astype(np.uint8))
+        los = LineOfSight.of(geo)
         p, q = special_points(rng, geo, 400), special_points(rng, geo, 400)
         # half of them axis-parallel, to run along edges
         flat = rng.random(400) < 0.25
