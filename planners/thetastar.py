@@ -66,9 +66,9 @@ exact checks from far parents once made it 10-100 times slower (the Nav2 warehou
 on every machine.
 """
 
-WORK_BUDGET_MIN = 20_000
+WORK_BUDGET_MIN = 30_000
 """The budget on small maps, where a fraction of the map would stop Theta* almost at once
-(some 50 ms of search)."""
+(some 0.1 s of search)."""
 
 FAST_WALK_SHIFT = 4
 """The integer walk's cells are charged at ``2**-FAST_WALK_SHIFT`` of a unit (each costs a few ns)."""
@@ -249,6 +249,57 @@ def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g,
     return best, bp
 
 
+@numba.njit(cache=True)
+def _repair(  # type: ignore[no-untyped-def]
+    v, vx, vy, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, sx, sy, gx, gy,
+    fast, blocked, xs, ys, cov, bx, by, tol, g, parent, closed, counters,
+):
+    """The link a popped node gets when its trusted one is blocked: ``(cost, parent)``.
+
+    Eager Theta* would have tried every expanded neighbour's parent, not only the one
+    taken on trust: so the cheapest of those candidates that is in sight wins if it
+    beats the best grid link (:func:`_grid_parent`), which is the answer otherwise.
+    Neighbours' parents are tried cheapest first, and only while cheaper than the best.
+    """
+    best, bp = _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g, closed)
+    tried = parent[v]  # the trusted link just failed
+    if v < n:
+        m = mask[v]
+        done = 0
+        while True:
+            cand = best - EPS_IMPROVE
+            pick = -1
+            for k in range(8):
+                if (m >> k) & 1 and not (done >> k) & 1:
+                    u = v + DX[k] + DY[k] * w
+                    if closed[u]:
+                        pu = parent[u]
+                        if pu != u and pu != tried:
+                            px, py = _node_xy(pu, w, n, sx, sy, gx, gy)
+                            c = g[pu] + math.sqrt((vx - px) * (vx - px) + (vy - py) * (vy - py))
+                            if c < cand:
+                                cand = c
+                                pick = k
+            if pick < 0:
+                return best, bp
+            done |= 1 << pick
+            pu = parent[v + DX[pick] + DY[pick] * w]
+            px, py = _node_xy(pu, w, n, sx, sy, gx, gy)
+            if _sees(pu, v, px, py, vx, vy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
+                return cand, pu
+    for k in range(g_nodes.shape[0]):  # the virtual goal: its links' parents
+        u = g_nodes[k]
+        if closed[u]:
+            pu = parent[u]
+            if pu != u and pu != tried:
+                px, py = _node_xy(pu, w, n, sx, sy, gx, gy)
+                c = g[pu] + math.sqrt((vx - px) * (vx - px) + (vy - py) * (vy - py))
+                if c < best - EPS_IMPROVE and _sees(pu, v, px, py, vx, vy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
+                    best = c
+                    bp = pu
+    return best, bp
+
+
 @numba.njit(cache=True, inline="always")
 def _theta_relax(  # type: ignore[no-untyped-def]
     u, pu, pux, puy, v, cost, w, n, sx, sy, gx, gy, fast, blocked, xs, ys, cov, bx, by, tol,
@@ -298,9 +349,9 @@ def theta_kernel(  # type: ignore[no-untyped-def]
 
     Lazy Theta* (A. Nash, S. Koenig, C. Tovey 2010): a node's link to its parent's
     parent is taken on trust when generated (``checked[v] = 0``) and checked once, when
-    the node is popped; a failed check gives it its best grid link from an expanded
-    neighbour, and if that costs more it goes back into the open list instead of being
-    expanded. So every expanded node's link is checked, and links are only ever set to
+    the node is popped; a failed check gives it the best checked link from an expanded
+    neighbour or that neighbour's parent (:func:`_repair`), and if that costs more it
+    goes back into the open list instead of being expanded. So every expanded node's link is checked, and links are only ever set to
     expanded nodes: every parent chain from an expanded node (or the goal, checked when
     popped) is feasible.
 
@@ -334,7 +385,10 @@ def theta_kernel(  # type: ignore[no-untyped-def]
             if _sees(pu, u, pux, puy, ux, uy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
                 checked[u] = 1
             else:
-                cost, pu = _grid_parent(u, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g, closed)
+                cost, pu = _repair(
+                    u, ux, uy, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, sx, sy, gx, gy,
+                    fast, blocked, xs, ys, cov, bx, by, tol, g, parent, closed, counters,
+                )
                 if pu < 0:  # cannot happen: the node that generated u is expanded
                     continue
                 pux, puy = _node_xy(pu, w, n, sx, sy, gx, gy)
@@ -399,15 +453,16 @@ def shortcut_kernel(pts, fast, blocked, xs, ys, cov, bx, by, tol):  # type: igno
 
 
 def _grid_path_pulled(problem: Problem, ctx: SearchContext, los: LineOfSight, graph: gg.GridGraph, ends: gg.Endpoints) -> SolverOutput:
-    """The fallback: A*'s path, then the greedy line-of-sight shortcut (never longer than A*)."""
+    """The fallback: A*'s path, then the greedy line-of-sight shortcuts (never longer than A*)."""
     sub = SearchContext(rng=ctx.rng, variant=None, termination=ctx.termination, started=ctx.started)
     out = astar.search(problem, sub, graph, ends)
     ctx.count(sub.evaluations)
     if out.path is None:
         return out
-    # the forward pass (one check per vertex), not shortcut_kernel's farthest-first search:
-    # A*'s path has many vertices and long checks are what the budget is for
+    # the forward pass (one check per vertex) first: A*'s path has many vertices and long
+    # checks are what the budget is for; then the farthest-first search on the few left
     path = pull_string(np.ascontiguousarray(out.path, dtype=float), los.xs, los.ys, los.bx, los.by, los.covered, TOL)
+    path = path[shortcut_kernel(path, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL)]
     ctx.end_iteration(path_length(path), None)
     return SolverOutput(path, message="Theta*'s work budget ran out; A*'s path, shortcut")
 
