@@ -3,9 +3,12 @@
 Theta* searches the same graph as :mod:`planners.astar`, but when it relaxes a
 neighbour ``v`` of the expanded node ``u`` it first tries to link ``v`` straight to
 ``u``'s parent ("path 2"), which succeeds when that segment is feasible; otherwise
-``v`` goes through ``u`` ("path 1"). Line of sight is the exact feasibility of
-DESIGN.md §1 (pinch points, shared edges, clearance): a numba cell walk for ``d = 0``
-between centres (:func:`los_d0`), and the shared exact kernel
+``v`` goes through ``u`` ("path 1"). This is the lazy form (Lazy Theta*, A. Nash,
+S. Koenig, C. Tovey 2010): path 2 is taken on trust and its line of sight checked once,
+when ``v`` is popped, instead of once per neighbour (:func:`theta_kernel`). Line of sight
+is the exact feasibility of DESIGN.md §1 (pinch points, shared edges, clearance): a
+numba cell walk between centres where it is exact, at ``d = 0`` and any integer
+clearance (:func:`los_d0`, :func:`walk_grid`), and the shared exact kernel
 :func:`planners.kernels.segment_free` otherwise (:class:`LineOfSight`).
 
 Plain Theta* may return a path longer than the 8-connected optimum, because a node
@@ -17,10 +20,11 @@ closed early is never improved. Three choices make this one never longer:
    with a cost no greater than its grid distance;
 3. a final greedy line-of-sight shortcut pass, which can only shorten the path.
 
-The MovingAI tests check this on every ``.scen`` line of the small maps. Endpoints
-that are not cell centres enter the graph as in A* (:mod:`planners.gridgraph`). The
-search runs in the numba kernel :func:`theta_kernel` (the indexed heap of
-:mod:`planners.heap`, as A*'s).
+The MovingAI tests check this on every ``.scen`` line of the small maps. A work budget
+(:data:`WORK_BUDGET_PER_CELL`) bounds the search; past it the answer is A*'s path,
+shortcut. Endpoints that are not cell centres enter the graph as in A*
+(:mod:`planners.gridgraph`). The search uses the indexed heap of :mod:`planners.heap`,
+as A*'s.
 """
 
 from __future__ import annotations
