@@ -8,12 +8,17 @@ secondary key ``h`` is the caller's tie-break at equal f, smaller first:
 
 * A* and Theta* pass the heuristic, so ties go to the node nearer the goal; the
   distance field's Dijkstra passes 0 (ties to the lower id);
-* the exact planner (:mod:`planners.visibility.search`, :mod:`planners.visgraph`, the
+* the exact planner (:mod:`planners.visibility.search`, :mod:`planners.visgraph`, Polyanya, the
   bound's rectangle A*) passes ``-g``, so ties go to the deeper node (larger g), then
   to the lower id: the order its determinism rests on. Negation is exact, so this is
   the order ``g[a] > g[b]`` gives.
 
 :func:`heap_arrays` allocates the four arrays for callers outside numba.
+
+:func:`lazy_push` / :func:`lazy_pop` are the same heap without ``pos``: a node may sit in
+it many times and the caller skips stale pops. For searches whose node ids grow during
+the search (Polyanya's interval nodes) or that re-push instead of lowering a key (the
+guidance Dijkstra of :mod:`planners.roadmap`). Same key order.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import DTypeLike, NDArray
 
-__all__ = ["heap_arrays", "heap_pop", "heap_push"]
+__all__ = ["heap_arrays", "heap_pop", "heap_push", "lazy_pop", "lazy_push"]
 
 
 def heap_arrays(
@@ -89,3 +94,40 @@ def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
         i = c
     _put(hf, hh, hn, pos, i, f, h, node)
     return top, size
+
+
+@njit(cache=True, nogil=True)
+def lazy_push(hf, hh, hn, size, node, f, h):  # type: ignore[no-untyped-def]
+    """Add an entry ``(f, h, node)`` (duplicates allowed); returns the new heap size."""
+    i = size
+    while i > 0:
+        p = (i - 1) >> 1
+        if not _before(f, h, node, hf[p], hh[p], hn[p]):
+            break
+        hf[i], hh[i], hn[i] = hf[p], hh[p], hn[p]
+        i = p
+    hf[i], hh[i], hn[i] = f, h, node
+    return size + 1
+
+
+@njit(cache=True, nogil=True)
+def lazy_pop(hf, hh, hn, size):  # type: ignore[no-untyped-def]
+    """Remove the minimum entry; returns ``(node, its f, new size)``."""
+    top, top_f = hn[0], hf[0]
+    size -= 1
+    if size == 0:
+        return top, top_f, size
+    f, h, node = hf[size], hh[size], hn[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and _before(hf[c + 1], hh[c + 1], hn[c + 1], hf[c], hh[c], hn[c]):
+            c += 1
+        if not _before(hf[c], hh[c], hn[c], f, h, node):
+            break
+        hf[i], hh[i], hn[i] = hf[c], hh[c], hn[c]
+        i = c
+    hf[i], hh[i], hn[i] = f, h, node
+    return top, top_f, size

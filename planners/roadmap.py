@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from . import visgraph
 from .context import SearchContext
 from .geometry import Geometry
+from .heap import lazy_pop, lazy_push
 from .visibility import GridArrays
 
 __all__ = ["CARROT_OFFSET", "LARGE_CELLS", "MODES", "CornerField", "build_stop", "corner_field", "corner_graph", "offset_points"]
@@ -175,7 +176,7 @@ def corner_field(
 
 @nb.njit(cache=True, nogil=True)
 def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor, hx, hy):  # type: ignore[no-untyped-def]
-    """Multi-source A* over the CSR graph (edge length = corner distance), lazy binary heap.
+    """Multi-source A* over the CSR graph (edge length = corner distance), lazy heap (:func:`planners.heap.lazy_push`).
 
     The key is ``dist + |v - (hx, hy)|`` (consistent, so settled distances are exact;
     ``hx = nan``: plain Dijkstra). Returns (dist, succ). Stops when the popped key exceeds
@@ -189,14 +190,13 @@ def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor, hx, hy):  # ty
     succ = np.arange(n)
     done = np.zeros(n, dtype=np.uint8)
     cap = nbr.shape[0] + src.shape[0] + 1
-    hk = np.empty(cap)
-    hv = np.empty(cap, dtype=np.int64)
+    hf, hh, hn = np.empty(cap), np.zeros(cap), np.empty(cap, dtype=np.int64)
     size = 0
     for s in range(src.shape[0]):
         u = src[s]
         if src_d[s] < dist[u]:
             dist[u] = src_d[s]
-            size = _push(hk, hv, size, src_d[s] + (math.hypot(cx[u] - hx, cy[u] - hy) if use_h else 0.0), u)
+            size = lazy_push(hf, hh, hn, size, u, src_d[s] + (math.hypot(cx[u] - hx, cy[u] - hy) if use_h else 0.0), 0.0)
     tmark = np.zeros(n, dtype=np.uint8)
     left = 0
     for k in range(tgt.shape[0]):
@@ -207,7 +207,7 @@ def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor, hx, hy):  # ty
     if tgt.shape[0] == 0:
         left = -1
     while size > 0:
-        key, u, size = _pop(hk, hv, size)
+        u, key, size = lazy_pop(hf, hh, hn, size)
         if done[u]:
             continue
         if key > bound:
@@ -230,48 +230,10 @@ def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor, hx, hy):  # ty
             if nd < dist[v]:
                 dist[v] = nd
                 succ[v] = u
-                size = _push(hk, hv, size, nd + (math.hypot(cx[v] - hx, cy[v] - hy) if use_h else 0.0), v)
+                size = lazy_push(hf, hh, hn, size, v, nd + (math.hypot(cx[v] - hx, cy[v] - hy) if use_h else 0.0), 0.0)
     # corners cut off past the bound keep inf (and themselves as successor)
     for u in range(n):
         if not done[u]:
             dist[u] = np.inf
             succ[u] = u
     return dist, succ
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
-def _push(hk, hv, size, key, val):  # type: ignore[no-untyped-def]
-    i = size
-    while i > 0:
-        parent = (i - 1) >> 1
-        if hk[parent] <= key:
-            break
-        hk[i] = hk[parent]
-        hv[i] = hv[parent]
-        i = parent
-    hk[i] = key
-    hv[i] = val
-    return size + 1
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
-def _pop(hk, hv, size):  # type: ignore[no-untyped-def]
-    key, val = hk[0], hv[0]
-    size -= 1
-    lk, lv = hk[size], hv[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and hk[c + 1] < hk[c]:
-            c += 1
-        if hk[c] >= lk:
-            break
-        hk[i] = hk[c]
-        hv[i] = hv[c]
-        i = c
-    if size > 0:
-        hk[i] = lk
-        hv[i] = lv
-    return key, val, size

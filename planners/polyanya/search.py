@@ -34,6 +34,8 @@ import math
 
 from numba import njit
 
+from ..heap import lazy_pop, lazy_push
+
 __all__ = ["CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "run"]
 
 EPS = 1e-9
@@ -45,46 +47,6 @@ CONTINUE, FOUND, EXHAUSTED, FULL = 0, 1, 2, 3
 _INTERVAL, _CORNER = 0, 1
 # state: heap size, node count, expansions, final node, start root id, pushes
 _S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH = 0, 1, 2, 3, 4, 5
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _before(f1, g1, n1, f2, g2, n2):  # type: ignore[no-untyped-def]
-    return f1 < f2 or (f1 == f2 and (g1 > g2 or (g1 == g2 and n1 < n2)))
-
-
-@njit(cache=True, nogil=True)
-def _heap_push(hf, hg, hn, size, node, f, g):  # type: ignore[no-untyped-def]
-    i = size
-    while i > 0:
-        p = (i - 1) >> 1
-        if not _before(f, g, node, hf[p], hg[p], hn[p]):
-            break
-        hf[i], hg[i], hn[i] = hf[p], hg[p], hn[p]
-        i = p
-    hf[i], hg[i], hn[i] = f, g, node
-    return size + 1
-
-
-@njit(cache=True, nogil=True)
-def _heap_pop(hf, hg, hn, size):  # type: ignore[no-untyped-def]
-    top = hn[0]
-    size -= 1
-    if size == 0:
-        return top, size
-    f, g, node = hf[size], hg[size], hn[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and _before(hf[c + 1], hg[c + 1], hn[c + 1], hf[c], hg[c], hn[c]):
-            c += 1
-        if not _before(hf[c], hg[c], hn[c], f, g, node):
-            break
-        hf[i], hg[i], hn[i] = hf[c], hg[c], hn[c]
-        i = c
-    hf[i], hg[i], hn[i] = f, g, node
-    return top, size
 
 
 @njit(cache=True, nogil=True)
@@ -124,7 +86,7 @@ def _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, p
     ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _INTERVAL, root, poly, prev, -1
     nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, ax, ay, bx, by
     state[_S_NODES] = n + 1
-    state[_S_HEAP] = _heap_push(hf, hg, hn, state[_S_HEAP], n, g + h, g)
+    state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], n, g + h, -g)
     state[_S_PUSH] += 1
 
 
@@ -150,7 +112,7 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad,
     nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, 0.0, 0.0, 0.0, 0.0
     state[_S_NODES] = n + 1
     h = math.hypot(goal[0] - cx[c], goal[1] - cy[c])
-    state[_S_HEAP] = _heap_push(hf, hg, hn, state[_S_HEAP], n, g + h, g)
+    state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], n, g + h, -g)
     state[_S_PUSH] += 1
 
 
@@ -326,7 +288,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             return EXHAUSTED
         if state[_S_NODES] + margin > ni.shape[0]:
             return FULL
-        node, state[_S_HEAP] = _heap_pop(hf, hg, hn, state[_S_HEAP])
+        node, _, state[_S_HEAP] = lazy_pop(hf, hg, hn, state[_S_HEAP])
         kind, root = ni[node, 0], ni[node, 1]
         g = nf[node, 0]
         if g > best_g[root] + EPS:
