@@ -98,6 +98,11 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
         ["Map", "Clearance", "astar", "thetastar", "thetastar / astar", "len theta / astar", "Note"],
     )
     t_pya = rec.table("astar vs pyastar2d (corner-to-corner query, clearance 0)", ["Map", "astar", "pyastar2d", "astar / pyastar2d"])
+    # Load the compiled kernels first (a server's workers do it at warm-up): the first
+    # map's "prep + first" is the map's preparation, not this process's JIT loading.
+    warm_grid = np.zeros((8, 8), dtype=bool)
+    warm_grid[2:6, 3] = True
+    plan(Problem.create(warm_grid, (0, 4), (7, 4)), "exact")
     for name, grid in _maps(cfg.quick):
         if rec.budget.expired():
             break
