@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import itertools
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.planners.movingai_data import MOVINGAI
+
 # ----------------------------------------------------------- MovingAI answer keys
 
-MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
 SMALL_SCENS = ("random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen")
 ROOMS_SCEN = "8room_000.map.scen"
 

@@ -9,7 +9,6 @@ any-angle optimum is never longer).
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,9 +18,9 @@ from hypothesis import strategies as st
 from planners import Problem, Status, Termination, plan
 from planners.exact import VARIANTS, Params, shortest_path
 from planners.geometry import Geometry, path_length
-from planners.movingai import load_map, load_scen
 from planners.params import build_params, describe_params
 from planners.visibility import GridArrays, segments_free, sweep
+from tests.planners.movingai_data import maze_map, scen_lines
 from tests.planners.reference import (
     reference_convex_corners,
     reference_path_feasible,
@@ -30,7 +29,6 @@ from tests.planners.reference import (
     reference_shortest_length,
 )
 
-MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
 SCEN_TOL = 1e-3  # the .scen files print 6 significant digits (SOURCE.md)
 
 
@@ -254,17 +252,9 @@ def test_exact_equals_reference_on_random_small_maps(data):
 
 # ------------------------------------------------------------------ MovingAI
 
-def _scenarios(scen: str):
-    path = MOVINGAI / scen
-    if not path.exists():
-        pytest.skip(f"{path} not available")
-    lines = load_scen(path)
-    return load_map(path.parent / lines[0].map_basename), lines
-
-
 @pytest.mark.parametrize("scen", ["random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen"])
 def test_never_longer_than_the_8_connected_optimum(scen):
-    grid, lines = _scenarios(scen)
+    grid, lines = scen_lines(scen)
     geo = Geometry(grid)
     for line in lines:
         s, g = np.array(line.start, float), np.array(line.goal, float)
@@ -276,7 +266,7 @@ def test_never_longer_than_the_8_connected_optimum(scen):
 
 
 def test_8room_sample_never_longer_than_the_8_connected_optimum():
-    grid, lines = _scenarios("8room_000.map.scen")
+    grid, lines = scen_lines("8room_000.map.scen")
     geo = Geometry(grid)
     for line in lines[:: len(lines) // 10] + lines[-2:]:
         res = shortest_path(geo, np.array(line.start, float), np.array(line.goal, float))
@@ -287,7 +277,7 @@ def test_8room_sample_never_longer_than_the_8_connected_optimum():
 
 
 def test_cancel_and_deadline_stop_a_long_search():
-    grid, lines = _scenarios("8room_000.map.scen")
+    grid, lines = scen_lines("8room_000.map.scen")
     p = Problem.create(grid, lines[-1].start, lines[-1].goal)
     res = plan(p, "exact", termination=Termination(cancel=lambda: True))
     assert res.status is Status.CANCELLED
@@ -316,7 +306,7 @@ def _all_pairs_visibility_length(geo: Geometry, s: np.ndarray, g: np.ndarray) ->
 
 def _medium_maps():
     rng = np.random.default_rng(11)
-    maze = load_map(MOVINGAI / "maze-32-32-2.map") if (MOVINGAI / "maze-32-32-2.map").exists() else None
+    maze = maze_map()
     for k in range(9):
         if k % 3 == 0:
             grid = rng.random((24, 24)) < rng.uniform(0.05, 0.35)

@@ -10,7 +10,6 @@ path is checked with ``Geometry.path_free`` and with the independent reference j
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,20 +19,14 @@ from hypothesis import strategies as st
 from planners import polyanya
 from planners.exact import shortest_path as exact_path
 from planners.geometry import Geometry, path_length
-from planners.movingai import load_map, load_scen
+from tests.planners.movingai_data import maze_map, scen_lines
 from tests.planners.reference import reference_path_feasible, reference_point_feasible, reference_shortest_length
 from tests.planners.test_exact import HAND_CASES
 
-MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
 SCEN_TOL = 1e-3  # the .scen files print 6 significant digits
 
 
-def _maze() -> np.ndarray | None:
-    path = MOVINGAI / "maze-32-32-2.map"
-    return load_map(path) if path.exists() else None
-
-
-MAZE = _maze()
+MAZE = maze_map()
 
 
 def exact_length(geo: Geometry, s, g) -> float:
@@ -176,17 +169,9 @@ def test_equals_the_exact_planner(m, data):
 
 # ------------------------------------------------------------------ MovingAI
 
-def _scenarios(scen: str):
-    path = MOVINGAI / scen
-    if not path.exists():
-        pytest.skip(f"{path} not available")
-    lines = load_scen(path)
-    return load_map(path.parent / lines[0].map_basename), lines
-
-
 @pytest.mark.parametrize("scen", ["random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen"])
 def test_movingai_never_longer_than_the_8_connected_optimum_and_equal_to_exact(scen):
-    grid, lines = _scenarios(scen)
+    grid, lines = scen_lines(scen)
     geo = Geometry(grid)
     mesh = polyanya.prepare(geo)
     buckets = sorted({line.bucket for line in lines})
@@ -198,7 +183,7 @@ def test_movingai_never_longer_than_the_8_connected_optimum_and_equal_to_exact(s
 
 
 def test_8room_buckets_equal_exact():
-    grid, lines = _scenarios("8room_000.map.scen")
+    grid, lines = scen_lines("8room_000.map.scen")
     geo = Geometry(grid)
     mesh = polyanya.prepare(geo)
     for line in lines[:: len(lines) // 8] + lines[-2:]:
@@ -226,7 +211,7 @@ def test_cache_shares_equal_maps_and_is_bounded():
 
 
 def test_deadline_in_the_past_stops_a_long_search():
-    grid, lines = _scenarios("8room_000.map.scen")
+    grid, lines = scen_lines("8room_000.map.scen")
     mesh = polyanya.prepare(Geometry(grid))
     line = max(lines, key=lambda x: x.optimal_length)
     route = polyanya.shortest_path(mesh, line.start, line.goal, deadline=0.0)

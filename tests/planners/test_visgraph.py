@@ -8,7 +8,6 @@ pair; the graph's edges are checked against a brute-force list of tangent visibl
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,20 +17,14 @@ from hypothesis import strategies as st
 from planners import Problem, Status, plan, visgraph
 from planners.exact import shortest_path
 from planners.geometry import Geometry, path_length
-from planners.movingai import load_map
 from planners.visibility import GridArrays, corner_tangent
+from tests.planners.movingai_data import maze_map
 from tests.planners.reference import reference_path_feasible, reference_point_feasible, reference_shortest_length
 
-MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
 CLEARANCES = [0.0, 0.0, 0.1, 0.25, 0.3, 0.45, 0.5, 0.7]
 
 
-def _maze() -> np.ndarray | None:
-    path = MOVINGAI / "maze-32-32-2.map"
-    return load_map(path) if path.exists() else None
-
-
-MAZE = _maze()
+MAZE = maze_map()
 
 
 def _prepared_length(geo: Geometry, s: np.ndarray, g: np.ndarray, sweep: bool | None) -> float:
