@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from .geometry import Geometry
 from .heap import heap_arrays, heap_pop, heap_push
+from .sizedlru import SizedLRU
 from .visibility import (
     ANG_EPS,
     FULL,
@@ -448,7 +449,7 @@ def _finish(b: _Build) -> VisGraph:
 
 def _max_edges() -> int:
     # 8 bytes per edge in the graph (two int32 directions), 8 more in the build's lists
-    return max(0, int(_limit[0] // 16))
+    return max(0, int(_cache.limit_bytes // 16))
 
 
 def build(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
@@ -461,24 +462,18 @@ def build(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
 # ---------------------------------------------------------------------------- cache
 
 _lock = threading.Lock()
-_cache: OrderedDict[tuple[str, float], VisGraph] = OrderedDict()
-_limit = [DEFAULT_CACHE_MB * 2**20]
+_cache: SizedLRU[VisGraph] = SizedLRU(DEFAULT_CACHE_MB)
 _pending: OrderedDict[tuple[str, float], _Build] = OrderedDict()
 _too_large: set[tuple[str, float]] = set()
 MAX_PENDING = 2
 """Interrupted builds kept for resuming (each holds its arrays and the edges so far)."""
 
 
-def _limit_bytes() -> float:
-    return _limit[0]
-
-
 def set_cache_limit_mb(mb: float) -> None:
     """Bound the per-process cache (megabytes); 0 disables caching (and preparation)."""
     with _lock:
-        _limit[0] = float(mb) * 2**20
+        _cache.set_limit_mb(mb)
         _too_large.clear()
-        _evict()
 
 
 def clear_cache() -> None:
@@ -492,14 +487,7 @@ def clear_cache() -> None:
 def cache_info() -> dict[str, float]:
     """Entries and megabytes held, and the bound."""
     with _lock:
-        return {"entries": len(_cache), "mb": sum(v.nbytes for v in _cache.values()) / 2**20, "limit_mb": _limit[0] / 2**20}
-
-
-def _evict() -> None:
-    used = sum(v.nbytes for v in _cache.values())
-    while _cache and used > _limit[0]:
-        _, old = _cache.popitem(last=False)
-        used -= old.nbytes
+        return _cache.info()
 
 
 _building: set[tuple[str, float]] = set()
@@ -525,7 +513,6 @@ def ready(geo: Geometry) -> VisGraph | None:
     with _lock:
         hit = _cache.get(key)
         if hit is not None:
-            _cache.move_to_end(key)
             return hit
         if key in _too_large or key in _building:
             return None
@@ -555,7 +542,6 @@ def prepared(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
     with _lock:
         hit = _cache.get(key)
         if hit is not None:
-            _cache.move_to_end(key)
             return hit
         if key in _too_large:
             raise TooLarge
@@ -575,9 +561,8 @@ def prepared(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
         raise
     graph = _finish(b)
     with _lock:
-        if graph.nbytes > _limit[0]:
+        if graph.nbytes > _cache.limit_bytes:
             _too_large.add(key)
             raise TooLarge
-        _cache[key] = graph
-        _evict()
+        _cache.put(key, graph)
     return graph

@@ -8,9 +8,9 @@ single Dijkstra on the grid, so a query can always afford to wait for it.
 from __future__ import annotations
 
 import threading
-from collections import OrderedDict
 
 from ..geometry import Geometry
+from ..sizedlru import SizedLRU
 from .mesh import Mesh, build_mesh
 
 __all__ = ["cache_info", "clear_cache", "prepare", "set_cache_limit_mb"]
@@ -18,22 +18,13 @@ __all__ = ["cache_info", "clear_cache", "prepare", "set_cache_limit_mb"]
 DEFAULT_CACHE_MB = 512.0
 
 _lock = threading.Lock()
-_cache: OrderedDict[tuple[str, float], Mesh] = OrderedDict()
-_limit = [DEFAULT_CACHE_MB * 2**20]
-
-
-def _evict() -> None:
-    used = sum(m.nbytes for m in _cache.values())
-    while _cache and used > _limit[0]:
-        _, old = _cache.popitem(last=False)
-        used -= old.nbytes
+_cache: SizedLRU[Mesh] = SizedLRU(DEFAULT_CACHE_MB)
 
 
 def set_cache_limit_mb(mb: float) -> None:
     """Bound the cache (megabytes); 0 keeps nothing (every call builds)."""
     with _lock:
-        _limit[0] = float(mb) * 2**20
-        _evict()
+        _cache.set_limit_mb(mb)
 
 
 def clear_cache() -> None:
@@ -43,7 +34,7 @@ def clear_cache() -> None:
 
 def cache_info() -> dict[str, float]:
     with _lock:
-        return {"entries": len(_cache), "mb": sum(m.nbytes for m in _cache.values()) / 2**20, "limit_mb": _limit[0] / 2**20}
+        return _cache.info()
 
 
 def prepare(geo: Geometry) -> Mesh:
@@ -52,10 +43,8 @@ def prepare(geo: Geometry) -> Mesh:
     with _lock:
         hit = _cache.get(key)
         if hit is not None:
-            _cache.move_to_end(key)
             return hit
     mesh = build_mesh(geo)
     with _lock:
-        _cache[key] = mesh
-        _evict()
+        _cache.put(key, mesh)
     return mesh
