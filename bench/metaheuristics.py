@@ -2,8 +2,9 @@
 
 Before/after in one process: *before* is the whole-map cell distance field per query
 (``roadmap="cells"``) with the batched NumPy refine pass (``smoothing.refine_many_numpy``);
-*after* is the default (``roadmap="auto"``: the prepared visibility graph's corners on
-maps of at least ``roadmap.LARGE_CELLS`` cells, the compiled refine pass everywhere).
+*after* is the default (``roadmap="auto"``: on maps of at least ``roadmap.LARGE_CELLS``
+cells, MPSO* follows the bends of the shortest route on the prepared Polyanya mesh and
+MGA* the prepared visibility graph's corners; the compiled refine pass everywhere).
 Per query: ``exact`` warm (graph prepared; median of 3), then each planner's median over
 seeds; the table gives time ÷ exact and length ÷ exact's optimum (medians over queries).
 Maps: the preset ``paper-env1`` (small-map case: MPSO*'s per-plan time) and the seeded
@@ -86,8 +87,8 @@ def _rows(rec_table: Any, name: str, res: dict[str, dict[str, list[float]]]) -> 
 
 def run_meta(cfg: Config, rec: Recorder) -> None:
     rec.text(
-        "Before = cell distance field per query + NumPy refine; after = the default (visibility-graph corners on "
-        "large maps, compiled refine). Targets (issue 11): on 1024², MPSO* ≤ 2× and MGA* ≤ 5× exact's warm time, "
+        "Before = cell distance field per query + NumPy refine; after = the default (on large maps MPSO* follows the "
+        "Polyanya route's bends, MGA* the visibility graph's corners; compiled refine). Targets (issue 11): on 1024², MPSO* ≤ 2× and MGA* ≤ 5× exact's warm time, "
         "median length ≤ 1.01× the optimum. Time ratios are per query, within one process."
     )
     t = rec.table(

@@ -66,8 +66,16 @@ the gbest path, and fixes what stops the paper variant from being useful:
   (:func:`planners.fields.rect_graph`), whose connectivity is the free space's.
 * **Final refine pass** (:func:`planners.smoothing.refine`) pulls the gbest polyline
   taut toward the any-angle optimum.
-* **Corner roadmap** (``roadmap="auto"`` on maps of at least
-  :data:`planners.roadmap.LARGE_CELLS` cells, or ``roadmap="corners"``). The distance
+* **Route roadmap** (``roadmap="auto"`` on maps of at least
+  :data:`planners.roadmap.LARGE_CELLS` cells, or ``roadmap="route"``). The roadmap is
+  the bends of the shortest route itself, found on the map's prepared Polyanya mesh
+  (:func:`planners.roadmap.route_field`, the mesh ``exact`` uses): node ``k`` is the
+  ``k``-th bend, its distance the route's exact length from there, its successor the
+  next bend. Everything else is as on the corner roadmap below (carrot points, the
+  lookahead in bends, at most ``ROUTE_LOOKAHEAD``; the stall fallback to the cell field).
+  The mesh builds in milliseconds and one query replaces the visibility graph's build
+  (seconds on a 1024² map) and its per-query sweeps from both endpoints.
+* **Corner roadmap** (``roadmap="corners"``). The distance
   field is not computed over the whole map's cells but over the corners of the map's
   prepared visibility graph (:mod:`planners.roadmap`): an A* from the goal toward the
   start, cut off at ``CORNER_REACH`` times the start's distance, whose distances are
@@ -79,8 +87,8 @@ the gbest path, and fixes what stops the paper variant from being useful:
   point is that of a feasible route through the next carrot points (computed on
   demand), so fitness and the no-detour test still measure real routes. A swarm that
   stalls on the corner roadmap gets a second run on the cell field, and without a
-  prepared graph (small maps, a graph over the cache bound, a build the deadline cut
-  short) the cell field is used as before. The final pass then pulls taut first and
+  prepared graph or route (small maps, a graph over the cache bound, a build or query
+  the deadline cut short) the cell field is used as before. The final pass then pulls taut first and
   shortcuts over at most ``CORNER_WINDOW`` vertices (the path already follows the
   optimum's corners; long chords on a large map cost more than they find).
 
@@ -113,7 +121,7 @@ from .fields import (
 from .geometry import path_length
 from .params import bounded
 from .problem import Problem
-from .roadmap import MODES, CornerField, build_stop, corner_field, corner_graph
+from .roadmap import LARGE_CELLS, CornerField, RouteField, build_stop, corner_field, corner_graph, route_field
 from .smoothing import refine
 from .termination import StopReason
 
@@ -131,6 +139,10 @@ CORNER_REACH = 1.1
 """Enhanced, corner roadmap: the goal's Dijkstra stops at this multiple of the start's distance."""
 CORNER_LOOKAHEAD = 4
 """Enhanced, corner roadmap: farthest carrot in corners down the roadmap (corners farther down are rarely seen)."""
+ROUTE_LOOKAHEAD = 4
+"""Enhanced, route roadmap: farthest carrot in bends down the route."""
+ROADMAPS: tuple[str, ...] = ("auto", "cells", "corners", "route")
+"""``roadmap`` parameter: who decides (``route`` on large maps), the cell field, the visibility graph, the route."""
 CORNER_WINDOW = 8
 """Enhanced, corner roadmap: the final pass's shortcuts jump over at most this many vertices."""
 MIN_STEP = 1e-6
@@ -154,9 +166,9 @@ class Params:
     lookahead: int = bounded(16, 1, 4096, "enhanced: farthest carrot, in nodes down the roadmap (cells of the distance field, or corners)")
     roadmap: str = bounded(
         "auto",
-        choices=MODES,
+        choices=ROADMAPS,
         doc="enhanced: geodesic guidance on the cell field ('cells'), the prepared visibility graph's corners ('corners'), "
-        "or the corners on large maps only ('auto')",
+        "the bends of the shortest route on the prepared Polyanya mesh ('route'), or the route on large maps only ('auto')",
     )
     refine: bool = bounded(True, doc="enhanced: final shortcut/taut pass toward the any-angle optimum")
     speed: str = bounded(
@@ -190,7 +202,7 @@ class _Guide:
 
     def __init__(
         self, geo: FastGeometry, goal: NDArray[np.float64], field: DistanceField | None = None, lookahead: int = 1,
-        corners: CornerField | None = None, start_node: int = -1,
+        corners: CornerField | RouteField | None = None, start_node: int = -1,
     ) -> None:
         self.geo = geo
         self.goal = goal
@@ -204,8 +216,7 @@ class _Guide:
             self.dtrue = self.dist
             succ = field.successor
         elif corners is not None:
-            a = corners.graph.arrays
-            self.cx, self.cy = a.cx, a.cy
+            self.cx, self.cy = corners.cx, corners.cy
             pts = corners.offset_points()  # carrots just off the corners (roadmap.CARROT_OFFSET)
             self.kx, self.ky = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
             self.dtrue = corners.dist
@@ -255,7 +266,14 @@ def _guide(
     """The geodesic guide: on the prepared visibility graph's corners when :func:`corner_graph`
     gives one, else on the cell-centre field, or on the elementary-rectangle field where
     cell centres miss a gap (large clearance); None if none reaches the start."""
-    graph = corner_graph(geo.geo, roadmap, stop)
+    if roadmap == "route" or (roadmap == "auto" and geo.geo.grid.size >= LARGE_CELLS):
+        route = route_field(geo.geo, start, goal, None if stop is None else lambda: "stopped" if stop() else None)
+        if route is not None:
+            guide = _Guide(geo, goal, lookahead=min(lookahead, ROUTE_LOOKAHEAD), corners=route)
+            guide.start_node = 0
+            if np.isfinite(guide.evaluate(start[None], start, 0, np.array([0]))[0][0]):
+                return guide
+    graph = corner_graph(geo.geo, "corners" if roadmap == "corners" else "cells", stop)
     if graph is not None:
         field, s_adj = corner_field(graph, goal, targets=start, factor=CORNER_REACH)
         guide = _Guide(geo, goal, lookahead=min(lookahead, CORNER_LOOKAHEAD), corners=field)

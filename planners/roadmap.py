@@ -34,13 +34,16 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from . import visgraph
+from . import polyanya, visgraph
 from .context import SearchContext
 from .geometry import Geometry
 from .heap import lazy_pop, lazy_push
 from .visibility import GridArrays
 
-__all__ = ["CARROT_OFFSET", "LARGE_CELLS", "MODES", "CornerField", "build_stop", "corner_field", "corner_graph", "offset_points"]
+__all__ = [
+    "CARROT_OFFSET", "LARGE_CELLS", "MODES", "CornerField", "RouteField", "build_stop", "corner_field", "corner_graph", "offset_points",
+    "route_field",
+]
 
 MODES: tuple[str, ...] = ("auto", "cells", "corners")
 """``roadmap`` parameter of the enhanced variants: who decides, the cell field, or the visibility graph."""
@@ -84,18 +87,26 @@ def offset_points(a: GridArrays, reach: float = CARROT_OFFSET) -> NDArray[np.flo
     The move stays inside that quadrant's elementary rectangle (at most half its side), so
     the point is free.
     """
-    q = a.q0.astype(np.int64)
+    return _offsets(a.q0, a.ci, a.cj, a.xs, a.ys, a.cx, a.cy, reach)
+
+
+def _offsets(
+    q0: NDArray[np.integer], ci: NDArray[np.integer], cj: NDArray[np.integer], xs: NDArray[np.float64], ys: NDArray[np.float64],
+    cx: NDArray[np.float64], cy: NDArray[np.float64], reach: float,
+) -> NDArray[np.float64]:
+    """:func:`offset_points` on plain arrays: covered quadrant, line indices and coordinates per corner."""
+    q = np.asarray(q0).astype(np.int64)
     sx = np.where((q == 0) | (q == 3), 1.0, -1.0)  # covered quadrant (+,+) 0, (-,+) 1, (-,-) 2, (+,-) 3
     sy = np.where(q <= 1, 1.0, -1.0)
-    nx, ny = len(a.xs), len(a.ys)
+    nx, ny = len(xs), len(ys)
     # the free opposite rectangle spans from the corner's line to the next line in direction -s
-    ix = np.clip(a.ci - sx.astype(np.int64), 0, nx - 1)
-    jy = np.clip(a.cj - sy.astype(np.int64), 0, ny - 1)
-    gx = np.abs(a.xs[ix] - a.cx)
-    gy = np.abs(a.ys[jy] - a.cy)
+    ix = np.clip(np.asarray(ci) - sx.astype(np.int64), 0, nx - 1)
+    jy = np.clip(np.asarray(cj) - sy.astype(np.int64), 0, ny - 1)
+    gx = np.abs(xs[ix] - cx)
+    gy = np.abs(ys[jy] - cy)
     gx = np.where(gx > 0, gx, 2 * reach)
     gy = np.where(gy > 0, gy, 2 * reach)
-    return np.column_stack([a.cx - sx * np.minimum(reach, gx / 2), a.cy - sy * np.minimum(reach, gy / 2)])
+    return np.column_stack([cx - sx * np.minimum(reach, gx / 2), cy - sy * np.minimum(reach, gy / 2)])
 
 
 def build_stop(ctx: SearchContext) -> Callable[[], bool]:
@@ -119,10 +130,17 @@ class CornerField:
     """The corners linked to the point (tangent there and seen from it)."""
 
     @property
+    def cx(self) -> NDArray[np.float64]:
+        return self.graph.arrays.cx
+
+    @property
+    def cy(self) -> NDArray[np.float64]:
+        return self.graph.arrays.cy
+
+    @property
     def xy(self) -> NDArray[np.float64]:
         """(n, 2) corner coordinates."""
-        a = self.graph.arrays
-        return np.column_stack([a.cx, a.cy])
+        return np.column_stack([self.cx, self.cy])
 
     def offset_points(self, reach: float = CARROT_OFFSET) -> NDArray[np.float64]:
         """(n, 2) points just off each corner into its free opposite quadrant (see :data:`CARROT_OFFSET`)."""
@@ -136,6 +154,68 @@ class CornerField:
         val = np.hypot(a.cx[corners] - p[0], a.cy[corners] - p[1]) + self.dist[corners]
         k = int(np.argmin(val))
         return float(val[k]), int(corners[k]) if np.isfinite(val[k]) else -1
+
+
+@dataclass
+class RouteField:
+    """The corners of one shortest route to ``point``, in order, as a roadmap (see :func:`route_field`).
+
+    Same fields as :class:`CornerField` where :class:`planners.mpso` reads them: node ``k``
+    is the route's ``k``-th bend, ``succ[k] = k + 1`` (the last bend is linked to the
+    point), ``dist[k]`` the route's length from bend ``k`` on: exact geodesic distances.
+    """
+
+    point: NDArray[np.float64]
+    cx: NDArray[np.float64]
+    cy: NDArray[np.float64]
+    dist: NDArray[np.float64]
+    succ: NDArray[np.int64]
+    carrots: NDArray[np.float64]
+    """(n, 2) points just off each bend into its free opposite quadrant (see :data:`CARROT_OFFSET`)."""
+
+    def offset_points(self, reach: float = CARROT_OFFSET) -> NDArray[np.float64]:
+        return self.carrots
+
+
+def route_field(
+    geo: Geometry, start: NDArray[np.float64], goal: NDArray[np.float64], stop: Callable[[], str | None] | None = None,
+) -> RouteField | None:
+    """The shortest route from ``start`` to ``goal`` on the map's prepared Polyanya mesh, as a roadmap to ``goal``.
+
+    Why. A corner field (:func:`corner_field`) needs the prepared visibility graph, which
+    takes seconds to build on a large map and a sweep per endpoint per query; the mesh
+    builds in milliseconds and one query gives the exact route. Every corner of that
+    route is a node whose distance is exact, and the route is the one a swarm guided by
+    the whole field would be pulled onto. None: no route with a bend (the caller checks
+    straight visibility first), or ``stop`` ended the search.
+    """
+    mesh = polyanya.prepare(geo)
+    route = polyanya.shortest_path(mesh, start, goal, stop=stop)
+    if route.path is None or len(route.path) < 3:
+        return None
+    bends = np.ascontiguousarray(route.path[1:-1])
+    cx, cy = np.ascontiguousarray(bends[:, 0]), np.ascontiguousarray(bends[:, 1])
+    seg = np.hypot(*np.diff(route.path[1:], axis=0).T)  # bend k to bend k + 1 (the last: to the goal)
+    dist = np.cumsum(seg[::-1])[::-1].copy()
+    n = len(bends)
+    succ = np.minimum(np.arange(n, dtype=np.int64) + 1, n - 1)
+    ci = np.clip(np.searchsorted(mesh.xs, cx), 0, len(mesh.xs) - 1)
+    cj = np.clip(np.searchsorted(mesh.ys, cy), 0, len(mesh.ys) - 1)
+    quad = _covered_quadrant(mesh.covered, ci, cj)
+    carrots = _offsets(quad, ci, cj, mesh.xs, mesh.ys, cx, cy, CARROT_OFFSET)
+    odd = quad < 0  # not a convex corner of the obstacles (cannot happen on a taut route): aim at the bend itself
+    carrots[odd] = bends[odd]
+    return RouteField(np.asarray(goal, dtype=np.float64).reshape(2), cx, cy, dist, succ, carrots)
+
+
+def _covered_quadrant(covered: NDArray[np.bool_], ci: NDArray[np.int64], cj: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Per crossing of lines ``(ci, cj)``: the quadrant (0 NE, 1 NW, 2 SW, 3 SE) of its one covered rectangle, or -1.
+
+    ``covered`` is :attr:`Geometry.covered`: padded by one rectangle of outside all round,
+    so the rectangle NE of crossing ``(i, j)`` is ``covered[j + 1, i + 1]``.
+    """
+    quads = np.stack([covered[cj + 1, ci + 1], covered[cj + 1, ci], covered[cj, ci], covered[cj, ci + 1]])
+    return np.where(quads.sum(axis=0) == 1, np.argmax(quads, axis=0), -1)
 
 
 def corner_field(

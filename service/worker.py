@@ -127,7 +127,7 @@ def warm_up() -> list[str]:
     from planners.warmup import compile_stats
     from planners.warmup import warm_up as warm_planners
 
-    visgraph.set_background(True)  # the enhanced MGA*/MPSO* build a map's graph beside the jobs, never inside one
+    visgraph.set_background(True)  # the enhanced MGA* builds a map's graph beside the jobs, never inside one
     t0 = time.perf_counter()
     available = warm_planners(log.info)
     log.info("planners warm in %.1f s: %s (numba kernels %s)", time.perf_counter() - t0, ", ".join(available), compile_stats())

@@ -1,4 +1,4 @@
-"""Guidance on the prepared visibility graph (planners.roadmap) and the compiled refine pass.
+"""Guidance on the prepared visibility graph and on the Polyanya route (planners.roadmap), and the compiled refine pass.
 
 Answer keys: the any-angle optimum of ``exact``'s lazy search (``prepare=False``: it sweeps
 per query and never reads the prepared graph; ``reference.py``'s all-pairs optimum on the
@@ -15,7 +15,7 @@ import pytest
 from planners import Problem, plan, visgraph
 from planners.exact import shortest_path
 from planners.geometry import path_length
-from planners.roadmap import corner_field, offset_points
+from planners.roadmap import corner_field, offset_points, route_field
 from planners.smoothing import refine_many, refine_many_numpy
 from planners.visibility import GridArrays
 from tests.planners.conftest import SMALL_SCENS
@@ -62,14 +62,44 @@ def test_offset_points_are_free_and_next_to_their_corners(movingai):
         assert geo.segments_free(pts, np.column_stack([a.cx, a.cy])).all()
 
 
-@pytest.mark.parametrize("algorithm", ["mpso", "mga"])
+@pytest.mark.parametrize("clearance", [0.0, 0.3])
+def test_route_field_follows_the_optimum_with_free_carrots_off_each_bend(clearance, movingai):
+    grid, base, lines = movingai("maze-32-32-2-random-1.scen")
+    base = Problem.create(grid, base.start, base.goal, clearance) if clearance else base
+    geo = base.geometry
+    corners = {tuple(c): tuple(d) for c, d in zip(geo.convex_corners.tolist(), geo.corner_blocked_direction.tolist())}
+    checked = 0
+    for line in _lines(lines):
+        s, g = np.array(line.start, float), np.array(line.goal, float)
+        if not geo.points_free(np.array([s, g])).all():
+            continue
+        want = shortest_path(geo, s, g, prepare=False).path
+        route = route_field(geo, s, g)
+        if len(want) < 3:
+            assert route is None  # no bend: the caller's straight-line case
+            continue
+        assert route is not None
+        bends = np.column_stack([route.cx, route.cy])
+        assert float(np.hypot(*(bends[0] - s)) + route.dist[0]) == pytest.approx(path_length(want), rel=1e-9)
+        assert route.dist[-1] == pytest.approx(float(np.hypot(*(bends[-1] - g))), rel=1e-12)
+        assert np.array_equal(route.succ, np.minimum(np.arange(len(bends)) + 1, len(bends) - 1))
+        assert geo.points_free(route.carrots).all()
+        assert geo.segments_free(route.carrots, bends).all()
+        for b, k in zip(bends.tolist(), route.carrots.tolist()):
+            sx, sy = corners[tuple(b)]  # a taut route bends at convex corners only
+            assert 0 < (b[0] - k[0]) * sx <= 0.5 and 0 < (b[1] - k[1]) * sy <= 0.5  # off it, away from the covered side
+        checked += 1
+    assert checked >= 3
+
+
+@pytest.mark.parametrize(("algorithm", "roadmap"), [("mpso", "corners"), ("mpso", "route"), ("mga", "corners")])
 @pytest.mark.parametrize("scen", SMALL_SCENS)
-def test_corner_guided_variants_are_feasible_and_near_optimal(algorithm, scen, movingai):
+def test_corner_guided_variants_are_feasible_and_near_optimal(algorithm, roadmap, scen, movingai):
     grid, base, lines = movingai(scen)
     ratios = []
     for line in _lines(lines):
         p = base.with_endpoints(line.start, line.goal)
-        r = plan(p, algorithm, seed=5, params={"roadmap": "corners"})
+        r = plan(p, algorithm, seed=5, params={"roadmap": roadmap})
         assert r.path is not None, r.message
         path = np.asarray(r.path)
         assert reference_path_feasible(grid, path)
@@ -83,7 +113,7 @@ def test_corner_guided_variants_are_feasible_and_near_optimal(algorithm, scen, m
 
 def test_auto_uses_the_corners_on_a_large_map_and_stays_near_optimal(movingai):
     grid, base, lines = movingai("8room_000.map.scen")
-    assert grid.size >= 256 * 256  # "auto" picks the visibility graph here
+    assert grid.size >= 256 * 256  # "auto" picks the route (MPSO*) and the visibility graph (MGA*) here
     for line in _lines(lines, 3):
         p = base.with_endpoints(line.start, line.goal)
         ex = plan(p, "exact")
@@ -118,7 +148,7 @@ def test_corner_mode_on_a_tiny_map_matches_the_optimum():
     grid[1:9, 5] = True
     p = Problem.create(grid, (1, 7), (10, 7))
     want = reference_shortest_length(grid, (1, 7), (10, 7))
-    for algorithm in ("mpso", "mga"):
-        r = plan(p, algorithm, seed=0, params={"roadmap": "corners"})
+    for algorithm, roadmap in (("mpso", "corners"), ("mpso", "route"), ("mga", "corners")):
+        r = plan(p, algorithm, seed=0, params={"roadmap": roadmap})
         assert reference_path_feasible(grid, np.asarray(r.path))
         assert r.length == pytest.approx(want, rel=1e-9)
