@@ -48,7 +48,7 @@ from .geometry import TOL, Geometry
 from .params import bounded
 from .problem import Problem
 from .roadmap import MODES, build_stop, corner_field, corner_graph
-from .smoothing import CornerIndex, dedupe, refine_many, simplify_many
+from .smoothing import corner_index, dedupe, refine_many, simplify_many
 from .termination import StopReason
 from .visgraph import VisGraph
 
@@ -383,7 +383,7 @@ class _EnhancedGenerator:
         self.geo, self.fields, self.start, self.goal, self.rng = geo, fields, start, goal, rng
         limit = fields.best * (1.0 + spread) + 1e-9
         self.candidates = np.flatnonzero(fields.total <= limit)
-        self.corners = CornerIndex(geo)
+        self.corners = corner_index(geo)
 
     def route(self, nodes: list[int]) -> Path:
         """start → roadmap nodes → goal, without the cells in the middle of straight runs."""

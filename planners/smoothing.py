@@ -27,6 +27,8 @@ when the class is the right one.
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 from collections.abc import Callable
 
 import numpy as np
@@ -37,6 +39,7 @@ from .refine_kernels import refine_path
 
 __all__ = [
     "CornerIndex",
+    "corner_index",
     "dedupe",
     "drop_redundant",
     "refine",
@@ -204,7 +207,7 @@ def _snap_to_corners(geo: Geometry, path: NDArray[np.float64], radius: float = 1
     """Move bends that sit next to (not on) a convex corner onto it, where that stays feasible and no longer."""
     if len(path) <= 2:
         return path
-    idx = corners if corners is not None else CornerIndex(geo)
+    idx = corners if corners is not None else corner_index(geo)
     out = path.copy()
     for i in range(1, len(out) - 1):
         x, y = out[i]
@@ -288,6 +291,27 @@ def drop_redundant(geo: Geometry, paths: list[NDArray[np.float64]], rounds: int 
                 out[k] = np.delete(out[k], idx, axis=0)
                 changed = True
     return out
+
+
+_indexes: weakref.WeakKeyDictionary[Geometry, CornerIndex] = weakref.WeakKeyDictionary()
+_indexes_lock = threading.Lock()
+
+
+def corner_index(geo: Geometry) -> CornerIndex:
+    """``geo``'s :class:`CornerIndex`, built once per geometry and kept while it lives.
+
+    Why: it depends on the map and clearance only, yet building it costs about 0.2 ms on
+    a small map and 2 ms at 1024², a tenth of a whole MPSO* plan, when each planning call
+    built its own. A :class:`~planners.fields.FastGeometry` shares its geometry's index.
+    """
+    base = getattr(geo, "geo", geo)
+    with _indexes_lock:
+        idx = _indexes.get(base)
+    if idx is None:
+        idx = CornerIndex(base)
+        with _indexes_lock:
+            idx = _indexes.setdefault(base, idx)
+    return idx
 
 
 class CornerIndex:
@@ -458,7 +482,7 @@ def taut_many(
     skipped. Only bends next to a change are looked at again; stops when none is left
     (or when ``stop``, polled once per step, says so).
     """
-    idx = corners if corners is not None else CornerIndex(geo)
+    idx = corners if corners is not None else corner_index(geo)
     out = [dedupe(p) for p in paths]
     dirty = []
     for p in out:
@@ -565,7 +589,7 @@ def refine_many(
     ``stop`` is polled between paths; paths not reached are returned as they came.
     ``taut_first`` / ``window``: see :func:`planners.refine_kernels.refine_path`.
     """
-    corners = corners if corners is not None else CornerIndex(geo)
+    corners = corners if corners is not None else corner_index(geo)
     bx, by = geo.bands
     g = (geo.xs, geo.ys, bx, by, geo.covered, float(TOL))
     c = corners.arrays
@@ -587,7 +611,7 @@ def refine_many_numpy(
 ) -> list[NDArray[np.float64]]:
     """The batched NumPy form of :func:`refine_many` (kept as the reference the tests compare with)."""
     original = [dedupe(p) for p in paths]
-    corners = corners if corners is not None else CornerIndex(geo)
+    corners = corners if corners is not None else corner_index(geo)
     cur = shortcut_many(geo, original)
     for _ in range(4):
         if stop is not None and stop():

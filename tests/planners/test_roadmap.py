@@ -152,3 +152,25 @@ def test_corner_mode_on_a_tiny_map_matches_the_optimum():
         r = plan(p, algorithm, seed=0, params={"roadmap": roadmap})
         assert reference_path_feasible(grid, np.asarray(r.path))
         assert r.length == pytest.approx(want, rel=1e-9)
+
+
+def test_corner_index_is_built_once_per_geometry_and_released_with_it():
+    import gc
+    import weakref
+
+    from planners.fields import as_fast
+    from planners.smoothing import CornerIndex, corner_index
+
+    grid = np.zeros((6, 7), dtype=bool)
+    grid[2:4, 3] = True
+    geo = Problem.create(grid, (0, 0), (6, 5)).geometry
+    idx = corner_index(geo)
+    assert corner_index(geo) is idx and corner_index(as_fast(geo)) is idx
+    fresh = CornerIndex(geo)
+    assert np.array_equal(idx.points, fresh.points) and np.array_equal(idx.dirs, fresh.dirs)
+    other = Problem.create(grid, (0, 0), (6, 5), 0.3).geometry  # another clearance: its own corners
+    assert corner_index(other) is not idx and not np.array_equal(corner_index(other).points, idx.points)
+    gone = weakref.ref(idx)
+    del geo, idx, fresh
+    gc.collect()
+    assert gone() is None
