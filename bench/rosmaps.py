@@ -32,9 +32,9 @@ ALGORITHMS: dict[str, dict[str, Any]] = {
     "thetastar": {},
     "exact": {},
     "mga": {"params": {"iterations": 5}},
-    "mpso": {"params": {"iterations": 50}},
+    "mpso": {},  # default parameters: with the route guidance it needs no cap (4096²: 140-170 iterations)
 }
-BIG_ALGORITHMS = ("astar", "thetastar", "exact")  # MGA*/MPSO* on the two big maps take minutes
+BIG_ALGORITHMS = ("astar", "thetastar", "exact", "mpso")  # MGA* on the two big maps takes minutes (its visibility graph)
 
 
 def _big_map(tmp: Path, n: int = 4096, resolution: float = 0.05) -> tuple[Path, tuple[float, float], tuple[float, float]]:
