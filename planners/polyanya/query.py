@@ -94,7 +94,6 @@ def shortest_path(
     nf = np.empty((cap, 5), dtype=np.float64)
     hf, hg, hn = np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64)
     best_g = np.full(nc + 1, np.inf)
-    best_par = np.full(nc + 1, -1, dtype=np.int64)
     root_par = np.full(nc + 1, -1, dtype=np.int64)
     state = np.zeros(6, dtype=np.int64)
     state[4] = nc  # the start's root id
@@ -103,7 +102,7 @@ def shortest_path(
     bufi = np.empty(mesh.max_degree + 1, dtype=np.int64)
     buff = np.empty((mesh.max_degree + 1, 4))
     search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad, m.cpoly, blocked,
-                 ni, nf, hf, hg, hn, state, goal_arr, best_g, best_par)
+                 ni, nf, hf, hg, hn, state, goal_arr, best_g)
     while True:
         why = "deadline_exceeded" if deadline is not None and time.perf_counter() > deadline else None
         if why is None and stop is not None:
@@ -111,7 +110,7 @@ def shortest_path(
         if why is not None:
             return Route(None, math.inf, int(state[2]), int(state[5]), stopped=why)
         status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
-                            m.cpoly, blocked, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, best_par, root_par,
+                            m.cpoly, blocked, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, root_par,
                             bufi, buff)
         if status == search.FULL:
             cap *= 2

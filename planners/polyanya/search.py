@@ -38,6 +38,12 @@ from ..heap import lazy_pop, lazy_push
 
 __all__ = ["CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "run"]
 
+_kernel = njit(cache=True, nogil=True, _nrt=False)
+"""Compiled without numba's reference counting (``_nrt=False``): the kernels only read and
+write arrays their caller owns and never allocate one, and with counting on every helper
+call (and every array alias an inlined helper makes) costs an atomic increment and
+decrement per array argument, measured at about half of a query's time on the game map."""
+
 EPS = 1e-9
 """Geometric slack (absolute distance): coordinates here are line values, exact or nearly."""
 
@@ -49,7 +55,7 @@ _INTERVAL, _CORNER = 0, 1
 _S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH = 0, 1, 2, 3, 4, 5
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):  # type: ignore[no-untyped-def]
     """Shortest ``r -> [L, Q] -> goal`` ignoring obstacles, and the side taken: 0 straight, 1 via L, 2 via Q."""
     ex, ey = qx - lx, qy - ly
@@ -71,7 +77,7 @@ def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):  # type: ignore[no-untyped-def]
     return dq, 2
 
 
-@njit(cache=True, nogil=True, inline="always")
+@_kernel
 def _in_goal(p, goal_polys):  # type: ignore[no-untyped-def]
     for k in range(goal_polys.shape[0]):
         if goal_polys[k] == p:
@@ -79,7 +85,7 @@ def _in_goal(p, goal_polys):  # type: ignore[no-untyped-def]
     return False
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal):  # type: ignore[no-untyped-def]
     h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
     n = state[_S_NODES]
@@ -90,9 +96,9 @@ def _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, p
     state[_S_PUSH] += 1
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
-                 best_g, best_par):  # type: ignore[no-untyped-def]
+                 best_g):  # type: ignore[no-untyped-def]
     """Queue a turn at corner c reached from root ``parent`` at (rx, ry) with length g.
 
     Dominated arrivals are dropped (ties keep the first parent: a bend taut for the
@@ -103,7 +109,6 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad,
     if g >= best_g[c] - EPS:
         return
     best_g[c] = g
-    best_par[c] = parent
     pf, _, _ = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
     if pf < 0 or blocked[pf]:
         return
@@ -116,7 +121,7 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad,
     state[_S_PUSH] += 1
 
 
-@njit(cache=True, nogil=True, inline="always")
+@_kernel
 def _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff):  # type: ignore[no-untyped-def]
     """Buffer the part of edge p -> q inside the region (tests a, b at both ends) as an interval."""
     ex, ey = qx - px, qy - py
@@ -149,11 +154,12 @@ def _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff):  # type
     return nbuf + 1
 
 
-@njit(cache=True, nogil=True)
-def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-          ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff):  # type: ignore[no-untyped-def]
+@_kernel
+def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+          ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff):  # type: ignore[no-untyped-def]
     """Successors of a region of polygon ``poly`` seen from ``root``: the cone
-    ``{w : s1 * cross(d1, w - r) >= 0 and s2 * cross(d2, w - r) >= 0}`` (d1, d2 unit).
+    ``{w : cross(d1, w - r) >= 0 and cross(d2, w - r) >= 0}`` (d1, d2 unit; the caller
+    folds each ray's side into its sign).
 
     Corner nodes go to the heap at once; intervals are written to ``bufi`` / ``buff``
     (polygon, interval) and their number returned, for the caller to push or follow.
@@ -162,15 +168,15 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, v
     nbuf = 0
     # One pass over the edges p -> q, carrying the region tests of p from the previous edge.
     px, py = vx[k0], vy[k0]
-    pa = s1 * (d1x * (py - ry) - d1y * (px - rx))
-    pb = s2 * (d2x * (py - ry) - d2y * (px - rx))
+    pa = d1x * (py - ry) - d1y * (px - rx)
+    pb = d2x * (py - ry) - d2y * (px - rx)
     a0, b0 = pa, pb
     for k in range(k0, k1):
         if k + 1 < k1:
             kn = k + 1
             qx, qy = vx[kn], vy[kn]
-            qa = s1 * (d1x * (qy - ry) - d1y * (qx - rx))
-            qb = s2 * (d2x * (qy - ry) - d2y * (qx - rx))
+            qa = d1x * (qy - ry) - d1y * (qx - rx)
+            qb = d2x * (qy - ry) - d2y * (qx - rx)
         else:
             kn = k0
             qx, qy, qa, qb = vx[k0], vy[k0], a0, b0
@@ -179,7 +185,7 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, v
             dist = math.hypot(qx - rx, qy - ry)
             if dist > EPS:
                 _push_corner(ni, nf, hf, hg, hn, state, c, root, g + dist, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
-                             best_g, best_par)
+                             best_g)
         nb = enbr[k]
         if nb >= 0 and nb != skip and not blocked[nb]:
             nbuf = _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff)
@@ -187,14 +193,14 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, s2, pstart, vx, v
     return nbuf
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, state, goal):  # type: ignore[no-untyped-def]
     for b in range(nbuf):
         _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, buff[b, 0], buff[b, 1], buff[b, 2], buff[b, 3],
                        bufi[b], prev, goal)
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _wedge(c, rx, ry, cx, cy, cquad, cpoly):  # type: ignore[no-untyped-def]
     """Where the taut turns at corner c after arriving from (rx, ry) go: ``(polygon, far wall)``.
 
@@ -220,9 +226,9 @@ def _wedge(c, rx, ry, cx, cy, cquad, cpoly):  # type: ignore[no-untyped-def]
     return cpoly[c, (f_local + q) % 4], axx, axy
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                   ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff):  # type: ignore[no-untyped-def]
+                   ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff):  # type: ignore[no-untyped-def]
     """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
     xx, xy = cx[c], cy[c]
     pf, axx, axy = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
@@ -235,12 +241,12 @@ def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, 
     dx, dy = dx / dn, dy / dn
     cr = dx * axy - dy * axx
     s1 = 1.0 if cr > 0 else -1.0
-    nbuf = _emit(pf, -1, c, xx, xy, g, dx, dy, s1, axx, axy, -s1, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                 ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
+    nbuf = _emit(pf, -1, c, xx, xy, g, s1 * dx, s1 * dy, -s1 * axx, -s1 * axy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+                 ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff)
     _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, state, goal)
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _corner_in_goal(c, cpoly, goal_polys):  # type: ignore[no-untyped-def]
     for k in range(4):
         p = cpoly[c, k]
@@ -249,9 +255,9 @@ def _corner_in_goal(c, cpoly, goal_polys):  # type: ignore[no-untyped-def]
     return False
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-          ni, nf, hf, hg, hn, state, goal, best_g, best_par):  # type: ignore[no-untyped-def]
+          ni, nf, hf, hg, hn, state, goal, best_g):  # type: ignore[no-untyped-def]
     """Initial nodes: every edge of every polygon holding the start (a full interval)."""
     root = state[_S_START]
     best_g[root] = 0.0
@@ -269,15 +275,15 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
                     dist = math.hypot(vx[kk] - sx, vy[kk] - sy)
                     if c >= 0 and dist > EPS:
                         _push_corner(ni, nf, hf, hg, hn, state, c, root, dist, sx, sy, cx, cy, cquad, cpoly, blocked, goal,
-                                     best_g, best_par)
+                                     best_g)
                 continue
             if enbr[k] >= 0 and not blocked[enbr[k]]:
                 _push_interval(ni, nf, hf, hg, hn, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal)
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-        ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, best_par, root_par, bufi, buff):  # type: ignore[no-untyped-def]
+        ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, root_par, bufi, buff):  # type: ignore[no-untyped-def]
     """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED or FULL.
 
     FULL: fewer than ``margin`` free node slots; the caller grows the arrays and calls again.
@@ -303,7 +309,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             px = sx if parent == start_root else cx[parent]
             py = sy if parent == start_root else cy[parent]
             _expand_corner(root, parent, g, px, py, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                           ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
+                           ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff)
             continue
         poly, prev = ni[node, 2], ni[node, 3]
         if _in_goal(poly, goal_polys):
@@ -322,8 +328,8 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
                 break
             s1 = 1.0 if cr > 0 else -1.0
             pushes = state[_S_PUSH]
-            nbuf = _emit(poly, prev, root, rx, ry, g, d1x, d1y, s1, d2x, d2y, -s1, pstart, vx, vy, vcorner, enbr, cx, cy,
-                         cquad, cpoly, blocked, ni, nf, hf, hg, hn, state, goal, best_g, best_par, bufi, buff)
+            nbuf = _emit(poly, prev, root, rx, ry, g, s1 * d1x, s1 * d1y, -s1 * d2x, -s1 * d2y, pstart, vx, vy, vcorner, enbr, cx, cy,
+                         cquad, cpoly, blocked, ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff)
             if nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(bufi[0], goal_polys):
                 # one successor only (an intermediate polygon): follow it without the heap. Only
                 # then: following eagerly also expands nodes A* would never pop (f above the
