@@ -56,6 +56,12 @@ _S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH = 0, 1, 2, 3, 4, 5
 
 
 @_kernel
+def _norm(x, y):  # type: ignore[no-untyped-def]
+    """``|(x, y)|``; libm's ``hypot`` guards against overflow these coordinates never reach, at twice the cost."""
+    return math.sqrt(x * x + y * y)
+
+
+@_kernel
 def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):  # type: ignore[no-untyped-def]
     """Shortest ``r -> [L, Q] -> goal`` ignoring obstacles, and the side taken: 0 straight, 1 via L, 2 via Q."""
     ex, ey = qx - lx, qy - ly
@@ -69,9 +75,9 @@ def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):  # type: ignore[no-untyped-def]
     cl = ax * (ly - ry) - ay * (lx - rx)
     cq = ax * (qy - ry) - ay * (qx - rx)
     if cl * cq <= 0.0:
-        return math.hypot(ax, ay), 0
-    dl = math.hypot(lx - rx, ly - ry) + math.hypot(gx - lx, gy - ly)
-    dq = math.hypot(qx - rx, qy - ry) + math.hypot(gx - qx, gy - qy)
+        return _norm(ax, ay), 0
+    dl = _norm(lx - rx, ly - ry) + _norm(gx - lx, gy - ly)
+    dq = _norm(qx - rx, qy - ry) + _norm(gx - qx, gy - qy)
     if dl <= dq:
         return dl, 1
     return dq, 2
@@ -116,7 +122,7 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad,
     ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _CORNER, c, -1, -1, parent
     nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, 0.0, 0.0, 0.0, 0.0
     state[_S_NODES] = n + 1
-    h = math.hypot(goal[0] - cx[c], goal[1] - cy[c])
+    h = _norm(goal[0] - cx[c], goal[1] - cy[c])
     state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], n, g + h, -g)
     state[_S_PUSH] += 1
 
@@ -182,7 +188,7 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorn
             qx, qy, qa, qb = vx[k0], vy[k0], a0, b0
         c = vcorner[kn]  # a turn at q if it is a corner on one of the region's boundary rays
         if c >= 0 and qa >= -EPS and qb >= -EPS and (abs(qa) <= EPS or abs(qb) <= EPS):
-            dist = math.hypot(qx - rx, qy - ry)
+            dist = _norm(qx - rx, qy - ry)
             if dist > EPS:
                 _push_corner(ni, nf, hf, hg, hn, state, c, root, g + dist, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
                              best_g)
@@ -237,7 +243,7 @@ def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, 
     if blocked[pf]:
         return  # a dead end: a shortest path never enters it
     dx, dy = xx - rx, xy - ry
-    dn = math.hypot(dx, dy)
+    dn = _norm(dx, dy)
     dx, dy = dx / dn, dy / dn
     cr = dx * axy - dy * axx
     s1 = 1.0 if cr > 0 else -1.0
@@ -268,11 +274,11 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
             kn = k + 1 if k + 1 < k1 else k0
             px, py, qx, qy = vx[k], vy[k], vx[kn], vy[kn]
             ex, ey = qx - px, qy - py
-            length = math.hypot(ex, ey)
+            length = _norm(ex, ey)
             if abs(ex * (sy - py) - ey * (sx - px)) <= EPS * length:
                 for kk in (k, kn):  # the start lies on this edge's line: turns at its corner ends
                     c = vcorner[kk]
-                    dist = math.hypot(vx[kk] - sx, vy[kk] - sy)
+                    dist = _norm(vx[kk] - sx, vy[kk] - sy)
                     if c >= 0 and dist > EPS:
                         _push_corner(ni, nf, hf, hg, hn, state, c, root, dist, sx, sy, cx, cy, cquad, cpoly, blocked, goal,
                                      best_g)
@@ -321,7 +327,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
         while True:
             d1x, d1y = lx - rx, ly - ry
             d2x, d2y = qx - rx, qy - ry
-            n1, n2 = math.hypot(d1x, d1y), math.hypot(d2x, d2y)
+            n1, n2 = _norm(d1x, d1y), _norm(d2x, d2y)
             d1x, d1y, d2x, d2y = d1x / n1, d1y / n1, d2x / n2, d2y / n2
             cr = d1x * d2y - d1y * d2x
             if cr == 0.0:
