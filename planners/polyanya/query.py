@@ -8,7 +8,9 @@ deadline and grows the node arrays when they fill up.
 from __future__ import annotations
 
 import math
+import threading
 import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -24,6 +26,67 @@ __all__ = ["Route", "shortest_path"]
 
 _CHUNK = 4096
 """Expansions between two looks at the deadline."""
+
+_FIRST_NODES = 4096
+_KEEP_NODES = 1 << 18
+"""Node arrays a thread keeps between queries (about 100 bytes a node); larger ones are
+grown for one query and dropped."""
+
+
+class _Workspace(threading.local):
+    """One thread's buffers, reused from query to query on the same mesh.
+
+    Filling per-corner arrays and growing the node arrays from scratch cost about 3 ms a
+    query on the 4096² game map (5 % of the median query). The per-corner ``best_g`` is
+    stamped per query instead of refilled (see :func:`search._push_corner`), ``blocked``
+    is restored after each query, and ``root_par`` is only read along the final path,
+    which this query wrote.
+    """
+
+    def __init__(self) -> None:
+        self.mesh: weakref.ref[Mesh] | None = None
+        self.busy = False
+        self.stamp = 0
+        self.nodes = _node_arrays(_FIRST_NODES)
+        self.blocked = np.zeros(0, dtype=np.bool_)
+        self.best_g = np.zeros((0, 2))
+        self.root_par = np.zeros(0, dtype=np.int64)
+
+
+
+def _node_arrays(cap: int) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                                    NDArray[np.int64]]:
+    return (np.empty((cap, 5), dtype=np.int64), np.empty((cap, 5)), np.empty(cap), np.empty(cap),
+            np.empty(cap, dtype=np.int64))
+
+
+def _grown(arrays: tuple[NDArray, ...], used: int) -> tuple[NDArray, ...]:  # type: ignore[type-arg]
+    """The node and heap arrays at twice the size, their first ``used`` rows copied (the heap is never longer)."""
+    out = []
+    for a in arrays:
+        b = np.empty((2 * len(a),) + a.shape[1:], dtype=a.dtype)
+        b[:used] = a[:used]
+        out.append(b)
+    return tuple(out)
+
+
+_local = _Workspace()
+
+
+def _workspace(mesh: Mesh) -> _Workspace:
+    """This thread's buffers, set up for ``mesh`` (fresh ones if a query on this thread is already running)."""
+    ws = _local
+    if ws.busy:  # pragma: no cover - no caller nests queries; stay correct if one does
+        ws = _Workspace()
+    if ws.mesh is None or ws.mesh() is not mesh:
+        nc = mesh.n_corners
+        ws.mesh = weakref.ref(mesh)
+        ws.blocked = mesh.pdead.copy()
+        ws.best_g = np.zeros((nc + 1, 2))
+        ws.root_par = np.full(nc + 1, -1, dtype=np.int64)
+        ws.stamp = 0
+    ws.busy = True
+    return ws
 
 
 @dataclass
@@ -81,22 +144,32 @@ def shortest_path(
     if np.intersect1d(sp, gp).size:  # one convex polygon holds both: the straight segment
         return Route(np.array([s, t]), float(math.hypot(*(t - s))))
 
-    blocked = mesh.pdead.copy()
-    for p in np.concatenate([sp, gp]):  # the trees holding start and goal stay open, up to the core
-        p = int(p)
-        while p >= 0 and blocked[p]:
-            blocked[p] = False
-            p = int(mesh.pparent[p])
+    ws = _workspace(mesh)
+    opened: list[int] = []
+    try:
+        for p in np.concatenate([sp, gp]):  # the trees holding start and goal stay open, up to the core
+            p = int(p)
+            while p >= 0 and ws.blocked[p]:
+                ws.blocked[p] = False
+                opened.append(p)
+                p = int(mesh.pparent[p])
+        return _search(mesh, ws, s, t, sx, sy, gx, gy, sp, gp, deadline, stop)
+    finally:
+        ws.blocked[opened] = True
+        ws.busy = False
+
+
+def _search(mesh: Mesh, ws: _Workspace, s: NDArray[np.float64], t: NDArray[np.float64], sx: float, sy: float,
+            gx: float, gy: float, sp: NDArray[np.int32], gp: NDArray[np.int32], deadline: float | None,
+            stop: Callable[[], str | None] | None) -> Route:
     nc = mesh.n_corners
-    cap = 4096
     margin = 2 * mesh.max_degree + 8
-    ni = np.empty((cap, 5), dtype=np.int64)
-    nf = np.empty((cap, 5), dtype=np.float64)
-    hf, hg, hn = np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64)
-    best_g = np.full(nc + 1, np.inf)
-    root_par = np.full(nc + 1, -1, dtype=np.int64)
-    state = np.zeros(6, dtype=np.int64)
+    ni, nf, hf, hg, hn = ws.nodes
+    blocked, best_g, root_par = ws.blocked, ws.best_g, ws.root_par
+    ws.stamp += 1
+    state = np.zeros(7, dtype=np.int64)
     state[4] = nc  # the start's root id
+    state[6] = ws.stamp
     goal_arr = np.array([gx, gy])
     m = mesh
     bufi = np.empty(mesh.max_degree + 1, dtype=np.int64)
@@ -113,10 +186,9 @@ def shortest_path(
                             m.cpoly, blocked, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, root_par,
                             bufi, buff)
         if status == search.FULL:
-            cap *= 2
-            ni = np.concatenate([ni, np.empty_like(ni)])
-            nf = np.concatenate([nf, np.empty_like(nf)])
-            hf, hg, hn = (np.concatenate([a, np.empty_like(a)]) for a in (hf, hg, hn))
+            ni, nf, hf, hg, hn = _grown((ni, nf, hf, hg, hn), int(state[1]))
+            if len(ni) <= _KEEP_NODES:
+                ws.nodes = (ni, nf, hf, hg, hn)
             continue
         if status != search.CONTINUE:
             break

@@ -51,8 +51,8 @@ CONTINUE, FOUND, EXHAUSTED, FULL = 0, 1, 2, 3
 
 # node int fields: kind, root, poly, prev, parent; float fields: g, lx, ly, rx, ry
 _INTERVAL, _CORNER = 0, 1
-# state: heap size, node count, expansions, final node, start root id, pushes
-_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH = 0, 1, 2, 3, 4, 5
+# state: heap size, node count, expansions, final node, start root id, pushes, query stamp
+_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH, _S_GEN = 0, 1, 2, 3, 4, 5, 6
 
 
 @_kernel
@@ -110,11 +110,13 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad,
     Dominated arrivals are dropped (ties keep the first parent: a bend taut for the
     other one only is never shortest). An arrival with no taut turn, or one into a dead
     end, still records its g (any path reaching c later and longer is not shortest
-    either) but queues nothing.
+    either) but queues nothing. ``best_g[c]`` is ``(g, query stamp)``: a row stamped by
+    another query counts as unreached, so the buffer is reused without a refill.
     """
-    if g >= best_g[c] - EPS:
+    if best_g[c, 1] == state[_S_GEN] and g >= best_g[c, 0] - EPS:
         return
-    best_g[c] = g
+    best_g[c, 0] = g
+    best_g[c, 1] = state[_S_GEN]
     pf, _, _ = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
     if pf < 0 or blocked[pf]:
         return
@@ -266,7 +268,8 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
           ni, nf, hf, hg, hn, state, goal, best_g):  # type: ignore[no-untyped-def]
     """Initial nodes: every edge of every polygon holding the start (a full interval)."""
     root = state[_S_START]
-    best_g[root] = 0.0
+    best_g[root, 0] = 0.0
+    best_g[root, 1] = state[_S_GEN]
     for t in range(start_polys.shape[0]):
         p0 = start_polys[t]
         k0, k1 = pstart[p0], pstart[p0 + 1]
@@ -303,7 +306,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
         node, _, state[_S_HEAP] = lazy_pop(hf, hg, hn, state[_S_HEAP])
         kind, root = ni[node, 0], ni[node, 1]
         g = nf[node, 0]
-        if g > best_g[root] + EPS:
+        if g > best_g[root, 0] + EPS:  # (every root in the heap was reached in this query)
             continue  # the root was reached more cheaply since
         state[_S_EXP] += 1
         if kind == _CORNER:

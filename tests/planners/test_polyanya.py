@@ -234,3 +234,45 @@ def test_equals_the_exact_planner_between_arbitrary_points():
             want = exact_length(geo, s, g)
             got = polyanya_length(geo, s, g, mesh)
             assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got), (s, g)
+
+
+# ---------------------------------------------------------- reused buffers
+
+def test_reused_buffers_across_meshes_threads_and_stops():
+    """A thread's buffers (best g stamped per query, dead ends closed again, node arrays
+    kept) never carry one query's state into another: queries interleaved over several
+    meshes, after stopped searches, and on several threads at once equal the exact planner."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from planners.polyanya import query
+
+    rng = np.random.default_rng(7)
+    jobs = []
+    for k, d in enumerate((0.0, 0.3, 0.0)):
+        n = 16 + 4 * k
+        grid = rng.random((n, n)) < 0.35
+        geo = Geometry(grid, d)
+        mesh = polyanya.build_mesh(geo)
+        pts = np.argwhere(~grid)[:, ::-1].astype(float)
+        pts = pts[geo.points_free(pts)]
+        for _ in range(6):
+            s, g = pts[rng.integers(len(pts))], pts[rng.integers(len(pts))]
+            jobs.append((geo, mesh, s, g, exact_length(geo, s, g)))
+    grid8, lines = scen_lines("8room_000.map.scen")
+    geo8 = Geometry(grid8)
+    mesh8 = polyanya.prepare(geo8)
+    line = max(lines, key=lambda x: x.optimal_length)  # long enough to grow the node arrays
+    jobs.append((geo8, mesh8, line.start, line.goal, exact_length(geo8, line.start, line.goal)))
+
+    def check(job):
+        geo, mesh, s, g, want = job
+        got = polyanya_length(geo, s, g, mesh)
+        assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got), (s, g)
+
+    for _ in range(2):  # one thread, meshes interleaved, a stopped search before each query
+        for job in jobs[::-1]:
+            assert polyanya.shortest_path(mesh8, line.start, line.goal, deadline=0.0).path is None
+            check(job)
+    assert np.array_equal(query._local.blocked, query._local.mesh().pdead)
+    with ThreadPoolExecutor(4) as pool:
+        list(pool.map(check, jobs * 3))
