@@ -26,7 +26,7 @@ import numpy as np
 
 from . import gridgraph as gg
 from .context import SearchContext, SolverOutput
-from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, SQRT2
+from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, SQRT2, touch
 from .heap import heap_pop, heap_push
 from .problem import Problem
 
@@ -60,13 +60,14 @@ def _octile(dx: float, dy: float) -> float:
 
 @numba.njit(cache=True)
 def astar_kernel(  # type: ignore[no-untyped-def]
-    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, counters, budget
+    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget
 ):
     """Run A* for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.
 
     ``h(v) = max(0, octile(v, goal) - hk)``: with ``hk = max_c(octile(c, goal) - e(c))``
     over the goal links ``c`` (0 for a cell goal) it is consistent, so closed nodes
-    are final and the first goal pop is optimal.
+    are final and the first goal pop is optimal. Nodes reached for the first time are
+    recorded in ``touched`` (:class:`~planners.gridgraph.SearchState`).
     """
     n = mask.shape[0]
     size = counters[0]
@@ -89,6 +90,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
                 v = s_nodes[k]
                 ng = gu + s_costs[k]
                 if ng < g[v]:
+                    touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
                     h = max(0.0, _octile((v % w) - gx, (v // w) - gy) - hk)
@@ -104,6 +106,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
                     continue
                 ng = gu + COST[k]
                 if ng < g[v]:
+                    touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
                     h = max(0.0, _octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
@@ -112,6 +115,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
             v = n + 1
             ng = gu + goal_extra[u]
             if closed[v] == 0 and ng < g[v]:
+                touch(v, g, touched, counters)
                 g[v] = ng
                 parent[v] = u
                 size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
@@ -151,25 +155,27 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
         hk = max(0.0, max(_octile_py(v % w - gx, v // w - gy) - c for v, c in zip(nodes.tolist(), costs.tolist())))
     sx, sy = ends.start
     h0 = max(0.0, _octile_py(sx - gx, sy - gy) - hk)
-    st = gg.SearchState.start(n + 2, ends.start_node, h0)
     s_nodes, s_costs = ends.start_links
+    with gg.SearchState.start(n + 2, ends.start_node, h0) as st:
 
-    def step(budget: int) -> int:
-        return int(
-            astar_kernel(
-                graph.mask, w, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
-                st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.counters, budget,
+        def step(budget: int) -> int:
+            return int(
+                astar_kernel(
+                    graph.mask, w, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
+                    st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                )
             )
-        )
 
-    status = gg.drive(step, ctx)
-    ctx.count(int(st.counters[1]))
-    if isinstance(status, str):
-        return SolverOutput(None, stopped=status)
-    if status == gg.EXHAUSTED:
-        return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
-    path = gg.merge_collinear(ends.coords(st.path_nodes(ends.goal_node), w, n))
+        status = gg.drive(step, ctx)
+        ctx.count(int(st.counters[1]))
+        if isinstance(status, str):
+            return SolverOutput(None, stopped=status)
+        if status == gg.EXHAUSTED:
+            return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
+        nodes = st.path_nodes(ends.goal_node)
+        cost = float(st.g[ends.goal_node])
+    path = gg.merge_collinear(ends.coords(nodes, w, n))
     if len(path) == 1:  # start and goal are one node
         path = np.vstack([path, path])
-    ctx.end_iteration(float(st.g[ends.goal_node]), None)
+    ctx.end_iteration(cost, None)
     return SolverOutput(path)

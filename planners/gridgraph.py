@@ -32,16 +32,18 @@ import threading
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Self
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from . import searchpool
 from .context import SearchContext, SolverOutput
 from .geometry import Geometry
-from .heap import heap_arrays
 from .problem import Problem
+from .searchpool import NodeArrays
 
 __all__ = [
     "COST",
@@ -64,6 +66,8 @@ __all__ = [
     "mask_clearance",
     "mask_d0",
     "merge_collinear",
+    "reset_touched",
+    "touch",
     "unlinked_output",
 ]
 
@@ -328,41 +332,73 @@ class SearchState:
     """Arrays of one search over ``N + 2`` nodes (cells, virtual start, virtual goal).
 
     Kept outside the kernels so a search can run in budgeted slices, with the caller
-    asking the termination test in between.
+    asking the termination test in between. The node arrays come from
+    :mod:`planners.searchpool`: a kernel records in ``touched`` (count in ``counters[4]``)
+    every node whose entries it changes, and :meth:`release` (or leaving the ``with``
+    block) resets just those and hands the arrays back for the next search.
     """
 
-    g: NDArray[np.float64]
-    parent: NDArray[np.int32]
-    closed: NDArray[np.uint8]
-    pos: NDArray[np.int32]
-    hf: NDArray[np.float64]
-    hh: NDArray[np.float64]
-    hn: NDArray[np.int32]
-    counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks, Theta*'s work units]
+    arrays: NodeArrays
+    counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks, Theta*'s work units, touched]
+
+    g = property(lambda self: self.arrays.g)
+    parent = property(lambda self: self.arrays.parent)
+    closed = property(lambda self: self.arrays.closed)
+    checked = property(lambda self: self.arrays.checked)
+    pos = property(lambda self: self.arrays.pos)
+    hf = property(lambda self: self.arrays.hf)
+    hh = property(lambda self: self.arrays.hh)
+    hn = property(lambda self: self.arrays.hn)
+    touched = property(lambda self: self.arrays.touched)
 
     @classmethod
     def start(cls, n_nodes: int, node: int, h0: float) -> SearchState:
         """The state before the first expansion; ``parent`` is only ever read where ``g`` is finite (set together)."""
-        hf, hh, hn, pos = heap_arrays(n_nodes, np.int32)
-        st = cls(
-            g=np.full(n_nodes, _INF),
-            parent=np.empty(n_nodes, dtype=np.int32),
-            closed=np.zeros(n_nodes, dtype=np.uint8),
-            pos=pos,
-            hf=hf,
-            hh=hh,
-            hn=hn,
-            counters=np.zeros(4, dtype=np.int64),
-        )
+        st = cls(arrays=searchpool.take(n_nodes), counters=np.zeros(5, dtype=np.int64))
         st.g[node] = 0.0
         st.parent[node] = node
+        st.checked[node] = 1
         st.hf[0], st.hh[0], st.hn[0], st.pos[node] = h0, h0, node, 0
+        st.touched[0] = node
         st.counters[0] = 1
+        st.counters[4] = 1
         return st
 
     def path_nodes(self, goal: int) -> NDArray[np.int64]:
         """Node ids from the start to ``goal`` along the parent pointers (compiled: A*'s paths have thousands)."""
         return _chain(self.parent, goal)
+
+    def release(self) -> None:
+        """Reset the touched entries and return the arrays to the pool (the state is unusable after)."""
+        a = self.arrays
+        reset_touched(a.touched, int(self.counters[4]), a.g, a.closed, a.checked, a.pos)
+        self.counters[4] = 0
+        searchpool.give_back(a)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+@numba.njit(cache=True)
+def reset_touched(touched, count, g, closed, checked, pos):  # type: ignore[no-untyped-def]
+    """Put the entries of the first ``count`` touched nodes back to their clean values."""
+    for i in range(count):
+        v = touched[i]
+        g[v] = np.inf
+        closed[v] = 0
+        checked[v] = 0
+        pos[v] = -1
+
+
+@numba.njit(cache=True)
+def touch(v, g, touched, counters):  # type: ignore[no-untyped-def]
+    """Record ``v`` for the reset the first time a kernel changes its entries (``g`` still inf)."""
+    if g[v] == np.inf:
+        touched[counters[4]] = v
+        counters[4] += 1
 
 
 @numba.njit(cache=True)

@@ -30,6 +30,8 @@ as A*'s.
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 from dataclasses import dataclass
 
 import numba
@@ -176,6 +178,19 @@ class LineOfSight:
 
     @classmethod
     def of(cls, geo: Geometry) -> LineOfSight:
+        """The arrays of ``geo``, built once per geometry (a cell a byte, freed with it).
+
+        Building them (the walk grid) is an O(cells) pass a short query would pay every time."""
+        with _LOS_LOCK:
+            hit = _LOS.get(geo)
+        if hit is None:
+            hit = cls._build(geo)
+            with _LOS_LOCK:
+                _LOS[geo] = hit
+        return hit
+
+    @classmethod
+    def _build(cls, geo: Geometry) -> LineOfSight:
         bx, by = geo.bands
         blocked = walk_grid(geo)
         fast = blocked is not None
@@ -188,6 +203,10 @@ class LineOfSight:
         return bool(
             los_points(p[0], p[1], q[0], q[1], self.fast, self.blocked, self.xs, self.ys, self.covered, self.bx, self.by, TOL)
         )
+
+
+_LOS: weakref.WeakKeyDictionary[Geometry, LineOfSight] = weakref.WeakKeyDictionary()
+_LOS_LOCK = threading.Lock()
 
 
 @numba.njit(cache=True)
@@ -214,7 +233,11 @@ def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float)
     return gx, gy
 
 
-@numba.njit(cache=True, inline="always")
+# Theta*'s hot loop calls no function with many array arguments: numba pays an NRT
+# incref/decref pair per array argument and call (inlined or not, when its refcount
+# pruning gives up on a branchy callee); with the relaxation a function of 16 arrays,
+# called for every neighbour, perf put three quarters of Theta*'s time there.
+@numba.njit(cache=True)
 def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):  # type: ignore[no-untyped-def]
     """Line of sight between nodes ``a`` and ``b``, charged to the work budget (``counters[3]``)."""
     counters[2] += 1
@@ -304,46 +327,11 @@ def _repair(  # type: ignore[no-untyped-def]
     return best, bp
 
 
-@numba.njit(cache=True, inline="always")
-def _theta_relax(  # type: ignore[no-untyped-def]
-    u, pu, pux, puy, v, cost, w, n, sx, sy, gx, gy, fast, blocked, xs, ys, cov, bx, by, tol,
-    g, parent, closed, checked, pos, hf, hh, hn, counters, size,
-):
-    """Theta*'s two candidates for ``v``: from ``u``'s parent, else via ``u``.
-
-    The parent candidate is no longer than the grid one (triangle inequality), so when
-    it cannot improve ``g[v]`` neither can the grid one. For a node never expanded it is
-    taken on trust (Lazy Theta*) and checked when the node is popped; a node already
-    expanded may be some path's parent, so its links are checked at once (Theta*).
-    """
-    vx, vy = _node_xy(v, w, n, sx, sy, gx, gy)
-    gv = g[v]
-    if pu != u:
-        cand = g[pu] + math.sqrt((vx - pux) * (vx - pux) + (vy - puy) * (vy - puy))
-        if not cand < gv - EPS_IMPROVE:
-            return size
-        trust = closed[v] == 0
-        if trust or _sees(pu, v, pux, puy, vx, vy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
-            g[v] = cand
-            parent[v] = pu
-            checked[v] = 0 if trust else 1
-            h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
-            return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
-    cand = g[u] + cost
-    if cand < gv - EPS_IMPROVE:
-        g[v] = cand
-        parent[v] = u
-        checked[v] = 1
-        h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
-        return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
-    return size
-
-
 @numba.njit(cache=True)
 def theta_kernel(  # type: ignore[no-untyped-def]
     mask, w, start, goal, sx, sy, gx, gy, goal_extra, s_nodes, s_costs, g_nodes,
     fast, blocked, xs, ys, cov, bx, by, tol,
-    g, parent, closed, checked, pos, hf, hh, hn, counters, budget, work_budget,
+    g, parent, closed, checked, pos, hf, hh, hn, touched, counters, budget, work_budget,
 ):
     """Run Lazy Theta* with re-opening for at most ``budget`` pops.
 
@@ -366,12 +354,17 @@ def theta_kernel(  # type: ignore[no-untyped-def]
     Euclidean heuristic never exceeding the grid distance, ``f <= D(goal)``; the goal,
     accepted only with a checked link, is then popped with ``g <= D(goal)``. Expanded
     nodes' ``g`` never grows, so the extracted path is no longer than ``g[goal]``.
+
+    A neighbour not reached before (``g`` inf) goes into ``touched`` before its
+    relaxation, which always sets it (:class:`~planners.gridgraph.SearchState`).
     """
     n = mask.shape[0]
     size = counters[0]
     done = 0
     virtual_goal = goal_extra.shape[0] > 0
     status = EXHAUSTED
+    nb_v = np.empty(max(9, s_nodes.shape[0]), dtype=np.int64)
+    nb_c = np.empty(max(9, s_nodes.shape[0]))
     while size > 0:
         if done >= budget:
             status = RUNNING
@@ -408,26 +401,56 @@ def theta_kernel(  # type: ignore[no-untyped-def]
             status = FOUND
             break
         closed[u] = 1
+        # u's neighbours and their grid costs: the start's links, else the moves and the goal link
+        cnt = 0
         if u == n:
             for k in range(s_nodes.shape[0]):
-                size = _theta_relax(
-                    u, pu, pux, puy, s_nodes[k], s_costs[k], w, n, sx, sy, gx, gy, fast, blocked,
-                    xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
-                )
-            continue
-        m = mask[u]
-        for k in range(8):
-            if (m >> k) & 1:
-                v = u + DX[k] + DY[k] * w
-                size = _theta_relax(
-                    u, pu, pux, puy, v, COST[k], w, n, sx, sy, gx, gy, fast, blocked,
-                    xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
-                )
-        if virtual_goal and goal_extra[u] < _INF:
-            size = _theta_relax(
-                u, pu, pux, puy, n + 1, goal_extra[u], w, n, sx, sy, gx, gy, fast, blocked,
-                xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
-            )
+                nb_v[cnt] = s_nodes[k]
+                nb_c[cnt] = s_costs[k]
+                cnt += 1
+        else:
+            m = mask[u]
+            for k in range(8):
+                if (m >> k) & 1:
+                    nb_v[cnt] = u + DX[k] + DY[k] * w
+                    nb_c[cnt] = COST[k]
+                    cnt += 1
+            if virtual_goal and goal_extra[u] < _INF:
+                nb_v[cnt] = n + 1
+                nb_c[cnt] = goal_extra[u]
+                cnt += 1
+        # Theta*'s two candidates for each neighbour v: from u's parent, else via u. The
+        # parent candidate is no longer than the grid one (triangle inequality), so when it
+        # cannot improve g[v] neither can the grid one. For a node never expanded it is
+        # taken on trust (Lazy Theta*) and checked when the node is popped; a node already
+        # expanded may be some path's parent, so its links are checked at once (Theta*).
+        # Written out here, not called: see the note above _sees.
+        for k in range(cnt):
+            v = nb_v[k]
+            gv = g[v]
+            if gv == _INF:  # first reached: recorded for the reset; the relaxation below sets it
+                touched[counters[4]] = v
+                counters[4] += 1
+            vx, vy = _node_xy(v, w, n, sx, sy, gx, gy)
+            if pu != u:
+                cand = g[pu] + math.sqrt((vx - pux) * (vx - pux) + (vy - puy) * (vy - puy))
+                if not cand < gv - EPS_IMPROVE:
+                    continue
+                trust = closed[v] == 0
+                if trust or _sees(pu, v, pux, puy, vx, vy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
+                    g[v] = cand
+                    parent[v] = pu
+                    checked[v] = 0 if trust else 1
+                    h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
+                    size = heap_push(hf, hh, hn, pos, size, v, cand + h, h)
+                    continue
+            cand = g[u] + nb_c[k]
+            if cand < gv - EPS_IMPROVE:
+                g[v] = cand
+                parent[v] = u
+                checked[v] = 1
+                h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
+                size = heap_push(hf, hh, hn, pos, size, v, cand + h, h)
     counters[0] = size
     counters[1] += done
     return status
@@ -492,31 +515,30 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     extra = ends.goal_extra(n)
     s_nodes, s_costs = ends.start_links
     g_nodes = ends.goal_links[0]
-    st = gg.SearchState.start(n + 2, ends.start_node, math.hypot(sx - gx, sy - gy))
-    checked = np.zeros(n + 2, dtype=np.uint8)
-    checked[ends.start_node] = 1
-
     work_budget = max(WORK_BUDGET_MIN, int(WORK_BUDGET_PER_CELL * problem.width * problem.height))
+    with gg.SearchState.start(n + 2, ends.start_node, math.hypot(sx - gx, sy - gy)) as st:
 
-    def step(budget: int) -> int:
-        return int(
-            theta_kernel(
-                graph.mask, w, ends.start_node, ends.goal_node, float(sx), float(sy), float(gx), float(gy),
-                extra, s_nodes, s_costs, g_nodes, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL,
-                st.g, st.parent, st.closed, checked, st.pos, st.hf, st.hh, st.hn, st.counters, budget, work_budget,
+        def step(budget: int) -> int:
+            return int(
+                theta_kernel(
+                    graph.mask, w, ends.start_node, ends.goal_node, float(sx), float(sy), float(gx), float(gy),
+                    extra, s_nodes, s_costs, g_nodes, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL,
+                    st.g, st.parent, st.closed, st.checked, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters,
+                    budget, work_budget,
+                )
             )
-        )
 
-    # line-of-sight checks make an expansion dearer than A*'s, the generic port more so
-    status = gg.drive(step, ctx, budget=gg.SLICE >> 3 if los.fast else gg.SLICE >> 6)
-    ctx.count(int(st.counters[1] + st.counters[2]))
+        # line-of-sight checks make an expansion dearer than A*'s, the generic port more so
+        status = gg.drive(step, ctx, budget=gg.SLICE >> 3 if los.fast else gg.SLICE >> 6)
+        ctx.count(int(st.counters[1] + st.counters[2]))
+        nodes = st.path_nodes(ends.goal_node) if status == gg.FOUND else None
     if isinstance(status, str):
         return SolverOutput(None, stopped=status)
-    if status == gg.OVER_BUDGET:
+    if status == gg.OVER_BUDGET:  # after the release above: A* may take the same arrays
         return _grid_path_pulled(problem, ctx, los, graph, ends)
-    if status == gg.EXHAUSTED:
+    if nodes is None:
         return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
-    path = ends.coords(st.path_nodes(ends.goal_node), w, n)
+    path = ends.coords(nodes, w, n)
     if len(path) == 1:  # start and goal are one node
         return SolverOutput(np.vstack([path, path]))
     keep = shortcut_kernel(path, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL)
