@@ -12,7 +12,10 @@ valid centres within :func:`~planners.gridgraph.link_radius` cells, so the path 
 start and end with one any-angle segment; the octile heuristic is lowered by a
 constant so that it stays consistent across those links.
 
-The search runs in the numba kernel :func:`astar_kernel` (the indexed heap of
+Where the graph is the MovingAI rule on its nodes (always at clearance 0) the search
+skips along straight and diagonal runs (jump point search, :mod:`planners.jps`): the
+same lengths from a fraction of the expansions. Elsewhere it runs the plain kernel
+:func:`astar_kernel` (the indexed heap of
 :mod:`planners.heap`, ties to the node nearer the goal, then the lower id), in slices
 of :data:`~planners.gridgraph.SLICE` expansions with the termination test in between.
 """
@@ -25,6 +28,7 @@ import numba
 import numpy as np
 
 from . import gridgraph as gg
+from . import jps
 from .context import SearchContext, SolverOutput
 from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, SQRT2, touch
 from .heap import heap_pop, heap_push
@@ -41,6 +45,10 @@ class Params:
 
 
 _INF = np.inf
+
+JUMP = True
+"""Search with jump points (:mod:`planners.jps`) where the graph allows it: the same
+lengths, a fraction of the expansions. False runs the plain kernel everywhere (tests)."""
 
 
 def _octile_py(dx: float, dy: float) -> float:
@@ -156,9 +164,17 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
     sx, sy = ends.start
     h0 = max(0.0, _octile_py(sx - gx, sy - gy) - hk)
     s_nodes, s_costs = ends.start_links
+    pg = jps.jump_grid(problem.geometry) if JUMP else None
     with gg.SearchState.start(n + 2, ends.start_node, h0) as st:
 
         def step(budget: int) -> int:
+            if pg is not None:
+                return int(
+                    jps.jps_kernel(
+                        pg, w, ends.start_node, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
+                        st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                    )
+                )
             return int(
                 astar_kernel(
                     graph.mask, w, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
@@ -166,7 +182,8 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
                 )
             )
 
-        status = gg.drive(step, ctx)
+        # a jump point expansion scans runs of cells: fewer of them per slice
+        status = gg.drive(step, ctx, budget=gg.SLICE >> 4 if pg is not None else None)
         ctx.count(int(st.counters[1]))
         if isinstance(status, str):
             return SolverOutput(None, stopped=status)

@@ -379,7 +379,13 @@ def theta_kernel(  # type: ignore[no-untyped-def]
         pux, puy = _node_xy(pu, w, n, sx, sy, gx, gy)
         if checked[u] == 0:
             ux, uy = _node_xy(u, w, n, sx, sy, gx, gy)
-            if _sees(pu, u, pux, puy, ux, uy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
+            if fast and pu < n and u < n:  # _sees' integer walk, written out (see the note above it)
+                counters[2] += 1
+                counters[3] += (1 + int(math.sqrt((ux - pux) * (ux - pux) + (uy - puy) * (uy - puy)))) >> FAST_WALK_SHIFT
+                seen = los_d0(int(pux), int(puy), int(ux), int(uy), blocked)
+            else:
+                seen = _sees(pu, u, pux, puy, ux, uy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters)
+            if seen:
                 checked[u] = 1
             else:
                 cost, pu = _repair(
