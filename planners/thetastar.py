@@ -62,19 +62,20 @@ WORK_BUDGET_PER_CELL = 0.04
 """Work units Theta* may spend, per map cell, before it falls back to A*'s path, shortcut.
 
 A unit is one pop, or one cell walked by a generic (exact, clearance) line-of-sight
-check: each costs a Theta* search some 1-4 us, against 0.05-0.1 us per map cell for a
-whole A* query on the 1024² street/game maps (A* expands a tenth of the cells, at
-about 0.5 us each; its move masks are cached with the geometry). So this budget costs
-at most about one A* query before the fallback (which costs one more), keeping Theta*
-within a small multiple of A* on any map and at any clearance: on open maps the
-exact checks from far parents once made it 10-100 times slower (the Nav2 warehouse at
-6.7 cells missed 30 s deadlines). Counted in work, not seconds: the answer is the same
-on every machine.
+check: a pop costs a Theta* search some 0.3-0.5 us (a generic cell a few us), against
+0.01-0.03 us per map cell for a whole A* query on the 1024² street/game maps and
+``8room_000`` (jump point search, :mod:`planners.jps`; its move masks are cached with
+the geometry). So this budget costs about one A* query before the fallback (which
+costs one more), keeping Theta* within a small multiple of A* on any map and at any
+clearance: on open maps the exact checks from far parents once made it 10-100 times
+slower (the Nav2 warehouse at 6.7 cells missed 30 s deadlines). Counted in work, not
+seconds: the answer is the same on every machine.
 """
 
-WORK_BUDGET_MIN = 30_000
+WORK_BUDGET_MIN = 15_000
 """The budget on small maps, where a fraction of the map would stop Theta* almost at once
-(some 0.1 s of search)."""
+(some 5-8 ms of search; 30 000 before A* jumped, when that was about one A* query on a
+512² map: it is now two, and ``8room_000`` came out at 3.1× A*)."""
 
 FAST_WALK_SHIFT = 4
 """The integer walk's cells are charged at ``2**-FAST_WALK_SHIFT`` of a unit (each costs a few ns)."""
@@ -111,20 +112,20 @@ def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bo
     y = y0
     i = 0
     j = 0
-    while i < adx or j < ady:
-        if i < adx and j < ady:
-            a = (2 * i + 1) * ady  # next x crossing at t = a / (2 adx ady)
-            b = (2 * j + 1) * adx  # next y crossing
-        elif i < adx:
-            a, b = 0, 1
-        else:
-            a, b = 1, 0
+    # next x crossing at t = a / (2 adx ady), a = (2i + 1) ady; next y crossing b = (2j + 1) adx;
+    # kept incrementally, and past the last crossing of an axis at a value above any other
+    done = (2 * adx + 1) * (2 * ady + 1) + 1
+    a = ady if adx > 0 else done
+    b = adx if ady > 0 else done
+    while a < done or b < done:
         if a < b:
             x += sx
             i += 1
+            a = a + 2 * ady if i < adx else done
         elif b < a:
             y += sy
             j += 1
+            b = b + 2 * adx if j < ady else done
         else:
             if blocked[y, x + sx] and blocked[y + sy, x]:
                 return False
@@ -132,6 +133,8 @@ def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bo
             y += sy
             i += 1
             j += 1
+            a = a + 2 * ady if i < adx else done
+            b = b + 2 * adx if j < ady else done
         if blocked[y, x]:
             return False
     return True
@@ -234,10 +237,12 @@ def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float)
 
 
 # Theta*'s hot loop calls no function with many array arguments: numba pays an NRT
-# incref/decref pair per array argument and call (inlined or not, when its refcount
-# pruning gives up on a branchy callee); with the relaxation a function of 16 arrays,
-# called for every neighbour, perf put three quarters of Theta*'s time there.
-@numba.njit(cache=True)
+# incref/decref pair (two atomic instructions) per array argument and call, inlined or
+# not, when its refcount pruning gives up on a branchy callee; with the relaxation a
+# function of 16 arrays, called for every neighbour, perf put three quarters of
+# Theta*'s time there. The callees it keeps (line of sight, repair) allocate nothing
+# and are compiled without reference counting (``_nrt=False``): they only borrow arrays.
+@numba.njit(cache=True, _nrt=False)
 def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):  # type: ignore[no-untyped-def]
     """Line of sight between nodes ``a`` and ``b``, charged to the work budget (``counters[3]``)."""
     counters[2] += 1
@@ -249,7 +254,7 @@ def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, co
     return segment_free(ax, ay, bx_, by_, xs, ys, bx, by, cov, tol)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g, closed):  # type: ignore[no-untyped-def]
     """The best grid link of ``v`` from an expanded node: ``(cost, parent)`` (``inf, -1``: none)."""
     best = _INF
@@ -276,7 +281,7 @@ def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g,
     return best, bp
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _repair(  # type: ignore[no-untyped-def]
     v, vx, vy, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, sx, sy, gx, gy,
     fast, blocked, xs, ys, cov, bx, by, tol, g, parent, closed, counters,
@@ -365,6 +370,8 @@ def theta_kernel(  # type: ignore[no-untyped-def]
     status = EXHAUSTED
     nb_v = np.empty(max(9, s_nodes.shape[0]), dtype=np.int64)
     nb_c = np.empty(max(9, s_nodes.shape[0]))
+    nb_x = np.empty(max(9, s_nodes.shape[0]))  # their coordinates (no division per neighbour)
+    nb_y = np.empty(max(9, s_nodes.shape[0]))
     while size > 0:
         if done >= budget:
             status = RUNNING
@@ -413,17 +420,25 @@ def theta_kernel(  # type: ignore[no-untyped-def]
             for k in range(s_nodes.shape[0]):
                 nb_v[cnt] = s_nodes[k]
                 nb_c[cnt] = s_costs[k]
+                nb_x[cnt] = float(s_nodes[k] % w)
+                nb_y[cnt] = float(s_nodes[k] // w)
                 cnt += 1
         else:
             m = mask[u]
+            cx = u % w
+            cy = u // w
             for k in range(8):
                 if (m >> k) & 1:
                     nb_v[cnt] = u + DX[k] + DY[k] * w
                     nb_c[cnt] = COST[k]
+                    nb_x[cnt] = float(cx + DX[k])
+                    nb_y[cnt] = float(cy + DY[k])
                     cnt += 1
             if virtual_goal and goal_extra[u] < _INF:
                 nb_v[cnt] = n + 1
                 nb_c[cnt] = goal_extra[u]
+                nb_x[cnt] = gx
+                nb_y[cnt] = gy
                 cnt += 1
         # Theta*'s two candidates for each neighbour v: from u's parent, else via u. The
         # parent candidate is no longer than the grid one (triangle inequality), so when it
@@ -437,7 +452,8 @@ def theta_kernel(  # type: ignore[no-untyped-def]
             if gv == _INF:  # first reached: recorded for the reset; the relaxation below sets it
                 touched[counters[4]] = v
                 counters[4] += 1
-            vx, vy = _node_xy(v, w, n, sx, sy, gx, gy)
+            vx = nb_x[k]
+            vy = nb_y[k]
             if pu != u:
                 cand = g[pu] + math.sqrt((vx - pux) * (vx - pux) + (vy - puy) * (vy - puy))
                 if not cand < gv - EPS_IMPROVE:

@@ -80,15 +80,21 @@ def test_reused_arrays_give_what_fresh_ones_give(algorithm):
 
 @pytest.mark.parametrize("algorithm", ["astar", "thetastar"])
 def test_a_search_stopped_half_way_leaves_its_arrays_clean(algorithm, monkeypatch):
+    grid = np.zeros((21, 21), bool)
+    for x in range(2, 20, 2):  # a serpentine: walls with the gap at alternate ends
+        grid[:, x] = True
+        grid[20 if x % 4 else 0, x] = False
+    p = Problem.create(grid, (0, 0), (20, 20))
+    want = brute_shortest(grid, 0.0, (0, 0), (20, 20))
     searchpool.clear()
     monkeypatch.setattr(gridgraph, "SLICE", 8)
     calls = iter(range(1000))
     stop = Termination(cancel=lambda: next(calls) >= 3)  # a few slices, then cancel
-    p = Problem.create(np.zeros((40, 40), bool), (0, 0), (39, 39))
     assert plan(p, algorithm, seed=0, termination=stop).status == Status.CANCELLED
-    assert searchpool.pooled() == [40 * 40 + 2]
+    assert searchpool.pooled() == [21 * 21 + 2]
     assert_pool_clean()
-    assert plan(p, algorithm, seed=0).length == pytest.approx(39 * math.sqrt(2), abs=1e-9)
+    r = plan(p, algorithm, seed=0)
+    assert r.length == pytest.approx(want, abs=1e-9) if algorithm == "astar" else r.length <= want + 1e-9
 
 
 def test_the_pool_is_bounded(monkeypatch):
