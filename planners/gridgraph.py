@@ -340,6 +340,7 @@ class SearchState:
 
     arrays: NodeArrays
     counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks, Theta*'s work units, touched]
+    released: bool = False
 
     g = property(lambda self: self.arrays.g)
     parent = property(lambda self: self.arrays.parent)
@@ -369,7 +370,10 @@ class SearchState:
         return _chain(self.parent, goal)
 
     def release(self) -> None:
-        """Reset the touched entries and return the arrays to the pool (the state is unusable after)."""
+        """Reset the touched entries and return the arrays to the pool (the state is unusable after; twice is once)."""
+        if self.released:
+            return
+        self.released = True
         a = self.arrays
         reset_touched(a.touched, int(self.counters[4]), a.g, a.closed, a.checked, a.pos)
         self.counters[4] = 0

@@ -123,3 +123,13 @@ def test_concurrent_searches_do_not_share_arrays():
         assert length == pytest.approx(want[i % len(cases)], abs=1e-9) or math.isinf(want[i % len(cases)])
     assert len(searchpool.pooled()) <= searchpool.MAX_POOLED
     assert_pool_clean()
+
+
+def test_releasing_twice_hands_the_arrays_back_once():
+    searchpool.clear()
+    st = gridgraph.SearchState.start(11, 3, 1.0)
+    st.release()
+    st.release()
+    assert searchpool.pooled() == [11]
+    a, b = searchpool.take(11), searchpool.take(11)
+    assert a is not b
