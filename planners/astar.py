@@ -12,7 +12,10 @@ valid centres within :func:`~planners.gridgraph.link_radius` cells, so the path 
 start and end with one any-angle segment; the octile heuristic is lowered by a
 constant so that it stays consistent across those links.
 
-The search runs in the numba kernel :func:`astar_kernel` (the indexed heap of
+Where the graph is the MovingAI rule on its nodes (always at clearance 0) the search
+skips along straight and diagonal runs (jump point search, :mod:`planners.jps`): the
+same lengths from a fraction of the expansions. Elsewhere it runs the plain kernel
+:func:`astar_kernel` (the indexed heap of
 :mod:`planners.heap`, ties to the node nearer the goal, then the lower id), in slices
 of :data:`~planners.gridgraph.SLICE` expansions with the termination test in between.
 """
@@ -25,8 +28,9 @@ import numba
 import numpy as np
 
 from . import gridgraph as gg
+from . import jps
 from .context import SearchContext, SolverOutput
-from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, SQRT2
+from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, SQRT2, touch
 from .heap import heap_pop, heap_push
 from .problem import Problem
 
@@ -41,6 +45,10 @@ class Params:
 
 
 _INF = np.inf
+
+JUMP = True
+"""Search with jump points (:mod:`planners.jps`) where the graph allows it: the same
+lengths, a fraction of the expansions. False runs the plain kernel everywhere (tests)."""
 
 
 def _octile_py(dx: float, dy: float) -> float:
@@ -60,13 +68,14 @@ def _octile(dx: float, dy: float) -> float:
 
 @numba.njit(cache=True)
 def astar_kernel(  # type: ignore[no-untyped-def]
-    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, counters, budget
+    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget
 ):
     """Run A* for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.
 
     ``h(v) = max(0, octile(v, goal) - hk)``: with ``hk = max_c(octile(c, goal) - e(c))``
     over the goal links ``c`` (0 for a cell goal) it is consistent, so closed nodes
-    are final and the first goal pop is optimal.
+    are final and the first goal pop is optimal. Nodes reached for the first time are
+    recorded in ``touched`` (:class:`~planners.gridgraph.SearchState`).
     """
     n = mask.shape[0]
     size = counters[0]
@@ -89,6 +98,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
                 v = s_nodes[k]
                 ng = gu + s_costs[k]
                 if ng < g[v]:
+                    touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
                     h = max(0.0, _octile((v % w) - gx, (v // w) - gy) - hk)
@@ -104,6 +114,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
                     continue
                 ng = gu + COST[k]
                 if ng < g[v]:
+                    touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
                     h = max(0.0, _octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
@@ -112,6 +123,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
             v = n + 1
             ng = gu + goal_extra[u]
             if closed[v] == 0 and ng < g[v]:
+                touch(v, g, touched, counters)
                 g[v] = ng
                 parent[v] = u
                 size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
@@ -151,25 +163,36 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
         hk = max(0.0, max(_octile_py(v % w - gx, v // w - gy) - c for v, c in zip(nodes.tolist(), costs.tolist())))
     sx, sy = ends.start
     h0 = max(0.0, _octile_py(sx - gx, sy - gy) - hk)
-    st = gg.SearchState.start(n + 2, ends.start_node, h0)
     s_nodes, s_costs = ends.start_links
+    pg = jps.jump_grid(problem.geometry) if JUMP else None
+    with gg.SearchState.start(n + 2, ends.start_node, h0) as st:
 
-    def step(budget: int) -> int:
-        return int(
-            astar_kernel(
-                graph.mask, w, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
-                st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.counters, budget,
+        def step(budget: int) -> int:
+            if pg is not None:
+                return int(
+                    jps.jps_kernel(
+                        pg, w, ends.start_node, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
+                        st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                    )
+                )
+            return int(
+                astar_kernel(
+                    graph.mask, w, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
+                    st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                )
             )
-        )
 
-    status = gg.drive(step, ctx)
-    ctx.count(int(st.counters[1]))
-    if isinstance(status, str):
-        return SolverOutput(None, stopped=status)
-    if status == gg.EXHAUSTED:
-        return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
-    path = gg.merge_collinear(ends.coords(st.path_nodes(ends.goal_node), w, n))
+        # a jump point expansion scans runs of cells: fewer of them per slice
+        status = gg.drive(step, ctx, budget=gg.SLICE >> 4 if pg is not None else None)
+        ctx.count(int(st.counters[1]))
+        if isinstance(status, str):
+            return SolverOutput(None, stopped=status)
+        if status == gg.EXHAUSTED:
+            return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
+        nodes = st.path_nodes(ends.goal_node)
+        cost = float(st.g[ends.goal_node])
+    path = gg.merge_collinear(ends.coords(nodes, w, n))
     if len(path) == 1:  # start and goal are one node
         path = np.vstack([path, path])
-    ctx.end_iteration(float(st.g[ends.goal_node]), None)
+    ctx.end_iteration(cost, None)
     return SolverOutput(path)

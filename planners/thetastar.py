@@ -30,6 +30,8 @@ as A*'s.
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 from dataclasses import dataclass
 
 import numba
@@ -60,19 +62,20 @@ WORK_BUDGET_PER_CELL = 0.04
 """Work units Theta* may spend, per map cell, before it falls back to A*'s path, shortcut.
 
 A unit is one pop, or one cell walked by a generic (exact, clearance) line-of-sight
-check: each costs a Theta* search some 1-4 us, against 0.05-0.1 us per map cell for a
-whole A* query on the 1024² street/game maps (A* expands a tenth of the cells, at
-about 0.5 us each; its move masks are cached with the geometry). So this budget costs
-at most about one A* query before the fallback (which costs one more), keeping Theta*
-within a small multiple of A* on any map and at any clearance: on open maps the
-exact checks from far parents once made it 10-100 times slower (the Nav2 warehouse at
-6.7 cells missed 30 s deadlines). Counted in work, not seconds: the answer is the same
-on every machine.
+check: a pop costs a Theta* search some 0.3-0.5 us (a generic cell a few us), against
+0.01-0.03 us per map cell for a whole A* query on the 1024² street/game maps and
+``8room_000`` (jump point search, :mod:`planners.jps`; its move masks are cached with
+the geometry). So this budget costs about one A* query before the fallback (which
+costs one more), keeping Theta* within a small multiple of A* on any map and at any
+clearance: on open maps the exact checks from far parents once made it 10-100 times
+slower (the Nav2 warehouse at 6.7 cells missed 30 s deadlines). Counted in work, not
+seconds: the answer is the same on every machine.
 """
 
-WORK_BUDGET_MIN = 30_000
+WORK_BUDGET_MIN = 15_000
 """The budget on small maps, where a fraction of the map would stop Theta* almost at once
-(some 0.1 s of search)."""
+(some 5-8 ms of search; 30 000 before A* jumped, when that was about one A* query on a
+512² map: it is now two, and ``8room_000`` came out at 3.1× A*)."""
 
 FAST_WALK_SHIFT = 4
 """The integer walk's cells are charged at ``2**-FAST_WALK_SHIFT`` of a unit (each costs a few ns)."""
@@ -109,20 +112,20 @@ def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bo
     y = y0
     i = 0
     j = 0
-    while i < adx or j < ady:
-        if i < adx and j < ady:
-            a = (2 * i + 1) * ady  # next x crossing at t = a / (2 adx ady)
-            b = (2 * j + 1) * adx  # next y crossing
-        elif i < adx:
-            a, b = 0, 1
-        else:
-            a, b = 1, 0
+    # next x crossing at t = a / (2 adx ady), a = (2i + 1) ady; next y crossing b = (2j + 1) adx;
+    # kept incrementally, and past the last crossing of an axis at a value above any other
+    done = (2 * adx + 1) * (2 * ady + 1) + 1
+    a = ady if adx > 0 else done
+    b = adx if ady > 0 else done
+    while a < done or b < done:
         if a < b:
             x += sx
             i += 1
+            a = a + 2 * ady if i < adx else done
         elif b < a:
             y += sy
             j += 1
+            b = b + 2 * adx if j < ady else done
         else:
             if blocked[y, x + sx] and blocked[y + sy, x]:
                 return False
@@ -130,6 +133,8 @@ def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bo
             y += sy
             i += 1
             j += 1
+            a = a + 2 * ady if i < adx else done
+            b = b + 2 * adx if j < ady else done
         if blocked[y, x]:
             return False
     return True
@@ -176,6 +181,19 @@ class LineOfSight:
 
     @classmethod
     def of(cls, geo: Geometry) -> LineOfSight:
+        """The arrays of ``geo``, built once per geometry (a cell a byte, freed with it).
+
+        Building them (the walk grid) is an O(cells) pass a short query would pay every time."""
+        with _LOS_LOCK:
+            hit = _LOS.get(geo)
+        if hit is None:
+            hit = cls._build(geo)
+            with _LOS_LOCK:
+                _LOS[geo] = hit
+        return hit
+
+    @classmethod
+    def _build(cls, geo: Geometry) -> LineOfSight:
         bx, by = geo.bands
         blocked = walk_grid(geo)
         fast = blocked is not None
@@ -188,6 +206,10 @@ class LineOfSight:
         return bool(
             los_points(p[0], p[1], q[0], q[1], self.fast, self.blocked, self.xs, self.ys, self.covered, self.bx, self.by, TOL)
         )
+
+
+_LOS: weakref.WeakKeyDictionary[Geometry, LineOfSight] = weakref.WeakKeyDictionary()
+_LOS_LOCK = threading.Lock()
 
 
 @numba.njit(cache=True)
@@ -214,7 +236,13 @@ def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float)
     return gx, gy
 
 
-@numba.njit(cache=True, inline="always")
+# Theta*'s hot loop calls no function with many array arguments: numba pays an NRT
+# incref/decref pair (two atomic instructions) per array argument and call, inlined or
+# not, when its refcount pruning gives up on a branchy callee; with the relaxation a
+# function of 16 arrays, called for every neighbour, perf put three quarters of
+# Theta*'s time there. The callees it keeps (line of sight, repair) allocate nothing
+# and are compiled without reference counting (``_nrt=False``): they only borrow arrays.
+@numba.njit(cache=True, _nrt=False)
 def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):  # type: ignore[no-untyped-def]
     """Line of sight between nodes ``a`` and ``b``, charged to the work budget (``counters[3]``)."""
     counters[2] += 1
@@ -226,7 +254,7 @@ def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, co
     return segment_free(ax, ay, bx_, by_, xs, ys, bx, by, cov, tol)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g, closed):  # type: ignore[no-untyped-def]
     """The best grid link of ``v`` from an expanded node: ``(cost, parent)`` (``inf, -1``: none)."""
     best = _INF
@@ -253,7 +281,7 @@ def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g,
     return best, bp
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _repair(  # type: ignore[no-untyped-def]
     v, vx, vy, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, sx, sy, gx, gy,
     fast, blocked, xs, ys, cov, bx, by, tol, g, parent, closed, counters,
@@ -304,46 +332,11 @@ def _repair(  # type: ignore[no-untyped-def]
     return best, bp
 
 
-@numba.njit(cache=True, inline="always")
-def _theta_relax(  # type: ignore[no-untyped-def]
-    u, pu, pux, puy, v, cost, w, n, sx, sy, gx, gy, fast, blocked, xs, ys, cov, bx, by, tol,
-    g, parent, closed, checked, pos, hf, hh, hn, counters, size,
-):
-    """Theta*'s two candidates for ``v``: from ``u``'s parent, else via ``u``.
-
-    The parent candidate is no longer than the grid one (triangle inequality), so when
-    it cannot improve ``g[v]`` neither can the grid one. For a node never expanded it is
-    taken on trust (Lazy Theta*) and checked when the node is popped; a node already
-    expanded may be some path's parent, so its links are checked at once (Theta*).
-    """
-    vx, vy = _node_xy(v, w, n, sx, sy, gx, gy)
-    gv = g[v]
-    if pu != u:
-        cand = g[pu] + math.sqrt((vx - pux) * (vx - pux) + (vy - puy) * (vy - puy))
-        if not cand < gv - EPS_IMPROVE:
-            return size
-        trust = closed[v] == 0
-        if trust or _sees(pu, v, pux, puy, vx, vy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
-            g[v] = cand
-            parent[v] = pu
-            checked[v] = 0 if trust else 1
-            h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
-            return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
-    cand = g[u] + cost
-    if cand < gv - EPS_IMPROVE:
-        g[v] = cand
-        parent[v] = u
-        checked[v] = 1
-        h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
-        return heap_push(hf, hh, hn, pos, size, v, cand + h, h)
-    return size
-
-
 @numba.njit(cache=True)
 def theta_kernel(  # type: ignore[no-untyped-def]
     mask, w, start, goal, sx, sy, gx, gy, goal_extra, s_nodes, s_costs, g_nodes,
     fast, blocked, xs, ys, cov, bx, by, tol,
-    g, parent, closed, checked, pos, hf, hh, hn, counters, budget, work_budget,
+    g, parent, closed, checked, pos, hf, hh, hn, touched, counters, budget, work_budget,
 ):
     """Run Lazy Theta* with re-opening for at most ``budget`` pops.
 
@@ -366,12 +359,19 @@ def theta_kernel(  # type: ignore[no-untyped-def]
     Euclidean heuristic never exceeding the grid distance, ``f <= D(goal)``; the goal,
     accepted only with a checked link, is then popped with ``g <= D(goal)``. Expanded
     nodes' ``g`` never grows, so the extracted path is no longer than ``g[goal]``.
+
+    A neighbour not reached before (``g`` inf) goes into ``touched`` before its
+    relaxation, which always sets it (:class:`~planners.gridgraph.SearchState`).
     """
     n = mask.shape[0]
     size = counters[0]
     done = 0
     virtual_goal = goal_extra.shape[0] > 0
     status = EXHAUSTED
+    nb_v = np.empty(max(9, s_nodes.shape[0]), dtype=np.int64)
+    nb_c = np.empty(max(9, s_nodes.shape[0]))
+    nb_x = np.empty(max(9, s_nodes.shape[0]))  # their coordinates (no division per neighbour)
+    nb_y = np.empty(max(9, s_nodes.shape[0]))
     while size > 0:
         if done >= budget:
             status = RUNNING
@@ -386,7 +386,13 @@ def theta_kernel(  # type: ignore[no-untyped-def]
         pux, puy = _node_xy(pu, w, n, sx, sy, gx, gy)
         if checked[u] == 0:
             ux, uy = _node_xy(u, w, n, sx, sy, gx, gy)
-            if _sees(pu, u, pux, puy, ux, uy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
+            if fast and pu < n and u < n:  # _sees' integer walk, written out (see the note above it)
+                counters[2] += 1
+                counters[3] += (1 + int(math.sqrt((ux - pux) * (ux - pux) + (uy - puy) * (uy - puy)))) >> FAST_WALK_SHIFT
+                seen = los_d0(int(pux), int(puy), int(ux), int(uy), blocked)
+            else:
+                seen = _sees(pu, u, pux, puy, ux, uy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters)
+            if seen:
                 checked[u] = 1
             else:
                 cost, pu = _repair(
@@ -408,26 +414,65 @@ def theta_kernel(  # type: ignore[no-untyped-def]
             status = FOUND
             break
         closed[u] = 1
+        # u's neighbours and their grid costs: the start's links, else the moves and the goal link
+        cnt = 0
         if u == n:
             for k in range(s_nodes.shape[0]):
-                size = _theta_relax(
-                    u, pu, pux, puy, s_nodes[k], s_costs[k], w, n, sx, sy, gx, gy, fast, blocked,
-                    xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
-                )
-            continue
-        m = mask[u]
-        for k in range(8):
-            if (m >> k) & 1:
-                v = u + DX[k] + DY[k] * w
-                size = _theta_relax(
-                    u, pu, pux, puy, v, COST[k], w, n, sx, sy, gx, gy, fast, blocked,
-                    xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
-                )
-        if virtual_goal and goal_extra[u] < _INF:
-            size = _theta_relax(
-                u, pu, pux, puy, n + 1, goal_extra[u], w, n, sx, sy, gx, gy, fast, blocked,
-                xs, ys, cov, bx, by, tol, g, parent, closed, checked, pos, hf, hh, hn, counters, size,
-            )
+                nb_v[cnt] = s_nodes[k]
+                nb_c[cnt] = s_costs[k]
+                nb_x[cnt] = float(s_nodes[k] % w)
+                nb_y[cnt] = float(s_nodes[k] // w)
+                cnt += 1
+        else:
+            m = mask[u]
+            cx = u % w
+            cy = u // w
+            for k in range(8):
+                if (m >> k) & 1:
+                    nb_v[cnt] = u + DX[k] + DY[k] * w
+                    nb_c[cnt] = COST[k]
+                    nb_x[cnt] = float(cx + DX[k])
+                    nb_y[cnt] = float(cy + DY[k])
+                    cnt += 1
+            if virtual_goal and goal_extra[u] < _INF:
+                nb_v[cnt] = n + 1
+                nb_c[cnt] = goal_extra[u]
+                nb_x[cnt] = gx
+                nb_y[cnt] = gy
+                cnt += 1
+        # Theta*'s two candidates for each neighbour v: from u's parent, else via u. The
+        # parent candidate is no longer than the grid one (triangle inequality), so when it
+        # cannot improve g[v] neither can the grid one. For a node never expanded it is
+        # taken on trust (Lazy Theta*) and checked when the node is popped; a node already
+        # expanded may be some path's parent, so its links are checked at once (Theta*).
+        # Written out here, not called: see the note above _sees.
+        for k in range(cnt):
+            v = nb_v[k]
+            gv = g[v]
+            if gv == _INF:  # first reached: recorded for the reset; the relaxation below sets it
+                touched[counters[4]] = v
+                counters[4] += 1
+            vx = nb_x[k]
+            vy = nb_y[k]
+            if pu != u:
+                cand = g[pu] + math.sqrt((vx - pux) * (vx - pux) + (vy - puy) * (vy - puy))
+                if not cand < gv - EPS_IMPROVE:
+                    continue
+                trust = closed[v] == 0
+                if trust or _sees(pu, v, pux, puy, vx, vy, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
+                    g[v] = cand
+                    parent[v] = pu
+                    checked[v] = 0 if trust else 1
+                    h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
+                    size = heap_push(hf, hh, hn, pos, size, v, cand + h, h)
+                    continue
+            cand = g[u] + nb_c[k]
+            if cand < gv - EPS_IMPROVE:
+                g[v] = cand
+                parent[v] = u
+                checked[v] = 1
+                h = math.sqrt((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy))
+                size = heap_push(hf, hh, hn, pos, size, v, cand + h, h)
     counters[0] = size
     counters[1] += done
     return status
@@ -492,31 +537,30 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     extra = ends.goal_extra(n)
     s_nodes, s_costs = ends.start_links
     g_nodes = ends.goal_links[0]
-    st = gg.SearchState.start(n + 2, ends.start_node, math.hypot(sx - gx, sy - gy))
-    checked = np.zeros(n + 2, dtype=np.uint8)
-    checked[ends.start_node] = 1
-
     work_budget = max(WORK_BUDGET_MIN, int(WORK_BUDGET_PER_CELL * problem.width * problem.height))
+    with gg.SearchState.start(n + 2, ends.start_node, math.hypot(sx - gx, sy - gy)) as st:
 
-    def step(budget: int) -> int:
-        return int(
-            theta_kernel(
-                graph.mask, w, ends.start_node, ends.goal_node, float(sx), float(sy), float(gx), float(gy),
-                extra, s_nodes, s_costs, g_nodes, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL,
-                st.g, st.parent, st.closed, checked, st.pos, st.hf, st.hh, st.hn, st.counters, budget, work_budget,
+        def step(budget: int) -> int:
+            return int(
+                theta_kernel(
+                    graph.mask, w, ends.start_node, ends.goal_node, float(sx), float(sy), float(gx), float(gy),
+                    extra, s_nodes, s_costs, g_nodes, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL,
+                    st.g, st.parent, st.closed, st.checked, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters,
+                    budget, work_budget,
+                )
             )
-        )
 
-    # line-of-sight checks make an expansion dearer than A*'s, the generic port more so
-    status = gg.drive(step, ctx, budget=gg.SLICE >> 3 if los.fast else gg.SLICE >> 6)
-    ctx.count(int(st.counters[1] + st.counters[2]))
+        # line-of-sight checks make an expansion dearer than A*'s, the generic port more so
+        status = gg.drive(step, ctx, budget=gg.SLICE >> 3 if los.fast else gg.SLICE >> 6)
+        ctx.count(int(st.counters[1] + st.counters[2]))
+        nodes = st.path_nodes(ends.goal_node) if status == gg.FOUND else None
     if isinstance(status, str):
         return SolverOutput(None, stopped=status)
-    if status == gg.OVER_BUDGET:
+    if status == gg.OVER_BUDGET:  # after the release above: A* may take the same arrays
         return _grid_path_pulled(problem, ctx, los, graph, ends)
-    if status == gg.EXHAUSTED:
+    if nodes is None:
         return SolverOutput(None, message="the goal is not reachable on the 8-connected grid graph")
-    path = ends.coords(st.path_nodes(ends.goal_node), w, n)
+    path = ends.coords(nodes, w, n)
     if len(path) == 1:  # start and goal are one node
         return SolverOutput(np.vstack([path, path]))
     keep = shortcut_kernel(path, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL)
