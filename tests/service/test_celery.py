@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import shutil
 import signal
 import socket
@@ -92,6 +93,24 @@ def _redis_flushdb(db: int, port: int = REDIS[1]) -> None:
         s.recv(64)
 
 
+def _redis_free_db(port: int = REDIS[1]) -> int:
+    """A random database number no client of this Redis has selected: a worker another
+    test left behind (or another run on this Redis) would take this test's messages and
+    try to run them against its own database, leaving this test's jobs queued."""
+    with socket.create_connection((REDIS[0], port), timeout=2) as s:
+        s.sendall(b"CLIENT LIST\r\n")
+        data = b""
+        while b"\r\n" not in data:
+            data += s.recv(65536)
+        head, data = data.split(b"\r\n", 1)
+        size = int(head.lstrip(b"$"))  # a bulk string: its length, then the text and CRLF
+        while len(data) < size + 2:
+            data += s.recv(65536)
+    used = {int(m) for m in re.findall(rb" db=(\d+) ", data)}
+    free = [db for db in range(1, 16) if db not in used]
+    return random.choice(free or list(range(1, 16)))
+
+
 def _redis_llen(db: int, port: int, key: str) -> int:
     with socket.create_connection((REDIS[0], port), timeout=2) as s:
         s.sendall(f"SELECT {db}\r\nLLEN {key}\r\n".encode())
@@ -109,7 +128,7 @@ class Stack:
         self.services = compose()["services"]
         self.db_url = _fresh_pg_database()
         self.redis_port = redis_port
-        self.redis_db = random.randint(1, 15)
+        self.redis_db = _redis_free_db(redis_port)
         _redis_flushdb(self.redis_db, redis_port)
         self.api: ServerProcess | None = None
         self.workers: dict[str, subprocess.Popen[bytes]] = {}
@@ -122,7 +141,7 @@ class Stack:
             GRIDPLAN_BROKER_URL=f"redis://127.0.0.1:{self.redis_port}/{self.redis_db}",
             GRIDPLAN_MAX_TIMEOUT_S=str(MAX_TIMEOUT_S),
             GRIDPLAN_DEFAULT_TIMEOUT_S=str(MAX_TIMEOUT_S),
-            GRIDPLAN_LOG_LEVEL="warning",
+            GRIDPLAN_LOG_LEVEL=os.environ.get("TEST_CELERY_LOG", "warning"),
             **extra,
         )
         return env
@@ -573,7 +592,7 @@ def test_job_accepted_during_a_broker_outage_runs_once_the_broker_is_back(tmp_pa
         s.start_worker("a")
         with api.client() as c:
             first = c.post("/plan", params={"wait": 60}, json={**body, "seed": 1})
-            assert first.status_code == 200 and first.json()["status"] == "succeeded", first.text
+            assert first.status_code == 200 and first.json()["status"] == "succeeded", f"{first.text}\n{s.logs()}"
             proxy.down()
             t0 = time.monotonic()
             during = [c.post("/plan", params={"wait": 0}, json={**body, "seed": 2 + i}) for i in range(3)]
