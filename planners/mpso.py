@@ -263,9 +263,10 @@ def _guide(
     geo: FastGeometry, start: NDArray[np.float64], goal: NDArray[np.float64], lookahead: int,
     roadmap: str = "cells", stop: Callable[[], bool] | None = None,
 ) -> _Guide | None:
-    """The geodesic guide: on the prepared visibility graph's corners when :func:`corner_graph`
-    gives one, else on the cell-centre field, or on the elementary-rectangle field where
-    cell centres miss a gap (large clearance); None if none reaches the start."""
+    """The geodesic guide: on the bends of the Polyanya route (``route``, and ``auto`` on
+    large maps), on the prepared visibility graph's corners (``corners``), else on the
+    cell-centre field, or on the elementary-rectangle field where cell centres miss a gap
+    (large clearance); None if none reaches the start."""
     if roadmap == "route" or (roadmap == "auto" and geo.geo.grid.size >= LARGE_CELLS):
         route = route_field(geo.geo, start, goal, None if stop is None else lambda: "stopped" if stop() else None)
         if route is not None:
