@@ -30,7 +30,7 @@ import numpy as np
 from . import gridgraph as gg
 from . import jps
 from .context import SearchContext, SolverOutput
-from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, SQRT2, touch
+from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, octile, touch
 from .heap import heap_pop, heap_push
 from .problem import Problem
 
@@ -52,18 +52,9 @@ lengths, a fraction of the expansions. False runs the plain kernel everywhere (t
 
 
 def _octile_py(dx: float, dy: float) -> float:
-    """:func:`_octile` in Python, for the few goal links (the kernel would compile int signatures)."""
+    """:func:`planners.gridgraph.octile` in Python, for the few goal links (the kernel would compile int signatures)."""
     dx, dy = abs(dx), abs(dy)
     return max(dx, dy) + (gg.SQRT2 - 1.0) * min(dx, dy)
-
-
-@numba.njit(cache=True)
-def _octile(dx: float, dy: float) -> float:
-    dx = abs(dx)
-    dy = abs(dy)
-    if dx < dy:
-        return dy + (SQRT2 - 1.0) * dx
-    return dx + (SQRT2 - 1.0) * dy
 
 
 @numba.njit(cache=True)
@@ -101,7 +92,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
                     touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
-                    h = max(0.0, _octile((v % w) - gx, (v // w) - gy) - hk)
+                    h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
                     size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
             continue
         m = mask[u]
@@ -117,7 +108,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
                     touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
-                    h = max(0.0, _octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
+                    h = max(0.0, octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
                     size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
         if virtual_goal and goal_extra[u] < _INF:
             v = n + 1

@@ -398,6 +398,16 @@ def reset_touched(touched, count, g, closed, checked, pos):  # type: ignore[no-u
 
 
 @numba.njit(cache=True)
+def octile(dx: float, dy: float) -> float:
+    """Octile distance of a ``(dx, dy)`` offset: the 8-connected grid's exact length without obstacles."""
+    dx = abs(dx)
+    dy = abs(dy)
+    if dx < dy:
+        return dy + (SQRT2 - 1.0) * dx
+    return dx + (SQRT2 - 1.0) * dy
+
+
+@numba.njit(cache=True)
 def touch(v, g, touched, counters):  # type: ignore[no-untyped-def]
     """Record ``v`` for the reset the first time a kernel changes its entries (``g`` still inf)."""
     if g[v] == np.inf:

@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .geometry import Geometry
-from .gridgraph import EXHAUSTED, FOUND, RUNNING, SQRT2, graph_moves, mask_d0
+from .gridgraph import EXHAUSTED, FOUND, RUNNING, SQRT2, graph_moves, mask_d0, octile, touch
 from .heap import heap_pop, heap_push
 
 __all__ = ["jps_kernel", "jump_grid"]
@@ -73,15 +73,6 @@ def jump_grid(geo: Geometry) -> NDArray[np.uint8] | None:
     with _GRIDS_LOCK:
         _GRIDS[geo] = out
     return out
-
-
-@numba.njit(cache=True)
-def _octile(dx: float, dy: float) -> float:
-    dx = abs(dx)
-    dy = abs(dy)
-    if dx < dy:
-        return dy + (SQRT2 - 1.0) * dx
-    return dx + (SQRT2 - 1.0) * dy
 
 
 @numba.njit(cache=True)
@@ -158,12 +149,10 @@ def jps_kernel(  # type: ignore[no-untyped-def]
                 v = s_nodes[k]
                 ng = gu + s_costs[k]
                 if ng < g[v]:
-                    if g[v] == _INF:
-                        touched[counters[4]] = v
-                        counters[4] += 1
+                    touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
-                    h = max(0.0, _octile((v % w) - gx, (v // w) - gy) - hk)
+                    h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
                     size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
             continue
         ux = u % w
@@ -212,20 +201,16 @@ def jps_kernel(  # type: ignore[no-untyped-def]
                 continue
             ng = gu + cost
             if ng < g[v]:
-                if g[v] == _INF:
-                    touched[counters[4]] = v
-                    counters[4] += 1
+                touch(v, g, touched, counters)
                 g[v] = ng
                 parent[v] = u
-                h = max(0.0, _octile(jx - gx, jy - gy) - hk)
+                h = max(0.0, octile(jx - gx, jy - gy) - hk)
                 size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
         if virtual_goal and goal_extra[u] < _INF:
             v = n + 1
             ng = gu + goal_extra[u]
             if closed[v] == 0 and ng < g[v]:
-                if g[v] == _INF:
-                    touched[counters[4]] = v
-                    counters[4] += 1
+                touch(v, g, touched, counters)
                 g[v] = ng
                 parent[v] = u
                 size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
