@@ -141,27 +141,28 @@ class Transitions:
     def finish(
         self, conn: Connection, job_id: str, outcome: Outcome, now: dt.datetime | None = None,
         run: JobRecord | None = None,
-    ) -> bool:
+    ) -> dict[str, Any] | None:
         """Write the outcome if this worker still holds the job (else someone else does,
         or it was cancelled: the late result is dropped, never written twice).
 
         ``run`` (the local pool) is the job as this process ran it: its start, attempt
         and holder are written with the outcome, since a short job's claim is never
-        written on its own (see :mod:`service.queue.local`)."""
+        written on its own (see :mod:`service.queue.local`). Returns the fields written,
+        or None if the result was dropped."""
         fields = outcome_fields(outcome, now or utcnow())
         if run is not None:
             fields.update(_run_fields(run, self.worker_id))
-        return repo.finish(conn, job_id, fields, self.worker_id, or_free=self.in_process)
+        return fields if repo.finish(conn, job_id, fields, self.worker_id, or_free=self.in_process) else None
 
     def fail(
         self, conn: Connection, job_id: str, code: str, message: str, now: dt.datetime | None = None, *, held: bool = True,
         run: JobRecord | None = None,
-    ) -> bool:
-        """Fail a job outside the planner (missing map, deadline overrun, …); ``run`` as in :meth:`finish`."""
+    ) -> dict[str, Any] | None:
+        """Fail a job outside the planner (missing map, deadline overrun, …); ``run`` and the result as in :meth:`finish`."""
         fields = failure_fields(code, message, now or utcnow())
         if run is not None:
             fields.update(_run_fields(run, self.worker_id))
-        return repo.finish(conn, job_id, fields, self.worker_id if held else None, or_free=self.in_process)
+        return fields if repo.finish(conn, job_id, fields, self.worker_id if held else None, or_free=self.in_process) else None
 
     def retry(self, conn: Connection, rec: JobRecord, why: str, now: dt.datetime | None = None) -> bool:
         """This worker lost the job (its process died): back to ``queued`` and kept by
@@ -296,13 +297,12 @@ class JobService:
     async def finish(self, job_id: str, outcome: Outcome, known: JobRecord | None = None) -> JobRecord | None:
         """Store the outcome; the job as stored afterwards (``known`` spares a read)."""
         now = utcnow()
-        fields = outcome_fields(outcome, now)
-
         run = self._local_run(known)
 
         def op(conn: Connection) -> JobRecord | None:
-            if self.rules.finish(conn, job_id, outcome, now, run) and known is not None:
-                return known.replace(**fields, worker_id=self.worker_id)
+            written = self.rules.finish(conn, job_id, outcome, now, run)
+            if written is not None and known is not None:
+                return known.replace(**{**written, "worker_id": self.worker_id})
             return repo.get(conn, job_id)
 
         return await self._write(op)
@@ -314,8 +314,9 @@ class JobService:
         run = self._local_run(known)
 
         def op(conn: Connection) -> JobRecord | None:
-            if self.rules.fail(conn, job_id, code, message, now, held=held, run=run) and known is not None:
-                return known.replace(**failure_fields(code, message, now))
+            written = self.rules.fail(conn, job_id, code, message, now, held=held, run=run)
+            if written is not None and known is not None:
+                return known.replace(**written)
             return repo.get(conn, job_id)
 
         return await self._write(op)

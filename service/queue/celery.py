@@ -250,7 +250,7 @@ class WorkerRuntime:
             outcome = Outcome("failed", None, "internal_error", f"{type(exc).__name__}: {exc}")
         finally:
             self._running = None
-        if not self.tx(self.rules.finish, job_id, outcome):
+        if self.tx(self.rules.finish, job_id, outcome) is None:
             log.warning("job %s ended %s, but this worker no longer held it (cancelled or requeued)", job_id, outcome.status)
         return outcome.status
 

@@ -81,8 +81,8 @@ def test_an_expired_lease_is_requeued_and_the_old_holder_cannot_finish(engine: E
     assert tx(engine, b.claim, "j2", late) is not None
     # a wakes up: its lease and its result are refused, b's result stands
     assert tx(engine, a.heartbeat, "j2", late) == 0
-    assert tx(engine, a.finish, "j2", Outcome("succeeded", {"a": 1}, planning_s=1.0)) is False
-    assert tx(engine, b.finish, "j2", Outcome("succeeded", {"b": 1}, planning_s=1.0)) is True
+    assert tx(engine, a.finish, "j2", Outcome("succeeded", {"a": 1}, planning_s=1.0)) is None
+    assert tx(engine, b.finish, "j2", Outcome("succeeded", {"b": 1}, planning_s=1.0)) is not None
     final = tx(engine, repo.get, "j2")
     assert (final.status, final.result, final.attempts, final.lease_expires_at) == ("succeeded", {"b": 1}, 2, None)
 
@@ -126,6 +126,6 @@ def test_unhanded_queued_jobs_are_taken_once_and_cancel_wins_over_a_late_result(
     assert tx(engine, w.claim, "j5") is not None
     changed, rec = tx(engine, w.cancel, "j5")
     assert changed and rec.status == "cancelled"
-    assert tx(engine, w.finish, "j5", Outcome("succeeded", {}, planning_s=0.1)) is False
+    assert tx(engine, w.finish, "j5", Outcome("succeeded", {}, planning_s=0.1)) is None
     assert tx(engine, w.cancel, "j5")[0] is False
     assert tx(engine, repo.get, "j5").status == "cancelled"
