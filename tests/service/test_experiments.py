@@ -302,12 +302,8 @@ def test_cancel_stops_running_and_queued_runs(make_server: Any) -> None:
 
 def test_experiment_survives_a_server_kill(make_server: Any) -> None:
     srv = make_server(GRIDPLAN_WORKERS="1").start()
-    body = {
-        "map": {"preset": "paper-env2"},
-        "configurations": [{"algorithm": "mga", "params": {"iterations": 60, "population": 200}}],
-        "runs": 6,
-        "timeout_s": 30,
-    }
+    # each run ends on its deadline with its best path (a success): as long on any host
+    body = {**_long_experiment(6), "timeout_s": 0.5}
     with srv.client() as c:
         exp = c.post("/experiments", json=body).json()
         deadline = time.monotonic() + 120
