@@ -21,6 +21,13 @@ each pair of consecutive parameters. The parameters of one axis are monotone in 
 edge index, so merging the two axes' runs gives the sorted order without a sort (ties
 give equal points). Same parameters, same operations: the answers do not depend on
 how they are batched. The walk stops at the first blocked check point.
+
+Speed without other answers. The walk steps each check point's search from the previous
+one's (the same index as a fresh bisection), computes an axis's parameter only when that
+axis advances, and reads the rectangles only for a check point classified unlike the last
+free one (the point rule depends on the classification alone). Its answers, down to the
+floats, equal those of the plain version: ``tests/planners/test_kernel_walk.py`` holds it
+to a frozen copy of that version.
 """
 
 from __future__ import annotations
@@ -100,6 +107,34 @@ def bisect_right(a: NDArray[np.float64], v: float) -> int:
     return lo
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _step_left(a: NDArray[np.float64], v: float, k: int) -> int:
+    """:func:`bisect_left` for a finite ``v``, found by stepping from a hint ``0 <= k <= len(a)``.
+
+    The same index: ``a`` is sorted, so ``a[i] < v`` holds exactly for a prefix, and the
+    steps stop at its end from either side. Costs the distance from the hint.
+    """
+    n = a.shape[0]
+    while k < n and a[k] < v:
+        k += 1
+    while k > 0 and a[k - 1] >= v:
+        k -= 1
+    return k
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _near(c: float, lines: NDArray[np.float64], tol: float, k: int) -> tuple[int, bool]:
+    """:func:`locate` given ``k = bisect_left(lines, c)``, as ``(low, on a line)``."""
+    n = lines.shape[0]
+    kl = min(max(k - 1, 0), n - 1)
+    kr = min(max(k, 0), n - 1)
+    dl = abs(c - lines[kl])
+    dr = abs(c - lines[kr])
+    if min(dl, dr) <= tol:
+        return (kl if dl <= dr else kr), True
+    return k, False
+
+
 @njit(cache=True, nogil=True)
 def locate(c: float, lines: NDArray[np.float64], tol: float) -> tuple[int, int, bool]:
     """Elementary interval(s) holding coordinate ``c``: ``(low, high, on a line)``.
@@ -107,16 +142,8 @@ def locate(c: float, lines: NDArray[np.float64], tol: float) -> tuple[int, int, 
     Interval ``k`` lies between ``lines[k-1]`` and ``lines[k]``; a coordinate within
     ``tol`` of line ``k`` touches intervals ``k`` and ``k + 1``.
     """
-    n = lines.shape[0]
-    k = bisect_left(lines, c)
-    kl = min(max(k - 1, 0), n - 1)
-    kr = min(max(k, 0), n - 1)
-    dl = abs(c - lines[kl])
-    dr = abs(c - lines[kr])
-    near = kl if dl <= dr else kr
-    if min(dl, dr) <= tol:
-        return near, near + 1, True
-    return k, k, False
+    lo, on = _near(c, lines, tol, bisect_left(lines, c))
+    return lo, lo + 1 if on else lo, on
 
 
 @njit(cache=True, nogil=True)
@@ -132,21 +159,35 @@ def snap(c: float, lines: NDArray[np.float64], tol: float) -> float:
 # ------------------------------------------------------------------------ points
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _class_free(xl: int, on_x: bool, yl: int, on_y: bool, cov) -> bool:  # type: ignore[no-untyped-def]
+    """The point rule for a finite point classified by :func:`_near` on both axes.
+
+    Off a line the high interval is the low one, so the four rectangles of the rule
+    collapse to one or two and only those are read; a pinch needs both lines.
+    """
+    a = cov[yl, xl] != 0
+    if not on_x:
+        return not (a and (not on_y or cov[yl + 1, xl] != 0))
+    b = cov[yl, xl + 1] != 0
+    if not on_y:
+        return not (a and b)
+    c = cov[yl + 1, xl] != 0
+    e = cov[yl + 1, xl + 1] != 0
+    if a and b and c and e:
+        return False
+    # a pinch point: only two diagonally opposite rectangles covered
+    return not ((a and e and not b and not c) or (b and c and not a and not e))
+
+
 @njit(cache=True, nogil=True)
 def point_free(x: float, y: float, xs, ys, cov, tol: float) -> bool:  # type: ignore[no-untyped-def]
     """The point rule of the geometry module docstring (NaN and inf are never free)."""
     if not (np.isfinite(x) and np.isfinite(y)):
         return False
-    xl, xh, on_x = locate(x, xs, tol)
-    yl, yh, on_y = locate(y, ys, tol)
-    a = cov[yl, xl] != 0
-    b = cov[yl, xh] != 0
-    c = cov[yh, xl] != 0
-    e = cov[yh, xh] != 0
-    if a and b and c and e:
-        return False
-    # a pinch point: only two diagonally opposite rectangles covered
-    return not (on_x and on_y and ((a and e and not b and not c) or (b and c and not a and not e)))
+    xl, on_x = _near(x, xs, tol, bisect_left(xs, x))
+    yl, on_y = _near(y, ys, tol, bisect_left(ys, y))
+    return _class_free(xl, on_x, yl, on_y, cov)
 
 
 @njit(cache=True, nogil=True)
@@ -171,6 +212,71 @@ def _band_run(a: float, b: float, edges) -> tuple[int, int]:  # type: ignore[no-
 
 
 @njit(cache=True, nogil=True, inline="always")  # inlined: as a call it costs ~5 % on short segments
+def _walk_from(px, py, qx, qy, xs, ys, bx, by, cov, tol, kx, ky, fxl, fxo, fyl, fyo):  # type: ignore[no-untyped-def]
+    """:func:`_walk` with search hints ``kx``, ``ky`` and a classification known free.
+
+    ``kx``, ``ky`` are any indices into ``xs``, ``ys`` (``0..len``); each check point's
+    :func:`bisect_left` is stepped from the previous one's (the same index). ``(fxl, fxo,
+    fyl, fyo)`` is the :func:`_near` classification of a free point (``fxl = -1``: none);
+    a check point classified the same is free (:func:`point_free` depends on nothing
+    else), so its rectangles are read only when the classification changes. The
+    parameters and check points are computed exactly as in the module docstring's order.
+    """
+    dx = qx - px
+    dy = qy - py
+    ix0, nx = _band_run(px, qx, bx)
+    iy0, ny = _band_run(py, qy, by)
+    # the edges in the order the walk meets them; an axis's parameter is computed when it advances
+    ex, sx = (ix0, 1) if dx > 0 else (ix0 + nx - 1, -1)
+    ey, sy = (iy0, 1) if dy > 0 else (iy0 + ny - 1, -1)
+    tx = (bx[ex] - px) / dx if nx > 0 else 0.0
+    ty = (by[ey] - py) / dy if ny > 0 else 0.0
+    i = 0
+    j = 0
+    a = -1.0
+    b = 0.0
+    while True:
+        last = False
+        if i < nx and (j >= ny or tx <= ty):
+            t = tx
+            i += 1
+            if i < nx:
+                ex += sx
+                tx = (bx[ex] - px) / dx
+        elif j < ny:
+            t = ty
+            j += 1
+            if j < ny:
+                ey += sy
+                ty = (by[ey] - py) / dy
+        else:
+            t = 1.0
+            last = True
+        for half in range(2):  # the midpoint (b + t) / 2, then t itself
+            if half == 0:
+                s = (b + t) / 2
+            else:
+                if t > b:
+                    a = b
+                    b = t
+                s = t
+            x = px + s * dx
+            y = py + s * dy
+            if not (np.isfinite(x) and np.isfinite(y)):
+                return False, a, b
+            kx = _step_left(xs, x, kx)
+            ky = _step_left(ys, y, ky)
+            xl, on_x = _near(x, xs, tol, kx)
+            yl, on_y = _near(y, ys, tol, ky)
+            if xl != fxl or on_x != fxo or yl != fyl or on_y != fyo:  # else free, like the known point
+                if not _class_free(xl, on_x, yl, on_y, cov):
+                    return False, a, b
+                fxl, fxo, fyl, fyo = xl, on_x, yl, on_y
+        if last:
+            return True, a, b
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
     """Visit the check points of ``p -> q`` after ``t = 0`` in order, up to the first blocked one.
 
@@ -179,48 +285,24 @@ def _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-
     distinct parameters reached, so the open stretch between them is free (classification
     is constant there); ``a = -1`` when no parameter above 0 was reached.
     """
-    dx = qx - px
-    dy = qy - py
-    ix0, nx = _band_run(px, qx, bx)
-    iy0, ny = _band_run(py, qy, by)
-    i = 0
-    j = 0
-    a = -1.0
-    b = 0.0
-    tx = 0.0
-    ty = 0.0
-    while True:
-        if i < nx:
-            tx = ((bx[ix0 + i] if dx > 0 else bx[ix0 + nx - 1 - i]) - px) / dx
-        if j < ny:
-            ty = ((by[iy0 + j] if dy > 0 else by[iy0 + ny - 1 - j]) - py) / dy
-        last = i >= nx and j >= ny
-        if last:
-            t = 1.0
-        elif j >= ny or (i < nx and tx <= ty):
-            t = tx
-            i += 1
-        else:
-            t = ty
-            j += 1
-        tm = (b + t) / 2
-        if not point_free(px + tm * dx, py + tm * dy, xs, ys, cov, tol):
-            return False, a, b
-        if t > b:
-            a = b
-            b = t
-        if not point_free(px + t * dx, py + t * dy, xs, ys, cov, tol):
-            return False, a, b
-        if last:
-            return True, a, b
+    # p is not taken as free here (a caller may break the contract): no classification is known
+    return _walk_from(
+        px, py, qx, qy, xs, ys, bx, by, cov, tol, bisect_left(xs, px), bisect_left(ys, py), -1, False, -1, False
+    )
 
 
 @njit(cache=True, nogil=True)
 def segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
     """True iff the segment ``p -> q`` is feasible as a whole (see the module docstring)."""
-    if not (point_free(px, py, xs, ys, cov, tol) and point_free(qx, qy, xs, ys, cov, tol)):
+    if not (np.isfinite(px) and np.isfinite(py)):
         return False
-    return _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol)[0]
+    kx = bisect_left(xs, px)
+    ky = bisect_left(ys, py)
+    xl, on_x = _near(px, xs, tol, kx)
+    yl, on_y = _near(py, ys, tol, ky)
+    if not (_class_free(xl, on_x, yl, on_y, cov) and point_free(qx, qy, xs, ys, cov, tol)):
+        return False
+    return _walk_from(px, py, qx, qy, xs, ys, bx, by, cov, tol, kx, ky, xl, on_x, yl, on_y)[0]
 
 
 @njit(cache=True, nogil=True)
