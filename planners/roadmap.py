@@ -41,7 +41,7 @@ from .heap import lazy_pop, lazy_push
 from .visibility import GridArrays
 
 __all__ = [
-    "CARROT_OFFSET", "LARGE_CELLS", "MODES", "CornerField", "RouteField", "build_stop", "corner_field", "corner_graph", "offset_points",
+    "APPROACH", "CARROT_OFFSET", "LARGE_CELLS", "MODES", "CornerField", "RouteField", "build_stop", "corner_field", "corner_graph", "offset_points",
     "route_field",
 ]
 
@@ -79,6 +79,10 @@ A point exactly on a corner sees only a half-plane past the corner's tangent lin
 swarm aiming at the corner itself piles up on the obstacle boundary, where rounding
 decides what it sees. Just off the corner, into the free quadrant opposite the covered
 one, a point sees both ways around it."""
+
+
+APPROACH = CARROT_OFFSET * math.sqrt(2)
+"""How far short of each bend :func:`route_field` puts its approach node, along the route (at most half the segment)."""
 
 
 def offset_points(a: GridArrays, reach: float = CARROT_OFFSET) -> NDArray[np.float64]:
@@ -158,11 +162,13 @@ class CornerField:
 
 @dataclass
 class RouteField:
-    """The corners of one shortest route to ``point``, in order, as a roadmap (see :func:`route_field`).
+    """The bends of one shortest route to ``point``, in order, as a roadmap (see :func:`route_field`).
 
-    Same fields as :class:`CornerField` where :class:`planners.mpso` reads them: node ``k``
-    is the route's ``k``-th bend, ``succ[k] = k + 1`` (the last bend is linked to the
-    point), ``dist[k]`` the route's length from bend ``k`` on: exact geodesic distances.
+    Same fields as :class:`CornerField` where :class:`planners.mpso` reads them. Node ``2k``
+    is the approach point of the route's ``k``-th bend (on the route, :data:`APPROACH`
+    short of it), node ``2k + 1`` the bend itself; ``succ[i] = i + 1`` (the last bend is
+    linked to the point); ``dist[i]`` is the route's length from node ``i`` on: exact
+    geodesic distances.
     """
 
     point: NDArray[np.float64]
@@ -171,7 +177,8 @@ class RouteField:
     dist: NDArray[np.float64]
     succ: NDArray[np.int64]
     carrots: NDArray[np.float64]
-    """(n, 2) points just off each bend into its free opposite quadrant (see :data:`CARROT_OFFSET`)."""
+    """(n, 2) where a particle aims for each node: an approach point itself; a point just off
+    a bend into its free opposite quadrant (see :data:`CARROT_OFFSET`)."""
 
     def offset_points(self, reach: float = CARROT_OFFSET) -> NDArray[np.float64]:
         return self.carrots
@@ -188,24 +195,44 @@ def route_field(
     route is a node whose distance is exact, and the route is the one a swarm guided by
     the whole field would be pulled onto. None: no route with a bend (the caller checks
     straight visibility first), or ``stop`` ended the search.
+
+    The approach point before each bend is there for doors: where the route crosses a
+    one-cell door diagonally, the point off the far corner is seen only through the door,
+    and a swarm aimed at it from the near corner's carrot piles up against the wall. The
+    approach point lies on the route, in the door, so it is seen from the near side and
+    sees the far carrot (on ``8room_000`` the swarm stalled on 16 of 24 sampled lines
+    without it, and on 4 with it).
     """
     mesh = polyanya.prepare(geo)
     route = polyanya.shortest_path(mesh, start, goal, stop=stop)
     if route.path is None or len(route.path) < 3:
         return None
     bends = np.ascontiguousarray(route.path[1:-1])
-    cx, cy = np.ascontiguousarray(bends[:, 0]), np.ascontiguousarray(bends[:, 1])
+    bx, by = bends[:, 0], bends[:, 1]
     seg = np.hypot(*np.diff(route.path[1:], axis=0).T)  # bend k to bend k + 1 (the last: to the goal)
-    dist = np.cumsum(seg[::-1])[::-1].copy()
-    n = len(bends)
-    succ = np.minimum(np.arange(n, dtype=np.int64) + 1, n - 1)
-    ci = np.clip(np.searchsorted(mesh.xs, cx), 0, len(mesh.xs) - 1)
-    cj = np.clip(np.searchsorted(mesh.ys, cy), 0, len(mesh.ys) - 1)
+    dist = np.cumsum(seg[::-1])[::-1]
+    ci = np.clip(np.searchsorted(mesh.xs, bx), 0, len(mesh.xs) - 1)
+    cj = np.clip(np.searchsorted(mesh.ys, by), 0, len(mesh.ys) - 1)
     quad = _covered_quadrant(mesh.covered, ci, cj)
-    carrots = _offsets(quad, ci, cj, mesh.xs, mesh.ys, cx, cy, CARROT_OFFSET)
+    carrots = _offsets(quad, ci, cj, mesh.xs, mesh.ys, bx, by, CARROT_OFFSET)
     odd = quad < 0  # not a convex corner of the obstacles (cannot happen on a taut route): aim at the bend itself
     carrots[odd] = bends[odd]
-    return RouteField(np.asarray(goal, dtype=np.float64).reshape(2), cx, cy, dist, succ, carrots)
+    # before each bend, its approach point: on the route, APPROACH short of the bend
+    inc = bends - route.path[:-2]
+    length = np.hypot(*inc.T)
+    back = np.minimum(APPROACH, length / 2)
+    approach = bends - inc * (back / np.where(length > 0, length, 1.0))[:, None]
+    n = 2 * len(bends)
+    xy = np.empty((n, 2))
+    xy[0::2], xy[1::2] = approach, bends
+    aims = np.empty((n, 2))
+    aims[0::2], aims[1::2] = approach, carrots
+    d = np.empty(n)
+    d[0::2], d[1::2] = dist + back, dist
+    succ = np.minimum(np.arange(n, dtype=np.int64) + 1, n - 1)
+    return RouteField(
+        np.asarray(goal, dtype=np.float64).reshape(2), np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), d, succ, aims
+    )
 
 
 def _covered_quadrant(covered: NDArray[np.bool_], ci: NDArray[np.int64], cj: NDArray[np.int64]) -> NDArray[np.int64]:

@@ -15,7 +15,7 @@ import pytest
 from planners import Problem, plan, visgraph
 from planners.exact import shortest_path
 from planners.geometry import path_length
-from planners.roadmap import corner_field, offset_points, route_field
+from planners.roadmap import APPROACH, corner_field, offset_points, route_field
 from planners.smoothing import refine_many, refine_many_numpy
 from planners.visibility import GridArrays
 from tests.planners.conftest import SMALL_SCENS
@@ -79,13 +79,24 @@ def test_route_field_follows_the_optimum_with_free_carrots_off_each_bend(clearan
             assert route is None  # no bend: the caller's straight-line case
             continue
         assert route is not None
-        bends = np.column_stack([route.cx, route.cy])
-        assert float(np.hypot(*(bends[0] - s)) + route.dist[0]) == pytest.approx(path_length(want), rel=1e-9)
+        nodes = np.column_stack([route.cx, route.cy])
+        approach, bends = nodes[0::2], nodes[1::2]  # each bend after its approach point
+        assert len(nodes) % 2 == 0
+        assert float(np.hypot(*(nodes[0] - s)) + route.dist[0]) == pytest.approx(path_length(want), rel=1e-9)
         assert route.dist[-1] == pytest.approx(float(np.hypot(*(bends[-1] - g))), rel=1e-12)
-        assert np.array_equal(route.succ, np.minimum(np.arange(len(bends)) + 1, len(bends) - 1))
+        assert np.array_equal(route.succ, np.minimum(np.arange(len(nodes)) + 1, len(nodes) - 1))
+        # an approach point lies on the route's segment into its bend, APPROACH short of it (at most half way)
+        before = np.vstack([s, bends[:-1]])
+        back = np.hypot(*(bends - approach).T)
+        assert np.allclose(back, np.minimum(APPROACH, np.hypot(*(bends - before).T) / 2), rtol=1e-9)
+        assert np.allclose(route.dist[0::2], route.dist[1::2] + back, rtol=1e-12)
+        cross = (approach - before)[:, 0] * (bends - before)[:, 1] - (approach - before)[:, 1] * (bends - before)[:, 0]
+        assert np.abs(cross).max() <= 1e-9 * max(1.0, float(np.abs(nodes).max()))
+        assert np.array_equal(route.carrots[0::2], approach)  # aimed at itself
         assert geo.points_free(route.carrots).all()
-        assert geo.segments_free(route.carrots, bends).all()
-        for b, k in zip(bends.tolist(), route.carrots.tolist()):
+        assert geo.segments_free(route.carrots[1::2], bends).all()
+        assert geo.segments_free(before, approach).all() and geo.segments_free(approach, bends).all()
+        for b, k in zip(bends.tolist(), route.carrots[1::2].tolist()):
             sx, sy = corners[tuple(b)]  # a taut route bends at convex corners only
             assert 0 < (b[0] - k[0]) * sx <= 0.5 and 0 < (b[1] - k[1]) * sy <= 0.5  # off it, away from the covered side
         checked += 1
