@@ -69,10 +69,10 @@ the gbest path, and fixes what stops the paper variant from being useful:
 * **Route roadmap** (``roadmap="auto"`` on maps of at least
   :data:`planners.roadmap.LARGE_CELLS` cells, or ``roadmap="route"``). The roadmap is
   the bends of the shortest route itself, found on the map's prepared Polyanya mesh
-  (:func:`planners.roadmap.route_field`, the mesh ``exact`` uses): each bend, preceded by
-  its approach point on the route just short of it (so that a swarm finds the way
-  through one-cell doors), with the route's exact length from there, and the next
-  node as its successor. Everything else is as on the corner roadmap below (carrot points, the
+  (:func:`planners.roadmap.route_field`, the mesh ``exact`` uses): each bend between its
+  approach and departure points on the route just before and after it (so that a swarm
+  finds the way through one-cell doors), with the route's exact length from there, and
+  the next node as its successor. Everything else is as on the corner roadmap below (carrot points, the
   lookahead in nodes, at most ``ROUTE_LOOKAHEAD``; the stall fallback to the cell field).
   The mesh builds in milliseconds and one query replaces the visibility graph's build
   (seconds on a 1024² map) and its per-query sweeps from both endpoints.
@@ -141,7 +141,7 @@ CORNER_REACH = 1.1
 CORNER_LOOKAHEAD = 4
 """Enhanced, corner roadmap: farthest carrot in corners down the roadmap (corners farther down are rarely seen)."""
 ROUTE_LOOKAHEAD = 4
-"""Enhanced, route roadmap: farthest carrot in nodes (approach points and bends) down the route."""
+"""Enhanced, route roadmap: farthest carrot in nodes (approach points, bends, departure points) down the route."""
 ROADMAPS: tuple[str, ...] = ("auto", "cells", "corners", "route")
 """``roadmap`` parameter: who decides (``route`` on large maps), the cell field, the visibility graph, the route."""
 CORNER_WINDOW = 8

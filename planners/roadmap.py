@@ -82,7 +82,8 @@ one, a point sees both ways around it."""
 
 
 APPROACH = CARROT_OFFSET * math.sqrt(2)
-"""How far short of each bend :func:`route_field` puts its approach node, along the route (at most half the segment)."""
+"""How far before and after each bend :func:`route_field` puts its approach and departure nodes, along the
+route (at most half the segment)."""
 
 
 def offset_points(a: GridArrays, reach: float = CARROT_OFFSET) -> NDArray[np.float64]:
@@ -164,11 +165,11 @@ class CornerField:
 class RouteField:
     """The bends of one shortest route to ``point``, in order, as a roadmap (see :func:`route_field`).
 
-    Same fields as :class:`CornerField` where :class:`planners.mpso` reads them. Node ``2k``
-    is the approach point of the route's ``k``-th bend (on the route, :data:`APPROACH`
-    short of it), node ``2k + 1`` the bend itself; ``succ[i] = i + 1`` (the last bend is
-    linked to the point); ``dist[i]`` is the route's length from node ``i`` on: exact
-    geodesic distances.
+    Same fields as :class:`CornerField` where :class:`planners.mpso` reads them. Around the
+    route's ``k``-th bend, node ``3k`` is its approach point (on the route, :data:`APPROACH`
+    short of it), node ``3k + 1`` the bend itself, node ``3k + 2`` its departure point (on
+    the route, ``APPROACH`` past it); ``succ[i] = i + 1`` (the last node is linked to the
+    point); ``dist[i]`` is the route's length from node ``i`` on: exact geodesic distances.
     """
 
     point: NDArray[np.float64]
@@ -177,8 +178,8 @@ class RouteField:
     dist: NDArray[np.float64]
     succ: NDArray[np.int64]
     carrots: NDArray[np.float64]
-    """(n, 2) where a particle aims for each node: an approach point itself; a point just off
-    a bend into its free opposite quadrant (see :data:`CARROT_OFFSET`)."""
+    """(n, 2) where a particle aims for each node: an approach or departure point itself; a
+    point just off a bend into its free opposite quadrant (see :data:`CARROT_OFFSET`)."""
 
     def offset_points(self, reach: float = CARROT_OFFSET) -> NDArray[np.float64]:
         return self.carrots
@@ -196,12 +197,13 @@ def route_field(
     the whole field would be pulled onto. None: no route with a bend (the caller checks
     straight visibility first), or ``stop`` ended the search.
 
-    The approach point before each bend is there for doors: where the route crosses a
-    one-cell door diagonally, the point off the far corner is seen only through the door,
-    and a swarm aimed at it from the near corner's carrot piles up against the wall. The
-    approach point lies on the route, in the door, so it is seen from the near side and
-    sees the far carrot (on ``8room_000`` the swarm stalled on 16 of 24 sampled lines
-    without it, and on 4 with it).
+    The approach and departure points around each bend are there for doors: where the
+    route crosses a one-cell door diagonally, the point off its far corner is seen only
+    through the door, and a swarm aimed at it from the near side piles up against the
+    wall. Both points lie on the route, in the door when the bend is a door's corner: the
+    approach point is seen from the near side and sees the far carrot, the departure point
+    leads out of a door the bend stands in (on ``8room_000`` the swarm stalled on 16 of 24
+    sampled lines with bends alone, on 4 with approach points, on none with both).
     """
     mesh = polyanya.prepare(geo)
     route = polyanya.shortest_path(mesh, start, goal, stop=stop)
@@ -217,22 +219,28 @@ def route_field(
     carrots = _offsets(quad, ci, cj, mesh.xs, mesh.ys, bx, by, CARROT_OFFSET)
     odd = quad < 0  # not a convex corner of the obstacles (cannot happen on a taut route): aim at the bend itself
     carrots[odd] = bends[odd]
-    # before each bend, its approach point: on the route, APPROACH short of the bend
-    inc = bends - route.path[:-2]
-    length = np.hypot(*inc.T)
-    back = np.minimum(APPROACH, length / 2)
-    approach = bends - inc * (back / np.where(length > 0, length, 1.0))[:, None]
-    n = 2 * len(bends)
+    # around each bend, on the route: its approach point APPROACH short of it, its departure point APPROACH past it
+    back, approach = _along(bends, route.path[:-2])
+    ahead, departure = _along(bends, route.path[2:])
+    n = 3 * len(bends)
     xy = np.empty((n, 2))
-    xy[0::2], xy[1::2] = approach, bends
+    xy[0::3], xy[1::3], xy[2::3] = approach, bends, departure
     aims = np.empty((n, 2))
-    aims[0::2], aims[1::2] = approach, carrots
+    aims[0::3], aims[1::3], aims[2::3] = approach, carrots, departure
     d = np.empty(n)
-    d[0::2], d[1::2] = dist + back, dist
+    d[0::3], d[1::3], d[2::3] = dist + back, dist, dist - ahead
     succ = np.minimum(np.arange(n, dtype=np.int64) + 1, n - 1)
     return RouteField(
         np.asarray(goal, dtype=np.float64).reshape(2), np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), d, succ, aims
     )
+
+
+def _along(bends: NDArray[np.float64], toward: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per bend, the distance (``APPROACH``, at most half the segment) and the point that far along the route toward ``toward``."""
+    step = toward - bends
+    length = np.hypot(*step.T)
+    far = np.minimum(APPROACH, length / 2)
+    return far, bends + step * (far / np.where(length > 0, length, 1.0))[:, None]
 
 
 def _covered_quadrant(covered: NDArray[np.bool_], ci: NDArray[np.int64], cj: NDArray[np.int64]) -> NDArray[np.int64]:

@@ -80,23 +80,25 @@ def test_route_field_follows_the_optimum_with_free_carrots_off_each_bend(clearan
             continue
         assert route is not None
         nodes = np.column_stack([route.cx, route.cy])
-        approach, bends = nodes[0::2], nodes[1::2]  # each bend after its approach point
-        assert len(nodes) % 2 == 0
+        approach, bends, departure = nodes[0::3], nodes[1::3], nodes[2::3]  # around each bend, in route order
+        assert len(nodes) % 3 == 0
         assert float(np.hypot(*(nodes[0] - s)) + route.dist[0]) == pytest.approx(path_length(want), rel=1e-9)
-        assert route.dist[-1] == pytest.approx(float(np.hypot(*(bends[-1] - g))), rel=1e-12)
+        assert route.dist[-1] == pytest.approx(float(np.hypot(*(nodes[-1] - g))), rel=1e-12)
         assert np.array_equal(route.succ, np.minimum(np.arange(len(nodes)) + 1, len(nodes) - 1))
-        # an approach point lies on the route's segment into its bend, APPROACH short of it (at most half way)
-        before = np.vstack([s, bends[:-1]])
-        back = np.hypot(*(bends - approach).T)
-        assert np.allclose(back, np.minimum(APPROACH, np.hypot(*(bends - before).T) / 2), rtol=1e-9)
-        assert np.allclose(route.dist[0::2], route.dist[1::2] + back, rtol=1e-12)
-        cross = (approach - before)[:, 0] * (bends - before)[:, 1] - (approach - before)[:, 1] * (bends - before)[:, 0]
-        assert np.abs(cross).max() <= 1e-9 * max(1.0, float(np.abs(nodes).max()))
-        assert np.array_equal(route.carrots[0::2], approach)  # aimed at itself
+        # approach and departure points lie on the route's segments into and out of their bend,
+        # APPROACH from it (at most half way), with the route's exact length from there
+        before, after = np.vstack([s, bends[:-1]]), np.vstack([bends[1:], g])
+        for points, other, sign in ((approach, before, 1.0), (departure, after, -1.0)):
+            off = np.hypot(*(bends - points).T)
+            assert np.allclose(off, np.minimum(APPROACH, np.hypot(*(bends - other).T) / 2), rtol=1e-9)
+            assert np.allclose(route.dist[1::3] + sign * off, route.dist[0::3] if sign > 0 else route.dist[2::3], rtol=1e-12)
+            cross = (points - other)[:, 0] * (bends - other)[:, 1] - (points - other)[:, 1] * (bends - other)[:, 0]
+            assert np.abs(cross).max() <= 1e-9 * max(1.0, float(np.abs(nodes).max()))
+            assert geo.segments_free(other, points).all() and geo.segments_free(points, bends).all()
+        assert np.array_equal(route.carrots[0::3], approach) and np.array_equal(route.carrots[2::3], departure)  # aimed at themselves
         assert geo.points_free(route.carrots).all()
-        assert geo.segments_free(route.carrots[1::2], bends).all()
-        assert geo.segments_free(before, approach).all() and geo.segments_free(approach, bends).all()
-        for b, k in zip(bends.tolist(), route.carrots[1::2].tolist()):
+        assert geo.segments_free(route.carrots[1::3], bends).all()
+        for b, k in zip(bends.tolist(), route.carrots[1::3].tolist()):
             sx, sy = corners[tuple(b)]  # a taut route bends at convex corners only
             assert 0 < (b[0] - k[0]) * sx <= 0.5 and 0 < (b[1] - k[1]) * sy <= 0.5  # off it, away from the covered side
         checked += 1
