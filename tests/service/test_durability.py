@@ -39,7 +39,11 @@ def statuses(database_url: str) -> dict[str, str]:
 def test_sigkill_with_jobs_in_flight_loses_none(make_server: Any) -> None:
     srv = make_server(GRIDPLAN_WORKERS="1").start()
     with srv.client() as c:
-        ids = []
+        # a job that holds the one worker until its 5 s deadline (then succeeds with its best
+        # path): the quick ones are still queued behind it at the kill, however fast the host
+        r = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 5})
+        assert r.status_code == 202, r.text
+        ids = [r.json()["id"]]
         for i in range(50):
             r = c.post("/plan", params={"wait": 0}, json={**QUICK[i % len(QUICK)], "seed": i})
             assert r.status_code == 202, r.text
