@@ -36,6 +36,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
@@ -463,21 +464,42 @@ def _crossings(a: Path, b: Path) -> tuple[NDArray[np.intp], NDArray[np.intp], ND
     Includes shared vertices, excludes the common start and goal. Cutting both paths at
     such a point and swapping tails gives two offspring made of feasible pieces.
     """
-    p, r = a[:-1], a[1:] - a[:-1]
-    q, s = b[:-1], b[1:] - b[:-1]
-    rxs = np.multiply.outer(r[:, 0], s[:, 1]) - np.multiply.outer(r[:, 1], s[:, 0])
-    qpx = np.subtract.outer(p[:, 0], q[:, 0])
-    qpy = np.subtract.outer(p[:, 1], q[:, 1])
-    par = np.abs(rxs) <= 1e-12
-    den = np.where(par, 1.0, rxs)
-    t = (qpy * s[None, :, 0] - qpx * s[None, :, 1]) / den
-    u = (qpy * r[:, None, 0] - qpx * r[:, None, 1]) / den
+    return _crossings_kernel(np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64))
+
+
+@nb.njit(cache=True, nogil=True)
+def _crossings_kernel(a, b):  # type: ignore[no-untyped-def]
+    """:func:`_crossings`, compiled: every pair of segments, in row-major order, with the
+    arithmetic of the outer-product form it replaced (the same floats)."""
+    na, nb_ = a.shape[0] - 1, b.shape[0] - 1
     eps = 1e-9
-    hit = ~par & (t >= -eps) & (t <= 1 + eps) & (u >= -eps) & (u <= 1 + eps)
-    ii, jj = np.nonzero(hit)
-    x = p[ii] + np.clip(t[ii, jj], 0.0, 1.0)[:, None] * r[ii]
-    ends = (np.abs(x - a[0]).max(axis=1) <= 1e-7) | (np.abs(x - a[-1]).max(axis=1) <= 1e-7)
-    return ii[~ends], jj[~ends], x[~ends]
+    ii = np.empty(max(na * nb_, 0), dtype=np.intp)
+    jj = np.empty(max(na * nb_, 0), dtype=np.intp)
+    xs = np.empty((max(na * nb_, 0), 2))
+    k = 0
+    for i in range(na):
+        px, py = a[i, 0], a[i, 1]
+        rx, ry = a[i + 1, 0] - px, a[i + 1, 1] - py
+        for j in range(nb_):
+            qx, qy = b[j, 0], b[j, 1]
+            sx, sy = b[j + 1, 0] - qx, b[j + 1, 1] - qy
+            rxs = rx * sy - ry * sx
+            if abs(rxs) <= 1e-12:
+                continue
+            qpx = px - qx
+            qpy = py - qy
+            t = (qpy * sx - qpx * sy) / rxs
+            u = (qpy * rx - qpx * ry) / rxs
+            if not (t >= -eps and t <= 1 + eps and u >= -eps and u <= 1 + eps):
+                continue
+            tc = min(max(t, 0.0), 1.0)
+            x = px + tc * rx
+            y = py + tc * ry
+            if max(abs(x - a[0, 0]), abs(y - a[0, 1])) <= 1e-7 or max(abs(x - a[-1, 0]), abs(y - a[-1, 1])) <= 1e-7:
+                continue
+            ii[k], jj[k], xs[k, 0], xs[k, 1] = i, j, x, y
+            k += 1
+    return ii[:k].copy(), jj[:k].copy(), xs[:k].copy()
 
 
 def _close_pairs(a: Path, b: Path, radius: float) -> list[tuple[int, int]]:

@@ -281,3 +281,41 @@ def test_smoothing_never_lengthens_and_stays_feasible_on_random_maps(path_checke
             assert np.array_equal(out[0], base.path[0]) and np.array_equal(out[-1], base.path[-1])
             length = float(np.hypot(*np.diff(out, axis=0).T).sum())
             assert exact - 1e-6 <= length <= before + 1e-9
+
+
+def test_crossings_are_exactly_the_meeting_points_of_the_two_polylines():
+    """The crossover's meeting points against an orientation test, exact on integer vertices:
+    every pair of non-parallel segments that meet (touching included) except at the common
+    start and goal, at the meeting point."""
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(3000):
+        a = rng.integers(0, 8, (int(rng.integers(2, 9)), 2)).astype(float)
+        b = rng.integers(0, 8, (int(rng.integers(2, 9)), 2)).astype(float)
+        b[0], b[-1] = a[0], a[-1]  # parents share their ends, as in MGA*
+        want = {}
+        for i in range(len(a) - 1):
+            for j in range(len(b) - 1):
+                p, r = a[i], a[i + 1] - a[i]
+                q, s = b[j], b[j + 1] - b[j]
+                den = r[0] * s[1] - r[1] * s[0]
+                if den == 0:
+                    continue  # parallel (or a zero-length segment): never a crossover point
+                o1 = r[0] * (q[1] - p[1]) - r[1] * (q[0] - p[0])
+                o2 = r[0] * (q[1] + s[1] - p[1]) - r[1] * (q[0] + s[0] - p[0])
+                o3 = s[0] * (p[1] - q[1]) - s[1] * (p[0] - q[0])
+                o4 = s[0] * (p[1] + r[1] - q[1]) - s[1] * (p[0] + r[0] - q[0])
+                if o1 * o2 > 0 or o3 * o4 > 0:
+                    continue
+                t = ((q[0] - p[0]) * s[1] - (q[1] - p[1]) * s[0]) / den
+                x = p + t * r
+                if np.abs(x - a[0]).max() <= 1e-7 or np.abs(x - a[-1]).max() <= 1e-7:
+                    continue
+                want[(i, j)] = x
+        ii, jj, xs = mga._crossings(a, b)
+        got = {(int(i), int(j)): x for i, j, x in zip(ii, jj, xs)}
+        assert got.keys() == want.keys()
+        assert all(np.abs(got[k] - want[k]).max() <= 1e-9 for k in want)
+        assert list(got) == sorted(got)  # row-major order: the crossover's random pick depends on it
+        checked += len(want)
+    assert checked > 1000
