@@ -499,7 +499,7 @@ def _crossings_kernel(a, b):  # type: ignore[no-untyped-def]
                 continue
             ii[k], jj[k], xs[k, 0], xs[k, 1] = i, j, x, y
             k += 1
-    return ii[:k].copy(), jj[:k].copy(), xs[:k].copy()
+    return ii[:k], jj[:k], xs[:k]
 
 
 def _close_pairs(a: Path, b: Path, radius: float) -> list[tuple[int, int]]:
