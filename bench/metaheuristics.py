@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from planners import Problem, Termination, mga, mpso, plan, smoothing, visgraph
+from planners import Problem, Termination, mga, plan, smoothing, visgraph
 from planners.presets import get_preset
 
 from .bigmaps import game_map, street_map
@@ -34,13 +34,13 @@ __all__ = ["SECTIONS", "compare", "run_meta"]
 @contextmanager
 def _before() -> Iterator[None]:
     """The pre-issue refine pass (batched NumPy) in MPSO* and MGA*, for the *before* runs."""
-    old_refine, old_many = mpso.refine, mga.refine_many
-    mpso.refine = lambda geo, path, **_: smoothing.refine_many_numpy(geo, [path])[0]
+    old_refine, old_many = smoothing.refine, mga.refine_many
+    smoothing.refine = lambda geo, path, **_: smoothing.refine_many_numpy(geo, [path])[0]  # MPSO*'s, via refine_checked
     mga.refine_many = lambda geo, paths, corners=None, stop=None, **_: smoothing.refine_many_numpy(geo, paths, corners, stop)
     try:
         yield
     finally:
-        mpso.refine, mga.refine_many = old_refine, old_many
+        smoothing.refine, mga.refine_many = old_refine, old_many
 
 
 def _time(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> tuple[float, Any]:

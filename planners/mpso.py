@@ -123,7 +123,7 @@ from .geometry import path_length
 from .params import bounded
 from .problem import Problem
 from .roadmap import LARGE_CELLS, CornerField, RouteField, build_stop, corner_field, corner_graph, route_field
-from .smoothing import refine
+from .smoothing import refine_checked
 from .termination import StopReason
 
 __all__ = ["CORNER_REACH", "DETOUR_SLACK", "REGROUP_EVERY", "VARIANTS", "V_FLOOR", "Params", "solve"]
@@ -686,14 +686,5 @@ def _finish(
             return SolverOutput(path, stopped=reason, message=message)
         # FastGeometry answers exactly like Geometry. A corner-guided path already follows
         # the optimum's corners: taut first, then short jumps only (long chords cost much there).
-        refined = refine(geo, path, taut_first=corners, window=CORNER_WINDOW if corners else 0)  # type: ignore[arg-type]
-        # keep the gbest path unless the refined one is a no longer, feasible path between the same ends
-        if (
-            len(refined) >= 2
-            and np.array_equal(refined[0], path[0])
-            and np.array_equal(refined[-1], path[-1])
-            and path_length(refined) <= path_length(path)
-            and geo.path_free(refined)
-        ):
-            path = refined
+        path = refine_checked(geo, path, taut_first=corners, window=CORNER_WINDOW if corners else 0)  # type: ignore[arg-type]
     return SolverOutput(path, message=message)

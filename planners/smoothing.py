@@ -18,7 +18,8 @@ when the class is the right one.
 * :func:`tighten` — the older bisection toward the chord (kept for callers; slower);
 * :func:`refine` — the final pass: shortcut, taut, shortcut (:func:`refine_many` for a
   batch), compiled one call per path (:mod:`planners.refine_kernels`; the batched NumPy
-  form is :func:`refine_many_numpy`).
+  form is :func:`refine_many_numpy`); :func:`refine_checked` keeps its answer only if it
+  passes the checks a planner's result must (the final pass of MPSO* and Theta*).
 
 ``geo`` may be a :class:`~planners.geometry.Geometry` or anything answering
 ``segments_free`` the same way (``planners.fields.FastGeometry`` does, compiled).
@@ -43,6 +44,7 @@ __all__ = [
     "dedupe",
     "drop_redundant",
     "refine",
+    "refine_checked",
     "refine_many",
     "refine_many_numpy",
     "shortcut",
@@ -573,6 +575,24 @@ def refine(geo: Geometry, path: NDArray[np.float64], *, taut_first: bool = False
     could not be resolved exactly.
     """
     return refine_many(geo, [path], taut_first=taut_first, window=window)[0]
+
+
+def refine_checked(geo: Geometry, path: NDArray[np.float64], *, taut_first: bool = False, window: int = 0) -> NDArray[np.float64]:
+    """:func:`refine`, or ``path`` itself unless the refined path is a no longer, feasible path between the same ends.
+
+    A planner's final pass must never cost it a valid answer; the check is one
+    feasibility call over the few segments of the refined path.
+    """
+    refined = refine(geo, path, taut_first=taut_first, window=window)
+    if (
+        len(refined) >= 2
+        and np.array_equal(refined[0], path[0])
+        and np.array_equal(refined[-1], path[-1])
+        and path_length(refined) <= path_length(path)
+        and geo.path_free(refined)
+    ):
+        return refined
+    return path
 
 
 def refine_many(

@@ -22,7 +22,11 @@ closed early is never improved. Three choices make this one never longer:
 
 The MovingAI tests check this on every ``.scen`` line of the small maps. A work budget
 (:data:`WORK_BUDGET_PER_CELL`) bounds the search; past it the answer is A*'s path,
-shortcut. Endpoints that are not cell centres enter the graph as in A*
+shortcut. Either path is then pulled taut around the obstacle corners
+(:func:`planners.smoothing.refine_checked`, shortcuts over at most :data:`TAUT_WINDOW`
+vertices): Theta*'s bends sit on cell centres, and the budget's A* path, shortcut
+greedily, was 2-10 % above the any-angle optimum on the 1024² and ``8room_000`` queries
+of the benchmarks, within 0.6 % after the pass. Endpoints that are not cell centres enter the graph as in A*
 (:mod:`planners.gridgraph`). The search uses the indexed heap of :mod:`planners.heap`,
 as A*'s.
 """
@@ -46,6 +50,7 @@ from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, OVER_BUDGET, RUNNING
 from .heap import heap_pop, heap_push
 from .kernels import segment_free
 from .problem import Problem
+from .smoothing import refine_checked
 from .visibility.bound import pull_string
 
 __all__ = ["VARIANTS", "LineOfSight", "Params", "los_d0", "los_points", "shortcut_kernel", "solve", "theta_kernel"]
@@ -79,6 +84,11 @@ WORK_BUDGET_MIN = 15_000
 
 FAST_WALK_SHIFT = 4
 """The integer walk's cells are charged at ``2**-FAST_WALK_SHIFT`` of a unit (each costs a few ns)."""
+
+TAUT_WINDOW = 3
+"""The final taut pass's shortcuts jump over at most this many vertices: the path already follows the
+right corners, and unbounded jumps cost up to 30 times more (39 ms against 0.6 ms on the 1024² street
+map's corner-to-corner query) for the same lengths on every benchmark query."""
 
 EPS_IMPROVE = 1e-9
 """Theta* re-opens a node only for a gain above this (float noise must not loop)."""
@@ -512,8 +522,17 @@ def _grid_path_pulled(problem: Problem, ctx: SearchContext, los: LineOfSight, gr
     # checks are what the budget is for; then the farthest-first search on the few left
     path = pull_string(np.ascontiguousarray(out.path, dtype=float), los.xs, los.ys, los.bx, los.by, los.covered, TOL)
     path = path[shortcut_kernel(path, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL)]
+    path = _pull_taut(problem, ctx, path)
+    return SolverOutput(path, message="Theta*'s work budget ran out; A*'s path, shortcut and pulled taut")
+
+
+def _pull_taut(problem: Problem, ctx: SearchContext, path: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The search's path (its one iteration) pulled taut around obstacle corners: never longer, and checked.
+
+    A shorter result is the history's last step (:mod:`planners.api` closes it at the reported length).
+    """
     ctx.end_iteration(path_length(path), None)
-    return SolverOutput(path, message="Theta*'s work budget ran out; A*'s path, shortcut")
+    return refine_checked(problem.geometry, path, taut_first=True, window=TAUT_WINDOW)
 
 
 def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
@@ -564,6 +583,4 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     if len(path) == 1:  # start and goal are one node
         return SolverOutput(np.vstack([path, path]))
     keep = shortcut_kernel(path, los.fast, los.blocked, los.xs, los.ys, los.covered, los.bx, los.by, TOL)
-    path = path[keep]
-    ctx.end_iteration(path_length(path), None)
-    return SolverOutput(path)
+    return SolverOutput(_pull_taut(problem, ctx, path[keep]))

@@ -80,7 +80,14 @@ def test_without_refinement_there_is_no_extra_step():
         assert len(r.best_length_history) == r.iterations
 
 
-@pytest.mark.parametrize("algorithm", ["astar", "thetastar", "exact"])
+@pytest.mark.parametrize("algorithm", ["astar", "exact"])
 def test_baselines_record_one_step(algorithm):
     r = plan(get_preset("paper-env1"), algorithm)
     assert r.best_length_history == [r.length] and r.iterations == 1
+
+
+def test_thetastar_records_its_search_then_the_taut_pass():
+    """Theta*'s path bends at cell centres; on paper-env1 its final taut pass shortens it: one extra entry."""
+    r = plan(get_preset("paper-env1"), "thetastar")
+    assert r.iterations == 1 and len(r.best_length_history) == 2
+    assert r.best_length_history[0] > r.best_length_history[1] == r.length

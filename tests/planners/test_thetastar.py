@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from planners import Problem, Status, plan
+from planners.errors import GoalBlocked, GoalOutOfBounds, StartBlocked, StartOutOfBounds
 from planners.geometry import TOL, Geometry
 from planners.thetastar import LineOfSight, los_d0
+from tests.planners.reference import reference_path_feasible, reference_shortest_length
 
 SMALL_SCENS = ("random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen")
 SQ2 = math.sqrt(2)
@@ -217,3 +219,29 @@ def test_same_seed_same_result():
     runs = [plan(p, "thetastar", seed=s) for s in (4, 4, 9)]
     assert all(r.status == Status.SOLVED for r in runs)
     assert all(np.array_equal(r.path, runs[0].path) for r in runs)
+
+
+@pytest.mark.parametrize(("d", "seed"), [(0.0, 70), (0.3, 71), (1.0, 72)])
+def test_taut_pass_reaches_the_reference_optimum_on_small_random_maps(d, seed):
+    """Theta* bends at cell centres and its grid graph is stricter than the free space (a diagonal
+    move may not touch a blocked corner); its final taut pass brings the path to the independent
+    any-angle optimum (``reference.py``): 40 of 40 at each clearance when written. Without the
+    pass, on these maps: 20, 9 and 36 of 40 at the optimum, worst 1.44x, 1.21x and 1.31x."""
+    rng = np.random.default_rng(seed)
+    ratios = []
+    while len(ratios) < 40:
+        grid = rng.random((10, 10)) < 0.25
+        free = np.argwhere(~grid)[:, ::-1]
+        a, b = (tuple(int(v) for v in c) for c in free[rng.choice(len(free), 2, replace=False)])
+        try:
+            p = Problem.create(grid, a, b, d)
+        except (StartBlocked, GoalBlocked, StartOutOfBounds, GoalOutOfBounds):  # an endpoint the clearance rules out
+            continue
+        r = plan(p, "thetastar")
+        if r.status != Status.SOLVED:
+            continue
+        assert reference_path_feasible(grid, r.path, d)
+        ratios.append(r.length / reference_shortest_length(grid, a, b, d))
+    ratios = np.array(ratios)
+    assert ratios.min() >= 1 - 1e-9
+    assert (ratios <= 1 + 1e-6).sum() >= 36 and ratios.max() <= 1.05
