@@ -4,7 +4,7 @@ Before/after in one process: *before* is the whole-map cell distance field per q
 (``roadmap="cells"``) with the batched NumPy refine pass (``smoothing.refine_many_numpy``);
 *after* is the default (``roadmap="auto"``: on maps of at least ``roadmap.LARGE_CELLS``
 cells, MPSO* follows the bends of the shortest route on the prepared Polyanya mesh and
-MGA* the prepared visibility graph's corners; the compiled refine pass everywhere).
+MGA* draws from the same mesh's corners; the compiled refine pass everywhere).
 Per query: ``exact`` warm (graph prepared; median of 3), then each planner's median over
 seeds; the table gives time ÷ exact and length ÷ exact's optimum (medians over queries).
 Maps: the preset ``paper-env1`` (small-map case: MPSO*'s per-plan time) and the seeded
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from planners import Problem, Termination, mga, plan, smoothing, visgraph
+from planners import Problem, Termination, mga, plan, polyanya, smoothing
 from planners.presets import get_preset
 
 from .bigmaps import game_map, street_map
@@ -88,7 +88,7 @@ def _rows(rec_table: Any, name: str, res: dict[str, dict[str, list[float]]]) -> 
 def run_meta(cfg: Config, rec: Recorder) -> None:
     rec.text(
         "Before = cell distance field per query + NumPy refine; after = the default (on large maps MPSO* follows the "
-        "Polyanya route's bends, MGA* the visibility graph's corners; compiled refine). Targets (issue 11): on 1024², MPSO* ≤ 2× and MGA* ≤ 5× exact's warm time, "
+        "Polyanya route's bends, MGA* the same mesh's corners; compiled refine). Targets (issue 11): on 1024², MPSO* ≤ 2× and MGA* ≤ 5× exact's warm time, "
         "median length ≤ 1.01× the optimum. Time ratios are per query, within one process."
     )
     t = rec.table(
@@ -106,8 +106,8 @@ def run_meta(cfg: Config, rec: Recorder) -> None:
         qs = _queries(grid, 2 if cfg.quick else 4, 11)
         p0 = Problem.create(grid, *qs[0])
         t0 = time.perf_counter()
-        visgraph.prepared(p0.geometry)
-        t.note(f"{name}: visibility graph prepared in {fmt_s(time.perf_counter() - t0)} (not in the ratios)")
+        polyanya.prepare(p0.geometry)
+        t.note(f"{name}: mesh prepared in {fmt_s(time.perf_counter() - t0)} (not in the ratios)")
         for alg in ("mpso", "mga"):  # first calls on the map (kernel loading, caches) are not timed
             plan(p0, alg, seed=0)
             with _before():

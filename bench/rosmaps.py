@@ -34,7 +34,7 @@ ALGORITHMS: dict[str, dict[str, Any]] = {
     "mga": {"params": {"iterations": 5}},
     "mpso": {},  # default parameters: with the route guidance it needs no cap (4096²: 140-170 iterations)
 }
-BIG_ALGORITHMS = ("astar", "thetastar", "exact", "mpso")  # MGA* on the two big maps takes minutes (its visibility graph)
+BIG_ALGORITHMS = ("astar", "thetastar", "exact", "mpso", "mga")  # all: MGA* too, since it draws from the mesh (it took minutes on the visibility graph)
 
 
 def _big_map(tmp: Path, n: int = 4096, resolution: float = 0.05) -> tuple[Path, tuple[float, float], tuple[float, float]]:

@@ -14,17 +14,18 @@ parents over where they meet (so offspring stay feasible), and ends with the
 :func:`~planners.smoothing.refine_many` pass toward the any-angle optimum. Places where
 it departs from the paper are marked "enhanced" in the comments.
 
-**Corner roadmap.** On large maps (``roadmap="auto"``, see :func:`planners.roadmap.corner_graph`)
-or when asked (``roadmap="corners"``) the enhanced variant's roadmap is the corners of the
-map's prepared visibility graph instead of the cell centres: the two fields are A*
-searches over the graph from the start and from the goal (:mod:`planners.roadmap`),
-cut off where no via node within ``spread`` can lie, and a via-node route is a chain of
-graph edges. That roadmap's shortest route is the any-angle optimum itself (the graph
-holds every edge a shortest path can use), so the initial population's elite is already
-optimal and the final refinement pass is skipped; the generation algorithm, elitism and
-crossover run as before on the other via-node routes (which are not simplified: they
-are chains of graph edges already). Without a prepared graph (small maps, a graph over the cache
-bound, or a build stopped by the deadline) the cell-centre fields are used as before.
+**Mesh roadmap.** On large maps (``roadmap="auto"``, at least :data:`planners.roadmap.LARGE_CELLS`
+cells) or when asked (``roadmap="mesh"``) the enhanced variant's roadmap is the convex corners
+of the map's prepared Polyanya mesh, the one ``exact`` uses, instead of the cell centres: the
+two fields are one-to-many Polyanya searches from the start and from the goal
+(:func:`planners.polyanya.corner_distances`), cut off where no via node within ``spread`` can
+lie, and a via-node route is the two chains of predecessors. That roadmap's shortest route is
+the any-angle optimum itself, so the initial population's elite is already optimal and the
+final refinement pass is skipped; the generation algorithm, elitism and crossover run as before
+on the other via-node routes (which are not simplified: they are chains of visible segments
+already). ``roadmap="corners"`` takes the corners of the prepared visibility graph instead
+(:mod:`planners.roadmap`; seconds to build at 1024²). Without a route (a search the deadline
+cut short) the cell-centre fields are used as before.
 
 Both variants run the exact feasibility test compiled (:func:`planners.fields.as_fast`,
 bit-identical to ``Geometry.segments_free``); ``plan()`` re-checks the final path with
@@ -42,13 +43,14 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from . import polyanya
 from .context import SearchContext, SolverOutput
 from .errors import InvalidParameter
 from .fields import as_fast, distance_field
 from .geometry import TOL, Geometry
 from .params import bounded
 from .problem import Problem
-from .roadmap import MODES, build_stop, corner_field, corner_graph
+from .roadmap import LARGE_CELLS, MODES, build_stop, corner_field, corner_graph
 from .smoothing import corner_index, dedupe, refine_many, simplify_many
 from .termination import StopReason
 from .visgraph import VisGraph
@@ -87,7 +89,7 @@ class Params:
         "auto",
         choices=MODES,
         doc="enhanced variant: via nodes and fields on the cell centres ('cells'), on the prepared visibility graph's "
-        "corners ('corners'), or on the corners on large maps only ('auto')",
+        "corners ('corners'), on the corners of the prepared Polyanya mesh ('mesh'), or on the mesh on large maps only ('auto')",
     )
     finalists: int = bounded(
         12, 1, 200, "enhanced variant: best paths of the last generation that the final pass pulls taut (the shortest wins)"
@@ -300,6 +302,32 @@ def _corner_fields(graph: VisGraph, start: Path, goal: Path, spread: float) -> _
     fs, g_adj = corner_field(graph, start, targets=goal, factor=factor)
     fg, _ = corner_field(graph, goal, targets=start, factor=factor, sources=g_adj, target_sources=fs.sources)
     fields = _Fields.make(fs.xy, fs.dist, fg.dist, fs.succ, fg.succ)
+    if fields is not None:
+        fields.corners = True
+    return fields
+
+
+def _mesh_fields(geo: Geometry, start: Path, goal: Path, spread: float, stop: Callable[[], str | None]) -> _Fields | None:
+    """Exact any-angle fields over the convex corners of the map's prepared Polyanya mesh (the one ``exact`` uses).
+
+    The shortest route's length ``L`` first, then a one-to-many Polyanya search from each
+    endpoint toward the other, cut off past ``(1 + spread) L``
+    (:func:`planners.polyanya.query.corner_distances`): every via corner the generator may
+    draw is settled at its exact distances. None if stopped, or no route.
+    """
+    mesh = polyanya.prepare(geo)
+    route = polyanya.shortest_path(mesh, start, goal, stop=stop)
+    if route.path is None:
+        return None
+    bound = route.length * (1.0 + spread) * (1.0 + 1e-9)
+    fs = polyanya.corner_distances(mesh, start, goal, bound, stop)
+    fg = polyanya.corner_distances(mesh, goal, start, bound, stop) if fs is not None else None
+    if fs is None or fg is None:
+        return None
+    own = np.arange(mesh.n_corners)
+    (ds, ps), (dg, pg) = fs, fg
+    # a corner that sees its source (predecessor -1) is its own successor, as _Fields expects
+    fields = _Fields.make(np.column_stack([mesh.cx, mesh.cy]), ds, dg, np.where(ps >= 0, ps, own), np.where(pg >= 0, pg, own))
     if fields is not None:
         fields.corners = True
     return fields
@@ -605,12 +633,17 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
     start, goal = np.array(problem.start), np.array(problem.goal)
 
     fields = None
-    graph = corner_graph(geo.geo, params.roadmap, build_stop(ctx))
-    if graph is not None:  # enhanced: the prepared visibility graph's corners as the roadmap
+    mesh = params.roadmap == "mesh" or (params.roadmap == "auto" and geo.geo.grid.size >= LARGE_CELLS)
+    graph = corner_graph(geo.geo, build_stop(ctx)) if params.roadmap == "corners" else None
+    if mesh or graph is not None:  # enhanced: the corners of a prepared structure as the roadmap
         if geo.segments_free(start[None], goal[None])[0]:
             ctx.end_iteration(_length(np.array([start, goal])), 1)
             return SolverOutput(np.array([start, goal]))  # no corner between them: the straight line
-        fields = _corner_fields(graph, start, goal, params.spread)
+        if mesh:
+            stop_fields = build_stop(ctx)
+            fields = _mesh_fields(geo.geo, start, goal, params.spread, lambda: "stopped" if stop_fields() else None)
+        else:
+            fields = _corner_fields(graph, start, goal, params.spread)
     if fields is None:
         fields = _cell_fields(geo, start, goal)
     if fields is None:  # no cell-centre route (a gap too narrow for centres, or closed)

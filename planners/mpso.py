@@ -275,7 +275,7 @@ def _guide(
             guide.start_node = 0
             if np.isfinite(guide.evaluate(start[None], start, 0, np.array([0]))[0][0]):
                 return guide
-    graph = corner_graph(geo.geo, "corners" if roadmap == "corners" else "cells", stop)
+    graph = corner_graph(geo.geo, stop) if roadmap == "corners" else None
     if graph is not None:
         field, s_adj = corner_field(graph, goal, targets=start, factor=CORNER_REACH)
         guide = _Guide(geo, goal, lookahead=min(lookahead, CORNER_LOOKAHEAD), corners=field)

@@ -21,7 +21,12 @@ once ``dist[c] + |c - target|`` exceeds ``factor`` times the target's distance: 
 outside that ellipse are left at ``inf`` (their distances are exact where finite: the
 heuristic is consistent); no guide or via node needs them.
 
-:func:`corner_graph` decides whether a query uses the graph: see its docstring.
+:func:`corner_graph` gives the graph to a query that asks for it by name
+(``roadmap="corners"``). By default the guidance on large maps comes from the prepared
+Polyanya mesh instead, which builds in milliseconds where the graph takes seconds:
+MPSO*'s from the bends of the shortest route (:func:`route_field`), MGA*'s from the mesh's
+corners (:func:`planners.polyanya.corner_distances`, the same ellipse-bounded distances
+as :func:`corner_field`'s).
 """
 
 from __future__ import annotations
@@ -45,28 +50,21 @@ __all__ = [
     "route_field",
 ]
 
-MODES: tuple[str, ...] = ("auto", "cells", "corners")
-"""``roadmap`` parameter of the enhanced variants: who decides, the cell field, or the visibility graph."""
+MODES: tuple[str, ...] = ("auto", "cells", "corners", "mesh")
+"""MGA*'s ``roadmap`` parameter: who decides (``mesh`` on large maps), the cell field, the visibility graph's
+corners, or the corners of the prepared Polyanya mesh."""
 
 LARGE_CELLS = 256 * 256
-"""``auto`` uses the visibility graph on maps with at least this many cells (below: the cell field)."""
+"""``auto`` guides by the prepared Polyanya mesh on maps with at least this many cells (below: the cell field)."""
 
 
-def corner_graph(geo: Geometry, mode: str, stop: Callable[[], bool] | None = None) -> visgraph.VisGraph | None:
-    """The prepared visibility graph to guide this query with, or None (use the cell field).
+def corner_graph(geo: Geometry, stop: Callable[[], bool] | None = None) -> visgraph.VisGraph | None:
+    """The prepared visibility graph (built now if missing, like ``exact`` once did), or None (use the cell field).
 
-    ``cells``: never. ``corners``: always (built now if missing, like ``exact`` does).
-    ``auto``: on maps of at least :data:`LARGE_CELLS` cells only, so that a small map's
-    answer never depends on whether some earlier query built its graph. In a server that
-    builds graphs in the background (:func:`visgraph.background`) a query never waits:
-    it takes the graph if it is ready and the cell field otherwise. A graph over the
-    cache bound, or a build cut short by ``stop``, falls back to the cell field.
+    For ``roadmap="corners"``, asked for by name: a graph over the cache bound, or a build
+    cut short by ``stop``, falls back to the cell field.
     """
-    if mode == "cells" or (mode == "auto" and geo.grid.size < LARGE_CELLS):
-        return None
     try:
-        if visgraph.background() and mode == "auto":
-            return visgraph.ready(geo)
         return visgraph.prepared(geo, stop)
     except (visgraph.TooLarge, visgraph.BuildStopped):
         return None

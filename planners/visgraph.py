@@ -490,47 +490,6 @@ def cache_info() -> dict[str, float]:
         return _cache.info()
 
 
-_building: set[tuple[str, float]] = set()
-_background = [False]
-
-
-def set_background(on: bool) -> None:
-    """True: :func:`ready` builds missing graphs in a background thread (a server's workers).
-
-    A query then never waits for a build: it runs the lazy search until the graph is
-    there. The build kernel releases the GIL, so the thread runs beside the queries.
-    """
-    _background[0] = bool(on)
-
-
-def background() -> bool:
-    return _background[0]
-
-
-def ready(geo: Geometry) -> VisGraph | None:
-    """The cached graph if it is built; else start building it in the background, None."""
-    key = geo.content_key
-    with _lock:
-        hit = _cache.get(key)
-        if hit is not None:
-            return hit
-        if key in _too_large or key in _building:
-            return None
-        _building.add(key)
-
-    def work() -> None:
-        try:
-            prepared(geo)
-        except (TooLarge, BuildStopped):
-            pass
-        finally:
-            with _lock:
-                _building.discard(key)
-
-    threading.Thread(target=work, name="visgraph-build", daemon=True).start()
-    return None
-
-
 def prepared(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
     """The cached graph of ``geo``'s map and clearance, built on first use.
 

@@ -83,15 +83,6 @@ def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
     say = say or log.info
     from . import visgraph
 
-    was = visgraph.background()
-    visgraph.set_background(False)  # no build threads here: the forkserver forks right after
-    try:
-        return _warm(say, visgraph)
-    finally:
-        visgraph.set_background(was)
-
-
-def _warm(say: Callable[[str], None], visgraph) -> list[str]:  # type: ignore[no-untyped-def]
     available = []
     for name in ALGORITHMS:
         t0 = time.perf_counter()

@@ -123,11 +123,9 @@ def run_spec(spec: JobSpec, problems: ProblemCache, cancel: Callable[[], bool] |
 def warm_up() -> list[str]:
     """Plan small problems with every algorithm, at clearance 0 and above (imports modules,
     loads or compiles JIT code; logs each step); returns the algorithms that are available."""
-    from planners import visgraph
     from planners.warmup import compile_stats
     from planners.warmup import warm_up as warm_planners
 
-    visgraph.set_background(True)  # the enhanced MGA* builds a map's graph beside the jobs, never inside one
     t0 = time.perf_counter()
     available = warm_planners(log.info)
     log.info("planners warm in %.1f s: %s (numba kernels %s)", time.perf_counter() - t0, ", ".join(available), compile_stats())

@@ -18,6 +18,6 @@ from __future__ import annotations
 
 from .cache import cache_info, clear_cache, prepare, set_cache_limit_mb
 from .mesh import Mesh, build_mesh
-from .query import Route, shortest_path
+from .query import Route, corner_distances, shortest_path
 
-__all__ = ["Mesh", "Route", "build_mesh", "cache_info", "clear_cache", "prepare", "set_cache_limit_mb", "shortest_path"]
+__all__ = ["Mesh", "Route", "build_mesh", "cache_info", "clear_cache", "corner_distances", "prepare", "set_cache_limit_mb", "shortest_path"]

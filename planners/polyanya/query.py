@@ -22,7 +22,7 @@ from ..kernels import locate, point_free, snap
 from . import search
 from .mesh import Mesh
 
-__all__ = ["Route", "shortest_path"]
+__all__ = ["Route", "corner_distances", "shortest_path"]
 
 _CHUNK = 4096
 """Expansions between two looks at the deadline."""
@@ -145,53 +145,114 @@ def shortest_path(
         return Route(np.array([s, t]), float(math.hypot(*(t - s))))
 
     ws = _workspace(mesh)
-    opened: list[int] = []
+    opened = _open_trees(mesh, ws, np.concatenate([sp, gp]))
     try:
-        for p in np.concatenate([sp, gp]):  # the trees holding start and goal stay open, up to the core
-            p = int(p)
-            while p >= 0 and ws.blocked[p]:
-                ws.blocked[p] = False
-                opened.append(p)
-                p = int(mesh.pparent[p])
         return _search(mesh, ws, s, t, sx, sy, gx, gy, sp, gp, deadline, stop)
     finally:
         ws.blocked[opened] = True
         ws.busy = False
 
 
-def _search(mesh: Mesh, ws: _Workspace, s: NDArray[np.float64], t: NDArray[np.float64], sx: float, sy: float,
-            gx: float, gy: float, sp: NDArray[np.int32], gp: NDArray[np.int32], deadline: float | None,
-            stop: Callable[[], str | None] | None) -> Route:
+def corner_distances(
+    mesh: Mesh, source: ArrayLike, toward: ArrayLike, bound: float, stop: Callable[[], str | None] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.int64]] | None:
+    """Exact shortest distances from ``source`` to the mesh's convex corners, within an ellipse.
+
+    A Polyanya search from ``source`` with no goal, its f measured toward the free point
+    ``toward``, run until f passes ``bound``: every corner ``c`` with
+    ``dist(c) + |c - toward|`` within the bound is settled at its exact distance (the
+    heuristic is consistent, as in A*). Returns ``(dist, pred)`` per corner: ``inf`` where
+    not settled, and a settled corner's predecessor on its shortest path (a corner, or -1
+    for the source itself, which it sees). None if ``stop`` answered or an endpoint is not free.
+    The search is the one :func:`shortest_path` runs, one-to-many: what the enhanced MGA*
+    draws its via corners from (:mod:`planners.mga`).
+    """
+    s = np.asarray(source, dtype=float).reshape(2)
+    t = np.asarray(toward, dtype=float).reshape(2)
+    if not (_free(mesh, s[0], s[1]) and _free(mesh, t[0], t[1])):
+        return None
+    sx, sy = snap(float(s[0]), mesh.xs, TOL), snap(float(s[1]), mesh.ys, TOL)
+    gx, gy = snap(float(t[0]), mesh.xs, TOL), snap(float(t[1]), mesh.ys, TOL)
+    sp, gp = polygons_at(mesh, sx, sy), polygons_at(mesh, gx, gy)
+    if len(sp) == 0 or len(gp) == 0:
+        return None
     nc = mesh.n_corners
-    margin = 2 * mesh.max_degree + 8
-    ni, nf, hf, hg, hn = ws.nodes
-    blocked, best_g, root_par = ws.blocked, ws.best_g, ws.root_par
-    ws.stamp += 1
+    best_g = np.zeros((nc + 1, 2))  # fresh: stamp 1 marks this search's rows (see search._push_corner)
+    root_par = np.full(nc + 1, -2, dtype=np.int64)  # -2: not settled
     state = np.zeros(7, dtype=np.int64)
-    state[4] = nc  # the start's root id
-    state[6] = ws.stamp
-    goal_arr = np.array([gx, gy])
+    state[4], state[6] = nc, 1
+    ws = _workspace(mesh)
+    opened = _open_trees(mesh, ws, np.concatenate([sp, gp]))
+    try:
+        status, _, _ = _run(mesh, ws, state, sx, sy, np.array([gx, gy]), sp, np.zeros(0, dtype=np.int32), best_g, root_par,
+                            bound, None, stop)
+    finally:
+        ws.blocked[opened] = True
+        ws.busy = False
+    if isinstance(status, str):
+        return None
+    par = root_par[:nc]
+    dist = np.where(par != -2, best_g[:nc, 0], np.inf)
+    return dist, np.where(par == nc, -1, par)
+
+
+def _open_trees(mesh: Mesh, ws: _Workspace, polys: NDArray[np.int32]) -> list[int]:
+    """Unblock the dead-end trees holding ``polys``, up to the core; returns what to block again after the search."""
+    opened: list[int] = []
+    for p in polys:
+        p = int(p)
+        while p >= 0 and ws.blocked[p]:
+            ws.blocked[p] = False
+            opened.append(p)
+            p = int(mesh.pparent[p])
+    return opened
+
+
+def _run(mesh: Mesh, ws: _Workspace, state: NDArray[np.int64], sx: float, sy: float, goal: NDArray[np.float64],
+         sp: NDArray[np.int32], gp: NDArray[np.int32], best_g: NDArray[np.float64], root_par: NDArray[np.int64], bound: float,
+         deadline: float | None, stop: Callable[[], str | None] | None) -> tuple[int | str, NDArray[np.int64], NDArray[np.float64]]:
+    """Seed the search at the start and run it in chunks.
+
+    Returns the final status (or why it stopped: deadline, ``stop``) and the node arrays,
+    grown ones included, where the final node is read.
+    """
     m = mesh
-    bufi = np.empty(mesh.max_degree + 1, dtype=np.int64)
-    buff = np.empty((mesh.max_degree + 1, 4))
-    search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad, m.cpoly, blocked,
-                 ni, nf, hf, hg, hn, state, goal_arr, best_g)
+    margin = 2 * m.max_degree + 8
+    ni, nf, hf, hg, hn = ws.nodes
+    bufi = np.empty(m.max_degree + 1, dtype=np.int64)
+    buff = np.empty((m.max_degree + 1, 4))
+    search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad, m.cpoly, ws.blocked,
+                 ni, nf, hf, hg, hn, state, goal, best_g)
     while True:
         why = "deadline_exceeded" if deadline is not None and time.perf_counter() > deadline else None
         if why is None and stop is not None:
             why = stop()
         if why is not None:
-            return Route(None, math.inf, int(state[2]), int(state[5]), stopped=why)
-        status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
-                            m.cpoly, blocked, ni, nf, hf, hg, hn, state, goal_arr, gp, best_g, root_par,
-                            bufi, buff)
+            return why, ni, nf
+        status = search.run(_CHUNK, margin, bound, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
+                            m.cpoly, ws.blocked, ni, nf, hf, hg, hn, state, goal, gp, best_g, root_par, bufi, buff)
         if status == search.FULL:
             ni, nf, hf, hg, hn = _grown((ni, nf, hf, hg, hn), int(state[1]))
             if len(ni) <= _KEEP_NODES:
                 ws.nodes = (ni, nf, hf, hg, hn)
             continue
         if status != search.CONTINUE:
-            break
+            return int(status), ni, nf
+
+
+def _search(mesh: Mesh, ws: _Workspace, s: NDArray[np.float64], t: NDArray[np.float64], sx: float, sy: float,
+            gx: float, gy: float, sp: NDArray[np.int32], gp: NDArray[np.int32], deadline: float | None,
+            stop: Callable[[], str | None] | None) -> Route:
+    nc = mesh.n_corners
+    m = mesh
+    root_par = ws.root_par
+    ws.stamp += 1
+    state = np.zeros(7, dtype=np.int64)
+    state[4] = nc  # the start's root id
+    state[6] = ws.stamp
+    status, ni, nf = _run(mesh, ws, state, sx, sy, np.array([gx, gy]), sp, gp, ws.best_g, root_par, math.inf, deadline, stop)
+    if isinstance(status, str):
+        return Route(None, math.inf, int(state[2]), int(state[5]), stopped=status)
     if status == search.EXHAUSTED:  # pragma: no cover - connected endpoints always have a path
         return Route(None, math.inf, int(state[2]), int(state[5]))
     node = int(state[3])

@@ -36,7 +36,7 @@ from numba import njit
 
 from ..heap import lazy_pop, lazy_push
 
-__all__ = ["CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "run"]
+__all__ = ["BOUNDED", "CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "run"]
 
 _kernel = njit(cache=True, nogil=True, _nrt=False)
 """Compiled without numba's reference counting (``_nrt=False``): the kernels only read and
@@ -47,7 +47,7 @@ decrement per array argument, measured at about half of a query's time on the ga
 EPS = 1e-9
 """Geometric slack (absolute distance): coordinates here are line values, exact or nearly."""
 
-CONTINUE, FOUND, EXHAUSTED, FULL = 0, 1, 2, 3
+CONTINUE, FOUND, EXHAUSTED, FULL, BOUNDED = 0, 1, 2, 3, 4
 
 # node int fields: kind, root, poly, prev, parent; float fields: g, lx, ly, rx, ry
 _INTERVAL, _CORNER = 0, 1
@@ -291,11 +291,15 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
 
 
 @_kernel
-def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+def run(budget, margin, bound, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
         ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, root_par, bufi, buff):  # type: ignore[no-untyped-def]
-    """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED or FULL.
+    """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED, FULL or BOUNDED.
 
     FULL: fewer than ``margin`` free node slots; the caller grows the arrays and calls again.
+    BOUNDED: the next node's f is above ``bound`` (inf for a shortest-path query). With no
+    goal polygons and a finite bound the search settles every corner ``c`` whose
+    ``g(c) + |c - goal|`` is within the bound (an ellipse round the route), the
+    one-to-many use of :func:`planners.polyanya.query.corner_distances`.
     """
     start_root = state[_S_START]
     for _ in range(budget):
@@ -303,6 +307,8 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             return EXHAUSTED
         if state[_S_NODES] + margin > ni.shape[0]:
             return FULL
+        if hf[0] > bound:
+            return BOUNDED
         node, _, state[_S_HEAP] = lazy_pop(hf, hg, hn, state[_S_HEAP])
         kind, root = ni[node, 0], ni[node, 1]
         g = nf[node, 0]

@@ -276,3 +276,51 @@ def test_reused_buffers_across_meshes_threads_and_stops():
     assert np.array_equal(query._local.blocked, query._local.mesh().pdead)
     with ThreadPoolExecutor(4) as pool:
         list(pool.map(check, jobs * 3))
+
+
+@pytest.mark.parametrize("d", [0.0, 0.3, 1.0])
+def test_corner_distances_are_the_reference_distances_within_the_ellipse(d):
+    """The one-to-many search (MGA*'s fields): settled corners at their independent shortest
+    distance (reference.py; a sample, the reference being slow), inside the ellipse, each with a
+    predecessor chain that is a feasible path of that length; and the optimum's bends all settled.
+    (Corners where no taut path turns are never settled: no via corner there is of use.)"""
+    rng = np.random.default_rng(int(10 * d) + 3)
+    checked = bends = 0
+    n, density, maps = (14, 0.07, 20) if d >= 1 else (10, 0.22, 8)  # the clearance leaves little room on small maps
+    for _ in range(maps):
+        grid = rng.random((n, n)) < density
+        geo = Geometry(grid, d)
+        free = np.argwhere(~grid)[:, ::-1].astype(float)
+        free = free[geo.points_free(free)]
+        if len(free) < 2:
+            continue
+        s = free[rng.integers(len(free))]
+        t = free[np.argmax(np.hypot(*(free - s).T))]  # a long query: a wide ellipse
+        opt = reference_shortest_length(grid, s, t, d)
+        if not np.isfinite(opt):
+            continue
+        mesh = polyanya.prepare(geo)
+        bound = 1.2 * opt
+        dist, pred = polyanya.corner_distances(mesh, s, t, bound)
+        corners = np.column_stack([mesh.cx, mesh.cy])
+        settled = np.flatnonzero(np.isfinite(dist))
+        assert (dist[settled] + np.hypot(*(corners[settled] - t).T) <= bound + 1e-9).all()  # inside the ellipse
+        for c in settled[rng.permutation(len(settled))[:3]]:
+            want = reference_shortest_length(grid, s, corners[c], d)
+            assert dist[c] == pytest.approx(want, abs=1e-6)
+            chain, k = [corners[c]], int(c)
+            while pred[k] >= 0:
+                k = int(pred[k])
+                chain.append(corners[k])
+            chain = np.array([s, *chain[::-1]])
+            assert reference_path_feasible(grid, chain, d)
+            assert path_length(chain) == pytest.approx(want, abs=1e-6)
+            checked += 1
+        # the optimum's bends (exact's path, itself checked against the reference above) are all settled, at their prefix lengths
+        path = exact_path(geo, s, t).path
+        prefix = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+        for xy, want in zip(path[1:-1], prefix[1:-1]):
+            c = int(np.flatnonzero((corners == xy).all(axis=1))[0])
+            assert dist[c] == pytest.approx(want, abs=1e-6)
+            bends += 1
+    assert checked >= 12 and bends >= 4

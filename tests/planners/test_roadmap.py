@@ -105,7 +105,7 @@ def test_route_field_follows_the_optimum_with_free_carrots_off_each_bend(clearan
     assert checked >= 3
 
 
-@pytest.mark.parametrize(("algorithm", "roadmap"), [("mpso", "corners"), ("mpso", "route"), ("mga", "corners")])
+@pytest.mark.parametrize(("algorithm", "roadmap"), [("mpso", "corners"), ("mpso", "route"), ("mga", "corners"), ("mga", "mesh")])
 @pytest.mark.parametrize("scen", SMALL_SCENS)
 def test_corner_guided_variants_are_feasible_and_near_optimal(algorithm, roadmap, scen, movingai):
     grid, base, lines = movingai(scen)
@@ -124,9 +124,9 @@ def test_corner_guided_variants_are_feasible_and_near_optimal(algorithm, roadmap
     assert float(np.median(ratios)) <= 1.01
 
 
-def test_auto_uses_the_corners_on_a_large_map_and_stays_near_optimal(movingai):
+def test_auto_uses_the_mesh_on_a_large_map_and_stays_near_optimal(movingai):
     grid, base, lines = movingai("8room_000.map.scen")
-    assert grid.size >= 256 * 256  # "auto" picks the route (MPSO*) and the visibility graph (MGA*) here
+    assert grid.size >= 256 * 256  # "auto" picks the route (MPSO*) and the mesh's corners (MGA*) here
     for line in _lines(lines, 3):
         p = base.with_endpoints(line.start, line.goal)
         ex = plan(p, "exact")
@@ -161,7 +161,7 @@ def test_corner_mode_on_a_tiny_map_matches_the_optimum():
     grid[1:9, 5] = True
     p = Problem.create(grid, (1, 7), (10, 7))
     want = reference_shortest_length(grid, (1, 7), (10, 7))
-    for algorithm, roadmap in (("mpso", "corners"), ("mpso", "route"), ("mga", "corners")):
+    for algorithm, roadmap in (("mpso", "corners"), ("mpso", "route"), ("mga", "corners"), ("mga", "mesh")):
         r = plan(p, algorithm, seed=0, params={"roadmap": roadmap})
         assert reference_path_feasible(grid, np.asarray(r.path))
         assert r.length == pytest.approx(want, rel=1e-9)

@@ -195,27 +195,3 @@ def test_an_interrupted_build_resumes():
     fresh = visgraph.build(geo)
     assert np.array_equal(resumed.off, fresh.off) and np.array_equal(np.sort(resumed.nbr), np.sort(fresh.nbr))
     visgraph.clear_cache()
-
-
-def test_background_mode_builds_the_graph_beside_the_caller():
-    import time
-
-    visgraph.clear_cache()
-    rng = np.random.default_rng(9)
-    grid = rng.random((60, 60)) < 0.2
-    geo = Geometry(grid, 0.25)
-    free = np.argwhere(~grid)[:, ::-1].astype(float)
-    s = free[0]
-    g = next(p for p in free[::-1] if geo.connected(s, p) and not geo.segments_free(s[None], p[None])[0])
-    visgraph.set_background(True)
-    try:
-        assert visgraph.ready(geo) is None  # not built yet: the caller does not wait, a thread builds it
-        deadline = time.monotonic() + 300
-        while (graph := visgraph.ready(geo)) is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert graph is not None
-        path, _ = graph.shortest(s, g)
-        assert path_length(path) == pytest.approx(_all_pairs_length(geo, s, g), abs=1e-6)
-    finally:
-        visgraph.set_background(False)
-        visgraph.clear_cache()
