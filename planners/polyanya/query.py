@@ -55,13 +55,15 @@ class _Workspace(threading.local):
 
 
 def _node_arrays(cap: int) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                                    NDArray[np.int64]]:
+                                    NDArray[np.int64], NDArray[np.int64]]:
+    """Node ints and floats, the lazy heap's keys and ids, and the stack of freed node slots."""
     return (np.empty((cap, 5), dtype=np.int64), np.empty((cap, 5)), np.empty(cap), np.empty(cap),
-            np.empty(cap, dtype=np.int64))
+            np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64))
 
 
 def _grown(arrays: tuple[NDArray, ...], used: int) -> tuple[NDArray, ...]:  # type: ignore[type-arg]
-    """The node and heap arrays at twice the size, their first ``used`` rows copied (the heap is never longer)."""
+    """The node, heap and free-slot arrays at twice the size, their first ``used`` rows copied (the heap and the
+    free stack are never longer)."""
     out = []
     for a in arrays:
         b = np.empty((2 * len(a),) + a.shape[1:], dtype=a.dtype)
@@ -179,13 +181,13 @@ def corner_distances(
     nc = mesh.n_corners
     best_g = np.zeros((nc + 1, 2))  # fresh: stamp 1 marks this search's rows (see search._push_corner)
     root_par = np.full(nc + 1, -2, dtype=np.int64)  # -2: not settled
-    state = np.zeros(7, dtype=np.int64)
+    state = np.zeros(8, dtype=np.int64)
     state[4], state[6] = nc, 1
     ws = _workspace(mesh)
     opened = _open_trees(mesh, ws, np.concatenate([sp, gp]))
     try:
-        status, _, _ = _run(mesh, ws, state, sx, sy, np.array([gx, gy]), sp, np.zeros(0, dtype=np.int32), best_g, root_par,
-                            bound, None, stop)
+        status, _, _ = _run(mesh, ws, state, sx, sy, np.array([gx, gy, bound]), sp, np.zeros(0, dtype=np.int32), best_g,
+                            root_par, None, stop)
     finally:
         ws.blocked[opened] = True
         ws.busy = False
@@ -209,32 +211,32 @@ def _open_trees(mesh: Mesh, ws: _Workspace, polys: NDArray[np.int32]) -> list[in
 
 
 def _run(mesh: Mesh, ws: _Workspace, state: NDArray[np.int64], sx: float, sy: float, goal: NDArray[np.float64],
-         sp: NDArray[np.int32], gp: NDArray[np.int32], best_g: NDArray[np.float64], root_par: NDArray[np.int64], bound: float,
+         sp: NDArray[np.int32], gp: NDArray[np.int32], best_g: NDArray[np.float64], root_par: NDArray[np.int64],
          deadline: float | None, stop: Callable[[], str | None] | None) -> tuple[int | str, NDArray[np.int64], NDArray[np.float64]]:
-    """Seed the search at the start and run it in chunks.
+    """Seed the search at the start and run it in chunks (``goal``: ``(x, y, bound)``, see :func:`search.run`).
 
     Returns the final status (or why it stopped: deadline, ``stop``) and the node arrays,
     grown ones included, where the final node is read.
     """
     m = mesh
     margin = 2 * m.max_degree + 8
-    ni, nf, hf, hg, hn = ws.nodes
+    ni, nf, hf, hg, hn, fs = ws.nodes
     bufi = np.empty(m.max_degree + 1, dtype=np.int64)
     buff = np.empty((m.max_degree + 1, 4))
     search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad, m.cpoly, ws.blocked,
-                 ni, nf, hf, hg, hn, state, goal, best_g)
+                 ni, nf, hf, hg, hn, fs, state, goal, best_g)
     while True:
         why = "deadline_exceeded" if deadline is not None and time.perf_counter() > deadline else None
         if why is None and stop is not None:
             why = stop()
         if why is not None:
             return why, ni, nf
-        status = search.run(_CHUNK, margin, bound, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
-                            m.cpoly, ws.blocked, ni, nf, hf, hg, hn, state, goal, gp, best_g, root_par, bufi, buff)
+        status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
+                            m.cpoly, ws.blocked, ni, nf, hf, hg, hn, fs, state, goal, gp, best_g, root_par, bufi, buff)
         if status == search.FULL:
-            ni, nf, hf, hg, hn = _grown((ni, nf, hf, hg, hn), int(state[1]))
+            ni, nf, hf, hg, hn, fs = _grown((ni, nf, hf, hg, hn, fs), int(state[1]))
             if len(ni) <= _KEEP_NODES:
-                ws.nodes = (ni, nf, hf, hg, hn)
+                ws.nodes = (ni, nf, hf, hg, hn, fs)
             continue
         if status != search.CONTINUE:
             return int(status), ni, nf
@@ -247,10 +249,10 @@ def _search(mesh: Mesh, ws: _Workspace, s: NDArray[np.float64], t: NDArray[np.fl
     m = mesh
     root_par = ws.root_par
     ws.stamp += 1
-    state = np.zeros(7, dtype=np.int64)
+    state = np.zeros(8, dtype=np.int64)
     state[4] = nc  # the start's root id
     state[6] = ws.stamp
-    status, ni, nf = _run(mesh, ws, state, sx, sy, np.array([gx, gy]), sp, gp, ws.best_g, root_par, math.inf, deadline, stop)
+    status, ni, nf = _run(mesh, ws, state, sx, sy, np.array([gx, gy, math.inf]), sp, gp, ws.best_g, root_par, deadline, stop)
     if isinstance(status, str):
         return Route(None, math.inf, int(state[2]), int(state[5]), stopped=status)
     if status == search.EXHAUSTED:  # pragma: no cover - connected endpoints always have a path

@@ -51,8 +51,8 @@ CONTINUE, FOUND, EXHAUSTED, FULL, BOUNDED = 0, 1, 2, 3, 4
 
 # node int fields: kind, root, poly, prev, parent; float fields: g, lx, ly, rx, ry
 _INTERVAL, _CORNER = 0, 1
-# state: heap size, node count, expansions, final node, start root id, pushes, query stamp
-_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH, _S_GEN = 0, 1, 2, 3, 4, 5, 6
+# state: heap size, node slots used, expansions, final node, start root id, pushes, query stamp, free slots
+_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH, _S_GEN, _S_FREE = 0, 1, 2, 3, 4, 5, 6, 7
 
 
 @_kernel
@@ -91,19 +91,43 @@ def _in_goal(p, goal_polys):  # type: ignore[no-untyped-def]
     return False
 
 
-@_kernel
-def _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal):  # type: ignore[no-untyped-def]
-    h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _slot(state, fs):  # type: ignore[no-untyped-def]
+    """A node slot: the last one freed (``fs``, a stack of ``state[_S_FREE]`` ids), else a new one.
+
+    A node is freed once popped and expanded (or dropped): nothing reads it after, except the
+    final node, which is never freed. So the arrays hold the open list, not every node ever
+    queued: 1.09 M slots were 0.1 M on a one-to-many search on the random 1024² map.
+    """
+    k = state[_S_FREE]
+    if k > 0:
+        state[_S_FREE] = k - 1
+        return fs[k - 1]
     n = state[_S_NODES]
+    state[_S_NODES] = n + 1
+    return n
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _free(fs, state, node):  # type: ignore[no-untyped-def]
+    fs[state[_S_FREE]] = node
+    state[_S_FREE] += 1
+
+
+@_kernel
+def _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal):  # type: ignore[no-untyped-def]
+    h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
+    if g + h > goal[2]:
+        return  # past the bound: it would never be popped (see run)
+    n = _slot(state, fs)
     ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _INTERVAL, root, poly, prev, -1
     nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, ax, ay, bx, by
-    state[_S_NODES] = n + 1
     state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], n, g + h, -g)
     state[_S_PUSH] += 1
 
 
 @_kernel
-def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
+def _push_corner(ni, nf, hf, hg, hn, fs, state, c, parent, g, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
                  best_g):  # type: ignore[no-untyped-def]
     """Queue a turn at corner c reached from root ``parent`` at (rx, ry) with length g.
 
@@ -120,11 +144,12 @@ def _push_corner(ni, nf, hf, hg, hn, state, c, parent, g, rx, ry, cx, cy, cquad,
     pf, _, _ = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
     if pf < 0 or blocked[pf]:
         return
-    n = state[_S_NODES]
+    h = _norm(goal[0] - cx[c], goal[1] - cy[c])
+    if g + h > goal[2]:
+        return  # past the bound (its g is recorded all the same)
+    n = _slot(state, fs)
     ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _CORNER, c, -1, -1, parent
     nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, 0.0, 0.0, 0.0, 0.0
-    state[_S_NODES] = n + 1
-    h = _norm(goal[0] - cx[c], goal[1] - cy[c])
     state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], n, g + h, -g)
     state[_S_PUSH] += 1
 
@@ -164,7 +189,7 @@ def _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff):  # type
 
 @_kernel
 def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-          ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff):  # type: ignore[no-untyped-def]
+          ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff):  # type: ignore[no-untyped-def]
     """Successors of a region of polygon ``poly`` seen from ``root``: the cone
     ``{w : cross(d1, w - r) >= 0 and cross(d2, w - r) >= 0}`` (d1, d2 unit; the caller
     folds each ray's side into its sign).
@@ -192,7 +217,7 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorn
         if c >= 0 and qa >= -EPS and qb >= -EPS and (abs(qa) <= EPS or abs(qb) <= EPS):
             dist = _norm(qx - rx, qy - ry)
             if dist > EPS:
-                _push_corner(ni, nf, hf, hg, hn, state, c, root, g + dist, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
+                _push_corner(ni, nf, hf, hg, hn, fs, state, c, root, g + dist, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
                              best_g)
         nb = enbr[k]
         if nb >= 0 and nb != skip and not blocked[nb]:
@@ -202,9 +227,9 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorn
 
 
 @_kernel
-def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, state, goal):  # type: ignore[no-untyped-def]
+def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, fs, state, goal):  # type: ignore[no-untyped-def]
     for b in range(nbuf):
-        _push_interval(ni, nf, hf, hg, hn, state, root, g, rx, ry, buff[b, 0], buff[b, 1], buff[b, 2], buff[b, 3],
+        _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, buff[b, 0], buff[b, 1], buff[b, 2], buff[b, 3],
                        bufi[b], prev, goal)
 
 
@@ -236,7 +261,7 @@ def _wedge(c, rx, ry, cx, cy, cquad, cpoly):  # type: ignore[no-untyped-def]
 
 @_kernel
 def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                   ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff):  # type: ignore[no-untyped-def]
+                   ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff):  # type: ignore[no-untyped-def]
     """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
     xx, xy = cx[c], cy[c]
     pf, axx, axy = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
@@ -250,8 +275,8 @@ def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, 
     cr = dx * axy - dy * axx
     s1 = 1.0 if cr > 0 else -1.0
     nbuf = _emit(pf, -1, c, xx, xy, g, s1 * dx, s1 * dy, -s1 * axx, -s1 * axy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                 ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff)
-    _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, state, goal)
+                 ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
+    _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, fs, state, goal)
 
 
 @_kernel
@@ -265,7 +290,7 @@ def _corner_in_goal(c, cpoly, goal_polys):  # type: ignore[no-untyped-def]
 
 @_kernel
 def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-          ni, nf, hf, hg, hn, state, goal, best_g):  # type: ignore[no-untyped-def]
+          ni, nf, hf, hg, hn, fs, state, goal, best_g):  # type: ignore[no-untyped-def]
     """Initial nodes: every edge of every polygon holding the start (a full interval)."""
     root = state[_S_START]
     best_g[root, 0] = 0.0
@@ -283,21 +308,22 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
                     c = vcorner[kk]
                     dist = _norm(vx[kk] - sx, vy[kk] - sy)
                     if c >= 0 and dist > EPS:
-                        _push_corner(ni, nf, hf, hg, hn, state, c, root, dist, sx, sy, cx, cy, cquad, cpoly, blocked, goal,
+                        _push_corner(ni, nf, hf, hg, hn, fs, state, c, root, dist, sx, sy, cx, cy, cquad, cpoly, blocked, goal,
                                      best_g)
                 continue
             if enbr[k] >= 0 and not blocked[enbr[k]]:
-                _push_interval(ni, nf, hf, hg, hn, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal)
+                _push_interval(ni, nf, hf, hg, hn, fs, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal)
 
 
 @_kernel
-def run(budget, margin, bound, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-        ni, nf, hf, hg, hn, state, goal, goal_polys, best_g, root_par, bufi, buff):  # type: ignore[no-untyped-def]
+def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+        ni, nf, hf, hg, hn, fs, state, goal, goal_polys, best_g, root_par, bufi, buff):  # type: ignore[no-untyped-def]
     """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED, FULL or BOUNDED.
 
     FULL: fewer than ``margin`` free node slots; the caller grows the arrays and calls again.
-    BOUNDED: the next node's f is above ``bound`` (inf for a shortest-path query). With no
-    goal polygons and a finite bound the search settles every corner ``c`` whose
+    ``goal`` is ``(x, y, bound)``: nodes whose f is above the bound are neither queued nor
+    popped (BOUNDED: none is left below it; inf for a shortest-path query). With no goal
+    polygons and a finite bound the search settles every corner ``c`` whose
     ``g(c) + |c - goal|`` is within the bound (an ellipse round the route), the
     one-to-many use of :func:`planners.polyanya.query.corner_distances`.
     """
@@ -305,14 +331,15 @@ def run(budget, margin, bound, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cq
     for _ in range(budget):
         if state[_S_HEAP] == 0:
             return EXHAUSTED
-        if state[_S_NODES] + margin > ni.shape[0]:
-            return FULL
-        if hf[0] > bound:
+        if state[_S_NODES] + margin - state[_S_FREE] > ni.shape[0]:
+            return FULL  # an expansion takes freed slots first
+        if hf[0] > goal[2]:
             return BOUNDED
         node, _, state[_S_HEAP] = lazy_pop(hf, hg, hn, state[_S_HEAP])
         kind, root = ni[node, 0], ni[node, 1]
         g = nf[node, 0]
         if g > best_g[root, 0] + EPS:  # (every root in the heap was reached in this query)
+            _free(fs, state, node)
             continue  # the root was reached more cheaply since
         state[_S_EXP] += 1
         if kind == _CORNER:
@@ -324,7 +351,8 @@ def run(budget, margin, bound, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cq
             px = sx if parent == start_root else cx[parent]
             py = sy if parent == start_root else cy[parent]
             _expand_corner(root, parent, g, px, py, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                           ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff)
+                           ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
+            _free(fs, state, node)
             continue
         poly, prev = ni[node, 2], ni[node, 3]
         if _in_goal(poly, goal_polys):
@@ -344,7 +372,7 @@ def run(budget, margin, bound, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cq
             s1 = 1.0 if cr > 0 else -1.0
             pushes = state[_S_PUSH]
             nbuf = _emit(poly, prev, root, rx, ry, g, s1 * d1x, s1 * d1y, -s1 * d2x, -s1 * d2y, pstart, vx, vy, vcorner, enbr, cx, cy,
-                         cquad, cpoly, blocked, ni, nf, hf, hg, hn, state, goal, best_g, bufi, buff)
+                         cquad, cpoly, blocked, ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
             if nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(bufi[0], goal_polys):
                 # one successor only (an intermediate polygon): follow it without the heap. Only
                 # then: following eagerly also expands nodes A* would never pop (f above the
@@ -353,6 +381,7 @@ def run(budget, margin, bound, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cq
                 lx, ly, qx, qy = buff[0, 0], buff[0, 1], buff[0, 2], buff[0, 3]
                 state[_S_EXP] += 1
                 continue
-            _flush(nbuf, bufi, buff, root, g, rx, ry, poly, ni, nf, hf, hg, hn, state, goal)
+            _flush(nbuf, bufi, buff, root, g, rx, ry, poly, ni, nf, hf, hg, hn, fs, state, goal)
             break
+        _free(fs, state, node)
     return CONTINUE
