@@ -162,10 +162,12 @@ def corner_distances(
 
     A Polyanya search from ``source`` with no goal, its f measured toward the free point
     ``toward``, run until f passes ``bound``: every corner ``c`` with
-    ``dist(c) + |c - toward|`` within the bound is settled at its exact distance (the
-    heuristic is consistent, as in A*). Returns ``(dist, pred)`` per corner: ``inf`` where
-    not settled, and a settled corner's predecessor on its shortest path (a corner, or -1
-    for the source itself, which it sees). None if ``stop`` answered or an endpoint is not free.
+    ``dist(c) + |c - toward|`` within the bound at which a path from the source can bend
+    tautly (the corners Polyanya expands) is settled at its exact distance, the heuristic
+    being consistent as in A*; a corner that paths only pass straight by is not. Returns
+    ``(dist, pred)`` per corner: ``inf`` where not settled, and a settled corner's
+    predecessor on its shortest path (a corner, or -1 for the source itself, which it
+    sees). None if ``stop`` answered or an endpoint is not free.
     The search is the one :func:`shortest_path` runs, one-to-many: what the enhanced MGA*
     draws its via corners from (:mod:`planners.mga`).
     """
