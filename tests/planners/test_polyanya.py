@@ -133,17 +133,17 @@ def test_mesh_tiles_the_free_space_and_edges_pair_up(seed, n, d):
 @st.composite
 def maps(draw):
     """Random cells (8 to 40, density 0.2 to 0.4) or a crop of the MovingAI maze, with a clearance."""
-    if MAZE is not None and draw(st.booleans(), label="maze"):
-        w = draw(st.integers(8, 32), label="width")
-        h = draw(st.integers(8, 32), label="height")
-        x = draw(st.integers(0, MAZE.shape[1] - w), label="x")
-        y = draw(st.integers(0, MAZE.shape[0] - h), label="y")
+    if MAZE is not None and draw(st.booleans()):
+        w = draw(st.integers(8, 32))
+        h = draw(st.integers(8, 32))
+        x = draw(st.integers(0, MAZE.shape[1] - w))
+        y = draw(st.integers(0, MAZE.shape[0] - h))
         grid = MAZE[y : y + h, x : x + w].copy()
     else:
-        n = draw(st.integers(8, 40), label="size")
-        density = draw(st.floats(0.2, 0.4), label="density")
-        grid = np.random.default_rng(draw(st.integers(0, 2**31), label="seed")).random((n, n)) < density
-    d = draw(st.sampled_from([0.0, 0.3, 1.0]), label="clearance")
+        n = draw(st.integers(8, 40))
+        density = draw(st.floats(0.2, 0.4))
+        grid = np.random.default_rng(draw(st.integers(0, 2**31))).random((n, n)) < density
+    d = draw(st.sampled_from([0.0, 0.3, 1.0]))
     return grid, d
 
 

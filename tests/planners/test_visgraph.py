@@ -44,18 +44,18 @@ def _prepared_length(geo: Geometry, s: np.ndarray, g: np.ndarray, sweep: bool | 
 @st.composite
 def small_maps(draw):
     """Random cells or a crop of the MovingAI maze, with a clearance."""
-    if MAZE is not None and draw(st.booleans(), label="maze"):
-        w = draw(st.integers(4, 8), label="width")
-        h = draw(st.integers(4, 8), label="height")
-        x = draw(st.integers(0, MAZE.shape[1] - w), label="x")
-        y = draw(st.integers(0, MAZE.shape[0] - h), label="y")
+    if MAZE is not None and draw(st.booleans()):
+        w = draw(st.integers(4, 8))
+        h = draw(st.integers(4, 8))
+        x = draw(st.integers(0, MAZE.shape[1] - w))
+        y = draw(st.integers(0, MAZE.shape[0] - h))
         grid = MAZE[y : y + h, x : x + w].copy()
     else:
-        w = draw(st.integers(3, 7), label="width")
-        h = draw(st.integers(3, 7), label="height")
-        cells = draw(st.lists(st.sampled_from([False, False, True]), min_size=w * h, max_size=w * h), label="cells")
+        w = draw(st.integers(3, 7))
+        h = draw(st.integers(3, 7))
+        cells = draw(st.lists(st.sampled_from([False, False, True]), min_size=w * h, max_size=w * h))
         grid = np.array(cells, dtype=bool).reshape(h, w)
-    d = draw(st.sampled_from(CLEARANCES), label="clearance")
+    d = draw(st.sampled_from(CLEARANCES))
     if 2 * d >= min(grid.shape):
         d = 0.0
     return grid, d
