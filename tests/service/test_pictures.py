@@ -199,7 +199,8 @@ def test_closed_environment_picture_says_so(client: httpx.Client) -> None:
     assert "closed environment" in note
     assert "no path" in root.find(".//s:text[@id='heading']", NS).text
     img = Image.open(io.BytesIO(client.get(f"/jobs/{job['id']}/image.png").content)).convert("RGB")
-    assert sum(1 for p in img.getdata() if p == (0xB0, 0x00, 0x20)) > 100  # the note's red frame and text
+    red = (np.asarray(img) == (0xB0, 0x00, 0x20)).all(axis=2).sum()
+    assert red > 100  # the note's red frame and text
 
 
 def test_last_plotted_point_is_the_reported_length(client: httpx.Client) -> None:
