@@ -29,10 +29,35 @@ from planners import Problem, Termination, plan, polyanya
 from .bigmaps import endpoints, game_map, street_map
 from .cases import MOVINGAI_DIR
 from .peers import grid_graph_8
-from .record import Config, Recorder
+from .record import Config, Recorder, TargetSpec
 from .stats import fmt_s, fmt_x, median
 
-__all__ = ["run_exact"]
+__all__ = ["TARGETS", "run_exact"]
+
+TARGETS = (
+    TargetSpec("exact-warm-1024", "issue 11: `exact` warm median ≤ 0.03× scipy's Dijkstra on 1024² (street and game)"),
+    TargetSpec("exact-first-1024", "issue 11: `exact` preparation + first query ≤ 2× scipy's Dijkstra on 1024²"),
+    TargetSpec("exact-4096", "issue 11: `exact` warm median ≤ 100 ms on 4096²"),
+    TargetSpec("mesh-memory-4096", "issue 11: preparation memory per map and clearance ≤ 1 GB at 4096²"),
+    TargetSpec("thetastar-astar", "issue 11: `thetastar` ≤ 3× `astar` at clearance 0 and at 4 cells"),
+    TargetSpec("astar-pyastar2d", "issue 11: `astar` ≤ 1.5× pyastar2d"),
+)
+WARM_RATIO_MAX = 0.03
+FIRST_RATIO_MAX = 2.0
+WARM_4096_MAX_S = 0.100
+MESH_MAX_BYTES = 2**30
+THETA_RATIO_MAX = 3.0
+PYASTAR_RATIO_MAX = 1.5
+
+
+def _verdict(rec: Recorder, target_id: str, rows: list[tuple[str, float]], limit: float, fmt, what: str, quick: bool) -> None:  # type: ignore[no-untyped-def]
+    """One target over the maps measured: met when every row is within ``limit``."""
+    if not rows:
+        rec.target(target_id, "not measured (no map in this run)", None)
+        return
+    listed = "; ".join(f"{name} {fmt(value)}" for name, value in rows)
+    rec.target(target_id, f"{what}: {listed} (target ≤ {fmt(limit)} on each)", all(v <= limit for _, v in rows),
+               "quick run" if quick else None)
 
 QUERIES = 6
 BASELINE_MAX_CELLS = 1024 * 1024
@@ -103,6 +128,12 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
     warm_grid = np.zeros((8, 8), dtype=bool)
     warm_grid[2:6, 3] = True
     plan(Problem.create(warm_grid, (0, 4), (7, 4)), "exact")
+    warm_x: list[tuple[str, float]] = []
+    first_x: list[tuple[str, float]] = []
+    warm_big: list[tuple[str, float]] = []
+    mesh_big: list[tuple[str, float]] = []
+    theta_x: list[tuple[str, float]] = []
+    pya_x: list[tuple[str, float]] = []
     for name, grid in _maps(cfg.quick):
         if rec.budget.expired():
             break
@@ -133,6 +164,12 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
             fmt_x(prep_first / base) if math.isfinite(base) else "—", fmt_s(median(warm)),
             fmt_x(median(warm) / base) if math.isfinite(base) else "—", fmt_s(max(warm)), f"{sum(proven)}/{len(proven)}",
         )
+        if math.isfinite(base) and "1024" in name:
+            warm_x.append((name, median(warm) / base))
+            first_x.append((name, prep_first / base))
+        elif grid.size > BASELINE_MAX_CELLS:
+            warm_big.append((name, median(warm)))
+            mesh_big.append((name, float(mesh.nbytes)))
         polyanya.clear_cache()
         del p0, mesh
         if grid.size > BASELINE_MAX_CELLS:
@@ -150,9 +187,18 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
             tt = _timed(lambda: plan(p, "thetastar", termination=Termination(timeout_s=120)), 2)  # noqa: B023
             ratio = (rt.length / ra.length) if (rt.length and ra.length) else None
             t_theta.add(name, d, fmt_s(ta), fmt_s(tt), fmt_x(tt / ta), fmt_x(ratio, 4), rt.message or rt.status.value)
+            theta_x.append((f"{name} at {d:g} cells", tt / ta))
         if pyastar2d is not None:
             weights = np.where(grid, np.inf, 1.0).astype(np.float32)
             p = Problem.create(grid, s, g)
             ta = _timed(lambda: plan(p, "astar"))  # noqa: B023 - called at once
             tp = _timed(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True))  # noqa: B023
             t_pya.add(name, fmt_s(ta), fmt_s(tp), fmt_x(ta / tp))
+            pya_x.append((name, ta / tp))
+    q = cfg.quick
+    _verdict(rec, "exact-warm-1024", warm_x, WARM_RATIO_MAX, fmt_x, "exact warm median / scipy dijkstra", q)
+    _verdict(rec, "exact-first-1024", first_x, FIRST_RATIO_MAX, fmt_x, "exact (prep + first) / scipy dijkstra", q)
+    _verdict(rec, "exact-4096", warm_big, WARM_4096_MAX_S, fmt_s, "exact warm median", q)
+    _verdict(rec, "mesh-memory-4096", mesh_big, MESH_MAX_BYTES, lambda b: f"{b / 2**20:.0f} MB", "navigation mesh bytes", q)
+    _verdict(rec, "thetastar-astar", theta_x, THETA_RATIO_MAX, fmt_x, "thetastar / astar", q)
+    _verdict(rec, "astar-pyastar2d", pya_x, PYASTAR_RATIO_MAX, fmt_x, "astar / pyastar2d", q)

@@ -25,10 +25,32 @@ from planners.presets import get_preset
 
 from .bigmaps import game_map, street_map
 from .exact import _queries
-from .record import Config, Recorder, SectionSpec
+from .record import Config, Recorder, SectionSpec, TargetSpec
 from .stats import fmt_s, fmt_x, median
 
 __all__ = ["SECTIONS", "compare", "run_meta"]
+
+LIMITS = {"mpso": 2.0, "mga": 5.0}
+"""Issue 11: enhanced planner time ÷ exact's warm time on 1024², at a median length ≤ :data:`LENGTH_MAX`."""
+LENGTH_MAX = 1.01
+TARGETS = tuple(
+    TargetSpec(f"{alg}-exact-1024", f"issue 11: enhanced {label} ≤ {LIMITS[alg]:g}× `exact`'s warm time on 1024², median length ≤ {LENGTH_MAX}× the optimum")
+    for alg, label in (("mpso", "MPSO*"), ("mga", "MGA*"))
+)
+
+
+def _decide(rec: Recorder, results: list[tuple[str, dict[str, dict[str, list[float]]]]], quick: bool) -> None:
+    """The two targets from the 1024² maps' "after" rows (every map must be within both bounds)."""
+    for alg, limit in LIMITS.items():
+        target_id = f"{alg}-exact-1024"
+        if not results:
+            rec.target(target_id, "not measured (no 1024² map in this run)", None)
+            continue
+        rows = [(name, median(res[f"{alg} after"]["t"]), median(res[f"{alg} after"]["len"])) for name, res in results]
+        listed = "; ".join(f"{name} {fmt_x(t)} exact's time, median length {ln:.4f}×" for name, t, ln in rows)
+        met = all(t <= limit and ln <= LENGTH_MAX for _, t, ln in rows)
+        rec.target(target_id, f"{alg} (enhanced): {listed} (target ≤ {limit:g}×, ≤ {LENGTH_MAX}×)", met,
+                   "quick run" if quick else None)
 
 
 @contextmanager
@@ -100,6 +122,7 @@ def run_meta(cfg: Config, rec: Recorder) -> None:
         plan(env1, alg, seed=0)
     _rows(t, "paper-env1", compare(env1, [(env1.start, env1.goal)], 5 if cfg.quick else 20))
     maps = [("street-1024 (seed 0)", street_map(1024, 0)), ("game-1024 (seed 0)", game_map(1024, 0))]
+    big: list[tuple[str, dict[str, dict[str, list[float]]]]] = []
     for name, grid in maps[: 1 if cfg.quick else 2]:
         if rec.budget.expired():
             break
@@ -112,7 +135,10 @@ def run_meta(cfg: Config, rec: Recorder) -> None:
             plan(p0, alg, seed=0)
             with _before():
                 plan(p0, alg, seed=0, params={"roadmap": "cells"})
-        _rows(t, name, compare(p0, qs, 1 if cfg.quick else 2))
+        res = compare(p0, qs, 1 if cfg.quick else 2)
+        _rows(t, name, res)
+        big.append((name, res))
+    _decide(rec, big, cfg.quick)
 
 
-SECTIONS = [SectionSpec("meta", "8. Enhanced MPSO* / MGA* against prepared exact (issue 11)", run_meta, (300, 120), ())]
+SECTIONS = [SectionSpec("meta", "8. Enhanced MPSO* / MGA* against prepared exact (issue 11)", run_meta, (300, 120), TARGETS)]

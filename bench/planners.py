@@ -8,6 +8,7 @@ fit in about 20 minutes on the 2-core machine, the quick run in about 2.
 from __future__ import annotations
 
 from .closed import run_closed
+from .exact import TARGETS as EXACT_TARGETS
 from .exact import run_exact
 from .large import run_large
 from .memory import run_memory
@@ -45,5 +46,5 @@ SECTIONS = [
     SectionSpec("closed", "4. Closed-environment detection (pre-check)", run_closed, (30, 5), _t("closed-paper", "closed-1024")),
     SectionSpec("large", "5. thetastar and exact on 512²", run_large, (120, 15), _t("thetastar-512", "exact-512")),
     SectionSpec("memory", "6. Peak memory on 1024²", run_memory, (80, 15), _t("memory-1024")),
-    SectionSpec("exact", "5b. Prepared exact, Theta* with clearance, astar vs pyastar2d (issue 11)", run_exact, (600, 200), ()),
+    SectionSpec("exact", "5b. Prepared exact, Theta* with clearance, astar vs pyastar2d (issue 11)", run_exact, (600, 200), EXACT_TARGETS),
 ]

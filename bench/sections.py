@@ -31,6 +31,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.rosmaps", "ROS maps and 4096² maps through the service (issue 8)"),
     Provider("bench.auth", "API keys and fair shares (issue 10)"),
     Provider("bench.metaheuristics", "Enhanced MPSO* / MGA* against prepared exact (issue 11)"),
+    Provider("bench.coldstart", "Fresh start of `gridplan serve` (issue 11)"),
 )
 
 
