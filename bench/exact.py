@@ -182,9 +182,9 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
                 t_theta.add(name, d, "—", "—", "—", "—", f"no query: {exc}")
                 continue
             ra = plan(p, "astar", termination=Termination(timeout_s=120))
-            ta = _timed(lambda: plan(p, "astar", termination=Termination(timeout_s=120)), 2)  # noqa: B023
+            ta = _timed(lambda: plan(p, "astar", termination=Termination(timeout_s=120)), 5)  # noqa: B023
             rt = plan(p, "thetastar", termination=Termination(timeout_s=120))
-            tt = _timed(lambda: plan(p, "thetastar", termination=Termination(timeout_s=120)), 2)  # noqa: B023
+            tt = _timed(lambda: plan(p, "thetastar", termination=Termination(timeout_s=120)), 5)  # noqa: B023
             ratio = (rt.length / ra.length) if (rt.length and ra.length) else None
             t_theta.add(name, d, fmt_s(ta), fmt_s(tt), fmt_x(tt / ta), fmt_x(ratio, 4), rt.message or rt.status.value)
             theta_x.append((f"{name} at {d:g} cells", tt / ta))
