@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import logging
 
-from .worker import warm_up
+from .worker import configure_logging, warm_up
 
 if not logging.getLogger().handlers:  # the forkserver is a fresh process: log to stderr like the server
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s:     %(name)s: %(message)s")
-logging.getLogger("gridplan.worker").setLevel(logging.INFO)
+    from .settings import get_settings
+
+    settings = get_settings()  # the server's environment, which the forkserver inherits
+    configure_logging(settings.log_level, settings.log_format)
 logging.getLogger("gridplan.worker").info("warming the planners in the pool's forkserver (clearance 0 and > 0)")
 
 AVAILABLE: list[str] = warm_up()

@@ -115,9 +115,31 @@ class LocalQueue(JobQueue):
         log.info("starting %d pool workers (warm-up: %s)", self.settings.workers, "on" if self.settings.warmup else "off")
         if self.settings.pool_context == "forkserver":
             self._ctx.set_forkserver_preload(["service.preload" if self.settings.warmup else "service.worker"])
-        for _ in range(self.settings.workers):
-            self._spawn()
+        self._spawn_task(self._start_workers())
         self.start_sweeper()
+
+    async def _start_workers(self) -> None:
+        """Start the pool without holding up the server's start-up.
+
+        The forkserver imports its preload (the planners' warm-up) before it forks anything,
+        so the first ``Process.start()`` waits for the whole warm-up: about a second when
+        ``make install`` filled the kernel cache, a minute or more when it did not. Made in
+        a thread, it lets the server answer ``/healthz`` (and accept jobs, which wait in the
+        queue) at once, with ``/readyz`` saying ``not_ready`` until a worker is.
+        """
+        try:
+            first = await asyncio.to_thread(self._launch)
+            if self._stopping:
+                first[0].kill()
+                first[0].join(timeout=1)
+                return
+            self._attach(*first)
+            for _ in range(self.settings.workers - 1):  # forked from the warm forkserver at once
+                if self._stopping:
+                    return
+                self._spawn()
+        except Exception:  # /readyz stays not_ready; say why
+            log.exception("the worker pool could not start")
 
     async def recover(self) -> int:
         """Run again the jobs a previous process of this server left queued or running
@@ -163,7 +185,10 @@ class LocalQueue(JobQueue):
         self._workers.clear()
 
     def _spawn(self) -> None:
-        assert self._loop is not None
+        self._attach(*self._launch())
+
+    def _launch(self) -> tuple[Any, Connection, Any]:
+        """A new worker process, its end of the pipe and its cancel integer (blocks while a forkserver warms up)."""
         parent, child = self._ctx.Pipe(duplex=True)
         cancel_seq = self._ctx.RawValue("q", 0)
         options = {
@@ -171,6 +196,7 @@ class LocalQueue(JobQueue):
             "map_cache_size": self.settings.map_cache_size,
             "map_cache_mb": self.settings.map_cache_mb,
             "log_level": self.settings.log_level,
+            "log_format": self.settings.log_format,
         }
         proc = self._ctx.Process(
             target=worker_main,
@@ -180,6 +206,11 @@ class LocalQueue(JobQueue):
         )
         proc.start()
         child.close()
+        return proc, parent, cancel_seq
+
+    def _attach(self, proc: Any, parent: Connection, cancel_seq: Any) -> None:
+        """Watch a launched worker's pipe and exit from the event loop."""
+        assert self._loop is not None
         w = _Worker(proc, parent, cancel_seq, MapLRU(self.settings.map_cache_size, self.settings.map_cache_mb))
         self._workers.append(w)
         self._loop.add_reader(parent.fileno(), self._on_message, w)
