@@ -50,14 +50,6 @@ THETA_RATIO_MAX = 3.0
 PYASTAR_RATIO_MAX = 1.5
 
 
-def _verdict(rec: Recorder, target_id: str, rows: list[tuple[str, float]], limit: float, fmt, what: str, quick: bool) -> None:  # type: ignore[no-untyped-def]
-    """One target over the maps measured: met when every row is within ``limit``."""
-    if not rows:
-        rec.target(target_id, "not measured (no map in this run)", None)
-        return
-    listed = "; ".join(f"{name} {fmt(value)}" for name, value in rows)
-    rec.target(target_id, f"{what}: {listed} (target ≤ {fmt(limit)} on each)", all(v <= limit for _, v in rows),
-               "quick run" if quick else None)
 
 QUERIES = 6
 BASELINE_MAX_CELLS = 1024 * 1024
@@ -164,7 +156,7 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
             fmt_x(prep_first / base) if math.isfinite(base) else "—", fmt_s(median(warm)),
             fmt_x(median(warm) / base) if math.isfinite(base) else "—", fmt_s(max(warm)), f"{sum(proven)}/{len(proven)}",
         )
-        if math.isfinite(base) and "1024" in name:
+        if math.isfinite(base) and grid.shape == (1024, 1024):
             warm_x.append((name, median(warm) / base))
             first_x.append((name, prep_first / base))
         elif grid.size > BASELINE_MAX_CELLS:
@@ -195,10 +187,10 @@ def run_exact(cfg: Config, rec: Recorder) -> None:
             tp = _timed(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True))  # noqa: B023
             t_pya.add(name, fmt_s(ta), fmt_s(tp), fmt_x(ta / tp))
             pya_x.append((name, ta / tp))
-    q = cfg.quick
-    _verdict(rec, "exact-warm-1024", warm_x, WARM_RATIO_MAX, fmt_x, "exact warm median / scipy dijkstra", q)
-    _verdict(rec, "exact-first-1024", first_x, FIRST_RATIO_MAX, fmt_x, "exact (prep + first) / scipy dijkstra", q)
-    _verdict(rec, "exact-4096", warm_big, WARM_4096_MAX_S, fmt_s, "exact warm median", q)
-    _verdict(rec, "mesh-memory-4096", mesh_big, MESH_MAX_BYTES, lambda b: f"{b / 2**20:.0f} MB", "navigation mesh bytes", q)
-    _verdict(rec, "thetastar-astar", theta_x, THETA_RATIO_MAX, fmt_x, "thetastar / astar", q)
-    _verdict(rec, "astar-pyastar2d", pya_x, PYASTAR_RATIO_MAX, fmt_x, "astar / pyastar2d", q)
+    partial = "quick run" if cfg.quick else None
+    rec.target_within("exact-warm-1024", "exact warm median / scipy dijkstra", warm_x, WARM_RATIO_MAX, fmt_x, partial)
+    rec.target_within("exact-first-1024", "exact (prep + first) / scipy dijkstra", first_x, FIRST_RATIO_MAX, fmt_x, partial)
+    rec.target_within("exact-4096", "exact warm median", warm_big, WARM_4096_MAX_S, fmt_s, partial)
+    rec.target_within("mesh-memory-4096", "navigation mesh bytes", mesh_big, MESH_MAX_BYTES, lambda b: f"{b / 2**20:.0f} MB", partial)
+    rec.target_within("thetastar-astar", "thetastar / astar", theta_x, THETA_RATIO_MAX, fmt_x, partial)
+    rec.target_within("astar-pyastar2d", "astar / pyastar2d", pya_x, PYASTAR_RATIO_MAX, fmt_x, partial)

@@ -164,6 +164,17 @@ class Recorder:
         self.data["targets"][target_id] = {"measured": measured, "met": met, "partial": partial}
         self.save()
 
+    def target_within(
+        self, target_id: str, what: str, rows: list[tuple[str, float]], limit: float,
+        fmt: Callable[[float], str], partial: str | None = None,
+    ) -> None:
+        """A target met when every measured ``(name, value)`` row is at most ``limit``; the rows are quoted."""
+        if not rows:
+            self.target(target_id, f"{what}: not measured in this run", None)
+            return
+        listed = "; ".join(f"{name} {fmt(value)}" for name, value in rows)
+        self.target(target_id, f"{what}: {listed} (target ≤ {fmt(limit)} on each)", all(v <= limit for _, v in rows), partial)
+
     def finish(self, status: str, error: str | None = None) -> None:
         self.data["load_end"] = round(os.getloadavg()[0], 2)
         self.data["status"] = status

@@ -23,6 +23,8 @@ import numpy as np
 from .record import Config, Recorder, SectionSpec, TargetSpec
 from .service import Server, _descendants
 
+ONE_WORKER_ENV = {"GRIDPLAN_LOG_LEVEL": "info", "GRIDPLAN_WORKERS": "1", "GRIDPLAN_KILL_GRACE_S": "5"}
+
 __all__ = ["SECTIONS", "run_rosmaps"]
 
 RSS_MAX_MB = 1536.0
@@ -126,7 +128,7 @@ def run_rosmaps(cfg: Config, rec: Recorder) -> None:
                 continue
             folder = tmp / name.replace(" ", "_").replace("²", "2")
             folder.mkdir(exist_ok=True)
-            server = _OneWorkerServer(folder)
+            server = Server(folder, ONE_WORKER_ENV)  # one pool worker, so warm plans reach the warm worker
             server.start()
             try:
                 with Client(server.base, timeout=300) as gp:
@@ -169,43 +171,6 @@ def run_rosmaps(cfg: Config, rec: Recorder) -> None:
                    partial="plans on the 4096² map hit their deadline and their worker was replaced")
     else:
         rec.target("rosmaps-rss", f"{big_rss:.0f} MB", big_rss <= RSS_MAX_MB)
-
-
-class _OneWorkerServer(Server):
-    """The service bench's server, with one pool worker (so warm plans reach the warm worker)."""
-
-    def start(self) -> None:
-        import os
-        import subprocess
-        import sys
-
-        import httpx
-
-        from .service import ROOT, START_TIMEOUT_S
-
-        env = {k: v for k, v in os.environ.items() if not k.startswith("GRIDPLAN_")}
-        env.update(
-            GRIDPLAN_DATABASE_URL=f"sqlite:///{self.db_path}",
-            GRIDPLAN_LOG_LEVEL="info",
-            GRIDPLAN_WORKERS="1",
-            GRIDPLAN_KILL_GRACE_S="5",
-        )
-        with open(self.log_path, "wb") as log:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "service", "serve", "--host", "127.0.0.1", "--port", str(self.port)],
-                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
-            )
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while time.monotonic() < deadline and self.proc.poll() is None:
-            try:
-                pool = httpx.get(f"{self.base}/readyz", timeout=2).json().get("pool", {})
-                if pool and pool.get("ready_workers") == pool.get("size"):
-                    return
-            except (httpx.HTTPError, ValueError):
-                pass
-            time.sleep(0.2)
-        self.stop()
-        raise RuntimeError("the service did not become ready")
 
 
 SECTIONS = [

@@ -231,15 +231,20 @@ class Server:
         self.pool_size: int | None = None
         self.start_s: float | None = None
 
-    def start(self) -> None:
+    def spawn(self) -> None:
+        """Start the process and return at once (:meth:`start` also waits for every pool worker)."""
         env = {k: v for k, v in os.environ.items() if not k.startswith("GRIDPLAN_")}  # the defaults, not a caller's
-        env.update(GRIDPLAN_DATABASE_URL=f"sqlite:///{self.db_path}", GRIDPLAN_LOG_LEVEL="warning", **self.extra_env)
-        t0 = time.perf_counter()
+        env.update({"GRIDPLAN_DATABASE_URL": f"sqlite:///{self.db_path}", "GRIDPLAN_LOG_LEVEL": "warning", **self.extra_env})
         with open(self.log_path, "wb") as log:
             self.proc = subprocess.Popen(
                 [sys.executable, *self.command()],
                 cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
             )
+
+    def start(self) -> None:
+        t0 = time.perf_counter()
+        self.spawn()
+        assert self.proc is not None
         deadline = time.monotonic() + START_TIMEOUT_S
         while True:
             try:

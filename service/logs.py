@@ -11,13 +11,14 @@ import contextvars
 import datetime as dt
 import json
 import logging
+import logging.config
 import re
 import uuid
 from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-__all__ = ["JsonFormatter", "RequestId", "log_config", "request_id"]
+__all__ = ["JsonFormatter", "RequestId", "configure", "log_config", "request_id"]
 
 request_id: contextvars.ContextVar[str | None] = contextvars.ContextVar("gridplan_request_id", default=None)
 _SANE = re.compile(r"^[A-Za-z0-9._:-]{1,128}$")
@@ -56,6 +57,11 @@ def log_config(level: str, fmt: str) -> dict[str, Any]:
             "uvicorn.access": {"handlers": [], "propagate": True},
         },
     }
+
+
+def configure(level: str, fmt: str) -> None:
+    """Log like the server from a process uvicorn does not configure (the pool's forkserver and workers)."""
+    logging.config.dictConfig(log_config(level, fmt))
 
 
 class RequestId:

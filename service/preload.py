@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import logging
 
-from .worker import configure_logging, warm_up
+from . import logs
+from .worker import warm_up
 
 if not logging.getLogger().handlers:  # the forkserver is a fresh process: log to stderr like the server
     from .settings import get_settings
 
     settings = get_settings()  # the server's environment, which the forkserver inherits
-    configure_logging(settings.log_level, settings.log_format)
+    logs.configure(settings.log_level, settings.log_format)
 logging.getLogger("gridplan.worker").info("warming the planners in the pool's forkserver (clearance 0 and > 0)")
 
 AVAILABLE: list[str] = warm_up()

@@ -9,7 +9,6 @@ map is never pickled twice to the same worker.
 from __future__ import annotations
 
 import logging
-import logging.config
 import os
 import signal
 import sys
@@ -27,8 +26,8 @@ from planners import (
     plan,
 )
 
+from . import logs
 from .jobspec import JobSpec, Outcome
-from .logs import log_config
 from .mapcache import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from .maps import unpack
 
@@ -152,11 +151,6 @@ def _cancel_check(cancel_seq: Any, seq: int, conn: Connection, every_s: float = 
     return cancelled
 
 
-def configure_logging(level: str, fmt: str) -> None:
-    """Log like the server (:func:`service.logs.log_config`): one stream, one format, one level."""
-    logging.config.dictConfig(log_config(level, fmt))
-
-
 def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> None:
     """Entry point of a worker process: ``("job", seq, spec, packed)`` in, ``("done", seq, outcome)`` out.
 
@@ -164,7 +158,7 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
     into it, the planner's cancel check turns true and the search stops.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the parent decides
-    configure_logging(options.get("log_level", "info"), options.get("log_format", "json"))
+    logs.configure(options.get("log_level", "info"), options.get("log_format", "json"))
     preloaded = sys.modules.get("service.preload")
     if preloaded is not None:  # forked from a warm forkserver
         available = list(preloaded.AVAILABLE)
