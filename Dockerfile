@@ -12,7 +12,7 @@ COPY pyproject.toml README.md alembic.ini ./
 COPY planners ./planners
 COPY service ./service
 COPY migrations ./migrations
-# editable: service/migrate.py finds migrations/ beside the package
+# editable: service/storage/migrate.py finds migrations/ beside the package
 RUN pip install -e . "celery[redis]>=5.3" "psycopg[binary]>=3.1" \
     && useradd --create-home --uid 1000 gridplan
 USER gridplan

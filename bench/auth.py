@@ -48,12 +48,12 @@ def _ms(s: float) -> str:
 
 def _in_process(tmp: Path, n: int) -> tuple[float, float]:
     """Median seconds of one authenticated check: (cache hit, cache miss = indexed lookup)."""
-    from service import migrate
-    from service.auth import Authenticator
-    from service.db import make_engine
-    from service.keys import create_key
+    from service.guards.auth import Authenticator
+    from service.guards.keys import create_key
     from service.settings import Settings
-    from service.store import Store
+    from service.storage import migrate
+    from service.storage.engine import make_engine
+    from service.storage.writer import Store
 
     url = f"sqlite:///{tmp / 'auth.db'}"
     migrate.upgrade(url)
@@ -157,7 +157,7 @@ def run_auth(cfg: Config, rec: Recorder) -> None:
         t.add("cache miss / cached", f"{miss / hit:.0f}x", "what the cache saves per request (same process)")
         srv = ABServer(tmp, {"GRIDPLAN_WORKERS": "1"}, name="keyed")
         srv.db_path.parent.mkdir(parents=True, exist_ok=True)
-        from service import migrate
+        from service.storage import migrate
 
         migrate.upgrade(f"sqlite:///{srv.db_path}")
         keys = {n: _make_key(srv.db_path, n) for n in ("bulk", "alice")}

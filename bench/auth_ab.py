@@ -18,8 +18,8 @@ from typing import Annotated
 from fastapi import Depends, FastAPI, Request, Response, Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from service.auth import Caller
-from service.deps import CallerDep, authenticator
+from service.api.deps import CallerDep, authenticator
+from service.guards.auth import Caller
 
 __all__ = ["create_ab_app", "main"]
 
@@ -74,9 +74,9 @@ def create_ab_app() -> FastAPI:
 def main() -> None:
     import uvicorn
 
-    from service import migrate
     from service.logs import log_config
     from service.settings import get_settings
+    from service.storage import migrate
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--port", type=int, required=True)

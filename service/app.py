@@ -14,25 +14,26 @@ from fastapi import Depends, FastAPI
 
 from planners import ALGORITHMS, get_algorithm
 
-from .bodylimit import BodyLimit
-from .catalog import Catalog
-from .db import make_engine
-from .deps import CallerDep
-from .docs import install_docs
-from .errors import StorageUnavailable, install_error_handlers
-from .gzipbody import GzipRequest
+from .api.deps import CallerDep
+from .api.docs import install_docs
+from .api.openapi import install_openapi, problem_responses
+from .api.problems import install_error_handlers
+from .api.routes import algorithms, experiments, health, jobs, maps, metrics, pictures, plan, scen
+from .api.routes.viewer import install_viewer
+from .errors import StorageUnavailable
+from .guards.bodylimit import BodyLimit
+from .guards.gzipbody import GzipRequest
+from .guards.origins import install_origin_policy
 from .jobs import JobService
 from .logs import RequestId
+from .maps.catalog import Catalog
 from .metrics import Metrics
-from .migrate import alembic_config
-from .openapi import install_openapi, problem_responses
-from .origins import install_origin_policy
 from .queue import create_queue
-from .routes import algorithms, experiments, health, jobs, maps, metrics, pictures, plan, scen
-from .routes.viewer import install_viewer
 from .settings import Settings, get_settings
 from .state import AppState
-from .store import Store
+from .storage.engine import make_engine
+from .storage.migrate import alembic_config
+from .storage.writer import Store
 
 __all__ = ["create_app"]
 

@@ -30,10 +30,10 @@ GC_YOUNG_THRESHOLD = 20_000
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from . import migrate
-    from .auth import is_loopback
+    from .guards.auth import is_loopback
     from .logs import log_config
     from .settings import get_settings
+    from .storage import migrate
 
     settings = get_settings()
     host = args.host or settings.host
@@ -79,8 +79,8 @@ def _worker(args: argparse.Namespace) -> int:
 
 
 def _db(args: argparse.Namespace) -> int:
-    from . import migrate
     from .settings import get_settings
+    from .storage import migrate
 
     url = args.url or get_settings().database_url
     if args.db_command == "upgrade":
@@ -93,8 +93,8 @@ def _db(args: argparse.Namespace) -> int:
 
 
 def _has_keys(url: str) -> bool:
-    from .db import make_engine
-    from .keys import any_keys
+    from .guards.keys import any_keys
+    from .storage.engine import make_engine
 
     engine = make_engine(url)
     try:
@@ -105,9 +105,10 @@ def _has_keys(url: str) -> bool:
 
 
 def _keys(args: argparse.Namespace) -> int:
-    from . import keys, migrate
-    from .db import make_engine
+    from .guards import keys
     from .settings import get_settings
+    from .storage import migrate
+    from .storage.engine import make_engine
 
     url = args.url or get_settings().database_url
     migrate.upgrade(url)

@@ -30,7 +30,7 @@ from typing import Any, Self
 import httpx
 import yaml
 
-from .schemas import Job, MapDetail, MapInfo, PlanRequest
+from .api.schemas import Job, MapDetail, MapInfo, PlanRequest
 
 __all__ = [
     "AsyncClient",

@@ -1,24 +1,18 @@
-"""Every refusal as RFC 9457 ``application/problem+json`` with the DESIGN.md §4 ``code``.
+"""Every refusal the service makes, as one family of exceptions with the DESIGN.md §4 ``code``.
 
-This is the one place that decides status codes: typed planner errors, the service's
-own errors, request-validation errors, unknown routes and unexpected exceptions all end
-here, so a client can always branch on ``code``. It is also the one place that bounds
-what a refusal echoes: ``detail`` is cut at ``MAX_DETAIL_CHARS`` and every other member is
-shrunk by :func:`bounded`, so a hostile input never comes back as a huge reply.
+Each :class:`ApiError` carries its HTTP status and stable ``code``; :mod:`service.api.problems` turns
+them (and the planner library's typed errors) into RFC 9457 problem+json. This module also bounds
+what a refusal echoes: ``detail`` is cut at ``MAX_DETAIL_CHARS`` and every other member is shrunk by
+:func:`bounded`, so a hostile input never comes back as a huge reply. No web imports: workers and
+guards use it too.
 """
 
 from __future__ import annotations
 
-import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from http import HTTPStatus
 from typing import Any
-
-from fastapi import FastAPI, Request
-from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
-from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from planners import MapTooLarge, PlanningError
 
@@ -28,19 +22,22 @@ __all__ = [
     "ApiError",
     "BodyTooLarge",
     "ClosedEnvironment",
+    "ExperimentFinished",
+    "IdempotencyConflict",
+    "InvalidIdempotencyKey",
     "JobFinished",
+    "NoMapFrame",
     "NotFound",
     "NotReady",
     "QueueFull",
+    "QuotaExceeded",
+    "RateLimited",
     "StorageUnavailable",
+    "Unauthorized",
     "bounded",
-    "install_error_handlers",
     "planning_status",
-    "problem_response",
-    "validation_code",
+    "problem_body",
 ]
-
-log = logging.getLogger("gridplan.errors")
 
 PROBLEM_JSON = "application/problem+json"
 
@@ -104,6 +101,47 @@ MAX_DETAIL_CHARS = 1024
 """Longest ``detail`` sent: messages may quote input, and input may be megabytes."""
 MAX_EXTRA_BUDGET = 1024
 """What the other members (``details``, ``errors``) may spend: one per value plus string lengths."""
+
+
+class NoMapFrame(ApiError):
+    """``units: metres`` on a map without a world frame."""
+
+    status, code = 422, "no_map_frame"
+
+
+class ExperimentFinished(ApiError):
+    """DELETE of an experiment that is already done or cancelled."""
+
+    status, code = 409, "experiment_finished"
+
+
+class Unauthorized(ApiError):
+    status, code = 401, "unauthorized"
+
+    def __init__(self, detail: str) -> None:
+        super().__init__(detail, headers={"WWW-Authenticate": 'Bearer realm="gridplan"'})
+
+
+class IdempotencyConflict(ApiError):
+    status, code = 422, "idempotency_conflict"
+
+
+class InvalidIdempotencyKey(ApiError):
+    status, code = 400, "invalid_parameter"
+
+
+class RateLimited(ApiError):
+    status, code = 429, "rate_limited"
+
+    def __init__(self, detail: str, *, retry_after_s: int) -> None:
+        super().__init__(detail, headers={"Retry-After": str(retry_after_s)}, retry_after_s=retry_after_s)
+
+
+class QuotaExceeded(ApiError):
+    status, code = 429, "quota_exceeded"
+
+    def __init__(self, detail: str, *, retry_after_s: int, **extra: Any) -> None:
+        super().__init__(detail, headers={"Retry-After": str(retry_after_s)}, retry_after_s=retry_after_s, **extra)
 
 
 def _cut(text: str, limit: int) -> str:
@@ -171,133 +209,8 @@ def problem_body(status: int, code: str, detail: str, instance: str | None = Non
     return body
 
 
-def problem_response(
-    status: int,
-    code: str,
-    detail: str,
-    *,
-    instance: str | None = None,
-    headers: dict[str, str] | None = None,
-    **extra: Any,
-) -> JSONResponse:
-    """A problem+json response (``type`` is ``about:blank``; ``code`` says what went wrong)."""
-    return JSONResponse(
-        problem_body(status, code, detail, instance, **extra),
-        status_code=status,
-        headers=headers,
-        media_type=PROBLEM_JSON,
-    )
-
-
 def planning_status(error: PlanningError) -> int:
     """HTTP status of a planner refusal: 413 for an oversized map, 422 for the rest."""
     return 413 if isinstance(error, MapTooLarge) else 422
 
 
-def validation_code(errors: Sequence[dict[str, Any]]) -> tuple[int, str]:
-    """Status and code for pydantic request errors (the first error decides).
-
-    Malformed JSON is 400 ``malformed_json``; a body that is not an object is
-    ``invalid_request``; anything wrong inside ``map`` (except a preset name) or a
-    ``grid`` is ``invalid_map``; every other field is ``invalid_parameter``.
-    """
-    if not errors:
-        return 422, "invalid_request"
-    first = errors[0]
-    if first.get("type") == "json_invalid":
-        return 400, "malformed_json"
-    loc = [str(p) for p in first.get("loc", ())]
-    if loc == ["body"]:
-        return 422, "invalid_map" if first.get("type") == "invalid_map" else "invalid_request"
-    if (loc[:2] == ["body", "map"] and "preset" not in loc[2:]) or loc[:2] in (["body", "grid"], ["body", "format"]):
-        return 422, "invalid_map"
-    return 422, "invalid_parameter"
-
-
-def _clean_errors(errors: Sequence[dict[str, Any]], limit: int = 20) -> list[dict[str, Any]]:
-    """Pydantic errors without their ``input`` (it may be a whole grid) or non-JSON context."""
-    return [
-        {
-            "loc": [p if isinstance(p, (str, int)) else str(p) for p in e.get("loc", ())],
-            "msg": str(e.get("msg", "")),
-            "type": str(e.get("type", "")),
-        }
-        for e in errors[:limit]
-    ]
-
-
-def install_error_handlers(app: FastAPI) -> None:
-    """Route every error type to :func:`problem_response`."""
-
-    @app.exception_handler(ApiError)
-    async def _api_error(request: Request, exc: ApiError) -> JSONResponse:
-        return problem_response(
-            exc.status,
-            exc.code,
-            exc.detail,
-            instance=request.url.path,
-            headers=exc.headers,
-            **exc.extra,
-        )
-
-    @app.exception_handler(PlanningError)
-    async def _planning_error(request: Request, exc: PlanningError) -> JSONResponse:
-        extra = {"details": exc.details} if exc.details else {}
-        return problem_response(
-            planning_status(exc),
-            exc.code,
-            exc.message,
-            instance=request.url.path,
-            **extra,
-        )
-
-    @app.exception_handler(RequestValidationError)
-    async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = list(exc.errors())
-        status, code = validation_code(errors)
-        if code == "malformed_json":
-            detail = "the request body is not valid JSON"
-        else:
-            first = errors[0]
-            where = ".".join(str(p) for p in first.get("loc", ())[1:]) or "body"
-            detail = f"{where}: {first.get('msg', 'invalid value')}"
-        return problem_response(
-            status,
-            code,
-            detail,
-            instance=request.url.path,
-            errors=_clean_errors(errors),
-        )
-
-    @app.exception_handler(StarletteHTTPException)
-    async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        codes = {404: "not_found", 405: "method_not_allowed", 413: "body_too_large"}
-        code = codes.get(
-            exc.status_code,
-            HTTPStatus(exc.status_code).phrase.lower().replace(" ", "_"),
-        )
-        detail = exc.detail if isinstance(exc.detail, str) else HTTPStatus(exc.status_code).phrase
-        if isinstance(exc.__cause__, RecursionError):  # FastAPI's body parsing: json.loads ran out of stack
-            code = "json_too_deep"
-            detail = "the JSON body is nested too deeply to parse (the limit is near 1000 levels)"
-        elif isinstance(exc.__cause__, ValueError) and "json" in request.headers.get("content-type", ""):
-            # json.loads failing otherwise than with JSONDecodeError: e.g. a 5000-digit number
-            code = "malformed_json"
-            detail = f"the request body is not JSON this service can read: {exc.__cause__}"
-        return problem_response(
-            exc.status_code,
-            code,
-            detail,
-            instance=request.url.path,
-            headers=dict(exc.headers or {}),
-        )
-
-    @app.exception_handler(Exception)
-    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
-        log.exception("unhandled error on %s %s", request.method, request.url.path)
-        return problem_response(
-            500,
-            "internal_error",
-            "an unexpected error occurred; it has been logged",
-            instance=request.url.path,
-        )

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .catalog import Catalog
 from .jobs import JobService
+from .maps.catalog import Catalog
 from .metrics import Metrics
 from .queue import JobQueue
 from .settings import Settings
-from .store import Store
+from .storage.writer import Store
 
 __all__ = ["AppState"]
 

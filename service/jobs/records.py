@@ -12,8 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ..jobspec import JobSpec, Outcome
-from ..models import ACTIVE, JobStatus
+from ..storage.models import ACTIVE, JobStatus
+from .spec import JobSpec, Outcome
 
 __all__ = ["JobRecord", "failure_fields", "new_job_record", "outcome_fields"]
 

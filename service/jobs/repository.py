@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from sqlalchemy import Connection, and_, bindparam, func, insert, or_, select, update
 
-from ..maps import Frame, PackedMap
-from ..models import ACTIVE, JobRow, JobStatus, MapRow, utcnow
+from ..maps.packing import Frame, PackedMap
+from ..storage.models import ACTIVE, JobRow, JobStatus, MapRow, utcnow
 from .records import JobRecord
 
 __all__ = [

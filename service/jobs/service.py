@@ -26,14 +26,14 @@ from typing import Any, Literal, TypeVar
 
 from sqlalchemy import Connection
 
-from .. import idempotency
-from ..idempotency import IdemKey
-from ..jobspec import Outcome
-from ..maps import PackedMap
-from ..models import JobStatus, utcnow
+from ..guards import idempotency
+from ..guards.idempotency import IdemKey
+from ..maps.packing import PackedMap
 from ..settings import Settings
+from ..storage.models import JobStatus, utcnow
 from . import repository as repo
 from .records import JobRecord, failure_fields, outcome_fields
+from .spec import Outcome
 
 __all__ = ["JobService", "Priority", "Sweep", "Transitions", "worker_identity"]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from ..jobs import JobService
-from ..maps import PackedMap
+from ..maps.packing import PackedMap
 from ..settings import Settings
 from .base import JobQueue, Reservation
 

@@ -14,11 +14,11 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any, Self
 
-from .. import idempotency
 from ..errors import QueueFull, StorageUnavailable
+from ..guards import idempotency
 from ..jobs import JobRecord, JobService
-from ..jobspec import Outcome
-from ..maps import PackedMap
+from ..jobs.spec import Outcome
+from ..maps.packing import PackedMap
 from ..settings import Settings
 
 __all__ = ["JobQueue", "Reservation"]

@@ -40,13 +40,13 @@ from celery.exceptions import SoftTimeLimitExceeded
 from celery.signals import worker_process_init, worker_ready, worker_shutdown
 from sqlalchemy import Engine
 
-from .. import idempotency
+from ..guards import idempotency
 from ..jobs import JobRecord, Transitions, worker_identity
 from ..jobs import repository as repo
-from ..jobspec import Outcome
-from ..maps import PackedMap
-from ..models import TERMINAL, JobStatus
+from ..jobs.spec import Outcome
+from ..maps.packing import PackedMap
 from ..settings import Settings
+from ..storage.models import TERMINAL, JobStatus
 from .base import JobQueue
 from .fair import LANES, FairQueue
 
@@ -139,7 +139,7 @@ class WorkerRuntime:
     @property
     def engine(self) -> Engine:
         if self._engine is None:
-            from ..db import make_engine
+            from ..storage.engine import make_engine
 
             self._engine = make_engine(
                 self.settings.database_url,
@@ -163,7 +163,7 @@ class WorkerRuntime:
     @property
     def problems(self) -> Any:
         if self._problems is None:
-            from ..worker import ProblemCache
+            from ..runner.process import ProblemCache
 
             self._problems = ProblemCache(self.settings.map_cache_size, self.settings.map_cache_mb)
         return self._problems
@@ -225,7 +225,7 @@ class WorkerRuntime:
 
     def run(self, job_id: str) -> str:
         """Claim, plan, write back; returns what happened (for the worker's log)."""
-        from ..worker import run_spec
+        from ..runner.process import run_spec
 
         self._start_heartbeat()
         rec: JobRecord | None = self.tx(self.rules.claim, job_id)
@@ -310,7 +310,7 @@ def worker_app(settings: Settings) -> Celery:
     def _warm(**_: Any) -> None:
         sweeper.runtime.forget_engine()  # the parent's connections are not this child's
         if settings.warmup:
-            from ..worker import warm_up
+            from ..runner.process import warm_up
 
             warm_up()
 

@@ -32,10 +32,10 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from ..jobs import JobRecord
-from ..jobspec import Outcome
-from ..maps import PackedMap
-from ..models import JobStatus, utcnow
-from ..worker import MapLRU, worker_main
+from ..jobs.spec import Outcome
+from ..maps.packing import PackedMap
+from ..runner.process import MapLRU, worker_main
+from ..storage.models import JobStatus, utcnow
 from .base import JobQueue
 from .fair import LANES as PRIORITIES
 from .fair import FairQueue
@@ -114,7 +114,7 @@ class LocalQueue(JobQueue):
             log.setLevel(self.settings.log_level.upper())
         log.info("starting %d pool workers (warm-up: %s)", self.settings.workers, "on" if self.settings.warmup else "off")
         if self.settings.pool_context == "forkserver":
-            self._ctx.set_forkserver_preload(["service.preload" if self.settings.warmup else "service.worker"])
+            self._ctx.set_forkserver_preload(["service.runner.preload" if self.settings.warmup else "service.runner.process"])
         self._spawn_task(self._start_workers())
         self.start_sweeper()
 

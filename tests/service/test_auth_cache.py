@@ -12,12 +12,14 @@ from typing import Any
 import pytest
 from sqlalchemy import event
 
-from service import auth, migrate
-from service.auth import Authenticator, Unauthorized
-from service.db import make_engine
-from service.keys import create_key, revoke_key
+from service.errors import Unauthorized
+from service.guards import auth
+from service.guards.auth import Authenticator
+from service.guards.keys import create_key, revoke_key
 from service.settings import Settings
-from service.store import Store
+from service.storage import migrate
+from service.storage.engine import make_engine
+from service.storage.writer import Store
 
 
 @pytest.fixture

@@ -87,7 +87,7 @@ def test_a_worker_alone_purges_expired_idempotency_keys(tmp_path: Path) -> None:
     """Every worker's sweeper purges too (no API running here): an expired key goes, a live one stays."""
     from sqlalchemy import create_engine, insert, select
 
-    from service.models import IdempotencyRow
+    from service.storage.models import IdempotencyRow
 
     _require_services()
     table = IdempotencyRow.__table__

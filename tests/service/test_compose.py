@@ -87,7 +87,7 @@ def test_settings_are_valid_and_shared(compose: dict[str, Any], monkeypatch: pyt
 def test_dockerfile_builds_what_compose_runs(compose: dict[str, Any]) -> None:
     text = (ROOT / "Dockerfile").read_text()
     assert "celery[redis]" in text and "psycopg[binary]" in text
-    assert "pip install -e ." in text  # service/migrate.py finds migrations/ beside the package
+    assert "pip install -e ." in text  # service/storage/migrate.py finds migrations/ beside the package
     for path in ("planners", "service", "migrations", "alembic.ini"):
         assert path in text
     assert compose["services"]["migrate"]["build"] == "."

@@ -1,10 +1,10 @@
-"""The statistics of service/experiment_stats.py against values computed by hand."""
+"""The statistics of service/experiments/stats.py against values computed by hand."""
 
 from __future__ import annotations
 
 import pytest
 
-from service.experiment_stats import Run, summarise
+from service.experiments.stats import Run, summarise
 
 
 def test_hand_computed_figures() -> None:

@@ -192,7 +192,7 @@ def test_the_sweeper_purges_expired_keys_and_the_key_is_free_again(make_server: 
 
     from sqlalchemy import create_engine, func, select, update
 
-    from service.models import IdempotencyRow
+    from service.storage.models import IdempotencyRow
 
     table = IdempotencyRow.__table__
     srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_SWEEP_S="0.2", GRIDPLAN_IDEMPOTENCY_PURGE_S="0.3").start()

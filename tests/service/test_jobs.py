@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from sqlalchemy import Engine
 
-from service import migrate
-from service.db import make_engine
 from service.jobs import Transitions, new_job_record
 from service.jobs import repository as repo
-from service.jobspec import JobSpec, Outcome
-from service.maps import pack
-from service.models import utcnow
+from service.jobs.spec import JobSpec, Outcome
+from service.maps.packing import pack
 from service.settings import Settings
+from service.storage import migrate
+from service.storage.engine import make_engine
+from service.storage.models import utcnow
 
 LEASE = 15.0
 

@@ -9,8 +9,8 @@ from alembic.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from sqlalchemy import create_engine, inspect
 
-from service import migrate
-from service.models import Base
+from service.storage import migrate
+from service.storage.models import Base
 
 ROOT = Path(__file__).resolve().parents[2]
 

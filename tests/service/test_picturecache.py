@@ -8,7 +8,7 @@ import threading
 
 import pytest
 
-from service.picturecache import PictureCache, etag_matches
+from service.pictures.cache import PictureCache, etag_matches
 
 
 def test_kept_pictures_stay_within_the_byte_bound() -> None:

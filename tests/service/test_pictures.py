@@ -10,7 +10,7 @@ import httpx
 import numpy as np
 from PIL import Image
 
-from service.render import convergence_svg, map_png, map_svg, runs
+from service.pictures.render import convergence_svg, map_png, map_svg, runs
 from tests.service.service_helpers import assert_problem
 
 NS = {"s": "http://www.w3.org/2000/svg"}
@@ -119,7 +119,7 @@ def test_map_svg_has_title_legend_axes_scale_and_distinct_markers():
 
 
 def test_png_pixels_show_wall_markers_and_path():
-    from service.render import layout
+    from service.pictures.render import layout
 
     grid = np.zeros((20, 30), dtype=bool)
     grid[0:10, 15] = True
@@ -137,7 +137,7 @@ def test_png_pixels_show_wall_markers_and_path():
 
 
 def test_path_is_visible_on_a_1536_pixel_map():
-    from service.render import layout
+    from service.pictures.render import layout
 
     n = 1536
     grid = np.zeros((n, n), dtype=bool)
@@ -178,7 +178,7 @@ def test_job_pictures_over_http(client: httpx.Client) -> None:
     png = client.get(f"/jobs/{job['id']}/image.png")
     assert png.status_code == 200 and png.headers["content-type"] == "image/png"
     img = Image.open(io.BytesIO(png.content)).convert("RGB")
-    from service.render import layout
+    from service.pictures.render import layout
 
     lay = layout(4, 3)
     assert img.getpixel(tuple(int(v) for v in lay.px(1.2, 1.2))) == (0x33, 0x33, 0x33)  # the wall cell (1, 1)

@@ -136,7 +136,7 @@ def test_picture_of_a_plan_by_id_is_oriented_like_the_image(gp: Client, server: 
     png = httpx.get(f"{server.base_url}/jobs/{job.id}/image.png", timeout=60)
     assert png.status_code == 200
     img = np.asarray(Image.open(io.BytesIO(png.content)).convert("L"), dtype=np.int64)
-    from service.render import layout
+    from service.pictures.render import layout
 
     h, w = m.shape
     lay = layout(w, h)  # where the map sits in the picture (title above, axes left): offsets only

@@ -14,16 +14,17 @@ from sqlalchemy import func, select
 
 import planners
 from planners import errors as perr
-from service import migrate
-from service.db import make_engine
-from service.errors import planning_status, validation_code
+from service.api.problems import validation_code
+from service.errors import planning_status
 from service.jobs import JobService, new_job_record
-from service.jobspec import JobSpec
-from service.maps import pack, unpack
-from service.models import JobRow, utcnow
+from service.jobs.spec import JobSpec
+from service.maps.packing import pack, unpack
+from service.runner.process import MapLRU
 from service.settings import Settings
-from service.store import Store
-from service.worker import MapLRU
+from service.storage import migrate
+from service.storage.engine import make_engine
+from service.storage.models import JobRow, utcnow
+from service.storage.writer import Store
 
 
 def test_every_planning_error_maps_to_its_own_4xx_code() -> None:
@@ -180,7 +181,7 @@ def test_a_map_stored_before_frames_keeps_working(tmp_path: Path) -> None:
 
 
 def test_map_id_hashes_the_frame_and_unknown_cells() -> None:
-    from service.maps import Frame
+    from service.maps.packing import Frame
 
     grid = np.array([[0, 1, 0]], dtype=bool)
     bare = pack(grid)

@@ -1,0 +1,321 @@
+"""From a :class:`PlanRequest` to a validated :class:`JobSpec`, before anything is stored.
+
+Every check the planner would make (map, points, clearance, algorithm, variant,
+parameters, seed, timeout) runs here, so bad input is refused with its code and no job
+row is ever written for it. Here too the request becomes cells: metres are turned into
+grid units through the map's frame, ``unknown`` picks the grid the planner sees, and a
+blocked start or goal is moved to the nearest feasible point within its tolerance.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import uuid
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planners import (
+    GoalBlocked,
+    GoalOutOfBounds,
+    InvalidParameter,
+    Problem,
+    StartBlocked,
+    StartOutOfBounds,
+    UnknownAlgorithm,
+    get_algorithm,
+    new_seed,
+)
+from planners.formats import grid_to_world, world_to_grid
+from planners.geometry import TOL, Geometry
+from planners.params import build_params
+from planners.tolerance import blocking_cells, nearest_feasible
+
+from ..api.schemas import FormatMap, InlineMap, PlanRequest, PresetMap, StoredMap
+from ..errors import NoMapFrame
+from ..maps.catalog import Catalog
+from ..maps.formats import decode, pack_data
+from ..maps.packing import Frame, PackedMap, pack, unpack, unpack_unknown
+from ..settings import Settings
+from .spec import JobSpec
+
+__all__ = ["Intake", "is_cheap", "take_in"]
+
+Point = tuple[float, float]
+SEARCH_CELLS = 512.0
+"""How far (cells) a refused start or goal looks for its nearest feasible point, at least."""
+
+
+@dataclass(frozen=True)
+class Intake:
+    spec: JobSpec
+    packed: PackedMap
+    preset: str | None
+    frame: dict[str, Any] | None = None
+    """``{"resolution", "origin", "axes"}`` for a map with a world frame, else None."""
+    request: dict[str, Any] | None = None
+    """Units, endpoints and tolerances as sent, and the endpoints in cells (the job's ``request``)."""
+
+
+def is_cheap(req: PlanRequest, catalog: Catalog) -> bool:
+    """True when validation only touches caches (run it on the loop, skip the thread hop)."""
+    if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None:
+        entry = catalog.presets.get(req.map.preset)
+        return entry is not None and catalog.has_problem(entry.packed.id, req.clearance)
+    return False
+
+
+def take_in(req: PlanRequest, settings: Settings, catalog: Catalog) -> Intake:
+    """Validate ``req`` completely; raises typed planner errors, ``NotFound`` or ``NoMapFrame``."""
+    try:
+        spec = get_algorithm(req.algorithm)
+        params_cls = spec.params
+    except (ImportError, SyntaxError):
+        raise UnknownAlgorithm(f"algorithm {req.algorithm!r} is not available in this installation") from None
+    variant = spec.check_variant(req.variant)
+    built = build_params(params_cls, req.params)
+    params = {f.name: getattr(built, f.name) for f in dataclasses.fields(built)}  # effective values, defaults included
+    timeout = settings.default_timeout_s if req.timeout_s is None else req.timeout_s
+    if timeout > settings.max_timeout_s:
+        raise InvalidParameter(
+            f"timeout_s must be at most {settings.max_timeout_s}, got {timeout}",
+            details={"parameter": "timeout_s"},
+        )
+
+    preset, packed, grid, start, goal = _map_of(req, settings, catalog)
+    if start is None or goal is None:
+        missing = "start" if start is None else "goal"
+        raise InvalidParameter(
+            f"{missing} is required unless the map is a preset",
+            details={"parameter": missing},
+        )
+    if req.unknown is not None:
+        packed, grid = _with_unknown(packed, grid, req.unknown, catalog)
+    units = _Units(req.units, packed)
+    start_c, goal_c = units.point(start, "start"), units.point(goal, "goal")
+    clearance = units.length(req.clearance)
+    problem = _problem(
+        catalog,
+        packed,
+        grid,
+        clearance,
+        start_c,
+        goal_c,
+        units,
+        start_tolerance=units.length(req.start_tolerance),
+        goal_tolerance=units.length(req.goal_tolerance),
+    )
+
+    job = JobSpec(
+        job_id=str(uuid.uuid4()),
+        map_id=packed.id,
+        start=problem.start,
+        goal=problem.goal,
+        clearance=problem.clearance,
+        algorithm=req.algorithm,
+        variant=variant,
+        params=params,
+        seed=new_seed() if req.seed is None else req.seed,
+        timeout_s=float(timeout),
+    )
+    request = {
+        "units": req.units,
+        "start": list(start),
+        "goal": list(goal),
+        "clearance": req.clearance,
+        "goal_tolerance": req.goal_tolerance,
+        "start_tolerance": req.start_tolerance,
+        "unknown": req.unknown,
+        "start_cells": list(start_c),
+        "goal_cells": list(goal_c),
+    }
+    frame = None if packed.frame is None else packed.frame.to_dict()
+    return Intake(job, packed, preset, frame, request)
+
+
+def _map_of(
+    req: PlanRequest, settings: Settings, catalog: Catalog
+) -> tuple[str | None, PackedMap, Any, Any, Any]:
+    """(preset name, packed map, its grid if already at hand, start, goal) of the request's map."""
+    start, goal = req.start, req.goal
+    if isinstance(req.map, PresetMap):
+        entry = catalog.preset(req.map.preset)
+        start = entry.preset.start if start is None else start
+        goal = entry.preset.goal if goal is None else goal
+        return req.map.preset, entry.packed, None, start, goal
+    if isinstance(req.map, StoredMap):
+        return None, catalog.stored(req.map.id), None, start, goal
+    if isinstance(req.map, FormatMap):
+        data = decode(req.map, settings.max_cells)
+        packed = pack_data(data)
+        catalog.remember(packed)
+        return None, packed, data.grid, start, goal
+    assert isinstance(req.map, InlineMap)
+    packed, grid = catalog.inline(req.map.grid)
+    return None, packed, grid, start, goal
+
+
+def _with_unknown(packed: PackedMap, grid: Any, mode: str, catalog: Catalog) -> tuple[PackedMap, Any]:
+    """The map with its unknown cells blocked or freed: itself when that changes nothing, else
+    a derived map (same frame and unknown cells, another id) that is stored with the job."""
+    unknown = unpack_unknown(packed)
+    if unknown is None:
+        return packed, grid
+    base = unpack(packed.width, packed.height, packed.cells) if grid is None else grid
+    derived = (base | unknown) if mode == "blocked" else (base & ~unknown)
+    if np.array_equal(derived, base):
+        return packed, base
+    derived.flags.writeable = False
+    out = pack(derived, frame=packed.frame, unknown=unknown, source=packed.source)
+    catalog.remember(out)
+    return out, derived
+
+
+class _Units:
+    """The request's units: metres through the map's frame, or cells as they are."""
+
+    def __init__(self, units: str, packed: PackedMap) -> None:
+        self.metres = units == "metres"
+        self.packed = packed
+        self.frame: Frame | None = packed.frame
+        if self.metres and self.frame is None:
+            raise NoMapFrame(
+                "units metres needs a map with a world frame (a ROS OccupancyGrid or map_server YAML); "
+                f"map {packed.id} has none: send cells, or store the map with its frame",
+            )
+        self.scale = 1.0 if not self.metres or self.frame is None else self.frame.resolution
+        self.name = "m" if self.metres else "cells"
+
+    def length(self, value: float) -> float:
+        return float(value) / self.scale
+
+    def shown(self, value: float) -> float:
+        """A length in cells back in the request's units."""
+        return float(value) * self.scale
+
+    def point(self, value: Any, name: str) -> Point:
+        """A point in cells; in metres, outside the map is ``*_out_of_bounds`` with the world bounds."""
+        if not self.metres:
+            return (float(value[0]), float(value[1]))
+        assert self.frame is not None
+        gx, gy = world_to_grid([value], self.frame.resolution, self.frame.origin)[0]
+        w, h = self.packed.width, self.packed.height
+        if not (-0.5 - TOL <= gx <= w - 0.5 + TOL and -0.5 - TOL <= gy <= h - 0.5 + TOL):
+            cls = StartOutOfBounds if name == "start" else GoalOutOfBounds
+            corners = grid_to_world(
+                [(-0.5, -0.5), (w - 0.5, -0.5), (w - 0.5, h - 0.5), (-0.5, h - 0.5)],
+                self.frame.resolution,
+                self.frame.origin,
+            )
+            bounds = {
+                "x_min": float(corners[:, 0].min()),
+                "x_max": float(corners[:, 0].max()),
+                "y_min": float(corners[:, 1].min()),
+                "y_max": float(corners[:, 1].max()),
+                "corners": corners.tolist(),
+            }
+            raise cls(
+                f"{name} {list(value)} m is outside the map, which spans x {bounds['x_min']:.6g}..{bounds['x_max']:.6g} m "
+                f"and y {bounds['y_min']:.6g}..{bounds['y_max']:.6g} m in the map frame",
+                details={"world_bounds": bounds, "point": list(value)},
+            )
+        return (float(gx), float(gy))
+
+
+def _problem(
+    catalog: Catalog,
+    packed: PackedMap,
+    grid: Any,
+    clearance: float,
+    start: Point,
+    goal: Point,
+    units: _Units,
+    *,
+    start_tolerance: float,
+    goal_tolerance: float,
+) -> Problem:
+    """The validated problem; a blocked end moves to its nearest feasible point within its tolerance."""
+    try:
+        return catalog.problem(packed, clearance, start, goal, grid)
+    except (StartBlocked, StartOutOfBounds, GoalBlocked, GoalOutOfBounds):
+        pass
+    geo = catalog.geometry(packed, clearance, grid)
+    start = _settle(geo, packed, start, "start", start_tolerance, units, None)
+    goal = _settle(geo, packed, goal, "goal", goal_tolerance, units, geo.component(start))
+    return catalog.problem(packed, clearance, start, goal, grid)
+
+
+def _settle(
+    geo: Geometry,
+    packed: PackedMap,
+    point: Point,
+    name: str,
+    tolerance: float,
+    units: _Units,
+    component: int | None,
+) -> Point:
+    """``point`` if feasible, else the nearest feasible point within ``tolerance`` (the one the
+    start can reach first, for the goal), else ``*_blocked`` with the nearest feasible distance."""
+    pts = np.array([point])
+    in_map = -0.5 - TOL <= point[0] <= packed.width - 0.5 + TOL and -0.5 - TOL <= point[1] <= packed.height - 0.5 + TOL
+    if not in_map:
+        cls = StartOutOfBounds if name == "start" else GoalOutOfBounds
+        raise cls(f"{name} {list(point)} is outside the map bounds [-0.5, {packed.width - 0.5}] x [-0.5, {packed.height - 0.5}]")
+    in_bounds = bool(geo.in_bounds(pts)[0])
+    if in_bounds and geo.points_free(pts)[0]:
+        return point
+    if not in_bounds and tolerance == 0:  # as the planner library says it: out of the shrunk bounds
+        cls = StartOutOfBounds if name == "start" else GoalOutOfBounds
+        raise cls(f"{name} {list(point)} is outside the map bounds {list(geo.bounds)} (clearance {geo.clearance:g})")
+    if tolerance > 0:
+        near = nearest_feasible(geo, point, component=component, max_distance=tolerance + TOL) if component else None
+        if near is None:
+            near = nearest_feasible(geo, point, max_distance=tolerance + TOL)
+        if near is not None:
+            return near.point
+    # refused: say how far the nearest feasible point is (searched up to a bound, so a point
+    # deep inside a large obstacle of a 16 M-cell map costs a bounded search)
+    reach = max(4 * tolerance, SEARCH_CELLS)
+    near = nearest_feasible(geo, point, max_distance=reach)
+    cls = StartBlocked if name == "start" else GoalBlocked
+    distance = None if near is None else units.shown(near.distance)
+    within = f"nothing feasible within its {name}_tolerance {units.shown(tolerance):g} {units.name}; "
+    nearest = (
+        f"no feasible point within {units.shown(reach):.6g} {units.name}"
+        if distance is None
+        else f"the nearest feasible point is {distance:.6g} {units.name} away"
+    )
+    raise cls(
+        f"{name} {list(point)} (cells) {_why(geo, packed, point)}; {within if tolerance > 0 else ''}{nearest}",
+        details={
+            "nearest_feasible_distance": distance,
+            "nearest_feasible_point": None if near is None else list(near.point),
+            "searched_up_to": units.shown(reach),
+            "units": units.name,
+        },
+    )
+
+
+def _why(geo: Geometry, packed: PackedMap, point: Point) -> str:
+    """Why a point is blocked, naming unknown cells (ROS -1) when they are the reason."""
+    d = geo.clearance
+    cells = blocking_cells(geo.grid, d, point)
+    inside = blocking_cells(geo.grid, 0.0, point)
+    if len(cells) == 0:
+        return (
+            f"is closer than the clearance {d:g} (cells) to the map's edge"
+            if not geo.in_bounds(np.array([point]))[0]
+            else "is a pinch point between two diagonal obstacles"
+        )
+    what = "lies in a blocked cell" if len(inside) else f"is closer than the clearance {d:g} (cells) to a blocked cell"
+    unknown = unpack_unknown(packed)
+    if unknown is None:
+        return what
+    n_unknown = int(unknown[cells[:, 1], cells[:, 0]].sum())
+    if n_unknown == len(cells):
+        return f"{what}, and every cell blocking it is unknown (the map does not know it; send unknown: free to plan through unknown cells)"
+    if n_unknown:
+        return f"{what} ({n_unknown} of the {len(cells)} cells blocking it are unknown)"
+    return what
+

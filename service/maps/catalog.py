@@ -1,0 +1,184 @@
+"""Maps and validated problems the API process keeps in memory.
+
+Validating a request needs the map's geometry (is the start blocked?). Building it for
+every request would dominate the hot path, so problems are cached per (map id,
+clearance) and re-used through ``Problem.with_endpoints``; presets are packed once.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from planners import Problem
+from planners.geometry import Geometry
+from planners.presets import PRESET_NAMES, Preset, UnknownPreset, preset_info
+from planners.problem import parse_grid
+
+from ..errors import NotFound
+from .budget import GEOMETRY_BYTES_PER_CELL
+from .packing import PackedMap, pack, unpack
+
+__all__ = ["Catalog", "PresetEntry"]
+
+
+@dataclass(frozen=True)
+class PresetEntry:
+    preset: Preset
+    packed: PackedMap
+
+
+class Catalog:
+    """LRU caches of packed maps and problems, plus the presets (thread-safe)."""
+
+    def __init__(
+        self,
+        load_map: Callable[[str], PackedMap | None],
+        *,
+        max_cells: int,
+        capacity: int = 64,
+        budget_mb: float | None = None,
+    ) -> None:
+        self._load_map = load_map
+        self.max_cells = max_cells
+        self._capacity = capacity
+        self._budget_bytes = float("inf") if budget_mb is None else budget_mb * 2**20  # problems' geometry
+        self._maps: OrderedDict[str, PackedMap] = OrderedDict()
+        self._problems: OrderedDict[tuple[str, float], Problem] = OrderedDict()
+        self._persisted: OrderedDict[str, None] = OrderedDict()
+        self._geometries: OrderedDict[tuple[str, float], Geometry] = OrderedDict()
+        self._lock = threading.Lock()
+        self.presets: dict[str, PresetEntry] = {}
+
+    # -- presets -----------------------------------------------------------------------
+
+    def load_presets(self) -> list[PackedMap]:
+        """Pack every preset whose data ships with the planners (missing files are skipped)."""
+        for name in PRESET_NAMES:
+            try:
+                info = preset_info(name)
+            except (FileNotFoundError, OSError, KeyError, ValueError):
+                continue
+            problem = info.problem(0.0)
+            packed = pack(problem.grid)
+            self.presets[name] = PresetEntry(info, packed)
+            self._remember_map(packed)
+            with self._lock:
+                self._problems[(packed.id, 0.0)] = problem
+        return [e.packed for e in self.presets.values()]
+
+    def preset(self, name: str) -> PresetEntry:
+        entry = self.presets.get(name)
+        if entry is None:
+            raise UnknownPreset(f"unknown preset {name!r}; available: {', '.join(self.presets) or 'none'}")
+        return entry
+
+    # -- maps --------------------------------------------------------------------------
+
+    def inline(self, grid: Sequence[Sequence[Any]]) -> tuple[PackedMap, Any]:
+        """Validate and pack a grid from a request (typed errors: invalid_map, map_too_large)."""
+        arr = parse_grid(grid, max_cells=self.max_cells)
+        packed = pack(arr)
+        self._remember_map(packed)
+        return packed, arr
+
+    def remember(self, packed: PackedMap) -> None:
+        """Keep a map packed elsewhere (a format map with its frame) for later requests."""
+        self._remember_map(packed)
+
+    def geometry(self, packed: PackedMap, clearance: float, grid: Any = None) -> Geometry:
+        """The map's geometry at ``clearance`` (shared with its cached problem, if any)."""
+        key = (packed.id, float(clearance))
+        with self._lock:
+            base = self._problems.get(key)
+            geo = self._geometries.get(key) if base is None else base.geometry
+        if geo is None:
+            geo = Geometry(unpack(packed.width, packed.height, packed.cells) if grid is None else grid, clearance)
+            with self._lock:
+                self._geometries[key] = geo
+                while len(self._geometries) > 4:
+                    self._geometries.popitem(last=False)
+        return geo
+
+    def stored(self, map_id: str) -> PackedMap:
+        """A stored map by id, from memory or the database; ``not_found`` otherwise."""
+        packed = self.find(map_id)
+        if packed is None:
+            raise NotFound(f"no map with id {map_id!r}")
+        return packed
+
+    def find(self, map_id: str) -> PackedMap | None:
+        with self._lock:
+            packed = self._maps.get(map_id)
+            if packed is not None:
+                self._maps.move_to_end(map_id)
+                return packed
+        packed = self._load_map(map_id)
+        if packed is not None:
+            self._remember_map(packed)
+            self.mark_persisted(map_id)
+        return packed
+
+    def _remember_map(self, packed: PackedMap) -> None:
+        with self._lock:
+            self._maps[packed.id] = packed
+            self._maps.move_to_end(packed.id)
+            while len(self._maps) > self._capacity:
+                self._maps.popitem(last=False)
+
+    def is_persisted(self, map_id: str) -> bool:
+        with self._lock:
+            return map_id in self._persisted
+
+    def mark_persisted(self, map_id: str) -> None:
+        with self._lock:
+            self._persisted[map_id] = None
+            self._persisted.move_to_end(map_id)
+            while len(self._persisted) > 16 * self._capacity:
+                self._persisted.popitem(last=False)
+
+    # -- problems ----------------------------------------------------------------------
+
+    def has_problem(self, map_id: str, clearance: float) -> bool:
+        with self._lock:
+            return (map_id, float(clearance)) in self._problems
+
+    def problem(
+        self,
+        packed: PackedMap,
+        clearance: float,
+        start: Sequence[float],
+        goal: Sequence[float],
+        grid: Any = None,
+    ) -> Problem:
+        """A validated problem (typed errors for bad points or clearance)."""
+        key = (packed.id, float(clearance))
+        with self._lock:
+            base = self._problems.get(key)
+            if base is not None:
+                self._problems.move_to_end(key)
+        if base is not None:
+            if tuple(start) == base.start and tuple(goal) == base.goal:
+                return base  # the same endpoints: already validated
+            return base.with_endpoints(start, goal)
+        with self._lock:
+            geo = self._geometries.pop(key, None)
+        if geo is not None:  # built for a tolerance search: share it
+            problem = Problem(geo.grid, tuple(start), tuple(goal), float(clearance))  # type: ignore[arg-type]
+            object.__setattr__(problem, "geometry", geo)
+            problem = problem.with_endpoints(start, goal)
+        else:
+            if grid is None:
+                grid = unpack(packed.width, packed.height, packed.cells)
+            problem = Problem.create(grid, start, goal, clearance, max_cells=None)
+        with self._lock:
+            self._problems[key] = problem
+            while len(self._problems) > 1 and (
+                len(self._problems) > self._capacity
+                or sum(p.grid.size for p in self._problems.values()) * GEOMETRY_BYTES_PER_CELL > self._budget_bytes
+            ):
+                self._problems.popitem(last=False)
+        return problem
