@@ -2,7 +2,7 @@
 
 Random maps are 20% blocked, seeded, and their start and goal are the free cells of the
 largest free component nearest to opposite corners, so every query is solvable and long.
-Free cells that share an edge are connected in the continuous free space of DESIGN.md §1
+Free cells that share an edge are connected in the continuous free space of docs/design.md §1
 (and cells that touch only diagonally are not unless an orthogonal neighbour is free), so
 the 4-connected labelling of free cells is exactly free-space connectivity at clearance 0.
 """

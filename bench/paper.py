@@ -59,7 +59,7 @@ def run_paper(cfg: Config, rec: Recorder) -> None:
     rec.text(
         "The paper's figures (MATLAB R2012a, 2.5 GHz Core i5) stand beside ours. Its *Distance* is its best run; "
         "ours gives the median and the best over seeds. Our presets are seeded reconstructions of the paper's maps "
-        "(DESIGN.md §3), so lengths compare only roughly."
+        "(docs/design.md §3), so lengths compare only roughly."
     )
     t_astar = _astar_baseline(rec, avail, 5 if q else 21)
     seeds = 2 if q else 10

@@ -5,7 +5,7 @@
   should equal ours.
 * ``pyastar2d`` (C++) with ``allow_diagonal=True``: it lets a diagonal step cut a blocked
   corner and charges a diagonal step like a straight one, so its paths may be infeasible
-  under DESIGN.md §1 and its lengths differ; both are reported, not hidden.
+  under docs/design.md §1 and its lengths differ; both are reported, not hidden.
 * ``scipy.sparse.csgraph.dijkstra`` (C) from the start on the same 8-connected graph (no
   corner cutting): single-source, no early exit. Building the graph is timed separately.
 

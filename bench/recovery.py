@@ -3,7 +3,10 @@
 Each fault is injected into processes this section starts (never the shared Redis or
 PostgreSQL servers): a local pool worker SIGKILLed mid-job, the SQLite file locked by
 another process (``BEGIN EXCLUSIVE``), and, when Redis and PostgreSQL answer, a whole
-Celery worker SIGKILLed while it holds a job (default lease, ``GRIDPLAN_LEASE_S=15``).
+Celery worker SIGKILLed while it holds a job (default lease, ``GRIDPLAN_LEASE_S=15``), a
+Celery worker SIGKILLed while it holds prefetched messages, and one of two API processes
+SIGKILLed while it holds jobs back for fair shares (issue 20; the broker's own redelivery
+is put out of reach, so only the leases can bring the jobs back).
 
 Why these figures: *recovery* is the wall time from the fault (or its end) until the
 affected job is stored as done, minus nothing: it includes the job's own re-run, whose
@@ -26,7 +29,7 @@ from typing import Any
 
 import httpx
 
-from .record import Config, Recorder, SectionSpec, Table
+from .record import Config, Recorder, SectionSpec, Table, TargetSpec
 from .service import ROOT, _descendants, _free_port, _uptime
 from .stats import fmt_s
 
@@ -239,6 +242,150 @@ def _celery_worker_kill(tmp: Path, table: Table) -> None:
         _pg(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
+MGA_QUICK = {"map": {"preset": "paper-env1"}, "algorithm": "mga", "params": {"iterations": 20}, "timeout_s": 5}
+NO_BROKER_REDELIVERY = {"GRIDPLAN_VISIBILITY_TIMEOUT_S": "3600"}
+
+
+class _CeleryStack:
+    """A fresh PostgreSQL database and a spare Redis database for one Celery run."""
+
+    def __init__(self) -> None:
+        from .celery import _pg, _redis_cmd, _spare_redis_db
+
+        self._pg, self._redis_cmd = _pg, _redis_cmd
+        self.redis_db = _spare_redis_db()
+        self.name = f"gridplan_bench_{uuid.uuid4().hex[:10]}"
+        _pg(f'CREATE DATABASE "{self.name}"')
+        _redis_cmd(f"SELECT {self.redis_db}", "FLUSHDB")
+
+    def env(self, **extra: str) -> dict[str, str]:
+        return {
+            "GRIDPLAN_DATABASE_URL": f"postgresql+psycopg://postgres@127.0.0.1:5432/{self.name}",
+            "GRIDPLAN_QUEUE": "celery",
+            "GRIDPLAN_BROKER_URL": f"redis://127.0.0.1:6379/{self.redis_db}",
+            **NO_BROKER_REDELIVERY,
+            **extra,
+        }
+
+    def close(self) -> None:
+        try:
+            self._redis_cmd(f"SELECT {self.redis_db}", "FLUSHDB")
+        except OSError:
+            pass
+        self._pg(f'DROP DATABASE IF EXISTS "{self.name}" WITH (FORCE)')
+
+
+def _wait_all(c: httpx.Client, ids: list[str], timeout: float) -> list[dict[str, Any]]:
+    deadline = time.monotonic() + timeout
+    done: dict[str, dict[str, Any]] = {}
+    while len(done) < len(ids) and time.monotonic() < deadline:
+        for j in ids:
+            if j not in done:
+                job = c.get(f"/jobs/{j}").json()
+                if job["status"] in ("succeeded", "failed", "cancelled"):
+                    done[j] = job
+        time.sleep(0.1)
+    return list(done.values())
+
+
+def _celery_prefetch_kill(tmp: Path, table: Table, rec: Recorder, runs: int) -> None:
+    """40 MGA* jobs, two workers of 2 processes each, SIGKILL of one worker 1 s in; `runs` times."""
+    from .celery import _missing_services
+
+    why = _missing_services()
+    if why:
+        table.add("Celery worker SIGKILL with prefetched jobs", "not run", "—", "—", why)
+        return
+    times: list[float] = []
+    complete = 0
+    for run in range(runs):
+        stack = _CeleryStack()
+        srv = _Server(tmp / f"prefetch-{run}", **stack.env(GRIDPLAN_WORKERS="2"))
+        srv.tmp.mkdir(parents=True, exist_ok=True)
+        try:
+            srv.start()
+            a = srv.spawn("worker-a", "worker")
+            srv.spawn("worker-b", "worker")
+            with httpx.Client(base_url=srv.base, timeout=60) as c:
+                for _ in range(60):  # both workers warm
+                    if c.post("/plan", params={"wait": 30}, json=QUICK).status_code == 200:
+                        break
+                ids = [c.post("/plan", params={"wait": 0}, json={**MGA_QUICK, "seed": i}).json()["id"] for i in range(40)]
+                time.sleep(1.0)
+                t0 = time.monotonic()
+                srv.kill_tree(a)
+                srv.procs.remove(a)
+                jobs = _wait_all(c, ids, 120)
+                took = time.monotonic() - t0
+            ok = len(jobs) == len(ids) and all(j["status"] == "succeeded" for j in jobs)
+            complete += ok
+            times.append(took if ok else float("inf"))
+        finally:
+            srv.stop()
+            stack.close()
+    worst = max(times) if times else float("inf")
+    table.add(
+        f"Celery worker SIGKILL 1 s into 40 MGA* jobs (2 workers × 2 processes), {runs} runs",
+        f"all 40 done in {complete} of {runs} runs", f"max {fmt_s(worst)}, median {fmt_s(sorted(times)[len(times) // 2])}",
+        "—", "unclaimed messages sent again after GRIDPLAN_DISPATCH_TIMEOUT_S (15 s); broker redelivery 1 h (out of reach)",
+    )
+    rec.target(
+        "issue20-prefetch",
+        f"SIGKILL of one of two Celery workers holding prefetched jobs: every job done within {fmt_s(worst)} of the kill "
+        f"in the worst of {runs} runs ({complete} of {runs} complete; target ≤ 30 s in each)",
+        complete == runs and worst <= 30.0,
+    )
+
+
+def _celery_api_kill(tmp: Path, table: Table, rec: Recorder) -> None:
+    """Two APIs (in flight 1), two workers of 1 process, 30 jobs to API 1, SIGKILL of API 1."""
+    from .celery import _missing_services
+
+    why = _missing_services()
+    if why:
+        table.add("Celery API SIGKILL holding jobs back", "not run", "—", "—", why)
+        return
+    stack = _CeleryStack()
+    env = stack.env(GRIDPLAN_WORKERS="1", GRIDPLAN_CELERY_IN_FLIGHT="1")
+    api1 = _Server(tmp / "api1", **env)
+    api2 = _Server(tmp / "api2", **env)
+    for s in (api1, api2):
+        s.tmp.mkdir(parents=True, exist_ok=True)
+    try:
+        api1.start()
+        api2.start()
+        api2.spawn("worker-a", "worker")
+        api2.spawn("worker-b", "worker")
+        with httpx.Client(base_url=api1.base, timeout=60) as c1:
+            for _ in range(60):
+                if c1.post("/plan", params={"wait": 30}, json=QUICK).status_code == 200:
+                    break
+            ids = [c1.post("/plan", params={"wait": 0}, json={**MGA_QUICK, "seed": i}).json()["id"] for i in range(30)]
+            held = c1.get("/readyz").json()["pool"]["held"]
+        t0 = time.monotonic()
+        api1.kill_tree(api1.procs[0])
+        api1.procs.clear()
+        with httpx.Client(base_url=api2.base, timeout=60) as c2:
+            jobs = _wait_all(c2, ids, 120)
+        took = time.monotonic() - t0
+        ok = len(jobs) == len(ids) and all(j["status"] == "succeeded" for j in jobs)
+        table.add(
+            "one of two Celery API processes SIGKILLed holding jobs back (in flight 1)",
+            f"{len(jobs)} of 30 done ({held} held back at the kill)", fmt_s(took), "—",
+            "its lease (15 s) runs out, the other API's or a worker's sweeper takes the jobs over",
+        )
+        rec.target(
+            "issue20-api-kill",
+            f"SIGKILL of one of two API processes holding {held} jobs back: {len(jobs)} of 30 accepted jobs done "
+            f"{fmt_s(took)} after the kill (target: all within 30 s)",
+            ok and took <= 30.0,
+        )
+    finally:
+        api1.stop()
+        api2.stop()
+        stack.close()
+
+
 def run_recovery(cfg: Config, rec: Recorder) -> None:
     rec.text(
         "Each fault hits processes this section starts: `gridplan serve` on a free port with a temporary SQLite file "
@@ -250,7 +397,9 @@ def run_recovery(cfg: Config, rec: Recorder) -> None:
     with tempfile.TemporaryDirectory(prefix="gridplan-bench-recovery-") as d:
         tmp = Path(d)
         for fn in (lambda: _pool_worker_kill(tmp, table), lambda: _sqlite_lock(tmp, table, 5.0 if cfg.quick else 20.0),
-                   lambda: _celery_worker_kill(tmp, table)):
+                   lambda: _celery_worker_kill(tmp, table),
+                   lambda: _celery_prefetch_kill(tmp, table, rec, 2 if cfg.quick else 5),
+                   lambda: _celery_api_kill(tmp, table, rec)):
             if rec.budget.expired():
                 table.note("budget spent: later faults not run")
                 break
@@ -261,4 +410,12 @@ def run_recovery(cfg: Config, rec: Recorder) -> None:
     rec.text(f"Load at end: `{_uptime()}`.")
 
 
-SECTIONS = [SectionSpec("recovery", "9. Recovery after faults (issue 9)", run_recovery, (420, 300))]
+TARGETS = (
+    TargetSpec(
+        "issue20-prefetch",
+        "issue 20: SIGKILL of one of two Celery workers holding prefetched jobs: every job done within 30 s of the kill, in each of 5 runs",
+    ),
+    TargetSpec("issue20-api-kill", "issue 20: SIGKILL of one of two API processes holding jobs back: every accepted job done within 30 s"),
+)
+
+SECTIONS = [SectionSpec("recovery", "9. Recovery after faults (issues 9 and 20)", run_recovery, (900, 400), TARGETS)]

@@ -1,4 +1,4 @@
-"""Rebuild the paper presets in ``planners/data/`` (DESIGN.md §3). Run: ``python scripts/make_presets.py``.
+"""Rebuild the paper presets in ``planners/data/`` (docs/design.md §3). Run: ``python scripts/make_presets.py``.
 
 The paper's figures are lost; only sizes, obstacle counts, start and goal survive. A
 reconstruction is accepted when its exact optimum (all-pairs visibility graph, fine at

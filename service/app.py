@@ -18,17 +18,22 @@ from .api.deps import CallerDep
 from .api.docs import install_docs
 from .api.openapi import install_openapi, problem_responses
 from .api.problems import install_error_handlers
-from .api.routes import algorithms, experiments, health, jobs, maps, metrics, pictures, plan, scen
+from .api.routes import algorithms, experiments, health, jobs, maps, metrics, pictures, scen
+from .api.routes.submit import kind_router
 from .api.routes.viewer import install_viewer
 from .errors import StorageUnavailable
 from .guards.bodylimit import BodyLimit
 from .guards.gzipbody import GzipRequest
 from .guards.origins import install_origin_policy
-from .jobs import JobService
+from .jobs.admission import Admission
+from .jobs.dispatch import Dispatcher
+from .jobs.intake import Context
+from .jobs.kinds import KINDS
+from .jobs.service import JobService
 from .logs import RequestId
 from .maps.catalog import Catalog
 from .metrics import Metrics
-from .queue import create_queue
+from .queue import create_backend
 from .settings import Settings, get_settings
 from .state import AppState
 from .storage.engine import make_engine
@@ -118,21 +123,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             except StorageUnavailable:  # unwritable database: serve reads, answer writes 503
                 continue
             catalog.mark_persisted(packed.id)
-        queue = create_queue(settings, jobs, catalog.find)
-        queue.metrics = metrics
-        app.state.gridplan = AppState(settings, store, jobs, catalog, queue, metrics)
-        await queue.start()
+        dispatcher = Dispatcher(settings, jobs, create_backend(settings), catalog.find, metrics)
+        admission = Admission(settings, jobs, dispatcher, catalog)
+        app.state.gridplan = AppState(
+            settings, store, jobs, catalog, dispatcher, admission, metrics, Context(settings, catalog)
+        )
+        await dispatcher.start()
         try:
-            try:
-                await queue.recover()
-            except StorageUnavailable:
-                log.error("start-up recovery skipped: the database cannot take writes (the sweeper retries)")
             gc.collect()
             gc.freeze()  # start-up's objects (planners, numba, schemas) are kept for good: no collection walks them again
             yield
         finally:
             gc.unfreeze()
-            await queue.stop()
+            await dispatcher.stop()
             store.writer.stop()
             engine.dispose()
 
@@ -150,8 +153,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_origin_policy(app, settings.cors_origin_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
-    for m in (plan, jobs, experiments, pictures, maps, scen, algorithms):  # need a key when auth is on
-        app.include_router(m.router, dependencies=[Depends(_authenticated)], responses=problem_responses(401))
+    routers = [kind_router(kind) for kind in KINDS.values()]
+    routers += [m.router for m in (jobs, experiments, pictures, maps, scen, algorithms)]
+    for router in routers:  # need a key when auth is on
+        app.include_router(router, dependencies=[Depends(_authenticated)], responses=problem_responses(401))
     for m in (health, metrics):
         app.include_router(m.router)
     install_docs(app)

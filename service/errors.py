@@ -1,4 +1,4 @@
-"""Every refusal the service makes, as one family of exceptions with the DESIGN.md §4 ``code``.
+"""Every refusal the service makes, as one family of exceptions with the docs/design.md §4 ``code``.
 
 Each :class:`ApiError` carries its HTTP status and stable ``code``; :mod:`service.api.problems` turns
 them (and the planner library's typed errors) into RFC 9457 problem+json. This module also bounds

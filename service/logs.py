@@ -14,9 +14,10 @@ import logging
 import logging.config
 import re
 import uuid
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
+if TYPE_CHECKING:  # pool workers import this module: no web framework at run time
+    from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 __all__ = ["JsonFormatter", "RequestId", "configure", "log_config", "request_id"]
 

@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 
-from .jobs import JobRecord
+from .jobs.records import JobRecord
 
 __all__ = ["CONTENT_TYPE_LATEST", "Metrics"]
 

@@ -30,9 +30,12 @@ class Settings(BaseSettings):
         "FULL",
         description="SQLite `synchronous` pragma (WAL mode): FULL fsyncs every (group) commit, so an answered job survives power loss; NORMAL only process crashes.",
     )
-    queue: Literal["local", "celery"] = Field(
+    queue: Literal["local", "celery", "memory"] = Field(
         "local",
-        description="Job queue backend: `local` (a process pool inside the server) or `celery` (`gridplan worker` processes through `GRIDPLAN_BROKER_URL`).",
+        description=(
+            "Job queue backend: `local` (a process pool inside the server), `celery` (`gridplan worker` processes "
+            "through `GRIDPLAN_BROKER_URL`) or `memory` (threads inside the server: tests and tiny deployments)."
+        ),
     )
     broker_url: str = Field(
         "redis://127.0.0.1:6379/0",
@@ -111,6 +114,14 @@ class Settings(BaseSettings):
         None,
         gt=0,
         description="How often the API and every worker sweep for expired leases and unhanded jobs (default: a third of GRIDPLAN_LEASE_S).",
+    )
+    dispatch_timeout_s: float | None = Field(
+        None,
+        gt=0,
+        description=(
+            "Queue `celery`: a job sent to the broker that no worker claims within this many seconds (a message lost "
+            "with a worker that had prefetched it) is sent again by any sweeper (default: GRIDPLAN_LEASE_S)."
+        ),
     )
     idempotency_purge_s: float = Field(
         600.0,
@@ -191,6 +202,10 @@ class Settings(BaseSettings):
     @property
     def sweep_interval_s(self) -> float:
         return self.sweep_s if self.sweep_s is not None else self.lease_s / 3
+
+    @property
+    def dispatch_timeout(self) -> float:
+        return self.dispatch_timeout_s if self.dispatch_timeout_s is not None else self.lease_s
 
     @property
     def celery_in_flight_limit(self) -> int:

@@ -1,13 +1,15 @@
-"""What the app holds while it runs: settings, store, job service, catalog, queue (one object)."""
+"""What the app holds while it runs (one object, ``app.state.gridplan``)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .jobs import JobService
+from .jobs.admission import Admission
+from .jobs.dispatch import Dispatcher
+from .jobs.intake import Context
+from .jobs.service import JobService
 from .maps.catalog import Catalog
 from .metrics import Metrics
-from .queue import JobQueue
 from .settings import Settings
 from .storage.writer import Store
 
@@ -20,5 +22,8 @@ class AppState:
     store: Store
     jobs: JobService
     catalog: Catalog
-    queue: JobQueue
+    dispatcher: Dispatcher
+    admission: Admission
     metrics: Metrics
+    intake: Context
+    """What a kind's validation reads (settings and maps)."""

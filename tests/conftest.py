@@ -1,8 +1,14 @@
-"""Shared fixtures for the service tests: a real ``gridplan serve`` on a free loopback port.
+"""Shared fixtures for the service tests, in two layers.
 
-Each server runs as a subprocess (the same command users run) against its own database:
-a temporary SQLite file by default, or ``GRIDPLAN_TEST_DATABASE_URL`` (e.g. PostgreSQL),
-which is reset to an empty schema first.
+* In process (``app_server``, ``app_client``, ``make_app_server``): ``create_app(settings)``
+  with the ``memory`` queue backend, served through ``httpx.ASGITransport``
+  (:mod:`tests.support`): validation, the API's shape, auth, idempotency, bad input.
+* A real ``gridplan serve`` on a free loopback port (``server``, ``client``,
+  ``make_server``, ``make_module_server``): the same command users run, as a subprocess,
+  where a process is the point (faults, durability, restarts, sockets, the browser).
+
+Each server gets its own database: a temporary SQLite file by default, or a new database
+on PostgreSQL (``GRIDPLAN_TEST_DATABASE_URL`` or the local one) where a test asks for it.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from typing import Any
 
 import httpx
 import pytest
+
+from tests.support import InProcessServer
 
 ROOT = Path(__file__).resolve().parent.parent
 DB_ENV = "GRIDPLAN_TEST_DATABASE_URL"
@@ -76,6 +84,7 @@ def fresh_database_url(directory: Path, backend: str | None = None) -> str:
     if backend == "postgresql":
         base = postgres_base_url()
     elif backend == "sqlite" or not base:
+        directory.mkdir(parents=True, exist_ok=True)
         return f"sqlite:///{directory / 'gridplan.db'}"
     import uuid
 
@@ -195,6 +204,71 @@ def server(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFact
 def client(server: ServerProcess) -> Iterator[httpx.Client]:
     with server.client() as c:
         yield c
+
+
+IN_PROCESS_SETTINGS: dict[str, Any] = {
+    "queue": "memory",
+    "workers": 2,
+    "kill_grace_s": 2.0,
+    "max_timeout_s": 120.0,
+    "log_level": "warning",
+    "max_cells": 40000,
+    "max_body_bytes": 1_000_000,
+    "max_wait_s": 60.0,
+}
+"""The in-process servers' settings (the limits of the shared real server, so bad-input tests size alike)."""
+
+
+def in_process_server(database_url: str, **overrides: Any) -> InProcessServer:
+    """A migrated database and the app on it, started (stop it with ``.stop()``)."""
+    from service.settings import Settings
+    from service.storage import migrate
+
+    migrate.upgrade(database_url)
+    return InProcessServer(Settings(database_url=database_url, **{**IN_PROCESS_SETTINGS, **overrides})).start()
+
+
+@pytest.fixture(scope="session", params=["sqlite", "postgresql"])
+def app_server(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[InProcessServer]:
+    """One shared in-process server per database backend: every test using it runs on both."""
+    srv = in_process_server(fresh_database_url(tmp_path_factory.mktemp(f"app-{request.param}"), request.param))
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="session")
+def app_client(app_server: InProcessServer) -> Iterator[httpx.Client]:
+    with app_server.client() as c:
+        yield c
+
+
+def _app_factory(directory: Path) -> tuple[Any, list[InProcessServer]]:
+    started: list[InProcessServer] = []
+
+    def make(database_url: str | None = None, **overrides: Any) -> InProcessServer:
+        srv = in_process_server(database_url or fresh_database_url(directory / f"app{len(started)}"), **overrides)
+        started.append(srv)
+        return srv
+
+    return make, started
+
+
+@pytest.fixture
+def make_app_server(tmp_path: Path) -> Iterator[Any]:
+    """Factory for a dedicated in-process server (its own settings, e.g. auth or limits); stopped after the test."""
+    make, started = _app_factory(tmp_path)
+    yield make
+    for srv in started:
+        srv.stop()
+
+
+@pytest.fixture(scope="module")
+def make_module_app_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """The same factory for in-process servers shared by one test module."""
+    make, started = _app_factory(tmp_path_factory.mktemp("module-app"))
+    yield make
+    for srv in started:
+        srv.stop()
 
 
 def _factory(directory: Path) -> tuple[Any, list[ServerProcess]]:

@@ -12,14 +12,14 @@ from fastapi import Depends, Request, Security
 from fastapi.security import HTTPBearer
 
 from ..guards.auth import Authenticator, Caller
-from ..jobs import JobService
+from ..jobs.dispatch import Dispatcher
+from ..jobs.service import JobService
 from ..maps.catalog import Catalog
-from ..queue import JobQueue
 from ..settings import Settings
 from ..state import AppState
 from ..storage.writer import Store
 
-__all__ = ["CallerDep", "CatalogDep", "JobsDep", "QueueDep", "SettingsDep", "StateDep", "StoreDep"]
+__all__ = ["CallerDep", "CatalogDep", "DispatcherDep", "JobsDep", "SettingsDep", "StateDep", "StoreDep"]
 
 
 async def _state(request: Request) -> AppState:
@@ -42,15 +42,15 @@ async def _jobs(request: Request) -> JobService:
     return request.app.state.gridplan.jobs  # type: ignore[no-any-return]
 
 
-async def _queue(request: Request) -> JobQueue:
-    return request.app.state.gridplan.queue  # type: ignore[no-any-return]
+async def _dispatcher(request: Request) -> Dispatcher:
+    return request.app.state.gridplan.dispatcher  # type: ignore[no-any-return]
 
 
 StateDep = Annotated[AppState, Depends(_state)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
 StoreDep = Annotated[Store, Depends(_store)]
 CatalogDep = Annotated[Catalog, Depends(_catalog)]
-QueueDep = Annotated[JobQueue, Depends(_queue)]
+DispatcherDep = Annotated[Dispatcher, Depends(_dispatcher)]
 JobsDep = Annotated[JobService, Depends(_jobs)]
 
 

@@ -276,6 +276,7 @@ class Job(BaseModel):
     """A planning job, from `queued` to a terminal state."""
 
     id: str
+    kind: Literal["plan"] = Field("plan", description="What the job computes (`plan`: one path).")
     status: JobStatusName
     algorithm: str
     variant: str | None

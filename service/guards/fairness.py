@@ -62,9 +62,9 @@ async def quota(state: Any, caller: Caller, jobs: int) -> None:
     """429 ``quota_exceeded`` when ``jobs`` more would pass the key's queued-jobs cap."""
     if caller.name is not None and caller.max_queued is not None:
         # the database first, then the pool: a job that starts or ends in between is
-        # counted once too often, never once too few (see LocalQueue's late claims)
+        # counted once too often, never once too few (see the dispatcher's late claims)
         queued = await state.jobs.count_queued_by(caller.name)
-        queued = max(0, queued - state.queue.unclaimed_running(caller.name))
+        queued = max(0, queued - state.dispatcher.unclaimed_running(caller.name))
         if queued + jobs > caller.max_queued:
             raise QuotaExceeded(
                 f"key {caller.name!r} has {queued} jobs queued; its cap is {caller.max_queued}",

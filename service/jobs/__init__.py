@@ -1,20 +1,7 @@
-"""Jobs: typed records, the SQL (``repository``) and the rules (``service``).
+"""Jobs: typed records, their SQL (``repository``), their rules (``transitions``), the API
+process's job service (``service``), the one way in (``admission``), the hand-over to a
+queue backend (``dispatch``), and the kinds of job (``kinds``).
 
-Where a request becomes a job: :meth:`JobService.accept`; where a job changes state:
-:class:`Transitions` (claim, heartbeat, finish, fail, retry, cancel, give up, sweep).
+Kept free of imports so that a worker process importing :mod:`service.jobs.kinds` pulls
+in neither the web framework nor the database layer.
 """
-
-from .records import JobRecord, failure_fields, new_job_record, outcome_fields
-from .service import JobService, Priority, Sweep, Transitions, worker_identity
-
-__all__ = [
-    "JobRecord",
-    "JobService",
-    "Priority",
-    "Sweep",
-    "Transitions",
-    "failure_fields",
-    "new_job_record",
-    "outcome_fields",
-    "worker_identity",
-]

@@ -1,16 +1,16 @@
-"""From a :class:`PlanRequest` to a validated :class:`JobSpec`, before anything is stored.
+"""What every kind's validation shares, before anything is stored: maps, units, points.
 
-Every check the planner would make (map, points, clearance, algorithm, variant,
-parameters, seed, timeout) runs here, so bad input is refused with its code and no job
-row is ever written for it. Here too the request becomes cells: metres are turned into
-grid units through the map's frame, ``unknown`` picks the grid the planner sees, and a
-blocked start or goal is moved to the nearest feasible point within its tolerance.
+Every check a planner would make (map, points, clearance, algorithm, variant, parameters,
+seed, timeout) runs before a job is stored, so bad input is refused with its code and no
+job row is ever written for it. Here a request's map is resolved (preset, stored, inline
+or a robot format, with its unknown cells blocked or freed), its units become cells
+through the map's frame, and a blocked start or goal is moved to the nearest feasible
+point within its tolerance. A kind (:mod:`service.jobs.kinds`) composes these.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import uuid
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,14 +25,13 @@ from planners import (
     StartOutOfBounds,
     UnknownAlgorithm,
     get_algorithm,
-    new_seed,
 )
 from planners.formats import grid_to_world, world_to_grid
 from planners.geometry import TOL, Geometry
 from planners.params import build_params
 from planners.tolerance import blocking_cells, nearest_feasible
 
-from ..api.schemas import FormatMap, InlineMap, PlanRequest, PresetMap, StoredMap
+from ..api.schemas import FormatMap, InlineMap, MapRef, PresetMap, StoredMap
 from ..errors import NoMapFrame
 from ..maps.catalog import Catalog
 from ..maps.formats import decode, pack_data
@@ -40,7 +39,7 @@ from ..maps.packing import Frame, PackedMap, pack, unpack, unpack_unknown
 from ..settings import Settings
 from .spec import JobSpec
 
-__all__ = ["Intake", "is_cheap", "take_in"]
+__all__ = ["Context", "Intake", "ResolvedMap", "Units", "check_algorithm", "check_timeout", "resolve_map", "settle"]
 
 Point = tuple[float, float]
 SEARCH_CELLS = 512.0
@@ -48,112 +47,87 @@ SEARCH_CELLS = 512.0
 
 
 @dataclass(frozen=True)
+class Context:
+    """What validation reads: the settings and the maps."""
+
+    settings: Settings
+    catalog: Catalog
+
+
+@dataclass(frozen=True)
 class Intake:
+    """One validated job, not stored yet: its spec, its map, and what the job row echoes."""
+
     spec: JobSpec
     packed: PackedMap
     preset: str | None
     frame: dict[str, Any] | None = None
     """``{"resolution", "origin", "axes"}`` for a map with a world frame, else None."""
     request: dict[str, Any] | None = None
-    """Units, endpoints and tolerances as sent, and the endpoints in cells (the job's ``request``)."""
+    """Units, points and tolerances as sent, and the points in cells (the job's ``request``)."""
 
 
-def is_cheap(req: PlanRequest, catalog: Catalog) -> bool:
-    """True when validation only touches caches (run it on the loop, skip the thread hop)."""
-    if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None:
-        entry = catalog.presets.get(req.map.preset)
-        return entry is not None and catalog.has_problem(entry.packed.id, req.clearance)
-    return False
+@dataclass(frozen=True)
+class ResolvedMap:
+    """A request's map: the preset's name, the packed map, its grid if already at hand,
+    and a preset's own start and goal (None otherwise)."""
+
+    preset: str | None
+    packed: PackedMap
+    grid: Any
+    start: Any = None
+    goal: Any = None
+
+    @property
+    def frame(self) -> dict[str, Any] | None:
+        return None if self.packed.frame is None else self.packed.frame.to_dict()
 
 
-def take_in(req: PlanRequest, settings: Settings, catalog: Catalog) -> Intake:
-    """Validate ``req`` completely; raises typed planner errors, ``NotFound`` or ``NoMapFrame``."""
+def check_algorithm(algorithm: str, variant: str | None, params: dict[str, Any]) -> tuple[str | None, dict[str, Any]]:
+    """The variant to run and the effective parameters (defaults included), or a typed refusal."""
     try:
-        spec = get_algorithm(req.algorithm)
+        spec = get_algorithm(algorithm)
         params_cls = spec.params
     except (ImportError, SyntaxError):
-        raise UnknownAlgorithm(f"algorithm {req.algorithm!r} is not available in this installation") from None
-    variant = spec.check_variant(req.variant)
-    built = build_params(params_cls, req.params)
-    params = {f.name: getattr(built, f.name) for f in dataclasses.fields(built)}  # effective values, defaults included
-    timeout = settings.default_timeout_s if req.timeout_s is None else req.timeout_s
+        raise UnknownAlgorithm(f"algorithm {algorithm!r} is not available in this installation") from None
+    checked = spec.check_variant(variant)
+    built = build_params(params_cls, params)
+    return checked, {f.name: getattr(built, f.name) for f in dataclasses.fields(built)}
+
+
+def check_timeout(timeout_s: float | None, settings: Settings) -> float:
+    timeout = settings.default_timeout_s if timeout_s is None else timeout_s
     if timeout > settings.max_timeout_s:
         raise InvalidParameter(
             f"timeout_s must be at most {settings.max_timeout_s}, got {timeout}",
             details={"parameter": "timeout_s"},
         )
-
-    preset, packed, grid, start, goal = _map_of(req, settings, catalog)
-    if start is None or goal is None:
-        missing = "start" if start is None else "goal"
-        raise InvalidParameter(
-            f"{missing} is required unless the map is a preset",
-            details={"parameter": missing},
-        )
-    if req.unknown is not None:
-        packed, grid = _with_unknown(packed, grid, req.unknown, catalog)
-    units = _Units(req.units, packed)
-    start_c, goal_c = units.point(start, "start"), units.point(goal, "goal")
-    clearance = units.length(req.clearance)
-    problem = _problem(
-        catalog,
-        packed,
-        grid,
-        clearance,
-        start_c,
-        goal_c,
-        units,
-        start_tolerance=units.length(req.start_tolerance),
-        goal_tolerance=units.length(req.goal_tolerance),
-    )
-
-    job = JobSpec(
-        job_id=str(uuid.uuid4()),
-        map_id=packed.id,
-        start=problem.start,
-        goal=problem.goal,
-        clearance=problem.clearance,
-        algorithm=req.algorithm,
-        variant=variant,
-        params=params,
-        seed=new_seed() if req.seed is None else req.seed,
-        timeout_s=float(timeout),
-    )
-    request = {
-        "units": req.units,
-        "start": list(start),
-        "goal": list(goal),
-        "clearance": req.clearance,
-        "goal_tolerance": req.goal_tolerance,
-        "start_tolerance": req.start_tolerance,
-        "unknown": req.unknown,
-        "start_cells": list(start_c),
-        "goal_cells": list(goal_c),
-    }
-    frame = None if packed.frame is None else packed.frame.to_dict()
-    return Intake(job, packed, preset, frame, request)
+    return float(timeout)
 
 
-def _map_of(
-    req: PlanRequest, settings: Settings, catalog: Catalog
-) -> tuple[str | None, PackedMap, Any, Any, Any]:
-    """(preset name, packed map, its grid if already at hand, start, goal) of the request's map."""
-    start, goal = req.start, req.goal
-    if isinstance(req.map, PresetMap):
-        entry = catalog.preset(req.map.preset)
-        start = entry.preset.start if start is None else start
-        goal = entry.preset.goal if goal is None else goal
-        return req.map.preset, entry.packed, None, start, goal
-    if isinstance(req.map, StoredMap):
-        return None, catalog.stored(req.map.id), None, start, goal
-    if isinstance(req.map, FormatMap):
-        data = decode(req.map, settings.max_cells)
+def resolve_map(ref: MapRef, unknown: str | None, ctx: Context) -> ResolvedMap:
+    """The request's map, with its unknown cells as ``unknown`` says (None: as stored)."""
+    found = _map_of(ref, ctx.settings, ctx.catalog)
+    if unknown is None:
+        return found
+    packed, grid = _with_unknown(found.packed, found.grid, unknown, ctx.catalog)
+    return dataclasses.replace(found, packed=packed, grid=grid)
+
+
+def _map_of(ref: MapRef, settings: Settings, catalog: Catalog) -> ResolvedMap:
+    if isinstance(ref, PresetMap):
+        entry = catalog.preset(ref.preset)
+        return ResolvedMap(ref.preset, entry.packed, None, entry.preset.start, entry.preset.goal)
+    if isinstance(ref, StoredMap):
+        return ResolvedMap(None, catalog.stored(ref.id), None)
+    if isinstance(ref, FormatMap):
+        data = decode(ref, settings.max_cells)
         packed = pack_data(data)
         catalog.remember(packed)
-        return None, packed, data.grid, start, goal
-    assert isinstance(req.map, InlineMap)
-    packed, grid = catalog.inline(req.map.grid)
-    return None, packed, grid, start, goal
+        return ResolvedMap(None, packed, data.grid)
+    assert isinstance(ref, InlineMap)
+    packed, grid = catalog.inline(ref.grid)
+    return ResolvedMap(None, packed, grid)
 
 
 def _with_unknown(packed: PackedMap, grid: Any, mode: str, catalog: Catalog) -> tuple[PackedMap, Any]:
@@ -172,7 +146,7 @@ def _with_unknown(packed: PackedMap, grid: Any, mode: str, catalog: Catalog) -> 
     return out, derived
 
 
-class _Units:
+class Units:
     """The request's units: metres through the map's frame, or cells as they are."""
 
     def __init__(self, units: str, packed: PackedMap) -> None:
@@ -223,19 +197,20 @@ class _Units:
         return (float(gx), float(gy))
 
 
-def _problem(
+def settle(
     catalog: Catalog,
     packed: PackedMap,
     grid: Any,
     clearance: float,
     start: Point,
     goal: Point,
-    units: _Units,
+    units: Units,
     *,
     start_tolerance: float,
     goal_tolerance: float,
 ) -> Problem:
-    """The validated problem; a blocked end moves to its nearest feasible point within its tolerance."""
+    """The validated problem; a blocked start or goal moves to its nearest feasible point
+    within its tolerance (else ``*_blocked`` with the nearest feasible distance)."""
     try:
         return catalog.problem(packed, clearance, start, goal, grid)
     except (StartBlocked, StartOutOfBounds, GoalBlocked, GoalOutOfBounds):
@@ -252,7 +227,7 @@ def _settle(
     point: Point,
     name: str,
     tolerance: float,
-    units: _Units,
+    units: Units,
     component: int | None,
 ) -> Point:
     """``point`` if feasible, else the nearest feasible point within ``tolerance`` (the one the

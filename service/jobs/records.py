@@ -1,7 +1,10 @@
 """Typed job records, and the field sets each transition writes.
 
 :class:`JobRecord` is one row of ``jobs`` as a frozen dataclass: the repository reads
-rows into it and nothing outside ``service/jobs`` unpacks a row by hand.
+rows into it and nothing outside ``service/jobs`` unpacks a row by hand. Every kind of
+job is a row of the same table: the inputs that have a column of their own (``algorithm``,
+``variant``, ``params``, ``clearance``, ``start``, ``goal``: a plan's, which are filtered
+and listed on) go there, the rest of a kind's inputs into the ``inputs`` JSON column.
 """
 
 from __future__ import annotations
@@ -10,12 +13,28 @@ import dataclasses
 import datetime as dt
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
-from ..storage.models import ACTIVE, JobStatus
 from .spec import JobSpec, Outcome
 
-__all__ = ["JobRecord", "failure_fields", "new_job_record", "outcome_fields"]
+__all__ = ["ACTIVE", "TERMINAL", "JobRecord", "JobStatus", "Priority", "failure_fields", "new_job_record", "outcome_fields"]
+
+class JobStatus:
+    """Job states (strings, so they travel as they are through JSON and SQL)."""
+
+    QUEUED = "queued"
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+ACTIVE = (JobStatus.QUEUED, JobStatus.RUNNING)
+TERMINAL = (JobStatus.SUCCEEDED, JobStatus.FAILED, JobStatus.CANCELLED)
+
+
+Priority = Literal["interactive", "batch"]
+"""``interactive`` jobs are taken before ``batch`` ones (``/scen`` lines, experiment runs)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -24,17 +43,17 @@ class JobRecord:
 
     id: str
     status: str
-    algorithm: str
+    algorithm: str | None
     variant: str | None
     seed: int
-    params: dict[str, Any]
+    params: dict[str, Any] | None
     map_id: str
     preset: str | None
-    start_x: float
-    start_y: float
-    goal_x: float
-    goal_y: float
-    clearance: float
+    start_x: float | None
+    start_y: float | None
+    goal_x: float | None
+    goal_y: float | None
+    clearance: float | None
     timeout_s: float
     attempts: int
     result: dict[str, Any] | None
@@ -51,6 +70,10 @@ class JobRecord:
     dispatched_at: dt.datetime | None = None
     owner: str | None = None
     priority: str = "interactive"
+    kind: str = "plan"
+    inputs: dict[str, Any] | None = None
+    """The kind's inputs that have no column of their own (None for a plan)."""
+    experiment_id: str | None = None
 
     @classmethod
     def from_mapping(cls, row: Mapping[str, Any]) -> JobRecord:
@@ -70,21 +93,39 @@ class JobRecord:
     @property
     def spec(self) -> JobSpec:
         """What a worker needs to run it."""
-        return JobSpec(
-            job_id=self.id,
-            map_id=self.map_id,
-            start=(self.start_x, self.start_y),
-            goal=(self.goal_x, self.goal_y),
-            clearance=self.clearance,
-            algorithm=self.algorithm,
-            variant=self.variant,
-            params=dict(self.params or {}),
-            seed=int(self.seed),
-            timeout_s=self.timeout_s,
-        )
+        inputs: dict[str, Any] = dict(self.inputs or {})
+        if self.algorithm is not None:
+            inputs.update(algorithm=self.algorithm, variant=self.variant, params=dict(self.params or {}))
+        if self.clearance is not None:
+            inputs["clearance"] = self.clearance
+        if self.start_x is not None:
+            inputs["start"] = (self.start_x, self.start_y)
+        if self.goal_x is not None:
+            inputs["goal"] = (self.goal_x, self.goal_y)
+        return JobSpec(self.id, self.kind, self.map_id, int(self.seed), self.timeout_s, inputs)
 
 
 FIELDS = tuple(f.name for f in dataclasses.fields(JobRecord))
+
+
+def _columns(inputs: Mapping[str, Any]) -> dict[str, Any]:
+    """A kind's inputs as the job columns: those with a column of their own, the rest in ``inputs``."""
+    rest = dict(inputs)
+    cols: dict[str, Any] = {
+        "algorithm": rest.pop("algorithm", None),
+        "variant": rest.pop("variant", None),
+        "params": rest.pop("params", None),
+        "clearance": rest.pop("clearance", None),
+    }
+    start, goal = rest.pop("start", None), rest.pop("goal", None)
+    cols.update(
+        start_x=None if start is None else start[0],
+        start_y=None if start is None else start[1],
+        goal_x=None if goal is None else goal[0],
+        goal_y=None if goal is None else goal[1],
+        inputs=rest or None,
+    )
+    return cols
 
 
 def new_job_record(
@@ -96,22 +137,15 @@ def new_job_record(
     *,
     owner: str | None = None,
     priority: str = "interactive",
+    experiment_id: str | None = None,
 ) -> JobRecord:
     """The ``queued`` job written in the transaction that accepts it (handed to a backend now)."""
     return JobRecord(
         id=spec.job_id,
         status=JobStatus.QUEUED,
-        algorithm=spec.algorithm,
-        variant=spec.variant,
         seed=spec.seed,
-        params=spec.params,
         map_id=spec.map_id,
         preset=preset,
-        start_x=spec.start[0],
-        start_y=spec.start[1],
-        goal_x=spec.goal[0],
-        goal_y=spec.goal[1],
-        clearance=spec.clearance,
         timeout_s=spec.timeout_s,
         attempts=0,
         result=None,
@@ -123,9 +157,11 @@ def new_job_record(
         planning_s=None,
         frame=frame,
         request=request,
-        dispatched_at=now,
         owner=owner,
         priority=priority,
+        kind=spec.kind,
+        experiment_id=experiment_id,
+        **_columns(spec.inputs),
     )
 
 

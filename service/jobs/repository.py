@@ -1,5 +1,5 @@
-"""Every SQL statement on ``jobs``: functions of a connection, run inside the caller's
-transaction (the API's group-committing writer, or a worker's own ``engine.begin()``).
+"""Every SQL statement on ``jobs`` (and ``maps``): functions of a connection, run inside the
+caller's transaction (the API's group-committing writer, or a worker's own ``engine.begin()``).
 
 Every state change is a conditional ``UPDATE … WHERE status = …`` (and, for a held job,
 ``AND worker_id = …``), so any number of processes may race on one job: exactly one
@@ -16,8 +16,8 @@ import numpy as np
 from sqlalchemy import Connection, and_, bindparam, func, insert, or_, select, update
 
 from ..maps.packing import Frame, PackedMap
-from ..storage.models import ACTIVE, JobRow, JobStatus, MapRow, utcnow
-from .records import JobRecord
+from ..storage.models import JobRow, MapRow, utcnow
+from .records import ACTIVE, JobRecord, JobStatus
 
 __all__ = [
     "active_jobs",
@@ -25,6 +25,7 @@ __all__ = [
     "claim",
     "count_queued",
     "count_queued_by",
+    "counts_by_status",
     "expired",
     "finish",
     "get",
@@ -32,15 +33,22 @@ __all__ = [
     "insert_job",
     "insert_map_ignore",
     "list_jobs",
+    "map_created_at",
+    "mark_sent",
+    "of_experiment",
     "packed_map",
+    "packed_of_row",
     "queued_by_priority",
     "release",
     "renew",
     "requeue",
+    "stale_sent",
     "status_of",
-    "take_undispatched",
-    "undispatch",
-    "undispatched",
+    "take_stale",
+    "take_unheld",
+    "unheld",
+    "unhold",
+    "unsend",
 ]
 
 JOBS = JobRow.__table__
@@ -62,30 +70,35 @@ _CLAIM = (
     )
 )
 _UPDATE_ACTIVE = update(JOBS).where(JOBS.c.id == bindparam("_id"), _IS_ACTIVE)
-_UPDATE_HELD = update(JOBS).where(
-    JOBS.c.id == bindparam("_id"),
-    JOBS.c.status == JobStatus.RUNNING,
-    JOBS.c.worker_id == bindparam("_worker"),
-)
-_UPDATE_HELD_OR_FREE = update(JOBS).where(
-    JOBS.c.id == bindparam("_id"),
-    _IS_ACTIVE,
-    or_(JOBS.c.worker_id == bindparam("_worker"), JOBS.c.worker_id.is_(None)),
-)
+_UPDATE_HELD = update(JOBS).where(JOBS.c.id == bindparam("_id"), _IS_ACTIVE, JOBS.c.worker_id == bindparam("_worker"))
 _RENEW_ALL = (
     update(JOBS)
-    .where(JOBS.c.worker_id == bindparam("_worker"), JOBS.c.status == JobStatus.RUNNING)
+    .where(JOBS.c.worker_id == bindparam("_worker"), _IS_ACTIVE)
     .values(lease_expires_at=bindparam("_until"))
 )
 _RELEASE_EXPIRED = update(JOBS).where(
     JOBS.c.id == bindparam("_id"),
-    JOBS.c.status == JobStatus.RUNNING,
+    _IS_ACTIVE,
     JOBS.c.lease_expires_at < bindparam("_now"),
 )
-_TAKE = (
+_TAKE_UNHELD = (
     update(JOBS)
-    .where(JOBS.c.id == bindparam("_id"), JOBS.c.status == JobStatus.QUEUED, JOBS.c.dispatched_at.is_(None))
-    .values(dispatched_at=bindparam("_now"))
+    .where(
+        JOBS.c.id == bindparam("_id"),
+        JOBS.c.status == JobStatus.QUEUED,
+        JOBS.c.worker_id.is_(None),
+        JOBS.c.dispatched_at.is_(None),
+    )
+    .values(worker_id=bindparam("_worker"), lease_expires_at=bindparam("_until"))
+)
+_TAKE_STALE = (
+    update(JOBS)
+    .where(
+        JOBS.c.id == bindparam("_id"),
+        JOBS.c.status == JobStatus.QUEUED,
+        JOBS.c.dispatched_at < bindparam("_cutoff"),
+    )
+    .values(worker_id=bindparam("_worker"), lease_expires_at=bindparam("_until"), dispatched_at=None)
 )
 
 
@@ -179,48 +192,31 @@ def claim(conn: Connection, job_id: str, worker: str, now: dt.datetime, until: d
     return res.rowcount == 1
 
 
-def finish(
-    conn: Connection, job_id: str, fields: Mapping[str, Any], worker: str | None = None, *, or_free: bool = False
-) -> bool:
-    """Write final fields if the job is still active (and, with ``worker``, held by it,
-    or with ``or_free`` also held by nobody: a local job whose claim was not stored)."""
+def finish(conn: Connection, job_id: str, fields: Mapping[str, Any], worker: str | None = None) -> bool:
+    """Write final fields if the job is still active (and, with ``worker``, held by it)."""
     if worker is None:
         res = conn.execute(_UPDATE_ACTIVE, {"_id": job_id, **fields})
-    elif or_free:
-        res = conn.execute(_UPDATE_HELD_OR_FREE, {"_id": job_id, "_worker": worker, **fields})
     else:
         res = conn.execute(_UPDATE_HELD, {"_id": job_id, "_worker": worker, **fields})
     return res.rowcount == 1
 
 
-def requeue(
-    conn: Connection,
-    job_id: str,
-    worker: str,
-    dispatched_at: dt.datetime | None,
-    *,
-    or_free: bool = False,
-    attempts: int | None = None,
-) -> bool:
-    """running (held by ``worker``; with ``or_free`` also by nobody) -> queued, handed
-    to nobody unless ``dispatched_at``; ``attempts`` records the runs so far (a local
-    job whose claim was never written)."""
-    values: dict[str, Any] = {
+def requeue(conn: Connection, job_id: str, worker: str, until: dt.datetime, attempts: int) -> bool:
+    """A job ``worker`` held back to ``queued``, still held by it (it runs the job again);
+    ``attempts`` records the runs so far (a local run's claim may never have been written)."""
+    values = {
         "_id": job_id,
         "_worker": worker,
         "status": JobStatus.QUEUED,
-        "worker_id": None,
-        "lease_expires_at": None,
-        "dispatched_at": dispatched_at,
+        "lease_expires_at": until,
+        "dispatched_at": None,
+        "attempts": attempts,
     }
-    if attempts is not None:
-        values["attempts"] = attempts
-    res = conn.execute(_UPDATE_HELD_OR_FREE if or_free else _UPDATE_HELD, values)
-    return res.rowcount == 1
+    return conn.execute(_UPDATE_HELD, values).rowcount == 1
 
 
 def renew(conn: Connection, worker: str, until: dt.datetime, job_id: str | None = None) -> int:
-    """Extend the leases ``worker`` holds (one job, or all of them); how many rows."""
+    """Extend the leases ``worker`` holds (one job, or every active job it holds); how many rows."""
     if job_id is None:
         return int(conn.execute(_RENEW_ALL, {"_worker": worker, "_until": until}).rowcount)
     res = conn.execute(_UPDATE_HELD, {"_id": job_id, "_worker": worker, "lease_expires_at": until})
@@ -228,21 +224,42 @@ def renew(conn: Connection, worker: str, until: dt.datetime, job_id: str | None 
 
 
 def release(conn: Connection, job_id: str, now: dt.datetime, fields: Mapping[str, Any]) -> bool:
-    """Apply ``fields`` to a running job whose lease expired before ``now`` (sweeper)."""
+    """Apply ``fields`` to an active job whose lease expired before ``now`` (sweeper)."""
     return conn.execute(_RELEASE_EXPIRED, {"_id": job_id, "_now": now, **fields}).rowcount == 1
 
 
-def take_undispatched(conn: Connection, job_id: str, now: dt.datetime) -> bool:
-    """Mark a queued job nobody holds as handed over; False if another process took it."""
-    return conn.execute(_TAKE, {"_id": job_id, "_now": now}).rowcount == 1
+def take_unheld(conn: Connection, job_id: str, worker: str, until: dt.datetime) -> bool:
+    """Hold a queued job nobody holds or sent; False if another process took it."""
+    return conn.execute(_TAKE_UNHELD, {"_id": job_id, "_worker": worker, "_until": until}).rowcount == 1
 
 
-def undispatch(conn: Connection, job_ids: Sequence[str]) -> None:
-    """Queued jobs that never reached their backend (broker down): hand them over later."""
+def take_stale(conn: Connection, job_id: str, worker: str, until: dt.datetime, cutoff: dt.datetime) -> bool:
+    """Hold a queued job whose message went to a broker before ``cutoff`` and was never
+    claimed (lost with a worker that had prefetched it); False if claimed or taken meanwhile."""
+    params = {"_id": job_id, "_worker": worker, "_until": until, "_cutoff": cutoff}
+    return conn.execute(_TAKE_STALE, params).rowcount == 1
+
+
+def mark_sent(conn: Connection, job_ids: Sequence[str], now: dt.datetime) -> None:
+    """Queued jobs whose message went to the broker now (the clock of :func:`take_stale`)."""
+    conn.execute(
+        update(JOBS).where(JOBS.c.id.in_(list(job_ids)), JOBS.c.status == JobStatus.QUEUED).values(dispatched_at=now)
+    )
+
+
+def unhold(conn: Connection, job_ids: Sequence[str], worker: str) -> None:
+    """Give up holding queued jobs (a sweeper that could not send them): any sweeper takes them."""
     conn.execute(
         update(JOBS)
-        .where(JOBS.c.id.in_(list(job_ids)), JOBS.c.status == JobStatus.QUEUED)
-        .values(dispatched_at=None)
+        .where(JOBS.c.id.in_(list(job_ids)), JOBS.c.status == JobStatus.QUEUED, JOBS.c.worker_id == worker)
+        .values(worker_id=None, lease_expires_at=None, dispatched_at=None)
+    )
+
+
+def unsend(conn: Connection, job_ids: Sequence[str]) -> None:
+    """Queued jobs whose message never reached the broker: not sent (their holder keeps them)."""
+    conn.execute(
+        update(JOBS).where(JOBS.c.id.in_(list(job_ids)), JOBS.c.status == JobStatus.QUEUED).values(dispatched_at=None)
     )
 
 
@@ -277,11 +294,11 @@ def get_many_finished(conn: Connection, ids: Sequence[str]) -> list[JobRecord]:
 
 
 def expired(conn: Connection, now: dt.datetime, limit: int = 200) -> list[JobRecord]:
-    """Running jobs whose holder stopped renewing (oldest lease first)."""
+    """Active jobs whose holder stopped renewing (oldest lease first)."""
     rows = (
         conn.execute(
             select(JOBS)
-            .where(JOBS.c.status == JobStatus.RUNNING, JOBS.c.lease_expires_at < now)
+            .where(_IS_ACTIVE, JOBS.c.worker_id.is_not(None), JOBS.c.lease_expires_at < now)
             .order_by(JOBS.c.lease_expires_at)
             .limit(limit)
         )
@@ -291,17 +308,39 @@ def expired(conn: Connection, now: dt.datetime, limit: int = 200) -> list[JobRec
     return [JobRecord.from_mapping(r) for r in rows]
 
 
-def undispatched(conn: Connection, limit: int = 500) -> list[JobRecord]:
+def unheld(conn: Connection, limit: int = 500) -> list[JobRecord]:
+    """Queued jobs nobody holds and nobody sent (oldest first)."""
     rows = (
         conn.execute(
             select(JOBS)
-            .where(JOBS.c.status == JobStatus.QUEUED, JOBS.c.dispatched_at.is_(None))
+            .where(JOBS.c.status == JobStatus.QUEUED, JOBS.c.worker_id.is_(None), JOBS.c.dispatched_at.is_(None))
             .order_by(JOBS.c.created_at, JOBS.c.id)
             .limit(limit)
         )
         .mappings()
         .all()
     )
+    return [JobRecord.from_mapping(r) for r in rows]
+
+
+def stale_sent(conn: Connection, cutoff: dt.datetime, limit: int = 500) -> list[JobRecord]:
+    """Queued jobs sent to a broker before ``cutoff`` and still not claimed (oldest first)."""
+    rows = (
+        conn.execute(
+            select(JOBS)
+            .where(JOBS.c.status == JobStatus.QUEUED, JOBS.c.dispatched_at < cutoff)
+            .order_by(JOBS.c.dispatched_at, JOBS.c.id)
+            .limit(limit)
+        )
+        .mappings()
+        .all()
+    )
+    return [JobRecord.from_mapping(r) for r in rows]
+
+
+def of_experiment(conn: Connection, experiment_id: str) -> list[JobRecord]:
+    """The jobs of one experiment."""
+    rows = conn.execute(select(JOBS).where(JOBS.c.experiment_id == experiment_id)).mappings().all()
     return [JobRecord.from_mapping(r) for r in rows]
 
 

@@ -1,7 +1,9 @@
-"""What travels between the API and a worker: a job's inputs and its outcome.
+"""What travels between the API and a worker: a job's inputs and its outcome, for any kind.
 
 Plain, JSON-safe dataclasses with no web or database imports, so worker processes stay
-light and a distributed backend can serialise them as JSON.
+light and a distributed backend can serialise them as JSON. A job's own inputs (a plan's
+start, goal and algorithm; another kind's points or agents) are its kind's business:
+:mod:`service.jobs.kinds` turns ``inputs`` into that kind's typed spec.
 """
 
 from __future__ import annotations
@@ -15,53 +17,45 @@ __all__ = ["JobSpec", "Outcome"]
 
 @dataclass(frozen=True)
 class JobSpec:
-    """The inputs of one job, already validated by the API."""
+    """One validated job as a worker runs it: which kind, on which map, within which deadline."""
 
     job_id: str
+    kind: str
     map_id: str
-    start: tuple[float, float]
-    goal: tuple[float, float]
-    clearance: float
-    algorithm: str
-    variant: str | None
-    params: dict[str, Any]
     seed: int
     timeout_s: float
-
-    @classmethod
-    def from_row(cls, row: Mapping[str, Any]) -> JobSpec:
-        """The spec of a stored job row (recovery and distributed workers read it back)."""
-        return cls(
-            job_id=row["id"],
-            map_id=row["map_id"],
-            start=(row["start_x"], row["start_y"]),
-            goal=(row["goal_x"], row["goal_y"]),
-            clearance=row["clearance"],
-            algorithm=row["algorithm"],
-            variant=row["variant"],
-            params=dict(row["params"] or {}),
-            seed=int(row["seed"]),
-            timeout_s=row["timeout_s"],
-        )
+    inputs: Mapping[str, Any]
+    """The kind's own inputs, JSON-safe (for ``plan``: start, goal, clearance, algorithm, variant, params)."""
 
     def to_dict(self) -> dict[str, Any]:
         return _shallow(self, _SPEC_FIELDS)
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> JobSpec:
+        return cls(**{n: data[n] for n in _SPEC_FIELDS})
+
+    def replace(self, **changes: Any) -> JobSpec:
+        return JobSpec(**{**self.to_dict(), **changes})
+
 
 @dataclass
 class Outcome:
-    """How a job ended in the worker: the job status, the planner's result, an error."""
+    """How a job ended in the worker: the job status, the kind's result, an error."""
 
     status: str
     """A job status: ``succeeded``, ``failed`` or ``cancelled``."""
     result: dict[str, Any] | None = None
-    """``planners.Result.to_dict()`` (None when the planner never ran)."""
+    """The kind's result as JSON (a plan's: ``planners.Result.to_dict()``); None when nothing ran."""
     error_code: str | None = None
     error_message: str | None = None
     planning_s: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return _shallow(self, _OUTCOME_FIELDS)
+
+    @classmethod
+    def failure(cls, code: str, message: str, planning_s: float | None = None) -> Outcome:
+        return cls("failed", None, code, message, planning_s=planning_s)
 
 
 def _shallow(obj: object, names: tuple[str, ...]) -> dict[str, Any]:

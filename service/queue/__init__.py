@@ -1,26 +1,33 @@
-"""Job queue backends, chosen by ``GRIDPLAN_QUEUE``: ``local`` (a process pool in the
-API process) or ``celery`` (``gridplan worker`` processes on any machine, via a broker)."""
+"""Job queue backends, chosen by ``GRIDPLAN_QUEUE`` (the seam is :mod:`.base`).
+
+``local``: a process pool inside the API process; ``celery``: ``gridplan worker``
+processes on any machine, through a broker; ``memory``: threads inside the API process
+(tests, and small deployments that want no child processes). A backend is registered by
+its line in :data:`BACKENDS`.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import importlib
 
-from ..jobs import JobService
-from ..maps.packing import PackedMap
 from ..settings import Settings
-from .base import JobQueue, Reservation
+from .base import Events, Handover, QueueBackend, QueueStatus
 
-__all__ = ["JobQueue", "Reservation", "create_queue"]
+__all__ = ["BACKENDS", "Events", "Handover", "QueueBackend", "QueueStatus", "create_backend"]
+
+BACKENDS: dict[str, str] = {
+    "local": "service.queue.local:LocalQueue",
+    "celery": "service.queue.celery:CeleryQueue",
+    "memory": "service.queue.memory:MemoryQueue",
+}
+"""Backend name to ``module:class`` (imported only when chosen: Celery is an optional extra)."""
 
 
-def create_queue(settings: Settings, jobs: JobService, find_map: Callable[[str], PackedMap | None]) -> JobQueue:
+def create_backend(settings: Settings) -> QueueBackend:
     """The backend named by ``settings.queue``."""
-    if settings.queue == "local":
-        from .local import LocalQueue
-
-        return LocalQueue(settings, jobs, find_map)
-    if settings.queue == "celery":
-        from .celery import CeleryQueue
-
-        return CeleryQueue(settings, jobs, find_map)
-    raise RuntimeError(f"GRIDPLAN_QUEUE={settings.queue!r} is not available in this version; use 'local'")
+    try:
+        module, _, cls = BACKENDS[settings.queue].partition(":")
+    except KeyError:
+        raise RuntimeError(f"GRIDPLAN_QUEUE={settings.queue!r} is not a backend of this version") from None
+    backend: QueueBackend = getattr(importlib.import_module(module), cls)(settings)
+    return backend

@@ -1,289 +1,138 @@
-"""What every queue backend does the same way: reserving, waiting, cancelling, sweeping.
+"""The queue seam: what a backend must do, and what it may ask of the job service.
 
-The database is the source of truth and :class:`~service.jobs.JobService` owns every
-state change; a backend only moves job ids (and, locally, map cells) to workers and
-reports what its workers did through the service.
+A backend moves accepted jobs to workers and tells :class:`Events` what its workers did;
+that is all. The database is the source of truth and the job service
+(:class:`~service.jobs.dispatch.Dispatcher`) owns everything else: reservations, waiters,
+leases and the sweeper, cancels in the database, retries and their limits. A new backend
+implements the five members of :class:`QueueBackend` in its own module and is named once
+in :data:`service.queue.BACKENDS`.
+
+The contract, in the order things happen:
+
+1. ``start(events)``: start workers; take back the jobs it should own (a backend whose
+   process owns its database, as the local pool does, asks ``events.recover_all()``).
+   Jobs may arrive before the workers are ready: keep them until then.
+2. ``submit(job)``: an accepted job, already held by this process in the database (or
+   being committed: ``job.committed`` resolves when it is stored; a backend whose workers
+   read jobs from the database must wait for it, one whose workers get the job from
+   memory may start at once: outcomes are written after the accept). The backend picks
+   the order (:class:`~service.queue.fair.FairQueue` is the service's: interactive first,
+   keys in turn).
+3. While it runs: ``events.started(id)`` when a worker of this process starts it, then
+   exactly one of ``events.finished(id, outcome)``, ``events.failed(id, code, message)``
+   (the deadline rule below, a missing map) or ``events.lost(id, why)`` (its worker died:
+   the returned record, if any, is to be run again, first in line). A backend whose
+   workers write their own outcomes (Celery) reports ``events.ended(records)`` instead
+   for the jobs this process waits on (``events.waiting()``), and ``events.sent(ids)``
+   when their messages leave for a broker (``events.unsent(ids)`` if they never arrived).
+4. ``cancel(id)``: the job is cancelled in the database already; drop it if waiting,
+   stop it if running (no event is expected for it any more).
+5. ``status()``: cheap, called per request: its depth (jobs not handed to a worker yet),
+   readiness and the details ``/readyz`` shows.
+6. ``stop()``: hand out no more jobs; let running ones end within ``stop_grace_s``.
+
+**One deadline rule** for every backend: a job's planner stops itself at its timeout; a
+worker still busy :func:`kill_after_s` after the job started is stopped (killed, or its
+late result dropped) and the job fails ``deadline_exceeded`` with :func:`overrun_message`.
 """
 
 from __future__ import annotations
 
 import abc
 import asyncio
-import logging
-from collections import OrderedDict
-from collections.abc import Callable
-from typing import Any, Self
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol
 
-from ..errors import QueueFull, StorageUnavailable
-from ..guards import idempotency
-from ..jobs import JobRecord, JobService
+from ..jobs.records import JobRecord
 from ..jobs.spec import Outcome
 from ..maps.packing import PackedMap
 from ..settings import Settings
 
-__all__ = ["JobQueue", "Reservation"]
-
-log = logging.getLogger("gridplan.queue")
+__all__ = ["Events", "Handover", "QueueBackend", "QueueStatus", "kill_after_s", "overrun_message"]
 
 
-RECENT_FINISHED = 4096
-"""Finished jobs remembered for late waiters (a few hundred bytes each)."""
+def kill_after_s(timeout_s: float, settings: Settings) -> float:
+    """Seconds after a job starts at which a worker that did not stop is stopped."""
+    return timeout_s + settings.kill_grace_s
 
 
-class Reservation:
-    """Places in the bounded queue, held while the job rows are being written."""
-
-    def __init__(self, owner: JobQueue, n: int = 1) -> None:
-        self._owner: JobQueue | None = owner
-        self._n = n
-        owner._reserved += n
-
-    def release(self) -> None:
-        if self._owner is not None:
-            self._owner._reserved -= self._n
-            self._owner = None
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
+def overrun_message(timeout_s: float, settings: Settings) -> str:
+    return f"the planner did not stop within {settings.kill_grace_s} s of its {timeout_s} s deadline"
 
 
-class JobQueue(abc.ABC):
-    """A backend: ``submit`` accepted jobs, report outcomes through the job service."""
+@dataclass(frozen=True)
+class Handover:
+    """An accepted job for a backend: its record, its map, and its accept's commit."""
 
-    name = "abstract"
-    takes_unhanded = True
-    """Whether this backend's sweeper takes over queued jobs no backend holds."""
-    sends_cells = False
-    """Whether the backend ships map cells with the job (the local pool) or only its id."""
-    dispatches_before_commit = False
-    """Whether a job may be handed over while its accept commits (the local pool: its
-    workers get the job from memory and report to this process; a Celery worker reads
-    the job from the database, so it must be there first)."""
+    rec: JobRecord
+    packed: PackedMap | None
+    """The map (the local pool ships its cells to a worker once; Celery workers read it from the database)."""
+    committed: asyncio.Future[Any] | None = None
+    """Resolves once the job is stored (None: stored already); fails if it never will be."""
 
-    def __init__(
-        self,
-        settings: Settings,
-        jobs: JobService,
-        find_map: Callable[[str], PackedMap | None],
-    ) -> None:
+
+@dataclass(frozen=True)
+class QueueStatus:
+    ready: bool
+    depth: int
+    """Jobs submitted here and not handed to a worker yet (the queue limit counts them)."""
+    by_priority: dict[str, int] | None = None
+    """``depth`` per priority when this process knows every waiting job (None: a shared queue)."""
+    details: dict[str, Any] = field(default_factory=dict)
+    """What ``/readyz`` shows under ``pool``."""
+
+
+class Events(Protocol):
+    """What a backend may ask of the job service (see the module docstring for when)."""
+
+    settings: Settings
+
+    def find_map(self, map_id: str) -> PackedMap | None:
+        """A stored map (blocking: call it on a thread)."""
+
+    def started(self, job_id: str) -> None: ...
+
+    async def finished(self, job_id: str, outcome: Outcome) -> None: ...
+
+    async def failed(self, job_id: str, code: str, message: str) -> None: ...
+
+    async def lost(self, job_id: str, why: str) -> JobRecord | None: ...
+
+    def ended(self, recs: Sequence[JobRecord]) -> None: ...
+
+    def waiting(self) -> list[str]: ...
+
+    def sent(self, job_ids: Sequence[str]) -> None: ...
+
+    def unsent(self, job_ids: Sequence[str]) -> None: ...
+
+    async def recover_all(self) -> list[Handover]: ...
+
+    async def count_queued(self) -> int: ...
+
+    async def finished_of(self, job_ids: Sequence[str]) -> list[JobRecord]: ...
+
+
+class QueueBackend(abc.ABC):
+    """A backend: moves accepted jobs to workers, reports what they did through :class:`Events`."""
+
+    name: ClassVar[str] = "abstract"
+
+    def __init__(self, settings: Settings) -> None:
         self.settings = settings
-        self.jobs = jobs
-        self.find_map = find_map
-        self._reserved = 0
-        self._waiters: dict[str, asyncio.Future[JobRecord]] = {}
-        self._known: dict[str, JobRecord] = {}
-        """The last known state of each active job submitted here (spares a read at finish)."""
-        self._uncommitted: set[str] = set()
-        """Jobs handed over while their accept commits (not counted as this process's own yet)."""
-        self._finished: OrderedDict[str, JobRecord] = OrderedDict()
-        """The last jobs this process finished, for a waiter that comes after the end."""
-        self._sweeper: asyncio.Task[None] | None = None
-        self.metrics: Any = None
-        """:class:`~service.metrics.Metrics`, set by the app (None in tests that build a queue alone)."""
-        self._stopping = False
-        self._purge = idempotency.PurgeClock(settings.idempotency_purge_s)
-
-    # -- backend-specific ----------------------------------------------------------------
 
     @abc.abstractmethod
-    async def start(self) -> None: ...
+    async def start(self, events: Events) -> None: ...
 
     @abc.abstractmethod
     async def stop(self) -> None: ...
 
     @abc.abstractmethod
-    def depth(self) -> int:
-        """Jobs accepted but not yet handed to a worker."""
-
-    def unclaimed_running(self, owner: str) -> int:
-        """``owner``'s jobs running here whose claim is not written yet (the database
-        still says ``queued``); only the local pool has such jobs."""
-        return 0
-
-    def depths(self) -> dict[str, int] | None:
-        """Waiting jobs per priority, if this process knows them all (the local pool);
-        None: the queue is shared (Celery), /metrics counts queued jobs in the database."""
-        return None
+    def submit(self, job: Handover) -> None: ...
 
     @abc.abstractmethod
-    def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
-        """Hand an accepted (already stored) job to the workers."""
+    def cancel(self, job_id: str) -> None: ...
 
     @abc.abstractmethod
-    def _stop_job(self, job_id: str) -> None:
-        """Make sure a cancelled job stops: drop it if waiting, stop it if running."""
-
-    @abc.abstractmethod
-    def health(self) -> dict[str, Any]:
-        """``{"ready": bool, ...}`` for /readyz."""
-
-    @abc.abstractmethod
-    async def recover(self) -> int:
-        """At start-up: take back the jobs this deployment left active."""
-
-    def can_take(self) -> bool:
-        """Whether the sweeper should take over unhanded jobs now."""
-        return self.takes_unhanded
-
-    # -- shared behaviour ----------------------------------------------------------------
-
-    def reserve(self, n: int = 1) -> Reservation:
-        """``n`` places in the queue at once (all or none), or ``queue_full`` (503 with
-        Retry-After). No await between the check and the count: racing batches cannot
-        both pass it."""
-        if not self.fits(n):
-            what = "the job queue is full" if n == 1 else f"a batch of {n} jobs does not fit in the queue"
-            raise QueueFull(
-                f"{what} ({self.settings.queue_limit} jobs may wait); retry later",
-                retry_after_s=self.settings.retry_after_s,
-            )
-        return Reservation(self, n)
-
-    def fits(self, n: int = 1) -> bool:
-        """Would ``n`` more jobs fit now (a cheap check before validating a request)?"""
-        return self.depth() + self._reserved + n <= self.settings.queue_limit
-
-    def submit(
-        self, rec: JobRecord, packed: PackedMap | None, reservation: Reservation | None = None, *, stored: bool = True
-    ) -> None:
-        """Queue a job (``stored=False``: its accept is still committing; call
-        :meth:`stored` or :meth:`withdraw` after); waiters are registered before any
-        outcome can arrive."""
-        if not stored:
-            self._uncommitted.add(rec.id)
-        loop = asyncio.get_running_loop()
-        self._waiters.setdefault(rec.id, loop.create_future())
-        self._known[rec.id] = rec
-        try:
-            self._enqueue(rec, packed)
-        finally:
-            if reservation is not None:
-                reservation.release()
-
-    def stored(self, job_id: str) -> None:
-        """A job submitted with ``stored=False`` is now in the database."""
-        self._uncommitted.discard(job_id)
-
-    def withdraw(self, job_id: str) -> None:
-        """Forget a job handed over before its accept committed, when that commit failed
-        (only backends with ``dispatches_before_commit``): stop it, wake no one."""
-        self._uncommitted.discard(job_id)
-        self._stop_job(job_id)
-        self._known.pop(job_id, None)
-        fut = self._waiters.pop(job_id, None)
-        if fut is not None and not fut.done():
-            fut.cancel()
-
-    async def wait(self, job_id: str, timeout: float) -> JobRecord | None:
-        """The finished job within ``timeout`` seconds, else None (the job goes on)."""
-        fut = self._waiters.get(job_id)
-        if fut is None:  # finished before anyone waited (a fast job, planned while it was accepted)
-            return self._finished.get(job_id)
-        try:
-            return await asyncio.wait_for(asyncio.shield(fut), timeout)
-        except TimeoutError:
-            return None
-
-    async def cancel(self, job_id: str) -> tuple[bool, JobRecord | None]:
-        """Cancel a queued or running job: the job says ``cancelled`` at once (durable),
-        then the backend stops the work. Returns (cancelled now, job or None)."""
-        changed, rec = await self.jobs.cancel(job_id, self._known.get(job_id))
-        if changed:
-            self._stop_job(job_id)
-            self._completed(job_id, rec)
-        return changed, rec
-
-    def start_sweeper(self) -> None:
-        self._sweeper = asyncio.create_task(self._sweep_loop(), name="gridplan-sweeper")
-
-    async def stop_sweeper(self) -> None:
-        self._stopping = True
-        if self._sweeper is not None:
-            self._sweeper.cancel()
-            try:
-                await self._sweeper
-            except asyncio.CancelledError:
-                pass
-
-    async def _sweep_loop(self) -> None:
-        """Renew this process's leases, requeue expired ones, take over unhanded jobs."""
-        while not self._stopping:
-            await asyncio.sleep(self.settings.sweep_interval_s)
-            try:
-                await self.sweep_once()
-            except asyncio.CancelledError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - logged once by the writer; try again later
-                log.debug("sweep failed: %r", exc)
-
-    async def sweep_once(self) -> None:
-        s = await self.jobs.sweep(take=self.can_take())
-        if s.requeued or s.given_up:
-            log.warning("sweeper: %d expired lease(s) requeued, %d given up", len(s.requeued), len(s.given_up))
-            if self.metrics is not None:
-                self.metrics.lease_expiries.inc(len(s.requeued) + len(s.given_up))
-                self.metrics.retries.inc(len(s.requeued))
-                self.metrics.given_up.inc(len(s.given_up))
-        for rec in s.dispatch:
-            packed = None
-            if self.sends_cells:
-                packed = await asyncio.to_thread(self.find_map, rec.map_id)
-                if packed is None:
-                    await self._fail(rec.id, "internal_error", f"the job's map {rec.map_id} is missing", held=False)
-                    continue
-            self.submit(rec, packed)
-        if self._purge.due():
-            await self._purge_idempotency()
-
-    async def _purge_idempotency(self) -> None:
-        """Housekeeping after the sweep proper (a failure here never delays a job)."""
-        try:
-            dropped = await self.jobs.store.writer.submit(idempotency.purge)
-        except Exception as exc:  # noqa: BLE001 - next time
-            log.warning("idempotency purge failed: %r", exc)
-            return
-        if dropped:
-            log.info("sweeper: %d expired Idempotency-Key record(s) dropped", dropped)
-
-    async def _finish(self, job_id: str, outcome: Outcome) -> None:
-        rec = await self._until_stored(lambda: self.jobs.finish(job_id, outcome, self._known.get(job_id)), job_id)
-        self._completed(job_id, rec)
-
-    async def _fail(self, job_id: str, code: str, message: str, *, held: bool = True) -> None:
-        rec = await self._until_stored(
-            lambda: self.jobs.fail(job_id, code, message, self._known.get(job_id), held=held), job_id
-        )
-        self._completed(job_id, rec)
-
-    async def _until_stored(self, write: Callable[[], Any], job_id: str) -> JobRecord | None:
-        """A final write, retried while the database cannot take it (a lock, a full
-        disk): the result exists only here until then. Gives up only at shutdown (the
-        job is still active in the database and runs again at the next start)."""
-        delay = 0.5
-        while True:
-            try:
-                return await write()  # type: ignore[no-any-return]
-            except StorageUnavailable:
-                if self._stopping:
-                    return None
-            except Exception:
-                log.exception("could not store the end of job %s", job_id)
-                return None
-            await asyncio.sleep(delay)
-            delay = min(5.0, delay * 2)
-
-    def _completed(self, job_id: str, rec: JobRecord | None) -> None:
-        if rec is None or rec.active:
-            return
-        self._known.pop(job_id, None)
-        if self.metrics is not None:
-            self.metrics.job_finished(rec)
-        self._finished[job_id] = rec
-        while len(self._finished) > RECENT_FINISHED:
-            self._finished.popitem(last=False)
-        fut = self._waiters.pop(job_id, None)
-        if fut is not None and not fut.done():
-            fut.set_result(rec)
+    def status(self) -> QueueStatus: ...

@@ -1,26 +1,26 @@
 """The ``celery`` backend: the API stores a job and enqueues its id; ``gridplan worker``
-processes on any machine claim it in the database, plan, and write the outcome back.
+processes on any machine claim it in the database, run it by its kind, and write the
+outcome back.
 
-Recovery does not rest on the broker: a claimed job holds a lease in its row that the
-worker renews every ``lease_s / 3``; the sweeper in the API and in every worker
-requeues a job whose lease ran out and re-sends it, and re-sends queued jobs that never
-reached the broker (accepted during an outage). A message may therefore arrive twice:
-the claim is a conditional ``UPDATE … WHERE status = 'queued'`` and the result write
-one ``… WHERE worker_id = me``, so a job runs to at most one stored result.
+Recovery does not rest on the broker: every active job is held under a lease in its row
+(:mod:`service.jobs.transitions`). A claimed job's worker renews its lease; a job the API
+holds back for fair shares is held under the API process's lease; a message sent but
+never claimed (lost with a worker that had prefetched it) is taken over once it has
+waited ``dispatch_timeout_s``. The sweepers in every API process and every worker take
+over what a dead process held and send it again. A message may therefore arrive twice:
+the claim is a conditional ``UPDATE … WHERE status = 'queued'`` and the result write one
+``… WHERE worker_id = me``, so a job runs to at most one stored result.
 
 Fair shares: the API does not hand every accepted job to the broker at once (a FIFO
 there would run one key's thousand batch jobs before another key's first). Per priority
 it keeps at most ``celery_in_flight_limit`` jobs sent and not finished; the rest wait
 in a :class:`~service.queue.fair.FairQueue` (keys in turn, FIFO per key), the same
-order as the local pool, and are sent as jobs finish. A held job is ``queued`` and
-dispatched (to this process) in the database, so no worker's sweeper sends it behind
-the API's back, and ``recover()`` at the next start sends every queued job again (an
-API process that stops for good leaves its held jobs to the next start of any API).
+order as the local pool, and are sent as jobs finish.
 
 Why these Celery settings: JSON only (a message is a job id, never a pickle); late
 acknowledgement and a prefetch of one (a message held by a dead worker also comes back
-through the broker, harmlessly); a time limit per task of the job's timeout plus the
-kill grace; a node name unique per process.
+through the broker, harmlessly); a time limit per task from the deadline rule of
+:mod:`.base`; a node name unique per process.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
-from typing import Any
+from typing import Any, ClassVar
 
 from celery import Celery
 from celery.exceptions import SoftTimeLimitExceeded
@@ -41,13 +41,12 @@ from celery.signals import worker_process_init, worker_ready, worker_shutdown
 from sqlalchemy import Engine
 
 from ..guards import idempotency
-from ..jobs import JobRecord, Transitions, worker_identity
+from ..jobs import kinds
 from ..jobs import repository as repo
-from ..jobs.spec import Outcome
-from ..maps.packing import PackedMap
+from ..jobs.records import TERMINAL, JobRecord
+from ..jobs.transitions import Transitions, worker_identity
 from ..settings import Settings
-from ..storage.models import TERMINAL, JobStatus
-from .base import JobQueue
+from .base import Events, Handover, QueueBackend, QueueStatus, kill_after_s, overrun_message
 from .fair import LANES, FairQueue
 
 __all__ = ["TASK_NAME", "CeleryQueue", "WorkerRuntime", "make_celery", "worker_app", "worker_argv"]
@@ -90,10 +89,10 @@ def make_celery(settings: Settings) -> Celery:
 
 
 def send_job(app: Celery, settings: Settings, job_id: str, timeout_s: float, priority: str = "interactive") -> None:
-    """One message: the job id, with a time limit of its timeout plus the kill grace
-    (soft: the task fails the job ``deadline_exceeded``; hard, a grace later: killed).
-    Batch jobs go to their own queue, which workers read only when the first is empty."""
-    soft = timeout_s + settings.kill_grace_s
+    """One message: the job id, with the deadline rule's time limit (soft: the task fails
+    the job ``deadline_exceeded``; hard, a grace later: its process is killed). Batch jobs
+    go to their own queue, which workers read only when the first is empty."""
+    soft = kill_after_s(timeout_s, settings)
     app.send_task(
         TASK_NAME,
         args=[job_id],
@@ -163,7 +162,7 @@ class WorkerRuntime:
     @property
     def problems(self) -> Any:
         if self._problems is None:
-            from ..runner.process import ProblemCache
+            from ..runner.problems import ProblemCache
 
             self._problems = ProblemCache(self.settings.map_cache_size, self.settings.map_cache_mb)
         return self._problems
@@ -224,9 +223,7 @@ class WorkerRuntime:
         return cancelled
 
     def run(self, job_id: str) -> str:
-        """Claim, plan, write back; returns what happened (for the worker's log)."""
-        from ..runner.process import run_spec
-
+        """Claim, run by its kind, write back; returns what happened (for the worker's log)."""
         self._start_heartbeat()
         rec: JobRecord | None = self.tx(self.rules.claim, job_id)
         if rec is None:
@@ -240,14 +237,10 @@ class WorkerRuntime:
                 self.tx(self.rules.fail, job_id, "internal_error", f"map {spec.map_id} is missing")
                 return "failed"
             self.problems.add_or_touch(spec.map_id, packed)
-            outcome = run_spec(spec, self.problems, cancel=self.cancel_check(job_id))
+            outcome = kinds.run(spec, kinds.RunContext(self.problems, self.cancel_check(job_id)))
         except SoftTimeLimitExceeded:
-            msg = f"the planner did not stop within {self.settings.kill_grace_s} s of its {spec.timeout_s} s deadline"
-            self.tx(self.rules.fail, job_id, "deadline_exceeded", msg)
+            self.tx(self.rules.fail, job_id, "deadline_exceeded", overrun_message(spec.timeout_s, self.settings))
             return "failed"
-        except Exception as exc:
-            log.exception("job %s failed", job_id)
-            outcome = Outcome("failed", None, "internal_error", f"{type(exc).__name__}: {exc}")
         finally:
             self._running = None
         if self.tx(self.rules.finish, job_id, outcome) is None:
@@ -281,14 +274,20 @@ class WorkerSweeper:
                 continue
             if s.requeued or s.given_up:
                 log.warning("sweeper: %d expired lease(s) requeued, %d given up", len(s.requeued), len(s.given_up))
-            failed = []
+            sent, failed = [], []
             for rec in s.dispatch:
                 try:
                     send_job(self.app, self.settings, rec.id, rec.timeout_s, rec.priority)
-                except Exception:  # noqa: BLE001 - the broker is down: hand it over later
+                    sent.append(rec.id)
+                except Exception:  # noqa: BLE001 - the broker is down: let any sweeper hand it over later
                     failed.append(rec.id)
-            if failed:
-                self.runtime.tx(repo.undispatch, failed)
+            try:
+                if sent:
+                    self.runtime.tx(self.runtime.rules.sent, sent)
+                if failed:
+                    self.runtime.tx(self.runtime.rules.unhold, failed)
+            except Exception as exc:  # noqa: BLE001 - their leases lapse and another sweeper takes them
+                log.warning("sweeper: could not record %d hand-over(s): %r", len(sent) + len(failed), exc)
             if self._purge.due():
                 try:
                     self.runtime.tx(idempotency.purge)
@@ -328,38 +327,47 @@ def worker_app(settings: Settings) -> Celery:
 # -- API side --------------------------------------------------------------------------
 
 
-class CeleryQueue(JobQueue):
+class CeleryQueue(QueueBackend):
     """Producer side: ids go to the broker from a sender thread (an unreachable broker
     never blocks the event loop); outcomes are learnt by polling the waited-on rows."""
 
-    name = "celery"
+    name: ClassVar[str] = "celery"
     poll_s = 0.05
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.app = make_celery(self.settings)
+    def __init__(self, settings: Settings) -> None:
+        super().__init__(settings)
+        self.app = make_celery(settings)
         self._queued = 0
         self._broker_ok = False
+        self._stopping = False
         self._task: asyncio.Task[None] | None = None
         self._outbox: queue.SimpleQueue[tuple[str, float, str] | None] = queue.SimpleQueue()
-        self._held: FairQueue[float] = FairQueue()
-        """Accepted jobs not sent yet (their timeouts), in fair order."""
+        self._held: FairQueue[JobRecord] = FairQueue()
+        """Accepted jobs not sent yet, in fair order."""
         self._flying: dict[str, set[str]] = {lane: set() for lane in LANES}
         """Per priority: jobs sent to the broker and not seen finished."""
-        self.in_flight_limit = self.settings.celery_in_flight_limit
+        self._records: dict[str, JobRecord] = {}
+        """Every job held or in flight here (to hold it again if its send fails)."""
+        self.in_flight_limit = settings.celery_in_flight_limit
         self._sender = threading.Thread(target=self._send_loop, name="gridplan-broker-sender", daemon=True)
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._events: Events | None = None
 
-    async def start(self) -> None:
+    @property
+    def events(self) -> Events:
+        assert self._events is not None, "the backend is not started"
+        return self._events
+
+    async def start(self, events: Events) -> None:
         self._loop = asyncio.get_running_loop()
+        self._events = events
         self._broker_ok = await asyncio.to_thread(self._ping_broker)
-        self._queued = await self.jobs.count_queued()
+        self._queued = await events.count_queued()
         self._sender.start()
         self._task = asyncio.create_task(self._watch())
-        self.start_sweeper()
 
     async def stop(self) -> None:
-        await self.stop_sweeper()
+        self._stopping = True
         if self._task is not None:
             self._task.cancel()
             try:
@@ -370,88 +378,40 @@ class CeleryQueue(JobQueue):
         await asyncio.to_thread(self._sender.join, 5)
         self.app.close()
 
-    def depth(self) -> int:
-        return self._queued
+    def submit(self, job: Handover) -> None:
+        """Hold the job until it is stored (a worker reads it from the database), then send
+        it in fair order."""
+        if job.committed is not None and not job.committed.done():
 
-    def can_take(self) -> bool:
-        return self._broker_ok
+            def stored(f: asyncio.Future[Any]) -> None:
+                if not f.cancelled() and f.exception() is None:
+                    self._hold(job.rec)
 
-    def _enqueue(self, rec: JobRecord, packed: PackedMap | None) -> None:
+            job.committed.add_done_callback(stored)
+            return
+        self._hold(job.rec)
+
+    def _hold(self, rec: JobRecord) -> None:
+        if self._stopping:
+            return
         self._queued += 1
         lane = "batch" if rec.priority == "batch" else "interactive"
-        if rec.id in self._flying[lane]:  # sent before and handed over again (requeued): send it now
+        self._records[rec.id] = rec
+        if rec.id in self._flying[lane]:  # sent before and handed over again (taken over): send it now
             self._outbox.put((rec.id, rec.timeout_s, lane))
             return
-        self._held.push(rec.id, rec.timeout_s, owner=rec.owner, priority=lane)
+        self._held.push(rec.id, rec, owner=rec.owner, priority=lane)
         self._refill()
 
-    def _refill(self) -> None:
-        """Send held jobs while a priority has room in flight (and the broker answers:
-        while it does not, they stay held here rather than fail one by one)."""
-        if not self._broker_ok:
-            return
-        for lane in LANES:
-            flying = self._flying[lane]
-            while len(flying) < self.in_flight_limit:
-                got = self._held.pop(lane)
-                if got is None:
-                    break
-                job_id, timeout_s = got
-                flying.add(job_id)
-                self._outbox.put((job_id, timeout_s, lane))
-
-    def _landed(self, job_id: str) -> None:
-        for flying in self._flying.values():
-            flying.discard(job_id)
-
-    def _completed(self, job_id: str, rec: JobRecord | None) -> None:
-        super()._completed(job_id, rec)
-        if rec is not None and not rec.active:
-            self._held.remove(job_id)
-            self._landed(job_id)
-            self._refill()
-
-    def _send_loop(self) -> None:
-        while True:
-            item = self._outbox.get()
-            if item is None:
-                return
-            job_id, timeout_s, priority = item
-            if self._broker_ok:  # known down: do not wait on connect timeouts, leave it to the sweeper
-                try:
-                    send_job(self.app, self.settings, job_id, timeout_s, priority)
-                    continue
-                except Exception as exc:  # noqa: BLE001 - the broker is down: the sweeper re-sends it
-                    log.error("could not enqueue job %s (%r): it is re-sent once the broker is back", job_id, exc)
-                    self._broker_ok = False
-            assert self._loop is not None
-            try:
-                self._loop.call_soon_threadsafe(self._undispatch, job_id)
-            except RuntimeError:  # loop closed
-                return
-
-    def _undispatch(self, job_id: str) -> None:
-        self._landed(job_id)  # not in the broker: a sweeper sends it again
-        fut = asyncio.ensure_future(self.jobs.undispatch([job_id]))
-        fut.add_done_callback(lambda f: f.cancelled() or f.exception())
-
-    def _stop_job(self, job_id: str) -> None:
+    def cancel(self, job_id: str) -> None:
         """A held job is dropped; a sent one is left to its worker (the row says
         cancelled: it skips or stops it)."""
         self._held.remove(job_id)
+        self._landed(job_id)
+        self._refill()
 
-    async def recover(self) -> int:
-        """Send again the jobs left ``queued`` (a message lost with the broker, or never
-        sent); a duplicate is harmless: only one claim succeeds."""
-        recs = [r for r in await self.jobs.read_active() if r.status == JobStatus.QUEUED]
-        for rec in recs:
-            self.submit(rec, None)
-        if recs:
-            log.info("recovery: %d queued job(s) sent again", len(recs))
-        return len(recs)
-
-    def health(self) -> dict[str, Any]:
-        return {
+    def status(self) -> QueueStatus:
+        details = {
             "backend": self.name,
             "ready": self._broker_ok and not self._stopping,
             "broker": self._broker_ok,
@@ -465,6 +425,58 @@ class CeleryQueue(JobQueue):
             "busy": None,
             "workers": [],
         }
+        return QueueStatus(bool(details["ready"]), self._queued, None, details)
+
+    def _refill(self) -> None:
+        """Send held jobs while a priority has room in flight (and the broker answers:
+        while it does not, they stay held here rather than fail one by one)."""
+        if not self._broker_ok:
+            return
+        for lane in LANES:
+            flying = self._flying[lane]
+            while len(flying) < self.in_flight_limit:
+                got = self._held.pop(lane)
+                if got is None:
+                    break
+                job_id, rec = got
+                flying.add(job_id)
+                self._outbox.put((job_id, rec.timeout_s, lane))
+
+    def _landed(self, job_id: str) -> None:
+        for flying in self._flying.values():
+            flying.discard(job_id)
+        self._records.pop(job_id, None)
+
+    def _send_loop(self) -> None:
+        while True:
+            item = self._outbox.get()
+            if item is None:
+                return
+            job_id, timeout_s, priority = item
+            ok = False
+            if self._broker_ok:  # known down: do not wait on connect timeouts
+                try:
+                    send_job(self.app, self.settings, job_id, timeout_s, priority)
+                    ok = True
+                except Exception as exc:  # noqa: BLE001 - the broker is down: hold it until it is back
+                    log.error("could not enqueue job %s (%r): it is sent once the broker is back", job_id, exc)
+                    self._broker_ok = False
+            assert self._loop is not None
+            try:
+                self._loop.call_soon_threadsafe(self._after_send, job_id, ok)
+            except RuntimeError:  # loop closed
+                return
+
+    def _after_send(self, job_id: str, ok: bool) -> None:
+        if ok:
+            self.events.sent([job_id])
+            return
+        rec = self._records.get(job_id)
+        for flying in self._flying.values():
+            flying.discard(job_id)
+        if rec is not None and not self._stopping:  # still held by this process: first in line again
+            self._held.push(job_id, rec, owner=rec.owner, priority=rec.priority, front=True)
+            self.events.unsent([job_id])
 
     # -- helpers -------------------------------------------------------------------------
 
@@ -477,17 +489,22 @@ class CeleryQueue(JobQueue):
             return False
 
     async def _watch(self) -> None:
-        """Resolve waiters from the database; refresh the queue depth and broker health."""
+        """Report finished jobs from the database; refresh the queue depth and broker health."""
         last_health = time.monotonic()
         while not self._stopping:
             try:
-                ids = list(self._waiters)
+                ids = self.events.waiting()
                 for i in range(0, len(ids), 500):
-                    for rec in await self.jobs.finished(ids[i : i + 500]):
-                        self._completed(rec.id, rec)
+                    done = await self.events.finished_of(ids[i : i + 500])
+                    for rec in done:
+                        self._held.remove(rec.id)
+                        self._landed(rec.id)
+                    if done:
+                        self.events.ended(done)
+                        self._refill()
                 if time.monotonic() - last_health > 2.0:
                     last_health = time.monotonic()
-                    self._queued = await self.jobs.count_queued()
+                    self._queued = await self.events.count_queued()
                     self._broker_ok = await asyncio.to_thread(self._ping_broker)
                     self._refill()  # the broker may be back
             except asyncio.CancelledError:

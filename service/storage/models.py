@@ -27,14 +27,11 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 from sqlalchemy.types import TypeDecorator
 
 __all__ = [
-    "ACTIVE",
-    "TERMINAL",
     "ApiKeyRow",
     "Base",
     "ExperimentRow",
     "IdempotencyRow",
     "JobRow",
-    "JobStatus",
     "MapRow",
     "UTCDateTime",
     "utcnow",
@@ -47,20 +44,6 @@ NAMING = {
     "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
     "pk": "pk_%(table_name)s",
 }
-
-
-class JobStatus:
-    """Job states (strings, so they travel as they are through JSON and SQL)."""
-
-    QUEUED = "queued"
-    RUNNING = "running"
-    SUCCEEDED = "succeeded"
-    FAILED = "failed"
-    CANCELLED = "cancelled"
-
-
-ACTIVE = (JobStatus.QUEUED, JobStatus.RUNNING)
-TERMINAL = (JobStatus.SUCCEEDED, JobStatus.FAILED, JobStatus.CANCELLED)
 
 
 def utcnow() -> dt.datetime:
@@ -129,17 +112,21 @@ class JobRow(Base):
 
     id: Mapped[str] = mapped_column(String(36), primary_key=True)
     status: Mapped[str] = mapped_column(String(16))
-    algorithm: Mapped[str] = mapped_column(String(32))
+    kind: Mapped[str] = mapped_column(String(16), server_default="plan")
+    """What the job computes (``plan``, …; see :mod:`service.jobs.kinds`)."""
+    algorithm: Mapped[str | None] = mapped_column(String(32))
     variant: Mapped[str | None] = mapped_column(String(32))
     seed: Mapped[int] = mapped_column(BigInteger)
-    params: Mapped[dict[str, Any]] = mapped_column(JSON)
+    params: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     map_id: Mapped[str] = mapped_column(String(64), ForeignKey("maps.id"), index=True)
     preset: Mapped[str | None] = mapped_column(String(64))
-    start_x: Mapped[float] = mapped_column(Float)
-    start_y: Mapped[float] = mapped_column(Float)
-    goal_x: Mapped[float] = mapped_column(Float)
-    goal_y: Mapped[float] = mapped_column(Float)
-    clearance: Mapped[float] = mapped_column(Float)
+    start_x: Mapped[float | None] = mapped_column(Float)
+    start_y: Mapped[float | None] = mapped_column(Float)
+    goal_x: Mapped[float | None] = mapped_column(Float)
+    goal_y: Mapped[float | None] = mapped_column(Float)
+    clearance: Mapped[float | None] = mapped_column(Float)
+    inputs: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    """The kind's inputs without a column of their own (NULL for a plan)."""
     timeout_s: Mapped[float] = mapped_column(Float)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
@@ -151,11 +138,11 @@ class JobRow(Base):
     planning_s: Mapped[float | None] = mapped_column(Float)
     frame: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # ROS maps: resolution, origin, axes
     worker_id: Mapped[str | None] = mapped_column(String(128))
-    """Who holds the running job (a worker process id), NULL when nobody does."""
+    """Who holds the active job (the API process that keeps it queued, or the worker running it); NULL: nobody."""
     lease_expires_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
-    """The holder's lease: renewed while it runs; past it, a sweeper requeues the job."""
+    """The holder's lease: renewed while it lives; past it, a sweeper takes the job over."""
     dispatched_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
-    """When a backend took the queued job; NULL: nobody holds it, a sweeper hands it over."""
+    """When the queued job's message went to a broker; NULL: not sent (held in memory, or by nobody)."""
     request: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # units, endpoints and tolerances as asked
     experiment_id: Mapped[str | None] = mapped_column(String(36), ForeignKey("experiments.id"), index=True)
     """The experiment this job is one run of (NULL for a plain POST /plan job)."""

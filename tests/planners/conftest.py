@@ -52,7 +52,7 @@ def _segment_params(p: np.ndarray, q: np.ndarray, lines_x: np.ndarray, lines_y: 
 
 
 def _blocked_d0(grid: np.ndarray, pts: np.ndarray, eps: float) -> np.ndarray:
-    """DESIGN.md §1 at d = 0, point by point: interiors, shared edges, corners."""
+    """docs/design.md §1 at d = 0, point by point: interiors, shared edges, corners."""
     h, w = grid.shape
     padded = np.ones((h + 2, w + 2), dtype=bool)
     padded[1:-1, 1:-1] = grid  # outside the map counts as blocked
@@ -103,7 +103,7 @@ def _blocked_dilated(grid: np.ndarray, pts: np.ndarray, d: float, eps: float) ->
 
 
 def independent_path_free(grid: np.ndarray, path: np.ndarray, clearance: float = 0.0, step: float = 1e-3) -> bool:
-    """Feasibility under DESIGN.md §1, written without :mod:`planners.geometry`.
+    """Feasibility under docs/design.md §1, written without :mod:`planners.geometry`.
 
     Every segment is tested at points ``step`` apart, at each crossing of an obstacle
     edge line and half-way between crossings; each point is classified by the rules

@@ -1,9 +1,9 @@
-"""A deliberately simple, independent answer key for DESIGN.md §1 (tests only).
+"""A deliberately simple, independent answer key for docs/design.md §1 (tests only).
 
 Nothing here imports ``planners``: feasibility is decided from the grid by brute
 force, so tests can check the library's geometry and planners against it.
 
-Model (DESIGN.md §1). Blocked cell ``(x, y)`` with clearance ``d`` is the closed
+Model (docs/design.md §1). Blocked cell ``(x, y)`` with clearance ``d`` is the closed
 square ``[x-½-d, x+½+d] × [y-½-d, y+½+d]``; the map's outside is four more closed
 "slabs" beyond the shrunk bounds ``[-½+d, W-½-d] × [-½+d, H-½-d]``. Around a point
 P the lines ``x = Px`` and ``y = Py`` split a small neighbourhood into four open
@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = ["TOL", "reference_convex_corners", "reference_path_feasible", "reference_point_feasible", "reference_segment_feasible", "reference_shortest_length"]
 
 TOL = 1e-7
-"""DESIGN.md §1: coordinates closer than this are equal."""
+"""docs/design.md §1: coordinates closer than this are equal."""
 
 _BIG = 1e9
 
@@ -140,7 +140,7 @@ def reference_segment_feasible(grid: ArrayLike, p: Sequence[float], q: Sequence[
 
 
 def reference_path_feasible(grid: ArrayLike, path: ArrayLike, clearance: float = 0.0) -> bool:
-    """True iff the polyline ``path`` ((n, 2) points) is feasible under DESIGN.md §1.
+    """True iff the polyline ``path`` ((n, 2) points) is feasible under docs/design.md §1.
 
     Rules 1-3 of §1: inside the shrunk bounds, never in the interior of the union of
     dilated blocked squares (so not along an edge shared by two of them), never on a

@@ -136,7 +136,7 @@ def test_endpoint_without_a_usable_centre_falls_back_to_the_straight_segment():
 def brute_graph(grid: np.ndarray, d: float) -> tuple[set, dict]:
     """Nodes and moves of the documented graph rule, each move judged by the geometry.
 
-    Built straight from DESIGN.md's rule (a node is a free centre, a move a feasible
+    Built straight from docs/design.md's rule (a node is a free centre, a move a feasible
     segment, a diagonal also needs the four straight moves around its square), with
     no code from planners.gridgraph.
     """

@@ -1,4 +1,4 @@
-"""Feasibility rules of DESIGN.md §1, by hand and against an independent point test."""
+"""Feasibility rules of docs/design.md §1, by hand and against an independent point test."""
 
 from __future__ import annotations
 
@@ -112,7 +112,7 @@ def quadrant_blocked(grid: np.ndarray, d: float, p: tuple[float, float]) -> bool
     """Blocked by the definition: all four quadrants around p covered, or exactly a diagonal pair.
 
     A quadrant (sx, sy) is covered near p when some dilated square, or the outside of the
-    bounds, contains a small piece of it next to p. Written from DESIGN.md, not from the code.
+    bounds, contains a small piece of it next to p. Written from docs/design.md, not from the code.
     """
     h, w = grid.shape
     x, y = p

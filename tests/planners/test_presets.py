@@ -1,4 +1,4 @@
-"""The paper presets match DESIGN.md §3 (sizes, counts, endpoints, optimum ranges)."""
+"""The paper presets match docs/design.md §3 (sizes, counts, endpoints, optimum ranges)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Every validation error of the library carries its DESIGN.md §4 code."""
+"""Every validation error of the library carries its docs/design.md §4 code."""
 
 from __future__ import annotations
 

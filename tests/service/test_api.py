@@ -9,7 +9,7 @@ import time
 import httpx
 import pytest
 
-from tests.service.service_helpers import (
+from tests.support import (
     LONG_JOB,
     PROBLEM_JSON,
     assert_problem,
@@ -17,6 +17,13 @@ from tests.service.service_helpers import (
     wait_running,
     wait_terminal,
 )
+
+
+@pytest.fixture
+def client(app_client: httpx.Client) -> httpx.Client:
+    """This module's tests run in process (``tests/support.py``), on SQLite and PostgreSQL."""
+    return app_client
+
 
 # 3 x 4 map with a 2-cell wall in the middle row: from (0, 1) to (3, 1) a path must pass
 # the wall's corners at y = 0.5 (or 1.5). Hand-computed optimum: two diagonals of

@@ -18,8 +18,7 @@ import httpx
 import pytest
 
 from tests.conftest import ROOT, ServerProcess, free_port, fresh_database_url
-
-from .service_helpers import LONG_JOB, assert_problem
+from tests.support import LONG_JOB, assert_problem
 
 # A* on a 3x4 grid: (0,0) to (3,2) around the wall; no corner cutting, so 3 + 2 = 5 cells.
 PLAN = {"map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]}, "start": [0, 0], "goal": [3, 2], "algorithm": "astar"}

@@ -8,7 +8,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.service.service_helpers import assert_problem, job_count
+from tests.support import assert_problem, job_count
 
 MAX_CELLS = 40_000  # the shared server's GRIDPLAN_MAX_CELLS (tests/conftest.py)
 MAX_BODY = 1_000_000  # its GRIDPLAN_MAX_BODY_BYTES
@@ -242,3 +242,9 @@ def test_bad_map_upload(client: httpx.Client, payload: Any, code: str) -> None:
 )
 def test_bad_job_list_query(client: httpx.Client, params: dict[str, Any]) -> None:
     assert_problem(client.get("/jobs", params=params), 422, "invalid_parameter")
+
+
+@pytest.fixture
+def client(app_client: httpx.Client) -> httpx.Client:
+    """This module's tests run in process (``tests/support.py``), on SQLite and PostgreSQL."""
+    return app_client

@@ -30,7 +30,7 @@ import yaml
 from planners import plan
 from planners.presets import get_preset
 from tests.conftest import ROOT, ServerProcess
-from tests.service.service_helpers import TERMINAL
+from tests.support import TERMINAL
 
 REDIS = ("127.0.0.1", 6379)
 PG_BASE = os.environ.get("GRIDPLAN_TEST_DATABASE_URL") or "postgresql+psycopg://postgres@127.0.0.1:5432/test"
@@ -163,7 +163,7 @@ class Stack:
         return self.api
 
     def start_worker(self, name: str, **extra: str) -> subprocess.Popen[bytes]:
-        env = {**os.environ, **self.env("worker", GRIDPLAN_WORKERS="1", **extra)}
+        env = {**os.environ, **self.env("worker", **{"GRIDPLAN_WORKERS": "1", **extra})}
         with open(self.tmp / f"worker-{name}.log", "ab") as log:
             proc = subprocess.Popen(
                 self.command("worker"),

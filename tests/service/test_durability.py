@@ -9,7 +9,7 @@ from typing import Any
 
 from sqlalchemy import create_engine, text
 
-from tests.service.service_helpers import (
+from tests.support import (
     LONG_JOB,
     TERMINAL,
     assert_problem,

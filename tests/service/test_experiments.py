@@ -14,7 +14,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.service.service_helpers import LONG_JOB, TERMINAL, assert_problem, job_count
+from tests.support import LONG_JOB, TERMINAL, assert_problem, job_count
 
 SMALL: dict[str, Any] = {
     "map": {"preset": "paper-env1"},
@@ -26,6 +26,11 @@ SMALL: dict[str, Any] = {
     "runs": 3,
     "timeout_s": 60,
 }
+
+@pytest.fixture
+def client(app_client: httpx.Client) -> httpx.Client:
+    """This module's tests run in process (``tests/support.py``), on SQLite and PostgreSQL, except where a process is the point."""
+    return app_client
 
 
 def wait_experiment(client: httpx.Client, exp_id: str, timeout: float = 300.0, until: str = "done") -> dict[str, Any]:
@@ -275,8 +280,8 @@ def _long_experiment(runs: int) -> dict[str, Any]:
     }
 
 
-def test_cancel_stops_running_and_queued_runs(make_server: Any) -> None:
-    srv = make_server(GRIDPLAN_WORKERS="1").start()
+def test_cancel_stops_running_and_queued_runs(make_app_server: Any) -> None:
+    srv = make_app_server(workers=1)
     with srv.client() as c:
         exp = c.post("/experiments", json=_long_experiment(3)).json()
         deadline = time.monotonic() + 60
@@ -333,8 +338,8 @@ def test_an_experiment_too_large_is_refused(client: httpx.Client) -> None:
     assert job_count(client) == before
 
 
-def test_a_full_queue_refuses_new_experiments(make_server: Any) -> None:
-    srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_QUEUE_LIMIT="2").start()
+def test_a_full_queue_refuses_new_experiments(make_app_server: Any) -> None:
+    srv = make_app_server(workers=1, queue_limit=2)
     with srv.client() as c:
         first = c.post("/experiments", json=_long_experiment(3))
         assert first.status_code == 202, first.text  # admitted while the queue had room

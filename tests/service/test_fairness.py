@@ -10,7 +10,8 @@ from typing import Any
 import httpx
 import pytest
 
-from .service_helpers import LONG_JOB, assert_problem, wait_running, wait_terminal
+from tests.support import LONG_JOB, assert_problem, wait_running, wait_status, wait_terminal
+
 from .test_auth import PLAN, bearer, gridplan
 
 MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
@@ -22,12 +23,11 @@ def started(c: httpx.Client, job_id: str, headers: dict[str, str]) -> str:
 
 
 def wait_terminal_as(c: httpx.Client, job_id: str, headers: dict[str, str]) -> dict[str, Any]:
-    with httpx.Client(base_url=str(c.base_url), headers=headers, timeout=60) as own:
-        return wait_terminal(own, job_id, timeout=120)
+    return wait_terminal(c, job_id, timeout=120, headers=headers)
 
 
 @pytest.fixture(scope="module")
-def one_worker(make_module_server: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+def one_worker(make_module_app_server: Any, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """One planning process, and keys: a limited one, two batch submitters, an interactive one."""
     from tests.conftest import fresh_database_url
 
@@ -40,7 +40,7 @@ def one_worker(make_module_server: Any, tmp_path_factory: pytest.TempPathFactory
         "alice": gridplan(url, "keys", "create", "alice").stdout.strip(),
         "root": gridplan(url, "keys", "create", "root", "--admin").stdout.strip(),
     }
-    srv = make_module_server(database_url=url, GRIDPLAN_WORKERS="1").start()
+    srv = make_module_app_server(database_url=url, workers=1)
     return {"srv": srv, "h": {n: bearer(k) for n, k in keys.items()}}
 
 
@@ -61,8 +61,10 @@ def test_queued_cap_is_429_quota_exceeded(one_worker: dict[str, Any]) -> None:
     h, root = one_worker["h"]["capped"], one_worker["h"]["root"]
     with one_worker["srv"].client() as c:
         a = c.post("/plan", params={"wait": 0}, json=LONG_JOB, headers=h).json()
-        wait_running(c, a["id"])
-        b = c.post("/plan", params={"wait": 0}, json=LONG_JOB, headers=h).json()  # queued: 1 of 1
+        wait_status(c, a["id"], "running", headers=h)  # running in the database: it no longer counts as queued
+        b = c.post("/plan", params={"wait": 0}, json=LONG_JOB, headers=h)
+        assert b.status_code == 202, b.text  # queued: 1 of 1
+        b = b.json()
         r = c.post("/plan", params={"wait": 0}, json=PLAN, headers=h)
         body = assert_problem(r, 429, "quota_exceeded")
         assert int(r.headers["retry-after"]) >= 1 and body["max_queued"] == 1
@@ -105,8 +107,8 @@ def test_keys_with_waiting_work_are_served_in_turn(one_worker: dict[str, Any]) -
 
 
 @pytest.mark.skipif(not (MOVINGAI / "arena.map").is_file(), reason="shared MovingAI data not present")
-def test_racing_scen_batches_are_stored_whole_or_not_at_all(make_server: Any) -> None:
-    srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_QUEUE_LIMIT="60").start()
+def test_racing_scen_batches_are_stored_whole_or_not_at_all(make_app_server: Any) -> None:
+    srv = make_app_server(workers=1, queue_limit=60)
     files = {"map": ("arena.map", (MOVINGAI / "arena.map").read_text()), "scen": ("a.scen", (MOVINGAI / "arena.map.scen").read_text())}
     with srv.client() as c:
         blocker = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()

@@ -19,7 +19,7 @@ import httpx
 import pytest
 
 from tests.conftest import ServerProcess
-from tests.service.service_helpers import LONG_JOB, assert_problem, job_count, wait_running, wait_terminal
+from tests.support import LONG_JOB, assert_problem, job_count, wait_running, wait_terminal
 
 # A pool worker killed mid-job runs it again: tests/service/test_durability.py.
 

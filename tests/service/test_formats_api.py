@@ -12,7 +12,14 @@ import pytest
 from PIL import Image
 
 from planners.movingai import load_scen
-from tests.service.service_helpers import assert_problem
+from tests.support import assert_problem
+
+
+@pytest.fixture
+def client(app_client: httpx.Client) -> httpx.Client:
+    """This module's tests run in process (``tests/support.py``), on SQLite and PostgreSQL."""
+    return app_client
+
 
 # A 4 x 3 world with a wall, OccupancyGrid order (data row 0 = y 0 at the origin):
 #   y=2: . . . .

@@ -21,7 +21,7 @@ import requests
 from PIL import Image
 
 from tests.conftest import ServerProcess
-from tests.service.service_helpers import assert_problem, job_count, wait_terminal
+from tests.support import assert_problem, job_count, wait_terminal
 
 SMALL = 8 * 1024  # the largest refusal body any of these inputs may get
 EVIL = "https://evil.example"

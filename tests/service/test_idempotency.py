@@ -1,4 +1,4 @@
-"""Idempotency-Key on POST /plan over real HTTP: retries, conflicts, races, restarts."""
+"""Idempotency-Key on POST /plan, /maps and /scen, in process: retries, conflicts, races, restarts."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from typing import Any
 import httpx
 import pytest
 
-from .service_helpers import LONG_JOB, assert_problem, wait_terminal
+from tests.support import LONG_JOB, assert_problem, wait_terminal
+
 from .test_auth import bearer, gridplan
 
 PLAN = {
@@ -23,8 +24,8 @@ PLAN = {
 
 
 @pytest.fixture(scope="module")
-def srv(make_module_server: Any) -> Any:
-    return make_module_server().start()
+def srv(make_module_app_server: Any) -> Any:
+    return make_module_app_server()
 
 
 def total(c: httpx.Client) -> int:
@@ -75,13 +76,13 @@ def test_ten_concurrent_duplicates_make_one_job(srv: Any) -> None:
         assert wait_terminal(c, ids.pop())["status"] == "succeeded"
 
 
-def test_keys_survive_a_restart(make_server: Any) -> None:
+def test_keys_survive_a_restart(make_app_server: Any) -> None:
     key = {"Idempotency-Key": "robot-7/attempt-1"}
-    first_srv = make_server(GRIDPLAN_WORKERS="1").start()
+    first_srv = make_app_server(workers=1)
     with first_srv.client() as c:
         first = c.post("/plan", json=PLAN, headers=key).json()
     first_srv.stop()
-    again_srv = make_server(database_url=first_srv.database_url, GRIDPLAN_WORKERS="1").start()
+    again_srv = make_app_server(database_url=first_srv.database_url, workers=1)
     with again_srv.client() as c:
         again = c.post("/plan", json=PLAN, headers=key)
         assert again.status_code == 200 and again.json()["id"] == first["id"]
@@ -170,11 +171,13 @@ def test_ten_concurrent_identical_scen_requests_make_one_batch(srv: Any) -> None
 
 
 @needs_movingai
-def test_a_scen_retry_skips_the_queued_jobs_cap(make_server: Any) -> None:
+def test_a_scen_retry_skips_the_queued_jobs_cap(make_app_server: Any, tmp_path: Path) -> None:
     """A retry is not new work: a key at its cap (its own batch still queued) gets its batch back, not 429."""
-    srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_AUTH="required")
-    auth = bearer(gridplan(srv.database_url, "keys", "create", "robot", "--max-queued", "8").stdout.strip())
-    srv.start()
+    from tests.conftest import fresh_database_url
+
+    url = fresh_database_url(tmp_path / "cap")
+    auth = bearer(gridplan(url, "keys", "create", "robot", "--max-queued", "8").stdout.strip())
+    srv = make_app_server(database_url=url, workers=1, auth="required")
     key = {**auth, "Idempotency-Key": "batch-1"}
     with srv.client() as c:
         blocker = c.post("/plan", params={"wait": 0}, json=LONG_JOB, headers=auth)  # holds the only worker
@@ -187,7 +190,7 @@ def test_a_scen_retry_skips_the_queued_jobs_cap(make_server: Any) -> None:
         c.delete(f"/jobs/{blocker.json()['id']}", headers=auth)
 
 
-def test_the_sweeper_purges_expired_keys_and_the_key_is_free_again(make_server: Any) -> None:
+def test_the_sweeper_purges_expired_keys_and_the_key_is_free_again(make_app_server: Any) -> None:
     import datetime as dt
 
     from sqlalchemy import create_engine, func, select, update
@@ -195,7 +198,7 @@ def test_the_sweeper_purges_expired_keys_and_the_key_is_free_again(make_server: 
     from service.storage.models import IdempotencyRow
 
     table = IdempotencyRow.__table__
-    srv = make_server(GRIDPLAN_WORKERS="1", GRIDPLAN_SWEEP_S="0.2", GRIDPLAN_IDEMPOTENCY_PURGE_S="0.3").start()
+    srv = make_app_server(workers=1, sweep_s=0.2, idempotency_purge_s=0.3)
     engine = create_engine(srv.database_url)
 
     def stored(key: str) -> int:

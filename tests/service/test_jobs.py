@@ -1,5 +1,6 @@
-"""The job rules (service/jobs) against a real SQLite file: two holders racing on one
-job, lease expiry, retries and giving up. Times are passed in, so no test sleeps."""
+"""The job rules (service/jobs/transitions.py) against a real SQLite file: two holders
+racing on one job, leases that a dead process cannot keep, retries and giving up. Times
+are passed in, so no test sleeps."""
 
 from __future__ import annotations
 
@@ -10,9 +11,10 @@ import numpy as np
 import pytest
 from sqlalchemy import Engine
 
-from service.jobs import Transitions, new_job_record
 from service.jobs import repository as repo
+from service.jobs.records import new_job_record
 from service.jobs.spec import JobSpec, Outcome
+from service.jobs.transitions import Transitions
 from service.maps.packing import pack
 from service.settings import Settings
 from service.storage import migrate
@@ -36,19 +38,27 @@ def tx(engine: Engine, fn, *args, **kw):  # type: ignore[no-untyped-def]
         return fn(conn, *args, **kw)
 
 
-def _job(engine: Engine, job_id: str, *, dispatched: bool = True) -> str:
+INPUTS = {"start": (0.0, 0.0), "goal": (2.0, 2.0), "clearance": 0.0, "algorithm": "astar", "variant": None, "params": {}}
+
+
+def _job(engine: Engine, job_id: str, *, held_by: str = "api", now: dt.datetime | None = None) -> str:
+    """A job accepted (and so held) by ``held_by``."""
     pm = pack(np.zeros((3, 3), dtype=bool))
-    spec = JobSpec(job_id, pm.id, (0.0, 0.0), (2.0, 2.0), 0.0, "astar", None, {}, 1, 5.0)
-    rec = new_job_record(spec, None, utcnow())
-    if not dispatched:
-        rec = rec.replace(dispatched_at=None)
-    rules = Transitions(Settings(lease_s=LEASE), "api")
-    tx(engine, rules.accept, rec, pm)
+    rec = new_job_record(JobSpec(job_id, "plan", pm.id, 1, 5.0, INPUTS), None, utcnow())
+    rules = _rules(held_by)
+    tx(engine, rules.accept, rules.hold([rec], now), pm)
     return job_id
 
 
 def _rules(name: str, attempts: int = 3) -> Transitions:
     return Transitions(Settings(lease_s=LEASE, max_attempts=attempts), name)
+
+
+def test_a_stored_plan_reads_back_as_its_spec(engine: Engine) -> None:
+    _job(engine, "j0")
+    rec = tx(engine, repo.get, "j0")
+    assert (rec.kind, rec.inputs, rec.worker_id) == ("plan", None, "api")  # a plan's inputs are columns
+    assert rec.spec == JobSpec("j0", "plan", rec.map_id, 1, 5.0, INPUTS)
 
 
 def test_only_one_of_two_workers_claims_a_job(engine: Engine) -> None:
@@ -116,16 +126,53 @@ def test_a_dead_local_worker_is_retried_then_given_up(engine: Engine) -> None:
     assert (final.status, final.error_code) == ("failed", "worker_lost")
 
 
-def test_unhanded_queued_jobs_are_taken_once_and_cancel_wins_over_a_late_result(engine: Engine) -> None:
-    _job(engine, "j5", dispatched=False)
-    _job(engine, "j6")
+def test_a_job_held_by_a_dead_api_is_taken_over_once_when_its_lease_runs_out(engine: Engine) -> None:
+    t0 = utcnow()
+    _job(engine, "j5", held_by="api1", now=t0)
+    api1, api2, worker = _rules("api1"), _rules("api2"), _rules("worker")
+    # api1 renews while it lives: nobody takes its job
+    assert tx(engine, api1.sweep, t0 + dt.timedelta(seconds=5)).renewed == 1
+    assert tx(engine, api2.sweep, t0 + dt.timedelta(seconds=LEASE + 1)).dispatch == []
+    # api1 dies: past its lease, one sweeper (of any process) takes the job over, once
+    late = t0 + dt.timedelta(seconds=5 + LEASE + 1)
+    s1, s2 = tx(engine, worker.sweep, late), tx(engine, api2.sweep, late)
+    assert [r.id for r in s1.dispatch] == ["j5"] and s1.taken_over == ["j5"] and s2.dispatch == []
+    stored = tx(engine, repo.get, "j5")
+    assert (stored.status, stored.worker_id, stored.attempts) == ("queued", "worker", 0)
+    # the old holder cannot finish it any more; the new one can run it
+    assert tx(engine, api1.finish, "j5", Outcome("succeeded", {}, planning_s=0.1)) is None
+    assert tx(engine, _rules("w").claim, "j5", late) is not None
+
+
+def test_a_message_nobody_claims_is_sent_again_after_the_dispatch_timeout(engine: Engine) -> None:
+    t0 = utcnow()
+    for job_id in ("j6", "j7"):
+        _job(engine, job_id, held_by="api", now=t0)
+    api, other = _rules("api"), _rules("other")
+    tx(engine, api.sent, ["j6", "j7"], t0)
+    w = _rules("w")
+    assert tx(engine, w.claim, "j7", t0) is not None  # j7's message reached a worker; j6's was lost
+    assert tx(engine, w.heartbeat, "j7", t0 + dt.timedelta(seconds=5)) == 1
+    # before the bound: nothing (the holder is alive and renews, the message may just wait)
+    assert tx(engine, other.sweep, t0 + dt.timedelta(seconds=LEASE - 1)).dispatch == []
+    later = t0 + dt.timedelta(seconds=LEASE + 1)
+    got = tx(engine, other.sweep, later)
+    assert [r.id for r in got.dispatch] == ["j6"] and tx(engine, api.sweep, later).dispatch == []
+    stored = tx(engine, repo.get, "j6")
+    assert (stored.status, stored.worker_id, stored.dispatched_at) == ("queued", "other", None)
+
+
+def test_unheld_queued_jobs_are_taken_once_and_cancel_wins_over_a_late_result(engine: Engine) -> None:
+    _job(engine, "j8", held_by="gone")
+    _job(engine, "j9")
+    tx(engine, _rules("gone").unhold, ["j8"])  # a sweeper that could not hand it over
     s1 = tx(engine, _rules("s1").sweep)
     s2 = tx(engine, _rules("s2").sweep)
-    assert [r.id for r in s1.dispatch] == ["j5"] and s2.dispatch == []  # j6 is held by a backend already
+    assert [r.id for r in s1.dispatch] == ["j8"] and s2.dispatch == []  # j9 is held by a live api already
     w = _rules("w")
-    assert tx(engine, w.claim, "j5") is not None
-    changed, rec = tx(engine, w.cancel, "j5")
+    assert tx(engine, w.claim, "j8") is not None
+    changed, rec = tx(engine, w.cancel, "j8")
     assert changed and rec.status == "cancelled"
-    assert tx(engine, w.finish, "j5", Outcome("succeeded", {}, planning_s=0.1)) is None
-    assert tx(engine, w.cancel, "j5")[0] is False
-    assert tx(engine, repo.get, "j5").status == "cancelled"
+    assert tx(engine, w.finish, "j8", Outcome("succeeded", {}, planning_s=0.1)) is None
+    assert tx(engine, w.cancel, "j8")[0] is False
+    assert tx(engine, repo.get, "j8").status == "cancelled"

@@ -5,9 +5,16 @@ from __future__ import annotations
 from typing import Any
 
 import httpx
+import pytest
 from prometheus_client.parser import text_string_to_metric_families
 
-from tests.service.service_helpers import LONG_JOB, wait_running
+from tests.support import LONG_JOB, wait_running
+
+
+@pytest.fixture
+def client(app_client: httpx.Client) -> httpx.Client:
+    """This module's tests run in process (``tests/support.py``), on SQLite and PostgreSQL, except where a process is the point."""
+    return app_client
 
 
 def _samples(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
@@ -49,10 +56,10 @@ def test_request_id_is_echoed_or_made(client: httpx.Client) -> None:
     assert err.status_code == 404 and err.headers["x-request-id"] == "err-1"  # errors carry it too
 
 
-def test_queue_depth_is_counted_per_priority(make_server: Any) -> None:
+def test_queue_depth_is_counted_per_priority(make_app_server: Any) -> None:
     """One worker held by a long job: the jobs behind it show in the gauge of their
     priority, and leave it when cancelled."""
-    srv = make_server(GRIDPLAN_WORKERS="1").start()
+    srv = make_app_server(workers=1)
     with srv.client() as c:
         blocker = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
         wait_running(c, blocker)

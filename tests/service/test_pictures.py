@@ -8,10 +8,18 @@ import xml.etree.ElementTree as ET
 
 import httpx
 import numpy as np
+import pytest
 from PIL import Image
 
 from service.pictures.render import convergence_svg, map_png, map_svg, runs
-from tests.service.service_helpers import assert_problem
+from tests.support import assert_problem
+
+
+@pytest.fixture
+def client(app_client: httpx.Client) -> httpx.Client:
+    """This module's tests run in process (``tests/support.py``), on SQLite and PostgreSQL."""
+    return app_client
+
 
 NS = {"s": "http://www.w3.org/2000/svg"}
 WALL = [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]

@@ -17,7 +17,7 @@ from PIL import Image
 
 from service.client import BadRequest, Client, TooLarge
 from tests.service import rosmaps
-from tests.service.service_helpers import assert_problem, job_count
+from tests.support import assert_problem, job_count
 
 pytestmark = pytest.mark.skipif(rosmaps.ros_data_dir() is None, reason="shared ROS maps not present")
 
@@ -281,7 +281,7 @@ def test_async_client_submit_wait_cancel(server: Any, stored: dict[str, Any]) ->
     import asyncio
 
     from service.client import AsyncClient, JobFailed
-    from tests.service.service_helpers import LONG_JOB
+    from tests.support import LONG_JOB
 
     m = rosmaps.load("nav2_depot")
     start, goal = m.endpoints(RADIUS)

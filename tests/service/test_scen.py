@@ -7,7 +7,14 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.service.service_helpers import assert_problem
+from tests.support import assert_problem
+
+
+@pytest.fixture
+def client(app_client: httpx.Client) -> httpx.Client:
+    """This module's tests run in process (``tests/support.py``), on SQLite and PostgreSQL."""
+    return app_client
+
 
 MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
 pytestmark = pytest.mark.skipif(not (MOVINGAI / "arena.map").is_file(), reason="shared MovingAI data not present")

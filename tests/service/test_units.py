@@ -16,10 +16,11 @@ import planners
 from planners import errors as perr
 from service.api.problems import validation_code
 from service.errors import planning_status
-from service.jobs import JobService, new_job_record
+from service.jobs.records import new_job_record
+from service.jobs.service import JobService
 from service.jobs.spec import JobSpec
 from service.maps.packing import pack, unpack
-from service.runner.process import MapLRU
+from service.runner.problems import MapLRU
 from service.settings import Settings
 from service.storage import migrate
 from service.storage.engine import make_engine
@@ -107,25 +108,20 @@ def test_settings_refuse_inconsistent_limits(monkeypatch: pytest.MonkeyPatch) ->
 
 
 def _spec(map_id: str) -> JobSpec:
-    return JobSpec(
-        planners.new_seed().__str__() + "-job",
-        map_id,
-        (1.0, 2.0),
-        (3.0, 4.0),
-        0.5,
-        "mpso",
-        "paper",
-        {"particles": 5},
-        9,
-        2.0,
-    )
+    inputs = {"start": (1.0, 2.0), "goal": (3.0, 4.0), "clearance": 0.5, "algorithm": "mpso", "variant": "paper",
+              "params": {"particles": 5}}
+    return JobSpec(planners.new_seed().__str__() + "-job", "plan", map_id, 9, 2.0, inputs)
 
 
 def test_spec_round_trips_through_its_record() -> None:
     spec = _spec("m")
     rec = new_job_record(spec, None, utcnow())
-    assert rec.spec == spec
-    assert JobSpec.from_row(rec.as_row()) == spec
+    assert rec.spec == spec and rec.inputs is None  # a plan's inputs all have columns
+    assert JobSpec.from_dict(spec.to_dict()) == spec
+    other = JobSpec("x", "matrix", "m", 0, 1.0, {"algorithm": "exact", "points": [[0, 0], [1, 1]]})
+    stored = new_job_record(other, None, utcnow())
+    assert (stored.algorithm, stored.inputs, stored.start_x) == ("exact", {"points": [[0, 0], [1, 1]]}, None)
+    assert stored.spec.inputs == {"algorithm": "exact", "variant": None, "params": {}, "points": [[0, 0], [1, 1]]}
 
 
 def test_writer_group_commits_and_isolates_a_failing_operation(tmp_path: Path) -> None:
@@ -142,8 +138,8 @@ def test_writer_group_commits_and_isolates_a_failing_operation(tmp_path: Path) -
         jobs = JobService(Settings(), store)
         await store.insert_map(pm)
         specs = [_spec(pm.id) for _ in range(20)]
-        futs = [jobs.accept(new_job_record(s, None, utcnow())) for s in specs]
-        futs.insert(5, jobs.accept(new_job_record(specs[0], None, utcnow())))  # duplicate id: fails alone
+        futs = [jobs.accept([new_job_record(s, None, utcnow())]) for s in specs]
+        futs.insert(5, jobs.accept([new_job_record(specs[0], None, utcnow())]))  # duplicate id: fails alone
         results = await asyncio.gather(*futs, return_exceptions=True)
         store.writer.stop()
         return results

@@ -12,6 +12,7 @@ from fastapi import APIRouter, Path, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from ...errors import ExperimentFinished, NotFound
+from ...experiments import exports
 from ...experiments import service as ex
 from ...experiments.schemas import Experiment, ExperimentRequest
 from ...guards.auth import Caller
@@ -47,9 +48,9 @@ async def _load(state: StateDep, exp_id: str, caller: Caller) -> ex.ExperimentDa
 )
 async def post_experiment(body: ExperimentRequest, request: Request, state: StateDep, caller: CallerDep) -> Response:
     rate_limit(state, caller)  # before any validation
-    planned = await run_in_threadpool(ex.validate, body, state.settings, state.catalog)
+    planned = await run_in_threadpool(ex.validate, body, state.intake)
     await quota(state, caller, len(planned.records))
-    await ex.create(state, planned, caller.name)
+    await ex.create(state.admission, planned, caller.name)
     data = await _load(state, planned.id, caller)
     location = f"{request.scope.get('root_path', '')}/experiments/{planned.id}"
     return json_response(Experiment.model_validate(ex.summary(data)), 202, {"Location": location})
@@ -63,7 +64,7 @@ async def post_experiment(body: ExperimentRequest, request: Request, state: Stat
 )
 async def experiment_csv(exp_id: ExperimentId, state: StateDep, caller: CallerDep) -> Response:
     data = await _load(state, exp_id, caller)
-    return Response(ex.runs_csv(data), media_type="text/csv; charset=utf-8")
+    return Response(exports.runs_csv(data), media_type="text/csv; charset=utf-8")
 
 
 @router.get(
@@ -77,7 +78,7 @@ async def experiment_csv(exp_id: ExperimentId, state: StateDep, caller: CallerDe
 )
 async def experiment_ompl_log(exp_id: ExperimentId, request: Request, state: StateDep, caller: CallerDep) -> Response:
     data = await _load(state, exp_id, caller)
-    return Response(ex.ompl_log(data, request.app.version), media_type="text/plain; charset=utf-8")
+    return Response(exports.ompl_log(data, request.app.version), media_type="text/plain; charset=utf-8")
 
 
 @router.get(
@@ -103,6 +104,6 @@ async def cancel_experiment(exp_id: ExperimentId, state: StateDep, caller: Calle
     data = await _load(state, exp_id, caller)  # the owner never changes: checking first leaves no race
     if ex.status_of(data)[0] in ("done", "cancelled"):
         raise ExperimentFinished(f"experiment {exp_id} is already {ex.status_of(data)[0]}")
-    await ex.cancel(state, data)
+    await ex.cancel(state.dispatcher, data)
     data = await _load(state, exp_id, caller)
     return json_response(Experiment.model_validate(ex.summary(data)))

@@ -38,7 +38,8 @@ async def readyz(state: StateDep) -> Readiness:
     except Exception:  # noqa: BLE001 - any database failure (or a hung one) means "not ready"
         db_ok = False
     db_ok = db_ok and state.store.writer.healthy  # reads alone are not enough: jobs are writes
-    pool = state.queue.health()
-    if not (db_ok and pool["ready"]):
+    status = state.dispatcher.status()
+    pool = status.details
+    if not (db_ok and status.ready):
         raise NotReady("the service is not ready", database=db_ok, pool=pool)
     return Readiness(status="ready", database=db_ok, pool=pool)

@@ -11,7 +11,8 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, Response
 
 from ...errors import JobFinished, NotFound
-from ..deps import CallerDep, JobsDep, QueueDep
+from ...jobs.kinds import kind_of
+from ..deps import CallerDep, DispatcherDep, JobsDep
 from ..openapi import problem_responses
 from ..responses import json_response
 from ..schemas import AlgorithmName, Job, JobPage, JobStatusName
@@ -68,7 +69,7 @@ async def get_job(job_id: JobId, jobs: JobsDep, caller: CallerDep) -> Response:
     rec = await jobs.get(job_id)
     if rec is None or not caller.may_see(rec.owner):
         raise NotFound(f"no job with id {job_id!r}")
-    return json_response(Job.from_row(rec.as_row()))
+    return json_response(kind_of(rec.kind).public(rec))
 
 
 @router.delete(
@@ -82,12 +83,12 @@ async def get_job(job_id: JobId, jobs: JobsDep, caller: CallerDep) -> Response:
     ),
     responses=problem_responses(404, 409, 422),
 )
-async def cancel_job(job_id: JobId, queue: QueueDep, jobs: JobsDep, caller: CallerDep) -> Response:
+async def cancel_job(job_id: JobId, dispatcher: DispatcherDep, jobs: JobsDep, caller: CallerDep) -> Response:
     if not caller.admin:  # the owner never changes: checking first leaves no race
         mine = await jobs.get(job_id)
         if mine is None or not caller.may_see(mine.owner):
             raise NotFound(f"no job with id {job_id!r}")
-    changed, rec = await queue.cancel(job_id)
+    changed, rec = await dispatcher.cancel(job_id)
     if rec is None:
         raise NotFound(f"no job with id {job_id!r}")
     if not changed:
@@ -96,4 +97,4 @@ async def cancel_job(job_id: JobId, queue: QueueDep, jobs: JobsDep, caller: Call
             job_id=job_id,
             job_status=rec.status,
         )
-    return json_response(Job.from_row(rec.as_row()))
+    return json_response(kind_of(rec.kind).public(rec))

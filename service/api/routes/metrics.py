@@ -26,7 +26,7 @@ log = logging.getLogger("gridplan.metrics")
 )
 async def metrics(state: StateDep) -> Response:
     m = state.metrics
-    depths = state.queue.depths()
+    depths = state.dispatcher.status().by_priority
     try:
         counts = await asyncio.wait_for(asyncio.to_thread(state.store.read, repo.counts_by_status), timeout=2.0)
         m.set_job_counts(counts)

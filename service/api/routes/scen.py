@@ -20,10 +20,12 @@ from planners.movingai import parse_map, parse_scen
 
 from ...errors import QueueFull
 from ...guards.fairness import quota, rate_limit
-from ...guards.idempotency import IdemHeader, IdemKey, claim, from_header, lookup
-from ...jobs import JobRecord, new_job_record
+from ...guards.idempotency import IdemHeader, IdemKey, from_header, lookup
 from ...jobs import repository as repo
-from ...jobs.intake import take_in
+from ...jobs.admission import Batch
+from ...jobs.intake import Intake
+from ...jobs.kinds.plan import PLAN
+from ...jobs.records import JobRecord, new_job_record
 from ...storage.models import utcnow
 from ..deps import CallerDep, StateDep
 from ..openapi import problem_responses
@@ -83,44 +85,26 @@ def _read_batch(conn: Connection, ids: Sequence[str]) -> list[JobRecord]:
     return recs  # type: ignore[return-value]
 
 
-async def _enqueue_all(
-    state: Any, packed: Any, accepted: list[Any], owner: str | None, idem: IdemKey | None
-) -> tuple[list[JobRecord], bool]:
-    """All of the batch or nothing: its places in the queue are reserved at once, its map
-    and jobs stored in one transaction, and only then handed to the backend. With ``idem``
-    the key is claimed in that transaction: a concurrent duplicate stores nothing and gets
-    the first request's jobs (returned with True, "a replay")."""
-    with state.queue.reserve(len(accepted)):
-        now = utcnow()
-        batch_id = str(uuid.uuid4())
-        if idem is not None:  # ids a retry can find again from the batch id alone
-            ids = batch_job_ids(batch_id, len(accepted))
-            accepted = [
-                dataclasses.replace(i, spec=dataclasses.replace(i.spec, job_id=j))
-                for i, j in zip(accepted, ids, strict=True)
-            ]
-        recs = [new_job_record(i.spec, i.preset, now, i.frame) for i in accepted]
-        new_map = None if state.catalog.is_persisted(packed.id) else packed
-        if idem is None:
-            stored = await state.jobs.accept_many(recs, new_map, owner=owner, priority="batch")
-        else:
-            rules = state.jobs.rules
-
-            def op(conn: Connection) -> tuple[list[JobRecord], bool]:
-                first = claim(conn, idem, batch_id, now)
-                if first is not None:
-                    return _read_batch(conn, batch_job_ids(first, len(recs))), True
-                if new_map is not None:
-                    repo.insert_map_ignore(conn, new_map)
-                return [rules.accept(conn, rec, None, owner=owner, priority="batch") for rec in recs], False
-
-            stored, replay = await state.store.writer.submit(op, deadline_s=state.settings.db_write_timeout_s)
-            if replay:
-                return stored, True
-        state.catalog.mark_persisted(packed.id)
-        for rec in stored:
-            state.queue.submit(rec, packed)
-    return stored, False
+async def _admit(
+    state: Any, packed: Any, accepted: list[Intake], owner: str | None, idem: IdemKey | None
+) -> list[JobRecord]:
+    """All of the batch or nothing (one admission). With ``idem`` the job ids derive from
+    a new batch id, which the key records: a concurrent or later duplicate stores nothing
+    and gets the first request's jobs."""
+    batch_id = str(uuid.uuid4())
+    if idem is not None:  # ids a retry can find again from the batch id alone
+        ids = batch_job_ids(batch_id, len(accepted))
+        accepted = [dataclasses.replace(i, spec=i.spec.replace(job_id=j)) for i, j in zip(accepted, ids, strict=True)]
+    now = utcnow()
+    recs = [new_job_record(i.spec, i.preset, now, i.frame) for i in accepted]
+    n = len(recs)
+    got = await state.admission.submit(
+        Batch(
+            recs, packed, owner=owner, priority="batch", idem=idem, ref=batch_id,
+            replay=lambda conn, ref: _read_batch(conn, batch_job_ids(ref, n)),
+        )
+    )
+    return list(got.records)
 
 
 async def _wait_all(state: Any, ids: Sequence[str], wait: float) -> list[JobRecord | None]:
@@ -129,7 +113,7 @@ async def _wait_all(state: Any, ids: Sequence[str], wait: float) -> list[JobReco
     before anyone waited, or a replay's jobs accepted by another request)."""
     deadline = time.monotonic() + wait
     done: list[JobRecord | None] = list(
-        await asyncio.gather(*(state.queue.wait(i, max(0.0, deadline - time.monotonic())) for i in ids))
+        await asyncio.gather(*(state.dispatcher.wait(i, max(0.0, deadline - time.monotonic())) for i in ids))
     )
     while True:
         missing = [k for k, d in enumerate(done) if d is None]
@@ -191,22 +175,23 @@ async def post_scen(
         packed_id = rows[0].map_id
     else:
         await quota(state, caller, len(lines))
-        if not state.queue.fits(len(lines)):  # before validating every line
-            raise QueueFull(f"a batch of {len(lines)} jobs does not fit in the queue now", retry_after_s=5)
+        if not state.dispatcher.fits(len(lines)):  # before validating every line
+            raise QueueFull(
+                f"a batch of {len(lines)} jobs does not fit in the queue now", retry_after_s=settings.retry_after_s
+            )
         packed, _ = await run_in_threadpool(state.catalog.inline, grid)  # in memory only until the batch is stored
 
-        def intakes() -> list[Any]:  # validate every line before any job is stored
+        def intakes() -> list[Intake]:  # validate every line before any job is stored
             return [
-                take_in(
+                PLAN.validate(
                     PlanRequest(map=StoredMap(id=packed.id), start=ln.start, goal=ln.goal, algorithm=algorithm, seed=0),
-                    settings,
-                    state.catalog,
+                    state.intake,
                 )
                 for ln in lines
             ]
 
         accepted = await run_in_threadpool(intakes)
-        rows, _ = await _enqueue_all(state, packed, accepted, caller.name, idem)
+        rows = await _admit(state, packed, accepted, caller.name, idem)
         packed_id = packed.id
     done = await _wait_all(state, [r.id for r in rows], wait)
     report = []

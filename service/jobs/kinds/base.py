@@ -1,0 +1,79 @@
+"""What a kind of job is: how a request becomes its spec, how a worker runs it, how it is answered.
+
+A kind is one module with one :class:`JobKind` subclass, named once in
+:data:`service.jobs.kinds.KINDS`. From it the service builds the kind's route
+(``POST {path}`` with ``?wait=``, ``202`` + ``Location``, idempotency, fair shares: see
+:mod:`service.api.routes.submit`), stores its jobs in the jobs table (inputs without a
+column of their own go to ``inputs``), and every queue backend runs it through
+:func:`service.jobs.kinds.run`. Nothing here imports the web framework: workers import
+kinds too.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar, Generic, TypeVar
+
+from pydantic import BaseModel
+
+from ...errors import ApiError
+from ...runner.problems import ProblemCache
+from ..intake import Context, Intake
+from ..records import JobRecord, Priority
+from ..spec import JobSpec, Outcome
+
+__all__ = ["JobKind", "RunContext"]
+
+Request = TypeVar("Request", bound=BaseModel)
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What a worker gives a job: its warm maps and problems, and a cancel check for the termination."""
+
+    problems: ProblemCache
+    cancel: Callable[[], bool] | None = None
+
+
+class JobKind(abc.ABC, Generic[Request]):
+    """One kind of job (``plan``, …): its request, its validation, its run, its answer."""
+
+    name: ClassVar[str]
+    """Stored in ``jobs.kind``; also the JobSpec's ``kind``."""
+    path: ClassVar[str]
+    """The route that submits it (``/plan``)."""
+    request_model: ClassVar[type[BaseModel]]
+    response_model: ClassVar[type[BaseModel]]
+    summary: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    examples: ClassVar[dict[str, dict[str, Any]]] = {}
+
+    # -- the API side ------------------------------------------------------------------
+
+    @abc.abstractmethod
+    def validate(self, req: Request, ctx: Context) -> Intake:
+        """Every check before the job is stored (a typed refusal otherwise); blocking."""
+
+    def cheap(self, req: Request, ctx: Context) -> bool:
+        """True when :meth:`validate` only touches caches (it then runs on the loop)."""
+        return False
+
+    def priority(self, req: Request) -> Priority:
+        """``batch`` when the request asks for it (its ``priority`` field), else ``interactive``."""
+        return "batch" if getattr(req, "priority", None) == "batch" else "interactive"
+
+    @abc.abstractmethod
+    def public(self, rec: JobRecord) -> BaseModel:
+        """The job as the API answers it."""
+
+    def refusal(self, rec: JobRecord, location: str) -> ApiError | None:
+        """A finished job the route answers as an error instead (a plan's closed environment)."""
+        return None
+
+    # -- the worker side ---------------------------------------------------------------
+
+    @abc.abstractmethod
+    def run(self, spec: JobSpec, ctx: RunContext) -> Outcome:
+        """Compute the job (in a worker process); every failure an :class:`Outcome`, never an exception."""

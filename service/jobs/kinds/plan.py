@@ -1,0 +1,197 @@
+"""The ``plan`` kind: one path from a start to a goal on one map, by one algorithm."""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from pydantic import BaseModel
+
+from planners import InvalidParameter, PlanningError, Result, Status, Termination, new_seed, plan
+
+from ...api.schemas import Job, PlanRequest, PresetMap
+from ...errors import ApiError, ClosedEnvironment
+from ..intake import Context, Intake, Units, check_algorithm, check_timeout, resolve_map, settle
+from ..records import JobRecord
+from ..spec import JobSpec, Outcome
+from .base import JobKind, RunContext
+
+__all__ = ["PLAN", "PlanInputs", "PlanKind", "outcome_of"]
+
+
+@dataclass(frozen=True)
+class PlanInputs:
+    """A plan's own inputs (cells), as its job row stores them."""
+
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    clearance: float
+    algorithm: str
+    variant: str | None
+    params: dict[str, Any]
+
+    @classmethod
+    def of(cls, inputs: Mapping[str, Any]) -> PlanInputs:
+        start, goal = inputs["start"], inputs["goal"]
+        return cls(
+            (float(start[0]), float(start[1])),
+            (float(goal[0]), float(goal[1])),
+            float(inputs["clearance"]),
+            inputs["algorithm"],
+            inputs["variant"],
+            dict(inputs["params"] or {}),
+        )
+
+    def as_inputs(self) -> dict[str, Any]:
+        return {
+            "start": self.start,
+            "goal": self.goal,
+            "clearance": self.clearance,
+            "algorithm": self.algorithm,
+            "variant": self.variant,
+            "params": self.params,
+        }
+
+
+EXAMPLES: dict[str, dict[str, Any]] = {
+    "paper-env1": {
+        "summary": "MPSO* on paper-env1 (the preset's own start and goal)",
+        "value": {"map": {"preset": "paper-env1"}, "algorithm": "mpso", "seed": 1},
+    },
+    "paper-env2": {
+        "summary": "MGA* on paper-env2, paper variant, 5 s deadline",
+        "value": {"map": {"preset": "paper-env2"}, "algorithm": "mga", "variant": "paper", "timeout_s": 5, "seed": 1},
+    },
+    "paper-env1-closed": {
+        "summary": "A closed environment: answers 422 closed_environment with the job id",
+        "value": {"map": {"preset": "paper-env1-closed"}, "algorithm": "mpso"},
+    },
+    "paper-env2-closed": {
+        "summary": "The second closed environment, with the exact planner",
+        "value": {"map": {"preset": "paper-env2-closed"}, "algorithm": "exact"},
+    },
+    "inline": {
+        "summary": "An inline grid with A* and a safety distance",
+        "value": {
+            "map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]},
+            "start": [0, 0],
+            "goal": [3, 2],
+            "algorithm": "astar",
+            "clearance": 0.1,
+        },
+    },
+    "stored": {
+        "summary": "A map stored with POST /maps, by id",
+        "value": {"map": {"id": "<id from POST /maps>"}, "start": [0, 0], "goal": [3, 2], "algorithm": "thetastar"},
+    },
+}
+
+
+def outcome_of(result: Result) -> Outcome:
+    """Job status from planner status: a path (solved or best-at-deadline) is success."""
+    data = result.to_dict()
+    error = data.pop("error")
+    if result.status.has_path:
+        return Outcome("succeeded", data, planning_s=result.elapsed_s)
+    status = "cancelled" if result.status == Status.CANCELLED else "failed"
+    return Outcome(status, data, error["code"], error["message"], planning_s=result.elapsed_s)
+
+
+class PlanKind(JobKind[PlanRequest]):
+    name: ClassVar[str] = "plan"
+    path: ClassVar[str] = "/plan"
+    request_model: ClassVar[type[BaseModel]] = PlanRequest
+    response_model: ClassVar[type[BaseModel]] = Job
+    summary: ClassVar[str] = "Plan a path"
+    description: ClassVar[str] = (
+        "Validates the request, stores the job as `queued` in the same transaction that accepts it, "
+        "and hands it to the worker pool. Waits up to `wait` seconds: **200** with the finished job "
+        "(`succeeded` with a path, or `failed`/`cancelled` with an error), or **202** with the job so far "
+        "and a `Location` header to poll. A closed environment answers **422** `closed_environment` "
+        "with the stored job's id. Bad input stores nothing."
+    )
+    examples: ClassVar[dict[str, dict[str, Any]]] = EXAMPLES
+
+    def cheap(self, req: PlanRequest, ctx: Context) -> bool:
+        if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None:
+            entry = ctx.catalog.presets.get(req.map.preset)
+            return entry is not None and ctx.catalog.has_problem(entry.packed.id, req.clearance)
+        return False
+
+    def validate(self, req: PlanRequest, ctx: Context) -> Intake:
+        """Every check the planner would make; raises typed planner errors, ``NotFound`` or ``NoMapFrame``."""
+        variant, params = check_algorithm(req.algorithm, req.variant, req.params)
+        timeout = check_timeout(req.timeout_s, ctx.settings)
+        found = resolve_map(req.map, req.unknown, ctx)
+        start = found.start if req.start is None else req.start
+        goal = found.goal if req.goal is None else req.goal
+        if start is None or goal is None:
+            missing = "start" if start is None else "goal"
+            raise InvalidParameter(f"{missing} is required unless the map is a preset", details={"parameter": missing})
+        units = Units(req.units, found.packed)
+        start_c, goal_c = units.point(start, "start"), units.point(goal, "goal")
+        problem = settle(
+            ctx.catalog,
+            found.packed,
+            found.grid,
+            units.length(req.clearance),
+            start_c,
+            goal_c,
+            units,
+            start_tolerance=units.length(req.start_tolerance),
+            goal_tolerance=units.length(req.goal_tolerance),
+        )
+        inputs = PlanInputs(problem.start, problem.goal, problem.clearance, req.algorithm, variant, params)
+        spec = JobSpec(
+            job_id=str(uuid.uuid4()),
+            kind=self.name,
+            map_id=found.packed.id,
+            seed=new_seed() if req.seed is None else req.seed,
+            timeout_s=timeout,
+            inputs=inputs.as_inputs(),
+        )
+        request = {
+            "units": req.units,
+            "start": list(start),
+            "goal": list(goal),
+            "clearance": req.clearance,
+            "goal_tolerance": req.goal_tolerance,
+            "start_tolerance": req.start_tolerance,
+            "unknown": req.unknown,
+            "start_cells": list(start_c),
+            "goal_cells": list(goal_c),
+        }
+        return Intake(spec, found.packed, found.preset, found.frame, request)
+
+    def public(self, rec: JobRecord) -> Job:
+        return Job.from_row(rec.as_row())
+
+    def refusal(self, rec: JobRecord, location: str) -> ApiError | None:
+        if rec.error_code == "closed_environment":
+            return ClosedEnvironment(
+                rec.error_message or "no feasible path exists", headers={"Location": location}, job_id=rec.id
+            )
+        return None
+
+    def run(self, spec: JobSpec, ctx: RunContext) -> Outcome:
+        t0 = time.perf_counter()
+        try:
+            inputs = PlanInputs.of(spec.inputs)
+            problem = ctx.problems.problem(spec.map_id, inputs.clearance, inputs.start, inputs.goal)
+            result = plan(
+                problem,
+                inputs.algorithm,
+                variant=inputs.variant,
+                params=inputs.params,
+                seed=spec.seed,
+                termination=Termination(timeout_s=spec.timeout_s, cancel=ctx.cancel),
+            )
+        except PlanningError as exc:
+            return Outcome.failure(exc.code, exc.message, planning_s=time.perf_counter() - t0)
+        return outcome_of(result)
+
+
+PLAN = PlanKind()

@@ -1,0 +1,72 @@
+"""What a worker keeps warm between jobs: grids by map id, and problems (with their geometry) by map and clearance.
+
+A pool worker takes one job at a time over its pipe; the parent sends a map's cells only
+the first time this worker needs it (both sides keep the same LRU, :class:`MapLRU`), so a
+busy map is never pickled twice to the same worker. A Celery worker fills the same cache
+from the database.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+from typing import Any
+
+from planners import Problem
+
+from ..maps.budget import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
+from ..maps.packing import unpack
+
+__all__ = ["MapLRU", "ProblemCache"]
+
+
+class MapLRU(BudgetLRU):
+    """Which map ids a worker holds. The parent and the worker apply the same calls in
+    the same order, so the parent knows, without asking, when to send a map's cells.
+    Bounded in entries and in megabytes (the grids' share of ``GRIDPLAN_MAP_CACHE_MB``)."""
+
+    def __init__(self, capacity: int, budget_mb: float | None = None) -> None:
+        super().__init__(capacity, None if budget_mb is None else budget_mb * 2**20 * GRID_SHARE)
+
+    def touch(self, map_id: Hashable, cells: int = 0) -> tuple[bool, list[Hashable]]:  # type: ignore[override]
+        """Use ``map_id`` (a map of ``cells`` cells): (was it missing, the ids evicted to make room)."""
+        return super().touch(map_id, grid_bytes(cells, 1))
+
+
+class ProblemCache:
+    """Grids by map id, and validated problems (with their geometry) by (map id, clearance)."""
+
+    def __init__(self, capacity: int, budget_mb: float | None = None) -> None:
+        self.lru = MapLRU(capacity, budget_mb)
+        self._grids: dict[str, Any] = {}
+        self._problems: dict[tuple[str, float], Problem] = {}
+        self._problem_lru = BudgetLRU(capacity, None if budget_mb is None else budget_mb * 2**20 * (1 - GRID_SHARE))
+
+    def add_or_touch(self, map_id: str, packed: tuple[int, int, bytes] | None) -> None:
+        grid = self._grids.get(map_id)
+        cells = packed[0] * packed[1] if packed is not None else (0 if grid is None else grid.size)
+        missing, evicted = self.lru.touch(map_id, cells)
+        for old in evicted:
+            self._grids.pop(str(old), None)
+        if missing:
+            if packed is None:
+                raise RuntimeError(f"map {map_id} was not sent to this worker")  # a bug: the LRUs diverged
+            width, height, cells_bytes = packed
+            self._grids[map_id] = unpack(width, height, cells_bytes)
+
+    def grid(self, map_id: str) -> Any:
+        """The cached grid of a map this worker holds."""
+        return self._grids[map_id]
+
+    def problem(self, map_id: str, clearance: float, start: Any, goal: Any) -> Problem:
+        """A validated problem on a cached map (its geometry built once per map and clearance)."""
+        key = (map_id, float(clearance))
+        base = self._problems.get(key)
+        if base is None:
+            grid = self._grids[map_id]
+            base = Problem.create(grid, start, goal, clearance, max_cells=None)
+            self._problems[key] = base
+            for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
+                self._problems.pop(old, None)  # type: ignore[call-overload]
+            return base
+        self._problem_lru.touch(key)
+        return base.with_endpoints(start, goal)
