@@ -160,7 +160,10 @@ def parse_occupancy_grid(
     info, data = msg.get("info"), msg.get("data")
     if not isinstance(info, Mapping):
         raise InvalidMap("OccupancyGrid lacks an 'info' object")
-    if not isinstance(data, Sequence) or isinstance(data, (str, bytes)):
+    is_array = isinstance(data, np.ndarray)  # already decoded (the service's body parser): 1-D integers
+    if is_array and (data.ndim != 1 or data.dtype.kind not in "iu"):
+        raise InvalidMap("OccupancyGrid data must be integers (-1 unknown, 0..100)")
+    if not is_array and (not isinstance(data, Sequence) or isinstance(data, (str, bytes))):
         raise InvalidMap("OccupancyGrid 'data' must be a list of integers")
     width, height = info.get("width"), info.get("height")
     for name, v in (("width", width), ("height", height)):
@@ -172,9 +175,9 @@ def parse_occupancy_grid(
     origin = _pose(info.get("origin", [0.0, 0.0, 0.0]))
     if len(data) != width * height:
         raise InvalidMap(f"OccupancyGrid data has {len(data)} values, info says {width} x {height} = {width * height}")
-    if not all(isinstance(v, int) and not isinstance(v, bool) for v in data):
+    if not is_array and not all(isinstance(v, int) and not isinstance(v, bool) for v in data):
         raise InvalidMap("OccupancyGrid data must be integers (-1 unknown, 0..100)")
-    values = np.asarray(data, dtype=np.int64)
+    values = np.asarray(data) if is_array else np.asarray(data, dtype=np.int64)
     bad = (values < -1) | (values > 100)
     if bad.any():
         i = int(np.argmax(bad))

@@ -146,7 +146,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     install_error_handlers(app)
-    app.add_middleware(GzipRequest, max_bytes=settings.max_inflated_bytes)  # inside BodyLimit: wire size first
+    app.add_middleware(GzipRequest, max_bytes=settings.inflated_limit)  # inside BodyLimit: wire size first
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_origin_policy(app, settings.cors_origin_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID

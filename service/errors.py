@@ -26,6 +26,7 @@ __all__ = [
     "IdempotencyConflict",
     "InvalidIdempotencyKey",
     "JobFinished",
+    "MalformedBody",
     "NoMapFrame",
     "NotFound",
     "NotReady",
@@ -33,6 +34,7 @@ __all__ = [
     "QuotaExceeded",
     "RateLimited",
     "StorageUnavailable",
+    "UnsupportedContentEncoding",
     "Unauthorized",
     "bounded",
     "planning_status",
@@ -95,6 +97,16 @@ class NotReady(ApiError):
 
 class BodyTooLarge(ApiError):
     status, code = 413, "body_too_large"
+
+
+class MalformedBody(ApiError):
+    """A body that cannot be read: broken gzip, or the client left before it ended."""
+
+    status, code = 400, "malformed_body"
+
+
+class UnsupportedContentEncoding(ApiError):
+    status, code = 415, "unsupported_content_encoding"
 
 
 MAX_DETAIL_CHARS = 1024

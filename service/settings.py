@@ -13,7 +13,18 @@ from typing import Literal
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-__all__ = ["Settings", "get_settings"]
+__all__ = ["BYTES_PER_CELL", "OTHER_FIELDS_BYTES", "Settings", "get_settings", "legal_body_bytes"]
+
+BYTES_PER_CELL = 9
+"""The most JSON text one cell of a legal map takes as encoders write it: ``[false], `` (a grid
+one column wide, booleans, ``json.dumps`` separators). OccupancyGrid ``100, `` is 5, MovingAI 3."""
+OTHER_FIELDS_BYTES = 1024 * 1024
+"""What a request's fields other than its map may take (a plan's are a few hundred bytes)."""
+
+
+def legal_body_bytes(max_cells: int) -> int:
+    """The largest legal JSON body for a map of ``max_cells`` cells, other fields included."""
+    return max_cells * BYTES_PER_CELL + OTHER_FIELDS_BYTES
 
 
 def _default_workers() -> int:
@@ -74,10 +85,15 @@ class Settings(BaseSettings):
         32 * 1024 * 1024, ge=1024, description="Largest request body accepted, in bytes (as sent, compressed or not)."
     )
     # Large maps (issue 8): compressed bodies and the per-worker map cache.
-    max_inflated_bytes: int = Field(
-        256 * 1024 * 1024,
+    max_inflated_bytes: int | None = Field(
+        None,
         ge=1024,
-        description="Largest request body after inflating `Content-Encoding: gzip`, in bytes (past it: 413).",
+        description=(
+            "Largest request body after inflating `Content-Encoding: gzip`, in bytes (past it: 413). "
+            "Default: the largest legal body for GRIDPLAN_MAX_CELLS (9 bytes a cell plus 1 MiB). Set it higher "
+            "only for clients that pretty-print big maps: bodies are read as they arrive, so a larger limit "
+            "costs CPU time per body, not memory."
+        ),
     )
     map_cache_mb: float = Field(
         1024.0,
@@ -187,6 +203,11 @@ class Settings(BaseSettings):
     def cors_origin_list(self) -> list[str]:
         """``cors_origins`` split at commas, without blanks or a trailing slash."""
         return [o.strip().rstrip("/") for o in self.cors_origins.split(",") if o.strip()]
+
+    @property
+    def inflated_limit(self) -> int:
+        """``max_inflated_bytes``, or by default what the cell limit allows (:func:`legal_body_bytes`)."""
+        return self.max_inflated_bytes if self.max_inflated_bytes is not None else legal_body_bytes(self.max_cells)
 
     @property
     def sweep_interval_s(self) -> float:

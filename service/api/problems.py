@@ -126,6 +126,11 @@ def install_error_handlers(app: FastAPI) -> None:
             HTTPStatus(exc.status_code).phrase.lower().replace(" ", "_"),
         )
         detail = exc.detail if isinstance(exc.detail, str) else HTTPStatus(exc.status_code).phrase
+        cause = exc.__cause__
+        if isinstance(cause, ApiError):  # raised while FastAPI read the body (gzipbody.py): keep its answer
+            return problem_response(
+                cause.status, cause.code, cause.detail, instance=request.url.path, headers=cause.headers, **cause.extra
+            )
         if isinstance(exc.__cause__, RecursionError):  # FastAPI's body parsing: json.loads ran out of stack
             code = "json_too_deep"
             detail = "the JSON body is nested too deeply to parse (the limit is near 1000 levels)"

@@ -11,11 +11,28 @@ import datetime as dt
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, StrictBool, Tag
+import numpy as np
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    SerializerFunctionWrapHandler,
+    StrictBool,
+    Tag,
+    TypeAdapter,
+    ValidationError,
+    ValidatorFunctionWrapHandler,
+    WrapSerializer,
+    WrapValidator,
+)
+from pydantic_core import InitErrorDetails
 
 from planners import ALGORITHMS
 from planners.formats import grid_to_world
 from planners.presets import PRESET_NAMES
+
+from ..maps.jsonarrays import GridFault, Problem
 
 __all__ = [
     "AlgorithmInfo",
@@ -39,6 +56,7 @@ __all__ = [
     "Problem",
     "Readiness",
     "StoredMap",
+    "cell_accepts",
 ]
 
 SEED_MAX = 2**32 - 1
@@ -55,12 +73,55 @@ UnitsName = Literal["cells", "metres"]
 UnknownMode = Literal["blocked", "free"]
 # 0 or 1 (JSON's 0.0 and 1.0 are the same numbers), or a boolean.
 Cell = StrictBool | Annotated[float, Field(strict=True, ge=0, le=1, multiple_of=1)]
+Row = Annotated[list[Cell], Field(min_length=1)]
+_LEVELS = {"cell": TypeAdapter(Cell), "row": TypeAdapter(Row), "grid": TypeAdapter(Annotated[list[Row], Field(min_length=1)])}
+
+
+def cell_accepts(value: Any) -> bool:
+    """Whether a (JSON-decoded) value is a valid cell: the body parser asks for spellings it does not know."""
+    try:
+        _LEVELS["cell"].validate_python(value)
+    except ValidationError:
+        return False
+    return True
+
+
+def grid_errors(problems: list[Problem]) -> list[InitErrorDetails]:
+    """The pydantic errors lists would have had for the problems the body parser found."""
+    out: list[InitErrorDetails] = []
+    for p in problems:
+        try:
+            _LEVELS[p.level].validate_python(p.value)
+        except ValidationError as exc:
+            for e in exc.errors():
+                out.append(InitErrorDetails(type=e["type"], loc=(*p.loc, *e["loc"]), input=e["input"], ctx=e.get("ctx", {})))
+    return out
+
+
+def _grid_in(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+    """A grid the body parser read (service.maps.jsonarrays) is a checked numpy array already, or
+    a fault that raises the errors lists would have raised; lists are validated cell by cell."""
+    if isinstance(value, np.ndarray):
+        return value
+    if isinstance(value, GridFault):
+        if value.problems:
+            raise ValidationError.from_exception_data("Grid", grid_errors(value.problems))
+        return value  # not rectangular: refused where the grid is parsed, as lists are
+    return handler(value)
+
+
+def _grid_out(value: Any, handler: SerializerFunctionWrapHandler) -> Any:
+    return value.tolist() if isinstance(value, np.ndarray) else handler(value)
+
+
 Grid = Annotated[
-    list[Annotated[list[Cell], Field(min_length=1)]],
+    list[Row],
     Field(
         min_length=1,
         description="Rows of cells, row 0 first: `grid[y][x]`; 1 (or true) is blocked, 0 free. All rows the same length.",
     ),
+    WrapValidator(_grid_in),
+    WrapSerializer(_grid_out),
 ]
 AlgorithmName = Literal[ALGORITHMS]  # type: ignore[valid-type]
 PresetName = Literal[PRESET_NAMES]  # type: ignore[valid-type]

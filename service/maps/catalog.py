@@ -20,6 +20,7 @@ from planners.problem import parse_grid
 
 from ..errors import NotFound
 from .budget import GEOMETRY_BYTES_PER_CELL
+from .jsonarrays import GridFault
 from .packing import PackedMap, pack, unpack
 
 __all__ = ["Catalog", "PresetEntry"]
@@ -80,6 +81,8 @@ class Catalog:
 
     def inline(self, grid: Sequence[Sequence[Any]]) -> tuple[PackedMap, Any]:
         """Validate and pack a grid from a request (typed errors: invalid_map, map_too_large)."""
+        if isinstance(grid, GridFault) and grid.deferred is not None:  # read by the body parser: not rectangular
+            raise grid.deferred
         arr = parse_grid(grid, max_cells=self.max_cells)
         packed = pack(arr)
         self._remember_map(packed)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from planners.errors import InvalidMap
 from planners.formats import MapData, parse_image, parse_movingai, parse_occupancy_grid, parse_ros_map
 
 from ..api.schemas import FormatMap
+from .jsonarrays import DataFault
 from .packing import AXES_FRAMELESS, AXES_Y_UP, Frame, PackedMap, pack
 
 __all__ = ["AXES_FRAMELESS", "AXES_Y_UP", "axes_of", "decode", "decode_upload", "pack_data"]
@@ -28,9 +31,13 @@ def decode(body: FormatMap, max_cells: int) -> MapData:
     if body.format == "ros_occupancy_grid":
         if body.occupancy_grid is None:
             raise InvalidMap("format ros_occupancy_grid needs an 'occupancy_grid' object")
-        return parse_occupancy_grid(
-            body.occupancy_grid, threshold=body.threshold, unknown_blocked=body.unknown_blocked, max_cells=max_cells
-        )
+        msg, fault = body.occupancy_grid, body.occupancy_grid.get("data")
+        if isinstance(fault, DataFault):  # read by the body parser: the checks before the values' first
+            msg = {**msg, "data": np.zeros(fault.count, dtype=np.int8)}
+        data = parse_occupancy_grid(msg, threshold=body.threshold, unknown_blocked=body.unknown_blocked, max_cells=max_cells)
+        if isinstance(fault, DataFault):
+            raise InvalidMap(fault.message)
+        return data
     if body.text is None:
         raise InvalidMap("format movingai needs the .map file as 'text'")
     return parse_movingai(body.text, max_cells=max_cells)

@@ -15,12 +15,13 @@ from ...guards.idempotency import IdemHeader, claim, from_header
 from ...maps.formats import decode, decode_upload, pack_data
 from ...maps.packing import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
 from ...storage.models import utcnow
+from ..bodyroute import StreamedJsonRoute
 from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
 from ..openapi import problem_responses
 from ..responses import json_response
 from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, PresetInfo
 
-router = APIRouter(tags=["maps"])
+router = APIRouter(tags=["maps"], route_class=StreamedJsonRoute)  # the body is read off the event loop
 
 MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-256 of its grid, unknown cells and frame.")]
 

@@ -19,12 +19,13 @@ from ...jobs.intake import Intake, is_cheap, take_in
 from ...maps.packing import PackedMap
 from ...queue import Reservation
 from ...storage.models import utcnow
+from ..bodyroute import StreamedJsonRoute
 from ..deps import CallerDep, StateDep
 from ..openapi import problem_responses
 from ..responses import json_response
 from ..schemas import Job, PlanRequest
 
-router = APIRouter(tags=["plan"])
+router = APIRouter(tags=["plan"], route_class=StreamedJsonRoute)  # the body is read off the event loop
 
 EXAMPLES: dict[str, dict[str, Any]] = {
     "paper-env1": {

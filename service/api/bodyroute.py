@@ -1,0 +1,145 @@
+"""JSON bodies of the map routes, read as they arrive and parsed off the event loop.
+
+FastAPI's own reading holds the whole body, runs ``json.loads`` on the event loop and then
+has pydantic check every cell of a grid there too: seconds for a 4096² map, minutes and
+gigabytes for a gzip bomb, with every other request waiting. :class:`StreamedJsonRoute`
+(the route class of the routers that take maps) reads the body first, a piece at a time,
+feeding :class:`~service.maps.jsonscan.BodyParser` in a thread, so:
+
+* a grid or OccupancyGrid ``data`` past ``GRIDPLAN_MAX_CELLS`` is 413 ``map_too_large``
+  while the body is still arriving, and fields other than the map past
+  :data:`~service.settings.OTHER_FIELDS_BYTES` are 413 ``body_too_large``;
+* FastAPI then gets the parsed value (grids as numpy arrays, validated by the schema in
+  constant time), and text ``json.loads`` would refuse raises what it would have raised,
+  so malformed and too-deep bodies keep their codes.
+
+Bodies in an encoding other than UTF-8 (JSON allows UTF-16 and 32) are read whole and
+parsed with ``json.loads``, still in a thread.
+"""
+
+from __future__ import annotations
+
+import email.message
+import json
+from collections.abc import Callable, Coroutine
+from dataclasses import dataclass
+from typing import Any
+
+from fastapi import Request, Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.routing import APIRoute
+from starlette.types import Receive
+
+from planners import PlanningError
+
+from ..errors import ApiError, MalformedBody
+from ..guards.gzipbody import discard
+from ..maps.jsonscan import BodyParser
+from ..settings import OTHER_FIELDS_BYTES
+from .schemas import cell_accepts
+
+__all__ = ["ParsedJsonRequest", "StreamedJsonRoute", "read_json"]
+
+BATCH = 256 * 1024
+"""Body bytes gathered before a hop to the parsing thread."""
+STREAMED = b"<streamed: see service.api.bodyroute>"
+"""What :meth:`ParsedJsonRequest.body` gives for a non-empty body: FastAPI only asks whether one came."""
+
+
+@dataclass(frozen=True)
+class JsonBody:
+    """What reading a JSON body gave: its value, or the error ``json.loads`` would have raised."""
+
+    empty: bool = False
+    value: Any = None
+    error: BaseException | None = None
+
+
+class ParsedJsonRequest(Request):
+    """A request whose JSON body :func:`read_json` has read already."""
+
+    def __init__(self, request: Request, body: JsonBody) -> None:
+        super().__init__(request.scope, request.receive)
+        self._parsed = body
+
+    async def body(self) -> bytes:
+        return b"" if self._parsed.empty else STREAMED
+
+    async def json(self) -> Any:
+        if self._parsed.error is not None:
+            raise self._parsed.error
+        return self._parsed.value
+
+
+def is_json(content_type: str | None) -> bool:
+    """The content types FastAPI parses as JSON (``application/json``, ``application/*+json``)."""
+    if not content_type:
+        return False
+    message = email.message.Message()
+    message["content-type"] = content_type
+    subtype = message.get_content_subtype()
+    return message.get_content_maintype() == "application" and (subtype == "json" or subtype.endswith("+json"))
+
+
+async def read_json(receive: Receive, *, max_cells: int, other_bytes: int = OTHER_FIELDS_BYTES) -> JsonBody:
+    """Read and parse a JSON body off the event loop. ``MapTooLarge`` and ``BodyTooLarge``
+    are raised as soon as they apply (after the rest of the body has been dropped)."""
+    parser = BodyParser(max_cells=max_cells, accepts=cell_accepts, other_bytes=other_bytes)
+    pending: list[bytes] = []
+    size = 0
+    seen = False
+    whole: list[bytes] | None = None  # not UTF-8: kept for json.loads
+    more = True
+    try:
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":
+                more = False
+                raise MalformedBody("the client disconnected before the body ended")
+            more = bool(message.get("more_body", False))
+            chunk = message.get("body", b"")
+            if chunk:
+                pending.append(chunk)
+                size += len(chunk)
+            if pending and (size >= BATCH or not more):
+                data = b"".join(pending)
+                pending.clear()
+                size = 0
+                if not seen and json.detect_encoding(data[:4]) not in ("utf-8", "utf-8-sig"):
+                    whole = []
+                seen = True
+                if whole is not None:
+                    whole.append(data)
+                else:
+                    await run_in_threadpool(parser.feed, data)
+        if not seen:
+            return JsonBody(empty=True)
+        if whole is not None:
+            return JsonBody(value=await run_in_threadpool(json.loads, b"".join(whole)))
+        return JsonBody(value=await run_in_threadpool(parser.finish))
+    except (PlanningError, ApiError):
+        if more:
+            await discard(receive)
+        raise
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError and kin: FastAPI answers them as for json.loads
+        if more:
+            await discard(receive)
+        return JsonBody(error=exc)
+
+
+class StreamedJsonRoute(APIRoute):
+    """A route whose JSON body is read by :func:`read_json` before FastAPI handles the request."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handle = super().get_route_handler()
+        if self.body_field is None:
+            return handle
+
+        async def read_then_handle(request: Request) -> Response:
+            if is_json(request.headers.get("content-type")):
+                settings = request.app.state.gridplan.settings
+                body = await read_json(request.receive, max_cells=settings.max_cells)
+                request = ParsedJsonRequest(request, body)
+            return await handle(request)
+
+        return read_then_handle

@@ -1,0 +1,218 @@
+"""The streaming body parser (service.maps.jsonscan, jsonarrays) against json.loads + pydantic.
+
+Whatever a body is, read in any pieces, the parser must end where the old path did: the
+same value (grids as arrays), the same pydantic errors for bad cells and rows, the same
+planner error for a ragged grid or bad OccupancyGrid data, and a JSON error where
+json.loads fails. The one difference allowed is the point of the issue: a map past the cell
+limit is refused (map_too_large) as soon as it is seen, before errors later in the text.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from pydantic import ValidationError
+
+from planners import MapTooLarge, PlanningError
+from planners.formats import parse_occupancy_grid
+from planners.problem import parse_grid
+from service.api.schemas import MapCreate, PlanRequest, cell_accepts
+from service.errors import BodyTooLarge
+from service.maps.catalog import Catalog
+from service.maps.jsonarrays import DataFault
+from service.maps.jsonscan import BodyParser
+
+CELLS = ["0", "1", "true", "false", "0.0", "1.0", "1e0", "-0.0", "-0", "1E0", "2", "0.5", "-1", '"1"', "null", "[]", "{}", "[0]",
+         '{"a": [1, "]"]}', '"a,]b"', "NaN", "Infinity", "1.00", "00", "tru"]
+GOOD = ["0", "1", "true", "false", "0.0", "1.0"]
+
+
+def parse(text: bytes, pieces: list[int], max_cells: int = 10**7, other: int = 1 << 20) -> Any:
+    p = BodyParser(max_cells=max_cells, accepts=cell_accepts, other_bytes=other)
+    pos = 0
+    for n in pieces:
+        if pos >= len(text):
+            break
+        p.feed(text[pos : pos + n])
+        pos += n
+    if pos < len(text):
+        p.feed(text[pos:])
+    return p.finish()
+
+
+def outcome(model: type, load: Any, text: bytes, max_cells: int = 10**7) -> tuple[Any, ...]:
+    """What a body comes to: ('json',) | ('deep',) | ('pydantic', errors) | ('planner', code, message) | ('ok', grid)."""
+    try:
+        value = load(text)
+    except RecursionError:
+        return ("deep",)
+    except ValueError:
+        return ("json",)
+    try:
+        body = model.model_validate(value)
+    except ValidationError as exc:
+        return ("pydantic", [(e["type"], e["loc"], e["msg"]) for e in exc.errors()][:20])
+    grid = body.grid if model is MapCreate else body.map.grid
+    try:
+        catalog = Catalog(lambda _: None, max_cells=max_cells)
+        _, arr = catalog.inline(grid)
+    except PlanningError as exc:
+        return ("planner", exc.code, exc.message)
+    return ("ok", np.asarray(parse_grid(arr, max_cells=None)).tolist())
+
+
+def cells_in(text: bytes) -> int:
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError):
+        return -1
+    grid = value.get("grid") if isinstance(value, dict) else None
+    return sum(len(r) for r in grid if isinstance(r, list)) if isinstance(grid, list) else -1
+
+
+@st.composite
+def grid_texts(draw: st.DrawFn) -> bytes:
+    rows = draw(st.integers(0, 5))
+    width = draw(st.integers(0, 5))
+    sep = draw(st.sampled_from([",", ", ", " ,\n ", ",\t"]))
+    parts = []
+    for _ in range(rows):
+        kind = draw(st.sampled_from(["row"] * 8 + ["scalar", "empty", "ragged"]))
+        if kind == "scalar":
+            parts.append(draw(st.sampled_from(["5", '"x"', "null", "0", "true"])))
+            continue
+        n = 0 if kind == "empty" else width + (draw(st.integers(-1, 1)) if kind == "ragged" else 0)
+        cells = [draw(st.sampled_from(GOOD if draw(st.integers(0, 5)) else CELLS)) for _ in range(max(n, 0))]
+        parts.append("[" + sep.join(cells) + "]")
+    text = '{"grid": [' + sep.join(parts) + "]}"
+    if draw(st.integers(0, 6)) == 0 and len(text) > 2:  # a corruption: one byte gone or one added
+        i = draw(st.integers(1, len(text) - 1))
+        text = text[:i] + draw(st.sampled_from(["", ",", "[", "]", "0", " ", '"', "}"])) + text[i + 1 :]
+    return text.encode()
+
+
+@settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grid_texts(), st.lists(st.integers(1, 9), min_size=1, max_size=40))
+def test_grids_end_as_with_json_loads(text: bytes, pieces: list[int]) -> None:
+    expected = outcome(MapCreate, json.loads, text)
+    try:
+        got = outcome(MapCreate, lambda t: parse(t, pieces), text)
+    except MapTooLarge:  # not with this limit
+        raise AssertionError(text) from None
+    assert got == expected, text
+
+
+@pytest.mark.parametrize("pieces", [[1], [3], [1 << 20]])
+def test_large_grid_is_refused_as_soon_as_it_passes_the_limit(pieces: list[int]) -> None:
+    row = b"[" + b",".join([b"0"] * 10) + b"]"
+    head = b'{"grid": [' + b",".join([row] * 10)  # 100 cells so far
+    p = BodyParser(max_cells=95, accepts=cell_accepts, other_bytes=1 << 20)
+    with pytest.raises(MapTooLarge) as err:
+        for i in range(0, len(head), pieces[0]):
+            p.feed(head[i : i + pieces[0]])
+    assert "95" in err.value.message and "row 9" in err.value.message
+    assert err.value.details == {"limit": 95}
+
+
+def test_cell_limit_counts_the_cells_not_the_rows() -> None:
+    text = b'{"grid": [' + b",".join([b"[0, 1]"] * 50) + b"]}"
+    assert parse(text, [7], max_cells=100)["grid"].shape == (50, 2)
+    with pytest.raises(MapTooLarge):
+        parse(text, [7], max_cells=99)
+
+
+def test_other_fields_are_bounded() -> None:
+    text = b'{"map": {"preset": "paper-env1"}, "params": {"x": [' + b"0," * 600_000 + b"0]}}"
+    with pytest.raises(BodyTooLarge):
+        parse(text, [1 << 16], other=1 << 20)
+    big_text = b'{"format": "movingai", "text": "' + b"." * 3_000_000 + b'"}'  # a map: not counted
+    assert len(parse(big_text, [1 << 16], other=1 << 20)["text"]) == 3_000_000
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        {"map": {"grid": [[0, 1], [1, 0]]}, "start": [0, 0], "goal": [1, 1], "params": {"a": [1, {"b": "[]"}]}},
+        {"map": {"format": "ros_occupancy_grid", "occupancy_grid": {"info": {"width": 3, "height": 1}, "data": [0, -1, 100]}}},
+        {"grid": [[True, False]], "extra": "x"},
+        {"map": {"id": "abc"}, "grid": [[0]]},
+        [1, 2, {"grid": [[0]]}],
+        "a string",
+        {"gr\u0069d": [[0]], "é": "ü", "\u0000": None},
+    ],
+)
+@pytest.mark.parametrize("piece", [1, 5, 1 << 16])
+def test_other_values_come_back_as_json_loads_gives_them(body: Any, piece: int) -> None:
+    text = json.dumps(body, ensure_ascii=bool(piece % 2)).encode()
+    got = parse(text, [piece])
+
+    def plain(v: Any) -> Any:
+        if isinstance(v, np.ndarray):
+            return v.astype(int).tolist()
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [plain(x) for x in v]
+        return v
+
+    def ints(v: Any) -> Any:
+        if isinstance(v, bool):
+            return int(v)
+        if isinstance(v, dict):
+            return {k: ints(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [ints(x) for x in v]
+        return v
+
+    assert plain(got) == ints(json.loads(text)) or plain(got) == json.loads(text)
+
+
+@st.composite
+def data_texts(draw: st.DrawFn) -> bytes:
+    values = draw(st.lists(st.sampled_from(["0", "100", "-1", "5", "101", "-2", "1.0", "true", '"5"', "[1]", "99999999999999999999",
+                                            "007", "-", "50"]), max_size=8))
+    return ('{"info": {"width": %d, "height": 1, "resolution": 0.1}, "data": [%s]}' % (max(len(values), 1), ", ".join(values))).encode()
+
+
+@settings(max_examples=600, deadline=None)
+@given(data_texts(), st.lists(st.integers(1, 7), min_size=1, max_size=30))
+def test_occupancy_data_ends_as_with_json_loads(text: bytes, pieces: list[int]) -> None:
+    def run(load: Any) -> tuple[Any, ...]:
+        try:
+            msg = load(text)
+        except ValueError:
+            return ("json",)
+        wrapped = {"occupancy_grid": msg}
+        data = msg["data"]
+        if isinstance(data, DataFault):
+            msg = {**msg, "data": np.zeros(data.count, dtype=np.int8)}
+        try:
+            out = parse_occupancy_grid(msg, max_cells=None)
+        except PlanningError as exc:
+            return ("planner", exc.message)
+        except OverflowError:  # the old path: an integer beyond int64 (a 500 then)
+            return ("overflow",)
+        if isinstance(data, DataFault):
+            return ("planner", data.message)
+        del wrapped
+        return ("ok", out.grid.tolist(), None if out.unknown is None else out.unknown.tolist())
+
+    expected = run(json.loads)
+    got = run(lambda t: parse(b'{"occupancy_grid": ' + t + b"}", pieces)["occupancy_grid"])
+    if expected == ("overflow",):
+        assert got[0] == "planner" and "outside -1..100" in got[1]
+    else:
+        assert got == expected, text
+
+
+def test_a_plan_body_keeps_its_fields() -> None:
+    text = b'{"map": {"grid": [[0, 0, 0], [0, 1, 0]]}, "start": [0, 0], "goal": [2, 1], "algorithm": "astar", "clearance": 0.1}'
+    body = PlanRequest.model_validate(parse(text, [4]))
+    assert body.map.grid.shape == (2, 3) and body.start == (0, 0) and math.isclose(body.clearance, 0.1)
+    assert body.model_dump(mode="json")["map"]["grid"] == [[False, False, False], [False, True, False]]
