@@ -40,8 +40,6 @@ from .schemas import cell_accepts
 
 __all__ = ["ParsedJsonRequest", "StreamedJsonRoute", "read_json"]
 
-BATCH = 256 * 1024
-"""Body bytes gathered before a hop to the parsing thread."""
 STREAMED = b"<streamed: see service.api.bodyroute>"
 """What :meth:`ParsedJsonRequest.body` gives for a non-empty body: FastAPI only asks whether one came."""
 
@@ -85,8 +83,6 @@ async def read_json(receive: Receive, *, max_cells: int, other_bytes: int = OTHE
     """Read and parse a JSON body off the event loop. ``MapTooLarge`` and ``BodyTooLarge``
     are raised as soon as they apply (after the rest of the body has been dropped)."""
     parser = BodyParser(max_cells=max_cells, accepts=cell_accepts, other_bytes=other_bytes)
-    pending: list[bytes] = []
-    size = 0
     seen = False
     whole: list[bytes] | None = None  # not UTF-8: kept for json.loads
     more = True
@@ -97,21 +93,16 @@ async def read_json(receive: Receive, *, max_cells: int, other_bytes: int = OTHE
                 more = False
                 raise MalformedBody("the client disconnected before the body ended")
             more = bool(message.get("more_body", False))
-            chunk = message.get("body", b"")
-            if chunk:
-                pending.append(chunk)
-                size += len(chunk)
-            if pending and (size >= BATCH or not more):
-                data = b"".join(pending)
-                pending.clear()
-                size = 0
-                if not seen and json.detect_encoding(data[:4]) not in ("utf-8", "utf-8-sig"):
-                    whole = []
-                seen = True
-                if whole is not None:
-                    whole.append(data)
-                else:
-                    await run_in_threadpool(parser.feed, data)
+            data = message.get("body", b"")
+            if not data:
+                continue
+            if not seen and json.detect_encoding(data[:4]) not in ("utf-8", "utf-8-sig"):
+                whole = []
+            seen = True
+            if whole is not None:
+                whole.append(data)
+            else:  # each piece at once: a client that stops sending must not hold back what came
+                await run_in_threadpool(parser.feed, data)
         if not seen:
             return JsonBody(empty=True)
         if whole is not None:

@@ -241,12 +241,18 @@ def test_new_bad_inputs_have_codes_and_store_nothing(server: Any, gp: Client, sm
     body = assert_problem(c.post("/plan", json=outside), 422, "goal_out_of_bounds")
     wb = body["details"]["world_bounds"]
     assert (wb["x_min"], wb["x_max"], wb["y_min"], wb["y_max"]) == pytest.approx((1.0, 1.7, 2.0, 2.5))
-    # a gzip bomb: 200 MB of JSON-looking zeros in a few hundred kB
+    # gzip bombs: 200 MB in a few hundred kB. A grid is refused by its cells, as soon as they pass the
+    # limit; a map of another kind (MovingAI text) by its size inflated (GRIDPLAN_MAX_INFLATED_BYTES)
+    gz = {"Content-Type": "application/json", "Content-Encoding": "gzip"}
     bomb = gzip.compress(b'{"grid": [[' + b"0," * 100_000_000 + b"0]]}", compresslevel=9)
     assert len(bomb) < 1_000_000
     for route in ("/maps", "/plan"):
-        r = c.post(route, content=bomb, headers={"Content-Type": "application/json", "Content-Encoding": "gzip"})
-        assert_problem(r, 413, "body_too_large")
+        assert_problem(c.post(route, content=bomb, headers=gz), 413, "map_too_large")
+    text = b'{"format": "movingai", "text": "' + b"." * 200_000_000 + b'"}'
+    for route, body in (("/maps", text), ("/plan", b'{"map": ' + text + b"}")):
+        text_bomb = gzip.compress(body, compresslevel=9)
+        assert len(text_bomb) < 1_000_000
+        assert_problem(c.post(route, content=text_bomb, headers=gz), 413, "body_too_large")
     broken = c.post("/maps", content=b"\x1f\x8b not gzip", headers={"Content-Encoding": "gzip"})
     assert_problem(broken, 400, "malformed_body")
     assert_problem(c.post("/maps", content=b"{}", headers={"Content-Encoding": "br"}), 415, "unsupported_content_encoding")
