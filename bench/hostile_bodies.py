@@ -10,8 +10,8 @@ Two scenarios, each against a fresh ``gridplan serve`` (API keys on, two keys):
   client sends), to ``POST /maps`` and inline in ``POST /plan?wait=0``: the time until it
   is accepted (201/200, 202), with the same ``/healthz`` probe.
 
-Idle figures (``/healthz`` and the other key's plan, RSS) are measured in the same run,
-right before the loads, so the ratios hold on a noisy shared machine.
+Idle figures (``/healthz`` and the other key's plan) are measured in the same run, in idle
+windows before and between the loads and pooled, so the ratios hold on a noisy shared machine.
 
 Run on its own: ``python -m bench.hostile_bodies`` (prints the figures). The functions
 :func:`measure_bomb`, :func:`measure_legal` and :func:`run_bodies` are meant for the
@@ -23,7 +23,6 @@ from __future__ import annotations
 import gzip
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -34,7 +33,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import httpx
 import numpy as np
@@ -159,7 +158,7 @@ class Probe:
     def _memory(self, c: httpx.Client) -> None:
         self.rss.append(rss_mb(self.pid))
 
-    def __enter__(self) -> Probe:
+    def __enter__(self) -> Self:
         loops: list[tuple[Callable[[httpx.Client], None], float]] = [(self._health, self.period_s), (self._memory, 0.02)]
         if self.plan_headers is not None:
             loops.append((self._plan, 0.0))
@@ -213,11 +212,24 @@ def keyed_server(tmp: Path, env: dict[str, str] | None = None) -> Iterator[tuple
         srv.stop()
 
 
-def _idle(srv: Server, keys: dict[str, dict[str, str]], seconds: float) -> dict[str, Any]:
+def _idle(srv: Server, keys: dict[str, dict[str, str]], seconds: float) -> Probe:
     assert srv.proc is not None
     with Probe(srv.base, srv.proc.pid, keys["alice"]) as p:
         time.sleep(seconds)
-    return p.figures()
+    return p
+
+
+def _pooled(*probes: Probe) -> dict[str, Any]:
+    """One probe's figures from the samples of several idle windows (before and after the loads:
+    the machine is shared, so an idle figure from one moment alone says little)."""
+    assert probes
+    both = Probe(probes[0].base, probes[0].pid)
+    for p in probes:
+        both.healthz += p.healthz
+        both.plans += p.plans
+        both.rss += p.rss
+        both.failures += p.failures
+    return both.figures()
 
 
 def _send(srv: Server, path: str, body: bytes, headers: dict[str, str], params: dict[str, Any] | None = None) -> tuple[int, str, float]:
@@ -257,7 +269,9 @@ def measure_legal(srv: Server, keys: dict[str, dict[str, str]], body: bytes, *, 
     return {"status": status, "code": code, "answer_s": took, **p.figures()}
 
 
-def run_bodies(tmp: Path, *, legal_side: int = LEGAL_SIDE, bomb_bytes: int = BOMB_INFLATED_BYTES) -> dict[str, Any]:
+def run_bodies(
+    tmp: Path, *, legal_side: int = LEGAL_SIDE, bomb_bytes: int = BOMB_INFLATED_BYTES, parts: tuple[str, ...] = ("bomb", "legal")
+) -> dict[str, Any]:
     """Every figure of this module from one server run: idle, bomb (with and without a key), legal maps."""
     out: dict[str, Any] = {}
     bomb = bomb_body(bomb_bytes)
@@ -269,12 +283,16 @@ def run_bodies(tmp: Path, *, legal_side: int = LEGAL_SIDE, bomb_bytes: int = BOM
         assert srv.proc is not None
         time.sleep(1.0)
         out["rss_baseline_mb"] = rss_mb(srv.proc.pid)
-        out["idle"] = _idle(srv, keys, 5.0)
-        out["bomb_key"] = measure_bomb(srv, keys, bomb, with_key=True)
-        out["bomb_nokey"] = measure_bomb(srv, keys, bomb, with_key=False)
-        out["rss_end_mb"] = rss_mb(srv.proc.pid)
-        out["legal_maps"] = measure_legal(srv, keys, maps_body, plan=False)
-        out["legal_plan"] = measure_legal(srv, keys, plan_body, plan=True)
+        idle = [_idle(srv, keys, 4.0)]
+        if "bomb" in parts:
+            out["bomb_key"] = measure_bomb(srv, keys, bomb, with_key=True)
+            idle.append(_idle(srv, keys, 4.0))
+            out["bomb_nokey"] = measure_bomb(srv, keys, bomb, with_key=False)
+            idle.append(_idle(srv, keys, 4.0))
+        out["idle"] = _pooled(*idle)
+        if "legal" in parts:
+            out["legal_maps"] = measure_legal(srv, keys, maps_body, plan=False)
+            out["legal_plan"] = measure_legal(srv, keys, plan_body, plan=True)
         out["rss_final_mb"] = rss_mb(srv.proc.pid)
     return out
 
@@ -282,14 +300,15 @@ def run_bodies(tmp: Path, *, legal_side: int = LEGAL_SIDE, bomb_bytes: int = BOM
 def verdicts(fig: dict[str, Any]) -> dict[str, bool]:
     """The issue's targets, decided from :func:`run_bodies`' figures."""
     idle_plan = fig["idle"]["plan_p99_s"] or 0.0
-    b = fig["bomb_key"]
     ok: dict[str, bool] = {}
-    ok["bomb_healthz_p99"] = (b["healthz_p99_s"] or 1e9) <= HEALTHZ_P99_MAX_S
-    ok["bomb_plan_p99"] = (b["plan_p99_s"] or 1e9) <= PLAN_P99_MAX_RATIO * idle_plan
-    ok["bomb_rss_peak"] = (b["rss_peak_mb"] or 1e9) <= RSS_PEAK_MAX_MB
-    ok["bomb_rss_back"] = b["rss_after_mb"] - fig["rss_baseline_mb"] <= RSS_BACK_WITHIN_MB
-    ok["bomb_refused_413"] = b["status"] == 413
-    for name in ("legal_maps", "legal_plan"):
+    b = fig.get("bomb_key")
+    if b is not None:
+        ok["bomb_healthz_p99"] = (b["healthz_p99_s"] or 1e9) <= HEALTHZ_P99_MAX_S
+        ok["bomb_plan_p99"] = (b["plan_p99_s"] or 1e9) <= PLAN_P99_MAX_RATIO * idle_plan
+        ok["bomb_rss_peak"] = (b["rss_peak_mb"] or 1e9) <= RSS_PEAK_MAX_MB
+        ok["bomb_rss_back"] = b["rss_after_mb"] - fig["rss_baseline_mb"] <= RSS_BACK_WITHIN_MB
+        ok["bomb_refused_413"] = b["status"] == 413
+    for name in [n for n in ("legal_maps", "legal_plan") if n in fig]:
         f = fig[name]
         ok[f"{name}_accepted_3s"] = f["status"] in (200, 201, 202) and f["answer_s"] <= LEGAL_ACCEPT_MAX_S
         ok[f"{name}_healthz_p99"] = (f["healthz_p99_s"] or 1e9) <= HEALTHZ_P99_MAX_S
@@ -306,7 +325,7 @@ def report(fig: dict[str, Any]) -> str:
     i = fig["idle"]
     lines.append(f"idle: /healthz p50 {_ms(i['healthz_p50_s'])} p99 {_ms(i['healthz_p99_s'])} (n={i['healthz_n']}); "
                  f"plan p50 {_ms(i['plan_p50_s'])} p99 {_ms(i['plan_p99_s'])} (n={i['plan_n']})")
-    for name in ("bomb_key", "bomb_nokey"):
+    for name in [n for n in ("bomb_key", "bomb_nokey") if n in fig]:
         b = fig[name]
         lines.append(
             f"{name}: {b['status']} {b['code']} after {b['answer_s']:.2f} s; /healthz p99 {_ms(b['healthz_p99_s'])} "
@@ -314,7 +333,7 @@ def report(fig: dict[str, Any]) -> str:
             f"RSS before {b['rss_before_mb']:.0f} MB, peak {b['rss_peak_mb']:.0f} MB, after {b['rss_after_mb']:.0f} MB"
             + (f"; failures {b['failures']}" if b["failures"] else "")
         )
-    for name in ("legal_maps", "legal_plan"):
+    for name in [n for n in ("legal_maps", "legal_plan") if n in fig]:
         f = fig[name]
         lines.append(f"{name}: {f['status']} {f['code']} after {f['answer_s']:.2f} s; /healthz p99 {_ms(f['healthz_p99_s'])} "
                      f"max {_ms(f['healthz_max_s'])} (n={f['healthz_n']}); RSS peak {f['rss_peak_mb']:.0f} MB")
@@ -323,9 +342,11 @@ def report(fig: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    """``python -m bench.hostile_bodies [bomb] [legal]`` (both by default)."""
+    parts = tuple(argv if argv is not None else sys.argv[1:]) or ("bomb", "legal")
     with tempfile.TemporaryDirectory(prefix="gridplan-bench-bodies-") as d:
-        fig = run_bodies(Path(d))
+        fig = run_bodies(Path(d), parts=parts)
     print(report(fig))
     print(json.dumps(fig, default=str))
     return 0

@@ -32,7 +32,7 @@ from planners import ALGORITHMS
 from planners.formats import grid_to_world
 from planners.presets import PRESET_NAMES
 
-from ..maps.jsonarrays import GridFault, Problem
+from ..maps.jsonarrays import GridFault, GridProblem
 
 __all__ = [
     "AlgorithmInfo",
@@ -86,7 +86,7 @@ def cell_accepts(value: Any) -> bool:
     return True
 
 
-def grid_errors(problems: list[Problem]) -> list[InitErrorDetails]:
+def grid_errors(problems: list[GridProblem]) -> list[InitErrorDetails]:
     """The pydantic errors lists would have had for the problems the body parser found."""
     out: list[InitErrorDetails] = []
     for p in problems:

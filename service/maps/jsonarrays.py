@@ -9,7 +9,7 @@ costs a few numpy passes, a cell is kept as one byte, and a grid is refused
 The outcome is the one the lists had: the usual spellings (``0``, ``1``, ``0.0``, ``1.0``,
 ``true``, ``false``) are checked in bulk; any other value (``1e0``, ``0.5``, ``"1"``, a
 nested list) goes through Python one at a time and is accepted or recorded as a
-:class:`Problem` that :mod:`service.api.schemas` turns into the same pydantic errors;
+:class:`GridProblem` that :mod:`service.api.schemas` turns into the same pydantic errors;
 malformed text raises :class:`json.JSONDecodeError` and nesting past :data:`MAX_DEPTH`
 :class:`RecursionError`, as ``json.loads`` would.
 """
@@ -17,6 +17,7 @@ malformed text raises :class:`json.JSONDecodeError` and nesting past :data:`MAX_
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -26,12 +27,13 @@ from numpy.typing import NDArray
 
 from planners.errors import InvalidMap, MapTooLarge
 
-from .jsonscan import Budget, Capture, MAX_DEPTH, MAX_TOKEN_BYTES
+from .jsonscan import MAX_DEPTH, MAX_TOKEN_BYTES, Budget, Capture
 
-__all__ = ["ArrayReader", "DataFault", "GridFault", "Problem"]
+__all__ = ["ArrayReader", "DataFault", "GridFault", "GridProblem"]
 
-SEGMENT = 1 << 20
-"""Bytes handled by one round of numpy passes (bounds the temporaries to a few MiB)."""
+SEGMENT = 256 * 1024
+"""Bytes handled by one round of passes: bounds the temporaries, and how long the parsing thread
+holds the GIL before it lets the event loop have it (``time.sleep(0)`` after each round)."""
 MAX_PROBLEMS = 20
 """Bad cells or rows recorded for the error (the reply lists 20 errors at most)."""
 
@@ -63,7 +65,7 @@ for _a, _b in ("00", "02", "11", "13", "21", "30", "32"):
 
 
 @dataclass(frozen=True)
-class Problem:
+class GridProblem:
     """A grid part pydantic would refuse: ``level`` says which type it fails (``cell``,
     ``row`` or the whole ``grid``), ``loc`` where, ``value`` what was there."""
 
@@ -77,7 +79,7 @@ class GridFault:
     """A grid that is not valid: its pydantic problems, or (when it has none) the error
     parsing the lists would have raised (``not rectangular``), raised where the grid is parsed."""
 
-    problems: list[Problem] = field(default_factory=list)
+    problems: list[GridProblem] = field(default_factory=list)
     deferred: InvalidMap | None = None
 
 
@@ -121,7 +123,7 @@ class ArrayReader:
         self.row_start = 0  # cells before the current row
         self.width0: int | None = None
         self.ragged: InvalidMap | None = None
-        self.problems: list[Problem] = []
+        self.problems: list[GridProblem] = []
         self.not_integers = False
         self.out_of_range: tuple[int, int] | None = None
         self.chunks: list[NDArray[Any]] = []
@@ -157,6 +159,7 @@ class ArrayReader:
                     return pos
             if usable:
                 pos += self._segment(seg[:usable] if usable < len(seg) else seg, base + pos)
+                time.sleep(0)  # the event loop thread may be waiting for the GIL: let it go first
                 continue
             if limit < len(seg):  # a special byte right here
                 c = buf[pos]
@@ -415,7 +418,7 @@ class ArrayReader:
                     r, w = int(rows_ended[off[0]]), int(widths[off[0]])
                     self.ragged = InvalidMap(f"grid is not rectangular: row {r} has {w} cells, row 0 has {self.width0}")
         if grid_end.any() and self.rows + int(is_row.sum()) == 0:
-            self._problem(Problem("grid", (), []))
+            self._problem(GridProblem("grid", (), []))
         if not self.problems and n_cells:
             cell_tokens = is_cell[tok_items]
             vals = values[cell_tokens].astype(np.uint8)
@@ -449,26 +452,26 @@ class ArrayReader:
         widths: NDArray[np.int64],
     ) -> None:
         """Record, in text order, the cells and rows pydantic would refuse."""
-        found: list[tuple[int, Problem]] = []
+        found: list[tuple[int, GridProblem]] = []
         tok_where = np.flatnonzero(tok_items)
         slow_set = {int(i): self._slow_by_index[int(i)] for i in slow_idx.tolist()}
         for i in np.flatnonzero((itype == OPEN) & (cont == 2)).tolist():
-            found.append((i, Problem("cell", (int(row[i]), int(cc[i] - 1 - start[i])), [])))
+            found.append((i, GridProblem("cell", (int(row[i]), int(cc[i] - 1 - start[i])), [])))
         for i in np.flatnonzero(tok_items & (cont == 1)).tolist():  # a scalar where a row should be
             t = int(np.searchsorted(tok_where, i))
-            value = slow_set[t][1] if t in slow_set else _fast_value(values[t])
-            found.append((i, Problem("row", (int(row[i]),), value)))
+            value = slow_set[t][1] if t in slow_set else int(values[t])
+            found.append((i, GridProblem("row", (int(row[i]),), value)))
         for t, (ok, value) in slow_set.items():
             i = int(tok_where[t])
             if not ok and is_cell[i]:
-                found.append((i, Problem("cell", (int(row[i]), int(cc[i] - 1 - start[i])), value)))
+                found.append((i, GridProblem("cell", (int(row[i]), int(cc[i] - 1 - start[i])), value)))
         empty = np.flatnonzero(row_end)[widths == 0]
         for i in empty.tolist():
-            found.append((i, Problem("row", (int(row[i]),), [])))
+            found.append((i, GridProblem("row", (int(row[i]),), [])))
         for _, p in sorted(found, key=lambda x: x[0]):
             self._problem(p)
 
-    def _problem(self, p: Problem) -> None:
+    def _problem(self, p: GridProblem) -> None:
         if len(self.problems) < MAX_PROBLEMS:
             self.problems.append(p)
         self.chunks.clear()
@@ -542,10 +545,10 @@ class ArrayReader:
                     f"{self.cells - self.row_start} is past the limit of {self.max_cells}",
                     details={"limit": self.max_cells},
                 )
-            self._problem(Problem("cell", (self.rows - 1, self.cells - self.row_start), value))
+            self._problem(GridProblem("cell", (self.rows - 1, self.cells - self.row_start), value))
             self.cells += 1
         elif level == 1:
-            self._problem(Problem("row", (self.rows,), value))
+            self._problem(GridProblem("row", (self.rows,), value))
             self.rows += 1
             self.row_start = self.cells
 
@@ -572,6 +575,3 @@ class ArrayReader:
         grid.flags.writeable = False
         return grid
 
-
-def _fast_value(v: Any) -> int:
-    return int(v)

@@ -177,7 +177,8 @@ def test_other_values_come_back_as_json_loads_gives_them(body: Any, piece: int) 
 def data_texts(draw: st.DrawFn) -> bytes:
     values = draw(st.lists(st.sampled_from(["0", "100", "-1", "5", "101", "-2", "1.0", "true", '"5"', "[1]", "99999999999999999999",
                                             "007", "-", "50"]), max_size=8))
-    return ('{"info": {"width": %d, "height": 1, "resolution": 0.1}, "data": [%s]}' % (max(len(values), 1), ", ".join(values))).encode()
+    width, data = max(len(values), 1), ", ".join(values)
+    return f'{{"info": {{"width": {width}, "height": 1, "resolution": 0.1}}, "data": [{data}]}}'.encode()
 
 
 @settings(max_examples=600, deadline=None)
