@@ -181,6 +181,10 @@ class ArrayReader:
             done = self._fast_grid(seg)
             if done is not None:
                 return done
+        elif self.kind == "data" and not self.not_integers and self.out_of_range is None:
+            done = self._fast_data(seg)
+            if done is not None:
+                return done
         view = np.frombuffer(seg, dtype=np.uint8)
         cls = _CLASS[view]
         is_tok = cls == TOK
@@ -477,6 +481,75 @@ class ArrayReader:
         self.chunks.clear()
 
     # -- data ---------------------------------------------------------------------------
+
+    def _fast_data(self, seg: bytes) -> int | None:
+        """Integers in -1..100, ``,`` or ``, `` between them, checked in bulk; None (nothing
+        changed) when the exact pass must decide."""
+        text = seg[1:] if seg[:1] == b" " else seg  # a piece may begin with the space of a ", "
+        spaces = text.count(b" ")
+        if spaces and spaces == text.count(b", "):  # json.dumps' separators: every space follows a comma
+            text = text.translate(None, b" ")
+        if text.translate(None, b"0123456789-,[]"):
+            return None
+        close = text.find(b"]")
+        if close >= 0 and close + 1 < len(text):  # the array ends here: read up to its ']' only
+            cut = seg.find(b"]") + 1
+            return self._fast_data(seg[:cut]) if cut < len(seg) else None
+        body = text[:close] if close >= 0 else text
+        prev = self.prev
+        if prev == START:
+            if not body.startswith(b"["):
+                return None
+            body, prev = body[1:], OPEN
+        if b"[" in body:
+            return None  # a nested list: not integers
+        if not body:
+            if close >= 0 and prev == COMMA:
+                return None  # ",]"
+            return self._data_done(len(seg), np.zeros(0, dtype=np.int8), prev, close >= 0)
+        if (body[0] == 44) != (prev == TOK) or (close >= 0 and body[-1] == 44):
+            return None  # ",," "[," "1 2"-like joins, ",]"
+        a = np.frombuffer(body, dtype=np.uint8)
+        commas = np.flatnonzero(a == 44)
+        starts = np.concatenate(([0], commas + 1))
+        ends = np.concatenate((commas, [len(a)]))
+        if prev == TOK:  # the first span is the empty one before the leading ','
+            starts, ends = starts[1:], ends[1:]
+        last = COMMA if body[-1] == 44 else TOK
+        if last == COMMA:  # the span after a trailing ',' is the next piece's
+            starts, ends = starts[:-1], ends[:-1]
+        n = len(a)
+        neg = a[np.minimum(starts, n - 1)] == 45
+        ds = starts + neg
+        nd = ends - ds
+        if starts.size and ((nd < 1).any() or (nd > 3).any()):
+            return None
+        values = np.zeros(starts.size, dtype=np.int16)
+        for k in range(3):
+            has = k < nd
+            d = a[np.minimum(ds + k, n - 1)].astype(np.int16) - 48
+            if ((d < 0) & has).any():  # a '-' inside a token
+                return None
+            if k == 0 and ((d == 0) & (nd > 1)).any():
+                return None  # a leading zero
+            values = np.where(has, values * 10 + d, values)
+        values = np.where(neg, -values, values)
+        if ((values < -1) | (values > 100)).any():
+            return None  # the exact pass names the first one
+        if self.cells_before + self.cells + values.size > self.max_cells:
+            return None
+        return self._data_done(len(seg), values.astype(np.int8), CLOSE if close >= 0 else last, close >= 0)
+
+    def _data_done(self, consumed: int, values: NDArray[np.int8], prev: int, closed: bool) -> int:
+        if values.size:
+            self.chunks.append(values)
+        self.cells += values.size
+        self.prev = prev
+        if prev != START and self.depth == 0:
+            self.depth = 1
+        if closed:
+            self.depth, self.done = 0, True
+        return consumed
 
     def _data_items(
         self,

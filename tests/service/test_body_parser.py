@@ -177,11 +177,12 @@ def test_other_values_come_back_as_json_loads_gives_them(body: Any, piece: int) 
 def data_texts(draw: st.DrawFn) -> bytes:
     values = draw(st.lists(st.sampled_from(["0", "100", "-1", "5", "101", "-2", "1.0", "true", '"5"', "[1]", "99999999999999999999",
                                             "007", "-", "50"]), max_size=8))
-    width, data = max(len(values), 1), ", ".join(values)
+    sep = draw(st.sampled_from([",", ", ", " , ", ",\n", ",  "]))
+    width, data = max(len(values), 1), sep.join(values)
     return f'{{"info": {{"width": {width}, "height": 1, "resolution": 0.1}}, "data": [{data}]}}'.encode()
 
 
-@settings(max_examples=600, deadline=None)
+@settings(max_examples=1500, deadline=None)
 @given(data_texts(), st.lists(st.integers(1, 7), min_size=1, max_size=30))
 def test_occupancy_data_ends_as_with_json_loads(text: bytes, pieces: list[int]) -> None:
     def run(load: Any) -> tuple[Any, ...]:
@@ -217,3 +218,32 @@ def test_a_plan_body_keeps_its_fields() -> None:
     body = PlanRequest.model_validate(parse(text, [4]))
     assert body.map.grid.shape == (2, 3) and body.start == (0, 0) and math.isclose(body.clearance, 0.1)
     assert body.model_dump(mode="json")["map"]["grid"] == [[False, False, False], [False, True, False]]
+
+
+@pytest.mark.parametrize("encoding", ["compact", "dumps", "bools", "floats", "indent"])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_big_grids_in_any_pieces(encoding: str, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    grid = rng.random((300, 700)) < 0.3
+    cells: Any = grid.tolist() if encoding == "bools" else grid.astype(float if encoding == "floats" else int).tolist()
+    text = json.dumps({"grid": cells}, separators=(",", ":") if encoding == "compact" else None,
+                      indent=1 if encoding == "indent" else None).encode()
+    pieces = rng.integers(1, 120_000, size=200).tolist()
+    assert np.array_equal(parse(text, pieces)["grid"], grid)
+    ragged = [list(r) for r in cells]
+    ragged[int(rng.integers(1, 300))].append(0)
+    got = parse(json.dumps({"grid": ragged}).encode(), pieces)["grid"]
+    assert got.deferred is not None and got.deferred.message == outcome(MapCreate, json.loads, json.dumps({"grid": ragged}).encode())[2]
+
+
+@pytest.mark.parametrize("sep", [",", ", ", ",\n "])
+def test_big_occupancy_data_in_any_pieces(sep: str) -> None:
+    rng = np.random.default_rng(5)
+    values = rng.choice([-1, 0, 0, 7, 100], size=250_000)
+    text = ('{"occupancy_grid": {"data": [' + sep.join(map(str, values.tolist())) + "]}}").encode()
+    pieces = rng.integers(1, 90_000, size=200).tolist()
+    assert np.array_equal(parse(text, pieces)["occupancy_grid"]["data"], values)
+    values[123_456] = 101
+    text = ('{"occupancy_grid": {"data": [' + sep.join(map(str, values.tolist())) + "]}}").encode()
+    fault = parse(text, pieces)["occupancy_grid"]["data"]
+    assert isinstance(fault, DataFault) and fault.message == "OccupancyGrid data[123456] = 101 is outside -1..100"
