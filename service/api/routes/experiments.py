@@ -16,11 +16,12 @@ from ...experiments import service as ex
 from ...experiments.schemas import Experiment, ExperimentRequest
 from ...guards.auth import Caller
 from ...guards.fairness import quota, rate_limit
+from ..bodyroute import StreamedJsonRoute
 from ..deps import CallerDep, StateDep
 from ..openapi import problem_responses
 from ..responses import json_response
 
-router = APIRouter(prefix="/experiments", tags=["experiments"])
+router = APIRouter(prefix="/experiments", tags=["experiments"], route_class=StreamedJsonRoute)  # bodies read off the loop
 
 ExperimentId = Annotated[str, Path(max_length=64, description="The experiment's id (from POST /experiments).")]
 

@@ -21,7 +21,7 @@ from ..openapi import problem_responses
 from ..responses import json_response
 from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, PresetInfo
 
-router = APIRouter(tags=["maps"], route_class=StreamedJsonRoute)  # the body is read off the event loop
+router = APIRouter(tags=["maps"], route_class=StreamedJsonRoute)  # bodies read off the loop
 
 MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-256 of its grid, unknown cells and frame.")]
 

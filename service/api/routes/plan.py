@@ -25,7 +25,7 @@ from ..openapi import problem_responses
 from ..responses import json_response
 from ..schemas import Job, PlanRequest
 
-router = APIRouter(tags=["plan"], route_class=StreamedJsonRoute)  # the body is read off the event loop
+router = APIRouter(tags=["plan"], route_class=StreamedJsonRoute)  # bodies read off the loop
 
 EXAMPLES: dict[str, dict[str, Any]] = {
     "paper-env1": {
