@@ -232,16 +232,31 @@ def _pooled(*probes: Probe) -> dict[str, Any]:
     return both.figures()
 
 
-def _send(srv: Server, path: str, body: bytes, headers: dict[str, str], params: dict[str, Any] | None = None) -> tuple[int, str, float]:
+def _send(
+    srv: Server, path: str, body: bytes, headers: dict[str, str], params: dict[str, Any] | None = None
+) -> tuple[int, str, float, dict[str, Any]]:
     t0 = time.perf_counter()
     with httpx.Client(base_url=srv.base, timeout=600) as c:
         r = c.post(path, content=body, headers={**GZIP_JSON, **headers}, params=params)
     took = time.perf_counter() - t0
     try:
-        code = r.json().get("code", "") if r.status_code >= 400 else ""
+        answer = r.json()
     except ValueError:
-        code = "?"
-    return r.status_code, code, took
+        answer = {"code": "?"}
+    return r.status_code, answer.get("code", "") if r.status_code >= 400 else "", took, answer
+
+
+def _final_status(srv: Server, job_id: str, headers: dict[str, str], timeout_s: float = 120.0) -> str:
+    """The stored job's final status (an accepted job must not be lost: worker_lost, interrupted)."""
+    deadline = time.monotonic() + timeout_s
+    with httpx.Client(base_url=srv.base, timeout=30) as c:
+        while time.monotonic() < deadline:
+            job = c.get(f"/jobs/{job_id}", headers=headers).json()
+            if job["status"] in ("succeeded", "failed", "cancelled"):
+                error = (job.get("error") or {}).get("code")
+                return str(job["status"]) + (f" ({error})" if error else "")
+            time.sleep(0.1)
+    return "still active"
 
 
 def measure_bomb(srv: Server, keys: dict[str, dict[str, str]], bomb: bytes, *, with_key: bool = True, settle_s: float = 3.0) -> dict[str, Any]:
@@ -251,7 +266,7 @@ def measure_bomb(srv: Server, keys: dict[str, dict[str, str]], bomb: bytes, *, w
     before = rss_mb(pid)
     with Probe(srv.base, pid, keys["alice"]) as p:
         time.sleep(0.5)
-        status, code, took = _send(srv, "/maps", bomb, keys["bulk"] if with_key else {})
+        status, code, took, _ = _send(srv, "/maps", bomb, keys["bulk"] if with_key else {})
         time.sleep(0.5)
     time.sleep(settle_s)
     return {"status": status, "code": code, "answer_s": took, "rss_before_mb": before,
@@ -264,9 +279,10 @@ def measure_legal(srv: Server, keys: dict[str, dict[str, str]], body: bytes, *, 
     with Probe(srv.base, srv.proc.pid) as p:
         time.sleep(0.3)
         path, params = ("/plan", {"wait": 0}) if plan else ("/maps", None)
-        status, code, took = _send(srv, path, body, keys["bulk"], params)
+        status, code, took, answer = _send(srv, path, body, keys["bulk"], params)
         time.sleep(0.3)
-    return {"status": status, "code": code, "answer_s": took, **p.figures()}
+    job = _final_status(srv, answer["id"], keys["bulk"]) if plan and status in (200, 202) else None
+    return {"status": status, "code": code, "answer_s": took, "job": job, **p.figures()}
 
 
 def run_bodies(
@@ -312,6 +328,10 @@ def verdicts(fig: dict[str, Any]) -> dict[str, bool]:
         f = fig[name]
         ok[f"{name}_accepted_3s"] = f["status"] in (200, 201, 202) and f["answer_s"] <= LEGAL_ACCEPT_MAX_S
         ok[f"{name}_healthz_p99"] = (f["healthz_p99_s"] or 1e9) <= HEALTHZ_P99_MAX_S
+        if f.get("job") is not None:
+            ok[f"{name}_job_not_lost"] = not any(w in f["job"] for w in ("worker_lost", "interrupted", "still"))
+    probes = [fig[n]["failures"] for n in ("idle", "bomb_key", "bomb_nokey", "legal_maps", "legal_plan") if n in fig]
+    ok["no_probe_failed"] = not any(probes)
     return ok
 
 
@@ -336,7 +356,8 @@ def report(fig: dict[str, Any]) -> str:
     for name in [n for n in ("legal_maps", "legal_plan") if n in fig]:
         f = fig[name]
         lines.append(f"{name}: {f['status']} {f['code']} after {f['answer_s']:.2f} s; /healthz p99 {_ms(f['healthz_p99_s'])} "
-                     f"max {_ms(f['healthz_max_s'])} (n={f['healthz_n']}); RSS peak {f['rss_peak_mb']:.0f} MB")
+                     f"max {_ms(f['healthz_max_s'])} (n={f['healthz_n']}); RSS peak {f['rss_peak_mb']:.0f} MB"
+                     + (f"; job {f['job']}" if f.get("job") else ""))
     lines.append(f"RSS at the end {fig['rss_final_mb']:.0f} MB")
     lines += [f"  {'ok  ' if v else 'MISS'} {k}" for k, v in verdicts(fig).items()]
     return "\n".join(lines)

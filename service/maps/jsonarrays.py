@@ -281,10 +281,8 @@ class ArrayReader:
             return known
         try:
             value = json.loads(text)
-        except json.JSONDecodeError as exc:
+        except json.JSONDecodeError as exc:  # where in the body (other ValueErrors, e.g. 5000 digits, go as they are)
             raise json.JSONDecodeError(exc.msg, "", where + exc.pos) from None
-        except ValueError as exc:  # e.g. an integer of more than 4300 digits
-            raise json.JSONDecodeError(str(exc), "", where) from None
         if isinstance(value, (str, list, dict)):  # a token is never one of these; '"' and '[' are not token bytes
             raise json.JSONDecodeError("Expecting value", "", where)
         if self.kind == "grid":

@@ -107,7 +107,8 @@ def test_healthz_answers_while_a_bomb_is_read(big: ServerProcess, bc: httpx.Clie
     bomb = zero_bomb(256 * 1024 * 1024)  # a quarter of a megabyte
     assert len(bomb) < 400_000
     assert big.proc is not None
-    peak_before = max(status_kib(big.proc.pid, "VmHWM"), status_kib(big.proc.pid, "VmRSS"))
+    rss_before = status_kib(big.proc.pid, "VmRSS")
+    peak_before = max(status_kib(big.proc.pid, "VmHWM"), rss_before)
     jobs = job_count(bc)
     reply, probes, answered = send_and_probe(big, "/maps", bomb)
     assert status_of(reply) == 413 and b'"code":"map_too_large"' in reply, reply[:400]
@@ -115,6 +116,7 @@ def test_healthz_answers_while_a_bomb_is_read(big: ServerProcess, bc: httpx.Clie
     assert probes[0][0] < answered  # the first probe sent after the bomb was answered before it
     # no peak: the bomb was never inflated whole nor parsed into objects (the old path peaked at 7 GB)
     assert status_kib(big.proc.pid, "VmHWM") - peak_before < 400 * 1024
+    assert status_kib(big.proc.pid, "VmRSS") - rss_before < 150 * 1024  # and what it took came back
     assert job_count(bc) == jobs and bc.get("/healthz").status_code == 200
 
 
