@@ -34,14 +34,14 @@ from tests.service.service_helpers import assert_problem, job_count
 GZ = {"Content-Type": "application/json", "Content-Encoding": "gzip"}
 
 
-def zero_bomb(inflated: int) -> bytes:
-    """``{"grid": [[0,0,...]]}`` of ``inflated`` bytes, gzipped piece by piece (level 9)."""
+def zero_bomb(inflated: int, plan: bool = False) -> bytes:
+    """``{"grid": [[0,0,...]]}`` (in a plan: ``{"map": {"grid": ...}}``) of ``inflated`` bytes, gzipped piece by piece."""
     comp = zlib.compressobj(9, zlib.DEFLATED, 16 + zlib.MAX_WBITS)
-    out = [comp.compress(b'{"grid": [[')]
+    out = [comp.compress(b'{"map": {"grid": [[' if plan else b'{"grid": [[')]
     piece = b"0," * (1 << 20)
     for _ in range(inflated // len(piece)):
         out.append(comp.compress(piece))
-    out += [comp.compress(b"0]]}"), comp.flush()]
+    out += [comp.compress(b"0]]}}" if plan else b"0]]}"), comp.flush()]
     return b"".join(out)
 
 
@@ -157,9 +157,8 @@ def sc(small: ServerProcess) -> Iterator[httpx.Client]:
 
 
 def test_grid_past_the_cell_limit_is_refused_before_the_byte_limit(sc: httpx.Client) -> None:
-    # 8 MB inflated, past the 3.3 MB the cell limit allows: the cells decide first (map_too_large)
-    bomb = zero_bomb(8 * 1024 * 1024)
-    for route, body in (("/maps", bomb), ("/plan", gzip.compress(gzip.decompress(bomb).replace(b'{"grid"', b'{"map": {"grid"')[:-1] + b"}}"))):
+    # 300 MiB inflated: past the 3.3 MB the cell limit allows and the old fixed 256 MiB; the cells decide first
+    for route, body in (("/maps", zero_bomb(300 << 20)), ("/plan", zero_bomb(300 << 20, plan=True))):
         body_json = assert_problem(sc.post(route, content=body, headers=GZ), 413, "map_too_large")
         assert body_json["details"] == {"limit": 250000} and "250000" in body_json["detail"]
     # OccupancyGrid data too, and plain (not gzip) bodies
