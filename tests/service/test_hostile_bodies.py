@@ -1,11 +1,12 @@
 """Request bodies that must neither stall the event loop nor take unbounded memory, over real HTTP.
 
-* /healthz answers while a gzip bomb, or a legal 4096² gzip JSON map, is being inflated and
-  parsed (ordering: a probe started once the body is sent is answered before the body is);
+* /healthz answers while a gzip bomb is being inflated and parsed (ordering: a probe started
+  once the body is sent is answered before the body is), and neither the bomb nor a legal
+  4096² gzip JSON map leaves a memory peak (the server's VmHWM; the old path peaked gigabytes
+  higher); the legal map is stored exactly, and the same grid inline in a plan is accepted;
 * a grid past GRIDPLAN_MAX_CELLS is refused as map_too_large as soon as it is seen: before
   it inflates past the byte limit, and before the client has sent the rest;
-* a refused bomb leaves no memory peak behind it (the server's VmHWM), and the cell limit
-  sets the inflation limit.
+* RSS comes back after a refused bomb, and the cell limit sets the inflation limit.
 
 Speed is the bench's business (``python -m bench.hostile_bodies``); nothing here times anything.
 """
@@ -104,7 +105,7 @@ def bc(big: ServerProcess) -> Iterator[httpx.Client]:
 
 
 def test_healthz_answers_while_a_bomb_is_read(big: ServerProcess, bc: httpx.Client) -> None:
-    bomb = zero_bomb(256 * 1024 * 1024)  # a quarter of a megabyte
+    bomb = zero_bomb(200 * 1024 * 1024)  # a fifth of a megabyte, under the old fixed limit of 256 MiB
     assert len(bomb) < 400_000
     assert big.proc is not None
     rss_before = status_kib(big.proc.pid, "VmRSS")
@@ -125,8 +126,11 @@ def test_a_legal_4096_squared_gzip_map_is_accepted_and_healthz_answers_meanwhile
     grid = rng.random((4096, 4096)) < 0.02
     grid[0, 0] = grid[-1, -1] = False
     rows = json.dumps(grid.astype(np.uint8).tolist())
+    assert big.proc is not None
+    peak_before = max(status_kib(big.proc.pid, "VmHWM"), status_kib(big.proc.pid, "VmRSS"))
     reply, probes, answered = send_and_probe(big, "/maps", gzip.compress(('{"grid": ' + rows + "}").encode(), 6))
     assert status_of(reply) in (200, 201), reply[:400]
+    assert status_kib(big.proc.pid, "VmHWM") - peak_before < 400 * 1024  # lists of 16.7 M cells took 1 GB more
     info = json.loads(reply.split(b"\r\n\r\n", 1)[1])
     assert (info["width"], info["height"], info["blocked_cells"]) == (4096, 4096, int(grid.sum()))
     assert probes and probes[0][1] == 200 and probes[0][0] < answered
