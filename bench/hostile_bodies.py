@@ -1,6 +1,6 @@
 """Hostile and large request bodies against a real server: does the event loop stay free?
 
-Two scenarios, each against a fresh ``gridplan serve`` (API keys on, two keys):
+Two scenarios against one fresh ``gridplan serve`` (API keys on, two keys):
 
 * **bomb**: one gzip body (a quarter of a megabyte) that inflates to 256 MB of
   ``{"grid": [[0,0,...]]}``, sent with a key to ``POST /maps`` (and once without a key).
@@ -13,9 +13,10 @@ Two scenarios, each against a fresh ``gridplan serve`` (API keys on, two keys):
 Idle figures (``/healthz`` and the other key's plan) are measured in the same run, in idle
 windows before and between the loads and pooled, so the ratios hold on a noisy shared machine.
 
-Run on its own: ``python -m bench.hostile_bodies`` (prints the figures). The functions
-:func:`measure_bomb`, :func:`measure_legal` and :func:`run_bodies` are meant for the
-``hostile`` bench section.
+Run on its own: ``python -m bench.hostile_bodies [bomb] [legal]`` (prints the figures and
+the verdicts). For the ``hostile`` bench section: :func:`run_bodies` (every figure from one
+server run), :func:`verdicts` (the targets decided), :func:`report`, and the parts
+:func:`keyed_server`, :func:`measure_bomb`, :func:`measure_legal`.
 """
 
 from __future__ import annotations
@@ -46,10 +47,14 @@ __all__ = [
     "Probe",
     "bomb_body",
     "keyed_server",
+    "legal_grid",
     "legal_grid_body",
     "measure_bomb",
     "measure_legal",
+    "report",
+    "rss_mb",
     "run_bodies",
+    "verdicts",
 ]
 
 BOMB_INFLATED_BYTES = 256 * 1024 * 1024

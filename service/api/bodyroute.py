@@ -25,7 +25,7 @@ from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from typing import Any
 
-from fastapi import Request, Response
+from fastapi import Request, Response, params
 from fastapi.concurrency import run_in_threadpool
 from fastapi.routing import APIRoute
 from starlette.types import Receive
@@ -123,8 +123,8 @@ class StreamedJsonRoute(APIRoute):
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handle = super().get_route_handler()
-        if self.body_field is None:
-            return handle
+        if self.body_field is None or isinstance(self.body_field.field_info, params.Form):
+            return handle  # no body, or a form (multipart uploads stream through Starlette's parser)
 
         async def read_then_handle(request: Request) -> Response:
             if is_json(request.headers.get("content-type")):
