@@ -53,7 +53,8 @@ _BAD[OPEN, CLOSE] = False
 for _prev in (TOK, CLOSE):
     _BAD[_prev, COMMA] = _BAD[_prev, CLOSE] = False
 _EXPECT = {TOK: "Expecting ',' delimiter", CLOSE: "Expecting ',' delimiter"}
-_SPELLINGS = ((b"true", b"1"), (b"false", b"0"), (b"1.0", b"1"), (b"0.0", b"0"))
+_SPELLINGS = ((b"t", b"true", b"1"), (b"f", b"false", b"0"), (b".", b"1.0", b"1"), (b".", b"0.0", b"0"))
+"""(a byte that must be there, a spelling, its digit): the byte is looked for first, much faster."""
 _WS = b" \t\n\r"
 _SEPARATORS = b" \t\n\r,[]"
 # neighbours in a grid without whitespace: digit 0, ',' 1, '[' 2, ']' 3; the pairs JSON does not allow
@@ -299,20 +300,29 @@ class ArrayReader:
         """Rows of cells in the usual spellings, checked with bytes methods and a few numpy
         passes over the brackets only; None (nothing changed) when the exact pass must decide."""
         text = seg
-        for old, new in _SPELLINGS:  # before dropping whitespace: "t rue" must stay invalid
-            if old in text:
+        for mark, old, new in _SPELLINGS:  # before dropping whitespace: "t rue" must stay invalid
+            if mark in text and old in text:
                 text = text.replace(old, new)
         text = text.translate(None, _WS)
         if not text:
             return len(seg)
         if text.translate(None, b"01,[]") or _BAD[self.prev, _CLASS[text[0]]]:
             return None
-        a = np.frombuffer(text, dtype=np.uint8)
-        code = _PAIR_CODE[a]
-        pair = code[:-1] * 4 + code[1:]
-        if _PAIR_BAD[pair].any():
+        # neighbours JSON allows: without the brackets, digits and commas alternate ...
+        flat = text.translate(None, b"[]")
+        even, odd = flat[0::2], flat[1::2]
+        if even.translate(None, b"01") and (even.translate(None, b",") or odd.translate(None, b"01")):
             return None
+        if not even.translate(None, b"01") and odd.translate(None, b","):
+            return None
+        a = np.frombuffer(text, dtype=np.uint8)
         br = np.flatnonzero(a >= 91)
+        if br.size:  # ... and each bracket's neighbours are allowed ones
+            left, right = br[br > 0], br[br + 1 < len(a)]
+            if _PAIR_BAD[_PAIR_CODE[a[left - 1]] * 4 + _PAIR_CODE[a[left]]].any():
+                return None
+            if _PAIR_BAD[_PAIR_CODE[a[right]] * 4 + _PAIR_CODE[a[right + 1]]].any():
+                return None
         opens = a[br] == 91
         depth = np.cumsum(np.where(opens, 1, -1)) + self.depth
         ends = np.flatnonzero(depth == 0)
@@ -335,12 +345,12 @@ class ArrayReader:
         row_open = opens & (depth == 2)
         row_close = ~opens & (depth == 1)
         first_close = 0
-        if self.depth == 2:  # a row goes on from the last piece
-            stop = int(br[0]) if br.size else len(text)
-            if br.size and opens[0]:
+        head = 0
+        if self.depth == 2 and br.size:  # a row goes on from the last piece and ends here
+            if opens[0]:
                 return None
-            head = text.count(b"0", 0, stop) + text.count(b"1", 0, stop)
-            first_close = 1 if br.size else 0
+            head = text.count(b"0", 0, int(br[0])) + text.count(b"1", 0, int(br[0]))
+            first_close = 1
         pairs_open = br[row_open]
         pairs_close = br[row_close][first_close:]
         complete = min(pairs_open.size, pairs_close.size)
