@@ -15,12 +15,13 @@ from ...guards.idempotency import IdemHeader, claim, from_header
 from ...maps.formats import decode, decode_upload, pack_data
 from ...maps.packing import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
 from ...storage.models import utcnow
+from ..bodyroute import StreamedJsonRoute
 from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
 from ..openapi import problem_responses
 from ..responses import json_response
 from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, PresetInfo
 
-router = APIRouter(tags=["maps"])
+router = APIRouter(tags=["maps"], route_class=StreamedJsonRoute)  # bodies read off the loop
 
 MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-256 of its grid, unknown cells and frame.")]
 
@@ -145,8 +146,12 @@ async def get_map(map_id: MapId, store: StoreDep) -> Response:
     if found is None:
         raise NotFound(f"no map with id {map_id!r}")
     packed, created_at = found
-    grid = unpack(packed.width, packed.height, packed.cells).astype(int).tolist()
-    return json_response(MapDetail(**map_info(packed, created_at).model_dump(), grid=grid))
+
+    def body() -> Response:  # a 4096² map is 16.7 M cells of JSON: built off the event loop
+        grid = unpack(packed.width, packed.height, packed.cells).astype(int).tolist()
+        return json_response(MapDetail(**map_info(packed, created_at).model_dump(), grid=grid))
+
+    return await run_in_threadpool(body)
 
 
 def _preset_info(name: str, catalog: CatalogDep) -> PresetInfo:

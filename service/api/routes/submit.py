@@ -23,6 +23,7 @@ from ...jobs.admission import Batch
 from ...jobs.kinds import JobKind
 from ...jobs.records import new_job_record
 from ...storage.models import utcnow
+from ..bodyroute import StreamedJsonRoute
 from ..deps import CallerDep, StateDep
 from ..openapi import problem_responses
 from ..responses import json_response
@@ -41,7 +42,7 @@ WaitQuery = Annotated[
 
 def kind_router(kind: JobKind[Any]) -> APIRouter:
     """The route that submits jobs of ``kind``."""
-    router = APIRouter(tags=[kind.name])
+    router = APIRouter(tags=[kind.name], route_class=StreamedJsonRoute)  # bodies read off the loop
 
     async def submit(
         body: Any,
@@ -60,7 +61,7 @@ def kind_router(kind: JobKind[Any]) -> APIRouter:
         await admit(state, caller)  # rate and per-key cap before any validation
         ctx = state.intake
         intake = kind.validate(body, ctx) if kind.cheap(body, ctx) else await run_in_threadpool(kind.validate, body, ctx)
-        idem = None if idempotency_key is None else from_header(idempotency_key, caller.name, kind.path, body.model_dump(mode="json"))
+        idem = None if idempotency_key is None else from_header(idempotency_key, caller.name, kind.path, kind.fingerprint(body, intake))
         rec = new_job_record(intake.spec, intake.preset, utcnow(), intake.frame, request=intake.request)
         accepted = await state.admission.submit(
             Batch([rec], intake.packed, owner=caller.name, priority=kind.priority(body), idem=idem)

@@ -64,6 +64,12 @@ class JobKind(abc.ABC, Generic[Request]):
         """``batch`` when the request asks for it (its ``priority`` field), else ``interactive``."""
         return "batch" if getattr(req, "priority", None) == "batch" else "interactive"
 
+    def fingerprint(self, req: Request, intake: Intake) -> Any:
+        """What an ``Idempotency-Key`` compares between a request and its retry (JSON-safe).
+        Here the request as sent, but its map by content id: a retry's map is the same map,
+        and a 16 M-cell grid is not turned back into lists to be hashed."""
+        return {**req.model_dump(mode="json", exclude={"map"}), "map": intake.packed.id}
+
     @abc.abstractmethod
     def public(self, rec: JobRecord) -> BaseModel:
         """The job as the API answers it."""
