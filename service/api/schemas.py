@@ -74,7 +74,11 @@ UnknownMode = Literal["blocked", "free"]
 # 0 or 1 (JSON's 0.0 and 1.0 are the same numbers), or a boolean.
 Cell = StrictBool | Annotated[float, Field(strict=True, ge=0, le=1, multiple_of=1)]
 Row = Annotated[list[Cell], Field(min_length=1)]
-_LEVELS = {"cell": TypeAdapter(Cell), "row": TypeAdapter(Row), "grid": TypeAdapter(Annotated[list[Row], Field(min_length=1)])}
+_LEVELS: dict[str, TypeAdapter[Any]] = {
+    "cell": TypeAdapter(Cell),
+    "row": TypeAdapter(Row),
+    "grid": TypeAdapter(Annotated[list[Row], Field(min_length=1)]),
+}
 
 
 def cell_accepts(value: Any) -> bool:

@@ -10,11 +10,11 @@ from sqlalchemy import insert as sql_insert
 
 from ..jobs import repository as jobs_repo
 from ..jobs.records import JobRecord
-from ..storage.models import ExperimentRow
+from ..storage.models import ExperimentRow, table_of
 
 __all__ = ["insert", "load", "mark_cancelled"]
 
-EXPERIMENTS = ExperimentRow.__table__
+EXPERIMENTS = table_of(ExperimentRow)
 
 
 def insert(

@@ -91,7 +91,7 @@ def check_algorithm(algorithm: str, variant: str | None, params: dict[str, Any])
     except (ImportError, SyntaxError):
         raise UnknownAlgorithm(f"algorithm {algorithm!r} is not available in this installation") from None
     checked = spec.check_variant(variant)
-    built = build_params(params_cls, params)
+    built: Any = build_params(params_cls, params)  # the algorithm's own Params dataclass
     return checked, {f.name: getattr(built, f.name) for f in dataclasses.fields(built)}
 
 
@@ -253,7 +253,7 @@ def _settle(
     # deep inside a large obstacle of a 16 M-cell map costs a bounded search)
     reach = max(4 * tolerance, SEARCH_CELLS)
     near = nearest_feasible(geo, point, max_distance=reach)
-    cls = StartBlocked if name == "start" else GoalBlocked
+    blocked = StartBlocked if name == "start" else GoalBlocked
     distance = None if near is None else units.shown(near.distance)
     within = f"nothing feasible within its {name}_tolerance {units.shown(tolerance):g} {units.name}; "
     nearest = (
@@ -261,7 +261,7 @@ def _settle(
         if distance is None
         else f"the nearest feasible point is {distance:.6g} {units.name} away"
     )
-    raise cls(
+    raise blocked(
         f"{name} {list(point)} (cells) {_why(geo, packed, point)}; {within if tolerance > 0 else ''}{nearest}",
         details={
             "nearest_feasible_distance": distance,

@@ -76,7 +76,7 @@ class JobRecord:
     experiment_id: str | None = None
 
     @classmethod
-    def from_mapping(cls, row: Mapping[str, Any]) -> JobRecord:
+    def from_mapping(cls, row: Mapping[Any, Any]) -> JobRecord:
         return cls(**{f: row[f] for f in FIELDS})
 
     def as_row(self) -> dict[str, Any]:

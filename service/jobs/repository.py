@@ -14,9 +14,11 @@ from typing import Any
 
 import numpy as np
 from sqlalchemy import Connection, and_, bindparam, func, insert, or_, select, update
+from sqlalchemy.dialects.postgresql import insert as pg_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 
 from ..maps.packing import Frame, PackedMap
-from ..storage.models import JobRow, MapRow, utcnow
+from ..storage.models import JobRow, MapRow, table_of, utcnow
 from .records import ACTIVE, JobRecord, JobStatus
 
 __all__ = [
@@ -51,8 +53,8 @@ __all__ = [
     "unsend",
 ]
 
-JOBS = JobRow.__table__
-MAPS = MapRow.__table__
+JOBS = table_of(JobRow)
+MAPS = table_of(MapRow)
 
 # Built once: executing them with parameters hits SQLAlchemy's compiled cache.
 _IS_ACTIVE = or_(JOBS.c.status == JobStatus.QUEUED, JOBS.c.status == JobStatus.RUNNING)  # not IN: no expansion
@@ -102,7 +104,7 @@ _TAKE_STALE = (
 )
 
 
-def _record(row: Mapping[str, Any] | None) -> JobRecord | None:
+def _record(row: Mapping[Any, Any] | None) -> JobRecord | None:
     return None if row is None else JobRecord.from_mapping(row)
 
 
@@ -118,15 +120,12 @@ def insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
         **_frame_columns(pm),
     }
     name = conn.dialect.name
-    if name in ("sqlite", "postgresql"):
-        if name == "sqlite":
-            from sqlalchemy.dialects.sqlite import insert as dialect_insert
-        else:
-            from sqlalchemy.dialects.postgresql import insert as dialect_insert
-        stmt = dialect_insert(MAPS).values(**values).on_conflict_do_nothing(index_elements=["id"])
-        if name == "postgresql":  # psycopg reports rowcount -1 here: ask for the inserted row instead
-            return conn.execute(stmt.returning(MAPS.c.id)).first() is not None
-        return bool(conn.execute(stmt).rowcount)
+    if name == "postgresql":  # psycopg reports rowcount -1 here: ask for the inserted row instead
+        pg = pg_insert(MAPS).values(**values).on_conflict_do_nothing(index_elements=["id"])
+        return conn.execute(pg.returning(MAPS.c.id)).first() is not None
+    if name == "sqlite":
+        lite = sqlite_insert(MAPS).values(**values).on_conflict_do_nothing(index_elements=["id"])
+        return bool(conn.execute(lite).rowcount)
     if conn.execute(select(MAPS.c.id).where(MAPS.c.id == pm.id)).first() is not None:
         return False
     conn.execute(insert(MAPS).values(**values))
@@ -146,7 +145,7 @@ def _frame_columns(pm: PackedMap) -> dict[str, Any]:
     }
 
 
-def packed_of_row(row: Mapping[str, Any]) -> PackedMap:
+def packed_of_row(row: Mapping[Any, Any]) -> PackedMap:
     """A map row back to its :class:`PackedMap` (old rows: no frame, every cell known)."""
     res = row.get("resolution")
     frame = None if res is None else Frame(res, (row["origin_x"], row["origin_y"], row["origin_yaw"]))
@@ -169,7 +168,8 @@ def packed_of_row(row: Mapping[str, Any]) -> PackedMap:
 
 
 def map_created_at(conn: Connection, map_id: str) -> dt.datetime:
-    return conn.execute(select(MAPS.c.created_at).where(MAPS.c.id == map_id)).scalar_one()  # type: ignore[no-any-return]
+    created: dt.datetime = conn.execute(select(MAPS.c.created_at).where(MAPS.c.id == map_id)).scalar_one()
+    return created
 
 
 def packed_map(conn: Connection, map_id: str) -> tuple[PackedMap, dt.datetime] | None:

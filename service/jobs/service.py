@@ -125,7 +125,7 @@ class JobService:
     async def get(self, job_id: str) -> JobRecord | None:
         return await self._read(repo.get, job_id)
 
-    async def list(self, **filters: Any) -> tuple[list[JobRecord], int]:
+    async def page(self, **filters: Any) -> tuple[list[JobRecord], int]:
         return await self._read(repo.list_jobs, **filters)
 
     async def finished(self, ids: Sequence[str]) -> list[JobRecord]:

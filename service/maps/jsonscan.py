@@ -20,7 +20,7 @@ import re
 import secrets
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from ..errors import BodyTooLarge
 
@@ -30,7 +30,7 @@ MAX_DEPTH = 1000
 """Nesting refused as too deep (``json.loads`` stops near the same depth)."""
 MAX_TOKEN_BYTES = 4096
 """Longest number or literal read inside a map array."""
-MAP_ARRAYS: dict[tuple[str, ...], str] = {
+MAP_ARRAYS: dict[tuple[str, ...], Literal["grid", "data"]] = {
     ("grid",): "grid",
     ("map", "grid"): "grid",
     ("occupancy_grid", "data"): "data",
@@ -73,7 +73,7 @@ class Capture:
         self.in_string = False
         self.done = False
 
-    def feed(self, buf: bytes, pos: int) -> int:
+    def feed(self, buf: bytes | bytearray, pos: int) -> int:
         """Take bytes from ``buf[pos:]`` up to the value's end; returns where it stopped."""
         start, end = pos, len(buf)
         while pos < end and not self.done:
@@ -100,7 +100,7 @@ class Capture:
                 self.depth -= 1
                 self.done = self.depth <= 0
         self.budget.spend(pos - start)
-        self.parts.append(buf[start:pos])
+        self.parts.append(bytes(buf[start:pos]))
         return pos
 
     def value(self) -> Any:
@@ -231,11 +231,11 @@ class BodyParser:
             self._emit(b'"', self.string_counted)
             return pos + 1
         if c == 0x5B and top is not None and top.is_object and top.state == "value" and top.path is not None:  # [
-            path = (*top.path, top.key or "")
-            kind = MAP_ARRAYS.get(path)
+            array_path = (*top.path, top.key or "")
+            kind = MAP_ARRAYS.get(array_path)
             if kind is not None:
                 top.state = "comma"
-                self.reader_path = path
+                self.reader_path = array_path
                 self.reader = self._reader_cls(
                     kind,
                     max_cells=self.max_cells,
@@ -249,7 +249,7 @@ class BodyParser:
         if c in b"{[":
             if len(self.stack) >= MAX_DEPTH:
                 raise RecursionError("maximum recursion depth exceeded while decoding a JSON body")
-            path = None
+            path: tuple[str, ...] | None = None
             if top is None:
                 path = ()
             elif top.is_object and top.state == "value" and top.path is not None:

@@ -43,7 +43,8 @@ class PictureCache:
         self._pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="gridplan-render")
 
     @property
-    def bytes(self) -> int:
+    def held_bytes(self) -> int:
+        """Bytes of the pictures kept now."""
         return self._bytes
 
     async def get(self, key: Hashable, render: Callable[[], bytes | str]) -> tuple[Picture, bool]:

@@ -395,12 +395,12 @@ def map_png(
         draw.text((lay.left, 20), heading, fill=_INK, font=bold, anchor="ls")
     xs, ys = _ticks(lay)
     b = lay.map_bottom
-    for k, x in xs:
-        draw.line((x, b, x, b + 5), fill=_INK)
-        draw.text((x, b + 18), str(k), fill=_INK, font=font, anchor="ms")
-    for k, y in ys:
-        draw.line((lay.left - 5, y, lay.left, y), fill=_INK)
-        draw.text((lay.left - 8, y + 4), str(k), fill=_INK, font=font, anchor="rs")
+    for kx, tx in xs:
+        draw.line((tx, b, tx, b + 5), fill=_INK)
+        draw.text((tx, b + 18), str(kx), fill=_INK, font=font, anchor="ms")
+    for ky, ty in ys:
+        draw.line((lay.left - 5, ty, lay.left, ty), fill=_INK)
+        draw.text((lay.left - 8, ty + 4), str(ky), fill=_INK, font=font, anchor="rs")
     draw.text((lay.left + w * s / 2, b + 32), "x (cells)", fill=_INK, font=font, anchor="ms")
     ylab = Image.new("RGBA", (80, 16), (255, 255, 255, 0))
     ImageDraw.Draw(ylab).text((40, 12), "y (cells)", fill=_INK, font=font, anchor="ms")
@@ -450,7 +450,7 @@ def convergence_caption(row: Mapping[str, Any]) -> dict[str, Any]:
             row["goal_x"],
             row["goal_y"],
         )
-        if same and row["clearance"] == 0 and p.exact_length is not None:
+        if p is not None and same and row["clearance"] == 0 and p.exact_length is not None:
             optimum = float(p.exact_length)
     return {
         "algorithm": row["algorithm"],

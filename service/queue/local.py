@@ -83,7 +83,7 @@ class LocalQueue(QueueBackend):
 
     def __init__(self, settings: Settings) -> None:
         super().__init__(settings)
-        self._ctx = mp.get_context(settings.pool_context)
+        self._ctx: Any = mp.get_context(settings.pool_context)  # forkserver or spawn, as the settings say
         self._workers: list[_Worker] = []
         self._pending: FairQueue[tuple[JobRecord, PackedMap]] = FairQueue()
         self._seq = 0
@@ -133,10 +133,8 @@ class LocalQueue(QueueBackend):
                 first[0].join(timeout=1)
                 return
             self._attach(*first)
-            for _ in range(self.settings.workers - 1):  # forked from the warm forkserver at once
-                if self._stopping:
-                    return
-                self._spawn()
+            while len(self._workers) < self.settings.workers and not self._stopping:
+                self._spawn()  # forked from the warm forkserver at once
         except Exception:  # /readyz stays not_ready; say why
             log.exception("the worker pool could not start")
 
@@ -236,9 +234,10 @@ class LocalQueue(QueueBackend):
 
     def status(self) -> QueueStatus:
         ready = [w for w in self._workers if w.ready and not w.dead]
+        is_ready = bool(ready) and not self._stopping
         details = {
             "backend": self.name,
-            "ready": bool(ready) and not self._stopping,
+            "ready": is_ready,
             "size": self.settings.workers,
             "alive": sum(1 for w in self._workers if not w.dead),
             "ready_workers": len(ready),
@@ -251,7 +250,7 @@ class LocalQueue(QueueBackend):
             ],
         }
         by_priority = {lane: self._pending.count(lane) for lane in LANES}
-        return QueueStatus(details["ready"], len(self._pending), by_priority, details)
+        return QueueStatus(is_ready, len(self._pending), by_priority, details)
 
     # -- dispatching ---------------------------------------------------------------------
 

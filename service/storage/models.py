@@ -20,6 +20,7 @@ from sqlalchemy import (
     LargeBinary,
     MetaData,
     String,
+    Table,
     Text,
 )
 from sqlalchemy.engine import Dialect
@@ -34,6 +35,7 @@ __all__ = [
     "JobRow",
     "MapRow",
     "UTCDateTime",
+    "table_of",
     "utcnow",
 ]
 
@@ -76,6 +78,13 @@ class Base(DeclarativeBase):
         dict[str, Any]: JSON,
         dt.datetime: UTCDateTime,
     }
+
+
+def table_of(model: type[Base]) -> Table:
+    """A model's table, typed as one (SQLAlchemy types ``__table__`` as any FROM clause)."""
+    table = model.__table__
+    assert isinstance(table, Table)
+    return table
 
 
 class MapRow(Base):

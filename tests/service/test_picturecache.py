@@ -17,13 +17,13 @@ def test_kept_pictures_stay_within_the_byte_bound() -> None:
         for k in range(5):
             pic, hit = await cache.get(k, lambda k=k: bytes([k]) * 100)
             assert not hit and pic.data == bytes([k]) * 100
-        assert cache.bytes == 200  # the two most recent of five 100-byte pictures
+        assert cache.held_bytes == 200  # the two most recent of five 100-byte pictures
         assert (await cache.get(4, lambda: b"never drawn"))[1]
         assert (await cache.get(3, lambda: b"never drawn"))[1]
         pic, hit = await cache.get(0, lambda: b"drawn again")  # evicted: rendered anew
         assert not hit and pic.data == b"drawn again"
         big, _ = await cache.get("big", lambda: "x" * 1000)  # larger than the bound: served, not kept
-        assert big.data == b"x" * 1000 and cache.bytes <= 250
+        assert big.data == b"x" * 1000 and cache.held_bytes <= 250
         assert not (await cache.get("big", lambda: "y"))[1]
         assert cache.renders == 8  # five, 0 again, "big" twice
 

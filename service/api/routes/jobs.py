@@ -39,7 +39,7 @@ async def list_jobs(
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
 ) -> Response:
-    recs, total = await jobs.list(
+    recs, total = await jobs.page(
         status=status or (),
         algorithm=algorithm,
         map_id=map_id,

@@ -14,6 +14,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
+from fastapi.openapi.models import Example
 
 from planners import InvalidParameter
 
@@ -81,7 +82,8 @@ def kind_router(kind: JobKind[Any]) -> APIRouter:
         return json_response(kind.public(done), 200, {"Location": location})
 
     # the request model is the kind's: FastAPI reads it from the signature's annotations
-    submit.__annotations__["body"] = Annotated[kind.request_model, Body(openapi_examples=kind.examples)]
+    examples = {name: Example(summary=e.get("summary"), value=e.get("value")) for name, e in kind.examples.items()}
+    submit.__annotations__["body"] = Annotated[kind.request_model, Body(openapi_examples=examples)]
     router.add_api_route(
         kind.path,
         submit,
