@@ -19,7 +19,7 @@ import httpx
 import pytest
 
 from tests.conftest import ServerProcess
-from tests.support import LONG_JOB, assert_problem, job_count, wait_running, wait_terminal
+from tests.support import LONG_JOB, assert_problem, job_count, until, wait_running, wait_terminal
 
 # A pool worker killed mid-job runs it again: tests/service/test_durability.py.
 
@@ -52,7 +52,8 @@ class LiveServer(ServerProcess):
 def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
     make_server: Any, tmp_path: Path
 ) -> None:
-    srv = make_server(database_url=f"sqlite:///{tmp_path / 'locked.db'}").start()
+    # sweeps every second: /readyz trusts writes again 2 sweeps + 1 s after the last failure
+    srv = make_server(database_url=f"sqlite:///{tmp_path / 'locked.db'}", GRIDPLAN_SWEEP_S="1").start()
     with srv.client() as c:
         assert c.post("/plan", json=QUICK).json()["status"] == "succeeded"
         before = job_count(c)
@@ -78,9 +79,16 @@ def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
     threads = [threading.Thread(target=probe), threading.Thread(target=post)]
     for t in threads:
         t.start()
-    time.sleep(20)
-    with srv.client() as c:
-        locked_ready = c.get("/readyz")
+    with srv.client() as c:  # hold the lock until the service has felt it: 503s answered, /readyz unready
+
+        def felt() -> httpx.Response | None:
+            if not any(r.status_code == 503 for r in posts):
+                return None
+            ready = c.get("/readyz")
+            return ready if ready.status_code == 503 else None
+
+        locked_ready = until(felt, timeout=60, every=0.2, what="the lock being felt")
+        time.sleep(2)  # and a while longer, with the probes and posts still going
     lock.execute("ROLLBACK")
     lock.close()
     time.sleep(1)
@@ -91,7 +99,7 @@ def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
     assert probes and all(code == 200 for code, _ in probes)
     slowest = max(s for _, s in probes)
     assert slowest < 1.0, f"/healthz took {slowest:.3f} s while the database was locked"  # generous: a slow machine
-    print(f"lock 20 s: {len(probes)} /healthz probes, slowest {slowest * 1000:.0f} ms; POST answers {sorted(set(codes := [r.status_code for r in posts]))}")
+    print(f"lock: {len(probes)} /healthz probes, slowest {slowest * 1000:.0f} ms; POST answers {sorted(set(codes := [r.status_code for r in posts]))}")
     codes = [r.status_code for r in posts]
     assert 503 in codes, codes  # the lock was felt, and answered
     assert set(codes) <= {202, 503}, [(r.status_code, r.text[:200]) for r in posts if r.status_code not in (202, 503)]
