@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from planners import Problem
-from planners.presets import get_preset, preset_info
+from planners.formats.presets import get_preset, preset_info
 
 __all__ = [
     "MOVINGAI",
@@ -73,7 +73,7 @@ def preset_case(name: str) -> Case:
 
 def _movingai_module():
     try:
-        from planners import movingai
+        from planners.formats import movingai
     except Exception:  # noqa: BLE001
         return None
     return movingai
@@ -83,7 +83,7 @@ def movingai_cases(map_name: str, scen_file: str, n_lines: int | None = None, *,
     """The first (or last) ``n_lines`` scenario lines of one MovingAI map, sharing one geometry."""
     mai = _movingai_module()
     if mai is None:
-        raise RuntimeError("planners.movingai is not available")
+        raise RuntimeError("planners.formats.movingai is not available")
     grid = mai.load_map(MOVINGAI_DIR / f"{map_name}.map")
     lines = mai.load_scen(MOVINGAI_DIR / scen_file)
     if n_lines is not None:

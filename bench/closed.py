@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from planners import Problem
-from planners.presets import preset_info
+from planners.formats.presets import preset_info
 
 from .cases import closed_random_problem
 from .record import Config, Recorder

@@ -7,7 +7,7 @@ process and one run:
 * the baseline: ``scipy.sparse.csgraph.dijkstra`` from the start over the 8-connected
   graph (graph build excluded), median of 3;
 * ``exact`` *prep + first*: the per-process cache cleared, one ``plan()`` that builds the
-  map's navigation mesh (:mod:`planners.polyanya`) and answers; *warm*: the median over
+  map's navigation mesh (:mod:`planners.anyangle.polyanya`) and answers; *warm*: the median over
   the queries afterwards;
 * the mesh's polygons, convex corners, build time and bytes (the preparation memory);
 * the same on seeded 4096² street and game maps (full runs only), without the scipy
@@ -24,7 +24,8 @@ import time
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
-from planners import Problem, Termination, plan, polyanya
+from planners import Problem, Termination, plan
+from planners.anyangle import polyanya
 
 from .bigmaps import endpoints, game_map, street_map
 from .cases import MOVINGAI_DIR
@@ -60,7 +61,7 @@ def _maps(quick: bool) -> list[tuple[str, np.ndarray]]:
     out = [("street-1024 (seed 0)", street_map(1024, 0)), ("game-1024 (seed 0)", game_map(1024, 0))]
     if not quick:
         try:
-            from planners.movingai import load_map
+            from planners.formats.movingai import load_map
 
             out.append(("8room_000 (512²)", np.asarray(load_map(MOVINGAI_DIR / "8room_000.map"), dtype=bool)))
         except Exception as exc:  # noqa: BLE001 - the map is optional

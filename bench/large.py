@@ -28,7 +28,7 @@ EXACT_MAX_S = 5.0
 def _queries(quick: bool) -> list[tuple[str, np.ndarray, tuple, tuple, float | None]]:
     out = []
     try:
-        from planners.movingai import load_map, load_scen
+        from planners.formats.movingai import load_map, load_scen
 
         grid = np.asarray(load_map(MOVINGAI_DIR / "8room_000.map"), dtype=bool)
         lines = load_scen(MOVINGAI_DIR / "8room_000.map.scen")

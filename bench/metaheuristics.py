@@ -20,8 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from planners import Problem, Termination, mga, plan, polyanya, smoothing
-from planners.presets import get_preset
+from planners import Problem, Termination, plan
+from planners.anyangle import polyanya
+from planners.formats.presets import get_preset
+from planners.metaheuristics import mga, smoothing
 
 from .bigmaps import game_map, street_map
 from .exact import _queries

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import Counter
 
-from planners.presets import get_preset, preset_info
+from planners.formats.presets import get_preset, preset_info
 
 from .record import Config, Recorder
 from .runs import Planner, Run, catalogue, ensure_warm, param_name, run

@@ -172,7 +172,7 @@ def run_peers(cfg: Config, rec: Recorder) -> None:
     except ImportError:
         pyastar2d = None  # type: ignore[assignment]
     if "astar" in missing:
-        rec.text(f"not available: `planners.astar` does not import ({missing['astar']}); the peers are timed alone below.")
+        rec.text(f"not available: `planners.grid.astar` does not import ({missing['astar']}); the peers are timed alone below.")
     rec.text(
         "*X / ours* is the peer's time divided by our `astar`'s on the same query (higher: ours is faster), "
         "except *ours / scipy* (lower: ours is faster). *same length*: within 1e-6 of our `astar`. "
@@ -288,7 +288,7 @@ def run_peers(cfg: Config, rec: Recorder) -> None:
 def _targets(cfg: Config, rec: Recorder, rows: dict[str, _Row], have_ours: bool, why: str | None) -> None:
     big = rows.get("random-1024²")
     if not have_ours or big is None or not big.ours:
-        reason = f"planners.astar not available ({why})" if not have_ours else "1024² row not measured (section budget)"
+        reason = f"planners.grid.astar not available ({why})" if not have_ours else "1024² row not measured (section budget)"
         rec.target("astar-pathfinding", reason, None)
         rec.target("astar-scipy", reason, None)
         return

@@ -1,7 +1,7 @@
 """Section 1: every planner and variant on every map family: success, quality, time.
 
 Quality is ``length / reference`` per run, where the reference is the exact optimum from
-``planners.exact`` run on the same query, falling back (and saying so in the Ref column)
+``planners.anyangle.exact`` run on the same query, falling back (and saying so in the Ref column)
 to the preset's stored exact optimum, the ``.scen`` 8-connected optimum, or the astar
 8-connected optimum where exact is missing, too slow or skipped. Time is the wall time of
 the whole ``plan()`` call on a map whose geometry is already built (map preparation is
@@ -176,7 +176,7 @@ def run_quality(cfg: Config, rec: Recorder) -> None:
         "Time is the wall time of one `plan()` call (validation, pre-check, search, feasibility re-check) "
         "with the map's geometry already built; *t / t_astar* is the median over runs of that time divided by "
         "`astar`'s on the same query, timed in the same process just before. *len/ref* is length ÷ reference: "
-        "the exact optimum of `planners.exact` on the same query unless the Ref column says otherwise. "
+        "the exact optimum of `planners.anyangle.exact` on the same query unless the Ref column says otherwise. "
         "*≤ .scen*: runs no longer than the MovingAI 8-connected optimum (+1e-3, its printed precision)."
     )
     groups = _groups(cfg.quick)

@@ -151,7 +151,7 @@ def _baseline(algorithm: str, n: int, cap_s: float, seed0: int) -> Baseline:
     deadline is the service's default one.
     """
     from planners import Termination, plan
-    from planners.presets import get_preset
+    from planners.formats.presets import get_preset
 
     problem = get_preset(PRESET)
     for i in range(3):  # imports, numba compilation

@@ -10,7 +10,7 @@
 # named by the hash of the kernels' sources, so that a kernel calling into another file
 # never runs a stale cached copy (numba only checks the defining file's timestamp), and
 # read-only installs still cache. A NUMBA_CACHE_DIR set by the user wins. See jitcache.py.
-from . import jitcache
+from .support import jitcache
 
 jitcache.configure()
 

@@ -22,10 +22,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import formats
 from .api import plan
 from .errors import InvalidMap, InvalidParameter, PlanningError
-from .presets import PRESET_NAMES, preset_info
+from .formats import maps
+from .formats.presets import PRESET_NAMES, preset_info
 from .problem import Problem
 from .registry import ALGORITHMS
 from .termination import Termination
@@ -53,21 +53,21 @@ def _param(text: str) -> tuple[str, Any]:
         return key, value
 
 
-def load_map(source: str) -> tuple[Any, formats.MapData | None, Any, Any]:
+def load_map(source: str) -> tuple[Any, maps.MapData | None, Any, Any]:
     """(grid, the map's data when it came in a robot format, file start, file goal) of MAP."""
     path = Path(source)
     if not path.is_file():
         raise InvalidParameter(f"MAP {source!r} is neither a preset ({', '.join(PRESET_NAMES)}) nor a readable file")
     suffix = path.suffix.lower()
     if suffix in (".png", ".pgm"):
-        data = formats.parse_image(path.read_bytes())
+        data = maps.parse_image(path.read_bytes())
         return data.grid, data, None, None
     if suffix in (".yaml", ".yml"):
         data = _ros_yaml(path)
         return data.grid, data, None, None
     text = path.read_text(encoding="utf-8", errors="replace")
     if suffix == ".map" or text.startswith("type "):
-        data = formats.parse_movingai(text)
+        data = maps.parse_movingai(text)
         return data.grid, data, None, None
     try:
         obj = json.loads(text)
@@ -76,7 +76,7 @@ def load_map(source: str) -> tuple[Any, formats.MapData | None, Any, Any]:
     if isinstance(obj, dict) and "info" in obj and "data" in obj:  # a bare nav_msgs/OccupancyGrid
         obj = {"occupancy_grid": obj}
     if isinstance(obj, dict) and "occupancy_grid" in obj:
-        data = formats.parse_occupancy_grid(obj["occupancy_grid"])
+        data = maps.parse_occupancy_grid(obj["occupancy_grid"])
         return data.grid, data, obj.get("start"), obj.get("goal")
     if not isinstance(obj, dict) or "grid" not in obj:
         raise InvalidMap(f"{source}: expected an object with a 'grid' member or a ROS OccupancyGrid")
@@ -98,7 +98,7 @@ def load_problem(
 
 def _load(
     source: str, start: Sequence[float] | None, goal: Sequence[float] | None, clearance: float, units: str
-) -> tuple[Problem, formats.MapData | None]:
+) -> tuple[Problem, maps.MapData | None]:
     if source in PRESET_NAMES:
         if units == "metres":
             raise InvalidParameter(f"--units metres needs a map with a world frame; the preset {source} has none")
@@ -111,19 +111,19 @@ def _load(
     if units == "metres":
         if data is None or data.resolution is None or data.origin is None:
             raise InvalidParameter(f"--units metres needs a map with a world frame (ROS YAML or OccupancyGrid): {source}")
-        start, goal = (tuple(p) for p in formats.world_to_grid([start, goal], data.resolution, data.origin))
+        start, goal = (tuple(p) for p in maps.world_to_grid([start, goal], data.resolution, data.origin))
         clearance = clearance / data.resolution
     return Problem.create(grid, start, goal, clearance, name=Path(source).name), data
 
 
-def _ros_yaml(path: Path) -> formats.MapData:
+def _ros_yaml(path: Path) -> maps.MapData:
     """A ROS map_server YAML and the image it names (relative to the YAML's folder)."""
     text = path.read_text(encoding="utf-8", errors="replace")
-    meta = formats._load_yaml(text)
+    meta = maps._load_yaml(text)
     image = meta.get("image")
     if not isinstance(image, str) or not (path.parent / image).is_file():
         raise InvalidMap(f"{path.name}: its 'image' ({image!r}) is not a readable file next to it")
-    return formats.parse_ros_map(text, (path.parent / image).read_bytes())
+    return maps.parse_ros_map(text, (path.parent / image).read_bytes())
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -14,9 +14,18 @@ from typing import Any
 
 from .errors import UnknownAlgorithm
 
-__all__ = ["ALGORITHMS", "CAPABILITIES", "AlgorithmSpec", "Capabilities", "get_algorithm"]
+__all__ = ["ALGORITHMS", "CAPABILITIES", "MODULES", "AlgorithmSpec", "Capabilities", "get_algorithm"]
 
-ALGORITHMS: tuple[str, ...] = ("mga", "mpso", "astar", "thetastar", "exact")
+MODULES: dict[str, str] = {
+    "mga": "planners.metaheuristics.mga",
+    "mpso": "planners.metaheuristics.mpso",
+    "astar": "planners.grid.astar",
+    "thetastar": "planners.grid.thetastar",
+    "exact": "planners.anyangle.exact",
+}
+"""Where each algorithm lives; imported on first use, so naming one loads only its own kernels."""
+
+ALGORITHMS: tuple[str, ...] = tuple(MODULES)
 
 
 @dataclass(frozen=True)
@@ -84,4 +93,4 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     """The spec of a known algorithm, or ``invalid_parameter``."""
     if name not in ALGORITHMS:
         raise UnknownAlgorithm(f"unknown algorithm {name!r}; known: {', '.join(ALGORITHMS)}")
-    return AlgorithmSpec(name, importlib.import_module(f"planners.{name}"))
+    return AlgorithmSpec(name, importlib.import_module(MODULES[name]))

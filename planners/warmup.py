@@ -55,7 +55,7 @@ _CASES: tuple[tuple[float, tuple[float, float], tuple[float, float]], ...] = (
 
 def _dispatchers() -> list:
     """Every numba dispatcher defined in the planners modules."""
-    from .kernels import bisect_left
+    from .geometry.kernels import bisect_left
 
     dispatcher = type(bisect_left)  # numba's CPUDispatcher, without importing numba here
     out = []
@@ -81,7 +81,7 @@ def compile_stats() -> dict[str, int]:
 def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
     """Plan the warm-up cases with every algorithm; returns the algorithms that work."""
     say = say or log.info
-    from . import visgraph
+    from .anyangle import visgraph
 
     available = []
     for name in ALGORITHMS:
@@ -110,7 +110,7 @@ def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
 
 def main() -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    from .jitcache import configure
+    from .support.jitcache import configure
 
     folder = configure()
     t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Rebuild the paper presets in ``planners/data/`` (DESIGN.md §3). Run: ``python scripts/make_presets.py``.
+"""Rebuild the paper presets in ``planners/formats/data/`` (DESIGN.md §3). Run: ``python scripts/make_presets.py``.
 
 The paper's figures are lost; only sizes, obstacle counts, start and goal survive. A
 reconstruction is accepted when its exact optimum (all-pairs visibility graph, fine at
@@ -25,9 +25,9 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from planners.geometry import Geometry  # noqa: E402
+from planners.geometry import Geometry
 
-OUT = Path(__file__).resolve().parents[1] / "planners" / "data"
+OUT = Path(__file__).resolve().parents[1] / "planners" / "formats" / "data"
 
 
 def visibility_optimum(grid: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> float:
@@ -63,7 +63,7 @@ def env2(seed: int) -> np.ndarray:
     grid[3:10, 11] = True  # right of the goal
     grid[9, 3:7] = True    # part of the top, leaving a gap toward large y
     n_wall = int(grid.sum())
-    free = lambda x, y: max(abs(x - 1), abs(y - 1)) > 1 and max(abs(x - 7), abs(y - 6)) > 1  # noqa: E731
+    free = lambda x, y: max(abs(x - 1), abs(y - 1)) > 1 and max(abs(x - 7), abs(y - 6)) > 1
     while grid.sum() < 94:
         x, y = int(rng.integers(0, 20)), int(rng.integers(0, 20))
         dx, dy = [(1, 0), (0, 1)][int(rng.integers(0, 2))]

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from planners import Problem
+from planners.formats.presets import PRESET_NAMES, Preset, UnknownPreset, preset_info
 from planners.geometry import Geometry
-from planners.presets import PRESET_NAMES, Preset, UnknownPreset, preset_info
 from planners.problem import parse_grid
 
 from .errors import NotFound

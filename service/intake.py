@@ -27,7 +27,7 @@ from planners import (
     get_algorithm,
     new_seed,
 )
-from planners.formats import grid_to_world, world_to_grid
+from planners.formats.maps import grid_to_world, world_to_grid
 from planners.geometry import TOL, Geometry
 from planners.params import build_params
 from planners.tolerance import blocking_cells, nearest_feasible

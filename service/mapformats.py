@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from planners.errors import InvalidMap
-from planners.formats import MapData, parse_image, parse_movingai, parse_occupancy_grid, parse_ros_map
+from planners.formats.maps import MapData, parse_image, parse_movingai, parse_occupancy_grid, parse_ros_map
 
 from .maps import AXES_FRAMELESS, AXES_Y_UP, Frame, PackedMap, pack
 from .schemas import FormatMap

@@ -440,7 +440,7 @@ def convergence_caption(row: Mapping[str, Any]) -> dict[str, Any]:
     res = row.get("result") or {}
     optimum = None
     if row.get("preset"):
-        from planners.presets import preset_info
+        from planners.formats.presets import preset_info
 
         try:
             p = preset_info(row["preset"])

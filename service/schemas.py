@@ -14,8 +14,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, StrictBool, Tag
 
 from planners import ALGORITHMS
-from planners.formats import grid_to_world
-from planners.presets import PRESET_NAMES
+from planners.formats.maps import grid_to_world
+from planners.formats.presets import PRESET_NAMES
 
 __all__ = [
     "AlgorithmInfo",

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, File, Form, Path, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 
-from planners.formats import MapData
+from planners.formats.maps import MapData
 
 from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
 from ..errors import NotFound

@@ -16,7 +16,7 @@ from pydantic import BaseModel, Field
 from sqlalchemy import Connection
 
 from planners import InvalidMap, InvalidParameter
-from planners.movingai import parse_map, parse_scen
+from planners.formats.movingai import parse_map, parse_scen
 
 from ..deps import CallerDep, StateDep
 from ..errors import QueueFull

@@ -18,7 +18,7 @@ ROOMS_SCEN = "8room_000.map.scen"
 
 @cache
 def _scenario(name: str):  # type: ignore[no-untyped-def]
-    from planners.movingai import load_map, load_scen, scenario_map_path
+    from planners.formats.movingai import load_map, load_scen, scenario_map_path
     from planners.problem import Problem
 
     path = MOVINGAI / name

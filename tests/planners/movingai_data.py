@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planners.movingai import load_map, load_scen
+from planners.formats.movingai import load_map, load_scen
 
 MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
 

@@ -9,10 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from planners import Problem, Status, Termination, gridgraph, plan
+from planners import Problem, Status, Termination, plan
 from planners.errors import InvalidParameter
 from planners.geometry import Geometry
-from planners.gridgraph import DX, DY, link_radius, mask_clearance, mask_d0
+from planners.grid import gridgraph
+from planners.grid.gridgraph import DX, DY, link_radius, mask_clearance, mask_d0
 
 SMALL_SCENS = ("random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen")
 SQ2 = math.sqrt(2)
@@ -138,7 +139,7 @@ def brute_graph(grid: np.ndarray, d: float) -> tuple[set, dict]:
 
     Built straight from DESIGN.md's rule (a node is a free centre, a move a feasible
     segment, a diagonal also needs the four straight moves around its square), with
-    no code from planners.gridgraph.
+    no code from planners.grid.gridgraph.
     """
     geo = Geometry(grid, d)
     h, w = grid.shape
@@ -166,7 +167,7 @@ def brute_graph(grid: np.ndarray, d: float) -> tuple[set, dict]:
 
 
 def brute_shortest(grid: np.ndarray, d: float, start, goal, graph=None) -> float:
-    """heapq Dijkstra with endpoints linked as documented in planners.gridgraph."""
+    """heapq Dijkstra with endpoints linked as documented in planners.grid.gridgraph."""
     geo = Geometry(grid, d)
     nodes, adj = graph or brute_graph(grid, d)
     r = link_radius(d)

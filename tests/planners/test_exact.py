@@ -16,10 +16,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from planners import Problem, Status, Termination, plan
-from planners.exact import VARIANTS, Params, shortest_path
+from planners.anyangle.exact import VARIANTS, Params, shortest_path
+from planners.anyangle.visibility import GridArrays, segments_free, sweep
 from planners.geometry import Geometry, path_length
 from planners.params import build_params, describe_params
-from planners.visibility import GridArrays, segments_free, sweep
 from tests.planners.movingai_data import maze_map, scen_lines
 from tests.planners.reference import (
     reference_convex_corners,

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from planners.errors import InvalidMap, MapTooLarge
-from planners.formats import parse_image, parse_movingai, parse_occupancy_grid, parse_ros_map
+from planners.formats.maps import parse_image, parse_movingai, parse_occupancy_grid, parse_ros_map
 
 # A 3 x 2 world, drawn as seen from above (top row = highest y):
 #   y=1:  . # .
@@ -198,7 +198,7 @@ def test_movingai():
 def test_world_to_grid_inverts_grid_to_world_with_yaw() -> None:
     import math
 
-    from planners.formats import grid_to_world, world_to_grid
+    from planners.formats.maps import grid_to_world, world_to_grid
 
     # origin (1, 2) turned a quarter left, 0.5 m cells: grid (0, 0)'s centre is (0.25, 0.25) m
     # along the map's axes, i.e. (-0.25, 0.25) in the world after the turn

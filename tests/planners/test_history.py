@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from planners import Problem, plan
-from planners.presets import get_preset
+from planners.formats.presets import get_preset
 from planners.termination import Termination
 
 ITERATIVE = [("mga", "enhanced"), ("mga", "paper"), ("mpso", "enhanced"), ("mpso", "paper")]

@@ -1,4 +1,4 @@
-"""The numba cache folder is named by the kernels' sources (planners/jitcache.py)."""
+"""The numba cache folder is named by the kernels' sources (planners/support/jitcache.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numba
 import pytest
 
 import planners
-from planners import jitcache
+from planners.support import jitcache
 
 PACKAGE = Path(planners.__file__).parent
 
@@ -33,7 +33,15 @@ def _append(path: Path, text: str) -> None:
 
 def test_hash_changes_with_any_kernel_module_and_with_geometry(tree: Path) -> None:
     seen = {jitcache.source_hash(tree)}
-    for name in ("kernels.py", "heap.py", "gridgraph.py", "visibility/sweep.py", "fields.py", "mpso.py", "geometry.py"):
+    for name in (
+        "geometry/kernels.py",
+        "support/heap.py",
+        "grid/gridgraph.py",
+        "anyangle/visibility/sweep.py",
+        "metaheuristics/fields.py",
+        "metaheuristics/mpso.py",
+        "geometry/model.py",
+    ):
         _append(tree / name, "\n# edited\n")
         seen.add(jitcache.source_hash(tree))
     assert len(seen) == 8  # every edit gave a new folder name
@@ -49,7 +57,7 @@ def test_hash_ignores_modules_without_kernels(tree: Path) -> None:
 
 def test_a_module_that_starts_importing_numba_counts(tree: Path) -> None:
     before = jitcache.source_hash(tree)
-    _append(tree / "smoothing.py", "\nimport numba\n")
+    _append(tree / "metaheuristics/smoothing.py", "\nimport numba\n")
     assert jitcache.source_hash(tree) != before
 
 

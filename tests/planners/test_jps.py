@@ -1,4 +1,4 @@
-"""Jump point search (planners.jps) against an independent Dijkstra, the MovingAI rule and the plain kernel's graph."""
+"""Jump point search (planners.grid.jps) against an independent Dijkstra, the MovingAI rule and the plain kernel's graph."""
 
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from planners import Problem, Status, astar, plan
+from planners import Problem, Status, plan
 from planners.geometry import Geometry
-from planners.jps import jump_grid
+from planners.grid import astar
+from planners.grid.jps import jump_grid
 
 from .test_astar import brute_graph, brute_shortest, legal_moves
 

@@ -1,9 +1,9 @@
-"""The exact segment walk (``planners.kernels``) against a frozen copy of its first version.
+"""The exact segment walk (``planners.geometry.kernels``) against a frozen copy of its first version.
 
 ``kernels._walk`` and the kernels built on it step their searches from hints, compute an
 axis's parameter only when it advances and skip re-reading the rectangles of a check
 point classified like the last free one. None of that may change an answer: below is
-the walk as it was before (``ref_*``, copied verbatim from ``planners/kernels.py`` at
+the walk as it was before (``ref_*``, copied verbatim from ``planners/geometry/kernels.py`` at
 aecb290, only renamed), and the kernels must return the same booleans and the very same
 floats (``a``, ``b`` of the walk, the relocated points) on random segments made to hit
 the degenerate cases: ends on lines, at ``line ± tol`` and one ulp either side of it,
@@ -18,8 +18,7 @@ import pytest
 from numba import njit
 from numpy.typing import NDArray
 
-from planners import kernels
-from planners.geometry import TOL, Geometry
+from planners.geometry import TOL, Geometry, kernels
 
 BACKOFF = 0.9  # kernels.BACKOFF when the copy was taken
 assert kernels.BACKOFF == BACKOFF

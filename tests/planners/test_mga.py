@@ -1,4 +1,4 @@
-"""MGA* (planners/mga.py) in both variants, and the smoothing passes it relies on.
+"""MGA* (planners/metaheuristics/mga.py) in both variants, and the smoothing passes it relies on.
 
 Yardsticks are independent of the code under test: the preset's stored exact optimum,
 the ``exact`` planner or ``tests/planners/reference.py`` on small maps, the ``.scen``
@@ -13,10 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from planners import InvalidParameter, Problem, Status, Termination, mga, plan
+from planners import InvalidParameter, Problem, Status, Termination, plan
 from planners.context import SearchContext
-from planners.presets import get_preset, preset_info
-from planners.smoothing import refine, shortcut, simplify_many, taut_many
+from planners.formats.presets import get_preset, preset_info
+from planners.metaheuristics import mga
+from planners.metaheuristics.smoothing import refine, shortcut, simplify_many, taut_many
 from tests.planners.reference import reference_path_feasible, reference_shortest_length
 
 SEEDS = range(20)

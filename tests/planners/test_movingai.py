@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from planners.errors import InvalidMap, MapTooLarge
-from planners.movingai import (
+from planners.formats.movingai import (
     ScenarioLine,
     load_map,
     load_scen,

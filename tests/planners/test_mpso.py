@@ -14,9 +14,9 @@ import pytest
 from scipy.sparse.csgraph import dijkstra
 
 from planners import InvalidParameter, PlanningError, Problem, Status, Termination, plan
-from planners.fields import FastGeometry, distance_field, grid_graph
+from planners.formats.presets import get_preset, preset_info
 from planners.geometry import Geometry, path_length
-from planners.presets import get_preset, preset_info
+from planners.metaheuristics.fields import FastGeometry, distance_field, grid_graph
 from tests.planners.reference import (
     reference_path_feasible,
     reference_point_feasible,

@@ -21,8 +21,8 @@ from functools import cache
 import numpy as np
 import pytest
 
-from planners.fields import as_fast
-from planners.presets import get_preset
+from planners.formats.presets import get_preset
+from planners.metaheuristics.fields import as_fast
 
 
 @cache

@@ -1,6 +1,6 @@
 """The Polyanya backend against the exact planner, hand-computed optima and MovingAI.
 
-Answer keys, never Polyanya's own output: ``planners.exact`` (the lazy visibility
+Answer keys, never Polyanya's own output: ``planners.anyangle.exact`` (the lazy visibility
 search, itself checked against a brute-force reference in test_exact.py), the hand
 cases of test_exact.py, the brute-force reference on tiny maps and the 8-connected
 optima of the MovingAI ``.scen`` files (an any-angle optimum is never longer). Every
@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planners import polyanya
-from planners.exact import shortest_path as exact_path
+from planners.anyangle import polyanya
+from planners.anyangle.exact import shortest_path as exact_path
 from planners.geometry import Geometry, path_length
 from tests.planners.movingai_data import maze_map, scen_lines
 from tests.planners.reference import reference_path_feasible, reference_point_feasible, reference_shortest_length
@@ -244,7 +244,7 @@ def test_reused_buffers_across_meshes_threads_and_stops():
     meshes, after stopped searches, and on several threads at once equal the exact planner."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from planners.polyanya import query
+    from planners.anyangle.polyanya import query
 
     rng = np.random.default_rng(7)
     jobs = []

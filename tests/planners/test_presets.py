@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from planners.errors import PlanningError
-from planners.presets import PRESET_NAMES, get_preset, preset_info
+from planners.formats.presets import PRESET_NAMES, get_preset, preset_info
 
 
 @pytest.mark.parametrize(

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from planners import ALGORITHMS, PlanningError, Problem, Status, Termination, plan
-from planners.presets import get_preset
+from planners.formats.presets import get_preset
 from tests.planners.reference import reference_path_feasible, reference_shortest_length
 
 RUNS = [(a, v) for a in ALGORITHMS for v in (("enhanced", "paper") if a in ("mga", "mpso") else (None,))]

@@ -1,4 +1,4 @@
-"""Guidance on the prepared visibility graph and on the Polyanya route (planners.roadmap), and the compiled refine pass.
+"""Guidance on the prepared visibility graph and on the Polyanya route (planners.metaheuristics.roadmap), and the compiled refine pass.
 
 Answer keys: the any-angle optimum of ``exact``'s lazy search (``prepare=False``: it sweeps
 per query and never reads the prepared graph; ``reference.py``'s all-pairs optimum on the
@@ -12,12 +12,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planners import Problem, plan, visgraph
-from planners.exact import shortest_path
+from planners import Problem, plan
+from planners.anyangle import visgraph
+from planners.anyangle.exact import shortest_path
+from planners.anyangle.visibility import GridArrays
 from planners.geometry import path_length
-from planners.roadmap import APPROACH, corner_field, offset_points, route_field
-from planners.smoothing import refine_many, refine_many_numpy
-from planners.visibility import GridArrays
+from planners.metaheuristics.roadmap import APPROACH, corner_field, offset_points, route_field
+from planners.metaheuristics.smoothing import refine_many, refine_many_numpy
 from tests.planners.conftest import SMALL_SCENS
 from tests.planners.reference import reference_path_feasible, reference_shortest_length
 
@@ -171,8 +172,8 @@ def test_corner_index_is_built_once_per_geometry_and_released_with_it():
     import gc
     import weakref
 
-    from planners.fields import as_fast
-    from planners.smoothing import CornerIndex, corner_index
+    from planners.metaheuristics.fields import as_fast
+    from planners.metaheuristics.smoothing import CornerIndex, corner_index
 
     grid = np.zeros((6, 7), dtype=bool)
     grid[2:4, 3] = True

@@ -1,4 +1,4 @@
-"""planners.safeyaml: plain map YAML reads as ``yaml.safe_load`` does; bombs are refused fast."""
+"""planners.formats.safeyaml: plain map YAML reads as ``yaml.safe_load`` does; bombs are refused fast."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from planners import safeyaml
 from planners.errors import InvalidMap
+from planners.formats import safeyaml
 
 ROS = Path(__file__).resolve().parents[3] / "shared" / "data" / "ros"
 REAL = sorted(ROS.glob("*/*.yaml")) if ROS.is_dir() else []

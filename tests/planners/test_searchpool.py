@@ -1,4 +1,4 @@
-"""The grid searches' reused node arrays (planners.searchpool): clean after every search, bounded, thread-safe.
+"""The grid searches' reused node arrays (planners.grid.searchpool): clean after every search, bounded, thread-safe.
 
 Results with reused arrays are checked against the independent Dijkstra of test_astar
 and against a run on fresh arrays; the pooled arrays are checked entry by entry.
@@ -12,8 +12,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from planners import Problem, Status, Termination, gridgraph, plan, searchpool
+from planners import Problem, Status, Termination, plan
 from planners.geometry import Geometry
+from planners.grid import gridgraph, searchpool
 
 from .test_astar import brute_graph, brute_shortest
 

@@ -10,7 +10,7 @@ import pytest
 from planners import Problem, Status, plan
 from planners.errors import GoalBlocked, GoalOutOfBounds, StartBlocked, StartOutOfBounds
 from planners.geometry import TOL, Geometry
-from planners.thetastar import LineOfSight, los_d0
+from planners.grid.thetastar import LineOfSight, los_d0
 from tests.planners.reference import reference_path_feasible, reference_shortest_length
 
 SMALL_SCENS = ("random-32-32-20-random-1.scen", "maze-32-32-2-random-1.scen", "arena.map.scen")

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planners import Problem, Status, plan, thetastar
+from planners import Problem, Status, plan
 from planners.geometry import Geometry
-from planners.thetastar import LineOfSight, los_d0, walk_grid
+from planners.grid import thetastar
+from planners.grid.thetastar import LineOfSight, los_d0, walk_grid
 
 
 def random_grid(rng: np.random.Generator, h: int, w: int) -> np.ndarray:

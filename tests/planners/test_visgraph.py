@@ -14,10 +14,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planners import Problem, Status, plan, visgraph
-from planners.exact import shortest_path
+from planners import Problem, Status, plan
+from planners.anyangle import visgraph
+from planners.anyangle.exact import shortest_path
+from planners.anyangle.visibility import GridArrays, corner_tangent
 from planners.geometry import Geometry, path_length
-from planners.visibility import GridArrays, corner_tangent
 from tests.planners.movingai_data import maze_map
 from tests.planners.reference import reference_path_feasible, reference_point_feasible, reference_shortest_length
 

@@ -28,7 +28,7 @@ import pytest
 import yaml
 
 from planners import plan
-from planners.presets import get_preset
+from planners.formats.presets import get_preset
 from tests.conftest import ROOT, ServerProcess
 from tests.service.service_helpers import TERMINAL
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from planners.movingai import load_scen
+from planners.formats.movingai import load_scen
 from tests.service.service_helpers import assert_problem
 
 # A 4 x 3 world with a wall, OccupancyGrid order (data row 0 = y 0 at the origin):

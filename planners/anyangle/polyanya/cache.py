@@ -1,0 +1,50 @@
+"""Prepared meshes, cached per process: one per map content and clearance, LRU bounded in MB.
+
+Keyed by :attr:`Geometry.content_key`, like :mod:`planners.anyangle.visgraph`'s cache, without
+its resumable builds: a mesh builds in about the time of a
+single Dijkstra on the grid, so a query can always afford to wait for it.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from ...geometry import Geometry
+from ...support.sizedlru import SizedLRU
+from .mesh import Mesh, build_mesh
+
+__all__ = ["cache_info", "clear_cache", "prepare", "set_cache_limit_mb"]
+
+DEFAULT_CACHE_MB = 512.0
+
+_lock = threading.Lock()
+_cache: SizedLRU[Mesh] = SizedLRU(DEFAULT_CACHE_MB)
+
+
+def set_cache_limit_mb(mb: float) -> None:
+    """Bound the cache (megabytes); 0 keeps nothing (every call builds)."""
+    with _lock:
+        _cache.set_limit_mb(mb)
+
+
+def clear_cache() -> None:
+    with _lock:
+        _cache.clear()
+
+
+def cache_info() -> dict[str, float]:
+    with _lock:
+        return _cache.info()
+
+
+def prepare(geo: Geometry) -> Mesh:
+    """The mesh of ``geo``'s map and clearance, built on first use and cached."""
+    key = geo.content_key
+    with _lock:
+        hit = _cache.get(key)
+        if hit is not None:
+            return hit
+    mesh = build_mesh(geo)
+    with _lock:
+        _cache.put(key, mesh)
+    return mesh
