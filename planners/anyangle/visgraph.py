@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -43,7 +42,7 @@ from numpy.typing import NDArray
 
 from ..geometry import Geometry
 from ..support.heap import heap_arrays, heap_pop, heap_push
-from ..support.sizedlru import SizedLRU
+from ..support.lru import LRU, info_mb
 from .visibility import (
     ANG_EPS,
     FULL,
@@ -449,7 +448,7 @@ def _finish(b: _Build) -> VisGraph:
 
 def _max_edges() -> int:
     # 8 bytes per edge in the graph (two int32 directions), 8 more in the build's lists
-    return max(0, int(_cache.limit_bytes // 16))
+    return max(0, int(_limit_bytes() // 16))
 
 
 def build(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
@@ -462,17 +461,23 @@ def build(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
 # ---------------------------------------------------------------------------- cache
 
 _lock = threading.Lock()
-_cache: SizedLRU[VisGraph] = SizedLRU(DEFAULT_CACHE_MB)
-_pending: OrderedDict[tuple[str, float], _Build] = OrderedDict()
-_too_large: set[tuple[str, float]] = set()
+_cache: LRU[tuple[str, float], VisGraph] = LRU(max_bytes=DEFAULT_CACHE_MB * 2**20)
 MAX_PENDING = 2
 """Interrupted builds kept for resuming (each holds its arrays and the edges so far)."""
+_pending: LRU[tuple[str, float], _Build] = LRU(max_entries=MAX_PENDING)
+_too_large: set[tuple[str, float]] = set()
+
+
+def _limit_bytes() -> float:
+    limit = _cache.max_bytes
+    assert limit is not None  # the cache is always bounded
+    return limit
 
 
 def set_cache_limit_mb(mb: float) -> None:
     """Bound the per-process cache (megabytes); 0 disables caching (and preparation)."""
     with _lock:
-        _cache.set_limit_mb(mb)
+        _cache.set_limits(max_bytes=float(mb) * 2**20)
         _too_large.clear()
 
 
@@ -487,7 +492,7 @@ def clear_cache() -> None:
 def cache_info() -> dict[str, float]:
     """Entries and megabytes held, and the bound."""
     with _lock:
-        return _cache.info()
+        return info_mb(_cache)
 
 
 def prepared(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
@@ -510,9 +515,7 @@ def prepared(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
         _advance(b, stop, _max_edges())
     except BuildStopped:
         with _lock:
-            _pending[key] = b
-            while len(_pending) > MAX_PENDING:
-                _pending.popitem(last=False)
+            _pending.put(key, b)
         raise
     except TooLarge:
         with _lock:
@@ -520,8 +523,8 @@ def prepared(geo: Geometry, stop: Callable[[], bool] | None = None) -> VisGraph:
         raise
     graph = _finish(b)
     with _lock:
-        if graph.nbytes > _cache.limit_bytes:
+        if graph.nbytes > _limit_bytes():
             _too_large.add(key)
             raise TooLarge
-        _cache.put(key, graph)
+        _cache.put(key, graph, graph.nbytes)
     return graph

@@ -10,7 +10,7 @@ from __future__ import annotations
 import threading
 
 from ...geometry import Geometry
-from ...support.sizedlru import SizedLRU
+from ...support.lru import LRU, info_mb
 from .mesh import Mesh, build_mesh
 
 __all__ = ["cache_info", "clear_cache", "prepare", "set_cache_limit_mb"]
@@ -18,13 +18,13 @@ __all__ = ["cache_info", "clear_cache", "prepare", "set_cache_limit_mb"]
 DEFAULT_CACHE_MB = 512.0
 
 _lock = threading.Lock()
-_cache: SizedLRU[Mesh] = SizedLRU(DEFAULT_CACHE_MB)
+_cache: LRU[tuple[str, float], Mesh] = LRU(max_bytes=DEFAULT_CACHE_MB * 2**20)
 
 
 def set_cache_limit_mb(mb: float) -> None:
     """Bound the cache (megabytes); 0 keeps nothing (every call builds)."""
     with _lock:
-        _cache.set_limit_mb(mb)
+        _cache.set_limits(max_bytes=float(mb) * 2**20)
 
 
 def clear_cache() -> None:
@@ -34,7 +34,7 @@ def clear_cache() -> None:
 
 def cache_info() -> dict[str, float]:
     with _lock:
-        return _cache.info()
+        return info_mb(_cache)
 
 
 def prepare(geo: Geometry) -> Mesh:
@@ -46,5 +46,5 @@ def prepare(geo: Geometry) -> Mesh:
             return hit
     mesh = build_mesh(geo)
     with _lock:
-        _cache.put(key, mesh)
+        _cache.put(key, mesh, mesh.nbytes)
     return mesh
