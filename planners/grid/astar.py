@@ -32,7 +32,7 @@ from ..problem import Problem
 from ..support.heap import heap_pop, heap_push
 from . import gridgraph as gg
 from . import jps
-from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, octile, touch
+from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, octile, relax_goal_link, relax_start_links, touch
 
 __all__ = ["VARIANTS", "Params", "astar_kernel", "search", "solve"]
 
@@ -49,12 +49,6 @@ _INF = np.inf
 JUMP = True
 """Search with jump points (:mod:`planners.grid.jps`) where the graph allows it: the same
 lengths, a fraction of the expansions. False runs the plain kernel everywhere (tests)."""
-
-
-def _octile_py(dx: float, dy: float) -> float:
-    """:func:`planners.grid.gridgraph.octile` in Python, for the few goal links (the kernel would compile int signatures)."""
-    dx, dy = abs(dx), abs(dy)
-    return max(dx, dy) + (gg.SQRT2 - 1.0) * min(dx, dy)
 
 
 @numba.njit(cache=True)
@@ -85,15 +79,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
             break
         gu = g[u]
         if u == n:  # virtual start: its links
-            for k in range(s_nodes.shape[0]):
-                v = s_nodes[k]
-                ng = gu + s_costs[k]
-                if ng < g[v]:
-                    touch(v, g, touched, counters)
-                    g[v] = ng
-                    parent[v] = u
-                    h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
-                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+            size = relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched, counters, hf, hh, hn, pos, size)
             continue
         m = mask[u]
         ux = u % w
@@ -111,13 +97,7 @@ def astar_kernel(  # type: ignore[no-untyped-def]
                     h = max(0.0, octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
                     size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
         if virtual_goal and goal_extra[u] < _INF:
-            v = n + 1
-            ng = gu + goal_extra[u]
-            if closed[v] == 0 and ng < g[v]:
-                touch(v, g, touched, counters)
-                g[v] = ng
-                parent[v] = u
-                size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
+            size = relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, hf, hh, hn, pos, size)
     counters[0] = size
     counters[1] += done
     return status
@@ -151,9 +131,9 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
     hk = 0.0
     if len(extra):  # lower the octile bound so that it never exceeds a goal link's length
         nodes, costs = ends.goal_links
-        hk = max(0.0, max(_octile_py(v % w - gx, v // w - gy) - c for v, c in zip(nodes.tolist(), costs.tolist())))
+        hk = max(0.0, max(octile(float(v % w - gx), float(v // w - gy)) - c for v, c in zip(nodes.tolist(), costs.tolist())))
     sx, sy = ends.start
-    h0 = max(0.0, _octile_py(sx - gx, sy - gy) - hk)
+    h0 = max(0.0, octile(float(sx - gx), float(sy - gy)) - hk)  # floats: the kernels' signature
     s_nodes, s_costs = ends.start_links
     pg = jps.jump_grid(problem.geometry) if JUMP else None
     with gg.SearchState.start(n + 2, ends.start_node, h0) as st:

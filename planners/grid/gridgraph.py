@@ -42,6 +42,7 @@ from scipy import ndimage
 from ..context import SearchContext, SolverOutput
 from ..geometry import Geometry
 from ..problem import Problem
+from ..support.heap import heap_push
 from . import searchpool
 from .searchpool import NodeArrays
 
@@ -413,6 +414,40 @@ def touch(v, g, touched, counters):  # type: ignore[no-untyped-def]
     if g[v] == np.inf:
         touched[counters[4]] = v
         counters[4] += 1
+
+
+@numba.njit(cache=True, _nrt=False)  # borrows its arrays: as a call with reference counting it cost the loop 1.5 %
+def relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched, counters, hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
+    """A* and jump point search expanding the virtual start ``u``: its links, with ``h = max(0, octile - hk)``.
+
+    Returns the new heap size. Called once per search, so not written out in the kernels.
+    """
+    for k in range(s_nodes.shape[0]):
+        v = s_nodes[k]
+        ng = gu + s_costs[k]
+        if ng < g[v]:
+            touch(v, g, touched, counters)
+            g[v] = ng
+            parent[v] = u
+            h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
+            size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+    return size
+
+
+@numba.njit(cache=True, _nrt=False)
+def relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
+    """A* and jump point search: node ``u`` offers its link to the virtual goal ``n + 1``; returns the heap size.
+
+    Called only for the few nodes linked to the goal (the caller tests ``goal_extra[u]``).
+    """
+    v = n + 1
+    ng = gu + goal_extra[u]
+    if closed[v] == 0 and ng < g[v]:
+        touch(v, g, touched, counters)
+        g[v] = ng
+        parent[v] = u
+        size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
+    return size
 
 
 @numba.njit(cache=True)

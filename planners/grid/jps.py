@@ -44,7 +44,18 @@ from numpy.typing import NDArray
 
 from ..geometry import Geometry
 from ..support.heap import heap_pop, heap_push
-from .gridgraph import EXHAUSTED, FOUND, RUNNING, SQRT2, graph_moves, mask_d0, octile, touch
+from .gridgraph import (
+    EXHAUSTED,
+    FOUND,
+    RUNNING,
+    SQRT2,
+    graph_moves,
+    mask_d0,
+    octile,
+    relax_goal_link,
+    relax_start_links,
+    touch,
+)
 
 __all__ = ["jps_kernel", "jump_grid"]
 
@@ -145,15 +156,7 @@ def jps_kernel(  # type: ignore[no-untyped-def]
             break
         gu = g[u]
         if u == n:  # virtual start: its links
-            for k in range(s_nodes.shape[0]):
-                v = s_nodes[k]
-                ng = gu + s_costs[k]
-                if ng < g[v]:
-                    touch(v, g, touched, counters)
-                    g[v] = ng
-                    parent[v] = u
-                    h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
-                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+            size = relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched, counters, hf, hh, hn, pos, size)
             continue
         ux = u % w
         uy = u // w
@@ -207,13 +210,7 @@ def jps_kernel(  # type: ignore[no-untyped-def]
                 h = max(0.0, octile(jx - gx, jy - gy) - hk)
                 size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
         if virtual_goal and goal_extra[u] < _INF:
-            v = n + 1
-            ng = gu + goal_extra[u]
-            if closed[v] == 0 and ng < g[v]:
-                touch(v, g, touched, counters)
-                g[v] = ng
-                parent[v] = u
-                size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
+            size = relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, hf, hh, hn, pos, size)
     counters[0] = size
     counters[1] += done
     return status
