@@ -52,6 +52,7 @@ from .visibility import (
     pseudo_angle,
     segment_free,
     sweep,
+    wrap_arc,
 )
 
 __all__ = [
@@ -108,10 +109,7 @@ def tangent_edges(c0, c1, cx, cy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, sta
         for half in range(2):
             # The two quadrants beside the covered one: [q0+1, q0+2] and [q0+3, q0+4].
             lo = q0[u] + 1.0 + 2.0 * half - ANG_EPS
-            hi = lo + 1.0 + 2.0 * ANG_EPS
-            if lo >= FULL:
-                lo -= FULL
-                hi -= FULL
+            lo, hi = wrap_arc(lo, lo + 1.0 + 2.0 * ANG_EPS)
             sv = 2 * u + half + 1
             nc = sweep(u, ci[u], cj[u], ux, uy, lo, hi, math.inf, xs, ys, cov, cid, tol, stamp, sv, cand, stats, fwork, iwork)
             for c in range(nc):
@@ -215,9 +213,6 @@ def graph_search(off, nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, hf, hh, 
             ok, lo, hi = corner_allowed_arc(ux, uy, q0[u], vx[p], vy[p])
             if not ok:
                 continue
-            if lo >= FULL:
-                lo -= FULL
-                hi -= FULL
             k0 = off[u]
             k1 = off[u + 1]
             if tmark[u]:

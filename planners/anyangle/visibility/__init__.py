@@ -16,7 +16,7 @@ This package re-exports the names its callers use.
 from __future__ import annotations
 
 from ...geometry.kernels import point_free, segment_free
-from .angles import ANG_EPS, FULL, corner_allowed_arc, corner_tangent, pseudo_angle
+from .angles import ANG_EPS, FULL, corner_allowed_arc, corner_tangent, pseudo_angle, wrap_arc
 from .arrays import GridArrays, segments_free
 from .bound import pull_string, upper_bound_path
 from .search import CONTINUE, EXHAUSTED, FOUND, UB_OPTIMAL, search
@@ -40,4 +40,5 @@ __all__ = [
     "segments_free",
     "sweep",
     "upper_bound_path",
+    "wrap_arc",
 ]

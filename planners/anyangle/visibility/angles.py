@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from numba import njit
 
-__all__ = ["ANG_EPS", "FULL", "corner_allowed_arc", "corner_tangent", "direction", "pseudo_angle"]
+__all__ = ["ANG_EPS", "FULL", "corner_allowed_arc", "corner_tangent", "direction", "pseudo_angle", "wrap_arc"]
 
 FULL = 4.0
 """A full turn in pseudo-angle units (see :func:`pseudo_angle`); a quarter turn is 1."""
@@ -58,8 +58,8 @@ def corner_allowed_arc(ux, uy, q0, px, py):
     i.e. A in [1, 2) and B in (A + 2, 4], or A in (3, 4] and B in [1, A - 2). Any other
     A (p in the open quadrant opposite Q, or on the two lines extending Q's edges)
     admits no taut bend at u. Returns (ok, lo, hi) in absolute pseudo-angles,
-    lo <= hi, hi possibly above 4; the arc is widened by ANG_EPS. ``p == u`` gives the
-    whole circle.
+    0 <= lo < 4 and lo <= hi, hi possibly above 4 (:func:`wrap_arc`); the arc is widened
+    by ANG_EPS. ``p == u`` gives the whole circle.
     """
     if px == ux and py == uy:
         return True, 0.0, FULL
@@ -67,12 +67,22 @@ def corner_allowed_arc(ux, uy, q0, px, py):
     if a < 0.0:
         a += FULL
     if 1.0 - ANG_EPS <= a <= 2.0 + ANG_EPS:
-        return True, q0 + a + 2.0 - ANG_EPS, q0 + FULL
+        lo, hi = wrap_arc(q0 + a + 2.0 - ANG_EPS, q0 + FULL)
+        return True, lo, hi
     if a >= 3.0 - ANG_EPS or a <= ANG_EPS:
         if a <= 2.0:
             a += FULL
-        return True, q0 + 1.0, q0 + a - 2.0 + ANG_EPS
+        lo, hi = wrap_arc(q0 + 1.0, q0 + a - 2.0 + ANG_EPS)
+        return True, lo, hi
     return False, 0.0, 0.0
+
+
+@njit(cache=True)
+def wrap_arc(lo, hi):
+    """The arc ``[lo, hi]`` turned by whole turns so that ``lo < 4`` (it never starts below 0 here)."""
+    if lo >= FULL:
+        return lo - FULL, hi - FULL
+    return lo, hi
 
 
 @njit(cache=True)

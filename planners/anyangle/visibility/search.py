@@ -17,7 +17,7 @@ from numba import njit
 
 from ...geometry.kernels import segment_free
 from ...support.heap import heap_pop, heap_push
-from .angles import FULL, corner_allowed_arc, corner_tangent
+from .angles import corner_allowed_arc, corner_tangent
 from .sweep import sweep
 
 __all__ = ["CONTINUE", "EXHAUSTED", "FOUND", "UB_OPTIMAL", "search"]
@@ -97,9 +97,6 @@ def search(max_exp, vx, vy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, g, parent
         ok, lo, hi = corner_allowed_arc(ux, uy, q0[u], vx[p], vy[p])
         if not ok:
             continue
-        if lo >= FULL:
-            lo -= FULL
-            hi -= FULL
         rmax = (ubs - gu + hu) / 2.0 if math.isfinite(ubs) else math.inf
         state[3] += 1
         nc = sweep(u, ci[u], cj[u], ux, uy, lo, hi, rmax, xs, ys, cov, cid, tol, stamp, state[3], cand, stats, fwork, iwork)
