@@ -44,10 +44,12 @@ def _before(f1: float, h1: float, n1: int, f2: float, h2: float, n2: int) -> boo
 
 @njit(cache=True, nogil=True)
 def _put(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
+    """Write an entry into slot ``i``; ``pos`` None is the lazy heap (numba prunes the branch at compile time)."""
     hf[i] = f
     hh[i] = h
     hn[i] = node
-    pos[node] = i
+    if pos is not None:
+        pos[node] = i
 
 
 @njit(cache=True, nogil=True)
@@ -58,6 +60,23 @@ def _sift_up(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
             break
         _put(hf, hh, hn, pos, i, hf[p], hh[p], hn[p])
         i = p
+    _put(hf, hh, hn, pos, i, f, h, node)
+
+
+@njit(cache=True, nogil=True)
+def _sift_down(hf, hh, hn, pos, size, f, h, node):  # type: ignore[no-untyped-def]
+    """Put ``(f, h, node)`` into the hole at the root of a heap of ``size`` entries."""
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and _before(hf[c + 1], hh[c + 1], hn[c + 1], hf[c], hh[c], hn[c]):
+            c += 1
+        if not _before(hf[c], hh[c], hn[c], f, h, node):
+            break
+        _put(hf, hh, hn, pos, i, hf[c], hh[c], hn[c])
+        i = c
     _put(hf, hh, hn, pos, i, f, h, node)
 
 
@@ -80,33 +99,14 @@ def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
     size -= 1
     if size == 0:
         return top, size
-    f, h, node = hf[size], hh[size], hn[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and _before(hf[c + 1], hh[c + 1], hn[c + 1], hf[c], hh[c], hn[c]):
-            c += 1
-        if not _before(hf[c], hh[c], hn[c], f, h, node):
-            break
-        _put(hf, hh, hn, pos, i, hf[c], hh[c], hn[c])
-        i = c
-    _put(hf, hh, hn, pos, i, f, h, node)
+    _sift_down(hf, hh, hn, pos, size, hf[size], hh[size], hn[size])
     return top, size
 
 
 @njit(cache=True, nogil=True)
 def lazy_push(hf, hh, hn, size, node, f, h):  # type: ignore[no-untyped-def]
     """Add an entry ``(f, h, node)`` (duplicates allowed); returns the new heap size."""
-    i = size
-    while i > 0:
-        p = (i - 1) >> 1
-        if not _before(f, h, node, hf[p], hh[p], hn[p]):
-            break
-        hf[i], hh[i], hn[i] = hf[p], hh[p], hn[p]
-        i = p
-    hf[i], hh[i], hn[i] = f, h, node
+    _sift_up(hf, hh, hn, None, size, f, h, node)
     return size + 1
 
 
@@ -117,17 +117,5 @@ def lazy_pop(hf, hh, hn, size):  # type: ignore[no-untyped-def]
     size -= 1
     if size == 0:
         return top, top_f, size
-    f, h, node = hf[size], hh[size], hn[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and _before(hf[c + 1], hh[c + 1], hn[c + 1], hf[c], hh[c], hn[c]):
-            c += 1
-        if not _before(hf[c], hh[c], hn[c], f, h, node):
-            break
-        hf[i], hh[i], hn[i] = hf[c], hh[c], hn[c]
-        i = c
-    hf[i], hh[i], hn[i] = f, h, node
+    _sift_down(hf, hh, hn, None, size, hf[size], hh[size], hn[size])
     return top, top_f, size
