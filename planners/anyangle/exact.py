@@ -68,12 +68,13 @@ from numpy.typing import NDArray
 from ..context import SearchContext, SolverOutput
 from ..geometry import TOL, Geometry, path_length
 from ..problem import Problem
-from ..support.heap import heap_arrays, heap_push
+from ..support.heap import heap_push
 from . import polyanya
 from .visibility import (
     CONTINUE,
     FOUND,
     UB_OPTIMAL,
+    CornerSearch,
     GridArrays,
     search,
     segment_free,
@@ -171,22 +172,18 @@ def shortest_path(
     ubs = ub * (1.0 + 1e-9) + 1e-9 if math.isfinite(ub) else math.inf
 
     n = arr.n
-    vx = np.concatenate([arr.cx, [start[0], goal[0]]])
-    vy = np.concatenate([arr.cy, [start[1], goal[1]]])
-    q0 = np.concatenate([arr.q0, [0.0, 0.0]])
+    vx, vy, q0 = arr.vertices(start, goal)
     ci = np.concatenate([arr.ci, [-1, -1]])
     cj = np.concatenate([arr.cj, [-1, -1]])
     m = n + 2
-    g = np.full(m, np.inf)
-    parent = np.full(m, -1, dtype=np.int64)
-    closed = np.zeros(m, dtype=np.uint8)
+    cs = CornerSearch.of(m)
+    g, parent, closed, hf, hh, hn, hpos = cs.g, cs.parent, cs.closed, cs.hf, cs.hh, cs.hn, cs.hpos
     fk = np.full(m, np.inf)
-    hf, hh, hn, hpos = heap_arrays(m)
     stamp = np.zeros(m, dtype=np.int64)
     cand = np.empty(m, dtype=np.int64)
     state = np.zeros(4, dtype=np.int64)
     stats = np.zeros(3, dtype=np.int64)
-    s, t = n, n + 1
+    s = n
     g[s] = 0.0
     fk[s] = math.hypot(*(goal - start))
     state[0] = heap_push(hf, hh, hn, hpos, state[0], s, fk[s], -g[s])
@@ -200,13 +197,7 @@ def shortest_path(
         stopped = ctx.stop_reason() if ctx is not None else None
     counts = {"expansions": int(state[1]), "los_tests": int(state[2]) + 1, "rings": int(stats[0]), "rects": int(stats[1])}
     if status == FOUND:
-        order = [t]
-        while order[-1] != s:
-            order.append(int(parent[order[-1]]))
-        idx = np.array(order[::-1])
-        path = np.column_stack([vx[idx], vy[idx]])
-        path[0], path[-1] = start, goal
-        return ShortestPath(path, True, **counts)
+        return ShortestPath(cs.path(vx, vy, start, goal), True, **counts)
     if status == UB_OPTIMAL or stopped is not None:
         return ShortestPath(ub_path, status == UB_OPTIMAL, stopped=stopped, **counts)
     # Exhausted although connected: cannot happen while the sweep is a superset.

@@ -41,11 +41,13 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ..geometry import Geometry
-from ..support.heap import heap_arrays, heap_pop, heap_push
+from ..support.arrays import grow
+from ..support.heap import heap_pop, heap_push
 from ..support.lru import LRU, info_mb
 from .visibility import (
     ANG_EPS,
     FULL,
+    CornerSearch,
     GridArrays,
     corner_allowed_arc,
     corner_tangent,
@@ -79,15 +81,6 @@ DEFAULT_CACHE_MB = 1024.0
 
 # ------------------------------------------------------------------------ building
 
-@njit(cache=True)
-def _grow32(a, need):
-    if a.shape[0] >= need:
-        return a
-    out = np.empty(max(need, 2 * a.shape[0]), dtype=a.dtype)
-    out[: a.shape[0]] = a
-    return out
-
-
 @njit(cache=True, nogil=True)
 def tangent_edges(c0, c1, cx, cy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, stamp, max_edges):
     """Edges (u, v), c0 <= u < c1, u < v, visible and tangent at both ends.
@@ -120,8 +113,8 @@ def tangent_edges(c0, c1, cx, cy, q0, ci, cj, xs, ys, bx, by, cov, cid, tol, sta
                     continue
                 if not segment_free(ux, uy, cx[v], cy[v], xs, ys, bx, by, cov, tol):
                     continue
-                eu = _grow32(eu, ne + 1)
-                ev = _grow32(ev, ne + 1)
+                eu = grow(eu, ne + 1)
+                ev = grow(ev, ne + 1)
                 eu[ne] = u
                 ev[ne] = v
                 ne += 1
@@ -299,26 +292,13 @@ class VisGraph:
         n = a.n
         s_adj = self.endpoint_corners(start, sweep)
         t_adj = self.endpoint_corners(goal, sweep)
-        vx = np.concatenate([a.cx, [start[0], goal[0]]])
-        vy = np.concatenate([a.cy, [start[1], goal[1]]])
-        q0 = np.concatenate([a.q0, [0.0, 0.0]])
-        m = n + 2
-        g = np.full(m, np.inf)
-        parent = np.full(m, -1, dtype=np.int64)
-        closed = np.zeros(m, dtype=np.uint8)
-        hf, hh, hn, hpos = heap_arrays(m)
+        vx, vy, q0 = a.vertices(start, goal)
+        cs = CornerSearch.of(n + 2)
         state = np.zeros(2, dtype=np.int64)
-        found = graph_search(self.off, self.nbr, vx, vy, q0, s_adj, t_adj, g, parent, closed, hf, hh, hn, hpos, state)
+        found = graph_search(self.off, self.nbr, vx, vy, q0, s_adj, t_adj, cs.g, cs.parent, cs.closed, cs.hf, cs.hh, cs.hn, cs.hpos, state)
         if not found:
             return None, int(state[1])
-        s, t = n, n + 1
-        order = [t]
-        while order[-1] != s:
-            order.append(int(parent[order[-1]]))
-        idx = np.array(order[::-1])
-        path = np.column_stack([vx[idx], vy[idx]])
-        path[0], path[-1] = start, goal
-        return path, int(state[1])
+        return cs.path(vx, vy, start, goal), int(state[1])
 
 
 @njit(cache=True)
@@ -349,25 +329,8 @@ def _with_point_lines(a: GridArrays, px: float, py: float, buffers: dict | None 
     happen), so every classification stays as it was. ``buffers`` holds the two large
     arrays between calls (a query needs two, for start and goal, one after the other).
     """
-    xs, ys = a.xs, a.ys
-    ip = int(np.searchsorted(xs, px))
-    addx = True
-    if ip < len(xs) and abs(xs[ip] - px) <= a.tol:
-        addx = False
-    elif ip > 0 and abs(xs[ip - 1] - px) <= a.tol:
-        ip -= 1
-        addx = False
-    else:
-        xs = np.insert(xs, ip, px)
-    jp = int(np.searchsorted(ys, py))
-    addy = True
-    if jp < len(ys) and abs(ys[jp] - py) <= a.tol:
-        addy = False
-    elif jp > 0 and abs(ys[jp - 1] - py) <= a.tol:
-        jp -= 1
-        addy = False
-    else:
-        ys = np.insert(ys, jp, py)
+    xs, ip, addx = _line_through(a.xs, px, a.tol)
+    ys, jp, addy = _line_through(a.ys, py, a.tol)
     bufs = buffers if buffers is not None else {}
     if (addx, addy) not in bufs:
         bufs[(addx, addy)] = (
@@ -378,6 +341,16 @@ def _with_point_lines(a: GridArrays, px: float, py: float, buffers: dict | None 
     # Column ip of rectangles lies between lines ip - 1 and ip; the new line is line ip.
     _augment(a.cov, a.cid, ip, jp, addx, addy, cov2, cid2)
     return xs, ys, cov2, cid2, ip, jp
+
+
+def _line_through(lines: NDArray[np.float64], c: float, tol: float) -> tuple[NDArray[np.float64], int, bool]:
+    """``lines`` with one at ``c`` (unless one lies within ``tol`` of it), its index, and whether it was added."""
+    k = int(np.searchsorted(lines, c))
+    if k < len(lines) and abs(lines[k] - c) <= tol:
+        return lines, k, False
+    if k > 0 and abs(lines[k - 1] - c) <= tol:
+        return lines, k - 1, False
+    return np.insert(lines, k, c), k, True
 
 
 class BuildStopped(Exception):

@@ -42,6 +42,7 @@ from scipy import ndimage
 from ..context import SearchContext, SolverOutput
 from ..geometry import Geometry
 from ..problem import Problem
+from ..support.arrays import parent_chain
 from ..support.heap import heap_push
 from . import searchpool
 from .searchpool import NodeArrays
@@ -341,6 +342,7 @@ class SearchState:
 
     arrays: NodeArrays
     counters: NDArray[np.int64]  # [heap size, expansions, line-of-sight checks, Theta*'s work units, touched]
+    root: int = -1  # the start node (its own parent)
     released: bool = False
 
     g = property(lambda self: self.arrays.g)
@@ -357,6 +359,7 @@ class SearchState:
     def start(cls, n_nodes: int, node: int, h0: float) -> SearchState:
         """The state before the first expansion; ``parent`` is only ever read where ``g`` is finite (set together)."""
         st = cls(arrays=searchpool.take(n_nodes), counters=np.zeros(5, dtype=np.int64))
+        st.root = node
         st.g[node] = 0.0
         st.parent[node] = node
         st.checked[node] = 1
@@ -368,7 +371,7 @@ class SearchState:
 
     def path_nodes(self, goal: int) -> NDArray[np.int64]:
         """Node ids from the start to ``goal`` along the parent pointers (compiled: A*'s paths have thousands)."""
-        return _chain(self.parent, goal)
+        return parent_chain(self.parent, goal, self.root)
 
     def release(self) -> None:
         """Reset the touched entries and return the arrays to the pool (the state is unusable after; twice is once)."""
@@ -448,21 +451,6 @@ def relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, 
         parent[v] = u
         size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
     return size
-
-
-@numba.njit(cache=True)
-def _chain(parent: NDArray[np.int32], goal: int) -> NDArray[np.int64]:
-    count = 1
-    v = goal
-    while parent[v] != v:
-        v = parent[v]
-        count += 1
-    out = np.empty(count, dtype=np.int64)
-    v = goal
-    for i in range(count - 1, -1, -1):
-        out[i] = v
-        v = parent[v]
-    return out
 
 
 # -------------------------------------------------------------------------- paths

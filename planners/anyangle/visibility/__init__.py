@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from ...geometry.kernels import point_free, segment_free
 from .angles import ANG_EPS, FULL, corner_allowed_arc, corner_tangent, pseudo_angle, wrap_arc
-from .arrays import GridArrays, segments_free
+from .arrays import CornerSearch, GridArrays, segments_free
 from .bound import pull_string, upper_bound_path
 from .search import CONTINUE, EXHAUSTED, FOUND, UB_OPTIMAL, search
 from .sweep import sweep
@@ -29,6 +29,7 @@ __all__ = [
     "FOUND",
     "FULL",
     "UB_OPTIMAL",
+    "CornerSearch",
     "GridArrays",
     "corner_allowed_arc",
     "corner_tangent",

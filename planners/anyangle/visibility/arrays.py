@@ -9,14 +9,18 @@ in rather than read as a global.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
 from ...geometry import TOL, Geometry
 from ...geometry.kernels import as_segments, segments_free_many
+from ...support.arrays import parent_chain
+from ...support.heap import heap_arrays
 
-__all__ = ["GridArrays", "is_covered", "segments_free"]
+__all__ = ["CornerSearch", "GridArrays", "is_covered", "segments_free"]
 
 
 class GridArrays:
@@ -54,6 +58,44 @@ class GridArrays:
     @property
     def n(self) -> int:
         return len(self.cx)
+
+    def vertices(
+        self, start: NDArray[np.float64], goal: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(x, y, q0)`` of a corner search's vertices: the corners, then the start (``n``) and the goal (``n + 1``)."""
+        return (
+            np.concatenate([self.cx, [start[0], goal[0]]]),
+            np.concatenate([self.cy, [start[1], goal[1]]]),
+            np.concatenate([self.q0, [0.0, 0.0]]),
+        )
+
+
+@dataclass
+class CornerSearch:
+    """The arrays of one A* over ``m`` vertices (corners, start ``m - 2``, goal ``m - 1``), in their initial state.
+
+    ``hf, hh, hn, hpos`` are the open list (:func:`planners.support.heap.heap_arrays`).
+    """
+
+    g: NDArray[np.float64]
+    parent: NDArray[np.int64]
+    closed: NDArray[np.uint8]
+    hf: NDArray[np.float64]
+    hh: NDArray[np.float64]
+    hn: NDArray[np.integer]
+    hpos: NDArray[np.integer]
+
+    @classmethod
+    def of(cls, m: int) -> CornerSearch:
+        return cls(np.full(m, np.inf), np.full(m, -1, dtype=np.int64), np.zeros(m, dtype=np.uint8), *heap_arrays(m))
+
+    def path(self, vx: NDArray[np.float64], vy: NDArray[np.float64], start: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The path the parent pointers hold from the start to the goal, ``[start, corners..., goal]``."""
+        m = len(self.g)
+        idx = parent_chain(self.parent, m - 1, m - 2)
+        path = np.column_stack([vx[idx], vy[idx]])
+        path[0], path[-1] = start, goal
+        return path
 
 
 def segments_free(arrays: GridArrays, p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]:

@@ -14,6 +14,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ...geometry.kernels import locate, segment_free, segments_free_many
+from ...support.arrays import parent_chain
 from ...support.heap import heap_pop, heap_push
 from .arrays import GridArrays, is_covered
 
@@ -98,17 +99,7 @@ def rect_path(start_rect, goal_rect, xs, ys, cov):
                     size = heap_push(hf, hh, hn, hpos, size, q, f, -gn)
     if not found:
         return np.empty(0, dtype=np.int64)
-    n = 1
-    r = goal_rect
-    while r != start_rect:
-        r = parent[r]
-        n += 1
-    out = np.empty(n, dtype=np.int64)
-    r = goal_rect
-    for k in range(n - 1, -1, -1):
-        out[k] = r
-        r = parent[r]
-    return out
+    return parent_chain(parent, goal_rect, start_rect)
 
 
 @njit(cache=True)

@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from ...geometry import TOL
 from ...geometry.kernels import bisect_left
+from ...support.arrays import grow
 from .angles import FULL, direction, pseudo_angle
 from .arrays import is_covered
 
@@ -189,23 +189,14 @@ def _remove(ilo, ihi, n, a, b, tlo, thi):
 
 
 @njit(cache=True)
-def _grow(a, need):
-    if a.shape[0] >= need:
-        return a
-    out = np.empty(max(need, 2 * a.shape[0]), dtype=a.dtype)
-    out[: a.shape[0]] = a
-    return out
-
-
-@njit(cache=True)
 def _close_run(j0, i0, j1, i1, first, last, iu, ju, ux, uy, xs, ys, erode, rlo, rhi, rfirst, rlast, nruns):
     """Record the directions blocked by the run of covered rectangles first..last."""
     lo0, hi0 = _rect_extent(_line(i0 - 1, xs) + erode, _line(i0, xs) - erode, _line(j0 - 1, ys) + erode, _line(j0, ys) - erode, ux, uy, j0 >= ju + 1)
     lo1, hi1 = _rect_extent(_line(i1 - 1, xs) + erode, _line(i1, xs) - erode, _line(j1 - 1, ys) + erode, _line(j1, ys) - erode, ux, uy, j1 >= ju + 1)
-    rlo = _grow(rlo, nruns + 1)
-    rhi = _grow(rhi, nruns + 1)
-    rfirst = _grow(rfirst, nruns + 1)
-    rlast = _grow(rlast, nruns + 1)
+    rlo = grow(rlo, nruns + 1)
+    rhi = grow(rhi, nruns + 1)
+    rfirst = grow(rfirst, nruns + 1)
+    rlast = grow(rlast, nruns + 1)
     rlo[nruns] = min(lo0, lo1)  # extents are monotone along the ring
     rhi[nruns] = max(hi0, hi1)
     rfirst[nruns] = first
@@ -264,8 +255,8 @@ def sweep(u, iu, ju, ux, uy, arc_lo, arc_hi, rmax, xs, ys, cov, cid, tol, stamp,
         stats[0] += 1
         stats[2] = max(stats[2], nint)
         # Ring positions to visit: those whose rectangles the open directions reach.
-        plo = _grow(plo, nint + 2)
-        phi = _grow(phi, nint + 2)
+        plo = grow(plo, nint + 2)
+        phi = grow(phi, nint + 2)
         nr = 0
         if k == 1:
             plo[0] = 0
@@ -366,10 +357,10 @@ def sweep(u, iu, ju, ux, uy, arc_lo, arc_hi, rmax, xs, ys, cov, cid, tol, stamp,
                     jc, ic, th, rin = ju - k, iu, 3.0, uy - _line(ju - k + 1, ys)
                 if _axis_pinch(jc, ic, cov):
                     w = 2.0 * erode / rin
-                    rlo = _grow(rlo, nruns + 2)
-                    rhi = _grow(rhi, nruns + 2)
-                    rfirst = _grow(rfirst, nruns + 2)
-                    rlast = _grow(rlast, nruns + 2)
+                    rlo = grow(rlo, nruns + 2)
+                    rhi = grow(rhi, nruns + 2)
+                    rfirst = grow(rfirst, nruns + 2)
+                    rlast = grow(rlast, nruns + 2)
                     if ax == 0:
                         rlo[nruns] = -1.0
                         rhi[nruns] = w
@@ -403,8 +394,8 @@ def sweep(u, iu, ju, ux, uy, arc_lo, arc_hi, rmax, xs, ys, cov, cid, tol, stamp,
                     a = -1.0  # the run continues below the +x axis
                 elif wrap and r == r_end:
                     b = FULL + 1.0
-                tlo = _grow(tlo, nint + 1)
-                thi = _grow(thi, nint + 1)
+                tlo = grow(tlo, nint + 1)
+                thi = grow(thi, nint + 1)
                 nint = _remove(ilo, ihi, nint, a, b, tlo, thi)
                 ilo, tlo = tlo, ilo
                 ihi, thi = thi, ihi
