@@ -46,11 +46,9 @@ def _length(p: Any) -> float:
 
 
 @nb.njit(cache=True, nogil=True)
-def _dedupe(p: Any, tol: float) -> Any:
-    """First of each run of repeated points (within ``tol``), the last point kept."""
+def _dedupe_mask(p: Any, tol: float) -> Any:
+    """Which points to keep: the first of each run of repeated points (within ``tol``), and the last point."""
     n = p.shape[0]
-    if n <= 2:
-        return p.copy()
     keep = np.ones(n, dtype=np.bool_)
     last = 0
     for i in range(1, n):
@@ -60,7 +58,15 @@ def _dedupe(p: Any, tol: float) -> Any:
     if last != n - 1:
         keep[last] = False
         keep[n - 1] = True
-    return p[keep]
+    return keep
+
+
+@nb.njit(cache=True, nogil=True)
+def _dedupe(p: Any, tol: float) -> Any:
+    """``p`` without repeated points (:func:`_dedupe_mask`); two points or fewer are kept as they are."""
+    if p.shape[0] <= 2:
+        return p.copy()
+    return p[_dedupe_mask(p, tol)]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -358,15 +364,7 @@ def _taut(p: Any, g: Any, c: Any, rounds: int) -> Any:
                     m += 1
             q = q[:m]
             qd = qd[:m]
-            keep = np.ones(m, dtype=np.bool_)
-            last = 0
-            for j in range(1, m):
-                keep[j] = max(abs(q[j, 0] - q[j - 1, 0]), abs(q[j, 1] - q[j - 1, 1])) > tol
-                if keep[j]:
-                    last = j
-            if last != m - 1:
-                keep[last] = False
-                keep[m - 1] = True
+            keep = _dedupe_mask(q, tol)
             p = q[keep]
             dirty = qd[keep]
             dirty[0] = False
