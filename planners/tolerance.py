@@ -56,11 +56,10 @@ def nearest_feasible(
     ``component`` (a label of ``geo.component``) restricts the answer to the free space
     connected to it, e.g. the goal nearest to what the start can reach.
     """
-    px, py = float(point[0]), float(point[1])
-    xs, ys, cov = geo.xs, geo.ys, geo.covered
+    q = _Query(geo, float(point[0]), float(point[1]), geo._labels if component is not None else None, component)
+    px, py, xs, ys = q.px, q.py, geo.xs, geo.ys
     if len(xs) < 2 or len(ys) < 2:
         return None
-    labels = geo._labels if component is not None else None
     x_span = max(px - xs[0], xs[-1] - px, 0.0)
     y_span = max(py - ys[0], ys[-1] - py, 0.0)
     whole = max(x_span, y_span)
@@ -68,7 +67,7 @@ def nearest_feasible(
     while True:
         i0, i1 = _window(xs, px - r, px + r)
         j0, j1 = _window(ys, py - r, py + r)
-        found = _nearest_in(geo, px, py, i0, i1, j0, j1, cov, labels, component)
+        found = _nearest_in(q, i0, i1, j0, j1)
         if found is not None and found.distance <= r:
             return found if found.distance <= max_distance else None
         if r >= whole or r >= max_distance:
@@ -76,24 +75,25 @@ def nearest_feasible(
         r *= 2.0
 
 
-def _nearest_in(
-    geo: Geometry,
-    px: float,
-    py: float,
-    i0: int,
-    i1: int,
-    j0: int,
-    j1: int,
-    cov: NDArray[np.bool_],
-    labels: NDArray[np.int32] | None,
-    component: int | None,
-) -> Nearest | None:
+@dataclass(frozen=True)
+class _Query:
+    """A search for the free point nearest to ``(px, py)``, optionally within one component's label."""
+
+    geo: Geometry
+    px: float
+    py: float
+    labels: NDArray[np.int32] | None
+    component: int | None
+
+
+def _nearest_in(q: _Query, i0: int, i1: int, j0: int, j1: int) -> Nearest | None:
+    """The nearest free point in the rectangles of columns ``i0..i1`` and rows ``j0..j1``."""
     if i0 > i1 or j0 > j1:
         return None
     best: Nearest | None = None
     rows = max(1, _BLOCK_RECTS // (i1 - i0 + 1))
     for a in range(j0, j1 + 1, rows):  # bounded memory on a 4096² map at clearance > 0
-        found = _nearest_block(geo, px, py, i0, i1, a, min(j1, a + rows - 1), cov, labels, component)
+        found = _nearest_block(q, i0, i1, a, min(j1, a + rows - 1))
         if found is not None and (best is None or found.distance < best.distance):
             best = found
     return best
@@ -103,22 +103,12 @@ _BLOCK_RECTS = 1 << 21
 """Rectangles scored at once (a few tens of MB of temporaries)."""
 
 
-def _nearest_block(
-    geo: Geometry,
-    px: float,
-    py: float,
-    i0: int,
-    i1: int,
-    j0: int,
-    j1: int,
-    cov: NDArray[np.bool_],
-    labels: NDArray[np.int32] | None,
-    component: int | None,
-) -> Nearest | None:
+def _nearest_block(q: _Query, i0: int, i1: int, j0: int, j1: int) -> Nearest | None:
+    geo, px, py = q.geo, q.px, q.py
     xs, ys = geo.xs, geo.ys
-    free = ~cov[j0 : j1 + 1, i0 : i1 + 1]
-    if labels is not None:
-        free &= labels[j0 : j1 + 1, i0 : i1 + 1] == component
+    free = ~geo.covered[j0 : j1 + 1, i0 : i1 + 1]
+    if q.labels is not None:
+        free &= q.labels[j0 : j1 + 1, i0 : i1 + 1] == q.component
     if not free.any():
         return None
     x0, x1 = xs[i0 - 1 : i1], xs[i0 : i1 + 1]
@@ -135,9 +125,9 @@ def _nearest_block(
             break
         jj, ii = divmod(int(idx), free.shape[1])
         rect = (x0[ii], x1[ii], y0[jj], y1[jj])
-        q = _project(geo, px, py, rect)
-        if q is not None:
-            return Nearest(q, math.hypot(q[0] - px, q[1] - py))
+        pt = _project(geo, px, py, rect)
+        if pt is not None:
+            return Nearest(pt, math.hypot(pt[0] - px, pt[1] - py))
     return None  # pragma: no cover - eight pinched rectangles in a row
 
 

@@ -47,7 +47,7 @@ from ..anyangle import polyanya
 from ..anyangle.visgraph import VisGraph
 from ..context import SearchContext, SolverOutput
 from ..errors import InvalidParameter
-from ..geometry import TOL, Geometry
+from ..geometry import TOL, Geometry, path_length
 from ..params import bounded
 from ..problem import Problem
 from ..termination import StopReason
@@ -113,10 +113,6 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
 def _lengths(paths: NDArray[np.float64]) -> NDArray[np.float64]:
     """Eqs. 3–4 for a stack of equal-length paths ``(n, m, 2)``: total Euclidean length."""
     return np.hypot(*np.moveaxis(np.diff(paths, axis=1), -1, 0)).sum(axis=1)
-
-
-def _length(path: Path) -> float:
-    return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
 
 
 # ============================================================================ paper variant
@@ -637,7 +633,7 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
     graph = corner_graph(geo.geo, build_stop(ctx)) if params.roadmap == "corners" else None
     if mesh or graph is not None:  # enhanced: the corners of a prepared structure as the roadmap
         if geo.segments_free(start[None], goal[None])[0]:
-            ctx.end_iteration(_length(np.array([start, goal])), 1)
+            ctx.end_iteration(path_length(np.array([start, goal])), 1)
             return SolverOutput(np.array([start, goal]))  # no corner between them: the straight line
         if mesh:
             stop_fields = build_stop(ctx)
@@ -668,7 +664,7 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
     pop = gen.polish(drawn, stop=halted)
     keys = [_key(p) for p in pop]
     archive = dict(zip(keys, pop))  # every distinct path generated so far
-    lengths = np.array([_length(p) for p in pop])
+    lengths = np.array([path_length(p) for p in pop])
     radius = 2.0 + geo.clearance
 
     for _ in range(params.iterations):
@@ -696,7 +692,7 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
         ctx.count(len(flat))
         if flat:
             for slot, kid in zip(where, gen.smooth(flat)):
-                pop[slot], keys[slot], lengths[slot] = kid, _key(kid), _length(kid)
+                pop[slot], keys[slot], lengths[slot] = kid, _key(kid), path_length(kid)
                 archive.setdefault(keys[slot], kid)
             _diversify(pop, keys, lengths, archive, ctx.rng)
         ctx.end_iteration(float(lengths.min()), len(pop))
@@ -712,7 +708,7 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
     finalists = [pop[int(i)] for i in order[: params.finalists]]
     top = refine_many(geo, finalists, corners=gen.corners, stop=halted)
     late = ctx.stop_reason()
-    return SolverOutput(min(top, key=_length), stopped=late if late in (StopReason.DEADLINE, StopReason.CANCELLED) else stop)
+    return SolverOutput(min(top, key=path_length), stopped=late if late in (StopReason.DEADLINE, StopReason.CANCELLED) else stop)
 
 
 
@@ -738,4 +734,4 @@ def _diversify(
         return
     for i, s in zip(dup, rng.permutation(len(spare))[: len(dup)].tolist()):
         k = spare[s]
-        pop[i], keys[i], lengths[i] = archive[k], k, _length(archive[k])
+        pop[i], keys[i], lengths[i] = archive[k], k, path_length(archive[k])

@@ -506,7 +506,7 @@ def taut_many(
                 chain = _hull_chain(a, b, v, idx.material_in_triangle(a, v, b))
                 if len(chain) == 1 and abs(chain[0, 0] - v[0]) <= TOL and abs(chain[0, 1] - v[1]) <= TOL:
                     continue
-                new_len = _chain_length(a, chain, b)
+                new_len = path_length(np.vstack([a, chain, b]))
                 if new_len < np.hypot(*(v - a)) + np.hypot(*(b - v)) - 1e-12:
                     cands.append((k, int(i), chain))
         if not any_dirty and not any(d.any() for d in dirty):
@@ -558,13 +558,6 @@ def _dedupe_mask(pts: NDArray[np.float64]) -> NDArray[np.bool_]:
         keep[last] = False
         keep[-1] = True
     return keep
-
-
-def _chain_length(a: NDArray[np.float64], chain: NDArray[np.float64], b: NDArray[np.float64]) -> float:
-    if len(chain) == 0:
-        return float(np.hypot(*(b - a)))
-    pts = np.vstack([a, chain, b])
-    return float(np.hypot(*np.diff(pts, axis=0).T).sum())
 
 
 def refine(geo: Geometry, path: NDArray[np.float64], *, taut_first: bool = False, window: int = 0) -> NDArray[np.float64]:
