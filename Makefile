@@ -29,6 +29,7 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check planners service tests bench
+	$(BIN)/mypy planners
 
 presets: $(STAMP)
 	$(BIN)/python scripts/make_presets.py

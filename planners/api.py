@@ -28,8 +28,8 @@ __all__ = ["new_seed", "plan"]
 SEED_MAX = 2**32 - 1
 
 # How a stop reason reads with and without a feasible path (an iteration cap is a normal end).
-_STATUS_WITH_PATH = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_REACHED}
-_STATUS_WITHOUT_PATH = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_EXCEEDED}
+_STATUS_WITH_PATH: dict[str | None, Status] = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_REACHED}
+_STATUS_WITHOUT_PATH: dict[str | None, Status] = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_EXCEEDED}
 
 
 def new_seed() -> int:

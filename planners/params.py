@@ -11,13 +11,16 @@ from __future__ import annotations
 import dataclasses
 import sys
 from collections.abc import Mapping
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from .errors import InvalidParameter
 
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
 __all__ = ["bounded", "build_params", "describe_params"]
 
-T = TypeVar("T")
+T = TypeVar("T", bound="DataclassInstance")
 
 
 def bounded(default: Any, lo: float | None = None, hi: float | None = None, doc: str = "", choices: tuple[Any, ...] | None = None) -> Any:
@@ -33,7 +36,7 @@ def _field_type(f: dataclasses.Field[Any]) -> type:
 def build_params(cls: type[T], values: Mapping[str, Any] | None) -> T:
     """Validate ``values`` against ``cls``'s fields; unknown keys and bad values are refused."""
     values = dict(values or {})
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))
     if unknown:
         raise InvalidParameter(

@@ -10,9 +10,12 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import UnknownAlgorithm
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 __all__ = ["ALGORITHMS", "CAPABILITIES", "MODULES", "AlgorithmSpec", "Capabilities", "get_algorithm"]
 
@@ -62,7 +65,7 @@ class AlgorithmSpec:
         return CAPABILITIES[self.name]
 
     @property
-    def params(self) -> type:
+    def params(self) -> type[DataclassInstance]:
         return self.module.Params
 
     @property

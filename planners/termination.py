@@ -11,10 +11,13 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 from .errors import InvalidParameter
 
 __all__ = ["StopReason", "Termination"]
+
+_N = TypeVar("_N", int, float)
 
 
 class StopReason:
@@ -51,7 +54,7 @@ class Termination:
         if not isinstance(other, Termination):
             return NotImplemented
 
-        def first(a, b):  # type: ignore[no-untyped-def]
+        def first(a: _N | None, b: _N | None) -> _N | None:
             return b if a is None else a if b is None else min(a, b)
 
         ca, cb = self.cancel, other.cancel

@@ -19,6 +19,7 @@ import logging
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +54,7 @@ _CASES: tuple[tuple[float, tuple[float, float], tuple[float, float]], ...] = (
 """(clearance, start, goal): the compiled paths a real job may take."""
 
 
-def _dispatchers() -> list:
+def _dispatchers() -> list[Any]:
     """Every numba dispatcher defined in the planners modules."""
     from .geometry.kernels import bisect_left
 

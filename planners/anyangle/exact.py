@@ -195,13 +195,13 @@ def shortest_path(
         if status != CONTINUE:
             break
         stopped = ctx.stop_reason() if ctx is not None else None
-    counts = {"expansions": int(state[1]), "los_tests": int(state[2]) + 1, "rings": int(stats[0]), "rects": int(stats[1])}
+    out = ShortestPath(ub_path, False, expansions=int(state[1]), los_tests=int(state[2]) + 1, rings=int(stats[0]), rects=int(stats[1]))
     if status == FOUND:
-        return ShortestPath(cs.path(vx, vy, start, goal), True, **counts)
-    if status == UB_OPTIMAL or stopped is not None:
-        return ShortestPath(ub_path, status == UB_OPTIMAL, stopped=stopped, **counts)
-    # Exhausted although connected: cannot happen while the sweep is a superset.
-    return ShortestPath(ub_path, False, **counts)  # pragma: no cover
+        out.path, out.proven = cs.path(vx, vy, start, goal), True
+    elif status == UB_OPTIMAL or stopped is not None:
+        out.proven, out.stopped = status == UB_OPTIMAL, stopped
+    # else exhausted although connected: cannot happen while the sweep is a superset (the UB path, unproven)
+    return out
 
 
 def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:

@@ -69,6 +69,9 @@ __all__ = [
     "set_cache_limit_mb",
 ]
 
+_Buffers = dict[tuple[bool, bool], tuple[NDArray[np.bool_], NDArray[np.int32]]]
+"""The endpoint sweep's scratch arrays (cov, cid) by which lines it adds (x, y)."""
+
 BUILD_CHUNK = 512
 """Corners swept per compiled call while building (between two looks at the deadline)."""
 
@@ -244,7 +247,7 @@ class VisGraph:
     off: NDArray[np.int64]
     nbr: NDArray[np.int32]
     build_s: float = 0.0
-    _buffers: dict = field(default_factory=dict, repr=False)
+    _buffers: _Buffers = field(default_factory=dict, repr=False)
     """Scratch arrays of the endpoint sweep, kept between queries (guarded by ``_lock``)."""
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -320,7 +323,9 @@ def _augment(cov, cid, ip, jp, addx, addy, cov2, cid2):
                 cid2[j2, i2] = cid[j, i]
 
 
-def _with_point_lines(a: GridArrays, px: float, py: float, buffers: dict | None = None) -> tuple:
+def _with_point_lines(
+    a: GridArrays, px: float, py: float, buffers: _Buffers | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.int32], int, int]:
     """Arrays xs, ys, cov, cid with a vertical and a horizontal line through p.
 
     Returns the arrays and p's line indices. A line that already runs through p (within
@@ -370,8 +375,8 @@ class _Build:
 
     arrays: GridArrays
     stamp: NDArray[np.int64]
-    us: list
-    vs: list
+    us: list[NDArray[np.int32]]
+    vs: list[NDArray[np.int32]]
     next: int = 0
     edges: int = 0
     seconds: float = 0.0

@@ -106,7 +106,7 @@ def _flow_depth(text: str) -> int:
 def _loader(yaml: Any, max_depth: int) -> Any:
     """A pure-Python ``SafeLoader`` whose composer refuses nesting deeper than ``max_depth``."""
 
-    class DepthLimitedLoader(yaml.SafeLoader):  # type: ignore[misc, name-defined]
+    class DepthLimitedLoader(yaml.SafeLoader):
         _depth = 0
 
         def compose_node(self, parent: Any, index: Any) -> Any:

@@ -32,6 +32,8 @@ to a frozen copy of that version.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
@@ -160,7 +162,7 @@ def snap(c: float, lines: NDArray[np.float64], tol: float) -> float:
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _class_free(xl: int, on_x: bool, yl: int, on_y: bool, cov) -> bool:  # type: ignore[no-untyped-def]
+def _class_free(xl: int, on_x: bool, yl: int, on_y: bool, cov: NDArray[Any]) -> bool:
     """The point rule for a finite point classified by :func:`_near` on both axes.
 
     Off a line the high interval is the low one, so the four rectangles of the rule
@@ -181,7 +183,7 @@ def _class_free(xl: int, on_x: bool, yl: int, on_y: bool, cov) -> bool:  # type:
 
 
 @njit(cache=True, nogil=True)
-def point_free(x: float, y: float, xs, ys, cov, tol: float) -> bool:  # type: ignore[no-untyped-def]
+def point_free(x: float, y: float, xs: NDArray[np.float64], ys: NDArray[np.float64], cov: NDArray[Any], tol: float) -> bool:
     """The point rule of the geometry module docstring (NaN and inf are never free)."""
     if not (np.isfinite(x) and np.isfinite(y)):
         return False
@@ -191,7 +193,7 @@ def point_free(x: float, y: float, xs, ys, cov, tol: float) -> bool:  # type: ig
 
 
 @njit(cache=True, nogil=True)
-def points_free_many(pts, xs, ys, cov, tol):  # type: ignore[no-untyped-def]
+def points_free_many(pts, xs, ys, cov, tol):
     """:func:`point_free` for each row of ``pts`` ``(N, 2)``."""
     out = np.empty(pts.shape[0], dtype=np.bool_)
     for i in range(pts.shape[0]):
@@ -203,7 +205,7 @@ def points_free_many(pts, xs, ys, cov, tol):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _band_run(a: float, b: float, edges) -> tuple[int, int]:  # type: ignore[no-untyped-def]
+def _band_run(a: float, b: float, edges: NDArray[np.float64]) -> tuple[int, int]:
     """First index and number of the band edges strictly between ``a`` and ``b`` (none if equal)."""
     if a == b:
         return 0, 0
@@ -211,8 +213,8 @@ def _band_run(a: float, b: float, edges) -> tuple[int, int]:  # type: ignore[no-
     return i0, max(bisect_left(edges, max(a, b)) - i0, 0)
 
 
-@njit(cache=True, nogil=True, inline="always")  # inlined: as a call it costs ~5 % on short segments
-def _walk_from(px, py, qx, qy, xs, ys, bx, by, cov, tol, kx, ky, fxl, fxo, fyl, fyo):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True, inline="always")  # inlined: a call costs short segments (docs/algorithms.md, measurements)
+def _walk_from(px, py, qx, qy, xs, ys, bx, by, cov, tol, kx, ky, fxl, fxo, fyl, fyo):
     """:func:`_walk` with search hints ``kx``, ``ky`` and a classification known free.
 
     ``kx``, ``ky`` are any indices into ``xs``, ``ys`` (``0..len``); each check point's
@@ -277,7 +279,7 @@ def _walk_from(px, py, qx, qy, xs, ys, bx, by, cov, tol, kx, ky, fxl, fxo, fyl, 
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+def _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol):
     """Visit the check points of ``p -> q`` after ``t = 0`` in order, up to the first blocked one.
 
     ``p`` must be free (so ``t = 0``, the same point, is). Returns ``(clear, a, b)``:
@@ -292,7 +294,7 @@ def _walk(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-
 
 
 @njit(cache=True, nogil=True)
-def segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+def segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol):
     """True iff the segment ``p -> q`` is feasible as a whole (see the module docstring)."""
     if not (np.isfinite(px) and np.isfinite(py)):
         return False
@@ -306,7 +308,7 @@ def segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-u
 
 
 @njit(cache=True, nogil=True)
-def segments_free_many(p, q, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+def segments_free_many(p, q, xs, ys, bx, by, cov, tol):
     """:func:`segment_free` for each pair of rows of ``p``, ``q`` ``(N, 2)``."""
     out = np.empty(p.shape[0], dtype=np.bool_)
     for k in range(p.shape[0]):
@@ -318,7 +320,7 @@ def segments_free_many(p, q, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyp
 
 
 @njit(cache=True, nogil=True)
-def feasible_prefix(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+def feasible_prefix(px, py, qx, qy, xs, ys, bx, by, cov, tol):
     """Where the move ``p -> q`` from a free ``p`` must stop to stay feasible: ``(x, y, cut)``.
 
     ``q`` itself (``cut`` False) when the move is feasible. Otherwise a point inside the
@@ -345,7 +347,7 @@ def feasible_prefix(px, py, qx, qy, xs, ys, bx, by, cov, tol):  # type: ignore[n
 
 
 @njit(cache=True, nogil=True)
-def relocate(px, py, qx, qy, slide, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+def relocate(px, py, qx, qy, slide, xs, ys, bx, by, cov, tol):
     """MPSO*'s move ``p -> q`` relocated outside the obstacle (paper section 4.5).
 
     A blocked ``p`` stays where it is. A cut move stops at :func:`feasible_prefix`; with
@@ -366,7 +368,7 @@ def relocate(px, py, qx, qy, slide, xs, ys, bx, by, cov, tol):  # type: ignore[n
 
 
 @njit(cache=True, nogil=True)
-def relocate_many(p, q, slide, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+def relocate_many(p, q, slide, xs, ys, bx, by, cov, tol):
     """:func:`relocate` for each pair of rows of ``p``, ``q`` ``(N, 2)``."""
     out = np.empty_like(p)
     for k in range(p.shape[0]):

@@ -52,7 +52,7 @@ lengths, a fraction of the expansions. False runs the plain kernel everywhere (t
 
 
 @numba.njit(cache=True)
-def astar_kernel(  # type: ignore[no-untyped-def]
+def astar_kernel(
     mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget
 ):
     """Run A* for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.

@@ -42,7 +42,7 @@ from scipy import ndimage
 from ..context import SearchContext, SolverOutput
 from ..geometry import Geometry
 from ..problem import Problem
-from ..support.arrays import parent_chain
+from ..support.arrays import BORROWS, parent_chain
 from ..support.heap import heap_push
 from . import searchpool
 from .searchpool import NodeArrays
@@ -391,7 +391,7 @@ class SearchState:
 
 
 @numba.njit(cache=True)
-def reset_touched(touched, count, g, closed, checked, pos):  # type: ignore[no-untyped-def]
+def reset_touched(touched, count, g, closed, checked, pos):
     """Put the entries of the first ``count`` touched nodes back to their clean values."""
     for i in range(count):
         v = touched[i]
@@ -412,15 +412,15 @@ def octile(dx: float, dy: float) -> float:
 
 
 @numba.njit(cache=True)
-def touch(v, g, touched, counters):  # type: ignore[no-untyped-def]
+def touch(v, g, touched, counters):
     """Record ``v`` for the reset the first time a kernel changes its entries (``g`` still inf)."""
     if g[v] == np.inf:
         touched[counters[4]] = v
         counters[4] += 1
 
 
-@numba.njit(cache=True, _nrt=False)  # borrows its arrays: as a call with reference counting it cost the loop 1.5 %
-def relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched, counters, hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
+@numba.njit(cache=True, **BORROWS)  # with reference counting, these calls cost A*'s loop (docs/algorithms.md, measurements)
+def relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched, counters, hf, hh, hn, pos, size):
     """A* and jump point search expanding the virtual start ``u``: its links, with ``h = max(0, octile - hk)``.
 
     Returns the new heap size. Called once per search, so not written out in the kernels.
@@ -437,8 +437,8 @@ def relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched
     return size
 
 
-@numba.njit(cache=True, _nrt=False)
-def relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
+@numba.njit(cache=True, **BORROWS)
+def relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, hf, hh, hn, pos, size):
     """A* and jump point search: node ``u`` offers its link to the virtual goal ``n + 1``; returns the heap size.
 
     Called only for the few nodes linked to the goal (the caller tests ``goal_extra[u]``).

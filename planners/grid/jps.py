@@ -87,7 +87,7 @@ def jump_grid(geo: Geometry) -> NDArray[np.uint8] | None:
 
 
 @numba.njit(cache=True)
-def _run(pg, w, x, y, dx, dy, goal, goal_extra):  # type: ignore[no-untyped-def]
+def _run(pg, w, x, y, dx, dy, goal, goal_extra):
     """Steps of the straight run from ``(x, y)`` along ``(dx, dy)`` to its jump point (0: none, a dead end)."""
     w2 = w + 2
     s = dx + dy * w2
@@ -108,7 +108,7 @@ def _run(pg, w, x, y, dx, dy, goal, goal_extra):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _diagonal(pg, w, x, y, dx, dy, goal, goal_extra):  # type: ignore[no-untyped-def]
+def _diagonal(pg, w, x, y, dx, dy, goal, goal_extra):
     """Steps of the diagonal run from ``(x, y)`` along ``(dx, dy)`` to its jump point (0: none)."""
     w2 = w + 2
     virtual_goal = goal_extra.shape[0] > 0
@@ -128,7 +128,7 @@ def _diagonal(pg, w, x, y, dx, dy, goal, goal_extra):  # type: ignore[no-untyped
 
 
 @numba.njit(cache=True)
-def jps_kernel(  # type: ignore[no-untyped-def]
+def jps_kernel(
     pg, w, start, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget
 ):
     """Run jump point search for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.

@@ -48,6 +48,7 @@ from ..geometry import TOL, Geometry, path_length
 from ..geometry.kernels import segment_free
 from ..metaheuristics.smoothing import refine_checked
 from ..problem import Problem
+from ..support.arrays import BORROWS
 from ..support.heap import heap_pop, heap_push
 from . import astar
 from . import gridgraph as gg
@@ -223,7 +224,7 @@ _LOS_LOCK = threading.Lock()
 
 
 @numba.njit(cache=True)
-def los_points(px, py, qx, qy, fast, blocked, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
+def los_points(px, py, qx, qy, fast, blocked, xs, ys, cov, bx, by, tol):
     """Line of sight between two points: the integer walk where it is exact, else :func:`segment_free`."""
     if fast and px == np.floor(px) and py == np.floor(py) and qx == np.floor(qx) and qy == np.floor(qy):
         h, w = blocked.shape
@@ -252,8 +253,8 @@ def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float)
 # function of 16 arrays, called for every neighbour, perf put three quarters of
 # Theta*'s time there. The callees it keeps (line of sight, repair) allocate nothing
 # and are compiled without reference counting (``_nrt=False``): they only borrow arrays.
-@numba.njit(cache=True, _nrt=False)
-def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):  # type: ignore[no-untyped-def]
+@numba.njit(cache=True, **BORROWS)
+def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):
     """Line of sight between nodes ``a`` and ``b``, charged to the work budget (``counters[3]``)."""
     counters[2] += 1
     length = math.sqrt((bx_ - ax) * (bx_ - ax) + (by_ - ay) * (by_ - ay))
@@ -264,8 +265,8 @@ def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, co
     return segment_free(ax, ay, bx_, by_, xs, ys, bx, by, cov, tol)
 
 
-@numba.njit(cache=True, _nrt=False)
-def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g, closed):  # type: ignore[no-untyped-def]
+@numba.njit(cache=True, **BORROWS)
+def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g, closed):
     """The best grid link of ``v`` from an expanded node: ``(cost, parent)`` (``inf, -1``: none)."""
     best = _INF
     bp = -1
@@ -291,8 +292,8 @@ def _grid_parent(v, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, g,
     return best, bp
 
 
-@numba.njit(cache=True, _nrt=False)
-def _repair(  # type: ignore[no-untyped-def]
+@numba.njit(cache=True, **BORROWS)
+def _repair(
     v, vx, vy, mask, w, n, start, s_nodes, s_costs, g_nodes, goal_extra, sx, sy, gx, gy,
     fast, blocked, xs, ys, cov, bx, by, tol, g, parent, closed, counters,
 ):
@@ -343,7 +344,7 @@ def _repair(  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def theta_kernel(  # type: ignore[no-untyped-def]
+def theta_kernel(
     mask, w, start, goal, sx, sy, gx, gy, goal_extra, s_nodes, s_costs, g_nodes,
     fast, blocked, xs, ys, cov, bx, by, tol,
     g, parent, closed, checked, pos, hf, hh, hn, touched, counters, budget, work_budget,
@@ -489,7 +490,7 @@ def theta_kernel(  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def shortcut_kernel(pts, fast, blocked, xs, ys, cov, bx, by, tol):  # type: ignore[no-untyped-def]
+def shortcut_kernel(pts, fast, blocked, xs, ys, cov, bx, by, tol):
     """Greedy line-of-sight shortcut: from each kept vertex jump to the farthest visible one.
 
     Consecutive vertices already see each other, so the walk always advances; each

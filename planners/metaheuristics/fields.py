@@ -162,7 +162,7 @@ class GridGraph:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.valid.shape  # type: ignore[return-value]
+        return self.valid.shape
 
     @property
     def points(self) -> NDArray[np.float64]:
@@ -344,8 +344,8 @@ def distance_field(geo: Geometry, goal: tuple[float, float], graph: GridGraph | 
         src = np.array([cy * w + cx], dtype=np.int64)
         src_d = np.zeros(1)
     else:
-        xx, yy = np.meshgrid(np.arange(max(0, cx - 1), min(w, cx + 2)), np.arange(max(0, cy - 1), min(h, cy + 2)))
-        xx, yy = xx.ravel(), yy.ravel()
+        around = np.meshgrid(np.arange(max(0, cx - 1), min(w, cx + 2)), np.arange(max(0, cy - 1), min(h, cy + 2)))
+        xx, yy = around[0].ravel(), around[1].ravel()
         keep = graph.valid[yy, xx]
         xx, yy = xx[keep], yy[keep]
         centres = np.column_stack([graph.cx[xx], graph.cy[yy]])

@@ -27,9 +27,8 @@ already). ``roadmap="corners"`` takes the corners of the prepared visibility gra
 (:mod:`planners.metaheuristics.roadmap`; seconds to build at 1024²). Without a route (a search the deadline
 cut short) the cell-centre fields are used as before.
 
-Both variants run the exact feasibility test compiled (:func:`planners.metaheuristics.fields.as_fast`,
-bit-identical to ``Geometry.segments_free``); ``plan()`` re-checks the final path with
-the geometry itself.
+Both variants judge feasibility with ``Geometry.segments_free`` (compiled,
+:mod:`planners.geometry.kernels`); ``plan()`` re-checks the final path with it.
 """
 
 from __future__ import annotations
@@ -51,7 +50,7 @@ from ..geometry import TOL, Geometry, path_length
 from ..params import bounded
 from ..problem import Problem
 from ..termination import StopReason
-from .fields import as_fast, distance_field
+from .fields import distance_field
 from .roadmap import LARGE_CELLS, MODES, build_stop, corner_field, corner_graph
 from .smoothing import corner_index, dedupe, refine_many, simplify_many
 
@@ -180,7 +179,7 @@ class _PaperGenerator:
 
 def _solve_paper(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     """MGA* as written (§3, Fig. 1)."""
-    geo = as_fast(problem.geometry)  # the exact DA, compiled (same answers as Geometry)
+    geo = problem.geometry  # the exact DA, compiled (planners.geometry.kernels)
     start, goal = np.array(problem.start), np.array(problem.goal)
     gen = _PaperGenerator(geo, start, goal, params.waypoints, ctx.rng)
     m = params.waypoints + 2
@@ -492,7 +491,7 @@ def _crossings(a: Path, b: Path) -> tuple[NDArray[np.intp], NDArray[np.intp], ND
 
 
 @nb.njit(cache=True, nogil=True)
-def _crossings_kernel(a, b):  # type: ignore[no-untyped-def]
+def _crossings_kernel(a, b):
     """:func:`_crossings`, compiled: every pair of segments, in row-major order, with the
     arithmetic of the outer-product form it replaced (the same floats)."""
     na, nb_ = a.shape[0] - 1, b.shape[0] - 1
@@ -625,20 +624,20 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
     stop = ctx.stop_reason()
     if stop in (StopReason.DEADLINE, StopReason.CANCELLED):
         return SolverOutput(None, stopped=stop)
-    geo = as_fast(problem.geometry)  # the same exact test, compiled: many small checks are cheap
+    geo = problem.geometry  # the exact test, compiled: many small checks are cheap
     start, goal = np.array(problem.start), np.array(problem.goal)
 
     fields = None
-    mesh = params.roadmap == "mesh" or (params.roadmap == "auto" and geo.geo.grid.size >= LARGE_CELLS)
-    graph = corner_graph(geo.geo, build_stop(ctx)) if params.roadmap == "corners" else None
+    mesh = params.roadmap == "mesh" or (params.roadmap == "auto" and geo.grid.size >= LARGE_CELLS)
+    graph = corner_graph(geo, build_stop(ctx)) if params.roadmap == "corners" else None
     if mesh or graph is not None:  # enhanced: the corners of a prepared structure as the roadmap
         if geo.segments_free(start[None], goal[None])[0]:
             ctx.end_iteration(path_length(np.array([start, goal])), 1)
             return SolverOutput(np.array([start, goal]))  # no corner between them: the straight line
         if mesh:
             stop_fields = build_stop(ctx)
-            fields = _mesh_fields(geo.geo, start, goal, params.spread, lambda: "stopped" if stop_fields() else None)
-        else:
+            fields = _mesh_fields(geo, start, goal, params.spread, lambda: "stopped" if stop_fields() else None)
+        elif graph is not None:
             fields = _corner_fields(graph, start, goal, params.spread)
     if fields is None:
         fields = _cell_fields(geo, start, goal)
@@ -691,9 +690,9 @@ def _solve_enhanced(problem: Problem, params: Params, ctx: SearchContext) -> Sol
                         where.append(slot)
         ctx.count(len(flat))
         if flat:
-            for slot, kid in zip(where, gen.smooth(flat)):
-                pop[slot], keys[slot], lengths[slot] = kid, _key(kid), path_length(kid)
-                archive.setdefault(keys[slot], kid)
+            for slot, mended in zip(where, gen.smooth(flat)):
+                pop[slot], keys[slot], lengths[slot] = mended, _key(mended), path_length(mended)
+                archive.setdefault(keys[slot], mended)
             _diversify(pop, keys, lengths, archive, ctx.rng)
         ctx.end_iteration(float(lengths.min()), len(pop))
 

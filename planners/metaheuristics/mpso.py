@@ -278,6 +278,7 @@ def _guide(
     graph = corner_graph(geo.geo, stop) if roadmap == "corners" else None
     if graph is not None:
         field, s_adj = corner_field(graph, goal, targets=start, factor=CORNER_REACH)
+        assert s_adj is not None  # given targets, corner_field returns their corners
         guide = _Guide(geo, goal, lookahead=min(lookahead, CORNER_LOOKAHEAD), corners=field)
         # the start's node: the best of its tangent corners whose carrot point it sees
         best = np.inf
@@ -581,9 +582,9 @@ def _solve(problem: Problem, params: Params, ctx: SearchContext) -> tuple[Solver
     corners = False
 
     if geo.segments_free(start[None], goal[None])[0]:  # gbest = start already sees the target
-        path = np.array([start, goal])
-        ctx.end_iteration(path_length(path), n)
-        return SolverOutput(path), corners
+        straight = np.array([start, goal])
+        ctx.end_iteration(path_length(straight), n)
+        return SolverOutput(straight), corners
 
     guide = _Guide(geo, goal)
     message = None
@@ -684,7 +685,7 @@ def _finish(
         reason = ctx.stop_reason()
         if reason in (StopReason.DEADLINE, StopReason.CANCELLED):
             return SolverOutput(path, stopped=reason, message=message)
-        # FastGeometry answers exactly like Geometry. A corner-guided path already follows
-        # the optimum's corners: taut first, then short jumps only (long chords cost much there).
-        path = refine_checked(geo, path, taut_first=corners, window=CORNER_WINDOW if corners else 0)  # type: ignore[arg-type]
+        # A corner-guided path already follows the optimum's corners: taut first, then short
+        # jumps only (long chords cost much there).
+        path = refine_checked(geo.geo, path, taut_first=corners, window=CORNER_WINDOW if corners else 0)
     return SolverOutput(path, message=message)

@@ -288,7 +288,7 @@ def corner_field(
 
 
 @nb.njit(cache=True, nogil=True)
-def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor, hx, hy):  # type: ignore[no-untyped-def]
+def _dijkstra(off, nbr, cx, cy, src, src_d, tgt, tgt_off, factor, hx, hy):
     """Multi-source A* over the CSR graph (edge length = corner distance), lazy heap (:func:`planners.support.heap.lazy_push`).
 
     The key is ``dist + |v - (hx, hy)|`` (consistent, so settled distances are exact;

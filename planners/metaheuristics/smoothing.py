@@ -31,6 +31,7 @@ import math
 import threading
 import weakref
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -346,7 +347,7 @@ class CornerIndex:
         self.probe = 0.25 * float(gaps.min()) if len(gaps) else 1e-3
 
     @property
-    def arrays(self) -> tuple:
+    def arrays(self) -> tuple[Any, ...]:
         """What :func:`planners.metaheuristics.refine_kernels.refine_path` reads: points, dirs, bucket starts, grid and probe."""
         return (
             np.ascontiguousarray(self.points), np.ascontiguousarray(self.dirs), np.ascontiguousarray(self.starts, dtype=np.int64),
@@ -499,7 +500,7 @@ def taut_many(
         any_dirty = False
         for k, p in enumerate(out):
             dk = dirty[k]
-            for i in np.flatnonzero(dk[parity : len(p) - 1 : 2]) * 2 + parity:
+            for i in (np.flatnonzero(dk[parity : len(p) - 1 : 2]) * 2 + parity).tolist():
                 any_dirty = True
                 dk[i] = False
                 a, v, b = p[i - 1], p[i], p[i + 1]
@@ -508,7 +509,7 @@ def taut_many(
                     continue
                 new_len = path_length(np.vstack([a, chain, b]))
                 if new_len < np.hypot(*(v - a)) + np.hypot(*(b - v)) - 1e-12:
-                    cands.append((k, int(i), chain))
+                    cands.append((k, i, chain))
         if not any_dirty and not any(d.any() for d in dirty):
             break
         if cands:
@@ -606,7 +607,7 @@ def refine_many(
     bx, by = geo.bands
     g = (geo.xs, geo.ys, bx, by, geo.covered, float(TOL))
     c = corners.arrays
-    out = []
+    out: list[NDArray[np.float64]] = []
     for p in paths:
         pts = np.ascontiguousarray(np.asarray(p, dtype=np.float64).reshape(-1, 2))
         if len(out) and stop is not None and stop():

@@ -43,7 +43,7 @@ def _before(f1: float, h1: float, n1: int, f2: float, h2: float, n2: int) -> boo
 
 
 @njit(cache=True, nogil=True)
-def _put(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
+def _put(hf, hh, hn, pos, i, f, h, node):
     """Write an entry into slot ``i``; ``pos`` None is the lazy heap (numba prunes the branch at compile time)."""
     hf[i] = f
     hh[i] = h
@@ -53,7 +53,7 @@ def _put(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _sift_up(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
+def _sift_up(hf, hh, hn, pos, i, f, h, node):
     while i > 0:
         p = (i - 1) >> 1
         if not _before(f, h, node, hf[p], hh[p], hn[p]):
@@ -64,7 +64,7 @@ def _sift_up(hf, hh, hn, pos, i, f, h, node):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _sift_down(hf, hh, hn, pos, size, f, h, node):  # type: ignore[no-untyped-def]
+def _sift_down(hf, hh, hn, pos, size, f, h, node):
     """Put ``(f, h, node)`` into the hole at the root of a heap of ``size`` entries."""
     i = 0
     while True:
@@ -81,7 +81,7 @@ def _sift_down(hf, hh, hn, pos, size, f, h, node):  # type: ignore[no-untyped-de
 
 
 @njit(cache=True, nogil=True)
-def heap_push(hf, hh, hn, pos, size, node, f, h):  # type: ignore[no-untyped-def]
+def heap_push(hf, hh, hn, pos, size, node, f, h):
     """Insert ``node`` with key ``(f, h)`` or lower its key; returns the new heap size."""
     i = pos[node]
     if i >= 0:
@@ -92,7 +92,7 @@ def heap_push(hf, hh, hn, pos, size, node, f, h):  # type: ignore[no-untyped-def
 
 
 @njit(cache=True, nogil=True)
-def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
+def heap_pop(hf, hh, hn, pos, size):
     """Remove the minimum; returns ``(node, new size)``."""
     top = hn[0]
     pos[top] = -1
@@ -104,14 +104,14 @@ def heap_pop(hf, hh, hn, pos, size):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def lazy_push(hf, hh, hn, size, node, f, h):  # type: ignore[no-untyped-def]
+def lazy_push(hf, hh, hn, size, node, f, h):
     """Add an entry ``(f, h, node)`` (duplicates allowed); returns the new heap size."""
     _sift_up(hf, hh, hn, None, size, f, h, node)
     return size + 1
 
 
 @njit(cache=True, nogil=True)
-def lazy_pop(hf, hh, hn, size):  # type: ignore[no-untyped-def]
+def lazy_pop(hf, hh, hn, size):
     """Remove the minimum entry; returns ``(node, its f, new size)``."""
     top, top_f = hn[0], hf[0]
     size -= 1

@@ -84,7 +84,7 @@ class Mesh:
 
 
 @njit(cache=True, nogil=True)
-def _polygons(cov):  # type: ignore[no-untyped-def]
+def _polygons(cov):
     """Rectangle -> polygon ids and each polygon's column / row range ``(a, b, jb, jt)``."""
     ny, nx = cov.shape
     rect_poly = np.empty((ny, nx), dtype=np.int32)
@@ -125,7 +125,7 @@ def _polygons(cov):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _corners(cov, rect_poly):  # type: ignore[no-untyped-def]
+def _corners(cov, rect_poly):
     """Convex corners: crossings with exactly one of their four rectangles covered.
 
     Returns their line indices, covered quadrant (0 NE, 1 NW, 2 SW, 3 SE), the polygon of
@@ -160,7 +160,7 @@ def _corners(cov, rect_poly):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _components(pstart, enbr):  # type: ignore[no-untyped-def]
+def _components(pstart, enbr):
     """Connected components of the polygon adjacency graph (= free-space components)."""
     n = pstart.shape[0] - 1
     comp = np.full(n, -1, dtype=np.int32)
@@ -186,7 +186,7 @@ def _components(pstart, enbr):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _side(rect_poly, p, fixed, lo, hi, step, horizontal, vj, vi, nb_out, cnt):  # type: ignore[no-untyped-def]
+def _side(rect_poly, p, fixed, lo, hi, step, horizontal, vj, vi, nb_out, cnt):
     """Walk one side: append the slot at its start and one at every change of neighbour.
 
     ``horizontal``: the side runs along a row line; the neighbour rectangles lie in row
@@ -215,7 +215,7 @@ def _side(rect_poly, p, fixed, lo, hi, step, horizontal, vj, vi, nb_out, cnt):  
 
 
 @njit(cache=True, nogil=True)
-def _vertices(rect_poly, box):  # type: ignore[no-untyped-def]
+def _vertices(rect_poly, box):
     """Counter-clockwise vertex slots (line indices) and edge neighbours of every polygon."""
     n = box.shape[0]
     cap = 8 * n + 16
@@ -254,7 +254,7 @@ def _vertices(rect_poly, box):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _dead_ends(pstart, enbr):  # type: ignore[no-untyped-def]
+def _dead_ends(pstart, enbr):
     """Peel polygons of degree <= 1 until none is left: what is peeled hangs off in trees.
 
     A shortest path between two points outside such a tree never enters it (the tree

@@ -13,6 +13,7 @@ import time
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -61,7 +62,7 @@ def _node_arrays(cap: int) -> tuple[NDArray[np.int64], NDArray[np.float64], NDAr
             np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64))
 
 
-def _grown(arrays: tuple[NDArray, ...], used: int) -> tuple[NDArray, ...]:  # type: ignore[type-arg]
+def _grown(arrays: tuple[NDArray[Any], ...], used: int) -> tuple[NDArray[Any], ...]:
     """The node, heap and free-slot arrays at twice the size, their first ``used`` rows copied (the heap and the
     free stack are never longer)."""
     out = []

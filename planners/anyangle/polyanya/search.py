@@ -34,11 +34,12 @@ import math
 
 from numba import njit
 
+from ...support.arrays import BORROWS
 from ...support.heap import lazy_pop, lazy_push
 
 __all__ = ["BOUNDED", "CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "run"]
 
-_kernel = njit(cache=True, nogil=True, _nrt=False)
+_kernel = njit(cache=True, nogil=True, **BORROWS)
 """Compiled without numba's reference counting (``_nrt=False``): the kernels only read and
 write arrays their caller owns and never allocate one, and with counting on every helper
 call (and every array alias an inlined helper makes) costs an atomic increment and
@@ -56,13 +57,13 @@ _S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH, _S_GEN, _S_FREE = 0, 1, 
 
 
 @_kernel
-def _norm(x, y):  # type: ignore[no-untyped-def]
+def _norm(x, y):
     """``|(x, y)|``; libm's ``hypot`` guards against overflow these coordinates never reach, at twice the cost."""
     return math.sqrt(x * x + y * y)
 
 
 @_kernel
-def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):  # type: ignore[no-untyped-def]
+def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):
     """Shortest ``r -> [L, Q] -> goal`` ignoring obstacles, and the side taken: 0 straight, 1 via L, 2 via Q."""
     ex, ey = qx - lx, qy - ly
     sr = ex * (ry - ly) - ey * (rx - lx)
@@ -84,15 +85,15 @@ def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):  # type: ignore[no-untyped-def]
 
 
 @_kernel
-def _in_goal(p, goal_polys):  # type: ignore[no-untyped-def]
+def _in_goal(p, goal_polys):
     for k in range(goal_polys.shape[0]):
         if goal_polys[k] == p:
             return True
     return False
 
 
-@njit(cache=True, nogil=True, _nrt=False, inline="always")
-def _slot(state, fs):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True, inline="always", **BORROWS)
+def _slot(state, fs):
     """A node slot: the last one freed (``fs``, a stack of ``state[_S_FREE]`` ids), else a new one.
 
     A node is freed once popped and expanded (or dropped): nothing reads it after, except the
@@ -108,14 +109,14 @@ def _slot(state, fs):  # type: ignore[no-untyped-def]
     return n
 
 
-@njit(cache=True, nogil=True, _nrt=False, inline="always")
-def _free(fs, state, node):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True, inline="always", **BORROWS)
+def _free(fs, state, node):
     fs[state[_S_FREE]] = node
     state[_S_FREE] += 1
 
 
 @_kernel
-def _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal):  # type: ignore[no-untyped-def]
+def _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal):
     h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
     if g + h > goal[2]:
         return  # past the bound: it would never be popped (see run)
@@ -128,7 +129,7 @@ def _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, ax, ay, bx, b
 
 @_kernel
 def _push_corner(ni, nf, hf, hg, hn, fs, state, c, parent, g, rx, ry, cx, cy, cquad, cpoly, blocked, goal,
-                 best_g):  # type: ignore[no-untyped-def]
+                 best_g):
     """Queue a turn at corner c reached from root ``parent`` at (rx, ry) with length g.
 
     Dominated arrivals are dropped (ties keep the first parent: a bend taut for the
@@ -155,7 +156,7 @@ def _push_corner(ni, nf, hf, hg, hn, fs, state, c, parent, g, rx, ry, cx, cy, cq
 
 
 @_kernel
-def _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff):  # type: ignore[no-untyped-def]
+def _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff):
     """Buffer the part of edge p -> q inside the region (tests a, b at both ends) as an interval."""
     ex, ey = qx - px, qy - py
     length = abs(ex) + abs(ey)  # mesh edges are axis-parallel
@@ -189,7 +190,7 @@ def _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff):  # type
 
 @_kernel
 def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-          ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff):  # type: ignore[no-untyped-def]
+          ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff):
     """Successors of a region of polygon ``poly`` seen from ``root``: the cone
     ``{w : cross(d1, w - r) >= 0 and cross(d2, w - r) >= 0}`` (d1, d2 unit; the caller
     folds each ray's side into its sign).
@@ -227,14 +228,14 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorn
 
 
 @_kernel
-def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, fs, state, goal):  # type: ignore[no-untyped-def]
+def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, fs, state, goal):
     for b in range(nbuf):
         _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, buff[b, 0], buff[b, 1], buff[b, 2], buff[b, 3],
                        bufi[b], prev, goal)
 
 
 @_kernel
-def _wedge(c, rx, ry, cx, cy, cquad, cpoly):  # type: ignore[no-untyped-def]
+def _wedge(c, rx, ry, cx, cy, cquad, cpoly):
     """Where the taut turns at corner c after arriving from (rx, ry) go: ``(polygon, far wall)``.
 
     The polygon is -1 when no bend round c is taut (arriving from the quadrant opposite
@@ -261,7 +262,7 @@ def _wedge(c, rx, ry, cx, cy, cquad, cpoly):  # type: ignore[no-untyped-def]
 
 @_kernel
 def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                   ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff):  # type: ignore[no-untyped-def]
+                   ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff):
     """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
     xx, xy = cx[c], cy[c]
     pf, axx, axy = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
@@ -280,7 +281,7 @@ def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, 
 
 
 @_kernel
-def _corner_in_goal(c, cpoly, goal_polys):  # type: ignore[no-untyped-def]
+def _corner_in_goal(c, cpoly, goal_polys):
     for k in range(4):
         p = cpoly[c, k]
         if p >= 0 and _in_goal(p, goal_polys):
@@ -290,7 +291,7 @@ def _corner_in_goal(c, cpoly, goal_polys):  # type: ignore[no-untyped-def]
 
 @_kernel
 def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-          ni, nf, hf, hg, hn, fs, state, goal, best_g):  # type: ignore[no-untyped-def]
+          ni, nf, hf, hg, hn, fs, state, goal, best_g):
     """Initial nodes: every edge of every polygon holding the start (a full interval)."""
     root = state[_S_START]
     best_g[root, 0] = 0.0
@@ -317,7 +318,7 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
 
 @_kernel
 def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-        ni, nf, hf, hg, hn, fs, state, goal, goal_polys, best_g, root_par, bufi, buff):  # type: ignore[no-untyped-def]
+        ni, nf, hf, hg, hn, fs, state, goal, goal_polys, best_g, root_par, bufi, buff):
     """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED, FULL or BOUNDED.
 
     FULL: fewer than ``margin`` free node slots; the caller grows the arrays and calls again.
