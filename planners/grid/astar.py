@@ -32,7 +32,7 @@ from ..problem import Problem
 from ..support.heap import heap_pop, heap_push
 from . import gridgraph as gg
 from . import jps
-from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, octile, relax_goal_link, relax_start_links, touch
+from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, octile, touch
 
 __all__ = ["VARIANTS", "Params", "astar_kernel", "search", "solve"]
 
@@ -67,6 +67,8 @@ def astar_kernel(
     done = 0
     virtual_goal = goal_extra.shape[0] > 0
     status = EXHAUSTED
+    # The virtual start's links and the goal link are written out here and in jps.py: as shared
+    # calls they cost 2 % more instructions here and 11 % in jump point search (docs/algorithms.md).
     while size > 0:
         if done >= budget:
             status = RUNNING
@@ -79,7 +81,15 @@ def astar_kernel(
             break
         gu = g[u]
         if u == n:  # virtual start: its links
-            size = relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched, counters, hf, hh, hn, pos, size)
+            for k in range(s_nodes.shape[0]):
+                v = s_nodes[k]
+                ng = gu + s_costs[k]
+                if ng < g[v]:
+                    touch(v, g, touched, counters)
+                    g[v] = ng
+                    parent[v] = u
+                    h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
+                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
             continue
         m = mask[u]
         ux = u % w
@@ -97,7 +107,13 @@ def astar_kernel(
                     h = max(0.0, octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
                     size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
         if virtual_goal and goal_extra[u] < _INF:
-            size = relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, hf, hh, hn, pos, size)
+            v = n + 1
+            ng = gu + goal_extra[u]
+            if closed[v] == 0 and ng < g[v]:
+                touch(v, g, touched, counters)
+                g[v] = ng
+                parent[v] = u
+                size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
     counters[0] = size
     counters[1] += done
     return status

@@ -42,8 +42,7 @@ from scipy import ndimage
 from ..context import SearchContext, SolverOutput
 from ..geometry import Geometry
 from ..problem import Problem
-from ..support.arrays import BORROWS, parent_chain
-from ..support.heap import heap_push
+from ..support.arrays import parent_chain
 from . import searchpool
 from .searchpool import NodeArrays
 
@@ -417,40 +416,6 @@ def touch(v, g, touched, counters):
     if g[v] == np.inf:
         touched[counters[4]] = v
         counters[4] += 1
-
-
-@numba.njit(cache=True, **BORROWS)  # with reference counting, these calls cost A*'s loop (docs/algorithms.md, measurements)
-def relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched, counters, hf, hh, hn, pos, size):
-    """A* and jump point search expanding the virtual start ``u``: its links, with ``h = max(0, octile - hk)``.
-
-    Returns the new heap size. Called once per search, so not written out in the kernels.
-    """
-    for k in range(s_nodes.shape[0]):
-        v = s_nodes[k]
-        ng = gu + s_costs[k]
-        if ng < g[v]:
-            touch(v, g, touched, counters)
-            g[v] = ng
-            parent[v] = u
-            h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
-            size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
-    return size
-
-
-@numba.njit(cache=True, **BORROWS)
-def relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, hf, hh, hn, pos, size):
-    """A* and jump point search: node ``u`` offers its link to the virtual goal ``n + 1``; returns the heap size.
-
-    Called only for the few nodes linked to the goal (the caller tests ``goal_extra[u]``).
-    """
-    v = n + 1
-    ng = gu + goal_extra[u]
-    if closed[v] == 0 and ng < g[v]:
-        touch(v, g, touched, counters)
-        g[v] = ng
-        parent[v] = u
-        size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
-    return size
 
 
 # -------------------------------------------------------------------------- paths

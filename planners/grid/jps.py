@@ -44,18 +44,7 @@ from numpy.typing import NDArray
 
 from ..geometry import Geometry
 from ..support.heap import heap_pop, heap_push
-from .gridgraph import (
-    EXHAUSTED,
-    FOUND,
-    RUNNING,
-    SQRT2,
-    graph_moves,
-    mask_d0,
-    octile,
-    relax_goal_link,
-    relax_start_links,
-    touch,
-)
+from .gridgraph import EXHAUSTED, FOUND, RUNNING, SQRT2, graph_moves, mask_d0, octile, touch
 
 __all__ = ["jps_kernel", "jump_grid"]
 
@@ -142,6 +131,8 @@ def jps_kernel(
     done = 0
     virtual_goal = goal_extra.shape[0] > 0
     status = EXHAUSTED
+    # The virtual start's links and the goal link are written out here and in astar.py: as shared
+    # calls they cost 11 % more instructions here and 2 % in A* (docs/algorithms.md).
     dirs_x = np.empty(8, dtype=np.int64)
     dirs_y = np.empty(8, dtype=np.int64)
     while size > 0:
@@ -156,7 +147,15 @@ def jps_kernel(
             break
         gu = g[u]
         if u == n:  # virtual start: its links
-            size = relax_start_links(u, gu, w, gx, gy, hk, s_nodes, s_costs, g, parent, touched, counters, hf, hh, hn, pos, size)
+            for k in range(s_nodes.shape[0]):
+                v = s_nodes[k]
+                ng = gu + s_costs[k]
+                if ng < g[v]:
+                    touch(v, g, touched, counters)
+                    g[v] = ng
+                    parent[v] = u
+                    h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
+                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
             continue
         ux = u % w
         uy = u // w
@@ -210,7 +209,13 @@ def jps_kernel(
                 h = max(0.0, octile(jx - gx, jy - gy) - hk)
                 size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
         if virtual_goal and goal_extra[u] < _INF:
-            size = relax_goal_link(u, gu, n, goal_extra, g, parent, closed, touched, counters, hf, hh, hn, pos, size)
+            v = n + 1
+            ng = gu + goal_extra[u]
+            if closed[v] == 0 and ng < g[v]:
+                touch(v, g, touched, counters)
+                g[v] = ng
+                parent[v] = u
+                size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
     counters[0] = size
     counters[1] += done
     return status
