@@ -9,7 +9,7 @@
 # Before any module with numba kernels is imported: point numba's disk cache at a folder
 # named by the hash of the kernels' sources, so that a kernel calling into another file
 # never runs a stale cached copy (numba only checks the defining file's timestamp), and
-# read-only installs still cache. A NUMBA_CACHE_DIR set by the user wins. See jitcache.py.
+# read-only installs still cache. A NUMBA_CACHE_DIR set by the user wins. See support/jitcache.py.
 from .support import jitcache
 
 jitcache.configure()

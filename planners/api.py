@@ -46,7 +46,7 @@ def _check_seed(seed: Any) -> int:
 
 
 def _close_history(history: list[float | None], length: float) -> None:
-    """Make the history end at the reported length (issue 12: honest convergence).
+    """Make the history end at the reported length (``docs/algorithms.md``, "The convergence history").
 
     A last entry equal to ``length`` up to rounding is set to it exactly; one that differs
     (the final refinement shortened the path) gets ``length`` appended as its own step, so

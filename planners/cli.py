@@ -7,7 +7,7 @@ MovingAI ``.map`` file, or a preset name (``paper-env1``, ...). Points are grid 
 ``--units metres`` metres in the map frame of a ROS map; maps with a frame also print
 ``world_path`` and ``length_m``. Exit status: 0 with a
 path, 1 when planning ends without one (closed environment, deadline, ...), 2 for bad
-input; either way ``error.code`` carries the DESIGN.md §4 code.
+input; either way ``error.code`` carries the ../shared/DESIGN.md §4 code.
 
 Usable on its own as ``python -m planners plan ...``; the ``gridplan`` console script
 mounts the same sub-command beside the service's.

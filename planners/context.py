@@ -28,7 +28,7 @@ class SolverOutput:
     """A :class:`StopReason` value if a termination condition ended the search."""
     message: str | None = None
     proven_optimal: bool = False
-    """True only when the solver proved ``path`` is a shortest feasible path (DESIGN.md §1)."""
+    """True only when the solver proved ``path`` is a shortest feasible path (../shared/DESIGN.md §1)."""
 
 
 @dataclass

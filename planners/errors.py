@@ -1,4 +1,4 @@
-"""Typed planning errors, each carrying one stable code of DESIGN.md §4.
+"""Typed planning errors, each carrying one stable code of ../shared/DESIGN.md §4.
 
 The service turns these into RFC 9457 problem+json bodies whose ``code`` member is
 ``error.code``; the CLI prints the same code. Raise them *before* searching.

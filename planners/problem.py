@@ -102,7 +102,7 @@ class Problem:
     ----------
     grid : (H, W) read-only bool array, ``grid[y, x]`` True where blocked.
     start, goal : ``(x, y)`` points in cell units (cell centres are integers).
-    clearance : safety distance ``d >= 0`` in cell units (DESIGN.md §1).
+    clearance : safety distance ``d >= 0`` in cell units (../shared/DESIGN.md §1).
     """
 
     grid: NDArray[np.bool_]

@@ -38,7 +38,7 @@ class Capabilities:
     anytime: bool
     """At a deadline it returns the best feasible path found so far (status ``deadline_reached``)."""
     optimal: bool
-    """A normal end returns a shortest feasible path of DESIGN.md §1 (``Result.proven_optimal``)."""
+    """A normal end returns a shortest feasible path of ../shared/DESIGN.md §1 (``Result.proven_optimal``)."""
     proves_infeasibility: bool
     """Without the pre-check it can still tell that no path exists (not merely give up)."""
 

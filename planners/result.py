@@ -14,7 +14,7 @@ __all__ = ["Result", "Status"]
 
 
 class Status(str, Enum):
-    """Outcome of one planning call. Values double as DESIGN.md §4 codes on failure."""
+    """Outcome of one planning call. Values double as ../shared/DESIGN.md §4 codes on failure."""
 
     SOLVED = "solved"
     """A feasible path; the search ran to its own end (or its iteration limit)."""
@@ -63,7 +63,7 @@ class Result:
     elapsed_s: float = 0.0
     message: str | None = None
     proven_optimal: bool = False
-    """The path is proven to be a shortest feasible path (DESIGN.md §1), not just a good one."""
+    """The path is proven to be a shortest feasible path (../shared/DESIGN.md §1), not just a good one."""
 
     @property
     def ok(self) -> bool:

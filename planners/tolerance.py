@@ -1,6 +1,6 @@
 """Nearest feasible point to a blocked start or goal (Nav2's ``tolerance``), exactly.
 
-Under DESIGN.md §1 the free space is the union of the *closed* free elementary
+Under ../shared/DESIGN.md §1 the free space is the union of the *closed* free elementary
 rectangles of :class:`~planners.geometry.Geometry` (the cells of the non-uniform grid
 cut by the dilated obstacles' edges), minus the pinch points where two free rectangles
 meet only at a corner. So the nearest feasible point to ``p`` is the projection of ``p``

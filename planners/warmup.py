@@ -1,7 +1,7 @@
 """Compile (or load from numba's disk cache) every planner kernel: ``python -m planners.warmup``.
 
 ``make install`` and the Docker build run this, so a fresh server answers at once
-instead of compiling for tens of seconds on its first jobs; the service's pool calls
+instead of compiling on its first jobs; the service's pool calls
 :func:`warm_up` before it takes jobs (then it only loads the cached machine code).
 
 Every algorithm plans a small map at clearance 0 and at a clearance, with integer and

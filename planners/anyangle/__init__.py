@@ -1,4 +1,4 @@
-"""The exact any-angle optimum of DESIGN.md §1 and the engines that find it.
+"""The exact any-angle optimum of ../shared/DESIGN.md §1 and the engines that find it.
 
 * :mod:`.exact` — the ``exact`` planner;
 * :mod:`.polyanya` — Polyanya over a navigation mesh prepared per map (what ``exact``

@@ -1,60 +1,17 @@
-"""``exact``: the shortest feasible path of DESIGN.md §1, the yardstick of every quality ratio.
+"""``exact``: the shortest feasible path of ../shared/DESIGN.md §1, the yardstick of every quality ratio.
 
-Method
-------
-The free space is the plane minus the interior of the union of the dilated blocked
-squares (and minus pinch points), inside the shrunk bounds: a polygonal domain. A
-shortest path in such a domain is a polyline that bends only at *reflex* vertices of
-the domain, i.e. at convex corners of the obstacle union (a corner with exactly one of
-its four elementary rectangles covered). Concave corners, pinch points and points on
-edges are never bends: the free angle there is at most 180 degrees. So the optimum is
-the shortest path in the visibility graph on ``{start, goal} + convex_corners`` whose
-edges are the segments that ``Geometry.segments_free`` accepts.
-
-By default the answer comes from a Polyanya search over the map's navigation mesh
-(:mod:`planners.anyangle.polyanya`: free rectangles merged into convex polygons, built once per
-map and clearance in about the time of one grid Dijkstra, and cached per process). It
-returns the same optimum: a shortest path in the domain is one in that visibility
-graph. With ``prepare=False`` this module finds the path on the grid geometry alone,
-the independent check the tests hold Polyanya to:
-
-1. **A\\*** over the visibility graph with the Euclidean heuristic ``h(v) = |v - goal|``
-   (admissible and consistent, so a vertex is final when it is expanded), with
-   successors generated lazily when a vertex is expanded.
-2. **Taut successors only.** Let Q be the covered quadrant at corner u and p u's parent.
-   The bend p -> u -> w is locally shortest iff the shorter arc between the directions
-   u->p and u->w contains Q (otherwise a chord near u shortens it). So the successors of
-   u lie in one arc of directions (at most 180 degrees, see
-   :func:`planners.anyangle.visibility.angles.corner_allowed_arc`), and a corner v is worth reaching
-   from u only if u lies in one of the two quadrants at v adjacent to v's covered
-   quadrant, off the lines that extend its edges
-   (:func:`planners.anyangle.visibility.angles.corner_tangent`). Keeping one parent per vertex stays
-   exact: if u is reached optimally by two parents and the continuation to w is taut
-   for one only, the other path to w is not taut, so it can be shortened strictly, so
-   w's optimal path does not run through u that way at all (collinear ties are
-   covered because the straight segment through u is itself an edge).
-3. **A visibility sweep** (:func:`planners.anyangle.visibility.sweep.sweep`) lists the corners that
-   may be visible from u inside that arc, ring by ring around u, closing directions
-   as covered rectangles are met; its list is a superset of the visible corners, and
-   each candidate is confirmed by an exact line-of-sight kernel that reproduces
-   ``Geometry.segments_free`` step for step (and stops at the first blocked sample).
-   The start, which is not a corner, is expanded by brute force over all corners.
-4. **An upper bound** UB from a feasible grid path (A* over the free elementary
-   rectangles, then string-pulled; checked with the exact kernel) prunes a successor v
-   when ``g(u) + |uv| + h(v) > UB`` (it cannot lie on a path shorter than UB), bounds
-   the sweep radius, and ends the search as soon as the smallest f in the open list
-   reaches UB (then the UB path is optimal). Measured on 512 x 512 maps it saves only
-   5-15 % (the bound is some 5 % above the optimum and the sweep, not the line-of-sight
-   tests, dominates), but it also gives a feasible answer if a deadline stops the search.
-
-Pruning never drops a vertex of an optimal path, and the search stops when the goal is
-expanded (or f reaches UB), so the length returned is the visibility-graph optimum; the
-direction tests use a slack of ``ANG_EPS`` so rounding can only keep more.
+The optimum is the shortest path in the visibility graph on start, goal and the convex
+corners of the dilated obstacle union. By default Polyanya answers on the map's prepared
+navigation mesh (:mod:`planners.anyangle.polyanya`); with ``prepare=False`` a lazy A*
+over that visibility graph answers on the geometry alone (:mod:`planners.anyangle.visibility`),
+the independent check the tests hold Polyanya to. Why both are exact: ``docs/algorithms.md``,
+"Shortest-path engines" and "Baselines" (``exact``).
 
 Output: the path ``[start, corners..., goal]``; ``SolverOutput(None)`` when start and goal
-lie in different free components. If a deadline or a cancel stops the search first,
-the UB path is returned (feasible, not proven optimal) with the stop reason. The whole
-search counts as one iteration; ``evaluations`` counts line-of-sight tests.
+lie in different free components. If a deadline or a cancel stops the search first, the
+upper-bound path (a string-pulled grid path) is returned, feasible but not proven optimal,
+with the stop reason. The whole search counts as one iteration; ``evaluations`` counts
+line-of-sight tests.
 """
 
 from __future__ import annotations

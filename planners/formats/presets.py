@@ -1,4 +1,4 @@
-"""The paper's environments (DESIGN.md §3), shipped as data in ``planners/formats/data/``.
+"""The paper's environments (../shared/DESIGN.md §3), shipped as data in ``planners/formats/data/``.
 
 The paper's maps survive only as numbers; ``scripts/make_presets.py`` rebuilds seeded
 reconstructions with the same sizes, obstacle counts, start and goal, chosen so that

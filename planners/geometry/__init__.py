@@ -1,4 +1,4 @@
-"""The free-space model of DESIGN.md §1 and its one feasibility test.
+"""The free-space model of ../shared/DESIGN.md §1 and its one feasibility test.
 
 * :mod:`.model` — :class:`Geometry`: the elementary-rectangle grid of one map at one
   clearance, points, segments, connectivity, convex corners;

@@ -1,4 +1,4 @@
-"""The compiled feasibility kernels: the one implementation of DESIGN.md §1's test.
+"""The compiled feasibility kernels: the one implementation of ../shared/DESIGN.md §1's test.
 
 :class:`planners.geometry.Geometry` defines the model (its docstring says why the test
 is exact) and calls these kernels for ``points_free`` / ``segments_free``; the planners
@@ -213,7 +213,7 @@ def _band_run(a: float, b: float, edges: NDArray[np.float64]) -> tuple[int, int]
     return i0, max(bisect_left(edges, max(a, b)) - i0, 0)
 
 
-@njit(cache=True, nogil=True, inline="always")  # inlined: a call costs short segments (docs/algorithms.md, measurements)
+@njit(cache=True, nogil=True, inline="always")  # a call costs short segments (docs/algorithms.md, measurements)
 def _walk_from(px, py, qx, qy, xs, ys, bx, by, cov, tol, kx, ky, fxl, fxo, fyl, fyo):
     """:func:`_walk` with search hints ``kx``, ``ky`` and a classification known free.
 

@@ -1,4 +1,4 @@
-"""The one feasibility test every planner uses: DESIGN.md §1 made exact.
+"""The one feasibility test every planner uses: ../shared/DESIGN.md §1 made exact.
 
 The paper's Distinguish Algorithm samples a segment every 0.5 in x; it misses steep
 segments and corners and divides by zero on vertical ones. This module keeps the DA's
@@ -38,7 +38,7 @@ from . import kernels
 __all__ = ["TOL", "Geometry", "path_length"]
 
 TOL = 1e-7
-"""Coordinates closer than this are equal (DESIGN.md §1)."""
+"""Coordinates closer than this are equal (../shared/DESIGN.md §1)."""
 
 
 def path_length(path: ArrayLike) -> float:
@@ -141,9 +141,9 @@ class Geometry:
     def segments_free(self, p: ArrayLike, q: ArrayLike) -> NDArray[np.bool_]:
         """True for each segment ``p[i] → q[i]`` that is feasible as a whole.
 
-        Exact under DESIGN.md §1 (with ``TOL``); one point broadcasts against many.
+        Exact under ../shared/DESIGN.md §1 (with ``TOL``); one point broadcasts against many.
         Compiled: a segment costs in proportion to the grid lines it crosses before its
-        first blocked point, and a call has only a few microseconds of overhead.
+        first blocked point, and a call has little overhead.
         """
         p, q = kernels.as_segments(p, q)
         bx, by = self.bands

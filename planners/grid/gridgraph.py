@@ -1,6 +1,6 @@
 """The 8-connected grid graph the grid baselines search (A*, Theta*), and what their searches share.
 
-Graph (the MovingAI convention, DESIGN.md §1). Nodes are cell centres; node ``i`` is
+Graph (the MovingAI convention, ../shared/DESIGN.md §1). Nodes are cell centres; node ``i`` is
 cell ``(i % W, i // W)``. Moves go to the 8 neighbours, straight ones cost 1 and
 diagonal ones sqrt(2). With clearance ``d = 0`` a node is a free cell and a diagonal
 needs both orthogonal neighbours free (no corner cutting). With ``d > 0`` a node is a
@@ -205,8 +205,8 @@ def graph_moves(geo: Geometry) -> tuple[NDArray[np.bool_], NDArray[np.uint8]]:
     The one definition of the 8-connected move graph (MovingAI rule, clearance
     respected); :func:`planners.metaheuristics.fields.grid_graph` reads it too. Kept beside the
     geometry (2 bytes a cell, freed with it): a fleet replans on one map and
-    clearance many times, and building the masks is a seventh of a 1024² A* query at
-    clearance 0 and most of it at clearance > 0. Callers must not write to the arrays.
+    clearance many times, and building the masks is a good part of an A* query
+    (``docs/algorithms.md``, "Measurements behind the code"). Callers must not write to the arrays.
     """
     with _MOVES_LOCK:
         hit = _MOVES.get(geo)
@@ -437,7 +437,7 @@ def merge_collinear(path: NDArray[np.float64]) -> NDArray[np.float64]:
 # ------------------------------------------------------------------------- driving
 
 SLICE = 1 << 18
-"""Expansions per kernel call: a few milliseconds, so deadlines and cancels are honoured."""
+"""Expansions per kernel call: a short slice of work, so deadlines and cancels are honoured."""
 
 
 def drive(step: Callable[[int], int], ctx: SearchContext, budget: int | None = None) -> int | str:

@@ -1,10 +1,10 @@
 """Reused node arrays for the grid searches (A*, Theta*): no O(cells) setup per query.
 
 A grid search over ``N`` nodes needs some 42 bytes a node (costs, parents, flags, the
-heap's slots). Allocating them fresh for every query cost a 1024² A* query 3-4 ms (and
-a short Theta* query most of its time): numpy backs large arrays with transparent huge
-pages, and the first touch of each 2 MB page, zeroed (and sometimes compacted) by the
-kernel, stalls the search for up to milliseconds. So the arrays are kept: a search takes
+heap's slots). Allocating them fresh for every query was a large share of a query's time
+(``docs/algorithms.md``, "Measurements behind the code"): numpy backs large arrays with
+transparent huge pages, and the first touch of each 2 MB page, zeroed (and sometimes
+compacted) by the kernel, stalls the search. So the arrays are kept: a search takes
 a clean set here, records every node it touches, and on release only those entries
 are reset (:func:`planners.grid.gridgraph.reset_touched`), O(touched) instead of O(N).
 

@@ -6,7 +6,7 @@ neighbour ``v`` of the expanded node ``u`` it first tries to link ``v`` straight
 ``v`` goes through ``u`` ("path 1"). This is the lazy form (Lazy Theta*, A. Nash,
 S. Koenig, C. Tovey 2010): path 2 is taken on trust and its line of sight checked once,
 when ``v`` is popped, instead of once per neighbour (:func:`theta_kernel`). Line of sight
-is the exact feasibility of DESIGN.md §1 (pinch points, shared edges, clearance): a
+is the exact feasibility of ../shared/DESIGN.md §1 (pinch points, shared edges, clearance): a
 numba cell walk between centres where it is exact, at ``d = 0`` and any integer
 clearance (:func:`los_d0`, :func:`walk_grid`), and the shared exact kernel
 :func:`planners.geometry.kernels.segment_free` otherwise (:class:`LineOfSight`).
@@ -24,10 +24,9 @@ The MovingAI tests check this on every ``.scen`` line of the small maps. A work 
 (:data:`WORK_BUDGET_PER_CELL`) bounds the search; past it the answer is A*'s path,
 shortcut. Either path is then pulled taut around the obstacle corners
 (:func:`planners.metaheuristics.smoothing.refine_checked`, shortcuts over at most :data:`TAUT_WINDOW`
-vertices): Theta*'s bends sit on cell centres, and the budget's A* path, shortcut
-greedily, was 2-10 % above the any-angle optimum on the 1024² and ``8room_000`` queries
-of the benchmarks, within 0.6 % after the pass. Endpoints that are not cell centres enter the graph as in A*
-(:mod:`planners.grid.gridgraph`). The search uses the indexed heap of :mod:`planners.support.heap`,
+vertices), since both bend at cell centres (measured: ``docs/algorithms.md``, "Baselines").
+Endpoints that are not cell centres enter the graph as in A* (:mod:`planners.grid.gridgraph`).
+The search uses the indexed heap of :mod:`planners.support.heap`,
 as A*'s.
 """
 
@@ -68,28 +67,22 @@ WORK_BUDGET_PER_CELL = 0.04
 """Work units Theta* may spend, per map cell, before it falls back to A*'s path, shortcut.
 
 A unit is one pop, or one cell walked by a generic (exact, clearance) line-of-sight
-check: a pop costs a Theta* search some 0.3-0.5 us (a generic cell a few us), against
-0.01-0.03 us per map cell for a whole A* query on the 1024² street/game maps and
-``8room_000`` (jump point search, :mod:`planners.grid.jps`; its move masks are cached with
-the geometry). So this budget costs about one A* query before the fallback (which
-costs one more), keeping Theta* within a small multiple of A* on any map and at any
-clearance: on open maps the exact checks from far parents once made it 10-100 times
-slower (the Nav2 warehouse at 6.7 cells missed 30 s deadlines). Counted in work, not
-seconds: the answer is the same on every machine.
+check. The budget costs about one A* query before the fallback, which keeps Theta*
+within a small multiple of A* on any map and at any clearance (the measurements:
+``docs/algorithms.md``, "Measurements behind the code"). Counted in work, not seconds:
+the answer is the same on every machine.
 """
 
 WORK_BUDGET_MIN = 15_000
 """The budget on small maps, where a fraction of the map would stop Theta* almost at once
-(some 5-8 ms of search; 30 000 before A* jumped, when that was about one A* query on a
-512² map: it is now two, and ``8room_000`` came out at 3.1× A*)."""
+(``docs/algorithms.md``, "Measurements behind the code")."""
 
 FAST_WALK_SHIFT = 4
-"""The integer walk's cells are charged at ``2**-FAST_WALK_SHIFT`` of a unit (each costs a few ns)."""
+"""The integer walk's cells are charged at ``2**-FAST_WALK_SHIFT`` of a unit (a fraction of a generic cell's cost)."""
 
 TAUT_WINDOW = 3
 """The final taut pass's shortcuts jump over at most this many vertices: the path already follows the
-right corners, and unbounded jumps cost up to 30 times more (39 ms against 0.6 ms on the 1024² street
-map's corner-to-corner query) for the same lengths on every benchmark query."""
+right corners, and unbounded jumps cost much more for the same lengths (``docs/algorithms.md``, "Baselines")."""
 
 EPS_IMPROVE = 1e-9
 """Theta* re-opens a node only for a gain above this (float noise must not loop)."""
@@ -108,7 +101,7 @@ def los_d0(x0: int, y0: int, x1: int, y1: int, blocked: NDArray[np.uint8]) -> bo
     lines ``x = k ± ½`` and horizontal lines by exact integer comparison. Every
     entered cell must be free; where the segment passes exactly through a grid
     corner, the two cells beside it must not both be blocked (a pinch point; one
-    blocked cell is only touched at its corner, which DESIGN.md §1 allows). With
+    blocked cell is only touched at its corner, which ../shared/DESIGN.md §1 allows). With
     integer endpoints the segment never runs along a grid line, and a corner it
     misses is at least ``1/(2L)`` away from it, far beyond ``TOL``, so this agrees
     with :meth:`Geometry.segments_free` (tested on random segments).
@@ -159,8 +152,8 @@ def walk_grid(geo: Geometry) -> NDArray[np.uint8] | None:
     bounds and :func:`los_d0`'s argument holds as at ``d = 0``: a cell is blocked when its
     rectangle is covered or it lies outside the bounds (within ``d`` of the map edge).
     Checked on the geometry's own lines, not assumed from ``d``; tested against
-    :meth:`Geometry.segments_free` on random segments. The walk is some hundred times
-    cheaper than the generic test, which decides Theta*'s cost with a clearance.
+    :meth:`Geometry.segments_free` on random segments. The walk is far cheaper than the
+    generic test, which decides Theta*'s cost with a clearance.
     """
     h, w = geo.grid.shape
     d = geo.clearance
@@ -250,8 +243,8 @@ def _node_xy(v: int, w: int, n: int, sx: float, sy: float, gx: float, gy: float)
 # Theta*'s hot loop calls no function with many array arguments: numba pays an NRT
 # incref/decref pair (two atomic instructions) per array argument and call, inlined or
 # not, when its refcount pruning gives up on a branchy callee; with the relaxation a
-# function of 16 arrays, called for every neighbour, perf put three quarters of
-# Theta*'s time there. The callees it keeps (line of sight, repair) allocate nothing
+# function of 16 arrays, called for every neighbour, most of Theta*'s time went there
+# (docs/algorithms.md, "Baselines"). The callees it keeps (line of sight, repair) allocate nothing
 # and are compiled without reference counting (``_nrt=False``): they only borrow arrays.
 @numba.njit(cache=True, **BORROWS)
 def _sees(a, b, ax, ay, bx_, by_, n, fast, blocked, xs, ys, cov, bx, by, tol, counters):

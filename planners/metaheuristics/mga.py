@@ -24,7 +24,7 @@ the any-angle optimum itself, so the initial population's elite is already optim
 final refinement pass is skipped; the generation algorithm, elitism and crossover run as before
 on the other via-node routes (which are not simplified: they are chains of visible segments
 already). ``roadmap="corners"`` takes the corners of the prepared visibility graph instead
-(:mod:`planners.metaheuristics.roadmap`; seconds to build at 1024²). Without a route (a search the deadline
+(:mod:`planners.metaheuristics.roadmap`; slow to build on large maps). Without a route (a search the deadline
 cut short) the cell-centre fields are used as before.
 
 Both variants judge feasibility with ``Geometry.segments_free`` (compiled,

@@ -1,101 +1,22 @@
 """MPSO*: the paper's modified particle swarm optimisation (section 4), as written and enhanced.
 
-A swarm of particles leaves the start point. Each iteration every particle updates its
-velocity (eqs. 9-10) and its position (eqs. 11-12) with an *error term* that steers it
-toward the target (eqs. 13-14); a move that would cross an obstacle is relocated
-outside it (section 4.5); particles are scored by eq. 6; pbest and gbest are kept as in
-PSO, and the path is the sequence of gbest points from the start to the target.
+A swarm leaves the start. Each iteration every particle updates its velocity (eqs. 9-10)
+and its position (eqs. 11-12) with an error term toward the target (eqs. 13-14); a move
+into an obstacle is relocated outside it (section 4.5); particles are scored by eq. 6;
+the path is the sequence of gbest points, each linked to the previous one by a feasible
+segment, closed by the target once a gbest sees it.
 
-How the paper's gaps are read (both variants; ``docs/algorithms.md`` has the
-measured effect of each choice):
-
-* **Error sign.** Eq. 13 writes ``Error = x_p - x_t``; added in eq. 11 it pushes a
-  particle *away* from the target, while the text says the errors "change the
-  particle's direction to head toward the target". We follow the text:
-  ``Error = x_t - x_p``. ``r`` is uniform in ``[0, r_max]``.
-* **Random numbers.** Eqs. 9/10 and 11/12 are one equation per axis; the paper
-  variant draws ``r1``, ``r2`` and ``r`` per particle *and per axis*, as PSO codes do.
-* **Initialisation** (section 4.2). All particles stand on the start point; their first
-  velocity is uniform over the box that keeps ``start + v`` inside the map, and the
-  first iteration moves them there.
-* **Fitness** (eqs. 6-8). Read literally, ``d(p_i, p_{i+1})`` is the step just taken,
-  which would make standing still the best move. We read ``d`` as the distance still
-  to cover from the particle to the target, and ``t = d / v`` as the time to cover it:
-  ``cost = wd * d + wt * t`` and ``p_fitness = 1 / cost``. By default ``v`` is the
-  robot's constant speed (one cell per time unit), so ``t = d``; ``speed="particle"``
-  takes the length of the particle's last move (floored at ``V_FLOOR``) instead,
-  which makes gbest sticky: after one long move no short step beats it, and the
-  swarm stalls in doorways.
-* **Relocation.** A move ``x -> x'`` that meets an obstacle stops just before the first
-  contact and then *slides* along the face it met: it goes on by the remainder of the
-  move along x only or y only (whichever goes farther), cut at the next contact
-  (:meth:`FastGeometry.feasible_prefix`, exact). Stopping without the slide leaves
-  the paper variant stuck against the first obstacle on its straight line.
-* **The path.** A particle becomes the new gbest, and is appended to the path, only if
-  the straight segment from the previous gbest to it is feasible (otherwise the best
-  particle that is linked feasibly does), so the gbest sequence is a feasible
-  polyline; it must also move by more than ``MIN_STEP``. The target is *reached* when
-  a gbest sees it; the target closes the path.
-* **Termination.** The target reached; the iteration limit; or ``patience``
-  iterations without a new gbest ("the program could not find the path"): the
-  search gives up without a path (status ``no_path_found``), which is how a closed
-  environment ends when the pre-check is off (Table 6).
-
-The paper's own lengths (39.4558 on env1, 19 on env2) are sums of unit and diagonal
-steps, and its iteration counts close to the numbers of cells on its paths: its gbest
-points were evidently grid cells. Eqs. 9-14 do not say so; we keep real positions.
-
-The enhanced variant (the default) keeps the swarm, the equations, the relocation and
-the gbest path, and fixes what stops the paper variant from being useful:
-
-* **Geodesic error term.** The target in eqs. 13-14 is replaced by a *carrot* on the
-  geodesic distance field (:mod:`planners.metaheuristics.fields`): of the points 0, 1, 2, 4, ...,
-  ``lookahead`` cells down the field from the particle's cell and from gbest's cell,
-  and the target itself, the one the particle sees that minimises
-  ``|x - c| + dist(c)`` (ties: the farthest down). That minimum is also the fitness distance ``d``: the length
-  of a real route, not a straight line through walls. The straight line leads into
-  dead ends; the field knows the way around, in mazes and on large maps alike.
-* **No detours.** A new gbest ``x`` must not lengthen the route: ``|g - x| + d(x) <=
-  d(g)`` (plus ``DETOUR_SLACK`` of the step). Greedy progress alone lets a far jump
-  into the wrong homotopy class win, which no smoothing can repair.
-* **Local start, regrouping.** The first move is the error-term move from the start
-  plus a velocity within one cell (not a jump anywhere on the map); after every
-  ``REGROUP_EVERY`` iterations without a new gbest the swarm regroups on gbest.
-* **Rectangle field.** Where no free cell centre lies in a passage (a large clearance),
-  the field is computed on the free elementary rectangles instead
-  (:func:`planners.metaheuristics.fields.rect_graph`), whose connectivity is the free space's.
-* **Final refine pass** (:func:`planners.metaheuristics.smoothing.refine`) pulls the gbest polyline
-  taut toward the any-angle optimum.
-* **Route roadmap** (``roadmap="auto"`` on maps of at least
-  :data:`planners.metaheuristics.roadmap.LARGE_CELLS` cells, or ``roadmap="route"``). The roadmap is
-  the bends of the shortest route itself, found on the map's prepared Polyanya mesh
-  (:func:`planners.metaheuristics.roadmap.route_field`, the mesh ``exact`` uses): each bend between its
-  approach and departure points on the route just before and after it (so that a swarm
-  finds the way through one-cell doors), with the route's exact length from there, and
-  the next node as its successor. Everything else is as on the corner roadmap below (carrot points, the
-  lookahead in nodes, at most ``ROUTE_LOOKAHEAD``; the stall fallback to the cell field).
-  The mesh builds in milliseconds and one query replaces the visibility graph's build
-  (seconds on a 1024² map) and its per-query sweeps from both endpoints.
-* **Corner roadmap** (``roadmap="corners"``). The distance
-  field is not computed over the whole map's cells but over the corners of the map's
-  prepared visibility graph (:mod:`planners.metaheuristics.roadmap`): an A* from the goal toward the
-  start, cut off at ``CORNER_REACH`` times the start's distance, whose distances are
-  exact any-angle ones. A particle's own node is its last carrot corner (gbest's is
-  gbest's), the lookahead counts corners (at most ``CORNER_LOOKAHEAD``), and the carrot
-  is a point just off the corner into its free opposite quadrant
-  (:data:`planners.metaheuristics.roadmap.CARROT_OFFSET`): a swarm aimed at a corner itself piles up
-  on the obstacle boundary, where it sees only a half-plane. The distance of a carrot
-  point is that of a feasible route through the next carrot points (computed on
-  demand), so fitness and the no-detour test still measure real routes. A swarm that
-  stalls on the corner roadmap gets a second run on the cell field, and without a
-  prepared graph or route (small maps, a graph over the cache bound, a build or query
-  the deadline cut short) the cell field is used as before. The final pass then pulls taut first and
-  shortcuts over at most ``CORNER_WINDOW`` vertices (the path already follows the
-  optimum's corners; long chords on a large map cost more than they find).
+``variant="paper"`` reads the paper's gaps as ``docs/algorithms.md`` ("MPSO*", "How the
+paper variant reads the text") sets out; ``"enhanced"`` (the default) steers by geodesic
+distance (the cell field of :mod:`.fields`, or on large maps the shortest route's bends,
+:mod:`.roadmap`), refuses detours, regroups a stalled swarm and refines the path (same
+document, "What the enhanced variant changes"). Code where it departs from the paper says
+"enhanced".
 
 Both variants check ``ctx.stop_reason()`` every iteration. A swarm has a path only once
 a gbest sees the target, so a deadline before that ends the search without one; a
-deadline reached before the final pass returns the unrefined path.
+deadline reached before the final pass returns the unrefined path; ``patience``
+iterations without a new gbest give up without a path (``no_path_found``).
 """
 
 from __future__ import annotations

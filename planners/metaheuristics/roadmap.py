@@ -23,7 +23,7 @@ heuristic is consistent); no guide or via node needs them.
 
 :func:`corner_graph` gives the graph to a query that asks for it by name
 (``roadmap="corners"``). By default the guidance on large maps comes from the prepared
-Polyanya mesh instead, which builds in milliseconds where the graph takes seconds:
+Polyanya mesh instead, which builds far faster than the graph (``docs/algorithms.md``, ``exact``):
 MPSO*'s from the bends of the shortest route (:func:`route_field`), MGA*'s from the mesh's
 corners (:func:`planners.anyangle.polyanya.corner_distances`, the same ellipse-bounded distances
 as :func:`corner_field`'s).
@@ -188,9 +188,9 @@ def route_field(
 ) -> RouteField | None:
     """The shortest route from ``start`` to ``goal`` on the map's prepared Polyanya mesh, as a roadmap to ``goal``.
 
-    Why. A corner field (:func:`corner_field`) needs the prepared visibility graph, which
-    takes seconds to build on a large map and a sweep per endpoint per query; the mesh
-    builds in milliseconds and one query gives the exact route. Every corner of that
+    Why. A corner field (:func:`corner_field`) needs the prepared visibility graph, slow to
+    build on a large map, and a sweep per endpoint per query; the mesh builds far faster
+    and one query gives the exact route. Every corner of that
     route is a node whose distance is exact, and the route is the one a swarm guided by
     the whole field would be pulled onto. None: no route with a bend (the caller checks
     straight visibility first), or ``stop`` ended the search.

@@ -303,9 +303,10 @@ _indexes_lock = threading.Lock()
 def corner_index(geo: Geometry) -> CornerIndex:
     """``geo``'s :class:`CornerIndex`, built once per geometry and kept while it lives.
 
-    Why: it depends on the map and clearance only, yet building it costs about 0.2 ms on
-    a small map and 2 ms at 1024², a tenth of a whole MPSO* plan, when each planning call
-    built its own. A :class:`~planners.metaheuristics.fields.FastGeometry` shares its geometry's index.
+    Why: it depends on the map and clearance only, yet building it was a noticeable share
+    of a whole MPSO* plan when each planning call built its own (``docs/algorithms.md``,
+    "Measurements behind the code"). A :class:`~planners.metaheuristics.fields.FastGeometry`
+    shares its geometry's index.
     """
     base = getattr(geo, "geo", geo)
     with _indexes_lock:

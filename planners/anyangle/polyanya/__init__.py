@@ -4,7 +4,7 @@ Cui, Harabor, Grastien, *Compromise-free Pathfinding on a Navigation Mesh*, IJCA
 The mesh (:mod:`.mesh`) is built once per map and clearance in linear time, which is
 what makes it fit for large maps where a visibility graph is too slow to build; a
 query (:mod:`.query`, kernel in :mod:`.search`) returns the same optimum as
-:mod:`planners.anyangle.exact` (DESIGN.md §1).
+:mod:`planners.anyangle.exact` (../shared/DESIGN.md §1).
 
 >>> import numpy as np
 >>> from planners.geometry import Geometry

@@ -1,8 +1,8 @@
 """Prepared meshes, cached per process: one per map content and clearance, LRU bounded in MB.
 
 Keyed by :attr:`Geometry.content_key`, like :mod:`planners.anyangle.visgraph`'s cache, without
-its resumable builds: a mesh builds in about the time of a
-single Dijkstra on the grid, so a query can always afford to wait for it.
+its resumable builds: a mesh builds in linear time, about as fast as one grid Dijkstra
+(``docs/algorithms.md``, ``exact``), so a query can always afford to wait for it.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The navigation mesh Polyanya searches: free space cut into convex (rectangular) polygons.
 
-Free space (DESIGN.md §1) is the union of the free elementary rectangles of
+Free space (../shared/DESIGN.md §1) is the union of the free elementary rectangles of
 :class:`planners.geometry.Geometry`, so it is a rectilinear polygonal domain. The mesh:
 
 1. joins each row's maximal run of free rectangles into one strip;

@@ -37,11 +37,11 @@ grown for one query and dropped."""
 class _Workspace(threading.local):
     """One thread's buffers, reused from query to query on the same mesh.
 
-    Filling per-corner arrays and growing the node arrays from scratch cost about 3 ms a
-    query on the 4096² game map (5 % of the median query). The per-corner ``best_g`` is
-    stamped per query instead of refilled (see :func:`search._push_corner`), ``blocked``
-    is restored after each query, and ``root_par`` is only read along the final path,
-    which this query wrote.
+    Filling per-corner arrays and growing the node arrays from scratch on every query cost
+    a measurable share of it on large maps (``docs/algorithms.md``, "Measurements behind
+    the code"). The per-corner ``best_g`` is stamped per query instead of refilled (see
+    :func:`search._push_corner`), ``blocked`` is restored after each query, and
+    ``root_par`` is only read along the final path, which this query wrote.
     """
 
     def __init__(self) -> None:
@@ -124,7 +124,7 @@ def shortest_path(
     deadline: float | None = None,
     stop: Callable[[], str | None] | None = None,
 ) -> Route:
-    """Shortest feasible path from start to goal (DESIGN.md §1) on ``mesh``.
+    """Shortest feasible path from start to goal (../shared/DESIGN.md §1) on ``mesh``.
 
     ``deadline``: a ``time.perf_counter()`` value; past it the search stops with
     ``stopped="deadline_exceeded"`` and no path. ``stop`` (e.g. a planner's
@@ -138,7 +138,7 @@ def shortest_path(
         return Route(None, math.inf)
     if np.abs(s - t).max() <= TOL:
         return Route(np.array([s, t]), float(math.hypot(*(t - s))))
-    # Endpoints within TOL of a line count as on it (DESIGN.md §1): put them there exactly.
+    # Endpoints within TOL of a line count as on it (../shared/DESIGN.md §1): put them there exactly.
     sx, sy = snap(float(s[0]), mesh.xs, TOL), snap(float(s[1]), mesh.ys, TOL)
     gx, gy = snap(float(t[0]), mesh.xs, TOL), snap(float(t[1]), mesh.ys, TOL)
     sp, gp = polygons_at(mesh, sx, sy), polygons_at(mesh, gx, gy)

@@ -43,7 +43,7 @@ _kernel = njit(cache=True, nogil=True, **BORROWS)
 """Compiled without numba's reference counting (``_nrt=False``): the kernels only read and
 write arrays their caller owns and never allocate one, and with counting on every helper
 call (and every array alias an inlined helper makes) costs an atomic increment and
-decrement per array argument, measured at about half of a query's time on the game map."""
+decrement per array argument (measured: ``docs/algorithms.md``, ``exact``, "Prepared")."""
 
 EPS = 1e-9
 """Geometric slack (absolute distance): coordinates here are line values, exact or nearly."""
@@ -377,7 +377,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             if nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(bufi[0], goal_polys):
                 # one successor only (an intermediate polygon): follow it without the heap. Only
                 # then: following eagerly also expands nodes A* would never pop (f above the
-                # optimum): on the game map, following past queued turns too cost 9 % more expansions.
+                # optimum; docs/algorithms.md, "Measurements behind the code").
                 prev, poly = poly, bufi[0]
                 lx, ly, qx, qy = buff[0, 0], buff[0, 1], buff[0, 2], buff[0, 3]
                 state[_S_EXP] += 1
