@@ -28,8 +28,8 @@ __all__ = ["new_seed", "plan"]
 SEED_MAX = 2**32 - 1
 
 # How a stop reason reads with and without a feasible path (an iteration cap is a normal end).
-_STATUS_WITH_PATH = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_REACHED}
-_STATUS_WITHOUT_PATH = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_EXCEEDED}
+_STATUS_WITH_PATH: dict[str | None, Status] = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_REACHED}
+_STATUS_WITHOUT_PATH: dict[str | None, Status] = {StopReason.CANCELLED: Status.CANCELLED, StopReason.DEADLINE: Status.DEADLINE_EXCEEDED}
 
 
 def new_seed() -> int:
@@ -46,7 +46,7 @@ def _check_seed(seed: Any) -> int:
 
 
 def _close_history(history: list[float | None], length: float) -> None:
-    """Make the history end at the reported length (issue 12: honest convergence).
+    """Make the history end at the reported length (``docs/algorithms.md``, "The convergence history").
 
     A last entry equal to ``length`` up to rounding is set to it exactly; one that differs
     (the final refinement shortened the path) gets ``length`` appended as its own step, so

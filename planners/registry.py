@@ -10,13 +10,25 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import UnknownAlgorithm
 
-__all__ = ["ALGORITHMS", "CAPABILITIES", "AlgorithmSpec", "Capabilities", "get_algorithm"]
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
-ALGORITHMS: tuple[str, ...] = ("mga", "mpso", "astar", "thetastar", "exact")
+__all__ = ["ALGORITHMS", "CAPABILITIES", "MODULES", "AlgorithmSpec", "Capabilities", "get_algorithm"]
+
+MODULES: dict[str, str] = {
+    "mga": "planners.metaheuristics.mga",
+    "mpso": "planners.metaheuristics.mpso",
+    "astar": "planners.grid.astar",
+    "thetastar": "planners.grid.thetastar",
+    "exact": "planners.anyangle.exact",
+}
+"""Where each algorithm lives; imported on first use, so naming one loads only its own kernels."""
+
+ALGORITHMS: tuple[str, ...] = tuple(MODULES)
 
 
 @dataclass(frozen=True)
@@ -26,7 +38,7 @@ class Capabilities:
     anytime: bool
     """At a deadline it returns the best feasible path found so far (status ``deadline_reached``)."""
     optimal: bool
-    """A normal end returns a shortest feasible path of DESIGN.md §1 (``Result.proven_optimal``)."""
+    """A normal end returns a shortest feasible path of ../shared/DESIGN.md §1 (``Result.proven_optimal``)."""
     proves_infeasibility: bool
     """Without the pre-check it can still tell that no path exists (not merely give up)."""
 
@@ -53,7 +65,7 @@ class AlgorithmSpec:
         return CAPABILITIES[self.name]
 
     @property
-    def params(self) -> type:
+    def params(self) -> type[DataclassInstance]:
         return self.module.Params
 
     @property
@@ -84,4 +96,4 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     """The spec of a known algorithm, or ``invalid_parameter``."""
     if name not in ALGORITHMS:
         raise UnknownAlgorithm(f"unknown algorithm {name!r}; known: {', '.join(ALGORITHMS)}")
-    return AlgorithmSpec(name, importlib.import_module(f"planners.{name}"))
+    return AlgorithmSpec(name, importlib.import_module(MODULES[name]))

@@ -1,7 +1,7 @@
 """Compile (or load from numba's disk cache) every planner kernel: ``python -m planners.warmup``.
 
 ``make install`` and the Docker build run this, so a fresh server answers at once
-instead of compiling for tens of seconds on its first jobs; the service's pool calls
+instead of compiling on its first jobs; the service's pool calls
 :func:`warm_up` before it takes jobs (then it only loads the cached machine code).
 
 Every algorithm plans a small map at clearance 0 and at a clearance, with integer and
@@ -19,6 +19,7 @@ import logging
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -53,9 +54,9 @@ _CASES: tuple[tuple[float, tuple[float, float], tuple[float, float]], ...] = (
 """(clearance, start, goal): the compiled paths a real job may take."""
 
 
-def _dispatchers() -> list:
+def _dispatchers() -> list[Any]:
     """Every numba dispatcher defined in the planners modules."""
-    from .kernels import bisect_left
+    from .geometry.kernels import bisect_left
 
     dispatcher = type(bisect_left)  # numba's CPUDispatcher, without importing numba here
     out = []
@@ -81,7 +82,7 @@ def compile_stats() -> dict[str, int]:
 def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
     """Plan the warm-up cases with every algorithm; returns the algorithms that work."""
     say = say or log.info
-    from . import visgraph
+    from .anyangle import visgraph
 
     available = []
     for name in ALGORITHMS:
@@ -110,7 +111,7 @@ def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
 
 def main() -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    from .jitcache import configure
+    from .support.jitcache import configure
 
     folder = configure()
     t0 = time.perf_counter()

@@ -29,8 +29,8 @@ from pydantic import (
 from pydantic_core import InitErrorDetails
 
 from planners import ALGORITHMS
-from planners.formats import grid_to_world
-from planners.presets import PRESET_NAMES
+from planners.formats.maps import grid_to_world
+from planners.formats.presets import PRESET_NAMES
 
 from ..maps.jsonarrays import GridFault, GridProblem
 

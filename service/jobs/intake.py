@@ -26,7 +26,7 @@ from planners import (
     UnknownAlgorithm,
     get_algorithm,
 )
-from planners.formats import grid_to_world, world_to_grid
+from planners.formats.maps import grid_to_world, world_to_grid
 from planners.geometry import TOL, Geometry
 from planners.params import build_params
 from planners.tolerance import blocking_cells, nearest_feasible

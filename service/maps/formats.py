@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planners.errors import InvalidMap
-from planners.formats import MapData, parse_image, parse_movingai, parse_occupancy_grid, parse_ros_map
+from planners.formats.maps import MapData, parse_image, parse_movingai, parse_occupancy_grid, parse_ros_map
 
 from ..api.schemas import FormatMap
 from .jsonarrays import DataFault

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from planners.movingai import load_scen
+from planners.formats.movingai import load_scen
 from tests.support import assert_problem
 
 
