@@ -14,15 +14,18 @@ from fastapi import Depends, FastAPI
 
 from planners import ALGORITHMS, get_algorithm
 
-from .api.deps import CallerDep
+from .api.deps import CallerDep, route_needs_key
 from .api.docs import install_docs
 from .api.openapi import install_openapi, problem_responses
 from .api.problems import install_error_handlers
 from .api.routes import algorithms, experiments, health, jobs, maps, metrics, pictures, plan, scen
 from .api.routes.viewer import install_viewer
 from .errors import StorageUnavailable
+from .guards.auth import Authenticator
 from .guards.bodylimit import BodyLimit
 from .guards.gzipbody import GzipRequest
+from .guards.hosts import HostGuard
+from .guards.keycheck import KeyCheck
 from .guards.origins import install_origin_policy
 from .jobs import JobService
 from .logs import RequestId
@@ -85,7 +88,8 @@ def _import_algorithms() -> None:
 
 
 async def _authenticated(caller: CallerDep) -> None:
-    """Router-level: refuse (401) before the route runs; routes needing the caller get it cached."""
+    """Router-level: marks the router's routes as needing a key (checked by
+    :class:`~service.guards.keycheck.KeyCheck` before the body is read) and documents the scheme."""
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -101,7 +105,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         await asyncio.to_thread(_check_schema, engine, settings.database_url)
         await asyncio.to_thread(_import_algorithms)
-        store = Store(engine, retry_after_s=settings.retry_after_s, health_window_s=2 * settings.sweep_interval_s + 1)
+        store = Store(engine, retry_after_s=settings.retry_after(), health_window_s=2 * settings.sweep_interval_s + 1)
         metrics = Metrics()
         store.writer.on_commit = metrics.on_commit
         store.writer.start(asyncio.get_running_loop())
@@ -121,6 +125,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         queue = create_queue(settings, jobs, catalog.find)
         queue.metrics = metrics
         app.state.gridplan = AppState(settings, store, jobs, catalog, queue, metrics)
+        app.state.authenticator = Authenticator(settings, store)
         await queue.start()
         try:
             try:
@@ -146,9 +151,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     install_error_handlers(app)
+    # Added innermost first: a request meets RequestId, HostGuard, CORS, OriginGuard, KeyCheck,
+    # BodyLimit, GzipRequest, then the routes; nothing before KeyCheck reads the body.
     app.add_middleware(GzipRequest, max_bytes=settings.max_inflated_bytes)  # inside BodyLimit: wire size first
-    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
+    app.add_middleware(
+        BodyLimit,
+        max_bytes=settings.max_body_bytes,
+        timeout_s=settings.body_timeout_s,
+        min_rate=settings.min_data_rate,
+    )
+    app.add_middleware(KeyCheck, settings=settings, needs_key=route_needs_key)  # from the headers alone
     install_origin_policy(app, settings.cors_origin_list)
+    app.add_middleware(HostGuard, allowed=settings.allowed_host_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
     for m in (plan, jobs, experiments, pictures, maps, scen, algorithms):  # need a key when auth is on
         app.include_router(m.router, dependencies=[Depends(_authenticated)], responses=problem_responses(401))

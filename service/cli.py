@@ -31,6 +31,7 @@ def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from .guards.auth import is_loopback
+    from .guards.connections import ConnectionLimits, fit_fd_limit, protocol_for
     from .logs import log_config
     from .settings import get_settings
     from .storage import migrate
@@ -53,6 +54,10 @@ def _serve(args: argparse.Namespace) -> int:
     # A request allocates thousands of short-lived objects: collecting the young
     # generation every 700 allocations (the default) cost about 5 % of a request's CPU.
     gc.set_threshold(GC_YOUNG_THRESHOLD, 50, 100)
+    limits = ConnectionLimits.from_settings(settings)
+    cap = fit_fd_limit(limits.max_connections, limits.headroom)
+    if cap != limits.max_connections:
+        limits = ConnectionLimits.from_settings(settings, cap)
     uvicorn.run(
         "service.app:create_app",
         factory=True,
@@ -62,6 +67,10 @@ def _serve(args: argparse.Namespace) -> int:
         log_config=log_config(settings.log_level, settings.log_format),
         access_log=settings.access_log,
         timeout_graceful_shutdown=settings.stop_grace_s,
+        # header, drain and keep-alive timers and the connection cap (service/guards/connections.py)
+        http=protocol_for(limits),
+        timeout_keep_alive=settings.keep_alive_s,
+        ws="none",  # no WebSocket routes: no upgrades either
     )
     return 0
 

@@ -23,6 +23,8 @@ __all__ = [
     "BodyTooLarge",
     "ClosedEnvironment",
     "ExperimentFinished",
+    "HeadersTooLarge",
+    "HostNotAllowed",
     "IdempotencyConflict",
     "InvalidIdempotencyKey",
     "JobFinished",
@@ -32,7 +34,10 @@ __all__ = [
     "QueueFull",
     "QuotaExceeded",
     "RateLimited",
+    "RequestTimeout",
+    "Retryable",
     "StorageUnavailable",
+    "TooManyConnections",
     "Unauthorized",
     "bounded",
     "planning_status",
@@ -55,28 +60,29 @@ class ApiError(Exception):
         self.extra = extra
 
 
+class Retryable(ApiError):
+    """A refusal that passes (every 429 and 503): the one place that builds ``Retry-After``.
+
+    The seconds come from :meth:`service.settings.Settings.retry_after` at the raise site; they
+    are also sent as the ``retry_after_s`` member, which :mod:`service.client` reads.
+    """
+
+    def __init__(self, detail: str, *, retry_after_s: int, **extra: Any) -> None:
+        super().__init__(detail, headers={"Retry-After": str(retry_after_s)}, retry_after_s=retry_after_s, **extra)
+
+
 class NotFound(ApiError):
     status, code = 404, "not_found"
 
 
-class QueueFull(ApiError):
+class QueueFull(Retryable):
     status, code = 503, "queue_full"
 
-    def __init__(self, detail: str, *, retry_after_s: int) -> None:
-        super().__init__(
-            detail,
-            headers={"Retry-After": str(retry_after_s)},
-            retry_after_s=retry_after_s,
-        )
 
-
-class StorageUnavailable(ApiError):
+class StorageUnavailable(Retryable):
     """The job database cannot take a write now (locked, read-only, full, unreachable)."""
 
     status, code = 503, "storage_unavailable"
-
-    def __init__(self, detail: str, *, retry_after_s: int) -> None:
-        super().__init__(detail, headers={"Retry-After": str(retry_after_s)}, retry_after_s=retry_after_s)
 
 
 class JobFinished(ApiError):
@@ -89,8 +95,30 @@ class ClosedEnvironment(ApiError):
     status, code = 422, "closed_environment"
 
 
-class NotReady(ApiError):
+class NotReady(Retryable):
     status, code = 503, "not_ready"
+
+
+class TooManyConnections(Retryable):
+    """Every connection slot is busy with a request: only the probes are answered past the cap."""
+
+    status, code = 503, "too_many_connections"
+
+
+class HostNotAllowed(ApiError):
+    """A ``Host`` this service does not answer to (a DNS-rebinding page names its own host)."""
+
+    status, code = 400, "host_not_allowed"
+
+
+class HeadersTooLarge(ApiError):
+    status, code = 431, "headers_too_large"
+
+
+class RequestTimeout(ApiError):
+    """Headers or a body that did not arrive in time (``GRIDPLAN_HEADER_TIMEOUT_S``, ``GRIDPLAN_BODY_TIMEOUT_S``)."""
+
+    status, code = 408, "request_timeout"
 
 
 class BodyTooLarge(ApiError):
@@ -130,18 +158,12 @@ class InvalidIdempotencyKey(ApiError):
     status, code = 400, "invalid_parameter"
 
 
-class RateLimited(ApiError):
+class RateLimited(Retryable):
     status, code = 429, "rate_limited"
 
-    def __init__(self, detail: str, *, retry_after_s: int) -> None:
-        super().__init__(detail, headers={"Retry-After": str(retry_after_s)}, retry_after_s=retry_after_s)
 
-
-class QuotaExceeded(ApiError):
+class QuotaExceeded(Retryable):
     status, code = 429, "quota_exceeded"
-
-    def __init__(self, detail: str, *, retry_after_s: int, **extra: Any) -> None:
-        super().__init__(detail, headers={"Retry-After": str(retry_after_s)}, retry_after_s=retry_after_s, **extra)
 
 
 def _cut(text: str, limit: int) -> str:

@@ -6,7 +6,9 @@ unsafe combinations are refused at start-up rather than discovered under load.
 
 from __future__ import annotations
 
+import math
 import os
+import socket
 from functools import lru_cache
 from typing import Literal
 
@@ -68,7 +70,14 @@ class Settings(BaseSettings):
         ge=1,
         description="Jobs waiting for a worker before POST /plan answers 503 queue_full.",
     )
-    retry_after_s: int = Field(1, ge=1, description="Retry-After seconds sent with 503 queue_full.")
+    retry_after_s: int = Field(
+        1,
+        ge=1,
+        description=(
+            "Retry-After seconds sent with every 429 and 503 (longer when the limit is known to free up later, "
+            "e.g. a key's token bucket)."
+        ),
+    )
     max_cells: int = Field(4096 * 4096, ge=4, description="Largest map accepted, in cells (W x H).")
     max_body_bytes: int = Field(
         32 * 1024 * 1024, ge=1024, description="Largest request body accepted, in bytes (as sent, compressed or not)."
@@ -152,7 +161,49 @@ class Settings(BaseSettings):
     body_timeout_s: float = Field(
         30.0,
         gt=0,
-        description="A request body that brings no data for this many seconds gets 408 request_timeout.",
+        description=(
+            "A request body must arrive within this many seconds plus one second per GRIDPLAN_MIN_DATA_RATE "
+            "bytes received (time the service spends between reads is not counted); past it: 408 request_timeout."
+        ),
+    )
+    min_data_rate: int = Field(
+        500,
+        ge=1,
+        description=(
+            "Bytes a second that extend the header and body timeouts (mod_reqtimeout's MinRate): a slow honest "
+            "upload keeps its connection, a trickle of a byte every few seconds does not."
+        ),
+    )
+    header_timeout_s: float = Field(
+        20.0,
+        gt=0,
+        description=(
+            "A request's headers must arrive within this many seconds of its first byte (of the connection, "
+            "for the first request), extended by GRIDPLAN_MIN_DATA_RATE up to GRIDPLAN_HEADER_TIMEOUT_MAX_S; past it: 408."
+        ),
+    )
+    header_timeout_max_s: float = Field(
+        40.0, gt=0, description="The header timeout is never extended past this many seconds."
+    )
+    keep_alive_s: float = Field(
+        5.0, gt=0, description="An idle keep-alive connection is closed after this many seconds without a request."
+    )
+    max_connections: int = Field(
+        1000,
+        ge=1,
+        description=(
+            "Open connections the server keeps. Past it, a new connection first evicts the connection that has "
+            "waited longest for its headers (or an idle keep-alive one); if none can go, it may only ask "
+            "/healthz or /readyz (a small headroom), anything else is 503 too_many_connections."
+        ),
+    )
+    allowed_hosts: str | None = Field(
+        None,
+        description=(
+            "Comma-separated host names the service answers to in the `Host` header (`*`: any; `*.example.com`: "
+            "its subdomains); IP addresses and `localhost` are always accepted. Default: the bind address when "
+            "it is a name, and the machine's host name when binding every interface (0.0.0.0, ::)."
+        ),
     )
     picture_cache_mb: float = Field(
         64.0, ge=0, description="Rendered job pictures kept in memory, in megabytes (0: no cache)."
@@ -167,6 +218,16 @@ class Settings(BaseSettings):
     )
 
     # API keys and fair shares (issue 10).
+    auth_failure_burst: int = Field(
+        20,
+        ge=1,
+        description="Failed authentications a client address may make at once before 429 rate_limited (a token bucket).",
+    )
+    auth_failure_rate: float = Field(
+        1.0,
+        gt=0,
+        description="Failed authentications a second a client address may keep making once its burst is spent.",
+    )
     auth: Literal["auto", "required", "off"] = Field(
         "auto",
         description=(
@@ -181,7 +242,23 @@ class Settings(BaseSettings):
             raise ValueError("GRIDPLAN_DEFAULT_TIMEOUT_S must not exceed GRIDPLAN_MAX_TIMEOUT_S")
         if self.default_wait_s > self.max_wait_s:
             raise ValueError("GRIDPLAN_DEFAULT_WAIT_S must not exceed GRIDPLAN_MAX_WAIT_S")
+        if self.header_timeout_s > self.header_timeout_max_s:
+            raise ValueError("GRIDPLAN_HEADER_TIMEOUT_S must not exceed GRIDPLAN_HEADER_TIMEOUT_MAX_S")
         return self
+
+    def retry_after(self, wait_s: float = 0.0) -> int:
+        """The ``Retry-After`` seconds of a 429 or 503: the setting, or longer when the limit frees later."""
+        return max(self.retry_after_s, math.ceil(wait_s))
+
+    @property
+    def allowed_host_list(self) -> list[str]:
+        """Host names (lower case) accepted in ``Host`` besides IP addresses and ``localhost``."""
+        if self.allowed_hosts is not None:
+            return [h.strip().lower().rstrip(".") for h in self.allowed_hosts.split(",") if h.strip()]
+        bind = self.host.strip("[]").lower()
+        if bind in ("", "0.0.0.0", "::"):
+            return [socket.gethostname().lower()]
+        return [bind]
 
     @property
     def cors_origin_list(self) -> list[str]:

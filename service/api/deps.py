@@ -9,9 +9,12 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import Depends, Request, Security
+from fastapi.dependencies.models import Dependant
 from fastapi.security import HTTPBearer
+from starlette.routing import BaseRoute
 
-from ..guards.auth import Authenticator, Caller
+from ..errors import Unauthorized
+from ..guards.auth import Caller
 from ..jobs import JobService
 from ..maps.catalog import Catalog
 from ..queue import JobQueue
@@ -19,7 +22,17 @@ from ..settings import Settings
 from ..state import AppState
 from ..storage.writer import Store
 
-__all__ = ["CallerDep", "CatalogDep", "JobsDep", "QueueDep", "SettingsDep", "StateDep", "StoreDep"]
+__all__ = [
+    "KEY_SCHEME",
+    "CallerDep",
+    "CatalogDep",
+    "JobsDep",
+    "QueueDep",
+    "SettingsDep",
+    "StateDep",
+    "StoreDep",
+    "route_needs_key",
+]
 
 
 async def _state(request: Request) -> AppState:
@@ -54,30 +67,32 @@ QueueDep = Annotated[JobQueue, Depends(_queue)]
 JobsDep = Annotated[JobService, Depends(_jobs)]
 
 
-def authenticator(app: object) -> Authenticator:
-    """The app's authenticator, made on first use (it caches key lookups)."""
-    st = app.state  # type: ignore[attr-defined]
-    auth: Authenticator | None = getattr(st, "authenticator", None)
-    if auth is None:
-        auth = Authenticator(st.gridplan.settings, st.gridplan.store)
-        st.authenticator = auth
-    return auth
-
-
-class KeyCheck(HTTPBearer):
-    """The API-key check as ONE security dependency: FastAPI documents it as the bearer
-    scheme (Swagger UI's "Authorize"), and a request resolves a single dependency instead
-    of a bearer parse plus a caller on top (half the check's cost: ``bench/auth.py``)."""
+class _KeyScheme(HTTPBearer):
+    """The bearer scheme as ONE security dependency, so FastAPI documents it (Swagger UI's
+    "Authorize") on every route that needs a key. The check itself ran before the body was
+    read (:mod:`service.guards.keycheck`); this only hands its caller to the route."""
 
     async def __call__(self, request: Request) -> Caller:  # type: ignore[override]
-        # the raw header, not parsed credentials: a wrong scheme must be a 401, not "no key"
-        return await authenticator(request.app).caller(request.headers.get("authorization"))
+        caller: Caller | None = (request.scope.get("state") or {}).get("caller")
+        if caller is None:  # a keyed route the middleware did not see: fail closed
+            raise Unauthorized("this service needs an API key: send `Authorization: Bearer KEY`")
+        return caller
 
 
-CallerDep = Annotated[
-    Caller,
-    Security(
-        KeyCheck(auto_error=False, scheme_name="HTTPBearer", description="An API key from `gridplan keys create`.")
-    ),
-]
-"""The authenticated caller (401 ``unauthorized`` when a key is needed and missing or bad)."""
+KEY_SCHEME = _KeyScheme(auto_error=False, scheme_name="HTTPBearer", description="An API key from `gridplan keys create`.")
+
+CallerDep = Annotated[Caller, Security(KEY_SCHEME)]
+"""The authenticated caller (the middleware answered 401 ``unauthorized`` already when a key was
+needed and missing or bad)."""
+
+
+def route_needs_key(route: BaseRoute) -> bool:
+    """Whether a route depends on the key scheme (directly, or through a router-level dependency)."""
+    dependant: Dependant | None = getattr(route, "dependant", None)
+    stack = [] if dependant is None else [dependant]
+    while stack:
+        d = stack.pop()
+        if d.call is KEY_SCHEME:
+            return True
+        stack.extend(d.dependencies)
+    return False

@@ -1,35 +1,40 @@
-"""Who is calling: the ``Authorization: Bearer KEY`` check, as a FastAPI dependency.
+"""Who is calling: the ``Authorization: Bearer KEY`` check (run by :mod:`service.guards.keycheck`).
 
 ``GRIDPLAN_AUTH``: ``off`` (everyone is an anonymous admin), ``required``, or ``auto``
-(required once any key exists, or when the server binds a non-loopback address). Keys
-are looked up by hash and cached in memory for ``TTL_S``, so a revoked key stops working
-within a second while a request with a known key costs one SHA-256 and a dict lookup
-(``bench/auth.py``: about 5 µs against about 1 ms for the indexed SELECT on a thread).
-Misses (unknown or revoked keys) are cached apart from hits, each bounded: a flood of
-random keys can fill and clear only the miss cache, never evict the live keys.
+(required once any key exists, or when the server binds a non-loopback address).
+
+The authenticator holds every live key in memory, by hash, and reads the whole set again
+at most once per ``TTL_S`` (one indexed SELECT, whichever keys requests present). So a
+revoked key stops working within a second, a new key works within a second, a request with
+a known key costs one SHA-256 and a dict lookup, and a request with an unknown key costs
+no more: random keys, of either shape, never make the database do one read each (the
+earlier per-key hit/miss caches did one per new random key). A key of the new shape whose
+checksum fails is refused before it is even hashed. The set is small: a few hundred bytes a
+key, and the keys table is meant for tens to thousands of keys, not millions.
 """
 
 from __future__ import annotations
 
 import asyncio
 import ipaddress
+import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Any
 
-from ..errors import Unauthorized
+from ..errors import StorageUnavailable, Unauthorized
 from ..settings import Settings
-from .keys import KeyInfo, any_keys, hash_key, lookup
+from .keys import KeyInfo, hash_key, live_keys, plausible
 
-__all__ = ["ANONYMOUS", "Authenticator", "Caller", "is_loopback"]
+__all__ = ["ANONYMOUS", "TTL_S", "Authenticator", "Caller", "is_loopback"]
 
-T = TypeVar("T")
+log = logging.getLogger("gridplan.auth")
 
 TTL_S = 1.0
-"""How long a key lookup (hit or miss) and "do any keys exist" are trusted: a revoked
-key is refused at most this long after ``gridplan keys revoke`` (in every process)."""
-MAX_CACHED = 10_000
-"""Cached hits at most, and cached misses at most (random keys must not grow memory)."""
+"""How long the in-memory set of live keys is trusted: a revoked key is refused at most
+this long after ``gridplan keys revoke`` (in every process)."""
+MAX_KEY_CHARS = 256
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,55 +68,62 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-class Authenticator:
-    """Decides the caller of each request; reads the database only on a cache miss."""
+def _caller(info: KeyInfo) -> Caller:
+    return Caller(name=info.name, admin=info.admin, rate=info.rate, max_queued=info.max_queued)
 
-    def __init__(self, settings: Settings, store: object) -> None:
+
+class Authenticator:
+    """Decides the caller of each request from the in-memory set of live keys."""
+
+    def __init__(self, settings: Settings, store: Any) -> None:
         self.mode = settings.auth
         self.public_bind = not is_loopback(settings.host)
         self.store = store
-        self._cache: dict[str, tuple[float, KeyInfo]] = {}
-        self._misses: dict[str, tuple[float, None]] = {}
-        self._any: tuple[float, bool] = (-1.0, False)
+        self.retry_after_s = settings.retry_after()
+        self.reads = 0
+        """Reads of the keys table so far (tests and the bench count them)."""
+        self._keys: dict[str, Caller] = {}
+        self._at = -1.0
+        self._loaded = False
+        self._lock = asyncio.Lock()
 
-    async def _read(self, fn: object, *args: object) -> object:
-        return await asyncio.to_thread(self.store.read, fn, *args)  # type: ignore[attr-defined]
+    async def _live(self) -> dict[str, Caller]:
+        """The live keys by hash, read again when older than ``TTL_S`` (one read at a time:
+        concurrent requests wait for the same read)."""
+        if time.monotonic() - self._at <= TTL_S:
+            return self._keys
+        async with self._lock:
+            if time.monotonic() - self._at > TTL_S:
+                await self._refresh()
+        return self._keys
+
+    async def _refresh(self) -> None:
+        read: Callable[..., Any] = self.store.read
+        self.reads += 1
+        try:
+            found: dict[str, KeyInfo] = await asyncio.to_thread(read, live_keys)
+        except Exception as exc:  # noqa: BLE001 - any database failure
+            self._at = time.monotonic()  # try again after a TTL, not on every request
+            if not self._loaded:
+                raise StorageUnavailable(
+                    "the key database cannot be read now; retry later", retry_after_s=self.retry_after_s
+                ) from exc
+            log.warning("API keys not re-read (%r): the last set read stays in use", exc)
+            return
+        self._keys = {h: _caller(info) for h, info in found.items()}
+        self._at = time.monotonic()
+        self._loaded = True
+
+    def forget(self) -> None:
+        """Read the keys again on the next request."""
+        self._at = -1.0
 
     async def required(self) -> bool:
         if self.mode == "off":
             return False
         if self.mode == "required" or self.public_bind:
             return True
-        at, exists = self._any
-        now = time.monotonic()
-        if now - at > TTL_S:
-            exists = bool(await self._read(any_keys))
-            self._any = (now, exists)
-        return exists
-
-    async def key(self, key: str) -> KeyInfo | None:
-        """The live key with this text, read from the database at most once per ``TTL_S``."""
-        h = hash_key(key)
-        now = time.monotonic()
-        hit = self._cache.get(h)
-        if hit is not None and now - hit[0] <= TTL_S:
-            return hit[1]
-        missed = self._misses.get(h)
-        if missed is not None and now - missed[0] <= TTL_S:
-            return None
-        info: KeyInfo | None = await self._read(lookup, h)  # type: ignore[assignment]
-        if info is None:
-            self._cache.pop(h, None)  # revoked since it was cached
-            _put(self._misses, h, (now, None))
-        else:
-            self._misses.pop(h, None)
-            _put(self._cache, h, (now, info))
-        return info
-
-    def forget(self) -> None:
-        """Drop every cached lookup (the next request of each key reads the database)."""
-        self._cache.clear()
-        self._misses.clear()
+        return bool(await self._live())
 
     async def caller(self, authorization: str | None) -> Caller:
         """The caller for an ``Authorization`` header value; raises :class:`Unauthorized`."""
@@ -123,21 +135,9 @@ class Authenticator:
         key = key.strip()
         if scheme.lower() != "bearer" or not key:
             raise Unauthorized("send the API key as `Authorization: Bearer KEY`")
-        if len(key) > 256:
+        if len(key) > MAX_KEY_CHARS or not plausible(key):
             raise Unauthorized("unknown or revoked API key")
-        info = await self.key(key)
-        if info is None:
+        found = (await self._live()).get(hash_key(key))
+        if found is None:
             raise Unauthorized("unknown or revoked API key")
-        return Caller(name=info.name, admin=info.admin, rate=info.rate, max_queued=info.max_queued)
-
-
-def _put(cache: dict[str, tuple[float, T]], h: str, value: tuple[float, T]) -> None:
-    """Store in a bounded cache of ``(cached at, value)``: when full, drop its expired
-    entries first, and all of it only if none had expired."""
-    if h not in cache and len(cache) >= MAX_CACHED:
-        now = time.monotonic()
-        for k in [k for k, (at, _) in cache.items() if now - at > TTL_S]:
-            del cache[k]
-        if len(cache) >= MAX_CACHED:
-            cache.clear()
-    cache[h] = value
+        return found

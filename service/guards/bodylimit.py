@@ -1,5 +1,5 @@
 """Request bodies within bounds: 413 ``body_too_large`` over ``max_bytes``, 408 ``request_timeout``
-when a body stalls for ``timeout_s``.
+when a body comes too slowly.
 
 Pure ASGI (no BaseHTTPMiddleware): a declared Content-Length over the limit is refused
 before the app runs; a chunked body is counted as it arrives. Before a 413 goes out, the
@@ -8,14 +8,18 @@ closes while the client is still sending makes the client's kernel reset the con
 and the client then reports a broken pipe instead of the 413. A client that sent
 ``Expect: 100-continue`` has sent nothing yet and gets its 413 at once.
 
-Each read of the body must bring data within ``timeout_s`` (as nginx's
-``client_body_timeout``), so a client that declares a length and sends less no longer
-holds a connection (and a task) for ever.
+The body must arrive within ``timeout_s`` plus one second per ``min_rate`` bytes received
+(Apache mod_reqtimeout's ``body=20,MinRate=500``), counting only the time spent waiting
+for the client: a 30 MB map sent at 100 kB/s gets its 5 minutes, a client that declares
+a length and trickles a byte every few seconds gets 408 after about ``timeout_s``. (An
+idle timeout between chunks, as nginx's ``client_body_timeout``, never trips on such a
+trickle.) The drain before a 413 is held to the same rule.
 """
 
 from __future__ import annotations
 
 import asyncio
+import time
 from typing import Any
 
 from fastapi import HTTPException
@@ -31,11 +35,37 @@ DRAIN_BYTES = 64 * 1024 * 1024
 CLOSE = {"Connection": "close"}
 
 
+class _Clock:
+    """How long one request has waited for its body, against what it has been allowed."""
+
+    __slots__ = ("min_rate", "seen", "timeout_s", "waited")
+
+    def __init__(self, timeout_s: float, min_rate: float) -> None:
+        self.timeout_s, self.min_rate = timeout_s, min_rate
+        self.seen = 0
+        self.waited = 0.0
+
+    def left(self) -> float:
+        return self.timeout_s + self.seen / self.min_rate - self.waited
+
+    async def next(self, receive: Receive) -> Message:
+        """The next message, or TimeoutError once the allowance is spent."""
+        t0 = time.monotonic()
+        try:
+            message = await asyncio.wait_for(receive(), max(0.0, self.left()))
+        finally:
+            self.waited += time.monotonic() - t0
+        if message["type"] == "http.request":
+            self.seen += len(message.get("body", b""))
+        return message
+
+
 class BodyLimit:
-    def __init__(self, app: ASGIApp, max_bytes: int, timeout_s: float = 30.0) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, timeout_s: float = 30.0, min_rate: float = 500.0) -> None:
         self.app = app
         self.max_bytes = max_bytes
         self.timeout_s = timeout_s
+        self.min_rate = min_rate
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -43,10 +73,11 @@ class BodyLimit:
             return
         headers = dict(scope["headers"])
         declared = _int(headers.get(b"content-length"))
+        clock = _Clock(self.timeout_s, self.min_rate)
         if declared is not None and declared > self.max_bytes:
             drained = False
             if b"100-continue" not in headers.get(b"expect", b"").lower() and declared <= DRAIN_BYTES:
-                drained = await self._drain(receive, 0)
+                drained = await self._drain(receive, clock)
             resp = problem_response(
                 413,
                 "body_too_large",
@@ -56,43 +87,42 @@ class BodyLimit:
             )
             await resp(scope, receive, send)
             return
-        seen = 0
         complete = False
 
         async def bounded_receive() -> Message:
-            nonlocal seen, complete
+            nonlocal complete
             if complete:  # the body is in: what is left is waiting for a disconnect
                 return await receive()
-            message: dict[str, Any] = dict(await self._next(receive))
+            message: dict[str, Any] = dict(await self._next(receive, clock))
             if message["type"] == "http.request":
-                seen += len(message.get("body", b""))
                 complete = not message.get("more_body", False)
-                if seen > self.max_bytes:
-                    drained = complete or await self._drain(receive, seen)
+                if clock.seen > self.max_bytes:
+                    drained = complete or await self._drain(receive, clock)
                     raise HTTPException(413, self._detail(), headers=None if drained else CLOSE)
             return message  # type: ignore[return-value]
 
         await self.app(scope, bounded_receive, send)
 
-    async def _next(self, receive: Receive) -> Message:
-        """The next body message, or 408 when none comes within the timeout."""
+    async def _next(self, receive: Receive, clock: _Clock) -> Message:
+        """The next body message, or 408 once the body is later than its allowance."""
         try:
-            return await asyncio.wait_for(receive(), self.timeout_s)
+            return await clock.next(receive)
         except TimeoutError:
             raise HTTPException(
-                408, f"the request body stalled for more than {self.timeout_s:g} s", headers=CLOSE
+                408,
+                f"the request body came slower than {self.timeout_s:g} s plus 1 s per {self.min_rate:g} bytes",
+                headers=CLOSE,
             ) from None
 
-    async def _drain(self, receive: Receive, seen: int) -> bool:
+    async def _drain(self, receive: Receive, clock: _Clock) -> bool:
         """Read and drop the rest of the body; True when all of it was read."""
-        while seen <= DRAIN_BYTES:
+        while clock.seen <= DRAIN_BYTES:
             try:
-                message = await asyncio.wait_for(receive(), self.timeout_s)
+                message = await clock.next(receive)
             except TimeoutError:
                 return False
             if message["type"] != "http.request":
                 return False
-            seen += len(message.get("body", b""))
             if not message.get("more_body", False):
                 return True
         return False

@@ -9,7 +9,6 @@ database (indexed by owner), so it holds across processes and restarts.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -54,7 +53,7 @@ def rate_limit(state: Any, caller: Caller) -> None:
         if wait_s > 0:
             raise RateLimited(
                 f"key {caller.name!r} may submit {caller.rate:g} requests a second",
-                retry_after_s=max(1, math.ceil(wait_s)),
+                retry_after_s=state.settings.retry_after(wait_s),
             )
 
 
@@ -68,7 +67,7 @@ async def quota(state: Any, caller: Caller, jobs: int) -> None:
         if queued + jobs > caller.max_queued:
             raise QuotaExceeded(
                 f"key {caller.name!r} has {queued} jobs queued; its cap is {caller.max_queued}",
-                retry_after_s=state.settings.retry_after_s,
+                retry_after_s=state.settings.retry_after(),
                 queued=queued,
                 max_queued=caller.max_queued,
             )

@@ -138,7 +138,7 @@ class JobQueue(abc.ABC):
             what = "the job queue is full" if n == 1 else f"a batch of {n} jobs does not fit in the queue"
             raise QueueFull(
                 f"{what} ({self.settings.queue_limit} jobs may wait); retry later",
-                retry_after_s=self.settings.retry_after_s,
+                retry_after_s=self.settings.retry_after(),
             )
         return Reservation(self, n)
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import hashlib
 import os
+import secrets
+import socket
 import subprocess
 import sys
 import time
@@ -16,8 +18,11 @@ from typing import Any
 
 import httpx
 import pytest
+import requests
 
 from tests.conftest import ROOT, ServerProcess, free_port, fresh_database_url
+
+from service.guards.keys import plausible
 
 from .service_helpers import LONG_JOB, assert_problem
 
@@ -42,14 +47,15 @@ def keyed(make_module_server: Any, tmp_path_factory: pytest.TempPathFactory) -> 
     url = fresh_database_url(tmp_path_factory.mktemp("keyed"))
     keys = {name: gridplan(url, "keys", "create", name, *extra).stdout for name, extra in
             (("alice", ()), ("bob", ()), ("root", ("--admin",)))}
-    srv = make_module_server(database_url=url).start()
+    # failed-authentication budget out of the way: these tests fail on purpose (tested on its own below)
+    srv = make_module_server(database_url=url, GRIDPLAN_AUTH_FAILURE_BURST="100000").start()
     return {"srv": srv, "url": url, "keys": keys}
 
 
 def test_keys_create_prints_the_key_alone_and_stores_only_its_hash(keyed: dict[str, Any]) -> None:
     for raw in keyed["keys"].values():
         assert raw.endswith("\n") and raw.count("\n") == 1, raw
-        assert raw.startswith("gp_") and len(raw.strip()) >= 40
+        assert raw.startswith("gpk_") and len(raw.strip()) == 50 and plausible(raw.strip())
     listing = gridplan(keyed["url"], "keys", "list").stdout
     assert [ln.split("\t")[0] for ln in listing.splitlines()] == ["alice", "bob", "root"]
     assert "admin" in listing.splitlines()[2]
@@ -218,3 +224,125 @@ def test_with_auth_off_an_experiment_has_no_owner(make_server: Any) -> None:
     with engine.connect() as conn:
         assert conn.execute(text("SELECT owner FROM experiments")).all() == [(None,)]
     engine.dispose()
+
+
+# ---- the check runs on the headers, before any body is read -------------------------------------------------
+
+
+def _exchange(port: int, request: bytes, timeout: float = 10.0) -> bytes:
+    """Send ``request`` and read one answer (its head and Content-Length body) off a raw socket."""
+    with socket.create_connection(("127.0.0.1", port), timeout=timeout) as s:
+        s.sendall(request)
+        return _read_answer(s)
+
+
+def _read_answer(s: socket.socket) -> bytes:
+    data = b""
+    while b"\r\n\r\n" not in data:
+        chunk = s.recv(65536)
+        assert chunk, data
+        data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    length = int(next(ln.split(b":")[1] for ln in head.split(b"\r\n") if ln.lower().startswith(b"content-length")))
+    while len(body) < length:
+        body += s.recv(65536)
+    return head + b"\r\n\r\n" + body
+
+
+def test_refused_from_the_headers_before_any_body_arrives(keyed: dict[str, Any]) -> None:
+    """Headers that announce 10 MB, and not one byte of it: the 401 comes at once. (Checked
+    after the body, as a FastAPI dependency did, it would wait for the body until the 408.)"""
+    port = keyed["srv"].port
+    for auth_line in (b"", b"Authorization: Bearer gp_" + b"x" * 43 + b"\r\n", b"Authorization: Bearer gpk_nope\r\n"):
+        for extra in (b"Content-Type: application/json\r\n", b"Content-Type: application/json\r\nContent-Encoding: gzip\r\n"):
+            head = b"POST /plan HTTP/1.1\r\nHost: 127.0.0.1\r\n" + auth_line + extra + b"Content-Length: 10000000\r\n\r\n"
+            t0 = time.monotonic()
+            answer = _exchange(port, head)
+            assert answer.startswith(b"HTTP/1.1 401 "), answer[:200]
+            assert b"www-authenticate: Bearer" in answer and b'"code":"unauthorized"' in answer
+            assert time.monotonic() - t0 < 5  # the body timeout is 30 s
+    # Expect: 100-continue: no 100, the 401, and the connection closes (the client has sent nothing)
+    head = b"POST /maps HTTP/1.1\r\nHost: 127.0.0.1\r\nExpect: 100-continue\r\nContent-Length: 5000\r\n\r\n"
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+        s.sendall(head)
+        answer = _read_answer(s)
+        assert answer.startswith(b"HTTP/1.1 401 ") and b"connection: close" in answer.lower()
+        assert s.recv(100) == b""
+
+
+def test_a_client_still_sending_gets_its_401_and_keeps_its_connection(keyed: dict[str, Any]) -> None:
+    alice = keyed["keys"]["alice"].strip()
+    big = b'{"map": {"preset": "paper-env1"}, "pad": "' + b"x" * 8_000_000 + b'"}'
+    # ordinary clients that write their whole body before reading see the 401, not a reset
+    r = requests.post(f"{keyed['srv'].base_url}/plan", data=big, headers={"Authorization": "Bearer gpk_wrong"}, timeout=60)
+    assert r.status_code == 401 and r.json()["code"] == "unauthorized"
+    with keyed["srv"].client() as c:
+        assert_problem(c.post("/maps", content=big, headers={"content-type": "application/json"}), 401, "unauthorized")
+        assert c.get("/jobs", params={"limit": 1}, headers=bearer(alice)).status_code == 200
+    # on the wire: the answer comes while the body is still on its way, and the connection serves the next request
+    head = b"POST /plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n" % len(big)
+    with socket.create_connection(("127.0.0.1", keyed["srv"].port), timeout=30) as s:
+        s.sendall(head + big[:1000])
+        assert _read_answer(s).startswith(b"HTTP/1.1 401 ")
+        s.sendall(big[1000:])
+        s.sendall(f"GET /jobs?limit=1 HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {alice}\r\n\r\n".encode())
+        assert _read_answer(s).startswith(b"HTTP/1.1 200 ")
+
+
+def test_a_key_made_before_the_checksum_still_works(keyed: dict[str, Any]) -> None:
+    from sqlalchemy import create_engine, insert
+
+    from service.guards.keys import KEYS, hash_key
+    from service.storage.models import utcnow
+
+    old = "gp_" + secrets.token_urlsafe(32)  # what `gridplan keys create` printed before
+    engine = create_engine(keyed["url"])
+    with engine.begin() as conn:
+        conn.execute(insert(KEYS).values(name="veteran", key_hash=hash_key(old), admin=False, created_at=utcnow()))
+    engine.dispose()
+    with keyed["srv"].client() as c:
+        deadline = time.monotonic() + 30  # the live keys are re-read within a second
+        while (r := c.get("/jobs", params={"limit": 1}, headers=bearer(old))).status_code != 200:
+            assert r.status_code == 401 and time.monotonic() < deadline, r.text
+            time.sleep(0.1)
+        assert_problem(c.get("/jobs", headers=bearer(old[:-1] + ("A" if old[-1] != "A" else "B"))), 401, "unauthorized")
+
+
+def test_every_keyed_operation_is_refused_without_a_key(keyed: dict[str, Any]) -> None:
+    with keyed["srv"].client() as c:
+        spec = c.get("/openapi.json").json()
+        public = set()
+        for path, ops in spec["paths"].items():
+            url = path.replace("{job_id}", "x").replace("{exp_id}", "x").replace("{map_id}", "x").replace("{name}", "x")
+            for method, op in ops.items():
+                r = c.request(method.upper(), url)
+                if op.get("security"):
+                    assert_problem(r, 401, "unauthorized")
+                else:
+                    public.add(path)
+                    assert r.status_code != 401, (method, path)
+        assert public == {"/healthz", "/readyz", "/metrics"}
+        assert_problem(c.get("/no/such/route"), 401, "unauthorized")  # fail closed: no route, still a key
+
+
+def test_failed_authentications_are_limited_per_address(make_server: Any, tmp_path: Path) -> None:
+    url = fresh_database_url(tmp_path, "sqlite")
+    key = gridplan(url, "keys", "create", "alice").stdout.strip()
+    srv = make_server(
+        database_url=url, GRIDPLAN_AUTH_FAILURE_BURST="3", GRIDPLAN_AUTH_FAILURE_RATE="0.5", GRIDPLAN_RETRY_AFTER_S="1"
+    ).start()
+    with srv.client() as c:
+        for _ in range(3):
+            assert_problem(c.get("/jobs", headers=bearer("gpk_guess")), 401, "unauthorized")
+        r = c.get("/jobs", headers=bearer("gpk_guess"))
+        assert_problem(r, 429, "rate_limited")
+        assert int(r.headers["retry-after"]) == 2  # one failure back every 2 s
+        assert_problem(c.get("/jobs", headers=bearer(key)), 429, "rate_limited")  # the address is limited, key or not
+        assert c.get("/healthz").status_code == 200  # what needs no key is not limited
+    other = httpx.Client(base_url=srv.base_url, transport=httpx.HTTPTransport(local_address="127.0.0.2"), timeout=30)
+    with other:  # another address (127.0.0.2 is loopback too): unaffected
+        assert other.get("/jobs", params={"limit": 1}, headers=bearer(key)).status_code == 200
+        assert_problem(other.get("/jobs", headers=bearer("gpk_guess")), 401, "unauthorized")
+    time.sleep(2.2)
+    with srv.client() as c:
+        assert c.get("/jobs", params={"limit": 1}, headers=bearer(key)).status_code == 200

@@ -283,7 +283,7 @@ def _raw(port: int, request: bytes, timeout: float = 30.0) -> tuple[float, bytes
 
 def test_stalled_body_gets_408(strict: ServerProcess, sc: httpx.Client) -> None:
     before = job_count(sc)
-    head = b"POST /plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n"
+    head = b"POST /plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n"
     waited, reply = _raw(strict.port, head + b'{"map": {"preset": "paper-env1"}')
     status_line, _, rest = reply.partition(b"\r\n")
     assert status_line == b"HTTP/1.1 408 Request Timeout", reply[:300]
@@ -292,7 +292,7 @@ def test_stalled_body_gets_408(strict: ServerProcess, sc: httpx.Client) -> None:
     assert job_count(sc) == before
     # a multipart upload that stalls in the middle of its image
     head = (
-        b"POST /maps/upload HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\n"
+        b"POST /maps/upload HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: multipart/form-data; boundary=b\r\n"
         b"Content-Length: 5000\r\n\r\n--b\r\nContent-Disposition: form-data; name=image; filename=m.png\r\n\r\n\x89PNG"
     )
     _, reply = _raw(strict.port, head)

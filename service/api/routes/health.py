@@ -40,5 +40,5 @@ async def readyz(state: StateDep) -> Readiness:
     db_ok = db_ok and state.store.writer.healthy  # reads alone are not enough: jobs are writes
     pool = state.queue.health()
     if not (db_ok and pool["ready"]):
-        raise NotReady("the service is not ready", database=db_ok, pool=pool)
+        raise NotReady("the service is not ready", retry_after_s=state.settings.retry_after(), database=db_ok, pool=pool)
     return Readiness(status="ready", database=db_ok, pool=pool)

@@ -192,7 +192,7 @@ async def post_scen(
     else:
         await quota(state, caller, len(lines))
         if not state.queue.fits(len(lines)):  # before validating every line
-            raise QueueFull(f"a batch of {len(lines)} jobs does not fit in the queue now", retry_after_s=5)
+            raise QueueFull(f"a batch of {len(lines)} jobs does not fit in the queue now", retry_after_s=settings.retry_after())
         packed, _ = await run_in_threadpool(state.catalog.inline, grid)  # in memory only until the batch is stored
 
         def intakes() -> list[Any]:  # validate every line before any job is stored
