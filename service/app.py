@@ -165,10 +165,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(HostGuard, allowed=settings.allowed_host_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
     for m in (plan, jobs, experiments, pictures, maps, scen, algorithms):  # need a key when auth is on
-        app.include_router(m.router, dependencies=[Depends(_authenticated)], responses=problem_responses(401))
+        # every keyed route may also meet the failed-auth budget (429) and a full house (503)
+        app.include_router(m.router, dependencies=[Depends(_authenticated)], responses=problem_responses(401, 429, 503))
     for m in (health, metrics):
         app.include_router(m.router)
     install_docs(app)
     install_viewer(app)
-    install_openapi(app)
+    install_openapi(app, settings)
     return app

@@ -14,13 +14,15 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi.routing import iter_route_contexts
+from starlette.routing import Match
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from planners import PlanningError
 
 from ..errors import PROBLEM_JSON, ApiError, planning_status, problem_body
 
-__all__ = ["install_error_handlers", "problem_response", "validation_code"]
+__all__ = ["allowed_methods", "install_error_handlers", "problem_response", "validation_code"]
 
 log = logging.getLogger("gridplan.errors")
 
@@ -41,6 +43,17 @@ def problem_response(
         headers=headers,
         media_type=PROBLEM_JSON,
     )
+
+
+def allowed_methods(request: Request) -> str:
+    """Every method some route serves at this path (Starlette's 405 names only the first
+    route that matched the path: ``GET`` for ``/jobs/{id}``, which also takes ``DELETE``)."""
+    methods: set[str] = set()
+    for route in iter_route_contexts(request.app.routes):
+        match, _ = route.matches(request.scope)
+        if match is not Match.NONE:
+            methods |= set(route.methods or ())
+    return ", ".join(sorted(methods))
 
 
 def validation_code(errors: Sequence[dict[str, Any]]) -> tuple[int, str]:
@@ -133,12 +146,15 @@ def install_error_handlers(app: FastAPI) -> None:
             # json.loads failing otherwise than with JSONDecodeError: e.g. a 5000-digit number
             code = "malformed_json"
             detail = f"the request body is not JSON this service can read: {exc.__cause__}"
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            headers["Allow"] = allowed_methods(request)
         return problem_response(
             exc.status_code,
             code,
             detail,
             instance=request.url.path,
-            headers=dict(exc.headers or {}),
+            headers=headers,
         )
 
     @app.exception_handler(Exception)

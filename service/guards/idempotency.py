@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import json
+import re
 import time
 from dataclasses import dataclass
 from typing import Annotated, Any
@@ -38,11 +39,21 @@ __all__ = [
 TABLE = IdempotencyRow.__table__
 TTL = dt.timedelta(hours=24)
 MAX_KEY_CHARS = 255
+KEY_PATTERN = rf"^[\x21-\x7e](?:[\x20-\x7e]{{0,{MAX_KEY_CHARS - 2}}}[\x21-\x7e])?$"
+"""1-255 visible ASCII characters (inner spaces allowed): what the header's schema declares
+and what :func:`from_header` accepts, the same rule (a UUID fits; so does any sane key)."""
+_KEY_RE = re.compile(KEY_PATTERN)
 
 
 IdemHeader = Annotated[
     str | None,
-    Header(description="Retries with the same key and body get the first request's result (kept 24 h)."),
+    # the limits are declared for the OpenAPI (json_schema_extra), not enforced by FastAPI:
+    # from_header refuses a bad key as 400 invalid_parameter, after the caller is known
+    Header(
+        description=f"Retries with the same key and body get the first request's result (kept 24 h). "
+        f"1-{MAX_KEY_CHARS} visible ASCII characters.",
+        json_schema_extra={"minLength": 1, "maxLength": MAX_KEY_CHARS, "pattern": KEY_PATTERN},
+    ),
 ]
 
 
@@ -64,9 +75,10 @@ def request_hash(route: str, payload: Any) -> str:
 def from_header(value: str | None, owner: str | None, route: str, payload: Any) -> IdemKey | None:
     if value is None:
         return None
-    if not value or len(value) > MAX_KEY_CHARS or not value.isprintable():
+    if not _KEY_RE.match(value):
         raise InvalidIdempotencyKey(
-            f"Idempotency-Key must be 1-{MAX_KEY_CHARS} printable characters", details={"parameter": "Idempotency-Key"}
+            f"Idempotency-Key must be 1-{MAX_KEY_CHARS} visible ASCII characters",
+            details={"parameter": "Idempotency-Key"},
         )
     return IdemKey(owner or "", value, request_hash(route, payload))
 

@@ -1,23 +1,34 @@
-"""Property-based run against the live /openapi.json: no 5xx, every response as documented.
+"""Schemathesis with every check and every phase against a live server: the OpenAPI document is the service.
 
-Bounded: at most ``MAX_EXAMPLES`` cases per operation (a few hundred in all, positive
-and negative), on a server whose planning timeout and wait are short, so random jobs
-finish quickly. (Schemathesis' own pytest plugin does not run on pytest 9 yet, so the
-cases are drawn with Hypothesis directly, one test per operation.)
+``schemathesis run --checks all`` (examples, coverage, fuzzing and stateful phases) against
+the server's own ``/openapi.json``, on a server that requires an API key (one exists): the
+cases send the key, and schemathesis' own probes without it or with a wrong one must get
+401. Bounded: ``MAX_EXAMPLES`` cases per operation and a fixed seed, on a server whose
+planning timeout and wait are short, so the whole run takes about 40 s here and fails past
+``TIME_LIMIT_S``. One worker: with two, hypothesis parses lambda sources from two threads
+at once and CPython 3.11's ``ast.parse`` fails ("AST constructor recursion depth
+mismatch"), an error of the tool, not of the service. The only tuning is
+``schemathesis.toml`` beside this file (422 is an answer to valid data; it says why).
 """
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
 import schemathesis
-from hypothesis import HealthCheck, given, settings
-from schemathesis.checks import positive_data_acceptance
 
 from service.app import create_app
 
-MAX_EXAMPLES = 30
+MAX_EXAMPLES = 20
+SEED = 1
+TIME_LIMIT_S = 90
+CONFIG = Path(__file__).with_name("schemathesis.toml")
 
 LIMITS = {
     "GRIDPLAN_MAX_CELLS": "400",
@@ -27,6 +38,9 @@ LIMITS = {
     "GRIDPLAN_MAX_WAIT_S": "2",
     "GRIDPLAN_QUEUE_LIMIT": "50",
     "GRIDPLAN_MAX_EXPERIMENT_JOBS": "20",
+    "GRIDPLAN_WORKERS": "1",
+    # schemathesis' wrong-key probes come from one address: keep them under the failure budget
+    "GRIDPLAN_AUTH_FAILURE_BURST": "1000000",
 }
 
 # The operations, known at collection time from the app factory (no server needed).
@@ -34,50 +48,55 @@ OPERATIONS = sorted((method.upper(), path) for path, ops in create_app().openapi
 
 
 @pytest.fixture(scope="module")
-def live(make_module_server: Any, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Any]:
-    """A server that requires an API key (one exists), and its schema; cases send the key,
-    and schemathesis' own probe with a wrong key must get 401."""
+def live(make_module_server: Any, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, str]:
+    """A server that requires an API key (one exists), and the key."""
     from tests.conftest import fresh_database_url
 
     from .test_auth import gridplan
 
     url = fresh_database_url(tmp_path_factory.mktemp("schemathesis"))
-    global KEY
-    KEY = gridplan(url, "keys", "create", "schemathesis").stdout.strip()
+    key = gridplan(url, "keys", "create", "schemathesis").stdout.strip()
     srv = make_module_server(database_url=url, **LIMITS).start()
-    return srv.base_url, schemathesis.openapi.from_url(f"{srv.base_url}/openapi.json")
+    return srv.base_url, key
 
 
-KEY = ""
-
-
-def test_live_schema_has_every_operation(live: tuple[str, Any]) -> None:
-    _, schema = live
+def test_live_schema_has_every_operation(live: tuple[str, str]) -> None:
+    base_url, _ = live
+    schema = schemathesis.openapi.from_url(f"{base_url}/openapi.json")
     assert sorted((r.ok().method.upper(), r.ok().path) for r in schema.get_all_operations()) == OPERATIONS
 
 
-@pytest.mark.parametrize(("method", "path"), OPERATIONS, ids=[f"{m} {p}" for m, p in OPERATIONS])
-def test_operation_conforms_to_its_schema(live: tuple[str, Any], method: str, path: str) -> None:
-    base_url, schema = live
-    operation = schema[path][method]
+def _schemathesis() -> str:
+    found = shutil.which("schemathesis", path=str(Path(sys.executable).parent)) or shutil.which("schemathesis")
+    assert found, "schemathesis (the dev extra) is not installed"
+    return found
 
-    @given(case=operation.as_strategy())
-    @settings(
-        max_examples=MAX_EXAMPLES,
-        deadline=None,
-        suppress_health_check=list(HealthCheck),
-        derandomize=True,
-        database=None,
-    )
-    def run(case: Any) -> None:
-        # Schema-valid is not always acceptable here (a start outside the grid, an
-        # unknown parameter name): such requests get a documented 4xx, which the
-        # other checks still validate. Every check but "positive data accepted" runs.
-        case.call_and_validate(
-            base_url=base_url,
-            timeout=30,
-            headers={"Authorization": f"Bearer {KEY}"},
-            excluded_checks=[positive_data_acceptance],
-        )
 
-    run()
+def test_schemathesis_with_all_checks_finds_nothing(live: tuple[str, str], tmp_path: Path) -> None:
+    base_url, key = live
+    cmd = [
+        _schemathesis(), "--config-file", str(CONFIG), "--no-color",
+        "run", f"{base_url}/openapi.json",
+        "--checks", "all",
+        "--phases", "examples,coverage,fuzzing,stateful",
+        "--header", f"Authorization: Bearer {key}",
+        "--max-examples", str(MAX_EXAMPLES),
+        "--seed", str(SEED),
+        "--workers", "1",
+        "--request-timeout", "30",
+        "--suppress-health-check", "all",
+        "--generation-database", "none",
+    ]  # fmt: skip
+    try:
+        run = subprocess.run(
+            cmd, cwd=tmp_path, capture_output=True, text=True, timeout=TIME_LIMIT_S,
+            env={**os.environ, "NO_COLOR": "1"},
+        )  # fmt: skip
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"schemathesis ran past {TIME_LIMIT_S} s:\n{(exc.stdout or b'')[-5000:]!r}")
+    out = run.stdout + run.stderr
+    summary = out[out.rfind("SUMMARY") :] if "SUMMARY" in out else out[-3000:]
+    assert run.returncode == 0, out[-20000:]  # non-zero on any failure or error
+    assert f"Tested: {len(OPERATIONS)}" in summary, summary
+    for phase in ("Examples", "Coverage", "Fuzzing", "Stateful"):  # each phase ran and passed
+        assert f"✅ {phase}" in summary, summary

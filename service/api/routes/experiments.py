@@ -16,6 +16,7 @@ from ...experiments import service as ex
 from ...experiments.schemas import Experiment, ExperimentRequest
 from ...guards.auth import Caller
 from ...guards.fairness import quota, rate_limit
+from .. import convertors  # noqa: F401 - registers the path convertors
 from ..deps import CallerDep, StateDep
 from ..openapi import problem_responses
 from ..responses import json_response
@@ -67,7 +68,7 @@ async def experiment_csv(exp_id: ExperimentId, state: StateDep, caller: CallerDe
 
 
 @router.get(
-    "/{exp_id}/ompl.log",
+    "/{exp_id:dotless}/ompl.log",
     summary="An experiment as an OMPL benchmark log",
     description=(
         "The log format of OMPL's Benchmark class: `ompl_benchmark_statistics.py` turns it into the "
@@ -81,7 +82,7 @@ async def experiment_ompl_log(exp_id: ExperimentId, request: Request, state: Sta
 
 
 @router.get(
-    "/{exp_id}",
+    "/{exp_id:dotless}",
     response_model=Experiment,
     summary="Get an experiment",
     description="Status, progress and per-configuration statistics, computed from its stored jobs.",
@@ -93,7 +94,7 @@ async def get_experiment(exp_id: ExperimentId, state: StateDep, caller: CallerDe
 
 
 @router.delete(
-    "/{exp_id}",
+    "/{exp_id:dotless}",
     response_model=Experiment,
     summary="Cancel an experiment",
     description="Queued runs are cancelled, running ones stopped. An experiment already done or cancelled answers 409 `experiment_finished`.",

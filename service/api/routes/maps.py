@@ -15,6 +15,7 @@ from ...guards.idempotency import IdemHeader, claim, from_header
 from ...maps.formats import decode, decode_upload, pack_data
 from ...maps.packing import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
 from ...storage.models import utcnow
+from .. import convertors  # noqa: F401 - registers the path convertors
 from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
 from ..openapi import problem_responses
 from ..responses import json_response
@@ -22,7 +23,13 @@ from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, P
 
 router = APIRouter(tags=["maps"])
 
-MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-256 of its grid, unknown cells and frame.")]
+MapId = Annotated[
+    str,
+    Path(
+        pattern="^[0-9a-f]{64}$",
+        description="The map's id: the SHA-256 of its grid, unknown cells and frame (64 hex digits).",
+    ),
+]
 
 
 def map_info(packed: PackedMap, created_at: Any) -> MapInfo:
@@ -133,7 +140,7 @@ async def upload_map(
 
 
 @router.get(
-    "/maps/{map_id}",
+    "/maps/{map_id:sha256}",
     response_model=MapDetail,
     summary="Get a map",
     description="The stored grid, its size, and its world frame: `resolution` and `origin` `[x, y, yaw]` (both "

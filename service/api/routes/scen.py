@@ -33,6 +33,7 @@ router = APIRouter(tags=["maps"])
 
 TOLERANCE = 5e-4
 """Length agreement with the file's optimum (the sets round to 6 significant digits)."""
+DEFAULT_WAIT_S = 30.0
 
 
 class ScenLine(BaseModel):
@@ -164,10 +165,14 @@ async def post_scen(
     scen: Annotated[UploadFile, File(description="The MovingAI .scen file.")],
     algorithm: Annotated[AlgorithmName, Form()] = "astar",
     max_lines: Annotated[int, Form(ge=1, le=1000, description="Problems to run, from the top of the file.")] = 100,
-    wait: Annotated[float, Form(ge=0, allow_inf_nan=False, description="Seconds to wait for the whole batch.")] = 30,
+    wait: Annotated[
+        float | None,
+        Form(ge=0, allow_inf_nan=False, description=f"Seconds to wait for the whole batch (default {DEFAULT_WAIT_S:g}, or the server's maximum if lower)."),
+    ] = None,
     idempotency_key: IdemHeader = None,
 ) -> ScenReport:
     settings = state.settings
+    wait = min(DEFAULT_WAIT_S, settings.max_wait_s) if wait is None else wait
     if wait > settings.max_wait_s:
         raise InvalidParameter(
             f"wait must be at most {settings.max_wait_s} s, got {wait}", details={"parameter": "wait"}

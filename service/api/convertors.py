@@ -1,0 +1,33 @@
+"""Path convertors that keep one route's ids out of another route's paths.
+
+Without them ``/experiments/{id}`` also matches ``/experiments/x.csv`` and ``/maps/{id}``
+matches ``/maps/upload``, so a method only the other route lacks is answered by the wrong
+route (``DELETE /experiments/x.csv`` deleted experiment "x.csv", ``GET /maps/upload``
+looked for map "upload") instead of 405 with the right ``Allow``.
+"""
+
+from __future__ import annotations
+
+from starlette.convertors import Convertor, register_url_convertor
+
+__all__ = ["DOTLESS", "SHA256"]
+
+
+class _Pattern(Convertor[str]):
+    def __init__(self, regex: str) -> None:
+        self.regex = regex
+
+    def convert(self, value: str) -> str:
+        return value
+
+    def to_string(self, value: str) -> str:
+        return value
+
+
+DOTLESS = "dotless"
+"""An id with no dot or slash (job and experiment ids are UUIDs)."""
+SHA256 = "sha256"
+"""64 lower-case hex digits (map ids are SHA-256 digests)."""
+
+register_url_convertor(DOTLESS, _Pattern("[^/.]+"))
+register_url_convertor(SHA256, _Pattern("[0-9a-f]{64}"))
