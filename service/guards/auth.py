@@ -102,7 +102,7 @@ class Authenticator:
         self.reads += 1
         try:
             found: dict[str, KeyInfo] = await asyncio.to_thread(read, live_keys)
-        except Exception as exc:  # noqa: BLE001 - any database failure
+        except Exception as exc:
             self._at = time.monotonic()  # try again after a TTL, not on every request
             if not self._loaded:
                 raise StorageUnavailable(

@@ -20,8 +20,8 @@ connection, following what it waits for:
 
 **The cap.** At most ``max_connections`` connections are kept. A connection that arrives
 at the cap first evicts another: the one that has waited longest for its headers or its
-drain if it has waited a second (a stalled one: an honest client sends its headers within
-a round trip), else the oldest idle keep-alive one. When every connection is in a request, the newcomer is let in
+drain if it has waited ``STALL_S`` (half a second: an honest client sends its headers
+within a round trip), else the oldest idle keep-alive one, else the longest-waiting one anyway. When every connection is in a request, the newcomer is let in
 over the cap, within a headroom of ``headroom`` connections, for one request with a short
 header timeout: ``/healthz`` and ``/readyz`` are answered, anything else gets
 ``503 too_many_connections`` with ``Retry-After``. Past the headroom it is closed at once.
@@ -60,9 +60,10 @@ DRAIN_BYTES = 64 * 1024 * 1024
 """Most body bytes discarded after an early answer; past it the connection is closed."""
 OVER_CAP_HEADER_S = 2.0
 """A connection let in over the cap must send its headers within this."""
-STALL_S = 1.0
+STALL_S = 0.5
 """A connection that has waited this long for its headers (or its drain) is stalled: evicted
-before idle keep-alive ones (an honest client sends its headers within a round trip)."""
+before idle keep-alive ones (an honest client sends its headers half a round trip after the
+connection is accepted)."""
 FD_RESERVE = 256
 """Descriptors kept free beside the connections: the database, the pool's pipes, logs, the listener."""
 
@@ -149,6 +150,7 @@ class GuardedHttpProtocol(HttpToolsProtocol):
         self._counted = False
         self._over_cap = False
         self._message_done = True
+        self._header_bytes = 0
 
     # -- phases ---------------------------------------------------------------------------
 
@@ -258,17 +260,28 @@ class GuardedHttpProtocol(HttpToolsProtocol):
     def on_message_begin(self) -> None:
         super().on_message_begin()
         self._message_done = False
+        self._header_bytes = 0
         if self._phase not in (HEADERS, REQUEST):
             self._enter(HEADERS)
 
+    def on_url(self, url: bytes) -> None:
+        super().on_url(url)
+        self._header_bytes += len(url)
+
+    def on_header(self, name: bytes, value: bytes) -> None:
+        super().on_header(name, value)
+        self._header_bytes += len(name) + len(value) + 4
+
     def on_headers_complete(self) -> None:
-        refuse = self._over_cap and httptools.parse_url(self.url).path.decode("latin-1") not in PROBES
-        if refuse:
-            app, self.app = self.app, self._too_many
+        refusal = self._refusal()
+        if refusal is not None:  # answered by a one-line app instead of ours; the request ends there
+            app, self.app = self.app, _answer(refusal)
             try:
                 super().on_headers_complete()
             finally:
                 self.app = app
+            if self.cycle is not None:
+                self.cycle.keep_alive = False
         else:
             super().on_headers_complete()
         self._enter(REQUEST)
@@ -293,16 +306,29 @@ class GuardedHttpProtocol(HttpToolsProtocol):
         else:
             self._enter(IDLE)
 
-    async def _too_many(self, scope: Scope, receive: Receive, send: Send) -> None:
-        exc = TooManyConnections(
-            "the server has as many connections open as it takes; retry later",
-            retry_after_s=self.limits.retry_after_s,
+    def _refusal(self) -> ApiError | None:
+        """Why this request is answered by the protocol itself: headers over the bound (they
+        came in one read), or a request over the cap that is not a probe."""
+        if self._header_bytes > MAX_HEADER_BYTES:
+            return HeadersTooLarge(f"the request line and headers are over {MAX_HEADER_BYTES} bytes")
+        if self._over_cap and httptools.parse_url(self.url).path.decode("latin-1") not in PROBES:
+            return TooManyConnections(
+                "the server has as many connections open as it takes; retry later",
+                retry_after_s=self.limits.retry_after_s,
+            )
+        return None
+
+
+def _answer(exc: ApiError) -> Any:
+    """An ASGI app that answers every request with ``exc`` as problem+json and closes."""
+
+    async def app(scope: Scope, receive: Receive, send: Send) -> None:
+        headers = {**exc.headers, "Connection": "close"}
+        await problem_response(exc.status, exc.code, exc.detail, instance=scope.get("path"), headers=headers, **exc.extra)(
+            scope, receive, send
         )
-        resp = problem_response(
-            exc.status, exc.code, exc.detail, instance=scope.get("path"), headers={**exc.headers, "Connection": "close"},
-            **exc.extra,
-        )
-        await resp(scope, receive, send)
+
+    return app
 
 
 def protocol_for(limits: ConnectionLimits) -> type[GuardedHttpProtocol]:

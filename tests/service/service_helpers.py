@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import socket
 import time
 from typing import Any
 
@@ -64,3 +65,19 @@ def assert_problem(resp: httpx.Response, status: int, code: str) -> dict[str, An
     assert body["status"] == status
     assert isinstance(body["title"], str) and isinstance(body["detail"], str) and body["detail"]
     return body  # type: ignore[no-any-return]
+
+
+def read_answer(sock: socket.socket) -> bytes:
+    """One HTTP/1.1 answer (head and its Content-Length body) off a raw socket."""
+    data = b""
+    while b"\r\n\r\n" not in data:
+        chunk = sock.recv(65536)
+        assert chunk, f"closed after {data[:300]!r}"
+        data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    length = int(next(ln.split(b":")[1] for ln in head.split(b"\r\n") if ln.lower().startswith(b"content-length")))
+    while len(body) < length:
+        chunk = sock.recv(65536)
+        assert chunk, "closed inside the body"
+        body += chunk
+    return head + b"\r\n\r\n" + body

@@ -20,11 +20,10 @@ import httpx
 import pytest
 import requests
 
+from service.guards.keys import plausible
 from tests.conftest import ROOT, ServerProcess, free_port, fresh_database_url
 
-from service.guards.keys import plausible
-
-from .service_helpers import LONG_JOB, assert_problem
+from .service_helpers import LONG_JOB, assert_problem, read_answer
 
 # A* on a 3x4 grid: (0,0) to (3,2) around the wall; no corner cutting, so 3 + 2 = 5 cells.
 PLAN = {"map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]}, "start": [0, 0], "goal": [3, 2], "algorithm": "astar"}
@@ -233,20 +232,7 @@ def _exchange(port: int, request: bytes, timeout: float = 10.0) -> bytes:
     """Send ``request`` and read one answer (its head and Content-Length body) off a raw socket."""
     with socket.create_connection(("127.0.0.1", port), timeout=timeout) as s:
         s.sendall(request)
-        return _read_answer(s)
-
-
-def _read_answer(s: socket.socket) -> bytes:
-    data = b""
-    while b"\r\n\r\n" not in data:
-        chunk = s.recv(65536)
-        assert chunk, data
-        data += chunk
-    head, _, body = data.partition(b"\r\n\r\n")
-    length = int(next(ln.split(b":")[1] for ln in head.split(b"\r\n") if ln.lower().startswith(b"content-length")))
-    while len(body) < length:
-        body += s.recv(65536)
-    return head + b"\r\n\r\n" + body
+        return read_answer(s)
 
 
 def test_refused_from_the_headers_before_any_body_arrives(keyed: dict[str, Any]) -> None:
@@ -265,7 +251,7 @@ def test_refused_from_the_headers_before_any_body_arrives(keyed: dict[str, Any])
     head = b"POST /maps HTTP/1.1\r\nHost: 127.0.0.1\r\nExpect: 100-continue\r\nContent-Length: 5000\r\n\r\n"
     with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
         s.sendall(head)
-        answer = _read_answer(s)
+        answer = read_answer(s)
         assert answer.startswith(b"HTTP/1.1 401 ") and b"connection: close" in answer.lower()
         assert s.recv(100) == b""
 
@@ -283,10 +269,10 @@ def test_a_client_still_sending_gets_its_401_and_keeps_its_connection(keyed: dic
     head = b"POST /plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n" % len(big)
     with socket.create_connection(("127.0.0.1", keyed["srv"].port), timeout=30) as s:
         s.sendall(head + big[:1000])
-        assert _read_answer(s).startswith(b"HTTP/1.1 401 ")
+        assert read_answer(s).startswith(b"HTTP/1.1 401 ")
         s.sendall(big[1000:])
         s.sendall(f"GET /jobs?limit=1 HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {alice}\r\n\r\n".encode())
-        assert _read_answer(s).startswith(b"HTTP/1.1 200 ")
+        assert read_answer(s).startswith(b"HTTP/1.1 200 ")
 
 
 def test_a_key_made_before_the_checksum_still_works(keyed: dict[str, Any]) -> None:

@@ -89,7 +89,7 @@ def test_schemathesis_with_all_checks_finds_nothing(live: tuple[str, str], tmp_p
     ]  # fmt: skip
     try:
         run = subprocess.run(
-            cmd, cwd=tmp_path, capture_output=True, text=True, timeout=TIME_LIMIT_S,
+            cmd, check=False, cwd=tmp_path, capture_output=True, text=True, timeout=TIME_LIMIT_S,
             env={**os.environ, "NO_COLOR": "1"},
         )  # fmt: skip
     except subprocess.TimeoutExpired as exc:
