@@ -19,14 +19,17 @@ connection, following what it waits for:
 * **idle** keep-alive: closed after ``keep_alive_s``.
 
 **The cap.** At most ``max_connections`` connections are kept. A connection that arrives
-at the cap first evicts another: the one that has waited longest for its headers or its
-drain if it has waited ``STALL_S`` (half a second: an honest client sends its headers
-within a round trip), else the oldest idle keep-alive one, else the longest-waiting one anyway. When every connection is in a request, the newcomer is let in
-over the cap, within a headroom of ``headroom`` connections, for one request with a short
-header timeout: ``/healthz`` and ``/readyz`` are answered, anything else gets
-``503 too_many_connections`` with ``Retry-After``. Past the headroom it is closed at once.
-So a flood of stalled connections costs the server at most ``max_connections`` of them,
-honest clients and probes still get in, and the file descriptors stay within bounds.
+at the cap first evicts another, the one least likely to be an honest client at work: the
+one that has waited longest for its headers or its drain if it has waited ``STALL_S`` (an
+honest client sends its headers within a round trip); else a request whose body has come
+slower than ``min_rate`` while the server was reading (a slow honest upload keeps up with
+500 bytes a second; a body trickled by someone holding a valid key does not); else the
+oldest idle keep-alive connection. When every connection is in a request that keeps up,
+the newcomer is let in over the cap, within a headroom of ``headroom`` connections, for one
+request with a short header timeout: ``/healthz`` and ``/readyz`` are answered, anything
+else gets ``503 too_many_connections`` with ``Retry-After``. Past the headroom it is closed
+at once. So a flood of stalled connections costs the server at most ``max_connections`` of
+them, honest clients and probes still get in, and the file descriptors stay within bounds.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import resource
 import time
 from dataclasses import dataclass
 from http import HTTPStatus
+from itertools import islice
 from typing import Any, ClassVar
 
 import httptools
@@ -60,6 +64,8 @@ DRAIN_BYTES = 64 * 1024 * 1024
 """Most body bytes discarded after an early answer; past it the connection is closed."""
 OVER_CAP_HEADER_S = 2.0
 """A connection let in over the cap must send its headers within this."""
+BEHIND_LOOKED_AT = 8
+"""Uploads checked for a slow body per eviction (the oldest first: a trickle is usually among them)."""
 STALL_S = 0.5
 """A connection that has waited this long for its headers (or its drain) is stalled: evicted
 before idle keep-alive ones (an honest client sends its headers half a round trip after the
@@ -108,16 +114,24 @@ class ConnectionTable:
         self.waiting: dict[GuardedHttpProtocol, None] = {}
         """Connections waiting for headers or draining a body."""
         self.idle: dict[GuardedHttpProtocol, None] = {}
+        self.receiving: dict[GuardedHttpProtocol, None] = {}
+        """Connections in a request whose body is still coming."""
         self.evicted = 0
         self.refused = 0
         self.over_cap = 0
 
     def victim(self) -> GuardedHttpProtocol | None:
-        """Who makes room: the longest-waiting connection if it has stalled (``STALL_S``), else
-        the oldest idle one, else the longest-waiting one anyway; None when all are in requests."""
+        """Who makes room, in this order: the longest-waiting connection if it has stalled
+        (``STALL_S``); a request whose body comes slower than the minimum rate (among the
+        ``BEHIND_LOOKED_AT`` oldest); the oldest idle one; the longest-waiting one anyway.
+        None when every connection is in a request that keeps up."""
+        now = time.monotonic()
         waiting = next(iter(self.waiting), None)
-        if waiting is not None and time.monotonic() - waiting._since >= STALL_S:
+        if waiting is not None and now - waiting._since >= STALL_S:
             return waiting
+        for conn in islice(self.receiving, BEHIND_LOOKED_AT):
+            if conn._behind(now):
+                return conn
         if self.idle:
             return next(iter(self.idle))
         return waiting
@@ -158,6 +172,7 @@ class GuardedHttpProtocol(HttpToolsProtocol):
         table = self.table
         table.waiting.pop(self, None)
         table.idle.pop(self, None)
+        table.receiving.pop(self, None)
         if self._timer is not None:
             self._timer.cancel()
             self._timer = None
@@ -168,6 +183,8 @@ class GuardedHttpProtocol(HttpToolsProtocol):
             table.waiting[self] = None
         elif phase == IDLE:
             table.idle[self] = None
+        elif phase == REQUEST and not self._message_done:
+            table.receiving[self] = None
         if phase != REQUEST and phase != CLOSED:
             self._arm()
 
@@ -200,6 +217,13 @@ class GuardedHttpProtocol(HttpToolsProtocol):
             self._close_with(exc)
         else:  # an idle keep-alive, a silent new connection, an endless drain
             self._close()
+
+    def _behind(self, now: float) -> bool:
+        """A body that has come slower than ``min_rate`` since its headers (after ``STALL_S``
+        of grace), while the server was reading: an honest slow upload keeps up, a trickle does not."""
+        if self.flow.read_paused:  # the app is not reading: the client is not to blame
+            return False
+        return self._bytes < (now - self._since - STALL_S) * self.limits.min_rate
 
     def _responding(self) -> bool:
         return self.cycle is not None and not self.cycle.response_complete
@@ -291,6 +315,7 @@ class GuardedHttpProtocol(HttpToolsProtocol):
     def on_message_complete(self) -> None:
         super().on_message_complete()
         self._message_done = True
+        self.table.receiving.pop(self, None)
         if self._phase == DRAIN:
             self._enter(IDLE)
 

@@ -18,7 +18,7 @@ import httpx
 import pytest
 
 from tests.conftest import ServerProcess
-from tests.service.service_helpers import read_answer
+from tests.service.service_helpers import LONG_JOB, read_answer
 
 HOST = b"Host: 127.0.0.1\r\n"
 
@@ -221,27 +221,61 @@ def test_stalled_connections_past_the_cap_are_evicted_oldest_first(capped: Serve
         assert status(read_answer(s)) == 200
 
 
-def test_past_the_cap_probes_answer_and_the_rest_get_503(capped: ServerProcess, sockets: list[socket.socket]) -> None:
-    body_head = b"POST /maps HTTP/1.1\r\n" + HOST + b"Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{"
-    for _ in range(20):  # every slot in a request (a body on its way, within its 30 s)
+def test_slow_bodies_past_the_cap_are_evicted_and_honest_uploads_are_not(
+    capped: ServerProcess, sockets: list[socket.socket]
+) -> None:
+    body = b'{"grid": [[0, 1], [1, 1]]}' + b" " * 3974
+    honest = connect(capped)  # 4000 bytes at 1000 B/s: within the minimum rate
+    honest.sendall(b"POST /maps HTTP/1.1\r\n" + HOST + b"Content-Type: application/json\r\nContent-Length: %d\r\n\r\n" % len(body))
+    sockets.append(honest)
+    trickles = []
+    for _ in range(19):  # the other slots: bodies that brought one byte and then nothing
         s = connect(capped)
-        s.sendall(body_head)
+        s.sendall(b"POST /maps HTTP/1.1\r\n" + HOST + b"Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{")
+        trickles.append(s)
+    sockets.extend(trickles)
+    answers, kept = [], []
+    try:
+        for i in range(0, len(body), 100):
+            honest.sendall(body[i : i + 100])
+            time.sleep(0.1)
+            if i % 400 == 0 and i >= 800:  # newcomers past the cap while the upload goes on; they stay
+                kept.append(c := httpx.Client(base_url=capped.base_url, timeout=10))
+                answers.append(c.get("/jobs", params={"limit": 1}).status_code)
+        assert answers and set(answers) == {200}, answers  # each evicted a trickle, not a 503
+        assert status(read_answer(honest)) in (200, 201)  # the honest upload was never the one to go
+        assert sum(closed(s, 0.05) for s in trickles) == len(answers)
+    finally:
+        for c in kept:
+            c.close()
+
+
+def test_past_the_cap_probes_answer_and_the_rest_get_503(capped: ServerProcess, sockets: list[socket.socket]) -> None:
+    plan = json.dumps({**LONG_JOB, "seed": 99}).encode()
+    head = b"POST /plan?wait=20 HTTP/1.1\r\n" + HOST + b"Content-Type: application/json\r\nContent-Length: %d\r\n\r\n" % len(plan)
+    for _ in range(20):  # every slot in a request that keeps up: waiting for a long plan
+        s = connect(capped)
+        s.sendall(head + plan)
         sockets.append(s)
-    time.sleep(0.5)
-    with httpx.Client(base_url=capped.base_url, timeout=10) as c:
-        assert c.get("/healthz").status_code == 200
-        assert c.get("/readyz").status_code == 200
-    with httpx.Client(base_url=capped.base_url, timeout=10) as c:
-        r = c.get("/jobs", params={"limit": 1})
-        assert r.status_code == 503 and r.json()["code"] == "too_many_connections", r.text
-        assert r.headers["retry-after"] == "7" and r.headers["connection"] == "close"
-    for s in sockets:
-        s.close()
-    sockets.clear()
+    time.sleep(1.0)
+    try:
+        with httpx.Client(base_url=capped.base_url, timeout=10) as c:
+            assert c.get("/healthz").status_code == 200
+            assert c.get("/readyz").status_code == 200
+        with httpx.Client(base_url=capped.base_url, timeout=10) as c:
+            r = c.get("/jobs", params={"limit": 1})
+            assert r.status_code == 503 and r.json()["code"] == "too_many_connections", r.text
+            assert r.headers["retry-after"] == "7" and r.headers["connection"] == "close"
+    finally:
+        for s in sockets:
+            s.close()
+        sockets.clear()
     deadline = time.monotonic() + 10
     while True:  # the slots come back as the server sees the closes
         with httpx.Client(base_url=capped.base_url, timeout=10) as c:
-            if c.get("/jobs", params={"limit": 1}).status_code == 200:
+            if (r := c.get("/jobs", params={"status": ["queued", "running"], "limit": 500})).status_code == 200:
+                for job in r.json()["items"]:
+                    c.delete(f"/jobs/{job['id']}")
                 break
         assert time.monotonic() < deadline, "no slot came back"
         time.sleep(0.1)
