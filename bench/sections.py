@@ -32,6 +32,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.auth", "API keys and fair shares (issue 10)"),
     Provider("bench.metaheuristics", "Enhanced MPSO* / MGA* against prepared exact (issue 11)"),
     Provider("bench.coldstart", "Fresh start of `gridplan serve` (issue 11)"),
+    Provider("bench.hostile", "Hostile clients and the request guards (hardening)"),
 )
 
 

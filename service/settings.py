@@ -189,12 +189,14 @@ class Settings(BaseSettings):
         5.0, gt=0, description="An idle keep-alive connection is closed after this many seconds without a request."
     )
     max_connections: int = Field(
-        1000,
+        10_000,
         ge=1,
         description=(
-            "Open connections the server keeps. Past it, a new connection first evicts the connection that has "
-            "waited longest for its headers (or an idle keep-alive one); if none can go, it may only ask "
-            "/healthz or /readyz (a small headroom), anything else is 503 too_many_connections."
+            "Open connections the server keeps (lowered to what the open-file limit allows; a held connection "
+            "costs about 10 kB). Past it, a new connection evicts a stalled one (waiting for its headers, or "
+            "sending its body slower than GRIDPLAN_MIN_DATA_RATE) or an idle keep-alive one; if none can go, "
+            "it may only ask /healthz or /readyz (a headroom of a tenth more), anything else is "
+            "503 too_many_connections."
         ),
     )
     allowed_hosts: str | None = Field(
@@ -227,6 +229,14 @@ class Settings(BaseSettings):
         1.0,
         gt=0,
         description="Failed authentications a second a client address may keep making once its burst is spent.",
+    )
+    key_max_requests: int = Field(
+        256,
+        ge=1,
+        description=(
+            "Requests one API key may have in progress at once (waiting plans and uploads included); past it, "
+            "429 rate_limited: a key holder cannot take every connection with slow requests."
+        ),
     )
     auth: Literal["auto", "required", "off"] = Field(
         "auto",

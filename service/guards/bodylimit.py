@@ -13,12 +13,15 @@ The body must arrive within ``timeout_s`` plus one second per ``min_rate`` bytes
 for the client: a 30 MB map sent at 100 kB/s gets its 5 minutes, a client that declares
 a length and trickles a byte every few seconds gets 408 after about ``timeout_s``. (An
 idle timeout between chunks, as nginx's ``client_body_timeout``, never trips on such a
-trickle.) The drain before a 413 is held to the same rule.
+trickle.) The drain before a 413 is held to the same rule. Each request's allowance is stretched
+by a random 0-50 % (never shortened), so that bodies started together by a flood do not all
+time out in the same second.
 """
 
 from __future__ import annotations
 
 import asyncio
+import random
 import time
 from typing import Any
 
@@ -29,6 +32,8 @@ from ..api.problems import problem_response
 
 __all__ = ["DRAIN_BYTES", "BodyLimit"]
 
+JITTER = 0.5
+"""As in :mod:`service.guards.connections`: allowances are stretched, never shortened."""
 DRAIN_BYTES = 64 * 1024 * 1024
 """Most body bytes read and dropped to deliver a 413 cleanly; past it the connection is closed."""
 
@@ -41,7 +46,8 @@ class _Clock:
     __slots__ = ("min_rate", "seen", "timeout_s", "waited")
 
     def __init__(self, timeout_s: float, min_rate: float) -> None:
-        self.timeout_s, self.min_rate = timeout_s, min_rate
+        # stretched by a random 0-50 %, so that bodies started together do not all time out together
+        self.timeout_s, self.min_rate = timeout_s * (1.0 + random.random() * JITTER), min_rate
         self.seen = 0
         self.waited = 0.0
 
@@ -52,7 +58,8 @@ class _Clock:
         """The next message, or TimeoutError once the allowance is spent."""
         t0 = time.monotonic()
         try:
-            message = await asyncio.wait_for(receive(), max(0.0, self.left()))
+            async with asyncio.timeout(max(0.0, self.left())):  # lighter than wait_for: no task per read
+                message = await receive()
         finally:
             self.waited += time.monotonic() - t0
         if message["type"] == "http.request":

@@ -14,8 +14,9 @@ connection, following what it waits for:
   is ``431`` (httptools sets no bound of its own).
 * **request**: the app runs; its body is timed by :mod:`service.guards.bodylimit`.
 * **drain** (the answer went out before the body was all in: a 401, a 404): the rest of
-  the body is discarded within ``DRAIN_GRACE_S`` plus 1 s per ``min_rate`` bytes and up to
-  ``DRAIN_BYTES``, else the connection is closed.
+  the body is discarded under the body's own rule (``body_timeout_s`` plus 1 s per
+  ``min_rate`` bytes) and up to ``DRAIN_BYTES``, else the connection is closed; a draining
+  connection is among the first to go when the cap is reached.
 * **idle** keep-alive: closed after ``keep_alive_s``.
 
 **The cap.** At most ``max_connections`` connections are kept. A connection that arrives
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import json
 import logging
+import random
 import resource
 import time
 from dataclasses import dataclass
@@ -58,10 +60,14 @@ log = logging.getLogger("gridplan.connections")
 
 MAX_HEADER_BYTES = 64 * 1024
 """Most bytes of a request line and headers (nginx allows 4 x 8 KiB, h11 16 KiB by default)."""
-DRAIN_GRACE_S = 2.0
-"""A body left over after an early answer has this long, plus its data rate, to come in."""
 DRAIN_BYTES = 64 * 1024 * 1024
 """Most body bytes discarded after an early answer; past it the connection is closed."""
+JITTER = 0.5
+"""Each connection's header and drain allowances are stretched by a random 0-50 % (the header
+one never past ``header_timeout_max_s``): connections opened together (a flood) then do not
+all time out, and come back, in the same few seconds, which costs the event loop a burst of
+thousands of closes and reconnects (uvicorn staggers ``limit_connection_max_age`` likewise).
+An allowance is never shortened."""
 OVER_CAP_HEADER_S = 2.0
 """A connection let in over the cap must send its headers within this."""
 BEHIND_LOOKED_AT = 8
@@ -84,6 +90,7 @@ class ConnectionLimits:
     headroom: int
     header_timeout_s: float
     header_timeout_max_s: float
+    body_timeout_s: float
     min_rate: float
     keep_alive_s: float
     retry_after_s: int
@@ -96,6 +103,7 @@ class ConnectionLimits:
             headroom=max(16, cap // 10),
             header_timeout_s=settings.header_timeout_s,
             header_timeout_max_s=settings.header_timeout_max_s,
+            body_timeout_s=settings.body_timeout_s,
             min_rate=float(settings.min_data_rate),
             keep_alive_s=settings.keep_alive_s,
             retry_after_s=settings.retry_after(),
@@ -165,6 +173,7 @@ class GuardedHttpProtocol(HttpToolsProtocol):
         self._over_cap = False
         self._message_done = True
         self._header_bytes = 0
+        self._stretch = 1.0 + random.random() * JITTER
 
     # -- phases ---------------------------------------------------------------------------
 
@@ -193,10 +202,10 @@ class GuardedHttpProtocol(HttpToolsProtocol):
         if self._phase == HEADERS:
             allowed = min(lim.header_timeout_max_s, lim.header_timeout_s + self._bytes / lim.min_rate)
             if self._over_cap:
-                allowed = min(allowed, OVER_CAP_HEADER_S)
-            return self._since + allowed
+                return self._since + min(allowed, OVER_CAP_HEADER_S)
+            return self._since + min(lim.header_timeout_max_s, allowed * self._stretch)
         if self._phase == DRAIN:
-            return self._since + DRAIN_GRACE_S + self._bytes / lim.min_rate
+            return self._since + (lim.body_timeout_s + self._bytes / lim.min_rate) * self._stretch
         return self._since + lim.keep_alive_s
 
     def _arm(self) -> None:

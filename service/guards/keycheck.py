@@ -20,6 +20,10 @@ client that writes its whole body before reading (httpx, requests) still gets th
 not a reset; nothing is buffered, inflated or parsed for it. A client that sent
 ``Expect: 100-continue`` has sent no body: it gets ``Connection: close`` and nothing to drain.
 
+A key may have ``GRIDPLAN_KEY_MAX_REQUESTS`` requests in progress at once; past it, 429
+``rate_limited`` (refused like a 401, before the body): a key holder trickling thousands of
+bodies holds that many slots and tasks, not all of them.
+
 Failed authentications are budgeted per client address (a token bucket of
 ``GRIDPLAN_AUTH_FAILURE_BURST``, refilled at ``GRIDPLAN_AUTH_FAILURE_RATE`` a second).
 An address past its budget gets ``429 rate_limited`` with ``Retry-After`` for every
@@ -123,6 +127,8 @@ class KeyCheck:
         self.settings = settings
         self.needs_key = needs_key
         self.budget = FailureBudget(settings.auth_failure_burst, settings.auth_failure_rate)
+        self.in_progress: dict[str, int] = {}
+        """Requests of each key between this middleware and their answer."""
         self._public: PublicPaths | None = None
 
     def _is_public(self, scope: Scope) -> bool:
@@ -159,7 +165,27 @@ class KeyCheck:
             await _refuse(exc, scope, receive, send)
             return
         scope.setdefault("state", {})["caller"] = caller
-        await self.app(scope, receive, send)
+        name = caller.name
+        if name is None:  # authentication off: nobody to count
+            await self.app(scope, receive, send)
+            return
+        running = self.in_progress.get(name, 0)
+        if running >= self.settings.key_max_requests:
+            busy = RateLimited(
+                f"key {name!r} has {running} requests in progress, the most GRIDPLAN_KEY_MAX_REQUESTS allows",
+                retry_after_s=self.settings.retry_after(),
+            )
+            await _refuse(busy, scope, receive, send)
+            return
+        self.in_progress[name] = running + 1
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            left = self.in_progress[name] - 1
+            if left:
+                self.in_progress[name] = left
+            else:
+                del self.in_progress[name]
 
 
 async def _refuse(exc: ApiError, scope: Scope, receive: Receive, send: Send) -> None:

@@ -332,3 +332,31 @@ def test_failed_authentications_are_limited_per_address(make_server: Any, tmp_pa
     time.sleep(2.2)
     with srv.client() as c:
         assert c.get("/jobs", params={"limit": 1}, headers=bearer(key)).status_code == 200
+
+
+def test_a_key_may_have_so_many_requests_in_progress(make_server: Any, tmp_path: Path) -> None:
+    url = fresh_database_url(tmp_path, "sqlite")
+    alice, bob = (gridplan(url, "keys", "create", n).stdout.strip() for n in ("alice", "bob"))
+    srv = make_server(database_url=url, GRIDPLAN_KEY_MAX_REQUESTS="2", GRIDPLAN_WORKERS="1").start()
+    head = (
+        f"POST /maps HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {alice}\r\n"
+        "Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{"
+    ).encode()
+    slow = [socket.create_connection(("127.0.0.1", srv.port), timeout=30) for _ in range(2)]
+    try:
+        for s in slow:  # two of alice's requests in progress: bodies on their way
+            s.sendall(head)
+        time.sleep(0.5)
+        with srv.client() as c:
+            r = c.get("/jobs", params={"limit": 1}, headers=bearer(alice))
+            assert_problem(r, 429, "rate_limited")
+            assert "in progress" in r.json()["detail"] and int(r.headers["retry-after"]) >= 1
+            assert c.get("/jobs", params={"limit": 1}, headers=bearer(bob)).status_code == 200  # another key: unaffected
+    finally:
+        for s in slow:
+            s.close()
+    with srv.client() as c:
+        deadline = time.monotonic() + 10
+        while c.get("/jobs", params={"limit": 1}, headers=bearer(alice)).status_code != 200:  # freed as they end
+            assert time.monotonic() < deadline, "alice's slots never came back"
+            time.sleep(0.1)

@@ -176,11 +176,11 @@ def test_a_body_left_over_after_an_early_answer_is_drained_within_bounds(quick: 
         assert status(read_answer(s)) == 404
         s.sendall(b"x" * 99_000 + b"GET /healthz HTTP/1.1\r\n" + HOST + b"\r\n")
         assert status(read_answer(s)) == 200
-    with connect(quick) as s:  # trickled: closed once the drain's grace (2 s) and its data rate are spent
+    with connect(quick) as s:  # trickled: closed once the body timeout (1 s) and its data rate are spent
         s.sendall(head + b"x")
         assert status(read_answer(s)) == 404
         took = trickle(s, b"x" * 1000, 0.3, 15)
-        assert 1.5 <= took < 6, took
+        assert 0.9 <= took < 5, took
 
 
 # ---- the connection cap ----------------------------------------------------------------------------
