@@ -1,9 +1,9 @@
 """Issue 10: what API keys cost per request, and one interactive plan behind another key's batch.
 
 * Auth overhead, measured so the figure means something:
-  - in process, the authenticator alone on a real SQLite file: a cached key (what nearly
-    every request pays) against a cache miss (the indexed SELECT on a thread, what every
-    request would pay without the cache: each key pays it once per ``TTL_S``);
+  - in process, the authenticator alone on a real SQLite file: a known key (what nearly
+    every request pays: checksum, SHA-256, a dict lookup) against a re-read of the live
+    keys (one SELECT on a thread, paid once per ``TTL_S`` per process, whatever keys come);
   - over HTTP, in ONE server run: the real app plus two probe routes that differ only in
     the key check (:mod:`bench.auth_ab`), requested in interleaved pairs in random order.
     The figure is the median of the per-pair differences, with a bootstrap 95% interval;
@@ -73,7 +73,7 @@ def _in_process(tmp: Path, n: int) -> tuple[float, float]:
             hits.append(time.perf_counter() - t0)
         misses = []
         for _ in range(min(n, 300)):
-            auth._cache.clear()
+            auth.forget()
             t0 = time.perf_counter()
             await auth.caller(header)
             misses.append(time.perf_counter() - t0)
@@ -99,8 +99,6 @@ def _ab(base: str, key: str, n: int) -> dict[str, list[float]]:
     reqs = {
         "plain": ("/_bench/plain", {}, 200),
         "keyed": ("/_bench/keyed", auth, 200),
-        "two_step": ("/_bench/two_step", auth, 200),
-        "function": ("/_bench/function", auth, 200),
         "jobs": ("/jobs/none", auth, 404),
     }
     out: dict[str, list[float]] = {k: [] for k in reqs}
@@ -152,9 +150,9 @@ def run_auth(cfg: Config, rec: Recorder) -> None:
         tmp = Path(d)
         hit, miss = _in_process(tmp, 5000 if cfg.quick else 20000)
         t = rec.table("Authentication cost per request", ["What", "Median", "Note"])
-        t.add("Authenticator, cached key", _ms(hit), "SHA-256 of the key + a dict lookup")
-        t.add("Authenticator, cache miss", _ms(miss), "indexed SELECT on a thread (every key, once a second)")
-        t.add("cache miss / cached", f"{miss / hit:.0f}x", "what the cache saves per request (same process)")
+        t.add("Authenticator, known key", _ms(hit), "checksum, SHA-256 of the key, a dict lookup")
+        t.add("Authenticator, live keys re-read", _ms(miss), "one SELECT on a thread, once a second per process")
+        t.add("re-read / known key", f"{miss / hit:.0f}x", "what holding the live keys in memory saves per request")
         srv = ABServer(tmp, {"GRIDPLAN_WORKERS": "1"}, name="keyed")
         srv.db_path.parent.mkdir(parents=True, exist_ok=True)
         from service.storage import migrate
@@ -174,18 +172,6 @@ def run_auth(cfg: Config, rec: Recorder) -> None:
             "key check over HTTP: median paired difference",
             _ms(diff),
             f"bootstrap 95% interval {_ms(lo)} to {_ms(hi)}; pairs' IQR {_ms(spread[0])} to {_ms(spread[2])}",
-        )
-        d_old, lo_o, hi_o = _median_ci([k - p for k, p in zip(ab["two_step"], ab["plain"], strict=True)])
-        t.add(
-            "before: the check as two dependencies (caller on HTTPBearer)",
-            _ms(d_old),
-            f"median paired difference to plain; 95% {_ms(lo_o)} to {_ms(hi_o)}",
-        )
-        d_fn, lo_f, hi_f = _median_ci([k - p for k, p in zip(ab["function"], ab["plain"], strict=True)])
-        t.add(
-            "the check as a plain function dependency (undocumented)",
-            _ms(d_fn),
-            f"median paired difference to plain; 95% {_ms(lo_f)} to {_ms(hi_f)}",
         )
         t.add("GET /jobs/{unknown} with a key (a real route)", _ms(median(ab["jobs"])), "interleaved: the scale")
         t.add(

@@ -124,9 +124,6 @@ class ConnectionTable:
         self.idle: dict[GuardedHttpProtocol, None] = {}
         self.receiving: dict[GuardedHttpProtocol, None] = {}
         """Connections in a request whose body is still coming."""
-        self.evicted = 0
-        self.refused = 0
-        self.over_cap = 0
 
     def victim(self) -> GuardedHttpProtocol | None:
         """Who makes room, in this order: the longest-waiting connection if it has stalled
@@ -255,18 +252,15 @@ class GuardedHttpProtocol(HttpToolsProtocol):
             if victim is not None:
                 victim._evict()
             elif table.open >= lim.max_connections + lim.headroom:
-                table.refused += 1
                 transport.abort()
                 return
             else:
-                table.over_cap += 1
                 self._over_cap = True
         table.open += 1
         self._counted = True
         self._enter(HEADERS)
 
     def _evict(self) -> None:
-        self.table.evicted += 1
         self._uncount()
         self._close()
 
