@@ -33,6 +33,7 @@ import asyncio
 import json
 import os
 import random
+import re
 import resource
 import secrets
 import shutil
@@ -529,7 +530,7 @@ def _schemathesis_run(rec: Recorder, tmp: Path) -> None:
     took = time.perf_counter() - t0
     out = done.stdout + done.stderr
     summary = out[out.rfind("SUMMARY"):] if "SUMMARY" in out else out[-1500:]
-    cases = next((ln.strip() for ln in summary.splitlines() if "generated" in ln), "—")
+    cases = next((ln.strip() for ln in summary.splitlines() if re.match(r"\s*\d+ generated", ln)), "—")
     t = rec.table("schemathesis run --checks all (examples, coverage, fuzzing, stateful; 20 cases an operation, seed 1)",
                   ["Exit code", "Test cases", "Wall time"])  # fmt: skip
     t.add(str(done.returncode), cases, fmt_s(took))
