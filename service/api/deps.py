@@ -6,7 +6,8 @@ which would cost a thread hop per dependency on the hot path.
 
 from __future__ import annotations
 
-from typing import Annotated
+from collections.abc import Sequence
+from typing import Annotated, Any
 
 from fastapi import Depends, Request, Security
 from fastapi.dependencies.models import Dependant
@@ -31,6 +32,7 @@ __all__ = [
     "SettingsDep",
     "StateDep",
     "StoreDep",
+    "flat_routes",
     "route_needs_key",
 ]
 
@@ -84,6 +86,16 @@ KEY_SCHEME = _KeyScheme(auto_error=False, scheme_name="HTTPBearer", description=
 CallerDep = Annotated[Caller, Security(KEY_SCHEME)]
 """The authenticated caller (the middleware answered 401 ``unauthorized`` already when a key was
 needed and missing or bad)."""
+
+
+def flat_routes(routes: Sequence[BaseRoute]) -> list[Any]:
+    """Every route of an app, included routers flattened (FastAPI 0.16x includes them lazily;
+    each item proxies its route's ``path``, ``path_regex``, ``methods``, ``matches``...)."""
+    try:
+        from fastapi.routing import iter_route_contexts
+    except ImportError:  # FastAPI before lazy inclusion: the routes are flat already
+        return list(routes)
+    return list(iter_route_contexts(list(routes)))
 
 
 def route_needs_key(route: BaseRoute) -> bool:

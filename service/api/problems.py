@@ -14,13 +14,13 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from fastapi.routing import iter_route_contexts
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
 from planners import PlanningError
 
 from ..errors import PROBLEM_JSON, ApiError, planning_status, problem_body
+from .deps import flat_routes
 
 __all__ = ["allowed_methods", "install_error_handlers", "problem_response", "validation_code"]
 
@@ -49,7 +49,7 @@ def allowed_methods(request: Request) -> str:
     """Every method some route serves at this path (Starlette's 405 names only the first
     route that matched the path: ``GET`` for ``/jobs/{id}``, which also takes ``DELETE``)."""
     methods: set[str] = set()
-    for route in iter_route_contexts(request.app.routes):
+    for route in flat_routes(request.app.routes):
         match, _ = route.matches(request.scope)
         if match is not Match.NONE:
             methods |= set(route.methods or ())

@@ -38,10 +38,10 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from fastapi.routing import iter_route_contexts
 from starlette.routing import BaseRoute, Mount
 from starlette.types import ASGIApp, Receive, Scope, Send
 
+from ..api.deps import flat_routes
 from ..api.problems import problem_response
 from ..errors import ApiError, RateLimited, StorageUnavailable, Unauthorized
 from ..settings import Settings
@@ -102,13 +102,13 @@ class PublicPaths:
     def __init__(self, routes: Iterable[BaseRoute], needs_key: Callable[[BaseRoute], bool]) -> None:
         exact: set[str] = set()
         patterns: list[re.Pattern[str]] = []
-        for route in iter_route_contexts(list(routes)):  # FastAPI includes routers lazily: flatten them
+        for route in flat_routes(list(routes)):
             if needs_key(route):
                 continue
-            path = route.path
+            path = getattr(route, "path", None)
             if path is None:
                 continue
-            if isinstance(route.original_route, Mount) or "{" in path:
+            if isinstance(getattr(route, "original_route", route), Mount) or "{" in path:
                 patterns.append(route.path_regex)
             else:
                 exact.add(path)
