@@ -29,7 +29,7 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check planners service tests bench
-	$(BIN)/mypy planners
+	$(BIN)/mypy planners service
 
 presets: $(STAMP)
 	$(BIN)/python scripts/make_presets.py

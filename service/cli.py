@@ -16,6 +16,7 @@ import importlib
 import importlib.util
 import logging
 import logging.config
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -31,6 +32,7 @@ def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from .guards.auth import is_loopback
+    from .guards.connections import ConnectionLimits, fit_fd_limit, protocol_for
     from .logs import log_config
     from .settings import get_settings
     from .storage import migrate
@@ -53,6 +55,10 @@ def _serve(args: argparse.Namespace) -> int:
     # A request allocates thousands of short-lived objects: collecting the young
     # generation every 700 allocations (the default) cost about 5 % of a request's CPU.
     gc.set_threshold(GC_YOUNG_THRESHOLD, 50, 100)
+    limits = ConnectionLimits.from_settings(settings)
+    cap = fit_fd_limit(limits.max_connections, limits.headroom)
+    if cap != limits.max_connections:
+        limits = ConnectionLimits.from_settings(settings, cap)
     uvicorn.run(
         "service.app:create_app",
         factory=True,
@@ -61,7 +67,11 @@ def _serve(args: argparse.Namespace) -> int:
         log_level=settings.log_level,
         log_config=log_config(settings.log_level, settings.log_format),
         access_log=settings.access_log,
-        timeout_graceful_shutdown=settings.stop_grace_s,
+        timeout_graceful_shutdown=math.ceil(settings.stop_grace_s),
+        # header, drain and keep-alive timers and the connection cap (service/guards/connections.py)
+        http=protocol_for(limits),
+        timeout_keep_alive=math.ceil(settings.keep_alive_s),  # the guard closes idle ones on time
+        ws="none",  # no WebSocket routes: no upgrades either
     )
     return 0
 

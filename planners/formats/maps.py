@@ -161,9 +161,9 @@ def parse_occupancy_grid(
     if not isinstance(info, Mapping):
         raise InvalidMap("OccupancyGrid lacks an 'info' object")
     is_array = isinstance(data, np.ndarray)  # already decoded (the service's body parser): 1-D integers
-    if is_array and (data.ndim != 1 or data.dtype.kind not in "iu"):
+    if isinstance(data, np.ndarray) and (data.ndim != 1 or data.dtype.kind not in "iu"):
         raise InvalidMap("OccupancyGrid data must be integers (-1 unknown, 0..100)")
-    if not is_array and (not isinstance(data, Sequence) or isinstance(data, (str, bytes))):
+    if not isinstance(data, (np.ndarray, Sequence)) or isinstance(data, (str, bytes)):
         raise InvalidMap("OccupancyGrid 'data' must be a list of integers")
     width, height = info.get("width"), info.get("height")
     for name, v in (("width", width), ("height", height)):

@@ -6,12 +6,16 @@ which would cost a thread hop per dependency on the hot path.
 
 from __future__ import annotations
 
-from typing import Annotated
+from collections.abc import Sequence
+from typing import Annotated, Any
 
 from fastapi import Depends, Request, Security
+from fastapi.dependencies.models import Dependant
 from fastapi.security import HTTPBearer
+from starlette.routing import BaseRoute
 
-from ..guards.auth import Authenticator, Caller
+from ..errors import Unauthorized
+from ..guards.auth import Caller
 from ..jobs.dispatch import Dispatcher
 from ..jobs.service import JobService
 from ..maps.catalog import Catalog
@@ -19,31 +23,42 @@ from ..settings import Settings
 from ..state import AppState
 from ..storage.writer import Store
 
-__all__ = ["CallerDep", "CatalogDep", "DispatcherDep", "JobsDep", "SettingsDep", "StateDep", "StoreDep"]
+__all__ = [
+    "KEY_SCHEME",
+    "CallerDep",
+    "CatalogDep",
+    "DispatcherDep",
+    "JobsDep",
+    "SettingsDep",
+    "StateDep",
+    "StoreDep",
+    "flat_routes",
+    "route_needs_key",
+]
 
 
 async def _state(request: Request) -> AppState:
-    return request.app.state.gridplan  # type: ignore[no-any-return]
+    return request.app.state.gridplan
 
 
 async def _settings(request: Request) -> Settings:
-    return request.app.state.gridplan.settings  # type: ignore[no-any-return]
+    return request.app.state.gridplan.settings
 
 
 async def _store(request: Request) -> Store:
-    return request.app.state.gridplan.store  # type: ignore[no-any-return]
+    return request.app.state.gridplan.store
 
 
 async def _catalog(request: Request) -> Catalog:
-    return request.app.state.gridplan.catalog  # type: ignore[no-any-return]
+    return request.app.state.gridplan.catalog
 
 
 async def _jobs(request: Request) -> JobService:
-    return request.app.state.gridplan.jobs  # type: ignore[no-any-return]
+    return request.app.state.gridplan.jobs
 
 
 async def _dispatcher(request: Request) -> Dispatcher:
-    return request.app.state.gridplan.dispatcher  # type: ignore[no-any-return]
+    return request.app.state.gridplan.dispatcher
 
 
 StateDep = Annotated[AppState, Depends(_state)]
@@ -54,30 +69,42 @@ DispatcherDep = Annotated[Dispatcher, Depends(_dispatcher)]
 JobsDep = Annotated[JobService, Depends(_jobs)]
 
 
-def authenticator(app: object) -> Authenticator:
-    """The app's authenticator, made on first use (it caches key lookups)."""
-    st = app.state  # type: ignore[attr-defined]
-    auth: Authenticator | None = getattr(st, "authenticator", None)
-    if auth is None:
-        auth = Authenticator(st.gridplan.settings, st.gridplan.store)
-        st.authenticator = auth
-    return auth
-
-
-class KeyCheck(HTTPBearer):
-    """The API-key check as ONE security dependency: FastAPI documents it as the bearer
-    scheme (Swagger UI's "Authorize"), and a request resolves a single dependency instead
-    of a bearer parse plus a caller on top (half the check's cost: ``bench/auth.py``)."""
+class _KeyScheme(HTTPBearer):
+    """The bearer scheme as ONE security dependency, so FastAPI documents it (Swagger UI's
+    "Authorize") on every route that needs a key. The check itself ran before the body was
+    read (:mod:`service.guards.keycheck`); this only hands its caller to the route."""
 
     async def __call__(self, request: Request) -> Caller:  # type: ignore[override]
-        # the raw header, not parsed credentials: a wrong scheme must be a 401, not "no key"
-        return await authenticator(request.app).caller(request.headers.get("authorization"))
+        caller: Caller | None = (request.scope.get("state") or {}).get("caller")
+        if caller is None:  # a keyed route the middleware did not see: fail closed
+            raise Unauthorized("this service needs an API key: send `Authorization: Bearer KEY`")
+        return caller
 
 
-CallerDep = Annotated[
-    Caller,
-    Security(
-        KeyCheck(auto_error=False, scheme_name="HTTPBearer", description="An API key from `gridplan keys create`.")
-    ),
-]
-"""The authenticated caller (401 ``unauthorized`` when a key is needed and missing or bad)."""
+KEY_SCHEME = _KeyScheme(auto_error=False, scheme_name="HTTPBearer", description="An API key from `gridplan keys create`.")
+
+CallerDep = Annotated[Caller, Security(KEY_SCHEME)]
+"""The authenticated caller (the middleware answered 401 ``unauthorized`` already when a key was
+needed and missing or bad)."""
+
+
+def flat_routes(routes: Sequence[BaseRoute]) -> list[Any]:
+    """Every route of an app, included routers flattened (FastAPI 0.16x includes them lazily;
+    each item proxies its route's ``path``, ``path_regex``, ``methods``, ``matches``...)."""
+    try:
+        from fastapi.routing import iter_route_contexts
+    except ImportError:  # FastAPI before lazy inclusion: the routes are flat already
+        return list(routes)
+    return list(iter_route_contexts(list(routes)))
+
+
+def route_needs_key(route: BaseRoute) -> bool:
+    """Whether a route depends on the key scheme (directly, or through a router-level dependency)."""
+    dependant: Dependant | None = getattr(route, "dependant", None)
+    stack = [] if dependant is None else [dependant]
+    while stack:
+        d = stack.pop()
+        if d.call is KEY_SCHEME:
+            return True
+        stack.extend(d.dependencies)
+    return False

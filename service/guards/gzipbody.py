@@ -86,7 +86,7 @@ class Inflating:
                     return {"type": "http.request", "body": b"", "more_body": False}
                 message: dict[str, Any] = dict(await self.receive())
                 if message["type"] != "http.request":
-                    return message  # type: ignore[return-value]
+                    return message
                 self.more = bool(message.get("more_body", False))
                 self.pending = message.get("body", b"")
         except ApiError:

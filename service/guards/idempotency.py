@@ -13,15 +13,18 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import json
+import re
 import time
 from dataclasses import dataclass
 from typing import Annotated, Any
 
 from fastapi import Header
 from sqlalchemy import Connection, delete, insert, select
+from sqlalchemy.dialects.postgresql import insert as pg_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 
 from ..errors import IdempotencyConflict, InvalidIdempotencyKey
-from ..storage.models import IdempotencyRow, utcnow
+from ..storage.models import IdempotencyRow, table_of, utcnow
 
 __all__ = [
     "TTL",
@@ -35,14 +38,24 @@ __all__ = [
     "request_hash",
 ]
 
-TABLE = IdempotencyRow.__table__
+TABLE = table_of(IdempotencyRow)
 TTL = dt.timedelta(hours=24)
 MAX_KEY_CHARS = 255
+KEY_PATTERN = rf"^[\x21-\x7e](?:[\x20-\x7e]{{0,{MAX_KEY_CHARS - 2}}}[\x21-\x7e])?$"
+"""1-255 visible ASCII characters (inner spaces allowed): what the header's schema declares
+and what :func:`from_header` accepts, the same rule (a UUID fits; so does any sane key)."""
+_KEY_RE = re.compile(KEY_PATTERN)
 
 
 IdemHeader = Annotated[
     str | None,
-    Header(description="Retries with the same key and body get the first request's result (kept 24 h)."),
+    # the limits are declared for the OpenAPI (json_schema_extra), not enforced by FastAPI:
+    # from_header refuses a bad key as 400 invalid_parameter, after the caller is known
+    Header(
+        description=f"Retries with the same key and body get the first request's result (kept 24 h). "
+        f"1-{MAX_KEY_CHARS} visible ASCII characters.",
+        json_schema_extra={"minLength": 1, "maxLength": MAX_KEY_CHARS, "pattern": KEY_PATTERN},
+    ),
 ]
 
 
@@ -64,26 +77,24 @@ def request_hash(route: str, payload: Any) -> str:
 def from_header(value: str | None, owner: str | None, route: str, payload: Any) -> IdemKey | None:
     if value is None:
         return None
-    if not value or len(value) > MAX_KEY_CHARS or not value.isprintable():
+    if not _KEY_RE.match(value):
         raise InvalidIdempotencyKey(
-            f"Idempotency-Key must be 1-{MAX_KEY_CHARS} printable characters", details={"parameter": "Idempotency-Key"}
+            f"Idempotency-Key must be 1-{MAX_KEY_CHARS} visible ASCII characters",
+            details={"parameter": "Idempotency-Key"},
         )
     return IdemKey(owner or "", value, request_hash(route, payload))
 
 
 def _insert_ignore(conn: Connection, values: dict[str, Any]) -> bool:
     name = conn.dialect.name
-    if name == "sqlite":
-        from sqlalchemy.dialects.sqlite import insert as dialect_insert
-    elif name == "postgresql":
-        from sqlalchemy.dialects.postgresql import insert as dialect_insert
-    else:  # pragma: no cover - the two supported backends
-        conn.execute(insert(TABLE).values(**values))
-        return True
-    stmt = dialect_insert(TABLE).values(**values).on_conflict_do_nothing(index_elements=["owner", "key"])
     if name == "postgresql":  # psycopg may report rowcount -1: ask for the inserted row instead
-        return conn.execute(stmt.returning(TABLE.c.key)).first() is not None
-    return bool(conn.execute(stmt).rowcount)
+        pg = pg_insert(TABLE).values(**values).on_conflict_do_nothing(index_elements=["owner", "key"])
+        return conn.execute(pg.returning(TABLE.c.key)).first() is not None
+    if name == "sqlite":
+        lite = sqlite_insert(TABLE).values(**values).on_conflict_do_nothing(index_elements=["owner", "key"])
+        return bool(conn.execute(lite).rowcount)
+    conn.execute(insert(TABLE).values(**values))  # pragma: no cover - the two supported backends
+    return True
 
 
 def claim(conn: Connection, idem: IdemKey, ref: str, now: dt.datetime) -> str | None:

@@ -134,7 +134,7 @@ class Dispatcher:
         both pass it."""
         if not self.fits(n):
             what = "the job queue is full" if n == 1 else f"a batch of {n} jobs does not fit in the queue"
-            raise QueueFull(f"{what} ({self.settings.queue_limit} jobs may wait); retry later", retry_after_s=self.settings.retry_after_s)
+            raise QueueFull(f"{what} ({self.settings.queue_limit} jobs may wait); retry later", retry_after_s=self.settings.retry_after())
         return Reservation(self, n)
 
     def hand_over(self, rec: JobRecord, packed: PackedMap | None, committed: asyncio.Future[Any] | None = None) -> None:

@@ -27,7 +27,7 @@ class MapLRU(BudgetLRU):
     def __init__(self, capacity: int, budget_mb: float | None = None) -> None:
         super().__init__(capacity, None if budget_mb is None else budget_mb * 2**20 * GRID_SHARE)
 
-    def touch(self, map_id: Hashable, cells: int = 0) -> tuple[bool, list[Hashable]]:  # type: ignore[override]
+    def touch(self, map_id: Hashable, cells: int = 0) -> tuple[bool, list[Hashable]]:
         """Use ``map_id`` (a map of ``cells`` cells): (was it missing, the ids evicted to make room)."""
         return super().touch(map_id, grid_bytes(cells, 1))
 

@@ -41,5 +41,5 @@ async def readyz(state: StateDep) -> Readiness:
     status = state.dispatcher.status()
     pool = status.details
     if not (db_ok and status.ready):
-        raise NotReady("the service is not ready", database=db_ok, pool=pool)
+        raise NotReady("the service is not ready", retry_after_s=state.settings.retry_after(), database=db_ok, pool=pool)
     return Readiness(status="ready", database=db_ok, pool=pool)

@@ -15,6 +15,7 @@ from ...guards.idempotency import IdemHeader, claim, from_header
 from ...maps.formats import decode, decode_upload, pack_data
 from ...maps.packing import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
 from ...storage.models import utcnow
+from .. import convertors  # noqa: F401 - registers the path convertors
 from ..bodyroute import StreamedJsonRoute
 from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
 from ..openapi import problem_responses
@@ -23,7 +24,13 @@ from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, P
 
 router = APIRouter(tags=["maps"], route_class=StreamedJsonRoute)  # bodies read off the loop
 
-MapId = Annotated[str, Path(max_length=64, description="The map's id: the SHA-256 of its grid, unknown cells and frame.")]
+MapId = Annotated[
+    str,
+    Path(
+        pattern="^[0-9a-f]{64}$",
+        description="The map's id: the SHA-256 of its grid, unknown cells and frame (64 hex digits).",
+    ),
+]
 
 
 def map_info(packed: PackedMap, created_at: Any) -> MapInfo:
@@ -79,8 +86,8 @@ async def _store(data: MapData, state: StateDep, idem_key: str | None = None, ow
 async def _store_packed(
     packed: PackedMap, state: StateDep, idem_key: str | None = None, owner: str | None = None
 ) -> Response:
-    if idem_key is not None:  # the id hashes grid and frame: a retry stores the same map; another body is 422
-        idem = from_header(idem_key, owner, "/maps", [packed.id])
+    idem = from_header(idem_key, owner, "/maps", [packed.id])
+    if idem is not None:  # the id hashes grid and frame: a retry stores the same map; another body is 422
         await state.store.writer.submit(lambda conn: claim(conn, idem, packed.id, utcnow()))
     created, created_at = await state.store.insert_map(packed)
     state.catalog.mark_persisted(packed.id)
@@ -134,7 +141,7 @@ async def upload_map(
 
 
 @router.get(
-    "/maps/{map_id}",
+    "/maps/{map_id:sha256}",
     response_model=MapDetail,
     summary="Get a map",
     description="The stored grid, its size, and its world frame: `resolution` and `origin` `[x, y, yaw]` (both "

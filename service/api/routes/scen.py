@@ -35,6 +35,7 @@ router = APIRouter(tags=["maps"])
 
 TOLERANCE = 5e-4
 """Length agreement with the file's optimum (the sets round to 6 significant digits)."""
+DEFAULT_WAIT_S = 30.0
 
 
 class ScenLine(BaseModel):
@@ -148,10 +149,14 @@ async def post_scen(
     scen: Annotated[UploadFile, File(description="The MovingAI .scen file.")],
     algorithm: Annotated[AlgorithmName, Form()] = "astar",
     max_lines: Annotated[int, Form(ge=1, le=1000, description="Problems to run, from the top of the file.")] = 100,
-    wait: Annotated[float, Form(ge=0, allow_inf_nan=False, description="Seconds to wait for the whole batch.")] = 30,
+    wait: Annotated[
+        float | None,
+        Form(ge=0, allow_inf_nan=False, description=f"Seconds to wait for the whole batch (default {DEFAULT_WAIT_S:g}, or the server's maximum if lower)."),
+    ] = None,
     idempotency_key: IdemHeader = None,
 ) -> ScenReport:
     settings = state.settings
+    wait = min(DEFAULT_WAIT_S, settings.max_wait_s) if wait is None else wait
     if wait > settings.max_wait_s:
         raise InvalidParameter(
             f"wait must be at most {settings.max_wait_s} s, got {wait}", details={"parameter": "wait"}
@@ -177,7 +182,7 @@ async def post_scen(
         await quota(state, caller, len(lines))
         if not state.dispatcher.fits(len(lines)):  # before validating every line
             raise QueueFull(
-                f"a batch of {len(lines)} jobs does not fit in the queue now", retry_after_s=settings.retry_after_s
+                f"a batch of {len(lines)} jobs does not fit in the queue now", retry_after_s=settings.retry_after()
             )
         packed, _ = await run_in_threadpool(state.catalog.inline, grid)  # in memory only until the batch is stored
 
