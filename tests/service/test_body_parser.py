@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from planners import MapTooLarge, PlanningError
-from planners.formats import parse_occupancy_grid
+from planners.formats.maps import parse_occupancy_grid
 from planners.problem import parse_grid
 from service.api.schemas import MapCreate, PlanRequest, cell_accepts
 from service.errors import BodyTooLarge
