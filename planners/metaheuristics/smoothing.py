@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..geometry import TOL, Geometry, path_length
+from ..geometry.kernels import as_points
 from .refine_kernels import refine_path
 
 __all__ = [
@@ -610,7 +611,7 @@ def refine_many(
     c = corners.arrays
     out: list[NDArray[np.float64]] = []
     for p in paths:
-        pts = np.ascontiguousarray(np.asarray(p, dtype=np.float64).reshape(-1, 2))
+        pts = as_points(p)
         if len(out) and stop is not None and stop():
             out.append(dedupe(pts))
             continue
