@@ -169,6 +169,35 @@ def _job_id(job: Job | str) -> str:
     return job.id if isinstance(job, Job) else job
 
 
+def _plan_call(request: PlanRequest | Mapping[str, Any], wait: float | None, gzip_min_bytes: int) -> dict[str, Any]:
+    """The keyword arguments of ``POST /plan`` for httpx (both clients send the same request)."""
+    content, headers = _encoded(_plan_body(request), gzip_min_bytes)
+    return {"content": content, "headers": headers, "params": {} if wait is None else {"wait": wait}}
+
+
+def _map_call(body: Mapping[str, Any], gzip_min_bytes: int) -> dict[str, Any]:
+    """The keyword arguments of ``POST /maps`` for httpx."""
+    content, headers = _encoded(dict(body), gzip_min_bytes)
+    return {"content": content, "headers": headers}
+
+
+def _form(form: Mapping[str, Any]) -> dict[str, str]:
+    """``POST /maps/upload`` form fields as text (booleans as ``true``/``false``)."""
+    return {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in form.items()}
+
+
+def _waited(found: Job, *, check: bool, deadline: float, timeout: float) -> bool:
+    """Whether waiting for ``found`` is over: True when it is terminal (``check``: raise
+    :class:`JobFailed` unless it succeeded); raises :class:`WaitTimeout` past ``deadline``."""
+    if found.status in TERMINAL:
+        if check and found.status != "succeeded":
+            raise JobFailed(found)
+        return True
+    if time.monotonic() > deadline:
+        raise WaitTimeout(f"job {found.id} still {found.status} after {timeout} s")
+    return False
+
+
 class Client:
     """Blocking client; use as a context manager (or call :meth:`close`)."""
 
@@ -195,9 +224,7 @@ class Client:
 
     def plan(self, request: PlanRequest | Mapping[str, Any], *, wait: float | None = None) -> Job:
         """POST /plan and wait up to ``wait`` s (server default 10): the job, finished or not yet."""
-        content, headers = _encoded(_plan_body(request), self.gzip_min_bytes)
-        params = {} if wait is None else {"wait": wait}
-        resp = _checked(self._http.post("/plan", content=content, headers=headers, params=params))
+        resp = _checked(self._http.post("/plan", **_plan_call(request, wait, self.gzip_min_bytes)))
         return Job.model_validate(resp.json())
 
     def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
@@ -210,15 +237,9 @@ class Client:
     def wait(self, job: Job | str, *, timeout: float = 60.0, poll_s: float = 0.05, check: bool = True) -> Job:
         """Poll until the job is terminal; ``check`` raises :class:`JobFailed` unless it succeeded."""
         deadline = time.monotonic() + timeout
-        while True:
-            found = self.job(job)
-            if found.status in TERMINAL:
-                if check and found.status != "succeeded":
-                    raise JobFailed(found)
-                return found
-            if time.monotonic() > deadline:
-                raise WaitTimeout(f"job {found.id} still {found.status} after {timeout} s")
+        while not _waited(found := self.job(job), check=check, deadline=deadline, timeout=timeout):
             time.sleep(poll_s)
+        return found
 
     def cancel(self, job: Job | str) -> Job:
         """DELETE /jobs/{id}: the cancelled job (``job_finished`` if it had already ended)."""
@@ -226,13 +247,11 @@ class Client:
 
     def upload_map(self, body: Mapping[str, Any]) -> MapInfo:
         """POST /maps with a ``grid`` or ``format`` body (gzip-compressed when large)."""
-        content, headers = _encoded(dict(body), self.gzip_min_bytes)
-        return MapInfo.model_validate(_checked(self._http.post("/maps", content=content, headers=headers)).json())
+        return MapInfo.model_validate(_checked(self._http.post("/maps", **_map_call(body, self.gzip_min_bytes))).json())
 
     def upload_ros_map(self, yaml_path: str | Path, **form: Any) -> MapInfo:
         """A ROS map_server YAML and its image: POST /maps/upload; the map keeps its frame."""
-        data = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in form.items()}
-        resp = self._http.post("/maps/upload", files=_ros_files(yaml_path), data=data)
+        resp = self._http.post("/maps/upload", files=_ros_files(yaml_path), data=_form(form))
         return MapInfo.model_validate(_checked(resp).json())
 
     def map(self, map_id: str) -> MapDetail:
@@ -264,9 +283,7 @@ class AsyncClient:
         await self._http.aclose()
 
     async def plan(self, request: PlanRequest | Mapping[str, Any], *, wait: float | None = None) -> Job:
-        content, headers = _encoded(_plan_body(request), self.gzip_min_bytes)
-        params = {} if wait is None else {"wait": wait}
-        resp = _checked(await self._http.post("/plan", content=content, headers=headers, params=params))
+        resp = _checked(await self._http.post("/plan", **_plan_call(request, wait, self.gzip_min_bytes)))
         return Job.model_validate(resp.json())
 
     async def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
@@ -277,28 +294,20 @@ class AsyncClient:
 
     async def wait(self, job: Job | str, *, timeout: float = 60.0, poll_s: float = 0.05, check: bool = True) -> Job:
         deadline = time.monotonic() + timeout
-        while True:
-            found = await self.job(job)
-            if found.status in TERMINAL:
-                if check and found.status != "succeeded":
-                    raise JobFailed(found)
-                return found
-            if time.monotonic() > deadline:
-                raise WaitTimeout(f"job {found.id} still {found.status} after {timeout} s")
+        while not _waited(found := await self.job(job), check=check, deadline=deadline, timeout=timeout):
             await asyncio.sleep(poll_s)
+        return found
 
     async def cancel(self, job: Job | str) -> Job:
         return Job.model_validate(_checked(await self._http.delete(f"/jobs/{_job_id(job)}")).json())
 
     async def upload_map(self, body: Mapping[str, Any]) -> MapInfo:
-        content, headers = _encoded(dict(body), self.gzip_min_bytes)
-        resp = await self._http.post("/maps", content=content, headers=headers)
+        resp = await self._http.post("/maps", **_map_call(body, self.gzip_min_bytes))
         return MapInfo.model_validate(_checked(resp).json())
 
     async def upload_ros_map(self, yaml_path: str | Path, **form: Any) -> MapInfo:
-        data = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in form.items()}
         files = await asyncio.to_thread(_ros_files, yaml_path)
-        resp = await self._http.post("/maps/upload", files=files, data=data)
+        resp = await self._http.post("/maps/upload", files=files, data=_form(form))
         return MapInfo.model_validate(_checked(resp).json())
 
     async def map(self, map_id: str) -> MapDetail:

@@ -9,13 +9,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Annotated, Any
 
-from fastapi import Depends, Request, Security
+from fastapi import Depends, Header, Request, Security
 from fastapi.dependencies.models import Dependant
 from fastapi.security import HTTPBearer
 from starlette.routing import BaseRoute
 
 from ..errors import Unauthorized
 from ..guards.auth import Caller
+from ..guards.idempotency import KEY_PATTERN, MAX_KEY_CHARS
 from ..jobs.dispatch import Dispatcher
 from ..jobs.service import JobService
 from ..maps.catalog import Catalog
@@ -28,6 +29,7 @@ __all__ = [
     "CallerDep",
     "CatalogDep",
     "DispatcherDep",
+    "IdemHeader",
     "JobsDep",
     "SettingsDep",
     "StateDep",
@@ -108,3 +110,15 @@ def route_needs_key(route: BaseRoute) -> bool:
             return True
         stack.extend(d.dependencies)
     return False
+
+
+IdemHeader = Annotated[
+    str | None,
+    # the limits are declared for the OpenAPI (json_schema_extra), not enforced by FastAPI:
+    # from_header refuses a bad key as 400 invalid_parameter, after the caller is known
+    Header(
+        description=f"Retries with the same key and body get the first request's result (kept 24 h). "
+        f"1-{MAX_KEY_CHARS} visible ASCII characters.",
+        json_schema_extra={"minLength": 1, "maxLength": MAX_KEY_CHARS, "pattern": KEY_PATTERN},
+    ),
+]

@@ -16,9 +16,8 @@ import json
 import re
 import time
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import Header
 from sqlalchemy import Connection, delete, insert, select
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
@@ -28,7 +27,6 @@ from ..storage.models import IdempotencyRow, table_of, utcnow
 
 __all__ = [
     "TTL",
-    "IdemHeader",
     "IdemKey",
     "PurgeClock",
     "claim",
@@ -45,18 +43,6 @@ KEY_PATTERN = rf"^[\x21-\x7e](?:[\x20-\x7e]{{0,{MAX_KEY_CHARS - 2}}}[\x21-\x7e])
 """1-255 visible ASCII characters (inner spaces allowed): what the header's schema declares
 and what :func:`from_header` accepts, the same rule (a UUID fits; so does any sane key)."""
 _KEY_RE = re.compile(KEY_PATTERN)
-
-
-IdemHeader = Annotated[
-    str | None,
-    # the limits are declared for the OpenAPI (json_schema_extra), not enforced by FastAPI:
-    # from_header refuses a bad key as 400 invalid_parameter, after the caller is known
-    Header(
-        description=f"Retries with the same key and body get the first request's result (kept 24 h). "
-        f"1-{MAX_KEY_CHARS} visible ASCII characters.",
-        json_schema_extra={"minLength": 1, "maxLength": MAX_KEY_CHARS, "pattern": KEY_PATTERN},
-    ),
-]
 
 
 @dataclass(frozen=True, slots=True)

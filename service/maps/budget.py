@@ -13,8 +13,9 @@ evictions without talking: the parent knows, without asking, when to send a map 
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from collections.abc import Hashable
+
+from planners.support.lru import LRU
 
 __all__ = ["GEOMETRY_BYTES_PER_CELL", "GRID_SHARE", "BudgetLRU", "grid_bytes", "problem_bytes"]
 
@@ -36,36 +37,19 @@ def problem_bytes(width: int, height: int) -> int:
     return width * height * GEOMETRY_BYTES_PER_CELL
 
 
-class BudgetLRU:
-    """Which keys a cache holds, oldest first out, within ``capacity`` entries and ``budget_bytes``."""
+class BudgetLRU(LRU[Hashable, None]):
+    """Which keys a cache holds, oldest first out, within ``capacity`` entries and ``budget_bytes``;
+    the newest key always stays."""
 
     def __init__(self, capacity: int, budget_bytes: float | None = None) -> None:
-        self.capacity = capacity
-        self.budget_bytes = float("inf") if budget_bytes is None else float(budget_bytes)
-        self._cost: OrderedDict[Hashable, int] = OrderedDict()
-        self.total_bytes = 0
-
-    def __contains__(self, key: object) -> bool:
-        return key in self._cost
-
-    def __len__(self) -> int:
-        return len(self._cost)
+        super().__init__(capacity, budget_bytes, keep_newest=True)
 
     def touch(self, key: Hashable, nbytes: int = 0) -> tuple[bool, list[Hashable]]:
         """Use ``key`` (costing ``nbytes`` when new): (was it missing, the keys evicted to make room)."""
-        if key in self._cost:
-            self._cost.move_to_end(key)
+        if key in self:
+            self.get(key)
             return False, []
-        self._cost[key] = nbytes
-        self.total_bytes += nbytes
-        evicted: list[Hashable] = []
-        while len(self._cost) > 1 and (len(self._cost) > self.capacity or self.total_bytes > self.budget_bytes):
-            old, cost = self._cost.popitem(last=False)
-            self.total_bytes -= cost
-            evicted.append(old)
-        return True, evicted
+        return True, [old for old, _ in self.put(key, None, nbytes)]
 
     def discard(self, key: Hashable) -> None:
-        cost = self._cost.pop(key, None)
-        if cost is not None:
-            self.total_bytes -= cost
+        self.pop(key)

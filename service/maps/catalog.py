@@ -8,7 +8,6 @@ clearance) and re-used through ``Problem.with_endpoints``; presets are packed on
 from __future__ import annotations
 
 import threading
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -17,6 +16,7 @@ from planners import Problem
 from planners.formats.presets import PRESET_NAMES, Preset, UnknownPreset, preset_info
 from planners.geometry import Geometry
 from planners.problem import parse_grid
+from planners.support.lru import LRU
 
 from ..errors import NotFound
 from .budget import GEOMETRY_BYTES_PER_CELL
@@ -45,12 +45,12 @@ class Catalog:
     ) -> None:
         self._load_map = load_map
         self.max_cells = max_cells
-        self._capacity = capacity
-        self._budget_bytes = float("inf") if budget_mb is None else budget_mb * 2**20  # problems' geometry
-        self._maps: OrderedDict[str, PackedMap] = OrderedDict()
-        self._problems: OrderedDict[tuple[str, float], Problem] = OrderedDict()
-        self._persisted: OrderedDict[str, None] = OrderedDict()
-        self._geometries: OrderedDict[tuple[str, float], Geometry] = OrderedDict()
+        self._maps: LRU[str, PackedMap] = LRU(capacity)
+        # problems are bounded by their geometry's bytes too; the newest stays (its request needs it)
+        budget = None if budget_mb is None else budget_mb * 2**20
+        self._problems: LRU[tuple[str, float], Problem] = LRU(capacity, budget, keep_newest=True)
+        self._persisted: LRU[str, None] = LRU(16 * capacity)
+        self._geometries: LRU[tuple[str, float], Geometry] = LRU(4)  # built for tolerance searches
         self._lock = threading.Lock()
         self.presets: dict[str, PresetEntry] = {}
 
@@ -68,7 +68,7 @@ class Catalog:
             self.presets[name] = PresetEntry(info, packed)
             self._remember_map(packed)
             with self._lock:
-                self._problems[(packed.id, 0.0)] = problem
+                self._problems.put((packed.id, 0.0), problem, _problem_bytes(problem))
         return [e.packed for e in self.presets.values()]
 
     def preset(self, name: str) -> PresetEntry:
@@ -96,14 +96,12 @@ class Catalog:
         """The map's geometry at ``clearance`` (shared with its cached problem, if any)."""
         key = (packed.id, float(clearance))
         with self._lock:
-            base = self._problems.get(key)
-            geo = self._geometries.get(key) if base is None else base.geometry
+            base = self._problems.peek(key)
+            geo = self._geometries.peek(key) if base is None else base.geometry
         if geo is None:
             geo = Geometry(unpack(packed.width, packed.height, packed.cells) if grid is None else grid, clearance)
             with self._lock:
-                self._geometries[key] = geo
-                while len(self._geometries) > 4:
-                    self._geometries.popitem(last=False)
+                self._geometries.put(key, geo)
         return geo
 
     def stored(self, map_id: str) -> PackedMap:
@@ -117,7 +115,6 @@ class Catalog:
         with self._lock:
             packed = self._maps.get(map_id)
             if packed is not None:
-                self._maps.move_to_end(map_id)
                 return packed
         packed = self._load_map(map_id)
         if packed is not None:
@@ -127,10 +124,7 @@ class Catalog:
 
     def _remember_map(self, packed: PackedMap) -> None:
         with self._lock:
-            self._maps[packed.id] = packed
-            self._maps.move_to_end(packed.id)
-            while len(self._maps) > self._capacity:
-                self._maps.popitem(last=False)
+            self._maps.put(packed.id, packed)
 
     def is_persisted(self, map_id: str) -> bool:
         with self._lock:
@@ -138,10 +132,7 @@ class Catalog:
 
     def mark_persisted(self, map_id: str) -> None:
         with self._lock:
-            self._persisted[map_id] = None
-            self._persisted.move_to_end(map_id)
-            while len(self._persisted) > 16 * self._capacity:
-                self._persisted.popitem(last=False)
+            self._persisted.put(map_id, None)
 
     # -- problems ----------------------------------------------------------------------
 
@@ -161,8 +152,6 @@ class Catalog:
         key = (packed.id, float(clearance))
         with self._lock:
             base = self._problems.get(key)
-            if base is not None:
-                self._problems.move_to_end(key)
         if base is not None:
             if tuple(start) == base.start and tuple(goal) == base.goal:
                 return base  # the same endpoints: already validated
@@ -178,10 +167,9 @@ class Catalog:
                 grid = unpack(packed.width, packed.height, packed.cells)
             problem = Problem.create(grid, start, goal, clearance, max_cells=None)
         with self._lock:
-            self._problems[key] = problem
-            while len(self._problems) > 1 and (
-                len(self._problems) > self._capacity
-                or sum(p.grid.size for p in self._problems.values()) * GEOMETRY_BYTES_PER_CELL > self._budget_bytes
-            ):
-                self._problems.popitem(last=False)
+            self._problems.put(key, problem, _problem_bytes(problem))
         return problem
+
+
+def _problem_bytes(problem: Problem) -> int:
+    return int(problem.grid.size) * GEOMETRY_BYTES_PER_CELL

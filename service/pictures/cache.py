@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import asyncio
 import hashlib
-from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+
+from planners.support.lru import LRU
 
 __all__ = ["Picture", "PictureCache", "etag_matches"]
 
@@ -37,15 +38,14 @@ class PictureCache:
         self.max_bytes = max_bytes
         self.renders = 0
         """Renders started since start-up (a cache hit or a shared render starts none)."""
-        self._entries: OrderedDict[Hashable, Picture] = OrderedDict()
-        self._bytes = 0
+        self._entries: LRU[Hashable, Picture] = LRU(max_bytes=max_bytes)
         self._pending: dict[Hashable, asyncio.Task[Picture]] = {}
         self._pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="gridplan-render")
 
     @property
     def held_bytes(self) -> int:
         """Bytes of the pictures kept now."""
-        return self._bytes
+        return self._entries.total_bytes
 
     async def get(self, key: Hashable, render: Callable[[], bytes | str]) -> tuple[Picture, bool]:
         """The picture under ``key`` and whether it came without a render of this request's own.
@@ -55,7 +55,6 @@ class PictureCache:
         """
         kept = self._entries.get(key)
         if kept is not None:
-            self._entries.move_to_end(key)
             return kept, True
         task = self._pending.get(key)
         shared = task is not None
@@ -73,26 +72,14 @@ class PictureCache:
 
         self.renders += 1
         picture = await asyncio.get_running_loop().run_in_executor(self._pool, draw)
-        self._keep(key, picture)
+        if len(picture.data) <= self.max_bytes:  # one too big for the cache evicts nothing
+            self._entries.put(key, picture, len(picture.data))
         return picture
 
     def _settle(self, key: Hashable, task: asyncio.Task[Picture]) -> None:
         self._pending.pop(key, None)
         if not task.cancelled():
             task.exception()  # retrieved here too, so an error nobody awaited is not logged as lost
-
-    def _keep(self, key: Hashable, picture: Picture) -> None:
-        size = len(picture.data)
-        if size > self.max_bytes:
-            return
-        old = self._entries.pop(key, None)
-        if old is not None:
-            self._bytes -= len(old.data)
-        self._entries[key] = picture
-        self._bytes += size
-        while self._bytes > self.max_bytes:
-            _, dropped = self._entries.popitem(last=False)
-            self._bytes -= len(dropped.data)
 
 
 def etag_matches(if_none_match: str | None, etag: str) -> bool:

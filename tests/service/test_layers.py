@@ -27,3 +27,10 @@ def test_every_kind_and_backend_is_registered_once_by_name() -> None:
     assert all(name == kind.name for name, kind in KINDS.items())
     assert {"plan"} <= set(KINDS)
     assert set(BACKENDS) == {"local", "celery", "memory"}
+
+
+def test_the_job_layer_imports_no_web_framework() -> None:
+    """Jobs, kinds and queue backends are the service's core: the HTTP layer calls them, not the reverse."""
+    web = {"fastapi", "starlette", "uvicorn"}
+    loaded = _imported_by("service.jobs.admission, service.jobs.kinds, service.queue.local, service.queue.memory")
+    assert not loaded & web, sorted(loaded & web)

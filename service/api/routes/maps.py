@@ -11,13 +11,13 @@ from fastapi.concurrency import run_in_threadpool
 from planners.formats.maps import MapData
 
 from ...errors import NotFound
-from ...guards.idempotency import IdemHeader, claim, from_header
+from ...guards.idempotency import claim, from_header
 from ...maps.formats import decode, decode_upload, pack_data
 from ...maps.packing import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
 from ...storage.models import utcnow
 from .. import convertors  # noqa: F401 - registers the path convertors
 from ..bodyroute import StreamedJsonRoute
-from ..deps import CallerDep, CatalogDep, StateDep, StoreDep
+from ..deps import CallerDep, CatalogDep, IdemHeader, StateDep, StoreDep
 from ..openapi import problem_responses
 from ..responses import json_response
 from ..schemas import FormatMap, MapCreate, MapCreateBody, MapDetail, MapInfo, PresetInfo

@@ -1,6 +1,6 @@
 """Pictures of a job: the map with its path, and the convergence plot.
 
-Each picture is rendered once per job state and kept (:mod:`service.picturecache`), with
+Each picture is rendered once per job state and kept (:mod:`service.pictures.cache`), with
 a strong ``ETag`` (a hash of the bytes) so that a client holding it gets ``304 Not
 Modified``; ``X-Cache: hit`` says that this request started no render. A picture's key
 holds the job's status, attempts and finish time, so a job that finishes gets a new one.
@@ -9,7 +9,7 @@ holds the job's status, attempts and finish time, so a job that finishes gets a 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Annotated, Any
+from typing import Annotated, Any, NamedTuple
 
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.concurrency import run_in_threadpool
@@ -108,37 +108,66 @@ def _ok(media_type: str, what: str) -> dict[int | str, dict[str, Any]]:
     }
 
 
-@router.get(
-    "/{job_id}/image.svg",
-    summary="Picture of a job (SVG)",
-    description=(
-        "The map (blocked cells dark, their clearance margin light red), start (green), goal (red) and "
-        "the path (`polyline#path`, in grid units). Row 0 is at the top, except for ROS maps, drawn y up." + CACHING
+def _route(render: Renderer, media_type: str) -> Callable[..., Any]:
+    async def picture(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
+        return await _picture(request, state, cache, job_id, render, media_type, caller)
+
+    return picture
+
+
+class Picture(NamedTuple):
+    """One picture route: ``GET /jobs{path}``."""
+
+    path: str
+    name: str  # the route's name (and OpenAPI operation id)
+    summary: str
+    description: str
+    render: Renderer
+    media_type: str
+    what: str  # the 200's description
+
+
+PICTURES = [
+    Picture(
+        path="/{job_id}/image.svg",
+        name="job_svg",
+        summary="Picture of a job (SVG)",
+        description=(
+            "The map (blocked cells dark, their clearance margin light red), start (green), goal (red) and "
+            "the path (`polyline#path`, in grid units). Row 0 is at the top, except for ROS maps, drawn y up."
+        ),
+        render=_svg,
+        media_type=SVG,
+        what="An SVG image.",
     ),
-    response_class=Response,
-    responses=_ok(SVG, "An SVG image."),
-)
-async def job_svg(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
-    return await _picture(request, state, cache, job_id, _svg, SVG, caller)
+    Picture(
+        path="/{job_id}/image.png",
+        name="job_png",
+        summary="Picture of a job (PNG)",
+        description="The same picture as `image.svg`, as a PNG.",
+        render=_png,
+        media_type=PNG,
+        what="A PNG image.",
+    ),
+    Picture(
+        path="/{job_id}/convergence.svg",
+        name="job_convergence",
+        summary="Convergence plot of a job (SVG)",
+        description="Best path length per iteration (MGA*, MPSO*); `polyline#convergence`.",
+        render=_convergence,
+        media_type=SVG,
+        what="An SVG image.",
+    ),
+]
 
-
-@router.get(
-    "/{job_id}/image.png",
-    summary="Picture of a job (PNG)",
-    description="The same picture as `image.svg`, as a PNG." + CACHING,
-    response_class=Response,
-    responses=_ok(PNG, "A PNG image."),
-)
-async def job_png(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
-    return await _picture(request, state, cache, job_id, _png, PNG, caller)
-
-
-@router.get(
-    "/{job_id}/convergence.svg",
-    summary="Convergence plot of a job (SVG)",
-    description="Best path length per iteration (MGA*, MPSO*); `polyline#convergence`." + CACHING,
-    response_class=Response,
-    responses=_ok(SVG, "An SVG image."),
-)
-async def job_convergence(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
-    return await _picture(request, state, cache, job_id, _convergence, SVG, caller)
+for pic in PICTURES:
+    router.add_api_route(
+        pic.path,
+        _route(pic.render, pic.media_type),
+        methods=["GET"],
+        name=pic.name,
+        summary=pic.summary,
+        description=pic.description + CACHING,
+        response_class=Response,
+        responses=_ok(pic.media_type, pic.what),
+    )

@@ -20,14 +20,14 @@ from planners.formats.movingai import parse_map, parse_scen
 
 from ...errors import QueueFull
 from ...guards.fairness import quota, rate_limit
-from ...guards.idempotency import IdemHeader, IdemKey, from_header, lookup
+from ...guards.idempotency import IdemKey, from_header, lookup
 from ...jobs import repository as repo
 from ...jobs.admission import Batch
 from ...jobs.intake import Intake
 from ...jobs.kinds.plan import PLAN
 from ...jobs.records import JobRecord, new_job_record
 from ...storage.models import utcnow
-from ..deps import CallerDep, StateDep
+from ..deps import CallerDep, IdemHeader, StateDep
 from ..openapi import problem_responses
 from ..schemas import AlgorithmName, PlanRequest, StoredMap
 

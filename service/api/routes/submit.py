@@ -19,13 +19,13 @@ from fastapi.openapi.models import Example
 from planners import InvalidParameter
 
 from ...guards.fairness import admit
-from ...guards.idempotency import IdemHeader, from_header
+from ...guards.idempotency import from_header
 from ...jobs.admission import Batch
 from ...jobs.kinds import JobKind
 from ...jobs.records import new_job_record
 from ...storage.models import utcnow
 from ..bodyroute import StreamedJsonRoute
-from ..deps import CallerDep, StateDep
+from ..deps import CallerDep, IdemHeader, StateDep
 from ..openapi import problem_responses
 from ..responses import json_response
 
