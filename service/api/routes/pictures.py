@@ -116,48 +116,28 @@ def _route(render: Renderer, media_type: str) -> Callable[..., Any]:
 
 
 class Picture(NamedTuple):
-    """One picture route: ``GET /jobs{path}``."""
+    """One picture route: ``GET /jobs{path}``, named ``name`` (the OpenAPI operation id's stem)."""
 
     path: str
-    name: str  # the route's name (and OpenAPI operation id)
+    name: str
     summary: str
     description: str
     render: Renderer
     media_type: str
-    what: str  # the 200's description
 
+
+MAP_PICTURE = (
+    "The map (blocked cells dark, their clearance margin light red), start (green), goal (red) and "
+    "the path (`polyline#path`, in grid units). Row 0 is at the top, except for ROS maps, drawn y up."
+)
+PNG_PICTURE = "The same picture as `image.svg`, as a PNG."
+CONVERGENCE = "Best path length per iteration (MGA*, MPSO*); `polyline#convergence`."
+WHAT = {SVG: "An SVG image.", PNG: "A PNG image."}
 
 PICTURES = [
-    Picture(
-        path="/{job_id}/image.svg",
-        name="job_svg",
-        summary="Picture of a job (SVG)",
-        description=(
-            "The map (blocked cells dark, their clearance margin light red), start (green), goal (red) and "
-            "the path (`polyline#path`, in grid units). Row 0 is at the top, except for ROS maps, drawn y up."
-        ),
-        render=_svg,
-        media_type=SVG,
-        what="An SVG image.",
-    ),
-    Picture(
-        path="/{job_id}/image.png",
-        name="job_png",
-        summary="Picture of a job (PNG)",
-        description="The same picture as `image.svg`, as a PNG.",
-        render=_png,
-        media_type=PNG,
-        what="A PNG image.",
-    ),
-    Picture(
-        path="/{job_id}/convergence.svg",
-        name="job_convergence",
-        summary="Convergence plot of a job (SVG)",
-        description="Best path length per iteration (MGA*, MPSO*); `polyline#convergence`.",
-        render=_convergence,
-        media_type=SVG,
-        what="An SVG image.",
-    ),
+    Picture("/{job_id}/image.svg", "job_svg", "Picture of a job (SVG)", MAP_PICTURE, _svg, SVG),
+    Picture("/{job_id}/image.png", "job_png", "Picture of a job (PNG)", PNG_PICTURE, _png, PNG),
+    Picture("/{job_id}/convergence.svg", "job_convergence", "Convergence plot (SVG)", CONVERGENCE, _convergence, SVG),
 ]
 
 for pic in PICTURES:
@@ -169,5 +149,5 @@ for pic in PICTURES:
         summary=pic.summary,
         description=pic.description + CACHING,
         response_class=Response,
-        responses=_ok(pic.media_type, pic.what),
+        responses=_ok(pic.media_type, WHAT[pic.media_type]),
     )
