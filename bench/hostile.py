@@ -537,6 +537,36 @@ def _schemathesis_run(rec: Recorder, tmp: Path) -> None:
     rec.target("schemathesis", f"exit {done.returncode}: {cases}", done.returncode == 0)
 
 
+def _bodies_run(rec: Recorder, tmp: Path) -> None:
+    """The gzip bomb and the legal 4096² body of ``bench/hostile_bodies.py``, on one keyed server."""
+    from . import hostile_bodies as hb
+
+    fig = hb.run_bodies(tmp)
+    ok = hb.verdicts(fig)
+    idle = fig["idle"]
+    t = rec.table(
+        "Bodies: a gzip bomb (256 MB inflated) and a legal 4096² map as gzip JSON, /healthz probed every 10 ms",
+        ["Request", "Answer", "After", "/healthz p99", "Another key's plan p99", "RSS peak"],
+    )
+    t.add("idle (pooled windows)", "", "", fmt_s(idle["healthz_p99_s"]), fmt_s(idle["plan_p99_s"]), "")
+    for name, label in (("bomb_key", "bomb to POST /maps, with a key"), ("bomb_nokey", "bomb, no key")):
+        b = fig[name]
+        t.add(label, f"{b['status']} {b['code']}", fmt_s(b["answer_s"]), fmt_s(b["healthz_p99_s"]),
+              fmt_s(b["plan_p99_s"]), f"{b['rss_peak_mb']:.0f} MB")  # fmt: skip
+    for name, label in (("legal_maps", "4096² to POST /maps"), ("legal_plan", "4096² inline in POST /plan?wait=0")):
+        f = fig[name]
+        t.add(label, f"{f['status']} {f['code']}", fmt_s(f["answer_s"]), fmt_s(f["healthz_p99_s"]), "",
+              f"{f['rss_peak_mb']:.0f} MB")  # fmt: skip
+    t.note(f"RSS: {fig['rss_baseline_mb']:.0f} MB at the start, {fig['rss_final_mb']:.0f} MB at the end.")
+    bomb = fig["bomb_key"]
+    rec.target("bodies_bomb", f"{bomb['status']} {bomb['code']} after {fmt_s(bomb['answer_s'])}, /healthz p99 "
+               f"{fmt_s(bomb['healthz_p99_s'])}, RSS peak {bomb['rss_peak_mb']:.0f} MB",
+               all(v for k, v in ok.items() if k.startswith("bomb_")))  # fmt: skip
+    legal = [fig[n] for n in ("legal_maps", "legal_plan")]
+    rec.target("bodies_legal", "; ".join(f"{f['status']} after {fmt_s(f['answer_s'])}" for f in legal),
+               all(v for k, v in ok.items() if k.startswith("legal_")) and ok["no_probe_failed"])  # fmt: skip
+
+
 def run_hostile(cfg: Config, rec: Recorder) -> None:
     rec.text(f"Load at start: `{_uptime()}` (2 cores shared with other work: figures are from a loaded machine).")
     with tempfile.TemporaryDirectory(prefix="gridplan-bench-hostile-") as d:
@@ -545,15 +575,16 @@ def run_hostile(cfg: Config, rec: Recorder) -> None:
         _random_keys_run(cfg, rec, tmp)
         _trickle_run(cfg, rec, tmp)
         _schemathesis_run(rec, tmp)
+        _bodies_run(rec, tmp)
     rec.text(f"Load at end: `{_uptime()}`.")
 
 
 SECTIONS = [
     SectionSpec(
         "hostile",
-        "12. Hostile clients: trickles, random keys, rebinding, the OpenAPI document (request guards)",
+        "12. Hostile clients: trickles, random keys, rebinding, the OpenAPI document, hostile bodies (request guards)",
         run_hostile,
-        (420, 200),
+        (600, 320),
         (
             TargetSpec("trickle_healthz", "10,000 trickling connections: /healthz p99 ≤ 100 ms"),
             TargetSpec("trickle_plan", "10,000 trickling connections: another key's plan p99 ≤ 2× idle"),
@@ -561,6 +592,8 @@ SECTIONS = [
             TargetSpec("random_keys", "100 random-key requests/s: a valid key's GET /jobs p50 ≤ 1.5× idle"),
             TargetSpec("rebinding", "The DNS-rebinding request is refused (400 or 403 with a code)"),
             TargetSpec("schemathesis", "schemathesis with all checks: 0 failures"),
+            TargetSpec("bodies_bomb", "A 256 MB gzip bomb: 413, /healthz p99 ≤ 100 ms, RSS peak ≤ 1.5 GB and back"),
+            TargetSpec("bodies_legal", "A legal 4096² gzip JSON map accepted within 3 s, /healthz p99 ≤ 100 ms"),
         ),
     )
 ]
