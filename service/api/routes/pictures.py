@@ -1,6 +1,6 @@
 """Pictures of a job: the map with its path, and the convergence plot.
 
-Each picture is rendered once per job state and kept (:mod:`service.picturecache`), with
+Each picture is rendered once per job state and kept (:mod:`service.pictures.cache`), with
 a strong ``ETag`` (a hash of the bytes) so that a client holding it gets ``304 Not
 Modified``; ``X-Cache: hit`` says that this request started no render. A picture's key
 holds the job's status, attempts and finish time, so a job that finishes gets a new one.
@@ -9,7 +9,7 @@ holds the job's status, attempts and finish time, so a job that finishes gets a 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Annotated, Any
+from typing import Annotated, Any, NamedTuple
 
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.concurrency import run_in_threadpool
@@ -108,37 +108,46 @@ def _ok(media_type: str, what: str) -> dict[int | str, dict[str, Any]]:
     }
 
 
-@router.get(
-    "/{job_id}/image.svg",
-    summary="Picture of a job (SVG)",
-    description=(
-        "The map (blocked cells dark, their clearance margin light red), start (green), goal (red) and "
-        "the path (`polyline#path`, in grid units). Row 0 is at the top, except for ROS maps, drawn y up." + CACHING
-    ),
-    response_class=Response,
-    responses=_ok(SVG, "An SVG image."),
+def _route(render: Renderer, media_type: str) -> Callable[..., Any]:
+    async def picture(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
+        return await _picture(request, state, cache, job_id, render, media_type, caller)
+
+    return picture
+
+
+class Picture(NamedTuple):
+    """One picture route: ``GET /jobs{path}``, named ``name`` (the OpenAPI operation id's stem)."""
+
+    path: str
+    name: str
+    summary: str
+    description: str
+    render: Renderer
+    media_type: str
+
+
+MAP_PICTURE = (
+    "The map (blocked cells dark, their clearance margin light red), start (green), goal (red) and "
+    "the path (`polyline#path`, in grid units). Row 0 is at the top, except for ROS maps, drawn y up."
 )
-async def job_svg(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
-    return await _picture(request, state, cache, job_id, _svg, SVG, caller)
+PNG_PICTURE = "The same picture as `image.svg`, as a PNG."
+CONVERGENCE = "Best path length per iteration (MGA*, MPSO*); `polyline#convergence`."
+WHAT = {SVG: "An SVG image.", PNG: "A PNG image."}
 
+PICTURES = [
+    Picture("/{job_id}/image.svg", "job_svg", "Picture of a job (SVG)", MAP_PICTURE, _svg, SVG),
+    Picture("/{job_id}/image.png", "job_png", "Picture of a job (PNG)", PNG_PICTURE, _png, PNG),
+    Picture("/{job_id}/convergence.svg", "job_convergence", "Convergence plot (SVG)", CONVERGENCE, _convergence, SVG),
+]
 
-@router.get(
-    "/{job_id}/image.png",
-    summary="Picture of a job (PNG)",
-    description="The same picture as `image.svg`, as a PNG." + CACHING,
-    response_class=Response,
-    responses=_ok(PNG, "A PNG image."),
-)
-async def job_png(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
-    return await _picture(request, state, cache, job_id, _png, PNG, caller)
-
-
-@router.get(
-    "/{job_id}/convergence.svg",
-    summary="Convergence plot of a job (SVG)",
-    description="Best path length per iteration (MGA*, MPSO*); `polyline#convergence`." + CACHING,
-    response_class=Response,
-    responses=_ok(SVG, "An SVG image."),
-)
-async def job_convergence(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
-    return await _picture(request, state, cache, job_id, _convergence, SVG, caller)
+for pic in PICTURES:
+    router.add_api_route(
+        pic.path,
+        _route(pic.render, pic.media_type),
+        methods=["GET"],
+        name=pic.name,
+        summary=pic.summary,
+        description=pic.description + CACHING,
+        response_class=Response,
+        responses=_ok(pic.media_type, WHAT[pic.media_type]),
+    )
