@@ -12,9 +12,12 @@ is the point (faults, durability, restarts, Celery, the browser) use real server
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import io
 import itertools
 import math
 import socket
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -196,3 +199,22 @@ def read_answer(sock: socket.socket) -> bytes:
         assert chunk, "closed inside the body"
         body += chunk
     return head + b"\r\n\r\n" + body
+
+
+def gridplan_cli(url: str, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
+    """``gridplan ARGS`` on the database ``url``, run in this process (``service.cli.main``):
+    what a shell would print and return, without a new interpreter per key (``test_cli.py``
+    runs the real executable)."""
+    from service.cli import main
+
+    argv = [args[0], "--url", url, *args[1:]] if args and args[0] in ("keys", "db") else list(args)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse refusals
+            code = exc.code if isinstance(exc.code, int) else 2
+    done = subprocess.CompletedProcess(["gridplan", *argv], code, out.getvalue(), err.getvalue())
+    if check:
+        done.check_returncode()
+    return done

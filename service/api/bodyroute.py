@@ -33,12 +33,13 @@ from starlette.types import Receive
 from planners import PlanningError
 
 from ..errors import ApiError, MalformedBody
+from ..guards.fairness import rate_limit
 from ..guards.gzipbody import discard
 from ..maps.jsonscan import BodyParser
 from ..settings import OTHER_FIELDS_BYTES
 from .schemas import cell_accepts
 
-__all__ = ["ParsedJsonRequest", "StreamedJsonRoute", "read_json"]
+__all__ = ["ParsedJsonRequest", "StreamedJsonRoute", "SubmitJsonRoute", "read_json"]
 
 STREAMED = b"<streamed: see service.api.bodyroute>"
 """What :meth:`ParsedJsonRequest.body` gives for a non-empty body: FastAPI only asks whether one came."""
@@ -127,6 +128,7 @@ class StreamedJsonRoute(APIRoute):
             return handle  # no body, or a form (multipart uploads stream through Starlette's parser)
 
         async def read_then_handle(request: Request) -> Response:
+            self.before_body(request)
             if is_json(request.headers.get("content-type")):
                 settings = request.app.state.gridplan.settings
                 body = await read_json(request.receive, max_cells=settings.max_cells)
@@ -134,3 +136,16 @@ class StreamedJsonRoute(APIRoute):
             return await handle(request)
 
         return read_then_handle
+
+    def before_body(self, request: Request) -> None:
+        """What a route checks from the headers alone, before its body is read (nothing here)."""
+
+
+class SubmitJsonRoute(StreamedJsonRoute):
+    """A route that submits work: its key's rate is taken before the body is read, so a
+    client over its rate costs no parsing (a map too large to accept is still 429)."""
+
+    def before_body(self, request: Request) -> None:
+        caller = (request.scope.get("state") or {}).get("caller")
+        if caller is not None:  # None: a key was not needed (the route's own dependency decides)
+            rate_limit(request.app.state.gridplan, caller)

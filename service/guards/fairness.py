@@ -15,7 +15,7 @@ from typing import Any
 from ..errors import QuotaExceeded, RateLimited
 from .auth import Caller
 
-__all__ = ["TokenBuckets", "admit", "quota", "rate_limit"]
+__all__ = ["TokenBuckets", "quota", "rate_limit"]
 
 
 class TokenBuckets:
@@ -35,12 +35,6 @@ class TokenBuckets:
             return 0.0
         self._buckets[name] = (tokens, now)
         return (1.0 - tokens) / rate
-
-
-async def admit(state: Any, caller: Caller, jobs: int = 1) -> None:
-    """Refuse (429) a request over its key's rate or queued-jobs cap, before any real work."""
-    rate_limit(state, caller)
-    await quota(state, caller, jobs)
 
 
 def rate_limit(state: Any, caller: Caller) -> None:

@@ -22,17 +22,14 @@ import requests
 
 from service.guards.keys import plausible
 from tests.conftest import ROOT, ServerProcess, free_port, fresh_database_url
-from tests.support import LONG_JOB, assert_problem, read_answer
+from tests.support import LONG_JOB, assert_problem, gridplan_cli, read_answer
 
 # A* on a 3x4 grid: (0,0) to (3,2) around the wall; no corner cutting, so 3 + 2 = 5 cells.
 PLAN = {"map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]}, "start": [0, 0], "goal": [3, 2], "algorithm": "astar"}
 
 
 def gridplan(url: str, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "GRIDPLAN_DATABASE_URL": url}
-    return subprocess.run(
-        [sys.executable, "-m", "service", *args], cwd=ROOT, env=env, capture_output=True, text=True, check=check, timeout=120
-    )
+    return gridplan_cli(url, *args, check=check)
 
 
 def bearer(key: str) -> dict[str, str]:

@@ -178,7 +178,7 @@ def test_grid_past_the_cell_limit_is_refused_before_the_body_ends(small: ServerP
     head = b'{"grid": [' + b",".join([b"[" + b",".join([b"0"] * 1000) + b"]"] * 300)
     with socket.create_connection(("127.0.0.1", small.port), timeout=60) as s:
         s.sendall(
-            f"POST /maps HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: {len(head) + 10_000}\r\n\r\n".encode()
+            f"POST /maps HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: {len(head) + 10_000}\r\n\r\n".encode()
             + head
         )
         reply = b""

@@ -16,14 +16,14 @@ from ...experiments import exports
 from ...experiments import service as ex
 from ...experiments.schemas import Experiment, ExperimentRequest
 from ...guards.auth import Caller
-from ...guards.fairness import quota, rate_limit
+from ...guards.fairness import quota
 from .. import convertors  # noqa: F401 - registers the path convertors
-from ..bodyroute import StreamedJsonRoute
+from ..bodyroute import SubmitJsonRoute
 from ..deps import CallerDep, StateDep
 from ..openapi import problem_responses
 from ..responses import json_response
 
-router = APIRouter(prefix="/experiments", tags=["experiments"], route_class=StreamedJsonRoute)  # bodies read off the loop
+router = APIRouter(prefix="/experiments", tags=["experiments"], route_class=SubmitJsonRoute)  # rate first, bodies read off the loop
 
 ExperimentId = Annotated[str, Path(max_length=64, description="The experiment's id (from POST /experiments).")]
 
@@ -49,7 +49,6 @@ async def _load(state: StateDep, exp_id: str, caller: Caller) -> ex.ExperimentDa
     responses=problem_responses(400, 404, 413, 422, 429, 503),
 )
 async def post_experiment(body: ExperimentRequest, request: Request, state: StateDep, caller: CallerDep) -> Response:
-    rate_limit(state, caller)  # before any validation
     planned = await run_in_threadpool(ex.validate, body, state.intake)
     await quota(state, caller, len(planned.records))
     await ex.create(state.admission, planned, caller.name)

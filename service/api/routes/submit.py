@@ -18,13 +18,13 @@ from fastapi.openapi.models import Example
 
 from planners import InvalidParameter
 
-from ...guards.fairness import admit
+from ...guards.fairness import quota
 from ...guards.idempotency import from_header
 from ...jobs.admission import Batch
 from ...jobs.kinds import JobKind
 from ...jobs.records import new_job_record
 from ...storage.models import utcnow
-from ..bodyroute import StreamedJsonRoute
+from ..bodyroute import SubmitJsonRoute
 from ..deps import CallerDep, IdemHeader, StateDep
 from ..openapi import problem_responses
 from ..responses import json_response
@@ -43,7 +43,7 @@ WaitQuery = Annotated[
 
 def kind_router(kind: JobKind[Any]) -> APIRouter:
     """The route that submits jobs of ``kind``."""
-    router = APIRouter(tags=[kind.name], route_class=StreamedJsonRoute)  # bodies read off the loop
+    router = APIRouter(tags=[kind.name], route_class=SubmitJsonRoute)  # rate first, bodies read off the loop
 
     async def submit(
         body: Any,
@@ -59,7 +59,7 @@ def kind_router(kind: JobKind[Any]) -> APIRouter:
             raise InvalidParameter(
                 f"wait must be at most {settings.max_wait_s} s, got {wait_s}", details={"parameter": "wait"}
             )
-        await admit(state, caller)  # rate and per-key cap before any validation
+        await quota(state, caller, 1)  # the per-key cap before any validation (the rate came before the body)
         ctx = state.intake
         intake = kind.validate(body, ctx) if kind.cheap(body, ctx) else await run_in_threadpool(kind.validate, body, ctx)
         idem = None if idempotency_key is None else from_header(idempotency_key, caller.name, kind.path, kind.fingerprint(body, intake))
