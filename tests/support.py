@@ -41,6 +41,21 @@ LONG_JOB: dict[str, Any] = {
 }
 
 
+APP_TABLES = {"maps", "jobs", "experiments", "api_keys", "idempotency_keys"}
+"""The tables a migrated database holds (besides ``alembic_version``)."""
+
+
+def table_names(url: str) -> set[str]:
+    """The tables of the database at ``url``, ``alembic_version`` left out."""
+    from sqlalchemy import create_engine, inspect
+
+    engine = create_engine(url)
+    try:
+        return set(inspect(engine).get_table_names()) - {"alembic_version"}
+    finally:
+        engine.dispose()
+
+
 def grid_of(rows: list[str]) -> np.ndarray:
     """A bool grid from text rows: ``#`` (or ``1``) blocked, anything else free; row 0 first."""
     return np.array([[c in "#1" for c in r] for r in rows], dtype=bool)

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sqlalchemy import create_engine, inspect
+from tests.support import APP_TABLES, table_names
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -23,23 +23,15 @@ def gridplan(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def _tables(url: str) -> set[str]:
-    engine = create_engine(url)
-    try:
-        return set(inspect(engine).get_table_names()) - {"alembic_version"}
-    finally:
-        engine.dispose()
-
-
 def test_cli_db_commands(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'cli.db'}"
 
     assert gridplan("db", "--url", url, "upgrade").returncode == 0
-    assert _tables(url) == {"maps", "jobs", "experiments", "api_keys", "idempotency_keys"}
+    assert table_names(url) == APP_TABLES
     current = gridplan("db", "--url", url, "current")
     assert current.returncode == 0 and "(head)" in current.stdout
     assert gridplan("db", "--url", url, "downgrade", "base").returncode == 0
-    assert _tables(url) == set()
+    assert table_names(url) == set()
 
 
 def test_cli_plan_delegates_to_the_planners_cli() -> None:

@@ -11,22 +11,15 @@ from sqlalchemy import create_engine, inspect
 
 from service.storage import migrate
 from service.storage.models import Base
+from tests.support import APP_TABLES, table_names
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _tables(url: str) -> set[str]:
-    engine = create_engine(url)
-    try:
-        return set(inspect(engine).get_table_names()) - {"alembic_version"}
-    finally:
-        engine.dispose()
 
 
 def test_upgrade_to_head_then_downgrade_to_base(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'sub' / 'm.db'}"  # the directory is created on demand
     migrate.upgrade(url)
-    assert _tables(url) == {"maps", "jobs", "experiments", "api_keys", "idempotency_keys"}
+    assert table_names(url) == APP_TABLES
     engine = create_engine(url)
     with engine.connect() as conn:
         ctx = MigrationContext.configure(conn, opts={"compare_type": True})
@@ -34,9 +27,9 @@ def test_upgrade_to_head_then_downgrade_to_base(tmp_path: Path) -> None:
         assert compare_metadata(ctx, Base.metadata) == []  # the models and the migrations agree
     engine.dispose()
     migrate.downgrade(url, "base")
-    assert _tables(url) == set()
+    assert table_names(url) == set()
     migrate.upgrade(url)  # and up again
-    assert _tables(url) == {"maps", "jobs", "experiments", "api_keys", "idempotency_keys"}
+    assert table_names(url) == APP_TABLES
 
 
 def test_every_revision_steps_down_and_up(tmp_path: Path) -> None:
@@ -48,7 +41,7 @@ def test_every_revision_steps_down_and_up(tmp_path: Path) -> None:
         migrate.upgrade(url, rev)
     for _ in revisions:
         migrate.downgrade(url, "-1")
-    assert _tables(url) == set()
+    assert table_names(url) == set()
 
 
 def test_migration_files_are_named_by_date_and_slug() -> None:
