@@ -13,6 +13,7 @@ import os
 import re
 import shutil
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,9 @@ TB3 = ROS / "turtlebot3_world"
 START_FILL, GOAL_FILL = (0x1B, 0x5E, 0x20), (0xFF, 0xB3, 0x00)
 
 
-def _chrome(size: tuple[int, int], mobile: bool = False) -> Any:
+@contextmanager
+def chrome(size: tuple[int, int], mobile: bool = False) -> Iterator[Any]:
+    """Headless Chromium at ``size`` (a phone with ``mobile``), quit on leaving."""
     opts = webdriver.ChromeOptions()
     opts.binary_location = shutil.which("chromium") or ""
     for arg in (
@@ -57,9 +60,12 @@ def _chrome(size: tuple[int, int], mobile: bool = False) -> Any:
         )
     opts.set_capability("goog:loggingPrefs", {"performance": "ALL"})
     driver = webdriver.Chrome(options=opts, service=Service(shutil.which("chromedriver") or ""))
-    driver.set_page_load_timeout(30)
-    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-    return driver
+    try:
+        driver.set_page_load_timeout(30)
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+        yield driver
+    finally:
+        driver.quit()
 
 
 @pytest.fixture(scope="module")
@@ -69,11 +75,8 @@ def viewer_server(make_module_server: Any) -> Any:
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    driver = _chrome((1400, 900))
-    try:
+    with chrome((1400, 900)) as driver:
         yield driver
-    finally:
-        driver.quit()
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -397,8 +400,7 @@ def test_keyboard_only_plan(browser, viewer_server) -> None:
 
 
 def test_phone_size_stacks_panels_and_plans(viewer_server) -> None:
-    d = _chrome((390, 844), mobile=True)
-    try:
+    with chrome((390, 844), mobile=True) as d:
         wait = _open(d, viewer_server.base_url)
         assert d.execute_script("return window.innerWidth") == 390  # the viewport tag: no 40 % zoom-out
         assert d.execute_script("return document.documentElement.scrollWidth") <= 390  # no sideways scrolling
@@ -412,8 +414,6 @@ def test_phone_size_stacks_panels_and_plans(viewer_server) -> None:
         canvas = _canvas(d)
         assert d.execute_script("return arguments[0].getBoundingClientRect().right", canvas) <= 390
         d.save_screenshot(str(SCREENSHOTS / "viewer-phone.png"))
-    finally:
-        d.quit()
 
 
 @pytest.mark.parametrize("page", ["/", "/docs", "/redoc"])

@@ -13,7 +13,7 @@ import pytest
 from selenium.webdriver.common.by import By
 from selenium.webdriver.support.ui import WebDriverWait
 
-from tests.service.test_browser import SCREENSHOTS, _chrome, _requested_urls  # skips without chromium
+from tests.service.test_browser import SCREENSHOTS, _requested_urls, chrome  # skips without chromium
 
 
 @pytest.fixture(scope="module")
@@ -23,11 +23,8 @@ def exp_server(make_module_server: Any) -> Any:
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    driver = _chrome((1400, 900))
-    try:
+    with chrome((1400, 900)) as driver:
         yield driver
-    finally:
-        driver.quit()
 
 
 def test_experiment_box_plots(browser: Any, exp_server: Any) -> None:
