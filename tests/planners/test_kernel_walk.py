@@ -246,63 +246,42 @@ def ref_relocate_many(p, q, slide, xs, ys, bx, by, cov, tol):  # type: ignore[no
     return out
 
 
-@njit(cache=True, nogil=True)
-def ref_walk_many(p, q, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
-    out = np.empty((p.shape[0], 3))
-    for k in range(p.shape[0]):
-        c, a, b = ref_walk(p[k, 0], p[k, 1], q[k, 0], q[k, 1], xs, ys, bx, by, cov, tol)
-        out[k, 0], out[k, 1], out[k, 2] = c, a, b
-    return out
+def _per_segment(scalar):  # type: ignore[no-untyped-def]
+    """An njit loop calling ``scalar(px, py, qx, qy, xs, ys, bx, by, cov, tol)`` (three
+    results) for each pair of rows of ``p``, ``q`` ``(N, 2)``: ``(N, 3)`` floats."""
+
+    @njit(nogil=True)  # not cached: one closure per scalar, compiled on first use
+    def many(p, q, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
+        out = np.empty((p.shape[0], 3))
+        for k in range(p.shape[0]):
+            out[k, 0], out[k, 1], out[k, 2] = scalar(p[k, 0], p[k, 1], q[k, 0], q[k, 1], xs, ys, bx, by, cov, tol)
+        return out
+
+    return many
 
 
-@njit(cache=True, nogil=True)
-def ref_prefix_many(p, q, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
-    out = np.empty((p.shape[0], 3))
-    for k in range(p.shape[0]):
-        out[k, 0], out[k, 1], out[k, 2] = ref_feasible_prefix(
-            p[k, 0], p[k, 1], q[k, 0], q[k, 1], xs, ys, bx, by, cov, tol
-        )
-    return out
+def _per_coordinate(scalar):  # type: ignore[no-untyped-def]
+    """An njit loop calling ``scalar(c, lines, tol)`` (low, high, on a line) for each of ``c``."""
+
+    @njit(nogil=True)  # not cached: one closure per scalar, compiled on first use
+    def many(c, lines, tol):  # type: ignore[no-untyped-def]
+        out = np.empty((c.shape[0], 3), dtype=np.int64)
+        for k in range(c.shape[0]):
+            out[k, 0], out[k, 1], out[k, 2] = scalar(c[k], lines, tol)
+        return out
+
+    return many
 
 
-@njit(cache=True, nogil=True)
-def ref_locate_many(c, lines, tol):  # type: ignore[no-untyped-def]
-    out = np.empty((c.shape[0], 3), dtype=np.int64)
-    for k in range(c.shape[0]):
-        lo, hi, on = ref_locate(c[k], lines, tol)
-        out[k, 0], out[k, 1], out[k, 2] = lo, hi, on
-    return out
-
+ref_walk_many = _per_segment(ref_walk)
+ref_prefix_many = _per_segment(ref_feasible_prefix)
+ref_locate_many = _per_coordinate(ref_locate)
 
 # ------------------------------------------------------------- the kernels under test
 
-
-@njit(cache=True, nogil=True)
-def new_walk_many(p, q, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
-    out = np.empty((p.shape[0], 3))
-    for k in range(p.shape[0]):
-        c, a, b = kernels._walk(p[k, 0], p[k, 1], q[k, 0], q[k, 1], xs, ys, bx, by, cov, tol)
-        out[k, 0], out[k, 1], out[k, 2] = c, a, b
-    return out
-
-
-@njit(cache=True, nogil=True)
-def new_prefix_many(p, q, xs, ys, bx, by, cov, tol):  # type: ignore[no-untyped-def]
-    out = np.empty((p.shape[0], 3))
-    for k in range(p.shape[0]):
-        out[k, 0], out[k, 1], out[k, 2] = kernels.feasible_prefix(
-            p[k, 0], p[k, 1], q[k, 0], q[k, 1], xs, ys, bx, by, cov, tol
-        )
-    return out
-
-
-@njit(cache=True, nogil=True)
-def new_locate_many(c, lines, tol):  # type: ignore[no-untyped-def]
-    out = np.empty((c.shape[0], 3), dtype=np.int64)
-    for k in range(c.shape[0]):
-        lo, hi, on = kernels.locate(c[k], lines, tol)
-        out[k, 0], out[k, 1], out[k, 2] = lo, hi, on
-    return out
+new_walk_many = _per_segment(kernels._walk)
+new_prefix_many = _per_segment(kernels.feasible_prefix)
+new_locate_many = _per_coordinate(kernels.locate)
 
 
 # -------------------------------------------------------------------------- inputs
