@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import itertools
 from functools import cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from hypothesis import strategies as st
 
 from tests.planners.movingai_data import MOVINGAI
+from tests.planners.reference import reference_point_feasible
+
+if TYPE_CHECKING:
+    from planners.geometry import Geometry
 
 # ----------------------------------------------------------- MovingAI answer keys
 
@@ -133,3 +139,39 @@ def independent_path_free(grid: np.ndarray, path: np.ndarray, clearance: float =
 def path_checker():  # type: ignore[no-untyped-def]
     """The independent checker ``(grid, path, clearance=0, step=1e-3) -> bool``."""
     return independent_path_free
+
+
+# ------------------------------------------- the plain all-pairs visibility graph
+
+
+def all_pairs_visibility_length(geo: Geometry, s: np.ndarray, g: np.ndarray) -> float:
+    """Dijkstra on the full visibility graph (every pair tested with segments_free)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    pts = np.vstack([s, g, geo.convex_corners])
+    i, j = np.triu_indices(len(pts), 1)
+    ok = geo.segments_free(pts[i], pts[j])
+    i, j = i[ok], j[ok]
+    w = np.hypot(*(pts[i] - pts[j]).T)
+    graph = coo_matrix((np.r_[w, w], (np.r_[i, j], np.r_[j, i])), shape=(len(pts), len(pts))).tocsr()
+    return float(dijkstra(graph, indices=0)[1])
+
+
+# ------------------------------------------------- end points for property tests
+
+
+def free_lattice(grid: np.ndarray, clearance: float, per_cell: int) -> np.ndarray:
+    """Points ``1 / per_cell`` apart over the map, from just outside it (cell centres, edges,
+    corners and between), kept where the independent reference finds them feasible."""
+    h, w = grid.shape
+    xs, ys = np.meshgrid(np.arange(-2, per_cell * w - 1) / per_cell, np.arange(-2, per_cell * h - 1) / per_cell)
+    pts = np.column_stack([xs.ravel(), ys.ravel()])
+    return pts[reference_point_feasible(grid, pts, clearance)]
+
+
+def draw_endpoints(data: st.DataObject, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A start and a goal drawn from ``pts`` (labelled in hypothesis's reports)."""
+    s = pts[data.draw(st.integers(0, len(pts) - 1), label="start")]
+    g = pts[data.draw(st.integers(0, len(pts) - 1), label="goal")]
+    return s, g

@@ -20,6 +20,7 @@ from planners.anyangle.exact import VARIANTS, Params, shortest_path
 from planners.anyangle.visibility import GridArrays, segments_free, sweep
 from planners.geometry import Geometry, path_length
 from planners.params import build_params, describe_params
+from tests.planners.conftest import all_pairs_visibility_length, draw_endpoints, free_lattice
 from tests.planners.movingai_data import maze_map, scen_lines
 from tests.planners.reference import (
     reference_convex_corners,
@@ -238,13 +239,10 @@ def test_exact_equals_reference_on_random_small_maps(data):
     d = data.draw(st.sampled_from([0.0, 0.0, 0.1, 0.25, 0.3, 0.45, 0.5, 0.7]), label="clearance")
     if 2 * d >= min(w, h):
         d = 0.0
-    xs, ys = np.meshgrid(np.arange(-2, 4 * w - 1) / 4, np.arange(-2, 4 * h - 1) / 4)
-    pts = np.column_stack([xs.ravel(), ys.ravel()])
-    pts = pts[reference_point_feasible(grid, pts, d)]
+    pts = free_lattice(grid, d, 4)
     if len(pts) < 2:
         return
-    s = pts[data.draw(st.integers(0, len(pts) - 1), label="start")]
-    g = pts[data.draw(st.integers(0, len(pts) - 1), label="goal")]
+    s, g = draw_endpoints(data, pts)
     want = reference_shortest_length(grid, s, g, d)
     got = exact_length(grid, s, g, d, precheck=data.draw(st.booleans(), label="precheck"))
     assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got)
@@ -290,20 +288,6 @@ def test_cancel_and_deadline_stop_a_long_search():
 
 # ------------------------------------------- medium maps: plain visibility graph
 
-def _all_pairs_visibility_length(geo: Geometry, s: np.ndarray, g: np.ndarray) -> float:
-    """Dijkstra on the full visibility graph (every pair tested with segments_free)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    pts = np.vstack([s, g, geo.convex_corners])
-    i, j = np.triu_indices(len(pts), 1)
-    ok = geo.segments_free(pts[i], pts[j])
-    i, j = i[ok], j[ok]
-    w = np.hypot(*(pts[i] - pts[j]).T)
-    graph = coo_matrix((np.r_[w, w], (np.r_[i, j], np.r_[j, i])), shape=(len(pts), len(pts))).tocsr()
-    return float(dijkstra(graph, indices=0)[1])
-
-
 def _medium_maps():
     rng = np.random.default_rng(11)
     maze = maze_map()
@@ -330,7 +314,7 @@ def test_exact_equals_the_plain_visibility_graph_on_medium_maps():
             continue
         for _ in range(3):
             s, g = free[rng.integers(len(free))], free[rng.integers(len(free))]
-            want = _all_pairs_visibility_length(geo, s, g)
+            want = all_pairs_visibility_length(geo, s, g)
             for ub, prep in ((True, False), (False, False), (True, True)):
                 res = shortest_path(geo, s, g, use_upper_bound=ub, prepare=prep)
                 got = path_length(res.path) if res.path is not None else math.inf

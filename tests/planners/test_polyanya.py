@@ -19,14 +19,12 @@ from hypothesis import strategies as st
 from planners.anyangle import polyanya
 from planners.anyangle.exact import shortest_path as exact_path
 from planners.geometry import Geometry, path_length
-from tests.planners.movingai_data import maze_map, scen_lines
-from tests.planners.reference import reference_path_feasible, reference_point_feasible, reference_shortest_length
+from tests.planners.conftest import draw_endpoints, free_lattice
+from tests.planners.movingai_data import draw_maze_crop, scen_lines
+from tests.planners.reference import reference_path_feasible, reference_shortest_length
 from tests.planners.test_exact import HAND_CASES
 
 SCEN_TOL = 1e-3  # the .scen files print 6 significant digits
-
-
-MAZE = maze_map()
 
 
 def exact_length(geo: Geometry, s, g) -> float:
@@ -133,13 +131,8 @@ def test_mesh_tiles_the_free_space_and_edges_pair_up(seed, n, d):
 @st.composite
 def maps(draw):
     """Random cells (8 to 40, density 0.2 to 0.4) or a crop of the MovingAI maze, with a clearance."""
-    if MAZE is not None and draw(st.booleans()):
-        w = draw(st.integers(8, 32))
-        h = draw(st.integers(8, 32))
-        x = draw(st.integers(0, MAZE.shape[1] - w))
-        y = draw(st.integers(0, MAZE.shape[0] - h))
-        grid = MAZE[y : y + h, x : x + w].copy()
-    else:
+    grid = draw_maze_crop(draw, 8, 32)
+    if grid is None:
         n = draw(st.integers(8, 40))
         density = draw(st.floats(0.2, 0.4))
         grid = np.random.default_rng(draw(st.integers(0, 2**31))).random((n, n)) < density
@@ -153,15 +146,11 @@ def test_equals_the_exact_planner(m, data):
     grid, d = m
     geo = Geometry(grid, d)
     mesh = polyanya.build_mesh(geo)
-    h, w = grid.shape
-    xs, ys = np.meshgrid(np.arange(-2, 2 * w - 1) / 2, np.arange(-2, 2 * h - 1) / 2)  # centres, edges, corners
-    pts = np.column_stack([xs.ravel(), ys.ravel()])
-    pts = pts[reference_point_feasible(grid, pts, d)]
+    pts = free_lattice(grid, d, 2)  # centres, edges, corners
     if len(pts) < 2:
         return
     for _ in range(4):
-        s = pts[data.draw(st.integers(0, len(pts) - 1), label="start")]
-        g = pts[data.draw(st.integers(0, len(pts) - 1), label="goal")]
+        s, g = draw_endpoints(data, pts)
         want = exact_length(geo, s, g)
         got = polyanya_length(geo, s, g, mesh)
         assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got), (s, g)

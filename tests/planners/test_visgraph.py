@@ -19,8 +19,9 @@ from planners.anyangle import visgraph
 from planners.anyangle.exact import shortest_path
 from planners.anyangle.visibility import GridArrays, corner_tangent
 from planners.geometry import Geometry, path_length
-from tests.planners.movingai_data import maze_map
-from tests.planners.reference import reference_path_feasible, reference_point_feasible, reference_shortest_length
+from tests.planners.conftest import all_pairs_visibility_length, draw_endpoints, free_lattice
+from tests.planners.movingai_data import draw_maze_crop, maze_map
+from tests.planners.reference import reference_path_feasible, reference_shortest_length
 
 CLEARANCES = [0.0, 0.0, 0.1, 0.25, 0.3, 0.45, 0.5, 0.7]
 
@@ -45,13 +46,8 @@ def _prepared_length(geo: Geometry, s: np.ndarray, g: np.ndarray, sweep: bool | 
 @st.composite
 def small_maps(draw):
     """Random cells or a crop of the MovingAI maze, with a clearance."""
-    if MAZE is not None and draw(st.booleans()):
-        w = draw(st.integers(4, 8))
-        h = draw(st.integers(4, 8))
-        x = draw(st.integers(0, MAZE.shape[1] - w))
-        y = draw(st.integers(0, MAZE.shape[0] - h))
-        grid = MAZE[y : y + h, x : x + w].copy()
-    else:
+    grid = draw_maze_crop(draw, 4, 8)
+    if grid is None:
         w = draw(st.integers(3, 7))
         h = draw(st.integers(3, 7))
         cells = draw(st.lists(st.sampled_from([False, False, True]), min_size=w * h, max_size=w * h))
@@ -66,14 +62,10 @@ def small_maps(draw):
 @given(m=small_maps(), data=st.data())
 def test_prepared_exact_equals_the_reference_optimum(m, data):
     grid, d = m
-    h, w = grid.shape
-    xs, ys = np.meshgrid(np.arange(-2, 4 * w - 1) / 4, np.arange(-2, 4 * h - 1) / 4)
-    pts = np.column_stack([xs.ravel(), ys.ravel()])
-    pts = pts[reference_point_feasible(grid, pts, d)]
+    pts = free_lattice(grid, d, 4)
     if len(pts) < 2:
         return
-    s = pts[data.draw(st.integers(0, len(pts) - 1), label="start")]
-    g = pts[data.draw(st.integers(0, len(pts) - 1), label="goal")]
+    s, g = draw_endpoints(data, pts)
     want = reference_shortest_length(grid, s, g, d)
     got = _prepared_length(Geometry(grid, d), s, g, sweep=data.draw(st.booleans(), label="sweep"))
     assert got == pytest.approx(want, abs=1e-6) if math.isfinite(want) else math.isinf(got)
@@ -123,19 +115,6 @@ def test_endpoint_sweep_equals_testing_every_corner(seed):
         assert set(g.endpoint_corners(p, sweep=True).tolist()) == set(g.endpoint_corners(p, sweep=False).tolist()), p
 
 
-def _all_pairs_length(geo: Geometry, s: np.ndarray, g: np.ndarray) -> float:
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    pts = np.vstack([s, g, geo.convex_corners])
-    i, j = np.triu_indices(len(pts), 1)
-    ok = geo.segments_free(pts[i], pts[j])
-    i, j = i[ok], j[ok]
-    w = np.hypot(*(pts[i] - pts[j]).T)
-    graph = coo_matrix((np.r_[w, w], (np.r_[i, j], np.r_[j, i])), shape=(len(pts), len(pts))).tocsr()
-    return float(dijkstra(graph, indices=0)[1])
-
-
 @pytest.mark.parametrize("kind", ["random", "maze"])
 def test_prepared_equals_all_pairs_on_medium_maps_with_both_endpoint_links(kind):
     if kind == "maze" and MAZE is None:
@@ -149,7 +128,7 @@ def test_prepared_equals_all_pairs_on_medium_maps_with_both_endpoint_links(kind)
         graph = visgraph.prepared(geo)
         for _ in range(4):
             s, g = free[rng.integers(len(free))], free[rng.integers(len(free))]
-            want = _all_pairs_length(geo, s, g)
+            want = all_pairs_visibility_length(geo, s, g)
             if geo.segments_free(s[None], g[None])[0]:
                 continue
             for sweep in (True, False):
