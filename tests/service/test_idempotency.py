@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 import uuid
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,17 @@ def srv(make_module_app_server: Any) -> Any:
 
 def total(c: httpx.Client) -> int:
     return int(c.get("/jobs", params={"limit": 1}).json()["total"])
+
+
+def ten_at_once(srv: Any, send: Callable[[httpx.Client], httpx.Response]) -> list[httpx.Response]:
+    """``send`` from ten threads at once, each on a client of its own."""
+
+    def one(_: int) -> httpx.Response:
+        with srv.client() as own:
+            return send(own)
+
+    with ThreadPoolExecutor(10) as pool:
+        return list(pool.map(one, range(10)))
 
 
 def test_a_retry_gets_the_first_job_and_stores_nothing(srv: Any) -> None:
@@ -62,13 +74,7 @@ def test_ten_concurrent_duplicates_make_one_job(srv: Any) -> None:
     key = {"Idempotency-Key": str(uuid.uuid4())}
     with srv.client() as c:
         before = total(c)
-
-        def post(_: int) -> httpx.Response:
-            with srv.client() as own:
-                return own.post("/plan", params={"wait": 0}, json={**PLAN, "seed": 99}, headers=key)
-
-        with ThreadPoolExecutor(10) as pool:
-            answers = list(pool.map(post, range(10)))
+        answers = ten_at_once(srv, lambda own: own.post("/plan", params={"wait": 0}, json={**PLAN, "seed": 99}, headers=key))
         assert all(a.status_code in (200, 202) for a in answers), [a.text for a in answers]
         ids = {a.json()["id"] for a in answers}
         assert len(ids) == 1, ids
@@ -155,13 +161,9 @@ def test_ten_concurrent_identical_scen_requests_make_one_batch(srv: Any) -> None
     key = {"Idempotency-Key": str(uuid.uuid4())}
     with srv.client() as c:
         before = total(c)
-
-        def post(_: int) -> httpx.Response:
-            with srv.client() as own:
-                return own.post("/scen", files=scen_files(), data={"wait": "0", "max_lines": "8"}, headers=key)
-
-        with ThreadPoolExecutor(10) as pool:
-            answers = list(pool.map(post, range(10)))
+        answers = ten_at_once(
+            srv, lambda own: own.post("/scen", files=scen_files(), data={"wait": "0", "max_lines": "8"}, headers=key)
+        )
         assert all(a.status_code == 200 for a in answers), [a.text[:300] for a in answers]
         batches = {tuple(ln["job_id"] for ln in a.json()["lines"]) for a in answers}
         assert len(batches) == 1, batches
