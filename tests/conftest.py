@@ -19,7 +19,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -88,15 +88,28 @@ def fresh_database_url(directory: Path, backend: str | None = None) -> str:
         return f"sqlite:///{directory / 'gridplan.db'}"
     import uuid
 
-    from sqlalchemy import create_engine, text
     from sqlalchemy.engine import make_url
 
     name = f"gridplan_test_{uuid.uuid4().hex[:12]}"
+    _postgres_admin(base, f'CREATE DATABASE "{name}"')
+    return make_url(base).set(database=name).render_as_string(hide_password=False)
+
+
+def drop_postgres_database(url: str) -> None:
+    """Drop a database :func:`fresh_database_url` made on PostgreSQL (connections and all)."""
+    from sqlalchemy.engine import make_url
+
+    _postgres_admin(postgres_base_url(), f'DROP DATABASE IF EXISTS "{make_url(url).database}" WITH (FORCE)')
+
+
+def _postgres_admin(base: str, sql: str) -> None:
+    """One statement outside a transaction (CREATE/DROP DATABASE) on the server of ``base``."""
+    from sqlalchemy import create_engine, text
+
     engine = create_engine(base, isolation_level="AUTOCOMMIT")
     with engine.connect() as conn:
-        conn.execute(text(f'CREATE DATABASE "{name}"'))
+        conn.execute(text(sql))
     engine.dispose()
-    return make_url(base).set(database=name).render_as_string(hide_password=False)
 
 
 class ServerProcess:
@@ -242,63 +255,49 @@ def app_client(app_server: InProcessServer) -> Iterator[httpx.Client]:
         yield c
 
 
-def _app_factory(directory: Path) -> tuple[Any, list[InProcessServer]]:
-    started: list[InProcessServer] = []
+def _keeping(new: Callable[..., Any], directory: Path) -> Iterator[Callable[..., Any]]:
+    """A factory fixture's body: ``make(database_url=None, **settings)`` returns
+    ``new(directory, k, database_url, **settings)`` (``k`` counts the servers made so far);
+    every server it made is stopped after the test (or module)."""
+    started: list[Any] = []
 
-    def make(database_url: str | None = None, **overrides: Any) -> InProcessServer:
-        srv = in_process_server(database_url or fresh_database_url(directory / f"app{len(started)}"), **overrides)
+    def make(database_url: str | None = None, **settings: Any) -> Any:
+        srv = new(directory, len(started), database_url, **settings)
         started.append(srv)
         return srv
 
-    return make, started
+    yield make
+    for srv in started:
+        srv.stop()
+
+
+def _app_server_in(directory: Path, k: int, database_url: str | None, **overrides: Any) -> InProcessServer:
+    return in_process_server(database_url or fresh_database_url(directory / f"app{k}"), **overrides)
+
+
+def _server_in(directory: Path, k: int, database_url: str | None, **env: str) -> ServerProcess:
+    return ServerProcess(database_url or fresh_database_url(directory), directory / f"server{k}.log", **env)
 
 
 @pytest.fixture
 def make_app_server(tmp_path: Path) -> Iterator[Any]:
     """Factory for a dedicated in-process server (its own settings, e.g. auth or limits); stopped after the test."""
-    make, started = _app_factory(tmp_path)
-    yield make
-    for srv in started:
-        srv.stop()
+    yield from _keeping(_app_server_in, tmp_path)
 
 
 @pytest.fixture(scope="module")
 def make_module_app_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     """The same factory for in-process servers shared by one test module."""
-    make, started = _app_factory(tmp_path_factory.mktemp("module-app"))
-    yield make
-    for srv in started:
-        srv.stop()
-
-
-def _factory(directory: Path) -> tuple[Any, list[ServerProcess]]:
-    started: list[ServerProcess] = []
-
-    def make(database_url: str | None = None, **env: str) -> ServerProcess:
-        srv = ServerProcess(
-            database_url or fresh_database_url(directory),
-            directory / f"server{len(started)}.log",
-            **env,
-        )
-        started.append(srv)
-        return srv
-
-    return make, started
+    yield from _keeping(_app_server_in, tmp_path_factory.mktemp("module-app"))
 
 
 @pytest.fixture
 def make_server(tmp_path: Path) -> Iterator[Any]:
     """Factory for a dedicated server (tests that kill or reconfigure it); all stopped after the test."""
-    make, started = _factory(tmp_path)
-    yield make
-    for srv in started:
-        srv.stop()
+    yield from _keeping(_server_in, tmp_path)
 
 
 @pytest.fixture(scope="module")
 def make_module_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     """The same factory for servers shared by one test module; stopped after the module."""
-    make, started = _factory(tmp_path_factory.mktemp("module-server"))
-    yield make
-    for srv in started:
-        srv.stop()
+    yield from _keeping(_server_in, tmp_path_factory.mktemp("module-server"))

@@ -18,7 +18,6 @@ import subprocess
 import sys
 import threading
 import time
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -29,11 +28,10 @@ import yaml
 
 from planners import plan
 from planners.formats.presets import get_preset
-from tests.conftest import ROOT, ServerProcess
+from tests.conftest import ROOT, ServerProcess, drop_postgres_database, fresh_database_url, postgres_base_url
 from tests.support import TERMINAL
 
 REDIS = ("127.0.0.1", 6379)
-PG_BASE = os.environ.get("GRIDPLAN_TEST_DATABASE_URL") or "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 REQUIRE = os.environ.get("GRIDPLAN_REQUIRE_SERVICES") == "1"
 MAX_TIMEOUT_S = 6  # jobs stay short; recovery rests on leases at their defaults (GRIDPLAN_LEASE_S=15)
 
@@ -44,7 +42,7 @@ def compose() -> dict[str, Any]:
     return yaml.safe_load((ROOT / "docker-compose.yml").read_text())  # type: ignore[no-any-return]
 
 
-def _missing_services() -> str | None:
+def _missing_redis() -> str | None:
     try:
         with socket.create_connection(REDIS, timeout=2) as s:
             s.sendall(b"PING\r\n")
@@ -52,39 +50,7 @@ def _missing_services() -> str | None:
                 return "Redis at 127.0.0.1:6379 does not answer PING"
     except OSError as exc:
         return f"Redis at 127.0.0.1:6379 is not reachable ({exc})"
-    try:
-        from sqlalchemy import create_engine, text
-
-        engine = create_engine(PG_BASE)
-        with engine.connect() as conn:
-            conn.execute(text("SELECT 1"))
-        engine.dispose()
-    except Exception as exc:  # noqa: BLE001 - any failure means "absent"
-        return f"PostgreSQL at {PG_BASE} is not reachable ({type(exc).__name__})"
     return None
-
-
-def _fresh_pg_database() -> str:
-    from sqlalchemy import create_engine, text
-    from sqlalchemy.engine import make_url
-
-    name = f"gridplan_celery_{uuid.uuid4().hex[:12]}"
-    engine = create_engine(PG_BASE, isolation_level="AUTOCOMMIT")
-    with engine.connect() as conn:
-        conn.execute(text(f'CREATE DATABASE "{name}"'))
-    engine.dispose()
-    return make_url(PG_BASE).set(database=name).render_as_string(hide_password=False)
-
-
-def _drop_pg_database(url: str) -> None:
-    from sqlalchemy import create_engine, text
-    from sqlalchemy.engine import make_url
-
-    name = make_url(url).database
-    engine = create_engine(PG_BASE, isolation_level="AUTOCOMMIT")
-    with engine.connect() as conn:
-        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-    engine.dispose()
 
 
 def _redis_flushdb(db: int, port: int = REDIS[1]) -> None:
@@ -126,7 +92,7 @@ class Stack:
     def __init__(self, tmp: Path, redis_port: int = REDIS[1]) -> None:
         self.tmp = tmp
         self.services = compose()["services"]
-        self.db_url = _fresh_pg_database()
+        self.db_url = fresh_database_url(tmp, "postgresql")
         self.redis_port = redis_port
         self.redis_db = _redis_free_db(redis_port)
         _redis_flushdb(self.redis_db, redis_port)
@@ -185,6 +151,13 @@ class Stack:
     def logs(self) -> str:
         return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}" for p in self.tmp.glob("*.log"))
 
+    def wait_all(self, client: Any, ids: list[str], timeout: float) -> dict[str, dict[str, Any]]:
+        """:func:`wait_all`, with the stack's logs in the failure."""
+        try:
+            return wait_all(client, ids, timeout)
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\n{self.logs()}") from None
+
     def close(self) -> None:
         for name in list(self.workers):
             proc = self.workers.pop(name)
@@ -204,15 +177,16 @@ class Stack:
             _redis_flushdb(self.redis_db, self.redis_port)
         except OSError:
             pass
-        _drop_pg_database(self.db_url)
+        drop_postgres_database(self.db_url)
 
 
 def _require_services() -> None:
-    missing = _missing_services()
+    missing = _missing_redis()
     if missing:
         if REQUIRE:
             pytest.fail(f"GRIDPLAN_REQUIRE_SERVICES=1 but {missing}")
         pytest.skip(f"{missing}: the Celery tests need Redis and PostgreSQL")
+    postgres_base_url()  # skips (or, with GRIDPLAN_REQUIRE_SERVICES=1, fails) without PostgreSQL
 
 
 @pytest.fixture(scope="module")
@@ -278,10 +252,7 @@ def test_mixed_jobs_succeed_and_equal_local_results(stack: Stack) -> None:
             r = c.post("/plan", params={"wait": 0}, json=body)
             assert r.status_code == 202, r.text
             jobs.append((r.json()["id"], algorithm, variant, params, 1000 + i))
-        try:
-            done = wait_all(c, [j[0] for j in jobs], timeout=150)
-        except AssertionError as exc:
-            raise AssertionError(f"{exc}\n{stack.logs()}") from None
+        done = stack.wait_all(c, [j[0] for j in jobs], timeout=150)
         assert c.get("/jobs", params={"limit": 1}).json()["total"] == 200
     for job_id, algorithm, variant, params, seed in jobs:
         job = done[job_id]
@@ -361,10 +332,7 @@ def test_sigkill_whole_worker_reruns_its_jobs_within_a_minute(stack: Stack) -> N
             time.sleep(0.05)
         stack.kill_worker("a")
         t_kill = time.monotonic()
-        try:
-            done = wait_all(c, ids, timeout=90)
-        except AssertionError as exc:
-            raise AssertionError(f"{exc}\n{stack.logs()}") from None
+        done = stack.wait_all(c, ids, timeout=90)
         elapsed = time.monotonic() - t_kill
         assert c.get("/jobs", params={"limit": 1}).json()["total"] == before + len(ids)
     statuses = {j["status"] for j in done.values()}
@@ -501,10 +469,7 @@ def test_redis_and_api_restart_with_jobs_queued_lose_none(tmp_path: Path) -> Non
         api.start()  # start-up recovery enqueues the queued jobs again
         s.start_worker("a")
         with api.client() as c:
-            try:
-                done = wait_all(c, ids, timeout=90)
-            except AssertionError as exc:
-                raise AssertionError(f"{exc}\n{s.logs()}") from None
+            done = s.wait_all(c, ids, timeout=90)
             assert c.get("/jobs", params={"limit": 1}).json()["total"] == 20
         assert {j["status"] for j in done.values()} == {"succeeded"}
         assert all(j["attempts"] == 1 for j in done.values()), [j["attempts"] for j in done.values()]
@@ -604,10 +569,7 @@ def test_job_accepted_during_a_broker_outage_runs_once_the_broker_is_back(tmp_pa
             assert c.get("/healthz").status_code == 200
             proxy.up()
             t_back = time.monotonic()
-            try:
-                done = wait_all(c, ids, timeout=90)
-            except AssertionError as exc:
-                raise AssertionError(f"{exc}\n{s.logs()}") from None
+            done = s.wait_all(c, ids, timeout=90)
             recovered_s = time.monotonic() - t_back
         assert {j["status"] for j in done.values()} == {"succeeded"}, done
         assert all(j["attempts"] == 1 for j in done.values()), [j["attempts"] for j in done.values()]

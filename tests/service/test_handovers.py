@@ -17,7 +17,7 @@ import pytest
 
 from tests.conftest import ServerProcess
 
-from .test_celery import Stack, _require_services, wait_all
+from .test_celery import Stack, _require_services
 
 QUICK = {"map": {"preset": "paper-env1"}, "algorithm": "mga", "params": {"iterations": 20}, "timeout_s": 5}
 NO_BROKER_REDELIVERY = {"GRIDPLAN_VISIBILITY_TIMEOUT_S": "3600"}
@@ -52,10 +52,7 @@ def test_jobs_a_killed_worker_had_prefetched_run_on_the_other(stack: Stack) -> N
     with api.client() as c:
         ids = _submit(c, 40)
         stack.kill_worker("a")  # its running and its reserved messages die with it
-        try:
-            done = wait_all(c, ids, timeout=150)  # far below the hour the broker would take
-        except AssertionError as exc:
-            raise AssertionError(f"{exc}\n{stack.logs()}") from None
+        done = stack.wait_all(c, ids, timeout=150)  # far below the hour the broker would take
     assert {j["status"] for j in done.values()} == {"succeeded"}, {i: j["error"] for i, j in done.items()}
     assert all(1 <= j["attempts"] <= 2 for j in done.values())
 
@@ -77,10 +74,7 @@ def test_jobs_a_killed_api_held_back_run_through_the_other(stack: Stack) -> None
         api1.proc.send_signal(signal.SIGKILL)
         api1.proc.wait(10)
         with api2.client() as c2:
-            try:
-                done = wait_all(c2, ids, timeout=150)
-            except AssertionError as exc:
-                raise AssertionError(f"{exc}\n{stack.logs()}") from None
+            done = stack.wait_all(c2, ids, timeout=150)
             assert {j["status"] for j in done.values()} == {"succeeded"}
             assert c2.get("/jobs", params={"limit": 1}).json()["total"] == len(ids)  # nothing lost, nothing doubled
     finally:
