@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import asyncio
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -40,8 +39,12 @@ from .service import (
     _descendants,
     _drive,
     _free_port,
+    _ms,
+    _overhead_cells,
     _pct,
+    _ready_pool,
     _settle,
+    _stop_tree,
     _uptime,
 )
 from .stats import fmt_s, fmt_x, median
@@ -90,12 +93,7 @@ def _missing_services() -> str | None:
     except OSError as exc:
         return f"Redis at 127.0.0.1:6379 is not reachable ({exc})"
     try:
-        from sqlalchemy import create_engine, text
-
-        engine = create_engine(PG_ADMIN)
-        with engine.connect() as conn:
-            conn.execute(text("SELECT 1"))
-        engine.dispose()
+        _pg("SELECT 1")
     except Exception as exc:  # noqa: BLE001 - any failure means "absent"
         return f"PostgreSQL at 127.0.0.1:5432 (user postgres) is not reachable ({type(exc).__name__})"
     return None
@@ -169,14 +167,7 @@ class Stack:
         t0 = time.perf_counter()
         api = self._spawn("api", ["serve", "--host", "127.0.0.1", "--port", str(self.port)])
         deadline = time.monotonic() + READY_TIMEOUT_S
-        while True:
-            try:
-                r = httpx.get(f"{self.base}/readyz", timeout=2)
-                pool = r.json().get("pool", {}) if r.status_code == 200 else {}
-                if pool and pool.get("ready_workers") == pool.get("size"):
-                    break
-            except (httpx.HTTPError, ValueError):
-                pass
+        while _ready_pool(self.base) is None:
             if api.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"{self.mode.label}: the API did not become ready ({self._tail()})")
             time.sleep(0.2)
@@ -211,20 +202,7 @@ class Stack:
     def stop(self) -> None:
         """SIGTERM each (worker first), then SIGKILL whatever of their trees is left."""
         for p in reversed(self.procs):
-            tree = list(_descendants(p.pid))
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-                try:
-                    p.wait(20)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
-            for pid in tree:
-                try:
-                    if pid != p.pid and os.getpgid(pid) == os.getpgrp():
-                        os.kill(pid, signal.SIGKILL)
-                except (ProcessLookupError, PermissionError):
-                    pass
+            _stop_tree(p)
         self.procs.clear()
 
 
@@ -235,10 +213,6 @@ def _measure(stack: Stack, step: Step, seed0: int, bl: Baseline) -> LoadRun:
 
 
 # -- the section --------------------------------------------------------------------------------
-
-
-def _ms(v: float | None) -> str:
-    return fmt_s(v) if v is not None else "—"
 
 
 def run_celery(cfg: Config, rec: Recorder) -> None:
@@ -347,10 +321,7 @@ def _run_modes(cfg: Config, rec: Recorder, db_url: str, redis_db: int, n_req: in
                 f"{one.done}/{one.step.requests}",
                 f"{one.rate:.1f}" if one.rate else "—",
                 _ms(_pct(one.latency, 50)),
-                _ms(_pct(one.overhead, 50)),
-                _ms(_pct(one.overhead, 99)),
-                _ms(_pct(one.queue, 50)),
-                _ms(median(o - q for o, q in zip(one.overhead, one.queue))),
+                *_overhead_cells(one),
                 _ms(_pct(one.client_minus_planning, 50)),
                 _ms(_pct(one.planning, 50)),
             )
@@ -358,14 +329,7 @@ def _run_modes(cfg: Config, rec: Recorder, db_url: str, redis_db: int, n_req: in
 
 
 def _row(table: Table, mode: Mode, run: LoadRun, bl: Baseline, start_s: float | None) -> None:
-    notes = []
-    if run.capped:
-        notes.append(f"capped at {run.step.cap_s:.0f} s")
-    if run.transport_errors:
-        notes.append(f"{run.transport_errors} transport errors")
-    bad = {s: n for s, n in run.job_status.items() if s != "succeeded"}
-    if bad:
-        notes.append("jobs " + ", ".join(f"{s} {n}" for s, n in bad.items()))
+    notes = run.notes()
     other = {c: n for c, n in run.http.items() if c != 200}
     if other:
         notes.append("HTTP " + ", ".join(f"{c}: {n}" for c, n in sorted(other.items())))
@@ -377,10 +341,7 @@ def _row(table: Table, mode: Mode, run: LoadRun, bl: Baseline, start_s: float | 
         fmt_x(run.rate / bl.rate if run.rate and bl.rate else None),
         _ms(_pct(run.latency, 50)),
         _ms(_pct(run.latency, 99)),
-        _ms(_pct(run.overhead, 50)),
-        _ms(_pct(run.overhead, 99)),
-        _ms(_pct(run.queue, 50)),
-        _ms(median(o - q for o, q in zip(run.overhead, run.queue))),
+        *_overhead_cells(run),
         _ms(_pct(run.planning, 50)),
         fmt_s(run.service_cpu_s / run.done) if run.service_cpu_s is not None and run.done else "—",
         _ms(start_s),

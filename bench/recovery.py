@@ -30,7 +30,7 @@ from typing import Any
 import httpx
 
 from .record import Config, Recorder, SectionSpec, Table, TargetSpec
-from .service import ROOT, _descendants, _free_port, _uptime
+from .service import ROOT, _descendants, _free_port, _ready_pool, _stop_tree, _uptime
 from .stats import fmt_s
 
 __all__ = ["SECTIONS", "run_recovery"]
@@ -64,40 +64,38 @@ class _Server:
         self.spawn("api", "serve", "--host", "127.0.0.1", "--port", str(self.port))
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline:
-            try:
-                r = httpx.get(f"{self.base}/readyz", timeout=2)
-                pool = r.json().get("pool", {}) if r.status_code == 200 else {}
-                if pool and pool.get("ready_workers") == pool.get("size"):
-                    return
-            except (httpx.HTTPError, ValueError):
-                pass
+            if _ready_pool(self.base) is not None:
+                return
             time.sleep(0.2)
         raise RuntimeError("the server did not become ready")
 
+    def start_workers(self) -> subprocess.Popen[bytes]:
+        """Two ``gridplan worker`` processes, a and b; returns a."""
+        a = self.spawn("worker-a", "worker")
+        self.spawn("worker-b", "worker")
+        return a
+
     def kill_tree(self, p: subprocess.Popen[bytes]) -> None:
+        """SIGKILL ``p`` and every process below it; it is no longer ours to stop."""
         for pid in [*_descendants(p.pid)]:
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
         p.wait(10)
+        self.procs.remove(p)
 
     def stop(self) -> None:
         for p in reversed(self.procs):
-            tree = list(_descendants(p.pid))
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-                try:
-                    p.wait(30)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-            for pid in tree:
-                try:
-                    if os.getpgid(pid) == os.getpgrp():
-                        os.kill(pid, signal.SIGKILL)
-                except (ProcessLookupError, PermissionError):
-                    pass
+            _stop_tree(p, grace_s=30)
         self.procs.clear()
+
+
+def _warm(c: httpx.Client) -> None:
+    """Until a quick plan comes back (at most 60 tries): the workers are up and warm."""
+    for _ in range(60):
+        if c.post("/plan", params={"wait": 30}, json=QUICK).status_code == 200:
+            break
 
 
 def _wait_done(c: httpx.Client, job_id: str, timeout: float) -> dict[str, Any]:
@@ -189,31 +187,19 @@ def _sqlite_lock(tmp: Path, table: Table, hold_s: float) -> None:
 
 
 def _celery_worker_kill(tmp: Path, table: Table) -> None:
-    from .celery import _missing_services, _pg, _redis_cmd, _spare_redis_db
+    from .celery import _missing_services
 
     why = _missing_services()
     if why:
         table.add("Celery worker SIGKILL (whole worker)", "not run", "—", "—", why)
         return
-    redis_db = _spare_redis_db()
-    name = f"gridplan_bench_{uuid.uuid4().hex[:10]}"
-    _pg(f'CREATE DATABASE "{name}"')
-    _redis_cmd(f"SELECT {redis_db}", "FLUSHDB")
-    srv = _Server(
-        tmp,
-        GRIDPLAN_DATABASE_URL=f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}",
-        GRIDPLAN_QUEUE="celery",
-        GRIDPLAN_BROKER_URL=f"redis://127.0.0.1:6379/{redis_db}",
-        GRIDPLAN_WORKERS="1",
-    )
+    stack = _CeleryStack()
+    srv = _Server(tmp, **stack.env(broker_redelivery=True, GRIDPLAN_WORKERS="1"))
     try:
         srv.start()
-        a = srv.spawn("worker-a", "worker")
-        srv.spawn("worker-b", "worker")
+        a = srv.start_workers()
         with httpx.Client(base_url=srv.base, timeout=60) as c:
-            for _ in range(60):  # both workers warm
-                if c.post("/plan", params={"wait": 30}, json=QUICK).status_code == 200:
-                    break
+            _warm(c)
             # long enough to be caught running on both workers, even when the second one is still warming up
             ids = [c.post("/plan", params={"wait": 0}, json={**LONG, "timeout_s": 20, "seed": i}).json()["id"] for i in range(2)]
             deadline = time.monotonic() + 240  # the second worker may still be warming up on a loaded machine
@@ -223,7 +209,6 @@ def _celery_worker_kill(tmp: Path, table: Table) -> None:
                 time.sleep(0.05)
             t0 = time.monotonic()
             srv.kill_tree(a)
-            srv.procs.remove(a)
             jobs = [_wait_done(c, j, 120) for j in ids]
             took = time.monotonic() - t0
         again = [j for j in jobs if j["attempts"] == 2]
@@ -235,11 +220,7 @@ def _celery_worker_kill(tmp: Path, table: Table) -> None:
         )
     finally:
         srv.stop()
-        try:
-            _redis_cmd(f"SELECT {redis_db}", "FLUSHDB")
-        except OSError:
-            pass
-        _pg(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        stack.close()
 
 
 MGA_QUICK = {"map": {"preset": "paper-env1"}, "algorithm": "mga", "params": {"iterations": 20}, "timeout_s": 5}
@@ -258,12 +239,14 @@ class _CeleryStack:
         _pg(f'CREATE DATABASE "{self.name}"')
         _redis_cmd(f"SELECT {self.redis_db}", "FLUSHDB")
 
-    def env(self, **extra: str) -> dict[str, str]:
+    def env(self, broker_redelivery: bool = False, **extra: str) -> dict[str, str]:
+        """The service's settings for this run; the broker's own redelivery put out of reach
+        unless ``broker_redelivery``."""
         return {
             "GRIDPLAN_DATABASE_URL": f"postgresql+psycopg://postgres@127.0.0.1:5432/{self.name}",
             "GRIDPLAN_QUEUE": "celery",
             "GRIDPLAN_BROKER_URL": f"redis://127.0.0.1:6379/{self.redis_db}",
-            **NO_BROKER_REDELIVERY,
+            **({} if broker_redelivery else NO_BROKER_REDELIVERY),
             **extra,
         }
 
@@ -304,17 +287,13 @@ def _celery_prefetch_kill(tmp: Path, table: Table, rec: Recorder, runs: int) -> 
         srv.tmp.mkdir(parents=True, exist_ok=True)
         try:
             srv.start()
-            a = srv.spawn("worker-a", "worker")
-            srv.spawn("worker-b", "worker")
+            a = srv.start_workers()
             with httpx.Client(base_url=srv.base, timeout=60) as c:
-                for _ in range(60):  # both workers warm
-                    if c.post("/plan", params={"wait": 30}, json=QUICK).status_code == 200:
-                        break
+                _warm(c)
                 ids = [c.post("/plan", params={"wait": 0}, json={**MGA_QUICK, "seed": i}).json()["id"] for i in range(40)]
                 time.sleep(1.0)
                 t0 = time.monotonic()
                 srv.kill_tree(a)
-                srv.procs.remove(a)
                 jobs = _wait_all(c, ids, 120)
                 took = time.monotonic() - t0
             ok = len(jobs) == len(ids) and all(j["status"] == "succeeded" for j in jobs)
@@ -354,17 +333,13 @@ def _celery_api_kill(tmp: Path, table: Table, rec: Recorder) -> None:
     try:
         api1.start()
         api2.start()
-        api2.spawn("worker-a", "worker")
-        api2.spawn("worker-b", "worker")
+        api2.start_workers()
         with httpx.Client(base_url=api1.base, timeout=60) as c1:
-            for _ in range(60):
-                if c1.post("/plan", params={"wait": 30}, json=QUICK).status_code == 200:
-                    break
+            _warm(c1)
             ids = [c1.post("/plan", params={"wait": 0}, json={**MGA_QUICK, "seed": i}).json()["id"] for i in range(30)]
             held = c1.get("/readyz").json()["pool"]["held"]
         t0 = time.monotonic()
         api1.kill_tree(api1.procs[0])
-        api1.procs.clear()
         with httpx.Client(base_url=api2.base, timeout=60) as c2:
             jobs = _wait_all(c2, ids, 120)
         took = time.monotonic() - t0

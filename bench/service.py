@@ -139,6 +139,18 @@ class LoadRun:
     def rate(self) -> float | None:
         return self.done / self.elapsed_s if self.elapsed_s > 0 and self.done else None
 
+    def notes(self) -> list[str]:
+        """What a table's note says of the run: its cap, transport errors, jobs that did not succeed."""
+        notes = []
+        if self.capped:
+            notes.append(f"capped at {self.step.cap_s:.0f} s")
+        if self.transport_errors:
+            notes.append(f"{self.transport_errors} transport errors")
+        bad = {s: n for s, n in self.job_status.items() if s != "succeeded"}
+        if bad:
+            notes.append("jobs " + ", ".join(f"{s} {n}" for s, n in bad.items()))
+        return notes
+
 
 def _pct(values: list[float], q: float) -> float | None:
     return float(np.percentile(np.asarray(values, dtype=float), q)) if values else None
@@ -218,6 +230,38 @@ def _descendants(root: int) -> dict[int, float]:
     return found
 
 
+def _ready_pool(base: str) -> dict[str, Any] | None:
+    """``/readyz``'s pool once every pool worker of the service at ``base`` is ready, else None."""
+    try:
+        r = httpx.get(f"{base}/readyz", timeout=2)
+        pool = r.json().get("pool", {}) if r.status_code == 200 else {}
+        if pool and pool.get("ready_workers") == pool.get("size"):
+            return pool  # type: ignore[no-any-return]
+    except (httpx.HTTPError, ValueError):
+        pass
+    return None
+
+
+def _stop_tree(proc: subprocess.Popen, grace_s: float = 20.0) -> None:
+    """SIGTERM ``proc`` (graceful; SIGKILL after ``grace_s``), then SIGKILL whatever of its
+    tree (as it was before the signal) is left in our process group."""
+    tree = list(_descendants(proc.pid))
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    me = os.getpgrp()
+    for pid in tree:
+        try:
+            if pid != proc.pid and os.getpgid(pid) == me:  # still one of its, in our group
+                os.kill(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
 class Server:
     """``python -m service serve`` on loopback with a temporary SQLite file; ours to stop."""
 
@@ -247,14 +291,10 @@ class Server:
         assert self.proc is not None
         deadline = time.monotonic() + START_TIMEOUT_S
         while True:
-            try:
-                r = httpx.get(f"{self.base}/readyz", timeout=2)
-                pool = r.json().get("pool", {}) if r.status_code == 200 else {}
-                if pool and pool.get("ready_workers") == pool.get("size"):
-                    self.pool_size = int(pool["size"])
-                    break
-            except (httpx.HTTPError, ValueError):
-                pass
+            pool = _ready_pool(self.base)
+            if pool is not None:
+                self.pool_size = int(pool["size"])
+                break
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 tail = self.log_path.read_text(errors="replace").strip().splitlines()[-5:]
                 self.stop()
@@ -274,23 +314,8 @@ class Server:
 
     def stop(self) -> None:
         """SIGTERM (graceful), then SIGKILL to whatever of the server's tree is left."""
-        if self.proc is None:
-            return
-        tree = list(_descendants(self.proc.pid))
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        me = os.getpgrp()
-        for pid in tree:
-            try:
-                if pid != self.proc.pid and os.getpgid(pid) == me:  # still one of the server's, in our group
-                    os.kill(pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+        if self.proc is not None:
+            _stop_tree(self.proc)
 
 
 @contextmanager
@@ -413,6 +438,16 @@ def _ms(seconds: float | None) -> str:
     return fmt_s(seconds) if seconds is not None else "—"
 
 
+def _overhead_cells(run: LoadRun) -> list[str]:
+    """Overhead p50 and p99, of which queue p50, after dispatch (overhead − queue) p50."""
+    return [
+        _ms(_pct(run.overhead, 50)),
+        _ms(_pct(run.overhead, 99)),
+        _ms(_pct(run.queue, 50)),
+        _ms(median(o - q for o, q in zip(run.overhead, run.queue))),
+    ]
+
+
 def _per_plan(cpu_s: float | None, n: int) -> str:
     return fmt_s(cpu_s / n) if cpu_s is not None and n else "—"
 
@@ -531,14 +566,7 @@ def _report_step(throughput: Table, overhead: Table, run: LoadRun) -> None:
     """One row in each table for one load run."""
     step, bl = run.step, run.baseline
     bl_rate = bl.rate if bl else None
-    notes = []
-    if run.capped:
-        notes.append(f"capped at {step.cap_s:.0f} s")
-    if run.transport_errors:
-        notes.append(f"{run.transport_errors} transport errors")
-    bad = {s: n for s, n in run.job_status.items() if s != "succeeded"}
-    if bad:
-        notes.append("jobs " + ", ".join(f"{s} {n}" for s, n in bad.items()))
+    notes = run.notes()
     throughput.add(
         step.label, f"{run.done}/{step.requests}", fmt_s(run.elapsed_s), f"{run.rate:.0f}" if run.rate else "—",
         f"{bl_rate:.0f}" if bl_rate else "—", fmt_x(run.rate / bl_rate if run.rate and bl_rate else None),
@@ -546,8 +574,7 @@ def _report_step(throughput: Table, overhead: Table, run: LoadRun) -> None:
         ", ".join(f"{c}: {n}" for c, n in sorted(run.http.items())), f"{run.load_start:.2f}", "; ".join(notes) or "ok",
     )
     overhead.add(
-        step.label, _ms(_pct(run.overhead, 50)), _ms(_pct(run.overhead, 99)), _ms(_pct(run.queue, 50)),
-        _ms(median(o - qu for o, qu in zip(run.overhead, run.queue))), _ms(_pct(run.client_minus_planning, 50)),
+        step.label, *_overhead_cells(run), _ms(_pct(run.client_minus_planning, 50)),
         _ms(_pct(run.planning, 50)), _ms(_pct(bl.seconds, 50) if bl else None),
         _per_plan(run.service_cpu_s, run.done), _per_plan(run.loadgen_cpu_s, run.done), _cores(run),
     )
