@@ -10,10 +10,12 @@ capped by a deadline; a capped time is printed as ``≥ cap``.
 from __future__ import annotations
 
 from collections import Counter
+from typing import Any
 
+from planners import Problem
 from planners.formats.presets import get_preset, preset_info
 
-from .record import Config, Recorder
+from .record import Budget, Config, Recorder
 from .runs import Planner, Run, catalogue, ensure_warm, param_name, run
 from .stats import fmt_num, fmt_pct, fmt_s, fmt_x, median
 
@@ -49,6 +51,24 @@ def _astar_baseline(rec: Recorder, avail: set[str], reps: int) -> float | None:
     t = median([run(prob, Planner("astar")).seconds for _ in range(reps)])
     rec.text(f"Same-process baseline for the *t / t_astar* columns: `astar` on `paper-env1`, median {fmt_s(t)} over {reps} calls.")
     return t
+
+
+def _precheck_speedup(
+    prob: Problem, pl: Planner, params: dict[str, Any], reps: int, cap_s: float, budget: Budget, **without: Any
+) -> tuple[str, str, tuple[str, str, str]]:
+    """A closed environment with the pre-check (median of ``reps`` calls; the first one's
+    status) and then once without it (capped at ``cap_s``; ``without`` goes to that call),
+    as table cells: ``(time with, status with, (time without, status without, speed-up))``;
+    the call without is not made once ``budget`` is spent."""
+    pre = [run(prob, pl, seed=1, params=params) for _ in range(reps)]
+    t_pre = median([r.seconds for r in pre])
+    if budget.expired():
+        return fmt_s(t_pre), pre[0].status, ("—", "not run: budget spent", "—")
+    nopre = run(prob, pl, seed=1, params=params, precheck=False, timeout_s=cap_s, **without)
+    capped = nopre.deadline
+    t_no = f"≥ {cap_s:g} s (cap)" if capped else fmt_s(nopre.seconds)
+    speed = nopre.seconds / t_pre if t_pre else None
+    return fmt_s(t_pre), pre[0].status, (t_no, nopre.status, ("≥ " if capped else "") + fmt_x(speed))
 
 
 def run_paper(cfg: Config, rec: Recorder) -> None:
@@ -159,18 +179,8 @@ def run_paper(cfg: Config, rec: Recorder) -> None:
         budget = rec.budget.sub(B[f"mga3-{variant}"])
         for mp, paper in PAPER_MGA_CLOSED.items():
             for j, env in enumerate(("paper-env1-closed", "paper-env2-closed")):
-                prob = get_preset(env)
-                pre = [run(prob, pl, seed=1, params={mp_name: mp}) for _ in range(reps_pre)]
-                t_pre = median([r.seconds for r in pre])
-                if budget.expired():
-                    t3.add(variant, mp, env, fmt_s(t_pre), pre[0].status, "—", "not run: budget spent", "—", f"{paper[j]:g} s")
-                    continue
-                nopre = run(prob, pl, seed=1, params={mp_name: mp}, precheck=False, timeout_s=cap_closed)
-                capped = nopre.deadline
-                t_no = f"≥ {cap_closed:g} s (cap)" if capped else fmt_s(nopre.seconds)
-                speed = nopre.seconds / t_pre if t_pre else None
-                t3.add(variant, mp, env, fmt_s(t_pre), pre[0].status, t_no, nopre.status,
-                       ("≥ " if capped else "") + fmt_x(speed), f"{paper[j]:g} s")
+                t_pre, pre_status, without = _precheck_speedup(get_preset(env), pl, {mp_name: mp}, reps_pre, cap_closed, budget)
+                t3.add(variant, mp, env, t_pre, pre_status, *without, f"{paper[j]:g} s")
 
     # --- Table 6: MPSO* closed environments by particles x iterations ----------------------------
     t6 = rec.table(
@@ -187,15 +197,8 @@ def run_paper(cfg: Config, rec: Recorder) -> None:
         budget = rec.budget.sub(B[f"mpso6-{variant}"])
         for (n, its), paper in PAPER_MPSO_CLOSED.items():
             for j, env in enumerate(("paper-env1-closed", "paper-env2-closed")):
-                prob = get_preset(env)
                 params = {p_name: n, **({it_mpso: its} if it_mpso else {})}
-                pre = [run(prob, pl, seed=1, params=params) for _ in range(reps_pre)]
-                t_pre = median([r.seconds for r in pre])
-                if budget.expired():
-                    t6.add(variant, its, n, env, fmt_s(t_pre), "—", "not run: budget spent", "—", f"{paper[j]:g} s")
-                    continue
-                nopre = run(prob, pl, seed=1, params=params, precheck=False, timeout_s=cap_closed, max_iterations=None if it_mpso else its)
-                capped = nopre.deadline
-                t_no = f"≥ {cap_closed:g} s (cap)" if capped else fmt_s(nopre.seconds)
-                speed = nopre.seconds / t_pre if t_pre else None
-                t6.add(variant, its, n, env, fmt_s(t_pre), t_no, nopre.status, ("≥ " if capped else "") + fmt_x(speed), f"{paper[j]:g} s")
+                t_pre, _, without = _precheck_speedup(
+                    get_preset(env), pl, params, reps_pre, cap_closed, budget, max_iterations=None if it_mpso else its
+                )
+                t6.add(variant, its, n, env, t_pre, *without, f"{paper[j]:g} s")
