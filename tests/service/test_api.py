@@ -29,6 +29,7 @@ def client(app_client: httpx.Client) -> httpx.Client:
 # the wall's corners at y = 0.5 (or 1.5). Hand-computed optimum: two diagonals of
 # length sqrt(0.5) from the endpoints to the corners, and 2 along the wall.
 WALL = [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]
+ACROSS_WALL = {"start": [0, 1], "goal": [3, 1]}
 WALL_OPT = 2 + 2 * math.sqrt(0.5)
 # The 8-connected optimum without corner cutting: every diagonal move next to the wall
 # needs a wall cell free, so A* goes up 1, along 3, down 1.
@@ -113,16 +114,7 @@ def test_plan_preset_waits_and_answers_200(client: httpx.Client) -> None:
 
 @pytest.mark.parametrize("algorithm", ["astar", "thetastar", "exact", "mpso", "mga"])
 def test_plan_inline_grid_against_hand_computed_lengths(client: httpx.Client, algorithm: str) -> None:
-    r = client.post(
-        "/plan",
-        json={
-            "map": {"grid": WALL},
-            "start": [0, 1],
-            "goal": [3, 1],
-            "algorithm": algorithm,
-            "seed": 3,
-        },
-    )
+    r = client.post("/plan", json={"map": {"grid": WALL}, **ACROSS_WALL, "algorithm": algorithm, "seed": 3})
     assert r.status_code == 200, r.text
     job = r.json()
     assert job["status"] == "succeeded", job
@@ -139,16 +131,7 @@ def test_plan_inline_grid_against_hand_computed_lengths(client: httpx.Client, al
 
 def test_stored_map_by_id_and_clearance(client: httpx.Client) -> None:
     map_id = client.post("/maps", json={"grid": WALL}).json()["id"]
-    r = client.post(
-        "/plan",
-        json={
-            "map": {"id": map_id},
-            "start": [0, 1],
-            "goal": [3, 1],
-            "algorithm": "exact",
-            "clearance": 0.1,
-        },
-    )
+    r = client.post("/plan", json={"map": {"id": map_id}, **ACROSS_WALL, "algorithm": "exact", "clearance": 0.1})
     job = r.json()
     assert r.status_code == 200 and job["status"] == "succeeded" and job["map_id"] == map_id
     assert job["clearance"] == 0.1
