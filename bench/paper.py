@@ -53,6 +53,16 @@ def _astar_baseline(rec: Recorder, avail: set[str], reps: int) -> float | None:
     return t
 
 
+def _why_not(pl: Planner, avail: set[str], missing: dict[str, str], param: str | None, what: str) -> str | None:
+    """Why a table has no runs of ``pl``: it is not available, or its algorithm has no ``what``
+    parameter (``param`` is the module's name for it); None when it can run."""
+    if pl.label not in avail:
+        return f"not available: {missing.get(pl.algorithm, 'variant not offered')}"
+    if param is None:
+        return f"no {what} parameter"
+    return None
+
+
 def _precheck_speedup(
     prob: Problem, pl: Planner, params: dict[str, Any], reps: int, cap_s: float, budget: Budget, **without: Any
 ) -> tuple[str, str, tuple[str, str, str]]:
@@ -139,8 +149,8 @@ def run_paper(cfg: Config, rec: Recorder) -> None:
         exact = preset_info(env).exact_length
         for variant in ("paper", "enhanced"):
             pl = Planner("mpso", variant)
-            if pl.label not in avail or p_name is None:
-                why = f"not available: {missing.get('mpso', 'variant not offered')}" if pl.label not in avail else "no particles parameter"
+            why = _why_not(pl, avail, missing, p_name, "particles")
+            if why:
                 t2.add(env, variant, "all", "0", "—", "—", "—", "—", "—", "—", "—", "—", "—", "—", why)
                 continue
             budget = rec.budget.sub(B["mpso"])
@@ -172,8 +182,8 @@ def run_paper(cfg: Config, rec: Recorder) -> None:
     mp_name = param_name("mga", "max_population")
     for variant in ("paper", "enhanced"):
         pl = Planner("mga", variant)
-        if pl.label not in avail or mp_name is None:
-            why = f"not available: {missing.get('mga', 'variant not offered')}" if pl.label not in avail else "no max-population parameter"
+        why = _why_not(pl, avail, missing, mp_name, "max-population")
+        if why:
             t3.add(variant, "all", "both", "—", "—", "—", "—", "—", why)
             continue
         budget = rec.budget.sub(B[f"mga3-{variant}"])
@@ -190,8 +200,8 @@ def run_paper(cfg: Config, rec: Recorder) -> None:
     it_mpso = param_name("mpso", "iterations")
     for variant in ("paper", "enhanced"):
         pl = Planner("mpso", variant)
-        if pl.label not in avail or p_name is None:
-            why = f"not available: {missing.get('mpso', 'variant not offered')}" if pl.label not in avail else "no particles parameter"
+        why = _why_not(pl, avail, missing, p_name, "particles")
+        if why:
             t6.add(variant, "all", "all", "both", "—", "—", "—", "—", why)
             continue
         budget = rec.budget.sub(B[f"mpso6-{variant}"])
