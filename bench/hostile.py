@@ -43,6 +43,7 @@ import sys
 import tempfile
 import threading
 import time
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -60,17 +61,9 @@ TRICKLE_EVERY_S = 5.0
 HEALTHZ_EVERY_S = 0.05
 GB = 1024**3
 MB = 1024**2
-SCHEMATHESIS_LIMITS = {
-    "GRIDPLAN_MAX_CELLS": "400",
-    "GRIDPLAN_DEFAULT_TIMEOUT_S": "0.5",
-    "GRIDPLAN_MAX_TIMEOUT_S": "1",
-    "GRIDPLAN_DEFAULT_WAIT_S": "1",
-    "GRIDPLAN_MAX_WAIT_S": "2",
-    "GRIDPLAN_QUEUE_LIMIT": "50",
-    "GRIDPLAN_MAX_EXPERIMENT_JOBS": "20",
-    "GRIDPLAN_WORKERS": "1",
-    "GRIDPLAN_AUTH_FAILURE_BURST": "1000000",
-}
+SCHEMATHESIS_CONFIG = ROOT / "tests" / "service" / "schemathesis.toml"
+SCHEMATHESIS_SERVER = ROOT / "tests" / "service" / "schemathesis-server.toml"
+"""The test suite's schemathesis settings and its server's short limits (data files, read as they are)."""
 
 
 # ---- the load generators (run as ``python -m bench.hostile …`` in a process of their own) ----------
@@ -514,11 +507,10 @@ def _schemathesis_run(rec: Recorder, tmp: Path) -> None:
     if exe is None:
         rec.target("schemathesis", "schemathesis (the dev extra) is not installed", None)
         return
-    srv = Server(tmp, SCHEMATHESIS_LIMITS, name="schemathesis")
+    srv = Server(tmp, tomllib.loads(SCHEMATHESIS_SERVER.read_text())["env"], name="schemathesis")
     key = _keys(srv, ("schemathesis",))["schemathesis"]
     srv.start()
-    config = ROOT / "tests" / "service" / "schemathesis.toml"
-    cmd = [exe, "--config-file", str(config), "--no-color", "run", f"{srv.base}/openapi.json", "--checks", "all",
+    cmd = [exe, "--config-file", str(SCHEMATHESIS_CONFIG), "--no-color", "run", f"{srv.base}/openapi.json", "--checks", "all",
            "--phases", "examples,coverage,fuzzing,stateful", "--header", f"Authorization: Bearer {key}",
            "--max-examples", "20", "--seed", "1", "--workers", "1", "--suppress-health-check", "all",
            "--generation-database", "none"]  # fmt: skip

@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -30,18 +31,8 @@ SEED = 1
 TIME_LIMIT_S = 90
 CONFIG = Path(__file__).with_name("schemathesis.toml")
 
-LIMITS = {
-    "GRIDPLAN_MAX_CELLS": "400",
-    "GRIDPLAN_DEFAULT_TIMEOUT_S": "0.5",
-    "GRIDPLAN_MAX_TIMEOUT_S": "1",
-    "GRIDPLAN_DEFAULT_WAIT_S": "1",
-    "GRIDPLAN_MAX_WAIT_S": "2",
-    "GRIDPLAN_QUEUE_LIMIT": "50",
-    "GRIDPLAN_MAX_EXPERIMENT_JOBS": "20",
-    "GRIDPLAN_WORKERS": "1",
-    # schemathesis' wrong-key probes come from one address: keep them under the failure budget
-    "GRIDPLAN_AUTH_FAILURE_BURST": "1000000",
-}
+LIMITS: dict[str, str] = tomllib.loads(CONFIG.with_name("schemathesis-server.toml").read_text())["env"]
+"""The server's short limits (shared with the benchmark's schemathesis run)."""
 
 # The operations, known at collection time from the app factory (no server needed).
 OPERATIONS = sorted((method.upper(), path) for path, ops in create_app().openapi()["paths"].items() for method in ops)
