@@ -42,6 +42,11 @@ LONG_JOB: dict[str, Any] = {
     "timeout_s": 90,
     "seed": 7,
 }
+"""MGA* for about 3 s on an idle machine (longer under load)."""
+
+BLOCKER: dict[str, Any] = {**LONG_JOB, "variant": "paper"}
+"""LONG_JOB in the paper's variant: about 9 s on an idle machine, for a test that queues much
+behind one busy worker before it cancels this job."""
 
 
 APP_TABLES = {"maps", "jobs", "experiments", "api_keys", "idempotency_keys"}

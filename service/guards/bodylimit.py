@@ -11,7 +11,8 @@ and the client then reports a broken pipe instead of the 413. A client that sent
 The body must arrive within ``timeout_s`` plus one second per ``min_rate`` bytes received
 (Apache mod_reqtimeout's ``body=20,MinRate=500``), counting only the time spent waiting
 for the client: a 30 MB map sent at 100 kB/s gets its 5 minutes, a client that declares
-a length and trickles a byte every few seconds gets 408 after about ``timeout_s``. (An
+a length and trickles a byte every few seconds gets 408 after about ``timeout_s``, and so does
+one that goes silent for ``timeout_s`` whatever it sent before. (An
 idle timeout between chunks, as nginx's ``client_body_timeout``, never trips on such a
 trickle.) The drain before a 413 is held to the same rule. Each request's allowance is stretched
 by a random 0-50 % (never shortened), so that bodies started together by a flood do not all
@@ -58,7 +59,9 @@ class _Clock:
         """The next message, or TimeoutError once the allowance is spent."""
         t0 = time.monotonic()
         try:
-            async with asyncio.timeout(max(0.0, self.left())):  # lighter than wait_for: no task per read
+            # never one wait longer than timeout_s either: a client that sent much and then stalls
+            # (a drain after a refusal, say) is not owed the seconds its earlier bytes earned
+            async with asyncio.timeout(max(0.0, min(self.left(), self.timeout_s))):  # lighter than wait_for
                 message = await receive()
         finally:
             self.waited += time.monotonic() - t0

@@ -22,7 +22,7 @@ import requests
 
 from service.guards.keys import plausible
 from tests.conftest import ROOT, ServerProcess, free_port, fresh_database_url
-from tests.support import LONG_JOB, assert_problem, gridplan_cli, read_answer
+from tests.support import LONG_JOB, assert_problem, gridplan_cli, read_answer, until
 
 # A* on a 3x4 grid: (0,0) to (3,2) around the wall; no corner cutting, so 3 + 2 = 5 cells.
 PLAN = {"map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]}, "start": [0, 0], "goal": [3, 2], "algorithm": "astar"}
@@ -115,7 +115,8 @@ def test_two_keys_cannot_see_picture_list_or_cancel_each_others_jobs(keyed: dict
 def test_a_revoked_key_is_refused_within_a_second_or_so(keyed: dict[str, Any]) -> None:
     extra = gridplan(keyed["url"], "keys", "create", "temp").stdout.strip()
     with keyed["srv"].client() as c:
-        assert c.get("/jobs", params={"limit": 1}, headers=bearer(extra)).status_code == 200
+        # a new key works within a second or so too (the live-key set is read again at most once a second)
+        until(lambda: c.get("/jobs", params={"limit": 1}, headers=bearer(extra)).status_code == 200, timeout=5)
         gridplan(keyed["url"], "keys", "revoke", "temp")
         deadline = time.monotonic() + 30  # the contract is ~1 s; the bound only catches "never"
         while c.get("/jobs", params={"limit": 1}, headers=bearer(extra)).status_code != 401:

@@ -10,7 +10,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.support import LONG_JOB, assert_problem, wait_running, wait_status, wait_terminal
+from tests.support import BLOCKER, LONG_JOB, assert_problem, wait_running, wait_status, wait_terminal
 
 from .test_auth import PLAN, bearer, gridplan
 
@@ -76,7 +76,7 @@ def test_queued_cap_is_429_quota_exceeded(one_worker: dict[str, Any]) -> None:
 def test_interactive_goes_before_another_keys_200_batch_jobs(one_worker: dict[str, Any]) -> None:
     h = one_worker["h"]
     with one_worker["srv"].client() as c:
-        blocker = c.post("/plan", params={"wait": 0}, json=LONG_JOB, headers=h["bulk"]).json()
+        blocker = c.post("/plan", params={"wait": 0}, json=BLOCKER, headers=h["bulk"]).json()
         wait_running(c, blocker["id"])  # the one worker is busy: everything below waits
         batch = [
             c.post("/plan", params={"wait": 0}, json={**PLAN, "seed": i, "priority": "batch"}, headers=h["bulk"]).json()
@@ -84,7 +84,8 @@ def test_interactive_goes_before_another_keys_200_batch_jobs(one_worker: dict[st
         ]
         mine = c.post("/plan", params={"wait": 0}, json=PLAN, headers=h["alice"]).json()
         assert mine["status"] == "queued"
-        assert c.delete(f"/jobs/{blocker['id']}", headers=h["bulk"]).status_code == 200
+        gone = c.delete(f"/jobs/{blocker['id']}", headers=h["bulk"])
+        assert gone.status_code == 200, (gone.text, c.get(f"/jobs/{blocker['id']}", headers=h["bulk"]).text[:600])
         first = started(c, mine["id"], h["alice"])
         later = [started(c, j["id"], h["bulk"]) for j in batch]
         assert all(first < t for t in later), "a batch job ran before the interactive one"
@@ -93,7 +94,7 @@ def test_interactive_goes_before_another_keys_200_batch_jobs(one_worker: dict[st
 def test_keys_with_waiting_work_are_served_in_turn(one_worker: dict[str, Any]) -> None:
     h = one_worker["h"]
     with one_worker["srv"].client() as c:
-        blocker = c.post("/plan", params={"wait": 0}, json=LONG_JOB, headers=h["root"]).json()
+        blocker = c.post("/plan", params={"wait": 0}, json=BLOCKER, headers=h["root"]).json()
         wait_running(c, blocker["id"])
         bulk = [c.post("/plan", params={"wait": 0}, json={**PLAN, "seed": i}, headers=h["bulk"]).json() for i in range(6)]
         other = [c.post("/plan", params={"wait": 0}, json={**PLAN, "seed": i}, headers=h["other"]).json() for i in range(3)]
