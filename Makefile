@@ -21,8 +21,9 @@ install: $(STAMP)
 serve: $(STAMP)
 	$(BIN)/gridplan serve --host $(HOST) --port $(PORT)
 
+# three test processes on two cores: most tests wait on servers, not the CPU; a module's tests stay together
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 3 --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/python -m bench

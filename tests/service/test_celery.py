@@ -74,7 +74,24 @@ def _redis_free_db(port: int = REDIS[1]) -> int:
             data += s.recv(65536)
     used = {int(m) for m in re.findall(rb" db=(\d+) ", data)}
     free = [db for db in range(1, 16) if db not in used]
+    random.shuffle(free)
+    for db in free:  # claimed in database 0, so that stacks started at once (pytest -n) never share one
+        if _redis_call(port, f"SET gridplan-test-db:{db} {os.getpid()} NX EX 1800").startswith(b"+OK"):
+            return db
     return random.choice(free or list(range(1, 16)))
+
+
+def _redis_call(port: int, command: str) -> bytes:
+    """One command to database 0; its reply's first line."""
+    with socket.create_connection((REDIS[0], port), timeout=2) as s:
+        s.sendall(command.encode() + b"\r\n")
+        data = b""
+        while b"\r\n" not in data:
+            chunk = s.recv(256)
+            if not chunk:
+                break
+            data += chunk
+    return data
 
 
 def _redis_llen(db: int, port: int, key: str) -> int:
@@ -175,6 +192,7 @@ class Stack:
             self.api.stop()
         try:
             _redis_flushdb(self.redis_db, self.redis_port)
+            _redis_call(self.redis_port, f"DEL gridplan-test-db:{self.redis_db}")
         except OSError:
             pass
         drop_postgres_database(self.db_url)
@@ -239,7 +257,7 @@ def test_mixed_jobs_succeed_and_equal_local_results(stack: Stack) -> None:
     problem = get_preset("paper-env1")
     jobs = []
     with stack.api.client() as c:
-        for i in range(200):
+        for i in range(10 * len(MIX)):  # ten of each, as one queue
             algorithm, variant, params = MIX[i % len(MIX)]
             body = {
                 "map": {"preset": "paper-env1"},
@@ -253,7 +271,7 @@ def test_mixed_jobs_succeed_and_equal_local_results(stack: Stack) -> None:
             assert r.status_code == 202, r.text
             jobs.append((r.json()["id"], algorithm, variant, params, 1000 + i))
         done = stack.wait_all(c, [j[0] for j in jobs], timeout=150)
-        assert c.get("/jobs", params={"limit": 1}).json()["total"] == 200
+        assert c.get("/jobs", params={"limit": 1}).json()["total"] == len(jobs)
     for job_id, algorithm, variant, params, seed in jobs:
         job = done[job_id]
         assert job["status"] == "succeeded", (job, algorithm, variant, seed)
