@@ -41,6 +41,10 @@ from .schemas import cell_accepts
 
 __all__ = ["ParsedJsonRequest", "StreamedJsonRoute", "SubmitJsonRoute", "read_json"]
 
+SMALL_BODY_BYTES = 16 * 1024
+"""A body that comes whole in one piece of at most this many bytes is parsed on the event loop:
+tens of microseconds, less than the two thread hops that keep a large body's parsing off it."""
+
 STREAMED = b"<streamed: see service.api.bodyroute>"
 """What :meth:`ParsedJsonRequest.body` gives for a non-empty body: FastAPI only asks whether one came."""
 
@@ -97,11 +101,15 @@ async def read_json(receive: Receive, *, max_cells: int, other_bytes: int = OTHE
             data = message.get("body", b"")
             if not data:
                 continue
-            if not seen and json.detect_encoding(data[:4]) not in ("utf-8", "utf-8-sig"):
+            first = not seen
+            if first and json.detect_encoding(data[:4]) not in ("utf-8", "utf-8-sig"):
                 whole = []
             seen = True
             if whole is not None:
                 whole.append(data)
+            elif first and not more and len(data) <= SMALL_BODY_BYTES:
+                parser.feed(data)  # all of a small body at once: on the loop (a thread hop costs more)
+                return JsonBody(value=parser.finish())
             else:  # each piece at once: a client that stops sending must not hold back what came
                 await run_in_threadpool(parser.feed, data)
         if not seen:
