@@ -29,8 +29,10 @@ from typing import Any, Self
 
 import httpx
 import yaml
+from pydantic import BaseModel
 
 from .api.schemas import Job, MapDetail, MapInfo, PlanRequest
+from .jobs.kinds.plans import PlansJob, PlansRequest
 
 __all__ = [
     "AsyncClient",
@@ -175,6 +177,13 @@ def _plan_call(request: PlanRequest | Mapping[str, Any], wait: float | None, gzi
     return {"content": content, "headers": headers, "params": {} if wait is None else {"wait": wait}}
 
 
+def _json_call(request: BaseModel | Mapping[str, Any], wait: float | None, gzip_min_bytes: int) -> dict[str, Any]:
+    """The keyword arguments of a job kind's POST (a model or a plain mapping as the body)."""
+    body = request.model_dump(mode="json", exclude_none=True) if isinstance(request, BaseModel) else dict(request)
+    content, headers = _encoded(body, gzip_min_bytes)
+    return {"content": content, "headers": headers, "params": {} if wait is None else {"wait": wait}}
+
+
 def _map_call(body: Mapping[str, Any], gzip_min_bytes: int) -> dict[str, Any]:
     """The keyword arguments of ``POST /maps`` for httpx."""
     content, headers = _encoded(dict(body), gzip_min_bytes)
@@ -226,6 +235,11 @@ class Client:
         """POST /plan and wait up to ``wait`` s (server default 10): the job, finished or not yet."""
         resp = _checked(self._http.post("/plan", **_plan_call(request, wait, self.gzip_min_bytes)))
         return Job.model_validate(resp.json())
+
+    def plans(self, request: PlansRequest | Mapping[str, Any], *, wait: float | None = None) -> PlansJob:
+        """POST /plans (many pairs on one map) and wait up to ``wait`` s: the batch job."""
+        resp = _checked(self._http.post("/plans", **_json_call(request, wait, self.gzip_min_bytes)))
+        return PlansJob.model_validate(resp.json())
 
     def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
         """POST /plan?wait=0: the job as accepted (``queued``); follow it with :meth:`wait`."""
@@ -285,6 +299,10 @@ class AsyncClient:
     async def plan(self, request: PlanRequest | Mapping[str, Any], *, wait: float | None = None) -> Job:
         resp = _checked(await self._http.post("/plan", **_plan_call(request, wait, self.gzip_min_bytes)))
         return Job.model_validate(resp.json())
+
+    async def plans(self, request: PlansRequest | Mapping[str, Any], *, wait: float | None = None) -> PlansJob:
+        resp = _checked(await self._http.post("/plans", **_json_call(request, wait, self.gzip_min_bytes)))
+        return PlansJob.model_validate(resp.json())
 
     async def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
         return await self.plan(request, wait=0)

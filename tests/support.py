@@ -190,10 +190,12 @@ class InProcessServer:
     def state(self) -> Any:
         return self.app.state.gridplan
 
+    def transport(self) -> httpx.BaseTransport:
+        """An httpx transport into this app (for ``service.client.Client`` too)."""
+        return _LoopTransport(self.app, self._loop)
+
     def client(self, **kw: Any) -> httpx.Client:
-        return httpx.Client(
-            base_url=self.base_url, transport=_LoopTransport(self.app, self._loop), timeout=kw.pop("timeout", 60), **kw
-        )
+        return httpx.Client(base_url=self.base_url, transport=self.transport(), timeout=kw.pop("timeout", 60), **kw)
 
 
 @contextmanager

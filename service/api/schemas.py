@@ -41,7 +41,6 @@ __all__ = [
     "InlineMap",
     "Job",
     "JobError",
-    "JobPage",
     "JobRequest",
     "JobResult",
     "JobTimings",
@@ -313,7 +312,8 @@ class MapFrame(BaseModel):
     axes: str = Field(description="The axis conventions of `path` and `world_path`.")
 
 
-def _world_path(path: Any, frame: Mapping[str, Any] | None) -> list[tuple[float, float]] | None:
+def world_path_of(path: Any, frame: Mapping[str, Any] | None) -> list[tuple[float, float]] | None:
+    """A path in cells as world coordinates of the map frame (None without a frame)."""
     if not path or not frame:
         return None
     pts = grid_to_world(path, frame["resolution"], frame["origin"])
@@ -321,7 +321,7 @@ def _world_path(path: Any, frame: Mapping[str, Any] | None) -> list[tuple[float,
 
 
 def _world_point(point: tuple[float, float] | None, frame: Mapping[str, Any] | None) -> tuple[float, float] | None:
-    found = _world_path([point], frame) if point is not None else None
+    found = world_path_of([point], frame) if point is not None else None
     return None if found is None else found[0]
 
 
@@ -341,7 +341,7 @@ class Job(BaseModel):
     """A planning job, from `queued` to a terminal state."""
 
     id: str
-    kind: Literal["plan"] = Field("plan", description="What the job computes (`plan`: one path).")
+    kind: Literal["plan"] = Field("plan", description="What the job computes (`plan`: one path; see `PlansJob`).")
     status: JobStatusName
     algorithm: str
     variant: str | None
@@ -402,7 +402,7 @@ class Job(BaseModel):
                 evaluations=res.get("evaluations", 0),
                 best_length_history=res.get("best_length_history", []),
                 population_sizes=res.get("population_sizes", []),
-                world_path=_world_path(res.get("path"), frame),
+                world_path=world_path_of(res.get("path"), frame),
                 length_m=None if frame is None or length is None else length * frame["resolution"],
                 start_used=used_start,
                 goal_used=used_goal,
@@ -415,25 +415,23 @@ class Job(BaseModel):
                 code=row["error_code"],
                 message=row["error_message"] or row["error_code"],
             ),
-            timings=JobTimings(
-                created_at=created,
-                started_at=started,
-                finished_at=finished,
-                queue_s=None if started is None else (started - created).total_seconds(),
-                planning_s=row["planning_s"],
-                total_s=None if finished is None else (finished - created).total_seconds(),
-            ),
+            timings=timings_of(created, started, finished, row["planning_s"]),
         )
 
 
+def timings_of(created: Any, started: Any, finished: Any, planning_s: float | None) -> JobTimings:
+    """A job's timings from its row's times (every kind answers them alike)."""
+    return JobTimings(
+        created_at=created,
+        started_at=started,
+        finished_at=finished,
+        queue_s=None if started is None else (started - created).total_seconds(),
+        planning_s=planning_s,
+        total_s=None if finished is None else (finished - created).total_seconds(),
+    )
+
+
 _REQUEST_KEYS = frozenset(JobRequest.model_fields)
-
-
-class JobPage(BaseModel):
-    items: list[Job]
-    total: int = Field(description="Jobs matching the filters.")
-    limit: int
-    offset: int
 
 
 class MapCreate(_Strict):

@@ -6,18 +6,30 @@ admin key, or anyone when authentication is off, sees every job.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any, Union
 
 from fastapi import APIRouter, Path, Query, Response
+from pydantic import BaseModel, Field, create_model
 
 from ...errors import JobFinished, NotFound
-from ...jobs.kinds import kind_of
+from ...jobs.kinds import KINDS, kind_of
 from ..deps import CallerDep, DispatcherDep, JobsDep
 from ..openapi import problem_responses
 from ..responses import json_response
-from ..schemas import AlgorithmName, Job, JobPage, JobStatusName
+from ..schemas import AlgorithmName, JobStatusName
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+AnyJob: Any = Annotated[Union[tuple(k.response_model for k in KINDS.values())], Field(discriminator="kind")]  # noqa: UP007
+"""A job of any kind, told apart by ``kind`` (the union of every kind's answer)."""
+
+JobPage: type[BaseModel] = create_model(
+    "JobPage",
+    items=(list[AnyJob], ...),
+    total=(int, Field(description="Jobs matching the filters.")),
+    limit=(int, ...),
+    offset=(int, ...),
+)
 
 JobId = Annotated[str, Path(max_length=64, description="The job's id (from POST /plan).")]
 
@@ -50,7 +62,7 @@ async def list_jobs(
     )
     return json_response(
         JobPage(
-            items=[Job.from_row(r.as_row()) for r in recs],
+            items=[kind_of(r.kind).public(r) for r in recs],
             total=total,
             limit=limit,
             offset=offset,
@@ -60,7 +72,7 @@ async def list_jobs(
 
 @router.get(
     "/{job_id}",
-    response_model=Job,
+    response_model=AnyJob,
     summary="Get a job",
     description="The job's state, result, error and timings.",
     responses=problem_responses(404, 422),
@@ -74,7 +86,7 @@ async def get_job(job_id: JobId, jobs: JobsDep, caller: CallerDep) -> Response:
 
 @router.delete(
     "/{job_id}",
-    response_model=Job,
+    response_model=AnyJob,
     summary="Cancel a job",
     description=(
         "Cancels a queued or running job: the stored job says `cancelled` at once and a running planner "

@@ -86,6 +86,8 @@ async def _picture(
     row = await run_in_threadpool(state.store.get_job, job_id)
     if row is None or not caller.may_see(row.get("owner")):
         raise NotFound(f"no job with id {job_id!r}")
+    if row.get("kind", "plan") != "plan":
+        raise NotFound(f"job {job_id!r} is a {row['kind']!r} job: pictures are drawn of plans only")
     key = (render.__name__, job_id, row["status"], row.get("attempts"), str(row.get("finished_at")))
     picture, hit = await cache.get(key, lambda: render(state, row, job_id))
     headers = {"ETag": picture.etag, "Cache-Control": "no-cache", "X-Cache": "hit" if hit else "miss"}

@@ -13,12 +13,13 @@ from ...errors import NotFound
 from ..spec import JobSpec, Outcome
 from .base import JobKind, RunContext
 from .plan import PLAN
+from .plans import PLANS
 
 __all__ = ["KINDS", "JobKind", "RunContext", "kind_of", "run"]
 
 log = logging.getLogger("gridplan.worker")
 
-KINDS: dict[str, JobKind[Any]] = {k.name: k for k in (PLAN,)}
+KINDS: dict[str, JobKind[Any]] = {k.name: k for k in (PLAN, PLANS)}
 
 
 def kind_of(name: str) -> JobKind[Any]:
