@@ -289,6 +289,21 @@ def test_mixed_jobs_succeed_and_equal_local_results(stack: Stack) -> None:
         assert job["result"]["length"] == pytest.approx(local.length, abs=1e-9)
 
 
+def test_a_plans_batch_runs_on_a_celery_worker(stack: Stack) -> None:
+    """The second job kind needs nothing of the backend: a worker runs it from its row."""
+    assert stack.api is not None
+    problem = get_preset("paper-env1")
+    pairs = [([1.0, 1.0], [22.0, 30.0]), ([2.0, 5.0], [20.0, 3.0]), ([10.0, 10.0], [1.0, 28.0])]
+    body = {"map": {"preset": "paper-env1"}, "pairs": [{"start": a, "goal": b} for a, b in pairs]}
+    with stack.api.client() as c:
+        job = c.post("/plans", params={"wait": 0}, json=body).json()
+        done = stack.wait_all(c, [job["id"]], timeout=60)[job["id"]]
+    assert done["kind"] == "plans" and done["status"] == "succeeded", done
+    for (a, b), res in zip(pairs, done["results"], strict=True):
+        alone = plan(problem.with_endpoints(a, b), "exact")
+        assert res["length"] == pytest.approx(alone.length, abs=1e-9) and res["proven_optimal"]
+
+
 def test_cancel_reaches_running_and_queued_jobs(stack: Stack) -> None:
     """DELETE writes the cancel to the database: a running job on a worker stops (its
     search sees the row through ``Termination.cancel``), a queued job never starts."""
