@@ -33,6 +33,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.metaheuristics", "Enhanced MPSO* / MGA* against prepared exact (issue 11)"),
     Provider("bench.coldstart", "Fresh start of `gridplan serve` (issue 11)"),
     Provider("bench.hostile", "Hostile clients and the request guards (hardening)"),
+    Provider("bench.fleet", "Fleet: many plans in one request (issue 22)"),
 )
 
 
