@@ -138,10 +138,10 @@ def _checked(resp: httpx.Response) -> httpx.Response:
     return resp
 
 
-def _plan_body(request: PlanRequest | Mapping[str, Any]) -> dict[str, Any]:
+def _body(request: BaseModel | Mapping[str, Any]) -> dict[str, Any]:
     """A typed request as JSON; a plain mapping goes as it is (the server validates it, and
     its refusal comes back as a typed error with its code)."""
-    if isinstance(request, PlanRequest):
+    if isinstance(request, BaseModel):
         return request.model_dump(mode="json", exclude_defaults=True)
     return dict(request)
 
@@ -171,16 +171,9 @@ def _job_id(job: Job | str) -> str:
     return job.id if isinstance(job, Job) else job
 
 
-def _plan_call(request: PlanRequest | Mapping[str, Any], wait: float | None, gzip_min_bytes: int) -> dict[str, Any]:
-    """The keyword arguments of ``POST /plan`` for httpx (both clients send the same request)."""
-    content, headers = _encoded(_plan_body(request), gzip_min_bytes)
-    return {"content": content, "headers": headers, "params": {} if wait is None else {"wait": wait}}
-
-
-def _json_call(request: BaseModel | Mapping[str, Any], wait: float | None, gzip_min_bytes: int) -> dict[str, Any]:
-    """The keyword arguments of a job kind's POST (a model or a plain mapping as the body)."""
-    body = request.model_dump(mode="json", exclude_none=True) if isinstance(request, BaseModel) else dict(request)
-    content, headers = _encoded(body, gzip_min_bytes)
+def _job_call(request: BaseModel | Mapping[str, Any], wait: float | None, gzip_min_bytes: int) -> dict[str, Any]:
+    """The keyword arguments of a job kind's POST (``/plan``, ``/plans``) for httpx: both clients send the same."""
+    content, headers = _encoded(_body(request), gzip_min_bytes)
     return {"content": content, "headers": headers, "params": {} if wait is None else {"wait": wait}}
 
 
@@ -233,12 +226,12 @@ class Client:
 
     def plan(self, request: PlanRequest | Mapping[str, Any], *, wait: float | None = None) -> Job:
         """POST /plan and wait up to ``wait`` s (server default 10): the job, finished or not yet."""
-        resp = _checked(self._http.post("/plan", **_plan_call(request, wait, self.gzip_min_bytes)))
+        resp = _checked(self._http.post("/plan", **_job_call(request, wait, self.gzip_min_bytes)))
         return Job.model_validate(resp.json())
 
     def plans(self, request: PlansRequest | Mapping[str, Any], *, wait: float | None = None) -> PlansJob:
         """POST /plans (many pairs on one map) and wait up to ``wait`` s: the batch job."""
-        resp = _checked(self._http.post("/plans", **_json_call(request, wait, self.gzip_min_bytes)))
+        resp = _checked(self._http.post("/plans", **_job_call(request, wait, self.gzip_min_bytes)))
         return PlansJob.model_validate(resp.json())
 
     def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
@@ -297,11 +290,11 @@ class AsyncClient:
         await self._http.aclose()
 
     async def plan(self, request: PlanRequest | Mapping[str, Any], *, wait: float | None = None) -> Job:
-        resp = _checked(await self._http.post("/plan", **_plan_call(request, wait, self.gzip_min_bytes)))
+        resp = _checked(await self._http.post("/plan", **_job_call(request, wait, self.gzip_min_bytes)))
         return Job.model_validate(resp.json())
 
     async def plans(self, request: PlansRequest | Mapping[str, Any], *, wait: float | None = None) -> PlansJob:
-        resp = _checked(await self._http.post("/plans", **_json_call(request, wait, self.gzip_min_bytes)))
+        resp = _checked(await self._http.post("/plans", **_job_call(request, wait, self.gzip_min_bytes)))
         return PlansJob.model_validate(resp.json())
 
     async def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:

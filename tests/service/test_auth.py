@@ -28,8 +28,7 @@ from tests.support import LONG_JOB, assert_problem, gridplan_cli, read_answer, u
 PLAN = {"map": {"grid": [[0, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 0]]}, "start": [0, 0], "goal": [3, 2], "algorithm": "astar"}
 
 
-def gridplan(url: str, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
-    return gridplan_cli(url, *args, check=check)
+gridplan = gridplan_cli  # the key commands, in process (other modules import it from here)
 
 
 def bearer(key: str) -> dict[str, str]:

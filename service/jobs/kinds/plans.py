@@ -174,7 +174,7 @@ class PlansKind(JobKind[PlansRequest]):
             timeout_s=rec.timeout_s,
             pairs=len((rec.inputs or {}).get("pairs", [])),
             results=results,
-            error=None if rec.error_code is None else JobError(code=rec.error_code, message=rec.error_message or ""),
+            error=None if rec.error_code is None else JobError(code=rec.error_code, message=rec.error_message or rec.error_code),
             timings=timings_of(rec.created_at, rec.started_at, rec.finished_at, rec.planning_s),
             frame=None if frame is None else MapFrame(**frame),
         )
