@@ -15,6 +15,7 @@ from fastapi import APIRouter, Depends, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from ...errors import NotFound
+from ...jobs.kinds import kind_of
 from ...maps.packing import unpack
 from ...pictures.cache import PictureCache, etag_matches
 from ...pictures.render import convergence_caption, convergence_svg, job_caption, map_png, map_svg
@@ -86,7 +87,7 @@ async def _picture(
     row = await run_in_threadpool(state.store.get_job, job_id)
     if row is None or not caller.may_see(row.get("owner")):
         raise NotFound(f"no job with id {job_id!r}")
-    if row.get("kind", "plan") != "plan":
+    if not kind_of(row["kind"]).pictures:
         raise NotFound(f"job {job_id!r} is a {row['kind']!r} job: pictures are drawn of plans only")
     key = (render.__name__, job_id, row["status"], row.get("attempts"), str(row.get("finished_at")))
     picture, hit = await cache.get(key, lambda: render(state, row, job_id))

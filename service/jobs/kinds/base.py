@@ -49,6 +49,8 @@ class JobKind(abc.ABC, Generic[Request]):
     summary: ClassVar[str] = ""
     description: ClassVar[str] = ""
     examples: ClassVar[dict[str, dict[str, Any]]] = {}
+    pictures: ClassVar[bool] = False
+    """Whether ``GET /jobs/{id}/image.svg`` and the other pictures draw this kind (a map, two points, a path)."""
 
     # -- the API side ------------------------------------------------------------------
 

@@ -114,6 +114,7 @@ class PlanKind(JobKind[PlanRequest]):
         "with the stored job's id. Bad input stores nothing."
     )
     examples: ClassVar[dict[str, dict[str, Any]]] = EXAMPLES
+    pictures: ClassVar[bool] = True
 
     def cheap(self, req: PlanRequest, ctx: Context) -> bool:
         if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None:
