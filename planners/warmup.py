@@ -106,6 +106,21 @@ def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
         problem = Problem.create(_GRID, s, g, d)
         graph = visgraph.prepared(problem.geometry)
         graph.shortest(np.array(s, float), np.array(g, float), sweep=True)
+    from .matrix import distance_matrix  # the one-to-many searches (exact and grid)
+
+    say("warming the distance matrices")
+    for d, s, g in _CASES:
+        geo = Problem.create(_GRID, s, g, d).geometry
+        distance_matrix(geo, [s, g, (3.0, 4.0)], paths=True, threads=1)
+        if s[0] == round(s[0]):
+            distance_matrix(geo, [s, g], [(3, 4)], algorithm="astar", threads=1)
+    from .tour import order_tour  # tour orders: exact, and local search beyond 12 waypoints
+
+    say("warming the tour orders")
+    pts = np.random.default_rng(0).random((16, 2))
+    d = np.hypot(*(pts[:, None] - pts[None]).T)
+    order_tour(d, 5, 0, optimize=True)
+    order_tour(d, 14, None, optimize=True, deadline_s=0.2)
     return available
 
 

@@ -32,7 +32,9 @@ import yaml
 from pydantic import BaseModel
 
 from .api.schemas import Job, MapDetail, MapInfo, PlanRequest
+from .jobs.kinds.matrix import MatrixJob, MatrixRequest
 from .jobs.kinds.plans import PlansJob, PlansRequest
+from .jobs.kinds.tour import TourJob, TourRequest
 
 __all__ = [
     "AsyncClient",
@@ -234,6 +236,16 @@ class Client:
         resp = _checked(self._http.post("/plans", **_job_call(request, wait, self.gzip_min_bytes)))
         return PlansJob.model_validate(resp.json())
 
+    def matrix(self, request: MatrixRequest | Mapping[str, Any], *, wait: float | None = None) -> MatrixJob:
+        """POST /matrix (distances from sources to targets, or all-to-all) and wait up to ``wait`` s."""
+        resp = _checked(self._http.post("/matrix", **_job_call(request, wait, self.gzip_min_bytes)))
+        return MatrixJob.model_validate(resp.json())
+
+    def tour(self, request: TourRequest | Mapping[str, Any], *, wait: float | None = None) -> TourJob:
+        """POST /tour (a start through waypoints, in order or optimised) and wait up to ``wait`` s."""
+        resp = _checked(self._http.post("/tour", **_job_call(request, wait, self.gzip_min_bytes)))
+        return TourJob.model_validate(resp.json())
+
     def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
         """POST /plan?wait=0: the job as accepted (``queued``); follow it with :meth:`wait`."""
         return self.plan(request, wait=0)
@@ -296,6 +308,14 @@ class AsyncClient:
     async def plans(self, request: PlansRequest | Mapping[str, Any], *, wait: float | None = None) -> PlansJob:
         resp = _checked(await self._http.post("/plans", **_job_call(request, wait, self.gzip_min_bytes)))
         return PlansJob.model_validate(resp.json())
+
+    async def matrix(self, request: MatrixRequest | Mapping[str, Any], *, wait: float | None = None) -> MatrixJob:
+        resp = _checked(await self._http.post("/matrix", **_job_call(request, wait, self.gzip_min_bytes)))
+        return MatrixJob.model_validate(resp.json())
+
+    async def tour(self, request: TourRequest | Mapping[str, Any], *, wait: float | None = None) -> TourJob:
+        resp = _checked(await self._http.post("/tour", **_job_call(request, wait, self.gzip_min_bytes)))
+        return TourJob.model_validate(resp.json())
 
     async def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
         return await self.plan(request, wait=0)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Hashable
 from typing import Any
 
-from planners import Problem
+from planners import Geometry, Problem
 
 from ..maps.budget import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from ..maps.packing import unpack
@@ -39,6 +39,7 @@ class ProblemCache:
         self.lru = MapLRU(capacity, budget_mb)
         self._grids: dict[str, Any] = {}
         self._problems: dict[tuple[str, float], Problem] = {}
+        self._geometries: dict[tuple[str, float], Geometry] = {}
         self._problem_lru = BudgetLRU(capacity, None if budget_mb is None else budget_mb * 2**20 * (1 - GRID_SHARE))
 
     def add_or_touch(self, map_id: str, packed: tuple[int, int, bytes] | None) -> None:
@@ -57,6 +58,27 @@ class ProblemCache:
         """The cached grid of a map this worker holds."""
         return self._grids[map_id]
 
+    def geometry(self, map_id: str, clearance: float) -> Geometry:
+        """The geometry of a cached map at a clearance (a matrix's or a tour's: no start or goal yet).
+
+        Shared with the problems of that map and clearance, built once."""
+        key = (map_id, float(clearance))
+        base = self._problems.get(key)
+        if base is not None:
+            self._problem_lru.touch(key)
+            return base.geometry
+        geo = self._geometries.get(key)
+        if geo is None:
+            grid = self._grids[map_id]
+            geo = Geometry(grid, clearance)
+            self._geometries[key] = geo
+            for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
+                self._geometries.pop(old, None)  # type: ignore[call-overload]
+                self._problems.pop(old, None)  # type: ignore[call-overload]
+            return geo
+        self._problem_lru.touch(key)
+        return geo
+
     def problem(self, map_id: str, clearance: float, start: Any, goal: Any) -> Problem:
         """A validated problem on a cached map (its geometry built once per map and clearance)."""
         key = (map_id, float(clearance))
@@ -64,9 +86,13 @@ class ProblemCache:
         if base is None:
             grid = self._grids[map_id]
             base = Problem.create(grid, start, goal, clearance, max_cells=None)
+            geo = self._geometries.pop(key, None)
+            if geo is not None:  # built for a matrix first: share it
+                object.__setattr__(base, "geometry", geo)
             self._problems[key] = base
             for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
                 self._problems.pop(old, None)  # type: ignore[call-overload]
+                self._geometries.pop(old, None)  # type: ignore[call-overload]
             return base
         self._problem_lru.touch(key)
         return base.with_endpoints(start, goal)

@@ -17,7 +17,8 @@ query (:mod:`.query`, kernel in :mod:`.search`) returns the same optimum as
 from __future__ import annotations
 
 from .cache import cache_info, clear_cache, prepare, set_cache_limit_mb
+from .many import Distances, TargetSet, distances
 from .mesh import Mesh, build_mesh
 from .query import Route, corner_distances, shortest_path
 
-__all__ = ["Mesh", "Route", "build_mesh", "cache_info", "clear_cache", "corner_distances", "prepare", "set_cache_limit_mb", "shortest_path"]
+__all__ = ["Distances", "Mesh", "Route", "TargetSet", "build_mesh", "cache_info", "clear_cache", "corner_distances", "distances", "prepare", "set_cache_limit_mb", "shortest_path"]

@@ -23,7 +23,7 @@ from ...geometry.kernels import locate, point_free, snap
 from . import search
 from .mesh import Mesh
 
-__all__ = ["Route", "corner_distances", "shortest_path"]
+__all__ = ["Route", "Targets", "corner_distances", "shortest_path"]
 
 _CHUNK = 4096
 """Expansions between two looks at the deadline."""
@@ -52,7 +52,18 @@ class _Workspace(threading.local):
         self.blocked = np.zeros(0, dtype=np.bool_)
         self.best_g = np.zeros((0, 2))
         self.root_par = np.zeros(0, dtype=np.int64)
+        self.no_targets = _no_targets(0)
 
+
+
+Targets = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]
+"""The many-target search's ``(tstart, tlist, tpt, tkey, troot)`` (see :func:`search.run`)."""
+
+
+def _no_targets(n_polygons: int) -> Targets:
+    """The target arrays of a search with none (a shortest-path query)."""
+    return (np.zeros(n_polygons + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0),
+            np.zeros(0, dtype=np.int64))
 
 
 def _node_arrays(cap: int) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
@@ -87,6 +98,7 @@ def _workspace(mesh: Mesh) -> _Workspace:
         ws.blocked = mesh.pdead.copy()
         ws.best_g = np.zeros((nc + 1, 2))
         ws.root_par = np.full(nc + 1, -1, dtype=np.int64)
+        ws.no_targets = _no_targets(mesh.n_polygons)
         ws.stamp = 0
     ws.busy = True
     return ws
@@ -184,13 +196,13 @@ def corner_distances(
     nc = mesh.n_corners
     best_g = np.zeros((nc + 1, 2))  # fresh: stamp 1 marks this search's rows (see search._push_corner)
     root_par = np.full(nc + 1, -2, dtype=np.int64)  # -2: not settled
-    state = np.zeros(8, dtype=np.int64)
+    state = np.zeros(search.STATE_SIZE, dtype=np.int64)
     state[4], state[6] = nc, 1
     ws = _workspace(mesh)
     opened = _open_trees(mesh, ws, np.concatenate([sp, gp]))
     try:
-        status, _, _ = _run(mesh, ws, state, sx, sy, np.array([gx, gy, bound]), sp, np.zeros(0, dtype=np.int32), best_g,
-                            root_par, None, stop)
+        status, _, _ = _run(mesh, ws, state, sx, sy, np.array([gx, gy, bound, 0.0]), sp, np.zeros(0, dtype=np.int32), best_g,
+                            root_par, ws.no_targets, None, stop)
     finally:
         ws.blocked[opened] = True
         ws.busy = False
@@ -215,14 +227,15 @@ def _open_trees(mesh: Mesh, ws: _Workspace, polys: NDArray[np.int32]) -> list[in
 
 def _run(mesh: Mesh, ws: _Workspace, state: NDArray[np.int64], sx: float, sy: float, goal: NDArray[np.float64],
          sp: NDArray[np.int32], gp: NDArray[np.int32], best_g: NDArray[np.float64], root_par: NDArray[np.int64],
-         deadline: float | None, stop: Callable[[], str | None] | None) -> tuple[int | str, NDArray[np.int64], NDArray[np.float64]]:
-    """Seed the search at the start and run it in chunks (``goal``: ``(x, y, bound)``, see :func:`search.run`).
+         targets: Targets, deadline: float | None, stop: Callable[[], str | None] | None
+         ) -> tuple[int | str, NDArray[np.int64], NDArray[np.float64]]:
+    """Seed the search at the start and run it in chunks (``goal``: ``(x, y, bound, mode)``, see :func:`search.run`).
 
     Returns the final status (or why it stopped: deadline, ``stop``) and the node arrays,
     grown ones included, where the final node is read.
     """
     m = mesh
-    margin = 2 * m.max_degree + 8
+    margin = 2 * m.max_degree + 8 + (int(np.diff(targets[0]).max()) if len(targets[1]) else 0)
     ni, nf, hf, hg, hn, fs = ws.nodes
     bufi = np.empty(m.max_degree + 1, dtype=np.int64)
     buff = np.empty((m.max_degree + 1, 4))
@@ -235,7 +248,7 @@ def _run(mesh: Mesh, ws: _Workspace, state: NDArray[np.int64], sx: float, sy: fl
         if why is not None:
             return why, ni, nf
         status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
-                            m.cpoly, ws.blocked, ni, nf, hf, hg, hn, fs, state, goal, gp, best_g, root_par, bufi, buff)
+                            m.cpoly, ws.blocked, ni, nf, hf, hg, hn, fs, state, goal, gp, best_g, root_par, bufi, buff, *targets)
         if status == search.FULL:
             ni, nf, hf, hg, hn, fs = _grown((ni, nf, hf, hg, hn, fs), int(state[1]))
             if len(ni) <= _KEEP_NODES:
@@ -252,10 +265,11 @@ def _search(mesh: Mesh, ws: _Workspace, s: NDArray[np.float64], t: NDArray[np.fl
     m = mesh
     root_par = ws.root_par
     ws.stamp += 1
-    state = np.zeros(8, dtype=np.int64)
+    state = np.zeros(search.STATE_SIZE, dtype=np.int64)
     state[4] = nc  # the start's root id
     state[6] = ws.stamp
-    status, ni, nf = _run(mesh, ws, state, sx, sy, np.array([gx, gy, math.inf]), sp, gp, ws.best_g, root_par, deadline, stop)
+    status, ni, nf = _run(mesh, ws, state, sx, sy, np.array([gx, gy, math.inf, 0.0]), sp, gp, ws.best_g, root_par,
+                          ws.no_targets, deadline, stop)
     if isinstance(status, str):
         return Route(None, math.inf, int(state[2]), int(state[5]), stopped=status)
     if status == search.EXHAUSTED:  # pragma: no cover - connected endpoints always have a path

@@ -26,6 +26,15 @@ side (admissible). A node whose polygon holds the goal (for a corner: any polygo
 the corner) has the exact length of a feasible path as its f, so the search ends when
 one is popped. Root-level pruning: a node whose root was since reached with a smaller
 g (by more than ``EPS``) is dropped when popped (such a path is never shortest).
+
+**Many targets** (``goal[3] == 1``, the distance matrix's one-to-many search, in the spirit of
+Zhao, Harabor and Stuckey's multi-target Polyanya): no goal polygon and no goal point. h is the
+distance from the root to the interval (0 for a corner), a lower bound on any path through the
+node to any point. Every region an expansion makes visible from its root (an interval's cone
+in the next polygon, a corner's wedge) is tested against the targets lying in that polygon; a
+target seen gets a *target node* whose key is the exact length ``g(root) + |root - target|``.
+Keys being lower bounds, a target node popped is that target's shortest distance (A*'s argument
+with every target a goal); the search ends when every target in the source's component is popped.
 """
 
 from __future__ import annotations
@@ -37,7 +46,7 @@ from numba import njit
 from ...support.arrays import BORROWS
 from ...support.heap import lazy_pop, lazy_push
 
-__all__ = ["BOUNDED", "CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "run"]
+__all__ = ["BOUNDED", "CONTINUE", "EPS", "EXHAUSTED", "FOUND", "FULL", "STATE_SIZE", "run"]
 
 _kernel = njit(cache=True, nogil=True, **BORROWS)
 """Compiled without numba's reference counting (``_nrt=False``): the kernels only read and
@@ -50,10 +59,12 @@ EPS = 1e-9
 
 CONTINUE, FOUND, EXHAUSTED, FULL, BOUNDED = 0, 1, 2, 3, 4
 
-# node int fields: kind, root, poly, prev, parent; float fields: g, lx, ly, rx, ry
-_INTERVAL, _CORNER = 0, 1
-# state: heap size, node slots used, expansions, final node, start root id, pushes, query stamp, free slots
-_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH, _S_GEN, _S_FREE = 0, 1, 2, 3, 4, 5, 6, 7
+# node int fields: kind, root, poly (a target node: the target), prev, parent; float fields: g, lx, ly, rx, ry
+_INTERVAL, _CORNER, _TARGET = 0, 1, 2
+# state: heap size, node slots used, expansions, final node, start root id, pushes, query stamp, free slots,
+# targets not yet settled
+_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH, _S_GEN, _S_FREE, _S_LEFT = 0, 1, 2, 3, 4, 5, 6, 7, 8
+STATE_SIZE = 9
 
 
 @_kernel
@@ -82,6 +93,15 @@ def interval_h(rx, ry, lx, ly, qx, qy, gx, gy):
     if dl <= dq:
         return dl, 1
     return dq, 2
+
+
+@_kernel
+def _segment_distance(rx, ry, lx, ly, qx, qy):
+    """Distance from the root to the interval ``[L, Q]``: the many-target search's h (a lower bound to any point beyond)."""
+    ex, ey = qx - lx, qy - ly
+    t = ((rx - lx) * ex + (ry - ly) * ey) / (ex * ex + ey * ey)
+    t = min(1.0, max(0.0, t))
+    return _norm(lx + t * ex - rx, ly + t * ey - ry)
 
 
 @_kernel
@@ -117,7 +137,10 @@ def _free(fs, state, node):
 
 @_kernel
 def _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal):
-    h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
+    if goal[3] == 0.0:
+        h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
+    else:
+        h = _segment_distance(rx, ry, ax, ay, bx, by)
     if g + h > goal[2]:
         return  # past the bound: it would never be popped (see run)
     n = _slot(state, fs)
@@ -145,7 +168,7 @@ def _push_corner(ni, nf, hf, hg, hn, fs, state, c, parent, g, rx, ry, cx, cy, cq
     pf, _, _ = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
     if pf < 0 or blocked[pf]:
         return
-    h = _norm(goal[0] - cx[c], goal[1] - cy[c])
+    h = _norm(goal[0] - cx[c], goal[1] - cy[c]) if goal[3] == 0.0 else 0.0
     if g + h > goal[2]:
         return  # past the bound (its g is recorded all the same)
     n = _slot(state, fs)
@@ -153,6 +176,32 @@ def _push_corner(ni, nf, hf, hg, hn, fs, state, c, parent, g, rx, ry, cx, cy, cq
     nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, 0.0, 0.0, 0.0, 0.0
     state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], n, g + h, -g)
     state[_S_PUSH] += 1
+
+
+@_kernel
+def _push_targets(poly, root, g, rx, ry, e1x, e1y, e2x, e2y, tstart, tlist, tpt, tkey, troot, ni, nf, hf, hg, hn, fs,
+                  state):
+    """Target nodes for the targets of ``poly`` inside the region ``{w : cross(e1, w - r) >= 0, cross(e2, w - r) >= 0}``
+    seen from root r (``g`` its length): what the region's polygon being convex and entered whole makes visible.
+
+    ``tkey[t]`` is the smallest key queued for target t so far (a longer one is not queued), its
+    length once settled (``troot[t] >= 0``).
+    """
+    for k in range(tstart[poly], tstart[poly + 1]):
+        t = tlist[k]
+        if troot[t] >= 0:
+            continue
+        wx, wy = tpt[t, 0] - rx, tpt[t, 1] - ry
+        if e1x * wy - e1y * wx < -EPS or e2x * wy - e2y * wx < -EPS:
+            continue
+        d = g + _norm(wx, wy)
+        if d >= tkey[t]:
+            continue
+        tkey[t] = d
+        n = _slot(state, fs)
+        ni[n, 0], ni[n, 1], ni[n, 2], ni[n, 3], ni[n, 4] = _TARGET, root, t, -1, -1
+        nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4] = g, d, 0.0, 0.0, 0.0
+        state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], n, d, -d)
 
 
 @_kernel
@@ -262,7 +311,7 @@ def _wedge(c, rx, ry, cx, cy, cquad, cpoly):
 
 @_kernel
 def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                   ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff):
+                   ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff, tstart, tlist, tpt, tkey, troot):
     """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
     xx, xy = cx[c], cy[c]
     pf, axx, axy = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
@@ -275,6 +324,9 @@ def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, 
     dx, dy = dx / dn, dy / dn
     cr = dx * axy - dy * axx
     s1 = 1.0 if cr > 0 else -1.0
+    if tstart[pf + 1] > tstart[pf]:
+        _push_targets(pf, c, g, xx, xy, s1 * dx, s1 * dy, -s1 * axx, -s1 * axy, tstart, tlist, tpt, tkey, troot, ni, nf,
+                      hf, hg, hn, fs, state)
     nbuf = _emit(pf, -1, c, xx, xy, g, s1 * dx, s1 * dy, -s1 * axx, -s1 * axy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
                  ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
     _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, fs, state, goal)
@@ -318,7 +370,7 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
 
 @_kernel
 def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-        ni, nf, hf, hg, hn, fs, state, goal, goal_polys, best_g, root_par, bufi, buff):
+        ni, nf, hf, hg, hn, fs, state, goal, goal_polys, best_g, root_par, bufi, buff, tstart, tlist, tpt, tkey, troot):
     """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED, FULL or BOUNDED.
 
     FULL: fewer than ``margin`` free node slots; the caller grows the arrays and calls again.
@@ -327,6 +379,11 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
     polygons and a finite bound the search settles every corner ``c`` whose
     ``g(c) + |c - goal|`` is within the bound (an ellipse round the route), the
     one-to-many use of :func:`planners.anyangle.polyanya.query.corner_distances`.
+
+    Targets (many-target mode, see the module docstring): polygon ``p`` holds targets
+    ``tlist[tstart[p]:tstart[p+1]]`` at ``tpt``; a popped target node settles it: ``tkey[t]`` is
+    then its distance and ``troot[t]`` (-1 before) its last corner, or the start's root id; FOUND when ``state[_S_LEFT]``
+    reaches 0. A shortest-path query passes ``tstart`` all zeros.
     """
     start_root = state[_S_START]
     for _ in range(budget):
@@ -342,6 +399,16 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
         if g > best_g[root, 0] + EPS:  # (every root in the heap was reached in this query)
             _free(fs, state, node)
             continue  # the root was reached more cheaply since
+        if kind == _TARGET:
+            t = ni[node, 2]
+            if troot[t] < 0:
+                troot[t] = root  # tkey[t] is this node's key: the first popped is the smallest queued
+                state[_S_LEFT] -= 1
+                if state[_S_LEFT] == 0:
+                    state[_S_FINAL] = node
+                    return FOUND
+            _free(fs, state, node)
+            continue
         state[_S_EXP] += 1
         if kind == _CORNER:
             parent = ni[node, 4]
@@ -352,7 +419,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             px = sx if parent == start_root else cx[parent]
             py = sy if parent == start_root else cy[parent]
             _expand_corner(root, parent, g, px, py, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                           ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
+                           ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff, tstart, tlist, tpt, tkey, troot)
             _free(fs, state, node)
             continue
         poly, prev = ni[node, 2], ni[node, 3]
@@ -371,14 +438,20 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
             if cr == 0.0:
                 break
             s1 = 1.0 if cr > 0 else -1.0
+            if tstart[poly + 1] > tstart[poly]:
+                _push_targets(poly, root, g, rx, ry, s1 * d1x, s1 * d1y, -s1 * d2x, -s1 * d2y, tstart, tlist, tpt, tkey,
+                              troot, ni, nf, hf, hg, hn, fs, state)
             pushes = state[_S_PUSH]
             nbuf = _emit(poly, prev, root, rx, ry, g, s1 * d1x, s1 * d1y, -s1 * d2x, -s1 * d2y, pstart, vx, vy, vcorner, enbr, cx, cy,
                          cquad, cpoly, blocked, ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
-            if nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(bufi[0], goal_polys):
+            nxt = bufi[0]
+            if (nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(nxt, goal_polys)
+                    and tstart[nxt + 1] == tstart[nxt]):
                 # one successor only (an intermediate polygon): follow it without the heap. Only
                 # then: following eagerly also expands nodes A* would never pop (f above the
-                # optimum; docs/algorithms.md, "Measurements behind the code").
-                prev, poly = poly, bufi[0]
+                # optimum; docs/algorithms.md, "Measurements behind the code"). Not into a polygon
+                # with targets: their nodes need the slots the margin keeps for one expansion.
+                prev, poly = poly, nxt
                 lx, ly, qx, qy = buff[0, 0], buff[0, 1], buff[0, 2], buff[0, 3]
                 state[_S_EXP] += 1
                 continue

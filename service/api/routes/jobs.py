@@ -6,6 +6,10 @@ admin key, or anyone when authentication is off, sees every job.
 
 from __future__ import annotations
 
+import asyncio
+import csv
+import io
+from collections.abc import Iterable, Sequence
 from typing import Annotated, Any, Union
 
 from fastapi import APIRouter, Path, Query, Response
@@ -68,6 +72,34 @@ async def list_jobs(
             offset=offset,
         )
     )
+
+
+@router.get(
+    "/{job_id}/result.csv",
+    summary="A job's result as CSV",
+    description=(
+        "For kinds with a table: a matrix (one row per pair: indices, points in cells, `distance` in the "
+        "matrix's units or empty with its `reason`). Other kinds, and jobs without a result yet, are 404."
+    ),
+    response_class=Response,
+    responses={200: {"content": {"text/csv": {}}}, **problem_responses(404, 422)},
+)
+async def job_csv(job_id: JobId, jobs: JobsDep, caller: CallerDep) -> Response:
+    rec = await jobs.get(job_id)
+    if rec is None or not caller.may_see(rec.owner):
+        raise NotFound(f"no job with id {job_id!r}")
+    table = kind_of(rec.kind).table(rec)
+    if table is None:
+        raise NotFound(f"job {job_id} ({rec.kind}, {rec.status}) has no table to export")
+    return Response(await asyncio.to_thread(_csv, *table), media_type="text/csv; charset=utf-8")
+
+
+def _csv(header: list[str], rows: Iterable[Sequence[Any]]) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    return out.getvalue()
 
 
 @router.get(

@@ -12,14 +12,16 @@ from typing import Any
 from ...errors import NotFound
 from ..spec import JobSpec, Outcome
 from .base import JobKind, RunContext
+from .matrix import MATRIX
 from .plan import PLAN
 from .plans import PLANS
+from .tour import TOUR
 
 __all__ = ["KINDS", "JobKind", "RunContext", "kind_of", "run"]
 
 log = logging.getLogger("gridplan.worker")
 
-KINDS: dict[str, JobKind[Any]] = {k.name: k for k in (PLAN, PLANS)}
+KINDS: dict[str, JobKind[Any]] = {k.name: k for k in (PLAN, PLANS, MATRIX, TOUR)}
 
 
 def kind_of(name: str) -> JobKind[Any]:

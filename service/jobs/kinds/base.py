@@ -12,7 +12,7 @@ kinds too.
 from __future__ import annotations
 
 import abc
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, TypeVar
 
@@ -75,6 +75,10 @@ class JobKind(abc.ABC, Generic[Request]):
     @abc.abstractmethod
     def public(self, rec: JobRecord) -> BaseModel:
         """The job as the API answers it."""
+
+    def table(self, rec: JobRecord) -> tuple[list[str], Iterable[Sequence[Any]]] | None:
+        """The job's result as a table (header, rows) for ``GET /jobs/{id}/result.csv``; None: this kind has none."""
+        return None
 
     def refusal(self, rec: JobRecord, location: str) -> ApiError | None:
         """A finished job the route answers as an error instead (a plan's closed environment)."""

@@ -1,0 +1,78 @@
+"""Distance matrices (``planners.matrix``): each cell against an independent answer.
+
+``exact`` rows against the lazy visibility-graph search (``shortest_path(prepare=False)``, the
+independent engine the Polyanya tests use) and the plain-Python reference on small maps; the
+``astar`` rows against the MovingAI ``.scen`` optima; every path against the reference checker.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planners.anyangle.exact import shortest_path
+from planners.geometry import Geometry, path_length
+from planners.matrix import distance_matrix
+from tests.planners.movingai_data import scen_lines
+from tests.planners.reference import reference_path_feasible, reference_shortest_length
+
+
+@st.composite
+def _case(draw: st.DrawFn) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    w, h = draw(st.integers(4, 12)), draw(st.integers(4, 12))
+    grid = np.array(draw(st.lists(st.lists(st.booleans(), min_size=w, max_size=w), min_size=h, max_size=h)), dtype=bool)
+    grid &= np.random.default_rng(draw(st.integers(0, 99))).random(grid.shape) < 0.5
+    d = draw(st.sampled_from([0.0, 0.0, 0.2]))
+    pts = st.tuples(st.floats(-0.5 + d, w - 0.5 - d), st.floats(-0.5 + d, h - 0.5 - d))
+    src = np.array(draw(st.lists(pts, min_size=1, max_size=4)))
+    dst = np.array(draw(st.lists(pts, min_size=1, max_size=5)))
+    return grid, d, src, dst
+
+
+@settings(max_examples=60, deadline=None)
+@given(_case())
+def test_every_cell_is_the_reference_shortest_length(case: tuple[np.ndarray, float, np.ndarray, np.ndarray]) -> None:
+    grid, d, src, dst = case
+    geo = Geometry(grid, d)
+    m = distance_matrix(geo, src, dst, paths=True, threads=2)
+    for i, s in enumerate(src):
+        for j, t in enumerate(dst):
+            free = geo.points_free(np.array([s, t]))
+            ref = reference_shortest_length(grid, s, t, d) if free.all() else math.inf
+            assert m.lengths[i, j] == pytest.approx(ref, abs=1e-6), (s, t)
+            path = m.paths[i][j] if m.paths is not None else None
+            if math.isfinite(ref):
+                assert path is not None and reference_path_feasible(grid, path, d)
+                assert path_length(path) == pytest.approx(m.lengths[i, j], abs=1e-9)
+            else:
+                assert path is None and m.reason(i, j) in ("source_blocked", "target_blocked", "not_connected")
+
+
+def test_rows_on_a_movingai_map_equal_the_independent_search() -> None:
+    grid, lines = scen_lines("8room_000.map.scen")
+    geo = Geometry(grid)
+    rng = np.random.default_rng(0)
+    free = np.argwhere(~grid)
+    pts = free[rng.choice(len(free), 24, replace=False)][:, ::-1].astype(float) + rng.uniform(-0.3, 0.3, (24, 2))
+    pts = pts[geo.points_free(pts)]
+    m = distance_matrix(geo, pts)
+    assert np.allclose(m.lengths, m.lengths.T, atol=1e-9)
+    for i in range(0, len(pts), 5):
+        for j in range(len(pts)):
+            alone = shortest_path(geo, pts[i], pts[j], prepare=False)
+            want = math.inf if alone.path is None else path_length(alone.path)
+            assert m.lengths[i, j] == pytest.approx(want, abs=1e-6), (i, j)
+
+
+def test_astar_rows_are_the_scen_optima() -> None:
+    grid, lines = scen_lines("arena.map.scen")
+    picked = lines[::37][:10]
+    geo = Geometry(grid)
+    m = distance_matrix(geo, [ln.start for ln in picked], [ln.goal for ln in picked], algorithm="astar", paths=True)
+    for k, ln in enumerate(picked):
+        assert m.lengths[k, k] == pytest.approx(ln.optimal_length, abs=5e-4)
+        assert reference_path_feasible(grid, m.paths[k][k])
