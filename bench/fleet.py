@@ -16,6 +16,8 @@ One ``gridplan serve`` (temporary SQLite, default local pool) per part.
 
 from __future__ import annotations
 
+import gzip
+import json
 import statistics
 import tempfile
 import time
@@ -120,6 +122,24 @@ def _movingai_text(grid: np.ndarray) -> str:
     return f"type octile\nheight {grid.shape[0]}\nwidth {grid.shape[1]}\nmap\n" + "\n".join(rows) + "\n"
 
 
+def _store(c: httpx.Client, grid: np.ndarray) -> str:
+    """Upload a map as MovingAI text, gzip-compressed (a 1024² map is past the plain body limit); its id."""
+    body = gzip.compress(json.dumps({"format": "movingai", "text": _movingai_text(grid)}).encode())
+    r = c.post("/maps", content=body, headers={"Content-Type": "application/json", "Content-Encoding": "gzip"})
+    r.raise_for_status()
+    return str(r.json()["id"])
+
+
+def _finished(c: httpx.Client, resp: httpx.Response) -> dict[str, Any]:
+    """The job of a submit answer, polled to its end when the answer was 202 (past the longest ``?wait=``)."""
+    job: dict[str, Any] = resp.json()
+    while resp.status_code == 202 or job.get("status") in ("queued", "running"):
+        time.sleep(0.2)
+        resp = c.get(f"/jobs/{job['id']}")
+        job = resp.json()
+    return job
+
+
 def _free_points(grid: np.ndarray, n: int, seed: int) -> list[list[float]]:
     free = np.argwhere(~grid)
     rng = np.random.default_rng(seed)
@@ -168,14 +188,13 @@ def _run_matrix(cfg: Config, rec: Recorder) -> None:
         try:
             with httpx.Client(base_url=srv.base, timeout=600) as c:
                 for name, grid in _matrix_maps(cfg):
-                    stored = c.post("/maps", json={"format": "movingai", "text": _movingai_text(grid)}).json()
                     pts = _free_points(grid, n, 11)
-                    body = {"map": {"id": stored["id"]}, "sources": pts, "targets": pts}
-                    c.post("/matrix", json=body, params={"wait": 300})  # warm: the mesh, the worker's map
+                    body = {"map": {"id": _store(c, grid)}, "sources": pts, "targets": pts}
+                    c.post("/matrix", json=body, params={"wait": 60})  # warm: the mesh, the worker's map
                     times, jobs = [], []
                     for _ in range(3):
                         t0 = time.perf_counter()
-                        jobs.append(c.post("/matrix", json=body, params={"wait": 300}).json())
+                        jobs.append(c.post("/matrix", json=body, params={"wait": 60}).json())
                         times.append(time.perf_counter() - t0)
                     job = jobs[-1]
                     if job.get("status") != "succeeded":
@@ -191,11 +210,10 @@ def _run_matrix(cfg: Config, rec: Recorder) -> None:
                 big_row: tuple[str, float] | None = None
                 if not cfg.quick:
                     name, grid = _matrix_maps(cfg)[0]
-                    stored = c.post("/maps", json={"format": "movingai", "text": _movingai_text(grid)}).json()
                     pts = _free_points(grid, 1000, 12)
-                    body = {"map": {"id": stored["id"]}, "sources": pts, "targets": pts, "timeout_s": 120}
+                    body = {"map": {"id": _store(c, grid)}, "sources": pts, "targets": pts, "timeout_s": 120}
                     t0 = time.perf_counter()
-                    job = c.post("/matrix", json=body, params={"wait": 300}).json()
+                    job = _finished(c, c.post("/matrix", json=body, params={"wait": 60}))
                     took = time.perf_counter() - t0
                     if job.get("status") == "succeeded":
                         big_row = (f"1000 x 1000 on {name}", took)
@@ -272,15 +290,15 @@ def _run_tour(cfg: Config, rec: Recorder) -> None:
         try:
             with httpx.Client(base_url=srv.base, timeout=600) as c:
                 for name, grid in maps:
-                    stored = c.post("/maps", json={"format": "movingai", "text": _movingai_text(grid)}).json()
+                    map_id = _store(c, grid)
                     geo = Geometry(grid)
                     for shape in ("open", "roundtrip"):
                         pts = _free_points(grid, n + 1, 21 if shape == "open" else 22)
-                        body = {"map": {"id": stored["id"]}, "start": pts[0], "waypoints": pts[1:], "order": "optimize",
+                        body = {"map": {"id": map_id}, "start": pts[0], "waypoints": pts[1:], "order": "optimize",
                                 "roundtrip": shape == "roundtrip", "timeout_s": 60}  # fmt: skip
-                        c.post("/tour", json={**body, "waypoints": pts[1:4]}, params={"wait": 120})  # warm the map
+                        c.post("/tour", json={**body, "waypoints": pts[1:4]}, params={"wait": 60})  # warm the map
                         t0 = time.perf_counter()
-                        job = c.post("/tour", json=body, params={"wait": 120}).json()
+                        job = c.post("/tour", json=body, params={"wait": 60}).json()
                         took = time.perf_counter() - t0
                         if job.get("status") != "succeeded":
                             t.add(f"{name}, {shape}", "failed", str(job.get("error") or job.get("code")), "", "", "")
@@ -294,7 +312,7 @@ def _run_tour(cfg: Config, rec: Recorder) -> None:
                         times.append((f"{name}, {shape}", took))
                         if gls:
                             ratios.append((f"{name}, {shape}", res["length"] / gls))
-                        fixed = c.post("/tour", json={**body, "order": "fixed", "waypoints": pts[1:11]}, params={"wait": 120}).json()
+                        fixed = c.post("/tour", json={**body, "order": "fixed", "waypoints": pts[1:11]}, params={"wait": 60}).json()
                         legs = fixed["result"]["legs"]
                         base = Problem.create(grid, pts[0], pts[0])
                         single = sum(plan(base.with_endpoints(leg["path"][0], leg["path"][-1]), "exact").length or 0.0 for leg in legs)
