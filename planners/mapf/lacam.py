@@ -165,11 +165,14 @@ class _Search:
             c = c.parent
         return who, where
 
-    def run(self, first_deadline: float, final_deadline: float, max_node_entries: int) -> LacamOutcome:
+    def run(self, first_deadline: float, improve_until: float, share: float, max_node_entries: int) -> LacamOutcome:
         t0 = time.perf_counter()
         root = self.new_node(np.ascontiguousarray(self.inst.start_v, dtype=np.int32), None)
         self.open.append(root)
         first_at: float | None = None if self.goal_node is None else 0.0
+        final_deadline = improve_until
+        if first_at is not None:
+            final_deadline = t0 + share * (improve_until - t0)
         exhausted = False
         stop = "anytime_budget"
         q_to = np.empty(self.n, dtype=np.int32)
@@ -195,6 +198,7 @@ class _Search:
             if goal is not None:
                 if first_at is None:
                     first_at = now - t0
+                    final_deadline = now + share * (improve_until - now)
                     if now >= final_deadline:
                         break
                 if node.f >= goal.g:
@@ -269,16 +273,18 @@ def lacam(
     inst: Instance,
     *,
     first_deadline: float,
-    final_deadline: float,
+    improve_until: float,
+    share: float = 1.0,
     seed: int = 0,
     pibt_tries: int = 3,
     swap: bool = True,
     max_node_entries: int = 40_000_000,
 ) -> LacamOutcome:
-    """Run LaCAM* until a solution by ``first_deadline`` (a ``time.perf_counter()`` value), then
-    improve it until ``final_deadline``; stops early when the search space is exhausted.
+    """Run LaCAM* until a solution by ``first_deadline`` (``time.perf_counter()`` values), then
+    improve it for ``share`` of the time left until ``improve_until``; stops early when the
+    search space is exhausted.
 
     ``max_node_entries`` caps ``nodes x agents`` (each node keeps its configuration and
     priorities): the anytime phase stops there, to bound memory.
     """
-    return _Search(inst, seed, pibt_tries, swap).run(first_deadline, final_deadline, max_node_entries)
+    return _Search(inst, seed, pibt_tries, swap).run(first_deadline, improve_until, share, max_node_entries)

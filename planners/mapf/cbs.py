@@ -1,0 +1,332 @@
+# mypy: disallow-untyped-defs=False
+"""Conflict-Based Search (Sharon et al., AIJ 2015) for the optimal sum of costs, with ICBS's improvements.
+
+The high level is a best-first search over constraint trees: a node holds one path per
+agent, each optimal under that agent's constraints, ordered by the sum of costs. The
+first conflict-free node popped is optimal (costs only grow down the tree), so CBS
+reports ``proven_optimal`` when it gets there before the deadline.
+
+Improvements kept (Boyarski et al., IJCAI 2015, "ICBS"):
+
+* **conflict-avoidance table**: the low level breaks ties between paths of equal length
+  by the number of conflicts with the other agents' current paths;
+* **cardinal conflicts first**: a conflict is cardinal for an agent when its MDD (all its
+  shortest paths under its constraints) has a single cell at that time, so any
+  resolution raises its cost; splitting a cardinal (then semi-cardinal) conflict first
+  raises the lower bound fastest. MDD widths are computed by a compiled forward /
+  backward sweep over the time-expanded graph and cached per node and agent;
+* **bypass**: a child with the same cost and fewer conflicts hands its path back to the
+  parent, which is expanded again instead of branching.
+
+Vertex conflict ``(i, j, v, t)``: children forbid ``v`` at ``t`` to ``i`` resp. ``j``. Edge
+conflict (``i`` moves ``u -> v`` while ``j`` moves ``v -> u``): children forbid those moves.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from .instance import Instance
+from .stastar import FOUND, INF_TIME, SpaceTime
+
+__all__ = ["CbsOutcome", "cbs"]
+
+_VERTEX, _EDGE = 0, 1
+
+
+@njit(cache=True, nogil=True)
+def _mdd_widths(nbr, h, start, goal, cost, occ, ec_u, ec_v, ec_t):
+    """Width of each layer ``t = 0 .. cost`` of the agent's MDD (its shortest paths under the constraints)."""
+    nv = nbr.shape[0]
+    rows = occ.shape[0]
+    fw = np.zeros((cost + 1, nv), dtype=np.uint8)
+    fw[0, start] = 1
+    for t in range(cost):
+        for v in range(nv):
+            if not fw[t, v]:
+                continue
+            for k in range(5):
+                u = v if k == 4 else nbr[v, k]
+                if u < 0 or h[u] > cost - t - 1:
+                    continue
+                if t + 1 < rows and occ[t + 1, u] != -1:
+                    continue
+                bad = False
+                for e in range(ec_t.shape[0]):
+                    if ec_t[e] == t and ec_u[e] == v and ec_v[e] == u:
+                        bad = True
+                if not bad:
+                    fw[t + 1, u] = 1
+    widths = np.zeros(cost + 1, dtype=np.int32)
+    keep = np.zeros((cost + 1, nv), dtype=np.uint8)
+    if fw[cost, goal]:
+        keep[cost, goal] = 1
+        widths[cost] = 1
+    for t in range(cost - 1, -1, -1):
+        for v in range(nv):
+            if not fw[t, v]:
+                continue
+            for k in range(5):
+                u = v if k == 4 else nbr[v, k]
+                if u < 0 or not keep[t + 1, u]:
+                    continue
+                bad = False
+                for e in range(ec_t.shape[0]):
+                    if ec_t[e] == t and ec_u[e] == v and ec_v[e] == u:
+                        bad = True
+                if not bad:
+                    keep[t, v] = 1
+                    widths[t] += 1
+                    break
+    return widths
+
+
+class _Node:
+    __slots__ = ("agent", "con", "conflicts", "cost", "depth", "mdd", "parent", "paths", "soc")
+
+    def __init__(self, parent: _Node | None, agent: int, con: tuple[int, int, int, int] | None, paths: list[NDArray[np.int32]]) -> None:
+        self.parent = parent
+        self.agent = agent  # the agent constrained here (-1 at the root)
+        self.con = con  # (kind, a, b, t): vertex a at t, or the move a -> b between t and t + 1
+        self.paths = paths
+        self.cost = np.array([len(p) - 1 for p in paths], dtype=np.int64)
+        self.soc = int(self.cost.sum())
+        self.depth: int = 0 if parent is None else parent.depth + 1
+        self.mdd: dict[int, NDArray[np.int32]] = {} if parent is None else {k: v for k, v in parent.mdd.items() if k != agent}
+        self.conflicts: list[tuple[int, int, int, int, int, int]] = []
+
+
+def _conflicts(paths: list[NDArray[np.int32]], nv: int) -> list[tuple[int, int, int, int, int, int]]:
+    """Every pairwise conflict: ``(kind, i, j, a, b, t)`` (vertex: a at t; edge: i moves a -> b, j b -> a)."""
+    horizon = max(len(p) for p in paths)
+    n = len(paths)
+    table = np.empty((horizon, n), dtype=np.int64)
+    for i, p in enumerate(paths):
+        table[: len(p), i] = p
+        table[len(p) :, i] = p[-1]
+    out: list[tuple[int, int, int, int, int, int]] = []
+    ts = np.repeat(np.arange(horizon), n)
+    ags = np.tile(np.arange(n), horizon)
+    key = ts * nv + table.reshape(-1)
+    order = np.argsort(key, kind="stable")
+    same = np.flatnonzero(key[order][1:] == key[order][:-1])
+    for d in same.tolist():
+        i, j = int(ags[order[d]]), int(ags[order[d + 1]])
+        t = int(ts[order[d]])
+        out.append((_VERTEX, min(i, j), max(i, j), int(table[t, i]), -1, t))
+    if horizon > 1:
+        a, b = table[:-1], table[1:]
+        tt = np.arange(horizon - 1)[:, None]
+        fwd = (tt * nv + a) * nv + b
+        rev = (tt * nv + b) * nv + a
+        moving = a != b
+        fm = fwd[moving]
+        hit = np.isin(fm, rev[moving])
+        if hit.any():
+            t_idx, i_idx = np.nonzero(moving)
+            lookup = {int(k): int(i) for k, i in zip(fm[hit].tolist(), i_idx[hit].tolist(), strict=True)}
+            for t, i in zip(t_idx[hit].tolist(), i_idx[hit].tolist(), strict=True):
+                u, v = int(table[t, i]), int(table[t + 1, i])
+                j = lookup[int((t * nv + v) * nv + u)]
+                if i < j:
+                    out.append((_EDGE, i, j, u, v, int(t)))
+    return out
+
+
+@dataclass
+class CbsOutcome:
+    paths: list[NDArray[np.int32]] | None
+    proven_optimal: bool
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+class _Cbs:
+    def __init__(self, inst: Instance, deadline: float) -> None:
+        self.inst = inst
+        self.nbr = inst.graph.nbr
+        self.nv = inst.graph.n_vertices
+        self.dist = inst.dist
+        self.start = inst.start_v.astype(np.int64)
+        self.goal = inst.goal_v.astype(np.int64)
+        self.n = inst.n_agents
+        self.deadline = deadline
+        self.st = SpaceTime(self.nbr, max_nodes=1 << 19)
+        self.expanded = self.generated = self.low_level = self.bypasses = 0
+        self.cardinal = self.semi = self.non = 0
+
+    def constraints(
+        self, node: _Node, agent: int
+    ) -> tuple[NDArray[np.int32], tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int32]], int]:
+        """(vertex-constraint table, edge constraint arrays, earliest time the goal may be final)."""
+        verts: list[tuple[int, int]] = []
+        edges: list[tuple[int, int, int]] = []
+        c: _Node | None = node
+        while c is not None:
+            if c.agent == agent and c.con is not None:
+                kind, a, b, t = c.con
+                if kind == _VERTEX:
+                    verts.append((a, t))
+                else:
+                    edges.append((a, b, t))
+            c = c.parent
+        rows = 1 + max((t for _, t in verts), default=-1)
+        occ = np.full((rows, self.nv), -1, dtype=np.int32)
+        goal_from = 0
+        g = int(self.goal[agent])
+        for v, t in verts:
+            occ[t, v] = -2
+            if v == g:
+                goal_from = max(goal_from, t + 1)
+        eu, ev, et = (np.array([e[k] for e in edges], dtype=np.int32) for k in range(3))
+        return occ, (eu, ev, et), goal_from
+
+    def cat(self, paths: list[NDArray[np.int32]], agent: int) -> tuple[NDArray[np.int16], NDArray[np.int32]]:
+        horizon = max(len(p) for p in paths)
+        cat = np.zeros((horizon, self.nv), dtype=np.int16)
+        rest = np.full(self.nv, INF_TIME, dtype=np.int32)
+        for j, p in enumerate(paths):
+            if j == agent or len(p) == 0:
+                continue
+            cat[np.arange(len(p)), p] += 1
+            rest[self.goal[j]] = len(p)
+        return cat, rest
+
+    def plan(self, node: _Node, agent: int, paths: list[NDArray[np.int32]]) -> NDArray[np.int32] | None:
+        occ, ec, goal_from = self.constraints(node, agent)
+        cat, cat_rest = self.cat(paths, agent)
+        self.low_level += 1
+        max_t = max(occ.shape[0], goal_from) + self.nv
+        status, p = self.st.plan(
+            self.dist[agent], int(self.start[agent]), int(self.goal[agent]), occ,
+            goal_from=goal_from, max_t=max_t, edges=ec, cat=cat, cat_rest=cat_rest,
+        )  # fmt: skip
+        return p if status == FOUND else None
+
+    def widths(self, node: _Node, agent: int) -> NDArray[np.int32]:
+        w = node.mdd.get(agent)
+        if w is None:
+            occ, (eu, ev, et), _ = self.constraints(node, agent)
+            w = _mdd_widths(
+                self.nbr, self.dist[agent], int(self.start[agent]), int(self.goal[agent]), int(node.cost[agent]), occ, eu, ev, et
+            )
+            node.mdd[agent] = w
+        return w
+
+    def _singleton(self, node: _Node, agent: int, t: int) -> bool:
+        """Is the agent's MDD a single cell at ``t`` (or is it resting at its goal by then)?"""
+        if t >= node.cost[agent]:
+            return True
+        return bool(self.widths(node, agent)[t] == 1)
+
+    def choose(self, node: _Node) -> tuple[int, int, int, int, int, int]:
+        best: tuple[int, int, int, int, int, int] | None = None
+        best_rank = 3
+        for c in node.conflicts:
+            kind, i, j, _, _, t = c
+            rank = 0
+            for ag in (i, j):
+                if kind == _VERTEX:
+                    single = self._singleton(node, ag, t)
+                else:
+                    single = self._singleton(node, ag, t) and self._singleton(node, ag, t + 1)
+                rank += single
+            rank = 2 - rank  # 0 cardinal, 1 semi-cardinal, 2 non-cardinal
+            if rank < best_rank or best is None:
+                best, best_rank = c, rank
+                if rank == 0:
+                    break
+        assert best is not None
+        if best_rank == 0:
+            self.cardinal += 1
+        elif best_rank == 1:
+            self.semi += 1
+        else:
+            self.non += 1
+        return best
+
+    def run(self) -> CbsOutcome:
+        t0 = time.perf_counter()
+        paths: list[NDArray[np.int32]] = [np.empty(0, dtype=np.int32)] * self.n
+        root = _Node(None, -1, None, [np.array([s], dtype=np.int32) for s in self.start])
+        for i in range(self.n):
+            p = self.plan(root, i, paths)
+            if p is None:
+                return CbsOutcome(None, False, self._stats(t0, "no_path"))
+            paths[i] = p
+        root = _Node(None, -1, None, paths)
+        root.conflicts = _conflicts(root.paths, self.nv)
+        seq = 0
+        heap: list[tuple[int, int, int, _Node]] = [(root.soc, len(root.conflicts), seq, root)]
+        while heap:
+            if time.perf_counter() >= self.deadline:
+                return CbsOutcome(None, False, self._stats(t0, "deadline"))
+            _, _, _, node = heapq.heappop(heap)
+            if not node.conflicts:
+                stats = self._stats(t0, "solved")
+                stats["sum_of_costs"] = node.soc
+                return CbsOutcome(node.paths, True, stats)
+            self.expanded += 1
+            kind, i, j, a, b, t = self.choose(node)
+            if kind == _VERTEX:
+                splits = [(i, (_VERTEX, a, -1, t)), (j, (_VERTEX, a, -1, t))]
+            else:
+                splits = [(i, (_EDGE, a, b, t)), (j, (_EDGE, b, a, t))]
+            children = []
+            bypassed = False
+            for agent, con in splits:
+                child = _Node(node, agent, con, list(node.paths))
+                p = self.plan(child, agent, node.paths)
+                if p is None:
+                    continue
+                child.paths[agent] = p
+                child.cost[agent] = len(p) - 1
+                child.soc = int(child.cost.sum())
+                child.conflicts = _conflicts(child.paths, self.nv)
+                self.generated += 1
+                if child.soc == node.soc and len(child.conflicts) < len(node.conflicts):
+                    # bypass: the path also satisfies the parent's constraints; keep the parent
+                    node.paths = child.paths
+                    node.cost = child.cost
+                    node.conflicts = child.conflicts
+                    node.mdd.pop(agent, None)
+                    self.bypasses += 1
+                    bypassed = True
+                    break
+                children.append(child)
+            if bypassed:
+                seq += 1
+                heapq.heappush(heap, (node.soc, len(node.conflicts), seq, node))
+                continue
+            for child in children:
+                seq += 1
+                heapq.heappush(heap, (child.soc, len(child.conflicts), seq, child))
+        return CbsOutcome(None, False, self._stats(t0, "exhausted"))
+
+    def _stats(self, t0: float, stop: str) -> dict[str, Any]:
+        return {
+            "cbs_stop": stop,
+            "nodes_expanded": self.expanded,
+            "nodes_generated": self.generated,
+            "low_level_searches": self.low_level,
+            "bypasses": self.bypasses,
+            "conflicts_cardinal": self.cardinal,
+            "conflicts_semi_cardinal": self.semi,
+            "conflicts_non_cardinal": self.non,
+            "cbs_s": time.perf_counter() - t0,
+        }
+
+
+def cbs(inst: Instance, *, deadline: float) -> CbsOutcome:
+    """Optimal sum of costs by CBS, or ``paths=None`` when ``deadline`` (a ``time.perf_counter()`` value) comes first.
+
+    ``cbs_stop`` in the stats: ``solved``; ``deadline``; ``exhausted`` (every branch died: the
+    instance has no solution); ``no_path`` (an agent has no path at all).
+    """
+    return _Cbs(inst, deadline).run()
