@@ -16,7 +16,11 @@ Improvements kept (Boyarski et al., IJCAI 2015, "ICBS"):
   raises the lower bound fastest. MDD widths are computed by a compiled forward /
   backward sweep over the time-expanded graph and cached per node and agent;
 * **bypass**: a child with the same cost and fewer conflicts hands its path back to the
-  parent, which is expanded again instead of branching.
+  parent, which is expanded again instead of branching;
+* **CG heuristic** (Felner et al., ICAPS 2018, "CBSH"): each cardinal conflict raises the
+  cost of one of its two agents by at least 1, so a minimum vertex cover of the graph of
+  cardinal conflicts is an admissible estimate ``h``; nodes are ordered by ``soc + h``
+  (then fewer conflicts), and the first conflict-free node popped is still optimal.
 
 Vertex conflict ``(i, j, v, t)``: children forbid ``v`` at ``t`` to ``i`` resp. ``j``. Edge
 conflict (``i`` moves ``u -> v`` while ``j`` moves ``v -> u``): children forbid those moves.
@@ -89,7 +93,7 @@ def _mdd_widths(nbr, h, start, goal, cost, occ, ec_u, ec_v, ec_t):
 
 
 class _Node:
-    __slots__ = ("agent", "con", "conflicts", "cost", "depth", "mdd", "parent", "paths", "soc")
+    __slots__ = ("agent", "con", "conflicts", "cost", "depth", "h", "mdd", "parent", "paths", "ranks", "soc", "tables")
 
     def __init__(self, parent: _Node | None, agent: int, con: tuple[int, int, int, int] | None, paths: list[NDArray[np.int32]]) -> None:
         self.parent = parent
@@ -101,43 +105,90 @@ class _Node:
         self.depth: int = 0 if parent is None else parent.depth + 1
         self.mdd: dict[int, NDArray[np.int32]] = {} if parent is None else {k: v for k, v in parent.mdd.items() if k != agent}
         self.conflicts: list[tuple[int, int, int, int, int, int]] = []
+        self.ranks: list[int] = []
+        self.h = 0
+        self.tables: tuple[NDArray[np.int32], tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int32]], int] | None = None
+
+
+@njit(cache=True, nogil=True)
+def _conflict_kernel(table, nv):
+    """All pairwise conflicts of a padded ``(T, n)`` vertex table, as rows ``(kind, i, j, a, b, t)``."""
+    horizon, n = table.shape
+    out = np.empty((2 * horizon * n + 1, 6), dtype=np.int64)
+    count = 0
+    here = np.full(nv, -1, dtype=np.int64)  # agent at a vertex at time t
+    for t in range(horizon):
+        for i in range(n):
+            v = table[t, i]
+            j = here[v]
+            if j >= 0:
+                out[count, 0] = 0
+                out[count, 1] = min(i, j)
+                out[count, 2] = max(i, j)
+                out[count, 3] = v
+                out[count, 4] = -1
+                out[count, 5] = t
+                count += 1
+            here[v] = i
+        if t + 1 < horizon:
+            for i in range(n):
+                a = table[t, i]
+                b = table[t + 1, i]
+                if a == b:
+                    continue
+                j = here[b]  # the agent that was at b at time t
+                if j > i and table[t + 1, j] == a:
+                    out[count, 0] = 1
+                    out[count, 1] = i
+                    out[count, 2] = j
+                    out[count, 3] = a
+                    out[count, 4] = b
+                    out[count, 5] = t
+                    count += 1
+        for i in range(n):
+            here[table[t, i]] = -1
+    return out[:count]
 
 
 def _conflicts(paths: list[NDArray[np.int32]], nv: int) -> list[tuple[int, int, int, int, int, int]]:
     """Every pairwise conflict: ``(kind, i, j, a, b, t)`` (vertex: a at t; edge: i moves a -> b, j b -> a)."""
     horizon = max(len(p) for p in paths)
-    n = len(paths)
-    table = np.empty((horizon, n), dtype=np.int64)
+    table = np.empty((horizon, len(paths)), dtype=np.int64)
     for i, p in enumerate(paths):
         table[: len(p), i] = p
         table[len(p) :, i] = p[-1]
-    out: list[tuple[int, int, int, int, int, int]] = []
-    ts = np.repeat(np.arange(horizon), n)
-    ags = np.tile(np.arange(n), horizon)
-    key = ts * nv + table.reshape(-1)
-    order = np.argsort(key, kind="stable")
-    same = np.flatnonzero(key[order][1:] == key[order][:-1])
-    for d in same.tolist():
-        i, j = int(ags[order[d]]), int(ags[order[d + 1]])
-        t = int(ts[order[d]])
-        out.append((_VERTEX, min(i, j), max(i, j), int(table[t, i]), -1, t))
-    if horizon > 1:
-        a, b = table[:-1], table[1:]
-        tt = np.arange(horizon - 1)[:, None]
-        fwd = (tt * nv + a) * nv + b
-        rev = (tt * nv + b) * nv + a
-        moving = a != b
-        fm = fwd[moving]
-        hit = np.isin(fm, rev[moving])
-        if hit.any():
-            t_idx, i_idx = np.nonzero(moving)
-            lookup = {int(k): int(i) for k, i in zip(fm[hit].tolist(), i_idx[hit].tolist(), strict=True)}
-            for t, i in zip(t_idx[hit].tolist(), i_idx[hit].tolist(), strict=True):
-                u, v = int(table[t, i]), int(table[t + 1, i])
-                j = lookup[int((t * nv + v) * nv + u)]
-                if i < j:
-                    out.append((_EDGE, i, j, u, v, int(t)))
-    return out
+    return [tuple(row) for row in _conflict_kernel(table, nv).tolist()]
+
+
+def _vertex_cover(edges: list[tuple[int, int]]) -> int:
+    """Size of a minimum vertex cover (exact branch and bound; a maximal matching's size, a lower
+    bound too, when the graph is large). An admissible bound on the cost the cardinal conflicts add."""
+    if not edges:
+        return 0
+    if len(edges) > 40:
+        used: set[int] = set()
+        size = 0
+        for a, b in edges:
+            if a not in used and b not in used:
+                used.update((a, b))
+                size += 1
+        return size
+
+    best = len({v for e in edges for v in e})
+
+    def branch(es: list[tuple[int, int]], k: int) -> None:
+        nonlocal best
+        if k >= best:
+            return
+        if not es:
+            best = k
+            return
+        a, b = es[0]
+        branch([e for e in es if a not in e], k + 1)
+        branch([e for e in es if b not in e], k + 1)
+
+    branch(edges, 0)
+    return best
 
 
 @dataclass
@@ -165,6 +216,8 @@ class _Cbs:
         self, node: _Node, agent: int
     ) -> tuple[NDArray[np.int32], tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int32]], int]:
         """(vertex-constraint table, edge constraint arrays, earliest time the goal may be final)."""
+        if agent == node.agent and node.tables is not None:
+            return node.tables
         verts: list[tuple[int, int]] = []
         edges: list[tuple[int, int, int]] = []
         c: _Node | None = node
@@ -185,7 +238,10 @@ class _Cbs:
             if v == g:
                 goal_from = max(goal_from, t + 1)
         eu, ev, et = (np.array([e[k] for e in edges], dtype=np.int32) for k in range(3))
-        return occ, (eu, ev, et), goal_from
+        out = (occ, (eu, ev, et), goal_from)
+        if agent == node.agent:
+            node.tables = out
+        return out
 
     def cat(self, paths: list[NDArray[np.int32]], agent: int) -> tuple[NDArray[np.int16], NDArray[np.int32]]:
         horizon = max(len(p) for p in paths)
@@ -225,31 +281,34 @@ class _Cbs:
             return True
         return bool(self.widths(node, agent)[t] == 1)
 
-    def choose(self, node: _Node) -> tuple[int, int, int, int, int, int]:
-        best: tuple[int, int, int, int, int, int] | None = None
-        best_rank = 3
-        for c in node.conflicts:
-            kind, i, j, _, _, t = c
-            rank = 0
+    def classify(self, node: _Node) -> None:
+        """Rank every conflict (0 cardinal, 1 semi-cardinal, 2 non-cardinal) and set the node's
+        heuristic: a minimum vertex cover of the cardinal conflicts' agents (CBSH's CG heuristic)."""
+        ranks = []
+        edges = set()
+        for kind, i, j, _, _, t in node.conflicts:
+            single = 0
             for ag in (i, j):
                 if kind == _VERTEX:
-                    single = self._singleton(node, ag, t)
+                    single += self._singleton(node, ag, t)
                 else:
-                    single = self._singleton(node, ag, t) and self._singleton(node, ag, t + 1)
-                rank += single
-            rank = 2 - rank  # 0 cardinal, 1 semi-cardinal, 2 non-cardinal
-            if rank < best_rank or best is None:
-                best, best_rank = c, rank
-                if rank == 0:
-                    break
-        assert best is not None
-        if best_rank == 0:
+                    single += self._singleton(node, ag, t) and self._singleton(node, ag, t + 1)
+            ranks.append(2 - single)
+            if single == 2:
+                edges.add((i, j))
+        node.ranks = ranks
+        node.h = _vertex_cover(sorted(edges))
+
+    def choose(self, node: _Node) -> tuple[int, int, int, int, int, int]:
+        k = int(np.argmin(node.ranks))
+        rank = node.ranks[k]
+        if rank == 0:
             self.cardinal += 1
-        elif best_rank == 1:
+        elif rank == 1:
             self.semi += 1
         else:
             self.non += 1
-        return best
+        return node.conflicts[k]
 
     def run(self) -> CbsOutcome:
         t0 = time.perf_counter()
@@ -262,8 +321,9 @@ class _Cbs:
             paths[i] = p
         root = _Node(None, -1, None, paths)
         root.conflicts = _conflicts(root.paths, self.nv)
+        self.classify(root)
         seq = 0
-        heap: list[tuple[int, int, int, _Node]] = [(root.soc, len(root.conflicts), seq, root)]
+        heap: list[tuple[int, int, int, _Node]] = [(root.soc + root.h, len(root.conflicts), seq, root)]
         while heap:
             if time.perf_counter() >= self.deadline:
                 return CbsOutcome(None, False, self._stats(t0, "deadline"))
@@ -291,22 +351,24 @@ class _Cbs:
                 child.conflicts = _conflicts(child.paths, self.nv)
                 self.generated += 1
                 if child.soc == node.soc and len(child.conflicts) < len(node.conflicts):
-                    # bypass: the path also satisfies the parent's constraints; keep the parent
+                    # bypass: the path also satisfies the parent's constraints (and its MDD is the
+                    # parent's: same constraints, same cost); keep the parent
                     node.paths = child.paths
                     node.cost = child.cost
                     node.conflicts = child.conflicts
-                    node.mdd.pop(agent, None)
+                    self.classify(node)
                     self.bypasses += 1
                     bypassed = True
                     break
+                self.classify(child)
                 children.append(child)
             if bypassed:
                 seq += 1
-                heapq.heappush(heap, (node.soc, len(node.conflicts), seq, node))
+                heapq.heappush(heap, (node.soc + node.h, len(node.conflicts), seq, node))
                 continue
             for child in children:
                 seq += 1
-                heapq.heappush(heap, (child.soc, len(child.conflicts), seq, child))
+                heapq.heappush(heap, (child.soc + child.h, len(child.conflicts), seq, child))
         return CbsOutcome(None, False, self._stats(t0, "exhausted"))
 
     def _stats(self, t0: float, stop: str) -> dict[str, Any]:
