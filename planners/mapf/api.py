@@ -39,7 +39,7 @@ __all__ = ["SOLVERS", "MapfResult", "solve"]
 
 SOLVERS = ("lacam", "cbs")
 
-LACAM_SHARE = 0.25
+LACAM_SHARE = 0.1
 """Part of the anytime window LaCAM* keeps searching (it may prove optimality on small
 instances) before LNS refinement takes the rest (it improves large ones far faster)."""
 

@@ -84,15 +84,14 @@ def validate(instance: Instance, paths: Sequence[NDArray[np.integer]] | None) ->
         for t, i in np.argwhere(step > 1)[:_MAX_REPORTED].tolist():
             errors.append(f"agent {i}: jumps from {table[t, i].tolist()} to {table[t + 1, i].tolist()} at t={t}")
     key = y * w + x  # (T, n) cell ids
-    for t in range(horizon):
-        row = key[t]
-        order = np.argsort(row, kind="stable")
-        dup = np.flatnonzero(row[order][1:] == row[order][:-1])
-        for d in dup[:_MAX_REPORTED].tolist():
-            i, j = sorted((int(order[d]), int(order[d + 1])))
-            errors.append(f"vertex conflict: agents {i} and {j} at {table[t, i].tolist()} at t={t}")
-        if len(errors) >= _MAX_REPORTED:
-            return errors[:_MAX_REPORTED]
+    flat = (np.arange(horizon)[:, None] * (h * w) + key).reshape(-1)  # (t, cell), one sort for all t
+    order = np.argsort(flat, kind="stable")
+    for d in np.flatnonzero(flat[order][1:] == flat[order][:-1])[:_MAX_REPORTED].tolist():
+        t, i = divmod(int(order[d]), n)
+        j = int(order[d + 1]) % n
+        errors.append(f"vertex conflict: agents {min(i, j)} and {max(i, j)} at {table[t, i].tolist()} at t={t}")
+    if len(errors) >= _MAX_REPORTED:
+        return errors[:_MAX_REPORTED]
     if horizon > 1:
         cells = h * w
         a, b = key[:-1], key[1:]  # moves a -> b between t and t + 1
