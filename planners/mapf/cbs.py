@@ -315,6 +315,8 @@ class _Cbs:
         paths: list[NDArray[np.int32]] = [np.empty(0, dtype=np.int32)] * self.n
         root = _Node(None, -1, None, [np.array([s], dtype=np.int32) for s in self.start])
         for i in range(self.n):
+            if time.perf_counter() >= self.deadline:
+                return CbsOutcome(None, False, self._stats(t0, "deadline"))
             p = self.plan(root, i, paths)
             if p is None:
                 return CbsOutcome(None, False, self._stats(t0, "no_path"))

@@ -189,8 +189,8 @@ class _Search:
                     break
             elif now >= final_deadline:
                 break
-            if len(self.explored) * self.n > max_node_entries:
-                stop = "memory"
+            if self.goal_node is not None and len(self.explored) * self.n > max_node_entries:
+                stop = "memory"  # only the anytime phase is capped: a first solution is worth the memory
                 break
             self.iterations += 1
             node = self.open[-1]
@@ -278,13 +278,13 @@ def lacam(
     seed: int = 0,
     pibt_tries: int = 3,
     swap: bool = True,
-    max_node_entries: int = 40_000_000,
+    max_node_entries: int = 20_000_000,
 ) -> LacamOutcome:
     """Run LaCAM* until a solution by ``first_deadline`` (``time.perf_counter()`` values), then
     improve it for ``share`` of the time left until ``improve_until``; stops early when the
     search space is exhausted.
 
-    ``max_node_entries`` caps ``nodes x agents`` (each node keeps its configuration and
-    priorities): the anytime phase stops there, to bound memory.
+    ``max_node_entries`` caps ``nodes x agents`` (each node keeps its configuration, order
+    and priorities, 16 bytes an agent): the anytime phase stops there, to bound memory.
     """
     return _Search(inst, seed, pibt_tries, swap).run(first_deadline, improve_until, share, max_node_entries)

@@ -54,7 +54,7 @@ class _Refiner:
         self.cost = np.array([len(p) - 1 for p in self.paths], dtype=np.int64)
         self.rest = np.full(self.nv, INF_TIME, dtype=np.int32)
         horizon = int(self.cost.max()) + 1
-        self.occ = np.full((max(2 * horizon, 16), self.nv), -1, dtype=np.int32)
+        self.occ = np.full((horizon + 32, self.nv), -1, dtype=np.int32)
         for i, p in enumerate(self.paths):
             self._insert(i, p)
         self.junctions = np.flatnonzero((self.nbr >= 0).sum(axis=1) >= 3)
@@ -65,7 +65,7 @@ class _Refiner:
 
     def _insert(self, i: int, p: NDArray[np.int32]) -> None:
         if len(p) > self.occ.shape[0]:
-            grown = np.full((2 * len(p), self.nv), -1, dtype=np.int32)
+            grown = np.full((len(p) + len(p) // 2, self.nv), -1, dtype=np.int32)
             grown[: self.occ.shape[0]] = self.occ
             self.occ = grown
         self.occ[np.arange(len(p)), p] = i

@@ -341,3 +341,30 @@ def test_random_crowded_instances_are_valid_for_lacam():
         inst = Instance.create(grid, starts, goals)
         r = solve(inst, "lacam", deadline_s=5, anytime_s=0.2, seed=rng.randrange(100))
         _assert_sound(inst, r)
+
+
+def test_both_validators_agree_on_mutated_solutions():
+    """Random one-cell edits of valid solutions: the library validator and the reference agree."""
+    rng = random.Random(11)
+    grid = np.zeros((4, 5), dtype=bool)
+    grid[1, 1] = grid[2, 3] = True
+    free = [(x, y) for y in range(4) for x in range(5) if not grid[y, x]]
+    disagreements = []
+    rejected = 0
+    for trial in range(60):
+        n = rng.randint(2, 6)
+        inst = Instance.create(grid, rng.sample(free, n), rng.sample(free, n))
+        r = solve(inst, "lacam", deadline_s=5, seed=trial)
+        assert r.paths is not None
+        paths = [p.copy() for p in r.paths]
+        i = rng.randrange(n)
+        t = rng.randrange(len(paths[i]))
+        paths[i][t] = rng.choice([*free, (5, 0), (1, 1)])
+        if rng.random() < 0.3:
+            paths[i] = paths[i][: max(1, len(paths[i]) - 1)]
+        mine, theirs = validate(inst, paths) == [], _ref_check(inst, paths) == []
+        rejected += not mine
+        if mine != theirs:
+            disagreements.append((trial, validate(inst, paths), _ref_check(inst, paths)))
+    assert disagreements == []
+    assert rejected >= 20  # the edits do break solutions
