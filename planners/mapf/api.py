@@ -74,13 +74,15 @@ def trim(configs: NDArray[np.int32], goals: NDArray[np.int32]) -> list[NDArray[n
     return out
 
 
-def _check_params(solver: str, deadline_s: float, anytime_s: float) -> None:
+def _check_params(solver: str, deadline_s: float, anytime_s: float, seed: int) -> None:
     if solver not in SOLVERS:
         raise UnknownAlgorithm(f"unknown MAPF solver {solver!r}; known: {', '.join(SOLVERS)}", details={"solver": solver})
     if not isinstance(deadline_s, (int, float)) or not math.isfinite(deadline_s) or deadline_s <= 0:
         raise InvalidParameter(f"deadline_s must be a finite number > 0, got {deadline_s!r}", details={"deadline_s": deadline_s})
     if not isinstance(anytime_s, (int, float)) or not math.isfinite(anytime_s) or anytime_s < 0:
         raise InvalidParameter(f"anytime_s must be a finite number >= 0, got {anytime_s!r}", details={"anytime_s": anytime_s})
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise InvalidParameter(f"seed must be an integer in [0, 2**63), got {seed!r}", details={"seed": seed})
 
 
 def solve(
@@ -97,7 +99,7 @@ def solve(
     ``refine_lns`` (lacam only): spend most of the anytime window on LNS refinement
     (:mod:`planners.mapf.lns`) instead of LaCAM*'s own search alone.
     """
-    _check_params(solver, deadline_s, anytime_s)
+    _check_params(solver, deadline_s, anytime_s, seed)
     t0 = time.perf_counter()
     deadline = t0 + deadline_s
     improve_until = t0 + min(anytime_s, deadline_s)

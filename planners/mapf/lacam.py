@@ -97,7 +97,7 @@ class _Search:
         self.n = n
         self.rows = np.arange(n)
         self.rand = random.Random(seed)
-        self.rng = np.array([seed * 2654435761 + 1], dtype=np.int64)
+        self.rng = np.array([(seed * 2654435761 + 1) & 0x7FFF_FFFF_FFFF_FFFF], dtype=np.int64)
         self.occ_now = np.full(nv, -1, dtype=np.int32)
         self.occ_next = np.full(nv, -1, dtype=np.int32)
         self.cand = np.empty((n, 5), dtype=np.int32)

@@ -303,7 +303,7 @@ def test_bad_parameters_raise():
     with pytest.raises(InvalidParameter) as exc:
         solve(inst, "astar")
     assert exc.value.code == "invalid_parameter"
-    for kwargs in ({"deadline_s": 0}, {"deadline_s": float("inf")}, {"anytime_s": -1}):
+    for kwargs in ({"deadline_s": 0}, {"deadline_s": float("inf")}, {"anytime_s": -1}, {"seed": -1}, {"seed": 1.5}):
         with pytest.raises(InvalidParameter):
             solve(inst, "lacam", **kwargs)
 
