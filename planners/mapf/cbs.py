@@ -244,14 +244,18 @@ class _Cbs:
         return out
 
     def cat(self, paths: list[NDArray[np.int32]], agent: int) -> tuple[NDArray[np.int16], NDArray[np.int32]]:
-        horizon = max(len(p) for p in paths)
-        cat = np.zeros((horizon, self.nv), dtype=np.int16)
+        """Conflict-avoidance table of everyone but ``agent``: visits per ``(t, v)``, and where they rest."""
+        others = [p for j, p in enumerate(paths) if j != agent and len(p)]
         rest = np.full(self.nv, INF_TIME, dtype=np.int32)
-        for j, p in enumerate(paths):
-            if j == agent or len(p) == 0:
-                continue
-            cat[np.arange(len(p)), p] += 1
-            rest[self.goal[j]] = len(p)
+        if not others:
+            return np.zeros((0, self.nv), dtype=np.int16), rest
+        lens = np.array([len(p) for p in others])
+        horizon = int(lens.max())
+        flat = np.concatenate(others).astype(np.int64)
+        t = np.arange(flat.size) - np.repeat(np.cumsum(lens) - lens, lens)  # each visit's time
+        cat = np.bincount(t * self.nv + flat, minlength=horizon * self.nv).astype(np.int16).reshape(horizon, self.nv)
+        ends = np.array([j for j, p in enumerate(paths) if j != agent and len(p)])
+        rest[self.goal[ends]] = lens
         return cat, rest
 
     def plan(self, node: _Node, agent: int, paths: list[NDArray[np.int32]]) -> NDArray[np.int32] | None:
