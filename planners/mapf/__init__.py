@@ -14,7 +14,7 @@
   :func:`validate` rejects.
 """
 
-from .api import SOLVERS, MapfResult, solve
+from .api import SOLVERS, MapfResult, solve, warmup
 from .errors import CODES, MapfInputError
 from .instance import Instance, load_instance, parse_instance
 from .validate import costs, validate
@@ -30,4 +30,5 @@ __all__ = [
     "parse_instance",
     "solve",
     "validate",
+    "warmup",
 ]

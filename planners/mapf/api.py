@@ -35,7 +35,7 @@ from .lacam import lacam
 from .lns import refine
 from .validate import validate
 
-__all__ = ["SOLVERS", "MapfResult", "solve"]
+__all__ = ["SOLVERS", "MapfResult", "solve", "warmup"]
 
 SOLVERS = ("lacam", "cbs")
 
@@ -151,6 +151,17 @@ def solve(
     cost = [len(p) - 1 for p in paths]
     soc, makespan = int(sum(cost)), int(max(cost))
     return MapfResult(solver, paths, soc, makespan, lb_sum, lb_max, proven or soc == lb_sum, None, stats)
+
+
+def warmup() -> float:
+    """Load (or compile) every kernel on a toy instance, so that a first real call does not pay
+    for it (0.5-0.8 s with numba's disk cache warm, ~20 s cold); returns the seconds spent."""
+    t0 = time.perf_counter()
+    grid = np.zeros((3, 3), dtype=bool)
+    inst = Instance.create(grid, [[0, 0], [2, 2], [1, 0]], [[2, 2], [0, 0], [1, 2]])
+    solve(inst, "lacam", anytime_s=0.05)  # LNS runs the same space-time kernel as CBS
+    solve(inst, "cbs")
+    return time.perf_counter() - t0
 
 
 def _xy(instance: Instance, vpaths: list[NDArray[np.int32]]) -> list[NDArray[np.int64]]:

@@ -24,7 +24,9 @@ proven loss optimum (``stats["loss_optimum"]``); :func:`solve` reports it that w
 
 The per-step work (PIBT) is compiled (:mod:`planners.mapf.pibt`); configurations are
 hashed as their bytes (CPython's hash of a bytes object is one C loop). The high level
-stays in Python: at 400 agents a node costs some 30 µs besides PIBT.
+stays in Python, measured fast enough: on random-32-32-20 with 200 agents an iteration
+costs ~140 µs, 40 % of it in PIBT (3 tries), and the first solution of 400 agents takes
+~100 iterations (50-70 ms).
 """
 
 from __future__ import annotations

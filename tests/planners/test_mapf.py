@@ -368,3 +368,9 @@ def test_both_validators_agree_on_mutated_solutions():
             disagreements.append((trial, validate(inst, paths), _ref_check(inst, paths)))
     assert disagreements == []
     assert rejected >= 20  # the edits do break solutions
+
+
+def test_warmup_runs_every_solver():
+    from planners.mapf import warmup
+
+    assert 0 < warmup() < 120
