@@ -107,6 +107,7 @@ def solve(
     stats: dict[str, Any] = {"tables_s": time.perf_counter() - t0, "seed": seed}
     goals = instance.goal_v
     vpaths: list[NDArray[np.int32]] | None = None
+    checked: list[NDArray[np.int64]] | None = None  # paths validate() has passed already
     proven = False
     stopped: str | None = None
     if solver == "cbs":
@@ -132,15 +133,19 @@ def solve(
             stats["lacam_sum_of_costs"] = soc
             if lo.exhausted:
                 proven = soc == lo.stats["loss_optimum"]
-            elif refine_lns and soc > lb_sum and time.perf_counter() < improve_until:
-                better, lns_stats = refine(instance, vpaths, deadline=improve_until, seed=seed)
-                stats.update(lns_stats)
-                if validate(instance, _xy(instance, better)):  # a bug: keep LaCAM's (checked below)
-                    stats["lns_rejected"] = True
-                else:
-                    vpaths = better
-    paths = None if vpaths is None else _xy(instance, vpaths)
-    if paths is not None:
+            elif refine_lns and soc > lb_sum:
+                # stop refining early enough for the final check (measured ~0.35 us per agent-step)
+                margin = min(0.5, 4e-7 * len(vpaths) * len(lo.configs) + 0.005)
+                if time.perf_counter() < improve_until - margin:
+                    better, lns_stats = refine(instance, vpaths, deadline=improve_until - margin, seed=seed)
+                    stats.update(lns_stats)
+                    better_xy = _xy(instance, better)
+                    if validate(instance, better_xy):  # a bug: fall back on LaCAM's paths (checked below)
+                        stats["lns_rejected"] = True
+                    else:
+                        vpaths, checked = better, better_xy
+    paths = checked if checked is not None else None if vpaths is None else _xy(instance, vpaths)
+    if paths is not None and checked is None:
         errors = validate(instance, paths)
         if errors:
             stats["validation_errors"] = errors

@@ -36,6 +36,8 @@ __all__ = ["refine"]
 
 _STRATEGIES = ("agent", "map", "random")
 _REACTION = 0.1
+NODES_PER_S = 1_000_000
+"""A low estimate of space-time A*'s states per second (measured 1-2 M), for its budget near the deadline."""
 
 
 class _Refiner:
@@ -49,7 +51,7 @@ class _Refiner:
         self.nv = inst.graph.n_vertices
         self.k = max(1, min(k, self.n))
         self.rng = np.random.default_rng(seed)
-        self.st = SpaceTime(self.nbr, max_nodes=1 << 18)
+        self.st = SpaceTime(self.nbr, max_nodes=1 << 17)
         self.paths = [np.asarray(p, dtype=np.int32) for p in paths]
         self.cost = np.array([len(p) - 1 for p in self.paths], dtype=np.int64)
         self.rest = np.full(self.nv, INF_TIME, dtype=np.int32)
@@ -141,8 +143,11 @@ class _Refiner:
 
     # ------------------------------------------------------------- one step
 
-    def _replan(self, group: list[int]) -> int:
-        """Try new paths for ``group``; returns the improvement kept (0: old paths restored)."""
+    def _replan(self, group: list[int], deadline: float) -> int:
+        """Try new paths for ``group``; returns the improvement kept (0: old paths restored).
+
+        Gives up (and restores) at ``deadline``; each search's state budget shrinks with the
+        time left (``NODES_PER_S``), so the overshoot stays a few milliseconds."""
         old = {i: self.paths[i] for i in group}
         old_sum = int(self.cost[group].sum())
         for i in group:
@@ -154,6 +159,10 @@ class _Refiner:
         new: dict[int, NDArray[np.int32]] = {}
         ok = True
         for idx, i in enumerate(order):
+            time_left = deadline - time.perf_counter()
+            if time_left <= 0:
+                ok = False
+                break
             left -= lbs[idx]
             bound = old_sum - 1 - spent - left
             used = int(self.cost.max()) + 1
@@ -165,7 +174,7 @@ class _Refiner:
                 break
             status, p = self.st.plan(
                 self.dist[i], int(self.inst.start_v[i]), int(self.goal[i]), self.occ,
-                rest=self.rest, goal_from=goal_from, max_t=max_t,
+                rest=self.rest, goal_from=goal_from, max_t=max_t, max_nodes=max(256, int(time_left * NODES_PER_S)),
             )  # fmt: skip
             if status != FOUND:
                 ok = False
@@ -193,7 +202,7 @@ class _Refiner:
             s = int(self.rng.choice(len(_STRATEGIES), p=self.weights / self.weights.sum()))
             name = _STRATEGIES[s]
             group = self._agent_based() if name == "agent" else self._map_based() if name == "map" else self._fill([])
-            gain = self._replan(group)
+            gain = self._replan(group, deadline)
             iters += 1
             accepted += gain > 0
             self.weights[s] = (1 - _REACTION) * self.weights[s] + _REACTION * max(gain / len(group), 0.05)

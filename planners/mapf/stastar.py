@@ -52,11 +52,11 @@ def _slot(tab_key, tab_stamp, stamp, key):
 
 @njit(cache=True, nogil=True)
 def _search(
-    nbr, h, start, goal, occ, rest, ec_u, ec_v, ec_t, cat, cat_rest, goal_from, max_t,
+    nbr, h, start, goal, occ, rest, ec_u, ec_v, ec_t, cat, cat_rest, goal_from, max_t, max_nodes,
     tab_key, tab_val, tab_stamp, stamp, nv, nt, npar, ncf, nclosed, hf, hh, hn,
 ):  # fmt: skip
     nvert = nbr.shape[0]
-    max_nodes = nv.shape[0]
+    max_nodes = min(max_nodes, nv.shape[0])
     rows = occ.shape[0]
     crows = cat.shape[0]
     if h[start] >= UNREACHABLE or h[start] > max_t:
@@ -190,8 +190,10 @@ class SpaceTime:
         edges: tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int32]] | None = None,
         cat: NDArray[np.int16] | None = None,
         cat_rest: NDArray[np.int32] | None = None,
+        max_nodes: int | None = None,
     ) -> tuple[int, NDArray[np.int32]]:
-        """``(FOUND, path)`` (vertex per time, ``path[-1] == goal``), or ``(NONE | BUDGET, empty)``."""
+        """``(FOUND, path)`` (vertex per time, ``path[-1] == goal``), or ``(NONE | BUDGET, empty)``;
+        ``max_nodes`` lowers the state budget of this call below the buffers' capacity."""
         self.stamp += 1
         if self.stamp >= 2**31 - 1:
             self.tab_stamp[:] = 0
@@ -203,7 +205,7 @@ class SpaceTime:
             eu, ev, et,
             self.no_cat if cat is None else cat,
             self.no_rest if cat_rest is None else cat_rest,
-            goal_from, max_t,
+            goal_from, max_t, self.nv.shape[0] if max_nodes is None else max_nodes,
             self.tab_key, self.tab_val, self.tab_stamp, self.stamp,
             self.nv, self.nt, self.npar, self.ncf, self.nclosed, self.hf, self.hh, self.hn,
         )  # fmt: skip

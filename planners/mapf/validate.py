@@ -84,30 +84,26 @@ def validate(instance: Instance, paths: Sequence[NDArray[np.integer]] | None) ->
         for t, i in np.argwhere(step > 1)[:_MAX_REPORTED].tolist():
             errors.append(f"agent {i}: jumps from {table[t, i].tolist()} to {table[t + 1, i].tolist()} at t={t}")
     key = y * w + x  # (T, n) cell ids
-    flat = (np.arange(horizon)[:, None] * (h * w) + key).reshape(-1)  # (t, cell), one sort for all t
-    order = np.argsort(flat, kind="stable")
-    for d in np.flatnonzero(flat[order][1:] == flat[order][:-1])[:_MAX_REPORTED].tolist():
+    cells = h * w
+    flat = (np.arange(horizon)[:, None] * cells + key).reshape(-1)  # (t, cell) at index t * n + i
+    order = np.argsort(flat, kind="stable")  # one sort serves both conflict checks
+    sflat = flat[order]
+    for d in np.flatnonzero(sflat[1:] == sflat[:-1])[:_MAX_REPORTED].tolist():
         t, i = divmod(int(order[d]), n)
         j = int(order[d + 1]) % n
         errors.append(f"vertex conflict: agents {min(i, j)} and {max(i, j)} at {table[t, i].tolist()} at t={t}")
-    if len(errors) >= _MAX_REPORTED:
+    if len(errors) >= _MAX_REPORTED or horizon == 1:
         return errors[:_MAX_REPORTED]
-    if horizon > 1:
-        cells = h * w
-        a, b = key[:-1], key[1:]  # moves a -> b between t and t + 1
-        moving = a != b
-        t_idx = np.broadcast_to(np.arange(horizon - 1)[:, None], a.shape)
-        fwd = (t_idx * cells + a) * cells + b
-        rev = (t_idx * cells + b) * cells + a
-        fm, rm = fwd[moving], rev[moving]
-        hit = np.isin(fm, rm)
-        if hit.any():
-            ts, ags = np.nonzero(moving)
-            for k in np.flatnonzero(hit)[:_MAX_REPORTED].tolist():
-                t, i = int(ts[k]), int(ags[k])
-                j = int(np.flatnonzero((a[t] == b[t, i]) & (b[t] == a[t, i]))[0])
-                if i < j:
-                    errors.append(
-                        f"swap conflict: agents {i} and {j} swap {table[t, i].tolist()} and {table[t, j].tolist()} at t={t}"
-                    )
+    a, b = key[:-1], key[1:]  # moves a -> b between t and t + 1
+    ts, ags = np.nonzero(a != b)
+    query = ts * cells + b[ts, ags]  # who stood at b at time t?
+    at = np.minimum(np.searchsorted(sflat, query), sflat.size - 1)
+    hit = sflat[at] == query
+    ts, ags, other = ts[hit], ags[hit], order[at[hit]] % n
+    swap = key[ts + 1, other] == a[ts, ags]  # ... and moves to a: a swap
+    for t, i, j in zip(ts[swap].tolist(), ags[swap].tolist(), other[swap].tolist(), strict=True):
+        if i < j:
+            errors.append(f"swap conflict: agents {i} and {j} swap {table[t, i].tolist()} and {table[t, j].tolist()} at t={t}")
+            if len(errors) >= _MAX_REPORTED:
+                break
     return errors[:_MAX_REPORTED]
