@@ -1,9 +1,10 @@
 """``solve``: one entry point for every MAPF solver, and the result it returns.
 
-Time: ``deadline_s`` is the whole budget, from the call on (distance tables included).
-``anytime_s`` is how long, from the call on, an anytime solver (``lacam``) may keep
-improving its first solution; 0 returns the first one. CBS is not anytime: it returns
-the optimum if it gets there within ``deadline_s``.
+Time: ``deadline_s`` is the whole budget, from the call on (distance tables and the final
+validation included; searches check the clock between steps of a few milliseconds, so
+a call overruns by about that much). ``anytime_s`` is how long, from the call on, an
+anytime solver (``lacam``) may keep improving its first solution; 0 returns the first
+one. CBS is not anytime: it returns the optimum if it gets there within ``deadline_s``.
 
 **No solution in time is not an exception**: the result comes back with ``paths=None``
 and ``stopped="deadline_exceeded"`` (or ``"infeasible"`` when the solver proved there is
