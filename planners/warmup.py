@@ -121,6 +121,10 @@ def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
     d = np.hypot(*(pts[:, None] - pts[None]).T)
     order_tour(d, 5, 0, optimize=True)
     order_tour(d, 14, None, optimize=True, deadline_s=0.2)
+    from .mapf import warmup as mapf_warmup  # many agents: PIBT, LaCAM*, CBS, the space-time search
+
+    say("warming the multi-agent solvers")
+    mapf_warmup()
     return available
 
 

@@ -32,6 +32,7 @@ import yaml
 from pydantic import BaseModel
 
 from .api.schemas import Job, MapDetail, MapInfo, PlanRequest
+from .jobs.kinds.mapf import MapfJob, MapfRequest
 from .jobs.kinds.matrix import MatrixJob, MatrixRequest
 from .jobs.kinds.plans import PlansJob, PlansRequest
 from .jobs.kinds.tour import TourJob, TourRequest
@@ -246,6 +247,11 @@ class Client:
         resp = _checked(self._http.post("/tour", **_job_call(request, wait, self.gzip_min_bytes)))
         return TourJob.model_validate(resp.json())
 
+    def mapf(self, request: MapfRequest | Mapping[str, Any], *, wait: float | None = None) -> MapfJob:
+        """POST /mapf (collision-free paths for many agents) and wait up to ``wait`` s."""
+        resp = _checked(self._http.post("/mapf", **_job_call(request, wait, self.gzip_min_bytes)))
+        return MapfJob.model_validate(resp.json())
+
     def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
         """POST /plan?wait=0: the job as accepted (``queued``); follow it with :meth:`wait`."""
         return self.plan(request, wait=0)
@@ -316,6 +322,10 @@ class AsyncClient:
     async def tour(self, request: TourRequest | Mapping[str, Any], *, wait: float | None = None) -> TourJob:
         resp = _checked(await self._http.post("/tour", **_job_call(request, wait, self.gzip_min_bytes)))
         return TourJob.model_validate(resp.json())
+
+    async def mapf(self, request: MapfRequest | Mapping[str, Any], *, wait: float | None = None) -> MapfJob:
+        resp = _checked(await self._http.post("/mapf", **_job_call(request, wait, self.gzip_min_bytes)))
+        return MapfJob.model_validate(resp.json())
 
     async def submit(self, request: PlanRequest | Mapping[str, Any]) -> Job:
         return await self.plan(request, wait=0)

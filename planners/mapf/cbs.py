@@ -1,4 +1,3 @@
-# mypy: disallow-untyped-defs=False
 """Conflict-Based Search (Sharon et al., AIJ 2015) for the optimal sum of costs, with ICBS's improvements.
 
 The high level is a best-first search over constraint trees: a node holds one path per

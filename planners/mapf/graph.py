@@ -1,4 +1,3 @@
-# mypy: disallow-untyped-defs=False
 """The free cells of a MAPF grid as a compact graph, and per-goal BFS distance tables.
 
 Every kernel of this package works on vertex ids ``0 .. V - 1`` (the free cells in

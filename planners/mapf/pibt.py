@@ -1,4 +1,3 @@
-# mypy: disallow-untyped-defs=False
 """PIBT (Okumura et al., AIJ 2022) as LaCAM's configuration generator: one step for all agents.
 
 Agents pick, in priority order, the neighbour (or their own cell) nearest their goal.

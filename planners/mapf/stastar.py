@@ -1,4 +1,3 @@
-# mypy: disallow-untyped-defs=False
 """Space-time A* for one agent among others fixed in time: the low level of CBS and of LNS.
 
 A state is ``(vertex, t)``; every action (a move to a 4-neighbour or a wait) costs 1, so

@@ -53,7 +53,7 @@ def test_every_cell_is_the_reference_shortest_length(case: tuple[np.ndarray, flo
 
 
 def test_rows_on_a_movingai_map_equal_the_independent_search() -> None:
-    grid, lines = scen_lines("8room_000.map.scen")
+    grid, _ = scen_lines("8room_000.map.scen")
     geo = Geometry(grid)
     rng = np.random.default_rng(0)
     free = np.argwhere(~grid)

@@ -12,6 +12,7 @@ from typing import Any
 from ...errors import NotFound
 from ..spec import JobSpec, Outcome
 from .base import JobKind, RunContext
+from .mapf import MAPF
 from .matrix import MATRIX
 from .plan import PLAN
 from .plans import PLANS
@@ -21,7 +22,7 @@ __all__ = ["KINDS", "JobKind", "RunContext", "kind_of", "run"]
 
 log = logging.getLogger("gridplan.worker")
 
-KINDS: dict[str, JobKind[Any]] = {k.name: k for k in (PLAN, PLANS, MATRIX, TOUR)}
+KINDS: dict[str, JobKind[Any]] = {k.name: k for k in (PLAN, PLANS, MATRIX, TOUR, MAPF)}
 
 
 def kind_of(name: str) -> JobKind[Any]:
