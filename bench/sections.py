@@ -33,7 +33,8 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.metaheuristics", "Enhanced MPSO* / MGA* against prepared exact (issue 11)"),
     Provider("bench.coldstart", "Fresh start of `gridplan serve` (issue 11)"),
     Provider("bench.hostile", "Hostile clients and the request guards (hardening)"),
-    Provider("bench.fleet", "Fleet: many plans in one request (issue 22)"),
+    Provider("bench.fleet", "Fleet: batches, matrices and tours in one request (issue 22)"),
+    Provider("bench.mapf", "Many robots: multi-agent path finding (issue 25)"),
 )
 
 

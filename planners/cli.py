@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -155,8 +156,126 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
+def _grid_and_frame(args: argparse.Namespace) -> tuple[Any, maps.MapData | None, float]:
+    """The map of MAP (a preset or a file) and the clearance in cells."""
+    if args.map in PRESET_NAMES:
+        if args.units == "metres":
+            raise InvalidParameter(f"--units metres needs a map with a world frame; the preset {args.map} has none")
+        return preset_info(args.map).grid, None, args.clearance
+    grid, data, _, _ = load_map(args.map)
+    if args.units == "metres":
+        if data is None or data.resolution is None or data.origin is None:
+            raise InvalidParameter(f"--units metres needs a map with a world frame (ROS YAML or OccupancyGrid): {args.map}")
+        return grid, data, args.clearance / data.resolution
+    return grid, data, args.clearance
+
+
+def _cells(data: maps.MapData | None, units: str, pts: list[list[float]]) -> list[list[float]]:
+    if units != "metres" or not pts:
+        return pts
+    assert data is not None and data.resolution is not None and data.origin is not None
+    return [list(p) for p in maps.world_to_grid(pts, data.resolution, data.origin)]
+
+
+def _run_matrix(args: argparse.Namespace) -> int:
+    from .geometry import Geometry
+    from .matrix import distance_matrix
+
+    try:
+        grid, data, clearance = _grid_and_frame(args)
+        points = _cells(data, args.units, args.point or [])
+        sources = _cells(data, args.units, args.source or [])
+        targets = _cells(data, args.units, args.target or [])
+        if points and (sources or targets):
+            raise InvalidParameter("give --point (all-to-all) or --source and --target, not both")
+        if not points and not (sources and targets):
+            raise InvalidParameter("give --point X,Y (repeated, all-to-all) or --source and --target")
+        geo = Geometry(_grid(grid), clearance)
+        m = distance_matrix(geo, points or sources, None if points else targets, algorithm=args.algorithm)
+    except PlanningError as exc:
+        print(json.dumps({"status": "invalid_input", "error": exc.to_dict()}))
+        return 2
+    scale = data.resolution if data is not None and data.has_frame and data.resolution else 1.0
+    n, k = m.lengths.shape
+    if args.csv:
+        print("source,target,distance,reason")
+        for i in range(n):
+            for j in range(k):
+                d = m.lengths[i, j]
+                print(f"{i},{j},{'' if not math.isfinite(d) else repr(float(d * scale))},{m.reason(i, j) or ''}")
+        return 0
+    dist = [[float(d * scale) if math.isfinite(d) else None for d in row] for row in m.lengths]
+    unreachable = [{"source": i, "target": j, "reason": m.reason(i, j)} for i in range(n) for j in range(k) if dist[i][j] is None]
+    print(json.dumps({"distances": dist, "units": "m" if scale != 1.0 else "cells", "unreachable": unreachable,
+                      "elapsed_s": m.elapsed_s}))  # fmt: skip
+    return 0
+
+
+def _run_tour(args: argparse.Namespace) -> int:
+    from .geometry import Geometry
+    from .tour import plan_tour
+
+    try:
+        grid, data, clearance = _grid_and_frame(args)
+        if args.start is None or not args.waypoint:
+            raise InvalidParameter("give --start X,Y and at least one --waypoint X,Y")
+        start = _cells(data, args.units, [args.start])[0]
+        waypoints = _cells(data, args.units, args.waypoint)
+        end = None if args.end is None else _cells(data, args.units, [args.end])[0]
+        geo = Geometry(_grid(grid), clearance)
+        tour = plan_tour(geo, start, waypoints, end=end, roundtrip=args.roundtrip, optimize=args.optimize,
+                         deadline_s=args.timeout or 10.0)  # fmt: skip
+    except PlanningError as exc:
+        print(json.dumps({"status": "invalid_input", "error": exc.to_dict()}))
+        return 2
+    out = {
+        "order": tour.order,
+        "legs": [{"from": leg.from_point, "to": leg.to_point, "length": leg.length, "path": leg.path.tolist()} for leg in tour.legs],
+        "length": tour.length,
+        "complete": tour.complete,
+        "last_reached_index": tour.last_reached_index,
+        "failed_leg": tour.failed_leg,
+        "method": tour.method,
+        "proven_optimal": tour.proven_optimal,
+    }
+    print(json.dumps(out))
+    return 0 if tour.complete else 1
+
+
+def _grid(grid: Any) -> Any:
+    from .problem import parse_grid
+
+    return parse_grid(grid, max_cells=None)
+
+
+def _fleet_parsers(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``matrix`` and ``tour``: the fleet questions from the command line, printed as JSON (or CSV)."""
+    for name, helptext in (("matrix", "distances between points (all-to-all, or sources x targets) as JSON or CSV"),
+                           ("tour", "a path through waypoints, in order or in the shortest order, as JSON")):  # fmt: skip
+        p = subparsers.add_parser(name, help=helptext)
+        p.add_argument("map", metavar="MAP", help="JSON file, MovingAI .map, ROS YAML, image, or preset name")
+        p.add_argument("--clearance", type=float, default=0.0, metavar="D", help="safety distance, in --units")
+        p.add_argument("--units", choices=("cells", "metres"), default="cells")
+        if name == "matrix":
+            p.add_argument("--point", type=_point, action="append", metavar="X,Y", help="all-to-all point (repeatable)")
+            p.add_argument("--source", type=_point, action="append", metavar="X,Y", help="row point (repeatable)")
+            p.add_argument("--target", type=_point, action="append", metavar="X,Y", help="column point (repeatable)")
+            p.add_argument("--algorithm", choices=("exact", "astar"), default="exact")
+            p.add_argument("--csv", action="store_true", help="one CSV row per pair instead of JSON")
+            p.set_defaults(func=_run_matrix)
+        else:
+            p.add_argument("--start", type=_point, metavar="X,Y")
+            p.add_argument("--waypoint", type=_point, action="append", metavar="X,Y", help="a stop (repeatable, in order)")
+            p.add_argument("--end", type=_point, metavar="X,Y")
+            p.add_argument("--roundtrip", action="store_true", help="back to the start after the last stop")
+            p.add_argument("--optimize", action="store_true", help="the shortest order (proven up to 12 stops)")
+            p.add_argument("--timeout", type=float, default=None, metavar="S")
+            p.set_defaults(func=_run_tour)
+
+
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> argparse.ArgumentParser:
-    """Add the ``plan`` sub-command to a parser (used by ``gridplan`` and ``python -m planners``)."""
+    """Add the ``plan``, ``matrix`` and ``tour`` sub-commands to a parser (used by ``gridplan`` and ``python -m planners``)."""
+    _fleet_parsers(subparsers)
     p = subparsers.add_parser("plan", help="plan one path and print it as JSON", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("map", metavar="MAP", help="JSON file, MovingAI .map file, or preset name")

@@ -17,16 +17,25 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["EXACT_MAX", "TourOrder", "farthest_insertion", "held_karp", "order_tour", "polish", "tour_length"]
+from .anyangle.exact import shortest_path
+from .errors import InvalidParameter
+from .geometry import Geometry, path_length
+from .matrix import distance_matrix
+
+__all__ = ["EXACT_MAX", "Leg", "Tour", "TourOrder", "farthest_insertion", "held_karp", "order_tour", "plan_tour", "polish",
+           "tour_length"]
 
 EXACT_MAX = 12
 """Waypoints up to which the order is the proven optimum (Held-Karp)."""
+ORDER_SHARE_S = 1.0
+"""Seconds (at most half the deadline left) an order of more than 12 waypoints may search."""
 
 
 @dataclass
@@ -77,6 +86,110 @@ def order_tour(d: NDArray[np.float64], n_waypoints: int, end: int | None, *, opt
     if length < best.length - 1e-9:
         best = TourOrder(polished, length, f"{best.method}+local_search", False)
     return best
+
+
+# ------------------------------------------------------------------ a whole tour: order and legs
+
+
+@dataclass
+class Leg:
+    """One leg: its two points (``start``, ``waypoints[i]``, ``end``), its exact path and length (cells)."""
+
+    from_point: str
+    to_point: str
+    path: NDArray[np.float64]
+    length: float
+
+
+@dataclass
+class Tour:
+    """A tour through waypoints (Nav2's ``ComputePathThroughPoses`` with ``allow_partial_planning``).
+
+    ``order`` lists every waypoint (the unreachable last); ``legs`` stop before the first leg with
+    no path, which ``failed_leg`` names (``{"from", "to", "reason"}``) and ``last_reached_index``
+    counts up to (its position in ``order``, -1 for none).
+    """
+
+    order: list[int]
+    legs: list[Leg]
+    length: float
+    complete: bool
+    last_reached_index: int
+    failed_leg: dict[str, str] | None
+    method: str
+    proven_optimal: bool
+
+
+def plan_tour(
+    geo: Geometry,
+    start: Sequence[float],
+    waypoints: Sequence[Sequence[float]],
+    *,
+    end: Sequence[float] | None = None,
+    roundtrip: bool = False,
+    optimize: bool = False,
+    deadline_s: float = 10.0,
+) -> Tour:
+    """A tour from ``start`` through every waypoint to ``end``, back to the start, or to the last waypoint.
+
+    With ``optimize`` the order is the shortest over the exact distance matrix of every point
+    (:mod:`planners.matrix`), proven up to :data:`EXACT_MAX` waypoints; waypoints the start cannot
+    reach come last. Each leg is the exact shortest path of its points, re-checked by the geometry.
+    """
+    if end is not None and roundtrip:
+        raise InvalidParameter("give end or roundtrip, not both")
+    t0 = time.perf_counter()
+    n = len(waypoints)
+    points = [list(map(float, start)), *[list(map(float, w)) for w in waypoints], *([list(map(float, end))] if end is not None else [])]
+    last = 0 if roundtrip else (n + 1 if end is not None else None)
+    comp = [geo.component(p) for p in points]
+    if not optimize or n <= 1:
+        return _legs(geo, points, n, list(range(n)), last, comp, "fixed" if not optimize else "held_karp", optimize)
+    deadline = t0 + deadline_s
+    matrix = distance_matrix(geo, points, stop=lambda: "deadline_exceeded" if time.perf_counter() > deadline else None)
+    reach = [k for k in range(1, n + 1) if comp[k] and comp[k] == comp[0]]
+    unreached = [k for k in range(1, n + 1) if k not in reach]
+    end_ok = last is None or last == 0 or bool(comp[last] and comp[last] == comp[0])
+    keep = [0, *reach, *([last] if last is not None and last > 0 and end_ok else [])]
+    sub = matrix.lengths[np.ix_(keep, keep)]
+    if matrix.stopped is not None or not np.isfinite(sub).all():  # the matrix ran out of time
+        return _legs(geo, points, n, list(range(n)), last, comp, "fixed", False, stopped=True)
+    sub_end = None if last is None else (0 if last == 0 else (len(keep) - 1 if end_ok else None))
+    left = deadline - time.perf_counter()
+    found = order_tour(sub, len(reach), sub_end, optimize=True, deadline_s=min(ORDER_SHARE_S, max(0.0, left / 2)))
+    order = [reach[k] - 1 for k in found.order] + [k - 1 for k in unreached]
+    return _legs(geo, points, n, order, last, comp, found.method, found.proven_optimal and not unreached)
+
+
+def _label(node: int, n: int) -> str:
+    return "start" if node == 0 else f"waypoints[{node - 1}]" if node <= n else "end"
+
+
+def _legs(geo: Geometry, points: list[list[float]], n: int, order: list[int], last: int | None, comp: list[int], method: str,
+          proven: bool, stopped: bool = False) -> Tour:
+    """Each leg's exact path in ``order`` (waypoint indices), stopping at the first leg with no path."""
+    seq = [0, *[k + 1 for k in order], *([last] if last is not None else [])]
+    legs: list[Leg] = []
+    failed = None
+    for a, b in itertools.pairwise(seq):
+        if stopped:
+            reason: str | None = "stopped"
+        elif not comp[a]:
+            reason = "source_blocked"
+        elif not comp[b]:
+            reason = "target_blocked"
+        else:
+            reason = None if comp[a] == comp[b] else "not_connected"
+        route = None if reason else shortest_path(geo, np.array(points[a]), np.array(points[b]))
+        path = None if route is None else route.path
+        if path is None or not geo.path_free(path):
+            failed = {"from": _label(a, n), "to": _label(b, n), "reason": reason or "not_connected"}
+            break
+        path[0], path[-1] = points[a], points[b]
+        legs.append(Leg(_label(a, n), _label(b, n), path, path_length(path)))
+    reached = sum(1 for leg in legs if leg.to_point.startswith("waypoints"))
+    return Tour(order, legs, float(sum(leg.length for leg in legs)), failed is None, reached - 1, failed, method,
+                bool(proven and failed is None))
 
 
 # ------------------------------------------------------------------ exact: Held-Karp

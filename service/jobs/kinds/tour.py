@@ -12,20 +12,15 @@ environment naming the leg.
 
 from __future__ import annotations
 
-import itertools
 import time
 import uuid
 from typing import Any, ClassVar, Literal
 
-import numpy as np
 from pydantic import BaseModel, Field
 
 from planners import new_seed
-from planners.anyangle.exact import shortest_path
 from planners.errors import InvalidParameter
-from planners.geometry import Geometry, path_length
-from planners.matrix import distance_matrix
-from planners.tour import EXACT_MAX, order_tour
+from planners.tour import EXACT_MAX, plan_tour
 
 from ...api.schemas import (
     JobError,
@@ -49,10 +44,6 @@ from .base import JobKind, RunContext
 from .matrix import MAX_POINTS, _cells
 
 __all__ = ["TOUR", "TourJob", "TourKind", "TourRequest"]
-
-ORDER_SHARE_S = 1.0
-"""Seconds (at most half the deadline left) an optimised order of more than 12 waypoints may search."""
-
 
 class TourRequest(_Strict):
     """A start, waypoints and where the tour ends: at `end`, back at the start (`roundtrip`), or at the last waypoint."""
@@ -129,10 +120,6 @@ EXAMPLES: dict[str, dict[str, Any]] = {
         },
     },
 }
-
-
-def _label(node: int, n: int) -> str:
-    return "start" if node == 0 else f"waypoints[{node - 1}]" if node <= n else "end"
 
 
 class TourKind(JobKind[TourRequest]):
@@ -233,66 +220,23 @@ class TourKind(JobKind[TourRequest]):
                                  job_id=rec.id, failed_leg=failed)  # fmt: skip
 
     def run(self, spec: JobSpec, ctx: RunContext) -> Outcome:
-        """The order (over the exact matrix when optimised), then each leg's exact path in that order."""
+        """:func:`planners.tour.plan_tour` on the worker's cached geometry, within the job's deadline."""
         t0 = time.perf_counter()
         inputs = spec.inputs
         geo = ctx.problems.geometry(spec.map_id, inputs["clearance"])
-        n = len(inputs["waypoints"])
-        points = [inputs["start"], *inputs["waypoints"], *([inputs["end"]] if inputs["end"] is not None else [])]
-        end = 0 if inputs["roundtrip"] else (n + 1 if inputs["end"] is not None else None)
-        comp = [geo.component(p) for p in points]
-        if inputs["order"] == "optimize" and n > 1:
-            result = self._optimized(geo, points, n, end, comp, spec, ctx, t0)
-        else:
-            result = _legs(geo, points, list(range(n)), end, comp, "fixed", inputs["order"] == "optimize")
+        tour = plan_tour(geo, inputs["start"], inputs["waypoints"], end=inputs["end"], roundtrip=inputs["roundtrip"],
+                         optimize=inputs["order"] == "optimize", deadline_s=spec.timeout_s)  # fmt: skip
+        result = {
+            "order": tour.order,
+            "legs": [{"from": leg.from_point, "to": leg.to_point, "path": leg.path.tolist(), "length": leg.length} for leg in tour.legs],
+            "length": tour.length,
+            "complete": tour.complete,
+            "last_reached_index": tour.last_reached_index,
+            "failed_leg": tour.failed_leg,
+            "method": tour.method,
+            "proven_optimal": tour.proven_optimal,
+        }
         return _outcome(result, inputs["allow_partial"], time.perf_counter() - t0)
-
-    def _optimized(self, geo: Geometry, points: list[list[float]], n: int, end: int | None, comp: list[int], spec: JobSpec,
-                   ctx: RunContext, t0: float) -> dict[str, Any]:
-        deadline = t0 + spec.timeout_s
-        matrix = distance_matrix(geo, points, stop=lambda: "deadline_exceeded" if time.perf_counter() > deadline else None)
-        d = matrix.lengths
-        reach = [k for k in range(1, n + 1) if comp[k] and comp[k] == comp[0]]
-        unreached = [k for k in range(1, n + 1) if k not in reach]
-        end_ok = end is None or end == 0 or (comp[end] and comp[end] == comp[0])
-        # order the reachable waypoints (node 0 the start, then them, then the end); the unreachable come last
-        keep = [0, *reach, *([end] if end is not None and end > 0 and end_ok else [])]
-        sub = d[np.ix_(keep, keep)]
-        sub_end = None if end is None else (0 if end == 0 else (len(keep) - 1 if end_ok else None))
-        left = deadline - time.perf_counter()
-        found = order_tour(sub, len(reach), sub_end, optimize=True, deadline_s=min(ORDER_SHARE_S, max(0.0, left / 2)))
-        order = [reach[k] - 1 for k in found.order] + [k - 1 for k in unreached]
-        return _legs(geo, points, order, end, comp, found.method, found.proven_optimal and not unreached)
-
-
-def _legs(geo: Geometry, points: list[list[float]], order: list[int], end: int | None, comp: list[int], method: str,
-          proven: bool) -> dict[str, Any]:
-    """Each leg's exact path in ``order`` (waypoint indices), stopping at the first leg with no path."""
-    n = len(points) - (1 if end is not None and end > 0 else 0) - 1
-    seq = [0, *[k + 1 for k in order], *([end] if end is not None else [])]
-    legs: list[dict[str, Any]] = []
-    failed = None
-    for a, b in itertools.pairwise(seq):
-        reason = None if comp[a] and comp[b] and comp[a] == comp[b] else (
-            "source_blocked" if not comp[a] else "target_blocked" if not comp[b] else "not_connected")
-        route = None if reason else shortest_path(geo, np.array(points[a], float), np.array(points[b], float))
-        path = None if route is None else route.path
-        if path is None or not geo.path_free(path):
-            failed = {"from": _label(a, n), "to": _label(b, n), "reason": reason or "not_connected"}
-            break
-        path[0], path[-1] = points[a], points[b]
-        legs.append({"from": _label(a, n), "to": _label(b, n), "path": path.tolist(), "length": path_length(path)})
-    reached = sum(1 for leg in legs if leg["to"].startswith("waypoints"))
-    return {
-        "order": order,
-        "legs": legs,
-        "length": float(sum(leg["length"] for leg in legs)),
-        "complete": failed is None,
-        "last_reached_index": reached - 1,
-        "failed_leg": failed,
-        "method": method,
-        "proven_optimal": bool(proven and failed is None),
-    }
 
 
 def _outcome(result: dict[str, Any], allow_partial: bool, elapsed: float) -> Outcome:
