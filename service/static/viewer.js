@@ -215,6 +215,7 @@ function draw(panel) {
   const r = Math.min(11, Math.max(6, s * 0.45));
   if (state.start) drawMarker(g, "start", toCanvas(panel, state.start), r);
   if (state.goal) drawMarker(g, "goal", toCanvas(panel, state.goal), r);
+  drawFleet(g, panel);
   canvas.dataset.pathPoints = path ? String(path.length) : "0";
 }
 
@@ -313,7 +314,7 @@ function attachCanvas(panel) {
   canvas.addEventListener("pointerdown", (e) => {
     if (!state.map) return;
     const [px, py] = eventPoint(panel, e);
-    drag = near(panel, state.goal, px, py) ? "goal" : near(panel, state.start, px, py) ? "start" : null;
+    drag = fleetMode() ? null : near(panel, state.goal, px, py) ? "goal" : near(panel, state.start, px, py) ? "start" : null;
     moved = false;
     if (drag) canvas.setPointerCapture(e.pointerId);
   });
@@ -340,6 +341,7 @@ function attachCanvas(panel) {
       if (moved) { if (cell) setPoint(which, cell); else pointsChanged(); return; }
     }
     if (!cell) return;
+    if (fleetMode()) { toggleStop(panel, px, py, cell); return; }
     if (setPoint(state.next, cell)) state.next = state.next === "start" ? "goal" : "start";
   });
 }
@@ -466,12 +468,16 @@ async function waitForJob(job) {
   return job;
 }
 
+async function postJob(path, body) {
+  const job = await api(`${path}?wait=60`, {
+    method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
+  });
+  return waitForJob(job);
+}
+
 async function runJob(body) {
   try {
-    const job = await api("/plan?wait=60", {
-      method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
-    });
-    return { job: await waitForJob(job) };
+    return { job: await postJob("/plan", body) };
   } catch (err) {
     const jobId = err.body && err.body.job_id;
     return { error: err.message, jobId, code: err.body && err.body.code };
@@ -581,6 +587,279 @@ async function plan() {
   }
 }
 
+// ---------------------------------------------------------------- fleet: stops, their matrix, a tour through them
+
+const FLEET = { stop: "#4a148c", tour: "#8e24aa", unreached: "#b00020" };
+const REASONS = {
+  source_blocked: "its first stop is on a blocked cell or in the clearance margin",
+  target_blocked: "its last stop is on a blocked cell or in the clearance margin",
+  not_connected: "the two stops lie in different free areas",
+  stopped: "the deadline passed first",
+};
+const METHODS = {
+  fixed: "fixed: the stops in the order they were clicked",
+  held_karp: "held_karp: the exact shortest order (up to 12 waypoints)",
+  farthest_insertion: "farthest_insertion: a heuristic order (more than 12 waypoints)",
+  vroom: "vroom: a heuristic order from the VROOM solver (more than 12 waypoints)",
+};
+const MAX_STOPS = 100;
+// stops: cells in click order; gen: bumped by every change, so that an answer to older stops is dropped
+const fleet = { stops: [], gen: 0, busy: false, tour: null };
+
+function fleetMode() { return $("#fleet-mode").checked; }
+
+/** A tour's point name (`start`, `waypoints[i]`) as the stop number on the map. */
+function stopName(point) {
+  if (point === "start") return "stop 1";
+  const m = /^waypoints\[(\d+)\]$/.exec(point || "");
+  return m ? `stop ${Number(m[1]) + 2}` : String(point);
+}
+
+/** A leg with no path: `{from_point, to_point, reason}` in a job, `{from, to, reason}` in a 422. */
+function legText(leg) {
+  const a = leg.from_point ?? leg.from, b = leg.to_point ?? leg.to;
+  return `no path from ${stopName(a)} to ${stopName(b)}: ${REASONS[leg.reason] || leg.reason} (${leg.reason})`;
+}
+
+function fleetMessage(text, isError = false) {
+  const el = $("#fleet-status");
+  el.textContent = text;
+  el.className = isError ? "error" : "";
+}
+
+function fleetError(text) {
+  const err = $("#fleet-error");
+  err.textContent = text;
+  err.hidden = false;
+}
+
+function fleetButtons() {
+  const few = fleet.stops.length < 2;
+  for (const id of ["fleet-matrix", "fleet-tour"]) {
+    $(`#${id}`).disabled = fleet.busy || few;
+    $(`#${id}`).toggleAttribute("aria-busy", fleet.busy);
+  }
+  $("#fleet-spinner").hidden = !fleet.busy;
+}
+
+/** Take every matrix and tour off the screen (and drop any answer still on its way). */
+function clearFleetResult() {
+  fleet.gen += 1;
+  fleet.tour = null;
+  fleetMessage("");
+  const err = $("#fleet-error");
+  err.hidden = true;
+  err.textContent = "";
+  $("#tour-summary").hidden = true;
+  $$("#tour-summary dd").forEach((dd) => { dd.textContent = "–"; dd.removeAttribute("title"); });
+  $("#matrix-wrap").hidden = true;
+  $("#matrix-table").replaceChildren();
+}
+
+function stopsChanged() {
+  clearFleetResult();
+  const n = fleet.stops.length;
+  $("#fleet-stops").textContent = n
+    ? `${n} stop${n === 1 ? "" : "s"}: ${fleet.stops.map((p, i) => `${i + 1} (${p[0]}, ${p[1]})`).join(" · ")}`
+    : "no stops";
+  fleetButtons();
+  drawAll();
+}
+
+/** A click in fleet mode: on a stop removes it, on a free cell adds one. */
+function toggleStop(panel, px, py, cell) {
+  const hit = fleet.stops.findIndex((p) => near(panel, p, px, py));
+  if (hit >= 0) {
+    fleet.stops.splice(hit, 1);
+    stopsChanged();
+    fleetMessage(`stop removed; the stops after it are renumbered`);
+    return;
+  }
+  if (blocked(cell)) { fleetMessage(`cell (${cell[0]}, ${cell[1]}) is blocked: a stop must be on a free cell`, true); return; }
+  if (fleet.stops.length >= MAX_STOPS) { fleetMessage(`at most ${MAX_STOPS} stops here`, true); return; }
+  fleet.stops.push(cell);
+  stopsChanged();
+  fleetMessage(`stop ${fleet.stops.length} at (${cell[0]}, ${cell[1]})`);
+}
+
+function drawFleet(g, panel) {
+  const s = panel.scale, tour = fleet.tour, canvas = $("canvas", panel);
+  if (tour) {
+    const width = Math.min(5, Math.max(2.5, s / 5));
+    for (const [colour, w] of [["#ffffff", width + 2], [FLEET.tour, width]]) {
+      g.strokeStyle = colour;
+      g.lineWidth = w;
+      g.lineJoin = "round";
+      for (const leg of tour.legs) {
+        g.beginPath();
+        leg.path.forEach((p, i) => { const [a, b] = toCanvas(panel, p); if (i) g.lineTo(a, b); else g.moveTo(a, b); });
+        g.stroke();
+      }
+    }
+  }
+  const r = Math.min(11, Math.max(8, s * 0.5)); // legible numbers at any zoom
+  g.textAlign = "center";
+  g.textBaseline = "middle";
+  fleet.stops.forEach((p, i) => {
+    const [a, b] = toCanvas(panel, p);
+    g.fillStyle = "#ffffff";
+    g.strokeStyle = FLEET.stop;
+    g.lineWidth = 2;
+    g.fillRect(a - r, b - r, 2 * r, 2 * r);
+    g.strokeRect(a - r, b - r, 2 * r, 2 * r);
+    g.fillStyle = FLEET.stop;
+    g.font = `bold ${Math.round(r * 1.3)}px sans-serif`;
+    g.fillText(String(i + 1), a, b + 0.5);
+    const visit = tour && tour.visits[i];
+    if (visit) { // the visiting order: a round badge at the square's upper right
+      const q = Math.max(7, r * 0.85), [bx, by] = [a + r, b - r];
+      g.beginPath();
+      g.arc(bx, by, q, 0, 2 * Math.PI);
+      g.fillStyle = tour.reached[i] ? FLEET.tour : FLEET.unreached;
+      g.fill();
+      g.strokeStyle = "#ffffff";
+      g.lineWidth = 1.5;
+      g.stroke();
+      g.fillStyle = "#ffffff";
+      g.font = `bold ${Math.round(q * 1.35)}px sans-serif`;
+      g.fillText(String(visit), bx, by + 0.5);
+    }
+  });
+  g.textBaseline = "alphabetic";
+  g.textAlign = "left";
+  Object.assign(canvas.dataset, {
+    stops: String(fleet.stops.length),
+    tourLegs: tour ? String(tour.legs.length) : "0",
+    visits: tour ? tour.visits.join(",") : "",
+  });
+}
+
+function cellOf(tag, text, attrs = {}) {
+  const el = document.createElement(tag);
+  el.textContent = text;
+  for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, v);
+  return el;
+}
+
+function showMatrix(job, n) {
+  const res = job.result;
+  if (job.status !== "succeeded" || !res) {
+    fleetError(job.error ? `${job.error.message} (${job.error.code})` : `matrix ${job.status}`);
+    fleetMessage("no matrix", true);
+    return;
+  }
+  const why = new Map(res.unreachable.map((u) => [`${u.source},${u.target}`, u.reason]));
+  const unit = res.units === "m" ? "m" : "cells", digits = unit === "m" ? 3 : 4;
+  const table = $("#matrix-table");
+  table.append(cellOf("caption", `Distances in ${unit}, from the row's stop to the column's`));
+  const head = document.createElement("tr");
+  head.append(cellOf("th", "from \\ to", { scope: "col" }), ...res.distances[0].map((_, j) => cellOf("th", String(j + 1), { scope: "col" })));
+  const thead = document.createElement("thead");
+  thead.append(head);
+  const tbody = document.createElement("tbody");
+  res.distances.forEach((row, i) => {
+    const tr = document.createElement("tr");
+    tr.append(cellOf("th", String(i + 1), { scope: "row" }));
+    row.forEach((d, j) => {
+      if (d === null) {
+        const reason = why.get(`${i},${j}`) || "not_connected";
+        tr.append(cellOf("td", "—", { class: "none", title: `no path from stop ${i + 1} to stop ${j + 1}: ${REASONS[reason] || reason} (${reason})` }));
+      } else {
+        tr.append(cellOf("td", fmt(d, digits), { title: `stop ${i + 1} → stop ${j + 1}: ${d} ${unit}`, "data-value": String(d) }));
+      }
+    });
+    tbody.append(tr);
+  });
+  table.append(thead, tbody);
+  $("#matrix-wrap").hidden = false;
+  const none = res.unreachable.filter((u) => u.source !== u.target).length;
+  fleetMessage(`matrix: ${n} × ${n} stops, in ${unit}` + (none ? `; ${none} pairs have no path (—: point at one for why)` : ""), none > 0);
+}
+
+function showTour(job, n, roundtrip) {
+  const res = job.result;
+  if (job.status !== "succeeded" || !res) {
+    const leg = res && res.failed_leg;
+    fleetError(leg && job.error && job.error.code === "closed_environment" ? refusalText(leg)
+      : job.error ? `${job.error.message} (${job.error.code})` : `tour ${job.status}`);
+    fleetMessage("no tour", true);
+    return;
+  }
+  // visiting order: stop 1 (the start) first, then waypoint order[k] (stop order[k] + 2) as number k + 2
+  const visits = new Array(n).fill(null), reached = new Array(n).fill(false);
+  visits[0] = 1;
+  reached[0] = true;
+  res.order.forEach((w, k) => { visits[w + 1] = k + 2; reached[w + 1] = k <= res.last_reached_index; });
+  fleet.tour = { legs: res.legs, visits, reached };
+  const back = roundtrip && res.complete ? " → 1" : "";
+  const set = (cls, text, title) => { const dd = $(`#tour-summary .${cls}`); dd.textContent = text; if (title) dd.title = title; };
+  const missed = res.order.slice(res.last_reached_index + 1).map((w) => w + 2);
+  set("order", [1, ...res.order.map((w) => w + 2)].join(" → ") + back + (missed.length ? `; not reached: ${missed.join(", ")}` : ""));
+  set("length", `${fmt(res.length)} cells${Number.isFinite(res.length_m) ? ` (${res.length_m.toFixed(3)} m)` : metres(res.length)}`);
+  const how = METHODS[res.method.split("+")[0]] || res.method;
+  set("method", res.method, how + (res.method.includes("+") ? ", then improved by local search" : ""));
+  set("optimal", res.proven_optimal ? "yes" : "no");
+  const last = res.last_reached_index >= 0 ? `stop ${res.order[res.last_reached_index] + 2}` : "stop 1 (the start)";
+  set("complete", res.complete ? `complete: ${res.legs.length} legs` : `partial: ${legText(res.failed_leg)}; the tour ends at ${last}`);
+  $("#tour-summary .complete").className = res.complete ? "complete" : "complete partial";
+  $("#tour-summary").hidden = false;
+  fleetMessage(res.complete ? "tour: done" : "tour: partial, not every stop is reached (red badges)", !res.complete);
+  drawAll();
+}
+
+function refusalText(leg) {
+  return `No tour: ${legText(leg)}. Tick “allow partial” to see the tour up to that leg. (closed_environment)`;
+}
+
+async function runFleet(kind) {
+  if (fleet.busy) return;
+  if (!state.map || fleet.stops.length < 2) { fleetMessage("add at least two stops first: tick “Clicks add stops”, then click the map", true); return; }
+  clearFleetResult();
+  const gen = fleet.gen, stops = fleet.stops.map((p) => [...p]);
+  const base = { map: { id: state.map.id }, clearance: Number($("#clearance").value) || 0 };
+  const roundtrip = $("#tour-roundtrip").checked;
+  const body = kind === "matrix" ? { ...base, points: stops } : {
+    ...base, start: stops[0], waypoints: stops.slice(1), order: $("#tour-optimize").checked ? "optimize" : "fixed",
+    roundtrip, allow_partial: $("#tour-partial").checked,
+  };
+  fleet.busy = true;
+  fleetButtons();
+  fleetMessage(`computing the ${kind}…`);
+  try {
+    let job = null, error = null;
+    try { job = await postJob(`/${kind}`, body); } catch (e) { error = e; }
+    if (gen !== fleet.gen) return; // the stops, the map or the clearance changed meanwhile: a stale answer
+    if (error) {
+      const leg = error.body && error.body.failed_leg;
+      fleetError(leg ? refusalText(leg) : error.status === 401 ? `${error.message}: enter an API key at the top` : error.message);
+      fleetMessage(`no ${kind}`, true);
+    } else if (kind === "matrix") {
+      showMatrix(job, stops.length);
+    } else {
+      showTour(job, stops.length, roundtrip);
+    }
+  } finally {
+    fleet.busy = false;
+    fleetButtons();
+  }
+}
+
+function installFleet() {
+  $("#fleet-mode").addEventListener("change", () => {
+    $("#hint").textContent = fleetMode()
+      ? "Fleet: click the map to add a numbered stop, click a stop to remove it; untick “Clicks add stops” to set start and goal again."
+      : "Click the map to set the start, then the goal; drag a marker to move it; or type x and y above.";
+  });
+  $("#fleet-clear").addEventListener("click", () => { fleet.stops = []; stopsChanged(); });
+  $("#fleet-matrix").addEventListener("click", () => runFleet("matrix"));
+  $("#fleet-tour").addEventListener("click", () => runFleet("tour"));
+  // a tour's options change what it is: the one on screen no longer answers them
+  for (const id of ["tour-optimize", "tour-roundtrip", "tour-partial"]) {
+    $(`#${id}`).addEventListener("change", () => { if (fleet.tour || !$("#fleet-error").hidden) { clearFleetResult(); drawAll(); } });
+  }
+  stopsChanged();
+}
+
 // ---------------------------------------------------------------- maps
 
 async function loadMap(mapId, preset, frame) {
@@ -598,6 +877,8 @@ async function loadMap(mapId, preset, frame) {
   for (const id of ["start-x", "goal-x"]) $(`#${id}`).max = m.width - 1;
   for (const id of ["start-y", "goal-y"]) $(`#${id}`).max = m.height - 1;
   $$(".panel").forEach(clearPanel);
+  fleet.stops = [];
+  stopsChanged();
   pointsChanged();
   const info = $("#map-info");
   info.className = "";
@@ -648,7 +929,8 @@ async function init() {
   for (const which of ["start", "goal"]) {
     for (const axis of ["x", "y"]) $(`#${which}-${axis}`).addEventListener("change", () => onTyped(which));
   }
-  $("#clearance").addEventListener("change", () => { state.optimum = null; drawAll(); });
+  $("#clearance").addEventListener("change", () => { state.optimum = null; clearFleetResult(); drawAll(); });
+  installFleet();
   $("#y-up").addEventListener("change", drawAll);
   $("#panels").append(makePanel("mpso"), makePanel("thetastar"));
   $("#add-panel").addEventListener("click", () => {
