@@ -228,16 +228,7 @@ def _run_tour(args: argparse.Namespace) -> int:
     except PlanningError as exc:
         print(json.dumps({"status": "invalid_input", "error": exc.to_dict()}))
         return 2
-    out = {
-        "order": tour.order,
-        "legs": [{"from": leg.from_point, "to": leg.to_point, "length": leg.length, "path": leg.path.tolist()} for leg in tour.legs],
-        "length": tour.length,
-        "complete": tour.complete,
-        "last_reached_index": tour.last_reached_index,
-        "failed_leg": tour.failed_leg,
-        "method": tour.method,
-        "proven_optimal": tour.proven_optimal,
-    }
+    out = tour.to_dict()
     print(json.dumps(out))
     return 0 if tour.complete else 1
 

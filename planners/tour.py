@@ -19,6 +19,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -118,6 +119,13 @@ class Tour:
     failed_leg: dict[str, str] | None
     method: str
     proven_optimal: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe: what the service stores and the command line prints (legs' paths as lists)."""
+        legs = [{"from": leg.from_point, "to": leg.to_point, "path": leg.path.tolist(), "length": leg.length} for leg in self.legs]
+        return {"order": self.order, "legs": legs, "length": self.length, "complete": self.complete,
+                "last_reached_index": self.last_reached_index, "failed_leg": self.failed_leg, "method": self.method,
+                "proven_optimal": self.proven_optimal}  # fmt: skip
 
 
 def plan_tour(

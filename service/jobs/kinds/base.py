@@ -18,15 +18,44 @@ from typing import Any, ClassVar, Generic, TypeVar
 
 from pydantic import BaseModel
 
+from ...api.schemas import JobError, JobStatusName, JobTimings, MapFrame, timings_of
 from ...errors import ApiError
 from ...runner.problems import ProblemCache
 from ..intake import Context, Intake
 from ..records import JobRecord, Priority
 from ..spec import JobSpec, Outcome
 
-__all__ = ["JobKind", "RunContext"]
+__all__ = ["JobKind", "KindJob", "RunContext", "job_fields"]
 
 Request = TypeVar("Request", bound=BaseModel)
+
+
+class KindJob(BaseModel):
+    """What the answer of every kind but ``plan`` starts with (each adds its ``kind`` and its own fields)."""
+
+    id: str
+    status: JobStatusName
+    map_id: str
+    preset: str | None
+    timeout_s: float
+    error: JobError | None
+    timings: JobTimings
+    frame: MapFrame | None = None
+
+
+def job_fields(rec: JobRecord) -> dict[str, Any]:
+    """:class:`KindJob`'s fields of a stored job."""
+    error = None if rec.error_code is None else JobError(code=rec.error_code, message=rec.error_message or rec.error_code)
+    return {
+        "id": rec.id,
+        "status": rec.status,
+        "map_id": rec.map_id,
+        "preset": rec.preset,
+        "timeout_s": rec.timeout_s,
+        "error": error,
+        "timings": timings_of(rec.created_at, rec.started_at, rec.finished_at, rec.planning_s),
+        "frame": None if rec.frame is None else MapFrame(**rec.frame),
+    }
 
 
 @dataclass(frozen=True)

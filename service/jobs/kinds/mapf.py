@@ -25,23 +25,19 @@ from planners.mapf import Instance, solve
 
 from ...api.schemas import (
     SEED_MAX,
-    JobError,
-    JobStatusName,
-    JobTimings,
     MapFrame,
     MapRef,
     Point,
     UnitsName,
     UnknownMode,
     _Strict,
-    timings_of,
     world_path_of,
 )
 from ...errors import ApiError, ClosedEnvironment
 from ..intake import Context, Intake, Units, check_timeout, resolve_map
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
-from .base import JobKind, RunContext
+from .base import JobKind, KindJob, RunContext, job_fields
 from .matrix import _cells
 
 __all__ = ["MAPF", "MapfJob", "MapfKind", "MapfRequest"]
@@ -85,20 +81,13 @@ class MapfResult(BaseModel):
     stats: dict[str, Any] = Field(description="The solver's own statistics.")
 
 
-class MapfJob(BaseModel):
+class MapfJob(KindJob):
     """A multi-agent plan, from `queued` to a terminal state."""
 
-    id: str
     kind: Literal["mapf"] = "mapf"
-    status: JobStatusName
     solver: str
-    map_id: str
-    preset: str | None
-    timeout_s: float
     agents: int
     result: MapfResult | None = None
-    error: JobError | None
-    timings: JobTimings
     frame: MapFrame | None = None
 
 
@@ -166,17 +155,10 @@ class MapfKind(JobKind[MapfRequest]):
                 stats=res.get("stats") or {},
             )
         return MapfJob(
-            id=rec.id,
-            status=rec.status,
+            **job_fields(rec),
             solver=str(inputs.get("solver", "lacam")),
-            map_id=rec.map_id,
-            preset=rec.preset,
-            timeout_s=rec.timeout_s,
             agents=len(inputs.get("starts") or []),
             result=result,
-            error=None if rec.error_code is None else JobError(code=rec.error_code, message=rec.error_message or rec.error_code),
-            timings=timings_of(rec.created_at, rec.started_at, rec.finished_at, rec.planning_s),
-            frame=None if frame is None else MapFrame(**frame),
         )
 
     def refusal(self, rec: JobRecord, location: str) -> ApiError | None:

@@ -25,9 +25,6 @@ from planners.errors import InvalidParameter
 from planners.matrix import distance_matrix
 
 from ...api.schemas import (
-    JobError,
-    JobStatusName,
-    JobTimings,
     MapFrame,
     MapRef,
     NonNegative,
@@ -35,13 +32,12 @@ from ...api.schemas import (
     UnitsName,
     UnknownMode,
     _Strict,
-    timings_of,
     world_path_of,
 )
 from ..intake import Context, Intake, Units, check_timeout, resolve_map
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
-from .base import JobKind, RunContext
+from .base import JobKind, KindJob, RunContext, job_fields
 
 __all__ = ["MATRIX", "MatrixJob", "MatrixKind", "MatrixRequest", "PointOutOfBounds"]
 
@@ -93,22 +89,15 @@ class MatrixResult(BaseModel):
     expansions: int
 
 
-class MatrixJob(BaseModel):
+class MatrixJob(KindJob):
     """A distance matrix, from `queued` to a terminal state."""
 
-    id: str
     kind: Literal["matrix"] = "matrix"
-    status: JobStatusName
     algorithm: str
-    map_id: str
-    preset: str | None
     clearance: float
-    timeout_s: float
     sources: int = Field(description="Rows.")
     targets: int = Field(description="Columns.")
     result: MatrixResult | None = None
-    error: JobError | None
-    timings: JobTimings
     frame: MapFrame | None = None
 
 
@@ -213,19 +202,12 @@ class MatrixKind(JobKind[MatrixRequest]):
                 expansions=res.get("expansions", 0),
             )
         return MatrixJob(
-            id=rec.id,
-            status=rec.status,
+            **job_fields(rec),
             algorithm=rec.algorithm or "exact",
-            map_id=rec.map_id,
-            preset=rec.preset,
             clearance=rec.clearance or 0.0,
-            timeout_s=rec.timeout_s,
             sources=n,
             targets=m,
             result=result,
-            error=None if rec.error_code is None else JobError(code=rec.error_code, message=rec.error_message or rec.error_code),
-            timings=timings_of(rec.created_at, rec.started_at, rec.finished_at, rec.planning_s),
-            frame=None if frame is None else MapFrame(**frame),
         )
 
     def table(self, rec: JobRecord) -> tuple[list[str], Iterable[Sequence[Any]]] | None:

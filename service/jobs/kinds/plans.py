@@ -22,8 +22,6 @@ from ...api.schemas import (
     SEED_MAX,
     AlgorithmName,
     JobError,
-    JobStatusName,
-    JobTimings,
     MapFrame,
     MapRef,
     NonNegative,
@@ -31,13 +29,12 @@ from ...api.schemas import (
     UnitsName,
     UnknownMode,
     _Strict,
-    timings_of,
     world_path_of,
 )
 from ..intake import Context, Intake, Units, check_algorithm, check_timeout, resolve_map, settle
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
-from .base import JobKind, RunContext
+from .base import JobKind, KindJob, RunContext, job_fields
 
 __all__ = ["PLANS", "PlansJob", "PlansKind", "PlansRequest"]
 
@@ -81,22 +78,15 @@ class PairResult(BaseModel):
     length_m: float | None = None
 
 
-class PlansJob(BaseModel):
+class PlansJob(KindJob):
     """A batch of plans, from `queued` to a terminal state."""
 
-    id: str
     kind: Literal["plans"] = "plans"
-    status: JobStatusName
     algorithm: str
     variant: str | None
-    map_id: str
-    preset: str | None
     clearance: float
-    timeout_s: float
     pairs: int = Field(description="How many pairs the job plans.")
     results: list[PairResult] | None = Field(None, description="One per pair, in the request's order.")
-    error: JobError | None
-    timings: JobTimings
     frame: MapFrame | None = None
 
 
@@ -164,19 +154,12 @@ class PlansKind(JobKind[PlansRequest]):
         if res is not None:
             results = [_pair_result(r, frame) for r in res.get("pairs", [])]
         return PlansJob(
-            id=rec.id,
-            status=rec.status,
+            **job_fields(rec),
             algorithm=rec.algorithm or "",
             variant=rec.variant,
-            map_id=rec.map_id,
-            preset=rec.preset,
             clearance=rec.clearance or 0.0,
-            timeout_s=rec.timeout_s,
             pairs=len((rec.inputs or {}).get("pairs", [])),
             results=results,
-            error=None if rec.error_code is None else JobError(code=rec.error_code, message=rec.error_message or rec.error_code),
-            timings=timings_of(rec.created_at, rec.started_at, rec.finished_at, rec.planning_s),
-            frame=None if frame is None else MapFrame(**frame),
         )
 
     def run(self, spec: JobSpec, ctx: RunContext) -> Outcome:

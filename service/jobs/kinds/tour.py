@@ -23,9 +23,6 @@ from planners.errors import InvalidParameter
 from planners.tour import EXACT_MAX, plan_tour
 
 from ...api.schemas import (
-    JobError,
-    JobStatusName,
-    JobTimings,
     MapFrame,
     MapRef,
     NonNegative,
@@ -33,14 +30,13 @@ from ...api.schemas import (
     UnitsName,
     UnknownMode,
     _Strict,
-    timings_of,
     world_path_of,
 )
 from ...errors import ApiError, ClosedEnvironment
 from ..intake import Context, Intake, Units, check_timeout, resolve_map
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
-from .base import JobKind, RunContext
+from .base import JobKind, KindJob, RunContext, job_fields
 from .matrix import MAX_POINTS, _cells
 
 __all__ = ["TOUR", "TourJob", "TourKind", "TourRequest"]
@@ -91,20 +87,13 @@ class TourResult(BaseModel):
     proven_optimal: bool = Field(description="The order is the shortest (and every leg is exact).")
 
 
-class TourJob(BaseModel):
+class TourJob(KindJob):
     """A tour through waypoints, from `queued` to a terminal state."""
 
-    id: str
     kind: Literal["tour"] = "tour"
-    status: JobStatusName
-    map_id: str
-    preset: str | None
     clearance: float
-    timeout_s: float
     waypoints: int
     result: TourResult | None = None
-    error: JobError | None
-    timings: JobTimings
     frame: MapFrame | None = None
 
 
@@ -198,17 +187,10 @@ class TourKind(JobKind[TourRequest]):
                 proven_optimal=res["proven_optimal"],
             )
         return TourJob(
-            id=rec.id,
-            status=rec.status,
-            map_id=rec.map_id,
-            preset=rec.preset,
+            **job_fields(rec),
             clearance=rec.clearance or 0.0,
-            timeout_s=rec.timeout_s,
             waypoints=len(inputs.get("waypoints") or []),
             result=result,
-            error=None if rec.error_code is None else JobError(code=rec.error_code, message=rec.error_message or rec.error_code),
-            timings=timings_of(rec.created_at, rec.started_at, rec.finished_at, rec.planning_s),
-            frame=None if frame is None else MapFrame(**frame),
         )
 
     def refusal(self, rec: JobRecord, location: str) -> ApiError | None:
@@ -226,16 +208,7 @@ class TourKind(JobKind[TourRequest]):
         geo = ctx.problems.geometry(spec.map_id, inputs["clearance"])
         tour = plan_tour(geo, inputs["start"], inputs["waypoints"], end=inputs["end"], roundtrip=inputs["roundtrip"],
                          optimize=inputs["order"] == "optimize", deadline_s=spec.timeout_s)  # fmt: skip
-        result = {
-            "order": tour.order,
-            "legs": [{"from": leg.from_point, "to": leg.to_point, "path": leg.path.tolist(), "length": leg.length} for leg in tour.legs],
-            "length": tour.length,
-            "complete": tour.complete,
-            "last_reached_index": tour.last_reached_index,
-            "failed_leg": tour.failed_leg,
-            "method": tour.method,
-            "proven_optimal": tour.proven_optimal,
-        }
+        result = tour.to_dict()
         return _outcome(result, inputs["allow_partial"], time.perf_counter() - t0)
 
 
