@@ -32,12 +32,16 @@ __all__ = [
     "MAX_RUNS",
     "START",
     "Layout",
+    "agent_colour",
+    "at_step",
     "convergence_caption",
     "convergence_svg",
     "job_caption",
     "layout",
     "map_png",
     "map_svg",
+    "mapf_caption",
+    "mapf_svg",
     "nice_step",
     "runs",
 ]
@@ -554,3 +558,212 @@ def convergence_svg(
     parts.append(f'<text x="{_fmt(L + W / 2)}" y="{_fmt(T + H + 38)}" text-anchor="middle">{xlabel}</text>')
     parts.append("</svg>")
     return "\n".join(parts)
+
+
+# -- many agents (MAPF) ------------------------------------------------------------------
+
+_AGENT_COLOURS = (
+    "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f00", "#3949ab",
+)
+
+
+def agent_colour(i: int) -> str:
+    """Agent ``i``'s colour: ten well-separated ones, then hues a golden angle apart."""
+    if i < len(_AGENT_COLOURS):
+        return _AGENT_COLOURS[i]
+    return f"hsl({_fmt((i * 137.508) % 360)}, 70%, 40%)"
+
+
+def at_step(path: Sequence[Sequence[int]], t: int) -> tuple[int, int]:
+    """An agent's cell at step ``t``: after its path ends it waits at its goal."""
+    x, y = path[min(t, len(path) - 1)]
+    return int(x), int(y)
+
+
+def mapf_caption(row: Mapping[str, Any]) -> dict[str, Any]:
+    """What :func:`mapf_svg` needs of a stored ``mapf`` job besides its grid."""
+    res = row.get("result") or {}
+    inputs = row.get("inputs") or {}
+    frame = row.get("frame") or {}
+    name = row.get("preset") or f"map {str(row['map_id'])[:12]}"
+    solver = str(inputs.get("solver", "lacam"))
+    starts = [tuple(p) for p in inputs.get("starts") or []]
+    goals = [tuple(p) for p in inputs.get("goals") or []]
+    paths = res.get("paths")
+    parts = [name, solver, f"{len(starts)} agent" + ("s" if len(starts) != 1 else "")]
+    note = None
+    if paths is not None:
+        parts.append(f"sum of costs {res['sum_of_costs']} (≥ {res['sum_of_costs_lower_bound']})")
+        parts.append(f"makespan {res['makespan']} (≥ {res['makespan_lower_bound']})")
+        if res.get("proven_optimal"):
+            parts.append("proven optimal")
+    elif row.get("error_code") == "closed_environment":
+        note = "No solution: the solver proved that none exists"
+    elif row.get("error_code"):
+        note = f"No solution: {str(row['error_code']).replace('_', ' ')}"
+    else:
+        note = f"No solution yet (job {row.get('status', 'queued')})"
+    return {
+        "starts": starts,
+        "goals": goals,
+        "paths": paths,
+        "sum_of_costs": res.get("sum_of_costs"),
+        "makespan": res.get("makespan"),
+        "heading": " · ".join(parts),
+        "resolution": frame.get("resolution"),
+        "note": note,
+        "flip_y": row.get("frame") is not None,
+    }
+
+
+def mapf_svg(
+    grid: NDArray[np.bool_],
+    starts: Sequence[Sequence[int]],
+    goals: Sequence[Sequence[int]],
+    paths: Sequence[Sequence[Sequence[int]]] | None,
+    *,
+    sum_of_costs: int | None = None,
+    makespan: int | None = None,
+    t: int | None = None,
+    flip_y: bool = False,
+    title: str | None = None,
+    heading: str | None = None,
+    resolution: float | None = None,
+    note: str | None = None,
+) -> str:
+    """The map and every agent's path, each in its own colour, with its start (a disc) and goal (a diamond).
+
+    Inside ``g#map`` (grid units, as :func:`map_svg`) agent ``i``'s path is
+    ``polyline.agent-path[data-agent=i]`` whose points are ``paths[i]`` step by step (a wait
+    repeats its cell); starts are ``circle.agent-start``, goals ``polygon.agent-goal``. With
+    ``t``, ``g#positions[data-t]`` holds each agent's ``circle.agent-at`` at step ``t`` (its
+    goal once its path has ended). ``g#legend`` ends with ``text#mapf-summary``.
+    """
+    h, w = grid.shape
+    lay = layout(w, h, flip_y=flip_y)
+    s = lay.s
+    ox, oy = lay.px(0, 0)
+    transform = f"matrix({s} 0 0 {-s if flip_y else s} {_fmt(ox)} {_fmt(oy)})"
+    blocked = runs(grid)
+    n = len(starts)
+    parts = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        (
+            f'<svg xmlns="http://www.w3.org/2000/svg" width="{lay.width}" height="{lay.height}" '
+            f'viewBox="0 0 {lay.width} {lay.height}" font-family="sans-serif" font-size="{_FONT}" data-agents="{n}">'
+        ),
+    ]
+    if title:
+        parts.append(f"<title>{escape(title)}</title>")
+    parts.append(f'<rect id="canvas" width="{lay.width}" height="{lay.height}" fill="#ffffff"/>')
+    if heading:
+        parts.append(
+            f'<text id="heading" x="{lay.left}" y="20" font-size="14" font-weight="bold">{escape(heading)}</text>'
+        )
+    parts.append(
+        f'<rect id="background" x="{lay.left}" y="{lay.top}" width="{w * s}" height="{h * s}" fill="{_FREE}" '
+        f'stroke="{_GRID}" stroke-width="1"/>'
+    )
+    parts.append(f'<g id="map" transform="{transform}">')
+    if len(blocked) > MAX_RUNS:
+        parts.append(
+            f'<image id="obstacles" x="-0.5" y="-0.5" width="{w}" height="{h}" '
+            f'style="image-rendering:pixelated" preserveAspectRatio="none" href="{_png_uri(grid)}"/>'
+        )
+    else:
+        parts.append(f'<g id="obstacles" fill="{_BLOCKED}">')
+        parts.extend(
+            f'<rect x="{_fmt(x0 - 0.5)}" y="{_fmt(y - 0.5)}" width="{x1 - x0 + 1}" height="1"/>'
+            for y, x0, x1 in blocked
+        )
+        parts.append("</g>")
+    nss = 'vector-effect="non-scaling-stroke"'
+    width = _fmt(max(1.5, min(4.0, lay.path_w * 0.6)))
+    if paths:
+        parts.append('<g id="paths" fill="none" stroke-linejoin="round" stroke-linecap="round">')
+        parts.extend(
+            f'<polyline class="agent-path" data-agent="{i}" points="{_points(p)}" stroke="{agent_colour(i)}" '
+            f'stroke-width="{width}" stroke-opacity="0.85" {nss}><title>agent {i}: {len(p) - 1} steps</title></polyline>'
+            for i, p in enumerate(paths)
+        )
+        parts.append("</g>")
+    r = 0.8 * lay.marker_r / s
+    parts.append('<g id="starts">')
+    parts.extend(
+        f'<circle class="agent-start" data-agent="{i}" cx="{_fmt(x)}" cy="{_fmt(y)}" r="{_fmt(r)}" '
+        f'fill="{agent_colour(i)}" stroke="#ffffff" stroke-width="1.5" {nss}><title>agent {i} start</title></circle>'
+        for i, (x, y) in enumerate(starts)
+    )
+    parts.append('</g><g id="goals">')
+    parts.extend(
+        f'<polygon class="agent-goal" data-agent="{i}" points="{_points(_diamond(x, y, 1.2 * r))}" fill="#ffffff" '
+        f'stroke="{agent_colour(i)}" stroke-width="2" {nss}><title>agent {i} goal</title></polygon>'
+        for i, (x, y) in enumerate(goals)
+    )
+    parts.append("</g>")
+    if paths and t is not None:
+        parts.append(f'<g id="positions" data-t="{t}">')
+        for i, p in enumerate(paths):
+            x, y = at_step(p, t)
+            parts.append(
+                f'<circle class="agent-at" data-agent="{i}" cx="{x}" cy="{y}" r="{_fmt(1.1 * r)}" '
+                f'fill="{agent_colour(i)}" stroke="#000000" stroke-width="1.5" {nss}>'
+                f"<title>agent {i} at t = {t}</title></circle>"
+            )
+        parts.append("</g>")
+    parts.append("</g>")
+    parts.extend(_svg_axes(lay))
+    parts.extend(_mapf_footer(lay, n, sum_of_costs, makespan, t, bool(paths), resolution))
+    if note:
+        cx, cy = lay.left + w * s / 2, lay.top + h * s / 2
+        tw = 7.2 * len(note) + 24
+        parts.append(
+            f'<g id="note"><rect x="{_fmt(cx - tw / 2)}" y="{_fmt(cy - 16)}" width="{_fmt(tw)}" height="32" rx="4" '
+            f'fill="#ffffff" fill-opacity="0.92" stroke="#b00020" stroke-width="2"/>'
+            f'<text x="{_fmt(cx)}" y="{_fmt(cy + 5)}" text-anchor="middle" fill="#b00020">{escape(note)}</text></g>'
+        )
+    parts.append("</svg>")
+    return "\n".join(parts)
+
+
+def _mapf_footer(
+    lay: Layout, n: int, soc: int | None, makespan: int | None, t: int | None, has_paths: bool, resolution: float | None
+) -> list[str]:
+    y = lay.map_bottom + _AXIS_H + 18
+    out = ['<g id="legend">']
+    x = float(lay.left)
+    items = ["start", "goal"] + (["path (a colour per agent)"] if has_paths else []) + ["obstacle"]
+    for label in items:
+        if label == "start":
+            out.append(f'<circle cx="{x + 7}" cy="{y - 4}" r="6" fill="{agent_colour(0)}" stroke="#ffffff" stroke-width="2"/>')
+        elif label == "goal":
+            corners = _points(_diamond(x + 7, y - 4, 7))
+            out.append(f'<polygon points="{corners}" fill="#ffffff" stroke="{agent_colour(0)}" stroke-width="2"/>')
+        elif label == "obstacle":
+            out.append(f'<rect x="{x + 1}" y="{y - 10}" width="12" height="12" fill="{_BLOCKED}" stroke="{_GRID}"/>')
+        else:
+            for k in range(3):
+                out.append(
+                    f'<line x1="{x}" y1="{y - 8 + 4 * k}" x2="{x + 16}" y2="{y - 8 + 4 * k}" '
+                    f'stroke="{agent_colour(k)}" stroke-width="2.5"/>'
+                )
+        out.append(f'<text class="legend-item" x="{x + 20}" y="{y}">{escape(label)}</text>')
+        x += 32 + 7.2 * len(label)
+    summary = [f"{n} agent" + ("s" if n != 1 else "")]
+    if soc is not None:
+        summary.append(f"sum of costs {soc}")
+    if makespan is not None:
+        summary.append(f"makespan {makespan}")
+    if t is not None:
+        summary.append(f"positions at t = {t}")
+    attrs = f'data-agents="{n}"' + (f' data-sum-of-costs="{soc}"' if soc is not None else "")
+    attrs += f' data-makespan="{makespan}"' if makespan is not None else ""
+    out.append(f'<text id="mapf-summary" x="{_fmt(x)}" y="{y}" font-weight="bold" {attrs}>{escape(" · ".join(summary))}</text>')
+    out.append("</g>")
+    cells, label = _scale(lay, resolution)
+    bx, y = lay.left, y + 22
+    out.append(
+        f'<g id="scale" data-cells="{cells}"><rect x="{_fmt(bx)}" y="{y - 7}" width="{cells * lay.s}" height="6" '
+        f'fill="{_INK}"/><text x="{_fmt(bx + cells * lay.s + 8)}" y="{y}">scale: {escape(label)}</text></g>'
+    )
+    return out

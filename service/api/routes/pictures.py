@@ -4,6 +4,10 @@ Each picture is rendered once per job state and kept (:mod:`service.pictures.cac
 a strong ``ETag`` (a hash of the bytes) so that a client holding it gets ``304 Not
 Modified``; ``X-Cache: hit`` says that this request started no render. A picture's key
 holds the job's status, attempts and finish time, so a job that finishes gets a new one.
+
+Plans are drawn with their path; ``mapf`` jobs (:class:`~service.jobs.kinds.mapf.MapfKind`)
+with every agent's path in ``image.svg`` (``?t=`` adds where each agent is at step t), and
+have no PNG or convergence plot.
 """
 
 from __future__ import annotations
@@ -11,14 +15,23 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated, Any, NamedTuple
 
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from ...errors import NotFound
 from ...jobs.kinds import kind_of
+from ...jobs.kinds.mapf import MapfKind
 from ...maps.packing import unpack
 from ...pictures.cache import PictureCache, etag_matches
-from ...pictures.render import convergence_caption, convergence_svg, job_caption, map_png, map_svg
+from ...pictures.render import (
+    convergence_caption,
+    convergence_svg,
+    job_caption,
+    map_png,
+    map_svg,
+    mapf_caption,
+    mapf_svg,
+)
 from ..deps import CallerDep, StateDep
 from ..openapi import problem_responses
 from .jobs import JobId
@@ -78,23 +91,37 @@ def _convergence(state: Any, row: dict[str, Any], job_id: str) -> str:
     )
 
 
+def _mapf_svg(state: Any, row: dict[str, Any], job_id: str, t: int | None) -> str:
+    return mapf_svg(_grid(state, row, job_id), **mapf_caption(row), t=t, title=f"job {job_id} (mapf)")
+
+
 Renderer = Callable[[Any, dict[str, Any], str], bytes | str]
+MapfRenderer = Callable[[Any, dict[str, Any], str, int | None], str]
 
 
 async def _picture(
-    request: Request, state: Any, cache: PictureCache, job_id: str, render: Renderer, media_type: str, caller: Any
+    request: Request, state: Any, cache: PictureCache, job_id: str, pic: Picture, caller: Any, t: int | None = None
 ) -> Response:
     row = await run_in_threadpool(state.store.get_job, job_id)
     if row is None or not caller.may_see(row.get("owner")):
         raise NotFound(f"no job with id {job_id!r}")
-    if not kind_of(row["kind"]).pictures:
-        raise NotFound(f"job {job_id!r} is a {row['kind']!r} job: pictures are drawn of plans only")
-    key = (render.__name__, job_id, row["status"], row.get("attempts"), str(row.get("finished_at")))
-    picture, hit = await cache.get(key, lambda: render(state, row, job_id))
+    kind = kind_of(row["kind"])
+    if not kind.pictures:
+        raise NotFound(f"job {job_id!r} is a {row['kind']!r} job: pictures are drawn of plans and mapf jobs only")
+    render: Callable[[], bytes | str]
+    if isinstance(kind, MapfKind):  # many agents: their own picture, where there is one
+        mapf = pic.mapf
+        if mapf is None:
+            raise NotFound(f"job {job_id!r} is a mapf job: it has image.svg only")
+        name, render = mapf.__name__, lambda: mapf(state, row, job_id, t)
+    else:
+        name, render, t = pic.render.__name__, lambda: pic.render(state, row, job_id), None
+    key = (name, job_id, row["status"], row.get("attempts"), str(row.get("finished_at")), t)
+    picture, hit = await cache.get(key, render)
     headers = {"ETag": picture.etag, "Cache-Control": "no-cache", "X-Cache": "hit" if hit else "miss"}
     if etag_matches(request.headers.get("if-none-match"), picture.etag):
         return Response(status_code=304, headers=headers)
-    return Response(picture.data, media_type=media_type, headers=headers)
+    return Response(picture.data, media_type=pic.media_type, headers=headers)
 
 
 CACHING = (
@@ -111,11 +138,25 @@ def _ok(media_type: str, what: str) -> dict[int | str, dict[str, Any]]:
     }
 
 
-def _route(render: Renderer, media_type: str) -> Callable[..., Any]:
-    async def picture(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
-        return await _picture(request, state, cache, job_id, render, media_type, caller)
+STEP = Query(
+    None, ge=0, le=10**9, description="mapf jobs: also draw every agent where it is at step `t` (`g#positions`)."
+)
 
-    return picture
+
+def _route(pic: Picture) -> Callable[..., Any]:
+    if pic.mapf is None:
+
+        async def picture(job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep) -> Response:
+            return await _picture(request, state, cache, job_id, pic, caller)
+
+        return picture
+
+    async def timed(
+        job_id: JobId, state: StateDep, cache: CacheDep, request: Request, caller: CallerDep, t: int | None = STEP
+    ) -> Response:
+        return await _picture(request, state, cache, job_id, pic, caller, t)
+
+    return timed
 
 
 class Picture(NamedTuple):
@@ -127,18 +168,23 @@ class Picture(NamedTuple):
     description: str
     render: Renderer
     media_type: str
+    mapf: MapfRenderer | None = None
+    """How a mapf job is drawn (None: it has no such picture, 404)."""
 
 
 MAP_PICTURE = (
     "The map (blocked cells dark, their clearance margin light red), start (green), goal (red) and "
-    "the path (`polyline#path`, in grid units). Row 0 is at the top, except for ROS maps, drawn y up."
+    "the path (`polyline#path`, in grid units). Row 0 is at the top, except for ROS maps, drawn y up. "
+    "A mapf job: every agent's path (`polyline.agent-path[data-agent=i]`, its points `paths[i]`), each agent's "
+    "start and goal in its colour, and the agents, sum of costs and makespan in the legend; with `t`, every "
+    "agent's cell at step `t` (`circle.agent-at`)."
 )
 PNG_PICTURE = "The same picture as `image.svg`, as a PNG."
 CONVERGENCE = "Best path length per iteration (MGA*, MPSO*); `polyline#convergence`."
 WHAT = {SVG: "An SVG image.", PNG: "A PNG image."}
 
 PICTURES = [
-    Picture("/{job_id}/image.svg", "job_svg", "Picture of a job (SVG)", MAP_PICTURE, _svg, SVG),
+    Picture("/{job_id}/image.svg", "job_svg", "Picture of a job (SVG)", MAP_PICTURE, _svg, SVG, _mapf_svg),
     Picture("/{job_id}/image.png", "job_png", "Picture of a job (PNG)", PNG_PICTURE, _png, PNG),
     Picture("/{job_id}/convergence.svg", "job_convergence", "Convergence plot (SVG)", CONVERGENCE, _convergence, SVG),
 ]
@@ -146,7 +192,7 @@ PICTURES = [
 for pic in PICTURES:
     router.add_api_route(
         pic.path,
-        _route(pic.render, pic.media_type),
+        _route(pic),
         methods=["GET"],
         name=pic.name,
         summary=pic.summary,

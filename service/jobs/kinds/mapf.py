@@ -123,6 +123,8 @@ class MapfKind(JobKind[MapfRequest]):
         "Every solution is validated before it is answered."
     )
     examples: ClassVar[dict[str, dict[str, Any]]] = EXAMPLES
+    pictures: ClassVar[bool] = True
+    """``image.svg`` draws every agent's path (``service.api.routes.pictures``)."""
 
     def validate(self, req: MapfRequest, ctx: Context) -> Intake:
         timeout = check_timeout(req.timeout_s, ctx.settings)
