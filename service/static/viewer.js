@@ -216,6 +216,7 @@ function draw(panel) {
   if (state.start) drawMarker(g, "start", toCanvas(panel, state.start), r);
   if (state.goal) drawMarker(g, "goal", toCanvas(panel, state.goal), r);
   drawFleet(g, panel);
+  drawMapf(g, panel);
   canvas.dataset.pathPoints = path ? String(path.length) : "0";
 }
 
@@ -314,7 +315,7 @@ function attachCanvas(panel) {
   canvas.addEventListener("pointerdown", (e) => {
     if (!state.map) return;
     const [px, py] = eventPoint(panel, e);
-    drag = fleetMode() ? null : near(panel, state.goal, px, py) ? "goal" : near(panel, state.start, px, py) ? "start" : null;
+    drag = fleetMode() || mapfMode() ? null : near(panel, state.goal, px, py) ? "goal" : near(panel, state.start, px, py) ? "start" : null;
     moved = false;
     if (drag) canvas.setPointerCapture(e.pointerId);
   });
@@ -342,6 +343,7 @@ function attachCanvas(panel) {
     }
     if (!cell) return;
     if (fleetMode()) { toggleStop(panel, px, py, cell); return; }
+    if (mapfMode()) { toggleAgent(panel, px, py, cell); return; }
     if (setPoint(state.next, cell)) state.next = state.next === "start" ? "goal" : "start";
   });
 }
@@ -860,6 +862,335 @@ function installFleet() {
   stopsChanged();
 }
 
+// ---------------------------------------------------------------- many robots: MAPF, played back step by step
+
+// one colour per agent, as the job's picture draws them (service/pictures/render.py agent_colour)
+const AGENT_COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f00", "#3949ab"];
+const agentColour = (i) => (i < AGENT_COLOURS.length ? AGENT_COLOURS[i] : `hsl(${(i * 137.508) % 360}, 70%, 40%)`);
+const MAX_AGENTS = 500;
+const STEPS_PER_S = 4;
+// agents: {start, goal} cells (goal null while its start waits for one); gen: bumped by every change (stale answers dropped)
+const mapf = { agents: [], gen: 0, busy: false, job: null, t: 0, playing: false, raf: 0, components: null };
+
+function mapfMode() { return $("#mapf-mode").checked; }
+
+function mapfMessage(text, isError = false) {
+  const el = $("#mapf-status");
+  el.textContent = text;
+  el.className = isError ? "error" : "";
+}
+
+/** Agent i's cell at step t: once its path ends it waits at its goal. */
+function cellAt(path, t) { return path[Math.min(t, path.length - 1)]; }
+
+/** Where every agent is at step t (integer t: a cell; fractional, between two cells); null without a solution. */
+function mapfPositions(t) {
+  const res = mapf.job && mapf.job.result;
+  if (!res) return null;
+  const k = Math.floor(t), f = t - k;
+  return res.paths.map((p) => {
+    const [a, b] = [cellAt(p, k), cellAt(p, k + 1)];
+    return f ? [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])] : [...a];
+  });
+}
+
+function mapfButtons() {
+  const complete = mapf.agents.length > 0 && mapf.agents.every((a) => a.goal);
+  $("#mapf-solve").disabled = mapf.busy || !complete;
+  $("#mapf-solve").toggleAttribute("aria-busy", mapf.busy);
+  $("#mapf-random").disabled = mapf.busy;
+  $("#mapf-spinner").hidden = !mapf.busy;
+}
+
+function stopPlaying() {
+  mapf.playing = false;
+  cancelAnimationFrame(mapf.raf);
+  $("#mapf-play").textContent = "Play";
+  $("#mapf-play").setAttribute("aria-label", "play");
+}
+
+/** Take the solution off the screen (and drop any answer still on its way). */
+function clearMapfResult() {
+  mapf.gen += 1;
+  stopPlaying();
+  mapf.job = null;
+  mapf.t = 0;
+  mapfMessage("");
+  const err = $("#mapf-error");
+  err.hidden = true;
+  err.textContent = "";
+  $("#mapf-summary").hidden = true;
+  $$("#mapf-summary dd").forEach((dd) => { dd.textContent = "–"; });
+  $("#mapf-player").hidden = true;
+  const link = $("#mapf-picture");
+  if (link.href) URL.revokeObjectURL(link.href);
+  link.removeAttribute("href");
+  link.hidden = true;
+}
+
+function agentsChanged() {
+  clearMapfResult();
+  const n = mapf.agents.length;
+  $("#mapf-agents").textContent = n
+    ? `${n} agent${n === 1 ? "" : "s"}: ` + mapf.agents.map((a, i) => `${i + 1} (${a.start.join(", ")})→${a.goal ? `(${a.goal.join(", ")})` : "?"}`).join(" · ")
+    : "no agents";
+  mapfButtons();
+  drawAll();
+}
+
+/** A click with “Clicks add agents”: on an agent's start or goal removes it; else a start, then its goal. */
+function toggleAgent(panel, px, py, cell) {
+  const hit = mapf.agents.findIndex((a) => near(panel, a.start, px, py) || near(panel, a.goal, px, py));
+  if (hit >= 0) {
+    mapf.agents.splice(hit, 1);
+    agentsChanged();
+    mapfMessage("agent removed; the agents after it are renumbered");
+    return;
+  }
+  const same = (p) => p && p[0] === cell[0] && p[1] === cell[1];
+  if (blocked(cell)) { mapfMessage(`cell (${cell[0]}, ${cell[1]}) is blocked: agents stand on free cells`, true); return; }
+  const last = mapf.agents[mapf.agents.length - 1];
+  if (last && !last.goal) {
+    if (mapf.agents.some((a) => same(a.goal))) { mapfMessage(`another agent's goal is (${cell[0]}, ${cell[1]}): goals must differ`, true); return; }
+    last.goal = cell;
+    agentsChanged();
+    mapfMessage(`agent ${mapf.agents.length}: goal (${cell[0]}, ${cell[1]})`);
+    return;
+  }
+  if (mapf.agents.some((a) => same(a.start))) { mapfMessage(`another agent starts at (${cell[0]}, ${cell[1]}): starts must differ`, true); return; }
+  if (mapf.agents.length >= MAX_AGENTS) { mapfMessage(`at most ${MAX_AGENTS} agents here`, true); return; }
+  mapf.agents.push({ start: cell, goal: null });
+  agentsChanged();
+  mapfMessage(`agent ${mapf.agents.length}: start (${cell[0]}, ${cell[1]}); now click its goal`);
+}
+
+/** The free cells' 4-connected areas (an area id per cell, -1 blocked), computed once per map. */
+function components() {
+  if (mapf.components && mapf.components.map === state.map) return mapf.components.ids;
+  const m = state.map, ids = new Int32Array(m.width * m.height).fill(-1);
+  let next = 0;
+  for (let c = 0; c < ids.length; c++) {
+    if (ids[c] !== -1 || m.grid[Math.floor(c / m.width)][c % m.width]) continue;
+    const stack = [c];
+    ids[c] = next;
+    while (stack.length) {
+      const k = stack.pop(), x = k % m.width, y = Math.floor(k / m.width);
+      for (const [dx, dy] of [[1, 0], [-1, 0], [0, 1], [0, -1]]) {
+        const u = x + dx, v = y + dy, j = v * m.width + u;
+        if (u >= 0 && v >= 0 && u < m.width && v < m.height && ids[j] === -1 && !m.grid[v][u]) { ids[j] = next; stack.push(j); }
+      }
+    }
+    next += 1;
+  }
+  mapf.components = { map: state.map, ids };
+  return ids;
+}
+
+/** n agents on random free cells, every start and every goal distinct, each goal in its start's area. */
+function randomAgents(n) {
+  const m = state.map, ids = components();
+  const free = [];
+  ids.forEach((id, c) => { if (id >= 0) free.push(c); });
+  for (let i = free.length - 1; i > 0; i--) { const j = Math.floor(Math.random() * (i + 1)); [free[i], free[j]] = [free[j], free[i]]; }
+  const byArea = new Map();
+  for (const c of free) { const a = ids[c]; if (!byArea.has(a)) byArea.set(a, []); byArea.get(a).push(c); }
+  const used = new Set(), out = [];
+  for (const s of free) {
+    if (out.length >= n) break;
+    const pool = byArea.get(ids[s]);
+    while (pool.length && (used.has(pool[pool.length - 1]) || pool[pool.length - 1] === s)) pool.pop();
+    const g = pool.pop();
+    if (g === undefined) continue;
+    used.add(g); // goals distinct; starts are distinct by the shuffle
+    out.push({ start: [s % m.width, Math.floor(s / m.width)], goal: [g % m.width, Math.floor(g / m.width)] });
+  }
+  return out;
+}
+
+function drawMapf(g, panel) {
+  const s = panel.scale, canvas = $("canvas", panel), res = mapf.job && mapf.job.result;
+  const r = Math.min(9, Math.max(3, s * 0.4));
+  const diamond = ([a, b], d) => { g.beginPath(); g.moveTo(a, b - d); g.lineTo(a + d, b); g.lineTo(a, b + d); g.lineTo(a - d, b); g.closePath(); };
+  const drawn = res ? mapfPositions(mapf.t) : null;
+  mapf.agents.forEach((a, i) => {
+    const colour = agentColour(i);
+    if (a.goal) { // goal: a white diamond in the agent's colour
+      diamond(toCanvas(panel, a.goal), r * 1.2);
+      g.fillStyle = "#ffffff";
+      g.strokeStyle = colour;
+      g.lineWidth = 2;
+      g.fill();
+      g.stroke();
+    }
+    if (res && res.paths[i]) { // its trail so far, faint ahead
+      const path = res.paths[i], k = Math.min(Math.floor(mapf.t), path.length - 1);
+      g.lineJoin = "round";
+      g.lineWidth = Math.max(1.5, Math.min(4, s / 5));
+      for (const [part, alpha] of [[path, 0.25], [[...path.slice(0, k + 1), drawn[i]], 0.9]]) {
+        g.globalAlpha = alpha;
+        g.strokeStyle = colour;
+        g.beginPath();
+        part.forEach((p, j) => { const [x, y] = toCanvas(panel, p); if (j) g.lineTo(x, y); else g.moveTo(x, y); });
+        g.stroke();
+      }
+      g.globalAlpha = 1;
+    }
+    const [x, y] = toCanvas(panel, drawn ? drawn[i] : a.start); // the agent: a disc where it is
+    g.beginPath();
+    g.arc(x, y, r, 0, 2 * Math.PI);
+    g.fillStyle = colour;
+    g.strokeStyle = drawn ? "#000000" : "#ffffff";
+    g.lineWidth = 1.5;
+    g.fill();
+    g.stroke();
+    if (r >= 6) {
+      g.fillStyle = "#ffffff";
+      g.font = `bold ${Math.round(r * 1.1)}px sans-serif`;
+      g.textAlign = "center";
+      g.textBaseline = "middle";
+      g.fillText(String(i + 1), x, y + 0.5);
+      g.textAlign = "left";
+      g.textBaseline = "alphabetic";
+    }
+  });
+  Object.assign(canvas.dataset, {
+    mapfAgents: String(mapf.agents.length),
+    mapfT: res ? String(mapf.t) : "",
+    mapfPositions: drawn ? JSON.stringify(drawn) : "",
+  });
+}
+
+/** Show step t (slider, its label, the map). */
+function showStep(t) {
+  const res = mapf.job && mapf.job.result;
+  if (!res) return;
+  mapf.t = Math.max(0, Math.min(t, res.makespan));
+  const k = Math.floor(mapf.t);
+  $("#mapf-t").value = String(k);
+  const out = $("#mapf-t-value");
+  out.textContent = `t = ${k} / ${res.makespan}`;
+  out.dataset.t = String(k);
+  const arrived = res.paths.filter((p) => k >= p.length - 1).length;
+  $("#mapf-t").setAttribute("aria-valuetext", `step ${k} of ${res.makespan}, ${arrived} of ${res.paths.length} agents at their goals`);
+  drawAll();
+}
+
+function togglePlay() {
+  const res = mapf.job && mapf.job.result;
+  if (!res) return;
+  if (mapf.playing) { stopPlaying(); showStep(Math.floor(mapf.t)); return; }
+  if (mapf.t >= res.makespan) mapf.t = 0;
+  mapf.playing = true;
+  $("#mapf-play").textContent = "Pause";
+  $("#mapf-play").setAttribute("aria-label", "pause");
+  let before = performance.now();
+  const gen = mapf.gen;
+  const tick = (now) => {
+    if (!mapf.playing || gen !== mapf.gen) return;
+    const t = mapf.t + ((now - before) / 1000) * STEPS_PER_S;
+    before = now;
+    if (t >= res.makespan) { stopPlaying(); showStep(res.makespan); return; }
+    showStep(t);
+    mapf.raf = requestAnimationFrame(tick);
+  };
+  mapf.raf = requestAnimationFrame(tick);
+}
+
+function showMapf(job) {
+  const res = job.result;
+  if (job.status !== "succeeded" || !res) {
+    const err = $("#mapf-error");
+    err.textContent = job.error ? `${job.error.message} (${job.error.code})` : `mapf job ${job.status}`;
+    err.hidden = false;
+    mapfMessage("no solution", true);
+    return;
+  }
+  mapf.job = job;
+  const set = (cls, text) => { $(`#mapf-summary .${cls}`).textContent = text; };
+  set("agents", String(res.paths.length));
+  set("soc", String(res.sum_of_costs));
+  set("makespan", String(res.makespan));
+  set("bounds", `sum of costs ≥ ${res.sum_of_costs_lower_bound}, makespan ≥ ${res.makespan_lower_bound}`);
+  set("optimal", res.proven_optimal ? "yes (sum of costs)" : "no");
+  set("solver", job.solver);
+  Object.assign($("#mapf-summary").dataset, {
+    sumOfCosts: String(res.sum_of_costs), makespan: String(res.makespan), jobId: job.id,
+    sumOfCostsLowerBound: String(res.sum_of_costs_lower_bound), makespanLowerBound: String(res.makespan_lower_bound),
+  });
+  $("#mapf-summary").hidden = false;
+  $("#mapf-t").max = String(res.makespan);
+  $("#mapf-player").hidden = false;
+  const gen = mapf.gen, link = $("#mapf-picture");
+  fetch(`/jobs/${job.id}/image.svg`, withKey({})) // fetched (not a plain link) so that the API key goes with it
+    .then((r) => (r.ok ? r.blob() : Promise.reject(new Error(`HTTP ${r.status}`))))
+    .then((b) => { if (gen !== mapf.gen) return; link.href = URL.createObjectURL(b); link.download = `mapf-${job.id}.svg`; link.hidden = false; })
+    .catch(() => { link.hidden = true; });
+  mapfMessage(`solved: ${res.paths.length} agents, sum of costs ${res.sum_of_costs}, makespan ${res.makespan}; press Play or move the slider`);
+  showStep(0);
+}
+
+async function solveMapf() {
+  if (mapf.busy) return;
+  if (!state.map || !mapf.agents.length || !mapf.agents.every((a) => a.goal)) {
+    mapfMessage("add agents first: tick “Clicks add agents” and click a start, then its goal (or Random agents)", true);
+    return;
+  }
+  clearMapfResult();
+  const gen = mapf.gen;
+  const body = { map: { id: state.map.id }, agents: mapf.agents.map((a) => ({ start: a.start, goal: a.goal })), solver: $("#mapf-solver").value };
+  mapf.busy = true;
+  mapfButtons();
+  mapfMessage(`solving ${body.agents.length} agents with ${body.solver}…`);
+  try {
+    let job = null, error = null;
+    try { job = await postJob("/mapf", body); } catch (e) { error = e; }
+    if (gen !== mapf.gen) return; // the agents, the map or the solver changed meanwhile: a stale answer
+    if (error) {
+      const err = $("#mapf-error");
+      err.textContent = error.status === 401 ? `${error.message}: enter an API key at the top` : error.message;
+      err.hidden = false;
+      mapfMessage("refused", true);
+    } else {
+      showMapf(job);
+    }
+  } finally {
+    mapf.busy = false;
+    mapfButtons();
+  }
+}
+
+function installMapf() {
+  const hint = $("#hint"), normal = hint.textContent;
+  $("#mapf-mode").addEventListener("change", () => {
+    if (mapfMode() && fleetMode()) { $("#fleet-mode").checked = false; }
+    hint.textContent = mapfMode()
+      ? "Many robots: click a start, then its goal, for each agent; click an agent's start or goal to remove it; untick “Clicks add agents” to set start and goal again."
+      : normal;
+  });
+  $("#fleet-mode").addEventListener("change", () => { if (fleetMode()) $("#mapf-mode").checked = false; });
+  $("#mapf-clear").addEventListener("click", () => { mapf.agents = []; agentsChanged(); });
+  $("#mapf-random").addEventListener("click", () => {
+    if (!state.map) return;
+    const n = Math.max(1, Math.min(MAX_AGENTS, parseInt($("#mapf-n").value, 10) || 1));
+    mapf.agents = randomAgents(n);
+    agentsChanged();
+    mapfMessage(mapf.agents.length < n ? `only ${mapf.agents.length} agents fit on this map's free cells` : `${n} random agents`, mapf.agents.length < n);
+  });
+  $("#mapf-solver").addEventListener("change", () => { if (mapf.job || !$("#mapf-error").hidden) { clearMapfResult(); drawAll(); } });
+  $("#mapf-solve").addEventListener("click", solveMapf);
+  $("#mapf-play").addEventListener("click", togglePlay);
+  $("#mapf-t").addEventListener("input", (e) => { stopPlaying(); showStep(Number(e.target.value)); });
+  agentsChanged();
+  // for tests and the console: where the agents are at step t, and the job on screen
+  window.gridplanMapf = {
+    positions: (t) => mapfPositions(Math.max(0, Math.floor(t))),
+    job: () => mapf.job,
+    agents: () => mapf.agents.map((a) => ({ start: [...a.start], goal: a.goal && [...a.goal] })),
+    t: () => mapf.t,
+    playing: () => mapf.playing,
+  };
+}
+
 // ---------------------------------------------------------------- maps
 
 async function loadMap(mapId, preset, frame) {
@@ -879,6 +1210,8 @@ async function loadMap(mapId, preset, frame) {
   $$(".panel").forEach(clearPanel);
   fleet.stops = [];
   stopsChanged();
+  mapf.agents = [];
+  agentsChanged();
   pointsChanged();
   const info = $("#map-info");
   info.className = "";
@@ -931,6 +1264,7 @@ async function init() {
   }
   $("#clearance").addEventListener("change", () => { state.optimum = null; clearFleetResult(); drawAll(); });
   installFleet();
+  installMapf();
   $("#y-up").addEventListener("change", drawAll);
   $("#panels").append(makePanel("mpso"), makePanel("thetastar"));
   $("#add-panel").addEventListener("click", () => {
