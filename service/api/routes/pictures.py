@@ -5,7 +5,7 @@ a strong ``ETag`` (a hash of the bytes) so that a client holding it gets ``304 N
 Modified``; ``X-Cache: hit`` says that this request started no render. A picture's key
 holds the job's status, attempts and finish time, so a job that finishes gets a new one.
 
-Plans are drawn with their path; ``mapf`` jobs (:class:`~service.jobs.kinds.mapf.MapfKind`)
+Plans are drawn with their path; kinds that declare ``pictures = "agents"`` (``mapf``)
 with every agent's path in ``image.svg`` (``?t=`` adds where each agent is at step t), and
 have no PNG or convergence plot.
 """
@@ -20,7 +20,6 @@ from fastapi.concurrency import run_in_threadpool
 
 from ...errors import NotFound
 from ...jobs.kinds import kind_of
-from ...jobs.kinds.mapf import MapfKind
 from ...maps.packing import unpack
 from ...pictures.cache import PictureCache, etag_matches
 from ...pictures.render import (
@@ -109,7 +108,7 @@ async def _picture(
     if not kind.pictures:
         raise NotFound(f"job {job_id!r} is a {row['kind']!r} job: pictures are drawn of plans and mapf jobs only")
     render: Callable[[], bytes | str]
-    if isinstance(kind, MapfKind):  # many agents: their own picture, where there is one
+    if kind.pictures == "agents":  # many agents: their own picture, where there is one
         mapf = pic.mapf
         if mapf is None:
             raise NotFound(f"job {job_id!r} is a mapf job: it has image.svg only")

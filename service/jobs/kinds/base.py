@@ -14,7 +14,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 from pydantic import BaseModel
 
@@ -78,8 +78,10 @@ class JobKind(abc.ABC, Generic[Request]):
     summary: ClassVar[str] = ""
     description: ClassVar[str] = ""
     examples: ClassVar[dict[str, dict[str, Any]]] = {}
-    pictures: ClassVar[bool] = False
-    """Whether ``GET /jobs/{id}/image.svg`` and the other pictures draw this kind (a map, two points, a path)."""
+    pictures: ClassVar[Literal["path", "agents"] | None] = None
+    """What ``GET /jobs/{id}/image.svg`` and the other pictures draw of this kind: ``path`` (a map, two points,
+    a path, and the convergence plot), ``agents`` (every agent's path, ``?t=`` their places; image.svg only)
+    or nothing (404)."""
 
     # -- the API side ------------------------------------------------------------------
 

@@ -112,7 +112,7 @@ class MapfKind(JobKind[MapfRequest]):
         "Every solution is validated before it is answered."
     )
     examples: ClassVar[dict[str, dict[str, Any]]] = EXAMPLES
-    pictures: ClassVar[bool] = True
+    pictures: ClassVar[Literal["path", "agents"] | None] = "agents"
     """``image.svg`` draws every agent's path (``service.api.routes.pictures``)."""
 
     def validate(self, req: MapfRequest, ctx: Context) -> Intake:

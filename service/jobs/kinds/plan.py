@@ -6,7 +6,7 @@ import time
 import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 from pydantic import BaseModel
 
@@ -114,7 +114,7 @@ class PlanKind(JobKind[PlanRequest]):
         "with the stored job's id. Bad input stores nothing."
     )
     examples: ClassVar[dict[str, dict[str, Any]]] = EXAMPLES
-    pictures: ClassVar[bool] = True
+    pictures: ClassVar[Literal["path", "agents"] | None] = "path"
 
     def cheap(self, req: PlanRequest, ctx: Context) -> bool:
         if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None:
