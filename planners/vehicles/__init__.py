@@ -106,6 +106,35 @@ def _polyline_length(p: NDArray[np.float64]) -> float:
     return float(np.sum(np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))))
 
 
+def _assemble(
+    parts: list[NDArray[np.float64]],
+    revs: list[NDArray[np.bool_]],
+    types: NDArray[np.int64],
+    lens: NDArray[np.float64],
+    radius: float,
+    step: float,
+    at: tuple[float, float, float],
+    goal_xy: tuple[float, float],
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The lattice part (``parts``) followed by the closing curve sampled from pose ``at``."""
+    n_curve = int(cv.sample_count(lens, radius, step))
+    cp = np.empty((n_curve, 3))
+    cr = np.zeros(n_curve, dtype=np.bool_)
+    m_curve = int(cv.sample_kernel(at[0], at[1], at[2], types, lens, radius, step, cp, cr))
+    if m_curve > 1:
+        parts = [*parts, cp[1:m_curve]]
+        revs = [*revs, cr[1:m_curve]]
+    poses = np.vstack(parts)
+    rev = np.concatenate(revs)
+    if len(poses) == 1:
+        poses = np.vstack([poses, poses])
+        rev = np.concatenate([rev, rev])
+    rev[0] = rev[1]
+    poses[:, 2] = (poses[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    poses[-1, :2] = goal_xy
+    return poses, rev
+
+
 def plan_vehicle(
     grid: Any,
     start_pose: Any,
@@ -170,6 +199,19 @@ def plan_vehicle(
         length = _polyline_length(poses) if poses is not None else math.inf
         return VehicleResult(poses, rev, length, stopped, exp, time.perf_counter() - t0, msg, cost)
 
+    # the curve from the start itself first: on open maps it is the answer, without any search
+    sol_types = np.zeros(5, dtype=np.int64)
+    sol_lens = np.zeros(5)
+    sol_end = np.zeros(3)
+    direct = hy._analytic(
+        cmap.blocked, cmap.dist, search_fp.radius, search_fp.polygon, search_fp.circumradius, search_fp.margin, search_fp.step,
+        code, radius, step, sx, sy, sth, gx, gy, gth if gth is not None else 0.0, gth is not None, tol, sol_types, sol_lens, sol_end,
+    )
+    if direct >= 0.0:
+        poses, rev = _assemble([np.array([[sx, sy, sth]])], [np.zeros(1, dtype=np.bool_)], sol_types, sol_lens, radius, step, (sx, sy, sth), (gx, gy))
+        why = check_path(cmap, fp, poses, rev, model=model, radius=radius, start=(sx, sy, sth), goal=(gx, gy, gth), yaw_tolerance=tol)
+        if why is None:
+            return done(poses, rev, None, 0, None, float(hy._curve_cost(sol_types, sol_lens, radius, float(non_straight_penalty), float(reverse_penalty))))
     # the heuristic's 2-D distances, over cells where some point could hold the footprint
     # (a point p free for a disc of radius r lies in a cell whose centre is >= r + 1/2 - sqrt(1/2) from every blocked centre)
     reach = max(0.0, fp.inscribed - (math.sqrt(0.5) - 0.5))
@@ -180,7 +222,7 @@ def plan_vehicle(
     siy = min(max(math.floor(sy + 0.5), 0), h - 1)
     free[giy, gix] = True
     free[siy, six] = True
-    fld, cut = hy.dijkstra_field(free, gix, giy, 1.5, six, siy)
+    fld, cut = hy.dijkstra_field(free, gix, giy, 1.25, six, siy)
     if not math.isfinite(fld[siy, six]) and not math.isfinite(cut):
         return done(None, None, None, 0, "the goal is not reachable from the start by the footprint's free cells")
 
@@ -204,9 +246,6 @@ def plan_vehicle(
     hn = np.empty(cap, dtype=np.int64)
     cell_head = np.full(h * w, -1, dtype=np.int64)
     counters = np.zeros(8, dtype=np.int64)
-    sol_types = np.zeros(5, dtype=np.int64)
-    sol_lens = np.zeros(5)
-    sol_end = np.zeros(3)
     sol_cost = np.zeros(1)
     # the start node
     b0 = int(hy._bin(sth, int(headings)))
@@ -258,22 +297,7 @@ def plan_vehicle(
         parts.append(seg)
         revs.append(np.full(len(seg), bool(pdir[m] < 0)))
     last = chain[-1]
-    n_curve = int(cv.sample_count(sol_lens, radius, step))
-    cp = np.empty((n_curve, 3))
-    cr = np.zeros(n_curve, dtype=np.bool_)
-    m_curve = int(cv.sample_kernel(nx[last], ny[last], nth[last], sol_types, sol_lens, radius, step, cp, cr))
-    if m_curve > 1:
-        parts.append(cp[1:m_curve])
-        revs.append(cr[1:m_curve])
-    poses = np.vstack(parts)
-    rev = np.concatenate(revs)
-    if len(poses) == 1:
-        poses = np.vstack([poses, poses])
-        rev = np.concatenate([rev, rev])
-    if len(poses) > 1 and len(revs) > 1:
-        rev[0] = rev[1]
-    poses[:, 2] = (poses[:, 2] + math.pi) % (2 * math.pi) - math.pi
-    poses[-1, :2] = (gx, gy)
+    poses, rev = _assemble(parts, revs, sol_types, sol_lens, radius, step, (float(nx[last]), float(ny[last]), float(nth[last])), (gx, gy))
     why = check_path(cmap, fp, poses, rev, model=model, radius=radius, start=(sx, sy, sth), goal=(gx, gy, gth), yaw_tolerance=tol)
     if why is not None:
         return done(None, None, None, exp, f"the path found failed the library's own check and was withheld: {why}")

@@ -16,9 +16,9 @@ was not the same turn), a reverse move all that times ``reverse_penalty``.
 
 **Heuristic**: the larger of the obstacle-free curve length to the goal (Dubins or
 Reeds–Shepp; the Euclidean distance when the goal's yaw is free or has a tolerance)
-and a 2-D Dijkstra distance from the goal over the cells the footprint could occupy
-(8-connected, no corner cutting, computed once per query and cut off past 1.5 times the
-start's distance: cells beyond keep the cut-off as their bound).
+(within :data:`CURVE_NEAR` radii of the goal) and a 2-D Dijkstra distance from the goal over the cells the footprint could occupy
+(8-connected, no corner cutting, computed once per query and cut off past 1.25 times the
+start's distance (plus 20 cells): cells beyond keep the cut-off as their bound).
 
 **Analytic expansion**: every ``max(1, h / analytic_ratio)`` expansions (so more often
 near the goal) the curve from the expanded pose to the goal pose is sampled and
@@ -38,7 +38,7 @@ from numba import njit
 
 from ..support.heap import heap_pop, heap_push, lazy_pop, lazy_push
 
-__all__ = ["dijkstra_field", "heap_push", "hybrid_kernel", "primitives"]
+__all__ = ["dijkstra_field", "heap_push", "hybrid_kernel", "primitives"]  # heap_push: the driver seeds the heap
 from . import curves as cv
 from .footprint import motion_free
 
@@ -55,6 +55,9 @@ C_SOL = 3
 C_SINCE = 4
 
 _SQRT2 = math.sqrt(2.0)
+CURVE_NEAR = 6.0
+"""The curve-length heuristic is computed within this many turning radii of the goal
+(farther, the 2-D distance nearly always dominates it; the Euclidean distance stands in)."""
 
 
 @njit(cache=True, nogil=True)
@@ -130,10 +133,11 @@ def _heuristic(field, w, h, cut, model, radius, x, y, th, gx, gy, gth, curve_h):
         if cut == np.inf:
             return np.inf
         hv = cut
-    if curve_h:
+    euclid = math.sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y))
+    if curve_h and euclid < CURVE_NEAR * radius:
         hv = max(hv, cv.curve_length(model, x, y, th, gx, gy, gth, radius))
     else:
-        hv = max(hv, math.sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y)))
+        hv = max(hv, euclid)
     return hv
 
 
