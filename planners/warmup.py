@@ -125,6 +125,16 @@ def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
 
     say("warming the multi-agent solvers")
     mapf_warmup()
+    from .vehicles import plan_vehicle  # car-like robots: both curve families, disc and polygon footprints
+
+    say("warming the vehicle planner")
+    open_grid = np.zeros((24, 24), dtype=bool)
+    open_grid[10:14, 8:16] = True
+    for model in ("dubins", "reeds_shepp"):
+        plan_vehicle(open_grid, (2.0, 2.0, 0.0), (20.0, 20.0, 1.5), model=model, min_turning_radius=3.0, robot_radius=1.0,
+                     deadline_s=10.0)  # fmt: skip
+        plan_vehicle(open_grid, (2.0, 20.0, 0.0), (20.0, 2.0, None), model=model, min_turning_radius=3.0,
+                     footprint=[[1.0, 0.6], [-1.0, 0.6], [-1.0, -0.6], [1.0, -0.6]], deadline_s=10.0)  # fmt: skip
     return available
 
 

@@ -1,4 +1,3 @@
-# mypy: disallow-untyped-defs=False
 """Shortest Dubins and Reeds–Shepp curves between two poses, and their sampling into poses.
 
 A curve is up to five *segments*, each a type (:data:`LEFT`, :data:`STRAIGHT`,

@@ -1,4 +1,3 @@
-# mypy: disallow-untyped-defs=False
 """Collision checks of a vehicle footprint against the blocked cells (DESIGN §1b, §1d).
 
 A footprint is a disc of radius ``r > 0`` or a simple polygon (convex or not) in the

@@ -1,4 +1,3 @@
-# mypy: disallow-untyped-defs=False
 """Hybrid-A* (D. Dolgov, S. Thrun, M. Montemerlo, J. Diebel 2008) over (cell, heading bin).
 
 A node is a cell and one of ``headings`` heading bins, and holds the continuous pose
