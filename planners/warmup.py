@@ -79,8 +79,13 @@ def compile_stats() -> dict[str, int]:
     return {"loaded": hits, "compiled": misses}
 
 
-def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
-    """Plan the warm-up cases with every algorithm; returns the algorithms that work."""
+def warm_up(say: Callable[[str], None] | None = None, *, everything: bool = False) -> list[str]:
+    """Plan the warm-up cases with every algorithm; returns the algorithms that work.
+
+    ``everything`` also runs the distance matrices, tours, the multi-agent solvers and the vehicle
+    planner (``python -m planners.warmup``, i.e. ``make install`` and the Docker build, so that the
+    disk cache holds them). A worker process warms the planners only: the rest loads from the disk
+    cache on its first job (about a second) instead of lengthening every worker's start."""
     say = say or log.info
     from .anyangle import visgraph
 
@@ -106,6 +111,13 @@ def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
         problem = Problem.create(_GRID, s, g, d)
         graph = visgraph.prepared(problem.geometry)
         graph.shortest(np.array(s, float), np.array(g, float), sweep=True)
+    if everything:
+        _warm_the_rest(say)
+    return available
+
+
+def _warm_the_rest(say: Callable[[str], None]) -> None:
+    """The kernels beyond the single-path planners: matrices, tours, many agents, vehicles."""
     from .matrix import distance_matrix  # the one-to-many searches (exact and grid)
 
     say("warming the distance matrices")
@@ -135,7 +147,6 @@ def warm_up(say: Callable[[str], None] | None = None) -> list[str]:
                      deadline_s=10.0)  # fmt: skip
         plan_vehicle(open_grid, (2.0, 20.0, 0.0), (20.0, 2.0, None), model=model, min_turning_radius=3.0,
                      footprint=[[1.0, 0.6], [-1.0, 0.6], [-1.0, -0.6], [1.0, -0.6]], deadline_s=10.0)  # fmt: skip
-    return available
 
 
 def main() -> int:
@@ -144,7 +155,7 @@ def main() -> int:
 
     folder = configure()
     t0 = time.perf_counter()
-    available = warm_up(lambda msg: print(msg, flush=True))
+    available = warm_up(lambda msg: print(msg, flush=True), everything=True)
     stats = compile_stats()
     print(json.dumps({"available": available, "seconds": round(time.perf_counter() - t0, 2), "numba_cache_dir": folder, **stats}), flush=True)
     return 0 if available else 1

@@ -304,27 +304,6 @@ def test_a_plans_batch_runs_on_a_celery_worker(stack: Stack) -> None:
         assert res["length"] == pytest.approx(alone.length, abs=1e-9) and res["proven_optimal"]
 
 
-def test_a_matrix_a_tour_and_a_mapf_job_run_on_a_celery_worker(stack: Stack) -> None:
-    """The other kinds need nothing of the backend either: each runs from its row on a worker."""
-    assert stack.api is not None
-    problem = get_preset("paper-env1")
-    pts = [[1.0, 1.0], [22.0, 30.0], [20.0, 3.0]]
-    bodies = {
-        "/matrix": {"map": {"preset": "paper-env1"}, "points": pts},
-        "/tour": {"map": {"preset": "paper-env1"}, "start": pts[0], "waypoints": pts[1:], "order": "optimize"},
-        "/mapf": {"map": {"preset": "paper-env1"}, "agents": [{"start": [1, 1], "goal": [10, 10]}, {"start": [10, 10], "goal": [1, 1]}]},
-    }
-    with stack.api.client() as c:
-        ids = {path: c.post(path, params={"wait": 0}, json=body).json()["id"] for path, body in bodies.items()}
-        done = stack.wait_all(c, list(ids.values()), timeout=60)
-    matrix, tour, mapf = (done[ids[p]] for p in bodies)
-    assert all(j["status"] == "succeeded" for j in (matrix, tour, mapf)), (matrix, tour, mapf)
-    alone = plan(problem.with_endpoints(pts[0], pts[1]), "exact")
-    assert matrix["result"]["distances"][0][1] == pytest.approx(alone.length, abs=1e-9)
-    assert sorted(tour["result"]["order"]) == [0, 1] and tour["result"]["proven_optimal"]
-    assert mapf["result"]["paths"][0][0] == [1, 1] and mapf["result"]["paths"][0][-1] == [10, 10]
-
-
 def test_cancel_reaches_running_and_queued_jobs(stack: Stack) -> None:
     """DELETE writes the cancel to the database: a running job on a worker stops (its
     search sees the row through ``Termination.cancel``), a queued job never starts."""
@@ -632,3 +611,24 @@ def test_job_accepted_during_a_broker_outage_runs_once_the_broker_is_back(tmp_pa
     finally:
         s.close()
         proxy.down()
+
+
+def test_a_matrix_a_tour_and_a_mapf_job_run_on_a_celery_worker(stack: Stack) -> None:
+    """The other kinds need nothing of the backend either: each runs from its row on a worker."""
+    assert stack.api is not None
+    problem = get_preset("paper-env1")
+    pts = [[1.0, 1.0], [22.0, 30.0], [20.0, 3.0]]
+    bodies = {
+        "/matrix": {"map": {"preset": "paper-env1"}, "points": pts},
+        "/tour": {"map": {"preset": "paper-env1"}, "start": pts[0], "waypoints": pts[1:], "order": "optimize"},
+        "/mapf": {"map": {"preset": "paper-env1"}, "agents": [{"start": [1, 1], "goal": [10, 10]}, {"start": [10, 10], "goal": [1, 1]}]},
+    }
+    with stack.api.client() as c:
+        ids = {path: c.post(path, params={"wait": 0}, json=body).json()["id"] for path, body in bodies.items()}
+        done = stack.wait_all(c, list(ids.values()), timeout=60)
+    matrix, tour, mapf = (done[ids[p]] for p in bodies)
+    assert all(j["status"] == "succeeded" for j in (matrix, tour, mapf)), (matrix, tour, mapf)
+    alone = plan(problem.with_endpoints(pts[0], pts[1]), "exact")
+    assert matrix["result"]["distances"][0][1] == pytest.approx(alone.length, abs=1e-9)
+    assert sorted(tour["result"]["order"]) == [0, 1] and tour["result"]["proven_optimal"]
+    assert mapf["result"]["paths"][0][0] == [1, 1] and mapf["result"]["paths"][0][-1] == [10, 10]

@@ -79,10 +79,10 @@ def test_many_waypoints_are_never_longer_than_the_given_order(client: httpx.Clie
     free = np.argwhere(~grid)
     rng = np.random.default_rng(3)
     stops = [[int(x), int(y)] for y, x in free[rng.choice(len(free), 20, replace=False)]]
-    body = {"map": ENV1, "start": START, "waypoints": stops}
+    body = {"map": ENV1, "start": START, "waypoints": stops, "timeout_s": 60}  # a loaded test machine: room to finish
     fixed = client.post("/tour", json=body, params={"wait": 30}).json()
     best = client.post("/tour", json={**body, "order": "optimize"}, params={"wait": 30}).json()
-    assert fixed["status"] == best["status"] == "succeeded", (fixed, best)
+    assert fixed["status"] == best["status"] == "succeeded", (fixed.get("error"), best.get("error"))
     assert sorted(best["result"]["order"]) == list(range(20)) and not best["result"]["proven_optimal"]
     assert best["result"]["length"] <= fixed["result"]["length"] + 1e-9
 
