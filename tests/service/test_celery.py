@@ -391,7 +391,7 @@ def test_sigterm_lets_a_workers_running_job_finish_and_leaves_the_rest(stack: St
     }
     with stack.api.client() as c:
         ids = [c.post("/plan", params={"wait": 0}, json={**body, "seed": 40 + i}).json()["id"] for i in range(5)]
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 180  # worker a was restarted by the test before and may still be starting
         while True:
             running = [j for j in c.get("/jobs", params={"status": "running"}).json()["items"] if j["id"] in ids]
             if len(running) >= 2:
