@@ -20,6 +20,7 @@ from planners import (
     GoalBlocked,
     GoalOutOfBounds,
     InvalidParameter,
+    PlanningError,
     Problem,
     StartBlocked,
     StartOutOfBounds,
@@ -39,7 +40,8 @@ from ..maps.packing import Frame, PackedMap, pack, unpack, unpack_unknown
 from ..settings import Settings
 from .spec import JobSpec
 
-__all__ = ["Context", "Intake", "ResolvedMap", "Units", "check_algorithm", "check_timeout", "resolve_map", "settle"]
+__all__ = ["Context", "Intake", "PointOutOfBounds", "ResolvedMap", "Units", "check_algorithm", "check_timeout", "points_in_cells",
+           "resolve_map", "settle"]
 
 Point = tuple[float, float]
 SEARCH_CELLS = 512.0
@@ -195,6 +197,30 @@ class Units:
                 details={"world_bounds": bounds, "point": list(value)},
             )
         return (float(gx), float(gy))
+
+
+class PointOutOfBounds(PlanningError):
+    """A matrix, tour or agent point outside the map (``details``: which list, which index)."""
+
+    code = "point_out_of_bounds"
+
+
+def points_in_cells(units: Units, pts: list[Any], name: str, width: int, height: int) -> list[list[float]]:
+    """A list of points (a matrix's, a tour's, agents') in cells; one outside the map is ``point_out_of_bounds``
+    naming the list and the index."""
+    out: list[list[float]] = []
+    for i, p in enumerate(pts):
+        try:
+            x, y = units.point(p, "start")
+        except PlanningError as exc:
+            raise PointOutOfBounds(f"{name}[{i}] {list(p)} is outside the map", details={**exc.details, "list": name, "index": i}) from None
+        if not (-0.5 <= x <= width - 0.5 and -0.5 <= y <= height - 0.5):
+            raise PointOutOfBounds(
+                f"{name}[{i}] {list(p)} is outside the map bounds [-0.5, {width - 0.5}] x [-0.5, {height - 0.5}] (cells)",
+                details={"list": name, "index": i},
+            )
+        out.append([x, y])
+    return out
 
 
 def settle(

@@ -19,6 +19,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, Field
 
+from planners import new_seed
 from planners.errors import InvalidParameter
 from planners.formats.movingai import parse_scen
 from planners.mapf import Instance, solve
@@ -34,11 +35,10 @@ from ...api.schemas import (
     world_path_of,
 )
 from ...errors import ApiError, ClosedEnvironment
-from ..intake import Context, Intake, Units, check_timeout, resolve_map
+from ..intake import Context, Intake, Units, check_timeout, points_in_cells, resolve_map
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, KindJob, RunContext, job_fields
-from .matrix import _cells
 
 __all__ = ["MAPF", "MapfJob", "MapfKind", "MapfRequest"]
 
@@ -131,7 +131,7 @@ class MapfKind(JobKind[MapfRequest]):
             job_id=str(uuid.uuid4()),
             kind=self.name,
             map_id=found.packed.id,
-            seed=int(np.random.default_rng().integers(0, SEED_MAX)) if req.seed is None else req.seed,
+            seed=new_seed() if req.seed is None else req.seed,
             timeout_s=timeout,
             inputs={"solver": req.solver, "starts": starts, "goals": goals, "anytime_s": req.anytime_s, "speed": req.speed},
         )
@@ -210,8 +210,8 @@ def _agents(req: MapfRequest, units: Units, w: int, h: int) -> tuple[list[list[i
         raise InvalidParameter("give agents as pairs, or scen with agents as a number, not both")
     if not 1 <= len(req.agents) <= MAX_AGENTS:
         raise InvalidParameter(f"agents must hold 1 to {MAX_AGENTS} start/goal pairs")
-    starts = _cells(units, [a.start for a in req.agents], "starts", w, h)
-    goals = _cells(units, [a.goal for a in req.agents], "goals", w, h)
+    starts = points_in_cells(units, [a.start for a in req.agents], "starts", w, h)
+    goals = points_in_cells(units, [a.goal for a in req.agents], "goals", w, h)
     if not units.metres:
         for name, pts in (("starts", starts), ("goals", goals)):
             if any(x != round(x) or y != round(y) for x, y in pts):

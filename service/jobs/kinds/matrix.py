@@ -20,7 +20,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, Field
 
-from planners import PlanningError, new_seed
+from planners import new_seed
 from planners.errors import InvalidParameter
 from planners.matrix import distance_matrix
 
@@ -34,23 +34,17 @@ from ...api.schemas import (
     _Strict,
     world_path_of,
 )
-from ..intake import Context, Intake, Units, check_timeout, resolve_map
+from ..intake import Context, Intake, Units, check_timeout, points_in_cells, resolve_map
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, KindJob, RunContext, job_fields
 
-__all__ = ["MATRIX", "MatrixJob", "MatrixKind", "MatrixRequest", "PointOutOfBounds"]
+__all__ = ["MATRIX", "MatrixJob", "MatrixKind", "MatrixRequest"]
 
 MAX_POINTS = 1000
 """Points one list may hold (a 1,000 x 1,000 matrix at most)."""
 MAX_PATH_PAIRS = 10_000
 """Pairs whose paths a matrix may return (``paths: true``): their polylines are the answer's bulk."""
-
-
-class PointOutOfBounds(PlanningError):
-    """A matrix or tour point outside the map (``details``: which list, which index)."""
-
-    code = "point_out_of_bounds"
 
 
 class MatrixRequest(_Strict):
@@ -117,22 +111,6 @@ EXAMPLES: dict[str, dict[str, Any]] = {
 }
 
 
-def _cells(units: Units, pts: list[Any], name: str, width: int, height: int) -> list[list[float]]:
-    out: list[list[float]] = []
-    for i, p in enumerate(pts):
-        try:
-            x, y = units.point(p, "start")
-        except PlanningError as exc:
-            raise PointOutOfBounds(f"{name}[{i}] {list(p)} is outside the map", details={**exc.details, "list": name, "index": i}) from None
-        if not (-0.5 <= x <= width - 0.5 and -0.5 <= y <= height - 0.5):
-            raise PointOutOfBounds(
-                f"{name}[{i}] {list(p)} is outside the map bounds [-0.5, {width - 0.5}] x [-0.5, {height - 0.5}] (cells)",
-                details={"list": name, "index": i},
-            )
-        out.append([x, y])
-    return out
-
-
 class MatrixKind(JobKind[MatrixRequest]):
     name: ClassVar[str] = "matrix"
     path: ClassVar[str] = "/matrix"
@@ -161,8 +139,8 @@ class MatrixKind(JobKind[MatrixRequest]):
             raise InvalidParameter(f"clearance {req.clearance} leaves no room inside a {w} x {h} map")
         symmetric = req.points is not None
         given = req.points if req.points is not None else req.sources or []
-        sources = _cells(units, given, "points" if symmetric else "sources", w, h)
-        targets = None if symmetric else _cells(units, req.targets or [], "targets", w, h)
+        sources = points_in_cells(units, given, "points" if symmetric else "sources", w, h)
+        targets = None if symmetric else points_in_cells(units, req.targets or [], "targets", w, h)
         pairs = len(sources) * (len(sources) if targets is None else len(targets))
         if req.paths and pairs > MAX_PATH_PAIRS:
             raise InvalidParameter(f"paths: true is limited to {MAX_PATH_PAIRS} pairs; this matrix has {pairs}")

@@ -33,11 +33,11 @@ from ...api.schemas import (
     world_path_of,
 )
 from ...errors import ApiError, ClosedEnvironment
-from ..intake import Context, Intake, Units, check_timeout, resolve_map
+from ..intake import Context, Intake, Units, check_timeout, points_in_cells, resolve_map
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, KindJob, RunContext, job_fields
-from .matrix import MAX_POINTS, _cells
+from .matrix import MAX_POINTS
 
 __all__ = ["TOUR", "TourJob", "TourKind", "TourRequest"]
 
@@ -135,9 +135,9 @@ class TourKind(JobKind[TourRequest]):
         w, h = found.packed.width, found.packed.height
         if 2 * clearance >= min(w, h):
             raise InvalidParameter(f"clearance {req.clearance} leaves no room inside a {w} x {h} map")
-        start = _cells(units, [req.start], "start", w, h)[0]
-        waypoints = _cells(units, req.waypoints, "waypoints", w, h)
-        end = None if req.end is None else _cells(units, [req.end], "end", w, h)[0]
+        start = points_in_cells(units, [req.start], "start", w, h)[0]
+        waypoints = points_in_cells(units, req.waypoints, "waypoints", w, h)
+        end = None if req.end is None else points_in_cells(units, [req.end], "end", w, h)[0]
         spec = JobSpec(
             job_id=str(uuid.uuid4()),
             kind=self.name,
