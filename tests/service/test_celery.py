@@ -168,6 +168,31 @@ class Stack:
     def logs(self) -> str:
         return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}" for p in self.tmp.glob("*.log"))
 
+    def keep_both_busy(self, client: Any, body: dict[str, Any], first_seed: int, jobs: int) -> list[str]:
+        """Post ``jobs`` plans, then keep two queued until both workers run one at once.
+
+        A worker restarted by an earlier test may still be starting (warming its
+        planners on a loaded machine): the other one must not drain a fixed batch
+        meanwhile, or the two would never overlap. Gives up after 180 s."""
+        ids: list[str] = []
+
+        def post() -> None:
+            job = client.post("/plan", params={"wait": 0}, json={**body, "seed": first_seed + len(ids)})
+            ids.append(job.json()["id"])
+
+        for _ in range(jobs):
+            post()
+        deadline = time.monotonic() + 180
+        while True:
+            running = [j for j in client.get("/jobs", params={"status": "running"}).json()["items"] if j["id"] in ids]
+            if len(running) >= 2:
+                return ids
+            assert time.monotonic() < deadline, f"two jobs never ran at once\n{self.logs()}"
+            queued = [j for j in client.get("/jobs", params={"status": "queued"}).json()["items"] if j["id"] in ids]
+            if len(queued) < 2:
+                post()
+            time.sleep(0.05)
+
     def wait_all(self, client: Any, ids: list[str], timeout: float) -> dict[str, dict[str, Any]]:
         """:func:`wait_all`, with the stack's logs in the failure."""
         try:
@@ -355,14 +380,7 @@ def test_sigkill_whole_worker_reruns_its_jobs_within_a_minute(stack: Stack) -> N
     }
     with stack.api.client() as c:
         before = c.get("/jobs", params={"limit": 1}).json()["total"]
-        ids = [c.post("/plan", params={"wait": 0}, json={**body, "seed": 7 + i}).json()["id"] for i in range(6)]
-        deadline = time.monotonic() + 60
-        while True:  # both workers hold a job
-            running = c.get("/jobs", params={"status": "running"}).json()["items"]
-            if len([j for j in running if j["id"] in ids]) >= 2:
-                break
-            assert time.monotonic() < deadline, f"two jobs never ran at once\n{stack.logs()}"
-            time.sleep(0.05)
+        ids = stack.keep_both_busy(c, body, first_seed=7, jobs=6)
         stack.kill_worker("a")
         t_kill = time.monotonic()
         done = stack.wait_all(c, ids, timeout=90)
@@ -390,14 +408,7 @@ def test_sigterm_lets_a_workers_running_job_finish_and_leaves_the_rest(stack: St
         "timeout_s": 3,
     }
     with stack.api.client() as c:
-        ids = [c.post("/plan", params={"wait": 0}, json={**body, "seed": 40 + i}).json()["id"] for i in range(5)]
-        deadline = time.monotonic() + 180  # worker a was restarted by the test before and may still be starting
-        while True:
-            running = [j for j in c.get("/jobs", params={"status": "running"}).json()["items"] if j["id"] in ids]
-            if len(running) >= 2:
-                break
-            assert time.monotonic() < deadline, f"two jobs never ran at once\n{stack.logs()}"
-            time.sleep(0.05)
+        ids = stack.keep_both_busy(c, body, first_seed=40, jobs=5)
         proc = stack.workers.pop("a")
         proc.send_signal(signal.SIGTERM)
         t0 = time.monotonic()
