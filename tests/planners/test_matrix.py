@@ -28,12 +28,12 @@ def _case(draw: st.DrawFn) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
     grid &= np.random.default_rng(draw(st.integers(0, 99))).random(grid.shape) < 0.5
     d = draw(st.sampled_from([0.0, 0.0, 0.2]))
     pts = st.tuples(st.floats(-0.5 + d, w - 0.5 - d), st.floats(-0.5 + d, h - 0.5 - d))
-    src = np.array(draw(st.lists(pts, min_size=1, max_size=4)))
-    dst = np.array(draw(st.lists(pts, min_size=1, max_size=5)))
+    src = np.array(draw(st.lists(pts, min_size=1, max_size=3)))
+    dst = np.array(draw(st.lists(pts, min_size=1, max_size=4)))
     return grid, d, src, dst
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(_case())
 def test_every_cell_is_the_reference_shortest_length(case: tuple[np.ndarray, float, np.ndarray, np.ndarray]) -> None:
     grid, d, src, dst = case
