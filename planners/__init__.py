@@ -15,6 +15,7 @@ from .support import jitcache
 jitcache.configure()
 
 from .api import new_seed, plan
+from .costs import CostLayer, Costs, inflation_layer
 from .errors import (
     GoalBlocked,
     GoalOutOfBounds,
@@ -35,6 +36,8 @@ from .termination import Termination
 __all__ = [
     "ALGORITHMS",
     "TOL",
+    "CostLayer",
+    "Costs",
     "Geometry",
     "GoalBlocked",
     "GoalOutOfBounds",
@@ -50,6 +53,7 @@ __all__ = [
     "Termination",
     "UnknownAlgorithm",
     "get_algorithm",
+    "inflation_layer",
     "new_seed",
     "path_length",
     "plan",

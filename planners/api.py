@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .context import SearchContext
+from .costs import Costs
 from .errors import InvalidParameter
 from .geometry import TOL, path_length
 from .params import build_params
@@ -71,6 +72,7 @@ def plan(
     seed: int | None = None,
     termination: Termination | None = None,
     precheck: bool = True,
+    costs: Costs | None = None,
 ) -> Result:
     """Plan a path on ``problem`` with ``algorithm``; the same seed gives the same result.
 
@@ -85,6 +87,9 @@ def plan(
     termination : deadline, iteration cap, cancel check.
     precheck : report a closed environment at once (False reproduces the paper's
         give-up times, Tables 3 and 6).
+    costs : a cost layer and weight (../shared/DESIGN.md §1c); the result reports its
+        path's ``cost``; ``astar`` minimises it, the other planners plan as without it.
+        Its grid must be the problem's shape.
 
     Examples
     --------
@@ -99,7 +104,13 @@ def plan(
     seed = _check_seed(seed)
     termination = termination or Termination()
     t0 = time.perf_counter()
-    ctx = SearchContext(rng=np.random.default_rng(seed), variant=variant, termination=termination, started=t0)
+    if costs is not None and costs.layer.values.shape != problem.grid.shape:
+        raise InvalidParameter(
+            f"the cost layer is {costs.layer.values.shape[1]} x {costs.layer.values.shape[0]} cells, "
+            f"the map {problem.width} x {problem.height}"
+        )
+    factors = None if costs is None else costs.factors
+    ctx = SearchContext(rng=np.random.default_rng(seed), variant=variant, termination=termination, started=t0, factors=factors)
     result = Result(status=Status.SOLVED, algorithm=algorithm, variant=variant, seed=seed)
     geo = problem.geometry
     start, goal = np.array(problem.start), np.array(problem.goal)
@@ -130,7 +141,9 @@ def plan(
             result.path, result.feasible, result.length = path, True, path_length(path)
             result.status = _STATUS_WITH_PATH.get(stopped, Status.SOLVED)
             _close_history(result.best_length_history, result.length)
-            result.proven_optimal = bool(proven)
+            result.proven_optimal = bool(proven) and (costs is None or costs.weight == 0)  # proofs are of length
+            if costs is not None:
+                result.cost = costs.of(path)
         else:
             result.status = Status.INFEASIBLE_PATH
     else:

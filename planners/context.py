@@ -43,6 +43,9 @@ class SearchContext:
     evaluations: int = 0
     population_sizes: list[int] = field(default_factory=list)
     best_length_history: list[float | None] = field(default_factory=list)
+    factors: NDArray[np.float64] | None = None
+    """Per-cell cost factors ``[y, x]`` (../shared/DESIGN.md §1c) when the caller gave a
+    cost layer: solvers that can minimise the cost do (``astar``); the others ignore it."""
 
     def __post_init__(self) -> None:
         self.deadline = self.termination.deadline_from(self.started)

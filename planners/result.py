@@ -64,6 +64,8 @@ class Result:
     message: str | None = None
     proven_optimal: bool = False
     """The path is proven to be a shortest feasible path (../shared/DESIGN.md §1), not just a good one."""
+    cost: float | None = None
+    """The path's cost under the cost layer the call was given (§1c); None without one."""
 
     @property
     def ok(self) -> bool:
@@ -97,4 +99,4 @@ class Result:
             "best_length_history": [num(v) for v in self.best_length_history],
             "elapsed_s": self.elapsed_s,
             "error": self.error,
-        }
+        } | ({} if self.cost is None else {"cost": num(self.cost)})

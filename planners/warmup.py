@@ -111,9 +111,23 @@ def warm_up(say: Callable[[str], None] | None = None, *, everything: bool = Fals
         problem = Problem.create(_GRID, s, g, d)
         graph = visgraph.prepared(problem.geometry)
         graph.shortest(np.array(s, float), np.array(g, float), sweep=True)
+    _warm_costs(say)
     if everything:
         _warm_the_rest(say)
     return available
+
+
+def _warm_costs(say: Callable[[str], None]) -> None:
+    """A cost layer (§1c): its distance field, the cost-minimising A* and shortcut pass."""
+    from .costs import Costs, inflation_layer, path_clearance
+
+    say("warming the cost layer")
+    costs = Costs(inflation_layer(_GRID, robot_radius=0.3, inflation_radius=2.0, cost_scaling_factor=1.0), 1.0)
+    for d, s, g in _CASES:
+        for name in ("astar", "thetastar"):
+            result = plan(Problem.create(_GRID, s, g, d), name, seed=0, costs=costs)
+            if result.path is not None:
+                path_clearance(result.path, _GRID)
 
 
 def _warm_the_rest(say: Callable[[str], None]) -> None:

@@ -22,19 +22,22 @@ of :data:`~planners.grid.gridgraph.SLICE` expansions with the termination test i
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 from ..context import SearchContext, SolverOutput
+from ..costs import path_cost
+from ..geometry import path_length
 from ..problem import Problem
 from ..support.heap import heap_pop, heap_push
 from . import gridgraph as gg
 from . import jps
 from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, octile, touch
 
-__all__ = ["VARIANTS", "Params", "astar_kernel", "search", "solve"]
+__all__ = ["VARIANTS", "Params", "astar_cost_kernel", "astar_kernel", "search", "solve"]
 
 VARIANTS: tuple[None] = (None,)
 
@@ -119,6 +122,70 @@ def astar_kernel(
     return status
 
 
+@numba.njit(cache=True)
+def astar_cost_kernel(
+    mask, w, f, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget
+):
+    """:func:`astar_kernel` under a cost layer (../shared/DESIGN.md §1c): a move between
+    two centres lies half in each end cell (a diagonal crosses the shared corner only), so
+    it costs its length times the mean of the two cells' factors ``f``. Factors are at
+    least 1, so the octile bound stays admissible and consistent."""
+    n = mask.shape[0]
+    size = counters[0]
+    done = 0
+    virtual_goal = goal_extra.shape[0] > 0
+    status = EXHAUSTED
+    while size > 0:
+        if done >= budget:
+            status = RUNNING
+            break
+        u, size = heap_pop(hf, hh, hn, pos, size)
+        closed[u] = 1
+        done += 1
+        if u == goal:
+            status = FOUND
+            break
+        gu = g[u]
+        if u == n:
+            for k in range(s_nodes.shape[0]):
+                v = s_nodes[k]
+                ng = gu + s_costs[k]
+                if ng < g[v]:
+                    touch(v, g, touched, counters)
+                    g[v] = ng
+                    parent[v] = u
+                    h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
+                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+            continue
+        m = mask[u]
+        ux = u % w
+        uy = u // w
+        fu = f[u]
+        for k in range(8):
+            if (m >> k) & 1:
+                v = u + DX[k] + DY[k] * w
+                if closed[v]:
+                    continue
+                ng = gu + COST[k] * 0.5 * (fu + f[v])
+                if ng < g[v]:
+                    touch(v, g, touched, counters)
+                    g[v] = ng
+                    parent[v] = u
+                    h = max(0.0, octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
+                    size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
+        if virtual_goal and goal_extra[u] < _INF:
+            v = n + 1
+            ng = gu + goal_extra[u]
+            if closed[v] == 0 and ng < g[v]:
+                touch(v, g, touched, counters)
+                g[v] = ng
+                parent[v] = u
+                size = heap_push(hf, hh, hn, pos, size, v, ng, 0.0)
+    counters[0] = size
+    counters[1] += done
+    return status
+
+
 def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     """Shortest path on the grid graph from ``problem.start`` to ``problem.goal``.
 
@@ -142,6 +209,9 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
     missing = ends.unlinked(n)
     if missing is not None:
         return gg.unlinked_output(problem, missing)
+    factors = ctx.factors
+    if factors is not None:  # links cost their §1c integral, not their length
+        ends = _costed_links(ends, factors, w)
     gx, gy = ends.goal
     extra = ends.goal_extra(n)
     hk = 0.0
@@ -151,7 +221,8 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
     sx, sy = ends.start
     h0 = max(0.0, octile(float(sx - gx), float(sy - gy)) - hk)  # floats: the kernels' signature
     s_nodes, s_costs = ends.start_links
-    pg = jps.jump_grid(problem.geometry) if JUMP else None
+    pg = jps.jump_grid(problem.geometry) if JUMP and factors is None else None
+    f = None if factors is None else np.ascontiguousarray(factors, dtype=np.float64).ravel()
     with gg.SearchState.start(n + 2, ends.start_node, h0) as st:
 
         def step(budget: int) -> int:
@@ -159,6 +230,13 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
                 return int(
                     jps.jps_kernel(
                         pg, w, ends.start_node, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
+                        st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                    )
+                )
+            if f is not None:
+                return int(
+                    astar_cost_kernel(
+                        graph.mask, w, f, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
                         st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
                     )
                 )
@@ -181,5 +259,18 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
     path = gg.merge_collinear(ends.coords(nodes, w, n))
     if len(path) == 1:  # start and goal are one node
         path = np.vstack([path, path])
-    ctx.end_iteration(cost, None)
+    ctx.end_iteration(cost if factors is None else path_length(path), None)  # the history is of lengths
     return SolverOutput(path)
+
+
+def _costed_links(ends: gg.Endpoints, factors: np.ndarray, w: int) -> gg.Endpoints:
+    """The endpoints with each link's cost its segment's §1c integral under ``factors``."""
+
+    def costed(point: tuple[float, float], links: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        nodes, _ = links
+        costs = np.array([path_cost([point, (float(v % w), float(v // w))], factors) for v in nodes.tolist()])
+        return nodes, costs.astype(np.float64).reshape(-1)
+
+    return dataclasses.replace(
+        ends, start_links=costed(ends.start, ends.start_links), goal_links=costed(ends.goal, ends.goal_links)
+    )

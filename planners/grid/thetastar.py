@@ -51,6 +51,7 @@ from ..support.arrays import BORROWS
 from ..support.heap import heap_pop, heap_push
 from . import astar
 from . import gridgraph as gg
+from .costpull import cheapest_shortcuts
 from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, OVER_BUDGET, RUNNING
 
 __all__ = ["VARIANTS", "LineOfSight", "Params", "los_d0", "los_points", "shortcut_kernel", "solve", "theta_kernel"]
@@ -520,6 +521,17 @@ def _grid_path_pulled(problem: Problem, ctx: SearchContext, los: LineOfSight, gr
     return SolverOutput(path, message="Theta*'s work budget ran out; A*'s path, shortcut and pulled taut")
 
 
+def _cheapest(problem: Problem, ctx: SearchContext, graph: gg.GridGraph, ends: gg.Endpoints) -> SolverOutput:
+    """Under a cost layer: A*'s cost-optimal path with only the shortcuts that lower its
+    cost (:mod:`planners.grid.costpull`); length-only shortcuts could raise it."""
+    out = astar.search(problem, ctx, graph, ends)
+    if out.path is None:
+        return out
+    assert ctx.factors is not None
+    path = cheapest_shortcuts(problem.geometry, np.asarray(out.path, dtype=float), ctx.factors)
+    return SolverOutput(path, message="A*'s cost-optimal path with the shortcuts that lower its cost")
+
+
 def _pull_taut(problem: Problem, ctx: SearchContext, path: NDArray[np.float64]) -> NDArray[np.float64]:
     """The search's path (its one iteration) pulled taut around obstacle corners: never longer, and checked.
 
@@ -544,6 +556,8 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     missing = ends.unlinked(n)
     if missing is not None:
         return gg.unlinked_output(problem, missing)
+    if ctx.factors is not None:
+        return _cheapest(problem, ctx, graph, ends)
     los = LineOfSight.of(problem.geometry)
     sx, sy = ends.start
     gx, gy = ends.goal

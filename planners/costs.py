@@ -1,0 +1,335 @@
+"""Nav2-style cost layers and the cost of a path (../shared/DESIGN.md §1c).
+
+Nav2's planners follow a costmap whose inflation keeps a robot in the middle of an
+aisle; our paths otherwise hug the walls. A :class:`CostLayer` holds a cost ``c`` per
+cell in Nav2's range (0 free … 252, 253 inscribed, 254 lethal, 255 unknown), either
+computed from the map by :func:`inflation_layer` (Nav2's ``252·exp(−k·(d − r))``, with
+``d`` the exact distance from the cell's centre to the nearest blocked cell's square) or
+taken from a costmap someone already has (:func:`from_nav2`, :func:`from_occupancy`).
+
+The cost of a path is ``∫ (1 + weight·min(c, 252)/252) ds``: each segment contributes,
+for every cell it crosses, the length of its part inside that cell times that cell's
+factor; a part running along a cell edge takes the cheaper side. :func:`path_cost`
+computes it exactly, :func:`path_clearance` the smallest Euclidean distance from a path
+to the blocked squares (what a result reports beside its cost).
+
+Everything here is in cells; :func:`inflation_layer` takes a ``resolution`` so that the
+radii and Nav2's ``cost_scaling_factor`` keep their metric meaning on a map with a frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "FREE",
+    "INSCRIBED",
+    "LETHAL",
+    "MAX_NON_LETHAL",
+    "UNKNOWN",
+    "CostLayer",
+    "Costs",
+    "center_distances",
+    "from_nav2",
+    "from_occupancy",
+    "inflation_layer",
+    "path_clearance",
+    "path_cost",
+]
+
+FREE = 0
+MAX_NON_LETHAL = 252
+INSCRIBED = 253
+LETHAL = 254
+UNKNOWN = 255
+
+
+@dataclass(frozen=True)
+class CostLayer:
+    """Per-cell costs ``values[y, x]`` (float32, Nav2's 0–255 scale) of one grid."""
+
+    values: NDArray[np.float32]
+
+    def factors(self, weight: float) -> NDArray[np.float64]:
+        """``1 + weight·min(c, 252)/252`` per cell: what a unit of length costs there."""
+        if weight < 0 or not math.isfinite(weight):
+            raise ValueError("weight must be a finite number >= 0")
+        c = np.minimum(self.values.astype(np.float64), MAX_NON_LETHAL)
+        return np.ascontiguousarray(1.0 + weight * c / MAX_NON_LETHAL)
+
+    def blocked(self, unknown_free: bool = False) -> NDArray[np.bool_]:
+        """The cells a sent costmap blocks: lethal ones, and unknown ones unless free."""
+        v = self.values
+        return (v == LETHAL) | ((v == UNKNOWN) if not unknown_free else np.zeros(v.shape, dtype=bool))
+
+
+@dataclass(frozen=True, eq=False)
+class Costs:
+    """A cost layer and its ``weight``: what :func:`planners.plan` ranks paths by."""
+
+    layer: CostLayer
+    weight: float = 1.0
+
+    @cached_property
+    def factors(self) -> NDArray[np.float64]:
+        return self.layer.factors(self.weight)
+
+    def of(self, path: ArrayLike) -> float:
+        """The cost of ``path`` (cells) under this layer and weight."""
+        return path_cost(path, self.factors)
+
+
+@njit(cache=True, nogil=True)
+def _sq(t: float) -> float:
+    """Squared distance along one axis from a centre at offset ``t`` to a unit square."""
+    a = abs(t) - 0.5
+    return a * a if a > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _center_distances(blocked, cap):
+    """Squared exact distances from every cell centre to the nearest blocked square,
+    those beyond ``cap`` left at infinity. Separable: rows first (the nearest blocked cell
+    in the row decides, the axis term being monotone), then columns within ``cap``."""
+    h, w = blocked.shape
+    inf = np.inf
+    row = np.full((h, w), inf)
+    for y in range(h):
+        last = -(1 << 40)
+        for x in range(w):
+            if blocked[y, x]:
+                last = x
+            if last > -(1 << 40):
+                row[y, x] = _sq(float(x - last))
+        last = 1 << 40
+        for x in range(w - 1, -1, -1):
+            if blocked[y, x]:
+                last = x
+            if last < (1 << 40):
+                row[y, x] = min(row[y, x], _sq(float(last - x)))
+    col = np.ascontiguousarray(row.T)  # columns as rows: the second pass reads memory in order
+    out = np.full((w, h), inf)
+    reach = math.floor(cap + 0.5) + 1
+    cap2 = cap * cap
+    for x in range(w):
+        c = col[x]
+        for y in range(h):
+            best = c[y]
+            if best == 0.0:
+                out[x, y] = 0.0
+                continue
+            lo = max(0, y - reach)
+            hi = min(h - 1, y + reach)
+            for j in range(lo, hi + 1):
+                v = c[j]
+                if v < best:
+                    best = min(best, v + _sq(float(y - j)))
+            out[x, y] = best if best <= cap2 else inf
+    return out.T
+
+
+def center_distances(grid: ArrayLike, cap: float) -> NDArray[np.float64]:
+    """Exact Euclidean distance from each cell's centre to the nearest blocked cell's
+    square, in cells (0 on a blocked cell); ``inf`` where it is more than ``cap``."""
+    blocked = np.ascontiguousarray(np.asarray(grid, dtype=bool))
+    if cap < 0 or not math.isfinite(cap):
+        raise ValueError("cap must be a finite number >= 0")
+    return np.sqrt(_center_distances(blocked, float(cap)))
+
+
+def inflation_layer(
+    grid: ArrayLike,
+    *,
+    robot_radius: float,
+    inflation_radius: float,
+    cost_scaling_factor: float,
+    resolution: float = 1.0,
+) -> CostLayer:
+    """Nav2's inflation costs of ``grid`` (§1c): 254 on blocked cells, 253 within the
+    robot's radius, ``252·exp(−cost_scaling_factor·(d − r))`` out to ``inflation_radius``,
+    0 beyond. Radii are in the units of ``resolution`` (metres per cell; 1 for cells)."""
+    for name, v in (("robot_radius", robot_radius), ("inflation_radius", inflation_radius)):
+        if v < 0 or not math.isfinite(v):
+            raise ValueError(f"{name} must be a finite number >= 0")
+    if cost_scaling_factor < 0 or not math.isfinite(cost_scaling_factor):
+        raise ValueError("cost_scaling_factor must be a finite number >= 0")
+    if resolution <= 0 or not math.isfinite(resolution):
+        raise ValueError("resolution must be a finite number > 0")
+    blocked = np.asarray(grid, dtype=bool)
+    d = center_distances(blocked, max(inflation_radius, robot_radius) / resolution) * resolution
+    c = np.zeros(blocked.shape, dtype=np.float64)
+    near = d <= inflation_radius
+    c[near] = MAX_NON_LETHAL * np.exp(-cost_scaling_factor * (d[near] - robot_radius))
+    c[d <= robot_radius] = INSCRIBED
+    c[blocked] = LETHAL
+    return CostLayer(np.ascontiguousarray(np.minimum(c, LETHAL), dtype=np.float32))
+
+
+def from_nav2(values: ArrayLike) -> CostLayer:
+    """A Nav2 costmap's 0–255 values, as they are (``values[y, x]``, row 0 at the origin)."""
+    v = np.asarray(values)
+    if v.ndim != 2 or v.size == 0:
+        raise ValueError("a costmap is a non-empty 2-D array")
+    if not np.isfinite(v).all() or (v < 0).any() or (v > UNKNOWN).any():
+        raise ValueError("Nav2 costs are numbers from 0 to 255")
+    return CostLayer(np.ascontiguousarray(v, dtype=np.float32))
+
+
+def from_occupancy(values: ArrayLike) -> CostLayer:
+    """An OccupancyGrid's 0–100 scaled by 2.52 onto Nav2's range (−1 is unknown, 255).
+    As a cost layer it ranks paths only: which cells are blocked stays the map's say."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim != 2 or v.size == 0:
+        raise ValueError("an occupancy grid is a non-empty 2-D array")
+    if not np.isfinite(v).all() or ((v < 0) & (v != -1)).any() or (v > 100).any():
+        raise ValueError("occupancy values are -1 (unknown) or 0 to 100")
+    c = np.where(v < 0, UNKNOWN, v * 2.52)
+    return CostLayer(np.ascontiguousarray(c, dtype=np.float32))
+
+
+@njit(cache=True, nogil=True)
+def _cell_factor(factors, x, y, on_x, on_y):
+    """The factor at a point of cell ``(x, y)``; on a cell edge the cheaper side wins."""
+    h, w = factors.shape
+    best = np.inf
+    for dx in range(-1 if on_x else 0, 1):
+        for dy in range(-1 if on_y else 0, 1):
+            cx = x + dx
+            cy = y + dy
+            if 0 <= cx < w and 0 <= cy < h and factors[cy, cx] < best:
+                best = factors[cy, cx]
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _segment_cost(factors, ax, ay, bx, by):
+    """Exact ``∫ factor ds`` along a->b: split at every crossing of a cell edge
+    (``x = k + ½`` or ``y = k + ½``) and charge each piece at the cell its midpoint is in."""
+    dx = bx - ax
+    dy = by - ay
+    length = math.sqrt(dx * dx + dy * dy)
+    if length == 0.0:
+        return 0.0
+    ts = [0.0, 1.0]
+    if dx != 0.0:
+        k0 = math.ceil(min(ax, bx) - 0.5)
+        k1 = math.floor(max(ax, bx) - 0.5)
+        for k in range(k0, k1 + 1):
+            t = (k + 0.5 - ax) / dx
+            if 0.0 < t < 1.0:
+                ts.append(t)
+    if dy != 0.0:
+        k0 = math.ceil(min(ay, by) - 0.5)
+        k1 = math.floor(max(ay, by) - 0.5)
+        for k in range(k0, k1 + 1):
+            t = (k + 0.5 - ay) / dy
+            if 0.0 < t < 1.0:
+                ts.append(t)
+    ts.sort()
+    on_x = dx == 0.0 and (ax + 0.5) == math.floor(ax + 0.5)
+    on_y = dy == 0.0 and (ay + 0.5) == math.floor(ay + 0.5)
+    total = 0.0
+    for i in range(len(ts) - 1):
+        t0 = ts[i]
+        t1 = ts[i + 1]
+        if t1 <= t0:
+            continue
+        tm = 0.5 * (t0 + t1)
+        mx = ax + tm * dx
+        my = ay + tm * dy
+        total += (t1 - t0) * length * _cell_factor(factors, math.floor(mx + 0.5), math.floor(my + 0.5), on_x, on_y)
+    return total
+
+
+@njit(cache=True, nogil=True)
+def _path_cost(factors, pts):
+    total = 0.0
+    for i in range(len(pts) - 1):
+        total += _segment_cost(factors, pts[i, 0], pts[i, 1], pts[i + 1, 0], pts[i + 1, 1])
+    return total
+
+
+def path_cost(path: ArrayLike, factors: NDArray[np.float64]) -> float:
+    """§1c's cost of a polyline (``(n, 2)`` points in cells) under per-cell ``factors``
+    (:meth:`CostLayer.factors`); with every factor 1 it is the length."""
+    pts = np.ascontiguousarray(np.asarray(path, dtype=np.float64).reshape(-1, 2))
+    return float(_path_cost(np.ascontiguousarray(factors, dtype=np.float64), pts))
+
+
+@njit(cache=True, nogil=True)
+def _seg_square_dist(ax, ay, bx, by, cx, cy):
+    """Exact distance from segment a->b to the closed unit square around ``(cx, cy)``:
+    0 if they meet, else the least of the endpoints' distances to the square and the
+    square's corners' distances to the segment."""
+    # Liang–Barsky clip against the square
+    t0, t1 = 0.0, 1.0
+    dx = bx - ax
+    dy = by - ay
+    hit = True
+    for p, q in ((-dx, ax - (cx - 0.5)), (dx, (cx + 0.5) - ax), (-dy, ay - (cy - 0.5)), (dy, (cy + 0.5) - ay)):
+        if p == 0.0:
+            if q < 0.0:
+                hit = False
+        else:
+            r = q / p
+            if p < 0.0:
+                t0 = max(t0, r)
+            else:
+                t1 = min(t1, r)
+    if hit and t0 <= t1:
+        return 0.0
+    best = math.sqrt(_sq(ax - cx) + _sq(ay - cy))
+    best = min(best, math.sqrt(_sq(bx - cx) + _sq(by - cy)))
+    ll = dx * dx + dy * dy
+    for sx in (-0.5, 0.5):
+        for sy in (-0.5, 0.5):
+            px = cx + sx
+            py = cy + sy
+            t = 0.0 if ll == 0.0 else min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / ll))
+            ex = ax + t * dx - px
+            ey = ay + t * dy - py
+            best = min(best, math.sqrt(ex * ex + ey * ey))
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _path_clearance(blocked, pts, cap):
+    """Smallest distance from the polyline (one point: that point) to a blocked square,
+    searched in a window around each segment that shrinks with the best so far;
+    ``inf`` if no blocked square is within ``cap``."""
+    h, w = blocked.shape
+    best = cap
+    found = False
+    for i in range(max(1, len(pts) - 1)):
+        j = min(i + 1, len(pts) - 1)
+        ax, ay, bx, by = pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1]
+        reach = best + 0.5
+        x0 = max(0, math.ceil(min(ax, bx) - reach - 1e-9))
+        x1 = min(w - 1, math.floor(max(ax, bx) + reach + 1e-9))
+        y0 = max(0, math.ceil(min(ay, by) - reach - 1e-9))
+        y1 = min(h - 1, math.floor(max(ay, by) + reach + 1e-9))
+        for y in range(y0, y1 + 1):
+            for x in range(x0, x1 + 1):
+                if blocked[y, x]:
+                    d = _seg_square_dist(ax, ay, bx, by, float(x), float(y))
+                    if d <= best:
+                        best = d
+                        found = True
+    return best if found else np.inf
+
+
+def path_clearance(path: ArrayLike, grid: ArrayLike, cap: float = 64.0) -> float:
+    """The smallest Euclidean distance (cells) from the polyline to a blocked cell's
+    square; ``inf`` when no blocked cell is within ``cap`` cells of the path (a bound on
+    the work, since the search window around a segment grows with the answer)."""
+    pts = np.ascontiguousarray(np.asarray(path, dtype=np.float64).reshape(-1, 2))
+    blocked = np.ascontiguousarray(np.asarray(grid, dtype=bool))
+    if len(pts) == 0:
+        raise ValueError("a path has at least one point")
+    return float(_path_clearance(blocked, pts, float(cap)))

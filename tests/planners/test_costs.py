@@ -1,0 +1,276 @@
+"""Cost layers and path costs (DESIGN §1c) against plain-Python references written apart
+from :mod:`planners.costs`: brute force over every blocked square, and integrals by
+cutting segments at fine, evenly spaced points."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planners.costs import (
+    INSCRIBED,
+    LETHAL,
+    UNKNOWN,
+    center_distances,
+    from_nav2,
+    from_occupancy,
+    inflation_layer,
+    path_clearance,
+    path_cost,
+)
+
+
+def _grids() -> st.SearchStrategy[np.ndarray]:
+    @st.composite
+    def build(draw: st.DrawFn) -> np.ndarray:
+        w, h = draw(st.integers(1, 14)), draw(st.integers(1, 14))
+        rng = np.random.default_rng(draw(st.integers(0, 10_000)))
+        return rng.random((h, w)) < draw(st.sampled_from([0.05, 0.2, 0.5]))
+
+    return build()
+
+
+def _point_square(px: float, py: float, cx: int, cy: int) -> float:
+    """Distance from a point to the closed unit square around (cx, cy): clamp, then measure."""
+    qx = min(max(px, cx - 0.5), cx + 0.5)
+    qy = min(max(py, cy - 0.5), cy + 0.5)
+    return math.hypot(px - qx, py - qy)
+
+
+def _point_segment(px: float, py: float, a: tuple[float, float], b: tuple[float, float]) -> float:
+    vx, vy = b[0] - a[0], b[1] - a[1]
+    ll = vx * vx + vy * vy
+    t = 0.0 if ll == 0 else min(1.0, max(0.0, ((px - a[0]) * vx + (py - a[1]) * vy) / ll))
+    return math.hypot(a[0] + t * vx - px, a[1] + t * vy - py)
+
+
+def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def _segments_meet(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float], d: tuple[float, float]) -> bool:
+    d1, d2, d3, d4 = _cross(c, d, a), _cross(c, d, b), _cross(a, b, c), _cross(a, b, d)
+    if ((d1 > 0 > d2) or (d1 < 0 < d2)) and ((d3 > 0 > d4) or (d3 < 0 < d4)):
+        return True
+    return min(_point_segment(*a, c, d), _point_segment(*b, c, d), _point_segment(*c, a, b), _point_segment(*d, a, b)) == 0
+
+
+def _segment_square(a: tuple[float, float], b: tuple[float, float], cx: int, cy: int) -> float:
+    """0 if the segment has a point in the square, else the least distance between the
+    segment and the square's four edges (segment against segment)."""
+    if _point_square(*a, cx, cy) == 0 or _point_square(*b, cx, cy) == 0:
+        return 0.0
+    corners = [(cx - 0.5, cy - 0.5), (cx + 0.5, cy - 0.5), (cx + 0.5, cy + 0.5), (cx - 0.5, cy + 0.5)]
+    best = math.inf
+    for k in range(4):
+        c, d = corners[k], corners[(k + 1) % 4]
+        if _segments_meet(a, b, c, d):
+            return 0.0
+        best = min(best, _point_segment(*a, c, d), _point_segment(*b, c, d), _point_segment(*c, a, b), _point_segment(*d, a, b))
+    return best
+
+
+@settings(max_examples=60, deadline=None)
+@given(_grids(), st.floats(0, 20))
+def test_center_distances_are_the_brute_force_distances_to_squares(grid: np.ndarray, cap: float) -> None:
+    got = center_distances(grid, cap)
+    blocked = np.argwhere(grid)
+    for (y, x), value in np.ndenumerate(got):
+        ref = min((_point_square(x, y, int(bx), int(by)) for by, bx in blocked), default=math.inf)
+        if ref > cap:
+            assert value == math.inf
+        else:
+            assert value == pytest.approx(ref, abs=1e-12)
+
+
+def test_inflation_layer_is_nav2s_formula_on_the_exact_distances() -> None:
+    rng = np.random.default_rng(3)
+    grid = rng.random((30, 40)) < 0.08
+    res, r, infl, k = 0.05, 0.22, 0.55, 10.0
+    layer = inflation_layer(grid, robot_radius=r, inflation_radius=infl, cost_scaling_factor=k, resolution=res)
+    blocked = np.argwhere(grid)
+    for (y, x), c in np.ndenumerate(layer.values):
+        d = min(_point_square(x, y, int(bx), int(by)) for by, bx in blocked) * res
+        if grid[y, x]:
+            want = LETHAL
+        elif d <= r:
+            want = INSCRIBED
+        elif d <= infl:
+            want = 252 * math.exp(-k * (d - r))
+        else:
+            want = 0
+        assert c == pytest.approx(want, rel=1e-6, abs=1e-4), (x, y, d)
+    assert (layer.values == INSCRIBED).any() and ((layer.values > 0) & (layer.values < 252)).any()
+
+
+def _integral(factors: np.ndarray, path: np.ndarray, pieces: int = 4000) -> float:
+    """Midpoint rule on many equal pieces per segment, each charged at the cell holding its
+    midpoint (no piece midpoint lies on a cell edge for the segments drawn below)."""
+    total = 0.0
+    h, w = factors.shape
+    for a, b in itertools.pairwise(path):
+        length = math.dist(a, b)
+        for i in range(pieces):
+            t = (i + 0.5) / pieces
+            x, y = a + t * (b - a)
+            cx, cy = min(max(math.floor(x + 0.5), 0), w - 1), min(max(math.floor(y + 0.5), 0), h - 1)
+            total += length / pieces * factors[cy, cx]
+    return total
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 5), st.floats(0, 3))
+def test_path_cost_is_the_integral_of_the_factors(seed: int, n: int, weight: float) -> None:
+    rng = np.random.default_rng(seed)
+    layer = from_nav2(rng.integers(0, 256, (9, 11)))
+    factors = layer.factors(weight)
+    path = rng.uniform([-0.5, -0.5], [10.5, 8.5], (n, 2))
+    got = path_cost(path, factors)
+    # the midpoint rule errs by at most one piece's length times the factor spread per crossing
+    crossings = sum(abs(b - a).sum() + 2 for a, b in itertools.pairwise(path))
+    tol = crossings * max(math.dist(a, b) for a, b in itertools.pairwise(path)) / 4000 * (1 + weight)
+    assert got == pytest.approx(_integral(factors, path), abs=tol + 1e-9)
+
+
+def test_weight_zero_is_the_length_and_edges_take_the_cheaper_side() -> None:
+    factors = np.array([[1.0, 3.0], [2.0, 5.0]])
+    assert path_cost([[0, 0], [1, 1]], np.ones((2, 2))) == pytest.approx(math.sqrt(2))
+    assert path_cost([[-0.5, 0.5], [1.5, 0.5]], factors) == pytest.approx(1 * 1.0 + 1 * 3.0)  # rows 0 and 1: row 0 cheaper
+    assert path_cost([[0.5, -0.5], [0.5, 1.5]], factors) == pytest.approx(1 * 1.0 + 1 * 2.0)  # columns 0 and 1: column 0
+    assert path_cost([[0, 0], [1, 0]], factors) == pytest.approx(0.5 * 1 + 0.5 * 3)
+    assert path_cost([[0, 0], [1, 1]], factors) == pytest.approx(math.sqrt(2) / 2 * (1 + 5))  # through the corner
+
+
+def test_costmaps_sent_as_nav2_values_or_occupancy() -> None:
+    nav = from_nav2([[0, 100, 253], [254, 255, 10]])
+    assert nav.blocked().tolist() == [[False, False, False], [True, True, False]]
+    assert nav.blocked(unknown_free=True).tolist() == [[False, False, False], [True, False, False]]
+    assert nav.factors(1.0)[0].tolist() == pytest.approx([1.0, 1 + 100 / 252, 2.0])
+    occ = from_occupancy([[0, 50, 100, -1]])
+    assert occ.values[0].tolist() == pytest.approx([0.0, 126.0, 252.0, UNKNOWN])
+    for bad in ([[256]], [[-1]], [[math.nan]], [[]]):
+        with pytest.raises(ValueError):
+            from_nav2(bad)
+    with pytest.raises(ValueError):
+        from_occupancy([[101]])
+    with pytest.raises(ValueError):
+        nav.factors(-1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(_grids(), st.integers(0, 10_000), st.integers(1, 4))
+def test_path_clearance_is_the_brute_force_distance(grid: np.ndarray, seed: int, n: int) -> None:
+    h, w = grid.shape
+    rng = np.random.default_rng(seed)
+    path = rng.uniform([-0.5, -0.5], [w - 0.5, h - 0.5], (n, 2))
+    blocked = [(int(x), int(y)) for y, x in np.argwhere(grid)]
+    segs = [(path[0], path[0])] if n == 1 else list(itertools.pairwise(path))
+    ref = min((_segment_square(tuple(a), tuple(b), x, y) for a, b in segs for x, y in blocked), default=math.inf)
+    assert path_clearance(path, grid) == pytest.approx(ref, abs=1e-12)
+
+
+def _dijkstra_8(grid: np.ndarray, factors: np.ndarray, s: tuple[int, int], t: tuple[int, int]) -> float:
+    """Plain Dijkstra on cell centres, 8-connected with no corner cutting, each move
+    costing its length times the mean factor of its two end cells."""
+    import heapq
+
+    h, w = grid.shape
+    best = {s: 0.0}
+    heap = [(0.0, s)]
+    while heap:
+        d, (x, y) = heapq.heappop(heap)
+        if (x, y) == t:
+            return d
+        if d > best[(x, y)]:
+            continue
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                nx, ny = x + dx, y + dy
+                if (dx, dy) == (0, 0) or not (0 <= nx < w and 0 <= ny < h) or grid[ny, nx]:
+                    continue
+                if dx and dy and (grid[y, nx] or grid[ny, x]):
+                    continue
+                nd = d + math.hypot(dx, dy) * 0.5 * (factors[y, x] + factors[ny, nx])
+                if nd < best.get((nx, ny), math.inf):
+                    best[(nx, ny)] = nd
+                    heapq.heappush(heap, (nd, (nx, ny)))
+    return math.inf
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0, 4))
+def test_astar_with_costs_reaches_the_reference_optimum_of_the_cost(seed: int, weight: float) -> None:
+    from planners import Costs, Problem, inflation_layer, plan
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(4, 16, 2)
+    grid = rng.random((h, w)) < 0.25
+    free = np.argwhere(~grid)
+    if len(free) < 2:
+        return
+    (sy, sx), (ty, tx) = free[rng.choice(len(free), 2, replace=False)]
+    layer = inflation_layer(grid, robot_radius=0.3, inflation_radius=3.0, cost_scaling_factor=1.0)
+    costs = Costs(layer, weight)
+    problem = Problem.create(grid, (int(sx), int(sy)), (int(tx), int(ty)))
+    ref = _dijkstra_8(grid, costs.factors, (int(sx), int(sy)), (int(tx), int(ty)))
+    res = plan(problem, "astar", costs=costs)
+    if not math.isfinite(ref):
+        assert not res.ok
+        return
+    assert res.ok and res.feasible
+    assert res.cost == pytest.approx(ref, abs=1e-9)
+    assert path_cost(res.path, costs.factors) == pytest.approx(res.cost, abs=1e-12)
+    plain = plan(problem, "astar")
+    assert res.cost <= costs.of(plain.path) + 1e-9  # never worse than ignoring the costs
+    assert not res.proven_optimal or weight == 0
+
+
+def test_costs_keep_every_planner_feasible_and_report_the_cost() -> None:
+    from planners import Costs, inflation_layer, plan
+    from planners.formats.presets import get_preset
+
+    problem = get_preset("paper-env1")
+    costs = Costs(inflation_layer(problem.grid, robot_radius=0.0, inflation_radius=4.0, cost_scaling_factor=0.5), 2.0)
+    for algorithm in ("astar", "thetastar", "exact", "mpso"):
+        res = plan(problem, algorithm, seed=1, costs=costs)
+        assert res.ok and res.feasible, algorithm
+        assert res.cost == pytest.approx(costs.of(res.path)) and res.cost >= res.length
+        assert res.to_dict()["cost"] == res.cost
+    assert "cost" not in plan(problem, "astar").to_dict()
+    bad = Costs(inflation_layer(problem.grid[:-1], robot_radius=0.0, inflation_radius=1.0, cost_scaling_factor=1.0))
+    from planners import InvalidParameter
+
+    with pytest.raises(InvalidParameter):
+        plan(problem, "astar", costs=bad)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 0.3]))
+def test_thetastar_with_costs_is_feasible_and_never_dearer_than_the_grid_optimum(seed: int, clearance: float) -> None:
+    from planners import Costs, PlanningError, Problem, inflation_layer, plan
+    from tests.planners.reference import reference_path_feasible
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(6, 24, 2)
+    grid = rng.random((h, w)) < 0.2
+    free = np.argwhere(~grid)
+    if len(free) < 2:
+        return
+    (sy, sx), (ty, tx) = free[rng.choice(len(free), 2, replace=False)]
+    try:
+        problem = Problem.create(grid, (float(sx), float(sy)), (float(tx), float(ty)), clearance)
+    except PlanningError:  # an endpoint inside the clearance
+        return
+    costs = Costs(inflation_layer(grid, robot_radius=0.0, inflation_radius=3.0, cost_scaling_factor=1.0), 3.0)
+    grid_opt = plan(problem, "astar", costs=costs)
+    any_angle = plan(problem, "thetastar", costs=costs)
+    assert grid_opt.ok == any_angle.ok
+    if any_angle.ok:
+        assert reference_path_feasible(grid, any_angle.path, clearance)
+        assert any_angle.cost <= grid_opt.cost + 1e-9
+        assert path_cost(any_angle.path, costs.factors) == pytest.approx(any_angle.cost)
