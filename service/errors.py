@@ -26,9 +26,11 @@ __all__ = [
     "HeadersTooLarge",
     "HostNotAllowed",
     "IdempotencyConflict",
+    "InvalidFootprint",
     "InvalidIdempotencyKey",
     "JobFinished",
     "MalformedBody",
+    "MissingStartYaw",
     "NoMapFrame",
     "NotFound",
     "NotReady",
@@ -41,6 +43,7 @@ __all__ = [
     "TooManyConnections",
     "Unauthorized",
     "UnsupportedContentEncoding",
+    "UnsupportedParameter",
     "bounded",
     "planning_status",
     "problem_body",
@@ -141,6 +144,26 @@ MAX_DETAIL_CHARS = 1024
 """Longest ``detail`` sent: messages may quote input, and input may be megabytes."""
 MAX_EXTRA_BUDGET = 1024
 """What the other members (``details``, ``errors``) may spend: one per value plus string lengths."""
+
+
+class UnsupportedParameter(PlanningError):
+    """A field the chosen algorithm does not take (``kinematics`` on ``astar``; ``robot_radius`` is
+    ``hybrid``'s only for now): refused rather than silently ignored. ``details.parameter`` names it."""
+
+    code = "unsupported_parameter"
+
+
+class MissingStartYaw(PlanningError):
+    """``hybrid`` without the start's yaw: a vehicle that cannot turn on the spot must know where it faces."""
+
+    code = "missing_start_yaw"
+
+
+class InvalidFootprint(PlanningError):
+    """A vehicle outline that is not a simple polygon of at least three vertices with an area
+    (or both or neither of ``robot_radius`` and ``footprint`` for ``hybrid``)."""
+
+    code = "invalid_footprint"
 
 
 class NoMapFrame(ApiError):

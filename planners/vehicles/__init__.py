@@ -20,6 +20,7 @@ import itertools
 import math
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,7 +35,7 @@ from .check import check_path
 from .curves import Curve, dubins, reeds_shepp, sample
 from .footprint import POLY_MARGIN, CollisionMap, Footprint, footprint_pose_free, make_footprint
 
-__all__ = ["MODELS", "Curve", "VehicleResult", "dubins", "plan_vehicle", "reeds_shepp", "sample"]
+__all__ = ["MODELS", "Curve", "VehicleResult", "check_vehicle", "dubins", "footprint_of", "plan_vehicle", "reeds_shepp", "sample", "simple_polygon"]
 
 MODELS = ("dubins", "reeds_shepp")
 SLICE = 1000
@@ -46,7 +47,7 @@ class VehicleResult:
     """A planned path: ``poses`` ``(n, 3)`` and ``reverse`` ``(n,)`` (True where the motion
     into the pose is in reverse), or None for both when there is none; ``length`` is the
     polyline's length through the poses; ``stopped`` is None, ``"deadline_exceeded"`` or
-    ``"node_limit"``; ``message`` says why there is no path."""
+    ``"node_limit"`` or ``"cancelled"``; ``message`` says why there is no path."""
 
     poses: NDArray[np.float64] | None
     reverse: NDArray[np.bool_] | None
@@ -135,6 +136,78 @@ def _assemble(
     return poses, rev
 
 
+@dataclass(frozen=True)
+class _Validated:
+    grid: NDArray[np.bool_]
+    radius: float
+    tol: float
+    fp: Footprint
+    cmap: CollisionMap
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float | None]
+
+
+def _validated(
+    grid: Any, start_pose: Any, goal_pose: Any, model: str, min_turning_radius: float, robot_radius: float | None,
+    footprint: Any, goal_yaw_tolerance: float, headings: int, reverse_penalty: float, change_penalty: float,
+    non_straight_penalty: float, analytic_ratio: float, max_nodes: int,
+) -> _Validated:
+    """Every check before a search (the same for :func:`plan_vehicle` and :func:`check_vehicle`)."""
+    if model not in MODELS:
+        raise InvalidParameter(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+    arr = parse_grid(grid)
+    radius = _number(min_turning_radius, "min_turning_radius", positive=True)
+    tol = _number(goal_yaw_tolerance, "goal_yaw_tolerance", minimum=0.0)
+    for name, val in (("reverse_penalty", reverse_penalty), ("non_straight_penalty", non_straight_penalty)):
+        _number(val, name, minimum=1.0)
+    _number(change_penalty, "change_penalty", minimum=0.0)
+    _number(analytic_ratio, "analytic_ratio", positive=True)
+    if isinstance(headings, bool) or not isinstance(headings, (int, np.integer)) or not 8 <= int(headings) <= 720:
+        raise InvalidParameter(f"headings must be an integer in [8, 720], got {headings!r}")
+    if isinstance(max_nodes, bool) or not isinstance(max_nodes, (int, np.integer)) or int(max_nodes) < 1:
+        raise InvalidParameter(f"max_nodes must be a positive integer, got {max_nodes!r}")
+    sx, sy, sth = _pose(start_pose, "start_pose", False)
+    gx, gy, gth = _pose(goal_pose, "goal_pose", True)
+    fp = footprint_of(robot_radius, footprint)
+    h, w = arr.shape
+    for (x, y), err, name in (((sx, sy), StartOutOfBounds, "start"), ((gx, gy), GoalOutOfBounds, "goal")):
+        if not (-0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5):
+            raise err(f"{name} ({x}, {y}) is outside the {w} x {h} map")
+    assert sth is not None
+    cmap = collision_map(arr)
+    if not footprint_pose_free(cmap, fp, (sx, sy, sth)):
+        raise StartBlocked(f"the footprint at the start ({sx}, {sy}, {sth}) touches a blocked cell or leaves the map")
+    goal_yaws = [gth] if gth is not None else [2 * math.pi * k / headings for k in range(int(headings))]
+    if not any(footprint_pose_free(cmap, fp, (gx, gy, t)) for t in goal_yaws):
+        raise GoalBlocked(f"the footprint at the goal ({gx}, {gy}) touches a blocked cell or leaves the map")
+    return _Validated(arr, radius, tol, fp, cmap, (sx, sy, sth), (gx, gy, gth))
+
+
+def check_vehicle(
+    grid: Any,
+    start_pose: Any,
+    goal_pose: Any,
+    *,
+    model: str,
+    min_turning_radius: float,
+    robot_radius: float | None = None,
+    footprint: Any = None,
+    goal_yaw_tolerance: float = 0.0,
+    headings: int = 72,
+    reverse_penalty: float = 2.1,
+    change_penalty: float = 0.2,
+    non_straight_penalty: float = 1.25,
+    analytic_ratio: float = 3.5,
+    max_nodes: int = 2_000_000,
+) -> None:
+    """Raise what :func:`plan_vehicle` would raise for these arguments, without searching
+    (a service refuses bad input before it stores a job)."""
+    _validated(
+        grid, start_pose, goal_pose, model, min_turning_radius, robot_radius, footprint, goal_yaw_tolerance,
+        headings, reverse_penalty, change_penalty, non_straight_penalty, analytic_ratio, max_nodes,
+    )
+
+
 def plan_vehicle(
     grid: Any,
     start_pose: Any,
@@ -152,6 +225,7 @@ def plan_vehicle(
     non_straight_penalty: float = 1.25,
     analytic_ratio: float = 3.5,
     max_nodes: int = 2_000_000,
+    cancel: Callable[[], bool] | None = None,
 ) -> VehicleResult:
     """A collision-free path that a vehicle of ``min_turning_radius`` (cells) can follow
     from ``start_pose`` ``[x, y, yaw]`` to ``goal_pose`` (``[x, y]`` or yaw None: any
@@ -160,38 +234,20 @@ def plan_vehicle(
     Raises :class:`~planners.errors.InvalidParameter`, ``StartOutOfBounds`` /
     ``GoalOutOfBounds`` (outside the map) and ``StartBlocked`` / ``GoalBlocked`` (the
     footprint there touches a blocked cell or leaves the map) before searching. Returns
-    no path with ``stopped="deadline_exceeded"`` when ``deadline_s`` runs out first.
+    no path with ``stopped="deadline_exceeded"`` when ``deadline_s`` runs out first, and
+    with ``stopped="cancelled"`` when ``cancel()`` (asked between slices of expansions)
+    says so.
     """
     t0 = time.perf_counter()
-    if model not in MODELS:
-        raise InvalidParameter(f"model must be one of {', '.join(MODELS)}, got {model!r}")
-    arr = parse_grid(grid)
-    radius = _number(min_turning_radius, "min_turning_radius", positive=True)
-    tol = _number(goal_yaw_tolerance, "goal_yaw_tolerance", minimum=0.0)
+    v = _validated(
+        grid, start_pose, goal_pose, model, min_turning_radius, robot_radius, footprint, goal_yaw_tolerance,
+        headings, reverse_penalty, change_penalty, non_straight_penalty, analytic_ratio, max_nodes,
+    )
     deadline = _number(deadline_s, "deadline_s", positive=True)
-    for name, val in (("reverse_penalty", reverse_penalty), ("non_straight_penalty", non_straight_penalty)):
-        _number(val, name, minimum=1.0)
-    _number(change_penalty, "change_penalty", minimum=0.0)
-    _number(analytic_ratio, "analytic_ratio", positive=True)
-    if isinstance(headings, bool) or not isinstance(headings, (int, np.integer)) or not 8 <= int(headings) <= 720:
-        raise InvalidParameter(f"headings must be an integer in [8, 720], got {headings!r}")
-    if isinstance(max_nodes, bool) or not isinstance(max_nodes, (int, np.integer)) or int(max_nodes) < 1:
-        raise InvalidParameter(f"max_nodes must be a positive integer, got {max_nodes!r}")
-    sx, sy, sth = _pose(start_pose, "start_pose", False)
-    gx, gy, gth = _pose(goal_pose, "goal_pose", True)
-    fp = make_footprint(robot_radius, footprint)
+    arr, radius, tol, fp, cmap = v.grid, v.radius, v.tol, v.fp, v.cmap
+    (sx, sy, sth), (gx, gy, gth) = v.start, v.goal
     h, w = arr.shape
-    for (x, y), err, name in (((sx, sy), StartOutOfBounds, "start"), ((gx, gy), GoalOutOfBounds, "goal")):
-        if not (-0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5):
-            raise err(f"{name} ({x}, {y}) is outside the {w} x {h} map")
-    assert sth is not None
-    cmap = collision_map(arr)
     search_fp = fp if fp.is_disc else fp.with_margin(POLY_MARGIN)
-    if not footprint_pose_free(cmap, fp, (sx, sy, sth)):
-        raise StartBlocked(f"the footprint at the start ({sx}, {sy}, {sth}) touches a blocked cell or leaves the map")
-    goal_yaws = [gth] if gth is not None else [2 * math.pi * k / headings for k in range(int(headings))]
-    if not any(footprint_pose_free(cmap, fp, (gx, gy, t)) for t in goal_yaws):
-        raise GoalBlocked(f"the footprint at the goal ({gx}, {gy}) touches a blocked cell or leaves the map")
     step = cv.safe_step(radius)
     code = cv.DUBINS if model == "dubins" else cv.REEDS_SHEPP
 
@@ -275,6 +331,8 @@ def plan_vehicle(
             break
         if time.perf_counter() - t0 >= deadline:
             return done(None, None, "deadline_exceeded", int(counters[hy.C_EXP]), f"no path found within {deadline} s")
+        if cancel is not None and cancel():
+            return done(None, None, "cancelled", int(counters[hy.C_EXP]), "planning was cancelled")
     exp = int(counters[hy.C_EXP])
     if status == hy.EXHAUSTED:
         return done(None, None, None, exp, f"no path: every reachable (cell, heading) was expanded ({model})")
@@ -300,10 +358,57 @@ def plan_vehicle(
     poses, rev = _assemble(parts, revs, sol_types, sol_lens, radius, step, (float(nx[last]), float(ny[last]), float(nth[last])), (gx, gy))
     why = check_path(cmap, fp, poses, rev, model=model, radius=radius, start=(sx, sy, sth), goal=(gx, gy, gth), yaw_tolerance=tol)
     if why is not None:
-        return done(None, None, None, exp, f"the path found failed the library's own check and was withheld: {why}")
+        out = done(None, None, None, exp, f"the path found failed the library's own check and was withheld: {why}")
+        out.details["withheld"] = why
+        return out
     return done(poses, rev, None, exp, None, float(sol_cost[0]))
 
 
+def _segments_cross(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], d: NDArray[np.float64]) -> bool:
+    """Whether the closed segments ab and cd share a point (collinear overlaps included)."""
+
+    def orient(p: NDArray[np.float64], q: NDArray[np.float64], r: NDArray[np.float64]) -> float:
+        v = (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+        return 0.0 if abs(v) <= 1e-12 else float(v)
+
+    def on(p: NDArray[np.float64], q: NDArray[np.float64], r: NDArray[np.float64]) -> bool:
+        return bool(min(p[0], q[0]) - 1e-12 <= r[0] <= max(p[0], q[0]) + 1e-12 and min(p[1], q[1]) - 1e-12 <= r[1] <= max(p[1], q[1]) + 1e-12)
+
+    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+    if o1 * o2 < 0 and o3 * o4 < 0:
+        return True
+    return (o1 == 0 and on(a, b, c)) or (o2 == 0 and on(a, b, d)) or (o3 == 0 and on(c, d, a)) or (o4 == 0 and on(c, d, b))
+
+
+def simple_polygon(poly: Any) -> str | None:
+    """None if ``poly`` (``(n, 2)`` vertices, in order) is a simple polygon, else what is wrong:
+    a repeated vertex, or two edges that are not neighbours touching or crossing. The
+    footprint tests assume one outline around one area; a bow tie has two."""
+    p = np.asarray(poly, dtype=float)
+    n = len(p)
+    for i in range(n):
+        if np.hypot(*(p[i] - p[(i + 1) % n])) <= 1e-12:
+            return f"vertices {i} and {(i + 1) % n} coincide"
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue  # neighbours share their common vertex only (checked below for folds)
+            if _segments_cross(p[i], p[(i + 1) % n], p[j], p[(j + 1) % n]):
+                return f"edges {i} and {j} cross or touch"
+    for i in range(n):  # a neighbour folding back onto its edge
+        a, b, c = p[i - 1], p[i], p[(i + 1) % n]
+        u, v = b - a, c - b
+        if abs(u[0] * v[1] - u[1] * v[0]) <= 1e-12 and float(u @ v) < 0:
+            return f"the outline folds back at vertex {i}"
+    return None
+
+
 def footprint_of(robot_radius: float | None = None, footprint: Any = None) -> Footprint:
-    """The validated footprint (for callers that check paths themselves)."""
-    return make_footprint(robot_radius, footprint)
+    """The validated footprint: a disc of ``robot_radius`` > 0, or a simple polygon of at least
+    three vertices with an area (``InvalidParameter`` otherwise, ``details.parameter`` naming it)."""
+    fp = make_footprint(robot_radius, footprint)
+    if not fp.is_disc:
+        why = simple_polygon(fp.polygon)
+        if why is not None:
+            raise InvalidParameter(f"footprint must be a simple polygon: {why}", details={"parameter": "footprint"})
+    return fp

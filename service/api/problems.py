@@ -73,7 +73,20 @@ def validation_code(errors: Sequence[dict[str, Any]]) -> tuple[int, str]:
         return 422, "invalid_map" if first.get("type") == "invalid_map" else "invalid_request"
     if (loc[:2] == ["body", "map"] and "preset" not in loc[2:]) or loc[:2] in (["body", "grid"], ["body", "format"]):
         return 422, "invalid_map"
-    return 422, "invalid_parameter"
+    return 422, _field_code(loc[1:], str(first.get("type", "")))
+
+
+def _field_code(loc: list[str], kind: str) -> str:
+    """The codes of the pose and vehicle fields (DESIGN §1d), else ``invalid_parameter``."""
+    if len(loc) >= 2 and loc[-2] in ("start", "goal") and loc[-1] == "2":
+        return "invalid_yaw"  # the third number of a pose (also a pair's in /plans)
+    if loc[:2] == ["kinematics", "model"] and kind == "literal_error":
+        return "unknown_model"
+    if loc[:2] == ["kinematics", "min_turning_radius"] or loc[:1] == ["robot_radius"]:
+        return "invalid_radius"
+    if loc[:1] == ["footprint"]:
+        return "invalid_footprint"
+    return "invalid_parameter"
 
 
 def _clean_errors(errors: Sequence[dict[str, Any]], limit: int = 20) -> list[dict[str, Any]]:

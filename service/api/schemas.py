@@ -33,8 +33,10 @@ from planners.formats.maps import grid_to_world
 from planners.formats.presets import PRESET_NAMES
 
 from ..maps.jsonarrays import GridFault, GridProblem
+from .poses import nav_path_of, poses_of, world_poses_of
 
 __all__ = [
+    "PLAN_ALGORITHMS",
     "AlgorithmInfo",
     "Grid",
     "Health",
@@ -44,12 +46,15 @@ __all__ = [
     "JobRequest",
     "JobResult",
     "JobTimings",
+    "Kinematics",
     "MapCreate",
     "MapDetail",
     "MapInfo",
     "MapRef",
+    "PlanAlgorithmName",
     "PlanRequest",
     "Point",
+    "Pose",
     "PresetInfo",
     "PresetMap",
     "Problem",
@@ -67,7 +72,18 @@ Point = Annotated[
         description="`[x, y]`: in cells (x the column, y the row), or with `units: metres` in metres in the map frame."
     ),
 ]
+Pose = Annotated[
+    list[Number],
+    Field(
+        min_length=2,
+        max_length=3,
+        description="`[x, y]` or `[x, y, yaw]`: x, y as a point (cells, or metres with `units: metres`); yaw in "
+        "radians, counter-clockwise from +x in the map frame (grid axes for a map without a frame). A yaw "
+        "that is not a finite number is 422 `invalid_yaw`.",
+    ),
+]
 NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
 UnitsName = Literal["cells", "metres"]
 UnknownMode = Literal["blocked", "free"]
 # 0 or 1 (JSON's 0.0 and 1.0 are the same numbers), or a boolean.
@@ -127,6 +143,9 @@ Grid = Annotated[
     WrapSerializer(_grid_out),
 ]
 AlgorithmName = Literal[ALGORITHMS]  # type: ignore[valid-type]
+PLAN_ALGORITHMS: tuple[str, ...] = (*ALGORITHMS, "hybrid")
+"""What ``POST /plan`` runs: the polyline planners, and Hybrid-A* for vehicles (``planners.vehicles``)."""
+PlanAlgorithmName = Literal[PLAN_ALGORITHMS]  # type: ignore[valid-type]
 PresetName = Literal[PRESET_NAMES]  # type: ignore[valid-type]
 JobStatusName = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
@@ -211,15 +230,63 @@ MapRef = Annotated[
 ]
 
 
+class Kinematics(_Strict):
+    """A vehicle that cannot turn on the spot (DESIGN §1d): `algorithm: hybrid` only."""
+
+    model: Literal["dubins", "reeds_shepp"] = Field(
+        description="`dubins` drives forward only; `reeds_shepp` also in reverse (Smac's motion_model_for_search). "
+        "Another name is 422 `unknown_model`."
+    )
+    min_turning_radius: Positive = Field(
+        description="Minimum turning radius, in `units` (> 0, else 422 `invalid_radius`)."
+    )
+    reverse_penalty: Annotated[float, Field(strict=True, ge=1, allow_inf_nan=False)] = Field(
+        2.1, description="Cost factor of driving in reverse (Smac's reverse_penalty, >= 1)."
+    )
+    change_penalty: NonNegative = Field(
+        0.2, description="Added cost of a change of direction (Smac's change_penalty)."
+    )
+    non_straight_penalty: Annotated[float, Field(strict=True, ge=1, allow_inf_nan=False)] = Field(
+        1.25, description="Cost factor of turning (Smac's non_straight_penalty, >= 1)."
+    )
+
+
 class PlanRequest(_Strict):
     """A planning request: a map, two points, an algorithm and its settings."""
 
     map: MapRef
-    start: Point | None = Field(None, description="Start point; optional for a preset (its own is used).")
-    goal: Point | None = Field(None, description="Goal point; optional for a preset (its own is used).")
-    algorithm: AlgorithmName = Field(
+    start: Pose | None = Field(
+        None,
+        description="Start `[x, y]` or pose `[x, y, yaw]`; optional for a preset (its own is used). "
+        "`hybrid` needs the yaw (422 `missing_start_yaw`).",
+    )
+    goal: Pose | None = Field(
+        None,
+        description="Goal `[x, y]` or pose `[x, y, yaw]`; optional for a preset. With a yaw, the result's last "
+        "pose has it (for `hybrid`: within `yaw_tolerance`).",
+    )
+    algorithm: PlanAlgorithmName = Field(
         "mpso",
-        description="`mga`, `mpso` (the paper's MGA* and MPSO*), or the baselines `astar`, `thetastar`, `exact`.",
+        description="`mga`, `mpso` (the paper's MGA* and MPSO*), the baselines `astar`, `thetastar`, `exact`, "
+        "or `hybrid` (Hybrid-A* for a vehicle with `kinematics`).",
+    )
+    kinematics: Kinematics | None = Field(
+        None,
+        description="`hybrid` only (required there): the vehicle's model and turning radius. On another "
+        "algorithm: 422 `unsupported_parameter`.",
+    )
+    robot_radius: Positive | None = Field(
+        None,
+        description="`hybrid` only for now: the vehicle is a disc of this radius (in `units`, > 0, else 422 "
+        "`invalid_radius`). On another algorithm: 422 `unsupported_parameter`.",
+    )
+    footprint: Annotated[list[Annotated[list[Number], Field(min_length=2, max_length=2)]], Field(min_length=3, max_length=64)] | None = Field(
+        None,
+        description="`hybrid` only: the vehicle's outline, a simple polygon `[[x, y], ...]` in the robot's frame "
+        "(x forward, in `units`; Nav2's `footprint`), else 422 `invalid_footprint`. Give it or `robot_radius`.",
+    )
+    yaw_tolerance: Annotated[float, Field(strict=True, ge=0, le=3.1416, allow_inf_nan=False)] = Field(
+        0.0, description="`hybrid` only: how far (radians) the final yaw may be from the goal's."
     )
     variant: Annotated[str, Field(max_length=32)] | None = Field(
         None,
@@ -268,8 +335,34 @@ class JobResult(BaseModel):
     planner_status: str = Field(description="The planner's own status: solved, deadline_reached, closed_environment, …")
     path: list[tuple[float, float]] | None
     length: float | None
-    feasible: bool
+    feasible: bool = Field(
+        description="The path passed the geometry re-check (§1; for `hybrid` the §1d check of steps, curvature and "
+        "swept footprint). A path that fails is withheld (`planner_status` `infeasible_path`)."
+    )
     proven_optimal: bool = Field(False, description="True when the path is proven to be a shortest feasible path (`exact`).")
+    poses: list[tuple[float, float, float]] | None = Field(
+        None,
+        description="`[x, y, yaw]` per vertex of `path` (cells; yaw in grid axes). A vertex takes its outgoing "
+        "segment's heading, the last one the goal's yaw when given, else its incoming heading (Nav2's "
+        "convention). `hybrid`: the planner's dense poses, the first at the start yaw.",
+    )
+    world_poses: list[tuple[float, float, float]] | None = Field(
+        None, description="`poses` in metres, yaw in the map frame (the origin's yaw added), for a map with a frame."
+    )
+    reverse: list[bool] | None = Field(
+        None, description="`hybrid` only: per pose, whether the motion into it is in reverse (`reeds_shepp`)."
+    )
+    nav_path: dict[str, Any] | None = Field(
+        None,
+        description="The path as a `nav_msgs/Path` in JSON, for a map with a frame: `header.frame_id` `map`, "
+        "`poses[]` of `geometry_msgs/PoseStamped` (`pose.position{x,y,z}` in metres, `pose.orientation{x,y,z,w}` "
+        "the quaternion of the yaw).",
+    )
+    search_cost: float | None = Field(
+        None,
+        description="`hybrid` only: the cost the search minimised (length with Smac's turning, reversing and "
+        "direction-change penalties), in cells.",
+    )
     iterations: int
     evaluations: int
     best_length_history: list[float | None]
@@ -329,12 +422,16 @@ class JobRequest(BaseModel):
     """The request's units, endpoints and tolerances as sent (the job's other fields are in cells)."""
 
     units: UnitsName = "cells"
-    start: tuple[float, float]
-    goal: tuple[float, float]
+    start: list[float]
+    goal: list[float]
     clearance: float
     goal_tolerance: float = 0.0
     start_tolerance: float = 0.0
     unknown: UnknownMode | None = None
+    kinematics: dict[str, Any] | None = None
+    robot_radius: float | None = None
+    footprint: list[list[float]] | None = None
+    yaw_tolerance: float | None = None
 
 
 class Job(BaseModel):
@@ -351,6 +448,8 @@ class Job(BaseModel):
     preset: str | None
     start: tuple[float, float]
     goal: tuple[float, float]
+    start_yaw: float | None = Field(None, description="The start's yaw in grid axes (radians), when given.")
+    goal_yaw: float | None = Field(None, description="The goal's yaw in grid axes (radians), when given.")
     clearance: float
     timeout_s: float
     attempts: int
@@ -374,6 +473,10 @@ class Job(BaseModel):
         request = row.get("request")
         used_start, used_goal = (row["start_x"], row["start_y"]), (row["goal_x"], row["goal_y"])
         length = None if res is None else res.get("length")
+        inputs = row.get("inputs") or {}
+        start_yaw, goal_yaw = inputs.get("start_yaw"), inputs.get("goal_yaw")
+        poses = None if res is None else res.get("poses") or poses_of(res.get("path"), start_yaw, goal_yaw)
+        world_poses = world_poses_of(poses, frame)
         return cls(
             frame=None if frame is None else MapFrame(**frame),
             request=None if request is None else JobRequest(**{k: v for k, v in request.items() if k in _REQUEST_KEYS}),
@@ -387,6 +490,8 @@ class Job(BaseModel):
             preset=row["preset"],
             start=tuple(request["start_cells"]) if request else used_start,
             goal=tuple(request["goal_cells"]) if request else used_goal,
+            start_yaw=start_yaw,
+            goal_yaw=goal_yaw,
             clearance=row["clearance"],
             timeout_s=row["timeout_s"],
             attempts=row["attempts"],
@@ -398,6 +503,11 @@ class Job(BaseModel):
                 length=res.get("length"),
                 feasible=bool(res.get("feasible")),
                 proven_optimal=bool(res.get("proven_optimal", False)),
+                poses=poses,
+                world_poses=world_poses,
+                reverse=res.get("reverse"),
+                nav_path=nav_path_of(world_poses),
+                search_cost=res.get("search_cost"),
                 iterations=res.get("iterations", 0),
                 evaluations=res.get("evaluations", 0),
                 best_length_history=res.get("best_length_history", []),
@@ -494,6 +604,9 @@ class AlgorithmInfo(BaseModel):
     variants: list[str | None]
     default_variant: str | None
     params: dict[str, Any] = Field(description="JSON Schema of the algorithm's `params`.")
+    kinematics: dict[str, Any] | None = Field(
+        None, description="`hybrid`: JSON Schema of the request's `kinematics` (the vehicle's model, radius, penalties)."
+    )
 
 
 class Health(BaseModel):

@@ -11,6 +11,7 @@ point within its tolerance. A kind (:mod:`service.jobs.kinds`) composes these.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -169,6 +170,14 @@ class Units:
     def shown(self, value: float) -> float:
         """A length in cells back in the request's units."""
         return float(value) * self.scale
+
+    def yaw(self, value: float | None) -> float | None:
+        """A yaw in grid axes (radians, wrapped): in metres a map-frame yaw less the origin's yaw,
+        in cells as it is (so a pose in cells is in grid axes throughout, like ``poses``)."""
+        if value is None:
+            return None
+        origin_yaw = self.frame.origin[2] if self.metres and self.frame is not None else 0.0
+        return float((float(value) - origin_yaw + math.pi) % (2 * math.pi) - math.pi)
 
     def point(self, value: Any, name: str) -> Point:
         """A point in cells; in metres, outside the map is ``*_out_of_bounds`` with the world bounds."""

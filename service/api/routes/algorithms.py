@@ -7,7 +7,7 @@ from fastapi import APIRouter
 from planners import ALGORITHMS, get_algorithm
 from planners.params import describe_params
 
-from ..schemas import AlgorithmInfo
+from ..schemas import AlgorithmInfo, Kinematics
 
 router = APIRouter(tags=["algorithms"])
 
@@ -42,4 +42,21 @@ async def list_algorithms() -> list[AlgorithmInfo]:
                     params={},
                 )
             )
+    out.append(_hybrid())
     return out
+
+
+def _hybrid() -> AlgorithmInfo:
+    """Hybrid-A* (planners.vehicles): its search params, and the vehicle it takes (``kinematics``)."""
+    try:
+        from planners.vehicles.params import HybridParams
+    except (ImportError, SyntaxError):
+        return AlgorithmInfo(name="hybrid", available=False, variants=[], default_variant=None, params={})
+    return AlgorithmInfo(
+        name="hybrid",
+        available=True,
+        variants=[None],
+        default_variant=None,
+        params=describe_params(HybridParams),
+        kinematics=Kinematics.model_json_schema(),
+    )

@@ -20,7 +20,7 @@ from ...jobs.kinds import KINDS, kind_of
 from ..deps import CallerDep, DispatcherDep, JobsDep
 from ..openapi import problem_responses
 from ..responses import json_response
-from ..schemas import AlgorithmName, JobStatusName
+from ..schemas import JobStatusName, PlanAlgorithmName
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -49,7 +49,7 @@ async def list_jobs(
     jobs: JobsDep,
     caller: CallerDep,
     status: Annotated[list[JobStatusName] | None, Query(description="Keep jobs in these states.")] = None,
-    algorithm: Annotated[AlgorithmName | None, Query()] = None,
+    algorithm: Annotated[PlanAlgorithmName | None, Query()] = None,
     map_id: Annotated[str | None, Query(max_length=64)] = None,
     preset: Annotated[str | None, Query(max_length=64)] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,

@@ -18,6 +18,7 @@ from ..intake import Context, Intake, Units, check_algorithm, check_timeout, res
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, RunContext
+from .vehicle import HYBRID, refuse_vehicle_fields, run_hybrid, validate_hybrid
 
 __all__ = ["PLAN", "PlanInputs", "PlanKind", "outcome_of"]
 
@@ -32,6 +33,9 @@ class PlanInputs:
     algorithm: str
     variant: str | None
     params: dict[str, Any]
+    start_yaw: float | None = None
+    """Yaws in grid axes, when the request gave them (the result's first and last poses, §1d)."""
+    goal_yaw: float | None = None
 
     @classmethod
     def of(cls, inputs: Mapping[str, Any]) -> PlanInputs:
@@ -43,10 +47,12 @@ class PlanInputs:
             inputs["algorithm"],
             inputs["variant"],
             dict(inputs["params"] or {}),
+            inputs.get("start_yaw"),
+            inputs.get("goal_yaw"),
         )
 
     def as_inputs(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "start": self.start,
             "goal": self.goal,
             "clearance": self.clearance,
@@ -54,6 +60,10 @@ class PlanInputs:
             "variant": self.variant,
             "params": self.params,
         }
+        for name in ("start_yaw", "goal_yaw"):  # stored in the job's inputs JSON only when given
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        return out
 
 
 EXAMPLES: dict[str, dict[str, Any]] = {
@@ -117,13 +127,16 @@ class PlanKind(JobKind[PlanRequest]):
     pictures: ClassVar[Literal["path", "agents"] | None] = "path"
 
     def cheap(self, req: PlanRequest, ctx: Context) -> bool:
-        if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None:
+        if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None and req.algorithm != HYBRID:
             entry = ctx.catalog.presets.get(req.map.preset)
             return entry is not None and ctx.catalog.has_problem(entry.packed.id, req.clearance)
         return False
 
     def validate(self, req: PlanRequest, ctx: Context) -> Intake:
         """Every check the planner would make; raises typed planner errors, ``NotFound`` or ``NoMapFrame``."""
+        if req.algorithm == HYBRID:
+            return validate_hybrid(req, ctx, self.name)
+        refuse_vehicle_fields(req)
         variant, params = check_algorithm(req.algorithm, req.variant, req.params)
         timeout = check_timeout(req.timeout_s, ctx.settings)
         found = resolve_map(req.map, req.unknown, ctx)
@@ -133,7 +146,9 @@ class PlanKind(JobKind[PlanRequest]):
             missing = "start" if start is None else "goal"
             raise InvalidParameter(f"{missing} is required unless the map is a preset", details={"parameter": missing})
         units = Units(req.units, found.packed)
-        start_c, goal_c = units.point(start, "start"), units.point(goal, "goal")
+        start_c, goal_c = units.point(start[:2], "start"), units.point(goal[:2], "goal")
+        start_yaw = units.yaw(start[2] if len(start) > 2 else None)
+        goal_yaw = units.yaw(goal[2] if len(goal) > 2 else None)
         problem = settle(
             ctx.catalog,
             found.packed,
@@ -145,7 +160,7 @@ class PlanKind(JobKind[PlanRequest]):
             start_tolerance=units.length(req.start_tolerance),
             goal_tolerance=units.length(req.goal_tolerance),
         )
-        inputs = PlanInputs(problem.start, problem.goal, problem.clearance, req.algorithm, variant, params)
+        inputs = PlanInputs(problem.start, problem.goal, problem.clearance, req.algorithm, variant, params, start_yaw, goal_yaw)
         spec = JobSpec(
             job_id=str(uuid.uuid4()),
             kind=self.name,
@@ -178,6 +193,8 @@ class PlanKind(JobKind[PlanRequest]):
         return None
 
     def run(self, spec: JobSpec, ctx: RunContext) -> Outcome:
+        if spec.inputs.get("algorithm") == HYBRID:
+            return run_hybrid(spec, ctx)
         t0 = time.perf_counter()
         try:
             inputs = PlanInputs.of(spec.inputs)
