@@ -69,6 +69,14 @@ def grid_of(rows: list[str]) -> np.ndarray:
     return np.array([[c in "#1" for c in r] for r in rows], dtype=bool)
 
 
+def ros_occupancy(grid: np.ndarray, resolution: float, origin: tuple[float, float, float]) -> dict[str, Any]:
+    """A request's ``map`` as a ``nav_msgs/OccupancyGrid`` JSON (blocked 100, free 0) with its origin pose."""
+    yaw = origin[2]
+    pose = {"position": {"x": origin[0], "y": origin[1], "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}}
+    info = {"width": int(grid.shape[1]), "height": int(grid.shape[0]), "resolution": resolution, "origin": pose}
+    return {"format": "ros_occupancy_grid", "occupancy_grid": {"info": info, "data": (np.asarray(grid).reshape(-1) * 100).astype(int).tolist()}}
+
+
 def polyline_length(path: list[list[float]]) -> float:
     return sum(math.dist(a, b) for a, b in itertools.pairwise(path))
 

@@ -70,11 +70,16 @@ def test_presets_match_the_design_table(client: httpx.Client) -> None:
 
 def test_algorithms_list_params_schemas(client: httpx.Client) -> None:
     algos = {a["name"]: a for a in client.get("/algorithms").json()}
-    assert set(algos) == {"mga", "mpso", "astar", "thetastar", "exact"}
+    assert set(algos) == {"mga", "mpso", "astar", "thetastar", "exact", "hybrid"}
     assert algos["mpso"]["variants"] == ["enhanced", "paper"] and algos["mpso"]["default_variant"] == "enhanced"
     assert algos["astar"]["variants"] == [None]
     iters = algos["mga"]["params"]["properties"]["iterations"]
     assert iters["type"] == "integer" and iters["minimum"] >= 1
+    hybrid = algos["hybrid"]
+    assert hybrid["available"] and hybrid["params"]["properties"]["headings"]["default"] == 72
+    kin = hybrid["kinematics"]["properties"]
+    assert kin["model"]["enum"] == ["dubins", "reeds_shepp"] and kin["reverse_penalty"]["default"] == 2.1
+    assert algos["astar"]["kinematics"] is None
 
 
 def test_maps_are_stored_by_content(client: httpx.Client) -> None:

@@ -18,6 +18,7 @@ from pydantic import BaseModel, Field
 
 from planners import PlanningError, Termination, new_seed, plan
 
+from ...api.poses import nav_path_of, poses_of, world_poses_of
 from ...api.schemas import (
     SEED_MAX,
     AlgorithmName,
@@ -25,7 +26,7 @@ from ...api.schemas import (
     MapFrame,
     MapRef,
     NonNegative,
-    Point,
+    Pose,
     UnitsName,
     UnknownMode,
     _Strict,
@@ -43,8 +44,8 @@ MAX_PAIRS = 1000
 
 
 class Pair(_Strict):
-    start: Point
-    goal: Point
+    start: Pose
+    goal: Pose
 
 
 class PlansRequest(_Strict):
@@ -76,6 +77,9 @@ class PairResult(BaseModel):
     error: JobError | None = None
     world_path: list[tuple[float, float]] | None = None
     length_m: float | None = None
+    poses: list[tuple[float, float, float]] | None = Field(None, description="As a plan's `poses` (cells, grid axes).")
+    world_poses: list[tuple[float, float, float]] | None = Field(None, description="As a plan's `world_poses`.")
+    nav_path: dict[str, Any] | None = Field(None, description="As a plan's `nav_path` (`nav_msgs/Path` JSON).")
 
 
 class PlansJob(KindJob):
@@ -126,9 +130,11 @@ class PlansKind(JobKind[PlansRequest]):
         units = Units(req.units, found.packed)
         clearance = units.length(req.clearance)
         cells: list[list[float]] = []
+        yaws: list[list[float | None]] = []
         for i, pair in enumerate(req.pairs):
+            yaws.append([units.yaw(p[2] if len(p) > 2 else None) for p in (pair.start, pair.goal)])
             try:
-                start, goal = units.point(pair.start, "start"), units.point(pair.goal, "goal")
+                start, goal = units.point(pair.start[:2], "start"), units.point(pair.goal[:2], "goal")
                 problem = settle(
                     ctx.catalog, found.packed, found.grid, clearance, start, goal, units,
                     start_tolerance=0.0, goal_tolerance=0.0,
@@ -145,6 +151,8 @@ class PlansKind(JobKind[PlansRequest]):
             timeout_s=timeout,
             inputs={"algorithm": req.algorithm, "variant": variant, "params": params, "clearance": clearance, "pairs": cells},
         )
+        if any(y is not None for pair in yaws for y in pair):  # grid-axes yaws, only when some pair gave one
+            spec = spec.replace(inputs={**spec.inputs, "yaws": yaws})
         return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units})
 
     def public(self, rec: JobRecord) -> PlansJob:
@@ -152,7 +160,8 @@ class PlansKind(JobKind[PlansRequest]):
         frame = rec.frame
         results = None
         if res is not None:
-            results = [_pair_result(r, frame) for r in res.get("pairs", [])]
+            yaws = (rec.inputs or {}).get("yaws") or []
+            results = [_pair_result(r, frame, *(yaws[i] if i < len(yaws) else (None, None))) for i, r in enumerate(res.get("pairs", []))]
         return PlansJob(
             **job_fields(rec),
             algorithm=rec.algorithm or "",
@@ -196,10 +205,15 @@ class PlansKind(JobKind[PlansRequest]):
         return Outcome("succeeded", {"pairs": answers}, planning_s=planning)
 
 
-def _pair_result(r: dict[str, Any], frame: dict[str, Any] | None) -> PairResult:
+def _pair_result(r: dict[str, Any], frame: dict[str, Any] | None, start_yaw: float | None, goal_yaw: float | None) -> PairResult:
     error = r.get("error")
     length = r.get("length")
+    poses = poses_of(r.get("path"), start_yaw, goal_yaw)
+    world_poses = world_poses_of(poses, frame)
     return PairResult(
+        poses=poses,
+        world_poses=world_poses,
+        nav_path=nav_path_of(world_poses),
         planner_status=r["status"],
         path=r.get("path"),
         length=length,
