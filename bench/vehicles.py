@@ -1,6 +1,7 @@
 """Hybrid-A* for car-like robots (issue 26) on a 344k-cell ROS map: time, validity, length.
 
-Run by hand: ``python -m bench.vehicles [--queries N] [--seed S]``. The map is a
+The ``vehicles`` section of ``make bench`` (``python -m bench --only vehicles``); by hand:
+``python -m bench.vehicles [--queries N] [--seed S]``. The map is a
 587 x 587 crop (344,569 cells) of the Nav2 warehouse map; the vehicle has a turning
 radius of 8 cells (0.4 m at 0.05 m per cell) and a disc footprint of 3 cells, 72
 headings. For every seeded query (two free poses at least 40 cells apart, random yaws)
@@ -17,15 +18,21 @@ import argparse
 import math
 import statistics
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from planners import Problem, plan
 from planners.formats.maps import parse_ros_map
-from planners.vehicles import plan_vehicle
+from planners.vehicles import MODELS, plan_vehicle
 from planners.vehicles.footprint import CollisionMap
 from tests.planners.vehicles_reference import reference_problems
+
+from .record import Config, Recorder, SectionSpec, TargetSpec
+from .stats import fmt_s
+
+Pose = tuple[float, float, float]
 
 DATA = Path("/work/shared/data/ros/nav2_warehouse")
 R = 8.0
@@ -47,7 +54,7 @@ def load_map() -> np.ndarray:
     return np.ascontiguousarray(best)
 
 
-def queries(grid: np.ndarray, n: int, seed: int) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+def queries(grid: np.ndarray, n: int, seed: int) -> list[tuple[Pose, Pose]]:
     cm = CollisionMap.build(grid)
     rng = np.random.default_rng(seed)
     h, w = grid.shape
@@ -66,6 +73,79 @@ def pct(v: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(v), q)) if v else math.nan
 
 
+@dataclass
+class ModelRun:
+    """One model over every query: wall times (s), found, stopped, checker failures, length ratios."""
+
+    model: str
+    times: list[float] = field(default_factory=list)
+    found: int = 0
+    stopped: int = 0
+    invalid: int = 0
+    ratio_hi: list[float] = field(default_factory=list)
+    ratio_lo: list[float] = field(default_factory=list)
+    expansions: list[int] = field(default_factory=list)
+
+
+def baselines(grid: np.ndarray, qs: list[tuple[Pose, Pose]]) -> tuple[list[float], list[float]]:
+    """The exact any-angle lengths without kinematics at clearance r (square) and r / sqrt 2 (a lower bound)."""
+    base_hi, base_lo = [], []
+    for s, g in qs:
+        hi = plan(Problem.create(grid, s[:2], g[:2], clearance=ROBOT), "exact")
+        lo = plan(Problem.create(grid, s[:2], g[:2], clearance=ROBOT / math.sqrt(2)), "exact")
+        base_hi.append(hi.length if hi.path is not None and hi.length is not None else math.nan)
+        base_lo.append(lo.length if lo.path is not None and lo.length is not None else math.nan)
+    return base_hi, base_lo
+
+
+def run_model(grid: np.ndarray, qs: list[tuple[Pose, Pose]], model: str, base: tuple[list[float], list[float]], deadline: float) -> ModelRun:
+    """Every query with one model; each path re-checked by the independent checker."""
+    out = ModelRun(model)
+    for (s, g), bh, bl in zip(qs, *base, strict=True):
+        t = time.perf_counter()
+        res = plan_vehicle(grid, s, g, model=model, min_turning_radius=R, robot_radius=ROBOT, deadline_s=deadline)
+        out.times.append(time.perf_counter() - t)
+        out.expansions.append(res.expansions)
+        out.stopped += res.stopped is not None
+        if res.poses is None or res.reverse is None:
+            continue
+        out.found += 1
+        if reference_problems(grid, res.poses, res.reverse, model=model, radius=R, start=s, goal=g, robot_radius=ROBOT):
+            out.invalid += 1
+        if math.isfinite(bh):
+            out.ratio_hi.append(res.length / bh)
+        if math.isfinite(bl):
+            out.ratio_lo.append(res.length / bl)
+    return out
+
+
+def _aisle() -> tuple[np.ndarray, Pose]:
+    """A hall with a dead-end aisle 5 cells wide going up from its top wall (as in the planner tests)."""
+    g = np.zeros((50, 60), bool)
+    g[:22, :] = True
+    g[:22, 28:33] = False
+    g[:3, :] = True
+    return g, (30.0, 6.0, -math.pi / 2)
+
+
+def parking(deadline: float) -> list[tuple[str, str, str, float, bool]]:
+    """Leaving and entering the end of a dead-end aisle nose first (R 6, disc 1.5): (case, model, outcome, s, valid)."""
+    grid, parked = _aisle()
+    cases = [("back out of the aisle", parked, (45.0, 38.0, 0.0)), ("park nose out", (10.0, 38.0, 0.0), (parked[0], parked[1], math.pi / 2))]
+    rows = []
+    for name, s, g in cases:
+        for model in MODELS:
+            t = time.perf_counter()
+            res = plan_vehicle(grid, s, g, model=model, min_turning_radius=6.0, robot_radius=1.5, deadline_s=deadline)
+            wall = time.perf_counter() - t
+            if res.poses is not None and res.reverse is not None:
+                ok = not reference_problems(grid, res.poses, res.reverse, model=model, radius=6.0, start=s, goal=g, robot_radius=1.5)
+                rows.append((name, model, f"solved, {int(res.reverse.sum())} reversing poses", wall, ok))
+            else:
+                rows.append((name, model, res.stopped or "closed_environment", wall, True))
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--queries", type=int, default=40)
@@ -75,41 +155,81 @@ def main() -> None:
     grid = load_map()
     print(f"map: warehouse crop {grid.shape[1]} x {grid.shape[0]} = {grid.size} cells, {100 * grid.mean():.1f} % blocked; R = {R} cells, robot radius {ROBOT} cells, 72 headings")
     qs = queries(grid, args.queries, args.seed)
-    plan_vehicle(grid, qs[0][0], qs[0][1], model="dubins", min_turning_radius=R, robot_radius=ROBOT)  # warm-up (jit cache, EDT)
-    plan_vehicle(grid, qs[0][0], qs[0][1], model="reeds_shepp", min_turning_radius=R, robot_radius=ROBOT)
-    base_hi, base_lo = [], []
-    for s, g in qs:
-        hi = plan(Problem.create(grid, s[:2], g[:2], clearance=ROBOT), "exact")
-        lo = plan(Problem.create(grid, s[:2], g[:2], clearance=ROBOT / math.sqrt(2)), "exact")
-        base_hi.append(hi.length if hi.path is not None else math.nan)
-        base_lo.append(lo.length if lo.path is not None else math.nan)
-    for model in ("dubins", "reeds_shepp"):
-        times, ratio_hi, ratio_lo, exps = [], [], [], []
-        bad_paths, found, stopped = 0, 0, 0
-        for (s, g), bh, bl in zip(qs, base_hi, base_lo):
-            t = time.perf_counter()
-            res = plan_vehicle(grid, s, g, model=model, min_turning_radius=R, robot_radius=ROBOT, deadline_s=args.deadline)
-            times.append(time.perf_counter() - t)
-            exps.append(res.expansions)
-            if res.stopped:
-                stopped += 1
-            if not res.found:
-                continue
-            found += 1
-            assert res.poses is not None and res.reverse is not None
-            if reference_problems(grid, res.poses, res.reverse, model=model, radius=R, start=s, goal=g, robot_radius=ROBOT):
-                bad_paths += 1
-            if math.isfinite(bh):
-                ratio_hi.append(res.length / bh)
-            if math.isfinite(bl):
-                ratio_lo.append(res.length / bl)
-        ms = [1000 * t for t in times]
+    warm(grid, qs)
+    base = baselines(grid, qs)
+    for model in MODELS:
+        m = run_model(grid, qs, model, base, args.deadline)
+        ms = [1000 * t for t in m.times]
         print(
-            f"{model:12s} found {found}/{len(qs)} (stopped {stopped}), invalid under the independent checker {bad_paths}; "
-            f"time ms p50 {pct(ms, 50):.0f} p95 {pct(ms, 95):.0f} max {max(ms):.0f}; expansions p50 {pct(exps, 50):.0f}; "
-            f"length / exact(clearance r) median {statistics.median(ratio_hi) if ratio_hi else math.nan:.3f} "
-            f"p95 {pct(ratio_hi, 95):.3f}; / exact(r/sqrt2 lower bound) median {statistics.median(ratio_lo) if ratio_lo else math.nan:.3f}"
+            f"{model:12s} found {m.found}/{len(qs)} (stopped {m.stopped}), invalid under the independent checker {m.invalid}; "
+            f"time ms p50 {pct(ms, 50):.0f} p95 {pct(ms, 95):.0f} max {max(ms):.0f}; expansions p50 {pct(m.expansions, 50):.0f}; "
+            f"length / exact(clearance r) median {statistics.median(m.ratio_hi) if m.ratio_hi else math.nan:.3f} "
+            f"p95 {pct(m.ratio_hi, 95):.3f}; / exact(r/sqrt2 lower bound) median {statistics.median(m.ratio_lo) if m.ratio_lo else math.nan:.3f}"
         )
+    for name, model, outcome, wall, ok in parking(10.0):
+        print(f"{name}: {model} {outcome} in {wall:.2f} s{'' if ok else ' (INVALID)'}")
+
+
+def warm(grid: np.ndarray, qs: list[tuple[Pose, Pose]]) -> None:
+    """Load the kernels from the disk cache and build the map's distance transform before timing."""
+    for model in MODELS:
+        plan_vehicle(grid, qs[0][0], qs[0][1], model=model, min_turning_radius=R, robot_radius=ROBOT)
+
+
+P95_MAX_S = 0.2
+LENGTH_MAX = 1.1
+
+
+def run_vehicles(cfg: Config, rec: Recorder) -> None:
+    """``make bench``'s ``vehicles`` section: the targets of issue 26 on the 344k-cell crop, and the parking case."""
+    n = 12 if cfg.quick else 40
+    grid = load_map()
+    qs = queries(grid, n, 26)
+    warm(grid, qs)
+    base = baselines(grid, qs)
+    rec.text(
+        f"Nav2 warehouse map, crop {grid.shape[1]} × {grid.shape[0]} = {grid.size:,} cells ({100 * grid.mean():.1f} % blocked) at "
+        f"0.05 m per cell; turning radius {R:g} cells (0.4 m), disc footprint {ROBOT:g} cells (0.15 m), 72 headings, Smac's penalties; "
+        f"{n} seeded queries (free poses ≥ 40 cells apart, random yaws), 2 s deadline, `plan_vehicle` in this process after a warm-up. "
+        "Every path re-checked by the independent checker (tests/planners/vehicles_reference.py). Lower bound: the exact any-angle "
+        "length at clearance r/√2 (its squares lie inside the disc's dilation), without kinematics."
+    )
+    t = rec.table("Hybrid-A* per model", ["Model", "Found", "Stopped", "Checker failures", "p50", "p95", "Max",
+                                           "Length ÷ lower bound (median)", "Length ÷ exact at clearance r (median)"])  # fmt: skip
+    runs = [run_model(grid, qs, model, base, 2.0) for model in MODELS]
+    for m in runs:
+        t.add(m.model, f"{m.found}/{n}", m.stopped, m.invalid, fmt_s(pct(m.times, 50)), fmt_s(pct(m.times, 95)), fmt_s(max(m.times)),
+              f"{statistics.median(m.ratio_lo):.3f}" if m.ratio_lo else "—", f"{statistics.median(m.ratio_hi):.3f}" if m.ratio_hi else "—")  # fmt: skip
+    partial = f"quick: {n} queries" if cfg.quick else None
+    invalid = sum(m.invalid for m in runs)
+    rec.target("vehicles-valid", f"{invalid} of {sum(m.found for m in runs)} paths failed the independent checker (both models)", invalid == 0, partial)
+    rec.target_within("vehicles-p95", "p95 per model", [(m.model, pct(m.times, 95)) for m in runs], P95_MAX_S, fmt_s, partial)
+    medians = [(m.model, statistics.median(m.ratio_lo)) for m in runs if m.ratio_lo]
+    rec.target_within("vehicles-length", "median length ÷ lower bound", medians, LENGTH_MAX, lambda v: f"{v:.3f}", partial)
+    t = rec.table("Dead-end aisle (R 6 cells, disc 1.5 cells, 10 s deadline)", ["Case", "Model", "Outcome", "Wall", "Checker"])
+    rows = parking(10.0)
+    for name, model, outcome, wall, ok in rows:
+        t.add(name, model, outcome, fmt_s(wall), "ok" if ok else "FAILED")
+    rs_ok = all(o.startswith("solved") and ok for _, m, o, _, ok in rows if m == "reeds_shepp")
+    dub_none = all(not o.startswith("solved") for _, m, o, _, _ in rows if m == "dubins")
+    rec.target("vehicles-parking", f"Reeds–Shepp {'solved' if rs_ok else 'did not solve'} both aisle cases; Dubins "
+               f"{'had no path in either' if dub_none else 'found a path'}", rs_ok and dub_none)  # fmt: skip
+
+
+SECTIONS = [
+    SectionSpec(
+        "vehicles",
+        "15. Vehicles: Hybrid-A* with a turning radius and a footprint (issue 26)",
+        run_vehicles,
+        (240, 90),
+        (
+            TargetSpec("vehicles-valid", "issue 26: 0 paths over the curvature bound or with the footprint touching a blocked cell (independent checker, both models)"),
+            TargetSpec("vehicles-p95", f"issue 26: p95 ≤ {P95_MAX_S * 1000:.0f} ms on a 344k-cell map, 72 headings, 0.4 m radius at 0.05 m per cell"),
+            TargetSpec("vehicles-length", f"issue 26: median length ≤ {LENGTH_MAX}× the same query without kinematics (a lower bound)"),
+            TargetSpec("vehicles-parking", "issue 26: Reeds–Shepp solves the dead-end parking manoeuvres where Dubins has no path or times out"),
+        ),
+    )
+]
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ MAX_RUNS = 20_000
 _FREE, _BLOCKED, _DILATED, _PATH, _INK, _GRID = "#ffffff", "#333333", "#f2b8b8", "#1565c0", "#222222", "#888888"
 START = "#1b5e20"  # relative luminance 0.083
 GOAL = "#ffb300"  # relative luminance 0.535: contrast (0.535 + .05) / (0.083 + .05) = 4.4
-ALGORITHM_LABELS = {"mga": "MGA*", "mpso": "MPSO*", "astar": "A*", "thetastar": "Theta*", "exact": "Exact"}
+ALGORITHM_LABELS = {"mga": "MGA*", "mpso": "MPSO*", "astar": "A*", "thetastar": "Theta*", "exact": "Exact", "hybrid": "Hybrid-A*"}
 ITERATIVE = frozenset({"mga", "mpso"})
 _TITLE_H, _LEFT, _RIGHT, _AXIS_H, _FOOT_H, _MIN_W = 30, 50, 20, 36, 56, 600
 _FONT = 13
@@ -173,7 +173,12 @@ def job_caption(row: Mapping[str, Any]) -> dict[str, Any]:
     length = res.get("length")
     parts = [name, algo]
     parts.append(f"length {_num(length)} cells{metres(length)}" if length is not None else "no path")
-    parts.append(f"clearance {_num(row['clearance'])} cells{metres(row['clearance'])}")
+    vehicle = (row.get("inputs") or {}).get("vehicle")
+    if vehicle:  # a hybrid job: its model and turning radius instead of a clearance
+        radius = vehicle["min_turning_radius"]
+        parts.append(f"{vehicle['model'].replace('_', '-')} R {_num(radius)} cells{metres(radius)}")
+    else:
+        parts.append(f"clearance {_num(row['clearance'])} cells{metres(row['clearance'])}")
     code = res.get("status") if length is None else None
     code = code or (row.get("error_code") if length is None else None)
     note = None
@@ -211,11 +216,14 @@ def map_svg(
     heading: str | None = None,
     resolution: float | None = None,
     note: str | None = None,
+    vehicle: Mapping[str, Any] | None = None,
 ) -> str:
     """The map, obstacles dilated by ``clearance`` (square dilation, as the planners see it), start, goal, path.
 
     ``heading`` is the visible title line (``text#heading``), ``title`` the SVG ``<title>``;
-    ``note`` (e.g. a closed environment) is drawn over the map as ``g#note``.
+    ``note`` (e.g. a closed environment) is drawn over the map as ``g#note``. ``vehicle``
+    (a hybrid job's ``poses`` and its ``robot_radius`` or ``footprint``, cells) adds the
+    footprint at a few poses along the path (``g#footprints``) and their headings (``g#headings``).
     """
     h, w = grid.shape
     lay = layout(w, h, flip_y=flip_y)
@@ -274,6 +282,8 @@ def map_svg(
             f'<polyline id="path" points="{pts}" fill="none" stroke="{_PATH}" {nss} '
             f'stroke-width="{_fmt(lay.path_w)}" stroke-linejoin="round" stroke-linecap="round"/>'
         )
+    if vehicle and vehicle.get("poses"):
+        parts.extend(_vehicle_parts(vehicle, lay, nss))
     r = lay.marker_r / s
     parts.append(
         f'<circle id="start" cx="{_fmt(start[0])}" cy="{_fmt(start[1])}" r="{_fmt(r)}" fill="{START}" '
@@ -298,6 +308,39 @@ def map_svg(
         )
     parts.append("</svg>")
     return "\n".join(parts)
+
+
+FOOTPRINTS = 8
+"""Footprint outlines drawn along a vehicle's path (the first and last pose among them)."""
+_FOOTPRINT = "#6a1b9a"
+
+
+def _vehicle_parts(vehicle: Mapping[str, Any], lay: Layout, nss: str) -> list[str]:
+    """The footprint at ``FOOTPRINTS`` poses spread along the path, each with a heading arrow (grid units)."""
+    poses = np.asarray(vehicle["poses"], dtype=float)
+    picks = sorted(set(np.rint(np.linspace(0, len(poses) - 1, min(FOOTPRINTS, len(poses)))).astype(int).tolist()))
+    radius, polygon = vehicle.get("robot_radius"), vehicle.get("footprint")
+    reach = float(radius) if radius else float(np.hypot(*np.asarray(polygon, dtype=float).T).max())
+    arrow = max(reach, 3.0 * lay.marker_r / lay.s)
+    outlines = [f'<g id="footprints" fill="{_FOOTPRINT}" fill-opacity="0.12" stroke="{_FOOTPRINT}" stroke-width="1.5">']
+    heads = [f'<g id="headings" stroke="{_FOOTPRINT}" stroke-width="2" fill="{_FOOTPRINT}">']
+    for i in picks:
+        x, y, yaw = poses[i]
+        c, sn = math.cos(yaw), math.sin(yaw)
+        data = f'data-pose="{i}" data-yaw="{_fmt(yaw)}"'
+        if radius:
+            outlines.append(f'<circle class="footprint" {data} cx="{_fmt(x)}" cy="{_fmt(y)}" r="{_fmt(float(radius))}" {nss}/>')
+        else:
+            pts = [(x + c * px - sn * py, y + sn * px + c * py) for px, py in polygon]
+            outlines.append(f'<polygon class="footprint" {data} points="{_points(pts)}" {nss}/>')
+        tip = (x + arrow * c, y + arrow * sn)
+        barb = 0.3 * arrow
+        wings = [(tip[0] - barb * math.cos(yaw + a), tip[1] - barb * math.sin(yaw + a)) for a in (0.5, -0.5)]
+        heads.append(
+            f'<g class="heading" {data}><line x1="{_fmt(x)}" y1="{_fmt(y)}" x2="{_fmt(tip[0])}" y2="{_fmt(tip[1])}" {nss}/>'
+            f'<polygon points="{_points([tip, *wings])}" {nss}/></g>'
+        )
+    return [*outlines, "</g>", *heads, "</g>"]
 
 
 def _svg_axes(lay: Layout) -> list[str]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import xml.etree.ElementTree as ET
 from typing import Any
 
 import httpx
@@ -237,3 +238,31 @@ def test_hybrid_is_listed_and_filtered(client: httpx.Client) -> None:
     job = _plan(client, body).json()
     listed = client.get("/jobs", params={"algorithm": "hybrid", "limit": 500}).json()["items"]
     assert job["id"] in {j["id"] for j in listed} and all(j["algorithm"] == "hybrid" for j in listed)
+
+
+def test_the_picture_draws_the_footprint_along_the_path_with_headings(client: httpx.Client) -> None:
+    rect = [[1.6, 0.9], [-0.8, 0.9], [-0.8, -0.9], [1.6, -0.9]]
+    body = {"map": {"grid": _walls().tolist()}, "start": [5, 5, 0.0], "goal": [55, 35, 0.5], "algorithm": "hybrid",
+            "kinematics": {"model": "reeds_shepp", "min_turning_radius": 3}, "footprint": rect, "timeout_s": 20}
+    job = _plan(client, body).json()
+    assert job["status"] == "succeeded", job
+    poses = job["result"]["poses"]
+    r = client.get(f"/jobs/{job['id']}/image.svg")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("image/svg+xml")
+    root = ET.fromstring(r.text)
+    ns = {"s": "http://www.w3.org/2000/svg"}
+    outlines = root.findall(".//s:g[@id='footprints']/s:polygon", ns)
+    heads = root.findall(".//s:g[@id='headings']/s:g", ns)
+    assert 2 <= len(outlines) == len(heads) <= 8
+    picked = [int(o.get("data-pose")) for o in outlines]
+    assert picked[0] == 0 and picked[-1] == len(poses) - 1
+    for o, h in zip(outlines, heads, strict=True):
+        x, y, yaw = poses[int(o.get("data-pose"))]
+        c, s = math.cos(yaw), math.sin(yaw)
+        want = np.array([(x + c * px - s * py, y + s * px + c * py) for px, py in rect])
+        got = np.array([[float(v) for v in p.split(",")] for p in o.get("points").split()])
+        np.testing.assert_allclose(got, want, atol=1e-3)
+        line = h.find("s:line", ns)
+        dx, dy = float(line.get("x2")) - float(line.get("x1")), float(line.get("y2")) - float(line.get("y1"))
+        assert abs(_wrap(math.atan2(dy, dx) - yaw)) < 1e-2
+    assert "Hybrid-A*" in root.find(".//s:text[@id='heading']", ns).text

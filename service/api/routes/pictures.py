@@ -75,8 +75,19 @@ def _map_kwargs(row: dict[str, Any], grid: Any) -> dict[str, Any]:
     }
 
 
+def _vehicle(row: dict[str, Any]) -> dict[str, Any] | None:
+    """A hybrid job's poses and outline (cells), for the footprints along its path."""
+    vehicle = (row.get("inputs") or {}).get("vehicle")
+    poses = (row["result"] or {}).get("poses")
+    if not vehicle or not poses:
+        return None
+    return {"poses": poses, "robot_radius": vehicle.get("robot_radius"), "footprint": vehicle.get("footprint")}
+
+
 def _svg(state: Any, row: dict[str, Any], job_id: str) -> str:
-    return map_svg(**_map_kwargs(row, _grid(state, row, job_id)), title=f"job {job_id} ({row['algorithm']})")
+    return map_svg(
+        **_map_kwargs(row, _grid(state, row, job_id)), title=f"job {job_id} ({row['algorithm']})", vehicle=_vehicle(row)
+    )
 
 
 def _png(state: Any, row: dict[str, Any], job_id: str) -> bytes:
