@@ -319,7 +319,8 @@ def _vehicle_parts(vehicle: Mapping[str, Any], lay: Layout, nss: str) -> list[st
     """The footprint at ``FOOTPRINTS`` poses spread along the path, each with a heading arrow (grid units)."""
     poses = np.asarray(vehicle["poses"], dtype=float)
     picks = sorted(set(np.rint(np.linspace(0, len(poses) - 1, min(FOOTPRINTS, len(poses)))).astype(int).tolist()))
-    radius, polygon = vehicle.get("robot_radius"), vehicle.get("footprint")
+    radius = vehicle.get("robot_radius")
+    polygon: list[list[float]] = vehicle.get("footprint") or []
     reach = float(radius) if radius else float(np.hypot(*np.asarray(polygon, dtype=float).T).max())
     arrow = max(reach, 3.0 * lay.marker_r / lay.s)
     outlines = [f'<g id="footprints" fill="{_FOOTPRINT}" fill-opacity="0.12" stroke="{_FOOTPRINT}" stroke-width="1.5">']
