@@ -624,6 +624,25 @@ def test_job_accepted_during_a_broker_outage_runs_once_the_broker_is_back(tmp_pa
         proxy.down()
 
 
+def test_a_hybrid_plan_runs_on_a_celery_worker(stack: Stack) -> None:
+    """Hybrid-A* is a plan like the others: a worker runs it from its row (the vehicle in the inputs JSON)."""
+    from tests.planners.vehicles_reference import reference_problems
+
+    assert stack.api is not None
+    grid = np.zeros((40, 60), dtype=int)
+    grid[0:26, 18:21] = 1
+    start, goal = [5.0, 5.0, 0.0], [55.0, 35.0, 0.0]
+    body = {"map": {"grid": grid.tolist()}, "start": start, "goal": goal, "algorithm": "hybrid", "timeout_s": MAX_TIMEOUT_S,
+            "kinematics": {"model": "reeds_shepp", "min_turning_radius": 3}, "robot_radius": 1.5}
+    with stack.api.client() as c:
+        job = c.post("/plan", params={"wait": 0}, json=body).json()
+        done = stack.wait_all(c, [job["id"]], timeout=60)[job["id"]]
+    assert done["status"] == "succeeded" and done["algorithm"] == "hybrid", done
+    res = done["result"]
+    assert reference_problems(grid.astype(bool), res["poses"], res["reverse"], model="reeds_shepp", radius=3.0,
+                              start=start, goal=goal, robot_radius=1.5) == []
+
+
 def test_a_matrix_a_tour_and_a_mapf_job_run_on_a_celery_worker(stack: Stack) -> None:
     """The other kinds need nothing of the backend either: each runs from its row on a worker."""
     assert stack.api is not None

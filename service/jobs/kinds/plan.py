@@ -93,6 +93,35 @@ EXAMPLES: dict[str, dict[str, Any]] = {
             "clearance": 0.1,
         },
     },
+    "headings": {
+        "summary": "Poses: a start and a goal yaw (radians); the result's poses face along the path and end at the goal yaw",
+        "value": {"map": {"preset": "paper-env1"}, "start": [1, 1, 1.57], "goal": [22, 30, 0.0], "algorithm": "thetastar"},
+    },
+    "hybrid-forklift": {
+        "summary": "Hybrid-A*: a vehicle with a 4-cell turning radius and a rectangular footprint, forward and reverse",
+        "value": {
+            "map": {"grid": [[0] * 30 for _ in range(20)]},
+            "start": [3, 10, 0.0],
+            "goal": [6, 10, 3.14159],
+            "algorithm": "hybrid",
+            "kinematics": {"model": "reeds_shepp", "min_turning_radius": 4, "reverse_penalty": 2.1},
+            "footprint": [[1.6, 0.9], [-0.8, 0.9], [-0.8, -0.9], [1.6, -0.9]],
+            "timeout_s": 5,
+        },
+    },
+    "hybrid-metres": {
+        "summary": "Hybrid-A* on a stored ROS map in metres (0.4 m radius, 0.15 m disc), goal yaw within 0.1 rad",
+        "value": {
+            "map": {"id": "<id of a ROS map from POST /maps>"},
+            "units": "metres",
+            "start": [1.0, 2.0, 0.0],
+            "goal": [6.5, 4.0, 1.57],
+            "yaw_tolerance": 0.1,
+            "algorithm": "hybrid",
+            "kinematics": {"model": "dubins", "min_turning_radius": 0.4},
+            "robot_radius": 0.15,
+        },
+    },
     "stored": {
         "summary": "A map stored with POST /maps, by id",
         "value": {"map": {"id": "<id from POST /maps>"}, "start": [0, 0], "goal": [3, 2], "algorithm": "thetastar"},
