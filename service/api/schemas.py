@@ -73,7 +73,7 @@ Point = Annotated[
     ),
 ]
 Pose = Annotated[
-    list[Number],
+    tuple[Number, ...],
     Field(
         min_length=2,
         max_length=3,
@@ -422,8 +422,8 @@ class JobRequest(BaseModel):
     """The request's units, endpoints and tolerances as sent (the job's other fields are in cells)."""
 
     units: UnitsName = "cells"
-    start: list[float]
-    goal: list[float]
+    start: tuple[float, ...]
+    goal: tuple[float, ...]
     clearance: float
     goal_tolerance: float = 0.0
     start_tolerance: float = 0.0
