@@ -10,7 +10,15 @@ is raised as a :class:`GridplanError` subclass carrying the problem+json ``code`
         info = gp.upload_ros_map("maps/warehouse.yaml")
         job = gp.plan({"map": {"id": info.id}, "units": "metres", "start": [0, 0], "goal": [5, 2],
                        "clearance": 0.2, "goal_tolerance": 0.3, "algorithm": "thetastar"})
-        job.result.world_path, job.result.length_m
+        job.result.world_path, job.result.length_m, job.result.nav_path  # poses too, with yaws
+
+A vehicle (Hybrid-A*) is the same call with ``algorithm="hybrid"``, its ``kinematics``, its
+``robot_radius`` or ``footprint``, and poses ``[x, y, yaw]``; typed::
+
+    job = gp.plan(PlanRequest(map={"id": info.id}, algorithm="hybrid", start=(1, 2, 0.0), goal=(6, 4, 1.57),
+                              kinematics=Kinematics(model="reeds_shepp", min_turning_radius=0.4),
+                              robot_radius=0.15, units="metres"))
+    job.result.poses, job.result.reverse
 
 Large JSON bodies are sent gzip-compressed (``Content-Encoding: gzip``). The transport
 is passed in (``transport=httpx.ASGITransport(app)`` or ``httpx.MockTransport``), so
@@ -31,7 +39,7 @@ import httpx
 import yaml
 from pydantic import BaseModel
 
-from .api.schemas import Job, MapDetail, MapInfo, PlanRequest
+from .api.schemas import Job, Kinematics, MapDetail, MapInfo, PlanRequest
 from .jobs.kinds.mapf import MapfJob, MapfRequest
 from .jobs.kinds.matrix import MatrixJob, MatrixRequest
 from .jobs.kinds.plans import PlansJob, PlansRequest
@@ -44,7 +52,9 @@ __all__ = [
     "ClosedEnvironment",
     "GridplanError",
     "JobFailed",
+    "Kinematics",
     "NotFound",
+    "PlanRequest",
     "QueueFull",
     "TooLarge",
     "WaitTimeout",

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from planners.formats.maps import grid_to_world
+from service.client import Client, ClosedEnvironment, Kinematics, PlanRequest
 from tests.planners.vehicles_reference import reference_problems
 from tests.support import assert_problem, job_count, ros_occupancy
 
@@ -45,9 +46,13 @@ def _walls() -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def client(make_module_server: Any) -> Any:
-    srv = make_module_server().start()
-    with srv.client(timeout=120) as c:
+def server(make_module_server: Any) -> Any:
+    return make_module_server().start()
+
+
+@pytest.fixture(scope="module")
+def client(server: Any) -> Any:
+    with server.client(timeout=120) as c:
         yield c
 
 
@@ -266,3 +271,16 @@ def test_the_picture_draws_the_footprint_along_the_path_with_headings(client: ht
         dx, dy = float(line.get("x2")) - float(line.get("x1")), float(line.get("y2")) - float(line.get("y1"))
         assert abs(_wrap(math.atan2(dy, dx) - yaw)) < 1e-2
     assert "Hybrid-A*" in root.find(".//s:text[@id='heading']", ns).text
+
+
+def test_the_python_client_sends_a_typed_vehicle_and_reads_its_poses(server: Any) -> None:
+    grid = _aisle()
+    req = PlanRequest(map={"grid": grid.tolist()}, algorithm="hybrid", start=tuple(PARKED), goal=(45.0, 38.0, 0.0),
+                      kinematics=Kinematics(model="reeds_shepp", min_turning_radius=6), robot_radius=1.5, timeout_s=10)
+    with Client(server.base_url, timeout=120) as gp:
+        job = gp.plan(req, wait=60)
+        assert job.status == "succeeded" and job.result is not None and job.result.poses and job.result.reverse
+        assert reference_problems(grid.astype(bool), job.result.poses, job.result.reverse, model="reeds_shepp", radius=6,
+                                  start=PARKED, goal=[45, 38, 0.0], robot_radius=1.5) == []
+        with pytest.raises(ClosedEnvironment):
+            gp.plan(req.model_copy(update={"kinematics": Kinematics(model="dubins", min_turning_radius=6), "timeout_s": 30}), wait=60)
