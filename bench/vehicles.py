@@ -182,7 +182,7 @@ LENGTH_MAX = 1.1
 
 def run_vehicles(cfg: Config, rec: Recorder) -> None:
     """``make bench``'s ``vehicles`` section: the targets of issue 26 on the 344k-cell crop, and the parking case."""
-    n = 12 if cfg.quick else 40
+    n = 12 if cfg.quick else 120
     grid = load_map()
     qs = queries(grid, n, 26)
     warm(grid, qs)
@@ -214,6 +214,61 @@ def run_vehicles(cfg: Config, rec: Recorder) -> None:
     dub_none = all(not o.startswith("solved") for _, m, o, _, _ in rows if m == "dubins")
     rec.target("vehicles-parking", f"Reeds–Shepp {'solved' if rs_ok else 'did not solve'} both aisle cases; Dubins "
                f"{'had no path in either' if dub_none else 'found a path'}", rs_ok and dub_none)  # fmt: skip
+    _service_rows(grid, qs[: 10 if cfg.quick else 30], rec)
+
+
+RES = 0.05
+
+
+def _service_rows(grid: np.ndarray, qs: list[tuple[Pose, Pose]], rec: Recorder) -> None:
+    """``POST /plan`` with ``algorithm: hybrid`` in metres on the crop stored as a ROS map: client-seen
+    time against the job's own planning time, every path re-checked (in cells) by the independent checker."""
+    import tempfile
+
+    import httpx
+
+    from planners.formats.maps import grid_to_world
+
+    from .service import Server
+
+    occupancy = {"info": {"width": grid.shape[1], "height": grid.shape[0], "resolution": RES, "origin": [0.0, 0.0, 0.0]},
+                 "data": (grid.reshape(-1).astype(int) * 100).tolist()}  # fmt: skip
+    t = rec.table(f"POST /plan, algorithm hybrid, through the service (units metres: R {R * RES:g} m, disc {ROBOT * RES:g} m; "
+                  f"{len(qs)} queries per model, wait 30 s)", ["Model", "Succeeded", "Checker failures", "Client-seen p50", "Client-seen p95",
+                                                              "Job planning_s p50", "Poses per path (median)"])  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="gridplan-bench-vehicles-") as d:
+        srv = Server(Path(d), name="vehicles")
+        srv.start()
+        try:
+            with httpx.Client(base_url=srv.base, timeout=120) as c:
+                map_id = c.post("/maps", json={"format": "ros_occupancy_grid", "occupancy_grid": occupancy}).json()["id"]
+                for model in MODELS:
+                    seen, planning, poses, ok, bad = [], [], [], 0, 0
+                    for i, (s, g) in enumerate([qs[0], *qs]):
+                        (sx, sy), (gx, gy) = grid_to_world([s[:2], g[:2]], RES, (0.0, 0.0, 0.0))
+                        body = {"map": {"id": map_id}, "units": "metres", "algorithm": "hybrid", "timeout_s": 2,
+                                "start": [float(sx), float(sy), s[2]], "goal": [float(gx), float(gy), g[2]],
+                                "kinematics": {"model": model, "min_turning_radius": R * RES}, "robot_radius": ROBOT * RES}  # fmt: skip
+                        t0 = time.perf_counter()
+                        r = c.post("/plan", json=body, params={"wait": 30})
+                        wall = time.perf_counter() - t0
+                        if i == 0:
+                            continue  # the worker's first vehicle job loads the kernels
+                        seen.append(wall)
+                        job = r.json() if r.status_code in (200, 422) else {}
+                        res = job.get("result") if job.get("status") == "succeeded" else None
+                        if job.get("timings", {}).get("planning_s") is not None:
+                            planning.append(job["timings"]["planning_s"])
+                        if res:
+                            ok += 1
+                            poses.append(len(res["poses"]))
+                            cells_s, cells_g = job["start"], job["goal"]
+                            bad += bool(reference_problems(grid, res["poses"], res["reverse"], model=model, radius=R,
+                                                           start=(*cells_s, job["start_yaw"]), goal=(*cells_g, job["goal_yaw"]), robot_radius=ROBOT))  # fmt: skip
+                    t.add(model, f"{ok}/{len(qs)}", bad, fmt_s(pct(seen, 50)), fmt_s(pct(seen, 95)), fmt_s(pct(planning, 50)),
+                          f"{statistics.median(poses):.0f}" if poses else "—")  # fmt: skip
+        finally:
+            srv.stop()
 
 
 SECTIONS = [

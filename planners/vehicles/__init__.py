@@ -133,7 +133,31 @@ def _assemble(
     rev[0] = rev[1]
     poses[:, 2] = (poses[:, 2] + math.pi) % (2 * math.pi) - math.pi
     poses[-1, :2] = goal_xy
-    return poses, rev
+    return _thin_straights(poses, rev)
+
+
+def _thin_straights(poses: NDArray[np.float64], rev: NDArray[np.bool_], max_step: float = 1.0) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Drop poses inside straight runs (same heading and direction on both sides) while the
+    kept ones stay at most ``max_step`` apart (§1d allows one cell). Arcs keep the chord-safe
+    step their curvature test needs; a warehouse path is mostly straights, so this cuts its
+    poses (and the service's answer) several times over at no cost in length or safety."""
+    n = len(poses)
+    if n < 3:
+        return poses, rev
+    straight = (np.abs(np.diff(poses[:, 2])) <= 1e-12) & (rev[1:] == rev[:-1])  # segment i: pose i to i + 1
+    interior = np.zeros(n, dtype=np.bool_)
+    interior[1:-1] = straight[:-1] & straight[1:]
+    if not interior.any():
+        return poses, rev
+    keep = np.ones(n, dtype=np.bool_)
+    xy = poses[:, :2]
+    last = 0
+    for i in range(1, n - 1):
+        if interior[i] and math.hypot(xy[i + 1, 0] - xy[last, 0], xy[i + 1, 1] - xy[last, 1]) <= max_step:
+            keep[i] = False
+        else:
+            last = i
+    return poses[keep], rev[keep]
 
 
 @dataclass(frozen=True)

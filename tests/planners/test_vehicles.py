@@ -298,3 +298,17 @@ def test_the_library_check_rejects_bad_paths():
     assert "blocked" in (check_path(cm, fp, through, np.zeros(14, bool), **kw2) or "")
     turn = np.array([[3.0, 3.0, 0.0], [3.5, 3.0, 1.0], [3.0, 16.0, 0.0]])
     assert check_path(cm, fp, turn, np.zeros(3, bool), **kw) is not None
+
+
+@pytest.mark.parametrize("model", ["dubins", "reeds_shepp"])
+def test_straight_runs_keep_one_pose_per_cell_and_arcs_their_safe_step(model):
+    """§1d allows poses one cell apart; only arcs need the chord-safe step of their curvature test."""
+    grid = np.zeros((20, 60), bool)
+    res = _plan_and_check(grid, (3.0, 10.0, 0.0), (53.0, 10.0, 0.0), model=model, radius=4.0, robot_radius=1.0)
+    steps = np.hypot(*np.diff(res.poses[:, :2], axis=0).T)
+    # greedy over the samples: every kept step is within one sample step of a cell (the last one shorter)
+    assert steps.max() <= 1.0 + 1e-12 and steps[:-1].min() >= 1.0 - cv.safe_step(4.0) - 1e-9 and len(res.poses) <= 53
+    turn = _plan_and_check(grid, (3.0, 10.0, 0.0), (40.0, 4.0, math.pi), model=model, radius=4.0, robot_radius=1.0)
+    d = np.hypot(*np.diff(turn.poses[:, :2], axis=0).T)
+    bends = np.abs(np.arctan2(np.sin(np.diff(turn.poses[:, 2])), np.cos(np.diff(turn.poses[:, 2])))) > 1e-12
+    assert bends.any() and d[bends].max() <= cv.safe_step(4.0) + 1e-9 and d[~bends].max() <= 1.0 + 1e-12
