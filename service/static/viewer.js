@@ -386,7 +386,8 @@ function makePanel(algorithm) {
   panel.className = "panel";
   panel.id = `panel-${index}`;
   panel.setAttribute("aria-label", `planner ${index + 1}`);
-  const options = state.algorithms.filter((a) => a.available)
+  // planners of points from a start to a goal; hybrid needs a vehicle (kinematics), which this viewer does not draw yet
+  const options = state.algorithms.filter((a) => a.available && !a.kinematics)
     .map((a) => `<option value="${a.name}" title="${ABOUT[a.name] || ""}">${LABELS[a.name] || a.name}</option>`).join("");
   panel.innerHTML = `
     <div class="head">
