@@ -129,6 +129,9 @@ EXAMPLES: dict[str, dict[str, Any]] = {
 }
 
 
+_VEHICLE_DEFAULTS: dict[str, Any] = {"kinematics": None, "robot_radius": None, "footprint": None, "yaw_tolerance": 0.0}
+
+
 def outcome_of(result: Result) -> Outcome:
     """Job status from planner status: a path (solved or best-at-deadline) is success."""
     data = result.to_dict()
@@ -210,6 +213,15 @@ class PlanKind(JobKind[PlanRequest]):
             "goal_cells": list(goal_c),
         }
         return Intake(spec, found.packed, found.preset, found.frame, request)
+
+    def fingerprint(self, req: PlanRequest, intake: Intake) -> Any:
+        """As every kind's, without the vehicle fields while they are unset: a retry sent across the
+        upgrade that added them matches the key its first attempt stored."""
+        out = super().fingerprint(req, intake)
+        for name, unset in _VEHICLE_DEFAULTS.items():
+            if out.get(name) == unset:
+                out.pop(name)
+        return out
 
     def public(self, rec: JobRecord) -> Job:
         return Job.from_row(rec.as_row())
