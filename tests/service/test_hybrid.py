@@ -21,7 +21,7 @@ import pytest
 from planners.formats.maps import grid_to_world
 from service.client import Client, ClosedEnvironment, Kinematics, PlanRequest
 from tests.planners.vehicles_reference import reference_problems
-from tests.support import assert_problem, job_count, ros_occupancy
+from tests.support import assert_problem, job_count, ros_occupancy, until, wait_running, wait_terminal
 
 OPEN = np.zeros((20, 30), dtype=int).tolist()
 
@@ -284,3 +284,20 @@ def test_the_python_client_sends_a_typed_vehicle_and_reads_its_poses(server: Any
                                   start=PARKED, goal=[45, 38, 0.0], robot_radius=1.5) == []
         with pytest.raises(ClosedEnvironment):
             gp.plan(req.model_copy(update={"kinematics": Kinematics(model="dubins", min_turning_radius=6), "timeout_s": 30}), wait=60)
+
+
+def test_a_running_hybrid_job_is_cancelled(client: httpx.Client) -> None:
+    """Dubins cannot park nose out in the dead end: on a large open hall it searches until its node
+    limit, long enough to be cancelled while it runs; the worker is free again afterwards."""
+    big = np.zeros((400, 400), dtype=int)
+    big[:50, :60] = _aisle()
+    body = {"map": {"grid": big.tolist()}, "start": [200.0, 300.0, 0.0], "goal": [30.0, 6.0, math.pi / 2], "algorithm": "hybrid",
+            "kinematics": {"model": "dubins", "min_turning_radius": 6}, "robot_radius": 1.5, "timeout_s": 60}
+    r = client.post("/plan", json=body, params={"wait": 0})
+    assert r.status_code == 202, r.text
+    job_id = r.json()["id"]
+    wait_running(client, job_id, timeout=60)
+    assert client.delete(f"/jobs/{job_id}").status_code == 200
+    done = wait_terminal(client, job_id, timeout=60)
+    assert done["status"] == "cancelled" and (done["result"] is None or done["result"]["path"] is None), done
+    until(lambda: all(w["job_id"] != job_id for w in client.get("/readyz").json()["pool"]["workers"]) or None, 60, what="the worker to be free")
