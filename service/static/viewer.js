@@ -1,14 +1,16 @@
 // gridplan viewer: no framework, no CDN; talks to the service's own JSON API.
 "use strict";
 
-const LABELS = { mga: "MGA*", mpso: "MPSO*", astar: "A*", thetastar: "Theta*", exact: "Exact" };
+const LABELS = { mga: "MGA*", mpso: "MPSO*", astar: "A*", thetastar: "Theta*", exact: "Exact", hybrid: "Hybrid-A*" };
 const ABOUT = {
   mga: "Modified genetic algorithm (the paper's §3): a population of paths improved by crossover and regeneration.",
   mpso: "Modified particle swarm (the paper's §4): a swarm steps toward the goal; the best particle grows the path.",
   astar: "A* on the 8-connected grid: the shortest path through cell centres and diagonals (not any-angle).",
   thetastar: "Theta*: any-angle A* with line-of-sight shortcuts; near-optimal and fast.",
   exact: "The exact any-angle optimum (visibility graph): the reference for every ratio.",
+  hybrid: "Hybrid-A* for a vehicle that cannot turn on the spot: a turning radius, a round footprint, start and goal headings.",
 };
+const FOOTPRINTS = 8; // outlines of the vehicle drawn along a hybrid path
 const VARIANT_ABOUT = {
   enhanced: "enhanced: the paper's method with its gaps filled and a final refinement (docs/algorithms.md)",
   paper: "paper: the method as the paper writes it, no additions",
@@ -212,6 +214,7 @@ function draw(panel) {
       g.stroke();
     }
   }
+  drawVehicle(g, panel);
   const r = Math.min(11, Math.max(6, s * 0.45));
   if (state.start) drawMarker(g, "start", toCanvas(panel, state.start), r);
   if (state.goal) drawMarker(g, "goal", toCanvas(panel, state.goal), r);
@@ -386,8 +389,7 @@ function makePanel(algorithm) {
   panel.className = "panel";
   panel.id = `panel-${index}`;
   panel.setAttribute("aria-label", `planner ${index + 1}`);
-  // planners of points from a start to a goal; hybrid needs a vehicle (kinematics), which this viewer does not draw yet
-  const options = state.algorithms.filter((a) => a.available && !a.kinematics)
+  const options = state.algorithms.filter((a) => a.available)
     .map((a) => `<option value="${a.name}" title="${ABOUT[a.name] || ""}">${LABELS[a.name] || a.name}</option>`).join("");
   panel.innerHTML = `
     <div class="head">
@@ -396,6 +398,14 @@ function makePanel(algorithm) {
       <span class="spinner" role="progressbar" aria-label="planning" hidden></span>
       <button type="button" class="remove" title="Remove this panel" aria-label="remove planner ${index + 1}">✕</button>
     </div>
+    <fieldset class="vehicle" hidden><legend>Vehicle (cells, degrees)</legend>
+      <label title="dubins: forward only; reeds_shepp: also in reverse">Model <select class="model">
+        <option value="reeds_shepp">Reeds–Shepp</option><option value="dubins">Dubins</option></select></label>
+      <label title="the vehicle's minimum turning radius, cells">Turning radius <input class="turning-radius" type="number" min="0.1" step="0.1" value="2"></label>
+      <label title="the vehicle is a disc of this radius, cells">Robot radius <input class="robot-radius" type="number" min="0.05" step="0.05" value="0.4"></label>
+      <label title="where the vehicle faces at the start (counter-clockwise from +x)">Start yaw ° <input class="start-yaw" type="number" step="15" value="0"></label>
+      <label title="where it must face at the goal; empty: any heading">Goal yaw ° <input class="goal-yaw" type="number" step="15" value=""></label>
+    </fieldset>
     <details class="params"><summary>Parameters</summary><div class="param-list"></div></details>
     <canvas width="10" height="10" aria-label="map with start, goal and path"></canvas>
     <div class="error" role="alert" hidden></div>
@@ -421,6 +431,7 @@ function makePanel(algorithm) {
     if (info && info.default_variant) $(".variant", panel).value = info.default_variant;
     $(".param-list", panel).innerHTML = paramInputs(info);
     algoSel.title = ABOUT[algoSel.value] || "";
+    $(".vehicle", panel).hidden = algoSel.value !== "hybrid";
     $(".variant", panel).title = VARIANT_ABOUT[$(".variant", panel).value] || "";
   };
   algoSel.addEventListener("change", () => { refill(); clearPanel(panel); draw(panel); });
@@ -433,6 +444,7 @@ function makePanel(algorithm) {
 
 function clearPanel(panel) {
   panel.path = null;
+  panel.poses = null;
   for (const k of ["length", "optimum", "ratio", "job-status", "iterations", "planning", "total"]) $(`.${k}`, panel).textContent = "–";
   const err = $(".error", panel);
   err.hidden = true;
@@ -487,11 +499,53 @@ async function runJob(body) {
   }
 }
 
-function requestBody(algorithm, variant, params) {
+function requestBody(algorithm, variant, params, panel) {
+  if (algorithm === "hybrid") return hybridBody(params, panel);
   return {
     map: { id: state.map.id }, start: state.start, goal: state.goal,
     algorithm, variant, params, clearance: Number($("#clearance").value) || 0,
   };
+}
+
+/** A hybrid request: the vehicle from the panel's fields, the yaws in radians (an empty goal yaw: any). */
+function hybridBody(params, panel) {
+  const rad = (v) => (Number(v) * Math.PI) / 180;
+  const goalYaw = $(".goal-yaw", panel).value.trim();
+  return {
+    map: { id: state.map.id }, algorithm: "hybrid", params,
+    start: [...state.start, rad($(".start-yaw", panel).value || 0)],
+    goal: goalYaw === "" ? state.goal : [...state.goal, rad(goalYaw)],
+    kinematics: { model: $(".model", panel).value, min_turning_radius: Number($(".turning-radius", panel).value) },
+    robot_radius: Number($(".robot-radius", panel).value),
+  };
+}
+
+/** A hybrid path's vehicle: its disc at a few poses along the path, each with its heading. */
+function drawVehicle(g, panel) {
+  const poses = panel.poses, s = panel.scale;
+  if (!poses || poses.length < 2 || !panel.robotRadius) { $("canvas", panel).dataset.footprints = "0"; return; }
+  const n = Math.min(FOOTPRINTS, poses.length);
+  const picks = [...new Set(Array.from({ length: n }, (_, i) => Math.round((i * (poses.length - 1)) / Math.max(1, n - 1))))];
+  const up = yUp() ? -1 : 1; // canvas y grows down; a map drawn y-up flips the headings
+  g.save();
+  g.strokeStyle = "#6a1b9a";
+  g.fillStyle = "rgba(106, 27, 154, 0.12)";
+  g.lineWidth = 1.5;
+  for (const i of picks) {
+    const [x, y, yaw] = poses[i];
+    const [a, b] = toCanvas(panel, [x, y]);
+    const r = panel.robotRadius * s, arrow = Math.max(1.8 * r, 16);
+    g.beginPath();
+    g.arc(a, b, r, 0, 2 * Math.PI);
+    g.fill();
+    g.stroke();
+    g.beginPath();
+    g.moveTo(a, b);
+    g.lineTo(a + arrow * Math.cos(yaw), b + up * arrow * Math.sin(yaw));
+    g.stroke();
+  }
+  g.restore();
+  Object.assign($("canvas", panel).dataset, { footprints: String(picks.length), footprintPoses: picks.join(",") });
 }
 
 async function planOne(panel, exactJob) {
@@ -502,7 +556,7 @@ async function planOne(panel, exactJob) {
   panel.setAttribute("aria-busy", "true");
   let ok = false;
   try {
-    const out = await runJob(requestBody(algorithm, variant, readParams(panel)));
+    const out = await runJob(requestBody(algorithm, variant, readParams(panel), panel));
     if (algorithm === "exact" && exactJob) exactJob.resolve(out);
     if (out.error) {
       showError(panel, out.error);
@@ -511,6 +565,8 @@ async function planOne(panel, exactJob) {
     }
     const job = out.job, res = job.result || {};
     panel.path = res.path || null;
+    panel.poses = algorithm === "hybrid" ? res.poses || null : null;
+    panel.robotRadius = job.request && job.request.robot_radius;
     panel.length = res.length;
     if (!state.frame && job.frame && job.frame.resolution) {
       state.frame = { resolution: job.frame.resolution, origin: job.frame.origin || [0, 0, 0] };

@@ -283,7 +283,7 @@ def test_names_tooltips_and_units(browser, viewer_server) -> None:
     d = browser
     _open(d, viewer_server.base_url)
     options = d.find_elements(By.CSS_SELECTOR, "#panel-0 .algorithm option")
-    assert [o.text for o in options] == ["MGA*", "MPSO*", "A*", "Theta*", "Exact"]
+    assert [o.text for o in options] == ["MGA*", "MPSO*", "A*", "Theta*", "Exact", "Hybrid-A*"]
     assert all(len(o.get_attribute("title")) > 20 for o in options)
     variants = d.find_elements(By.CSS_SELECTOR, "#panel-0 .variant option")
     assert [v.text for v in variants] == ["enhanced", "paper"] and all(v.get_attribute("title") for v in variants)
@@ -320,6 +320,35 @@ def test_any_number_of_panels_and_the_exact_optimum_for_any_points(browser, view
         length = float(LENGTH.fullmatch(_text(d, f"#panel-{i} .length")).group(1))
         assert length >= opt - 1e-4
         assert math.isclose(float(_text(d, f"#panel-{i} .ratio")[:-2]), length / opt, abs_tol=2e-4)
+
+
+def test_a_hybrid_panel_plans_a_vehicle_and_draws_its_footprints(browser, viewer_server) -> None:
+    d = browser
+    wait = _open(d, viewer_server.base_url)
+    assert not d.find_element(By.CSS_SELECTOR, "#panel-0 .vehicle").is_displayed()
+    Select(d.find_element(By.CSS_SELECTOR, "#panel-0 .algorithm")).select_by_value("hybrid")
+    assert d.find_element(By.CSS_SELECTOR, "#panel-0 .vehicle").is_displayed()
+    assert not d.find_element(By.CSS_SELECTOR, "#panel-0 .variant-label").is_displayed()
+    goal_yaw = d.find_element(By.CSS_SELECTOR, "#panel-0 .goal-yaw")
+    goal_yaw.clear()
+    goal_yaw.send_keys("90", Keys.TAB)
+    assert _plan_and_wait(d, wait) == "done"
+    assert _text(d, "#panel-0 .job-status") == "succeeded"
+    with viewer_server.client() as c:  # the same request over plain HTTP: the same deterministic path
+        preset = c.get("/presets/paper-env1").json()
+        body = {"map": {"id": preset["map_id"]}, "start": [1, 1, 0.0], "goal": [22, 30, math.pi / 2], "algorithm": "hybrid",
+                "kinematics": {"model": "reeds_shepp", "min_turning_radius": 2}, "robot_radius": 0.4}
+        res = c.post("/plan", json=body, params={"wait": 60}).json()["result"]
+    canvas = _canvas(d)
+    d.execute_script("arguments[0].scrollIntoView({block: 'center'});", canvas)
+    d.save_screenshot(str(SCREENSHOTS / "viewer-hybrid.png"))
+    assert canvas.get_attribute("data-path-points") == str(len(res["poses"]))
+    assert canvas.get_attribute("data-footprints") == "8"
+    picks = [int(i) for i in canvas.get_attribute("data-footprint-poses").split(",")]
+    assert picks[0] == 0 and picks[-1] == len(res["poses"]) - 1
+    length = float(LENGTH.fullmatch(_text(d, "#panel-0 .length")).group(1))
+    assert length == pytest.approx(res["length"], abs=1e-4)
+    assert res["poses"][-1][2] == pytest.approx(math.pi / 2, abs=1e-6)
 
 
 def test_upload_ros_yaml_and_image_shows_world_coordinates(browser, viewer_server) -> None:
