@@ -44,6 +44,20 @@ def _point(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"expected X,Y numbers, got {text!r}") from exc
 
 
+def _pose(text: str) -> list[float]:
+    """``X,Y`` or ``X,Y,YAW`` (yaw in radians, finite)."""
+    parts = text.split(",")
+    if len(parts) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"expected X,Y or X,Y,YAW, got {text!r}")
+    try:
+        out = [float(p) for p in parts]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected X,Y[,YAW] numbers, got {text!r}") from exc
+    if not all(math.isfinite(v) for v in out):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
+    return out
+
+
 def _param(text: str) -> tuple[str, Any]:
     key, sep, value = text.partition("=")
     if not sep or not key:
@@ -128,7 +142,11 @@ def _ros_yaml(path: Path) -> maps.MapData:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.algorithm == "hybrid":
+        return _run_hybrid(args)
     try:
+        if any(p is not None and len(p) > 2 for p in (args.start, args.goal)):
+            raise InvalidParameter("a yaw (X,Y,YAW) is for --algorithm hybrid here; the service's POST /plan answers poses for every algorithm")
         problem, data = _load(args.map, args.start, args.goal, args.clearance, args.units)
         termination = Termination(timeout_s=args.timeout)
         result = plan(
@@ -154,6 +172,69 @@ def _run(args: argparse.Namespace) -> int:
         out.pop("world_path", None)
     print(json.dumps(out))
     return 0 if result.ok else 1
+
+
+def _run_hybrid(args: argparse.Namespace) -> int:
+    """Hybrid-A* (planners.vehicles): the vehicle from --model, --turning-radius and --robot-radius or
+    --footprint, in --units; prints the poses (cells, grid-axes yaw), reverse flags, length and cost."""
+    from .params import build_params
+    from .vehicles import plan_vehicle
+    from .vehicles.params import HybridParams
+
+    try:
+        if args.map in PRESET_NAMES:
+            info = preset_info(args.map)
+            grid, data, file_start, file_goal = info.grid, None, info.start, info.goal
+        else:
+            grid, data, file_start, file_goal = load_map(args.map)
+        given_start, given_goal = args.start or file_start, args.goal or file_goal
+        if given_start is None or given_goal is None or len(given_start) < 3:
+            raise InvalidParameter("--algorithm hybrid needs --start X,Y,YAW (and --goal X,Y or X,Y,YAW)")
+        start: list[float] = [float(v) for v in given_start]
+        goal: list[float] = [float(v) for v in given_goal]
+        if args.turning_radius is None:
+            raise InvalidParameter("--algorithm hybrid needs --turning-radius R")
+        footprint = None if args.footprint is None else json.loads(args.footprint)
+        scale, yaw0 = 1.0, 0.0
+        if args.units == "metres":
+            if data is None or data.resolution is None or data.origin is None:
+                raise InvalidParameter(f"--units metres needs a map with a world frame (ROS YAML or OccupancyGrid): {args.map}")
+            scale, yaw0 = data.resolution, float((list(data.origin) + [0.0, 0.0, 0.0])[2])
+            (sx, sy), (gx, gy) = maps.world_to_grid([start[:2], goal[:2]], data.resolution, data.origin)
+            start, goal = [sx, sy, *start[2:]], [gx, gy, *goal[2:]]
+        built = build_params(HybridParams, dict(args.param or []))
+        res = plan_vehicle(
+            _grid(grid), (start[0], start[1], start[2] - yaw0), (goal[0], goal[1], goal[2] - yaw0 if len(goal) > 2 else None),
+            model=args.model, min_turning_radius=args.turning_radius / scale,
+            robot_radius=None if args.robot_radius is None else args.robot_radius / scale,
+            footprint=None if footprint is None else [[x / scale, y / scale] for x, y in footprint],
+            goal_yaw_tolerance=args.yaw_tolerance, deadline_s=args.timeout or 10.0,
+            headings=built.headings, analytic_ratio=built.analytic_ratio, max_nodes=built.max_nodes,
+        )  # fmt: skip
+    except (PlanningError, json.JSONDecodeError) as exc:
+        error = exc.to_dict() if isinstance(exc, PlanningError) else {"code": "invalid_parameter", "message": f"--footprint is not JSON: {exc}"}
+        print(json.dumps({"status": "invalid_input", "poses": None, "error": error}))
+        return 2
+    found = res.poses is not None and res.reverse is not None
+    code = None if found else ("deadline_exceeded" if res.stopped == "deadline_exceeded" else
+                               "no_path_found" if res.stopped == "node_limit" else "closed_environment")  # fmt: skip
+    out: dict[str, Any] = {
+        "status": "solved" if found else code, "algorithm": "hybrid", "model": args.model, "feasible": found,
+        "length": res.length if found else None, "search_cost": res.cost if found else None,
+        "poses": None if res.poses is None or args.no_path else res.poses.tolist(),
+        "reverse": None if res.reverse is None or args.no_path else res.reverse.tolist(),
+        "expansions": res.expansions, "elapsed_s": res.elapsed_s,
+        "error": None if found else {"code": code, "message": res.message or code},
+    }  # fmt: skip
+    if found and data is not None and data.has_frame and res.poses is not None:
+        assert data.resolution is not None
+        out["length_m"] = res.length * data.resolution
+        if not args.no_path:
+            xy = data.to_world(res.poses[:, :2])
+            yaw = (res.poses[:, 2] + yaw0 + math.pi) % (2 * math.pi) - math.pi
+            out["world_poses"] = [[float(a), float(b), float(c)] for (a, b), c in zip(xy, yaw, strict=True)]
+    print(json.dumps(out))
+    return 0 if found else 1
 
 
 def _grid_and_frame(args: argparse.Namespace) -> tuple[Any, maps.MapData | None, float]:
@@ -270,9 +351,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p = subparsers.add_parser("plan", help="plan one path and print it as JSON", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("map", metavar="MAP", help="JSON file, MovingAI .map file, or preset name")
-    p.add_argument("--start", type=_point, metavar="X,Y")
-    p.add_argument("--goal", type=_point, metavar="X,Y")
-    p.add_argument("--algorithm", "-a", choices=ALGORITHMS, default="mpso")
+    p.add_argument("--start", type=_pose, metavar="X,Y[,YAW]", help="start point, or pose (yaw in radians; hybrid needs it)")
+    p.add_argument("--goal", type=_pose, metavar="X,Y[,YAW]", help="goal point, or pose (hybrid: the final heading)")
+    p.add_argument("--algorithm", "-a", choices=(*ALGORITHMS, "hybrid"), default="mpso")
+    vehicle = p.add_argument_group("hybrid (a vehicle that cannot turn on the spot), lengths in --units")
+    vehicle.add_argument("--model", choices=("dubins", "reeds_shepp"), default="reeds_shepp", help="forward only, or also in reverse")
+    vehicle.add_argument("--turning-radius", type=float, metavar="R", help="minimum turning radius")
+    vehicle.add_argument("--robot-radius", type=float, metavar="r", help="a disc footprint")
+    vehicle.add_argument("--footprint", metavar="JSON", help="a polygon in the robot frame, x forward: [[x, y], ...]")
+    vehicle.add_argument("--yaw-tolerance", type=float, default=0.0, metavar="RAD", help="how far the final yaw may be from the goal's")
     p.add_argument("--variant", choices=("paper", "enhanced"), default=None, help="for mga and mpso (default enhanced)")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--clearance", type=float, default=0.0, metavar="D", help="safety distance (robot radius), in --units")

@@ -118,3 +118,40 @@ def test_units_metres_on_a_ros_yaml_prints_world_path(tmp_path):
     # metres on a map without a frame is refused
     code, out = run("paper-env1", "--units", "metres")
     assert code == 2 and out["error"]["code"] == "invalid_parameter"
+
+
+def test_hybrid_plans_a_vehicle_checked_by_the_independent_checker(tmp_path):
+    import numpy as np
+
+    from tests.planners.vehicles_reference import reference_problems
+
+    grid = np.zeros((40, 60), dtype=int)
+    grid[0:26, 18:21] = 1
+    f = tmp_path / "m.json"
+    f.write_text(json.dumps({"grid": grid.tolist()}))
+    code, out = run(str(f), "-a", "hybrid", "--model", "reeds_shepp", "--turning-radius", "3", "--robot-radius", "1.5",
+                    "--start", "5,5,0", "--goal", "55,35,1.5")
+    assert code == 0 and out["status"] == "solved" and out["algorithm"] == "hybrid", out
+    assert reference_problems(grid.astype(bool), out["poses"], out["reverse"], model="reeds_shepp", radius=3.0,
+                              start=(5, 5, 0), goal=(55, 35, 1.5), robot_radius=1.5) == []
+    assert out["poses"][-1][2] == pytest.approx(1.5, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("args", "code_name"),
+    [
+        (("--start", "1,1", "--turning-radius", "2", "--robot-radius", "0.4"), "invalid_parameter"),  # no start yaw
+        (("--start", "1,1,0", "--robot-radius", "0.4"), "invalid_parameter"),  # no turning radius
+        (("--start", "1,1,0", "--turning-radius", "0", "--robot-radius", "0.4"), "invalid_parameter"),
+        (("--start", "1,1,0", "--turning-radius", "2", "--footprint", "[[1,1],[-1,-1],[1,-1],[-1,1.5]]"), "invalid_parameter"),
+        (("--start", "5,0,0", "--turning-radius", "2", "--robot-radius", "0.4"), "start_blocked"),
+    ],
+)
+def test_hybrid_bad_input_exits_2_with_a_code(args, code_name):
+    code, out = run("paper-env1", "-a", "hybrid", *args)
+    assert code == 2 and out["error"]["code"] == code_name, out
+
+
+def test_a_yaw_on_a_point_planner_is_refused_here():
+    code, out = run("paper-env1", "-a", "astar", "--start", "1,1,0.5")
+    assert code == 2 and out["error"]["code"] == "invalid_parameter"
