@@ -18,6 +18,7 @@ from ..intake import Context, Intake, Units, check_algorithm, check_timeout, res
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, RunContext
+from .vehicle import HYBRID, refuse_vehicle_fields, run_hybrid, validate_hybrid
 
 __all__ = ["PLAN", "PlanInputs", "PlanKind", "outcome_of"]
 
@@ -32,6 +33,9 @@ class PlanInputs:
     algorithm: str
     variant: str | None
     params: dict[str, Any]
+    start_yaw: float | None = None
+    """Yaws in grid axes, when the request gave them (the result's first and last poses, §1d)."""
+    goal_yaw: float | None = None
 
     @classmethod
     def of(cls, inputs: Mapping[str, Any]) -> PlanInputs:
@@ -43,10 +47,12 @@ class PlanInputs:
             inputs["algorithm"],
             inputs["variant"],
             dict(inputs["params"] or {}),
+            inputs.get("start_yaw"),
+            inputs.get("goal_yaw"),
         )
 
     def as_inputs(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "start": self.start,
             "goal": self.goal,
             "clearance": self.clearance,
@@ -54,6 +60,10 @@ class PlanInputs:
             "variant": self.variant,
             "params": self.params,
         }
+        for name in ("start_yaw", "goal_yaw"):  # stored in the job's inputs JSON only when given
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
+        return out
 
 
 EXAMPLES: dict[str, dict[str, Any]] = {
@@ -83,11 +93,43 @@ EXAMPLES: dict[str, dict[str, Any]] = {
             "clearance": 0.1,
         },
     },
+    "headings": {
+        "summary": "Poses: a start and a goal yaw (radians); the result's poses face along the path and end at the goal yaw",
+        "value": {"map": {"preset": "paper-env1"}, "start": [1, 1, 1.57], "goal": [22, 30, 0.0], "algorithm": "thetastar"},
+    },
+    "hybrid-forklift": {
+        "summary": "Hybrid-A*: a vehicle with a 4-cell turning radius and a rectangular footprint, forward and reverse",
+        "value": {
+            "map": {"grid": [[0] * 30 for _ in range(20)]},
+            "start": [3, 10, 0.0],
+            "goal": [6, 10, 3.14159],
+            "algorithm": "hybrid",
+            "kinematics": {"model": "reeds_shepp", "min_turning_radius": 4, "reverse_penalty": 2.1},
+            "footprint": [[1.6, 0.9], [-0.8, 0.9], [-0.8, -0.9], [1.6, -0.9]],
+            "timeout_s": 5,
+        },
+    },
+    "hybrid-metres": {
+        "summary": "Hybrid-A* on a stored ROS map in metres (0.4 m radius, 0.15 m disc), goal yaw within 0.1 rad",
+        "value": {
+            "map": {"id": "<id of a ROS map from POST /maps>"},
+            "units": "metres",
+            "start": [1.0, 2.0, 0.0],
+            "goal": [6.5, 4.0, 1.57],
+            "yaw_tolerance": 0.1,
+            "algorithm": "hybrid",
+            "kinematics": {"model": "dubins", "min_turning_radius": 0.4},
+            "robot_radius": 0.15,
+        },
+    },
     "stored": {
         "summary": "A map stored with POST /maps, by id",
         "value": {"map": {"id": "<id from POST /maps>"}, "start": [0, 0], "goal": [3, 2], "algorithm": "thetastar"},
     },
 }
+
+
+_VEHICLE_DEFAULTS: dict[str, Any] = {"kinematics": None, "robot_radius": None, "footprint": None, "yaw_tolerance": 0.0}
 
 
 def outcome_of(result: Result) -> Outcome:
@@ -117,13 +159,16 @@ class PlanKind(JobKind[PlanRequest]):
     pictures: ClassVar[Literal["path", "agents"] | None] = "path"
 
     def cheap(self, req: PlanRequest, ctx: Context) -> bool:
-        if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None:
+        if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None and req.algorithm != HYBRID:
             entry = ctx.catalog.presets.get(req.map.preset)
             return entry is not None and ctx.catalog.has_problem(entry.packed.id, req.clearance)
         return False
 
     def validate(self, req: PlanRequest, ctx: Context) -> Intake:
         """Every check the planner would make; raises typed planner errors, ``NotFound`` or ``NoMapFrame``."""
+        if req.algorithm == HYBRID:
+            return validate_hybrid(req, ctx, self.name)
+        refuse_vehicle_fields(req)
         variant, params = check_algorithm(req.algorithm, req.variant, req.params)
         timeout = check_timeout(req.timeout_s, ctx.settings)
         found = resolve_map(req.map, req.unknown, ctx)
@@ -133,7 +178,9 @@ class PlanKind(JobKind[PlanRequest]):
             missing = "start" if start is None else "goal"
             raise InvalidParameter(f"{missing} is required unless the map is a preset", details={"parameter": missing})
         units = Units(req.units, found.packed)
-        start_c, goal_c = units.point(start, "start"), units.point(goal, "goal")
+        start_c, goal_c = units.point(start[:2], "start"), units.point(goal[:2], "goal")
+        start_yaw = units.yaw(start[2] if len(start) > 2 else None)
+        goal_yaw = units.yaw(goal[2] if len(goal) > 2 else None)
         problem = settle(
             ctx.catalog,
             found.packed,
@@ -145,7 +192,7 @@ class PlanKind(JobKind[PlanRequest]):
             start_tolerance=units.length(req.start_tolerance),
             goal_tolerance=units.length(req.goal_tolerance),
         )
-        inputs = PlanInputs(problem.start, problem.goal, problem.clearance, req.algorithm, variant, params)
+        inputs = PlanInputs(problem.start, problem.goal, problem.clearance, req.algorithm, variant, params, start_yaw, goal_yaw)
         spec = JobSpec(
             job_id=str(uuid.uuid4()),
             kind=self.name,
@@ -167,6 +214,15 @@ class PlanKind(JobKind[PlanRequest]):
         }
         return Intake(spec, found.packed, found.preset, found.frame, request)
 
+    def fingerprint(self, req: PlanRequest, intake: Intake) -> Any:
+        """As every kind's, without the vehicle fields while they are unset: a retry sent across the
+        upgrade that added them matches the key its first attempt stored."""
+        out = super().fingerprint(req, intake)
+        for name, unset in _VEHICLE_DEFAULTS.items():
+            if out.get(name) == unset:
+                out.pop(name)
+        return out
+
     def public(self, rec: JobRecord) -> Job:
         return Job.from_row(rec.as_row())
 
@@ -178,6 +234,8 @@ class PlanKind(JobKind[PlanRequest]):
         return None
 
     def run(self, spec: JobSpec, ctx: RunContext) -> Outcome:
+        if spec.inputs.get("algorithm") == HYBRID:
+            return run_hybrid(spec, ctx)
         t0 = time.perf_counter()
         try:
             inputs = PlanInputs.of(spec.inputs)
