@@ -251,6 +251,26 @@ class Kinematics(_Strict):
     )
 
 
+class CostModel(_Strict):
+    """Nav2's inflation costs computed from the map (DESIGN §1c): what `astar` and `thetastar` minimise."""
+
+    inflation_radius: Positive | None = Field(
+        None,
+        description="How far from the obstacles costs reach, in `units` (Nav2's `inflation_radius`; "
+        "default 0.55 with `units: metres`, required in cells).",
+    )
+    cost_scaling_factor: NonNegative | None = Field(
+        None,
+        description="How fast the cost falls off with distance, per unit of `units` (Nav2's "
+        "`cost_scaling_factor`; default 10 per metre with `units: metres`, required in cells).",
+    )
+    weight: NonNegative = Field(
+        2.0,
+        description="How much a unit of cost weighs against a unit of length: the path's cost is "
+        "the integral of `1 + weight·cost/252` (Smac's `cost_travel_multiplier`, default 2). 0 is length.",
+    )
+
+
 class PlanRequest(_Strict):
     """A planning request: a map, two points, an algorithm and its settings."""
 
@@ -297,6 +317,13 @@ class PlanRequest(_Strict):
         description="Algorithm parameters; names and bounds in `GET /algorithms`.",
     )
     clearance: NonNegative = Field(0.0, description="Safety distance d >= 0 (the robot's radius), in `units`.")
+    cost: CostModel | None = Field(
+        None,
+        description="Rank paths by Nav2's inflation costs (DESIGN §1c; the robot radius is `clearance`): "
+        "`astar` returns the 8-connected path of least cost, `thetastar` that path with the shortcuts that "
+        "lower its cost; the other planners plan as without it. The result reports `cost` either way. "
+        "`hybrid`: 422 `unsupported_parameter` for now.",
+    )
     units: UnitsName = Field(
         "cells",
         description="`cells` (grid units), or `metres`: `start`, `goal`, `clearance` and the tolerances are in "
@@ -358,6 +385,18 @@ class JobResult(BaseModel):
         "`poses[]` of `geometry_msgs/PoseStamped` (`pose.position{x,y,z}` in metres, `pose.orientation{x,y,z,w}` "
         "the quaternion of the yaw).",
     )
+    cost: float | None = Field(
+        None,
+        description="With `cost`: the path's cost, the integral of `1 + weight·cost/252` along it (DESIGN §1c), "
+        "in cells (weight 0: the length).",
+    )
+    cost_m: float | None = Field(None, description="`cost` in metres, for a map with a frame.")
+    min_clearance: float | None = Field(
+        None,
+        description="The smallest Euclidean distance from the path to a blocked cell (cells); null when none is "
+        "within 64 cells of it.",
+    )
+    min_clearance_m: float | None = Field(None, description="`min_clearance` in metres, for a map with a frame.")
     search_cost: float | None = Field(
         None,
         description="`hybrid` only: the cost the search minimised (length with Smac's turning, reversing and "
@@ -432,6 +471,7 @@ class JobRequest(BaseModel):
     robot_radius: float | None = None
     footprint: list[list[float]] | None = None
     yaw_tolerance: float | None = None
+    cost: dict[str, Any] | None = None
 
 
 class Job(BaseModel):
@@ -508,6 +548,10 @@ class Job(BaseModel):
                 reverse=res.get("reverse"),
                 nav_path=nav_path_of(world_poses),
                 search_cost=res.get("search_cost"),
+                cost=res.get("cost"),
+                cost_m=_scaled(res.get("cost"), frame),
+                min_clearance=res.get("min_clearance"),
+                min_clearance_m=_scaled(res.get("min_clearance"), frame),
                 iterations=res.get("iterations", 0),
                 evaluations=res.get("evaluations", 0),
                 best_length_history=res.get("best_length_history", []),
@@ -527,6 +571,11 @@ class Job(BaseModel):
             ),
             timings=timings_of(created, started, finished, row["planning_s"]),
         )
+
+
+def _scaled(value: float | None, frame: Mapping[str, Any] | None) -> float | None:
+    """A length in cells in metres, on a map with a frame."""
+    return None if frame is None or value is None else value * frame["resolution"]
 
 
 def timings_of(created: Any, started: Any, finished: Any, planning_s: float | None) -> JobTimings:

@@ -8,10 +8,11 @@ from the database.
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+from collections import OrderedDict
+from collections.abc import Hashable, Mapping
 from typing import Any
 
-from planners import Geometry, Problem
+from planners import Costs, Geometry, Problem, inflation_layer
 
 from ..maps.budget import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from ..maps.packing import unpack
@@ -41,6 +42,7 @@ class ProblemCache:
         self._problems: dict[tuple[str, float], Problem] = {}
         self._geometries: dict[tuple[str, float], Geometry] = {}
         self._problem_lru = BudgetLRU(capacity, None if budget_mb is None else budget_mb * 2**20 * (1 - GRID_SHARE))
+        self._costs: OrderedDict[tuple[Any, ...], Costs] = OrderedDict()
 
     def add_or_touch(self, map_id: str, packed: tuple[int, int, bytes] | None) -> None:
         grid = self._grids.get(map_id)
@@ -96,3 +98,25 @@ class ProblemCache:
             return base
         self._problem_lru.touch(key)
         return base.with_endpoints(start, goal)
+
+    COST_LAYERS = 4
+    """Cost layers kept (the last used): one is 4 bytes a cell, and a fleet uses one or two."""
+
+    def costs(self, map_id: str, robot_radius: float, params: Mapping[str, float]) -> Costs:
+        """The cost layer (DESIGN §1c) of a cached map for a robot radius and Nav2's parameters (cells)."""
+        key = (map_id, float(robot_radius), params["inflation_radius"], params["cost_scaling_factor"], params["weight"])
+        found = self._costs.get(key)
+        if found is not None:
+            self._costs.move_to_end(key)
+            return found
+        layer = inflation_layer(
+            self._grids[map_id],
+            robot_radius=robot_radius,
+            inflation_radius=params["inflation_radius"],
+            cost_scaling_factor=params["cost_scaling_factor"],
+        )
+        costs = Costs(layer, params["weight"])
+        self._costs[key] = costs
+        while len(self._costs) > self.COST_LAYERS:
+            self._costs.popitem(last=False)
+        return costs

@@ -23,6 +23,7 @@ from planners.costs import (
     path_clearance,
     path_cost,
 )
+from tests.planners.cost_reference import dijkstra_8, point_square, segment_square
 
 
 def _grids() -> st.SearchStrategy[np.ndarray]:
@@ -35,53 +36,13 @@ def _grids() -> st.SearchStrategy[np.ndarray]:
     return build()
 
 
-def _point_square(px: float, py: float, cx: int, cy: int) -> float:
-    """Distance from a point to the closed unit square around (cx, cy): clamp, then measure."""
-    qx = min(max(px, cx - 0.5), cx + 0.5)
-    qy = min(max(py, cy - 0.5), cy + 0.5)
-    return math.hypot(px - qx, py - qy)
-
-
-def _point_segment(px: float, py: float, a: tuple[float, float], b: tuple[float, float]) -> float:
-    vx, vy = b[0] - a[0], b[1] - a[1]
-    ll = vx * vx + vy * vy
-    t = 0.0 if ll == 0 else min(1.0, max(0.0, ((px - a[0]) * vx + (py - a[1]) * vy) / ll))
-    return math.hypot(a[0] + t * vx - px, a[1] + t * vy - py)
-
-
-def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-
-def _segments_meet(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float], d: tuple[float, float]) -> bool:
-    d1, d2, d3, d4 = _cross(c, d, a), _cross(c, d, b), _cross(a, b, c), _cross(a, b, d)
-    if ((d1 > 0 > d2) or (d1 < 0 < d2)) and ((d3 > 0 > d4) or (d3 < 0 < d4)):
-        return True
-    return min(_point_segment(*a, c, d), _point_segment(*b, c, d), _point_segment(*c, a, b), _point_segment(*d, a, b)) == 0
-
-
-def _segment_square(a: tuple[float, float], b: tuple[float, float], cx: int, cy: int) -> float:
-    """0 if the segment has a point in the square, else the least distance between the
-    segment and the square's four edges (segment against segment)."""
-    if _point_square(*a, cx, cy) == 0 or _point_square(*b, cx, cy) == 0:
-        return 0.0
-    corners = [(cx - 0.5, cy - 0.5), (cx + 0.5, cy - 0.5), (cx + 0.5, cy + 0.5), (cx - 0.5, cy + 0.5)]
-    best = math.inf
-    for k in range(4):
-        c, d = corners[k], corners[(k + 1) % 4]
-        if _segments_meet(a, b, c, d):
-            return 0.0
-        best = min(best, _point_segment(*a, c, d), _point_segment(*b, c, d), _point_segment(*c, a, b), _point_segment(*d, a, b))
-    return best
-
-
 @settings(max_examples=60, deadline=None)
 @given(_grids(), st.floats(0, 20))
 def test_center_distances_are_the_brute_force_distances_to_squares(grid: np.ndarray, cap: float) -> None:
     got = center_distances(grid, cap)
     blocked = np.argwhere(grid)
     for (y, x), value in np.ndenumerate(got):
-        ref = min((_point_square(x, y, int(bx), int(by)) for by, bx in blocked), default=math.inf)
+        ref = min((point_square(x, y, int(bx), int(by)) for by, bx in blocked), default=math.inf)
         if ref > cap:
             assert value == math.inf
         else:
@@ -95,7 +56,7 @@ def test_inflation_layer_is_nav2s_formula_on_the_exact_distances() -> None:
     layer = inflation_layer(grid, robot_radius=r, inflation_radius=infl, cost_scaling_factor=k, resolution=res)
     blocked = np.argwhere(grid)
     for (y, x), c in np.ndenumerate(layer.values):
-        d = min(_point_square(x, y, int(bx), int(by)) for by, bx in blocked) * res
+        d = min(point_square(x, y, int(bx), int(by)) for by, bx in blocked) * res
         if grid[y, x]:
             want = LETHAL
         elif d <= r:
@@ -170,36 +131,8 @@ def test_path_clearance_is_the_brute_force_distance(grid: np.ndarray, seed: int,
     path = rng.uniform([-0.5, -0.5], [w - 0.5, h - 0.5], (n, 2))
     blocked = [(int(x), int(y)) for y, x in np.argwhere(grid)]
     segs = [(path[0], path[0])] if n == 1 else list(itertools.pairwise(path))
-    ref = min((_segment_square(tuple(a), tuple(b), x, y) for a, b in segs for x, y in blocked), default=math.inf)
+    ref = min((segment_square(tuple(a), tuple(b), x, y) for a, b in segs for x, y in blocked), default=math.inf)
     assert path_clearance(path, grid) == pytest.approx(ref, abs=1e-12)
-
-
-def _dijkstra_8(grid: np.ndarray, factors: np.ndarray, s: tuple[int, int], t: tuple[int, int]) -> float:
-    """Plain Dijkstra on cell centres, 8-connected with no corner cutting, each move
-    costing its length times the mean factor of its two end cells."""
-    import heapq
-
-    h, w = grid.shape
-    best = {s: 0.0}
-    heap = [(0.0, s)]
-    while heap:
-        d, (x, y) = heapq.heappop(heap)
-        if (x, y) == t:
-            return d
-        if d > best[(x, y)]:
-            continue
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                nx, ny = x + dx, y + dy
-                if (dx, dy) == (0, 0) or not (0 <= nx < w and 0 <= ny < h) or grid[ny, nx]:
-                    continue
-                if dx and dy and (grid[y, nx] or grid[ny, x]):
-                    continue
-                nd = d + math.hypot(dx, dy) * 0.5 * (factors[y, x] + factors[ny, nx])
-                if nd < best.get((nx, ny), math.inf):
-                    best[(nx, ny)] = nd
-                    heapq.heappush(heap, (nd, (nx, ny)))
-    return math.inf
 
 
 @settings(max_examples=40, deadline=None)
@@ -217,7 +150,7 @@ def test_astar_with_costs_reaches_the_reference_optimum_of_the_cost(seed: int, w
     layer = inflation_layer(grid, robot_radius=0.3, inflation_radius=3.0, cost_scaling_factor=1.0)
     costs = Costs(layer, weight)
     problem = Problem.create(grid, (int(sx), int(sy)), (int(tx), int(ty)))
-    ref = _dijkstra_8(grid, costs.factors, (int(sx), int(sy)), (int(tx), int(ty)))
+    ref = dijkstra_8(grid, costs.factors, (int(sx), int(sy)), (int(tx), int(ty)))
     res = plan(problem, "astar", costs=costs)
     if not math.isfinite(ref):
         assert not res.ok

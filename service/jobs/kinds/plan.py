@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 import uuid
 from collections.abc import Mapping
@@ -11,9 +12,11 @@ from typing import Any, ClassVar, Literal
 from pydantic import BaseModel
 
 from planners import InvalidParameter, PlanningError, Result, Status, Termination, new_seed, plan
+from planners.costs import path_clearance
 
 from ...api.schemas import Job, PlanRequest, PresetMap
 from ...errors import ApiError, ClosedEnvironment
+from ..costs import cost_inputs
 from ..intake import Context, Intake, Units, check_algorithm, check_timeout, resolve_map, settle
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
@@ -36,6 +39,8 @@ class PlanInputs:
     start_yaw: float | None = None
     """Yaws in grid axes, when the request gave them (the result's first and last poses, §1d)."""
     goal_yaw: float | None = None
+    cost: dict[str, float] | None = None
+    """The cost layer's parameters in cells (§1c), when the request ranks paths by cost."""
 
     @classmethod
     def of(cls, inputs: Mapping[str, Any]) -> PlanInputs:
@@ -49,6 +54,7 @@ class PlanInputs:
             dict(inputs["params"] or {}),
             inputs.get("start_yaw"),
             inputs.get("goal_yaw"),
+            inputs.get("cost"),
         )
 
     def as_inputs(self) -> dict[str, Any]:
@@ -60,7 +66,7 @@ class PlanInputs:
             "variant": self.variant,
             "params": self.params,
         }
-        for name in ("start_yaw", "goal_yaw"):  # stored in the job's inputs JSON only when given
+        for name in ("start_yaw", "goal_yaw", "cost"):  # stored in the job's inputs JSON only when given
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         return out
@@ -192,7 +198,10 @@ class PlanKind(JobKind[PlanRequest]):
             start_tolerance=units.length(req.start_tolerance),
             goal_tolerance=units.length(req.goal_tolerance),
         )
-        inputs = PlanInputs(problem.start, problem.goal, problem.clearance, req.algorithm, variant, params, start_yaw, goal_yaw)
+        cost = None if req.cost is None else cost_inputs(req.cost, units)
+        inputs = PlanInputs(
+            problem.start, problem.goal, problem.clearance, req.algorithm, variant, params, start_yaw, goal_yaw, cost
+        )
         spec = JobSpec(
             job_id=str(uuid.uuid4()),
             kind=self.name,
@@ -211,6 +220,7 @@ class PlanKind(JobKind[PlanRequest]):
             "unknown": req.unknown,
             "start_cells": list(start_c),
             "goal_cells": list(goal_c),
+            **({} if req.cost is None else {"cost": req.cost.model_dump()}),
         }
         return Intake(spec, found.packed, found.preset, found.frame, request)
 
@@ -240,6 +250,7 @@ class PlanKind(JobKind[PlanRequest]):
         try:
             inputs = PlanInputs.of(spec.inputs)
             problem = ctx.problems.problem(spec.map_id, inputs.clearance, inputs.start, inputs.goal)
+            costs = None if inputs.cost is None else ctx.problems.costs(spec.map_id, inputs.clearance, inputs.cost)
             result = plan(
                 problem,
                 inputs.algorithm,
@@ -247,10 +258,15 @@ class PlanKind(JobKind[PlanRequest]):
                 params=inputs.params,
                 seed=spec.seed,
                 termination=Termination(timeout_s=spec.timeout_s, cancel=ctx.cancel),
+                costs=costs,
             )
         except PlanningError as exc:
             return Outcome.failure(exc.code, exc.message, planning_s=time.perf_counter() - t0)
-        return outcome_of(result)
+        outcome = outcome_of(result)
+        if result.path is not None and outcome.result is not None:
+            clearance = path_clearance(result.path, problem.grid)
+            outcome.result["min_clearance"] = clearance if math.isfinite(clearance) else None
+        return outcome
 
 
 PLAN = PlanKind()

@@ -67,6 +67,11 @@ def _refuse_plan_fields(req: PlanRequest) -> None:
                 f"{name} is not supported by algorithm hybrid (its robot_radius or footprint is the robot's size)",
                 details={"parameter": name, "algorithm": HYBRID},
             )
+    if req.cost is not None:
+        raise UnsupportedParameter(
+            "cost is not supported by algorithm hybrid yet (astar and thetastar minimise it)",
+            details={"parameter": "cost", "algorithm": HYBRID},
+        )
 
 
 def validate_hybrid(req: PlanRequest, ctx: Context, kind: str) -> Intake:
