@@ -1,0 +1,127 @@
+"""``make bench``'s ``robots`` section (issue 23): paths a robot would drive.
+
+Costs, the Nav2 way (DESIGN §1c): on the shared ROS maps, Nav2's inflation (0.55 m,
+``cost_scaling_factor`` 10, the robot's radius 0.22 m as the plan's clearance) weighed as
+Smac's ``cost_travel_multiplier`` 2. ``thetastar`` with the layer is compared with the
+8-connected optimum of the same objective: ``astar`` with the layer, which the tests check
+against an independent Dijkstra (tests/planners/test_costs.py, tests/service/test_costs_api.py).
+Every path is re-checked by the independent feasibility reference.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from planners import Costs, PlanningError, Problem, inflation_layer, plan
+from planners.costs import path_clearance
+from planners.formats.maps import parse_ros_map
+from tests.planners.reference import reference_path_feasible
+
+from .record import Config, Recorder, SectionSpec, TargetSpec
+from .stats import fmt_s
+
+ROS = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ros"
+MAPS = (("nav2_depot", "depot.yaml"), ("nav2_warehouse", "warehouse.yaml"), ("turtlebot3_world", "map.yaml"))
+ROBOT_M = 0.22
+INFLATION_M = 0.55
+SCALING = 10.0
+WEIGHT = 2.0
+MAX_PATH_M = 90.0
+
+COST_RATIO_MAX = 0.97
+CLEARANCE_MIN = 2.0
+P95_MAX_S = 0.046
+
+
+def load(name: str, yaml_name: str) -> tuple[np.ndarray, float]:
+    text = (ROS / name / yaml_name).read_text()
+    md = parse_ros_map(text, (ROS / name / yaml.safe_load(text)["image"]).read_bytes())
+    return np.asarray(md.grid, dtype=bool), float(md.resolution or 0.05)
+
+
+def pct(v: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(v), q))
+
+
+def run_costs(cfg: Config, rec: Recorder) -> None:
+    """Cost ratio, clearance and time of ``thetastar`` with Nav2's costs on each shared ROS map."""
+    pairs = 10 if cfg.quick else 30
+    rec.text(
+        f"Nav2 inflation on the shared ROS maps: `inflation_radius` {INFLATION_M} m, `cost_scaling_factor` {SCALING:g}, "
+        f"robot radius {ROBOT_M} m (the plan's square clearance: round robots are not in the planners yet), weight {WEIGHT:g} "
+        f"(Smac's `cost_travel_multiplier`). {pairs} seeded pairs per map of free cells whose grid path is 20 cells to {MAX_PATH_M:g} m, "
+        "in this process after a warm-up. Cost ratio: `thetastar` with the layer ÷ `astar` with it (the 8-connected optimum of "
+        "the same objective). Clearance: the smallest Euclidean distance from the path to a blocked cell."
+    )
+    t = rec.table("thetastar with Nav2 costs", ["Map", "Cells", "Layer build", "Pairs", "Cost ÷ 8-connected optimum (median, max)",
+                                                "Clearance median (no costs)", "Length ÷ without costs (median)", "p50", "p95",
+                                                "Infeasible"])  # fmt: skip
+    ratios: list[tuple[str, float]] = []
+    clearances: list[tuple[str, float]] = []
+    p95s: list[tuple[str, float]] = []
+    for name, yaml_name in MAPS:
+        grid, res = load(name, yaml_name)
+        t0 = time.perf_counter()
+        layer = inflation_layer(grid, robot_radius=ROBOT_M, inflation_radius=INFLATION_M, cost_scaling_factor=SCALING, resolution=res)
+        build_s = time.perf_counter() - t0
+        costs = Costs(layer, WEIGHT)
+        rng = np.random.default_rng(23)
+        free = np.argwhere(~grid)
+        base: Problem | None = None
+        ratio, clr, clr_plain, lengths, times, bad, tries = [], [], [], [], [], 0, 0
+        while len(ratio) < pairs and tries < 50 * pairs:
+            tries += 1
+            (ay, ax), (by, bx) = free[rng.integers(len(free))], free[rng.integers(len(free))]
+            try:
+                a, b = (float(ax), float(ay)), (float(bx), float(by))
+                p = Problem.create(grid, a, b, ROBOT_M / res, max_cells=None) if base is None else base.with_endpoints(a, b)
+            except PlanningError:
+                continue
+            base = base or p
+            if len(ratio) == 0 and not times:  # warm this map's geometry and the kernels once
+                plan(p, "thetastar", costs=costs)
+            grid_opt = plan(p, "astar", costs=costs)
+            if not grid_opt.ok or grid_opt.length is None or not 20 <= grid_opt.length <= MAX_PATH_M / res:
+                continue
+            t1 = time.perf_counter()
+            th = plan(p, "thetastar", costs=costs)
+            times.append(time.perf_counter() - t1)
+            plain = plan(p, "thetastar")
+            assert th.path is not None and th.cost is not None and grid_opt.cost is not None and plain.path is not None
+            bad += not reference_path_feasible(grid, th.path, ROBOT_M / res)
+            ratio.append(th.cost / grid_opt.cost)
+            clr.append(path_clearance(th.path, grid) * res)
+            clr_plain.append(path_clearance(plain.path, grid) * res)
+            lengths.append(float(th.length or 0) / float(plain.length or 1))
+        t.add(name, f"{grid.size:,}", fmt_s(build_s), len(ratio), f"{statistics.median(ratio):.4f}, {max(ratio):.4f}",
+              f"{statistics.median(clr):.3f} m ({statistics.median(clr_plain):.3f} m)", f"{statistics.median(lengths):.3f}",
+              fmt_s(pct(times, 50)), fmt_s(pct(times, 95)), bad)  # fmt: skip
+        ratios.append((name, statistics.median(ratio)))
+        clearances.append((name, statistics.median(clr) / ROBOT_M))
+        p95s.append((name, pct(times, 95)))
+    partial = f"quick: {pairs} pairs a map" if cfg.quick else None
+    rec.target_within("robots-cost", "median cost ÷ 8-connected optimum", ratios, COST_RATIO_MAX, lambda v: f"{v:.4f}", partial)
+    listed = "; ".join(f"{n} {v:.2f}×" for n, v in clearances)
+    rec.target("robots-clearance", f"median smallest clearance ÷ radius: {listed} (target ≥ {CLEARANCE_MIN:g}× where the aisle allows)",
+               all(v >= CLEARANCE_MIN for _, v in clearances), partial)  # fmt: skip
+    rec.target_within("robots-cost-p95", "thetastar with costs, warm p95", p95s, P95_MAX_S, fmt_s, partial)
+
+
+SECTIONS = [
+    SectionSpec(
+        "robots",
+        "16. Robots: Nav2 costs (issue 23)",
+        run_costs,
+        (180, 60),
+        (
+            TargetSpec("robots-cost", f"issue 23: thetastar with costs ≤ {COST_RATIO_MAX}× the cost of the 8-connected optimum (median of 30 pairs)"),
+            TargetSpec("robots-clearance", f"issue 23: median smallest clearance ≥ {CLEARANCE_MIN:g}× the radius where the aisle allows"),
+            TargetSpec("robots-cost-p95", f"issue 23: warm p95 ≤ {P95_MAX_S * 1000:.0f} ms for paths ≤ {MAX_PATH_M:g} m"),
+        ),
+    )
+]
