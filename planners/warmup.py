@@ -161,6 +161,8 @@ def _warm_the_rest(say: Callable[[str], None]) -> None:
                      deadline_s=10.0)  # fmt: skip
         plan_vehicle(open_grid, (2.0, 20.0, 0.0), (20.0, 2.0, None), model=model, min_turning_radius=3.0,
                      footprint=[[1.0, 0.6], [-1.0, 0.6], [-1.0, -0.6], [1.0, -0.6]], deadline_s=10.0)  # fmt: skip
+        plan_vehicle(open_grid, (2.0, 2.0, 0.0), (20.0, 20.0, 1.5), model=model, min_turning_radius=3.0, robot_radius=1.0,
+                     deadline_s=10.0, cost_factors=np.full(open_grid.shape, 1.5))  # fmt: skip
 
 
 def main() -> int:

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..costs import path_cost
 from ..errors import GoalBlocked, GoalOutOfBounds, InvalidParameter, StartBlocked, StartOutOfBounds
 from ..problem import parse_grid
 from . import curves as cv
@@ -250,6 +251,7 @@ def plan_vehicle(
     analytic_ratio: float = 3.5,
     max_nodes: int = 2_000_000,
     cancel: Callable[[], bool] | None = None,
+    cost_factors: NDArray[np.float64] | None = None,
 ) -> VehicleResult:
     """A collision-free path that a vehicle of ``min_turning_radius`` (cells) can follow
     from ``start_pose`` ``[x, y, yaw]`` to ``goal_pose`` (``[x, y]`` or yaw None: any
@@ -260,9 +262,65 @@ def plan_vehicle(
     footprint there touches a blocked cell or leaves the map) before searching. Returns
     no path with ``stopped="deadline_exceeded"`` when ``deadline_s`` runs out first, and
     with ``stopped="cancelled"`` when ``cancel()`` (asked between slices of expansions)
-    says so.
+    says so. ``cost_factors`` (``[y, x]``, each ≥ 1: :meth:`planners.costs.CostLayer.factors`)
+    weighs every move by the cell it ends in, as Smac does with its costmap; the search
+    also runs without it, and the path cheaper under the factors is returned.
     """
+    kw: dict[str, Any] = {
+        "model": model, "min_turning_radius": min_turning_radius, "robot_radius": robot_radius, "footprint": footprint,
+        "goal_yaw_tolerance": goal_yaw_tolerance, "headings": headings, "reverse_penalty": reverse_penalty,
+        "change_penalty": change_penalty, "non_straight_penalty": non_straight_penalty, "analytic_ratio": analytic_ratio,
+        "max_nodes": max_nodes, "cancel": cancel,
+    }  # fmt: skip
+    if cost_factors is None:
+        return _search(grid, start_pose, goal_pose, deadline_s=deadline_s, **kw)
+    # Weighing moves by cells steers the search, but its analytic expansions and coarse
+    # primitives do not minimise the §1c integral: plan both ways, keep the cheaper path,
+    # so a cost layer never makes the answer dearer than ignoring it.
     t0 = time.perf_counter()
+    deadline = _number(deadline_s, "deadline_s", positive=True)
+    weighed = _search(grid, start_pose, goal_pose, deadline_s=deadline, cost_factors=cost_factors, **kw)
+    left = deadline - (time.perf_counter() - t0)
+    if left <= 0 or weighed.stopped == "cancelled":
+        return weighed
+    plain = _search(grid, start_pose, goal_pose, deadline_s=left, **kw)
+    found = [r for r in (weighed, plain) if r.poses is not None]
+    if not found:
+        return weighed if weighed.stopped is not None or plain.stopped is None else plain
+    factors = np.ascontiguousarray(cost_factors, dtype=np.float64)
+    best = min(found, key=lambda r: path_cost(r.poses[:, :2], factors))  # type: ignore[index]
+    best.elapsed_s = time.perf_counter() - t0
+    best.expansions = weighed.expansions + plain.expansions
+    return best
+
+
+def _search(
+    grid: Any,
+    start_pose: Any,
+    goal_pose: Any,
+    *,
+    model: str,
+    min_turning_radius: float,
+    robot_radius: float | None = None,
+    footprint: Any = None,
+    goal_yaw_tolerance: float = 0.0,
+    deadline_s: float = 5.0,
+    headings: int = 72,
+    reverse_penalty: float = 2.1,
+    change_penalty: float = 0.2,
+    non_straight_penalty: float = 1.25,
+    analytic_ratio: float = 3.5,
+    max_nodes: int = 2_000_000,
+    cancel: Callable[[], bool] | None = None,
+    cost_factors: NDArray[np.float64] | None = None,
+) -> VehicleResult:
+    """One Hybrid-A* search (:func:`plan_vehicle` without the cost layer's second search)."""
+    t0 = time.perf_counter()
+    if cost_factors is not None:
+        cost_factors = np.ascontiguousarray(cost_factors, dtype=np.float64)
+        if cost_factors.shape != np.shape(grid) or not (cost_factors >= 1.0).all():
+            raise InvalidParameter("cost_factors must be the grid's shape, every factor >= 1")
+    factors = cost_factors if cost_factors is not None else np.ones((1, 1))
     v = _validated(
         grid, start_pose, goal_pose, model, min_turning_radius, robot_radius, footprint, goal_yaw_tolerance,
         headings, reverse_penalty, change_penalty, non_straight_penalty, analytic_ratio, max_nodes,
@@ -347,6 +405,7 @@ def plan_vehicle(
                 off, pn, plen, psteer, pdir,
                 gx, gy, gth if gth is not None else 0.0, gth is not None, tol, gth is not None and tol <= 1e-9,
                 float(reverse_penalty), float(change_penalty), float(non_straight_penalty), float(analytic_ratio),
+                factors, cost_factors is not None,
                 nx, ny, nth, ng, nh, parent, nprim, nbin, nxt, closed, pos, cell_head,
                 hf, hh, hn, counters, sol_types, sol_lens, sol_end, sol_cost, SLICE,
             )

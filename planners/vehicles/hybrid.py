@@ -11,7 +11,8 @@ cost than the node's best replaces its pose (closed nodes are final).
 
 **Costs** follow Nav2's Smac Hybrid-A*: a straight move costs its length, a turn its
 length times ``non_straight_penalty`` (plus ``change_penalty`` when the previous move
-was not the same turn), a reverse move all that times ``reverse_penalty``.
+was not the same turn), a reverse move all that times ``reverse_penalty``; under a cost
+layer, all that times the factor ``1 + weight·cost/252`` of the cell it ends in.
 
 **Heuristic**: the larger of the obstacle-free curve length to the goal (Dubins or
 Reeds–Shepp; the Euclidean distance when the goal's yaw is free or has a tolerance)
@@ -211,11 +212,15 @@ def hybrid_kernel(
     model, radius, nb, step,
     prim_off, prim_n, prim_len, prim_steer, prim_dir,
     gx, gy, gth, has_yaw, yaw_tol, curve_h,
-    rev_pen, change_pen, nsp, analytic_ratio,
+    rev_pen, change_pen, nsp, analytic_ratio, factors, use_cost,
     nx, ny, nth, ng, nh, parent, nprim, nbin, nxt, closed, pos, cell_head,
     hf, hh, hn, counters, sol_types, sol_lens, sol_end, sol_cost, budget,
 ):
-    """Run at most ``budget`` expansions; returns RUNNING, FOUND, EXHAUSTED or FULL."""
+    """Run at most ``budget`` expansions; returns RUNNING, FOUND, EXHAUSTED or FULL.
+
+    With ``use_cost`` a primitive's cost is also multiplied by the cost factor of the cell it
+    ends in (``factors[y, x]``, DESIGN §1c; Smac's ``cost_penalty`` on the child's cost):
+    factors are at least 1, so the length-based heuristic stays admissible."""
     h, w = blocked.shape
     cap = nx.shape[0]
     n_nodes = counters[C_NODES]
@@ -270,6 +275,8 @@ def hybrid_kernel(
                     mult += change_pen
             if prim_dir[m] < 0:
                 mult *= rev_pen
+            if use_cost:
+                mult *= factors[iy, ix]
             g_new = ng[u] + prim_len[m] * mult
             v = cell_head[cell]
             while v >= 0 and nbin[v] != b:

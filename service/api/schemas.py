@@ -319,10 +319,12 @@ class PlanRequest(_Strict):
     clearance: NonNegative = Field(0.0, description="Safety distance d >= 0 (the robot's radius), in `units`.")
     cost: CostModel | None = Field(
         None,
-        description="Rank paths by Nav2's inflation costs (DESIGN §1c; the robot radius is `clearance`): "
+        description="Rank paths by Nav2's inflation costs (DESIGN §1c; the robot radius is `clearance`, or "
+        "hybrid's footprint): "
         "`astar` returns the 8-connected path of least cost, `thetastar` that path with the shortcuts that "
-        "lower its cost; the other planners plan as without it. The result reports `cost` either way. "
-        "`hybrid`: 422 `unsupported_parameter` for now.",
+        "lower its cost; `hybrid` weighs each move by the cost of the cell it ends in (as Smac does, the "
+        "footprint's inscribed radius as the robot's); the other planners plan as without it. The result "
+        "reports `cost` either way.",
     )
     units: UnitsName = Field(
         "cells",

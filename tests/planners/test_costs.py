@@ -207,3 +207,28 @@ def test_thetastar_with_costs_is_feasible_and_never_dearer_than_the_grid_optimum
         assert reference_path_feasible(grid, any_angle.path, clearance)
         assert any_angle.cost <= grid_opt.cost + 1e-9
         assert path_cost(any_angle.path, costs.factors) == pytest.approx(any_angle.cost)
+
+
+def test_hybrid_with_a_cost_layer_is_never_dearer_and_stays_feasible() -> None:
+    from planners import InvalidParameter
+    from planners.vehicles import plan_vehicle
+    from tests.planners.vehicles_reference import reference_problems
+
+    grid = np.zeros((30, 40), dtype=bool)
+    grid[0, :] = grid[-1, :] = grid[:, 0] = grid[:, -1] = True
+    grid[8:22, 12:15] = grid[8:22, 25:28] = True
+    factors = inflation_layer(grid, robot_radius=1.5, inflation_radius=6.0, cost_scaling_factor=0.6).factors(2.0)
+    for model in ("dubins", "reeds_shepp"):
+        for start, goal in (((4.0, 4.0, 0.0), (35.0, 25.0, 1.57)), ((20.0, 4.0, 1.57), (20.0, 25.0, 1.57)), ((4.0, 25.0, 0.0), (35.0, 4.0, None))):
+            kw = {"model": model, "min_turning_radius": 3.0, "robot_radius": 1.5}
+            plain = plan_vehicle(grid, start, goal, **kw)
+            costed = plan_vehicle(grid, start, goal, cost_factors=factors, **kw)
+            assert (plain.poses is None) == (costed.poses is None)
+            if costed.poses is None:
+                continue
+            assert reference_problems(grid, costed.poses, costed.reverse, model=model, radius=3.0, start=start, goal=goal, robot_radius=1.5) == []
+            assert path_cost(costed.poses[:, :2], factors) <= path_cost(plain.poses[:, :2], factors) + 1e-9
+    with pytest.raises(InvalidParameter):
+        plan_vehicle(grid, (4.0, 4.0, 0.0), (35.0, 25.0, 0.0), model="dubins", min_turning_radius=3.0, robot_radius=1.5, cost_factors=np.ones((2, 2)))
+    with pytest.raises(InvalidParameter):
+        plan_vehicle(grid, (4.0, 4.0, 0.0), (35.0, 25.0, 0.0), model="dubins", min_turning_radius=3.0, robot_radius=1.5, cost_factors=np.zeros(grid.shape))

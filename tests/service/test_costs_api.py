@@ -18,6 +18,7 @@ import pytest
 
 from tests.planners.cost_reference import dijkstra_8, inflation_costs, path_clearance
 from tests.planners.reference import reference_path_feasible
+from tests.planners.vehicles_reference import reference_problems
 from tests.support import assert_problem, job_count, ros_occupancy
 
 RES = 0.05
@@ -124,9 +125,33 @@ def test_bad_cost_requests_are_refused_and_store_nothing(client: httpx.Client) -
                 {"inflation_radius": 2, "extra": 1}):  # fmt: skip
         assert_problem(client.post("/plan", json={**cells, "cost": bad}), 422, "invalid_parameter")
     hybrid = {"map": {"grid": [[0] * 20 for _ in range(20)]}, "algorithm": "hybrid", "start": [3, 3, 0.0], "goal": [15, 15, 0.0],
-              "kinematics": {"model": "dubins", "min_turning_radius": 3}, "robot_radius": 1, "cost": {"inflation_radius": 3, "cost_scaling_factor": 1}}  # fmt: skip
-    assert_problem(client.post("/plan", json=hybrid), 422, "unsupported_parameter")
+              "kinematics": {"model": "dubins", "min_turning_radius": 3}, "robot_radius": 1, "cost": {"weight": 1}}  # fmt: skip
+    assert_problem(client.post("/plan", json=hybrid), 422, "invalid_parameter")
     assert job_count(client) == before
+
+
+@pytest.mark.parametrize("model", ["dubins", "reeds_shepp"])
+def test_hybrid_with_costs_keeps_off_the_walls_and_reports_the_cost(client: httpx.Client, model: str) -> None:
+    start, goal = [3.0, 3.0, 1.5708], [32.0, 19.0, 0.0]
+    body = {"map": MAP, "start": start, "goal": goal, "algorithm": "hybrid", "timeout_s": 20, "robot_radius": ROBOT_M / RES,
+            "kinematics": {"model": model, "min_turning_radius": 3.0}, "cost": CELLS_COST}  # fmt: skip
+    costed = client.post("/plan", json=body, params={"wait": 60}).json()
+    plain = client.post("/plan", json={**body, "cost": None}, params={"wait": 60}).json()
+    assert costed["status"] == plain["status"] == "succeeded", (costed, plain)
+    res, base = costed["result"], plain["result"]
+    poses = np.asarray(res["poses"])
+    assert reference_problems(GRID, poses, np.asarray(res["reverse"]), model=model, radius=3.0, start=start, goal=goal,
+                              robot_radius=ROBOT_M / RES) == []  # fmt: skip
+    factors = _factors(COST_M["weight"])
+    want = sum(math.dist(a, b) / 200 * factors[math.floor(y + 0.5), math.floor(x + 0.5)]
+               for a, b in itertools.pairwise(poses[:, :2]) for x, y in (a + (i + 0.5) / 200 * (b - a) for i in range(200)))  # fmt: skip
+    assert res["cost"] == pytest.approx(want, rel=2e-3)
+    assert base.get("cost") is None
+    assert res["min_clearance"] == pytest.approx(path_clearance(GRID, poses[:, :2]), abs=1e-9)
+    # the library plans with and without the layer and keeps the cheaper path
+    plain_cost = sum(math.dist(a, b) / 200 * factors[math.floor(y + 0.5), math.floor(x + 0.5)]
+                     for a, b in itertools.pairwise(np.asarray(base["poses"])[:, :2]) for x, y in (a + (i + 0.5) / 200 * (b - a) for i in range(200)))  # fmt: skip
+    assert res["cost"] <= plain_cost * (1 + 2e-3)  # never dearer than ignoring the layer (the sums err by 2e-3)
 
 
 def test_in_cells_the_parameters_are_per_cell(client: httpx.Client) -> None:

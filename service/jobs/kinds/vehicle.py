@@ -21,12 +21,14 @@ from collections.abc import Mapping
 from typing import Any
 
 from planners import InvalidParameter, PlanningError, UnknownAlgorithm, new_seed
+from planners.costs import path_clearance
 from planners.params import build_params
 from planners.vehicles import check_vehicle, footprint_of, plan_vehicle
 from planners.vehicles.params import HybridParams
 
 from ...api.schemas import PlanRequest
 from ...errors import InvalidFootprint, MissingStartYaw, UnsupportedParameter
+from ..costs import cost_inputs
 from ..intake import Context, Intake, Units, check_timeout, resolve_map
 from ..spec import JobSpec, Outcome
 from .base import RunContext
@@ -67,11 +69,6 @@ def _refuse_plan_fields(req: PlanRequest) -> None:
                 f"{name} is not supported by algorithm hybrid (its robot_radius or footprint is the robot's size)",
                 details={"parameter": name, "algorithm": HYBRID},
             )
-    if req.cost is not None:
-        raise UnsupportedParameter(
-            "cost is not supported by algorithm hybrid yet (astar and thetastar minimise it)",
-            details={"parameter": "cost", "algorithm": HYBRID},
-        )
 
 
 def validate_hybrid(req: PlanRequest, ctx: Context, kind: str) -> Intake:
@@ -109,6 +106,8 @@ def validate_hybrid(req: PlanRequest, ctx: Context, kind: str) -> Intake:
         "footprint": None if req.footprint is None else [[units.length(x), units.length(y)] for x, y in req.footprint],
         "yaw_tolerance": float(req.yaw_tolerance),
     }
+    if req.cost is not None:
+        vehicle["cost"] = cost_inputs(req.cost, units)
     try:
         footprint_of(vehicle["robot_radius"], vehicle["footprint"])
     except InvalidParameter as exc:
@@ -145,6 +144,7 @@ def validate_hybrid(req: PlanRequest, ctx: Context, kind: str) -> Intake:
         "robot_radius": req.robot_radius,
         "footprint": req.footprint,
         "yaw_tolerance": req.yaw_tolerance,
+        **({} if req.cost is None else {"cost": req.cost.model_dump()}),
     }
     return Intake(spec, found.packed, found.preset, found.frame, request)
 
@@ -173,10 +173,17 @@ def run_hybrid(spec: JobSpec, ctx: RunContext) -> Outcome:
     inputs = spec.inputs
     start = (*inputs["start"], inputs["start_yaw"])
     goal = (*inputs["goal"], inputs["goal_yaw"])
+    vehicle = inputs["vehicle"]
     try:
         grid = ctx.problems.grid(spec.map_id)
+        costs = None
+        if vehicle.get("cost") is not None:  # the layer's inscribed radius: the disc's, or the polygon's
+            fp = footprint_of(vehicle["robot_radius"], vehicle["footprint"])
+            inscribed = fp.radius if fp.is_disc else fp.inscribed
+            costs = ctx.problems.costs(spec.map_id, inscribed, vehicle["cost"])
         res = plan_vehicle(grid, start, goal, deadline_s=spec.timeout_s, cancel=ctx.cancel,
-                           **_library_args(inputs["vehicle"], inputs["params"]))  # fmt: skip
+                           cost_factors=None if costs is None else costs.factors,
+                           **_library_args(vehicle, inputs["params"]))  # fmt: skip
     except PlanningError as exc:
         return Outcome.failure(exc.code, exc.message, planning_s=time.perf_counter() - t0)
     data: dict[str, Any] = {
@@ -196,6 +203,10 @@ def run_hybrid(spec: JobSpec, ctx: RunContext) -> Outcome:
             status="solved", feasible=True, length=res.length, path=[p[:2] for p in poses], poses=poses,
             reverse=res.reverse.tolist(), search_cost=res.cost if math.isfinite(res.cost) else None, error=None,
         )  # fmt: skip
+        clearance = path_clearance(res.poses[:, :2], grid)
+        data["min_clearance"] = clearance if math.isfinite(clearance) else None
+        if costs is not None:
+            data["cost"] = costs.of(res.poses[:, :2])
         return Outcome("succeeded", data, planning_s=res.elapsed_s)
     if "withheld" in res.details:
         status, code = "failed", "infeasible_path"
