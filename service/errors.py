@@ -21,12 +21,15 @@ __all__ = [
     "PROBLEM_JSON",
     "ApiError",
     "BodyTooLarge",
+    "ChangeOutOfBounds",
     "ClosedEnvironment",
+    "EmptyPolygon",
     "ExperimentFinished",
     "HeadersTooLarge",
     "HostNotAllowed",
     "IdempotencyConflict",
     "InvalidIdempotencyKey",
+    "InvalidPolygon",
     "JobFinished",
     "MalformedBody",
     "NoMapFrame",
@@ -38,6 +41,7 @@ __all__ = [
     "RequestTimeout",
     "Retryable",
     "StorageUnavailable",
+    "TooManyCells",
     "TooManyConnections",
     "Unauthorized",
     "UnsupportedContentEncoding",
@@ -147,6 +151,30 @@ class NoMapFrame(ApiError):
     """``units: metres`` on a map without a world frame."""
 
     status, code = 422, "no_map_frame"
+
+
+class ChangeOutOfBounds(ApiError):
+    """A map change (PATCH /maps/{id}) that reaches outside the map; ``details`` names the change."""
+
+    status, code = 422, "change_out_of_bounds"
+
+
+class InvalidPolygon(ApiError):
+    """A change's polygon that is not one (fewer than 3 vertices)."""
+
+    status, code = 422, "invalid_polygon"
+
+
+class EmptyPolygon(ApiError):
+    """A change's polygon (or metres rectangle) with no area, or covering no cell centre."""
+
+    status, code = 422, "empty_polygon"
+
+
+class TooManyCells(ApiError):
+    """A PATCH listing more cells and polygon vertices than one request may."""
+
+    status, code = 422, "too_many_cells"
 
 
 class ExperimentFinished(ApiError):

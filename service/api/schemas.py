@@ -474,6 +474,10 @@ class MapInfo(BaseModel):
 
 class MapDetail(MapInfo):
     grid: list[list[int]]
+    parent: str | None = Field(None, description="The map this version was made from by PATCH (null for a map uploaded whole).")
+    change: dict[str, Any] | None = Field(
+        None, description="The change that made this version, as sent (`units`, `changes`), with its `effect` (cells blocked, freed)."
+    )
 
 
 class PresetInfo(BaseModel):

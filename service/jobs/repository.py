@@ -108,8 +108,11 @@ def _record(row: Mapping[Any, Any] | None) -> JobRecord | None:
     return None if row is None else JobRecord.from_mapping(row)
 
 
-def insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
-    """Insert a map unless its id exists; True if this call created it."""
+def insert_map_ignore(
+    conn: Connection, pm: PackedMap, *, parent_id: str | None = None, change: dict[str, Any] | None = None
+) -> bool:
+    """Insert a map unless its id exists; True if this call created it. A version made by
+    PATCH names its ``parent_id`` and ``change``; a map already stored keeps its own."""
     values = {
         "id": pm.id,
         "width": pm.width,
@@ -118,6 +121,8 @@ def insert_map_ignore(conn: Connection, pm: PackedMap) -> bool:
         "cells": pm.cells,
         "created_at": utcnow(),
         **_frame_columns(pm),
+        "parent_id": parent_id,
+        "change": change,
     }
     name = conn.dialect.name
     if name == "postgresql":  # psycopg reports rowcount -1 here: ask for the inserted row instead

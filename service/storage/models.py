@@ -107,6 +107,12 @@ class MapRow(Base):
     unknown_cells: Mapped[bytes | None] = mapped_column(LargeBinary)
     """``numpy.packbits`` of the cells the source did not know, or null."""
     source: Mapped[str | None] = mapped_column(String(32))
+    # Versions (issue 24): the map a PATCH made this one from, and the change as sent; null for roots.
+    parent_id: Mapped[str | None] = mapped_column(String(64), index=True)
+    """The map this version was made from (set once, when the row is first written; no foreign key:
+    see the migration)."""
+    change: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    """``{"units", "changes", "effect"}``: the PATCH body as sent and how many cells it blocked and freed."""
 
 
 class JobRow(Base):

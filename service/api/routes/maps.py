@@ -14,6 +14,7 @@ from ...errors import NotFound
 from ...guards.idempotency import claim, from_header
 from ...maps.formats import decode, decode_upload, pack_data
 from ...maps.packing import AXES_FRAMELESS, AXES_Y_UP, PackedMap, unpack
+from ...storage import lineage
 from ...storage.models import utcnow
 from .. import convertors  # noqa: F401 - registers the path convertors
 from ..bodyroute import StreamedJsonRoute
@@ -145,7 +146,7 @@ async def upload_map(
     response_model=MapDetail,
     summary="Get a map",
     description="The stored grid, its size, and its world frame: `resolution` and `origin` `[x, y, yaw]` (both "
-    "null for a map without a frame).",
+    "null for a map without a frame); for a version made by PATCH, its `parent` and the `change` that made it.",
     responses=problem_responses(404, 422),
 )
 async def get_map(map_id: MapId, store: StoreDep) -> Response:
@@ -153,10 +154,13 @@ async def get_map(map_id: MapId, store: StoreDep) -> Response:
     if found is None:
         raise NotFound(f"no map with id {map_id!r}")
     packed, created_at = found
+    version = await run_in_threadpool(store.read, lineage.version_of, map_id)
+    parent, change = (None, None) if version is None else version[1:]
 
     def body() -> Response:  # a 4096² map is 16.7 M cells of JSON: built off the event loop
         grid = unpack(packed.width, packed.height, packed.cells).astype(int).tolist()
-        return json_response(MapDetail(**map_info(packed, created_at).model_dump(), grid=grid))
+        info = map_info(packed, created_at).model_dump()
+        return json_response(MapDetail(**info, grid=grid, parent=parent, change=change))
 
     return await run_in_threadpool(body)
 
