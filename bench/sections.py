@@ -35,6 +35,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.hostile", "Hostile clients and the request guards (hardening)"),
     Provider("bench.fleet", "Fleet: batches, matrices and tours in one request (issue 22)"),
     Provider("bench.mapf", "Many robots: multi-agent path finding (issue 25)"),
+    Provider("bench.changes", "Maps that change: versions by PATCH (issue 24)"),
 )
 
 

@@ -32,6 +32,7 @@ import yaml
 from pydantic import BaseModel
 
 from .api.schemas import Job, MapDetail, MapInfo, PlanRequest
+from .api.version_schemas import CheckRequest, CheckResponse, MapChange, MapVersions, VersionedMapInfo
 from .jobs.kinds.mapf import MapfJob, MapfRequest
 from .jobs.kinds.matrix import MatrixJob, MatrixRequest
 from .jobs.kinds.plans import PlansJob, PlansRequest
@@ -186,6 +187,14 @@ def _map_call(body: Mapping[str, Any], gzip_min_bytes: int) -> dict[str, Any]:
     return {"content": content, "headers": headers}
 
 
+def _patch_call(change: BaseModel | Mapping[str, Any], idempotency_key: str | None, gzip_min_bytes: int) -> dict[str, Any]:
+    """The keyword arguments of ``PATCH /maps/{id}`` for httpx (with its ``Idempotency-Key``)."""
+    content, headers = _encoded(_body(change), gzip_min_bytes)
+    if idempotency_key is not None:
+        headers["Idempotency-Key"] = idempotency_key
+    return {"content": content, "headers": headers}
+
+
 def _form(form: Mapping[str, Any]) -> dict[str, str]:
     """``POST /maps/upload`` form fields as text (booleans as ``true``/``false``)."""
     return {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in form.items()}
@@ -282,6 +291,22 @@ class Client:
     def map(self, map_id: str) -> MapDetail:
         return MapDetail.model_validate(_checked(self._http.get(f"/maps/{map_id}")).json())
 
+    def change_map(
+        self, map_id: str, change: MapChange | Mapping[str, Any], *, idempotency_key: str | None = None
+    ) -> VersionedMapInfo:
+        """PATCH /maps/{id}: the new version (``parent``, ``change``), or the map already stored with that grid."""
+        resp = self._http.patch(f"/maps/{map_id}", **_patch_call(change, idempotency_key, self.gzip_min_bytes))
+        return VersionedMapInfo.model_validate(_checked(resp).json())
+
+    def versions(self, map_id: str) -> MapVersions:
+        """GET /maps/{id}/versions: ancestors, descendants, ``latest`` and ``heads``."""
+        return MapVersions.model_validate(_checked(self._http.get(f"/maps/{map_id}/versions")).json())
+
+    def check(self, map_id: str, request: CheckRequest | Mapping[str, Any]) -> CheckResponse:
+        """POST /maps/{id}/check: which paths (or stored jobs' paths) this map version makes infeasible."""
+        resp = self._http.post(f"/maps/{map_id}/check", **_map_call(_body(request), self.gzip_min_bytes))
+        return CheckResponse.model_validate(_checked(resp).json())
+
 
 class AsyncClient:
     """The same as :class:`Client`, for asyncio."""
@@ -353,3 +378,16 @@ class AsyncClient:
 
     async def map(self, map_id: str) -> MapDetail:
         return MapDetail.model_validate(_checked(await self._http.get(f"/maps/{map_id}")).json())
+
+    async def change_map(
+        self, map_id: str, change: MapChange | Mapping[str, Any], *, idempotency_key: str | None = None
+    ) -> VersionedMapInfo:
+        resp = await self._http.patch(f"/maps/{map_id}", **_patch_call(change, idempotency_key, self.gzip_min_bytes))
+        return VersionedMapInfo.model_validate(_checked(resp).json())
+
+    async def versions(self, map_id: str) -> MapVersions:
+        return MapVersions.model_validate(_checked(await self._http.get(f"/maps/{map_id}/versions")).json())
+
+    async def check(self, map_id: str, request: CheckRequest | Mapping[str, Any]) -> CheckResponse:
+        resp = await self._http.post(f"/maps/{map_id}/check", **_map_call(_body(request), self.gzip_min_bytes))
+        return CheckResponse.model_validate(_checked(resp).json())

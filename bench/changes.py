@@ -1,0 +1,182 @@
+"""Maps that change (issue 24): ``PATCH /maps/{id}`` and the first exact query after it.
+
+One ``gridplan serve`` (temporary SQLite, default local pool). On a 1024² map (the generated
+street and game maps of :mod:`bench.bigmaps`: no map of ``../shared/data`` is 1024²), the root
+version is uploaded and planned on once (a fleet in operation: its map is prepared). Then,
+again and again, a 100-cell change (a 10 x 10 rectangle, blocked, somewhere seeded) is
+PATCHed onto the latest version, and the next ``exact`` query on the new version is timed
+from the moment the PATCH returned. Side by side: preparing the same grid from scratch in
+this process (``Problem.create`` and the navigation mesh, what a worker does for a map it has
+not seen), and the old way of changing a map: uploading the whole grid again. Last, 1,000
+exact queries on the final version in one ``POST /plans`` against ``planners.plan`` on that
+grid prepared from scratch here (lengths within 1e-9, no path exactly where there is none).
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+
+from planners import PlanningError, Problem, plan
+from planners.anyangle.polyanya.mesh import build_mesh
+
+from .bigmaps import game_map, street_map
+from .fleet import _finished, _free_points, _movingai_text, _store
+from .record import Config, Recorder, SectionSpec, TargetSpec
+from .service import Server, _uptime
+from .stats import fmt_s, p95
+
+__all__ = ["SECTIONS", "run_changes"]
+
+PATCH_P95_MAX_S = 0.050
+NEXT_EXACT_P95_MAX_S = 0.010
+SPEEDUP_MIN = 10.0
+AGREE_MAX = 1e-9
+QUERIES = 1000
+
+
+def _change(grid: np.ndarray, rng: np.random.Generator) -> tuple[dict[str, Any], np.ndarray]:
+    """A 10 x 10 blocked rectangle (100 cells) at a seeded place, and the grid it gives."""
+    h, w = grid.shape
+    x0, y0 = int(rng.integers(0, w - 10)), int(rng.integers(0, h - 10))
+    out = grid.copy()
+    out[y0 : y0 + 10, x0 : x0 + 10] = True
+    return {"units": "cells", "changes": [{"rect": [x0, y0, x0 + 9, y0 + 9], "blocked": True}]}, out
+
+
+def _pair(grid: np.ndarray, rng: np.random.Generator) -> tuple[list[float], list[float]]:
+    free = np.argwhere(~grid)
+    a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
+    return [float(a[1]), float(a[0])], [float(b[1]), float(b[0])]
+
+
+def _from_scratch(grid: np.ndarray, s: list[float], g: list[float]) -> float:
+    """Seconds to prepare ``grid`` for exact queries in this process: the problem (its geometry) and the mesh."""
+    t0 = time.perf_counter()
+    problem = Problem.create(grid, s, g, 0.0, max_cells=None)
+    build_mesh(problem.geometry)
+    return time.perf_counter() - t0
+
+
+def run_changes(cfg: Config, rec: Recorder) -> None:
+    rec.text(f"Load at start: `{_uptime()}` (2 cores, shared).")
+    maps = [("street-1024 (seed 0)", street_map(1024, 0))]
+    if not cfg.quick:
+        maps.append(("game-1024 (seed 0)", game_map(1024, 0)))
+    rounds = 8 if cfg.quick else 30
+    timing = rec.table(
+        f"A 100-cell change on a 1024² map, {rounds} times in a row (each PATCH on the latest version); client-seen",
+        ["Map", "PATCH p50", "PATCH p95", "Next exact p50", "Next exact p95", "  its planning_s p50",
+         "From scratch p50", "Whole upload p50", "Scratch ÷ (PATCH + next exact) p50"],
+    )  # fmt: skip
+    agree = rec.table(
+        f"{QUERIES} exact queries on the last version (one POST /plans) against the grid prepared from scratch here",
+        ["Map", "Compared", "Worst |Δ length|", "No path on one side only"],
+    )
+    patch_rows: list[tuple[str, float]] = []
+    next_rows: list[tuple[str, float]] = []
+    speed_rows: list[tuple[str, float]] = []
+    agree_ok = True
+    with tempfile.TemporaryDirectory(prefix="gridplan-bench-changes-") as d:
+        srv = Server(Path(d), name="changes")
+        srv.start()
+        try:
+            with httpx.Client(base_url=srv.base, timeout=600) as c:
+                for name, grid in maps:
+                    rng = np.random.default_rng(24)
+                    map_id = _store(c, grid)
+                    s, g = _pair(grid, rng)
+                    c.post("/plan", json={"map": {"id": map_id}, "start": s, "goal": g, "algorithm": "exact"})  # prepared
+                    patches, nexts, plannings, scratch, uploads = [], [], [], [], []
+                    current = grid
+                    for _ in range(rounds):
+                        body, current = _change(current, rng)
+                        t0 = time.perf_counter()
+                        r = c.patch(f"/maps/{map_id}", json=body)
+                        t1 = time.perf_counter()
+                        r.raise_for_status()
+                        map_id = r.json()["id"]
+                        s, g = _pair(current, rng)
+                        job = c.post("/plan", json={"map": {"id": map_id}, "start": s, "goal": g, "algorithm": "exact"})
+                        t2 = time.perf_counter()
+                        patches.append(t1 - t0)
+                        nexts.append(t2 - t1)
+                        plannings.append(float(job.json().get("timings", {}).get("planning_s") or 0.0))
+                        scratch.append(_from_scratch(current, s, g))
+                    for _ in range(3):  # the old way: the whole grid again (its id is the version's: already stored)
+                        raw = gzip.compress(json.dumps({"format": "movingai", "text": _movingai_text(current)}).encode())
+                        t0 = time.perf_counter()
+                        c.post("/maps", content=raw, headers={"Content-Type": "application/json", "Content-Encoding": "gzip"})
+                        uploads.append(time.perf_counter() - t0)
+                    p_med, n_med, sc_med = statistics.median(patches), statistics.median(nexts), statistics.median(scratch)
+                    speed = sc_med / (p_med + n_med)
+                    timing.add(name, fmt_s(p_med), fmt_s(p95(patches)), fmt_s(n_med), fmt_s(p95(nexts)),
+                               fmt_s(statistics.median(plannings)), fmt_s(sc_med), fmt_s(statistics.median(uploads)),
+                               f"{speed:.1f}×")  # fmt: skip
+                    patch_rows.append((name, float(p95(patches) or 0.0)))
+                    next_rows.append((name, float(p95(nexts) or 0.0)))
+                    speed_rows.append((name, speed))
+                    agree_ok &= _agreement(c, agree, name, map_id, current, QUERIES // (4 if cfg.quick else 1))
+        finally:
+            srv.stop()
+    timing.note(
+        "Next exact: POST /plan (`exact`, random free cells) on the new version, from the PATCH's answer to the plan's. "
+        "From scratch: Problem.create and the navigation mesh of that grid in this process (no cache). Whole upload: "
+        "POST /maps of the grid as gzip MovingAI text. A version is prepared from scratch by the worker on its first "
+        "query (no local repair of the mesh yet), so `Next exact` contains one full preparation."
+    )
+    rec.target_within("changes-patch", "PATCH p95", patch_rows, PATCH_P95_MAX_S, fmt_s)
+    rec.target_within("changes-next", "next exact query p95 after the PATCH", next_rows, NEXT_EXACT_P95_MAX_S, fmt_s)
+    met = bool(speed_rows) and all(v >= SPEEDUP_MIN for _, v in speed_rows)
+    rec.target("changes-speedup", "; ".join(f"{n} {v:.1f}×" for n, v in speed_rows) or "not measured", met if speed_rows else None)
+    rec.target("changes-agree", "every compared length within 1e-9" if agree_ok else "a length differed (see the table)", agree_ok,
+               "quick run: 250 queries" if cfg.quick else None)  # fmt: skip
+    rec.text(f"Load at end: `{_uptime()}`.")
+
+
+def _agreement(c: httpx.Client, t: Any, name: str, map_id: str, grid: np.ndarray, n: int) -> bool:
+    pts = _free_points(grid, 2 * n, 31)
+    pairs = [(pts[2 * i], pts[2 * i + 1]) for i in range(n)]
+    body = {"map": {"id": map_id}, "algorithm": "exact", "pairs": [{"start": s, "goal": g} for s, g in pairs], "timeout_s": 120}
+    job = _finished(c, c.post("/plans", json=body, params={"wait": 60}))
+    if job.get("status") != "succeeded":
+        t.add(name, "failed", str(job.get("error")), "")
+        return False
+    base = Problem.create(grid, pairs[0][0], pairs[0][1], 0.0, max_cells=None)
+    worst, one_sided, compared = 0.0, 0, 0
+    for (s, g), got in zip(pairs, job["results"], strict=True):
+        try:
+            want: float | None = plan(base.with_endpoints(s, g), "exact").length
+        except PlanningError:
+            want = None
+        if (want is None) != (got.get("length") is None):
+            one_sided += 1
+        elif want is not None:
+            worst = max(worst, abs(float(got["length"]) - want))
+            compared += 1
+    t.add(name, compared, f"{worst:.1e}", one_sided)
+    return worst <= AGREE_MAX and one_sided == 0
+
+
+SECTIONS = [
+    SectionSpec(
+        "changes",
+        "15. Maps that change: versions by PATCH and the next exact query (issue 24)",
+        run_changes,
+        (300, 120),
+        (
+            TargetSpec("changes-patch", f"issue 24: PATCH of a 100-cell change on a 1024² map ≤ {PATCH_P95_MAX_S * 1000:g} ms (p95)"),
+            TargetSpec("changes-next", f"issue 24: next exact query after the PATCH ≤ {NEXT_EXACT_P95_MAX_S * 1000:g} ms (p95)"),
+            TargetSpec("changes-speedup", f"issue 24: PATCH + next query ≥ {SPEEDUP_MIN:g}× faster than preparing from scratch"),
+            TargetSpec("changes-agree", "issue 24: 1,000 lengths on the version equal those of the grid prepared whole (1e-9)"),
+        ),
+    )
+]
