@@ -207,7 +207,7 @@ def _summary(change: dict[str, Any] | None) -> ChangeSummary | None:
         "and why (`blocked`, `pinch`, `out_of_bounds`). A job without a path (failed, queued, another kind) answers "
         "`feasible: null` with a `note`. Unknown jobs (or another key's) are `404 not_found`."
     ),
-    responses=problem_responses(404, 413, 422),
+    responses=problem_responses(400, 404, 413, 422),
 )
 async def check_paths(
     map_id: MapId,
