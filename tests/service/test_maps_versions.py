@@ -283,3 +283,32 @@ def test_exact_lengths_on_a_version_are_those_of_the_grid_prepared_from_scratch(
             assert res.length is not None and got["length"] == pytest.approx(res.length, abs=1e-9), (s, g)
             compared += 1
         assert compared >= 100
+
+
+def test_the_python_clients(client: httpx.Client) -> None:
+    import asyncio
+
+    from service.client import AsyncClient, BadRequest, Client
+
+    grid = np.zeros((12, 16), dtype=bool)
+    grid[1, 1] = grid[10, 10] = True
+    root = _upload(client, grid)["id"]
+    change = {"changes": [{"rect": [0, 0, 2, 2], "blocked": True}]}
+    with Client(str(client.base_url)) as gp:
+        v = gp.change_map(root, change, idempotency_key=f"client-{root[:16]}")
+        assert v.parent == root and v.change is not None and v.change["effect"]["blocked"] == int((~grid[0:3, 0:3]).sum())
+        assert gp.versions(root).latest == v.id
+        got = gp.check(v.id, {"paths": [[[0, 0], [5, 5]]]})
+        assert got.infeasible == 1 and got.results[0].first_infeasible is not None
+        with pytest.raises(BadRequest) as err:
+            gp.change_map(root, {"changes": [{"rect": [0, 0, 99, 2], "blocked": True}]})
+        assert err.value.code == "change_out_of_bounds" and err.value.details["change"] == 0
+
+    async def run() -> None:
+        async with AsyncClient(str(client.base_url)) as agp:
+            again = await agp.change_map(root, change)
+            assert again.id == v.id
+            assert [x.id for x in (await agp.versions(v.id)).versions] == [root, v.id]
+            assert (await agp.check(root, {"paths": [[[0, 3], [5, 5]]]})).results[0].feasible is True
+
+    asyncio.run(run())
