@@ -217,6 +217,11 @@ def test_idempotency_key(client: httpx.Client) -> None:
     assert_problem(client.patch(url, json=other, headers=key), 422, "idempotency_conflict")
     lineage = client.get(f"{url}/versions").json()
     assert [v["id"] for v in lineage["versions"]] == [root["id"], first.json()["id"]]
+    # a change that alters nothing takes its key too
+    noop = client.patch(f"/maps/{first.json()['id']}", json=body, headers={"Idempotency-Key": "noop-" + key["Idempotency-Key"]})
+    assert noop.status_code == 200 and noop.json()["id"] == first.json()["id"], noop.text
+    assert_problem(client.patch(url, json=other, headers={"Idempotency-Key": "noop-" + key["Idempotency-Key"]}), 422,
+                   "idempotency_conflict")  # fmt: skip
 
 
 def test_versions_give_ancestors_descendants_and_the_latest(client: httpx.Client) -> None:

@@ -17,7 +17,7 @@ from planners import InvalidParameter
 from planners.formats.maps import grid_to_world, world_to_grid
 
 from ...errors import NoMapFrame, NotFound
-from ...guards.idempotency import from_header, lookup
+from ...guards.idempotency import claim, from_header, lookup
 from ...jobs.records import JobRecord
 from ...maps.changes import apply_changes
 from ...maps.check import Failure, first_infeasible
@@ -105,6 +105,8 @@ async def patch_map(
     parent = await _stored_map(map_id, state)
     applied = await run_in_threadpool(apply_changes, parent, body.units, body.changes)
     if not applied.changed and applied.packed.id == parent.id:
+        if idem is not None:  # the key is taken for this body all the same (another body with it: 422)
+            await state.store.writer.submit(lambda conn: claim(conn, idem, parent.id, utcnow()))
         found = await run_in_threadpool(state.store.read, lineage.version_of, parent.id)
         if found is None:  # pragma: no cover - read just before
             raise NotFound(f"no map with id {map_id!r}")
