@@ -198,6 +198,10 @@ class Dispatcher:
 
     # -- events from the backend -----------------------------------------------------------
 
+    def prepare(self, packed: PackedMap) -> None:
+        """Let the backend's idle workers prepare a new map version (a hint; see QueueBackend.prepare)."""
+        self.backend.prepare(packed)
+
     def find_map(self, map_id: str) -> PackedMap | None:
         return self._find_map(map_id)
 

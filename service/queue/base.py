@@ -136,3 +136,7 @@ class QueueBackend(abc.ABC):
 
     @abc.abstractmethod
     def status(self) -> QueueStatus: ...
+
+    def prepare(self, packed: PackedMap) -> None:
+        """Ask idle workers to prepare a map before its first job (a version just made by PATCH):
+        a hint, never an error; the default does nothing (Celery workers, the in-process backend)."""

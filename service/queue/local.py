@@ -76,6 +76,9 @@ class _Worker:
     dead: bool = False
     running: _Running | None = None
     algorithms: list[str] = field(default_factory=list)
+    preparing: bool = False
+    """Building a map version sent by :meth:`LocalQueue.prepare`: no job is sent until it says ``prepared``
+    (a job's kill timer must not run while the worker is busy with something else)."""
 
 
 class LocalQueue(QueueBackend):
@@ -260,11 +263,33 @@ class LocalQueue(QueueBackend):
         for w in list(self._workers):  # _send may drop a worker that just died
             if not self._pending:
                 return
-            if w.ready and not w.dead and w.running is None:
+            if w.ready and not w.dead and w.running is None and not w.preparing:
                 got = self._pending.pop()
                 assert got is not None
                 _, (rec, packed) = got
                 self._send(w, rec, packed)
+
+    def prepare(self, packed: PackedMap) -> None:
+        """Send the map to one idle worker to prepare (geometry, connectivity, the exact mesh at
+        clearance 0) while no job waits: the jobs on a new version a moment later find it ready
+        there (dispatch takes workers in order, so that one first). Jobs are not sent to it
+        until it answers ``prepared``; another idle worker is always left for them, and
+        preparing on one core only leaves the others to the jobs."""
+        if self._stopping or self._pending:
+            return  # jobs are waiting: they come first
+        idle = [w for w in self._workers if w.ready and not w.dead and w.running is None and not w.preparing]
+        if len(idle) < (2 if len(self._workers) > 1 else 1):
+            return  # keep a worker for the jobs (or, alone, the one)
+        w = idle[0]
+        missing, _ = w.lru.touch(packed.id, packed.width * packed.height)
+        cells = (packed.width, packed.height, packed.cells) if missing else None
+        try:
+            with _blocking(w.conn):
+                w.conn.send(("prepare", 0, {"map_id": packed.id}, cells))
+        except OSError:
+            self._on_exit(w)
+            return
+        w.preparing = True
 
     def _send(self, w: _Worker, rec: JobRecord, packed: PackedMap) -> None:
         assert self._loop is not None
@@ -317,6 +342,9 @@ class LocalQueue(QueueBackend):
             self._dispatch()
             if not self._cut_off and run.killed_for != "cancelled":
                 self._spawn_task(self.events.finished(run.rec.id, Outcome(**outcome)))
+        elif kind == "prepared":
+            w.preparing = False
+            self._dispatch()
         elif kind == "ready":
             w.ready, w.algorithms = True, list(msg[2])
             log.info("pool worker %s ready: %s", msg[1], ", ".join(w.algorithms))

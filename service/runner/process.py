@@ -3,7 +3,8 @@
 Planning is CPU-bound, so it runs here and never on the API's event loop. A worker takes
 one job at a time over its pipe: ``("job", seq, spec, cells)`` in, ``("done", seq,
 outcome)`` out, where ``cells`` is sent only the first time this worker needs a map
-(:class:`~service.runner.problems.MapLRU`).
+(:class:`~service.runner.problems.MapLRU`). ``("prepare", 0, {"map_id"}, cells)`` (a map
+version just made) builds what that map's first job would and answers ``("prepared", 0, None)``.
 """
 
 from __future__ import annotations
@@ -37,6 +38,20 @@ def warm_up() -> list[str]:
     available = warm_planners(log.info)
     log.info("planners warm in %.1f s: %s (numba kernels %s)", time.perf_counter() - t0, ", ".join(available), compile_stats())
     return available
+
+
+def _prepare(problems: ProblemCache, map_id: str, packed: Any) -> None:
+    """What the first job on a map would build: its grid, its geometry at clearance 0 with
+    the connectivity labels, and the exact planner's mesh (all cached for the jobs)."""
+    from planners.anyangle.polyanya import prepare as prepare_mesh  # here: the API process imports this module too
+
+    try:
+        problems.add_or_touch(map_id, packed)
+        geo = problems.geometry(map_id, 0.0)
+        _labels = geo._labels  # what connected() reads (cached on the geometry)
+        prepare_mesh(geo)
+    except Exception:  # a hint that failed costs the job its own preparation, nothing more
+        log.exception("preparing map %s failed", map_id)
 
 
 def _cancel_check(cancel_seq: Any, seq: int, conn: Connection, every_s: float = 0.05) -> Callable[[], bool]:
@@ -79,7 +94,14 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
             return  # the parent is gone
         if msg is None:
             return
-        _, seq, spec_dict, packed = msg
+        what, seq, spec_dict, packed = msg
+        if what == "prepare":  # a hint (a new map version): never the worker's end
+            _prepare(problems, spec_dict["map_id"], packed)
+            try:
+                conn.send(("prepared", seq, None))
+            except (BrokenPipeError, OSError):
+                return
+            continue
         spec = JobSpec.from_dict(spec_dict)
         try:
             problems.add_or_touch(spec.map_id, packed)
