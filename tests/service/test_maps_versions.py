@@ -10,6 +10,7 @@ this process; refusals that leave nothing stored.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import httpx
 import numpy as np
@@ -317,3 +318,26 @@ def test_the_python_clients(client: httpx.Client) -> None:
             assert (await agp.check(root, {"paths": [[[0, 3], [5, 5]]]})).results[0].feasible is True
 
     asyncio.run(run())
+
+
+def test_a_lone_worker_prepares_a_version_then_plans_on_it(make_server: Any) -> None:
+    """With one worker, the PATCH hands it the version to prepare and the plans sent at once wait
+    for it (none is lost to a kill timer, none waits forever), then run on the prepared version."""
+    srv = make_server(GRIDPLAN_WORKERS="1").start()
+    grid = _random_grid(10, 50, 50, 0.2)
+    with srv.client() as c:
+        root = _upload(c, grid)["id"]
+        for k in range(3):
+            r = c.patch(f"/maps/{root}", json={"changes": [{"rect": [k, 0, k, 49], "blocked": False}]})
+            assert r.status_code == 201, r.text
+            vid = r.json()["id"]
+            want = np.array(c.get(f"/maps/{vid}").json()["grid"], dtype=bool)
+            free = np.argwhere(~want)[:, ::-1].tolist()
+            jobs = [c.post("/plan", json={"map": {"id": vid}, "start": free[0], "goal": free[-1 - i], "algorithm": "exact"},
+                           params={"wait": 30}) for i in range(3)]  # fmt: skip
+            for job in jobs:
+                assert job.status_code in (200, 422), job.text
+                assert job.json().get("code", "closed_environment") == "closed_environment", job.json()
+                if job.status_code == 200:
+                    assert job.json()["status"] == "succeeded" and job.json()["map_id"] == vid
+            root = vid
