@@ -119,7 +119,7 @@ async def patch_map(
         lambda conn: lineage.store_version(conn, applied.packed, parent.id, change, idem, now)
     )
     state.catalog.mark_persisted(applied.packed.id)
-    state.dispatcher.prepare(applied.packed)  # idle workers build its mesh before its first plan asks
+    state.dispatcher.prepare(applied.packed)  # an idle worker builds its mesh before a plan asks
     info = _versioned(applied.packed, stored.created_at, stored.parent_id, stored.change)
     return json_response(info, 201 if stored.created else 200, {"Location": f"/maps/{applied.packed.id}"})
 
