@@ -157,8 +157,8 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
         "0.2 s later: the same after a PATCH and a 0.2 s pause; warm: a second query on a version. planning_s: the "
         "job's own planning time. From scratch: Problem.create and the navigation mesh of the grid in this process. "
         "Whole upload: POST /maps of the grid as gzip MovingAI text (already stored: the version has its id). The mesh "
-        "is not repaired locally: a PATCH sends the new version to one idle worker, which prepares it from scratch "
-        "before its first query; a query at once waits for that preparation, one a moment later finds it done."
+        "is not repaired locally: before it answers, a PATCH has one idle worker prepare the version from scratch (up to "
+        "1 s), and jobs on that map go to that worker."
     )
     rec.target_within("changes-patch", "PATCH p95", patch_rows, PATCH_P95_MAX_S, fmt_s)
     rec.target_within("changes-next", "next exact query p95 after the PATCH", next_rows, NEXT_EXACT_P95_MAX_S, fmt_s)

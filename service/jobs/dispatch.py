@@ -198,9 +198,17 @@ class Dispatcher:
 
     # -- events from the backend -----------------------------------------------------------
 
-    def prepare(self, packed: PackedMap) -> None:
-        """Let the backend's idle workers prepare a new map version (a hint; see QueueBackend.prepare)."""
-        self.backend.prepare(packed)
+    async def prepare(self, packed: PackedMap, wait_s: float) -> bool:
+        """Let an idle worker of the backend prepare a new map version (a hint; see
+        QueueBackend.prepare) and wait up to ``wait_s`` for it: True if it is prepared."""
+        fut = self.backend.prepare(packed)
+        if fut is None:
+            return False
+        try:
+            await asyncio.wait_for(asyncio.shield(fut), wait_s)
+        except TimeoutError:
+            return False
+        return True
 
     def find_map(self, map_id: str) -> PackedMap | None:
         return self._find_map(map_id)

@@ -76,8 +76,8 @@ class _Worker:
     dead: bool = False
     running: _Running | None = None
     algorithms: list[str] = field(default_factory=list)
-    preparing: bool = False
-    """Building a map version sent by :meth:`LocalQueue.prepare`: no job is sent until it says ``prepared``
+    preparing: asyncio.Future[None] | None = None
+    """Set while it builds a map sent by :meth:`LocalQueue.prepare`: no job is sent until it says ``prepared``
     (a job's kill timer must not run while the worker is busy with something else)."""
 
 
@@ -258,29 +258,31 @@ class LocalQueue(QueueBackend):
     # -- dispatching ---------------------------------------------------------------------
 
     def _dispatch(self) -> None:
+        """Send waiting jobs to idle workers, each to one that holds its map if one does (its
+        grid, geometry and mesh are warm there: a version prepared by :meth:`prepare`, say)."""
         if self._stopping:
             return
-        for w in list(self._workers):  # _send may drop a worker that just died
-            if not self._pending:
+        while self._pending:
+            idle = [w for w in self._workers if w.ready and not w.dead and w.running is None and not w.preparing]
+            if not idle:
                 return
-            if w.ready and not w.dead and w.running is None and not w.preparing:
-                got = self._pending.pop()
-                assert got is not None
-                _, (rec, packed) = got
-                self._send(w, rec, packed)
+            got = self._pending.pop()
+            assert got is not None
+            _, (rec, packed) = got
+            w = next((w for w in idle if rec.spec.map_id in w.lru), idle[0])
+            self._send(w, rec, packed)  # a worker that just died is dropped and the job kept first in line
 
-    def prepare(self, packed: PackedMap) -> None:
+    def prepare(self, packed: PackedMap) -> asyncio.Future[None] | None:
         """Send the map to one idle worker to prepare (geometry, connectivity, the exact mesh at
-        clearance 0) while no job waits: the jobs on a new version a moment later find it ready
-        there (dispatch takes workers in order, so that one first). Jobs are not sent to it
-        until it answers ``prepared``; another idle worker is always left for them, and
-        preparing on one core only leaves the others to the jobs."""
-        if self._stopping or self._pending:
-            return  # jobs are waiting: they come first
+        clearance 0) while no job waits; the future resolves when it answers ``prepared``, and
+        jobs on that map then go to it (:meth:`_dispatch`). No job is sent to it meanwhile;
+        another idle worker is always left for jobs, and only one core is spent."""
+        if self._stopping or self._pending or self._loop is None:
+            return None  # jobs are waiting: they come first
         idle = [w for w in self._workers if w.ready and not w.dead and w.running is None and not w.preparing]
         if len(idle) < (2 if len(self._workers) > 1 else 1):
-            return  # keep a worker for the jobs (or, alone, the one)
-        w = idle[0]
+            return None  # keep a worker for the jobs (or, alone, the one)
+        w = next((w for w in idle if packed.id in w.lru), idle[0])
         missing, _ = w.lru.touch(packed.id, packed.width * packed.height)
         cells = (packed.width, packed.height, packed.cells) if missing else None
         try:
@@ -288,8 +290,9 @@ class LocalQueue(QueueBackend):
                 w.conn.send(("prepare", 0, {"map_id": packed.id}, cells))
         except OSError:
             self._on_exit(w)
-            return
-        w.preparing = True
+            return None
+        w.preparing = self._loop.create_future()
+        return w.preparing
 
     def _send(self, w: _Worker, rec: JobRecord, packed: PackedMap) -> None:
         assert self._loop is not None
@@ -343,7 +346,7 @@ class LocalQueue(QueueBackend):
             if not self._cut_off and run.killed_for != "cancelled":
                 self._spawn_task(self.events.finished(run.rec.id, Outcome(**outcome)))
         elif kind == "prepared":
-            w.preparing = False
+            self._prepared(w)
             self._dispatch()
         elif kind == "ready":
             w.ready, w.algorithms = True, list(msg[2])
@@ -352,7 +355,13 @@ class LocalQueue(QueueBackend):
             self._early_deaths = 0
             self._dispatch()
 
+    def _prepared(self, w: _Worker) -> None:
+        fut, w.preparing = w.preparing, None
+        if fut is not None and not fut.done():
+            fut.set_result(None)
+
     def _on_exit(self, w: _Worker) -> None:
+        self._prepared(w)  # whoever waits for it stops waiting
         if w.dead:
             return
         was_ready = w.ready

@@ -18,6 +18,8 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any
 
+from planners.geometry import Geometry
+
 from .. import logs
 from ..jobs import kinds
 from ..jobs.spec import JobSpec, Outcome
@@ -40,18 +42,19 @@ def warm_up() -> list[str]:
     return available
 
 
-def _prepare(problems: ProblemCache, map_id: str, packed: Any) -> None:
-    """What the first job on a map would build: its grid, its geometry at clearance 0 with
-    the connectivity labels, and the exact planner's mesh (all cached for the jobs)."""
+def _prepare(problems: ProblemCache, map_id: str, packed: Any) -> Geometry | None:
+    """What the first job on a map would build: its grid, its geometry at clearance 0 and the
+    exact planner's mesh (all cached for the jobs); the geometry, or None if that failed."""
     from planners.anyangle.polyanya import prepare as prepare_mesh  # here: the API process imports this module too
 
     try:
         problems.add_or_touch(map_id, packed)
         geo = problems.geometry(map_id, 0.0)
-        _labels = geo._labels  # what connected() reads (cached on the geometry)
         prepare_mesh(geo)
     except Exception:  # a hint that failed costs the job its own preparation, nothing more
         log.exception("preparing map %s failed", map_id)
+        return None
+    return geo
 
 
 def _cancel_check(cancel_seq: Any, seq: int, conn: Connection, every_s: float = 0.05) -> Callable[[], bool]:
@@ -96,11 +99,13 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
             return
         what, seq, spec_dict, packed = msg
         if what == "prepare":  # a hint (a new map version): never the worker's end
-            _prepare(problems, spec_dict["map_id"], packed)
+            geo = _prepare(problems, spec_dict["map_id"], packed)
             try:
                 conn.send(("prepared", seq, None))
             except (BrokenPipeError, OSError):
                 return
+            if geo is not None:  # then what a plan's closed-environment check reads (a job may wait for it)
+                _labels = geo._labels
             continue
         spec = JobSpec.from_dict(spec_dict)
         try:

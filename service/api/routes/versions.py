@@ -8,6 +8,7 @@ paths (sent, or of stored jobs) a version makes infeasible, and where.
 
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Response
@@ -47,12 +48,18 @@ __all__ = ["router"]
 
 router = APIRouter(tags=["maps"], route_class=StreamedJsonRoute)
 
+PREPARE_WAIT_S = 1.0
+"""How long a PATCH waits for a worker to prepare the new version (a 1024² map: tens of ms);
+past it the PATCH answers anyway and the preparation goes on."""
+
 _PATCH_DESCRIPTION = """\
 Applies `changes` in order to the map's grid and stores the result as a new version: a map of its own, under the
 id uploading that grid whole would give (same frame, same source; a changed cell is no longer unknown), with
 `parent` (this map) and `change` (the body as sent, with its `effect`: cells blocked and freed). The old version
 stays and keeps planning. 201 with `Location` for a new version; 200 when the result is already stored (a change
 that alters nothing answers this map itself; a version already made answers it as stored, with its own parent).
+Before answering, the PATCH lets an idle pool worker prepare the version for `exact` (up to 1 s; a 1024² map takes
+tens of milliseconds), so the next query on it does not pay for that.
 
 A change covers the cells whose **centres** lie in its shape, boundary included: a `rect` in cells `[x0, y0, x1, y1]`
 is the cells x0..x1, y0..y1 inclusive (integers); a `polygon` (at least 3 vertices; even-odd where it crosses
@@ -115,11 +122,17 @@ async def patch_map(
     change = {**sent, "effect": {"blocked": applied.blocked, "freed": applied.freed}}
     state.catalog.remember(applied.packed)
     now = utcnow()
-    stored = await state.store.writer.submit(
-        lambda conn: lineage.store_version(conn, applied.packed, parent.id, change, idem, now)
-    )
+    # while the version is written, an idle worker builds what its first plan would (its mesh)
+    prepared = asyncio.ensure_future(state.dispatcher.prepare(applied.packed, PREPARE_WAIT_S))
+    try:
+        stored = await state.store.writer.submit(
+            lambda conn: lineage.store_version(conn, applied.packed, parent.id, change, idem, now)
+        )
+    except BaseException:
+        prepared.cancel()  # stops the waiting only: the worker's preparation is harmless
+        raise
     state.catalog.mark_persisted(applied.packed.id)
-    state.dispatcher.prepare(applied.packed)  # an idle worker builds its mesh before a plan asks
+    await prepared
     info = _versioned(applied.packed, stored.created_at, stored.parent_id, stored.change)
     return json_response(info, 201 if stored.created else 200, {"Location": f"/maps/{applied.packed.id}"})
 
