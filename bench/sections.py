@@ -37,6 +37,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.mapf", "Many robots: multi-agent path finding (issue 25)"),
     Provider("bench.vehicles", "Vehicles: Hybrid-A* with a turning radius and a footprint (issue 26)"),
     Provider("bench.robots", "Robots: Nav2 costs (issue 23)"),
+    Provider("bench.changes", "Maps that change: versions by PATCH (issue 24)"),
 )
 
 

@@ -3,7 +3,8 @@
 Planning is CPU-bound, so it runs here and never on the API's event loop. A worker takes
 one job at a time over its pipe: ``("job", seq, spec, cells)`` in, ``("done", seq,
 outcome)`` out, where ``cells`` is sent only the first time this worker needs a map
-(:class:`~service.runner.problems.MapLRU`).
+(:class:`~service.runner.problems.MapLRU`). ``("prepare", 0, {"map_id"}, cells)`` (a map
+version just made) builds what that map's first job would and answers ``("prepared", 0, None)``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import time
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any
+
+from planners.geometry import Geometry
 
 from .. import logs
 from ..jobs import kinds
@@ -37,6 +40,21 @@ def warm_up() -> list[str]:
     available = warm_planners(log.info)
     log.info("planners warm in %.1f s: %s (numba kernels %s)", time.perf_counter() - t0, ", ".join(available), compile_stats())
     return available
+
+
+def _prepare(problems: ProblemCache, map_id: str, packed: Any) -> Geometry | None:
+    """What the first job on a map would build: its grid, its geometry at clearance 0 and the
+    exact planner's mesh (all cached for the jobs); the geometry, or None if that failed."""
+    from planners.anyangle.polyanya import prepare as prepare_mesh  # here: the API process imports this module too
+
+    try:
+        problems.add_or_touch(map_id, packed)
+        geo = problems.geometry(map_id, 0.0)
+        prepare_mesh(geo)
+    except Exception:  # a hint that failed costs the job its own preparation, nothing more
+        log.exception("preparing map %s failed", map_id)
+        return None
+    return geo
 
 
 def _cancel_check(cancel_seq: Any, seq: int, conn: Connection, every_s: float = 0.05) -> Callable[[], bool]:
@@ -79,7 +97,16 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
             return  # the parent is gone
         if msg is None:
             return
-        _, seq, spec_dict, packed = msg
+        what, seq, spec_dict, packed = msg
+        if what == "prepare":  # a hint (a new map version): never the worker's end
+            geo = _prepare(problems, spec_dict["map_id"], packed)
+            try:
+                conn.send(("prepared", seq, None))
+            except (BrokenPipeError, OSError):
+                return
+            if geo is not None:  # then what a plan's closed-environment check reads (a job may wait for it)
+                _labels = geo._labels
+            continue
         spec = JobSpec.from_dict(spec_dict)
         try:
             problems.add_or_touch(spec.map_id, packed)
