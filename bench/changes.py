@@ -199,7 +199,7 @@ def _agreement(c: httpx.Client, t: Any, name: str, map_id: str, grid: np.ndarray
 SECTIONS = [
     SectionSpec(
         "changes",
-        "15. Maps that change: versions by PATCH and the next exact query (issue 24)",
+        "17. Maps that change: versions by PATCH and the next exact query (issue 24)",
         run_changes,
         (300, 120),
         (
