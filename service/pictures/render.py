@@ -91,6 +91,23 @@ def _points(path: Sequence[Sequence[float]]) -> str:
     return " ".join(f"{_fmt(x)},{_fmt(y)}" for x, y in path)
 
 
+_COST = "#ef6c00"
+"""Cells with a cost, at an opacity that grows with it (Nav2's 252 nearly opaque)."""
+
+
+def _cost_png_uri(costs: NDArray[np.floating[Any]]) -> str:
+    """The cost layer as an RGBA PNG: the cost colour, alpha ∝ min(c, 253)/253 (free cells clear)."""
+    from PIL import Image
+
+    c = np.minimum(np.asarray(costs, dtype=np.float64), 253.0) / 253.0
+    rgba = np.zeros((*c.shape, 4), dtype=np.uint8)
+    rgba[..., 0], rgba[..., 1], rgba[..., 2] = 0xEF, 0x6C, 0x00
+    rgba[..., 3] = np.rint(200 * c).astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(rgba, mode="RGBA").save(buf, format="PNG")
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
 def _png_uri(grid: NDArray[np.bool_]) -> str:
     from PIL import Image
 
@@ -217,8 +234,15 @@ def map_svg(
     resolution: float | None = None,
     note: str | None = None,
     vehicle: Mapping[str, Any] | None = None,
+    costs: NDArray[np.floating[Any]] | None = None,
+    poses: Sequence[Sequence[float]] | None = None,
 ) -> str:
     """The map, obstacles dilated by ``clearance`` (square dilation, as the planners see it), start, goal, path.
+
+    ``costs`` (a job's cost layer, Nav2's 0–254 per cell) shades every cell with a cost
+    (``image#costs``, its own legend entry); ``poses`` (a point planner's ``[x, y, yaw]``
+    per vertex) adds the robot's outline at the goal (the clearance's square, ``rect#robot``)
+    and arrows for the start's and the goal's headings (``g#headings``).
 
     ``heading`` is the visible title line (``text#heading``), ``title`` the SVG ``<title>``;
     ``note`` (e.g. a closed environment) is drawn over the map as ``g#note``. ``vehicle``
@@ -250,6 +274,11 @@ def map_svg(
         f'stroke="{_GRID}" stroke-width="1"/>'
     )
     parts.append(f'<g id="map" transform="{transform}">')
+    if costs is not None:
+        parts.append(
+            f'<image id="costs" x="-0.5" y="-0.5" width="{w}" height="{h}" style="image-rendering:pixelated" '
+            f'preserveAspectRatio="none" href="{_cost_png_uri(costs)}"/>'
+        )
     if len(blocked) > MAX_RUNS:
         parts.append(
             f'<image id="obstacles" x="-0.5" y="-0.5" width="{w}" height="{h}" '
@@ -284,6 +313,8 @@ def map_svg(
         )
     if vehicle and vehicle.get("poses"):
         parts.extend(_vehicle_parts(vehicle, lay, nss))
+    elif poses:
+        parts.extend(_robot_parts(poses, clearance, lay, nss))
     r = lay.marker_r / s
     parts.append(
         f'<circle id="start" cx="{_fmt(start[0])}" cy="{_fmt(start[1])}" r="{_fmt(r)}" fill="{START}" '
@@ -297,7 +328,7 @@ def map_svg(
     )
     parts.append("</g>")
     parts.extend(_svg_axes(lay))
-    parts.extend(_svg_footer(lay, clearance, resolution, bool(path)))
+    parts.extend(_svg_footer(lay, clearance, resolution, bool(path), costs is not None))
     if note:
         cx, cy = lay.left + w * s / 2, lay.top + h * s / 2
         tw = 7.2 * len(note) + 24
@@ -313,6 +344,35 @@ def map_svg(
 FOOTPRINTS = 8
 """Footprint outlines drawn along a vehicle's path (the first and last pose among them)."""
 _FOOTPRINT = "#6a1b9a"
+
+
+def _arrow(x: float, y: float, yaw: float, length: float, data: str, nss: str) -> str:
+    tip = (x + length * math.cos(yaw), y + length * math.sin(yaw))
+    barb = 0.3 * length
+    wings = [(tip[0] - barb * math.cos(yaw + a), tip[1] - barb * math.sin(yaw + a)) for a in (0.5, -0.5)]
+    return (
+        f'<g class="heading" {data}><line x1="{_fmt(x)}" y1="{_fmt(y)}" x2="{_fmt(tip[0])}" y2="{_fmt(tip[1])}" {nss}/>'
+        f'<polygon points="{_points([tip, *wings])}" {nss}/></g>'
+    )
+
+
+def _robot_parts(poses: Sequence[Sequence[float]], clearance: float, lay: Layout, nss: str) -> list[str]:
+    """A point planner's robot: the clearance's square at the goal (what §1's dilation keeps free)
+    and the headings at the first and last pose."""
+    first, last = poses[0], poses[-1]
+    out = []
+    if clearance > 0:
+        x, y, d = float(last[0]), float(last[1]), float(clearance)
+        out.append(
+            f'<rect id="robot" x="{_fmt(x - d)}" y="{_fmt(y - d)}" width="{_fmt(2 * d)}" height="{_fmt(2 * d)}" '
+            f'fill="{_FOOTPRINT}" fill-opacity="0.12" stroke="{_FOOTPRINT}" stroke-width="1.5" {nss}/>'
+        )
+    length = max(float(clearance), 3.0 * lay.marker_r / lay.s)
+    out.append(f'<g id="headings" stroke="{_FOOTPRINT}" stroke-width="2" fill="{_FOOTPRINT}">')
+    for i, (x, y, yaw) in ((0, first), (len(poses) - 1, last)):
+        out.append(_arrow(float(x), float(y), float(yaw), length, f'data-pose="{i}" data-yaw="{_fmt(float(yaw))}"', nss))
+    out.append("</g>")
+    return out
 
 
 def _vehicle_parts(vehicle: Mapping[str, Any], lay: Layout, nss: str) -> list[str]:
@@ -334,13 +394,7 @@ def _vehicle_parts(vehicle: Mapping[str, Any], lay: Layout, nss: str) -> list[st
         else:
             pts = [(x + c * px - sn * py, y + sn * px + c * py) for px, py in polygon]
             outlines.append(f'<polygon class="footprint" {data} points="{_points(pts)}" {nss}/>')
-        tip = (x + arrow * c, y + arrow * sn)
-        barb = 0.3 * arrow
-        wings = [(tip[0] - barb * math.cos(yaw + a), tip[1] - barb * math.sin(yaw + a)) for a in (0.5, -0.5)]
-        heads.append(
-            f'<g class="heading" {data}><line x1="{_fmt(x)}" y1="{_fmt(y)}" x2="{_fmt(tip[0])}" y2="{_fmt(tip[1])}" {nss}/>'
-            f'<polygon points="{_points([tip, *wings])}" {nss}/></g>'
-        )
+        heads.append(_arrow(x, y, yaw, arrow, data, nss))
     return [*outlines, "</g>", *heads, "</g>"]
 
 
@@ -365,11 +419,11 @@ def _svg_axes(lay: Layout) -> list[str]:
     return out
 
 
-def _svg_footer(lay: Layout, clearance: float, resolution: float | None, has_path: bool) -> list[str]:
+def _svg_footer(lay: Layout, clearance: float, resolution: float | None, has_path: bool, has_costs: bool = False) -> list[str]:
     y = lay.map_bottom + _AXIS_H + 18
     out = ['<g id="legend">']
     x = float(lay.left)
-    for key, label in _legend(clearance, has_path):
+    for key, label in _legend(clearance, has_path) + ([("cost", "cost (Nav2 inflation)")] if has_costs else []):
         if key == "start":
             out.append(f'<circle cx="{x + 7}" cy="{y - 4}" r="6" fill="{START}" stroke="#ffffff" stroke-width="2"/>')
         elif key == "goal":
@@ -378,7 +432,7 @@ def _svg_footer(lay: Layout, clearance: float, resolution: float | None, has_pat
         elif key == "path":
             out.append(f'<line x1="{x}" y1="{y - 4}" x2="{x + 16}" y2="{y - 4}" stroke="{_PATH}" stroke-width="3"/>')
         else:
-            colour = _BLOCKED if key == "obstacle" else _DILATED
+            colour = {"obstacle": _BLOCKED, "cost": _COST}.get(key, _DILATED)
             out.append(f'<rect x="{x + 1}" y="{y - 10}" width="12" height="12" fill="{colour}" stroke="{_GRID}"/>')
         out.append(f'<text class="legend-item" x="{x + 20}" y="{y}">{label}</text>')
         x += 32 + 7.2 * len(label)

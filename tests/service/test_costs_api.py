@@ -165,3 +165,35 @@ def test_in_cells_the_parameters_are_per_cell(client: httpx.Client) -> None:
     m = client.post("/plan", json=metres, params={"wait": 60})
     assert m.status_code == 200, m.text
     assert r.json()["result"]["cost"] == pytest.approx(m.json()["result"]["cost"], rel=1e-6)
+
+
+def test_the_picture_shows_the_cost_layer_the_robot_at_the_goal_and_the_headings(client: httpx.Client) -> None:
+    import base64
+    import io
+    import xml.etree.ElementTree as ET
+
+    from PIL import Image
+
+    ns = {"s": "http://www.w3.org/2000/svg"}
+    job = _plan(client, "thetastar", (3, 3), (32, 19), units="cells", start=[3, 3, 0.5], goal=[32, 19, -1.0],
+                clearance=ROBOT_M / RES, cost=CELLS_COST)  # fmt: skip
+    svg = ET.fromstring(client.get(f"/jobs/{job['id']}/image.svg").content)
+    image = svg.find(".//s:image[@id='costs']", ns)
+    assert image is not None
+    png = Image.open(io.BytesIO(base64.b64decode(image.get("href", "").split(",", 1)[1])))
+    alpha = np.asarray(png)[..., 3]
+    want = inflation_costs(GRID, ROBOT_M, COST_M["inflation_radius"], COST_M["cost_scaling_factor"], RES)
+    assert alpha.shape == GRID.shape
+    assert ((alpha > 0) == (want > 0.5)).mean() > 0.99  # shaded exactly where the layer has a cost
+    assert alpha[GRID].min() > alpha[(want > 0) & (want < 200)].max()  # darker nearer the obstacles
+    robot = svg.find(".//s:rect[@id='robot']", ns)
+    assert robot is not None
+    assert float(robot.get("width", 0)) == pytest.approx(2 * ROBOT_M / RES)
+    assert float(robot.get("x", 0)) + float(robot.get("width", 0)) / 2 == pytest.approx(32)
+    yaws = [float(g.get("data-yaw", "nan")) for g in svg.findall(".//s:g[@id='headings']/s:g", ns)]
+    path = np.asarray(job["result"]["path"])
+    assert yaws == pytest.approx([math.atan2(*(path[1] - path[0])[::-1]), -1.0], abs=1e-5)  # drawn to 6 digits
+    assert any("cost" in (t.text or "") for t in svg.findall(".//s:g[@id='legend']/s:text", ns))
+    plain = _plan(client, "thetastar", (3, 3), (32, 19), units="cells", start=[3, 3], goal=[32, 19], clearance=0.0, cost=None)
+    svg = ET.fromstring(client.get(f"/jobs/{plain['id']}/image.svg").content)
+    assert svg.find(".//s:image[@id='costs']", ns) is None and svg.find(".//s:rect[@id='robot']", ns) is None

@@ -18,6 +18,9 @@ from typing import Annotated, Any, NamedTuple
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
+from planners import inflation_layer
+from planners.vehicles import footprint_of
+
 from ...errors import NotFound
 from ...jobs.kinds import kind_of
 from ...maps.packing import unpack
@@ -33,6 +36,7 @@ from ...pictures.render import (
 )
 from ..deps import CallerDep, StateDep
 from ..openapi import problem_responses
+from ..poses import poses_of
 from .jobs import JobId
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -85,9 +89,31 @@ def _vehicle(row: dict[str, Any]) -> dict[str, Any] | None:
 
 
 def _svg(state: Any, row: dict[str, Any], job_id: str) -> str:
+    grid = _grid(state, row, job_id)
+    vehicle = _vehicle(row)
+    inputs = row.get("inputs") or {}
     return map_svg(
-        **_map_kwargs(row, _grid(state, row, job_id)), title=f"job {job_id} ({row['algorithm']})", vehicle=_vehicle(row)
+        **_map_kwargs(row, grid),
+        title=f"job {job_id} ({row['algorithm']})",
+        vehicle=vehicle,
+        costs=_cost_values(grid, row, inputs),
+        poses=None if vehicle else poses_of((row["result"] or {}).get("path"), inputs.get("start_yaw"), inputs.get("goal_yaw")),
     )
+
+
+def _cost_values(grid: Any, row: dict[str, Any], inputs: dict[str, Any]) -> Any:
+    """The job's cost layer (Nav2's values per cell), rebuilt from its stored parameters; None without one."""
+    vehicle = inputs.get("vehicle") or {}
+    params = inputs.get("cost") or vehicle.get("cost")
+    if not params:
+        return None
+    radius = row["clearance"]
+    if vehicle:
+        fp = footprint_of(vehicle.get("robot_radius"), vehicle.get("footprint"))
+        radius = fp.radius if fp.is_disc else fp.inscribed
+    return inflation_layer(
+        grid, robot_radius=radius, inflation_radius=params["inflation_radius"], cost_scaling_factor=params["cost_scaling_factor"]
+    ).values
 
 
 def _png(state: Any, row: dict[str, Any], job_id: str) -> bytes:
