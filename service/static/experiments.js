@@ -89,12 +89,12 @@
   function fmt(v, unit) { return v == null ? "–" : `${Number(v).toPrecision(4)}${unit ? " " + unit : ""}`; }
 
   async function show(id) {
-    const r = await fetch(`/experiments/${encodeURIComponent(id)}`);
+    const r = await fetch(`/experiments/${encodeURIComponent(id)}`, withKey({}));
     const body = await r.json();
     if (!r.ok) { $("exp-status").textContent = `error: ${body.detail || body.title}`; return; }
     const p = body.progress;
     $("exp-status").textContent = `experiment ${body.id}: ${body.status}, ${p.done}/${p.total} runs done`;
-    const rows = parseCsv(await (await fetch(`/experiments/${encodeURIComponent(id)}.csv`)).text());
+    const rows = parseCsv(await (await fetch(`/experiments/${encodeURIComponent(id)}.csv`, withKey({}))).text());
     const groups = (key) => body.configurations.map((c, i) => ({
       label: label(c),
       values: rows.filter((x) => x.configuration === String(i) && x[key] !== "" && (key !== "length" || x.status === "succeeded")).map((x) => Number(x[key])),
@@ -115,15 +115,42 @@
       table.appendChild(tr);
     }
     plots.appendChild(table);
-    $("exp-links").innerHTML = `<a href="/experiments/${body.id}.csv">CSV</a> · <a href="/experiments/${body.id}/ompl.log">OMPL benchmark log</a>`;
+    $("exp-links").replaceChildren(
+      keyedLink(`/experiments/${body.id}.csv`, "CSV", `experiment-${body.id}.csv`),
+      document.createTextNode(" · "),
+      keyedLink(`/experiments/${body.id}/ompl.log`, "OMPL benchmark log", `experiment-${body.id}.ompl.log`),
+    );
     clearTimeout(timer);
     if (body.status === "queued" || body.status === "running") timer = setTimeout(() => show(id), 1000);
+  }
+
+  /** A download link that sends the API key: a plain href could not carry the header, so a
+   * click fetches the file with it and saves what came back. */
+  function keyedLink(href, text, filename) {
+    const a = document.createElement("a");
+    a.href = href;
+    a.textContent = text;
+    a.addEventListener("click", async (ev) => {
+      if (!apiKey()) return; // no key: the plain link works
+      ev.preventDefault();
+      const r = await fetch(href, withKey({}));
+      if (!r.ok) { $("exp-status").textContent = `error: ${r.status} ${r.statusText} for ${text}`; return; }
+      const url = URL.createObjectURL(await r.blob());
+      const save = document.createElement("a");
+      save.href = url;
+      save.download = filename;
+      document.body.append(save);
+      save.click();
+      save.remove();
+      setTimeout(() => URL.revokeObjectURL(url), 10000);
+    });
+    return a;
   }
 
   async function start() {
     let def;
     try { def = JSON.parse($("exp-definition").value); } catch (e) { $("exp-status").textContent = `error: the definition is not JSON (${e.message})`; return; }
-    const r = await fetch("/experiments", { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(def) });
+    const r = await fetch("/experiments", withKey({ method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(def) }));
     const body = await r.json();
     if (!r.ok) { $("exp-status").textContent = `error: ${body.detail || body.title}`; return; }
     $("exp-id").value = body.id;

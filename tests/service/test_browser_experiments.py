@@ -60,3 +60,43 @@ def test_experiment_box_plots(browser: Any, exp_server: Any) -> None:
     d.save_screenshot(str(SCREENSHOTS / "experiments.png"))
     outside = [u for u in _requested_urls(d) if not u.startswith((exp_server.base_url, "data:", "blob:"))]
     assert outside == []
+
+
+def test_with_a_key_required_the_experiment_and_its_downloads_send_the_key(make_module_server: Any, browser: Any,
+                                                                          tmp_path_factory: pytest.TempPathFactory) -> None:  # fmt: skip
+    """Issue 24: with API keys required, the panel used to answer "needs an API key" with a valid key
+    in the field, and its CSV / OMPL links gave 401. Every request now carries the key."""
+    from tests.conftest import fresh_database_url
+    from tests.support import gridplan_cli
+
+    url = fresh_database_url(tmp_path_factory.mktemp("keyed-browser"))
+    key = gridplan_cli(url, "keys", "create", "viewer").stdout.strip()
+    srv = make_module_server(database_url=url, GRIDPLAN_AUTH="required").start()
+    assert httpx.get(f"{srv.base_url}/experiments/nothing").status_code == 401  # no key: refused
+    d = browser
+    d.get(srv.base_url + "/")
+    d.execute_script("localStorage.setItem('gridplan.apiKey', arguments[0]);", key)
+    d.get(srv.base_url + "/")
+    wait = WebDriverWait(d, 240)
+    wait.until(lambda drv: drv.find_element(By.TAG_NAME, "body").get_attribute("data-ready") == "1")
+    definition = {"map": {"preset": "paper-env1"}, "runs": 2, "timeout_s": 60, "configurations": [{"algorithm": "astar"}]}
+    box = d.find_element(By.ID, "exp-definition")
+    d.execute_script("arguments[0].value = arguments[1];", box, json.dumps(definition))
+    d.find_element(By.ID, "exp-start").click()
+    wait.until(lambda drv: re.search(r": done, 3/3 runs done", drv.find_element(By.ID, "exp-status").text))
+    assert d.find_elements(By.CSS_SELECTOR, "#exp-plots svg.boxplot")
+    # a download link fetches with the key and saves what came back: record the save instead of doing it
+    d.execute_script(
+        "window.__saved = []; const click = HTMLAnchorElement.prototype.click;"
+        "HTMLAnchorElement.prototype.click = function () { if (this.download) { window.__saved.push([this.download, this.href]); return; }"
+        " return click.call(this); };"
+    )
+    for text, first in (("CSV", "experiment_id"), ("OMPL benchmark log", "")):
+        d.find_element(By.LINK_TEXT, text).click()
+        wait.until(lambda drv: drv.execute_script("return window.__saved.length") > 0)
+        name, blob = d.execute_script("return window.__saved.pop();")
+        body = d.execute_async_script("const done = arguments[1]; fetch(arguments[0]).then((r) => r.text()).then(done);", blob)
+        assert name.startswith("experiment-") and "401" not in d.find_element(By.ID, "exp-status").text
+        assert body and "unauthorized" not in body.lower(), body[:200]
+        if first:
+            assert body.split(",", 1)[0].strip() == first, body[:200]
