@@ -267,9 +267,14 @@ function showPoints() {
   }
 }
 
-function pointsChanged() {
+/** Every panel's result belongs to the inputs it was planned with: any change of them clears it. */
+function resultsStale() {
   state.optimum = null;
-  $$(".panel").forEach((p) => { p.path = null; });
+  $$(".panel").forEach(clearPanel);
+}
+
+function pointsChanged() {
+  resultsStale();
   showPoints();
   drawAll();
 }
@@ -328,6 +333,7 @@ function attachCanvas(panel) {
     const cell = toCell(panel, px, py);
     showCursor(cell);
     if (drag && cell && !blocked(cell)) {
+      if (!moved) resultsStale(); // the old paths and numbers go as soon as a marker moves
       moved = true;
       state[drag] = cell;
       showPoints();
@@ -342,7 +348,7 @@ function attachCanvas(panel) {
     if (drag) {
       const which = drag;
       drag = null;
-      if (moved) { if (cell) setPoint(which, cell); else pointsChanged(); return; }
+      if (moved) { if (!cell || !setPoint(which, cell)) pointsChanged(); return; } // dropped on a blocked cell: it stays at the last free one
     }
     if (!cell) return;
     if (fleetMode()) { toggleStop(panel, px, py, cell); return; }
@@ -435,6 +441,10 @@ function makePanel(algorithm) {
     $(".variant", panel).title = VARIANT_ABOUT[$(".variant", panel).value] || "";
   };
   algoSel.addEventListener("change", () => { refill(); clearPanel(panel); draw(panel); });
+  // its variant, parameters or vehicle changed: its result no longer matches them
+  panel.addEventListener("change", (e) => {
+    if (e.target.closest(".variant-label, .params, .vehicle")) { clearPanel(panel); draw(panel); }
+  });
   $(".variant", panel).addEventListener("change", (e) => { e.target.title = VARIANT_ABOUT[e.target.value] || ""; });
   $(".remove", panel).addEventListener("click", () => { if ($$(".panel").length > 1) panel.remove(); });
   refill();
@@ -1319,7 +1329,7 @@ async function init() {
   for (const which of ["start", "goal"]) {
     for (const axis of ["x", "y"]) $(`#${which}-${axis}`).addEventListener("change", () => onTyped(which));
   }
-  $("#clearance").addEventListener("change", () => { state.optimum = null; clearFleetResult(); drawAll(); });
+  $("#clearance").addEventListener("change", () => { resultsStale(); clearFleetResult(); drawAll(); });
   installFleet();
   installMapf();
   $("#y-up").addEventListener("change", drawAll);

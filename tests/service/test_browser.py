@@ -279,6 +279,65 @@ def test_markers_drag_type_and_blocked_clicks(browser, viewer_server) -> None:
     assert "is blocked: the goal must be on a free cell" in d.find_element(By.ID, "status").text
 
 
+def test_any_input_change_clears_every_result_it_no_longer_matches(browser, viewer_server) -> None:
+    """Issue 24: results used to stay after their inputs changed (a moved goal kept the old length,
+    ratio, status and convergence; a new clearance kept the old path, labelled succeeded)."""
+    d = browser
+    with viewer_server.client() as c:
+        grid = c.get(f"/maps/{c.get('/presets/paper-env1').json()['map_id']}").json()["grid"]
+    h = len(grid)
+    wait = _open(d, viewer_server.base_url)
+    panels = ("#panel-0", "#panel-1")
+
+    def planned() -> None:
+        assert _plan_and_wait(d, wait).startswith("done")
+        for p in panels:
+            assert LENGTH.fullmatch(_text(d, f"{p} .length")) and _text(d, f"{p} .job-status") != "–"
+            assert d.find_element(By.CSS_SELECTOR, f"{p} canvas").get_attribute("data-path-points") != "0"
+
+    def cleared(which: tuple[str, ...] = panels) -> None:
+        for p in which:
+            for field in ("length", "optimum", "ratio", "job-status", "iterations", "planning", "total"):
+                assert _text(d, f"{p} .{field}") == "–", (p, field)
+            assert d.find_element(By.CSS_SELECTOR, f"{p} canvas").get_attribute("data-path-points") == "0"
+            assert not d.find_element(By.CSS_SELECTOR, f"{p} img.convergence").is_displayed()
+
+    planned()
+    goal = tuple(int(d.find_element(By.ID, f"goal-{a}").get_attribute("value")) for a in "xy")
+    free = next((x, y) for y in range(h - 3, 0, -1) for x in range(3, 20) if not grid[y][x] and (x, y) != goal)
+    el = d.find_element(By.ID, "goal-x")
+    el.clear()
+    el.send_keys(str(free[0]), Keys.TAB)
+    cleared()  # a typed goal
+    planned()
+    el = d.find_element(By.ID, "clearance")
+    el.clear()
+    el.send_keys("0.3", Keys.TAB)
+    cleared()  # a new clearance
+    planned()
+    d.find_element(By.CSS_SELECTOR, "#panel-0 details.params summary").click()
+    first = d.find_element(By.CSS_SELECTOR, "#panel-0 .param-list input")
+    first.clear()
+    first.send_keys("7", Keys.TAB)
+    cleared(("#panel-0",))  # its own parameter: that panel only
+    assert LENGTH.fullmatch(_text(d, "#panel-1 .length"))
+    planned()
+    # a goal dragged onto a blocked cell stays at the last free cell, and no old result stays
+    goal = tuple(int(d.find_element(By.ID, f"goal-{a}").get_attribute("value")) for a in "xy")
+    w = len(grid[0])
+    mid, wall = next(((gx, gy), (wx, wy)) for gy in range(2, h - 2) for gx in range(2, w - 2)
+                     if not grid[gy][gx] and abs(gx - goal[0]) + abs(gy - goal[1]) > 2
+                     for wx, wy in ((gx + 1, gy), (gx - 1, gy), (gx, gy + 1), (gx, gy - 1)) if 0 <= wx < w and 0 <= wy < h and grid[wy][wx])  # fmt: skip
+    canvas = _canvas(d)
+    a, m, b = (_offset(d, canvas, _cell_px(d, canvas, c, h)) for c in (goal, mid, wall))
+    ActionChains(d).move_to_element_with_offset(canvas, *a).click_and_hold().move_to_element_with_offset(
+        canvas, *m).move_to_element_with_offset(canvas, *b).release().perform()  # fmt: skip
+    cleared()
+    landed = (int(d.find_element(By.ID, "goal-x").get_attribute("value")), int(d.find_element(By.ID, "goal-y").get_attribute("value")))
+    assert landed == mid  # the last free cell it was dragged over
+    assert "is blocked" in d.find_element(By.ID, "status").text
+
+
 def test_names_tooltips_and_units(browser, viewer_server) -> None:
     d = browser
     _open(d, viewer_server.base_url)
