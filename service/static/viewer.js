@@ -270,6 +270,7 @@ function showPoints() {
 /** Every panel's result belongs to the inputs it was planned with: any change of them clears it. */
 function resultsStale() {
   state.optimum = null;
+  state.gen = (state.gen || 0) + 1; // answers of plans sent before this are dropped when they come
   $$(".panel").forEach(clearPanel);
 }
 
@@ -423,7 +424,10 @@ function makePanel(algorithm) {
       <dt>iterations</dt><dd class="iterations">–</dd>
       <dt>planning time</dt><dd class="planning">–</dd>
       <dt>total time</dt><dd class="total">–</dd>
+      <dt>job</dt><dd class="job-id">–</dd>
+      <dt>seed</dt><dd class="seed">–</dd>
     </dl>
+    <p class="job-links" hidden><a class="picture" href="#">picture (SVG)</a></p>
     <img class="convergence" alt="convergence plot: best path length (cells) per iteration" hidden>
     <p class="no-plot" hidden></p>`;
   const algoSel = $(".algorithm", panel);
@@ -455,7 +459,14 @@ function makePanel(algorithm) {
 function clearPanel(panel) {
   panel.path = null;
   panel.poses = null;
-  for (const k of ["length", "optimum", "ratio", "job-status", "iterations", "planning", "total"]) $(`.${k}`, panel).textContent = "–";
+  panel.gen = (panel.gen || 0) + 1;
+  panel.length = null;
+  for (const k of ["length", "optimum", "ratio", "job-status", "iterations", "planning", "total", "job-id", "seed"]) $(`.${k}`, panel).textContent = "–";
+  const links = $(".job-links", panel);
+  links.hidden = true;
+  const pic = $(".picture", links);
+  if (pic.href.startsWith("blob:")) URL.revokeObjectURL(pic.href);
+  pic.href = "#";
   const err = $(".error", panel);
   err.hidden = true;
   err.textContent = "";
@@ -565,9 +576,11 @@ async function planOne(panel, exactJob) {
   spinner.hidden = false;
   panel.setAttribute("aria-busy", "true");
   let ok = false;
+  const gen = state.gen, panelGen = panel.gen;
   try {
     const out = await runJob(requestBody(algorithm, variant, readParams(panel), panel));
     if (algorithm === "exact" && exactJob) exactJob.resolve(out);
+    if (gen !== state.gen || panelGen !== panel.gen) return false; // its inputs changed meanwhile: not this answer's panel any more
     if (out.error) {
       showError(panel, out.error);
       $(".job-status", panel).textContent = out.code ? `failed (${out.code})` : "failed";
@@ -587,6 +600,9 @@ async function planOne(panel, exactJob) {
     $(".iterations", panel).textContent = res.iterations ? String(res.iterations) : "–";
     $(".planning", panel).textContent = job.timings.planning_s === null ? "–" : `${fmt(job.timings.planning_s, 3)} s`;
     $(".total", panel).textContent = job.timings.total_s === null ? "–" : `${fmt(job.timings.total_s, 3)} s`;
+    $(".job-id", panel).textContent = job.id;
+    $(".seed", panel).textContent = String(job.seed);
+    showPictureLink(panel, job.id, panelGen);
     if (job.error) showError(panel, `${job.error.message} (${job.error.code})`);
     if (ITERATIVE.has(algorithm) && res.best_length_history && res.best_length_history.some((v) => v !== null)) {
       const img = $(".convergence", panel);
@@ -608,6 +624,21 @@ async function planOne(panel, exactJob) {
     panel.removeAttribute("aria-busy");
     draw(panel);
   }
+}
+
+/** The job's picture as a download link: fetched (not a plain href) so that the API key goes with it. */
+function showPictureLink(panel, jobId, panelGen) {
+  fetch(`/jobs/${jobId}/image.svg`, withKey({}))
+    .then((r) => (r.ok ? r.blob() : Promise.reject(new Error(`HTTP ${r.status}`))))
+    .then((b) => {
+      if (panelGen !== panel.gen) return;
+      const pic = $(".picture", panel);
+      pic.href = URL.createObjectURL(b);
+      pic.download = `job-${jobId}.svg`;
+      pic.dataset.job = jobId;
+      $(".job-links", panel).hidden = false;
+    })
+    .catch(() => { $(".job-links", panel).hidden = true; });
 }
 
 function presetOptimum(clearance) {
@@ -637,7 +668,9 @@ async function plan() {
     if (!panels.some((p) => $(".algorithm", p).value === "exact")) {
       runJob(requestBody("exact", null, {})).then(exactJob.resolve);
     }
+    const gen = state.gen;
     exactDone.then((out) => {
+      if (gen !== state.gen) return; // planned for inputs that changed since
       state.optimum = out.job && out.job.result ? out.job.result.length : null;
       $$(".panel").forEach(showOptimum);
     });
@@ -646,7 +679,7 @@ async function plan() {
   try {
     const results = await Promise.all(panels.map((p) => planOne(p, exactJob).catch((e) => { showError(p, e.message); return false; })));
     if (exactDone) await exactDone;
-    $$(".panel").forEach(showOptimum);
+    if (state.optimum !== undefined) $$(".panel").forEach(showOptimum);
     const failed = results.filter((r) => !r).length;
     setStatus(failed ? `done: ${failed} of ${results.length} planners found no path (see their panels)` : "done", failed > 0);
   } finally {

@@ -294,6 +294,14 @@ def test_any_input_change_clears_every_result_it_no_longer_matches(browser, view
         for p in panels:
             assert LENGTH.fullmatch(_text(d, f"{p} .length")) and _text(d, f"{p} .job-status") != "–"
             assert d.find_element(By.CSS_SELECTOR, f"{p} canvas").get_attribute("data-path-points") != "0"
+            job_id = _text(d, f"{p} .job-id")
+            with viewer_server.client() as c:  # the panel's job id and seed are the job's
+                assert c.get(f"/jobs/{job_id}").json()["seed"] == int(_text(d, f"{p} .seed"))
+            link = d.find_element(By.CSS_SELECTOR, f"{p} a.picture")
+            wait.until(lambda _, el=link: el.is_displayed())
+            assert link.get_attribute("data-job") == job_id and link.get_attribute("download") == f"job-{job_id}.svg"
+            svg = d.execute_async_script("fetch(arguments[0]).then((r) => r.text()).then(arguments[1]);", link.get_attribute("href"))
+            assert svg.startswith("<?xml") and f"job {job_id}" in svg
 
     def cleared(which: tuple[str, ...] = panels) -> None:
         for p in which:
@@ -302,6 +310,15 @@ def test_any_input_change_clears_every_result_it_no_longer_matches(browser, view
             assert d.find_element(By.CSS_SELECTOR, f"{p} canvas").get_attribute("data-path-points") == "0"
             assert not d.find_element(By.CSS_SELECTOR, f"{p} img.convergence").is_displayed()
 
+    planned()
+    # a goal changed while the plans run: their answers, when they come, are not shown
+    goal = tuple(int(d.find_element(By.ID, f"goal-{a}").get_attribute("value")) for a in "xy")
+    other = next((x, y) for y in range(2, h) for x in range(2, 12) if not grid[y][x] and (x, y) != goal)
+    d.execute_script(
+        "document.getElementById('plan').click(); const gx = document.getElementById('goal-x');"
+        "gx.value = arguments[0]; gx.dispatchEvent(new Event('change'));", str(other[0]))  # fmt: skip
+    wait.until(lambda drv: drv.find_element(By.ID, "status").text.startswith("done"))
+    cleared()
     planned()
     goal = tuple(int(d.find_element(By.ID, f"goal-{a}").get_attribute("value")) for a in "xy")
     free = next((x, y) for y in range(h - 3, 0, -1) for x in range(3, 20) if not grid[y][x] and (x, y) != goal)
