@@ -520,10 +520,16 @@ async function runJob(body) {
   }
 }
 
+/** The map as requests name it: a preset by its name (so jobs, pictures and plots know it), else by id. */
+function mapRef() {
+  const p = state.preset;
+  return p && p.map_id === state.map.id ? { preset: p.name } : { id: state.map.id };
+}
+
 function requestBody(algorithm, variant, params, panel) {
   if (algorithm === "hybrid") return hybridBody(params, panel);
   return {
-    map: { id: state.map.id }, start: state.start, goal: state.goal,
+    map: mapRef(), start: state.start, goal: state.goal,
     algorithm, variant, params, clearance: Number($("#clearance").value) || 0,
   };
 }
@@ -533,7 +539,7 @@ function hybridBody(params, panel) {
   const rad = (v) => (Number(v) * Math.PI) / 180;
   const goalYaw = $(".goal-yaw", panel).value.trim();
   return {
-    map: { id: state.map.id }, algorithm: "hybrid", params,
+    map: mapRef(), algorithm: "hybrid", params,
     start: [...state.start, rad($(".start-yaw", panel).value || 0)],
     goal: goalYaw === "" ? state.goal : [...state.goal, rad(goalYaw)],
     kinematics: { model: $(".model", panel).value, min_turning_radius: Number($(".turning-radius", panel).value) },
@@ -918,7 +924,7 @@ async function runFleet(kind) {
   if (!state.map || fleet.stops.length < 2) { fleetMessage("add at least two stops first: tick “Clicks add stops”, then click the map", true); return; }
   clearFleetResult();
   const gen = fleet.gen, stops = fleet.stops.map((p) => [...p]);
-  const base = { map: { id: state.map.id }, clearance: Number($("#clearance").value) || 0 };
+  const base = { map: mapRef(), clearance: Number($("#clearance").value) || 0 };
   const roundtrip = $("#tour-roundtrip").checked;
   const body = kind === "matrix" ? { ...base, points: stops } : {
     ...base, start: stops[0], waypoints: stops.slice(1), order: $("#tour-optimize").checked ? "optimize" : "fixed",
@@ -1237,7 +1243,7 @@ async function solveMapf() {
   }
   clearMapfResult();
   const gen = mapf.gen;
-  const body = { map: { id: state.map.id }, agents: mapf.agents.map((a) => ({ start: a.start, goal: a.goal })), solver: $("#mapf-solver").value };
+  const body = { map: mapRef(), agents: mapf.agents.map((a) => ({ start: a.start, goal: a.goal })), solver: $("#mapf-solver").value };
   mapf.busy = true;
   mapfButtons();
   mapfMessage(`solving ${body.agents.length} agents with ${body.solver}…`);

@@ -295,13 +295,14 @@ def test_any_input_change_clears_every_result_it_no_longer_matches(browser, view
             assert LENGTH.fullmatch(_text(d, f"{p} .length")) and _text(d, f"{p} .job-status") != "–"
             assert d.find_element(By.CSS_SELECTOR, f"{p} canvas").get_attribute("data-path-points") != "0"
             job_id = _text(d, f"{p} .job-id")
-            with viewer_server.client() as c:  # the panel's job id and seed are the job's
-                assert c.get(f"/jobs/{job_id}").json()["seed"] == int(_text(d, f"{p} .seed"))
+            with viewer_server.client() as c:  # the panel's job id and seed are the job's; the preset is named
+                job = c.get(f"/jobs/{job_id}").json()
+                assert job["seed"] == int(_text(d, f"{p} .seed")) and job["preset"] == "paper-env1"
             link = d.find_element(By.CSS_SELECTOR, f"{p} a.picture")
             wait.until(lambda _, el=link: el.is_displayed())
             assert link.get_attribute("data-job") == job_id and link.get_attribute("download") == f"job-{job_id}.svg"
             svg = d.execute_async_script("fetch(arguments[0]).then((r) => r.text()).then(arguments[1]);", link.get_attribute("href"))
-            assert svg.startswith("<?xml") and f"job {job_id}" in svg
+            assert svg.startswith("<?xml") and f"job {job_id}" in svg and ">paper-env1 · " in svg  # titled by its name
 
     def cleared(which: tuple[str, ...] = panels) -> None:
         for p in which:
