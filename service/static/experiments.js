@@ -42,26 +42,65 @@
     return (names[c.algorithm] || c.algorithm) + (c.variant ? ` (${c.variant})` : "");
   }
 
-  // One box plot: boxes are quartiles, whiskers min..max, the line the median.
-  function boxPlot(title, unit, groups, reference) {
+  // Round tick values: 1, 2 or 5 times a power of ten, about `target` of them over lo..hi.
+  function niceTicks(lo, hi, target) {
+    const raw = (hi - lo) / target;
+    const mag = Math.pow(10, Math.floor(Math.log10(raw)));
+    const step = [1, 2, 5, 10].map((m) => m * mag).find((st) => st >= raw);
+    const out = [];
+    for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) out.push(Number(v.toPrecision(12)));
+    return out;
+  }
+
+  // Log ticks: 1, 2, 5 × powers of ten inside lo..hi (values, not logs).
+  function logTicks(lo, hi) {
+    const out = [];
+    for (let e = Math.floor(Math.log10(lo)); e <= Math.ceil(Math.log10(hi)); e++) {
+      for (const m of [1, 2, 5]) { const v = m * Math.pow(10, e); if (v >= lo && v <= hi) out.push(Number(v.toPrecision(12))); }
+    }
+    return out;
+  }
+
+  function seconds(v) {
+    if (v >= 1) return `${Number(v.toPrecision(3))} s`;
+    if (v >= 1e-3) return `${Number((v * 1e3).toPrecision(3))} ms`;
+    return `${Number((v * 1e6).toPrecision(3))} µs`;
+  }
+
+  // One box plot: boxes are quartiles, whiskers min..max, the line the median. `log`: a log
+  // scale (times: milliseconds beside seconds stay readable); a linear scale never goes below 0
+  // for values that cannot.
+  function boxPlot(title, unit, groups, reference, log = false) {
     const W = 520, H = 240, L = 64, R = 12, T = 28, B = 44;
     const svg = el("svg", { viewBox: `0 0 ${W} ${H}`, width: W, height: H, role: "img", class: "boxplot", "aria-label": title });
     svg.appendChild(el("title", {}, title));
-    svg.appendChild(el("text", { x: W / 2, y: 16, "text-anchor": "middle", class: "plot-title" }, `${title} (${unit})`));
+    svg.appendChild(el("text", { x: W / 2, y: 16, "text-anchor": "middle", class: "plot-title" },
+      `${title} (${unit}${log ? ", log scale" : ""})`));
     const all = groups.flatMap((g) => g.values).concat(reference == null ? [] : [reference]);
     if (!all.length) {
       svg.appendChild(el("text", { x: W / 2, y: H / 2, "text-anchor": "middle" }, "no data yet"));
       return svg;
     }
     let lo = Math.min(...all), hi = Math.max(...all);
-    const pad = (hi - lo) * 0.08 || Math.abs(hi) * 0.05 || 1;
-    lo -= pad; hi += pad;
-    const y = (v) => T + (H - T - B) * (1 - (v - lo) / (hi - lo));
+    log = log && lo > 0;
+    let y, ticks, tickText;
+    if (log) {
+      const a = Math.log10(lo) - 0.15, b = Math.log10(hi) + 0.15;
+      y = (v) => T + (H - T - B) * (1 - (Math.log10(v) - a) / (b - a));
+      ticks = logTicks(Math.pow(10, a), Math.pow(10, b));
+      tickText = unit === "s" ? seconds : (v) => String(v);
+    } else {
+      const pad = (hi - lo) * 0.08 || Math.abs(hi) * 0.05 || 1;
+      const floor = all.every((v) => v >= 0) ? 0 : -Infinity;
+      lo = Math.max(floor, lo - pad); hi += pad;
+      y = (v) => T + (H - T - B) * (1 - (v - lo) / (hi - lo));
+      ticks = niceTicks(lo, hi, 4);
+      tickText = (v) => String(v);
+    }
     svg.appendChild(el("line", { x1: L, y1: T, x2: L, y2: H - B, stroke: "#333" }));
-    for (let i = 0; i <= 4; i++) {
-      const v = lo + (hi - lo) * i / 4;
+    for (const v of ticks) {
       svg.appendChild(el("line", { x1: L - 4, y1: y(v), x2: W - R, y2: y(v), stroke: "#ddd" }));
-      svg.appendChild(el("text", { x: L - 6, y: y(v) + 4, "text-anchor": "end", class: "tick" }, v.toPrecision(4)));
+      svg.appendChild(el("text", { x: L - 6, y: y(v) + 4, "text-anchor": "end", class: "tick", "data-value": v }, tickText(v)));
     }
     if (reference != null) {
       svg.appendChild(el("line", { x1: L, y1: y(reference), x2: W - R, y2: y(reference), stroke: "#1b5e20", "stroke-dasharray": "6 4", class: "optimum" }));
@@ -102,7 +141,7 @@
     const plots = $("exp-plots");
     plots.replaceChildren(
       boxPlot("Path length", "cells", groups("length"), body.optimum.length),
-      boxPlot("Planning time", "s", groups("planning_s"), null),
+      boxPlot("Planning time", "s", groups("planning_s"), null, true),
     );
     const table = document.createElement("table");
     table.id = "exp-table";

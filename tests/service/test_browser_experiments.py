@@ -4,6 +4,7 @@ page and find its box plots drawn (medians where the API puts them), with no out
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections.abc import Iterator
 from typing import Any
@@ -55,6 +56,17 @@ def test_experiment_box_plots(browser: Any, exp_server: Any) -> None:
     assert plots[0].find_elements(By.CSS_SELECTOR, "line.optimum"), "the exact optimum is drawn dashed"
     rows = d.find_elements(By.CSS_SELECTOR, "#exp-table tr")
     assert len(rows) == 3 and "3/3" in rows[1].text
+    # ticks at round values (1, 2 or 5 × a power of ten apart), none below 0; times on a log scale
+    lengths = [float(t.get_attribute("data-value")) for t in plots[0].find_elements(By.CSS_SELECTOR, "text.tick[data-value]")]
+    assert len(lengths) >= 2 and min(lengths) >= 0
+    step = lengths[1] - lengths[0]
+    mantissa = step / 10 ** math.floor(math.log10(step))
+    assert any(abs(mantissa - m) < 1e-9 for m in (1, 2, 5)), step
+    assert all(abs(v / step - round(v / step)) < 1e-6 for v in lengths), lengths
+    assert "log scale" in plots[1].find_element(By.CSS_SELECTOR, "text.plot-title").text
+    times = plots[1].find_elements(By.CSS_SELECTOR, "text.tick[data-value]")
+    assert times and all(float(t.get_attribute("data-value")) > 0 for t in times)
+    assert all(re.fullmatch(r"[\d.]+ (µs|ms|s)", t.text) for t in times), [t.text for t in times]
     d.execute_script("document.getElementById('exp-plots').scrollIntoView();")
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     d.save_screenshot(str(SCREENSHOTS / "experiments.png"))
