@@ -403,6 +403,7 @@ function makePanel(algorithm) {
       <label>Algorithm <select class="algorithm">${options}</select></label>
       <label class="variant-label">Variant <select class="variant"></select></label>
       <span class="spinner" role="progressbar" aria-label="planning" hidden></span>
+      <button type="button" class="cancel" title="Cancel this planner's job" hidden>Cancel</button>
       <button type="button" class="remove" title="Remove this panel" aria-label="remove planner ${index + 1}">✕</button>
     </div>
     <fieldset class="vehicle" hidden><legend>Vehicle (cells, degrees)</legend>
@@ -511,13 +512,44 @@ async function postJob(path, body) {
   return waitForJob(job);
 }
 
-async function runJob(body) {
+/** Run a plan; with a ``panel`` its state is live there (queued, running, seconds so far) and
+ * its Cancel button cancels the job. */
+async function runJob(body, panel = null) {
   try {
-    return { job: await postJob("/plan", body) };
+    if (!panel) return { job: await postJob("/plan", body) };
+    const t0 = performance.now();
+    let job = await api("/plan?wait=0.2", {
+      method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
+    });
+    const cancel = $(".cancel", panel);
+    cancel.onclick = () => {
+      cancel.disabled = true;
+      api(`/jobs/${job.id}`, { method: "DELETE" }).catch(() => {});
+    };
+    const terminal = new Set(["succeeded", "failed", "cancelled"]);
+    cancel.disabled = false;
+    cancel.hidden = terminal.has(job.status);
+    try {
+      while (!terminal.has(job.status)) {
+        $(".job-id", panel).textContent = job.id;
+        $(".job-status", panel).textContent = `${job.status} · ${((performance.now() - t0) / 1000).toFixed(1)} s`;
+        await new Promise((r) => setTimeout(r, 250));
+        job = await api(`/jobs/${job.id}`);
+      }
+    } finally {
+      cancel.hidden = true;
+    }
+    return { job };
   } catch (err) {
     const jobId = err.body && err.body.job_id;
     return { error: err.message, jobId, code: err.body && err.body.code };
   }
+}
+
+/** The deadline field, within what the service takes (0.1–60 s); 10 s when empty. */
+function timeoutS() {
+  const v = Number($("#timeout").value);
+  return Number.isFinite(v) && v > 0 ? Math.min(60, Math.max(0.1, v)) : 10;
 }
 
 /** The map as requests name it: a preset by its name (so jobs, pictures and plots know it), else by id. */
@@ -531,6 +563,7 @@ function requestBody(algorithm, variant, params, panel) {
   return {
     map: mapRef(), start: state.start, goal: state.goal,
     algorithm, variant, params, clearance: Number($("#clearance").value) || 0,
+    goal_tolerance: Number($("#goal-tolerance").value) || 0, timeout_s: timeoutS(),
   };
 }
 
@@ -543,7 +576,7 @@ function hybridBody(params, panel) {
     start: [...state.start, rad($(".start-yaw", panel).value || 0)],
     goal: goalYaw === "" ? state.goal : [...state.goal, rad(goalYaw)],
     kinematics: { model: $(".model", panel).value, min_turning_radius: Number($(".turning-radius", panel).value) },
-    robot_radius: Number($(".robot-radius", panel).value),
+    robot_radius: Number($(".robot-radius", panel).value), timeout_s: timeoutS(),
   };
 }
 
@@ -584,7 +617,7 @@ async function planOne(panel, exactJob) {
   let ok = false;
   const gen = state.gen, panelGen = panel.gen;
   try {
-    const out = await runJob(requestBody(algorithm, variant, readParams(panel), panel));
+    const out = await runJob(requestBody(algorithm, variant, readParams(panel), panel), panel);
     if (algorithm === "exact" && exactJob) exactJob.resolve(out);
     if (gen !== state.gen || panelGen !== panel.gen) return false; // its inputs changed meanwhile: not this answer's panel any more
     if (out.error) {
@@ -1369,6 +1402,7 @@ async function init() {
     for (const axis of ["x", "y"]) $(`#${which}-${axis}`).addEventListener("change", () => onTyped(which));
   }
   $("#clearance").addEventListener("change", () => { resultsStale(); clearFleetResult(); drawAll(); });
+  for (const id of ["goal-tolerance", "timeout"]) $(`#${id}`).addEventListener("change", () => { resultsStale(); drawAll(); });
   installFleet();
   installMapf();
   $("#y-up").addEventListener("change", drawAll);

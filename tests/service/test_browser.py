@@ -356,6 +356,34 @@ def test_any_input_change_clears_every_result_it_no_longer_matches(browser, view
     assert "is blocked" in d.find_element(By.ID, "status").text
 
 
+def test_a_panel_shows_its_job_live_and_cancels_it(browser, viewer_server) -> None:
+    """Issue 24: a timeout field, a live state per panel (queued / running and the seconds so far),
+    and a Cancel button that cancels the panel's job."""
+    d = browser
+    wait = _open(d, viewer_server.base_url, "paper-env1")
+    Select(d.find_element(By.CSS_SELECTOR, "#panel-0 .algorithm")).select_by_value("mga")
+    d.find_element(By.CSS_SELECTOR, "#panel-0 details.params summary").click()
+    for name, value in (("iterations", "1000"), ("max_population", "20000"), ("population", "2000")):  # LONG_JOB: seconds
+        field = d.find_element(By.CSS_SELECTOR, f"#panel-0 .param-list input[data-param='{name}']")
+        field.clear()
+        field.send_keys(value, Keys.TAB)
+    timeout = d.find_element(By.ID, "timeout")
+    timeout.clear()
+    timeout.send_keys("30", Keys.TAB)
+    d.find_element(By.ID, "plan").click()
+    cancel = d.find_element(By.CSS_SELECTOR, "#panel-0 button.cancel")
+    wait.until(lambda _: cancel.is_displayed() and _text(d, "#panel-0 .job-status").startswith("running · "))
+    job_id = _text(d, "#panel-0 .job-id")
+    with viewer_server.client() as c:
+        job = c.get(f"/jobs/{job_id}").json()
+    assert job["status"] == "running" and job["timeout_s"] == 30
+    cancel.click()
+    wait.until(lambda drv: drv.find_element(By.ID, "status").text.startswith("done"))
+    assert _text(d, "#panel-0 .job-status").startswith("cancelled") and not cancel.is_displayed()
+    with viewer_server.client() as c:
+        assert c.get(f"/jobs/{job_id}").json()["status"] == "cancelled"
+
+
 def test_names_tooltips_and_units(browser, viewer_server) -> None:
     d = browser
     _open(d, viewer_server.base_url)
