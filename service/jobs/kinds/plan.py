@@ -103,6 +103,18 @@ EXAMPLES: dict[str, dict[str, Any]] = {
         "summary": "Poses: a start and a goal yaw (radians); the result's poses face along the path and end at the goal yaw",
         "value": {"map": {"preset": "paper-env1"}, "start": [1, 1, 1.57], "goal": [22, 30, 0.0], "algorithm": "thetastar"},
     },
+    "costs": {
+        "summary": "Nav2's inflation costs on a stored ROS map in metres: the path keeps to the middle of the aisles",
+        "value": {
+            "map": {"id": "<id of a ROS map from POST /maps>"},
+            "units": "metres",
+            "start": [1.0, 2.0],
+            "goal": [6.5, 4.0, 1.57],
+            "algorithm": "thetastar",
+            "clearance": 0.22,
+            "cost": {"inflation_radius": 0.55, "cost_scaling_factor": 10, "weight": 2},
+        },
+    },
     "hybrid-forklift": {
         "summary": "Hybrid-A*: a vehicle with a 4-cell turning radius and a rectangular footprint, forward and reverse",
         "value": {
