@@ -16,6 +16,7 @@ import numpy as np
 
 from .context import SearchContext
 from .costs import Costs
+from .disc import solver as disc_solver
 from .errors import InvalidParameter
 from .geometry import TOL, path_length
 from .params import build_params
@@ -87,6 +88,10 @@ def plan(
     termination : deadline, iteration cap, cancel check.
     precheck : report a closed environment at once (False reproduces the paper's
         give-up times, Tables 3 and 6).
+    A problem with ``robot_radius > 0`` (a round robot, ../shared/DESIGN.md §1b) is planned by
+    ``astar``, ``thetastar`` or ``exact`` (``mga``/``mpso``: ``invalid_parameter``) and
+    re-checked with the disc's exact test; ``exact`` also reports ``optimum`` (the true
+    shortest length, of segments and arcs) and its ``arcs``, which ``path`` approximates.
     costs : a cost layer and weight (../shared/DESIGN.md §1c); the result reports its
         path's ``cost``; ``astar`` minimises it, the other planners plan as without it.
         Its grid must be the problem's shape.
@@ -101,6 +106,7 @@ def plan(
     spec = get_algorithm(algorithm)
     variant = spec.check_variant(variant)
     p = build_params(spec.params, params)
+    solve = disc_solver(algorithm) if problem.is_disc else spec.solve  # §1b: refuses mga and mpso
     seed = _check_seed(seed)
     termination = termination or Termination()
     t0 = time.perf_counter()
@@ -117,6 +123,8 @@ def plan(
 
     if np.abs(start - goal).max() <= TOL:
         out_path: np.ndarray | None = np.array([start, goal])
+        if problem.is_disc and algorithm == "exact":
+            result.optimum, result.arcs = 0.0, []
         stopped = None
         message = None
         proven = True
@@ -125,8 +133,15 @@ def plan(
         result.elapsed_s = time.perf_counter() - t0
         return result
     else:
-        out = spec.solve(problem, p, ctx)
+        out = solve(problem, p, ctx)
         out_path, stopped, message, proven = out.path, out.stopped, out.message, out.proven_optimal
+        if out.path is None and out.unreachable and stopped is None:
+            result.status, result.message = Status.CLOSED_ENVIRONMENT, out.message
+            result.iterations, result.evaluations = ctx.iterations, ctx.evaluations
+            result.elapsed_s = time.perf_counter() - t0
+            return result
+        if out.optimum is not None:
+            result.optimum, result.arcs = out.optimum, out.arcs
 
     result.iterations = ctx.iterations
     result.evaluations = ctx.evaluations

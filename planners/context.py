@@ -29,6 +29,12 @@ class SolverOutput:
     message: str | None = None
     proven_optimal: bool = False
     """True only when the solver proved ``path`` is a shortest feasible path (../shared/DESIGN.md §1)."""
+    optimum: float | None = None
+    """The proven optimum's length when the path only approximates it (``exact`` for a round robot, §1b)."""
+    arcs: list[tuple[float, float, float, float, float]] | None = None
+    """The optimum's arcs ``(centre x, centre y, radius, start angle, signed sweep)`` (with ``optimum``)."""
+    unreachable: bool = False
+    """No path, and the solver proved that none exists (a complete search ran to its end)."""
 
 
 @dataclass

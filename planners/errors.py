@@ -15,6 +15,7 @@ __all__ = [
     "InvalidParameter",
     "MapTooLarge",
     "PlanningError",
+    "RobotDoesNotFit",
     "StartBlocked",
     "StartOutOfBounds",
     "UnknownAlgorithm",
@@ -68,3 +69,10 @@ class InvalidParameter(PlanningError):
 
 class UnknownAlgorithm(InvalidParameter):
     """An algorithm or variant name that is not known (still ``invalid_parameter``)."""
+
+
+class RobotDoesNotFit(InvalidParameter):
+    """A ``robot_radius`` for which no point of the map is free (../shared/DESIGN.md §1b):
+    the disc is wider than the map, or than every gap between its obstacles."""
+
+    code = "robot_does_not_fit"

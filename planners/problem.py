@@ -1,4 +1,4 @@
-"""The planning problem (grid, start, goal, clearance), validated before any search.
+"""The planning problem (grid, start, goal, clearance or robot radius), validated before any search.
 
 Validation raises the typed errors of :mod:`planners.errors` so that a bad request is
 refused with a stable code instead of becoming a fruitless search (Nav2 style).
@@ -21,6 +21,7 @@ from .errors import (
     InvalidMap,
     InvalidParameter,
     MapTooLarge,
+    RobotDoesNotFit,
     StartBlocked,
     StartOutOfBounds,
 )
@@ -94,6 +95,24 @@ def parse_point(value: Any, name: str) -> Point:
     return (out[0], out[1])
 
 
+def _check_radius(robot_radius: Any, clearance: float) -> float:
+    """The robot radius as a float ``>= 0`` (0: a point robot), or ``invalid_parameter``."""
+    if robot_radius is None:
+        return 0.0
+    if isinstance(robot_radius, bool) or not isinstance(robot_radius, (int, float, np.integer, np.floating)):
+        raise InvalidParameter(f"robot_radius must be a number, got {robot_radius!r}", details={"parameter": "robot_radius"})
+    r = float(robot_radius)
+    if not math.isfinite(r) or r < 0:
+        raise InvalidParameter(
+            f"robot_radius must be a finite number >= 0, got {robot_radius!r}", details={"parameter": "robot_radius"}
+        )
+    if r > 0 and clearance > 0:
+        raise InvalidParameter(
+            "give robot_radius (a round robot) or clearance (a square one), not both", details={"parameter": "robot_radius"}
+        )
+    return r
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """A validated planning problem. Build it with :meth:`Problem.create`.
@@ -103,6 +122,9 @@ class Problem:
     grid : (H, W) read-only bool array, ``grid[y, x]`` True where blocked.
     start, goal : ``(x, y)`` points in cell units (cell centres are integers).
     clearance : safety distance ``d >= 0`` in cell units (../shared/DESIGN.md §1).
+    robot_radius : ``r >= 0`` in cell units; ``r > 0`` makes the robot a disc (§1b) and
+        :attr:`geometry` a :class:`~planners.disc.geometry.DiscGeometry`. At most one of
+        ``clearance`` and ``robot_radius`` is non-zero.
     """
 
     grid: NDArray[np.bool_]
@@ -110,6 +132,12 @@ class Problem:
     goal: Point
     clearance: float = 0.0
     name: str | None = field(default=None, compare=False)
+    robot_radius: float = 0.0
+
+    @property
+    def is_disc(self) -> bool:
+        """The robot is a disc of radius ``robot_radius`` (../shared/DESIGN.md §1b)."""
+        return self.robot_radius > 0.0
 
     @classmethod
     def create(
@@ -121,8 +149,15 @@ class Problem:
         *,
         name: str | None = None,
         max_cells: int | None = MAX_CELLS_DEFAULT,
+        robot_radius: float | None = None,
     ) -> Problem:
-        """Validate every input and return the problem, or raise a typed error."""
+        """Validate every input and return the problem, or raise a typed error.
+
+        ``robot_radius`` (cells; None or 0: a point robot) and a ``clearance > 0`` are
+        mutually exclusive (``invalid_parameter``); a negative or non-finite radius is
+        ``invalid_parameter``, one for which no point of the map is free ``robot_does_not_fit``
+        (both endpoints blocked and no sampled point free: see
+        :meth:`~planners.disc.geometry.DiscGeometry.fits_somewhere`)."""
         arr = parse_grid(grid, max_cells=max_cells)
         s = parse_point(start, "start")
         g = parse_point(goal, "goal")
@@ -134,8 +169,24 @@ class Problem:
         h, w = arr.shape
         if 2 * d >= min(w, h):
             raise InvalidParameter(f"clearance {d} leaves no room inside a {w} x {h} map")
-        problem = cls(arr, s, g, d, name)
-        problem._check_endpoints()
+        r = _check_radius(robot_radius, d)
+        if r > 0 and 2 * r > min(w, h):
+            raise RobotDoesNotFit(
+                f"robot_radius {r} does not fit inside a {w} x {h} map", details={"parameter": "robot_radius"}
+            )
+        problem = cls(arr, s, g, d, name, r)
+        try:
+            problem._check_endpoints()
+        except (StartBlocked, GoalBlocked, StartOutOfBounds, GoalOutOfBounds):
+            from .disc.geometry import DiscGeometry  # here: planners.vehicles imports this module
+
+            geo = problem.geometry
+            if isinstance(geo, DiscGeometry) and not geo.fits_somewhere([s, g]):
+                raise RobotDoesNotFit(
+                    f"robot_radius {r} fits nowhere on this map: no point is {r} cells from every blocked cell",
+                    details={"parameter": "robot_radius"},
+                ) from None
+            raise
         return problem
 
     def _check_endpoints(self) -> None:
@@ -148,9 +199,12 @@ class Problem:
             raise GoalOutOfBounds(f"goal {list(self.goal)} is outside the map bounds {list(geo.bounds)}")
         free = geo.points_free(ends)
         if not free[0]:
-            raise StartBlocked(f"start {list(self.start)} lies in an obstacle (clearance {self.clearance})")
+            raise StartBlocked(f"start {list(self.start)} lies in an obstacle ({self._size()})")
         if not free[1]:
-            raise GoalBlocked(f"goal {list(self.goal)} lies in an obstacle (clearance {self.clearance})")
+            raise GoalBlocked(f"goal {list(self.goal)} lies in an obstacle ({self._size()})")
+
+    def _size(self) -> str:
+        return f"robot_radius {self.robot_radius}" if self.is_disc else f"clearance {self.clearance}"
 
     @property
     def width(self) -> int:
@@ -162,12 +216,23 @@ class Problem:
 
     @cached_property
     def geometry(self) -> Geometry:
-        """The exact feasibility model, built once per problem."""
+        """The exact feasibility model, built once per problem.
+
+        For a disc (``robot_radius > 0``) a :class:`~planners.disc.geometry.DiscGeometry`:
+        it has the methods the re-check, the endpoint checks and the grid graph use, not the
+        square model's arrays, so planners that read those refuse a disc (:func:`planners.api.plan`).
+        """
+        if self.is_disc:
+            from .disc.geometry import DiscGeometry  # here: planners.vehicles imports this module
+
+            return DiscGeometry(self.grid, self.robot_radius)  # type: ignore[return-value]
         return Geometry(self.grid, self.clearance)
 
     def with_endpoints(self, start: Sequence[float], goal: Sequence[float]) -> Problem:
-        """Same map and clearance, other endpoints (re-validated, geometry shared)."""
-        p = Problem(self.grid, parse_point(start, "start"), parse_point(goal, "goal"), self.clearance, self.name)
+        """Same map and clearance (or radius), other endpoints (re-validated, geometry shared)."""
+        p = Problem(
+            self.grid, parse_point(start, "start"), parse_point(goal, "goal"), self.clearance, self.name, self.robot_radius
+        )
         object.__setattr__(p, "geometry", self.geometry)  # share the cached model
         p._check_endpoints()
         return p

@@ -66,6 +66,12 @@ class Result:
     """The path is proven to be a shortest feasible path (../shared/DESIGN.md §1), not just a good one."""
     cost: float | None = None
     """The path's cost under the cost layer the call was given (§1c); None without one."""
+    optimum: float | None = None
+    """``exact`` for a round robot (§1b): the length of the true shortest path (segments and
+    arcs), which ``path`` (a feasible polyline around the arcs) approximates from above."""
+    arcs: list[tuple[float, float, float, float, float]] | None = None
+    """With ``optimum``: its arcs, ``(centre x, centre y, radius, start angle, signed sweep)``
+    in cells and radians (angles from +x toward +y)."""
 
     @property
     def ok(self) -> bool:
@@ -99,4 +105,6 @@ class Result:
             "best_length_history": [num(v) for v in self.best_length_history],
             "elapsed_s": self.elapsed_s,
             "error": self.error,
-        } | ({} if self.cost is None else {"cost": num(self.cost)})
+        } | ({} if self.cost is None else {"cost": num(self.cost)}) | (
+            {} if self.optimum is None else {"optimum": num(self.optimum), "arcs": [list(a) for a in self.arcs or []]}
+        )

@@ -1,0 +1,512 @@
+"""``exact`` for a round robot: the true optimum of ../shared/DESIGN.md §1b, and a feasible polyline near it.
+
+The free space of a disc of radius ``r`` is the map shrunk by ``r`` minus the blocked
+squares grown by ``r`` (rounded squares). Its boundary bulges into the free space only
+along arcs of radius ``r`` around the *convex corners* of the blocked union (grid
+vertices with exactly one of their four cells blocked, outside the map counting as
+free); straight offset edges and the shrunk bounds are flat, and where two grown
+squares cross the free space has a notch, not a bulge. A shortest path bends only where
+the boundary bulges, so it is straight segments tangent to those arcs, and the arcs
+between the tangent points. A vertex with two diagonal cells blocked (a pinch) has no
+arc: its arc directions lie inside the other square's growth.
+
+Corner circles. The arc of a corner is the quarter circle of directions pointing away
+from its blocked cell (its *window*: there the corner is the square's nearest point).
+Other grown squares and the bounds cut it; :func:`_free_intervals` finds the parts that
+stay free, exactly up to tolerance: the free set along the circle can change only where
+the circle crosses a line or a corner circle of a nearby grown square or a bound, so the
+window is cut at those angles and each piece's midpoint is tested. Circles with no free
+part are dropped (with ``r`` of a few cells that is most corners of a wall).
+
+Search. A* over states ``(circle, orientation, tangent point)`` plus start and goal:
+from a state the robot rolls along the arc, in its orientation and within one free
+interval, to a departure point, then leaves on a segment tangent there (an outer
+bitangent keeps the orientation, an inner one reverses it; a point tangent goes to the
+goal). Costs are arc length plus segment length, the heuristic the distance to the
+goal (consistent: every move is at least as long as its chord), so the first time the
+goal is popped its cost is the optimum. A segment is accepted only if the exact disc
+test (:class:`~planners.disc.geometry.DiscGeometry`) passes; the square model of
+clearance ``r/√2 − 1e-6`` (:attr:`DiscGeometry.outer`) rejects most candidates first
+(a necessary condition, cheap). Departures of a (circle, orientation) pair are computed
+once per map (:class:`_Prepared`, cached by map and radius), the start's and goal's per query.
+
+Polyline. Each arc (at most a quarter turn) is replaced by a circumscribed polygon: the
+arc is cut into ``k`` equal pieces of at most :data:`ARC_STEP` radians and the tangents at
+the cut points are joined, so every point of it is at distance ``>= r`` from the corner
+and within the arc's sector (where the corner is the nearest point of its square). It
+is longer than the arc by the factor ``tan(δ/2)/(δ/2) ≈ 1 + δ²/12`` (2e-4 at 0.05 rad) and
+bulges out by ``r(1/cos(δ/2) − 1)``; where that bulge meets another obstacle (an arc in a
+passage exactly as wide as the robot) the step is halved until the disc re-check passes.
+
+Size. The prepared departures are ``O(circles²)`` candidates, of which only the tangent,
+visible ones are kept; the work is the candidate tests. Measured in ``bench/disc.py``.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..context import SearchContext, SolverOutput
+from ..geometry import path_length
+from ..problem import Problem
+from ..support.lru import LRU
+from .geometry import DISC_TOL, DiscGeometry
+
+__all__ = ["ARC_STEP", "DiscRoute", "convex_corners", "shortest_disc_path", "solve"]
+
+TWO_PI = 2.0 * math.pi
+HALF_PI = 0.5 * math.pi
+ANG_TOL = 1e-9
+"""Angles (radians) closer than this are equal when placing a tangent point in a free interval."""
+ARC_STEP = 0.05
+"""Largest angle of one side of the circumscribed polygon (the polyline is ≤ 2.1e-4 longer)."""
+
+
+# --------------------------------------------------------------------------- corners
+
+
+def convex_corners(grid: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Grid vertices with exactly one blocked cell among their four, and each one's window start.
+
+    Returns ``(centres (n, 2), theta0 (n,))``: the arc of corner ``i`` is the directions
+    ``[theta0[i], theta0[i] + π/2]``, those pointing away from its blocked cell."""
+    g = np.pad(np.asarray(grid, dtype=bool), 1, constant_values=False)
+    # vertex (a, b) at (a - 0.5, b - 0.5) touches cells (a-1, b-1), (a, b-1), (a-1, b), (a, b)
+    ul, ur, ll, lr = g[:-1, :-1], g[:-1, 1:], g[1:, :-1], g[1:, 1:]
+    count = ul.astype(np.int8) + ur + ll + lr
+    bb, aa = np.nonzero(count == 1)
+    sx = np.where(ur[bb, aa] | lr[bb, aa], 1, -1)  # side of the blocked cell, x
+    sy = np.where(ll[bb, aa] | lr[bb, aa], 1, -1)  # and y
+    # window: the opposite quadrant, signs (-sx, -sy)
+    ex, ey = -sx, -sy
+    theta0 = np.select(
+        [(ex > 0) & (ey > 0), (ex < 0) & (ey > 0), (ex < 0) & (ey < 0)], [0.0, HALF_PI, math.pi], default=1.5 * math.pi
+    )
+    centres = np.column_stack([aa - 0.5, bb - 0.5]).astype(float)
+    return centres, theta0.astype(float)
+
+
+def _local(theta: NDArray[np.float64], theta0: float | NDArray[np.float64]) -> NDArray[np.float64]:
+    """Angle relative to a window start, in ``(-π, π]`` (a window is ``[0, π/2]``)."""
+    return np.mod(np.asarray(theta) - theta0 + math.pi, TWO_PI) - math.pi
+
+
+def _free_intervals(geo: DiscGeometry, c: NDArray[np.float64], theta0: float) -> list[tuple[float, float]]:
+    """The free parts of corner ``c``'s arc, as ``[a, b]`` in window angles (module docstring)."""
+    r = geo.radius
+    cx, cy = float(c[0]), float(c[1])
+    h, w = geo.grid.shape
+    crit = [theta0, theta0 + HALF_PI]  # absolute angles, like the crossings below
+
+    def line_x(x: float) -> None:
+        v = (x - cx) / r
+        if -1.0 <= v <= 1.0:
+            a = math.acos(v)
+            crit.extend([a, -a])
+
+    def line_y(y: float) -> None:
+        v = (y - cy) / r
+        if -1.0 <= v <= 1.0:
+            a = math.asin(v)
+            crit.extend([a, math.pi - a])
+
+    x0, x1, y0, y1 = geo.bounds
+    line_x(x0)
+    line_x(x1)
+    line_y(y0)
+    line_y(y1)
+    reach = 0.5 + 2.0 * r
+    i0, i1 = max(0, math.ceil(cx - reach)), min(w - 1, math.floor(cx + reach))
+    j0, j1 = max(0, math.ceil(cy - reach)), min(h - 1, math.floor(cy + reach))
+    sub = geo.grid[j0 : j1 + 1, i0 : i1 + 1]
+    jj, ii = np.nonzero(sub)
+    for i, j in zip((ii + i0).tolist(), (jj + j0).tolist()):
+        for s in (-1.0, 1.0):
+            line_x(i + s * (0.5 + r))
+            line_y(j + s * (0.5 + r))
+            for t in (-1.0, 1.0):
+                kx, ky = i + s * 0.5, j + t * 0.5
+                d = math.hypot(kx - cx, ky - cy)
+                if 1e-12 < d <= 2.0 * r:
+                    base = math.atan2(ky - cy, kx - cx)
+                    a = math.acos(d / (2.0 * r))
+                    crit.extend([base + a, base - a])
+    loc = _local(np.array(crit), theta0)
+    loc = np.unique(np.clip(loc[(loc >= -ANG_TOL) & (loc <= HALF_PI + ANG_TOL)], 0.0, HALF_PI))
+    loc = np.unique(np.concatenate([[0.0, HALF_PI], loc]))
+    if len(loc) < 2:
+        loc = np.array([0.0, HALF_PI])
+    mids = 0.5 * (loc[:-1] + loc[1:])
+    ang = theta0 + mids
+    pts = np.column_stack([cx + r * np.cos(ang), cy + r * np.sin(ang)])
+    ok = geo.points_free(pts)
+    out: list[tuple[float, float]] = []
+    for k in range(len(mids)):
+        if not ok[k]:
+            continue
+        a, b = float(loc[k]), float(loc[k + 1])
+        if out and abs(out[-1][1] - a) <= 1e-15:
+            out[-1] = (out[-1][0], b)
+        else:
+            out.append((a, b))
+    return out
+
+
+def _interval_of(intervals: list[tuple[float, float]], psi: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Index of the free interval holding each window angle (−1: none)."""
+    out = np.full(psi.shape, -1, dtype=np.int64)
+    for k, (a, b) in enumerate(intervals):
+        out[(psi >= a - ANG_TOL) & (psi <= b + ANG_TOL) & (out < 0)] = k
+    return out
+
+
+# ------------------------------------------------------------------------- prepared
+
+
+def _rot(e: NDArray[np.float64], ang: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """Rotate unit vectors ``e (n, 2)`` by ``ang`` (counter-clockwise, radians)."""
+    c, s = np.cos(ang), np.sin(ang)
+    return np.column_stack([c * e[:, 0] - s * e[:, 1], s * e[:, 0] + c * e[:, 1]])
+
+
+@dataclass
+class _Departures:
+    """Visible bitangents leaving one circle in one orientation (arrays of equal length)."""
+
+    psi: NDArray[np.float64]  # departure angle at the circle (window angle)
+    k: NDArray[np.int64]  # its free interval
+    to: NDArray[np.int64]  # the circle it arrives at
+    sigma: NDArray[np.int64]  # orientation there
+    psi_to: NDArray[np.float64]  # arrival angle there (window angle)
+    k_to: NDArray[np.int64]
+    point_to: NDArray[np.float64]  # (m, 2) arrival point
+    length: NDArray[np.float64]
+
+
+@dataclass
+class _Prepared:
+    """Corner circles with free arcs, and their departures (computed on first use)."""
+
+    geo: DiscGeometry
+    centres: NDArray[np.float64]
+    theta0: NDArray[np.float64]
+    intervals: list[list[tuple[float, float]]]
+    departures: dict[tuple[int, int], _Departures] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    tests: int = 0
+
+    @property
+    def n(self) -> int:
+        return int(len(self.centres))
+
+    @classmethod
+    def build(cls, geo: DiscGeometry) -> _Prepared:
+        centres, theta0 = convex_corners(geo.grid)
+        keep, ivs = [], []
+        for i in range(len(centres)):
+            iv = _free_intervals(geo, centres[i], float(theta0[i]))
+            if iv:
+                keep.append(i)
+                ivs.append(iv)
+        idx = np.array(keep, dtype=np.int64)
+        return cls(geo, centres[idx].reshape(-1, 2), theta0[idx], ivs)
+
+    def place(self, j: NDArray[np.int64], points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Window angle and free interval (−1: none) of tangent points on circles ``j``."""
+        if len(j) == 0:
+            return np.zeros(0), np.zeros(0, dtype=np.int64)
+        d = points - self.centres[j]
+        psi = _local(np.arctan2(d[:, 1], d[:, 0]), self.theta0[j])
+        k = np.full(len(j), -1, dtype=np.int64)
+        for jv in np.unique(j).tolist():
+            sel = np.nonzero(j == jv)[0]
+            k[sel] = _interval_of(self.intervals[jv], psi[sel])
+        return psi, k
+
+    def visible(self, p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Exact disc test of segments ``p -> q``, after the square model's necessary one."""
+        ok = np.zeros(len(p), dtype=bool)
+        if len(p) == 0:
+            return ok
+        pre = self.geo.outer.segments_free(p, q)
+        idx = np.nonzero(pre)[0]
+        if len(idx):
+            ok[idx] = self.geo.segments_free(p[idx], q[idx])
+        self.tests += len(p)
+        return ok
+
+    def leaving(self, i: int, sigma: int) -> _Departures:
+        """The visible bitangents leaving circle ``i`` in orientation ``sigma`` (cached)."""
+        key = (i, sigma)
+        with self.lock:
+            hit = self.departures.get(key)
+        if hit is not None:
+            return hit
+        r = self.geo.radius
+        ci = self.centres[i]
+        others = np.nonzero(np.arange(self.n) != i)[0]
+        delta = self.centres[others] - ci
+        dist = np.hypot(delta[:, 0], delta[:, 1])
+        e = delta / np.maximum(dist, 1e-300)[:, None]
+        parts = []
+        # outer: a = r·rot(e, −σπ/2) at both ends, same orientation
+        a = r * _rot(e, -sigma * HALF_PI)
+        parts.append((others, ci + a, self.centres[others] + a, np.full(len(others), sigma)))
+        # inner (centres at least 2r apart): a = r·rot(e, −σβ), cos β = 2r/D; arrives at c_j − a, reversed
+        far = dist >= 2.0 * r - 1e-12
+        if far.any():
+            beta = np.arccos(np.minimum(1.0, 2.0 * r / dist[far]))
+            a2 = r * _rot(e[far], -sigma * beta)
+            parts.append((others[far], ci + a2, self.centres[others[far]] - a2, np.full(int(far.sum()), -sigma)))
+        to = np.concatenate([p[0] for p in parts])
+        src = np.concatenate([p[1] for p in parts])
+        dst = np.concatenate([p[2] for p in parts])
+        sig = np.concatenate([p[3] for p in parts]).astype(np.int64)
+        psi, k = self.place(np.full(len(to), i, dtype=np.int64), src)
+        psi_to, k_to = self.place(to, dst)
+        sel = np.nonzero((k >= 0) & (k_to >= 0))[0]
+        vis = self.visible(src[sel], dst[sel])
+        sel = sel[vis]
+        out = _Departures(
+            psi[sel], k[sel], to[sel], sig[sel], psi_to[sel], k_to[sel], dst[sel], np.hypot(*(dst[sel] - src[sel]).T)
+        )
+        with self.lock:
+            self.departures[key] = out
+        return out
+
+
+_cache: LRU[tuple[str, float], _Prepared] = LRU(max_entries=8)
+_cache_lock = threading.Lock()
+
+
+def prepared(geo: DiscGeometry) -> _Prepared:
+    """The corner circles of ``geo``'s map and radius, built once per process (LRU of 8)."""
+    key = geo.content_key
+    with _cache_lock:
+        hit = _cache.get(key)
+    if hit is None:
+        hit = _Prepared.build(geo)
+        with _cache_lock:
+            _cache.put(key, hit)
+    return hit
+
+
+# --------------------------------------------------------------------------- search
+
+
+@dataclass
+class DiscRoute:
+    """What :func:`shortest_disc_path` found.
+
+    ``optimum`` is the length of the shortest feasible path (segments and arcs);
+    ``path`` a feasible polyline that goes around each arc outside it (None: no path);
+    ``visits`` the arcs, ``(centre x, centre y, radius, start angle, signed sweep)``.
+    """
+
+    path: NDArray[np.float64] | None
+    optimum: float = math.inf
+    visits: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    proven: bool = True
+    stopped: str | None = None
+    expansions: int = 0
+    tests: int = 0
+
+
+def _point_tangents(
+    p: NDArray[np.float64], centres: NDArray[np.float64], r: float, sign: int
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """Tangent points on every circle, seen from point ``p``, with each one's orientation.
+
+    ``sign = +1``: arriving from ``p`` (σ with ``a = r·rot(e, +σγ)``); ``-1``: leaving toward ``p``
+    (``a = r·rot(e, −σγ)``); ``e`` points from the centre to ``p``, ``cos γ = r/D``."""
+    delta = p - centres
+    dist = np.hypot(delta[:, 0], delta[:, 1])
+    ok = dist >= r - DISC_TOL
+    idx = np.nonzero(ok)[0]
+    e = delta[idx] / np.maximum(dist[idx], 1e-300)[:, None]
+    gam = np.arccos(np.clip(r / np.maximum(dist[idx], r), -1.0, 1.0))
+    js, pts, sig = [], [], []
+    for s in (1, -1):
+        a = r * _rot(e, sign * s * gam)
+        js.append(idx)
+        pts.append(centres[idx] + a)
+        sig.append(np.full(len(idx), s, dtype=np.int64))
+    return np.concatenate(js), np.concatenate(pts), np.concatenate(sig)
+
+
+def shortest_disc_path(
+    geo: DiscGeometry,
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    ctx: SearchContext | None = None,
+    *,
+    arc_step: float = ARC_STEP,
+) -> DiscRoute:
+    """The optimum of §1b from ``start`` to ``goal`` (both free) and its polyline (module docstring)."""
+    start = np.asarray(start, dtype=float).reshape(2)
+    goal = np.asarray(goal, dtype=float).reshape(2)
+    if np.abs(start - goal).max() <= 1e-7:
+        return DiscRoute(np.array([start, goal]), float(np.hypot(*(goal - start))))
+    if geo.segments_free(start[None], goal[None])[0]:
+        d = float(np.hypot(*(goal - start)))
+        return DiscRoute(np.array([start, goal]), d, tests=1)
+    prep = prepared(geo)
+    tests0 = prep.tests
+    r = geo.radius
+    n = prep.n
+    # goal tangents, by circle and orientation: visibility decided when first needed
+    gj, gpts, gsig = _point_tangents(goal, prep.centres, r, -1)
+    gpsi, gk = prep.place(gj, gpts)
+    goal_dep: dict[tuple[int, int], list[int]] = {}
+    for m in np.nonzero(gk >= 0)[0].tolist():
+        goal_dep.setdefault((int(gj[m]), int(gsig[m])), []).append(m)
+    goal_ok: dict[int, bool] = {}
+
+    # a node: (circle, sigma, arrival psi, interval, point, g, parent, departure psi at the parent's circle);
+    # circle -1 is the start, -2 the goal
+    nodes: list[tuple[int, int, float, int, NDArray[np.float64], float, int, float]] = [(-1, 0, 0.0, -1, start, 0.0, -1, 0.0)]
+    best: dict[tuple[int, int, float], float] = {}
+    heap: list[tuple[float, int, int]] = []
+    tie = itertools.count()
+    heapq.heappush(heap, (float(np.hypot(*(goal - start))), next(tie), 0))
+
+    def push(circle: int, sigma: int, psi: float, k: int, pt: NDArray[np.float64], g: float, parent: int, dep: float) -> None:
+        key = (circle, sigma, round(psi, 10))
+        if g >= best.get(key, math.inf) - 1e-12:
+            return
+        best[key] = g
+        nodes.append((circle, sigma, psi, k, pt, g, parent, dep))
+        heapq.heappush(heap, (g + float(np.hypot(*(goal - pt))), next(tie), len(nodes) - 1))
+
+    # the start's tangents
+    sj, spts, ssig = _point_tangents(start, prep.centres, r, 1)
+    spsi, sk = prep.place(sj, spts)
+    sel = np.nonzero(sk >= 0)[0]
+    vis = prep.visible(np.repeat(start[None], len(sel), axis=0), spts[sel])
+    for m in sel[vis].tolist():
+        push(int(sj[m]), int(ssig[m]), float(spsi[m]), int(sk[m]), spts[m], float(np.hypot(*(spts[m] - start))), 0, 0.0)
+
+    closed: set[tuple[int, int, float]] = set()
+    expansions = 0
+    found = -1
+    stopped = None
+    while heap:
+        if ctx is not None and expansions % 64 == 0:
+            stopped = ctx.stop_reason()
+            if stopped is not None:
+                break
+        _, _, u = heapq.heappop(heap)
+        circle, sigma, psi, k, pt, g, _parent, _dep = nodes[u]
+        if circle == -2:
+            found = u
+            break
+        key = (circle, sigma, round(psi, 10))
+        if key in closed or g > best.get(key, math.inf) + 1e-12:
+            continue
+        closed.add(key)
+        expansions += 1
+        for m in goal_dep.get((circle, sigma), []):  # leave for the goal
+            if int(gk[m]) != k or sigma * (gpsi[m] - psi) < -ANG_TOL:
+                continue
+            if m not in goal_ok:
+                goal_ok[m] = bool(prep.visible(gpts[m][None], goal[None])[0])
+            if goal_ok[m]:
+                gn = g + r * max(0.0, sigma * (float(gpsi[m]) - psi)) + float(np.hypot(*(goal - gpts[m])))
+                nodes.append((-2, 0, 0.0, -1, goal, gn, u, float(gpsi[m])))
+                heapq.heappush(heap, (gn, next(tie), len(nodes) - 1))
+        dep = prep.leaving(circle, sigma)
+        ok = np.nonzero((dep.k == k) & (sigma * (dep.psi - psi) >= -ANG_TOL))[0]
+        for m in ok.tolist():
+            dpsi = float(dep.psi[m])
+            gn = g + r * max(0.0, sigma * (dpsi - psi)) + float(dep.length[m])
+            push(int(dep.to[m]), int(dep.sigma[m]), float(dep.psi_to[m]), int(dep.k_to[m]), dep.point_to[m], gn, u, dpsi)
+    tests = prep.tests - tests0
+    if found < 0:
+        if stopped is not None:
+            return DiscRoute(None, proven=False, stopped=stopped, expansions=expansions, tests=tests)
+        return DiscRoute(None, expansions=expansions, tests=tests)
+    chain = []
+    v = found
+    while v >= 0:
+        chain.append(nodes[v])
+        v = nodes[v][6]
+    chain.reverse()
+    # arcs: circle node i rolls from its arrival psi to the departure psi stored in node i + 1
+    arcs = []
+    for a, b in zip(chain[1:-1], chain[2:]):
+        arcs.append((a[0], a[1], a[2], b[7]))
+    route = _route(prep, start, goal, arcs, arc_step)
+    route.optimum = float(nodes[found][5])
+    route.expansions, route.tests = expansions, tests
+    return route
+
+
+def _arc_points(c: NDArray[np.float64], r: float, t0: float, sweep: float, step: float) -> NDArray[np.float64]:
+    """The circumscribed polygon of the arc from angle ``t0`` over ``sweep`` (signed): its
+    tangent points' joins, without the two ends (which are the tangent points themselves)."""
+    k = max(1, math.ceil(abs(sweep) / step - 1e-12))
+    delta = sweep / k
+    rad = r / math.cos(0.5 * delta)
+    ang = t0 + delta * (np.arange(k) + 0.5)
+    return np.column_stack([c[0] + rad * np.cos(ang), c[1] + rad * np.sin(ang)])
+
+
+def _route(
+    prep: _Prepared, start: NDArray[np.float64], goal: NDArray[np.float64], arcs: list[tuple[int, int, float, float]], step: float
+) -> DiscRoute:
+    """The polyline of a sequence of arcs ``(circle, sigma, psi in, psi out)``, its step halved
+    until the disc re-check passes (at most 12 times), and the arcs themselves."""
+    r = prep.geo.radius
+    visits = []
+    for i, sigma, pin, pout in arcs:
+        sweep = sigma * max(0.0, sigma * (pout - pin))
+        visits.append((float(prep.centres[i, 0]), float(prep.centres[i, 1]), r, float(prep.theta0[i] + pin), sweep))
+    path = None
+    for _ in range(13):
+        pts = [start]
+        for cx, cy, rr, t0, sweep in visits:
+            c = np.array([cx, cy])
+            pts.append(c + rr * np.array([math.cos(t0), math.sin(t0)]))
+            if abs(sweep) > 1e-12:
+                pts.extend(_arc_points(c, rr, t0, sweep, step))
+                t1 = t0 + sweep
+                pts.append(c + rr * np.array([math.cos(t1), math.sin(t1)]))
+        pts.append(goal)
+        arr = np.array(pts, dtype=float)
+        keep = np.ones(len(arr), dtype=bool)
+        keep[1:] = np.abs(np.diff(arr, axis=0)).max(axis=1) > 1e-12
+        keep[-1] = True
+        arr = arr[keep]
+        if len(arr) >= 2 and np.abs(arr[-2] - arr[-1]).max() <= 1e-12:
+            arr = np.delete(arr, -2, axis=0)
+        path = arr
+        if prep.geo.path_free(arr):
+            break
+        step *= 0.5
+    return DiscRoute(path, visits=visits)
+
+
+def solve(problem: Problem, params: object, ctx: SearchContext) -> SolverOutput:
+    """``exact`` on a disc problem: the optimum's polyline, with the optimum and its arcs.
+
+    The polyline is not itself a shortest path (it goes around the arcs), so it is not
+    reported ``proven_optimal``; ``optimum`` is the proven length. No path means the
+    search, which is complete, proved the goal unreachable."""
+    geo = problem.geometry
+    assert isinstance(geo, DiscGeometry)
+    res = shortest_disc_path(geo, np.array(problem.start), np.array(problem.goal), ctx)
+    ctx.count(res.tests)
+    if res.path is None:
+        ctx.end_iteration(None)
+        if res.stopped is not None:
+            return SolverOutput(None, stopped=res.stopped)
+        return SolverOutput(None, message="start and goal lie in different free components of the round robot", unreachable=True)
+    ctx.end_iteration(path_length(res.path))
+    return SolverOutput(res.path, optimum=res.optimum, arcs=res.visits)
