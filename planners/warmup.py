@@ -112,6 +112,7 @@ def warm_up(say: Callable[[str], None] | None = None, *, everything: bool = Fals
         graph = visgraph.prepared(problem.geometry)
         graph.shortest(np.array(s, float), np.array(g, float), sweep=True)
     _warm_costs(say)
+    _warm_discs(say)
     if everything:
         _warm_the_rest(say)
     return available
@@ -128,6 +129,16 @@ def _warm_costs(say: Callable[[str], None]) -> None:
             result = plan(Problem.create(_GRID, s, g, d), name, seed=0, costs=costs)
             if result.path is not None:
                 path_clearance(result.path, _GRID)
+
+
+def _warm_discs(say: Callable[[str], None]) -> None:
+    """Round robots (§1b): the disc test's batches (points, pieced segments) via the planners that take a disc."""
+    from .disc import DISC_ALGORITHMS
+
+    say("warming the round-robot planners")
+    for s, g in (((0, 0), (7, 7)), ((0.2, 0.1), (6.5, 6.6))):
+        for name in DISC_ALGORITHMS:
+            plan(Problem.create(_GRID, s, g, robot_radius=0.35), name, seed=0)
 
 
 def _warm_the_rest(say: Callable[[str], None]) -> None:

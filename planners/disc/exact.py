@@ -204,7 +204,7 @@ class _Prepared:
 
     @property
     def n(self) -> int:
-        return int(len(self.centres))
+        return len(self.centres)
 
     @classmethod
     def build(cls, geo: DiscGeometry) -> _Prepared:
@@ -360,7 +360,6 @@ def shortest_disc_path(
     prep = prepared(geo)
     tests0 = prep.tests
     r = geo.radius
-    n = prep.n
     # goal tangents, by circle and orientation: visibility decided when first needed
     gj, gpts, gsig = _point_tangents(goal, prep.centres, r, -1)
     gpsi, gk = prep.place(gj, gpts)
@@ -403,7 +402,7 @@ def shortest_disc_path(
             if stopped is not None:
                 break
         _, _, u = heapq.heappop(heap)
-        circle, sigma, psi, k, pt, g, _parent, _dep = nodes[u]
+        circle, sigma, psi, k, _pt, g, _parent, _dep = nodes[u]
         if circle == -2:
             found = u
             break
@@ -440,7 +439,7 @@ def shortest_disc_path(
     chain.reverse()
     # arcs: circle node i rolls from its arrival psi to the departure psi stored in node i + 1
     arcs = []
-    for a, b in zip(chain[1:-1], chain[2:]):
+    for a, b in itertools.pairwise(chain[1:]):
         arcs.append((a[0], a[1], a[2], b[7]))
     route = _route(prep, start, goal, arcs, arc_step)
     route.optimum = float(nodes[found][5])

@@ -90,7 +90,6 @@ class DiscGeometry:
         Brute force over the blocked cells within the distance transform's bound; for
         messages and measurements, not for the search."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        h, w = self.grid.shape
         ys, xs = np.nonzero(self.grid)
         out = np.full(len(pts), np.inf)
         if len(xs) == 0:
@@ -141,6 +140,11 @@ class DiscGeometry:
             return False
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         if len(pts) and self.points_free(pts).any():
+            return True
+        # quick: a centre whose distance-transform bound already clears r (and in the bounds)
+        x0, x1, y0, y1 = self.bounds
+        inner = self.dist[math.ceil(y0) : math.floor(y1) + 1, math.ceil(x0) : math.floor(x1) + 1]
+        if inner.size and (inner - math.sqrt(0.5) >= self.radius).any():
             return True
         for off in (0.0, 0.5):
             ys, xs = np.mgrid[0:h, 0:w].astype(float) + off

@@ -29,7 +29,7 @@ def segment_free(blocked, dist, r, x0, y0, x1, y1):
     length = math.sqrt((x1 - x0) * (x1 - x0) + (y1 - y0) * (y1 - y0))
     if not math.isfinite(length):
         return False
-    k = max(1, int(math.ceil(length / PIECE)))
+    k = max(1, int(math.ceil(length / PIECE)))  # noqa: RUF046 - an int for numba's typing either way
     if k == 1:
         return disc_segment_free(blocked, dist, r, x0, y0, x1, y1)
     ax = x0
