@@ -96,6 +96,14 @@ def plan(
         path's ``cost``; ``astar`` minimises it, the other planners plan as without it.
         Its grid must be the problem's shape.
 
+    Round robots: a problem made with ``robot_radius > 0`` (../shared/DESIGN.md §1b) is
+    planned by ``astar``, ``thetastar`` or ``exact`` (:mod:`planners.disc`; ``mga``/``mpso``
+    raise ``invalid_parameter``) and re-checked with the disc's exact test. ``exact``
+    then also reports ``optimum``, the true shortest length (segments and arcs), and its
+    ``arcs``; its ``path`` is a feasible polyline around those arcs, at most 0.1 % longer,
+    so ``proven_optimal`` stays False. A goal its complete search cannot reach is a
+    ``closed_environment`` even when the (necessary-condition) pre-check let it through.
+
     Examples
     --------
     >>> from planners import Problem, plan
