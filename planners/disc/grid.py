@@ -12,7 +12,9 @@ the any-angle path is built from A*'s instead: greedy farthest-visible shortcuts
 exact disc test, then each interior vertex is slid toward the straight line through its
 neighbours as far as both its segments stay free (bisection), repeated while it shortens
 the path by more than 1e-9. Every step keeps the path feasible and never makes it longer
-than A*'s, which is the promise of :mod:`planners.grid.thetastar` too.
+than A*'s, which is the promise of :mod:`planners.grid.thetastar` too. Under a cost
+layer (§1c) it returns A*'s cost-optimal path unshortened: the cost-aware shortcut pass
+(:mod:`planners.grid.costpull`) reads the square model's arrays too.
 """
 
 from __future__ import annotations
@@ -92,6 +94,8 @@ def thetastar_solve(problem: Problem, params: object, ctx: SearchContext) -> Sol
     out = astar.search(problem, ctx)
     if out.path is None:
         return out
+    if ctx.factors is not None:  # length shortcuts could raise a §1c cost: A*'s cost-optimal path as it is
+        return SolverOutput(out.path, message="A*'s cost-optimal path (a disc: no cost-aware shortcuts yet)")
     geo = problem.geometry
     assert isinstance(geo, DiscGeometry)
     path = taut(geo, shortcut(geo, np.asarray(out.path, dtype=float)))

@@ -239,7 +239,12 @@ def reference_disc_optimum(grid: ArrayLike, r: float, start: ArrayLike, goal: Ar
                     a = r * np.array([math.cos(base + sgn * beta), math.sin(base + sgn * beta)])
                     p, q = ci + a, cj - a
                     if np.hypot(*(q - p)) < 1e-12:
-                        continue  # touching circles: covered by the arcs of both (a zero-width passage)
+                        # touching circles (a passage exactly 2r wide): roll over from one to the
+                        # other at the contact point, the turn reversing
+                        if points_free(grid, r, p[None])[0]:
+                            for o in (1, -1):
+                                edges[node(i, p, o)].append((node(j, p, -o), 0.0))
+                        continue
                     add_segment(p, q, None, None, i, orient(p, q, ci, p), j, orient(p, q, cj, q))
     # arcs between angular neighbours of one orientation
     for ci, pts in on.items():

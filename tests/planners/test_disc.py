@@ -82,6 +82,10 @@ def test_closed_by_a_narrow_gap_is_a_closed_environment() -> None:
     assert ref.reference_disc_optimum(grid, 0.6, (3, 0.8), (3, 5.2)) == math.inf
     ok = plan(Problem.create(grid, (3, 0.8), (3, 5.2), robot_radius=0.45), "exact")
     _check_result(grid, 0.45, ok)
+    # exactly as wide as the robot: touching both sides is allowed (§1b)
+    tight = plan(Problem.create(grid, (3, 0.8), (3, 5.2), robot_radius=0.5), "exact")
+    assert tight.ok and tight.optimum == pytest.approx(4.4)
+    _check_result(grid, 0.5, tight, 4.4)
 
 
 # ------------------------------------------------------------------------ the judge
@@ -122,7 +126,12 @@ def _free_point(grid: np.ndarray, r: float, rng: np.random.Generator) -> tuple[f
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**31 - 1), size=st.integers(4, 7), density=st.floats(0.1, 0.35), r=st.floats(0.05, 1.1))
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    size=st.integers(4, 7),
+    density=st.floats(0.1, 0.35),
+    r=st.one_of(st.floats(0.05, 1.1), st.sampled_from([0.25, 0.5, 0.75, 1.0])),  # 0.5, 1: passages exactly 2r wide
+)
 def test_exact_optimum_matches_the_reference(seed: int, size: int, density: float, r: float) -> None:
     rng = np.random.default_rng(seed)
     grid = rng.random((size, size + 1)) < density
@@ -306,3 +315,17 @@ def test_exact_on_a_ros_map_is_feasible_and_close() -> None:
         if th.ok:
             assert ref.path_free(grid, r, th.path) and th.length >= out.optimum - 1e-7
     assert done >= 2
+
+
+def test_costs_on_a_disc_are_never_worse_than_astars() -> None:
+    from planners.costs import Costs, inflation_layer
+
+    rng = np.random.default_rng(4)
+    grid = rng.random((20, 20)) < 0.15
+    grid[0, 0] = grid[19, 19] = False
+    costs = Costs(inflation_layer(grid, robot_radius=0.3, inflation_radius=3.0, cost_scaling_factor=1.0), 2.0)
+    p = Problem.create(grid, (0.2, 0.2), (18.8, 18.8), robot_radius=0.3)
+    a, t = plan(p, "astar", costs=costs), plan(p, "thetastar", costs=costs)
+    if a.ok:
+        assert t.ok and t.cost <= a.cost + 1e-9
+        _check_result(grid, 0.3, t)
