@@ -103,42 +103,30 @@ def _free_intervals(geo: DiscGeometry, c: NDArray[np.float64], theta0: float) ->
     r = geo.radius
     cx, cy = float(c[0]), float(c[1])
     h, w = geo.grid.shape
-    crit = [theta0, theta0 + HALF_PI]  # absolute angles, like the crossings below
-
-    def line_x(x: float) -> None:
-        v = (x - cx) / r
-        if -1.0 <= v <= 1.0:
-            a = math.acos(v)
-            crit.extend([a, -a])
-
-    def line_y(y: float) -> None:
-        v = (y - cy) / r
-        if -1.0 <= v <= 1.0:
-            a = math.asin(v)
-            crit.extend([a, math.pi - a])
-
     x0, x1, y0, y1 = geo.bounds
-    line_x(x0)
-    line_x(x1)
-    line_y(y0)
-    line_y(y1)
     reach = 0.5 + 2.0 * r
     i0, i1 = max(0, math.ceil(cx - reach)), min(w - 1, math.floor(cx + reach))
     j0, j1 = max(0, math.ceil(cy - reach)), min(h - 1, math.floor(cy + reach))
-    sub = geo.grid[j0 : j1 + 1, i0 : i1 + 1]
-    jj, ii = np.nonzero(sub)
-    for i, j in zip((ii + i0).tolist(), (jj + j0).tolist()):
-        for s in (-1.0, 1.0):
-            line_x(i + s * (0.5 + r))
-            line_y(j + s * (0.5 + r))
-            for t in (-1.0, 1.0):
-                kx, ky = i + s * 0.5, j + t * 0.5
-                d = math.hypot(kx - cx, ky - cy)
-                if 1e-12 < d <= 2.0 * r:
-                    base = math.atan2(ky - cy, kx - cx)
-                    a = math.acos(d / (2.0 * r))
-                    crit.extend([base + a, base - a])
-    loc = _local(np.array(crit), theta0)
+    jj, ii = np.nonzero(geo.grid[j0 : j1 + 1, i0 : i1 + 1])
+    ii = (ii + i0).astype(float)
+    jj = (jj + j0).astype(float)
+    # the circle crosses a vertical line x = X at ±acos((X - cx)/r), a horizontal one at asin, π - asin
+    xl = np.unique(np.concatenate([[x0, x1], ii - 0.5 - r, ii + 0.5 + r]))
+    yl = np.unique(np.concatenate([[y0, y1], jj - 0.5 - r, jj + 0.5 + r]))
+    vx = (xl - cx) / r
+    vx = vx[np.abs(vx) <= 1.0]
+    vy = (yl - cy) / r
+    vy = vy[np.abs(vy) <= 1.0]
+    ax, ay = np.arccos(vx), np.arcsin(vy)
+    # and a corner circle (radius r) at distance d <= 2r at its direction ± acos(d / 2r)
+    kx = np.concatenate([ii - 0.5, ii - 0.5, ii + 0.5, ii + 0.5])
+    ky = np.concatenate([jj - 0.5, jj + 0.5, jj - 0.5, jj + 0.5])
+    d = np.hypot(kx - cx, ky - cy)
+    near = (d > 1e-12) & (d <= 2.0 * r)
+    base = np.arctan2(ky[near] - cy, kx[near] - cx)
+    half = np.arccos(d[near] / (2.0 * r))
+    crit = np.concatenate([[theta0, theta0 + HALF_PI], ax, -ax, ay, math.pi - ay, base + half, base - half])
+    loc = _local(crit, theta0)
     loc = np.unique(np.clip(loc[(loc >= -ANG_TOL) & (loc <= HALF_PI + ANG_TOL)], 0.0, HALF_PI))
     loc = np.unique(np.concatenate([[0.0, HALF_PI], loc]))
     if len(loc) < 2:
@@ -156,14 +144,6 @@ def _free_intervals(geo: DiscGeometry, c: NDArray[np.float64], theta0: float) ->
             out[-1] = (out[-1][0], b)
         else:
             out.append((a, b))
-    return out
-
-
-def _interval_of(intervals: list[tuple[float, float]], psi: NDArray[np.float64]) -> NDArray[np.int64]:
-    """Index of the free interval holding each window angle (−1: none)."""
-    out = np.full(psi.shape, -1, dtype=np.int64)
-    for k, (a, b) in enumerate(intervals):
-        out[(psi >= a - ANG_TOL) & (psi <= b + ANG_TOL) & (out < 0)] = k
     return out
 
 
@@ -201,6 +181,17 @@ class _Prepared:
     departures: dict[tuple[int, int], _Departures] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
     tests: int = 0
+    lo: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 1)))
+    """``(n, M)`` free intervals' starts per circle, NaN-padded (what :meth:`place` reads)."""
+    hi: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 1)))
+
+    def __post_init__(self) -> None:
+        m = max([1] + [len(iv) for iv in self.intervals])
+        self.lo = np.full((self.n, m), np.nan)
+        self.hi = np.full((self.n, m), np.nan)
+        for i, iv in enumerate(self.intervals):
+            for k, (a, b) in enumerate(iv):
+                self.lo[i, k], self.hi[i, k] = a, b
 
     @property
     def n(self) -> int:
@@ -224,10 +215,9 @@ class _Prepared:
             return np.zeros(0), np.zeros(0, dtype=np.int64)
         d = points - self.centres[j]
         psi = _local(np.arctan2(d[:, 1], d[:, 0]), self.theta0[j])
-        k = np.full(len(j), -1, dtype=np.int64)
-        for jv in np.unique(j).tolist():
-            sel = np.nonzero(j == jv)[0]
-            k[sel] = _interval_of(self.intervals[jv], psi[sel])
+        with np.errstate(invalid="ignore"):  # NaN padding compares False
+            inside = (psi[:, None] >= self.lo[j] - ANG_TOL) & (psi[:, None] <= self.hi[j] + ANG_TOL)
+        k = np.where(inside.any(axis=1), inside.argmax(axis=1), -1).astype(np.int64)
         return psi, k
 
     def visible(self, p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]:
