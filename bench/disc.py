@@ -1,6 +1,8 @@
 """Round robots on the shared ROS maps (issue 23 item 1): ``python -m bench.disc [--pairs N] [--maps a,b]``.
 
-A standalone measurement, not yet a ``make bench`` section. With ``r = 0.22 m`` on each map:
+Also the ``robots`` section of ``make bench`` (``python -m bench --only robots``), which adds
+the small-map check of ``exact``'s optimum against the independent reference of
+``tests/planners/disc_reference.py``. With ``r = 0.22 m`` on each map:
 
 * **refusals**: poses drawn in free cells whose exact distance to every blocked square is
   ``>= r`` (brute force, :meth:`DiscGeometry.clearance_of`) that ``Problem.create`` refuses (must be 0);
@@ -19,6 +21,7 @@ import json
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +30,12 @@ from planners.disc.geometry import DiscGeometry
 from planners.errors import PlanningError
 from planners.formats.maps import parse_ros_map
 
-ROS = Path(__file__).resolve().parents[2] / "shared" / "data" / "ros"
+from .record import Config, Recorder, SectionSpec, TargetSpec
+
+ROS = next(
+    (d / "shared" / "data" / "ros" for d in Path(__file__).resolve().parents if (d / "shared" / "data" / "ros").is_dir()),
+    Path("/work/shared/data/ros"),
+)  # the first shared/data/ros above this file (a worktree's or the checkout's)
 RADIUS_M = 0.22
 
 
@@ -36,6 +44,7 @@ def _load(name: str) -> tuple[np.ndarray, float]:
     yaml_path = next(folder.glob("*.yaml"))
     image = next(p for p in folder.iterdir() if p.suffix in (".pgm", ".png"))
     data = parse_ros_map(yaml_path.read_text(), image.read_bytes())
+    assert data.resolution is not None  # a map_server map has one
     return data.grid, float(data.resolution)
 
 
@@ -53,7 +62,11 @@ def _pct(xs: list[float], q: float) -> float | None:
     return None if not xs else float(np.percentile(xs, q))
 
 
-def run_map(name: str, pairs: int, seed: int = 1) -> dict[str, object]:
+def _ms(seconds: float | None) -> float | None:
+    return None if seconds is None else round(1e3 * seconds, 2)
+
+
+def run_map(name: str, pairs: int, seed: int = 1) -> dict[str, Any]:
     grid, res = _load(name)
     r = RADIUS_M / res
     geo = DiscGeometry(grid, r)
@@ -66,12 +79,15 @@ def run_map(name: str, pairs: int, seed: int = 1) -> dict[str, object]:
         except PlanningError:
             refused += 1
     base = Problem.create(grid, tuple(poses[0]), tuple(poses[1]), robot_radius=r)
-    out: dict[str, object] = {"map": name, "cells": f"{grid.shape[1]}x{grid.shape[0]}", "radius_cells": round(r, 3),
+    out: dict[str, Any] = {"map": name, "cells": f"{grid.shape[1]}x{grid.shape[0]}", "radius_cells": round(r, 3),
                               "poses_tested": int(min(150, len(poses))), "refused": refused}  # fmt: skip
     t0 = time.perf_counter()
     plan(base, "exact")
     out["first_exact_s"] = round(time.perf_counter() - t0, 3)  # builds the corner circles
-    excess, vs_square, theta_ratio, astar_ratio = [], [], [], []
+    excess: list[float] = []
+    vs_square: list[float] = []
+    theta_ratio: list[float] = []
+    astar_ratio: list[float] = []
     times: dict[str, list[float]] = {"exact": [], "thetastar": [], "astar": []}
     closed = 0
     for k in range(pairs):
@@ -106,10 +122,84 @@ def run_map(name: str, pairs: int, seed: int = 1) -> dict[str, object]:
         disc_over_square_min=_pct(vs_square, 0),
         thetastar_over_optimum_median=_pct(theta_ratio, 50),
         astar_over_optimum_median=_pct(astar_ratio, 50),
-        **{f"{alg}_ms_p50": round(1e3 * (_pct(ts, 50) or math.nan), 2) for alg, ts in times.items()},
-        **{f"{alg}_ms_p95": round(1e3 * (_pct(ts, 95) or math.nan), 2) for alg, ts in times.items()},
+        **{f"{alg}_ms_p50": _ms(_pct(ts, 50)) for alg, ts in times.items()},
+        **{f"{alg}_ms_p95": _ms(_pct(ts, 95)) for alg, ts in times.items()},
     )
     return out
+
+
+def reference_check(n: int, seed: int = 23) -> tuple[int, float, float]:
+    """Small random maps: (compared, largest |optimum − reference|, largest polyline excess)."""
+    from tests.planners import disc_reference as ref
+
+    rng = np.random.default_rng(seed)
+    done, worst, excess = 0, 0.0, 0.0
+    while done < n:
+        size = int(rng.integers(4, 8))
+        r = float(rng.uniform(0.05, 1.1))
+        grid = rng.random((size, size + 1)) < rng.uniform(0.1, 0.35)
+        if 2 * r >= size:
+            continue
+        ends = []
+        for _ in range(2):
+            for _ in range(100):
+                q = rng.uniform([-0.5 + r, -0.5 + r], [size + 0.5 - r, size - 0.5 - r])
+                if ref.point_clearance(grid, q[None])[0] >= r + 1e-6:
+                    ends.append((float(q[0]), float(q[1])))
+                    break
+        if len(ends) < 2:
+            continue
+        want = ref.reference_disc_optimum(grid, r, ends[0], ends[1])
+        res = plan(Problem.create(grid, ends[0], ends[1], robot_radius=r), "exact")
+        got = res.optimum if res.ok and res.optimum is not None else math.inf
+        worst = max(worst, 0.0 if got == want else abs(got - want))
+        if res.ok and res.length is not None and got > 0:
+            excess = max(excess, res.length / got - 1.0)
+        done += 1
+    return done, worst, excess
+
+
+def run_robots(cfg: Config, rec: Recorder) -> None:
+    """``make bench``'s ``robots`` section (round robots; see the module docstring)."""
+    pairs = 8 if cfg.quick else 30
+    rec.text(
+        f"Round robots (DESIGN §1b), r = {RADIUS_M} m on the shared ROS maps; {pairs} random pairs of free poses a map "
+        "(exact distance ≥ r to every blocked square); 150 such poses a map given to `Problem.create`. "
+        "`exact` reports the optimum (segments and arcs) and a polyline around its arcs; disc ÷ square is that optimum "
+        "over `exact` with `clearance = r` (the square model). In this process, 2 shared cores."
+    )
+    t = rec.table("Round robots on ROS maps", ["Map", "r (cells)", "Refused", "Polyline excess (max)", "Disc ÷ square (median, min)",
+                                               "exact p50 / p95", "thetastar p50 / p95", "thetastar ÷ optimum", "astar ÷ optimum"])  # fmt: skip
+    refused, excess = 0, 0.0
+    for name in ("turtlebot3_world", "nav2_depot", "nav2_warehouse"):
+        m = run_map(name, pairs)
+        refused += int(m["refused"])
+        excess = max(excess, float(m["polyline_excess_max"] or 0.0))
+        t.add(name, m["radius_cells"], m["refused"], f"{float(m['polyline_excess_max'] or 0):.1e}",
+              f"{m['disc_over_square_median']:.3f}, {m['disc_over_square_min']:.3f}",
+              f"{m['exact_ms_p50']} / {m['exact_ms_p95']} ms", f"{m['thetastar_ms_p50']} / {m['thetastar_ms_p95']} ms",
+              f"{m['thetastar_over_optimum_median']:.3f}", f"{m['astar_over_optimum_median']:.3f}")  # fmt: skip
+    partial = f"quick: {pairs} pairs a map" if cfg.quick else None
+    rec.target("robots-refusals", f"{refused} of 450 free poses refused", refused == 0, partial)
+    n, worst, ref_excess = reference_check(10 if cfg.quick else 40)
+    rec.target("robots-optimum", f"largest |optimum − reference| {worst:.1e} on {n} small maps", worst <= 1e-6, partial)
+    top = max(excess, ref_excess)
+    rec.target("robots-polyline", f"largest polyline excess over the optimum {100 * top:.4f} %", top <= 1e-3, partial)
+
+
+SECTIONS = [
+    SectionSpec(
+        "robots",
+        "16. Robots: round robots (issue 23 item 1)",
+        run_robots,
+        (240, 60),
+        (
+            TargetSpec("robots-refusals", "issue 23: 0 refusals of a pose whose distance to every blocked cell is ≥ the radius (shared ROS maps, r = 0.22 m)"),
+            TargetSpec("robots-optimum", "issue 23: exact's reported optimum within 1e-6 of an independent reference on small maps"),
+            TargetSpec("robots-polyline", "issue 23: exact's polyline ≤ 0.1 % longer than the optimum"),
+        ),
+    )
+]
 
 
 def main() -> int:

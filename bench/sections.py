@@ -36,6 +36,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.fleet", "Fleet: batches, matrices and tours in one request (issue 22)"),
     Provider("bench.mapf", "Many robots: multi-agent path finding (issue 25)"),
     Provider("bench.vehicles", "Vehicles: Hybrid-A* with a turning radius and a footprint (issue 26)"),
+    Provider("bench.disc", "Robots: round robots (issue 23 item 1)"),
 )
 
 

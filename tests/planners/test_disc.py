@@ -25,7 +25,10 @@ from planners.formats.maps import parse_ros_map
 
 from . import disc_reference as ref
 
-ROS = Path(__file__).resolve().parents[3] / "shared" / "data" / "ros"
+ROS = next(
+    (d / "shared" / "data" / "ros" for d in Path(__file__).resolve().parents if (d / "shared" / "data" / "ros").is_dir()),
+    Path("/work/shared/data/ros"),
+)  # the first shared/data/ros above this file (a worktree's or the checkout's)
 POLY_SLACK = 1e-3  # the polyline may be 0.1 % longer than the optimum
 
 
