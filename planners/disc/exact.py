@@ -49,6 +49,7 @@ import itertools
 import math
 import threading
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,6 +58,7 @@ from ..context import SearchContext, SolverOutput
 from ..geometry import path_length
 from ..problem import Problem
 from ..support.lru import LRU
+from . import kernels
 from .geometry import DISC_TOL, DiscGeometry
 
 __all__ = ["ARC_STEP", "DiscRoute", "convex_corners", "shortest_disc_path", "solve"]
@@ -66,6 +68,9 @@ HALF_PI = 0.5 * math.pi
 ANG_TOL = 1e-9
 """Angles (radians) closer than this are equal when placing a tangent point in a free interval."""
 ARC_STEP = 0.05
+UB_CIRCLES = 2000
+"""With more corner circles than this, ``exact`` first plans the disc's Theta* path (A* and
+shortcuts, :mod:`planners.disc.grid`) and tests only the bitangents that could beat it."""
 """Largest angle of one side of the circumscribed polygon (the polyline is ≤ 2.1e-4 longer)."""
 
 
@@ -158,7 +163,8 @@ def _rot(e: NDArray[np.float64], ang: NDArray[np.float64] | float) -> NDArray[np
 
 @dataclass
 class _Departures:
-    """Visible bitangents leaving one circle in one orientation (arrays of equal length)."""
+    """Bitangents leaving one circle in one orientation with both ends on free arcs (arrays of
+    equal length); ``vis`` is filled in as the searches need it (-1 not tested yet, 0, 1)."""
 
     psi: NDArray[np.float64]  # departure angle at the circle (window angle)
     k: NDArray[np.int64]  # its free interval
@@ -168,6 +174,8 @@ class _Departures:
     k_to: NDArray[np.int64]
     point_to: NDArray[np.float64]  # (m, 2) arrival point
     length: NDArray[np.float64]
+    src: NDArray[np.float64]  # (m, 2) departure point
+    vis: NDArray[np.int8]
 
 
 @dataclass
@@ -184,8 +192,14 @@ class _Prepared:
     lo: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 1)))
     """``(n, M)`` free intervals' starts per circle, NaN-padded (what :meth:`place` reads)."""
     hi: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 1)))
+    qx: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    """Signs of each window's quadrant (x, y)."""
+    qy: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
+        mid = self.theta0 + 0.25 * math.pi  # each window's middle direction: its quadrant's signs
+        self.qx = np.sign(np.cos(mid))
+        self.qy = np.sign(np.sin(mid))
         m = max([1] + [len(iv) for iv in self.intervals])
         self.lo = np.full((self.n, m), np.nan)
         self.hi = np.full((self.n, m), np.nan)
@@ -232,13 +246,19 @@ class _Prepared:
         self.tests += len(p)
         return ok
 
-    def leaving(self, i: int, sigma: int) -> _Departures:
-        """The visible bitangents leaving circle ``i`` in orientation ``sigma`` (cached)."""
-        key = (i, sigma)
-        with self.lock:
-            hit = self.departures.get(key)
-        if hit is not None:
-            return hit
+    def candidates(self, i: int, sigma: int) -> tuple[NDArray[Any], ...]:
+        """Bitangents leaving circle ``i`` in orientation ``sigma`` with both tangent points on
+        free arcs (compiled: :func:`planners.disc.kernels.bitangent_candidates`)."""
+        c = self.centres
+        return tuple(
+            kernels.bitangent_candidates(
+                int(i), int(sigma), self.geo.radius, np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]),
+                self.theta0, self.qx, self.qy, self.lo, self.hi, ANG_TOL,
+            )
+        )  # fmt: skip
+
+    def candidates_numpy(self, i: int, sigma: int) -> tuple[NDArray[Any], ...]:
+        """:meth:`candidates` in numpy (the tests compare the two)."""
         r = self.geo.radius
         ci = self.centres[i]
         others = np.nonzero(np.arange(self.n) != i)[0]
@@ -246,10 +266,8 @@ class _Prepared:
         dist = np.hypot(delta[:, 0], delta[:, 1])
         e = delta / np.maximum(dist, 1e-300)[:, None]
         parts = []
-        # outer: a = r·rot(e, −σπ/2) at both ends, same orientation
         a = r * _rot(e, -sigma * HALF_PI)
         parts.append((others, ci + a, self.centres[others] + a, np.full(len(others), sigma)))
-        # inner (centres at least 2r apart): a = r·rot(e, −σβ), cos β = 2r/D; arrives at c_j − a, reversed
         far = dist >= 2.0 * r - 1e-12
         if far.any():
             beta = np.arccos(np.minimum(1.0, 2.0 * r / dist[far]))
@@ -262,11 +280,18 @@ class _Prepared:
         psi, k = self.place(np.full(len(to), i, dtype=np.int64), src)
         psi_to, k_to = self.place(to, dst)
         sel = np.nonzero((k >= 0) & (k_to >= 0))[0]
-        vis = self.visible(src[sel], dst[sel])
-        sel = sel[vis]
-        out = _Departures(
-            psi[sel], k[sel], to[sel], sig[sel], psi_to[sel], k_to[sel], dst[sel], np.hypot(*(dst[sel] - src[sel]).T)
-        )
+        return to[sel], sig[sel], psi[sel], k[sel], psi_to[sel], k_to[sel], src[sel], dst[sel]
+
+    def leaving(self, i: int, sigma: int) -> _Departures:
+        """The candidate bitangents leaving circle ``i`` in orientation ``sigma`` (cached; visibility
+        is tested lazily by the search, only for those it could use)."""
+        key = (i, sigma)
+        with self.lock:
+            hit = self.departures.get(key)
+        if hit is not None:
+            return hit
+        to, sig, psi, k, psi_to, k_to, src, dst = self.candidates(i, sigma)
+        out = _Departures(psi, k, to, sig, psi_to, k_to, dst, np.hypot(*(dst - src).T), src, np.full(len(to), -1, np.int8))
         with self.lock:
             self.departures[key] = out
         return out
@@ -338,8 +363,12 @@ def shortest_disc_path(
     ctx: SearchContext | None = None,
     *,
     arc_step: float = ARC_STEP,
+    upper_bound: float = math.inf,
 ) -> DiscRoute:
-    """The optimum of §1b from ``start`` to ``goal`` (both free) and its polyline (module docstring)."""
+    """The optimum of §1b from ``start`` to ``goal`` (both free) and its polyline (module docstring).
+
+    ``upper_bound``: the length of some feasible path, if known; successors that cannot
+    beat it are not tested for visibility (exact: the optimum is no longer than it)."""
     start = np.asarray(start, dtype=float).reshape(2)
     goal = np.asarray(goal, dtype=float).reshape(2)
     if np.abs(start - goal).max() <= 1e-7:
@@ -350,6 +379,7 @@ def shortest_disc_path(
     prep = prepared(geo)
     tests0 = prep.tests
     r = geo.radius
+    ubs = upper_bound * (1.0 + 1e-9) + 1e-9 if math.isfinite(upper_bound) else math.inf
     # goal tangents, by circle and orientation: visibility decided when first needed
     gj, gpts, gsig = _point_tangents(goal, prep.centres, r, -1)
     gpsi, gk = prep.place(gj, gpts)
@@ -412,10 +442,16 @@ def shortest_disc_path(
                 heapq.heappush(heap, (gn, next(tie), len(nodes) - 1))
         dep = prep.leaving(circle, sigma)
         ok = np.nonzero((dep.k == k) & (sigma * (dep.psi - psi) >= -ANG_TOL))[0]
-        for m in ok.tolist():
-            dpsi = float(dep.psi[m])
-            gn = g + r * max(0.0, sigma * (dpsi - psi)) + float(dep.length[m])
-            push(int(dep.to[m]), int(dep.sigma[m]), float(dep.psi_to[m]), int(dep.k_to[m]), dep.point_to[m], gn, u, dpsi)
+        gns = g + r * np.maximum(0.0, sigma * (dep.psi[ok] - psi)) + dep.length[ok]
+        if math.isfinite(ubs):  # what cannot beat the bound path needs no test
+            keep = gns + np.hypot(*(goal - dep.point_to[ok]).T) <= ubs
+            ok, gns = ok[keep], gns[keep]
+        unknown = ok[dep.vis[ok] < 0]
+        if len(unknown):
+            dep.vis[unknown] = prep.visible(dep.src[unknown], dep.point_to[unknown])
+        good = dep.vis[ok] == 1
+        for m, gn in zip(ok[good].tolist(), gns[good].tolist(), strict=True):
+            push(int(dep.to[m]), int(dep.sigma[m]), float(dep.psi_to[m]), int(dep.k_to[m]), dep.point_to[m], gn, u, float(dep.psi[m]))
     tests = prep.tests - tests0
     if found < 0:
         if stopped is not None:
@@ -490,7 +526,15 @@ def solve(problem: Problem, params: object, ctx: SearchContext) -> SolverOutput:
     search, which is complete, proved the goal unreachable."""
     geo = problem.geometry
     assert isinstance(geo, DiscGeometry)
-    res = shortest_disc_path(geo, np.array(problem.start), np.array(problem.goal), ctx)
+    ub = math.inf
+    if prepared(geo).n > UB_CIRCLES:
+        from .grid import thetastar_solve
+
+        sub = SearchContext(rng=ctx.rng, variant=None, termination=ctx.termination, started=ctx.started)
+        bound = thetastar_solve(problem, params, sub)
+        if bound.path is not None and geo.path_free(bound.path):
+            ub = path_length(bound.path)
+    res = shortest_disc_path(geo, np.array(problem.start), np.array(problem.goal), ctx, upper_bound=ub)
     ctx.count(res.tests)
     if res.path is None:
         ctx.end_iteration(None)

@@ -17,7 +17,7 @@ from numba import njit
 
 from ..vehicles.footprint import disc_segment_free
 
-__all__ = ["PIECE", "points_free_many", "segment_free", "segments_free_many"]
+__all__ = ["PIECE", "bitangent_candidates", "points_free_many", "segment_free", "segments_free_many"]
 
 PIECE = 4.0
 """Longest piece, in cells, tested as one bounding box."""
@@ -67,3 +67,102 @@ def points_free_many(blocked, dist, r, pts):
     for i in range(n):
         out[i] = disc_segment_free(blocked, dist, r, pts[i, 0], pts[i, 1], pts[i, 0], pts[i, 1])
     return out
+
+
+@njit(cache=True, nogil=True)
+def _window_angle(ax, ay, t0):
+    """Angle of the vector ``(ax, ay)`` relative to a window start, in ``[-π, π)``."""
+    t = math.atan2(ay, ax) - t0 + math.pi
+    return t - 2.0 * math.pi * math.floor(t / (2.0 * math.pi)) - math.pi
+
+
+@njit(cache=True, nogil=True)
+def _interval(lo, hi, i, psi, tol):
+    """First free interval of circle ``i`` (rows of ``lo``/``hi``, NaN-padded) holding ``psi``; -1: none."""
+    for k in range(lo.shape[1]):
+        a = lo[i, k]
+        if math.isnan(a):  # no more intervals
+            break
+        if psi >= a - tol and psi <= hi[i, k] + tol:
+            return k
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def bitangent_candidates(i, sigma, r, cx, cy, theta0, wqx, wqy, lo, hi, tol):
+    """The bitangents leaving corner circle ``i`` in orientation ``sigma`` whose two tangent
+    points lie on free arcs (:mod:`planners.disc.exact`, ``_Prepared.leaving``; visibility not tested).
+
+    Outer: ``a = r·rot(e, −σπ/2)`` at both ends, the orientation kept; inner (centres
+    ``>= 2r`` apart): ``a = r·rot(e, −σβ)``, ``cos β = 2r/D``, arriving at ``c_j − a``, reversed.
+    ``wqx``, ``wqy``: the signs of each window's quadrant, a quick superset test before the angles.
+    Returns ``(to, sigma_to, psi, k, psi_to, k_to, src (m, 2), dst (m, 2))``."""
+    n = cx.shape[0]
+    to = np.empty(2 * n, dtype=np.int64)
+    sig = np.empty(2 * n, dtype=np.int64)
+    psi = np.empty(2 * n)
+    kk = np.empty(2 * n, dtype=np.int64)
+    psi_to = np.empty(2 * n)
+    k_to = np.empty(2 * n, dtype=np.int64)
+    src = np.empty((2 * n, 2))
+    dst = np.empty((2 * n, 2))
+    m = 0
+    xi = cx[i]
+    yi = cy[i]
+    slack = 4.0 * tol * r
+    for j in range(n):
+        if j == i:
+            continue
+        dx = cx[j] - xi
+        dy = cy[j] - yi
+        d = math.sqrt(dx * dx + dy * dy)
+        if d <= 0.0:
+            continue
+        ex = dx / d
+        ey = dy / d
+        for kind in range(2):
+            if kind == 0:  # a quarter turn, written out
+                ax = sigma * r * ey
+                ay = -sigma * r * ex
+                sj = sigma
+            else:
+                if d < 2.0 * r - 1e-12:
+                    continue
+                ang = -sigma * math.acos(min(1.0, 2.0 * r / d))
+                c = math.cos(ang)
+                s = math.sin(ang)
+                ax = r * (c * ex - s * ey)
+                ay = r * (s * ex + c * ey)
+                sj = -sigma
+            if ax * wqx[i] < -slack or ay * wqy[i] < -slack:
+                continue  # outside circle i's window quadrant
+            bx = ax if kind == 0 else -ax
+            by = ay if kind == 0 else -ay
+            if bx * wqx[j] < -slack or by * wqy[j] < -slack:
+                continue  # the arrival point outside circle j's window
+            p = _window_angle(ax, ay, theta0[i])
+            k = _interval(lo, hi, i, p, tol)
+            if k < 0:
+                continue
+            if kind == 0:
+                qx = cx[j] + ax
+                qy = cy[j] + ay
+            else:
+                qx = cx[j] - ax
+                qy = cy[j] - ay
+            q = _window_angle(qx - cx[j], qy - cy[j], theta0[j])
+            kt = _interval(lo, hi, j, q, tol)
+            if kt < 0:
+                continue
+            to[m] = j
+            sig[m] = sj
+            psi[m] = p
+            kk[m] = k
+            psi_to[m] = q
+            k_to[m] = kt
+            src[m, 0] = xi + ax
+            src[m, 1] = yi + ay
+            dst[m, 0] = qx
+            dst[m, 1] = qy
+            m += 1
+    return to[:m], sig[:m], psi[:m], kk[:m], psi_to[:m], k_to[:m], src[:m], dst[:m]

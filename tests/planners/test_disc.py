@@ -332,3 +332,21 @@ def test_costs_on_a_disc_are_never_worse_than_astars() -> None:
     if a.ok:
         assert t.ok and t.cost <= a.cost + 1e-9
         _check_result(grid, 0.3, t)
+
+
+def test_compiled_bitangent_candidates_match_numpy() -> None:
+    from planners.disc.exact import prepared
+
+    rng = np.random.default_rng(8)
+    grid = rng.random((25, 25)) < 0.2
+    for r in (0.3, 0.5, 1.2):
+        prep = prepared(DiscGeometry(grid, r))
+        for i in range(0, prep.n, max(1, prep.n // 15)):
+            for sigma in (1, -1):
+                a = prep.candidates(i, sigma)
+                b = prep.candidates_numpy(i, sigma)
+                order_a = np.lexsort((a[1], a[0]))
+                order_b = np.lexsort((b[1], b[0]))
+                assert len(a[0]) == len(b[0])
+                for x, y in zip(a, b, strict=True):
+                    np.testing.assert_allclose(x[order_a], y[order_b], atol=1e-9)
