@@ -38,8 +38,15 @@ is longer than the arc by the factor ``tan(δ/2)/(δ/2) ≈ 1 + δ²/12`` (2e-4 
 bulges out by ``r(1/cos(δ/2) − 1)``; where that bulge meets another obstacle (an arc in a
 passage exactly as wide as the robot) the step is halved until the disc re-check passes.
 
-Size. The prepared departures are ``O(circles²)`` candidates, of which only the tangent,
-visible ones are kept; the work is the candidate tests. Measured in ``bench/disc.py``.
+Size. A (circle, orientation) pair's candidate bitangents (both tangent points on free arcs)
+are found by one compiled scan over all circles (:func:`planners.disc.kernels.bitangent_candidates`)
+and cached per map; a candidate's visibility is tested only when a search could use it, and
+with more than :data:`UB_CIRCLES` circles only if it could beat the disc's Theta* path (an
+upper bound, so this stays exact). The scan is the limit: ``O(circles)`` per expanded
+circle (measured in ``docs/algorithms.md``, "Round robots": a 512² random map with 44k
+circles takes 17 s cold; the shared ROS maps at r = 0.22 m have at most 1.2k circles).
+At a deadline the search stops without a path (``deadline_exceeded``): unlike the square
+``exact`` it keeps no bound path.
 """
 
 from __future__ import annotations
