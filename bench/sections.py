@@ -38,6 +38,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.vehicles", "Vehicles: Hybrid-A* with a turning radius and a footprint (issue 26)"),
     Provider("bench.robots", "Robots: Nav2 costs (issue 23)"),
     Provider("bench.changes", "Maps that change: versions by PATCH (issue 24)"),
+    Provider("bench.disc", "Robots: round robots (issue 23 item 1)"),
 )
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from .context import SearchContext
 from .costs import Costs
+from .disc import solver as disc_solver
 from .errors import InvalidParameter
 from .geometry import TOL, path_length
 from .params import build_params
@@ -91,6 +92,14 @@ def plan(
         path's ``cost``; ``astar`` minimises it, the other planners plan as without it.
         Its grid must be the problem's shape.
 
+    Round robots: a problem made with ``robot_radius > 0`` (../shared/DESIGN.md §1b) is
+    planned by ``astar``, ``thetastar`` or ``exact`` (:mod:`planners.disc`; ``mga``/``mpso``
+    raise ``invalid_parameter``) and re-checked with the disc's exact test. ``exact``
+    then also reports ``optimum``, the true shortest length (segments and arcs), and its
+    ``arcs``; its ``path`` is a feasible polyline around those arcs, at most 0.1 % longer,
+    so ``proven_optimal`` stays False. A goal its complete search cannot reach is a
+    ``closed_environment`` even when the (necessary-condition) pre-check let it through.
+
     Examples
     --------
     >>> from planners import Problem, plan
@@ -101,6 +110,7 @@ def plan(
     spec = get_algorithm(algorithm)
     variant = spec.check_variant(variant)
     p = build_params(spec.params, params)
+    solve = disc_solver(algorithm) if problem.is_disc else spec.solve  # §1b: refuses mga and mpso
     seed = _check_seed(seed)
     termination = termination or Termination()
     t0 = time.perf_counter()
@@ -117,6 +127,8 @@ def plan(
 
     if np.abs(start - goal).max() <= TOL:
         out_path: np.ndarray | None = np.array([start, goal])
+        if problem.is_disc and algorithm == "exact":
+            result.optimum, result.arcs = 0.0, []
         stopped = None
         message = None
         proven = True
@@ -125,8 +137,15 @@ def plan(
         result.elapsed_s = time.perf_counter() - t0
         return result
     else:
-        out = spec.solve(problem, p, ctx)
+        out = solve(problem, p, ctx)
         out_path, stopped, message, proven = out.path, out.stopped, out.message, out.proven_optimal
+        if out.path is None and out.unreachable and stopped is None:
+            result.status, result.message = Status.CLOSED_ENVIRONMENT, out.message
+            result.iterations, result.evaluations = ctx.iterations, ctx.evaluations
+            result.elapsed_s = time.perf_counter() - t0
+            return result
+        if out.optimum is not None:
+            result.optimum, result.arcs = out.optimum, out.arcs
 
     result.iterations = ctx.iterations
     result.evaluations = ctx.evaluations
