@@ -297,8 +297,12 @@ class PlanRequest(_Strict):
     )
     robot_radius: Positive | None = Field(
         None,
-        description="`hybrid` only for now: the vehicle is a disc of this radius (in `units`, > 0, else 422 "
-        "`invalid_radius`). On another algorithm: 422 `unsupported_parameter`.",
+        description="A round robot (DESIGN §1b): a disc of this radius in `units` (> 0), judged by its Euclidean "
+        "distance to the blocked cells instead of `clearance`'s square (give one or the other). `exact` "
+        "reports the true optimum of segments and arcs (`result.optimum`, `result.arcs`) beside its "
+        "polyline's `length`; `astar` and `thetastar` plan on the disc's grid graph; `hybrid` takes it "
+        "as the vehicle's footprint. `mga`/`mpso`: 422 `unsupported_parameter`; a radius no point of the "
+        "map can hold: 422 `robot_does_not_fit`; tolerances with it: 422 `unsupported_parameter`.",
     )
     footprint: Annotated[list[Annotated[list[Number], Field(min_length=2, max_length=2)]], Field(min_length=3, max_length=64)] | None = Field(
         None,
@@ -386,6 +390,15 @@ class JobResult(BaseModel):
         description="The path as a `nav_msgs/Path` in JSON, for a map with a frame: `header.frame_id` `map`, "
         "`poses[]` of `geometry_msgs/PoseStamped` (`pose.position{x,y,z}` in metres, `pose.orientation{x,y,z,w}` "
         "the quaternion of the yaw).",
+    )
+    optimum: float | None = Field(
+        None,
+        description="`exact` with `robot_radius`: the true shortest length for the disc (segments tangent to arcs "
+        "around convex corners, cells); `length` is the returned polyline's, a little longer.",
+    )
+    optimum_m: float | None = Field(None, description="`optimum` in metres, for a map with a frame.")
+    arcs: list[tuple[float, float, float, float, float]] | None = Field(
+        None, description="With `optimum`: its arcs, `[centre x, centre y, radius, start angle, signed sweep]` (cells, radians)."
     )
     cost: float | None = Field(
         None,
@@ -550,6 +563,9 @@ class Job(BaseModel):
                 reverse=res.get("reverse"),
                 nav_path=nav_path_of(world_poses),
                 search_cost=res.get("search_cost"),
+                optimum=res.get("optimum"),
+                optimum_m=_scaled(res.get("optimum"), frame),
+                arcs=res.get("arcs"),
                 cost=res.get("cost"),
                 cost_m=_scaled(res.get("cost"), frame),
                 min_clearance=res.get("min_clearance"),

@@ -99,6 +99,21 @@ class ProblemCache:
         self._problem_lru.touch(key)
         return base.with_endpoints(start, goal)
 
+    def disc_problem(self, map_id: str, robot_radius: float, start: Any, goal: Any) -> Problem:
+        """A round robot's problem (DESIGN §1b) on a cached map; its disc geometry built once per map and radius."""
+        key = (map_id, -float(robot_radius))  # a negative second part: never a clearance's key
+        base = self._problems.get(key)
+        if base is None:
+            grid = self._grids[map_id]
+            base = Problem.create(grid, start, goal, robot_radius=robot_radius, max_cells=None)
+            self._problems[key] = base
+            for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
+                self._problems.pop(old, None)  # type: ignore[call-overload]
+                self._geometries.pop(old, None)  # type: ignore[call-overload]
+            return base
+        self._problem_lru.touch(key)
+        return base.with_endpoints(start, goal)
+
     COST_LAYERS = 4
     """Cost layers kept (the last used): one is 4 bytes a cell, and a fleet uses one or two."""
 

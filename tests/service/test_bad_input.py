@@ -54,7 +54,8 @@ BAD_PLANS = [
     ("start-four-numbers", body(start=[0, 0, 0, 0]), 422, "invalid_parameter"),  # [x, y, yaw] is a pose (§1d)
     ("start-yaw-string", body(start=[0, 0, "north"]), 422, "invalid_yaw"),
     ("goal-yaw-bool", body(goal=[2, 2, True]), 422, "invalid_yaw"),
-    ("robot-radius-on-astar", body(robot_radius=0.2), 422, "unsupported_parameter"),
+    ("robot-radius-on-mpso", body(robot_radius=0.2, algorithm="mpso"), 422, "unsupported_parameter"),
+    ("robot-radius-and-clearance", body(robot_radius=0.2, clearance=0.1), 422, "invalid_parameter"),
     ("kinematics-on-astar", body(kinematics={"model": "dubins", "min_turning_radius": 1}), 422, "unsupported_parameter"),
     ("start-missing-inline", body(start=...), 422, "invalid_parameter"),
     ("goal-missing-inline", body(goal=...), 422, "invalid_parameter"),

@@ -203,7 +203,7 @@ BAD: list[tuple[str, dict[str, Any], str]] = [
     ("a variant", {"variant": "paper"}, "invalid_parameter"),
     ("unknown param", {"params": {"headingz": 72}}, "invalid_parameter"),
     ("kinematics on astar", {"algorithm": "astar", "robot_radius": None}, "unsupported_parameter"),
-    ("robot_radius on exact", {"algorithm": "exact", "kinematics": None}, "unsupported_parameter"),
+    ("robot_radius on mga", {"algorithm": "mga", "kinematics": None}, "unsupported_parameter"),
     ("footprint on thetastar", {"algorithm": "thetastar", "kinematics": None, "robot_radius": None, "footprint": [[1, 1], [-1, 1], [0, -1]]}, "unsupported_parameter"),
     ("start in a wall", {"map": {"grid": _walls().tolist()}, "start": [19, 10, 0.0]}, "start_blocked"),
     ("footprint touching a wall at the start", {"map": {"grid": _walls().tolist()}, "start": [16.5, 10, 0.0], "robot_radius": 1.2}, "start_blocked"),
@@ -220,8 +220,8 @@ def test_bad_input_is_refused_with_its_code_and_nothing_is_stored(client: httpx.
     assert job_count(client) == before, what
     if code == "unsupported_parameter":
         assert problem["details"]["parameter"] in ("kinematics", "robot_radius", "footprint", "clearance")
-    if what == "robot_radius on exact":
-        assert "robot_radius is supported by hybrid only for now" in problem["detail"]
+    if what == "robot_radius on mga":
+        assert "robot_radius (a round robot) is planned by astar, thetastar, exact and hybrid" in problem["detail"]
 
 
 @pytest.mark.parametrize("yaw", ["NaN", "Infinity", "-Infinity", "1e999"])

@@ -11,11 +11,11 @@ from typing import Any, ClassVar, Literal
 
 from pydantic import BaseModel
 
-from planners import InvalidParameter, PlanningError, Result, Status, Termination, new_seed, plan
+from planners import InvalidParameter, PlanningError, Problem, Result, Status, Termination, new_seed, plan
 from planners.costs import path_clearance
 
 from ...api.schemas import Job, PlanRequest, PresetMap
-from ...errors import ApiError, ClosedEnvironment
+from ...errors import ApiError, ClosedEnvironment, UnsupportedParameter
 from ..costs import cost_inputs
 from ..intake import Context, Intake, Units, check_algorithm, check_timeout, resolve_map, settle
 from ..records import JobRecord
@@ -41,6 +41,8 @@ class PlanInputs:
     goal_yaw: float | None = None
     cost: dict[str, float] | None = None
     """The cost layer's parameters in cells (§1c), when the request ranks paths by cost."""
+    robot_radius: float | None = None
+    """A round robot's radius in cells (§1b), instead of the clearance's square."""
 
     @classmethod
     def of(cls, inputs: Mapping[str, Any]) -> PlanInputs:
@@ -55,6 +57,7 @@ class PlanInputs:
             inputs.get("start_yaw"),
             inputs.get("goal_yaw"),
             inputs.get("cost"),
+            inputs.get("robot_radius"),
         )
 
     def as_inputs(self) -> dict[str, Any]:
@@ -66,7 +69,7 @@ class PlanInputs:
             "variant": self.variant,
             "params": self.params,
         }
-        for name in ("start_yaw", "goal_yaw", "cost"):  # stored in the job's inputs JSON only when given
+        for name in ("start_yaw", "goal_yaw", "cost", "robot_radius"):  # in the job's inputs JSON only when given
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         return out
@@ -199,20 +202,24 @@ class PlanKind(JobKind[PlanRequest]):
         start_c, goal_c = units.point(start[:2], "start"), units.point(goal[:2], "goal")
         start_yaw = units.yaw(start[2] if len(start) > 2 else None)
         goal_yaw = units.yaw(goal[2] if len(goal) > 2 else None)
-        problem = settle(
-            ctx.catalog,
-            found.packed,
-            found.grid,
-            units.length(req.clearance),
-            start_c,
-            goal_c,
-            units,
-            start_tolerance=units.length(req.start_tolerance),
-            goal_tolerance=units.length(req.goal_tolerance),
-        )
+        radius = None if req.robot_radius is None else units.length(req.robot_radius)
+        if radius is None:
+            problem = settle(
+                ctx.catalog,
+                found.packed,
+                found.grid,
+                units.length(req.clearance),
+                start_c,
+                goal_c,
+                units,
+                start_tolerance=units.length(req.start_tolerance),
+                goal_tolerance=units.length(req.goal_tolerance),
+            )
+        else:
+            problem = disc_problem(req, found.grid, start_c, goal_c, radius)
         cost = None if req.cost is None else cost_inputs(req.cost, units)
         inputs = PlanInputs(
-            problem.start, problem.goal, problem.clearance, req.algorithm, variant, params, start_yaw, goal_yaw, cost
+            problem.start, problem.goal, problem.clearance, req.algorithm, variant, params, start_yaw, goal_yaw, cost, radius
         )
         spec = JobSpec(
             job_id=str(uuid.uuid4()),
@@ -233,6 +240,7 @@ class PlanKind(JobKind[PlanRequest]):
             "start_cells": list(start_c),
             "goal_cells": list(goal_c),
             **({} if req.cost is None else {"cost": req.cost.model_dump()}),
+            **({} if req.robot_radius is None else {"robot_radius": req.robot_radius}),
         }
         return Intake(spec, found.packed, found.preset, found.frame, request)
 
@@ -261,8 +269,12 @@ class PlanKind(JobKind[PlanRequest]):
         t0 = time.perf_counter()
         try:
             inputs = PlanInputs.of(spec.inputs)
-            problem = ctx.problems.problem(spec.map_id, inputs.clearance, inputs.start, inputs.goal)
-            costs = None if inputs.cost is None else ctx.problems.costs(spec.map_id, inputs.clearance, inputs.cost)
+            if inputs.robot_radius is None:
+                problem = ctx.problems.problem(spec.map_id, inputs.clearance, inputs.start, inputs.goal)
+            else:
+                problem = ctx.problems.disc_problem(spec.map_id, inputs.robot_radius, inputs.start, inputs.goal)
+            robot = inputs.clearance if inputs.robot_radius is None else inputs.robot_radius
+            costs = None if inputs.cost is None else ctx.problems.costs(spec.map_id, robot, inputs.cost)
             result = plan(
                 problem,
                 inputs.algorithm,
@@ -279,6 +291,23 @@ class PlanKind(JobKind[PlanRequest]):
             clearance = path_clearance(result.path, problem.grid)
             outcome.result["min_clearance"] = clearance if math.isfinite(clearance) else None
         return outcome
+
+
+def disc_problem(req: PlanRequest, grid: Any, start: tuple[float, float], goal: tuple[float, float], radius: float) -> Problem:
+    """A round robot's problem (DESIGN §1b), validated as the worker will build it. The nearest
+    feasible point under a tolerance is the square model's search, so tolerances are refused."""
+    for name, value in (("start_tolerance", req.start_tolerance), ("goal_tolerance", req.goal_tolerance)):
+        if value:
+            raise UnsupportedParameter(
+                f"{name} is not supported with robot_radius yet (give a free start and goal)",
+                details={"parameter": name, "algorithm": req.algorithm},
+            )
+    if req.clearance:
+        raise InvalidParameter(
+            "robot_radius (a round robot) and clearance (a square one) exclude each other: give one",
+            details={"parameter": "robot_radius"},
+        )
+    return Problem.create(grid, start, goal, robot_radius=radius, max_cells=None)
 
 
 PLAN = PlanKind()

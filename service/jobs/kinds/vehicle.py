@@ -22,6 +22,7 @@ from typing import Any
 
 from planners import InvalidParameter, PlanningError, UnknownAlgorithm, new_seed
 from planners.costs import path_clearance
+from planners.disc import DISC_ALGORITHMS
 from planners.params import build_params
 from planners.vehicles import check_vehicle, footprint_of, plan_vehicle
 from planners.vehicles.params import HybridParams
@@ -43,13 +44,14 @@ def refuse_vehicle_fields(req: PlanRequest) -> None:
     """``unsupported_parameter`` for a vehicle field on an algorithm other than ``hybrid``."""
     for name, given in (
         ("kinematics", req.kinematics is not None),
-        ("robot_radius", req.robot_radius is not None),
+        ("robot_radius", req.robot_radius is not None and req.algorithm not in DISC_ALGORITHMS),
         ("footprint", req.footprint is not None),
         ("yaw_tolerance", req.yaw_tolerance > 0),
     ):
         if given:
             message = (
-                f"robot_radius is supported by hybrid only for now (with {req.algorithm}, give clearance)"
+                f"robot_radius (a round robot) is planned by {', '.join(DISC_ALGORITHMS)} and hybrid, not by "
+                f"{req.algorithm}: give clearance (a square robot) for it"
                 if name == "robot_radius"
                 else f"{name} is supported by algorithm hybrid only, not {req.algorithm}"
             )
