@@ -27,6 +27,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from .vehicles.footprint import seg_square_dist
+
 __all__ = [
     "FREE",
     "INSCRIBED",
@@ -263,42 +265,6 @@ def path_cost(path: ArrayLike, factors: NDArray[np.float64]) -> float:
 
 
 @njit(cache=True, nogil=True)
-def _seg_square_dist(ax, ay, bx, by, cx, cy):
-    """Exact distance from segment a->b to the closed unit square around ``(cx, cy)``:
-    0 if they meet, else the least of the endpoints' distances to the square and the
-    square's corners' distances to the segment."""
-    # Liang–Barsky clip against the square
-    t0, t1 = 0.0, 1.0
-    dx = bx - ax
-    dy = by - ay
-    hit = True
-    for p, q in ((-dx, ax - (cx - 0.5)), (dx, (cx + 0.5) - ax), (-dy, ay - (cy - 0.5)), (dy, (cy + 0.5) - ay)):
-        if p == 0.0:
-            if q < 0.0:
-                hit = False
-        else:
-            r = q / p
-            if p < 0.0:
-                t0 = max(t0, r)
-            else:
-                t1 = min(t1, r)
-    if hit and t0 <= t1:
-        return 0.0
-    best = math.sqrt(_sq(ax - cx) + _sq(ay - cy))
-    best = min(best, math.sqrt(_sq(bx - cx) + _sq(by - cy)))
-    ll = dx * dx + dy * dy
-    for sx in (-0.5, 0.5):
-        for sy in (-0.5, 0.5):
-            px = cx + sx
-            py = cy + sy
-            t = 0.0 if ll == 0.0 else min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / ll))
-            ex = ax + t * dx - px
-            ey = ay + t * dy - py
-            best = min(best, math.sqrt(ex * ex + ey * ey))
-    return best
-
-
-@njit(cache=True, nogil=True)
 def _path_clearance(blocked, pts, cap):
     """Smallest distance from the polyline (one point: that point) to a blocked square,
     searched in a window around each segment that shrinks with the best so far;
@@ -317,7 +283,7 @@ def _path_clearance(blocked, pts, cap):
         for y in range(y0, y1 + 1):
             for x in range(x0, x1 + 1):
                 if blocked[y, x]:
-                    d = _seg_square_dist(ax, ay, bx, by, float(x), float(y))
+                    d = seg_square_dist(ax, ay, bx, by, float(x), float(y))
                     if d <= best:
                         best = d
                         found = True

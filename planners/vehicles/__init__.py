@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..costs import path_cost
 from ..errors import GoalBlocked, GoalOutOfBounds, InvalidParameter, StartBlocked, StartOutOfBounds
 from ..problem import parse_grid
 from . import curves as cv
@@ -287,6 +286,8 @@ def plan_vehicle(
     found = [r for r in (weighed, plain) if r.poses is not None]
     if not found:
         return weighed if weighed.stopped is not None or plain.stopped is None else plain
+    from ..costs import path_cost  # here: planners.costs uses this package's distance kernel
+
     factors = np.ascontiguousarray(cost_factors, dtype=np.float64)
     best = min(found, key=lambda r: path_cost(r.poses[:, :2], factors))  # type: ignore[index]
     best.elapsed_s = time.perf_counter() - t0

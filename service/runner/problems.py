@@ -81,31 +81,17 @@ class ProblemCache:
         self._problem_lru.touch(key)
         return geo
 
-    def problem(self, map_id: str, clearance: float, start: Any, goal: Any) -> Problem:
-        """A validated problem on a cached map (its geometry built once per map and clearance)."""
-        key = (map_id, float(clearance))
+    def problem(self, map_id: str, clearance: float, start: Any, goal: Any, robot_radius: float | None = None) -> Problem:
+        """A validated problem on a cached map (its geometry built once per map and clearance,
+        or per map and ``robot_radius`` for a round robot, DESIGN §1b)."""
+        key = (map_id, float(clearance) if robot_radius is None else -float(robot_radius))  # a disc's: never a clearance's
         base = self._problems.get(key)
         if base is None:
             grid = self._grids[map_id]
-            base = Problem.create(grid, start, goal, clearance, max_cells=None)
+            base = Problem.create(grid, start, goal, clearance, max_cells=None, robot_radius=robot_radius)
             geo = self._geometries.pop(key, None)
             if geo is not None:  # built for a matrix first: share it
                 object.__setattr__(base, "geometry", geo)
-            self._problems[key] = base
-            for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
-                self._problems.pop(old, None)  # type: ignore[call-overload]
-                self._geometries.pop(old, None)  # type: ignore[call-overload]
-            return base
-        self._problem_lru.touch(key)
-        return base.with_endpoints(start, goal)
-
-    def disc_problem(self, map_id: str, robot_radius: float, start: Any, goal: Any) -> Problem:
-        """A round robot's problem (DESIGN §1b) on a cached map; its disc geometry built once per map and radius."""
-        key = (map_id, -float(robot_radius))  # a negative second part: never a clearance's key
-        base = self._problems.get(key)
-        if base is None:
-            grid = self._grids[map_id]
-            base = Problem.create(grid, start, goal, robot_radius=robot_radius, max_cells=None)
             self._problems[key] = base
             for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
                 self._problems.pop(old, None)  # type: ignore[call-overload]

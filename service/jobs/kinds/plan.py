@@ -269,10 +269,7 @@ class PlanKind(JobKind[PlanRequest]):
         t0 = time.perf_counter()
         try:
             inputs = PlanInputs.of(spec.inputs)
-            if inputs.robot_radius is None:
-                problem = ctx.problems.problem(spec.map_id, inputs.clearance, inputs.start, inputs.goal)
-            else:
-                problem = ctx.problems.disc_problem(spec.map_id, inputs.robot_radius, inputs.start, inputs.goal)
+            problem = ctx.problems.problem(spec.map_id, inputs.clearance, inputs.start, inputs.goal, inputs.robot_radius)
             robot = inputs.clearance if inputs.robot_radius is None else inputs.robot_radius
             costs = None if inputs.cost is None else ctx.problems.costs(spec.map_id, robot, inputs.cost)
             result = plan(
