@@ -18,7 +18,7 @@ from .api.deps import CallerDep, route_needs_key
 from .api.docs import install_docs
 from .api.openapi import install_openapi, problem_responses
 from .api.problems import install_error_handlers
-from .api.routes import algorithms, experiments, health, jobs, maps, metrics, pictures, scen, versions
+from .api.routes import algorithms, experiments, health, jobs, layers, maps, metrics, pictures, scen, versions
 from .api.routes.submit import kind_router
 from .api.routes.viewer import install_viewer
 from .errors import StorageUnavailable
@@ -40,6 +40,7 @@ from .queue import create_backend
 from .settings import Settings, get_settings
 from .state import AppState
 from .storage.engine import make_engine
+from .storage.layers import LayerBook
 from .storage.migrate import alembic_config
 from .storage.writer import Store
 
@@ -130,7 +131,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         dispatcher = Dispatcher(settings, jobs, create_backend(settings), catalog.find, metrics)
         admission = Admission(settings, jobs, dispatcher, catalog)
         app.state.gridplan = AppState(
-            settings, store, jobs, catalog, dispatcher, admission, metrics, Context(settings, catalog)
+            settings, store, jobs, catalog, dispatcher, admission, metrics, Context(settings, catalog, LayerBook(store.read))
         )
         app.state.authenticator = Authenticator(settings, store)
         await dispatcher.start()
@@ -168,7 +169,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(HostGuard, allowed=settings.allowed_host_list)
     app.add_middleware(RequestId)  # outermost: every answer (errors too) carries X-Request-ID
     routers = [kind_router(kind) for kind in KINDS.values()]
-    routers += [m.router for m in (jobs, experiments, pictures, maps, versions, scen, algorithms)]
+    routers += [m.router for m in (jobs, experiments, pictures, maps, versions, layers, scen, algorithms)]
     for router in routers:  # need a key when auth is on
         # every keyed route may also meet the failed-auth budget (429) and a full house (503)
         app.include_router(router, dependencies=[Depends(_authenticated)], responses=problem_responses(401, 429, 503))

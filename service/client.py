@@ -39,6 +39,7 @@ import httpx
 import yaml
 from pydantic import BaseModel
 
+from .api.layer_schemas import LayerInfo, LayerList, LayerRequest
 from .api.schemas import Job, Kinematics, MapDetail, MapInfo, PlanRequest
 from .api.version_schemas import CheckRequest, CheckResponse, MapChange, MapVersions, VersionedMapInfo
 from .jobs.kinds.mapf import MapfJob, MapfRequest
@@ -317,6 +318,22 @@ class Client:
         resp = self._http.post(f"/maps/{map_id}/check", **_map_call(_body(request), self.gzip_min_bytes))
         return CheckResponse.model_validate(_checked(resp).json())
 
+    def add_layer(
+        self, map_id: str, layer: LayerRequest | Mapping[str, Any], *, idempotency_key: str | None = None
+    ) -> LayerInfo:
+        """POST /maps/{id}/layers: a keepout zone, speed zone or temporary obstacles; name its ``id``
+        in a request's ``"map": {"id": map_id, "layers": [...]}``."""
+        resp = self._http.post(f"/maps/{map_id}/layers", **_patch_call(layer, idempotency_key, self.gzip_min_bytes))
+        return LayerInfo.model_validate(_checked(resp).json())
+
+    def layers(self, map_id: str) -> LayerList:
+        """GET /maps/{id}/layers: your layers on the map and on the versions it was made from."""
+        return LayerList.model_validate(_checked(self._http.get(f"/maps/{map_id}/layers")).json())
+
+    def delete_layer(self, map_id: str, layer_id: str) -> None:
+        """DELETE /maps/{id}/layers/{layer}: plans no longer apply it."""
+        _checked(self._http.delete(f"/maps/{map_id}/layers/{layer_id}"))
+
 
 class AsyncClient:
     """The same as :class:`Client`, for asyncio."""
@@ -401,3 +418,15 @@ class AsyncClient:
     async def check(self, map_id: str, request: CheckRequest | Mapping[str, Any]) -> CheckResponse:
         resp = await self._http.post(f"/maps/{map_id}/check", **_map_call(_body(request), self.gzip_min_bytes))
         return CheckResponse.model_validate(_checked(resp).json())
+
+    async def add_layer(
+        self, map_id: str, layer: LayerRequest | Mapping[str, Any], *, idempotency_key: str | None = None
+    ) -> LayerInfo:
+        resp = await self._http.post(f"/maps/{map_id}/layers", **_patch_call(layer, idempotency_key, self.gzip_min_bytes))
+        return LayerInfo.model_validate(_checked(resp).json())
+
+    async def layers(self, map_id: str) -> LayerList:
+        return LayerList.model_validate(_checked(await self._http.get(f"/maps/{map_id}/layers")).json())
+
+    async def delete_layer(self, map_id: str, layer_id: str) -> None:
+        _checked(await self._http.delete(f"/maps/{map_id}/layers/{layer_id}"))

@@ -49,7 +49,7 @@ BLOCKER: dict[str, Any] = {**LONG_JOB, "variant": "paper"}
 behind one busy worker before it cancels this job."""
 
 
-APP_TABLES = {"maps", "jobs", "experiments", "api_keys", "idempotency_keys"}
+APP_TABLES = {"maps", "jobs", "experiments", "api_keys", "idempotency_keys", "map_layers"}
 """The tables a migrated database holds (besides ``alembic_version``)."""
 
 

@@ -70,8 +70,9 @@ def validation_code(errors: Sequence[dict[str, Any]]) -> tuple[int, str]:
         return 400, "malformed_json"
     loc = [str(p) for p in first.get("loc", ())]
     if loc == ["body"]:
-        return 422, "invalid_map" if first.get("type") == "invalid_map" else "invalid_request"
-    if (loc[:2] == ["body", "map"] and "preset" not in loc[2:]) or loc[:2] in (["body", "grid"], ["body", "format"]):
+        kind = first.get("type")
+        return 422, kind if kind in ("invalid_map", "invalid_parameter") else "invalid_request"
+    if (loc[:2] == ["body", "map"] and "preset" not in loc[2:] and "layers" not in loc[2:]) or loc[:2] in (["body", "grid"], ["body", "format"]):
         return 422, "invalid_map"
     return 422, _field_code(loc[1:], str(first.get("type", "")))
 

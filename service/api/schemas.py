@@ -64,6 +64,8 @@ __all__ = [
 ]
 
 SEED_MAX = 2**32 - 1
+MAX_MAP_LAYERS = 32
+"""Layers one request may name."""
 
 Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Point = Annotated[
@@ -171,6 +173,17 @@ class StoredMap(_Strict):
             description="The map id returned by `POST /maps`.",
         ),
     ]
+    layers: (
+        Annotated[list[Annotated[str, Field(min_length=1, max_length=40)]], Field(max_length=MAX_MAP_LAYERS)]
+        | Literal["all"]
+        | None
+    ) = Field(
+        None,
+        description="Layers of this map (`POST /maps/{id}/layers`, or of a version it was made from) to plan with: "
+        "keepout zones and obstacles block their cells, speed zones make theirs costlier (`POST /plan`). "
+        '`"all"`: every layer of yours on it that has not expired. An expired obstacle layer is skipped '
+        "and named in the job's `request.layers`; an unknown id is 404 `not_found`.",
+    )
 
 
 class PresetMap(_Strict):
@@ -472,6 +485,20 @@ def _world_point(point: tuple[float, float] | None, frame: Mapping[str, Any] | N
     return None if found is None else found[0]
 
 
+class LayerUse(BaseModel):
+    id: str
+    kind: str
+    name: str | None = None
+
+
+class JobLayers(BaseModel):
+    """Which layers a job applied: the map they are over, those in force, those that had expired."""
+
+    map_id: str = Field(description="The map as stored (the job's `map_id` is the map with the layers applied).")
+    applied: list[LayerUse]
+    expired: list[LayerUse]
+
+
 class JobRequest(BaseModel):
     """The request's units, endpoints and tolerances as sent (the job's other fields are in cells)."""
 
@@ -487,6 +514,7 @@ class JobRequest(BaseModel):
     footprint: list[list[float]] | None = None
     yaw_tolerance: float | None = None
     cost: dict[str, Any] | None = None
+    layers: JobLayers | None = Field(None, description="The map layers the request named, when it named any.")
 
 
 class Job(BaseModel):

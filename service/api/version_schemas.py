@@ -172,6 +172,13 @@ class CheckRequest(_Strict):
     clearance: NonNegative | None = Field(
         None, description="Safety distance for `paths` (as in POST /plan), in `units`; default 0."
     )
+    layers: (
+        Annotated[list[Annotated[str, Field(min_length=1, max_length=40)]], Field(max_length=32)] | Literal["all"] | None
+    ) = Field(
+        None,
+        description="Layers of this map to check against as well (`POST /maps/{id}/layers`; `\"all\"`: every one of "
+        "yours in force): which paths a new keepout zone or obstacle breaks. Speed zones block nothing.",
+    )
 
     _check = model_validator(mode="after")(_one_of_jobs_or_paths)
 
@@ -187,6 +194,7 @@ class FirstInfeasible(BaseModel):
     cell: list[int] | None = Field(
         description="The blocked cell `[x, y]` whose (dilated) square the path enters there; null when it leaves the map."
     )
+    layer: str | None = Field(None, description="The layer whose cell the path enters there, when it is a layer's.")
     reason: Literal["blocked", "pinch", "out_of_bounds"] = Field(
         description="`blocked`: into an obstacle (or its clearance); `pinch`: through a corner where two blocked squares meet diagonally; `out_of_bounds`: out of the map (shrunk by the clearance)."
     )
@@ -205,6 +213,7 @@ class PathCheck(BaseModel):
 class CheckResponse(BaseModel):
     map_id: str
     units: UnitsName
+    layers: list[str] = Field(default_factory=list, description="The layers checked against (in force).")
     feasible: int = Field(description="Paths still feasible.")
     infeasible: int = Field(description="Paths the map now blocks.")
     results: list[PathCheck]

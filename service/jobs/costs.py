@@ -9,18 +9,36 @@ they built (:meth:`service.runner.problems.ProblemCache.costs`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 from planners import InvalidParameter
 
 from ..api.schemas import CostModel
+from ..maps.layers import Layer, speed_cost
+from ..maps.packing import PackedMap
+from ..maps.zones import encode_zones
 from .intake import Units
 
-__all__ = ["cost_inputs"]
+__all__ = ["DEFAULT_WEIGHT", "cost_inputs", "zone_inputs"]
+
+DEFAULT_WEIGHT = 2.0
+"""A cost's weight when the request gives none but names speed zones (Smac's default)."""
 
 NAV2_INFLATION_RADIUS_M = 0.55
 NAV2_COST_SCALING_FACTOR = 10.0
 
 
-def cost_inputs(model: CostModel, units: Units) -> dict[str, float]:
+def zone_inputs(cost: dict[str, Any] | None, zones: Sequence[Layer], packed: PackedMap) -> dict[str, Any]:
+    """The plan's cost inputs with its speed zones: without a ``cost`` model the zones alone
+    (no inflation) at the default weight, else the model's layer and weight with the zones."""
+    out: dict[str, Any] = {"weight": DEFAULT_WEIGHT} if cost is None else dict(cost)
+    weight = float(out["weight"])
+    out["zones"] = encode_zones([(speed_cost(z, weight), z.mask(packed.width, packed.height)) for z in zones])
+    return out
+
+
+def cost_inputs(model: CostModel, units: Units) -> dict[str, Any]:
     """The layer's parameters in cells, Nav2's defaults filled in for a request in metres."""
     inflation, scaling = model.inflation_radius, model.cost_scaling_factor
     if units.metres:

@@ -11,9 +11,10 @@ point within its tolerance. A kind (:mod:`service.jobs.kinds`) composes these.
 from __future__ import annotations
 
 import dataclasses
+import datetime as dt
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,15 +35,20 @@ from planners.params import build_params
 from planners.tolerance import blocking_cells, nearest_feasible
 
 from ..api.schemas import FormatMap, InlineMap, MapRef, PresetMap, StoredMap
-from ..errors import NoMapFrame
+from ..errors import NoMapFrame, NotFound, UnsupportedParameter
 from ..maps.catalog import Catalog
 from ..maps.formats import decode, pack_data
+from ..maps.layers import Applied, Layer, apply_layers
 from ..maps.packing import Frame, PackedMap, pack, unpack, unpack_unknown
 from ..settings import Settings
 from .spec import JobSpec
 
-__all__ = ["Context", "Intake", "PointOutOfBounds", "ResolvedMap", "Units", "check_algorithm", "check_timeout", "points_in_cells",
-           "resolve_map", "settle"]
+if TYPE_CHECKING:  # the API's: a worker imports this module, and neither the database nor the guards
+    from ..guards.auth import Caller
+    from ..storage.layers import LayerBook
+
+__all__ = ["Context", "Intake", "PointOutOfBounds", "ResolvedMap", "Units", "check_algorithm", "check_timeout", "layers_cutting",
+           "points_in_cells", "resolve_map", "settle"]
 
 Point = tuple[float, float]
 SEARCH_CELLS = 512.0
@@ -55,6 +61,10 @@ class Context:
 
     settings: Settings
     catalog: Catalog
+    layers: LayerBook | None = None
+    """Map layers, where the service stores them."""
+    caller: Caller | None = None
+    """Who asks (a layer is its owner's); None: anyone."""
 
 
 @dataclass(frozen=True)
@@ -80,6 +90,21 @@ class ResolvedMap:
     grid: Any
     start: Any = None
     goal: Any = None
+    layers: Applied | None = None
+    """The layers the request named, applied (``packed`` is then the derived map)."""
+    base: PackedMap | None = None
+    """With layers: the map as stored, before they were applied."""
+
+    def layers_echo(self) -> dict[str, Any] | None:
+        """What the job records of its layers: the map they were applied to and which did what."""
+        if self.layers is None or self.base is None:
+            return None
+        a = self.layers
+        return {
+            "map_id": self.base.id,
+            "applied": [lyr.summary() for lyr in (*a.blocking, *a.speed)],
+            "expired": [lyr.summary() for lyr in a.expired],
+        }
 
     @property
     def frame(self) -> dict[str, Any] | None:
@@ -108,13 +133,56 @@ def check_timeout(timeout_s: float | None, settings: Settings) -> float:
     return float(timeout)
 
 
-def resolve_map(ref: MapRef, unknown: str | None, ctx: Context) -> ResolvedMap:
-    """The request's map, with its unknown cells as ``unknown`` says (None: as stored)."""
+def resolve_map(ref: MapRef, unknown: str | None, ctx: Context, *, speed_zones: bool = False) -> ResolvedMap:
+    """The request's map, with its unknown cells as ``unknown`` says (None: as stored) and the
+    layers it names applied. ``speed_zones``: whether the kind ranks paths by cost (a speed layer
+    named by a kind that does not is ``unsupported_parameter``; under ``"all"`` it is left out)."""
     found = _map_of(ref, ctx.settings, ctx.catalog)
-    if unknown is None:
+    if unknown is not None:
+        packed, grid = _with_unknown(found.packed, found.grid, unknown, ctx.catalog)
+        found = dataclasses.replace(found, packed=packed, grid=grid)
+    names = getattr(ref, "layers", None)
+    if not names:
         return found
-    packed, grid = _with_unknown(found.packed, found.grid, unknown, ctx.catalog)
-    return dataclasses.replace(found, packed=packed, grid=grid)
+    layers = _named_layers(ref.id, names, ctx)  # type: ignore[union-attr]
+    if not speed_zones:
+        speed = [lyr for lyr in layers if lyr.kind == "speed"]
+        if speed and names != "all":
+            raise UnsupportedParameter(
+                f"{speed[0].label} ranks paths by cost, which only POST /plan does; name it there",
+                details={"parameter": "map.layers", "layer": speed[0].id},
+            )
+        layers = [lyr for lyr in layers if lyr.kind != "speed"]
+    applied = apply_layers(found.packed, found.grid, layers, dt.datetime.now(dt.UTC))
+    if applied.packed is not found.packed:
+        ctx.catalog.remember(applied.packed)
+    return dataclasses.replace(found, packed=applied.packed, grid=applied.grid, layers=applied, base=found.packed)
+
+
+def _named_layers(map_id: str, names: Any, ctx: Context) -> list[Layer]:
+    """The layers a request names that it may use on this map: its own (an admin's: any), posted
+    on this map or on a version it was made from; any other is ``not_found``."""
+    if ctx.layers is None:
+        raise NotFound("this service keeps no map layers")
+    caller = ctx.caller
+    lineage = set(ctx.layers.ancestors(map_id))
+    if names == "all":
+        found = ctx.layers.of_map(map_id)
+        return [lyr for lyr in found if caller is None or caller.may_see(lyr.owner)]
+    wanted = list(dict.fromkeys(names))
+    by_id = {lyr.id: lyr for lyr in ctx.layers.by_id(wanted)}
+    out = []
+    for lid in wanted:
+        lyr = by_id.get(lid)
+        if lyr is None or (caller is not None and not caller.may_see(lyr.owner)):
+            raise NotFound(f"no layer with id {lid!r}", details={"parameter": "map.layers", "layer": lid})
+        if lyr.map_id not in lineage:
+            raise NotFound(
+                f"layer {lid!r} belongs to map {lyr.map_id}, which is not map {map_id} nor a version it was made from",
+                details={"parameter": "map.layers", "layer": lid},
+            )
+        out.append(lyr)
+    return out
 
 
 def _map_of(ref: MapRef, settings: Settings, catalog: Catalog) -> ResolvedMap:
@@ -131,6 +199,50 @@ def _map_of(ref: MapRef, settings: Settings, catalog: Catalog) -> ResolvedMap:
     assert isinstance(ref, InlineMap)
     packed, grid = catalog.inline(ref.grid)
     return ResolvedMap(None, packed, grid)
+
+
+MAX_CUT_TRIALS = 8
+"""Blocking layers tried one by one to name those that cut the way (more: all are named)."""
+
+
+def layers_cutting(ctx: Context, found: ResolvedMap, problem: Problem) -> list[dict[str, Any]]:
+    """The blocking layers that cut every way from the problem's start to its goal: none when
+    the start reaches the goal, or when the map without layers does not connect them either.
+
+    The connectivity labels of the geometry decide (the planners' own pre-check), so this is a
+    lookup on maps already prepared. Layers are tried one by one: those whose removal alone
+    reconnects the two are named; when none does, every blocking layer is (they cut it together)."""
+    applied, base = found.layers, found.base
+    if applied is None or base is None or not applied.blocking:
+        return []
+    geo = problem.geometry
+    if geo.component(problem.start) == geo.component(problem.goal) != 0:
+        return []
+    clearance = problem.clearance
+    base_geo = ctx.catalog.geometry(base, clearance)
+    if not _connected(base_geo, problem.start, problem.goal):
+        return []
+    blocking = list(applied.blocking)
+    if len(blocking) == 1 or len(blocking) > MAX_CUT_TRIALS:
+        return [lyr.summary() for lyr in blocking]
+    grid = unpack(base.width, base.height, base.cells)
+    alone = []
+    for lyr in blocking:
+        others = grid.copy()
+        for other in blocking:
+            if other is not lyr:
+                others |= other.mask(base.width, base.height)
+        if _connected(Geometry(others, clearance), problem.start, problem.goal):
+            alone.append(lyr.summary())
+    return alone or [lyr.summary() for lyr in blocking]
+
+
+def _connected(geo: Geometry, start: Point, goal: Point) -> bool:
+    pts = np.array([start, goal])
+    if not (geo.in_bounds(pts).all() and geo.points_free(pts).all()):
+        return False
+    a, b = geo.component(start), geo.component(goal)
+    return a == b != 0
 
 
 def _with_unknown(packed: PackedMap, grid: Any, mode: str, catalog: Catalog) -> tuple[PackedMap, Any]:

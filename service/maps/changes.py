@@ -87,8 +87,11 @@ def apply_changes(parent: PackedMap, units: str, changes: Sequence[Any]) -> Appl
     return Applied(packed, grid, blocked, freed)
 
 
-def covered_cells(change: Any, index: int, parent: PackedMap, metres: bool) -> NDArray[np.bool_] | tuple[Any, ...]:
-    """What one change covers, as an index into the ``(H, W)`` grid (a mask or a slice)."""
+def covered_cells(
+    change: Any, index: int, parent: PackedMap, metres: bool, field: str = "changes"
+) -> NDArray[np.bool_] | tuple[Any, ...]:
+    """What one change (or a layer's zone: ``field`` names the list in messages) covers, as an
+    index into the ``(H, W)`` grid (a mask or a slice)."""
     w, h = parent.width, parent.height
     if getattr(change, "rect", None) is not None:
         x0, y0, x1, y1 = change.rect
@@ -96,44 +99,46 @@ def covered_cells(change: Any, index: int, parent: PackedMap, metres: bool) -> N
             corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
             if not (x0 <= x1 and y0 <= y1):
                 raise InvalidParameter(
-                    f"changes[{index}].rect: x0 <= x1 and y0 <= y1 are needed, got {list(change.rect)}",
-                    details={"change": index},
+                    f"{field}[{index}].rect: x0 <= x1 and y0 <= y1 are needed, got {list(change.rect)}",
+                    details={field.rstrip("s"): index},
                 )
-            return polygon_cells(_to_grid(corners, parent), w, h, index, "rect")
-        xs = _cell_indices([x0, y0, x1, y1], index, "rect")
+            return polygon_cells(_to_grid(corners, parent), w, h, index, "rect", field)
+        xs = _cell_indices([x0, y0, x1, y1], index, "rect", field)
         x0i, y0i, x1i, y1i = xs
         if not (x0i <= x1i and y0i <= y1i):
             raise InvalidParameter(
-                f"changes[{index}].rect: x0 <= x1 and y0 <= y1 are needed, got {list(change.rect)}",
-                details={"change": index},
+                f"{field}[{index}].rect: x0 <= x1 and y0 <= y1 are needed, got {list(change.rect)}",
+                details={field.rstrip("s"): index},
             )
         if x0i < 0 or y0i < 0 or x1i >= w or y1i >= h:
-            raise _out_of_bounds(index, "rect", list(change.rect), w, h)
+            raise _out_of_bounds(index, "rect", list(change.rect), w, h, field=field)
         return (slice(y0i, y1i + 1), slice(x0i, x1i + 1))
     if getattr(change, "polygon", None) is not None:
         pts = [tuple(p) for p in change.polygon]
         if len(pts) < 3:
             raise InvalidPolygon(
-                f"changes[{index}].polygon needs at least 3 vertices, got {len(pts)}",
-                details={"change": index, "reason": "too_few_vertices"},
+                f"{field}[{index}].polygon needs at least 3 vertices, got {len(pts)}",
+                details={field.rstrip("s"): index, "reason": "too_few_vertices"},
             )
         grid_pts = _to_grid(pts, parent) if metres else np.asarray(pts, dtype=float)
-        return polygon_cells(grid_pts, w, h, index, "polygon")
+        return polygon_cells(grid_pts, w, h, index, "polygon", field)
     listed = np.asarray(change.cells, dtype=float).reshape(-1, 2)
     if metres:
         cells = np.rint(_to_grid(listed, parent)).astype(np.int64)
     else:
-        cells = np.asarray([_cell_indices(p, index, "cells") for p in listed], dtype=np.int64).reshape(-1, 2)
+        cells = np.asarray([_cell_indices(p, index, "cells", field) for p in listed], dtype=np.int64).reshape(-1, 2)
     bad = (cells[:, 0] < 0) | (cells[:, 0] >= w) | (cells[:, 1] < 0) | (cells[:, 1] >= h)
     if bad.any():
         k = int(np.argmax(bad))
-        raise _out_of_bounds(index, "cells", list(change.cells[k]), w, h, item=k)
+        raise _out_of_bounds(index, "cells", list(change.cells[k]), w, h, item=k, field=field)
     mask = np.zeros((h, w), dtype=bool)
     mask[cells[:, 1], cells[:, 0]] = True
     return mask
 
 
-def polygon_cells(pts: NDArray[np.float64], w: int, h: int, index: int = 0, kind: str = "polygon") -> NDArray[np.bool_]:
+def polygon_cells(
+    pts: NDArray[np.float64], w: int, h: int, index: int = 0, kind: str = "polygon", field: str = "changes"
+) -> NDArray[np.bool_]:
     """Cells of a ``w x h`` grid whose centres lie in the closed polygon ``pts`` (grid coordinates).
 
     Scanline fill with the even-odd rule on each row of centres, plus every centre within
@@ -146,13 +151,13 @@ def polygon_cells(pts: NDArray[np.float64], w: int, h: int, index: int = 0, kind
     )
     if outside.any():
         k = int(np.argmax(outside))
-        raise _out_of_bounds(index, kind, pts[k].tolist(), w, h, item=k, cells=True)
+        raise _out_of_bounds(index, kind, pts[k].tolist(), w, h, item=k, cells=True, field=field)
     a, b = pts, np.roll(pts, -1, axis=0)
     area = 0.5 * float(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]))
     if abs(area) <= TOL:
         raise EmptyPolygon(
-            f"changes[{index}].{kind} has no area",
-            details={"change": index, "reason": "zero_area"},
+            f"{field}[{index}].{kind} has no area",
+            details={field.rstrip("s"): index, "reason": "zero_area"},
         )
     mask = np.zeros((h, w), dtype=bool)
     ylo = max(0, int(np.ceil(pts[:, 1].min() - TOL)))
@@ -171,8 +176,8 @@ def polygon_cells(pts: NDArray[np.float64], w: int, h: int, index: int = 0, kind
     _mark_boundary(mask, a, b)
     if not mask.any():
         raise EmptyPolygon(
-            f"changes[{index}].{kind} covers no cell centre (a cell is covered when its centre lies inside)",
-            details={"change": index, "reason": "covers_no_cell"},
+            f"{field}[{index}].{kind} covers no cell centre (a cell is covered when its centre lies inside)",
+            details={field.rstrip("s"): index, "reason": "covers_no_cell"},
         )
     return mask
 
@@ -207,25 +212,25 @@ def _to_grid(points: Any, parent: PackedMap) -> NDArray[np.float64]:
     return world_to_grid(points, parent.frame.resolution, parent.frame.origin)
 
 
-def _cell_indices(values: Sequence[float], index: int, kind: str) -> list[int]:
+def _cell_indices(values: Sequence[float], index: int, kind: str, field: str = "changes") -> list[int]:
     """Cell indices in cells: integers (1.0 is 1), anything else is ``invalid_parameter``."""
     out = []
     for v in values:
         if float(v) != int(v):
             raise InvalidParameter(
-                f"changes[{index}].{kind}: cell indices are integers in units cells, got {v}",
-                details={"change": index},
+                f"{field}[{index}].{kind}: cell indices are integers in units cells, got {v}",
+                details={field.rstrip("s"): index},
             )
         out.append(int(v))
     return out
 
 
 def _out_of_bounds(
-    index: int, kind: str, value: Any, w: int, h: int, *, item: int | None = None, cells: bool = False
+    index: int, kind: str, value: Any, w: int, h: int, *, item: int | None = None, cells: bool = False, field: str = "changes"
 ) -> ChangeOutOfBounds:
-    where = f"changes[{index}].{kind}" + ("" if item is None else f"[{item}]")
+    where = f"{field}[{index}].{kind}" + ("" if item is None else f"[{item}]")
     span = f"x -0.5..{w - 0.5}, y -0.5..{h - 0.5} in cells" if cells else f"cells 0..{w - 1} x 0..{h - 1}"
-    details: dict[str, Any] = {"change": index, "value": value, "width": w, "height": h}
+    details: dict[str, Any] = {field.rstrip("s"): index, "value": value, "width": w, "height": h}
     if item is not None:
         details["item"] = item
     return ChangeOutOfBounds(f"{where} {value} is outside the map ({span})", details=details)

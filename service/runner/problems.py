@@ -12,10 +12,13 @@ from collections import OrderedDict
 from collections.abc import Hashable, Mapping
 from typing import Any
 
-from planners import Costs, Geometry, Problem, inflation_layer
+import numpy as np
+
+from planners import CostLayer, Costs, Geometry, Problem, inflation_layer
 
 from ..maps.budget import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from ..maps.packing import unpack
+from ..maps.zones import decode_zones
 
 __all__ = ["MapLRU", "ProblemCache"]
 
@@ -103,20 +106,28 @@ class ProblemCache:
     COST_LAYERS = 4
     """Cost layers kept (the last used): one is 4 bytes a cell, and a fleet uses one or two."""
 
-    def costs(self, map_id: str, robot_radius: float, params: Mapping[str, float]) -> Costs:
-        """The cost layer (DESIGN §1c) of a cached map for a robot radius and Nav2's parameters (cells)."""
-        key = (map_id, float(robot_radius), params["inflation_radius"], params["cost_scaling_factor"], params["weight"])
+    def costs(self, map_id: str, robot_radius: float, params: Mapping[str, Any]) -> Costs:
+        """The cost layer (DESIGN §1c) of a cached map for a robot radius and Nav2's parameters (cells),
+        with the speed zones of the map's layers (each cell: the larger cost); zones alone when the
+        request sent no inflation parameters."""
+        zones = params.get("zones")
+        inflation = params.get("inflation_radius"), params.get("cost_scaling_factor")
+        key = (map_id, float(robot_radius), *inflation, params["weight"], None if zones is None else zones["key"])
         found = self._costs.get(key)
         if found is not None:
             self._costs.move_to_end(key)
             return found
-        layer = inflation_layer(
-            self._grids[map_id],
-            robot_radius=robot_radius,
-            inflation_radius=params["inflation_radius"],
-            cost_scaling_factor=params["cost_scaling_factor"],
-        )
-        costs = Costs(layer, params["weight"])
+        grid = self._grids[map_id]
+        radius, scaling = inflation
+        if radius is not None and scaling is not None:
+            values = inflation_layer(
+                grid, robot_radius=robot_radius, inflation_radius=radius, cost_scaling_factor=scaling
+            ).values
+        else:
+            values = np.zeros(grid.shape, dtype=np.float32)
+        if zones is not None:
+            values = np.maximum(values, decode_zones(zones, grid.shape[1], grid.shape[0]))
+        costs = Costs(CostLayer(values), params["weight"])
         self._costs[key] = costs
         while len(self._costs) > self.COST_LAYERS:
             self._costs.popitem(last=False)

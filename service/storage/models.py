@@ -33,6 +33,7 @@ __all__ = [
     "ExperimentRow",
     "IdempotencyRow",
     "JobRow",
+    "LayerRow",
     "MapRow",
     "UTCDateTime",
     "table_of",
@@ -113,6 +114,34 @@ class MapRow(Base):
     see the migration)."""
     change: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     """``{"units", "changes", "effect"}``: the PATCH body as sent and how many cells it blocked and freed."""
+
+
+class LayerRow(Base):
+    """A layer over one stored map (issue 24): a keepout zone, a speed zone or temporary obstacles.
+
+    The cells it covers are packed like a map's (``numpy.packbits``, row-major, the map's size),
+    so a plan applies it without rasterising again. A speed zone keeps its limit (``value``: a
+    fraction of full speed) or its Nav2 cost; obstacles may expire. Owned by the key that posted it.
+    """
+
+    __tablename__ = "map_layers"
+
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    map_id: Mapped[str] = mapped_column(String(64), ForeignKey("maps.id"), index=True)
+    owner: Mapped[str | None] = mapped_column(String(64))
+    kind: Mapped[str] = mapped_column(String(16))
+    name: Mapped[str | None] = mapped_column(String(128))
+    cells: Mapped[bytes] = mapped_column(LargeBinary)
+    covered: Mapped[int] = mapped_column(Integer)
+    """How many cells the layer covers."""
+    speed: Mapped[float | None] = mapped_column(Float)
+    """A speed zone's limit as a fraction of full speed (0 < speed <= 1), or null."""
+    cost: Mapped[float | None] = mapped_column(Float)
+    """A speed zone's Nav2 cost (0..252) when it was given as a cost, or null."""
+    definition: Mapped[dict[str, Any]] = mapped_column(JSON)
+    """The body as sent (without a mask's data), for GET and for the record."""
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    expires_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
 
 class JobRow(Base):

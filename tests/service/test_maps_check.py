@@ -158,13 +158,13 @@ def test_edges_pinches_and_corners(client: httpx.Client) -> None:
     res = _check(client, map_id, paths=paths)["results"]
     assert [r["feasible"] for r in res] == [False, False, True, True, False, False]
     assert res[0]["first_infeasible"] == {"segment": 0, "point": [2.5, 1.5], "point_cells": [2.5, 1.5],
-                                          "cell": res[0]["first_infeasible"]["cell"], "reason": "blocked"}  # fmt: skip
+                                          "cell": res[0]["first_infeasible"]["cell"], "layer": None, "reason": "blocked"}  # fmt: skip
     assert res[0]["first_infeasible"]["cell"] in ([2, 2], [3, 2])
     assert res[1]["first_infeasible"]["reason"] == "pinch"
     assert res[1]["first_infeasible"]["point"] == pytest.approx([0.5, 4.5], abs=1e-9)
     assert res[1]["first_infeasible"]["cell"] in ([0, 4], [1, 5])
     assert res[4]["first_infeasible"] == {"segment": 0, "point": [2.0, 2.0], "point_cells": [2.0, 2.0], "cell": [2, 2],
-                                          "reason": "blocked"}  # fmt: skip
+                                          "layer": None, "reason": "blocked"}  # fmt: skip
     assert res[5]["first_infeasible"]["reason"] == "out_of_bounds" and res[5]["first_infeasible"]["cell"] is None
     assert res[5]["first_infeasible"]["point"] == pytest.approx([5.0, 5.5], abs=1e-9)
     # with clearance the squares grow: the third path now runs inside the margin

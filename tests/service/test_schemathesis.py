@@ -28,7 +28,7 @@ from service.app import create_app
 
 MAX_EXAMPLES = 20
 SEED = 1
-TIME_LIMIT_S = 90
+TIME_LIMIT_S = 180  # a guard against a hang, not a speed test: the run takes ~50 s on a quiet machine
 CONFIG = Path(__file__).with_name("schemathesis.toml")
 
 LIMITS: dict[str, str] = tomllib.loads(CONFIG.with_name("schemathesis-server.toml").read_text())["env"]

@@ -16,7 +16,7 @@ import pytest
 from planners.formats.presets import get_preset
 from service.client import Client
 from tests.planners.reference import reference_path_feasible
-from tests.support import InProcessServer, assert_problem, job_count
+from tests.support import InProcessServer, assert_problem, job_count, wait_terminal
 
 ENV1 = {"preset": "paper-env1"}
 START = [1, 1]
@@ -82,6 +82,7 @@ def test_many_waypoints_are_never_longer_than_the_given_order(client: httpx.Clie
     body = {"map": ENV1, "start": START, "waypoints": stops, "timeout_s": 60}  # a loaded test machine: room to finish
     fixed = client.post("/tour", json=body, params={"wait": 30}).json()
     best = client.post("/tour", json={**body, "order": "optimize"}, params={"wait": 30}).json()
+    fixed, best = (wait_terminal(client, j["id"], timeout=120) if j["status"] in ("queued", "running") else j for j in (fixed, best))
     assert fixed["status"] == best["status"] == "succeeded", (fixed.get("error"), best.get("error"))
     assert sorted(best["result"]["order"]) == list(range(20)) and not best["result"]["proven_optimal"]
     assert best["result"]["length"] <= fixed["result"]["length"] + 1e-9

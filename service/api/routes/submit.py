@@ -10,6 +10,7 @@ No ``from __future__ import annotations`` here: FastAPI reads the request model 
 the handler's real annotations, which differ per kind.
 """
 
+import dataclasses
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Query, Request, Response
@@ -60,7 +61,7 @@ def kind_router(kind: JobKind[Any]) -> APIRouter:
                 f"wait must be at most {settings.max_wait_s} s, got {wait_s}", details={"parameter": "wait"}
             )
         await quota(state, caller, 1)  # the per-key cap before any validation (the rate came before the body)
-        ctx = state.intake
+        ctx = state.intake if caller.name is None else dataclasses.replace(state.intake, caller=caller)  # layers are per key
         intake = kind.validate(body, ctx) if kind.cheap(body, ctx) else await run_in_threadpool(kind.validate, body, ctx)
         idem = None if idempotency_key is None else from_header(idempotency_key, caller.name, kind.path, kind.fingerprint(body, intake))
         rec = new_job_record(intake.spec, intake.preset, utcnow(), intake.frame, request=intake.request)

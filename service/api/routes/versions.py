@@ -9,6 +9,7 @@ paths (sent, or of stored jobs) a version makes infeasible, and where.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Response
@@ -19,9 +20,11 @@ from planners.formats.maps import grid_to_world, world_to_grid
 
 from ...errors import NoMapFrame, NotFound
 from ...guards.idempotency import claim, from_header, lookup
+from ...jobs.intake import resolve_map
 from ...jobs.records import JobRecord
 from ...maps.changes import apply_changes
 from ...maps.check import Failure, first_infeasible
+from ...maps.layers import Layer
 from ...maps.packing import PackedMap
 from ...storage import lineage
 from ...storage.models import utcnow
@@ -29,6 +32,7 @@ from ..bodyroute import StreamedJsonRoute
 from ..deps import CallerDep, CatalogDep, IdemHeader, JobsDep, StateDep, StoreDep
 from ..openapi import problem_responses
 from ..responses import json_response
+from ..schemas import StoredMap
 from ..version_schemas import (
     CHECK_EXAMPLES,
     PATCH_EXAMPLES,
@@ -234,6 +238,12 @@ async def check_paths(
     catalog: CatalogDep,
 ) -> Response:
     packed = await _stored_map(map_id, state)
+    applied: tuple[Layer, ...] = ()
+    if body.layers:
+        ctx = dataclasses.replace(state.intake, caller=caller)
+        found = await run_in_threadpool(resolve_map, StoredMap(id=map_id, layers=body.layers), None, ctx, speed_zones=True)
+        packed = found.packed
+        applied = () if found.layers is None else found.layers.blocking
     metres = body.units == "metres"
     if metres and packed.frame is None:
         raise NoMapFrame(f"units metres needs a map with a world frame; map {map_id} has none: send cells")
@@ -275,12 +285,14 @@ async def check_paths(
                     path_index=k,
                     clearance=shown_d,
                     feasible=failure is None,
-                    first_infeasible=None if failure is None else _first(failure, packed, metres),
+                    first_infeasible=None if failure is None else _first(failure, packed, metres, applied),
                 )
             )
         ok = sum(1 for r in results if r.feasible is True)
         bad = sum(1 for r in results if r.feasible is False)
-        return CheckResponse(map_id=map_id, units=body.units, feasible=ok, infeasible=bad, results=results)
+        return CheckResponse(
+            map_id=map_id, units=body.units, layers=[lyr.id for lyr in applied], feasible=ok, infeasible=bad, results=results
+        )
 
     return json_response(await run_in_threadpool(run))
 
@@ -291,8 +303,12 @@ def _to_cells(path: Any, packed: PackedMap) -> list[list[float]]:
     return cells
 
 
-def _first(f: Failure, packed: PackedMap, metres: bool) -> FirstInfeasible:
+def _first(f: Failure, packed: PackedMap, metres: bool, layers: tuple[Layer, ...] = ()) -> FirstInfeasible:
     cells = [f.point[0], f.point[1]]
+    layer = None
+    if f.cell is not None:
+        x, y = f.cell
+        layer = next((lyr.id for lyr in layers if lyr.mask(packed.width, packed.height)[y, x]), None)
     shown = cells
     if metres and packed.frame is not None:
         shown = grid_to_world([cells], packed.frame.resolution, packed.frame.origin)[0].tolist()
@@ -301,6 +317,7 @@ def _first(f: Failure, packed: PackedMap, metres: bool) -> FirstInfeasible:
         point=shown,
         point_cells=cells,
         cell=None if f.cell is None else list(f.cell),
+        layer=layer,
         reason=f.reason,
     )
 

@@ -16,8 +16,8 @@ from planners.costs import path_clearance
 
 from ...api.schemas import Job, PlanRequest, PresetMap
 from ...errors import ApiError, ClosedEnvironment, UnsupportedParameter
-from ..costs import cost_inputs
-from ..intake import Context, Intake, Units, check_algorithm, check_timeout, resolve_map, settle
+from ..costs import cost_inputs, zone_inputs
+from ..intake import Context, Intake, Units, check_algorithm, check_timeout, layers_cutting, resolve_map, settle
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, RunContext
@@ -39,8 +39,8 @@ class PlanInputs:
     start_yaw: float | None = None
     """Yaws in grid axes, when the request gave them (the result's first and last poses, §1d)."""
     goal_yaw: float | None = None
-    cost: dict[str, float] | None = None
-    """The cost layer's parameters in cells (§1c), when the request ranks paths by cost."""
+    cost: dict[str, Any] | None = None
+    """The cost layer's parameters in cells (§1c) and its speed zones, when the request ranks paths by cost."""
     robot_radius: float | None = None
     """A round robot's radius in cells (§1b), instead of the clearance's square."""
 
@@ -192,7 +192,7 @@ class PlanKind(JobKind[PlanRequest]):
         refuse_vehicle_fields(req)
         variant, params = check_algorithm(req.algorithm, req.variant, req.params)
         timeout = check_timeout(req.timeout_s, ctx.settings)
-        found = resolve_map(req.map, req.unknown, ctx)
+        found = resolve_map(req.map, req.unknown, ctx, speed_zones=True)
         start = found.start if req.start is None else req.start
         goal = found.goal if req.goal is None else req.goal
         if start is None or goal is None:
@@ -218,16 +218,22 @@ class PlanKind(JobKind[PlanRequest]):
         else:
             problem = disc_problem(req, found.grid, start_c, goal_c, radius)
         cost = None if req.cost is None else cost_inputs(req.cost, units)
+        if found.layers is not None and found.layers.speed:
+            cost = zone_inputs(cost, found.layers.speed, found.packed)
         inputs = PlanInputs(
             problem.start, problem.goal, problem.clearance, req.algorithm, variant, params, start_yaw, goal_yaw, cost, radius
         )
+        as_inputs = inputs.as_inputs()
+        cut = layers_cutting(ctx, found, problem) if radius is None else []
+        if cut:
+            as_inputs["closed_by"] = cut  # the worker's closed_environment names them
         spec = JobSpec(
             job_id=str(uuid.uuid4()),
             kind=self.name,
             map_id=found.packed.id,
             seed=new_seed() if req.seed is None else req.seed,
             timeout_s=timeout,
-            inputs=inputs.as_inputs(),
+            inputs=as_inputs,
         )
         request = {
             "units": req.units,
@@ -242,6 +248,9 @@ class PlanKind(JobKind[PlanRequest]):
             **({} if req.cost is None else {"cost": req.cost.model_dump()}),
             **({} if req.robot_radius is None else {"robot_radius": req.robot_radius}),
         }
+        layers = found.layers_echo()
+        if layers is not None:
+            request["layers"] = layers
         return Intake(spec, found.packed, found.preset, found.frame, request)
 
     def fingerprint(self, req: PlanRequest, intake: Intake) -> Any:
@@ -258,8 +267,12 @@ class PlanKind(JobKind[PlanRequest]):
 
     def refusal(self, rec: JobRecord, location: str) -> ApiError | None:
         if rec.error_code == "closed_environment":
+            cut = (rec.inputs or {}).get("closed_by")
             return ClosedEnvironment(
-                rec.error_message or "no feasible path exists", headers={"Location": location}, job_id=rec.id
+                rec.error_message or "no feasible path exists",
+                headers={"Location": location},
+                job_id=rec.id,
+                **({"details": {"layers": cut}} if cut else {}),
             )
         return None
 
@@ -282,12 +295,26 @@ class PlanKind(JobKind[PlanRequest]):
                 costs=costs,
             )
         except PlanningError as exc:
-            return Outcome.failure(exc.code, exc.message, planning_s=time.perf_counter() - t0)
+            return Outcome.failure(exc.code, _named(exc, spec), planning_s=time.perf_counter() - t0)
         outcome = outcome_of(result)
+        cut = spec.inputs.get("closed_by")
+        if cut and outcome.error_code == "closed_environment":
+            outcome.error_message = f"{outcome.error_message}; {_cut_by(cut)}"
         if result.path is not None and outcome.result is not None:
             clearance = path_clearance(result.path, problem.grid)
             outcome.result["min_clearance"] = clearance if math.isfinite(clearance) else None
         return outcome
+
+
+def _cut_by(cut: list[dict[str, Any]]) -> str:
+    names = ", ".join(f"{c['kind']} layer {c['id']}" + (f" ({c['name']!r})" if c.get("name") else "") for c in cut)
+    return f"the map's layers cut every way: {names} (without {'it' if len(cut) == 1 else 'them'} a path exists)"
+
+
+def _named(exc: PlanningError, spec: JobSpec) -> str:
+    """The refusal's message, naming the layers that cut the way when they did."""
+    cut = spec.inputs.get("closed_by")
+    return f"{exc.message}; {_cut_by(cut)}" if cut and exc.code == "closed_environment" else exc.message
 
 
 def disc_problem(req: PlanRequest, grid: Any, start: tuple[float, float], goal: tuple[float, float], radius: float) -> Problem:

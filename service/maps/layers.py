@@ -1,0 +1,178 @@
+"""Map layers (issue 24): what a layer covers, and a map as a plan sees it with its layers.
+
+A layer never changes its map. A plan that names layers plans on a *derived* grid: the
+map's blocked cells plus every keepout and obstacle cell of the layers in force (packed
+like any map, so its id is the id of uploading that grid whole, and workers cache it like
+one). Speed zones do not block: each gives its cells a Nav2 cost (DESIGN §1c), which the
+plan's cost layer takes as the maximum of its own and the zones' (Nav2's layered costmap
+combines its layers by maximum too).
+
+A speed limit becomes the cost that makes a cell's factor ``1 + weight·c/252`` the time
+it takes to cross it at that speed relative to full speed, ``1/speed``, where the weight
+allows it (``c`` is capped at 252, so a factor above ``1 + weight`` is ranked as that).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planners import InvalidParameter
+from planners.costs import MAX_NON_LETHAL
+from planners.errors import InvalidMap
+
+from ..errors import NoMapFrame, TooManyCells
+from .changes import MAX_LISTED_POINTS, covered_cells
+from .packing import PackedMap, pack, unpack, unpack_unknown
+
+__all__ = ["Applied", "Layer", "MaskMismatch", "apply_layers", "layer_cells", "speed_cost", "speed_fraction"]
+
+BLOCKING = ("keepout", "obstacles")
+
+
+class MaskMismatch(InvalidParameter):
+    """A keepout mask whose size is not its map's."""
+
+    code = "mask_mismatch"
+
+
+@dataclass(frozen=True)
+class Layer:
+    """A stored layer: which map, whose, what it covers (packed bits of the map's size)."""
+
+    id: str
+    map_id: str
+    owner: str | None
+    kind: str
+    name: str | None
+    cells: bytes
+    covered: int
+    speed: float | None
+    cost: float | None
+    definition: dict[str, Any]
+    created_at: dt.datetime
+    expires_at: dt.datetime | None
+    _mask: list[NDArray[np.bool_]] = field(default_factory=list, compare=False, repr=False)
+
+    def expired(self, now: dt.datetime) -> bool:
+        return self.expires_at is not None and self.expires_at <= now
+
+    def mask(self, width: int, height: int) -> NDArray[np.bool_]:
+        """The covered cells as a ``(height, width)`` grid (decoded once)."""
+        if not self._mask:
+            self._mask.append(unpack(width, height, self.cells))
+        return self._mask[0]
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind} layer {self.id}" + (f" ({self.name!r})" if self.name else "")
+
+    def summary(self) -> dict[str, Any]:
+        return {"id": self.id, "kind": self.kind, "name": self.name}
+
+
+def layer_cells(body: Any, parent: PackedMap, max_cells: int) -> NDArray[np.bool_]:
+    """The cells a layer request (a validated ``LayerRequest``) covers on ``parent``.
+
+    Zones and polygons follow ``PATCH``'s rule (cell centres in the closed shape); a mask is a
+    map of the same size whose blocked cells are the layer's. Refusals: ``no_map_frame``,
+    ``change_out_of_bounds``, ``invalid_polygon``, ``empty_polygon``, ``too_many_cells``,
+    ``mask_mismatch``, ``invalid_map`` (a mask that does not decode)."""
+    w, h = parent.width, parent.height
+    if body.mask is not None:
+        return _mask_cells(body.mask, parent, max_cells)
+    metres = body.units == "metres"
+    if metres and parent.frame is None:
+        raise NoMapFrame(f"units metres needs a map with a world frame; map {parent.id} has none: send the zones in cells")
+    zones = body.zones if body.zones is not None else [_Polygon(p) for p in body.polygons]
+    listed = sum(len(getattr(z, "cells", None) or getattr(z, "polygon", None) or ()) for z in zones)
+    if listed > MAX_LISTED_POINTS:
+        raise TooManyCells(
+            f"the layer lists {listed} cells and vertices; at most {MAX_LISTED_POINTS} (use rectangles or polygons)",
+            details={"listed": listed, "limit": MAX_LISTED_POINTS},
+        )
+    mask = np.zeros((h, w), dtype=bool)
+    name = "zones" if body.zones is not None else "polygons"
+    for index, zone in enumerate(zones):
+        mask[covered_cells(zone, index, parent, metres, field=name)] = True
+    return mask
+
+
+@dataclass(frozen=True)
+class _Polygon:
+    polygon: Sequence[Sequence[float]]
+
+
+def _mask_cells(mask: Any, parent: PackedMap, max_cells: int) -> NDArray[np.bool_]:
+    from .formats import decode  # the schemas' module: imported where a mask is sent
+
+    try:
+        data = decode(mask, max_cells)
+    except InvalidMap as exc:
+        raise InvalidMap(f"mask: {exc.message}") from None
+    if data.grid.shape != (parent.height, parent.width):
+        raise MaskMismatch(
+            f"the mask is {data.grid.shape[1]} x {data.grid.shape[0]} cells; map {parent.id} is {parent.width} x {parent.height}",
+            details={"parameter": "mask", "width": parent.width, "height": parent.height},
+        )
+    cells = np.asarray(data.grid, dtype=bool)
+    if data.unknown is not None and "unknown_blocked" not in mask.model_fields_set:
+        cells = cells & ~data.unknown  # a mask's unknown cells are no zone unless said so
+    return cells
+
+
+def speed_fraction(body: Any) -> float | None:
+    """A speed layer's limit as a fraction of full speed (capped at 1), or None."""
+    if body.kind != "speed" or body.speed_limit is None:
+        return None
+    if body.speed_unit == "percent":
+        return float(body.speed_limit) / 100.0
+    return min(1.0, float(body.speed_limit) / float(body.max_speed))
+
+
+def speed_cost(layer: Layer, weight: float) -> float:
+    """The Nav2 cost of a speed zone's cells under ``weight`` (see the module docstring)."""
+    if layer.cost is not None:
+        return float(layer.cost)
+    assert layer.speed is not None
+    if weight <= 0:
+        return 0.0
+    return float(min(MAX_NON_LETHAL, MAX_NON_LETHAL * (1.0 / layer.speed - 1.0) / weight))
+
+
+@dataclass(frozen=True)
+class Applied:
+    """A map with its layers: the grid plans see, and what each layer did."""
+
+    packed: PackedMap
+    """The derived map (the map itself when no layer blocks a free cell)."""
+    grid: NDArray[np.bool_] | None
+    blocking: tuple[Layer, ...]
+    """Keepout and obstacle layers in force (each blocks its cells)."""
+    speed: tuple[Layer, ...]
+    """Speed zones in force."""
+    expired: tuple[Layer, ...]
+
+
+def apply_layers(packed: PackedMap, grid: Any, layers: Sequence[Layer], now: dt.datetime) -> Applied:
+    """``packed`` as a plan naming ``layers`` sees it at ``now`` (expired layers skipped)."""
+    live = [lyr for lyr in layers if not lyr.expired(now)]
+    expired = tuple(lyr for lyr in layers if lyr.expired(now))
+    blocking = tuple(lyr for lyr in live if lyr.kind in BLOCKING)
+    speed = tuple(lyr for lyr in live if lyr.kind == "speed")
+    if not blocking:
+        return Applied(packed, grid, blocking, speed, expired)
+    base = unpack(packed.width, packed.height, packed.cells) if grid is None else grid
+    derived = base.copy()
+    for lyr in blocking:
+        derived |= lyr.mask(packed.width, packed.height)
+    if np.array_equal(derived, base):
+        return Applied(packed, base, blocking, speed, expired)
+    derived.flags.writeable = False
+    out = pack(derived, frame=packed.frame, unknown=unpack_unknown(packed), source=packed.source)
+    return Applied(out, derived, blocking, speed, expired)

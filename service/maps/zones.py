@@ -1,0 +1,41 @@
+"""Speed zones as they travel to a worker inside a job's inputs (JSON-safe, small).
+
+Each zone is its cost and its cells as zlib-compressed packed bits in base64: a zone of a
+few hundred cells on a 2 M-cell map is a few hundred bytes, so it rides with the job and a
+worker needs no database. ``key`` names the set, so a worker builds the zones' cost layer
+once per set (:meth:`service.runner.problems.ProblemCache.costs`).
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import zlib
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["decode_zones", "encode_zones"]
+
+
+def encode_zones(zones: Sequence[tuple[float, NDArray[np.bool_]]]) -> dict[str, Any]:
+    """``[(cost, mask)]`` as ``{"key", "zones": [{"cost", "cells"}]}``."""
+    out = []
+    for cost, mask in zones:
+        bits = zlib.compress(np.packbits(np.ascontiguousarray(mask, dtype=bool).ravel()).tobytes(), 6)
+        out.append({"cost": float(cost), "cells": base64.b64encode(bits).decode("ascii")})
+    digest = hashlib.sha256(repr([(z["cost"], z["cells"]) for z in out]).encode()).hexdigest()[:32]
+    return {"key": digest, "zones": out}
+
+
+def decode_zones(payload: Mapping[str, Any], width: int, height: int) -> NDArray[np.float32]:
+    """The zones' costs per cell (the maximum where zones overlap; 0 outside every zone)."""
+    layer = np.zeros((height, width), dtype=np.float32)
+    n = width * height
+    for zone in payload["zones"]:
+        bits = np.frombuffer(zlib.decompress(base64.b64decode(zone["cells"])), dtype=np.uint8)
+        mask = np.unpackbits(bits, count=n).astype(bool).reshape(height, width)
+        np.maximum(layer, np.where(mask, np.float32(zone["cost"]), np.float32(0)), out=layer)
+    return layer

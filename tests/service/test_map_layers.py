@@ -1,0 +1,303 @@
+"""Map layers (issue 24): keepout zones, temporary obstacles and speed zones over a stored map.
+
+On a real ``gridplan serve`` (SQLite and PostgreSQL). Every path is held to an independent
+feasibility test on the grid with the layer's cells blocked (computed here, not by the
+service); the speed zones' costs to a plain Dijkstra over factors computed here from the
+documented rule; refusals to their codes with nothing stored.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from service.maps.packing import pack
+from tests.planners.cost_reference import dijkstra_8
+from tests.planners.reference import reference_path_feasible, reference_shortest_length
+from tests.support import assert_problem, job_count
+
+
+def _upload(client: httpx.Client, grid: np.ndarray) -> str:
+    r = client.post("/maps", json={"grid": grid.astype(int).tolist()})
+    assert r.status_code in (200, 201), r.text
+    return str(r.json()["id"])
+
+
+def _layer(client: httpx.Client, map_id: str, body: dict[str, Any], **kw: Any) -> dict[str, Any]:
+    r = client.post(f"/maps/{map_id}/layers", json=body, **kw)
+    assert r.status_code == 201, r.text
+    assert r.headers["location"] == f"/maps/{map_id}/layers/{r.json()['id']}"
+    return dict(r.json())
+
+
+def _plan(client: httpx.Client, map_ref: dict[str, Any], start: list[float], goal: list[float], **extra: Any) -> httpx.Response:
+    return client.post("/plan?wait=30", json={"map": map_ref, "start": start, "goal": goal, **extra})
+
+
+def _open_grid(seed: int, h: int = 24, w: int = 32, p: float = 0.12) -> np.ndarray:
+    grid = np.random.default_rng(seed).random((h, w)) < p
+    grid[0, 0] = grid[h - 1, w - 1] = False
+    return grid
+
+
+def _cells_in(path: list[list[float]], mask: np.ndarray) -> bool:
+    """Does the polyline pass through the interior of any cell of ``mask``? (dense sampling)"""
+    pts = np.asarray(path, dtype=float)
+    for a, b in itertools.pairwise(pts):
+        n = max(2, int(np.ceil(np.hypot(*(b - a)) * 50)))
+        for t in np.linspace(0, 1, n):
+            x, y = a + t * (b - a)
+            # strictly inside a cell of the zone (its boundary is the free space's edge)
+            cx, cy = int(np.floor(x + 0.5)), int(np.floor(y + 0.5))
+            inside = abs(x - cx) < 0.5 - 1e-6 and abs(y - cy) < 0.5 - 1e-6
+            if inside and 0 <= cy < mask.shape[0] and 0 <= cx < mask.shape[1] and mask[cy, cx]:
+                return True
+    return False
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "astar", "thetastar", "mpso"])
+def test_no_path_enters_a_keepout_zone(client: httpx.Client, algorithm: str) -> None:
+    grid = _open_grid(3, p=0.04)  # few corners: the reference optimum is a pure-Python visibility graph
+    map_id = _upload(client, grid)
+    keepout = np.zeros_like(grid)
+    keepout[4:18, 10:16] = True  # cells x 10..15, y 4..17
+    layer = _layer(client, map_id, {"kind": "keepout", "name": "cleaning", "zones": [{"rect": [10, 4, 15, 17]}]})
+    assert layer["covered_cells"] == int(keepout.sum()) and layer["kind"] == "keepout" and not layer["expired"]
+    seen = 0
+    rng = np.random.default_rng(7)
+    free = np.argwhere(~(grid | keepout))
+    for _ in range(6):
+        (sy, sx), (gy, gx) = free[rng.integers(len(free), size=2)]
+        r = _plan(client, {"id": map_id, "layers": [layer["id"]]}, [int(sx), int(sy)], [int(gx), int(gy)],
+                  algorithm=algorithm, seed=1)
+        if r.status_code == 422:
+            assert r.json()["code"] == "closed_environment"
+            continue
+        assert r.status_code == 200, r.text
+        job = r.json()
+        path = job["result"]["path"]
+        assert reference_path_feasible(grid | keepout, path), path
+        assert not _cells_in(path, keepout)
+        assert job["map_id"] == pack(grid | keepout).id  # the derived grid, content-addressed
+        assert job["request"]["layers"] == {
+            "map_id": map_id, "applied": [{"id": layer["id"], "kind": "keepout", "name": "cleaning"}], "expired": []
+        }
+        if algorithm == "exact" and seen < 2:
+            want = reference_shortest_length(grid | keepout, path[0], path[-1])
+            assert abs(job["result"]["length"] - want) < 1e-6
+        seen += 1
+    assert seen >= 3
+
+
+def test_a_zone_that_cuts_the_only_way_is_named_in_closed_environment(client: httpx.Client) -> None:
+    grid = np.zeros((12, 20), dtype=bool)
+    grid[:, 9] = True
+    grid[5, 9] = False  # one door
+    map_id = _upload(client, grid)
+    door = _layer(client, map_id, {"kind": "keepout", "name": "door 5", "polygons": [[[8.6, 4.6], [9.4, 4.6], [9.4, 5.4], [8.6, 5.4]]]})
+    other = _layer(client, map_id, {"kind": "obstacles", "zones": [{"cells": [[2, 2]]}]})
+    assert door["covered_cells"] == 1
+    ok = _plan(client, {"id": map_id}, [1, 1], [18, 10], algorithm="exact")
+    assert ok.status_code == 200, ok.text
+    r = _plan(client, {"id": map_id, "layers": [door["id"], other["id"]]}, [1, 1], [18, 10], algorithm="exact")
+    body = assert_problem(r, 422, "closed_environment")
+    assert body["details"]["layers"] == [{"id": door["id"], "kind": "keepout", "name": "door 5"}]
+    assert door["id"] in body["detail"] and "door 5" in body["detail"]
+    stored = client.get(r.headers["location"]).json()
+    assert stored["status"] == "failed" and door["id"] in stored["error"]["message"]
+
+
+def test_a_start_in_a_keepout_zone_is_refused_and_nothing_is_stored(client: httpx.Client) -> None:
+    grid = _open_grid(5)
+    map_id = _upload(client, grid)
+    layer = _layer(client, map_id, {"kind": "keepout", "zones": [{"rect": [0, 0, 3, 3]}]})
+    before = job_count(client)
+    r = _plan(client, {"id": map_id, "layers": [layer["id"]]}, [1, 1], [30, 22], algorithm="exact")
+    assert_problem(r, 422, "start_blocked")
+    assert job_count(client) == before
+
+
+def test_obstacles_stop_applying_when_they_expire(client: httpx.Client) -> None:
+    grid = np.zeros((10, 20), dtype=bool)
+    map_id = _upload(client, grid)
+    pallet = _layer(client, map_id, {"kind": "obstacles", "name": "pallet", "zones": [{"rect": [8, 0, 11, 7]}], "expires_in_s": 2})
+    assert pallet["expires_at"] is not None
+    ref = {"id": map_id, "layers": [pallet["id"]]}
+    blocked = _plan(client, ref, [1, 2], [18, 2], algorithm="exact").json()
+    mask = np.zeros_like(grid)
+    mask[0:8, 8:12] = True
+    assert reference_path_feasible(grid | mask, blocked["result"]["path"])
+    assert blocked["result"]["length"] > 17.5  # around the pallet
+    time.sleep(max(0.0, 2.3 - 0.0))
+    after = _plan(client, ref, [1, 2], [18, 2], algorithm="exact").json()
+    assert abs(after["result"]["length"] - 17.0) < 1e-9
+    assert after["map_id"] == map_id
+    assert after["request"]["layers"]["expired"] == [{"id": pallet["id"], "kind": "obstacles", "name": "pallet"}]
+    assert client.get(f"/maps/{map_id}/layers/{pallet['id']}").json()["expired"] is True
+
+
+def _zone_factors(h: int, w: int, rect: tuple[int, int, int, int], speed: float, weight: float) -> np.ndarray:
+    """The documented rule, written apart: c = min(252, 252·(1/speed − 1)/weight) in the zone."""
+    x0, y0, x1, y1 = rect
+    c = np.zeros((h, w))
+    c[y0 : y1 + 1, x0 : x1 + 1] = min(252.0, 252.0 * (1.0 / speed - 1.0) / weight)
+    return 1.0 + weight * c / 252.0
+
+
+def test_a_speed_zone_is_avoided_in_proportion_to_its_limit(client: httpx.Client) -> None:
+    h, w = 15, 25
+    grid = np.zeros((h, w), dtype=bool)
+    map_id = _upload(client, grid)
+    rect = (10, 0, 14, 10)
+    slow = _layer(client, map_id, {"kind": "speed", "name": "ramp", "zones": [{"rect": list(rect)}], "speed_limit": 40})
+    assert slow["speed"] == pytest.approx(0.4)
+    ref = {"id": map_id, "layers": [slow["id"]]}
+    r = _plan(client, ref, [2, 3], [22, 3], algorithm="astar")
+    assert r.status_code == 200, r.text
+    got = r.json()["result"]
+    want = dijkstra_8(grid, _zone_factors(h, w, rect, 0.4, 2.0), (2, 3), (22, 3))
+    assert got["cost"] == pytest.approx(want, rel=1e-9)
+    straight = 20 * 1.0 + 5 * (1.0 / 0.4 - 1.0) * 1.0  # through the zone: 5 cells at 2.5×
+    assert got["cost"] < straight
+    theta = _plan(client, ref, [2, 3], [22, 3], algorithm="thetastar").json()["result"]
+    assert theta["cost"] <= got["cost"] + 1e-9
+    # with the request's own weight, the zone's cost follows it
+    r3 = _plan(client, ref, [2, 3], [22, 3], algorithm="astar",
+               cost={"inflation_radius": 1.0, "cost_scaling_factor": 1.0, "weight": 4.0})
+    assert r3.status_code == 200, r3.text
+    assert r3.json()["request"]["layers"]["applied"][0]["id"] == slow["id"]
+
+
+def test_a_speed_zone_is_refused_where_costs_are_not_ranked(client: httpx.Client) -> None:
+    grid = np.zeros((8, 8), dtype=bool)
+    map_id = _upload(client, grid)
+    slow = _layer(client, map_id, {"kind": "speed", "zones": [{"rect": [2, 2, 4, 4]}], "cost": 100})
+    r = client.post("/matrix?wait=30", json={"map": {"id": map_id, "layers": [slow["id"]]}, "points": [[0, 0], [7, 7]]})
+    assert_problem(r, 422, "unsupported_parameter")
+
+
+def test_layers_apply_to_later_versions_and_not_to_other_maps(client: httpx.Client) -> None:
+    grid = _open_grid(11)
+    map_id = _upload(client, grid)
+    layer = _layer(client, map_id, {"kind": "keepout", "zones": [{"rect": [12, 0, 13, 20]}]})
+    v = client.patch(f"/maps/{map_id}", json={"changes": [{"rect": [20, 20, 22, 22], "blocked": True}]}).json()
+    r = _plan(client, {"id": v["id"], "layers": [layer["id"]]}, [1, 1], [30, 1], algorithm="exact")
+    assert r.status_code == 200, r.text
+    child = grid.copy()
+    child[20:23, 20:23] = True
+    mask = np.zeros_like(grid)
+    mask[0:21, 12:14] = True
+    assert reference_path_feasible(child | mask, r.json()["result"]["path"])
+    listed = client.get(f"/maps/{v['id']}/layers").json()["layers"]
+    assert layer["id"] in [x["id"] for x in listed]
+    every = _plan(client, {"id": v["id"], "layers": "all"}, [1, 1], [30, 1], algorithm="exact").json()
+    assert layer["id"] in [x["id"] for x in every["request"]["layers"]["applied"]]
+    other = _upload(client, _open_grid(12))
+    assert_problem(_plan(client, {"id": other, "layers": [layer["id"]]}, [1, 1], [30, 1], algorithm="exact"), 404, "not_found")
+    assert_problem(
+        _plan(client, {"id": map_id, "layers": ["lyr_" + "0" * 32]}, [1, 1], [30, 1], algorithm="exact"), 404, "not_found"
+    )
+
+
+def test_a_deleted_layer_no_longer_applies(client: httpx.Client) -> None:
+    grid = np.zeros((6, 10), dtype=bool)
+    map_id = _upload(client, grid)
+    layer = _layer(client, map_id, {"kind": "obstacles", "zones": [{"rect": [4, 0, 5, 4]}]})
+    assert client.delete(f"/maps/{map_id}/layers/{layer['id']}").status_code == 204
+    assert_problem(client.get(f"/maps/{map_id}/layers/{layer['id']}"), 404, "not_found")
+    r = _plan(client, {"id": map_id, "layers": [layer["id"]]}, [0, 0], [9, 0], algorithm="exact")
+    assert_problem(r, 404, "not_found")
+    assert layer["id"] not in [x["id"] for x in client.get(f"/maps/{map_id}/layers").json()["layers"]]
+
+
+def test_an_idempotent_retry_answers_the_same_layer(client: httpx.Client) -> None:
+    map_id = _upload(client, np.zeros((6, 6), dtype=bool))
+    body = {"kind": "keepout", "zones": [{"cells": [[2, 2], [3, 3]]}]}
+    key = f"layer-{time.time_ns()}"
+    first = client.post(f"/maps/{map_id}/layers", json=body, headers={"Idempotency-Key": key})
+    again = client.post(f"/maps/{map_id}/layers", json=body, headers={"Idempotency-Key": key})
+    assert first.status_code == 201 and again.status_code == 200
+    assert first.json()["id"] == again.json()["id"]
+    other = client.post(f"/maps/{map_id}/layers", json={**body, "name": "x"}, headers={"Idempotency-Key": key})
+    assert_problem(other, 422, "idempotency_conflict")
+
+
+def test_a_keepout_mask_of_the_maps_size_is_its_blocked_cells(client: httpx.Client) -> None:
+    grid = np.zeros((5, 7), dtype=bool)
+    map_id = _upload(client, grid)
+    rows = ["..@@...", "..@@...", ".......", ".......", "......@"]
+    text = "type octile\nheight 5\nwidth 7\nmap\n" + "\n".join(rows) + "\n"
+    layer = _layer(client, map_id, {"kind": "keepout", "mask": {"format": "movingai", "text": text}})
+    assert layer["covered_cells"] == 5 and "text" not in layer["request"]["mask"]
+    wrong = "type octile\nheight 4\nwidth 7\nmap\n" + "\n".join(rows[:4]) + "\n"
+    assert_problem(client.post(f"/maps/{map_id}/layers", json={"kind": "keepout", "mask": {"format": "movingai", "text": wrong}}),
+                   422, "mask_mismatch")
+
+
+@pytest.mark.parametrize(
+    ("body", "code"),
+    [
+        ({"kind": "keepout"}, "invalid_parameter"),
+        ({"kind": "keepout", "zones": [{"rect": [0, 0, 1, 1]}], "polygons": [[[0, 0], [1, 0], [1, 1]]]}, "invalid_parameter"),
+        ({"kind": "speed", "zones": [{"rect": [0, 0, 1, 1]}]}, "invalid_parameter"),
+        ({"kind": "speed", "zones": [{"rect": [0, 0, 1, 1]}], "speed_limit": 120}, "invalid_parameter"),
+        ({"kind": "speed", "zones": [{"rect": [0, 0, 1, 1]}], "speed_limit": 1, "speed_unit": "m/s"}, "invalid_parameter"),
+        ({"kind": "keepout", "zones": [{"rect": [0, 0, 1, 1]}], "cost": 10}, "invalid_parameter"),
+        ({"kind": "keepout", "zones": [{"rect": [0, 0, 40, 1]}]}, "change_out_of_bounds"),
+        ({"kind": "keepout", "zones": [{"polygon": [[0, 0], [1, 1]]}]}, "invalid_polygon"),
+        ({"kind": "keepout", "units": "metres", "zones": [{"rect": [0, 0, 1, 1]}]}, "no_map_frame"),
+        ({"kind": "walls", "zones": [{"rect": [0, 0, 1, 1]}]}, "invalid_parameter"),
+        ({"kind": "obstacles", "zones": [{"rect": [0, 0, 1, 1]}], "expires_in_s": -1}, "invalid_parameter"),
+    ],
+)
+def test_bad_layers_are_refused_with_a_code_and_nothing_is_stored(client: httpx.Client, body: dict[str, Any], code: str) -> None:
+    map_id = _upload(client, np.zeros((6, 8), dtype=bool))
+    before = client.get(f"/maps/{map_id}/layers").json()["layers"]
+    assert_problem(client.post(f"/maps/{map_id}/layers", json=body), 422, code)
+    assert client.get(f"/maps/{map_id}/layers").json()["layers"] == before
+
+
+def test_a_layer_on_an_unknown_map_is_not_found(client: httpx.Client) -> None:
+    r = client.post(f"/maps/{'ab' * 32}/layers", json={"kind": "keepout", "zones": [{"rect": [0, 0, 1, 1]}]})
+    assert_problem(r, 404, "not_found")
+
+
+def test_the_client_adds_lists_uses_and_deletes_layers(client: httpx.Client) -> None:
+    from service.client import Client
+
+    grid = np.zeros((8, 12), dtype=bool)
+    map_id = _upload(client, grid)
+    with Client(str(client.base_url)) as api:
+        layer = api.add_layer(map_id, {"kind": "keepout", "zones": [{"rect": [5, 0, 6, 6]}]})
+        assert layer.covered_cells == 14
+        assert [x.id for x in api.layers(map_id).layers] == [layer.id]
+        job = api.plan({"map": {"id": map_id, "layers": [layer.id]}, "start": [1, 1], "goal": [10, 1], "algorithm": "exact"}, wait=30)
+        mask = np.zeros_like(grid)
+        mask[0:7, 5:7] = True
+        assert job.result is not None and reference_path_feasible(grid | mask, job.result.path)
+        api.delete_layer(map_id, layer.id)
+        assert api.layers(map_id).layers == []
+
+
+def test_check_tells_which_paths_a_new_obstacle_breaks_and_where(client: httpx.Client) -> None:
+    grid = np.zeros((10, 20), dtype=bool)
+    map_id = _upload(client, grid)
+    first = _plan(client, {"id": map_id}, [1, 5], [18, 5], algorithm="exact").json()
+    other = _plan(client, {"id": map_id}, [1, 9], [18, 9], algorithm="exact").json()
+    pallet = _layer(client, map_id, {"kind": "obstacles", "zones": [{"rect": [9, 3, 10, 6]}]})
+    r = client.post(f"/maps/{map_id}/check", json={"jobs": [first["id"], other["id"]], "layers": [pallet["id"]]})
+    assert r.status_code == 200, r.text
+    got = r.json()
+    assert got["layers"] == [pallet["id"]] and got["feasible"] == 1 and got["infeasible"] == 1
+    mask = np.zeros_like(grid)
+    mask[3:7, 9:11] = True
+    for res, job in zip(got["results"], (first, other), strict=True):
+        assert res["feasible"] == reference_path_feasible(grid | mask, job["result"]["path"])
+    broken = got["results"][0]["first_infeasible"]
+    assert broken["layer"] == pallet["id"] and broken["point"] == pytest.approx([8.5, 5.0])
+    assert client.post(f"/maps/{map_id}/check", json={"jobs": [first["id"]]}).json()["feasible"] == 1
