@@ -39,6 +39,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.robots", "Robots: Nav2 costs (issue 23)"),
     Provider("bench.changes", "Maps that change: versions by PATCH (issue 24)"),
     Provider("bench.disc", "Robots: round robots (issue 23 item 1)"),
+    Provider("bench.layers", "Map layers: keepout zones and obstacles (issue 24 item 2)"),
 )
 
 

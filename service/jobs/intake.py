@@ -153,9 +153,7 @@ def resolve_map(ref: MapRef, unknown: str | None, ctx: Context, *, speed_zones: 
                 details={"parameter": "map.layers", "layer": speed[0].id},
             )
         layers = [lyr for lyr in layers if lyr.kind != "speed"]
-    applied = apply_layers(found.packed, found.grid, layers, dt.datetime.now(dt.UTC))
-    if applied.packed is not found.packed:
-        ctx.catalog.remember(applied.packed)
+    applied = apply_layers(found.packed, found.grid, layers, dt.datetime.now(dt.UTC), ctx.catalog.derived)
     return dataclasses.replace(found, packed=applied.packed, grid=applied.grid, layers=applied, base=found.packed)
 
 

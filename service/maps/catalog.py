@@ -51,6 +51,7 @@ class Catalog:
         self._problems: LRU[tuple[str, float], Problem] = LRU(capacity, budget, keep_newest=True)
         self._persisted: LRU[str, None] = LRU(16 * capacity)
         self._geometries: LRU[tuple[str, float], Geometry] = LRU(4)  # built for tolerance searches
+        self._derived: LRU[tuple[str, ...], PackedMap] = LRU(capacity)
         self._lock = threading.Lock()
         self.presets: dict[str, PresetEntry] = {}
 
@@ -91,6 +92,18 @@ class Catalog:
     def remember(self, packed: PackedMap) -> None:
         """Keep a map packed elsewhere (a format map with its frame) for later requests."""
         self._remember_map(packed)
+
+    def derived(self, key: tuple[str, ...], build: Callable[[], PackedMap]) -> PackedMap:
+        """A map derived from another (a stored map with layers applied), built once per ``key``
+        and remembered like any map."""
+        with self._lock:
+            found = self._derived.get(key)
+        if found is None:
+            found = build()
+            self._remember_map(found)
+            with self._lock:
+                self._derived.put(key, found)
+        return found
 
     def geometry(self, packed: PackedMap, clearance: float, grid: Any = None) -> Geometry:
         """The map's geometry at ``clearance`` (shared with its cached problem, if any)."""

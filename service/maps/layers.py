@@ -15,7 +15,7 @@ allows it (``c`` is capped at 252, so a factor above ``1 + weight`` is ranked as
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,7 +30,7 @@ from ..errors import NoMapFrame, TooManyCells
 from .changes import MAX_LISTED_POINTS, covered_cells
 from .packing import PackedMap, pack, unpack, unpack_unknown
 
-__all__ = ["Applied", "Layer", "MaskMismatch", "apply_layers", "layer_cells", "speed_cost", "speed_fraction"]
+__all__ = ["Applied", "DerivedCache", "Layer", "MaskMismatch", "apply_layers", "layer_cells", "speed_cost", "speed_fraction"]
 
 BLOCKING = ("keepout", "obstacles")
 
@@ -152,6 +152,7 @@ class Applied:
     packed: PackedMap
     """The derived map (the map itself when no layer blocks a free cell)."""
     grid: NDArray[np.bool_] | None
+    """The derived grid when at hand (None: unpack ``packed`` if needed)."""
     blocking: tuple[Layer, ...]
     """Keepout and obstacle layers in force (each blocks its cells)."""
     speed: tuple[Layer, ...]
@@ -159,7 +160,14 @@ class Applied:
     expired: tuple[Layer, ...]
 
 
-def apply_layers(packed: PackedMap, grid: Any, layers: Sequence[Layer], now: dt.datetime) -> Applied:
+DerivedCache = Callable[[tuple[str, ...], Callable[[], PackedMap]], PackedMap]
+"""``(key, build) -> the derived map``: where the API keeps derived maps, so a fleet's requests on
+one map and layer set neither unpack, nor OR, nor hash its grid again."""
+
+
+def apply_layers(
+    packed: PackedMap, grid: Any, layers: Sequence[Layer], now: dt.datetime, cache: DerivedCache | None = None
+) -> Applied:
     """``packed`` as a plan naming ``layers`` sees it at ``now`` (expired layers skipped)."""
     live = [lyr for lyr in layers if not lyr.expired(now)]
     expired = tuple(lyr for lyr in layers if lyr.expired(now))
@@ -167,12 +175,16 @@ def apply_layers(packed: PackedMap, grid: Any, layers: Sequence[Layer], now: dt.
     speed = tuple(lyr for lyr in live if lyr.kind == "speed")
     if not blocking:
         return Applied(packed, grid, blocking, speed, expired)
+    key = (packed.id, *sorted(lyr.id for lyr in blocking))
+    derived = _derived(packed, grid, blocking) if cache is None else cache(key, lambda: _derived(packed, grid, blocking))
+    return Applied(derived, grid if derived.id == packed.id else None, blocking, speed, expired)
+
+
+def _derived(packed: PackedMap, grid: Any, blocking: Sequence[Layer]) -> PackedMap:
     base = unpack(packed.width, packed.height, packed.cells) if grid is None else grid
     derived = base.copy()
     for lyr in blocking:
         derived |= lyr.mask(packed.width, packed.height)
     if np.array_equal(derived, base):
-        return Applied(packed, base, blocking, speed, expired)
-    derived.flags.writeable = False
-    out = pack(derived, frame=packed.frame, unknown=unpack_unknown(packed), source=packed.source)
-    return Applied(out, derived, blocking, speed, expired)
+        return packed
+    return pack(derived, frame=packed.frame, unknown=unpack_unknown(packed), source=packed.source)
