@@ -1,15 +1,21 @@
 """Pictures of a job for a report: the map with its path (SVG or PNG) and the convergence plot (SVG).
 
 Both map pictures share one layout (:class:`Layout`): a title line (map, algorithm,
-length, clearance), the map with axes and ticks in cells, and a footer with a legend and
-a scale bar (cells, and metres when the job has a frame). Start is a dark disc with a white
-rim, goal a light diamond with a dark rim: told apart by shape and by a 4.4:1 contrast.
+length, clearance), the map with axes and ticks (metres in the map's frame when it has
+one, cells otherwise: :func:`~service.pictures.view.axis_ticks`), and a footer with a
+legend and a scale bar (cells, and metres when the job has a frame). Start is a dark disc
+with a white rim, goal a light diamond with a dark rim: told apart by shape and by a 4.4:1
+contrast. Unknown cells (ROS ``-1``) have their own colour and legend entry, whether the
+planners took them as blocked or as free.
 
-Inside the SVG, ``g#map`` draws in grid units (cell ``(x, y)`` is the square
-``[x-½, x+½] × [y-½, y+½]``), so the path's ``points`` are the job's own path; obstacles are
-horizontal runs of blocked cells (one ``<rect>`` per run), or one embedded PNG past
-``MAX_RUNS`` runs. Row 0 is drawn at the top, except for maps with a frame (``flip_y``),
-whose row 0 is the lowest world y and is drawn at the bottom.
+A picture draws a window of the map (:class:`~service.pictures.view.Window`: the whole map,
+or cropped to the known part, the path, or given cells) at a size of its own (``width``).
+Inside the SVG, ``g#map`` draws in grid units of the whole map (cell ``(x, y)`` is the square
+``[x-½, x+½] × [y-½, y+½]``), so the path's ``points`` are the job's own path whatever the
+window; obstacles are horizontal runs of blocked cells (one ``<rect>`` per run), or one
+embedded PNG past ``MAX_RUNS`` runs. Row 0 is drawn at the top, except for maps with a
+frame (``flip_y``), whose row 0 is the lowest world y and is drawn at the bottom. The root
+``svg`` says what it shows: ``data-crop`` (the window, cells ``x0,y0,x1,y1``) and ``data-axes``.
 """
 
 from __future__ import annotations
@@ -18,12 +24,15 @@ import base64
 import io
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 from xml.sax.saxutils import escape
 
 import numpy as np
 from numpy.typing import NDArray
+
+from planners.errors import InvalidParameter
+
+from .view import Layout, Window, axis_ticks, crop_window, layout, legend_rows, nice_step
 
 __all__ = [
     "ALGORITHM_LABELS",
@@ -31,6 +40,7 @@ __all__ = [
     "ITERATIVE",
     "MAX_RUNS",
     "START",
+    "UNKNOWN",
     "Layout",
     "agent_colour",
     "at_step",
@@ -48,12 +58,15 @@ __all__ = [
 
 MAX_RUNS = 20_000
 _FREE, _BLOCKED, _DILATED, _PATH, _INK, _GRID = "#ffffff", "#333333", "#f2b8b8", "#1565c0", "#222222", "#888888"
+UNKNOWN = "#90a4ae"
+"""Unknown cells: a blue grey, unlike free (white), blocked (dark grey), the margin (pink) and costs (orange)."""
 START = "#1b5e20"  # relative luminance 0.083
 GOAL = "#ffb300"  # relative luminance 0.535: contrast (0.535 + .05) / (0.083 + .05) = 4.4
 ALGORITHM_LABELS = {"mga": "MGA*", "mpso": "MPSO*", "astar": "A*", "thetastar": "Theta*", "exact": "Exact", "hybrid": "Hybrid-A*"}
 ITERATIVE = frozenset({"mga", "mpso"})
-_TITLE_H, _LEFT, _RIGHT, _AXIS_H, _FOOT_H, _MIN_W = 30, 50, 20, 36, 56, 600
 _FONT = 13
+_HEADING_CHAR = 8.2
+"""Pixels per character of the 14 px bold heading (an over-estimate, so a shrunk heading fits)."""
 
 
 def runs(grid: NDArray[np.bool_]) -> list[tuple[int, int, int]]:
@@ -67,15 +80,6 @@ def runs(grid: NDArray[np.bool_]) -> list[tuple[int, int, int]]:
         ends = np.flatnonzero(d[y] == -1) - 1
         out.extend((y, int(a), int(b)) for a, b in zip(starts, ends, strict=True))
     return out
-
-
-def nice_step(span: float, target: int = 8) -> float:
-    """A 1-2-5 step giving about ``target`` intervals over ``span`` (axis ticks, scale bars)."""
-    if not span > 0:
-        return 1.0
-    raw = span / target
-    mag = 10 ** math.floor(math.log10(raw))
-    return next(m * mag for m in (1, 2, 5, 10) if m * mag >= raw)
 
 
 def _fmt(v: float) -> str:
@@ -108,61 +112,24 @@ def _cost_png_uri(costs: NDArray[np.floating[Any]]) -> str:
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def _png_uri(grid: NDArray[np.bool_]) -> str:
+def _rgb(hex_colour: str) -> tuple[int, int, int]:
+    return int(hex_colour[1:3], 16), int(hex_colour[3:5], 16), int(hex_colour[5:7], 16)
+
+
+def _png_uri(grid: NDArray[np.bool_], unknown: NDArray[np.bool_] | None = None) -> str:
+    """The cells as one PNG: blocked dark, free white, unknown (when given) in :data:`UNKNOWN`."""
     from PIL import Image
 
-    img = Image.fromarray(np.where(grid, 51, 255).astype(np.uint8), mode="L")
+    if unknown is None:
+        img = Image.fromarray(np.where(grid, 51, 255).astype(np.uint8), mode="L")
+    else:
+        rgb = np.full((*grid.shape, 3), 255, dtype=np.uint8)
+        rgb[grid] = _rgb(_BLOCKED)
+        rgb[unknown] = _rgb(UNKNOWN)
+        img = Image.fromarray(rgb, mode="RGB")
     buf = io.BytesIO()
     img.save(buf, format="PNG")
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Where everything goes, in pixels; ``s`` pixels per cell, the map's top-left at ``(left, top)``."""
-
-    w: int
-    h: int
-    s: int
-    left: int
-    top: int
-    width: int
-    height: int
-    flip_y: bool
-
-    def px(self, x: float, y: float) -> tuple[float, float]:
-        """Grid point to pixel (the centre of cell (x, y) for integers)."""
-        yy = (self.h - 1 - y) if self.flip_y else y
-        return (self.left + (x + 0.5) * self.s, self.top + (yy + 0.5) * self.s)
-
-    @property
-    def marker_r(self) -> float:
-        return float(min(12.0, max(6.0, 0.45 * self.s)))
-
-    @property
-    def path_w(self) -> float:
-        return float(min(8.0, max(3.0, self.s / 4)))
-
-    @property
-    def map_bottom(self) -> int:
-        return self.top + self.h * self.s
-
-
-def layout(w: int, h: int, *, flip_y: bool = False) -> Layout:
-    """The picture's layout for a ``w`` × ``h`` map (about 960 px on the long side, at least 1 px a cell)."""
-    s = max(1, min(24, 960 // max(w, h)))
-    width = max(_MIN_W, _LEFT + w * s + _RIGHT)
-    height = _TITLE_H + h * s + _AXIS_H + _FOOT_H
-    return Layout(w, h, s, _LEFT, _TITLE_H, width, height, flip_y)
-
-
-def _ticks(lay: Layout) -> tuple[list[tuple[int, float]], list[tuple[int, float]]]:
-    """Cell indices to label on x and y with their pixel positions (at least 40 px apart)."""
-    step_x = max(nice_step(lay.w), nice_step(40 / lay.s, 1))
-    step_y = max(nice_step(lay.h), nice_step(40 / lay.s, 1))
-    xs = [(int(k), lay.px(k, 0)[0]) for k in np.arange(0, lay.w, step_x)]
-    ys = [(int(k), lay.px(0, k)[1]) for k in np.arange(0, lay.h, step_y)]
-    return xs, ys
 
 
 def _scale(lay: Layout, resolution: float | None) -> tuple[int, str]:
@@ -174,15 +141,40 @@ def _scale(lay: Layout, resolution: float | None) -> tuple[int, str]:
     return cells, label
 
 
-def job_caption(row: Mapping[str, Any]) -> dict[str, Any]:
-    """Title line, scale resolution and no-path note of a stored job (for :func:`map_svg` / :func:`map_png`)."""
+SOURCES = {
+    "ros_map_server": "ROS map",
+    "ros_occupancy_grid": "ROS OccupancyGrid",
+    "movingai": "MovingAI map",
+    "image": "image map",
+    "grid": "grid",
+}
+"""How a title names a map by where it came from (its record's ``source``)."""
+
+
+def map_name(
+    map_id: str, *, preset: str | None = None, source: str | None = None, size: tuple[int, int] | None = None
+) -> str:
+    """A map's name for a title: the preset's, else its source and size with a short id
+    (``ROS map 384×384 · 1a2b3c4d``), never the bare 64-digit hash."""
+    if preset:
+        return preset
+    what = SOURCES.get(source or "", "map")
+    dims = f" {size[0]}×{size[1]}" if size else ""
+    return f"{what}{dims} · {str(map_id)[:8]}"
+
+
+def job_caption(row: Mapping[str, Any], name: str | None = None) -> dict[str, Any]:
+    """Title line, scale resolution and no-path note of a stored job (for :func:`map_svg` / :func:`map_png`).
+
+    ``name`` is the map's (:func:`map_name`); without one, the job's preset or a short map id.
+    """
     res = row.get("result") or {}
     frame = row.get("frame") or {}
     resolution = frame.get("resolution")
     algo = ALGORITHM_LABELS.get(row["algorithm"], row["algorithm"])
     if row.get("variant") == "paper":
         algo += " (paper)"
-    name = row.get("preset") or f"map {str(row['map_id'])[:12]}"
+    name = name or map_name(row["map_id"], preset=row.get("preset"))
 
     def metres(v: float) -> str:
         return f" ({_num(v * resolution)} m)" if resolution else ""
@@ -205,20 +197,169 @@ def job_caption(row: Mapping[str, Any]) -> dict[str, Any]:
         note = f"No path: {code.replace('_', ' ')}"
     elif length is None:
         note = f"No path yet (job {row.get('status', 'queued')})"
-    return {"heading": " · ".join(parts), "resolution": resolution, "note": note}
+    return {"heading": " · ".join(parts), "resolution": resolution, "note": note, "frame": row.get("frame")}
 
 
-def _legend(clearance: float, has_path: bool) -> list[tuple[str, str]]:
+def _unknown_label(grid: NDArray[np.bool_], unknown: NDArray[np.bool_]) -> str:
+    """The unknown cells' legend entry: how the planners took them (map upload's ``unknown_blocked``)."""
+    return "unknown (planned as blocked)" if bool((grid & unknown).any()) else "unknown (planned as free)"
+
+
+def _legend(
+    clearance: float, has_path: bool, unknown: str | None = None, has_costs: bool = False
+) -> list[tuple[str, str]]:
     items = [("start", "start"), ("goal", "goal")]
     items += [("path", "path")] if has_path else []
     items.append(("obstacle", "obstacle"))
+    if unknown:
+        items.append(("unknown", unknown))
     if clearance > 0:
         items.append(("dilated", "clearance margin"))
+    if has_costs:
+        items.append(("cost", "cost (Nav2 inflation)"))
     return items
 
 
 def _diamond(cx: float, cy: float, r: float) -> list[tuple[float, float]]:
     return [(cx, cy - r), (cx + r, cy), (cx, cy + r), (cx - r, cy)]
+
+
+def _axes_of(frame: Mapping[str, Any] | None, axes: str | None) -> str:
+    """``metres`` by default on a map with a frame, ``cells`` otherwise; metres without a frame is refused."""
+    if axes is None:
+        return "metres" if frame else "cells"
+    if axes not in ("cells", "metres"):
+        raise InvalidParameter(f"axes must be cells or metres, got {axes!r}")
+    if axes == "metres" and not frame:
+        raise InvalidParameter("axes=metres needs a map with a frame (resolution and origin); this map has none")
+    return axes
+
+
+def _heading_size(heading: str, lay: Layout) -> float:
+    """The heading's font size: 14 px, smaller when the line would run past the picture's right edge."""
+    room = lay.width - lay.left - 8
+    return max(8.0, min(14.0, 14.0 * room / (_HEADING_CHAR * max(1, len(heading)))))
+
+
+def _view(
+    grid: NDArray[np.bool_],
+    unknown: NDArray[np.bool_] | None,
+    points: Sequence[Sequence[float]],
+    crop: str | tuple[int, int, int, int],
+    width: int | None,
+    flip_y: bool,
+    legend: Sequence[str],
+) -> tuple[Window, Layout]:
+    """The window a picture draws (:func:`crop_window`) and its layout."""
+    h, w = grid.shape
+    win = crop_window(w, h, crop, points, unknown)
+    return win, layout(win.w, win.h, flip_y=flip_y, width=width, x0=win.x0, y0=win.y0, legend=legend)
+
+
+def _svg_open(lay: Layout, win: Window, axes: str, title: str | None, heading: str | None, extra: str = "") -> list[str]:
+    """The root element, title, canvas, heading and the window's background (in pixels)."""
+    parts = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        (
+            f'<svg xmlns="http://www.w3.org/2000/svg" width="{lay.width}" height="{lay.height}" '
+            f'viewBox="0 0 {lay.width} {lay.height}" font-family="sans-serif" font-size="{_FONT}" '
+            f'data-crop="{win.attr()}" data-axes="{axes}"{extra}>'
+        ),
+    ]
+    if title:
+        parts.append(f"<title>{escape(title)}</title>")
+    parts.append(f'<rect id="canvas" width="{lay.width}" height="{lay.height}" fill="#ffffff"/>')
+    if heading:
+        parts.append(
+            f'<text id="heading" x="{lay.left}" y="20" font-size="{_fmt(_heading_size(heading, lay))}" '
+            f'font-weight="bold">{escape(heading)}</text>'
+        )
+    bw, bh = _fmt(lay.w * lay.s), _fmt(lay.h * lay.s)
+    parts.append(
+        f'<rect id="background" x="{lay.left}" y="{lay.top}" width="{bw}" height="{bh}" fill="{_FREE}" '
+        f'stroke="{_GRID}" stroke-width="1"/>'
+    )
+    # everything in grid units is clipped to the window (a margin or a path past a crop stays inside)
+    parts.append(
+        f'<clipPath id="window"><rect x="{lay.left}" y="{lay.top}" width="{bw}" height="{bh}"/></clipPath>'
+        '<g clip-path="url(#window)">'
+    )
+    parts.append(f'<g id="map" transform="{_transform(lay)}">')
+    return parts
+
+
+def _transform(lay: Layout) -> str:
+    """Grid units of the whole map to pixels: ``g#map``'s and ``g#markers``' transform."""
+    ox, oy = lay.px(0, 0)
+    return f"matrix({_fmt(lay.s)} 0 0 {_fmt(-lay.s if lay.flip_y else lay.s)} {_fmt(ox)} {_fmt(oy)})"
+
+
+def _markers_open(lay: Layout) -> str:
+    """Start and goal markers go in a group of their own, not clipped: one on the map's edge stays whole."""
+    return f'<g id="markers" transform="{_transform(lay)}">'
+
+
+def _svg_cells(
+    grid: NDArray[np.bool_],
+    unknown: NDArray[np.bool_] | None,
+    win: Window,
+    clearance: float = 0.0,
+    costs: NDArray[np.floating[Any]] | None = None,
+) -> list[str]:
+    """The window's cells in grid units: costs (``image#costs``), the clearance margin
+    (``g#dilated``), known obstacles (``g#obstacles``) and unknown cells (``g#unknown``), as runs
+    or, past :data:`MAX_RUNS`, one ``image#obstacles`` holding obstacles and unknown cells."""
+    sub = grid[win.rows(), win.cols()]
+    unk = None if unknown is None else unknown[win.rows(), win.cols()]
+    known = sub if unk is None else sub & ~unk
+    x0, y0 = win.x0, win.y0
+    box = f'x="{_fmt(x0 - 0.5)}" y="{_fmt(y0 - 0.5)}" width="{win.w}" height="{win.h}"'
+    pixelated = 'style="image-rendering:pixelated" preserveAspectRatio="none"'
+    parts = []
+    if costs is not None:
+        sliced = np.asarray(costs)[win.rows(), win.cols()]
+        parts.append(f'<image id="costs" {box} {pixelated} href="{_cost_png_uri(sliced)}"/>')
+    blocked, unknown_runs = runs(known), ([] if unk is None else runs(unk))
+    if len(blocked) + len(unknown_runs) > MAX_RUNS:
+        parts.append(f'<image id="obstacles" {box} {pixelated} href="{_png_uri(known, unk)}"/>')
+        return parts
+    if clearance > 0:
+        c = clearance
+        parts.append(f'<g id="dilated" fill="{_DILATED}">')
+        parts.extend(
+            f'<rect x="{_fmt(x0 + a - 0.5 - c)}" y="{_fmt(y0 + y - 0.5 - c)}" width="{_fmt(b - a + 1 + 2 * c)}" '
+            f'height="{_fmt(1 + 2 * c)}"/>'
+            for y, a, b in runs(sub)
+        )
+        parts.append("</g>")
+    for gid, fill, these in (("obstacles", _BLOCKED, blocked), ("unknown", UNKNOWN, unknown_runs)):
+        if gid == "unknown" and unk is None:
+            continue
+        parts.append(f'<g id="{gid}" fill="{fill}">')
+        parts.extend(
+            f'<rect x="{_fmt(x0 + a - 0.5)}" y="{_fmt(y0 + y - 0.5)}" width="{b - a + 1}" height="1"/>'
+            for y, a, b in these
+        )
+        parts.append("</g>")
+    return parts
+
+
+def _svg_note(lay: Layout, note: str) -> str:
+    """A message over the middle of the map (no path, no solution)."""
+    cx, cy = lay.left + lay.w * lay.s / 2, lay.top + lay.h * lay.s / 2
+    tw = 7.2 * len(note) + 24
+    return (
+        f'<g id="note"><rect x="{_fmt(cx - tw / 2)}" y="{_fmt(cy - 16)}" width="{_fmt(tw)}" height="32" rx="4" '
+        f'fill="#ffffff" fill-opacity="0.92" stroke="#b00020" stroke-width="2"/>'
+        f'<text x="{_fmt(cx)}" y="{_fmt(cy + 5)}" text-anchor="middle" fill="#b00020">{escape(note)}</text></g>'
+    )
+
+
+def _job_points(
+    start: Sequence[float], goal: Sequence[float], path: Sequence[Sequence[float]] | None
+) -> list[Sequence[float]]:
+    """What ``crop=path`` keeps in view: the path's vertices, start and goal."""
+    return [start, goal, *(path or [])]
 
 
 def map_svg(
@@ -236,70 +377,38 @@ def map_svg(
     vehicle: Mapping[str, Any] | None = None,
     costs: NDArray[np.floating[Any]] | None = None,
     poses: Sequence[Sequence[float]] | None = None,
+    unknown: NDArray[np.bool_] | None = None,
+    frame: Mapping[str, Any] | None = None,
+    axes: str | None = None,
+    crop: str | tuple[int, int, int, int] = "auto",
+    width: int | None = None,
 ) -> str:
     """The map, obstacles dilated by ``clearance`` (square dilation, as the planners see it), start, goal, path.
 
     ``costs`` (a job's cost layer, Nav2's 0–254 per cell) shades every cell with a cost
     (``image#costs``, its own legend entry); ``poses`` (a point planner's ``[x, y, yaw]``
     per vertex) adds the robot's outline at the goal (the clearance's square, ``rect#robot``)
-    and arrows for the start's and the goal's headings (``g#headings``).
+    and arrows for the start's and the goal's headings (``g#headings``). ``unknown`` (the
+    map's unknown cells) draws them in :data:`UNKNOWN` (``g#unknown``) with a legend entry
+    instead of as obstacles.
 
     ``heading`` is the visible title line (``text#heading``), ``title`` the SVG ``<title>``;
     ``note`` (e.g. a closed environment) is drawn over the map as ``g#note``. ``vehicle``
     (a hybrid job's ``poses`` and its ``robot_radius`` or ``footprint``, cells) adds the
     footprint at a few poses along the path (``g#footprints``) and their headings (``g#headings``).
+
+    ``frame`` (the job's: ``resolution``, ``origin``) with ``axes`` (``metres``, the default
+    with a frame, or ``cells``) labels the axes; ``crop`` and ``width`` choose the window and
+    the picture's width (:mod:`service.pictures.view`).
     """
-    h, w = grid.shape
-    lay = layout(w, h, flip_y=flip_y)
+    axes = _axes_of(frame, axes)
+    unknown_label = None if unknown is None or not unknown.any() else _unknown_label(grid, unknown)
+    legend = _legend(clearance, bool(path), unknown_label, costs is not None)
+    points = _job_points(start, goal, path) + [p[:2] for p in (vehicle or {}).get("poses") or []]
+    win, lay = _view(grid, unknown, points, crop, width, flip_y, [label for _, label in legend])
+    parts = _svg_open(lay, win, axes, title, heading)
+    parts.extend(_svg_cells(grid, unknown, win, clearance, costs))
     s = lay.s
-    ox, oy = lay.px(0, 0)
-    transform = f"matrix({s} 0 0 {-s if flip_y else s} {_fmt(ox)} {_fmt(oy)})"
-    blocked = runs(grid)
-    parts = [
-        '<?xml version="1.0" encoding="UTF-8"?>',
-        (
-            f'<svg xmlns="http://www.w3.org/2000/svg" width="{lay.width}" height="{lay.height}" '
-            f'viewBox="0 0 {lay.width} {lay.height}" font-family="sans-serif" font-size="{_FONT}">'
-        ),
-    ]
-    if title:
-        parts.append(f"<title>{escape(title)}</title>")
-    parts.append(f'<rect id="canvas" width="{lay.width}" height="{lay.height}" fill="#ffffff"/>')
-    if heading:
-        parts.append(
-            f'<text id="heading" x="{lay.left}" y="20" font-size="14" font-weight="bold">{escape(heading)}</text>'
-        )
-    parts.append(
-        f'<rect id="background" x="{lay.left}" y="{lay.top}" width="{w * s}" height="{h * s}" fill="{_FREE}" '
-        f'stroke="{_GRID}" stroke-width="1"/>'
-    )
-    parts.append(f'<g id="map" transform="{transform}">')
-    if costs is not None:
-        parts.append(
-            f'<image id="costs" x="-0.5" y="-0.5" width="{w}" height="{h}" style="image-rendering:pixelated" '
-            f'preserveAspectRatio="none" href="{_cost_png_uri(costs)}"/>'
-        )
-    if len(blocked) > MAX_RUNS:
-        parts.append(
-            f'<image id="obstacles" x="-0.5" y="-0.5" width="{w}" height="{h}" '
-            f'style="image-rendering:pixelated" preserveAspectRatio="none" href="{_png_uri(grid)}"/>'
-        )
-    else:
-        if clearance > 0:
-            c = clearance
-            parts.append(f'<g id="dilated" fill="{_DILATED}">')
-            parts.extend(
-                f'<rect x="{_fmt(x0 - 0.5 - c)}" y="{_fmt(y - 0.5 - c)}" width="{_fmt(x1 - x0 + 1 + 2 * c)}" '
-                f'height="{_fmt(1 + 2 * c)}"/>'
-                for y, x0, x1 in blocked
-            )
-            parts.append("</g>")
-        parts.append(f'<g id="obstacles" fill="{_BLOCKED}">')
-        parts.extend(
-            f'<rect x="{_fmt(x0 - 0.5)}" y="{_fmt(y - 0.5)}" width="{x1 - x0 + 1}" height="1"/>'
-            for y, x0, x1 in blocked
-        )
-        parts.append("</g>")
     nss = 'vector-effect="non-scaling-stroke"'
     if path:
         pts = _points(path)
@@ -315,6 +424,8 @@ def map_svg(
         parts.extend(_vehicle_parts(vehicle, lay, nss))
     elif poses:
         parts.extend(_robot_parts(poses, clearance, lay, nss))
+    parts.append("</g></g>")
+    parts.append(_markers_open(lay))
     r = lay.marker_r / s
     parts.append(
         f'<circle id="start" cx="{_fmt(start[0])}" cy="{_fmt(start[1])}" r="{_fmt(r)}" fill="{START}" '
@@ -327,16 +438,10 @@ def map_svg(
         "<title>goal</title></polygon>"
     )
     parts.append("</g>")
-    parts.extend(_svg_axes(lay))
-    parts.extend(_svg_footer(lay, clearance, resolution, bool(path), costs is not None))
+    parts.extend(_svg_axes(lay, frame, axes))
+    parts.extend(_svg_footer(lay, legend, resolution))
     if note:
-        cx, cy = lay.left + w * s / 2, lay.top + h * s / 2
-        tw = 7.2 * len(note) + 24
-        parts.append(
-            f'<g id="note"><rect x="{_fmt(cx - tw / 2)}" y="{_fmt(cy - 16)}" width="{_fmt(tw)}" height="32" rx="4" '
-            f'fill="#ffffff" fill-opacity="0.92" stroke="#b00020" stroke-width="2"/>'
-            f'<text x="{_fmt(cx)}" y="{_fmt(cy + 5)}" text-anchor="middle" fill="#b00020">{escape(note)}</text></g>'
-        )
+        parts.append(_svg_note(lay, note))
     parts.append("</svg>")
     return "\n".join(parts)
 
@@ -398,54 +503,82 @@ def _vehicle_parts(vehicle: Mapping[str, Any], lay: Layout, nss: str) -> list[st
     return [*outlines, "</g>", *heads, "</g>"]
 
 
-def _svg_axes(lay: Layout) -> list[str]:
-    xs, ys = _ticks(lay)
+def _svg_axes(lay: Layout, frame: Mapping[str, Any] | None = None, axes: str = "cells") -> list[str]:
+    """Ticks and labels under and left of the map (``line.tick-x`` / ``line.tick-y``), and the axis titles."""
+    xs, ys, xtitle, ytitle = axis_ticks(lay, frame, axes)
     b, left = lay.map_bottom, lay.left
-    out = ['<g id="axes" stroke="none" fill="#222222">']
+    out = [f'<g id="axes" stroke="none" fill="#222222" data-axes="{axes}">']
     out.extend(
-        f'<line class="tick-x" x1="{_fmt(x)}" y1="{b}" x2="{_fmt(x)}" y2="{b + 5}" stroke="{_INK}"/>'
-        f'<text x="{_fmt(x)}" y="{b + 18}" text-anchor="middle">{k}</text>'
+        f'<line class="tick-x" x1="{_fmt(x)}" y1="{_fmt(b)}" x2="{_fmt(x)}" y2="{_fmt(b + 5)}" stroke="{_INK}"/>'
+        f'<text class="tick-x" x="{_fmt(x)}" y="{_fmt(b + 18)}" text-anchor="middle">{k}</text>'
         for k, x in xs
     )
     out.extend(
         f'<line class="tick-y" x1="{left - 5}" y1="{_fmt(y)}" x2="{left}" y2="{_fmt(y)}" stroke="{_INK}"/>'
-        f'<text x="{left - 8}" y="{_fmt(y + 4)}" text-anchor="end">{k}</text>'
+        f'<text class="tick-y" x="{left - 8}" y="{_fmt(y + 4)}" text-anchor="end">{k}</text>'
         for k, y in ys
     )
-    out.append(f'<text x="{_fmt(lay.left + lay.w * lay.s / 2)}" y="{b + 32}" text-anchor="middle">x (cells)</text>')
-    out.append(f'<text x="12" y="{_fmt(lay.top + lay.h * lay.s / 2)}" text-anchor="middle" '
-               f'transform="rotate(-90 12 {_fmt(lay.top + lay.h * lay.s / 2)})">y (cells)</text>')
+    mid = lay.top + lay.h * lay.s / 2
+    out.append(
+        f'<text id="x-title" x="{_fmt(lay.left + lay.w * lay.s / 2)}" y="{_fmt(b + 32)}" text-anchor="middle">'
+        f"{escape(xtitle)}</text>"
+    )
+    out.append(
+        f'<text id="y-title" x="12" y="{_fmt(mid)}" text-anchor="middle" '
+        f'transform="rotate(-90 12 {_fmt(mid)})">{escape(ytitle)}</text>'
+    )
     out.append("</g>")
     return out
 
 
-def _svg_footer(lay: Layout, clearance: float, resolution: float | None, has_path: bool, has_costs: bool = False) -> list[str]:
-    y = lay.map_bottom + _AXIS_H + 18
+def _legend_swatch(key: str, x: float, y: float) -> str:
+    """The legend's symbol for ``key``, 14 px wide, left at ``x``, on the baseline ``y``."""
+    if key == "start":
+        return f'<circle cx="{_fmt(x + 7)}" cy="{_fmt(y - 4)}" r="6" fill="{START}" stroke="#ffffff" stroke-width="2"/>'
+    if key == "goal":
+        corners = _points(_diamond(x + 7, y - 4, 7))
+        return f'<polygon points="{corners}" fill="{GOAL}" stroke="#000000" stroke-width="1.5"/>'
+    if key == "path":
+        return f'<line x1="{_fmt(x)}" y1="{_fmt(y - 4)}" x2="{_fmt(x + 16)}" y2="{_fmt(y - 4)}" stroke="{_PATH}" stroke-width="3"/>'
+    colour = _SWATCHES.get(key, _DILATED)
+    return f'<rect x="{_fmt(x + 1)}" y="{_fmt(y - 10)}" width="12" height="12" fill="{colour}" stroke="{_GRID}"/>'
+
+
+_SWATCHES = {"obstacle": _BLOCKED, "cost": _COST, "unknown": UNKNOWN, "dilated": _DILATED}
+
+
+def _svg_footer(lay: Layout, legend: Sequence[tuple[str, str]], resolution: float | None) -> list[str]:
+    """The legend (``g#legend``, wrapped into rows) and the scale bar (``g#scale``) under it."""
     out = ['<g id="legend">']
-    x = float(lay.left)
-    for key, label in _legend(clearance, has_path) + ([("cost", "cost (Nav2 inflation)")] if has_costs else []):
-        if key == "start":
-            out.append(f'<circle cx="{x + 7}" cy="{y - 4}" r="6" fill="{START}" stroke="#ffffff" stroke-width="2"/>')
-        elif key == "goal":
-            corners = _points(_diamond(x + 7, y - 4, 7))
-            out.append(f'<polygon points="{corners}" fill="{GOAL}" stroke="#000000" stroke-width="1.5"/>')
-        elif key == "path":
-            out.append(f'<line x1="{x}" y1="{y - 4}" x2="{x + 16}" y2="{y - 4}" stroke="{_PATH}" stroke-width="3"/>')
-        else:
-            colour = {"obstacle": _BLOCKED, "cost": _COST}.get(key, _DILATED)
-            out.append(f'<rect x="{x + 1}" y="{y - 10}" width="12" height="12" fill="{colour}" stroke="{_GRID}"/>')
-        out.append(f'<text class="legend-item" x="{x + 20}" y="{y}">{label}</text>')
-        x += 32 + 7.2 * len(label)
+    places = legend_rows([label for _, label in legend], lay.left, lay.width - 20)
+    for (key, label), (row, x) in zip(legend, places, strict=True):
+        y = lay.legend_y + 20 * row
+        out.append(_legend_swatch(key, x, y))
+        out.append(
+            f'<text class="legend-item" data-key="{key}" x="{_fmt(x + 20)}" y="{_fmt(y)}">{escape(label)}</text>'
+        )
     out.append("</g>")
     cells, label = _scale(lay, resolution)
-    bx, y = lay.left, y + 22  # its own row under the legend
+    bx, y = lay.left, lay.legend_y + 20 * (lay.legend_rows - 1) + 22  # its own row under the legend
     out.append(
         f'<g id="scale" data-cells="{cells}"'
         + (f' data-metres="{_fmt(cells * resolution)}"' if resolution else "")
-        + f'><rect x="{_fmt(bx)}" y="{y - 7}" width="{cells * lay.s}" height="6" fill="{_INK}"/>'
-        f'<text x="{_fmt(bx + cells * lay.s + 8)}" y="{y}">scale: {escape(label)}</text></g>'
+        + f'><rect x="{_fmt(bx)}" y="{_fmt(y - 7)}" width="{_fmt(cells * lay.s)}" height="6" fill="{_INK}"/>'
+        f'<text x="{_fmt(bx + cells * lay.s + 8)}" y="{_fmt(y)}">scale: {escape(label)}</text></g>'
     )
     return out
+
+
+def _png_cells(img: Any, cells: NDArray[np.bool_], colour: str, lay: Layout) -> None:
+    """Paints ``cells`` (the window's, row 0 first) in ``colour``, each cell ``s`` × ``s`` pixels."""
+    from PIL import Image
+
+    if not cells.any():
+        return
+    rows = cells[::-1] if lay.flip_y else cells
+    size = (max(1, round(lay.w * lay.s)), max(1, round(lay.h * lay.s)))
+    mask = Image.fromarray((rows * 255).astype(np.uint8), mode="L").resize(size, Image.Resampling.NEAREST)
+    img.paste(Image.new("RGB", mask.size, colour), (lay.left, lay.top), mask)
 
 
 def map_png(
@@ -459,58 +592,72 @@ def map_png(
     heading: str | None = None,
     resolution: float | None = None,
     note: str | None = None,
+    unknown: NDArray[np.bool_] | None = None,
+    frame: Mapping[str, Any] | None = None,
+    axes: str | None = None,
+    crop: str | tuple[int, int, int, int] = "auto",
+    width: int | None = None,
 ) -> bytes:
-    """The same picture as :func:`map_svg`, rasterised with Pillow."""
+    """The same picture as :func:`map_svg` (without costs and robot outlines), rasterised with Pillow."""
     from PIL import Image, ImageDraw, ImageFont
 
-    h, w = grid.shape
-    lay = layout(w, h, flip_y=flip_y)
+    axes = _axes_of(frame, axes)
+    unknown_label = None if unknown is None or not unknown.any() else _unknown_label(grid, unknown)
+    legend = _legend(clearance, bool(path), unknown_label)
+    win, lay = _view(grid, unknown, _job_points(start, goal, path), crop, width, flip_y, [lb for _, lb in legend])
     s = lay.s
     img = Image.new("RGB", (lay.width, lay.height), "#ffffff")
     draw = ImageDraw.Draw(img)
     font = ImageFont.load_default(size=_FONT)
-    bold = ImageFont.load_default(size=14)
-    box = (lay.left, lay.top, lay.left + w * s, lay.map_bottom)
+    box = (lay.left, lay.top, lay.left + round(lay.w * s), round(lay.map_bottom))
+    sub = grid[win.rows(), win.cols()]
+    unk = None if unknown is None else unknown[win.rows(), win.cols()]
     if clearance > 0:
-        for y, x0, x1 in runs(grid):
-            c = clearance
-            (ax, ay), (bx, by) = lay.px(x0 - 0.5 - c, y - 0.5 - c), lay.px(x1 + 0.5 + c, y + 0.5 + c)
+        c = clearance
+        for y, x0, x1 in runs(sub):
+            ax, ay = lay.px(win.x0 + x0 - 0.5 - c, win.y0 + y - 0.5 - c)
+            bx, by = lay.px(win.x0 + x1 + 0.5 + c, win.y0 + y + 0.5 + c)
             draw.rectangle((min(ax, bx), min(ay, by), max(ax, bx) - 1, max(ay, by) - 1), fill=_DILATED)
-        draw.rectangle((0, 0, lay.width, lay.top - 1), fill="#ffffff")  # the margin never bleeds out of the box
-        draw.rectangle((0, lay.map_bottom, lay.width, lay.height), fill="#ffffff")
-        draw.rectangle((0, 0, lay.left - 1, lay.height), fill="#ffffff")
-        draw.rectangle((box[2], 0, lay.width, lay.height), fill="#ffffff")
-    cells = grid[::-1] if flip_y else grid
-    mask = Image.fromarray((np.repeat(np.repeat(cells, s, axis=0), s, axis=1) * 255).astype(np.uint8), mode="L")
-    img.paste(Image.new("RGB", mask.size, _BLOCKED), (lay.left, lay.top), mask)
-    draw.rectangle((box[0] - 1, box[1] - 1, box[2], box[3]), outline=_GRID)
+    _png_cells(img, sub if unk is None else sub & ~unk, _BLOCKED, lay)
+    if unk is not None:
+        _png_cells(img, unk, UNKNOWN, lay)
     if path:
         pts = [lay.px(x, y) for x, y in path]
         draw.line(pts, fill="#ffffff", width=round(lay.path_w + 2), joint="curve")
         draw.line(pts, fill=_PATH, width=round(lay.path_w), joint="curve")
-    r = lay.marker_r
+    # what the window holds never bleeds out of it (a margin, a marker or a path past a crop)
+    draw.rectangle((0, 0, lay.width, lay.top - 1), fill="#ffffff")
+    draw.rectangle((0, box[3], lay.width, lay.height), fill="#ffffff")
+    draw.rectangle((0, 0, lay.left - 1, lay.height), fill="#ffffff")
+    draw.rectangle((box[2], 0, lay.width, lay.height), fill="#ffffff")
+    draw.rectangle((box[0] - 1, box[1] - 1, box[2], box[3]), outline=_GRID)
+    r = lay.marker_r  # markers over the edge, whole
     cx, cy = lay.px(*start)
     draw.ellipse((cx - r, cy - r, cx + r, cy + r), fill=START, outline="#ffffff", width=2)
     gx, gy = lay.px(*goal)
     draw.polygon(_diamond(gx, gy, 1.25 * r), fill=GOAL, outline="#000000", width=2)
     if heading:
-        draw.text((lay.left, 20), heading, fill=_INK, font=bold, anchor="ls")
-    xs, ys = _ticks(lay)
+        bold = ImageFont.load_default(size=14)
+        room = lay.width - lay.left - 8
+        size = max(8.0, min(14.0, 14.0 * room / max(1.0, draw.textlength(heading, font=bold))))
+        draw.text((lay.left, 20), heading, fill=_INK, font=ImageFont.load_default(size=size), anchor="ls")
+    xs, ys, xtitle, ytitle = axis_ticks(lay, frame, axes)
     b = lay.map_bottom
     for kx, tx in xs:
         draw.line((tx, b, tx, b + 5), fill=_INK)
-        draw.text((tx, b + 18), str(kx), fill=_INK, font=font, anchor="ms")
+        draw.text((tx, b + 18), kx, fill=_INK, font=font, anchor="ms")
     for ky, ty in ys:
         draw.line((lay.left - 5, ty, lay.left, ty), fill=_INK)
-        draw.text((lay.left - 8, ty + 4), str(ky), fill=_INK, font=font, anchor="rs")
-    draw.text((lay.left + w * s / 2, b + 32), "x (cells)", fill=_INK, font=font, anchor="ms")
-    ylab = Image.new("RGBA", (80, 16), (255, 255, 255, 0))
-    ImageDraw.Draw(ylab).text((40, 12), "y (cells)", fill=_INK, font=font, anchor="ms")
+        draw.text((lay.left - 8, ty + 4), ky, fill=_INK, font=font, anchor="rs")
+    draw.text((lay.left + lay.w * s / 2, b + 32), xtitle, fill=_INK, font=font, anchor="ms")
+    long = int(draw.textlength(ytitle, font=font)) + 8
+    ylab = Image.new("RGBA", (long, 16), (255, 255, 255, 0))
+    ImageDraw.Draw(ylab).text((long / 2, 12), ytitle, fill=_INK, font=font, anchor="ms")
     ylab = ylab.rotate(90, expand=True)
-    img.paste(ylab, (4, int(lay.top + h * s / 2 - 40)), ylab)
-    fy = b + _AXIS_H + 18
-    x = float(lay.left)
-    for key, label in _legend(clearance, bool(path)):
+    img.paste(ylab, (4, int(lay.top + lay.h * s / 2 - long / 2)), ylab)
+    places = legend_rows([label for _, label in legend], lay.left, lay.width - 20)
+    for (key, label), (row, x) in zip(legend, places, strict=True):
+        fy = lay.legend_y + 20 * row
         if key == "start":
             draw.ellipse((x + 1, fy - 10, x + 13, fy + 2), fill=START, outline="#ffffff", width=2)
         elif key == "goal":
@@ -518,19 +665,17 @@ def map_png(
         elif key == "path":
             draw.line((x, fy - 4, x + 16, fy - 4), fill=_PATH, width=3)
         else:
-            fill = _BLOCKED if key == "obstacle" else _DILATED
-            draw.rectangle((x + 1, fy - 10, x + 13, fy + 2), fill=fill, outline=_GRID)
+            draw.rectangle((x + 1, fy - 10, x + 13, fy + 2), fill=_SWATCHES.get(key, _DILATED), outline=_GRID)
         draw.text((x + 20, fy), label, fill=_INK, font=font, anchor="ls")
-        x += 32 + draw.textlength(label, font=font)
     n, label = _scale(lay, resolution)
-    bx, fy = lay.left, fy + 22
-    draw.rectangle((bx, fy - 7, bx + n * s - 1, fy - 2), fill=_INK)
+    bx, fy = lay.left, lay.legend_y + 20 * (lay.legend_rows - 1) + 22
+    draw.rectangle((bx, fy - 7, bx + max(1, round(n * s)) - 1, fy - 2), fill=_INK)
     draw.text((bx + n * s + 8, fy), f"scale: {label}", fill=_INK, font=font, anchor="ls")
     if note:
-        cx, cy = lay.left + w * s / 2, lay.top + h * s / 2
+        cx, cy = lay.left + lay.w * s / 2, lay.top + lay.h * s / 2
         tw = draw.textlength(note, font=font) + 24
-        frame = (cx - tw / 2, cy - 16, cx + tw / 2, cy + 16)
-        draw.rounded_rectangle(frame, radius=4, fill="#ffffff", outline="#b00020", width=2)
+        note_box = (cx - tw / 2, cy - 16, cx + tw / 2, cy + 16)
+        draw.rounded_rectangle(note_box, radius=4, fill="#ffffff", outline="#b00020", width=2)
         draw.text((cx, cy + 5), note, fill="#b00020", font=font, anchor="ms")
     buf = io.BytesIO()
     img.save(buf, format="PNG")
@@ -678,12 +823,12 @@ def at_step(path: Sequence[Sequence[int]], t: int) -> tuple[int, int]:
     return int(x), int(y)
 
 
-def mapf_caption(row: Mapping[str, Any]) -> dict[str, Any]:
-    """What :func:`mapf_svg` needs of a stored ``mapf`` job besides its grid."""
+def mapf_caption(row: Mapping[str, Any], name: str | None = None) -> dict[str, Any]:
+    """What :func:`mapf_svg` needs of a stored ``mapf`` job besides its grid (``name``: the map's, :func:`map_name`)."""
     res = row.get("result") or {}
     inputs = row.get("inputs") or {}
     frame = row.get("frame") or {}
-    name = row.get("preset") or f"map {str(row['map_id'])[:12]}"
+    name = name or map_name(row["map_id"], preset=row.get("preset"))
     solver = str(inputs.get("solver", "lacam"))
     starts = [tuple(p) for p in inputs.get("starts") or []]
     goals = [tuple(p) for p in inputs.get("goals") or []]
@@ -711,6 +856,7 @@ def mapf_caption(row: Mapping[str, Any]) -> dict[str, Any]:
         "resolution": frame.get("resolution"),
         "note": note,
         "flip_y": row.get("frame") is not None,
+        "frame": row.get("frame"),
     }
 
 
@@ -728,63 +874,43 @@ def mapf_svg(
     heading: str | None = None,
     resolution: float | None = None,
     note: str | None = None,
+    unknown: NDArray[np.bool_] | None = None,
+    frame: Mapping[str, Any] | None = None,
+    axes: str | None = None,
+    crop: str | tuple[int, int, int, int] = "auto",
+    width: int | None = None,
 ) -> str:
     """The map and every agent's path, each in its own colour, with its start (a disc) and goal (a diamond).
 
     Inside ``g#map`` (grid units, as :func:`map_svg`) agent ``i``'s path is
     ``polyline.agent-path[data-agent=i]`` whose points are ``paths[i]`` step by step (a wait
-    repeats its cell); starts are ``circle.agent-start``, goals ``polygon.agent-goal``. With
-    ``t``, ``g#positions[data-t]`` holds each agent's ``circle.agent-at`` at step ``t`` (its
-    goal once its path has ended). ``g#legend`` ends with ``text#mapf-summary``.
+    repeats its cell); starts are ``circle.agent-start``, goals ``polygon.agent-goal`` (in
+    ``g#markers``, same transform). With ``t``, ``g#positions[data-t]`` holds each agent's
+    ``circle.agent-at`` at step ``t`` (its goal once its path has ended). ``g#legend`` ends
+    with ``text#mapf-summary``. ``unknown``, ``frame``, ``axes``, ``crop`` and ``width`` as in
+    :func:`map_svg` (``crop=path`` keeps every agent's path, start and goal in view).
     """
-    h, w = grid.shape
-    lay = layout(w, h, flip_y=flip_y)
-    s = lay.s
-    ox, oy = lay.px(0, 0)
-    transform = f"matrix({s} 0 0 {-s if flip_y else s} {_fmt(ox)} {_fmt(oy)})"
-    blocked = runs(grid)
     n = len(starts)
-    parts = [
-        '<?xml version="1.0" encoding="UTF-8"?>',
-        (
-            f'<svg xmlns="http://www.w3.org/2000/svg" width="{lay.width}" height="{lay.height}" '
-            f'viewBox="0 0 {lay.width} {lay.height}" font-family="sans-serif" font-size="{_FONT}" data-agents="{n}">'
-        ),
-    ]
-    if title:
-        parts.append(f"<title>{escape(title)}</title>")
-    parts.append(f'<rect id="canvas" width="{lay.width}" height="{lay.height}" fill="#ffffff"/>')
-    if heading:
-        parts.append(
-            f'<text id="heading" x="{lay.left}" y="20" font-size="14" font-weight="bold">{escape(heading)}</text>'
-        )
-    parts.append(
-        f'<rect id="background" x="{lay.left}" y="{lay.top}" width="{w * s}" height="{h * s}" fill="{_FREE}" '
-        f'stroke="{_GRID}" stroke-width="1"/>'
-    )
-    parts.append(f'<g id="map" transform="{transform}">')
-    if len(blocked) > MAX_RUNS:
-        parts.append(
-            f'<image id="obstacles" x="-0.5" y="-0.5" width="{w}" height="{h}" '
-            f'style="image-rendering:pixelated" preserveAspectRatio="none" href="{_png_uri(grid)}"/>'
-        )
-    else:
-        parts.append(f'<g id="obstacles" fill="{_BLOCKED}">')
-        parts.extend(
-            f'<rect x="{_fmt(x0 - 0.5)}" y="{_fmt(y - 0.5)}" width="{x1 - x0 + 1}" height="1"/>'
-            for y, x0, x1 in blocked
-        )
-        parts.append("</g>")
+    axes = _axes_of(frame, axes)
+    unknown_label = None if unknown is None or not unknown.any() else _unknown_label(grid, unknown)
+    items = _mapf_legend(bool(paths), unknown_label) + [("summary", _mapf_summary(n, sum_of_costs, makespan, t))]
+    points = [*starts, *goals, *(p for path in paths or [] for p in path)]
+    win, lay = _view(grid, unknown, points, crop, width, flip_y, [label for _, label in items])
+    parts = _svg_open(lay, win, axes, title, heading, f' data-agents="{n}"')
+    parts.extend(_svg_cells(grid, unknown, win))
+    s = lay.s
     nss = 'vector-effect="non-scaling-stroke"'
-    width = _fmt(max(1.5, min(4.0, lay.path_w * 0.6)))
+    width_px = _fmt(max(1.5, min(4.0, lay.path_w * 0.6)))
     if paths:
         parts.append('<g id="paths" fill="none" stroke-linejoin="round" stroke-linecap="round">')
         parts.extend(
             f'<polyline class="agent-path" data-agent="{i}" points="{_points(p)}" stroke="{agent_colour(i)}" '
-            f'stroke-width="{width}" stroke-opacity="0.85" {nss}><title>agent {i}: {len(p) - 1} steps</title></polyline>'
+            f'stroke-width="{width_px}" stroke-opacity="0.85" {nss}><title>agent {i}: {len(p) - 1} steps</title></polyline>'
             for i, p in enumerate(paths)
         )
         parts.append("</g>")
+    parts.append("</g></g>")
+    parts.append(_markers_open(lay))
     r = 0.8 * lay.marker_r / s
     parts.append('<g id="starts">')
     parts.extend(
@@ -810,43 +936,20 @@ def mapf_svg(
             )
         parts.append("</g>")
     parts.append("</g>")
-    parts.extend(_svg_axes(lay))
-    parts.extend(_mapf_footer(lay, n, sum_of_costs, makespan, t, bool(paths), resolution))
+    parts.extend(_svg_axes(lay, frame, axes))
+    parts.extend(_mapf_footer(lay, items, n, sum_of_costs, makespan, resolution))
     if note:
-        cx, cy = lay.left + w * s / 2, lay.top + h * s / 2
-        tw = 7.2 * len(note) + 24
-        parts.append(
-            f'<g id="note"><rect x="{_fmt(cx - tw / 2)}" y="{_fmt(cy - 16)}" width="{_fmt(tw)}" height="32" rx="4" '
-            f'fill="#ffffff" fill-opacity="0.92" stroke="#b00020" stroke-width="2"/>'
-            f'<text x="{_fmt(cx)}" y="{_fmt(cy + 5)}" text-anchor="middle" fill="#b00020">{escape(note)}</text></g>'
-        )
+        parts.append(_svg_note(lay, note))
     parts.append("</svg>")
     return "\n".join(parts)
 
 
-def _mapf_footer(
-    lay: Layout, n: int, soc: int | None, makespan: int | None, t: int | None, has_paths: bool, resolution: float | None
-) -> list[str]:
-    y = lay.map_bottom + _AXIS_H + 18
-    out = ['<g id="legend">']
-    x = float(lay.left)
-    items = ["start", "goal"] + (["path (a colour per agent)"] if has_paths else []) + ["obstacle"]
-    for label in items:
-        if label == "start":
-            out.append(f'<circle cx="{x + 7}" cy="{y - 4}" r="6" fill="{agent_colour(0)}" stroke="#ffffff" stroke-width="2"/>')
-        elif label == "goal":
-            corners = _points(_diamond(x + 7, y - 4, 7))
-            out.append(f'<polygon points="{corners}" fill="#ffffff" stroke="{agent_colour(0)}" stroke-width="2"/>')
-        elif label == "obstacle":
-            out.append(f'<rect x="{x + 1}" y="{y - 10}" width="12" height="12" fill="{_BLOCKED}" stroke="{_GRID}"/>')
-        else:
-            for k in range(3):
-                out.append(
-                    f'<line x1="{x}" y1="{y - 8 + 4 * k}" x2="{x + 16}" y2="{y - 8 + 4 * k}" '
-                    f'stroke="{agent_colour(k)}" stroke-width="2.5"/>'
-                )
-        out.append(f'<text class="legend-item" x="{x + 20}" y="{y}">{escape(label)}</text>')
-        x += 32 + 7.2 * len(label)
+def _mapf_legend(has_paths: bool, unknown: str | None) -> list[tuple[str, str]]:
+    items = [("start", "start"), ("goal", "goal")] + ([("paths", "path (a colour per agent)")] if has_paths else [])
+    return items + [("obstacle", "obstacle")] + ([("unknown", unknown)] if unknown else [])
+
+
+def _mapf_summary(n: int, soc: int | None, makespan: int | None, t: int | None) -> str:
     summary = [f"{n} agent" + ("s" if n != 1 else "")]
     if soc is not None:
         summary.append(f"sum of costs {soc}")
@@ -854,14 +957,45 @@ def _mapf_footer(
         summary.append(f"makespan {makespan}")
     if t is not None:
         summary.append(f"positions at t = {t}")
-    attrs = f'data-agents="{n}"' + (f' data-sum-of-costs="{soc}"' if soc is not None else "")
-    attrs += f' data-makespan="{makespan}"' if makespan is not None else ""
-    out.append(f'<text id="mapf-summary" x="{_fmt(x)}" y="{y}" font-weight="bold" {attrs}>{escape(" · ".join(summary))}</text>')
+    return " · ".join(summary)
+
+
+def _mapf_footer(
+    lay: Layout, items: Sequence[tuple[str, str]], n: int, soc: int | None, makespan: int | None, resolution: float | None
+) -> list[str]:
+    """The legend in agent colours, ending with the bold ``text#mapf-summary``, and the scale bar."""
+    out = ['<g id="legend">']
+    places = legend_rows([label for _, label in items], lay.left, lay.width - 20)
+    for (key, label), (row, x) in zip(items, places, strict=True):
+        y = lay.legend_y + 20 * row
+        if key == "summary":
+            attrs = f'data-agents="{n}"' + (f' data-sum-of-costs="{soc}"' if soc is not None else "")
+            attrs += f' data-makespan="{makespan}"' if makespan is not None else ""
+            out.append(
+                f'<text id="mapf-summary" x="{_fmt(x)}" y="{_fmt(y)}" font-weight="bold" {attrs}>{escape(label)}</text>'
+            )
+            continue
+        if key == "start":
+            out.append(f'<circle cx="{_fmt(x + 7)}" cy="{_fmt(y - 4)}" r="6" fill="{agent_colour(0)}" stroke="#ffffff" stroke-width="2"/>')
+        elif key == "goal":
+            corners = _points(_diamond(x + 7, y - 4, 7))
+            out.append(f'<polygon points="{corners}" fill="#ffffff" stroke="{agent_colour(0)}" stroke-width="2"/>')
+        elif key == "paths":
+            out.extend(
+                f'<line x1="{_fmt(x)}" y1="{_fmt(y - 8 + 4 * k)}" x2="{_fmt(x + 16)}" y2="{_fmt(y - 8 + 4 * k)}" '
+                f'stroke="{agent_colour(k)}" stroke-width="2.5"/>'
+                for k in range(3)
+            )
+        else:
+            out.append(_legend_swatch(key, x, y))
+        out.append(
+            f'<text class="legend-item" data-key="{key}" x="{_fmt(x + 20)}" y="{_fmt(y)}">{escape(label)}</text>'
+        )
     out.append("</g>")
     cells, label = _scale(lay, resolution)
-    bx, y = lay.left, y + 22
+    bx, y = lay.left, lay.legend_y + 20 * (lay.legend_rows - 1) + 22
     out.append(
-        f'<g id="scale" data-cells="{cells}"><rect x="{_fmt(bx)}" y="{y - 7}" width="{cells * lay.s}" height="6" '
-        f'fill="{_INK}"/><text x="{_fmt(bx + cells * lay.s + 8)}" y="{y}">scale: {escape(label)}</text></g>'
+        f'<g id="scale" data-cells="{cells}"><rect x="{_fmt(bx)}" y="{_fmt(y - 7)}" width="{_fmt(cells * lay.s)}" height="6" '
+        f'fill="{_INK}"/><text x="{_fmt(bx + cells * lay.s + 8)}" y="{_fmt(y)}">scale: {escape(label)}</text></g>'
     )
     return out
