@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from planners.errors import InvalidParameter
 
-from .view import Layout, Window, axis_ticks, crop_window, layout, legend_rows, nice_step
+from .view import Layout, Window, axis_ticks, crop_window, heading_lines, layout, legend_rows, nice_step
 
 __all__ = [
     "ALGORITHM_LABELS",
@@ -65,8 +65,6 @@ GOAL = "#ffb300"  # relative luminance 0.535: contrast (0.535 + .05) / (0.083 + 
 ALGORITHM_LABELS = {"mga": "MGA*", "mpso": "MPSO*", "astar": "A*", "thetastar": "Theta*", "exact": "Exact", "hybrid": "Hybrid-A*"}
 ITERATIVE = frozenset({"mga", "mpso"})
 _FONT = 13
-_HEADING_CHAR = 8.2
-"""Pixels per character of the 14 px bold heading (an over-estimate, so a shrunk heading fits)."""
 
 
 def runs(grid: NDArray[np.bool_]) -> list[tuple[int, int, int]]:
@@ -155,11 +153,11 @@ def map_name(
     map_id: str, *, preset: str | None = None, source: str | None = None, size: tuple[int, int] | None = None
 ) -> str:
     """A map's name for a title: the preset's, else its source and size with a short id
-    (``ROS map 384×384 · 1a2b3c4d``), never the bare 64-digit hash."""
+    (``ROS map 384x384 · 1a2b3c4d``), never the bare 64-digit hash."""
     if preset:
         return preset
     what = SOURCES.get(source or "", "map")
-    dims = f" {size[0]}×{size[1]}" if size else ""
+    dims = f" {size[0]}x{size[1]}" if size else ""
     return f"{what}{dims} · {str(map_id)[:8]}"
 
 
@@ -235,12 +233,6 @@ def _axes_of(frame: Mapping[str, Any] | None, axes: str | None) -> str:
     return axes
 
 
-def _heading_size(heading: str, lay: Layout) -> float:
-    """The heading's font size: 14 px, smaller when the line would run past the picture's right edge."""
-    room = lay.width - lay.left - 8
-    return max(8.0, min(14.0, 14.0 * room / (_HEADING_CHAR * max(1, len(heading)))))
-
-
 def _view(
     grid: NDArray[np.bool_],
     unknown: NDArray[np.bool_] | None,
@@ -249,11 +241,13 @@ def _view(
     width: int | None,
     flip_y: bool,
     legend: Sequence[str],
+    heading: str | None,
 ) -> tuple[Window, Layout]:
     """The window a picture draws (:func:`crop_window`) and its layout."""
     h, w = grid.shape
     win = crop_window(w, h, crop, points, unknown)
-    return win, layout(win.w, win.h, flip_y=flip_y, width=width, x0=win.x0, y0=win.y0, legend=legend)
+    lay = layout(win.w, win.h, flip_y=flip_y, width=width, x0=win.x0, y0=win.y0, legend=legend, heading=heading or "")
+    return win, lay
 
 
 def _svg_open(lay: Layout, win: Window, axes: str, title: str | None, heading: str | None, extra: str = "") -> list[str]:
@@ -269,10 +263,14 @@ def _svg_open(lay: Layout, win: Window, axes: str, title: str | None, heading: s
     if title:
         parts.append(f"<title>{escape(title)}</title>")
     parts.append(f'<rect id="canvas" width="{lay.width}" height="{lay.height}" fill="#ffffff"/>')
-    if heading:
+    if heading:  # one text, a tspan per line when it had to be broken
+        lines, size = heading_lines(heading, lay.width)
+        spans = "".join(
+            f'<tspan x="{lay.left}" dy="{0 if k == 0 else 18}">{escape(line)}</tspan>' for k, line in enumerate(lines)
+        )
+        body = escape(heading) if len(lines) == 1 else spans
         parts.append(
-            f'<text id="heading" x="{lay.left}" y="20" font-size="{_fmt(_heading_size(heading, lay))}" '
-            f'font-weight="bold">{escape(heading)}</text>'
+            f'<text id="heading" x="{lay.left}" y="20" font-size="{_fmt(size)}" font-weight="bold">{body}</text>'
         )
     bw, bh = _fmt(lay.w * lay.s), _fmt(lay.h * lay.s)
     parts.append(
@@ -325,7 +323,7 @@ def _svg_cells(
         return parts
     if clearance > 0:
         c = clearance
-        parts.append(f'<g id="dilated" fill="{_DILATED}">')
+        parts.append(f'<g id="dilated" fill="{_DILATED}" shape-rendering="crispEdges">')
         parts.extend(
             f'<rect x="{_fmt(x0 + a - 0.5 - c)}" y="{_fmt(y0 + y - 0.5 - c)}" width="{_fmt(b - a + 1 + 2 * c)}" '
             f'height="{_fmt(1 + 2 * c)}"/>'
@@ -335,7 +333,7 @@ def _svg_cells(
     for gid, fill, these in (("obstacles", _BLOCKED, blocked), ("unknown", UNKNOWN, unknown_runs)):
         if gid == "unknown" and unk is None:
             continue
-        parts.append(f'<g id="{gid}" fill="{fill}">')
+        parts.append(f'<g id="{gid}" fill="{fill}" shape-rendering="crispEdges">')  # no seams between rows
         parts.extend(
             f'<rect x="{_fmt(x0 + a - 0.5)}" y="{_fmt(y0 + y - 0.5)}" width="{b - a + 1}" height="1"/>'
             for y, a, b in these
@@ -405,7 +403,7 @@ def map_svg(
     unknown_label = None if unknown is None or not unknown.any() else _unknown_label(grid, unknown)
     legend = _legend(clearance, bool(path), unknown_label, costs is not None)
     points = _job_points(start, goal, path) + [p[:2] for p in (vehicle or {}).get("poses") or []]
-    win, lay = _view(grid, unknown, points, crop, width, flip_y, [label for _, label in legend])
+    win, lay = _view(grid, unknown, points, crop, width, flip_y, [label for _, label in legend], heading)
     parts = _svg_open(lay, win, axes, title, heading)
     parts.extend(_svg_cells(grid, unknown, win, clearance, costs))
     s = lay.s
@@ -604,7 +602,8 @@ def map_png(
     axes = _axes_of(frame, axes)
     unknown_label = None if unknown is None or not unknown.any() else _unknown_label(grid, unknown)
     legend = _legend(clearance, bool(path), unknown_label)
-    win, lay = _view(grid, unknown, _job_points(start, goal, path), crop, width, flip_y, [lb for _, lb in legend])
+    labels = [lb for _, lb in legend]
+    win, lay = _view(grid, unknown, _job_points(start, goal, path), crop, width, flip_y, labels, heading)
     s = lay.s
     img = Image.new("RGB", (lay.width, lay.height), "#ffffff")
     draw = ImageDraw.Draw(img)
@@ -636,11 +635,11 @@ def map_png(
     draw.ellipse((cx - r, cy - r, cx + r, cy + r), fill=START, outline="#ffffff", width=2)
     gx, gy = lay.px(*goal)
     draw.polygon(_diamond(gx, gy, 1.25 * r), fill=GOAL, outline="#000000", width=2)
-    if heading:
-        bold = ImageFont.load_default(size=14)
+    lines, size = heading_lines(heading or "", lay.width)
+    for k, line in enumerate(lines):  # each line shrunk further if Pillow's font runs wider than the estimate
         room = lay.width - lay.left - 8
-        size = max(8.0, min(14.0, 14.0 * room / max(1.0, draw.textlength(heading, font=bold))))
-        draw.text((lay.left, 20), heading, fill=_INK, font=ImageFont.load_default(size=size), anchor="ls")
+        fit = size * min(1.0, room / max(1.0, draw.textlength(line, font=ImageFont.load_default(size=size))))
+        draw.text((lay.left, 20 + 18 * k), line, fill=_INK, font=ImageFont.load_default(size=fit), anchor="ls")
     xs, ys, xtitle, ytitle = axis_ticks(lay, frame, axes)
     b = lay.map_bottom
     for kx, tx in xs:
@@ -682,15 +681,17 @@ def map_png(
     return buf.getvalue()
 
 
-def convergence_caption(row: Mapping[str, Any]) -> dict[str, Any]:
-    """What :func:`convergence_svg` needs of a stored job beyond its history."""
+def convergence_caption(row: Mapping[str, Any], preset: str | None = None) -> dict[str, Any]:
+    """What :func:`convergence_svg` needs of a stored job beyond its history (``preset``: the
+    job's preset, also one sent by its map id; default the row's)."""
     res = row.get("result") or {}
     optimum = None
-    if row.get("preset"):
+    preset = preset or row.get("preset")
+    if preset:
         from planners.formats.presets import preset_info
 
         try:
-            p = preset_info(row["preset"])
+            p = preset_info(preset)
         except Exception:  # noqa: BLE001 - an unknown preset name only means no known optimum
             p = None
         same = p is not None and tuple(p.start) == (row["start_x"], row["start_y"]) and tuple(p.goal) == (
@@ -706,6 +707,66 @@ def convergence_caption(row: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
+_PLOT_FONT = 12
+_PLOT_CHAR = 0.62
+"""Label width per character in ems: above sans-serif's average (about 0.55), so labels said to be apart are."""
+_BAND = "#e8e8e8"
+
+
+def _text_w(text: str, size: float = _PLOT_FONT) -> float:
+    """A label's estimated width in pixels."""
+    return _PLOT_CHAR * size * len(text)
+
+
+def _spread(ticks: Sequence[tuple[float, str]], fixed: Sequence[tuple[float, str]] = (), gap: float = 8.0) -> list[tuple[float, str]]:
+    """The ``(x, label)`` ticks, left to right, without those whose centred label would come
+    within ``gap`` px of one kept before or of a ``fixed`` one (kept whatever happens)."""
+    kept: list[tuple[float, str]] = list(fixed)
+
+    def clear(x: float, label: str) -> bool:
+        return all(abs(x - kx) >= (_text_w(label) + _text_w(kl)) / 2 + gap for kx, kl in kept)
+
+    for x, label in sorted(ticks):
+        if clear(x, label):
+            kept.append((x, label))
+    return sorted(kept)
+
+
+def _leading_infeasible(history: Sequence[float | None]) -> int:
+    """How many first entries have no feasible path yet (None, or not a finite length)."""
+    k = 0
+    for v in history:
+        if v is not None and math.isfinite(v):
+            break
+        k += 1
+    return k
+
+
+def _plot_legend(items: Sequence[tuple[str, str, str]], left: float, right: float, y0: float) -> tuple[list[str], float]:
+    """The legend under the plot: ``(kind, label, id)`` items wrapped into rows; its parts and last baseline."""
+    out, x, y = ['<g id="plot-legend">'], left, y0
+    for kind, label, ident in items:
+        advance = 24 + _text_w(label) + 18
+        if x > left and x + advance - 18 > right:
+            x, y = left, y + 18
+        if kind == "line":
+            out.append(f'<line x1="{_fmt(x)}" y1="{_fmt(y - 4)}" x2="{_fmt(x + 18)}" y2="{_fmt(y - 4)}" stroke="{_PATH}" stroke-width="2"/>')
+        elif kind == "optimum":
+            out.append(
+                f'<line x1="{_fmt(x)}" y1="{_fmt(y - 4)}" x2="{_fmt(x + 18)}" y2="{_fmt(y - 4)}" stroke="#2e7d32" '
+                'stroke-width="1.5" stroke-dasharray="6 4"/>'
+            )
+        elif kind == "band":
+            out.append(f'<rect x="{_fmt(x)}" y="{_fmt(y - 11)}" width="18" height="12" fill="{_BAND}" stroke="#999999"/>')
+        else:
+            out.append(f'<circle cx="{_fmt(x + 9)}" cy="{_fmt(y - 4)}" r="3" fill="{_PATH}"/>')
+        attr = f' id="{ident}"' if ident else ""
+        out.append(f'<text class="legend-item"{attr} x="{_fmt(x + 24)}" y="{_fmt(y)}">{escape(label)}</text>')
+        x += advance
+    out.append("</g>")
+    return out, y
+
+
 def convergence_svg(
     history: Sequence[float | None],
     *,
@@ -714,23 +775,28 @@ def convergence_svg(
     iterations: int | None = None,
     optimum: float | None = None,
 ) -> str:
-    """Best length per iteration; iterations without a feasible path yet are left out.
+    """Best length per iteration; iterations before the first feasible path are a shaded band.
 
     Plot frame: x = history entry ``i`` (the best after iteration ``i + 1``), y = length.
     The ``polyline#convergence`` points are in pixels: ``x = L + i / max(n-1, 1) W`` and
     ``y = T + (hi - v) / (hi - lo) H``, with the padded range ``lo``/``hi`` in its ``data-``
     attributes; every point is also a ``circle.point`` (a single point stays visible).
-    A history one longer than ``iterations`` ends with the final refinement, labelled so.
-    ``optimum`` (a known exact length) is the dashed ``line#optimum``. Planners that do not
-    iterate (``algorithm`` not in :data:`ITERATIVE`) get a short empty-state picture, no frame.
+    Leading entries without a feasible path (None) are ``rect#infeasible`` (``data-iterations``
+    of them) from the left edge to halfway to the first point, labelled when it is wide
+    enough and always named in the legend. A history one longer than ``iterations`` ends
+    with the final refinement, labelled so. ``optimum`` (a known exact length) is the dashed
+    ``line#optimum``. Values are named in the legend under the plot (``g#plot-legend``:
+    the final value ``text#last``, the optimum, the band), not on it, and x tick labels that
+    would touch are dropped, so no two labels overlap. Planners that do not iterate
+    (``algorithm`` not in :data:`ITERATIVE`) get a short empty-state picture, no frame.
     """
     W, H, L, T = 560.0, 260.0, 70.0, 20.0
-    width, height = W + L + 20, H + T + 50
+    width = W + L + 40
     head = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         (
             f'<svg xmlns="http://www.w3.org/2000/svg" width="{_fmt(width)}" height="{{h}}" '
-            f'viewBox="0 0 {_fmt(width)} {{h}}" font-family="sans-serif" font-size="12">'
+            f'viewBox="0 0 {_fmt(width)} {{h}}" font-family="sans-serif" font-size="{_PLOT_FONT}">'
         ),
     ]
     if title:
@@ -742,11 +808,12 @@ def convergence_svg(
         empty = f"{label} does not iterate: no convergence plot"
     elif not pts:
         empty = "no feasible path yet: nothing to plot"
+        if history:
+            empty = f"no feasible path in {len(history)} iteration" + ("s" if len(history) != 1 else "") + ": nothing to plot"
     if empty:
         head[1] = head[1].replace("{h}", "40")
         return "\n".join([*head, f'<text id="empty" x="10" y="25" fill="#555555">{escape(empty)}</text>', "</svg>"])
-    head[1] = head[1].replace("{h}", _fmt(height))
-    parts = head
+    parts: list[str] = []
     n = len(history)
     vals = [v for _, v in pts] + ([optimum] if optimum is not None else [])
     lo, hi = min(vals), max(vals)
@@ -760,47 +827,63 @@ def convergence_svg(
     def Y(v: float) -> float:
         return T + (hi - v) / span * H
 
+    skipped = _leading_infeasible(history)
+    if skipped:
+        right = (X(skipped - 1) + X(skipped)) / 2
+        parts.append(
+            f'<rect id="infeasible" x="{_fmt(L)}" y="{_fmt(T)}" width="{_fmt(right - L)}" height="{_fmt(H)}" '
+            f'fill="{_BAND}" data-iterations="{skipped}"><title>no feasible path yet</title></rect>'
+        )
+        note = "no feasible path yet"
+        if _text_w(note) + 8 <= right - L:
+            parts.append(
+                f'<text id="infeasible-label" x="{_fmt((L + right) / 2)}" y="{_fmt(T + 16)}" text-anchor="middle" '
+                f'fill="#555555">{note}</text>'
+            )
     parts.append(
         f'<rect x="{_fmt(L)}" y="{_fmt(T)}" width="{_fmt(W)}" height="{_fmt(H)}" fill="none" stroke="#999999"/>'
     )
     step = nice_step(hi - lo, 5)
-    for k in np.arange(math.ceil(lo / step) * step, hi, step):
-        y = Y(float(k))
+    for k in range(math.ceil(lo / step - 1e-9), math.floor(hi / step + 1e-9) + 1):
+        v, y = k * step, Y(k * step)
         parts.append(
             f'<line class="tick-y" x1="{_fmt(L - 5)}" y1="{_fmt(y)}" x2="{_fmt(L)}" y2="{_fmt(y)}" stroke="#222222"/>'
-            f'<text x="{_fmt(L - 8)}" y="{_fmt(y + 4)}" text-anchor="end">{_num(float(k))}</text>'
+            f'<text class="tick-y" x="{_fmt(L - 8)}" y="{_fmt(y + 4)}" text-anchor="end">{_num(v)}</text>'
         )
     refined = iterations is not None and n == iterations + 1 and pts[-1][0] == n - 1
     xstep = max(1, int(nice_step(max(n - 1, 1), 6)))
-    ticks = sorted(set(range(0, n, xstep)) | ({n - 1} if refined else set()))
-    for i in ticks:  # entry i is the best after iteration i + 1; the refinement step says so
-        label = "refined" if refined and i == n - 1 else str(i + 1)
+    fixed = [(X(n - 1), "refined")] if refined else []
+    regular = [(X(i), str(i + 1)) for i in range(0, n, xstep) if not (refined and i == n - 1)]
+    for x, text in _spread(regular, fixed):  # entry i is the best after iteration i + 1; the refinement step says so
         parts.append(
-            f'<line class="tick-x" x1="{_fmt(X(i))}" y1="{_fmt(T + H)}" x2="{_fmt(X(i))}" y2="{_fmt(T + H + 5)}" '
-            f'stroke="#222222"/><text x="{_fmt(X(i))}" y="{_fmt(T + H + 18)}" text-anchor="middle">{label}</text>'
+            f'<line class="tick-x" x1="{_fmt(x)}" y1="{_fmt(T + H)}" x2="{_fmt(x)}" y2="{_fmt(T + H + 5)}" '
+            f'stroke="#222222"/><text class="tick-x" x="{_fmt(x)}" y="{_fmt(T + H + 18)}" text-anchor="middle">{text}</text>'
         )
     if optimum is not None:
         parts.append(
             f'<line id="optimum" x1="{_fmt(L)}" y1="{_fmt(Y(optimum))}" x2="{_fmt(L + W)}" y2="{_fmt(Y(optimum))}" '
             f'stroke="#2e7d32" stroke-width="1.5" stroke-dasharray="6 4" data-length="{optimum!r}"/>'
-            f'<text x="{_fmt(L + W - 4)}" y="{_fmt(Y(optimum) + 14)}" text-anchor="end" fill="#2e7d32">'
-            f"exact optimum {_num(optimum)}</text>"
         )
     coords = [(X(i), Y(v)) for i, v in pts]
     parts.append(
         f'<polyline id="convergence" points="{_points(coords)}" fill="none" stroke="{_PATH}" stroke-width="2" '
-        f'data-lo="{lo!r}" data-hi="{hi!r}" data-iterations="{n}" data-last="{pts[-1][1]!r}"/>'
+        f'data-lo="{lo!r}" data-hi="{hi!r}" data-iterations="{n}" data-last="{pts[-1][1]!r}" '
+        f'data-infeasible="{skipped}"/>'
     )
     parts.extend(f'<circle class="point" cx="{_fmt(x)}" cy="{_fmt(y)}" r="3" fill="{_PATH}"/>' for x, y in coords)
-    last_v = pts[-1][1]
-    note = f"{'after refinement' if refined else 'final'}: {_num(last_v)}"
-    lx, ly = coords[-1]
-    tx, ty = min(lx, L + W - 4), max(ly - 8, T + 12)
-    parts.append(f'<text id="last" x="{_fmt(tx)}" y="{_fmt(ty)}" text-anchor="end">{note}</text>')
     xlabel = "iteration (best length so far, cells)" + ("; last step: final refinement" if refined else "")
-    parts.append(f'<text x="{_fmt(L + W / 2)}" y="{_fmt(T + H + 38)}" text-anchor="middle">{xlabel}</text>')
-    parts.append("</svg>")
-    return "\n".join(parts)
+    parts.append(f'<text id="x-title" x="{_fmt(L + W / 2)}" y="{_fmt(T + H + 38)}" text-anchor="middle">{xlabel}</text>')
+    items = [("line", "best length so far", "")]
+    if optimum is not None:
+        items.append(("optimum", f"exact optimum {_num(optimum)}", "optimum-label"))
+    if skipped:
+        which = "iteration 1" if skipped == 1 else f"iterations 1–{skipped}"
+        items.append(("band", f"no feasible path yet ({which})", "infeasible-note"))
+    items.append(("point", f"{'after refinement' if refined else 'final'}: {_num(pts[-1][1])}", "last"))
+    legend, bottom = _plot_legend(items, L, width - 10, T + H + 60)
+    parts.extend(legend)
+    head[1] = head[1].replace("{h}", _fmt(bottom + 12))
+    return "\n".join([*head, *parts, "</svg>"])
 
 
 # -- many agents (MAPF) ------------------------------------------------------------------
@@ -895,7 +978,7 @@ def mapf_svg(
     unknown_label = None if unknown is None or not unknown.any() else _unknown_label(grid, unknown)
     items = _mapf_legend(bool(paths), unknown_label) + [("summary", _mapf_summary(n, sum_of_costs, makespan, t))]
     points = [*starts, *goals, *(p for path in paths or [] for p in path)]
-    win, lay = _view(grid, unknown, points, crop, width, flip_y, [label for _, label in items])
+    win, lay = _view(grid, unknown, points, crop, width, flip_y, [label for _, label in items], heading)
     parts = _svg_open(lay, win, axes, title, heading, f' data-agents="{n}"')
     parts.extend(_svg_cells(grid, unknown, win))
     s = lay.s

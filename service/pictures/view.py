@@ -30,6 +30,7 @@ __all__ = [
     "axis_ticks",
     "crop_margin",
     "crop_window",
+    "heading_lines",
     "layout",
     "legend_rows",
     "nice_step",
@@ -43,6 +44,10 @@ MIN_WIDTH, MAX_WIDTH = 300, 2400
 map still well under 100 MB of pixels at the high end."""
 _TITLE_H, _LEFT, _RIGHT, _AXIS_H, _FOOT_H, _MIN_W = 30, 50, 20, 36, 56, 600
 _LEGEND_ROW = 20
+_HEADING_ROW = 18
+HEADING_CHAR = 8.2
+"""Pixels per character of the 14 px bold heading (an over-estimate, so a heading that is said to fit does)."""
+MIN_HEADING_PX = 10.0
 LEGEND_CHAR = 7.2
 """Pixels per character of a 13 px legend label (wider than sans-serif's average, so labels never collide)."""
 
@@ -217,6 +222,25 @@ def legend_rows(labels: Sequence[str], left: float, right: float) -> list[tuple[
     return out
 
 
+def heading_lines(heading: str, width: int, left: int = _LEFT) -> tuple[list[str], float]:
+    """The heading's lines and font size for a picture ``width`` wide: one line at 14 px, shrunk
+    to at least :data:`MIN_HEADING_PX` to fit, else broken at its `` · `` separators."""
+    room = width - left - 8
+    if not heading:
+        return [], 14.0
+    size = 14.0 * room / (HEADING_CHAR * len(heading))
+    if size >= MIN_HEADING_PX:
+        return [heading], min(14.0, size)
+    per_line = max(8, int(room / (HEADING_CHAR * MIN_HEADING_PX / 14.0)))
+    lines: list[str] = []
+    for part in heading.split(" · "):
+        if lines and len(lines[-1]) + 3 + len(part) <= per_line:
+            lines[-1] += " · " + part
+        else:
+            lines.append(part)
+    return lines, MIN_HEADING_PX
+
+
 def layout(
     w: int,
     h: int,
@@ -226,13 +250,14 @@ def layout(
     x0: int = 0,
     y0: int = 0,
     legend: Sequence[str] = (),
+    heading: str = "",
 ) -> Layout:
     """The picture's layout for a window of ``w`` × ``h`` cells.
 
     By default about 960 px on the long side, a whole number of pixels a cell (at least 1,
     so every cell is a pixel); with ``width``, exactly that many pixels wide and the cells
-    as large as fit (a fraction of a pixel on a large map). ``legend`` (the labels) only
-    decides how many rows the legend needs.
+    as large as fit (a fraction of a pixel on a large map). ``legend`` (the labels) and
+    ``heading`` only decide how many rows the legend and the title need.
     """
     if width is None:
         s: float = max(1, min(24, 960 // max(w, h)))
@@ -241,8 +266,9 @@ def layout(
         s = (width - _LEFT - _RIGHT) / w
         total_w = width
     rows = 1 + max((r for r, _ in legend_rows(legend, _LEFT, total_w - _RIGHT)), default=0)
-    height = math.ceil(_TITLE_H + h * s + _AXIS_H + _FOOT_H + _LEGEND_ROW * (rows - 1))
-    return Layout(w, h, s, _LEFT, _TITLE_H, total_w, height, flip_y, x0, y0, rows)
+    top = _TITLE_H + _HEADING_ROW * max(0, len(heading_lines(heading, total_w)[0]) - 1)
+    height = math.ceil(top + h * s + _AXIS_H + _FOOT_H + _LEGEND_ROW * (rows - 1))
+    return Layout(w, h, s, _LEFT, top, total_w, height, flip_y, x0, y0, rows)
 
 
 def _frame_offset(frame: Mapping[str, Any]) -> tuple[float, float, bool]:
