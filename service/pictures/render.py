@@ -425,16 +425,18 @@ def map_svg(
     parts.append("</g></g>")
     parts.append(_markers_open(lay))
     r = lay.marker_r / s
-    parts.append(
-        f'<circle id="start" cx="{_fmt(start[0])}" cy="{_fmt(start[1])}" r="{_fmt(r)}" fill="{START}" '
-        f'stroke="#ffffff" stroke-width="2" {nss}><title>start</title></circle>'
-    )
+    if win.holds(start[0], start[1]):
+        parts.append(
+            f'<circle id="start" cx="{_fmt(start[0])}" cy="{_fmt(start[1])}" r="{_fmt(r)}" fill="{START}" '
+            f'stroke="#ffffff" stroke-width="2" {nss}><title>start</title></circle>'
+        )
     gr = 1.25 * r
-    parts.append(
-        f'<polygon id="goal" points="{_points(_diamond(goal[0], goal[1], gr))}" fill="{GOAL}" '
-        f'stroke="#000000" stroke-width="1.5" {nss} data-x="{_fmt(goal[0])}" data-y="{_fmt(goal[1])}">'
-        "<title>goal</title></polygon>"
-    )
+    if win.holds(goal[0], goal[1]):
+        parts.append(
+            f'<polygon id="goal" points="{_points(_diamond(goal[0], goal[1], gr))}" fill="{GOAL}" '
+            f'stroke="#000000" stroke-width="1.5" {nss} data-x="{_fmt(goal[0])}" data-y="{_fmt(goal[1])}">'
+            "<title>goal</title></polygon>"
+        )
     parts.append("</g>")
     parts.extend(_svg_axes(lay, frame, axes))
     parts.extend(_svg_footer(lay, legend, resolution))
@@ -630,11 +632,13 @@ def map_png(
     draw.rectangle((0, 0, lay.left - 1, lay.height), fill="#ffffff")
     draw.rectangle((box[2], 0, lay.width, lay.height), fill="#ffffff")
     draw.rectangle((box[0] - 1, box[1] - 1, box[2], box[3]), outline=_GRID)
-    r = lay.marker_r  # markers over the edge, whole
+    r = lay.marker_r  # markers over the edge, whole; none for a point outside the window
     cx, cy = lay.px(*start)
-    draw.ellipse((cx - r, cy - r, cx + r, cy + r), fill=START, outline="#ffffff", width=2)
+    if win.holds(start[0], start[1]):
+        draw.ellipse((cx - r, cy - r, cx + r, cy + r), fill=START, outline="#ffffff", width=2)
     gx, gy = lay.px(*goal)
-    draw.polygon(_diamond(gx, gy, 1.25 * r), fill=GOAL, outline="#000000", width=2)
+    if win.holds(goal[0], goal[1]):
+        draw.polygon(_diamond(gx, gy, 1.25 * r), fill=GOAL, outline="#000000", width=2)
     lines, size = heading_lines(heading or "", lay.width)
     for k, line in enumerate(lines):  # each line shrunk further if Pillow's font runs wider than the estimate
         room = lay.width - lay.left - 8

@@ -88,6 +88,10 @@ class Window:
     def cols(self) -> slice:
         return slice(self.x0, self.x1 + 1)
 
+    def holds(self, x: float, y: float) -> bool:
+        """Whether grid point ``(x, y)`` lies in the window's cells (a marker outside a crop is not drawn)."""
+        return self.x0 - 0.5 <= x <= self.x1 + 0.5 and self.y0 - 0.5 <= y <= self.y1 + 0.5
+
     def attr(self) -> str:
         """The window as the SVG's ``data-crop`` (what ``?crop=x0,y0,x1,y1`` would ask for)."""
         return f"{self.x0},{self.y0},{self.x1},{self.y1}"

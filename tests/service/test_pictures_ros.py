@@ -225,6 +225,10 @@ def test_crop_to_the_path_and_to_given_cells(http: httpx.Client, turtlebot: dict
     given = _svg(http, job["id"], crop="150,160,250,230")
     assert _drawn_window(given) == pytest.approx((149.5, 159.5, 250.5, 230.5), abs=1e-3)
     assert given.get("data-crop") == "150,160,250,230"
+    gx, gy = (int(v) for v in cells[-1])  # around the goal only: the start is outside, and not drawn over the axes
+    assert max(abs(cells[0] - cells[-1])) > 10
+    near = _svg(http, job["id"], crop=f"{gx - 3},{gy - 3},{gx + 3},{gy + 3}")
+    assert near.find(".//s:circle[@id='start']", NS) is None and near.find(".//s:polygon[@id='goal']", NS) is not None
 
 
 def test_width_sizes_the_svg_and_the_png(http: httpx.Client, turtlebot: dict[str, Any]) -> None:
