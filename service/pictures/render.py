@@ -84,6 +84,12 @@ def _fmt(v: float) -> str:
     return f"{v:.6g}"
 
 
+def _fine(v: float) -> str:
+    """A number to 10 digits: the transform and the map's box, where a cell size that is a
+    fraction of a pixel (``width``) would otherwise drift by the far edge of a large map."""
+    return f"{v:.10g}"
+
+
 def _num(v: float) -> str:
     """A number for people: 4 significant decimals at most, no trailing zeros."""
     return f"{v:.4f}".rstrip("0").rstrip(".") if abs(v) < 1e6 else f"{v:.4g}"
@@ -272,7 +278,7 @@ def _svg_open(lay: Layout, win: Window, axes: str, title: str | None, heading: s
         parts.append(
             f'<text id="heading" x="{lay.left}" y="20" font-size="{_fmt(size)}" font-weight="bold">{body}</text>'
         )
-    bw, bh = _fmt(lay.w * lay.s), _fmt(lay.h * lay.s)
+    bw, bh = _fine(lay.w * lay.s), _fine(lay.h * lay.s)
     parts.append(
         f'<rect id="background" x="{lay.left}" y="{lay.top}" width="{bw}" height="{bh}" fill="{_FREE}" '
         f'stroke="{_GRID}" stroke-width="1"/>'
@@ -289,7 +295,7 @@ def _svg_open(lay: Layout, win: Window, axes: str, title: str | None, heading: s
 def _transform(lay: Layout) -> str:
     """Grid units of the whole map to pixels: ``g#map``'s and ``g#markers``' transform."""
     ox, oy = lay.px(0, 0)
-    return f"matrix({_fmt(lay.s)} 0 0 {_fmt(-lay.s if lay.flip_y else lay.s)} {_fmt(ox)} {_fmt(oy)})"
+    return f"matrix({_fine(lay.s)} 0 0 {_fine(-lay.s if lay.flip_y else lay.s)} {_fine(ox)} {_fine(oy)})"
 
 
 def _markers_open(lay: Layout) -> str:

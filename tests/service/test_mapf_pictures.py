@@ -114,3 +114,21 @@ def test_plan_picture_unchanged_and_other_kinds_have_none(client: httpx.Client) 
     matrix = client.post("/matrix", json={"map": ENV1, "points": [[1, 1], [10, 10]]}, params={"wait": 30}).json()
     assert matrix["status"] == "succeeded", matrix
     assert_problem(client.get(f"/jobs/{matrix['id']}/image.svg"), 404, "not_found")
+
+
+def test_mapf_crop_to_the_paths_keeps_every_agent_in_view() -> None:
+    """``crop=path`` on a mapf picture: the window holds every agent's path, start and goal plus
+    the documented margin (at least 5 cells), and ``width`` sizes it."""
+    import numpy as np
+
+    from service.pictures.render import mapf_svg
+
+    grid = np.zeros((200, 300), dtype=bool)
+    paths = [[[100, 50], [101, 50], [102, 51]], [[120, 80], [120, 79]]]
+    starts, goals = [p[0] for p in paths], [p[-1] for p in paths]
+    root = ET.fromstring(mapf_svg(grid, starts, goals, paths, crop="path", width=500))
+    assert root.attrib["width"] == "500"
+    x0, y0, x1, y1 = (int(v) for v in root.attrib["data-crop"].split(","))
+    assert (x0, y0, x1, y1) == (100 - 5, 50 - 5, 120 + 5, 80 + 5)  # a 21 x 31 box: the 5-cell margin
+    drawn = _to_cells(root, [(float(c.attrib["cx"]), float(c.attrib["cy"])) for c in root.findall(".//s:circle[@class='agent-start']", NS)])
+    assert drawn == [[x - x0, y - y0] for x, y in starts]  # the box's cells start at the window's corner

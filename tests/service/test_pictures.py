@@ -252,3 +252,21 @@ def test_viewer_page_and_assets_are_served_locally(client: httpx.Client) -> None
     assert js.status_code == 200 and "javascript" in js.headers["content-type"]
     assert "https://" not in js.text and "http://" not in js.text  # no CDN
     assert client.get("/static/viewer.css").status_code == 200
+
+
+def test_a_turned_frame_is_labelled_in_metres_along_the_maps_own_axes():
+    """With a yaw, a grid column is not a line of constant world x: ticks count metres from the
+    origin's corner along the map's x axis, at (g + 1/2) * resolution for grid unit g."""
+    import re
+
+    grid = np.zeros((40, 60), dtype=bool)
+    frame = {"resolution": 0.25, "origin": [3.0, -2.0, 0.5]}
+    root = ET.fromstring(map_svg(grid, (1, 1), (50, 30), [(1, 1), (50, 30)], flip_y=True, frame=frame))
+    assert root.find(".//s:text[@id='x-title']", NS).text == "x along the map (m from its origin)"
+    a, _, _, _, e, _ = map(float, re.findall(r"[-\d.e]+", root.find(".//s:g[@id='map']", NS).attrib["transform"]))
+    lines = root.findall(".//s:line[@class='tick-x']", NS)
+    labels = root.findall(".//s:text[@class='tick-x']", NS)
+    assert len(lines) >= 3
+    for line, text in zip(lines, labels, strict=True):
+        g = (float(line.attrib["x1"]) - e) / a
+        assert float(text.text) == pytest.approx((g + 0.5) * 0.25, abs=1e-6)
