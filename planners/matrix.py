@@ -28,11 +28,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from .anyangle import polyanya
 from .anyangle.polyanya.many import TargetSet, distances
+from .disc.geometry import DiscGeometry
+from .disc.many import DiscRows, disc_component
 from .errors import InvalidParameter
 from .geometry import Geometry, path_length
 from .grid.many import GridRows
 
-__all__ = ["ALGORITHMS", "Matrix", "distance_matrix"]
+__all__ = ["ALGORITHMS", "Matrix", "component_of", "distance_matrix"]
 
 ALGORITHMS = ("exact", "astar")
 
@@ -75,8 +77,13 @@ def _points(value: ArrayLike, name: str) -> NDArray[np.float64]:
     return pts
 
 
+def component_of(geo: Geometry | DiscGeometry, point: ArrayLike) -> int:
+    """The free-space component label of a point (0: blocked), for the square model or a disc."""
+    return disc_component(geo, point) if isinstance(geo, DiscGeometry) else geo.component(point)
+
+
 def distance_matrix(
-    geo: Geometry,
+    geo: Geometry | DiscGeometry,
     sources: ArrayLike,
     targets: ArrayLike | None = None,
     *,
@@ -89,7 +96,8 @@ def distance_matrix(
 
     Parameters
     ----------
-    geo : the map's :class:`Geometry` at its clearance.
+    geo : the map's :class:`Geometry` at its clearance, or a round robot's :class:`DiscGeometry`
+        (``exact`` only: one disc search per pair, :mod:`planners.disc.many`).
     sources, targets : ``(n, 2)`` and ``(m, 2)`` points in cells; ``targets=None`` is all-to-all.
     algorithm : ``exact`` (any-angle optimum) or ``astar`` (8-connected; cell centres only).
     paths : also return each pair's path (``[source, ..., target]``).
@@ -111,10 +119,14 @@ def distance_matrix(
     symmetric = targets is None
     dst = src if targets is None else _points(targets, "targets")
     n, m = len(src), len(dst)
-    comp_s = np.array([geo.component(p) for p in src], dtype=np.int64)
-    comp_t = comp_s if symmetric else np.array([geo.component(p) for p in dst], dtype=np.int64)
+    comp_s = np.array([component_of(geo, p) for p in src], dtype=np.int64)
+    comp_t = comp_s if symmetric else np.array([component_of(geo, p) for p in dst], dtype=np.int64)
     row_of: Callable[[int], tuple[NDArray[np.float64], list[NDArray[np.float64] | None] | None, int, str | None]]
-    if algorithm == "exact":
+    if isinstance(geo, DiscGeometry):
+        if algorithm != "exact":
+            raise InvalidParameter(f"a round robot's matrix is exact only, got algorithm {algorithm!r}")
+        row_of = DiscRows(geo, src, dst, (comp_s, comp_t), paths, stop, symmetric).row
+    elif algorithm == "exact":
         tset = TargetSet(polyanya.prepare(geo), dst)
 
         def row_of(i: int) -> tuple[NDArray[np.float64], list[NDArray[np.float64] | None] | None, int, str | None]:
@@ -159,7 +171,7 @@ def distance_matrix(
     return Matrix(lengths, comp_s, comp_t, all_paths, stopped, expansions, time.perf_counter() - t0, rows_s)
 
 
-def _check_paths(geo: Geometry, lengths: NDArray[np.float64], all_paths: list[list[NDArray[np.float64] | None]]) -> None:
+def _check_paths(geo: Geometry | DiscGeometry, lengths: NDArray[np.float64], all_paths: list[list[NDArray[np.float64] | None]]) -> None:
     """Re-check every returned path with the geometry code; one that fails is withheld (its pair ``inf``).
 
     Cannot happen while the searches are right: the same guard as :func:`planners.plan`'s."""

@@ -26,9 +26,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .anyangle.exact import shortest_path
+from .disc.geometry import DiscGeometry
+from .disc.many import disc_leg
 from .errors import InvalidParameter
 from .geometry import Geometry, path_length
-from .matrix import distance_matrix
+from .matrix import component_of, distance_matrix
 
 __all__ = ["EXACT_MAX", "Leg", "Tour", "TourOrder", "farthest_insertion", "held_karp", "order_tour", "plan_tour", "polish",
            "tour_length"]
@@ -129,7 +131,7 @@ class Tour:
 
 
 def plan_tour(
-    geo: Geometry,
+    geo: Geometry | DiscGeometry,
     start: Sequence[float],
     waypoints: Sequence[Sequence[float]],
     *,
@@ -150,7 +152,7 @@ def plan_tour(
     n = len(waypoints)
     points = [list(map(float, start)), *[list(map(float, w)) for w in waypoints], *([list(map(float, end))] if end is not None else [])]
     last = 0 if roundtrip else (n + 1 if end is not None else None)
-    comp = [geo.component(p) for p in points]
+    comp = [component_of(geo, p) for p in points]
     if not optimize or n <= 1:
         return _legs(geo, points, n, list(range(n)), last, comp, "fixed" if not optimize else "held_karp", optimize)
     deadline = t0 + deadline_s
@@ -173,7 +175,14 @@ def _label(node: int, n: int) -> str:
     return "start" if node == 0 else f"waypoints[{node - 1}]" if node <= n else "end"
 
 
-def _legs(geo: Geometry, points: list[list[float]], n: int, order: list[int], last: int | None, comp: list[int], method: str,
+def _leg(geo: Geometry | DiscGeometry, a: list[float], b: list[float]) -> NDArray[np.float64] | None:
+    """The shortest path of one leg: exact for the square model, the disc's polyline for a round robot."""
+    if isinstance(geo, DiscGeometry):
+        return disc_leg(geo, a, b)
+    return shortest_path(geo, np.array(a), np.array(b)).path
+
+
+def _legs(geo: Geometry | DiscGeometry, points: list[list[float]], n: int, order: list[int], last: int | None, comp: list[int], method: str,
           proven: bool, stopped: bool = False) -> Tour:
     """Each leg's exact path in ``order`` (waypoint indices), stopping at the first leg with no path."""
     seq = [0, *[k + 1 for k in order], *([last] if last is not None else [])]
@@ -188,8 +197,7 @@ def _legs(geo: Geometry, points: list[list[float]], n: int, order: list[int], la
             reason = "target_blocked"
         else:
             reason = None if comp[a] == comp[b] else "not_connected"
-        route = None if reason else shortest_path(geo, np.array(points[a]), np.array(points[b]))
-        path = None if route is None else route.path
+        path = None if reason else _leg(geo, points[a], points[b])
         if path is None or not geo.path_free(path):
             failed = {"from": _label(a, n), "to": _label(b, n), "reason": reason or "not_connected"}
             break

@@ -29,6 +29,7 @@ from planners import (
     UnknownAlgorithm,
     get_algorithm,
 )
+from planners.errors import RobotDoesNotFit
 from planners.formats.maps import grid_to_world, world_to_grid
 from planners.geometry import TOL, Geometry
 from planners.params import build_params
@@ -47,7 +48,7 @@ if TYPE_CHECKING:  # the API's: a worker imports this module, and neither the da
     from ..guards.auth import Caller
     from ..storage.layers import LayerBook
 
-__all__ = ["Context", "Intake", "PointOutOfBounds", "ResolvedMap", "Units", "check_algorithm", "check_timeout", "layers_cutting",
+__all__ = ["Context", "Intake", "PointOutOfBounds", "ResolvedMap", "Units", "check_algorithm", "check_timeout", "disc_radius", "layers_cutting",
            "points_in_cells", "resolve_map", "settle"]
 
 Point = tuple[float, float]
@@ -121,6 +122,27 @@ def check_algorithm(algorithm: str, variant: str | None, params: dict[str, Any])
     checked = spec.check_variant(variant)
     built: Any = build_params(params_cls, params)  # the algorithm's own Params dataclass
     return checked, {f.name: getattr(built, f.name) for f in dataclasses.fields(built)}
+
+
+def disc_radius(robot_radius: float | None, clearance: float, units: Units, packed: PackedMap) -> float | None:
+    """A fleet kind's round robot (DESIGN §1b): its radius in cells, or None for the square model.
+
+    ``robot_radius`` and ``clearance`` exclude each other (``invalid_parameter``); a radius the
+    map cannot hold is ``robot_does_not_fit``."""
+    if robot_radius is None:
+        return None
+    if clearance:
+        raise InvalidParameter(
+            "robot_radius (a round robot) and clearance (a square one) exclude each other: give one",
+            details={"parameter": "robot_radius"},
+        )
+    radius = units.length(robot_radius)
+    if 2 * radius >= min(packed.width, packed.height):
+        raise RobotDoesNotFit(
+            f"robot_radius {robot_radius:g} {units.name} does not fit in a {packed.width} x {packed.height}-cell map",
+            details={"parameter": "robot_radius"},
+        )
+    return radius
 
 
 def check_timeout(timeout_s: float | None, settings: Settings) -> float:

@@ -9,12 +9,13 @@ from the database.
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from typing import Any
 
 import numpy as np
 
 from planners import CostLayer, Costs, Geometry, Problem, inflation_layer
+from planners.disc import DiscGeometry
 
 from ..maps.budget import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from ..maps.packing import unpack
@@ -43,7 +44,7 @@ class ProblemCache:
         self.lru = MapLRU(capacity, budget_mb)
         self._grids: dict[str, Any] = {}
         self._problems: dict[tuple[str, float], Problem] = {}
-        self._geometries: dict[tuple[str, float], Geometry] = {}
+        self._geometries: dict[tuple[str, float], Geometry | DiscGeometry] = {}
         self._problem_lru = BudgetLRU(capacity, None if budget_mb is None else budget_mb * 2**20 * (1 - GRID_SHARE))
         self._costs: OrderedDict[tuple[Any, ...], Costs] = OrderedDict()
 
@@ -67,15 +68,26 @@ class ProblemCache:
         """The geometry of a cached map at a clearance (a matrix's or a tour's: no start or goal yet).
 
         Shared with the problems of that map and clearance, built once."""
-        key = (map_id, float(clearance))
+        geo = self._shared((map_id, float(clearance)), lambda grid: Geometry(grid, clearance))
+        assert isinstance(geo, Geometry)
+        return geo
+
+    def geometry_for(self, map_id: str, clearance: float, robot_radius: float | None) -> Geometry | DiscGeometry:
+        """:meth:`geometry`, or a round robot's (DESIGN §1b) when ``robot_radius`` is given (shared
+        with that map's disc problems, as :meth:`problem` keys them)."""
+        if robot_radius is None:
+            return self.geometry(map_id, clearance)
+        return self._shared((map_id, -float(robot_radius)), lambda grid: DiscGeometry(grid, robot_radius))
+
+    def _shared(self, key: tuple[str, float], build: Callable[[Any], Geometry | DiscGeometry]) -> Geometry | DiscGeometry:
         base = self._problems.get(key)
         if base is not None:
             self._problem_lru.touch(key)
             return base.geometry
         geo = self._geometries.get(key)
         if geo is None:
-            grid = self._grids[map_id]
-            geo = Geometry(grid, clearance)
+            grid = self._grids[key[0]]
+            geo = build(grid)
             self._geometries[key] = geo
             for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
                 self._geometries.pop(old, None)  # type: ignore[call-overload]

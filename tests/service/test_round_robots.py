@@ -8,6 +8,7 @@ both written apart from the planners.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import httpx
@@ -95,4 +96,71 @@ def test_bad_round_robot_requests_are_refused_and_store_nothing(client: httpx.Cl
     assert_problem(client.post("/plan", json={**base, "robot_radius": 20}), 422, "robot_does_not_fit")
     # a free pose at distance >= r is never refused; one closer than r is start_blocked
     assert_problem(client.post("/plan", json={**base, "start": [5.0, 8.0], "robot_radius": 1.2}), 422, "start_blocked")
+    assert job_count(client) == before
+
+
+def _finished(client: httpx.Client, path: str, body: dict[str, Any]) -> dict[str, Any]:
+    r = client.post(path, json={"map": {"grid": GRID.astype(int).tolist()}, **body}, params={"wait": 60})
+    assert r.status_code == 200, r.text
+    job: dict[str, Any] = r.json()
+    assert job["status"] == "succeeded", job
+    return job
+
+
+STOPS = [[2.0, 2.0], [24.0, 15.5], [3.5, 15.0], [23.0, 2.0], [11.0, 9.0]]
+
+
+@functools.cache
+def _optimum(i: int, j: int) -> float:
+    return reference_disc_optimum(GRID, R, STOPS[i], STOPS[j])
+
+
+def test_a_round_robots_matrix_is_the_length_of_its_disc_paths(client: httpx.Client) -> None:
+    blocked = [7.5, 9.0]  # inside the first block: no disc fits
+    job = _finished(client, "/matrix", {"points": [*STOPS, blocked], "robot_radius": R, "paths": True})
+    res = job["result"]
+    assert job["robot_radius"] == R
+    n = len(STOPS)
+    for i in range(n):
+        for j in range(n):
+            d, path = res["distances"][i][j], res["paths"][i][j]
+            if i == j:
+                assert d == 0.0
+                continue
+            assert path_free(GRID, R, path) and path[0] == STOPS[i] and path[-1] == STOPS[j]
+            assert d == pytest.approx(res["distances"][j][i], abs=1e-9)
+            if {i, j} in ({0, 1}, {2, 3}):  # the reference is a pure-Python tangent graph: ~5-20 s a pair
+                want = _optimum(min(i, j), max(i, j))
+                assert want - 1e-6 <= d <= want * 1.001, (i, j, d, want)  # the polyline around the optimum's arcs
+    assert res["distances"][0][n] is None
+    assert {(u["source"], u["target"], u["reason"]) for u in res["unreachable"] if u["source"] == 0} == {(0, n, "target_blocked")}
+
+
+def test_a_round_robots_tour_drives_disc_feasible_legs(client: httpx.Client) -> None:
+    body = {"start": STOPS[0], "waypoints": STOPS[1:], "robot_radius": R}
+    fixed = _finished(client, "/tour", body)["result"]
+    best = _finished(client, "/tour", {**body, "order": "optimize"})["result"]
+    for tour in (fixed, best):
+        assert all(path_free(GRID, R, leg["path"]) for leg in tour["legs"])
+    assert best["length"] <= fixed["length"] + 1e-9 and best["proven_optimal"]
+
+
+def test_a_round_robots_batch_plans_every_pair_for_the_disc(client: httpx.Client) -> None:
+    pairs = [{"start": STOPS[i], "goal": STOPS[i + 1]} for i in range(len(STOPS) - 1)]
+    job = _finished(client, "/plans", {"pairs": pairs, "robot_radius": R})
+    for k, (pair, got) in enumerate(zip(pairs, job["results"], strict=True)):
+        assert path_free(GRID, R, got["path"]) and got["path"][0] == pair["start"] and got["path"][-1] == pair["goal"]
+        if k == 0:
+            assert got["length"] >= _optimum(0, 1) - 1e-6
+    before = job_count(client)
+    bad = client.post("/plans", json={"map": {"grid": GRID.astype(int).tolist()}, "robot_radius": R,
+                                      "pairs": [*pairs, {"start": [7.0, 4.3], "goal": [2.0, 2.0]}]})  # fmt: skip
+    assert assert_problem(bad, 422, "start_blocked")["details"]["pair"] == len(pairs)
+    for path, extra, code in (("/matrix", {"points": STOPS, "clearance": 0.5}, "invalid_parameter"),
+                              ("/matrix", {"points": STOPS, "algorithm": "astar"}, "unsupported_parameter"),
+                              ("/tour", {"start": STOPS[0], "waypoints": STOPS[1:], "robot_radius": 20}, "robot_does_not_fit"),
+                              ("/plans", {"pairs": pairs, "algorithm": "mpso"}, "unsupported_parameter")):  # fmt: skip
+        radius = {} if "robot_radius" in extra else {"robot_radius": R}
+        r = client.post(path, json={"map": {"grid": GRID.astype(int).tolist()}, **radius, **extra})
+        assert_problem(r, 422, code)
     assert job_count(client) == before

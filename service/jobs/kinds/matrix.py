@@ -29,12 +29,14 @@ from ...api.schemas import (
     MapRef,
     NonNegative,
     Point,
+    Positive,
     UnitsName,
     UnknownMode,
     _Strict,
     world_path_of,
 )
-from ..intake import Context, Intake, Units, check_timeout, points_in_cells, resolve_map
+from ...errors import UnsupportedParameter
+from ..intake import Context, Intake, Units, check_timeout, disc_radius, points_in_cells, resolve_map
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, KindJob, RunContext, job_fields
@@ -60,6 +62,11 @@ class MatrixRequest(_Strict):
         "exact", description="`exact` (the any-angle optimum, default) or `astar` (8-connected grid distances; cell centres)."
     )
     clearance: NonNegative = Field(0.0, description="Safety distance d >= 0, in `units`.")
+    robot_radius: Positive | None = Field(
+        None,
+        description="A round robot of this radius, in `units` (DESIGN §1b), instead of the square `clearance` "
+        "(give one): every distance and path is the disc's (`exact` only; one disc search per pair).",
+    )
     units: UnitsName = Field("cells", description="Units of the points and the clearance: `cells`, or `metres` in the map frame.")
     unknown: UnknownMode | None = None
     paths: bool = Field(False, description=f"Also answer each pair's path (at most {MAX_PATH_PAIRS} pairs).")
@@ -89,6 +96,7 @@ class MatrixJob(KindJob):
     kind: Literal["matrix"] = "matrix"
     algorithm: str
     clearance: float
+    robot_radius: float | None = Field(None, description="The round robot's radius in cells, when the request gave one.")
     sources: int = Field(description="Rows.")
     targets: int = Field(description="Columns.")
     result: MatrixResult | None = None
@@ -137,6 +145,11 @@ class MatrixKind(JobKind[MatrixRequest]):
         w, h = found.packed.width, found.packed.height
         if 2 * clearance >= min(w, h):
             raise InvalidParameter(f"clearance {req.clearance} leaves no room inside a {w} x {h} map")
+        radius = disc_radius(req.robot_radius, clearance, units, found.packed)
+        if radius is not None and req.algorithm != "exact":
+            raise UnsupportedParameter(
+                "a round robot's matrix is exact only", details={"parameter": "robot_radius", "algorithm": req.algorithm}
+            )
         symmetric = req.points is not None
         given = req.points if req.points is not None else req.sources or []
         sources = points_in_cells(units, given, "points" if symmetric else "sources", w, h)
@@ -155,7 +168,8 @@ class MatrixKind(JobKind[MatrixRequest]):
             seed=new_seed(),
             timeout_s=timeout,
             inputs={"algorithm": req.algorithm, "variant": None, "params": {}, "clearance": clearance,
-                    "sources": sources, "targets": targets, "paths": req.paths},
+                    "sources": sources, "targets": targets, "paths": req.paths,
+                    **({} if radius is None else {"robot_radius": radius})},
         )
         return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units})
 
@@ -183,6 +197,7 @@ class MatrixKind(JobKind[MatrixRequest]):
             **job_fields(rec),
             algorithm=rec.algorithm or "exact",
             clearance=rec.clearance or 0.0,
+            robot_radius=(rec.inputs or {}).get("robot_radius"),
             sources=n,
             targets=m,
             result=result,
@@ -211,7 +226,7 @@ class MatrixKind(JobKind[MatrixRequest]):
     def run(self, spec: JobSpec, ctx: RunContext) -> Outcome:
         """Every row on the worker's cached geometry, on every core; the deadline is the matrix's."""
         inputs = spec.inputs
-        geo = ctx.problems.geometry(spec.map_id, inputs["clearance"])
+        geo = ctx.problems.geometry_for(spec.map_id, inputs["clearance"], inputs.get("robot_radius"))
         stop = _stopper(spec.timeout_s, ctx)
         matrix = distance_matrix(geo, inputs["sources"], inputs["targets"], algorithm=inputs["algorithm"],
                                  paths=bool(inputs.get("paths")), stop=stop)  # fmt: skip

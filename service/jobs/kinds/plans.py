@@ -14,9 +14,11 @@ import time
 import uuid
 from typing import Any, ClassVar, Literal
 
+import numpy as np
 from pydantic import BaseModel, Field
 
-from planners import PlanningError, Termination, new_seed, plan
+from planners import GoalBlocked, PlanningError, StartBlocked, Termination, new_seed, plan
+from planners.disc import DISC_ALGORITHMS, DiscGeometry
 
 from ...api.poses import nav_path_of, poses_of, world_poses_of
 from ...api.schemas import (
@@ -27,12 +29,25 @@ from ...api.schemas import (
     MapRef,
     NonNegative,
     Pose,
+    Positive,
     UnitsName,
     UnknownMode,
     _Strict,
     world_path_of,
 )
-from ..intake import Context, Intake, Units, check_algorithm, check_timeout, resolve_map, settle
+from ...errors import UnsupportedParameter
+from ...maps.packing import unpack
+from ..intake import (
+    Context,
+    Intake,
+    ResolvedMap,
+    Units,
+    check_algorithm,
+    check_timeout,
+    disc_radius,
+    resolve_map,
+    settle,
+)
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, KindJob, RunContext, job_fields
@@ -57,6 +72,11 @@ class PlansRequest(_Strict):
     variant: str | None = Field(None, max_length=32)
     params: dict[str, Any] = Field(default_factory=dict)
     clearance: NonNegative = Field(0.0, description="Safety distance d >= 0, in `units`.")
+    robot_radius: Positive | None = Field(
+        None,
+        description="A round robot of this radius, in `units` (DESIGN §1b), instead of the square `clearance` "
+        "(give one): every distance and path is the disc's (`exact` only; one disc search per pair).",
+    )
     units: UnitsName = Field("cells", description="`cells`, or `metres` in the map frame (a ROS map).")
     unknown: UnknownMode | None = None
     seed: int | None = Field(None, ge=0, le=SEED_MAX, strict=True)
@@ -89,6 +109,7 @@ class PlansJob(KindJob):
     algorithm: str
     variant: str | None
     clearance: float
+    robot_radius: float | None = Field(None, description="The round robot's radius in cells, when the request gave one.")
     pairs: int = Field(description="How many pairs the job plans.")
     results: list[PairResult] | None = Field(None, description="One per pair, in the request's order.")
     frame: MapFrame | None = None
@@ -129,12 +150,23 @@ class PlansKind(JobKind[PlansRequest]):
         found = resolve_map(req.map, req.unknown, ctx)
         units = Units(req.units, found.packed)
         clearance = units.length(req.clearance)
+        radius = disc_radius(req.robot_radius, clearance, units, found.packed)
+        if radius is not None and req.algorithm not in DISC_ALGORITHMS:
+            raise UnsupportedParameter(
+                f"robot_radius is planned by {', '.join(DISC_ALGORITHMS)}, not {req.algorithm}",
+                details={"parameter": "robot_radius", "algorithm": req.algorithm},
+            )
+        disc = None if radius is None else _disc(found, radius)
         cells: list[list[float]] = []
         yaws: list[list[float | None]] = []
         for i, pair in enumerate(req.pairs):
             yaws.append([units.yaw(p[2] if len(p) > 2 else None) for p in (pair.start, pair.goal)])
             try:
                 start, goal = units.point(pair.start[:2], "start"), units.point(pair.goal[:2], "goal")
+                if disc is not None:
+                    _disc_free(disc, start, goal)
+                    cells.append([*start, *goal])
+                    continue
                 problem = settle(
                     ctx.catalog, found.packed, found.grid, clearance, start, goal, units,
                     start_tolerance=0.0, goal_tolerance=0.0,
@@ -149,7 +181,8 @@ class PlansKind(JobKind[PlansRequest]):
             map_id=found.packed.id,
             seed=new_seed() if req.seed is None else req.seed,
             timeout_s=timeout,
-            inputs={"algorithm": req.algorithm, "variant": variant, "params": params, "clearance": clearance, "pairs": cells},
+            inputs={"algorithm": req.algorithm, "variant": variant, "params": params, "clearance": clearance, "pairs": cells,
+                    **({} if radius is None else {"robot_radius": radius})},
         )
         if any(y is not None for pair in yaws for y in pair):  # grid-axes yaws, only when some pair gave one
             spec = spec.replace(inputs={**spec.inputs, "yaws": yaws})
@@ -167,6 +200,7 @@ class PlansKind(JobKind[PlansRequest]):
             algorithm=rec.algorithm or "",
             variant=rec.variant,
             clearance=rec.clearance or 0.0,
+            robot_radius=(rec.inputs or {}).get("robot_radius"),
             pairs=len((rec.inputs or {}).get("pairs", [])),
             results=results,
         )
@@ -184,7 +218,7 @@ class PlansKind(JobKind[PlansRequest]):
                 message = f"the batch's deadline ({spec.timeout_s:g} s) passed after {len(answers)} pairs"
                 return Outcome("failed", {"pairs": answers}, "deadline_exceeded", message, planning_s=planning)
             try:
-                problem = ctx.problems.problem(spec.map_id, inputs["clearance"], (sx, sy), (gx, gy))
+                problem = ctx.problems.problem(spec.map_id, inputs["clearance"], (sx, sy), (gx, gy), inputs.get("robot_radius"))
                 result = plan(
                     problem,
                     inputs["algorithm"],
@@ -203,6 +237,20 @@ class PlansKind(JobKind[PlansRequest]):
             if ctx.cancel is not None and ctx.cancel():
                 return Outcome("cancelled", {"pairs": answers}, "cancelled", "cancelled", planning_s=planning)
         return Outcome("succeeded", {"pairs": answers}, planning_s=planning)
+
+
+def _disc(found: ResolvedMap, radius: float) -> DiscGeometry:
+    grid = found.grid if found.grid is not None else unpack(found.packed.width, found.packed.height, found.packed.cells)
+    return DiscGeometry(grid, radius)
+
+
+def _disc_free(disc: DiscGeometry, start: tuple[float, float], goal: tuple[float, float]) -> None:
+    """A pair's points must be free for the disc (its distance to every blocked square >= r, DESIGN §1b)."""
+    for point, name, error in ((start, "start", StartBlocked), (goal, "goal", GoalBlocked)):
+        pt = np.array([point])
+        if not (disc.in_bounds(pt)[0] and disc.points_free(pt)[0]):
+            raise error(f"{name} {list(point)} (cells) is closer than the robot's radius {disc.radius:g} (cells) to a "
+                        "blocked cell or to the map's edge")  # fmt: skip
 
 
 def _pair_result(r: dict[str, Any], frame: dict[str, Any] | None, start_yaw: float | None, goal_yaw: float | None) -> PairResult:

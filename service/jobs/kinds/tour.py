@@ -27,13 +27,14 @@ from ...api.schemas import (
     MapRef,
     NonNegative,
     Point,
+    Positive,
     UnitsName,
     UnknownMode,
     _Strict,
     world_path_of,
 )
 from ...errors import ApiError, ClosedEnvironment
-from ..intake import Context, Intake, Units, check_timeout, points_in_cells, resolve_map
+from ..intake import Context, Intake, Units, check_timeout, disc_radius, points_in_cells, resolve_map
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, KindJob, RunContext, job_fields
@@ -54,6 +55,11 @@ class TourRequest(_Strict):
     )
     allow_partial: bool = Field(False, description="A leg with no path ends the tour there instead of refusing it.")
     clearance: NonNegative = Field(0.0, description="Safety distance d >= 0, in `units`.")
+    robot_radius: Positive | None = Field(
+        None,
+        description="A round robot of this radius, in `units` (DESIGN §1b), instead of the square `clearance` "
+        "(give one): every distance and path is the disc's (`exact` only; one disc search per pair).",
+    )
     units: UnitsName = Field("cells", description="`cells`, or `metres` in the map frame (a ROS map).")
     unknown: UnknownMode | None = None
     timeout_s: float | None = Field(None, gt=0, allow_inf_nan=False, strict=True, description="Deadline for the whole tour.")
@@ -92,6 +98,7 @@ class TourJob(KindJob):
 
     kind: Literal["tour"] = "tour"
     clearance: float
+    robot_radius: float | None = Field(None, description="The round robot's radius in cells, when the request gave one.")
     waypoints: int
     result: TourResult | None = None
     frame: MapFrame | None = None
@@ -135,6 +142,7 @@ class TourKind(JobKind[TourRequest]):
         w, h = found.packed.width, found.packed.height
         if 2 * clearance >= min(w, h):
             raise InvalidParameter(f"clearance {req.clearance} leaves no room inside a {w} x {h} map")
+        radius = disc_radius(req.robot_radius, clearance, units, found.packed)
         start = points_in_cells(units, [req.start], "start", w, h)[0]
         waypoints = points_in_cells(units, req.waypoints, "waypoints", w, h)
         end = None if req.end is None else points_in_cells(units, [req.end], "end", w, h)[0]
@@ -152,6 +160,7 @@ class TourKind(JobKind[TourRequest]):
                 "roundtrip": req.roundtrip,
                 "order": req.order,
                 "allow_partial": req.allow_partial,
+                **({} if radius is None else {"robot_radius": radius}),
             },
         )
         return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units})
@@ -189,6 +198,7 @@ class TourKind(JobKind[TourRequest]):
         return TourJob(
             **job_fields(rec),
             clearance=rec.clearance or 0.0,
+            robot_radius=(rec.inputs or {}).get("robot_radius"),
             waypoints=len(inputs.get("waypoints") or []),
             result=result,
         )
@@ -205,7 +215,7 @@ class TourKind(JobKind[TourRequest]):
         """:func:`planners.tour.plan_tour` on the worker's cached geometry, within the job's deadline."""
         t0 = time.perf_counter()
         inputs = spec.inputs
-        geo = ctx.problems.geometry(spec.map_id, inputs["clearance"])
+        geo = ctx.problems.geometry_for(spec.map_id, inputs["clearance"], inputs.get("robot_radius"))
         tour = plan_tour(geo, inputs["start"], inputs["waypoints"], end=inputs["end"], roundtrip=inputs["roundtrip"],
                          optimize=inputs["order"] == "optimize", deadline_s=spec.timeout_s)  # fmt: skip
         result = tour.to_dict()
