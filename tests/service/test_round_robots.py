@@ -15,6 +15,7 @@ import httpx
 import numpy as np
 import pytest
 
+from planners.formats.presets import get_preset
 from tests.planners.disc_reference import path_free, reference_disc_optimum
 from tests.support import assert_problem, job_count, ros_occupancy
 
@@ -164,3 +165,14 @@ def test_a_round_robots_batch_plans_every_pair_for_the_disc(client: httpx.Client
         r = client.post(path, json={"map": {"grid": GRID.astype(int).tolist()}, **radius, **extra})
         assert_problem(r, 422, code)
     assert job_count(client) == before
+
+
+def test_a_round_robot_on_a_stored_map_and_a_preset(client: httpx.Client) -> None:
+    stored = client.post("/maps", json={"grid": GRID.astype(int).tolist()}).json()["id"]
+    for ref in ({"id": stored}, {"preset": "paper-env1"}):
+        start, goal = ([2.0, 2.0], [24.0, 15.5]) if "id" in ref else ([1.0, 1.0], [22.0, 30.0])
+        r = client.post("/plan", json={"map": ref, "start": start, "goal": goal, "algorithm": "exact", "robot_radius": 0.3},
+                        params={"wait": 60})  # fmt: skip
+        assert r.status_code == 200, r.text
+        grid = GRID if "id" in ref else get_preset("paper-env1").grid
+        assert path_free(grid, 0.3, r.json()["result"]["path"])

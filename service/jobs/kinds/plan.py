@@ -16,6 +16,7 @@ from planners.costs import path_clearance
 
 from ...api.schemas import Job, PlanRequest, PresetMap
 from ...errors import ApiError, ClosedEnvironment, UnsupportedParameter
+from ...maps.packing import unpack
 from ..costs import cost_inputs, zone_inputs
 from ..intake import Context, Intake, Units, check_algorithm, check_timeout, layers_cutting, resolve_map, settle
 from ..records import JobRecord
@@ -216,7 +217,8 @@ class PlanKind(JobKind[PlanRequest]):
                 goal_tolerance=units.length(req.goal_tolerance),
             )
         else:
-            problem = disc_problem(req, found.grid, start_c, goal_c, radius)
+            grid = found.grid if found.grid is not None else unpack(found.packed.width, found.packed.height, found.packed.cells)
+            problem = disc_problem(req, grid, start_c, goal_c, radius)
         cost = None if req.cost is None else cost_inputs(req.cost, units)
         if found.layers is not None and found.layers.speed:
             cost = zone_inputs(cost, found.layers.speed, found.packed)
