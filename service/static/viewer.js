@@ -100,18 +100,19 @@ function cellSize(panel) {
   return Math.max(0.05, Math.min(24, room / m.width, 560 / m.height));
 }
 
-/** Grid point to canvas pixel (the centre of a cell for integers). */
+/** Grid point to canvas pixel (the centre of a cell for integers), through the view (zoom, pan). */
 function toCanvas(panel, [x, y]) {
-  const s = panel.scale, h = state.map.height;
+  const v = panel.view || viewOf(panel), h = state.map.height;
   const yy = yUp() ? h - 1 - y : y;
-  return [M.left + (x + 0.5) * s, M.top + (yy + 0.5) * s];
+  return [v.ox + (x + 0.5) * v.s, v.oy + (yy + 0.5) * v.s];
 }
 
-/** Canvas pixel to the cell under it, or null outside the map. */
+/** Canvas pixel to the cell under it, or null outside the map or outside the map's area on the canvas. */
 function toCell(panel, px, py) {
-  const s = panel.scale, m = state.map;
-  const x = Math.floor((px - M.left) / s);
-  let y = Math.floor((py - M.top) / s);
+  const v = panel.view || viewOf(panel), m = state.map;
+  if (px < M.left || py < M.top || px >= M.left + v.W || py >= M.top + v.H) return null;
+  const x = Math.floor((px - v.ox) / v.s);
+  let y = Math.floor((py - v.oy) / v.s);
   if (yUp()) y = m.height - 1 - y;
   return x >= 0 && y >= 0 && x < m.width && y < m.height ? [x, y] : null;
 }
@@ -169,39 +170,24 @@ function draw(panel) {
   const m = state.map;
   const canvas = $("canvas", panel);
   if (!m) return;
-  const s = cellSize(panel);
+  panel.view = null;
+  const v = viewOf(panel);
+  panel.view = v; // one transform for the whole drawing and the picking until the next draw
+  const s = v.s;
   panel.scale = s;
-  const mw = m.width * s, mh = m.height * s;
+  const mw = v.W, mh = v.H; // the map's area on the canvas (the whole map at zoom 1)
   canvas.width = Math.ceil(M.left + mw + M.right);
   canvas.height = Math.ceil(M.top + mh + M.bottom);
-  Object.assign(canvas.dataset, { left: M.left, top: M.top, scale: s, yUp: yUp() ? "1" : "0" });
+  // a cell (x, y) is drawn centred at (left + (x + 0.5) scale, top + (row + 0.5) scale), row = y (or h - 1 - y, y up)
+  Object.assign(canvas.dataset, { left: v.ox, top: v.oy, scale: s, yUp: yUp() ? "1" : "0", zoom: v.zoom, mapW: mw, mapH: mh });
   const g = canvas.getContext("2d");
   g.fillStyle = "#ffffff";
   g.fillRect(0, 0, canvas.width, canvas.height);
-  const clearance = Number($("#clearance").value) || 0;
-  if (clearance > 0 && s >= 2) { // the clearance margin around blocked cells, where it is visible
-    g.save();
-    g.beginPath();
-    g.rect(M.left, M.top, mw, mh);
-    g.clip();
-    g.fillStyle = COLOURS.margin;
-    const half = (0.5 + clearance) * s;
-    m.grid.forEach((row, y) => row.forEach((v, x) => {
-      if (!v) return;
-      const [a, b] = toCanvas(panel, [x, y]);
-      g.fillRect(a - half, b - half, 2 * half, 2 * half);
-    }));
-    g.restore();
-  }
-  g.imageSmoothingEnabled = false;
   g.save();
-  if (yUp()) { g.translate(0, 2 * M.top + mh); g.scale(1, -1); }
-  g.drawImage(state.image, M.left, M.top, mw, mh);
-  g.restore();
-  g.strokeStyle = "#888";
-  g.lineWidth = 1;
-  g.strokeRect(M.left - 0.5, M.top - 0.5, mw + 1, mh + 1);
-  drawAxes(g, panel, mw, mh);
+  g.beginPath();
+  g.rect(M.left, M.top, mw, mh);
+  g.clip(); // everything of the map stays in its area, at any zoom
+  drawLayers(g, panel, v);
   const path = panel.path;
   if (path && path.length > 1) {
     const width = Math.min(6, Math.max(3, s / 4));
@@ -215,30 +201,39 @@ function draw(panel) {
     }
   }
   drawVehicle(g, panel);
+  drawHeadings(g, panel);
+  drawOutline(g, panel);
   const r = Math.min(11, Math.max(6, s * 0.45));
   if (state.start) drawMarker(g, "start", toCanvas(panel, state.start), r);
   if (state.goal) drawMarker(g, "goal", toCanvas(panel, state.goal), r);
   drawFleet(g, panel);
   drawMapf(g, panel);
+  g.restore();
+  g.strokeStyle = "#888";
+  g.lineWidth = 1;
+  g.strokeRect(M.left - 0.5, M.top - 0.5, mw + 1, mh + 1);
+  drawAxes(g, panel, mw, mh);
   canvas.dataset.pathPoints = path ? String(path.length) : "0";
 }
 
 function drawAxes(g, panel, mw, mh) {
-  const m = state.map, s = panel.scale;
+  const m = state.map, s = panel.scale, v = panel.view;
   g.fillStyle = "#222";
   g.strokeStyle = "#222";
   g.font = "11px sans-serif";
   const bottom = M.top + mh;
-  const sx = Math.max(niceStep(m.width, 6), niceStep(36 / s, 1));
+  const r = visibleCells(v); // ticks for the cells in view only (x, and rows: y or h - 1 - y)
+  const sx = Math.max(1, niceStep((r.x1 - r.x0 + 1), 6), niceStep(36 / s, 1));
   g.textAlign = "center";
-  for (let k = 0; k < m.width; k += sx) {
+  for (let k = Math.ceil(r.x0 / sx) * sx; k <= r.x1; k += sx) {
     const [a] = toCanvas(panel, [k, 0]);
     g.beginPath(); g.moveTo(a, bottom); g.lineTo(a, bottom + 4); g.stroke();
     g.fillText(String(k), a, bottom + 14);
   }
-  const sy = Math.max(niceStep(m.height, 6), niceStep(24 / s, 1));
+  const sy = Math.max(1, niceStep((r.y1 - r.y0 + 1), 6), niceStep(24 / s, 1));
+  const ys = yUp() ? [m.height - 1 - r.y1, m.height - 1 - r.y0] : [r.y0, r.y1];
   g.textAlign = "right";
-  for (let k = 0; k < m.height; k += sy) {
+  for (let k = Math.ceil(ys[0] / sy) * sy; k <= ys[1]; k += sy) {
     const [, b] = toCanvas(panel, [0, k]);
     g.beginPath(); g.moveTo(M.left - 4, b); g.lineTo(M.left, b); g.stroke();
     g.fillText(String(k), M.left - 6, b + 4);
@@ -260,10 +255,12 @@ function drawAll() { $$(".panel").forEach(draw); }
 
 // ---------------------------------------------------------------- start and goal
 
+/** Start and goal in their fields, in the page's units (metres in the map frame, or cells). */
 function showPoints() {
   for (const [key, pt] of [["start", state.start], ["goal", state.goal]]) {
-    $(`#${key}-x`).value = pt ? pt[0] : "";
-    $(`#${key}-y`).value = pt ? pt[1] : "";
+    const shown = shownPoint(pt);
+    $(`#${key}-x`).value = shown ? shown[0] : "";
+    $(`#${key}-y`).value = shown ? shown[1] : "";
   }
 }
 
@@ -302,7 +299,8 @@ function setPoint(which, pt) {
 function onTyped(which) {
   const x = $(`#${which}-x`).value, y = $(`#${which}-y`).value;
   if (x === "" || y === "") return;
-  setPoint(which, [Number(x), Number(y)]); // a refused value stays in the field, to be fixed
+  const pt = unitsMetres() ? toGrid([Number(x), Number(y)]) : [Number(x), Number(y)];
+  setPoint(which, pt); // a refused value stays in the field, to be fixed
 }
 
 function eventPoint(panel, event) {
@@ -318,21 +316,71 @@ function near(panel, pt, px, py) {
   return Math.hypot(a - px, b - py) <= Math.max(10, panel.scale * 0.6);
 }
 
+/** The canvas's pointer: clicks place points (or stops, agents, edits); a marker drags (the goal
+ * with Shift: its heading); the wheel, pinch and the +/− buttons zoom; the middle button, Alt-drag
+ * or the pan mode (one finger on a phone) pan. Every pick is the cell under the pointer. */
 function attachCanvas(panel) {
   const canvas = $("canvas", panel);
-  let drag = null, moved = false;
+  let drag = null, moved = false, pan = null, aim = false, pinch = null, gesture = false;
+  const touches = new Map(); // pointer id -> canvas pixel, for a pinch
+  const fingers = () => { const [p, q] = [...touches.values()]; return { dist: Math.hypot(p[0] - q[0], p[1] - q[1]), mid: [(p[0] + q[0]) / 2, (p[1] + q[1]) / 2] }; };
+  canvas.addEventListener("wheel", (e) => {
+    if (!state.map) return;
+    e.preventDefault();
+    const [px, py] = eventPoint(panel, e);
+    const lines = e.deltaMode === 1 ? 33 : e.deltaMode === 2 ? 400 : 1; // lines or pages to pixels
+    zoomAt(panel, px, py, Math.pow(1.2, (-e.deltaY * lines) / 100));
+  }, { passive: false });
+  canvas.addEventListener("mousedown", (e) => { if (e.button === 1) e.preventDefault(); }); // no autoscroll
   canvas.addEventListener("pointerdown", (e) => {
     if (!state.map) return;
     const [px, py] = eventPoint(panel, e);
+    if (e.pointerType === "touch") touches.set(e.pointerId, [px, py]);
+    if (touches.size >= 2) { // a second finger: a pinch, whatever the first one was doing
+      pinch = fingers();
+      gesture = true;
+      drag = pan = null;
+      edits.drag = null;
+      aim = false;
+      return;
+    }
+    gesture = false;
+    canvas.setPointerCapture(e.pointerId);
+    if (e.button === 1 || (e.button === 0 && (e.altKey || view.pan))) { pan = [px, py]; e.preventDefault(); return; }
+    if (e.button !== 0) return;
+    if (editMode()) { const cell = toCell(panel, px, py); if (cell) editStart(cell); return; }
     drag = fleetMode() || mapfMode() ? null : near(panel, state.goal, px, py) ? "goal" : near(panel, state.start, px, py) ? "start" : null;
+    aim = drag === "goal" && e.shiftKey;
     moved = false;
-    if (drag) canvas.setPointerCapture(e.pointerId);
   });
   canvas.addEventListener("pointermove", (e) => {
     if (!state.map) return;
     const [px, py] = eventPoint(panel, e);
+    if (touches.has(e.pointerId)) touches.set(e.pointerId, [px, py]);
+    if (pinch) {
+      if (touches.size < 2) return;
+      const now = fingers();
+      if (pinch.dist > 0) zoomAt(panel, pinch.mid[0], pinch.mid[1], now.dist / pinch.dist, true);
+      panBy(panel, now.mid[0] - pinch.mid[0], now.mid[1] - pinch.mid[1], true);
+      pinch = now;
+      viewChanged();
+      return;
+    }
     const cell = toCell(panel, px, py);
     showCursor(cell);
+    if (pan) { panBy(panel, px - pan[0], py - pan[1]); pan = [px, py]; return; }
+    if (gesture) return;
+    if (edits.drag) { editMove(cell); return; }
+    if (aim) { // Shift-drag from the goal: its heading points at the pointer
+      const [a, b] = toCanvas(panel, state.goal), dx = px - a, dy = py - b;
+      if (Math.hypot(dx, dy) < 4) return;
+      const yaw = Math.atan2(yUp() ? -dy : dy, dx);
+      $("#goal-yaw").value = String(Number(((yaw * 180) / Math.PI).toFixed(2)));
+      if (!moved) resultsStale();
+      moved = true;
+      drawAll();
+      return;
+    }
     if (drag && cell && !blocked(cell)) {
       if (!moved) resultsStale(); // the old paths and numbers go as soon as a marker moves
       moved = true;
@@ -342,16 +390,30 @@ function attachCanvas(panel) {
     }
   });
   canvas.addEventListener("pointerleave", () => showCursor(null));
+  canvas.addEventListener("pointercancel", (e) => {
+    touches.delete(e.pointerId);
+    pinch = pan = drag = null;
+    edits.drag = null;
+    drawAll();
+  });
   canvas.addEventListener("pointerup", (e) => {
     if (!state.map) return;
     const [px, py] = eventPoint(panel, e);
+    touches.delete(e.pointerId);
+    if (pinch || gesture) { if (touches.size < 2) pinch = null; return; } // the rest of a pinch places nothing
+    if (pan) { pan = null; return; }
     const cell = toCell(panel, px, py);
+    if (edits.drag) { editMove(cell); editEnd(); return; }
+    if (aim) {
+      aim = false;
+      if (moved) { drag = null; setStatus(`goal heading ${$("#goal-yaw").value}°`); return; }
+    }
     if (drag) {
       const which = drag;
       drag = null;
       if (moved) { if (!cell || !setPoint(which, cell)) pointsChanged(); return; } // dropped on a blocked cell: it stays at the last free one
     }
-    if (!cell) return;
+    if (!cell || editMode()) return;
     if (fleetMode()) { toggleStop(panel, px, py, cell); return; }
     if (mapfMode()) { toggleAgent(panel, px, py, cell); return; }
     if (setPoint(state.next, cell)) state.next = state.next === "start" ? "goal" : "start";
@@ -421,6 +483,8 @@ function makePanel(algorithm) {
       <dt>length</dt><dd class="length">–</dd>
       <dt>exact optimum</dt><dd class="optimum">–</dd>
       <dt>ratio to optimum</dt><dd class="ratio">–</dd>
+      <dt title="With costs: the integral of 1 + weight·cost/252 along the path (DESIGN §1c)">cost</dt><dd class="cost">–</dd>
+      <dt title="The smallest distance from the path to a blocked cell">min clearance</dt><dd class="min-clearance">–</dd>
       <dt>status</dt><dd class="job-status">–</dd>
       <dt>iterations</dt><dd class="iterations">–</dd>
       <dt>planning time</dt><dd class="planning">–</dd>
@@ -462,7 +526,8 @@ function clearPanel(panel) {
   panel.poses = null;
   panel.gen = (panel.gen || 0) + 1;
   panel.length = null;
-  for (const k of ["length", "optimum", "ratio", "job-status", "iterations", "planning", "total", "job-id", "seed"]) $(`.${k}`, panel).textContent = "–";
+  panel.headings = null;
+  for (const k of ["length", "optimum", "ratio", "cost", "min-clearance", "job-status", "iterations", "planning", "total", "job-id", "seed"]) $(`.${k}`, panel).textContent = "–";
   const links = $(".job-links", panel);
   links.hidden = true;
   const pic = $(".picture", links);
@@ -489,7 +554,7 @@ function metres(cells) {
 
 function showOptimum(panel) {
   const opt = state.optimum;
-  $(".optimum", panel).textContent = opt === undefined ? "computing…" : opt === null ? "–" : `${fmt(opt)} cells${metres(opt)}`;
+  $(".optimum", panel).textContent = opt === undefined ? "computing…" : opt === null ? "–" : lengthText(opt);
   const len = panel.length;
   $(".ratio", panel).textContent = opt && len ? `${(len / opt).toFixed(4)} ×` : "–";
 }
@@ -558,19 +623,41 @@ function mapRef() {
   return p && p.map_id === state.map.id ? { preset: p.name } : { id: state.map.id };
 }
 
+/** A point of the request: [x, y] in its units, with the goal's yaw (radians) when given. */
+function requestPoint(pt, yaw = null) {
+  const p = unitsMetres() ? toWorld(pt) : [...pt];
+  if (yaw === null) return p;
+  const originYaw = unitsMetres() ? (state.frame.origin[2] || 0) : 0; // in metres the yaw is the map frame's
+  return [...p, yaw + originYaw];
+}
+
+/** The request's units and the lengths of its fields as typed (the API converts metres itself). */
+function unitsAndRobot(algorithm) {
+  const out = {};
+  if (unitsMetres()) out.units = "metres";
+  const radius = Number($("#robot-radius").value);
+  if (radius > 0 && algorithm !== "hybrid") out.robot_radius = radius; // a disc instead of the clearance square
+  else if (algorithm !== "hybrid") out.clearance = Number($("#clearance").value) || 0;
+  for (const [field, key] of [["goal-tolerance", "goal_tolerance"], ["start-tolerance", "start_tolerance"]]) {
+    const v = Number($(`#${field}`).value);
+    if (v > 0) out[key] = v; // only when set: the API refuses tolerances with robot_radius
+  }
+  if (costsOn()) out.cost = costModel();
+  return out;
+}
+
 function requestBody(algorithm, variant, params, panel) {
   if (algorithm === "hybrid") return hybridBody(params, panel);
   return {
-    map: mapRef(), start: state.start, goal: state.goal,
-    algorithm, variant, params, clearance: Number($("#clearance").value) || 0,
-    goal_tolerance: Number($("#goal-tolerance").value) || 0, timeout_s: timeoutS(),
+    map: mapRef(), start: requestPoint(state.start), goal: requestPoint(state.goal, goalYaw()),
+    algorithm, variant, params, ...unitsAndRobot(algorithm), timeout_s: timeoutS(),
   };
 }
 
 /** A hybrid request: the vehicle from the panel's fields, the yaws in radians (an empty goal yaw: any). */
 function hybridBody(params, panel) {
   const rad = (v) => (Number(v) * Math.PI) / 180;
-  const goalYaw = $(".goal-yaw", panel).value.trim();
+  const goalYaw = $(".goal-yaw", panel).value.trim() || $("#goal-yaw").value.trim(); // its own, else the page's
   return {
     map: mapRef(), algorithm: "hybrid", params,
     start: [...state.start, rad($(".start-yaw", panel).value || 0)],
@@ -628,13 +715,16 @@ async function planOne(panel, exactJob) {
     const job = out.job, res = job.result || {};
     panel.path = res.path || null;
     panel.poses = algorithm === "hybrid" ? res.poses || null : null;
+    panel.headings = algorithm === "hybrid" ? null : res.poses || null; // the vehicle's own drawing shows hybrid's
     panel.robotRadius = job.request && job.request.robot_radius;
     panel.length = res.length;
     if (!state.frame && job.frame && job.frame.resolution) {
       state.frame = { resolution: job.frame.resolution, origin: job.frame.origin || [0, 0, 0] };
     }
-    const inMetres = Number.isFinite(res.length_m) ? ` (${res.length_m.toFixed(3)} m)` : metres(res.length);
-    $(".length", panel).textContent = res.length === null || res.length === undefined ? "–" : `${fmt(res.length)} cells${inMetres}`;
+    $(".length", panel).textContent = lengthText(res.length, res.length_m);
+    $(".cost", panel).textContent = res.cost === null || res.cost === undefined ? "–" : lengthText(res.cost, res.cost_m);
+    $(".min-clearance", panel).textContent = lengthText(res.min_clearance, res.min_clearance_m);
+    Object.assign($("dl", panel).dataset, { cost: res.cost ?? "", minClearance: res.min_clearance ?? "", length: res.length ?? "" });
     $(".job-status", panel).textContent = job.status + (res.planner_status && res.planner_status !== "solved" ? ` (${res.planner_status})` : "");
     $(".iterations", panel).textContent = res.iterations ? String(res.iterations) : "–";
     $(".planning", panel).textContent = job.timings.planning_s === null ? "–" : `${fmt(job.timings.planning_s, 3)} s`;
@@ -683,7 +773,7 @@ function showPictureLink(panel, jobId, panelGen) {
 function presetOptimum(clearance) {
   const p = state.preset;
   const same = p && String(p.start) === String(state.start) && String(p.goal) === String(state.goal);
-  return same && clearance === 0 ? p.exact_length : undefined;
+  return same && clearance === 0 && !(robotRadiusCells() > 0) ? p.exact_length : undefined;
 }
 
 async function plan() {
@@ -710,7 +800,8 @@ async function plan() {
     const gen = state.gen;
     exactDone.then((out) => {
       if (gen !== state.gen) return; // planned for inputs that changed since
-      state.optimum = out.job && out.job.result ? out.job.result.length : null;
+      const res = out.job && out.job.result; // a disc's optimum (segments and arcs) is `optimum`, its polyline longer
+      state.optimum = res ? res.optimum ?? res.length : null;
       $$(".panel").forEach(showOptimum);
     });
   }
@@ -957,7 +1048,7 @@ async function runFleet(kind) {
   if (!state.map || fleet.stops.length < 2) { fleetMessage("add at least two stops first: tick “Clicks add stops”, then click the map", true); return; }
   clearFleetResult();
   const gen = fleet.gen, stops = fleet.stops.map((p) => [...p]);
-  const base = { map: mapRef(), clearance: Number($("#clearance").value) || 0 };
+  const base = { map: mapRef(), clearance: lengthCells(Number($("#clearance").value) || 0) }; // stops are cells
   const roundtrip = $("#tour-roundtrip").checked;
   const body = kind === "matrix" ? { ...base, points: stops } : {
     ...base, start: stops[0], waypoints: stops.slice(1), order: $("#tour-optimize").checked ? "optimize" : "fixed",
@@ -1332,18 +1423,31 @@ function installMapf() {
 
 // ---------------------------------------------------------------- maps
 
-async function loadMap(mapId, preset, frame) {
-  state.map = await api(`/maps/${mapId}`);
+/** Show map `mapId` (a preset's, an upload's, a version's). `keep`: a start and goal to keep
+ * where they are still free cells of it (a new version of the same map). */
+async function loadMap(mapId, preset, frame, keep = null) {
+  const before = state.map;
+  const m = await api(`/maps/${mapId}`);
+  m.flat = Uint8Array.from(m.grid.flat(), (v) => (v ? 1 : 0)); // row-major, one byte a cell
+  state.map = m;
   state.image = mapImage();
   state.preset = preset;
-  const m = state.map;
+  if (!preset) $("#preset").value = "";
   const res = m.resolution ?? (frame && frame.resolution);
   const origin = m.origin ?? (frame && frame.origin);
+  const hadFrame = Boolean(state.frame);
   state.frame = res ? { resolution: res, origin: origin || [0, 0, 0] } : null;
-  $("#y-up").checked = Boolean(state.frame);
-  state.start = preset ? preset.start : null;
-  state.goal = preset ? preset.goal : null;
-  state.next = "start";
+  if (!keep || hadFrame !== Boolean(state.frame)) $("#y-up").checked = Boolean(state.frame);
+  if (!before || before.width !== m.width || before.height !== m.height) fitView(); // a version keeps the view
+  unitsForMap();
+  const free = (p) => p && p[0] >= 0 && p[1] >= 0 && p[0] <= m.width - 1 && p[1] <= m.height - 1 && !blocked([Math.round(p[0]), Math.round(p[1])]);
+  state.start = preset ? preset.start : keep && free(keep.start) ? keep.start : null;
+  state.goal = preset ? preset.goal : keep && free(keep.goal) ? keep.goal : null;
+  state.next = state.start && !state.goal ? "goal" : "start";
+  edits.changes = [];
+  edits.drag = null;
+  editsChanged();
+  showVersion();
   for (const id of ["start-x", "goal-x"]) $(`#${id}`).max = m.width - 1;
   for (const id of ["start-y", "goal-y"]) $(`#${id}`).max = m.height - 1;
   $$(".panel").forEach(clearPanel);
@@ -1357,6 +1461,7 @@ async function loadMap(mapId, preset, frame) {
   info.textContent = `${m.width} × ${m.height} cells` + (state.frame ? `, ${state.frame.resolution} m per cell` : ", no frame (cells only)")
     + (preset ? ` (${preset.name})` : "");
   setStatus(preset ? `preset ${preset.name}: start and goal set` : "map loaded: click the start, then the goal");
+  viewChanged();
 }
 
 async function upload(event) {
@@ -1401,11 +1506,17 @@ async function init() {
   for (const which of ["start", "goal"]) {
     for (const axis of ["x", "y"]) $(`#${which}-${axis}`).addEventListener("change", () => onTyped(which));
   }
-  $("#clearance").addEventListener("change", () => { resultsStale(); clearFleetResult(); drawAll(); });
-  for (const id of ["goal-tolerance", "timeout"]) $(`#${id}`).addEventListener("change", () => { resultsStale(); drawAll(); });
+  installMapTool();
+  for (const id of ["clearance", "robot-radius"]) $(`#${id}`).addEventListener("change", () => { resultsStale(); clearFleetResult(); drawAll(); });
+  for (const id of ["goal-tolerance", "start-tolerance", "timeout", "goal-yaw", "costs", "cost-inflation", "cost-scaling", "cost-weight"]) {
+    $(`#${id}`).addEventListener("change", () => { resultsStale(); drawAll(); });
+  }
   installFleet();
   installMapf();
-  $("#y-up").addEventListener("change", drawAll);
+  $("#y-up").addEventListener("change", () => { // the same part of the map stays in view, turned over
+    if (state.map && view.cy !== null) view.cy = state.map.height - view.cy;
+    viewChanged();
+  });
   $("#panels").append(makePanel("mpso"), makePanel("thetastar"));
   $("#add-panel").addEventListener("click", () => {
     const panel = makePanel("mga");
@@ -1415,6 +1526,8 @@ async function init() {
   });
   $("#plan").addEventListener("click", plan);
   window.addEventListener("resize", drawAll);
+  const linked = /^#map=([0-9a-f]{64})$/.exec(location.hash); // a link to one map (a version's "back" link)
+  if (linked) await loadMap(linked[1], null, null).catch((e) => setStatus(e.message, true));
   document.body.dataset.ready = "1";
 }
 
