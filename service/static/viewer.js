@@ -346,6 +346,7 @@ function attachCanvas(panel) {
     }
     gesture = false;
     canvas.setPointerCapture(e.pointerId);
+    showCursor(toCell(panel, px, py)); // a tap on a phone names its cell too
     if (e.button === 1 || (e.button === 0 && (e.altKey || view.pan))) { pan = [px, py]; e.preventDefault(); return; }
     if (e.button !== 0) return;
     if (editMode()) { const cell = toCell(panel, px, py); if (cell) editStart(cell); return; }
@@ -389,7 +390,7 @@ function attachCanvas(panel) {
       drawAll();
     }
   });
-  canvas.addEventListener("pointerleave", () => showCursor(null));
+  canvas.addEventListener("pointerleave", (e) => { if (e.pointerType === "mouse") showCursor(null); }); // a finger's tap stays named
   canvas.addEventListener("pointercancel", (e) => {
     touches.delete(e.pointerId);
     pinch = pan = drag = null;

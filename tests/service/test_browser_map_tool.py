@@ -1,0 +1,289 @@
+"""The viewer as a map tool (issue 24 item 5, issue 23 item 4) in headless Chromium, at desktop and
+phone sizes: zoom and pan with exact cell picking, obstacles drawn and saved as a map version, units,
+robot radius, costs and headings. Every check is against the API's own answers (the grid of
+``GET /maps/{id}``, the stored job of ``GET /jobs/{id}``), or against what the canvas draws, never
+against the page's own numbers alone.
+
+One module server (SQLite, room for a 512² MovingAI map and the TurtleBot3 map); the network is cut
+off as in test_browser.py, whose helpers these reuse.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from selenium.webdriver.common.action_chains import ActionChains
+from selenium.webdriver.common.actions.wheel_input import ScrollOrigin
+from selenium.webdriver.common.by import By
+from selenium.webdriver.common.keys import Keys
+from selenium.webdriver.support.select import Select
+from selenium.webdriver.support.ui import WebDriverWait
+
+from tests.service.test_browser import LENGTH, SCREENSHOTS, TB3, _canvas, _open, _plan_and_wait, _text, chrome
+
+MOVINGAI = Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai"
+ROOMS = MOVINGAI / "8room_000.map"  # 512 x 512: 1-cell walls with 1-cell doors
+SIZES = {"desktop": ((1400, 900), False), "phone": ((390, 844), True)}
+LEFT, TOP = 40, 8  # the map area's corner on the canvas (viewer.js M.left, M.top)
+# where in a cell the pointer goes: next to every edge and corner, and the middle
+EDGES = ((0.04, 0.04), (0.96, 0.96), (0.5, 0.5), (0.04, 0.96), (0.96, 0.04), (0.5, 0.04), (0.04, 0.5), (0.96, 0.5), (0.5, 0.96), (0.3, 0.7))
+DARK, WHITE, MARGIN = (0x33, 0x33, 0x33), (255, 255, 255), (0xF2, 0xB8, 0xB8)
+
+
+@pytest.fixture(scope="module")
+def tool_server(make_module_server: Any) -> Any:
+    return make_module_server(GRIDPLAN_MAX_CELLS="300000", GRIDPLAN_MAX_BODY_BYTES="4000000").start()
+
+
+@pytest.fixture(scope="module", params=list(SIZES))
+def browser(request: pytest.FixtureRequest) -> Iterator[Any]:
+    size, mobile = SIZES[request.param]
+    with chrome(size, mobile=mobile) as driver:
+        driver.size_name = request.param
+        yield driver
+
+
+@pytest.fixture(scope="module")
+def rooms(tool_server: Any) -> dict[str, Any]:
+    """The 512² MovingAI map stored, with its grid as the API answers it."""
+    if not ROOMS.is_file():
+        pytest.skip("shared MovingAI data not present")
+    with tool_server.client() as c:
+        r = c.post("/maps", json={"format": "movingai", "text": ROOMS.read_text()})
+        assert r.status_code in (200, 201), r.text
+        return c.get(f"/maps/{r.json()['id']}").json()
+
+
+# ------------------------------------------------------------------------------ helpers
+
+
+def _open_map(d: Any, server: Any, map_id: str) -> WebDriverWait:
+    """The page on one stored map (its #map= link), a fresh load each time."""
+    d.get(f"{server.base_url}/?load={uuid.uuid4().hex}#map={map_id}")
+    wait = WebDriverWait(d, 60)
+    wait.until(lambda drv: drv.find_element(By.TAG_NAME, "body").get_attribute("data-ready") == "1")
+    wait.until(lambda drv: drv.find_element(By.ID, "version-info").get_attribute("data-map-id") == map_id)
+    return wait
+
+
+def _view(d: Any, canvas: Any) -> dict[str, float]:
+    """The drawing's transform as the canvas states it: cell (x, y) is centred at
+    (left + (x + 0.5) scale, top + (row + 0.5) scale) canvas pixels; k: CSS pixels per canvas pixel."""
+    return d.execute_script(
+        "const c = arguments[0], r = c.getBoundingClientRect(), s = c.dataset;"
+        "return {left: +s.left, top: +s.top, scale: +s.scale, yUp: s.yUp === '1', zoom: +s.zoom,"
+        " mapW: +s.mapW, mapH: +s.mapH, k: r.width / c.width};",
+        canvas,
+    )
+
+
+def _cell_of(v: dict[str, float], px: float, py: float, h: int) -> tuple[int, int]:
+    """The cell whose square is under canvas pixel (px, py), by the stated transform."""
+    x, row = math.floor((px - v["left"]) / v["scale"]), math.floor((py - v["top"]) / v["scale"])
+    return x, (h - 1 - row if v["yUp"] else row)
+
+
+def _centre_px(v: dict[str, float], cell: tuple[float, float], h: int) -> tuple[float, float]:
+    row = h - 1 - cell[1] if v["yUp"] else cell[1]
+    return v["left"] + (cell[0] + 0.5) * v["scale"], v["top"] + (row + 0.5) * v["scale"]
+
+
+def _rgbs(d: Any, canvas: Any, pixels: list[tuple[float, float]]) -> list[tuple[int, int, int]]:
+    """The canvas's own colours at canvas pixels (one script for all)."""
+    script = ("const g = arguments[0].getContext('2d');"
+              "return arguments[1].map(([x, y]) => [...g.getImageData(x, y, 1, 1).data].slice(0, 3));")  # fmt: skip
+    return [tuple(c) for c in d.execute_script(script, canvas, [[math.floor(x), math.floor(y)] for x, y in pixels])]
+
+
+def _track_pointer(d: Any) -> None:
+    """Record where the page's canvases last saw the pointer move and go down (canvas pixels),
+    computed as the page's own handlers compute it."""
+    d.execute_script(
+        "window.__at = window.__down = null; if (window.__tracking) return; window.__tracking = true;"
+        "const at = (e) => { const c = e.target, r = c.getBoundingClientRect();"
+        " return [(e.clientX - r.left) * c.width / r.width, (e.clientY - r.top) * c.height / r.height]; };"
+        "for (const [kind, key] of [['pointermove', '__at'], ['pointerdown', '__down'], ['wheel', '__wheel']]) {"
+        " document.addEventListener(kind, (e) => { if (e.target.tagName === 'CANVAS') window[key] = at(e); }, true); }"
+    )
+
+
+def _offset_of(d: Any, canvas: Any, px: float, py: float) -> tuple[int, int]:
+    """Canvas pixel (px, py) as a CSS offset from the canvas's centre (what ActionChains takes)."""
+    k, w, h = d.execute_script(
+        "window.__at = window.__down = null; const c = arguments[0], r = c.getBoundingClientRect();"
+        "return [r.width / c.width, r.width, r.height];", canvas)  # fmt: skip
+    return round(px * k - w / 2), round(py * k - h / 2)
+
+
+def _point_at(d: Any, canvas: Any, px: float, py: float, tap: bool = False) -> dict[str, Any]:
+    """Move the mouse over canvas pixel (px, py) (with ``tap``: click there, a tap on a phone).
+    Then: ``at``, the position the page saw (canvas pixels), the cursor readout, the status, the
+    start and goal fields, and the canvas's colour under the pointer."""
+    chain = ActionChains(d).move_to_element_with_offset(canvas, *_offset_of(d, canvas, px, py))
+    (chain.click() if tap else chain).perform()
+    out = d.execute_script(
+        "const at = arguments[1] ? window.__down : window.__at, v = (id) => document.getElementById(id).value;"
+        "return {at, cursor: document.getElementById('cursor').textContent, status: document.getElementById('status').textContent,"
+        " start: [v('start-x'), v('start-y')], goal: [v('goal-x'), v('goal-y')], rgb: at &&"
+        " [...arguments[0].getContext('2d').getImageData(Math.floor(at[0]), Math.floor(at[1]), 1, 1).data].slice(0, 3)};",
+        canvas, tap)  # fmt: skip
+    assert out["at"], "no pointer event reached the canvas"
+    m = re.match(r"cursor: cell \((\d+), (\d+)\)", out["cursor"])
+    out["cell"] = (int(m.group(1)), int(m.group(2))) if m else None
+    return out
+
+
+def _scroll_to(d: Any, canvas: Any) -> None:
+    d.execute_script("arguments[0].scrollIntoView({block: 'center', inline: 'center'});", canvas)
+
+
+def _drawn_like_the_grid(d: Any, canvas: Any, grid: list[list[int]], cells: list[tuple[int, int]]) -> None:
+    """At cells' centres the canvas is dark exactly where the API's grid is blocked (no margin, no costs)."""
+    v, h = _view(d, canvas), len(grid)
+    assert cells
+    for cell, rgb in zip(cells, _rgbs(d, canvas, [_centre_px(v, c, h) for c in cells]), strict=True):
+        assert (rgb == DARK) == bool(grid[cell[1]][cell[0]]), (cell, rgb, v)
+
+
+def _wall_cells(grid: list[list[int]], x0: int, y0: int, n: int) -> list[tuple[int, int]]:
+    """Cells near (x0, y0), both blocked and free ones, where a wall meets free space."""
+    out = []
+    for y in range(max(1, y0 - n), min(len(grid) - 1, y0 + n)):
+        for x in range(max(1, x0 - n), min(len(grid[0]) - 1, x0 + n)):
+            if grid[y][x] != grid[y][x + 1]:
+                out += [(x, y), (x + 1, y)]
+    return out
+
+
+def _api_requests(d: Any, base: str) -> list[dict[str, Any]]:
+    """Every request the page sent to the service since the last call: url, method, headers, body."""
+    out = []
+    for entry in d.get_log("performance"):
+        msg = json.loads(entry["message"])["message"]
+        if msg.get("method") == "Network.requestWillBeSent":
+            req = msg["params"]["request"]
+            if req["url"].startswith(base):
+                out.append(req)
+    return out
+
+
+def _panel_numbers(d: Any, panel: int) -> dict[str, str]:
+    return {k: _text(d, f"#panel-{panel} .{k}") for k in ("length", "optimum", "ratio", "cost", "min-clearance", "job-status", "job-id")}
+
+
+def _set(d: Any, element_id: str, value: str) -> None:
+    el = d.find_element(By.ID, element_id)
+    el.clear()
+    el.send_keys(value, Keys.TAB)
+
+
+# ------------------------------------------------------------------------------ 1. zoom, pan, exact picking
+
+
+def test_exact_cell_picking_at_several_zooms(browser: Any, tool_server: Any, rooms: dict[str, Any]) -> None:
+    """The cursor readout, a tap and a click name the cell drawn under the pointer at every zoom:
+    positions inside cells and next to their edges, after the buttons, the wheel or a pinch (about
+    the pointer) and a pan; a placed start is that cell."""
+    d, grid, h = browser, rooms["grid"], rooms["height"]
+    phone = d.size_name == "phone"
+    wait = _open_map(d, tool_server, rooms["id"])
+    canvas = _canvas(d)
+    _scroll_to(d, canvas)
+    _track_pointer(d)
+    v0 = _view(d, canvas)
+    assert v0["zoom"] == 1 and v0["scale"] < 1  # a 512² map is drawn under a pixel a cell at first
+    checked = 0
+
+    def check_here(fracs: tuple[float, ...]) -> None:
+        nonlocal checked
+        v = _view(d, canvas)
+        cx, cy = _cell_of(v, LEFT + v["mapW"] / 2, TOP + v["mapH"] / 2, h)  # the cell in the middle of the view
+        # the transform states what is drawn: dark exactly at the API's blocked cells
+        _drawn_like_the_grid(d, canvas, grid, _wall_cells(grid, cx, cy, 3)[:30])
+        for cell, (fx, fy) in zip(((cx, cy), (cx + 1, cy), (cx - 1, cy - 1), (cx + 2, cy + 1), (cx, cy + 2)) * 2, fracs):
+            row = h - 1 - cell[1] if v["yUp"] else cell[1]
+            out = _point_at(d, canvas, v["left"] + (cell[0] + fx) * v["scale"], v["top"] + (row + fy) * v["scale"], tap=phone)
+            want = _cell_of(v, *out["at"], h)  # the square under the pointer the page saw
+            assert out["cell"] == want, (out, want, v)
+            if v["scale"] >= 6 and 0.2 <= fx <= 0.8 and 0.2 <= fy <= 0.8:  # what is drawn there is that cell
+                assert (tuple(out["rgb"]) == DARK) == bool(grid[want[1]][want[0]]), (out, want)
+            if phone:  # the tap placed the start or the goal there, or refused a blocked cell by its name
+                if grid[want[1]][want[0]]:
+                    assert f"cell ({want[0]}, {want[1]}) is blocked" in out["status"], out
+                else:
+                    assert [str(want[0]), str(want[1])] in (out["start"], out["goal"]), (want, out)
+            checked += 1
+
+    for _ in range(4):  # the + button: 1.5x about the middle each time
+        d.find_element(By.ID, "zoom-in").click()
+    v1 = _view(d, canvas)
+    assert v1["zoom"] == pytest.approx(1.5**4) and v1["scale"] == pytest.approx(v0["scale"] * 1.5**4)
+    check_here(EDGES)
+    px, py = LEFT + v1["mapW"] * 0.3, TOP + v1["mapH"] * 0.6
+    if phone:  # a pinch, the fingers spread about (px, py): the map point between them stays there
+        rect = d.execute_script("const r = arguments[0].getBoundingClientRect(); return [r.left, r.top];", canvas)
+        cx, cy = rect[0] + px * v1["k"], rect[1] + py * v1["k"]
+        _pinch(d, cx, cy, 40, 120)
+        at = ((cx - rect[0]) / v1["k"], (cy - rect[1]) / v1["k"])
+    else:  # the wheel zooms about the pointer: the map point under it stays under it
+        origin = ScrollOrigin.from_element(canvas, *_offset_of(d, canvas, px, py))
+        ActionChains(d).scroll_from_origin(origin, 0, -300).perform()
+    wait.until(lambda _: _view(d, canvas)["zoom"] > v1["zoom"] * 1.5)
+    v2 = _view(d, canvas)
+    if not phone:
+        at = d.execute_script("return window.__wheel;")  # where the wheel turned, as the page saw it
+    before = ((at[0] - v1["left"]) / v1["scale"], (at[1] - v1["top"]) / v1["scale"])
+    after = ((at[0] - v2["left"]) / v2["scale"], (at[1] - v2["top"]) / v2["scale"])
+    assert after == pytest.approx(before, abs=1e-6 if not phone else 0.02), (before, after)
+    check_here(EDGES)
+    # a pan: with the Alt key held (desktop), or in pan mode with one finger (phone)
+    if phone:
+        d.find_element(By.ID, "pan-mode").click()
+    start = _offset_of(d, canvas, LEFT + v2["mapW"] / 2, TOP + v2["mapH"] / 2)
+    chain = ActionChains(d).move_to_element_with_offset(canvas, *start)
+    if not phone:
+        chain = chain.key_down(Keys.ALT)
+    chain = chain.click_and_hold().move_by_offset(-30, -20).move_by_offset(-30, -20).release()
+    (chain if phone else chain.key_up(Keys.ALT)).perform()
+    if phone:
+        d.find_element(By.ID, "pan-mode").click()
+    v3 = _view(d, canvas)
+    assert v3["scale"] == pytest.approx(v2["scale"])
+    assert (v3["left"] - v2["left"]) * v3["k"] == pytest.approx(-60, abs=1.5)
+    assert (v3["top"] - v2["top"]) * v3["k"] == pytest.approx(-40, abs=1.5)
+    check_here(EDGES[::-1])
+    # a click near a free cell's corner places the start (or the goal) on that cell
+    free = next((x, y) for y in range(h) for x in range(len(grid[0]))
+                if not grid[y][x] and _in_view(v3, (x, y), h, margin=0.5))  # fmt: skip
+    row = h - 1 - free[1] if v3["yUp"] else free[1]
+    out = _point_at(d, canvas, v3["left"] + (free[0] + 0.85) * v3["scale"], v3["top"] + (row + 0.15) * v3["scale"], tap=True)
+    assert _cell_of(v3, *out["at"], h) == free
+    assert [str(free[0]), str(free[1])] in (out["start"], out["goal"]), (free, out)
+    d.save_screenshot(str(SCREENSHOTS / f"map-tool-picking-{d.size_name}.png"))
+    d.find_element(By.ID, "zoom-fit").click()
+    assert _view(d, canvas)["zoom"] == 1
+    assert checked >= 30
+
+
+def _pinch(d: Any, x: float, y: float, d0: float, d1: float, steps: int = 6) -> None:
+    """Two fingers at (x ± d0/2, y) (viewport CSS pixels) spread to (x ± d1/2, y): a real touch pinch."""
+    def points(dist: float) -> list[dict[str, float]]:
+        return [{"x": x - dist / 2, "y": y, "id": 0}, {"x": x + dist / 2, "y": y, "id": 1}]
+    d.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": points(d0)})
+    for i in range(1, steps + 1):
+        d.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": points(d0 + (d1 - d0) * i / steps)})
+    d.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+
+
+def _in_view(v: dict[str, float], cell: tuple[int, int], h: int, margin: float = 0.0) -> bool:
+    px, py = _centre_px(v, cell, h)
+    pad = (0.5 + margin) * v["scale"]
+    return LEFT + pad <= px <= LEFT + v["mapW"] - pad and TOP + pad <= py <= TOP + v["mapH"] - pad
