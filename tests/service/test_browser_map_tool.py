@@ -287,3 +287,179 @@ def _in_view(v: dict[str, float], cell: tuple[int, int], h: int, margin: float =
     px, py = _centre_px(v, cell, h)
     pad = (0.5 + margin) * v["scale"]
     return LEFT + pad <= px <= LEFT + v["mapW"] - pad and TOP + pad <= py <= TOP + v["mapH"] - pad
+
+
+def test_doors_and_the_margin_stay_visible_under_a_pixel_a_cell(browser: Any, tool_server: Any, rooms: dict[str, Any]) -> None:
+    """Issue 24: doors on a 512² map were invisible and the clearance margin was not drawn below
+    2 px a cell. At the whole-map view every door (a free cell between two blocked ones in a wall)
+    is drawn light, and a clearance draws its margin; zoomed in, the margin is exact."""
+    d, grid, h, w = browser, rooms["grid"], rooms["height"], rooms["width"]
+    _open_map(d, tool_server, rooms["id"])
+    canvas = _canvas(d)
+    v = _view(d, canvas)
+    assert v["scale"] < 1
+    doors = [(x, y) for y in range(1, h - 1) for x in range(1, w - 1)
+             if not grid[y][x] and ((grid[y][x - 1] and grid[y][x + 1]) or (grid[y - 1][x] and grid[y + 1][x]))]  # fmt: skip
+    assert len(doors) > 100
+    colours = _rgbs(d, canvas, [_centre_px(v, c, h) for c in doors])
+    assert all(c == WHITE for c in colours), [(c, rgb) for c, rgb in zip(doors, colours, strict=True) if rgb != WHITE][:5]
+    walls = [(x, y) for y in range(h) for x in range(w) if grid[y][x]][::97]
+    assert sum(c == DARK for c in _rgbs(d, canvas, [_centre_px(v, c, h) for c in walls])) >= 0.7 * len(walls)
+    _set(d, "clearance", "1")
+    shown = _rgbs(d, canvas, [(LEFT + x, TOP + y) for x in range(0, int(v["mapW"]), 3) for y in range(0, int(v["mapH"]), 3)])
+    assert shown.count(MARGIN) > 50  # drawn at 0.7 px a cell
+    for _ in range(6):
+        d.find_element(By.ID, "zoom-in").click()
+    v = _view(d, canvas)
+    assert v["scale"] > 6
+    # a free cell beside a wall: within 1 cell of the wall's square it is margin; beyond, white
+    cx, cy = _cell_of(v, LEFT + v["mapW"] / 2, TOP + v["mapH"] / 2, h)
+    near_wall = [(x, y) for y in range(cy - 4, cy + 4) for x in range(cx - 4, cx + 4) if not grid[y][x] and grid[y][x + 1]
+                 and not any(grid[y + j][x + i] for i in (-2, -1, 0) for j in (-1, 0, 1))]  # fmt: skip
+    assert near_wall
+    for x, y in near_wall[:5]:
+        px, py = _centre_px(v, (x, y), h)
+        inside, beyond = _rgbs(d, canvas, [(px, py), (px - 1.25 * v["scale"], py)])
+        assert inside == MARGIN and beyond == WHITE, ((x, y), inside, beyond)
+    _set(d, "clearance", "0")
+
+
+# ------------------------------------------------------------------------------ 2. edits saved as a version
+
+
+def _drag(d: Any, canvas: Any, v: dict[str, float], h: int, cells: list[tuple[int, int]]) -> None:
+    """Press on the first cell's centre, move through the others' centres, release on the last."""
+    _scroll_to(d, canvas)
+    chain = ActionChains(d).move_to_element_with_offset(canvas, *_offset_of(d, canvas, *_centre_px(v, cells[0], h)))
+    chain = chain.click_and_hold()
+    for c in cells[1:]:
+        chain = chain.move_to_element_with_offset(canvas, *_offset_of(d, canvas, *_centre_px(v, c, h)))
+    chain.release().perform()
+
+
+def test_drawn_obstacles_are_saved_as_a_version(browser: Any, tool_server: Any) -> None:
+    """A rectangle blocked, a freehand stroke blocked and a rectangle freed, drawn at a zoom, saved
+    with "Save as version": the new version's grid (GET /maps/{id}) is the old one with exactly those
+    cells changed; the page moves to it (results cleared), shows its parent, plans on it, goes back."""
+    d = browser
+    with tool_server.client() as c:
+        preset = c.get("/presets/paper-env2").json()
+        old = c.get(f"/maps/{preset['map_id']}").json()
+    grid, h, w = old["grid"], old["height"], old["width"]
+    wait = _open(d, tool_server.base_url, "paper-env2")
+    canvas = _canvas(d)
+    _scroll_to(d, canvas)
+    assert _plan_and_wait(d, wait).startswith("done")
+    assert LENGTH.fullmatch(_text(d, "#panel-1 .length"))
+    d.find_element(By.ID, "zoom-in").click()
+    d.find_element(By.ID, "edit-mode").click()
+    v = _view(d, canvas)
+    # a 3 x 2 rectangle of cells in view, a stroke along a row, and a freed 2 x 2 square over an obstacle
+    rect = next((x, y) for y in range(1, h - 3) for x in range(1, w - 4)
+                if all(_in_view(v, (x + i, y + j), h) for i in range(4) for j in range(4))
+                and not any((x + i, y + j) in (tuple(preset["start"]), tuple(preset["goal"])) for i in range(4) for j in range(4)))  # fmt: skip
+    stroke_row = rect[1] + 3
+    stroke = [(x, stroke_row) for x in range(rect[0], rect[0] + 4)]
+    wall = next((x, y) for y in range(h - 1) for x in range(w - 1)
+                if grid[y][x] and _in_view(v, (x, y), h) and _in_view(v, (x + 1, y + 1), h))  # fmt: skip
+    _drag(d, canvas, v, h, [rect, (rect[0] + 1, rect[1] + 1), (rect[0] + 2, rect[1] + 1)])
+    assert _text(d, "#panel-1 .length") == "–"  # the map drawn is no longer the one planned on
+    Select(d.find_element(By.ID, "edit-tool")).select_by_value("cells")
+    _drag(d, canvas, v, h, [stroke[0], stroke[-1]])  # a fast stroke: the cells between count too
+    Select(d.find_element(By.ID, "edit-tool")).select_by_value("rect")
+    Select(d.find_element(By.ID, "edit-action")).select_by_value("free")
+    _drag(d, canvas, v, h, [wall, (wall[0] + 1, wall[1] + 1)])
+    assert d.find_element(By.ID, "edit-count").get_attribute("data-changes") == "3"
+    d.find_element(By.ID, "edit-save").click()
+    info = d.find_element(By.ID, "version-info")
+    wait.until(lambda _: info.get_attribute("data-parent") == preset["map_id"])
+    new_id = info.get_attribute("data-map-id")
+    assert new_id != preset["map_id"] and "a version of" in info.text
+    want = [row[:] for row in grid]
+    for i in range(3):
+        for j in range(2):
+            want[rect[1] + j][rect[0] + i] = 1
+    for x, y in stroke:
+        want[y][x] = 1
+    for i in range(2):
+        for j in range(2):
+            want[wall[1] + j][wall[0] + i] = 0
+    with tool_server.client() as c:
+        new = c.get(f"/maps/{new_id}").json()
+    assert new["parent"] == preset["map_id"]
+    diff = [(x, y) for y in range(h) for x in range(w) if new["grid"][y][x] != want[y][x]]
+    assert not diff, diff
+    assert new["grid"] != grid
+    # the page shows the new version: its obstacles, no old result, and plans on it
+    _drawn_like_the_grid(d, canvas, new["grid"], [(x, y) for y in range(h) for x in range(w) if _in_view(_view(d, canvas), (x, y), h)][:200])
+    for p in (0, 1):
+        assert _text(d, f"#panel-{p} .length") == "–" and _text(d, f"#panel-{p} .job-id") == "–"
+    d.find_element(By.ID, "edit-mode").click()
+    if d.find_element(By.ID, "start-x").get_attribute("value") and d.find_element(By.ID, "goal-x").get_attribute("value"):
+        assert _plan_and_wait(d, wait).startswith("done")
+        with tool_server.client() as c:
+            job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
+        assert job["map_id"] == new_id
+    d.save_screenshot(str(SCREENSHOTS / f"map-tool-version-{d.size_name}.png"))
+    d.find_element(By.ID, "version-parent").click()  # back to the parent
+    wait.until(lambda _: info.get_attribute("data-map-id") == preset["map_id"])
+    _drawn_like_the_grid(d, canvas, grid, [(x, y) for y in range(h) for x in range(w) if _in_view(_view(d, canvas), (x, y), h)][:200])
+
+
+# ------------------------------------------------------------------------------ every request sends the key
+
+
+def test_every_request_of_the_map_tool_sends_the_key(browser: Any, make_module_server: Any,
+                                                     tmp_path_factory: pytest.TempPathFactory) -> None:  # fmt: skip
+    """With API keys required: zoom, an edit saved as a version, a plan with costs on it, the
+    pictures: every request to the API carries the key (read from the browser's own network log),
+    and the server accepted them (the version and the jobs exist)."""
+    from tests.conftest import fresh_database_url
+    from tests.support import gridplan_cli
+
+    url = fresh_database_url(tmp_path_factory.mktemp(f"keyed-map-tool-{browser.size_name}"))
+    key = gridplan_cli(url, "keys", "create", "viewer").stdout.strip()
+    srv = make_module_server(database_url=url, GRIDPLAN_AUTH="required")
+    srv.start()
+    d = browser
+    d.get(srv.base_url + "/")
+    d.execute_script("localStorage.setItem('gridplan.apiKey', arguments[0]);", key)
+    _api_requests(d, srv.base_url)  # drop what came before
+    try:
+        wait = _open(d, srv.base_url, "paper-env1")
+        canvas = _canvas(d)
+        d.find_element(By.ID, "zoom-in").click()
+        d.find_element(By.ID, "edit-mode").click()
+        v = _view(d, canvas)
+        cell = next((x, y) for y in range(10, 31) for x in range(23) if _in_view(v, (x, y), 31) and _in_view(v, (x + 1, y), 31))
+        _drag(d, canvas, v, 31, [cell, (cell[0] + 1, cell[1])])
+        d.find_element(By.ID, "edit-save").click()
+        info = d.find_element(By.ID, "version-info")
+        wait.until(lambda _: info.get_attribute("data-parent"))
+        new_id = info.get_attribute("data-map-id")
+        d.find_element(By.ID, "edit-mode").click()
+        _set(d, "start-x", "1")
+        _set(d, "start-y", "1")
+        _set(d, "goal-x", "22")
+        _set(d, "goal-y", "30")
+        d.find_element(By.ID, "costs").click()
+        Select(d.find_element(By.CSS_SELECTOR, "#panel-0 .algorithm")).select_by_value("astar")
+        assert _plan_and_wait(d, wait) == "done"
+        wait.until(lambda _: d.find_element(By.CSS_SELECTOR, "#panel-1 a.picture").is_displayed())
+        with httpx_client(srv, key) as c:
+            job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
+            assert job["map_id"] == new_id and job["request"]["cost"]["weight"] == 2
+            assert c.get(f"/maps/{new_id}").json()["parent"]
+        sent = [r for r in _api_requests(d, srv.base_url) if not re.match(r"^/(static/.*|favicon.*|\?.*)?$", r["url"][len(srv.base_url):])]
+        kinds = {(r["method"], re.sub(r"/[0-9a-f]{64}|/[0-9a-f-]{36}", "/{id}", r["url"][len(srv.base_url):].split("?")[0])) for r in sent}
+        for need in (("GET", "/presets"), ("GET", "/maps/{id}"), ("PATCH", "/maps/{id}"), ("POST", "/plan"), ("GET", "/jobs/{id}/image.svg")):
+            assert need in kinds, (need, kinds)
+        missing = [r["url"] for r in sent if r["headers"].get("Authorization") != f"Bearer {key}"]
+        assert not missing, missing
+    finally:
+        d.execute_script("localStorage.removeItem('gridplan.apiKey');")
+        srv.stop()
+
+
+def httpx_client(server: Any, key: str) -> Any:
+    return server.client(headers={"Authorization": f"Bearer {key}"})
