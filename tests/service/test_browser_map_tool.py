@@ -463,3 +463,89 @@ def test_every_request_of_the_map_tool_sends_the_key(browser: Any, make_module_s
 
 def httpx_client(server: Any, key: str) -> Any:
     return server.client(headers={"Authorization": f"Bearer {key}"})
+
+
+# ------------------------------------------------------------------------------ 3. units, radius; 4. costs, headings
+
+
+@pytest.fixture(scope="module")
+def tb3(tool_server: Any) -> dict[str, Any]:
+    """The TurtleBot3 map stored with its frame, its grid, and two free cells well inside it."""
+    if not TB3.is_dir():
+        pytest.skip("shared ROS map data not present")
+    with tool_server.client() as c:
+        files = {"image": ("map.pgm", (TB3 / "map.pgm").read_bytes()), "yaml": ("map.yaml", (TB3 / "map.yaml").read_bytes())}
+        r = c.post("/maps/upload", files=files)
+        assert r.status_code in (200, 201), r.text
+        info = c.get(f"/maps/{r.json()['id']}").json()
+    grid = info["grid"]
+
+    def roomy(x: int, y: int) -> bool:
+        return all(not grid[y + j][x + i] for i in range(-6, 7) for j in range(-6, 7))
+
+    cx, cy = info["width"] // 2, info["height"] // 2
+    free = sorted(((x, y) for y in range(cy - 60, cy + 60) for x in range(cx - 60, cx + 60) if roomy(x, y)),
+                  key=lambda p: (p[0] - cx) ** 2 + (p[1] - cy) ** 2)  # fmt: skip
+    info["start"], info["goal"] = free[0], max(free[:400], key=lambda p: (p[0] - free[0][0]) ** 2 + (p[1] - free[0][1]) ** 2)
+    return info
+
+
+def _world(info: dict[str, Any], cell: tuple[float, float]) -> tuple[float, float]:
+    res, (ox, oy, _) = info["resolution"], info["origin"]
+    return ox + (cell[0] + 0.5) * res, oy + (cell[1] + 0.5) * res
+
+
+def _plan_bodies(d: Any, base: str) -> list[dict[str, Any]]:
+    return [json.loads(r["postData"]) for r in _api_requests(d, base) if r["method"] == "POST" and "/plan" in r["url"] and r.get("postData")]
+
+
+def _use_points(d: Any, start: tuple[int, int], goal: tuple[int, int]) -> None:
+    for k, p in (("start", start), ("goal", goal)):
+        _set(d, f"{k}-x", str(p[0]))
+        _set(d, f"{k}-y", str(p[1]))
+
+
+def test_units_in_metres_reach_the_api_and_clear_every_old_number(browser: Any, tool_server: Any, tb3: dict[str, Any]) -> None:
+    """Metres on a map with a frame: the fields turn into metres, no number of the plan in cells
+    stays on the page, and what is sent (start, goal, clearance, tolerance in metres) is what the
+    stored job says it was sent; its lengths are shown in metres as the API computed them."""
+    d, base = browser, tool_server.base_url
+    wait = _open_map(d, tool_server, tb3["id"])
+    assert d.find_element(By.CSS_SELECTOR, "#units option[value=metres]").is_enabled()
+    for p in (0, 1):
+        Select(d.find_element(By.CSS_SELECTOR, f"#panel-{p} .algorithm")).select_by_value("thetastar")
+    _use_points(d, tb3["start"], tb3["goal"])
+    assert _plan_and_wait(d, wait) == "done"
+    before = _panel_numbers(d, 1)
+    assert LENGTH.match(before["length"]), before
+    Select(d.find_element(By.ID, "units")).select_by_value("metres")
+    page = d.find_element(By.TAG_NAME, "body").text
+    for p in (0, 1):
+        assert all(v == "–" for v in _panel_numbers(d, p).values()), _panel_numbers(d, p)
+    for key in ("length", "min-clearance", "job-id"):
+        assert before[key] not in page, key
+    assert LENGTH.match(before["length"]).group(1) not in page
+    # the fields are metres now
+    sx, sy = (float(d.find_element(By.ID, f"start-{a}").get_attribute("value")) for a in "xy")
+    assert (sx, sy) == pytest.approx(_world(tb3, tb3["start"]), abs=1e-4)
+    assert _text(d, "#points legend") == "Start, goal, robot (m)"
+    _set(d, "clearance", "0.1")
+    _set(d, "goal-tolerance", "0.2")
+    _api_requests(d, base)
+    assert _plan_and_wait(d, wait) == "done"
+    bodies = _plan_bodies(d, base)
+    assert bodies and all(b["units"] == "metres" and b["clearance"] == 0.1 and b["goal_tolerance"] == 0.2 for b in bodies), bodies
+    with tool_server.client() as c:
+        job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
+    req = job["request"]
+    assert req["units"] == "metres" and req["clearance"] == 0.1 and req["goal_tolerance"] == 0.2
+    assert req["start"] == pytest.approx(_world(tb3, tb3["start"]), abs=1e-6)
+    assert job["start"] == pytest.approx(tb3["start"], abs=1e-6) and job["clearance"] == pytest.approx(0.1 / tb3["resolution"])
+    res = job["result"]
+    assert _text(d, "#panel-1 .length") == f"{res['length_m']:.3f} m ({res['length']:.4f} cells)"
+    assert _text(d, "#panel-1 .min-clearance") == f"{res['min_clearance_m']:.3f} m ({res['min_clearance']:.4f} cells)"
+    # back to cells: the clearance is 2 cells again, the old metres numbers are gone
+    Select(d.find_element(By.ID, "units")).select_by_value("cells")
+    assert float(d.find_element(By.ID, "clearance").get_attribute("value")) == pytest.approx(2)
+    assert _text(d, "#panel-1 .length") == "–"
+    d.save_screenshot(str(SCREENSHOTS / f"map-tool-units-{d.size_name}.png"))
