@@ -549,3 +549,98 @@ def test_units_in_metres_reach_the_api_and_clear_every_old_number(browser: Any, 
     assert float(d.find_element(By.ID, "clearance").get_attribute("value")) == pytest.approx(2)
     assert _text(d, "#panel-1 .length") == "–"
     d.save_screenshot(str(SCREENSHOTS / f"map-tool-units-{d.size_name}.png"))
+
+
+def _square_distance(grid: list[list[int]], x: int, y: int) -> float:
+    """From cell (x, y)'s centre to the nearest blocked cell's square (brute force, DESIGN §1c)."""
+    best = math.inf
+    for v, row in enumerate(grid):
+        for u, b in enumerate(row):
+            if b:
+                best = min(best, math.hypot(max(abs(u - x) - 0.5, 0), max(abs(v - y) - 0.5, 0)))
+    return best
+
+
+def test_radius_costs_and_headings(browser: Any, tool_server: Any) -> None:
+    """A robot radius is sent instead of the clearance (and what the page shows is the API's answer
+    to that very body); costs reach the job and the panel shows the job's cost and smallest clearance;
+    the cost layer is drawn where §1c puts costs; a goal yaw set by Shift-dragging the goal marker is
+    the job's, the result's headings are drawn; every change clears the plan's numbers."""
+    d, base = browser, tool_server.base_url
+    with tool_server.client() as c:
+        preset = c.get("/presets/paper-env1").json()
+        grid = c.get(f"/maps/{preset['map_id']}").json()["grid"]
+    h = len(grid)
+    wait = _open(d, base, "paper-env1")
+    canvas = _canvas(d)
+    Select(d.find_element(By.CSS_SELECTOR, "#panel-0 .algorithm")).select_by_value("exact")
+    assert _plan_and_wait(d, wait) == "done"
+    earlier = _panel_numbers(d, 1)
+    # a robot radius: the clearance field is off, the old numbers go, the body has robot_radius only
+    _set(d, "robot-radius", "0.4")
+    assert not d.find_element(By.ID, "clearance").is_enabled()
+    assert all(v == "–" for v in _panel_numbers(d, 1).values())
+    assert earlier["length"] not in d.find_element(By.TAG_NAME, "body").text
+    _api_requests(d, base)
+    _plan_and_wait(d, wait)
+    bodies = _plan_bodies(d, base)
+    assert bodies and all(b["robot_radius"] == 0.4 and "clearance" not in b for b in bodies), bodies
+    sent = next(b for b in bodies if b["algorithm"] == "thetastar")
+    with tool_server.client() as c:  # the same body over plain HTTP: the page shows that answer
+        r = c.post("/plan", json=sent, params={"wait": 60})
+        if r.status_code == 200:
+            want = r.json()
+            job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
+            assert job["request"]["robot_radius"] == 0.4 and job["clearance"] == 0
+            assert _text(d, "#panel-1 .length").startswith(f"{want['result']['length']:.4f} cells")
+        else:  # refused: the panel says why, with the API's code
+            assert f"({r.json()['code']})" in _text(d, "#panel-1 .error"), (r.text, _text(d, "#panel-1 .error"))
+    assert d.find_element(By.CSS_SELECTOR, "#panel-1 canvas").get_attribute("data-outline") == "disc 0.4"
+    _set(d, "robot-radius", "")
+    assert d.find_element(By.ID, "clearance").is_enabled()
+    # costs: inflation 3 cells, 1 per cell, weight 2
+    d.find_element(By.ID, "costs").click()
+    _set(d, "cost-inflation", "3")
+    _set(d, "cost-scaling", "1")
+    _set(d, "cost-weight", "2")
+    v = _view(d, canvas)
+    free = [(x, y) for y in range(h) for x in range(len(grid[0])) if not grid[y][x]]
+    dist = {c: _square_distance(grid, *c) for c in free[::7]}
+    colours = dict(zip(dist, _rgbs(d, canvas, [_centre_px(v, c, h) for c in dist]), strict=True))
+    for c, dd in dist.items():
+        if tuple(c) in (tuple(preset["start"]), tuple(preset["goal"])):  # under a marker
+            continue
+        if dd <= 3 - 1e-9:  # 252·exp(-d) > 0 there: a cost drawn
+            assert colours[c] != WHITE, (c, dd, colours[c])
+        elif dd > 3 + 1e-9:
+            assert colours[c] == WHITE, (c, dd, colours[c])
+    # a goal yaw: Shift-drag from the goal marker toward a point up and to the left of it
+    _scroll_to(d, canvas)
+    g = _centre_px(v, tuple(preset["goal"]), h)
+    a = _offset_of(d, canvas, *g)
+    ActionChains(d).move_to_element_with_offset(canvas, *a).key_down(Keys.SHIFT).click_and_hold().move_by_offset(-20, -10) \
+        .move_by_offset(-20, -10).release().key_up(Keys.SHIFT).perform()
+    yaw = math.atan2(-20 if not v["yUp"] else 20, -40)  # grid axes: y down on the canvas
+    assert math.radians(float(d.find_element(By.ID, "goal-yaw").get_attribute("value"))) == pytest.approx(yaw, abs=0.03)
+    _api_requests(d, base)
+    assert _plan_and_wait(d, wait) == "done"
+    with tool_server.client() as c:
+        job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
+    sent_yaw = math.radians(float(d.find_element(By.ID, "goal-yaw").get_attribute("value")))
+    assert job["request"]["cost"] == {"inflation_radius": 3, "cost_scaling_factor": 1, "weight": 2}
+    assert job["request"]["goal"][2] == pytest.approx(sent_yaw, abs=1e-9) and job["goal_yaw"] == pytest.approx(sent_yaw, abs=1e-9)
+    res = job["result"]
+    assert res["poses"][-1][2] == pytest.approx(sent_yaw, abs=1e-9)
+    assert _text(d, "#panel-1 .cost") == f"{res['cost']:.4f} cells"
+    assert _text(d, "#panel-1 .min-clearance") == f"{res['min_clearance']:.4f} cells"
+    drawn = d.find_element(By.CSS_SELECTOR, "#panel-1 canvas")
+    assert drawn.get_attribute("data-headings") == str(min(60, len(res["poses"])))
+    assert float(drawn.get_attribute("data-last-yaw")) == pytest.approx(sent_yaw, abs=1e-9)
+    d.save_screenshot(str(SCREENSHOTS / f"map-tool-costs-{d.size_name}.png"))
+    # a new weight: the plan's numbers go
+    costly = _panel_numbers(d, 1)
+    _set(d, "cost-weight", "5")
+    assert all(v == "–" for v in _panel_numbers(d, 1).values())
+    assert costly["cost"] not in d.find_element(By.TAG_NAME, "body").text
+    d.find_element(By.ID, "costs").click()
+    _set(d, "goal-yaw", "")
