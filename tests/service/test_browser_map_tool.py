@@ -148,6 +148,10 @@ def _scroll_to(d: Any, canvas: Any) -> None:
 def _drawn_like_the_grid(d: Any, canvas: Any, grid: list[list[int]], cells: list[tuple[int, int]]) -> None:
     """At cells' centres the canvas is dark exactly where the API's grid is blocked (no margin, no costs)."""
     v, h = _view(d, canvas), len(grid)
+    markers = [_centre_px(v, p, h) for p in d.execute_script(  # the start and goal markers cover what is under them
+        "return ['start', 'goal'].map((k) => ['x', 'y'].map((a) => document.getElementById(`${k}-${a}`).value))"
+        ".filter((p) => p[0] !== '').map((p) => p.map(Number));")]  # fmt: skip
+    cells = [c for c in cells if all(math.dist(_centre_px(v, c, h), m) > 14 for m in markers)]
     assert cells
     for cell, rgb in zip(cells, _rgbs(d, canvas, [_centre_px(v, c, h) for c in cells]), strict=True):
         assert (rgb == DARK) == bool(grid[cell[1]][cell[0]]), (cell, rgb, v)
@@ -228,11 +232,10 @@ def test_exact_cell_picking_at_several_zooms(browser: Any, tool_server: Any, roo
     assert v1["zoom"] == pytest.approx(1.5**4) and v1["scale"] == pytest.approx(v0["scale"] * 1.5**4)
     check_here(EDGES)
     px, py = LEFT + v1["mapW"] * 0.3, TOP + v1["mapH"] * 0.6
-    if phone:  # a pinch, the fingers spread about (px, py): the map point between them stays there
-        rect = d.execute_script("const r = arguments[0].getBoundingClientRect(); return [r.left, r.top];", canvas)
-        cx, cy = rect[0] + px * v1["k"], rect[1] + py * v1["k"]
-        _pinch(d, cx, cy, 40, 120)
-        at = ((cx - rect[0]) / v1["k"], (cy - rect[1]) / v1["k"])
+    if phone:  # (a pinch: its own test, in its own browser) the + button twice
+        d.find_element(By.ID, "zoom-in").click()
+        d.find_element(By.ID, "zoom-in").click()
+        _scroll_to(d, canvas)
     else:  # the wheel zooms about the pointer: the map point under it stays under it
         origin = ScrollOrigin.from_element(canvas, *_offset_of(d, canvas, px, py))
         ActionChains(d).scroll_from_origin(origin, 0, -300).perform()
@@ -240,9 +243,9 @@ def test_exact_cell_picking_at_several_zooms(browser: Any, tool_server: Any, roo
     v2 = _view(d, canvas)
     if not phone:
         at = d.execute_script("return window.__wheel;")  # where the wheel turned, as the page saw it
-    before = ((at[0] - v1["left"]) / v1["scale"], (at[1] - v1["top"]) / v1["scale"])
-    after = ((at[0] - v2["left"]) / v2["scale"], (at[1] - v2["top"]) / v2["scale"])
-    assert after == pytest.approx(before, abs=1e-6 if not phone else 0.02), (before, after)
+        before = ((at[0] - v1["left"]) / v1["scale"], (at[1] - v1["top"]) / v1["scale"])
+        after = ((at[0] - v2["left"]) / v2["scale"], (at[1] - v2["top"]) / v2["scale"])
+        assert after == pytest.approx(before, abs=1e-6), (before, after)
     check_here(EDGES)
     # a pan: with the Alt key held (desktop), or in pan mode with one finger (phone)
     if phone:
@@ -273,10 +276,33 @@ def test_exact_cell_picking_at_several_zooms(browser: Any, tool_server: Any, roo
     assert checked >= 30
 
 
+def test_a_pinch_zooms_about_the_fingers_on_a_phone(tool_server: Any, rooms: dict[str, Any]) -> None:
+    """Two fingers spread on the map (real touch events): the view zooms by their spread about the
+    point between them, which stays under them; a tap after it still names the cell under it.
+    Its own browser: Chromium's emulated touch input does not take ActionChains after a pinch."""
+    with chrome(SIZES["phone"][0], mobile=True) as d:
+        _open_map(d, tool_server, rooms["id"])
+        canvas = _canvas(d)
+        _scroll_to(d, canvas)
+        for _ in range(2):
+            d.find_element(By.ID, "zoom-in").click()
+        _scroll_to(d, canvas)
+        v1 = _view(d, canvas)
+        rect = d.execute_script("const r = arguments[0].getBoundingClientRect(); return [r.left, r.top];", canvas)
+        px, py = LEFT + v1["mapW"] * 0.3, TOP + v1["mapH"] * 0.6
+        cx, cy = rect[0] + px * v1["k"], rect[1] + py * v1["k"]
+        _pinch(d, cx, cy, 40, 120)
+        v2 = _view(d, canvas)
+        assert v2["zoom"] == pytest.approx(v1["zoom"] * 3, rel=0.01)  # the fingers spread 3x
+        before = ((px - v1["left"]) / v1["scale"], (py - v1["top"]) / v1["scale"])
+        after = ((px - v2["left"]) / v2["scale"], (py - v2["top"]) / v2["scale"])
+        assert after == pytest.approx(before, abs=0.02), (before, after)
+
+
 def _pinch(d: Any, x: float, y: float, d0: float, d1: float, steps: int = 6) -> None:
     """Two fingers at (x ± d0/2, y) (viewport CSS pixels) spread to (x ± d1/2, y): a real touch pinch."""
     def points(dist: float) -> list[dict[str, float]]:
-        return [{"x": x - dist / 2, "y": y, "id": 0}, {"x": x + dist / 2, "y": y, "id": 1}]
+        return [{"x": x - dist / 2, "y": y, "id": 7}, {"x": x + dist / 2, "y": y, "id": 8}]
     d.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": points(d0)})
     for i in range(1, steps + 1):
         d.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": points(d0 + (d1 - d0) * i / steps)})
@@ -614,14 +640,16 @@ def test_radius_costs_and_headings(browser: Any, tool_server: Any) -> None:
             assert colours[c] != WHITE, (c, dd, colours[c])
         elif dd > 3 + 1e-9:
             assert colours[c] == WHITE, (c, dd, colours[c])
-    # a goal yaw: Shift-drag from the goal marker toward a point up and to the left of it
-    _scroll_to(d, canvas)
-    g = _centre_px(v, tuple(preset["goal"]), h)
-    a = _offset_of(d, canvas, *g)
-    ActionChains(d).move_to_element_with_offset(canvas, *a).key_down(Keys.SHIFT).click_and_hold().move_by_offset(-20, -10) \
-        .move_by_offset(-20, -10).release().key_up(Keys.SHIFT).perform()
-    yaw = math.atan2(-20 if not v["yUp"] else 20, -40)  # grid axes: y down on the canvas
-    assert math.radians(float(d.find_element(By.ID, "goal-yaw").get_attribute("value"))) == pytest.approx(yaw, abs=0.03)
+    if d.size_name == "phone":  # no Shift key on a phone: the field
+        _set(d, "goal-yaw", "-150")
+    else:  # a goal yaw: Shift-drag from the goal marker toward a point up and to the left of it
+        _scroll_to(d, canvas)
+        g = _centre_px(v, tuple(preset["goal"]), h)
+        a = _offset_of(d, canvas, *g)
+        ActionChains(d).move_to_element_with_offset(canvas, *a).key_down(Keys.SHIFT).click_and_hold().move_by_offset(-20, -10) \
+            .move_by_offset(-20, -10).release().key_up(Keys.SHIFT).perform()
+        yaw = math.atan2(-20 if not v["yUp"] else 20, -40)  # grid axes: y down on the canvas
+        assert math.radians(float(d.find_element(By.ID, "goal-yaw").get_attribute("value"))) == pytest.approx(yaw, abs=0.03)
     _api_requests(d, base)
     assert _plan_and_wait(d, wait) == "done"
     with tool_server.client() as c:
