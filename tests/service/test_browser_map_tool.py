@@ -33,7 +33,18 @@ ROOMS = MOVINGAI / "8room_000.map"  # 512 x 512: 1-cell walls with 1-cell doors
 SIZES = {"desktop": ((1400, 900), False), "phone": ((390, 844), True)}
 LEFT, TOP = 40, 8  # the map area's corner on the canvas (viewer.js M.left, M.top)
 # where in a cell the pointer goes: next to every edge and corner, and the middle
-EDGES = ((0.04, 0.04), (0.96, 0.96), (0.5, 0.5), (0.04, 0.96), (0.96, 0.04), (0.5, 0.04), (0.04, 0.5), (0.96, 0.5), (0.5, 0.96), (0.3, 0.7))
+EDGES = (
+    (0.04, 0.04),
+    (0.96, 0.96),
+    (0.5, 0.5),
+    (0.04, 0.96),
+    (0.96, 0.04),
+    (0.5, 0.04),
+    (0.04, 0.5),
+    (0.96, 0.5),
+    (0.5, 0.96),
+    (0.3, 0.7),
+)
 DARK, WHITE, MARGIN = (0x33, 0x33, 0x33), (255, 255, 255), (0xF2, 0xB8, 0xB8)
 
 
@@ -179,7 +190,10 @@ def _api_requests(d: Any, base: str) -> list[dict[str, Any]]:
 
 
 def _panel_numbers(d: Any, panel: int) -> dict[str, str]:
-    return {k: _text(d, f"#panel-{panel} .{k}") for k in ("length", "optimum", "ratio", "cost", "min-clearance", "job-status", "job-id")}
+    return {
+        k: _text(d, f"#panel-{panel} .{k}")
+        for k in ("length", "optimum", "ratio", "cost", "min-clearance", "job-status", "job-id")
+    }
 
 
 def _set(d: Any, element_id: str, value: str) -> None:
@@ -211,9 +225,13 @@ def test_exact_cell_picking_at_several_zooms(browser: Any, tool_server: Any, roo
         cx, cy = _cell_of(v, LEFT + v["mapW"] / 2, TOP + v["mapH"] / 2, h)  # the cell in the middle of the view
         # the transform states what is drawn: dark exactly at the API's blocked cells
         _drawn_like_the_grid(d, canvas, grid, _wall_cells(grid, cx, cy, 3)[:30])
-        for cell, (fx, fy) in zip(((cx, cy), (cx + 1, cy), (cx - 1, cy - 1), (cx + 2, cy + 1), (cx, cy + 2)) * 2, fracs):
+        for cell, (fx, fy) in zip(
+            ((cx, cy), (cx + 1, cy), (cx - 1, cy - 1), (cx + 2, cy + 1), (cx, cy + 2)) * 2, fracs
+        ):
             row = h - 1 - cell[1] if v["yUp"] else cell[1]
-            out = _point_at(d, canvas, v["left"] + (cell[0] + fx) * v["scale"], v["top"] + (row + fy) * v["scale"], tap=phone)
+            out = _point_at(
+                d, canvas, v["left"] + (cell[0] + fx) * v["scale"], v["top"] + (row + fy) * v["scale"], tap=phone
+            )
             want = _cell_of(v, *out["at"], h)  # the square under the pointer the page saw
             assert out["cell"] == want, (out, want, v)
             if v["scale"] >= 6 and 0.2 <= fx <= 0.8 and 0.2 <= fy <= 0.8:  # what is drawn there is that cell
@@ -266,7 +284,9 @@ def test_exact_cell_picking_at_several_zooms(browser: Any, tool_server: Any, roo
     free = next((x, y) for y in range(h) for x in range(len(grid[0]))
                 if not grid[y][x] and _in_view(v3, (x, y), h, margin=0.5))  # fmt: skip
     row = h - 1 - free[1] if v3["yUp"] else free[1]
-    out = _point_at(d, canvas, v3["left"] + (free[0] + 0.85) * v3["scale"], v3["top"] + (row + 0.15) * v3["scale"], tap=True)
+    out = _point_at(
+        d, canvas, v3["left"] + (free[0] + 0.85) * v3["scale"], v3["top"] + (row + 0.15) * v3["scale"], tap=True
+    )
     assert _cell_of(v3, *out["at"], h) == free
     assert [str(free[0]), str(free[1])] in (out["start"], out["goal"]), (free, out)
     d.save_screenshot(str(SCREENSHOTS / f"map-tool-picking-{d.size_name}.png"))
@@ -300,11 +320,15 @@ def test_a_pinch_zooms_about_the_fingers_on_a_phone(tool_server: Any, rooms: dic
 
 def _pinch(d: Any, x: float, y: float, d0: float, d1: float, steps: int = 6) -> None:
     """Two fingers at (x ± d0/2, y) (viewport CSS pixels) spread to (x ± d1/2, y): a real touch pinch."""
+
     def points(dist: float) -> list[dict[str, float]]:
         return [{"x": x - dist / 2, "y": y, "id": 7}, {"x": x + dist / 2, "y": y, "id": 8}]
+
     d.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": points(d0)})
     for i in range(1, steps + 1):
-        d.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": points(d0 + (d1 - d0) * i / steps)})
+        d.execute_cdp_cmd(
+            "Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": points(d0 + (d1 - d0) * i / steps)}
+        )
     d.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
 
 
@@ -314,7 +338,9 @@ def _in_view(v: dict[str, float], cell: tuple[int, int], h: int, margin: float =
     return LEFT + pad <= px <= LEFT + v["mapW"] - pad and TOP + pad <= py <= TOP + v["mapH"] - pad
 
 
-def test_doors_and_the_margin_stay_visible_under_a_pixel_a_cell(browser: Any, tool_server: Any, rooms: dict[str, Any]) -> None:
+def test_doors_and_the_margin_stay_visible_under_a_pixel_a_cell(
+    browser: Any, tool_server: Any, rooms: dict[str, Any]
+) -> None:
     """Issue 24: doors on a 512² map were invisible and the clearance margin was not drawn below
     2 px a cell. At the whole-map view every door (a free cell between two blocked ones in a wall)
     is drawn light, and a clearance draws its margin; zoomed in, the margin is exact."""
@@ -327,11 +353,15 @@ def test_doors_and_the_margin_stay_visible_under_a_pixel_a_cell(browser: Any, to
              if not grid[y][x] and ((grid[y][x - 1] and grid[y][x + 1]) or (grid[y - 1][x] and grid[y + 1][x]))]  # fmt: skip
     assert len(doors) > 100
     colours = _rgbs(d, canvas, [_centre_px(v, c, h) for c in doors])
-    assert all(c == WHITE for c in colours), [(c, rgb) for c, rgb in zip(doors, colours, strict=True) if rgb != WHITE][:5]
+    assert all(c == WHITE for c in colours), [(c, rgb) for c, rgb in zip(doors, colours, strict=True) if rgb != WHITE][
+        :5
+    ]
     walls = [(x, y) for y in range(h) for x in range(w) if grid[y][x]][::97]
     assert sum(c == DARK for c in _rgbs(d, canvas, [_centre_px(v, c, h) for c in walls])) >= 0.7 * len(walls)
     _set(d, "clearance", "1")
-    shown = _rgbs(d, canvas, [(LEFT + x, TOP + y) for x in range(0, int(v["mapW"]), 3) for y in range(0, int(v["mapH"]), 3)])
+    shown = _rgbs(
+        d, canvas, [(LEFT + x, TOP + y) for x in range(0, int(v["mapW"]), 3) for y in range(0, int(v["mapH"]), 3)]
+    )
     assert shown.count(MARGIN) > 50  # drawn at 0.7 px a cell
     for _ in range(6):
         d.find_element(By.ID, "zoom-in").click()
@@ -416,11 +446,18 @@ def test_drawn_obstacles_are_saved_as_a_version(browser: Any, tool_server: Any) 
     assert not diff, diff
     assert new["grid"] != grid
     # the page shows the new version: its obstacles, no old result, and plans on it
-    _drawn_like_the_grid(d, canvas, new["grid"], [(x, y) for y in range(h) for x in range(w) if _in_view(_view(d, canvas), (x, y), h)][:200])
+    _drawn_like_the_grid(
+        d,
+        canvas,
+        new["grid"],
+        [(x, y) for y in range(h) for x in range(w) if _in_view(_view(d, canvas), (x, y), h)][:200],
+    )
     for p in (0, 1):
         assert _text(d, f"#panel-{p} .length") == "–" and _text(d, f"#panel-{p} .job-id") == "–"
     d.find_element(By.ID, "edit-mode").click()
-    if d.find_element(By.ID, "start-x").get_attribute("value") and d.find_element(By.ID, "goal-x").get_attribute("value"):
+    if d.find_element(By.ID, "start-x").get_attribute("value") and d.find_element(By.ID, "goal-x").get_attribute(
+        "value"
+    ):
         assert _plan_and_wait(d, wait).startswith("done")
         with tool_server.client() as c:
             job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
@@ -428,7 +465,9 @@ def test_drawn_obstacles_are_saved_as_a_version(browser: Any, tool_server: Any) 
     d.save_screenshot(str(SCREENSHOTS / f"map-tool-version-{d.size_name}.png"))
     d.find_element(By.ID, "version-parent").click()  # back to the parent
     wait.until(lambda _: info.get_attribute("data-map-id") == preset["map_id"])
-    _drawn_like_the_grid(d, canvas, grid, [(x, y) for y in range(h) for x in range(w) if _in_view(_view(d, canvas), (x, y), h)][:200])
+    _drawn_like_the_grid(
+        d, canvas, grid, [(x, y) for y in range(h) for x in range(w) if _in_view(_view(d, canvas), (x, y), h)][:200]
+    )
 
 
 # ------------------------------------------------------------------------------ every request sends the key
@@ -456,7 +495,9 @@ def test_every_request_of_the_map_tool_sends_the_key(browser: Any, make_module_s
         d.find_element(By.ID, "zoom-in").click()
         d.find_element(By.ID, "edit-mode").click()
         v = _view(d, canvas)
-        cell = next((x, y) for y in range(10, 31) for x in range(23) if _in_view(v, (x, y), 31) and _in_view(v, (x + 1, y), 31))
+        cell = next(
+            (x, y) for y in range(10, 31) for x in range(23) if _in_view(v, (x, y), 31) and _in_view(v, (x + 1, y), 31)
+        )
         _drag(d, canvas, v, 31, [cell, (cell[0] + 1, cell[1])])
         d.find_element(By.ID, "edit-save").click()
         info = d.find_element(By.ID, "version-info")
@@ -475,9 +516,22 @@ def test_every_request_of_the_map_tool_sends_the_key(browser: Any, make_module_s
             job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
             assert job["map_id"] == new_id and job["request"]["cost"]["weight"] == 2
             assert c.get(f"/maps/{new_id}").json()["parent"]
-        sent = [r for r in _api_requests(d, srv.base_url) if not re.match(r"^/(static/.*|favicon.*|\?.*)?$", r["url"][len(srv.base_url):])]
-        kinds = {(r["method"], re.sub(r"/[0-9a-f]{64}|/[0-9a-f-]{36}", "/{id}", r["url"][len(srv.base_url):].split("?")[0])) for r in sent}
-        for need in (("GET", "/presets"), ("GET", "/maps/{id}"), ("PATCH", "/maps/{id}"), ("POST", "/plan"), ("GET", "/jobs/{id}/image.svg")):
+        sent = [
+            r
+            for r in _api_requests(d, srv.base_url)
+            if not re.match(r"^/(static/.*|favicon.*|\?.*)?$", r["url"][len(srv.base_url) :])
+        ]
+        kinds = {
+            (r["method"], re.sub(r"/[0-9a-f]{64}|/[0-9a-f-]{36}", "/{id}", r["url"][len(srv.base_url) :].split("?")[0]))
+            for r in sent
+        }
+        for need in (
+            ("GET", "/presets"),
+            ("GET", "/maps/{id}"),
+            ("PATCH", "/maps/{id}"),
+            ("POST", "/plan"),
+            ("GET", "/jobs/{id}/image.svg"),
+        ):
             assert need in kinds, (need, kinds)
         missing = [r["url"] for r in sent if r["headers"].get("Authorization") != f"Bearer {key}"]
         assert not missing, missing
@@ -499,7 +553,10 @@ def tb3(tool_server: Any) -> dict[str, Any]:
     if not TB3.is_dir():
         pytest.skip("shared ROS map data not present")
     with tool_server.client() as c:
-        files = {"image": ("map.pgm", (TB3 / "map.pgm").read_bytes()), "yaml": ("map.yaml", (TB3 / "map.yaml").read_bytes())}
+        files = {
+            "image": ("map.pgm", (TB3 / "map.pgm").read_bytes()),
+            "yaml": ("map.yaml", (TB3 / "map.yaml").read_bytes()),
+        }
         r = c.post("/maps/upload", files=files)
         assert r.status_code in (200, 201), r.text
         info = c.get(f"/maps/{r.json()['id']}").json()
@@ -511,7 +568,10 @@ def tb3(tool_server: Any) -> dict[str, Any]:
     cx, cy = info["width"] // 2, info["height"] // 2
     free = sorted(((x, y) for y in range(cy - 60, cy + 60) for x in range(cx - 60, cx + 60) if roomy(x, y)),
                   key=lambda p: (p[0] - cx) ** 2 + (p[1] - cy) ** 2)  # fmt: skip
-    info["start"], info["goal"] = free[0], max(free[:400], key=lambda p: (p[0] - free[0][0]) ** 2 + (p[1] - free[0][1]) ** 2)
+    info["start"], info["goal"] = (
+        free[0],
+        max(free[:400], key=lambda p: (p[0] - free[0][0]) ** 2 + (p[1] - free[0][1]) ** 2),
+    )
     return info
 
 
@@ -521,7 +581,11 @@ def _world(info: dict[str, Any], cell: tuple[float, float]) -> tuple[float, floa
 
 
 def _plan_bodies(d: Any, base: str) -> list[dict[str, Any]]:
-    return [json.loads(r["postData"]) for r in _api_requests(d, base) if r["method"] == "POST" and "/plan" in r["url"] and r.get("postData")]
+    return [
+        json.loads(r["postData"])
+        for r in _api_requests(d, base)
+        if r["method"] == "POST" and "/plan" in r["url"] and r.get("postData")
+    ]
 
 
 def _use_points(d: Any, start: tuple[int, int], goal: tuple[int, int]) -> None:
@@ -530,7 +594,9 @@ def _use_points(d: Any, start: tuple[int, int], goal: tuple[int, int]) -> None:
         _set(d, f"{k}-y", str(p[1]))
 
 
-def test_units_in_metres_reach_the_api_and_clear_every_old_number(browser: Any, tool_server: Any, tb3: dict[str, Any]) -> None:
+def test_units_in_metres_reach_the_api_and_clear_every_old_number(
+    browser: Any, tool_server: Any, tb3: dict[str, Any]
+) -> None:
     """Metres on a map with a frame: the fields turn into metres, no number of the plan in cells
     stays on the page, and what is sent (start, goal, clearance, tolerance in metres) is what the
     stored job says it was sent; its lengths are shown in metres as the API computed them."""
@@ -559,13 +625,17 @@ def test_units_in_metres_reach_the_api_and_clear_every_old_number(browser: Any, 
     _api_requests(d, base)
     assert _plan_and_wait(d, wait) == "done"
     bodies = _plan_bodies(d, base)
-    assert bodies and all(b["units"] == "metres" and b["clearance"] == 0.1 and b["goal_tolerance"] == 0.2 for b in bodies), bodies
+    assert bodies and all(
+        b["units"] == "metres" and b["clearance"] == 0.1 and b["goal_tolerance"] == 0.2 for b in bodies
+    ), bodies
     with tool_server.client() as c:
         job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
     req = job["request"]
     assert req["units"] == "metres" and req["clearance"] == 0.1 and req["goal_tolerance"] == 0.2
     assert req["start"] == pytest.approx(_world(tb3, tb3["start"]), abs=1e-6)
-    assert job["start"] == pytest.approx(tb3["start"], abs=1e-6) and job["clearance"] == pytest.approx(0.1 / tb3["resolution"])
+    assert job["start"] == pytest.approx(tb3["start"], abs=1e-6) and job["clearance"] == pytest.approx(
+        0.1 / tb3["resolution"]
+    )
     res = job["result"]
     assert _text(d, "#panel-1 .length") == f"{res['length_m']:.3f} m ({res['length']:.4f} cells)"
     assert _text(d, "#panel-1 .min-clearance") == f"{res['min_clearance_m']:.3f} m ({res['min_clearance']:.4f} cells)"
@@ -645,17 +715,22 @@ def test_radius_costs_and_headings(browser: Any, tool_server: Any) -> None:
         _scroll_to(d, canvas)
         g = _centre_px(v, tuple(preset["goal"]), h)
         a = _offset_of(d, canvas, *g)
-        ActionChains(d).move_to_element_with_offset(canvas, *a).key_down(Keys.SHIFT).click_and_hold().move_by_offset(-20, -10) \
-            .move_by_offset(-20, -10).release().key_up(Keys.SHIFT).perform()
+        ActionChains(d).move_to_element_with_offset(canvas, *a).key_down(Keys.SHIFT).click_and_hold().move_by_offset(
+            -20, -10
+        ).move_by_offset(-20, -10).release().key_up(Keys.SHIFT).perform()
         yaw = math.atan2(-20 if not v["yUp"] else 20, -40)  # grid axes: y down on the canvas
-        assert math.radians(float(d.find_element(By.ID, "goal-yaw").get_attribute("value"))) == pytest.approx(yaw, abs=0.03)
+        assert math.radians(float(d.find_element(By.ID, "goal-yaw").get_attribute("value"))) == pytest.approx(
+            yaw, abs=0.03
+        )
     _api_requests(d, base)
     assert _plan_and_wait(d, wait) == "done"
     with tool_server.client() as c:
         job = c.get(f"/jobs/{_text(d, '#panel-1 .job-id')}").json()
     sent_yaw = math.radians(float(d.find_element(By.ID, "goal-yaw").get_attribute("value")))
     assert job["request"]["cost"] == {"inflation_radius": 3, "cost_scaling_factor": 1, "weight": 2}
-    assert job["request"]["goal"][2] == pytest.approx(sent_yaw, abs=1e-9) and job["goal_yaw"] == pytest.approx(sent_yaw, abs=1e-9)
+    assert job["request"]["goal"][2] == pytest.approx(sent_yaw, abs=1e-9) and job["goal_yaw"] == pytest.approx(
+        sent_yaw, abs=1e-9
+    )
     res = job["result"]
     assert res["poses"][-1][2] == pytest.approx(sent_yaw, abs=1e-9)
     assert _text(d, "#panel-1 .cost") == f"{res['cost']:.4f} cells"
