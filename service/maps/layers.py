@@ -15,6 +15,7 @@ allows it (``c`` is capped at 252, so a factor above ``1 + weight`` is ranked as
 from __future__ import annotations
 
 import datetime as dt
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,7 +31,7 @@ from ..errors import NoMapFrame, TooManyCells
 from .changes import MAX_LISTED_POINTS, covered_cells
 from .packing import PackedMap, pack, unpack, unpack_unknown
 
-__all__ = ["Applied", "DerivedCache", "Layer", "MaskMismatch", "apply_layers", "layer_cells", "speed_cost", "speed_fraction"]
+__all__ = ["Applied", "DerivedCache", "Layer", "MaskMismatch", "apply_layers", "layer_cells", "mask_of", "speed_cost", "speed_fraction"]
 
 BLOCKING = ("keepout", "obstacles")
 
@@ -115,15 +116,31 @@ def _mask_cells(mask: Any, parent: PackedMap, max_cells: int) -> NDArray[np.bool
         data = decode(mask, max_cells)
     except InvalidMap as exc:
         raise InvalidMap(f"mask: {exc.message}") from None
+    cells = mask_of(data, parent)
+    if data.unknown is not None and "unknown_blocked" not in mask.model_fields_set:
+        cells = cells & ~data.unknown  # a mask's unknown cells are no zone unless said so
+    return cells
+
+
+def mask_of(data: Any, parent: PackedMap) -> NDArray[np.bool_]:
+    """A decoded mask's blocked cells, refused (``mask_mismatch``) unless it has the map's size
+    and, when both have a frame, the same resolution and origin."""
     if data.grid.shape != (parent.height, parent.width):
         raise MaskMismatch(
             f"the mask is {data.grid.shape[1]} x {data.grid.shape[0]} cells; map {parent.id} is {parent.width} x {parent.height}",
             details={"parameter": "mask", "width": parent.width, "height": parent.height},
         )
-    cells = np.asarray(data.grid, dtype=bool)
-    if data.unknown is not None and "unknown_blocked" not in mask.model_fields_set:
-        cells = cells & ~data.unknown  # a mask's unknown cells are no zone unless said so
-    return cells
+    if data.resolution is not None and data.origin is not None and parent.frame is not None:
+        same = math.isclose(float(data.resolution), parent.frame.resolution, rel_tol=1e-9) and all(
+            math.isclose(float(a), float(b), abs_tol=1e-9) for a, b in zip(data.origin, parent.frame.origin, strict=False)
+        )
+        if not same:
+            raise MaskMismatch(
+                f"the mask's frame (resolution {data.resolution}, origin {list(data.origin)}) is not the map's "
+                f"(resolution {parent.frame.resolution}, origin {list(parent.frame.origin)})",
+                details={"parameter": "mask"},
+            )
+    return np.asarray(data.grid, dtype=bool)
 
 
 def speed_fraction(body: Any) -> float | None:

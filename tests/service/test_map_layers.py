@@ -301,3 +301,39 @@ def test_check_tells_which_paths_a_new_obstacle_breaks_and_where(client: httpx.C
     broken = got["results"][0]["first_infeasible"]
     assert broken["layer"] == pallet["id"] and broken["point"] == pytest.approx([8.5, 5.0])
     assert client.post(f"/maps/{map_id}/check", json={"jobs": [first["id"]]}).json()["feasible"] == 1
+
+
+def test_a_nav2_keepout_mask_is_uploaded_with_its_yaml(client: httpx.Client) -> None:
+    """A map_server map and a keepout mask of the same frame (a Nav2 costmap filter's mask): the mask's occupied
+    pixels are the zone. The image's top row is the highest y, so grid row 0 is the mask's bottom row."""
+    import io
+
+    from PIL import Image
+
+    h, w = 12, 16
+    free = np.full((h, w), 254, dtype=np.uint8)  # map_server: white free
+    yaml_text = "image: m.pgm\nresolution: 0.05\norigin: [1.0, 2.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+
+    def pgm(pixels: np.ndarray) -> bytes:
+        buf = io.BytesIO()
+        Image.fromarray(pixels).save(buf, format="PPM" if pixels.ndim == 3 else "PNG")
+        return buf.getvalue()
+
+    files = {"yaml": ("m.yaml", yaml_text, "text/plain"), "image": ("m.png", pgm(free), "image/png")}
+    map_id = client.post("/maps/upload", files=files).json()["id"]
+    mask = free.copy()
+    mask[0:3, 4:8] = 0  # black: occupied, the top 3 image rows = grid rows 9..11
+    up = client.post(f"/maps/{map_id}/layers/upload", data={"name": "mask", "kind": "keepout"},
+                     files={"yaml": ("k.yaml", yaml_text, "text/plain"), "image": ("k.png", pgm(mask), "image/png")})  # fmt: skip
+    assert up.status_code == 201, up.text
+    layer = up.json()
+    assert layer["covered_cells"] == 12 and layer["kind"] == "keepout"
+    want = np.zeros((h, w), dtype=bool)
+    want[9:12, 4:8] = True
+    r = _plan(client, {"id": map_id, "layers": [layer["id"]]}, [1, 10], [14, 10], algorithm="exact")
+    assert r.status_code == 200, r.text
+    assert reference_path_feasible(want, r.json()["result"]["path"]) and not _cells_in(r.json()["result"]["path"], want)
+    other = yaml_text.replace("origin: [1.0, 2.0, 0.0]", "origin: [0.0, 0.0, 0.0]")
+    bad = client.post(f"/maps/{map_id}/layers/upload",
+                      files={"yaml": ("k.yaml", other, "text/plain"), "image": ("k.png", pgm(mask), "image/png")})  # fmt: skip
+    assert_problem(bad, 422, "mask_mismatch")

@@ -8,16 +8,18 @@ key that posted them and apply to their map and to every version made from it.
 
 from __future__ import annotations
 
+import hashlib
 import uuid
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Path, Response
+from fastapi import APIRouter, Body, File, Form, Path, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 
 from ...errors import NotFound
 from ...guards.auth import Caller
 from ...guards.idempotency import from_header, lookup
-from ...maps.layers import Layer, layer_cells, speed_fraction
+from ...maps.formats import decode_upload
+from ...maps.layers import Layer, layer_cells, mask_of, speed_fraction
 from ...maps.packing import pack
 from ...storage import layers as layer_sql
 from ...storage.models import utcnow
@@ -104,21 +106,34 @@ async def post_layer(
     parent = await _stored_map(map_id, state)
     cells = await run_in_threadpool(layer_cells, body, parent, state.settings.max_cells)
     now = utcnow()
-    covered = int(cells.sum())
-    row: dict[str, Any] = {
+    row = _row(map_id, caller, body.kind, body.name, cells, now, layer_sql.expires(now, body.expires_in_s, body.expires_at),
+               speed=speed_fraction(body), cost=body.cost, definition=_definition(body))  # fmt: skip
+    return await _stored(row, idem, map_id, state, caller)
+
+
+def _row(
+    map_id: str, caller: Caller, kind: str, name: str | None, cells: Any, now: Any, expires_at: Any, *,
+    speed: float | None = None, cost: float | None = None, definition: dict[str, Any],
+) -> dict[str, Any]:  # fmt: skip
+    return {
         "id": f"lyr_{uuid.uuid4().hex}",
         "map_id": map_id,
         "owner": caller.name,
-        "kind": body.kind,
-        "name": body.name,
+        "kind": kind,
+        "name": name,
         "cells": pack(cells).cells,
-        "covered": covered,
-        "speed": speed_fraction(body),
-        "cost": body.cost,
-        "definition": _definition(body),
+        "covered": int(cells.sum()),
+        "speed": speed,
+        "cost": cost,
+        "definition": definition,
         "created_at": now,
-        "expires_at": layer_sql.expires(now, body.expires_in_s, body.expires_at),
+        "expires_at": expires_at,
     }
+
+
+async def _stored(row: dict[str, Any], idem: Any, map_id: str, state: StateDep, caller: Caller) -> Response:
+    """Write the layer (or find the one a retry's first attempt wrote) and answer it."""
+    store = state.store
     stored = await store.writer.submit(lambda conn: layer_sql.store_layer(conn, row, idem))
     if stored != row["id"]:  # a retry that raced its first attempt
         return await _answer_existing(stored, map_id, state, caller, 200)
@@ -137,6 +152,55 @@ async def _visible(layer_id: str, map_id: str, state: StateDep, caller: Caller) 
     if not found or found[0].map_id != map_id or not caller.may_see(found[0].owner):
         raise NotFound(f"no layer {layer_id!r} on map {map_id}")
     return found[0]
+
+
+@router.post(
+    "/maps/{map_id:sha256}/layers/upload",
+    response_model=LayerInfo,
+    status_code=201,
+    summary="Add a keepout mask (a Nav2 mask's YAML and image) to a map",
+    description=(
+        "Multipart, as `POST /maps/upload`: `image` (PGM/PNG) and optionally `yaml` (its map_server YAML); the mask's "
+        "blocked cells (occupancy at or above `threshold`) are the layer's. It must have the map's size (and, when "
+        "both have a frame, the same resolution and origin), else 422 `mask_mismatch`. `kind` is `keepout` or "
+        "`obstacles`; `name` and `expires_in_s` as in `POST /maps/{id}/layers`."
+    ),
+    responses=problem_responses(400, 404, 413, 422),
+)
+async def upload_layer(
+    map_id: MapId,
+    state: StateDep,
+    caller: CallerDep,
+    image: Annotated[UploadFile, File(description="The mask's PGM or PNG image.")],
+    yaml: Annotated[UploadFile | None, File(description="The mask's map_server YAML (optional).")] = None,
+    kind: Annotated[Literal["keepout", "obstacles"], Form(description="`keepout` or `obstacles`.")] = "keepout",
+    name: Annotated[str | None, Form(max_length=128, description="A name to show in answers.")] = None,
+    expires_in_s: Annotated[float | None, Form(gt=0, allow_inf_nan=False, description="Seconds until it stops applying.")] = None,
+    threshold: Annotated[int, Form(ge=1, le=100, description="Occupancy at or above which a mask cell is in the zone.")] = 50,
+    unknown_blocked: Annotated[bool, Form(description="Whether the mask's unknown cells are in the zone.")] = False,
+    image_threshold: Annotated[float, Form(gt=0, le=1, allow_inf_nan=False, description="Plain images: grey/255 below this is in the zone.")] = 0.5,
+    idempotency_key: IdemHeader = None,
+) -> Response:
+    image_bytes = await image.read()
+    yaml_bytes = None if yaml is None else await yaml.read()
+    sent = {"kind": kind, "name": name, "expires_in_s": expires_in_s, "threshold": threshold,
+            "unknown_blocked": unknown_blocked, "image": hashlib.sha256(image_bytes).hexdigest(),
+            "yaml": None if yaml_bytes is None else hashlib.sha256(yaml_bytes).hexdigest()}  # fmt: skip
+    idem = from_header(idempotency_key, caller.name, f"/maps/{map_id}/layers/upload", sent)
+    if idem is not None:
+        earlier = await run_in_threadpool(state.store.read, lookup, idem, utcnow())
+        if earlier is not None:
+            return await _answer_existing(earlier, map_id, state, caller, 200)
+    parent = await _stored_map(map_id, state)
+    data = await run_in_threadpool(
+        lambda: decode_upload(image_bytes, yaml_bytes, threshold=threshold, unknown_blocked=unknown_blocked,
+                              image_threshold=image_threshold, max_cells=state.settings.max_cells)
+    )
+    cells = mask_of(data, parent)
+    now = utcnow()
+    definition = {k: v for k, v in sent.items() if v is not None and k not in ("image", "yaml")} | {"mask": "upload"}
+    row = _row(map_id, caller, kind, name, cells, now, layer_sql.expires(now, expires_in_s, None), definition=definition)
+    return await _stored(row, idem, map_id, state, caller)
 
 
 @router.get(
