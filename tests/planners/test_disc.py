@@ -350,3 +350,25 @@ def test_compiled_bitangent_candidates_match_numpy() -> None:
                 assert len(a[0]) == len(b[0])
                 for x, y in zip(a, b, strict=True):
                     np.testing.assert_allclose(x[order_a], y[order_b], atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_nearest_point_a_disc_fits_is_never_beaten_by_a_sampled_free_point(seed: int) -> None:
+    """nearest_free_disc against a dense sample judged by the independent reference (distances to every square)."""
+    from planners.disc.tolerance import nearest_free_disc
+
+    rng = np.random.default_rng(seed)
+    grid = rng.random((10, 12)) < 0.25
+    r = float(rng.uniform(0.2, 1.0))
+    q = (float(rng.uniform(0, 11)), float(rng.uniform(0, 9)))
+    found = nearest_free_disc(DiscGeometry(grid, r), q, max_distance=3.0)
+    xs, ys = np.meshgrid(np.linspace(q[0] - 3, q[0] + 3, 241), np.linspace(q[1] - 3, q[1] + 3, 241))
+    samples = np.column_stack([xs.ravel(), ys.ravel()])
+    d = np.hypot(samples[:, 0] - q[0], samples[:, 1] - q[1])
+    free = ref.points_free(grid, r, samples) & (d <= 3.0)
+    if found is None:
+        assert not free.any()
+        return
+    assert bool(ref.points_free(grid, r, [found.point])[0]) and found.distance <= 3.0 + 1e-9
+    assert not free.any() or d[free].min() >= found.distance - 1e-9
+    assert not free.any() or d[free].min() <= found.distance + 3 * 6 / 240  # and the sample comes close to it

@@ -92,7 +92,6 @@ def test_bad_round_robot_requests_are_refused_and_store_nothing(client: httpx.Cl
     assert_problem(client.post("/plan", json={**base, "robot_radius": -1}), 422, "invalid_radius")
     assert_problem(client.post("/plan", json={**base, "robot_radius": "x"}), 422, "invalid_radius")
     assert_problem(client.post("/plan", json={**base, "robot_radius": 1, "clearance": 0.5}), 422, "invalid_parameter")
-    assert_problem(client.post("/plan", json={**base, "robot_radius": 1, "goal_tolerance": 1}), 422, "unsupported_parameter")
     assert_problem(client.post("/plan", json={**base, "robot_radius": 1, "algorithm": "mpso"}), 422, "unsupported_parameter")
     assert_problem(client.post("/plan", json={**base, "robot_radius": 20}), 422, "robot_does_not_fit")
     # a free pose at distance >= r is never refused; one closer than r is start_blocked
@@ -176,3 +175,24 @@ def test_a_round_robot_on_a_stored_map_and_a_preset(client: httpx.Client) -> Non
         assert r.status_code == 200, r.text
         grid = GRID if "id" in ref else get_preset("paper-env1").grid
         assert path_free(grid, 0.3, r.json()["result"]["path"])
+
+
+def test_a_tolerance_moves_a_round_robots_start_to_the_nearest_point_it_fits(client: httpx.Client) -> None:
+    """[5.0, 8.0] is 1 cell from the first block, closer than R: the start moves to the nearest point a disc of R
+    fits, which no point of a fine sample of free points (judged by the independent checker) beats."""
+    from tests.planners.disc_reference import points_free
+
+    asked = [5.0, 8.0]
+    job = _plan(client, start=asked, goal=[24.0, 15.0], algorithm="exact", robot_radius=R, start_tolerance=2.0)
+    start = job["result"]["path"][0]
+    moved = float(np.hypot(start[0] - asked[0], start[1] - asked[1]))
+    assert 0 < moved <= 2.0 and bool(points_free(GRID, R, [start])[0])
+    assert path_free(GRID, R, job["result"]["path"])
+    xs, ys = np.meshgrid(np.linspace(asked[0] - 2, asked[0] + 2, 161), np.linspace(asked[1] - 2, asked[1] + 2, 161))
+    samples = np.column_stack([xs.ravel(), ys.ravel()])
+    free = samples[points_free(GRID, R, samples)]
+    assert np.hypot(free[:, 0] - asked[0], free[:, 1] - asked[1]).min() >= moved - 1e-9
+    short = client.post("/plan", json={"map": {"grid": GRID.astype(int).tolist()}, "start": asked, "goal": [24.0, 15.0],
+                                       "algorithm": "exact", "robot_radius": R, "start_tolerance": moved / 2})  # fmt: skip
+    body = assert_problem(short, 422, "start_blocked")
+    assert body["details"]["nearest_feasible_distance"] == pytest.approx(moved, abs=1e-9)

@@ -9,13 +9,29 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
+import numpy as np
 from pydantic import BaseModel
 
-from planners import InvalidParameter, PlanningError, Problem, Result, Status, Termination, new_seed, plan
+from planners import (
+    GoalBlocked,
+    GoalOutOfBounds,
+    InvalidParameter,
+    PlanningError,
+    Problem,
+    Result,
+    StartBlocked,
+    StartOutOfBounds,
+    Status,
+    Termination,
+    new_seed,
+    plan,
+)
 from planners.costs import path_clearance
+from planners.disc import DiscGeometry
+from planners.disc.tolerance import nearest_free_disc
 
 from ...api.schemas import Job, PlanRequest, PresetMap
-from ...errors import ApiError, ClosedEnvironment, UnsupportedParameter
+from ...errors import ApiError, ClosedEnvironment
 from ...maps.packing import unpack
 from ..costs import cost_inputs, zone_inputs
 from ..intake import Context, Intake, Units, check_algorithm, check_timeout, layers_cutting, resolve_map, settle
@@ -218,7 +234,7 @@ class PlanKind(JobKind[PlanRequest]):
             )
         else:
             grid = found.grid if found.grid is not None else unpack(found.packed.width, found.packed.height, found.packed.cells)
-            problem = disc_problem(req, grid, start_c, goal_c, radius)
+            problem = disc_problem(req, grid, start_c, goal_c, radius, units)
         cost = None if req.cost is None else cost_inputs(req.cost, units)
         if found.layers is not None and found.layers.speed:
             cost = zone_inputs(cost, found.layers.speed, found.packed)
@@ -319,21 +335,54 @@ def _named(exc: PlanningError, spec: JobSpec) -> str:
     return f"{exc.message}; {_cut_by(cut)}" if cut and exc.code == "closed_environment" else exc.message
 
 
-def disc_problem(req: PlanRequest, grid: Any, start: tuple[float, float], goal: tuple[float, float], radius: float) -> Problem:
-    """A round robot's problem (DESIGN §1b), validated as the worker will build it. The nearest
-    feasible point under a tolerance is the square model's search, so tolerances are refused."""
-    for name, value in (("start_tolerance", req.start_tolerance), ("goal_tolerance", req.goal_tolerance)):
-        if value:
-            raise UnsupportedParameter(
-                f"{name} is not supported with robot_radius yet (give a free start and goal)",
-                details={"parameter": name, "algorithm": req.algorithm},
-            )
+def disc_problem(
+    req: PlanRequest, grid: Any, start: tuple[float, float], goal: tuple[float, float], radius: float, units: Units
+) -> Problem:
+    """A round robot's problem (DESIGN §1b), validated as the worker will build it. A start or goal
+    the disc cannot stand at moves to the nearest point it can within its tolerance (exactly:
+    :mod:`planners.disc.tolerance`), else it is refused with how far that point is."""
     if req.clearance:
         raise InvalidParameter(
             "robot_radius (a round robot) and clearance (a square one) exclude each other: give one",
             details={"parameter": "robot_radius"},
         )
-    return Problem.create(grid, start, goal, robot_radius=radius, max_cells=None)
+    try:
+        return Problem.create(grid, start, goal, robot_radius=radius, max_cells=None)
+    except (StartBlocked, StartOutOfBounds, GoalBlocked, GoalOutOfBounds) as exc:
+        tolerances = {"start": units.length(req.start_tolerance), "goal": units.length(req.goal_tolerance)}
+        if not any(tolerances.values()):
+            raise
+        first = exc
+    geo = DiscGeometry(grid, radius)
+    moved = []
+    for name, point in (("start", start), ("goal", goal)):
+        moved.append(_disc_settle(geo, name, point, tolerances[name], units, first))
+    return Problem.create(grid, moved[0], moved[1], robot_radius=radius, max_cells=None)
+
+
+def _disc_settle(
+    geo: DiscGeometry, name: str, point: tuple[float, float], tolerance: float, units: Units, first: PlanningError
+) -> tuple[float, float]:
+    pt = np.array([point])
+    if geo.in_bounds(pt)[0] and geo.points_free(pt)[0]:
+        return point
+    if tolerance > 0:
+        near = nearest_free_disc(geo, point, max_distance=tolerance)
+        if near is not None:
+            return near.point
+    reach = max(4 * tolerance, 16.0)
+    near = nearest_free_disc(geo, point, max_distance=reach)
+    cls = StartBlocked if name == "start" else GoalBlocked
+    distance = None if near is None else units.shown(near.distance)
+    where = (f"no point for the robot within {units.shown(reach):.6g} {units.name}" if near is None
+             else f"the nearest point the robot fits is {distance:.6g} {units.name} away")  # fmt: skip
+    raise cls(
+        f"{name} {list(point)} (cells): the robot (radius {geo.radius:g} cells) does not fit there"
+        + (f", nor within its {name}_tolerance {units.shown(tolerance):g} {units.name}" if tolerance > 0 else "")
+        + f"; {where}",
+        details={**first.details, "nearest_feasible_distance": distance,
+                 "nearest_feasible_point": None if near is None else list(near.point), "units": units.name},
+    )  # fmt: skip
 
 
 PLAN = PlanKind()
