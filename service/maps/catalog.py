@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from planners import Problem
+from planners.disc import DiscGeometry
 from planners.formats.presets import PRESET_NAMES, Preset, UnknownPreset, preset_info
 from planners.geometry import Geometry
 from planners.problem import parse_grid
@@ -50,7 +51,7 @@ class Catalog:
         budget = None if budget_mb is None else budget_mb * 2**20
         self._problems: LRU[tuple[str, float], Problem] = LRU(capacity, budget, keep_newest=True)
         self._persisted: LRU[str, None] = LRU(16 * capacity)
-        self._geometries: LRU[tuple[str, float], Geometry] = LRU(4)  # built for tolerance searches
+        self._geometries: LRU[tuple[str, float], Any] = LRU(4)  # built for tolerance searches
         self._derived: LRU[tuple[str, ...], PackedMap] = LRU(capacity)
         self._lock = threading.Lock()
         self.presets: dict[str, PresetEntry] = {}
@@ -105,14 +106,16 @@ class Catalog:
                 self._derived.put(key, found)
         return found
 
-    def geometry(self, packed: PackedMap, clearance: float, grid: Any = None) -> Geometry:
-        """The map's geometry at ``clearance`` (shared with its cached problem, if any)."""
-        key = (packed.id, float(clearance))
+    def geometry(self, packed: PackedMap, clearance: float, grid: Any = None, robot_radius: float | None = None) -> Any:
+        """The map's geometry at ``clearance``, or a round robot's :class:`DiscGeometry` for
+        ``robot_radius`` (shared with its cached problem, if any)."""
+        key = _key(packed, clearance, robot_radius)
         with self._lock:
             base = self._problems.peek(key)
             geo = self._geometries.peek(key) if base is None else base.geometry
         if geo is None:
-            geo = Geometry(unpack(packed.width, packed.height, packed.cells) if grid is None else grid, clearance)
+            cells = unpack(packed.width, packed.height, packed.cells) if grid is None else grid
+            geo = Geometry(cells, clearance) if robot_radius is None else DiscGeometry(cells, robot_radius)
             with self._lock:
                 self._geometries.put(key, geo)
         return geo
@@ -160,9 +163,12 @@ class Catalog:
         start: Sequence[float],
         goal: Sequence[float],
         grid: Any = None,
+        robot_radius: float | None = None,
     ) -> Problem:
-        """A validated problem (typed errors for bad points or clearance)."""
-        key = (packed.id, float(clearance))
+        """A validated problem (typed errors for bad points, clearance or radius), per map and
+        clearance or per map and ``robot_radius`` (a round robot): built once, then re-used with
+        other endpoints, so a request's cost does not grow with the map."""
+        key = _key(packed, clearance, robot_radius)
         with self._lock:
             base = self._problems.get(key)
         if base is not None:
@@ -172,16 +178,21 @@ class Catalog:
         with self._lock:
             geo = self._geometries.pop(key, None)
         if geo is not None:  # built for a tolerance search: share it
-            problem = Problem(geo.grid, tuple(start), tuple(goal), float(clearance))  # type: ignore[arg-type]
+            problem = Problem(geo.grid, tuple(start), tuple(goal), float(clearance), None, robot_radius)  # type: ignore[arg-type]
             object.__setattr__(problem, "geometry", geo)
             problem = problem.with_endpoints(start, goal)
         else:
             if grid is None:
                 grid = unpack(packed.width, packed.height, packed.cells)
-            problem = Problem.create(grid, start, goal, clearance, max_cells=None)
+            problem = Problem.create(grid, start, goal, clearance, max_cells=None, robot_radius=robot_radius)
         with self._lock:
             self._problems.put(key, problem, _problem_bytes(problem))
         return problem
+
+
+def _key(packed: PackedMap, clearance: float, robot_radius: float | None) -> tuple[str, float]:
+    """A problem's cache key: a round robot's radius is kept negative, never a clearance."""
+    return (packed.id, float(clearance) if robot_radius is None else -float(robot_radius))
 
 
 def _problem_bytes(problem: Problem) -> int:

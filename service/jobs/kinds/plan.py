@@ -32,9 +32,18 @@ from planners.disc.tolerance import nearest_free_disc
 
 from ...api.schemas import Job, PlanRequest, PresetMap
 from ...errors import ApiError, ClosedEnvironment
-from ...maps.packing import unpack
 from ..costs import cost_inputs, zone_inputs
-from ..intake import Context, Intake, Units, check_algorithm, check_timeout, layers_cutting, resolve_map, settle
+from ..intake import (
+    Context,
+    Intake,
+    ResolvedMap,
+    Units,
+    check_algorithm,
+    check_timeout,
+    layers_cutting,
+    resolve_map,
+    settle,
+)
 from ..records import JobRecord
 from ..spec import JobSpec, Outcome
 from .base import JobKind, RunContext
@@ -233,8 +242,7 @@ class PlanKind(JobKind[PlanRequest]):
                 goal_tolerance=units.length(req.goal_tolerance),
             )
         else:
-            grid = found.grid if found.grid is not None else unpack(found.packed.width, found.packed.height, found.packed.cells)
-            problem = disc_problem(req, grid, start_c, goal_c, radius, units)
+            problem = disc_problem(req, ctx, found, start_c, goal_c, radius, units)
         cost = None if req.cost is None else cost_inputs(req.cost, units)
         if found.layers is not None and found.layers.speed:
             cost = zone_inputs(cost, found.layers.speed, found.packed)
@@ -336,28 +344,29 @@ def _named(exc: PlanningError, spec: JobSpec) -> str:
 
 
 def disc_problem(
-    req: PlanRequest, grid: Any, start: tuple[float, float], goal: tuple[float, float], radius: float, units: Units
-) -> Problem:
-    """A round robot's problem (DESIGN §1b), validated as the worker will build it. A start or goal
-    the disc cannot stand at moves to the nearest point it can within its tolerance (exactly:
-    :mod:`planners.disc.tolerance`), else it is refused with how far that point is."""
+    req: PlanRequest, ctx: Context, found: ResolvedMap, start: tuple[float, float], goal: tuple[float, float],
+    radius: float, units: Units,
+) -> Problem:  # fmt: skip
+    """A round robot's problem (DESIGN §1b), validated as the worker will build it (its geometry cached
+    per map and radius). A start or goal the disc cannot stand at moves to the nearest point it can
+    within its tolerance (exactly: :mod:`planners.disc.tolerance`), else it is refused with how far
+    that point is."""
     if req.clearance:
         raise InvalidParameter(
             "robot_radius (a round robot) and clearance (a square one) exclude each other: give one",
             details={"parameter": "robot_radius"},
         )
+    catalog, packed, grid = ctx.catalog, found.packed, found.grid
     try:
-        return Problem.create(grid, start, goal, robot_radius=radius, max_cells=None)
+        return catalog.problem(packed, 0.0, start, goal, grid, robot_radius=radius)
     except (StartBlocked, StartOutOfBounds, GoalBlocked, GoalOutOfBounds) as exc:
         tolerances = {"start": units.length(req.start_tolerance), "goal": units.length(req.goal_tolerance)}
         if not any(tolerances.values()):
             raise
         first = exc
-    geo = DiscGeometry(grid, radius)
-    moved = []
-    for name, point in (("start", start), ("goal", goal)):
-        moved.append(_disc_settle(geo, name, point, tolerances[name], units, first))
-    return Problem.create(grid, moved[0], moved[1], robot_radius=radius, max_cells=None)
+    geo = catalog.geometry(packed, 0.0, grid, robot_radius=radius)
+    moved = [_disc_settle(geo, name, point, tolerances[name], units, first) for name, point in (("start", start), ("goal", goal))]
+    return catalog.problem(packed, 0.0, moved[0], moved[1], grid, robot_radius=radius)
 
 
 def _disc_settle(

@@ -36,11 +36,9 @@ from ...api.schemas import (
     world_path_of,
 )
 from ...errors import UnsupportedParameter
-from ...maps.packing import unpack
 from ..intake import (
     Context,
     Intake,
-    ResolvedMap,
     Units,
     check_algorithm,
     check_timeout,
@@ -156,7 +154,7 @@ class PlansKind(JobKind[PlansRequest]):
                 f"robot_radius is planned by {', '.join(DISC_ALGORITHMS)}, not {req.algorithm}",
                 details={"parameter": "robot_radius", "algorithm": req.algorithm},
             )
-        disc = None if radius is None else _disc(found, radius)
+        disc = None if radius is None else ctx.catalog.geometry(found.packed, 0.0, found.grid, robot_radius=radius)
         cells: list[list[float]] = []
         yaws: list[list[float | None]] = []
         for i, pair in enumerate(req.pairs):
@@ -237,11 +235,6 @@ class PlansKind(JobKind[PlansRequest]):
             if ctx.cancel is not None and ctx.cancel():
                 return Outcome("cancelled", {"pairs": answers}, "cancelled", "cancelled", planning_s=planning)
         return Outcome("succeeded", {"pairs": answers}, planning_s=planning)
-
-
-def _disc(found: ResolvedMap, radius: float) -> DiscGeometry:
-    grid = found.grid if found.grid is not None else unpack(found.packed.width, found.packed.height, found.packed.cells)
-    return DiscGeometry(grid, radius)
 
 
 def _disc_free(disc: DiscGeometry, start: tuple[float, float], goal: tuple[float, float]) -> None:
