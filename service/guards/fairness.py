@@ -58,6 +58,7 @@ async def quota(state: Any, caller: Caller, jobs: int) -> None:
         # counted once too often, never once too few (see the dispatcher's late claims)
         queued = await state.jobs.count_queued_by(caller.name)
         queued = max(0, queued - state.dispatcher.unclaimed_running(caller.name))
+        queued += state.dispatcher.unstored_queued(caller.name)  # handed over, their rows not written yet
         if queued + jobs > caller.max_queued:
             raise QuotaExceeded(
                 f"key {caller.name!r} has {queued} jobs queued; its cap is {caller.max_queued}",

@@ -5,6 +5,12 @@ experiment's runs) builds a :class:`Batch` and makes one call, :meth:`Admission.
 which owns the whole sequence: reserve places in the queue, store the jobs in one
 transaction with their map (if new), their idempotency key and the rows they belong to,
 hand them to the queue, and remember that the map is stored. All of a batch or nothing.
+
+A request that waits for its one job (``settle_s``) on a backend whose workers take jobs
+from memory hands the job over first and stores it once: finished, when it ends within
+:data:`~service.jobs.dispatch.DEFER_S` (one write and one commit for the whole job instead
+of two), else queued then (see :meth:`Dispatcher.hand_over_deferred`). The answer still
+leaves only after the job is stored.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from ..maps.catalog import Catalog
 from ..maps.packing import PackedMap
 from ..settings import Settings
 from ..storage.models import utcnow
-from .dispatch import Dispatcher
+from .dispatch import DEFER_S, Dispatcher
 from .records import JobRecord, Priority
 from .service import JobService
 from .transitions import Accepted
@@ -45,6 +51,9 @@ class Batch:
     """More rows stored in the same transaction (an experiment's own row)."""
     places: int | None = None
     """Queue places the batch must find free (default: one per job; an experiment needs one)."""
+    settle_s: float = 0.0
+    """How long the caller waits for the outcome of its one job after this (its ``?wait=``): a
+    job that ends within it, and within DEFER_S, is stored once, finished."""
 
 
 class Admission:
@@ -61,12 +70,25 @@ class Admission:
         jobs (``replay``). Without a key, the jobs are handed over while their accept commits
         (a backend whose workers read the database waits for the commit)."""
         places = len(batch.records) if batch.places is None else batch.places
-        with self.dispatcher.reserve(places):
+        with self.dispatcher.reserve(places) as reservation:
             packed = batch.packed
             new_map = None if self.catalog.is_persisted(packed.id) else packed
             recs = self.jobs.rules.hold(
                 [r.replace(owner=batch.owner, priority=batch.priority) for r in batch.records], utcnow()
             )
+            if self._defers(batch):
+                (rec,) = recs
+                stored = self.dispatcher.hand_over_deferred(
+                    rec, packed, lambda final: self.jobs.accept([final], new_map), min(batch.settle_s, DEFER_S)
+                )
+                reservation.release()  # the backend's depth counts it from here
+                try:
+                    accepted = await asyncio.shield(stored)  # a request cancelled meanwhile leaves the job running
+                except Exception:
+                    self.dispatcher.withdraw(rec.id)
+                    raise
+                self.catalog.mark_persisted(packed.id)
+                return accepted
             accept = self.jobs.accept(
                 recs, new_map, idem=batch.idem, ref=batch.ref, replay=batch.replay, extra=batch.extra
             )
@@ -86,3 +108,14 @@ class Admission:
                         self.dispatcher.hand_over(rec, packed)
             self.catalog.mark_persisted(packed.id)
         return accepted
+
+    def _defers(self, batch: Batch) -> bool:
+        """Whether the batch's one job is stored once it ends (or DEFER_S passed): see the module docstring."""
+        return (
+            batch.settle_s > 0
+            and len(batch.records) == 1
+            and batch.idem is None
+            and batch.extra is None
+            and batch.places is None
+            and self.dispatcher.backend.memory_jobs
+        )

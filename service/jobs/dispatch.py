@@ -11,6 +11,14 @@ A job of this process's own workers has its claim (``running``, attempt, holder)
 only once it has run ``CLAIM_AFTER_S``; a shorter job's start and attempt are written with
 its outcome. A request of a few milliseconds thus costs two writes (accept, finish), not
 three, while ``GET /jobs/{id}`` of a longer job says ``running`` within that moment.
+
+A request that waits for its job anyway may have the accept itself deferred
+(:meth:`Dispatcher.hand_over_deferred`, for a backend whose workers take jobs from memory):
+the job runs at once, and if it ends within ``DEFER_S`` its row is written once, finished
+(one write, one commit); otherwise the ``queued`` row is written then, and before anything
+else is written of it (a claim, a failure, a retry, a cancel) or the answer leaves. Either
+way nothing is acknowledged before it is stored: a crash in between loses a job nobody
+was told of, as a crash before its accept would.
 """
 
 from __future__ import annotations
@@ -38,6 +46,9 @@ log = logging.getLogger("gridplan.queue")
 
 CLAIM_AFTER_S = 0.2
 """A job still running after this long has its claim written (see the module docstring)."""
+DEFER_S = CLAIM_AFTER_S
+"""The longest a waited-for job's accept is deferred (see the module docstring): at most the
+claim's delay, so a claim never finds its row unwritten."""
 RECENT_FINISHED = 4096
 """Finished jobs remembered for late waiters (a few hundred bytes each)."""
 
@@ -60,6 +71,18 @@ class Reservation:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+@dataclass
+class _Deferred:
+    """A job handed over before its row was written (see :meth:`Dispatcher.hand_over_deferred`)."""
+
+    rec: JobRecord
+    store: Callable[[JobRecord], asyncio.Future[Any]]
+    """Queues the write of the job's row (as given: queued, or finished) with its accept's other rows."""
+    stored: asyncio.Future[Any]
+    """What the admission awaits: the accept's result once that write committed."""
+    timer: asyncio.TimerHandle | None = None
 
 
 @dataclass
@@ -94,7 +117,11 @@ class Dispatcher:
         """The last known state of each active job handed over here (spares a read at its end)."""
         self._runs: dict[str, _Run] = {}
         self._uncommitted: set[str] = set()
-        """Jobs handed over while their accept commits (not in the database yet)."""
+        """Jobs handed over while their accept commits, or before it is written (not in the database yet)."""
+        self._deferred: dict[str, _Deferred] = {}
+        """Jobs handed over whose row is not queued for writing yet."""
+        self._wait_from: dict[str, float] = {}
+        """When a deferred job's request began waiting (its :meth:`wait` counts from there)."""
         self._finished: OrderedDict[str, JobRecord] = OrderedDict()
         self._tasks: set[asyncio.Task[Any]] = set()
         self._sweeper: asyncio.Task[None] | None = None
@@ -109,6 +136,8 @@ class Dispatcher:
 
     async def stop(self) -> None:
         self._stopping = True
+        for job_id in list(self._deferred):  # stored before the writer stops
+            self._store_deferred(job_id)
         if self._sweeper is not None:
             self._sweeper.cancel()
             try:
@@ -146,8 +175,60 @@ class Dispatcher:
             committed.add_done_callback(lambda _: self._uncommitted.discard(rec.id))
         self.backend.submit(Handover(rec, packed, committed))
 
+    def hand_over_deferred(
+        self,
+        rec: JobRecord,
+        packed: PackedMap,
+        store: Callable[[JobRecord], asyncio.Future[Any]],
+        defer_s: float,
+    ) -> asyncio.Future[Any]:
+        """Give a job to the backend before its row is written (a backend whose workers take
+        jobs from memory, for a request that waits for the job anyway). ``store(rec)`` queues
+        the write of its row: finished, if its outcome comes within ``defer_s`` (one write for
+        the whole job); else queued, at ``defer_s`` or as soon as anything else is to be
+        written of it. The future resolves with what ``store``'s write gave once committed
+        (after the finished job was made known here), or fails with it."""
+        loop = asyncio.get_running_loop()
+        d = _Deferred(rec, store, loop.create_future())
+        self._deferred[rec.id] = d
+        self._uncommitted.add(rec.id)
+        self._wait_from[rec.id] = loop.time()
+        d.timer = loop.call_later(defer_s, self._store_deferred, rec.id)
+        self.hand_over(rec, packed)
+        return d.stored
+
+    def _store_deferred(self, job_id: str, final: JobRecord | None = None) -> None:
+        """Queue the write of a deferred job's row now (``final``: the job finished), once;
+        a write queued after this call lands after it."""
+        d = self._deferred.pop(job_id, None)
+        if d is None:
+            return
+        if d.timer is not None:
+            d.timer.cancel()
+        write = d.store(final if final is not None else d.rec)
+
+        def committed(f: asyncio.Future[Any]) -> None:
+            self._uncommitted.discard(job_id)
+            if d.stored.done():
+                return
+            if f.cancelled():
+                d.stored.cancel()
+            elif f.exception() is not None:
+                d.stored.set_exception(f.exception())  # type: ignore[arg-type]
+            else:
+                if final is not None:
+                    self._completed(job_id, final)
+                d.stored.set_result(f.result())
+
+        write.add_done_callback(committed)
+
     def withdraw(self, job_id: str) -> None:
         """Forget a job handed over before its accept committed, when that commit failed."""
+        d = self._deferred.pop(job_id, None)
+        if d is not None and d.timer is not None:
+            d.timer.cancel()
+        self._uncommitted.discard(job_id)
+        self._wait_from.pop(job_id, None)
         self.backend.cancel(job_id)
         self._forget_run(job_id)
         self._known.pop(job_id, None)
@@ -159,6 +240,9 @@ class Dispatcher:
         """The finished job within ``timeout`` seconds, else None (the job goes on). A job
         this process does not wait on (a retry of another request's) is polled in the database."""
         fut = self._waiters.get(job_id)
+        began = self._wait_from.pop(job_id, None)
+        if began is not None:  # the admission waited for it already (a deferred accept)
+            timeout = max(0.0, timeout - (asyncio.get_running_loop().time() - began))
         if fut is not None:
             try:
                 return await asyncio.wait_for(asyncio.shield(fut), timeout)
@@ -181,6 +265,7 @@ class Dispatcher:
     async def cancel(self, job_id: str) -> tuple[bool, JobRecord | None]:
         """Cancel a queued or running job: it says ``cancelled`` at once (durable), then
         the backend stops the work. Returns (cancelled now, job or None)."""
+        self._store_deferred(job_id)  # its row first
         run = self._runs.get(job_id)
         changed, rec = await self.jobs.cancel(job_id, run.rec if run is not None else None)
         if changed:
@@ -194,6 +279,14 @@ class Dispatcher:
         return sum(
             1 for job_id, run in self._runs.items()
             if not run.claimed and run.rec.owner == owner and job_id not in self._uncommitted
+        )
+
+    def unstored_queued(self, owner: str) -> int:
+        """``owner``'s jobs handed over here, not stored yet and not started (queued, though
+        the database does not count them yet)."""
+        return sum(
+            1 for job_id in self._uncommitted
+            if job_id not in self._runs and (rec := self._known.get(job_id)) is not None and rec.owner == owner
         )
 
     # -- events from the backend -----------------------------------------------------------
@@ -226,6 +319,7 @@ class Dispatcher:
 
     def _claim(self, job_id: str, run: _Run) -> None:
         if self._runs.get(job_id) is run and run.rec.started_at is not None:
+            self._store_deferred(job_id)  # its row first
             write = self.jobs.claim_known(run.rec, run.rec.started_at)
 
             def committed(f: asyncio.Future[bool]) -> None:  # from now on the database says running
@@ -245,6 +339,10 @@ class Dispatcher:
         if job_id not in self._known:  # ended already (cancelled, or failed at its deadline)
             return
         run = self._forget_run(job_id)
+        if job_id in self._deferred:  # not written yet: its one write is the finished job
+            known = run.rec if run is not None else self._known[job_id]
+            self._store_deferred(job_id, self.jobs.finished_record(known, outcome))
+            return
         rec = await self._until_stored(
             lambda: self.jobs.finish(job_id, outcome, self._known.get(job_id), run.rec if run else None), job_id
         )
@@ -253,6 +351,7 @@ class Dispatcher:
     async def failed(self, job_id: str, code: str, message: str) -> None:
         if job_id not in self._known:
             return
+        self._store_deferred(job_id)  # its row first
         run = self._forget_run(job_id)
         rec = await self._until_stored(
             lambda: self.jobs.fail(job_id, code, message, self._known.get(job_id), run=run.rec if run else None), job_id
@@ -261,6 +360,7 @@ class Dispatcher:
 
     async def lost(self, job_id: str, why: str) -> JobRecord | None:
         """Its worker died: the job as queued again (run it first), or None (it failed, or was cancelled)."""
+        self._store_deferred(job_id)  # its row first
         run = self._forget_run(job_id)
         known = run.rec if run is not None else self._known.get(job_id)
         if known is None:
@@ -375,6 +475,7 @@ class Dispatcher:
     def _completed(self, job_id: str, rec: JobRecord | None) -> None:
         if rec is None or rec.active:
             return
+        self._wait_from.pop(job_id, None)
         self._known.pop(job_id, None)
         self._forget_run(job_id)
         if self.metrics is not None:

@@ -16,7 +16,7 @@ from ..settings import Settings
 from ..storage.models import utcnow
 from ..storage.writer import Store
 from . import repository as repo
-from .records import JobRecord
+from .records import JobRecord, outcome_fields
 from .spec import Outcome
 from .transitions import Accepted, Sweep, Transitions, worker_identity
 
@@ -65,6 +65,12 @@ class JobService:
             lambda conn: self.rules.accept(conn, recs, new_map, idem=idem, ref=ref, replay=replay, extra=extra),
             deadline_s=self.settings.db_write_timeout_s,
         )
+
+    @staticmethod
+    def finished_record(run: JobRecord, outcome: Outcome, now: dt.datetime | None = None) -> JobRecord:
+        """The job as :meth:`finish` would leave it, for a job whose row is not written yet
+        (``run``: as this process ran it, with its start, attempt and holder)."""
+        return run.replace(**outcome_fields(outcome, now or utcnow()))
 
     def claim_known(self, rec: JobRecord, now: dt.datetime) -> asyncio.Future[bool]:
         return self.write(lambda conn: self.rules.claim_known(conn, rec, now))

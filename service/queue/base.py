@@ -118,6 +118,10 @@ class QueueBackend(abc.ABC):
     """A backend: moves accepted jobs to workers, reports what they did through :class:`Events`."""
 
     name: ClassVar[str] = "abstract"
+    memory_jobs: ClassVar[bool] = False
+    """Its workers take jobs from memory and report every outcome through :class:`Events` (never
+    read or write the database): a job may then be handed over before its row is written at all,
+    and its row written once, finished (:meth:`~service.jobs.dispatch.Dispatcher.hand_over_deferred`)."""
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings

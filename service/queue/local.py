@@ -83,6 +83,7 @@ class _Worker:
 
 class LocalQueue(QueueBackend):
     name: ClassVar[str] = "local"
+    memory_jobs: ClassVar[bool] = True
 
     def __init__(self, settings: Settings) -> None:
         super().__init__(settings)

@@ -42,6 +42,7 @@ class _Slot:
 
 class MemoryQueue(QueueBackend):
     name: ClassVar[str] = "memory"
+    memory_jobs: ClassVar[bool] = True
 
     def __init__(self, settings: Settings) -> None:
         super().__init__(settings)

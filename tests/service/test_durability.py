@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
+import threading
 import time
 from typing import Any
 
+import httpx
 from sqlalchemy import create_engine, text
 
 from tests.support import (
@@ -169,10 +172,11 @@ def _ops_committed(client: Any) -> float:
     raise AssertionError("no gridplan_db_commit_batch_size_sum in /metrics")
 
 
-def test_a_short_local_job_costs_two_writes_and_keeps_its_start(make_server: Any) -> None:
-    """The local pool writes a short job's claim with its outcome (accept + finish), yet
-    the stored job says when it started, on which attempt, held by whom; a long job is
-    ``running`` in the database while it runs."""
+def test_a_short_local_job_costs_one_write_and_keeps_its_start(make_server: Any) -> None:
+    """A short job waited for on the local pool is written once, finished (its accept, claim
+    and outcome in one row), yet the stored job says when it started, on which attempt, held
+    by whom; a job answered 202 is written before the answer (two writes: accept, finish); a
+    long job is ``running`` in the database while it runs."""
     srv = make_server(GRIDPLAN_SWEEP_S="3600").start()  # no sweeper writes inside the count
     with srv.client() as c:
         c.post("/plan", json={"map": {"preset": "paper-env2"}, "algorithm": "astar"})  # the map is stored
@@ -180,13 +184,21 @@ def test_a_short_local_job_costs_two_writes_and_keeps_its_start(make_server: Any
         before = _ops_committed(c)
         jobs = [c.post("/plan", json={"map": {"preset": "paper-env2"}, "algorithm": "astar", "seed": i}).json() for i in range(10)]
         time.sleep(0.3)  # a late claim would have been written by now
-        assert _ops_committed(c) - before == 20
+        assert _ops_committed(c) - before == 10
         for job in jobs:
             assert job["status"] == "succeeded" and job["attempts"] == 1, job
             t = job["timings"]
             assert t["created_at"] <= t["started_at"] <= t["finished_at"], t
         stored = statuses(srv.database_url)
         assert all(stored[j["id"]] == "succeeded" for j in jobs)
+
+        before = _ops_committed(c)
+        queued = [c.post("/plan", params={"wait": 0}, json={"map": {"preset": "paper-env2"}, "algorithm": "astar", "seed": i}).json()
+                  for i in range(5)]
+        assert all(statuses(srv.database_url)[j["id"]] in ("queued", "running", "succeeded") for j in queued)  # stored before the 202
+        for job in queued:
+            wait_terminal(c, job["id"])
+        assert _ops_committed(c) - before == 10
 
         long_id = c.post("/plan", params={"wait": 0}, json=LONG_JOB).json()["id"]
         wait_running(c, long_id)
@@ -195,3 +207,74 @@ def test_a_short_local_job_costs_two_writes_and_keeps_its_start(make_server: Any
             assert time.monotonic() < deadline, "a long job was never claimed in the database"
             time.sleep(0.05)
         c.delete(f"/jobs/{long_id}")
+
+
+def _stored(database_url: str) -> dict[str, tuple[str, Any]]:
+    """Each job's status and result straight from the database (the server may be dead)."""
+    engine = create_engine(database_url)
+    with engine.connect() as conn:
+        rows = conn.execute(text("SELECT id, status, result FROM jobs")).all()
+    engine.dispose()
+    return {r[0]: (r[1], r[2]) for r in rows}
+
+
+def test_every_job_answered_before_a_sigkill_is_stored_as_answered(make_server: Any) -> None:
+    """A job that ends within its wait is stored once, finished, before it is answered; a longer
+    one is stored queued before its 202. Kill -9 the server while 16 clients are being answered:
+    every job a client was told of is in the database, and each one answered finished is stored
+    finished, with the same status and path length."""
+    srv = make_server().start()
+    answered: dict[str, dict[str, Any]] = {}
+    lock = threading.Lock()
+    stop = threading.Event()
+    errors: list[str] = []
+
+    def client(k: int) -> None:
+        with srv.client(timeout=30) as c:
+            i = 0
+            while not stop.is_set():
+                body: dict[str, Any] = {**QUICK[(k + i) % len(QUICK)], "seed": k * 1000 + i}
+                params: dict[str, Any] = {"wait": 10}
+                if i % 6 == 5:  # longer than the deferral: stored queued first, answered 202 or finished
+                    body = {**LONG_JOB, "timeout_s": 0.5, "seed": k * 1000 + i}
+                    params = {"wait": 0.05 if k % 2 else 10}
+                try:
+                    r = c.post("/plan", params=params, json=body)
+                except httpx.HTTPError:
+                    return  # the server is gone
+                if r.status_code in (200, 202):
+                    with lock:
+                        answered[r.json()["id"]] = r.json()
+                elif r.status_code != 503:
+                    errors.append(f"{r.status_code} {r.text[:200]}")
+                i += 1
+
+    threads = [threading.Thread(target=client, args=(k,), daemon=True) for k in range(16)]
+    for t in threads:
+        t.start()
+    deadline = time.monotonic() + 120
+    while len(answered) < 200 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    srv.kill()  # while answers are on their way
+    stop.set()
+    for t in threads:
+        t.join(timeout=30)
+    assert not errors, errors[:3]
+    with lock:
+        told = dict(answered)
+    assert len(told) >= 50, len(told)
+    stored = _stored(srv.database_url)
+    missing = [i for i in told if i not in stored]
+    assert not missing, f"{len(missing)} of {len(told)} answered jobs are not stored"
+    finished = 0
+    for job_id, job in told.items():
+        status, result = stored[job_id]
+        if job["status"] in TERMINAL:
+            finished += 1
+            assert status == job["status"], (job_id, status, job["status"])
+            if isinstance(result, str):
+                result = json.loads(result)
+            assert (result or {}).get("length") == (job.get("result") or {}).get("length"), job_id
+        else:
+            assert status in ("queued", "running", "succeeded"), (job_id, status)
+    assert finished and finished < len(told), (finished, len(told))  # both kinds of answer were given

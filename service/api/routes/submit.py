@@ -65,7 +65,7 @@ def kind_router(kind: JobKind[Any]) -> APIRouter:
         idem = None if idempotency_key is None else from_header(idempotency_key, caller.name, kind.path, kind.fingerprint(body, intake))
         rec = new_job_record(intake.spec, intake.preset, utcnow(), intake.frame, request=intake.request)
         accepted = await state.admission.submit(
-            Batch([rec], intake.packed, owner=caller.name, priority=kind.priority(body), idem=idem)
+            Batch([rec], intake.packed, owner=caller.name, priority=kind.priority(body), idem=idem, settle_s=wait_s)
         )
         rec = accepted.records[0]
         location = f"{request.scope.get('root_path', '')}/jobs/{rec.id}"
