@@ -84,10 +84,24 @@ def is_json(content_type: str | None) -> bool:
     return message.get_content_maintype() == "application" and (subtype == "json" or subtype.endswith("+json"))
 
 
+def _no_map_arrays(data: bytes, other_bytes: int) -> bool:
+    """Whether :class:`BodyParser` would only hand ``data`` to ``json.loads``: UTF-8 without a
+    BOM, within ``other_bytes``, and no key that could name a map array (no ``"grid"`` or
+    ``"data"`` anywhere, and no escape that could spell one). Then ``json.loads`` alone gives
+    the same value or error, at a few percent of the scan's cost (7 µs against 0.2 ms)."""
+    return (
+        len(data) <= other_bytes
+        and not data.startswith(b"\xef\xbb\xbf")
+        and b"\\" not in data
+        and b'"grid"' not in data
+        and b'"data"' not in data
+    )
+
+
 async def read_json(receive: Receive, *, max_cells: int, other_bytes: int = OTHER_FIELDS_BYTES) -> JsonBody:
     """Read and parse a JSON body off the event loop. ``MapTooLarge`` and ``BodyTooLarge``
     are raised as soon as they apply (after the rest of the body has been dropped)."""
-    parser = BodyParser(max_cells=max_cells, accepts=cell_accepts, other_bytes=other_bytes)
+    parser: BodyParser | None = None  # made when needed (50 µs: a plan by map id needs none)
     seen = False
     whole: list[bytes] | None = None  # not UTF-8: kept for json.loads
     more = True
@@ -108,14 +122,20 @@ async def read_json(receive: Receive, *, max_cells: int, other_bytes: int = OTHE
             if whole is not None:
                 whole.append(data)
             elif first and not more and len(data) <= SMALL_BODY_BYTES:
+                if _no_map_arrays(data, other_bytes):  # a plan by map id or preset: what json.loads reads
+                    return JsonBody(value=json.loads(data))
+                parser = BodyParser(max_cells=max_cells, accepts=cell_accepts, other_bytes=other_bytes)
                 parser.feed(data)  # all of a small body at once: on the loop (a thread hop costs more)
                 return JsonBody(value=parser.finish())
             else:  # each piece at once: a client that stops sending must not hold back what came
+                if parser is None:
+                    parser = BodyParser(max_cells=max_cells, accepts=cell_accepts, other_bytes=other_bytes)
                 await run_in_threadpool(parser.feed, data)
         if not seen:
             return JsonBody(empty=True)
         if whole is not None:
             return JsonBody(value=await run_in_threadpool(json.loads, b"".join(whole)))
+        assert parser is not None
         return JsonBody(value=await run_in_threadpool(parser.finish))
     except (PlanningError, ApiError):
         if more:

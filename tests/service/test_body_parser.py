@@ -247,3 +247,49 @@ def test_big_occupancy_data_in_any_pieces(sep: str) -> None:
     text = ('{"occupancy_grid": {"data": [' + sep.join(map(str, values.tolist())) + "]}}").encode()
     fault = parse(text, pieces)["occupancy_grid"]["data"]
     assert isinstance(fault, DataFault) and fault.message == "OccupancyGrid data[123456] = 101 is outside -1..100"
+
+
+def _read_whole(text: bytes, other: int = 1 << 20) -> Any:
+    """What read_json gives for a body that came in one piece: the value, or the error as (type, text)."""
+    import asyncio
+
+    from service.api.bodyroute import read_json
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": text, "more_body": False}
+
+    got = asyncio.run(read_json(receive, max_cells=10**7, other_bytes=other))
+    return (type(got.error).__name__, str(got.error)) if got.error is not None else got.value
+
+
+def _scanned(text: bytes, other: int = 1 << 20) -> Any:
+    try:
+        return parse(text, [len(text)], other=other)
+    except (ValueError, RecursionError) as exc:
+        return (type(exc).__name__, str(exc))
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.recursive(
+        st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=5),
+        lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.sampled_from(["map", "id", "start", "x", "é"]), kids, max_size=4),
+        max_leaves=20,
+    ),
+    st.sampled_from(["", "x", "}", " ,", "[", '"']),
+)
+def test_a_small_body_without_map_arrays_reads_as_the_scan_reads_it(body: Any, tail: str) -> None:
+    """read_json's shortcut (json.loads alone for a small body that names no map array) gives
+    the scan's value, or the same error, for any such body, well-formed or not."""
+    for ascii_only in (True, False):
+        text = json.dumps({"map": {"id": "abc"}, "start": [1, 2.5], "v": body}, ensure_ascii=ascii_only).encode() + tail.encode()
+        assert _read_whole(text) == _scanned(text)
+
+
+def test_the_small_body_shortcut_leaves_map_arrays_and_limits_to_the_scan() -> None:
+    grid = json.dumps({"map": {"grid": [[0, 1], [1, 0]]}, "start": [0, 0], "goal": [1, 1]}).encode()
+    assert isinstance(_read_whole(grid)["map"]["grid"], np.ndarray)  # the scan read it: an array
+    escaped = b'{"map": {"gr\\u0069d": [[0, 1]]}}'
+    assert isinstance(_read_whole(escaped)["map"]["grid"], np.ndarray)
+    with pytest.raises(BodyTooLarge):  # past other_bytes: the scan's 413, not json.loads
+        _read_whole(b'{"map": {"id": "a"}, "x": "' + b"y" * 200 + b'"}', other=100)
