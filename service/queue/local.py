@@ -32,7 +32,7 @@ from ..jobs.records import JobRecord
 from ..jobs.spec import Outcome
 from ..maps.packing import PackedMap
 from ..runner.problems import MapLRU
-from ..runner.process import worker_main
+from ..runner.process import send_message, worker_main
 from ..settings import Settings
 from .base import Events, Handover, QueueBackend, QueueStatus, kill_after_s, overrun_message
 from .fair import LANES, FairQueue
@@ -288,7 +288,7 @@ class LocalQueue(QueueBackend):
         cells = (packed.width, packed.height, packed.cells) if missing else None
         try:
             with _blocking(w.conn):
-                w.conn.send(("prepare", 0, {"map_id": packed.id}, cells))
+                send_message(w.conn, ("prepare", 0, {"map_id": packed.id}, cells))
         except OSError:
             self._on_exit(w)
             return None
@@ -305,7 +305,7 @@ class LocalQueue(QueueBackend):
         self.events.started(rec.id)  # before the send: the woken worker may run before this process does
         try:
             with _blocking(w.conn):
-                w.conn.send(("job", seq, spec.to_dict(), cells))
+                send_message(w.conn, ("job", seq, spec.to_dict(), cells))
         except OSError:
             # the worker just died: keep the job, first in line
             self._pending.push(rec.id, (rec, packed), owner=rec.owner, priority=rec.priority, front=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import pickle
 import signal
 import sys
 import time
@@ -25,9 +26,16 @@ from ..jobs import kinds
 from ..jobs.spec import JobSpec, Outcome
 from .problems import ProblemCache
 
-__all__ = ["warm_up", "worker_main"]
+__all__ = ["send_message", "warm_up", "worker_main"]
 
 log = logging.getLogger("gridplan.worker")
+
+
+def send_message(conn: Connection, msg: Any) -> None:
+    """``conn.send(msg)`` without multiprocessing's ForkingPickler (made anew for every message,
+    with its reducer tables: 18 µs a message against 8 µs); ``conn.recv()`` reads it as before.
+    The messages are plain data (tuples, dicts, bytes), nothing the ForkingPickler's reducers serve."""
+    conn.send_bytes(pickle.dumps(msg, pickle.HIGHEST_PROTOCOL))
 
 
 def warm_up() -> list[str]:
@@ -89,7 +97,7 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
     else:
         available = warm_up() if options.get("warmup", True) else []
     problems = ProblemCache(int(options.get("map_cache_size", 64)), options.get("map_cache_mb"))
-    conn.send(("ready", os.getpid(), available))
+    send_message(conn, ("ready", os.getpid(), available))
     while True:
         try:
             msg = conn.recv()
@@ -101,7 +109,7 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
         if what == "prepare":  # a hint (a new map version): never the worker's end
             geo = _prepare(problems, spec_dict["map_id"], packed)
             try:
-                conn.send(("prepared", seq, None))
+                send_message(conn, ("prepared", seq, None))
             except (BrokenPipeError, OSError):
                 return
             if geo is not None:  # then what a plan's closed-environment check reads (a job may wait for it)
@@ -114,6 +122,6 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
         except Exception as exc:  # noqa: BLE001 - any failure becomes the job's outcome
             outcome = Outcome.failure("internal_error", f"{type(exc).__name__}: {exc}")
         try:
-            conn.send(("done", seq, outcome.to_dict()))
+            send_message(conn, ("done", seq, outcome.to_dict()))
         except (BrokenPipeError, OSError):
             return
