@@ -9,8 +9,9 @@ process's leases every ``sweep_interval_s`` and hands over the jobs it takes ove
 
 A job of this process's own workers has its claim (``running``, attempt, holder) written
 only once it has run ``CLAIM_AFTER_S``; a shorter job's start and attempt are written with
-its outcome. A request of a few milliseconds thus costs two writes (accept, finish), not
-three, while ``GET /jobs/{id}`` of a longer job says ``running`` within that moment.
+its outcome. A job of a few milliseconds thus costs two writes (accept, finish), not
+three, while ``GET /jobs/{id}`` of a longer job says ``running`` within that moment; and
+one write when its request waits for it (below).
 
 A request that waits for its job anyway may have the accept itself deferred
 (:meth:`Dispatcher.hand_over_deferred`, for a backend whose workers take jobs from memory):
