@@ -468,8 +468,8 @@ function editsChanged() {
 
 /** A pointer went down on a cell in edit mode. */
 function editStart(cell) {
-  const blocked = $("#edit-action").value === "block";
-  edits.drag = $("#edit-tool").value === "rect" ? { rect: [...cell, ...cell], from: cell, blocked } : { cells: [cell], blocked, last: cell };
+  const blocked = $("#edit-action").value === "block", zone = zoneTarget(); // zone: a layer's zone (viewer-zones.js)
+  edits.drag = $("#edit-tool").value === "rect" ? { rect: [...cell, ...cell], from: cell, blocked, zone } : { cells: [cell], blocked, last: cell, zone };
   drawAll();
 }
 
@@ -493,6 +493,7 @@ function editEnd() {
   const dr = edits.drag;
   edits.drag = null;
   if (!dr) return;
+  if (dr.zone) { zoneDragEnded(dr); return; } // an unsaved zone changes no plan until it is saved and ticked
   edits.changes.push(dr.rect ? { rect: dr.rect, blocked: dr.blocked } : { cells: dr.cells, blocked: dr.blocked });
   resultsStale(); // the map drawn is no longer the one planned on
   editsChanged();
@@ -508,7 +509,7 @@ function discardEdits() {
 
 /** The unsaved changes over the map: blocked in dark red, freed in green, the one being drawn outlined. */
 function drawEdits(g, panel, v) {
-  const all = edits.drag ? [...edits.changes, edits.drag] : edits.changes;
+  const all = edits.drag && !edits.drag.zone ? [...edits.changes, edits.drag] : edits.changes;
   const canvas = $("canvas", panel);
   canvas.dataset.edits = String(edits.changes.length);
   if (!all.length) return;
@@ -522,7 +523,7 @@ function drawEdits(g, panel, v) {
     if (c.rect) g.fillRect(...box(...c.rect));
     else for (const [x, y] of c.cells) g.fillRect(...box(x, y, x, y));
   }
-  if (edits.drag && edits.drag.rect) {
+  if (edits.drag && edits.drag.rect && !edits.drag.zone) {
     g.strokeStyle = "#000000";
     g.lineWidth = 1;
     g.strokeRect(...box(...edits.drag.rect));
@@ -594,7 +595,8 @@ function installMapTool() {
   $("#edit-mode").addEventListener("change", () => {
     if (editMode()) others.forEach((id) => { $(`#${id}`).checked = false; });
     $("#hint").textContent = editMode()
-      ? "Draw: drag a rectangle (or paint cells) to block or free them; “Save as version” stores the changed map as a new version."
+      ? (zoneTarget() ? "Draw a zone: drag a rectangle, paint cells, or click a polygon's vertices; “Save as layer” stores it over the map."
+        : "Draw: drag a rectangle (or paint cells) to block or free them; “Save as version” stores the changed map as a new version.")
       : "Click the map to set the start, then the goal; drag a marker to move it; or type x and y above.";
   });
   others.forEach((id) => $(`#${id}`).addEventListener("change", () => { if ($(`#${id}`).checked) $("#edit-mode").checked = false; }));

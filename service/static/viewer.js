@@ -188,6 +188,7 @@ function draw(panel) {
   g.rect(M.left, M.top, mw, mh);
   g.clip(); // everything of the map stays in its area, at any zoom
   drawLayers(g, panel, v);
+  drawZones(g, panel, v); // the map's layers (viewer-zones.js), under the path
   const path = panel.path;
   if (path && path.length > 1) {
     const width = Math.min(6, Math.max(3, s / 4));
@@ -349,7 +350,12 @@ function attachCanvas(panel) {
     showCursor(toCell(panel, px, py)); // a tap on a phone names its cell too
     if (e.button === 1 || (e.button === 0 && (e.altKey || view.pan))) { pan = [px, py]; e.preventDefault(); return; }
     if (e.button !== 0) return;
-    if (editMode()) { const cell = toCell(panel, px, py); if (cell) editStart(cell); return; }
+    if (editMode()) {
+      const cell = toCell(panel, px, py);
+      if (cell && zoneTarget() && $("#edit-tool").value === "polygon") polygonClick(panel, px, py);
+      else if (cell) editStart(cell);
+      return;
+    }
     drag = fleetMode() || mapfMode() ? null : near(panel, state.goal, px, py) ? "goal" : near(panel, state.start, px, py) ? "start" : null;
     aim = drag === "goal" && e.shiftKey;
     moved = false;
@@ -480,6 +486,7 @@ function makePanel(algorithm) {
     <details class="params"><summary>Parameters</summary><div class="param-list"></div></details>
     <canvas width="10" height="10" aria-label="map with start, goal and path"></canvas>
     <div class="error" role="alert" hidden></div>
+    <p class="layers-cut" role="alert" hidden></p>
     <dl>
       <dt>length</dt><dd class="length">–</dd>
       <dt>exact optimum</dt><dd class="optimum">–</dd>
@@ -537,6 +544,10 @@ function clearPanel(panel) {
   const err = $(".error", panel);
   err.hidden = true;
   err.textContent = "";
+  const cut = $(".layers-cut", panel);
+  cut.hidden = true;
+  cut.textContent = "";
+  cut.dataset.layers = "";
   const img = $(".convergence", panel);
   img.hidden = true;
   img.removeAttribute("src");
@@ -608,7 +619,7 @@ async function runJob(body, panel = null) {
     return { job };
   } catch (err) {
     const jobId = err.body && err.body.job_id;
-    return { error: err.message, jobId, code: err.body && err.body.code };
+    return { error: err.message, jobId, code: err.body && err.body.code, details: err.body && err.body.details };
   }
 }
 
@@ -618,8 +629,11 @@ function timeoutS() {
   return Number.isFinite(v) && v > 0 ? Math.min(60, Math.max(0.1, v)) : 10;
 }
 
-/** The map as requests name it: a preset by its name (so jobs, pictures and plots know it), else by id. */
-function mapRef() {
+/** The map as requests name it: with the ticked layers (of `kinds`, when given) its id and their ids;
+ * else a preset by its name (so jobs, pictures and plots know it), or the id. */
+function mapRef(kinds = null) {
+  const layers = usedLayerIds(kinds);
+  if (layers.length) return { id: state.map.id, layers };
   const p = state.preset;
   return p && p.map_id === state.map.id ? { preset: p.name } : { id: state.map.id };
 }
@@ -711,6 +725,7 @@ async function planOne(panel, exactJob) {
     if (out.error) {
       showError(panel, out.error);
       $(".job-status", panel).textContent = out.code ? `failed (${out.code})` : "failed";
+      if (out.code === "closed_environment") showCutBy(panel, out.details && out.details.layers);
       return false;
     }
     const job = out.job, res = job.result || {};
@@ -734,6 +749,9 @@ async function planOne(panel, exactJob) {
     $(".seed", panel).textContent = String(job.seed);
     showPictureLink(panel, job.id, panelGen);
     if (job.error) showError(panel, `${job.error.message} (${job.error.code})`);
+    if (job.error && job.error.code === "closed_environment" && job.request && job.request.layers) { // named in its message
+      showCutBy(panel, job.request.layers.applied.filter((l) => job.error.message.includes(l.id)));
+    }
     if (ITERATIVE.has(algorithm) && res.best_length_history && res.best_length_history.some((v) => v !== null)) {
       const img = $(".convergence", panel);
       // fetched (not img.src) so that the API key goes with it
@@ -774,7 +792,7 @@ function showPictureLink(panel, jobId, panelGen) {
 function presetOptimum(clearance) {
   const p = state.preset;
   const same = p && String(p.start) === String(state.start) && String(p.goal) === String(state.goal);
-  return same && clearance === 0 && !(robotRadiusCells() > 0) ? p.exact_length : undefined;
+  return same && clearance === 0 && !(robotRadiusCells() > 0) && !usedLayerIds().length ? p.exact_length : undefined;
 }
 
 async function plan() {
@@ -1049,7 +1067,9 @@ async function runFleet(kind) {
   if (!state.map || fleet.stops.length < 2) { fleetMessage("add at least two stops first: tick “Clicks add stops”, then click the map", true); return; }
   clearFleetResult();
   const gen = fleet.gen, stops = fleet.stops.map((p) => [...p]);
-  const base = { map: mapRef(), clearance: lengthCells(Number($("#clearance").value) || 0) }; // stops are cells
+  // stops are cells: the robot's radius (a disc) or the clearance in cells; the ticked keepout and obstacle layers
+  const radius = robotRadiusCells();
+  const base = { map: mapRef(BLOCKING), ...(radius > 0 ? { robot_radius: radius } : { clearance: lengthCells(Number($("#clearance").value) || 0) }) };
   const roundtrip = $("#tour-roundtrip").checked;
   const body = kind === "matrix" ? { ...base, points: stops } : {
     ...base, start: stops[0], waypoints: stops.slice(1), order: $("#tour-optimize").checked ? "optimize" : "fixed",
@@ -1057,7 +1077,8 @@ async function runFleet(kind) {
   };
   fleet.busy = true;
   fleetButtons();
-  fleetMessage(`computing the ${kind}…`);
+  const slow = usedLayerIds(["speed"]).length;
+  fleetMessage(`computing the ${kind}…` + (slow ? " (speed zones apply to plans only)" : ""));
   try {
     let job = null, error = null;
     try { job = await postJob(`/${kind}`, body); } catch (e) { error = e; }
@@ -1462,7 +1483,14 @@ async function loadMap(mapId, preset, frame, keep = null) {
   info.textContent = `${m.width} × ${m.height} cells` + (state.frame ? `, ${state.frame.resolution} m per cell` : ", no frame (cells only)")
     + (preset ? ` (${preset.name})` : "");
   setStatus(preset ? `preset ${preset.name}: start and goal set` : "map loaded: click the start, then the goal");
+  zones.shapes = [];
+  zones.poly = null;
+  zones.layers = [];
+  zones.cells = new Map();
+  showLayers();
+  zonesChanged();
   viewChanged();
+  await Promise.all([loadLayers(), loadVersions()]);
 }
 
 async function upload(event) {
@@ -1508,6 +1536,7 @@ async function init() {
     for (const axis of ["x", "y"]) $(`#${which}-${axis}`).addEventListener("change", () => onTyped(which));
   }
   installMapTool();
+  installZones();
   for (const id of ["clearance", "robot-radius"]) $(`#${id}`).addEventListener("change", () => { resultsStale(); clearFleetResult(); drawAll(); });
   for (const id of ["goal-tolerance", "start-tolerance", "timeout", "goal-yaw", "costs", "cost-inflation", "cost-scaling", "cost-weight"]) {
     $(`#${id}`).addEventListener("change", () => { resultsStale(); drawAll(); });
