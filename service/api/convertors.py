@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from starlette.convertors import Convertor, register_url_convertor
 
-__all__ = ["DOTLESS", "SHA256"]
+__all__ = ["DOTLESS", "LAYER", "SHA256"]
 
 
 class _Pattern(Convertor[str]):
@@ -25,6 +25,8 @@ DOTLESS = "dotless"
 """An id with no dot or slash (job and experiment ids are UUIDs)."""
 SHA256 = "sha256"
 """64 lower-case hex digits (map ids are SHA-256 digests)."""
+LAYER = "layer"
+"""A layer id: ``lyr_`` and 32 hex digits (so ``/maps/{id}/layers/upload`` is not a layer)."""
 
 
 
@@ -37,4 +39,9 @@ class _Sha256(_Pattern):
 
 
 register_url_convertor(DOTLESS, _Dotless())
+class _Layer(_Pattern):
+    regex = "lyr_[0-9a-f]{32}"
+
+
 register_url_convertor(SHA256, _Sha256())
+register_url_convertor(LAYER, _Layer())

@@ -178,7 +178,8 @@ class Catalog:
         with self._lock:
             geo = self._geometries.pop(key, None)
         if geo is not None:  # built for a tolerance search: share it
-            problem = Problem(geo.grid, tuple(start), tuple(goal), float(clearance), None, robot_radius)  # type: ignore[arg-type]
+            radius = 0.0 if robot_radius is None else float(robot_radius)
+            problem = Problem(geo.grid, tuple(start), tuple(goal), float(clearance), None, radius)  # type: ignore[arg-type]
             object.__setattr__(problem, "geometry", geo)
             problem = problem.with_endpoints(start, goal)
         else:

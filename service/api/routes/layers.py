@@ -221,7 +221,7 @@ async def list_layers(map_id: MapId, state: StateDep, caller: CallerDep) -> Resp
 
 
 @router.get(
-    "/maps/{map_id:sha256}/layers/{layer_id}",
+    "/maps/{map_id:sha256}/layers/{layer_id:layer}",
     response_model=LayerInfo,
     summary="One layer",
     responses=problem_responses(404, 422),
@@ -231,7 +231,7 @@ async def get_layer(map_id: MapId, layer_id: LayerId, state: StateDep, caller: C
 
 
 @router.delete(
-    "/maps/{map_id:sha256}/layers/{layer_id}",
+    "/maps/{map_id:sha256}/layers/{layer_id:layer}",
     status_code=204,
     summary="Remove a layer",
     description="Plans from now on no longer apply it (jobs that did keep its id in `request.layers`).",
