@@ -96,6 +96,11 @@ class ResolvedMap:
     base: PackedMap | None = None
     """With layers: the map as stored, before they were applied."""
 
+    def layers_request(self) -> dict[str, Any]:
+        """``{"layers": ...}`` for a job's ``request`` when the request named layers, else nothing."""
+        echo = self.layers_echo()
+        return {} if echo is None else {"layers": echo}
+
     def layers_echo(self) -> dict[str, Any] | None:
         """What the job records of its layers: the map they were applied to and which did what."""
         if self.layers is None or self.base is None:

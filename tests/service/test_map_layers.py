@@ -337,3 +337,20 @@ def test_a_nav2_keepout_mask_is_uploaded_with_its_yaml(client: httpx.Client) -> 
     bad = client.post(f"/maps/{map_id}/layers/upload",
                       files={"yaml": ("k.yaml", other, "text/plain"), "image": ("k.png", pgm(mask), "image/png")})  # fmt: skip
     assert_problem(bad, 422, "mask_mismatch")
+
+
+def test_a_matrix_and_a_batch_record_the_layers_they_applied(client: httpx.Client) -> None:
+    grid = np.zeros((8, 12), dtype=bool)
+    map_id = _upload(client, grid)
+    layer = _layer(client, map_id, {"kind": "keepout", "name": "aisle", "zones": [{"rect": [5, 0, 6, 6]}]})
+    ref = {"id": map_id, "layers": [layer["id"]]}
+    want = {"map_id": map_id, "applied": [{"id": layer["id"], "kind": "keepout", "name": "aisle"}], "expired": []}
+    matrix = client.post("/matrix?wait=30", json={"map": ref, "points": [[1, 1], [10, 1]], "paths": True}).json()
+    assert matrix["layers"] == want and matrix["status"] == "succeeded"
+    mask = np.zeros_like(grid)
+    mask[0:7, 5:7] = True
+    assert reference_path_feasible(grid | mask, matrix["result"]["paths"][0][1])
+    batch = client.post("/plans?wait=30", json={"map": ref, "pairs": [{"start": [1, 1], "goal": [10, 1]}]}).json()
+    assert batch["layers"] == want and reference_path_feasible(grid | mask, batch["results"][0]["path"])
+    plain = client.post("/plans?wait=30", json={"map": {"id": map_id}, "pairs": [{"start": [1, 1], "goal": [10, 1]}]}).json()
+    assert plain["layers"] is None

@@ -16,9 +16,9 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 
-from ...api.schemas import JobError, JobStatusName, JobTimings, MapFrame, timings_of
+from ...api.schemas import JobError, JobLayers, JobStatusName, JobTimings, MapFrame, timings_of
 from ...errors import ApiError
 from ...runner.problems import ProblemCache
 from ..intake import Context, Intake
@@ -41,6 +41,7 @@ class KindJob(BaseModel):
     error: JobError | None
     timings: JobTimings
     frame: MapFrame | None = None
+    layers: JobLayers | None = Field(None, description="The map layers the request named, when it named any.")
 
 
 def job_fields(rec: JobRecord) -> dict[str, Any]:
@@ -55,6 +56,7 @@ def job_fields(rec: JobRecord) -> dict[str, Any]:
         "error": error,
         "timings": timings_of(rec.created_at, rec.started_at, rec.finished_at, rec.planning_s),
         "frame": None if rec.frame is None else MapFrame(**rec.frame),
+        "layers": (rec.request or {}).get("layers"),
     }
 
 

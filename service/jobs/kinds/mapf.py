@@ -135,7 +135,7 @@ class MapfKind(JobKind[MapfRequest]):
             timeout_s=timeout,
             inputs={"solver": req.solver, "starts": starts, "goals": goals, "anytime_s": req.anytime_s, "speed": req.speed},
         )
-        return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units})
+        return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units, **found.layers_request()})
 
     def public(self, rec: JobRecord) -> MapfJob:
         inputs = rec.inputs or {}

@@ -171,7 +171,7 @@ class MatrixKind(JobKind[MatrixRequest]):
                     "sources": sources, "targets": targets, "paths": req.paths,
                     **({} if radius is None else {"robot_radius": radius})},
         )
-        return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units})
+        return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units, **found.layers_request()})
 
     def public(self, rec: JobRecord) -> MatrixJob:
         inputs = rec.inputs or {}

@@ -184,7 +184,7 @@ class PlansKind(JobKind[PlansRequest]):
         )
         if any(y is not None for pair in yaws for y in pair):  # grid-axes yaws, only when some pair gave one
             spec = spec.replace(inputs={**spec.inputs, "yaws": yaws})
-        return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units})
+        return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units, **found.layers_request()})
 
     def public(self, rec: JobRecord) -> PlansJob:
         res = rec.result

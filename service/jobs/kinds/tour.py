@@ -163,7 +163,7 @@ class TourKind(JobKind[TourRequest]):
                 **({} if radius is None else {"robot_radius": radius}),
             },
         )
-        return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units})
+        return Intake(spec, found.packed, found.preset, found.frame, {"units": req.units, **found.layers_request()})
 
     def public(self, rec: JobRecord) -> TourJob:
         inputs = rec.inputs or {}

@@ -148,6 +148,7 @@ def validate_hybrid(req: PlanRequest, ctx: Context, kind: str) -> Intake:
         "yaw_tolerance": req.yaw_tolerance,
         **({} if req.cost is None else {"cost": req.cost.model_dump()}),
     }
+    request.update(found.layers_request())
     return Intake(spec, found.packed, found.preset, found.frame, request)
 
 
