@@ -33,6 +33,12 @@ GRID = _room()
 R = 1.2
 
 
+@functools.cache
+def _reference(start: tuple[float, ...], goal: tuple[float, ...]) -> float:
+    """The independent optimum, once per pair in this module (a pure-Python tangent graph: seconds a pair)."""
+    return reference_disc_optimum(GRID, R, start, goal)
+
+
 @pytest.fixture(scope="module")
 def client(make_module_server: Any) -> Any:
     srv = make_module_server().start()
@@ -53,7 +59,7 @@ def test_exact_reports_the_disc_optimum_and_a_feasible_polyline_near_it(client: 
                                                                          goal: tuple[float, float]) -> None:  # fmt: skip
     job = _plan(client, start=list(start), goal=list(goal), algorithm="exact", robot_radius=R)
     res = job["result"]
-    want = reference_disc_optimum(GRID, R, start, goal)
+    want = _reference(start, goal)
     assert res["optimum"] == pytest.approx(want, abs=1e-6)
     assert path_free(GRID, R, res["path"])
     assert res["optimum"] - 1e-9 <= res["length"] <= res["optimum"] * 1.001
@@ -67,7 +73,7 @@ def test_grid_planners_return_disc_feasible_paths(client: httpx.Client, algorith
     start, goal = (2.0, 2.0), (24.0, 15.0)
     res = _plan(client, start=list(start), goal=list(goal), algorithm=algorithm, robot_radius=R)["result"]
     assert path_free(GRID, R, res["path"])
-    assert res["length"] >= reference_disc_optimum(GRID, R, start, goal) - 1e-9
+    assert res["length"] >= _reference(start, goal) - 1e-9
     assert res["min_clearance"] >= R - 1e-9
 
 
@@ -80,7 +86,7 @@ def test_a_round_robot_in_metres_with_costs(client: httpx.Client) -> None:
     assert r.status_code == 200, r.text
     res = r.json()["result"]
     start, goal = (0.125 / res_m - 0.5, 0.125 / res_m - 0.5), (1.225 / res_m - 0.5, 0.775 / res_m - 0.5)
-    assert res["optimum"] == pytest.approx(reference_disc_optimum(GRID, R, start, goal), abs=1e-6)
+    assert res["optimum"] == pytest.approx(_reference(start, goal), abs=1e-6)
     assert res["optimum_m"] == pytest.approx(res["optimum"] * res_m)
     assert res["cost"] >= res["length"] and path_free(GRID, R, res["path"])
 
@@ -110,9 +116,8 @@ def _finished(client: httpx.Client, path: str, body: dict[str, Any]) -> dict[str
 STOPS = [[2.0, 2.0], [24.0, 15.5], [3.5, 15.0], [23.0, 2.0], [11.0, 9.0]]
 
 
-@functools.cache
 def _optimum(i: int, j: int) -> float:
-    return reference_disc_optimum(GRID, R, STOPS[i], STOPS[j])
+    return _reference(tuple(STOPS[i]), tuple(STOPS[j]))
 
 
 def test_a_round_robots_matrix_is_the_length_of_its_disc_paths(client: httpx.Client) -> None:
