@@ -40,6 +40,7 @@ from ..intake import (
     Units,
     check_algorithm,
     check_timeout,
+    disc_radius,
     layers_cutting,
     resolve_map,
     settle,
@@ -228,7 +229,7 @@ class PlanKind(JobKind[PlanRequest]):
         start_c, goal_c = units.point(start[:2], "start"), units.point(goal[:2], "goal")
         start_yaw = units.yaw(start[2] if len(start) > 2 else None)
         goal_yaw = units.yaw(goal[2] if len(goal) > 2 else None)
-        radius = None if req.robot_radius is None else units.length(req.robot_radius)
+        radius = disc_radius(req.robot_radius, req.clearance, units, found.packed)
         if radius is None:
             problem = settle(
                 ctx.catalog,
@@ -351,11 +352,6 @@ def disc_problem(
     per map and radius). A start or goal the disc cannot stand at moves to the nearest point it can
     within its tolerance (exactly: :mod:`planners.disc.tolerance`), else it is refused with how far
     that point is."""
-    if req.clearance:
-        raise InvalidParameter(
-            "robot_radius (a round robot) and clearance (a square one) exclude each other: give one",
-            details={"parameter": "robot_radius"},
-        )
     catalog, packed, grid = ctx.catalog, found.packed, found.grid
     try:
         return catalog.problem(packed, 0.0, start, goal, grid, robot_radius=radius)
