@@ -9,9 +9,9 @@ One module server with API keys required: every request the page sends must carr
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
-import uuid
 from collections.abc import Iterator
 from typing import Any
 
@@ -78,10 +78,17 @@ def _walled(gaps: list[range]) -> np.ndarray:
     return grid
 
 
+_UPLOADS = itertools.count(1)
+
+
 def _upload(srv: Any, grid: np.ndarray) -> str:
-    # a fresh map per test (a random blocked corner cell apart): no layer of another test is on it
+    """Upload ``grid`` as a map no other test of the module has: a counter's bits block cells of the
+    bottom-left corner, so the desktop and phone runs of one test (which share the server) never meet
+    each other's layers on the same content-addressed map."""
     g = grid.astype(int).tolist()
-    g[H - 1][int(uuid.uuid4().int % 10)] = 1
+    n = next(_UPLOADS)
+    for bit in range(10):
+        g[H - 1][bit] = max(g[H - 1][bit], (n >> bit) & 1)
     with _client(srv) as c:
         r = c.post("/maps", json={"grid": g})
         assert r.status_code in (200, 201), r.text
