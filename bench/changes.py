@@ -26,7 +26,8 @@ import httpx
 import numpy as np
 
 from planners import PlanningError, Problem, plan
-from planners.anyangle.polyanya.mesh import build_mesh
+from planners.anyangle.polyanya import build_mesh, repair_mesh
+from planners.geometry import Geometry
 
 from .bigmaps import game_map, street_map
 from .fleet import _finished, _free_points, _movingai_text, _store
@@ -83,6 +84,21 @@ def _from_scratch(grid: np.ndarray, s: list[float], g: list[float]) -> float:
     return time.perf_counter() - t0
 
 
+def _repair_vs_scratch(grid: np.ndarray, rng: np.random.Generator, rounds: int) -> tuple[list[float], list[float]]:
+    """In this process, ``rounds`` 100-cell changes in a row: seconds to repair each version's mesh
+    from the one before (its geometry included) and to prepare it from scratch, side by side."""
+    mesh = build_mesh(Geometry(grid))
+    repairs, scratch = [], []
+    for _ in range(rounds):
+        _, grid = _change(grid, rng)
+        t0 = time.perf_counter()
+        repaired = repair_mesh(mesh, Geometry(grid))
+        repairs.append(time.perf_counter() - t0)
+        scratch.append(_from_scratch(grid, *_pair(grid, rng)))
+        mesh = repaired
+    return repairs, scratch
+
+
 def run_changes(cfg: Config, rec: Recorder) -> None:
     rec.text(f"Load at start: `{_uptime()}` (2 cores, shared).")
     maps = [("street-1024 (seed 0)", street_map(1024, 0))]
@@ -95,6 +111,11 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
          "Exact 0.2 s later p50", "Exact 0.2 s later p95", "  planning_s p50", "Warm exact p50",
          "From scratch p50", "Whole upload p50"],
     )  # fmt: skip
+    local = rec.table(
+        "The mesh repaired around each change against the map prepared from scratch, in this process (same grids, "
+        "alternating)",
+        ["Map", "Changes", "Repair p50", "Repair p95", "From scratch p50", "From scratch ÷ repair (median)"],
+    )
     agree = rec.table(
         f"{QUERIES} exact queries on the last version (one POST /plans) against the grid prepared from scratch here",
         ["Map", "Compared", "Worst |Δ length|", "No path on one side only"],
@@ -103,6 +124,13 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
     next_rows: list[tuple[str, float]] = []
     speed_rows: list[tuple[str, float]] = []
     later_rows: list[tuple[str, float]] = []
+    repair_rows: list[tuple[str, float]] = []
+    for name, grid in maps:
+        repairs, scratch_here = _repair_vs_scratch(grid, np.random.default_rng(25), rounds)
+        ratio = statistics.median([b / a for a, b in zip(repairs, scratch_here, strict=True)])
+        local.add(name, rounds, fmt_s(statistics.median(repairs)), fmt_s(p95(repairs)),
+                  fmt_s(statistics.median(scratch_here)), f"{ratio:.1f}×")  # fmt: skip
+        repair_rows.append((name, ratio))
     agree_ok = True
     with tempfile.TemporaryDirectory(prefix="gridplan-bench-changes-") as d:
         srv = Server(Path(d), name="changes")
@@ -156,9 +184,9 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
         "Next exact: POST /plan (`exact`, random free cells) on the new version at once after the PATCH's answer; "
         "0.2 s later: the same after a PATCH and a 0.2 s pause; warm: a second query on a version. planning_s: the "
         "job's own planning time. From scratch: Problem.create and the navigation mesh of the grid in this process. "
-        "Whole upload: POST /maps of the grid as gzip MovingAI text (already stored: the version has its id). The mesh "
-        "is not repaired locally: before it answers, a PATCH has one idle worker prepare the version from scratch (up to "
-        "1 s), and jobs on that map go to that worker."
+        "Whole upload: POST /maps of the grid as gzip MovingAI text (already stored: the version has its id). Before it "
+        "answers, a PATCH has one idle worker prepare the version (up to 1 s): the worker that holds the parent repairs "
+        "the parent's mesh around the change; jobs on that map then go to that worker."
     )
     rec.target_within("changes-patch", "PATCH p95", patch_rows, PATCH_P95_MAX_S, fmt_s)
     rec.target_within("changes-next", "next exact query p95 after the PATCH", next_rows, NEXT_EXACT_P95_MAX_S, fmt_s)
@@ -167,6 +195,9 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
                + ("; ".join(f"{n} {v:.1f}×" for n, v in speed_rows) or "not measured")
                + " (with the query 0.2 s after the PATCH: " + "; ".join(f"{n} {v:.1f}×" for n, v in later_rows) + ")",
                met if speed_rows else None)  # fmt: skip
+    rec.target("changes-repair", "from scratch ÷ local repair of the mesh (geometry included), median: "
+               + "; ".join(f"{n} {v:.1f}×" for n, v in repair_rows) + f" (target ≥ {SPEEDUP_MIN:g}×)",
+               all(v >= SPEEDUP_MIN for _, v in repair_rows))  # fmt: skip
     rec.target("changes-agree", "every compared length within 1e-9" if agree_ok else "a length differed (see the table)", agree_ok,
                "quick run: 250 queries" if cfg.quick else None)  # fmt: skip
     rec.text(f"Load at end: `{_uptime()}`.")
@@ -206,6 +237,7 @@ SECTIONS = [
             TargetSpec("changes-patch", f"issue 24: PATCH of a 100-cell change on a 1024² map ≤ {PATCH_P95_MAX_S * 1000:g} ms (p95)"),
             TargetSpec("changes-next", f"issue 24: next exact query after the PATCH ≤ {NEXT_EXACT_P95_MAX_S * 1000:g} ms (p95)"),
             TargetSpec("changes-speedup", f"issue 24: PATCH + next query ≥ {SPEEDUP_MIN:g}× faster than uploading and preparing from scratch"),
+            TargetSpec("changes-repair", f"issue 24: the mesh repaired locally ≥ {SPEEDUP_MIN:g}× faster than preparing the map from scratch (in process)"),
             TargetSpec("changes-agree", "issue 24: 1,000 lengths on the version equal those of the grid prepared whole (1e-9)"),
         ),
     )

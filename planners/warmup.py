@@ -113,6 +113,7 @@ def warm_up(say: Callable[[str], None] | None = None, *, everything: bool = Fals
         graph.shortest(np.array(s, float), np.array(g, float), sweep=True)
     _warm_costs(say)
     _warm_discs(say)
+    _warm_repair(say)
     if everything:
         _warm_the_rest(say)
     return available
@@ -139,6 +140,18 @@ def _warm_discs(say: Callable[[str], None]) -> None:
     for s, g in (((0, 0), (7, 7)), ((0.2, 0.1), (6.5, 6.6))):
         for name in DISC_ALGORITHMS:
             plan(Problem.create(_GRID, s, g, robot_radius=0.35), name, seed=0)
+
+
+def _warm_repair(say: Callable[[str], None]) -> None:
+    """A map version's mesh repaired from its parent's (what a worker does on a PATCH)."""
+    from .anyangle.polyanya import build_mesh, repair_mesh
+    from .geometry import Geometry
+
+    say("warming the mesh repair")
+    grid = np.random.default_rng(0).random((40, 40)) < 0.3  # small polygons: a change repairs, not rebuilds
+    changed = grid.copy()
+    changed[20, 18:22] = ~changed[20, 18:22]
+    repair_mesh(build_mesh(Geometry(grid)), Geometry(changed))
 
 
 def _warm_the_rest(say: Callable[[str], None]) -> None:

@@ -80,6 +80,9 @@ class Geometry:
         Safety distance ``d >= 0`` in cell units.
     """
 
+    _regions: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
+    """A decomposition of the free space that answers connectivity (see :meth:`share_regions`)."""
+
     def __init__(self, grid: NDArray[np.bool_], clearance: float = 0.0) -> None:
         grid = np.asarray(grid, dtype=bool)
         self.grid = grid
@@ -177,10 +180,32 @@ class Geometry:
 
         Free rectangles that share an edge are joined through it; rectangles meeting
         only at a corner are not (that corner is a pinch point), so these components
-        are exactly the components of the free space.
+        are exactly the components of the free space. With shared regions (a mesh's
+        polygons) they are read off those, numbered as :meth:`component` numbers them.
         """
+        if self._regions is not None:
+            regions, comp = self._regions
+            return np.where(regions >= 0, comp[np.maximum(regions, 0)] + 1, 0).astype(np.int32)
         labels, _ = ndimage.label(~self.covered)
         return labels
+
+    def share_regions(self, regions: NDArray[np.int32], region_component: NDArray[np.int32]) -> None:
+        """Answer connectivity from a decomposition of the free space built anyway (a navigation
+        mesh: ``regions[j, i]`` the polygon holding free rectangle ``(j, i)``, -1 where covered, and
+        ``region_component`` each polygon's component), instead of labelling every rectangle again.
+
+        A lookup per query instead of a labelling of the map (tens of ms on 1024² maps, and
+        again for each new version of a map); ignored once labels exist (numbering stays one)."""
+        if "_labels" not in self.__dict__ and regions.shape == self.covered.shape:
+            self._regions = (regions, region_component)
+
+    def _label_at(self, j: int, i: int) -> int:
+        """The component label of free rectangle ``(j, i)`` (0: covered)."""
+        if self._regions is not None and "_labels" not in self.__dict__:
+            regions, comp = self._regions
+            r = int(regions[j, i])
+            return 0 if r < 0 else int(comp[r]) + 1
+        return int(self._labels[j, i])
 
     def component(self, point: ArrayLike) -> int:
         """Label of the free-space component holding a free point (0 if blocked)."""
@@ -189,11 +214,11 @@ class Geometry:
             return 0
         xl, xh, _ = kernels.locate(float(pt[0, 0]), self.xs, TOL)
         yl, yh, _ = kernels.locate(float(pt[0, 1]), self.ys, TOL)
-        lab = self._labels
         for yy in (yl, yh):
             for xx in (xl, xh):
-                if lab[yy, xx]:
-                    return int(lab[yy, xx])
+                label = self._label_at(yy, xx)
+                if label:
+                    return label
         return 0  # pragma: no cover - a free point always touches a free rectangle
 
     def connected(self, a: ArrayLike, b: ArrayLike) -> bool:

@@ -292,10 +292,10 @@ class Dispatcher:
 
     # -- events from the backend -----------------------------------------------------------
 
-    async def prepare(self, packed: PackedMap, wait_s: float) -> bool:
-        """Let an idle worker of the backend prepare a new map version (a hint; see
-        QueueBackend.prepare) and wait up to ``wait_s`` for it: True if it is prepared."""
-        fut = self.backend.prepare(packed)
+    async def prepare(self, packed: PackedMap, wait_s: float, parent: str | None = None) -> bool:
+        """Let an idle worker of the backend prepare a new map version made from ``parent`` (a
+        hint; see QueueBackend.prepare) and wait up to ``wait_s`` for it: True if it is prepared."""
+        fut = self.backend.prepare(packed, parent)
         if fut is None:
             return False
         try:

@@ -273,22 +273,25 @@ class LocalQueue(QueueBackend):
             w = next((w for w in idle if rec.spec.map_id in w.lru), idle[0])
             self._send(w, rec, packed)  # a worker that just died is dropped and the job kept first in line
 
-    def prepare(self, packed: PackedMap) -> asyncio.Future[None] | None:
+    def prepare(self, packed: PackedMap, parent: str | None = None) -> asyncio.Future[None] | None:
         """Send the map to one idle worker to prepare (geometry, connectivity, the exact mesh at
         clearance 0) while no job waits; the future resolves when it answers ``prepared``, and
         jobs on that map then go to it (:meth:`_dispatch`). No job is sent to it meanwhile;
-        another idle worker is always left for jobs, and only one core is spent."""
+        another idle worker is always left for jobs, and only one core is spent. A worker that
+        holds ``parent`` (the map the version was made from) is preferred: it repairs the
+        parent's mesh around the change instead of building the version's from scratch."""
         if self._stopping or self._pending or self._loop is None:
             return None  # jobs are waiting: they come first
         idle = [w for w in self._workers if w.ready and not w.dead and w.running is None and not w.preparing]
         if len(idle) < (2 if len(self._workers) > 1 else 1):
             return None  # keep a worker for the jobs (or, alone, the one)
-        w = next((w for w in idle if packed.id in w.lru), idle[0])
+        w = next((w for w in idle if packed.id in w.lru), None)
+        w = w or next((w for w in idle if parent is not None and parent in w.lru), idle[0])
         missing, _ = w.lru.touch(packed.id, packed.width * packed.height)
         cells = (packed.width, packed.height, packed.cells) if missing else None
         try:
             with _blocking(w.conn):
-                send_message(w.conn, ("prepare", 0, {"map_id": packed.id}, cells))
+                send_message(w.conn, ("prepare", 0, {"map_id": packed.id, "parent": parent}, cells))
         except OSError:
             self._on_exit(w)
             return None

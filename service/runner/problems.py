@@ -60,6 +60,10 @@ class ProblemCache:
             width, height, cells_bytes = packed
             self._grids[map_id] = unpack(width, height, cells_bytes)
 
+    def holds(self, map_id: str) -> bool:
+        """True if this worker holds the map's grid (it was sent here and not evicted)."""
+        return map_id in self._grids
+
     def grid(self, map_id: str) -> Any:
         """The cached grid of a map this worker holds."""
         return self._grids[map_id]

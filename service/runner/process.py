@@ -3,8 +3,9 @@
 Planning is CPU-bound, so it runs here and never on the API's event loop. A worker takes
 one job at a time over its pipe: ``("job", seq, spec, cells)`` in, ``("done", seq,
 outcome)`` out, where ``cells`` is sent only the first time this worker needs a map
-(:class:`~service.runner.problems.MapLRU`). ``("prepare", 0, {"map_id"}, cells)`` (a map
-version just made) builds what that map's first job would and answers ``("prepared", 0, None)``.
+(:class:`~service.runner.problems.MapLRU`). ``("prepare", 0, {"map_id", "parent"}, cells)`` (a
+map version just made, and the map it was made from) builds what that map's first job would,
+repairing the parent's mesh where this worker holds it, and answers ``("prepared", 0, None)``.
 """
 
 from __future__ import annotations
@@ -50,15 +51,28 @@ def warm_up() -> list[str]:
     return available
 
 
-def _prepare(problems: ProblemCache, map_id: str, packed: Any) -> Geometry | None:
+def _prepare(problems: ProblemCache, map_id: str, packed: Any, parent: str | None = None) -> Geometry | None:
     """What the first job on a map would build: its grid, its geometry at clearance 0 and the
-    exact planner's mesh (all cached for the jobs); the geometry, or None if that failed."""
-    from planners.anyangle.polyanya import prepare as prepare_mesh  # here: the API process imports this module too
+    exact planner's mesh (all cached for the jobs); the geometry, or None if that failed.
 
+    For a version made from ``parent`` by a change, the mesh is repaired from the parent's
+    when this worker holds it (:func:`planners.anyangle.polyanya.prepare_from`), which is
+    local to the change; the geometry then answers connectivity from the mesh."""
+    # imported here: the API process imports this module too
+    from planners.anyangle.polyanya import cached, prepare_from
+    from planners.anyangle.polyanya import prepare as prepare_mesh
+
+    t0 = time.perf_counter()
     try:
         problems.add_or_touch(map_id, packed)
         geo = problems.geometry(map_id, 0.0)
-        prepare_mesh(geo)
+        base = problems.geometry(parent, 0.0) if parent is not None and problems.holds(parent) else None
+        how = "repaired from " + str(parent) if base is not None and cached(base) is not None else "built"
+        if base is not None:
+            prepare_from(base, geo)
+        else:
+            prepare_mesh(geo)
+        log.info("map %s prepared: mesh %s in %.1f ms", map_id, how, 1e3 * (time.perf_counter() - t0))
     except Exception:  # a hint that failed costs the job its own preparation, nothing more
         log.exception("preparing map %s failed", map_id)
         return None
@@ -107,13 +121,11 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
             return
         what, seq, spec_dict, packed = msg
         if what == "prepare":  # a hint (a new map version): never the worker's end
-            geo = _prepare(problems, spec_dict["map_id"], packed)
+            _prepare(problems, spec_dict["map_id"], packed, spec_dict.get("parent"))
             try:
                 send_message(conn, ("prepared", seq, None))
             except (BrokenPipeError, OSError):
                 return
-            if geo is not None:  # then what a plan's closed-environment check reads (a job may wait for it)
-                _labels = geo._labels
             continue
         spec = JobSpec.from_dict(spec_dict)
         try:

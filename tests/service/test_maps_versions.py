@@ -341,3 +341,39 @@ def test_a_lone_worker_prepares_a_version_then_plans_on_it(make_server: Any) -> 
                 if job.status_code == 200:
                     assert job.json()["status"] == "succeeded" and job.json()["map_id"] == vid
             root = vid
+
+
+def test_a_chain_of_versions_is_repaired_on_the_worker_that_holds_the_map(make_server: Any) -> None:
+    """A map in use (planned on), then five PATCHes in a row: each version's mesh is repaired from
+    its parent's on the worker that holds the parent (the worker's log says so), and 60 exact
+    queries on each version have the lengths of the grid prepared from scratch here (1e-9)."""
+    srv = make_server(GRIDPLAN_WORKERS="2", GRIDPLAN_LOG_LEVEL="info").start()
+    grid = _random_grid(11, 80, 80, 0.2)
+    rng = np.random.default_rng(5)
+    with srv.client() as c:
+        parent = _upload(c, grid)["id"]
+        free = np.argwhere(~grid)[:, ::-1].tolist()
+        first = c.post("/plan", params={"wait": 60}, json={"map": {"id": parent}, "start": free[0], "goal": free[-1],
+                                                           "algorithm": "exact"})  # fmt: skip
+        assert first.status_code in (200, 422) and first.json().get("code", "closed_environment") == "closed_environment"
+        for k in range(5):
+            x, y = (int(v) for v in rng.integers(0, 74, 2))
+            r = c.patch(f"/maps/{parent}", json={"changes": [{"rect": [x, y, x + 5, y + 5], "blocked": k % 2 == 0}]})
+            assert r.status_code == 201, r.text
+            vid = r.json()["id"]
+            want = np.array(c.get(f"/maps/{vid}").json()["grid"], dtype=bool)
+            free = np.argwhere(~want)[:, ::-1]
+            pairs = [free[rng.choice(len(free), 2, replace=False)].tolist() for _ in range(60)]
+            body = {"map": {"id": vid}, "algorithm": "exact", "pairs": [{"start": s, "goal": g} for s, g in pairs]}
+            job = c.post("/plans", json=body, params={"wait": 60}).json()
+            assert job["status"] == "succeeded", job
+            base = Problem.create(want, pairs[0][0], pairs[0][1])
+            for (s, g), got in zip(pairs, job["results"], strict=True):
+                try:
+                    res = run_plan(base.with_endpoints(s, g), "exact")
+                except PlanningError:
+                    assert got["length"] is None, (s, g, got)
+                    continue
+                assert got["length"] == pytest.approx(res.length, abs=1e-9), (s, g)
+            assert f"map {vid} prepared: mesh repaired from {parent}" in srv.log_path.read_text(), srv.log()
+            parent = vid

@@ -12,8 +12,9 @@ import threading
 from ...geometry import Geometry
 from ...support.lru import LRU, info_mb
 from .mesh import Mesh, build_mesh
+from .repair import repair_mesh
 
-__all__ = ["cache_info", "clear_cache", "prepare", "set_cache_limit_mb"]
+__all__ = ["cache_info", "cached", "clear_cache", "prepare", "prepare_from", "set_cache_limit_mb"]
 
 DEFAULT_CACHE_MB = 512.0
 
@@ -37,14 +38,34 @@ def cache_info() -> dict[str, float]:
         return info_mb(_cache)
 
 
+def cached(geo: Geometry) -> Mesh | None:
+    """The cached mesh of ``geo``'s map and clearance, or None (nothing is built)."""
+    with _lock:
+        return _cache.get(geo.content_key)
+
+
 def prepare(geo: Geometry) -> Mesh:
-    """The mesh of ``geo``'s map and clearance, built on first use and cached."""
+    """The mesh of ``geo``'s map and clearance, built on first use and cached.
+
+    The geometry then answers connectivity from the mesh's polygons (:meth:`Geometry.share_regions`)."""
+    return _prepared(geo, None)
+
+
+def prepare_from(parent: Geometry, geo: Geometry) -> Mesh:
+    """:func:`prepare` for a changed map: when ``parent``'s mesh (the map before the change, same
+    size and clearance) is cached, ``geo``'s is repaired from it locally (:mod:`.repair`),
+    else built. The answers are those of a full build either way."""
+    return _prepared(geo, parent)
+
+
+def _prepared(geo: Geometry, parent: Geometry | None) -> Mesh:
     key = geo.content_key
     with _lock:
-        hit = _cache.get(key)
-        if hit is not None:
-            return hit
-    mesh = build_mesh(geo)
-    with _lock:
-        _cache.put(key, mesh, mesh.nbytes)
+        mesh = _cache.get(key)
+        old = None if mesh is not None or parent is None else _cache.get(parent.content_key)
+    if mesh is None:
+        mesh = build_mesh(geo) if old is None else repair_mesh(old, geo)
+        with _lock:
+            _cache.put(key, mesh, mesh.nbytes)
+    geo.share_regions(mesh.rect_poly, mesh.pcomp)
     return mesh

@@ -66,6 +66,10 @@ class Mesh:
     """For a dead polygon, its neighbour toward the core (-1 at the root of a tree component)."""
     max_degree: int
     """Most vertices of one polygon (bounds the successors of one expansion)."""
+    box: NDArray[np.int64]
+    """Each polygon's rectangles: columns ``a..b``, rows ``jb..jt`` (what :mod:`.repair` rewalks)."""
+    corner_at: NDArray[np.int32]
+    """Convex-corner id at each line crossing ``(j, i)``, or -1 (what :mod:`.repair` renumbers)."""
     build_s: float = 0.0
 
     @property
@@ -80,7 +84,7 @@ class Mesh:
     def nbytes(self) -> int:
         return int(sum(getattr(self, f).nbytes for f in (
             "xs", "ys", "rect_poly", "pbox", "pstart", "vx", "vy", "vcorner", "enbr", "cx", "cy", "cquad", "cpoly",
-            "covered", "pcomp", "pdead", "pparent")))
+            "covered", "pcomp", "pdead", "pparent", "box", "corner_at")))
 
 
 @njit(cache=True, nogil=True)
@@ -321,5 +325,6 @@ def build_mesh(geo: Geometry, orientation: str = "rows") -> Mesh:
         vx=np.ascontiguousarray(xs[vi]), vy=np.ascontiguousarray(ys[vj]), vcorner=corner_id[vj, vi].copy(),
         enbr=enbr, cx=np.ascontiguousarray(xs[ci]), cy=np.ascontiguousarray(ys[cj]), cquad=cquad,
         cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,
-        max_degree=int(np.diff(pstart).max()) if len(box) else 0, build_s=time.perf_counter() - t0,
+        max_degree=int(np.diff(pstart).max()) if len(box) else 0, box=np.ascontiguousarray(box, dtype=np.int64),
+        corner_at=corner_id, build_s=time.perf_counter() - t0,
     )

@@ -62,8 +62,9 @@ id uploading that grid whole would give (same frame, same source; a changed cell
 `parent` (this map) and `change` (the body as sent, with its `effect`: cells blocked and freed). The old version
 stays and keeps planning. 201 with `Location` for a new version; 200 when the result is already stored (a change
 that alters nothing answers this map itself; a version already made answers it as stored, with its own parent).
-Before answering, the PATCH lets an idle pool worker prepare the version for `exact` (up to 1 s; a 1024² map takes
-tens of milliseconds), so the next query on it does not pay for that.
+Before answering, the PATCH lets an idle pool worker prepare the version for `exact` (up to 1 s), so the next query
+on it does not pay for that: a worker that holds this map repairs its navigation mesh around the change (a few
+milliseconds on a 1024² map) instead of building the version's from scratch.
 
 A change covers the cells whose **centres** lie in its shape, boundary included: a `rect` in cells `[x0, y0, x1, y1]`
 is the cells x0..x1, y0..y1 inclusive (integers); a `polygon` (at least 3 vertices; even-odd where it crosses
@@ -126,8 +127,10 @@ async def patch_map(
     change = {**sent, "effect": {"blocked": applied.blocked, "freed": applied.freed}}
     state.catalog.remember(applied.packed)
     now = utcnow()
-    # while the version is written, an idle worker builds what its first plan would (its mesh)
-    prepared = asyncio.ensure_future(state.dispatcher.prepare(applied.packed, PREPARE_WAIT_S))
+    # while the version is written, an idle worker builds what its first plan would (its mesh, repaired from the parent's)
+    prepared = asyncio.ensure_future(state.dispatcher.prepare(applied.packed, PREPARE_WAIT_S, parent.id))
+    # and this process builds the geometry a plan's intake checks the endpoints on (the grid is at hand)
+    checked = asyncio.ensure_future(run_in_threadpool(state.catalog.geometry, applied.packed, 0.0, applied.grid))
     try:
         stored = await state.store.writer.submit(
             lambda conn: lineage.store_version(conn, applied.packed, parent.id, change, idem, now)
@@ -136,7 +139,7 @@ async def patch_map(
         prepared.cancel()  # stops the waiting only: the worker's preparation is harmless
         raise
     state.catalog.mark_persisted(applied.packed.id)
-    await prepared
+    await asyncio.gather(prepared, checked)
     info = _versioned(applied.packed, stored.created_at, stored.parent_id, stored.change)
     return json_response(info, 201 if stored.created else 200, {"Location": f"/maps/{applied.packed.id}"})
 

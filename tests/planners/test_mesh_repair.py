@@ -1,0 +1,184 @@
+"""The navigation mesh repaired after a change (issue 24 item 3) against independent answers.
+
+Answer keys: the brute-force visibility-graph optimum of ``tests.planners.reference`` on small
+maps, a mesh built from scratch on the changed grid (its queries checked against references in
+test_polyanya.py), and the free space itself (every free rectangle in exactly one polygon whose
+box holds it; neighbours across every edge, both ways). Chains of changes repair the repaired
+mesh, as a map's versions do one after another.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from planners.anyangle import polyanya
+from planners.anyangle.polyanya import Mesh, build_mesh, repair_mesh
+from planners.geometry import Geometry
+from tests.planners.reference import reference_path_feasible, reference_shortest_length
+
+
+def _change(rng: np.random.Generator, grid: np.ndarray) -> np.ndarray:
+    """A rectangle of up to 5 x 5 cells set blocked or free at a random place."""
+    h, w = grid.shape
+    x0, y0 = int(rng.integers(0, w)), int(rng.integers(0, h))
+    x1, y1 = min(w - 1, x0 + int(rng.integers(0, 5))), min(h - 1, y0 + int(rng.integers(0, 5)))
+    out = grid.copy()
+    out[y0 : y1 + 1, x0 : x1 + 1] = rng.random() < 0.6
+    return out
+
+
+def _assert_decomposes(mesh: Mesh, geo: Geometry) -> None:
+    """Every free rectangle lies in exactly one live polygon whose box holds it; covered ones in none;
+    each edge's neighbour has an edge back along the same line."""
+    cov = geo.covered
+    rp = mesh.rect_poly
+    assert ((rp >= 0) == ~cov).all()
+    counts = np.diff(mesh.pstart)
+    live = np.flatnonzero(counts > 0)
+    for p in live:
+        a, b, jb, jt = mesh.box[p]
+        assert (rp[jb : jt + 1, a : b + 1] == p).all()
+    assert len(np.unique(rp[rp >= 0])) == len(live)  # each live polygon holds rectangles, and only its own
+    for p in live:
+        for k in range(mesh.pstart[p], mesh.pstart[p + 1]):
+            q = mesh.enbr[k]
+            if q >= 0:
+                assert p in mesh.enbr[mesh.pstart[q] : mesh.pstart[q + 1]]
+    corners = np.column_stack([mesh.cx, mesh.cy])[mesh.cquad >= 0]
+    expect = np.column_stack([geo.xs[np.nonzero(mesh.corner_at >= 0)[1]], geo.ys[np.nonzero(mesh.corner_at >= 0)[0]]])
+    assert sorted(map(tuple, corners)) == sorted(map(tuple, expect)) == sorted(map(tuple, geo.convex_corners))
+
+
+def _length(mesh: Mesh, s: np.ndarray, g: np.ndarray, grid: np.ndarray) -> float:
+    route = polyanya.shortest_path(mesh, s, g)
+    if route.path is None:
+        return math.inf
+    assert reference_path_feasible(grid, route.path)
+    return route.length
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_chain_of_repairs_decomposes_the_free_space_and_keeps_the_optimum(seed: int) -> None:
+    """Ten changes in a row on a random map, each repaired from the mesh before it: the free space is
+    decomposed exactly; 3 random queries a version equal the brute-force optimum and 20 more the
+    answer on a mesh built from scratch (1e-9)."""
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(5, 10)), int(rng.integers(5, 10))
+    grid = rng.random((h, w)) < rng.uniform(0.1, 0.35)
+    mesh = build_mesh(Geometry(grid))
+    for _ in range(10):
+        grid = _change(rng, grid)
+        geo = Geometry(grid)
+        mesh = repair_mesh(mesh, geo)
+        _assert_decomposes(mesh, geo)
+        full = build_mesh(geo)
+        free = np.argwhere(~grid)
+        for k in range(23 if len(free) >= 2 else 0):
+            s = free[rng.integers(len(free))][::-1] + rng.uniform(-0.5, 0.5, 2) * (k % 2)
+            g = free[rng.integers(len(free))][::-1].astype(float)
+            got = _length(mesh, s, g, grid)
+            want = reference_shortest_length(grid, s, g) if k < 3 else polyanya.shortest_path(full, s, g).length
+            assert (math.isinf(want) and math.isinf(got)) or abs(got - want) <= 1e-9, (s, g, got, want)
+
+
+def test_repairs_on_a_large_map_answer_as_a_mesh_built_from_scratch() -> None:
+    """A 200 x 200 map of rooms and 25 changes of 10 x 10 cells (blocked, then freed): after each,
+    the repaired mesh answers 25 random queries as a full build of that grid does, and the
+    repair stays local (it does not fall back to a build: the boxes it kept are the old ones)."""
+    rng = np.random.default_rng(7)
+    grid = np.zeros((200, 200), dtype=bool)
+    grid[::20, :] = grid[:, ::20] = True
+    grid[rng.random(grid.shape) < 0.05] = True
+    for k in range(0, 200, 20):  # doors
+        grid[k, 10::20] = grid[10::20, k] = False
+    mesh = build_mesh(Geometry(grid))
+    for step in range(25):
+        x0, y0 = (int(v) for v in rng.integers(0, 190, 2))
+        changed = grid.copy()
+        changed[y0 : y0 + 10, x0 : x0 + 10] = step % 2 == 0
+        geo = Geometry(changed)
+        repaired = repair_mesh(mesh, geo)
+        far = (mesh.box[:, 2] > y0 + 11) | (mesh.box[:, 3] < y0 - 1)  # polygons far from the change's rows
+        untouched = far & (np.diff(mesh.pstart) > 0)  # (empty ids are reused anywhere)
+        assert (repaired.box[: len(mesh.box)][untouched] == mesh.box[untouched]).all()
+        full = build_mesh(geo)
+        free = np.argwhere(~changed)
+        for _ in range(25):
+            s = free[rng.integers(len(free))][::-1] + rng.uniform(-0.5, 0.5, 2)
+            g = free[rng.integers(len(free))][::-1].astype(float)
+            a, b = polyanya.shortest_path(repaired, s, g).length, polyanya.shortest_path(full, s, g).length
+            assert a == b or abs(a - b) <= 1e-9
+        grid, mesh = changed, repaired
+
+
+def test_the_old_mesh_is_left_as_it_was_and_a_change_of_nothing_is_the_old_mesh() -> None:
+    grid = np.random.default_rng(3).random((30, 30)) < 0.25
+    mesh = build_mesh(Geometry(grid))
+    before = {f: getattr(mesh, f).copy() for f in ("rect_poly", "pstart", "enbr", "vcorner", "corner_at", "box")}
+    changed = grid.copy()
+    changed[10:14, 10:14] = True
+    repair_mesh(mesh, Geometry(changed))
+    assert all((getattr(mesh, f) == v).all() for f, v in before.items())
+    assert repair_mesh(mesh, Geometry(grid)) is mesh
+
+
+def test_another_size_or_clearance_is_built_from_scratch() -> None:
+    grid = np.zeros((12, 12), dtype=bool)
+    mesh = build_mesh(Geometry(grid))
+    wider = repair_mesh(mesh, Geometry(np.zeros((12, 14), dtype=bool)))
+    assert wider.rect_poly.shape == Geometry(np.zeros((12, 14), dtype=bool)).covered.shape
+    padded = repair_mesh(mesh, Geometry(grid, 0.5))
+    assert np.array_equal(padded.xs, Geometry(grid, 0.5).xs)
+
+
+def test_prepare_from_repairs_the_parents_cached_mesh_and_connectivity_follows_the_mesh() -> None:
+    """prepare_from uses the parent's cached mesh; the version's geometry then answers connectivity
+    from its polygons, in agreement with scipy's labelling of the free rectangles."""
+    from scipy import ndimage
+
+    polyanya.clear_cache()
+    grid = np.zeros((40, 40), dtype=bool)
+    grid[:, 20] = True
+    grid[5, 20] = False  # one door
+    parent = Geometry(grid)
+    polyanya.prepare(parent)
+    closed = grid.copy()
+    closed[5, 20] = True
+    geo = Geometry(closed)
+    mesh = polyanya.prepare_from(parent, geo)
+    assert polyanya.cached(geo) is mesh
+    assert not geo.connected((2, 2), (30, 2)) and geo.connected((2, 2), (2, 30))
+    labels, _ = ndimage.label(~geo.covered)
+    ours = geo._labels
+    pairs = np.unique(np.column_stack([labels.ravel(), ours.ravel()]), axis=0)
+    assert len(pairs) == len(np.unique(labels)) == len(np.unique(ours))  # the same partition, other numbers
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.integers(0, 2**32 - 1),
+    st.lists(st.tuples(st.integers(0, 9), st.integers(0, 9), st.integers(0, 3), st.integers(0, 3), st.booleans()),
+             min_size=1, max_size=6),
+)
+def test_any_sequence_of_rectangle_changes(seed: int, changes: list[tuple[int, int, int, int, bool]]) -> None:
+    """Hypothesis: any changes on a 10 x 10 map, repaired in turn, give the free space exactly and the
+    components of a fresh labelling."""
+    grid = np.random.default_rng(seed).random((10, 10)) < 0.3
+    mesh = build_mesh(Geometry(grid))
+    for x, y, dx, dy, blocked in changes:
+        grid = grid.copy()
+        grid[y : y + dy + 1, x : x + dx + 1] = blocked
+        geo = Geometry(grid)
+        mesh = repair_mesh(mesh, geo)
+        _assert_decomposes(mesh, geo)
+        fresh = Geometry(grid)
+        free = np.argwhere(~grid)
+        for a, b in zip(free[::3], free[1::3]):
+            s, g = a[::-1].astype(float), b[::-1].astype(float)
+            same = mesh.pcomp[mesh.rect_poly[a[0] + 1, a[1] + 1]] == mesh.pcomp[mesh.rect_poly[b[0] + 1, b[1] + 1]]
+            assert same == fresh.connected(s, g)
