@@ -41,6 +41,7 @@ __all__ = [
     "MAX_RUNS",
     "START",
     "UNKNOWN",
+    "ZONE_COLOURS",
     "Layout",
     "agent_colour",
     "at_step",
@@ -103,6 +104,24 @@ _COST = "#ef6c00"
 """Cells with a cost, at an opacity that grows with it (Nav2's 252 nearly opaque)."""
 
 
+ZONE_COLOURS = {"speed": "#fdd835", "keepout": "#c62828", "obstacles": "#795548"}
+"""A job's layers (``POST /maps/{id}/layers``): speed zones a see-through yellow over the free
+cells, keepout zones red and temporary obstacles brown over the cells they block."""
+ZONE_LABELS = {"speed": "speed zone", "keepout": "keepout zone", "obstacles": "temporary obstacle"}
+_ZONE_OPACITY = {"speed": 0.55, "keepout": 1.0, "obstacles": 1.0}
+
+
+def _mask_png_uri(mask: NDArray[np.bool_], colour: str, opacity: float) -> str:
+    """Cells as an RGBA PNG in one colour (the rest clear): a zone too fragmented for runs."""
+    from PIL import Image
+
+    rgba = np.zeros((*mask.shape, 4), dtype=np.uint8)
+    rgba[mask] = (*_rgb(colour), round(255 * opacity))
+    buf = io.BytesIO()
+    Image.fromarray(rgba, mode="RGBA").save(buf, format="PNG")
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
 def _cost_png_uri(costs: NDArray[np.floating[Any]]) -> str:
     """The cost layer as an RGBA PNG: the cost colour, alpha ∝ min(c, 253)/253 (free cells clear)."""
     from PIL import Image
@@ -118,6 +137,12 @@ def _cost_png_uri(costs: NDArray[np.floating[Any]]) -> str:
 
 def _rgb(hex_colour: str) -> tuple[int, int, int]:
     return int(hex_colour[1:3], 16), int(hex_colour[3:5], 16), int(hex_colour[5:7], 16)
+
+
+def _blend(colour: str, under: str, opacity: float) -> str:
+    """``colour`` at ``opacity`` over ``under``, as one opaque colour (the PNG paints cells whole)."""
+    mixed = [round(opacity * a + (1 - opacity) * b) for a, b in zip(_rgb(colour), _rgb(under), strict=True)]
+    return "#" + "".join(f"{v:02x}" for v in mixed)
 
 
 def _png_uri(grid: NDArray[np.bool_], unknown: NDArray[np.bool_] | None = None) -> str:
@@ -210,11 +235,16 @@ def _unknown_label(grid: NDArray[np.bool_], unknown: NDArray[np.bool_]) -> str:
 
 
 def _legend(
-    clearance: float, has_path: bool, unknown: str | None = None, has_costs: bool = False
+    clearance: float,
+    has_path: bool,
+    unknown: str | None = None,
+    has_costs: bool = False,
+    zones: Mapping[str, NDArray[np.bool_]] | None = None,
 ) -> list[tuple[str, str]]:
     items = [("start", "start"), ("goal", "goal")]
     items += [("path", "path")] if has_path else []
     items.append(("obstacle", "obstacle"))
+    items += [(kind, ZONE_LABELS[kind]) for kind in ZONE_COLOURS if zones and kind in zones]
     if unknown:
         items.append(("unknown", unknown))
     if clearance > 0:
@@ -348,6 +378,34 @@ def _svg_cells(
     return parts
 
 
+def _svg_zones(zones: Mapping[str, NDArray[np.bool_]], win: Window) -> list[str]:
+    """The window's layer cells (``g.zone#zone-keepout`` etc., ``data-cells`` their count): as runs,
+    or one ``image`` per kind past :data:`MAX_RUNS`."""
+    x0, y0 = win.x0, win.y0
+    parts = []
+    for kind, colour in ZONE_COLOURS.items():
+        if kind not in zones:
+            continue
+        sub = np.asarray(zones[kind])[win.rows(), win.cols()]
+        these = runs(sub)
+        head = (f'<g id="zone-{kind}" class="zone" data-kind="{kind}" data-cells="{int(sub.sum())}" fill="{colour}" '
+                f'fill-opacity="{_ZONE_OPACITY[kind]:g}" shape-rendering="crispEdges">')  # fmt: skip
+        parts.append(head)
+        if len(these) > MAX_RUNS:
+            parts.append(
+                f'<image x="{_fmt(x0 - 0.5)}" y="{_fmt(y0 - 0.5)}" width="{win.w}" height="{win.h}" '
+                f'style="image-rendering:pixelated" preserveAspectRatio="none" '
+                f'href="{_mask_png_uri(sub, colour, _ZONE_OPACITY[kind])}"/>'
+            )
+        else:
+            parts.extend(
+                f'<rect x="{_fmt(x0 + a - 0.5)}" y="{_fmt(y0 + y - 0.5)}" width="{b - a + 1}" height="1"/>'
+                for y, a, b in these
+            )
+        parts.append("</g>")
+    return parts
+
+
 def _svg_note(lay: Layout, note: str) -> str:
     """A message over the middle of the map (no path, no solution)."""
     cx, cy = lay.left + lay.w * lay.s / 2, lay.top + lay.h * lay.s / 2
@@ -386,6 +444,7 @@ def map_svg(
     axes: str | None = None,
     crop: str | tuple[int, int, int, int] = "auto",
     width: int | None = None,
+    zones: Mapping[str, NDArray[np.bool_]] | None = None,
 ) -> str:
     """The map, obstacles dilated by ``clearance`` (square dilation, as the planners see it), start, goal, path.
 
@@ -403,15 +462,19 @@ def map_svg(
 
     ``frame`` (the job's: ``resolution``, ``origin``) with ``axes`` (``metres``, the default
     with a frame, or ``cells``) labels the axes; ``crop`` and ``width`` choose the window and
-    the picture's width (:mod:`service.pictures.view`).
+    the picture's width (:mod:`service.pictures.view`). ``zones`` (the cells of the job's
+    layers by kind: ``keepout``, ``obstacles``, ``speed``) draws each kind in its own colour
+    (:data:`ZONE_COLOURS`, ``g.zone``) with a legend entry.
     """
     axes = _axes_of(frame, axes)
     unknown_label = None if unknown is None or not unknown.any() else _unknown_label(grid, unknown)
-    legend = _legend(clearance, bool(path), unknown_label, costs is not None)
+    legend = _legend(clearance, bool(path), unknown_label, costs is not None, zones)
     points = _job_points(start, goal, path) + [p[:2] for p in (vehicle or {}).get("poses") or []]
     win, lay = _view(grid, unknown, points, crop, width, flip_y, [label for _, label in legend], heading)
     parts = _svg_open(lay, win, axes, title, heading)
     parts.extend(_svg_cells(grid, unknown, win, clearance, costs))
+    if zones:
+        parts.extend(_svg_zones(zones, win))
     s = lay.s
     nss = 'vector-effect="non-scaling-stroke"'
     if path:
@@ -550,7 +613,7 @@ def _legend_swatch(key: str, x: float, y: float) -> str:
     return f'<rect x="{_fmt(x + 1)}" y="{_fmt(y - 10)}" width="12" height="12" fill="{colour}" stroke="{_GRID}"/>'
 
 
-_SWATCHES = {"obstacle": _BLOCKED, "cost": _COST, "unknown": UNKNOWN, "dilated": _DILATED}
+_SWATCHES = {"obstacle": _BLOCKED, "cost": _COST, "unknown": UNKNOWN, "dilated": _DILATED, **ZONE_COLOURS}
 
 
 def _svg_footer(lay: Layout, legend: Sequence[tuple[str, str]], resolution: float | None) -> list[str]:
@@ -603,13 +666,14 @@ def map_png(
     axes: str | None = None,
     crop: str | tuple[int, int, int, int] = "auto",
     width: int | None = None,
+    zones: Mapping[str, NDArray[np.bool_]] | None = None,
 ) -> bytes:
     """The same picture as :func:`map_svg` (without costs and robot outlines), rasterised with Pillow."""
     from PIL import Image, ImageDraw, ImageFont
 
     axes = _axes_of(frame, axes)
     unknown_label = None if unknown is None or not unknown.any() else _unknown_label(grid, unknown)
-    legend = _legend(clearance, bool(path), unknown_label)
+    legend = _legend(clearance, bool(path), unknown_label, zones=zones)
     labels = [lb for _, lb in legend]
     win, lay = _view(grid, unknown, _job_points(start, goal, path), crop, width, flip_y, labels, heading)
     s = lay.s
@@ -628,6 +692,10 @@ def map_png(
     _png_cells(img, sub if unk is None else sub & ~unk, _BLOCKED, lay)
     if unk is not None:
         _png_cells(img, unk, UNKNOWN, lay)
+    for kind, colour in ZONE_COLOURS.items():
+        if zones and kind in zones:
+            cells = np.asarray(zones[kind])[win.rows(), win.cols()]
+            _png_cells(img, cells, colour if _ZONE_OPACITY[kind] == 1 else _blend(colour, _FREE, _ZONE_OPACITY[kind]), lay)
     if path:
         pts = [lay.px(x, y) for x, y in path]
         draw.line(pts, fill="#ffffff", width=round(lay.path_w + 2), joint="curve")

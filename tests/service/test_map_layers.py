@@ -354,3 +354,53 @@ def test_a_matrix_and_a_batch_record_the_layers_they_applied(client: httpx.Clien
     assert batch["layers"] == want and reference_path_feasible(grid | mask, batch["results"][0]["path"])
     plain = client.post("/plans?wait=30", json={"map": {"id": map_id}, "pairs": [{"start": [1, 1], "goal": [10, 1]}]}).json()
     assert plain["layers"] is None
+
+
+def test_pictures_draw_the_layers_a_job_applied_in_their_own_colours(client: httpx.Client) -> None:
+    """The SVG has one group per kind of layer applied, covering exactly the layer's cells (runs
+    counted here), with a legend entry; the PNG paints those cells in the kind's colour."""
+    import io
+    import xml.etree.ElementTree as ET
+
+    from PIL import Image
+
+    from service.pictures.render import ZONE_COLOURS
+
+    h, w = 16, 24
+    grid = np.zeros((h, w), dtype=bool)
+    grid[:, 12] = True
+    grid[3:13, 12] = False  # a wide door
+    map_id = _upload(client, grid)
+    keep = _layer(client, map_id, {"kind": "keepout", "name": "wet floor", "zones": [{"rect": [11, 3, 13, 7]}]})
+    slow = _layer(client, map_id, {"kind": "speed", "zones": [{"rect": [0, 0, 5, 15]}], "speed_limit": 50})
+    r = _plan(client, {"id": map_id, "layers": "all"}, [2, 10], [20, 10], algorithm="astar")
+    assert r.status_code == 200, r.text
+    job = r.json()
+    assert {x["id"] for x in job["request"]["layers"]["applied"]} == {keep["id"], slow["id"]}
+    svg = client.get(f"/jobs/{job['id']}/image.svg")
+    assert svg.status_code == 200, svg.text
+    root = ET.fromstring(svg.text)
+    ns = {"s": "http://www.w3.org/2000/svg"}
+    groups = {g.get("data-kind"): g for g in root.iter("{http://www.w3.org/2000/svg}g") if g.get("class") == "zone"}
+    assert set(groups) == {"keepout", "speed"}
+    for kind, cells in (("keepout", {(x, y) for x in range(11, 14) for y in range(3, 8)}),
+                        ("speed", {(x, y) for x in range(0, 6) for y in range(16)})):  # fmt: skip
+        g = groups[kind]
+        assert g.get("fill") == ZONE_COLOURS[kind] and int(g.get("data-cells")) == len(cells)
+        drawn = set()
+        for rect in g.findall("s:rect", ns):
+            x, y, width = float(rect.get("x")) + 0.5, float(rect.get("y")) + 0.5, int(rect.get("width"))
+            drawn |= {(int(x) + k, int(y)) for k in range(width)}
+        assert drawn == cells
+    legend = {t.get("data-key") for t in root.iter("{http://www.w3.org/2000/svg}text") if t.get("class") == "legend-item"}
+    assert {"keepout", "speed", "cost"} <= legend  # the speed zone's costs are what the plan ranked by
+    assert root.find(".//s:image[@id='costs']", ns) is not None
+    png = client.get(f"/jobs/{job['id']}/image.png", params={"crop": "none", "width": 480})
+    assert png.status_code == 200
+    img = Image.open(io.BytesIO(png.content)).convert("RGB")
+    red = tuple(int(ZONE_COLOURS["keepout"][i : i + 2], 16) for i in (1, 3, 5))
+    arr = np.asarray(img)
+    assert (np.abs(arr.astype(int) - red).sum(axis=2) == 0).sum() > 20  # the keepout's cells, painted red
+    without = _plan(client, {"id": map_id}, [2, 10], [20, 10], algorithm="astar").json()
+    plain = ET.fromstring(client.get(f"/jobs/{without['id']}/image.svg").text)
+    assert not [g for g in plain.iter("{http://www.w3.org/2000/svg}g") if g.get("class") == "zone"]

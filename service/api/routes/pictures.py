@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated, Any, Literal, NamedTuple
 
+import numpy as np
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
@@ -30,6 +31,7 @@ from planners.vehicles import footprint_of
 from ...errors import NotFound
 from ...jobs.kinds import kind_of
 from ...maps.packing import PackedMap, unpack, unpack_unknown
+from ...maps.zones import decode_zones
 from ...pictures.cache import PictureCache, etag_matches
 from ...pictures.render import (
     ALGORITHM_LABELS,
@@ -169,6 +171,20 @@ def _vehicle(row: dict[str, Any]) -> dict[str, Any] | None:
     return {"poses": poses, "robot_radius": vehicle.get("robot_radius"), "footprint": vehicle.get("footprint")}
 
 
+def _zones(state: Any, row: dict[str, Any], width: int, height: int) -> dict[str, Any] | None:
+    """The cells of the layers the job applied (``request.layers``), by kind; None without layers.
+    A layer deleted since is left out (its cells are still blocked in the job's map)."""
+    applied = ((row.get("request") or {}).get("layers") or {}).get("applied") or []
+    book = state.intake.layers
+    if not applied or book is None:
+        return None
+    zones: dict[str, Any] = {}
+    for lyr in book.by_id([str(x["id"]) for x in applied]):
+        mask = lyr.mask(width, height)
+        zones[lyr.kind] = mask if lyr.kind not in zones else zones[lyr.kind] | mask
+    return zones or None
+
+
 def _svg(state: Any, row: dict[str, Any], job_id: str, view: MapView) -> str:
     base = _view_kwargs(state, row, job_id, view)
     grid, name = base["grid"], base["name"]
@@ -176,6 +192,7 @@ def _svg(state: Any, row: dict[str, Any], job_id: str, view: MapView) -> str:
     inputs = row.get("inputs") or {}
     return map_svg(
         **_map_kwargs(row, base),
+        zones=_zones(state, row, grid.shape[1], grid.shape[0]),
         title=_title(name, ALGORITHM_LABELS.get(row["algorithm"], row["algorithm"]), job_id),
         vehicle=vehicle,
         costs=_cost_values(grid, row, inputs),
@@ -184,7 +201,9 @@ def _svg(state: Any, row: dict[str, Any], job_id: str, view: MapView) -> str:
 
 
 def _cost_values(grid: Any, row: dict[str, Any], inputs: dict[str, Any]) -> Any:
-    """The job's cost layer (Nav2's values per cell), rebuilt from its stored parameters; None without one."""
+    """The job's cost layer (Nav2's values per cell), rebuilt from its stored parameters as the worker
+    built it: the inflation costs when the request sent them, with its speed zones' costs (the larger
+    in each cell); None without a cost layer."""
     vehicle = inputs.get("vehicle") or {}
     params = inputs.get("cost") or vehicle.get("cost")
     if not params:
@@ -193,13 +212,21 @@ def _cost_values(grid: Any, row: dict[str, Any], inputs: dict[str, Any]) -> Any:
     if vehicle:
         fp = footprint_of(vehicle.get("robot_radius"), vehicle.get("footprint"))
         radius = fp.radius if fp.is_disc else fp.inscribed
-    return inflation_layer(
-        grid, robot_radius=radius, inflation_radius=params["inflation_radius"], cost_scaling_factor=params["cost_scaling_factor"]
-    ).values
+    values = np.zeros(grid.shape, dtype=np.float32)
+    if params.get("inflation_radius") is not None and params.get("cost_scaling_factor") is not None:
+        values = inflation_layer(
+            grid, robot_radius=radius, inflation_radius=params["inflation_radius"],
+            cost_scaling_factor=params["cost_scaling_factor"],
+        ).values  # fmt: skip
+    if params.get("zones") is not None:
+        values = np.maximum(values, decode_zones(params["zones"], grid.shape[1], grid.shape[0]))
+    return values
 
 
 def _png(state: Any, row: dict[str, Any], job_id: str, view: MapView) -> bytes:
-    return map_png(**_map_kwargs(row, _view_kwargs(state, row, job_id, view)))
+    base = _view_kwargs(state, row, job_id, view)
+    grid = base["grid"]
+    return map_png(**_map_kwargs(row, base), zones=_zones(state, row, grid.shape[1], grid.shape[0]))
 
 
 def _convergence(state: Any, row: dict[str, Any], job_id: str, view: MapView) -> str:
@@ -325,7 +352,9 @@ class Picture(NamedTuple):
 
 MAP_PICTURE = (
     "The map (blocked cells dark, their clearance margin light red, unknown cells blue grey with their own legend "
-    "entry), start (green), goal (amber) and the path (`polyline#path`, in grid units). Row 0 is at the top, except "
+    "entry), the layers the job applied (keepout zones red, temporary obstacles brown, speed zones yellow: "
+    "`g.zone#zone-<kind>` with `data-cells`, each with a legend entry), "
+    "start (green), goal (amber) and the path (`polyline#path`, in grid units). Row 0 is at the top, except "
     "for ROS maps, drawn y up. Titled by the map's name: a preset's (also sent by its map id), else where the map "
     "came from, its size and a short id. Axes in metres when the map has a frame (`axes`), the map cropped "
     "(`crop`: by default a ROS map's unknown padding is left out) and sized (`width`) by the query parameters; "
