@@ -31,7 +31,9 @@ from planners import (
 )
 from planners.errors import RobotDoesNotFit
 from planners.formats.maps import grid_to_world, world_to_grid
+from planners.disc import DiscGeometry
 from planners.geometry import TOL, Geometry
+from planners.matrix import component_of
 from planners.params import build_params
 from planners.tolerance import blocking_cells, nearest_feasible
 
@@ -234,18 +236,18 @@ def layers_cutting(ctx: Context, found: ResolvedMap, problem: Problem) -> list[d
     """The blocking layers that cut every way from the problem's start to its goal: none when
     the start reaches the goal, or when the map without layers does not connect them either.
 
-    The connectivity labels of the geometry decide (the planners' own pre-check), so this is a
-    lookup on maps already prepared. Layers are tried one by one: those whose removal alone
-    reconnects the two are named; when none does, every blocking layer is (they cut it together)."""
+    The connectivity labels of the geometry decide (the planners' own pre-check; for a round
+    robot, its outer square's, a necessary condition), so this is a lookup on maps already
+    prepared. Layers are tried one by one: those whose removal alone reconnects the two are
+    named; when none does, every blocking layer is (they cut it together)."""
     applied, base = found.layers, found.base
     if applied is None or base is None or not applied.blocking:
         return []
-    geo = problem.geometry
-    if geo.component(problem.start) == geo.component(problem.goal) != 0:
+    if _connected(problem.geometry, problem.start, problem.goal):
         return []
     clearance = problem.clearance
-    base_geo = ctx.catalog.geometry(base, clearance)
-    if not _connected(base_geo, problem.start, problem.goal):
+    radius = problem.robot_radius if problem.is_disc else None
+    if not _connected(ctx.catalog.geometry(base, clearance, robot_radius=radius), problem.start, problem.goal):
         return []
     blocking = list(applied.blocking)
     if len(blocking) == 1 or len(blocking) > MAX_CUT_TRIALS:
@@ -257,16 +259,17 @@ def layers_cutting(ctx: Context, found: ResolvedMap, problem: Problem) -> list[d
         for other in blocking:
             if other is not lyr:
                 others |= other.mask(base.width, base.height)
-        if _connected(Geometry(others, clearance), problem.start, problem.goal):
+        geo = Geometry(others, clearance) if radius is None else DiscGeometry(others, radius)
+        if _connected(geo, problem.start, problem.goal):
             alone.append(lyr.summary())
     return alone or [lyr.summary() for lyr in blocking]
 
 
-def _connected(geo: Geometry, start: Point, goal: Point) -> bool:
+def _connected(geo: Geometry | DiscGeometry, start: Point, goal: Point) -> bool:
     pts = np.array([start, goal])
     if not (geo.in_bounds(pts).all() and geo.points_free(pts).all()):
         return False
-    a, b = geo.component(start), geo.component(goal)
+    a, b = component_of(geo, start), component_of(geo, goal)
     return a == b != 0
 
 

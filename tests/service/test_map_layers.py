@@ -112,6 +112,23 @@ def test_a_zone_that_cuts_the_only_way_is_named_in_closed_environment(client: ht
     assert stored["status"] == "failed" and door["id"] in stored["error"]["message"]
 
 
+def test_a_round_robot_cut_off_by_a_zone_is_told_which(client: httpx.Client) -> None:
+    """As above for a disc (robot_radius): a door four cells wide that a robot of radius 1.2 passes,
+    closed by a keepout; the other layer (an obstacle elsewhere) is not named."""
+    grid = np.zeros((16, 24), dtype=bool)
+    grid[:, 11] = True
+    grid[6:10, 11] = False
+    map_id = _upload(client, grid)
+    door = _layer(client, map_id, {"kind": "keepout", "name": "wide door", "zones": [{"rect": [10, 6, 12, 9]}]})
+    other = _layer(client, map_id, {"kind": "obstacles", "zones": [{"cells": [[3, 13]]}]})
+    ok = _plan(client, {"id": map_id}, [3, 3], [20, 12], algorithm="exact", robot_radius=1.2)
+    assert ok.status_code == 200, ok.text
+    r = _plan(client, {"id": map_id, "layers": [door["id"], other["id"]]}, [3, 3], [20, 12], algorithm="exact",
+              robot_radius=1.2)  # fmt: skip
+    body = assert_problem(r, 422, "closed_environment")
+    assert body["details"]["layers"] == [{"id": door["id"], "kind": "keepout", "name": "wide door"}]
+
+
 def test_a_start_in_a_keepout_zone_is_refused_and_nothing_is_stored(client: httpx.Client) -> None:
     grid = _open_grid(5)
     map_id = _upload(client, grid)

@@ -251,7 +251,7 @@ class PlanKind(JobKind[PlanRequest]):
             problem.start, problem.goal, problem.clearance, req.algorithm, variant, params, start_yaw, goal_yaw, cost, radius
         )
         as_inputs = inputs.as_inputs()
-        cut = layers_cutting(ctx, found, problem) if radius is None else []
+        cut = layers_cutting(ctx, found, problem)
         if cut:
             as_inputs["closed_by"] = cut  # the worker's closed_environment names them
         spec = JobSpec(
