@@ -176,8 +176,11 @@ def reference_convex_corners(grid: ArrayLike, clearance: float = 0.0) -> NDArray
 def reference_shortest_length(grid: ArrayLike, start: Sequence[float], goal: Sequence[float], clearance: float = 0.0) -> float:
     """Length of the shortest feasible start-goal path, ``math.inf`` if there is none.
 
-    All-pairs visibility graph on start, goal and :func:`reference_convex_corners`,
-    then Dijkstra. Raises ``ValueError`` if start or goal is not a feasible point.
+    A* (straight-line distance to the goal: consistent) over the visibility graph on start,
+    goal and :func:`reference_convex_corners`, its edges tested when a vertex is expanded and
+    only where they would improve a distance (the segment test is the cost; the graph and
+    the optimum are those of the all-pairs graph). Raises ``ValueError`` if start or goal is
+    not a feasible point.
 
     >>> round(reference_shortest_length([[0, 0, 0], [0, 1, 0], [0, 0, 0]], (0, 0), (2, 2)), 6)  # sqrt(10)
     3.162278
@@ -190,24 +193,66 @@ def reference_shortest_length(grid: ArrayLike, start: Sequence[float], goal: Seq
         raise ValueError(f"{'start' if not ok[0] else 'goal'} is not a feasible point")
     verts = np.vstack([s, g, reference_convex_corners(grid, clearance)])
     n = len(verts)
+    to_goal = [float(math.hypot(*(g - v))) for v in verts]
+    dist = [math.inf] * n
+    closed = [False] * n
+    dist[0] = 0.0
+    heap = [(to_goal[0], 0.0, 0)]
+    while heap:
+        _, du, u = heapq.heappop(heap)
+        if closed[u] or du > dist[u]:
+            continue
+        closed[u] = True
+        if u == 1:
+            return du
+        for v in range(n):
+            if closed[v]:
+                continue
+            dv = du + float(math.hypot(*(verts[v] - verts[u])))
+            if dv < dist[v] and m.segment_feasible(verts[u], verts[v]):
+                dist[v] = dv
+                heapq.heappush(heap, (dv + to_goal[v], dv, v))
+    return math.inf
+
+
+def reference_shortest_lengths(
+    grid: ArrayLike, sources: ArrayLike, targets: ArrayLike, clearance: float = 0.0
+) -> NDArray[np.float64]:
+    """:func:`reference_shortest_length` for every source and target at once (``inf``: no path, or an
+    endpoint that is not feasible): one all-pairs visibility graph on the feasible endpoints and the
+    convex corners, then Dijkstra from each source. The same judge, built once per map instead of
+    once per pair."""
+    m = _Map(grid, clearance)
+    src = np.asarray(sources, dtype=float).reshape(-1, 2)
+    dst = np.asarray(targets, dtype=float).reshape(-1, 2)
+    ends = np.vstack([src, dst])
+    ok = m.feasible(ends)
+    verts = np.vstack([ends, reference_convex_corners(grid, clearance)])
+    usable = np.concatenate([ok, np.ones(len(verts) - len(ends), dtype=bool)])
+    n = len(verts)
     adj: list[list[tuple[int, float]]] = [[] for _ in range(n)]
     for i in range(n):
         for j in range(i + 1, n):
-            if m.segment_feasible(verts[i], verts[j]):
+            if usable[i] and usable[j] and m.segment_feasible(verts[i], verts[j]):
                 w = float(math.hypot(*(verts[j] - verts[i])))
                 adj[i].append((j, w))
                 adj[j].append((i, w))
-    dist = [math.inf] * n
-    dist[0] = 0.0
-    heap = [(0.0, 0)]
-    while heap:
-        du, u = heapq.heappop(heap)
-        if du > dist[u]:
+    out = np.full((len(src), len(dst)), math.inf)
+    for a in range(len(src)):
+        if not ok[a]:
             continue
-        if u == 1:
-            return du
-        for v, w in adj[u]:
-            if du + w < dist[v]:
-                dist[v] = du + w
-                heapq.heappush(heap, (du + w, v))
-    return math.inf
+        dist = [math.inf] * n
+        dist[a] = 0.0
+        heap = [(0.0, a)]
+        while heap:
+            du, u = heapq.heappop(heap)
+            if du > dist[u]:
+                continue
+            for v, w in adj[u]:
+                if du + w < dist[v]:
+                    dist[v] = du + w
+                    heapq.heappush(heap, (du + w, v))
+        for b in range(len(dst)):
+            if ok[len(src) + b]:
+                out[a, b] = dist[len(src) + b]
+    return out

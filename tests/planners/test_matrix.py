@@ -18,7 +18,7 @@ from planners.anyangle.exact import shortest_path
 from planners.geometry import Geometry, path_length
 from planners.matrix import distance_matrix
 from tests.planners.movingai_data import scen_lines
-from tests.planners.reference import reference_path_feasible, reference_shortest_length
+from tests.planners.reference import reference_path_feasible, reference_shortest_length, reference_shortest_lengths
 
 
 @st.composite
@@ -39,10 +39,10 @@ def test_every_cell_is_the_reference_shortest_length(case: tuple[np.ndarray, flo
     grid, d, src, dst = case
     geo = Geometry(grid, d)
     m = distance_matrix(geo, src, dst, paths=True, threads=2)
+    refs = reference_shortest_lengths(grid, src, dst, d)
     for i, s in enumerate(src):
         for j, t in enumerate(dst):
-            free = geo.points_free(np.array([s, t]))
-            ref = reference_shortest_length(grid, s, t, d) if free.all() else math.inf
+            ref = refs[i, j]
             assert m.lengths[i, j] == pytest.approx(ref, abs=1e-6), (s, t)
             path = m.paths[i][j] if m.paths is not None else None
             if math.isfinite(ref):
