@@ -135,6 +135,20 @@ def test_path_clearance_is_the_brute_force_distance(grid: np.ndarray, seed: int,
     assert path_clearance(path, grid) == pytest.approx(ref, abs=1e-12)
 
 
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 5))
+def test_path_clearance_of_long_segments_is_the_brute_force_distance(seed: int, n: int) -> None:
+    """Segments longer than the pieces the search is cut into (CLEARANCE_PIECE) on a 160² map."""
+    rng = np.random.default_rng(seed)
+    grid = rng.random((160, 160)) < 0.002
+    path = rng.uniform([-0.5, -0.5], [159.5, 159.5], (n + 1, 2))
+    blocked = [(int(x), int(y)) for y, x in np.argwhere(grid)]
+    ref = min((segment_square(tuple(a), tuple(b), x, y) for a, b in itertools.pairwise(path) for x, y in blocked),
+              default=math.inf)  # fmt: skip
+    got = path_clearance(path, grid)
+    assert (math.isinf(ref) and math.isinf(got)) if ref > 64 else got == pytest.approx(ref, abs=1e-12)
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 10_000), st.floats(0, 4))
 def test_astar_with_costs_reaches_the_reference_optimum_of_the_cost(seed: int, weight: float) -> None:
