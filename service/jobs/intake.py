@@ -29,9 +29,9 @@ from planners import (
     UnknownAlgorithm,
     get_algorithm,
 )
+from planners.disc import DiscGeometry
 from planners.errors import RobotDoesNotFit
 from planners.formats.maps import grid_to_world, world_to_grid
-from planners.disc import DiscGeometry
 from planners.geometry import TOL, Geometry
 from planners.matrix import component_of
 from planners.params import build_params

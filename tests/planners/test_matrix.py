@@ -18,7 +18,7 @@ from planners.anyangle.exact import shortest_path
 from planners.geometry import Geometry, path_length
 from planners.matrix import distance_matrix
 from tests.planners.movingai_data import scen_lines
-from tests.planners.reference import reference_path_feasible, reference_shortest_length, reference_shortest_lengths
+from tests.planners.reference import reference_path_feasible, reference_shortest_lengths
 
 
 @st.composite

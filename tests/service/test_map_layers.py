@@ -401,7 +401,7 @@ def test_pictures_draw_the_layers_a_job_applied_in_their_own_colours(client: htt
     groups = {g.get("data-kind"): g for g in root.iter("{http://www.w3.org/2000/svg}g") if g.get("class") == "zone"}
     assert set(groups) == {"keepout", "speed"}
     for kind, cells in (("keepout", {(x, y) for x in range(11, 14) for y in range(3, 8)}),
-                        ("speed", {(x, y) for x in range(0, 6) for y in range(16)})):  # fmt: skip
+                        ("speed", {(x, y) for x in range(6) for y in range(16)})):  # fmt: skip
         g = groups[kind]
         assert g.get("fill") == ZONE_COLOURS[kind] and int(g.get("data-cells")) == len(cells)
         drawn = set()

@@ -19,7 +19,7 @@ from __future__ import annotations
 from .cache import cache_info, cached, clear_cache, prepare, prepare_from, set_cache_limit_mb
 from .many import Distances, TargetSet, distances
 from .mesh import Mesh, build_mesh
-from .repair import repair_mesh
 from .query import Route, corner_distances, shortest_path
+from .repair import repair_mesh
 
 __all__ = ["Distances", "Mesh", "Route", "TargetSet", "build_mesh", "cache_info", "cached", "clear_cache", "corner_distances", "distances", "prepare", "prepare_from", "repair_mesh", "set_cache_limit_mb", "shortest_path"]

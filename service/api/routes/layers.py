@@ -29,7 +29,7 @@ from ..layer_schemas import LAYER_EXAMPLES, LayerInfo, LayerList, LayerRequest
 from ..openapi import problem_responses
 from ..responses import json_response
 from .maps import MapId
-from .versions import _stored_map
+from .stored import stored_map
 
 __all__ = ["router"]
 
@@ -103,7 +103,7 @@ async def post_layer(
         earlier = await run_in_threadpool(store.read, lookup, idem, utcnow())
         if earlier is not None:
             return await _answer_existing(earlier, map_id, state, caller, 200)
-    parent = await _stored_map(map_id, state)
+    parent = await stored_map(map_id, state)
     cells = await run_in_threadpool(layer_cells, body, parent, state.settings.max_cells)
     now = utcnow()
     row = _row(map_id, caller, body.kind, body.name, cells, now, layer_sql.expires(now, body.expires_in_s, body.expires_at),
@@ -191,7 +191,7 @@ async def upload_layer(
         earlier = await run_in_threadpool(state.store.read, lookup, idem, utcnow())
         if earlier is not None:
             return await _answer_existing(earlier, map_id, state, caller, 200)
-    parent = await _stored_map(map_id, state)
+    parent = await stored_map(map_id, state)
     data = await run_in_threadpool(
         lambda: decode_upload(image_bytes, yaml_bytes, threshold=threshold, unknown_blocked=unknown_blocked,
                               image_threshold=image_threshold, max_cells=state.settings.max_cells)
@@ -212,7 +212,7 @@ async def upload_layer(
     responses=problem_responses(404, 422),
 )
 async def list_layers(map_id: MapId, state: StateDep, caller: CallerDep) -> Response:
-    await _stored_map(map_id, state)
+    await stored_map(map_id, state)
     book = state.intake.layers
     assert book is not None
     found = await run_in_threadpool(book.of_map, map_id)

@@ -47,6 +47,7 @@ from ..version_schemas import (
     VersionInfo,
 )
 from .maps import MapId, map_info
+from .stored import stored_map
 
 __all__ = ["router"]
 
@@ -77,21 +78,6 @@ listed), `invalid_parameter` (x0 > x1, a non-integer cell), `idempotency_conflic
 """
 
 
-async def _stored_map(map_id: str, state: StateDep) -> PackedMap:
-    """A map that is in the database (a version's parent must be): memory first, else a read."""
-    catalog = state.catalog
-    if catalog.is_persisted(map_id):
-        packed = await run_in_threadpool(catalog.find, map_id)
-        if packed is not None:
-            return packed
-    found = await run_in_threadpool(state.store.get_map, map_id)
-    if found is None:
-        raise NotFound(f"no map with id {map_id!r}")
-    catalog.remember(found[0])
-    catalog.mark_persisted(map_id)
-    return found[0]
-
-
 @router.patch(
     "/maps/{map_id:sha256}",
     response_model=VersionedMapInfo,
@@ -114,7 +100,7 @@ async def patch_map(
     idem = from_header(idempotency_key, caller.name, f"/maps/{map_id}", sent)
     if idem is not None:  # a reused key with another body: refused before any work (claim decides races)
         await run_in_threadpool(state.store.read, lookup, idem, utcnow())
-    parent = await _stored_map(map_id, state)
+    parent = await stored_map(map_id, state)
     applied = await run_in_threadpool(apply_changes, parent, body.units, body.changes)
     if not applied.changed and applied.packed.id == parent.id:
         if idem is not None:  # the key is taken for this body all the same (another body with it: 422)
@@ -240,7 +226,7 @@ async def check_paths(
     caller: CallerDep,
     catalog: CatalogDep,
 ) -> Response:
-    packed = await _stored_map(map_id, state)
+    packed = await stored_map(map_id, state)
     applied: tuple[Layer, ...] = ()
     if body.layers:
         ctx = dataclasses.replace(state.intake, caller=caller)
