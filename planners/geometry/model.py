@@ -195,8 +195,9 @@ class Geometry:
         ``region_component`` each polygon's component), instead of labelling every rectangle again.
 
         A lookup per query instead of a labelling of the map (tens of ms on 1024² maps, and
-        again for each new version of a map); ignored once labels exist (numbering stays one)."""
-        if "_labels" not in self.__dict__ and regions.shape == self.covered.shape:
+        again for each new version of a map). Only the first decomposition counts, and none once
+        labels exist: a label read earlier keeps its meaning (matrices compare labels later)."""
+        if self._regions is None and "_labels" not in self.__dict__ and regions.shape == self.covered.shape:
             self._regions = (regions, region_component)
 
     def _label_at(self, j: int, i: int) -> int:

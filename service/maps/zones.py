@@ -17,7 +17,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["decode_zones", "encode_zones"]
+from planners import inflation_layer
+
+__all__ = ["cost_values", "decode_zones", "encode_zones"]
 
 
 def encode_zones(zones: Sequence[tuple[float, NDArray[np.bool_]]]) -> dict[str, Any]:
@@ -39,3 +41,18 @@ def decode_zones(payload: Mapping[str, Any], width: int, height: int) -> NDArray
         mask = np.unpackbits(bits, count=n).astype(bool).reshape(height, width)
         np.maximum(layer, np.where(mask, np.float32(zone["cost"]), np.float32(0)), out=layer)
     return layer
+
+
+def cost_values(grid: NDArray[np.bool_], robot_radius: float, params: Mapping[str, Any]) -> NDArray[np.float32]:
+    """A job's cost layer (Nav2's values per cell) from its ``cost`` inputs: the inflation costs when
+    the request sent ``inflation_radius`` and ``cost_scaling_factor``, and its speed ``zones``' costs,
+    the larger in each cell. What the worker plans on and what the pictures draw."""
+    radius, scaling = params.get("inflation_radius"), params.get("cost_scaling_factor")
+    if radius is not None and scaling is not None:
+        values = inflation_layer(grid, robot_radius=robot_radius, inflation_radius=radius, cost_scaling_factor=scaling).values
+    else:
+        values = np.zeros(grid.shape, dtype=np.float32)
+    zones = params.get("zones")
+    if zones is not None:
+        values = np.maximum(values, decode_zones(zones, grid.shape[1], grid.shape[0]))
+    return np.asarray(values, dtype=np.float32)

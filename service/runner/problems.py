@@ -12,14 +12,12 @@ from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping
 from typing import Any
 
-import numpy as np
-
-from planners import CostLayer, Costs, Geometry, Problem, inflation_layer
+from planners import CostLayer, Costs, Geometry, Problem
 from planners.disc import DiscGeometry
 
 from ..maps.budget import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from ..maps.packing import unpack
-from ..maps.zones import decode_zones
+from ..maps.zones import cost_values
 
 __all__ = ["MapLRU", "ProblemCache"]
 
@@ -133,16 +131,7 @@ class ProblemCache:
         if found is not None:
             self._costs.move_to_end(key)
             return found
-        grid = self._grids[map_id]
-        radius, scaling = inflation
-        if radius is not None and scaling is not None:
-            values = inflation_layer(
-                grid, robot_radius=robot_radius, inflation_radius=radius, cost_scaling_factor=scaling
-            ).values
-        else:
-            values = np.zeros(grid.shape, dtype=np.float32)
-        if zones is not None:
-            values = np.maximum(values, decode_zones(zones, grid.shape[1], grid.shape[0]))
+        values = cost_values(self._grids[map_id], robot_radius, params)
         costs = Costs(CostLayer(values), params["weight"])
         self._costs[key] = costs
         while len(self._costs) > self.COST_LAYERS:

@@ -20,8 +20,6 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any
 
-from planners.geometry import Geometry
-
 from .. import logs
 from ..jobs import kinds
 from ..jobs.spec import JobSpec, Outcome
@@ -51,32 +49,27 @@ def warm_up() -> list[str]:
     return available
 
 
-def _prepare(problems: ProblemCache, map_id: str, packed: Any, parent: str | None = None) -> Geometry | None:
+def _prepare(problems: ProblemCache, map_id: str, packed: Any, parent: str | None = None) -> None:
     """What the first job on a map would build: its grid, its geometry at clearance 0 and the
-    exact planner's mesh (all cached for the jobs); the geometry, or None if that failed.
+    exact planner's mesh (all cached for the jobs).
 
     For a version made from ``parent`` by a change, the mesh is repaired from the parent's
     when this worker holds it (:func:`planners.anyangle.polyanya.prepare_from`), which is
     local to the change; the geometry then answers connectivity from the mesh."""
     # imported here: the API process imports this module too
-    from planners.anyangle.polyanya import cached, prepare_from
     from planners.anyangle.polyanya import prepare as prepare_mesh
+    from planners.anyangle.polyanya import prepare_from
 
     t0 = time.perf_counter()
     try:
         problems.add_or_touch(map_id, packed)
         geo = problems.geometry(map_id, 0.0)
-        base = problems.geometry(parent, 0.0) if parent is not None and problems.holds(parent) else None
-        how = "repaired from " + str(parent) if base is not None and cached(base) is not None else "built"
-        if base is not None:
-            prepare_from(base, geo)
-        else:
-            prepare_mesh(geo)
+        held = parent is not None and problems.holds(parent)
+        mesh = prepare_from(problems.geometry(str(parent), 0.0), geo) if held else prepare_mesh(geo)
+        how = f"repaired from {parent}" if mesh.repaired else "built"
         log.info("map %s prepared: mesh %s in %.1f ms", map_id, how, 1e3 * (time.perf_counter() - t0))
     except Exception:  # a hint that failed costs the job its own preparation, nothing more
         log.exception("preparing map %s failed", map_id)
-        return None
-    return geo
 
 
 def _cancel_check(cancel_seq: Any, seq: int, conn: Connection, every_s: float = 0.05) -> Callable[[], bool]:

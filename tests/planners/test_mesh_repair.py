@@ -103,6 +103,7 @@ def test_repairs_on_a_large_map_answer_as_a_mesh_built_from_scratch() -> None:
         changed[y0 : y0 + 10, x0 : x0 + 10] = step % 2 == 0
         geo = Geometry(changed)
         repaired = repair_mesh(mesh, geo)
+        assert repaired.repaired  # not the fallback to a whole build
         far = (mesh.box[:, 2] > y0 + 11) | (mesh.box[:, 3] < y0 - 1)  # polygons far from the change's rows
         untouched = far & (np.diff(mesh.pstart) > 0)  # (empty ids are reused anywhere)
         assert (repaired.box[: len(mesh.box)][untouched] == mesh.box[untouched]).all()
@@ -131,6 +132,7 @@ def test_another_size_or_clearance_is_built_from_scratch() -> None:
     grid = np.zeros((12, 12), dtype=bool)
     mesh = build_mesh(Geometry(grid))
     wider = repair_mesh(mesh, Geometry(np.zeros((12, 14), dtype=bool)))
+    assert not wider.repaired
     assert wider.rect_poly.shape == Geometry(np.zeros((12, 14), dtype=bool)).covered.shape
     padded = repair_mesh(mesh, Geometry(grid, 0.5))
     assert np.array_equal(padded.xs, Geometry(grid, 0.5).xs)

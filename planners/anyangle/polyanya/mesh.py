@@ -71,6 +71,8 @@ class Mesh:
     corner_at: NDArray[np.int32]
     """Convex-corner id at each line crossing ``(j, i)``, or -1 (what :mod:`.repair` renumbers)."""
     build_s: float = 0.0
+    repaired: bool = False
+    """Made by :func:`~.repair.repair_mesh` from another version's mesh (False: built whole)."""
 
     @property
     def n_polygons(self) -> int:

@@ -271,5 +271,5 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
         xs=xs, ys=ys, rect_poly=rect_poly, pbox=pbox, pstart=pstart, vx=vx, vy=vy, vcorner=vcorner, enbr=enbr,
         cx=cx, cy=cy, cquad=quad, cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,
         max_degree=int(np.diff(pstart).max()), box=new_box, corner_at=corner_at,
-        build_s=time.perf_counter() - t0,
+        build_s=time.perf_counter() - t0, repaired=True,
     )

@@ -21,17 +21,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated, Any, Literal, NamedTuple
 
-import numpy as np
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from planners import inflation_layer
 from planners.vehicles import footprint_of
 
 from ...errors import NotFound
 from ...jobs.kinds import kind_of
 from ...maps.packing import PackedMap, unpack, unpack_unknown
-from ...maps.zones import decode_zones
+from ...maps.zones import cost_values
 from ...pictures.cache import PictureCache, etag_matches
 from ...pictures.render import (
     ALGORITHM_LABELS,
@@ -212,15 +210,7 @@ def _cost_values(grid: Any, row: dict[str, Any], inputs: dict[str, Any]) -> Any:
     if vehicle:
         fp = footprint_of(vehicle.get("robot_radius"), vehicle.get("footprint"))
         radius = fp.radius if fp.is_disc else fp.inscribed
-    values = np.zeros(grid.shape, dtype=np.float32)
-    if params.get("inflation_radius") is not None and params.get("cost_scaling_factor") is not None:
-        values = inflation_layer(
-            grid, robot_radius=radius, inflation_radius=params["inflation_radius"],
-            cost_scaling_factor=params["cost_scaling_factor"],
-        ).values  # fmt: skip
-    if params.get("zones") is not None:
-        values = np.maximum(values, decode_zones(params["zones"], grid.shape[1], grid.shape[0]))
-    return values
+    return cost_values(grid, radius, params)
 
 
 def _png(state: Any, row: dict[str, Any], job_id: str, view: MapView) -> bytes:

@@ -123,6 +123,7 @@ async def patch_map(
         )
     except BaseException:
         prepared.cancel()  # stops the waiting only: the worker's preparation is harmless
+        checked.cancel()
         raise
     state.catalog.mark_persisted(applied.packed.id)
     await asyncio.gather(prepared, checked)
