@@ -31,6 +31,7 @@ from planners.geometry import Geometry
 
 from .bigmaps import game_map, street_map
 from .fleet import _finished, _free_points, _movingai_text, _store
+from .rawhttp import BlockingRawClient
 from .record import Config, Recorder, SectionSpec, TargetSpec
 from .service import Server, _uptime
 from .stats import fmt_s, p95
@@ -59,20 +60,23 @@ def _pair(grid: np.ndarray, rng: np.random.Generator) -> tuple[list[float], list
     return [float(a[1]), float(a[0])], [float(b[1]), float(b[0])]
 
 
-def _exact(c: httpx.Client, map_id: str, s: list[float], g: list[float]) -> tuple[float, float]:
+def _exact(c: BlockingRawClient, map_id: str, s: list[float], g: list[float]) -> tuple[float, float]:
     """One exact POST /plan: seconds client-seen, and the job's planning_s."""
     t0 = time.perf_counter()
-    job = c.post("/plan", json={"map": {"id": map_id}, "start": s, "goal": g, "algorithm": "exact"})
+    job = c.request("POST", "/plan", {"map": {"id": map_id}, "start": s, "goal": g, "algorithm": "exact"})
     took = time.perf_counter() - t0
+    if job.status_code not in (200, 422):  # 422: closed_environment (the pair is not connected), an answer too
+        raise RuntimeError(f"POST /plan answered {job.status_code}: {job.content[:200]!r}")
     return took, float(job.json().get("timings", {}).get("planning_s") or 0.0)
 
 
-def _patched(c: httpx.Client, body: dict[str, Any], map_id: str, times: list[float]) -> str:
+def _patched(c: BlockingRawClient, body: dict[str, Any], map_id: str, times: list[float]) -> str:
     """PATCH a change onto ``map_id``: the new version's id (the seconds appended to ``times``)."""
     t0 = time.perf_counter()
-    r = c.patch(f"/maps/{map_id}", json=body)
+    r = c.request("PATCH", f"/maps/{map_id}", body)
     times.append(time.perf_counter() - t0)
-    r.raise_for_status()
+    if r.status_code not in (200, 201):
+        raise RuntimeError(f"PATCH answered {r.status_code}: {r.content[:200]!r}")
     return str(r.json()["id"])
 
 
@@ -136,6 +140,7 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
         srv = Server(Path(d), name="changes")
         srv.start()
         try:
+            lean = BlockingRawClient(srv.base, 600)  # the timed requests (an httpx client adds about 1.5 ms of its own)
             with httpx.Client(base_url=srv.base, timeout=600) as c:
                 for name, grid in maps:
                     rng = np.random.default_rng(24)
@@ -148,15 +153,15 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
 
                     for _ in range(rounds):
                         body, current = _change(current, rng)
-                        map_id = _patched(c, body, map_id, patches)
-                        took, planning = _exact(c, map_id, *_pair(current, rng))  # at once
+                        map_id = _patched(lean, body, map_id, patches)
+                        took, planning = _exact(lean, map_id, *_pair(current, rng))  # at once
                         nexts.append(took)
                         plannings.append(planning)
-                        warms.append(_exact(c, map_id, *_pair(current, rng))[0])  # prepared by now
+                        warms.append(_exact(lean, map_id, *_pair(current, rng))[0])  # prepared by now
                         body, current = _change(current, rng)
-                        map_id = _patched(c, body, map_id, patches)
+                        map_id = _patched(lean, body, map_id, patches)
                         time.sleep(0.2)  # a query a moment after the change
-                        took, planning = _exact(c, map_id, *_pair(current, rng))
+                        took, planning = _exact(lean, map_id, *_pair(current, rng))
                         laters.append(took)
                         later_plannings.append(planning)
                         scratch.append(_from_scratch(current, *_pair(current, rng)))
@@ -179,8 +184,10 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
                     speed_rows.append((name, speed))
                     agree_ok &= _agreement(c, agree, name, map_id, current, QUERIES // (4 if cfg.quick else 1))
         finally:
+            lean.close()
             srv.stop()
     timing.note(
+        "PATCH and POST /plan are timed on one keep-alive connection of a lean client (bench/rawhttp.py). "
         "Next exact: POST /plan (`exact`, random free cells) on the new version at once after the PATCH's answer; "
         "0.2 s later: the same after a PATCH and a 0.2 s pause; warm: a second query on a version. planning_s: the "
         "job's own planning time. From scratch: Problem.create and the navigation mesh of the grid in this process. "

@@ -34,6 +34,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("bench.coldstart", "Fresh start of `gridplan serve` (issue 11)"),
     Provider("bench.hostile", "Hostile clients and the request guards (hardening)"),
     Provider("bench.fleet", "Fleet: batches, matrices and tours in one request (issue 22)"),
+    Provider("bench.fleethot", "Fleet hot path: plans by map id on a warehouse (issue 22)"),
     Provider("bench.mapf", "Many robots: multi-agent path finding (issue 25)"),
     Provider("bench.vehicles", "Vehicles: Hybrid-A* with a turning radius and a footprint (issue 26)"),
     Provider("bench.robots", "Robots: Nav2 costs (issue 23)"),
