@@ -326,6 +326,12 @@ class Client:
         resp = self._http.post(f"/maps/{map_id}/layers", **_patch_call(layer, idempotency_key, self.gzip_min_bytes))
         return LayerInfo.model_validate(_checked(resp).json())
 
+    def upload_layer_mask(self, map_id: str, yaml_path: str | Path, **form: Any) -> LayerInfo:
+        """POST /maps/{id}/layers/upload: a Nav2 filter mask's map_server YAML and its image, e.g.
+        ``kind="speed", base=100, multiplier=-1`` for a speed filter mask, or ``kind="keepout"``."""
+        resp = self._http.post(f"/maps/{map_id}/layers/upload", files=_ros_files(yaml_path), data=_form(form))
+        return LayerInfo.model_validate(_checked(resp).json())
+
     def layers(self, map_id: str) -> LayerList:
         """GET /maps/{id}/layers: your layers on the map and on the versions it was made from."""
         return LayerList.model_validate(_checked(self._http.get(f"/maps/{map_id}/layers")).json())
@@ -423,6 +429,11 @@ class AsyncClient:
         self, map_id: str, layer: LayerRequest | Mapping[str, Any], *, idempotency_key: str | None = None
     ) -> LayerInfo:
         resp = await self._http.post(f"/maps/{map_id}/layers", **_patch_call(layer, idempotency_key, self.gzip_min_bytes))
+        return LayerInfo.model_validate(_checked(resp).json())
+
+    async def upload_layer_mask(self, map_id: str, yaml_path: str | Path, **form: Any) -> LayerInfo:
+        files = await asyncio.to_thread(_ros_files, yaml_path)
+        resp = await self._http.post(f"/maps/{map_id}/layers/upload", files=files, data=_form(form))
         return LayerInfo.model_validate(_checked(resp).json())
 
     async def layers(self, map_id: str) -> LayerList:

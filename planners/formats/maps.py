@@ -66,6 +66,9 @@ class MapData:
     """Cells whose occupancy the source does not know (None when there are none)."""
     source: str | None = None
     """Which reader made it: ``ros_occupancy_grid``, ``ros_map_server``, ``image``, ``movingai``."""
+    occupancy: NDArray[np.int8] | None = None
+    """The source's occupancy values (-1 unknown, 0..100) in grid rows, where it has them (the ROS
+    readers): a Nav2 speed filter mask encodes its limits in them."""
 
     @property
     def has_frame(self) -> bool:
@@ -98,6 +101,12 @@ def world_to_grid(points: Any, resolution: float, origin: Sequence[float]) -> ND
     c, s = math.cos(yaw), math.sin(yaw)
     dx, dy = w[:, 0] - ox, w[:, 1] - oy
     return np.column_stack((c * dx + s * dy, -s * dx + c * dy)) / resolution - 0.5
+
+
+def _occupancy(values: NDArray[np.integer]) -> NDArray[np.int8]:
+    out = np.ascontiguousarray(values, dtype=np.int8)
+    out.flags.writeable = False
+    return out
 
 
 def _unknown_mask(values: NDArray[np.integer]) -> NDArray[np.bool_] | None:
@@ -184,7 +193,7 @@ def parse_occupancy_grid(
         raise InvalidMap(f"OccupancyGrid data[{i}] = {int(values[i])} is outside -1..100")
     values = values.reshape(height, width)
     grid = occupancy_to_grid(values, threshold=threshold, unknown_blocked=unknown_blocked)
-    return MapData(_frozen(grid), res, origin, _unknown_mask(values), "ros_occupancy_grid")
+    return MapData(_frozen(grid), res, origin, _unknown_mask(values), "ros_occupancy_grid", _occupancy(values))
 
 
 def _pose(value: Any) -> tuple[float, float, float]:
@@ -306,7 +315,7 @@ def parse_ros_map(
                 values[alpha < 1.0] = -1
     values = values[::-1]
     grid = occupancy_to_grid(values, threshold=threshold, unknown_blocked=unknown_blocked)
-    return MapData(_frozen(grid), res, origin, _unknown_mask(values), "ros_map_server")
+    return MapData(_frozen(grid), res, origin, _unknown_mask(values), "ros_map_server", _occupancy(values))
 
 
 def _load_yaml(text: str | bytes) -> Mapping[str, Any]:

@@ -75,11 +75,17 @@ def _consistent(model: LayerRequest) -> LayerRequest:
     shapes = (model.zones is not None) + (model.polygons is not None) + (model.mask is not None)
     if shapes != 1:
         raise _refuse("give exactly one of zones, polygons or mask")
-    if model.kind == "speed":
+    mask_speeds = model.kind == "speed" and model.mask is not None
+    if (model.base is not None or model.multiplier is not None) and not mask_speeds:
+        raise _refuse("base and multiplier belong to a speed layer from a mask (Nav2's speed filter)")
+    if mask_speeds:
+        if model.speed_limit is not None or model.cost is not None:
+            raise _refuse("a speed mask's limits come from its values (base + multiplier × value): no speed_limit or cost")
+        if model.speed_unit == "m/s" and model.max_speed is None:
+            raise _refuse("speed limits in m/s need max_speed, the robot's full speed in m/s")
+    elif model.kind == "speed":
         if (model.speed_limit is None) == (model.cost is None):
             raise _refuse("a speed layer gives exactly one of speed_limit or cost")
-        if model.mask is not None:
-            raise _refuse("a speed layer takes zones or polygons (a mask is for keepout and obstacles)")
         if model.speed_limit is not None:
             if model.speed_unit == "percent" and model.speed_limit > 100:
                 raise _refuse("speed_limit in percent is at most 100")
@@ -112,14 +118,22 @@ class LayerRequest(_Strict):
     )
     mask: FormatMap | None = Field(
         None,
-        description="A Nav2 keepout mask as a map of the same size (`ros_occupancy_grid` or `movingai`): its blocked "
-        "cells are the layer's (unknown cells are not, unless `unknown_blocked` is sent true).",
+        description="A Nav2 filter mask as a map of the same size. Keepout and obstacles (`ros_occupancy_grid` or "
+        "`movingai`): its blocked cells are the layer's (unknown cells are not, unless `unknown_blocked` is sent "
+        "true). Speed (`ros_occupancy_grid`, Nav2's speed filter): a value `v` in 1..100 limits the speed to "
+        "`base + multiplier·v` in `speed_unit`; 0 and unknown (-1) cells have no limit.",
     )
     speed_limit: Positive | None = Field(
         None, description="Speed zones: the limit, in `speed_unit` (Nav2's speed filter)."
     )
     speed_unit: Literal["percent", "m/s"] = Field("percent", description="`percent` of full speed, or `m/s`.")
     max_speed: Positive | None = Field(None, description="The robot's full speed in m/s (needed with `m/s`).")
+    base: Number | None = Field(
+        None, description="Speed masks: Nav2's `base` (CostmapFilterInfo), default 0: the limit is `base + multiplier·v`."
+    )
+    multiplier: Number | None = Field(
+        None, description="Speed masks: Nav2's `multiplier` (CostmapFilterInfo), default 1."
+    )
     cost: Annotated[float, Field(strict=True, ge=0, le=252, allow_inf_nan=False)] | None = Field(
         None, description="Speed zones: a Nav2 cost (0..252) for the zone's cells instead of a limit."
     )
@@ -138,6 +152,9 @@ class LayerInfo(BaseModel):
     name: str | None
     covered_cells: int = Field(description="Cells the layer covers.")
     speed: float | None = Field(None, description="A speed zone's limit as a fraction of full speed (0..1].")
+    speeds: list[float] | None = Field(
+        None, description="A speed mask's limits, one per distinct mask value (lowest value first), as fractions of full speed."
+    )
     cost: float | None = Field(None, description="A speed zone's Nav2 cost, when given as a cost.")
     created_at: dt.datetime
     expires_at: dt.datetime | None
@@ -163,5 +180,12 @@ LAYER_EXAMPLES: dict[str, Any] = {
     "speed": {
         "summary": "A ramp at 30 % of full speed",
         "value": {"kind": "speed", "name": "ramp", "zones": [{"rect": [10, 0, 20, 5]}], "speed_limit": 30},
+    },
+    "speed_mask": {
+        "summary": "A Nav2 speed filter mask (values 40 and 70 limit the speed to 60 % and 30 %)",
+        "value": {"kind": "speed", "name": "speed filter", "base": 100, "multiplier": -1, "mask": {
+            "format": "ros_occupancy_grid", "occupancy_grid": {
+                "info": {"width": 4, "height": 2, "resolution": 0.05, "origin": [0.0, 0.0, 0.0]},
+                "data": [0, 40, 40, 0, 0, 70, 70, 0]}}},
     },
 }

@@ -9,13 +9,15 @@ they built (:meth:`service.runner.problems.ProblemCache.costs`).
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from typing import Any
 
 from planners import InvalidParameter
+from planners.support.lru import LRU
 
 from ..api.schemas import CostModel
-from ..maps.layers import Layer, speed_cost
+from ..maps.layers import Layer
 from ..maps.packing import PackedMap
 from ..maps.zones import encode_zones
 from .intake import Units
@@ -28,13 +30,25 @@ DEFAULT_WEIGHT = 2.0
 NAV2_INFLATION_RADIUS_M = 0.55
 NAV2_COST_SCALING_FACTOR = 10.0
 
+_ENCODED: LRU[tuple[Any, ...], dict[str, Any]] = LRU(64)
+"""Speed zones as they travel with a job, by layer set, weight and map size: a fleet's requests on
+one layer set neither decode nor compress its zones again."""
+_ENCODED_LOCK = threading.Lock()
+
 
 def zone_inputs(cost: dict[str, Any] | None, zones: Sequence[Layer], packed: PackedMap) -> dict[str, Any]:
     """The plan's cost inputs with its speed zones: without a ``cost`` model the zones alone
     (no inflation) at the default weight, else the model's layer and weight with the zones."""
     out: dict[str, Any] = {"weight": DEFAULT_WEIGHT} if cost is None else dict(cost)
     weight = float(out["weight"])
-    out["zones"] = encode_zones([(speed_cost(z, weight), z.mask(packed.width, packed.height)) for z in zones])
+    key = (tuple(z.id for z in zones), weight, packed.width, packed.height)
+    with _ENCODED_LOCK:
+        encoded = _ENCODED.get(key)
+    if encoded is None:  # layers never change once stored: the set's ids name its zones
+        encoded = encode_zones([zc for z in zones for zc in z.zone_costs(weight, packed.width, packed.height)])
+        with _ENCODED_LOCK:
+            _ENCODED.put(key, encoded)
+    out["zones"] = encoded
     return out
 
 

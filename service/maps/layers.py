@@ -10,12 +10,18 @@ combines its layers by maximum too).
 A speed limit becomes the cost that makes a cell's factor ``1 + weight·c/252`` the time
 it takes to cross it at that speed relative to full speed, ``1/speed``, where the weight
 allows it (``c`` is capped at 252, so a factor above ``1 + weight`` is ranked as that).
+
+A speed layer may also come from a Nav2 speed filter mask: an occupancy mask whose value
+``v`` in 1..100 limits the speed to ``base + multiplier·v`` (percent, or m/s), and whose 0
+and unknown cells have no limit (Nav2's ``SpeedFilter``). Each distinct value is a *level*
+of the layer, with its own limit and cells.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import math
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,7 +37,22 @@ from ..errors import NoMapFrame, TooManyCells
 from .changes import MAX_LISTED_POINTS, covered_cells
 from .packing import PackedMap, pack, unpack, unpack_unknown
 
-__all__ = ["Applied", "DerivedCache", "Layer", "MaskMismatch", "apply_layers", "layer_cells", "mask_of", "speed_cost", "speed_fraction"]
+__all__ = [
+    "Applied",
+    "DerivedCache",
+    "Layer",
+    "MaskMismatch",
+    "SpeedMask",
+    "apply_layers",
+    "cost_of_speed",
+    "layer_cells",
+    "mask_of",
+    "speed_cost",
+    "speed_fraction",
+    "speed_levels",
+    "speed_mask",
+    "speed_mask_of",
+]
 
 BLOCKING = ("keepout", "obstacles")
 
@@ -58,6 +79,10 @@ class Layer:
     definition: dict[str, Any]
     created_at: dt.datetime
     expires_at: dt.datetime | None
+    levels: bytes | None = None
+    """A speed mask's level per cell (zlib-compressed ``uint8``, row-major; 0: no limit)."""
+    speeds: tuple[float, ...] | None = None
+    """A speed mask's limit per level (level 1 first), as fractions of full speed."""
     _mask: list[NDArray[np.bool_]] = field(default_factory=list, compare=False, repr=False)
 
     def expired(self, now: dt.datetime) -> bool:
@@ -68,6 +93,14 @@ class Layer:
         if not self._mask:
             self._mask.append(unpack(width, height, self.cells))
         return self._mask[0]
+
+    def zone_costs(self, weight: float, width: int, height: int) -> list[tuple[float, NDArray[np.bool_]]]:
+        """A speed layer's ``(Nav2 cost, cells)`` under ``weight``: one per level of a speed mask, else
+        its one limit or cost over its cells (see the module docstring)."""
+        if self.levels is None or self.speeds is None:
+            return [(speed_cost(self, weight), self.mask(width, height))]
+        levels = np.frombuffer(zlib.decompress(self.levels), dtype=np.uint8).reshape(height, width)
+        return [(cost_of_speed(speed, weight), levels == k) for k, speed in enumerate(self.speeds, start=1)]
 
     @property
     def label(self) -> str:
@@ -109,13 +142,41 @@ class _Polygon:
     polygon: Sequence[Sequence[float]]
 
 
-def _mask_cells(mask: Any, parent: PackedMap, max_cells: int) -> NDArray[np.bool_]:
+def _decoded_mask(mask: Any, max_cells: int) -> Any:
     from .formats import decode  # the schemas' module: imported where a mask is sent
 
     try:
-        data = decode(mask, max_cells)
+        return decode(mask, max_cells)
     except InvalidMap as exc:
         raise InvalidMap(f"mask: {exc.message}") from None
+
+
+def speed_mask(body: Any, parent: PackedMap, max_cells: int) -> SpeedMask:
+    """A speed layer request's mask (a validated ``LayerRequest`` with ``mask``) as levels on ``parent``."""
+    return speed_mask_of(_decoded_mask(body.mask, max_cells), parent, body)
+
+
+def speed_mask_of(data: Any, parent: PackedMap, body: Any) -> SpeedMask:
+    """A decoded mask (``MapData``) as a speed mask with the request's ``base``, ``multiplier``,
+    ``speed_unit`` and ``max_speed``; ``invalid_parameter`` for a mask without occupancy values."""
+    mask_of(data, parent)  # its size and frame
+    if data.occupancy is None:
+        raise InvalidParameter(
+            "a speed mask needs occupancy values (Nav2's speed filter reads them): send it as ros_occupancy_grid, "
+            "or upload its map_server YAML and image",
+            details={"parameter": "mask"},
+        )
+    return speed_levels(
+        data.occupancy,
+        base=0.0 if body.base is None else float(body.base),
+        multiplier=1.0 if body.multiplier is None else float(body.multiplier),
+        unit=body.speed_unit,
+        max_speed=body.max_speed,
+    )
+
+
+def _mask_cells(mask: Any, parent: PackedMap, max_cells: int) -> NDArray[np.bool_]:
+    data = _decoded_mask(mask, max_cells)
     cells = mask_of(data, parent)
     if data.unknown is not None and "unknown_blocked" not in mask.model_fields_set:
         cells = cells & ~data.unknown  # a mask's unknown cells are no zone unless said so
@@ -152,14 +213,60 @@ def speed_fraction(body: Any) -> float | None:
     return min(1.0, float(body.speed_limit) / float(body.max_speed))
 
 
+def cost_of_speed(speed: float, weight: float) -> float:
+    """The Nav2 cost that makes crossing a cell at ``speed`` (a fraction of full speed) cost its time."""
+    if weight <= 0:
+        return 0.0
+    return float(min(MAX_NON_LETHAL, MAX_NON_LETHAL * (1.0 / speed - 1.0) / weight))
+
+
 def speed_cost(layer: Layer, weight: float) -> float:
     """The Nav2 cost of a speed zone's cells under ``weight`` (see the module docstring)."""
     if layer.cost is not None:
         return float(layer.cost)
     assert layer.speed is not None
-    if weight <= 0:
-        return 0.0
-    return float(min(MAX_NON_LETHAL, MAX_NON_LETHAL * (1.0 / layer.speed - 1.0) / weight))
+    return cost_of_speed(layer.speed, weight)
+
+
+@dataclass(frozen=True)
+class SpeedMask:
+    """A speed mask decoded: each cell's level and each level's limit."""
+
+    levels: NDArray[np.uint8]
+    speeds: tuple[float, ...]
+
+    @property
+    def covered(self) -> NDArray[np.bool_]:
+        return np.asarray(self.levels > 0)
+
+    def packed_levels(self) -> bytes:
+        return zlib.compress(np.ascontiguousarray(self.levels).tobytes(), 6)
+
+
+def speed_levels(
+    occupancy: NDArray[np.integer], *, base: float, multiplier: float, unit: str, max_speed: float | None
+) -> SpeedMask:
+    """Nav2's speed filter on an occupancy mask (-1 unknown, 0..100): a value ``v`` in 1..100 limits the
+    speed to ``base + multiplier·v`` (percent of full speed, or m/s over ``max_speed``); 0 and unknown
+    have none. A value whose limit is not above 0 (or, in percent, above 100) is refused, naming it:
+    Nav2 would ignore it with a warning, which a service should not do silently."""
+    values = np.asarray(occupancy)
+    present = np.unique(values[values > 0])
+    levels = np.zeros(values.shape, dtype=np.uint8)
+    speeds: list[float] = []
+    for v in present.tolist():
+        limit = base + multiplier * v
+        if limit <= 0 or (unit == "percent" and limit > 100):
+            shown = f"{limit:g} %" if unit == "percent" else f"{limit:g} m/s"
+            raise InvalidParameter(
+                f"mask value {v} gives a speed limit of {shown} (base {base:g} + multiplier {multiplier:g} × {v}); "
+                + ("a limit in percent must be in (0, 100]" if unit == "percent" else "a limit must be above 0")
+                + ": change base or multiplier, or paint those cells 0 (no limit)",
+                details={"parameter": "mask", "value": int(v), "limit": limit},
+            )
+        speeds.append(limit / 100.0 if unit == "percent" else min(1.0, limit / float(max_speed or 1.0)))
+        levels[values == v] = len(speeds)
+    return SpeedMask(levels, tuple(speeds))
 
 
 @dataclass(frozen=True)

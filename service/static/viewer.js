@@ -1389,7 +1389,8 @@ async function solveMapf() {
   }
   clearMapfResult();
   const gen = mapf.gen;
-  const body = { map: mapRef(), agents: mapf.agents.map((a) => ({ start: a.start, goal: a.goal })), solver: $("#mapf-solver").value };
+  // the ticked keepout and obstacle layers (POST /mapf refuses speed zones: it ranks no costs)
+  const body = { map: mapRef(BLOCKING), agents: mapf.agents.map((a) => ({ start: a.start, goal: a.goal })), solver: $("#mapf-solver").value };
   mapf.busy = true;
   mapfButtons();
   mapfMessage(`solving ${body.agents.length} agents with ${body.solver}…`);

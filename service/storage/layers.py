@@ -26,7 +26,9 @@ LAYERS = table_of(LayerRow)
 MAPS = table_of(MapRow)
 MAX_ANCESTORS = 256
 """Versions up a lineage whose layers apply to a map (a longer lineage: the nearest ones)."""
-_SMALL = [c for c in LAYERS.c if c.name != "cells"]
+_SMALL = [c for c in LAYERS.c if c.name not in ("cells", "levels")]
+Blobs = tuple[bytes, bytes | None]
+"""A layer's large columns: its packed cells and a speed mask's compressed levels."""
 
 
 def store_layer(conn: Connection, row: dict[str, Any], idem: IdemKey | None) -> str:
@@ -44,32 +46,35 @@ def delete_layer(conn: Connection, layer_id: str) -> bool:
     return bool(conn.execute(delete(LAYERS).where(LAYERS.c.id == layer_id)).rowcount)
 
 
-def layers_by_id(conn: Connection, ids: Sequence[str], cached: Callable[[str], bytes | None]) -> list[Layer]:
+def layers_by_id(conn: Connection, ids: Sequence[str], cached: Callable[[str], Blobs | None]) -> list[Layer]:
     """The layers with these ids that exist (cells read only for those not in ``cached``)."""
     rows = conn.execute(select(*_SMALL).where(LAYERS.c.id.in_(list(ids)))).mappings().all()
     return _with_cells(conn, rows, cached)
 
 
-def layers_of_maps(conn: Connection, map_ids: Sequence[str], cached: Callable[[str], bytes | None]) -> list[Layer]:
+def layers_of_maps(conn: Connection, map_ids: Sequence[str], cached: Callable[[str], Blobs | None]) -> list[Layer]:
     """Every layer posted on these maps, newest first."""
     q = select(*_SMALL).where(LAYERS.c.map_id.in_(list(map_ids))).order_by(LAYERS.c.created_at.desc(), LAYERS.c.id)
     return _with_cells(conn, conn.execute(q).mappings().all(), cached)
 
 
-def _with_cells(conn: Connection, rows: Sequence[Any], cached: Callable[[str], bytes | None]) -> list[Layer]:
-    cells = {r["id"]: cached(r["id"]) for r in rows}
-    missing = [i for i, c in cells.items() if c is None]
+def _with_cells(conn: Connection, rows: Sequence[Any], cached: Callable[[str], Blobs | None]) -> list[Layer]:
+    blobs = {r["id"]: cached(r["id"]) for r in rows}
+    missing = [i for i, c in blobs.items() if c is None]
     if missing:
-        for lid, data in conn.execute(select(LAYERS.c.id, LAYERS.c.cells).where(LAYERS.c.id.in_(missing))):
-            cells[lid] = bytes(data)
-    return [_layer(r, c) for r in rows if (c := cells.get(r["id"])) is not None]
+        q = select(LAYERS.c.id, LAYERS.c.cells, LAYERS.c.levels).where(LAYERS.c.id.in_(missing))
+        for lid, data, levels in conn.execute(q):
+            blobs[lid] = (bytes(data), None if levels is None else bytes(levels))
+    return [_layer(r, b) for r in rows if (b := blobs.get(r["id"])) is not None]
 
 
-def _layer(r: Any, cells: bytes) -> Layer:
+def _layer(r: Any, blobs: Blobs) -> Layer:
+    speeds = r["speeds"]
     return Layer(
-        id=r["id"], map_id=r["map_id"], owner=r["owner"], kind=r["kind"], name=r["name"], cells=cells,
+        id=r["id"], map_id=r["map_id"], owner=r["owner"], kind=r["kind"], name=r["name"], cells=blobs[0],
         covered=r["covered"], speed=r["speed"], cost=r["cost"], definition=r["definition"],
-        created_at=r["created_at"], expires_at=r["expires_at"],
+        created_at=r["created_at"], expires_at=r["expires_at"], levels=blobs[1],
+        speeds=None if speeds is None else tuple(float(v) for v in speeds),
     )
 
 
@@ -89,12 +94,12 @@ class LayerBook:
 
     def __init__(self, read: Callable[..., Any]) -> None:
         self._read = read
-        self._cells: LRU[str, bytes] = LRU(256)
+        self._cells: LRU[str, Blobs] = LRU(256)
         self._decoded: LRU[str, Layer] = LRU(256)
         self._ancestors: LRU[str, list[str]] = LRU(1024)
         self._lock = threading.Lock()
 
-    def _cached_cells(self, layer_id: str) -> bytes | None:
+    def _cached_cells(self, layer_id: str) -> Blobs | None:
         with self._lock:
             return self._cells.get(layer_id)
 
@@ -106,7 +111,7 @@ class LayerBook:
                 known = self._decoded.get(lyr.id)
                 if known is None or known != lyr:
                     self._decoded.put(lyr.id, lyr)
-                    self._cells.put(lyr.id, lyr.cells)
+                    self._cells.put(lyr.id, (lyr.cells, lyr.levels))
                     known = lyr
                 out.append(known)
         return out

@@ -138,6 +138,10 @@ class LayerRow(Base):
     """A speed zone's limit as a fraction of full speed (0 < speed <= 1), or null."""
     cost: Mapped[float | None] = mapped_column(Float)
     """A speed zone's Nav2 cost (0..252) when it was given as a cost, or null."""
+    levels: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    """A speed mask's level per cell (zlib-compressed bytes, row-major; 0: no limit), or null."""
+    speeds: Mapped[list[float] | None] = mapped_column(JSON, nullable=True)
+    """A speed mask's limit per level (level 1 first) as fractions of full speed, or null."""
     definition: Mapped[dict[str, Any]] = mapped_column(JSON)
     """The body as sent (without a mask's data), for GET and for the record."""
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)

@@ -136,6 +136,16 @@ def test_trinary_and_scale_modes():
     assert sc70.grid.tolist() == [[False, False, False, True, True]]
 
 
+def test_the_readers_keep_the_occupancy_values_in_grid_rows():
+    """What a Nav2 speed filter reads: the values themselves, in grid rows (row 0 at the origin)."""
+    img = _png([[255, 200, 130, 100, 0], [0, 0, 0, 0, 0]])  # the image's top row is the map's highest
+    sc = parse_ros_map(_yaml(mode="scale"), img)
+    assert sc.occupancy is not None and sc.occupancy.tolist() == [[100] * 5, [0, 4, 64, 90, 100]]
+    assert parse_ros_map(_yaml(mode="raw"), _png([[0, 49, 255]])).occupancy.tolist() == [[0, 49, -1]]
+    msg = {"info": {"width": 3, "height": 2, "resolution": 0.1}, "data": [0, -1, 100, 7, 8, 9]}
+    assert parse_occupancy_grid(msg).occupancy.tolist() == [[0, -1, 100], [7, 8, 9]]
+
+
 def test_scale_mode_transparent_is_unknown():
     rgba = Image.fromarray(np.array([[[255, 255, 255, 255], [255, 255, 255, 0]]], dtype=np.uint8), mode="RGBA")
     buf = io.BytesIO()

@@ -375,6 +375,17 @@ def test_the_fleet_sends_the_robot_radius_and_the_blocking_layers(browser: Any, 
     (body,) = _bodies(_sent(d, srv), "/matrix")
     assert body["clearance"] == 0 and "robot_radius" not in body
     d.find_element(By.ID, "fleet-mode").click()
+    # many robots: the same layers, for the same reason
+    d.find_element(By.ID, "mapf-mode").click()
+    for cell in [(3, 5), (26, 5)]:  # one agent's start, then its goal
+        _drag(d, canvas, v, H, [cell])
+    _api_requests(d, srv.base_url)
+    d.find_element(By.ID, "mapf-solve").click()
+    wait.until(lambda _: not d.find_element(By.ID, "mapf-spinner").is_displayed())
+    (solved,) = _bodies(_sent(d, srv), "/mapf")
+    assert solved["map"] == {"id": map_id, "layers": [keep["id"]]}, solved
+    assert d.find_element(By.ID, "mapf-summary").is_displayed(), d.find_element(By.ID, "mapf-status").text
+    d.find_element(By.ID, "mapf-mode").click()
 
 
 # ------------------------------------------------------------------------------ versions

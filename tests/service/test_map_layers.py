@@ -190,6 +190,90 @@ def test_a_speed_zone_is_avoided_in_proportion_to_its_limit(client: httpx.Client
     assert r3.json()["request"]["layers"]["applied"][0]["id"] == slow["id"]
 
 
+def _occupancy_grid(values: np.ndarray, resolution: float = 0.1) -> dict[str, Any]:
+    """An OccupancyGrid message of these values (grid row 0 is the row at the origin)."""
+    h, w = values.shape
+    return {"info": {"width": w, "height": h, "resolution": resolution, "origin": [0.0, 0.0, 0.0]},
+            "data": values.astype(int).ravel().tolist()}  # fmt: skip
+
+
+def _mask_factors(values: np.ndarray, base: float, multiplier: float, weight: float) -> np.ndarray:
+    """Nav2's speed filter, written apart: v in 1..100 limits the speed to (base + multiplier·v) %, 0 and -1 not
+    at all; each limit s costs min(252, 252·(1/s − 1)/weight)."""
+    c = np.zeros(values.shape)
+    for (y, x), v in np.ndenumerate(values):
+        if v >= 1:
+            s = (base + multiplier * v) / 100.0
+            c[y, x] = min(252.0, 252.0 * (1.0 / s - 1.0) / weight)
+    return 1.0 + weight * c / 252.0
+
+
+def test_a_nav2_speed_mask_limits_each_cell_by_its_value(client: httpx.Client) -> None:
+    h, w = 15, 25
+    grid = np.zeros((h, w), dtype=bool)
+    r = client.post("/maps", json={"format": "ros_occupancy_grid", "occupancy_grid": _occupancy_grid(np.zeros((h, w)))})
+    assert r.status_code in (200, 201), r.text
+    map_id = r.json()["id"]
+    values = np.zeros((h, w), dtype=int)
+    values[0:11, 10:15] = 40  # 60 %: the straight way
+    values[11:15, 10:15] = 70  # 30 %: the way round it
+    values[12, 0] = -1  # unknown: no limit
+    mask = {"format": "ros_occupancy_grid", "occupancy_grid": _occupancy_grid(values)}
+    layer = _layer(client, map_id, {"kind": "speed", "name": "filter", "base": 100, "multiplier": -1, "mask": mask})
+    assert layer["speeds"] == pytest.approx([0.6, 0.3]) and layer["speed"] is None
+    assert layer["covered_cells"] == int((values > 0).sum())
+    assert "occupancy_grid" not in layer["request"]["mask"]
+    ref = {"id": map_id, "layers": [layer["id"]]}
+    got = _plan(client, ref, [2, 3], [22, 3], algorithm="astar")
+    assert got.status_code == 200, got.text
+    want = dijkstra_8(grid, _mask_factors(values, 100, -1, 2.0), (2, 3), (22, 3))
+    assert got.json()["result"]["cost"] == pytest.approx(want, rel=1e-9)
+    plain = dijkstra_8(grid, np.ones((h, w)), (2, 3), (22, 3))
+    assert want > plain  # the mask does cost something on this pair
+    theta = _plan(client, ref, [2, 3], [22, 3], algorithm="thetastar").json()["result"]
+    assert theta["cost"] <= got.json()["result"]["cost"] + 1e-9
+    with_weight = _plan(client, ref, [2, 3], [22, 3], algorithm="astar",
+                        cost={"inflation_radius": 0.01, "cost_scaling_factor": 1.0, "weight": 4.0})  # fmt: skip
+    assert with_weight.status_code == 200, with_weight.text
+    assert with_weight.json()["result"]["cost"] == pytest.approx(
+        dijkstra_8(grid, _mask_factors(values, 100, -1, 4.0), (2, 3), (22, 3)), rel=1e-9)
+
+
+def test_a_nav2_speed_mask_is_uploaded_with_its_scale_mode_yaml(client: httpx.Client, tmp_path: Any) -> None:
+    """A speed filter mask as Nav2's tutorial makes it: a grey image read in map_server's ``scale`` mode with no
+    thresholds, base 100 and multiplier -1. Here a pixel of 153 is occupancy round(99·(255 − 153)/255) = 40,
+    a 60 % limit; white (255) is 0, no limit. The image's top row is the map's highest row."""
+    from PIL import Image
+
+    from service.client import Client
+
+    h, w = 10, 20
+    yaml_map = "image: m.png\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    Image.fromarray(np.full((h, w), 254, dtype=np.uint8)).save(tmp_path / "m.png")
+    (tmp_path / "m.yaml").write_text(yaml_map)
+    pixels = np.full((h, w), 255, dtype=np.uint8)
+    pixels[0:4, 8:12] = 153  # image rows 0..3 = grid rows 6..9
+    Image.fromarray(pixels).save(tmp_path / "s.png")
+    (tmp_path / "s.yaml").write_text(
+        "image: s.png\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nmode: scale\nnegate: 0\noccupied_thresh: 1.0\nfree_thresh: 0.0\n")
+    with Client(str(client.base_url)) as api:
+        map_id = api.upload_ros_map(tmp_path / "m.yaml").id
+        layer = api.upload_layer_mask(map_id, tmp_path / "s.yaml", kind="speed", base=100, multiplier=-1, name="slow")
+        assert layer.speeds == pytest.approx([0.6]) and layer.covered_cells == 16
+        values = np.zeros((h, w), dtype=int)
+        values[6:10, 8:12] = 40
+        job = api.plan({"map": {"id": map_id, "layers": [layer.id]}, "start": [1, 8], "goal": [18, 8], "algorithm": "astar"},
+                       wait=30)  # fmt: skip
+        assert job.result is not None
+        want = dijkstra_8(np.zeros((h, w), dtype=bool), _mask_factors(values, 100, -1, 2.0), (1, 8), (18, 8))
+        assert job.result.cost == pytest.approx(want, rel=1e-9)
+        bad = client.post(f"/maps/{map_id}/layers/upload", data={"kind": "speed", "base": "50", "multiplier": "2"},
+                          files={"yaml": ("s.yaml", (tmp_path / "s.yaml").read_text(), "text/plain"),
+                                 "image": ("s.png", (tmp_path / "s.png").read_bytes(), "image/png")})  # fmt: skip
+        assert_problem(bad, 422, "invalid_parameter")  # 50 + 2·40 = 130 %
+        assert [x.id for x in api.layers(map_id).layers] == [layer.id]
+
+
 def test_a_speed_zone_is_refused_where_costs_are_not_ranked(client: httpx.Client) -> None:
     grid = np.zeros((8, 8), dtype=bool)
     map_id = _upload(client, grid)
@@ -270,6 +354,17 @@ def test_a_keepout_mask_of_the_maps_size_is_its_blocked_cells(client: httpx.Clie
         ({"kind": "keepout", "units": "metres", "zones": [{"rect": [0, 0, 1, 1]}]}, "no_map_frame"),
         ({"kind": "walls", "zones": [{"rect": [0, 0, 1, 1]}]}, "invalid_parameter"),
         ({"kind": "obstacles", "zones": [{"rect": [0, 0, 1, 1]}], "expires_in_s": -1}, "invalid_parameter"),
+        ({"kind": "speed", "mask": {"format": "movingai", "text": "type octile\nheight 6\nwidth 8\nmap\n" + "........\n" * 6}},
+         "invalid_parameter"),  # a speed mask needs occupancy values
+        ({"kind": "speed", "base": 50, "mask": {"format": "ros_occupancy_grid", "occupancy_grid": {
+            "info": {"width": 8, "height": 6, "resolution": 0.1}, "data": [60] + [0] * 47}}}, "invalid_parameter"),  # 110 %
+        ({"kind": "speed", "speed_limit": 30, "mask": {"format": "ros_occupancy_grid", "occupancy_grid": {
+            "info": {"width": 8, "height": 6, "resolution": 0.1}, "data": [10] + [0] * 47}}}, "invalid_parameter"),
+        ({"kind": "speed", "speed_unit": "m/s", "mask": {"format": "ros_occupancy_grid", "occupancy_grid": {
+            "info": {"width": 8, "height": 6, "resolution": 0.1}, "data": [10] + [0] * 47}}}, "invalid_parameter"),
+        ({"kind": "keepout", "base": 100, "zones": [{"rect": [0, 0, 1, 1]}]}, "invalid_parameter"),
+        ({"kind": "speed", "mask": {"format": "ros_occupancy_grid", "occupancy_grid": {
+            "info": {"width": 8, "height": 5, "resolution": 0.1}, "data": [10] + [0] * 39}}}, "mask_mismatch"),
     ],
 )
 def test_bad_layers_are_refused_with_a_code_and_nothing_is_stored(client: httpx.Client, body: dict[str, Any], code: str) -> None:

@@ -8,6 +8,7 @@ key that posted them and apply to their map and to every version made from it.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import uuid
 from typing import Annotated, Any, Literal
@@ -15,11 +16,13 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Body, File, Form, Path, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 
+from planners import InvalidParameter
+
 from ...errors import NotFound
 from ...guards.auth import Caller
 from ...guards.idempotency import from_header, lookup
 from ...maps.formats import decode_upload
-from ...maps.layers import Layer, layer_cells, mask_of, speed_fraction
+from ...maps.layers import Layer, SpeedMask, layer_cells, mask_of, speed_fraction, speed_mask, speed_mask_of
 from ...maps.packing import pack
 from ...storage import layers as layer_sql
 from ...storage.models import utcnow
@@ -49,6 +52,10 @@ version made from it, and its job records which it applied (`request.layers`).
   by the cost objective of DESIGN §1c with the zone's cells at that cost (the maximum with the request's own
   `cost` layer): a limit `s` (a fraction of full speed) costs `min(252, 252·(1/s − 1)/weight)`, so a cell's factor
   is the time to cross it, up to `1 + weight`. Other kinds refuse a speed layer (`unsupported_parameter`).
+  Or a Nav2 speed filter `mask` (`ros_occupancy_grid`): a cell of value `v` in 1..100 is limited to
+  `base + multiplier·v` (default base 0, multiplier 1) in `speed_unit`; 0 and unknown cells have no limit; the
+  layer answers its distinct limits in `speeds`. A value whose limit is not in (0, 100] % (or not above 0 m/s) is
+  refused (`invalid_parameter`, naming the value).
 
 Zones are shapes as in `PATCH /maps/{id}` (`rect`, `polygon`, `cells`; a shape covers the cells whose centres lie
 in it) in `units`; `polygons` is a list of polygons. A `mask` is a Nav2 keepout mask sent as a map of the same
@@ -66,6 +73,7 @@ def _info(layer: Layer) -> LayerInfo:
         name=layer.name,
         covered_cells=layer.covered,
         speed=layer.speed,
+        speeds=None if layer.speeds is None else list(layer.speeds),
         cost=layer.cost,
         created_at=layer.created_at,
         expires_at=layer.expires_at,
@@ -104,16 +112,21 @@ async def post_layer(
         if earlier is not None:
             return await _answer_existing(earlier, map_id, state, caller, 200)
     parent = await stored_map(map_id, state)
-    cells = await run_in_threadpool(layer_cells, body, parent, state.settings.max_cells)
+    levels = None
+    if body.kind == "speed" and body.mask is not None:
+        levels = await run_in_threadpool(speed_mask, body, parent, state.settings.max_cells)
+        cells = levels.covered
+    else:
+        cells = await run_in_threadpool(layer_cells, body, parent, state.settings.max_cells)
     now = utcnow()
     row = _row(map_id, caller, body.kind, body.name, cells, now, layer_sql.expires(now, body.expires_in_s, body.expires_at),
-               speed=speed_fraction(body), cost=body.cost, definition=_definition(body))  # fmt: skip
+               speed=speed_fraction(body), cost=body.cost, definition=_definition(body), levels=levels)  # fmt: skip
     return await _stored(row, idem, map_id, state, caller)
 
 
 def _row(
     map_id: str, caller: Caller, kind: str, name: str | None, cells: Any, now: Any, expires_at: Any, *,
-    speed: float | None = None, cost: float | None = None, definition: dict[str, Any],
+    speed: float | None = None, cost: float | None = None, definition: dict[str, Any], levels: SpeedMask | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     return {
         "id": f"lyr_{uuid.uuid4().hex}",
@@ -125,6 +138,8 @@ def _row(
         "covered": int(cells.sum()),
         "speed": speed,
         "cost": cost,
+        "levels": None if levels is None else levels.packed_levels(),
+        "speeds": None if levels is None else list(levels.speeds),
         "definition": definition,
         "created_at": now,
         "expires_at": expires_at,
@@ -137,7 +152,7 @@ async def _stored(row: dict[str, Any], idem: Any, map_id: str, state: StateDep, 
     stored = await store.writer.submit(lambda conn: layer_sql.store_layer(conn, row, idem))
     if stored != row["id"]:  # a retry that raced its first attempt
         return await _answer_existing(stored, map_id, state, caller, 200)
-    layer = Layer(**{k: row[k] for k in row})
+    layer = Layer(**{k: row[k] for k in row if k != "speeds"}, speeds=None if row["speeds"] is None else tuple(row["speeds"]))
     location = f"/maps/{map_id}/layers/{layer.id}"
     return json_response(_info(layer), 201, {"Location": location})
 
@@ -158,12 +173,14 @@ async def _visible(layer_id: str, map_id: str, state: StateDep, caller: Caller) 
     "/maps/{map_id:sha256}/layers/upload",
     response_model=LayerInfo,
     status_code=201,
-    summary="Add a keepout mask (a Nav2 mask's YAML and image) to a map",
+    summary="Add a keepout or speed mask (a Nav2 filter mask's YAML and image) to a map",
     description=(
-        "Multipart, as `POST /maps/upload`: `image` (PGM/PNG) and optionally `yaml` (its map_server YAML); the mask's "
-        "blocked cells (occupancy at or above `threshold`) are the layer's. It must have the map's size (and, when "
-        "both have a frame, the same resolution and origin), else 422 `mask_mismatch`. `kind` is `keepout` or "
-        "`obstacles`; `name` and `expires_in_s` as in `POST /maps/{id}/layers`."
+        "Multipart, as `POST /maps/upload`: `image` (PGM/PNG) and optionally `yaml` (its map_server YAML). It must have "
+        "the map's size (and, when both have a frame, the same resolution and origin), else 422 `mask_mismatch`. "
+        "`kind` `keepout` or `obstacles`: the mask's blocked cells (occupancy at or above `threshold`) are the layer's. "
+        "`kind` `speed` (Nav2's speed filter; the YAML is needed, usually `mode: scale`): a cell of occupancy `v` in "
+        "1..100 limits the speed to `base + multiplier·v` in `speed_unit` (0 and unknown: no limit), as in "
+        "`POST /maps/{id}/layers`. `name` and `expires_in_s` as there."
     ),
     responses=problem_responses(400, 404, 413, 422),
 )
@@ -173,12 +190,16 @@ async def upload_layer(
     caller: CallerDep,
     image: Annotated[UploadFile, File(description="The mask's PGM or PNG image.")],
     yaml: Annotated[UploadFile | None, File(description="The mask's map_server YAML (optional).")] = None,
-    kind: Annotated[Literal["keepout", "obstacles"], Form(description="`keepout` or `obstacles`.")] = "keepout",
+    kind: Annotated[Literal["keepout", "obstacles", "speed"], Form(description="`keepout`, `obstacles` or `speed` (a speed filter mask).")] = "keepout",
     name: Annotated[str | None, Form(max_length=128, description="A name to show in answers.")] = None,
     expires_in_s: Annotated[float | None, Form(gt=0, allow_inf_nan=False, description="Seconds until it stops applying.")] = None,
     threshold: Annotated[int, Form(ge=1, le=100, description="Occupancy at or above which a mask cell is in the zone.")] = 50,
     unknown_blocked: Annotated[bool, Form(description="Whether the mask's unknown cells are in the zone.")] = False,
     image_threshold: Annotated[float, Form(gt=0, le=1, allow_inf_nan=False, description="Plain images: grey/255 below this is in the zone.")] = 0.5,
+    speed_unit: Annotated[Literal["percent", "m/s"], Form(description="Speed masks: the limits' unit (Nav2's filter type 1 or 2).")] = "percent",
+    base: Annotated[float | None, Form(allow_inf_nan=False, description="Speed masks: Nav2's `base` (default 0).")] = None,
+    multiplier: Annotated[float | None, Form(allow_inf_nan=False, description="Speed masks: Nav2's `multiplier` (default 1).")] = None,
+    max_speed: Annotated[float | None, Form(gt=0, allow_inf_nan=False, description="Speed masks in m/s: the robot's full speed.")] = None,
     idempotency_key: IdemHeader = None,
 ) -> Response:
     image_bytes = await image.read()
@@ -186,6 +207,13 @@ async def upload_layer(
     sent = {"kind": kind, "name": name, "expires_in_s": expires_in_s, "threshold": threshold,
             "unknown_blocked": unknown_blocked, "image": hashlib.sha256(image_bytes).hexdigest(),
             "yaml": None if yaml_bytes is None else hashlib.sha256(yaml_bytes).hexdigest()}  # fmt: skip
+    speeds = _SpeedForm(speed_unit, base, multiplier, max_speed) if kind == "speed" else None
+    if speeds is not None:
+        speeds.check()
+        sent |= {k: v for k, v in dataclasses.asdict(speeds).items() if v is not None}
+    elif any(v is not None for v in (base, multiplier, max_speed)):
+        raise InvalidParameter("base, multiplier and max_speed belong to a speed mask (kind speed)",
+                               details={"parameter": "kind"})  # fmt: skip
     idem = from_header(idempotency_key, caller.name, f"/maps/{map_id}/layers/upload", sent)
     if idem is not None:
         earlier = await run_in_threadpool(state.store.read, lookup, idem, utcnow())
@@ -196,11 +224,28 @@ async def upload_layer(
         lambda: decode_upload(image_bytes, yaml_bytes, threshold=threshold, unknown_blocked=unknown_blocked,
                               image_threshold=image_threshold, max_cells=state.settings.max_cells)
     )
-    cells = mask_of(data, parent)
+    levels = None if speeds is None else speed_mask_of(data, parent, speeds)
+    cells = mask_of(data, parent) if levels is None else levels.covered
     now = utcnow()
     definition = {k: v for k, v in sent.items() if v is not None and k not in ("image", "yaml")} | {"mask": "upload"}
-    row = _row(map_id, caller, kind, name, cells, now, layer_sql.expires(now, expires_in_s, None), definition=definition)
+    row = _row(map_id, caller, kind, name, cells, now, layer_sql.expires(now, expires_in_s, None), definition=definition,
+               levels=levels)  # fmt: skip
     return await _stored(row, idem, map_id, state, caller)
+
+
+@dataclasses.dataclass(frozen=True)
+class _SpeedForm:
+    """A speed mask's form fields, read as ``LayerRequest``'s are."""
+
+    speed_unit: str
+    base: float | None
+    multiplier: float | None
+    max_speed: float | None
+
+    def check(self) -> None:
+        if self.speed_unit == "m/s" and self.max_speed is None:
+            raise InvalidParameter("speed limits in m/s need max_speed, the robot's full speed in m/s",
+                                   details={"parameter": "max_speed"})  # fmt: skip
 
 
 @router.get(
