@@ -128,10 +128,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             except StorageUnavailable:  # unwritable database: serve reads, answer writes 503
                 continue
             catalog.mark_persisted(packed.id)
-        dispatcher = Dispatcher(settings, jobs, create_backend(settings), catalog.find, metrics)
+        backend = create_backend(settings)
+        layer_book = LayerBook(store.read)
+        backend.costmap_blob = layer_book.costmap_blob  # the pool's workers get costmap layers through it
+        dispatcher = Dispatcher(settings, jobs, backend, catalog.find, metrics)
         admission = Admission(settings, jobs, dispatcher, catalog)
         app.state.gridplan = AppState(
-            settings, store, jobs, catalog, dispatcher, admission, metrics, Context(settings, catalog, LayerBook(store.read))
+            settings, store, jobs, catalog, dispatcher, admission, metrics, Context(settings, catalog, layer_book)
         )
         app.state.authenticator = Authenticator(settings, store)
         await dispatcher.start()

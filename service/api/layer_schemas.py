@@ -27,7 +27,7 @@ __all__ = [
 ]
 
 MAX_ZONES = 1000
-LayerKind = Literal["keepout", "speed", "obstacles"]
+LayerKind = Literal["keepout", "speed", "obstacles", "costmap"]
 
 
 class RectZone(_Strict):
@@ -93,6 +93,8 @@ def _consistent(model: LayerRequest) -> LayerRequest:
                 raise _refuse("speed_limit in m/s needs max_speed, the robot's full speed in m/s")
     elif model.speed_limit is not None or model.cost is not None or model.max_speed is not None:
         raise _refuse("speed_limit, max_speed and cost belong to a speed layer")
+    if model.kind == "costmap" and (model.mask is None or model.mask.format != "ros_occupancy_grid"):
+        raise _refuse("a costmap layer is a mask in format ros_occupancy_grid (a Nav2 costmap as it is published)")
     if model.expires_in_s is not None and model.expires_at is not None:
         raise _refuse("give expires_in_s or expires_at, not both")
     return model
@@ -104,7 +106,8 @@ class LayerRequest(_Strict):
     kind: LayerKind = Field(
         description="`keepout`: cells no path may enter (Nav2's keepout filter); `obstacles`: temporary obstacles "
         "(a pallet), usually with an expiry; `speed`: a zone where the robot is slower, which `astar` and "
-        "`thetastar` avoid in proportion (DESIGN §1c)."
+        "`thetastar` avoid in proportion (DESIGN §1c); `costmap`: a whole costmap (an OccupancyGrid's 0..100 as "
+        "Nav2 publishes one, scaled by 2.52 onto Nav2's costs) that ranks paths as a cost layer."
     )
     name: Annotated[str, Field(min_length=1, max_length=128)] | None = Field(
         None, description="A name to show in answers (a refusal names the zone that cuts the way by it)."
@@ -180,6 +183,13 @@ LAYER_EXAMPLES: dict[str, Any] = {
     "speed": {
         "summary": "A ramp at 30 % of full speed",
         "value": {"kind": "speed", "name": "ramp", "zones": [{"rect": [10, 0, 20, 5]}], "speed_limit": 30},
+    },
+    "costmap": {
+        "summary": "A costmap as Nav2 publishes it (nav_msgs/OccupancyGrid, 0..100): paths keep to its low costs",
+        "value": {"kind": "costmap", "name": "global costmap", "mask": {
+            "format": "ros_occupancy_grid", "occupancy_grid": {
+                "info": {"width": 4, "height": 2, "resolution": 0.05, "origin": [0.0, 0.0, 0.0]},
+                "data": [0, 20, 60, 99, 0, 10, 50, 98]}}},
     },
     "speed_mask": {
         "summary": "A Nav2 speed filter mask (values 40 and 70 limit the speed to 60 % and 30 %)",

@@ -37,10 +37,16 @@ _ENCODED_LOCK = threading.Lock()
 
 
 def zone_inputs(cost: dict[str, Any] | None, zones: Sequence[Layer], packed: PackedMap) -> dict[str, Any]:
-    """The plan's cost inputs with its speed zones: without a ``cost`` model the zones alone
-    (no inflation) at the default weight, else the model's layer and weight with the zones."""
+    """The plan's cost inputs with its speed zones and costmaps: without a ``cost`` model these alone
+    (no inflation) at the default weight, else the model's layer and weight with them."""
     out: dict[str, Any] = {"weight": DEFAULT_WEIGHT} if cost is None else dict(cost)
     weight = float(out["weight"])
+    costmaps = [z.id for z in zones if z.kind == "costmap"]
+    if costmaps:  # by id: a worker gets a costmap's values once (the queue's map channel), not with every job
+        out["costmaps"] = costmaps
+    zones = [z for z in zones if z.kind != "costmap"]
+    if not zones:
+        return out
     key = (tuple(z.id for z in zones), weight, packed.width, packed.height)
     with _ENCODED_LOCK:
         encoded = _ENCODED.get(key)

@@ -41,7 +41,7 @@ from ..api.schemas import FormatMap, InlineMap, MapRef, PresetMap, StoredMap
 from ..errors import NoMapFrame, NotFound, UnsupportedParameter
 from ..maps.catalog import Catalog
 from ..maps.formats import decode, pack_data
-from ..maps.layers import Applied, Layer, apply_layers
+from ..maps.layers import RANKING, Applied, Layer, apply_layers
 from ..maps.packing import Frame, PackedMap, pack, unpack, unpack_unknown
 from ..settings import Settings
 from .spec import JobSpec
@@ -175,13 +175,13 @@ def resolve_map(ref: MapRef, unknown: str | None, ctx: Context, *, speed_zones: 
         return found
     layers = _named_layers(ref.id, names, ctx)  # type: ignore[union-attr]
     if not speed_zones:
-        speed = [lyr for lyr in layers if lyr.kind == "speed"]
+        speed = [lyr for lyr in layers if lyr.kind in RANKING]
         if speed and names != "all":
             raise UnsupportedParameter(
                 f"{speed[0].label} ranks paths by cost, which only POST /plan does; name it there",
                 details={"parameter": "map.layers", "layer": speed[0].id},
             )
-        layers = [lyr for lyr in layers if lyr.kind != "speed"]
+        layers = [lyr for lyr in layers if lyr.kind not in RANKING]
     applied = apply_layers(found.packed, found.grid, layers, dt.datetime.now(dt.UTC), ctx.catalog.derived)
     return dataclasses.replace(found, packed=applied.packed, grid=applied.grid, layers=applied, base=found.packed)
 

@@ -38,6 +38,7 @@ from .changes import MAX_LISTED_POINTS, covered_cells
 from .packing import PackedMap, pack, unpack, unpack_unknown
 
 __all__ = [
+    "RANKING",
     "Applied",
     "DerivedCache",
     "Layer",
@@ -45,6 +46,8 @@ __all__ = [
     "SpeedMask",
     "apply_layers",
     "cost_of_speed",
+    "costmap_values",
+    "decoded_mask",
     "layer_cells",
     "mask_of",
     "speed_cost",
@@ -55,6 +58,8 @@ __all__ = [
 ]
 
 BLOCKING = ("keepout", "obstacles")
+RANKING = ("speed", "costmap")
+"""Layers that rank paths by cost and block nothing: only kinds that rank costs take them."""
 
 
 class MaskMismatch(InvalidParameter):
@@ -84,6 +89,7 @@ class Layer:
     speeds: tuple[float, ...] | None = None
     """A speed mask's limit per level (level 1 first), as fractions of full speed."""
     _mask: list[NDArray[np.bool_]] = field(default_factory=list, compare=False, repr=False)
+    _costs: list[NDArray[np.float32]] = field(default_factory=list, compare=False, repr=False)
 
     def expired(self, now: dt.datetime) -> bool:
         return self.expires_at is not None and self.expires_at <= now
@@ -93,6 +99,14 @@ class Layer:
         if not self._mask:
             self._mask.append(unpack(width, height, self.cells))
         return self._mask[0]
+
+    def costmap(self, width: int, height: int) -> NDArray[np.float32]:
+        """A costmap layer's Nav2 costs per cell (decoded once)."""
+        if not self._costs:
+            assert self.levels is not None
+            raw = np.frombuffer(zlib.decompress(self.levels), dtype=np.uint8).reshape(height, width)
+            self._costs.append(raw.astype(np.float32))
+        return self._costs[0]
 
     def zone_costs(self, weight: float, width: int, height: int) -> list[tuple[float, NDArray[np.bool_]]]:
         """A speed layer's ``(Nav2 cost, cells)`` under ``weight``: one per level of a speed mask, else
@@ -142,7 +156,7 @@ class _Polygon:
     polygon: Sequence[Sequence[float]]
 
 
-def _decoded_mask(mask: Any, max_cells: int) -> Any:
+def decoded_mask(mask: Any, max_cells: int) -> Any:
     from .formats import decode  # the schemas' module: imported where a mask is sent
 
     try:
@@ -153,7 +167,7 @@ def _decoded_mask(mask: Any, max_cells: int) -> Any:
 
 def speed_mask(body: Any, parent: PackedMap, max_cells: int) -> SpeedMask:
     """A speed layer request's mask (a validated ``LayerRequest`` with ``mask``) as levels on ``parent``."""
-    return speed_mask_of(_decoded_mask(body.mask, max_cells), parent, body)
+    return speed_mask_of(decoded_mask(body.mask, max_cells), parent, body)
 
 
 def speed_mask_of(data: Any, parent: PackedMap, body: Any) -> SpeedMask:
@@ -175,8 +189,19 @@ def speed_mask_of(data: Any, parent: PackedMap, body: Any) -> SpeedMask:
     )
 
 
+def costmap_values(data: Any, parent: PackedMap, unknown_cost: bool) -> NDArray[np.uint8]:
+    """A decoded costmap (an OccupancyGrid's -1..100) as Nav2 costs on ``parent``: ``v·2.52`` rounded
+    (100 is 252, the highest that blocks nothing: which cells are blocked stays the map's say); an
+    unknown cell costs nothing, or 252 when ``unknown_cost``."""
+    mask_of(data, parent)  # its size and frame
+    assert data.occupancy is not None  # the OccupancyGrid reader keeps them
+    occ = data.occupancy.astype(np.float64)
+    values = np.where(occ < 0, MAX_NON_LETHAL if unknown_cost else 0, np.rint(occ * 2.52))
+    return np.ascontiguousarray(values, dtype=np.uint8)
+
+
 def _mask_cells(mask: Any, parent: PackedMap, max_cells: int) -> NDArray[np.bool_]:
-    data = _decoded_mask(mask, max_cells)
+    data = decoded_mask(mask, max_cells)
     cells = mask_of(data, parent)
     if data.unknown is not None and "unknown_blocked" not in mask.model_fields_set:
         cells = cells & ~data.unknown  # a mask's unknown cells are no zone unless said so
@@ -280,7 +305,7 @@ class Applied:
     blocking: tuple[Layer, ...]
     """Keepout and obstacle layers in force (each blocks its cells)."""
     speed: tuple[Layer, ...]
-    """Speed zones in force."""
+    """Speed zones and costmaps in force (the layers that rank paths by cost)."""
     expired: tuple[Layer, ...]
 
 
@@ -296,7 +321,7 @@ def apply_layers(
     live = [lyr for lyr in layers if not lyr.expired(now)]
     expired = tuple(lyr for lyr in layers if lyr.expired(now))
     blocking = tuple(lyr for lyr in live if lyr.kind in BLOCKING)
-    speed = tuple(lyr for lyr in live if lyr.kind == "speed")
+    speed = tuple(lyr for lyr in live if lyr.kind in RANKING)
     if not blocking:
         return Applied(packed, grid, blocking, speed, expired)
     key = (packed.id, *sorted(lyr.id for lyr in blocking))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from planners import inflation_layer
 
-__all__ = ["cost_values", "decode_zones", "encode_zones"]
+__all__ = ["cost_values", "decode_costmap", "decode_zones", "encode_zones"]
 
 
 def encode_zones(zones: Sequence[tuple[float, NDArray[np.bool_]]]) -> dict[str, Any]:
@@ -43,10 +43,16 @@ def decode_zones(payload: Mapping[str, Any], width: int, height: int) -> NDArray
     return layer
 
 
-def cost_values(grid: NDArray[np.bool_], robot_radius: float, params: Mapping[str, Any]) -> NDArray[np.float32]:
+def cost_values(
+    grid: NDArray[np.bool_],
+    robot_radius: float,
+    params: Mapping[str, Any],
+    costmap: Callable[[str], NDArray[np.float32]] | None = None,
+) -> NDArray[np.float32]:
     """A job's cost layer (Nav2's values per cell) from its ``cost`` inputs: the inflation costs when
-    the request sent ``inflation_radius`` and ``cost_scaling_factor``, and its speed ``zones``' costs,
-    the larger in each cell. What the worker plans on and what the pictures draw."""
+    the request sent ``inflation_radius`` and ``cost_scaling_factor``, its speed ``zones``' costs and
+    its ``costmaps`` (layer ids, their values from ``costmap``), the largest in each cell. What the
+    worker plans on and what the pictures draw."""
     radius, scaling = params.get("inflation_radius"), params.get("cost_scaling_factor")
     if radius is not None and scaling is not None:
         values = inflation_layer(grid, robot_radius=robot_radius, inflation_radius=radius, cost_scaling_factor=scaling).values
@@ -55,4 +61,16 @@ def cost_values(grid: NDArray[np.bool_], robot_radius: float, params: Mapping[st
     zones = params.get("zones")
     if zones is not None:
         values = np.maximum(values, decode_zones(zones, grid.shape[1], grid.shape[0]))
+    for layer_id in params.get("costmaps") or ():
+        if costmap is None:
+            raise RuntimeError(f"costmap {layer_id} is needed but nothing provides costmaps here")
+        values = np.maximum(values, costmap(layer_id))
     return np.asarray(values, dtype=np.float32)
+
+
+def decode_costmap(blob: bytes, width: int, height: int) -> NDArray[np.float32]:
+    """A costmap layer's stored values (zlib-compressed ``uint8`` Nav2 costs, row-major)."""
+    raw = np.frombuffer(zlib.decompress(blob), dtype=np.uint8)
+    if raw.size != width * height:
+        raise ValueError(f"a costmap of {raw.size} cells for a map of {width} x {height}")
+    return raw.reshape(height, width).astype(np.float32)

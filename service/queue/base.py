@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import abc
 import asyncio
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol
 
@@ -125,6 +125,9 @@ class QueueBackend(abc.ABC):
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
+        self.costmap_blob: Callable[[str], bytes | None] | None = None
+        """A costmap layer's stored values by layer id (None once deleted), for a backend whose
+        workers get them from the parent (set by the app; Celery workers read the database)."""
 
     @abc.abstractmethod
     async def start(self, events: Events) -> None: ...

@@ -45,7 +45,9 @@ from ..jobs import kinds
 from ..jobs import repository as repo
 from ..jobs.records import TERMINAL, JobRecord
 from ..jobs.transitions import Transitions, worker_identity
+from ..runner.problems import costmap_ids
 from ..settings import Settings
+from ..storage import layers as layer_sql
 from .base import Events, Handover, QueueBackend, QueueStatus, kill_after_s, overrun_message
 from .fair import LANES, FairQueue
 
@@ -237,6 +239,9 @@ class WorkerRuntime:
                 self.tx(self.rules.fail, job_id, "internal_error", f"map {spec.map_id} is missing")
                 return "failed"
             self.problems.add_or_touch(spec.map_id, packed)
+            for layer_id in costmap_ids(spec.inputs):  # read once per worker, then kept with the maps
+                blob = None if self.problems.holds_costmap(layer_id) else (self.tx(layer_sql.costmap_blob, layer_id) or b"")
+                self.problems.add_or_touch_costmap(layer_id, blob, packed[0], packed[1])
             outcome = kinds.run(spec, kinds.RunContext(self.problems, self.cancel_check(job_id)))
         except SoftTimeLimitExceeded:
             self.tx(self.rules.fail, job_id, "deadline_exceeded", overrun_message(spec.timeout_s, self.settings))

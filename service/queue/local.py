@@ -31,7 +31,7 @@ from typing import Any, ClassVar
 from ..jobs.records import JobRecord
 from ..jobs.spec import Outcome
 from ..maps.packing import PackedMap
-from ..runner.problems import MapLRU
+from ..runner.problems import MapLRU, costmap_ids
 from ..runner.process import send_message, worker_main
 from ..settings import Settings
 from .base import Events, Handover, QueueBackend, QueueStatus, kill_after_s, overrun_message
@@ -305,10 +305,14 @@ class LocalQueue(QueueBackend):
         spec = rec.spec
         missing, _ = w.lru.touch(spec.map_id, packed.width * packed.height)
         cells = (packed.width, packed.height, packed.cells) if missing else None
+        message: tuple[Any, ...] = ("job", seq, spec.to_dict(), cells)
+        costmaps = self._costmaps_for(w, spec.inputs, packed)
+        if costmaps:
+            message += (costmaps,)
         self.events.started(rec.id)  # before the send: the woken worker may run before this process does
         try:
             with _blocking(w.conn):
-                send_message(w.conn, ("job", seq, spec.to_dict(), cells))
+                send_message(w.conn, message)
         except OSError:
             # the worker just died: keep the job, first in line
             self._pending.push(rec.id, (rec, packed), owner=rec.owner, priority=rec.priority, front=True)
@@ -319,6 +323,20 @@ class LocalQueue(QueueBackend):
             self._loop.call_later(kill_after_s(spec.timeout_s, self.settings), self._kill, w, seq, "deadline_exceeded")
         )
         w.running = run
+
+    def _costmaps_for(self, w: _Worker, inputs: Any, packed: PackedMap) -> list[tuple[str, bytes | None, int, int]]:
+        """The job's costmap layers for ``w``, in order: their values where ``w`` lacks them (touched
+        in its LRU as the worker will); a layer deleted meanwhile is sent as ``b""`` (the job fails)."""
+        out: list[tuple[str, bytes | None, int, int]] = []
+        for layer_id in costmap_ids(inputs):
+            missing, _ = w.lru.touch(layer_id, packed.width * packed.height * 4)
+            blob = None
+            if missing:
+                blob = (self.costmap_blob(layer_id) if self.costmap_blob is not None else None) or b""
+                if not blob:
+                    w.lru.discard(layer_id)  # the worker discards it too
+            out.append((layer_id, blob, packed.width, packed.height))
+        return out
 
     def _kill(self, w: _Worker, seq: int, why: str) -> None:
         run = w.running

@@ -17,9 +17,15 @@ from planners.disc import DiscGeometry
 
 from ..maps.budget import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from ..maps.packing import unpack
-from ..maps.zones import cost_values
+from ..maps.zones import cost_values, decode_costmap
 
-__all__ = ["MapLRU", "ProblemCache"]
+__all__ = ["MapLRU", "ProblemCache", "costmap_ids"]
+
+
+def costmap_ids(inputs: Mapping[str, Any]) -> list[str]:
+    """The costmap layers a job's inputs name (their values reach a worker by id, as maps do)."""
+    cost = inputs.get("cost") if isinstance(inputs, Mapping) else None
+    return list((cost or {}).get("costmaps") or ())
 
 
 class MapLRU(BudgetLRU):
@@ -45,18 +51,39 @@ class ProblemCache:
         self._geometries: dict[tuple[str, float], Geometry | DiscGeometry] = {}
         self._problem_lru = BudgetLRU(capacity, None if budget_mb is None else budget_mb * 2**20 * (1 - GRID_SHARE))
         self._costs: OrderedDict[tuple[Any, ...], Costs] = OrderedDict()
+        self._costmaps: dict[str, Any] = {}
 
     def add_or_touch(self, map_id: str, packed: tuple[int, int, bytes] | None) -> None:
         grid = self._grids.get(map_id)
         cells = packed[0] * packed[1] if packed is not None else (0 if grid is None else grid.size)
         missing, evicted = self.lru.touch(map_id, cells)
-        for old in evicted:
-            self._grids.pop(str(old), None)
+        self._evict(evicted)
         if missing:
             if packed is None:
                 raise RuntimeError(f"map {map_id} was not sent to this worker")  # a bug: the LRUs diverged
             width, height, cells_bytes = packed
             self._grids[map_id] = unpack(width, height, cells_bytes)
+
+    def _evict(self, ids: list[Any]) -> None:
+        for old in ids:
+            self._grids.pop(str(old), None)
+            self._costmaps.pop(str(old), None)
+
+    def add_or_touch_costmap(self, layer_id: str, blob: bytes | None, width: int, height: int) -> None:
+        """Use a costmap layer's values (``blob``: its stored bytes, sent the first time only), in the
+        same LRU as the maps so the parent knows, as for maps, when to send them."""
+        missing, evicted = self.lru.touch(layer_id, width * height * 4)  # float32 values: as 4 bool grids
+        self._evict(evicted)
+        if missing:
+            if blob is None:
+                raise RuntimeError(f"costmap {layer_id} was not sent to this worker")  # a bug: the LRUs diverged
+            if not blob:  # the parent found it deleted (and forgot it, as here)
+                self.lru.discard(layer_id)
+                raise LookupError(f"costmap layer {layer_id} was deleted before this job ran")
+            self._costmaps[layer_id] = decode_costmap(blob, width, height)
+
+    def holds_costmap(self, layer_id: str) -> bool:
+        return layer_id in self._costmaps
 
     def holds(self, map_id: str) -> bool:
         """True if this worker holds the map's grid (it was sent here and not evicted)."""
@@ -126,12 +153,13 @@ class ProblemCache:
         request sent no inflation parameters."""
         zones = params.get("zones")
         inflation = params.get("inflation_radius"), params.get("cost_scaling_factor")
-        key = (map_id, float(robot_radius), *inflation, params["weight"], None if zones is None else zones["key"])
+        costmaps = tuple(params.get("costmaps") or ())
+        key = (map_id, float(robot_radius), *inflation, params["weight"], None if zones is None else zones["key"], costmaps)
         found = self._costs.get(key)
         if found is not None:
             self._costs.move_to_end(key)
             return found
-        values = cost_values(self._grids[map_id], robot_radius, params)
+        values = cost_values(self._grids[map_id], robot_radius, params, self._costmaps.__getitem__)
         costs = Costs(CostLayer(values), params["weight"])
         self._costs[key] = costs
         while len(self._costs) > self.COST_LAYERS:

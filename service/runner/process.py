@@ -1,7 +1,7 @@
 """Inside a pool worker process: run jobs of every kind, keep maps warm.
 
 Planning is CPU-bound, so it runs here and never on the API's event loop. A worker takes
-one job at a time over its pipe: ``("job", seq, spec, cells)`` in, ``("done", seq,
+one job at a time over its pipe: ``("job", seq, spec, cells[, costmaps])`` in, ``("done", seq,
 outcome)`` out, where ``cells`` is sent only the first time this worker needs a map
 (:class:`~service.runner.problems.MapLRU`). ``("prepare", 0, {"map_id", "parent"}, cells)`` (a
 map version just made, and the map it was made from) builds what that map's first job would,
@@ -112,7 +112,7 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
             return  # the parent is gone
         if msg is None:
             return
-        what, seq, spec_dict, packed = msg
+        what, seq, spec_dict, packed, *rest = msg
         if what == "prepare":  # a hint (a new map version): never the worker's end
             _prepare(problems, spec_dict["map_id"], packed, spec_dict.get("parent"))
             try:
@@ -123,6 +123,9 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
         spec = JobSpec.from_dict(spec_dict)
         try:
             problems.add_or_touch(spec.map_id, packed)
+            if rest:  # costmap layers: (id, bytes or None, width, height), in the order the parent touched them
+                for layer_id, blob, width, height in rest[0]:
+                    problems.add_or_touch_costmap(layer_id, blob, width, height)
             outcome = kinds.run(spec, kinds.RunContext(problems, _cancel_check(cancel_seq, seq, conn)))
         except Exception as exc:  # noqa: BLE001 - any failure becomes the job's outcome
             outcome = Outcome.failure("internal_error", f"{type(exc).__name__}: {exc}")

@@ -20,7 +20,16 @@ from ..guards.idempotency import IdemKey, claim
 from ..maps.layers import Layer
 from .models import LayerRow, MapRow, table_of
 
-__all__ = ["MAX_ANCESTORS", "LayerBook", "ancestors", "delete_layer", "layers_by_id", "layers_of_maps", "store_layer"]
+__all__ = [
+    "MAX_ANCESTORS",
+    "LayerBook",
+    "ancestors",
+    "costmap_blob",
+    "delete_layer",
+    "layers_by_id",
+    "layers_of_maps",
+    "store_layer",
+]
 
 LAYERS = table_of(LayerRow)
 MAPS = table_of(MapRow)
@@ -40,6 +49,12 @@ def store_layer(conn: Connection, row: dict[str, Any], idem: IdemKey | None) -> 
             return earlier
     conn.execute(insert(LAYERS).values(**row))
     return str(row["id"])
+
+
+def costmap_blob(conn: Connection, layer_id: str) -> bytes | None:
+    """A costmap layer's stored values (None: no such layer)."""
+    found = conn.execute(select(LAYERS.c.levels).where(LAYERS.c.id == layer_id)).scalar()
+    return None if found is None else bytes(found)
 
 
 def delete_layer(conn: Connection, layer_id: str) -> bool:
@@ -131,6 +146,11 @@ class LayerBook:
     def of_map(self, map_id: str) -> list[Layer]:
         """Layers of the map and of the versions it was made from, newest first."""
         return self._keep(self._read(layers_of_maps, self.ancestors(map_id), self._cached_cells))
+
+    def costmap_blob(self, layer_id: str) -> bytes | None:
+        """A costmap layer's stored values, for the pool's workers (None: deleted)."""
+        found = self.by_id([layer_id])
+        return found[0].levels if found else None
 
     def forget(self, layer_id: str) -> None:
         with self._lock:

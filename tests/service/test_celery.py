@@ -329,6 +329,31 @@ def test_a_plans_batch_runs_on_a_celery_worker(stack: Stack) -> None:
         assert res["length"] == pytest.approx(alone.length, abs=1e-9) and res["proven_optimal"]
 
 
+def test_a_costmap_layer_reaches_a_celery_worker_from_the_database(stack: Stack) -> None:
+    """A worker reads a costmap layer's values by its id (the job's row names it): the cost is the
+    8-connected optimum of those values, as on the local pool."""
+    from tests.planners.cost_reference import dijkstra_8
+
+    assert stack.api is not None
+    h, w = 12, 20
+    occupancy = np.zeros((h, w), dtype=int)
+    occupancy[0:9, 8:11] = 80
+    info = {"width": w, "height": h, "resolution": 0.1, "origin": [0.0, 0.0, 0.0]}
+    with stack.api.client() as c:
+        map_id = c.post("/maps", json={"format": "ros_occupancy_grid",
+                                       "occupancy_grid": {"info": info, "data": [0] * (h * w)}}).json()["id"]  # fmt: skip
+        mask = {"format": "ros_occupancy_grid", "occupancy_grid": {"info": info, "data": occupancy.ravel().tolist()}}
+        layer = c.post(f"/maps/{map_id}/layers", json={"kind": "costmap", "mask": mask}).json()
+        body = {"map": {"id": map_id, "layers": [layer["id"]]}, "start": [1, 2], "goal": [18, 2], "algorithm": "astar"}
+        jobs = [c.post("/plan", params={"wait": 0}, json=body).json()["id"] for _ in range(2)]
+        done = stack.wait_all(c, jobs, timeout=60)
+    factors = 1.0 + 2.0 * np.rint(occupancy * 2.52) / 252.0
+    want = dijkstra_8(np.zeros((h, w), dtype=bool), factors, (1, 2), (18, 2))
+    for job in done.values():
+        assert job["status"] == "succeeded", job
+        assert job["result"]["cost"] == pytest.approx(want, rel=1e-9)
+
+
 def test_cancel_reaches_running_and_queued_jobs(stack: Stack) -> None:
     """DELETE writes the cancel to the database: a running job on a worker stops (its
     search sees the row through ``Termination.cancel``), a queued job never starts."""

@@ -274,6 +274,43 @@ def test_a_nav2_speed_mask_is_uploaded_with_its_scale_mode_yaml(client: httpx.Cl
         assert [x.id for x in api.layers(map_id).layers] == [layer.id]
 
 
+def _costmap_factors(occupancy: np.ndarray, weight: float) -> np.ndarray:
+    """A costmap layer's rule, written apart: OccupancyGrid v (0..100) is Nav2 cost round(2.52·v), unknown is 0."""
+    c = np.where(occupancy < 0, 0.0, np.rint(occupancy * 2.52))
+    return 1.0 + weight * np.minimum(c, 252.0) / 252.0
+
+
+def test_a_costmap_layer_ranks_paths_by_its_values(client: httpx.Client) -> None:
+    """A costmap as Nav2 publishes it (an OccupancyGrid of 0..100) stored once as a layer: astar's cost is the
+    8-connected optimum of its values (a Dijkstra here), twice in a row (the second time the worker already holds
+    it), thetastar never dearer; the picture draws it; a kind that ranks no costs refuses it."""
+    h, w = 15, 25
+    grid = np.zeros((h, w), dtype=bool)
+    r = client.post("/maps", json={"format": "ros_occupancy_grid", "occupancy_grid": _occupancy_grid(np.zeros((h, w)))})
+    map_id = r.json()["id"]
+    rng = np.random.default_rng(3)
+    occupancy = rng.integers(0, 30, size=(h, w))
+    occupancy[0:12, 11:14] = 90  # a costly wall with a cheap way round it at the bottom
+    occupancy[4, 4] = -1
+    mask = {"format": "ros_occupancy_grid", "occupancy_grid": _occupancy_grid(occupancy)}
+    layer = _layer(client, map_id, {"kind": "costmap", "name": "global costmap", "mask": mask})
+    assert layer["kind"] == "costmap" and layer["covered_cells"] == int((np.rint(np.maximum(occupancy, 0) * 2.52) > 0).sum())
+    ref = {"id": map_id, "layers": [layer["id"]]}
+    want = dijkstra_8(grid, _costmap_factors(occupancy, 2.0), (2, 3), (22, 3))
+    for _ in range(2):
+        got = _plan(client, ref, [2, 3], [22, 3], algorithm="astar")
+        assert got.status_code == 200, got.text
+        assert got.json()["result"]["cost"] == pytest.approx(want, rel=1e-9)
+    other = _plan(client, ref, [1, 13], [23, 1], algorithm="astar").json()["result"]
+    assert other["cost"] == pytest.approx(dijkstra_8(grid, _costmap_factors(occupancy, 2.0), (1, 13), (23, 1)), rel=1e-9)
+    theta = _plan(client, ref, [2, 3], [22, 3], algorithm="thetastar").json()
+    assert theta["result"]["cost"] <= want + 1e-9
+    assert theta["request"]["layers"]["applied"] == [{"id": layer["id"], "kind": "costmap", "name": "global costmap"}]
+    assert client.get(f"/jobs/{theta['id']}/image.svg").status_code == 200
+    r = client.post("/matrix?wait=30", json={"map": ref, "points": [[0, 0], [7, 7]]})
+    assert_problem(r, 422, "unsupported_parameter")
+
+
 def test_a_speed_zone_is_refused_where_costs_are_not_ranked(client: httpx.Client) -> None:
     grid = np.zeros((8, 8), dtype=bool)
     map_id = _upload(client, grid)
@@ -364,6 +401,11 @@ def test_a_keepout_mask_of_the_maps_size_is_its_blocked_cells(client: httpx.Clie
             "info": {"width": 8, "height": 6, "resolution": 0.1}, "data": [10] + [0] * 47}}}, "invalid_parameter"),
         ({"kind": "keepout", "base": 100, "zones": [{"rect": [0, 0, 1, 1]}]}, "invalid_parameter"),
         ({"kind": "speed", "mask": {"format": "ros_occupancy_grid", "occupancy_grid": {
+            "info": {"width": 8, "height": 5, "resolution": 0.1}, "data": [10] + [0] * 39}}}, "mask_mismatch"),
+        ({"kind": "costmap", "zones": [{"rect": [0, 0, 1, 1]}]}, "invalid_parameter"),
+        ({"kind": "costmap", "mask": {"format": "movingai", "text": "type octile\nheight 6\nwidth 8\nmap\n" + "........\n" * 6}},
+         "invalid_parameter"),
+        ({"kind": "costmap", "mask": {"format": "ros_occupancy_grid", "occupancy_grid": {
             "info": {"width": 8, "height": 5, "resolution": 0.1}, "data": [10] + [0] * 39}}}, "mask_mismatch"),
     ],
 )

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import uuid
+import zlib
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, File, Form, Path, Response, UploadFile
@@ -22,7 +23,17 @@ from ...errors import NotFound
 from ...guards.auth import Caller
 from ...guards.idempotency import from_header, lookup
 from ...maps.formats import decode_upload
-from ...maps.layers import Layer, SpeedMask, layer_cells, mask_of, speed_fraction, speed_mask, speed_mask_of
+from ...maps.layers import (
+    Layer,
+    SpeedMask,
+    costmap_values,
+    decoded_mask,
+    layer_cells,
+    mask_of,
+    speed_fraction,
+    speed_mask,
+    speed_mask_of,
+)
 from ...maps.packing import pack
 from ...storage import layers as layer_sql
 from ...storage.models import utcnow
@@ -112,10 +123,16 @@ async def post_layer(
         if earlier is not None:
             return await _answer_existing(earlier, map_id, state, caller, 200)
     parent = await stored_map(map_id, state)
-    levels = None
+    levels: SpeedMask | bytes | None = None
     if body.kind == "speed" and body.mask is not None:
         levels = await run_in_threadpool(speed_mask, body, parent, state.settings.max_cells)
         cells = levels.covered
+    elif body.kind == "costmap":
+        assert body.mask is not None
+        unknown_cost = "unknown_blocked" in body.mask.model_fields_set and body.mask.unknown_blocked
+        data = await run_in_threadpool(decoded_mask, body.mask, state.settings.max_cells)
+        values = costmap_values(data, parent, unknown_cost)
+        cells, levels = values > 0, zlib.compress(values.tobytes(), 6)
     else:
         cells = await run_in_threadpool(layer_cells, body, parent, state.settings.max_cells)
     now = utcnow()
@@ -126,8 +143,12 @@ async def post_layer(
 
 def _row(
     map_id: str, caller: Caller, kind: str, name: str | None, cells: Any, now: Any, expires_at: Any, *,
-    speed: float | None = None, cost: float | None = None, definition: dict[str, Any], levels: SpeedMask | None = None,
+    speed: float | None = None, cost: float | None = None, definition: dict[str, Any],
+    levels: SpeedMask | bytes | None = None,
 ) -> dict[str, Any]:  # fmt: skip
+    """A ``map_layers`` row; ``levels``: a speed mask's, or a costmap's compressed costs."""
+    speeds = levels.speeds if isinstance(levels, SpeedMask) else None
+    blob = levels.packed_levels() if isinstance(levels, SpeedMask) else levels
     return {
         "id": f"lyr_{uuid.uuid4().hex}",
         "map_id": map_id,
@@ -138,8 +159,8 @@ def _row(
         "covered": int(cells.sum()),
         "speed": speed,
         "cost": cost,
-        "levels": None if levels is None else levels.packed_levels(),
-        "speeds": None if levels is None else list(levels.speeds),
+        "levels": blob,
+        "speeds": None if speeds is None else list(speeds),
         "definition": definition,
         "created_at": now,
         "expires_at": expires_at,
@@ -190,7 +211,7 @@ async def upload_layer(
     caller: CallerDep,
     image: Annotated[UploadFile, File(description="The mask's PGM or PNG image.")],
     yaml: Annotated[UploadFile | None, File(description="The mask's map_server YAML (optional).")] = None,
-    kind: Annotated[Literal["keepout", "obstacles", "speed"], Form(description="`keepout`, `obstacles` or `speed` (a speed filter mask).")] = "keepout",
+    kind: Annotated[Literal["keepout", "obstacles", "speed", "costmap"], Form(description="`keepout`, `obstacles`, `speed` (a speed filter mask) or `costmap`.")] = "keepout",
     name: Annotated[str | None, Form(max_length=128, description="A name to show in answers.")] = None,
     expires_in_s: Annotated[float | None, Form(gt=0, allow_inf_nan=False, description="Seconds until it stops applying.")] = None,
     threshold: Annotated[int, Form(ge=1, le=100, description="Occupancy at or above which a mask cell is in the zone.")] = 50,
@@ -224,8 +245,17 @@ async def upload_layer(
         lambda: decode_upload(image_bytes, yaml_bytes, threshold=threshold, unknown_blocked=unknown_blocked,
                               image_threshold=image_threshold, max_cells=state.settings.max_cells)
     )
-    levels = None if speeds is None else speed_mask_of(data, parent, speeds)
-    cells = mask_of(data, parent) if levels is None else levels.covered
+    levels: SpeedMask | bytes | None = None
+    if speeds is not None:
+        levels = speed_mask_of(data, parent, speeds)
+        cells = levels.covered
+    elif kind == "costmap":
+        if data.occupancy is None:
+            raise InvalidParameter("a costmap needs its map_server YAML (its occupancy values)", details={"parameter": "yaml"})
+        values = costmap_values(data, parent, unknown_blocked)
+        cells, levels = values > 0, zlib.compress(values.tobytes(), 6)
+    else:
+        cells = mask_of(data, parent)
     now = utcnow()
     definition = {k: v for k, v in sent.items() if v is not None and k not in ("image", "yaml")} | {"mask": "upload"}
     row = _row(map_id, caller, kind, name, cells, now, layer_sql.expires(now, expires_in_s, None), definition=definition,

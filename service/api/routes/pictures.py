@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated, Any, Literal, NamedTuple
 
+import numpy as np
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
@@ -178,6 +179,8 @@ def _zones(state: Any, row: dict[str, Any], width: int, height: int) -> dict[str
         return None
     zones: dict[str, Any] = {}
     for lyr in book.by_id([str(x["id"]) for x in applied]):
+        if lyr.kind == "costmap":
+            continue  # drawn as the job's cost layer
         mask = lyr.mask(width, height)
         zones[lyr.kind] = mask if lyr.kind not in zones else zones[lyr.kind] | mask
     return zones or None
@@ -193,12 +196,12 @@ def _svg(state: Any, row: dict[str, Any], job_id: str, view: MapView) -> str:
         zones=_zones(state, row, grid.shape[1], grid.shape[0]),
         title=_title(name, ALGORITHM_LABELS.get(row["algorithm"], row["algorithm"]), job_id),
         vehicle=vehicle,
-        costs=_cost_values(grid, row, inputs),
+        costs=_cost_values(state, grid, row, inputs),
         poses=None if vehicle else poses_of((row["result"] or {}).get("path"), inputs.get("start_yaw"), inputs.get("goal_yaw")),
     )
 
 
-def _cost_values(grid: Any, row: dict[str, Any], inputs: dict[str, Any]) -> Any:
+def _cost_values(state: Any, grid: Any, row: dict[str, Any], inputs: dict[str, Any]) -> Any:
     """The job's cost layer (Nav2's values per cell), rebuilt from its stored parameters as the worker
     built it: the inflation costs when the request sent them, with its speed zones' costs (the larger
     in each cell); None without a cost layer."""
@@ -210,7 +213,14 @@ def _cost_values(grid: Any, row: dict[str, Any], inputs: dict[str, Any]) -> Any:
     if vehicle:
         fp = footprint_of(vehicle.get("robot_radius"), vehicle.get("footprint"))
         radius = fp.radius if fp.is_disc else fp.inscribed
-    return cost_values(grid, radius, params)
+    return cost_values(grid, radius, params, lambda layer_id: _costmap(state, layer_id, grid.shape[1], grid.shape[0]))
+
+
+def _costmap(state: Any, layer_id: str, width: int, height: int) -> Any:
+    """A costmap layer's values for a picture (zeros once the layer is deleted: the picture says less)."""
+    book = state.intake.layers
+    found = [] if book is None else book.by_id([layer_id])
+    return found[0].costmap(width, height) if found else np.zeros((height, width), dtype=np.float32)
 
 
 def _png(state: Any, row: dict[str, Any], job_id: str, view: MapView) -> bytes:
