@@ -46,8 +46,10 @@ from ..jobs import repository as repo
 from ..jobs.records import TERMINAL, JobRecord
 from ..jobs.transitions import Transitions, worker_identity
 from ..runner.problems import costmap_ids
+from ..runner.process import prepare_map
 from ..settings import Settings
 from ..storage import layers as layer_sql
+from ..storage.lineage import version_of
 from .base import Events, Handover, QueueBackend, QueueStatus, kill_after_s, overrun_message
 from .fair import LANES, FairQueue
 
@@ -200,6 +202,15 @@ class WorkerRuntime:
         pm = found[0]
         return pm.width, pm.height, pm.cells
 
+    def _prepare_version(self, map_id: str, packed: tuple[int, int, bytes]) -> None:
+        """A map this worker meets for the first time: when it is a version (``PATCH``) of a map this
+        worker holds, its mesh is repaired from the parent's, as a pool worker does on the API's hint
+        (a Celery worker gets no hint: it does so on the version's first job instead)."""
+        found = self.tx(version_of, map_id)
+        parent = None if found is None else found[1]
+        if parent is not None and self.problems.holds(parent):
+            prepare_map(self.problems, map_id, packed, parent)
+
     def cancel_check(self, job_id: str) -> Callable[[], bool]:
         """True once this worker lost the job: cancelled, finished or taken elsewhere."""
         every = self.settings.cancel_poll_s
@@ -238,6 +249,8 @@ class WorkerRuntime:
             if packed is None:
                 self.tx(self.rules.fail, job_id, "internal_error", f"map {spec.map_id} is missing")
                 return "failed"
+            if not self.problems.holds(spec.map_id):
+                self._prepare_version(spec.map_id, packed)
             self.problems.add_or_touch(spec.map_id, packed)
             for layer_id in costmap_ids(spec.inputs):  # read once per worker, then kept with the maps
                 blob = None if self.problems.holds_costmap(layer_id) else (self.tx(layer_sql.costmap_blob, layer_id) or b"")

@@ -49,7 +49,7 @@ def warm_up() -> list[str]:
     return available
 
 
-def _prepare(problems: ProblemCache, map_id: str, packed: Any, parent: str | None = None) -> None:
+def prepare_map(problems: ProblemCache, map_id: str, packed: Any, parent: str | None = None) -> None:
     """What the first job on a map would build: its grid, its geometry at clearance 0 and the
     exact planner's mesh (all cached for the jobs).
 
@@ -114,7 +114,7 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
             return
         what, seq, spec_dict, packed, *rest = msg
         if what == "prepare":  # a hint (a new map version): never the worker's end
-            _prepare(problems, spec_dict["map_id"], packed, spec_dict.get("parent"))
+            prepare_map(problems, spec_dict["map_id"], packed, spec_dict.get("parent"))
             try:
                 send_message(conn, ("prepared", seq, None))
             except (BrokenPipeError, OSError):

@@ -354,6 +354,57 @@ def test_a_costmap_layer_reaches_a_celery_worker_from_the_database(stack: Stack)
         assert job["result"]["cost"] == pytest.approx(want, rel=1e-9)
 
 
+def test_a_celery_worker_repairs_a_versions_mesh_from_the_parent_it_holds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A Celery worker gets no hint when a map is PATCHed: on a version's first job it repairs the mesh
+    from the parent's when it holds the parent (its log says so); the exact lengths on each version
+    are those of the version's grid prepared from scratch here (1e-9)."""
+    from planners import PlanningError, Problem
+
+    _require_services()
+    monkeypatch.setenv("TEST_CELERY_LOG", "info")
+    s = Stack(tmp_path)
+    try:
+        s.migrate()
+        s.start_api()
+        s.start_worker("solo")
+        assert s.api is not None
+        grid = np.random.default_rng(11).random((60, 60)) < 0.2
+        rng = np.random.default_rng(5)
+        with s.api.client() as c:
+            parent = c.post("/maps", json={"grid": grid.astype(int).tolist()}).json()["id"]
+            free = np.argwhere(~grid)[:, ::-1].tolist()
+            first = c.post("/plan", params={"wait": 0},
+                           json={"map": {"id": parent}, "start": free[0], "goal": free[-1], "algorithm": "exact"}).json()  # fmt: skip
+            s.wait_all(c, [first["id"]], timeout=60)
+            for k in range(3):
+                x, y = (int(v) for v in rng.integers(0, 54, 2))
+                r = c.patch(f"/maps/{parent}", json={"changes": [{"rect": [x, y, x + 5, y + 5], "blocked": k % 2 == 0}]})
+                assert r.status_code == 201, r.text
+                vid = r.json()["id"]
+                want = np.array(c.get(f"/maps/{vid}").json()["grid"], dtype=bool)
+                cells = np.argwhere(~want)[:, ::-1]
+                pairs = [cells[rng.choice(len(cells), 2, replace=False)].tolist() for _ in range(30)]
+                body = {"map": {"id": vid}, "algorithm": "exact", "pairs": [{"start": a, "goal": b} for a, b in pairs]}
+                job = c.post("/plans", params={"wait": 0}, json=body).json()
+                done = s.wait_all(c, [job["id"]], timeout=60)[job["id"]]
+                assert done["status"] == "succeeded", done
+                base = Problem.create(want, pairs[0][0], pairs[0][1])
+                for (a, b), got in zip(pairs, done["results"], strict=True):
+                    try:
+                        alone = plan(base.with_endpoints(a, b), "exact")
+                    except PlanningError:
+                        assert got["length"] is None, (a, b, got)
+                        continue
+                    assert got["length"] == pytest.approx(alone.length, abs=1e-9), (a, b)
+                log = (tmp_path / "worker-solo.log").read_text(errors="replace")
+                assert f"map {vid} prepared: mesh repaired from {parent}" in log, s.logs()
+                parent = vid
+    finally:
+        s.close()
+
+
 def test_cancel_reaches_running_and_queued_jobs(stack: Stack) -> None:
     """DELETE writes the cancel to the database: a running job on a worker stops (its
     search sees the row through ``Termination.cancel``), a queued job never starts."""
