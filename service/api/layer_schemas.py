@@ -12,7 +12,7 @@ from __future__ import annotations
 import datetime as dt
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Discriminator, Field, Tag, model_validator
+from pydantic import BaseModel, Discriminator, Field, StrictBool, Tag, model_validator
 from pydantic_core import PydanticCustomError
 
 from .schemas import FormatMap, Number, Point, Positive, UnitsName, _Strict
@@ -72,9 +72,11 @@ def _refuse(message: str) -> PydanticCustomError:
 
 
 def _consistent(model: LayerRequest) -> LayerRequest:
-    shapes = (model.zones is not None) + (model.polygons is not None) + (model.mask is not None)
+    shapes = (model.zones is not None) + (model.polygons is not None) + (model.mask is not None) + (model.costmap is not None)
     if shapes != 1:
-        raise _refuse("give exactly one of zones, polygons or mask")
+        raise _refuse("give exactly one of zones, polygons, mask or costmap")
+    if model.costmap is not None and model.kind != "costmap":
+        raise _refuse("a costmap (Nav2's 0..255 values) is the body of a costmap layer")
     mask_speeds = model.kind == "speed" and model.mask is not None
     if (model.base is not None or model.multiplier is not None) and not mask_speeds:
         raise _refuse("base and multiplier belong to a speed layer from a mask (Nav2's speed filter)")
@@ -93,8 +95,8 @@ def _consistent(model: LayerRequest) -> LayerRequest:
                 raise _refuse("speed_limit in m/s needs max_speed, the robot's full speed in m/s")
     elif model.speed_limit is not None or model.cost is not None or model.max_speed is not None:
         raise _refuse("speed_limit, max_speed and cost belong to a speed layer")
-    if model.kind == "costmap" and (model.mask is None or model.mask.format != "ros_occupancy_grid"):
-        raise _refuse("a costmap layer is a mask in format ros_occupancy_grid (a Nav2 costmap as it is published)")
+    if model.kind == "costmap" and model.costmap is None and (model.mask is None or model.mask.format != "ros_occupancy_grid"):
+        raise _refuse("a costmap layer is a costmap (nav2_msgs/Costmap) or a mask in format ros_occupancy_grid")
     if model.expires_in_s is not None and model.expires_at is not None:
         raise _refuse("give expires_in_s or expires_at, not both")
     return model
@@ -125,6 +127,15 @@ class LayerRequest(_Strict):
         "`movingai`): its blocked cells are the layer's (unknown cells are not, unless `unknown_blocked` is sent "
         "true). Speed (`ros_occupancy_grid`, Nav2's speed filter): a value `v` in 1..100 limits the speed to "
         "`base + multiplier·v` in `speed_unit`; 0 and unknown (-1) cells have no limit.",
+    )
+    costmap: dict[str, Any] | None = Field(
+        None,
+        description="A costmap layer as `nav2_msgs/Costmap` JSON: `metadata` (`size_x`, `size_y`, `resolution`, `origin` "
+        "as a Pose or `[x, y, yaw]`) and row-major `data` of Nav2's values (0 free, 1..252, 253 inscribed, 254 lethal, "
+        "255 unknown). Lethal cells block (and unknown ones with `unknown_blocked`); the others rank paths.",
+    )
+    unknown_blocked: StrictBool = Field(
+        False, description="A `costmap`'s unknown cells (255): blocked, instead of costing 252 (Nav2's `allow_unknown`)."
     )
     speed_limit: Positive | None = Field(
         None, description="Speed zones: the limit, in `speed_unit` (Nav2's speed filter)."

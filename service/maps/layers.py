@@ -30,8 +30,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planners import InvalidParameter
-from planners.costs import MAX_NON_LETHAL
+from planners.costs import LETHAL, MAX_NON_LETHAL, UNKNOWN
 from planners.errors import InvalidMap
+from planners.formats.maps import MapData
 
 from ..errors import NoMapFrame, TooManyCells
 from .changes import MAX_LISTED_POINTS, covered_cells
@@ -46,10 +47,12 @@ __all__ = [
     "SpeedMask",
     "apply_layers",
     "cost_of_speed",
+    "costmap_blocks",
     "costmap_values",
     "decoded_mask",
     "layer_cells",
     "mask_of",
+    "nav2_costmap",
     "speed_cost",
     "speed_fraction",
     "speed_levels",
@@ -99,6 +102,11 @@ class Layer:
         if not self._mask:
             self._mask.append(unpack(width, height, self.cells))
         return self._mask[0]
+
+    @property
+    def blocks_any(self) -> bool:
+        """Whether a costmap layer blocks a cell (its ``cells`` are the ones it blocks)."""
+        return bool(self.cells.strip(b"\0"))  # packed bits: any bit set (at C speed)
 
     def costmap(self, width: int, height: int) -> NDArray[np.float32]:
         """A costmap layer's Nav2 costs per cell (decoded once)."""
@@ -189,15 +197,61 @@ def speed_mask_of(data: Any, parent: PackedMap, body: Any) -> SpeedMask:
     )
 
 
-def costmap_values(data: Any, parent: PackedMap, unknown_cost: bool) -> NDArray[np.uint8]:
-    """A decoded costmap (an OccupancyGrid's -1..100) as Nav2 costs on ``parent``: ``v·2.52`` rounded
-    (100 is 252, the highest that blocks nothing: which cells are blocked stays the map's say); an
-    unknown cell costs nothing, or 252 when ``unknown_cost``."""
+def costmap_values(data: Any, parent: PackedMap) -> NDArray[np.uint8]:
+    """A decoded costmap mask (an OccupancyGrid's -1..100) as Nav2 costs on ``parent``, by
+    :func:`planners.costs.from_occupancy`'s rule: ``v·2.52`` rounded (100 is 252, the dearest cost
+    that blocks nothing), unknown 255."""
     mask_of(data, parent)  # its size and frame
     assert data.occupancy is not None  # the OccupancyGrid reader keeps them
     occ = data.occupancy.astype(np.float64)
-    values = np.where(occ < 0, MAX_NON_LETHAL if unknown_cost else 0, np.rint(occ * 2.52))
-    return np.ascontiguousarray(values, dtype=np.uint8)
+    return np.ascontiguousarray(np.where(occ < 0, UNKNOWN, np.rint(occ * 2.52)), dtype=np.uint8)
+
+
+def nav2_costmap(msg: Any, parent: PackedMap, max_cells: int) -> NDArray[np.uint8]:
+    """A ``nav2_msgs/Costmap`` as JSON (``metadata``: ``size_x``, ``size_y``, ``resolution``,
+    ``origin``; row-major ``data`` from the origin, as an OccupancyGrid's) as its values on
+    ``parent``: refused (``invalid_map``, ``mask_mismatch``) unless it is the map's size and frame."""
+    if not isinstance(msg, dict) or not isinstance(msg.get("metadata"), dict):
+        raise InvalidMap("costmap: a nav2_msgs/Costmap is an object with 'metadata' and 'data'")
+    meta, data = msg["metadata"], msg.get("data")
+    width, height = meta.get("size_x"), meta.get("size_y")
+    for name, v in (("size_x", width), ("size_y", height)):
+        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+            raise InvalidMap(f"costmap: metadata.{name} must be a positive integer, got {v!r}")
+    if width * height > max_cells:
+        raise TooManyCells(f"costmap: {width * height} cells, the limit is {max_cells}", details={"limit": max_cells})
+    if not isinstance(data, list) or len(data) != width * height:
+        raise InvalidMap(f"costmap: data must be a list of {width} x {height} = {width * height} values")
+    if not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= UNKNOWN for v in data):
+        raise InvalidMap("costmap: data must be integers from 0 to 255 (Nav2's costs)")
+    values = np.asarray(data, dtype=np.uint8).reshape(height, width)
+    resolution = meta.get("resolution")
+    if resolution is not None:
+        from planners.formats.maps import _resolution  # the OccupancyGrid reader's check
+
+        try:
+            resolution = _resolution(resolution)
+        except InvalidMap as exc:
+            raise InvalidMap(f"costmap: {exc.message}") from None
+    occupancy_like = MapData(values >= LETHAL, resolution, _pose_of(meta.get("origin")))
+    mask_of(occupancy_like, parent)
+    return np.ascontiguousarray(values)
+
+
+def _pose_of(origin: Any) -> tuple[float, float, float] | None:
+    if origin is None:
+        return None
+    from planners.formats.maps import _pose  # the OccupancyGrid reader's: a Pose or [x, y, yaw]
+
+    try:
+        return _pose(origin)
+    except InvalidMap as exc:
+        raise InvalidMap(f"costmap: {exc.message}") from None
+
+
+def costmap_blocks(values: NDArray[np.uint8], unknown_blocked: bool) -> NDArray[np.bool_]:
+    """The cells a costmap layer blocks: lethal ones (254), and unknown ones (255) when asked."""
+    return np.asarray((values == LETHAL) | ((values == UNKNOWN) & unknown_blocked))
 
 
 def _mask_cells(mask: Any, parent: PackedMap, max_cells: int) -> NDArray[np.bool_]:
@@ -320,7 +374,7 @@ def apply_layers(
     """``packed`` as a plan naming ``layers`` sees it at ``now`` (expired layers skipped)."""
     live = [lyr for lyr in layers if not lyr.expired(now)]
     expired = tuple(lyr for lyr in layers if lyr.expired(now))
-    blocking = tuple(lyr for lyr in live if lyr.kind in BLOCKING)
+    blocking = tuple(lyr for lyr in live if lyr.kind in BLOCKING or (lyr.kind == "costmap" and lyr.blocks_any))
     speed = tuple(lyr for lyr in live if lyr.kind in RANKING)
     if not blocking:
         return Applied(packed, grid, blocking, speed, expired)

@@ -275,8 +275,9 @@ def test_a_nav2_speed_mask_is_uploaded_with_its_scale_mode_yaml(client: httpx.Cl
 
 
 def _costmap_factors(occupancy: np.ndarray, weight: float) -> np.ndarray:
-    """A costmap layer's rule, written apart: OccupancyGrid v (0..100) is Nav2 cost round(2.52·v), unknown is 0."""
-    c = np.where(occupancy < 0, 0.0, np.rint(occupancy * 2.52))
+    """A costmap layer's rule, written apart: OccupancyGrid v (0..100) is Nav2 cost round(2.52·v), unknown 255;
+    a cell's factor is 1 + weight·min(c, 252)/252."""
+    c = np.where(occupancy < 0, 255.0, np.rint(occupancy * 2.52))
     return 1.0 + weight * np.minimum(c, 252.0) / 252.0
 
 
@@ -294,7 +295,7 @@ def test_a_costmap_layer_ranks_paths_by_its_values(client: httpx.Client) -> None
     occupancy[4, 4] = -1
     mask = {"format": "ros_occupancy_grid", "occupancy_grid": _occupancy_grid(occupancy)}
     layer = _layer(client, map_id, {"kind": "costmap", "name": "global costmap", "mask": mask})
-    assert layer["kind"] == "costmap" and layer["covered_cells"] == int((np.rint(np.maximum(occupancy, 0) * 2.52) > 0).sum())
+    assert layer["kind"] == "costmap" and layer["covered_cells"] == int(((occupancy < 0) | (occupancy > 0)).sum())
     ref = {"id": map_id, "layers": [layer["id"]]}
     want = dijkstra_8(grid, _costmap_factors(occupancy, 2.0), (2, 3), (22, 3))
     for _ in range(2):
@@ -309,6 +310,37 @@ def test_a_costmap_layer_ranks_paths_by_its_values(client: httpx.Client) -> None
     assert client.get(f"/jobs/{theta['id']}/image.svg").status_code == 200
     r = client.post("/matrix?wait=30", json={"map": ref, "points": [[0, 0], [7, 7]]})
     assert_problem(r, 422, "unsupported_parameter")
+
+
+def test_a_nav2_costmap_of_0_to_255_blocks_its_lethal_cells_and_ranks_the_rest(client: httpx.Client) -> None:
+    """nav2_msgs/Costmap's values as they are: 254 (lethal) blocks, 255 (unknown) costs 252 unless
+    unknown_blocked; astar's cost is the optimum of the rest on the grid with the lethal cells blocked."""
+    h, w = 12, 20
+    r = client.post("/maps", json={"format": "ros_occupancy_grid", "occupancy_grid": _occupancy_grid(np.zeros((h, w)))})
+    map_id = r.json()["id"]
+    values = np.random.default_rng(8).integers(0, 120, size=(h, w))
+    values[0:9, 9] = 254  # a lethal wall
+    values[10, 2:6] = 255  # unknown
+    meta = {"size_x": w, "size_y": h, "resolution": 0.1, "origin": [0.0, 0.0, 0.0]}
+    body = {"kind": "costmap", "costmap": {"metadata": meta, "data": values.ravel().tolist()}}
+    layer = _layer(client, map_id, body)
+    assert "data" not in layer["request"]["costmap"] and layer["covered_cells"] == int((values > 0).sum())
+    lethal = values == 254
+    factors = 1.0 + 2.0 * np.minimum(values, 252) / 252.0
+    got = _plan(client, {"id": map_id, "layers": [layer["id"]]}, [1, 2], [18, 2], algorithm="astar")
+    assert got.status_code == 200, got.text
+    res = got.json()["result"]
+    assert reference_path_feasible(lethal, res["path"])
+    assert res["cost"] == pytest.approx(dijkstra_8(lethal, factors, (1, 2), (18, 2)), rel=1e-9)
+    blocked = _layer(client, map_id, {**body, "unknown_blocked": True})
+    walled = lethal | (values == 255)
+    got = _plan(client, {"id": map_id, "layers": [blocked["id"]]}, [1, 11], [18, 11], algorithm="astar").json()["result"]
+    assert reference_path_feasible(walled, got["path"])
+    assert got["cost"] == pytest.approx(dijkstra_8(walled, factors, (1, 11), (18, 11)), rel=1e-9)
+    wrong = {**body, "costmap": {"metadata": {**meta, "resolution": 0.2}, "data": values.ravel().tolist()}}
+    assert_problem(client.post(f"/maps/{map_id}/layers", json=wrong), 422, "mask_mismatch")
+    bad = {**body, "costmap": {"metadata": meta, "data": [256] * (h * w)}}
+    assert_problem(client.post(f"/maps/{map_id}/layers", json=bad), 422, "invalid_map")
 
 
 def test_a_speed_zone_is_refused_where_costs_are_not_ranked(client: httpx.Client) -> None:

@@ -14,6 +14,7 @@ import uuid
 import zlib
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from fastapi import APIRouter, Body, File, Form, Path, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 
@@ -26,10 +27,12 @@ from ...maps.formats import decode_upload
 from ...maps.layers import (
     Layer,
     SpeedMask,
+    costmap_blocks,
     costmap_values,
     decoded_mask,
     layer_cells,
     mask_of,
+    nav2_costmap,
     speed_fraction,
     speed_mask,
     speed_mask_of,
@@ -97,6 +100,8 @@ def _definition(body: LayerRequest) -> dict[str, Any]:
     sent = body.model_dump(mode="json", exclude_none=True)
     if "mask" in sent:  # the cells are stored; the mask's data would only double them
         sent["mask"] = {k: v for k, v in sent["mask"].items() if k not in ("occupancy_grid", "text")}
+    if "costmap" in sent:  # so are a costmap's values
+        sent["costmap"] = {k: v for k, v in sent["costmap"].items() if k != "data"}
     return sent
 
 
@@ -128,17 +133,25 @@ async def post_layer(
         levels = await run_in_threadpool(speed_mask, body, parent, state.settings.max_cells)
         cells = levels.covered
     elif body.kind == "costmap":
-        assert body.mask is not None
-        unknown_cost = "unknown_blocked" in body.mask.model_fields_set and body.mask.unknown_blocked
-        data = await run_in_threadpool(decoded_mask, body.mask, state.settings.max_cells)
-        values = costmap_values(data, parent, unknown_cost)
-        cells, levels = values > 0, zlib.compress(values.tobytes(), 6)
+        if body.costmap is not None:
+            values = await run_in_threadpool(nav2_costmap, body.costmap, parent, state.settings.max_cells)
+        else:
+            data = await run_in_threadpool(decoded_mask, body.mask, state.settings.max_cells)
+            values = costmap_values(data, parent)
+        cells, levels, covered = _costmap_row(values, body.unknown_blocked)
     else:
         cells = await run_in_threadpool(layer_cells, body, parent, state.settings.max_cells)
     now = utcnow()
     row = _row(map_id, caller, body.kind, body.name, cells, now, layer_sql.expires(now, body.expires_in_s, body.expires_at),
                speed=speed_fraction(body), cost=body.cost, definition=_definition(body), levels=levels)  # fmt: skip
+    if body.kind == "costmap":
+        row["covered"] = covered
     return await _stored(row, idem, map_id, state, caller)
+
+
+def _costmap_row(values: Any, unknown_blocked: bool) -> tuple[Any, bytes, int]:
+    """A costmap layer's cells (those it blocks), stored values and covered count (cells with a cost)."""
+    return costmap_blocks(values, unknown_blocked), zlib.compress(values.tobytes(), 6), int(np.count_nonzero(values))
 
 
 def _row(
@@ -252,14 +265,15 @@ async def upload_layer(
     elif kind == "costmap":
         if data.occupancy is None:
             raise InvalidParameter("a costmap needs its map_server YAML (its occupancy values)", details={"parameter": "yaml"})
-        values = costmap_values(data, parent, unknown_blocked)
-        cells, levels = values > 0, zlib.compress(values.tobytes(), 6)
+        cells, levels, covered = _costmap_row(costmap_values(data, parent), unknown_blocked)
     else:
         cells = mask_of(data, parent)
     now = utcnow()
     definition = {k: v for k, v in sent.items() if v is not None and k not in ("image", "yaml")} | {"mask": "upload"}
     row = _row(map_id, caller, kind, name, cells, now, layer_sql.expires(now, expires_in_s, None), definition=definition,
                levels=levels)  # fmt: skip
+    if kind == "costmap":
+        row["covered"] = covered
     return await _stored(row, idem, map_id, state, caller)
 
 
