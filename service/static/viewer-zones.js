@@ -9,6 +9,7 @@ const ZONE_KINDS = {
   keepout: { label: "keepout", fill: "rgba(229, 57, 53, 0.30)", line: "#c62828" },
   obstacles: { label: "temporary obstacle", fill: "rgba(251, 140, 0, 0.75)", line: "#e65100" },
   speed: { label: "speed zone", fill: "rgba(30, 136, 229, 0.32)", line: "#1565c0" },
+  costmap: { label: "costmap", fill: "rgba(142, 36, 170, 0.30)", line: "#6a1b9a" }, // a mask: listed, not drawn
 };
 const BLOCKING = ["keepout", "obstacles"]; // what a matrix or a tour takes (they refuse speed zones)
 const CENTRE_TOL = 1e-7; // a centre on a polygon's edge is inside (service/maps/changes.py)
@@ -325,7 +326,10 @@ function showLayers() {
     swatch.className = `swatch zone-${l.kind}`;
     swatch.setAttribute("aria-hidden", "true");
     const cells = zones.cells.get(l.id);
-    const extra = l.kind === "speed" ? (l.speed ? ` · ${Number((l.speed * 100).toPrecision(4))} % speed` : ` · cost ${l.cost}`) : "";
+    const pct = (v) => `${Number((v * 100).toPrecision(4))} %`;
+    const extra = l.kind !== "speed" ? ""
+      : l.speeds ? ` · speeds ${l.speeds.map(pct).join(", ")}` // a speed filter mask: one limit per value
+        : l.speed ? ` · ${pct(l.speed)} speed` : ` · cost ${l.cost}`;
     const text = document.createElement("span");
     text.className = "layer-text";
     text.textContent = `${l.name || "(no name)"} · ${ZONE_KINDS[l.kind].label} · ${l.covered_cells} cells${extra} · ${expiryText(l)}${cells ? "" : " · not drawn (a mask)"}`;

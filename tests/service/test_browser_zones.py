@@ -319,6 +319,27 @@ def test_a_keepout_polygon_that_cuts_the_only_way_is_named_in_the_panel(browser:
     d.save_screenshot(str(SCREENSHOTS / f"zones-closed-{d.size_name}.png"))
 
 
+def test_a_costmap_and_a_speed_mask_are_listed_with_what_they_hold(browser: Any, keyed: Any) -> None:
+    """Layers made from masks (a Nav2 costmap, a speed filter mask) are listed with their kind and limits,
+    not drawn (their cells are not the request's shapes), and the list keeps working around them."""
+    d, srv = browser, keyed
+    map_id = _upload(srv, _walled([range(2, 6)]))
+    values = np.zeros((H, W), dtype=int)
+    values[0:5, 0:5] = 40
+    values[6:9, 0:5] = 70
+    info = {"width": W, "height": H, "resolution": 0.1, "origin": [0.0, 0.0, 0.0]}
+    grid_msg = {"format": "ros_occupancy_grid", "occupancy_grid": {"info": info, "data": values.ravel().tolist()}}
+    with _client(srv) as c:
+        costmap = c.post(f"/maps/{map_id}/layers", json={"kind": "costmap", "name": "global", "mask": grid_msg}).json()
+        speeds = c.post(f"/maps/{map_id}/layers",
+                        json={"kind": "speed", "name": "filter", "base": 100, "multiplier": -1, "mask": grid_msg}).json()  # fmt: skip
+    _open_map(d, srv, map_id)
+    listed = {x["id"]: x for x in _listed(d)}
+    assert listed[costmap["id"]]["kind"] == "costmap" and "costmap" in listed[costmap["id"]]["text"]
+    assert "speeds 60 %, 30 %" in listed[speeds["id"]]["text"], listed[speeds["id"]]["text"]
+    assert all("not drawn" in x["text"] for x in listed.values())
+
+
 # ------------------------------------------------------------------------------ the fleet's robot radius and layers
 
 
