@@ -213,40 +213,62 @@ def _cell_factor(factors, x, y, on_x, on_y):
 def _segment_cost(factors, ax, ay, bx, by):
     """Exact ``∫ factor ds`` along a->b: split at every crossing of a cell edge
     (``x = k + ½`` or ``y = k + ½``) and charge each piece at the cell its midpoint is in."""
+    return _segment_cost_below(factors, ax, ay, bx, by, 0.0, np.inf, 0.0)
+
+
+@njit(cache=True, nogil=True)
+def _segment_cost_below(factors, ax, ay, bx, by, base, limit, fmin):
+    """:func:`_segment_cost`, or ``inf`` once ``base`` + the cost so far + ``fmin`` × the length
+    left reaches ``limit`` (``fmin`` at most every factor: a lower bound, so the cost is not below).
+
+    The crossings of each axis come in order of their parameter, so merging the two runs
+    visits the pieces in order without a list or a sort, and a caller that only wants
+    a cost below ``limit`` (the shortcut DP of :mod:`planners.grid.costpull`) stops early.
+    Same pieces, same operations in the same order: the same floats as the sorted list.
+    """
     dx = bx - ax
     dy = by - ay
     length = math.sqrt(dx * dx + dy * dy)
     if length == 0.0:
         return 0.0
-    ts = [0.0, 1.0]
-    if dx != 0.0:
-        k0 = math.ceil(min(ax, bx) - 0.5)
-        k1 = math.floor(max(ax, bx) - 0.5)
-        for k in range(k0, k1 + 1):
-            t = (k + 0.5 - ax) / dx
-            if 0.0 < t < 1.0:
-                ts.append(t)
-    if dy != 0.0:
-        k0 = math.ceil(min(ay, by) - 0.5)
-        k1 = math.floor(max(ay, by) - 0.5)
-        for k in range(k0, k1 + 1):
-            t = (k + 0.5 - ay) / dy
-            if 0.0 < t < 1.0:
-                ts.append(t)
-    ts.sort()
     on_x = dx == 0.0 and (ax + 0.5) == math.floor(ax + 0.5)
     on_y = dy == 0.0 and (ay + 0.5) == math.floor(ay + 0.5)
+    # per axis: the next edge k + ½ the segment crosses, its step, how many are left, its parameter
+    kx, sx, nx, tx = 0, 1, 0, 2.0
+    if dx != 0.0:
+        lo, hi = math.ceil(min(ax, bx) - 0.5), math.floor(max(ax, bx) - 0.5)
+        kx, sx, nx = (lo, 1, hi - lo + 1) if dx > 0.0 else (hi, -1, hi - lo + 1)
+        tx = (kx + 0.5 - ax) / dx if nx > 0 else 2.0
+    ky, sy, ny, ty = 0, 1, 0, 2.0
+    if dy != 0.0:
+        lo, hi = math.ceil(min(ay, by) - 0.5), math.floor(max(ay, by) - 0.5)
+        ky, sy, ny = (lo, 1, hi - lo + 1) if dy > 0.0 else (hi, -1, hi - lo + 1)
+        ty = (ky + 0.5 - ay) / dy if ny > 0 else 2.0
     total = 0.0
-    for i in range(len(ts) - 1):
-        t0 = ts[i]
-        t1 = ts[i + 1]
-        if t1 <= t0:
+    t0 = 0.0
+    while True:
+        if tx <= ty:  # an exhausted axis waits at 2: past t = 1
+            t1 = tx
+            nx -= 1
+            kx += sx
+            tx = (kx + 0.5 - ax) / dx if nx > 0 else 2.0
+        else:
+            t1 = ty
+            ny -= 1
+            ky += sy
+            ty = (ky + 0.5 - ay) / dy if ny > 0 else 2.0
+        if t1 <= 0.0:  # an end on an edge: not a piece
             continue
-        tm = 0.5 * (t0 + t1)
-        mx = ax + tm * dx
-        my = ay + tm * dy
-        total += (t1 - t0) * length * _cell_factor(factors, math.floor(mx + 0.5), math.floor(my + 0.5), on_x, on_y)
-    return total
+        t1 = min(t1, 1.0)
+        if t1 > t0:
+            tm = 0.5 * (t0 + t1)
+            f = _cell_factor(factors, math.floor(ax + tm * dx + 0.5), math.floor(ay + tm * dy + 0.5), on_x, on_y)
+            total += (t1 - t0) * length * f
+            if base + total + (1.0 - t1) * length * fmin >= limit:
+                return np.inf
+            t0 = t1
+        if t1 == 1.0:
+            return total
 
 
 @njit(cache=True, nogil=True)
