@@ -246,3 +246,100 @@ def test_hybrid_with_a_cost_layer_is_never_dearer_and_stays_feasible() -> None:
         plan_vehicle(grid, (4.0, 4.0, 0.0), (35.0, 25.0, 0.0), model="dubins", min_turning_radius=3.0, robot_radius=1.5, cost_factors=np.ones((2, 2)))
     with pytest.raises(InvalidParameter):
         plan_vehicle(grid, (4.0, 4.0, 0.0), (35.0, 25.0, 0.0), model="dubins", min_turning_radius=3.0, robot_radius=1.5, cost_factors=np.zeros(grid.shape))
+
+
+def _pieces_cost(factors: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """§1c's cost of one segment the plain way: every edge crossing in a sorted list, each
+    piece at the cell of its midpoint (the cheaper side on an edge it runs along)."""
+    h, w = factors.shape
+    d = b - a
+    length = math.hypot(*d)
+    ts = {0.0, 1.0}
+    for axis in (0, 1):
+        if d[axis] != 0:
+            for k in range(math.ceil(min(a[axis], b[axis]) - 0.5), math.floor(max(a[axis], b[axis]) - 0.5) + 1):
+                if 0 < (t := (k + 0.5 - a[axis]) / d[axis]) < 1:
+                    ts.add(t)
+    on = [d[axis] == 0 and (a[axis] + 0.5) == math.floor(a[axis] + 0.5) for axis in (0, 1)]
+    total = 0.0
+    for t0, t1 in itertools.pairwise(sorted(ts)):
+        m = a + (t0 + t1) / 2 * d
+        cx, cy = math.floor(m[0] + 0.5), math.floor(m[1] + 0.5)
+        near = [(cx + i, cy + j) for i in ((-1, 0) if on[0] else (0,)) for j in ((-1, 0) if on[1] else (0,))]
+        total += (t1 - t0) * length * min((factors[y, x] for x, y in near if 0 <= x < w and 0 <= y < h), default=math.inf)
+    return total
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0, 3))
+def test_the_walked_segment_cost_is_the_cost_or_stops_only_past_its_limit(seed: int, weight: float) -> None:
+    from planners.costs import _segment_cost_below
+
+    rng = np.random.default_rng(seed)
+    factors = from_nav2(rng.integers(0, 256, (9, 11))).factors(weight)
+    ends = rng.uniform([-0.5, -0.5], [10.5, 8.5], (30, 2))
+    ends[::3] = np.round(ends[::3])  # cell centres
+    ends[1::5] = np.round(ends[1::5] * 2) / 2  # cell edges and corners
+    ends[2::7, 0] = ends[1::7, 0][: len(ends[2::7])]  # runs along an axis
+    for a, b in itertools.pairwise(ends):
+        ref = _pieces_cost(factors, a, b)
+        assert _segment_cost_below(factors, *a, *b, 0.0, math.inf, 0.0) == pytest.approx(ref, rel=1e-12, abs=1e-12)
+        base, limit = rng.uniform(0, 5), rng.uniform(0, 40)
+        got = _segment_cost_below(factors, *a, *b, base, limit, 1.0)
+        assert got == pytest.approx(ref, rel=1e-12, abs=1e-12) if math.isfinite(got) else base + ref >= limit - 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 0.3, 1.0, 1.5, 2.7]))
+def test_roomy_cells_vouch_only_for_feasible_segments(seed: int, clearance: float) -> None:
+    from planners.geometry import Geometry
+    from planners.grid.costpull import _samples_roomy, roomy_cells
+    from tests.planners.reference import reference_path_feasible
+
+    rng = np.random.default_rng(seed)
+    grid = rng.random((30, 36)) < rng.choice([0.005, 0.02, 0.05])
+    roomy = roomy_cells(Geometry(grid, clearance))
+    for _ in range(60):
+        a, b = rng.uniform(-1, [36, 30], (2, 2))
+        if rng.random() < 0.3:
+            a, b = np.round(a), np.round(b)
+        if _samples_roomy(roomy, *a, *b):
+            assert reference_path_feasible(grid, np.array([a, b]), clearance), (a, b)
+    open_map = roomy_cells(Geometry(np.zeros((30, 36), dtype=bool), clearance))
+    r = math.ceil(clearance + 1.5 + 1e-6) - 1  # cells this close to the edge could put the robot outside
+    assert open_map[r:-r, r:-r].all() and not open_map[:r].any() and not open_map[:, :r].any()
+    assert _samples_roomy(open_map, 5.2, 5.0, 29.0, 24.5)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 0.3, 1.2]))
+def test_cheapest_shortcuts_is_the_optimum_over_its_candidates(seed: int, clearance: float) -> None:
+    from planners import Costs, PlanningError, Problem, plan
+    from planners.grid.costpull import _offsets, cheapest_shortcuts, densify
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(8, 26, 2)
+    grid = rng.random((h, w)) < 0.15
+    free = np.argwhere(~grid)
+    if len(free) < 2:
+        return
+    (sy, sx), (ty, tx) = free[rng.choice(len(free), 2, replace=False)]
+    try:
+        problem = Problem.create(grid, (float(sx), float(sy)), (float(tx), float(ty)), clearance)
+    except PlanningError:
+        return
+    costs = Costs(inflation_layer(grid, robot_radius=0.0, inflation_radius=4.0, cost_scaling_factor=0.7), 2.5)
+    grid_opt = plan(problem, "astar", costs=costs)
+    if not grid_opt.ok:
+        return
+    window = 24
+    got = cheapest_shortcuts(problem.geometry, grid_opt.path, costs.factors, window)
+    # the same DP, every candidate priced in full and checked by the geometry
+    pts = densify(grid_opt.path)
+    best = [0.0] + [math.inf] * (len(pts) - 1)
+    for j in range(1, len(pts)):
+        for o in _offsets(window):
+            if j - o >= 0 and (o == 1 or problem.geometry.segments_free([pts[j - o]], [pts[j]])[0]):
+                best[j] = min(best[j], best[j - o] + costs.of(pts[[j - o, j]]))
+    assert costs.of(got) == pytest.approx(best[-1], abs=1e-9)
+    assert costs.of(got) <= grid_opt.cost + 1e-9
