@@ -53,7 +53,7 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
     pairs = 10 if cfg.quick else 30
     rec.text(
         f"Nav2 inflation on the shared ROS maps: `inflation_radius` {INFLATION_M} m, `cost_scaling_factor` {SCALING:g}, "
-        f"robot radius {ROBOT_M} m (the plan's square clearance: round robots are not in the planners yet), weight {WEIGHT:g} "
+        f"robot radius {ROBOT_M} m as the plan's square clearance (section 18 measures round robots), weight {WEIGHT:g} "
         f"(Smac's `cost_travel_multiplier`). {pairs} seeded pairs per map of free cells whose grid path is 20 cells to {MAX_PATH_M:g} m, "
         "in this process after a warm-up. Cost ratio: `thetastar` with the layer ÷ `astar` with it (the 8-connected optimum of "
         "the same objective). Clearance: the smallest Euclidean distance from the path to a blocked cell."
