@@ -16,9 +16,10 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from scipy import ndimage
 
 from planners import Costs, PlanningError, Problem, inflation_layer, plan
-from planners.costs import path_clearance
+from planners.costs import center_distances, path_clearance
 from planners.formats.maps import parse_ros_map
 from tests.planners.reference import reference_path_feasible
 
@@ -56,11 +57,13 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
         f"robot radius {ROBOT_M} m as the plan's square clearance (section 18 measures round robots), weight {WEIGHT:g} "
         f"(Smac's `cost_travel_multiplier`). {pairs} seeded pairs per map of free cells whose grid path is 20 cells to {MAX_PATH_M:g} m, "
         "in this process after a warm-up. Cost ratio: `thetastar` with the layer ÷ `astar` with it (the 8-connected optimum of "
-        "the same objective). Clearance: the smallest Euclidean distance from the path to a blocked cell."
+        "the same objective). Clearance: the smallest Euclidean distance from the path to a blocked cell. Where the aisle "
+        "allows 2r: the pairs whose start and goal cells are joined (8-connected) by cells whose centres are at least twice "
+        "the radius from every blocked cell (the start and goal among them); the clearance target is judged on those."
     )
     t = rec.table("thetastar with Nav2 costs", ["Map", "Cells", "Layer build", "Pairs", "Cost ÷ 8-connected optimum (median, max)",
-                                                "Clearance median (no costs)", "Length ÷ without costs (median)", "p50", "p95",
-                                                "Infeasible"])  # fmt: skip
+                                                "Clearance median (no costs)", "Where the aisle allows 2r: pairs, clearance median",
+                                                "Length ÷ without costs (median)", "p50", "p95", "Infeasible"])  # fmt: skip
     ratios: list[tuple[str, float]] = []
     clearances: list[tuple[str, float]] = []
     p95s: list[tuple[str, float]] = []
@@ -70,10 +73,12 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
         layer = inflation_layer(grid, robot_radius=ROBOT_M, inflation_radius=INFLATION_M, cost_scaling_factor=SCALING, resolution=res)
         build_s = time.perf_counter() - t0
         costs = Costs(layer, WEIGHT)
+        roomy, _ = ndimage.label(center_distances(grid, 4 * ROBOT_M / res) >= CLEARANCE_MIN * ROBOT_M / res, np.ones((3, 3)))
         rng = np.random.default_rng(23)
         free = np.argwhere(~grid)
         base: Problem | None = None
         ratio, clr, clr_plain, lengths, times, bad, tries = [], [], [], [], [], 0, 0
+        clr_room: list[float] = []  # pairs joined by cells at least 2r from every obstacle: the aisle allows 2r
         while len(ratio) < pairs and tries < 50 * pairs:
             tries += 1
             (ay, ax), (by, bx) = free[rng.integers(len(free))], free[rng.integers(len(free))]
@@ -96,19 +101,24 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
             bad += not reference_path_feasible(grid, th.path, ROBOT_M / res)
             ratio.append(th.cost / grid_opt.cost)
             clr.append(path_clearance(th.path, grid) * res)
+            if roomy[ay, ax] and roomy[ay, ax] == roomy[by, bx]:
+                clr_room.append(clr[-1])
             clr_plain.append(path_clearance(plain.path, grid) * res)
             lengths.append(float(th.length or 0) / float(plain.length or 1))
         t.add(name, f"{grid.size:,}", fmt_s(build_s), len(ratio), f"{statistics.median(ratio):.4f}, {max(ratio):.4f}",
-              f"{statistics.median(clr):.3f} m ({statistics.median(clr_plain):.3f} m)", f"{statistics.median(lengths):.3f}",
+              f"{statistics.median(clr):.3f} m ({statistics.median(clr_plain):.3f} m)",
+              f"{len(clr_room)}, " + (f"{statistics.median(clr_room):.3f} m" if clr_room else "-"), f"{statistics.median(lengths):.3f}",
               fmt_s(pct(times, 50)), fmt_s(pct(times, 95)), bad)  # fmt: skip
         ratios.append((name, statistics.median(ratio)))
-        clearances.append((name, statistics.median(clr) / ROBOT_M))
+        if clr_room:
+            clearances.append((name, statistics.median(clr_room) / ROBOT_M))
         p95s.append((name, pct(times, 95)))
     partial = f"quick: {pairs} pairs a map" if cfg.quick else None
     rec.target_within("robots-cost", "median cost ÷ 8-connected optimum", ratios, COST_RATIO_MAX, lambda v: f"{v:.4f}", partial)
     listed = "; ".join(f"{n} {v:.2f}×" for n, v in clearances)
-    rec.target("robots-clearance", f"median smallest clearance ÷ radius: {listed} (target ≥ {CLEARANCE_MIN:g}× where the aisle allows)",
-               all(v >= CLEARANCE_MIN for _, v in clearances), partial)  # fmt: skip
+    rec.target("robots-clearance", f"median smallest clearance ÷ radius over the pairs the aisle allows 2r: {listed} "
+               f"(target ≥ {CLEARANCE_MIN:g}×)", all(v >= CLEARANCE_MIN for _, v in clearances) if clearances else None,
+               partial)  # fmt: skip
     rec.target_within("robots-cost-p95", "thetastar with costs, warm p95", p95s, P95_MAX_S, fmt_s, partial)
 
 
