@@ -45,7 +45,7 @@ from ..jobs import kinds
 from ..jobs import repository as repo
 from ..jobs.records import TERMINAL, JobRecord
 from ..jobs.transitions import Transitions, worker_identity
-from ..runner.problems import costmap_ids
+from ..runner.problems import LayerGone, costmap_ids
 from ..runner.process import prepare_map
 from ..settings import Settings
 from ..storage import layers as layer_sql
@@ -258,6 +258,9 @@ class WorkerRuntime:
             outcome = kinds.run(spec, kinds.RunContext(self.problems, self.cancel_check(job_id)))
         except SoftTimeLimitExceeded:
             self.tx(self.rules.fail, job_id, "deadline_exceeded", overrun_message(spec.timeout_s, self.settings))
+            return "failed"
+        except LayerGone as exc:
+            self.tx(self.rules.fail, job_id, "not_found", str(exc))
             return "failed"
         finally:
             self._running = None

@@ -326,13 +326,17 @@ class LocalQueue(QueueBackend):
 
     def _costmaps_for(self, w: _Worker, inputs: Any, packed: PackedMap) -> list[tuple[str, bytes | None, int, int]]:
         """The job's costmap layers for ``w``, in order: their values where ``w`` lacks them (touched
-        in its LRU as the worker will); a layer deleted meanwhile is sent as ``b""`` (the job fails)."""
+        in its LRU as the worker will); a layer deleted meanwhile (or unreadable) is sent as ``b""``: the job fails."""
         out: list[tuple[str, bytes | None, int, int]] = []
         for layer_id in costmap_ids(inputs):
             missing, _ = w.lru.touch(layer_id, packed.width * packed.height * 4)
             blob = None
             if missing:
-                blob = (self.costmap_blob(layer_id) if self.costmap_blob is not None else None) or b""
+                try:
+                    blob = (self.costmap_blob(layer_id) if self.costmap_blob is not None else None) or b""
+                except Exception:  # the database cannot answer now: the job fails, the pool goes on
+                    log.exception("reading costmap layer %s for a worker failed", layer_id)
+                    blob = b""
                 if not blob:
                     w.lru.discard(layer_id)  # the worker discards it too
             out.append((layer_id, blob, packed.width, packed.height))

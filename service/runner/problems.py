@@ -19,7 +19,11 @@ from ..maps.budget import GRID_SHARE, BudgetLRU, grid_bytes, problem_bytes
 from ..maps.packing import unpack
 from ..maps.zones import cost_values, decode_costmap
 
-__all__ = ["MapLRU", "ProblemCache", "costmap_ids"]
+__all__ = ["LayerGone", "MapLRU", "ProblemCache", "costmap_ids"]
+
+
+class LayerGone(LookupError):
+    """A layer a job names was deleted before it ran (the job fails ``not_found``)."""
 
 
 def costmap_ids(inputs: Mapping[str, Any]) -> list[str]:
@@ -79,7 +83,7 @@ class ProblemCache:
                 raise RuntimeError(f"costmap {layer_id} was not sent to this worker")  # a bug: the LRUs diverged
             if not blob:  # the parent found it deleted (and forgot it, as here)
                 self.lru.discard(layer_id)
-                raise LookupError(f"costmap layer {layer_id} was deleted before this job ran")
+                raise LayerGone(f"costmap layer {layer_id} was deleted before this job ran")
             self._costmaps[layer_id] = decode_costmap(blob, width, height)
 
     def holds_costmap(self, layer_id: str) -> bool:

@@ -23,7 +23,7 @@ from typing import Any
 from .. import logs
 from ..jobs import kinds
 from ..jobs.spec import JobSpec, Outcome
-from .problems import ProblemCache
+from .problems import LayerGone, ProblemCache
 
 __all__ = ["send_message", "warm_up", "worker_main"]
 
@@ -127,6 +127,8 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
                 for layer_id, blob, width, height in rest[0]:
                     problems.add_or_touch_costmap(layer_id, blob, width, height)
             outcome = kinds.run(spec, kinds.RunContext(problems, _cancel_check(cancel_seq, seq, conn)))
+        except LayerGone as exc:
+            outcome = Outcome.failure("not_found", str(exc))
         except Exception as exc:  # noqa: BLE001 - any failure becomes the job's outcome
             outcome = Outcome.failure("internal_error", f"{type(exc).__name__}: {exc}")
         try:

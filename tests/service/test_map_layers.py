@@ -343,6 +343,29 @@ def test_a_nav2_costmap_of_0_to_255_blocks_its_lethal_cells_and_ranks_the_rest(c
     assert_problem(client.post(f"/maps/{map_id}/layers", json=bad), 422, "invalid_map")
 
 
+def test_a_costmap_deleted_before_its_job_ran_fails_that_job_not_found(make_server: Any) -> None:
+    """A job names its costmap by id and its worker gets the values when it runs: one whose layer was
+    deleted while it waited fails plainly (``not_found``), and the pool goes on."""
+    from tests.support import LONG_JOB, wait_running, wait_terminal
+
+    srv = make_server(GRIDPLAN_WORKERS="1").start()
+    h, w = 10, 16
+    with srv.client() as c:
+        map_id = c.post("/maps", json={"format": "ros_occupancy_grid", "occupancy_grid": _occupancy_grid(np.zeros((h, w)))}).json()["id"]
+        mask = {"format": "ros_occupancy_grid", "occupancy_grid": _occupancy_grid(np.full((h, w), 30))}
+        layer = _layer(c, map_id, {"kind": "costmap", "mask": mask})
+        busy = c.post("/plan", params={"wait": 0}, json={**LONG_JOB, "timeout_s": 20}).json()["id"]
+        wait_running(c, busy)
+        body = {"map": {"id": map_id, "layers": [layer["id"]]}, "start": [1, 1], "goal": [14, 8], "algorithm": "astar"}
+        waiting = c.post("/plan", params={"wait": 0}, json=body).json()["id"]  # queued behind the busy worker
+        assert c.delete(f"/maps/{map_id}/layers/{layer['id']}").status_code == 204
+        c.delete(f"/jobs/{busy}")
+        job = wait_terminal(c, waiting, timeout=60)
+        assert job["status"] == "failed" and job["error"]["code"] == "not_found", job
+        assert layer["id"] in job["error"]["message"] and "deleted" in job["error"]["message"]
+        assert c.post("/plan?wait=30", json={**body, "map": {"id": map_id}}).json()["status"] == "succeeded"
+
+
 def test_a_speed_zone_is_refused_where_costs_are_not_ranked(client: httpx.Client) -> None:
     grid = np.zeros((8, 8), dtype=bool)
     map_id = _upload(client, grid)
@@ -435,6 +458,14 @@ def test_a_keepout_mask_of_the_maps_size_is_its_blocked_cells(client: httpx.Clie
         ({"kind": "speed", "mask": {"format": "ros_occupancy_grid", "occupancy_grid": {
             "info": {"width": 8, "height": 5, "resolution": 0.1}, "data": [10] + [0] * 39}}}, "mask_mismatch"),
         ({"kind": "costmap", "zones": [{"rect": [0, 0, 1, 1]}]}, "invalid_parameter"),
+        ({"kind": "costmap", "costmap": {"metadata": {"size_x": "8", "size_y": 6}, "data": [0] * 48}}, "invalid_map"),
+        ({"kind": "costmap", "costmap": {"data": [0] * 48}}, "invalid_map"),
+        ({"kind": "costmap", "costmap": {"metadata": {"size_x": 8, "size_y": 6, "origin": "here"}, "data": [0] * 48}}, "invalid_map"),
+        ({"kind": "costmap", "costmap": {"metadata": {"size_x": 8, "size_y": 6, "resolution": -1}, "data": [0] * 48}}, "invalid_map"),
+        ({"kind": "costmap", "costmap": {"metadata": {"size_x": 8, "size_y": 6}, "data": [0] * 47}}, "invalid_map"),
+        ({"kind": "costmap", "costmap": {"metadata": {"size_x": 8, "size_y": 6}, "data": [True] * 48}}, "invalid_map"),
+        ({"kind": "costmap", "costmap": {"metadata": {"size_x": 8, "size_y": 5}, "data": [0] * 40}}, "mask_mismatch"),
+        ({"kind": "keepout", "costmap": {"metadata": {"size_x": 8, "size_y": 6}, "data": [0] * 48}}, "invalid_parameter"),
         ({"kind": "costmap", "mask": {"format": "movingai", "text": "type octile\nheight 6\nwidth 8\nmap\n" + "........\n" * 6}},
          "invalid_parameter"),
         ({"kind": "costmap", "mask": {"format": "ros_occupancy_grid", "occupancy_grid": {
