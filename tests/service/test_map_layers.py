@@ -343,6 +343,37 @@ def test_a_nav2_costmap_of_0_to_255_blocks_its_lethal_cells_and_ranks_the_rest(c
     assert_problem(client.post(f"/maps/{map_id}/layers", json=bad), 422, "invalid_map")
 
 
+def test_a_costmap_is_uploaded_as_its_map_server_yaml_and_image(client: httpx.Client, tmp_path: Any) -> None:
+    """A costmap saved as a map_server image in ``raw`` mode (a pixel is the occupancy, 255 unknown): the
+    layer's costs are round(2.52·v) in grid rows (the image's top row is the map's highest), and astar's
+    cost is their optimum; without the YAML there are no values to read (invalid_parameter)."""
+    from PIL import Image
+
+    from service.client import Client
+
+    h, w = 10, 16
+    meta = "resolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    Image.fromarray(np.full((h, w), 254, dtype=np.uint8)).save(tmp_path / "m.png")
+    (tmp_path / "m.yaml").write_text("image: m.png\n" + meta)
+    pixels = np.random.default_rng(4).integers(0, 60, size=(h, w)).astype(np.uint8)
+    pixels[:, 7] = 100
+    Image.fromarray(pixels).save(tmp_path / "c.png")
+    (tmp_path / "c.yaml").write_text("image: c.png\nmode: raw\n" + meta)
+    with Client(str(client.base_url)) as api:
+        map_id = api.upload_ros_map(tmp_path / "m.yaml").id
+        layer = api.upload_layer_mask(map_id, tmp_path / "c.yaml", kind="costmap", name="raw costmap")
+        assert layer.kind == "costmap" and layer.covered_cells == int((pixels > 0).sum())
+        occupancy = pixels[::-1].astype(int)  # grid row 0 is the image's bottom row
+        job = api.plan({"map": {"id": map_id, "layers": [layer.id]}, "start": [1, 5], "goal": [14, 5], "algorithm": "astar"},
+                       wait=30)  # fmt: skip
+        assert job.result is not None
+        want = dijkstra_8(np.zeros((h, w), dtype=bool), _costmap_factors(occupancy, 2.0), (1, 5), (14, 5))
+        assert job.result.cost == pytest.approx(want, rel=1e-9)
+    bare = client.post(f"/maps/{map_id}/layers/upload", data={"kind": "costmap"},
+                       files={"image": ("c.png", (tmp_path / "c.png").read_bytes(), "image/png")})  # fmt: skip
+    assert_problem(bare, 422, "invalid_parameter")
+
+
 def test_a_costmap_deleted_before_its_job_ran_fails_that_job_not_found(make_server: Any) -> None:
     """A job names its costmap by id and its worker gets the values when it runs: one whose layer was
     deleted while it waited fails plainly (``not_found``), and the pool goes on."""
