@@ -37,6 +37,7 @@ from planners.formats.maps import MapData
 from ..errors import NoMapFrame, TooManyCells
 from .changes import MAX_LISTED_POINTS, covered_cells
 from .packing import PackedMap, pack, unpack, unpack_unknown
+from .zones import decode_costmap
 
 __all__ = [
     "RANKING",
@@ -56,13 +57,13 @@ __all__ = [
     "speed_cost",
     "speed_fraction",
     "speed_levels",
-    "speed_mask",
     "speed_mask_of",
 ]
 
 BLOCKING = ("keepout", "obstacles")
 RANKING = ("speed", "costmap")
-"""Layers that rank paths by cost and block nothing: only kinds that rank costs take them."""
+"""Layers that rank paths by cost: only kinds that rank costs take them (a costmap's lethal cells
+also block, as a keepout's do)."""
 
 
 class MaskMismatch(InvalidParameter):
@@ -88,7 +89,8 @@ class Layer:
     created_at: dt.datetime
     expires_at: dt.datetime | None
     levels: bytes | None = None
-    """A speed mask's level per cell (zlib-compressed ``uint8``, row-major; 0: no limit)."""
+    """Per cell, zlib-compressed ``uint8``, row-major: a speed mask's level (0: no limit), or a
+    costmap's Nav2 cost."""
     speeds: tuple[float, ...] | None = None
     """A speed mask's limit per level (level 1 first), as fractions of full speed."""
     _mask: list[NDArray[np.bool_]] = field(default_factory=list, compare=False, repr=False)
@@ -112,8 +114,7 @@ class Layer:
         """A costmap layer's Nav2 costs per cell (decoded once)."""
         if not self._costs:
             assert self.levels is not None
-            raw = np.frombuffer(zlib.decompress(self.levels), dtype=np.uint8).reshape(height, width)
-            self._costs.append(raw.astype(np.float32))
+            self._costs.append(decode_costmap(self.levels, width, height))
         return self._costs[0]
 
     def zone_costs(self, weight: float, width: int, height: int) -> list[tuple[float, NDArray[np.bool_]]]:
@@ -173,11 +174,6 @@ def decoded_mask(mask: Any, max_cells: int) -> Any:
         raise InvalidMap(f"mask: {exc.message}") from None
 
 
-def speed_mask(body: Any, parent: PackedMap, max_cells: int) -> SpeedMask:
-    """A speed layer request's mask (a validated ``LayerRequest`` with ``mask``) as levels on ``parent``."""
-    return speed_mask_of(decoded_mask(body.mask, max_cells), parent, body)
-
-
 def speed_mask_of(data: Any, parent: PackedMap, body: Any) -> SpeedMask:
     """A decoded mask (``MapData``) as a speed mask with the request's ``base``, ``multiplier``,
     ``speed_unit`` and ``max_speed``; ``invalid_parameter`` for a mask without occupancy values."""
@@ -202,7 +198,11 @@ def costmap_values(data: Any, parent: PackedMap) -> NDArray[np.uint8]:
     :func:`planners.costs.from_occupancy`'s rule: ``v·2.52`` rounded (100 is 252, the dearest cost
     that blocks nothing), unknown 255."""
     mask_of(data, parent)  # its size and frame
-    assert data.occupancy is not None  # the OccupancyGrid reader keeps them
+    if data.occupancy is None:
+        raise InvalidParameter(
+            "a costmap needs occupancy values: send it as ros_occupancy_grid, or upload its map_server YAML and image",
+            details={"parameter": "mask"},
+        )
     occ = data.occupancy.astype(np.float64)
     return np.ascontiguousarray(np.where(occ < 0, UNKNOWN, np.rint(occ * 2.52)), dtype=np.uint8)
 
@@ -357,7 +357,7 @@ class Applied:
     grid: NDArray[np.bool_] | None
     """The derived grid when at hand (None: unpack ``packed`` if needed)."""
     blocking: tuple[Layer, ...]
-    """Keepout and obstacle layers in force (each blocks its cells)."""
+    """Keepout and obstacle layers in force, and costmaps with lethal cells (each blocks its cells)."""
     speed: tuple[Layer, ...]
     """Speed zones and costmaps in force (the layers that rank paths by cost)."""
     expired: tuple[Layer, ...]

@@ -26,7 +26,6 @@ from ...guards.idempotency import from_header, lookup
 from ...maps.formats import decode_upload
 from ...maps.layers import (
     Layer,
-    SpeedMask,
     costmap_blocks,
     costmap_values,
     decoded_mask,
@@ -34,7 +33,6 @@ from ...maps.layers import (
     mask_of,
     nav2_costmap,
     speed_fraction,
-    speed_mask,
     speed_mask_of,
 )
 from ...maps.packing import pack
@@ -128,40 +126,56 @@ async def post_layer(
         if earlier is not None:
             return await _answer_existing(earlier, map_id, state, caller, 200)
     parent = await stored_map(map_id, state)
-    levels: SpeedMask | bytes | None = None
-    if body.kind == "speed" and body.mask is not None:
-        levels = await run_in_threadpool(speed_mask, body, parent, state.settings.max_cells)
-        cells = levels.covered
-    elif body.kind == "costmap":
-        if body.costmap is not None:
-            values = await run_in_threadpool(nav2_costmap, body.costmap, parent, state.settings.max_cells)
-        else:
-            data = await run_in_threadpool(decoded_mask, body.mask, state.settings.max_cells)
-            values = costmap_values(data, parent)
-        cells, levels, covered = _costmap_row(values, body.unknown_blocked)
+    max_cells = state.settings.max_cells
+    if body.costmap is not None:  # the schema allows it on a costmap layer only
+        values = await run_in_threadpool(nav2_costmap, body.costmap, parent, max_cells)
+        drawn = _costmap_cells(values, body.unknown_blocked)
+    elif body.kind in VALUED and body.mask is not None:
+        data = await run_in_threadpool(decoded_mask, body.mask, max_cells)
+        drawn = await run_in_threadpool(_valued_cells, body.kind, data, parent, body, body.unknown_blocked)
     else:
-        cells = await run_in_threadpool(layer_cells, body, parent, state.settings.max_cells)
+        drawn = _Cells(await run_in_threadpool(layer_cells, body, parent, max_cells))
     now = utcnow()
-    row = _row(map_id, caller, body.kind, body.name, cells, now, layer_sql.expires(now, body.expires_in_s, body.expires_at),
-               speed=speed_fraction(body), cost=body.cost, definition=_definition(body), levels=levels)  # fmt: skip
-    if body.kind == "costmap":
-        row["covered"] = covered
+    row = _row(map_id, caller, body.kind, body.name, drawn, now, layer_sql.expires(now, body.expires_in_s, body.expires_at),
+               speed=speed_fraction(body), cost=body.cost, definition=_definition(body))  # fmt: skip
     return await _stored(row, idem, map_id, state, caller)
 
 
-def _costmap_row(values: Any, unknown_blocked: bool) -> tuple[Any, bytes, int]:
-    """A costmap layer's cells (those it blocks), stored values and covered count (cells with a cost)."""
-    return costmap_blocks(values, unknown_blocked), zlib.compress(values.tobytes(), 6), int(np.count_nonzero(values))
+VALUED = ("speed", "costmap")
+"""Kinds whose mask gives each cell a value (a speed limit, a cost), not just in or out."""
+
+
+@dataclasses.dataclass(frozen=True)
+class _Cells:
+    """What a layer covers as stored: its cells, and a speed mask's levels or a costmap's values."""
+
+    cells: Any
+    """The cells it covers (a costmap: the cells it blocks)."""
+    levels: bytes | None = None
+    speeds: tuple[float, ...] | None = None
+    covered: int | None = None
+    """Cells it covers when not ``cells``' count (a costmap: the cells with a cost)."""
+
+
+def _costmap_cells(values: Any, unknown_blocked: bool) -> _Cells:
+    return _Cells(costmap_blocks(values, unknown_blocked), zlib.compress(values.tobytes(), 6), None,
+                  int(np.count_nonzero(values)))  # fmt: skip
+
+
+def _valued_cells(kind: str, data: Any, parent: Any, speeds: Any, unknown_blocked: bool) -> _Cells:
+    """A decoded speed or costmap mask on ``parent`` (``speeds``: the request's base, multiplier and units)."""
+    if kind == "costmap":
+        return _costmap_cells(costmap_values(data, parent), unknown_blocked)
+    mask = speed_mask_of(data, parent, speeds)
+    return _Cells(mask.covered, mask.packed_levels(), mask.speeds)
 
 
 def _row(
-    map_id: str, caller: Caller, kind: str, name: str | None, cells: Any, now: Any, expires_at: Any, *,
+    map_id: str, caller: Caller, kind: str, name: str | None, drawn: _Cells, now: Any, expires_at: Any, *,
     speed: float | None = None, cost: float | None = None, definition: dict[str, Any],
-    levels: SpeedMask | bytes | None = None,
 ) -> dict[str, Any]:  # fmt: skip
-    """A ``map_layers`` row; ``levels``: a speed mask's, or a costmap's compressed costs."""
-    speeds = levels.speeds if isinstance(levels, SpeedMask) else None
-    blob = levels.packed_levels() if isinstance(levels, SpeedMask) else levels
+    """A ``map_layers`` row."""
+    cells = drawn.cells
     return {
         "id": f"lyr_{uuid.uuid4().hex}",
         "map_id": map_id,
@@ -169,11 +183,11 @@ def _row(
         "kind": kind,
         "name": name,
         "cells": pack(cells).cells,
-        "covered": int(cells.sum()),
+        "covered": int(cells.sum()) if drawn.covered is None else drawn.covered,
         "speed": speed,
         "cost": cost,
-        "levels": blob,
-        "speeds": None if speeds is None else list(speeds),
+        "levels": drawn.levels,
+        "speeds": None if drawn.speeds is None else list(drawn.speeds),
         "definition": definition,
         "created_at": now,
         "expires_at": expires_at,
@@ -258,22 +272,13 @@ async def upload_layer(
         lambda: decode_upload(image_bytes, yaml_bytes, threshold=threshold, unknown_blocked=unknown_blocked,
                               image_threshold=image_threshold, max_cells=state.settings.max_cells)
     )
-    levels: SpeedMask | bytes | None = None
-    if speeds is not None:
-        levels = speed_mask_of(data, parent, speeds)
-        cells = levels.covered
-    elif kind == "costmap":
-        if data.occupancy is None:
-            raise InvalidParameter("a costmap needs its map_server YAML (its occupancy values)", details={"parameter": "yaml"})
-        cells, levels, covered = _costmap_row(costmap_values(data, parent), unknown_blocked)
+    if kind in VALUED:
+        drawn = await run_in_threadpool(_valued_cells, kind, data, parent, speeds, unknown_blocked)
     else:
-        cells = mask_of(data, parent)
+        drawn = _Cells(mask_of(data, parent))
     now = utcnow()
     definition = {k: v for k, v in sent.items() if v is not None and k not in ("image", "yaml")} | {"mask": "upload"}
-    row = _row(map_id, caller, kind, name, cells, now, layer_sql.expires(now, expires_in_s, None), definition=definition,
-               levels=levels)  # fmt: skip
-    if kind == "costmap":
-        row["covered"] = covered
+    row = _row(map_id, caller, kind, name, drawn, now, layer_sql.expires(now, expires_in_s, None), definition=definition)
     return await _stored(row, idem, map_id, state, caller)
 
 
