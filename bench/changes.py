@@ -26,7 +26,7 @@ import httpx
 import numpy as np
 
 from planners import PlanningError, Problem, plan
-from planners.anyangle.polyanya import build_mesh, repair_mesh
+from planners.anyangle.polyanya import Mesh, build_mesh, repair_mesh
 from planners.geometry import Geometry
 
 from .bigmaps import game_map, street_map
@@ -80,25 +80,35 @@ def _patched(c: BlockingRawClient, body: dict[str, Any], map_id: str, times: lis
     return str(r.json()["id"])
 
 
-def _from_scratch(grid: np.ndarray, s: list[float], g: list[float]) -> float:
-    """Seconds to prepare ``grid`` for exact queries in this process: the problem (its geometry) and the mesh."""
+def _from_scratch(grid: np.ndarray, s: list[float], g: list[float]) -> tuple[float, Mesh]:
+    """Seconds to prepare ``grid`` for exact queries in this process (the problem, its geometry and
+    the mesh), and the mesh."""
     t0 = time.perf_counter()
     problem = Problem.create(grid, s, g, 0.0, max_cells=None)
-    build_mesh(problem.geometry)
-    return time.perf_counter() - t0
+    mesh = build_mesh(problem.geometry)
+    return time.perf_counter() - t0, mesh
 
 
-def _repair_vs_scratch(grid: np.ndarray, rng: np.random.Generator, rounds: int) -> tuple[list[float], list[float]]:
+def _repair_vs_scratch(
+    grid: np.ndarray, rng: np.random.Generator, rounds: int, keep: bool
+) -> tuple[list[float], list[float]]:
     """In this process, ``rounds`` 100-cell changes in a row: seconds to repair each version's mesh
-    from the one before (its geometry included) and to prepare it from scratch, side by side."""
+    from the one before (its geometry included) and to prepare it from scratch, side by side.
+
+    ``keep``: every mesh stays alive, as a worker's cache keeps a map's versions (each new one
+    then lands in freshly mapped memory, whose page faults cost milliseconds per 10 MB here);
+    else each is dropped at once (its memory is reused: the best case for both sides)."""
     mesh = build_mesh(Geometry(grid))
-    repairs, scratch = [], []
+    repairs, scratch, held = [], [], []
     for _ in range(rounds):
         _, grid = _change(grid, rng)
         t0 = time.perf_counter()
         repaired = repair_mesh(mesh, Geometry(grid))
         repairs.append(time.perf_counter() - t0)
-        scratch.append(_from_scratch(grid, *_pair(grid, rng)))
+        seconds, built = _from_scratch(grid, *_pair(grid, rng))
+        scratch.append(seconds)
+        if keep:
+            held += [mesh, built]
         mesh = repaired
     return repairs, scratch
 
@@ -118,7 +128,13 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
     local = rec.table(
         "The mesh repaired around each change against the map prepared from scratch, in this process (same grids, "
         "alternating)",
-        ["Map", "Changes", "Repair p50", "Repair p95", "From scratch p50", "From scratch ÷ repair (median)"],
+        ["Map", "Meshes", "Changes", "Repair p50", "Repair p95", "From scratch p50", "From scratch ÷ repair (median)"],
+    )
+    local.note(
+        "Dropped: each mesh is freed at once, so the next one reuses its memory (the best case for both sides). "
+        "Kept: every mesh stays alive, as a worker's cache keeps a map's versions; each new mesh then lands in "
+        "freshly mapped memory. The versions' meshes share their two map-sized grids (VersionedGrid), so a repair "
+        "writes only what it changes there."
     )
     agree = rec.table(
         f"{QUERIES} exact queries on the last version (one POST /plans) against the grid prepared from scratch here",
@@ -130,11 +146,12 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
     later_rows: list[tuple[str, float]] = []
     repair_rows: list[tuple[str, float]] = []
     for name, grid in maps:
-        repairs, scratch_here = _repair_vs_scratch(grid, np.random.default_rng(25), rounds)
-        ratio = statistics.median([b / a for a, b in zip(repairs, scratch_here, strict=True)])
-        local.add(name, rounds, fmt_s(statistics.median(repairs)), fmt_s(p95(repairs)),
-                  fmt_s(statistics.median(scratch_here)), f"{ratio:.1f}×")  # fmt: skip
-        repair_rows.append((name, ratio))
+        for keep in (False, True):
+            repairs, scratch_here = _repair_vs_scratch(grid, np.random.default_rng(25), rounds, keep)
+            ratio = statistics.median([b / a for a, b in zip(repairs, scratch_here, strict=True)])
+            local.add(name, "kept" if keep else "dropped", rounds, fmt_s(statistics.median(repairs)), fmt_s(p95(repairs)),
+                      fmt_s(statistics.median(scratch_here)), f"{ratio:.1f}×")  # fmt: skip
+            repair_rows.append((f"{name} ({'kept' if keep else 'dropped'})", ratio))
     agree_ok = True
     with tempfile.TemporaryDirectory(prefix="gridplan-bench-changes-") as d:
         srv = Server(Path(d), name="changes")
@@ -164,7 +181,7 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
                         took, planning = _exact(lean, map_id, *_pair(current, rng))
                         laters.append(took)
                         later_plannings.append(planning)
-                        scratch.append(_from_scratch(current, *_pair(current, rng)))
+                        scratch.append(_from_scratch(current, *_pair(current, rng))[0])
                     for _ in range(3):  # the old way: the whole grid again (its id is the version's: already stored)
                         raw = gzip.compress(json.dumps({"format": "movingai", "text": _movingai_text(current)}).encode())
                         t0 = time.perf_counter()

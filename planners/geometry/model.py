@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
+from ..support.versioned import VersionedGrid
 from . import kernels
 
 __all__ = ["TOL", "Geometry", "path_length"]
@@ -80,7 +81,7 @@ class Geometry:
         Safety distance ``d >= 0`` in cell units.
     """
 
-    _regions: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
+    _regions: tuple[VersionedGrid | NDArray[np.int32], NDArray[np.int32]] | None = None
     """A decomposition of the free space that answers connectivity (see :meth:`share_regions`)."""
 
     def __init__(self, grid: NDArray[np.bool_], clearance: float = 0.0) -> None:
@@ -184,12 +185,12 @@ class Geometry:
         polygons) they are read off those, numbered as :meth:`component` numbers them.
         """
         if self._regions is not None:
-            regions, comp = self._regions
+            regions, comp = np.asarray(self._regions[0]), self._regions[1]
             return np.where(regions >= 0, comp[np.maximum(regions, 0)] + 1, 0).astype(np.int32)
         labels, _ = ndimage.label(~self.covered)
         return labels
 
-    def share_regions(self, regions: NDArray[np.int32], region_component: NDArray[np.int32]) -> None:
+    def share_regions(self, regions: VersionedGrid | NDArray[np.int32], region_component: NDArray[np.int32]) -> None:
         """Answer connectivity from a decomposition of the free space built anyway (a navigation
         mesh: ``regions[j, i]`` the polygon holding free rectangle ``(j, i)``, -1 where covered, and
         ``region_component`` each polygon's component), instead of labelling every rectangle again.

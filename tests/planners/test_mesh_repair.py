@@ -36,7 +36,7 @@ def _assert_decomposes(mesh: Mesh, geo: Geometry) -> None:
     """Every free rectangle lies in exactly one live polygon whose box holds it; covered ones in none;
     each edge's neighbour has an edge back along the same line."""
     cov = geo.covered
-    rp = mesh.rect_poly
+    rp = mesh.rect_poly.array()
     assert ((rp >= 0) == ~cov).all()
     counts = np.diff(mesh.pstart)
     live = np.flatnonzero(counts > 0)
@@ -50,7 +50,8 @@ def _assert_decomposes(mesh: Mesh, geo: Geometry) -> None:
             if q >= 0:
                 assert p in mesh.enbr[mesh.pstart[q] : mesh.pstart[q + 1]]
     corners = np.column_stack([mesh.cx, mesh.cy])[mesh.cquad >= 0]
-    expect = np.column_stack([geo.xs[np.nonzero(mesh.corner_at >= 0)[1]], geo.ys[np.nonzero(mesh.corner_at >= 0)[0]]])
+    at = mesh.corner_at.array()
+    expect = np.column_stack([geo.xs[np.nonzero(at >= 0)[1]], geo.ys[np.nonzero(at >= 0)[0]]])
     assert sorted(map(tuple, corners)) == sorted(map(tuple, expect)) == sorted(map(tuple, geo.convex_corners))
 
 
@@ -120,11 +121,13 @@ def test_repairs_on_a_large_map_answer_as_a_mesh_built_from_scratch() -> None:
 def test_the_old_mesh_is_left_as_it_was_and_a_change_of_nothing_is_the_old_mesh() -> None:
     grid = np.random.default_rng(3).random((30, 30)) < 0.25
     mesh = build_mesh(Geometry(grid))
-    before = {f: getattr(mesh, f).copy() for f in ("rect_poly", "pstart", "enbr", "vcorner", "corner_at", "box")}
+    before = {f: np.array(getattr(mesh, f)) for f in ("rect_poly", "pstart", "enbr", "vcorner", "corner_at", "box")}
     changed = grid.copy()
     changed[10:14, 10:14] = True
-    repair_mesh(mesh, Geometry(changed))
-    assert all((getattr(mesh, f) == v).all() for f, v in before.items())
+    child = repair_mesh(mesh, Geometry(changed))
+    assert child.repaired and child.rect_poly.array()[11, 11] == -1  # the grids it shares with its parent changed for it
+    assert all((np.array(getattr(mesh, f)) == v).all() for f, v in before.items())  # and back for the parent
+    assert child.rect_poly.array()[11, 11] == -1
     assert repair_mesh(mesh, Geometry(grid)) is mesh
 
 

@@ -108,7 +108,7 @@ def test_mesh_tiles_the_free_space_and_edges_pair_up(seed, n, d):
     grid = np.random.default_rng(seed).random((n, n)) < 0.35
     geo = Geometry(grid, d)
     m = polyanya.build_mesh(geo)
-    assert np.array_equal(m.rect_poly >= 0, ~geo.covered)  # every free rectangle in exactly one polygon
+    assert np.array_equal(m.rect_poly.array() >= 0, ~geo.covered)  # every free rectangle in exactly one polygon
     x0, x1, y0, y1 = m.pbox.T
     area = np.diff(geo.xs)[None, :] * np.diff(geo.ys)[:, None]
     free_area = area[~geo.covered[1:-1, 1:-1]].sum()

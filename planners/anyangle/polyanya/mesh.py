@@ -30,6 +30,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ...geometry import Geometry
+from ...support.versioned import VersionedGrid
 
 __all__ = ["Mesh", "build_mesh"]
 
@@ -42,11 +43,13 @@ class Mesh:
     (counter-clockwise); slot ``k``'s edge runs to the next slot (cyclically) and faces
     polygon ``enbr[k]`` (-1: wall); ``vcorner[k]`` is the convex-corner id at the slot or -1.
     ``rect_poly[j, i]`` is the polygon holding elementary rectangle ``(j, i)`` (-1 covered).
+    The two map-sized grids (``rect_poly``, ``corner_at``) are :class:`VersionedGrid`: the
+    meshes of a map's versions share them (:mod:`.repair`), so read them by cell or ``array()``.
     """
 
     xs: NDArray[np.float64]
     ys: NDArray[np.float64]
-    rect_poly: NDArray[np.int32]
+    rect_poly: VersionedGrid
     pbox: NDArray[np.float64]
     pstart: NDArray[np.int64]
     vx: NDArray[np.float64]
@@ -68,7 +71,7 @@ class Mesh:
     """Most vertices of one polygon (bounds the successors of one expansion)."""
     box: NDArray[np.int64]
     """Each polygon's rectangles: columns ``a..b``, rows ``jb..jt`` (what :mod:`.repair` rewalks)."""
-    corner_at: NDArray[np.int32]
+    corner_at: VersionedGrid
     """Convex-corner id at each line crossing ``(j, i)``, or -1 (what :mod:`.repair` renumbers)."""
     build_s: float = 0.0
     repaired: bool = False
@@ -323,10 +326,10 @@ def build_mesh(geo: Geometry, orientation: str = "rows") -> Mesh:
     pdead, pparent = _dead_ends(pstart, enbr)
     pbox = np.column_stack([xs[box[:, 0] - 1], xs[box[:, 1]], ys[box[:, 2] - 1], ys[box[:, 3]]]) if len(box) else np.zeros((0, 4))
     return Mesh(
-        xs=xs, ys=ys, rect_poly=rect_poly, pbox=np.ascontiguousarray(pbox), pstart=pstart,
+        xs=xs, ys=ys, rect_poly=VersionedGrid(rect_poly), pbox=np.ascontiguousarray(pbox), pstart=pstart,
         vx=np.ascontiguousarray(xs[vi]), vy=np.ascontiguousarray(ys[vj]), vcorner=corner_id[vj, vi].copy(),
         enbr=enbr, cx=np.ascontiguousarray(xs[ci]), cy=np.ascontiguousarray(ys[cj]), cquad=cquad,
         cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,
         max_degree=int(np.diff(pstart).max()) if len(box) else 0, box=np.ascontiguousarray(box, dtype=np.int64),
-        corner_at=corner_id, build_s=time.perf_counter() - t0,
+        corner_at=VersionedGrid(corner_id), build_s=time.perf_counter() - t0,
     )

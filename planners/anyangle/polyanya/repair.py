@@ -139,8 +139,10 @@ def _take_ids(free: NDArray[np.int64], need: int, n: int) -> NDArray[np.int64]:
 
 def _grown(a: NDArray[Any], n: int, fill: Any) -> NDArray[Any]:
     """A copy of ``a`` with ``n`` rows (new rows set to ``fill``)."""
-    out = np.full((n,) + a.shape[1:], fill, dtype=a.dtype)
-    out[: min(n, len(a))] = a[:n]
+    out = np.empty((n,) + a.shape[1:], dtype=a.dtype)
+    k = min(n, len(a))
+    out[:k] = a[:k]
+    out[k:] = fill
     return out
 
 
@@ -149,7 +151,9 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
 
     ``geo`` must have the same lines as ``old`` (same map size and clearance); otherwise, and
     when the change reaches most of the map, this is :func:`~.mesh.build_mesh`. The old mesh is
-    not modified (its map version keeps planning on it)."""
+    not modified (its map version keeps planning on it); its two map-sized grids share their
+    buffers with the new mesh's (:class:`~planners.support.versioned.VersionedGrid`), so the
+    repair writes only the cells it changes instead of copying megabytes."""
     t0 = time.perf_counter()
     cov = np.ascontiguousarray(geo.covered)
     if (
@@ -210,56 +214,62 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
     new_box[ids] = local_box + np.array([x0, x0, r0, r0])
     for p, lo, hi in new_box_rows:
         new_box[p, 2], new_box[p, 3] = lo, hi
-    rect_poly = old.rect_poly.copy()
-    window = rect_poly[r0 : r1 + 1, x0 : x1 + 1]
-    held = local_poly[region]
-    window[region] = np.where(held >= 0, ids[np.maximum(held, 0)], -1) if len(ids) else -1
-    neighbours: list[NDArray[np.int32]] = []
-    for q, (p, a, b, lo, hi) in zip(moved_ids.tolist(), moved, strict=True):
-        new_box[q] = (a, b, lo, hi)
-        rect_poly[lo : hi + 1, a : b + 1] = q
-        neighbours.append(old.enbr[old.pstart[p] : old.pstart[p + 1]])  # they face q now, not p
-    changed = np.concatenate([ids, moved_ids, np.array([p for p, _, _ in new_box_rows], dtype=np.int64)])
-
-    # 4a. convex corners on the crossings whose rectangles changed: removed ones' ids reused
+    # the two map-sized grids are edited in their shared buffers (the parent keeps its values
+    # there, see VersionedGrid), inside the boxes written: the rows cut, the parts given a new id
+    # and the crossings around the change
     last_j, last_i = cov.shape[0] - 2, cov.shape[1] - 2
     cj0, cj1 = max(r0 - 1, 0), min(r1, last_j)
     ci0, ci1 = max(c0 - 1, 0), min(c1, last_i)
-    corner_at = old.corner_at.copy()
-    block = corner_at[cj0 : cj1 + 1, ci0 : ci1 + 1]
-    gone = block[block >= 0].astype(np.int64)
-    quad = old.cquad.copy()
-    quad[gone] = -1
-    sub = cov[cj0 : cj1 + 2, ci0 : ci1 + 2].astype(np.int8)
-    ne, nw, sw, se = sub[1:, 1:], sub[1:, :-1], sub[:-1, :-1], sub[:-1, 1:]
-    jj, ii = np.nonzero(ne + nw + sw + se == 1)
-    free_c = np.union1d(np.flatnonzero(old.cquad < 0), gone).astype(np.int64)
-    cids = _take_ids(free_c, len(jj), old.n_corners)
-    nc = max(old.n_corners, int(cids.max()) + 1 if len(cids) else 0)
-    block[:] = -1
-    block[jj, ii] = cids
-    cx, cy = _grown(old.cx, nc, np.nan), _grown(old.cy, nc, np.nan)
-    quad, cpoly = _grown(quad, nc, -1), _grown(old.cpoly, nc, -1)
-    cx[cids], cy[cids] = geo.xs[ii + ci0], geo.ys[jj + cj0]
-    quad[cids] = np.select([ne[jj, ii] == 1, nw[jj, ii] == 1, sw[jj, ii] == 1], [0, 1, 2], 3).astype(np.int8)
-    # the corners around the rows cut and around the parts that took a new id see new polygons
-    _corner_quadrants(cov, rect_poly, corner_at, cpoly, max(r0 - 1, 0), min(r1, last_j), max(x0 - 1, 0), min(x1, last_i))
-    for _, a, b, lo, hi in moved:
-        _corner_quadrants(cov, rect_poly, corner_at, cpoly, max(lo - 1, 0), min(hi, last_j), max(a - 1, 0), min(b, last_i))
+    rect_boxes = [(r0, r1 + 1, x0, x1 + 1)] + [(lo, hi + 1, a, b + 1) for _, a, b, lo, hi in moved]
+    with (
+        old.rect_poly.edit(rect_boxes) as (rect_version, rect_poly),
+        old.corner_at.edit([(cj0, cj1 + 1, ci0, ci1 + 1)]) as (corner_version, corner_at),
+    ):
+        window = rect_poly[r0 : r1 + 1, x0 : x1 + 1]
+        held = local_poly[region]
+        window[region] = np.where(held >= 0, ids[np.maximum(held, 0)], -1) if len(ids) else -1
+        neighbours: list[NDArray[np.int32]] = []
+        for q, (p, a, b, lo, hi) in zip(moved_ids.tolist(), moved, strict=True):
+            new_box[q] = (a, b, lo, hi)
+            rect_poly[lo : hi + 1, a : b + 1] = q
+            neighbours.append(old.enbr[old.pstart[p] : old.pstart[p + 1]])  # they face q now, not p
+        changed = np.concatenate([ids, moved_ids, np.array([p for p, _, _ in new_box_rows], dtype=np.int64)])
 
-    # 4b. the polygons in and around the rows cut walk their sides again; the rest keep their slots
-    ring = rect_poly[max(r0 - 1, 0) : r1 + 2, max(x0 - 1, 0) : x1 + 2]
-    redo = np.unique(np.concatenate([ring[ring >= 0], moved_ids, *neighbours]).astype(np.int64))
-    redo = redo[redo >= 0]
-    w_start, vi, vj, w_nb = _walk(rect_poly, new_box, redo)
-    source = np.full(n, -1, dtype=np.int64)
-    source[n_old:] = -2
-    source[empty] = -2
-    source[redo] = np.arange(len(redo))
-    xs, ys = geo.xs, geo.ys
-    pstart, vx, vy, vcorner, enbr = _splice(
-        old.pstart, old.vx, old.vy, old.vcorner, old.enbr, source, w_start, xs[vi], ys[vj], corner_at[vj, vi], w_nb
-    )
+        # 4a. convex corners on the crossings whose rectangles changed: removed ones' ids reused
+        block = corner_at[cj0 : cj1 + 1, ci0 : ci1 + 1]
+        gone = block[block >= 0].astype(np.int64)
+        quad = old.cquad.copy()
+        quad[gone] = -1
+        sub = cov[cj0 : cj1 + 2, ci0 : ci1 + 2].astype(np.int8)
+        ne, nw, sw, se = sub[1:, 1:], sub[1:, :-1], sub[:-1, :-1], sub[:-1, 1:]
+        jj, ii = np.nonzero(ne + nw + sw + se == 1)
+        free_c = np.union1d(np.flatnonzero(old.cquad < 0), gone).astype(np.int64)
+        cids = _take_ids(free_c, len(jj), old.n_corners)
+        nc = max(old.n_corners, int(cids.max()) + 1 if len(cids) else 0)
+        block[:] = -1
+        block[jj, ii] = cids
+        cx, cy = _grown(old.cx, nc, np.nan), _grown(old.cy, nc, np.nan)
+        quad, cpoly = _grown(quad, nc, -1), _grown(old.cpoly, nc, -1)
+        cx[cids], cy[cids] = geo.xs[ii + ci0], geo.ys[jj + cj0]
+        quad[cids] = np.select([ne[jj, ii] == 1, nw[jj, ii] == 1, sw[jj, ii] == 1], [0, 1, 2], 3).astype(np.int8)
+        # the corners around the rows cut and around the parts that took a new id see new polygons
+        _corner_quadrants(cov, rect_poly, corner_at, cpoly, max(r0 - 1, 0), min(r1, last_j), max(x0 - 1, 0), min(x1, last_i))
+        for _, a, b, lo, hi in moved:
+            _corner_quadrants(cov, rect_poly, corner_at, cpoly, max(lo - 1, 0), min(hi, last_j), max(a - 1, 0), min(b, last_i))
+
+        # 4b. the polygons in and around the rows cut walk their sides again; the rest keep their slots
+        ring = rect_poly[max(r0 - 1, 0) : r1 + 2, max(x0 - 1, 0) : x1 + 2]
+        redo = np.unique(np.concatenate([ring[ring >= 0], moved_ids, *neighbours]).astype(np.int64))
+        redo = redo[redo >= 0]
+        w_start, vi, vj, w_nb = _walk(rect_poly, new_box, redo)
+        source = np.full(n, -1, dtype=np.int64)
+        source[n_old:] = -2
+        source[empty] = -2
+        source[redo] = np.arange(len(redo))
+        xs, ys = geo.xs, geo.ys
+        pstart, vx, vy, vcorner, enbr = _splice(
+            old.pstart, old.vx, old.vy, old.vcorner, old.enbr, source, w_start, xs[vi], ys[vj], corner_at[vj, vi], w_nb
+        )
     pbox = _grown(old.pbox, n, 0.0)
     cb = new_box[changed]
     pbox[changed] = np.column_stack([xs[cb[:, 0] - 1], xs[cb[:, 1]], ys[cb[:, 2] - 1], ys[cb[:, 3]]])
@@ -268,8 +278,8 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
     pcomp = _components(pstart, enbr)
     pdead, pparent = _dead_ends(pstart, enbr)
     return Mesh(
-        xs=xs, ys=ys, rect_poly=rect_poly, pbox=pbox, pstart=pstart, vx=vx, vy=vy, vcorner=vcorner, enbr=enbr,
+        xs=xs, ys=ys, rect_poly=rect_version, pbox=pbox, pstart=pstart, vx=vx, vy=vy, vcorner=vcorner, enbr=enbr,
         cx=cx, cy=cy, cquad=quad, cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,
-        max_degree=int(np.diff(pstart).max()), box=new_box, corner_at=corner_at,
+        max_degree=int(np.diff(pstart).max()), box=new_box, corner_at=corner_version,
         build_s=time.perf_counter() - t0, repaired=True,
     )
