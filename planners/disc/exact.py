@@ -75,10 +75,10 @@ HALF_PI = 0.5 * math.pi
 ANG_TOL = 1e-9
 """Angles (radians) closer than this are equal when placing a tangent point in a free interval."""
 ARC_STEP = 0.05
+"""Largest angle of one side of the circumscribed polygon (the polyline is ≤ 2.1e-4 longer)."""
 UB_CIRCLES = 2000
 """With more corner circles than this, ``exact`` first plans the disc's Theta* path (A* and
 shortcuts, :mod:`planners.disc.grid`) and tests only the bitangents that could beat it."""
-"""Largest angle of one side of the circumscribed polygon (the polyline is ≤ 2.1e-4 longer)."""
 
 
 # --------------------------------------------------------------------------- corners

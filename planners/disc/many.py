@@ -6,6 +6,11 @@ A disc has no navigation mesh to search once for many targets, so each pair is o
 the feasible polyline it returns (the path a robot is sent, the ``length`` of a plan), which
 exceeds the optimum of segments and arcs by at most a few parts in 10⁵ on the shared ROS maps.
 
+One search per row settling all its targets (Dijkstra over the same states) was tried on
+2026-12-25 and is not kept: at r = 0.22 m an A* per pair expands a handful of states (150 for
+18 pairs on nav2_depot), so a 20 x 20 matrix took 3.48 s instead of 1.20 s on nav2_depot and
+0.41 s instead of 0.24 s on turtlebot3_world; only nav2_warehouse gained (2.46 s instead of 4.29 s).
+
 Points the disc cannot occupy have component 0. Otherwise a point's component is that of the
 square model that contains the disc's free space (:attr:`DiscGeometry.outer`): two points in
 different ones cannot be joined, and a pair in the same one that the search still cannot join
