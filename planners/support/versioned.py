@@ -75,9 +75,20 @@ class VersionedGrid:
         return self._nbytes
 
     def __getitem__(self, key: tuple[int, int]) -> int:
-        with self._lineage.lock:
-            self._reroot()
-            return int(self._lineage.buffer[key])
+        lineage = self._lineage
+        with lineage.lock:
+            if lineage.root is not self:
+                self._reroot()
+            return int(lineage.buffer[key])
+
+    def cells(self, rows: list[int], cols: list[int]) -> list[int]:
+        """The values at ``(rows[k], cols[k])``: a few cells under one lock (a point's neighbours)."""
+        lineage = self._lineage
+        with lineage.lock:
+            if lineage.root is not self:
+                self._reroot()
+            buf = lineage.buffer
+            return [int(buf[j, i]) for j, i in zip(rows, cols, strict=True)]
 
     def array(self) -> NDArray[Any]:
         """A copy of this version as a plain array."""

@@ -120,7 +120,10 @@ def polygons_at(mesh: Mesh, x: float, y: float) -> NDArray[np.int32]:
     xl, xh, _ = locate(x, mesh.xs, TOL)
     yl, yh, _ = locate(y, mesh.ys, TOL)
     rp = mesh.rect_poly
-    ids = {int(rp[j, i]) for j in (yl, yh) for i in (xl, xh) if 0 <= j < rp.shape[0] and 0 <= i < rp.shape[1]}
+    ny, nx = rp.shape
+    js = [j for j in {yl, yh} if 0 <= j < ny]
+    is_ = [i for i in {xl, xh} if 0 <= i < nx]
+    ids = set(rp.cells([j for j in js for _ in is_], [i for _ in js for i in is_]))
     ids.discard(-1)
     return np.array(sorted(ids), dtype=np.int32)
 
@@ -156,11 +159,11 @@ def shortest_path(
     sp, gp = polygons_at(mesh, sx, sy), polygons_at(mesh, gx, gy)
     if len(sp) == 0 or len(gp) == 0 or mesh.pcomp[sp[0]] != mesh.pcomp[gp[0]]:
         return Route(None, math.inf)
-    if np.intersect1d(sp, gp).size:  # one convex polygon holds both: the straight segment
+    if not set(sp.tolist()).isdisjoint(gp.tolist()):  # one convex polygon holds both: the straight segment
         return Route(np.array([s, t]), float(math.hypot(*(t - s))))
 
     ws = _workspace(mesh)
-    opened = _open_trees(mesh, ws, np.concatenate([sp, gp]))
+    opened = _open_trees(mesh, ws, sp.tolist() + gp.tolist())
     try:
         return _search(mesh, ws, s, t, sx, sy, gx, gy, sp, gp, deadline, stop)
     finally:
@@ -213,7 +216,7 @@ def corner_distances(
     return dist, np.where(par == nc, -1, par)
 
 
-def _open_trees(mesh: Mesh, ws: _Workspace, polys: NDArray[np.int32]) -> list[int]:
+def _open_trees(mesh: Mesh, ws: _Workspace, polys: list[int] | NDArray[np.int32]) -> list[int]:
     """Unblock the dead-end trees holding ``polys``, up to the core; returns what to block again after the search."""
     opened: list[int] = []
     for p in polys:
@@ -286,13 +289,17 @@ def _search(mesh: Mesh, ws: _Workspace, s: NDArray[np.float64], t: NDArray[np.fl
         elif side == 2:
             pts.append((float(qx), float(qy)))
     r = root
+    cx, cy = m.cx, m.cy
     while r != nc:
-        pts.append((float(m.cx[r]), float(m.cy[r])))
+        pts.append((float(cx[r]), float(cy[r])))
         r = int(root_par[r])
     pts.append((float(s[0]), float(s[1])))
-    path = np.array(pts[::-1])
-    keep = np.ones(len(path), dtype=bool)
-    keep[1:] = np.abs(np.diff(path, axis=0)).max(axis=1) > 0  # a bend at the goal itself
-    path = path[keep]
-    length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    pts.reverse()
+    kept = [pts[0]]  # a handful of points: plain Python is cheaper than numpy masks here
+    for p in pts[1:]:
+        if p != kept[-1]:  # a bend at the goal itself
+            kept.append(p)
+    path = np.array(kept)
+    d = np.diff(path, axis=0)
+    length = float(np.hypot(d[:, 0], d[:, 1]).sum())
     return Route(path, length, int(state[2]), int(state[5]))
