@@ -120,7 +120,7 @@ def plan(
             f"the map {problem.width} x {problem.height}"
         )
     factors = None if costs is None else costs.factors
-    ctx = SearchContext(rng=np.random.default_rng(seed), variant=variant, termination=termination, started=t0, factors=factors)
+    ctx = SearchContext(seed=seed, variant=variant, termination=termination, started=t0, factors=factors)
     result = Result(status=Status.SOLVED, algorithm=algorithm, variant=variant, seed=seed)
     geo = problem.geometry
     start, goal = np.array(problem.start), np.array(problem.goal)

@@ -41,7 +41,8 @@ class SolverOutput:
 class SearchContext:
     """Random generator, termination and statistics for one planning call."""
 
-    rng: np.random.Generator
+    seed: int | np.random.Generator
+    """The call's seed, or a generator to share (a sub-search of a planner); :attr:`rng` is made from it."""
     variant: str | None
     termination: Termination = field(default_factory=Termination)
     started: float = field(default_factory=time.perf_counter)
@@ -55,6 +56,15 @@ class SearchContext:
 
     def __post_init__(self) -> None:
         self.deadline = self.termination.deadline_from(self.started)
+        self._rng = self.seed if isinstance(self.seed, np.random.Generator) else None
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The call's random generator, made on first use: a deterministic planner (``exact``,
+        ``astar``) never pays for one (12 µs, a twentieth of an exact query on a small map)."""
+        if self._rng is None:
+            self._rng = np.random.default_rng(self.seed)
+        return self._rng
 
     def stop_reason(self) -> str | None:
         """Deadline, cancel or iteration cap, whichever applies now (None: go on)."""

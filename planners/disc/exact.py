@@ -537,7 +537,7 @@ def solve(problem: Problem, params: object, ctx: SearchContext) -> SolverOutput:
     if prepared(geo).n > UB_CIRCLES:
         from .grid import thetastar_solve
 
-        sub = SearchContext(rng=ctx.rng, variant=None, termination=ctx.termination, started=ctx.started)
+        sub = SearchContext(seed=ctx.rng, variant=None, termination=ctx.termination, started=ctx.started)
         bound = thetastar_solve(problem, params, sub)
         if bound.path is not None and geo.path_free(bound.path):
             ub = path_length(bound.path)

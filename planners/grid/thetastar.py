@@ -508,7 +508,7 @@ def shortcut_kernel(pts, fast, blocked, xs, ys, cov, bx, by, tol):
 
 def _grid_path_pulled(problem: Problem, ctx: SearchContext, los: LineOfSight, graph: gg.GridGraph, ends: gg.Endpoints) -> SolverOutput:
     """The fallback: A*'s path, then the greedy line-of-sight shortcuts (never longer than A*)."""
-    sub = SearchContext(rng=ctx.rng, variant=None, termination=ctx.termination, started=ctx.started)
+    sub = SearchContext(seed=ctx.rng, variant=None, termination=ctx.termination, started=ctx.started)
     out = astar.search(problem, sub, graph, ends)
     ctx.count(sub.evaluations)
     if out.path is None:

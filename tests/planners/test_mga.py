@@ -172,7 +172,7 @@ class _StopAfter(SearchContext):
     """A context whose deadline arrives at the n-th check (deterministic anytime test)."""
 
     def __init__(self, n: int, variant: str) -> None:
-        super().__init__(rng=np.random.default_rng(5), variant=variant)
+        super().__init__(seed=np.random.default_rng(5), variant=variant)
         self.left = n
 
     def stop_reason(self):  # type: ignore[no-untyped-def]
