@@ -79,7 +79,7 @@ def test_experiment_runs_to_done_with_statistics_from_its_jobs(client: httpx.Cli
     assert r.status_code == 202, r.text
     exp = r.json()
     assert r.headers["location"].endswith(f"/experiments/{exp['id']}")
-    assert exp["status"] in ("queued", "running")
+    assert exp["status"] in ("queued", "running", "done")  # ten small jobs on two workers may all end before the answer
     assert exp["progress"]["total"] == 3 * 3 + 1
     done = wait_experiment(client, exp["id"])
     assert done["progress"] == {"done": 10, "total": 10}
