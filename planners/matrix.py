@@ -97,7 +97,8 @@ def distance_matrix(
     Parameters
     ----------
     geo : the map's :class:`Geometry` at its clearance, or a round robot's :class:`DiscGeometry`
-        (``exact`` only: one disc search per pair, :mod:`planners.disc.many`).
+        (``exact`` only: an A* per pair, or one Dijkstra per row when the row's first A*s show it
+        cheaper, :mod:`planners.disc.many`).
     sources, targets : ``(n, 2)`` and ``(m, 2)`` points in cells; ``targets=None`` is all-to-all.
     algorithm : ``exact`` (any-angle optimum) or ``astar`` (8-connected; cell centres only).
     paths : also return each pair's path (``[source, ..., target]``).

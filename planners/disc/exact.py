@@ -55,6 +55,7 @@ import heapq
 import itertools
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,7 +69,7 @@ from ..support.lru import LRU
 from . import kernels
 from .geometry import DISC_TOL, DiscGeometry
 
-__all__ = ["ARC_STEP", "DiscRoute", "convex_corners", "shortest_disc_path", "solve"]
+__all__ = ["ARC_STEP", "DiscRoute", "convex_corners", "shortest_disc_path", "shortest_disc_paths", "solve"]
 
 TWO_PI = 2.0 * math.pi
 HALF_PI = 0.5 * math.pi
@@ -383,25 +384,80 @@ def shortest_disc_path(
     if geo.segments_free(start[None], goal[None])[0]:
         d = float(np.hypot(*(goal - start)))
         return DiscRoute(np.array([start, goal]), d, tests=1)
+    stop = ctx.stop_reason if ctx is not None else None
+    return _search(geo, start, goal[None], stop, arc_step, upper_bound, aim=True)[0]
+
+
+def shortest_disc_paths(
+    geo: DiscGeometry,
+    start: NDArray[np.float64],
+    goals: NDArray[np.float64],
+    stop: Callable[[], str | None] | None = None,
+    *,
+    arc_step: float = ARC_STEP,
+) -> list[DiscRoute]:
+    """:func:`shortest_disc_path` from ``start`` to each of ``goals`` (all free) by one search:
+    a Dijkstra over the same states that settles every goal (the answers equal the A*'s; it
+    pays when the goals are many and each A* would expand much of the map). Each route carries
+    the shared search's expansions."""
+    start = np.asarray(start, dtype=float).reshape(2)
+    goals = np.asarray(goals, dtype=float).reshape(-1, 2)
+    out: list[DiscRoute | None] = [None] * len(goals)
+    near = np.abs(goals - start).max(axis=1) <= 1e-7
+    seen = ~near
+    if seen.any():
+        seen[seen] = geo.segments_free(np.repeat(start[None], int(seen.sum()), axis=0), goals[seen])
+    for t in np.flatnonzero(near | seen).tolist():  # the straight segment is the shortest path there is
+        out[t] = DiscRoute(np.array([start, goals[t]]), float(np.hypot(*(goals[t] - start))), tests=int(not near[t]))
+    rest = np.flatnonzero(~(near | seen))
+    if len(rest):
+        routes = _search(geo, start, goals[rest], stop, arc_step, math.inf, aim=False)
+        for t, route in zip(rest.tolist(), routes, strict=True):
+            out[t] = route
+    return [route for route in out if route is not None]
+
+
+def _search(
+    geo: DiscGeometry,
+    start: NDArray[np.float64],
+    goals: NDArray[np.float64],
+    stop: Callable[[], str | None] | None,
+    arc_step: float,
+    upper_bound: float,
+    aim: bool,
+) -> list[DiscRoute]:
+    """The search over tangent states from ``start`` until every goal is settled (module docstring).
+
+    ``aim``: A* toward the one goal (its distance is the heuristic); else Dijkstra, which
+    settles the goals in order of distance. A goal is settled when a node of it is first popped."""
     prep = prepared(geo)
     tests0 = prep.tests
     r = geo.radius
     ubs = upper_bound * (1.0 + 1e-9) + 1e-9 if math.isfinite(upper_bound) else math.inf
-    # goal tangents, by circle and orientation: visibility decided when first needed
-    gj, gpts, gsig = _point_tangents(goal, prep.centres, r, -1)
-    gpsi, gk = prep.place(gj, gpts)
-    goal_dep: dict[tuple[int, int], list[int]] = {}
-    for m in np.nonzero(gk >= 0)[0].tolist():
-        goal_dep.setdefault((int(gj[m]), int(gsig[m])), []).append(m)
-    goal_ok: dict[int, bool] = {}
+    aim_at = goals[0]
+    # each goal's tangents, by circle and orientation: visibility decided when first needed
+    g_psi, g_k, g_pts = [], [], []
+    goal_dep: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for t, goal in enumerate(goals):
+        gj, gpts, gsig = _point_tangents(goal, prep.centres, r, -1)
+        gpsi, gk = prep.place(gj, gpts)
+        g_psi.append(gpsi)
+        g_k.append(gk)
+        g_pts.append(gpts)
+        for m in np.nonzero(gk >= 0)[0].tolist():
+            goal_dep.setdefault((int(gj[m]), int(gsig[m])), []).append((t, m))
+    goal_ok: dict[tuple[int, int], bool] = {}
+
+    def h(pt: NDArray[np.float64]) -> float:
+        return float(np.hypot(*(aim_at - pt))) if aim else 0.0
 
     # a node: (circle, sigma, arrival psi, interval, point, g, parent, departure psi at the parent's circle);
-    # circle -1 is the start, -2 the goal
+    # circle -1 is the start, -2 a goal (then the interval field holds the goal's index)
     nodes: list[tuple[int, int, float, int, NDArray[np.float64], float, int, float]] = [(-1, 0, 0.0, -1, start, 0.0, -1, 0.0)]
     best: dict[tuple[int, int, float], float] = {}
     heap: list[tuple[float, int, int]] = []
     tie = itertools.count()
-    heapq.heappush(heap, (float(np.hypot(*(goal - start))), next(tie), 0))
+    heapq.heappush(heap, (h(start), next(tie), 0))
 
     def push(circle: int, sigma: int, psi: float, k: int, pt: NDArray[np.float64], g: float, parent: int, dep: float) -> None:
         key = (circle, sigma, round(psi, 10))
@@ -409,7 +465,7 @@ def shortest_disc_path(
             return
         best[key] = g
         nodes.append((circle, sigma, psi, k, pt, g, parent, dep))
-        heapq.heappush(heap, (g + float(np.hypot(*(goal - pt))), next(tie), len(nodes) - 1))
+        heapq.heappush(heap, (g + h(pt), next(tie), len(nodes) - 1))
 
     # the start's tangents
     sj, spts, ssig = _point_tangents(start, prep.centres, r, 1)
@@ -420,38 +476,44 @@ def shortest_disc_path(
         push(int(sj[m]), int(ssig[m]), float(spsi[m]), int(sk[m]), spts[m], float(np.hypot(*(spts[m] - start))), 0, 0.0)
 
     closed: set[tuple[int, int, float]] = set()
+    settled = [-1] * len(goals)
+    left = len(goals)
     expansions = 0
-    found = -1
     stopped = None
     while heap:
-        if ctx is not None and expansions % 64 == 0:
-            stopped = ctx.stop_reason()
+        if stop is not None and expansions % 64 == 0:
+            stopped = stop()
             if stopped is not None:
                 break
         _, _, u = heapq.heappop(heap)
         circle, sigma, psi, k, _pt, g, _parent, _dep = nodes[u]
         if circle == -2:
-            found = u
-            break
+            if settled[k] < 0:
+                settled[k] = u
+                left -= 1
+                if left == 0:
+                    break
+            continue
         key = (circle, sigma, round(psi, 10))
         if key in closed or g > best.get(key, math.inf) + 1e-12:
             continue
         closed.add(key)
         expansions += 1
-        for m in goal_dep.get((circle, sigma), []):  # leave for the goal
-            if int(gk[m]) != k or sigma * (gpsi[m] - psi) < -ANG_TOL:
+        for t, m in goal_dep.get((circle, sigma), []):  # leave for a goal
+            gpsi_m = float(g_psi[t][m])
+            if settled[t] >= 0 or int(g_k[t][m]) != k or sigma * (gpsi_m - psi) < -ANG_TOL:
                 continue
-            if m not in goal_ok:
-                goal_ok[m] = bool(prep.visible(gpts[m][None], goal[None])[0])
-            if goal_ok[m]:
-                gn = g + r * max(0.0, sigma * (float(gpsi[m]) - psi)) + float(np.hypot(*(goal - gpts[m])))
-                nodes.append((-2, 0, 0.0, -1, goal, gn, u, float(gpsi[m])))
+            if (t, m) not in goal_ok:
+                goal_ok[t, m] = bool(prep.visible(g_pts[t][m][None], goals[t][None])[0])
+            if goal_ok[t, m]:
+                gn = g + r * max(0.0, sigma * (gpsi_m - psi)) + float(np.hypot(*(goals[t] - g_pts[t][m])))
+                nodes.append((-2, 0, 0.0, t, goals[t], gn, u, gpsi_m))
                 heapq.heappush(heap, (gn, next(tie), len(nodes) - 1))
         dep = prep.leaving(circle, sigma)
         ok = np.nonzero((dep.k == k) & (sigma * (dep.psi - psi) >= -ANG_TOL))[0]
         gns = g + r * np.maximum(0.0, sigma * (dep.psi[ok] - psi)) + dep.length[ok]
         if math.isfinite(ubs):  # what cannot beat the bound path needs no test
-            keep = gns + np.hypot(*(goal - dep.point_to[ok]).T) <= ubs
+            keep = gns + np.hypot(*(aim_at - dep.point_to[ok]).T) <= ubs
             ok, gns = ok[keep], gns[keep]
         unknown = ok[dep.vis[ok] < 0]
         if len(unknown):
@@ -460,24 +522,24 @@ def shortest_disc_path(
         for m, gn in zip(ok[good].tolist(), gns[good].tolist(), strict=True):
             push(int(dep.to[m]), int(dep.sigma[m]), float(dep.psi_to[m]), int(dep.k_to[m]), dep.point_to[m], gn, u, float(dep.psi[m]))
     tests = prep.tests - tests0
-    if found < 0:
-        if stopped is not None:
-            return DiscRoute(None, proven=False, stopped=stopped, expansions=expansions, tests=tests)
-        return DiscRoute(None, expansions=expansions, tests=tests)
-    chain = []
-    v = found
-    while v >= 0:
-        chain.append(nodes[v])
-        v = nodes[v][6]
-    chain.reverse()
-    # arcs: circle node i rolls from its arrival psi to the departure psi stored in node i + 1
-    arcs = []
-    for a, b in itertools.pairwise(chain[1:]):
-        arcs.append((a[0], a[1], a[2], b[7]))
-    route = _route(prep, start, goal, arcs, arc_step)
-    route.optimum = float(nodes[found][5])
-    route.expansions, route.tests = expansions, tests
-    return route
+    routes = []
+    for t, found in enumerate(settled):
+        if found < 0:
+            routes.append(DiscRoute(None, proven=stopped is None, stopped=stopped, expansions=expansions, tests=tests))
+            continue
+        chain = []
+        v = found
+        while v >= 0:
+            chain.append(nodes[v])
+            v = nodes[v][6]
+        chain.reverse()
+        # arcs: circle node i rolls from its arrival psi to the departure psi stored in node i + 1
+        arcs = [(a[0], a[1], a[2], b[7]) for a, b in itertools.pairwise(chain[1:])]
+        route = _route(prep, start, goals[t], arcs, arc_step)
+        route.optimum = float(nodes[found][5])
+        route.expansions, route.tests = expansions, tests
+        routes.append(route)
+    return routes
 
 
 def _arc_points(c: NDArray[np.float64], r: float, t0: float, sweep: float, step: float) -> NDArray[np.float64]:

@@ -11,7 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from planners import Problem, plan
-from planners.disc.exact import convex_corners, shortest_disc_path
+from planners.disc import many
+from planners.disc.exact import convex_corners, shortest_disc_path, shortest_disc_paths
 from planners.disc.geometry import DiscGeometry
 from planners.errors import (
     GoalBlocked,
@@ -160,6 +161,55 @@ def test_exact_optimum_matches_the_reference(seed: int, size: int, density: floa
             _check_result(grid, r, other, want)
         else:
             assert other.status.value in ("no_path_found", "closed_environment")
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), size=st.integers(5, 7), r=st.sampled_from([0.3, 0.5, 0.7]))
+def test_one_search_to_many_goals_finds_each_reference_optimum(seed: int, size: int, r: float) -> None:
+    """The Dijkstra a matrix row may use settles every goal at the reference optimum and at the A*'s."""
+    rng = np.random.default_rng(seed)
+    grid = rng.random((size, size + 1)) < 0.25
+    s = _free_point(grid, r, rng)
+    goals = [g for g in (_free_point(grid, r, rng) for _ in range(4)) if g is not None]
+    if s is None or not goals:
+        return
+    geo = DiscGeometry(grid, r)
+    routes = shortest_disc_paths(geo, np.array(s), np.array(goals))
+    assert len(routes) == len(goals)
+    for g, route in zip(goals, routes, strict=True):
+        want = ref.reference_disc_optimum(grid, r, s, g)
+        one = shortest_disc_path(geo, np.array(s), np.array(g))
+        case = (seed, size, r, s, g)
+        if want == math.inf:
+            assert route.path is None and one.path is None, case
+            continue
+        assert route.optimum == pytest.approx(want, abs=1e-6), case
+        assert route.optimum == pytest.approx(one.optimum, abs=1e-9), case
+        assert route.path is not None and ref.path_free(grid, r, route.path), case
+
+
+def test_a_matrix_row_by_one_search_equals_its_pairs_by_a_star(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a shared ROS map, rows settled by one Dijkstra (forced) give the matrix of one A* per pair."""
+    from planners.matrix import distance_matrix
+
+    text = (ROS / "turtlebot3_world" / "map.yaml").read_text()
+    md = parse_ros_map(text, (ROS / "turtlebot3_world" / "map.pgm").read_bytes())
+    grid = np.asarray(md.grid, dtype=bool)
+    geo = DiscGeometry(grid, 0.22 / float(md.resolution or 0.05))
+    rng = np.random.default_rng(4)
+    free = np.argwhere(~grid)
+    pts = []
+    while len(pts) < 9:
+        c = free[rng.integers(len(free))][::-1].astype(float)
+        if geo.points_free(c[None])[0]:
+            pts.append(c)
+    monkeypatch.setattr(many, "PROBE", 10**9)  # every pair by A*
+    pairs = distance_matrix(geo, np.array(pts)).lengths
+    monkeypatch.setattr(many, "PROBE", 0)  # every row by one Dijkstra
+    rows = distance_matrix(geo, np.array(pts)).lengths
+    assert np.isfinite(pairs).sum() > 40
+    assert np.array_equal(np.isinf(rows), np.isinf(pairs))
+    assert np.allclose(rows[np.isfinite(rows)], pairs[np.isfinite(pairs)], rtol=0, atol=1e-9)
 
 
 def test_polyline_step_bounds_its_excess() -> None:

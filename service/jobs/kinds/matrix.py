@@ -65,7 +65,7 @@ class MatrixRequest(_Strict):
     robot_radius: Positive | None = Field(
         None,
         description="A round robot of this radius, in `units` (DESIGN §1b), instead of the square `clearance` "
-        "(give one): every distance and path is the disc's (`exact` only; one disc search per pair).",
+        "(give one): every distance and path is the disc's (`exact` only; an A* per pair, or one Dijkstra per row when the row's first A*s show it cheaper).",
     )
     units: UnitsName = Field("cells", description="Units of the points and the clearance: `cells`, or `metres` in the map frame.")
     unknown: UnknownMode | None = None

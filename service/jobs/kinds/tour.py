@@ -58,7 +58,7 @@ class TourRequest(_Strict):
     robot_radius: Positive | None = Field(
         None,
         description="A round robot of this radius, in `units` (DESIGN §1b), instead of the square `clearance` "
-        "(give one): every distance and path is the disc's (`exact` only; one disc search per pair).",
+        "(give one): every distance and path is the disc's (`exact` only; the distances by an A* per pair, or one Dijkstra per row when cheaper).",
     )
     units: UnitsName = Field("cells", description="`cells`, or `metres` in the map frame (a ROS map).")
     unknown: UnknownMode | None = None
