@@ -9,7 +9,10 @@ the small-map check of ``exact``'s optimum against the independent reference of
 * **exact**: for random pairs of such poses, the optimum, the polyline's excess over it,
   and the square model's optimum at ``clearance = r`` (the old meaning), with timings
   (p50 / p95; the first query of a map also builds its corner circles, reported apart);
-* **thetastar** / **astar** for the disc: length over the optimum, timings.
+* **thetastar** / **astar** for the disc: length over the optimum, timings;
+* **matrix**: an all-to-all distance matrix of such poses, each row by one A* per pair or
+  as :mod:`planners.disc.many` decides (its first A*s, then one Dijkstra when cheaper),
+  alternating in this process; the two matrices must be equal.
 
 Prints one JSON object per map.
 """
@@ -26,6 +29,8 @@ from typing import Any
 import numpy as np
 
 from planners import Problem, plan
+from planners.disc import many
+from planners.disc.exact import prepared
 from planners.disc.geometry import DiscGeometry
 from planners.errors import PlanningError
 from planners.formats.maps import parse_ros_map
@@ -159,6 +164,32 @@ def reference_check(n: int, seed: int = 23) -> tuple[int, float, float]:
     return done, worst, excess
 
 
+def matrix_row(name: str, n: int, seed: int = 3) -> tuple[str, str, str, str]:
+    """Seconds of an ``n`` x ``n`` disc matrix on map ``name``: one A* per pair, and as ``many`` decides."""
+    from planners.matrix import distance_matrix
+
+    grid, res = _load(name)
+    geo = DiscGeometry(grid, RADIUS_M / res)
+    pts = _poses(grid, geo, n, np.random.default_rng(seed))
+    prepared(geo)
+    times: dict[bool, list[float]] = {False: [], True: []}
+    out: dict[bool, np.ndarray] = {}
+    probe = many.PROBE
+    try:
+        for adaptive in (False, True, False, True):
+            many.PROBE = probe if adaptive else 10**9
+            t0 = time.perf_counter()
+            out[adaptive] = distance_matrix(geo, pts).lengths
+            times[adaptive].append(time.perf_counter() - t0)
+    finally:
+        many.PROBE = probe
+    a, b = out[False], out[True]
+    fin = np.isfinite(a)
+    equal = bool(np.array_equal(fin, np.isfinite(b)) and np.allclose(a[fin], b[fin], rtol=0, atol=1e-9))
+    pair_s, row_s = min(times[False]), min(times[True])
+    return f"{pair_s:.2f} s", f"{row_s:.2f} s", f"{pair_s / row_s:.2f}×", "yes" if equal else "NO"
+
+
 def run_robots(cfg: Config, rec: Recorder) -> None:
     """``make bench``'s ``robots`` section (round robots; see the module docstring)."""
     pairs = 8 if cfg.quick else 30
@@ -179,6 +210,12 @@ def run_robots(cfg: Config, rec: Recorder) -> None:
               f"{m['disc_over_square_median']:.3f}, {m['disc_over_square_min']:.3f}",
               f"{m['exact_ms_p50']} / {m['exact_ms_p95']} ms", f"{m['thetastar_ms_p50']} / {m['thetastar_ms_p95']} ms",
               f"{m['thetastar_over_optimum_median']:.3f}", f"{m['astar_over_optimum_median']:.3f}")  # fmt: skip
+    n_points = 12 if cfg.quick else 40
+    mt = rec.table(f"A round robot's distance matrix, {n_points} x {n_points} poses all-to-all (in this process, 2 threads)",
+                   ["Map", "One A* per pair", "A* then one Dijkstra per row when cheaper", "Ratio", "Equal"])  # fmt: skip
+    for name in ("turtlebot3_world", "nav2_depot", "nav2_warehouse"):
+        mt.add(name, *matrix_row(name, n_points))
+    mt.note("Each way twice, alternating; the faster of its two runs. Equal: every distance within 1e-9, nulls the same.")
     partial = f"quick: {pairs} pairs a map" if cfg.quick else None
     rec.target("robots-refusals", f"{refused} of 450 free poses refused", refused == 0, partial)
     n, worst, ref_excess = reference_check(10 if cfg.quick else 40)
@@ -192,7 +229,7 @@ SECTIONS = [
         "discs",
         "18. Round robots (issue 23 item 1)",
         run_robots,
-        (240, 60),
+        (300, 90),
         (
             TargetSpec("robots-refusals", "issue 23: 0 refusals of a pose whose distance to every blocked cell is ≥ the radius (shared ROS maps, r = 0.22 m)"),
             TargetSpec("robots-optimum", "issue 23: exact's reported optimum within 1e-6 of an independent reference on small maps"),
