@@ -130,6 +130,26 @@ def _corner_quadrants(cov, rect_poly, corner_at, cpoly, j0, j1, i0, i1):
                 cpoly[c, 3] = rect_poly[j, i + 1]
 
 
+def _changed_box(cov: NDArray[np.bool_], old: NDArray[np.bool_]) -> tuple[int, int, int, int] | None:
+    """Rows ``r0..r1`` and columns ``c0..c1`` of every rectangle whose cover differs (None: none).
+
+    The rows first, comparing the two maps eight bytes at a time (a change touches few rows,
+    and a map-sized boolean temporary cost more than the rest of a small repair's set-up)."""
+    a, b = np.ascontiguousarray(cov).reshape(-1), np.ascontiguousarray(old).reshape(-1)
+    n8 = a.size // 8 * 8
+    words = np.flatnonzero(a[:n8].view(np.uint64) != b[:n8].view(np.uint64))
+    tail = np.flatnonzero(a[n8:] != b[n8:]) + n8
+    if len(words) == 0 and len(tail) == 0:
+        return None
+    first = int(words[0]) * 8 if len(words) else int(tail[0])
+    last = int(tail[-1]) if len(tail) else int(words[-1]) * 8 + 7
+    nx = cov.shape[1]
+    j0, j1 = first // nx, last // nx
+    diff = cov[j0 : j1 + 1] != old[j0 : j1 + 1]
+    rows, cols = np.flatnonzero(diff.any(axis=1)), np.flatnonzero(diff.any(axis=0))
+    return j0 + int(rows[0]), j0 + int(rows[-1]), int(cols[0]), int(cols[-1])
+
+
 def _take_ids(free: NDArray[np.int64], need: int, n: int) -> NDArray[np.int64]:
     """``need`` ids: the lowest free ones first, then new ones from ``n`` up."""
     if need <= len(free):
@@ -163,12 +183,10 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
         or old.n_polygons == 0
     ):
         return build_mesh(geo)
-    diff = cov != old.covered
-    rows = np.flatnonzero(diff.any(axis=1))
-    if len(rows) == 0:
+    box_changed = _changed_box(cov, old.covered)
+    if box_changed is None:
         return old
-    cols = np.flatnonzero(diff.any(axis=0))
-    r0, r1, c0, c1 = int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+    r0, r1, c0, c1 = box_changed
 
     box, counts = old.box, np.diff(old.pstart)
     hit = (counts > 0) & (box[:, 2] <= r1) & (box[:, 3] >= r0) & (box[:, 0] <= c1 + 1) & (box[:, 1] >= c0 - 1)
