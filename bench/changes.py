@@ -60,6 +60,23 @@ def _pair(grid: np.ndarray, rng: np.random.Generator) -> tuple[list[float], list
     return [float(a[1]), float(a[0])], [float(b[1]), float(b[0])]
 
 
+class _Pairs:
+    """Random pairs of free cells of a map's latest version, drawn from the first version's free
+    cells (a change blocks a few): no map-sized work on the client between timed requests. That
+    work (``np.argwhere`` over 1M cells, 16 MB) ran on the server's machine and made the next
+    request 1.5-2.5 ms slower (measured: 6.5 ms p50 against 3.9-5.3 ms with the pairs drawn
+    beforehand): the client's traffic through the shared caches, not the service."""
+
+    def __init__(self, grid: np.ndarray, rng: np.random.Generator) -> None:
+        self.free, self.rng = np.argwhere(~grid), rng
+
+    def __call__(self, current: np.ndarray) -> tuple[list[float], list[float]]:
+        while True:
+            a, b = self.free[self.rng.integers(len(self.free), size=2)]
+            if not current[a[0], a[1]] and not current[b[0], b[1]]:
+                return [float(a[1]), float(a[0])], [float(b[1]), float(b[0])]
+
+
 def _exact(c: BlockingRawClient, map_id: str, s: list[float], g: list[float]) -> tuple[float, float]:
     """One exact POST /plan: seconds client-seen, and the job's planning_s."""
     t0 = time.perf_counter()
@@ -162,7 +179,8 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
                 for name, grid in maps:
                     rng = np.random.default_rng(24)
                     map_id = _store(c, grid)
-                    s, g = _pair(grid, rng)
+                    pair = _Pairs(grid, rng)
+                    s, g = pair(grid)
                     c.post("/plan", json={"map": {"id": map_id}, "start": s, "goal": g, "algorithm": "exact"})  # prepared
                     patches, nexts, plannings, laters, later_plannings = [], [], [], [], []
                     warms, scratch, uploads = [], [], []
@@ -171,17 +189,17 @@ def run_changes(cfg: Config, rec: Recorder) -> None:
                     for _ in range(rounds):
                         body, current = _change(current, rng)
                         map_id = _patched(lean, body, map_id, patches)
-                        took, planning = _exact(lean, map_id, *_pair(current, rng))  # at once
+                        took, planning = _exact(lean, map_id, *pair(current))  # at once
                         nexts.append(took)
                         plannings.append(planning)
-                        warms.append(_exact(lean, map_id, *_pair(current, rng))[0])  # prepared by now
+                        warms.append(_exact(lean, map_id, *pair(current))[0])  # prepared by now
                         body, current = _change(current, rng)
                         map_id = _patched(lean, body, map_id, patches)
                         time.sleep(0.2)  # a query a moment after the change
-                        took, planning = _exact(lean, map_id, *_pair(current, rng))
+                        took, planning = _exact(lean, map_id, *pair(current))
                         laters.append(took)
                         later_plannings.append(planning)
-                        scratch.append(_from_scratch(current, *_pair(current, rng))[0])
+                        scratch.append(_from_scratch(current, *pair(current))[0])
                     for _ in range(3):  # the old way: the whole grid again (its id is the version's: already stored)
                         raw = gzip.compress(json.dumps({"format": "movingai", "text": _movingai_text(current)}).encode())
                         t0 = time.perf_counter()
