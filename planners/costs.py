@@ -299,6 +299,19 @@ def _path_clearance(blocked, pts, cap):
     h, w = blocked.shape
     best = cap
     found = False
+    # the inner vertices first, in a small window: a shortest path bends at obstacle corners,
+    # so this usually finds a small bound (often 0, the end) before the wide windows below
+    for i in range(1, len(pts) - 1):
+        px, py = pts[i, 0], pts[i, 1]
+        for y in range(max(0, math.ceil(py - 1.5)), min(h - 1, math.floor(py + 1.5)) + 1):
+            for x in range(max(0, math.ceil(px - 1.5)), min(w - 1, math.floor(px + 1.5)) + 1):
+                if blocked[y, x]:
+                    d = seg_square_dist(px, py, px, py, float(x), float(y))
+                    if d <= best:
+                        best = d
+                        found = True
+    if found and best <= 0.0:
+        return 0.0
     for i in range(max(1, len(pts) - 1)):
         j = min(i + 1, len(pts) - 1)
         sx, sy, ex, ey = pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1]
@@ -318,6 +331,8 @@ def _path_clearance(blocked, pts, cap):
                         if d <= best:
                             best = d
                             found = True
+                            if best <= 0.0:  # touching: nothing is nearer
+                                return 0.0
     return best if found else np.inf
 
 
