@@ -54,12 +54,6 @@ def _change(grid: np.ndarray, rng: np.random.Generator) -> tuple[dict[str, Any],
     return {"units": "cells", "changes": [{"rect": [x0, y0, x0 + 9, y0 + 9], "blocked": True}]}, out
 
 
-def _pair(grid: np.ndarray, rng: np.random.Generator) -> tuple[list[float], list[float]]:
-    free = np.argwhere(~grid)
-    a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
-    return [float(a[1]), float(a[0])], [float(b[1]), float(b[0])]
-
-
 class _Pairs:
     """Random pairs of free cells of a map's latest version, drawn from the first version's free
     cells (a change blocks a few): no map-sized work on the client between timed requests. That
@@ -116,13 +110,14 @@ def _repair_vs_scratch(
     then lands in freshly mapped memory, whose page faults cost milliseconds per 10 MB here);
     else each is dropped at once (its memory is reused: the best case for both sides)."""
     mesh = build_mesh(Geometry(grid))
+    pair = _Pairs(grid, rng)
     repairs, scratch, held = [], [], []
     for _ in range(rounds):
         _, grid = _change(grid, rng)
         t0 = time.perf_counter()
         repaired = repair_mesh(mesh, Geometry(grid))
         repairs.append(time.perf_counter() - t0)
-        seconds, built = _from_scratch(grid, *_pair(grid, rng))
+        seconds, built = _from_scratch(grid, *pair(grid))
         scratch.append(seconds)
         if keep:
             held += [mesh, built]

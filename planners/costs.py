@@ -292,26 +292,41 @@ holds far more cells than the band around it (nav2_warehouse, exact paths: p50 0
 
 
 @njit(cache=True, nogil=True)
+def _nearest_in_window(blocked, ax, ay, bx, by, reach, best):
+    """``(best, hit)``: the smaller of ``best`` and the distance from segment ``ab`` to the
+    blocked squares within ``reach`` of its bounding box; ``hit`` when one was within ``best``."""
+    h, w = blocked.shape
+    x0 = max(0, math.ceil(min(ax, bx) - reach - 1e-9))
+    x1 = min(w - 1, math.floor(max(ax, bx) + reach + 1e-9))
+    y0 = max(0, math.ceil(min(ay, by) - reach - 1e-9))
+    y1 = min(h - 1, math.floor(max(ay, by) + reach + 1e-9))
+    hit = False
+    for y in range(y0, y1 + 1):
+        for x in range(x0, x1 + 1):
+            if blocked[y, x]:
+                d = seg_square_dist(ax, ay, bx, by, float(x), float(y))
+                if d <= best:
+                    best = d
+                    hit = True
+                    if best <= 0.0:  # touching: nothing is nearer
+                        return best, hit
+    return best, hit
+
+
+@njit(cache=True, nogil=True)
 def _path_clearance(blocked, pts, cap):
     """Smallest distance from the polyline (one point: that point) to a blocked square,
     searched in a window around each piece of a segment that shrinks with the best so far;
     ``inf`` if no blocked square is within ``cap``."""
-    h, w = blocked.shape
     best = cap
     found = False
     # the inner vertices first, in a small window: a shortest path bends at obstacle corners,
     # so this usually finds a small bound (often 0, the end) before the wide windows below
     for i in range(1, len(pts) - 1):
-        px, py = pts[i, 0], pts[i, 1]
-        for y in range(max(0, math.ceil(py - 1.5)), min(h - 1, math.floor(py + 1.5)) + 1):
-            for x in range(max(0, math.ceil(px - 1.5)), min(w - 1, math.floor(px + 1.5)) + 1):
-                if blocked[y, x]:
-                    d = seg_square_dist(px, py, px, py, float(x), float(y))
-                    if d <= best:
-                        best = d
-                        found = True
-    if found and best <= 0.0:
-        return 0.0
+        best, hit = _nearest_in_window(blocked, pts[i, 0], pts[i, 1], pts[i, 0], pts[i, 1], 1.5, best)
+        found |= hit
+        if best <= 0.0:
+            return 0.0
     for i in range(max(1, len(pts) - 1)):
         j = min(i + 1, len(pts) - 1)
         sx, sy, ex, ey = pts[i, 0], pts[i, 1], pts[j, 0], pts[j, 1]
@@ -319,20 +334,10 @@ def _path_clearance(blocked, pts, cap):
         for k in range(n):
             ax, ay = sx + (ex - sx) * k / n, sy + (ey - sy) * k / n
             bx, by = (ex, ey) if k == n - 1 else (sx + (ex - sx) * (k + 1) / n, sy + (ey - sy) * (k + 1) / n)
-            reach = best + 0.5
-            x0 = max(0, math.ceil(min(ax, bx) - reach - 1e-9))
-            x1 = min(w - 1, math.floor(max(ax, bx) + reach + 1e-9))
-            y0 = max(0, math.ceil(min(ay, by) - reach - 1e-9))
-            y1 = min(h - 1, math.floor(max(ay, by) + reach + 1e-9))
-            for y in range(y0, y1 + 1):
-                for x in range(x0, x1 + 1):
-                    if blocked[y, x]:
-                        d = seg_square_dist(ax, ay, bx, by, float(x), float(y))
-                        if d <= best:
-                            best = d
-                            found = True
-                            if best <= 0.0:  # touching: nothing is nearer
-                                return 0.0
+            best, hit = _nearest_in_window(blocked, ax, ay, bx, by, best + 0.5, best)
+            found |= hit
+            if best <= 0.0:
+                return 0.0
     return best if found else np.inf
 
 

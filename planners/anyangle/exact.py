@@ -110,10 +110,12 @@ def shortest_path(
     goal = np.asarray(goal, dtype=float).reshape(2)
     if np.abs(start - goal).max() <= TOL:
         return ShortestPath(np.array([start, goal]), True)
+    if not prepare and not geo.connected(start, goal):  # (the mesh's components answer it below)
+        return ShortestPath(None, True)
     bx, by = geo.bands
-    if prepare:  # the mesh's components are the free space's: it answers connectivity itself
-        if segment_free(start[0], start[1], goal[0], goal[1], geo.xs, geo.ys, bx, by, geo.covered, TOL):
-            return ShortestPath(np.array([start, goal]), True, los_tests=1)
+    if segment_free(start[0], start[1], goal[0], goal[1], geo.xs, geo.ys, bx, by, geo.covered, TOL):
+        return ShortestPath(np.array([start, goal]), True, los_tests=1)
+    if prepare:
         stop = ctx.stop_reason if ctx is not None else None
         route = polyanya.shortest_path(polyanya.prepare(geo), start, goal, stop=stop)
         if route.path is not None:
@@ -121,10 +123,6 @@ def shortest_path(
         if route.stopped is not None:  # (stopped only after the mesh found the two connected)
             return ShortestPath(upper_bound_path(GridArrays(geo), start, goal), False, stopped=route.stopped, los_tests=1)
         return ShortestPath(None, True)  # blocked endpoints, or not connected
-    if not geo.connected(start, goal):
-        return ShortestPath(None, True)
-    if segment_free(start[0], start[1], goal[0], goal[1], geo.xs, geo.ys, bx, by, geo.covered, TOL):
-        return ShortestPath(np.array([start, goal]), True, los_tests=1)
     arr = GridArrays(geo)
     ub_path = upper_bound_path(arr, start, goal) if use_upper_bound else None
     ub = path_length(ub_path) if ub_path is not None else math.inf

@@ -64,10 +64,6 @@ class VersionedGrid:
         return self._lineage.buffer.shape
 
     @property
-    def dtype(self) -> np.dtype[Any]:
-        return self._lineage.buffer.dtype
-
-    @property
     def nbytes(self) -> int:
         """What this version adds to its lineage, for a cache's accounting: the buffer for the
         first version, the boxes of its edit for the others (held by it or by its parent, as the
@@ -75,20 +71,14 @@ class VersionedGrid:
         return self._nbytes
 
     def __getitem__(self, key: tuple[int, int]) -> int:
-        lineage = self._lineage
-        with lineage.lock:
-            if lineage.root is not self:
-                self._reroot()
-            return int(lineage.buffer[key])
+        return self.cells([key])[0]
 
-    def cells(self, rows: list[int], cols: list[int]) -> list[int]:
-        """The values at ``(rows[k], cols[k])``: a few cells under one lock (a point's neighbours)."""
-        lineage = self._lineage
-        with lineage.lock:
-            if lineage.root is not self:
-                self._reroot()
-            buf = lineage.buffer
-            return [int(buf[j, i]) for j, i in zip(rows, cols, strict=True)]
+    def cells(self, keys: list[tuple[int, int]]) -> list[int]:
+        """The values at ``keys`` (``(j, i)`` pairs): a few cells under one lock (a point's neighbours)."""
+        with self._lineage.lock:
+            self._reroot()
+            buf = self._lineage.buffer
+            return [int(buf[j, i]) for j, i in keys]
 
     def array(self) -> NDArray[Any]:
         """A copy of this version as a plain array."""
@@ -125,6 +115,8 @@ class VersionedGrid:
 
     def _reroot(self) -> None:
         """Move the lineage's root to this version (call with the lock held)."""
+        if self._lineage.root is self:
+            return
         path: list[VersionedGrid] = []
         node: VersionedGrid | None = self
         while node is not None:

@@ -121,9 +121,7 @@ def polygons_at(mesh: Mesh, x: float, y: float) -> NDArray[np.int32]:
     yl, yh, _ = locate(y, mesh.ys, TOL)
     rp = mesh.rect_poly
     ny, nx = rp.shape
-    js = [j for j in {yl, yh} if 0 <= j < ny]
-    is_ = [i for i in {xl, xh} if 0 <= i < nx]
-    ids = set(rp.cells([j for j in js for _ in is_], [i for _ in js for i in is_]))
+    ids = set(rp.cells([(j, i) for j in {yl, yh} for i in {xl, xh} if 0 <= j < ny and 0 <= i < nx]))
     ids.discard(-1)
     return np.array(sorted(ids), dtype=np.int32)
 
