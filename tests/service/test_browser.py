@@ -362,8 +362,9 @@ def test_a_panel_shows_its_job_live_and_cancels_it(browser, viewer_server) -> No
     d = browser
     wait = _open(d, viewer_server.base_url, "paper-env1")
     Select(d.find_element(By.CSS_SELECTOR, "#panel-0 .algorithm")).select_by_value("mga")
+    Select(d.find_element(By.CSS_SELECTOR, "#panel-0 .variant")).select_by_value("paper")  # BLOCKER: ~9 s, still running when the test clicks
     d.find_element(By.CSS_SELECTOR, "#panel-0 details.params summary").click()
-    for name, value in (("iterations", "1000"), ("max_population", "20000"), ("population", "2000")):  # LONG_JOB: seconds
+    for name, value in (("iterations", "1000"), ("max_population", "20000"), ("population", "2000")):  # BLOCKER: seconds
         field = d.find_element(By.CSS_SELECTOR, f"#panel-0 .param-list input[data-param='{name}']")
         field.clear()
         field.send_keys(value, Keys.TAB)
