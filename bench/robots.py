@@ -118,12 +118,14 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
         "in this process after a warm-up. Cost ratio: `thetastar` with the layer ÷ `astar` with it (the 8-connected optimum of "
         "the same objective). Clearance: the smallest Euclidean distance from the path to a blocked cell. Where the aisle "
         "allows 2r: the pairs whose start and goal cells are joined (8-connected) by cells whose centres are at least twice "
-        "the radius from every blocked cell (the start and goal among them); the clearance target is judged on those. "
+        "the radius from every blocked cell (the start and goal among them); the clearance target is judged on those. First plan: the first `thetastar` with the layer on the map, which "
+        "builds the graph and, on graphs of 500,000 nodes or more, the landmark table of the cost search "
+        "(`planners/grid/landmarks.py`); p50 and p95 are of the plans after it. "
         f"Dense optimum: the cheapest path of segments between cell centres at most {DENSE_REACH} cells apart in each axis "
         f"({len(directions(DENSE_REACH))} directions), by A* over them (`bench/robots.py`); it shows how far below the "
         "8-connected optimum any path can go on the map (not run with `--quick`)."
     )
-    t = rec.table("thetastar with Nav2 costs", ["Map", "Cells", "Layer build", "Pairs", "Cost ÷ 8-connected optimum (median, max)",
+    t = rec.table("thetastar with Nav2 costs", ["Map", "Cells", "Layer build", "First plan", "Pairs", "Cost ÷ 8-connected optimum (median, max)",
                                                 "Clearance median (no costs)", "Where the aisle allows 2r: pairs, clearance median",
                                                 "Dense optimum ÷ 8-connected (median)", "Length ÷ without costs (median)", "p50", "p95", "Infeasible"])  # fmt: skip
     ratios: list[tuple[str, float]] = []
@@ -146,6 +148,7 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
         base: Problem | None = None
         ratio, clr, clr_plain, lengths, times, bad, tries = [], [], [], [], [], 0, 0
         dense: list[float] = []
+        first_s: float | None = None
         clr_room: list[float] = []  # pairs joined by cells at least 2r from every obstacle: the aisle allows 2r
         while len(ratio) < pairs and tries < 50 * pairs:
             tries += 1
@@ -160,8 +163,10 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
             except PlanningError:
                 continue
             base = base or p
-            if len(ratio) == 0 and not times:  # warm this map's geometry and the kernels once
+            if first_s is None:  # warm this map's geometry, its landmark table (large maps) and the kernels once
+                t1 = time.perf_counter()
                 plan(p, "thetastar", costs=costs)
+                first_s = time.perf_counter() - t1
             grid_opt = plan(p, "astar", costs=costs)
             if not grid_opt.ok or grid_opt.length is None or not 20 <= grid_opt.length <= MAX_PATH_M / res:
                 continue
@@ -179,7 +184,7 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
                 clr_room.append(clr[-1])
             clr_plain.append(path_clearance(plain.path, grid) * res)
             lengths.append(float(th.length or 0) / float(plain.length or 1))
-        t.add(name, f"{grid.size:,}", fmt_s(build_s), len(ratio), f"{statistics.median(ratio):.4f}, {max(ratio):.4f}",
+        t.add(name, f"{grid.size:,}", fmt_s(build_s), fmt_s(first_s or 0.0), len(ratio), f"{statistics.median(ratio):.4f}, {max(ratio):.4f}",
               f"{statistics.median(clr):.3f} m ({statistics.median(clr_plain):.3f} m)",
               f"{len(clr_room)}, " + (f"{statistics.median(clr_room):.3f} m" if clr_room else "-"),
               f"{statistics.median(dense):.4f}" if dense else "-", f"{statistics.median(lengths):.3f}",

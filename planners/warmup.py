@@ -122,6 +122,8 @@ def warm_up(say: Callable[[str], None] | None = None, *, everything: bool = Fals
 def _warm_costs(say: Callable[[str], None]) -> None:
     """A cost layer (§1c): its distance field, the cost-minimising A* and shortcut pass."""
     from .costs import Costs, inflation_layer, path_clearance
+    from .geometry import Geometry
+    from .grid import gridgraph, landmarks
 
     say("warming the cost layer")
     costs = Costs(inflation_layer(_GRID, robot_radius=0.3, inflation_radius=2.0, cost_scaling_factor=1.0), 1.0)
@@ -130,6 +132,9 @@ def _warm_costs(say: Callable[[str], None]) -> None:
             result = plan(Problem.create(_GRID, s, g, d), name, seed=0, costs=costs)
             if result.path is not None:
                 path_clearance(result.path, _GRID)
+    # the landmark table's Dijkstra (built for large graphs only, so the plans above skip it)
+    valid, mask = gridgraph.graph_moves(Geometry(_GRID, 0.0))
+    landmarks.cost_distances(mask, _GRID.shape[1], np.ascontiguousarray(costs.factors).ravel(), int(np.flatnonzero(valid)[0]))
 
 
 def _warm_discs(say: Callable[[str], None]) -> None:

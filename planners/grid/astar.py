@@ -36,6 +36,7 @@ from ..support.heap import heap_pop, heap_push
 from . import gridgraph as gg
 from . import jps
 from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, RUNNING, octile, touch
+from .landmarks import landmarks_for
 
 __all__ = ["VARIANTS", "Params", "astar_cost_kernel", "astar_kernel", "search", "solve"]
 
@@ -48,6 +49,7 @@ class Params:
 
 
 _INF = np.inf
+_NO_TABLE = (np.zeros((1, 0), dtype=np.float32), np.zeros(0), np.zeros(0), 1.0)
 
 JUMP = True
 """Search with jump points (:mod:`planners.grid.jps`) where the graph allows it: the same
@@ -56,7 +58,25 @@ lengths, a fraction of the expansions. False runs the plain kernel everywhere (t
 
 @numba.njit(cache=True)
 def astar_kernel(
-    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget
+    mask,
+    w,
+    goal,
+    gx,
+    gy,
+    hk,
+    goal_extra,
+    s_nodes,
+    s_costs,
+    g,
+    parent,
+    closed,
+    pos,
+    hf,
+    hh,
+    hn,
+    touched,
+    counters,
+    budget,
 ):
     """Run A* for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.
 
@@ -122,14 +142,28 @@ def astar_kernel(
     return status
 
 
+@numba.njit(cache=True, inline="always")
+def _landmark_bound(lm, lo, hi, v):
+    """The largest landmark bound from ``v``: its distance outside each landmark's goal interval."""
+    b = 0.0
+    for k in range(lo.shape[0]):
+        x = lm[v, k]
+        d = lo[k] - x if x < lo[k] else x - hi[k]
+        b = max(b, d)
+    return b
+
+
 @numba.njit(cache=True)
 def astar_cost_kernel(
-    mask, w, f, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget
-):
+    mask, w, f, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget,
+    lm, lo, hi, shrink,
+):  # fmt: skip
     """:func:`astar_kernel` under a cost layer (../shared/DESIGN.md §1c): a move between
     two centres lies half in each end cell (a diagonal crosses the shared corner only), so
     it costs its length times the mean of the two cells' factors ``f``. Factors are at
-    least 1, so the octile bound stays admissible and consistent."""
+    least 1, so the octile bound stays admissible and consistent; where the graph has a
+    landmark table ``lm`` (:mod:`planners.grid.landmarks`, else one with no columns) the
+    bound is the larger of it and the landmarks' (the goal's interval ``lo``..``hi``)."""
     n = mask.shape[0]
     size = counters[0]
     done = 0
@@ -154,7 +188,7 @@ def astar_cost_kernel(
                     touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
-                    h = max(0.0, octile((v % w) - gx, (v // w) - gy) - hk)
+                    h = max(octile((v % w) - gx, (v // w) - gy) - hk, shrink * _landmark_bound(lm, lo, hi, v), 0.0)
                     size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
             continue
         m = mask[u]
@@ -171,7 +205,12 @@ def astar_cost_kernel(
                     touch(v, g, touched, counters)
                     g[v] = ng
                     parent[v] = u
-                    h = max(0.0, octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk)
+                    if pos[v] >= 0:  # queued: its bound is already in the heap
+                        h = hh[pos[v]]
+                    else:
+                        h = max(
+                            octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk, shrink * _landmark_bound(lm, lo, hi, v), 0.0
+                        )
                     size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
         if virtual_goal and goal_extra[u] < _INF:
             v = n + 1
@@ -196,7 +235,9 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     return search(problem, ctx)
 
 
-def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = None, ends: gg.Endpoints | None = None) -> SolverOutput:
+def search(
+    problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = None, ends: gg.Endpoints | None = None
+) -> SolverOutput:
     """:func:`solve` on a graph (and endpoints) the caller may have built already (Theta*'s fallback)."""
     stop = ctx.stop_reason()
     if stop is not None:
@@ -217,33 +258,101 @@ def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = No
     hk = 0.0
     if len(extra):  # lower the octile bound so that it never exceeds a goal link's length
         nodes, costs = ends.goal_links
-        hk = max(0.0, max(octile(float(v % w - gx), float(v // w - gy)) - c for v, c in zip(nodes.tolist(), costs.tolist())))
+        hk = max(
+            0.0, max(octile(float(v % w - gx), float(v // w - gy)) - c for v, c in zip(nodes.tolist(), costs.tolist()))
+        )
     sx, sy = ends.start
     h0 = max(0.0, octile(float(sx - gx), float(sy - gy)) - hk)  # floats: the kernels' signature
     s_nodes, s_costs = ends.start_links
     pg = jps.jump_grid(problem.geometry) if JUMP and factors is None else None
     f = None if factors is None else np.ascontiguousarray(factors, dtype=np.float64).ravel()
+    lm, lo, hi, shrink = _NO_TABLE
+    if factors is not None:
+        table = landmarks_for(problem.geometry, graph.valid, graph.mask, w, factors, ctx.stop_reason)
+        if isinstance(table, str):
+            return SolverOutput(None, stopped=table)
+        if table is not None:
+            goals = ends.goal_links[0] if ends.goal_node == n + 1 else np.array([ends.goal_node])
+            lo, hi = table.goal_interval(goals)
+            lm, shrink = table.table, table.shrink
     with gg.SearchState.start(n + 2, ends.start_node, h0) as st:
 
         def step(budget: int) -> int:
             if pg is not None:
                 return int(
                     jps.jps_kernel(
-                        pg, w, ends.start_node, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
-                        st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                        pg,
+                        w,
+                        ends.start_node,
+                        ends.goal_node,
+                        float(gx),
+                        float(gy),
+                        hk,
+                        extra,
+                        s_nodes,
+                        s_costs,
+                        st.g,
+                        st.parent,
+                        st.closed,
+                        st.pos,
+                        st.hf,
+                        st.hh,
+                        st.hn,
+                        st.touched,
+                        st.counters,
+                        budget,
                     )
                 )
             if f is not None:
                 return int(
                     astar_cost_kernel(
-                        graph.mask, w, f, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
-                        st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                        graph.mask,
+                        w,
+                        f,
+                        ends.goal_node,
+                        float(gx),
+                        float(gy),
+                        hk,
+                        extra,
+                        s_nodes,
+                        s_costs,
+                        st.g,
+                        st.parent,
+                        st.closed,
+                        st.pos,
+                        st.hf,
+                        st.hh,
+                        st.hn,
+                        st.touched,
+                        st.counters,
+                        budget,
+                        lm,
+                        lo,
+                        hi,
+                        shrink,
                     )
                 )
             return int(
                 astar_kernel(
-                    graph.mask, w, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
-                    st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                    graph.mask,
+                    w,
+                    ends.goal_node,
+                    float(gx),
+                    float(gy),
+                    hk,
+                    extra,
+                    s_nodes,
+                    s_costs,
+                    st.g,
+                    st.parent,
+                    st.closed,
+                    st.pos,
+                    st.hf,
+                    st.hh,
+                    st.hn,
+                    st.touched,
+                    st.counters,
+                    budget,
                 )
             )
 
