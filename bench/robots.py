@@ -7,13 +7,16 @@ Smac's ``cost_travel_multiplier`` 2. ``thetastar`` with the layer is compared wi
 against an independent Dijkstra (tests/planners/test_costs.py, tests/service/test_costs_api.py).
 Every path is re-checked by the independent feasibility reference.
 
-The 8-connected optimum is not the floor of the objective: a path may turn anywhere. To say
-how far below it any path can go on a map, the section also finds the cheapest path whose
-every segment joins two cell centres at most :data:`DENSE_REACH` cells apart in each axis
-(80 directions; exact §1c cost of each segment, exact feasibility), by A* with the
-straight-line distance as its bound (every factor is at least 1). On turtlebot3_world that
-optimum is 0.9825× the 8-connected one (median of the 30 pairs; 0.9823× with reach 8 and
-about 200 directions): no path of this objective there reaches the issue's 0.97×.
+The 8-connected optimum is not the floor of the objective: a path may turn anywhere, and
+under §1c a cheap path bends at cell edges or runs along one (paying the cheaper side). To
+say how far below it a path can go, the section also finds the cheapest path on a lattice
+of points half a cell apart (cell centres, edge midpoints, corners), each segment joining
+two points at most :data:`LATTICE_REACH` steps apart in each axis (48 directions; exact §1c
+cost and feasibility of each segment), by A* with the straight-line distance as its bound
+(every factor is at least 1). On turtlebot3_world, measured once over the 30 pairs: through
+cell centres only 0.9825× the 8-connected optimum (0.9823× with about 200 directions);
+half-cell lattice 0.9704× (96 directions); quarter-cell 0.9693×. Too slow for the warehouse
+(a 6.7 M-point lattice), so it is run on the two smaller maps.
 """
 
 from __future__ import annotations
@@ -47,7 +50,9 @@ SCALING = 10.0
 WEIGHT = 2.0
 MAX_PATH_M = 90.0
 
-DENSE_REACH = 5
+LATTICE_REACH = 4
+REPEATS = 3
+LATTICE_MAX_CELLS = 500_000
 COST_RATIO_MAX = 0.97
 CLEARANCE_MIN = 2.0
 P95_MAX_S = 0.046
@@ -70,11 +75,12 @@ def directions(reach: int) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _dense_astar(factors, dirs, sx, sy, gx, gy, xs, ys, bx, by, cov, tol):  # pragma: no cover - compiled
+def _lattice_astar(factors, dirs, sx, sy, gx, gy, xs, ys, bx, by, cov, tol):  # pragma: no cover - compiled
     h, w = factors.shape
-    g = np.full(h * w, np.inf)
-    done = np.zeros(h * w, np.bool_)
-    s, t = sy * w + sx, gy * w + gx
+    big_h, big_w = 2 * h - 1, 2 * w - 1  # point (i, j) is (i / 2, j / 2) in cells
+    g = np.full(big_h * big_w, np.inf)
+    done = np.zeros(big_h * big_w, np.bool_)
+    s, t = 2 * sy * big_w + 2 * sx, 2 * gy * big_w + 2 * gx
     g[s] = 0.0
     heap = [(math.hypot(gx - sx, gy - sy), s)]
     while heap:
@@ -84,28 +90,28 @@ def _dense_astar(factors, dirs, sx, sy, gx, gy, xs, ys, bx, by, cov, tol):  # pr
         done[u] = True
         if u == t:
             return g[u]
-        uy, ux = u // w, u % w
+        px, py = (u % big_w) / 2.0, (u // big_w) / 2.0
         for k in range(dirs.shape[0]):
-            vx, vy = ux + dirs[k, 0], uy + dirs[k, 1]
-            if not (0 <= vx < w and 0 <= vy < h) or done[vy * w + vx]:
+            vi, vj = u % big_w + dirs[k, 0], u // big_w + dirs[k, 1]
+            v = vj * big_w + vi
+            if not (0 <= vi < big_w and 0 <= vj < big_h) or done[v]:
                 continue
-            c = g[u] + _segment_cost(factors, float(ux), float(uy), float(vx), float(vy))
-            if c < g[vy * w + vx] and segment_free(
-                float(ux), float(uy), float(vx), float(vy), xs, ys, bx, by, cov, tol
-            ):
-                g[vy * w + vx] = c
-                heapq.heappush(heap, (c + math.hypot(gx - vx, gy - vy), vy * w + vx))
+            qx, qy = vi / 2.0, vj / 2.0
+            c = g[u] + _segment_cost(factors, px, py, qx, qy)
+            if c < g[v] and segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol):
+                g[v] = c
+                heapq.heappush(heap, (c + math.hypot(gx - qx, gy - qy), v))
     return np.inf
 
 
-def dense_optimum(p: Problem, costs: Costs, reach: int = DENSE_REACH) -> float:
-    """The cheapest cost over paths of segments between cell centres at most ``reach`` apart."""
+def lattice_optimum(p: Problem, costs: Costs, reach: int = LATTICE_REACH) -> float:
+    """The cheapest cost over paths between points half a cell apart, segments at most ``reach`` steps long in each axis."""
     geo = p.geometry
     bx, by = geo.bands
     sx, sy = round(p.start[0]), round(p.start[1])
     gx, gy = round(p.goal[0]), round(p.goal[1])
     f = np.ascontiguousarray(costs.factors, dtype=np.float64)
-    return float(_dense_astar(f, directions(reach), sx, sy, gx, gy, geo.xs, geo.ys, bx, by, geo.covered, TOL))
+    return float(_lattice_astar(f, directions(reach), sx, sy, gx, gy, geo.xs, geo.ys, bx, by, geo.covered, TOL))
 
 
 def run_costs(cfg: Config, rec: Recorder) -> None:
@@ -118,16 +124,18 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
         "in this process after a warm-up. Cost ratio: `thetastar` with the layer ÷ `astar` with it (the 8-connected optimum of "
         "the same objective). Clearance: the smallest Euclidean distance from the path to a blocked cell. Where the aisle "
         "allows 2r: the pairs whose start and goal cells are joined (8-connected) by cells whose centres are at least twice "
-        "the radius from every blocked cell (the start and goal among them); the clearance target is judged on those. First plan: the first `thetastar` with the layer on the map, which "
-        "builds the graph and, on graphs of 500,000 nodes or more, the landmark table of the cost search "
-        "(`planners/grid/landmarks.py`); p50 and p95 are of the plans after it. "
-        f"Dense optimum: the cheapest path of segments between cell centres at most {DENSE_REACH} cells apart in each axis "
-        f"({len(directions(DENSE_REACH))} directions), by A* over them (`bench/robots.py`); it shows how far below the "
-        "8-connected optimum any path can go on the map (not run with `--quick`)."
+        "the radius from every blocked cell (the start and goal among them); the clearance target is judged on those. "
+        "First plan: the first `thetastar` with the layer on the map, which builds the graph and, on graphs of 500,000 "
+        "nodes or more, the landmark table of the cost search (`planners/grid/landmarks.py`). p50 and p95: of the plans "
+        f"after it, over the pairs, each pair's time the median of {REPEATS} runs. "
+        f"Lattice optimum: the cheapest path between points half a cell apart (centres, edge midpoints, corners), "
+        f"segments at most {LATTICE_REACH} steps long in each axis ({len(directions(LATTICE_REACH))} directions), by A* "
+        f"(`bench/robots.py`): how far below the 8-connected optimum a path can go; maps up to {LATTICE_MAX_CELLS:,} cells, "
+        "not with `--quick`."
     )
     t = rec.table("thetastar with Nav2 costs", ["Map", "Cells", "Layer build", "First plan", "Pairs", "Cost ÷ 8-connected optimum (median, max)",
                                                 "Clearance median (no costs)", "Where the aisle allows 2r: pairs, clearance median",
-                                                "Dense optimum ÷ 8-connected (median)", "Length ÷ without costs (median)", "p50", "p95", "Infeasible"])  # fmt: skip
+                                                "Lattice optimum ÷ 8-connected (median)", "Length ÷ without costs (median)", "p50", "p95", "Infeasible"])  # fmt: skip
     ratios: list[tuple[str, float]] = []
     clearances: list[tuple[str, float]] = []
     p95s: list[tuple[str, float]] = []
@@ -170,15 +178,18 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
             grid_opt = plan(p, "astar", costs=costs)
             if not grid_opt.ok or grid_opt.length is None or not 20 <= grid_opt.length <= MAX_PATH_M / res:
                 continue
-            t1 = time.perf_counter()
-            th = plan(p, "thetastar", costs=costs)
-            times.append(time.perf_counter() - t1)
+            runs = []
+            for _ in range(REPEATS):  # the pair's median of REPEATS: one host hiccup is not its time
+                t1 = time.perf_counter()
+                th = plan(p, "thetastar", costs=costs)
+                runs.append(time.perf_counter() - t1)
+            times.append(statistics.median(runs))
             plain = plan(p, "thetastar")
             assert th.path is not None and th.cost is not None and grid_opt.cost is not None and plain.path is not None
             bad += not reference_path_feasible(grid, th.path, ROBOT_M / res)
             ratio.append(th.cost / grid_opt.cost)
-            if not cfg.quick:
-                dense.append(dense_optimum(p, costs) / grid_opt.cost)
+            if not cfg.quick and grid.size <= LATTICE_MAX_CELLS:
+                dense.append(lattice_optimum(p, costs) / grid_opt.cost)
             clr.append(path_clearance(th.path, grid) * res)
             if roomy[ay, ax] and roomy[ay, ax] == roomy[by, bx]:
                 clr_room.append(clr[-1])
@@ -195,12 +206,10 @@ def run_costs(cfg: Config, rec: Recorder) -> None:
         p95s.append((name, pct(times, 95)))
         if dense:
             floors.append((name, statistics.median(dense)))
-    above = [n for n, v in floors if v > COST_RATIO_MAX]
     if floors:
-        rec.text("Dense optimum ÷ 8-connected optimum (median): " + "; ".join(f"{n} {v:.4f}" for n, v in floors) + ". "
-                 + (f"On {', '.join(above)} even this optimum is above {COST_RATIO_MAX} (and it barely moves with more directions: "
-                       "see the module docstring): the cost target is out of reach there, not only of thetastar."
-                    if above else f"Every map allows {COST_RATIO_MAX}× by this measure."))  # fmt: skip
+        rec.text(
+            "Lattice optimum ÷ 8-connected optimum (median): " + "; ".join(f"{n} {v:.4f}" for n, v in floors) + "."
+        )
     partial = f"quick: {pairs} pairs a map" if cfg.quick else None
     rec.target_within(
         "robots-cost", "median cost ÷ 8-connected optimum", ratios, COST_RATIO_MAX, lambda v: f"{v:.4f}", partial

@@ -43,6 +43,7 @@ __all__ = [
     "inflation_layer",
     "path_clearance",
     "path_cost",
+    "segment_keeps",
 ]
 
 FREE = 0
@@ -311,6 +312,15 @@ def _nearest_in_window(blocked, ax, ay, bx, by, reach, best):
                     if best <= 0.0:  # touching: nothing is nearer
                         return best, hit
     return best, hit
+
+
+@njit(cache=True, nogil=True)
+def segment_keeps(blocked, ax, ay, bx, by, floor):
+    """True if segment ``ab`` keeps at least ``floor`` from every blocked square (``inf``: no floor)."""
+    if floor == np.inf:
+        return True
+    d, _ = _nearest_in_window(blocked, ax, ay, bx, by, floor + 0.5, floor)
+    return d >= floor - 1e-9
 
 
 @njit(cache=True, nogil=True)

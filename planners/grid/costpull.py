@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from ..costs import _segment_cost_below
+from ..costs import _segment_cost_below, segment_keeps
 from ..geometry import TOL, Geometry
 from ..geometry.kernels import segment_free
 
@@ -105,7 +105,7 @@ def _samples_roomy(roomy, px, py, qx, qy):
 
 
 @numba.njit(cache=True, nogil=True)
-def _pass(pts, factors, window, roomy, xs, ys, bx, by, cov, tol):
+def _pass(pts, factors, window, roomy, xs, ys, bx, by, cov, tol, blocked, floor):
     n = pts.shape[0]
     best = np.full(n, np.inf)
     prev = np.full(n, -1, dtype=np.int64)
@@ -125,7 +125,11 @@ def _pass(pts, factors, window, roomy, xs, ys, bx, by, cov, tol):
                 continue  # every factor is at least 1: the length bounds the cost from below
             # the walk stops only on a bound clearly past lim (1e-9: its partial sums round)
             c = best[i] + _segment_cost_below(factors, px, py, qx, qy, best[i], lim + 1e-9 * (1.0 + abs(lim)), 1.0)
-            if c < lim and (_samples_roomy(roomy, px, py, qx, qy) or segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol)):
+            if (
+                c < lim
+                and (_samples_roomy(roomy, px, py, qx, qy) or segment_free(px, py, qx, qy, xs, ys, bx, by, cov, tol))
+                and segment_keeps(blocked, px, py, qx, qy, floor)
+            ):
                 best[j] = c
                 prev[j] = i
     keep = []
@@ -139,10 +143,24 @@ def _pass(pts, factors, window, roomy, xs, ys, bx, by, cov, tol):
     return out
 
 
-def cheapest_shortcuts(geo: Geometry, path: NDArray[np.float64], factors: NDArray[np.float64], window: int = WINDOW) -> NDArray[np.float64]:
-    """``path`` (feasible) with the cheapest feasible shortcuts between its dense vertices."""
+def cheapest_shortcuts(
+    geo: Geometry,
+    path: NDArray[np.float64],
+    factors: NDArray[np.float64],
+    window: int = WINDOW,
+    floor: float = math.inf,
+) -> NDArray[np.float64]:
+    """``path`` (feasible) with the cheapest feasible shortcuts between its dense vertices, each
+    keeping at least ``floor`` from every blocked cell (:func:`planners.costs.segment_keeps`)."""
     dense = densify(np.asarray(path, dtype=np.float64))
     bx, by = geo.bands
     f = np.ascontiguousarray(factors, dtype=np.float64)
-    keep = _pass(dense, f, int(window), roomy_cells(geo), geo.xs, geo.ys, bx, by, geo.covered, TOL)
+    blocked = (
+        np.ascontiguousarray(np.asarray(geo.grid, dtype=bool))
+        if floor != math.inf
+        else np.zeros((1, 1), dtype=np.bool_)
+    )
+    keep = _pass(
+        dense, f, int(window), roomy_cells(geo), geo.xs, geo.ys, bx, by, geo.covered, TOL, blocked, float(floor)
+    )
     return dense[keep]

@@ -52,6 +52,7 @@ from ..support.heap import heap_pop, heap_push
 from . import astar
 from . import gridgraph as gg
 from .costpull import cheapest_shortcuts
+from .costrelax import clearance_floor, relax
 from .gridgraph import COST, DX, DY, EXHAUSTED, FOUND, OVER_BUDGET, RUNNING
 
 __all__ = ["VARIANTS", "LineOfSight", "Params", "los_d0", "los_points", "shortcut_kernel", "solve", "theta_kernel"]
@@ -521,6 +522,12 @@ def _grid_path_pulled(problem: Problem, ctx: SearchContext, los: LineOfSight, gr
     return SolverOutput(path, message="Theta*'s work budget ran out; A*'s path, shortcut and pulled taut")
 
 
+RELAXED_WINDOW = 48
+"""The second shortcut pass, over the relaxed path, reaches this many cells back: the long
+shortcuts were taken by the first, and each one tested against the clearance floor costs
+its window's cells."""
+
+
 def _cheapest(problem: Problem, ctx: SearchContext, graph: gg.GridGraph, ends: gg.Endpoints) -> SolverOutput:
     """Under a cost layer: A*'s cost-optimal path with only the shortcuts that lower its
     cost (:mod:`planners.grid.costpull`); length-only shortcuts could raise it."""
@@ -528,8 +535,16 @@ def _cheapest(problem: Problem, ctx: SearchContext, graph: gg.GridGraph, ends: g
     if out.path is None:
         return out
     assert ctx.factors is not None
-    path = cheapest_shortcuts(problem.geometry, np.asarray(out.path, dtype=float), ctx.factors)
-    return SolverOutput(path, message="A*'s cost-optimal path with the shortcuts that lower its cost")
+    geo = problem.geometry
+    path = cheapest_shortcuts(geo, np.asarray(out.path, dtype=float), ctx.factors)
+    # then off the cell centres (planners.grid.costrelax): relax, shortcut again, relax again,
+    # no nearer a wall than the first shortcut pass's path (the cost is flat within a cell)
+    floor = clearance_floor(geo, path)
+    path, left = relax(geo, path, ctx.factors, floor=floor)
+    if left > 0:
+        path = cheapest_shortcuts(geo, path, ctx.factors, window=RELAXED_WINDOW, floor=floor)
+        path, _ = relax(geo, path, ctx.factors, left, floor)
+    return SolverOutput(path, message="A*'s cost-optimal path with the shortcuts that lower its cost, its vertices relaxed")
 
 
 def _pull_taut(problem: Problem, ctx: SearchContext, path: NDArray[np.float64]) -> NDArray[np.float64]:
