@@ -58,25 +58,7 @@ lengths, a fraction of the expansions. False runs the plain kernel everywhere (t
 
 @numba.njit(cache=True)
 def astar_kernel(
-    mask,
-    w,
-    goal,
-    gx,
-    gy,
-    hk,
-    goal_extra,
-    s_nodes,
-    s_costs,
-    g,
-    parent,
-    closed,
-    pos,
-    hf,
-    hh,
-    hn,
-    touched,
-    counters,
-    budget,
+    mask, w, goal, gx, gy, hk, goal_extra, s_nodes, s_costs, g, parent, closed, pos, hf, hh, hn, touched, counters, budget
 ):
     """Run A* for at most ``budget`` expansions; returns RUNNING, FOUND or EXHAUSTED.
 
@@ -208,9 +190,7 @@ def astar_cost_kernel(
                     if pos[v] >= 0:  # queued: its bound is already in the heap
                         h = hh[pos[v]]
                     else:
-                        h = max(
-                            octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk, shrink * _landmark_bound(lm, lo, hi, v), 0.0
-                        )
+                        h = max(octile(ux + DX[k] - gx, uy + DY[k] - gy) - hk, shrink * _landmark_bound(lm, lo, hi, v), 0.0)
                     size = heap_push(hf, hh, hn, pos, size, v, ng + h, h)
         if virtual_goal and goal_extra[u] < _INF:
             v = n + 1
@@ -235,9 +215,7 @@ def solve(problem: Problem, params: Params, ctx: SearchContext) -> SolverOutput:
     return search(problem, ctx)
 
 
-def search(
-    problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = None, ends: gg.Endpoints | None = None
-) -> SolverOutput:
+def search(problem: Problem, ctx: SearchContext, graph: gg.GridGraph | None = None, ends: gg.Endpoints | None = None) -> SolverOutput:
     """:func:`solve` on a graph (and endpoints) the caller may have built already (Theta*'s fallback)."""
     stop = ctx.stop_reason()
     if stop is not None:
@@ -258,9 +236,7 @@ def search(
     hk = 0.0
     if len(extra):  # lower the octile bound so that it never exceeds a goal link's length
         nodes, costs = ends.goal_links
-        hk = max(
-            0.0, max(octile(float(v % w - gx), float(v // w - gy)) - c for v, c in zip(nodes.tolist(), costs.tolist()))
-        )
+        hk = max(0.0, max(octile(float(v % w - gx), float(v // w - gy)) - c for v, c in zip(nodes.tolist(), costs.tolist())))
     sx, sy = ends.start
     h0 = max(0.0, octile(float(sx - gx), float(sy - gy)) - hk)  # floats: the kernels' signature
     s_nodes, s_costs = ends.start_links
@@ -281,78 +257,22 @@ def search(
             if pg is not None:
                 return int(
                     jps.jps_kernel(
-                        pg,
-                        w,
-                        ends.start_node,
-                        ends.goal_node,
-                        float(gx),
-                        float(gy),
-                        hk,
-                        extra,
-                        s_nodes,
-                        s_costs,
-                        st.g,
-                        st.parent,
-                        st.closed,
-                        st.pos,
-                        st.hf,
-                        st.hh,
-                        st.hn,
-                        st.touched,
-                        st.counters,
-                        budget,
+                        pg, w, ends.start_node, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
+                        st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
                     )
                 )
             if f is not None:
                 return int(
                     astar_cost_kernel(
-                        graph.mask,
-                        w,
-                        f,
-                        ends.goal_node,
-                        float(gx),
-                        float(gy),
-                        hk,
-                        extra,
-                        s_nodes,
-                        s_costs,
-                        st.g,
-                        st.parent,
-                        st.closed,
-                        st.pos,
-                        st.hf,
-                        st.hh,
-                        st.hn,
-                        st.touched,
-                        st.counters,
-                        budget,
-                        lm,
-                        lo,
-                        hi,
-                        shrink,
+                        graph.mask, w, f, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
+                        st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
+                        lm, lo, hi, shrink,
                     )
                 )
             return int(
                 astar_kernel(
-                    graph.mask,
-                    w,
-                    ends.goal_node,
-                    float(gx),
-                    float(gy),
-                    hk,
-                    extra,
-                    s_nodes,
-                    s_costs,
-                    st.g,
-                    st.parent,
-                    st.closed,
-                    st.pos,
-                    st.hf,
-                    st.hh,
-                    st.hn,
-                    st.touched,
-                    st.counters,
-                    budget,
+                    graph.mask, w, ends.goal_node, float(gx), float(gy), hk, extra, s_nodes, s_costs,
+                    st.g, st.parent, st.closed, st.pos, st.hf, st.hh, st.hn, st.touched, st.counters, budget,
                 )
             )
 
