@@ -15,7 +15,10 @@ far, and only a cheaper one is checked for feasibility: first against
 :func:`roomy_cells` (a byte a sample), then, where that cannot tell, by the exact test.
 Every test is exact or errs on the side of the exact test, so the DP's answer is that of
 testing every candidate in full (nav2_warehouse, 30 pairs: 82 % fall to the length, the
-feasibility of 92 % of the rest is decided by the cells; p95 155 → 23 ms).
+feasibility of 92 % of the rest is decided by the cells; p95 155 → 23 ms). The candidates
+of a vertex are tried farthest first: the cheapest way in is usually a long shortcut, and
+once it is known the length bound drops most of the nearer ones (the warehouse's 30 bench
+paths: p50 4.3 → 2.0 ms, p95 21 → 9.9 ms, the same costs).
 """
 
 from __future__ import annotations
@@ -115,10 +118,10 @@ def _pass(pts, factors, window, roomy, xs, ys, bx, by, cov, tol, blocked, floor)
         qx, qy = pts[j, 0], pts[j, 1]
         best[j] = best[j - 1] + _segment_cost_below(factors, pts[j - 1, 0], pts[j - 1, 1], qx, qy, 0.0, np.inf, 1.0)
         prev[j] = j - 1
-        for o in offs[1:]:
+        for o in offs[:0:-1]:  # farthest first: a long shortcut found early bounds the rest by length
             i = j - o
             if i < 0:
-                break
+                continue
             px, py = pts[i, 0], pts[i, 1]
             lim = best[j] - 1e-12
             if best[i] + math.sqrt((qx - px) ** 2 + (qy - py) ** 2) >= lim:
