@@ -6,8 +6,8 @@ target, not one per pair. ``astar`` gives the 8-connected grid distances (the Mo
 metric, :mod:`planners.grid.gridgraph`) with one grid Dijkstra per source stopped at its last
 target; its points must be cell centres. Rows run on threads (the kernels release the GIL).
 
-All-to-all (``targets=None``) uses the symmetry of distances: row ``i`` searches only for the
-points after ``i`` and the rest is mirrored.
+All-to-all (``targets=None``, or the same points given as both) uses the symmetry of
+distances: row ``i`` searches only for the points after ``i`` and the rest is mirrored.
 
 A pair has no distance (``inf``) when a point is blocked (not free under the clearance) or the
 two lie in different free components; :meth:`Matrix.reason` says which. Every path returned
@@ -99,7 +99,8 @@ def distance_matrix(
     geo : the map's :class:`Geometry` at its clearance, or a round robot's :class:`DiscGeometry`
         (``exact`` only: an A* per pair, or one Dijkstra per row when the row's first A*s show it
         cheaper, :mod:`planners.disc.many`).
-    sources, targets : ``(n, 2)`` and ``(m, 2)`` points in cells; ``targets=None`` is all-to-all.
+    sources, targets : ``(n, 2)`` and ``(m, 2)`` points in cells; ``targets=None`` (or equal to
+        ``sources``) is all-to-all.
     algorithm : ``exact`` (any-angle optimum) or ``astar`` (8-connected; cell centres only).
     paths : also return each pair's path (``[source, ..., target]``).
     threads : rows searched at once (default: the machine's cores).
@@ -117,8 +118,8 @@ def distance_matrix(
         raise InvalidParameter(f"algorithm must be one of {', '.join(ALGORITHMS)} for a matrix, got {algorithm!r}")
     t0 = time.perf_counter()
     src = _points(sources, "sources")
-    symmetric = targets is None
     dst = src if targets is None else _points(targets, "targets")
+    symmetric = targets is None or np.array_equal(src, dst)  # the same list twice is all-to-all too
     n, m = len(src), len(dst)
     comp_s = np.array([component_of(geo, p) for p in src], dtype=np.int64)
     comp_t = comp_s if symmetric else np.array([component_of(geo, p) for p in dst], dtype=np.int64)

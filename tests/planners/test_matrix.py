@@ -68,6 +68,24 @@ def test_rows_on_a_movingai_map_equal_the_independent_search() -> None:
             assert m.lengths[i, j] == pytest.approx(want, abs=1e-6), (i, j)
 
 
+def test_the_same_points_as_sources_and_targets_search_half_the_matrix() -> None:
+    grid, _ = scen_lines("8room_000.map.scen")
+    geo = Geometry(grid)
+    rng = np.random.default_rng(1)
+    free = np.argwhere(~grid)
+    pts = free[rng.choice(len(free), 16, replace=False)][:, ::-1].astype(float)
+    both = distance_matrix(geo, pts, pts.copy(), paths=True)
+    reordered = distance_matrix(geo, pts, pts[::-1].copy())  # not the same list: every row searched in full
+    assert np.allclose(both.lengths, reordered.lengths[:, ::-1], atol=1e-9)
+    assert np.array_equal(both.lengths, both.lengths.T)
+    assert both.expansions < 0.9 * reordered.expansions  # each row searches only for the points after it (deterministic counts)
+    for i in range(0, 16, 5):
+        for j in range(16):
+            path = both.paths[i][j] if both.paths is not None else None
+            assert path is not None and reference_path_feasible(grid, path)
+            assert np.array_equal(path[0], pts[i]) and np.array_equal(path[-1], pts[j])
+
+
 def test_astar_rows_are_the_scen_optima() -> None:
     grid, lines = scen_lines("arena.map.scen")
     picked = lines[::37][:10]
