@@ -54,13 +54,22 @@ def segment_square(a: tuple[float, float], b: tuple[float, float], cx: int, cy: 
 def dijkstra_8(grid: np.ndarray, factors: np.ndarray, s: tuple[int, int], t: tuple[int, int]) -> float:
     """Plain Dijkstra on cell centres, 8-connected with no corner cutting, each move
     costing its length times the mean factor of its two end cells."""
+    return _settle(grid, factors, s, t).get(t, math.inf)
+
+
+def dijkstra_8_all(grid: np.ndarray, factors: np.ndarray, s: tuple[int, int]) -> dict[tuple[int, int], float]:
+    """:func:`dijkstra_8` to every reachable cell ``(x, y)``."""
+    return _settle(grid, factors, s, None)
+
+
+def _settle(grid: np.ndarray, factors: np.ndarray, s: tuple[int, int], t: tuple[int, int] | None) -> dict[tuple[int, int], float]:
     h, w = grid.shape
     best = {s: 0.0}
     heap = [(0.0, s)]
     while heap:
         d, (x, y) = heapq.heappop(heap)
         if (x, y) == t:
-            return d
+            return best
         if d > best[(x, y)]:
             continue
         for dx in (-1, 0, 1):
@@ -74,7 +83,7 @@ def dijkstra_8(grid: np.ndarray, factors: np.ndarray, s: tuple[int, int], t: tup
                 if nd < best.get((nx, ny), math.inf):
                     best[(nx, ny)] = nd
                     heapq.heappush(heap, (nd, (nx, ny)))
-    return math.inf
+    return best if t is None else {}
 
 
 def inflation_costs(grid: np.ndarray, robot_radius: float, inflation_radius: float, scaling: float, resolution: float) -> np.ndarray:

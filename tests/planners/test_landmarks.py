@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from planners import Costs, PlanningError, Problem, inflation_layer, plan
 from planners.grid import gridgraph as gg
 from planners.grid import landmarks
-from tests.planners.cost_reference import dijkstra_8
+from tests.planners.cost_reference import dijkstra_8, dijkstra_8_all
 from tests.planners.reference import reference_path_feasible
 
 
@@ -68,10 +68,9 @@ def test_the_table_holds_reference_distances_and_its_bound_never_exceeds_a_move(
     table = landmarks.landmarks_for(geo, valid, mask, w, costs.factors)
     assert isinstance(table, landmarks.Landmarks)
     for k, node in enumerate(table.nodes.tolist()):
-        src = (node % w, node // w)
+        ref = dijkstra_8_all(grid, costs.factors, (node % w, node // w))
         for y, x in free:
-            ref = dijkstra_8(grid, costs.factors, src, (int(x), int(y)))
-            assert table.table[y * w + x, k] == pytest.approx(ref if math.isfinite(ref) else 0.0, rel=1e-6)
+            assert table.table[y * w + x, k] == pytest.approx(ref.get((int(x), int(y)), 0.0), rel=1e-6)
     # every move of the graph: the shrunk bound drops by no more than the move costs
     f = costs.factors.ravel()
     for u in np.flatnonzero(valid).tolist():
