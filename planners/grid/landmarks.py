@@ -105,20 +105,25 @@ class _Build:
     def __init__(
         self, valid: NDArray[np.bool_], mask: NDArray[np.uint8], w: int, factors: NDArray[np.float64], count: int
     ) -> None:
-        self.mask, self.w, self.count = mask, w, count
+        self.valid, self.mask, self.w, self.count = valid, mask, w, count
         self.f = np.ascontiguousarray(factors, dtype=np.float64).ravel()
-        seed = int(np.flatnonzero(valid)[0])
-        near = cost_distances(mask, w, self.f, seed)  # the lowest valid node's component
-        self.reach = np.isfinite(near)
-        self.nearest = np.where(self.reach, near, -1.0)  # to the nearest landmark so far (the seed before the first)
-        self.table = np.zeros((len(valid), count), dtype=np.float32)
-        self.nodes = np.empty(count, dtype=np.int64)
         self.done, self.top = 0, 0.0
         self.lock = threading.Lock()
+        self.reach: NDArray[np.bool_]  # set by the first step, with the three below
+        self.nearest: NDArray[np.float64]
+        self.table: NDArray[np.float32]
+        self.nodes: NDArray[np.int64]
 
     def step(self) -> None:
-        """Add the node farthest from the landmarks so far, with its distances."""
+        """Add the node farthest from the landmarks so far, with its distances (the first step
+        also searches from the lowest valid node, whose component the landmarks cover)."""
         k = self.done
+        if k == 0:
+            near = cost_distances(self.mask, self.w, self.f, int(np.flatnonzero(self.valid)[0]))
+            self.reach = np.isfinite(near)
+            self.nearest = np.where(self.reach, near, -1.0)  # to the nearest landmark so far (the seed before the first)
+            self.table = np.zeros((len(self.valid), self.count), dtype=np.float32)
+            self.nodes = np.empty(self.count, dtype=np.int64)
         self.nodes[k] = int(np.argmax(self.nearest))
         d = np.where(self.reach, cost_distances(self.mask, self.w, self.f, int(self.nodes[k])), -1.0)
         self.table[:, k] = np.maximum(d, 0.0)
@@ -143,28 +148,16 @@ def landmarks_for(
     count = min(LANDMARKS, TABLE_BYTES // max(1, 4 * len(valid)))
     if len(valid) < MIN_NODES or count < MIN_LANDMARKS or np.count_nonzero(valid) < MIN_NODES:
         return None
-    key = (id(geo), id(factors))
-    with _LOCK:
+    with _LOCK:  # find the table, or begin one (building it takes no lock but its own)
         hit = _TABLES.get(geo, {}).get(id(factors))
         if hit is not None and hit[0]() is factors:
-            _ORDER.move_to_end(key)
-            if isinstance(hit[1], Landmarks):
-                return hit[1]
+            _ORDER.move_to_end((id(geo), id(factors)))
             build = hit[1]
         else:
-            build = None
-    if build is None:
-        if (why := stop()) is not None:
-            return why
-        build = _Build(valid, mask, w, factors, count)
-        with _LOCK:
-            hit = _TABLES.setdefault(geo, {}).get(id(factors))
-            if hit is not None and hit[0]() is factors:
-                build = hit[1] if isinstance(hit[1], _Build) else build  # another thread began first
-                if isinstance(hit[1], Landmarks):
-                    return hit[1]
-            else:
-                _remember(geo, factors, build)
+            build = _Build(valid, mask, w, factors, count)
+            _remember(geo, factors, build)
+    if isinstance(build, Landmarks):
+        return build
     with build.lock:  # one thread extends a build at a time
         while build.done < build.count:
             if (why := stop()) is not None:
