@@ -189,6 +189,18 @@ class Problem:
             raise
         return problem
 
+    @classmethod
+    def on(cls, geometry: Any, start: Sequence[float], goal: Sequence[float], *, name: str | None = None) -> Problem:
+        """A problem on a geometry already built (its map, and its clearance or a disc's radius),
+        the endpoints validated: what a cache of prepared maps hands out without building the
+        map's model a second time (a 1024² map's costs 0.3-0.4 ms)."""
+        radius = float(getattr(geometry, "radius", 0.0))
+        clearance = 0.0 if radius > 0 else float(geometry.clearance)
+        p = cls(geometry.grid, parse_point(start, "start"), parse_point(goal, "goal"), clearance, name, radius)
+        object.__setattr__(p, "geometry", geometry)
+        p._check_endpoints()
+        return p
+
     def _check_endpoints(self) -> None:
         geo = self.geometry
         ends = np.array([self.start, self.goal])

@@ -157,8 +157,8 @@ class DiscGeometry:
     @cached_property
     def content_key(self) -> tuple[str, float]:
         """(digest of the grid marked as a disc model, radius): equal for equal maps and radii."""
-        grid = np.ascontiguousarray(self.grid)
-        digest = hashlib.blake2b(grid.view(np.uint8).tobytes(), digest_size=16)
+        grid = np.asarray(self.grid, dtype=bool)
+        digest = hashlib.blake2b(np.packbits(grid).tobytes(), digest_size=16)  # a bit a cell, as Geometry's
         digest.update(repr(grid.shape).encode() + b"disc")
         return digest.hexdigest(), self.radius
 

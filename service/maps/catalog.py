@@ -156,6 +156,17 @@ class Catalog:
         with self._lock:
             return (map_id, float(clearance)) in self._problems
 
+    def prepared(self, map_id: str, clearance: float) -> Geometry | None:
+        """The geometry of a stored map at ``clearance`` when it and the map are in memory (a
+        request on them then reads no database and builds no model), else None. A cached
+        problem's, or one built ahead (a new version's, while it was being stored)."""
+        key = (map_id, float(clearance))
+        with self._lock:
+            if map_id not in self._maps:
+                return None
+            base = self._problems.peek(key)
+            return base.geometry if base is not None else self._geometries.peek(key)
+
     def problem(
         self,
         packed: PackedMap,
@@ -176,12 +187,11 @@ class Catalog:
                 return base  # the same endpoints: already validated
             return base.with_endpoints(start, goal)
         with self._lock:
-            geo = self._geometries.pop(key, None)
-        if geo is not None:  # built for a tolerance search: share it
-            radius = 0.0 if robot_radius is None else float(robot_radius)
-            problem = Problem(geo.grid, tuple(start), tuple(goal), float(clearance), None, radius)  # type: ignore[arg-type]
-            object.__setattr__(problem, "geometry", geo)
-            problem = problem.with_endpoints(start, goal)
+            geo = self._geometries.peek(key)
+        if geo is not None:  # built for a tolerance search or a new map version: share it
+            problem = Problem.on(geo, start, goal)
+            with self._lock:
+                self._geometries.pop(key, None)  # the problem holds it now
         else:
             if grid is None:
                 grid = unpack(packed.width, packed.height, packed.cells)

@@ -136,10 +136,11 @@ class ProblemCache:
         base = self._problems.get(key)
         if base is None:
             grid = self._grids[map_id]
-            base = Problem.create(grid, start, goal, clearance, max_cells=None, robot_radius=robot_radius)
             geo = self._geometries.pop(key, None)
-            if geo is not None:  # built for a matrix first: share it
-                object.__setattr__(base, "geometry", geo)
+            if geo is not None:  # built first for a matrix or a map version's preparation: share it
+                base = Problem.on(geo, start, goal)
+            else:
+                base = Problem.create(grid, start, goal, clearance, max_cells=None, robot_radius=robot_radius)
             self._problems[key] = base
             for old in self._problem_lru.touch(key, problem_bytes(grid.shape[1], grid.shape[0]))[1]:
                 self._problems.pop(old, None)  # type: ignore[call-overload]

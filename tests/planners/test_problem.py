@@ -87,3 +87,27 @@ def test_plan_argument_errors(kwargs, code):
     with pytest.raises(PlanningError) as info:
         plan(p, **kwargs)
     assert info.value.code == code
+
+
+def test_a_problem_on_a_built_geometry_shares_it_and_checks_its_ends() -> None:
+    """``Problem.on``: the geometry is the one given (not built again), the clearance or a disc's
+    radius comes from it, and the endpoints are refused with the codes ``Problem.create`` gives."""
+    from planners.disc import DiscGeometry
+    from planners.geometry import Geometry
+
+    grid = np.zeros((8, 8), dtype=bool)
+    grid[3:5, 3:5] = True
+    geo = Geometry(grid, 0.3)
+    p = Problem.on(geo, (0.5, 0.5), (6, 6))
+    assert p.geometry is geo and p.clearance == 0.3 and not p.is_disc
+    assert plan(p, "exact").length == pytest.approx(plan(Problem.create(grid, (0.5, 0.5), (6, 6), 0.3), "exact").length)
+    for start, code in (((3.5, 3.5), "start_blocked"), ((-2, 0), "start_out_of_bounds"), ((2.9, 3.5), "start_blocked")):
+        with pytest.raises(PlanningError) as err:
+            Problem.on(geo, start, (6, 6))
+        assert err.value.code == code
+    disc = DiscGeometry(grid, 1.0)
+    d = Problem.on(disc, (1, 1), (6, 6))
+    assert d.geometry is disc and d.is_disc and d.robot_radius == 1.0 and d.clearance == 0.0
+    with pytest.raises(PlanningError) as err:
+        Problem.on(disc, (2.5, 2.5), (6, 6))
+    assert err.value.code == "start_blocked"

@@ -291,6 +291,35 @@ def test_exact_lengths_on_a_version_are_those_of_the_grid_prepared_from_scratch(
         assert compared >= 100
 
 
+def test_the_first_plans_on_a_new_version_see_its_change(client: httpx.Client) -> None:
+    """Right after a PATCH the API checks endpoints on the geometry it built while the version was
+    stored, and the worker plans on the one it prepared: a start the change blocked is refused
+    with its code (and found again with a tolerance), a free pair gets the exact length of that
+    grid planned from scratch here, and the parent still plans from that start."""
+    grid = np.zeros((20, 30), dtype=bool)
+    grid[:17, 15] = True  # a wall with a gap at the bottom
+    root = _upload(client, grid)
+    plan = {"map": {"id": root["id"]}, "start": [2, 2], "goal": [27, 2], "algorithm": "exact"}
+    assert client.post("/plan", json=plan).status_code == 200  # the root is prepared everywhere
+    r = client.patch(f"/maps/{root['id']}", json={"changes": [{"rect": [1, 1, 5, 3], "blocked": True}]})
+    assert r.status_code == 201, r.text
+    vid = r.json()["id"]
+    want = grid.copy()
+    want[1:4, 1:6] = True
+
+    assert_problem(client.post("/plan", json={**plan, "map": {"id": vid}}), 422, "start_blocked")
+    job = client.post("/plan", json={**plan, "map": {"id": vid}, "start": [2, 6]}).json()
+    assert job["status"] == "succeeded", job
+    ref = run_plan(Problem.create(want, [2, 6], [27, 2]), "exact")
+    assert job["result"]["length"] == pytest.approx(ref.length, abs=1e-9)
+    moved = client.post("/plan", json={**plan, "map": {"id": vid}, "start_tolerance": 3}).json()
+    assert moved["status"] == "succeeded", moved
+    sx, sy = moved["result"]["start_used"]
+    assert Problem.create(want, [sx, sy], [27, 2]).start == (sx, sy)  # a free point of the version (else this raises)
+    assert math.dist((sx, sy), (2, 2)) <= 3 + 1e-9
+    assert client.post("/plan", json=plan).json()["status"] == "succeeded"  # the parent keeps its start
+
+
 def test_the_python_clients(client: httpx.Client) -> None:
     import asyncio
 

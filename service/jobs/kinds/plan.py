@@ -30,7 +30,7 @@ from planners.costs import path_clearance
 from planners.disc import DiscGeometry
 from planners.disc.tolerance import nearest_free_disc
 
-from ...api.schemas import Job, PlanRequest, PresetMap
+from ...api.schemas import Job, PlanRequest, PresetMap, StoredMap
 from ...errors import ApiError, ClosedEnvironment
 from ..costs import cost_inputs, zone_inputs
 from ..intake import (
@@ -207,9 +207,22 @@ class PlanKind(JobKind[PlanRequest]):
     pictures: ClassVar[Literal["path", "agents"] | None] = "path"
 
     def cheap(self, req: PlanRequest, ctx: Context) -> bool:
-        if isinstance(req.map, PresetMap) and req.units == "cells" and req.unknown is None and req.algorithm != HYBRID:
+        """A preset whose problem is cached, or a stored map without layers whose problem is
+        cached and whose ends are free, in cells, with no round robot or unknown cells to
+        resolve: validation then only reads caches, so it runs on the loop (a hop to a thread
+        costs more than it does)."""
+        if req.units != "cells" or req.unknown is not None or req.algorithm == HYBRID or req.robot_radius is not None:
+            return False
+        if isinstance(req.map, PresetMap):
             entry = ctx.catalog.presets.get(req.map.preset)
             return entry is not None and ctx.catalog.has_problem(entry.packed.id, req.clearance)
+        if isinstance(req.map, StoredMap) and not req.map.layers and req.start is not None and req.goal is not None:
+            geo = ctx.catalog.prepared(req.map.id, req.clearance)
+            if geo is None:
+                return False
+            # a blocked end's refusal searches for its nearest feasible point: a thread's work
+            ends = np.array([req.start[:2], req.goal[:2]], dtype=float)
+            return bool(geo.in_bounds(ends).all() and geo.points_free(ends).all())
         return False
 
     def validate(self, req: PlanRequest, ctx: Context) -> Intake:
