@@ -34,7 +34,7 @@ from .errors import InvalidParameter
 from .geometry import Geometry, path_length
 from .grid.many import GridRows
 
-__all__ = ["ALGORITHMS", "Matrix", "component_of", "distance_matrix"]
+__all__ = ["ALGORITHMS", "Matrix", "component_of", "distance_matrix", "pair_owners"]
 
 ALGORITHMS = ("exact", "astar")
 
@@ -124,15 +124,19 @@ def distance_matrix(
     comp_s = np.array([component_of(geo, p) for p in src], dtype=np.int64)
     comp_t = comp_s if symmetric else np.array([component_of(geo, p) for p in dst], dtype=np.int64)
     row_of: Callable[[int], tuple[NDArray[np.float64], list[NDArray[np.float64] | None] | None, int, str | None]]
+    # which row computes each pair of an all-to-all matrix (the other row mirrors it)
+    owns = np.triu(np.ones((n, n), dtype=bool), 1) if symmetric else None
     if isinstance(geo, DiscGeometry):
         if algorithm != "exact":
             raise InvalidParameter(f"a round robot's matrix is exact only, got algorithm {algorithm!r}")
         row_of = DiscRows(geo, src, dst, (comp_s, comp_t), paths, stop, symmetric).row
     elif algorithm == "exact":
         tset = TargetSet(polyanya.prepare(geo), dst)
+        if symmetric and n <= OWNERS_MAX_POINTS:
+            owns = pair_owners(src)
 
         def row_of(i: int) -> tuple[NDArray[np.float64], list[NDArray[np.float64] | None] | None, int, str | None]:
-            skip = np.arange(m) <= i if symmetric else None
+            skip = None if owns is None else ~owns[i]
             r = distances(tset, src[i], paths=paths, stop=stop, skip=skip)
             return r.lengths, r.paths, r.expansions, r.stopped
     else:
@@ -158,12 +162,12 @@ def distance_matrix(
             stopped = stopped or why
             if all_paths is not None and row_paths is not None:
                 all_paths[i] = row_paths
-    if symmetric:
-        upper = np.triu_indices(n, 1)
-        lengths[(upper[1], upper[0])] = lengths[upper]
+    if owns is not None:
+        mirrored = ~owns & ~np.eye(n, dtype=bool)
+        lengths[mirrored] = lengths.T[mirrored]
         np.fill_diagonal(lengths, np.where(comp_s > 0, 0.0, math.inf))
         if all_paths is not None:
-            for a, b in zip(upper[0].tolist(), upper[1].tolist(), strict=True):
+            for a, b in zip(*np.nonzero(owns), strict=True):
                 p = all_paths[a][b]
                 all_paths[b][a] = None if p is None else p[::-1].copy()
             for i in range(n):
@@ -171,6 +175,35 @@ def distance_matrix(
     if all_paths is not None:
         _check_paths(geo, lengths, all_paths)
     return Matrix(lengths, comp_s, comp_t, all_paths, stopped, expansions, time.perf_counter() - t0, rows_s)
+
+
+OWNERS_MAX_POINTS = 2000
+"""Up to this many points an all-to-all matrix shares its pairs by :func:`pair_owners` (it holds
+``n x n`` ranks); beyond, row ``i`` takes the points after it."""
+
+
+def pair_owners(points: ArrayLike) -> NDArray[np.bool_]:
+    """``owns[i, j]``: row ``i`` of an all-to-all matrix computes pair ``(i, j)``, row ``j`` mirrors it.
+
+    A row's search runs until its farthest target is settled, and its work grows about with the
+    number of targets it passes on the way (on game-1024, the nearest half of 100 random targets
+    took 51% of a row's expansions). Each pair therefore goes to the end that ranks the other
+    nearer among the points (straight-line distance; ties to the lower index), not to the lower
+    index: on random points the rows then reach 0.73-0.78 of the ranks they would all reach,
+    against 0.92-0.96 for the upper triangle. Exactly one of ``owns[i, j]`` and ``owns[j, i]``
+    holds for ``i != j``; the diagonal is False.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    n = len(pts)
+    d = np.hypot(pts[:, None, 0] - pts[None, :, 0], pts[:, None, 1] - pts[None, :, 1])
+    rank = np.empty((n, n), dtype=np.int64)
+    np.put_along_axis(rank, np.argsort(d, axis=1, kind="stable"), np.arange(n)[None, :], axis=1)
+    i, j = np.triu_indices(n, 1)
+    by_i = rank[i, j] <= rank[j, i]
+    owns = np.zeros((n, n), dtype=bool)
+    owns[i[by_i], j[by_i]] = True
+    owns[j[~by_i], i[~by_i]] = True
+    return owns
 
 
 def _check_paths(geo: Geometry | DiscGeometry, lengths: NDArray[np.float64], all_paths: list[list[NDArray[np.float64] | None]]) -> None:

@@ -14,9 +14,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import planners.matrix as matrix_module
 from planners.anyangle.exact import shortest_path
 from planners.geometry import Geometry, path_length
-from planners.matrix import distance_matrix
+from planners.matrix import distance_matrix, pair_owners
 from tests.planners.movingai_data import scen_lines
 from tests.planners.reference import reference_path_feasible, reference_shortest_lengths
 
@@ -78,12 +79,49 @@ def test_the_same_points_as_sources_and_targets_search_half_the_matrix() -> None
     reordered = distance_matrix(geo, pts, pts[::-1].copy())  # not the same list: every row searched in full
     assert np.allclose(both.lengths, reordered.lengths[:, ::-1], atol=1e-9)
     assert np.array_equal(both.lengths, both.lengths.T)
-    assert both.expansions < 0.9 * reordered.expansions  # each row searches only for the points after it (deterministic counts)
+    assert both.expansions < 0.9 * reordered.expansions  # each pair is searched by one of its rows (deterministic counts)
     for i in range(0, 16, 5):
         for j in range(16):
             path = both.paths[i][j] if both.paths is not None else None
             assert path is not None and reference_path_feasible(grid, path)
             assert np.array_equal(path[0], pts[i]) and np.array_equal(path[-1], pts[j])
+
+
+def test_each_pair_goes_to_the_end_that_ranks_the_other_nearer() -> None:
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(0, 50, (30, 2))
+    pts[7] = pts[3]  # a repeated point: ranks tie on distance
+    owns = pair_owners(pts)
+    n = len(pts)
+    for i in range(n):
+        assert not owns[i, i]
+        by_distance = sorted(range(n), key=lambda k: (math.dist(pts[i], pts[k]), k))  # stable ranks, written plainly
+        for j in range(i + 1, n):
+            rank_ij = by_distance.index(j)
+            rank_ji = sorted(range(n), key=lambda k: (math.dist(pts[j], pts[k]), k)).index(i)
+            assert owns[i, j] != owns[j, i]
+            assert owns[i, j] == (rank_ij <= rank_ji), (i, j)
+
+
+def test_sharing_pairs_by_rank_answers_the_same_matrix_with_less_search(monkeypatch: pytest.MonkeyPatch) -> None:
+    grid, _ = scen_lines("8room_000.map.scen")
+    geo = Geometry(grid)
+    rng = np.random.default_rng(2)
+    free = np.argwhere(~grid)
+    pts = free[rng.choice(len(free), 30, replace=False)][:, ::-1].astype(float)
+    shared = distance_matrix(geo, pts, paths=True)
+    monkeypatch.setattr(matrix_module, "OWNERS_MAX_POINTS", 0)  # row i takes the points after it
+    upper = distance_matrix(geo, pts)
+    assert np.allclose(shared.lengths, upper.lengths, atol=1e-9)
+    assert np.array_equal(np.isinf(shared.lengths), np.isinf(upper.lengths))
+    assert shared.expansions < 0.95 * upper.expansions  # deterministic counts
+    assert shared.paths is not None
+    for i in range(len(pts)):
+        for j in range(len(pts)):
+            path = shared.paths[i][j]
+            assert path is not None and reference_path_feasible(grid, path), (i, j)
+            assert np.array_equal(path[0], pts[i]) and np.array_equal(path[-1], pts[j])
+            assert path_length(path) == pytest.approx(shared.lengths[i, j], abs=1e-9)
 
 
 def test_astar_rows_are_the_scen_optima() -> None:
