@@ -234,7 +234,8 @@ def test_hybrid_with_a_cost_layer_is_never_dearer_and_stays_feasible() -> None:
     factors = inflation_layer(grid, robot_radius=1.5, inflation_radius=6.0, cost_scaling_factor=0.6).factors(2.0)
     for model in ("dubins", "reeds_shepp"):
         for start, goal in (((4.0, 4.0, 0.0), (35.0, 25.0, 1.57)), ((20.0, 4.0, 1.57), (20.0, 25.0, 1.57)), ((4.0, 25.0, 0.0), (35.0, 4.0, None))):
-            kw = {"model": model, "min_turning_radius": 3.0, "robot_radius": 1.5}
+            # no deadline that matters: the first call may compile the vehicle kernels (a fresh numba cache)
+            kw = {"model": model, "min_turning_radius": 3.0, "robot_radius": 1.5, "deadline_s": 300.0}
             plain = plan_vehicle(grid, start, goal, **kw)
             costed = plan_vehicle(grid, start, goal, cost_factors=factors, **kw)
             assert (plain.poses is None) == (costed.poses is None)
