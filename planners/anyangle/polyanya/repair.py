@@ -103,17 +103,27 @@ def _splice(old_start, old_vx, old_vy, old_vc, old_nb, source, w_start, w_vx, w_
     vy = np.empty(m)
     vc = np.empty(m, dtype=np.int32)
     nb = np.empty(m, dtype=np.int32)
-    for p in range(n):  # element by element: most polygons keep a handful of slots
+    p = 0
+    while p < n:
         k = source[p]
         d = pstart[p]
         if k >= 0:
             for s in range(w_start[k], w_start[k + 1]):
                 vx[d], vy[d], vc[d], nb[d] = w_vx[s], w_vy[s], w_vc[s], w_nb[s]
                 d += 1
-        elif k == -1:
-            for s in range(old_start[p], old_start[p + 1]):
-                vx[d], vy[d], vc[d], nb[d] = old_vx[s], old_vy[s], old_vc[s], old_nb[s]
-                d += 1
+            p += 1
+        elif k == -1:  # a run of polygons that keep their slots: contiguous on both sides, one block copy
+            q = p + 1
+            while q < n and source[q] == -1:
+                q += 1
+            a, b = old_start[p], old_start[q]
+            vx[d : d + b - a] = old_vx[a:b]
+            vy[d : d + b - a] = old_vy[a:b]
+            vc[d : d + b - a] = old_vc[a:b]
+            nb[d : d + b - a] = old_nb[a:b]
+            p = q
+        else:
+            p += 1
     return pstart, vx, vy, vc, nb
 
 
