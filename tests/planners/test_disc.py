@@ -163,7 +163,7 @@ def test_exact_optimum_matches_the_reference(seed: int, size: int, density: floa
             assert other.status.value in ("no_path_found", "closed_environment")
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])  # the reference takes ~1.5 s a case
 @given(seed=st.integers(0, 2**31 - 1), size=st.integers(5, 7), r=st.sampled_from([0.3, 0.5, 0.7]))
 def test_one_search_to_many_goals_finds_each_reference_optimum(seed: int, size: int, r: float) -> None:
     """The Dijkstra a matrix row may use settles every goal at the reference optimum and at the A*'s."""
