@@ -136,9 +136,10 @@ class ProblemCache:
         base = self._problems.get(key)
         if base is None:
             grid = self._grids[map_id]
-            geo = self._geometries.pop(key, None)
+            geo = self._geometries.get(key)
             if geo is not None:  # built first for a matrix or a map version's preparation: share it
                 base = Problem.on(geo, start, goal)
+                del self._geometries[key]  # the problem holds it now (kept if the ends were refused)
             else:
                 base = Problem.create(grid, start, goal, clearance, max_cells=None, robot_radius=robot_radius)
             self._problems[key] = base
