@@ -124,23 +124,20 @@ def distance_matrix(
     comp_s = np.array([component_of(geo, p) for p in src], dtype=np.int64)
     comp_t = comp_s if symmetric else np.array([component_of(geo, p) for p in dst], dtype=np.int64)
     row_of: Callable[[int], tuple[NDArray[np.float64], list[NDArray[np.float64] | None] | None, int, str | None]]
-    # which row computes each pair of an all-to-all matrix (the other row mirrors it)
-    owns = np.triu(np.ones((n, n), dtype=bool), 1) if symmetric else None
+    owns = _row_owners(src, by_rank=not isinstance(geo, DiscGeometry)) if symmetric else None
     if isinstance(geo, DiscGeometry):
         if algorithm != "exact":
             raise InvalidParameter(f"a round robot's matrix is exact only, got algorithm {algorithm!r}")
         row_of = DiscRows(geo, src, dst, (comp_s, comp_t), paths, stop, symmetric).row
     elif algorithm == "exact":
         tset = TargetSet(polyanya.prepare(geo), dst)
-        if symmetric and n <= OWNERS_MAX_POINTS:
-            owns = pair_owners(src)
 
         def row_of(i: int) -> tuple[NDArray[np.float64], list[NDArray[np.float64] | None] | None, int, str | None]:
             skip = None if owns is None else ~owns[i]
             r = distances(tset, src[i], paths=paths, stop=stop, skip=skip)
             return r.lengths, r.paths, r.expansions, r.stopped
     else:
-        row_of = GridRows(geo, src, dst, paths, stop).row
+        row_of = GridRows(geo, src, dst, paths, stop, owns).row
 
     lengths = np.full((n, m), math.inf)
     all_paths: list[list[NDArray[np.float64] | None]] | None = [[None] * m for _ in range(n)] if paths else None
@@ -180,6 +177,16 @@ def distance_matrix(
 OWNERS_MAX_POINTS = 2000
 """Up to this many points an all-to-all matrix shares its pairs by :func:`pair_owners` (it holds
 ``n x n`` ranks); beyond, row ``i`` takes the points after it."""
+
+
+def _row_owners(points: NDArray[np.float64], by_rank: bool) -> NDArray[np.bool_]:
+    """Which row of an all-to-all matrix computes each pair (the other row mirrors it): by
+    :func:`pair_owners` when ``by_rank`` and the points are few enough, else row ``i`` the
+    points after it (a round robot's rows, :mod:`planners.disc.many`, take those)."""
+    n = len(points)
+    if by_rank and n <= OWNERS_MAX_POINTS:
+        return pair_owners(points)
+    return np.triu(np.ones((n, n), dtype=bool), 1)
 
 
 def pair_owners(points: ArrayLike) -> NDArray[np.bool_]:

@@ -28,11 +28,13 @@ class GridRows:
     """``astar`` rows: one Dijkstra over the grid graph per source, ended when every target is settled."""
 
     def __init__(self, geo: Geometry, src: NDArray[np.float64], dst: NDArray[np.float64], paths: bool,
-                 stop: Callable[[], str | None] | None) -> None:
+                 stop: Callable[[], str | None] | None, owns: NDArray[np.bool_] | None = None) -> None:
+        """``owns[i, j]``: row ``i`` searches for target ``j`` (an all-to-all matrix mirrors the
+        rest, the graph's moves costing the same both ways); None: every target."""
         for name, pts in (("sources", src), ("targets", dst)):
             if not np.array_equal(pts, np.round(pts)):
                 raise InvalidParameter(f"an astar matrix needs cell centres (integer {name}); use exact for other points")
-        self.paths, self.stop = paths, stop
+        self.paths, self.stop, self.owns = paths, stop, owns
         self.w = int(geo.grid.shape[1])
         self.valid, self.mask = gg.graph_moves(geo)
         self.src = (src[:, 1] * self.w + src[:, 0]).astype(np.int64)
@@ -45,10 +47,13 @@ class GridRows:
         s = int(self.src[i])
         if not self.valid[s]:
             return out, [None] * m if self.paths else None, 0, None
+        keep = self.valid[self.dst] if self.owns is None else self.valid[self.dst] & self.owns[i]
+        wanted = self.dst[keep]
+        if len(wanted) == 0:  # nothing to search for (a search with no target would settle the whole map)
+            return out, [None] * m if self.paths else None, 0, None
         g = np.full(n, math.inf)
         parent = np.full(n, -1, dtype=np.int64)
         is_target = np.zeros(n, dtype=np.int64)
-        wanted = self.dst[self.valid[self.dst]]
         is_target[wanted] = 1
         left = np.array([len(np.unique(wanted))], dtype=np.int64)
         hf, hh, hn, pos = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.full(n, -1, dtype=np.int64)
@@ -61,7 +66,7 @@ class GridRows:
             why = self.stop() if self.stop is not None else None
             if why is not None:
                 break
-        reached = is_target[self.dst] == 2
+        reached = (is_target[self.dst] == 2) & keep
         out[reached] = g[self.dst[reached]]
         row_paths = None
         if self.paths:

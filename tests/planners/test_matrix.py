@@ -124,6 +124,29 @@ def test_sharing_pairs_by_rank_answers_the_same_matrix_with_less_search(monkeypa
             assert i % 4 or reference_path_feasible(grid, path), (i, j)
 
 
+def test_an_astar_all_to_all_matrix_searches_each_pair_once_and_equals_full_rows() -> None:
+    grid, _ = scen_lines("arena.map.scen")
+    geo = Geometry(grid)
+    rng = np.random.default_rng(4)
+    free = np.argwhere(~grid)
+    pts = free[rng.choice(len(free), 25, replace=False)][:, ::-1].astype(float)
+    shared = distance_matrix(geo, pts, algorithm="astar", paths=True)
+    full = distance_matrix(geo, pts, pts[::-1].copy(), algorithm="astar")  # not the same list: every row in full
+    assert np.array_equal(np.isinf(shared.lengths), np.isinf(full.lengths[:, ::-1]))
+    assert np.allclose(shared.lengths, full.lengths[:, ::-1], atol=1e-9)
+    assert shared.expansions < 0.8 * full.expansions  # deterministic counts
+    assert shared.paths is not None
+    for i in range(0, 25, 6):
+        for j in range(25):
+            path = shared.paths[i][j]
+            if math.isinf(shared.lengths[i, j]):
+                assert path is None
+                continue
+            assert path is not None and np.array_equal(path[0], pts[i]) and np.array_equal(path[-1], pts[j])
+            assert path_length(path) == pytest.approx(shared.lengths[i, j], abs=1e-9)
+            assert reference_path_feasible(grid, path), (i, j)
+
+
 def test_astar_rows_are_the_scen_optima() -> None:
     grid, lines = scen_lines("arena.map.scen")
     picked = lines[::37][:10]
