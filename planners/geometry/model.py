@@ -27,7 +27,7 @@ this class builds the arrays it reads (``xs``, ``ys``, ``bands``, ``covered``) a
 from __future__ import annotations
 
 import hashlib
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -63,6 +63,15 @@ def _lines(n_cells: int, d: float) -> NDArray[np.float64]:
     return lines
 
 
+@lru_cache(maxsize=64)
+def _axis(n_cells: int, d: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """One axis's lines and the edges of their tolerance bands, shared by every geometry of that
+    size and clearance (never written; a map's versions all have them: 0.12 ms of a 1024² map's
+    0.22 ms geometry)."""
+    lines = _lines(n_cells, d)
+    return lines, np.sort(np.concatenate([lines - TOL, lines + TOL]))
+
+
 def _covering_range(mids: NDArray[np.float64], d: float, n_cells: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """For elementary-interval midpoints, the index range of cells whose dilated span holds them."""
     lo = np.floor(mids - 0.5 - d).astype(np.intp) + 1
@@ -91,15 +100,13 @@ class Geometry:
         h, w = grid.shape
         d = self.clearance
         self.bounds = (-0.5 + d, w - 0.5 - d, -0.5 + d, h - 0.5 - d)
-        self.xs = _lines(w, d)
-        self.ys = _lines(h, d)
+        self.xs, band_x = _axis(w, d)
+        self.ys, band_y = _axis(h, d)
         self.covered = self._cover(grid, d)
         # Band edges (x, y): classification can change only where a coordinate crosses
-        # these. Public, like xs, ys and covered: the kernels read them.
-        self.bands = (
-            np.sort(np.concatenate([self.xs - TOL, self.xs + TOL])),
-            np.sort(np.concatenate([self.ys - TOL, self.ys + TOL])),
-        )
+        # these. Public, like xs, ys and covered: the kernels read them (none writes them:
+        # geometries of one size and clearance share them).
+        self.bands = (band_x, band_y)
 
     def _cover(self, grid: NDArray[np.bool_], d: float) -> NDArray[np.bool_]:
         """Which elementary rectangles the dilated obstacles cover (outside = covered)."""

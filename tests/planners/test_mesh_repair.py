@@ -55,6 +55,35 @@ def _assert_decomposes(mesh: Mesh, geo: Geometry) -> None:
     assert sorted(map(tuple, corners)) == sorted(map(tuple, expect)) == sorted(map(tuple, geo.convex_corners))
 
 
+def _assert_regions(mesh: Mesh) -> None:
+    """Components and dead ends against the polygon graph itself: labels equal exactly within
+    scipy's connected components; dead exactly outside the 2-core (peeled here with sets); a dead
+    polygon's parents lead through neighbours to the core or end at the root of a tree."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    counts = np.diff(mesh.pstart)
+    live = np.flatnonzero(counts > 0)
+    owner = np.repeat(np.arange(mesh.n_polygons), counts)
+    edge = mesh.enbr >= 0
+    graph = coo_matrix((np.ones(int(edge.sum())), (owner[edge], mesh.enbr[edge])), shape=(mesh.n_polygons,) * 2)
+    _, labels = connected_components(graph, directed=False)
+    pairs = set(zip(mesh.pcomp[live].tolist(), labels[live].tolist()))
+    assert len(pairs) == len(set(mesh.pcomp[live].tolist())) == len(set(labels[live].tolist()))
+    nbrs = {int(p): {int(q) for q in mesh.enbr[mesh.pstart[p] : mesh.pstart[p + 1]] if q >= 0} for p in live}
+    core = set(nbrs)
+    while leaves := [p for p in core if len(nbrs[p] & core) <= 1]:
+        core -= set(leaves)
+    assert {int(p) for p in live if not mesh.pdead[p]} == core
+    for p in live:
+        q, steps = int(p), 0
+        while q >= 0 and mesh.pdead[q]:
+            up = int(mesh.pparent[q])
+            assert up < 0 or up in nbrs[q]
+            q, steps = up, steps + 1
+            assert steps <= len(live)
+
+
 def _length(mesh: Mesh, s: np.ndarray, g: np.ndarray, grid: np.ndarray) -> float:
     route = polyanya.shortest_path(mesh, s, g)
     if route.path is None:
@@ -67,7 +96,7 @@ def _length(mesh: Mesh, s: np.ndarray, g: np.ndarray, grid: np.ndarray) -> float
 def test_a_chain_of_repairs_decomposes_the_free_space_and_keeps_the_optimum(seed: int) -> None:
     """Ten changes in a row on a random map, each repaired from the mesh before it: the free space is
     decomposed exactly; 3 random queries a version equal the brute-force optimum and 20 more the
-    answer on a mesh built from scratch (1e-9)."""
+    answer on a mesh built from scratch (1e-9); components and dead ends are those of the graph."""
     rng = np.random.default_rng(seed)
     h, w = int(rng.integers(5, 10)), int(rng.integers(5, 10))
     grid = rng.random((h, w)) < rng.uniform(0.1, 0.35)
@@ -77,6 +106,7 @@ def test_a_chain_of_repairs_decomposes_the_free_space_and_keeps_the_optimum(seed
         geo = Geometry(grid)
         mesh = repair_mesh(mesh, geo)
         _assert_decomposes(mesh, geo)
+        _assert_regions(mesh)
         full = build_mesh(geo)
         free = np.argwhere(~grid)
         for k in range(23 if len(free) >= 2 else 0):
@@ -105,6 +135,7 @@ def test_repairs_on_a_large_map_answer_as_a_mesh_built_from_scratch() -> None:
         geo = Geometry(changed)
         repaired = repair_mesh(mesh, geo)
         assert repaired.repaired  # not the fallback to a whole build
+        _assert_regions(repaired)
         far = (mesh.box[:, 2] > y0 + 11) | (mesh.box[:, 3] < y0 - 1)  # polygons far from the change's rows
         untouched = far & (np.diff(mesh.pstart) > 0)  # (empty ids are reused anywhere)
         assert (repaired.box[: len(mesh.box)][untouched] == mesh.box[untouched]).all()
@@ -172,7 +203,7 @@ def test_prepare_from_repairs_the_parents_cached_mesh_and_connectivity_follows_t
 )
 def test_any_sequence_of_rectangle_changes(seed: int, changes: list[tuple[int, int, int, int, bool]]) -> None:
     """Hypothesis: any changes on a 10 x 10 map, repaired in turn, give the free space exactly and the
-    components of a fresh labelling."""
+    components of a fresh labelling, and the components and dead ends of the polygon graph."""
     grid = np.random.default_rng(seed).random((10, 10)) < 0.3
     mesh = build_mesh(Geometry(grid))
     for x, y, dx, dy, blocked in changes:
@@ -181,6 +212,7 @@ def test_any_sequence_of_rectangle_changes(seed: int, changes: list[tuple[int, i
         geo = Geometry(grid)
         mesh = repair_mesh(mesh, geo)
         _assert_decomposes(mesh, geo)
+        _assert_regions(mesh)
         fresh = Geometry(grid)
         free = np.argwhere(~grid)
         for a, b in zip(free[::3], free[1::3]):

@@ -16,8 +16,8 @@ Toll et al. (2012, dynamic navigation meshes), the repair:
    neighbours changed), recomputes the convex corners on the crossings the change reaches
    (ids of removed corners are reused the same way) and the quadrant polygons of the corners
    around what was cut, and splices the vertex lists;
-5. recomputes the components and the dead-end trees over the polygon graph (compiled and
-   linear in the polygons, a small part of a build).
+5. updates the components and the dead-end trees around the polygons whose edges changed
+   (:mod:`.regions`).
 
 The mesh differs from a full build's (other rectangles), the free space it decomposes does
 not, so every query answers the same optimum. When the region is most of the map, or the
@@ -34,7 +34,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ...geometry import Geometry
-from .mesh import Mesh, _components, _dead_ends, _polygons, _side, build_mesh
+from .mesh import Mesh, _polygons, _side, build_mesh
+from .regions import update_components, update_dead_ends
 
 __all__ = ["repair_mesh"]
 
@@ -302,9 +303,10 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
     cb = new_box[changed]
     pbox[changed] = np.column_stack([xs[cb[:, 0] - 1], xs[cb[:, 1]], ys[cb[:, 2] - 1], ys[cb[:, 3]]])
 
-    # 5. components and dead ends over the whole polygon graph
-    pcomp = _components(pstart, enbr)
-    pdead, pparent = _dead_ends(pstart, enbr)
+    # 5. components and dead ends, updated around the polygons whose edges changed
+    changed_edges = np.concatenate([redo, empty]).astype(np.int64)
+    pcomp = update_components(old.pcomp, pstart, enbr, changed_edges)
+    pdead, pparent = update_dead_ends(old.pdead, old.pparent, pstart, enbr, changed_edges)
     return Mesh(
         xs=xs, ys=ys, rect_poly=rect_version, pbox=pbox, pstart=pstart, vx=vx, vy=vy, vcorner=vcorner, enbr=enbr,
         cx=cx, cy=cy, cquad=quad, cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,
