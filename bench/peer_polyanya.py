@@ -109,6 +109,7 @@ def export_mesh(mesh: Mesh, path: Path) -> tuple[int, int]:
     ``enbr[k]``, faces slot ``k -> k+1``: the list is rolled by one.
     """
     nx = len(mesh.xs)
+    assert not mesh.repaired  # a built mesh's slots are in polygon order, all of them read
     vi, vj = np.searchsorted(mesh.xs, mesh.vx), np.searchsorted(mesh.ys, mesh.vy)
     assert np.array_equal(mesh.xs[vi], mesh.vx) and np.array_equal(mesh.ys[vj], mesh.vy)
     keys, vid = np.unique(vj * nx + vi, return_inverse=True)
@@ -120,9 +121,9 @@ def export_mesh(mesh: Mesh, path: Path) -> tuple[int, int]:
     for x, y, q in zip(xs, ys, quads, strict=True):
         around = [p for k, p in enumerate(q) if p != q[k - 1]] or q[:1]
         lines.append(f"{x!r} {y!r} {len(around)} " + " ".join(map(str, around)))
-    pstart, enbr, vids = mesh.pstart.tolist(), mesh.enbr.tolist(), vid.tolist()
+    slots, enbr, vids = mesh.slots.tolist(), mesh.enbr.tolist(), vid.tolist()
     for p in range(mesh.n_polygons):
-        s, e = pstart[p], pstart[p + 1]
+        s, e = slots[p]
         nbrs = [enbr[e - 1]] + enbr[s : e - 1]
         lines.append(f"{e - s} " + " ".join(map(str, vids[s:e])) + " " + " ".join(map(str, nbrs)))
     path.write_text("\n".join(lines) + "\n")

@@ -38,17 +38,17 @@ def _assert_decomposes(mesh: Mesh, geo: Geometry) -> None:
     cov = geo.covered
     rp = mesh.rect_poly.array()
     assert ((rp >= 0) == ~cov).all()
-    counts = np.diff(mesh.pstart)
+    counts = mesh.degree
     live = np.flatnonzero(counts > 0)
     for p in live:
         a, b, jb, jt = mesh.box[p]
         assert (rp[jb : jt + 1, a : b + 1] == p).all()
     assert len(np.unique(rp[rp >= 0])) == len(live)  # each live polygon holds rectangles, and only its own
     for p in live:
-        for k in range(mesh.pstart[p], mesh.pstart[p + 1]):
+        for k in range(mesh.slots[p, 0], mesh.slots[p, 1]):
             q = mesh.enbr[k]
             if q >= 0:
-                assert p in mesh.enbr[mesh.pstart[q] : mesh.pstart[q + 1]]
+                assert p in mesh.enbr[mesh.slots[q, 0] : mesh.slots[q, 1]]
     corners = np.column_stack([mesh.cx, mesh.cy])[mesh.cquad >= 0]
     at = mesh.corner_at.array()
     expect = np.column_stack([geo.xs[np.nonzero(at >= 0)[1]], geo.ys[np.nonzero(at >= 0)[0]]])
@@ -62,15 +62,16 @@ def _assert_regions(mesh: Mesh) -> None:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    counts = np.diff(mesh.pstart)
+    counts = mesh.degree
     live = np.flatnonzero(counts > 0)
     owner = np.repeat(np.arange(mesh.n_polygons), counts)
-    edge = mesh.enbr >= 0
-    graph = coo_matrix((np.ones(int(edge.sum())), (owner[edge], mesh.enbr[edge])), shape=(mesh.n_polygons,) * 2)
+    across = np.concatenate([mesh.enbr[a:b] for a, b in mesh.slots] + [np.zeros(0, dtype=np.int32)])
+    edge = across >= 0
+    graph = coo_matrix((np.ones(int(edge.sum())), (owner[edge], across[edge])), shape=(mesh.n_polygons,) * 2)
     _, labels = connected_components(graph, directed=False)
     pairs = set(zip(mesh.pcomp[live].tolist(), labels[live].tolist()))
     assert len(pairs) == len(set(mesh.pcomp[live].tolist())) == len(set(labels[live].tolist()))
-    nbrs = {int(p): {int(q) for q in mesh.enbr[mesh.pstart[p] : mesh.pstart[p + 1]] if q >= 0} for p in live}
+    nbrs = {int(p): {int(q) for q in mesh.enbr[mesh.slots[p, 0] : mesh.slots[p, 1]] if q >= 0} for p in live}
     core = set(nbrs)
     while leaves := [p for p in core if len(nbrs[p] & core) <= 1]:
         core -= set(leaves)
@@ -137,7 +138,7 @@ def test_repairs_on_a_large_map_answer_as_a_mesh_built_from_scratch() -> None:
         assert repaired.repaired  # not the fallback to a whole build
         _assert_regions(repaired)
         far = (mesh.box[:, 2] > y0 + 11) | (mesh.box[:, 3] < y0 - 1)  # polygons far from the change's rows
-        untouched = far & (np.diff(mesh.pstart) > 0)  # (empty ids are reused anywhere)
+        untouched = far & (mesh.degree > 0)  # (empty ids are reused anywhere)
         assert (repaired.box[: len(mesh.box)][untouched] == mesh.box[untouched]).all()
         full = build_mesh(geo)
         free = np.argwhere(~changed)
@@ -152,7 +153,7 @@ def test_repairs_on_a_large_map_answer_as_a_mesh_built_from_scratch() -> None:
 def test_the_old_mesh_is_left_as_it_was_and_a_change_of_nothing_is_the_old_mesh() -> None:
     grid = np.random.default_rng(3).random((30, 30)) < 0.25
     mesh = build_mesh(Geometry(grid))
-    before = {f: np.array(getattr(mesh, f)) for f in ("rect_poly", "pstart", "enbr", "vcorner", "corner_at", "box")}
+    before = {f: np.array(getattr(mesh, f)) for f in ("rect_poly", "slots", "enbr", "vcorner", "corner_at", "box")}
     changed = grid.copy()
     changed[10:14, 10:14] = True
     child = repair_mesh(mesh, Geometry(changed))

@@ -97,7 +97,7 @@ def test_endpoints_on_lines_corners_and_next_to_a_pinch_point():
     jj, ii = np.nonzero(geo.covered[:-1, :-1] & geo.covered[1:, 1:] & ~geo.covered[:-1, 1:] & ~geo.covered[1:, :-1])
     assert len(jj) == 1
     a, b = mesh.rect_poly[jj[0], ii[0] + 1], mesh.rect_poly[jj[0] + 1, ii[0]]
-    assert a != b and b not in mesh.enbr[mesh.pstart[a] : mesh.pstart[a + 1]]
+    assert a != b and b not in mesh.enbr[mesh.slots[a, 0] : mesh.slots[a, 1]]
 
 
 # ------------------------------------------------------------------ mesh shape
@@ -115,7 +115,7 @@ def test_mesh_tiles_the_free_space_and_edges_pair_up(seed, n, d):
     assert ((x1 - x0) * (y1 - y0)).sum() == pytest.approx(free_area)  # rectangles, disjoint, covering
     edges = {}
     for p in range(m.n_polygons):
-        k0, k1 = m.pstart[p], m.pstart[p + 1]
+        k0, k1 = m.slots[p, 0], m.slots[p, 1]
         for k in range(k0, k1):
             kn = k + 1 if k + 1 < k1 else k0
             a, b = (m.vx[k], m.vy[k]), (m.vx[kn], m.vy[kn])

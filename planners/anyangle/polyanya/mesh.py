@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from ...geometry import Geometry
 from ...support.versioned import VersionedGrid
+from .slots import SlotPool
 
 __all__ = ["Mesh", "build_mesh"]
 
@@ -39,7 +40,7 @@ __all__ = ["Mesh", "build_mesh"]
 class Mesh:
     """Plain arrays of one map's mesh at one clearance (see the module docstring).
 
-    Polygon ``p``'s vertices are slots ``pstart[p] .. pstart[p+1]-1`` of ``vx``, ``vy``
+    Polygon ``p``'s vertices are slots ``slots[p, 0] .. slots[p, 1]-1`` of ``vx``, ``vy``
     (counter-clockwise); slot ``k``'s edge runs to the next slot (cyclically) and faces
     polygon ``enbr[k]`` (-1: wall); ``vcorner[k]`` is the convex-corner id at the slot or -1.
     ``rect_poly[j, i]`` is the polygon holding elementary rectangle ``(j, i)`` (-1 covered).
@@ -51,7 +52,7 @@ class Mesh:
     ys: NDArray[np.float64]
     rect_poly: VersionedGrid
     pbox: NDArray[np.float64]
-    pstart: NDArray[np.int64]
+    slots: NDArray[np.int64]
     vx: NDArray[np.float64]
     vy: NDArray[np.float64]
     vcorner: NDArray[np.int32]
@@ -73,13 +74,17 @@ class Mesh:
     """Each polygon's rectangles: columns ``a..b``, rows ``jb..jt`` (what :mod:`.repair` rewalks)."""
     corner_at: VersionedGrid
     """Convex-corner id at each line crossing ``(j, i)``, or -1 (what :mod:`.repair` renumbers)."""
+    pool: SlotPool | None = None
+    """The slot arrays ``vx`` .. ``enbr`` are this pool's, shared with the map's other versions (:mod:`.slots`)."""
+    slot_bytes: int = 0
+    """What this version added to its pool (a cache's accounting: the versions' sum is what the pools hold)."""
     build_s: float = 0.0
     repaired: bool = False
     """Made by :func:`~.repair.repair_mesh` from another version's mesh (False: built whole)."""
 
     @property
     def n_polygons(self) -> int:
-        return len(self.pstart) - 1
+        return len(self.slots)
 
     @property
     def n_corners(self) -> int:
@@ -88,8 +93,13 @@ class Mesh:
     @property
     def nbytes(self) -> int:
         return int(sum(getattr(self, f).nbytes for f in (
-            "xs", "ys", "rect_poly", "pbox", "pstart", "vx", "vy", "vcorner", "enbr", "cx", "cy", "cquad", "cpoly",
-            "covered", "pcomp", "pdead", "pparent", "box", "corner_at")))
+            "xs", "ys", "rect_poly", "pbox", "slots", "cx", "cy", "cquad", "cpoly",
+            "covered", "pcomp", "pdead", "pparent", "box", "corner_at"))) + self.slot_bytes
+
+    @property
+    def degree(self) -> NDArray[np.int64]:
+        """Each polygon's number of vertex slots (0: an empty id, see :mod:`.repair`)."""
+        return self.slots[:, 1] - self.slots[:, 0]
 
 
 @njit(cache=True, nogil=True)
@@ -169,9 +179,9 @@ def _corners(cov, rect_poly):
 
 
 @njit(cache=True, nogil=True)
-def _components(pstart, enbr):
+def _components(slots, enbr):
     """Connected components of the polygon adjacency graph (= free-space components)."""
-    n = pstart.shape[0] - 1
+    n = slots.shape[0]
     comp = np.full(n, -1, dtype=np.int32)
     stack = np.empty(n, dtype=np.int64)
     label = 0
@@ -184,7 +194,7 @@ def _components(pstart, enbr):
         while top > 0:
             top -= 1
             p = stack[top]
-            for k in range(pstart[p], pstart[p + 1]):
+            for k in range(slots[p, 0], slots[p, 1]):
                 q = enbr[k]
                 if q >= 0 and comp[q] < 0:
                     comp[q] = label
@@ -263,7 +273,7 @@ def _vertices(rect_poly, box):
 
 
 @njit(cache=True, nogil=True)
-def _dead_ends(pstart, enbr):
+def _dead_ends(slots, enbr):
     """Peel polygons of degree <= 1 until none is left: what is peeled hangs off in trees.
 
     A shortest path between two points outside such a tree never enters it (the tree
@@ -271,10 +281,10 @@ def _dead_ends(pstart, enbr):
     the segment along that edge), so the search skips dead polygons unless the start
     or the goal lies in their tree.
     """
-    n = pstart.shape[0] - 1
+    n = slots.shape[0]
     deg = np.zeros(n, dtype=np.int64)
     for p in range(n):
-        for k in range(pstart[p], pstart[p + 1]):
+        for k in range(slots[p, 0], slots[p, 1]):
             if enbr[k] >= 0:
                 deg[p] += 1
     dead = np.zeros(n, dtype=np.bool_)
@@ -291,7 +301,7 @@ def _dead_ends(pstart, enbr):
         if dead[p]:
             continue
         dead[p] = True
-        for k in range(pstart[p], pstart[p + 1]):
+        for k in range(slots[p, 0], slots[p, 1]):
             q = enbr[k]
             if q >= 0 and not dead[q]:
                 parent[p] = q
@@ -320,15 +330,17 @@ def build_mesh(geo: Geometry, orientation: str = "rows") -> Mesh:
         if orientation == "columns" or len(box_t) < len(box):
             rect_poly, box = np.ascontiguousarray(rp_t.T), np.ascontiguousarray(box_t[:, [2, 3, 0, 1]])
     pstart, vi, vj, enbr = _vertices(rect_poly, box)
+    slots = np.ascontiguousarray(np.column_stack([pstart[:-1], pstart[1:]]))
     xs, ys = geo.xs, geo.ys
     ci, cj, cquad, cpoly, corner_id = _corners(cov, rect_poly)
-    pcomp = _components(pstart, enbr)
-    pdead, pparent = _dead_ends(pstart, enbr)
+    pcomp = _components(slots, enbr)
+    pdead, pparent = _dead_ends(slots, enbr)
     pbox = np.column_stack([xs[box[:, 0] - 1], xs[box[:, 1]], ys[box[:, 2] - 1], ys[box[:, 3]]]) if len(box) else np.zeros((0, 4))
+    pool = SlotPool.exact(np.ascontiguousarray(xs[vi]), np.ascontiguousarray(ys[vj]), corner_id[vj, vi].copy(), enbr)
     return Mesh(
-        xs=xs, ys=ys, rect_poly=VersionedGrid(rect_poly), pbox=np.ascontiguousarray(pbox), pstart=pstart,
-        vx=np.ascontiguousarray(xs[vi]), vy=np.ascontiguousarray(ys[vj]), vcorner=corner_id[vj, vi].copy(),
-        enbr=enbr, cx=np.ascontiguousarray(xs[ci]), cy=np.ascontiguousarray(ys[cj]), cquad=cquad,
+        xs=xs, ys=ys, rect_poly=VersionedGrid(rect_poly), pbox=np.ascontiguousarray(pbox), slots=slots,
+        vx=pool.vx, vy=pool.vy, vcorner=pool.vcorner, enbr=pool.enbr, pool=pool,
+        slot_bytes=pool.capacity * SlotPool.SLOT_BYTES, cx=np.ascontiguousarray(xs[ci]), cy=np.ascontiguousarray(ys[cj]), cquad=cquad,
         cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,
         max_degree=int(np.diff(pstart).max()) if len(box) else 0, box=np.ascontiguousarray(box, dtype=np.int64),
         corner_at=VersionedGrid(corner_id), build_s=time.perf_counter() - t0,

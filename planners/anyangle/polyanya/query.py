@@ -240,7 +240,7 @@ def _run(mesh: Mesh, ws: _Workspace, state: NDArray[np.int64], sx: float, sy: fl
     ni, nf, hf, hg, hn, fs = ws.nodes
     bufi = np.empty(m.max_degree + 1, dtype=np.int64)
     buff = np.empty((m.max_degree + 1, 4))
-    search.start(sx, sy, sp, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad, m.cpoly, ws.blocked,
+    search.start(sx, sy, sp, m.slots, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad, m.cpoly, ws.blocked,
                  ni, nf, hf, hg, hn, fs, state, goal, best_g)
     while True:
         why = "deadline_exceeded" if deadline is not None and time.perf_counter() > deadline else None
@@ -248,7 +248,7 @@ def _run(mesh: Mesh, ws: _Workspace, state: NDArray[np.int64], sx: float, sy: fl
             why = stop()
         if why is not None:
             return why, ni, nf
-        status = search.run(_CHUNK, margin, sx, sy, m.pstart, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
+        status = search.run(_CHUNK, margin, sx, sy, m.slots, m.vx, m.vy, m.vcorner, m.enbr, m.cx, m.cy, m.cquad,
                             m.cpoly, ws.blocked, ni, nf, hf, hg, hn, fs, state, goal, gp, best_g, root_par, bufi, buff, *targets)
         if status == search.FULL:
             ni, nf, hf, hg, hn, fs = _grown((ni, nf, hf, hg, hn, fs), int(state[1]))

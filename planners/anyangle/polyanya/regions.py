@@ -39,10 +39,10 @@ def _find(up, g):
 
 
 @njit(cache=True, nogil=True)
-def _relabel(comp, pstart, enbr, changed):
+def _relabel(comp, slots, enbr, changed):
     """The breadth-first search of the module docstring, then the labels it implies (``comp``
     updated in place: the groups that ran out and the one still growing get new labels)."""
-    n = pstart.shape[0] - 1
+    n = slots.shape[0]
     is_changed = np.zeros(n, dtype=np.bool_)
     group = np.full(n, -1, dtype=np.int64)
     queue = np.empty(n, dtype=np.int64)
@@ -50,8 +50,8 @@ def _relabel(comp, pstart, enbr, changed):
         is_changed[p] = True
     tail = 0
     for p in changed:  # the seeds: the changed polygons and their neighbours, one group each
-        for k in range(pstart[p] - 1, pstart[p + 1]):
-            q = p if k < pstart[p] else enbr[k]
+        for k in range(slots[p, 0] - 1, slots[p, 1]):
+            q = p if k < slots[p, 0] else enbr[k]
             if q >= 0 and group[q] < 0:
                 group[q] = tail
                 queue[tail] = q
@@ -66,7 +66,7 @@ def _relabel(comp, pstart, enbr, changed):
         head += 1
         r = _find(up, group[p])
         front[r] -= 1
-        for k in range(pstart[p], pstart[p + 1]):
+        for k in range(slots[p, 0], slots[p, 1]):
             q = enbr[k]
             if q < 0:
                 continue
@@ -109,25 +109,25 @@ def _relabel(comp, pstart, enbr, changed):
 
 
 def update_components(
-    old_comp: NDArray[np.int32], pstart: NDArray[np.int64], enbr: NDArray[np.int32], changed: NDArray[np.int64]
+    old_comp: NDArray[np.int32], slots: NDArray[np.int64], enbr: NDArray[np.int32], changed: NDArray[np.int64]
 ) -> NDArray[np.int32]:
-    """Component labels of the repaired graph (``pstart``, ``enbr``) from the parent's labels
+    """Component labels of the repaired graph (``slots``, ``enbr``) from the parent's labels
     ``old_comp`` (shorter when the repair added polygons) and the polygons whose edges changed.
 
     Labels are equal exactly for connected polygons; new ones count up from the parent's largest."""
-    n = len(pstart) - 1
+    n = len(slots)
     comp = np.full(n, -1, dtype=np.int32)
     k = min(n, len(old_comp))
     comp[:k] = old_comp[:k]
-    _relabel(comp, pstart, enbr, np.asarray(changed, dtype=np.int64))
+    _relabel(comp, slots, enbr, np.asarray(changed, dtype=np.int64))
     return comp
 
 
 @njit(cache=True, nogil=True)
-def _peel(pstart, enbr, dead, parent, changed, old_dead):
+def _peel(slots, enbr, dead, parent, changed, old_dead):
     """Set alive the changed polygons and the dead trees touching them, then peel from there
     (``dead``, ``parent`` updated in place)."""
-    n = pstart.shape[0] - 1
+    n = slots.shape[0]
     in_r = np.zeros(n, dtype=np.bool_)
     stack = np.empty(n, dtype=np.int64)
     top = 0
@@ -143,7 +143,7 @@ def _peel(pstart, enbr, dead, parent, changed, old_dead):
         p = stack[top]
         order[count] = p
         count += 1
-        for k in range(pstart[p], pstart[p + 1]):
+        for k in range(slots[p, 0], slots[p, 1]):
             q = enbr[k]
             if q >= 0 and not in_r[q] and old_dead[q]:
                 in_r[q] = True
@@ -157,7 +157,7 @@ def _peel(pstart, enbr, dead, parent, changed, old_dead):
     top = 0
     for p in region:
         d = 0
-        for k in range(pstart[p], pstart[p + 1]):
+        for k in range(slots[p, 0], slots[p, 1]):
             q = enbr[k]
             if q >= 0 and not dead[q]:
                 d += 1
@@ -171,14 +171,14 @@ def _peel(pstart, enbr, dead, parent, changed, old_dead):
         if dead[p]:
             continue
         dead[p] = True
-        for k in range(pstart[p], pstart[p + 1]):
+        for k in range(slots[p, 0], slots[p, 1]):
             q = enbr[k]
             if q < 0 or dead[q]:
                 continue
             parent[p] = q
             if deg[q] < 0:  # first reached: count its live neighbours (p is dead already)
                 d = 0
-                for kk in range(pstart[q], pstart[q + 1]):
+                for kk in range(slots[q, 0], slots[q, 1]):
                     w = enbr[kk]
                     if w >= 0 and not dead[w]:
                         d += 1
@@ -191,14 +191,14 @@ def _peel(pstart, enbr, dead, parent, changed, old_dead):
 
 
 def update_dead_ends(
-    old_dead: NDArray[np.bool_], old_parent: NDArray[np.int32], pstart: NDArray[np.int64], enbr: NDArray[np.int32],
+    old_dead: NDArray[np.bool_], old_parent: NDArray[np.int32], slots: NDArray[np.int64], enbr: NDArray[np.int32],
     changed: NDArray[np.int64],
 ) -> tuple[NDArray[np.bool_], NDArray[np.int32]]:
     """Dead-end flags and parents of the repaired graph from the parent's (see the module docstring)."""
-    n = len(pstart) - 1
+    n = len(slots)
     k = min(n, len(old_dead))
     dead = np.ones(n, dtype=np.bool_)
     parent = np.full(n, -1, dtype=np.int32)
     dead[:k], parent[:k] = old_dead[:k], old_parent[:k]
-    _peel(pstart, enbr, dead, parent, np.asarray(changed, dtype=np.int64), dead.copy())
+    _peel(slots, enbr, dead, parent, np.asarray(changed, dtype=np.int64), dead.copy())
     return dead, parent

@@ -15,7 +15,8 @@ Toll et al. (2012, dynamic navigation meshes), the repair:
 4. walks again the sides of the polygons in and around the rows cut (their T-junctions and
    neighbours changed), recomputes the convex corners on the crossings the change reaches
    (ids of removed corners are reused the same way) and the quadrant polygons of the corners
-   around what was cut, and splices the vertex lists;
+   around what was cut, and appends the walked vertex lists to the slots the parent shares
+   (:mod:`.slots`);
 5. updates the components and the dead-end trees around the polygons whose edges changed
    (:mod:`.regions`).
 
@@ -36,6 +37,7 @@ from numpy.typing import NDArray
 from ...geometry import Geometry
 from .mesh import Mesh, _polygons, _side, build_mesh
 from .regions import update_components, update_dead_ends
+from .slots import place
 
 __all__ = ["repair_mesh"]
 
@@ -81,51 +83,6 @@ def _walk(rect_poly, box, polys):
         vi[s:cnt] = a - 1
     start[len(polys)] = cnt
     return start, vi[:cnt], vj[:cnt], nb[:cnt]
-
-
-@njit(cache=True, nogil=True)
-def _splice(old_start, old_vx, old_vy, old_vc, old_nb, source, w_start, w_vx, w_vy, w_vc, w_nb):
-    """The vertex lists of the repaired mesh: polygon ``p`` keeps its old slots (``source[p] == -1``),
-    takes walked list ``source[p]`` (>= 0), or has none (-2: an empty id)."""
-    n = len(source)
-    pstart = np.empty(n + 1, dtype=np.int64)
-    pstart[0] = 0
-    for p in range(n):
-        k = source[p]
-        if k >= 0:
-            c = w_start[k + 1] - w_start[k]
-        elif k == -1:
-            c = old_start[p + 1] - old_start[p]
-        else:
-            c = 0
-        pstart[p + 1] = pstart[p] + c
-    m = pstart[n]
-    vx = np.empty(m)
-    vy = np.empty(m)
-    vc = np.empty(m, dtype=np.int32)
-    nb = np.empty(m, dtype=np.int32)
-    p = 0
-    while p < n:
-        k = source[p]
-        d = pstart[p]
-        if k >= 0:
-            for s in range(w_start[k], w_start[k + 1]):
-                vx[d], vy[d], vc[d], nb[d] = w_vx[s], w_vy[s], w_vc[s], w_nb[s]
-                d += 1
-            p += 1
-        elif k == -1:  # a run of polygons that keep their slots: contiguous on both sides, one block copy
-            q = p + 1
-            while q < n and source[q] == -1:
-                q += 1
-            a, b = old_start[p], old_start[q]
-            vx[d : d + b - a] = old_vx[a:b]
-            vy[d : d + b - a] = old_vy[a:b]
-            vc[d : d + b - a] = old_vc[a:b]
-            nb[d : d + b - a] = old_nb[a:b]
-            p = q
-        else:
-            p += 1
-    return pstart, vx, vy, vc, nb
 
 
 @njit(cache=True, nogil=True)
@@ -199,7 +156,7 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
         return old
     r0, r1, c0, c1 = box_changed
 
-    box, counts = old.box, np.diff(old.pstart)
+    box, counts = old.box, old.degree
     hit = (counts > 0) & (box[:, 2] <= r1) & (box[:, 3] >= r0) & (box[:, 0] <= c1 + 1) & (box[:, 1] >= c0 - 1)
     removed = np.flatnonzero(hit)
     x0 = min(c0, int(box[removed, 0].min())) if len(removed) else c0
@@ -261,7 +218,7 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
         for q, (p, a, b, lo, hi) in zip(moved_ids.tolist(), moved, strict=True):
             new_box[q] = (a, b, lo, hi)
             rect_poly[lo : hi + 1, a : b + 1] = q
-            neighbours.append(old.enbr[old.pstart[p] : old.pstart[p + 1]])  # they face q now, not p
+            neighbours.append(old.enbr[old.slots[p, 0] : old.slots[p, 1]])  # they face q now, not p
         changed = np.concatenate([ids, moved_ids, np.array([p for p, _, _ in new_box_rows], dtype=np.int64)])
 
         # 4a. convex corners on the crossings whose rectangles changed: removed ones' ids reused
@@ -296,20 +253,19 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
         source[empty] = -2
         source[redo] = np.arange(len(redo))
         xs, ys = geo.xs, geo.ys
-        pstart, vx, vy, vcorner, enbr = _splice(
-            old.pstart, old.vx, old.vy, old.vcorner, old.enbr, source, w_start, xs[vi], ys[vj], corner_at[vj, vi], w_nb
-        )
+        assert old.pool is not None
+        slots, pool, slot_bytes = place(old.slots, old.pool, source, w_start, xs[vi], ys[vj], corner_at[vj, vi], w_nb)
     pbox = _grown(old.pbox, n, 0.0)
     cb = new_box[changed]
     pbox[changed] = np.column_stack([xs[cb[:, 0] - 1], xs[cb[:, 1]], ys[cb[:, 2] - 1], ys[cb[:, 3]]])
 
     # 5. components and dead ends, updated around the polygons whose edges changed
     changed_edges = np.concatenate([redo, empty]).astype(np.int64)
-    pcomp = update_components(old.pcomp, pstart, enbr, changed_edges)
-    pdead, pparent = update_dead_ends(old.pdead, old.pparent, pstart, enbr, changed_edges)
+    pcomp = update_components(old.pcomp, slots, pool.enbr, changed_edges)
+    pdead, pparent = update_dead_ends(old.pdead, old.pparent, slots, pool.enbr, changed_edges)
     return Mesh(
-        xs=xs, ys=ys, rect_poly=rect_version, pbox=pbox, pstart=pstart, vx=vx, vy=vy, vcorner=vcorner, enbr=enbr,
-        cx=cx, cy=cy, cquad=quad, cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,
-        max_degree=int(np.diff(pstart).max()), box=new_box, corner_at=corner_version,
+        xs=xs, ys=ys, rect_poly=rect_version, pbox=pbox, slots=slots, vx=pool.vx, vy=pool.vy, vcorner=pool.vcorner,
+        enbr=pool.enbr, pool=pool, slot_bytes=slot_bytes, cx=cx, cy=cy, cquad=quad, cpoly=cpoly, covered=cov, pcomp=pcomp,
+        pdead=pdead, pparent=pparent, max_degree=int((slots[:, 1] - slots[:, 0]).max()), box=new_box, corner_at=corner_version,
         build_s=time.perf_counter() - t0, repaired=True,
     )

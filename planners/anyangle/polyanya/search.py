@@ -238,7 +238,7 @@ def _clip(px, py, qx, qy, pa, pb, qa, qb, rx, ry, nb, nbuf, bufi, buff):
 
 
 @_kernel
-def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
           ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff):
     """Successors of a region of polygon ``poly`` seen from ``root``: the cone
     ``{w : cross(d1, w - r) >= 0 and cross(d2, w - r) >= 0}`` (d1, d2 unit; the caller
@@ -247,7 +247,7 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, pstart, vx, vy, vcorn
     Corner nodes go to the heap at once; intervals are written to ``bufi`` / ``buff``
     (polygon, interval) and their number returned, for the caller to push or follow.
     """
-    k0, k1 = pstart[poly], pstart[poly + 1]
+    k0, k1 = slots[poly, 0], slots[poly, 1]
     nbuf = 0
     # One pass over the edges p -> q, carrying the region tests of p from the previous edge.
     px, py = vx[k0], vy[k0]
@@ -310,7 +310,7 @@ def _wedge(c, rx, ry, cx, cy, cquad, cpoly):
 
 
 @_kernel
-def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+def _expand_corner(c, parent, g, rx, ry, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
                    ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff, tstart, tlist, tpt, tkey, troot):
     """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
     xx, xy = cx[c], cy[c]
@@ -327,7 +327,7 @@ def _expand_corner(c, parent, g, rx, ry, pstart, vx, vy, vcorner, enbr, cx, cy, 
     if tstart[pf + 1] > tstart[pf]:
         _push_targets(pf, c, g, xx, xy, s1 * dx, s1 * dy, -s1 * axx, -s1 * axy, tstart, tlist, tpt, tkey, troot, ni, nf,
                       hf, hg, hn, fs, state)
-    nbuf = _emit(pf, -1, c, xx, xy, g, s1 * dx, s1 * dy, -s1 * axx, -s1 * axy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+    nbuf = _emit(pf, -1, c, xx, xy, g, s1 * dx, s1 * dy, -s1 * axx, -s1 * axy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
                  ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
     _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, fs, state, goal)
 
@@ -342,7 +342,7 @@ def _corner_in_goal(c, cpoly, goal_polys):
 
 
 @_kernel
-def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+def start(sx, sy, start_polys, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
           ni, nf, hf, hg, hn, fs, state, goal, best_g):
     """Initial nodes: every edge of every polygon holding the start (a full interval)."""
     root = state[_S_START]
@@ -350,7 +350,7 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
     best_g[root, 1] = state[_S_GEN]
     for t in range(start_polys.shape[0]):
         p0 = start_polys[t]
-        k0, k1 = pstart[p0], pstart[p0 + 1]
+        k0, k1 = slots[p0, 0], slots[p0, 1]
         for k in range(k0, k1):
             kn = k + 1 if k + 1 < k1 else k0
             px, py, qx, qy = vx[k], vy[k], vx[kn], vy[kn]
@@ -369,7 +369,7 @@ def start(sx, sy, start_polys, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
 
 
 @_kernel
-def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
         ni, nf, hf, hg, hn, fs, state, goal, goal_polys, best_g, root_par, bufi, buff, tstart, tlist, tpt, tkey, troot):
     """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED, FULL or BOUNDED.
 
@@ -418,7 +418,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
                 return FOUND
             px = sx if parent == start_root else cx[parent]
             py = sy if parent == start_root else cy[parent]
-            _expand_corner(root, parent, g, px, py, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
+            _expand_corner(root, parent, g, px, py, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
                            ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff, tstart, tlist, tpt, tkey, troot)
             _free(fs, state, node)
             continue
@@ -442,7 +442,7 @@ def run(budget, margin, sx, sy, pstart, vx, vy, vcorner, enbr, cx, cy, cquad, cp
                 _push_targets(poly, root, g, rx, ry, s1 * d1x, s1 * d1y, -s1 * d2x, -s1 * d2y, tstart, tlist, tpt, tkey,
                               troot, ni, nf, hf, hg, hn, fs, state)
             pushes = state[_S_PUSH]
-            nbuf = _emit(poly, prev, root, rx, ry, g, s1 * d1x, s1 * d1y, -s1 * d2x, -s1 * d2y, pstart, vx, vy, vcorner, enbr, cx, cy,
+            nbuf = _emit(poly, prev, root, rx, ry, g, s1 * d1x, s1 * d1y, -s1 * d2x, -s1 * d2y, slots, vx, vy, vcorner, enbr, cx, cy,
                          cquad, cpoly, blocked, ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
             nxt = bufi[0]
             if (nbuf == 1 and state[_S_PUSH] == pushes and not _in_goal(nxt, goal_polys)
