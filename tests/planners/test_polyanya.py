@@ -109,7 +109,8 @@ def test_mesh_tiles_the_free_space_and_edges_pair_up(seed, n, d):
     geo = Geometry(grid, d)
     m = polyanya.build_mesh(geo)
     assert np.array_equal(m.rect_poly.array() >= 0, ~geo.covered)  # every free rectangle in exactly one polygon
-    x0, x1, y0, y1 = m.pbox.T
+    b = m.box
+    x0, x1, y0, y1 = geo.xs[b[:, 0] - 1], geo.xs[b[:, 1]], geo.ys[b[:, 2] - 1], geo.ys[b[:, 3]]
     area = np.diff(geo.xs)[None, :] * np.diff(geo.ys)[:, None]
     free_area = area[~geo.covered[1:-1, 1:-1]].sum()
     assert ((x1 - x0) * (y1 - y0)).sum() == pytest.approx(free_area)  # rectangles, disjoint, covering

@@ -51,7 +51,6 @@ class Mesh:
     xs: NDArray[np.float64]
     ys: NDArray[np.float64]
     rect_poly: VersionedGrid
-    pbox: NDArray[np.float64]
     slots: NDArray[np.int64]
     vx: NDArray[np.float64]
     vy: NDArray[np.float64]
@@ -93,7 +92,7 @@ class Mesh:
     @property
     def nbytes(self) -> int:
         return int(sum(getattr(self, f).nbytes for f in (
-            "xs", "ys", "rect_poly", "pbox", "slots", "cx", "cy", "cquad", "cpoly",
+            "xs", "ys", "rect_poly", "slots", "cx", "cy", "cquad", "cpoly",
             "covered", "pcomp", "pdead", "pparent", "box", "corner_at"))) + self.slot_bytes
 
     @property
@@ -335,10 +334,9 @@ def build_mesh(geo: Geometry, orientation: str = "rows") -> Mesh:
     ci, cj, cquad, cpoly, corner_id = _corners(cov, rect_poly)
     pcomp = _components(slots, enbr)
     pdead, pparent = _dead_ends(slots, enbr)
-    pbox = np.column_stack([xs[box[:, 0] - 1], xs[box[:, 1]], ys[box[:, 2] - 1], ys[box[:, 3]]]) if len(box) else np.zeros((0, 4))
     pool = SlotPool.exact(np.ascontiguousarray(xs[vi]), np.ascontiguousarray(ys[vj]), corner_id[vj, vi].copy(), enbr)
     return Mesh(
-        xs=xs, ys=ys, rect_poly=VersionedGrid(rect_poly), pbox=np.ascontiguousarray(pbox), slots=slots,
+        xs=xs, ys=ys, rect_poly=VersionedGrid(rect_poly), slots=slots,
         vx=pool.vx, vy=pool.vy, vcorner=pool.vcorner, enbr=pool.enbr, pool=pool,
         slot_bytes=pool.capacity * SlotPool.SLOT_BYTES, cx=np.ascontiguousarray(xs[ci]), cy=np.ascontiguousarray(ys[cj]), cquad=cquad,
         cpoly=cpoly, covered=cov, pcomp=pcomp, pdead=pdead, pparent=pparent,

@@ -219,7 +219,6 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
             new_box[q] = (a, b, lo, hi)
             rect_poly[lo : hi + 1, a : b + 1] = q
             neighbours.append(old.enbr[old.slots[p, 0] : old.slots[p, 1]])  # they face q now, not p
-        changed = np.concatenate([ids, moved_ids, np.array([p for p, _, _ in new_box_rows], dtype=np.int64)])
 
         # 4a. convex corners on the crossings whose rectangles changed: removed ones' ids reused
         block = corner_at[cj0 : cj1 + 1, ci0 : ci1 + 1]
@@ -255,16 +254,13 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
         xs, ys = geo.xs, geo.ys
         assert old.pool is not None
         slots, pool, slot_bytes = place(old.slots, old.pool, source, w_start, xs[vi], ys[vj], corner_at[vj, vi], w_nb)
-    pbox = _grown(old.pbox, n, 0.0)
-    cb = new_box[changed]
-    pbox[changed] = np.column_stack([xs[cb[:, 0] - 1], xs[cb[:, 1]], ys[cb[:, 2] - 1], ys[cb[:, 3]]])
 
     # 5. components and dead ends, updated around the polygons whose edges changed
     changed_edges = np.concatenate([redo, empty]).astype(np.int64)
     pcomp = update_components(old.pcomp, slots, pool.enbr, changed_edges)
     pdead, pparent = update_dead_ends(old.pdead, old.pparent, slots, pool.enbr, changed_edges)
     return Mesh(
-        xs=xs, ys=ys, rect_poly=rect_version, pbox=pbox, slots=slots, vx=pool.vx, vy=pool.vy, vcorner=pool.vcorner,
+        xs=xs, ys=ys, rect_poly=rect_version, slots=slots, vx=pool.vx, vy=pool.vy, vcorner=pool.vcorner,
         enbr=pool.enbr, pool=pool, slot_bytes=slot_bytes, cx=cx, cy=cy, cquad=quad, cpoly=cpoly, covered=cov, pcomp=pcomp,
         pdead=pdead, pparent=pparent, max_degree=int((slots[:, 1] - slots[:, 0]).max()), box=new_box, corner_at=corner_version,
         build_s=time.perf_counter() - t0, repaired=True,
