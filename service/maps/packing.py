@@ -112,7 +112,7 @@ def pack(
 def unpack(width: int, height: int, cells: bytes) -> NDArray[np.bool_]:
     """The read-only bool grid back from :func:`pack`'s bytes."""
     bits = np.unpackbits(np.frombuffer(cells, dtype=np.uint8), count=width * height)
-    grid = bits.astype(bool).reshape(height, width)
+    grid = bits.view(np.bool_).reshape(height, width)  # the bits are 0 or 1: a bool view, not a second copy
     grid.flags.writeable = False
     return grid
 
