@@ -163,6 +163,51 @@ def test_the_old_mesh_is_left_as_it_was_and_a_change_of_nothing_is_the_old_mesh(
     assert repair_mesh(mesh, Geometry(grid)) is mesh
 
 
+def _polygon_slots(mesh: Mesh) -> dict[int, tuple[np.ndarray, ...]]:
+    """Each live polygon's vertex slots as read through its range (what a search reads)."""
+    return {
+        int(p): tuple(np.array(a[s:e]) for a in (mesh.vx, mesh.vy, mesh.vcorner, mesh.enbr))
+        for p, (s, e) in enumerate(mesh.slots.tolist()) if e > s
+    }
+
+
+def test_versions_sharing_slots_keep_their_own_and_answer_as_full_builds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Versions made by repair share their parent's vertex slots (slots.py): two children of one
+    parent and a chain after them append to the same pool, and a pool too small for a repair
+    gives a compacted one. Every version still reads exactly the slots it had when made, and
+    answers 20 random queries as a mesh built from scratch on its grid does."""
+    from planners.anyangle.polyanya import slots
+
+    monkeypatch.setattr(slots, "ROOM", 0.02)  # a pool fills after a few repairs: compactions happen
+    rng = np.random.default_rng(11)
+    grid = rng.random((40, 40)) < 0.25
+    versions = [(grid, build_mesh(Geometry(grid)))]
+    seen = {id(versions[0][1]): _polygon_slots(versions[0][1])}
+    pools = set()
+    for step in range(24):
+        parent_grid, parent = versions[int(rng.integers(len(versions)))] if step % 3 == 0 else versions[-1]
+        changed = parent_grid.copy()
+        x, y = (int(v) for v in rng.integers(0, 36, 2))
+        changed[y : y + 3, x : x + 3] = rng.random() < 0.6
+        child = repair_mesh(parent, Geometry(changed))
+        if child is not parent:
+            assert child.repaired
+            pools.add(id(child.pool))
+            versions.append((changed, child))
+            seen[id(child)] = _polygon_slots(child)
+    shared = [sum(1 for _, m in versions if m.pool is pool) for pool in {id(m.pool): m.pool for _, m in versions}.values()]
+    assert len(pools) >= 2 and max(shared) >= 3  # compactions, and appends to shared pools between them
+    for g, m in versions:
+        assert all(all(np.array_equal(a, b) for a, b in zip(v, _polygon_slots(m)[p], strict=True))
+                   for p, v in seen[id(m)].items())
+        full = build_mesh(Geometry(g))
+        free = np.argwhere(~g)
+        for _ in range(20):
+            s, t = free[rng.integers(len(free))][::-1].astype(float), free[rng.integers(len(free))][::-1].astype(float)
+            a, b = polyanya.shortest_path(m, s, t).length, polyanya.shortest_path(full, s, t).length
+            assert a == b or abs(a - b) <= 1e-9
+
+
 def test_another_size_or_clearance_is_built_from_scratch() -> None:
     grid = np.zeros((12, 12), dtype=bool)
     mesh = build_mesh(Geometry(grid))
