@@ -272,6 +272,44 @@ def _vertices(rect_poly, box):
 
 
 @njit(cache=True, nogil=True)
+def _live_degree(slots, enbr, dead, p):
+    """How many neighbours of polygon ``p`` are not dead."""
+    d = 0
+    for k in range(slots[p, 0], slots[p, 1]):
+        q = enbr[k]
+        if q >= 0 and not dead[q]:
+            d += 1
+    return d
+
+
+@njit(cache=True, nogil=True)
+def _peel(slots, enbr, dead, parent, deg, stack, top):
+    """Peel from the polygons on ``stack`` (``top`` of them, each of degree <= 1) until none is left.
+
+    ``deg[p]`` is p's live degree, or -1 where not counted yet (counted when a peel first
+    reaches p: a local restart, :mod:`.regions`, counts only what it reaches). A peeled
+    polygon's parent is its last live neighbour (-1: none, the root of a tree component)."""
+    while top > 0:
+        top -= 1
+        p = stack[top]
+        if dead[p]:
+            continue
+        dead[p] = True
+        for k in range(slots[p, 0], slots[p, 1]):
+            q = enbr[k]
+            if q < 0 or dead[q]:
+                continue
+            parent[p] = q
+            if deg[q] < 0:
+                deg[q] = _live_degree(slots, enbr, dead, q)  # p is dead already: not counted
+            else:
+                deg[q] -= 1
+            if deg[q] <= 1:
+                stack[top] = q
+                top += 1
+
+
+@njit(cache=True, nogil=True)
 def _dead_ends(slots, enbr):
     """Peel polygons of degree <= 1 until none is left: what is peeled hangs off in trees.
 
@@ -281,33 +319,17 @@ def _dead_ends(slots, enbr):
     or the goal lies in their tree.
     """
     n = slots.shape[0]
-    deg = np.zeros(n, dtype=np.int64)
-    for p in range(n):
-        for k in range(slots[p, 0], slots[p, 1]):
-            if enbr[k] >= 0:
-                deg[p] += 1
     dead = np.zeros(n, dtype=np.bool_)
     parent = np.full(n, -1, dtype=np.int32)
+    deg = np.empty(n, dtype=np.int64)
     stack = np.empty(n, dtype=np.int64)
     top = 0
     for p in range(n):
+        deg[p] = _live_degree(slots, enbr, dead, p)
         if deg[p] <= 1:
             stack[top] = p
             top += 1
-    while top > 0:
-        top -= 1
-        p = stack[top]
-        if dead[p]:
-            continue
-        dead[p] = True
-        for k in range(slots[p, 0], slots[p, 1]):
-            q = enbr[k]
-            if q >= 0 and not dead[q]:
-                parent[p] = q
-                deg[q] -= 1
-                if deg[q] == 1:
-                    stack[top] = q
-                    top += 1
+    _peel(slots, enbr, dead, parent, deg, stack, top)
     return dead, parent
 
 

@@ -27,6 +27,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from .mesh import _live_degree, _peel
+
 __all__ = ["update_components", "update_dead_ends"]
 
 
@@ -124,7 +126,7 @@ def update_components(
 
 
 @njit(cache=True, nogil=True)
-def _peel(slots, enbr, dead, parent, changed, old_dead):
+def _restart_peel(slots, enbr, dead, parent, changed, old_dead):
     """Set alive the changed polygons and the dead trees touching them, then peel from there
     (``dead``, ``parent`` updated in place)."""
     n = slots.shape[0]
@@ -154,40 +156,12 @@ def _peel(slots, enbr, dead, parent, changed, old_dead):
         dead[p] = False
         parent[p] = -1
     deg = np.full(n, -1, dtype=np.int64)
-    top = 0
     for p in region:
-        d = 0
-        for k in range(slots[p, 0], slots[p, 1]):
-            q = enbr[k]
-            if q >= 0 and not dead[q]:
-                d += 1
-        deg[p] = d
-        if d <= 1:
+        deg[p] = _live_degree(slots, enbr, dead, p)
+        if deg[p] <= 1:
             stack[top] = p
             top += 1
-    while top > 0:
-        top -= 1
-        p = stack[top]
-        if dead[p]:
-            continue
-        dead[p] = True
-        for k in range(slots[p, 0], slots[p, 1]):
-            q = enbr[k]
-            if q < 0 or dead[q]:
-                continue
-            parent[p] = q
-            if deg[q] < 0:  # first reached: count its live neighbours (p is dead already)
-                d = 0
-                for kk in range(slots[q, 0], slots[q, 1]):
-                    w = enbr[kk]
-                    if w >= 0 and not dead[w]:
-                        d += 1
-                deg[q] = d
-            else:
-                deg[q] -= 1
-            if deg[q] <= 1:
-                stack[top] = q
-                top += 1
+    _peel(slots, enbr, dead, parent, deg, stack, top)
 
 
 def update_dead_ends(
@@ -200,5 +174,5 @@ def update_dead_ends(
     dead = np.ones(n, dtype=np.bool_)
     parent = np.full(n, -1, dtype=np.int32)
     dead[:k], parent[:k] = old_dead[:k], old_parent[:k]
-    _peel(slots, enbr, dead, parent, np.asarray(changed, dtype=np.int64), dead.copy())
+    _restart_peel(slots, enbr, dead, parent, np.asarray(changed, dtype=np.int64), dead.copy())
     return dead, parent
