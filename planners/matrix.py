@@ -124,11 +124,11 @@ def distance_matrix(
     comp_s = np.array([component_of(geo, p) for p in src], dtype=np.int64)
     comp_t = comp_s if symmetric else np.array([component_of(geo, p) for p in dst], dtype=np.int64)
     row_of: Callable[[int], tuple[NDArray[np.float64], list[NDArray[np.float64] | None] | None, int, str | None]]
-    owns = _row_owners(src, by_rank=not isinstance(geo, DiscGeometry)) if symmetric else None
+    owns = _row_owners(src) if symmetric else None
     if isinstance(geo, DiscGeometry):
         if algorithm != "exact":
             raise InvalidParameter(f"a round robot's matrix is exact only, got algorithm {algorithm!r}")
-        row_of = DiscRows(geo, src, dst, (comp_s, comp_t), paths, stop, symmetric).row
+        row_of = DiscRows(geo, src, dst, (comp_s, comp_t), paths, stop, owns).row
     elif algorithm == "exact":
         tset = TargetSet(polyanya.prepare(geo), dst)
 
@@ -179,12 +179,11 @@ OWNERS_MAX_POINTS = 2000
 ``n x n`` ranks); beyond, row ``i`` takes the points after it."""
 
 
-def _row_owners(points: NDArray[np.float64], by_rank: bool) -> NDArray[np.bool_]:
+def _row_owners(points: NDArray[np.float64]) -> NDArray[np.bool_]:
     """Which row of an all-to-all matrix computes each pair (the other row mirrors it): by
-    :func:`pair_owners` when ``by_rank`` and the points are few enough, else row ``i`` the
-    points after it (a round robot's rows, :mod:`planners.disc.many`, take those)."""
+    :func:`pair_owners` when the points are few enough, else row ``i`` the points after it."""
     n = len(points)
-    if by_rank and n <= OWNERS_MAX_POINTS:
+    if n <= OWNERS_MAX_POINTS:
         return pair_owners(points)
     return np.triu(np.ones((n, n), dtype=bool), 1)
 

@@ -72,17 +72,20 @@ class DiscRows:
         components: tuple[NDArray[np.int64], NDArray[np.int64]],
         paths: bool,
         stop: Callable[[], str | None] | None,
-        symmetric: bool,
+        owns: NDArray[np.bool_] | None,
     ) -> None:
+        """``owns``: the pairs each row computes of an all-to-all matrix (the other end mirrors
+        them, :func:`planners.matrix.pair_owners`); None: every pair of the row."""
         self.geo, self.src, self.dst = geo, sources, targets
         self.comp_s, self.comp_t = components
-        self.paths, self.stop, self.symmetric = paths, stop, symmetric
+        self.paths, self.stop, self.owns = paths, stop, owns
 
     def row(self, i: int) -> tuple[NDArray[np.float64], list[NDArray[np.float64] | None] | None, int, str | None]:
         m = len(self.dst)
         lengths = np.full(m, math.inf)
         row_paths: list[NDArray[np.float64] | None] | None = [None] * m if self.paths else None
-        wanted = [j for j in range(m) if not (self.symmetric and j <= i) and self.comp_s[i] and self.comp_s[i] == self.comp_t[j]]
+        mine = range(m) if self.owns is None else np.flatnonzero(self.owns[i]).tolist()
+        wanted = [j for j in mine if self.comp_s[i] and self.comp_s[i] == self.comp_t[j]]
         searches = expanded = 0
         budget = DIJKSTRA_STATES * len(prepared(self.geo).centres)
         for n, j in enumerate(wanted):

@@ -189,7 +189,8 @@ def test_one_search_to_many_goals_finds_each_reference_optimum(seed: int, size: 
 
 
 def test_a_matrix_row_by_one_search_equals_its_pairs_by_a_star(monkeypatch: pytest.MonkeyPatch) -> None:
-    """On a shared ROS map, rows settled by one Dijkstra (forced) give the matrix of one A* per pair."""
+    """On a shared ROS map, rows settled by one Dijkstra (forced) give the matrix of one A* per pair;
+    all-to-all (each pair searched from one end, mirrored) gives the full rows of sources x targets."""
     from planners.matrix import distance_matrix
 
     text = (ROS / "turtlebot3_world" / "map.yaml").read_text()
@@ -210,6 +211,9 @@ def test_a_matrix_row_by_one_search_equals_its_pairs_by_a_star(monkeypatch: pyte
     assert np.isfinite(pairs).sum() > 40
     assert np.array_equal(np.isinf(rows), np.isinf(pairs))
     assert np.allclose(rows[np.isfinite(rows)], pairs[np.isfinite(pairs)], rtol=0, atol=1e-9)
+    full = distance_matrix(geo, np.array(pts), np.array(pts[::-1])).lengths[:, ::-1]  # not all-to-all: every pair
+    assert np.array_equal(np.isinf(full), np.isinf(rows))
+    assert np.allclose(full[np.isfinite(full)], rows[np.isfinite(rows)], rtol=0, atol=1e-9)
 
 
 def test_polyline_step_bounds_its_excess() -> None:
