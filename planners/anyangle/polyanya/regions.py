@@ -41,6 +41,16 @@ def _find(up, g):
 
 
 @njit(cache=True, nogil=True)
+def _seed(group, queue, tail, q):
+    """Queue polygon ``q`` (if any, and not queued yet) as a group of its own; returns the new tail."""
+    if q >= 0 and group[q] < 0:
+        group[q] = tail
+        queue[tail] = q
+        tail += 1
+    return tail
+
+
+@njit(cache=True, nogil=True)
 def _relabel(comp, slots, enbr, changed):
     """The breadth-first search of the module docstring, then the labels it implies (``comp``
     updated in place: the groups that ran out and the one still growing get new labels)."""
@@ -52,12 +62,9 @@ def _relabel(comp, slots, enbr, changed):
         is_changed[p] = True
     tail = 0
     for p in changed:  # the seeds: the changed polygons and their neighbours, one group each
-        for k in range(slots[p, 0] - 1, slots[p, 1]):
-            q = p if k < slots[p, 0] else enbr[k]
-            if q >= 0 and group[q] < 0:
-                group[q] = tail
-                queue[tail] = q
-                tail += 1
+        tail = _seed(group, queue, tail, p)
+        for k in range(slots[p, 0], slots[p, 1]):
+            tail = _seed(group, queue, tail, enbr[k])
     m = tail
     up = np.arange(m, dtype=np.int64)
     front = np.ones(m, dtype=np.int64)
@@ -85,26 +92,28 @@ def _relabel(comp, slots, enbr, changed):
                     live -= 1
         if front[r] == 0:
             live -= 1  # a whole component
-    next_label = 0
+    old_labels = 0
     for p in range(n):
-        next_label = max(next_label, comp[p] + 1)
-    fresh = np.full(m, -1, dtype=np.int64)
+        old_labels = max(old_labels, comp[p] + 1)
+    fresh = np.full(m, -1, dtype=np.int64)  # a new label for each group (indexed by its root)
+    growing = -1
+    next_label = old_labels
     for s in range(m):
         r = _find(up, s)
         if fresh[r] < 0:
             fresh[r] = next_label
             next_label += 1
-        fresh[s] = fresh[r]
-        if front[r] > 0:  # the one group still growing: the unreached rest of the old components it touched
-            touched = np.zeros(next_label, dtype=np.bool_)
-            for t in range(tail):
-                q = queue[t]
-                if not is_changed[q] and comp[q] >= 0 and _find(up, group[q]) == r:
-                    touched[comp[q]] = True
-            for p in range(n):
-                if comp[p] >= 0 and comp[p] < touched.shape[0] and touched[comp[p]]:
-                    comp[p] = fresh[r]
-            front[r] = 0
+            if front[r] > 0:
+                growing = r  # at most one
+    if growing >= 0:  # the unreached rest of the old components the growing group touched is its
+        touched = np.zeros(old_labels, dtype=np.bool_)
+        for t in range(tail):
+            q = queue[t]
+            if not is_changed[q] and comp[q] >= 0 and _find(up, group[q]) == growing:
+                touched[comp[q]] = True
+        for p in range(n):
+            if comp[p] >= 0 and touched[comp[p]]:
+                comp[p] = fresh[growing]
     for t in range(tail):
         q = queue[t]
         comp[q] = fresh[_find(up, group[q])]
