@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planners.matrix as matrix_module
+from planners.anyangle import polyanya
 from planners.anyangle.exact import shortest_path
 from planners.geometry import Geometry, path_length
 from planners.matrix import distance_matrix, pair_owners
@@ -122,6 +123,24 @@ def test_sharing_pairs_by_rank_answers_the_same_matrix_with_less_search(monkeypa
             assert path is not None and np.array_equal(path[0], pts[i]) and np.array_equal(path[-1], pts[j])
             assert path_length(path) == pytest.approx(shared.lengths[i, j], abs=1e-9)
             assert i % 4 or reference_path_feasible(grid, path), (i, j)
+
+
+def test_a_row_heads_for_the_targets_it_has_left_instead_of_flooding() -> None:
+    """A row's bound (its root's distance to the nearest unsettled target) makes a one-target row
+    about an A* search: without it the row floods every way out to the target's distance (5-13x
+    the single query's expansions on these pairs)."""
+    grid, _ = scen_lines("8room_000.map.scen")
+    mesh = polyanya.prepare(Geometry(grid))
+    rng = np.random.default_rng(3)
+    free = np.argwhere(~grid)[:, ::-1].astype(float)
+    for _ in range(5):
+        s, near, far = free[rng.choice(len(free), 3, replace=False)]
+        single = polyanya.shortest_path(mesh, s, far)
+        row = polyanya.distances(polyanya.TargetSet(mesh, [far, near]), s, skip=np.array([False, True]))
+        both = polyanya.distances(polyanya.TargetSet(mesh, [far, near]), s)
+        assert row.lengths[0] == pytest.approx(single.length, abs=1e-9)
+        assert both.lengths[0] == pytest.approx(single.length, abs=1e-9)
+        assert row.expansions <= 2 * single.expansions + 50  # deterministic counts
 
 
 def test_an_astar_all_to_all_matrix_searches_each_pair_once_and_equals_full_rows() -> None:

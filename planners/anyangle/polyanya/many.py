@@ -125,10 +125,15 @@ def distances(
         try:
             state = np.zeros(search.STATE_SIZE, dtype=np.int64)
             ws.stamp += 1
-            state[4], state[6], state[8] = nc, ws.stamp, left
-            arrays: Targets = (targets.tstart, targets.tlist, targets.snapped, tkey, troot)
+            state[4], state[6], state[8], state[9] = nc, ws.stamp, left, ws.epoch
+            todo = np.flatnonzero(reachable & (troot < 0))  # the targets still to settle (search._root_h)
+            rem = np.concatenate([[len(todo)], todo]).astype(np.int64)
+            rpos = np.zeros(m, dtype=np.int64)
+            rpos[todo] = np.arange(1, len(todo) + 1)
+            arrays: Targets = (targets.tstart, targets.tlist, targets.snapped, tkey, troot, rem, rpos, ws.root_h)
             status, _, _ = _run(mesh, ws, state, sx, sy, np.array([0.0, 0.0, math.inf, 1.0]), sp,
                                 np.zeros(0, dtype=np.int32), ws.best_g, ws.root_par, arrays, None, stop)
+            ws.epoch = int(state[9]) + 1
             root_par = ws.root_par.copy() if paths else None
         finally:
             ws.blocked[opened] = True

@@ -53,17 +53,22 @@ class _Workspace(threading.local):
         self.best_g = np.zeros((0, 2))
         self.root_par = np.zeros(0, dtype=np.int64)
         self.no_targets = _no_targets(0)
+        self.root_h = np.zeros((0, 2))
+        """Per root, the many-target search's cached bound and its epoch (:func:`search._root_h`)."""
+        self.epoch = 1
+        """Above every epoch ``root_h`` holds, so a row cached by an earlier search is never read as current."""
 
 
 
-Targets = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]
-"""The many-target search's ``(tstart, tlist, tpt, tkey, troot)`` (see :func:`search.run`)."""
+Targets = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64],
+                NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]
+"""The many-target search's ``(tstart, tlist, tpt, tkey, troot, rem, rpos, hc)`` (see :func:`search.run`)."""
 
 
 def _no_targets(n_polygons: int) -> Targets:
     """The target arrays of a search with none (a shortest-path query)."""
     return (np.zeros(n_polygons + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0),
-            np.zeros(0, dtype=np.int64))
+            np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((1, 2)))
 
 
 def _node_arrays(cap: int) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
@@ -99,6 +104,8 @@ def _workspace(mesh: Mesh) -> _Workspace:
         ws.best_g = np.zeros((nc + 1, 2))
         ws.root_par = np.full(nc + 1, -1, dtype=np.int64)
         ws.no_targets = _no_targets(mesh.n_polygons)
+        ws.root_h = np.zeros((nc + 1, 2))
+        ws.epoch = 1
         ws.stamp = 0
     ws.busy = True
     return ws

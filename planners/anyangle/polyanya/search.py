@@ -29,8 +29,12 @@ g (by more than ``EPS``) is dropped when popped (such a path is never shortest).
 
 **Many targets** (``goal[3] == 1``, the distance matrix's one-to-many search, in the spirit of
 Zhao, Harabor and Stuckey's multi-target Polyanya): no goal polygon and no goal point. h is the
-distance from the root to the interval (0 for a corner), a lower bound on any path through the
-node to any point. Every region an expansion makes visible from its root (an interval's cone
+larger of the distance from the root to the interval (0 for a corner) and the root's straight-line
+distance to the nearest target not yet settled: both bound from below any path through the node
+to any target still to be settled. The second grows as targets settle, so a node popped with an
+older bound is queued again at its current f; the search then stops widening round the targets
+it has settled and heads for the rest (half the expansions of a 100 x 100 matrix on game-1024,
+docs/algorithms.md). Every region an expansion makes visible from its root (an interval's cone
 in the next polygon, a corner's wedge) is tested against the targets lying in that polygon; a
 target seen gets a *target node* whose key is the exact length ``g(root) + |root - target|``.
 Keys being lower bounds, a target node popped is that target's shortest distance (A*'s argument
@@ -62,9 +66,9 @@ CONTINUE, FOUND, EXHAUSTED, FULL, BOUNDED = 0, 1, 2, 3, 4
 # node int fields: kind, root, poly (a target node: the target), prev, parent; float fields: g, lx, ly, rx, ry
 _INTERVAL, _CORNER, _TARGET = 0, 1, 2
 # state: heap size, node slots used, expansions, final node, start root id, pushes, query stamp, free slots,
-# targets not yet settled
-_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH, _S_GEN, _S_FREE, _S_LEFT = 0, 1, 2, 3, 4, 5, 6, 7, 8
-STATE_SIZE = 9
+# targets not yet settled, targets' epoch (a number no earlier set of unsettled targets had, see _root_h)
+_S_HEAP, _S_NODES, _S_EXP, _S_FINAL, _S_START, _S_PUSH, _S_GEN, _S_FREE, _S_LEFT, _S_EPOCH = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+STATE_SIZE = 10
 
 
 @_kernel
@@ -105,6 +109,26 @@ def _segment_distance(rx, ry, lx, ly, qx, qy):
 
 
 @_kernel
+def _root_h(r, rx, ry, rem, tpt, hc, state):
+    """The many-target search's bound at root r: ``min |r - t|`` over the targets not yet settled
+    (``rem[1 : rem[0] + 1]``), a lower bound on any path from r to one of them.
+
+    Cached per root in ``hc[r] = (bound, epoch)``; the epoch changes whenever a target settles,
+    so a cached bound is recomputed (larger or equal) only when it may have grown."""
+    if hc[r, 1] == state[_S_EPOCH]:
+        return hc[r, 0]
+    best = math.inf
+    for k in range(1, rem[0] + 1):
+        t = rem[k]
+        dx, dy = tpt[t, 0] - rx, tpt[t, 1] - ry
+        best = min(best, dx * dx + dy * dy)
+    v = math.sqrt(best) if rem[0] > 0 else 0.0
+    hc[r, 0] = v
+    hc[r, 1] = state[_S_EPOCH]
+    return v
+
+
+@_kernel
 def _in_goal(p, goal_polys):
     for k in range(goal_polys.shape[0]):
         if goal_polys[k] == p:
@@ -136,11 +160,13 @@ def _free(fs, state, node):
 
 
 @_kernel
-def _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal):
+def _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, ax, ay, bx, by, poly, prev, goal, hr):
+    """Queue interval ``[a, b]`` into ``poly`` seen from ``root``; ``hr`` is the root's bound to the
+    unsettled targets (many-target mode, :func:`_root_h`; 0 otherwise)."""
     if goal[3] == 0.0:
         h, _ = interval_h(rx, ry, ax, ay, bx, by, goal[0], goal[1])
     else:
-        h = _segment_distance(rx, ry, ax, ay, bx, by)
+        h = max(_segment_distance(rx, ry, ax, ay, bx, by), hr)
     if g + h > goal[2]:
         return  # past the bound: it would never be popped (see run)
     n = _slot(state, fs)
@@ -168,7 +194,7 @@ def _push_corner(ni, nf, hf, hg, hn, fs, state, c, parent, g, rx, ry, cx, cy, cq
     pf, _, _ = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
     if pf < 0 or blocked[pf]:
         return
-    h = _norm(goal[0] - cx[c], goal[1] - cy[c]) if goal[3] == 0.0 else 0.0
+    h = _norm(goal[0] - cx[c], goal[1] - cy[c]) if goal[3] == 0.0 else 0.0  # many targets: bounded when popped (run)
     if g + h > goal[2]:
         return  # past the bound (its g is recorded all the same)
     n = _slot(state, fs)
@@ -277,10 +303,10 @@ def _emit(poly, skip, root, rx, ry, g, d1x, d1y, d2x, d2y, slots, vx, vy, vcorne
 
 
 @_kernel
-def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, fs, state, goal):
+def _flush(nbuf, bufi, buff, root, g, rx, ry, prev, ni, nf, hf, hg, hn, fs, state, goal, hr):
     for b in range(nbuf):
         _push_interval(ni, nf, hf, hg, hn, fs, state, root, g, rx, ry, buff[b, 0], buff[b, 1], buff[b, 2], buff[b, 3],
-                       bufi[b], prev, goal)
+                       bufi[b], prev, goal, hr)
 
 
 @_kernel
@@ -311,7 +337,7 @@ def _wedge(c, rx, ry, cx, cy, cquad, cpoly):
 
 @_kernel
 def _expand_corner(c, parent, g, rx, ry, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                   ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff, tstart, tlist, tpt, tkey, troot):
+                   ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff, tstart, tlist, tpt, tkey, troot, hr):
     """The taut wedge at corner c after arriving from (rx, ry): see the module docstring."""
     xx, xy = cx[c], cy[c]
     pf, axx, axy = _wedge(c, rx, ry, cx, cy, cquad, cpoly)
@@ -329,7 +355,7 @@ def _expand_corner(c, parent, g, rx, ry, slots, vx, vy, vcorner, enbr, cx, cy, c
                       hf, hg, hn, fs, state)
     nbuf = _emit(pf, -1, c, xx, xy, g, s1 * dx, s1 * dy, -s1 * axx, -s1 * axy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
                  ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff)
-    _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, fs, state, goal)
+    _flush(nbuf, bufi, buff, c, g, xx, xy, pf, ni, nf, hf, hg, hn, fs, state, goal, hr)
 
 
 @_kernel
@@ -365,12 +391,13 @@ def start(sx, sy, start_polys, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpol
                                      best_g)
                 continue
             if enbr[k] >= 0 and not blocked[enbr[k]]:
-                _push_interval(ni, nf, hf, hg, hn, fs, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal)
+                _push_interval(ni, nf, hf, hg, hn, fs, state, root, 0.0, sx, sy, px, py, qx, qy, enbr[k], p0, goal, 0.0)
 
 
 @_kernel
 def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-        ni, nf, hf, hg, hn, fs, state, goal, goal_polys, best_g, root_par, bufi, buff, tstart, tlist, tpt, tkey, troot):
+        ni, nf, hf, hg, hn, fs, state, goal, goal_polys, best_g, root_par, bufi, buff, tstart, tlist, tpt, tkey, troot,
+        rem, rpos, hc):
     """Pop and expand up to ``budget`` nodes; returns CONTINUE, FOUND, EXHAUSTED, FULL or BOUNDED.
 
     FULL: fewer than ``margin`` free node slots; the caller grows the arrays and calls again.
@@ -384,8 +411,14 @@ def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
     ``tlist[tstart[p]:tstart[p+1]]`` at ``tpt``; a popped target node settles it: ``tkey[t]`` is
     then its distance and ``troot[t]`` (-1 before) its last corner, or the start's root id; FOUND when ``state[_S_LEFT]``
     reaches 0. A shortest-path query passes ``tstart`` all zeros.
+
+    In that mode a node's h is also at least its root's distance to the nearest unsettled target
+    (``rem``, :func:`_root_h`): that bound grows as targets settle, so a node popped with an
+    older, smaller one is queued again at its current f instead of being expanded (the search
+    then stops widening round targets already settled). ``rpos[t]`` is target t's place in ``rem``.
     """
     start_root = state[_S_START]
+    many = goal[3] != 0.0
     for _ in range(budget):
         if state[_S_HEAP] == 0:
             return EXHAUSTED
@@ -393,7 +426,7 @@ def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
             return FULL  # an expansion takes freed slots first
         if hf[0] > goal[2]:
             return BOUNDED
-        node, _, state[_S_HEAP] = lazy_pop(hf, hg, hn, state[_S_HEAP])
+        node, f, state[_S_HEAP] = lazy_pop(hf, hg, hn, state[_S_HEAP])
         kind, root = ni[node, 0], ni[node, 1]
         g = nf[node, 0]
         if g > best_g[root, 0] + EPS:  # (every root in the heap was reached in this query)
@@ -404,11 +437,27 @@ def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
             if troot[t] < 0:
                 troot[t] = root  # tkey[t] is this node's key: the first popped is the smallest queued
                 state[_S_LEFT] -= 1
+                k = rpos[t]
+                if k > 0:  # no longer among the unsettled: the bounds may grow
+                    last = rem[rem[0]]
+                    rem[k], rpos[last], rpos[t] = last, k, 0
+                    rem[0] -= 1
+                    state[_S_EPOCH] += 1
                 if state[_S_LEFT] == 0:
                     state[_S_FINAL] = node
                     return FOUND
             _free(fs, state, node)
             continue
+        hr = 0.0
+        if many:
+            hx = sx if root == start_root else cx[root]
+            hy = sy if root == start_root else cy[root]
+            hr = _root_h(root, hx, hy, rem, tpt, hc, state)
+            h = hr if kind == _CORNER else max(hr, _segment_distance(hx, hy, nf[node, 1], nf[node, 2], nf[node, 3],
+                                                                     nf[node, 4]))
+            if g + h > f + EPS:  # its bound grew since it was queued
+                state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], node, g + h, -g)
+                continue
         state[_S_EXP] += 1
         if kind == _CORNER:
             parent = ni[node, 4]
@@ -419,7 +468,7 @@ def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
             px = sx if parent == start_root else cx[parent]
             py = sy if parent == start_root else cy[parent]
             _expand_corner(root, parent, g, px, py, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpoly, blocked,
-                           ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff, tstart, tlist, tpt, tkey, troot)
+                           ni, nf, hf, hg, hn, fs, state, goal, best_g, bufi, buff, tstart, tlist, tpt, tkey, troot, hr)
             _free(fs, state, node)
             continue
         poly, prev = ni[node, 2], ni[node, 3]
@@ -455,7 +504,7 @@ def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
                 lx, ly, qx, qy = buff[0, 0], buff[0, 1], buff[0, 2], buff[0, 3]
                 state[_S_EXP] += 1
                 continue
-            _flush(nbuf, bufi, buff, root, g, rx, ry, poly, ni, nf, hf, hg, hn, fs, state, goal)
+            _flush(nbuf, bufi, buff, root, g, rx, ry, poly, ni, nf, hf, hg, hn, fs, state, goal, hr)
             break
         _free(fs, state, node)
     return CONTINUE
