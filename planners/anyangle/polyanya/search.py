@@ -63,6 +63,9 @@ EPS = 1e-9
 
 CONTINUE, FOUND, EXHAUSTED, FULL, BOUNDED = 0, 1, 2, 3, 4
 
+BOUND_TARGETS = 64
+"""The many-target search bounds nodes by the nearest unsettled target once at most this many are left."""
+
 # node int fields: kind, root, poly (a target node: the target), prev, parent; float fields: g, lx, ly, rx, ry
 _INTERVAL, _CORNER, _TARGET = 0, 1, 2
 # state: heap size, node slots used, expansions, final node, start root id, pushes, query stamp, free slots,
@@ -114,7 +117,12 @@ def _root_h(r, rx, ry, rem, tpt, hc, state):
     (``rem[1 : rem[0] + 1]``), a lower bound on any path from r to one of them.
 
     Cached per root in ``hc[r] = (bound, epoch)``; the epoch changes whenever a target settles,
-    so a cached bound is recomputed (larger or equal) only when it may have grown."""
+    so a cached bound is recomputed (larger or equal) only when it may have grown. 0 while more
+    than ``BOUND_TARGETS`` are left: the nearest is then close anyway, and the scan costs more
+    than it saves (a 1000 x 1000 matrix on street-1024 took 8.1 s with no bound, 9.1 s with it
+    scanned every time)."""
+    if rem[0] > BOUND_TARGETS:
+        return 0.0
     if hc[r, 1] == state[_S_EPOCH]:
         return hc[r, 0]
     best = math.inf
