@@ -456,12 +456,12 @@ def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
                     return FOUND
             _free(fs, state, node)
             continue
+        rx = sx if root == start_root else cx[root]  # the root's point (for a corner node, the corner)
+        ry = sy if root == start_root else cy[root]
         hr = 0.0
         if many:
-            hx = sx if root == start_root else cx[root]
-            hy = sy if root == start_root else cy[root]
-            hr = _root_h(root, hx, hy, rem, tpt, hc, state)
-            h = hr if kind == _CORNER else max(hr, _segment_distance(hx, hy, nf[node, 1], nf[node, 2], nf[node, 3],
+            hr = _root_h(root, rx, ry, rem, tpt, hc, state)
+            h = hr if kind == _CORNER else max(hr, _segment_distance(rx, ry, nf[node, 1], nf[node, 2], nf[node, 3],
                                                                      nf[node, 4]))
             if g + h > f + EPS:  # its bound grew since it was queued
                 state[_S_HEAP] = lazy_push(hf, hg, hn, state[_S_HEAP], node, g + h, -g)
@@ -483,8 +483,6 @@ def run(budget, margin, sx, sy, slots, vx, vy, vcorner, enbr, cx, cy, cquad, cpo
         if _in_goal(poly, goal_polys):
             state[_S_FINAL] = node
             return FOUND
-        rx = sx if root == start_root else cx[root]
-        ry = sy if root == start_root else cy[root]
         lx, ly, qx, qy = nf[node, 1], nf[node, 2], nf[node, 3], nf[node, 4]
         while True:
             d1x, d1y = lx - rx, ly - ry
