@@ -57,7 +57,7 @@ def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
     with srv.client() as c:
         assert c.post("/plan", json=QUICK).json()["status"] == "succeeded"
         before = job_count(c)
-    probes: list[tuple[int, float]] = []
+    probes: list[tuple[int, float, float]] = []  # status, seconds taken, when it ended (monotonic)
     posts: list[httpx.Response] = []
     stop = threading.Event()
 
@@ -66,7 +66,7 @@ def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
             while not stop.is_set():
                 t0 = time.monotonic()
                 r = c.get("/healthz")
-                probes.append((r.status_code, time.monotonic() - t0))
+                probes.append((r.status_code, time.monotonic() - t0, time.monotonic()))
                 time.sleep(0.05)
 
     def post() -> None:
@@ -76,6 +76,7 @@ def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
 
     lock = sqlite3.connect(_sqlite_path(srv), timeout=10, isolation_level=None)
     lock.execute("BEGIN EXCLUSIVE")
+    locked_at = time.monotonic()
     threads = [threading.Thread(target=probe), threading.Thread(target=post)]
     for t in threads:
         t.start()
@@ -89,6 +90,7 @@ def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
 
         locked_ready = until(felt, timeout=60, every=0.2, what="the lock being felt")
         time.sleep(2)  # and a while longer, with the probes and posts still going
+    unlocked_at = time.monotonic()
     lock.execute("ROLLBACK")
     lock.close()
     time.sleep(1)
@@ -96,9 +98,12 @@ def test_locked_database_answers_503_or_later_never_500_and_healthz_stays_fast(
     for t in threads:
         t.join(60)
 
-    assert probes and all(code == 200 for code, _ in probes)
-    slowest = max(s for _, s in probes)
-    assert slowest < 1.0, f"/healthz took {slowest:.3f} s while the database was locked"  # generous: a slow machine
+    assert probes and all(code == 200 for code, _, _ in probes)
+    slowest = max(s for _, s, _ in probes)
+    # /healthz never waits on the database: probes kept ending while the lock was held (one that
+    # waited would end only after the rollback). Counted, not timed: a slow machine cannot fail it.
+    during = [end for _, _, end in probes if locked_at + 0.5 < end < unlocked_at]
+    assert len(during) >= 3, f"{len(during)} /healthz probes ended in the {unlocked_at - locked_at:.1f} s the database was locked (slowest {slowest:.3f} s)"
     print(f"lock: {len(probes)} /healthz probes, slowest {slowest * 1000:.0f} ms; POST answers {sorted(set(codes := [r.status_code for r in posts]))}")
     codes = [r.status_code for r in posts]
     assert 503 in codes, codes  # the lock was felt, and answered
