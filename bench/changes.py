@@ -113,9 +113,11 @@ def _repair_vs_scratch(
     pair = _Pairs(grid, rng)
     repairs, scratch, held = [], [], []
     for _ in range(rounds):
-        _, grid = _change(grid, rng)
+        body, grid = _change(grid, rng)
+        x0, y0, x1, y1 = body["changes"][0]["rect"]
+        cells = (x0, y0, x1, y1)  # what a PATCH hands its worker: the box of the change
         t0 = time.perf_counter()
-        repaired = repair_mesh(mesh, Geometry(grid))
+        repaired = repair_mesh(mesh, Geometry(grid), cells)
         repairs.append(time.perf_counter() - t0)
         seconds, built = _from_scratch(grid, *pair(grid))
         scratch.append(seconds)

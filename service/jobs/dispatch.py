@@ -292,10 +292,13 @@ class Dispatcher:
 
     # -- events from the backend -----------------------------------------------------------
 
-    async def prepare(self, packed: PackedMap, wait_s: float, parent: str | None = None) -> bool:
+    async def prepare(
+        self, packed: PackedMap, wait_s: float, parent: str | None = None, cells: tuple[int, int, int, int] | None = None
+    ) -> bool:
         """Let an idle worker of the backend prepare a new map version made from ``parent`` (a
-        hint; see QueueBackend.prepare) and wait up to ``wait_s`` for it: True if it is prepared."""
-        fut = self.backend.prepare(packed, parent)
+        hint; see QueueBackend.prepare) and wait up to ``wait_s`` for it: True if it is prepared.
+        ``cells``: the box ``(x0, y0, x1, y1)`` of the cells that differ from ``parent``."""
+        fut = self.backend.prepare(packed, parent, cells)
         if fut is None:
             return False
         try:

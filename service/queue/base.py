@@ -144,8 +144,10 @@ class QueueBackend(abc.ABC):
     @abc.abstractmethod
     def status(self) -> QueueStatus: ...
 
-    def prepare(self, packed: PackedMap, parent: str | None = None) -> asyncio.Future[None] | None:
+    def prepare(
+        self, packed: PackedMap, parent: str | None = None, cells: tuple[int, int, int, int] | None = None
+    ) -> asyncio.Future[None] | None:
         """Ask an idle worker to prepare a map before its first job (a version just made by PATCH
-        from ``parent``): a hint, never an error. A future resolved once it is prepared, or None
+        from ``parent``, differing from it in the box ``cells`` = ``(x0, y0, x1, y1)``): a hint, never an error. A future resolved once it is prepared, or None
         when nothing was sent; the default sends nothing (Celery workers, the in-process backend)."""
         return None

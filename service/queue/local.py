@@ -273,7 +273,9 @@ class LocalQueue(QueueBackend):
             w = next((w for w in idle if rec.spec.map_id in w.lru), idle[0])
             self._send(w, rec, packed)  # a worker that just died is dropped and the job kept first in line
 
-    def prepare(self, packed: PackedMap, parent: str | None = None) -> asyncio.Future[None] | None:
+    def prepare(
+        self, packed: PackedMap, parent: str | None = None, cells: tuple[int, int, int, int] | None = None
+    ) -> asyncio.Future[None] | None:
         """Send the map to one idle worker to prepare (geometry, connectivity, the exact mesh at
         clearance 0) while no job waits; the future resolves when it answers ``prepared``, and
         jobs on that map then go to it (:meth:`_dispatch`). No job is sent to it meanwhile;
@@ -288,10 +290,11 @@ class LocalQueue(QueueBackend):
         w = next((w for w in idle if packed.id in w.lru), None)
         w = w or next((w for w in idle if parent is not None and parent in w.lru), idle[0])
         missing, _ = w.lru.touch(packed.id, packed.width * packed.height)
-        cells = (packed.width, packed.height, packed.cells) if missing else None
+        grid = (packed.width, packed.height, packed.cells) if missing else None
+        changed = None if cells is None else list(cells)
         try:
             with _blocking(w.conn):
-                send_message(w.conn, ("prepare", 0, {"map_id": packed.id, "parent": parent}, cells))
+                send_message(w.conn, ("prepare", 0, {"map_id": packed.id, "parent": parent, "cells": changed}, grid))
         except OSError:
             self._on_exit(w)
             return None

@@ -3,9 +3,9 @@
 Planning is CPU-bound, so it runs here and never on the API's event loop. A worker takes
 one job at a time over its pipe: ``("job", seq, spec, cells[, costmaps])`` in, ``("done", seq,
 outcome)`` out, where ``cells`` is sent only the first time this worker needs a map
-(:class:`~service.runner.problems.MapLRU`). ``("prepare", 0, {"map_id", "parent"}, cells)`` (a
-map version just made, and the map it was made from) builds what that map's first job would,
-repairing the parent's mesh where this worker holds it, and answers ``("prepared", 0, None)``.
+(:class:`~service.runner.problems.MapLRU`). ``("prepare", 0, {"map_id", "parent", "cells"}, cells)`` (a
+map version just made, the map it was made from and the box of cells where they differ) builds what
+that map's first job would, repairing the parent's mesh where this worker holds it, and answers ``("prepared", 0, None)``.
 """
 
 from __future__ import annotations
@@ -49,13 +49,17 @@ def warm_up() -> list[str]:
     return available
 
 
-def prepare_map(problems: ProblemCache, map_id: str, packed: Any, parent: str | None = None) -> None:
+def prepare_map(
+    problems: ProblemCache, map_id: str, packed: Any, parent: str | None = None,
+    cells: tuple[int, int, int, int] | None = None,
+) -> None:
     """What the first job on a map would build: its grid, its geometry at clearance 0 and the
     exact planner's mesh (all cached for the jobs).
 
     For a version made from ``parent`` by a change, the mesh is repaired from the parent's
     when this worker holds it (:func:`planners.anyangle.polyanya.prepare_from`), which is
-    local to the change; the geometry then answers connectivity from the mesh."""
+    local to the change (``cells``, the box of cells where the two differ, spares it comparing the
+    maps whole); the geometry then answers connectivity from the mesh."""
     # imported here: the API process imports this module too
     from planners.anyangle.polyanya import prepare as prepare_mesh
     from planners.anyangle.polyanya import prepare_from
@@ -65,8 +69,10 @@ def prepare_map(problems: ProblemCache, map_id: str, packed: Any, parent: str | 
         problems.add_or_touch(map_id, packed)
         geo = problems.geometry(map_id, 0.0)
         held = parent is not None and problems.holds(parent)
-        mesh = prepare_from(problems.geometry(str(parent), 0.0), geo) if held else prepare_mesh(geo)
+        mesh = prepare_from(problems.geometry(str(parent), 0.0), geo, cells) if held else prepare_mesh(geo)
         how = f"repaired from {parent}" if mesh.repaired else "built"
+        if mesh.repaired and held and cells is not None:
+            how += f" around cells {list(cells)}"
         log.info("map %s prepared: mesh %s in %.1f ms", map_id, how, 1e3 * (time.perf_counter() - t0))
     except Exception:  # a hint that failed costs the job its own preparation, nothing more
         log.exception("preparing map %s failed", map_id)
@@ -114,7 +120,8 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
             return
         what, seq, spec_dict, packed, *rest = msg
         if what == "prepare":  # a hint (a new map version): never the worker's end
-            prepare_map(problems, spec_dict["map_id"], packed, spec_dict.get("parent"))
+            cells = spec_dict.get("cells")
+            prepare_map(problems, spec_dict["map_id"], packed, spec_dict.get("parent"), None if cells is None else tuple(cells))
             try:
                 send_message(conn, ("prepared", seq, None))
             except (BrokenPipeError, OSError):

@@ -150,6 +150,50 @@ def test_repairs_on_a_large_map_answer_as_a_mesh_built_from_scratch() -> None:
         grid, mesh = changed, repaired
 
 
+def _same_mesh(a: Mesh, b: Mesh) -> bool:
+    """The same decomposition under the same ids: grids, boxes, corners, regions and every polygon's slots."""
+    grids = all(np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f))) for f in ("rect_poly", "corner_at"))
+    arrays = all(np.array_equal(getattr(a, f), getattr(b, f), equal_nan=f in ("cx", "cy"))
+                 for f in ("box", "cx", "cy", "cquad", "cpoly", "pcomp", "pdead", "pparent"))
+    sa, sb = _polygon_slots(a), _polygon_slots(b)
+    return grids and arrays and sa.keys() == sb.keys() and all(
+        all(np.array_equal(x, y) for x, y in zip(sa[p], sb[p], strict=True)) for p in sa)
+
+
+@pytest.mark.parametrize("clearance", [0.0, 0.35, 1.3])
+def test_a_repair_told_the_box_of_the_change_compares_only_there_and_makes_the_same_mesh(clearance: float) -> None:
+    """The box a PATCH knows (the change's cells, here sometimes a few cells wider, as a rectangle
+    that blocks cells already blocked is) gives the very mesh of a repair that compares the two maps
+    whole, at clearance 0 and above it (where a cell's change reaches the rectangles within the
+    clearance of it), and that mesh still answers as one built from scratch."""
+    rng = np.random.default_rng(int(clearance * 100) + 5)
+    grid = rng.random((30, 34)) < 0.22
+    told = plain = build_mesh(Geometry(grid, clearance))
+    for step in range(16):
+        h, w = grid.shape
+        x0, y0 = int(rng.integers(0, w - 4)), int(rng.integers(0, h - 4))
+        x1, y1 = x0 + int(rng.integers(0, 4)), y0 + int(rng.integers(0, 4))
+        changed = grid.copy()
+        changed[y0 : y1 + 1, x0 : x1 + 1] = step % 3 != 0
+        geo = Geometry(changed, clearance)
+        wide = int(rng.integers(0, 3)) * (step % 2)
+        box = (max(x0 - wide, 0), max(y0 - wide, 0), min(x1 + wide, w - 1), min(y1 + wide, h - 1))
+        told, plain = repair_mesh(told, geo, box), repair_mesh(plain, geo)
+        assert told.repaired == plain.repaired
+        assert _same_mesh(told, plain)
+        _assert_decomposes(told, geo)
+        full = build_mesh(geo)
+        free = np.argwhere(~geo.covered[1:-1, 1:-1]) if clearance == 0 else np.argwhere(~changed)
+        for _ in range(10):
+            s, t = free[rng.integers(len(free))][::-1].astype(float), free[rng.integers(len(free))][::-1].astype(float)
+            if geo.points_free([s, t]).all():
+                a, b = polyanya.shortest_path(told, s, t).length, polyanya.shortest_path(full, s, t).length
+                assert a == b or abs(a - b) <= 1e-9
+        grid = changed
+    unchanged = repair_mesh(told, Geometry(grid, clearance), (0, 0, 3, 3))
+    assert unchanged is told  # nothing differs in the box: the mesh itself
+
+
 def test_the_old_mesh_is_left_as_it_was_and_a_change_of_nothing_is_the_old_mesh() -> None:
     grid = np.random.default_rng(3).random((30, 30)) < 0.25
     mesh = build_mesh(Geometry(grid))

@@ -374,8 +374,9 @@ def test_a_lone_worker_prepares_a_version_then_plans_on_it(make_server: Any) -> 
 
 def test_a_chain_of_versions_is_repaired_on_the_worker_that_holds_the_map(make_server: Any) -> None:
     """A map in use (planned on), then five PATCHes in a row: each version's mesh is repaired from
-    its parent's on the worker that holds the parent (the worker's log says so), and 60 exact
-    queries on each version have the lengths of the grid prepared from scratch here (1e-9)."""
+    its parent's on the worker that holds the parent (the worker's log says so, with the box of
+    the cells that changed, computed here from the two grids), and 60 exact queries on each
+    version have the lengths of the grid prepared from scratch here (1e-9)."""
     srv = make_server(GRIDPLAN_WORKERS="2", GRIDPLAN_LOG_LEVEL="info").start()
     grid = _random_grid(11, 80, 80, 0.2)
     rng = np.random.default_rng(5)
@@ -385,6 +386,7 @@ def test_a_chain_of_versions_is_repaired_on_the_worker_that_holds_the_map(make_s
         first = c.post("/plan", params={"wait": 60}, json={"map": {"id": parent}, "start": free[0], "goal": free[-1],
                                                            "algorithm": "exact"})  # fmt: skip
         assert first.status_code in (200, 422) and first.json().get("code", "closed_environment") == "closed_environment"
+        before = grid
         for k in range(5):
             x, y = (int(v) for v in rng.integers(0, 74, 2))
             r = c.patch(f"/maps/{parent}", json={"changes": [{"rect": [x, y, x + 5, y + 5], "blocked": k % 2 == 0}]})
@@ -404,5 +406,7 @@ def test_a_chain_of_versions_is_repaired_on_the_worker_that_holds_the_map(make_s
                     assert got["length"] is None, (s, g, got)
                     continue
                 assert got["length"] == pytest.approx(res.length, abs=1e-9), (s, g)
-            assert f"map {vid} prepared: mesh repaired from {parent}" in srv.log_path.read_text(), srv.log()
-            parent = vid
+            ys, xs = np.nonzero(before != want)
+            box = [int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())]
+            assert f"map {vid} prepared: mesh repaired from {parent} around cells {box}" in srv.log_path.read_text(), srv.log()
+            parent, before = vid, want

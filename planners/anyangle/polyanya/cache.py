@@ -51,20 +51,21 @@ def prepare(geo: Geometry) -> Mesh:
     return _prepared(geo, None)
 
 
-def prepare_from(parent: Geometry, geo: Geometry) -> Mesh:
+def prepare_from(parent: Geometry, geo: Geometry, cells: tuple[int, int, int, int] | None = None) -> Mesh:
     """:func:`prepare` for a changed map: when ``parent``'s mesh (the map before the change, same
     size and clearance) is cached, ``geo``'s is repaired from it locally (:mod:`.repair`),
-    else built. The answers are those of a full build either way."""
-    return _prepared(geo, parent)
+    else built. The answers are those of a full build either way. ``cells`` ``(x0, y0, x1, y1)``:
+    a box holding every cell that differs from ``parent`` (see :func:`~.repair.repair_mesh`)."""
+    return _prepared(geo, parent, cells)
 
 
-def _prepared(geo: Geometry, parent: Geometry | None) -> Mesh:
+def _prepared(geo: Geometry, parent: Geometry | None, cells: tuple[int, int, int, int] | None = None) -> Mesh:
     key = geo.content_key
     with _lock:
         mesh = _cache.get(key)
         old = None if mesh is not None or parent is None else _cache.get(parent.content_key)
     if mesh is None:
-        mesh = build_mesh(geo) if old is None else repair_mesh(old, geo)
+        mesh = build_mesh(geo) if old is None else repair_mesh(old, geo, cells)
         with _lock:
             _cache.put(key, mesh, mesh.nbytes)
     geo.share_regions(mesh.rect_poly, mesh.pcomp)

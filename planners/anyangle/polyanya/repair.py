@@ -98,11 +98,22 @@ def _corner_quadrants(cov, rect_poly, corner_at, cpoly, j0, j1, i0, i1):
                 cpoly[c, 3] = rect_poly[j, i + 1]
 
 
-def _changed_box(cov: NDArray[np.bool_], old: NDArray[np.bool_]) -> tuple[int, int, int, int] | None:
+def _changed_box(
+    cov: NDArray[np.bool_], old: NDArray[np.bool_], window: tuple[int, int, int, int] | None = None
+) -> tuple[int, int, int, int] | None:
     """Rows ``r0..r1`` and columns ``c0..c1`` of every rectangle whose cover differs (None: none).
 
-    The rows first, comparing the two maps eight bytes at a time (a change touches few rows,
-    and a map-sized boolean temporary cost more than the rest of a small repair's set-up)."""
+    ``window`` (rows ``j0..j1``, columns ``i0..i1``) holds every rectangle that may differ: only
+    it is compared. Without one the rows come first, comparing the two maps eight bytes at a
+    time (a change touches few rows, and a map-sized boolean temporary cost more than the rest
+    of a small repair's set-up)."""
+    if window is not None:
+        j0, j1, i0, i1 = window
+        diff = cov[j0 : j1 + 1, i0 : i1 + 1] != old[j0 : j1 + 1, i0 : i1 + 1]
+        rows, cols = np.flatnonzero(diff.any(axis=1)), np.flatnonzero(diff.any(axis=0))
+        if len(rows) == 0:
+            return None
+        return j0 + int(rows[0]), j0 + int(rows[-1]), i0 + int(cols[0]), i0 + int(cols[-1])
     a, b = np.ascontiguousarray(cov).reshape(-1), np.ascontiguousarray(old).reshape(-1)
     n8 = a.size // 8 * 8
     words = np.flatnonzero(a[:n8].view(np.uint64) != b[:n8].view(np.uint64))
@@ -116,6 +127,19 @@ def _changed_box(cov: NDArray[np.bool_], old: NDArray[np.bool_]) -> tuple[int, i
     diff = cov[j0 : j1 + 1] != old[j0 : j1 + 1]
     rows, cols = np.flatnonzero(diff.any(axis=1)), np.flatnonzero(diff.any(axis=0))
     return j0 + int(rows[0]), j0 + int(rows[-1]), int(cols[0]), int(cols[-1])
+
+
+def _rectangles_of_cells(geo: Geometry, cells: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """Rows and columns ``(j0, j1, i0, i1)`` of the elementary rectangles whose cover the cells
+    ``x0..x1, y0..y1`` (``cells = (x0, y0, x1, y1)``) can change: those within the clearance of
+    them, one more each side (a rectangle ``i`` spans the lines ``xs[i-1] .. xs[i]``)."""
+    x0, y0, x1, y1 = cells
+    d = geo.clearance
+    i0 = int(np.searchsorted(geo.xs, x0 - 0.5 - d, "right")) - 1
+    i1 = int(np.searchsorted(geo.xs, x1 + 0.5 + d, "left")) + 1
+    j0 = int(np.searchsorted(geo.ys, y0 - 0.5 - d, "right")) - 1
+    j1 = int(np.searchsorted(geo.ys, y1 + 0.5 + d, "left")) + 1
+    return max(j0, 0), min(j1, len(geo.ys)), max(i0, 0), min(i1, len(geo.xs))
 
 
 def _take_ids(free: NDArray[np.int64], need: int, n: int) -> NDArray[np.int64]:
@@ -134,14 +158,18 @@ def _grown(a: NDArray[Any], n: int, fill: Any) -> NDArray[Any]:
     return out
 
 
-def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
+def repair_mesh(old: Mesh, geo: Geometry, cells: tuple[int, int, int, int] | None = None) -> Mesh:
     """The mesh of ``geo``, made from ``old`` (the mesh of the same map before a change) by local repair.
 
     ``geo`` must have the same lines as ``old`` (same map size and clearance); otherwise, and
     when the change reaches most of the map, this is :func:`~.mesh.build_mesh`. The old mesh is
     not modified (its map version keeps planning on it); its two map-sized grids share their
     buffers with the new mesh's (:class:`~planners.support.versioned.VersionedGrid`), so the
-    repair writes only the cells it changes instead of copying megabytes."""
+    repair writes only the cells it changes instead of copying megabytes.
+
+    ``cells`` ``(x0, y0, x1, y1)``, when given, bounds every grid cell that differs from the old
+    mesh's map (what a PATCH knows): only the rectangles around it are compared, instead of
+    the two maps whole (2 MB read on a 1024² map)."""
     t0 = time.perf_counter()
     cov = np.ascontiguousarray(geo.covered)
     if (
@@ -151,7 +179,8 @@ def repair_mesh(old: Mesh, geo: Geometry) -> Mesh:
         or old.n_polygons == 0
     ):
         return build_mesh(geo)
-    box_changed = _changed_box(cov, old.covered)
+    reach = None if cells is None else _rectangles_of_cells(geo, cells)
+    box_changed = _changed_box(cov, old.covered, reach)
     if box_changed is None:
         return old
     r0, r1, c0, c1 = box_changed

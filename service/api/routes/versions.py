@@ -114,7 +114,7 @@ async def patch_map(
     state.catalog.remember(applied.packed)
     now = utcnow()
     # while the version is written, an idle worker builds what its first plan would (its mesh, repaired from the parent's)
-    prepared = asyncio.ensure_future(state.dispatcher.prepare(applied.packed, PREPARE_WAIT_S, parent.id))
+    prepared = asyncio.ensure_future(state.dispatcher.prepare(applied.packed, PREPARE_WAIT_S, parent.id, applied.cells))
     # and this process builds the geometry a plan's intake checks the endpoints on (the grid is at hand)
     checked = asyncio.ensure_future(run_in_threadpool(state.catalog.geometry, applied.packed, 0.0, applied.grid))
     try:
