@@ -124,13 +124,18 @@ class Route:
 
 def polygons_at(mesh: Mesh, x: float, y: float) -> NDArray[np.int32]:
     """Ids of the (closed) polygons holding a point: 1, 2 or up to 4 on lines and crossings."""
+    return np.array(_polygons_at(mesh, x, y), dtype=np.int32)
+
+
+def _polygons_at(mesh: Mesh, x: float, y: float) -> list[int]:
+    """:func:`polygons_at` as a sorted list (a query reads it a few times before any kernel does)."""
     xl, xh, _ = locate(x, mesh.xs, TOL)
     yl, yh, _ = locate(y, mesh.ys, TOL)
     rp = mesh.rect_poly
     ny, nx = rp.shape
-    ids = set(rp.cells([(j, i) for j in {yl, yh} for i in {xl, xh} if 0 <= j < ny and 0 <= i < nx]))
-    ids.discard(-1)
-    return np.array(sorted(ids), dtype=np.int32)
+    keys = [(j, i) for j in ((yl,) if yl == yh else (yl, yh)) for i in ((xl,) if xl == xh else (xl, xh))
+            if 0 <= j < ny and 0 <= i < nx]
+    return sorted({p for p in rp.cells(keys) if p >= 0})
 
 
 def _free(mesh: Mesh, x: float, y: float) -> bool:
@@ -154,23 +159,25 @@ def shortest_path(
     """
     s = np.asarray(start, dtype=float).reshape(2)
     t = np.asarray(goal, dtype=float).reshape(2)
-    if not (_free(mesh, s[0], s[1]) and _free(mesh, t[0], t[1])):
+    s0, s1, t0, t1 = float(s[0]), float(s[1]), float(t[0]), float(t[1])  # Python floats: a handful of scalar steps
+    if not (_free(mesh, s0, s1) and _free(mesh, t0, t1)):
         return Route(None, math.inf)
-    if np.abs(s - t).max() <= TOL:
-        return Route(np.array([s, t]), float(math.hypot(*(t - s))))
+    if abs(s0 - t0) <= TOL and abs(s1 - t1) <= TOL:
+        return Route(np.array([s, t]), math.hypot(t0 - s0, t1 - s1))
     # Endpoints within TOL of a line count as on it (../shared/DESIGN.md §1): put them there exactly.
-    sx, sy = snap(float(s[0]), mesh.xs, TOL), snap(float(s[1]), mesh.ys, TOL)
-    gx, gy = snap(float(t[0]), mesh.xs, TOL), snap(float(t[1]), mesh.ys, TOL)
-    sp, gp = polygons_at(mesh, sx, sy), polygons_at(mesh, gx, gy)
-    if len(sp) == 0 or len(gp) == 0 or mesh.pcomp[sp[0]] != mesh.pcomp[gp[0]]:
+    sx, sy = snap(s0, mesh.xs, TOL), snap(s1, mesh.ys, TOL)
+    gx, gy = snap(t0, mesh.xs, TOL), snap(t1, mesh.ys, TOL)
+    sp, gp = _polygons_at(mesh, sx, sy), _polygons_at(mesh, gx, gy)
+    if not sp or not gp or mesh.pcomp[sp[0]] != mesh.pcomp[gp[0]]:
         return Route(None, math.inf)
-    if not set(sp.tolist()).isdisjoint(gp.tolist()):  # one convex polygon holds both: the straight segment
-        return Route(np.array([s, t]), float(math.hypot(*(t - s))))
+    if not set(sp).isdisjoint(gp):  # one convex polygon holds both: the straight segment
+        return Route(np.array([s, t]), math.hypot(t0 - s0, t1 - s1))
 
     ws = _workspace(mesh)
-    opened = _open_trees(mesh, ws, sp.tolist() + gp.tolist())
+    opened = _open_trees(mesh, ws, sp + gp)
     try:
-        return _search(mesh, ws, s, t, sx, sy, gx, gy, sp, gp, deadline, stop)
+        return _search(mesh, ws, s, t, sx, sy, gx, gy, np.array(sp, dtype=np.int32), np.array(gp, dtype=np.int32),
+                       deadline, stop)
     finally:
         ws.blocked[opened] = True
         ws.busy = False
@@ -305,6 +312,6 @@ def _search(mesh: Mesh, ws: _Workspace, s: NDArray[np.float64], t: NDArray[np.fl
         if p != kept[-1]:  # a bend at the goal itself
             kept.append(p)
     path = np.array(kept)
-    d = np.diff(path, axis=0)
+    d = path[1:] - path[:-1]
     length = float(np.hypot(d[:, 0], d[:, 1]).sum())
     return Route(path, length, int(state[2]), int(state[5]))
