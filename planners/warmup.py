@@ -169,13 +169,16 @@ def _warm_the_rest(say: Callable[[str], None]) -> None:
         distance_matrix(geo, [s, g, (3.0, 4.0)], paths=True, threads=1)
         if s[0] == round(s[0]):
             distance_matrix(geo, [s, g], [(3, 4)], algorithm="astar", threads=1)
-    from .tour import order_tour  # tour orders: exact, and local search beyond 12 waypoints
+    from .tour import order_tour, polish  # tour orders: exact, and local search beyond 12 waypoints
 
     say("warming the tour orders")
     pts = np.random.default_rng(0).random((16, 2))
     d = np.hypot(*(pts[:, None] - pts[None]).T)
     order_tour(d, 5, 0, optimize=True)
     order_tour(d, 14, None, optimize=True, deadline_s=0.2)
+    # the kicks of the iterated local search: order_tour reaches them only with time left after VROOM,
+    # which this small budget may not leave (a first 50-waypoint tour then compiled them: 3 s)
+    polish(d, list(range(14)), None, seconds=0.01)
     from .mapf import warmup as mapf_warmup  # many agents: PIBT, LaCAM*, CBS, the space-time search
 
     say("warming the multi-agent solvers")

@@ -23,6 +23,18 @@ def _warmup() -> dict:
     return json.loads(lines[-1])
 
 
+_TOUR_AFTER_WARMUP = """
+import json, numpy as np
+from planners.tour import order_tour
+from planners.warmup import compile_stats
+pts = np.random.default_rng(5).random((51, 2)) * 100
+d = np.hypot(*(pts[:, None] - pts[None]).T)
+for end in (None, 0):
+    order_tour(d, 50, end, optimize=True, deadline_s=1.0)
+print(json.dumps(compile_stats()))
+"""
+
+
 def test_warmup_covers_every_algorithm_and_a_second_run_compiles_nothing():
     first = _warmup()
     assert first["available"] == list(ALGORITHMS)
@@ -30,3 +42,8 @@ def test_warmup_covers_every_algorithm_and_a_second_run_compiles_nothing():
     assert second["available"] == list(ALGORITHMS)
     assert second["compiled"] == 0, second
     assert second["loaded"] > 0, second
+    # what the warm-up's small cases may miss: a 50-waypoint tour (VROOM, then local search with kicks)
+    out = subprocess.run([sys.executable, "-c", _TOUR_AFTER_WARMUP], cwd=ROOT, capture_output=True, text=True,
+                         timeout=600, check=True)  # fmt: skip
+    tour = json.loads(out.stdout.strip().splitlines()[-1])
+    assert tour["compiled"] == 0 and tour["loaded"] > 0, tour
