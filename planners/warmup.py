@@ -116,7 +116,47 @@ def warm_up(say: Callable[[str], None] | None = None, *, everything: bool = Fals
     _warm_repair(say)
     if everything:
         _warm_the_rest(say)
+        _warm_other_paths(say)
     return available
+
+
+def _warm_other_paths(say: Callable[[str], None]) -> None:
+    """Paths the cases above do not take, each of which compiled its kernels in a first real
+    request (seconds, found by running the test suite on a cache filled by this warm-up): grids
+    as the service holds them (read-only: numba compiles another specialisation), MPSO* and MGA*
+    on their other roadmaps (what large maps use), a CBS conflict with its MDDs, the endpoint
+    test of the visibility graph without the sweep, and two fallbacks: Theta*'s when its work
+    budget runs out, ``exact``'s upper-bound path when its deadline passes."""
+    from .anyangle import visgraph
+    from .anyangle.visibility import GridArrays, upper_bound_path
+    from .costs import Costs, inflation_layer, path_clearance
+    from .grid import thetastar
+    from .mapf.api import solve as solve_mapf
+    from .mapf.instance import Instance
+
+    say("warming the other paths: read-only grids, roadmaps, CBS conflicts, fallbacks")
+    frozen = _GRID.copy()
+    frozen.flags.writeable = False
+    costs = Costs(inflation_layer(frozen, robot_radius=0.3, inflation_radius=2.0, cost_scaling_factor=1.0), 1.0)
+    for d, s, g in _CASES:
+        for name in ("astar", "thetastar", "exact"):
+            result = plan(Problem.create(frozen, s, g, d), name, seed=0, costs=costs if name != "exact" else None)
+            if result.path is not None:
+                path_clearance(result.path, frozen)
+        for name, roadmaps in (("mpso", ("cells", "corners", "route")), ("mga", ("cells", "corners", "mesh"))):
+            for roadmap in roadmaps:
+                plan(Problem.create(_GRID, s, g, d), name, seed=0, params={"roadmap": roadmap},
+                     termination=Termination(timeout_s=60.0, max_iterations=3))  # fmt: skip
+        problem = Problem.create(_GRID, s, g, d)
+        visgraph.prepared(problem.geometry).shortest(np.array(s, float), np.array(g, float), sweep=False)
+        upper_bound_path(GridArrays(problem.geometry), np.array(s, float), np.array(g, float))
+        budget = thetastar.WORK_BUDGET_MIN, thetastar.WORK_BUDGET_PER_CELL
+        thetastar.WORK_BUDGET_MIN, thetastar.WORK_BUDGET_PER_CELL = 0, 0.0  # out of budget at once: the fallback
+        try:
+            plan(problem, "thetastar", seed=0)
+        finally:
+            thetastar.WORK_BUDGET_MIN, thetastar.WORK_BUDGET_PER_CELL = budget
+    solve_mapf(Instance.create(np.zeros((3, 3), dtype=bool), [[0, 1], [2, 1]], [[2, 1], [0, 1]]), "cbs")  # a head-on swap
 
 
 def _warm_costs(say: Callable[[str], None]) -> None:
