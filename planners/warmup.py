@@ -22,6 +22,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .api import plan
 from .problem import Problem
@@ -129,20 +130,15 @@ def _warm_other_paths(say: Callable[[str], None]) -> None:
     budget runs out, ``exact``'s upper-bound path when its deadline passes."""
     from .anyangle import visgraph
     from .anyangle.visibility import GridArrays, upper_bound_path
-    from .costs import Costs, inflation_layer, path_clearance
     from .grid import thetastar
     from .mapf.api import solve as solve_mapf
     from .mapf.instance import Instance
 
-    say("warming the other paths: read-only grids, roadmaps, CBS conflicts, fallbacks")
     frozen = _GRID.copy()
     frozen.flags.writeable = False
-    costs = Costs(inflation_layer(frozen, robot_radius=0.3, inflation_radius=2.0, cost_scaling_factor=1.0), 1.0)
+    _warm_costs(say, frozen)
+    say("warming the other paths: roadmaps, CBS conflicts, fallbacks")
     for d, s, g in _CASES:
-        for name in ("astar", "thetastar", "exact"):
-            result = plan(Problem.create(frozen, s, g, d), name, seed=0, costs=costs if name != "exact" else None)
-            if result.path is not None:
-                path_clearance(result.path, frozen)
         for name, roadmaps in (("mpso", ("cells", "corners", "route")), ("mga", ("cells", "corners", "mesh"))):
             for roadmap in roadmaps:
                 plan(Problem.create(_GRID, s, g, d), name, seed=0, params={"roadmap": roadmap},
@@ -159,22 +155,24 @@ def _warm_other_paths(say: Callable[[str], None]) -> None:
     solve_mapf(Instance.create(np.zeros((3, 3), dtype=bool), [[0, 1], [2, 1]], [[2, 1], [0, 1]]), "cbs")  # a head-on swap
 
 
-def _warm_costs(say: Callable[[str], None]) -> None:
-    """A cost layer (§1c): its distance field, the cost-minimising A* and shortcut pass."""
+def _warm_costs(say: Callable[[str], None], grid: NDArray[np.bool_] | None = None) -> None:
+    """A cost layer (§1c) on ``grid`` (default the warm-up map): its distance field, the
+    cost-minimising A* and shortcut pass."""
     from .costs import Costs, inflation_layer, path_clearance
     from .geometry import Geometry
     from .grid import gridgraph, landmarks
 
-    say("warming the cost layer")
-    costs = Costs(inflation_layer(_GRID, robot_radius=0.3, inflation_radius=2.0, cost_scaling_factor=1.0), 1.0)
+    grid = _GRID if grid is None else grid
+    say("warming the cost layer" + ("" if grid.flags.writeable else " on a read-only grid"))
+    costs = Costs(inflation_layer(grid, robot_radius=0.3, inflation_radius=2.0, cost_scaling_factor=1.0), 1.0)
     for d, s, g in _CASES:
         for name in ("astar", "thetastar"):
-            result = plan(Problem.create(_GRID, s, g, d), name, seed=0, costs=costs)
+            result = plan(Problem.create(grid, s, g, d), name, seed=0, costs=costs)
             if result.path is not None:
-                path_clearance(result.path, _GRID)
+                path_clearance(result.path, grid)
     # the landmark table's Dijkstra (built for large graphs only, so the plans above skip it)
-    valid, mask = gridgraph.graph_moves(Geometry(_GRID, 0.0))
-    landmarks.cost_distances(mask, _GRID.shape[1], np.ascontiguousarray(costs.factors).ravel(), int(np.flatnonzero(valid)[0]))
+    valid, mask = gridgraph.graph_moves(Geometry(grid, 0.0))
+    landmarks.cost_distances(mask, grid.shape[1], np.ascontiguousarray(costs.factors).ravel(), int(np.flatnonzero(valid)[0]))
 
 
 def _warm_discs(say: Callable[[str], None]) -> None:

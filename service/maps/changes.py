@@ -78,7 +78,7 @@ def apply_changes(parent: PackedMap, units: str, changes: Sequence[Any]) -> Appl
     grid = old.copy()
     unknown = unpack_unknown(parent)
     unknown = None if unknown is None else unknown.copy()
-    reach: list[tuple[int, int, int, int]] = []  # each change's bounding box (x0, y0, x1, y1)
+    reach: list[tuple[int, int, int, int] | None] = []  # each change's bounding box (x0, y0, x1, y1)
     for index, change in enumerate(changes):
         mask = covered_cells(change, index, parent, metres)
         grid[mask] = bool(change.blocked)
@@ -91,35 +91,38 @@ def apply_changes(parent: PackedMap, units: str, changes: Sequence[Any]) -> Appl
     return Applied(packed, grid, blocked, freed, cells)
 
 
-def _bounding_box(index: NDArray[np.bool_] | tuple[Any, ...]) -> tuple[int, int, int, int]:
-    """``(x0, y0, x1, y1)`` of what :func:`covered_cells` returned (a slice pair or a mask; x0 > x1: nothing)."""
+def _bounding_box(index: NDArray[np.bool_] | tuple[Any, ...]) -> tuple[int, int, int, int] | None:
+    """``(x0, y0, x1, y1)`` of what :func:`covered_cells` returned (a slice pair or a mask; None: nothing)."""
     if isinstance(index, tuple):
         rows, cols = index
         return cols.start, rows.start, cols.stop - 1, rows.stop - 1
-    ys, xs = np.flatnonzero(index.any(axis=1)), np.flatnonzero(index.any(axis=0))
+    return _mask_box(index)
+
+
+def _mask_box(mask: NDArray[np.bool_]) -> tuple[int, int, int, int] | None:
+    """``(x0, y0, x1, y1)`` of the True cells of ``mask`` (None: none)."""
+    ys, xs = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     if len(ys) == 0:
-        return 0, 0, -1, -1
+        return None
     return int(xs[0]), int(ys[0]), int(xs[-1]), int(ys[-1])
 
 
 def _difference(
-    old: NDArray[np.bool_], new: NDArray[np.bool_], reach: list[tuple[int, int, int, int]]
+    old: NDArray[np.bool_], new: NDArray[np.bool_], reach: list[tuple[int, int, int, int] | None]
 ) -> tuple[int, int, tuple[int, int, int, int] | None]:
     """Cells blocked and freed from ``old`` to ``new``, and their bounding box, compared only
     inside the union of the changes' boxes ``reach`` (no cell outside them can differ)."""
-    boxes = [b for b in reach if b[0] <= b[2] and b[1] <= b[3]]
+    boxes = [b for b in reach if b is not None]
     if not boxes:
         return 0, 0, None
     x0, y0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
     x1, y1 = max(b[2] for b in boxes), max(b[3] for b in boxes)
-    was, now = old[y0 : y1 + 1, x0 : x1 + 1], new[y0 : y1 + 1, x0 : x1 + 1]
-    diff = was != now
+    now = new[y0 : y1 + 1, x0 : x1 + 1]
+    diff = old[y0 : y1 + 1, x0 : x1 + 1] != now
     blocked = int(np.count_nonzero(diff & now))
     freed = int(np.count_nonzero(diff)) - blocked
-    ys, xs = np.flatnonzero(diff.any(axis=1)), np.flatnonzero(diff.any(axis=0))
-    if len(ys) == 0:
-        return 0, 0, None
-    return blocked, freed, (x0 + int(xs[0]), y0 + int(ys[0]), x0 + int(xs[-1]), y0 + int(ys[-1]))
+    box = _mask_box(diff)
+    return blocked, freed, None if box is None else (x0 + box[0], y0 + box[1], x0 + box[2], y0 + box[3])
 
 
 def covered_cells(

@@ -291,10 +291,9 @@ class LocalQueue(QueueBackend):
         w = w or next((w for w in idle if parent is not None and parent in w.lru), idle[0])
         missing, _ = w.lru.touch(packed.id, packed.width * packed.height)
         grid = (packed.width, packed.height, packed.cells) if missing else None
-        changed = None if cells is None else list(cells)
         try:
             with _blocking(w.conn):
-                send_message(w.conn, ("prepare", 0, {"map_id": packed.id, "parent": parent, "cells": changed}, grid))
+                send_message(w.conn, ("prepare", 0, {"map_id": packed.id, "parent": parent, "cells": cells}, grid))
         except OSError:
             self._on_exit(w)
             return None

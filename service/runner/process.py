@@ -120,8 +120,7 @@ def worker_main(conn: Connection, cancel_seq: Any, options: dict[str, Any]) -> N
             return
         what, seq, spec_dict, packed, *rest = msg
         if what == "prepare":  # a hint (a new map version): never the worker's end
-            cells = spec_dict.get("cells")
-            prepare_map(problems, spec_dict["map_id"], packed, spec_dict.get("parent"), None if cells is None else tuple(cells))
+            prepare_map(problems, spec_dict["map_id"], packed, spec_dict.get("parent"), spec_dict.get("cells"))
             try:
                 send_message(conn, ("prepared", seq, None))
             except (BrokenPipeError, OSError):

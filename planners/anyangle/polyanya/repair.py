@@ -109,24 +109,22 @@ def _changed_box(
     of a small repair's set-up)."""
     if window is not None:
         j0, j1, i0, i1 = window
-        diff = cov[j0 : j1 + 1, i0 : i1 + 1] != old[j0 : j1 + 1, i0 : i1 + 1]
-        rows, cols = np.flatnonzero(diff.any(axis=1)), np.flatnonzero(diff.any(axis=0))
-        if len(rows) == 0:
+    else:
+        a, b = np.ascontiguousarray(cov).reshape(-1), np.ascontiguousarray(old).reshape(-1)
+        n8 = a.size // 8 * 8
+        words = np.flatnonzero(a[:n8].view(np.uint64) != b[:n8].view(np.uint64))
+        tail = np.flatnonzero(a[n8:] != b[n8:]) + n8
+        if len(words) == 0 and len(tail) == 0:
             return None
-        return j0 + int(rows[0]), j0 + int(rows[-1]), i0 + int(cols[0]), i0 + int(cols[-1])
-    a, b = np.ascontiguousarray(cov).reshape(-1), np.ascontiguousarray(old).reshape(-1)
-    n8 = a.size // 8 * 8
-    words = np.flatnonzero(a[:n8].view(np.uint64) != b[:n8].view(np.uint64))
-    tail = np.flatnonzero(a[n8:] != b[n8:]) + n8
-    if len(words) == 0 and len(tail) == 0:
-        return None
-    first = int(words[0]) * 8 if len(words) else int(tail[0])
-    last = int(tail[-1]) if len(tail) else int(words[-1]) * 8 + 7
-    nx = cov.shape[1]
-    j0, j1 = first // nx, last // nx
-    diff = cov[j0 : j1 + 1] != old[j0 : j1 + 1]
+        first = int(words[0]) * 8 if len(words) else int(tail[0])
+        last = int(tail[-1]) if len(tail) else int(words[-1]) * 8 + 7
+        nx = cov.shape[1]
+        j0, j1, i0, i1 = first // nx, last // nx, 0, nx - 1
+    diff = cov[j0 : j1 + 1, i0 : i1 + 1] != old[j0 : j1 + 1, i0 : i1 + 1]
     rows, cols = np.flatnonzero(diff.any(axis=1)), np.flatnonzero(diff.any(axis=0))
-    return j0 + int(rows[0]), j0 + int(rows[-1]), int(cols[0]), int(cols[-1])
+    if len(rows) == 0:
+        return None
+    return j0 + int(rows[0]), j0 + int(rows[-1]), i0 + int(cols[0]), i0 + int(cols[-1])
 
 
 def _rectangles_of_cells(geo: Geometry, cells: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
